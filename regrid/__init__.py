@@ -1,0 +1,47 @@
+"""regrid: intrinsic regularity detection on bent 3D surfaces.
+
+Implements and extends Mitra, Bronstein & Bronstein, "Intrinsic Regularity
+Detection in 3D Geometry" (ECCV 2010). The package is pure numpy/scipy (plus a
+numba fast-marching kernel); the pymeshlab filter layer is ``regrid.filters``.
+
+Public names are imported lazily, so ``import regrid`` does no work.
+"""
+
+import importlib
+
+__version__ = "0.1.0"
+
+_EXPORTS = {
+    "RegridError": "errors",
+    "InvalidMeshError": "errors",
+    "InvalidParameterError": "errors",
+    "RegridWarning": "errors",
+    "GeodesicSolver": "geodesics",
+    "geodesic_distances": "geodesics",
+    "farthest_point_sampling": "geodesics",
+    "flatten": "lmds",
+    "compute_descriptor": "descriptor",
+    "rasterize_descriptor": "descriptor_image",
+    "accumulation_image": "accumulation",
+    "find_generators": "autocorrelation",
+    "select_phase": "phase",
+    "refine_grid": "refinement",
+    "validate_elements": "validation",
+    "labels_per_vertex": "labels",
+    "detect_regularity": "pipeline",
+}
+
+__all__ = sorted(_EXPORTS) + ["synthetic", "__version__"]
+
+
+def __getattr__(name):
+    if name == "synthetic":
+        return importlib.import_module(".synthetic", __name__)
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'regrid' has no attribute {name!r}")
+    return getattr(importlib.import_module(f".{module}", __name__), name)
+
+
+def __dir__():
+    return __all__

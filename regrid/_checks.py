@@ -1,0 +1,92 @@
+"""Input checks shared by every stage: one error format for bad parameters."""
+
+import numbers
+
+import numpy as np
+
+from .errors import InvalidMeshError, InvalidParameterError
+
+
+def _fail(name, caller, constraint, value):
+    raise InvalidParameterError(
+        f"The '{name}' parameter of {caller} must be {constraint}. Got {value!r} instead."
+    )
+
+
+def check_int(value, name, caller, *, min=None, max=None):
+    """Return ``value`` as int, or raise InvalidParameterError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        _fail(name, caller, _range_text("an int", min, max), value)
+    value = int(value)
+    if (min is not None and value < min) or (max is not None and value > max):
+        _fail(name, caller, _range_text("an int", min, max), value)
+    return value
+
+
+def check_float(value, name, caller, *, min=None, max=None, min_exclusive=False):
+    """Return ``value`` as float, or raise InvalidParameterError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        _fail(name, caller, _range_text("a float", min, max, min_exclusive), value)
+    value = float(value)
+    bad_min = min is not None and (value <= min if min_exclusive else value < min)
+    if not np.isfinite(value) or bad_min or (max is not None and value > max):
+        _fail(name, caller, _range_text("a float", min, max, min_exclusive), value)
+    return value
+
+
+def check_bool(value, name, caller):
+    if not isinstance(value, (bool, np.bool_)):
+        _fail(name, caller, "a bool", value)
+    return bool(value)
+
+
+def check_choice(value, name, caller, choices):
+    if value not in choices:
+        _fail(name, caller, "one of " + ", ".join(repr(c) for c in choices), value)
+    return value
+
+
+def _range_text(kind, lo, hi, lo_exclusive=False):
+    if lo is None and hi is None:
+        return kind
+    if hi is None:
+        return f"{kind} {'>' if lo_exclusive else '>='} {lo}"
+    if lo is None:
+        return f"{kind} <= {hi}"
+    return f"{kind} in the range {'(' if lo_exclusive else '['}{lo}, {hi}]"
+
+
+def check_mesh(V, F, caller):
+    """Validate and convert a triangle mesh; returns ``(V float64 (n,3), F int64 (m,3))``.
+
+    Raises InvalidMeshError for empty meshes, point clouds (no faces), wrong
+    shapes, non-finite coordinates and face indices out of range. Inputs are
+    never modified (copies are made when a conversion is needed).
+    """
+    V = np.asarray(V)
+    F = np.asarray(F)
+    if V.ndim != 2 or V.shape[1] != 3:
+        raise InvalidMeshError(f"{caller}: V must be an (n, 3) array of vertex positions; got shape {V.shape}.")
+    if V.shape[0] == 0:
+        raise InvalidMeshError(f"{caller}: mesh has 0 vertices.")
+    if not np.issubdtype(V.dtype, np.number):
+        raise InvalidMeshError(f"{caller}: V must be numeric; got dtype {V.dtype}.")
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    if not np.all(np.isfinite(V)):
+        bad = int(np.count_nonzero(~np.all(np.isfinite(V), axis=1)))
+        raise InvalidMeshError(f"{caller}: {bad} vertices have NaN or infinite coordinates.")
+    if F.size == 0:
+        raise InvalidMeshError(f"{caller}: mesh has 0 faces; a triangle mesh is needed (got a point cloud).")
+    if F.ndim != 2 or F.shape[1] != 3:
+        raise InvalidMeshError(f"{caller}: F must be an (m, 3) array of triangles; got shape {F.shape}.")
+    if not np.issubdtype(F.dtype, np.integer):
+        if np.issubdtype(F.dtype, np.floating) and np.all(F == np.round(F)):
+            F = F.astype(np.int64)
+        else:
+            raise InvalidMeshError(f"{caller}: F must hold integer vertex indices; got dtype {F.dtype}.")
+    F = np.ascontiguousarray(F, dtype=np.int64)
+    if F.min() < 0 or F.max() >= V.shape[0]:
+        raise InvalidMeshError(
+            f"{caller}: face indices must lie in [0, {V.shape[0] - 1}]; got range [{F.min()}, {F.max()}]."
+        )
+    return V, F

@@ -1,0 +1,222 @@
+"""Mesh utilities shared by the stages: adjacency, normals, components, boundaries, cleaning.
+
+All functions take ``V`` (n, 3) float and ``F`` (m, 3) int arrays that have
+been validated (see :func:`regrid._checks.check_mesh`) and never modify them.
+"""
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components as _cc
+
+__all__ = [
+    "edges",
+    "unique_edges",
+    "vertex_adjacency",
+    "face_normals",
+    "face_areas",
+    "vertex_normals",
+    "mean_edge_length",
+    "connected_components",
+    "largest_component",
+    "boundary_edges",
+    "boundary_loops",
+    "merge_duplicate_vertices",
+    "remove_degenerate_faces",
+    "submesh",
+    "umbrella_smooth",
+    "taubin_smooth",
+]
+
+
+def edges(F):
+    """(3m, 2) directed half-edges ``(F[:, k], F[:, k+1])`` in face order."""
+    F = np.asarray(F)
+    return np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]], axis=0)
+
+
+def unique_edges(F):
+    """(e, 2) undirected edges, each once, with ``e[:, 0] < e[:, 1]``."""
+    E = np.sort(edges(F), axis=1)
+    E = E[E[:, 0] != E[:, 1]]
+    return np.unique(E, axis=0)
+
+
+def vertex_adjacency(F, n_vertices):
+    """Symmetric (n, n) CSR matrix with 1 where two vertices share an edge."""
+    E = unique_edges(F)
+    data = np.ones(2 * len(E))
+    rows = np.concatenate([E[:, 0], E[:, 1]])
+    cols = np.concatenate([E[:, 1], E[:, 0]])
+    return sp.csr_matrix((data, (rows, cols)), shape=(n_vertices, n_vertices))
+
+
+def face_normals(V, F, *, normalize=True):
+    """(m, 3) face normals; with ``normalize=False`` their length is twice the area."""
+    V = np.asarray(V, dtype=float)
+    N = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    if normalize:
+        length = np.linalg.norm(N, axis=1, keepdims=True)
+        N = N / np.where(length > 0, length, 1.0)
+    return N
+
+
+def face_areas(V, F):
+    """(m,) triangle areas."""
+    return 0.5 * np.linalg.norm(face_normals(V, F, normalize=False), axis=1)
+
+
+def vertex_normals(V, F):
+    """(n, 3) area-weighted unit vertex normals (zero for unreferenced vertices)."""
+    V = np.asarray(V, dtype=float)
+    Nf = face_normals(V, F, normalize=False)
+    N = np.zeros_like(V)
+    for k in range(3):
+        np.add.at(N, F[:, k], Nf)
+    length = np.linalg.norm(N, axis=1, keepdims=True)
+    return N / np.where(length > 0, length, 1.0)
+
+
+def mean_edge_length(V, F):
+    """Mean length of the undirected edges."""
+    E = unique_edges(F)
+    return float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
+
+
+def connected_components(F, n_vertices):
+    """``(count, labels)``: edge-connected components; isolated vertices are their own."""
+    return _cc(vertex_adjacency(F, n_vertices), directed=False)
+
+
+def largest_component(F, n_vertices):
+    """(n,) bool mask of the vertices of the largest edge-connected component."""
+    _, labels = connected_components(F, n_vertices)
+    referenced = np.zeros(n_vertices, bool)
+    referenced[np.asarray(F).ravel()] = True
+    counts = np.bincount(labels[referenced], minlength=labels.max() + 1)
+    return labels == int(np.argmax(counts))
+
+
+def boundary_edges(F):
+    """(b, 2) directed boundary half-edges: undirected edges used by exactly one face."""
+    H = edges(F)
+    key = np.sort(H, axis=1)
+    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    return H[counts[inverse.ravel()] == 1]
+
+
+def boundary_loops(F):
+    """Boundary loops as a list of vertex-index arrays, longest first.
+
+    Each loop follows the boundary half-edges in face orientation. At a
+    non-manifold boundary vertex (several outgoing boundary edges) the walk
+    takes the first unused edge, so every boundary edge ends up in one loop.
+    """
+    B = boundary_edges(F)
+    if len(B) == 0:
+        return []
+    order = np.argsort(B[:, 0], kind="stable")
+    B = B[order]
+    starts = np.searchsorted(B[:, 0], B[:, 0], side="left")
+    first_out = dict(zip(B[:, 0].tolist(), starts.tolist()))
+    used = np.zeros(len(B), bool)
+    loops = []
+    # A Python walk over boundary edges: they are O(sqrt(m)) on a scan, and
+    # the walk is inherently sequential.
+    for e0 in range(len(B)):
+        if used[e0]:
+            continue
+        loop = []
+        e = e0
+        while not used[e]:
+            used[e] = True
+            loop.append(int(B[e, 0]))
+            nxt = int(B[e, 1])
+            k = first_out.get(nxt)
+            if k is None:
+                break
+            while k < len(B) and B[k, 0] == nxt and used[k]:
+                k += 1
+            if k >= len(B) or B[k, 0] != nxt:
+                break
+            e = k
+        loops.append(np.asarray(loop, dtype=np.int64))
+    loops.sort(key=len, reverse=True)
+    return loops
+
+
+def merge_duplicate_vertices(V, F, *, tol=0.0):
+    """Merge vertices closer than ``tol`` (exact duplicates for 0).
+
+    Returns ``(V_new, F_new, index)`` where ``index[i]`` is the new index of
+    old vertex ``i``; faces that became degenerate are removed.
+    """
+    V = np.asarray(V, dtype=float)
+    if tol > 0:
+        key = np.round(V / tol).astype(np.int64)
+    else:
+        key = V
+    _, first, index = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    index = index.ravel()
+    # keep the original order of first occurrences
+    order = np.argsort(first)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    index = rank[index]
+    V_new = V[np.sort(first)]
+    F_new = remove_degenerate_faces(index[np.asarray(F)])
+    return V_new, F_new, index
+
+
+def remove_degenerate_faces(F, V=None, *, min_area=0.0):
+    """Drop faces with repeated vertex indices (and, given ``V``, area <= min_area)."""
+    F = np.asarray(F)
+    keep = (F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 2] != F[:, 0])
+    if V is not None:
+        keep &= face_areas(V, F) > min_area
+    return F[keep]
+
+
+def submesh(V, F, vertex_mask):
+    """Restrict to the vertices in ``vertex_mask`` (faces with all corners kept).
+
+    Returns ``(V_sub, F_sub, old_index)``; ``old_index[j]`` is the original
+    index of sub-vertex ``j``.
+    """
+    vertex_mask = np.asarray(vertex_mask, bool)
+    old_index = np.flatnonzero(vertex_mask)
+    new_index = np.full(len(vertex_mask), -1, dtype=np.int64)
+    new_index[old_index] = np.arange(len(old_index))
+    F = np.asarray(F)
+    keep = vertex_mask[F].all(axis=1)
+    return np.asarray(V)[old_index], new_index[F[keep]], old_index
+
+
+def _umbrella_operator(F, n_vertices):
+    A = vertex_adjacency(F, n_vertices)
+    valence = np.asarray(A.sum(axis=1)).ravel()
+    inv = np.where(valence > 0, 1.0 / np.maximum(valence, 1), 0.0)
+    return sp.diags(inv) @ A, valence > 0
+
+
+def umbrella_smooth(V, F, n_steps, *, weight=1.0):
+    """``n_steps`` of the umbrella (valence-normalised) Laplacian, paper eq. 4.
+
+    Each step moves every vertex by ``weight`` towards the mean of its
+    neighbours; ``weight=1`` replaces it by that mean, as eq. 4 does.
+    Isolated vertices stay in place.
+    """
+    M, has = _umbrella_operator(F, len(V))
+    X = np.array(V, dtype=float)
+    for _ in range(int(n_steps)):
+        X[has] += weight * (M @ X - X)[has]
+    return X
+
+
+def taubin_smooth(V, F, n_steps, *, lam=0.5, mu=-0.53):
+    """Taubin lambda/mu smoothing: removes noise with little shrinkage."""
+    M, has = _umbrella_operator(F, len(V))
+    X = np.array(V, dtype=float)
+    for _ in range(int(n_steps)):
+        X[has] += lam * (M @ X - X)[has]
+        X[has] += mu * (M @ X - X)[has]
+    return X

@@ -1,0 +1,268 @@
+"""Result dataclasses of the pipeline stages, in pipeline order.
+
+Each stage returns one frozen dataclass; the next stage consumes it. Arrays
+use the conventions of the package: ``V`` (n, 3) float64, ``F`` (m, 3) int,
+``uv`` (n, 2) float64 flattened coordinates in mesh units.
+
+Image convention (descriptor image, accumulation image): ``image[row, col]``;
+pixel ``(row, col)`` has its centre at ``uv = origin + pixel_size * (col, row)``.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = [
+    "FarthestPointSamples",
+    "Flattening",
+    "DescriptorImage",
+    "Accumulation",
+    "GridGenerators",
+    "Grid",
+    "Elements",
+    "RegularityResult",
+]
+
+
+@dataclass(frozen=True)
+class FarthestPointSamples:
+    """Output of :func:`regrid.farthest_point_sampling`.
+
+    indices : (k,) int64 vertex indices, in selection order.
+    radius : (k,) float64; ``radius[i]`` is the geodesic distance of sample i
+        to samples ``0..i-1`` when it was chosen (``radius[0] = inf``), so it is
+        non-increasing; ``radius[-1]`` bounds the covering radius of all but the
+        last sample.
+    """
+
+    indices: np.ndarray
+    radius: np.ndarray
+
+
+@dataclass(frozen=True)
+class Flattening:
+    """Output of :func:`regrid.flatten` (landmark MDS, paper section 3.1).
+
+    uv : (n, 2) float64 flattened coordinates; NaN for vertices not flattened
+        (components other than the largest).
+    landmarks : (m,) int64 landmark vertex indices (farthest-point order).
+    landmark_uv : (m, 2) float64 SMACOF positions of the landmarks.
+    stress : (k,) float64 normalised stress per SMACOF iteration, entry 0 being
+        the classical-scaling start; non-increasing.
+    distortion : float, lower is better: relative RMS error of planar against
+        geodesic distances over the landmark pairs used.
+    flattened : (n,) bool, vertices that received uv.
+    edge_length : float, mean edge length of the flattened component.
+    """
+
+    uv: np.ndarray
+    landmarks: np.ndarray
+    landmark_uv: np.ndarray
+    stress: np.ndarray
+    distortion: float
+    flattened: np.ndarray
+    edge_length: float
+    timings: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class DescriptorImage:
+    """The descriptor rasterised over the uv domain (paper section 3.2).
+
+    values : (H, W) float64 descriptor, 0 where ``covered`` is False.
+    covered : (H, W) bool, pixel centre lies in a flattened triangle.
+    domain : (H, W) bool, pixel belongs to the region the surface spans
+        (covered pixels plus interior holes); patch statistics use only it.
+    hole : (H, W) float64 hole indicator, 1 on ``domain & ~covered`` else 0.
+    face : (H, W) int64 index of the covering triangle, -1 if none.
+    bary : (H, W, 3) float64 barycentric coordinates in ``face``.
+    origin : (2,) uv of the centre of pixel (0, 0).
+    pixel_size : float, uv units per pixel.
+    """
+
+    values: np.ndarray
+    covered: np.ndarray
+    domain: np.ndarray
+    hole: np.ndarray
+    face: np.ndarray
+    bary: np.ndarray
+    origin: np.ndarray
+    pixel_size: float
+
+    def pixel_to_uv(self, rc):
+        """(k, 2) ``(row, col)`` pixel coordinates -> (k, 2) uv."""
+        rc = np.asarray(rc, dtype=float)
+        return self.origin + self.pixel_size * rc[..., ::-1]
+
+    def uv_to_pixel(self, uv):
+        """(k, 2) uv -> (k, 2) fractional ``(row, col)`` pixel coordinates."""
+        uv = np.asarray(uv, dtype=float)
+        return ((uv - self.origin) / self.pixel_size)[..., ::-1]
+
+
+@dataclass(frozen=True)
+class Accumulation:
+    """Accumulation image A(w) over displacements w (paper eq. 5).
+
+    image : (S, S) float64, S odd (257 by default); the centre pixel is w = 0.
+    pixel_size : float, uv units per pixel of displacement (that of the
+        descriptor image it came from).
+    """
+
+    image: np.ndarray
+    pixel_size: float
+    info: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class GridGenerators:
+    """Two grid generators from the autocorrelation of the accumulation image.
+
+    vectors : (2, 2) float64, rows t1, t2 in uv units, a reduced basis
+        (``|t1| <= |t2|``, ``|t1 . t2| <= |t1|^2 / 2``); NaN when not detected.
+    confidence : float in [0, 1], higher is better.
+    detected : bool; ``reason`` says why not when False.
+    autocorrelation : the (polar) autocorrelation image kept for figures.
+    """
+
+    vectors: np.ndarray
+    confidence: float
+    detected: bool
+    reason: str = ""
+    autocorrelation: np.ndarray | None = None
+    info: dict = field(default_factory=dict)
+
+    def __bool__(self):
+        return bool(self.detected)
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A lattice of nodes in the flattened domain (after phase and refinement).
+
+    generators : (2, 2) float64 rows t1, t2 (uv units).
+    origin : (2,) uv of the lattice node ij = (0, 0) after phase selection.
+    ij : (k, 2) int64 lattice indices of the kept nodes.
+    uv : (k, 2) float64 refined node positions.
+    score : (k,) float64 per-node match score in [0, 1], higher is better.
+    edges : (e, 2) int64 pairs of node rows joined by a kept connection.
+    confidence : float in [0, 1], higher is better.
+    """
+
+    generators: np.ndarray
+    origin: np.ndarray
+    ij: np.ndarray
+    uv: np.ndarray
+    score: np.ndarray
+    edges: np.ndarray
+    confidence: float
+    info: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Elements:
+    """Structural elements validated by greedy growth (paper section 3.3).
+
+    label_image : (H, W) int32 over the image the elements were grown on:
+        0 no element, k >= 1 the element of grid node ``node_label == k``.
+    validated : (k,) bool per grid node (row of ``Grid.ij``).
+    node_label : (k,) int32 label of each node's element, 0 if not validated;
+        validated nodes are numbered 1, 2, ... in row order.
+    score : (k,) float64 similarity of each node's element to the consensus,
+        higher is better.
+    template : (h, w) float64 consensus element (robust mean over validated
+        nodes) sampled on the image grid, centred on the node; NaN outside.
+    """
+
+    label_image: np.ndarray
+    validated: np.ndarray
+    node_label: np.ndarray
+    score: np.ndarray
+    template: np.ndarray
+    info: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class RegularityResult:
+    """Everything :func:`regrid.detect_regularity` found; ``bool(result) is result.detected``.
+
+    labels : (n,) int32, 0 unstructured, k >= 1 the k-th structural element.
+    grid_per_vertex : (n,) int32, -1 none, else index into ``grids``.
+    elements : per grid, the :class:`Elements` it validated.
+    node_xyz, node_vertex : per grid, (k, 3) float64 node positions mapped
+        back to the surface and (k,) int64 nearest vertex.
+    """
+
+    detected: bool
+    reason: str
+    flattening: Flattening | None
+    descriptor: np.ndarray | None
+    image: DescriptorImage | None
+    accumulation: Accumulation | None
+    generators: GridGenerators | None
+    grids: tuple
+    labels: np.ndarray
+    grid_per_vertex: np.ndarray
+    elements: tuple = ()
+    node_xyz: tuple = ()
+    node_vertex: tuple = ()
+    timings: dict = field(default_factory=dict)
+    parameters: dict = field(default_factory=dict)
+
+    def __bool__(self):
+        return bool(self.detected)
+
+
+def _grid_summary(grid, elements, node_xyz, node_vertex, generators):
+    G = np.asarray(grid.generators, dtype=float)
+    lengths = np.linalg.norm(G, axis=1)
+    cos = float(np.dot(G[0], G[1]) / max(lengths[0] * lengths[1], 1e-300))
+    nodes = []
+    for r in range(len(grid.ij)):
+        if elements is not None and not elements.validated[r]:
+            continue
+        nodes.append(
+            {
+                "ij": [int(grid.ij[r, 0]), int(grid.ij[r, 1])],
+                "uv": [float(grid.uv[r, 0]), float(grid.uv[r, 1])],
+                "xyz": [float(x) for x in node_xyz[r]],
+                "vertex": int(node_vertex[r]),
+                "score": float(grid.score[r] if elements is None else elements.score[r]),
+                "label": int(elements.node_label[r]) if elements is not None else 0,
+            }
+        )
+    return {
+        "generators": G.tolist(),
+        "generator_lengths": lengths.tolist(),
+        "angle_deg": float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))),
+        "confidence": float(grid.confidence),
+        "origin": [float(x) for x in grid.origin],
+        "nodes": nodes,
+        "elements": len(nodes),
+    }
+
+
+def summary(result):
+    """JSON-serialisable summary of a :class:`RegularityResult` (the report's core).
+
+    Keys: ``detected``, ``reason``, ``grids`` (generators, generator_lengths,
+    angle_deg, confidence, origin, nodes [ij, uv, xyz, vertex, score, label],
+    elements), ``timings`` (seconds per stage and ``total``), ``parameters``.
+    Only validated nodes are listed; an empty ``grids`` list means no
+    regular structure was found.
+    """
+    grids = []
+    if result.detected:
+        for g, grid in enumerate(result.grids):
+            elements = result.elements[g] if g < len(result.elements) else None
+            grids.append(
+                _grid_summary(grid, elements, result.node_xyz[g], result.node_vertex[g], result.generators)
+            )
+    return {
+        "detected": bool(result.detected),
+        "reason": result.reason,
+        "grids": grids,
+        "timings": {k: float(v) for k, v in result.timings.items()},
+        "parameters": dict(result.parameters),
+    }

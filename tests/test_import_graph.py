@@ -1,0 +1,65 @@
+"""The data flows one way: regrid/ never imports pymeshlab or filters, and a
+stage imports only earlier stages (STYLE.md section 1)."""
+
+import ast
+import pathlib
+import subprocess
+import sys
+
+import regrid
+
+ROOT = pathlib.Path(regrid.__file__).parent
+
+# Pipeline order; a stage may import only modules to its left.
+STAGES = [
+    "errors", "_checks", "_progress", "result", "mesh", "synthetic", "geodesics", "lmds",
+    "descriptor", "descriptor_image", "accumulation", "autocorrelation", "phase",
+    "refinement", "validation", "labels", "pipeline", "figures",
+]
+
+
+def _imports(path):
+    tree = ast.parse(path.read_text())
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = "." * node.level + (node.module or "")
+            names.add(base)
+            if node.module is None:
+                names.update("." * node.level + a.name for a in node.names)
+    return names
+
+
+def _local_module(name):
+    if name.startswith("regrid."):
+        return name.split(".")[1]
+    if name.startswith(".") and not name.startswith(".."):
+        return name.lstrip(".").split(".")[0] or None
+    return None
+
+
+def test_import_regrid_does_not_load_pymeshlab():
+    code = "import sys, regrid, regrid.pipeline; print('pymeshlab' in sys.modules, 'matplotlib' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]
+
+
+def test_no_pymeshlab_or_filters_in_regrid():
+    for path in ROOT.rglob("*.py"):
+        for name in _imports(path):
+            assert not name.startswith("pymeshlab"), f"{path} imports pymeshlab"
+            assert "filters" not in name.split("."), f"{path} imports the filters layer"
+
+
+def test_stages_import_only_earlier_stages():
+    for path in ROOT.glob("*.py"):
+        if path.stem not in STAGES:
+            continue
+        position = STAGES.index(path.stem)
+        for name in _imports(path):
+            module = _local_module(name)
+            if module is None or module not in STAGES:
+                continue
+            assert STAGES.index(module) < position, f"{path.name} imports later stage {module}"
