@@ -71,7 +71,7 @@ for line in sys.stdin:
             break
         except Exception as exc:
             out["error"] = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
-    sys.stdout.write(json.dumps(out) + "\n")
+    sys.stdout.write("@@REC@@" + json.dumps(out) + "\n")
     sys.stdout.flush()
 """
 
@@ -111,10 +111,18 @@ def _readline(proc, timeout):
 
     sel = selectors.DefaultSelector()
     sel.register(proc.stdout, selectors.EVENT_READ)
-    if not sel.select(timeout):
-        return None
-    line = proc.stdout.readline()
-    return line or None
+    import time
+
+    deadline = time.monotonic() + timeout
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0 or not sel.select(left):
+            return None
+        line = proc.stdout.readline()
+        if not line:
+            return None
+        if line.startswith("@@REC@@"):     # pymeshlab prints its own lines to stdout
+            return line[len("@@REC@@"):]
 
 
 def _parse_script(text, python_params):

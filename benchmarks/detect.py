@@ -1,0 +1,71 @@
+"""End-to-end detection benchmark: per-stage wall time of `regrid detect`.
+
+Usage: python3 benchmarks/detect.py [--shapes square,oblique,wall,sphere_cap] [--n-vertices 50000]
+
+Prints one table row per shape and stage, beside the paper's Matlab timings
+(Table 1, 2 GHz Core Duo). numba compilation is warmed up on a small mesh
+first and reported separately, so the rows are steady state.
+"""
+
+import argparse
+import resource
+import time
+
+import numpy as np
+
+from regrid import detect_regularity, synthetic
+
+# Table 1 of the paper (seconds), for the closest shapes.
+PAPER = {
+    "square": {"FMM + MDS": 5, "interpolation": 11, "descriptor": 3, "accumulation": 23,
+               "correlation": 31, "refinement": 13, "total": 86},
+    "oblique": {"FMM + MDS": 5, "interpolation": 10, "descriptor": 4, "accumulation": 34,
+                "correlation": 41, "refinement": 16, "total": 110},
+    "wall": {"FMM + MDS": 6, "interpolation": 12, "descriptor": 4, "accumulation": 17,
+             "correlation": 28, "refinement": 12, "total": 79},
+    "sphere_cap": {"FMM + MDS": 4, "interpolation": 5, "descriptor": 4, "accumulation": 54,
+                   "correlation": 59, "refinement": 18, "total": 144},
+}
+TWO_D = ("descriptor_image", "accumulation", "generators", "phase", "refinement", "validation", "labels")
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--shapes", default="square,oblique,wall,sphere_cap")
+    parser.add_argument("--n-vertices", type=int, default=50_000)
+    parser.add_argument("--n-landmarks", type=int, default=500)
+    args = parser.parse_args()
+
+    t0 = time.perf_counter()
+    warm = synthetic.make("square", n_vertices=4000)
+    detect_regularity(warm.V, warm.F, n_landmarks=100)
+    print(f"warm-up (numba compile or cache load): {time.perf_counter() - t0:.2f} s\n")
+
+    header = f"{'shape':<12}{'vertices':>9}  {'stage':<22}{'regrid s':>9}"
+    print(header)
+    print("-" * len(header))
+    for name in args.shapes.split(","):
+        shape = synthetic.make(name, n_vertices=args.n_vertices)
+        result = detect_regularity(shape.V, shape.F, n_landmarks=args.n_landmarks)
+        t = result.timings
+        for stage, seconds in t.items():
+            if stage == "total":
+                continue
+            print(f"{name:<12}{len(shape.V):>9}  {stage:<22}{seconds:>9.3f}")
+        two_d = sum(t.get(s, 0.0) for s in TWO_D)
+        print(f"{name:<12}{len(shape.V):>9}  {'2D stages (image..labels)':<22}{two_d:>9.3f}")
+        paper = PAPER.get(name, {}).get("total")
+        ratio = f"   paper (Matlab): {paper} s, {paper / t['total']:.0f}x" if paper else ""
+        print(f"{name:<12}{len(shape.V):>9}  {'TOTAL':<22}{t['total']:>9.3f}{ratio}")
+        found = (f"grid {np.round(result.grids[0].generators, 2).tolist()}, "
+                 f"{int(result.labels.max())} elements" if result else f"no grid: {result.reason}")
+        truth = None if shape.generators is None else np.round(shape.generators, 2).tolist()
+        print(f"{'':<12}{'':>9}  found {found}; truth {truth}")
+        print()
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"peak RSS: {peak:.0f} MiB")
+
+
+if __name__ == "__main__":
+    np.set_printoptions(precision=3)
+    main()

@@ -1,0 +1,139 @@
+"""Stage figures, rendered at the edge from the arrays a result carries.
+
+matplotlib is imported inside the functions (Agg backend), so importing
+regrid never loads it. Functions return a Figure; saving is the caller's job.
+"""
+
+import numpy as np
+
+__all__ = ["stages_figure"]
+
+
+def _pyplot():
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+    except ImportError as exc:  # pragma: no cover - matplotlib is a dependency
+        raise ImportError("regrid figures need matplotlib: pip install matplotlib") from exc
+    return plt
+
+
+def _show_image(ax, image, values, title, cmap="coolwarm", symmetric=True):
+    extent = _extent(image)
+    data = np.where(image.covered, values, np.nan)
+    if symmetric:
+        lim = np.nanpercentile(np.abs(data), 99) if np.any(image.covered) else 1.0
+        ax.imshow(data, origin="lower", extent=extent, cmap=cmap, vmin=-lim, vmax=lim)
+    else:
+        ax.imshow(data, origin="lower", extent=extent, cmap=cmap)
+    if np.any(image.hole > 0):
+        ax.contour(image.hole, levels=[0.5], colors="k", linewidths=0.5, origin="lower", extent=extent)
+    ax.set_title(title, fontsize=9)
+    ax.set_aspect("equal")
+
+
+def _extent(image):
+    H, W = image.values.shape
+    x0, y0 = image.origin - image.pixel_size / 2
+    return (x0, x0 + W * image.pixel_size, y0, y0 + H * image.pixel_size)
+
+
+def _label_rgb(labels):
+    from .labels import label_colors
+
+    return label_colors(labels)[:, :3] / 255.0
+
+
+def stages_figure(result, V, F):
+    """One figure of the pipeline stages, like fig. 3 of the paper.
+
+    Panels: flattening (uv mesh coloured by descriptor), descriptor image,
+    accumulation image, autocorrelation with the chosen generators, refined
+    grid on the descriptor image, labelled surface (unstructured in blue).
+
+    Parameters
+    ----------
+    result : RegularityResult
+        Output of :func:`regrid.detect_regularity`.
+    V : (n, 3) float ndarray
+        Vertex positions of the mesh the result labels.
+    F : (m, 3) int ndarray
+        Its triangles.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    plt = _pyplot()
+    V = np.asarray(V, float)
+    F = np.asarray(F)
+    fig = plt.figure(figsize=(15, 9.5))
+    axes = [fig.add_subplot(2, 3, k + 1) for k in range(5)]
+    ax3d = fig.add_subplot(2, 3, 6, projection="3d")
+
+    uv = result.flattening.uv if result.flattening is not None else None
+    ax = axes[0]
+    if uv is not None:
+        ok = np.all(np.isfinite(uv[F]), axis=(1, 2))
+        c = result.descriptor if result.descriptor is not None else np.zeros(len(V))
+        lim = np.percentile(np.abs(c), 99) or 1.0
+        ax.tripcolor(uv[:, 0], uv[:, 1], F[ok], c, shading="gouraud", cmap="coolwarm", vmin=-lim, vmax=lim)
+        lm = result.flattening.landmark_uv
+        ax.plot(lm[:, 0], lm[:, 1], ".", ms=2, color="k")
+        ax.set_title(f"flattening (distortion {result.flattening.distortion:.2%})", fontsize=9)
+        ax.set_aspect("equal")
+
+    image = result.image
+    if image is not None:
+        _show_image(axes[1], image, image.values, "descriptor image")
+    acc = result.accumulation
+    if acc is not None:
+        S = acc.image.shape[0]
+        half = S // 2 * acc.pixel_size
+        axes[2].imshow(acc.image, origin="lower", cmap="magma", extent=(-half, half, -half, half))
+        axes[2].set_title("accumulation image", fontsize=9)
+    gens = result.generators
+    ax = axes[3]
+    if gens is not None and gens.autocorrelation is not None:
+        ac = np.asarray(gens.autocorrelation)
+        ax.imshow(ac, origin="lower", cmap="viridis", aspect="auto")
+        ax.set_title(f"autocorrelation (confidence {gens.confidence:.2f})", fontsize=9)
+        if gens.detected and "polar_peaks" in gens.info:
+            for r, c in gens.info["polar_peaks"]:
+                ax.plot(c, r, "r+", ms=10)
+    elif acc is not None and gens is not None and gens.detected:
+        ax.imshow(acc.image, origin="lower", cmap="viridis", extent=axes[2].images[0].get_extent())
+        ax.set_title("generators", fontsize=9)
+    if gens is not None and gens.detected and acc is not None:
+        for t, col in zip(gens.vectors, ("r", "y")):
+            axes[2].annotate("", xy=t, xytext=(0, 0), arrowprops=dict(color=col, width=1.5, headwidth=6))
+    ax = axes[4]
+    if image is not None:
+        _show_image(ax, image, image.values, "refined grid" if result.detected else f"no grid: {result.reason}")
+        if result.detected:
+            grid = result.grids[0]
+            P = grid.uv
+            for a, b in grid.edges:
+                ax.plot(P[[a, b], 0], P[[a, b], 1], "-", color="0.2", lw=0.6)
+            ok = result.elements[0].validated
+            ax.plot(P[ok, 0], P[ok, 1], "o", ms=3, color="lime", mec="k", mew=0.4)
+            ax.plot(P[~ok, 0], P[~ok, 1], "x", ms=3, color="r")
+    rgb = _label_rgb(result.labels)
+    face_rgb = rgb[F].mean(axis=1)
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    step = max(1, len(F) // 40000)
+    poly = Poly3DCollection(V[F[::step]], facecolors=face_rgb[::step], edgecolor="none")
+    ax3d.add_collection3d(poly)
+    lo, hi = V.min(axis=0), V.max(axis=0)
+    mid, span = (lo + hi) / 2, (hi - lo).max() / 2
+    ax3d.set_xlim(mid[0] - span, mid[0] + span)
+    ax3d.set_ylim(mid[1] - span, mid[1] + span)
+    ax3d.set_zlim(mid[2] - span, mid[2] + span)
+    n_el = int(result.labels.max()) if result.detected else 0
+    ax3d.set_title(f"labelled surface ({n_el} elements)", fontsize=9)
+    ax3d.set_axis_off()
+    fig.tight_layout()
+    return fig

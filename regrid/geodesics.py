@@ -1,0 +1,807 @@
+"""Geodesic distances on triangle meshes by fast marching (paper section 3.1).
+
+The solver implements the first-order fast marching method of Kimmel and
+Sethian (1998) on triangulated surfaces: a Dijkstra-like front propagation in
+which a vertex's tentative distance is computed from *two* accepted vertices of
+an incident triangle by solving the planar eikonal equation in that triangle
+(the "virtual source" construction), accepted only when the characteristic
+direction enters the vertex from inside the triangle, with the edge updates
+``d_a + |ab|`` as fallback. Triangles obtuse at the updated vertex are split
+by unfolding neighbouring triangles into their plane until a vertex is found
+inside the acute section of the obtuse angle (Kimmel and Sethian, section 4),
+which keeps the update causal (monotone) on any triangulation. The unfolding
+and all per-corner geometry are precomputed once by :class:`GeodesicSolver`.
+
+Everything heavy runs in numba: one source's march is a compiled loop over a
+lazy-deletion binary heap; many sources run in parallel over the available
+threads (``numba.set_num_threads`` limits them), each thread with its own
+state arrays.
+"""
+
+import numpy as np
+import scipy.sparse as sp
+from numba import get_num_threads, njit, prange
+from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+from . import mesh as _mesh
+from ._checks import _fail, check_int, check_mesh
+from ._progress import as_progress
+from .result import FarthestPointSamples
+
+__all__ = ["GeodesicSolver", "geodesic_distances", "farthest_point_sampling"]
+
+_INF = np.inf
+# A corner is treated as degenerate (edge updates only) when sin^2 of its
+# angle is below this: zero-area faces, coincident vertices, slivers.
+_SIN2_DEGENERATE = 1e-12
+# Cosine below which a corner counts as obtuse and is split by unfolding.
+_COS_OBTUSE = -1e-9
+# At most this many triangles are unfolded to split one obtuse corner.
+_MAX_UNFOLD = 24
+
+
+# --------------------------------------------------------------------------
+# Precomputation (once per solver)
+# --------------------------------------------------------------------------
+
+
+def _face_neighbours(F):
+    """(m, 3) face across local edge e (opposite corner e), -1 on boundary or non-manifold edges."""
+    m = len(F)
+    a = np.concatenate([F[:, 1], F[:, 2], F[:, 0]])
+    b = np.concatenate([F[:, 2], F[:, 0], F[:, 1]])
+    lo = np.minimum(a, b).astype(np.int64)
+    hi = np.maximum(a, b).astype(np.int64)
+    key = lo * (int(F.max()) + 1) + hi
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    start = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
+    count = np.diff(np.r_[start, len(ks)])
+    pair = start[count == 2]
+    nbr = np.full(3 * m, -1, np.int64)
+    h0 = order[pair]
+    h1 = order[pair + 1]
+    nbr[h0] = h1 % m
+    nbr[h1] = h0 % m
+    # half-edge h = e * m + f  ->  nbr[f, e]
+    return np.ascontiguousarray(nbr.reshape(3, m).T)
+
+
+@njit(cache=True, nogil=True)
+def _unfold_corner(V, F, nbr, f, ic, max_steps):
+    """Split the obtuse corner ``ic`` of face ``f`` by unfolding.
+
+    Returns ``(p, x, y, ok)``: mesh vertex ``p`` whose unfolded position
+    ``(x, y)`` (frame: corner at the origin, first other vertex on +x, second
+    other vertex in the upper half-plane) lies strictly inside the acute
+    section of the obtuse angle; ``ok`` False when the strip hits a boundary,
+    a non-manifold or degenerate edge, or ``max_steps`` first.
+    """
+    c = F[f, ic]
+    a = F[f, (ic + 1) % 3]
+    b = F[f, (ic + 2) % 3]
+    ea = V[a] - V[c]
+    eb = V[b] - V[c]
+    la = np.sqrt(ea @ ea)
+    lb = np.sqrt(eb @ eb)
+    cth = (ea @ eb) / (la * lb)
+    sth = np.sqrt(max(1.0 - cth * cth, 0.0))
+    theta = np.arctan2(sth, cth)
+    lo_ang = theta - 0.5 * np.pi  # acute section: lo_ang < phi < pi/2
+    hi_ang = 0.5 * np.pi
+    # current edge (u, w) with 2D positions, previous third vertex position q
+    u = a
+    w = b
+    ux, uy = la, 0.0
+    wx, wy = lb * cth, lb * sth
+    qx, qy = 0.0, 0.0
+    face = f
+    for _ in range(max_steps):
+        # local edge of `face` that joins u and w
+        e = -1
+        for k in range(3):
+            s0 = F[face, (k + 1) % 3]
+            s1 = F[face, (k + 2) % 3]
+            if (s0 == u and s1 == w) or (s0 == w and s1 == u):
+                e = k
+        if e < 0:
+            return -1, 0.0, 0.0, False
+        g = nbr[face, e]
+        if g < 0:
+            return -1, 0.0, 0.0, False
+        p = -1
+        for k in range(3):
+            t = F[g, k]
+            if t != u and t != w:
+                p = t
+        if p < 0 or p == c:
+            return -1, 0.0, 0.0, False
+        dux = wx - ux
+        duy = wy - uy
+        luw = np.sqrt(dux * dux + duy * duy)
+        if luw <= 0.0:
+            return -1, 0.0, 0.0, False
+        dux /= luw
+        duy /= luw
+        d_up = V[p] - V[u]
+        d_wp = V[p] - V[w]
+        lup2 = d_up @ d_up
+        lwp2 = d_wp @ d_wp
+        x = (luw * luw + lup2 - lwp2) / (2.0 * luw)
+        y2 = lup2 - x * x
+        if y2 <= 1e-12 * lup2:
+            return -1, 0.0, 0.0, False
+        y = np.sqrt(y2)
+        # normal pointing away from the previous third vertex
+        nx, ny = -duy, dux
+        if (qx - ux) * nx + (qy - uy) * ny > 0.0:
+            nx, ny = -nx, -ny
+        px = ux + x * dux + y * nx
+        py = uy + x * duy + y * ny
+        phi = np.arctan2(py, px)
+        if lo_ang < phi < hi_ang:
+            return p, px, py, True
+        if phi <= lo_ang:
+            # section lies between p and w: cross edge (p, w)
+            qx, qy = ux, uy
+            u = p
+            ux, uy = px, py
+        else:
+            qx, qy = wx, wy
+            w = p
+            wx, wy = px, py
+        face = g
+    return -1, 0.0, 0.0, False
+
+
+@njit(cache=True, nogil=True)
+def _build_corners(V, F, nbr, max_steps):
+    """Corner records ``(c, a, b, l_ca, l_cb, dot, edge_a, edge_b)`` for every update triangle.
+
+    Acute corners give one record, obtuse corners two (split at the
+    unfolded vertex; the edges to it are virtual and get no edge update),
+    degenerate corners one record with ``dot = nan`` (edge updates only).
+    """
+    m = F.shape[0]
+    cap = 6 * m
+    ci = np.empty((cap, 3), np.int64)
+    cf = np.empty((cap, 3), np.float64)
+    ce = np.empty((cap, 2), np.bool_)
+    k = 0
+    n_split = 0
+    n_fail = 0
+    for f in range(m):
+        for ic in range(3):
+            c = F[f, ic]
+            a = F[f, (ic + 1) % 3]
+            b = F[f, (ic + 2) % 3]
+            ea = V[a] - V[c]
+            eb = V[b] - V[c]
+            la2 = ea @ ea
+            lb2 = eb @ eb
+            dot = ea @ eb
+            la = np.sqrt(la2)
+            lb = np.sqrt(lb2)
+            det = la2 * lb2 - dot * dot
+            ci[k, 0] = c
+            ci[k, 1] = a
+            ci[k, 2] = b
+            cf[k, 0] = la
+            cf[k, 1] = lb
+            ce[k, 0] = True
+            ce[k, 1] = True
+            if not (det > _SIN2_DEGENERATE * la2 * lb2):
+                cf[k, 2] = np.nan
+                k += 1
+                continue
+            if dot < _COS_OBTUSE * la * lb:
+                p, px, py, ok = _unfold_corner(V, F, nbr, f, ic, max_steps)
+                if ok:
+                    lp = np.sqrt(px * px + py * py)
+                    cth = dot / (la * lb)
+                    sth = np.sqrt(max(1.0 - cth * cth, 0.0))
+                    # (c; a, p): a = (la, 0)
+                    cf[k, 1] = lp
+                    cf[k, 2] = la * px
+                    ci[k, 2] = p
+                    ce[k, 1] = False
+                    k += 1
+                    # (c; p, b): b = lb (cos, sin)
+                    ci[k, 0] = c
+                    ci[k, 1] = p
+                    ci[k, 2] = b
+                    cf[k, 0] = lp
+                    cf[k, 1] = lb
+                    cf[k, 2] = px * lb * cth + py * lb * sth
+                    ce[k, 0] = False
+                    ce[k, 1] = True
+                    k += 1
+                    n_split += 1
+                    continue
+                n_fail += 1
+            cf[k, 2] = dot
+            k += 1
+    return ci[:k], cf[:k], ce[:k], n_split, n_fail
+
+
+def _entries_from_corners(ci, cf, ce, n):
+    """CSR update lists keyed by the accepted ("emitting") vertex.
+
+    For entry ``k`` of emitter ``v``: target ``tgt[k]``, second vertex
+    ``oth[k]`` (-1: edge update only), edge length ``ledge[k]`` (inf for a
+    virtual edge) and the triangle-update coefficients ``coef[k]`` =
+    ``(A, s1, s2, q)`` of the quadratic in the module notes.
+    """
+    c, a, b = ci[:, 0], ci[:, 1], ci[:, 2]
+    la, lb, dot = cf[:, 0], cf[:, 1], cf[:, 2]
+    det = la * la * lb * lb - dot * dot
+    tri = np.isfinite(dot) & (det > 0)
+    det = np.where(tri, det, 1.0)
+    dot = np.where(tri, dot, 0.0)
+    A = (la * la + lb * lb - 2.0 * dot) / det
+
+    def half(lv, lo, flag_v, other):
+        # emitter v with edge length lv, other vertex with lo
+        qvv = lo * lo / det
+        qvo = -dot / det
+        qoo = lv * lv / det
+        coef = np.stack([A, qvv + qvo, qvo + qoo, qoo], axis=1)
+        ledge = np.where(flag_v, lv, _INF)
+        oth = np.where(tri, other, -1)
+        return coef, ledge, oth
+
+    coef_a, ledge_a, oth_a = half(la, lb, ce[:, 0], b)
+    coef_b, ledge_b, oth_b = half(lb, la, ce[:, 1], a)
+    emit = np.concatenate([a, b])
+    tgt = np.concatenate([c, c])
+    oth = np.concatenate([oth_a, oth_b])
+    ledge = np.concatenate([ledge_a, ledge_b])
+    coef = np.concatenate([coef_a, coef_b])
+    # drop entries that can do nothing (virtual edge and no triangle update)
+    keep = np.isfinite(ledge) | (oth >= 0)
+    emit, tgt, oth, ledge, coef = emit[keep], tgt[keep], oth[keep], ledge[keep], coef[keep]
+    # sort by emitter, then by target for locality
+    order = np.lexsort((tgt, emit))
+    emit, tgt, oth, ledge, coef = emit[order], tgt[order], oth[order], ledge[order], coef[order]
+    start = np.searchsorted(emit, np.arange(n + 1)).astype(np.int64)
+    return (
+        start,
+        np.ascontiguousarray(tgt, np.int32),
+        np.ascontiguousarray(oth, np.int32),
+        np.ascontiguousarray(ledge, np.float64),
+        np.ascontiguousarray(coef, np.float64),
+    )
+
+
+# --------------------------------------------------------------------------
+# Kernels
+# --------------------------------------------------------------------------
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _heap_push(hk, hv, size, key, val):
+    i = size
+    while i > 0:
+        parent = (i - 1) >> 1
+        pk = hk[parent]
+        if pk <= key:
+            break
+        hk[i] = pk
+        hv[i] = hv[parent]
+        i = parent
+    hk[i] = key
+    hv[i] = val
+    return size + 1
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _heap_pop(hk, hv, size):
+    """Remove the root; returns the new size (the root must be read before)."""
+    size -= 1
+    if size == 0:
+        return 0
+    key = hk[size]
+    val = hv[size]
+    i = 0
+    while True:
+        child = 2 * i + 1
+        if child >= size:
+            break
+        ck = hk[child]
+        right = child + 1
+        if right < size:
+            rk = hk[right]
+            if rk < ck:
+                child = right
+                ck = rk
+        if ck >= key:
+            break
+        hk[i] = ck
+        hv[i] = hv[child]
+        i = child
+    hk[i] = key
+    hv[i] = val
+    return size
+
+
+@njit(cache=True, nogil=True)
+def _init_rings(source, n_rings, dist, stamp, tch, V, start, tgt, ledge, hk, hv, size):
+    """Seed the source's ``n_rings``-ring with straight-line distances (queued, still lowerable)."""
+    # breadth-first over real edges; ring members are kept in the heap value array's tail
+    cap = hv.shape[0]
+    tail = cap - 1
+    hv[tail] = source
+    lo = tail
+    hi = tail - 1
+    for _ in range(n_rings):
+        for j in range(lo, hi, -1):
+            v = hv[j]
+            for k in range(start[v], start[v + 1]):
+                if ledge[k] == np.inf:
+                    continue
+                c = tgt[k]
+                if stamp[c] == tch:
+                    continue
+                stamp[c] = tch
+                e0 = V[c, 0] - V[source, 0]
+                e1 = V[c, 1] - V[source, 1]
+                e2 = V[c, 2] - V[source, 2]
+                d = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+                if d < dist[c]:
+                    dist[c] = d
+                hv[tail - 1] = c  # placeholder write, overwritten below
+                tail -= 1
+                hv[tail] = c
+        lo = hi
+        hi = tail - 1
+    for j in range(cap - 2, tail - 1, -1):
+        c = hv[j]
+        size = _heap_push(hk, hv, size, dist[c], c)
+    return size
+
+
+@njit(cache=True, nogil=True)
+def _march(source, dist, stamp, rnd, start, tgt, oth, ledge, coef, hk, hv, V, n_rings):
+    """One fast-marching front from ``source``, lowering ``dist`` in place.
+
+    ``dist`` holds the current distance field: all inf for a single-source
+    run, or the running minimum over earlier sources in farthest-point
+    sampling. A vertex is (re)queued only when its update lowers ``dist``, so
+    a front stops where it no longer improves the field. ``stamp`` marks, per
+    round ``rnd >= 1``: ``2 rnd`` queued (lowered this round), ``2 rnd + 1``
+    accepted; smaller stamps mean "value from an earlier round", which is
+    final, so it may serve as the second vertex of a triangle update.
+    Returns the number of accepted vertices.
+    """
+    acc = 2 * rnd + 1
+    tch = 2 * rnd
+    dist[source] = 0.0
+    stamp[source] = tch
+    hk[0] = 0.0
+    hv[0] = source
+    size = 1
+    count = 0
+    if n_rings > 0:
+        size = _init_rings(source, n_rings, dist, stamp, tch, V, start, tgt, ledge, hk, hv, size)
+    while size > 0:
+        dv = hk[0]
+        v = hv[0]
+        size = _heap_pop(hk, hv, size)
+        if stamp[v] == acc or dv > dist[v]:
+            continue  # stale heap entry
+        stamp[v] = acc
+        count += 1
+        for k in range(start[v], start[v + 1]):
+            c = tgt[k]
+            if stamp[c] == acc:
+                continue
+            best = dv + ledge[k]
+            o = oth[k]
+            if o >= 0:
+                so = stamp[o]
+                do = dist[o]
+                if so == acc or (so < tch and do < np.inf):
+                    delta = do - dv
+                    A = coef[k, 0]
+                    s2 = coef[k, 2]
+                    q = coef[k, 3]
+                    B = s2 * delta
+                    disc = B * B - A * (q * delta * delta - 1.0)
+                    if disc >= 0.0:
+                        t = (B + np.sqrt(disc)) / A
+                        # characteristic from inside the triangle, causal
+                        if (
+                            t >= delta
+                            and t * coef[k, 1] >= (s2 - q) * delta
+                            and t * s2 >= q * delta
+                        ):
+                            t += dv
+                            if t < best:
+                                best = t
+            if best < dist[c]:
+                dist[c] = best
+                stamp[c] = tch
+                size = _heap_push(hk, hv, size, best, c)
+    return count
+
+
+@njit(cache=True, parallel=True)
+def _distances_parallel(sources, n_chunks, out, new_of_old, start, tgt, oth, ledge, coef):
+    """Rows ``out[i] = distances from sources[i]`` (internal order in, original order out)."""
+    n = new_of_old.shape[0]
+    m = sources.shape[0]
+    cap = tgt.shape[0] + 2
+    for ch in prange(n_chunks):
+        lo = ch * m // n_chunks
+        hi = (ch + 1) * m // n_chunks
+        if hi <= lo:
+            continue
+        dist = np.empty(n, np.float64)
+        stamp = np.zeros(n, np.int32)
+        hk = np.empty(cap, np.float64)
+        hv = np.empty(cap, np.int32)
+        for i in range(lo, hi):
+            dist[:] = np.inf
+            _march(sources[i], dist, stamp, i - lo + 1, start, tgt, oth, ledge, coef, hk, hv)
+            row = out[i]
+            for j in range(n):
+                row[j] = dist[new_of_old[j]]
+
+
+@njit(cache=True, nogil=True)
+def _fps_steps(k0, k1, indices, radius, dist, stamp, chosen, comp, start, tgt, oth, ledge, coef, hk, hv):
+    """Farthest-point sampling steps ``k0 .. k1-1`` (``indices[k0]`` already chosen).
+
+    Each step marches from the newest sample against the running minimum
+    ``dist`` (truncated front), then picks the component vertex maximising it.
+    Returns the number of vertices accepted (work measure).
+    """
+    n_total = indices.shape[0]
+    work = 0
+    for k in range(k0, k1):
+        s = indices[k]
+        chosen[s] = True
+        work += _march(s, dist, stamp, k + 1, start, tgt, oth, ledge, coef, hk, hv)
+        if k + 1 < n_total:
+            best = -1.0
+            arg = -1
+            for j in range(comp.shape[0]):
+                v = comp[j]
+                d = dist[v]
+                if d > best and not chosen[v]:
+                    best = d
+                    arg = v
+            indices[k + 1] = arg
+            radius[k + 1] = best
+    return work
+
+
+# --------------------------------------------------------------------------
+# Public API
+# --------------------------------------------------------------------------
+
+
+def _check_sources(sources, n, caller):
+    arr = np.asarray(sources)
+    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.integer) or arr.size == 0):
+        _fail("sources", caller, f"vertex indices (ints) in [0, {n - 1}]", sources)
+    if arr.ndim > 1:
+        _fail("sources", caller, "a 1-D sequence of vertex indices", sources)
+    arr = arr.reshape(-1).astype(np.int64)
+    if arr.size and (arr.min() < 0 or arr.max() >= n):
+        _fail("sources", caller, f"vertex indices (ints) in [0, {n - 1}]", sources)
+    return arr
+
+
+def _check_out_dtype(out_dtype, caller):
+    try:
+        dt = None if out_dtype is None else np.dtype(out_dtype)
+    except TypeError:
+        dt = None
+    if dt not in (np.dtype(np.float32), np.dtype(np.float64)):
+        _fail("out_dtype", caller, "np.float32 or np.float64", out_dtype)
+    return dt
+
+
+class GeodesicSolver:
+    """Fast-marching geodesic distances on a triangle mesh, precomputed once.
+
+    Parameters
+    ----------
+    V : (n, 3) float ndarray
+        Vertex positions.
+    F : (m, 3) int ndarray
+        Triangles, zero-based indices into `V`.
+
+    Attributes
+    ----------
+    n_vertices : int
+        Number of vertices ``n``.
+    component_per_vertex : (n,) int ndarray
+        Edge-connected component label of every vertex (an unreferenced
+        vertex is a component of its own).
+    largest_component : (k,) int64 ndarray
+        Sorted vertex indices of the largest component (the one that
+        farthest-point sampling, and the flattening, work on).
+    mean_edge_length : float
+        Mean length of the undirected edges, the mesh resolution ``h``.
+    info : dict
+        Precomputation statistics: ``n_obtuse_split`` corners split by
+        unfolding, ``n_obtuse_unsplit`` obtuse corners whose unfolding hit a
+        boundary (updated with the causality check only), ``n_degenerate``
+        corners with (near) zero area (edge updates only).
+
+    Raises
+    ------
+    InvalidMeshError
+        For empty meshes, non-finite coordinates or bad face indices.
+
+    Notes
+    -----
+    Fast marching (Kimmel & Sethian 1998), the distance solver of section
+    3.1 of Mitra, Bronstein & Bronstein (2010). The solver tolerates
+    boundaries and holes (fronts propagate only through triangles and
+    edges), several components (unreachable vertices get ``inf``),
+    duplicate vertices, zero-area faces (edge updates only), faces with
+    repeated indices (their distinct pair acts as an edge) and
+    non-manifold edges (updates use vertex-to-face adjacency; unfolding
+    stops at such edges).
+
+    Internally vertices are renumbered by reverse Cuthill-McKee for memory
+    locality; results are returned in the caller's vertex order.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float)
+    >>> F = np.array([[0, 1, 2], [1, 3, 2]])
+    >>> GeodesicSolver(V, F).distances([0], out_dtype=np.float64)[0, 3].round(6)
+    1.414214
+    """
+
+    def __init__(self, V, F):
+        V, F = check_mesh(V, F, "GeodesicSolver")
+        n = V.shape[0]
+        self.n_vertices = n
+        self.mean_edge_length = _mesh.mean_edge_length(V, F) if len(_mesh.unique_edges(F)) else 0.0
+        count, labels = _mesh.connected_components(F, n)
+        self.component_per_vertex = labels
+        lc = _mesh.largest_component(F, n)
+        self.largest_component = np.flatnonzero(lc).astype(np.int64)
+
+        # renumber for locality: new index = new_of_old[old]
+        adj = _mesh.vertex_adjacency(F, n)
+        old_of_new = np.asarray(reverse_cuthill_mckee(sp.csr_matrix(adj), symmetric_mode=True), np.int64)
+        new_of_old = np.empty(n, np.int64)
+        new_of_old[old_of_new] = np.arange(n)
+        Vn = np.ascontiguousarray(V[old_of_new])
+        Fn = new_of_old[F]
+        # faces with a repeated index: keep their distinct pair as an edge
+        rep = (Fn[:, 0] == Fn[:, 1]) | (Fn[:, 1] == Fn[:, 2]) | (Fn[:, 2] == Fn[:, 0])
+        Fgood = np.ascontiguousarray(Fn[~rep])
+        nbr = _face_neighbours(Fgood) if len(Fgood) else np.empty((0, 3), np.int64)
+        ci, cf, ce, n_split, n_fail = _build_corners(Vn, Fgood, nbr, _MAX_UNFOLD)
+        if rep.any():
+            E = np.sort(np.concatenate([Fn[rep][:, [0, 1]], Fn[rep][:, [1, 2]]]), axis=1)
+            E = np.unique(E[E[:, 0] != E[:, 1]], axis=0)
+            L = np.linalg.norm(Vn[E[:, 0]] - Vn[E[:, 1]], axis=1)
+            # edge-only records (c, a, a) with nan dot, both directions
+            eci = np.concatenate([np.c_[E[:, 0], E[:, 1], E[:, 1]], np.c_[E[:, 1], E[:, 0], E[:, 0]]])
+            ecf = np.tile(np.c_[L, L, np.full(len(L), np.nan)], (2, 1))
+            ece = np.tile(np.c_[np.ones(len(L), bool), np.zeros(len(L), bool)], (2, 1))
+            ci = np.concatenate([ci, eci])
+            cf = np.concatenate([cf, ecf])
+            ce = np.concatenate([ce, ece])
+        self._start, self._tgt, self._oth, self._ledge, self._coef = _entries_from_corners(ci, cf, ce, n)
+        self._old_of_new = old_of_new
+        self._new_of_old = new_of_old
+        self.info = {
+            "n_obtuse_split": int(n_split),
+            "n_obtuse_unsplit": int(n_fail),
+            "n_degenerate": int(np.count_nonzero(~np.isfinite(cf[:, 2]))),
+            "n_update_entries": int(len(self._tgt)),
+        }
+
+    def _kernel_args(self):
+        return self._start, self._tgt, self._oth, self._ledge, self._coef
+
+    def distances(self, sources, *, out_dtype=np.float32, progress=None):
+        """Geodesic distance from each source vertex to every vertex.
+
+        Parameters
+        ----------
+        sources : (k,) int array_like
+            Source vertex indices in ``[0, n)`` (a scalar counts as one
+            source); repeats are allowed.
+        out_dtype : numpy dtype, default=np.float32
+            ``np.float32`` (default: halves the memory of the (k, n) matrix,
+            relative rounding 6e-8, far below the discretisation error) or
+            ``np.float64``. The march itself always runs in float64.
+        progress : callable, default=None
+            ``progress(fraction, message)``, called between batches of sources.
+
+        Returns
+        -------
+        (k, n) ndarray of `out_dtype`
+            Row ``i`` holds the fast-marching distances from ``sources[i]``;
+            0 at the source, ``inf`` on vertices of other components.
+
+        Raises
+        ------
+        InvalidParameterError
+            If `sources` holds non-integers or indices out of range, or
+            `out_dtype` is not float32/float64.
+
+        Notes
+        -----
+        Sources are marched in parallel over ``numba.get_num_threads()``
+        threads (one heap and state per thread); the first call in a fresh
+        interpreter loads (or, once per install, compiles) the numba kernels.
+        """
+        caller = "GeodesicSolver.distances"
+        src = _check_sources(sources, self.n_vertices, caller)
+        dt = _check_out_dtype(out_dtype, caller)
+        report = as_progress(progress)
+        out = np.empty((len(src), self.n_vertices), dt)
+        if len(src) == 0:
+            report(1.0, "geodesic distances")
+            return out
+        src_new = self._new_of_old[src]
+        threads = get_num_threads()
+        if progress is None:
+            batches = [(0, len(src))]
+        else:
+            size = max(threads, -(-len(src) // 20))
+            batches = [(lo, min(lo + size, len(src))) for lo in range(0, len(src), size)]
+        for lo, hi in batches:
+            n_chunks = min(threads, hi - lo)
+            _distances_parallel(src_new[lo:hi], n_chunks, out[lo:hi], self._new_of_old, *self._kernel_args())
+            report(hi / len(src), f"geodesic distances: {hi}/{len(src)} sources")
+        return out
+
+    def farthest_point_sampling(self, n_samples, *, seed=0, progress=None):
+        """Pick well-spread vertices by farthest-point sampling on geodesic distance.
+
+        Parameters
+        ----------
+        n_samples : int
+            Number of samples, ``1 <= n_samples <= len(largest_component)``.
+        seed : int, default=0
+            Seed of ``np.random.default_rng`` that draws the first sample.
+        progress : callable, default=None
+            ``progress(fraction, message)``, called every few samples.
+
+        Returns
+        -------
+        FarthestPointSamples
+            ``indices`` (n_samples,) int64 in selection order; ``radius``
+            (n_samples,) float64, ``radius[0] = inf`` and ``radius[i]`` the
+            distance of sample i to samples ``0..i-1`` when chosen
+            (non-increasing).
+
+        Raises
+        ------
+        InvalidParameterError
+            If `n_samples` is not an int in ``[1, len(largest_component)]``
+            or `seed` is not an int.
+
+        Notes
+        -----
+        Paper eq. (1), section 3.1. Sampling runs on the largest connected
+        component (the one that gets flattened): the first sample is a
+        uniformly random vertex of it, each next one maximises the running
+        minimum distance to the samples so far. The running minimum is kept
+        as one distance field; each new sample's front is truncated where it
+        no longer lowers it (a multi-source fast march, extended one source
+        at a time), so the total cost is about ``n log(n_samples)`` vertex
+        updates instead of ``n_samples`` full marches.
+        """
+        caller = "GeodesicSolver.farthest_point_sampling"
+        comp_old = self.largest_component
+        n_samples = check_int(n_samples, "n_samples", caller, min=1, max=len(comp_old))
+        seed = check_int(seed, "seed", caller, min=0)
+        report = as_progress(progress)
+        rng = np.random.default_rng(seed)
+        first_old = int(comp_old[rng.integers(len(comp_old))])
+        n = self.n_vertices
+        comp = np.sort(self._new_of_old[comp_old])
+        indices = np.empty(n_samples, np.int64)
+        radius = np.empty(n_samples, np.float64)
+        indices[0] = self._new_of_old[first_old]
+        radius[0] = np.inf
+        dist = np.full(n, np.inf)
+        stamp = np.zeros(n, np.int32)
+        chosen = np.zeros(n, np.bool_)
+        cap = len(self._tgt) + 2
+        hk = np.empty(cap, np.float64)
+        hv = np.empty(cap, np.int32)
+        step = n_samples if progress is None else max(1, -(-n_samples // 20))
+        for k0 in range(0, n_samples, step):
+            k1 = min(k0 + step, n_samples)
+            _fps_steps(k0, k1, indices, radius, dist, stamp, chosen, comp, *self._kernel_args(), hk, hv)
+            report(k1 / n_samples, f"farthest point sampling: {k1}/{n_samples}")
+        return FarthestPointSamples(indices=self._old_of_new[indices], radius=radius)
+
+
+def geodesic_distances(V, F, sources, *, out_dtype=np.float32):
+    """Geodesic distances from source vertices to every vertex (fast marching).
+
+    Parameters
+    ----------
+    V : (n, 3) float ndarray
+        Vertex positions.
+    F : (m, 3) int ndarray
+        Triangles, zero-based indices into `V`.
+    sources : (k,) int array_like
+        Source vertex indices in ``[0, n)``.
+    out_dtype : numpy dtype, default=np.float32
+        ``np.float32`` or ``np.float64`` (see :meth:`GeodesicSolver.distances`).
+
+    Returns
+    -------
+    (k, n) ndarray of `out_dtype`
+        Distances; ``inf`` on other components.
+
+    Raises
+    ------
+    InvalidMeshError
+        For unusable `V, F`.
+    InvalidParameterError
+        For bad `sources` or `out_dtype`.
+
+    Notes
+    -----
+    Builds a :class:`GeodesicSolver` and calls its ``distances``; reuse a
+    solver when calling repeatedly on the same mesh.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float)
+    >>> F = np.array([[0, 1, 2], [1, 3, 2]])
+    >>> geodesic_distances(V, F, [0]).shape
+    (1, 4)
+    """
+    return GeodesicSolver(V, F).distances(sources, out_dtype=out_dtype)
+
+
+def farthest_point_sampling(V, F, n_samples, *, seed=0):
+    """Pick well-spread vertices by farthest-point sampling on geodesic distance.
+
+    Parameters
+    ----------
+    V : (n, 3) float ndarray
+        Vertex positions.
+    F : (m, 3) int ndarray
+        Triangles, zero-based indices into `V`.
+    n_samples : int
+        Number of samples, ``1 <= n_samples <= `` size of the largest component.
+    seed : int, default=0
+        Seed of the random first sample.
+
+    Returns
+    -------
+    FarthestPointSamples
+        ``indices`` (n_samples,) int64; ``radius`` (n_samples,) float64, non-increasing.
+
+    Raises
+    ------
+    InvalidMeshError
+        For unusable `V, F`.
+    InvalidParameterError
+        If `n_samples` is out of range.
+
+    Notes
+    -----
+    Section 3.1, eq. (1) of Mitra, Bronstein & Bronstein (2010); runs on the
+    largest connected component. See :meth:`GeodesicSolver.farthest_point_sampling`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float)
+    >>> F = np.array([[0, 1, 2], [1, 3, 2]])
+    >>> farthest_point_sampling(V, F, 2).indices.shape
+    (2,)
+    """
+    return GeodesicSolver(V, F).farthest_point_sampling(n_samples, seed=seed)

@@ -1,0 +1,97 @@
+"""End-to-end detection on synthetic shapes whose lattice is known by construction.
+
+Bars from the detection issue: generators within 5% in length and 3 degrees in
+angle; >= 90% of true nodes matched within 0.35 x the shortest generator and
+>= 90% of reported nodes matching a true one; structured-mask IoU >= 0.7;
+under corruption >= 80% of nodes still found; no grid on random bumps.
+"""
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from regrid import detect_regularity, synthetic
+from regrid.result import summary
+
+N_VERTICES = 50_000
+N_LANDMARKS = 300
+SEEDS = (0, 1)
+
+
+def _basis_invariants(G):
+    G = np.asarray(G, float)
+    lengths = np.sort(np.linalg.norm(G, axis=1))
+    cos = abs(np.dot(G[0], G[1])) / np.prod(np.linalg.norm(G, axis=1))
+    return lengths, np.degrees(np.arccos(np.clip(cos, 0, 1)))
+
+
+def _node_match(shape, result):
+    """(recall, precision) of detected node positions against the true ones, in 3D."""
+    tol = 0.35 * np.min(np.linalg.norm(shape.generators, axis=1))
+    found = result.node_xyz[0][result.elements[0].validated]
+    truth = shape.nodes_xyz
+    d_truth, _ = cKDTree(found).query(truth)
+    d_found, _ = cKDTree(truth).query(found)
+    return float(np.mean(d_truth <= tol)), float(np.mean(d_found <= tol))
+
+
+def _iou(a, b):
+    return np.count_nonzero(a & b) / max(np.count_nonzero(a | b), 1)
+
+
+_cache = {}
+
+
+def _run(name, seed, **overrides):
+    key = (name, seed, tuple(sorted(overrides.items())))
+    if key not in _cache:
+        shape = synthetic.make(name, n_vertices=N_VERTICES, seed=seed, **overrides)
+        _cache[key] = shape, detect_regularity(shape.V, shape.F, n_landmarks=N_LANDMARKS, seed=seed)
+    return _cache[key]
+
+
+def _assert_generators(shape, result, length_tol=0.05, angle_tol=3.0):
+    assert result.detected, result.reason
+    lengths, angle = _basis_invariants(result.grids[0].generators)
+    true_lengths, true_angle = _basis_invariants(shape.generators)
+    np.testing.assert_allclose(lengths, true_lengths, rtol=length_tol)
+    assert abs(angle - true_angle) <= angle_tol
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("name", ["square", "oblique", "wall", "sphere_cap"])
+def test_lattice_shapes(name, seed):
+    shape, result = _run(name, seed)
+    _assert_generators(shape, result)
+    recall, precision = _node_match(shape, result)
+    assert recall >= 0.9 and precision >= 0.9, (recall, precision)
+    assert _iou(result.labels > 0, shape.structured) >= 0.7
+    assert summary(result)["grids"][0]["elements"] == int(np.count_nonzero(result.elements[0].validated))
+
+
+def test_partial_sheet_leaves_plain_part_unstructured():
+    shape, result = _run("partial", 0)
+    _assert_generators(shape, result)
+    assert _iou(result.labels > 0, shape.structured) >= 0.7
+    plain = shape.params["plain_mask"] if "plain_mask" in shape.params else ~shape.structured
+    # Vertices well inside the unpatterned part must not be labelled.
+    assert np.mean(result.labels[plain] > 0) < 0.1
+
+
+@pytest.mark.parametrize("name", ["missing", "gaussian_noise", "shot_noise"])
+def test_corrupted_scans_keep_most_nodes(name):
+    shape, result = _run(name, 0)
+    _assert_generators(shape, result)
+    recall, _ = _node_match(shape, result)
+    assert recall >= 0.8, recall
+
+
+@pytest.mark.parametrize("name", ["random_bumps", "plain"])
+def test_no_lattice_no_grid(name):
+    shape, result = _run(name, 0)
+    n_nodes = int(np.count_nonzero(result.elements[0].validated)) if result.detected else 0
+    assert not result.detected or n_nodes < 5
+    if not result.detected:
+        assert result.reason
+        assert np.all(result.labels == 0) and np.all(result.grid_per_vertex == -1)
+        assert summary(result)["grids"] == []
