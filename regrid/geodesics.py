@@ -204,7 +204,7 @@ def _build_corners(V, F, nbr, max_steps):
                     cf[k, 1] = lp
                     cf[k, 2] = la * px
                     ci[k, 2] = p
-                    ce[k, 1] = False
+                    ce[k, 1] = True
                     k += 1
                     # (c; p, b): b = lb (cos, sin)
                     ci[k, 0] = c
@@ -213,7 +213,7 @@ def _build_corners(V, F, nbr, max_steps):
                     cf[k, 0] = lp
                     cf[k, 1] = lb
                     cf[k, 2] = px * lb * cth + py * lb * sth
-                    ce[k, 0] = False
+                    ce[k, 0] = True
                     ce[k, 1] = True
                     k += 1
                     n_split += 1
@@ -236,18 +236,18 @@ def _entries_from_corners(ci, cf, ce, n):
     la, lb, dot = cf[:, 0], cf[:, 1], cf[:, 2]
     det = la * la * lb * lb - dot * dot
     tri = np.isfinite(dot) & (det > 0)
-    det = np.where(tri, det, 1.0)
     dot = np.where(tri, dot, 0.0)
-    A = (la * la + lb * lb - 2.0 * dot) / det
+    L = np.sqrt(np.maximum(la * la + lb * lb - 2.0 * dot, 0.0))
+    tri &= L > 0
+    L = np.where(tri, L, 1.0)
 
     def half(lv, lo, flag_v, other):
-        # emitter v with edge length lv, other vertex with lo
-        qvv = lo * lo / det
-        qvo = -dot / det
-        qoo = lv * lv / det
-        coef = np.stack([A, qvv + qvo, qvo + qoo, qoo], axis=1)
+        # frame of edge (v, o): v at the origin, o at (L, 0), target c at (cx, cy), cy > 0
+        cx = (lv * lv + L * L - lo * lo) / (2.0 * L)
+        cy = np.sqrt(np.maximum(lv * lv - cx * cx, 0.0))
+        coef = np.stack([L, 0.5 / L, cx, cy], axis=1)
         ledge = np.where(flag_v, lv, _INF)
-        oth = np.where(tri, other, -1)
+        oth = np.where(tri & (cy > 0), other, -1)
         return coef, ledge, oth
 
     coef_a, ledge_a, oth_a = half(la, lb, ce[:, 0], b)
@@ -260,16 +260,26 @@ def _entries_from_corners(ci, cf, ce, n):
     # drop entries that can do nothing (virtual edge and no triangle update)
     keep = np.isfinite(ledge) | (oth >= 0)
     emit, tgt, oth, ledge, coef = emit[keep], tgt[keep], oth[keep], ledge[keep], coef[keep]
-    # sort by emitter, then by target for locality
-    order = np.lexsort((tgt, emit))
+    # sort by emitter, then target; group into directed edges (emitter, target)
+    order = np.lexsort((oth < 0, tgt, emit))
     emit, tgt, oth, ledge, coef = emit[order], tgt[order], oth[order], ledge[order], coef[order]
-    start = np.searchsorted(emit, np.arange(n + 1)).astype(np.int64)
+    new_pair = np.r_[True, (emit[1:] != emit[:-1]) | (tgt[1:] != tgt[:-1])]
+    pair_first = np.flatnonzero(new_pair)
+    pair_id = np.cumsum(new_pair) - 1
+    n_pairs = len(pair_first)
+    elen = np.full(n_pairs, _INF)
+    np.minimum.at(elen, pair_id, ledge)
+    nb = tgt[pair_first]
+    pstart = np.searchsorted(emit[pair_first], np.arange(n + 1)).astype(np.int32)
+    tri = oth >= 0
+    cstart = np.searchsorted(pair_id[tri], np.arange(n_pairs + 1)).astype(np.int32)
     return (
-        start,
-        np.ascontiguousarray(tgt, np.int32),
-        np.ascontiguousarray(oth, np.int32),
-        np.ascontiguousarray(ledge, np.float64),
-        np.ascontiguousarray(coef, np.float64),
+        pstart,
+        np.ascontiguousarray(nb, np.int32),
+        np.ascontiguousarray(elen, np.float64),
+        cstart,
+        np.ascontiguousarray(oth[tri], np.int32),
+        np.ascontiguousarray(coef[tri], np.float64),
     )
 
 
@@ -325,43 +335,7 @@ def _heap_pop(hk, hv, size):
 
 
 @njit(cache=True, nogil=True)
-def _init_rings(source, n_rings, dist, stamp, tch, V, start, tgt, ledge, hk, hv, size):
-    """Seed the source's ``n_rings``-ring with straight-line distances (queued, still lowerable)."""
-    # breadth-first over real edges; ring members are kept in the heap value array's tail
-    cap = hv.shape[0]
-    tail = cap - 1
-    hv[tail] = source
-    lo = tail
-    hi = tail - 1
-    for _ in range(n_rings):
-        for j in range(lo, hi, -1):
-            v = hv[j]
-            for k in range(start[v], start[v + 1]):
-                if ledge[k] == np.inf:
-                    continue
-                c = tgt[k]
-                if stamp[c] == tch:
-                    continue
-                stamp[c] = tch
-                e0 = V[c, 0] - V[source, 0]
-                e1 = V[c, 1] - V[source, 1]
-                e2 = V[c, 2] - V[source, 2]
-                d = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-                if d < dist[c]:
-                    dist[c] = d
-                hv[tail - 1] = c  # placeholder write, overwritten below
-                tail -= 1
-                hv[tail] = c
-        lo = hi
-        hi = tail - 1
-    for j in range(cap - 2, tail - 1, -1):
-        c = hv[j]
-        size = _heap_push(hk, hv, size, dist[c], c)
-    return size
-
-
-@njit(cache=True, nogil=True)
-def _march(source, dist, stamp, rnd, start, tgt, oth, ledge, coef, hk, hv, V, n_rings):
+def _march(source, dist, stamp, rnd, hk, hv, pstart, nb, elen, cstart, oth, coef):
     """One fast-marching front from ``source``, lowering ``dist`` in place.
 
     ``dist`` holds the current distance field: all inf for a single-source
@@ -381,8 +355,6 @@ def _march(source, dist, stamp, rnd, start, tgt, oth, ledge, coef, hk, hv, V, n_
     hv[0] = source
     size = 1
     count = 0
-    if n_rings > 0:
-        size = _init_rings(source, n_rings, dist, stamp, tch, V, start, tgt, ledge, hk, hv, size)
     while size > 0:
         dv = hk[0]
         v = hv[0]
@@ -391,32 +363,29 @@ def _march(source, dist, stamp, rnd, start, tgt, oth, ledge, coef, hk, hv, V, n_
             continue  # stale heap entry
         stamp[v] = acc
         count += 1
-        for k in range(start[v], start[v + 1]):
-            c = tgt[k]
+        for j in range(pstart[v], pstart[v + 1]):
+            c = nb[j]
             if stamp[c] == acc:
                 continue
-            best = dv + ledge[k]
-            o = oth[k]
-            if o >= 0:
-                so = stamp[o]
-                do = dist[o]
-                if so == acc or (so < tch and do < np.inf):
-                    delta = do - dv
-                    A = coef[k, 0]
-                    s2 = coef[k, 2]
-                    q = coef[k, 3]
-                    B = s2 * delta
-                    disc = B * B - A * (q * delta * delta - 1.0)
-                    if disc >= 0.0:
-                        t = (B + np.sqrt(disc)) / A
-                        # characteristic from inside the triangle, causal
-                        if (
-                            t >= delta
-                            and t * coef[k, 1] >= (s2 - q) * delta
-                            and t * s2 >= q * delta
-                        ):
-                            t += dv
-                            if t < best:
+            best = dv + elen[j]
+            for k in range(cstart[j], cstart[j + 1]):
+                o = oth[k]
+                if stamp[o] == acc:
+                    # virtual point source S in the unfolded triangle with
+                    # |S v| = dv, |S o| = do, on the far side of edge (v, o)
+                    do = dist[o]
+                    L = coef[k, 0]
+                    sx = ((dv - do) * (dv + do) + L * L) * coef[k, 1]
+                    sy2 = (dv - sx) * (dv + sx)
+                    if sy2 >= 0.0:
+                        sy = -np.sqrt(sy2)
+                        dx = coef[k, 2] - sx
+                        dy = coef[k, 3] - sy
+                        # ray S -> c must cross the edge (v, o) itself
+                        cross = sx * dy - dx * sy
+                        if cross >= 0.0 and cross <= L * dy:
+                            t = np.sqrt(dx * dx + dy * dy)
+                            if t < best and t >= dv and t >= do:
                                 best = t
             if best < dist[c]:
                 dist[c] = best
@@ -426,11 +395,11 @@ def _march(source, dist, stamp, rnd, start, tgt, oth, ledge, coef, hk, hv, V, n_
 
 
 @njit(cache=True, parallel=True)
-def _distances_parallel(sources, n_chunks, out, new_of_old, start, tgt, oth, ledge, coef):
+def _distances_parallel(sources, n_chunks, out, new_of_old, pstart, nb, elen, cstart, oth, coef):
     """Rows ``out[i] = distances from sources[i]`` (internal order in, original order out)."""
     n = new_of_old.shape[0]
     m = sources.shape[0]
-    cap = tgt.shape[0] + 2
+    cap = nb.shape[0] + 2
     for ch in prange(n_chunks):
         lo = ch * m // n_chunks
         hi = (ch + 1) * m // n_chunks
@@ -442,14 +411,14 @@ def _distances_parallel(sources, n_chunks, out, new_of_old, start, tgt, oth, led
         hv = np.empty(cap, np.int32)
         for i in range(lo, hi):
             dist[:] = np.inf
-            _march(sources[i], dist, stamp, i - lo + 1, start, tgt, oth, ledge, coef, hk, hv)
+            _march(sources[i], dist, stamp, i - lo + 1, hk, hv, pstart, nb, elen, cstart, oth, coef)
             row = out[i]
             for j in range(n):
                 row[j] = dist[new_of_old[j]]
 
 
 @njit(cache=True, nogil=True)
-def _fps_steps(k0, k1, indices, radius, dist, stamp, chosen, comp, start, tgt, oth, ledge, coef, hk, hv):
+def _fps_steps(k0, k1, indices, radius, dist, stamp, chosen, comp, hk, hv, pstart, nb, elen, cstart, oth, coef):
     """Farthest-point sampling steps ``k0 .. k1-1`` (``indices[k0]`` already chosen).
 
     Each step marches from the newest sample against the running minimum
@@ -461,7 +430,7 @@ def _fps_steps(k0, k1, indices, radius, dist, stamp, chosen, comp, start, tgt, o
     for k in range(k0, k1):
         s = indices[k]
         chosen[s] = True
-        work += _march(s, dist, stamp, k + 1, start, tgt, oth, ledge, coef, hk, hv)
+        work += _march(s, dist, stamp, k + 1, hk, hv, pstart, nb, elen, cstart, oth, coef)
         if k + 1 < n_total:
             best = -1.0
             arg = -1
@@ -498,7 +467,7 @@ def _check_out_dtype(out_dtype, caller):
         dt = None if out_dtype is None else np.dtype(out_dtype)
     except TypeError:
         dt = None
-    if dt not in (np.dtype(np.float32), np.dtype(np.float64)):
+    if dt is None or dt.type not in (np.float32, np.float64):
         _fail("out_dtype", caller, "np.float32 or np.float64", out_dtype)
     return dt
 
@@ -555,8 +524,8 @@ class GeodesicSolver:
     >>> import numpy as np
     >>> V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float)
     >>> F = np.array([[0, 1, 2], [1, 3, 2]])
-    >>> GeodesicSolver(V, F).distances([0], out_dtype=np.float64)[0, 3].round(6)
-    1.414214
+    >>> round(float(GeodesicSolver(V, F).distances([0])[0, 3]), 4)
+    1.4142
     """
 
     def __init__(self, V, F):
@@ -592,18 +561,19 @@ class GeodesicSolver:
             ci = np.concatenate([ci, eci])
             cf = np.concatenate([cf, ecf])
             ce = np.concatenate([ce, ece])
-        self._start, self._tgt, self._oth, self._ledge, self._coef = _entries_from_corners(ci, cf, ce, n)
+        self._pstart, self._nb, self._elen, self._cstart, self._oth, self._coef = _entries_from_corners(ci, cf, ce, n)
         self._old_of_new = old_of_new
         self._new_of_old = new_of_old
         self.info = {
             "n_obtuse_split": int(n_split),
             "n_obtuse_unsplit": int(n_fail),
             "n_degenerate": int(np.count_nonzero(~np.isfinite(cf[:, 2]))),
-            "n_update_entries": int(len(self._tgt)),
+            "n_directed_edges": int(len(self._nb)),
+            "n_update_triangles": int(len(self._oth)),
         }
 
     def _kernel_args(self):
-        return self._start, self._tgt, self._oth, self._ledge, self._coef
+        return self._pstart, self._nb, self._elen, self._cstart, self._oth, self._coef
 
     def distances(self, sources, *, out_dtype=np.float32, progress=None):
         """Geodesic distance from each source vertex to every vertex.
@@ -712,13 +682,13 @@ class GeodesicSolver:
         dist = np.full(n, np.inf)
         stamp = np.zeros(n, np.int32)
         chosen = np.zeros(n, np.bool_)
-        cap = len(self._tgt) + 2
+        cap = len(self._nb) + 2
         hk = np.empty(cap, np.float64)
         hv = np.empty(cap, np.int32)
         step = n_samples if progress is None else max(1, -(-n_samples // 20))
         for k0 in range(0, n_samples, step):
             k1 = min(k0 + step, n_samples)
-            _fps_steps(k0, k1, indices, radius, dist, stamp, chosen, comp, *self._kernel_args(), hk, hv)
+            _fps_steps(k0, k1, indices, radius, dist, stamp, chosen, comp, hk, hv, *self._kernel_args())
             report(k1 / n_samples, f"farthest point sampling: {k1}/{n_samples}")
         return FarthestPointSamples(indices=self._old_of_new[indices], radius=radius)
 

@@ -193,7 +193,7 @@ def detect_regularity(
                         image=image_2x)
 
     labels = labels_per_vertex(uv, image_2x, elements, flattened=flattening.flattened)
-    grids_of_vertex = _grid_per_vertex(labels, 0)
+    grids_of_vertex = _grid_per_vertex(labels)
     node_xyz, node_vertex = node_positions(V, F, uv, grid.uv, image=image_2x)
     clock.lap("labels")
     progress(1.0, "done")

@@ -173,6 +173,10 @@ class Elements:
         higher is better.
     template : (h, w) float64 consensus element (robust mean over validated
         nodes) sampled on the image grid, centred on the node; NaN outside.
+    detected : bool, False when the grid is rejected ("no grid is an
+        answer": too few nodes validate, or the nodes share no element); then
+        no node is validated and ``label_image`` is all 0.
+    reason : str, why ``detected`` is False ("" otherwise).
     """
 
     label_image: np.ndarray
@@ -181,6 +185,11 @@ class Elements:
     score: np.ndarray
     template: np.ndarray
     info: dict = field(default_factory=dict)
+    detected: bool = True
+    reason: str = ""
+
+    def __bool__(self):
+        return bool(self.detected)
 
 
 @dataclass(frozen=True)

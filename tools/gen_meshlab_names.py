@@ -40,6 +40,12 @@ def setup(ms, kind):
         ms.create_sphere(subdiv=2)
         ms.create_sphere(subdiv=1)           # a second layer for two-mesh filters
         ms.set_current_mesh(0)
+    elif kind == "attributes":               # colour / quality / texture filters need them
+        ms.create_sphere(subdiv=2)
+        ms.compute_scalar_by_function_per_vertex(q="x")
+        ms.compute_color_by_function_per_vertex()
+        ms.compute_scalar_by_function_per_face(q="fnx")
+        ms.compute_color_by_function_per_face()
     elif kind == "points":
         ms.create_sphere_points(pointnum=200)
 
@@ -57,7 +63,7 @@ for line in sys.stdin:
     if not name:
         continue
     out = {"python": name}
-    for kind in ("mesh", "points"):
+    for kind in ("mesh", "attributes", "points"):
         ms = pymeshlab.MeshSet()
         try:
             setup(ms, kind)
@@ -136,11 +142,11 @@ def _parse_script(text, python_params):
     params = {}
     for p in node.findall("Param"):
         mlx_name = p.get("name")
-        entry = {"python": lower.get(mlx_name.lower()), "type": p.get("type")}
+        python = lower.get(mlx_name.lower(), lower.get(mlx_name.lower() + "_"))   # lambda -> lambda_
+        entry = {"python": python, "type": p.get("type")}
         if p.get("type") == "RichEnum":
-            entry["choices"] = [
-                e.get("value") for e in sorted(p.findall("EnumString"), key=lambda e: int(e.get("index", 0)))
-            ] or None
+            n = int(p.get("enum_cardinality", 0))
+            entry["choices"] = [p.get(f"enum_val{i}") for i in range(n)]
         params[mlx_name] = entry
     return node.get("name"), params
 

@@ -1,0 +1,217 @@
+"""Benchmarks of the flattening stages; prints one table per section.
+
+Run ``python benchmarks/flatten.py [--n-vertices 50000] [--n-sources 500]``.
+
+Sections (one function each, returning table rows, so more can be added):
+
+- ``geodesic_rows``: 500 sources x ~50K vertices, regrid's fast marching
+  (both cores and one thread) against pymeshlab's geodesic filter, the
+  potpourri3d heat method and edge Dijkstra; accuracy on an irregular flat
+  plate (exact: Euclidean) and the same plate rolled onto a cylinder (exact:
+  unrolled distance). Numba warm-up is timed and printed separately.
+
+Timings on a shared machine are noisy: the load average is printed.
+"""
+
+import argparse
+import os
+import time
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import Delaunay
+
+SEED = 20100726
+
+
+# ---------------------------------------------------------------- meshes
+
+
+def irregular_plate(n_vertices, *, aspect=1.25, seed=SEED):
+    """Delaunay of a jittered grid with about ``n_vertices`` vertices, spacing 1.
+
+    Returns ``(V, F, P)``, P the (n, 2) planar coordinates.
+    """
+    ny = int(round(np.sqrt(n_vertices / aspect)))
+    nx = int(round(n_vertices / ny))
+    rng = np.random.default_rng(seed)
+    x, y = np.meshgrid(np.arange(nx, dtype=float), np.arange(ny, dtype=float))
+    P = np.c_[x.ravel(), y.ravel()]
+    inner = (P[:, 0] > 0) & (P[:, 0] < nx - 1) & (P[:, 1] > 0) & (P[:, 1] < ny - 1)
+    P[inner] += rng.uniform(-0.35, 0.35, (int(inner.sum()), 2))
+    F = Delaunay(P).simplices.astype(np.int64)
+    return np.c_[P, np.zeros(len(P))], F, P
+
+
+def rolled(P, *, span=1.5 * np.pi):
+    """Roll planar coordinates onto a cylinder over ``span`` radians (isometry)."""
+    R = np.ptp(P[:, 0]) / span
+    th = (P[:, 0] - P[:, 0].min()) / R
+    return np.c_[R * np.sin(th), P[:, 1], R * (1 - np.cos(th))]
+
+
+def _relative_error(D, P, sources, h):
+    exact = np.linalg.norm(P[sources][:, None] - P[None], axis=2)
+    far = exact > 5 * h
+    rel = np.abs(D[far] - exact[far]) / exact[far]
+    return float(rel.mean()), float(rel.max())
+
+
+# ---------------------------------------------------------------- methods
+# Each returns a callable sources -> (k, n) distances, built once per mesh
+# (prefactoring / solver construction is not timed as part of the sources).
+
+
+def _regrid(V, F):
+    from regrid.geodesics import GeodesicSolver
+
+    solver = GeodesicSolver(V, F)
+    return lambda src: solver.distances(src)
+
+
+def _pymeshlab(V, F):
+    import pymeshlab
+
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(V, F))
+    diag = float(np.linalg.norm(np.ptp(V, axis=0)))
+
+    def run(src):
+        out = np.empty((len(src), len(V)))
+        for i, s in enumerate(src):
+            # default maxdistance cuts off at 50% of the bbox diagonal
+            ms.compute_scalar_by_geodesic_distance_from_given_point_per_vertex(
+                startpoint=V[s], maxdistance=pymeshlab.PureValue(10 * diag)
+            )
+            out[i] = ms.current_mesh().vertex_scalar_array()
+        return out
+
+    return run
+
+
+def _heat(V, F):
+    import potpourri3d as pp3d
+
+    solver = pp3d.MeshHeatMethodDistanceSolver(V, F)
+    return lambda src: np.stack([solver.compute_distance(int(s)) for s in src])
+
+
+def _edge_dijkstra(V, F):
+    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    E = np.unique(E, axis=0)
+    L = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
+    A = coo_matrix((L, (E[:, 0], E[:, 1])), shape=(len(V), len(V))).tocsr()
+    return lambda src: dijkstra(A, directed=False, indices=src)
+
+
+def _timed(fn, src, repeats):
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn(src)
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+# ---------------------------------------------------------------- sections
+
+
+def geodesic_rows(n_vertices=50_000, n_sources=500, *, repeats=2):
+    """Rows (method, total s for n_sources, ms/source, flat mean/max rel err, cylinder mean/max, note)."""
+    import numba
+
+    from regrid import mesh as regrid_mesh
+
+    V, F, P = irregular_plate(n_vertices)
+    Vc = rolled(P)
+    h = regrid_mesh.mean_edge_length(V, F)
+    rng = np.random.default_rng(SEED)
+    src = rng.choice(len(V), n_sources, replace=False)
+    acc_src = src[:40]  # accuracy from 40 sources (the error matrix is n wide)
+    notes = {}
+
+    t0 = time.perf_counter()
+    from regrid.geodesics import GeodesicSolver
+
+    solver_flat = GeodesicSolver(V, F)
+    solver_flat.distances(src[:2])
+    notes["warm-up (import, numba cache load/compile, solver build, 2 sources)"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    solver_cyl = GeodesicSolver(Vc, F)
+    notes[f"GeodesicSolver build ({len(V)} vertices, warm)"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    solver_flat.farthest_point_sampling(n_sources)
+    notes[f"farthest_point_sampling({n_sources})"] = time.perf_counter() - t0
+
+    rows = []
+    threads = numba.get_num_threads()
+    flat_err = _relative_error(solver_flat.distances(acc_src, out_dtype=np.float64), P, acc_src, h)
+    cyl_err = _relative_error(solver_cyl.distances(acc_src, out_dtype=np.float64), P, acc_src, h)
+    for n_threads in (threads, 1):
+        numba.set_num_threads(n_threads)
+        try:
+            sec, _ = _timed(lambda s: solver_flat.distances(s), src, repeats)
+        finally:
+            numba.set_num_threads(threads)
+        label = f"regrid FMM ({n_threads} thread{'s' if n_threads > 1 else ''})"
+        rows.append((label, sec, 1e3 * sec / n_sources, *flat_err, *cyl_err, "measured"))
+
+    others = [
+        ("pymeshlab geodesic filter", _pymeshlab, 8),
+        ("potpourri3d heat (prefactored)", _heat, n_sources),
+        ("edge Dijkstra (scipy)", _edge_dijkstra, n_sources),
+    ]
+    for label, make, n_timed in others:
+        try:
+            run_flat = make(V, F)
+            run_cyl = make(Vc, F)
+        except ImportError as exc:
+            rows.append((label, np.nan, np.nan, np.nan, np.nan, np.nan, np.nan, f"skipped: {exc}"))
+            continue
+        sec, _ = _timed(run_flat, src[:n_timed], 1)
+        total = sec * n_sources / n_timed
+        note = "measured" if n_timed == n_sources else f"{n_timed} sources, x{n_sources / n_timed:g}"
+        k = min(len(acc_src), n_timed)
+        fe = _relative_error(run_flat(acc_src[:k]), P, acc_src[:k], h)
+        ce = _relative_error(run_cyl(acc_src[:k]), P, acc_src[:k], h)
+        rows.append((label, total, 1e3 * total / n_sources, *fe, *ce, note))
+    return rows, notes, dict(n_vertices=len(V), n_faces=len(F), h=h, n_sources=n_sources)
+
+
+def print_geodesic_table(rows, notes, meta):
+    print(
+        f"\nGeodesic distances: {meta['n_sources']} sources on an irregular plate, "
+        f"{meta['n_vertices']} vertices, {meta['n_faces']} faces, h={meta['h']:.3f}; "
+        "errors relative, over pairs > 5h"
+    )
+    head = (
+        f"{'method':34s} {'total s':>9s} {'ms/src':>8s} {'x regrid':>9s} "
+        f"{'flat mean':>10s} {'flat max':>9s} {'cyl mean':>9s} {'cyl max':>9s}  note"
+    )
+    print(head)
+    print("-" * len(head))
+    ref = rows[0][1]
+    for label, sec, ms, fm, fx, cm, cx, note in rows:
+        print(
+            f"{label:34s} {sec:9.2f} {ms:8.2f} {sec / ref:9.1f} "
+            f"{100 * fm:9.3f}% {100 * fx:8.3f}% {100 * cm:8.3f}% {100 * cx:8.3f}%  {note}"
+        )
+    for key, value in notes.items():
+        print(f"  {key}: {value:.2f} s")
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n-vertices", type=int, default=50_000)
+    parser.add_argument("--n-sources", type=int, default=500)
+    parser.add_argument("--repeats", type=int, default=2)
+    args = parser.parse_args(argv)
+    print(f"load average before: {os.getloadavg()[0]:.2f} (2 cores shared with other users)")
+    rows, notes, meta = geodesic_rows(args.n_vertices, args.n_sources, repeats=args.repeats)
+    print_geodesic_table(rows, notes, meta)
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()

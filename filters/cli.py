@@ -1,0 +1,502 @@
+"""The ``regrid`` command line (argparse); filter options are derived from REGISTRY.
+
+Exit status: 0 on success (also when no grid is found), 2 for usage and input
+errors, 1 for processing failures. Errors are one line on stderr naming the
+file and the problem; ``--debug`` adds the traceback. Outputs are written to a
+temporary file in the target directory and moved into place, so a failed run
+never leaves a partial file.
+"""
+
+import argparse
+import os
+import sys
+import traceback
+
+import numpy as np
+
+from regrid.errors import InvalidMeshError, InvalidParameterError, RegridError
+
+from . import io
+from ._declare import REGISTRY, Bool, Enum, Percentage
+from .errors import FilterError, InputFileError, ScriptError
+
+__all__ = ["main", "build_parser", "ProgressBar"]
+
+PROG = "regrid"
+DETECT = "compute_regularity_labels_per_vertex"
+PREPARE = "meshing_prepare_scan"
+REPORT_VERSION = 1
+FIGURE_EXTENSIONS = (".png", ".pdf", ".svg", ".jpg")
+_USAGE_ERRORS = (InputFileError, InvalidMeshError, InvalidParameterError, ScriptError)
+
+
+class ProgressBar:
+    """A small progress bar on stderr: ``progress(fraction, message)``; silent off a TTY or quiet."""
+
+    def __init__(self, *, quiet=False, stream=None, width=28, prefix=""):
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = not quiet and hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.width = width
+        self.prefix = prefix
+        self._last = -1.0
+
+    def __call__(self, fraction, message=""):
+        if not self.enabled:
+            return
+        fraction = min(max(float(fraction), 0.0), 1.0)
+        if fraction - self._last < 0.005 and fraction < 1.0:
+            return
+        self._last = fraction
+        n = int(round(fraction * self.width))
+        text = f"\r{self.prefix}[{'#' * n}{'.' * (self.width - n)}] {fraction * 100:5.1f}% {message[:40]:<40}"
+        self.stream.write(text)
+        self.stream.flush()
+
+    def close(self):
+        if self.enabled and self._last >= 0:
+            self.stream.write("\n")
+            self.stream.flush()
+        self._last = -1.0
+
+
+# ----------------------------------------------------------- option helpers
+def _flag(name):
+    return "--" + name.replace("_", "-")
+
+
+def _add_filter_options(parser, fdef, *, skip=(), group_title=None):
+    """One CLI option per declared param; values are parsed by the declaration (one error format)."""
+    group = parser.add_argument_group(group_title or f"{fdef.name} parameters")
+    for p in fdef.params:
+        if p.name in skip:
+            continue
+        extra = f" [{p.constraint()}]" if p.constraint() else ""
+        extra = extra.replace("%", "%%")                    # argparse %-formats help strings
+        if isinstance(p, Bool):
+            group.add_argument(_flag(p.name), dest=p.name, action=argparse.BooleanOptionalAction, default=None,
+                               help=f"{p.help} (default: {p.to_text(p.default)})".replace("%", "%%"))
+        else:
+            meta = {Enum: "{" + ",".join(getattr(p, "choices", ())) + "}", Percentage: "PERCENT"}.get(type(p))
+            group.add_argument(_flag(p.name), dest=p.name, default=None, metavar=meta or p.type_name.upper(),
+                               help=f"{p.help} (default: {p.cli_default_text()})".replace("%", "%%") + extra)
+    return group
+
+
+def _filter_values(args, fdef, *, skip=()):
+    values = {}
+    for p in fdef.params:
+        if p.name in skip:
+            continue
+        raw = getattr(args, p.name, None)
+        if raw is None:
+            continue
+        values[p.name] = raw if isinstance(p, Bool) else p.parse_text(raw, fdef.name)
+    return fdef.check_params(values)
+
+
+def _common(parser):
+    parser.add_argument("--quiet", action="store_true", help="No progress bar.")
+    parser.add_argument("--debug", action="store_true", help="Show the traceback on errors.")
+
+
+# ---------------------------------------------------------------- reporting
+def build_report(summary, *, input_path, n_vertices, n_faces, extra_parameters=None):
+    """The REPORT.json object (version 1) from ``regrid.result.summary(result)``."""
+    parameters = dict(summary.get("parameters", {}))
+    if extra_parameters:
+        parameters.update(extra_parameters)
+    return {
+        "version": REPORT_VERSION,
+        "input": {"path": os.fspath(input_path), "vertices": int(n_vertices), "faces": int(n_faces)},
+        "grids": summary.get("grids", []),
+        "timings": summary.get("timings", {}),
+        "parameters": parameters,
+    }
+
+
+def _write_figure(path, result, V, F):
+    from regrid.figures import stages_figure
+
+    fig = stages_figure(result, V, F)
+    try:
+        with io.atomic_path(path) as tmp:
+            fig.savefig(tmp, format=os.path.splitext(path)[1][1:].lower(), dpi=110)
+    finally:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+
+
+def _write_meshset_ply(path, ms, *, ascii=False):
+    """Write the current mesh of ``ms`` with its regrid attributes as a labelled PLY."""
+    from . import meshset
+
+    V, F = meshset.current_arrays(ms, caller="regrid")
+    data = meshset.current_vertex_data(ms)
+    a = data["attributes"]
+    uv = np.column_stack([a["u"], a["v"]]) if "u" in a and "v" in a else None
+    labels = a.get("label")
+    if labels is None and data["quality"] is not None:
+        labels = data["quality"]
+    io.write_ply(path, V, F, labels=None if labels is None else np.round(labels).astype(np.int32),
+                 grid=None if "grid" not in a else np.round(a["grid"]).astype(np.int32), uv=uv,
+                 descriptor=a.get("descriptor"), normals=data["normals"] if data["normals"].shape == V.shape else None,
+                 colors=data["colors"], ascii=ascii)
+
+
+def _status(args, text):
+    if not getattr(args, "quiet", False):
+        print(text, file=sys.stderr)
+
+
+# ----------------------------------------------------------------- commands
+def _detect_one(input_path, output, *, values, prepare_values, report=None, figure=None, export_mlx=None,
+                ascii=False, progress=None):
+    """Shared by ``detect``, ``demo`` and ``batch``: returns (report dict, result)."""
+    from . import meshset, regularity
+
+    io.check_output_path(output, (".ply",), "output mesh")
+    for path, exts, what in ((report, (".json",), "report"), (figure, FIGURE_EXTENSIONS, "figure"),
+                             (export_mlx, (".mlx",), "script")):
+        if path is not None:
+            io.check_output_path(path, exts, what)
+    ms, mesh = io.load_meshset(input_path)
+    diagonal = meshset.mesh_diagonal(ms)
+    steps = []
+    prep = None
+    if prepare_values is not None:
+        prep = meshset.run_filter(ms, REGISTRY[PREPARE], prepare_values, progress=None)
+        steps.append((PREPARE, prepare_values))
+    meshset.run_filter(ms, REGISTRY[DETECT], values, progress=progress)
+    steps.append((DETECT, values))
+    result, V, F = regularity.last_result()
+    _write_meshset_ply(output, ms, ascii=ascii)
+    from regrid.result import summary
+
+    extra = {"filter": DETECT, **{k: _jsonable(v) for k, v in values.items()}}
+    if prep is not None:
+        extra["prepare"] = prep
+    rep = build_report(summary(result), input_path=input_path, n_vertices=len(mesh.V), n_faces=len(mesh.F),
+                       extra_parameters=extra)
+    rep_out = dict(rep, detected=bool(result.detected), reason=result.reason)
+    if report is not None:
+        io.write_json(report, rep)
+    if figure is not None:
+        _write_figure(figure, result, V, F)
+    if export_mlx is not None:
+        from . import mlx
+
+        mlx.write_script(export_mlx, steps, diagonal=diagonal,
+                         header=f"Exported by regrid detect from {os.path.basename(input_path)}.\n"
+                                f"Expected result: {_expected(result)}")
+    return rep_out, result
+
+
+def _jsonable(v):
+    from ._declare import Absolute
+
+    return {"absolute": v.value} if isinstance(v, Absolute) else v
+
+
+def _expected(result):
+    if not result.detected:
+        return f"no grid ({result.reason})."
+    return f"{int(np.max(result.labels))} structural elements labelled 1..N in vertex quality; 0 elsewhere."
+
+
+def _prepare_values(args):
+    if not getattr(args, "prepare", False):
+        return None
+    return _filter_values(args, REGISTRY[PREPARE])
+
+
+def cmd_detect(args):
+    bar = ProgressBar(quiet=args.quiet)
+    values = _filter_values(args, REGISTRY[DETECT])
+    prep = _prepare_values(args)
+    try:
+        rep, result = _detect_one(args.input, args.output, values=values, prepare_values=prep, report=args.report,
+                                  figure=args.figure, export_mlx=args.export_mlx, ascii=args.ascii, progress=bar)
+    finally:
+        bar.close()
+    n = sum(g["elements"] for g in rep["grids"])
+    _status(args, f"{os.path.basename(args.input)}: " + (f"{n} elements on {len(rep['grids'])} grid(s)"
+                                                          if result.detected else f"no grid ({result.reason})")
+            + f" -> {args.output}")
+    return 0
+
+
+def cmd_synth(args):
+    from regrid import synthetic
+
+    if args.name not in synthetic.NAMES:
+        from ._declare import unknown_name_message
+
+        raise InvalidParameterError("synth: " + unknown_name_message("shape", args.name, synthetic.NAMES))
+    io.check_output_path(args.output, (".ply",), "output mesh")
+    if args.truth:
+        io.check_output_path(args.truth, (".json",), "truth file")
+    shape = synthetic.make(args.name, n_vertices=args.n_vertices, seed=args.seed)
+    io.write_ply(args.output, shape.V, shape.F, ascii=args.ascii)
+    if args.truth:
+        io.write_json(args.truth, shape.truth())
+    _status(args, f"{args.name}: {len(shape.V)} vertices, {len(shape.F)} faces -> {args.output}")
+    return 0
+
+
+def cmd_demo(args):
+    from regrid import synthetic
+
+    out = args.out_dir
+    os.makedirs(out, exist_ok=True)
+    shape = synthetic.make("square", n_vertices=args.n_vertices, seed=args.seed)
+    mesh_path = os.path.join(out, "square.ply")
+    io.write_ply(mesh_path, shape.V, shape.F)
+    io.write_json(os.path.join(out, "square_truth.json"), shape.truth())
+    bar = ProgressBar(quiet=args.quiet)
+    values = _filter_values(args, REGISTRY[DETECT])
+    try:
+        rep, result = _detect_one(mesh_path, os.path.join(out, "square_labels.ply"), values=values,
+                                  prepare_values=None, report=os.path.join(out, "report.json"),
+                                  figure=None if args.no_figure else os.path.join(out, "stages.png"),
+                                  export_mlx=os.path.join(out, "detect.mlx"), progress=bar)
+    finally:
+        bar.close()
+    n = sum(g["elements"] for g in rep["grids"])
+    _status(args, f"demo: {n} elements found (truth: {len(shape.truth()['nodes_flat'])} bumps); files in {out}/")
+    return 0
+
+
+def cmd_filters(args):
+    from . import docs
+
+    sys.stdout.write(docs.markdown() if args.markdown else docs.text_list())
+    return 0
+
+
+def cmd_docs(args):
+    from . import docs
+
+    io.check_output_path(args.output, (".md",), "docs file")
+    with io.atomic_path(args.output) as tmp:
+        with open(tmp, "w") as fh:
+            fh.write(docs.markdown())
+    _status(args, f"wrote {args.output}")
+    return 0
+
+
+def cmd_apply(args):
+    from . import meshset
+
+    fdef = REGISTRY[args.filter]
+    values = _filter_values(args, fdef)
+    io.check_output_path(args.output, (".ply",), "output mesh")
+    if args.report:
+        io.check_output_path(args.report, (".json",), "report")
+    ms, _ = io.load_meshset(args.input)
+    bar = ProgressBar(quiet=args.quiet)
+    try:
+        res = meshset.run_filter(ms, fdef, values, progress=bar)
+    finally:
+        bar.close()
+    _write_meshset_ply(args.output, ms, ascii=args.ascii)
+    if args.report:
+        io.write_json(args.report, {"version": REPORT_VERSION, "filter": fdef.name, "result": res})
+    _status(args, f"{fdef.name}: {os.path.basename(args.input)} -> {args.output}")
+    return 0
+
+
+def run_mlx(script, input_path, output, *, report=None, ascii=False, progress=None):
+    """Validate ``script`` fully, then run it on ``input_path`` and write ``output`` (and ``report``)."""
+    from . import meshset, mlx, regularity
+
+    steps = mlx.parse_script(script)
+    io.check_output_path(output, (".ply",), "output mesh")
+    if report:
+        io.check_output_path(report, (".json",), "report")
+    ms, mesh = io.load_meshset(input_path)
+    regularity._LAST.update(key=None, result=None)
+    results = mlx.run_script(ms, steps, path=script, progress=progress)
+    meshset.current_arrays(ms, caller=os.path.basename(script))
+    _write_meshset_ply(output, ms, ascii=ascii)
+    rep = {"version": REPORT_VERSION, "script": os.fspath(script),
+           "input": {"path": os.fspath(input_path), "vertices": len(mesh.V), "faces": len(mesh.F)},
+           "steps": results}
+    last = regularity.last_result()
+    if last is not None:
+        from regrid.result import summary
+
+        s = summary(last[0])
+        rep.update(grids=s["grids"], timings=s["timings"], parameters=s["parameters"])
+    if report:
+        io.write_json(report, rep)
+    return rep
+
+
+def cmd_run(args):
+    bar = ProgressBar(quiet=args.quiet)
+    try:
+        rep = run_mlx(args.script, args.input, args.output, report=args.report, ascii=args.ascii, progress=bar)
+    finally:
+        bar.close()
+    _status(args, f"{os.path.basename(args.script)}: {len(rep['steps'])} filters on "
+                  f"{os.path.basename(args.input)} -> {args.output}")
+    return 0
+
+
+def cmd_export_mlx(args):
+    from . import meshset, mlx
+
+    values = _filter_values(args, REGISTRY[DETECT])
+    io.check_output_path(args.output, (".mlx",), "script")
+    ms, _ = io.load_meshset(args.input)
+    steps = []
+    if args.prepare:
+        steps.append((PREPARE, _filter_values(args, REGISTRY[PREPARE])))
+    steps.append((DETECT, values))
+    mlx.write_script(args.output, steps, diagonal=meshset.mesh_diagonal(ms),
+                     header=f"Exported by regrid export-mlx for {os.path.basename(args.input)} "
+                            "(Percentage values in its mesh units).")
+    _status(args, f"wrote {args.output}")
+    return 0
+
+
+def cmd_batch(args):
+    from . import batch
+
+    values = _filter_values(args, REGISTRY[DETECT])
+    prep = _prepare_values(args)
+    return batch.run_batch(args.input, args.output, script=args.script, jobs=args.jobs, force=args.force,
+                           values=values, prepare_values=prep, quiet=args.quiet, debug=args.debug)
+
+
+# ------------------------------------------------------------------- parser
+def build_parser():
+    """The argparse parser of ``regrid`` (subcommands and filter options from REGISTRY)."""
+    p = argparse.ArgumentParser(
+        prog=PROG,
+        description="Intrinsic regularity detection on 3D meshes (Mitra, Bronstein & Bronstein 2010): "
+                    "regrid's pymeshlab filters from the command line.",
+        epilog="Exit status: 0 success (also when no grid is found), 2 usage/input error, 1 processing failure.",
+    )
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    d = sub.add_parser("detect", help="Detect the grid and write a labelled PLY (+ report, figure).",
+                       description=REGISTRY[DETECT].description)
+    d.add_argument("input", metavar="INPUT", help="Mesh file (.ply, .obj, .stl, .off).")
+    d.add_argument("-o", "--output", required=True, metavar="OUTPUT.ply", help="Labelled PLY to write.")
+    d.add_argument("--report", metavar="REPORT.json", help="Write the JSON report (grids, timings, parameters).")
+    d.add_argument("--figure", metavar="STAGES.png", help="Write a figure of the pipeline stages.")
+    d.add_argument("--export-mlx", metavar="X.mlx", help="Write the pipeline run as a MeshLab script.")
+    d.add_argument("--ascii", action="store_true", help="Write an ASCII PLY (default binary).")
+    d.add_argument("--prepare", action=argparse.BooleanOptionalAction, default=False,
+                   help="Clean and resample the scan first (Regularity: Prepare Scan); default off.")
+    _add_filter_options(d, REGISTRY[DETECT])
+    _add_filter_options(d, REGISTRY[PREPARE], group_title="--prepare parameters")
+    _common(d)
+    d.set_defaults(func=cmd_detect)
+
+    s = sub.add_parser("synth", help="Generate a synthetic test shape with its ground truth.")
+    s.add_argument("name", metavar="NAME", help="Shape name (see regrid.synthetic.NAMES), e.g. square.")
+    s.add_argument("-o", "--output", required=True, metavar="mesh.ply")
+    s.add_argument("--truth", metavar="truth.json", help="Write the ground truth as JSON.")
+    s.add_argument("--n-vertices", type=int, default=50_000, help="Target vertex count (default: 50000).")
+    s.add_argument("--seed", type=int, default=0, help="Seed (default: 0).")
+    s.add_argument("--ascii", action="store_true", help="Write an ASCII PLY.")
+    _common(s)
+    s.set_defaults(func=cmd_synth)
+
+    m = sub.add_parser("demo", help="Synthesise the 'square' shape, detect, write PLY + report + figure.")
+    m.add_argument("out_dir", nargs="?", default="regrid_demo", metavar="OUT_DIR",
+                   help="Output directory (default: regrid_demo).")
+    m.add_argument("--n-vertices", type=int, default=50_000, help="Vertices of the shape (default: 50000).")
+    m.add_argument("--seed", type=int, default=0, help="Seed of the shape (default: 0).")
+    m.add_argument("--no-figure", action="store_true", help="Skip the stage figure.")
+    _add_filter_options(m, REGISTRY[DETECT], skip=("seed",))
+    _common(m)
+    m.set_defaults(func=cmd_demo)
+
+    f = sub.add_parser("filters", help="List every regrid filter with its parameters.")
+    f.add_argument("--markdown", action="store_true", help="Print the Markdown reference (docs/filters.md).")
+    _common(f)
+    f.set_defaults(func=cmd_filters)
+
+    g = sub.add_parser("docs", help="Regenerate the filter reference docs/filters.md.")
+    g.add_argument("-o", "--output", default=os.path.join("docs", "filters.md"), metavar="FILE.md",
+                   help="Output file (default: docs/filters.md).")
+    _common(g)
+    g.set_defaults(func=cmd_docs)
+
+    a = sub.add_parser("apply", help="Apply one regrid filter to a mesh file.")
+    asub = a.add_subparsers(dest="filter", metavar="FILTER")
+    asub.required = True
+    for fdef in REGISTRY.values():
+        fa = asub.add_parser(fdef.name, help=fdef.label, description=f"{fdef.label}. {fdef.description}")
+        fa.add_argument("input", metavar="INPUT")
+        fa.add_argument("-o", "--output", required=True, metavar="OUTPUT.ply")
+        fa.add_argument("--report", metavar="R.json", help="Write the filter's returned dict as JSON.")
+        fa.add_argument("--ascii", action="store_true", help="Write an ASCII PLY.")
+        _add_filter_options(fa, fdef)
+        _common(fa)
+        fa.set_defaults(func=cmd_apply)
+
+    r = sub.add_parser("run", help="Run a MeshLab .mlx script (MeshLab and regrid filters) on a mesh.")
+    r.add_argument("script", metavar="SCRIPT.mlx")
+    r.add_argument("input", metavar="INPUT")
+    r.add_argument("-o", "--output", required=True, metavar="OUTPUT.ply")
+    r.add_argument("--report", metavar="R.json", help="Write each step's result (and the grid) as JSON.")
+    r.add_argument("--ascii", action="store_true", help="Write an ASCII PLY.")
+    _common(r)
+    r.set_defaults(func=cmd_run)
+
+    b = sub.add_parser("batch", help="Detect (or run a script) on many files, skipping finished ones.")
+    b.add_argument("input", metavar="INPUT_GLOB_OR_DIR", help="A directory or a glob like 'scans/*.ply'.")
+    b.add_argument("-o", "--output", required=True, metavar="OUT_DIR")
+    b.add_argument("--script", metavar="S.mlx", help="Run this .mlx instead of the default detection.")
+    b.add_argument("--jobs", type=int, default=1, help="Parallel worker processes (default: 1).")
+    b.add_argument("--force", action="store_true", help="Redo files whose outputs exist.")
+    b.add_argument("--prepare", action=argparse.BooleanOptionalAction, default=False,
+                   help="Clean and resample each scan first.")
+    _add_filter_options(b, REGISTRY[DETECT])
+    _add_filter_options(b, REGISTRY[PREPARE], group_title="--prepare parameters")
+    _common(b)
+    b.set_defaults(func=cmd_batch)
+
+    e = sub.add_parser("export-mlx", help="Write the detection pipeline as a MeshLab .mlx script.")
+    e.add_argument("input", metavar="INPUT", help="Mesh the script is for (Percentage values use its size).")
+    e.add_argument("-o", "--output", required=True, metavar="X.mlx")
+    e.add_argument("--prepare", action=argparse.BooleanOptionalAction, default=False,
+                   help="Start with Regularity: Prepare Scan.")
+    _add_filter_options(e, REGISTRY[DETECT])
+    _add_filter_options(e, REGISTRY[PREPARE], group_title="--prepare parameters")
+    _common(e)
+    e.set_defaults(func=cmd_export_mlx)
+    return p
+
+
+def main(argv=None):
+    """Entry point of the ``regrid`` console script; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except _USAGE_ERRORS as exc:
+        return _error(args, exc, 2)
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # top level: any processing failure is one line (traceback with --debug)
+        return _error(args, exc, 1)
+
+
+def _error(args, exc, code):
+    if getattr(args, "debug", False):
+        traceback.print_exception(type(exc), exc, exc.__traceback__, file=sys.stderr)
+    msg = str(exc).strip().replace("\n", " ") or type(exc).__name__
+    print(f"{PROG} {args.command}: error: {msg}", file=sys.stderr)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

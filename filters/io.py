@@ -1,0 +1,317 @@
+"""Mesh files: read PLY/OBJ/STL/OFF, write labelled PLYs, write every output atomically.
+
+PLY files are read with plyfile so regrid's own per-vertex properties
+(``quality``, ``label``, ``grid``, ``u``, ``v``, ``descriptor``, colours)
+survive a round trip; the other formats are loaded by pymeshlab. Labelled
+PLYs are written with plyfile (pymeshlab drops extra vertex properties and
+writes custom attributes only as doubles). Every output goes to a temporary
+file in the target directory and is then moved into place with
+``os.replace``, so a failed run never leaves a partial file.
+"""
+
+import contextlib
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import InputFileError
+
+__all__ = [
+    "MESH_EXTENSIONS",
+    "MeshFile",
+    "read_mesh",
+    "load_meshset",
+    "write_ply",
+    "write_json",
+    "atomic_path",
+    "check_output_path",
+]
+
+MESH_EXTENSIONS = (".ply", ".obj", ".stl", ".off")
+_PLY_SCALARS = ("quality", "label", "grid", "u", "v", "descriptor")
+
+
+@dataclass
+class MeshFile:
+    """A mesh read from a file: ``V`` (n,3) float64, ``F`` (m,3) int64, per-vertex extras.
+
+    attributes : dict name -> (n,) array of the regrid properties found
+        (``quality``, ``label``, ``grid``, ``u``, ``v``, ``descriptor``).
+    colors : (n, 4) uint8 RGBA or None. normals : (n, 3) float64 or None.
+    """
+
+    path: str
+    V: np.ndarray
+    F: np.ndarray
+    attributes: dict = field(default_factory=dict)
+    colors: np.ndarray | None = None
+    normals: np.ndarray | None = None
+
+
+def _name(path):
+    return os.path.basename(str(path)) or str(path)
+
+
+def _check_extension(path, allowed, what):
+    ext = os.path.splitext(str(path))[1].lower()
+    if ext not in allowed:
+        raise InputFileError(
+            f"{_name(path)}: unsupported {what} extension {ext or '(none)'!r}; expected one of "
+            + ", ".join(allowed) + "."
+        )
+    return ext
+
+
+def read_mesh(path):
+    """Read a triangle mesh file; raise InputFileError naming the file and the problem.
+
+    Raises
+    ------
+    InputFileError
+        Missing file, wrong extension, unreadable or truncated file, empty
+        mesh, point cloud (no faces), NaN/infinite coordinates, bad indices.
+    """
+    path = os.fspath(path)
+    ext = _check_extension(path, MESH_EXTENSIONS, "mesh file")
+    if not os.path.exists(path):
+        raise InputFileError(f"{_name(path)}: no such file.")
+    if not os.path.isfile(path):
+        raise InputFileError(f"{_name(path)}: not a regular file.")
+    if os.path.getsize(path) == 0:
+        raise InputFileError(f"{_name(path)}: file is empty (0 bytes).")
+    if ext == ".ply":
+        mesh = _read_ply(path)
+    else:
+        mesh = _read_pymeshlab(path)
+    _check_arrays(mesh)
+    return mesh
+
+
+def _read_ply(path):
+    import plyfile
+
+    try:
+        ply = plyfile.PlyData.read(path)
+        names = [e.name for e in ply.elements]
+        if "vertex" not in names:
+            raise InputFileError(f"{_name(path)}: PLY file has no 'vertex' element.")
+        vert = ply["vertex"].data
+        V = np.column_stack([np.asarray(vert[c], dtype=np.float64) for c in ("x", "y", "z")]) \
+            if len(vert) else np.zeros((0, 3))
+        F = np.zeros((0, 3), dtype=np.int64)
+        if "face" in names and len(ply["face"].data):
+            fdata = ply["face"].data
+            key = "vertex_indices" if "vertex_indices" in fdata.dtype.names else (
+                "vertex_index" if "vertex_index" in fdata.dtype.names else None)
+            if key is None:
+                raise InputFileError(f"{_name(path)}: PLY faces have no 'vertex_indices' property.")
+            F = _triangulate(fdata[key])
+    except InputFileError:
+        raise
+    except Exception as exc:  # plyfile raises many types for bad/truncated data
+        raise InputFileError(f"{_name(path)}: unreadable or truncated PLY file ({type(exc).__name__}: "
+                             f"{str(exc).strip() or 'no details'}).") from exc
+    props = vert.dtype.names or ()
+    attributes = {a: np.asarray(vert[a]) for a in _PLY_SCALARS if a in props}
+    colors = None
+    if all(c in props for c in ("red", "green", "blue")):
+        cols = [np.asarray(vert[c]) for c in ("red", "green", "blue")]
+        cols.append(np.asarray(vert["alpha"]) if "alpha" in props else np.full(len(V), 255))
+        colors = _to_uint8(np.column_stack(cols))
+    normals = None
+    if all(c in props for c in ("nx", "ny", "nz")):
+        normals = np.column_stack([np.asarray(vert[c], dtype=np.float64) for c in ("nx", "ny", "nz")])
+    return MeshFile(path, V, F, attributes, colors, normals)
+
+
+def _to_uint8(c):
+    c = np.asarray(c)
+    if np.issubdtype(c.dtype, np.floating) and c.size and c.max() <= 1.0:
+        c = c * 255.0
+    return np.clip(np.round(c), 0, 255).astype(np.uint8)
+
+
+def _triangulate(faces):
+    """Polygon index lists -> triangles (fan); vectorised per polygon size."""
+    faces = list(faces)
+    sizes = np.array([len(f) for f in faces])
+    if sizes.size and np.all(sizes == 3):
+        return np.asarray(np.stack(faces), dtype=np.int64)
+    tris = []
+    for k in np.unique(sizes):
+        if k < 3:
+            continue
+        block = np.asarray(np.stack([faces[i] for i in np.flatnonzero(sizes == k)]), dtype=np.int64)
+        for j in range(1, k - 1):
+            tris.append(block[:, [0, j, j + 1]])
+    return np.concatenate(tris) if tris else np.zeros((0, 3), dtype=np.int64)
+
+
+def _read_pymeshlab(path):
+    import pymeshlab
+
+    ms = pymeshlab.MeshSet()
+    try:
+        ms.load_new_mesh(path)
+    except pymeshlab.PyMeshLabException as exc:
+        raise InputFileError(f"{_name(path)}: unreadable or truncated mesh file "
+                             f"({str(exc).strip().splitlines()[0] if str(exc).strip() else 'no details'}).") from exc
+    m = ms.current_mesh()
+    V = np.array(m.vertex_matrix(), dtype=np.float64)
+    F = np.array(m.face_matrix(), dtype=np.int64).reshape(-1, 3)
+    colors = _to_uint8(np.array(m.vertex_color_matrix())) if m.has_vertex_color() and len(V) else None
+    attributes = {}
+    if m.has_vertex_scalar():
+        attributes["quality"] = np.array(m.vertex_scalar_array())
+    return MeshFile(path, V, F, attributes, colors, None)
+
+
+def _check_arrays(mesh):
+    name = _name(mesh.path)
+    if len(mesh.V) == 0:
+        raise InputFileError(f"{name}: mesh is empty (0 vertices).")
+    if len(mesh.F) == 0:
+        raise InputFileError(f"{name}: mesh has 0 faces (a point cloud); regrid needs a triangle mesh.")
+    bad = ~np.all(np.isfinite(mesh.V), axis=1)
+    if bad.any():
+        raise InputFileError(f"{name}: {int(bad.sum())} of {len(mesh.V)} vertices have NaN or infinite coordinates.")
+    if mesh.F.min() < 0 or mesh.F.max() >= len(mesh.V):
+        raise InputFileError(f"{name}: face indices must lie in [0, {len(mesh.V) - 1}]; got range "
+                             f"[{mesh.F.min()}, {mesh.F.max()}].")
+
+
+def load_meshset(path):
+    """A ``pymeshlab.MeshSet`` holding the file's mesh (regrid attributes kept), and the MeshFile."""
+    import pymeshlab
+
+    from . import meshset
+
+    mesh = read_mesh(path)
+    ms = pymeshlab.MeshSet()
+    extras = {k: v for k, v in mesh.attributes.items() if k in meshset.ATTRIBUTES}
+    meshset.add_mesh(ms, mesh.V, mesh.F, name=os.path.splitext(_name(path))[0], attributes=extras,
+                     quality=mesh.attributes.get("quality"), colors=mesh.colors, normals=mesh.normals)
+    return ms, mesh
+
+
+def check_output_path(path, allowed, what="output file"):
+    """Check an output path before any work: extension and an existing, writable directory."""
+    path = os.fspath(path)
+    _check_extension(path, allowed, what)
+    d = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(d):
+        raise InputFileError(f"{_name(path)}: output directory {d!r} does not exist.")
+    if not os.access(d, os.W_OK):
+        raise InputFileError(f"{_name(path)}: output directory {d!r} is not writable.")
+    if os.path.isdir(path):
+        raise InputFileError(f"{_name(path)}: output path is a directory.")
+    return path
+
+
+@contextlib.contextmanager
+def atomic_path(path):
+    """Yield a temporary path next to ``path``; move it to ``path`` only if the block succeeds."""
+    path = os.fspath(path)
+    d = os.path.dirname(os.path.abspath(path))
+    base, ext = os.path.splitext(os.path.basename(path))
+    fd, tmp = tempfile.mkstemp(dir=d, prefix=f".{base}.", suffix=f".tmp{ext}")
+    os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)                  # mkstemp creates 0600; outputs get normal modes
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def write_json(path, obj):
+    """Write JSON atomically (indent 1, NaN written as null)."""
+    text = json.dumps(_json_safe(obj), indent=1)
+    with atomic_path(path) as tmp:
+        with open(tmp, "w") as fh:
+            fh.write(text + "\n")
+
+
+def _json_safe(x):
+    if isinstance(x, dict):
+        return {str(k): _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _json_safe(x.tolist())
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        x = float(x)
+        return x if np.isfinite(x) else None
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def write_ply(path, V, F, *, labels=None, grid=None, uv=None, descriptor=None, normals=None,
+              colors=None, ascii=False):
+    """Write a labelled PLY with plyfile, atomically.
+
+    Vertex properties: ``x, y, z`` double (round trips exact), ``nx, ny, nz`` float32, ``red, green, blue,
+    alpha`` uchar, ``quality`` float32 (= label), ``label`` int32, ``grid``
+    int32, ``u, v`` float32 (NaN where not flattened), ``descriptor``
+    float32. Faces: ``vertex_indices`` list (uchar count, int32 index).
+    Properties whose array is None are left out (``labels=None`` writes no
+    quality/label/colour unless ``colors`` is given).
+    """
+    import plyfile
+
+    from regrid.mesh import vertex_normals
+
+    from . import meshset
+
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    n = len(V)
+    if normals is None:
+        normals = vertex_normals(V, F)
+    cols = [("x", "f8"), ("y", "f8"), ("z", "f8"), ("nx", "f4"), ("ny", "f4"), ("nz", "f4")]
+    data = {"x": V[:, 0], "y": V[:, 1], "z": V[:, 2],
+            "nx": normals[:, 0], "ny": normals[:, 1], "nz": normals[:, 2]}
+    if colors is None and labels is not None:
+        colors = meshset.label_colors(labels)
+    if colors is not None:
+        colors = _to_uint8(colors)
+        for k, c in enumerate(("red", "green", "blue", "alpha")):
+            cols.append((c, "u1"))
+            data[c] = colors[:, k] if colors.shape[1] > k else np.full(n, 255, np.uint8)
+    if labels is not None:
+        cols += [("quality", "f4"), ("label", "i4")]
+        data["quality"] = np.asarray(labels, dtype=np.float32)
+        data["label"] = np.asarray(labels, dtype=np.int32)
+    if grid is not None:
+        cols.append(("grid", "i4"))
+        data["grid"] = np.asarray(grid, dtype=np.int32)
+    if uv is not None:
+        uv = np.asarray(uv, dtype=np.float32)
+        cols += [("u", "f4"), ("v", "f4")]
+        data["u"], data["v"] = uv[:, 0], uv[:, 1]
+    if descriptor is not None:
+        cols.append(("descriptor", "f4"))
+        data["descriptor"] = np.asarray(descriptor, dtype=np.float32)
+    vert = np.empty(n, dtype=cols)
+    for name, _ in cols:
+        vert[name] = data[name]
+    face = np.empty(len(F), dtype=[("vertex_indices", "i4", (3,))])
+    face["vertex_indices"] = F
+    ply = plyfile.PlyData(
+        [plyfile.PlyElement.describe(vert, "vertex"),
+         plyfile.PlyElement.describe(face, "face", len_types={"vertex_indices": "u1"},
+                                     val_types={"vertex_indices": "i4"})],
+        text=bool(ascii),
+        comments=["written by regrid"],
+    )
+    with atomic_path(path) as tmp:
+        ply.write(tmp)

@@ -1,0 +1,280 @@
+"""MeshSet <-> arrays: the only way filter bodies read and write pymeshlab meshes.
+
+pymeshlab's ``Mesh`` has no setters for vertex colour or quality and refuses to
+add a custom attribute that already exists, so writing per-vertex data
+rebuilds the current mesh (same vertices, faces, normals, colours, quality and
+regrid's custom attributes) and puts it back in the same layer position.
+"""
+
+import numpy as np
+import pymeshlab
+
+from regrid.errors import InvalidMeshError
+
+from .errors import FilterError
+
+__all__ = [
+    "ATTRIBUTES",
+    "current_arrays",
+    "mesh_diagonal",
+    "get_vertex_attribute",
+    "has_vertex_attribute",
+    "set_vertex_attribute",
+    "set_vertex_attributes",
+    "set_vertex_labels",
+    "label_colors",
+    "add_mesh",
+    "run_filter",
+]
+
+#: Custom per-vertex scalar attributes regrid writes (kept across rebuilds).
+ATTRIBUTES = ("label", "grid", "u", "v", "descriptor")
+
+
+def _layer_name(ms):
+    try:
+        m = ms.current_mesh()
+    except pymeshlab.PyMeshLabException as exc:
+        raise FilterError(f"the MeshSet has no current mesh ({exc}).") from None
+    return m.label() or f"layer {ms.current_mesh_id()}"
+
+
+def current_arrays(ms, *, caller="regrid"):
+    """``(V (n,3) float64, F (m,3) int64)`` of the current mesh, checked.
+
+    Raises
+    ------
+    InvalidMeshError
+        Empty mesh, point cloud (no faces) or non-finite coordinates; the
+        message names the layer and ``caller``.
+    """
+    name = _layer_name(ms)
+    m = ms.current_mesh()
+    if not m.is_compact():
+        m.compact()
+    V = np.array(m.vertex_matrix(), dtype=np.float64)
+    F = np.array(m.face_matrix(), dtype=np.int64).reshape(-1, 3)
+    if len(V) == 0:
+        raise InvalidMeshError(f"{name}: mesh has 0 vertices; {caller} needs a triangle mesh.")
+    if len(F) == 0:
+        raise InvalidMeshError(f"{name}: mesh has 0 faces (a point cloud); {caller} needs a triangle mesh.")
+    bad = ~np.all(np.isfinite(V), axis=1)
+    if bad.any():
+        raise InvalidMeshError(f"{name}: {int(bad.sum())} vertices have NaN or infinite coordinates.")
+    return V, F
+
+
+def mesh_diagonal(ms):
+    """Bounding-box diagonal of the current mesh (what Percentage params refer to)."""
+    _layer_name(ms)
+    return float(ms.current_mesh().bounding_box().diagonal())
+
+
+def has_vertex_attribute(ms, name):
+    try:
+        ms.current_mesh().vertex_custom_scalar_attribute_array(name)
+        return True
+    except pymeshlab.PyMeshLabException:
+        return False
+
+
+def get_vertex_attribute(ms, name, default=None):
+    """Custom per-vertex scalar attribute ``name`` as (n,) float64, or ``default`` if absent."""
+    try:
+        return np.array(ms.current_mesh().vertex_custom_scalar_attribute_array(name), dtype=np.float64)
+    except pymeshlab.PyMeshLabException:
+        return default
+
+
+def label_colors(labels):
+    """(n, 4) uint8 RGBA per label: ``regrid.labels.label_colors`` when available."""
+    try:
+        from regrid.labels import label_colors as _colors
+    except ImportError:  # the labels stage may not be installed yet
+        _colors = _fallback_label_colors
+    return np.asarray(_colors(np.asarray(labels)), dtype=np.uint8)
+
+
+_PALETTE = np.array([
+    [228, 26, 28], [77, 175, 74], [255, 127, 0], [152, 78, 163], [255, 217, 47], [166, 86, 40],
+    [247, 129, 191], [27, 158, 119], [217, 95, 2], [231, 41, 138], [102, 166, 30], [230, 171, 2],
+], dtype=np.uint8)
+_UNSTRUCTURED = np.array([40, 90, 220], dtype=np.uint8)     # label 0: blue
+
+
+def _fallback_label_colors(labels):
+    labels = np.asarray(labels, dtype=np.int64)
+    out = np.empty((len(labels), 4), dtype=np.uint8)
+    out[:, :3] = _PALETTE[(labels - 1) % len(_PALETTE)]
+    out[labels <= 0, :3] = _UNSTRUCTURED
+    out[:, 3] = 255
+    return out
+
+
+def _snapshot(ms):
+    """Everything of the current mesh a rebuild keeps."""
+    m = ms.current_mesh()
+    if not m.is_compact():
+        m.compact()
+    snap = {
+        "V": np.array(m.vertex_matrix(), dtype=np.float64),
+        "F": np.array(m.face_matrix(), dtype=np.int32).reshape(-1, 3),
+        "normals": np.array(m.vertex_normal_matrix(), dtype=np.float64),
+        "color": np.array(m.vertex_color_matrix(), dtype=np.float64) if m.has_vertex_color() else None,
+        "quality": np.array(m.vertex_scalar_array(), dtype=np.float64) if m.has_vertex_scalar() else None,
+        "name": m.label(),
+        "attributes": {},
+    }
+    for a in ATTRIBUTES:
+        value = get_vertex_attribute(ms, a)
+        if value is not None:
+            snap["attributes"][a] = value
+    return snap
+
+
+def _replace_current(ms, snap):
+    n = len(snap["V"])
+    kwargs = {"vertex_matrix": snap["V"], "face_matrix": snap["F"]}
+    if snap["normals"] is not None and snap["normals"].shape == (n, 3):
+        kwargs["v_normals_matrix"] = snap["normals"]
+    if snap["color"] is not None:
+        kwargs["v_color_matrix"] = snap["color"]
+    if snap["quality"] is not None:
+        kwargs["v_scalar_array"] = snap["quality"]
+    mesh = pymeshlab.Mesh(**kwargs)
+    for a, values in snap["attributes"].items():
+        mesh.add_vertex_custom_scalar_attribute(np.asarray(values, dtype=np.float64), a)
+    ids = _mesh_ids(ms)
+    cur = ms.current_mesh_id()
+    # Re-add every layer in order so the rebuilt one keeps its position.
+    layers = []
+    for i in ids:
+        if i == cur:
+            layers.append((mesh, snap["name"]))
+        else:
+            layers.append((ms.mesh(i), ms.mesh(i).label()))
+    copies = [(pymeshlab.Mesh(**_mesh_kwargs(m)) if m is not mesh else m, name, m) for m, name in layers]
+    # Custom attributes of other layers are kept through _mesh_kwargs' companion copy.
+    for c, _, orig in copies:
+        if orig is not mesh:
+            _copy_attributes(orig, c)
+    ms.clear()
+    for k, (c, name, orig) in enumerate(copies):
+        ms.add_mesh(c, mesh_name=name, set_as_current=(ids[k] == cur))
+
+
+def _mesh_ids(ms):
+    ids, i = [], 0
+    while len(ids) < ms.mesh_number():
+        if ms.mesh_id_exists(i):
+            ids.append(i)
+        i += 1
+    return ids
+
+
+def _mesh_kwargs(m):
+    kw = {"vertex_matrix": np.array(m.vertex_matrix()), "face_matrix": np.array(m.face_matrix()).reshape(-1, 3)}
+    if m.has_vertex_color():
+        kw["v_color_matrix"] = np.array(m.vertex_color_matrix())
+    if m.has_vertex_scalar():
+        kw["v_scalar_array"] = np.array(m.vertex_scalar_array())
+    return kw
+
+
+def _copy_attributes(src, dst):
+    for a in ATTRIBUTES:
+        try:
+            dst.add_vertex_custom_scalar_attribute(np.array(src.vertex_custom_scalar_attribute_array(a)), a)
+        except pymeshlab.PyMeshLabException:
+            pass
+
+
+def set_vertex_attributes(ms, attributes, *, quality=None, colors=None):
+    """Write several per-vertex arrays to the current mesh in one rebuild.
+
+    Parameters
+    ----------
+    attributes : dict of str -> (n,) array
+        Custom scalar attributes (stored as doubles by pymeshlab), replacing
+        attributes of the same name.
+    quality : (n,) array, default=None
+        New vertex quality.
+    colors : (n, 4) uint8 or float in [0, 1], default=None
+        New vertex colours (RGBA).
+    """
+    snap = _snapshot(ms)
+    n = len(snap["V"])
+    for a, values in attributes.items():
+        values = np.asarray(values, dtype=np.float64).reshape(-1)
+        if values.shape != (n,):
+            raise FilterError(f"{snap['name'] or 'current mesh'}: attribute {a!r} has {values.size} values "
+                              f"for {n} vertices.")
+        snap["attributes"][a] = values
+    if quality is not None:
+        snap["quality"] = np.asarray(quality, dtype=np.float64).reshape(n)
+    if colors is not None:
+        colors = np.asarray(colors)
+        snap["color"] = colors / 255.0 if colors.dtype == np.uint8 else colors.astype(np.float64)
+    _replace_current(ms, snap)
+
+
+def clear_vertex_attributes(ms):
+    """Drop regrid's custom attributes from the current mesh (after resampling made them stale)."""
+    snap = _snapshot(ms)
+    snap["attributes"] = {}
+    _replace_current(ms, snap)
+
+
+def current_vertex_data(ms):
+    """Per-vertex data of the current mesh: normals, colours (uint8 or None), quality, attributes."""
+    snap = _snapshot(ms)
+    colors = None if snap["color"] is None else np.clip(np.round(snap["color"] * 255), 0, 255).astype(np.uint8)
+    return {"normals": snap["normals"], "colors": colors, "quality": snap["quality"],
+            "attributes": snap["attributes"]}
+
+
+def set_vertex_attribute(ms, name, values):
+    """Write one custom per-vertex scalar attribute ``name`` (replacing an existing one)."""
+    set_vertex_attributes(ms, {name: values})
+
+
+def set_vertex_labels(ms, labels, *, grid=None, color=True):
+    """Store labels: vertex quality = label, ``label`` (and ``grid``) attributes, colours.
+
+    Label 0 (unstructured) is coloured blue; ``color=False`` keeps existing colours.
+    """
+    labels = np.asarray(labels)
+    attrs = {"label": labels}
+    if grid is not None:
+        attrs["grid"] = grid
+    set_vertex_attributes(ms, attrs, quality=labels.astype(np.float64),
+                          colors=label_colors(labels) if color else None)
+
+
+def add_mesh(ms, V, F, *, name="", attributes=None, quality=None, colors=None, normals=None):
+    """Add ``V, F`` (and per-vertex data) as a new current layer."""
+    kw = {"vertex_matrix": np.asarray(V, dtype=np.float64),
+          "face_matrix": np.asarray(F, dtype=np.int32).reshape(-1, 3)}
+    if normals is not None:
+        kw["v_normals_matrix"] = np.asarray(normals, dtype=np.float64)
+    if quality is not None:
+        kw["v_scalar_array"] = np.asarray(quality, dtype=np.float64)
+    if colors is not None:
+        colors = np.asarray(colors)
+        kw["v_color_matrix"] = colors / 255.0 if colors.dtype == np.uint8 else np.asarray(colors, dtype=np.float64)
+    mesh = pymeshlab.Mesh(**kw)
+    for a, values in (attributes or {}).items():
+        mesh.add_vertex_custom_scalar_attribute(np.asarray(values, dtype=np.float64), a)
+    ms.add_mesh(mesh, mesh_name=name)
+
+
+def run_filter(ms, fdef, kwargs, *, progress=None):
+    """Check ``kwargs`` against ``fdef``, resolve Percentages, run the implementation."""
+    values = fdef.check_params(kwargs)
+    if not isinstance(ms, pymeshlab.MeshSet):
+        raise FilterError(f"{fdef.name}: the first argument must be a pymeshlab.MeshSet; "
+                          f"got {type(ms).__name__}.")
+    _layer_name(ms)
+    if any(type(p).__name__ == "Percentage" for p in fdef.params):
+        values = fdef.resolve(values, mesh_diagonal(ms))
+    return fdef.func(ms, progress=progress, **values)

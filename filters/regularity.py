@@ -1,0 +1,380 @@
+"""Regularity filters: flattening, descriptor, grid, labels, the whole pipeline, scan preparation.
+
+Each filter is one ``@filter_def`` declaration; the body reads arrays through
+:mod:`regrid.filters.meshset`, calls regrid's public functions and writes back
+through :mod:`regrid.filters.meshset`. Algorithms live in ``regrid/``.
+"""
+
+import hashlib
+import inspect
+import math
+
+import numpy as np
+import pymeshlab
+
+import regrid
+from regrid.mesh import connected_components, face_areas, mean_edge_length
+from regrid.result import Flattening, summary
+
+from . import meshset
+from ._declare import Absolute, Bool, Category, Enum, Float, Int, Percentage, filter_def
+from .errors import FilterError
+
+__all__ = [
+    "compute_intrinsic_flattening",
+    "compute_regularity_descriptor",
+    "compute_intrinsic_grid",
+    "compute_structure_labels",
+    "compute_regularity_labels_per_vertex",
+    "meshing_prepare_scan",
+    "PymeshlabGeodesicSolver",
+    "last_result",
+]
+
+# ---------------------------------------------------------------- shared params
+_N_LANDMARKS = Int("n_landmarks", 500, min=16, max=20000,
+                   help="Farthest-point landmarks of the landmark-MDS flattening.")
+_SEED = Int("seed", 0, min=0, help="Seed of the first landmark; results are deterministic for a seed.")
+_BACKEND = Enum("geodesic_backend", "fmm", choices=("fmm", "pymeshlab"),
+                help="Geodesic distances: regrid's fast marching, or pymeshlab's geodesic filter.")
+_N_SMOOTH = Int("n_smooth", -1, min=-1, max=10000,
+                help="Umbrella smoothing steps of the descriptor's base surface; -1 derives them from the mesh.")
+_MAX_SIZE = Int("max_size", 128, min=32, max=4096,
+                help="Largest side of the descriptor image in pixels (doubled for refinement).")
+_PATCH = Int("patch", 21, min=3, max=255, help="Side of the accumulation-image patches, in pixels.")
+_SIGMA = Float("sigma", 0.075, min=1e-6, max=10.0, help="Width of the patch-similarity kernel.")
+_MIN_ELEMENTS = Int("min_elements", 4, min=1, max=100000,
+                    help="Fewest validated elements for a grid to be reported.")
+_COLOR = Bool("color_by_label", True, help="Also write a per-label vertex colour (label 0 blue).")
+
+_DETECT_PARAMS = [_N_LANDMARKS, _SEED, _BACKEND, _N_SMOOTH, _MAX_SIZE, _PATCH, _SIGMA, _MIN_ELEMENTS]
+
+_LAST = {"key": None, "result": None, "V": None, "F": None}
+
+
+def last_result():
+    """``(RegularityResult, V, F)`` of the most recent detection run by a filter, or None."""
+    if _LAST["result"] is None:
+        return None
+    return _LAST["result"], _LAST["V"], _LAST["F"]
+
+
+# ------------------------------------------------------- pymeshlab geodesics
+class PymeshlabGeodesicSolver:
+    """Geodesic distances by pymeshlab's "Colorize by geodesic distance from a given point".
+
+    Same ``distances(sources)`` interface as :class:`regrid.GeodesicSolver`.
+    Guards against the filter's two traps: its default ``maxdistance`` (tied
+    to the bounding-box diagonal) silently cuts long distances, so an
+    effectively infinite cut-off is passed; and it returns zeros without
+    failing when it finds no source, so a result that is zero away from the
+    source raises. Vertices in other components get ``inf``.
+    """
+
+    def __init__(self, V, F):
+        self.V = np.asarray(V, dtype=np.float64)
+        self.F = np.asarray(F, dtype=np.int64)
+        self.n_vertices = len(self.V)
+        self._ms = pymeshlab.MeshSet()
+        self._ms.add_mesh(pymeshlab.Mesh(self.V, self.F.astype(np.int32)))
+        _, self._component = connected_components(self.F, self.n_vertices)
+        diag = float(np.linalg.norm(self.V.max(0) - self.V.min(0)))
+        self._cutoff = pymeshlab.PureValue(max(diag, 1.0) * 1e6)
+
+    def distances(self, sources, *, out_dtype=np.float32, progress=None):
+        sources = np.atleast_1d(np.asarray(sources, dtype=np.int64))
+        if sources.size and (sources.min() < 0 or sources.max() >= self.n_vertices):
+            raise FilterError(f"pymeshlab geodesics: source indices must lie in [0, {self.n_vertices - 1}].")
+        out = np.empty((len(sources), self.n_vertices), dtype=out_dtype)
+        for i, s in enumerate(sources):
+            self._ms.compute_scalar_by_geodesic_distance_from_given_point_per_vertex(
+                startpoint=self.V[s], maxdistance=self._cutoff)
+            d = np.array(self._ms.current_mesh().vertex_scalar_array(), dtype=np.float64)
+            same = self._component == self._component[s]
+            if np.count_nonzero(same) > 1 and not np.any(d[same] > 0):
+                raise FilterError(f"pymeshlab geodesics: the filter returned all zeros for source vertex {s} "
+                                  "(no seed found); refusing a silent failure.")
+            d[~same] = np.inf
+            out[i] = d
+            if progress is not None:
+                progress((i + 1) / len(sources), "pymeshlab geodesics")
+        return out
+
+
+def _flatten_options(V, F, backend):
+    if backend == "fmm":
+        return {}
+    solver = PymeshlabGeodesicSolver(V, F)
+    params = inspect.signature(regrid.flatten).parameters
+    for key in ("geodesic_solver", "solver"):
+        if key in params:
+            return {key: solver}
+    raise FilterError("geodesic_backend='pymeshlab' needs regrid.flatten to accept a 'geodesic_solver' "
+                      "argument (an object with .distances(sources)); this regrid version does not.")
+
+
+# ------------------------------------------------------------------ helpers
+def _key(*arrays, params):
+    h = hashlib.blake2b(digest_size=16)
+    for a in arrays:
+        if a is None:
+            h.update(b"none")
+        else:
+            a = np.ascontiguousarray(a)
+            h.update(str(a.shape).encode() + a.dtype.str.encode())
+            h.update(a.tobytes())
+    h.update(repr(sorted(params.items())).encode())
+    return h.hexdigest()
+
+
+def _stored_flattening(ms, V, F):
+    u = meshset.get_vertex_attribute(ms, "u")
+    v = meshset.get_vertex_attribute(ms, "v")
+    if u is None or v is None:
+        return None
+    uv = np.column_stack([u, v])
+    flattened = np.all(np.isfinite(uv), axis=1)
+    if not flattened.any():
+        return None
+    keep = flattened[F].all(axis=1)
+    h = mean_edge_length(V, F[keep]) if keep.any() else mean_edge_length(V, F)
+    return Flattening(uv=uv, landmarks=np.zeros(0, np.int64), landmark_uv=np.zeros((0, 2)),
+                      stress=np.zeros(0), distortion=float("nan"), flattened=flattened, edge_length=float(h),
+                      info={"source": "u, v vertex attributes"})
+
+
+def _n_smooth(value):
+    return None if value < 0 else value
+
+
+def _detect(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma, min_elements,
+            use_stored, progress):
+    """Run (or reuse) the pipeline on the current mesh; returns (result, V, F)."""
+    V, F = meshset.current_arrays(ms, caller="regrid")
+    flattening = _stored_flattening(ms, V, F) if use_stored else None
+    descriptor = meshset.get_vertex_attribute(ms, "descriptor") if use_stored else None
+    if descriptor is not None and not np.all(np.isfinite(descriptor)):
+        descriptor = None
+    params = dict(n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend, n_smooth=n_smooth,
+                  max_size=max_size, patch=patch, sigma=sigma, min_elements=min_elements)
+    key = _key(V, F, None if flattening is None else flattening.uv, descriptor, params=params)
+    if _LAST["key"] == key:
+        return _LAST["result"], V, F
+    options = dict(n_landmarks=n_landmarks, seed=seed, n_smooth=_n_smooth(n_smooth), max_size=max_size,
+                   patch=patch, sigma=sigma, min_elements=min_elements, flattening=flattening,
+                   descriptor=descriptor, progress=progress)
+    fopts = _flatten_options(V, F, geodesic_backend) if flattening is None else {}
+    if fopts:
+        options["flatten_options"] = fopts
+    result = regrid.detect_regularity(V, F, **options)
+    _LAST.update(key=key, result=result, V=V, F=F)
+    return result, V, F
+
+
+def _uv_attributes(result, n):
+    uv = np.full((n, 2), np.nan)
+    if result.flattening is not None:
+        uv = np.asarray(result.flattening.uv, dtype=np.float64)
+    return {"u": uv[:, 0], "v": uv[:, 1]}
+
+
+# ------------------------------------------------------------------ filters
+@filter_def(
+    name="compute_intrinsic_flattening",
+    label="Regularity: Intrinsic Flattening",
+    category=Category.TEXTURE | Category.MEASURE,
+    description=(
+        "Flattens the current mesh isometrically by landmark MDS on geodesic distances (classical "
+        "scaling, SMACOF, interpolation; Mitra, Bronstein & Bronstein 2010, section 3.1) and writes "
+        "the planar coordinates to the custom per-vertex attributes 'u' and 'v' (mesh units; NaN for "
+        "vertices outside the largest component). Geodesics come from regrid's fast marching or from "
+        "pymeshlab's geodesic filter."
+    ),
+    params=[_N_LANDMARKS, _SEED, _BACKEND],
+    returns="``distortion`` (lower is better), ``n_landmarks``, ``n_flattened``, ``final_stress``.",
+)
+def compute_intrinsic_flattening(ms, *, n_landmarks, seed, geodesic_backend, progress=None):
+    V, F = meshset.current_arrays(ms, caller="compute_intrinsic_flattening")
+    fl = regrid.flatten(V, F, n_landmarks=n_landmarks, seed=seed, progress=progress,
+                        **_flatten_options(V, F, geodesic_backend))
+    uv = np.asarray(fl.uv, dtype=np.float64)
+    meshset.set_vertex_attributes(ms, {"u": uv[:, 0], "v": uv[:, 1]})
+    return {
+        "distortion": float(fl.distortion),
+        "n_landmarks": int(len(fl.landmarks)),
+        "n_flattened": int(np.count_nonzero(fl.flattened)),
+        "final_stress": float(fl.stress[-1]) if len(fl.stress) else None,
+    }
+
+
+@filter_def(
+    name="compute_regularity_descriptor",
+    label="Regularity: Detail Descriptor",
+    category=Category.QUALITY,
+    description=(
+        "Computes the per-vertex detail descriptor (signed height of the surface over a smoothed base "
+        "surface, paper section 3.2) and writes it to the custom per-vertex attribute 'descriptor'."
+    ),
+    params=[_N_SMOOTH],
+    returns="``min``, ``max``, ``std`` of the descriptor.",
+)
+def compute_regularity_descriptor(ms, *, n_smooth, progress=None):
+    V, F = meshset.current_arrays(ms, caller="compute_regularity_descriptor")
+    d = np.asarray(regrid.compute_descriptor(V, F, n_smooth=_n_smooth(n_smooth)), dtype=np.float64)
+    meshset.set_vertex_attributes(ms, {"descriptor": d})
+    return {"min": float(d.min()), "max": float(d.max()), "std": float(d.std())}
+
+
+@filter_def(
+    name="compute_intrinsic_grid",
+    label="Regularity: Intrinsic Grid",
+    category=Category.MEASURE,
+    description=(
+        "Finds the intrinsic grid of repeated elements (generators, nodes, validated elements; paper "
+        "sections 3.2-3.3) and returns it as a dict without changing the mesh. Uses the 'u', 'v' and "
+        "'descriptor' vertex attributes when present (from the flattening and descriptor filters), "
+        "otherwise computes them."
+    ),
+    params=list(_DETECT_PARAMS),
+    returns="The grid summary: ``detected``, ``reason``, ``grids`` (generators, nodes, ...), ``timings``.",
+)
+def compute_intrinsic_grid(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma,
+                           min_elements, progress=None):
+    result, _, _ = _detect(ms, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
+                           n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
+                           min_elements=min_elements, use_stored=True, progress=progress)
+    return summary(result)
+
+
+@filter_def(
+    name="compute_structure_labels",
+    label="Regularity: Structure Labels",
+    category=Category.QUALITY | Category.VERTEX_COLORING,
+    description=(
+        "Labels every vertex with the structural element it belongs to: vertex quality and the custom "
+        "attribute 'label' hold the label (0 unstructured, k >= 1 the k-th element), 'grid' the grid "
+        "index (-1 none), and vertex colours show the labels (0 blue). Uses the 'u', 'v' and "
+        "'descriptor' attributes when present, otherwise computes them."
+    ),
+    params=list(_DETECT_PARAMS) + [_COLOR],
+    returns="The grid summary (as compute_intrinsic_grid); all labels 0 when no grid is found.",
+)
+def compute_structure_labels(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma,
+                             min_elements, color_by_label, progress=None):
+    result, _, _ = _detect(ms, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
+                           n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
+                           min_elements=min_elements, use_stored=True, progress=progress)
+    meshset.set_vertex_labels(ms, result.labels, grid=result.grid_per_vertex, color=color_by_label)
+    return summary(result)
+
+
+@filter_def(
+    name="compute_regularity_labels_per_vertex",
+    label="Regularity: Detect and Label",
+    category=Category.QUALITY | Category.VERTEX_COLORING,
+    description=(
+        "Detects an intrinsic grid of repeated elements (Mitra, Bronstein & Bronstein 2010: geodesic "
+        "flattening, descriptor image, accumulation and autocorrelation, phase, refinement, greedy "
+        "validation) and stores each vertex's element label in vertex quality and the custom attribute "
+        "'label'; 0 marks unstructured vertices, coloured blue, k >= 1 the k-th element. Also writes "
+        "the attributes 'grid', 'u', 'v' and 'descriptor'. Always recomputes from the geometry."
+    ),
+    params=list(_DETECT_PARAMS) + [_COLOR],
+    returns="The grid summary: ``detected``, ``reason``, ``grids``, ``timings``, ``parameters``.",
+)
+def compute_regularity_labels_per_vertex(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch,
+                                         sigma, min_elements, color_by_label, progress=None):
+    result, V, _ = _detect(ms, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
+                           n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
+                           min_elements=min_elements, use_stored=False, progress=progress)
+    attrs = {"label": result.labels, "grid": result.grid_per_vertex, **_uv_attributes(result, len(V))}
+    if result.descriptor is not None:
+        attrs["descriptor"] = result.descriptor
+    labels = np.asarray(result.labels)
+    meshset.set_vertex_attributes(ms, attrs, quality=labels.astype(np.float64),
+                                  colors=meshset.label_colors(labels) if color_by_label else None)
+    return summary(result)
+
+
+@filter_def(
+    name="meshing_prepare_scan",
+    label="Regularity: Prepare Scan",
+    category=Category.CLEANING | Category.REMESHING,
+    description=(
+        "Prepares a raw scan for detection with MeshLab's own filters: removes duplicate and "
+        "unreferenced vertices, repairs non-manifold edges and vertices, removes small connected "
+        "components (diameter below a % of the bounding-box diagonal), then resamples to about "
+        "'target_vertices' vertices with isotropic explicit remeshing (target edge length from the "
+        "surface area; adjusted once if the count is off by more than 15 %). Replaces the current mesh."
+    ),
+    params=[
+        Int("target_vertices", 50_000, min=0, max=5_000_000,
+            help="Vertex count to resample to; 0 keeps the mesh's own sampling (cleaning only)."),
+        Percentage("min_component_diameter", 10.0, min=0.0, max=100.0,
+                   help="Remove components whose diameter is below this, % of bounding-box diagonal."),
+        Int("iterations", 6, min=1, max=100, help="Iterations of each isotropic remeshing pass."),
+    ],
+    returns=("``vertices_before/after``, ``faces_before/after``, ``duplicates_removed``, "
+             "``unreferenced_removed``, ``non_manifold_fixed``, ``components_removed``, ``target_edge_length``."),
+)
+def meshing_prepare_scan(ms, *, target_vertices, min_component_diameter, iterations, progress=None):
+    V, F = meshset.current_arrays(ms, caller="meshing_prepare_scan")
+    report = {"vertices_before": len(V), "faces_before": len(F)}
+    m = ms.current_mesh
+
+    def step(name, **kw):
+        before = (m().vertex_number(), m().face_number())
+        try:
+            ms.apply_filter(name, **kw)
+        except pymeshlab.PyMeshLabException as exc:
+            raise FilterError(f"meshing_prepare_scan: pymeshlab filter {name} failed: "
+                              f"{str(exc).strip().splitlines()[0]}") from exc
+        return before[0] - m().vertex_number(), before[1] - m().face_number()
+
+    report["duplicates_removed"] = step("meshing_remove_duplicate_vertices")[0]
+    report["duplicate_faces_removed"] = step("meshing_remove_duplicate_faces")[1]
+    report["unreferenced_removed"] = step("meshing_remove_unreferenced_vertices")[0]
+    nm_edges = step("meshing_repair_non_manifold_edges", method="Remove Faces")
+    nm_verts = step("meshing_repair_non_manifold_vertices")
+    report["non_manifold_fixed"] = {"edge_faces_removed": int(nm_edges[1]),
+                                    "vertices_split": int(-nm_verts[0])}
+    n_comp_before = _n_components(ms)
+    step("meshing_remove_connected_component_by_diameter",
+         mincomponentdiag=pymeshlab.PureValue(min_component_diameter))
+    report["components_removed"] = n_comp_before - _n_components(ms)
+    if m().vertex_number() == 0 or m().face_number() == 0:
+        raise FilterError("meshing_prepare_scan: no faces left after cleaning "
+                          f"(min_component_diameter {min_component_diameter:g} mesh units too large?).")
+    if progress is not None:
+        progress(0.3, "cleaned")
+    report["target_edge_length"] = None
+    if target_vertices > 0:
+        Vc, Fc = meshset.current_arrays(ms, caller="meshing_prepare_scan")
+        area = float(face_areas(Vc, Fc).sum())
+        # An equilateral triangulation with edge h has about 2 area / (sqrt(3) h^2) vertices.
+        h = math.sqrt(2.0 * area / (math.sqrt(3.0) * target_vertices))
+        for attempt in range(2):
+            step("meshing_isotropic_explicit_remeshing", iterations=iterations, targetlen=pymeshlab.PureValue(h),
+                 maxsurfdist=pymeshlab.PureValue(h), checksurfdist=True)
+            count = m().vertex_number()
+            report["target_edge_length"] = h
+            if abs(count - target_vertices) <= 0.15 * target_vertices or attempt == 1:
+                break
+            h *= math.sqrt(count / target_vertices)        # vertex count ~ 1 / h^2; remesh again
+        if progress is not None:
+            progress(1.0, "resampled")
+        meshset.clear_vertex_attributes(ms)             # regrid attributes are stale after resampling
+    report["vertices_after"] = m().vertex_number()
+    report["faces_after"] = m().face_number()
+    meshset.current_arrays(ms, caller="meshing_prepare_scan")
+    return {k: (int(v) if isinstance(v, (int, np.integer)) else v) for k, v in report.items()}
+
+
+def _n_components(ms):
+    F = np.array(ms.current_mesh().face_matrix(), dtype=np.int64).reshape(-1, 3)
+    n = ms.current_mesh().vertex_number()
+    if len(F) == 0:
+        return 0
+    _, comp = connected_components(F, n)
+    return int(len(np.unique(comp[np.unique(F)])))
+

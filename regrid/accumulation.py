@@ -1,0 +1,319 @@
+"""Accumulation image A(w): how many patches repeat after a displacement w (paper eq. 5).
+
+``A(w) = sum_z exp(-d(z, z + w) / (2 sigma^2))`` with ``d = 1 - NCC`` the
+distance of two normalised, Gaussian-windowed, masked two-channel patches
+(descriptor and hole indicator). The sum runs over a strided set of reference
+patches ``z``; for each, the similarity to the patch at every pixel ``z'`` is
+one masked normalised cross-correlation computed by FFT, and it is added to
+``A`` at ``w = z' - z``.
+"""
+
+import numpy as np
+import scipy.fft as sfft
+
+from ._checks import check_float, check_int, _fail
+from ._progress import as_progress
+from .result import Accumulation, DescriptorImage
+
+__all__ = ["accumulation_image", "patch_similarity"]
+
+
+def _gauss_window(patch):
+    h = patch // 2
+    s = patch / 4.0  # window std: the 21-pixel patch has its 2-sigma circle inside
+    y = np.arange(-h, h + 1)
+    g = np.exp(-0.5 * (y / s) ** 2)
+    return np.outer(g, g)
+
+
+def _channels(image, hole_weight):
+    """Globally standardised channels ``(values, mask)``; constant channels are dropped."""
+    out = []
+    names = []
+    for name, x, m, w in (("descriptor", image.values, image.covered, 1.0),
+                          ("hole", image.hole, image.domain, hole_weight)):
+        if w <= 0 or m.sum() < 4:
+            continue
+        v = x[m]
+        s = v.std()
+        if not s > 1e-12 * (1.0 + np.abs(v).mean()):
+            continue
+        out.append((np.where(m, (x - v.mean()) / s * np.sqrt(w), 0.0), m.astype(np.float64)))
+        names.append(name)
+    return out, tuple(names)
+
+
+class _Correlator:
+    """Masked, windowed patch correlation of reference patches against a whole image."""
+
+    def __init__(self, channels, patch, domain):
+        self.h = patch // 2
+        self.p = patch
+        self.g = _gauss_window(patch)
+        H, W = channels[0][0].shape
+        self.H, self.W = H, W
+        self.shape = (sfft.next_fast_len(H + 2 * self.h, real=True),
+                      sfft.next_fast_len(W + 2 * self.h, real=True))
+        self.padded = []
+        self.spec = []
+        g = self.g
+        Sw = 0.0
+        var = 0.0
+        self.means = []
+        for x, m in channels:
+            xp = np.pad(x, self.h)
+            mp = np.pad(m, self.h)
+            self.padded.append((xp, mp))
+            Fx = sfft.rfft2(xp * mp, s=self.shape, workers=-1)
+            Fm = sfft.rfft2(mp, s=self.shape, workers=-1)
+            Fx2 = sfft.rfft2(xp * xp * mp, s=self.shape, workers=-1)
+            # per-reference correlations run in single precision (2x faster;
+            # NCC errors ~1e-6, far below the kernel width 2 sigma^2 ~ 1e-2)
+            self.spec.append((Fx.astype(np.complex64), Fm.astype(np.complex64)))
+            Gf = np.conj(sfft.rfft2(g, s=self.shape, workers=-1))
+            sw = self._crop(sfft.irfft2(Gf * Fm, s=self.shape, workers=-1))
+            sx = self._crop(sfft.irfft2(Gf * Fx, s=self.shape, workers=-1))
+            sx2 = self._crop(sfft.irfft2(Gf * Fx2, s=self.shape, workers=-1))
+            mu = np.where(sw > 1e-9, sx / np.maximum(sw, 1e-9), 0.0)
+            self.means.append(mu)
+            var = var + np.maximum(sx2 - mu * sx, 0.0)
+            Sw = Sw + sw
+        self.norm2 = var  # joint windowed energy of the centred patch at every pixel
+        self.dom = np.pad(domain.astype(np.float64), self.h)
+        Fd = sfft.rfft2(self.dom, s=self.shape, workers=-1)
+        self.Fd = Fd.astype(np.complex64)
+        self.dom_weight = self._crop(sfft.irfft2(Gf * Fd, s=self.shape, workers=-1))
+        self.weight = Sw / len(channels)  # windowed mask mass (mean over channels)
+
+    def _crop(self, a):
+        return a[: self.H, : self.W]
+
+    def references(self, rows, cols):
+        """Centred reference patches ``(K, C, p, p)`` with the window folded in, and their energies."""
+        K = len(rows)
+        C = len(self.padded)
+        T = np.zeros((K, C, self.p, self.p))
+        norm2 = np.zeros(K)
+        for c, (xp, mp) in enumerate(self.padded):
+            for k, (r, q) in enumerate(zip(rows, cols)):
+                P = xp[r: r + self.p, q: q + self.p]
+                gm = self.g * mp[r: r + self.p, q: q + self.p]
+                sw = gm.sum()
+                mu = (gm * P).sum() / sw if sw > 0 else 0.0
+                T[k, c] = gm * (P - mu)
+                norm2[k] += (T[k, c] * (P - mu)).sum()
+        return T, norm2
+
+    def overlap(self, rows, cols):
+        """(K, H, W) windowed domain overlap of each reference with every patch, in [0, 1].
+
+        ``sum g m_z m_z' / sqrt(sum g m_z * sum g m_z')``: 1 for two patches
+        fully inside the domain, small when they share few domain pixels.
+        """
+        Wk = np.stack([self.g * self.dom[r: r + self.p, q: q + self.p] for r, q in zip(rows, cols)])
+        Fw = np.conj(sfft.rfft2(Wk.astype(np.float32), s=self.shape, axes=(-2, -1), workers=-1))
+        ov = sfft.irfft2(Fw * self.Fd, s=self.shape, axes=(-2, -1), workers=-1)[:, : self.H, : self.W]
+        own = Wk.sum(axis=(1, 2))
+        den = np.sqrt(np.maximum(own[:, None, None] * self.dom_weight[None], 1e-12))
+        return np.clip(ov / den, 0.0, 1.0)
+
+    def ncc(self, T, tnorm, floor):
+        """(K, H, W) NCC of each reference patch with the patch at every pixel."""
+        S = np.sqrt(np.maximum(self.norm2, floor))
+        Ft = np.conj(sfft.rfft2(T.astype(np.float32), s=self.shape, axes=(-2, -1), workers=-1))
+        num_spec = sum(Ft[:, c] * Fx for c, (Fx, _) in enumerate(self.spec))
+        num = sfft.irfft2(num_spec, s=self.shape, axes=(-2, -1), workers=-1)[:, : self.H, : self.W]
+        mean_spec = np.stack([Ft[:, c] * Fm for c, (_, Fm) in enumerate(self.spec)], axis=1)
+        mt = sfft.irfft2(mean_spec, s=self.shape, axes=(-2, -1), workers=-1)[:, :, : self.H, : self.W]
+        for c in range(len(self.spec)):
+            num -= self.means[c] * mt[:, c]
+        tn = np.sqrt(np.maximum(tnorm, floor))
+        return num / (S[None] * tn[:, None, None])
+
+
+def _check_image(image, caller):
+    if not isinstance(image, DescriptorImage):
+        _fail("image", caller, "a DescriptorImage", type(image).__name__)
+
+
+def patch_similarity(image, rc, *, patch=21, hole_weight=1.0):
+    """NCC of the patch centred at pixel ``rc`` with the patch at every pixel.
+
+    Parameters
+    ----------
+    image : DescriptorImage
+        Descriptor image.
+    rc : (2,) int
+        ``(row, col)`` of the reference patch centre.
+    patch : int, default=21
+        Odd patch side in pixels.
+    hole_weight : float, default=1.0
+        Weight of the hole channel against the descriptor channel.
+
+    Returns
+    -------
+    (H, W) float64 ndarray
+        Masked normalised cross-correlation in [-1, 1] (see
+        :func:`accumulation_image`); 0 everywhere for a featureless image.
+    """
+    caller = "patch_similarity"
+    _check_image(image, caller)
+    patch = check_int(patch, "patch", caller, min=3)
+    if patch % 2 == 0:
+        _fail("patch", caller, "an odd int >= 3", patch)
+    channels, _ = _channels(image, hole_weight)
+    if not channels:
+        return np.zeros(image.values.shape)
+    cor = _Correlator(channels, patch, image.domain)
+    floor = _energy_floor(cor, image)
+    r, c = np.array([int(rc[0])]), np.array([int(rc[1])])
+    T, tn = cor.references(r, c)
+    return (cor.ncc(T, tn, floor) * cor.overlap(r, c))[0]
+
+
+def _energy_floor(cor, image):
+    full = cor.g.sum() * len(cor.padded)
+    # A patch with less than 1 % of the energy of a unit-variance patch is flat:
+    # its NCC would only amplify noise.
+    return 0.01 * full
+
+
+def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=96,
+                       hole_weight=1.0, min_weight=0.5, progress=None):
+    """Accumulation image of patch repetitions over displacements (paper eq. 5).
+
+    Parameters
+    ----------
+    image : DescriptorImage
+        Output of :func:`regrid.rasterize_descriptor`.
+    size : int, default=257
+        Side of the (odd) accumulation image; displacements span
+        ``+-(size // 2)`` pixels, or less when the image is smaller (then
+        ``2 * max(H, W) - 1``).
+    patch : int, default=21
+        Odd patch side in pixels (paper: 21).
+    sigma : float, default=0.075
+        Kernel width on the patch distance ``d = 1 - NCC`` (paper: 0.075).
+    n_references : int, default=96
+        Reference patches ``z`` (a regular stride over the domain).
+    hole_weight : float, default=1.0
+        Weight of the hole channel relative to the descriptor channel, both
+        standardised; 0 ignores holes.
+    min_weight : float, default=0.5
+        A patch (reference or target) is used only if this fraction of its
+        window weight lies inside the domain.
+    progress : callable, default=None
+        ``progress(fraction, message)``.
+
+    Returns
+    -------
+    Accumulation
+        ``image`` (S, S), centre pixel ``w = 0``, ``A[S//2 + dr, S//2 + dc]``
+        for ``w = (dr, dc)`` in (row, col) pixels; ``pixel_size`` of `image`.
+        ``info``: ``pairs`` (S, S) number of reference pairs summed at each
+        ``w``, ``references`` (K, 2) their (row, col), ``channels``.
+
+    Raises
+    ------
+    InvalidParameterError
+        For out-of-range options or a non-DescriptorImage.
+
+    Notes
+    -----
+    Paper eq. 5 prints ``exp(-<P(z), P(z+w)> / 2 sigma^2)``, which would give
+    the largest weight to the most *dissimilar* (anti-correlated) patches;
+    the text says peaks appear where patches are similar. We use the evident
+    intent, a Gaussian kernel on the patch distance:
+    ``A(w) = sum_z exp(-(1 - NCC(z, z + w)) / (2 sigma^2))``.
+
+    Normalisation, under which ``sigma = 0.075`` is meaningful: a patch is
+    the two channels (descriptor, hole indicator), each standardised over
+    its mask; the patch is centred per channel over its own mask and scaled
+    to unit Gaussian-windowed norm (window std = patch / 4). For unit-norm
+    patches ``1 - NCC = ||P - Q||^2 / 2``, so ``d`` lies in [0, 2] and
+    ``sigma`` is a width on half the squared distance: a pair with
+    ``NCC = 0.984`` has weight 1/2, ``0.95`` weight 0.012, unrelated patches
+    (``NCC ~ 0``) ``e^-89``. ``A`` thus behaves like a soft maximum of the
+    similarity over ``z``, and ``log A`` is in units of ``d / 2 sigma^2``.
+
+    Masks: the descriptor channel counts only ``covered`` pixels, the hole
+    channel all ``domain`` pixels; pixels outside are excluded from the
+    patch means and norms (masked NCC, never zero-filled), and the inner
+    product runs over pixels inside both patches, so a pair that overlaps
+    little cannot score high (Cauchy-Schwarz keeps ``|NCC| <= 1``). Patches
+    with under 1 % of the windowed energy of a unit-variance patch (flat
+    regions) are floored there, so they cannot match by noise.
+
+    Cost: the literal sum is ``O(N * S^2 * patch^2)``; here each reference
+    patch costs three FFTs of the padded image, about
+    ``O(K N log N)`` in all (0.1-0.3 s for K = 96 on 128-256 px images).
+    Because ``A`` is a sum of sharp kernels, its lattice peaks come from
+    every reference, so a strided subset keeps the peak pattern.
+    """
+    caller = "accumulation_image"
+    _check_image(image, caller)
+    size = check_int(size, "size", caller, min=3)
+    if size % 2 == 0:
+        _fail("size", caller, "an odd int >= 3", size)
+    patch = check_int(patch, "patch", caller, min=3)
+    if patch % 2 == 0:
+        _fail("patch", caller, "an odd int >= 3", patch)
+    sigma = check_float(sigma, "sigma", caller, min=0.0, min_exclusive=True)
+    n_references = check_int(n_references, "n_references", caller, min=1)
+    hole_weight = check_float(hole_weight, "hole_weight", caller, min=0.0)
+    min_weight = check_float(min_weight, "min_weight", caller, min=0.0, max=1.0)
+    progress = as_progress(progress)
+
+    H, W = image.values.shape
+    S = min(size, 2 * max(H, W) - 1)
+    R = S // 2
+    A = np.zeros((S, S))
+    pairs = np.zeros((S, S))
+    info = {"references": np.zeros((0, 2), np.int64), "channels": (), "pairs": pairs}
+    channels, names = _channels(image, hole_weight)
+    if not channels:
+        info["reason"] = "descriptor and hole channels are both constant"
+        return Accumulation(image=A, pixel_size=float(image.pixel_size), info=info)
+    info["channels"] = names
+    cor = _Correlator(channels, patch, image.domain)
+    floor = _energy_floor(cor, image)
+    progress(0.1, "patch statistics")
+
+    # Reference patches: a regular stride over the pixels whose window is
+    # mostly inside the domain and which are not flat.
+    full_w = cor.g.sum()
+    ok = (cor.weight >= min_weight * full_w) & (cor.norm2 >= floor) & image.domain
+    n_ok = int(ok.sum())
+    if n_ok == 0:
+        info["reason"] = "no textured patch lies inside the domain"
+        return Accumulation(image=A, pixel_size=float(image.pixel_size), info=info)
+    stride = max(1, int(np.floor(np.sqrt(n_ok / n_references))))
+    rr, cc = np.nonzero(ok)
+    # grid of stride-spaced candidates, offset to the middle of a stride cell
+    sel = ((rr - stride // 2) % stride == 0) & ((cc - stride // 2) % stride == 0)
+    rr, cc = rr[sel], cc[sel]
+    if len(rr) > n_references:
+        pick = np.round(np.linspace(0, len(rr) - 1, n_references)).astype(int)
+        rr, cc = rr[pick], cc[pick]
+    info["references"] = np.c_[rr, cc].astype(np.int64)
+    inv2s2 = 1.0 / (2.0 * sigma ** 2)
+    # target patches obey the same support rule as references: a patch mostly
+    # outside the domain would be compared on a sliver of pixels
+    valid = cor.weight >= min_weight * full_w
+    chunk = 16
+    for start in range(0, len(rr), chunk):
+        r_k, c_k = rr[start: start + chunk], cc[start: start + chunk]
+        T, tn = cor.references(r_k, c_k)
+        N = cor.ncc(T, tn, floor) * cor.overlap(r_k, c_k)
+        E = np.where(valid, np.exp(-(1.0 - np.clip(N, -1.0, 1.0)) * inv2s2), 0.0)
+        for k in range(len(r_k)):
+            r0, c0 = int(r_k[k]), int(c_k[k])
+            # z' rows r0 + dr for dr in [-R, R] clipped to the image
+            a0, a1 = max(0, r0 - R), min(H, r0 + R + 1)
+            b0, b1 = max(0, c0 - R), min(W, c0 + R + 1)
+            A[a0 - r0 + R: a1 - r0 + R, b0 - c0 + R: b1 - c0 + R] += E[k, a0:a1, b0:b1]
+            pairs[a0 - r0 + R: a1 - r0 + R, b0 - c0 + R: b1 - c0 + R] += valid[a0:a1, b0:b1]
+        progress(0.1 + 0.9 * min(1.0, (start + chunk) / len(rr)), "accumulating")
+    info["stride"] = stride
+    info["sigma"] = sigma
+    return Accumulation(image=A, pixel_size=float(image.pixel_size), info=info)

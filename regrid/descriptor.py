@@ -1,0 +1,135 @@
+"""Per-vertex detail descriptor: offset from a Laplacian-smoothed surface (paper section 3.2).
+
+The descriptor ``c = <x - x_p, n_p>`` is the signed height of every vertex above
+the smoothed ("base") surface ``x_p``, measured along the normal ``n_p`` of the
+smoothed mesh. It keeps the high-frequency coating of the surface (stamps,
+bumps, grooves) and discards low-frequency bending.
+"""
+
+import numpy as np
+
+from ._checks import check_int, check_mesh
+from ._progress import as_progress
+from .mesh import face_areas, mean_edge_length, umbrella_smooth, vertex_normals
+
+__all__ = ["compute_descriptor", "default_n_smooth", "SMOOTHING_FRACTION"]
+
+#: Default smoothing radius as a fraction of the surface size ``sqrt(area)``.
+SMOOTHING_FRACTION = 0.04
+
+
+def default_n_smooth(V, F, *, fraction=SMOOTHING_FRACTION):
+    """Number of umbrella steps whose smoothing radius is ``fraction * sqrt(area)``.
+
+    Parameters
+    ----------
+    V : (n, 3) float ndarray
+        Vertex positions.
+    F : (m, 3) int ndarray
+        Triangles.
+    fraction : float, default=SMOOTHING_FRACTION
+        Smoothing radius (standard deviation of the equivalent Gaussian kernel)
+        relative to the square root of the surface area.
+
+    Returns
+    -------
+    int
+        ``round(2 * (fraction * sqrt(area) / h) ** 2)`` with ``h`` the mean
+        edge length, clipped to ``[4, 2000]``.
+
+    Notes
+    -----
+    One umbrella step (paper eq. 4) replaces a vertex by the mean of its
+    neighbours: a step of a random walk on the edge graph, whose displacement
+    has per-axis variance ``~ h**2 / 2`` in the tangent plane. ``s`` steps
+    therefore act as a Gaussian filter of standard deviation
+    ``r = h * sqrt(s / 2)`` (a diffusion), hence ``s = 2 (r / h)**2``. The
+    radius is a fixed fraction of the surface size, so the default does not
+    depend on the mesh resolution: a 50K-vertex sheet of side ``L`` has
+    ``L / h ~ 210`` and gets ``r = 0.04 L`` (8.4 edges, ~140 steps); the same
+    sheet at 12K vertices gets the same ``r`` with ~35 steps.
+    """
+    area = float(face_areas(V, F).sum())
+    h = mean_edge_length(V, F)
+    if not (area > 0 and h > 0):
+        return 4
+    r = fraction * np.sqrt(area)
+    return int(np.clip(np.round(2.0 * (r / h) ** 2), 4, 2000))
+
+
+def compute_descriptor(V, F, *, n_smooth=None, progress=None):
+    """Signed offset of every vertex from the Laplacian-smoothed surface.
+
+    Parameters
+    ----------
+    V : (n, 3) float ndarray
+        Vertex positions.
+    F : (m, 3) int ndarray
+        Triangles, zero-based indices into `V`. Their orientation defines the
+        normal, hence the sign of the descriptor.
+    n_smooth : int, default=None
+        Number of umbrella-Laplacian smoothing steps (paper eq. 4). None picks
+        :func:`default_n_smooth`: a smoothing radius of 4 % of ``sqrt(area)``.
+    progress : callable, default=None
+        ``progress(fraction, message)``.
+
+    Returns
+    -------
+    (n,) float64 ndarray
+        ``c_i = <x_i - x_p,i, n_p,i>`` in mesh units; 0 for unreferenced
+        vertices.
+
+    Raises
+    ------
+    InvalidMeshError
+        For unusable ``V, F``.
+    InvalidParameterError
+        If `n_smooth` is not an int >= 1.
+
+    Notes
+    -----
+    Paper section 3.2 ("Descriptor"). ``x_p`` is ``n_smooth`` umbrella steps
+    applied to ``x`` and ``n_p`` are the area-weighted vertex normals of the
+    smoothed mesh, computed with the faces as given: with counter-clockwise
+    faces seen from outside, bumps on the outward side are positive and dents
+    negative. Flipping every face flips the sign.
+
+    Why the default: the descriptor is a high-pass filter ``x - G_r * x``.
+    A periodic coating of period ``p`` is kept with gain ``1 - exp(-2 pi^2
+    r^2 / p^2)`` (> 0.7 for ``r >= p / 4``), while a bend of radius ``R``
+    leaks in only ``~ r^2 / (2 R)`` that varies slowly. A lattice must repeat
+    a few times to be detected (``p <= L / 4``), and ``r = 0.04 L`` keeps
+    every period up to ``L / 6`` at gain >= 0.4 and ``p <= L / 10`` at
+    >= 0.85, whereas bending of a sheet rolled to radius ``L / 4`` moves the
+    descriptor by ``~ 0.003 L`` only, uniformly. On stamped sheets of 8-40K
+    vertices (10 mm bumps of 1 mm height on 160-250 mm sheets, 6.25 mm
+    perforations) the stamp vertices separate from the plain ones with an
+    AUC > 0.95 for any ``r`` in ``[0.02 L, 0.08 L]`` (see the tests).
+    Smoothing costs ``n_smooth`` sparse products, ~0.2 s at 50K vertices.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy.spatial import Delaunay
+    >>> xy = np.random.default_rng(0).random((400, 2))
+    >>> F = Delaunay(xy).simplices
+    >>> V = np.c_[xy, np.zeros(400)]
+    >>> np.allclose(compute_descriptor(V, F), 0)
+    True
+    """
+    caller = "compute_descriptor"
+    V, F = check_mesh(V, F, caller)
+    if n_smooth is None:
+        n_smooth = default_n_smooth(V, F)
+    n_smooth = check_int(n_smooth, "n_smooth", caller, min=1)
+    progress = as_progress(progress)
+    progress(0.0, "smoothing")
+    Xp = umbrella_smooth(V, F, n_smooth)
+    progress(0.8, "normals")
+    N = vertex_normals(Xp, F)
+    c = np.einsum("ij,ij->i", V - Xp, N)
+    referenced = np.zeros(len(V), bool)
+    referenced[F.ravel()] = True
+    c[~referenced] = 0.0
+    progress(1.0, "descriptor done")
+    return c

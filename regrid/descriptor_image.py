@@ -1,0 +1,359 @@
+"""The descriptor image ``c o psi^-1`` on a regular grid over the uv domain (paper section 3.2).
+
+The mesh's own triangles are rasterised in uv (barycentric interpolation of the
+per-vertex descriptor), so holes and bites of the surface stay uncovered; a
+Delaunay triangulation of the uv points would bridge them.
+"""
+
+import numba
+import numpy as np
+import scipy.fft as sfft
+from scipy import ndimage
+
+from ._checks import check_float, check_int, _fail
+from ._progress import as_progress
+from .errors import InvalidParameterError
+from .result import DescriptorImage
+
+__all__ = ["rasterize_descriptor", "choose_pixel_size", "estimate_period"]
+
+_MARGIN = 1  # uncovered pixels around the uv bounding box: the exterior is connected
+
+
+@numba.njit(cache=True, nogil=True)
+def _raster_kernel(F, uv, origin, pixel_size, H, W, face_img, bary_img):
+    eps = 1e-9
+    for f in range(F.shape[0]):
+        a = F[f, 0]
+        b = F[f, 1]
+        c = F[f, 2]
+        ax = (uv[a, 0] - origin[0]) / pixel_size
+        ay = (uv[a, 1] - origin[1]) / pixel_size
+        bx = (uv[b, 0] - origin[0]) / pixel_size
+        by = (uv[b, 1] - origin[1]) / pixel_size
+        cx = (uv[c, 0] - origin[0]) / pixel_size
+        cy = (uv[c, 1] - origin[1]) / pixel_size
+        if not (np.isfinite(ax) and np.isfinite(ay) and np.isfinite(bx)
+                and np.isfinite(by) and np.isfinite(cx) and np.isfinite(cy)):
+            continue
+        det = (bx - ax) * (cy - ay) - (cx - ax) * (by - ay)
+        if det == 0.0:
+            continue
+        c0 = max(int(np.ceil(min(ax, bx, cx) - eps)), 0)
+        c1 = min(int(np.floor(max(ax, bx, cx) + eps)), W - 1)
+        r0 = max(int(np.ceil(min(ay, by, cy) - eps)), 0)
+        r1 = min(int(np.floor(max(ay, by, cy) + eps)), H - 1)
+        inv = 1.0 / det
+        for r in range(r0, r1 + 1):
+            for col in range(c0, c1 + 1):
+                px = col - ax
+                py = r - ay
+                l1 = (px * (cy - ay) - (cx - ax) * py) * inv
+                l2 = ((bx - ax) * py - px * (by - ay)) * inv
+                l0 = 1.0 - l1 - l2
+                if l0 >= -eps and l1 >= -eps and l2 >= -eps:
+                    face_img[r, col] = f
+                    bary_img[r, col, 0] = l0
+                    bary_img[r, col, 1] = l1
+                    bary_img[r, col, 2] = l2
+
+
+def _prepare(F, uv, descriptor, caller):
+    uv = np.asarray(uv, dtype=np.float64)
+    if uv.ndim != 2 or uv.shape[1] != 2:
+        _fail("uv", caller, "an (n, 2) float array", f"array of shape {uv.shape}")
+    F = np.asarray(F)
+    if F.ndim != 2 or F.shape[1] != 3 or F.shape[0] == 0 or not np.issubdtype(F.dtype, np.integer):
+        _fail("F", caller, "a non-empty (m, 3) int array", f"array of shape {F.shape}, dtype {F.dtype}")
+    if F.min() < 0 or F.max() >= len(uv):
+        _fail("F", caller, f"indices in [0, {len(uv) - 1}]", f"range [{F.min()}, {F.max()}]")
+    F = np.ascontiguousarray(F, dtype=np.int64)
+    descriptor = np.asarray(descriptor, dtype=np.float64)
+    if descriptor.shape != (len(uv),):
+        _fail("descriptor", caller, f"an ({len(uv)},) float array", f"array of shape {descriptor.shape}")
+    good = np.all(np.isfinite(uv[F]), axis=(1, 2))
+    if not good.any():
+        _fail("uv", caller, "finite on at least one face", "NaN on every face")
+    used = np.unique(F[good])
+    if not np.all(np.isfinite(descriptor[used])):
+        _fail("descriptor", caller, "finite on the flattened vertices", "NaN or inf values")
+    lo = uv[used].min(axis=0)
+    hi = uv[used].max(axis=0)
+    if not np.all(hi - lo > 0):
+        _fail("uv", caller, "spanning a 2D region", f"extent {hi - lo}")
+    # Mean uv edge length over the rasterised faces.
+    Fg = F[good]
+    e = np.concatenate([uv[Fg[:, 1]] - uv[Fg[:, 0]], uv[Fg[:, 2]] - uv[Fg[:, 1]], uv[Fg[:, 0]] - uv[Fg[:, 2]]])
+    edge = float(np.linalg.norm(e, axis=1).mean())
+    return F, uv, descriptor, lo, hi, edge
+
+
+def _default_pixel_size(lo, hi, max_size):
+    return float((hi - lo).max()) / (max_size - 1 - 2 * _MARGIN)
+
+
+def _rasterize(F, uv, descriptor, lo, hi, pixel_size, closing_px):
+    origin = lo - _MARGIN * pixel_size
+    W = int(np.floor((hi[0] - origin[0]) / pixel_size + 1e-9)) + 1 + _MARGIN
+    H = int(np.floor((hi[1] - origin[1]) / pixel_size + 1e-9)) + 1 + _MARGIN
+    face = np.full((H, W), -1, dtype=np.int64)
+    bary = np.zeros((H, W, 3), dtype=np.float64)
+    _raster_kernel(F, uv, origin, float(pixel_size), H, W, face, bary)
+    covered = face >= 0
+    values = np.zeros((H, W), dtype=np.float64)
+    fc = face[covered]
+    values[covered] = np.einsum("ij,ij->i", bary[covered], descriptor[F[fc]])
+    domain = _domain(covered, closing_px)
+    hole = (domain & ~covered).astype(np.float64)
+    return DescriptorImage(values=values, covered=covered, domain=domain, hole=hole, face=face,
+                           bary=bary, origin=origin, pixel_size=float(pixel_size))
+
+
+def _domain(covered, closing_px):
+    """Covered pixels plus everything they enclose; never what touches the exterior."""
+    mask = covered
+    if closing_px > 0:
+        yy, xx = np.mgrid[-closing_px:closing_px + 1, -closing_px:closing_px + 1]
+        disk = (yy ** 2 + xx ** 2) <= closing_px ** 2 + 0.5
+        pad = closing_px + 1
+        padded = np.pad(mask, pad)
+        closed = ndimage.binary_closing(padded, structure=disk)[pad:-pad, pad:-pad]
+        mask = closed | covered
+    # Interior holes: components of the complement not connected to the border.
+    return ndimage.binary_fill_holes(mask)
+
+
+def estimate_period(image, *, min_repeats=3.0, min_significance=8.0):
+    """Dominant period (pixels) of the descriptor and hole channels of a descriptor image.
+
+    Parameters
+    ----------
+    image : DescriptorImage
+        A first raster.
+    min_repeats : float, default=3.0
+        Periods longer than ``extent / min_repeats`` are ignored.
+    min_significance : float, default=8.0
+        A spectral peak counts when its power is at least this many times the
+        median power of its frequency annulus.
+
+    Returns
+    -------
+    period : float
+        Shortest significant period over the channels, in pixels; NaN if no
+        channel has a significant peak.
+    info : dict
+        Per channel ``(period_px, significance)``.
+
+    Notes
+    -----
+    Each channel is standardised over its mask (descriptor over ``covered``,
+    hole indicator over ``domain``), zero elsewhere, tapered by a smooth
+    version of the mask (suppresses the mask edge), and its power spectrum is
+    whitened by the median of its annulus (removes the low-frequency
+    envelope and the flat noise floor). The strongest whitened peak gives the
+    dominant spatial frequency, refined to sub-bin accuracy by a parabola.
+    For a lattice this is the first shell of the reciprocal lattice, i.e. the
+    shortest row spacing, which is at most the shortest generator (equal for
+    square lattices, ``sqrt(3)/2`` of it for hexagonal ones).
+    """
+    info = {}
+    periods = []
+    H, W = image.values.shape
+    taper = ndimage.gaussian_filter(image.domain.astype(float), 2.0) * image.domain
+    for name, x, m in (("descriptor", image.values, image.covered), ("hole", image.hole, image.domain)):
+        if m.sum() < 16:
+            continue
+        v = x[m]
+        s = v.std()
+        if not s > 1e-12 * (1.0 + np.abs(v).mean()):
+            continue
+        y = np.where(m, (x - v.mean()) / s, 0.0) * taper
+        Hf, Wf = sfft.next_fast_len(2 * H), sfft.next_fast_len(2 * W)
+        P = np.abs(sfft.fft2(y, s=(Hf, Wf))) ** 2
+        fy = sfft.fftfreq(Hf)[:, None]
+        fx = sfft.fftfreq(Wf)[None, :]
+        k = np.hypot(fy, fx)
+        kmin = min_repeats / max(H, W)
+        kmax = 0.4  # periods shorter than 2.5 px are not resolved
+        band = (k >= kmin) & (k <= kmax)
+        if not band.any():
+            continue
+        nbins = 128
+        bins = np.minimum(((k - kmin) / (kmax - kmin) * nbins).astype(int), nbins - 1)
+        med = np.ones(nbins)
+        for b in range(nbins):
+            sel = band & (bins == b)
+            if sel.any():
+                med[b] = max(np.median(P[sel]), 1e-300)
+        Pw = np.where(band, P / med[np.clip(bins, 0, nbins - 1)], 0.0)
+        # Candidate peaks: local maxima, significant against their annulus and
+        # carrying at least 5 % of the strongest band power; the lowest
+        # frequency among them is the fundamental (harmonics of narrow bumps
+        # can whiten higher).
+        cand = (Pw >= min_significance) & (P >= 0.05 * P[band].max())
+        cand &= Pw >= ndimage.maximum_filter(Pw, size=3, mode="wrap")
+        if cand.any():
+            ci = np.flatnonzero(cand)
+            i = np.unravel_index(ci[np.argmin(k.ravel()[ci])], Pw.shape)
+        else:
+            i = np.unravel_index(np.argmax(Pw), Pw.shape)
+        sig = float(Pw[i])
+        # sub-bin refinement of the frequency vector (parabola per axis)
+        f = np.array([fy[i[0], 0], fx[0, i[1]]])
+        steps = (1.0 / Hf, 1.0 / Wf)
+        for ax in range(2):
+            idx = list(i)
+            vals = []
+            for d in (-1, 0, 1):
+                j = list(idx)
+                j[ax] = (j[ax] + d) % Pw.shape[ax]
+                vals.append(P[tuple(j)])
+            den = vals[0] - 2 * vals[1] + vals[2]
+            if den < 0:
+                f[ax] += steps[ax] * 0.5 * (vals[0] - vals[2]) / den
+        period = 1.0 / max(np.hypot(*f), 1e-12)
+        info[name] = (float(period), sig)
+        if sig >= min_significance:
+            periods.append(period)
+    return (float(min(periods)) if periods else float("nan")), info
+
+
+def choose_pixel_size(F, uv, descriptor, *, max_size=128, min_period_px=12.0, max_pixels=1024,
+                      probe_size=512):
+    """Pixel size: ``max_size`` pixels over the largest uv extent, finer if the pattern needs it.
+
+    Parameters
+    ----------
+    F : (m, 3) int ndarray
+        Triangles.
+    uv : (n, 2) float ndarray
+        Flattened coordinates (NaN rows allowed; their faces are skipped).
+    descriptor : (n,) float ndarray
+        Per-vertex descriptor.
+    max_size : int, default=128
+        Largest image dimension when the pattern is coarse enough (paper: 128).
+    min_period_px : float, default=12.0
+        The dominant period must span at least this many pixels.
+    max_pixels : int, default=1024
+        Cap on the largest image dimension.
+    probe_size : int, default=512
+        Largest dimension of the first raster used to measure the period.
+
+    Returns
+    -------
+    float
+        Pixel size in uv units.
+
+    Raises
+    ------
+    InvalidParameterError
+        For malformed inputs or out-of-range options.
+
+    Notes
+    -----
+    1. ``p0 = extent / (max_size - 3)`` (the paper's 128-pixel image).
+    2. A probe raster at ``max(extent / (probe_size - 3), h_uv / 2)``
+       (``h_uv`` the mean uv edge length) measures the dominant period with
+       :func:`estimate_period` on the descriptor and the hole channels.
+    3. The pixel size is ``min(p0, period / min_period_px)``, but never finer
+       than ``h_uv / 2`` (finer pixels only interpolate inside triangles) nor
+       than ``extent / (max_pixels - 3)``. Without a significant period, ``p0``.
+
+    A 6.25 mm pitch over 160 mm (25.6 periods) gets 0.52 mm pixels: a
+    310-pixel image with 12 pixels per period, instead of 5 at 128.
+    """
+    caller = "choose_pixel_size"
+    max_size = check_int(max_size, "max_size", caller, min=16)
+    max_pixels = check_int(max_pixels, "max_pixels", caller, min=max_size)
+    probe_size = check_int(probe_size, "probe_size", caller, min=16)
+    min_period_px = check_float(min_period_px, "min_period_px", caller, min=2.0)
+    F, uv, descriptor, lo, hi, edge = _prepare(F, uv, descriptor, caller)
+    extent = float((hi - lo).max())
+    p0 = _default_pixel_size(lo, hi, max_size)
+    floor = max(0.5 * edge, extent / (max_pixels - 1 - 2 * _MARGIN))
+    probe = max(extent / (probe_size - 1 - 2 * _MARGIN), 0.5 * edge)
+    if probe >= p0:
+        probe = p0
+    img = _rasterize(F, uv, descriptor, lo, hi, probe, 1)
+    period_px, _ = estimate_period(img)
+    if not np.isfinite(period_px):
+        return float(p0)
+    want = period_px * probe / min_period_px
+    return float(min(p0, max(want, floor)))
+
+
+def rasterize_descriptor(F, uv, descriptor, *, pixel_size=None, max_size=128, scale=1.0,
+                         min_period_px=12.0, max_pixels=1024, closing_px=1, progress=None):
+    """Sample the descriptor on a regular Cartesian grid over the uv domain.
+
+    Parameters
+    ----------
+    F : (m, 3) int ndarray
+        Triangles; faces with a NaN uv corner are skipped.
+    uv : (n, 2) float ndarray
+        Flattened coordinates in mesh units.
+    descriptor : (n,) float ndarray
+        Per-vertex descriptor (:func:`regrid.compute_descriptor`).
+    pixel_size : float, default=None
+        uv units per pixel; None uses :func:`choose_pixel_size` (with
+        `max_size`, `min_period_px`, `max_pixels`) divided by `scale`.
+    max_size : int, default=128
+        Largest image dimension for a coarse pattern (paper: 128; 256 for
+        refinement, or keep 128 and pass ``scale=2``).
+    scale : float, default=1.0
+        Divides the automatic pixel size (``2`` for the refinement image);
+        ignored when `pixel_size` is given.
+    min_period_px : float, default=12.0
+        Pixels per dominant period at least (see :func:`choose_pixel_size`).
+    max_pixels : int, default=1024
+        Cap on the automatic largest image dimension (before `scale`).
+    closing_px : int, default=1
+        Radius (pixels) of the morphological closing of the covered pixels
+        before interior holes are filled; seals one-pixel cracks between
+        triangles and narrow notches. 0 disables it.
+    progress : callable, default=None
+        ``progress(fraction, message)``.
+
+    Returns
+    -------
+    DescriptorImage
+        ``values`` interpolated barycentrically (0 where not covered),
+        ``covered``, ``domain``, ``hole``, ``face``, ``bary``, ``origin``,
+        ``pixel_size``. Pixel ``(row, col)`` is centred at
+        ``origin + pixel_size * (col, row)``; ``origin`` is one pixel below
+        and left of the uv bounding box, so the border pixels are uncovered.
+
+    Raises
+    ------
+    InvalidParameterError
+        For malformed inputs or out-of-range options.
+
+    Notes
+    -----
+    Paper section 3.2: the descriptor image ``c o psi^-1``, largest dimension
+    128 by default. ``domain`` is the covered set closed by `closing_px` and
+    with every enclosed component of its complement filled: interior holes
+    (e.g. perforations, missing scan data) belong to it, whereas a bite out
+    of the outer boundary is connected to the exterior and stays outside.
+    Folded uv triangles are rasterised in face order (the last one wins).
+    """
+    caller = "rasterize_descriptor"
+    max_size = check_int(max_size, "max_size", caller, min=16)
+    closing_px = check_int(closing_px, "closing_px", caller, min=0)
+    scale = check_float(scale, "scale", caller, min=0.0, min_exclusive=True)
+    progress = as_progress(progress)
+    F_, uv_, d_, lo, hi, edge = _prepare(F, uv, descriptor, caller)
+    if pixel_size is None:
+        pixel_size = choose_pixel_size(F_, uv_, d_, max_size=max_size, min_period_px=min_period_px,
+                                       max_pixels=max_pixels) / scale
+    pixel_size = check_float(pixel_size, "pixel_size", caller, min=0.0, min_exclusive=True)
+    extent = float((hi - lo).max())
+    if extent / pixel_size > 8192:
+        raise InvalidParameterError(
+            f"The 'pixel_size' parameter of {caller} must be a float >= {extent / 8192!r} "
+            f"(at most 8192 pixels over the uv extent). Got {pixel_size!r} instead."
+        )
+    progress(0.2, "rasterising")
+    image = _rasterize(F_, uv_, d_, lo, hi, pixel_size, closing_px)
+    progress(1.0, "descriptor image done")
+    return image

@@ -1,0 +1,315 @@
+"""Structural elements back on the surface (paper section 3.3, last step).
+
+Per-vertex element labels from the element label image, which grid labels a
+vertex, lattice node positions mapped back to the surface, and the label
+colour map (unstructured parts in blue, as in the paper's Figure 4).
+"""
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ._checks import _fail, check_float, check_mesh
+from .result import DescriptorImage, Elements
+
+__all__ = ["labels_per_vertex", "grid_per_vertex", "node_positions", "label_colors"]
+
+_BLUE = (0, 0, 255, 255)
+# Hue band kept free for the unstructured (blue) label, in turns (180..290 deg).
+_BLUE_BAND = (0.5, 0.8056)
+_GOLDEN = 0.6180339887498949
+
+
+def _as_uv(uv, name, caller):
+    uv = np.asarray(uv, dtype=float)
+    if uv.ndim != 2 or uv.shape[1] != 2:
+        _fail(name, caller, "an (n, 2) float array", f"shape {uv.shape}")
+    return uv
+
+
+def labels_per_vertex(uv, image, elements, *, flattened=None):
+    """Element label of each vertex, read from the element label image.
+
+    Parameters
+    ----------
+    uv : (n, 2) float ndarray
+        Flattened vertex coordinates; NaN rows are vertices not flattened.
+    image : DescriptorImage
+        The image the elements were grown on (its grid gives the pixels of
+        ``elements.label_image``).
+    elements : Elements
+        Validated elements (:func:`regrid.validate_elements`).
+    flattened : (n,) bool ndarray, default=None
+        Vertices that received uv; None means the rows of `uv` that are finite.
+
+    Returns
+    -------
+    (n,) int32 ndarray
+        0 unstructured (outside every element, outside the image, not
+        flattened, or the grid was not detected), k >= 1 the k-th element.
+
+    Raises
+    ------
+    InvalidParameterError
+        If an argument has the wrong type or shape, or the label image and the
+        image do not have the same shape.
+
+    Notes
+    -----
+    Each vertex takes the label of the pixel whose centre is nearest to its uv.
+    """
+    caller = "labels_per_vertex"
+    uv = _as_uv(uv, "uv", caller)
+    if not isinstance(image, DescriptorImage):
+        _fail("image", caller, "a DescriptorImage", type(image).__name__)
+    if not isinstance(elements, Elements):
+        _fail("elements", caller, "an Elements", type(elements).__name__)
+    L = np.asarray(elements.label_image)
+    if L.shape != np.shape(image.values):
+        _fail("elements", caller, f"Elements grown on an image of shape {np.shape(image.values)}",
+              f"a label image of shape {L.shape}")
+    ok = np.all(np.isfinite(uv), axis=1)
+    if flattened is not None:
+        flattened = np.asarray(flattened)
+        if flattened.shape != (len(uv),) or flattened.dtype != bool:
+            _fail("flattened", caller, f"a ({len(uv)},) bool array", f"{flattened.dtype} {flattened.shape}")
+        ok &= flattened
+    out = np.zeros(len(uv), np.int32)
+    if not getattr(elements, "detected", True) or not np.any(ok):
+        return out
+    rc = np.rint(image.uv_to_pixel(uv[ok])).astype(np.int64)
+    H, W = L.shape
+    inside = (rc[:, 0] >= 0) & (rc[:, 0] < H) & (rc[:, 1] >= 0) & (rc[:, 1] < W)
+    idx = np.nonzero(ok)[0][inside]
+    out[idx] = L[rc[inside, 0], rc[inside, 1]]
+    return out
+
+
+def grid_per_vertex(labels_per_grid):
+    """Which grid labels each vertex.
+
+    Parameters
+    ----------
+    labels_per_grid : sequence of (n,) int ndarray, or (g, n) int ndarray
+        Per-vertex labels of each grid (:func:`labels_per_vertex`), in grid
+        order; a single (n,) array is one grid.
+
+    Returns
+    -------
+    (n,) int32 ndarray
+        -1 where no grid labels the vertex (label 0 in every grid), else the
+        index of the first grid giving it a label >= 1.
+
+    Raises
+    ------
+    InvalidParameterError
+        If the labels are not integers of one length, or negative.
+    """
+    caller = "grid_per_vertex"
+    L = np.asarray(labels_per_grid)
+    if L.ndim == 1:
+        L = L[None]
+    if L.ndim != 2 or not (np.issubdtype(L.dtype, np.integer) or L.size == 0):
+        _fail("labels_per_grid", caller, "a sequence of (n,) int arrays of one length", f"shape {L.shape}")
+    if L.size and L.min() < 0:
+        _fail("labels_per_grid", caller, "labels >= 0", int(L.min()))
+    out = np.full(L.shape[1], -1, np.int32)
+    hit = L > 0
+    any_hit = hit.any(axis=0)
+    out[any_hit] = np.argmax(hit[:, any_hit], axis=0)
+    return out
+
+
+def node_positions(V, F, uv, node_uv, *, image=None, radius=None):
+    """Map lattice node positions from the uv plane back onto the surface.
+
+    Parameters
+    ----------
+    V : (n, 3) float ndarray
+        Vertex positions.
+    F : (m, 3) int ndarray
+        Triangles.
+    uv : (n, 2) float ndarray
+        Flattened vertex coordinates, NaN for vertices not flattened.
+    node_uv : (k, 2) float ndarray
+        Node positions in uv (``Grid.uv``).
+    image : DescriptorImage, default=None
+        Descriptor image over the same uv (its ``face`` map gives the
+        triangle under each node directly); None searches the triangles.
+    radius : float, default=None
+        Radius in uv of the neighbourhood fitted for a node in a hole; None
+        means twice the distance from the node to its nearest flattened
+        vertex, and at least three median uv edge lengths.
+
+    Returns
+    -------
+    xyz : (k, 3) float ndarray
+        Surface point of each node: barycentric interpolation in the flattened
+        triangle containing it, or, for a node in a hole or outside the
+        flattened triangles (a window centre), the value at the node of a
+        least-squares quadratic map uv -> xyz fitted to the flattened vertices
+        within `radius` (affine when too few). NaN when no vertex is flattened.
+    vertex : (k,) int64 ndarray
+        Nearest flattened vertex in uv (-1 when none).
+
+    Raises
+    ------
+    InvalidMeshError
+        If `V`, `F` are not a valid triangle mesh.
+    InvalidParameterError
+        If `uv` or `node_uv` has the wrong shape, or `radius` is not positive.
+    """
+    caller = "node_positions"
+    V, F = check_mesh(V, F, caller)
+    uv = _as_uv(uv, "uv", caller)
+    if len(uv) != len(V):
+        _fail("uv", caller, f"an ({len(V)}, 2) array (one row per vertex)", f"shape {uv.shape}")
+    node_uv = _as_uv(node_uv, "node_uv", caller)
+    if image is not None and not isinstance(image, DescriptorImage):
+        _fail("image", caller, "a DescriptorImage or None", type(image).__name__)
+    if radius is not None:
+        radius = check_float(radius, "radius", caller, min=0.0, min_exclusive=True)
+    k = len(node_uv)
+    xyz = np.full((k, 3), np.nan)
+    vertex = np.full(k, -1, np.int64)
+    flat = np.all(np.isfinite(uv), axis=1)
+    if k == 0 or not np.any(flat):
+        return xyz, vertex
+    fin = np.all(np.isfinite(node_uv), axis=1)
+    vids = np.nonzero(flat)[0]
+    vtree = cKDTree(uv[vids])
+    dist, nn = vtree.query(node_uv[fin])
+    vertex[fin] = vids[nn]
+    dist_all = np.full(k, np.inf)
+    dist_all[fin] = dist
+
+    faces = F[np.all(flat[F], axis=1)]
+    face_of = np.full(k, -1, np.int64)
+    bary = np.zeros((k, 3))
+    todo = np.nonzero(fin)[0]
+    if image is not None and len(todo):
+        rc = np.rint(image.uv_to_pixel(node_uv[todo])).astype(np.int64)
+        H, W = np.shape(image.values)
+        ins = (rc[:, 0] >= 0) & (rc[:, 0] < H) & (rc[:, 1] >= 0) & (rc[:, 1] < W)
+        cand = np.full(len(todo), -1, np.int64)
+        cand[ins] = np.asarray(image.face)[rc[ins, 0], rc[ins, 1]]
+        okc = (cand >= 0) & (cand < len(F))
+        if np.any(okc):
+            b = _barycentric(uv[F[cand[okc]]], node_uv[todo[okc]])
+            hit = np.all(b >= -1e-9, axis=1) & np.all(flat[F[cand[okc]]], axis=1)
+            rows = todo[okc][hit]
+            face_of[rows] = cand[okc][hit]
+            bary[rows] = b[hit]
+        todo = todo[face_of[todo] < 0]
+    if len(todo) and len(faces):
+        centroid = uv[faces].mean(axis=1)
+        ftree = cKDTree(centroid)
+        nq = min(16, len(faces))
+        _, cf = ftree.query(node_uv[todo], k=nq)
+        cf = cf.reshape(len(todo), nq)
+        tri = uv[faces[cf]]  # (t, nq, 3, 2)
+        b = _barycentric(tri.reshape(-1, 3, 2), np.repeat(node_uv[todo], nq, axis=0)).reshape(len(todo), nq, 3)
+        inside = np.all(b >= -1e-9, axis=2)
+        has = inside.any(axis=1)
+        first = np.argmax(inside, axis=1)
+        rows = todo[has]
+        face_of[rows] = -2  # marks: found in `faces`
+        sel_f = faces[cf[has, first[has]]]
+        bary[rows] = b[has, first[has]]
+        xyz[rows] = np.einsum("ka,kad->kd", bary[rows], V[sel_f])
+        todo = todo[~has]
+    direct = face_of >= 0
+    if np.any(direct):
+        xyz[direct] = np.einsum("ka,kad->kd", bary[direct], V[F[face_of[direct]]])
+
+    if len(todo):
+        e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+        e = e[flat[e[:, 0]] & flat[e[:, 1]]]
+        h = float(np.median(np.linalg.norm(uv[e[:, 0]] - uv[e[:, 1]], axis=1))) if len(e) else 0.0
+        for t in todo:  # nodes in holes are few (one per window); each is a small fit
+            rad = radius if radius is not None else max(2.0 * dist_all[t], 3.0 * h)
+            idx = vtree.query_ball_point(node_uv[t], rad)
+            if len(idx) < 12:
+                _, idx = vtree.query(node_uv[t], k=min(12, len(vids)))
+                idx = np.atleast_1d(idx)
+            xyz[t] = _local_fit(uv[vids[idx]] - node_uv[t], V[vids[idx]])
+    return xyz, vertex
+
+
+def _barycentric(tri, p):
+    """Barycentric coordinates of points p (t, 2) in triangles tri (t, 3, 2)."""
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    v0, v1, v2 = b - a, c - a, p - a
+    den = v0[:, 0] * v1[:, 1] - v1[:, 0] * v0[:, 1]
+    den = np.where(np.abs(den) > 1e-300, den, np.nan)
+    l1 = (v2[:, 0] * v1[:, 1] - v1[:, 0] * v2[:, 1]) / den
+    l2 = (v0[:, 0] * v2[:, 1] - v2[:, 0] * v0[:, 1]) / den
+    out = np.stack([1.0 - l1 - l2, l1, l2], axis=1)
+    return np.where(np.isfinite(out), out, -1.0)
+
+
+def _local_fit(d, X):
+    """Value at d = 0 of a least-squares quadratic (else affine, else mean) map d -> X."""
+    s = np.sqrt(np.mean(np.sum(d * d, axis=1))) or 1.0
+    u, v = d[:, 0] / s, d[:, 1] / s
+    designs = [np.column_stack([np.ones_like(u), u, v, u * u, u * v, v * v]),
+               np.column_stack([np.ones_like(u), u, v])]
+    for A in designs:
+        if len(d) >= A.shape[1] + 3 and np.linalg.matrix_rank(A) == A.shape[1]:
+            coef, *_ = np.linalg.lstsq(A, X, rcond=None)
+            return coef[0]
+    return X.mean(axis=0)
+
+
+def label_colors(labels):
+    """RGBA colour of each label: blue for 0, distinct non-blue colours for k >= 1.
+
+    Parameters
+    ----------
+    labels : (n,) int ndarray
+        Labels >= 0 (:func:`labels_per_vertex`).
+
+    Returns
+    -------
+    (n, 4) uint8 ndarray
+        (0, 0, 255, 255) for label 0; for k >= 1 a deterministic colour whose
+        hue steps by the golden ratio (so consecutive labels are far apart),
+        skipping the blue hues 180-290 degrees, with two alternating
+        brightness levels.
+
+    Raises
+    ------
+    InvalidParameterError
+        If `labels` is not an integer array of labels >= 0.
+    """
+    caller = "label_colors"
+    L = np.asarray(labels)
+    if L.ndim != 1 or not (np.issubdtype(L.dtype, np.integer) or L.size == 0):
+        _fail("labels", caller, "an (n,) int array", f"{L.dtype} {L.shape}")
+    L = L.astype(np.int64)
+    if L.size and L.min() < 0:
+        _fail("labels", caller, "labels >= 0", int(L.min()))
+    out = np.empty((len(L), 4), np.uint8)
+    out[:] = _BLUE
+    k = L[L > 0]
+    if len(k) == 0:
+        return out
+    t = np.mod(k * _GOLDEN, 1.0)
+    lo, hi = _BLUE_BAND
+    hue = np.where(t < lo / (1 - (hi - lo)), t * (1 - (hi - lo)), t * (1 - (hi - lo)) + (hi - lo))
+    hue = np.mod(hue, 1.0)
+    sat = np.where((k // 2) % 2 == 0, 0.85, 0.6)
+    val = np.where(k % 2 == 0, 0.95, 0.7)
+    out[L > 0, :3] = np.rint(255 * _hsv_to_rgb(hue, sat, val)).astype(np.uint8)
+    out[L > 0, 3] = 255
+    return out
+
+
+def _hsv_to_rgb(h, s, v):
+    i = np.floor(h * 6.0).astype(int) % 6
+    f = h * 6.0 - np.floor(h * 6.0)
+    p, q, t = v * (1 - s), v * (1 - f * s), v * (1 - (1 - f) * s)
+    table = np.stack([
+        np.stack([v, t, p], -1), np.stack([q, v, p], -1), np.stack([p, v, t], -1),
+        np.stack([p, q, v], -1), np.stack([t, p, v], -1), np.stack([v, p, q], -1),
+    ])  # (6, n, 3)
+    return table[i, np.arange(len(h))]

@@ -1,0 +1,772 @@
+"""Surface flattening by landmark MDS (paper section 3.1).
+
+The surface is sampled at ``m`` farthest-point landmarks, the ``m x n``
+fast-marching distance matrix from them is computed once, the landmarks are
+embedded in the plane by classical scaling followed by SMACOF (least-squares
+MDS, eq. 2-3), and every other vertex is placed by the landmark-MDS
+interpolation formula of de Silva & Tenenbaum (the paper's formula after
+eq. 3), optionally refined by a few local stress-majorisation steps against
+its nearest landmarks.
+
+Extensions over the paper, all aimed at keeping the planar metric equal to the
+intrinsic one on real scans:
+
+* distances are computed on a *denoised copy* of the surface (outlier spikes
+  replaced, a few Taubin steps), so that measurement noise does not inflate
+  geodesic lengths; the coordinates returned are for the original vertices;
+* interior holes are closed by virtual fan triangles used only for the
+  distances, so geodesics cross windows instead of bending around them;
+* landmark pairs whose geodesic runs along the (outer) boundary are dropped
+  from the stress, the topologically constrained MDS of Rosman et al. (paper
+  ref. [38]), which removes the distortion of sheets with bites out of their
+  edge; the remaining pairs are fitted by weighted SMACOF.
+"""
+
+import time
+import warnings
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse as sp
+from numba import njit, prange
+from scipy.sparse.csgraph import connected_components
+
+from . import mesh as _mesh
+from ._checks import _fail, check_bool, check_float, check_int, check_mesh
+from ._progress import as_progress, subprogress
+from .errors import RegridWarning
+from .geodesics import GeodesicSolver
+from .result import Flattening
+
+__all__ = ["flatten", "classical_scaling", "smacof", "interpolate"]
+
+# Number of vertex columns handled at once by the interpolation, per landmark
+# row: chunks hold about this many float64 entries (32 MB).
+_CHUNK_ENTRIES = 4_000_000
+
+
+# --------------------------------------------------------------------------
+# MDS building blocks
+# --------------------------------------------------------------------------
+
+
+def classical_scaling(D, n_components=2):
+    """Embed points given their pairwise distances by classical scaling.
+
+    Parameters
+    ----------
+    D : (m, m) float ndarray
+        Symmetric matrix of pairwise distances (zero diagonal).
+    n_components : int, default=2
+        Dimension of the embedding, ``1 <= n_components <= m``.
+
+    Returns
+    -------
+    (m, n_components) float64 ndarray
+        Centred coordinates ``X = V_k sqrt(Lambda_k)`` from the largest
+        eigenpairs of ``B = -1/2 J D^2 J``; a column whose eigenvalue is not
+        positive is zero.
+
+    Raises
+    ------
+    InvalidParameterError
+        If `D` is not a square finite matrix or `n_components` is out of range.
+
+    Notes
+    -----
+    The algebraic MDS that initialises SMACOF in section 3.1 of Mitra,
+    Bronstein & Bronstein (2010); it minimises the Frobenius norm of
+    ``B - X X^T`` (Torgerson scaling).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> P = np.array([[0, 0], [3, 0], [0, 4]], float)
+    >>> D = np.linalg.norm(P[:, None] - P[None], axis=2)
+    >>> X = classical_scaling(D)
+    >>> np.allclose(np.linalg.norm(X[:, None] - X[None], axis=2), D)
+    True
+    """
+    D = _check_square(D, "D", "classical_scaling")
+    m = D.shape[0]
+    k = check_int(n_components, "n_components", "classical_scaling", min=1, max=m)
+    D2 = D * D
+    # B = -1/2 J D2 J without forming J
+    row = D2.mean(axis=1)
+    B = -0.5 * (D2 - row[:, None] - row[None, :] + row.mean())
+    B = 0.5 * (B + B.T)
+    w, Q = scipy.linalg.eigh(B, subset_by_index=[m - k, m - 1])
+    w, Q = w[::-1], Q[:, ::-1]
+    return Q * np.sqrt(np.maximum(w, 0.0))[None, :]
+
+
+def _pairwise(X):
+    """(m, m) Euclidean distances between the rows of an (m, 2) array (no cancellation)."""
+    diff = X[:, None, :] - X[None, :, :]
+    return np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+
+
+def _raw_stress(D, W, E):
+    """Sum over pairs i<j of w_ij (d_ij - e_ij)^2."""
+    R = D - E
+    if W is None:
+        return 0.5 * float(np.einsum("ij,ij->", R, R))
+    return 0.5 * float(np.einsum("ij,ij,ij->", W, R, R))
+
+
+def smacof(D, X0, *, weights=None, tol=1e-5, max_iter=300):
+    """Least-squares MDS by SMACOF (Guttman transform) iterations.
+
+    Parameters
+    ----------
+    D : (m, m) float ndarray
+        Symmetric target distances (zero diagonal). Entries with zero weight
+        are ignored and may be ``inf``.
+    X0 : (m, p) float ndarray
+        Start configuration (e.g. :func:`classical_scaling`); not modified.
+    weights : (m, m) float ndarray, default=None
+        Symmetric non-negative pair weights (0/1 in :func:`flatten`); None
+        means all pairs with weight 1. The pairs of positive weight must form
+        a connected graph.
+    tol : float, default=1e-5
+        Stop when the relative stress decrease of one iteration falls below
+        `tol`.
+    max_iter : int, default=300
+        Maximum number of iterations (0 returns `X0`).
+
+    Returns
+    -------
+    X : (m, p) float64 ndarray
+        Final configuration, centred.
+    stress_history : (k + 1,) float64 ndarray
+        Normalised stress ``sqrt(sum w (d - |x_i - x_j|)^2 / sum w d^2)``
+        (Kruskal's stress-1, as ``sklearn.manifold.smacof`` with
+        ``normalized_stress=True`` reports it) of `X0` and of each of the
+        ``k`` iterations; non-increasing.
+
+    Raises
+    ------
+    InvalidParameterError
+        For badly shaped or non-finite inputs, negative weights, a
+        disconnected weight graph, or out-of-range `tol` / `max_iter`.
+
+    Notes
+    -----
+    Eq. (3) of Mitra, Bronstein & Bronstein (2010): unweighted,
+    ``X <- B(X) X / m``; weighted, ``X <- V^+ B(X) X`` with ``V = diag(W 1) - W``
+    and ``b_ij = -w_ij d_ij / |x_i - x_j|`` (de Leeuw's majorisation). Each
+    step cannot increase the stress (de Leeuw 1988); an iteration whose
+    stress rises by rounding is discarded and ends the loop, so the reported
+    history is non-increasing exactly.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> P = np.random.default_rng(0).random((20, 2))
+    >>> D = np.linalg.norm(P[:, None] - P[None], axis=2)
+    >>> X, s = smacof(D, classical_scaling(D) + 0.01)
+    >>> bool(s[-1] < 1e-3) and bool(np.all(np.diff(s) <= 0))
+    True
+    """
+    caller = "smacof"
+    tol = check_float(tol, "tol", caller, min=0.0, min_exclusive=True)
+    max_iter = check_int(max_iter, "max_iter", caller, min=0)
+    X = np.array(X0, dtype=np.float64)
+    if X.ndim != 2 or not np.all(np.isfinite(X)):
+        _fail("X0", caller, "a finite (m, p) array", f"array of shape {X.shape}")
+    m = X.shape[0]
+    D = np.asarray(D, dtype=np.float64)
+    if D.shape != (m, m):
+        _fail("D", caller, f"an ({m}, {m}) array matching X0", f"array of shape {D.shape}")
+    W = None
+    if weights is not None:
+        W = np.asarray(weights, dtype=np.float64)
+        if W.shape != (m, m) or not np.all(np.isfinite(W)) or W.min() < 0:
+            _fail("weights", caller, f"a finite non-negative ({m}, {m}) array", f"array of shape {W.shape}")
+        W = 0.5 * (W + W.T)
+        np.fill_diagonal(W, 0.0)
+        if m > 1 and connected_components(sp.csr_matrix(W > 0), directed=False)[0] > 1:
+            _fail("weights", caller, "a connected pair graph", "disconnected weights")
+        D = np.where(W > 0, D, 0.0)
+    if not np.all(np.isfinite(D)):
+        _fail("D", caller, "finite where weights are positive", "non-finite distances")
+    D = 0.5 * (D + D.T)
+    np.fill_diagonal(D, 0.0)
+    X -= X.mean(axis=0)
+    norm = _raw_stress(D, W, 0.0)
+    if norm <= 0:
+        return X, np.zeros(1)
+    if W is not None:
+        # V^+ = (V + 11^T/m)^-1 - 11^T/m for a connected weight graph
+        Vm = np.diag(W.sum(axis=1)) - W
+        Vp = np.linalg.inv(Vm + 1.0 / m) - 1.0 / m
+    E = _pairwise(X)
+    s = _raw_stress(D, W, E)
+    history = [s]
+    for _ in range(max_iter):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(E > 0, D / E, 0.0)
+        if W is not None:
+            ratio *= W
+        BX = ratio.sum(axis=1)[:, None] * X - ratio @ X
+        X_new = Vp @ BX if W is not None else BX / m
+        E_new = _pairwise(X_new)
+        s_new = _raw_stress(D, W, E_new)
+        if s_new > s:  # rounding at convergence; the theory forbids a rise
+            break
+        X, E = X_new, E_new
+        history.append(s_new)
+        decrease = (s - s_new) / s if s > 0 else 0.0
+        s = s_new
+        if decrease < tol:
+            break
+    return X, np.sqrt(np.asarray(history) / norm)
+
+
+def interpolate(landmark_distances, landmark_uv, distances, *, refine=True, n_neighbors=16, n_steps=20):
+    """Place points in the plane from their distances to embedded landmarks.
+
+    Parameters
+    ----------
+    landmark_distances : (m, m) float ndarray
+        Geodesic distances between the landmarks.
+    landmark_uv : (m, 2) float ndarray
+        Planar positions of the landmarks (classical scaling or SMACOF).
+    distances : (m, k) float ndarray
+        Geodesic distances from each landmark to each of the ``k`` points to
+        place (e.g. columns of the landmark-to-vertex matrix; float32 is
+        fine). Read in column chunks, so a large matrix is never copied whole.
+    refine : bool, default=True
+        Refine each position by `n_steps` weighted stress-majorisation steps
+        against its `n_neighbors` geodesically nearest landmarks.
+    n_neighbors : int, default=16
+        Landmarks used by the refinement, ``1 <= n_neighbors``; capped at m.
+    n_steps : int, default=20
+        Refinement steps, ``>= 0``.
+
+    Returns
+    -------
+    (k, 2) float64 ndarray
+        Planar positions.
+
+    Raises
+    ------
+    InvalidParameterError
+        For inconsistent shapes or out-of-range options.
+
+    Notes
+    -----
+    The start is the landmark-MDS formula of section 3.1,
+    ``u_j = -1/2 U^+ (delta_j - delta_bar)`` with the centred landmark
+    coordinates ``U`` and squared distances ``delta``; it is exact for
+    classical-scaling coordinates of a flat configuration, but biased for
+    SMACOF coordinates when the distances are not Euclidean. The refinement
+    minimises ``sum_k w_k (d_k - |u - u_k|)^2`` over the nearest landmarks
+    with ``w_k = 1 / max(d_k, s/10)^2`` (``s`` the median nearest-landmark
+    spacing), by the single-point Guttman update
+    ``u <- sum_k w_k (u_k + d_k (u - u_k)/|u - u_k|) / sum_k w_k``, which never
+    increases that local stress. The weights make a point at a landmark land
+    on that landmark, and keep far landmarks (whose geodesics may bend around
+    holes) from pulling it.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> P = np.random.default_rng(1).random((30, 2))
+    >>> D = np.linalg.norm(P[:, None] - P[None], axis=2)
+    >>> U = classical_scaling(D)
+    >>> bool(np.allclose(interpolate(D, U, D), U, atol=1e-6))
+    True
+    """
+    caller = "interpolate"
+    U = np.asarray(landmark_uv, dtype=np.float64)
+    if U.ndim != 2 or U.shape[1] != 2 or not np.all(np.isfinite(U)):
+        _fail("landmark_uv", caller, "a finite (m, 2) array", f"array of shape {U.shape}")
+    m = U.shape[0]
+    DL = _check_square(landmark_distances, "landmark_distances", caller)
+    if DL.shape[0] != m:
+        _fail("landmark_distances", caller, f"an ({m}, {m}) array", f"array of shape {DL.shape}")
+    Dk = np.asarray(distances)
+    if Dk.ndim != 2 or Dk.shape[0] != m:
+        _fail("distances", caller, f"an ({m}, k) array", f"array of shape {Dk.shape}")
+    refine = check_bool(refine, "refine", caller)
+    n_neighbors = min(check_int(n_neighbors, "n_neighbors", caller, min=1), m)
+    n_steps = check_int(n_steps, "n_steps", caller, min=0)
+
+    centre = U.mean(axis=0)
+    U0 = U - centre
+    P = np.linalg.pinv(U0)  # (2, m)
+    delta_bar = (DL * DL).mean(axis=0)
+    off = DL + np.diag(np.full(m, np.inf))
+    spacing = float(np.median(off.min(axis=1))) if m > 1 else 1.0
+    floor = max(spacing / 10.0, np.finfo(float).tiny)
+
+    k = Dk.shape[1]
+    out = np.empty((k, 2))
+    chunk = max(1, _CHUNK_ENTRIES // max(m, 1))
+    for lo in range(0, k, chunk):
+        hi = min(lo + chunk, k)
+        d = np.asarray(Dk[:, lo:hi], dtype=np.float64)  # (m, c)
+        x = -0.5 * (P @ (d * d - delta_bar[:, None])).T + centre  # (c, 2)
+        if refine and n_steps > 0:
+            x = _refine(x, d, U, n_neighbors, n_steps, floor)
+        out[lo:hi] = x
+    return out
+
+
+def _refine(x, d, U, n_neighbors, n_steps, floor):
+    """Weighted single-point Guttman steps against the nearest landmarks (vectorised)."""
+    m, c = d.shape
+    if n_neighbors < m:
+        nn = np.argpartition(d, n_neighbors - 1, axis=0)[:n_neighbors]  # (k, c)
+    else:
+        nn = np.broadcast_to(np.arange(m)[:, None], (m, c))
+    dk = np.take_along_axis(d, nn, axis=0)  # (k, c)
+    ok = np.isfinite(dk)
+    w = np.where(ok, 1.0 / np.maximum(dk, floor) ** 2, 0.0)
+    dk = np.where(ok, dk, 0.0)
+    wsum = w.sum(axis=0)
+    good = wsum > 0
+    w = w / np.where(good, wsum, 1.0)
+    Uk = U[nn]  # (k, c, 2)
+    base = np.einsum("kc,kcj->cj", w, Uk)
+    wd = w * dk
+    for _ in range(n_steps):
+        diff = x[None, :, :] - Uk
+        r = np.sqrt(np.einsum("kcj,kcj->kc", diff, diff))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            f = np.where(r > 0, wd / r, 0.0)
+        x = np.where(good[:, None], base + np.einsum("kc,kcj->cj", f, diff), x)
+    return x
+
+
+def _check_square(D, name, caller):
+    D = np.asarray(D, dtype=np.float64)
+    if D.ndim != 2 or D.shape[0] != D.shape[1] or D.shape[0] == 0 or not np.all(np.isfinite(D)):
+        _fail(name, caller, "a finite square (m, m) array", f"array of shape {D.shape}")
+    return D
+
+
+# --------------------------------------------------------------------------
+# Surface preparation: cleaning, denoising, hole closing
+# --------------------------------------------------------------------------
+
+
+def _row_median(A, values):
+    """Median of ``values`` over the column pattern of each row of CSR ``A`` (NaN for empty rows)."""
+    A = A.tocsr()
+    indptr = A.indptr
+    counts = np.diff(indptr)
+    rows = np.repeat(np.arange(A.shape[0]), counts)
+    vals = values[A.indices]
+    order = np.lexsort((vals, rows))
+    vals = vals[order]
+    lo = indptr[:-1] + (counts - 1) // 2
+    hi = indptr[:-1] + counts // 2
+    med = np.full(A.shape[0], np.nan)
+    has = counts > 0
+    med[has] = 0.5 * (vals[lo[has]] + vals[hi[has]])
+    return med
+
+
+class _Normals:
+    """Area-weighted vertex normals through a precomputed face-to-vertex incidence matrix."""
+
+    def __init__(self, F, n):
+        m = len(F)
+        self.F = F
+        self.incidence = sp.csr_matrix(
+            (np.ones(3 * m), (F.ravel(), np.repeat(np.arange(m), 3))), shape=(n, m)
+        )
+
+    def __call__(self, X):
+        F = self.F
+        Nf = np.cross(X[F[:, 1]] - X[F[:, 0]], X[F[:, 2]] - X[F[:, 0]])
+        N = self.incidence @ Nf
+        length = np.linalg.norm(N, axis=1, keepdims=True)
+        return N / np.where(length > 0, length, 1.0)
+
+
+def _denoise(V, F, *, n_steps, spike_factor=4.0, lam=0.5, mu=-0.53):
+    """Copy of ``V`` with outlier spikes removed and ``n_steps`` normal Taubin steps applied.
+
+    The offset of a vertex is its position minus the mean of its neighbours;
+    its normal component ``a`` measures how far the vertex sticks out of the
+    surface. A vertex is a spike when ``|a|`` exceeds ``spike_factor`` times a
+    robust local scale: the median of ``|a|`` over its neighbours, capped at
+    three times its median over the mesh (so that the inflated offsets of a
+    spike's own neighbours cannot hide it). A spike loses its normal offset
+    (it moves onto its neighbour mean along the normal).
+
+    Then ``n_steps`` Taubin lambda/mu steps are applied with each step's
+    displacement projected onto the vertex normal: tangential motion would
+    shrink the boundary and drift vertices inside the surface, moving them
+    away from the point whose uv they receive. Normals come from an
+    umbrella-smoothed copy first (spikes do not tilt them), then from the
+    current iterate, refreshed every few steps.
+    """
+    n = len(V)
+    A = _mesh.vertex_adjacency(F, n)
+    valence = np.asarray(A.sum(axis=1)).ravel()
+    has = valence > 0
+    M = sp.diags(np.where(has, 1.0 / np.maximum(valence, 1), 0.0)) @ A
+    normals = _Normals(F, n)
+    N = normals(M @ (M @ (M @ V)))
+    offset = V - M @ V
+    a = np.einsum("ij,ij->i", offset, N)
+    h = _mesh.mean_edge_length(V, F)
+    local = _row_median(A, np.abs(a))
+    scale = np.minimum(np.where(np.isfinite(local), local, 0.0), 3.0 * float(np.median(np.abs(a[has]))))
+    scale = np.maximum(scale, 1e-6 * h)
+    spike = has & (np.abs(a) > spike_factor * scale)
+    X = np.array(V, dtype=np.float64)
+    X[spike] -= a[spike, None] * N[spike]
+    import os
+    mode = os.environ.get("DNMODE", "A")
+    if mode == "A":
+      for step in range(n_steps):
+        if step % 5 == 0:
+            N = normals(M @ (M @ X))
+        for weight in (lam, mu):
+            d = np.einsum("ij,ij->i", M @ X - X, N)
+            X[has] += weight * d[has, None] * N[has]
+    else:
+        X0 = X.copy()
+        for step in range(n_steps):
+            for weight in (lam, mu):
+                X[has] += weight * (M @ X - X)[has]
+        N = normals(X)
+        X = X0 + np.einsum("ij,ij->i", X - X0, N)[:, None] * N
+    shift = np.linalg.norm(X - V, axis=1)
+    a_after = np.einsum("ij,ij->i", X - M @ X, normals(X))
+    stats = {
+        "roughness_before": float(np.median(np.abs(a[has]))) / h,
+        "roughness_after": float(np.median(np.abs(a_after[has]))) / h,
+        "n_spikes": int(np.count_nonzero(spike)),
+        "n_taubin_steps": int(n_steps),
+        "rms_shift": float(np.sqrt(np.mean(shift**2))),
+        "max_shift": float(shift.max()) if n else 0.0,
+    }
+    return X, stats
+
+
+def _close_holes(V, F, loops):
+    """Fan every inner loop to a virtual centroid vertex.
+
+    ``loops`` are the boundary loops; the outer one is the loop of the
+    largest 3D length. Returns ``(V_closed, F_closed, outer_loops, n_closed)``
+    with the virtual vertices appended after the real ones.
+    """
+    if len(loops) <= 1:
+        return V, F, list(loops), 0
+    lengths = [np.linalg.norm(V[lp] - V[np.roll(lp, -1)], axis=1).sum() for lp in loops]
+    outer = int(np.argmax(lengths))
+    inner = [lp for i, lp in enumerate(loops) if i != outer and len(lp) >= 3]
+    if not inner:
+        return V, F, list(loops), 0
+    n = len(V)
+    centres = np.array([V[lp].mean(axis=0) for lp in inner])
+    fans = []
+    for i, lp in enumerate(inner):  # one short vectorised step per hole
+        c = n + i
+        # boundary half-edges run a -> b in face orientation; the fill face is (b, a, c)
+        fans.append(np.c_[np.roll(lp, -1), lp, np.full(len(lp), c)])
+    Vc = np.concatenate([V, centres])
+    Fc = np.concatenate([F, np.concatenate(fans)]).astype(np.int64)
+    others = [lp for i, lp in enumerate(loops) if i == outer or len(lp) < 3]
+    return Vc, Fc, others, len(inner)
+
+
+@njit(parallel=True, cache=True)
+def _touching_pairs(Db, DL, radius, eps):
+    """(m, m) bool: pairs (i, j) with a boundary vertex p, farther than `radius` from both,
+    such that ``Db[i, p] + Db[j, p] <= DL[i, j] (1 + eps)``."""
+    m, b = Db.shape
+    out = np.zeros((m, m), np.bool_)
+    for i in prange(m):
+        for j in range(i + 1, m):
+            limit = DL[i, j] * (1.0 + eps)
+            for p in range(b):
+                a = Db[i, p]
+                c = Db[j, p]
+                if a > radius and c > radius and a + c <= limit:
+                    out[i, j] = True
+                    break
+    return out
+
+
+def _kept_pairs(Db, DL, radius, eps):
+    """(m, m) bool, symmetric: landmark pairs kept by the topological constraint.
+
+    Pair (i, j) is dropped when its geodesic touches the boundary away from
+    its end points: some boundary vertex p with ``d(i, p), d(j, p) > radius``
+    has ``d(i, p) + d(p, j) <= d(i, j) (1 + eps)``.
+    """
+    touching = _touching_pairs(np.ascontiguousarray(Db, dtype=np.float64), DL, float(radius), float(eps))
+    touching |= touching.T
+    keep = ~touching
+    np.fill_diagonal(keep, False)
+    return keep
+
+
+# --------------------------------------------------------------------------
+# flatten
+# --------------------------------------------------------------------------
+
+
+def flatten(
+    V,
+    F,
+    *,
+    n_landmarks=500,
+    seed=0,
+    close_holes=True,
+    constrained=True,
+    denoise=True,
+    tol=1e-5,
+    max_iter=300,
+    refine_interpolation=True,
+    n_denoise_steps=10,
+    constraint_tol=0.01,
+    n_neighbors=16,
+    progress=None,
+):
+    """Flatten a surface into the plane by landmark MDS.
+
+    Parameters
+    ----------
+    V : (n, 3) float ndarray
+        Vertex positions.
+    F : (m, 3) int ndarray
+        Triangles, zero-based indices into `V`.
+    n_landmarks : int, default=500
+        Farthest-point landmarks, ``3 <= n_landmarks <=`` vertices of the
+        flattened (largest) component. The paper uses 500.
+    seed : int, default=0
+        Seed of the random first landmark.
+    close_holes : bool, default=True
+        Close every inner boundary loop (all but the one of largest 3D
+        length) with virtual fan triangles, used only for the geodesics, so
+        that distances cross holes instead of bending around them.
+    constrained : bool, default=True
+        Drop landmark pairs whose geodesic runs along the boundary left open
+        (topologically constrained MDS, Rosman et al.) and fit the rest by
+        weighted SMACOF.
+    denoise : bool, default=True
+        Compute the geodesics on a denoised copy: spikes replaced by their
+        neighbour mean, then `n_denoise_steps` Taubin steps.
+    tol : float, default=1e-5
+        SMACOF stops when the relative stress decrease of one iteration is
+        below `tol`.
+    max_iter : int, default=300
+        Maximum SMACOF iterations (0: classical scaling only).
+    refine_interpolation : bool, default=True
+        Refine the interpolated vertices by local stress majorisation
+        against their `n_neighbors` nearest landmarks (see
+        :func:`interpolate`).
+    n_denoise_steps : int, default=10
+        Taubin lambda/mu steps of the denoised copy, ``>= 0``.
+    constraint_tol : float, default=0.01
+        Relative slack ``eps`` of the boundary criterion
+        ``d(i, bd) + d(j, bd) <= d(i, j) (1 + eps)``; it absorbs the first-order
+        fast-marching error (about 1%).
+    n_neighbors : int, default=16
+        Landmarks used per vertex by the interpolation refinement.
+    progress : callable, default=None
+        ``progress(fraction, message)``.
+
+    Returns
+    -------
+    Flattening
+        ``uv`` (n, 2), NaN on vertices outside the largest component;
+        ``landmarks``, ``landmark_uv``, ``stress`` (normalised, entry 0 the
+        classical-scaling start), ``distortion`` (lower is better),
+        ``flattened``, ``edge_length``; ``timings`` in seconds for
+        ``prepare``, ``solver``, ``fps``, ``distances``, ``classical``,
+        ``smacof``, ``interpolation``; ``info`` with ``n_pairs_dropped``,
+        ``n_pairs``, ``n_holes_closed``, ``denoise`` (dict: ``n_spikes``,
+        ``n_taubin_steps``, ``rms_shift``, ``max_shift``), ``iterations``,
+        ``n_vertices_dropped``, ``n_duplicates_merged``, ``landmark_spacing``,
+        ``interpolation_error`` (largest distance of an interpolated landmark
+        from its SMACOF position, relative to ``landmark_spacing``).
+
+    Raises
+    ------
+    InvalidMeshError
+        For unusable `V, F` (empty, non-finite, bad indices).
+    InvalidParameterError
+        For out-of-range options, e.g. more landmarks than vertices.
+
+    Warns
+    -----
+    RegridWarning
+        When vertices outside the largest component are left unflattened.
+
+    Notes
+    -----
+    Section 3.1 of Mitra, Bronstein & Bronstein (2010): FPS landmarks
+    (eq. 1), fast-marching distances, classical scaling, SMACOF (eq. 2-3),
+    landmark interpolation.
+
+    Distances to the boundary ``d(., bd)`` for the constraint are read off
+    the landmark rows of the fast-marching matrix (minimum over the boundary
+    vertices), so they carry the same discretisation error as ``d(i, j)``,
+    which ``constraint_tol`` absorbs; a multi-source edge Dijkstra would
+    overestimate them by the 2-8% of graph paths. The constraint as stated
+    drops every pair of a landmark lying on the boundary (``d(i, bd) = 0``),
+    which would leave FPS's many boundary landmarks unconstrained; pairs
+    shorter than twice the landmark covering radius are therefore always
+    kept (a geodesic that short bends around at most a notch of that size).
+    Classical scaling uses all pairs (a sane start even when many are
+    dropped); SMACOF uses the kept ones.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy.spatial import Delaunay
+    >>> P = np.random.default_rng(0).random((400, 2))
+    >>> V = np.c_[P, np.zeros(len(P))]
+    >>> res = flatten(V, Delaunay(P).simplices, n_landmarks=40)
+    >>> res.uv.shape, bool(res.distortion < 0.02)
+    ((400, 2), True)
+    """
+    caller = "flatten"
+    t_start = time.perf_counter()
+    V, F = check_mesh(V, F, caller)
+    n_landmarks = check_int(n_landmarks, "n_landmarks", caller, min=3)
+    seed = check_int(seed, "seed", caller, min=0)
+    close_holes = check_bool(close_holes, "close_holes", caller)
+    constrained = check_bool(constrained, "constrained", caller)
+    denoise = check_bool(denoise, "denoise", caller)
+    tol = check_float(tol, "tol", caller, min=0.0, min_exclusive=True)
+    max_iter = check_int(max_iter, "max_iter", caller, min=0)
+    refine_interpolation = check_bool(refine_interpolation, "refine_interpolation", caller)
+    n_denoise_steps = check_int(n_denoise_steps, "n_denoise_steps", caller, min=0)
+    constraint_tol = check_float(constraint_tol, "constraint_tol", caller, min=0.0)
+    n_neighbors = check_int(n_neighbors, "n_neighbors", caller, min=1)
+    report = as_progress(progress)
+    timings = {}
+    n = V.shape[0]
+
+    # -- cleaning: merge exact duplicates, keep the largest component --------
+    Vm, Fm, merged_of = _mesh.merge_duplicate_vertices(V, F)
+    n_merged = n - len(Vm)
+    if len(Fm) == 0:
+        _fail("V", caller, "a mesh with at least one non-degenerate face", "only degenerate faces")
+    comp = _mesh.largest_component(Fm, len(Vm))
+    Vc, Fc, comp_to_merged = _mesh.submesh(Vm, Fm, comp)
+    nc = len(Vc)
+    n_landmarks = check_int(n_landmarks, "n_landmarks", caller, min=3, max=nc)
+    index_in_comp = np.full(len(Vm), -1, np.int64)
+    index_in_comp[comp_to_merged] = np.arange(nc)
+    comp_of = index_in_comp[merged_of]  # original vertex -> component vertex or -1
+    flattened = comp_of >= 0
+    n_dropped = int(n - np.count_nonzero(flattened))
+    if n_dropped:
+        warnings.warn(
+            f"flatten: {n_dropped} of {n} vertices lie outside the largest connected component "
+            "and are not flattened (their uv is NaN).",
+            RegridWarning,
+            stacklevel=2,
+        )
+    edge_length = _mesh.mean_edge_length(Vc, Fc)
+
+    # -- denoised copy and closed holes (geodesics only) ---------------------
+    if denoise:
+        Vd, denoise_stats = _denoise(Vc, Fc, n_steps=n_denoise_steps)
+    else:
+        Vd, denoise_stats = Vc, {"n_spikes": 0, "n_taubin_steps": 0, "rms_shift": 0.0, "max_shift": 0.0}
+    loops = _mesh.boundary_loops(Fc)
+    if close_holes:
+        Vg, Fg, open_loops, n_closed = _close_holes(Vd, Fc, loops)
+    else:
+        Vg, Fg, open_loops, n_closed = Vd, Fc, loops, 0
+    timings["prepare"] = time.perf_counter() - t_start
+    report(0.02, "flatten: surface prepared")
+
+    # -- landmarks and the one distance matrix -------------------------------
+    t = time.perf_counter()
+    solver = GeodesicSolver(Vg, Fg)
+    timings["solver"] = time.perf_counter() - t
+    report(0.08, "flatten: geodesic solver built")
+    t = time.perf_counter()
+    # virtual hole centres must not become landmarks: sample a few extra and skip them
+    n_ask = min(n_landmarks + n_closed, len(Vg))
+    fps = solver.farthest_point_sampling(n_ask, seed=seed, progress=subprogress(progress, 0.08, 0.12))
+    real = fps.indices < nc
+    landmarks = fps.indices[real][:n_landmarks].astype(np.int64)
+    radius = fps.radius[real][:n_landmarks]
+    timings["fps"] = time.perf_counter() - t
+    t = time.perf_counter()
+    D = solver.distances(landmarks, out_dtype=np.float32, progress=subprogress(progress, 0.12, 0.8))
+    Dv = D[:, :nc]  # a view: virtual vertices are the last columns
+    timings["distances"] = time.perf_counter() - t
+    m = n_landmarks
+    DL = np.asarray(Dv[:, landmarks], dtype=np.float64)
+    DL = 0.5 * (DL + DL.T)
+    np.fill_diagonal(DL, 0.0)
+    if not np.all(np.isfinite(DL)):  # cannot happen on one component; guard the algebra
+        DL = np.where(np.isfinite(DL), DL, np.nanmax(DL[np.isfinite(DL)]))
+
+    # -- classical scaling, topological constraint, SMACOF -------------------
+    t = time.perf_counter()
+    X0 = classical_scaling(DL, 2)
+    timings["classical"] = time.perf_counter() - t
+    t = time.perf_counter()
+    weights = None
+    n_pairs = m * (m - 1) // 2
+    n_pairs_dropped = 0
+    spacing = float(np.median(np.where(np.eye(m, dtype=bool), np.inf, DL).min(axis=1)))
+    boundary = np.unique(np.concatenate(open_loops)) if open_loops else np.empty(0, np.int64)
+    if constrained and len(boundary):
+        keep = _kept_pairs(Dv[:, boundary], DL, float(radius[-1]), constraint_tol)
+        n_pairs_dropped = n_pairs - int(np.count_nonzero(np.triu(keep, 1)))
+        if n_pairs_dropped:
+            if connected_components(sp.csr_matrix(keep), directed=False)[0] == 1:
+                weights = keep.astype(np.float64)
+            else:  # the kept pairs split the landmarks: constraint unusable
+                n_pairs_dropped = 0
+    U, stress = smacof(DL, X0, weights=weights, tol=tol, max_iter=max_iter)
+    timings["smacof"] = time.perf_counter() - t
+    report(0.85, "flatten: landmarks embedded")
+
+    # -- interpolation of every vertex ---------------------------------------
+    t = time.perf_counter()
+    uv_comp = interpolate(DL, U, Dv, refine=refine_interpolation, n_neighbors=n_neighbors)
+    check = uv_comp[landmarks]
+    interp_err = float(np.linalg.norm(check - U, axis=1).max() / spacing) if spacing > 0 else 0.0
+    uv_comp[landmarks] = U
+    timings["interpolation"] = time.perf_counter() - t
+    idx = np.flatnonzero(flattened)
+    orig_of_comp = np.full(nc, n, np.int64)
+    np.minimum.at(orig_of_comp, comp_of[idx], idx)  # first original vertex of each merged one
+    uv = np.full((n, 2), np.nan)
+    uv[flattened] = uv_comp[comp_of[flattened]]
+
+    E = _pairwise(U)
+    W = weights if weights is not None else 1.0 - np.eye(m)
+    distortion = float(np.sqrt(np.sum(W * (E - DL) ** 2) / max(np.sum(W * DL**2), np.finfo(float).tiny)))
+    timings["total"] = time.perf_counter() - t_start
+    report(1.0, "flatten: done")
+    info = {
+        "n_pairs": n_pairs,
+        "n_pairs_dropped": int(n_pairs_dropped),
+        "n_holes_closed": int(n_closed),
+        "denoise": denoise_stats,
+        "iterations": int(len(stress) - 1),
+        "n_vertices_dropped": n_dropped,
+        "n_duplicates_merged": int(n_merged),
+        "landmark_spacing": spacing,
+        "interpolation_error": interp_err,
+    }
+    return Flattening(
+        uv=uv,
+        landmarks=orig_of_comp[landmarks],
+        landmark_uv=U,
+        stress=stress,
+        distortion=distortion,
+        flattened=flattened,
+        edge_length=edge_length,
+        timings=timings,
+        info=info,
+    )

@@ -1,0 +1,248 @@
+"""The ``regrid`` command: help/docs consistency, error paths, end-to-end runs of the real pipeline."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from regrid.filters import REGISTRY, io
+from regrid.filters.cli import build_parser, main
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+SCRIPTS = os.path.join(ROOT, "meshlab_scripts")
+FAST = ["--n-landmarks", "150", "--quiet"]
+
+
+def _help(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv + ["--help"])
+    assert exc.value.code == 0
+    return capsys.readouterr().out
+
+
+def _subcommands():
+    return sorted(build_parser()._subparsers._group_actions[0].choices)
+
+
+def test_console_script_help():
+    out = subprocess.run([sys.executable, "-m", "regrid.filters", "--help"], capture_output=True, text=True)
+    assert out.returncode == 0
+    for cmd in ("detect", "synth", "demo", "filters", "apply", "run", "batch", "export-mlx", "docs"):
+        assert cmd in out.stdout
+
+
+@pytest.mark.parametrize("cmd", ["detect", "synth", "demo", "filters", "docs", "run", "batch", "export-mlx", "apply"])
+def test_every_subcommand_has_help(cmd, capsys):
+    assert cmd in _subcommands()
+    out = _help([cmd], capsys)
+    assert "usage: regrid " + cmd in out
+
+
+@pytest.mark.parametrize("name", list(REGISTRY))
+def test_apply_help_lists_every_param_as_in_docs(name, capsys):
+    out = _help(["apply", name], capsys)
+    doc = open(os.path.join(ROOT, "docs", "filters.md")).read()
+    for p in REGISTRY[name].params:
+        flag = "--" + p.name.replace("_", "-")
+        assert flag in out and p.help.split(";")[0][:30] in " ".join(out.split())
+        assert f"| `{p.name}` | `{flag}` |" in doc
+
+
+def test_detect_help_has_detect_params(capsys):
+    out = _help(["detect"], capsys)
+    for flag in ("--n-landmarks", "--seed", "--report", "--figure", "--quiet", "--debug", "--prepare",
+                 "--no-prepare", "--target-vertices", "--export-mlx"):
+        assert flag in out
+
+
+def test_docs_are_current(tmp_path):
+    from regrid.filters import docs
+
+    assert open(os.path.join(ROOT, "docs", "filters.md")).read() == docs.markdown(), \
+        "docs/filters.md is stale: run `regrid docs`"
+    assert main(["docs", "-o", str(tmp_path / "f.md"), "--quiet"]) == 0
+    assert (tmp_path / "f.md").read_text() == docs.markdown()
+
+
+def test_filters_lists_every_filter_and_param(capsys):
+    assert main(["filters"]) == 0
+    out = capsys.readouterr().out
+    for f in REGISTRY.values():
+        assert f.name in out and f.label in out
+        for p in f.params:
+            assert f"    {p.name} : " in out
+    assert main(["filters", "--markdown"]) == 0
+    assert capsys.readouterr().out.startswith("# regrid filter reference")
+
+
+@pytest.mark.parametrize("make,match", [
+    (lambda d: d / "missing.ply", r"missing\.ply: no such file\."),
+    (lambda d: _w(d / "m.txt", "x"), r"m\.txt: unsupported mesh file extension '\.txt'"),
+    (lambda d: _w(d / "t.ply", "ply\nformat binary_little_endian 1.0\nelement vertex 10\nproperty float x\n"
+                              "property float y\nproperty float z\nend_header\n\x00\x01"),
+     r"t\.ply: unreadable or truncated PLY file"),
+    (lambda d: _cloud(d), r"c\.ply: mesh has 0 faces \(a point cloud\)"),
+    (lambda d: _nan(d), r"n\.ply: 1 of 3 vertices have NaN"),
+    (lambda d: _w(d / "e.ply", "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\n"
+                              "property float z\nend_header\n"), r"e\.ply: mesh is empty"),
+])
+def test_detect_input_errors_exit_2_without_output(tmp_path, capsys, make, match):
+    inp = make(tmp_path)
+    out = tmp_path / "out" / "o.ply"
+    out.parent.mkdir()
+    rc = main(["detect", str(inp), "-o", str(out), "--report", str(tmp_path / "out" / "r.json")] + FAST)
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert __import__("re").search(match, err), err
+    assert os.listdir(out.parent) == []
+
+
+def test_wrong_output_extension_and_bad_param(tmp_path, capsys, plate):
+    V, F = plate
+    io.write_ply(tmp_path / "p.ply", V, F)
+    assert main(["detect", str(tmp_path / "p.ply"), "-o", str(tmp_path / "o.obj")] + FAST) == 2
+    assert "o.obj: unsupported output mesh extension '.obj'" in capsys.readouterr().err
+    assert main(["detect", str(tmp_path / "p.ply"), "-o", str(tmp_path / "o.ply"), "--n-landmarks", "x"]) == 2
+    assert "The 'n_landmarks' parameter of compute_regularity_labels_per_vertex must be an int" \
+        in capsys.readouterr().err
+    assert not (tmp_path / "o.ply").exists()
+    _w(tmp_path / "bad.mlx", "<FilterScript><oops></FilterScript>")
+    assert main(["run", str(tmp_path / "bad.mlx"), str(tmp_path / "p.ply"), "-o", str(tmp_path / "o.ply")]) == 2
+    assert "bad.mlx: not a valid XML file" in capsys.readouterr().err
+    assert not (tmp_path / "o.ply").exists()
+
+
+def test_debug_shows_traceback(tmp_path, capsys):
+    assert main(["detect", str(tmp_path / "missing.ply"), "-o", str(tmp_path / "o.ply"), "--debug"]) == 2
+    assert "Traceback" in capsys.readouterr().err
+
+
+def test_synth_writes_mesh_and_truth(tmp_path, capsys):
+    assert main(["synth", "square", "-o", str(tmp_path / "s.ply"), "--truth", str(tmp_path / "t.json"),
+                 "--n-vertices", "3000", "--quiet"]) == 0
+    m = io.read_mesh(tmp_path / "s.ply")
+    truth = json.loads((tmp_path / "t.json").read_text())
+    assert abs(len(m.V) - 3000) < 0.2 * 3000 and truth["name"] == "square"
+    assert main(["synth", "squar", "-o", str(tmp_path / "x.ply")]) == 2
+    assert "did you mean 'square'" in capsys.readouterr().err
+
+
+def _w(path, text):
+    path.write_text(text)
+    return path
+
+
+def _cloud(d):
+    io.write_ply(d / "c.ply", np.random.default_rng(0).random((10, 3)), np.zeros((0, 3), int))
+    return d / "c.ply"
+
+
+def _nan(d):
+    V = np.array([[0, 0, 0], [1, 0, 0], [np.nan, 1, 0]])
+    io.write_ply(d / "n.ply", V, np.array([[0, 1, 2]]), normals=np.zeros((3, 3)))
+    return d / "n.ply"
+
+
+# ---------------------------------------------------------- end to end (real pipeline)
+@pytest.fixture(scope="module")
+def detected(square_mesh, tmp_path_factory):
+    """One real `regrid detect` run on the ~10K-vertex 'square' shape, shared by the tests below."""
+    path, shape = square_mesh
+    out = tmp_path_factory.mktemp("detect")
+    rc = main(["detect", str(path), "-o", str(out / "l.ply"), "--report", str(out / "r.json"),
+               "--figure", str(out / "stages.png"), "--export-mlx", str(out / "d.mlx")] + FAST)
+    return rc, out, path, shape
+
+
+def test_detect_end_to_end(detected):
+    rc, out, path, shape = detected
+    assert rc == 0
+    m = io.read_mesh(out / "l.ply")
+    labels = m.attributes["label"]
+    assert len(labels) == len(shape.V)
+    np.testing.assert_array_equal(m.attributes["quality"], labels)
+    rep = json.loads((out / "r.json").read_text())
+    assert set(rep) == {"version", "input", "grids", "timings", "parameters"} and rep["version"] == 1
+    assert rep["input"] == {"path": str(path), "vertices": len(shape.V), "faces": len(shape.F)}
+    assert "total" in rep["timings"] and rep["parameters"]["n_landmarks"] == 150
+    n_truth = len(shape.truth()["nodes_flat"])
+    assert len(rep["grids"]) >= 1
+    g = rep["grids"][0]
+    assert set(g) >= {"generators", "generator_lengths", "angle_deg", "confidence", "nodes", "elements"}
+    assert set(g["nodes"][0]) >= {"ij", "uv", "xyz", "vertex", "score"}
+    # the square lattice has |t1| = |t2| = 10 mm at 90 degrees (synthetic.make docs); 5 % tolerance
+    assert np.allclose(sorted(g["generator_lengths"]), [10, 10], rtol=0.05)
+    assert abs(g["angle_deg"] - 90) < 5
+    # at least half the bumps become elements, each a distinct label in the PLY
+    assert g["elements"] >= n_truth // 2 and len(np.unique(labels[labels > 0])) == g["elements"]
+    assert (out / "stages.png").stat().st_size > 1000
+    assert sorted(os.listdir(out)) == ["d.mlx", "l.ply", "r.json", "stages.png"]   # no temp files left
+
+
+def test_exported_mlx_reproduces_labels(detected, tmp_path):
+    rc, out, path, _ = detected
+    assert rc == 0
+    assert main(["run", str(out / "d.mlx"), str(path), "-o", str(tmp_path / "again.ply"), "--quiet"]) == 0
+    a = io.read_mesh(out / "l.ply").attributes["label"]
+    b = io.read_mesh(tmp_path / "again.ply").attributes["label"]
+    np.testing.assert_array_equal(a, b)
+
+
+def test_shipped_detect_script(detected, tmp_path):
+    _, out, path, shape = detected
+    assert main(["run", os.path.join(SCRIPTS, "detect.mlx"), str(path), "-o", str(tmp_path / "d.ply"),
+                 "--report", str(tmp_path / "r.json"), "--quiet"]) == 0
+    labels = io.read_mesh(tmp_path / "d.ply").attributes["label"]
+    n_truth = len(shape.truth()["nodes_flat"])
+    assert len(np.unique(labels[labels > 0])) >= n_truth // 2      # header: labels 1..N on the bumps
+    rep = json.loads((tmp_path / "r.json").read_text())
+    assert [s["kind"] for s in rep["steps"]] == ["meshlab", "meshlab", "regrid"]
+
+
+def test_shipped_noisy_script(tmp_path):
+    from regrid import synthetic
+
+    shape = synthetic.make("gaussian_noise", n_vertices=10_000, seed=0)
+    io.write_ply(tmp_path / "n.ply", shape.V, shape.F)
+    assert main(["run", os.path.join(SCRIPTS, "detect_noisy.mlx"), str(tmp_path / "n.ply"),
+                 "-o", str(tmp_path / "o.ply"), "--quiet"]) == 0
+    labels = io.read_mesh(tmp_path / "o.ply").attributes["label"]
+    assert len(np.unique(labels[labels > 0])) >= len(shape.truth()["nodes_flat"]) // 2
+
+
+def test_shipped_clean_resample_script(tmp_path, plate):
+    V, F = plate
+    # a raw scan: duplicated vertices, an unreferenced vertex and a tiny floating piece
+    V2 = np.vstack([V, V[:5], [[100, 100, 100]], [[50, 50, 0], [50.5, 50, 0], [50, 50.5, 0]]])
+    F2 = np.vstack([F, [[len(V) + 6, len(V) + 7, len(V) + 8]]])
+    io.write_ply(tmp_path / "raw.ply", V2, F2)
+    assert main(["run", os.path.join(SCRIPTS, "clean_resample.mlx"), str(tmp_path / "raw.ply"),
+                 "-o", str(tmp_path / "c.ply"), "--report", str(tmp_path / "r.json"), "--quiet"]) == 0
+    m = io.read_mesh(tmp_path / "c.ply")
+    assert abs(len(m.V) - 20000) <= 0.15 * 20000                  # header: 20000 within 15 %
+    assert m.V[:, 0].max() < 41                                  # far piece and stray vertex gone
+    assert len(np.unique(m.F)) == len(m.V)                       # nothing unreferenced
+
+
+def test_batch_with_a_failing_file_and_skip(detected, tmp_path, capsys):
+    _, _, path, _ = detected
+    src = tmp_path / "in"
+    src.mkdir()
+    os.symlink(path, src / "a.ply")
+    (src / "broken.ply").write_text("ply\ngarbage")
+    out = tmp_path / "out"
+    rc = main(["batch", str(src), "-o", str(out), "--script", os.path.join(SCRIPTS, "detect.mlx")] + ["--quiet"])
+    assert rc == 1                                               # one failed, the other finished
+    summary = json.loads((out / "summary.json").read_text())
+    status = {os.path.basename(r["input"]): r["status"] for r in summary["files"]}
+    assert status == {"a.ply": "ok", "broken.ply": "failed"}
+    assert sorted(os.listdir(out)) == ["a.json", "a.ply", "summary.json"]
+    mtime = os.stat(out / "a.ply").st_mtime_ns
+    main(["batch", str(src), "-o", str(out), "--quiet"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert {os.path.basename(r["input"]): r["status"] for r in summary["files"]}["a.ply"] == "skipped"
+    assert os.stat(out / "a.ply").st_mtime_ns == mtime

@@ -1,0 +1,121 @@
+"""Tests of regrid.descriptor (paper section 3.2, eq. 4 and the descriptor c)."""
+
+import numpy as np
+import pytest
+from scipy.spatial import Delaunay, cKDTree
+
+from regrid.descriptor import compute_descriptor, default_n_smooth
+from regrid.errors import InvalidMeshError, InvalidParameterError
+
+SEED = 20100726
+
+
+def _sheet(size, n, seed=SEED):
+    """Irregular triangulation of a size x size square: jittered grid + Delaunay."""
+    rng = np.random.default_rng(seed)
+    h = size / np.sqrt(n)
+    k = int(round(size / h)) + 1
+    x, y = np.meshgrid(np.linspace(0, size, k), np.linspace(0, size, k))
+    P = np.c_[x.ravel(), y.ravel()]
+    inner = np.all((P > 0) & (P < size), axis=1)
+    P[inner] += rng.uniform(-0.35, 0.35, (inner.sum(), 2)) * h
+    return P, Delaunay(P).simplices
+
+
+def _bumps(P, nodes, radius):
+    d, _ = cKDTree(nodes).query(P)
+    return np.exp(-0.5 * (d / (radius / 2)) ** 2) * (d < 2 * radius)
+
+
+def _square_nodes(pitch, size):
+    g = np.arange(pitch / 2, size, pitch)
+    return np.array(np.meshgrid(g, g)).reshape(2, -1).T
+
+
+def _auc(pos, neg):
+    """Probability that a random positive exceeds a random negative."""
+    x = np.r_[pos, neg]
+    r = np.argsort(np.argsort(x)) + 1
+    return (r[: len(pos)].sum() - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg))
+
+
+@pytest.fixture(scope="module")
+def stamped():
+    P, F = _sheet(200.0, 12000)
+    z = _bumps(P, _square_nodes(10.0, 200.0), 3.0)  # 10 mm lattice of 1 mm high bumps
+    return np.c_[P, z], F, z
+
+
+def test_invariant_to_rigid_motion_and_permutation(stamped):
+    V, F, _ = stamped
+    c = compute_descriptor(V, F)
+    rng = np.random.default_rng(SEED)
+    Q, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+    if np.linalg.det(Q) < 0:  # a proper rotation keeps the face orientation
+        Q[:, 0] *= -1
+    perm = rng.permutation(len(V))
+    inv = np.argsort(perm)
+    V2 = V[perm] @ Q.T + np.array([40.0, -7.0, 300.0])
+    F2 = inv[F]
+    c2 = compute_descriptor(V2, F2)
+    # linear smoothing commutes with rigid motions: equal to rounding (1e-9 of the 1 mm height)
+    np.testing.assert_allclose(c2, c[perm], atol=1e-9)
+
+
+def test_stamps_separate_from_plain_and_are_positive_outward(stamped):
+    V, F, z = stamped
+    c = compute_descriptor(V, F)
+    stamp, plain = z > 0.3, z < 0.01
+    assert _auc(c[stamp], c[plain]) > 0.99
+    assert c[stamp].mean() > 0.2  # bumps on the normal side (+z, CCW faces) are positive
+    # flipping the face orientation flips the sign
+    np.testing.assert_allclose(compute_descriptor(V, F[:, ::-1]), -c, atol=1e-12)
+
+
+@pytest.mark.parametrize("size,n,pitch", [(160.0, 6000, 10.0), (250.0, 20000, 10.0), (160.0, 20000, 6.25)])
+def test_contrast_across_sizes_and_resolutions(size, n, pitch):
+    P, F = _sheet(size, n, seed=SEED + n)
+    z = _bumps(P, _square_nodes(pitch, size), 0.3 * pitch)
+    V = np.c_[P, 0.1 * z]
+    c = compute_descriptor(V, F)
+    assert _auc(c[z > 0.3], c[z < 0.01]) > 0.98
+    # the default smoothing radius is a fixed fraction of the surface: s = 2 (0.04 L / h)^2
+    h = np.mean(np.linalg.norm(V[F[:, 0]] - V[F[:, 1]], axis=1))
+    expected = 2 * (0.04 * size / h) ** 2
+    assert abs(default_n_smooth(V, F) - expected) < 0.15 * expected  # h from one edge per face
+
+
+def test_bending_is_not_detail():
+    P, F = _sheet(200.0, 8000)
+    th = P[:, 0] / 60.0  # rolled onto a cylinder of radius 60 (isometric)
+    V = np.c_[60 * np.sin(th), P[:, 1], 60 * np.cos(th)]
+    c = compute_descriptor(V, F)
+    bump = 1.0  # the stamp height used above
+    interior = np.all((P > 30) & (P < 170), axis=1)
+    # smoothing a cylinder by r = 0.04 * 200 = 8 leaves an offset r^2 / (2 R) ~ 0.53, nearly
+    # uniform: its spread (triangulation jitter) is a small fraction of a stamp height
+    assert abs(c[interior].mean() - 8.0 ** 2 / (2 * 60)) < 0.1
+    assert c[interior].std() < 0.03 * bump
+
+
+def test_flat_sheet_has_zero_descriptor():
+    P, F = _sheet(50.0, 2000)
+    c = compute_descriptor(np.c_[P, np.zeros(len(P))], F)
+    np.testing.assert_allclose(c, 0.0, atol=1e-12)
+
+
+def test_unreferenced_vertex_is_zero():
+    P, F = _sheet(50.0, 500)
+    V = np.r_[np.c_[P, np.sin(P[:, 0])], [[1e3, 1e3, 1e3]]]
+    assert compute_descriptor(V, F, n_smooth=5)[-1] == 0.0
+
+
+def test_errors():
+    P, F = _sheet(10.0, 100)
+    V = np.c_[P, np.zeros(len(P))]
+    with pytest.raises(InvalidParameterError, match="'n_smooth'"):
+        compute_descriptor(V, F, n_smooth=0)
+    with pytest.raises(InvalidParameterError, match="'n_smooth'"):
+        compute_descriptor(V, F, n_smooth=2.5)
+    with pytest.raises(InvalidMeshError, match="0 faces"):
+        compute_descriptor(V, np.zeros((0, 3), int))

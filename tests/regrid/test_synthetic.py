@@ -1,0 +1,503 @@
+"""Tests of regrid.synthetic: the generated shapes carry exact ground truth."""
+
+import json
+
+import numpy as np
+import pytest
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from regrid import synthetic
+from regrid.errors import InvalidParameterError
+
+N_SMALL = 8_000  # vertices for the per-shape checks
+N_MEDIUM = 20_000  # vertices where a statistic needs more samples
+
+
+# --------------------------------------------------------------------------
+# helpers (independent re-implementations; none calls the module's privates)
+
+
+def unique_edges(F, *, return_counts=False):
+    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    n = int(F.max()) + 1
+    keys, counts = np.unique(E[:, 0] * n + E[:, 1], return_counts=True)
+    edges = np.stack([keys // n, keys % n], axis=1)
+    return (edges, counts) if return_counts else edges
+
+
+def n_components(F, n):
+    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]]])
+    A = coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n))
+    return connected_components(A, directed=False)[0]
+
+
+def flat_area(P, F):
+    a = P[F[:, 1]] - P[F[:, 0]]
+    b = P[F[:, 2]] - P[F[:, 0]]
+    return 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+
+
+def min_angles_deg(P, F):
+    out = np.full(len(F), 180.0)
+    for k in range(3):
+        u = P[F[:, (k + 1) % 3]] - P[F[:, k]]
+        v = P[F[:, (k + 2) % 3]] - P[F[:, k]]
+        c = np.sum(u * v, 1) / np.linalg.norm(u, axis=1) / np.linalg.norm(v, axis=1)
+        out = np.minimum(out, np.degrees(np.arccos(np.clip(c, -1, 1))))
+    return out
+
+
+def vertex_areas(P, F):
+    A = np.abs(flat_area(P, F)) / 3.0
+    return np.bincount(F.ravel(), weights=np.repeat(A, 3), minlength=len(P))
+
+
+def normal_displacement(shape, V=None):
+    V = shape.V if V is None else V
+    return np.einsum("ij,ij->i", V - shape.base, shape.normals)
+
+
+def cos2(t):
+    t = np.minimum(np.abs(t), 1.0)
+    return 0.5 * (1 + np.cos(np.pi * t))
+
+
+def polyline_length(flat_a, flat_b, *, size, bend, bend_params=None, pieces=32):
+    """Length of the bent image of flat segments, each subdivided into `pieces`."""
+    t = np.linspace(0.0, 1.0, pieces + 1)
+    P = flat_a[:, None, :] + t[None, :, None] * (flat_b - flat_a)[:, None, :]
+    X, _ = synthetic.bend_sheet(P.reshape(-1, 2), size=size, bend=bend, bend_params=bend_params)
+    X = X.reshape(len(flat_a), pieces + 1, 3)
+    return np.linalg.norm(np.diff(X, axis=1), axis=2).sum(axis=1)
+
+
+# --------------------------------------------------------------------------
+# bends
+
+
+ISOMETRIC_BENDS = [b for b in synthetic.BENDS if b != "sphere_cap"]
+
+
+@pytest.mark.parametrize("bend", ISOMETRIC_BENDS)
+def test_bends_are_isometries(bend):
+    s = synthetic.stamped_sheet(n_vertices=5_000, stamp="none", bend=bend)
+    size = s.params["size"]
+    # the base is the bend of the flat coordinates, exactly
+    P, N = synthetic.bend_sheet(s.flat, size=size, bend=bend)
+    np.testing.assert_array_equal(P, s.base)
+    # mesh edges: their bent image (a curve, measured as a 64-piece polyline) has the flat
+    # length. Polyline error (piece * kappa)^2 / 24 < 3e-7 for edges < 2 mm (pieces < 0.03 mm)
+    # and curvature <= 0.07 / mm; the sine roll's tabulated profile adds ~1e-9 mm.
+    E = unique_edges(s.F)
+    l2 = np.linalg.norm(s.flat[E[:, 0]] - s.flat[E[:, 1]], axis=1)
+    l3 = polyline_length(s.flat[E[:, 0]], s.flat[E[:, 1]], size=size, bend=bend, pieces=64)
+    assert np.max(np.abs(l3 / l2 - 1)) < 1e-6
+    # chords never exceed the flat (geodesic) length
+    chord = np.linalg.norm(s.base[E[:, 0]] - s.base[E[:, 1]], axis=1)
+    assert np.all(chord <= l2 * (1 + 1e-9))
+    # long random segments across the sheet, 2000 pieces each
+    rng = np.random.default_rng(20100726)
+    a = rng.uniform([0, 0], size, size=(100, 2))
+    b = rng.uniform([0, 0], size, size=(100, 2))
+    L = polyline_length(a, b, size=size, bend=bend, pieces=2000)
+    np.testing.assert_allclose(L, np.linalg.norm(b - a, axis=1), rtol=1e-6)
+    # unit normals, perpendicular to the surface (finite-difference tangents)
+    np.testing.assert_allclose(np.linalg.norm(N, axis=1), 1.0, rtol=1e-12)
+    # central differences, step 0.01 mm: error ~ step^2 kappa^2 / 6 < 1e-8
+    for e in ([1e-2, 0.0], [0.0, 1e-2]):
+        Pp, _ = synthetic.bend_sheet(s.flat + e, size=size, bend=bend)
+        Pm, _ = synthetic.bend_sheet(s.flat - e, size=size, bend=bend)
+        tangent = (Pp - Pm) / 2e-2
+        assert np.max(np.abs(np.sum(tangent * N, axis=1))) < 1e-6
+
+
+@pytest.mark.parametrize("bend", ["cylinder", "sine_roll", "cone", "tilted_cylinder"])
+def test_bends_bend_visibly_but_at_most_about_120_degrees(bend):
+    s = synthetic.stamped_sheet(n_vertices=3_000, stamp="none", bend=bend)
+    angles = np.degrees(np.arccos(np.clip(s.normals @ s.normals.T, -1, 1)))
+    assert 45.0 < angles.max() < 125.0
+
+
+def test_sphere_cap_is_the_exponential_map():
+    s = synthetic.stamped_sheet(n_vertices=5_000, stamp="none", bend="sphere_cap")
+    size = np.array(s.params["size"])
+    R = s.params["bend_params"]["radius"]
+    # radial geodesic distances from the sheet centre are exact: R * angle to the pole
+    U = s.base + np.array([0.0, 0.0, R])
+    np.testing.assert_allclose(np.linalg.norm(U, axis=1), R, rtol=1e-12)
+    angle = np.arctan2(np.linalg.norm(U[:, :2], axis=1), U[:, 2])
+    rho = np.linalg.norm(s.flat - size / 2, axis=1)
+    np.testing.assert_allclose(R * angle, rho, rtol=1e-9, atol=1e-9)
+    # ... but it is not an isometry: tangential lengths shrink by sin(rho/R)/(rho/R)
+    c = size / 2
+    t = np.linspace(0, 2 * np.pi, 9)[:-1]
+    a = c + 40.0 * np.stack([np.cos(t), np.sin(t)], 1)
+    b = c + 40.0 * np.stack([np.cos(t + 0.2), np.sin(t + 0.2)], 1)
+    L3 = polyline_length(a, b, size=tuple(size), bend="sphere_cap", pieces=500)
+    L2 = np.linalg.norm(b - a, axis=1)
+    expected = np.sin(40.0 / R) / (40.0 / R)  # circumferential scale at geodesic radius 40
+    np.testing.assert_allclose(L3 / L2, expected, rtol=1e-3)
+    assert np.all(L3 / L2 < 0.995)
+
+
+# --------------------------------------------------------------------------
+# triangulation
+
+
+@pytest.mark.parametrize("n", [2_000, 10_000])
+def test_flat_plate_is_an_irregular_clean_rectangle(n):
+    V, F = synthetic.flat_plate(size=(100.0, 80.0), n_vertices=n, seed=3)
+    assert V.dtype == np.float64 and F.dtype == np.int64
+    assert abs(len(V) - n) <= 0.05 * n
+    assert np.all(V[:, 2] == 0)
+    P = V[:, :2]
+    A = flat_area(P, F)
+    assert np.all(A > 0)  # counter-clockwise, none degenerate
+    np.testing.assert_allclose(A.sum(), 100.0 * 80.0, rtol=1e-12)  # straight edges: exact area
+    assert min_angles_deg(P, F).min() > 10.0
+    E = unique_edges(F)
+    lengths = np.linalg.norm(P[E[:, 0]] - P[E[:, 1]], axis=1)
+    assert lengths.std() / lengths.mean() > 0.1  # irregular (a regular grid has cv 0 or ~0.2 in 2 classes)
+    assert len(np.unique(np.round(lengths, 6))) > 0.5 * len(lengths)
+    valence = np.bincount(E.ravel(), minlength=len(V))
+    assert np.mean(valence == 6) < 0.95
+    assert len(V) - len(E) + len(F) == 1  # a disc
+    assert n_components(F, len(V)) == 1
+
+
+def test_rolled_plate_is_isometric_to_its_flat_coordinates():
+    V, F, flat = synthetic.rolled_plate(size=(100.0, 80.0), radius=30.0, n_vertices=4_000, seed=1)
+    assert abs(len(V) - 4_000) <= 200
+    # points lie on the cylinder of radius 30 with axis (0, t, 30)
+    np.testing.assert_allclose(np.hypot(V[:, 0], V[:, 2] - 30.0), 30.0, rtol=1e-12)
+    # arc length around the axis = flat x offset from the centre; y unchanged
+    arc = 30.0 * np.arctan2(V[:, 0], 30.0 - V[:, 2])
+    np.testing.assert_allclose(arc, flat[:, 0] - 50.0, atol=1e-9)
+    np.testing.assert_allclose(V[:, 1], flat[:, 1] - 40.0, atol=1e-12)
+    with pytest.raises(InvalidParameterError, match="'radius'"):
+        synthetic.rolled_plate(size=(100.0, 80.0), radius=10.0)  # 100 / 10 > 2 pi: would overlap
+
+
+def test_plate_with_hole_has_a_clean_round_hole():
+    V, F = synthetic.plate_with_hole(size=(100.0, 80.0), hole_center=(40.0, 30.0), hole_radius=12.0,
+                                     n_vertices=6_000, seed=2)
+    d = np.hypot(V[:, 0] - 40.0, V[:, 1] - 30.0)
+    assert d.min() > 12.0 * (1 - 1e-12)
+    h = np.sqrt(100 * 80 / 6_000)  # about the sample spacing
+    rim = np.abs(d - 12.0) < 1e-9
+    assert rim.sum() >= 2 * np.pi * 12.0 / h * 0.8  # the rim is sampled at about the spacing
+    E = unique_edges(F)
+    assert len(V) - len(E) + len(F) == 0  # an annulus
+    area = flat_area(V[:, :2], F).sum()
+    # polygon inscribed in the hole circle: area between pi r^2 and (1 - (pi/n)^2 ... ) of it
+    assert 100 * 80 - np.pi * 144 <= area <= 100 * 80 - np.pi * 144 * (1 - 0.05)
+    with pytest.raises(InvalidParameterError, match="'hole_center'"):
+        synthetic.plate_with_hole(hole_center=(5.0, 5.0), hole_radius=12.0)
+
+
+# --------------------------------------------------------------------------
+# stamps and truth
+
+
+def nearest_true_node_cell(flat, generators, nodes):
+    """Brute force: is a true node among each point's nearest lattice points (closed cells)?"""
+    o = nodes[0]
+    ij = np.stack(np.meshgrid(np.arange(-30, 31), np.arange(-30, 31), indexing="ij"), -1).reshape(-1, 2)
+    lattice = o + ij @ generators
+    d_lattice, _ = cKDTree(lattice).query(flat)
+    d_node, _ = cKDTree(nodes).query(flat)
+    return d_node <= d_lattice + 1e-9
+
+
+@pytest.mark.parametrize("stamp", ["bump", "dimple"])
+def test_stamp_displacement_is_the_profile_along_the_normal(stamp):
+    s = synthetic.stamped_sheet(n_vertices=N_MEDIUM, stamp=stamp, elevation=0.8, seed=4)
+    r = s.stamp_radius
+    assert r == pytest.approx(3.0)  # default 0.3 x the 10 mm generator
+    d = normal_displacement(s)
+    # only along the normal
+    np.testing.assert_allclose(s.V - s.base, d[:, None] * s.normals, atol=1e-12)
+    dist, _ = cKDTree(s.nodes_flat).query(s.flat)
+    sign = 1.0 if stamp == "bump" else -1.0
+    np.testing.assert_allclose(d, sign * 0.8 * cos2(dist / r), atol=1e-12)
+    # vertices farther than the stamp radius from every node are not displaced
+    assert np.all(d[dist >= r] == 0)
+    # at each node the largest |displacement| of the vertices within one edge length is ~ elevation
+    h = s.edge_length
+    near = cKDTree(s.flat).query_ball_point(s.nodes_flat, h)
+    peak = np.array([np.abs(d[idx]).max() for idx in near])
+    assert np.all(peak <= 0.8 + 1e-12)
+    assert np.all(peak >= 0.8 * cos2(h / r))
+
+
+def test_asymmetric_stamp_has_no_point_symmetry_and_peaks_at_the_node():
+    from scipy.interpolate import LinearNDInterpolator
+
+    s = synthetic.stamped_sheet(n_vertices=N_MEDIUM, stamp="asymmetric", bend="flat", seed=5)
+    d = normal_displacement(s)
+    r = s.stamp_radius
+    c = s.nodes_flat[len(s.nodes_flat) // 2]
+    near = np.linalg.norm(s.flat - c, axis=1) < 2 * r
+    interp = LinearNDInterpolator(s.flat[near], d[near])
+    rng = np.random.default_rng(0)
+    off = rng.uniform(-r, r, size=(400, 2))
+    a, b = interp(c + off), interp(c - off)
+    # linear interpolation error ~ h^2 / 8 |f''| < 0.05 elevation; the asymmetry is ~ 0.6
+    assert np.nanmax(np.abs(a - b)) > 0.3 * s.elevation  # not point symmetric
+    assert np.nanmax(np.abs(a - interp(c + off * [1, -1]))) > 0.3 * s.elevation  # nor mirror symmetric
+    # the peak is at the node: the main cap (radius 0.7 r) is highest there
+    h = s.edge_length
+    dist, _ = cKDTree(s.nodes_flat).query(s.flat)
+    peak = d[dist < h].max()
+    assert s.elevation * cos2(h / (0.7 * r)) <= peak <= s.elevation
+    assert d.max() <= s.elevation * (1 + 1e-12)
+    assert np.all(d[dist >= r] == 0)
+
+
+def test_square_stamp_is_a_raised_plateau():
+    s = synthetic.stamped_sheet(n_vertices=N_SMALL, stamp="square", bend="cylinder", seed=6)
+    d = normal_displacement(s)
+    dist, _ = cKDTree(s.nodes_flat).query(s.flat)
+    r = s.stamp_radius
+    np.testing.assert_allclose(d[dist < 0.3 * r], s.elevation, atol=1e-12)  # flat top
+    assert np.all(d[dist >= r] == 0)
+    assert np.all((d >= 0) & (d <= s.elevation + 1e-12))
+
+
+def test_element_heights_are_the_stored_multipliers():
+    s = synthetic.stamped_sheet(n_vertices=N_SMALL, element_heights=(0.7, 1.3), bend="flat", seed=7)
+    assert np.all((s.node_heights >= 0.7) & (s.node_heights <= 1.3))
+    assert s.node_heights.std() > 0.1  # actually varied (uniform [0.7, 1.3]: std 0.17)
+    d = normal_displacement(s)
+    dist, k = cKDTree(s.nodes_flat).query(s.flat)
+    np.testing.assert_allclose(d, s.elevation * s.node_heights[k] * cos2(dist / s.stamp_radius), atol=1e-12)
+    assert s.truth()["node_heights"] == s.node_heights.tolist()
+
+
+def test_nodes_fit_inside_and_cover_the_lattice():
+    s = synthetic.make("square", n_vertices=N_SMALL)
+    W, H = s.params["size"]
+    r = s.stamp_radius
+    # origin None = sheet centre; every lattice node with its disc inside is present
+    ij = np.stack(np.meshgrid(np.arange(-20, 21), np.arange(-20, 21), indexing="ij"), -1).reshape(-1, 2)
+    L = np.array([W / 2, H / 2]) + ij @ np.array([[10.0, 0.0], [0.0, 10.0]])
+    fits = (L[:, 0] >= r) & (L[:, 0] <= W - r) & (L[:, 1] >= r) & (L[:, 1] <= H - r)
+    assert len(s.nodes_flat) == fits.sum() == 11 * 9
+    d, _ = cKDTree(L[fits]).query(s.nodes_flat)
+    assert np.all(d < 1e-9)
+    P, _ = synthetic.bend_sheet(s.nodes_flat, size=(W, H), bend="sine_roll")
+    np.testing.assert_allclose(s.nodes_xyz, P, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["square", "oblique", "partial", "wall"])
+def test_structured_is_the_voronoi_cells_of_true_nodes(name):
+    s = synthetic.make(name, n_vertices=N_SMALL)
+    expected = nearest_true_node_cell(s.flat, s.generators, s.nodes_flat)
+    np.testing.assert_array_equal(s.structured, expected)
+    if name == "partial":
+        # nodes at x = 5 ... 55 mm: cells cover x in [0, 60] of the 110 mm sheet; vertex-area
+        # weighted fraction, tolerance ~ one sample spacing along the 90 mm cell border
+        frac = vertex_areas(s.flat, s.F)[s.structured].sum() / vertex_areas(s.flat, s.F).sum()
+        assert frac == pytest.approx(60.0 / 110.0, abs=2 * s.edge_length / 110.0)
+        assert np.all(s.nodes_flat[:, 0] <= 0.55 * 110.0)
+        assert np.all(normal_displacement(s)[s.flat[:, 0] > 0.55 * 110.0 + s.stamp_radius] == 0)
+
+
+def test_oblique_truth_is_the_reduced_rotated_lattice():
+    s = synthetic.make("oblique", n_vertices=N_SMALL)
+    t = np.radians(15.0)
+    R = np.array([[np.cos(t), np.sin(t)], [-np.sin(t), np.cos(t)]])
+    G = np.array([[11.0, 0.0], [4.0, 9.5]]) @ R
+    assert synthetic.lattice_error(s.generators, G) < 1e-12
+    g = s.generators
+    assert np.linalg.norm(g[0]) <= np.linalg.norm(g[1]) + 1e-12
+    assert abs(g[0] @ g[1]) <= 0.5 * g[0] @ g[0] + 1e-12  # Lagrange-Gauss reduced
+    assert abs(abs(np.linalg.det(g)) - abs(np.linalg.det(G))) < 1e-9
+
+
+def test_reduce_generators_spans_the_same_lattice():
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        B = rng.normal(size=(2, 2)) * 10
+        U = np.array([[1, rng.integers(-5, 6)], [0, 1]]) @ np.array([[1, 0], [rng.integers(-5, 6), 1]])
+        g = synthetic.reduce_generators(U @ B)
+        M = g @ np.linalg.inv(B)  # integer unimodular when the lattice is the same
+        np.testing.assert_allclose(M, np.round(M), atol=1e-6)
+        assert abs(abs(np.linalg.det(np.round(M))) - 1) < 1e-9
+        assert abs(g[0] @ g[1]) <= 0.5 * g[0] @ g[0] * (1 + 1e-9)
+        assert g[0] @ g[0] <= g[1] @ g[1] * (1 + 1e-9)
+    assert synthetic.lattice_error([[20.0, 0.0], [0.0, 10.0]], [[10.0, 0.0], [0.0, 10.0]]) > 0.5
+    with pytest.raises(InvalidParameterError, match="'generators'"):
+        synthetic.reduce_generators([[1.0, 2.0], [2.0, 4.0]])
+
+
+# --------------------------------------------------------------------------
+# named shapes
+
+
+@pytest.mark.parametrize("name", synthetic.NAMES)
+def test_named_shape(name):
+    s = synthetic.make(name, n_vertices=N_SMALL, seed=1)
+    assert s.name == name
+    n = len(s.V)
+    assert abs(n - N_SMALL) <= 0.05 * N_SMALL
+    assert s.V.shape == (n, 3) and s.base.shape == (n, 3) and s.flat.shape == (n, 2)
+    assert s.F.dtype == np.int64 and s.F.min() >= 0 and s.F.max() == n - 1
+    assert np.all(np.bincount(s.F.ravel(), minlength=n) > 0)
+    assert n_components(s.F, n) == 1
+    assert np.all(flat_area(s.flat, s.F) > 0)
+    assert min_angles_deg(s.flat, s.F).min() > 10.0  # no slivers, also along cut rims
+    # manifold with boundary: edges in 1 or 2 faces, no bow-tie vertex (4+ boundary edges)
+    edges, uses = unique_edges(s.F, return_counts=True)
+    assert uses.max() <= 2
+    per_vertex = np.bincount(edges[uses == 1].ravel(), minlength=n)
+    assert set(np.unique(per_vertex)) <= {0, 2}
+    assert s.nodes_flat.shape[0] == s.nodes_xyz.shape[0] == s.node_heights.shape[0]
+    assert s.elevation > 0
+    E = unique_edges(s.F)
+    assert s.edge_length == pytest.approx(np.linalg.norm(s.base[E[:, 0]] - s.base[E[:, 1]], axis=1).mean())
+    truth = json.loads(json.dumps(s.truth()))
+    assert truth["name"] == name and len(truth["nodes_flat"]) == len(s.nodes_flat)
+    # deterministic, reproducible from params, and seed-dependent
+    again = synthetic.stamped_sheet(**s.params)  # params regenerate it, bit for bit
+    np.testing.assert_array_equal(again.V, s.V)
+    np.testing.assert_array_equal(again.F, s.F)
+    np.testing.assert_array_equal(again.structured, s.structured)
+    other = synthetic.make(name, n_vertices=N_SMALL, seed=2)
+    assert other.V.shape != s.V.shape or not np.array_equal(other.V, s.V)
+    if s.generators is not None:
+        assert len(s.nodes_flat) > 0
+        np.testing.assert_array_equal(s.generators, synthetic.reduce_generators(s.generators))
+
+
+def test_random_bumps_have_no_lattice():
+    s = synthetic.make("random_bumps", n_vertices=N_SMALL)
+    assert s.generators is None and s.truth()["generators"] is None
+    assert not s.structured.any() and len(s.nodes_flat) == 0
+    P = s.elements_flat
+    assert len(P) > 40  # about one per 10 x 10 mm on 110 x 90 mm
+    dd, _ = cKDTree(P).query(P, k=2)
+    assert dd[:, 1].min() >= 8.0 - 1e-9  # Poisson disc: >= 0.8 x spacing
+    # not a lattice: nearest-neighbour distances vary
+    assert dd[:, 1].std() > 0.5
+    assert normal_displacement(s).max() == pytest.approx(1.0, abs=0.1)
+
+
+def test_plain_has_no_elements():
+    s = synthetic.make("plain", n_vertices=N_SMALL)
+    np.testing.assert_array_equal(s.V, s.base)
+    assert s.generators is None and len(s.nodes_flat) == 0 and not s.structured.any()
+
+
+def test_missing_removes_about_35_percent_touching_the_boundary():
+    s = synthetic.make("missing", n_vertices=N_SMALL)
+    W, H = s.params["size"]
+    removed = 1 - flat_area(s.flat, s.F).sum() / (W * H)
+    assert removed == pytest.approx(0.35, abs=0.05)
+    # part of the outer boundary is gone: perimeter points far from every vertex
+    t = np.linspace(0, 1, 400)
+    perim = np.concatenate([np.stack([t * W, 0 * t], 1), np.stack([t * W, H + 0 * t], 1),
+                            np.stack([0 * t, t * H], 1), np.stack([W + 0 * t, t * H], 1)])
+    d, _ = cKDTree(s.flat).query(perim)
+    assert np.mean(d > 5.0) > 0.05
+    # ... and there are interior holes: more than one boundary loop (Euler: b = 2 - chi)
+    E = unique_edges(s.F)
+    assert 2 - (len(s.V) - len(E) + len(s.F)) >= 3
+    # nodes whose element is gone are dropped; the remaining ones keep most of theirs
+    full = synthetic.make("square", n_vertices=N_SMALL)
+    assert 0.4 * len(full.nodes_flat) < len(s.nodes_flat) < 0.8 * len(full.nodes_flat)
+    tree = cKDTree(s.flat)
+    for c in s.nodes_flat:
+        assert len(tree.query_ball_point(c, s.stamp_radius)) > 0
+    # the stamps of dropped nodes that survive in part are not 'structured'
+    assert not np.any(s.structured & ~nearest_true_node_cell(s.flat, s.generators, s.nodes_flat))
+
+
+def test_gaussian_noise_has_the_requested_std():
+    s = synthetic.make("gaussian_noise", n_vertices=N_SMALL)
+    clean = synthetic.make("gaussian_noise", n_vertices=N_SMALL, noise=0.0)
+    np.testing.assert_array_equal(s.F, clean.F)  # same triangulation: independent random streams
+    dn = np.einsum("ij,ij->i", s.V - clean.V, s.normals)
+    np.testing.assert_allclose(s.V - clean.V, dn[:, None] * s.normals, atol=1e-12)
+    # std of the sample std ~ 0.7 / sqrt(2 n) = 0.0055 for n = 8000: the tolerance is ~4 sigma
+    assert dn.std() == pytest.approx(0.7 * s.elevation, rel=0.03)
+    assert abs(dn.mean()) < 0.02
+
+
+def test_shot_noise_spikes_one_percent():
+    s = synthetic.make("shot_noise", n_vertices=N_SMALL)
+    clean = synthetic.make("shot_noise", n_vertices=N_SMALL, shot_noise=0.0)
+    dn = np.einsum("ij,ij->i", s.V - clean.V, s.normals)
+    spiked = dn != 0
+    assert spiked.sum() == round(0.01 * len(s.V))
+    assert np.all((np.abs(dn[spiked]) >= 3 * s.elevation) & (np.abs(dn[spiked]) <= 6 * s.elevation))
+    assert 0.3 < np.mean(dn[spiked] > 0) < 0.7  # random sign (80 spikes: 0.5 +- 3.6 sigma)
+
+
+def test_wall_has_exact_rectangular_windows():
+    s = synthetic.make("wall", n_vertices=N_SMALL)
+    W, H = s.params["size"]
+    assert len(s.nodes_flat) == 27  # 9 x 3 windows on the (16, 0), (0, 24) lattice
+    r = s.stamp_radius
+    w, h = 1.2 * r, 1.6 * r
+    # corners are sampled, so the window polygons are exact rectangles
+    np.testing.assert_allclose(flat_area(s.flat, s.F).sum(), W * H - 27 * w * h, rtol=1e-9)
+    E = unique_edges(s.F)
+    assert 2 - (len(s.V) - len(E) + len(s.F)) == 1 + 27  # boundary loops: outline + windows
+    # no vertex inside a window; nodes_xyz are the window centres on the wall (cylinder, 120 degrees)
+    d = np.abs(s.flat[:, None, :] - s.nodes_flat[None, :, :])
+    inside = (d[..., 0] < w / 2 - 1e-9) & (d[..., 1] < h / 2 - 1e-9)
+    assert not inside.any()
+    R = s.params["bend_params"]["radius"]
+    assert W / R == pytest.approx(2 * np.pi / 3)
+    np.testing.assert_allclose(np.hypot(s.nodes_xyz[:, 0], s.nodes_xyz[:, 2] - R), R, rtol=1e-12)
+
+
+def test_perforated_is_the_fine_pitch_case():
+    s = synthetic.make("perforated", n_vertices=N_MEDIUM)
+    np.testing.assert_allclose(s.generators, [[6.25, 0.0], [0.0, 6.25]])
+    assert s.stamp_radius == pytest.approx(1.875)
+    assert len(s.nodes_flat) == 25 * 19
+    dist, k = cKDTree(s.nodes_flat).query(s.flat)
+    assert dist.min() >= 1.875 * (1 - 1e-12)
+    # every hole has a sampled round rim (>= 8 vertices exactly at the radius)
+    rim = np.abs(dist - 1.875) < 1e-9
+    assert np.bincount(k[rim], minlength=len(s.nodes_flat)).min() >= 8
+
+
+# --------------------------------------------------------------------------
+# bad input
+
+
+@pytest.mark.parametrize(
+    "kwargs, param",
+    [
+        ({"stamp": "star"}, "stamp"),
+        ({"bend": "twist"}, "bend"),
+        ({"n_vertices": 10}, "n_vertices"),
+        ({"n_vertices": 5000.0}, "n_vertices"),
+        ({"elevation": 0.0}, "elevation"),
+        ({"missing_fraction": 0.9}, "missing_fraction"),
+        ({"noise": -1.0}, "noise"),
+        ({"shot_noise": 0.7}, "shot_noise"),
+        ({"generators": ((10, 0), (20, 0))}, "generators"),
+        ({"size": (110.0, -1.0)}, "size"),
+        ({"element_heights": (1.3, 0.7)}, "element_heights"),
+        ({"pattern_region": (0, 0, 10)}, "pattern_region"),
+        ({"bend": "cylinder", "bend_params": {"radius": -3.0}}, "bend_params"),
+        ({"bend": "cone", "bend_params": {"wrap": 10.0}}, "bend_params"),
+        ({"bend_params": {"nope": 1.0}}, "bend_params"),
+        ({"stamp_radius": 60.0}, "stamp_radius"),
+        ({"seed": -1}, "seed"),
+    ],
+)
+def test_bad_parameters_name_the_parameter(kwargs, param):
+    with pytest.raises(InvalidParameterError, match=f"'{param}' parameter of stamped_sheet"):
+        synthetic.stamped_sheet(**kwargs)
+
+
+def test_make_rejects_unknown_names():
+    with pytest.raises(InvalidParameterError, match="'name' parameter of make"):
+        synthetic.make("colosseum")
