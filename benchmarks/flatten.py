@@ -106,11 +106,12 @@ def _edge_dijkstra(V, F):
 
 
 def _timed(fn, src, repeats):
-    best = np.inf
+    """Best wall time over ``repeats`` and the process CPU time of that run."""
+    best = (np.inf, np.inf)
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn(src)
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, (time.perf_counter() - t0, time.process_time() - c0))
     return best, out
 
 
@@ -118,7 +119,7 @@ def _timed(fn, src, repeats):
 
 
 def geodesic_rows(n_vertices=50_000, n_sources=500, *, repeats=2):
-    """Rows (method, total s for n_sources, ms/source, flat mean/max rel err, cylinder mean/max, note)."""
+    """Rows (method, wall s for n_sources, CPU s, ms/source, flat mean/max rel err, cylinder mean/max, note)."""
     import numba
 
     from regrid import mesh as regrid_mesh
@@ -151,11 +152,11 @@ def geodesic_rows(n_vertices=50_000, n_sources=500, *, repeats=2):
     for n_threads in (threads, 1):
         numba.set_num_threads(n_threads)
         try:
-            sec, _ = _timed(lambda s: solver_flat.distances(s), src, repeats)
+            (sec, cpu), _ = _timed(lambda s: solver_flat.distances(s), src, repeats)
         finally:
             numba.set_num_threads(threads)
         label = f"regrid FMM ({n_threads} thread{'s' if n_threads > 1 else ''})"
-        rows.append((label, sec, 1e3 * sec / n_sources, *flat_err, *cyl_err, "measured"))
+        rows.append((label, sec, cpu, 1e3 * sec / n_sources, *flat_err, *cyl_err, "measured"))
 
     others = [
         ("pymeshlab geodesic filter", _pymeshlab, 8),
@@ -167,15 +168,16 @@ def geodesic_rows(n_vertices=50_000, n_sources=500, *, repeats=2):
             run_flat = make(V, F)
             run_cyl = make(Vc, F)
         except ImportError as exc:
-            rows.append((label, np.nan, np.nan, np.nan, np.nan, np.nan, np.nan, f"skipped: {exc}"))
+            rows.append((label, np.nan, np.nan, np.nan, np.nan, np.nan, np.nan, np.nan, f"skipped: {exc}"))
             continue
-        sec, _ = _timed(run_flat, src[:n_timed], 1)
+        (sec, cpu), _ = _timed(run_flat, src[:n_timed], 1)
         total = sec * n_sources / n_timed
+        cpu = cpu * n_sources / n_timed
         note = "measured" if n_timed == n_sources else f"{n_timed} sources, x{n_sources / n_timed:g}"
         k = min(len(acc_src), n_timed)
         fe = _relative_error(run_flat(acc_src[:k]), P, acc_src[:k], h)
         ce = _relative_error(run_cyl(acc_src[:k]), P, acc_src[:k], h)
-        rows.append((label, total, 1e3 * total / n_sources, *fe, *ce, note))
+        rows.append((label, total, cpu, 1e3 * total / n_sources, *fe, *ce, note))
     return rows, notes, dict(n_vertices=len(V), n_faces=len(F), h=h, n_sources=n_sources)
 
 
@@ -186,15 +188,15 @@ def print_geodesic_table(rows, notes, meta):
         "errors relative, over pairs > 5h"
     )
     head = (
-        f"{'method':34s} {'total s':>9s} {'ms/src':>8s} {'x regrid':>9s} "
+        f"{'method':34s} {'total s':>9s} {'cpu s':>8s} {'ms/src':>8s} {'x regrid':>9s} "
         f"{'flat mean':>10s} {'flat max':>9s} {'cyl mean':>9s} {'cyl max':>9s}  note"
     )
     print(head)
     print("-" * len(head))
     ref = rows[0][1]
-    for label, sec, ms, fm, fx, cm, cx, note in rows:
+    for label, sec, cpu, ms, fm, fx, cm, cx, note in rows:
         print(
-            f"{label:34s} {sec:9.2f} {ms:8.2f} {sec / ref:9.1f} "
+            f"{label:34s} {sec:9.2f} {cpu:8.2f} {ms:8.2f} {sec / ref:9.1f} "
             f"{100 * fm:9.3f}% {100 * fx:8.3f}% {100 * cm:8.3f}% {100 * cx:8.3f}%  {note}"
         )
     for key, value in notes.items():

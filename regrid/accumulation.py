@@ -239,14 +239,19 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=9
     Masks: the descriptor channel counts only ``covered`` pixels, the hole
     channel all ``domain`` pixels; pixels outside are excluded from the
     patch means and norms (masked NCC, never zero-filled), and the inner
-    product runs over pixels inside both patches, so a pair that overlaps
-    little cannot score high (Cauchy-Schwarz keeps ``|NCC| <= 1``). Patches
-    with under 1 % of the windowed energy of a unit-variance patch (flat
-    regions) are floored there, so they cannot match by noise.
+    product runs over pixels inside both patches (Cauchy-Schwarz keeps
+    ``|NCC| <= 1``), and the NCC is multiplied by the windowed domain overlap
+    ``sum g m m' / sqrt(sum g m * sum g m')``, so two patches cut by
+    opposite mask edges cannot match on a sliver of shared pixels. Patches
+    (reference or target) with under `min_weight` of their window in the
+    domain are skipped; patches with under 1 % of the windowed energy of a
+    unit-variance patch (flat regions) have their norm floored there, so
+    they cannot match by noise.
 
     Cost: the literal sum is ``O(N * S^2 * patch^2)``; here each reference
-    patch costs three FFTs of the padded image, about
-    ``O(K N log N)`` in all (0.1-0.3 s for K = 96 on 128-256 px images).
+    patch costs one batched forward and 2 + C inverse single-precision FFTs
+    of the padded image (C channels), ``O(K N log N)`` in all: 0.1-0.4 s for
+    K = 96 on 128-310 px images on a loaded 2-core machine.
     Because ``A`` is a sum of sharp kernels, its lattice peaks come from
     every reference, so a strided subset keeps the peak pattern.
     """

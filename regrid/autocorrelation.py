@@ -198,7 +198,7 @@ def _score_basis(basis, peaks, heights, radius, tol_frac):
 
 
 def find_generators(accumulation, *, n_candidates=10, min_length=2.5, min_peaks=6,
-                    min_prominence=3.0, min_confidence=0.4, progress=None):
+                    min_prominence=3.0, min_confidence=0.3, progress=None):
     """Two grid generators from the polar autocorrelation of the accumulation image.
 
     Parameters
@@ -216,8 +216,10 @@ def find_generators(accumulation, *, n_candidates=10, min_length=2.5, min_peaks=
     min_prominence : float, default=3.0
         A lattice point counts as a peak when ``log A`` there exceeds the
         median of ``log A`` by this many robust standard deviations (MAD).
-    min_confidence : float, default=0.4
-        Detection threshold on the confidence.
+    min_confidence : float, default=0.3
+        Detection threshold on the confidence. Lattices with vertex noise of
+        0.7 x the bump height score ~0.4, clean ones > 0.9; random bumps,
+        noise and plain sheets never reach the fit (0 prominent points).
     progress : callable, default=None
         ``progress(fraction, message)``.
 
@@ -266,6 +268,10 @@ def find_generators(accumulation, *, n_candidates=10, min_length=2.5, min_peaks=
        ``found`` the fraction of lattice points of ``A`` within half its
        radius that are prominent, ``explained`` as in 3 and ``z`` the median
        prominence of the fitted peaks. ``reason`` names the failed condition.
+       Prominence is measured against the windowed maxima of ``B`` at the
+       half-lattice points (a null with the same max-bias), so a denser
+       false lattice fails ``found`` and a sparser one (whose half points are
+       real peaks) fails the prominence.
     """
     caller = "find_generators"
     if not isinstance(accumulation, Accumulation):

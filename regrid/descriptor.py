@@ -100,12 +100,13 @@ def compute_descriptor(V, F, *, n_smooth=None, progress=None):
     leaks in only ``~ r^2 / (2 R)`` that varies slowly. A lattice must repeat
     a few times to be detected (``p <= L / 4``), and ``r = 0.04 L`` keeps
     every period up to ``L / 6`` at gain >= 0.4 and ``p <= L / 10`` at
-    >= 0.85, whereas bending of a sheet rolled to radius ``L / 4`` moves the
-    descriptor by ``~ 0.003 L`` only, uniformly. On stamped sheets of 8-40K
-    vertices (10 mm bumps of 1 mm height on 160-250 mm sheets, 6.25 mm
-    perforations) the stamp vertices separate from the plain ones with an
-    AUC > 0.95 for any ``r`` in ``[0.02 L, 0.08 L]`` (see the tests).
-    Smoothing costs ``n_smooth`` sparse products, ~0.2 s at 50K vertices.
+    >= 0.85, whereas rolling a sheet to radius ``R`` adds a nearly uniform
+    ``r^2 / (2 R)`` (0.53 for ``L = 200, R = 60``; spread 0.016). Measured:
+    on 10 mm lattices of 1 mm bumps on 160-250 mm sheets of 6-40K vertices
+    and a 6.25 mm lattice of 0.1 mm bumps, stamp vertices separate from
+    plain ones with AUC 1.0 (> 0.98 asserted in the tests) for the default
+    and for any ``n_smooth`` in 10..160. Smoothing costs ``n_smooth`` sparse
+    products, ~0.3 s at 20K vertices (50 steps) on a loaded 2-core machine.
 
     Examples
     --------

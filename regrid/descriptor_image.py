@@ -123,18 +123,21 @@ def _domain(covered, closing_px):
     return ndimage.binary_fill_holes(mask)
 
 
-def estimate_period(image, *, min_repeats=3.0, min_significance=8.0):
+def estimate_period(image, *, min_repeats=4.0, min_significance=30.0):
     """Dominant period (pixels) of the descriptor and hole channels of a descriptor image.
 
     Parameters
     ----------
     image : DescriptorImage
         A first raster.
-    min_repeats : float, default=3.0
+    min_repeats : float, default=4.0
         Periods longer than ``extent / min_repeats`` are ignored.
-    min_significance : float, default=8.0
+    min_significance : float, default=30.0
         A spectral peak counts when its power is at least this many times the
-        median power of its frequency annulus.
+        median power of its frequency annulus. For white noise that ratio is
+        exponential with tail ``2^-s``: 30 keeps the chance of a false peak
+        over ~1e6 bins near 1e-3, while lattices score 250 (vertex noise
+        0.7 x bump height) to 1e5 (clean).
 
     Returns
     -------
@@ -159,7 +162,13 @@ def estimate_period(image, *, min_repeats=3.0, min_significance=8.0):
     info = {}
     periods = []
     H, W = image.values.shape
-    taper = ndimage.gaussian_filter(image.domain.astype(float), 2.0) * image.domain
+    # Taper: 0 at the domain boundary rising to 1 over 6 % of the image size;
+    # removes the mask edge and the smoothing artefacts along the surface
+    # boundary (they extend over the smoothing radius, 4 % of the size).
+    ramp = max(3.0, 0.06 * max(H, W))
+    dist = ndimage.distance_transform_edt(image.domain)
+    t = np.clip(dist / ramp, 0.0, 1.0)
+    taper = t * t * (3 - 2 * t)
     for name, x, m in (("descriptor", image.values, image.covered), ("hole", image.hole, image.domain)):
         if m.sum() < 16:
             continue
@@ -186,15 +195,21 @@ def estimate_period(image, *, min_repeats=3.0, min_significance=8.0):
             if sel.any():
                 med[b] = max(np.median(P[sel]), 1e-300)
         Pw = np.where(band, P / med[np.clip(bins, 0, nbins - 1)], 0.0)
-        # Candidate peaks: local maxima, significant against their annulus and
-        # carrying at least 5 % of the strongest band power; the lowest
-        # frequency among them is the fundamental (harmonics of narrow bumps
-        # can whiten higher).
-        cand = (Pw >= min_significance) & (P >= 0.05 * P[band].max())
-        cand &= Pw >= ndimage.maximum_filter(Pw, size=3, mode="wrap")
+        # The most significant local maximum (against its annulus); if it is a
+        # harmonic, the fundamental: a peak at least 1/10 as significant at
+        # 1/sqrt(2), 1/sqrt(3) or 1/2 of its frequency (+-4 %), as the (1,1),
+        # (2,0) and hexagonal shells of narrow bumps whiten higher than (1,0).
+        cand = (Pw >= min_significance) & (Pw >= ndimage.maximum_filter(Pw, size=3, mode="wrap"))
         if cand.any():
             ci = np.flatnonzero(cand)
-            i = np.unravel_index(ci[np.argmin(k.ravel()[ci])], Pw.shape)
+            best = ci[np.argmax(Pw.ravel()[ci])]
+            ratio = k.ravel()[best] / np.maximum(k.ravel()[ci], 1e-12)
+            harmonic = np.zeros(len(ci), bool)
+            for q in (np.sqrt(2.0), np.sqrt(3.0), 2.0):
+                harmonic |= np.abs(ratio / q - 1.0) < 0.04
+            ok = ci[harmonic & (Pw.ravel()[ci] >= 0.1 * Pw.ravel()[best])]
+            ok = np.r_[best, ok]
+            i = np.unravel_index(ok[np.argmin(k.ravel()[ok])], Pw.shape)
         else:
             i = np.unravel_index(np.argmax(Pw), Pw.shape)
         sig = float(Pw[i])

@@ -1,16 +1,24 @@
 """Geodesic distances on triangle meshes by fast marching (paper section 3.1).
 
-The solver implements the first-order fast marching method of Kimmel and
-Sethian (1998) on triangulated surfaces: a Dijkstra-like front propagation in
-which a vertex's tentative distance is computed from *two* accepted vertices of
-an incident triangle by solving the planar eikonal equation in that triangle
-(the "virtual source" construction), accepted only when the characteristic
-direction enters the vertex from inside the triangle, with the edge updates
-``d_a + |ab|`` as fallback. Triangles obtuse at the updated vertex are split
-by unfolding neighbouring triangles into their plane until a vertex is found
-inside the acute section of the obtuse angle (Kimmel and Sethian, section 4),
-which keeps the update causal (monotone) on any triangulation. The unfolding
-and all per-corner geometry are precomputed once by :class:`GeodesicSolver`.
+The solver is a fast marching method on triangulated surfaces (Kimmel and
+Sethian 1998): a Dijkstra-like front propagation in which a vertex's
+tentative distance is computed from *two* accepted vertices ``v, o`` of an
+incident triangle. The update uses the virtual-source construction: the
+triangle is laid flat, the point ``S`` with ``|S v| = d_v`` and
+``|S o| = d_o`` on the far side of edge ``(v, o)`` is the unfolded source, and
+the update ``|S c|`` is accepted only when the ray ``S -> c`` crosses the edge
+``(v, o)`` (the front reaches ``c`` through the triangle) and is causal
+(``>= max(d_v, d_o)``); otherwise the edge updates ``d_v + |v c|`` apply.
+Unlike the planar-wavefront update this is exact for a point source on a
+developable surface, so it has no point-source error (about 1% mean error
+otherwise) and reproduces Euclidean distances on flat meshes to ~1e-5.
+
+Triangles obtuse at the updated vertex are split by unfolding neighbouring
+triangles into their plane until a vertex is found inside the acute section
+of the obtuse angle (Kimmel and Sethian, section 4); the two virtual
+triangles and the virtual edge (a straight segment inside the unfolded
+strip, hence a surface path) replace the obtuse corner. Unfolding and all
+per-corner geometry are precomputed once by :class:`GeodesicSolver`.
 
 Everything heavy runs in numba: one source's march is a compiled loop over a
 lazy-deletion binary heap; many sources run in parallel over the available
@@ -159,7 +167,7 @@ def _build_corners(V, F, nbr, max_steps):
     """Corner records ``(c, a, b, l_ca, l_cb, dot, edge_a, edge_b)`` for every update triangle.
 
     Acute corners give one record, obtuse corners two (split at the
-    unfolded vertex; the edges to it are virtual and get no edge update),
+    unfolded vertex; the edge to it is virtual, a straight path in the strip),
     degenerate corners one record with ``dot = nan`` (edge updates only).
     """
     m = F.shape[0]
@@ -343,8 +351,8 @@ def _march(source, dist, stamp, rnd, hk, hv, pstart, nb, elen, cstart, oth, coef
     sampling. A vertex is (re)queued only when its update lowers ``dist``, so
     a front stops where it no longer improves the field. ``stamp`` marks, per
     round ``rnd >= 1``: ``2 rnd`` queued (lowered this round), ``2 rnd + 1``
-    accepted; smaller stamps mean "value from an earlier round", which is
-    final, so it may serve as the second vertex of a triangle update.
+    accepted. Triangle updates use only vertices accepted in this round (one
+    source's values), edge updates only accepted emitters.
     Returns the number of accepted vertices.
     """
     acc = 2 * rnd + 1

@@ -40,11 +40,6 @@ from .result import Flattening
 
 __all__ = ["flatten", "classical_scaling", "smacof", "interpolate"]
 
-# Number of vertex columns handled at once by the interpolation, per landmark
-# row: chunks hold about this many float64 entries (32 MB).
-_CHUNK_ENTRIES = 4_000_000
-
-
 # --------------------------------------------------------------------------
 # MDS building blocks
 # --------------------------------------------------------------------------
@@ -235,7 +230,7 @@ def interpolate(landmark_distances, landmark_uv, distances, *, refine=True, n_ne
     distances : (m, k) float ndarray
         Geodesic distances from each landmark to each of the ``k`` points to
         place (e.g. columns of the landmark-to-vertex matrix; float32 is
-        fine). Read in column chunks, so a large matrix is never copied whole.
+        fine). Read in place, never copied.
     refine : bool, default=True
         Refine each position by `n_steps` weighted stress-majorisation steps
         against its `n_neighbors` geodesically nearest landmarks.
@@ -294,50 +289,86 @@ def interpolate(landmark_distances, landmark_uv, distances, *, refine=True, n_ne
     n_steps = check_int(n_steps, "n_steps", caller, min=0)
 
     centre = U.mean(axis=0)
-    U0 = U - centre
-    P = np.linalg.pinv(U0)  # (2, m)
+    P = np.ascontiguousarray(np.linalg.pinv(U - centre))  # (2, m)
     delta_bar = (DL * DL).mean(axis=0)
     off = DL + np.diag(np.full(m, np.inf))
     spacing = float(np.median(off.min(axis=1))) if m > 1 else 1.0
     floor = max(spacing / 10.0, np.finfo(float).tiny)
-
-    k = Dk.shape[1]
-    out = np.empty((k, 2))
-    chunk = max(1, _CHUNK_ENTRIES // max(m, 1))
-    for lo in range(0, k, chunk):
-        hi = min(lo + chunk, k)
-        d = np.asarray(Dk[:, lo:hi], dtype=np.float64)  # (m, c)
-        x = -0.5 * (P @ (d * d - delta_bar[:, None])).T + centre  # (c, 2)
-        if refine and n_steps > 0:
-            x = _refine(x, d, U, n_neighbors, n_steps, floor)
-        out[lo:hi] = x
+    if Dk.dtype not in (np.float32, np.float64):
+        Dk = Dk.astype(np.float64)
+    out = np.empty((Dk.shape[1], 2))
+    _interpolate_kernel(Dk, P, delta_bar, centre, U, n_neighbors, n_steps if refine else 0, floor, out)
     return out
 
 
-def _refine(x, d, U, n_neighbors, n_steps, floor):
-    """Weighted single-point Guttman steps against the nearest landmarks (vectorised)."""
-    m, c = d.shape
-    if n_neighbors < m:
-        nn = np.argpartition(d, n_neighbors - 1, axis=0)[:n_neighbors]  # (k, c)
-    else:
-        nn = np.broadcast_to(np.arange(m)[:, None], (m, c))
-    dk = np.take_along_axis(d, nn, axis=0)  # (k, c)
-    ok = np.isfinite(dk)
-    w = np.where(ok, 1.0 / np.maximum(dk, floor) ** 2, 0.0)
-    dk = np.where(ok, dk, 0.0)
-    wsum = w.sum(axis=0)
-    good = wsum > 0
-    w = w / np.where(good, wsum, 1.0)
-    Uk = U[nn]  # (k, c, 2)
-    base = np.einsum("kc,kcj->cj", w, Uk)
-    wd = w * dk
-    for _ in range(n_steps):
-        diff = x[None, :, :] - Uk
-        r = np.sqrt(np.einsum("kcj,kcj->kc", diff, diff))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            f = np.where(r > 0, wd / r, 0.0)
-        x = np.where(good[:, None], base + np.einsum("kc,kcj->cj", f, diff), x)
-    return x
+@njit(parallel=True, cache=True)
+def _interpolate_kernel(D, P, delta_bar, centre, U, k, n_steps, floor, out):
+    """Landmark-MDS formula plus weighted single-point Guttman steps, per column of D.
+
+    Columns are processed in blocks of 64 so that each landmark row is read
+    in contiguous runs (D is (m, n) row-major); the k nearest landmarks of a
+    column are kept by insertion into a sorted list.
+    """
+    m, n = D.shape
+    width = 64
+    n_blocks = (n + width - 1) // width
+    for blk in prange(n_blocks):
+        lo = blk * width
+        c = min(lo + width, n) - lo
+        acc = np.zeros((c, 2))
+        best_d = np.full((c, k), np.inf)
+        best_i = np.zeros((c, k), np.int64)
+        for i in range(m):
+            p0 = P[0, i]
+            p1 = P[1, i]
+            db = delta_bar[i]
+            for jj in range(c):
+                d = np.float64(D[i, lo + jj])
+                v = d * d - db
+                acc[jj, 0] += p0 * v
+                acc[jj, 1] += p1 * v
+                if d < best_d[jj, k - 1]:
+                    t = k - 1
+                    while t > 0 and best_d[jj, t - 1] > d:
+                        best_d[jj, t] = best_d[jj, t - 1]
+                        best_i[jj, t] = best_i[jj, t - 1]
+                        t -= 1
+                    best_d[jj, t] = d
+                    best_i[jj, t] = i
+        w = np.empty(k)
+        for jj in range(c):
+            x = -0.5 * acc[jj, 0] + centre[0]
+            y = -0.5 * acc[jj, 1] + centre[1]
+            if n_steps > 0:
+                wsum = 0.0
+                for t in range(k):
+                    d = best_d[jj, t]
+                    if d < np.inf:
+                        w[t] = 1.0 / max(d, floor) ** 2
+                    else:
+                        w[t] = 0.0
+                    wsum += w[t]
+                if wsum > 0:
+                    for t in range(k):
+                        w[t] /= wsum
+                    for _ in range(n_steps):
+                        nx = 0.0
+                        ny = 0.0
+                        for t in range(k):
+                            if w[t] == 0.0:
+                                continue
+                            ux = U[best_i[jj, t], 0]
+                            uy = U[best_i[jj, t], 1]
+                            dx = x - ux
+                            dy = y - uy
+                            r = np.sqrt(dx * dx + dy * dy)
+                            f = w[t] * best_d[jj, t] / r if r > 0 else 0.0
+                            nx += w[t] * ux + f * dx
+                            ny += w[t] * uy + f * dy
+                        x = nx
+                        y = ny
+            out[lo + jj, 0] = x
+            out[lo + jj, 1] = y
 
 
 def _check_square(D, name, caller):
@@ -387,23 +418,26 @@ class _Normals:
         return N / np.where(length > 0, length, 1.0)
 
 
-def _denoise(V, F, *, n_steps, spike_factor=4.0, lam=0.5, mu=-0.53):
-    """Copy of ``V`` with outlier spikes removed and ``n_steps`` normal Taubin steps applied.
+def _denoise(V, F, *, max_steps, spike_factor=4.0, block=5, min_gain=0.05):
+    """Copy of ``V`` with outlier spikes removed and up to `max_steps` Taubin steps.
 
     The offset of a vertex is its position minus the mean of its neighbours;
     its normal component ``a`` measures how far the vertex sticks out of the
-    surface. A vertex is a spike when ``|a|`` exceeds ``spike_factor`` times a
-    robust local scale: the median of ``|a|`` over its neighbours, capped at
-    three times its median over the mesh (so that the inflated offsets of a
-    spike's own neighbours cannot hide it). A spike loses its normal offset
-    (it moves onto its neighbour mean along the normal).
+    surface, and the *roughness* is the median ``|a|`` relative to the mean
+    edge length. A vertex is a spike when ``|a|`` exceeds ``spike_factor``
+    times a robust local scale: the median of ``|a|`` over its neighbours,
+    capped at three times its median over the mesh (so that the inflated
+    offsets of a spike's own neighbours cannot hide it). A spike loses its
+    normal offset (it moves onto its neighbour mean along the normal).
+    Normals come from an umbrella-smoothed copy, which spikes do not tilt.
 
-    Then ``n_steps`` Taubin lambda/mu steps are applied with each step's
-    displacement projected onto the vertex normal: tangential motion would
-    shrink the boundary and drift vertices inside the surface, moving them
-    away from the point whose uv they receive. Normals come from an
-    umbrella-smoothed copy first (spikes do not tilt them), then from the
-    current iterate, refreshed every few steps.
+    Taubin lambda/mu steps (lambda 0.5, mu -0.53) then run in blocks of
+    `block` while a block lowers the roughness by at least `min_gain`
+    (noise goes fast; curvature and real relief barely change, so a clean
+    surface stops after one block). Finally the displacement of every vertex
+    is projected onto the normal of the smoothed surface: Taubin's tangential
+    drift (boundary shrinkage, vertices sliding inside the surface) would
+    move vertices away from the surface point whose uv they receive.
     """
     n = len(V)
     A = _mesh.vertex_adjacency(F, n)
@@ -411,39 +445,51 @@ def _denoise(V, F, *, n_steps, spike_factor=4.0, lam=0.5, mu=-0.53):
     has = valence > 0
     M = sp.diags(np.where(has, 1.0 / np.maximum(valence, 1), 0.0)) @ A
     normals = _Normals(F, n)
-    N = normals(M @ (M @ (M @ V)))
-    offset = V - M @ V
-    a = np.einsum("ij,ij->i", offset, N)
     h = _mesh.mean_edge_length(V, F)
+
+    def normal_offset(X, N):
+        return np.einsum("ij,ij->i", X - M @ X, N)
+
+    N = normals(M @ (M @ (M @ V)))
+    a = normal_offset(V, N)
     local = _row_median(A, np.abs(a))
     scale = np.minimum(np.where(np.isfinite(local), local, 0.0), 3.0 * float(np.median(np.abs(a[has]))))
     scale = np.maximum(scale, 1e-6 * h)
-    spike = has & (np.abs(a) > spike_factor * scale)
-    X = np.array(V, dtype=np.float64)
-    X[spike] -= a[spike, None] * N[spike]
-    import os
-    mode = os.environ.get("DNMODE", "A")
-    if mode == "A":
-      for step in range(n_steps):
-        if step % 5 == 0:
-            N = normals(M @ (M @ X))
-        for weight in (lam, mu):
-            d = np.einsum("ij,ij->i", M @ X - X, N)
-            X[has] += weight * d[has, None] * N[has]
-    else:
-        X0 = X.copy()
-        for step in range(n_steps):
-            for weight in (lam, mu):
+    X0 = np.array(V, dtype=np.float64)
+    spike = np.zeros(n, bool)
+    for _ in range(3):  # a spike inflates its neighbours' offsets: fix ring maxima, re-measure
+        big = np.abs(a)
+        ring_max = np.asarray(A.multiply(big[None, :]).max(axis=1).todense()).ravel()
+        new = has & ~spike & (big > spike_factor * scale) & (big >= ring_max)
+        if not new.any():
+            break
+        X0[new] -= a[new, None] * N[new]
+        spike |= new
+        a = normal_offset(X0, N)
+    X = X0.copy()
+    rough_before = float(np.median(np.abs(normal_offset(X, normals(X))[has]))) / h
+    rough = rough_before
+    steps = 0
+    while steps < max_steps:
+        for _ in range(min(block, max_steps - steps)):
+            for weight in (0.5, -0.53):
                 X[has] += weight * (M @ X - X)[has]
+            steps += 1
+        N = normals(X)
+        new = float(np.median(np.abs(normal_offset(X, N)[has]))) / h
+        if new > (1.0 - min_gain) * rough:
+            rough = new
+            break
+        rough = new
+    if steps:
         N = normals(X)
         X = X0 + np.einsum("ij,ij->i", X - X0, N)[:, None] * N
     shift = np.linalg.norm(X - V, axis=1)
-    a_after = np.einsum("ij,ij->i", X - M @ X, normals(X))
     stats = {
-        "roughness_before": float(np.median(np.abs(a[has]))) / h,
-        "roughness_after": float(np.median(np.abs(a_after[has]))) / h,
         "n_spikes": int(np.count_nonzero(spike)),
-        "n_taubin_steps": int(n_steps),
+        "n_taubin_steps": int(steps),
+        "roughness_before": rough_before,
+        "roughness_after": rough,
         "rms_shift": float(np.sqrt(np.mean(shift**2))),
         "max_shift": float(shift.max()) if n else 0.0,
     }
@@ -526,7 +572,7 @@ def flatten(
     tol=1e-5,
     max_iter=300,
     refine_interpolation=True,
-    n_denoise_steps=10,
+    n_denoise_steps=40,
     constraint_tol=0.01,
     n_neighbors=16,
     progress=None,
@@ -554,7 +600,8 @@ def flatten(
         weighted SMACOF.
     denoise : bool, default=True
         Compute the geodesics on a denoised copy: spikes replaced by their
-        neighbour mean, then `n_denoise_steps` Taubin steps.
+        neighbour mean along the normal, then Taubin steps (at most
+        `n_denoise_steps`), displacements projected onto the normal.
     tol : float, default=1e-5
         SMACOF stops when the relative stress decrease of one iteration is
         below `tol`.
@@ -564,8 +611,11 @@ def flatten(
         Refine the interpolated vertices by local stress majorisation
         against their `n_neighbors` nearest landmarks (see
         :func:`interpolate`).
-    n_denoise_steps : int, default=10
-        Taubin lambda/mu steps of the denoised copy, ``>= 0``.
+    n_denoise_steps : int, default=40
+        Most Taubin lambda/mu steps of the denoised copy, ``>= 0``; they run
+        in blocks of 5 while a block still lowers the roughness (median
+        normal offset from the neighbour mean) by 5%, so a clean surface
+        gets 5 steps and a noisy one up to this many.
     constraint_tol : float, default=0.01
         Relative slack ``eps`` of the boundary criterion
         ``d(i, bd) + d(j, bd) <= d(i, j) (1 + eps)``; it absorbs the first-order
@@ -673,9 +723,9 @@ def flatten(
 
     # -- denoised copy and closed holes (geodesics only) ---------------------
     if denoise:
-        Vd, denoise_stats = _denoise(Vc, Fc, n_steps=n_denoise_steps)
+        Vd, denoise_stats = _denoise(Vc, Fc, max_steps=n_denoise_steps)
     else:
-        Vd, denoise_stats = Vc, {"n_spikes": 0, "n_taubin_steps": 0, "rms_shift": 0.0, "max_shift": 0.0}
+        Vd, denoise_stats = Vc, {}
     loops = _mesh.boundary_loops(Fc)
     if close_holes:
         Vg, Fg, open_loops, n_closed = _close_holes(Vd, Fc, loops)

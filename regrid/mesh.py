@@ -34,11 +34,20 @@ def edges(F):
     return np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]], axis=0)
 
 
+def _edge_keys(E, n):
+    """One int64 key per undirected edge (``lo * n + hi``); fast to sort and compare."""
+    lo = np.minimum(E[:, 0], E[:, 1]).astype(np.int64)
+    hi = np.maximum(E[:, 0], E[:, 1]).astype(np.int64)
+    return lo * n + hi
+
+
 def unique_edges(F):
-    """(e, 2) undirected edges, each once, with ``e[:, 0] < e[:, 1]``."""
-    E = np.sort(edges(F), axis=1)
+    """(e, 2) undirected edges, each once, with ``e[:, 0] < e[:, 1]``, sorted."""
+    E = edges(F)
     E = E[E[:, 0] != E[:, 1]]
-    return np.unique(E, axis=0)
+    n = int(E.max()) + 1 if len(E) else 1
+    keys = np.unique(_edge_keys(E, n))
+    return np.stack([keys // n, keys % n], axis=1)
 
 
 def vertex_adjacency(F, n_vertices):
@@ -93,14 +102,14 @@ def largest_component(F, n_vertices):
     referenced = np.zeros(n_vertices, bool)
     referenced[np.asarray(F).ravel()] = True
     counts = np.bincount(labels[referenced], minlength=labels.max() + 1)
-    return labels == int(np.argmax(counts))
+    return (labels == int(np.argmax(counts))) & referenced
 
 
 def boundary_edges(F):
     """(b, 2) directed boundary half-edges: undirected edges used by exactly one face."""
     H = edges(F)
-    key = np.sort(H, axis=1)
-    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    n = int(H.max()) + 1 if len(H) else 1
+    _, inverse, counts = np.unique(_edge_keys(H, n), return_inverse=True, return_counts=True)
     return H[counts[inverse.ravel()] == 1]
 
 

@@ -204,7 +204,8 @@ def select_phase(image, generators, *, smoothing=0.15, oversampling=2, progress=
         Width of the window over which the local variation is pooled, as a
         fraction of the shortest generator length, ``0 < smoothing <= 1``.
     oversampling : int, default=2
-        Shifts tried per pixel along each generator, ``1 <= oversampling <= 8``.
+        Shifts tried per pixel along each generator, ``1 <= oversampling <= 8``
+        (the fold averages about ``n_cells / oversampling**2`` pixels per shift).
     progress : callable, default=None
         ``progress(fraction, message)``.
 
@@ -235,8 +236,12 @@ def select_phase(image, generators, *, smoothing=0.15, oversampling=2, progress=
     them, are the elements), pooled by a Gaussian of ``smoothing`` times the
     spacing and centred on its mean over the domain. Its sum over the lattice
     nodes is evaluated for every shift of a dense grid of the fundamental
-    parallelogram at once (a periodic fold of the map), and the best shift is
-    refined to sub-sample precision by parabolic interpolation.
+    parallelogram at once: each domain pixel is splatted (bilinearly) at its
+    fractional lattice coordinates into a periodic histogram of the unit
+    cell, whose per-bin mean is the mean map at the nodes for that shift (a
+    periodic fold of the map, free of the bias of nodes crossing the domain
+    border). The best shift is refined to sub-bin precision by parabolic
+    interpolation.
     """
     caller = "select_phase"
     _check_image(image, "image", caller)
@@ -261,30 +266,41 @@ def select_phase(image, generators, *, smoothing=0.15, oversampling=2, progress=
     centred = np.where(domain, variation - variation[domain].mean(), 0.0)
     progress(0.3, "phase selection: folding")
 
-    # reference point: centroid of the domain; nodes = ref + shift + ij @ G
+    # reference point: centroid of the domain; nodes = ref + shift + ij @ G.
+    # Fold: every domain pixel p falls at fractional lattice coordinates
+    # frac(G^-T (p - ref)) of the unit cell; the mean map over the pixels in a
+    # bin of the cell is the mean map at the nodes for that shift. Splatting
+    # pixels (rather than sampling nodes) counts each pixel exactly once, so
+    # nodes entering or leaving the domain as the shift varies bias nothing.
     rows, cols = np.nonzero(domain)
     ref = image.pixel_to_uv(np.array([[rows.mean(), cols.mean()]]))[0]
-    lo, hi = _ij_range(image, ref, G, pad=2)
-    ij_all = _lattice_ij(lo, hi)
-    base = ref + ij_all @ G  # (N, 2) uv of the lattice through ref
-    keep = _near_image(image, base, pad=np.abs(G).sum(axis=0) / px + 2)
-    base = base[keep]
     na = max(int(np.ceil(oversampling * np.linalg.norm(G[0]) / px)), 2)
     nb = max(int(np.ceil(oversampling * np.linalg.norm(G[1]) / px)), 2)
-    a = np.arange(na) / na
-    b = np.arange(nb) / nb
-    shifts = a[:, None, None] * G[0] + b[None, :, None] * G[1]  # (na, nb, 2)
-    fold = np.zeros((na, nb))
-    # chunk over shifts so memory stays ~ a few million samples
-    chunk = max(1, int(4e6 // max(len(base), 1) // nb))
-    for start in range(0, na, chunk):
-        pos = base[None, None, :, :] + shifts[start:start + chunk, :, None, :]
-        fold[start:start + chunk] = _sample(centred, image.uv_to_pixel(pos)).sum(axis=-1)
+    frac = np.linalg.solve(G.T, (image.pixel_to_uv(np.stack([rows, cols], 1).astype(float)) - ref).T).T
+    frac -= np.floor(frac)
+    fa, fb = frac[:, 0] * na, frac[:, 1] * nb
+    a0, b0 = np.floor(fa).astype(np.int64), np.floor(fb).astype(np.int64)
+    wa, wb = fa - a0, fb - b0
+    vals = centred[rows, cols]
+    num = np.zeros(na * nb)
+    den = np.zeros(na * nb)
+    for da_, wa_ in ((0, 1.0 - wa), (1, wa)):
+        for db_, wb_ in ((0, 1.0 - wb), (1, wb)):
+            idx = ((a0 + da_) % na) * nb + (b0 + db_) % nb
+            w = wa_ * wb_
+            num += np.bincount(idx, w * vals, minlength=na * nb)
+            den += np.bincount(idx, w, minlength=na * nb)
+    fold = np.where(den > 0, num / np.maximum(den, 1e-300), -np.inf).reshape(na, nb)
+    if np.any(~np.isfinite(fold)):  # bins no pixel reached (very coarse image): periodic fill
+        fin = np.isfinite(fold)
+        filled = ndimage.uniform_filter(np.where(fin, fold, 0.0), 3, mode="wrap")
+        count = ndimage.uniform_filter(fin.astype(float), 3, mode="wrap")
+        fold = np.where(fin, fold, np.where(count > 0, filled / np.maximum(count, 1e-12), fold[fin].min()))
     ia, ib = np.unravel_index(np.argmax(fold), fold.shape)
     da = _parabolic(fold[(ia - 1) % na, ib], fold[ia, ib], fold[(ia + 1) % na, ib])
     db = _parabolic(fold[ia, (ib - 1) % nb], fold[ia, ib], fold[ia, (ib + 1) % nb])
     best = ((ia + da) / na) * G[0] + ((ib + db) / nb) * G[1]
-    spread = fold.max() - fold.min()
+    spread = fold.max() - fold.min()  # fold: mean centred variation at the nodes per shift
     contrast = float((fold.max() - np.median(fold)) / spread) if spread > 0 else 0.0
     progress(0.8, "phase selection: nodes")
 
@@ -307,13 +323,6 @@ def select_phase(image, generators, *, smoothing=0.15, oversampling=2, progress=
         confidence=float(np.clip(generators.confidence, 0.0, 1.0)),
         info={"phase_contrast": contrast, "window_px": float(window), "n_shifts": int(na * nb)},
     )
-
-
-def _near_image(image, uv, pad):
-    rc = image.uv_to_pixel(uv)
-    H, W = np.shape(image.values)
-    pr, pc = pad[1], pad[0]
-    return (rc[:, 0] > -pr) & (rc[:, 0] < H - 1 + pr) & (rc[:, 1] > -pc) & (rc[:, 1] < W - 1 + pc)
 
 
 def _parabolic(fm, f0, fp):

@@ -11,7 +11,7 @@ nodes and connections that do not correspond to a structural element.
 import warnings
 
 import numpy as np
-from scipy import ndimage, signal
+from scipy import fft, ndimage
 
 from ._checks import _fail, check_float, check_int
 from ._progress import as_progress
@@ -281,16 +281,25 @@ def _parabolic_batch(fm, f0, fp):
     return np.where(ok, np.clip(0.5 * (fm - fp) / np.where(ok, den, -1.0), -0.5, 0.5), 0.0)
 
 
+def _valid_convolve(S, K):
+    """'valid' 2-D convolution of each S[k] (b, b) with K (p, p): (k, b-p+1, b-p+1).
+
+    The circular convolution of size b equals the linear one on the valid
+    part, so one FFT of the patch size suffices.
+    """
+    b, p = S.shape[1], K.shape[0]
+    out = fft.irfft2(fft.rfft2(S, axes=(1, 2)) * fft.rfft2(K, s=(b, b))[None], s=(b, b), axes=(1, 2))
+    return out[:, p - 1:, p - 1:]
+
+
 def _ncc_batch(S, T):
     """Normalised cross-correlation of template T over each search patch S[k] ('valid' part)."""
     Tc = T - T.mean()
     tn = np.sqrt((Tc**2).sum())
     npx = T.size
-    kernel = Tc[::-1, ::-1][None]
-    box = np.ones((1,) + T.shape)
-    num = signal.fftconvolve(S, kernel, mode="valid", axes=(1, 2))
-    s1 = signal.fftconvolve(S, box, mode="valid", axes=(1, 2))
-    s2 = signal.fftconvolve(S * S, box, mode="valid", axes=(1, 2))
+    num = _valid_convolve(S, Tc[::-1, ::-1])
+    s1 = _valid_convolve(S, np.ones(T.shape))
+    s2 = _valid_convolve(S * S, np.ones(T.shape))
     var = np.maximum(s2 - s1 * s1 / npx, 0.0)
     den = tn * np.sqrt(var)
     scale = max(tn * np.sqrt(npx) * max(np.abs(S).max(), 1e-12), 1e-300)

@@ -22,8 +22,6 @@ same seed give the same triangulation and differ only by the noise.
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import Delaunay, cKDTree
 
 from . import mesh as _mesh
@@ -552,33 +550,9 @@ def _compact(P, F, *arrays):
     return out + tuple(a[used] for a in arrays) if arrays else out
 
 
-def _unique_edges(F):
-    """(e, 2) undirected edges (1D keys: much faster than ``np.unique(axis=0)``)."""
-    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    E = np.sort(E, axis=1)
-    n = int(F.max()) + 1 if len(F) else 1
-    keys = np.unique(E[:, 0] * n + E[:, 1])
-    return np.stack([keys // n, keys % n], axis=1)
-
-
-def _mean_edge_length(V, F):
-    E = _unique_edges(F)
-    return float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
-
-
-def _largest_component_mask(F, n):
-    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]]])
-    A = coo_matrix((np.ones(len(E), np.int8), (E[:, 0], E[:, 1])), shape=(n, n))
-    _, labels = connected_components(A, directed=False)
-    used = np.zeros(n, bool)
-    used[F.ravel()] = True
-    counts = np.bincount(labels[used], minlength=labels.max() + 1)
-    return (labels == int(np.argmax(counts))) & used
-
-
 def _keep_largest(P, F):
     """Keep the largest connected component; returns ``(P, F, kept_vertex_mask)``."""
-    mask = _largest_component_mask(F, len(P))
+    mask = _mesh.largest_component(F, len(P))
     keep_face = mask[F[:, 0]]
     remap = np.cumsum(mask) - 1
     return P[mask], remap[F[keep_face]].astype(np.int64), mask
@@ -832,21 +806,29 @@ def _missing_cuts(size, fraction, rng, reserve):
     centres.append(c)
     radii.append(R)
     bite_area = np.pi * R * R / 2.0
-    # two interior discs with the rest of the area, clear of everything by `reserve`
+    # interior discs with the rest of the area, clear of everything by `reserve`:
+    # two at first; when one does not fit, the remaining area is split into
+    # twice as many smaller discs (a few rounds)
     rest = max(A - bite_area, 0.0)
-    r = np.sqrt(rest / 2.0 / np.pi)
-    for _ in range(2):
-        if r <= 0:
-            break
-        for _attempt in range(500):  # rejection sampling of a few discs
-            p = rng.uniform([r + reserve, r + reserve], [W - r - reserve, H - r - reserve]) \
-                if W > 2 * (r + reserve) and H > 2 * (r + reserve) else None
-            if p is None:
-                break
+    count = 2
+    for _round in range(4):
+        r = np.sqrt(rest / count / np.pi)
+        if rest <= 0 or r <= 0 or W <= 2 * (r + reserve) or H <= 2 * (r + reserve):
+            count *= 2
+            continue
+        placed = 0
+        for _attempt in range(300 * count):  # rejection sampling of a few discs
+            p = rng.uniform([r + reserve, r + reserve], [W - r - reserve, H - r - reserve])
             if all(np.hypot(*(p - np.asarray(q))) >= r + rq + reserve for q, rq in zip(centres, radii)):
                 centres.append(tuple(p))
                 radii.append(r)
-                break
+                placed += 1
+                if placed == count:
+                    break
+        rest -= placed * np.pi * r * r
+        if placed == count:
+            break
+        count = 2 * (count - placed)
     return _Cuts("disc", np.asarray(centres), radii=np.asarray(radii))
 
 
@@ -909,9 +891,10 @@ def stamped_sheet(
         callable mapping (k, 2) flat points to a (k,) bool mask: only elements
         whose centre lies in the region are stamped.
     missing_fraction : float, default=0.0
-        Fraction of the area removed, in [0, 0.6]: a half-disc bite out of one
-        side (60 % of it) and two interior discs; the largest connected
-        component is kept, and nodes whose element is mostly gone are dropped.
+        Fraction of the area removed, in [0, 0.5]: a half-disc bite out of one
+        side (about 60 % of it) and two interior discs (more, smaller ones when
+        two do not fit); the largest connected component is kept, and nodes
+        whose element is mostly gone are dropped.
     noise : float, default=0.0
         Gaussian displacement along the base normal, std ``noise * elevation``.
     shot_noise : float, default=0.0
@@ -961,7 +944,7 @@ def stamped_sheet(
     bend = _check_choice(bend, "bend", caller, BENDS)
     bparams = _bend_defaults(bend, (W, H), bend_params, caller)
     elevation = _check_real(elevation, "elevation", caller, lo=0.0, lo_open=True)
-    missing_fraction = _check_real(missing_fraction, "missing_fraction", caller, lo=0.0, hi=0.6)
+    missing_fraction = _check_real(missing_fraction, "missing_fraction", caller, lo=0.0, hi=0.5)
     noise = _check_real(noise, "noise", caller, lo=0.0)
     shot_noise = _check_real(shot_noise, "shot_noise", caller, lo=0.0, hi=0.5)
     random_spacing = _check_real(random_spacing, "random_spacing", caller, lo=0.0, lo_open=True)
@@ -1121,7 +1104,7 @@ def stamped_sheet(
         nodes_xyz=nodes_xyz,
         structured=structured,
         elevation=elevation,
-        edge_length=_mean_edge_length(base, F),
+        edge_length=_mesh.mean_edge_length(base, F),
         base=base,
         params=params,
         node_heights=node_heights,

@@ -67,18 +67,23 @@ class ScanCompletion:
     info: dict = field(default_factory=dict)
 
 
-def refine_filled(V, F, filled_per_vertex, *, edge_length, attributes=(), max_rounds=12):
-    """Split the edges of filled triangles longer than ``1.5 * edge_length``.
+def refine_filled(V, F, filled_per_vertex, uv, *, edge_length, max_rounds=12):
+    """Refine the filled triangles to about ``edge_length``, with Delaunay quality in uv.
 
     A triangle is filled when its three corners are. Rounds of conforming
-    midpoint splits (see :func:`~regrid.applications.decomposition.subdivide_midpoint`)
-    run until no such edge is left. Returns ``(V, F, filled, attributes)``;
-    a new vertex is filled when both ends of its edge are.
+    midpoint splits of the filled edges longer than ``1.5 * edge_length``
+    (see :func:`~regrid.applications.decomposition.subdivide_midpoint`)
+    alternate with Delaunay edge flips and Laplacian relaxation, in the
+    flattened domain, of the filled triangles and the new vertices.
+
+    Returns ``(V, F, filled, uv)``; a new vertex is filled when both ends of
+    its edge are. Vertices of the input keep their positions.
     """
     V = np.asarray(V, dtype=float)
     F = np.asarray(F, dtype=np.int64)
     filled = np.asarray(filled_per_vertex, dtype=bool)
-    attrs = [np.asarray(a, dtype=float) for a in attributes]
+    uv = np.asarray(uv, dtype=float)
+    n0 = len(V)
     limit = 1.5 * float(edge_length)
     for _ in range(int(max_rounds)):
         fface = filled[F].all(axis=1)
@@ -94,9 +99,95 @@ def refine_filled(V, F, filled_per_vertex, *, edge_length, attributes=(), max_ro
         def split(edges, lengths, code=code, n=len(V)):
             return np.isin(edges[:, 0] * n + edges[:, 1], code)
 
-        V, F, attrs, parent = subdivide_midpoint(V, F, attrs, split=split)
+        V, F, (uv,), parent = subdivide_midpoint(V, F, (uv,), split=split)
         filled = filled[parent[:, 0]] & filled[parent[:, 1]]
-    return V, F, filled, attrs
+        movable = np.zeros(len(V), dtype=bool)
+        movable[n0:] = filled[n0:]
+        for _ in range(3):
+            F = _delaunay_flips(uv, F, filled[F].all(axis=1))
+            uv, V = _relax(uv, V, F, movable)
+    F = _delaunay_flips(uv, F, filled[F].all(axis=1))
+    return V, F, filled, uv
+
+
+def _opposite_angle_cos(P, a, b, c):
+    """cos of the angle at c in triangles (a, b, c), vectorised over rows."""
+    x, y = P[a] - P[c], P[b] - P[c]
+    return np.einsum("ij,ij->i", x, y) / np.maximum(np.linalg.norm(x, axis=1) * np.linalg.norm(y, axis=1), 1e-300)
+
+
+def _delaunay_flips(uv, F, face_mask, *, max_passes=30):
+    """Flip interior edges of the masked triangles that violate the Delaunay condition in uv."""
+    F = np.array(F, dtype=np.int64)
+    mask = np.asarray(face_mask, dtype=bool).copy()
+    for _ in range(int(max_passes)):
+        faces = np.flatnonzero(mask)
+        if len(faces) < 2:
+            break
+        H = np.concatenate([F[faces][:, [0, 1, 2]], F[faces][:, [1, 2, 0]], F[faces][:, [2, 0, 1]]])
+        owner = np.tile(faces, 3)
+        # half-edge (a -> b) with opposite corner c; its twin is (b -> a)
+        key = H[:, 0] * len(uv) + H[:, 1]
+        twin_key = H[:, 1] * len(uv) + H[:, 0]
+        order = np.argsort(key)
+        pos = np.searchsorted(key[order], twin_key)
+        pos = np.minimum(pos, len(key) - 1)
+        has = key[order][pos] == twin_key
+        j = np.where(has, order[pos], -1)
+        i = np.flatnonzero((j >= 0) & (H[:, 0] < H[:, 1]))
+        if len(i) == 0:
+            break
+        j = j[i]
+        a, b, c, d = H[i, 0], H[i, 1], H[i, 2], H[j, 2]
+        # Delaunay: angle(c) + angle(d) <= pi  <=>  sin(c + d) >= 0
+        cc, cd = _opposite_angle_cos(uv, a, b, c), _opposite_angle_cos(uv, b, a, d)
+        sc, sd = np.sqrt(np.clip(1 - cc**2, 0, 1)), np.sqrt(np.clip(1 - cd**2, 0, 1))
+        violation = -(sc * cd + cc * sd)
+        bad = violation > 1e-9
+        # the flipped triangles (a, d, c), (d, b, c) must stay positively oriented
+        def orient(p, q, r):
+            u, v = uv[q] - uv[p], uv[r] - uv[p]
+            return u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+
+        bad &= (orient(a, d, c) > 0) & (orient(d, b, c) > 0) & (c != d)
+        if not np.any(bad):
+            break
+        cand = np.flatnonzero(bad)
+        cand = cand[np.argsort(-violation[cand])]
+        taken = np.zeros(len(F), dtype=bool)
+        f1, f2 = owner[i], owner[j]
+        # A Python loop over the candidate edges: a greedy independent set
+        # (no triangle flipped twice in one pass) is inherently sequential.
+        chosen = []
+        for k in cand:
+            if taken[f1[k]] or taken[f2[k]]:
+                continue
+            taken[f1[k]] = taken[f2[k]] = True
+            chosen.append(k)
+        chosen = np.asarray(chosen, dtype=np.int64)
+        F[f1[chosen]] = np.stack([a[chosen], d[chosen], c[chosen]], axis=1)
+        F[f2[chosen]] = np.stack([d[chosen], b[chosen], c[chosen]], axis=1)
+    return F
+
+
+def _relax(uv, V, F, movable, *, weight=0.5):
+    """One umbrella step in uv (and 3D) of the ``movable`` vertices."""
+    if not np.any(movable):
+        return uv, V
+    E = unique_edges(F)
+    n = len(uv)
+    deg = np.bincount(E.ravel(), minlength=n).astype(float)
+    su = np.zeros_like(uv)
+    sv = np.zeros_like(V)
+    for s, t in ((0, 1), (1, 0)):
+        np.add.at(su, E[:, s], uv[E[:, t]])
+        np.add.at(sv, E[:, s], V[E[:, t]])
+    m = movable & (deg > 0)
+    uv = uv.copy()
+    V = V.copy()
+    uv[m] += weight * (su[m] / deg[m, None] - uv[m])
+    V[m] += weight * (sv[m] / deg[m, None] - V[m])
+    return uv, V
 
 
 def complete_scan(
@@ -188,7 +279,7 @@ def complete_scan(
     uv = _extend_uv(V, F, frame.uv)
     V1, F1, filled1 = V, F, filled
     if refine:
-        V1, F1, filled1, (uv,) = refine_filled(V, F, filled, edge_length=h, attributes=(uv,))
+        V1, F1, filled1, uv = refine_filled(V, F, filled, uv, edge_length=h)
     frame1 = _make_frame(uv, frame.generators, frame.origin, frame.node_ij, frame.node_uv, frame.validated, caller)
     progress(0.1, "decomposition")
     dec = decompose(

@@ -203,11 +203,12 @@ def test_shipped_detect_script(detected, tmp_path):
     assert [s["kind"] for s in rep["steps"]] == ["meshlab", "meshlab", "regrid"]
 
 
-def test_shipped_noisy_script(tmp_path):
-    from regrid import synthetic
-
-    shape = synthetic.make("gaussian_noise", n_vertices=10_000, seed=0)
-    io.write_ply(tmp_path / "n.ply", shape.V, shape.F)
+def test_shipped_noisy_script(square_mesh, tmp_path):
+    path, shape = square_mesh
+    rng = np.random.default_rng(20100726)
+    # scanner-like noise: 0.15 mm normal noise, 15 % of the 1 mm bump elevation (synthetic.make docs)
+    V = shape.V + rng.normal(0, 0.15, shape.V.shape)
+    io.write_ply(tmp_path / "n.ply", V, shape.F)
     assert main(["run", os.path.join(SCRIPTS, "detect_noisy.mlx"), str(tmp_path / "n.ply"),
                  "-o", str(tmp_path / "o.ply"), "--quiet"]) == 0
     labels = io.read_mesh(tmp_path / "o.ply").attributes["label"]

@@ -232,15 +232,31 @@ def test_stamp_displacement_is_the_profile_along_the_normal(stamp):
     assert np.all(peak >= 0.8 * cos2(h / r))
 
 
-def test_asymmetric_stamp_has_no_point_symmetry_and_peaks_at_the_node():
-    from scipy.interpolate import LinearNDInterpolator
+def mesh_interpolator(P, F, values, centre, radius):
+    """Piecewise-linear interpolation of per-vertex values on the flat mesh near `centre`."""
+    F = F[np.all(np.linalg.norm(P[F] - centre, axis=2) < radius, axis=1)]
+    A, B, C = P[F[:, 0]], P[F[:, 1]], P[F[:, 2]]
+    T = np.stack([B - A, C - A], axis=2)  # (m, 2, 2)
+    Tinv = np.linalg.inv(T)
 
+    def interp(Q):
+        lam = np.einsum("mij,qmj->qmi", Tinv, Q[:, None, :] - A[None])  # (q, m, 2)
+        inside = (lam >= -1e-12).all(axis=2) & (lam.sum(axis=2) <= 1 + 1e-12)
+        out = np.full(len(Q), np.nan)
+        q, m = np.nonzero(inside)
+        l1, l2 = lam[q, m, 0], lam[q, m, 1]
+        out[q] = (1 - l1 - l2) * values[F[m, 0]] + l1 * values[F[m, 1]] + l2 * values[F[m, 2]]
+        return out
+
+    return interp
+
+
+def test_asymmetric_stamp_has_no_point_symmetry_and_peaks_at_the_node():
     s = synthetic.stamped_sheet(n_vertices=N_MEDIUM, stamp="asymmetric", bend="flat", seed=5)
     d = normal_displacement(s)
     r = s.stamp_radius
     c = s.nodes_flat[len(s.nodes_flat) // 2]
-    near = np.linalg.norm(s.flat - c, axis=1) < 2 * r
-    interp = LinearNDInterpolator(s.flat[near], d[near])
+    interp = mesh_interpolator(s.flat, s.F, d, c, 2 * r)
     rng = np.random.default_rng(0)
     off = rng.uniform(-r, r, size=(400, 2))
     a, b = interp(c + off), interp(c - off)

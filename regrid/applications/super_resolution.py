@@ -1,0 +1,122 @@
+"""Super-resolution: apply a higher-resolution element to a coarse scan (paper fig. 7).
+
+"Substituting the detail with its higher resolution version (obtained, for
+example, from a close-up scan or a CAD model) produces super-resolution of
+the original shape" (paper section 4). The coarse mesh is subdivided to the
+element's resolution, its smooth base is computed on the grid lines, and the
+high-resolution element is mapped onto the base in every validated cell.
+
+Imports only the shared decomposition module of the applications.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import _checks
+from .._progress import as_progress, subprogress
+from .decomposition import (
+    Decomposition,
+    _check_element,
+    _extend_uv,
+    _make_frame,
+    _uv_edge_length,
+    apply_element,
+    as_lattice_frame,
+    decompose,
+    subdivide_midpoint,
+)
+
+__all__ = ["SuperResolution", "super_resolve"]
+
+
+@dataclass(frozen=True)
+class SuperResolution:
+    """Output of :func:`super_resolve`.
+
+    Attributes
+    ----------
+    V : (n', 3) float64 ndarray
+        Vertex positions of the refined, re-detailed mesh.
+    F : (m', 3) int64 ndarray
+        Its triangles (``4**n_subdivisions`` per input triangle).
+    uv : (n', 2) float64 ndarray
+        Flattened coordinates of the refined mesh.
+    n_subdivisions : int
+        1-to-4 subdivisions applied.
+    decomposition : Decomposition
+        Decomposition of the refined (still coarse-shaped) mesh.
+    """
+
+    V: np.ndarray
+    F: np.ndarray
+    uv: np.ndarray
+    n_subdivisions: int
+    decomposition: Decomposition
+    info: dict = field(default_factory=dict)
+
+
+def super_resolve(V, F, structure, element, *, n_subdivisions=None, method="bilaplace", band=None, progress=None):
+    """Refine a coarse scan and apply a high-resolution element in every validated cell.
+
+    Parameters
+    ----------
+    V : (n, 3) float ndarray
+        Coarse vertex positions.
+    F : (m, 3) int ndarray
+        Triangles, zero-based indices into `V`.
+    structure : LatticeFrame or RegularityResult
+        The detected lattice of the coarse mesh.
+    element : Element
+        The high-resolution element (e.g. ``decompose(...).element`` of a
+        fine scan, :func:`~regrid.applications.decomposition.image_element`
+        of a CAD height map, or a built-in stamp).
+    n_subdivisions : int, default=None
+        1-to-4 midpoint subdivisions, in [0, 4]; None subdivides until the
+        edge length is at most the element's sample spacing (at most 3).
+    method : str, default="bilaplace"
+        Base interpolation, see :func:`~regrid.applications.decomposition.decompose`.
+    band : float, default=None
+        Half-width (uv units) of the fixed strip around the grid lines; None
+        is one mean edge length of the refined mesh.
+    progress : callable, default=None
+        ``progress(fraction, message)``.
+
+    Returns
+    -------
+    SuperResolution
+
+    Raises
+    ------
+    NoGridError
+        When the structure holds no grid.
+    InvalidElementError
+        When the element is unusable.
+    InvalidParameterError
+        For a wrong option.
+    """
+    caller = "super_resolve"
+    V, F = _checks.check_mesh(V, F, caller)
+    element = _check_element(element, caller)
+    frame = as_lattice_frame(structure, caller)
+    if len(frame.uv) != len(V):
+        _checks._fail("structure", caller, f"a detection of this mesh ({len(V)} vertices)", f"one of {len(frame.uv)} vertices")
+    progress = as_progress(progress)
+    uv = _extend_uv(V, F, frame.uv)
+    if n_subdivisions is None:
+        h_uv = _uv_edge_length(uv, F)
+        cell = float(np.linalg.norm(frame.generators, axis=1).max())
+        sample = cell / element.resolution
+        n_subdivisions = int(np.clip(np.ceil(np.log2(max(h_uv / sample, 1.0))), 0, 3))
+    n_subdivisions = _checks.check_int(n_subdivisions, "n_subdivisions", caller, min=0, max=4)
+    V1, F1 = V, F
+    for k in range(n_subdivisions):
+        progress(0.3 * k / max(n_subdivisions, 1), "subdividing")
+        V1, F1, (uv,), _ = subdivide_midpoint(V1, F1, (uv,))
+    frame1 = _make_frame(uv, frame.generators, frame.origin, frame.node_ij, frame.node_uv, frame.validated, caller)
+    dec = decompose(V1, F1, frame1, method=method, band=band, progress=subprogress(progress, 0.3, 0.95))
+    changed = dec.node_per_vertex >= 0
+    X = apply_element(dec, element, changed)
+    V_out = np.where(changed[:, None], X, V1)
+    progress(1.0, "done")
+    return SuperResolution(V=V_out, F=F1, uv=uv, n_subdivisions=n_subdivisions, decomposition=dec)

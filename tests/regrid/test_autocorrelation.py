@@ -1,0 +1,185 @@
+"""Tests of regrid.autocorrelation (paper section 3.2, grid generators)."""
+
+import numpy as np
+import pytest
+from scipy.spatial import Delaunay, cKDTree
+
+from regrid.accumulation import accumulation_image
+from regrid.autocorrelation import find_generators, polar_resample, reduce_basis
+from regrid.descriptor import compute_descriptor
+from regrid.descriptor_image import rasterize_descriptor
+from regrid.errors import InvalidParameterError
+from regrid.result import Accumulation, DescriptorImage
+
+SEED = 20100726
+
+
+def _bump_image(shape, nodes, s=1.8):
+    rr, cc = np.mgrid[0:shape[0], 0:shape[1]].astype(float)
+    img = np.zeros(shape)
+    for p in nodes:
+        img += np.exp(-((rr - p[0]) ** 2 + (cc - p[1]) ** 2) / (2 * s * s))
+    return img
+
+
+def _lattice_nodes(t1, t2, shape, origin=(3.3, 4.1), margin=8.0):
+    t1, t2 = np.asarray(t1, float), np.asarray(t2, float)
+    k = int(3 * max(shape) / min(np.hypot(*t1), np.hypot(*t2))) + 2
+    i, j = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1))
+    P = np.asarray(origin) + i.reshape(-1, 1) * t1 + j.reshape(-1, 1) * t2
+    return P[np.all((P > -margin) & (P < np.asarray(shape) + margin), axis=1)]
+
+
+def _image(values, pixel_size=1.0, origin=(0.0, 0.0)):
+    H, W = values.shape
+    cov = np.ones((H, W), bool)
+    return DescriptorImage(values=values, covered=cov, domain=cov, hole=np.zeros((H, W)),
+                           face=np.zeros((H, W), np.int64), bary=np.zeros((H, W, 3)),
+                           origin=np.asarray(origin, float), pixel_size=pixel_size)
+
+
+def _assert_same_lattice(got, true, *, len_tol=0.02, ang_tol=1.5):
+    """got (2, 2) is a reduced basis of the lattice of `true`: unimodular, lengths and angle match."""
+    ref = reduce_basis(true)
+    M = got @ np.linalg.inv(ref)
+    assert np.allclose(M, np.rint(M), atol=0.05), M
+    assert abs(abs(np.linalg.det(np.rint(M))) - 1) < 1e-9
+    lg, lr = np.sort(np.linalg.norm(got, axis=1)), np.sort(np.linalg.norm(ref, axis=1))
+    np.testing.assert_allclose(lg, lr, rtol=len_tol)
+    ag = np.degrees(np.arccos(abs(got[0] @ got[1]) / np.prod(lg)))
+    ar = np.degrees(np.arccos(abs(ref[0] @ ref[1]) / np.prod(lr)))
+    assert abs(ag - ar) < ang_tol
+    # reduced: |t1| <= |t2| and |t1 . t2| <= |t1|^2 / 2
+    assert np.linalg.norm(got[0]) <= np.linalg.norm(got[1]) + 1e-9
+    assert abs(got[0] @ got[1]) <= 0.5 * got[0] @ got[0] + 1e-9
+
+
+LATTICES = {
+    "square": ([0.0, 13.0], [13.0, 0.0]),
+    "oblique": ([0.0, 12.5], [11.0, 6.0]),
+    "hexagonal": ([0.0, 14.0], [14.0 * np.sqrt(3) / 2, 7.0]),
+}
+
+
+@pytest.mark.parametrize("name", sorted(LATTICES))
+def test_known_lattices_in_uv_units(name):
+    t1, t2 = (np.array(v) for v in LATTICES[name])
+    ps, origin = 0.37, (5.0, -3.0)
+    img = _image(_bump_image((180, 180), _lattice_nodes(t1, t2, (180, 180))), ps, origin)
+    g = find_generators(accumulation_image(img))
+    assert g.detected and bool(g) and g.reason == ""
+    assert 0.5 < g.confidence <= 1.0
+    true_uv = ps * np.array([t1, t2])[:, ::-1]  # (row, col) px -> (u, v) = ps * (col, row)
+    _assert_same_lattice(g.vectors, true_uv)
+    # least squares over many peaks: length errors far below a pixel
+    err_px = np.abs(np.sort(np.linalg.norm(g.vectors, axis=1)) - np.sort(np.linalg.norm(reduce_basis(true_uv), axis=1))) / ps
+    assert err_px.max() < 0.05 and g.info["n_peaks"] >= 50
+    np.testing.assert_allclose(g.info["vectors_px"], g.vectors[:, ::-1] / ps)
+    assert g.autocorrelation.shape == (257 // 2 + 1, 180)
+
+
+def test_non_reduced_construction_returns_reduced_shorter_basis():
+    # built from t1 and t1 + 2 t2' (a long basis that generates the same lattice)
+    a, b = np.array([0.0, 11.0]), np.array([12.0, 3.0])
+    long_basis = np.array([a, 2 * a + b])
+    img = _image(_bump_image((180, 180), _lattice_nodes(*long_basis, (180, 180))))
+    g = find_generators(accumulation_image(img))
+    assert g.detected
+    _assert_same_lattice(g.vectors, np.array([a, b])[:, ::-1])
+    assert np.linalg.norm(g.vectors, axis=1).max() < np.linalg.norm(2 * a + b) * 0.8
+
+
+def test_denser_grid_is_preferred_over_its_sublattices():
+    # every lattice point is a peak, so 2 t1, t2 or t1 + t2, t1 - t2 also "fit"; the
+    # shortest generators (densest grid) must be returned
+    t1, t2 = np.array([0.0, 10.0]), np.array([10.0, 0.0])
+    img = _image(_bump_image((160, 160), _lattice_nodes(t1, t2, (160, 160))))
+    g = find_generators(accumulation_image(img))
+    np.testing.assert_allclose(np.sort(np.linalg.norm(g.vectors, axis=1)), [10.0, 10.0], rtol=0.01)
+
+
+def test_reduce_basis():
+    B = reduce_basis([[1.0, 0.0], [7.3, 1.0]])
+    np.testing.assert_allclose(B, [[1.0, 0.0], [0.3, 1.0]])
+    B = reduce_basis([[0.0, -2.0], [-5.0, 1.0]])
+    assert B[0, 0] >= 0 and B[0, 0] * B[1, 1] - B[0, 1] * B[1, 0] > 0
+    assert abs(B[0] @ B[1]) <= 0.5 * B[0] @ B[0]
+
+
+def test_polar_resample_of_a_ring():
+    S = 65
+    rr, cc = np.mgrid[0:S, 0:S] - S // 2
+    R = np.exp(-0.5 * (np.hypot(rr, cc) - 20.0) ** 2)
+    P = polar_resample(R)
+    assert P.shape == (33, 180)
+    assert np.all(np.argmax(P, axis=0) == 20)  # every angle peaks at radius 20
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_random_bumps_are_not_a_lattice(seed):
+    rng = np.random.default_rng(SEED + seed)
+    nodes = rng.uniform(-5, 165, (220, 2))  # ~same density as a 11 px lattice, no order
+    g = find_generators(accumulation_image(_image(_bump_image((160, 160), nodes))))
+    assert not g.detected and not g and g.reason
+    assert np.all(np.isnan(g.vectors)) and g.confidence < 0.4
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_pure_noise_is_not_a_lattice(seed):
+    noise = np.random.default_rng(SEED + seed).standard_normal((160, 160))
+    g = find_generators(accumulation_image(_image(noise)))
+    assert not g.detected and g.reason
+
+
+def test_empty_accumulation_is_not_a_lattice():
+    g = find_generators(Accumulation(image=np.zeros((33, 33)), pixel_size=1.0))
+    assert not g.detected and "empty" in g.reason
+
+
+def _sheet(size, n, seed=SEED):
+    rng = np.random.default_rng(seed)
+    h = size / np.sqrt(n)
+    k = int(round(size / h)) + 1
+    x, y = np.meshgrid(np.linspace(0, size, k), np.linspace(0, size, k))
+    P = np.c_[x.ravel(), y.ravel()]
+    inner = np.all((P > 0) & (P < size), axis=1)
+    P[inner] += rng.uniform(-0.35, 0.35, (inner.sum(), 2)) * h
+    return P, Delaunay(P).simplices
+
+
+def _chain(V, F, uv):
+    img = rasterize_descriptor(F, uv, compute_descriptor(V, F))
+    return find_generators(accumulation_image(img)), img
+
+
+def test_plain_bent_sheet_is_not_a_lattice():
+    P, F = _sheet(200.0, 12000)
+    th = P[:, 0] / 60.0
+    V = np.c_[60 * np.sin(th), P[:, 1], 60 * np.cos(th)]
+    g, _ = _chain(V, F, P)
+    assert not g.detected and g.reason
+
+
+def test_noisy_bent_hexagonal_bump_sheet():
+    # 10 mm hexagonal lattice of 1 mm bumps, rolled on a cylinder, vertex noise 0.7 x height
+    P, F = _sheet(200.0, 20000)
+    t1, t2 = np.array([10.0, 0.0]), np.array([5.0, 5.0 * np.sqrt(3)])
+    nodes = _lattice_nodes(t1, t2, (200.0, 200.0), origin=(5.0, 5.0))
+    d, _ = cKDTree(nodes).query(P)
+    z = np.exp(-0.5 * (d / 1.5) ** 2) * (d < 6.0)
+    z = z + 0.7 * np.random.default_rng(SEED).standard_normal(len(z))
+    th = P[:, 0] / 80.0
+    V = np.c_[(80 + z) * np.sin(th), P[:, 1], (80 + z) * np.cos(th)]
+    g, img = _chain(V, F, P)  # uv = the exact unrolled coordinates
+    assert g.detected, g.reason
+    _assert_same_lattice(g.vectors, np.array([t1, t2]))
+
+
+def test_errors():
+    acc = Accumulation(image=np.zeros((33, 33)), pixel_size=1.0)
+    with pytest.raises(InvalidParameterError, match="'accumulation'"):
+        find_generators(np.zeros((33, 33)))
+    with pytest.raises(InvalidParameterError, match="'min_confidence'"):
+        find_generators(acc, min_confidence=1.5)
+    with pytest.raises(InvalidParameterError, match="'min_peaks'"):
+        find_generators(acc, min_peaks=1)
