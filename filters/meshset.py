@@ -87,28 +87,10 @@ def get_vertex_attribute(ms, name, default=None):
 
 
 def label_colors(labels):
-    """(n, 4) uint8 RGBA per label: ``regrid.labels.label_colors`` when available."""
-    try:
-        from regrid.labels import label_colors as _colors
-    except ImportError:  # the labels stage may not be installed yet
-        _colors = _fallback_label_colors
+    """(n, 4) uint8 RGBA per label (blue for 0): :func:`regrid.labels.label_colors`."""
+    from regrid.labels import label_colors as _colors
+
     return np.asarray(_colors(np.asarray(labels)), dtype=np.uint8)
-
-
-_PALETTE = np.array([
-    [228, 26, 28], [77, 175, 74], [255, 127, 0], [152, 78, 163], [255, 217, 47], [166, 86, 40],
-    [247, 129, 191], [27, 158, 119], [217, 95, 2], [231, 41, 138], [102, 166, 30], [230, 171, 2],
-], dtype=np.uint8)
-_UNSTRUCTURED = np.array([40, 90, 220], dtype=np.uint8)     # label 0: blue
-
-
-def _fallback_label_colors(labels):
-    labels = np.asarray(labels, dtype=np.int64)
-    out = np.empty((len(labels), 4), dtype=np.uint8)
-    out[:, :3] = _PALETTE[(labels - 1) % len(_PALETTE)]
-    out[labels <= 0, :3] = _UNSTRUCTURED
-    out[:, 3] = 255
-    return out
 
 
 def _snapshot(ms):

@@ -383,6 +383,91 @@ def _check_square(D, name, caller):
 # --------------------------------------------------------------------------
 
 
+def _unique_edges(F, n):
+    """(e, 2) undirected edges ``lo < hi``; 1D integer keys (``np.unique(axis=0)`` is ~5x slower)."""
+    a = np.concatenate([F[:, 0], F[:, 1], F[:, 2]])
+    b = np.concatenate([F[:, 1], F[:, 2], F[:, 0]])
+    lo = np.minimum(a, b)
+    hi = np.maximum(a, b)
+    key = np.unique(lo[lo != hi] * np.int64(n) + hi[lo != hi])
+    return np.c_[key // n, key % n]
+
+
+def _adjacency(E, n):
+    """Symmetric CSR 0/1 adjacency from unique edges."""
+    rows = np.concatenate([E[:, 0], E[:, 1]])
+    cols = np.concatenate([E[:, 1], E[:, 0]])
+    return sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+
+
+def _merge_duplicates(V, F):
+    """Merge exactly coincident vertices; ``(V_new, F_new, index)`` as in ``mesh.merge_duplicate_vertices``.
+
+    Sorts the rows once (lexsort); returns the input unchanged when nothing
+    coincides (the common case). Faces left with a repeated index are dropped.
+    """
+    n = len(V)
+    order = np.lexsort(V.T[::-1])
+    Vs = V[order]
+    new_group = np.r_[True, np.any(Vs[1:] != Vs[:-1], axis=1)]
+    if new_group.all():
+        index = np.arange(n)
+    else:
+        group = np.cumsum(new_group) - 1
+        first = np.full(int(group[-1]) + 1, n, np.int64)
+        np.minimum.at(first, group, order)
+        rank = np.empty(len(first), np.int64)  # number groups by first occurrence
+        rank[np.argsort(first)] = np.arange(len(first))
+        index = np.empty(n, np.int64)
+        index[order] = rank[group]
+        V = V[np.sort(first)]
+        F = index[F]
+    keep = (F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 2] != F[:, 0])
+    return V, F[keep], index
+
+
+def _boundary_loops(F, n):
+    """Boundary loops (vertex arrays following face orientation), as ``mesh.boundary_loops``.
+
+    Boundary half-edges are the undirected edges used by one face, found with
+    1D keys. The walk is a Python loop over boundary edges only (O(sqrt m) on
+    a scan); at a vertex with several outgoing boundary edges it takes the
+    first unused one.
+    """
+    a = np.concatenate([F[:, 0], F[:, 1], F[:, 2]])
+    b = np.concatenate([F[:, 1], F[:, 2], F[:, 0]])
+    key = np.minimum(a, b) * np.int64(n) + np.maximum(a, b)
+    _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+    single = counts[inverse.ravel()] == 1
+    src, dst = a[single], b[single]
+    if len(src) == 0:
+        return []
+    order = np.argsort(src, kind="stable")
+    src, dst = src[order], dst[order]
+    starts = np.searchsorted(src, np.arange(n))
+    ends = np.searchsorted(src, np.arange(n), side="right")
+    nxt_free = starts.copy()
+    used = np.zeros(len(src), bool)
+    loops = []
+    for e0 in range(len(src)):
+        if used[e0]:
+            continue
+        loop = []
+        e = e0
+        while e >= 0 and not used[e]:
+            used[e] = True
+            loop.append(int(src[e]))
+            v = int(dst[e])
+            k = nxt_free[v]
+            while k < ends[v] and used[k]:
+                k += 1
+            nxt_free[v] = k
+            e = k if k < ends[v] else -1
+        loops.append(np.asarray(loop, dtype=np.int64))
+    loops.sort(key=len, reverse=True)
+    return loops
+
+
 def _row_median(A, values):
     """Median of ``values`` over the column pattern of each row of CSR ``A`` (NaN for empty rows)."""
     A = A.tocsr()
@@ -418,7 +503,7 @@ class _Normals:
         return N / np.where(length > 0, length, 1.0)
 
 
-def _denoise(V, F, *, max_steps, spike_factor=4.0, block=5, min_gain=0.05):
+def _denoise(V, F, A, h, *, max_steps, spike_factor=4.0, block=5, min_gain=0.05):
     """Copy of ``V`` with outlier spikes removed and up to `max_steps` Taubin steps.
 
     The offset of a vertex is its position minus the mean of its neighbours;
@@ -440,12 +525,10 @@ def _denoise(V, F, *, max_steps, spike_factor=4.0, block=5, min_gain=0.05):
     move vertices away from the surface point whose uv they receive.
     """
     n = len(V)
-    A = _mesh.vertex_adjacency(F, n)
     valence = np.asarray(A.sum(axis=1)).ravel()
     has = valence > 0
     M = sp.diags(np.where(has, 1.0 / np.maximum(valence, 1), 0.0)) @ A
     normals = _Normals(F, n)
-    h = _mesh.mean_edge_length(V, F)
 
     def normal_offset(X, N):
         return np.einsum("ij,ij->i", X - M @ X, N)
@@ -699,11 +782,14 @@ def flatten(
     n = V.shape[0]
 
     # -- cleaning: merge exact duplicates, keep the largest component --------
-    Vm, Fm, merged_of = _mesh.merge_duplicate_vertices(V, F)
+    Vm, Fm, merged_of = _merge_duplicates(V, F)
     n_merged = n - len(Vm)
     if len(Fm) == 0:
-        _fail("V", caller, "a mesh with at least one non-degenerate face", "only degenerate faces")
-    comp = _mesh.largest_component(Fm, len(Vm))
+        _fail("F", caller, "a mesh with at least one non-degenerate face", "only degenerate faces")
+    Em = _unique_edges(Fm, len(Vm))
+    _, labels = connected_components(_adjacency(Em, len(Vm)), directed=False)
+    counts = np.bincount(labels[Fm[:, 0]], minlength=labels.max() + 1)
+    comp = labels == int(np.argmax(counts))
     Vc, Fc, comp_to_merged = _mesh.submesh(Vm, Fm, comp)
     nc = len(Vc)
     n_landmarks = check_int(n_landmarks, "n_landmarks", caller, min=3, max=nc)
@@ -719,14 +805,15 @@ def flatten(
             RegridWarning,
             stacklevel=2,
         )
-    edge_length = _mesh.mean_edge_length(Vc, Fc)
+    Ec = index_in_comp[Em[comp[Em[:, 0]]]]
+    edge_length = float(np.linalg.norm(Vc[Ec[:, 0]] - Vc[Ec[:, 1]], axis=1).mean())
 
     # -- denoised copy and closed holes (geodesics only) ---------------------
     if denoise:
-        Vd, denoise_stats = _denoise(Vc, Fc, max_steps=n_denoise_steps)
+        Vd, denoise_stats = _denoise(Vc, Fc, _adjacency(Ec, nc), edge_length, max_steps=n_denoise_steps)
     else:
         Vd, denoise_stats = Vc, {}
-    loops = _mesh.boundary_loops(Fc)
+    loops = _boundary_loops(Fc, nc)
     if close_holes:
         Vg, Fg, open_loops, n_closed = _close_holes(Vd, Fc, loops)
     else:

@@ -297,8 +297,7 @@ def select_phase(image, generators, *, smoothing=0.15, oversampling=2, progress=
         count = ndimage.uniform_filter(fin.astype(float), 3, mode="wrap")
         fold = np.where(fin, fold, np.where(count > 0, filled / np.maximum(count, 1e-12), fold[fin].min()))
     ia, ib = np.unravel_index(np.argmax(fold), fold.shape)
-    da = _parabolic(fold[(ia - 1) % na, ib], fold[ia, ib], fold[(ia + 1) % na, ib])
-    db = _parabolic(fold[ia, (ib - 1) % nb], fold[ia, ib], fold[ia, (ib + 1) % nb])
+    da, db = _quadratic_peak(fold[np.ix_((ia + np.arange(-1, 2)) % na, (ib + np.arange(-1, 2)) % nb)])
     best = ((ia + da) / na) * G[0] + ((ib + db) / nb) * G[1]
     spread = fold.max() - fold.min()  # fold: mean centred variation at the nodes per shift
     contrast = float((fold.max() - np.median(fold)) / spread) if spread > 0 else 0.0
@@ -323,6 +322,22 @@ def select_phase(image, generators, *, smoothing=0.15, oversampling=2, progress=
         confidence=float(np.clip(generators.confidence, 0.0, 1.0)),
         info={"phase_contrast": contrast, "window_px": float(window), "n_shifts": int(na * nb)},
     )
+
+
+def _quadratic_peak(f3):
+    """Sub-sample offset (in [-1, 1]^2) of the maximum of a 2-D quadratic fitted to 3 x 3 samples.
+
+    A full quadratic (with the cross term) is needed: along a sheared basis
+    the two axes are coupled, and two separate 1-D parabolas are biased.
+    """
+    x, y = np.meshgrid([-1.0, 0.0, 1.0], [-1.0, 0.0, 1.0], indexing="ij")
+    A = np.column_stack([np.ones(9), x.ravel(), y.ravel(), x.ravel() ** 2, x.ravel() * y.ravel(), y.ravel() ** 2])
+    c = np.linalg.lstsq(A, f3.ravel(), rcond=None)[0]
+    Hm = np.array([[2 * c[3], c[4]], [c[4], 2 * c[5]]])
+    if not np.all(np.isfinite(Hm)) or np.linalg.det(Hm) <= 0 or Hm[0, 0] >= 0:
+        return (_parabolic(f3[0, 1], f3[1, 1], f3[2, 1]), _parabolic(f3[1, 0], f3[1, 1], f3[1, 2]))
+    off = np.linalg.solve(Hm, -c[1:3])
+    return tuple(np.clip(off, -1.0, 1.0))
 
 
 def _parabolic(fm, f0, fp):
