@@ -89,17 +89,24 @@ def stages_figure(result, V, F):
     if image is not None:
         _show_image(axes[1], image, image.values, "descriptor image")
     acc = result.accumulation
+    gens = result.generators
     if acc is not None:
         S = acc.image.shape[0]
         half = S // 2 * acc.pixel_size
-        axes[2].imshow(acc.image, origin="lower", cmap="magma", extent=(-half, half, -half, half))
-        axes[2].set_title("accumulation image", fontsize=9)
-    gens = result.generators
+        shown = np.log1p(acc.image / max(np.median(acc.image[acc.image > 0]) if np.any(acc.image > 0) else 1, 1e-12))
+        axes[2].imshow(shown, origin="lower", cmap="magma", extent=(-half, half, -half, half))
+        if gens is not None and gens.detected:
+            zoom = min(half, 4 * np.linalg.norm(gens.vectors, axis=1).max())
+            axes[2].set_xlim(-zoom, zoom)
+            axes[2].set_ylim(-zoom, zoom)
+        axes[2].set_title("accumulation image (log, displacement w)", fontsize=9)
     ax = axes[3]
     if gens is not None and gens.autocorrelation is not None:
         ac = np.asarray(gens.autocorrelation)
         ax.imshow(ac, origin="lower", cmap="viridis", aspect="auto")
-        ax.set_title(f"autocorrelation (confidence {gens.confidence:.2f})", fontsize=9)
+        ax.set_title(f"polar autocorrelation (confidence {gens.confidence:.2f})", fontsize=9)
+        ax.set_xlabel("angle bin")
+        ax.set_ylabel("radius bin")
         if gens.detected and "polar_peaks" in gens.info:
             for r, c in gens.info["polar_peaks"]:
                 ax.plot(c, r, "r+", ms=10)

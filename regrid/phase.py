@@ -205,7 +205,7 @@ def select_phase(image, generators, *, smoothing=0.15, oversampling=2, progress=
         fraction of the shortest generator length, ``0 < smoothing <= 1``.
     oversampling : int, default=2
         Shifts tried per pixel along each generator, ``1 <= oversampling <= 8``
-        (the fold averages about ``n_cells / oversampling**2`` pixels per shift).
+        (the fold costs about ``oversampling**2`` samples per image pixel).
     progress : callable, default=None
         ``progress(fraction, message)``.
 
@@ -236,12 +236,9 @@ def select_phase(image, generators, *, smoothing=0.15, oversampling=2, progress=
     them, are the elements), pooled by a Gaussian of ``smoothing`` times the
     spacing and centred on its mean over the domain. Its sum over the lattice
     nodes is evaluated for every shift of a dense grid of the fundamental
-    parallelogram at once: each domain pixel is splatted (bilinearly) at its
-    fractional lattice coordinates into a periodic histogram of the unit
-    cell, whose per-bin mean is the mean map at the nodes for that shift (a
-    periodic fold of the map, free of the bias of nodes crossing the domain
-    border). The best shift is refined to sub-bin precision by parabolic
-    interpolation.
+    parallelogram at once (a periodic fold of the map), sampling the map with
+    cubic splines; the best shift is refined to sub-sample precision by a
+    2-D quadratic fit.
     """
     caller = "select_phase"
     _check_image(image, "image", caller)
@@ -267,39 +264,44 @@ def select_phase(image, generators, *, smoothing=0.15, oversampling=2, progress=
     progress(0.3, "phase selection: folding")
 
     # reference point: centroid of the domain; nodes = ref + shift + ij @ G.
-    # Fold: every domain pixel p falls at fractional lattice coordinates
-    # frac(G^-T (p - ref)) of the unit cell; the mean map over the pixels in a
-    # bin of the cell is the mean map at the nodes for that shift. Splatting
-    # pixels (rather than sampling nodes) counts each pixel exactly once, so
-    # nodes entering or leaving the domain as the shift varies bias nothing.
+    # Fold: the centred map summed over the nodes, for every shift of a
+    # dense grid of the unit cell at once. The map is sampled with cubic
+    # splines: linear interpolation underestimates a peak between pixel
+    # centres and would pull the phase towards the pixel grid when the
+    # lattice is commensurate with it.
     rows, cols = np.nonzero(domain)
     ref = image.pixel_to_uv(np.array([[rows.mean(), cols.mean()]]))[0]
+    lo, hi = _ij_range(image, ref, G, pad=2)
+    base = ref + _lattice_ij(lo, hi) @ G  # (N, 2) uv of the lattice through ref
+    rc_base = image.uv_to_pixel(base)
+    H, W = domain.shape
+    reach = np.abs(G).sum(axis=0)[::-1] / px + 2.0  # (row, col) extent of one cell, in pixels
+    near = np.all((rc_base > -reach) & (rc_base < np.array([H - 1, W - 1]) + reach), axis=1)
+    # Nodes whose cell, shifted anywhere in the unit cell, stays well inside
+    # the domain: a fixed set, so no node enters or leaves the fold with the
+    # shift and no element cut by the border biases the phase. Small domains
+    # (fewer than 4 such nodes) use every node near the image.
+    inner = ndimage.distance_transform_edt(np.pad(domain, 1))[1:-1, 1:-1]
+    margin = (np.linalg.norm(G[0]) + np.linalg.norm(G[1])) / px + 3.0 * window
+    deep = _domain_at(inner >= margin, rc_base)
+    rc_base = rc_base[deep] if np.count_nonzero(deep) >= 4 else rc_base[near]
+    coeffs = ndimage.spline_filter(centred, order=3, mode="constant")
     na = max(int(np.ceil(oversampling * np.linalg.norm(G[0]) / px)), 2)
     nb = max(int(np.ceil(oversampling * np.linalg.norm(G[1]) / px)), 2)
-    frac = np.linalg.solve(G.T, (image.pixel_to_uv(np.stack([rows, cols], 1).astype(float)) - ref).T).T
-    frac -= np.floor(frac)
-    fa, fb = frac[:, 0] * na, frac[:, 1] * nb
-    a0, b0 = np.floor(fa).astype(np.int64), np.floor(fb).astype(np.int64)
-    wa, wb = fa - a0, fb - b0
-    vals = centred[rows, cols]
-    num = np.zeros(na * nb)
-    den = np.zeros(na * nb)
-    for da_, wa_ in ((0, 1.0 - wa), (1, wa)):
-        for db_, wb_ in ((0, 1.0 - wb), (1, wb)):
-            idx = ((a0 + da_) % na) * nb + (b0 + db_) % nb
-            w = wa_ * wb_
-            num += np.bincount(idx, w * vals, minlength=na * nb)
-            den += np.bincount(idx, w, minlength=na * nb)
-    fold = np.where(den > 0, num / np.maximum(den, 1e-300), -np.inf).reshape(na, nb)
-    if np.any(~np.isfinite(fold)):  # bins no pixel reached (very coarse image): periodic fill
-        fin = np.isfinite(fold)
-        filled = ndimage.uniform_filter(np.where(fin, fold, 0.0), 3, mode="wrap")
-        count = ndimage.uniform_filter(fin.astype(float), 3, mode="wrap")
-        fold = np.where(fin, fold, np.where(count > 0, filled / np.maximum(count, 1e-12), fold[fin].min()))
+    a = np.arange(na) / na
+    b = np.arange(nb) / nb
+    shifts = (a[:, None, None] * G[0] + b[None, :, None] * G[1])[..., ::-1] / px  # (na, nb, 2) in (row, col)
+    fold = np.zeros((na, nb))
+    chunk = max(1, int(2e6 // max(len(rc_base), 1) // nb))  # bound memory to ~ 2e6 samples
+    for start in range(0, na, chunk):
+        pos = rc_base[None, None] + shifts[start:start + chunk, :, None, :]
+        vals = ndimage.map_coordinates(coeffs, pos.reshape(-1, 2).T, order=3, mode="constant",
+                                       cval=0.0, prefilter=False)
+        fold[start:start + chunk] = vals.reshape(pos.shape[:-1]).sum(axis=-1)
     ia, ib = np.unravel_index(np.argmax(fold), fold.shape)
     da, db = _quadratic_peak(fold[np.ix_((ia + np.arange(-1, 2)) % na, (ib + np.arange(-1, 2)) % nb)])
     best = ((ia + da) / na) * G[0] + ((ib + db) / nb) * G[1]
-    spread = fold.max() - fold.min()  # fold: mean centred variation at the nodes per shift
+    spread = fold.max() - fold.min()
     contrast = float((fold.max() - np.median(fold)) / spread) if spread > 0 else 0.0
     progress(0.8, "phase selection: nodes")
 

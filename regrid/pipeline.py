@@ -187,10 +187,10 @@ def detect_regularity(
     elements = validate_elements(image_2x, grid)
     clock.lap("validation")
     n_valid = int(np.count_nonzero(elements.validated))
-    if n_valid < min_elements:
+    if not elements.detected or n_valid < min_elements:
         progress(1.0, "no grid")
-        return negative(f"only {n_valid} structural elements validated (at least {min_elements} needed)",
-                        image=image_2x)
+        reason = elements.reason or f"only {n_valid} structural elements validated (at least {min_elements} needed)"
+        return negative(reason, image=image_2x)
 
     labels = labels_per_vertex(uv, image_2x, elements, flattened=flattening.flattened)
     grids_of_vertex = _grid_per_vertex(labels)

@@ -19,6 +19,8 @@ from .phase import (
     _check_grid,
     _check_image,
     _element_signal,
+    _normalized_blur,
+    _quadratic_peak,
     _sample,
     _spacing,
     _unit_edges,
@@ -100,6 +102,10 @@ def refine_grid(
     rejection of outliers; the per-node predictions of the final rounds come
     from a lattice fitted to each node's neighbours (Gaussian weights over
     about two cells, leaving the node out), which follows a smooth deformation.
+    Correlation aligns nodes with each other only, so a common offset left by
+    the phase is finally removed by shifting all nodes (within the search
+    radius) to maximise the phase criterion of :func:`regrid.select_phase` at
+    the reliable nodes.
     """
     caller = "refine_grid"
     _check_image(image_2x, "image_2x", caller)
@@ -180,6 +186,12 @@ def refine_grid(
         A = _robust_affine(ij[usable], q[usable], w[usable] * (~far[usable]), r * px)
         progress(0.5 + 0.45 * (it + 1) / n_iterations, "refinement: local lattice")
 
+    # re-centre: the correlation aligns the nodes with each other, not with the
+    # elements, so a common offset left by the phase (with approximate
+    # generators) survives it; shift all nodes by the common offset that
+    # maximises the phase criterion (local variation) at the reliable nodes.
+    pos = pos + _common_offset(image_2x, z, pos[good] if good.sum() >= 3 else pos[usable], short, r)
+
     # correlation at the final positions (nodes put back at the prediction included)
     T = matcher.consensus(pos[good] if good.sum() >= 3 else pos[usable])
     corr = matcher.correlation_at(pos, T)
@@ -215,6 +227,27 @@ def refine_grid(
             "search_radius_px": r,
         },
     )
+
+
+def _common_offset(image, z, uv, short, r):
+    """uv offset within ``r`` pixels maximising the summed local variation at ``uv + offset``."""
+    px = float(image.pixel_size)
+    domain = np.asarray(image.domain, bool)
+    window = max(0.15 * short / px, 0.75)
+    variation, _ = _normalized_blur(np.abs(z), domain, window)
+    coeffs = ndimage.spline_filter(np.where(domain, variation, 0.0), order=3, mode="constant")
+    o = np.arange(-r, r + 0.5, 0.5)
+    dr, dc = np.meshgrid(o, o, indexing="ij")
+    rc = image.uv_to_pixel(uv)
+    pts = rc[None, None] + np.stack([dr, dc], -1)[:, :, None, :]
+    vals = ndimage.map_coordinates(coeffs, pts.reshape(-1, 2).T, order=3, mode="constant", prefilter=False)
+    f = vals.reshape(pts.shape[:-1]).sum(axis=-1)
+    i, j = np.unravel_index(np.argmax(f), f.shape)
+    if 0 < i < len(o) - 1 and 0 < j < len(o) - 1:
+        fi, fj = _quadratic_peak(f[i - 1:i + 2, j - 1:j + 2])
+    else:
+        fi = fj = 0.0
+    return px * np.array([o[j] + 0.5 * fj, o[i] + 0.5 * fi])
 
 
 class _Matcher:

@@ -628,36 +628,83 @@ def _grid_line_distance(frame, offset):
     return np.minimum((0.5 - np.abs(offset[:, 0])) * h1, (0.5 - np.abs(offset[:, 1])) * h2)
 
 
-def _consensus(detail, offset, node, use, n_nodes, resolution, generators, caller):
-    R = resolution
-    sel = use & (node >= 0) & np.isfinite(detail)
-    if not np.any(sel):
-        raise InvalidElementError(f"{caller}: no vertex lies in a validated cell, so no consensus element exists.")
-    b = np.clip(np.floor((offset[sel] + 0.5) * R).astype(np.int64), 0, R - 1)
-    # Per-node bin means; nodes are renumbered to the ones that occur.
-    used_nodes, nidx = np.unique(node[sel], return_inverse=True)
-    key = nidx * (R * R) + b[:, 1] * R + b[:, 0]
-    size = len(used_nodes) * R * R
-    total = np.bincount(key, weights=detail[sel], minlength=size)
-    count = np.bincount(key, minlength=size)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        per_node = (total / count).reshape(len(used_nodes), R, R)
-    # A node whose cell is mostly unsampled (cut away, filled) would bias the
-    # median towards whatever covers the rest: keep nodes covering >= 60 %
-    # of the bins that the best-covered node covers.
-    coverage = np.isfinite(per_node).reshape(len(used_nodes), -1).sum(axis=1)
-    keep = coverage >= 0.6 * coverage.max()
-    per_node = per_node[keep]
-    with np.errstate(all="ignore"):
-        import warnings
+def _consensus(detail, offset, node, use, frame, resolution, caller, interpolator=None):
+    """Median over validated nodes of their detail resampled on the cell grid.
 
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            heights = np.nanmedian(per_node, axis=0)
-            spread = np.nanmedian(np.abs(per_node - heights), axis=0)
+    Each node's detail is sampled at the R x R cell points by piecewise
+    linear interpolation over the flattened vertices (untrusted vertices
+    count as missing); nodes covering under 60 % of the best-covered node's
+    samples (cut away, filled) are left out so they cannot bias the median.
+    """
+    R = resolution
+    sel = use & np.isfinite(detail) & np.all(np.isfinite(frame.uv), axis=1)
+    rows = np.flatnonzero(frame.validated)
+    if not np.any(sel & (node >= 0)) or len(rows) == 0:
+        raise InvalidElementError(f"{caller}: no vertex lies in a validated cell, so no consensus element exists.")
+    if interpolator is None:
+        values = np.where(sel, detail, np.nan)
+        ok = np.all(np.isfinite(frame.uv), axis=1)
+        interpolator = LinearNDInterpolator(frame.uv[ok], values[ok])
+    s = _cell_sample_offsets(R)
+    alpha = (frame.node_ij[rows][:, None, :] + s[None, :, :]).reshape(-1, 2)
+    per_node = interpolator(lattice_to_uv(frame, alpha)).reshape(len(rows), R, R)
+    coverage = np.isfinite(per_node).reshape(len(rows), -1).sum(axis=1)
+    keep = coverage >= 0.6 * max(coverage.max(), 1)
+    per_node = per_node[keep]
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        heights = np.nanmedian(per_node, axis=0)
+        spread = np.nanmedian(np.abs(per_node - heights), axis=0)
     heights = _fill_nan_periodic(heights)
     spread = _fill_nan_periodic(spread)
-    return Element(heights, np.array(generators, dtype=float), int(keep.sum()), spread)
+    return Element(heights, np.array(frame.generators, dtype=float), int(keep.sum()), spread)
+
+
+def _element_gradient(element):
+    """(2, R, R) periodic derivatives of the heights along s1 (columns) and s2 (rows)."""
+    H = np.asarray(element.heights, dtype=float)
+    R = H.shape[0]
+    d1 = (np.roll(H, -1, axis=1) - np.roll(H, 1, axis=1)) * (R / 2.0)
+    d2 = (np.roll(H, -1, axis=0) - np.roll(H, 1, axis=0)) * (R / 2.0)
+    return d1, d2
+
+
+def _node_shifts(detail, offset, node, use, element, n_nodes, max_shift=0.25):
+    """Per node, the cell-coordinate shift ``delta`` with ``detail ~ a E(s + delta)``.
+
+    Gauss-Newton step of a least-squares registration of each validated
+    node's detail against the consensus element (unknowns: amplitude ``a``
+    and ``delta``); nodes with too few samples or an ill-posed fit get 0.
+    """
+    sel = use & (node >= 0) & np.isfinite(detail)
+    s = offset[sel]
+    E = evaluate_element(element, s)
+    d1, d2 = _element_gradient(element)
+    g1 = evaluate_element(Element(d1, element.generators), s)
+    g2 = evaluate_element(Element(d2, element.generators), s)
+    X = np.stack([E, g1, g2], axis=1)
+    y = detail[sel]
+    k = node[sel]
+    A = np.zeros((n_nodes, 3, 3))
+    b = np.zeros((n_nodes, 3))
+    for p in range(3):
+        b[:, p] = np.bincount(k, weights=X[:, p] * y, minlength=n_nodes)
+        for q in range(3):
+            A[:, p, q] = np.bincount(k, weights=X[:, p] * X[:, q], minlength=n_nodes)
+    shift = np.zeros((n_nodes, 2))
+    count = np.bincount(k, minlength=n_nodes)
+    ok = (count >= 10) & (np.linalg.det(A) > 1e-12 * np.maximum(np.einsum("kii->k", A), 1e-300) ** 3)
+    if np.any(ok):
+        coef = np.linalg.solve(A[ok], b[ok][..., None])[..., 0]
+        amp = coef[:, 0]
+        good = amp > 0.2
+        delta = np.where(good[:, None], coef[:, 1:] / np.where(good, amp, 1.0)[:, None], 0.0)
+        rows = np.flatnonzero(ok)
+        norm = np.linalg.norm(delta, axis=1, keepdims=True)
+        shift[rows] = delta * np.minimum(1.0, max_shift / np.maximum(norm, 1e-300))
+    return shift
 
 
 def _fill_nan_periodic(H):
@@ -689,9 +736,9 @@ def _orient(normals, reference):
 
 
 def default_resolution(frame, edge_length):
-    """Samples per cell side: about one per 0.75 edge length, in [8, 256]."""
+    """Samples per cell side: about two per edge length, in [8, 256]."""
     cell = float(np.linalg.norm(frame.generators, axis=1).max())
-    return int(np.clip(np.ceil(cell / (0.75 * edge_length)), 8, 256))
+    return int(np.clip(np.ceil(2.0 * cell / edge_length), 8, 256))
 
 
 def decompose(
@@ -704,6 +751,7 @@ def decompose(
     n_smooth=2,
     exclude_per_vertex=None,
     resolution=None,
+    align_nodes=True,
     progress=None,
 ):
     """Split a surface into a smooth base and normal detail over its lattice.
@@ -733,7 +781,11 @@ def decompose(
         fixed, never used for the consensus element.
     resolution : int, default=None
         Samples per cell side of the consensus element, in [8, 1024]; None
-        takes about one per 0.75 edge length.
+        takes about two per edge length.
+    align_nodes : bool, default=True
+        Register every element against the consensus and move its node by
+        the sub-cell shift found (two Gauss-Newton rounds), so elements are
+        placed and averaged at sub-pixel accuracy.
     progress : callable, default=None
         ``progress(fraction, message)``.
 
@@ -764,6 +816,7 @@ def decompose(
         _checks._fail("structure", caller, f"a detection of this mesh ({len(V)} vertices)", f"one of {len(frame.uv)} vertices")
     method = _checks.check_choice(method, "method", caller, _METHODS)
     n_smooth = _checks.check_int(n_smooth, "n_smooth", caller, min=0)
+    align_nodes = _checks.check_bool(align_nodes, "align_nodes", caller)
     h = mean_edge_length(V, F)
     exclude = _check_mask(exclude_per_vertex, len(V), "exclude_per_vertex", caller)
     progress = as_progress(progress)
@@ -790,12 +843,28 @@ def decompose(
     progress(0.7, "detail")
     normals = _orient(vertex_normals(base, F), vertex_normals(V, F))
     detail = np.einsum("ij,ij->i", V - base, normals)
-    element = _consensus(detail, offset, node, ~exclude, len(frame.node_ij), resolution, frame.generators, caller)
+    values = np.where(~exclude, detail, np.nan)
+    interpolator = LinearNDInterpolator(uv, values)
+    element = _consensus(detail, offset, node, ~exclude, frame, resolution, caller, interpolator)
+    if align_nodes:
+        # Register each element against the consensus, move its node by the
+        # shift found (the detection's nodes are only pixel-accurate), and
+        # rebuild the cell coordinates and the consensus; the base is kept.
+        for it in range(2):
+            progress(0.8 + 0.1 * it, "aligning nodes")
+            shift = _node_shifts(detail, offset, node, ~exclude, element, len(frame.node_ij))
+            shift -= shift[frame.validated].mean(axis=0)  # the lattice as a whole stays put
+            node_uv = lattice_to_uv(frame, frame.node_ij - shift)
+            frame = _make_frame(uv, frame.generators, frame.origin, frame.node_ij, node_uv, frame.validated, caller)
+            alpha = lattice_coordinates(frame)
+            cell, offset, node, in_lattice = _cell_geometry(frame, alpha)
+            element = _consensus(detail, offset, node, ~exclude, frame, resolution, caller, interpolator)
     progress(1.0, "done")
     return Decomposition(
         base=base, normals=normals, detail=detail, alpha=alpha, cell=cell, offset=offset,
         node_per_vertex=node, in_lattice=in_lattice, fixed=fixed, element=element, edge_length=h,
-        info={"method": method, "band": band, "resolution": resolution, "uv": uv, "uv_edge_length": h_uv},
+        info={"method": method, "band": band, "resolution": resolution, "uv": uv, "uv_edge_length": h_uv,
+              "frame": frame},
     )
 
 

@@ -103,8 +103,9 @@ def test_recovers_known_shift_modulo_lattice(kind, shift, G):
     image, _ = _make_image(G, s, kind=kind, noise=0.05, seed=3)
     grid = select_phase(image, _gens(G))
     # elements are point-symmetric about the lattice nodes: the phase is s
-    # modulo the lattice; sub-pixel search, tolerance 0.5 px (the contract)
-    assert _phase_error(grid.origin, s, G) < 0.5
+    # modulo the lattice. Contract: 0.5 px; the spline-sampled fold with a 2-D
+    # quadratic peak measures <= 0.04 px here (noise 5% of the relief), so 0.1 px
+    assert _phase_error(grid.origin, s, G) < 0.1
     # every node is on the lattice through the origin
     assert np.allclose(grid.uv, grid.origin + grid.ij @ grid.generators)
     assert np.all(grid.ij[np.all(grid.ij == 0, axis=1)] == 0)

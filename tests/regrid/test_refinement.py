@@ -116,6 +116,8 @@ def test_refined_nodes_follow_a_deformed_lattice(G):
     after, _ = cKDTree(truth).query(refined.uv)
     # contract: >= 95% of the nodes within 0.1 spacing of the true node
     assert np.mean(after < 0.1 * spacing) >= 0.95
+    # measured: 95% within 0.01 spacing (median 0.004); margin x3
+    assert np.quantile(after, 0.95) < 0.03 * spacing
     assert np.mean(before < 0.1 * spacing) < 0.5  # the perturbation mattered
     # fully patterned: (almost) every node is kept, with a high score
     assert len(refined.ij) >= 0.95 * len(grid.ij)
