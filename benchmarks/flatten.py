@@ -10,6 +10,12 @@ Sections (one function each, returning table rows, so more can be added):
   plate (exact: Euclidean) and the same plate rolled onto a cylinder (exact:
   unrolled distance). Numba warm-up is timed and printed separately.
 
+- ``flatten_rows``: whole ``regrid.flatten`` (500 landmarks) on synthetic
+  "square" at ~50K vertices (steady state, warm), its sub-stage times and
+  peak memory (tracemalloc of a second run; RSS), then ~200K vertices and,
+  with ``--large``, ~1M vertices, each in its own subprocess so that its
+  peak RSS is its own. ``--sections flatten`` runs only this section.
+
 Timings on a shared machine are noisy: the load average is printed.
 """
 
@@ -203,15 +209,100 @@ def print_geodesic_table(rows, notes, meta):
         print(f"  {key}: {value:.2f} s")
 
 
+# ---------------------------------------------------------------- flatten (landmark MDS)
+# Owned by the lmds engineer: whole `regrid.flatten` and its sub-stages.
+
+FLATTEN_STAGES = ("prepare", "solver", "fps", "distances", "classical", "smacof", "interpolation")
+
+
+def _flatten_once(n_vertices, n_landmarks, *, trace=False):
+    """Flatten synthetic "square" (sine-rolled bump sheet); returns a row dict (wall, stages, memory)."""
+    import resource
+    import tracemalloc
+
+    from regrid import flatten, synthetic
+
+    shape = synthetic.make("square", n_vertices=n_vertices)
+    if trace:
+        tracemalloc.start()
+    t0 = time.perf_counter()
+    res = flatten(shape.V, shape.F, n_landmarks=n_landmarks)
+    wall = time.perf_counter() - t0
+    traced = tracemalloc.get_traced_memory()[1] / 2**20 if trace else float("nan")
+    if trace:
+        tracemalloc.stop()
+    a = res.uv - res.uv.mean(axis=0)
+    b = shape.flat - shape.flat.mean(axis=0)
+    U, _, Wt = np.linalg.svd(a.T @ b)
+    rms = float(np.sqrt(((a @ (U @ Wt) - b) ** 2).sum(axis=1).mean()))
+    diam = float(np.linalg.norm(np.ptp(shape.flat, axis=0)))
+    return dict(
+        n_vertices=len(shape.V), n_landmarks=n_landmarks, wall=wall,
+        stages={k: res.timings.get(k, float("nan")) for k in FLATTEN_STAGES},
+        traced_mib=traced, rss_mib=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        rms_pct=100 * rms / diam, iterations=res.info["iterations"], distortion=res.distortion,
+    )
+
+
+def _flatten_child(n_vertices, n_landmarks):
+    """Run one flatten row in a fresh interpreter so its peak RSS is its own."""
+    import json
+    import subprocess
+    import sys
+
+    code = (
+        "import json, sys; sys.path.insert(0, %r); import flatten as b; "
+        "b._flatten_once(3000, 50); "  # numba cache load, not timed
+        "print(json.dumps(b._flatten_once(%d, %d)))" % (os.path.dirname(os.path.abspath(__file__)), n_vertices, n_landmarks)
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def flatten_rows(n_vertices=50_000, n_landmarks=500, *, large=False):
+    """Rows: whole flatten at n_vertices (in process, warm; plus a tracemalloc run), 200K and 1M (subprocesses)."""
+    t0 = time.perf_counter()
+    _flatten_once(3000, 50)
+    warm = time.perf_counter() - t0
+    rows = [_flatten_once(n_vertices, n_landmarks)]
+    rows[0]["traced_mib"] = _flatten_once(n_vertices, n_landmarks, trace=True)["traced_mib"]
+    rows[0]["note"] = "in process (RSS includes the warm-up)"
+    sizes = [200_000] + ([1_000_000] if large else [])
+    for n in sizes:
+        row = _flatten_child(n, n_landmarks)
+        row["note"] = "own subprocess"
+        rows.append(row)
+    return rows, warm
+
+
+def print_flatten_table(rows, warm):
+    print(f"\nflatten (landmark MDS) on synthetic 'square' (sine roll + bumps); warm-up {warm:.2f} s (not in rows)")
+    head = (f"{'vertices':>9s} {'m':>4s} {'wall s':>7s} " + " ".join(f"{k[:8]:>8s}" for k in FLATTEN_STAGES)
+            + f" {'traced MiB':>10s} {'RSS MiB':>8s} {'iter':>5s} {'rms %diam':>9s}  note")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        print(f"{r['n_vertices']:9d} {r['n_landmarks']:4d} {r['wall']:7.2f} "
+              + " ".join(f"{r['stages'][k]:8.2f}" for k in FLATTEN_STAGES)
+              + f" {r['traced_mib']:10.0f} {r['rss_mib']:8.0f} {r['iterations']:5d} {r['rms_pct']:9.3f}  {r['note']}")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n-vertices", type=int, default=50_000)
     parser.add_argument("--n-sources", type=int, default=500)
     parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--sections", default="geodesics,flatten", help="comma-separated: geodesics, flatten")
+    parser.add_argument("--large", action="store_true", help="add the 1M-vertex flatten row (minutes)")
     args = parser.parse_args(argv)
+    sections = args.sections.split(",")
     print(f"load average before: {os.getloadavg()[0]:.2f} (2 cores shared with other users)")
-    rows, notes, meta = geodesic_rows(args.n_vertices, args.n_sources, repeats=args.repeats)
-    print_geodesic_table(rows, notes, meta)
+    if "geodesics" in sections:
+        rows, notes, meta = geodesic_rows(args.n_vertices, args.n_sources, repeats=args.repeats)
+        print_geodesic_table(rows, notes, meta)
+    if "flatten" in sections:
+        rows, warm = flatten_rows(args.n_vertices, args.n_sources, large=args.large)
+        print_flatten_table(rows, warm)
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 
 

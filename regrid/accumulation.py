@@ -10,6 +10,7 @@ one masked normalised cross-correlation computed by FFT, and it is added to
 
 import numpy as np
 import scipy.fft as sfft
+from scipy import ndimage
 
 from ._checks import check_float, check_int, _fail
 from ._progress import as_progress
@@ -26,14 +27,56 @@ def _gauss_window(patch):
     return np.outer(g, g)
 
 
-def _channels(image, hole_weight):
-    """Globally standardised channels ``(values, mask)``; constant channels are dropped."""
+def _highpass(x, m, sigma):
+    """``x`` minus its masked Gaussian mean (normalised convolution over ``m``), 0 off the mask."""
+    if not sigma > 0:
+        return np.where(m, x, 0.0)
+    mf = m.astype(np.float64)
+    num = ndimage.gaussian_filter(np.where(m, x, 0.0), sigma, mode="constant", truncate=3.0)
+    den = ndimage.gaussian_filter(mf, sigma, mode="constant", truncate=3.0)
+    return np.where(m, x - num / np.maximum(den, 1e-9), 0.0)
+
+
+def _texture_2d(channels, window_sigma):
+    """Smallest eigenvalue of the windowed structure tensor summed over the channels, (H, W).
+
+    Large where a patch varies in every direction (bumps, holes, noise);
+    ~0 for flat patches and for 1D ones (ramps, stripes, straight edges),
+    which match their own translates along a line and would draw a ridge
+    through the accumulation image. Gradients are central differences
+    between two in-mask pixels only.
+    """
+    J = None
+    for x, m in channels:
+        m = m > 0
+        gy = np.zeros_like(x)
+        gx = np.zeros_like(x)
+        okr = m[2:, :] & m[:-2, :]
+        gy[1:-1][okr] = 0.5 * (x[2:] - x[:-2])[okr]
+        okc = m[:, 2:] & m[:, :-2]
+        gx[:, 1:-1][okc] = 0.5 * (x[:, 2:] - x[:, :-2])[okc]
+        t = np.stack([gx * gx, gx * gy, gy * gy])
+        J = t if J is None else J + t
+    J = ndimage.gaussian_filter(J, (0, window_sigma, window_sigma), mode="constant", truncate=3.0)
+    tr = J[0] + J[2]
+    d = np.sqrt((J[0] - J[2]) ** 2 + 4.0 * J[1] ** 2)
+    return np.maximum(0.5 * (tr - d), 0.0)
+
+
+def _channels(image, hole_weight, highpass=None):
+    """Globally standardised channels ``(values, mask)``; constant channels are dropped.
+
+    The descriptor channel is first high-passed (its masked Gaussian mean of
+    std `highpass` pixels removed), the hole indicator is kept as is.
+    """
     out = []
     names = []
     for name, x, m, w in (("descriptor", image.values, image.covered, 1.0),
                           ("hole", image.hole, image.domain, hole_weight)):
         if w <= 0 or m.sum() < 4:
             continue
+        if name == "descriptor" and highpass:
+            x = _highpass(x, m, highpass)
         v = x[m]
         s = v.std()
         if not s > 1e-12 * (1.0 + np.abs(v).mean()):
@@ -161,7 +204,7 @@ def patch_similarity(image, rc, *, patch=21, hole_weight=1.0):
     patch = check_int(patch, "patch", caller, min=3)
     if patch % 2 == 0:
         _fail("patch", caller, "an odd int >= 3", patch)
-    channels, _ = _channels(image, hole_weight)
+    channels, _ = _channels(image, hole_weight, 0.5 * patch)
     if not channels:
         return np.zeros(image.values.shape)
     cor = _Correlator(channels, patch, image.domain)
@@ -179,7 +222,7 @@ def _energy_floor(cor, image):
 
 
 def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=96,
-                       hole_weight=1.0, min_weight=0.5, progress=None):
+                       hole_weight=1.0, min_weight=0.5, min_texture=0.05, progress=None):
     """Accumulation image of patch repetitions over displacements (paper eq. 5).
 
     Parameters
@@ -202,6 +245,10 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=9
     min_weight : float, default=0.5
         A patch (reference or target) is used only if this fraction of its
         window weight lies inside the domain.
+    min_texture : float, default=0.05
+        A reference patch must have at least this fraction of the 2D texture
+        (smallest structure-tensor eigenvalue, see Notes) of the most
+        textured patches (99th percentile); 0 keeps every non-flat patch.
     progress : callable, default=None
         ``progress(fraction, message)``.
 
@@ -267,6 +314,7 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=9
     n_references = check_int(n_references, "n_references", caller, min=1)
     hole_weight = check_float(hole_weight, "hole_weight", caller, min=0.0)
     min_weight = check_float(min_weight, "min_weight", caller, min=0.0, max=1.0)
+    min_texture = check_float(min_texture, "min_texture", caller, min=0.0, max=1.0)
     progress = as_progress(progress)
 
     H, W = image.values.shape
@@ -275,7 +323,7 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=9
     A = np.zeros((S, S))
     pairs = np.zeros((S, S))
     info = {"references": np.zeros((0, 2), np.int64), "channels": (), "pairs": pairs}
-    channels, names = _channels(image, hole_weight)
+    channels, names = _channels(image, hole_weight, 0.5 * patch)
     if not channels:
         info["reason"] = "descriptor and hole channels are both constant"
         return Accumulation(image=A, pixel_size=float(image.pixel_size), info=info)
@@ -288,6 +336,11 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=9
     # mostly inside the domain and which are not flat.
     full_w = cor.g.sum()
     ok = (cor.weight >= min_weight * full_w) & (cor.norm2 >= floor) & image.domain
+    textured = np.ones(ok.shape, bool)
+    if min_texture > 0 and ok.any():
+        tex = _texture_2d(channels, patch / 4.0)
+        textured = tex >= min_texture * np.percentile(tex[ok], 99)
+        ok &= textured
     n_ok = int(ok.sum())
     if n_ok == 0:
         info["reason"] = "no textured patch lies inside the domain"
@@ -304,7 +357,7 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=9
     inv2s2 = 1.0 / (2.0 * sigma ** 2)
     # target patches obey the same support rule as references: a patch mostly
     # outside the domain would be compared on a sliver of pixels
-    valid = cor.weight >= min_weight * full_w
+    valid = (cor.weight >= min_weight * full_w) & textured
     chunk = 16
     for start in range(0, len(rr), chunk):
         r_k, c_k = rr[start: start + chunk], cc[start: start + chunk]

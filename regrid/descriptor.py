@@ -6,13 +6,14 @@ smoothed mesh. It keeps the high-frequency coating of the surface (stamps,
 bumps, grooves) and discards low-frequency bending.
 """
 
+import numba
 import numpy as np
 
-from ._checks import check_int, check_mesh
+from ._checks import check_float, check_int, check_mesh
 from ._progress import as_progress
-from .mesh import face_areas, mean_edge_length, umbrella_smooth, vertex_normals
+from .mesh import face_areas, mean_edge_length, umbrella_smooth, vertex_adjacency, vertex_normals
 
-__all__ = ["compute_descriptor", "default_n_smooth", "SMOOTHING_FRACTION"]
+__all__ = ["compute_descriptor", "default_n_smooth", "despike", "SMOOTHING_FRACTION"]
 
 #: Default smoothing radius as a fraction of the surface size ``sqrt(area)``.
 SMOOTHING_FRACTION = 0.04
@@ -57,7 +58,65 @@ def default_n_smooth(V, F, *, fraction=SMOOTHING_FRACTION):
     return int(np.clip(np.round(2.0 * (r / h) ** 2), 4, 2000))
 
 
-def compute_descriptor(V, F, *, n_smooth=None, progress=None):
+@numba.njit(cache=True, nogil=True)
+def _neighbour_median(indptr, indices, c):
+    out = c.copy()
+    for i in range(len(c)):
+        a, b = indptr[i], indptr[i + 1]
+        if b > a:
+            out[i] = np.median(c[indices[a:b]])
+    return out
+
+
+def despike(F, c, *, k=5.0, n_vertices=None):
+    """Replace isolated outliers of a per-vertex field by the median of their neighbours.
+
+    Parameters
+    ----------
+    F : (m, 3) int ndarray
+        Triangles.
+    c : (n,) float ndarray
+        Per-vertex field (the descriptor).
+    k : float, default=5.0
+        A vertex is a spike when ``|c_i - median_j c_j|`` (j its one-ring)
+        exceeds both ``k`` robust standard deviations (1.4826 MAD) of that
+        residual over all vertices and half the 95th percentile of
+        ``|c - median(c)|`` (the amplitude of the genuine detail).
+    n_vertices : int, default=None
+        ``len(c)`` if None.
+
+    Returns
+    -------
+    (n,) float64 ndarray
+        A copy of `c` with spikes replaced (two passes, so that pairs of
+        adjacent spikes are caught too).
+
+    Notes
+    -----
+    A scanner outlier moves one vertex far off the surface; its descriptor
+    is then the spike height, while a stamp spans many vertices and varies
+    little across one edge. The one-ring median ignores a single spiked
+    neighbour, and the second bound keeps the steepest stamp vertices
+    (residual ~ a few % of the stamp height) untouched even where the
+    residual MAD is tiny (clean, mostly plain surfaces).
+    """
+    c = np.array(c, dtype=np.float64)
+    n = len(c) if n_vertices is None else int(n_vertices)
+    A = vertex_adjacency(F, n)
+    indptr, indices = A.indptr.astype(np.int64), A.indices.astype(np.int64)
+    amplitude = 0.5 * float(np.percentile(np.abs(c - np.median(c)), 95))
+    for _ in range(2):
+        med = _neighbour_median(indptr, indices, c)
+        r = c - med
+        mad = 1.4826 * float(np.median(np.abs(r - np.median(r))))
+        spike = np.abs(r) > max(k * mad, amplitude, 1e-300)
+        if not spike.any():
+            break
+        c[spike] = med[spike]
+    return c
+
+
+def compute_descriptor(V, F, *, n_smooth=None, despike_k=5.0, progress=None):
     """Signed offset of every vertex from the Laplacian-smoothed surface.
 
     Parameters
@@ -70,14 +129,17 @@ def compute_descriptor(V, F, *, n_smooth=None, progress=None):
     n_smooth : int, default=None
         Number of umbrella-Laplacian smoothing steps (paper eq. 4). None picks
         :func:`default_n_smooth`: a smoothing radius of 4 % of ``sqrt(area)``.
+    despike_k : float, default=5.0
+        Outlier threshold of :func:`despike` (robust standard deviations of
+        the one-ring median residual); 0 disables despiking.
     progress : callable, default=None
         ``progress(fraction, message)``.
 
     Returns
     -------
     (n,) float64 ndarray
-        ``c_i = <x_i - x_p,i, n_p,i>`` in mesh units; 0 for unreferenced
-        vertices.
+        ``c_i = <x_i - x_p,i, n_p,i>`` in mesh units, isolated spikes
+        replaced by their one-ring median; 0 for unreferenced vertices.
 
     Raises
     ------
@@ -123,6 +185,7 @@ def compute_descriptor(V, F, *, n_smooth=None, progress=None):
     if n_smooth is None:
         n_smooth = default_n_smooth(V, F)
     n_smooth = check_int(n_smooth, "n_smooth", caller, min=1)
+    despike_k = check_float(despike_k, "despike_k", caller, min=0.0)
     progress = as_progress(progress)
     progress(0.0, "smoothing")
     Xp = umbrella_smooth(V, F, n_smooth)
@@ -132,5 +195,9 @@ def compute_descriptor(V, F, *, n_smooth=None, progress=None):
     referenced = np.zeros(len(V), bool)
     referenced[F.ravel()] = True
     c[~referenced] = 0.0
+    if despike_k > 0:
+        progress(0.9, "despiking")
+        c = despike(F, c, k=despike_k, n_vertices=len(V))
+        c[~referenced] = 0.0
     progress(1.0, "descriptor done")
     return c

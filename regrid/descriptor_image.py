@@ -8,11 +8,13 @@ Delaunay triangulation of the uv points would bridge them.
 import numba
 import numpy as np
 import scipy.fft as sfft
+import scipy.sparse as sp
 from scipy import ndimage
 
 from ._checks import check_float, check_int, _fail
 from ._progress import as_progress
 from .errors import InvalidParameterError
+from .mesh import vertex_adjacency
 from .result import DescriptorImage
 
 __all__ = ["rasterize_descriptor", "choose_pixel_size", "estimate_period"]
@@ -86,6 +88,35 @@ def _prepare(F, uv, descriptor, caller):
     e = np.concatenate([uv[Fg[:, 1]] - uv[Fg[:, 0]], uv[Fg[:, 2]] - uv[Fg[:, 1]], uv[Fg[:, 0]] - uv[Fg[:, 2]]])
     edge = float(np.linalg.norm(e, axis=1).mean())
     return F, uv, descriptor, lo, hi, edge
+
+
+def prefilter_steps(pixel_size, edge_length):
+    """Umbrella steps of the anti-aliasing prefilter for a pixel size and mean uv edge length.
+
+    ``round(2 (r / h)^2)`` with ``r = pixel_size / 2`` (see
+    :func:`regrid.default_n_smooth` for the step-to-radius relation), capped
+    at 64; 0 when pixels are finer than about 1.4 edges.
+    """
+    if not (edge_length > 0):
+        return 0
+    return int(min(64, np.round(2.0 * (0.5 * pixel_size / edge_length) ** 2)))
+
+
+def _prefiltered(F, uv, descriptor, pixel_size, edge):
+    """The descriptor averaged over the pixel footprint (umbrella steps on the flattened faces)."""
+    steps = prefilter_steps(pixel_size, edge)
+    if steps == 0:
+        return descriptor
+    n = len(descriptor)
+    A = vertex_adjacency(F[np.all(np.isfinite(uv[F]), axis=(1, 2))], n)
+    deg = np.asarray(A.sum(axis=1)).ravel()
+    M = sp.diags(np.where(deg > 0, 1.0 / np.maximum(deg, 1), 0.0)) @ A
+    has = deg > 0
+    x = descriptor.copy()
+    for _ in range(steps):
+        y = M @ x
+        x[has] = y[has]
+    return x
 
 
 def _default_pixel_size(lo, hi, max_size):
@@ -298,7 +329,8 @@ def choose_pixel_size(F, uv, descriptor, *, max_size=128, min_period_px=12.0, ma
 
 
 def rasterize_descriptor(F, uv, descriptor, *, pixel_size=None, max_size=128, scale=1.0,
-                         min_period_px=12.0, max_pixels=1024, closing_px=1, progress=None):
+                         min_period_px=12.0, max_pixels=1024, closing_px=1, prefilter=True,
+                         progress=None):
     """Sample the descriptor on a regular Cartesian grid over the uv domain.
 
     Parameters
@@ -326,6 +358,9 @@ def rasterize_descriptor(F, uv, descriptor, *, pixel_size=None, max_size=128, sc
         Radius (pixels) of the morphological closing of the covered pixels
         before interior holes are filled; seals one-pixel cracks between
         triangles and narrow notches. 0 disables it.
+    prefilter : bool, default=True
+        Average the descriptor over the pixel footprint before sampling
+        (anti-aliasing, see Notes); False samples it as given.
     progress : callable, default=None
         ``progress(fraction, message)``.
 
@@ -351,6 +386,17 @@ def rasterize_descriptor(F, uv, descriptor, *, pixel_size=None, max_size=128, sc
     (e.g. perforations, missing scan data) belong to it, whereas a bite out
     of the outer boundary is connected to the exterior and stays outside.
     Folded uv triangles are rasterised in face order (the last one wins).
+
+    Anti-aliasing: a pixel centre samples the barycentric interpolant, which
+    for pixels larger than the edges keeps every vertex's own noise (scanner
+    noise, per-vertex descriptor jitter) at full strength and aliases it.
+    With ``prefilter`` the descriptor is first smoothed on the flattened
+    mesh by ``round(2 (r / h)^2)`` umbrella steps, ``r = pixel_size / 2``
+    and ``h`` the mean uv edge length (a Gaussian of std ``r``, which damps
+    content above the image's Nyquist frequency ``1 / (2 pixel_size)`` to
+    0.29): nothing for pixels finer than ~1.4 edges, 2-3 steps for the
+    128-pixel image of a 50K-vertex sheet, whose vertex noise it divides by
+    ~2.5 while a stamp spanning a few pixels keeps ~90 % of its height.
     """
     caller = "rasterize_descriptor"
     max_size = check_int(max_size, "max_size", caller, min=16)
@@ -368,6 +414,9 @@ def rasterize_descriptor(F, uv, descriptor, *, pixel_size=None, max_size=128, sc
             f"The 'pixel_size' parameter of {caller} must be a float >= {extent / 8192!r} "
             f"(at most 8192 pixels over the uv extent). Got {pixel_size!r} instead."
         )
+    if prefilter:
+        progress(0.1, "prefilter")
+        d_ = _prefiltered(F_, uv_, d_, pixel_size, edge)
     progress(0.2, "rasterising")
     image = _rasterize(F_, uv_, d_, lo, hi, pixel_size, closing_px)
     progress(1.0, "descriptor image done")

@@ -741,15 +741,26 @@ def flatten(
     (eq. 1), fast-marching distances, classical scaling, SMACOF (eq. 2-3),
     landmark interpolation.
 
-    Distances to the boundary ``d(., bd)`` for the constraint are read off
-    the landmark rows of the fast-marching matrix (minimum over the boundary
-    vertices), so they carry the same discretisation error as ``d(i, j)``,
-    which ``constraint_tol`` absorbs; a multi-source edge Dijkstra would
-    overestimate them by the 2-8% of graph paths. The constraint as stated
-    drops every pair of a landmark lying on the boundary (``d(i, bd) = 0``),
-    which would leave FPS's many boundary landmarks unconstrained; pairs
-    shorter than twice the landmark covering radius are therefore always
-    kept (a geodesic that short bends around at most a notch of that size).
+    The topological constraint (Rosman et al.) drops a landmark pair when a
+    path through the open boundary is as short as its geodesic, i.e. the
+    geodesic touches the boundary. The usual test
+    ``d(i, bd) + d(j, bd) <= d(i, j) (1 + eps)`` is only a lower bound of the
+    length through the boundary: on a plain rectangle it drops about 75 % of
+    the pairs (every pair of landmarks nearer the border than to each other),
+    and every pair of a landmark lying on the boundary. Because the
+    fast-marching rows ``d(i, p)`` from every landmark to every boundary vertex
+    ``p`` are already in the distance matrix, the exact test
+    ``min_p d(i, p) + d(p, j) <= d(i, j) (1 + eps)`` is used instead (a small
+    compiled loop, ``m^2/2 x |bd|``), with ``p`` restricted to boundary
+    vertices farther than the landmark covering radius (last FPS radius) from
+    both ends, so a geodesic that merely starts or ends on the boundary is
+    not "touching" it. These distances carry the same first-order
+    fast-marching error as ``d(i, j)``, which ``constraint_tol`` absorbs; a
+    multi-source edge Dijkstra for ``d(., bd)`` would overestimate by the 2-8 %
+    of graph paths, more than the slack. On a convex sheet the test drops
+    only pairs grazing a straight border (a few percent); on a sheet with a
+    bite it drops the pairs whose geodesic wraps around the bite. If the kept
+    pairs do not connect all landmarks the constraint is not applied.
     Classical scaling uses all pairs (a sane start even when many are
     dropped); SMACOF uses the kept ones.
 

@@ -11,7 +11,7 @@ checks) are shared by the later stages :mod:`regrid.refinement` and
 """
 
 import numpy as np
-from scipy import ndimage
+from scipy import fft, ndimage
 
 from ._checks import _fail, check_float
 from ._progress import as_progress
@@ -94,26 +94,66 @@ def _spacing(G):
     return float(n.min()), float(n.max())
 
 
+def _gaussian(a, sigma):
+    """Gaussian blur with zero padding; by FFT (Gaussian transfer function) for wide kernels."""
+    a = np.asarray(a, float)
+    if sigma <= 6.0:
+        return ndimage.gaussian_filter(a, sigma, mode="constant")
+    pad = int(np.ceil(4.0 * sigma))
+    N = tuple(fft.next_fast_len(n + pad, real=True) for n in a.shape)
+    fr = fft.fftfreq(N[0])[:, None]
+    fc = fft.rfftfreq(N[1])[None, :]
+    gain = np.exp(-2.0 * np.pi**2 * sigma**2 * (fr * fr + fc * fc))
+    return fft.irfft2(fft.rfft2(a, s=N) * gain, s=N)[: a.shape[0], : a.shape[1]]
+
+
 def _normalized_blur(data, weight, sigma):
     """Gaussian blur of ``data`` restricted to ``weight`` (normalised convolution)."""
-    num = ndimage.gaussian_filter(data * weight, sigma, mode="constant")
-    den = ndimage.gaussian_filter(weight.astype(float), sigma, mode="constant")
+    num = _gaussian(data * weight, sigma)
+    den = _gaussian(np.asarray(weight, float), sigma)
     return num / np.maximum(den, 1e-12), den
 
 
-def _element_signal(image, spacing):
+def _evidence(image, G=None):
+    """Masks of the pixels that carry evidence about the elements.
+
+    Returns ``(observed, feature_hole)``: ``feature_hole`` are the hole pixels
+    of the domain (``domain & ~covered``) that can be an element feature, i.e.
+    whose 8-connected hole component is smaller than one lattice cell
+    ``|det G|`` (a window, a perforation: surrounded by web within its cell);
+    a larger hole cannot be one element's feature and is missing data.
+    ``observed`` is ``covered | feature_hole`` (within the domain). Without
+    `G` every hole is a feature.
+    """
+    domain = np.asarray(image.domain, bool)
+    covered = np.asarray(image.covered, bool) & domain
+    hole = (np.asarray(image.hole, float) > 0.5) & domain & ~covered
+    if G is not None and np.any(hole):
+        px = float(image.pixel_size)
+        cell = abs(float(G[0, 0] * G[1, 1] - G[0, 1] * G[1, 0])) / (px * px)
+        lab, n = ndimage.label(hole, structure=np.ones((3, 3), bool))
+        area = np.bincount(lab.ravel(), minlength=n + 1)
+        small = area <= cell
+        small[0] = False
+        hole = small[lab]
+    return covered | hole, hole
+
+
+def _element_signal(image, spacing, G=None):
     """Normalised element signal ``z`` on the image grid, 0 outside the domain.
 
     The descriptor minus its local mean (Gaussian window of half a lattice
     spacing over covered pixels), divided by the 99th percentile of its
     magnitude and clipped to ``[-1.5, 1.5]``; hole pixels of the domain take
     the clip value 1.5, so a hole (a window, a perforation) is an element
-    feature as strong as the strongest descriptor relief.
+    feature as strong as the strongest descriptor relief. With the generators
+    `G`, holes larger than a lattice cell are missing data (see
+    :func:`_evidence`) and take 0, like the pixels outside the domain.
     """
     px = float(image.pixel_size)
     domain = np.asarray(image.domain, bool)
     covered = np.asarray(image.covered, bool) & domain
-    hole = (np.asarray(image.hole, float) > 0.5) & domain & ~covered
+    _, hole = _evidence(image, G)
     d = np.where(covered, np.asarray(image.values, float), 0.0)
     d = np.where(np.isfinite(d), d, 0.0)
     z = np.zeros(d.shape)
@@ -178,6 +218,44 @@ def _unit_edges(ij):
     if len(E):
         E = E[np.lexsort((E[:, 1], E[:, 0]))]
     return E
+
+
+def _nanmedian0(P):
+    """Median over axis 0 ignoring NaN (NaN where all are NaN); a sort, faster than nanmedian."""
+    P = np.asarray(P, float)
+    if len(P) == 0:
+        return np.full(P.shape[1:], np.nan)
+    S = np.sort(P, axis=0)  # NaN sort last
+    cnt = np.sum(np.isfinite(P), axis=0)
+    lo = np.clip((cnt - 1) // 2, 0, len(P) - 1)
+    hi = np.clip(cnt // 2, 0, len(P) - 1)
+    a = np.take_along_axis(S, lo[None], axis=0)[0]
+    b = np.take_along_axis(S, hi[None], axis=0)[0]
+    return np.where(cnt > 0, 0.5 * (a + b), np.nan)
+
+
+def _bilinear(images, rc):
+    """Bilinear samples of several same-shape images at fractional (row, col) ``rc`` (..., 2); 0 outside.
+
+    Equivalent to ``_sample(img, rc)`` for each image, sharing the indices and
+    weights (a gather, faster than ``map_coordinates`` for many points).
+    """
+    rc = np.asarray(rc, float)
+    H, W = np.shape(images[0])
+    r0 = np.floor(rc[..., 0])
+    c0 = np.floor(rc[..., 1])
+    fr, fc = rc[..., 0] - r0, rc[..., 1] - c0
+    r0 = r0.astype(np.int64)
+    c0 = c0.astype(np.int64)
+    out = [np.zeros(rc.shape[:-1]) for _ in images]
+    for dr, dc, w in ((0, 0, (1 - fr) * (1 - fc)), (0, 1, (1 - fr) * fc), (1, 0, fr * (1 - fc)), (1, 1, fr * fc)):
+        r, c = r0 + dr, c0 + dc
+        ok = (r >= 0) & (r < H) & (c >= 0) & (c < W)
+        flat = np.where(ok, np.clip(r, 0, H - 1) * W + np.clip(c, 0, W - 1), 0)
+        wk = np.where(ok, w, 0.0)
+        for o, img in zip(out, images):
+            o += wk * np.asarray(img, float).ravel()[flat]
+    return out
 
 
 def _sample(img, rc, order=1):
@@ -256,11 +334,14 @@ def select_phase(image, generators, *, smoothing=0.15, oversampling=2, progress=
     px = float(image.pixel_size)
     short, _ = _spacing(G)
     domain = np.asarray(image.domain, bool)
-    z = _element_signal(image, short)
+    z = _element_signal(image, short, G)
+    observed, _ = _evidence(image, G)
+    if not np.any(observed):
+        observed = domain
     window = max(smoothing * short / px, 0.75)
-    variation, _ = _normalized_blur(np.abs(z), domain, window)
-    variation[~domain] = 0.0
-    centred = np.where(domain, variation - variation[domain].mean(), 0.0)
+    variation, _ = _normalized_blur(np.abs(z), observed, window)
+    variation[~observed] = 0.0
+    centred = np.where(observed, variation - variation[observed].mean(), 0.0)
     progress(0.3, "phase selection: folding")
 
     # reference point: centroid of the domain; nodes = ref + shift + ij @ G.
@@ -311,7 +392,7 @@ def select_phase(image, generators, *, smoothing=0.15, oversampling=2, progress=
     uv = origin + ij @ G
     inside = _domain_at(domain, image.uv_to_pixel(uv))
     ij, uv = ij[inside], uv[inside]
-    peak = variation[domain].max()
+    peak = variation[observed].max()
     score = _sample(variation, image.uv_to_pixel(uv)) / peak if peak > 0 else np.zeros(len(uv))
     progress(1.0, "phase selection done")
     return Grid(

@@ -16,9 +16,12 @@ from scipy import fft, ndimage
 from ._checks import _fail, check_float, check_int
 from ._progress import as_progress
 from .phase import (
+    _bilinear,
     _check_grid,
     _check_image,
     _element_signal,
+    _evidence,
+    _nanmedian0,
     _normalized_blur,
     _quadratic_peak,
     _sample,
@@ -37,7 +40,8 @@ def refine_grid(
     search_radius=0.25,
     max_deviation=0.15,
     n_iterations=3,
-    min_correlation=0.5,
+    min_correlation=0.2,
+    null_quantile=0.9,
     min_domain_fraction=0.5,
     progress=None,
 ):
@@ -114,6 +118,7 @@ def refine_grid(
     max_deviation = check_float(max_deviation, "max_deviation", caller, min=0.0, max=0.5)
     n_iterations = check_int(n_iterations, "n_iterations", caller, min=1, max=20)
     min_correlation = check_float(min_correlation, "min_correlation", caller, min=-1.0, max=1.0)
+    null_quantile = check_float(null_quantile, "null_quantile", caller, min=0.0, max=1.0)
     min_domain_fraction = check_float(min_domain_fraction, "min_domain_fraction", caller, min=0.0, max=1.0)
     progress = as_progress(progress)
     progress(0.0, "refinement")
@@ -127,15 +132,22 @@ def refine_grid(
 
     px = float(image_2x.pixel_size)
     short, _ = _spacing(G)
-    z = _element_signal(image_2x, short)
-    domain = np.asarray(image_2x.domain, float)
+    z = _element_signal(image_2x, short, G)
+    observed, _ = _evidence(image_2x, G)
     R = max(int(np.ceil(0.5 * short / px)), 2)
     r = max(int(np.ceil(search_radius * short / px)), 1)
-    matcher = _Matcher(image_2x, z, domain, R, r)
+    matcher = _Matcher(image_2x, z, observed, R, r)
     frac = matcher.domain_fraction(uv0)
     usable = frac >= min_domain_fraction
     if not np.any(usable):
         usable = frac >= frac.max()
+
+    def threshold(C, at):
+        """Keep threshold: above the null (off-lattice) correlations of the same map."""
+        null = matcher.null(at, C, G)
+        if len(null) < 8:
+            return max(min_correlation, 0.5), null
+        return max(min_correlation, float(np.quantile(null, null_quantile))), null
 
     # --- stage A: global affine lattice on growing rings of nodes -------------
     # The rings grow around the node whose 5 x 5 neighbourhood has the highest
@@ -158,12 +170,14 @@ def refine_grid(
         pred = _apply_affine(A, ij)
         ref = sel & trusted
         T = matcher.consensus(pos[ref] if ref.sum() >= 3 else pred[sel])
-        q, c, border = matcher.search(pred[sel], T)
-        w = np.clip(c, 0.0, None) * (~border)
+        C = matcher.ncc_map(T)
+        q, c, border = matcher.search(pred[sel], C)
+        thr, _ = threshold(C, q)
+        w = np.clip(c, 0.0, None) * (~border) * (c >= thr)
         A = _robust_affine(ij[sel], q, w, r * px)
         idx = np.nonzero(sel)[0]
         pos[idx] = q
-        trusted[idx] = (c >= min_correlation) & ~border
+        trusted[idx] = (c >= thr) & ~border
         stage += 1
         progress(0.5 * min(stage / 4.0, 1.0), "refinement: global lattice")
         if radius >= ring.max():
@@ -176,13 +190,15 @@ def refine_grid(
     dev_max = max_deviation * short
     for it in range(n_iterations):
         T = matcher.consensus(pos[good] if good.sum() >= 3 else pos[usable])
-        q, c, border = matcher.search(pos, T)
-        w = np.clip(c, 0.0, None) * (~border) * usable
+        C = matcher.ncc_map(T)
+        q, c, border = matcher.search(pos, C)
+        thr, _ = threshold(C, q[usable])
+        w = np.clip(c, 0.0, None) * (~border) * usable * (c >= thr)
         pred = _local_affine(ij, q, w, A)
         d = q - pred
         far = np.linalg.norm(d, axis=1) > dev_max
         pos = np.where(far[:, None], pred, q)
-        good = usable & (c >= min_correlation) & ~far
+        good = usable & (c >= thr) & ~far
         A = _robust_affine(ij[usable], q[usable], w[usable] * (~far[usable]), r * px)
         progress(0.5 + 0.45 * (it + 1) / n_iterations, "refinement: local lattice")
 
@@ -190,13 +206,15 @@ def refine_grid(
     # elements, so a common offset left by the phase (with approximate
     # generators) survives it; shift all nodes by the common offset that
     # maximises the phase criterion (local variation) at the reliable nodes.
-    pos = pos + _common_offset(image_2x, z, pos[good] if good.sum() >= 3 else pos[usable], short, r)
+    pos = pos + _common_offset(image_2x, z, observed, pos[good] if good.sum() >= 3 else pos[usable], short, r)
 
     # correlation at the final positions (nodes put back at the prediction included)
     T = matcher.consensus(pos[good] if good.sum() >= 3 else pos[usable])
-    corr = matcher.correlation_at(pos, T)
+    C = matcher.ncc_map(T)
+    corr = matcher.correlation_at(pos, C)
     frac = matcher.domain_fraction(pos)
-    kept = (corr >= min_correlation) & (frac >= min_domain_fraction)
+    thr, null = threshold(C, pos[frac >= min_domain_fraction])
+    kept = (corr >= thr) & (frac >= min_domain_fraction)
 
     G_new = np.asarray(A[1:], float)
     origin = np.asarray(A[0], float)
@@ -223,19 +241,20 @@ def refine_grid(
             "correlation": corr,
             "domain_fraction": frac,
             "lattice_residual": residual,
+            "threshold": thr,
+            "null_correlation": null,
             "patch_radius_px": R,
             "search_radius_px": r,
         },
     )
 
 
-def _common_offset(image, z, uv, short, r):
+def _common_offset(image, z, observed, uv, short, r):
     """uv offset within ``r`` pixels maximising the summed local variation at ``uv + offset``."""
     px = float(image.pixel_size)
-    domain = np.asarray(image.domain, bool)
     window = max(0.15 * short / px, 0.75)
-    variation, _ = _normalized_blur(np.abs(z), domain, window)
-    coeffs = ndimage.spline_filter(np.where(domain, variation, 0.0), order=3, mode="constant")
+    variation, _ = _normalized_blur(np.abs(z), observed, window)
+    coeffs = ndimage.spline_filter(np.where(observed, variation, 0.0), order=3, mode="constant")
     o = np.arange(-r, r + 0.5, 0.5)
     dr, dc = np.meshgrid(o, o, indexing="ij")
     rc = image.uv_to_pixel(uv)
@@ -251,60 +270,113 @@ def _common_offset(image, z, uv, short, r):
 
 
 class _Matcher:
-    """Patch extraction and batched normalised cross-correlation on one image."""
+    """Masked normalised cross-correlation of a template over the whole image.
 
-    def __init__(self, image, z, domain, R, r):
+    The image's FFTs and the windowed sums of the image are computed once;
+    each template then costs two forward and three inverse FFTs of the image
+    size, and every node's search reads the correlation map in its window.
+    Unobserved pixels (outside the domain, missing data) are left out of the
+    correlation (masked NCC), so a node next to a missing part is compared
+    on what remains of it.
+    """
+
+    def __init__(self, image, z, observed, R, r):
         self.image = image
         self.z = z
-        self.domain = domain
+        self.m = observed.astype(float)
         self.R = R
         self.r = r
+        H, W = z.shape
+        self.shape = (H, W)
+        self.N = (fft.next_fast_len(H + 2 * R + 1, real=True), fft.next_fast_len(W + 2 * R + 1, real=True))
+        p = 2 * R + 1
+        self.npx = p * p
+        f = z * self.m
+        self.Ff = fft.rfft2(f, s=self.N)
+        self.Fm = fft.rfft2(self.m, s=self.N)
+        box = lambda a: ndimage.uniform_filter(a, size=p, mode="constant") * self.npx  # noqa: E731
+        self.box_m = box(self.m)
+        self.box_f = box(f)
+        self.box_f2 = box(f * z)
         o = np.arange(-R, R + 1)
         self.off = np.stack(np.meshgrid(o, o, indexing="ij"), axis=-1).astype(float)  # (p, p, 2)
-        o = np.arange(-(R + r), R + r + 1)
-        self.off_big = np.stack(np.meshgrid(o, o, indexing="ij"), axis=-1).astype(float)
-
-    def _patches(self, img, uv, off):
-        rc = self.image.uv_to_pixel(uv)
-        return _sample(img, rc[:, None, None, :] + off[None])
+        o = np.arange(-r, r + 1)
+        self.win = np.stack(np.meshgrid(o, o, indexing="ij"), axis=-1)  # (w, w, 2) int
+        self.fraction = self.box_m / self.npx
+        self._null_min = 0.25  # least observed fraction of a patch for a correlation
 
     def domain_fraction(self, uv):
-        return self._patches(self.domain, uv, self.off).mean(axis=(1, 2))
+        """Observed fraction of the patch around each node (bilinear)."""
+        return _sample(self.fraction, self.image.uv_to_pixel(uv))
 
     def consensus(self, uv):
-        P = self._patches(self.z, uv, self.off)
-        D = self._patches(self.domain, uv, self.off) >= 0.5
-        P = np.where(D, P, np.nan)
-        with warnings.catch_warnings(), np.errstate(all="ignore"):
-            warnings.simplefilter("ignore", RuntimeWarning)  # offsets outside every node's domain
-            T = np.nanmedian(P, axis=0) if len(P) else np.zeros(self.off.shape[:2])
+        """Per-offset median of the observed patch pixels over the nodes at ``uv``."""
+        rc = self.image.uv_to_pixel(uv)[:, None, None, :] + self.off[None]
+        P, D = _bilinear((self.z, self.m), rc)
+        D = D >= 0.5
+        T = _nanmedian0(np.where(D, P, np.nan))
         return np.where(np.isfinite(T), T, 0.0)
 
-    def search(self, uv, T):
-        """Best displacement of each node within the search window: (uv', ncc, on_border)."""
-        S = self._patches(self.z, uv, self.off_big)  # (k, b, b)
-        ncc = _ncc_batch(S, T)  # (k, 2r+1, 2r+1)
-        k, m, _ = ncc.shape
-        flat = ncc.reshape(k, -1)
+    def ncc_map(self, T):
+        """(H, W) masked NCC of template ``T`` centred on each pixel; 0 where undefined."""
+        H, W = self.shape
+        R = self.R
+        o = np.arange(-R, R + 1)
+        K = np.zeros(self.N)
+        idx = np.ix_(o % self.N[0], o % self.N[1])
+        K[idx] = T
+        FK = np.conj(fft.rfft2(K))
+        K[idx] = T * T
+        FK2 = np.conj(fft.rfft2(K))
+        back = lambda X: fft.irfft2(X, s=self.N)[:H, :W]  # noqa: E731
+        c_ft = back(self.Ff * FK)
+        c_mt = back(self.Fm * FK)
+        c_mt2 = back(self.Fm * FK2)
+        bm = np.maximum(self.box_m, 1e-9)
+        num = c_ft - self.box_f * c_mt / bm
+        vf = np.maximum(self.box_f2 - self.box_f**2 / bm, 0.0)
+        vt = np.maximum(c_mt2 - c_mt**2 / bm, 0.0)
+        den = np.sqrt(vf * vt)
+        scale = max(float(np.sum(T * T)), 1e-300)
+        ok = (self.box_m >= self._null_min * self.npx) & (den > 1e-9 * scale)
+        return np.where(ok, np.clip(num / np.where(ok, den, 1.0), -1.0, 1.0), 0.0)
+
+    def search(self, uv, C):
+        """Best position of each node in its search window of the map ``C``: (uv', ncc, on_border)."""
+        H, W = self.shape
+        rc = self.image.uv_to_pixel(uv)
+        a = np.rint(rc).astype(np.int64)
+        pix = a[:, None, None, :] + self.win[None]
+        inside = (pix[..., 0] >= 0) & (pix[..., 0] < H) & (pix[..., 1] >= 0) & (pix[..., 1] < W)
+        vals = np.where(inside, C[np.clip(pix[..., 0], 0, H - 1), np.clip(pix[..., 1], 0, W - 1)], -2.0)
+        k, m, _ = vals.shape
+        flat = vals.reshape(k, -1)
         best = np.argmax(flat, axis=1)
         br, bc = np.unravel_index(best, (m, m))
         peak = flat[np.arange(k), best]
         border = (br == 0) | (bc == 0) | (br == m - 1) | (bc == m - 1)
         i = np.arange(k)
         brc, bcc = np.clip(br, 1, m - 2), np.clip(bc, 1, m - 2)
-        dr = _parabolic_batch(ncc[i, brc - 1, bc], peak, ncc[i, brc + 1, bc]) * ((br > 0) & (br < m - 1))
-        dc = _parabolic_batch(ncc[i, br, bcc - 1], peak, ncc[i, br, bcc + 1]) * ((bc > 0) & (bc < m - 1))
-        shift_rc = np.stack([br + dr - self.r, bc + dc - self.r], axis=1)
-        px = float(self.image.pixel_size)
-        return uv + px * shift_rc[:, ::-1], peak, border
+        dr = _parabolic_batch(vals[i, brc - 1, bc], peak, vals[i, brc + 1, bc]) * ((br > 0) & (br < m - 1))
+        dc = _parabolic_batch(vals[i, br, bcc - 1], peak, vals[i, br, bcc + 1]) * ((bc > 0) & (bc < m - 1))
+        new_rc = a + np.stack([br + dr - self.r, bc + dc - self.r], axis=1)
+        return self.image.pixel_to_uv(new_rc), np.maximum(peak, -1.0), border
 
-    def correlation_at(self, uv, T):
-        P = self._patches(self.z, uv, self.off)
-        Tc = T - T.mean()
-        Pc = P - P.mean(axis=(1, 2), keepdims=True)
-        den = np.sqrt((Tc**2).sum() * (Pc**2).sum(axis=(1, 2)))
-        num = (Pc * Tc).sum(axis=(1, 2))
-        return np.where(den > 1e-12, num / np.maximum(den, 1e-300), 0.0)
+    def correlation_at(self, uv, C):
+        """The map ``C`` at ``uv`` (bilinear)."""
+        return _sample(C, self.image.uv_to_pixel(uv))
+
+    def null(self, uv, C, G):
+        """Null sample of the node correlations: the best correlation in a search
+        window centred half a cell away from each node (the four midpoints
+        between lattice neighbours), where the patch is mostly observed.
+        """
+        mids = np.concatenate([uv + 0.5 * v for v in (G[0], G[1], G[0] + G[1], G[0] - G[1])])
+        ok = self.domain_fraction(mids) >= 0.5
+        if not np.any(ok):
+            return np.zeros(0)
+        _, c, _ = self.search(mids[ok], C)
+        return c
 
 
 def _parabolic_batch(fm, f0, fp):
@@ -312,32 +384,6 @@ def _parabolic_batch(fm, f0, fp):
     den = fm - 2.0 * f0 + fp
     ok = den < 0
     return np.where(ok, np.clip(0.5 * (fm - fp) / np.where(ok, den, -1.0), -0.5, 0.5), 0.0)
-
-
-def _valid_convolve(S, K):
-    """'valid' 2-D convolution of each S[k] (b, b) with K (p, p): (k, b-p+1, b-p+1).
-
-    The circular convolution of size b equals the linear one on the valid
-    part, so one FFT of the patch size suffices.
-    """
-    b, p = S.shape[1], K.shape[0]
-    out = fft.irfft2(fft.rfft2(S, axes=(1, 2)) * fft.rfft2(K, s=(b, b))[None], s=(b, b), axes=(1, 2))
-    return out[:, p - 1:, p - 1:]
-
-
-def _ncc_batch(S, T):
-    """Normalised cross-correlation of template T over each search patch S[k] ('valid' part)."""
-    Tc = T - T.mean()
-    tn = np.sqrt((Tc**2).sum())
-    npx = T.size
-    num = _valid_convolve(S, Tc[::-1, ::-1])
-    s1 = _valid_convolve(S, np.ones(T.shape))
-    s2 = _valid_convolve(S * S, np.ones(T.shape))
-    var = np.maximum(s2 - s1 * s1 / npx, 0.0)
-    den = tn * np.sqrt(var)
-    scale = max(tn * np.sqrt(npx) * max(np.abs(S).max(), 1e-12), 1e-300)
-    ok = den > 1e-6 * scale
-    return np.where(ok, num / np.where(ok, den, 1.0), 0.0)
 
 
 def _box_sum(ij, values, half):

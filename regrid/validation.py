@@ -8,7 +8,6 @@ nearest to it, so elements are disjoint. A node is validated when its region
 covers enough of the consensus element and resembles it.
 """
 
-import warnings
 
 import numpy as np
 from scipy import ndimage
@@ -18,7 +17,16 @@ from scipy.spatial import cKDTree
 
 from ._checks import check_float, check_int
 from ._progress import as_progress
-from .phase import _check_grid, _check_image, _element_signal, _sample, _spacing, _unit_edges
+from .phase import (
+    _check_grid,
+    _check_image,
+    _element_signal,
+    _evidence,
+    _nanmedian0,
+    _sample,
+    _spacing,
+    _unit_edges,
+)
 from .result import Elements
 
 __all__ = ["validate_elements"]
@@ -29,6 +37,13 @@ _FLOOR = 0.1
 _MIN_RELIEF = 0.2
 # Least mean number of validated lattice neighbours of a validated node.
 _MIN_DEGREE = 1.5
+# A consensus offset is support when it differs from the background by this
+# many standard errors of the median over the nodes.
+_SIGNIFICANCE = 4.0
+# Least fraction of the support a node's element must show (not missing data),
+# and the quantile of the off-lattice (null) correlations a score must exceed.
+_MIN_OBSERVED = 0.5
+_NULL_QUANTILE = 0.95
 
 
 def validate_elements(
@@ -37,7 +52,7 @@ def validate_elements(
     *,
     tolerance=3.0,
     min_coverage=0.5,
-    min_score=0.5,
+    min_score=0.2,
     min_nodes=4,
     min_fraction=0.1,
     progress=None,
@@ -146,30 +161,27 @@ def validate_elements(
     if n == 0:
         return _empty(shape, cell, "the grid has no nodes", rule, need)
 
-    z = _element_signal(image_2x, short)
+    z = _element_signal(image_2x, short, G)
     domain = np.asarray(image_2x.domain, bool)
-    hole = (np.asarray(image_2x.hole, float) > 0.5) & domain
-    g = float(np.percentile(np.abs(z[domain]), 99.0))
+    observed_img, hole = _evidence(image_2x, G)
+    g = float(np.percentile(np.abs(z[observed_img]), 99.0)) if np.any(observed_img) else 0.0
     if not g > 0:
         return _empty(shape, cell, "the descriptor image is constant", rule, need, n)
 
     # per node: patch of the element signal, hole channel and validity
     rc = image_2x.uv_to_pixel(uv)
     anchor = np.rint(rc).astype(np.int64)
-    pix = anchor[:, None, None, :] + off[None]  # (n, p, p, 2) labelled pixels
+    pix = anchor[:, None, None, :] + off[None]  # (n, p, p) labelled pixels
     H, W = shape
     inside = (pix[..., 0] >= 0) & (pix[..., 0] < H) & (pix[..., 1] >= 0) & (pix[..., 1] < W)
     pr = np.clip(pix[..., 0], 0, H - 1)
     pc = np.clip(pix[..., 1], 0, W - 1)
     valid = inside & domain[pr, pc] & cell[None]
-    P = _sample(z, rc[:, None, None, :] + off[None].astype(float))
+    P = np.where(inside, z[pr, pc], 0.0)
     Hk = hole[pr, pc]
-    # ownership: the pixel must be nearer to this node than to any other node
-    tree = cKDTree(uv)
-    cand = np.nonzero(valid)
-    puv = image_2x.pixel_to_uv(pix[cand].astype(float))
-    _, nearest = tree.query(puv)
-    valid[cand] = nearest == cand[0]
+    obs = valid & observed_img[pr, pc]  # pixels that are evidence (not missing data)
+    valid &= _owned(uv, pix, valid, image_2x)
+    obs &= valid
     progress(0.3, "validation: consensus")
 
     seed = np.hypot(off[..., 0], off[..., 1]) <= max(1.5, 0.05 * short / px)
@@ -178,42 +190,54 @@ def validate_elements(
     score_prior = np.nan_to_num(np.asarray(grid.score, float), nan=0.0)
     ref = score_prior >= np.median(score_prior) if len(score_prior) == n else np.ones(n, bool)
     validated = np.zeros(n, bool)
+    null_P, null_M = _null_patches(z, observed_img, _null_positions(rc, G, px), off, cell)
     for step in range(2):
         if step == 1:
             if validated.sum() < 3:
                 break
             ref = validated
-        Pv = np.where(valid[ref], P[ref], np.nan)
-        with warnings.catch_warnings(), np.errstate(all="ignore"):
-            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN offsets outside every cell
-            T = np.nanmedian(Pv, axis=0)
-            Hc = np.nanmedian(np.where(valid[ref], Hk[ref].astype(float), np.nan), axis=0) >= 0.5
-            mad = 1.4826 * np.nanmedian(np.abs(Pv - T[None]), axis=0)
+        Pv = np.where(obs[ref], P[ref], np.nan)
+        T = _nanmedian0(Pv)
+        Hc = _nanmedian0(np.where(obs[ref], Hk[ref].astype(float), np.nan)) >= 0.5
+        mad = 1.4826 * _nanmedian0(np.abs(Pv - T[None]))
+        count = np.sum(obs[ref], axis=0)
         defined = cell & np.isfinite(T)
         T = np.where(defined, T, np.nan)
         mad = np.where(np.isfinite(mad), mad, 0.0)
         tol = tolerance * np.sqrt(mad**2 + (_FLOOR * g) ** 2)
+        # the consensus is a median over `count` nodes: its own noise is the
+        # standard error of a median, ~1.25 mad / sqrt(count)
+        se = 1.2533 * mad / np.sqrt(np.maximum(count, 1))
         bg = float(np.nanmedian(T[defined])) if np.any(defined) else 0.0
-        support = defined & ((np.abs(T - bg) > np.maximum(tol, _MIN_RELIEF * g)) | Hc)
+        support = defined & ((np.abs(T - bg) > np.maximum(_SIGNIFICANCE * se, _MIN_RELIEF * g)) | Hc)
         if support.sum() < 4:
             if step == 0:
                 return _empty(shape, cell, "the consensus element is flat: the nodes share no element",
                               rule, need, n, template=T)
             break
         Tf = np.where(defined, T, bg)
-        match = valid & (np.abs(P - Tf[None]) <= tol[None]) & (Hk == Hc[None])
+        # a pixel matches when it is missing data (no evidence against the
+        # element) or agrees with the consensus; coverage counts evidence only
+        agree = obs & (np.abs(P - Tf[None]) <= tol[None]) & (Hk == Hc[None])
+        match = valid & (agree | ~obs)
         lab, _ = ndimage.label(match, structure=structure)
         ids = np.unique(lab[:, seed])
         ids = ids[ids > 0]
         region = np.isin(lab, ids)
-        coverage = (region & support[None]).sum(axis=(1, 2)) / support.sum()
-        score = _cell_correlation(np.where(valid, P, bg), Tf, defined)
-        validated = (coverage >= min_coverage) & (score >= min_score)
+        seen = (obs & support[None]).sum(axis=(1, 2))
+        observed = seen / support.sum()
+        coverage = (region & agree & support[None]).sum(axis=(1, 2)) / np.maximum(seen, 1)
+        score = _masked_correlation(P[:, cell], (obs & defined[None])[:, cell], Tf[cell])
+        null = _masked_correlation(null_P, null_M & defined[cell][None], Tf[cell])
+        score_min = max(min_score, float(np.quantile(null, _NULL_QUANTILE))) if len(null) >= 8 else max(
+            min_score, 0.5)
+        validated = (coverage >= min_coverage) & (observed >= _MIN_OBSERVED) & (score >= score_min)
         progress(0.4 + 0.3 * (step + 1), "validation: growth")
 
     n_passed = int(validated.sum())
     degree = _mean_degree(ij, validated)
     info = {"n_validated": n_passed, "n_nodes": n, "mean_degree": degree, "coverage": coverage,
+            "observed": observed, "score_threshold": score_min, "null_score": null,
             "support": support, "tolerance_map": np.where(cell, tol, np.nan), "rule": rule,
             "n_required": need}
     template = np.where(defined, T, np.nan)
@@ -230,7 +254,7 @@ def validate_elements(
     node_label = np.zeros(n, np.int32)
     node_label[validated] = np.arange(1, n_passed + 1, dtype=np.int32)
     label_image = np.zeros(shape, np.int32)
-    keep = region & validated[:, None, None]
+    keep = region & obs & validated[:, None, None]  # missing data is never labelled
     k_idx = np.nonzero(keep)
     label_image[pix[k_idx][:, 0], pix[k_idx][:, 1]] = node_label[k_idx[0]]
     progress(1.0, "validation done")
@@ -244,14 +268,60 @@ def _mean_degree(ij, mask):
     return 2.0 * len(_unit_edges(ij[mask])) / k if k else 0.0
 
 
-def _cell_correlation(P, T, mask):
-    """Normalised correlation of each node's patch with the template over ``mask``."""
-    t = T[mask]
-    p = P[:, mask]
-    tc = t - t.mean()
-    pc = p - p.mean(axis=1, keepdims=True)
-    den = np.sqrt((tc**2).sum() * (pc**2).sum(axis=1))
-    return np.where(den > 1e-12, (pc @ tc) / np.maximum(den, 1e-300), 0.0)
+def _masked_correlation(P, M, T):
+    """Normalised correlation of each row ``P[k]`` (k, m) with ``T`` (m,) over its own mask ``M[k]``."""
+    M = M.astype(float)
+    cnt = M.sum(axis=1)
+    c = np.maximum(cnt, 1.0)
+    Pm = np.where(M > 0, P, 0.0)
+    st, sp = M @ T / c, Pm.sum(axis=1) / c
+    stt, spp, stp = M @ (T * T) / c, (Pm * Pm).sum(axis=1) / c, Pm @ T / c
+    num = stp - st * sp
+    den = np.sqrt(np.maximum(stt - st * st, 0.0) * np.maximum(spp - sp * sp, 0.0))
+    ok = (den > 1e-12) & (cnt >= 4)
+    return np.where(ok, num / np.where(ok, den, 1.0), 0.0)
+
+
+def _owned(uv, pix, valid, image):
+    """(n, p, p) bool: the pixel is nearer to its node than to any other node.
+
+    Pixels within half the distance to the node's nearest neighbour are owned
+    for sure; only the others are looked up in a k-d tree.
+    """
+    n = len(uv)
+    own = valid.copy()
+    if n < 2:
+        return own
+    tree = cKDTree(uv)
+    dnn = tree.query(uv, k=2)[0][:, 1]
+    cand = np.nonzero(valid)
+    puv = image.pixel_to_uv(pix[cand].astype(float))
+    far = np.linalg.norm(puv - uv[cand[0]], axis=1) >= 0.5 * dnn[cand[0]] * (1 - 1e-9)
+    if np.any(far):
+        _, nearest = tree.query(puv[far])
+        sel = tuple(c[far] for c in cand)
+        own[sel] = nearest == cand[0][far]
+    return own
+
+
+def _null_positions(rc, G, px, limit=64):
+    """Off-lattice (row, col) positions, half a cell from (at most `limit`) nodes, for a null sample."""
+    step = max(1, int(np.ceil(len(rc) / limit)))
+    base = rc[::step]
+    halves = [0.5 * v[::-1] / px for v in (G[0], G[1], G[0] + G[1], G[0] - G[1])]
+    return np.concatenate([base + h for h in halves])
+
+
+def _null_patches(z, observed, rc, off, cell):
+    """Cell pixels (k, m) of the element signal and their evidence mask at off-lattice positions,
+    keeping the positions whose cell is mostly observed."""
+    H, W = z.shape
+    pix = np.rint(rc).astype(np.int64)[:, None, :] + off[cell][None]
+    inside = (pix[..., 0] >= 0) & (pix[..., 0] < H) & (pix[..., 1] >= 0) & (pix[..., 1] < W)
+    pr, pc = np.clip(pix[..., 0], 0, H - 1), np.clip(pix[..., 1], 0, W - 1)
+    M = inside & observed[pr, pc]
+    ok = M.mean(axis=1) >= 0.5
+    return np.where(inside, z[pr, pc], 0.0)[ok], M[ok]
 
 
 def _empty(shape, cell, reason, rule, need, n=0, template=None):

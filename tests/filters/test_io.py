@@ -71,7 +71,7 @@ def test_pymeshlab_reads_quality_and_colour(tmp_path, labelled):
     np.testing.assert_allclose(m.vertex_color_matrix(), label_colors(labels) / 255.0, atol=1e-6)
 
 
-def test_trimesh_and_open3d_read_named_properties(tmp_path, labelled):
+def test_trimesh_reads_named_properties(tmp_path, labelled):
     V, F, labels, grid, uv, desc = labelled
     path = tmp_path / "out.ply"
     io.write_ply(path, V, F, labels=labels, grid=grid, uv=uv, descriptor=desc)
@@ -87,9 +87,15 @@ def test_open3d_reads_named_properties(tmp_path, labelled):
     path = tmp_path / "out.ply"
     io.write_ply(path, V, F, labels=labels, grid=grid, uv=uv, descriptor=desc)
     o3d = pytest.importorskip("open3d", exc_type=ImportError)
-    t = o3d.t.io.read_triangle_mesh(str(path))
-    np.testing.assert_array_equal(t.vertex["label"].numpy().ravel(), labels)
-    np.testing.assert_allclose(t.vertex["descriptor"].numpy().ravel(), desc, atol=1e-5)
+    # Open3D's tensor triangle-mesh reader keeps only positions, normals and
+    # colours; its tensor point-cloud reader keeps every named vertex property.
+    cloud = o3d.t.io.read_point_cloud(str(path))
+    np.testing.assert_array_equal(cloud.point["label"].numpy().ravel(), labels)
+    np.testing.assert_array_equal(cloud.point["grid"].numpy().ravel(), grid)
+    np.testing.assert_allclose(cloud.point["descriptor"].numpy().ravel(), desc, atol=1e-5)
+    np.testing.assert_allclose(cloud.point["u"].numpy().ravel(), uv[:, 0], atol=1e-5, equal_nan=True)
+    mesh = o3d.t.io.read_triangle_mesh(str(path))
+    np.testing.assert_array_equal(mesh.triangle.indices.numpy(), F)
 
 
 @pytest.mark.parametrize("ext", [".obj", ".stl", ".off"])

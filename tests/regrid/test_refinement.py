@@ -191,3 +191,68 @@ def test_empty_grid_and_errors():
         refine_grid(image_2x, grid, n_iterations=0)
     with pytest.raises(InvalidParameterError, match="'min_correlation'"):
         refine_grid(image_2x, grid, min_correlation=2.0)
+
+
+def _spiked(image, fraction, seed):
+    """Copy of `image` with `fraction` of its pixels spiked by 3-6 x the element peak, random sign."""
+    rng = np.random.default_rng(seed)
+    values = image.values.copy()
+    k = int(round(fraction * values.size))
+    idx = rng.choice(values.size, size=k, replace=False)
+    peak = np.abs(image.values).max()
+    values.flat[idx] += rng.uniform(3, 6, k) * rng.choice([-1.0, 1.0], k) * peak
+    return DescriptorImage(**{**image.__dict__, "values": np.where(image.covered, values, 0.0)})
+
+
+@pytest.mark.parametrize("noise", ["gaussian", "shot"])
+def test_noisy_lattice_keeps_its_nodes(noise):
+    # bump peak ~0.65: gaussian noise of std 0.45 per pixel (SNR ~1.4 at the
+    # peak, per-node NCC with the consensus ~0.3-0.5: far below the 0.5 of a
+    # fixed threshold) or 1% of the pixels spiked by 3-6 x the peak
+    s = np.array([33.3, 41.7])
+    if noise == "gaussian":
+        image, image_2x, truth = _pair(G_HEX, s, noise=0.45, seed=3)
+    else:
+        image, image_2x, truth = _pair(G_HEX, s, noise=0.02, seed=3)
+        image, image_2x = _spiked(image, 0.01, 4), _spiked(image_2x, 0.01, 5)
+    grid = select_phase(image, _gens(_perturb(G_HEX)))
+    refined = refine_grid(image_2x, grid)
+    # the threshold adapts: it lies above the off-lattice (null) correlations
+    assert refined.info["threshold"] >= np.quantile(refined.info["null_correlation"], 0.9) - 1e-12
+    inner = np.all((grid.uv > 8) & (grid.uv < 120), axis=1)
+    assert np.mean(refined.info["kept"][inner]) >= 0.9
+    d, _ = cKDTree(truth).query(refined.uv)
+    # noise moves the correlation peak by a fraction of the bump width; 0.1 spacing is the contract
+    assert np.mean(d < 0.1 * 10.0) >= 0.9
+
+
+def test_noise_without_lattice_keeps_few_nodes():
+    # pure noise: correlations on the lattice are like those off it, so at
+    # most ~ (1 - null_quantile) of the nodes pass, far from a patterned grid
+    image, image_2x, _ = _pair(G_HEX, np.zeros(2), nodes=np.zeros((0, 2)), noise=0.3, seed=11)
+    grid = select_phase(image, _gens(G_HEX))
+    refined = refine_grid(image_2x, grid)
+    assert len(refined.ij) <= 0.3 * len(grid.ij)
+
+
+def test_missing_data_hole_nodes_on_its_rim_are_kept():
+    # an interior hole of radius 18 (area ~10 cells) is missing data, not an
+    # element: nodes whose patch is mostly outside it are kept and stay on the
+    # elements, nodes in it are dropped
+    s = np.array([33.3, 41.7])
+    c = np.array([64.0, 64.0])
+    image, image_2x, truth = _pair(G_HEX, s, noise=0.05)
+    def punch(im):
+        puv = im.pixel_to_uv(np.indices(im.values.shape).reshape(2, -1).T.astype(float))
+        gone = (np.linalg.norm(puv - c, axis=1) < 18.0).reshape(im.values.shape)
+        cov = im.covered & ~gone
+        return DescriptorImage(**{**im.__dict__, "covered": cov, "values": np.where(cov, im.values, 0.0),
+                                  "hole": (im.domain & ~cov).astype(float)})
+    image, image_2x = punch(image), punch(image_2x)
+    refined = refine_grid(image_2x, select_phase(image, _gens(_perturb(G_HEX))))
+    r = np.linalg.norm(refined.uv - c, axis=1)
+    assert not np.any(r < 18.0 - 5.0)  # patch radius is 5: inside minus a patch radius is dropped
+    ring = (r > 18.0 + 1.0) & (r < 18.0 + 10.0)
+    assert np.count_nonzero(ring) >= 8
+    d, _ = cKDTree(truth).query(refined.uv)
+    assert np.mean(d[ring] < 0.1 * 10.0) >= 0.9

@@ -205,3 +205,48 @@ def test_errors_and_empty_grid():
         validate_elements(image_2x, grid, min_coverage=1.5)
     with pytest.raises(InvalidParameterError, match="'min_nodes'"):
         validate_elements(image_2x, grid, min_nodes=0)
+
+
+def test_noisy_lattice_validates_and_noisy_random_does_not():
+    # gaussian noise of std 0.45 per pixel on bumps of peak ~0.65: per-pixel
+    # tolerances and per-node correlations (~0.3-0.5) adapt to the noise
+    s = np.array([33.3, 41.7])
+    image, image_2x, _ = _pair(G_HEX, s, noise=0.45, seed=5)
+    grid = refine_grid(image_2x, select_phase(image, _gens(G_HEX)))
+    el = validate_elements(image_2x, grid)
+    assert el.detected, el.reason
+    inner = np.all((grid.uv > 8) & (grid.uv < 120), axis=1)
+    assert np.mean(el.validated[inner]) >= 0.9
+    # the score threshold lies above the off-lattice (null) correlations
+    assert el.info["score_threshold"] >= np.quantile(el.info["null_score"], 0.95) - 1e-12
+    # same noise on random bumps with the lattice forced: no grid
+    rng = np.random.default_rng(7)
+    image, image_2x, _ = _pair(G_HEX, np.zeros(2), nodes=rng.uniform(0, 128, (160, 2)), noise=0.45, seed=5)
+    grid = select_phase(image, _gens(G_HEX))
+    assert not validate_elements(image_2x, grid).detected
+    assert not validate_elements(image_2x, refine_grid(image_2x, grid)).detected
+
+
+def test_elements_cut_by_missing_data_validate_on_what_remains():
+    # a missing interior disc (radius 18 uv, ~10 cells: missing data, not an
+    # element hole): a node whose element is at least half outside it still
+    # validates, nodes in it do not, and labels never enter it
+    s = np.array([33.3, 41.7])
+    c = np.array([64.0, 64.0])
+    image, image_2x, truth = _pair(G_HEX, s, noise=0.03)
+    def punch(im):
+        puv = im.pixel_to_uv(np.indices(im.values.shape).reshape(2, -1).T.astype(float))
+        gone = (np.linalg.norm(puv - c, axis=1) < 18.0).reshape(im.values.shape)
+        cov = im.covered & ~gone
+        return DescriptorImage(**{**im.__dict__, "covered": cov, "values": np.where(cov, im.values, 0.0),
+                                  "hole": (im.domain & ~cov).astype(float)}), gone
+    (image, _), (image_2x, gone) = punch(image), punch(image_2x)
+    grid = refine_grid(image_2x, select_phase(image, _gens(G_HEX)))
+    el = validate_elements(image_2x, grid)
+    assert el.detected
+    r = np.linalg.norm(grid.uv - c, axis=1)
+    # bump radius (support) ~ 0.3 spacing = 3 uv: centres beyond 18 + 0.5 keep most of it
+    rim = (r > 18.5) & (r < 26.0)
+    assert np.count_nonzero(rim) >= 6 and np.mean(el.validated[rim]) >= 0.9
+    assert not np.any(el.validated[r < 15.0])
+    assert not np.any(el.label_image[gone] > 0)
