@@ -1,6 +1,7 @@
 """Benchmarks of the flattening stages; prints one table per section.
 
-Run ``python benchmarks/flatten.py [--n-vertices 50000] [--n-sources 500]``.
+Run ``python benchmarks/flatten.py [--n-vertices 50000] [--n-sources 500] [--quick]``
+(``--quick``: regrid only, skip the slow peer methods).
 
 Sections (one function each, returning table rows, so more can be added):
 
@@ -9,6 +10,18 @@ Sections (one function each, returning table rows, so more can be added):
   potpourri3d heat method and edge Dijkstra; accuracy on an irregular flat
   plate (exact: Euclidean) and the same plate rolled onto a cylinder (exact:
   unrolled distance). Numba warm-up is timed and printed separately.
+  Recorded (2-core AMD EPYC VM shared with other users, load average 7-8,
+  so wall times are ~2x the CPU-bound idle figure), 500 x 50K, regrid FMM:
+
+  ======================================  ===========  ==========
+  kernel                                  CPU ms/src   2-thr wall
+  ======================================  ===========  ==========
+  lazy binary heap, CSR arrays (before)   22.3 - 25    22 - 34 s
+  4-ary decrease-key heap, packed records   7.9 - 8.3  7.6 - 11 s
+  ======================================  ===========  ==========
+
+  (same process, alternating; errors unchanged: flat mean 0.000%, max
+  0.342%). At ~8 ms CPU per source both cores idle would give ~2 s.
 
 - ``flatten_rows``: whole ``regrid.flatten`` (500 landmarks) on synthetic
   "square" at ~50K vertices (steady state, warm), its sub-stage times and
@@ -124,8 +137,11 @@ def _timed(fn, src, repeats):
 # ---------------------------------------------------------------- sections
 
 
-def geodesic_rows(n_vertices=50_000, n_sources=500, *, repeats=2):
-    """Rows (method, wall s for n_sources, CPU s, ms/source, flat mean/max rel err, cylinder mean/max, note)."""
+def geodesic_rows(n_vertices=50_000, n_sources=500, *, repeats=2, quick=False):
+    """Rows (method, wall s for n_sources, CPU s, ms/source, flat mean/max rel err, cylinder mean/max, note).
+
+    ``quick`` skips the peer methods (pymeshlab, heat method, edge Dijkstra).
+    """
     import numba
 
     from regrid import mesh as regrid_mesh
@@ -169,6 +185,8 @@ def geodesic_rows(n_vertices=50_000, n_sources=500, *, repeats=2):
         ("potpourri3d heat (prefactored)", _heat, n_sources),
         ("edge Dijkstra (scipy)", _edge_dijkstra, n_sources),
     ]
+    if quick:
+        others = []
     for label, make, n_timed in others:
         try:
             run_flat = make(V, F)
@@ -194,7 +212,7 @@ def print_geodesic_table(rows, notes, meta):
         "errors relative, over pairs > 5h"
     )
     head = (
-        f"{'method':34s} {'total s':>9s} {'cpu s':>8s} {'ms/src':>8s} {'x regrid':>9s} "
+        f"{'method':34s} {'total s':>9s} {'cpu s':>8s} {'ms/src':>8s} {'cpu ms/src':>10s} {'x regrid':>9s} "
         f"{'flat mean':>10s} {'flat max':>9s} {'cyl mean':>9s} {'cyl max':>9s}  note"
     )
     print(head)
@@ -202,7 +220,7 @@ def print_geodesic_table(rows, notes, meta):
     ref = rows[0][1]
     for label, sec, cpu, ms, fm, fx, cm, cx, note in rows:
         print(
-            f"{label:34s} {sec:9.2f} {cpu:8.2f} {ms:8.2f} {sec / ref:9.1f} "
+            f"{label:34s} {sec:9.2f} {cpu:8.2f} {ms:8.2f} {1e3 * cpu / meta['n_sources']:10.2f} {sec / ref:9.1f} "
             f"{100 * fm:9.3f}% {100 * fx:8.3f}% {100 * cm:8.3f}% {100 * cx:8.3f}%  {note}"
         )
     for key, value in notes.items():
@@ -294,11 +312,12 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--sections", default="geodesics,flatten", help="comma-separated: geodesics, flatten")
     parser.add_argument("--large", action="store_true", help="add the 1M-vertex flatten row (minutes)")
+    parser.add_argument("--quick", action="store_true", help="geodesics: regrid only, skip the slow peer methods")
     args = parser.parse_args(argv)
     sections = args.sections.split(",")
     print(f"load average before: {os.getloadavg()[0]:.2f} (2 cores shared with other users)")
     if "geodesics" in sections:
-        rows, notes, meta = geodesic_rows(args.n_vertices, args.n_sources, repeats=args.repeats)
+        rows, notes, meta = geodesic_rows(args.n_vertices, args.n_sources, repeats=args.repeats, quick=args.quick)
         print_geodesic_table(rows, notes, meta)
     if "flatten" in sections:
         rows, warm = flatten_rows(args.n_vertices, args.n_sources, large=args.large)

@@ -153,12 +153,22 @@ class _Correlator:
         ``sum g m_z m_z' / sqrt(sum g m_z * sum g m_z')``: 1 for two patches
         fully inside the domain, small when they share few domain pixels.
         """
-        Wk = np.stack([self.g * self.dom[r: r + self.p, q: q + self.p] for r, q in zip(rows, cols)])
-        Fw = np.conj(sfft.rfft2(Wk.astype(np.float32), s=self.shape, axes=(-2, -1), workers=-1))
-        ov = sfft.irfft2(Fw * self.Fd, s=self.shape, axes=(-2, -1), workers=-1)[:, : self.H, : self.W]
+        D = np.stack([self.dom[r: r + self.p, q: q + self.p] for r, q in zip(rows, cols)])
+        Wk = self.g[None] * D
         own = Wk.sum(axis=(1, 2))
-        den = np.sqrt(np.maximum(own[:, None, None] * self.dom_weight[None], 1e-12))
-        return np.clip(ov / den, 0.0, 1.0)
+        out = np.empty((len(D), self.H, self.W))
+        # a reference window entirely in the domain overlaps patch z' by the
+        # windowed domain mass there (no FFT needed)
+        inside = np.all(D > 0, axis=(1, 2))
+        if inside.any():
+            out[inside] = np.sqrt(np.clip(self.dom_weight / self.g.sum(), 0.0, 1.0))[None]
+        part = np.flatnonzero(~inside)
+        if len(part):
+            Fw = np.conj(sfft.rfft2(Wk[part].astype(np.float32), s=self.shape, axes=(-2, -1), workers=-1))
+            ov = sfft.irfft2(Fw * self.Fd, s=self.shape, axes=(-2, -1), workers=-1)[:, : self.H, : self.W]
+            den = np.sqrt(np.maximum(own[part, None, None] * self.dom_weight[None], 1e-12))
+            out[part] = np.clip(ov / den, 0.0, 1.0)
+        return out
 
     def ncc(self, T, tnorm, floor):
         """(K, H, W) NCC of each reference patch with the patch at every pixel."""
@@ -222,7 +232,8 @@ def _energy_floor(cor, image):
 
 
 def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=96,
-                       hole_weight=1.0, min_weight=0.5, min_texture=0.05, progress=None):
+                       reference_area=160 * 160, hole_weight=1.0, min_weight=0.5, min_texture=0.05,
+                       progress=None):
     """Accumulation image of patch repetitions over displacements (paper eq. 5).
 
     Parameters
@@ -239,6 +250,12 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=9
         Kernel width on the patch distance ``d = 1 - NCC`` (paper: 0.075).
     n_references : int, default=96
         Reference patches ``z`` (a regular stride over the domain).
+    reference_area : int, default=25600
+        Images of more pixels than this get proportionally fewer references,
+        ``n_references * reference_area / (H W)`` but at least a third of
+        `n_references`: each reference costs FFTs of the whole image, and a
+        large image (a fine pattern, many periods) shows every lattice
+        displacement from each reference many times over.
     hole_weight : float, default=1.0
         Weight of the hole channel relative to the descriptor channel, both
         standardised; 0 ignores holes.
@@ -312,6 +329,7 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=9
         _fail("patch", caller, "an odd int >= 3", patch)
     sigma = check_float(sigma, "sigma", caller, min=0.0, min_exclusive=True)
     n_references = check_int(n_references, "n_references", caller, min=1)
+    reference_area = check_int(reference_area, "reference_area", caller, min=1)
     hole_weight = check_float(hole_weight, "hole_weight", caller, min=0.0)
     min_weight = check_float(min_weight, "min_weight", caller, min=0.0, max=1.0)
     min_texture = check_float(min_texture, "min_texture", caller, min=0.0, max=1.0)
@@ -345,6 +363,8 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=9
     if n_ok == 0:
         info["reason"] = "no textured patch lies inside the domain"
         return Accumulation(image=A, pixel_size=float(image.pixel_size), info=info)
+    n_references = int(max(np.ceil(n_references / 3),
+                           min(n_references, np.round(n_references * reference_area / (H * W)))))
     stride = max(1, int(np.floor(np.sqrt(n_ok / n_references))))
     rr, cc = np.nonzero(ok)
     # grid of stride-spaced candidates, offset to the middle of a stride cell

@@ -14,12 +14,15 @@ from scipy import ndimage
 from ._checks import check_float, check_int, _fail
 from ._progress import as_progress
 from .errors import InvalidParameterError
-from .mesh import vertex_adjacency
 from .result import DescriptorImage
 
-__all__ = ["rasterize_descriptor", "choose_pixel_size", "estimate_period"]
+__all__ = ["rasterize_descriptor", "choose_pixel_size", "estimate_period", "prefilter_steps"]
 
 _MARGIN = 1  # uncovered pixels around the uv bounding box: the exterior is connected
+#: Shortest repetition sought, in mean uv edge lengths: an element must span
+#: several vertices to be described; shorter "periods" are the triangulation's
+#: own sampling pattern (moire with the pixel grid).
+_MIN_PERIOD_EDGES = 4.0
 
 
 @numba.njit(cache=True, nogil=True)
@@ -76,7 +79,9 @@ def _prepare(F, uv, descriptor, caller):
     good = np.all(np.isfinite(uv[F]), axis=(1, 2))
     if not good.any():
         _fail("uv", caller, "finite on at least one face", "NaN on every face")
-    used = np.unique(F[good])
+    used = np.zeros(len(uv), bool)
+    used[F[good].ravel()] = True
+    used = np.flatnonzero(used)
     if not np.all(np.isfinite(descriptor[used])):
         _fail("descriptor", caller, "finite on the flattened vertices", "NaN or inf values")
     lo = uv[used].min(axis=0)
@@ -91,30 +96,33 @@ def _prepare(F, uv, descriptor, caller):
 
 
 def prefilter_steps(pixel_size, edge_length):
-    """Umbrella steps of the anti-aliasing prefilter for a pixel size and mean uv edge length.
+    """Face-averaging steps of the anti-aliasing prefilter for a pixel size and mean uv edge length.
 
-    ``round(2 (r / h)^2)`` with ``r = pixel_size / 2`` (see
-    :func:`regrid.default_n_smooth` for the step-to-radius relation), capped
-    at 64; 0 when pixels are finer than about 1.4 edges.
+    ``round(3 (r / h)^2)`` with ``r = pixel_size / 2``, capped at 64: one
+    step (vertex -> mean over its incident faces of their corner means)
+    spreads a vertex value with per-axis variance ``~ h^2 / 3``, so ``s``
+    steps act as a Gaussian of std ``h sqrt(s / 3)``. 0 when pixels are
+    finer than about 1.2 edges.
     """
     if not (edge_length > 0):
         return 0
-    return int(min(64, np.round(2.0 * (0.5 * pixel_size / edge_length) ** 2)))
+    return int(min(64, np.round(3.0 * (0.5 * pixel_size / edge_length) ** 2)))
 
 
 def _prefiltered(F, uv, descriptor, pixel_size, edge):
-    """The descriptor averaged over the pixel footprint (umbrella steps on the flattened faces)."""
+    """The descriptor averaged over the pixel footprint (face averaging on the flattened faces)."""
     steps = prefilter_steps(pixel_size, edge)
     if steps == 0:
         return descriptor
-    n = len(descriptor)
-    A = vertex_adjacency(F[np.all(np.isfinite(uv[F]), axis=(1, 2))], n)
-    deg = np.asarray(A.sum(axis=1)).ravel()
-    M = sp.diags(np.where(deg > 0, 1.0 / np.maximum(deg, 1), 0.0)) @ A
-    has = deg > 0
+    Fg = F[np.all(np.isfinite(uv[F]), axis=(1, 2))]
+    n, m = len(descriptor), len(Fg)
+    inc = sp.csr_matrix((np.full(3 * m, 1.0 / 3.0), (np.repeat(np.arange(m), 3), Fg.ravel())), shape=(m, n))
+    count = np.bincount(Fg.ravel(), minlength=n).astype(np.float64)
+    has = count > 0
+    back = sp.diags(np.where(has, 3.0 / np.maximum(count, 1.0), 0.0)) @ inc.T.tocsr()
     x = descriptor.copy()
     for _ in range(steps):
-        y = M @ x
+        y = back @ (inc @ x)
         x[has] = y[has]
     return x
 
@@ -154,41 +162,47 @@ def _domain(covered, closing_px):
     return ndimage.binary_fill_holes(mask)
 
 
-def estimate_period(image, *, min_repeats=4.0, min_significance=30.0):
-    """Dominant period (pixels) of the descriptor and hole channels of a descriptor image.
+def estimate_period(image, *, min_repeats=4.0, min_correlation=0.15, min_period=2.5):
+    """Shortest repetition length (pixels) of the descriptor and hole channels of a descriptor image.
 
     Parameters
     ----------
     image : DescriptorImage
         A first raster.
     min_repeats : float, default=4.0
-        Periods longer than ``extent / min_repeats`` are ignored.
-    min_significance : float, default=30.0
-        A spectral peak counts when its power is at least this many times the
-        median power of its frequency annulus. For white noise that ratio is
-        exponential with tail ``2^-s``: 30 keeps the chance of a false peak
-        over ~1e6 bins near 1e-3, while lattices score 250 (vertex noise
-        0.7 x bump height) to 1e5 (clean).
+        Repetitions longer than ``max(H, W) / min_repeats`` are ignored.
+    min_correlation : float, default=0.15
+        A translate counts when the normalised autocorrelation there is at
+        least this high and at least ``min_correlation / 2`` above its
+        minimum on the way from the centre (it is separated from the
+        central lobe). White noise over ``n`` pixels correlates at
+        ``~ n^-1/2`` (< 0.01 for a 128-pixel image), lattices of bumps at
+        0.3-0.9 (noisy to clean).
+    min_period : float, default=2.5
+        Shortest repetition in pixels considered (Nyquist; the caller raises
+        it to a few mesh edges).
 
     Returns
     -------
     period : float
-        Shortest significant period over the channels, in pixels; NaN if no
-        channel has a significant peak.
+        Length in pixels of the shortest significant repetition over the
+        channels (for a lattice, its shortest generator); NaN if none.
     info : dict
-        Per channel ``(period_px, significance)``.
+        Per channel ``(period_px, correlation)``.
 
     Notes
     -----
     Each channel is standardised over its mask (descriptor over ``covered``,
-    hole indicator over ``domain``), zero elsewhere, tapered by a smooth
-    version of the mask (suppresses the mask edge), and its power spectrum is
-    whitened by the median of its annulus (removes the low-frequency
-    envelope and the flat noise floor). The strongest whitened peak gives the
-    dominant spatial frequency, refined to sub-bin accuracy by a parabola.
-    For a lattice this is the first shell of the reciprocal lattice, i.e. the
-    shortest row spacing, which is at most the shortest generator (equal for
-    square lattices, ``sqrt(3)/2`` of it for hexagonal ones).
+    hole indicator over ``domain``), zero elsewhere, and tapered by a smooth
+    version of the domain (suppresses the mask edge). Its autocorrelation is
+    computed by one zero-padded FFT and normalised by the autocorrelation of
+    the taper, so ``r(0) = 1`` and ``r(w)`` is the correlation of the
+    channel with its translate by ``w`` over the overlap. Peaks of ``r``
+    sit at the lattice vectors; unlike spectral peaks, the harmonics of
+    sharp-edged elements (windows, holes) add to the same peaks instead of
+    competing with the fundamental, and noise adds only to ``r(0)``. A 1D
+    pattern (ridge of ``r``) has no prominence along its ridge. Cost: one
+    FFT of twice the image per channel.
     """
     info = {}
     periods = []
@@ -200,6 +214,21 @@ def estimate_period(image, *, min_repeats=4.0, min_significance=30.0):
     dist = ndimage.distance_transform_edt(image.domain)
     t = np.clip(dist / ramp, 0.0, 1.0)
     taper = t * t * (3 - 2 * t)
+    R = int(min(max(H, W) / min_repeats, min(H, W) - 2))
+    if R < max(min_period, 2.0) + 1:
+        return float("nan"), info
+    Hf, Wf = sfft.next_fast_len(H + R + 1, real=True), sfft.next_fast_len(W + R + 1, real=True)
+    idx_r = np.arange(-R, R + 1) % Hf
+    idx_c = np.arange(-R, R + 1) % Wf
+
+    def autocorr(y):
+        Fy = sfft.rfft2(y.astype(np.float32), s=(Hf, Wf), workers=2)
+        ac = sfft.irfft2(Fy * np.conj(Fy), s=(Hf, Wf), workers=2)
+        return ac[np.ix_(idx_r, idx_c)].astype(np.float64)
+
+    rr, cc = np.mgrid[-R:R + 1, -R:R + 1]
+    dd = np.hypot(rr, cc)
+    half = ((rr > 0) | ((rr == 0) & (cc > 0))) & (dd >= min_period) & (dd <= R)
     for name, x, m in (("descriptor", image.values, image.covered), ("hole", image.hole, image.domain)):
         if m.sum() < 16:
             continue
@@ -207,60 +236,30 @@ def estimate_period(image, *, min_repeats=4.0, min_significance=30.0):
         s = v.std()
         if not s > 1e-12 * (1.0 + np.abs(v).mean()):
             continue
-        y = np.where(m, (x - v.mean()) / s, 0.0) * taper
-        Hf, Wf = sfft.next_fast_len(2 * H), sfft.next_fast_len(2 * W)
-        P = np.abs(sfft.fft2(y, s=(Hf, Wf))) ** 2
-        fy = sfft.fftfreq(Hf)[:, None]
-        fx = sfft.fftfreq(Wf)[None, :]
-        k = np.hypot(fy, fx)
-        kmin = min_repeats / max(H, W)
-        kmax = 0.4  # periods shorter than 2.5 px are not resolved
-        band = (k >= kmin) & (k <= kmax)
-        if not band.any():
-            continue
-        nbins = 128
-        bins = np.minimum(((k - kmin) / (kmax - kmin) * nbins).astype(int), nbins - 1)
-        med = np.ones(nbins)
-        for b in range(nbins):
-            sel = band & (bins == b)
-            if sel.any():
-                med[b] = max(np.median(P[sel]), 1e-300)
-        Pw = np.where(band, P / med[np.clip(bins, 0, nbins - 1)], 0.0)
-        # The most significant local maximum (against its annulus); if it is a
-        # harmonic, the fundamental: a peak at least 1/10 as significant at
-        # 1/sqrt(2), 1/sqrt(3) or 1/2 of its frequency (+-4 %), as the (1,1),
-        # (2,0) and hexagonal shells of narrow bumps whiten higher than (1,0).
-        cand = (Pw >= min_significance) & (Pw >= ndimage.maximum_filter(Pw, size=3, mode="wrap"))
-        if cand.any():
-            ci = np.flatnonzero(cand)
-            best = ci[np.argmax(Pw.ravel()[ci])]
-            ratio = k.ravel()[best] / np.maximum(k.ravel()[ci], 1e-12)
-            harmonic = np.zeros(len(ci), bool)
-            for q in (np.sqrt(2.0), np.sqrt(3.0), 2.0):
-                harmonic |= np.abs(ratio / q - 1.0) < 0.04
-            ok = ci[harmonic & (Pw.ravel()[ci] >= 0.1 * Pw.ravel()[best])]
-            ok = np.r_[best, ok]
-            i = np.unravel_index(ok[np.argmin(k.ravel()[ok])], Pw.shape)
-        else:
-            i = np.unravel_index(np.argmax(Pw), Pw.shape)
-        sig = float(Pw[i])
-        # sub-bin refinement of the frequency vector (parabola per axis)
-        f = np.array([fy[i[0], 0], fx[0, i[1]]])
-        steps = (1.0 / Hf, 1.0 / Wf)
-        for ax in range(2):
-            idx = list(i)
-            vals = []
-            for d in (-1, 0, 1):
-                j = list(idx)
-                j[ax] = (j[ax] + d) % Pw.shape[ax]
-                vals.append(P[tuple(j)])
-            den = vals[0] - 2 * vals[1] + vals[2]
-            if den < 0:
-                f[ax] += steps[ax] * 0.5 * (vals[0] - vals[2]) / den
-        period = 1.0 / max(np.hypot(*f), 1e-12)
-        info[name] = (float(period), sig)
-        if sig >= min_significance:
-            periods.append(period)
+        w = np.where(m, taper, 0.0)
+        y = np.where(m, (x - v.mean()) / s, 0.0) * w
+        num = autocorr(y)
+        den = autocorr(w)
+        r = np.where(den > 0.25 * den[R, R], num / np.maximum(den, 1e-12), 0.0)
+        if r[R, R] > 0:
+            r = r / r[R, R]
+        loc = half & (r >= min_correlation) & (r >= ndimage.maximum_filter(r, size=3, mode="nearest"))
+        cand = np.argwhere(loc)
+        best = (float("nan"), 0.0)
+        if len(cand):
+            u = cand - R
+            order = np.argsort(np.hypot(u[:, 0], u[:, 1]), kind="stable")
+            ts = np.linspace(0.1, 0.9, 33)
+            for k in order:
+                pts = R + ts[:, None] * u[k][None, :]
+                low = ndimage.map_coordinates(r, pts.T, order=1).min()
+                h = float(r[cand[k, 0], cand[k, 1]])
+                if h - low >= 0.5 * min_correlation:
+                    best = (float(np.hypot(*u[k])), h)
+                    break
+        info[name] = best
+        if np.isfinite(best[0]):
+            periods.append(best[0])
     return (float(min(periods)) if periods else float("nan")), info
 
 
@@ -317,11 +316,13 @@ def choose_pixel_size(F, uv, descriptor, *, max_size=128, min_period_px=12.0, ma
     extent = float((hi - lo).max())
     p0 = _default_pixel_size(lo, hi, max_size)
     floor = max(0.5 * edge, extent / (max_pixels - 1 - 2 * _MARGIN))
-    probe = max(extent / (probe_size - 1 - 2 * _MARGIN), 0.5 * edge)
+    probe = max(extent / (probe_size - 1 - 2 * _MARGIN), edge)
     if probe >= p0:
         probe = p0
-    img = _rasterize(F, uv, descriptor, lo, hi, probe, 1)
-    period_px, _ = estimate_period(img)
+    # vertex noise averaged over ~7 vertices (a Gaussian of std one edge, 3 steps)
+    smooth = _prefiltered(F, uv, descriptor, 2.0 * edge, edge)
+    img = _rasterize(F, uv, smooth, lo, hi, probe, 1)
+    period_px, _ = estimate_period(img, min_period=max(2.5, _MIN_PERIOD_EDGES * edge / probe))
     if not np.isfinite(period_px):
         return float(p0)
     want = period_px * probe / min_period_px
@@ -391,10 +392,11 @@ def rasterize_descriptor(F, uv, descriptor, *, pixel_size=None, max_size=128, sc
     for pixels larger than the edges keeps every vertex's own noise (scanner
     noise, per-vertex descriptor jitter) at full strength and aliases it.
     With ``prefilter`` the descriptor is first smoothed on the flattened
-    mesh by ``round(2 (r / h)^2)`` umbrella steps, ``r = pixel_size / 2``
+    mesh by ``round(3 (r / h)^2)`` face-averaging steps (see
+    :func:`prefilter_steps`), ``r = pixel_size / 2``
     and ``h`` the mean uv edge length (a Gaussian of std ``r``, which damps
     content above the image's Nyquist frequency ``1 / (2 pixel_size)`` to
-    0.29): nothing for pixels finer than ~1.4 edges, 2-3 steps for the
+    0.29): nothing for pixels finer than ~1.2 edges, 3-4 steps for the
     128-pixel image of a 50K-vertex sheet, whose vertex noise it divides by
     ~2.5 while a stamp spanning a few pixels keeps ~90 % of its height.
     """

@@ -20,20 +20,30 @@ triangles and the virtual edge (a straight segment inside the unfolded
 strip, hence a surface path) replace the obtuse corner. Unfolding and all
 per-corner geometry are precomputed once by :class:`GeodesicSolver`.
 
-Everything heavy runs in numba: one source's march is a compiled loop over a
-lazy-deletion binary heap; many sources run in parallel over the available
-threads (``numba.set_num_threads`` limits them), each thread with its own
-state arrays.
+Everything heavy runs in numba: one source's march is a compiled loop over an
+indexed 4-ary heap with decrease-key; many sources run in parallel over the
+available threads (``numba.set_num_threads`` limits them), each thread with
+its own state arrays. A march is bound by memory latency (vertices are
+accepted in front order, all over the mesh), so every vertex's update data
+is one contiguous run of records, prefetched when the vertex is first queued.
 """
 
 import numpy as np
 import scipy.sparse as sp
+from llvmlite import ir as _llvm_ir
+import numba
 from numba import get_num_threads, njit, prange
+from numba.core import cgutils, types
+from numba.extending import intrinsic
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from . import mesh as _mesh
 from ._checks import _fail, check_int, check_mesh
 from ._progress import as_progress
+
+# numba tries TBB first and warns when the installed TBB is too old; OpenMP or
+# numba's own workqueue run these kernels just as well.
+numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
 from .result import FarthestPointSamples
 
 __all__ = ["GeodesicSolver", "geodesic_distances", "farthest_point_sampling"]
@@ -295,138 +305,255 @@ def _entries_from_corners(ci, cf, ce, n):
 # Kernels
 # --------------------------------------------------------------------------
 
-
-@njit(cache=True, nogil=True, inline="always")
-def _heap_push(hk, hv, size, key, val):
-    i = size
-    while i > 0:
-        parent = (i - 1) >> 1
-        pk = hk[parent]
-        if pk <= key:
-            break
-        hk[i] = pk
-        hv[i] = hv[parent]
-        i = parent
-    hk[i] = key
-    hv[i] = val
-    return size + 1
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _heap_pop(hk, hv, size):
-    """Remove the root; returns the new size (the root must be read before)."""
-    size -= 1
-    if size == 0:
-        return 0
-    key = hk[size]
-    val = hv[size]
-    i = 0
-    while True:
-        child = 2 * i + 1
-        if child >= size:
-            break
-        ck = hk[child]
-        right = child + 1
-        if right < size:
-            rk = hk[right]
-            if rk < ck:
-                child = right
-                ck = rk
-        if ck >= key:
-            break
-        hk[i] = ck
-        hv[i] = hv[child]
-        i = child
-    hk[i] = key
-    hv[i] = val
-    return size
+# A march is bound by memory latency, not arithmetic: vertices are accepted
+# in front order, which jumps around the mesh. So each emitter's update data
+# is one contiguous run of fixed-size records (rows of _REC_WORDS float64
+# words), fetched into cache with a software prefetch when the vertex first
+# enters the heap (a front's width of pops before it is needed).
+#
+# Record row: words 0-1 hold int32 (target c, second vertex o1, o2, unused);
+# an empty slot holds c itself, which is never accepted when it is read.
+# Words 2-8: length of edge (v, c) (inf for a virtual edge), then
+# (L, cx, cy) per triangle: the frame of edge (v, o) with v at the origin,
+# o at (L, 0) and c at (cx, cy), cy > 0.
+_REC_WORDS = 9
+# heap position codes of vertices not in the heap
+_FAR = -1
+_DONE = -2
 
 
 @njit(cache=True, nogil=True)
-def _march(source, dist, stamp, rnd, hk, hv, pstart, nb, elen, cstart, oth, coef):
+def _pack_records(pstart, nb, elen, cstart, oth, coef):
+    """Regroup the CSR update lists as ``(rstart, ints (r, 3), floats (r, 7))`` record rows.
+
+    A directed edge with more than two triangles (non-manifold edges, split
+    corners) takes several rows with the same target and edge length.
+    """
+    n = pstart.shape[0] - 1
+    nr = 0
+    for j in range(nb.shape[0]):
+        nr += max(1, (cstart[j + 1] - cstart[j] + 1) // 2)
+    rstart = np.zeros(n + 1, np.int32)
+    ri = np.empty((nr, 3), np.int32)
+    rf = np.zeros((nr, _REC_WORDS - 2), np.float64)
+    r = 0
+    for v in range(n):
+        rstart[v] = r
+        for j in range(pstart[v], pstart[v + 1]):
+            c = nb[j]
+            k = cstart[j]
+            k1 = cstart[j + 1]
+            while True:
+                ri[r, 0] = c
+                ri[r, 1] = c
+                ri[r, 2] = c
+                rf[r, 0] = elen[j]
+                for s in range(2):
+                    if k < k1:
+                        ri[r, 1 + s] = oth[k]
+                        rf[r, 1 + 3 * s] = coef[k, 0]
+                        rf[r, 2 + 3 * s] = coef[k, 2]
+                        rf[r, 3 + 3 * s] = coef[k, 3]
+                        k += 1
+                r += 1
+                if k >= k1:
+                    break
+    rstart[n] = r
+    return rstart, ri, rf
+
+
+def _record_buffer(ri, rf):
+    """One (r, _REC_WORDS) float64 buffer holding both, and its int32 view."""
+    buf = np.zeros((len(ri), _REC_WORDS), np.float64)
+    buf[:, 2:] = rf
+    ints = buf.view(np.int32)
+    ints[:, :3] = ri
+    return ints, buf
+
+
+def _prefetch_name():
+    # LLVM names the intrinsic by its pointer type: opaque ``ptr`` (LLVM >= 15) or ``i8*``
+    return "llvm.prefetch.p0" if str(_llvm_ir.IntType(8).as_pointer()) == "ptr" else "llvm.prefetch.p0i8"
+
+
+@intrinsic
+def _prefetch_row(typingctx, arr, idx):
+    """Hint the CPU to load row ``arr[idx]`` of a 2-D array into cache (no other effect)."""
+    sig = types.void(arr, idx)
+
+    def codegen(context, builder, signature, args):
+        aryty, idxty = signature.args
+        ary = context.make_array(aryty)(context, builder, args[0])
+        i = context.cast(builder, args[1], idxty, types.intp)
+        zero = context.get_constant(types.intp, 0)
+        ptr = cgutils.get_item_pointer2(
+            context,
+            builder,
+            ary.data,
+            cgutils.unpack_tuple(builder, ary.shape),
+            cgutils.unpack_tuple(builder, ary.strides),
+            aryty.layout,
+            [i, zero],
+            wraparound=False,
+        )
+        i8p = _llvm_ir.IntType(8).as_pointer()
+        i32 = _llvm_ir.IntType(32)
+        fnty = _llvm_ir.FunctionType(_llvm_ir.VoidType(), [i8p, i32, i32, i32])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, _prefetch_name())
+        # read, high temporal locality, data cache
+        builder.call(fn, [builder.bitcast(ptr, i8p), i32(0), i32(3), i32(1)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _tri_update(dv, do, L, cx, cy, best):
+    """Virtual-source update of the target through edge (v, o): ``min(best, |S c|)``."""
+    # virtual point source S in the unfolded triangle with |S v| = dv,
+    # |S o| = do, on the far side of edge (v, o)
+    sx = ((dv - do) * (dv + do) + L * L) / (2.0 * L)
+    sy2 = (dv - sx) * (dv + sx)
+    if sy2 >= 0.0:
+        sy = -np.sqrt(sy2)
+        dx = cx - sx
+        dy = cy - sy
+        # ray S -> c must cross the edge (v, o) itself
+        cross = sx * dy - dx * sy
+        if cross >= 0.0 and cross <= L * dy:
+            t2 = dx * dx + dy * dy
+            # an improvement, and causal (t >= dv >= do); sqrt only when taken
+            if t2 < best * best and t2 >= dv * dv and t2 >= do * do:
+                best = np.sqrt(t2)
+    return best
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _sift_up(hk, hv, pos, i, key, val):
+    """Put ``(key, val)`` at slot ``i`` or above (4-ary min-heap, ``pos`` = slot of each vertex)."""
+    while i > 0:
+        parent = (i - 1) >> 2
+        pk = hk[parent]
+        if pk <= key:
+            break
+        pv = hv[parent]
+        hk[i] = pk
+        hv[i] = pv
+        pos[pv] = i
+        i = parent
+    hk[i] = key
+    hv[i] = val
+    pos[val] = i
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _sift_down(hk, hv, pos, size, key, val):
+    """Put ``(key, val)`` at the root or below, in a heap of ``size`` entries."""
+    i = 0
+    while True:
+        first = 4 * i + 1
+        if first >= size:
+            break
+        child = first
+        ck = hk[first]
+        for q in range(first + 1, min(first + 4, size)):
+            qk = hk[q]
+            if qk < ck:
+                ck = qk
+                child = q
+        if ck >= key:
+            break
+        cv = hv[child]
+        hk[i] = ck
+        hv[i] = cv
+        pos[cv] = i
+        i = child
+    hk[i] = key
+    hv[i] = val
+    pos[val] = i
+
+
+@njit(cache=True, nogil=True)
+def _march(source, dist, pos, hk, hv, rstart, ri, rf):
     """One fast-marching front from ``source``, lowering ``dist`` in place.
 
     ``dist`` holds the current distance field: all inf for a single-source
     run, or the running minimum over earlier sources in farthest-point
     sampling. A vertex is (re)queued only when its update lowers ``dist``, so
-    a front stops where it no longer improves the field. ``stamp`` marks, per
-    round ``rnd >= 1``: ``2 rnd`` queued (lowered this round), ``2 rnd + 1``
-    accepted. Triangle updates use only vertices accepted in this round (one
-    source's values), edge updates only accepted emitters.
-    Returns the number of accepted vertices.
+    a front stops where it no longer improves the field. ``pos`` must be all
+    ``_FAR`` on entry; during the march it holds the heap slot of queued
+    vertices and ``_DONE`` for accepted ones (which stay so on return).
+    Triangle updates use only vertices accepted in this march (one source's
+    values), edge updates only accepted emitters. The queue is an indexed
+    4-ary heap ``hk`` (keys), ``hv`` (vertices) with decrease-key, so every
+    vertex is pushed and popped at most once. Returns the number of
+    accepted vertices.
     """
-    acc = 2 * rnd + 1
-    tch = 2 * rnd
     dist[source] = 0.0
-    stamp[source] = tch
     hk[0] = 0.0
     hv[0] = source
+    pos[source] = 0
     size = 1
     count = 0
     while size > 0:
         dv = hk[0]
         v = hv[0]
-        size = _heap_pop(hk, hv, size)
-        if stamp[v] == acc or dv > dist[v]:
-            continue  # stale heap entry
-        stamp[v] = acc
+        size -= 1
+        if size > 0:
+            _sift_down(hk, hv, pos, size, hk[size], hv[size])
+        pos[v] = _DONE
         count += 1
-        for j in range(pstart[v], pstart[v + 1]):
-            c = nb[j]
-            if stamp[c] == acc:
+        for r in range(rstart[v], rstart[v + 1]):
+            c = ri[r, 0]
+            pc = pos[c]
+            if pc == _DONE:
                 continue
-            best = dv + elen[j]
-            for k in range(cstart[j], cstart[j + 1]):
-                o = oth[k]
-                if stamp[o] == acc:
-                    # virtual point source S in the unfolded triangle with
-                    # |S v| = dv, |S o| = do, on the far side of edge (v, o)
-                    do = dist[o]
-                    L = coef[k, 0]
-                    sx = ((dv - do) * (dv + do) + L * L) * coef[k, 1]
-                    sy2 = (dv - sx) * (dv + sx)
-                    if sy2 >= 0.0:
-                        sy = -np.sqrt(sy2)
-                        dx = coef[k, 2] - sx
-                        dy = coef[k, 3] - sy
-                        # ray S -> c must cross the edge (v, o) itself
-                        cross = sx * dy - dx * sy
-                        if cross >= 0.0 and cross <= L * dy:
-                            t = np.sqrt(dx * dx + dy * dy)
-                            if t < best and t >= dv and t >= do:
-                                best = t
+            best = dv + rf[r, 2]
+            o = ri[r, 1]
+            if pos[o] == _DONE:
+                best = _tri_update(dv, dist[o], rf[r, 3], rf[r, 4], rf[r, 5], best)
+            o = ri[r, 2]
+            if pos[o] == _DONE:
+                best = _tri_update(dv, dist[o], rf[r, 6], rf[r, 7], rf[r, 8], best)
             if best < dist[c]:
                 dist[c] = best
-                stamp[c] = tch
-                size = _heap_push(hk, hv, size, best, c)
+                if pc >= 0:
+                    _sift_up(hk, hv, pos, pc, best, c)  # decrease-key
+                else:
+                    # first time queued: start loading its records now
+                    for q in range(rstart[c], rstart[c + 1]):
+                        _prefetch_row(ri, q)
+                    _sift_up(hk, hv, pos, size, best, c)
+                    size += 1
     return count
 
 
 @njit(cache=True, parallel=True)
-def _distances_parallel(sources, n_chunks, out, new_of_old, pstart, nb, elen, cstart, oth, coef):
+def _distances_parallel(sources, n_chunks, out, new_of_old, rstart, ri, rf):
     """Rows ``out[i] = distances from sources[i]`` (internal order in, original order out)."""
     n = new_of_old.shape[0]
     m = sources.shape[0]
-    cap = nb.shape[0] + 2
     for ch in prange(n_chunks):
         lo = ch * m // n_chunks
         hi = (ch + 1) * m // n_chunks
         if hi <= lo:
             continue
+        # per-thread work arrays, allocated once per chunk of sources
         dist = np.empty(n, np.float64)
-        stamp = np.zeros(n, np.int32)
-        hk = np.empty(cap, np.float64)
-        hv = np.empty(cap, np.int32)
+        pos = np.empty(n, np.int32)
+        hk = np.empty(n + 1, np.float64)
+        hv = np.empty(n + 1, np.int32)
         for i in range(lo, hi):
             dist[:] = np.inf
-            _march(sources[i], dist, stamp, i - lo + 1, hk, hv, pstart, nb, elen, cstart, oth, coef)
+            pos[:] = _FAR
+            _march(sources[i], dist, pos, hk, hv, rstart, ri, rf)
             row = out[i]
             for j in range(n):
                 row[j] = dist[new_of_old[j]]
 
 
 @njit(cache=True, nogil=True)
-def _fps_steps(k0, k1, indices, radius, dist, stamp, chosen, comp, hk, hv, pstart, nb, elen, cstart, oth, coef):
+def _fps_steps(k0, k1, indices, radius, dist, chosen, comp, hk, hv, pos, rstart, ri, rf):
     """Farthest-point sampling steps ``k0 .. k1-1`` (``indices[k0]`` already chosen).
 
     Each step marches from the newest sample against the running minimum
@@ -438,7 +565,8 @@ def _fps_steps(k0, k1, indices, radius, dist, stamp, chosen, comp, hk, hv, pstar
     for k in range(k0, k1):
         s = indices[k]
         chosen[s] = True
-        work += _march(s, dist, stamp, k + 1, hk, hv, pstart, nb, elen, cstart, oth, coef)
+        pos[:] = _FAR
+        work += _march(s, dist, pos, hk, hv, rstart, ri, rf)
         if k + 1 < n_total:
             best = -1.0
             arg = -1
@@ -569,19 +697,22 @@ class GeodesicSolver:
             ci = np.concatenate([ci, eci])
             cf = np.concatenate([cf, ecf])
             ce = np.concatenate([ce, ece])
-        self._pstart, self._nb, self._elen, self._cstart, self._oth, self._coef = _entries_from_corners(ci, cf, ce, n)
+        pstart, nb, elen, cstart, oth, coef = _entries_from_corners(ci, cf, ce, n)
+        rstart, ri, rf = _pack_records(pstart, nb, elen, cstart, oth, coef)
+        self._rstart = rstart
+        self._ri, self._rf = _record_buffer(ri, rf)
         self._old_of_new = old_of_new
         self._new_of_old = new_of_old
         self.info = {
             "n_obtuse_split": int(n_split),
             "n_obtuse_unsplit": int(n_fail),
             "n_degenerate": int(np.count_nonzero(~np.isfinite(cf[:, 2]))),
-            "n_directed_edges": int(len(self._nb)),
-            "n_update_triangles": int(len(self._oth)),
+            "n_directed_edges": int(len(nb)),
+            "n_update_triangles": int(len(oth)),
         }
 
     def _kernel_args(self):
-        return self._pstart, self._nb, self._elen, self._cstart, self._oth, self._coef
+        return self._rstart, self._ri, self._rf
 
     def distances(self, sources, *, out_dtype=np.float32, progress=None):
         """Geodesic distance from each source vertex to every vertex.
@@ -688,15 +819,14 @@ class GeodesicSolver:
         indices[0] = self._new_of_old[first_old]
         radius[0] = np.inf
         dist = np.full(n, np.inf)
-        stamp = np.zeros(n, np.int32)
         chosen = np.zeros(n, np.bool_)
-        cap = len(self._nb) + 2
-        hk = np.empty(cap, np.float64)
-        hv = np.empty(cap, np.int32)
+        pos = np.empty(n, np.int32)
+        hk = np.empty(n + 1, np.float64)
+        hv = np.empty(n + 1, np.int32)
         step = n_samples if progress is None else max(1, -(-n_samples // 20))
         for k0 in range(0, n_samples, step):
             k1 = min(k0 + step, n_samples)
-            _fps_steps(k0, k1, indices, radius, dist, stamp, chosen, comp, hk, hv, *self._kernel_args())
+            _fps_steps(k0, k1, indices, radius, dist, chosen, comp, hk, hv, pos, *self._kernel_args())
             report(k1 / n_samples, f"farthest point sampling: {k1}/{n_samples}")
         return FarthestPointSamples(indices=self._old_of_new[indices], radius=radius)
 

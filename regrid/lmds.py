@@ -34,7 +34,7 @@ from scipy.sparse.csgraph import connected_components
 from . import mesh as _mesh
 from ._checks import _fail, check_bool, check_float, check_int, check_mesh
 from ._progress import as_progress, subprogress
-from .errors import RegridWarning
+from .errors import InvalidMeshError, RegridWarning
 from .geodesics import GeodesicSolver
 from .result import Flattening
 
@@ -716,9 +716,12 @@ def flatten(
         classical-scaling start), ``distortion`` (lower is better),
         ``flattened``, ``edge_length``; ``timings`` in seconds for
         ``prepare``, ``solver``, ``fps``, ``distances``, ``classical``,
-        ``smacof``, ``interpolation``; ``info`` with ``n_pairs_dropped``,
-        ``n_pairs``, ``n_holes_closed``, ``denoise`` (dict: ``n_spikes``,
-        ``n_taubin_steps``, ``rms_shift``, ``max_shift``), ``iterations``,
+        ``smacof``, ``interpolation`` and ``total``; ``info`` with ``n_pairs_dropped``,
+        ``n_pairs``, ``n_holes_closed``, ``constraint_fallback`` (True when
+        the kept pairs did not connect the landmarks), ``denoise`` (dict, empty when
+        `denoise` is False: ``n_spikes``, ``n_taubin_steps``,
+        ``roughness_before``, ``roughness_after`` (median normal offset / h),
+        ``rms_shift``, ``max_shift``), ``iterations``,
         ``n_vertices_dropped``, ``n_duplicates_merged``, ``landmark_spacing``,
         ``interpolation_error`` (largest distance of an interpolated landmark
         from its SMACOF position, relative to ``landmark_spacing``).
@@ -796,7 +799,7 @@ def flatten(
     Vm, Fm, merged_of = _merge_duplicates(V, F)
     n_merged = n - len(Vm)
     if len(Fm) == 0:
-        _fail("F", caller, "a mesh with at least one non-degenerate face", "only degenerate faces")
+        raise InvalidMeshError(f"{caller}: every face has a repeated vertex (after merging duplicates).")
     Em = _unique_edges(Fm, len(Vm))
     _, labels = connected_components(_adjacency(Em, len(Vm)), directed=False)
     counts = np.bincount(labels[Fm[:, 0]], minlength=labels.max() + 1)
@@ -864,6 +867,7 @@ def flatten(
     weights = None
     n_pairs = m * (m - 1) // 2
     n_pairs_dropped = 0
+    constraint_fallback = False
     spacing = float(np.median(np.where(np.eye(m, dtype=bool), np.inf, DL).min(axis=1)))
     boundary = np.unique(np.concatenate(open_loops)) if open_loops else np.empty(0, np.int64)
     if constrained and len(boundary):
@@ -874,6 +878,7 @@ def flatten(
                 weights = keep.astype(np.float64)
             else:  # the kept pairs split the landmarks: constraint unusable
                 n_pairs_dropped = 0
+                constraint_fallback = True
     U, stress = smacof(DL, X0, weights=weights, tol=tol, max_iter=max_iter)
     timings["smacof"] = time.perf_counter() - t
     report(0.85, "flatten: landmarks embedded")
@@ -900,6 +905,7 @@ def flatten(
         "n_pairs": n_pairs,
         "n_pairs_dropped": int(n_pairs_dropped),
         "n_holes_closed": int(n_closed),
+        "constraint_fallback": constraint_fallback,
         "denoise": denoise_stats,
         "iterations": int(len(stress) - 1),
         "n_vertices_dropped": n_dropped,

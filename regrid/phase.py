@@ -88,6 +88,24 @@ def _reduce_basis(G):
     return np.stack([t1, t2])
 
 
+def _deep_holes(G):
+    """(2, 2) uv offsets from a node of the two Voronoi vertices of the lattice per cell.
+
+    They are the points farthest from every node (the circumcentres of the
+    two triangles of the cell), where an off-lattice (null) sample is least
+    influenced by the elements. ``G`` is a reduced basis.
+    """
+    t1, t2 = np.asarray(G[0], float), np.asarray(G[1], float)
+    if t1 @ t2 < 0:
+        t2 = -t2  # an acute pair of the reduced basis spans the Delaunay triangles
+
+    def circumcentre(a, b):  # of the triangle (0, a, b)
+        M = 2.0 * np.array([a, b])
+        return np.linalg.solve(M, np.array([a @ a, b @ b]))
+
+    return np.stack([circumcentre(t1, t2), t1 + t2 - circumcentre(t1, t2)])
+
+
 def _spacing(G):
     """(shortest, longest) generator length."""
     n = np.linalg.norm(G, axis=1)
@@ -311,7 +329,8 @@ def select_phase(image, generators, *, smoothing=0.15, oversampling=2, progress=
     The local variation map is the magnitude of the element signal (the
     descriptor minus its local mean, normalised and clipped, with holes as
     extreme values so that windows and perforations, not the web between
-    them, are the elements), pooled by a Gaussian of ``smoothing`` times the
+    them, are the elements; holes larger than a lattice cell are missing
+    data and left out), pooled by a Gaussian of ``smoothing`` times the
     spacing and centred on its mean over the domain. Its sum over the lattice
     nodes is evaluated for every shift of a dense grid of the fundamental
     parallelogram at once (a periodic fold of the map), sampling the map with

@@ -19,6 +19,7 @@ from .phase import (
     _bilinear,
     _check_grid,
     _check_image,
+    _deep_holes,
     _element_signal,
     _evidence,
     _nanmedian0,
@@ -65,12 +66,21 @@ def refine_grid(
     n_iterations : int, default=3
         Rounds of (consensus element, local search, local lattice fit) after
         the global fit, ``1 <= n_iterations <= 20``.
-    min_correlation : float, default=0.5
-        Nodes whose normalised correlation with the consensus element is
-        below this are dropped, ``-1 <= min_correlation <= 1``.
+    min_correlation : float, default=0.2
+        Absolute floor of the keep threshold on a node's normalised
+        correlation with the consensus element, ``-1 <= min_correlation <= 1``.
+    null_quantile : float, default=0.9
+        The keep threshold is the larger of `min_correlation` and this
+        quantile of the null correlations: the best correlation in a search
+        window centred on the lattice Voronoi vertices (off the lattice), on
+        the same correlation map, ``0 <= null_quantile <= 1``. Noise lowers
+        every correlation, on and off the lattice, so the threshold follows it.
     min_domain_fraction : float, default=0.5
-        Nodes whose patch lies less than this fraction inside
-        ``image_2x.domain`` are dropped, ``0 <= min_domain_fraction <= 1``.
+        Nodes whose patch is observed over less than this fraction are
+        dropped, ``0 <= min_domain_fraction <= 1``; observed pixels are the
+        covered ones and the holes smaller than a lattice cell (element
+        features), not the pixels outside the domain nor larger holes
+        (missing data).
     progress : callable, default=None
         ``progress(fraction, message)``.
 
@@ -83,7 +93,9 @@ def refine_grid(
         length is within 30% of the refined generator; ``generators`` and
         ``origin`` from the robust affine fit ``uv = origin + ij @ generators``.
         ``info``: ``kept`` (k_in,) bool per input node, ``correlation``
-        (k_in,) per input node, ``domain_fraction`` (k_in,),
+        (k_in,) per input node, ``domain_fraction`` (k_in,) observed fraction
+        of each patch, ``threshold`` the keep threshold used,
+        ``null_correlation`` the null sample it came from,
         ``lattice_residual`` (RMS distance of kept nodes to the affine
         lattice, in units of the shortest generator, lower is better),
         ``patch_radius_px`` and ``search_radius_px``.
@@ -96,10 +108,14 @@ def refine_grid(
     Notes
     -----
     Section 3.3 ("Refinement") of Mitra, Bronstein & Bronstein (2010). The
-    consensus element is the per-pixel median of the patches (half a spacing
-    across) of the element signal around the nodes. The search is a
-    normalised cross-correlation, evaluated for all nodes at once by FFT, with
-    a parabolic sub-pixel peak. The affine lattice is first fitted on growing
+    consensus element is the per-pixel median of the observed pixels of the
+    patches (one spacing across) of the element signal around the reliable
+    nodes; a median ignores single-pixel outliers (spikes). The search is a
+    masked normalised cross-correlation (unobserved pixels left out) of the
+    consensus with the whole image, by FFT once per consensus, read in each
+    node's window, with a parabolic sub-pixel peak. Reliability is decided
+    against a null distribution measured on the same map (see
+    `null_quantile`), so it adapts to the noise level of the data. The affine lattice is first fitted on growing
     rings of nodes around the centre of the grid (so that an error of a few
     percent in the generators, which grows with the distance from the origin,
     never exceeds the search radius), with weights from the correlation and
@@ -292,8 +308,9 @@ class _Matcher:
         p = 2 * R + 1
         self.npx = p * p
         f = z * self.m
-        self.Ff = fft.rfft2(f, s=self.N)
-        self.Fm = fft.rfft2(self.m, s=self.N)
+        # single precision FFTs: the correlations need ~1e-4, float32 gives ~1e-6
+        self.Ff = fft.rfft2(f.astype(np.float32), s=self.N)
+        self.Fm = fft.rfft2(self.m.astype(np.float32), s=self.N)
         box = lambda a: ndimage.uniform_filter(a, size=p, mode="constant") * self.npx  # noqa: E731
         self.box_m = box(self.m)
         self.box_f = box(f)
@@ -309,8 +326,11 @@ class _Matcher:
         """Observed fraction of the patch around each node (bilinear)."""
         return _sample(self.fraction, self.image.uv_to_pixel(uv))
 
-    def consensus(self, uv):
-        """Per-offset median of the observed patch pixels over the nodes at ``uv``."""
+    def consensus(self, uv, limit=256):
+        """Per-offset median of the observed patch pixels over the nodes at ``uv``
+        (at most `limit` of them, evenly spread over the list: a median over
+        more hardly changes)."""
+        uv = uv[:: max(1, int(np.ceil(len(uv) / limit)))]
         rc = self.image.uv_to_pixel(uv)[:, None, None, :] + self.off[None]
         P, D = _bilinear((self.z, self.m), rc)
         D = D >= 0.5
@@ -322,13 +342,13 @@ class _Matcher:
         H, W = self.shape
         R = self.R
         o = np.arange(-R, R + 1)
-        K = np.zeros(self.N)
+        K = np.zeros(self.N, np.float32)
         idx = np.ix_(o % self.N[0], o % self.N[1])
         K[idx] = T
         FK = np.conj(fft.rfft2(K))
         K[idx] = T * T
         FK2 = np.conj(fft.rfft2(K))
-        back = lambda X: fft.irfft2(X, s=self.N)[:H, :W]  # noqa: E731
+        back = lambda X: fft.irfft2(X, s=self.N)[:H, :W].astype(float)  # noqa: E731
         c_ft = back(self.Ff * FK)
         c_mt = back(self.Fm * FK)
         c_mt2 = back(self.Fm * FK2)
@@ -368,10 +388,12 @@ class _Matcher:
 
     def null(self, uv, C, G):
         """Null sample of the node correlations: the best correlation in a search
-        window centred half a cell away from each node (the four midpoints
-        between lattice neighbours), where the patch is mostly observed.
+        window centred on each of the two lattice Voronoi vertices next to the
+        nodes (the points farthest from the lattice), where the patch is
+        mostly observed.
         """
-        mids = np.concatenate([uv + 0.5 * v for v in (G[0], G[1], G[0] + G[1], G[0] - G[1])])
+        uv = uv[:: max(1, int(np.ceil(len(uv) / 128)))]  # a null sample of <= 256 windows
+        mids = np.concatenate([uv + h for h in _deep_holes(G)])
         ok = self.domain_fraction(mids) >= 0.5
         if not np.any(ok):
             return np.zeros(0)

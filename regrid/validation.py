@@ -72,11 +72,14 @@ def validate_elements(
         deviations (MAD across the nodes, with a floor of 10% of the strongest
         signal), ``tolerance > 0``.
     min_coverage : float, default=0.5
-        Fraction of the consensus element's support a node's region must
-        cover to be validated, ``0 <= min_coverage <= 1``.
-    min_score : float, default=0.5
-        Least normalised correlation of a node's cell with the consensus
-        element for it to be validated, ``-1 <= min_score <= 1``.
+        Fraction of the observed part of the consensus element's support a
+        node's region must cover to be validated, ``0 <= min_coverage <= 1``.
+    min_score : float, default=0.2
+        Absolute floor of the score threshold, ``-1 <= min_score <= 1``: a node
+        is validated when the normalised correlation of its cell with the
+        consensus element exceeds both this and the 95th percentile of the
+        same correlation at off-lattice positions (half a cell from the
+        nodes), which follows the noise level of the data.
     min_nodes : int, default=4
         Fewest validated nodes for a grid, ``min_nodes >= 1``.
     min_fraction : float, default=0.1
@@ -94,7 +97,9 @@ def validate_elements(
         ``template`` (the consensus element on the pixel offsets around a node,
         NaN outside the lattice Voronoi cell), ``detected`` and ``reason``.
         ``info``: ``n_validated`` (nodes passing the per-node tests, before
-        the grid rule), ``n_nodes``, ``n_required``, ``mean_degree``, ``coverage`` (k,) per node, ``support``
+        the grid rule), ``n_nodes``, ``n_required``, ``mean_degree``, ``coverage`` (k,) per node,
+        ``observed`` (k,) observed fraction of the support per node,
+        ``score_threshold``, ``null_score`` (the off-lattice sample), ``support``
         (h, w) bool consensus element support, ``tolerance_map`` (h, w),
         ``rule`` (text of the grid rule).
 
@@ -113,14 +118,21 @@ def validate_elements(
       extreme value) and of the hole channel; the reference nodes are at first
       those with a grid score at least the median, then the validated nodes
       (two passes).
+    - Missing data is not evidence: pixels outside the domain and holes
+      larger than a lattice cell (a hole feature of one element fits in its
+      cell) are unobserved; the consensus, tolerances and scores use the
+      observed pixels only.
     - Its support is the set of offsets of the cell whose consensus differs
-      from the cell's median background by more than the tolerance and by at
-      least 20% of the strongest signal, or that are holes.
-    - A node's region is the set of its matching pixels 4-connected to the
-      pixels within ``max(1.5 px, 5% of the spacing)`` of the node, among the
-      pixels of its lattice Voronoi cell that are in the domain and nearer to
-      it than to any other node. A node is validated when its region covers at
-      least `min_coverage` of the support and its score is at least `min_score`.
+      from the cell's median background by more than 4 standard errors of
+      the median (1.25 MAD / sqrt(nodes)) and by at least 20% of the
+      strongest signal, or that are holes.
+    - A node's region is the set of its matching (or unobserved) pixels
+      4-connected to the pixels within ``max(1.5 px, 5% of the spacing)`` of
+      the node, among the pixels of its lattice Voronoi cell that are in the
+      domain and nearer to it than to any other node. A node is validated when
+      at least half of the support is observed around it, its region covers at
+      least `min_coverage` of the observed support and its score exceeds the
+      threshold (see `min_score`). Labels are given to observed pixels only.
     - "No grid is an answer": ``detected`` is False (and no node is labelled)
       when the consensus element has no support (fewer than 4 pixels: the
       nodes share no element, as on a random pattern) or when fewer than
@@ -158,6 +170,11 @@ def validate_elements(
     for v in (G[0], G[1], G[0] + G[1], G[0] - G[1]):
         for s in (1.0, -1.0):
             cell &= 2.0 * (duv @ (s * v)) <= v @ v + 1e-9
+    # crop the square of offsets to the cell (plus a one-pixel NaN margin)
+    keep_half = int(np.max(np.abs(off[cell]))) + 1 if np.any(cell) else half
+    if keep_half < half:
+        sl = slice(half - keep_half, half + keep_half + 1)
+        off, cell = off[sl, sl], cell[sl, sl]
     if n == 0:
         return _empty(shape, cell, "the grid has no nodes", rule, need)
 
@@ -293,14 +310,14 @@ def _owned(uv, pix, valid, image):
     if n < 2:
         return own
     tree = cKDTree(uv)
-    dnn = tree.query(uv, k=2)[0][:, 1]
-    cand = np.nonzero(valid)
-    puv = image.pixel_to_uv(pix[cand].astype(float))
-    far = np.linalg.norm(puv - uv[cand[0]], axis=1) >= 0.5 * dnn[cand[0]] * (1 - 1e-9)
-    if np.any(far):
-        _, nearest = tree.query(puv[far])
-        sel = tuple(c[far] for c in cand)
-        own[sel] = nearest == cand[0][far]
+    dnn = tree.query(uv, k=2)[0][:, 1] / float(image.pixel_size)  # in pixels
+    rc = image.uv_to_pixel(uv)
+    d = np.hypot(pix[..., 0] - rc[:, 0, None, None], pix[..., 1] - rc[:, 1, None, None])
+    far = valid & (d >= 0.5 * dnn[:, None, None] * (1 - 1e-9))
+    cand = np.nonzero(far)
+    if len(cand[0]):
+        _, nearest = tree.query(image.pixel_to_uv(pix[cand].astype(float)))
+        own[cand] = nearest == cand[0]
     return own
 
 

@@ -26,7 +26,8 @@ def _true_ij(shape, flat_points):
     return np.round((flat_points - o) @ np.linalg.inv(shape.generators)).astype(np.int64)
 
 
-@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow)])
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1])
 def test_bumps_on_roll_correspond_to_dimples_on_cone(seed):
     a = synthetic.stamped_sheet(n_vertices=N_VERTICES, seed=seed, stamp="bump", bend="sine_roll")
     b = synthetic.stamped_sheet(n_vertices=N_VERTICES, seed=seed + 10, stamp="dimple", bend="cone")

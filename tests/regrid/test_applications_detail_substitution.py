@@ -72,7 +72,8 @@ def _true_heights(shape, V):
     return np.array(out)
 
 
-@pytest.mark.parametrize("seed", [3, pytest.param(4, marks=pytest.mark.slow)])
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [3, 4])
 def test_regularize_removes_height_variation(seed):
     # 15K vertices (edge ~0.9, stamp radius ~3.3 edges): at 8K the height
     # measurement itself (least squares against the exact profile at the

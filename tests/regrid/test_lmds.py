@@ -413,3 +413,18 @@ def test_duplicate_vertices_are_merged_and_mapped_back():
     assert res.info["n_duplicates_merged"] == len(dup)
     np.testing.assert_allclose(res.uv[n:], res.uv[dup])
     assert _rigid_rms(res.uv[:n], P) <= 0.005 * _diameter(P)
+
+
+def test_progress_is_reported_in_order():
+    V, F = _small_mesh(400)
+    calls = []
+    flatten(V, F, n_landmarks=20, progress=lambda f, msg="": calls.append(f))
+    assert calls and calls[-1] == 1.0
+    assert all(0.0 <= f <= 1.0 for f in calls)
+    assert np.all(np.diff(calls) >= 0)
+
+
+def test_only_degenerate_faces_is_an_invalid_mesh():
+    V, _ = _small_mesh(10)
+    with pytest.raises(InvalidMeshError, match="repeated vertex"):
+        flatten(V, np.array([[0, 0, 1], [2, 3, 3]]), n_landmarks=3)

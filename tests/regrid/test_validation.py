@@ -250,3 +250,23 @@ def test_elements_cut_by_missing_data_validate_on_what_remains():
     assert np.count_nonzero(rim) >= 6 and np.mean(el.validated[rim]) >= 0.9
     assert not np.any(el.validated[r < 15.0])
     assert not np.any(el.label_image[gone] > 0)
+
+
+def test_shot_noise_spikes_do_not_break_elements():
+    # 1% of the pixels spiked by 3-6 x the element peak (single-pixel outliers):
+    # the median consensus ignores them and a spike costs one pixel of coverage
+    s = np.array([33.3, 41.7])
+    image, image_2x, _ = _pair(G_HEX, s, noise=0.02, seed=2)
+    rng = np.random.default_rng(9)
+    spiked = []
+    for im in (image, image_2x):
+        v = im.values.copy()
+        idx = rng.choice(v.size, size=v.size // 100, replace=False)
+        v.flat[idx] += rng.uniform(3, 6, len(idx)) * rng.choice([-1.0, 1.0], len(idx)) * np.abs(im.values).max()
+        spiked.append(DescriptorImage(**{**im.__dict__, "values": v}))
+    image, image_2x = spiked
+    grid = refine_grid(image_2x, select_phase(image, _gens(G_HEX)))
+    el = validate_elements(image_2x, grid)
+    assert el.detected, el.reason
+    inner = np.all((grid.uv > 8) & (grid.uv < 120), axis=1)
+    assert np.mean(el.validated[inner]) >= 0.9
