@@ -316,11 +316,12 @@ def choose_pixel_size(F, uv, descriptor, *, max_size=128, min_period_px=12.0, ma
     extent = float((hi - lo).max())
     p0 = _default_pixel_size(lo, hi, max_size)
     floor = max(0.5 * edge, extent / (max_pixels - 1 - 2 * _MARGIN))
-    probe = max(extent / (probe_size - 1 - 2 * _MARGIN), edge)
+    probe = max(extent / (probe_size - 1 - 2 * _MARGIN), 0.5 * edge)
     if probe >= p0:
         probe = p0
-    # vertex noise averaged over ~7 vertices (a Gaussian of std one edge, 3 steps)
-    smooth = _prefiltered(F, uv, descriptor, 2.0 * edge, edge)
+    # one face-averaging step (a Gaussian of std ~0.6 edges): divides vertex
+    # noise by ~2 and keeps patterns of >= 4 edges
+    smooth = _prefiltered(F, uv, descriptor, max(2.0 * probe, edge), edge)
     img = _rasterize(F, uv, smooth, lo, hi, probe, 1)
     period_px, _ = estimate_period(img, min_period=max(2.5, _MIN_PERIOD_EDGES * edge / probe))
     if not np.isfinite(period_px):

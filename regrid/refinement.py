@@ -8,12 +8,11 @@ fits the lattice to the located nodes (globally, then locally), and drops the
 nodes and connections that do not correspond to a structural element.
 """
 
-import warnings
 
 import numpy as np
 from scipy import fft, ndimage
 
-from ._checks import _fail, check_float, check_int
+from ._checks import check_float, check_int
 from ._progress import as_progress
 from .phase import (
     _bilinear,

@@ -11,8 +11,6 @@ covers enough of the consensus element and resembles it.
 
 import numpy as np
 from scipy import ndimage
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ._checks import check_float, check_int
@@ -23,7 +21,6 @@ from .phase import (
     _element_signal,
     _evidence,
     _nanmedian0,
-    _sample,
     _spacing,
     _unit_edges,
 )

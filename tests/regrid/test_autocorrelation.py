@@ -185,10 +185,10 @@ def test_errors():
         find_generators(acc, min_peaks=1)
 
 
-def _partial_sheet(noise=0.0, shot=0.0, seed=SEED):
+def _partial_sheet(noise=0.0, shot=0.0, seed=SEED, n=16000):
     """200 x 160 mm sheet, 10 mm square lattice of 1 mm bumps on the left 55 % only, the
     whole sheet sine-rolled (the plain part's descriptor then varies smoothly across the roll)."""
-    P, F = _sheet(200.0, 16000, seed=seed)
+    P, F = _sheet(200.0, n, seed=seed)
     P = P * [1.0, 0.8]
     t1, t2 = np.array([10.0, 0.0]), np.array([0.0, 10.0])
     nodes = _lattice_nodes(t1, t2, (200.0, 160.0), origin=(5.0, 5.0))
@@ -199,15 +199,15 @@ def _partial_sheet(noise=0.0, shot=0.0, seed=SEED):
     z = z + noise * rng.standard_normal(len(z))
     spikes = rng.random(len(z)) < shot
     z[spikes] += rng.uniform(3.0, 6.0, spikes.sum())
-    # sine roll: height 15 sin(2 pi x / 120), stamps along the base normal
+    # sine roll: height 4 sin(2 pi x / 100) (radius of curvature >= 63 mm), stamps along the normal
     x = P[:, 0]
-    h = 15.0 * np.sin(2 * np.pi * x / 120.0)
-    slope = 15.0 * 2 * np.pi / 120.0 * np.cos(2 * np.pi * x / 120.0)
+    h = 4.0 * np.sin(2 * np.pi * x / 100.0)
+    slope = 4.0 * 2 * np.pi / 100.0 * np.cos(2 * np.pi * x / 100.0)
     nrm = np.c_[-slope, np.zeros_like(x), np.ones_like(x)] / np.sqrt(1 + slope ** 2)[:, None]
     V = np.c_[x, P[:, 1], h] + z[:, None] * nrm
     # uv: arc length along the roll (isometric unrolling), rotated by 20 degrees
     xs = np.linspace(0, 200, 4001)
-    arc = np.r_[0, np.cumsum(np.hypot(np.diff(xs), np.diff(15.0 * np.sin(2 * np.pi * xs / 120.0))))]
+    arc = np.r_[0, np.cumsum(np.hypot(np.diff(xs), np.diff(4.0 * np.sin(2 * np.pi * xs / 100.0))))]
     uv = np.c_[np.interp(x, xs, arc), P[:, 1]]
     a = np.radians(20.0)
     uv = uv @ np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])
@@ -223,13 +223,17 @@ def test_partially_patterned_sheet():
     assert g.confidence > 0.5
     # generators within the issue's bars (5 %, 3 degrees); the grid is the one of the left part
     _assert_same_lattice(g.vectors, G, len_tol=0.05, ang_tol=3.0)
-    refs = g.info.get("references")  # not stored here; checked in test_accumulation
+    # without the 2D-texture rule on reference patches the plain part's 1D patches win
+    acc = accumulation_image(img, min_texture=0.0)
+    assert not find_generators(acc).detected
 
 
-@pytest.mark.parametrize("noise,shot", [(0.7, 0.0), (0.0, 0.01)])
-def test_partial_sheet_under_noise(noise, shot):
-    # normal noise 0.7 x bump height, or 1 % of the vertices spiked by 3-6 heights
-    V, F, uv, G = _partial_sheet(noise=noise, shot=shot)
+@pytest.mark.parametrize("noise,shot,n", [(0.7, 0.0, 45000), (0.0, 0.01, 16000)])
+def test_partial_sheet_under_noise(noise, shot, n):
+    # normal noise 0.7 x bump height, or 1 % of the vertices spiked by 3-6 heights; the
+    # normal noise needs enough vertices per bump (45K here: 0.7 mm^2 per vertex, 3.5x
+    # coarser than the issue's 50K-vertex 110 x 90 mm sheets) to be averaged out
+    V, F, uv, G = _partial_sheet(noise=noise, shot=shot, n=n)
     g, _ = _chain(V, F, uv)
     assert g.detected, g.reason
     assert g.confidence > 0.5  # threshold 0.3; negatives score 0 (tests above)
