@@ -6,7 +6,6 @@ through :mod:`regrid.filters.meshset`. Algorithms live in ``regrid/``.
 """
 
 import hashlib
-import inspect
 import math
 
 import numpy as np
@@ -101,16 +100,9 @@ class PymeshlabGeodesicSolver:
         return out
 
 
-def _flatten_options(V, F, backend):
-    if backend == "fmm":
-        return {}
-    solver = PymeshlabGeodesicSolver(V, F)
-    params = inspect.signature(regrid.flatten).parameters
-    for key in ("geodesic_solver", "solver"):
-        if key in params:
-            return {key: solver}
-    raise FilterError("geodesic_backend='pymeshlab' needs regrid.flatten to accept a 'geodesic_solver' "
-                      "argument (an object with .distances(sources)); this regrid version does not.")
+def _flatten_options(backend):
+    """Extra options of ``regrid.flatten`` for the chosen geodesic backend."""
+    return {} if backend == "fmm" else {"geodesic_solver": PymeshlabGeodesicSolver}
 
 
 # ------------------------------------------------------------------ helpers
@@ -163,7 +155,7 @@ def _detect(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patc
     options = dict(n_landmarks=n_landmarks, seed=seed, n_smooth=_n_smooth(n_smooth), max_size=max_size,
                    patch=patch, sigma=sigma, min_elements=min_elements, flattening=flattening,
                    descriptor=descriptor, progress=progress)
-    fopts = _flatten_options(V, F, geodesic_backend) if flattening is None else {}
+    fopts = _flatten_options(geodesic_backend) if flattening is None else {}
     if fopts:
         options["flatten_options"] = fopts
     result = regrid.detect_regularity(V, F, **options)
@@ -196,7 +188,7 @@ def _uv_attributes(result, n):
 def compute_intrinsic_flattening(ms, *, n_landmarks, seed, geodesic_backend, progress=None):
     V, F = meshset.current_arrays(ms, caller="compute_intrinsic_flattening")
     fl = regrid.flatten(V, F, n_landmarks=n_landmarks, seed=seed, progress=progress,
-                        **_flatten_options(V, F, geodesic_backend))
+                        **_flatten_options(geodesic_backend))
     uv = np.asarray(fl.uv, dtype=np.float64)
     meshset.set_vertex_attributes(ms, {"u": uv[:, 0], "v": uv[:, 1]})
     return {

@@ -383,91 +383,6 @@ def _check_square(D, name, caller):
 # --------------------------------------------------------------------------
 
 
-def _unique_edges(F, n):
-    """(e, 2) undirected edges ``lo < hi``; 1D integer keys (``np.unique(axis=0)`` is ~5x slower)."""
-    a = np.concatenate([F[:, 0], F[:, 1], F[:, 2]])
-    b = np.concatenate([F[:, 1], F[:, 2], F[:, 0]])
-    lo = np.minimum(a, b)
-    hi = np.maximum(a, b)
-    key = np.unique(lo[lo != hi] * np.int64(n) + hi[lo != hi])
-    return np.c_[key // n, key % n]
-
-
-def _adjacency(E, n):
-    """Symmetric CSR 0/1 adjacency from unique edges."""
-    rows = np.concatenate([E[:, 0], E[:, 1]])
-    cols = np.concatenate([E[:, 1], E[:, 0]])
-    return sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
-
-
-def _merge_duplicates(V, F):
-    """Merge exactly coincident vertices; ``(V_new, F_new, index)`` as in ``mesh.merge_duplicate_vertices``.
-
-    Sorts the rows once (lexsort); returns the input unchanged when nothing
-    coincides (the common case). Faces left with a repeated index are dropped.
-    """
-    n = len(V)
-    order = np.lexsort(V.T[::-1])
-    Vs = V[order]
-    new_group = np.r_[True, np.any(Vs[1:] != Vs[:-1], axis=1)]
-    if new_group.all():
-        index = np.arange(n)
-    else:
-        group = np.cumsum(new_group) - 1
-        first = np.full(int(group[-1]) + 1, n, np.int64)
-        np.minimum.at(first, group, order)
-        rank = np.empty(len(first), np.int64)  # number groups by first occurrence
-        rank[np.argsort(first)] = np.arange(len(first))
-        index = np.empty(n, np.int64)
-        index[order] = rank[group]
-        V = V[np.sort(first)]
-        F = index[F]
-    keep = (F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 2] != F[:, 0])
-    return V, F[keep], index
-
-
-def _boundary_loops(F, n):
-    """Boundary loops (vertex arrays following face orientation), as ``mesh.boundary_loops``.
-
-    Boundary half-edges are the undirected edges used by one face, found with
-    1D keys. The walk is a Python loop over boundary edges only (O(sqrt m) on
-    a scan); at a vertex with several outgoing boundary edges it takes the
-    first unused one.
-    """
-    a = np.concatenate([F[:, 0], F[:, 1], F[:, 2]])
-    b = np.concatenate([F[:, 1], F[:, 2], F[:, 0]])
-    key = np.minimum(a, b) * np.int64(n) + np.maximum(a, b)
-    _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
-    single = counts[inverse.ravel()] == 1
-    src, dst = a[single], b[single]
-    if len(src) == 0:
-        return []
-    order = np.argsort(src, kind="stable")
-    src, dst = src[order], dst[order]
-    starts = np.searchsorted(src, np.arange(n))
-    ends = np.searchsorted(src, np.arange(n), side="right")
-    nxt_free = starts.copy()
-    used = np.zeros(len(src), bool)
-    loops = []
-    for e0 in range(len(src)):
-        if used[e0]:
-            continue
-        loop = []
-        e = e0
-        while e >= 0 and not used[e]:
-            used[e] = True
-            loop.append(int(src[e]))
-            v = int(dst[e])
-            k = nxt_free[v]
-            while k < ends[v] and used[k]:
-                k += 1
-            nxt_free[v] = k
-            e = k if k < ends[v] else -1
-        loops.append(np.asarray(loop, dtype=np.int64))
-    loops.sort(key=len, reverse=True)
-    return loops
-
-
 def _row_median(A, values):
     """Median of ``values`` over the column pattern of each row of CSR ``A`` (NaN for empty rows)."""
     A = A.tocsr()
@@ -658,6 +573,7 @@ def flatten(
     n_denoise_steps=40,
     constraint_tol=0.01,
     n_neighbors=16,
+    geodesic_solver=None,
     progress=None,
 ):
     """Flatten a surface into the plane by landmark MDS.
@@ -705,6 +621,14 @@ def flatten(
         fast-marching error (about 1%).
     n_neighbors : int, default=16
         Landmarks used per vertex by the interpolation refinement.
+    geodesic_solver : callable, default=None
+        Alternative backend for the landmark distance rows:
+        ``geodesic_solver(V, F)`` returns an object with
+        ``.distances(sources, *, out_dtype, progress)`` like
+        :class:`GeodesicSolver` (e.g. the pymeshlab filter in
+        ``regrid.filters``). It is called on the prepared surface (merged,
+        largest component, denoised, holes closed); landmarks are still chosen
+        by fast marching. None uses fast marching for everything.
     progress : callable, default=None
         ``progress(fraction, message)``.
 
@@ -791,17 +715,19 @@ def flatten(
     n_denoise_steps = check_int(n_denoise_steps, "n_denoise_steps", caller, min=0)
     constraint_tol = check_float(constraint_tol, "constraint_tol", caller, min=0.0)
     n_neighbors = check_int(n_neighbors, "n_neighbors", caller, min=1)
+    if geodesic_solver is not None and not callable(geodesic_solver):
+        _fail("geodesic_solver", caller, "a callable (V, F) -> solver, or None", geodesic_solver)
     report = as_progress(progress)
     timings = {}
     n = V.shape[0]
 
     # -- cleaning: merge exact duplicates, keep the largest component --------
-    Vm, Fm, merged_of = _merge_duplicates(V, F)
+    Vm, Fm, merged_of = _mesh.merge_duplicate_vertices(V, F)
     n_merged = n - len(Vm)
     if len(Fm) == 0:
         raise InvalidMeshError(f"{caller}: every face has a repeated vertex (after merging duplicates).")
-    Em = _unique_edges(Fm, len(Vm))
-    _, labels = connected_components(_adjacency(Em, len(Vm)), directed=False)
+    Em = _mesh.unique_edges(Fm)
+    _, labels = connected_components(_mesh.vertex_adjacency(Fm, len(Vm)), directed=False)
     counts = np.bincount(labels[Fm[:, 0]], minlength=labels.max() + 1)
     comp = labels == int(np.argmax(counts))
     Vc, Fc, comp_to_merged = _mesh.submesh(Vm, Fm, comp)
@@ -824,10 +750,10 @@ def flatten(
 
     # -- denoised copy and closed holes (geodesics only) ---------------------
     if denoise:
-        Vd, denoise_stats = _denoise(Vc, Fc, _adjacency(Ec, nc), edge_length, max_steps=n_denoise_steps)
+        Vd, denoise_stats = _denoise(Vc, Fc, _mesh.vertex_adjacency(Fc, nc), edge_length, max_steps=n_denoise_steps)
     else:
         Vd, denoise_stats = Vc, {}
-    loops = _boundary_loops(Fc, nc)
+    loops = _mesh.boundary_loops(Fc)
     if close_holes:
         Vg, Fg, open_loops, n_closed = _close_holes(Vd, Fc, loops)
     else:
@@ -849,7 +775,8 @@ def flatten(
     radius = fps.radius[real][:n_landmarks]
     timings["fps"] = time.perf_counter() - t
     t = time.perf_counter()
-    D = solver.distances(landmarks, out_dtype=np.float32, progress=subprogress(progress, 0.12, 0.8))
+    rows = solver if geodesic_solver is None else geodesic_solver(Vg, Fg)
+    D = rows.distances(landmarks, out_dtype=np.float32, progress=subprogress(progress, 0.12, 0.8))
     Dv = D[:, :nc]  # a view: virtual vertices are the last columns
     timings["distances"] = time.perf_counter() - t
     m = n_landmarks

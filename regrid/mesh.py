@@ -124,30 +124,29 @@ def boundary_loops(F):
     if len(B) == 0:
         return []
     order = np.argsort(B[:, 0], kind="stable")
-    B = B[order]
-    starts = np.searchsorted(B[:, 0], B[:, 0], side="left")
-    first_out = dict(zip(B[:, 0].tolist(), starts.tolist()))
-    used = np.zeros(len(B), bool)
+    src, dst = B[order, 0], B[order, 1]
+    n = int(max(src.max(), dst.max())) + 1
+    starts = np.searchsorted(src, np.arange(n))
+    ends = np.searchsorted(src, np.arange(n), side="right")
+    next_free = starts.copy()
+    used = np.zeros(len(src), bool)
     loops = []
-    # A Python walk over boundary edges: they are O(sqrt(m)) on a scan, and
-    # the walk is inherently sequential.
-    for e0 in range(len(B)):
+    # A Python walk over boundary edges only: O(sqrt(m)) of them on a scan,
+    # and the walk is inherently sequential.
+    for e0 in range(len(src)):
         if used[e0]:
             continue
         loop = []
         e = e0
-        while not used[e]:
+        while e >= 0 and not used[e]:
             used[e] = True
-            loop.append(int(B[e, 0]))
-            nxt = int(B[e, 1])
-            k = first_out.get(nxt)
-            if k is None:
-                break
-            while k < len(B) and B[k, 0] == nxt and used[k]:
+            loop.append(int(src[e]))
+            v = int(dst[e])
+            k = next_free[v]
+            while k < ends[v] and used[k]:
                 k += 1
-            if k >= len(B) or B[k, 0] != nxt:
-                break
-            e = k
+            next_free[v] = k
+            e = k if k < ends[v] else -1
         loops.append(np.asarray(loop, dtype=np.int64))
     loops.sort(key=len, reverse=True)
     return loops
@@ -157,23 +156,27 @@ def merge_duplicate_vertices(V, F, *, tol=0.0):
     """Merge vertices closer than ``tol`` (exact duplicates for 0).
 
     Returns ``(V_new, F_new, index)`` where ``index[i]`` is the new index of
-    old vertex ``i``; faces that became degenerate are removed.
+    old vertex ``i``; new vertices keep the order of their first occurrence
+    and faces that became degenerate are removed. Without duplicates the
+    input arrays come back unchanged (one lexsort, no copies).
     """
     V = np.asarray(V, dtype=float)
-    if tol > 0:
-        key = np.round(V / tol).astype(np.int64)
-    else:
-        key = V
-    _, first, index = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    index = index.ravel()
-    # keep the original order of first occurrences
-    order = np.argsort(first)
-    rank = np.empty_like(order)
-    rank[order] = np.arange(len(order))
-    index = rank[index]
-    V_new = V[np.sort(first)]
-    F_new = remove_degenerate_faces(index[np.asarray(F)])
-    return V_new, F_new, index
+    F = np.asarray(F)
+    n = len(V)
+    key = np.round(V / tol) if tol > 0 else V
+    order = np.lexsort(key.T[::-1])
+    sorted_key = key[order]
+    new_group = np.r_[True, np.any(sorted_key[1:] != sorted_key[:-1], axis=1)]
+    if new_group.all():
+        return V, remove_degenerate_faces(F), np.arange(n)
+    group = np.cumsum(new_group) - 1
+    first = np.full(int(group[-1]) + 1, n, np.int64)
+    np.minimum.at(first, group, order)
+    rank = np.empty(len(first), np.int64)  # number the groups by first occurrence
+    rank[np.argsort(first)] = np.arange(len(first))
+    index = np.empty(n, np.int64)
+    index[order] = rank[group]
+    return V[np.sort(first)], remove_degenerate_faces(index[F]), index
 
 
 def remove_degenerate_faces(F, V=None, *, min_area=0.0):

@@ -53,13 +53,16 @@ def test_pymeshlab_geodesics_match_euclidean_on_a_plate():
     assert rel.mean() < 0.06 and D.max() >= E.max() * 0.99
 
 
-def test_pymeshlab_backend_reports_missing_flatten_support(plate_ms):
-    import inspect
-
-    import regrid
-
-    if any(k in inspect.signature(regrid.flatten).parameters for k in ("geodesic_solver", "solver")):
-        pytest.skip("regrid.flatten accepts a geodesic solver")
-    with pytest.raises(FilterError, match="geodesic_backend='pymeshlab' needs regrid.flatten to accept"):
-        rf.compute_intrinsic_flattening(plate_ms, geodesic_backend="pymeshlab", n_landmarks=16)
-    assert meshset.get_vertex_attribute(plate_ms, "u") is None
+def test_pymeshlab_backend_flattens_like_fast_marching(plate_ms):
+    """Both geodesic backends flatten a flat plate isometrically: uv distances
+    reproduce the 3D (= geodesic) distances within the backends' accuracy."""
+    V, _ = meshset.current_arrays(plate_ms)
+    rng = np.random.default_rng(20100726)
+    a, b = rng.integers(0, len(V), (2, 400))
+    far = np.linalg.norm(V[a] - V[b], axis=1) > 5.0
+    for backend in ("fmm", "pymeshlab"):
+        rf.compute_intrinsic_flattening(plate_ms, geodesic_backend=backend, n_landmarks=24)
+        uv = np.column_stack([meshset.get_vertex_attribute(plate_ms, "u"),
+                              meshset.get_vertex_attribute(plate_ms, "v")])
+        ratio = np.linalg.norm(uv[a] - uv[b], axis=1)[far] / np.linalg.norm(V[a] - V[b], axis=1)[far]
+        assert abs(np.median(ratio) - 1) < 0.01 and np.percentile(abs(ratio - 1), 95) < 0.03, backend
