@@ -217,9 +217,11 @@ def find_generators(accumulation, *, n_candidates=10, min_length=2.5, min_peaks=
         A lattice point counts as a peak when ``log A`` there exceeds the
         median of ``log A`` by this many robust standard deviations (MAD).
     min_confidence : float, default=0.3
-        Detection threshold on the confidence. Lattices with vertex noise of
-        0.7 x the bump height score ~0.4, clean ones > 0.9; random bumps,
-        noise and plain sheets never reach the fit (0 prominent points).
+        Detection threshold on the confidence. Measured on the 50K-vertex
+        synthetic shapes (LMDS flattenings): lattices 0.71-1.0, with
+        vertex noise of 0.7 x the bump height 0.83-0.85, with 1 % spikes
+        0.77-0.80, partially patterned 0.71-0.76; random bumps and plain
+        sheets 0.0 (they never reach the fit: 0-1 prominent points).
     progress : callable, default=None
         ``progress(fraction, message)``.
 

@@ -80,7 +80,7 @@ def despike(F, c, *, k=5.0, n_vertices=None):
     k : float, default=5.0
         A vertex is a spike when ``|c_i - median_j c_j|`` (j its one-ring)
         exceeds both ``k`` robust standard deviations (1.4826 MAD) of that
-        residual over all vertices and half the 95th percentile of
+        residual over all vertices and the 98th percentile of
         ``|c - median(c)|`` (the amplitude of the genuine detail).
     n_vertices : int, default=None
         ``len(c)`` if None.
@@ -96,15 +96,17 @@ def despike(F, c, *, k=5.0, n_vertices=None):
     A scanner outlier moves one vertex far off the surface; its descriptor
     is then the spike height, while a stamp spans many vertices and varies
     little across one edge. The one-ring median ignores a single spiked
-    neighbour, and the second bound keeps the steepest stamp vertices
-    (residual ~ a few % of the stamp height) untouched even where the
-    residual MAD is tiny (clean, mostly plain surfaces).
+    neighbour. The second bound (a vertex must stick out of its ring by
+    more than the genuine detail is high) keeps stamps untouched where the
+    residual MAD is tiny (clean, mostly plain surfaces), even stamps that
+    span only an edge or two; the 98th percentile is that height as long as
+    under 2 % of the vertices are spikes and over 2 % lie on stamps.
     """
     c = np.array(c, dtype=np.float64)
     n = len(c) if n_vertices is None else int(n_vertices)
     A = vertex_adjacency(F, n)
     indptr, indices = A.indptr.astype(np.int64), A.indices.astype(np.int64)
-    amplitude = 0.5 * float(np.percentile(np.abs(c - np.median(c)), 95))
+    amplitude = float(np.percentile(np.abs(c - np.median(c)), 98))
     for _ in range(2):
         med = _neighbour_median(indptr, indices, c)
         r = c - med

@@ -119,3 +119,40 @@ def test_errors():
         compute_descriptor(V, F, n_smooth=2.5)
     with pytest.raises(InvalidMeshError, match="0 faces"):
         compute_descriptor(V, np.zeros((0, 3), int))
+
+
+def test_spikes_are_removed_and_the_rest_kept(stamped):
+    # 1 % of the vertices pushed off the surface by 3-6 stamp heights (scanner outliers)
+    V, F, z = stamped
+    clean = compute_descriptor(V, F)
+    rng = np.random.default_rng(SEED)
+    spikes = rng.random(len(V)) < 0.01
+    Vs = V.copy()
+    Vs[spikes, 2] += rng.uniform(3.0, 6.0, spikes.sum())
+    c = compute_descriptor(Vs, F)
+    raw = compute_descriptor(Vs, F, despike_k=0.0)
+    assert raw[spikes].min() > 2.0  # without despiking a spike is its own height
+    # despiked: spikes carry the one-ring median, i.e. the local stamp profile. The spikes
+    # also lift the smoothed base by their mean (1 % x 4.5 heights spread over the smoothing
+    # radius), a nearly uniform offset of ~0.1 height that NCC ignores: compare after
+    # removing the median offset
+    off = np.median(c - clean)
+    assert abs(off) < 0.15
+    err = np.abs(c - off - clean)
+    # (on this coarse mesh a bump, std 1.5 mm, spans about one 1.8 mm edge: on a bump the
+    # one-ring median can miss the centre value by up to about half the height)
+    assert np.percentile(err[spikes], 95) < 0.6 and np.median(err[spikes]) < 0.1
+    # elsewhere a tenth of a height for 95 % of the vertices (the rest: spike neighbours,
+    # whose base the smoothing lifted locally)
+    assert np.percentile(err[~spikes], 95) < 0.1
+    # the stamps separate from the plain part as on the clean surface
+    assert _auc(c[z > 0.3], c[z < 0.01]) > 0.98
+    # a clean surface is left as it is: stamps are smooth over one edge
+    np.testing.assert_array_equal(compute_descriptor(V, F, despike_k=0.0), clean)
+
+
+def test_despike_errors():
+    P, F = _sheet(10.0, 100)
+    V = np.c_[P, np.zeros(len(P))]
+    with pytest.raises(InvalidParameterError, match="'despike_k'"):
+        compute_descriptor(V, F, despike_k=-1.0)
