@@ -56,9 +56,12 @@ def test_decompose_recovers_base_and_detail(bend):
     assert np.sqrt(np.mean(err_base**2)) < 0.02 * shape.elevation
     assert np.abs(err_base).max() < 0.10 * shape.elevation
     assert np.sqrt(np.mean(err_detail**2)) < 0.02 * shape.elevation
-    # Consensus element: peak = elevation within the blur of bins ~0.75 edge
-    # length wide on a cos^2 cap of radius ~3 edge lengths (<= 5 %).
-    assert abs(dec.element.amplitude - shape.elevation) < 0.05 * shape.elevation
+    # Consensus element: peak = elevation within the piecewise-linear
+    # interpolation error at the cap's top, |f''| h^2 / 8 with
+    # f'' = -2 (pi / (2 r))^2 elevation (cos^2 cap of radius r), plus 2 %.
+    curvature = 2 * (np.pi / (2 * shape.stamp_radius)) ** 2 * shape.elevation
+    tol = curvature * shape.edge_length**2 / 8 + 0.02 * shape.elevation
+    assert 0 <= shape.elevation - dec.element.amplitude < tol
     assert dec.element.n_nodes == len(shape.nodes_flat)
 
 

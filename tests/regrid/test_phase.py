@@ -7,7 +7,8 @@ known phase, pixel size 1 uv unit, so tolerances below are in pixels.
 
 import numpy as np
 import pytest
-from scipy.spatial import cKDTree
+
+from lattice_images import gens, make_image
 
 from regrid.errors import InvalidParameterError
 from regrid.phase import _unit_edges, select_phase
@@ -17,75 +18,6 @@ from regrid.result import DescriptorImage, GridGenerators
 G_OBLIQUE = np.array([[10.0, 0.5], [3.0, 9.5]])
 G_HEX = np.array([[12.0, 0.0], [6.0, 10.392]])
 
-
-def _lattice_nodes(G, origin, extent, warp=0.0, warp_period=None):
-    """ij and true uv of lattice nodes covering [0, extent]^2 (plus margin)."""
-    G = np.asarray(G, float)
-    corners = np.array([[0, 0], [extent[0], 0], [0, extent[1]], [extent[0], extent[1]]]) - origin
-    coef = np.linalg.solve(G.T, corners.T).T
-    lo = np.floor(coef.min(0)).astype(int) - 2
-    hi = np.ceil(coef.max(0)).astype(int) + 2
-    i, j = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1), indexing="ij")
-    ij = np.stack([i.ravel(), j.ravel()], 1)
-    uv = origin + ij @ G
-    if warp:
-        L = warp_period
-        uv = uv + warp * np.stack([np.sin(2 * np.pi * uv[:, 1] / L), np.sin(2 * np.pi * uv[:, 0] / L)], 1)
-    return ij, uv
-
-def _make_image(G, origin, *, size=(128, 128), pixel_size=1.0, kind="bump", radius=0.15,
-               warp=0.0, warp_period=None, noise=0.0, domain=None, pattern=None, seed=0, nodes=None):
-    """DescriptorImage of elements on a lattice; uv extent = size * pixel_size."""
-    rng = np.random.default_rng(seed)
-    H, W = size
-    px = pixel_size
-    extent = (W * px, H * px)
-    spacing = np.linalg.norm(G, axis=1).min()
-    if nodes is None:
-        ij, uv = _lattice_nodes(G, np.asarray(origin, float), extent, warp, warp_period)
-    else:
-        ij, uv = None, np.asarray(nodes, float)
-    rr, cc = np.mgrid[0:H, 0:W]
-    puv = np.stack([cc.ravel() * px, rr.ravel() * px], 1)
-    if pattern is not None:
-        uv = uv[pattern(uv)]
-    s = radius * spacing
-    values = np.zeros((H, W))
-    w = int(np.ceil(8 * s / px))  # the ring (sigma 2s) is negligible beyond 4 sigma
-    for x, y in uv:  # one small window per element
-        c0, r0 = int(round(x / px)), int(round(y / px))
-        r_lo, r_hi, c_lo, c_hi = max(r0 - w, 0), min(r0 + w + 1, H), max(c0 - w, 0), min(c0 + w + 1, W)
-        if r_lo >= r_hi or c_lo >= c_hi:
-            continue
-        D2 = (cc[r_lo:r_hi, c_lo:c_hi] * px - x) ** 2 + (rr[r_lo:r_hi, c_lo:c_hi] * px - y) ** 2
-        values[r_lo:r_hi, c_lo:c_hi] += np.exp(-D2 / (2 * s * s)) - 0.35 * np.exp(-D2 / (8 * s * s))
-    values = values.ravel()
-    d2 = cKDTree(uv).query(puv)[0] ** 2 if len(uv) else np.full(len(puv), np.inf)
-    if kind == "dimple":
-        values = -values
-    values = values.reshape(H, W)
-    dom = np.ones((H, W), bool) if domain is None else domain(puv).reshape(H, W)
-    if kind == "hole":
-        holes = (np.sqrt(d2) < 2 * s).reshape(H, W)
-        # a rim feature on the web around each hole
-        values = np.exp(-((np.sqrt(d2) - 2 * s) ** 2) / (2 * (0.3 * s) ** 2)).reshape(H, W)
-        covered = dom & ~holes
-    else:
-        covered = dom.copy()
-    values = values + noise * rng.standard_normal((H, W))
-    values = np.where(covered, values, 0.0)
-    hole = (dom & ~covered).astype(float)
-    return DescriptorImage(values=values, covered=covered, domain=dom, hole=hole,
-                           face=np.full((H, W), -1, np.int64), bary=np.zeros((H, W, 3)),
-                           origin=np.zeros(2), pixel_size=float(px)), uv
-
-def _gens(G, confidence=0.9):
-    return GridGenerators(vectors=np.asarray(G, float), confidence=confidence, detected=True)
-
-def _perturb(G, scale=1.02, angle_deg=1.5):
-    a = np.deg2rad(angle_deg)
-    R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
-    return scale * np.asarray(G) @ R.T
 
 
 def _phase_error(origin, s, G):
@@ -100,8 +32,8 @@ def _phase_error(origin, s, G):
 @pytest.mark.parametrize("G", [G_OBLIQUE, G_HEX], ids=["oblique", "hex"])
 def test_recovers_known_shift_modulo_lattice(kind, shift, G):
     s = np.array(shift)
-    image, _ = _make_image(G, s, kind=kind, noise=0.05, seed=3)
-    grid = select_phase(image, _gens(G))
+    image, _ = make_image(G, s, kind=kind, noise=0.05, seed=3)
+    grid = select_phase(image, gens(G))
     # elements are point-symmetric about the lattice nodes: the phase is s
     # modulo the lattice. Contract: 0.5 px; the spline-sampled fold with a 2-D
     # quadratic peak measures <= 0.04 px here (noise 5% of the relief), so 0.1 px
@@ -114,8 +46,8 @@ def test_recovers_known_shift_modulo_lattice(kind, shift, G):
 def test_holes_are_the_elements_not_the_web():
     # window wall: holes of radius 0.3 spacing with a strong rim feature on the web
     s = np.array([21.4, 17.9])
-    image, _ = _make_image(G_HEX, s, kind="hole", noise=0.05, seed=5)
-    grid = select_phase(image, _gens(G_HEX))
+    image, _ = make_image(G_HEX, s, kind="hole", noise=0.05, seed=5)
+    grid = select_phase(image, gens(G_HEX))
     assert _phase_error(grid.origin, s, G_HEX) < 0.5
     # every node lies in a hole (the web between holes would be covered)
     rc = np.rint(image.uv_to_pixel(grid.uv)).astype(int)
@@ -126,8 +58,8 @@ def test_holes_are_the_elements_not_the_web():
 def test_nodes_are_the_lattice_points_in_the_domain_with_unit_edges():
     s = np.array([40.0, 50.0])
     disk = lambda p: np.hypot(p[:, 0] - 64, p[:, 1] - 64) < 50  # noqa: E731
-    image, _ = _make_image(G_OBLIQUE, s, noise=0.02, domain=disk)
-    grid = select_phase(image, _gens(G_OBLIQUE))
+    image, _ = make_image(G_OBLIQUE, s, noise=0.02, domain=disk)
+    grid = select_phase(image, gens(G_OBLIQUE))
     # brute force: lattice points through the origin whose nearest pixel is in the domain
     i, j = np.meshgrid(np.arange(-30, 31), np.arange(-30, 31), indexing="ij")
     ij = np.stack([i.ravel(), j.ravel()], 1)
@@ -152,8 +84,8 @@ def test_nodes_are_the_lattice_points_in_the_domain_with_unit_edges():
 
 def test_scores_separate_patterned_from_plain_nodes():
     s = np.array([33.3, 41.7])
-    image, _ = _make_image(G_OBLIQUE, s, noise=0.02, pattern=lambda u: u[:, 0] < 64)
-    grid = select_phase(image, _gens(G_OBLIQUE))
+    image, _ = make_image(G_OBLIQUE, s, noise=0.02, pattern=lambda u: u[:, 0] < 64)
+    grid = select_phase(image, gens(G_OBLIQUE))
     assert _phase_error(grid.origin, s, G_OBLIQUE) < 0.5
     on = grid.uv[:, 0] < 56
     off = grid.uv[:, 0] > 72
@@ -171,31 +103,31 @@ def test_unit_edges_helper_matches_brute_force():
 
 
 def test_inputs_not_modified_and_progress_reported():
-    image, _ = _make_image(G_HEX, np.array([5.0, 6.0]), noise=0.05)
+    image, _ = make_image(G_HEX, np.array([5.0, 6.0]), noise=0.05)
     before = image.values.copy()
     G = G_HEX.copy()
-    gens = _gens(G)
+    generators = gens(G)
     calls = []
-    select_phase(image, gens, progress=lambda f, m="": calls.append(f))
-    assert np.array_equal(image.values, before) and np.array_equal(gens.vectors, G_HEX)
+    select_phase(image, generators, progress=lambda f, m="": calls.append(f))
+    assert np.array_equal(image.values, before) and np.array_equal(generators.vectors, G_HEX)
     assert calls[0] == 0.0 and calls[-1] == 1.0 and np.all(np.diff(calls) >= 0)
 
 
 def test_errors():
-    image, _ = _make_image(G_HEX, np.array([5.0, 6.0]))
+    image, _ = make_image(G_HEX, np.array([5.0, 6.0]))
     with pytest.raises(InvalidParameterError, match="'generators'"):
         select_phase(image, GridGenerators(vectors=np.full((2, 2), np.nan), confidence=0.0,
                                            detected=False, reason="no peaks"))
     with pytest.raises(InvalidParameterError, match="'generators'"):
-        select_phase(image, _gens([[1.0, 0.0], [2.0, 0.0]]))  # collinear
+        select_phase(image, gens([[1.0, 0.0], [2.0, 0.0]]))  # collinear
     with pytest.raises(InvalidParameterError, match="'generators'"):
         select_phase(image, G_HEX)
     with pytest.raises(InvalidParameterError, match="'image'"):
-        select_phase(image.values, _gens(G_HEX))
+        select_phase(image.values, gens(G_HEX))
     empty = DescriptorImage(**{**image.__dict__, "domain": np.zeros_like(image.domain)})
     with pytest.raises(InvalidParameterError, match="'image'"):
-        select_phase(empty, _gens(G_HEX))
+        select_phase(empty, gens(G_HEX))
     with pytest.raises(InvalidParameterError, match="'smoothing'"):
-        select_phase(image, _gens(G_HEX), smoothing=0.0)
+        select_phase(image, gens(G_HEX), smoothing=0.0)
     with pytest.raises(InvalidParameterError, match="'oversampling'"):
-        select_phase(image, _gens(G_HEX), oversampling=2.0)
+        select_phase(image, gens(G_HEX), oversampling=2.0)

@@ -10,83 +10,16 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
+from lattice_images import gens, make_image, perturb
+
 from regrid.errors import InvalidParameterError
 from regrid.phase import select_phase
 from regrid.refinement import refine_grid
-from regrid.result import DescriptorImage, Grid, GridGenerators
+from regrid.result import DescriptorImage, Grid
 
 G_OBLIQUE = np.array([[10.0, 0.5], [3.0, 9.5]])
 G_HEX = np.array([[10.0, 0.0], [5.0, 8.66]])
 
-
-def _lattice_nodes(G, origin, extent, warp=0.0, warp_period=None):
-    """ij and true uv of lattice nodes covering [0, extent]^2 (plus margin)."""
-    G = np.asarray(G, float)
-    corners = np.array([[0, 0], [extent[0], 0], [0, extent[1]], [extent[0], extent[1]]]) - origin
-    coef = np.linalg.solve(G.T, corners.T).T
-    lo = np.floor(coef.min(0)).astype(int) - 2
-    hi = np.ceil(coef.max(0)).astype(int) + 2
-    i, j = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1), indexing="ij")
-    ij = np.stack([i.ravel(), j.ravel()], 1)
-    uv = origin + ij @ G
-    if warp:
-        L = warp_period
-        uv = uv + warp * np.stack([np.sin(2 * np.pi * uv[:, 1] / L), np.sin(2 * np.pi * uv[:, 0] / L)], 1)
-    return ij, uv
-
-def _make_image(G, origin, *, size=(128, 128), pixel_size=1.0, kind="bump", radius=0.15,
-               warp=0.0, warp_period=None, noise=0.0, domain=None, pattern=None, seed=0, nodes=None):
-    """DescriptorImage of elements on a lattice; uv extent = size * pixel_size."""
-    rng = np.random.default_rng(seed)
-    H, W = size
-    px = pixel_size
-    extent = (W * px, H * px)
-    spacing = np.linalg.norm(G, axis=1).min()
-    if nodes is None:
-        ij, uv = _lattice_nodes(G, np.asarray(origin, float), extent, warp, warp_period)
-    else:
-        ij, uv = None, np.asarray(nodes, float)
-    rr, cc = np.mgrid[0:H, 0:W]
-    puv = np.stack([cc.ravel() * px, rr.ravel() * px], 1)
-    if pattern is not None:
-        uv = uv[pattern(uv)]
-    s = radius * spacing
-    values = np.zeros((H, W))
-    w = int(np.ceil(8 * s / px))  # the ring (sigma 2s) is negligible beyond 4 sigma
-    for x, y in uv:  # one small window per element
-        c0, r0 = int(round(x / px)), int(round(y / px))
-        r_lo, r_hi, c_lo, c_hi = max(r0 - w, 0), min(r0 + w + 1, H), max(c0 - w, 0), min(c0 + w + 1, W)
-        if r_lo >= r_hi or c_lo >= c_hi:
-            continue
-        D2 = (cc[r_lo:r_hi, c_lo:c_hi] * px - x) ** 2 + (rr[r_lo:r_hi, c_lo:c_hi] * px - y) ** 2
-        values[r_lo:r_hi, c_lo:c_hi] += np.exp(-D2 / (2 * s * s)) - 0.35 * np.exp(-D2 / (8 * s * s))
-    values = values.ravel()
-    d2 = cKDTree(uv).query(puv)[0] ** 2 if len(uv) else np.full(len(puv), np.inf)
-    if kind == "dimple":
-        values = -values
-    values = values.reshape(H, W)
-    dom = np.ones((H, W), bool) if domain is None else domain(puv).reshape(H, W)
-    if kind == "hole":
-        holes = (np.sqrt(d2) < 2 * s).reshape(H, W)
-        # a rim feature on the web around each hole
-        values = np.exp(-((np.sqrt(d2) - 2 * s) ** 2) / (2 * (0.3 * s) ** 2)).reshape(H, W)
-        covered = dom & ~holes
-    else:
-        covered = dom.copy()
-    values = values + noise * rng.standard_normal((H, W))
-    values = np.where(covered, values, 0.0)
-    hole = (dom & ~covered).astype(float)
-    return DescriptorImage(values=values, covered=covered, domain=dom, hole=hole,
-                           face=np.full((H, W), -1, np.int64), bary=np.zeros((H, W, 3)),
-                           origin=np.zeros(2), pixel_size=float(px)), uv
-
-def _gens(G, confidence=0.9):
-    return GridGenerators(vectors=np.asarray(G, float), confidence=confidence, detected=True)
-
-def _perturb(G, scale=1.02, angle_deg=1.5):
-    a = np.deg2rad(angle_deg)
-    R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
-    return scale * np.asarray(G) @ R.T
 
 
 def _basis_error(H, G):
@@ -98,8 +31,8 @@ def _basis_error(H, G):
 
 
 def _pair(G, s, **kw):
-    image, _ = _make_image(G, s, **kw)
-    image_2x, truth = _make_image(G, s, size=(256, 256), pixel_size=0.5, **kw)
+    image, _ = make_image(G, s, **kw)
+    image_2x, truth = make_image(G, s, size=(256, 256), pixel_size=0.5, **kw)
     return image, image_2x, truth
 
 
@@ -108,8 +41,8 @@ def test_refined_nodes_follow_a_deformed_lattice(G):
     # sinusoidal warp of amplitude 0.6 uv (6% of the spacing), period 90 uv
     s = np.array([33.3, 41.7])
     image, image_2x, truth = _pair(G, s, noise=0.05, warp=0.6, warp_period=90.0, seed=7)
-    G_bad = _perturb(G)
-    grid = select_phase(image, _gens(G_bad))
+    G_bad = perturb(G)
+    grid = select_phase(image, gens(G_bad))
     spacing = np.linalg.norm(G, axis=1).min()
     before, _ = cKDTree(truth).query(grid.uv)
     refined = refine_grid(image_2x, grid)
@@ -133,7 +66,7 @@ def test_unpatterned_and_masked_nodes_are_dropped():
     block = lambda p: (p[:, 0] > 20) & (p[:, 0] < 50) & (p[:, 1] > 80) & (p[:, 1] < 110)  # noqa: E731
     image, image_2x, truth = _pair(G_HEX, s, noise=0.05, pattern=lambda u: u[:, 0] < 70,
                                    domain=lambda p: ~block(p))
-    grid0 = select_phase(image, _gens(_perturb(G_HEX)))
+    grid0 = select_phase(image, gens(perturb(G_HEX)))
     # feed every lattice node of the square, including those in the masked block
     i, j = np.meshgrid(np.arange(-20, 21), np.arange(-20, 21), indexing="ij")
     ij = np.stack([i.ravel(), j.ravel()], 1)
@@ -166,7 +99,7 @@ def test_unpatterned_and_masked_nodes_are_dropped():
 def test_exact_generators_keep_nodes_in_place_and_input_unchanged():
     s = np.array([12.5, 70.2])
     image, image_2x, truth = _pair(G_OBLIQUE, s, noise=0.02)
-    grid = select_phase(image, _gens(G_OBLIQUE))
+    grid = select_phase(image, gens(G_OBLIQUE))
     uv_before = grid.uv.copy()
     refined = refine_grid(image_2x, grid)
     assert np.array_equal(grid.uv, uv_before)
@@ -177,7 +110,7 @@ def test_exact_generators_keep_nodes_in_place_and_input_unchanged():
 
 def test_empty_grid_and_errors():
     image, image_2x, _ = _pair(G_HEX, np.array([3.0, 4.0]))
-    grid = select_phase(image, _gens(G_HEX))
+    grid = select_phase(image, gens(G_HEX))
     empty = Grid(generators=grid.generators, origin=grid.origin, ij=np.zeros((0, 2), np.int64),
                  uv=np.zeros((0, 2)), score=np.zeros(0), edges=np.zeros((0, 2), np.int64), confidence=0.1)
     assert len(refine_grid(image_2x, empty).ij) == 0
@@ -215,7 +148,7 @@ def test_noisy_lattice_keeps_its_nodes(noise):
     else:
         image, image_2x, truth = _pair(G_HEX, s, noise=0.02, seed=3)
         image, image_2x = _spiked(image, 0.01, 4), _spiked(image_2x, 0.01, 5)
-    grid = select_phase(image, _gens(_perturb(G_HEX)))
+    grid = select_phase(image, gens(perturb(G_HEX)))
     refined = refine_grid(image_2x, grid)
     # the threshold adapts: it lies above the off-lattice (null) correlations
     assert refined.info["threshold"] >= np.quantile(refined.info["null_correlation"], 0.9) - 1e-12
@@ -230,7 +163,7 @@ def test_noise_without_lattice_keeps_few_nodes():
     # pure noise: correlations on the lattice are like those off it, so at
     # most ~ (1 - null_quantile) of the nodes pass, far from a patterned grid
     image, image_2x, _ = _pair(G_HEX, np.zeros(2), nodes=np.zeros((0, 2)), noise=0.3, seed=11)
-    grid = select_phase(image, _gens(G_HEX))
+    grid = select_phase(image, gens(G_HEX))
     refined = refine_grid(image_2x, grid)
     assert len(refined.ij) <= 0.3 * len(grid.ij)
 
@@ -249,7 +182,7 @@ def test_missing_data_hole_nodes_on_its_rim_are_kept():
         return DescriptorImage(**{**im.__dict__, "covered": cov, "values": np.where(cov, im.values, 0.0),
                                   "hole": (im.domain & ~cov).astype(float)})
     image, image_2x = punch(image), punch(image_2x)
-    refined = refine_grid(image_2x, select_phase(image, _gens(_perturb(G_HEX))))
+    refined = refine_grid(image_2x, select_phase(image, gens(perturb(G_HEX))))
     r = np.linalg.norm(refined.uv - c, axis=1)
     assert not np.any(r < 18.0 - 5.0)  # patch radius is 5: inside minus a patch radius is dropped
     ring = (r > 18.0 + 1.0) & (r < 18.0 + 10.0)

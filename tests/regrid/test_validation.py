@@ -8,89 +8,22 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
+from lattice_images import gens, make_image, perturb
+
 from regrid.errors import InvalidParameterError
 from regrid.phase import select_phase
 from regrid.refinement import refine_grid
-from regrid.result import DescriptorImage, Grid, GridGenerators
+from regrid.result import DescriptorImage, Grid
 from regrid.validation import validate_elements
 
 G_HEX = np.array([[10.0, 0.0], [5.0, 8.66]])
 G_SQUARE = np.array([[16.0, 0.0], [0.0, 16.0]])
 
 
-def _lattice_nodes(G, origin, extent, warp=0.0, warp_period=None):
-    """ij and true uv of lattice nodes covering [0, extent]^2 (plus margin)."""
-    G = np.asarray(G, float)
-    corners = np.array([[0, 0], [extent[0], 0], [0, extent[1]], [extent[0], extent[1]]]) - origin
-    coef = np.linalg.solve(G.T, corners.T).T
-    lo = np.floor(coef.min(0)).astype(int) - 2
-    hi = np.ceil(coef.max(0)).astype(int) + 2
-    i, j = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1), indexing="ij")
-    ij = np.stack([i.ravel(), j.ravel()], 1)
-    uv = origin + ij @ G
-    if warp:
-        L = warp_period
-        uv = uv + warp * np.stack([np.sin(2 * np.pi * uv[:, 1] / L), np.sin(2 * np.pi * uv[:, 0] / L)], 1)
-    return ij, uv
-
-def _make_image(G, origin, *, size=(128, 128), pixel_size=1.0, kind="bump", radius=0.15,
-               warp=0.0, warp_period=None, noise=0.0, domain=None, pattern=None, seed=0, nodes=None):
-    """DescriptorImage of elements on a lattice; uv extent = size * pixel_size."""
-    rng = np.random.default_rng(seed)
-    H, W = size
-    px = pixel_size
-    extent = (W * px, H * px)
-    spacing = np.linalg.norm(G, axis=1).min()
-    if nodes is None:
-        ij, uv = _lattice_nodes(G, np.asarray(origin, float), extent, warp, warp_period)
-    else:
-        ij, uv = None, np.asarray(nodes, float)
-    rr, cc = np.mgrid[0:H, 0:W]
-    puv = np.stack([cc.ravel() * px, rr.ravel() * px], 1)
-    if pattern is not None:
-        uv = uv[pattern(uv)]
-    s = radius * spacing
-    values = np.zeros((H, W))
-    w = int(np.ceil(8 * s / px))  # the ring (sigma 2s) is negligible beyond 4 sigma
-    for x, y in uv:  # one small window per element
-        c0, r0 = int(round(x / px)), int(round(y / px))
-        r_lo, r_hi, c_lo, c_hi = max(r0 - w, 0), min(r0 + w + 1, H), max(c0 - w, 0), min(c0 + w + 1, W)
-        if r_lo >= r_hi or c_lo >= c_hi:
-            continue
-        D2 = (cc[r_lo:r_hi, c_lo:c_hi] * px - x) ** 2 + (rr[r_lo:r_hi, c_lo:c_hi] * px - y) ** 2
-        values[r_lo:r_hi, c_lo:c_hi] += np.exp(-D2 / (2 * s * s)) - 0.35 * np.exp(-D2 / (8 * s * s))
-    values = values.ravel()
-    d2 = cKDTree(uv).query(puv)[0] ** 2 if len(uv) else np.full(len(puv), np.inf)
-    if kind == "dimple":
-        values = -values
-    values = values.reshape(H, W)
-    dom = np.ones((H, W), bool) if domain is None else domain(puv).reshape(H, W)
-    if kind == "hole":
-        holes = (np.sqrt(d2) < 2 * s).reshape(H, W)
-        # a rim feature on the web around each hole
-        values = np.exp(-((np.sqrt(d2) - 2 * s) ** 2) / (2 * (0.3 * s) ** 2)).reshape(H, W)
-        covered = dom & ~holes
-    else:
-        covered = dom.copy()
-    values = values + noise * rng.standard_normal((H, W))
-    values = np.where(covered, values, 0.0)
-    hole = (dom & ~covered).astype(float)
-    return DescriptorImage(values=values, covered=covered, domain=dom, hole=hole,
-                           face=np.full((H, W), -1, np.int64), bary=np.zeros((H, W, 3)),
-                           origin=np.zeros(2), pixel_size=float(px)), uv
-
-def _gens(G, confidence=0.9):
-    return GridGenerators(vectors=np.asarray(G, float), confidence=confidence, detected=True)
-
-def _perturb(G, scale=1.02, angle_deg=1.5):
-    a = np.deg2rad(angle_deg)
-    R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
-    return scale * np.asarray(G) @ R.T
-
 
 def _pair(G, s, **kw):
-    image, _ = _make_image(G, s, **kw)
-    image_2x, truth = _make_image(G, s, size=(256, 256), pixel_size=0.5, **kw)
+    image, _ = make_image(G, s, **kw)
+    image_2x, truth = make_image(G, s, size=(256, 256), pixel_size=0.5, **kw)
     return image, image_2x, truth
 
 
@@ -106,7 +39,7 @@ def test_plain_part_is_not_validated():
     # refined) covers the whole square, so validation alone must reject the plain part
     s = np.array([33.3, 41.7])
     image, image_2x, _ = _pair(G_HEX, s, noise=0.05, pattern=lambda u: u[:, 0] < 70)
-    grid = select_phase(image, _gens(G_HEX))
+    grid = select_phase(image, gens(G_HEX))
     el = validate_elements(image_2x, grid)
     assert el.detected and el.reason == ""
     x = grid.uv[:, 0]
@@ -130,9 +63,9 @@ def test_k_by_l_lattice_gives_k_l_equal_elements(k, l):
     centres = 8.0 + 16.0 * np.stack([n_i.ravel(), n_j.ravel()], 1)
     dom = lambda p: (p[:, 0] < 16 * k - 0.5) & (p[:, 1] < 16 * l - 0.5)  # noqa: E731
     kw = dict(nodes=centres, noise=0.03, domain=dom, radius=0.12)
-    image, _ = _make_image(G_SQUARE, np.zeros(2), **kw)
-    image_2x, _ = _make_image(G_SQUARE, np.zeros(2), size=(256, 256), pixel_size=0.5, **kw)
-    grid = refine_grid(image_2x, select_phase(image, _gens(_perturb(G_SQUARE))))
+    image, _ = make_image(G_SQUARE, np.zeros(2), **kw)
+    image_2x, _ = make_image(G_SQUARE, np.zeros(2), size=(256, 256), pixel_size=0.5, **kw)
+    grid = refine_grid(image_2x, select_phase(image, gens(perturb(G_SQUARE))))
     el = validate_elements(image_2x, grid)
     assert el.detected
     assert el.label_image.max() == k * l and el.validated.sum() == k * l
@@ -150,7 +83,7 @@ def test_k_by_l_lattice_gives_k_l_equal_elements(k, l):
 def test_damaged_element_is_not_validated():
     s = np.array([33.3, 41.7])
     image, image_2x, truth = _pair(G_HEX, s, noise=0.03)
-    grid = select_phase(image, _gens(G_HEX))
+    grid = select_phase(image, gens(G_HEX))
     # erase the element of the node nearest the centre (replace by the flat web)
     target = int(np.argmin(np.linalg.norm(grid.uv - 64.0, axis=1)))
     near = np.linalg.norm(image_2x.pixel_to_uv(np.indices((256, 256)).reshape(2, -1).T.astype(float))
@@ -167,7 +100,7 @@ def test_random_bumps_with_a_forced_lattice_give_no_grid():
     rng = np.random.default_rng(20100726)
     pts = rng.uniform(0, 128, size=(160, 2))
     image, image_2x, _ = _pair(G_HEX, np.zeros(2), nodes=pts, noise=0.05)
-    grid = select_phase(image, _gens(G_HEX))
+    grid = select_phase(image, gens(G_HEX))
     el = validate_elements(image_2x, grid)
     assert not el.detected and not bool(el) and el.reason
     assert el.info["n_validated"] < 0.1 * len(grid.ij)
@@ -182,7 +115,7 @@ def test_random_bumps_with_a_forced_lattice_give_no_grid():
 def test_holes_are_validated_elements():
     s = np.array([21.4, 17.9])
     image, image_2x, _ = _pair(G_HEX, s, kind="hole", noise=0.03)
-    grid = refine_grid(image_2x, select_phase(image, _gens(G_HEX)))
+    grid = refine_grid(image_2x, select_phase(image, gens(G_HEX)))
     el = validate_elements(image_2x, grid)
     assert el.detected and el.validated.mean() > 0.9
     # the element contains its hole: labelled pixels include most hole pixels
@@ -192,7 +125,7 @@ def test_holes_are_validated_elements():
 
 def test_errors_and_empty_grid():
     image, image_2x, _ = _pair(G_HEX, np.array([3.0, 4.0]))
-    grid = select_phase(image, _gens(G_HEX))
+    grid = select_phase(image, gens(G_HEX))
     empty = Grid(generators=grid.generators, origin=grid.origin, ij=np.zeros((0, 2), np.int64),
                  uv=np.zeros((0, 2)), score=np.zeros(0), edges=np.zeros((0, 2), np.int64), confidence=0.1)
     el = validate_elements(image_2x, empty)
@@ -212,7 +145,7 @@ def test_noisy_lattice_validates_and_noisy_random_does_not():
     # tolerances and per-node correlations (~0.3-0.5) adapt to the noise
     s = np.array([33.3, 41.7])
     image, image_2x, _ = _pair(G_HEX, s, noise=0.45, seed=5)
-    grid = refine_grid(image_2x, select_phase(image, _gens(G_HEX)))
+    grid = refine_grid(image_2x, select_phase(image, gens(G_HEX)))
     el = validate_elements(image_2x, grid)
     assert el.detected, el.reason
     inner = np.all((grid.uv > 8) & (grid.uv < 120), axis=1)
@@ -222,7 +155,7 @@ def test_noisy_lattice_validates_and_noisy_random_does_not():
     # same noise on random bumps with the lattice forced: no grid
     rng = np.random.default_rng(7)
     image, image_2x, _ = _pair(G_HEX, np.zeros(2), nodes=rng.uniform(0, 128, (160, 2)), noise=0.45, seed=5)
-    grid = select_phase(image, _gens(G_HEX))
+    grid = select_phase(image, gens(G_HEX))
     assert not validate_elements(image_2x, grid).detected
     assert not validate_elements(image_2x, refine_grid(image_2x, grid)).detected
 
@@ -241,7 +174,7 @@ def test_elements_cut_by_missing_data_validate_on_what_remains():
         return DescriptorImage(**{**im.__dict__, "covered": cov, "values": np.where(cov, im.values, 0.0),
                                   "hole": (im.domain & ~cov).astype(float)}), gone
     (image, _), (image_2x, gone) = punch(image), punch(image_2x)
-    grid = refine_grid(image_2x, select_phase(image, _gens(G_HEX)))
+    grid = refine_grid(image_2x, select_phase(image, gens(G_HEX)))
     el = validate_elements(image_2x, grid)
     assert el.detected
     r = np.linalg.norm(grid.uv - c, axis=1)
@@ -265,7 +198,7 @@ def test_shot_noise_spikes_do_not_break_elements():
         v.flat[idx] += rng.uniform(3, 6, len(idx)) * rng.choice([-1.0, 1.0], len(idx)) * np.abs(im.values).max()
         spiked.append(DescriptorImage(**{**im.__dict__, "values": v}))
     image, image_2x = spiked
-    grid = refine_grid(image_2x, select_phase(image, _gens(G_HEX)))
+    grid = refine_grid(image_2x, select_phase(image, gens(G_HEX)))
     el = validate_elements(image_2x, grid)
     assert el.detected, el.reason
     inner = np.all((grid.uv > 8) & (grid.uv < 120), axis=1)
