@@ -11,12 +11,9 @@ import numpy as np
 
 from ._checks import check_float, check_int, check_mesh
 from ._progress import as_progress
-from .mesh import face_areas, mean_edge_length, umbrella_smooth, vertex_adjacency, vertex_normals
+from .mesh import SMOOTHING_FRACTION, smoothing_steps, umbrella_smooth, vertex_adjacency, vertex_normals
 
 __all__ = ["compute_descriptor", "default_n_smooth", "despike", "SMOOTHING_FRACTION"]
-
-#: Default smoothing radius as a fraction of the surface size ``sqrt(area)``.
-SMOOTHING_FRACTION = 0.04
 
 
 def default_n_smooth(V, F, *, fraction=SMOOTHING_FRACTION):
@@ -36,26 +33,10 @@ def default_n_smooth(V, F, *, fraction=SMOOTHING_FRACTION):
     -------
     int
         ``round(2 * (fraction * sqrt(area) / h) ** 2)`` with ``h`` the mean
-        edge length, clipped to ``[4, 2000]``.
-
-    Notes
-    -----
-    One umbrella step (paper eq. 4) replaces a vertex by the mean of its
-    neighbours: a step of a random walk on the edge graph, whose displacement
-    has per-axis variance ``~ h**2 / 2`` in the tangent plane. ``s`` steps
-    therefore act as a Gaussian filter of standard deviation
-    ``r = h * sqrt(s / 2)`` (a diffusion), hence ``s = 2 (r / h)**2``. The
-    radius is a fixed fraction of the surface size, so the default does not
-    depend on the mesh resolution: a 50K-vertex sheet of side ``L`` has
-    ``L / h ~ 210`` and gets ``r = 0.04 L`` (8.4 edges, ~140 steps); the same
-    sheet at 12K vertices gets the same ``r`` with ~35 steps.
+        edge length, clipped to ``[4, 2000]``; see
+        :func:`regrid.mesh.smoothing_steps` for why.
     """
-    area = float(face_areas(V, F).sum())
-    h = mean_edge_length(V, F)
-    if not (area > 0 and h > 0):
-        return 4
-    r = fraction * np.sqrt(area)
-    return int(np.clip(np.round(2.0 * (r / h) ** 2), 4, 2000))
+    return smoothing_steps(V, F, fraction=fraction)
 
 
 @numba.njit(cache=True, nogil=True)

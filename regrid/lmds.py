@@ -297,19 +297,28 @@ def interpolate(landmark_distances, landmark_uv, distances, *, refine=True, n_ne
     if Dk.dtype not in (np.float32, np.float64):
         Dk = Dk.astype(np.float64)
     out = np.empty((Dk.shape[1], 2))
-    _interpolate_kernel(Dk, P, delta_bar, centre, U, n_neighbors, n_steps if refine else 0, floor, out)
+    no_seed_d = np.empty((0, n_neighbors), np.float32)
+    no_seed_i = np.empty((0, n_neighbors), np.int32)
+    _interpolate_kernel(Dk, P, delta_bar, centre, U, np.arange(m), no_seed_d, no_seed_i, n_neighbors,
+                        n_steps if refine else 0, floor, out)
     return out
 
 
 @njit(parallel=True, cache=True)
-def _interpolate_kernel(D, P, delta_bar, centre, U, k, n_steps, floor, out):
+def _interpolate_kernel(D, P, delta_bar, centre, U, row_ids, seed_d, seed_i, k, n_steps, floor, out):
     """Landmark-MDS formula plus weighted single-point Guttman steps, per column of D.
 
-    Columns are processed in blocks of 64 so that each landmark row is read
-    in contiguous runs (D is (m, n) row-major); the k nearest landmarks of a
-    column are kept by insertion into a sorted list.
+    Row ``i`` of ``D`` (and column ``i`` of ``P``, entry ``i`` of
+    ``delta_bar``) belongs to landmark ``row_ids[i]`` of ``U``. The nearest
+    landmark lists of the refinement start from ``seed_d, seed_i`` (per
+    column, ascending, inf-padded: landmarks known only from bounded fronts)
+    when these have a row per column, else empty. Columns are processed in
+    blocks of 64 so that each landmark row is read in contiguous runs (D is
+    (m, n) row-major); the k nearest landmarks of a column are kept by
+    insertion into a sorted list.
     """
     m, n = D.shape
+    seeded = seed_d.shape[0] == n
     width = 64
     n_blocks = (n + width - 1) // width
     for blk in prange(n_blocks):
@@ -318,10 +327,16 @@ def _interpolate_kernel(D, P, delta_bar, centre, U, k, n_steps, floor, out):
         acc = np.zeros((c, 2))
         best_d = np.full((c, k), np.inf)
         best_i = np.zeros((c, k), np.int64)
+        if seeded:
+            for jj in range(c):
+                for t in range(k):
+                    best_d[jj, t] = seed_d[lo + jj, t]
+                    best_i[jj, t] = seed_i[lo + jj, t]
         for i in range(m):
             p0 = P[0, i]
             p1 = P[1, i]
             db = delta_bar[i]
+            lid = row_ids[i]
             for jj in range(c):
                 d = np.float64(D[i, lo + jj])
                 v = d * d - db
@@ -334,7 +349,7 @@ def _interpolate_kernel(D, P, delta_bar, centre, U, k, n_steps, floor, out):
                         best_i[jj, t] = best_i[jj, t - 1]
                         t -= 1
                     best_d[jj, t] = d
-                    best_i[jj, t] = i
+                    best_i[jj, t] = lid
         w = np.empty(k)
         for jj in range(c):
             x = -0.5 * acc[jj, 0] + centre[0]
@@ -418,7 +433,15 @@ class _Normals:
         return N / np.where(length > 0, length, 1.0)
 
 
-def _denoise(V, F, A, h, *, max_steps, spike_factor=4.0, block=5, min_gain=0.05):
+def _umbrella_steps(M, has, X, n_steps):
+    """``n_steps`` umbrella steps (operator ``M``) of the vertices in ``has``."""
+    X = X.copy()
+    for _ in range(n_steps):
+        X[has] = (M @ X)[has]
+    return X
+
+
+def _denoise(V, F, A, h, *, max_steps, relief_steps=0, spike_factor=4.0, block=5, min_gain=0.05):
     """Copy of ``V`` with outlier spikes removed and up to `max_steps` Taubin steps.
 
     The offset of a vertex is its position minus the mean of its neighbours;
@@ -438,6 +461,16 @@ def _denoise(V, F, A, h, *, max_steps, spike_factor=4.0, block=5, min_gain=0.05)
     is projected onto the normal of the smoothed surface: Taubin's tangential
     drift (boundary shrinkage, vertices sliding inside the surface) would
     move vertices away from the surface point whose uv they receive.
+
+    With ``relief_steps > 0`` the relief itself (stamps, and the noise the
+    Taubin steps leave at longer wavelengths) is removed too, so geodesics
+    follow the base surface the lattice lives on: ``2 S(X) - S(S(X))`` with
+    ``S`` that many umbrella steps, a low-pass whose shrinkage of curved
+    surfaces cancels to first order ("twicing"). Measured on the 50K-vertex
+    synthetic sheets (10 mm lattice, 1 mm bumps, 300 landmarks), median
+    scale error of uv against the true flat distances: clean "square" +0.58 %
+    without, -0.08 % with; "gaussian_noise" (0.7 x bump height) +3.1 %
+    without, +0.03 % with; "oblique" +0.48 % / +0.04 %.
     """
     n = len(V)
     valence = np.asarray(A.sum(axis=1)).ravel()
@@ -479,13 +512,17 @@ def _denoise(V, F, A, h, *, max_steps, spike_factor=4.0, block=5, min_gain=0.05)
             rough = new
             break
         rough = new
-    if steps:
+    if relief_steps:
+        S = _umbrella_steps(M, has, X, relief_steps)
+        X = 2.0 * S - _umbrella_steps(M, has, S, relief_steps)
+    if steps or relief_steps:
         N = normals(X)
         X = X0 + np.einsum("ij,ij->i", X - X0, N)[:, None] * N
     shift = np.linalg.norm(X - V, axis=1)
     stats = {
         "n_spikes": int(np.count_nonzero(spike)),
         "n_taubin_steps": int(steps),
+        "n_relief_steps": int(relief_steps),
         "roughness_before": rough_before,
         "roughness_after": rough,
         "rms_shift": float(np.sqrt(np.mean(shift**2))),
@@ -554,6 +591,103 @@ def _kept_pairs(Db, DL, radius, eps):
 
 
 # --------------------------------------------------------------------------
+# Large meshes: full rows for anchor landmarks, bounded fronts for the rest
+# --------------------------------------------------------------------------
+
+# Full distance rows cost n x m vertex updates; above this product the
+# flattening switches to anchors + bounded fronts (see `flatten`, Notes).
+_FULL_ROWS_BUDGET = 1.0e8
+# Bounded fronts reach this many landmark covering radii (99 % of the
+# vertices have their 16 nearest landmarks within 4 radii on an FPS sample).
+_BOUND_RADII = 4.0
+
+
+def _auto_anchors(n_vertices, n_landmarks):
+    """Landmarks that get full rows: all of them up to the budget, else at least 64."""
+    if n_vertices * n_landmarks <= _FULL_ROWS_BUDGET:
+        return n_landmarks
+    return int(min(n_landmarks, max(64, _FULL_ROWS_BUDGET // n_vertices)))
+
+
+def _sparse_landmark_matrix(Da, landmarks, indptr, verts, dists, n_graph):
+    """(m, m) landmark distances from anchor rows and bounded fronts; NaN where unknown.
+
+    Rows ``0..na-1`` are the anchors (full rows ``Da``), bounded front ``r``
+    belongs to landmark ``na + r``; a pair known both ways gets the mean.
+    """
+    na = Da.shape[0]
+    m = len(landmarks)
+    DL = np.full((m, m), np.nan)
+    DL[:na] = Da[:, landmarks]
+    lm_of = np.full(n_graph, -1, np.int64)
+    lm_of[landmarks] = np.arange(m)
+    rows = np.repeat(np.arange(na, m), np.diff(indptr))
+    j = lm_of[verts]
+    sel = j >= 0
+    DL[rows[sel], j[sel]] = dists[sel]
+    T = DL.T
+    a, b = np.isfinite(DL), np.isfinite(T)
+    DL = np.where(a & b, 0.5 * (DL + T), np.where(a, DL, T))
+    np.fill_diagonal(DL, 0.0)
+    return DL
+
+
+@njit(parallel=True, cache=True)
+def _boundary_rows_estimate(Al, Ab, Dab, bidx, indptr, verts, dists, floor, out):
+    """Distances landmark -> boundary vertex for the constraint test, (m, b).
+
+    Anchor rows are exact (``Dab``); another landmark's entry is exact where
+    its bounded front reached the boundary vertex, else the anchor lower
+    bound ``max_a |d(a, i) - d(a, p)|`` (``Al`` (m, na) and ``Ab`` (b, na):
+    anchor distances of the landmarks and of the boundary vertices), at
+    least the front radius `floor`. Lower bounds can only add "touching"
+    pairs, i.e. drop a pair more, never keep a wrapping one.
+    """
+    m, na = Al.shape
+    b = Ab.shape[0]
+    for i in prange(m):
+        if i < na:
+            for p in range(b):
+                out[i, p] = Dab[i, p]
+            continue
+        for p in range(b):
+            lb = floor
+            for a in range(na):
+                x = abs(Al[i, a] - Ab[p, a])
+                if x > lb:
+                    lb = x
+            out[i, p] = lb
+        r = i - na
+        for t in range(indptr[r], indptr[r + 1]):
+            p = bidx[verts[t]]
+            if p >= 0:
+                out[i, p] = dists[t]
+
+
+@njit(cache=True)
+def _seed_nearest(indptr, verts, dists, first_row, nc, k):
+    """Per vertex (< nc), the k nearest landmarks seen by the bounded fronts (ascending, inf-padded)."""
+    best_d = np.full((nc, k), np.inf, np.float32)
+    best_i = np.zeros((nc, k), np.int32)
+    for r in range(indptr.shape[0] - 1):
+        lid = first_row + r
+        for t in range(indptr[r], indptr[r + 1]):
+            v = verts[t]
+            if v >= nc:
+                continue
+            d = dists[t]
+            if d < best_d[v, k - 1]:
+                q = k - 1
+                while q > 0 and best_d[v, q - 1] > d:
+                    best_d[v, q] = best_d[v, q - 1]
+                    best_i[v, q] = best_i[v, q - 1]
+                    q -= 1
+                best_d[v, q] = d
+                best_i[v, q] = lid
+    return best_d, best_i
+
+
+# --------------------------------------------------------------------------
 # flatten
 # --------------------------------------------------------------------------
 
@@ -573,7 +707,9 @@ def flatten(
     n_denoise_steps=40,
     constraint_tol=0.01,
     n_neighbors=16,
+    smooth_relief=True,
     geodesic_solver=None,
+    n_anchors=None,
     progress=None,
 ):
     """Flatten a surface into the plane by landmark MDS.
@@ -621,6 +757,12 @@ def flatten(
         fast-marching error (about 1%).
     n_neighbors : int, default=16
         Landmarks used per vertex by the interpolation refinement.
+    smooth_relief : bool, default=True
+        With `denoise`, also remove the relief (stamps, long-wavelength
+        noise) from the geodesic copy by a shrink-compensated umbrella
+        low-pass of radius 4 % of ``sqrt(area)`` (see
+        :func:`regrid.mesh.smoothing_steps`), so distances are measured on
+        the base surface; vertices move only along the normal.
     geodesic_solver : callable, default=None
         Alternative backend for the landmark distance rows:
         ``geodesic_solver(V, F)`` returns an object with
@@ -628,7 +770,14 @@ def flatten(
         :class:`GeodesicSolver` (e.g. the pymeshlab filter in
         ``regrid.filters``). It is called on the prepared surface (merged,
         largest component, denoised, holes closed); landmarks are still chosen
-        by fast marching. None uses fast marching for everything.
+        by fast marching. None uses fast marching for everything. A custom
+        backend always computes full rows (`n_anchors` is ignored).
+    n_anchors : int, default=None
+        Landmarks (the first ones in FPS order) whose distance rows are
+        computed over the whole surface, ``>= 3``; the others get fronts
+        bounded to a few landmark spacings (see Notes). None: all landmarks
+        while ``n_vertices * n_landmarks <= 1e8`` (e.g. 500 landmarks up to
+        200K vertices), else ``max(64, 1e8 // n_vertices)`` (100 at 1M).
     progress : callable, default=None
         ``progress(fraction, message)``.
 
@@ -715,6 +864,9 @@ def flatten(
     n_denoise_steps = check_int(n_denoise_steps, "n_denoise_steps", caller, min=0)
     constraint_tol = check_float(constraint_tol, "constraint_tol", caller, min=0.0)
     n_neighbors = check_int(n_neighbors, "n_neighbors", caller, min=1)
+    smooth_relief = check_bool(smooth_relief, "smooth_relief", caller)
+    if n_anchors is not None:
+        n_anchors = check_int(n_anchors, "n_anchors", caller, min=3)
     if geodesic_solver is not None and not callable(geodesic_solver):
         _fail("geodesic_solver", caller, "a callable (V, F) -> solver, or None", geodesic_solver)
     report = as_progress(progress)
@@ -750,7 +902,10 @@ def flatten(
 
     # -- denoised copy and closed holes (geodesics only) ---------------------
     if denoise:
-        Vd, denoise_stats = _denoise(Vc, Fc, _mesh.vertex_adjacency(Fc, nc), edge_length, max_steps=n_denoise_steps)
+        Vd, denoise_stats = _denoise(
+            Vc, Fc, _mesh.vertex_adjacency(Fc, nc), edge_length, max_steps=n_denoise_steps,
+            relief_steps=_mesh.smoothing_steps(Vc, Fc) if smooth_relief else 0,
+        )
     else:
         Vd, denoise_stats = Vc, {}
     loops = _mesh.boundary_loops(Fc)
@@ -775,31 +930,65 @@ def flatten(
     radius = fps.radius[real][:n_landmarks]
     timings["fps"] = time.perf_counter() - t
     t = time.perf_counter()
-    rows = solver if geodesic_solver is None else geodesic_solver(Vg, Fg)
-    D = rows.distances(landmarks, out_dtype=np.float32, progress=subprogress(progress, 0.12, 0.8))
-    Dv = D[:, :nc]  # a view: virtual vertices are the last columns
-    timings["distances"] = time.perf_counter() - t
     m = n_landmarks
-    DL = np.asarray(Dv[:, landmarks], dtype=np.float64)
-    DL = 0.5 * (DL + DL.T)
-    np.fill_diagonal(DL, 0.0)
-    if not np.all(np.isfinite(DL)):  # cannot happen on one component; guard the algebra
-        DL = np.where(np.isfinite(DL), DL, np.nanmax(DL[np.isfinite(DL)]))
+    n_rows = m if geodesic_solver is not None else min(m, _auto_anchors(nc, m) if n_anchors is None else n_anchors)
+    sparse_rows = n_rows < m
+    if not sparse_rows:
+        rows = solver if geodesic_solver is None else geodesic_solver(Vg, Fg)
+        D = rows.distances(landmarks, out_dtype=np.float32, progress=subprogress(progress, 0.12, 0.8))
+        Dv = D[:, :nc]  # a view: virtual vertices are the last columns
+        DL = np.asarray(Dv[:, landmarks], dtype=np.float64)
+        DL = 0.5 * (DL + DL.T)
+        np.fill_diagonal(DL, 0.0)
+        if not np.all(np.isfinite(DL)):  # cannot happen on one component; guard the algebra
+            DL = np.where(np.isfinite(DL), DL, np.nanmax(DL[np.isfinite(DL)]))
+        known = None
+    else:
+        # anchors: the first n_rows landmarks (an FPS prefix, itself well spread) get full rows
+        D = solver.distances(landmarks[:n_rows], out_dtype=np.float32, progress=subprogress(progress, 0.12, 0.6))
+        Dv = D[:, :nc]
+        bound = _BOUND_RADII * float(radius[-1]) * (1.0 + constraint_tol)
+        indptr, verts, dists = solver.bounded_distances(
+            landmarks[n_rows:], bound, progress=subprogress(progress, 0.6, 0.8)
+        )
+        DL_nan = _sparse_landmark_matrix(Dv, landmarks, indptr, verts, dists, len(Vg))
+        known = np.isfinite(DL_nan)
+        np.fill_diagonal(known, False)
+        DL = np.where(known, DL_nan, 0.0)
+    timings["distances"] = time.perf_counter() - t
 
     # -- classical scaling, topological constraint, SMACOF -------------------
     t = time.perf_counter()
-    X0 = classical_scaling(DL, 2)
+    if not sparse_rows:
+        X0 = classical_scaling(DL, 2)
+    else:  # anchors by classical scaling, the other landmarks by the landmark-MDS formula
+        Xa = classical_scaling(DL[:n_rows, :n_rows], 2)
+        X0 = interpolate(DL[:n_rows, :n_rows], Xa, DL[:n_rows], refine=False)
     timings["classical"] = time.perf_counter() - t
     t = time.perf_counter()
-    weights = None
+    weights = None if known is None else known.astype(np.float64)
     n_pairs = m * (m - 1) // 2
     n_pairs_dropped = 0
     constraint_fallback = False
-    spacing = float(np.median(np.where(np.eye(m, dtype=bool), np.inf, DL).min(axis=1)))
+    DL_inf = np.where(np.eye(m, dtype=bool) | (False if known is None else ~known), np.inf, DL)
+    spacing = float(np.median(DL_inf.min(axis=1)))
     boundary = np.unique(np.concatenate(open_loops)) if open_loops else np.empty(0, np.int64)
     if constrained and len(boundary):
-        keep = _kept_pairs(Dv[:, boundary], DL, float(radius[-1]), constraint_tol)
-        n_pairs_dropped = n_pairs - int(np.count_nonzero(np.triu(keep, 1)))
+        if not sparse_rows:
+            Db = Dv[:, boundary]
+        else:
+            bidx = np.full(len(Vg), -1, np.int64)
+            bidx[boundary] = np.arange(len(boundary))
+            Al = np.ascontiguousarray(Dv[:, landmarks].T, dtype=np.float64)
+            Ab = np.ascontiguousarray(Dv[:, boundary].T, dtype=np.float64)
+            Db = np.empty((m, len(boundary)))
+            _boundary_rows_estimate(Al, Ab, np.ascontiguousarray(Dv[:, boundary], dtype=np.float64), bidx,
+                                    indptr, verts, dists, bound, Db)
+        keep = _kept_pairs(Db, DL, float(radius[-1]), constraint_tol)
+        if known is not None:
+            keep &= known
+        n_known = n_pairs if known is None else int(np.count_nonzero(np.triu(known, 1)))
+        n_pairs_dropped = n_known - int(np.count_nonzero(np.triu(keep, 1)))
         if n_pairs_dropped:
             if connected_components(sp.csr_matrix(keep), directed=False)[0] == 1:
                 weights = keep.astype(np.float64)
@@ -812,7 +1001,19 @@ def flatten(
 
     # -- interpolation of every vertex ---------------------------------------
     t = time.perf_counter()
-    uv_comp = interpolate(DL, U, Dv, refine=refine_interpolation, n_neighbors=n_neighbors)
+    if not sparse_rows:
+        uv_comp = interpolate(DL, U, Dv, refine=refine_interpolation, n_neighbors=n_neighbors)
+    else:
+        k = min(n_neighbors, m)
+        seed_d, seed_i = _seed_nearest(indptr, verts, dists, n_rows, nc, k)
+        Ua = U[:n_rows]
+        centre = Ua.mean(axis=0)
+        P = np.ascontiguousarray(np.linalg.pinv(Ua - centre))
+        Daa = DL[:n_rows, :n_rows]
+        uv_comp = np.empty((nc, 2))
+        _interpolate_kernel(Dv, P, (Daa * Daa).mean(axis=0), centre, U, np.arange(n_rows), seed_d, seed_i, k,
+                            20 if refine_interpolation else 0, max(spacing / 10.0, np.finfo(float).tiny),
+                            uv_comp)
     check = uv_comp[landmarks]
     interp_err = float(np.linalg.norm(check - U, axis=1).max() / spacing) if spacing > 0 else 0.0
     uv_comp[landmarks] = U

@@ -6,6 +6,7 @@ been validated (see :func:`regrid._checks.check_mesh`) and never modify them.
 
 import numpy as np
 import scipy.sparse as sp
+from numba import njit
 from scipy.sparse.csgraph import connected_components as _cc
 
 __all__ = [
@@ -25,7 +26,13 @@ __all__ = [
     "submesh",
     "umbrella_smooth",
     "taubin_smooth",
+    "SMOOTHING_FRACTION",
+    "smoothing_steps",
 ]
+
+#: Default smoothing radius of the base/detail split, relative to the square
+#: root of the surface area (see :func:`smoothing_steps`).
+SMOOTHING_FRACTION = 0.04
 
 
 def edges(F):
@@ -41,22 +48,54 @@ def _edge_keys(E, n):
     return lo * n + hi
 
 
+def _sorted_unique(keys):
+    """Sorted distinct values of an int array (sort + neighbour compare; faster than ``np.unique``)."""
+    keys = np.sort(keys)
+    if len(keys) == 0:
+        return keys
+    return keys[np.r_[True, keys[1:] != keys[:-1]]]
+
+
 def unique_edges(F):
     """(e, 2) undirected edges, each once, with ``e[:, 0] < e[:, 1]``, sorted."""
-    E = edges(F)
-    E = E[E[:, 0] != E[:, 1]]
-    n = int(E.max()) + 1 if len(E) else 1
-    keys = np.unique(_edge_keys(E, n))
-    return np.stack([keys // n, keys % n], axis=1)
+    F = np.asarray(F)
+    if F.size == 0:
+        return np.empty((0, 2), np.int64)
+    G = F[:, [1, 2, 0]]
+    lo = np.minimum(F, G).astype(np.int64).ravel()
+    hi = np.maximum(F, G).astype(np.int64).ravel()
+    # (lo << 32) | hi orders like (lo, hi) and unpacks with bit operations
+    keys = _sorted_unique(((lo << 32) | hi)[lo != hi])
+    return np.stack([keys >> 32, keys & 0xFFFFFFFF], axis=1)
+
+
+@njit(cache=True)
+def _adjacency_csr(lo, hi, n):
+    """CSR pattern of the symmetric adjacency of sorted unique edges (lo < hi), rows sorted."""
+    indptr = np.zeros(n + 1, np.int64)
+    for k in range(lo.shape[0]):
+        indptr[lo[k] + 1] += 1
+        indptr[hi[k] + 1] += 1
+    for v in range(n):
+        indptr[v + 1] += indptr[v]
+    fill = indptr[:-1].copy()
+    indices = np.empty(indptr[n], np.int32)
+    # row h first gets its smaller neighbours (ascending, edges are sorted by lo) ...
+    for k in range(lo.shape[0]):
+        indices[fill[hi[k]]] = lo[k]
+        fill[hi[k]] += 1
+    # ... then its larger ones (ascending within each lo)
+    for k in range(lo.shape[0]):
+        indices[fill[lo[k]]] = hi[k]
+        fill[lo[k]] += 1
+    return indptr, indices
 
 
 def vertex_adjacency(F, n_vertices):
     """Symmetric (n, n) CSR matrix with 1 where two vertices share an edge."""
     E = unique_edges(F)
-    data = np.ones(2 * len(E))
-    rows = np.concatenate([E[:, 0], E[:, 1]])
-    cols = np.concatenate([E[:, 1], E[:, 0]])
-    return sp.csr_matrix((data, (rows, cols)), shape=(n_vertices, n_vertices))
+    indptr, indices = _adjacency_csr(E[:, 0], E[:, 1], int(n_vertices))
+    return sp.csr_matrix((np.ones(len(indices)), indices, indptr), shape=(n_vertices, n_vertices))
 
 
 def face_normals(V, F, *, normalize=True):
@@ -109,8 +148,17 @@ def boundary_edges(F):
     """(b, 2) directed boundary half-edges: undirected edges used by exactly one face."""
     H = edges(F)
     n = int(H.max()) + 1 if len(H) else 1
-    _, inverse, counts = np.unique(_edge_keys(H, n), return_inverse=True, return_counts=True)
-    return H[counts[inverse.ravel()] == 1]
+    keys = _edge_keys(H, n)
+    order = np.argsort(keys, kind="stable")
+    ks = keys[order]
+    single = np.ones(len(ks), bool)  # key differs from both sorted neighbours
+    if len(ks) > 1:
+        same = ks[1:] == ks[:-1]
+        single[1:] &= ~same
+        single[:-1] &= ~same
+    keep = np.zeros(len(H), bool)
+    keep[order[single]] = True
+    return H[keep]
 
 
 def boundary_loops(F):
@@ -232,3 +280,27 @@ def taubin_smooth(V, F, n_steps, *, lam=0.5, mu=-0.53):
         X[has] += lam * (M @ X - X)[has]
         X[has] += mu * (M @ X - X)[has]
     return X
+
+
+def smoothing_steps(V, F, *, fraction=SMOOTHING_FRACTION):
+    """Umbrella steps whose smoothing radius is ``fraction * sqrt(area)``.
+
+    Returns ``round(2 * (fraction * sqrt(area) / h) ** 2)`` with ``h`` the
+    mean edge length, clipped to ``[4, 2000]``.
+
+    One umbrella step (paper eq. 4) replaces a vertex by the mean of its
+    neighbours: a step of a random walk on the edge graph, whose displacement
+    has per-axis variance ``~ h**2 / 2`` in the tangent plane. ``s`` steps
+    therefore act as a Gaussian filter of standard deviation
+    ``r = h * sqrt(s / 2)`` (a diffusion), hence ``s = 2 (r / h)**2``. The
+    radius is a fixed fraction of the surface size, so the count does not
+    depend on the mesh resolution: a 50K-vertex sheet of side ``L`` has
+    ``L / h ~ 210`` and gets ``r = 0.04 L`` (8.4 edges, ~140 steps); the same
+    sheet at 12K vertices gets the same ``r`` with ~35 steps.
+    """
+    area = float(face_areas(V, F).sum())
+    h = mean_edge_length(V, F)
+    if not (area > 0 and h > 0):
+        return 4
+    r = fraction * np.sqrt(area)
+    return int(np.clip(np.round(2.0 * (r / h) ** 2), 4, 2000))

@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import pytest
 
+from regrid import synthetic
 from regrid.filters import REGISTRY, io
 from regrid.filters.cli import build_parser, main
 
@@ -203,16 +204,17 @@ def test_shipped_detect_script(detected, tmp_path):
     assert [s["kind"] for s in rep["steps"]] == ["meshlab", "meshlab", "regrid"]
 
 
-def test_shipped_noisy_script(square_mesh, tmp_path):
-    path, shape = square_mesh
-    rng = np.random.default_rng(20100726)
-    # scanner-like noise: 0.15 mm normal noise, 15 % of the 1 mm bump elevation (synthetic.make docs)
-    V = shape.V + rng.normal(0, 0.15, shape.V.shape)
-    io.write_ply(tmp_path / "n.ply", V, shape.F)
+def test_shipped_noisy_script(tmp_path):
+    # the noise level: normal noise with std 0.7 x the bump elevation
+    shape = synthetic.make("gaussian_noise", n_vertices=30_000)
+    io.write_ply(tmp_path / "n.ply", shape.V, shape.F)
     assert main(["run", os.path.join(SCRIPTS, "detect_noisy.mlx"), str(tmp_path / "n.ply"),
-                 "-o", str(tmp_path / "o.ply"), "--quiet"]) == 0
+                 "-o", str(tmp_path / "o.ply"), "--report", str(tmp_path / "r.json"), "--quiet"]) == 0
     labels = io.read_mesh(tmp_path / "o.ply").attributes["label"]
-    assert len(np.unique(labels[labels > 0])) >= len(shape.truth()["nodes_flat"]) // 2
+    # header: at least 80 % of the true bumps labelled, the lattice within 5 %
+    assert len(np.unique(labels[labels > 0])) >= 0.8 * len(shape.nodes_flat)
+    grid = json.loads((tmp_path / "r.json").read_text())["grids"][0]
+    np.testing.assert_allclose(sorted(grid["generator_lengths"]), [10.0, 10.0], rtol=0.05)
 
 
 def test_shipped_clean_resample_script(tmp_path, plate):
