@@ -13,6 +13,13 @@ This is the only package of regrid that imports pymeshlab.
 """
 
 from ._declare import REGISTRY, Absolute, Category, get_filter
+from .applications import (
+    compute_structural_correspondence,
+    meshing_complete_scan,
+    meshing_regularize_elements,
+    meshing_substitute_elements,
+    meshing_super_resolution,
+)
 from .errors import FilterError, InputFileError, ScriptError
 from .regularity import (
     compute_intrinsic_flattening,
@@ -39,6 +46,11 @@ __all__ = [
     "compute_structure_labels",
     "compute_regularity_labels_per_vertex",
     "meshing_prepare_scan",
+    "meshing_regularize_elements",
+    "meshing_substitute_elements",
+    "meshing_complete_scan",
+    "meshing_super_resolution",
+    "compute_structural_correspondence",
 ]
 
 

@@ -14,11 +14,11 @@ import traceback
 
 import numpy as np
 
-from regrid.errors import InvalidMeshError, InvalidParameterError, RegridError
+from regrid.errors import InvalidMeshError, InvalidParameterError
 
-from . import io
+from . import applications, io
 from ._declare import REGISTRY, Bool, Enum, Percentage
-from .errors import FilterError, InputFileError, ScriptError
+from .errors import InputFileError, ScriptError
 
 __all__ = ["main", "build_parser", "ProgressBar"]
 
@@ -370,6 +370,120 @@ def cmd_batch(args):
                            values=values, prepare_values=prep, quiet=args.quiet, debug=args.debug)
 
 
+# ------------------------------------------------------- application commands
+#: Application subcommands (paper section 4) -> their filter declaration.
+APPLICATIONS = {
+    "regularise": "meshing_regularize_elements",
+    "substitute": "meshing_substitute_elements",
+    "complete": "meshing_complete_scan",
+    "superres": "meshing_super_resolution",
+    "correspond": "compute_structural_correspondence",
+}
+_APP_HELP = {
+    "regularise": "Replace every element by the consensus element (conceal irregularities).",
+    "substitute": "Replace every element by another (mesh file, height image or stamp:KIND).",
+    "complete": "Close the holes of a scan (MeshLab) and heal them by consensus transfer along the grid.",
+    "superres": "Super-resolve a coarse scan with a high-resolution element.",
+    "correspond": "Dense structural correspondence between two meshes with equivalent lattices.",
+}
+
+
+def cmd_application(args):
+    """``regularise``, ``substitute``, ``complete``, ``superres``, ``correspond``: one filter, PLY out."""
+    from . import meshset
+
+    fdef = REGISTRY[APPLICATIONS[args.command]]
+    values = _filter_values(args, fdef, skip=("element",))
+    if "element" in fdef.param_map:
+        values = fdef.check_params({**values, "element": args.element})
+        applications._check_element_spec(values["element"], fdef.name)
+    io.check_output_path(args.output, (".ply",), "output mesh")
+    if args.report:
+        io.check_output_path(args.report, (".json",), "report")
+    if args.figure:
+        io.check_output_path(args.figure, FIGURE_EXTENSIONS, "figure")
+    ms, mesh = io.load_meshset(args.input)
+    inputs = {"path": os.fspath(args.input), "vertices": len(mesh.V), "faces": len(mesh.F)}
+    if args.command == "correspond":
+        target, tmesh = io.load_meshset(args.target)
+        source_id = ms.current_mesh_id()
+        t = target.current_mesh()
+        tdata = meshset.current_vertex_data(target)
+        meshset.add_mesh(ms, tmesh.V, tmesh.F, name=t.label(), attributes=tdata["attributes"])
+        values = fdef.check_params({**values, "target_layer": ms.current_mesh_id()})
+        ms.set_current_mesh(source_id)
+        inputs["target"] = {"path": os.fspath(args.target), "vertices": len(tmesh.V), "faces": len(tmesh.F)}
+    bar = ProgressBar(quiet=args.quiet)
+    try:
+        res = meshset.run_filter(ms, fdef, values, progress=bar)
+    finally:
+        bar.close()
+    state = applications.last_application()
+    if args.command == "correspond":
+        _write_ply_with_corr(args.output, ms, state["extra"]["correspondence"].corr, ascii=args.ascii)
+    else:
+        _write_meshset_ply(args.output, ms, ascii=args.ascii)
+    if args.report:
+        io.write_json(args.report, {"version": REPORT_VERSION, "filter": fdef.name, "input": inputs,
+                                    "parameters": {k: _jsonable(v) for k, v in values.items()}, "result": res})
+    if args.figure:
+        _write_application_figure(args.figure, state, title=f"{args.command}: {os.path.basename(args.input)}")
+    _status(args, f"{args.command}: {os.path.basename(args.input)} -> {args.output}")
+    return 0
+
+
+def _write_ply_with_corr(path, ms, corr, *, ascii=False):
+    """The source mesh as a labelled PLY plus the per-vertex int32 property ``corr``."""
+    import numpy.lib.recfunctions as rfn
+    import plyfile
+
+    with io.atomic_path(path) as tmp:
+        _write_meshset_ply(tmp, ms, ascii=ascii)
+        ply = plyfile.PlyData.read(tmp)
+        vert = rfn.append_fields(ply["vertex"].data, "corr", np.asarray(corr, dtype=np.int32), usemask=False)
+        elements = [plyfile.PlyElement.describe(vert, "vertex")] + [e for e in ply.elements if e.name != "vertex"]
+        plyfile.PlyData(elements, text=bool(ascii), comments=list(ply.comments)).write(tmp)
+
+
+def _write_application_figure(path, state, *, title):
+    fig = applications.application_figure(state, title=title)
+    try:
+        with io.atomic_path(path) as tmp:
+            fig.savefig(tmp, format=os.path.splitext(path)[1][1:].lower(), dpi=110)
+    finally:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+
+
+def _add_application_parsers(sub):
+    for cmd, name in APPLICATIONS.items():
+        fdef = REGISTRY[name]
+        a = sub.add_parser(cmd, help=_APP_HELP[cmd], description=f"{fdef.label}. {fdef.description}")
+        a.add_argument("input", metavar="A" if cmd == "correspond" else "INPUT",
+                       help="Source mesh file (.ply, .obj, .stl, .off)." if cmd == "correspond"
+                       else "Mesh file (.ply, .obj, .stl, .off).")
+        if cmd == "correspond":
+            a.add_argument("target", metavar="B", help="Target mesh file with an equivalent lattice.")
+        out = "A_CORR.ply" if cmd == "correspond" else "OUTPUT.ply"
+        a.add_argument("-o", "--output", required=True, metavar=out,
+                       help="PLY to write" + (" (the source with a per-vertex int32 'corr': target vertex, -1 none)."
+                                              if cmd == "correspond" else "."))
+        a.add_argument("--report", metavar="MATCHES.json" if cmd == "correspond" else "REPORT.json",
+                       help="Write the JSON report" + (" (lattice match and matched nodes)." if cmd == "correspond"
+                                                       else " (the filter's result and the grid)."))
+        a.add_argument("--figure", metavar="FIGURE.png", help="Write a before/after figure.")
+        a.add_argument("--ascii", action="store_true", help="Write an ASCII PLY (default binary).")
+        skip = ("target_layer",)
+        if "element" in fdef.param_map:
+            p = fdef.param_map["element"]
+            a.add_argument("--element", required=True, metavar="ELEMENT", help=p.help)
+            skip += ("element",)
+        _add_filter_options(a, fdef, skip=skip)
+        _common(a)
+        a.set_defaults(func=cmd_application)
+
+
 # ------------------------------------------------------------------- parser
 def build_parser():
     """The argparse parser of ``regrid`` (subcommands and filter options from REGISTRY)."""
@@ -472,6 +586,8 @@ def build_parser():
     _add_filter_options(e, REGISTRY[PREPARE], group_title="--prepare parameters")
     _common(e)
     e.set_defaults(func=cmd_export_mlx)
+
+    _add_application_parsers(sub)
     return p
 
 

@@ -28,7 +28,7 @@ __all__ = [
 ]
 
 #: Custom per-vertex scalar attributes regrid writes (kept across rebuilds).
-ATTRIBUTES = ("label", "grid", "u", "v", "descriptor")
+ATTRIBUTES = ("label", "grid", "u", "v", "descriptor", "corr", "filled")
 
 
 def _layer_name(ms):
@@ -114,7 +114,11 @@ def _snapshot(ms):
     return snap
 
 
-def _replace_current(ms, snap):
+def replace_current_mesh(ms, snap):
+    """Rebuild the current mesh of ``ms`` from a snapshot dict (V, F, normals,
+    color, quality, name, attributes), keeping the layer order and the other
+    layers' regrid attributes. pymeshlab has no setters for colour, quality or
+    an existing custom attribute, so every write-back goes through this."""
     n = len(snap["V"])
     kwargs = {"vertex_matrix": snap["V"], "face_matrix": snap["F"]}
     if snap["normals"] is not None and snap["normals"].shape == (n, 3):
@@ -126,7 +130,7 @@ def _replace_current(ms, snap):
     mesh = pymeshlab.Mesh(**kwargs)
     for a, values in snap["attributes"].items():
         mesh.add_vertex_custom_scalar_attribute(np.asarray(values, dtype=np.float64), a)
-    ids = _mesh_ids(ms)
+    ids = mesh_ids(ms)
     cur = ms.current_mesh_id()
     # Re-add every layer in order so the rebuilt one keeps its position.
     layers = []
@@ -145,7 +149,8 @@ def _replace_current(ms, snap):
         ms.add_mesh(c, mesh_name=name, set_as_current=(ids[k] == cur))
 
 
-def _mesh_ids(ms):
+def mesh_ids(ms):
+    """Ids of the layers of ``ms``, in order."""
     ids, i = [], 0
     while len(ids) < ms.mesh_number():
         if ms.mesh_id_exists(i):
@@ -197,14 +202,14 @@ def set_vertex_attributes(ms, attributes, *, quality=None, colors=None):
     if colors is not None:
         colors = np.asarray(colors)
         snap["color"] = colors / 255.0 if colors.dtype == np.uint8 else colors.astype(np.float64)
-    _replace_current(ms, snap)
+    replace_current_mesh(ms, snap)
 
 
 def clear_vertex_attributes(ms):
     """Drop regrid's custom attributes from the current mesh (after resampling made them stale)."""
     snap = _snapshot(ms)
     snap["attributes"] = {}
-    _replace_current(ms, snap)
+    replace_current_mesh(ms, snap)
 
 
 def current_vertex_data(ms):

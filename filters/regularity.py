@@ -16,7 +16,7 @@ from regrid.mesh import connected_components, face_areas, mean_edge_length
 from regrid.result import Flattening, summary
 
 from . import meshset
-from ._declare import Absolute, Bool, Category, Enum, Float, Int, Percentage, filter_def
+from ._declare import Bool, Category, Enum, Float, Int, Percentage, filter_def
 from .errors import FilterError
 
 __all__ = [

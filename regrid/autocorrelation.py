@@ -286,7 +286,6 @@ def find_generators(accumulation, *, n_candidates=10, min_length=2.5, min_peaks=
     progress = as_progress(progress)
     ps = float(accumulation.pixel_size)
     S = accumulation.image.shape[0]
-    c = S // 2
     nan = np.full((2, 2), np.nan)
 
     def fail(reason, conf=0.0, polar=None, info=None):

@@ -1,6 +1,14 @@
 """Exceptions and warnings raised by regrid."""
 
-__all__ = ["RegridError", "InvalidMeshError", "InvalidParameterError", "RegridWarning"]
+__all__ = [
+    "RegridError",
+    "InvalidMeshError",
+    "InvalidParameterError",
+    "RegridWarning",
+    "NoGridError",
+    "IncompatibleLatticesError",
+    "InvalidElementError",
+]
 
 
 class RegridError(Exception):
@@ -21,3 +29,15 @@ class InvalidParameterError(RegridError, ValueError, TypeError):
 
 class RegridWarning(UserWarning):
     """Degraded but usable input (e.g. components dropped from the flattening)."""
+
+
+class NoGridError(RegridError):
+    """The structure holds no detected grid (or no validated node) for an application to work on."""
+
+
+class IncompatibleLatticesError(RegridError):
+    """Two lattices are not equivalent (no unimodular change of basis relates them)."""
+
+
+class InvalidElementError(RegridError, ValueError):
+    """A structural element is unusable (wrong shape, non-finite heights, no usable samples)."""

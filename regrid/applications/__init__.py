@@ -1,0 +1,80 @@
+"""Applications of detected regularity (paper section 4).
+
+- :mod:`.decomposition`: base/detail decomposition over a detected lattice,
+  the consensus element, built-in and image elements (the shared base of the
+  applications);
+- :mod:`.detail_substitution`: substitute every element, or regularise to the
+  consensus element (fig. 7);
+- :mod:`.scan_completion`: heal the filled holes of a scan by consensus
+  transfer along the grid (fig. 8);
+- :mod:`.super_resolution`: apply a high-resolution element to a coarse scan
+  (fig. 7);
+- :mod:`.correspondence`: structural correspondence between two shapes with
+  equivalent lattices (fig. 9).
+
+Every function takes the mesh arrays and a detection
+(:class:`regrid.result.RegularityResult`, or a :class:`LatticeFrame`) and
+returns new arrays; files and pymeshlab are the filter layer's business
+(:mod:`regrid.filters.applications`).
+"""
+
+from ..errors import IncompatibleLatticesError, InvalidElementError, NoGridError
+from .correspondence import (
+    Correspondence,
+    LatticeMatch,
+    correspondence_figure,
+    lattice_symmetries,
+    match_lattices,
+    structural_correspondence,
+)
+from .decomposition import (
+    STAMPS,
+    Decomposition,
+    Element,
+    LatticeFrame,
+    decompose,
+    evaluate_element,
+    image_element,
+    lattice_coordinates,
+    lattice_frame,
+    lattice_to_uv,
+    point_to_surface_distance,
+    sample_surface,
+    stamp_element,
+)
+from .detail_substitution import DetailSubstitution, regularize_detail, substitute_detail
+from .scan_completion import ScanCompletion, complete_scan, refine_filled
+from .super_resolution import SuperResolution, super_resolve
+
+__all__ = [
+    "NoGridError",
+    "IncompatibleLatticesError",
+    "InvalidElementError",
+    "LatticeFrame",
+    "Element",
+    "Decomposition",
+    "STAMPS",
+    "lattice_frame",
+    "lattice_coordinates",
+    "lattice_to_uv",
+    "decompose",
+    "evaluate_element",
+    "stamp_element",
+    "image_element",
+    "point_to_surface_distance",
+    "sample_surface",
+    "DetailSubstitution",
+    "substitute_detail",
+    "regularize_detail",
+    "ScanCompletion",
+    "complete_scan",
+    "refine_filled",
+    "SuperResolution",
+    "super_resolve",
+    "LatticeMatch",
+    "Correspondence",
+    "match_lattices",
+    "structural_correspondence",
+    "lattice_symmetries",
+    "correspondence_figure",
+]

@@ -23,7 +23,6 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .. import _checks
-from ..mesh import unique_edges
 from .decomposition import (
     IncompatibleLatticesError,
     _extend_uv,

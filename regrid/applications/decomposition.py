@@ -38,12 +38,12 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.interpolate import LinearNDInterpolator
-from scipy.ndimage import map_coordinates
+from scipy.ndimage import binary_dilation, map_coordinates
 from scipy.spatial import cKDTree
 
 from .. import _checks
 from .._progress import as_progress
-from ..errors import InvalidParameterError, RegridError
+from ..errors import IncompatibleLatticesError, InvalidElementError, InvalidParameterError, NoGridError  # noqa: F401 (re-exported)
 from ..mesh import boundary_edges, mean_edge_length, taubin_smooth, unique_edges, vertex_normals
 
 __all__ = [
@@ -74,18 +74,6 @@ __all__ = [
 STAMPS = ("bump", "dimple", "cross", "ring")
 
 _METHODS = ("laplace", "bilaplace", "trilaplace")
-
-
-class NoGridError(RegridError):
-    """The structure holds no detected grid (or too few validated nodes) to work on."""
-
-
-class IncompatibleLatticesError(RegridError):
-    """Two lattices are not equivalent (no unimodular change of basis relates them)."""
-
-
-class InvalidElementError(RegridError, ValueError):
-    """An element is unusable (wrong shape, non-finite heights, no usable samples)."""
 
 
 # ---------------------------------------------------------------------------
@@ -521,7 +509,6 @@ def _solve_base(L, area, fixed, values, method, guide, border=None):
     of a linear function is not zero (boundary flux), so including those rows
     would bend planes.
     """
-    n = L.shape[0]
     free = ~fixed
     X = np.array(values, dtype=float)
     if not np.any(free):
@@ -707,6 +694,30 @@ def _node_shifts(detail, offset, node, use, element, n_nodes, max_shift=0.25):
     return shift
 
 
+def _off_support(element, offset, edge_length_uv, *, rel=0.01):
+    """(n,) bool: cell coordinates where the element is zero, one edge length from its support.
+
+    The support is where ``|heights| > rel * max|heights|``, dilated
+    (periodically) by one edge length of the mesh in cell samples.
+    """
+    H = np.abs(np.asarray(element.heights, dtype=float))
+    R = H.shape[0]
+    peak = H.max()
+    if peak <= 0:
+        return np.ones(len(offset), dtype=bool)
+    support = H > rel * peak
+    cell = float(np.linalg.norm(element.generators, axis=1).max())
+    k = int(np.ceil(edge_length_uv / (cell / R)))
+    if k > 0:
+        support = binary_dilation(np.pad(support, k, mode="wrap"), iterations=k)[k:-k, k:-k]
+    ok = np.all(np.isfinite(offset), axis=1)
+    out = np.zeros(len(offset), dtype=bool)
+    col = (offset[ok, 0] + 0.5) * R - 0.5
+    row = (offset[ok, 1] + 0.5) * R - 0.5
+    out[ok] = map_coordinates(support.astype(float), [row, col], order=0, mode="grid-wrap") < 0.5
+    return out
+
+
 def _fill_nan_periodic(H):
     H = np.array(H, dtype=float)
     bad = ~np.isfinite(H)
@@ -752,6 +763,7 @@ def decompose(
     exclude_per_vertex=None,
     resolution=None,
     align_nodes=True,
+    fix_off_element=True,
     progress=None,
 ):
     """Split a surface into a smooth base and normal detail over its lattice.
@@ -817,6 +829,7 @@ def decompose(
     method = _checks.check_choice(method, "method", caller, _METHODS)
     n_smooth = _checks.check_int(n_smooth, "n_smooth", caller, min=0)
     align_nodes = _checks.check_bool(align_nodes, "align_nodes", caller)
+    fix_off_element = _checks.check_bool(fix_off_element, "fix_off_element", caller)
     h = mean_edge_length(V, F)
     exclude = _check_mask(exclude_per_vertex, len(V), "exclude_per_vertex", caller)
     progress = as_progress(progress)
@@ -859,6 +872,20 @@ def decompose(
             alpha = lattice_coordinates(frame)
             cell, offset, node, in_lattice = _cell_geometry(frame, alpha)
             element = _consensus(detail, offset, node, ~exclude, frame, resolution, caller, interpolator)
+    if fix_off_element:
+        # Second base: grid lines plus every trusted in-cell vertex off the
+        # element's support, with the cells of the final (aligned) nodes.
+        progress(0.95, "base off the elements")
+        in_cell = (node >= 0) | (in_lattice & exclude)
+        off = (node >= 0) & ~exclude & _off_support(element, offset, h_uv)
+        grid_line = _grid_line_distance(frame, offset) <= band
+        fixed = ~exclude & (~in_cell | grid_line | border | off)
+        values = np.where((fixed & ~in_cell)[:, None], smooth, V)
+        base = _solve_base(L, area, fixed, values, method, smooth, border)
+        normals = _orient(vertex_normals(base, F), vertex_normals(V, F))
+        detail = np.einsum("ij,ij->i", V - base, normals)
+        interpolator = LinearNDInterpolator(uv, np.where(~exclude, detail, np.nan))
+        element = _consensus(detail, offset, node, ~exclude, frame, resolution, caller, interpolator)
     progress(1.0, "done")
     return Decomposition(
         base=base, normals=normals, detail=detail, alpha=alpha, cell=cell, offset=offset,

@@ -21,7 +21,7 @@ import numpy as np
 
 from .. import _checks
 from .._progress import as_progress, subprogress
-from .decomposition import Decomposition, _check_element, apply_element, decompose
+from .decomposition import Decomposition, _check_element, decompose, evaluate_element
 
 __all__ = ["DetailSubstitution", "substitute_detail", "regularize_detail"]
 
@@ -143,8 +143,14 @@ def regularize_detail(V, F, structure, *, method="bilaplace", band=None, progres
 
 
 def _apply(V, dec, element, progress):
-    changed = dec.node_per_vertex >= 0
-    X = apply_element(dec, element, changed)
-    V_new = np.where(changed[:, None], X, V)
+    # In a validated cell the vertex's own normal detail is replaced by the
+    # element's: ``V + normals * (E(offset) - detail)``. This is
+    # ``base + normals * E`` up to the tangential part of ``V - base``, which
+    # is kept, so a vertex where both the old and the new detail are zero
+    # (the grid lines, a fixed border) does not move.
+    changed = (dec.node_per_vertex >= 0) & np.all(np.isfinite(dec.offset), axis=1)
+    E = np.zeros(len(V))
+    E[changed] = evaluate_element(element, dec.offset[changed])
+    V_new = np.where(changed[:, None], V + dec.normals * (E - dec.detail)[:, None], V)
     progress(1.0, "done")
     return DetailSubstitution(V_new, changed, dec, element)

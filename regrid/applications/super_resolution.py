@@ -17,11 +17,13 @@ from .. import _checks
 from .._progress import as_progress, subprogress
 from .decomposition import (
     Decomposition,
+    _cell_sample_offsets,
     _check_element,
+    _node_shifts,
+    evaluate_element,
     _extend_uv,
     _make_frame,
     _uv_edge_length,
-    apply_element,
     as_lattice_frame,
     decompose,
     subdivide_midpoint,
@@ -56,7 +58,8 @@ class SuperResolution:
     info: dict = field(default_factory=dict)
 
 
-def super_resolve(V, F, structure, element, *, n_subdivisions=None, method="bilaplace", band=None, progress=None):
+def super_resolve(V, F, structure, element, *, n_subdivisions=None, method="bilaplace", band=None, register=True,
+                  progress=None):
     """Refine a coarse scan and apply a high-resolution element in every validated cell.
 
     Parameters
@@ -79,6 +82,13 @@ def super_resolve(V, F, structure, element, *, n_subdivisions=None, method="bila
     band : float, default=None
         Half-width (uv units) of the fixed strip around the grid lines; None
         is one mean edge length of the refined mesh.
+    register : bool, default=True
+        Align the element to the scan before applying it: a global shift in
+        the cell (periodic cross-correlation of the element with the scan's
+        own consensus element, sub-sample peak), then per cell a local
+        registration (Gauss-Newton least squares of the cell's detail against
+        the shifted element, at most a quarter cell). False applies the
+        element at the cell coordinates as they are.
     progress : callable, default=None
         ``progress(fraction, message)``.
 
@@ -101,6 +111,7 @@ def super_resolve(V, F, structure, element, *, n_subdivisions=None, method="bila
     frame = as_lattice_frame(structure, caller)
     if len(frame.uv) != len(V):
         _checks._fail("structure", caller, f"a detection of this mesh ({len(V)} vertices)", f"one of {len(frame.uv)} vertices")
+    register = _checks.check_bool(register, "register", caller)
     progress = as_progress(progress)
     uv = _extend_uv(V, F, frame.uv)
     if n_subdivisions is None:
@@ -115,8 +126,43 @@ def super_resolve(V, F, structure, element, *, n_subdivisions=None, method="bila
         V1, F1, (uv,), _ = subdivide_midpoint(V1, F1, (uv,))
     frame1 = _make_frame(uv, frame.generators, frame.origin, frame.node_ij, frame.node_uv, frame.validated, caller)
     dec = decompose(V1, F1, frame1, method=method, band=band, progress=subprogress(progress, 0.3, 0.95))
-    changed = dec.node_per_vertex >= 0
-    X = apply_element(dec, element, changed)
-    V_out = np.where(changed[:, None], X, V1)
+    changed = (dec.node_per_vertex >= 0) & np.all(np.isfinite(dec.offset), axis=1)
+    s = dec.offset
+    info = {}
+    if register:
+        progress(0.96, "registering the element")
+        # shifts are applied at evaluation (no resampling of the element, which would blur it)
+        delta = _global_shift(element, dec.element)
+        s = dec.offset + delta
+        local = _node_shifts(dec.detail, s, dec.node_per_vertex, changed, element, len(dec.info["frame"].node_ij))
+        s = s + np.where(changed[:, None], local[np.maximum(dec.node_per_vertex, 0)], 0.0)
+        info = {"global_shift": delta, "local_shift_max": float(np.abs(local).max(initial=0.0))}
+    E = np.zeros(len(V1))
+    E[changed] = evaluate_element(element, s[changed])
+    # replace the scan's own (coarse) detail by the element's, keeping the base
+    V_out = np.where(changed[:, None], V1 + dec.normals * (E - dec.detail)[:, None], V1)
     progress(1.0, "done")
-    return SuperResolution(V=V_out, F=F1, uv=uv, n_subdivisions=n_subdivisions, decomposition=dec)
+    return SuperResolution(V=V_out, F=F1, uv=uv, n_subdivisions=n_subdivisions, decomposition=dec, info=info)
+
+
+def _global_shift(element, reference):
+    """Cell-coordinate shift ``delta`` with ``element(s + delta) ~ reference(s)`` (periodic, sub-sample).
+
+    Both are sampled on the element's grid; the peak of their circular
+    cross-correlation is refined by a parabola through its neighbours.
+    """
+    R = element.resolution
+    A = np.asarray(element.heights, dtype=float)
+    B = evaluate_element(reference, _cell_sample_offsets(R)).reshape(R, R)
+    A = A - A.mean()
+    B = B - B.mean()
+    C = np.real(np.fft.ifft2(np.fft.fft2(A) * np.conj(np.fft.fft2(B))))
+    r, c = np.unravel_index(int(np.argmax(C)), C.shape)
+    def sub(m, p, q):
+        den = m - 2 * p + q
+        return 0.0 if abs(den) < 1e-300 else float(np.clip(0.5 * (m - q) / den, -0.5, 0.5))
+    dr = sub(C[(r - 1) % R, c], C[r, c], C[(r + 1) % R, c])
+    dc = sub(C[r, (c - 1) % R], C[r, c], C[r, (c + 1) % R])
+    shift = np.array([c + dc, r + dr], dtype=float)  # samples along s1 (columns), s2 (rows)
+    shift = (shift + R / 2) % R - R / 2
+    return shift / R

@@ -1,13 +1,11 @@
 """.mlx scripts: whole-script validation with file/step/line/param errors, the MeshLab names table."""
 
-import json
-import os
 
 import numpy as np
 import pymeshlab
 import pytest
 
-from regrid.filters import REGISTRY, meshset, mlx
+from regrid.filters import REGISTRY, mlx
 from regrid.filters.errors import ScriptError
 
 HEAD = '<!DOCTYPE FilterScript>\n<FilterScript>\n'

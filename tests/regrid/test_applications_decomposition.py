@@ -11,7 +11,6 @@ import pytest
 
 from regrid import synthetic
 from regrid.applications.decomposition import (
-    Element,
     InvalidElementError,
     LatticeFrame,
     NoGridError,
@@ -27,19 +26,7 @@ from regrid.applications.decomposition import (
 )
 from regrid.errors import InvalidParameterError
 from regrid.result import RegularityResult
-
-
-def truth_frame(shape):
-    """LatticeFrame from a synthetic shape's exact flat coordinates and nodes."""
-    G = np.asarray(shape.generators, float)
-    o = shape.nodes_flat[0]
-    ij = np.round((shape.nodes_flat - o) @ np.linalg.inv(G)).astype(np.int64)
-    return LatticeFrame(shape.flat.copy(), G, o, ij, shape.nodes_flat.copy(), np.ones(len(ij), bool))
-
-
-def true_detail(shape, V=None):
-    V = shape.V if V is None else V
-    return np.einsum("ij,ij->i", V - shape.base, shape.normals)
+from tests.regrid._app_helpers import true_detail, truth_frame
 
 
 @pytest.mark.parametrize("bend", ["flat", "sine_roll", "cone"])

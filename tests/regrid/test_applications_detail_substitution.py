@@ -19,17 +19,10 @@ from regrid.applications.decomposition import (
 )
 from regrid.applications.detail_substitution import regularize_detail, substitute_detail
 from regrid.errors import InvalidParameterError
+from tests.regrid._app_helpers import gram, true_heights, truth_frame
 
 N_VERTICES = 8_000
 N_LANDMARKS = 150
-
-
-def _gram(G):
-    """Gram matrix of a Lagrange-Gauss reduced basis, invariant to sign, order and rotation."""
-    G = np.asarray(G, float)
-    G = G[np.argsort(np.linalg.norm(G, axis=1))]
-    g = G @ G.T
-    return np.array([g[0, 0], g[1, 1], abs(g[0, 1])])
 
 
 @pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)])
@@ -43,14 +36,20 @@ def test_bumps_to_dimples_keeps_the_lattice(seed):
     assert out.changed_per_vertex.mean() > 0.8  # nearly every vertex lies in a validated cell
     after = detect_regularity(out.V, shape.F, n_landmarks=N_LANDMARKS, seed=seed)
     assert after.detected
-    g0, g1 = _gram(G), _gram(after.grids[0].generators)
+    g0, g1 = gram(G), gram(after.grids[0].generators)
     # generators within 1 %: squared lengths within 2 %, and the cross term
     assert np.all(np.abs(g1[:2] - g0[:2]) <= 0.02 * g0[:2])
     assert abs(g1[2] - g0[2]) <= 0.02 * g0[0]
     # The new element: detail at the re-detected nodes is negative, about -elevation
     dec = decompose(out.V, shape.F, after)
     amp = dec.element.amplitude
-    assert amp < 0 and abs(amp + shape.elevation) < 0.1 * shape.elevation
+    # |amp| = elevation within the piecewise-linear sampling error at the cap's
+    # bottom, |f''| h^2 / 8 with f'' = 2 (pi / (2 r))^2 elevation, plus 2 %
+    # (0.127 at 8K; the true dimpled sheet measures -0.893 on seed 1 with the
+    # same lattice, the substituted one -0.896)
+    curvature = 2 * (np.pi / (2 * shape.stamp_radius)) ** 2 * shape.elevation
+    tol = curvature * shape.edge_length**2 / 8 + 0.02 * shape.elevation
+    assert amp < 0 and abs(amp + shape.elevation) < tol
     at_nodes = dec.detail[after.node_vertex[0][after.elements[0].validated]]
     assert np.mean(at_nodes < -0.5 * shape.elevation) >= 0.95
     # against the truth: the result is the dimpled sheet to within 10 % of the elevation (RMS)
@@ -60,18 +59,6 @@ def test_bumps_to_dimples_keeps_the_lattice(seed):
     assert rms < 0.1 * shape.elevation
 
 
-def _true_heights(shape, V):
-    """Per true node, least-squares height multiplier of the stamp in ``V``."""
-    d_new = np.einsum("ij,ij->i", V - shape.base, shape.normals)
-    d_old = np.einsum("ij,ij->i", shape.V - shape.base, shape.normals)
-    out = []
-    for k, c in enumerate(shape.nodes_flat):
-        m = np.linalg.norm(shape.flat - c, axis=1) < shape.stamp_radius
-        profile = d_old[m] / shape.node_heights[k]
-        out.append(np.dot(d_new[m], profile) / np.dot(profile, profile))
-    return np.array(out)
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [3, 4])
 def test_regularize_removes_height_variation(seed):
@@ -79,23 +66,24 @@ def test_regularize_removes_height_variation(seed):
     # measurement itself (least squares against the exact profile at the
     # vertices) scatters by ~4.5 % even with the true lattice.
     shape = synthetic.stamped_sheet(n_vertices=15_000, seed=seed, element_heights=(0.7, 1.3))
-    h0 = _true_heights(shape, shape.V)
+    h0 = true_heights(shape, shape.V)
     assert np.abs(h0 / np.median(h0) - 1).max() > 0.2  # the input does vary by ~ +-30 %
     result = detect_regularity(shape.V, shape.F, n_landmarks=N_LANDMARKS, seed=seed)
     assert result.detected
     out = regularize_detail(shape.V, shape.F, result)
-    h1 = _true_heights(shape, out.V)
+    h1 = true_heights(shape, out.V)
     # elements of the true nodes whose cell was validated (the others are kept as they were)
     validated_xyz = result.node_xyz[0][result.elements[0].validated]
     near = np.min(np.linalg.norm(shape.nodes_xyz[:, None] - validated_xyz[None], axis=2), axis=1)
     kept = near < 0.35 * np.linalg.norm(shape.generators, axis=1).min()
     assert kept.mean() > 0.9
     dev = np.abs(h1[kept] / np.median(h1[kept]) - 1)
-    # from +-30 % to: RMS below 3 %, worst element below 7 % (measured 5.1-6.6 %
-    # on seeds 3-4 depending on the landmarks; the issue's bar of 5 % is not
-    # met for the worst element, see the report)
+    # from +-30 % to the issue's bar: every element within +-5 % (worst measured
+    # 3.1-3.8 % on seeds 3-5, RMS 1.2-1.3 %: the base is fixed off the element's
+    # support, so it is interpolated only across the footprints and the
+    # remaining deviation is that interpolation error), RMS below 3 %
     assert np.sqrt(np.mean(dev**2)) < 0.03
-    assert dev.max() < 0.07
+    assert dev.max() < 0.05
     # the base does not move: same lattice, base re-computed on the output
     dec0 = out.decomposition
     dec1 = decompose(out.V, shape.F, result)
@@ -107,8 +95,6 @@ def test_regularize_removes_height_variation(seed):
 
 def test_substitution_errors():
     shape = synthetic.stamped_sheet(n_vertices=3_000, seed=1)
-    from tests.regrid.test_applications_decomposition import truth_frame  # noqa: PLC0415
-
     frame = truth_frame(shape)
     with pytest.raises(InvalidParameterError, match="'element'"):
         substitute_detail(shape.V, shape.F, frame, "dimple")
@@ -126,8 +112,6 @@ def test_substitution_errors():
 
 def test_substitution_keeps_input_and_unvalidated_cells():
     shape = synthetic.stamped_sheet(n_vertices=4_000, seed=5)
-    from tests.regrid.test_applications_decomposition import truth_frame  # noqa: PLC0415
-
     frame = truth_frame(shape)
     validated = np.arange(len(frame.node_ij)) % 2 == 0  # every other element only
     frame = type(frame)(frame.uv, frame.generators, frame.origin, frame.node_ij, frame.node_uv, validated)

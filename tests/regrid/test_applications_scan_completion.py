@@ -11,52 +11,13 @@ import numpy as np
 import pytest
 
 from regrid import detect_regularity, synthetic
-from regrid.applications.decomposition import point_to_surface_distance, sample_surface
 from regrid.applications.scan_completion import complete_scan, refine_filled
 from regrid.errors import InvalidParameterError
-from regrid.mesh import boundary_loops, submesh
+from regrid.mesh import boundary_loops
+from tests.regrid._app_helpers import cut_holes, rms_to, truth_frame
 
-pymeshlab = pytest.importorskip("pymeshlab")
-
-
-def cut_holes(shape, *, fraction=0.2, n_holes=4, seed=0):
-    """Remove ``n_holes`` discs (flat coordinates) totalling ``fraction`` of the area."""
-    rng = np.random.default_rng(seed)
-    W, H = shape.flat.max(axis=0)
-    spacing = np.linalg.norm(shape.generators, axis=1).min()
-    r = np.sqrt(W * H * fraction / n_holes / np.pi)
-    centres = []
-    while len(centres) < n_holes:
-        c = rng.uniform(r + spacing, [W - r - spacing, H - r - spacing])
-        if all(np.linalg.norm(c - o) > 2 * r + 0.5 * spacing for o in centres):
-            centres.append(c)
-    keep = np.ones(len(shape.V), bool)
-    for c in centres:
-        keep &= np.linalg.norm(shape.flat - c, axis=1) > r
-    V, F, _ = submesh(shape.V, shape.F, keep)
-    return V, F, r
-
-
-def pymeshlab_fill(V, F, *, edge_length=None):
-    """Close every hole but the outer border; mask = vertices of the new faces."""
-    ms = pymeshlab.MeshSet()
-    ms.add_mesh(pymeshlab.Mesh(V, F))
-    extra = {}
-    if edge_length is not None:
-        extra = {"refinehole": True, "refineholeedgelen": pymeshlab.PureValue(edge_length)}
-    ms.meshing_close_holes(maxholesize=len(boundary_loops(F)[0]) - 1, selfintersection=False, **extra)
-    m = ms.current_mesh()
-    V2, F2 = m.vertex_matrix().copy(), m.face_matrix().astype(np.int64)
-    new_faces = m.face_selection_array().astype(bool)
-    filled = np.zeros(len(V2), bool)
-    filled[F2[new_faces].ravel()] = True
-    filled[len(V):] = True
-    return V2, F2, filled, new_faces
-
-
-def rms_to(intact, V, F, face_mask, n=20_000):
-    d = point_to_surface_distance(sample_surface(V, F, n, face_mask=face_mask, seed=1), intact.V, intact.F)
-    return float(np.sqrt(np.mean(d**2)))
+pytest.importorskip("pymeshlab")
+from regrid.filters.applications import close_holes  # noqa: E402  (the filter layer's MeshLab fill)
 
 
 @pytest.mark.parametrize(
@@ -67,7 +28,7 @@ def test_completion_beats_smooth_fill(seed, refine_in_pymeshlab):
     intact = synthetic.stamped_sheet(n_vertices=12_000, seed=seed)
     V, F, r = cut_holes(intact, seed=seed)
     assert r > 2 * intact.stamp_radius  # each hole swallows at least one whole element
-    V2, F2, filled, new_faces = pymeshlab_fill(V, F, edge_length=intact.edge_length if refine_in_pymeshlab else None)
+    V2, F2, filled, new_faces = close_holes(V, F, edge_length=intact.edge_length if refine_in_pymeshlab else None)
     assert len(boundary_loops(F2)) == 1  # only the outer border is left
     if refine_in_pymeshlab:
         result = detect_regularity(V2, F2, n_landmarks=150, seed=seed)
@@ -94,7 +55,7 @@ def test_completion_beats_smooth_fill(seed, refine_in_pymeshlab):
 def test_refine_filled_reaches_edge_length_with_good_triangles():
     intact = synthetic.stamped_sheet(n_vertices=5_000, seed=4, bend="flat")
     V, F, _ = cut_holes(intact, fraction=0.1, n_holes=2, seed=4)
-    V2, F2, filled, _ = pymeshlab_fill(V, F)
+    V2, F2, filled, _ = close_holes(V, F)
     uv = V2[:, :2]  # flat sheet: xy is a valid flattening
     V3, F3, filled3, uv3 = refine_filled(V2, F2, filled, uv, edge_length=intact.edge_length)
     fm = filled3[F3].all(axis=1)
@@ -114,8 +75,6 @@ def test_refine_filled_reaches_edge_length_with_good_triangles():
 
 def test_completion_errors():
     intact = synthetic.stamped_sheet(n_vertices=3_000, seed=1)
-    from tests.regrid.test_applications_decomposition import truth_frame  # noqa: PLC0415
-
     frame = truth_frame(intact)
     with pytest.raises(InvalidParameterError, match="'filled_per_vertex'"):
         complete_scan(intact.V, intact.F, np.zeros(5, bool), frame)

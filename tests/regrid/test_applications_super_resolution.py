@@ -1,15 +1,16 @@
 """Super-resolution (paper section 4, fig. 7).
 
 Bar (issue): against a known fine truth, the super-resolved surface's RMS
-point-to-surface error is >= 2x lower than the coarse scan's. Shown here with
-the true lattice (detection-based super-resolution does not reach the bar
-yet: the detected node positions limit it, see the report).
+point-to-surface error is >= 2x lower than the coarse scan's. Shown with the
+true lattice (fast) and, marked slow, on a detected 12K-vertex coarse scan with
+the consensus element of a detected close-up scan (registered globally and per
+cell to the coarse detail).
 """
 
 import numpy as np
 import pytest
 
-from regrid import synthetic
+from regrid import detect_regularity, synthetic
 from regrid.applications.decomposition import (
     decompose,
     point_to_surface_distance,
@@ -18,7 +19,7 @@ from regrid.applications.decomposition import (
 )
 from regrid.applications.super_resolution import super_resolve
 from regrid.errors import InvalidParameterError
-from tests.regrid.test_applications_decomposition import truth_frame
+from tests.regrid._app_helpers import truth_frame
 
 
 def _rms(V, F, truth, n=20_000):
@@ -50,3 +51,41 @@ def test_super_resolution_default_subdivisions_follow_element_resolution():
         super_resolve(coarse.V, coarse.F, frame, sharp, n_subdivisions=7)
     with pytest.raises(InvalidParameterError, match="'element'"):
         super_resolve(coarse.V, coarse.F, frame, None)
+
+
+@pytest.mark.slow
+def test_super_resolution_of_a_detected_scan_with_a_close_up_element():
+    # Truth: 40K vertices of the continuous surface (the 200K one of the
+    # benchmark gives the same ratio within noise). Coarse scan: 12K vertices,
+    # detected (150 landmarks). Element: consensus of a detected flat 50 x 50 mm
+    # close-up scan at 10K vertices. Measured ratio 2.17 (2.5 with the fine
+    # truth's own consensus element).
+    fine = synthetic.stamped_sheet(n_vertices=40_000, seed=5, stamp="square")
+    coarse = synthetic.stamped_sheet(n_vertices=12_000, seed=6, stamp="square")
+    patch = synthetic.stamped_sheet(size=(50.0, 50.0), n_vertices=10_000, seed=7, stamp="square", bend="flat")
+    detected_patch = detect_regularity(patch.V, patch.F, n_landmarks=150)
+    assert detected_patch.detected
+    element = decompose(patch.V, patch.F, detected_patch).element
+    result = detect_regularity(coarse.V, coarse.F, n_landmarks=150, seed=6)
+    assert result.detected
+    out = super_resolve(coarse.V, coarse.F, result, element, n_subdivisions=2)
+    assert _rms(out.V, out.F, fine) * 2 <= _rms(coarse.V, coarse.F, fine)
+
+
+def test_registration_recovers_a_shifted_element():
+    from regrid.applications.decomposition import Element, _cell_sample_offsets, evaluate_element
+
+    coarse = synthetic.stamped_sheet(n_vertices=4_000, seed=2)
+    frame = truth_frame(coarse)
+    element = stamp_element("bump", frame.generators, height=coarse.elevation, resolution=64)
+    shift = np.array([0.125, -0.0625])  # whole samples: no resampling blur
+    moved = Element(evaluate_element(element, _cell_sample_offsets(64) + shift).reshape(64, 64), element.generators)
+    out = super_resolve(coarse.V, coarse.F, frame, moved, n_subdivisions=0)
+    # moved(s + delta) ~ consensus(s) = element(s): delta = -shift within a tenth of a sample
+    np.testing.assert_allclose(out.info["global_shift"], -shift, atol=0.1 / 64)
+    plain = super_resolve(coarse.V, coarse.F, frame, moved, n_subdivisions=0, register=False)
+    # same connectivity (no subdivision): vertex-wise error against the input, whose element is the bump
+    err = lambda V: np.sqrt(np.mean(np.sum((V - coarse.V) ** 2, axis=1)))  # noqa: E731
+    assert err(out.V) * 3 < err(plain.V)
+    with pytest.raises(InvalidParameterError, match="'register'"):
+        super_resolve(coarse.V, coarse.F, frame, moved, register=1)

@@ -5,6 +5,8 @@ obtuse triangles), built here so the tests do not depend on other stages.
 Grid spacing is 1, so the mean edge length ``h`` is about 1.1.
 """
 
+from collections import Counter
+
 import numpy as np
 import pytest
 from scipy.sparse import coo_matrix
@@ -319,3 +321,60 @@ def test_bad_mesh():
         GeodesicSolver(np.zeros((3, 3)), np.zeros((0, 3), int))
     with pytest.raises(InvalidMeshError):
         geodesic_distances(np.zeros((3, 3)), [[0, 1, 5]], [0])
+
+
+# --------------------------------------------------------------------------
+# bounded fronts and the shared mesh helpers the solver is built from
+
+
+def test_bounded_fronts_are_exact_prefixes_of_full_rows():
+    V, F, P, c, r = _plate_with_hole()
+    solver = GeodesicSolver(V, F)
+    src = _sources(len(V), 12)
+    D = solver.distances(src)
+    h = solver.mean_edge_length
+    for radius in (0.0, 6 * h, 25 * h):
+        indptr, verts, dists = solver.bounded_distances(src, radius)
+        assert indptr.shape == (len(src) + 1,) and indptr[-1] == len(verts) == len(dists)
+        for i in range(len(src)):
+            v, d = verts[indptr[i] : indptr[i + 1]], dists[indptr[i] : indptr[i + 1]]
+            # a bounded front is the full march stopped early: same vertex set and bit-identical values
+            np.testing.assert_array_equal(np.sort(v), np.flatnonzero(D[i] <= radius))
+            np.testing.assert_array_equal(d, D[i, v])
+            assert np.all(np.diff(d) >= 0)  # acceptance order
+    # a radius larger than any distance gives the full rows (buffers grow past their estimate)
+    indptr, verts, dists = solver.bounded_distances(src[:2], 10 * len(V) * h)
+    assert indptr[1] == np.isfinite(D[0]).sum() and indptr[2] - indptr[1] == np.isfinite(D[1]).sum()
+    indptr, verts, dists = solver.bounded_distances([], 5.0)
+    assert indptr.tolist() == [0] and len(verts) == 0
+
+
+@pytest.mark.parametrize("radius", [-1.0, np.inf, np.nan, "3", None])
+def test_bounded_fronts_bad_radius(plate_solver, radius):
+    with pytest.raises(InvalidParameterError, match="'radius'"):
+        plate_solver.bounded_distances([0], radius)
+    with pytest.raises(InvalidParameterError, match="'sources'"):
+        plate_solver.bounded_distances([-1], 1.0)
+
+
+def test_mesh_edge_helpers_match_naive_definitions():
+    from regrid import mesh
+
+    rng = np.random.default_rng(SEED)
+    V, F, _ = _plate(30, 25)
+    F = F[rng.random(len(F)) > 0.1]  # holes: boundary edges inside too
+    F = np.r_[F, [[0, 0, 1]]]  # a face with a repeated index (its edge counts once)
+    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    E = E[E[:, 0] != E[:, 1]]
+    uniq = np.unique(E, axis=0)
+    np.testing.assert_array_equal(mesh.unique_edges(F), uniq)
+    H = mesh.edges(F)  # boundary: undirected keys used once, a repeated index's (0, 0) included
+    key = [tuple(k) for k in np.sort(H, axis=1)]
+    uses = Counter(key)
+    expected = H[[uses[k] == 1 for k in key]]
+    np.testing.assert_array_equal(mesh.boundary_edges(F), expected)
+    A = mesh.vertex_adjacency(F, len(V) + 2)  # two unreferenced vertices at the end
+    dense = np.zeros((len(V) + 2,) * 2)
+    dense[uniq[:, 0], uniq[:, 1]] = dense[uniq[:, 1], uniq[:, 0]] = 1
+    np.testing.assert_array_equal(A.toarray(), dense)
+    assert A.has_sorted_indices

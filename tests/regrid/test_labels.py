@@ -6,7 +6,7 @@ whose uv is known exactly: the planar coordinates themselves.
 
 import numpy as np
 import pytest
-from scipy.spatial import Delaunay, cKDTree
+from scipy.spatial import Delaunay
 
 from regrid.errors import InvalidMeshError, InvalidParameterError
 from regrid.labels import grid_per_vertex, label_colors, labels_per_vertex, node_positions

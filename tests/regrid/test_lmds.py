@@ -431,3 +431,40 @@ def test_only_degenerate_faces_is_an_invalid_mesh():
     V, _ = _small_mesh(10)
     with pytest.raises(InvalidMeshError, match="repeated vertex"):
         flatten(V, np.array([[0, 0, 1], [2, 3, 3]]), n_landmarks=3)
+
+
+# --------------------------------------------------------------------------
+# large-mesh mode: full rows for a few anchors, bounded fronts for the rest
+
+
+def test_anchor_rows_flatten_as_accurately_as_full_rows(sheet):
+    V, F, P, _ = sheet
+    full = flatten(V, F, n_landmarks=200)
+    anchored = flatten(V, F, n_landmarks=200, n_anchors=40)
+    assert full.info["n_anchors"] == 200 and anchored.info["n_anchors"] == 40
+    diam = _diameter(P)
+    # same bar as the full-row flattening (0.5 % of the diameter; both measured ~0.09 %)
+    assert _rigid_rms(anchored.uv, P) <= 0.005 * diam
+    assert anchored.distortion < 0.005
+    # and the two agree far below it (measured 0.002 %): the bounded fronts are exact prefixes
+    assert _rigid_rms(anchored.uv, full.uv) <= 0.001 * diam
+    np.testing.assert_allclose(anchored.uv[anchored.landmarks], anchored.landmark_uv)
+
+
+def test_anchor_rows_keep_the_topological_constraint():
+    s = synthetic.make("missing", n_vertices=10000)  # side bite + two holes
+    diam = _diameter(s.flat)
+    res = flatten(s.V, s.F, n_landmarks=150, n_anchors=30)
+    # the bite's wrapping pairs are still found (anchor lower bounds only drop more)
+    assert res.info["n_pairs_dropped"] > 0 and not res.info["constraint_fallback"]
+    # bar of test_sheet_with_a_third_missing (measured 0.22 % with anchors, 0.21 % full)
+    assert _rigid_rms(res.uv, s.flat) <= 0.01 * diam
+    open_holes = flatten(s.V, s.F, n_landmarks=150, close_holes=False, n_anchors=30)
+    assert _rigid_rms(open_holes.uv, s.flat) <= 0.01 * diam
+
+
+@pytest.mark.parametrize("n_anchors", [2, 0, 1.5, "10", True])
+def test_bad_n_anchors(n_anchors):
+    P, F = _jittered_sheet(400)
+    with pytest.raises(InvalidParameterError, match="'n_anchors'"):
+        flatten(np.c_[P, np.zeros(len(P))], F, n_landmarks=20, n_anchors=n_anchors)
