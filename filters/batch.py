@@ -7,6 +7,7 @@ files in a process pool.
 """
 
 import glob
+import multiprocessing
 import os
 import sys
 import time
@@ -90,10 +91,17 @@ def run_batch(pattern, out_dir, *, script=None, jobs=1, force=False, values=None
             done += 1
             bar(done / len(todo), f"{done}/{len(todo)} {os.path.basename(f)}")
     else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = [pool.submit(process_one, f, out_dir, script, values, prepare_values) for f in todo]
+        # "spawn", not fork: the parent may already run numba's OpenMP threads,
+        # and a forked child of a multi-threaded process can deadlock.
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
+            futures = {pool.submit(process_one, f, out_dir, script, values, prepare_values): f for f in todo}
             for fut in as_completed(futures):
-                rows.append(fut.result())
+                try:
+                    rows.append(fut.result())
+                except Exception as exc:  # a worker died (e.g. killed): that file failed, the rest go on
+                    rows.append({"input": futures[fut], "status": "failed",
+                                 "error": f"worker process failed: {type(exc).__name__}: {exc}"})
                 done += 1
                 bar(done / len(todo), f"{done}/{len(todo)}")
     bar.close()

@@ -249,3 +249,22 @@ def test_batch_with_a_failing_file_and_skip(detected, tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert {os.path.basename(r["input"]): r["status"] for r in summary["files"]}["a.ply"] == "skipped"
     assert os.stat(out / "a.ply").st_mtime_ns == mtime
+
+
+def test_batch_in_parallel_processes(detected, tmp_path):
+    """--jobs 2: files are spread over worker processes; results equal the serial run's."""
+    _, _, path, _ = detected
+    src = tmp_path / "in"
+    src.mkdir()
+    for name in ("a.ply", "b.ply"):
+        os.symlink(path, src / name)
+    (src / "broken.ply").write_text("ply\ngarbage")
+    out = tmp_path / "out"
+    rc = main(["batch", str(src), "-o", str(out), "--jobs", "2", "--n-landmarks", "150", "--quiet"])
+    assert rc == 1
+    summary = json.loads((out / "summary.json").read_text())
+    status = {os.path.basename(r["input"]): r["status"] for r in summary["files"]}
+    assert status == {"a.ply": "ok", "b.ply": "ok", "broken.ply": "failed"}
+    la = io.read_mesh(out / "a.ply").attributes["label"]
+    lb = io.read_mesh(out / "b.ply").attributes["label"]
+    assert la.max() > 0 and np.array_equal(la, lb)               # same input, same seed: same labels
