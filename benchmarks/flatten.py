@@ -27,7 +27,23 @@ Sections (one function each, returning table rows, so more can be added):
   "square" at ~50K vertices (steady state, warm), its sub-stage times and
   peak memory (tracemalloc of a second run; RSS), then ~200K vertices and,
   with ``--large``, ~1M vertices, each in its own subprocess so that its
-  peak RSS is its own. ``--sections flatten`` runs only this section.
+  peak RSS is its own. ``--sections flatten`` runs only this section
+  (``--sections flatten --large``: about 2.5 minutes, mesh generation included).
+  Recorded (same VM, load average ~2 from other users' jobs, so often one
+  free core: wall ~= CPU), 500 landmarks, wall s / peak RSS:
+
+  ========  ===============  =====================  ==========================
+  vertices  before (HEAD)    after                  after: main stages (s)
+  ========  ===============  =====================  ==========================
+  50K       7.7 / -          2.0 - 2.3 / 0.3 GB     distances 1.1, smacof 0.3
+  200K      129 / -          6.2 - 7.7 / 0.7 GB     distances 3.0, prepare 1.1
+  1M        824 / 3.6 GB     33 - 40 / 2.5 GB       distances 13.5 - 19, prepare 9.8
+  ========  ===============  =====================  ==========================
+
+  Above ``n * m = 5e6`` only 64-99 anchor landmarks get full rows, the rest
+  bounded fronts (``regrid.lmds.flatten`` Notes); rms %diam 0.040 / 0.040 /
+  0.030 (identical to full rows at 50K). At 1M, ~5 s of ``prepare`` is the
+  relief low-pass (2000 umbrella steps equivalent, a degree-~390 Chebyshev series).
 
 Timings on a shared machine are noisy: the load average is printed.
 """
@@ -243,9 +259,10 @@ def _flatten_once(n_vertices, n_landmarks, *, trace=False):
     shape = synthetic.make("square", n_vertices=n_vertices)
     if trace:
         tracemalloc.start()
-    t0 = time.perf_counter()
+    load = os.getloadavg()[0]
+    t0, c0 = time.perf_counter(), time.process_time()
     res = flatten(shape.V, shape.F, n_landmarks=n_landmarks)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     traced = tracemalloc.get_traced_memory()[1] / 2**20 if trace else float("nan")
     if trace:
         tracemalloc.stop()
@@ -255,7 +272,8 @@ def _flatten_once(n_vertices, n_landmarks, *, trace=False):
     rms = float(np.sqrt(((a @ (U @ Wt) - b) ** 2).sum(axis=1).mean()))
     diam = float(np.linalg.norm(np.ptp(shape.flat, axis=0)))
     return dict(
-        n_vertices=len(shape.V), n_landmarks=n_landmarks, wall=wall,
+        n_vertices=len(shape.V), n_landmarks=n_landmarks, wall=wall, cpu=cpu, load=load,
+        n_anchors=res.info.get("n_anchors", n_landmarks),
         stages={k: res.timings.get(k, float("nan")) for k in FLATTEN_STAGES},
         traced_mib=traced, rss_mib=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         rms_pct=100 * rms / diam, iterations=res.info["iterations"], distortion=res.distortion,
@@ -295,12 +313,14 @@ def flatten_rows(n_vertices=50_000, n_landmarks=500, *, large=False):
 
 def print_flatten_table(rows, warm):
     print(f"\nflatten (landmark MDS) on synthetic 'square' (sine roll + bumps); warm-up {warm:.2f} s (not in rows)")
-    head = (f"{'vertices':>9s} {'m':>4s} {'wall s':>7s} " + " ".join(f"{k[:8]:>8s}" for k in FLATTEN_STAGES)
+    head = (f"{'vertices':>9s} {'m':>4s} {'anch':>4s} {'wall s':>7s} {'cpu s':>6s} {'load':>5s} "
+            + " ".join(f"{k[:8]:>8s}" for k in FLATTEN_STAGES)
             + f" {'traced MiB':>10s} {'RSS MiB':>8s} {'iter':>5s} {'rms %diam':>9s}  note")
     print(head)
     print("-" * len(head))
     for r in rows:
-        print(f"{r['n_vertices']:9d} {r['n_landmarks']:4d} {r['wall']:7.2f} "
+        print(f"{r['n_vertices']:9d} {r['n_landmarks']:4d} {r['n_anchors']:4d} {r['wall']:7.2f} {r['cpu']:6.1f} "
+              f"{r['load']:5.2f} "
               + " ".join(f"{r['stages'][k]:8.2f}" for k in FLATTEN_STAGES)
               + f" {r['traced_mib']:10.0f} {r['rss_mib']:8.0f} {r['iterations']:5d} {r['rms_pct']:9.3f}  {r['note']}")
 

@@ -35,10 +35,11 @@ import numba
 from numba import get_num_threads, njit, prange
 from numba.core import cgutils, types
 from numba.extending import intrinsic
+from scipy.sparse.csgraph import connected_components as _connected_components
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from . import mesh as _mesh
-from ._checks import _fail, check_int, check_mesh
+from ._checks import _fail, check_float, check_int, check_mesh
 from ._progress import as_progress
 
 # numba tries TBB first and warns when the installed TBB is too old; OpenMP or
@@ -242,63 +243,168 @@ def _build_corners(V, F, nbr, max_steps):
     return ci[:k], cf[:k], ce[:k], n_split, n_fail
 
 
-def _entries_from_corners(ci, cf, ce, n):
-    """CSR update lists keyed by the accepted ("emitting") vertex.
+@njit(cache=True, nogil=True)
+def _record_entries(ci, cf, ce, n):
+    """Update records keyed by the accepted ("emitting") vertex, straight from the corner records.
 
-    For entry ``k`` of emitter ``v``: target ``tgt[k]``, second vertex
-    ``oth[k]`` (-1: edge update only), edge length ``ledge[k]`` (inf for a
-    virtual edge) and the triangle-update coefficients ``coef[k]`` =
-    ``(A, s1, s2, q)`` of the quadratic in the module notes.
+    Every corner record ``(c; a, b)`` gives two entries, emitter ``a`` (second
+    vertex ``b``) and emitter ``b`` (second vertex ``a``), both with target
+    ``c``: the length of edge (emitter, c) (inf for a virtual edge) and, when
+    the corner is a proper triangle, the frame ``(L, cx, cy)`` of edge
+    (emitter, other) with the emitter at the origin, the other vertex at
+    ``(L, 0)`` and ``c`` at ``(cx, cy)``, ``cy > 0``. Entries are grouped by
+    emitter (counting sort), then by target (stable insertion sort, triangle
+    entries first); the entries of one directed edge ``(emitter, c)`` share
+    one edge length (their minimum) and fill record rows two triangles at a
+    time (see ``_REC_WORDS``). Returns the sorted entries and the counts
+    (rows, directed edges, triangle entries) for :func:`_fill_records`.
     """
-    c, a, b = ci[:, 0], ci[:, 1], ci[:, 2]
-    la, lb, dot = cf[:, 0], cf[:, 1], cf[:, 2]
-    det = la * la * lb * lb - dot * dot
-    tri = np.isfinite(dot) & (det > 0)
-    dot = np.where(tri, dot, 0.0)
-    L = np.sqrt(np.maximum(la * la + lb * lb - 2.0 * dot, 0.0))
-    tri &= L > 0
-    L = np.where(tri, L, 1.0)
+    K = ci.shape[0]
+    N = 2 * K
+    e_emit = np.empty(N, np.int64)
+    e_tgt = np.empty(N, np.int64)
+    e_oth = np.empty(N, np.int64)
+    e_led = np.empty(N, np.float64)
+    e_L = np.empty(N, np.float64)
+    e_cx = np.empty(N, np.float64)
+    e_cy = np.empty(N, np.float64)
+    keep = np.zeros(N, np.bool_)
+    for k in range(K):
+        la = cf[k, 0]
+        lb = cf[k, 1]
+        dot = cf[k, 2]
+        det = la * la * lb * lb - dot * dot
+        tri = np.isfinite(dot) and det > 0
+        if not tri:
+            dot = 0.0
+        L2 = la * la + lb * lb - 2.0 * dot
+        L = np.sqrt(L2) if L2 > 0.0 else 0.0
+        tri = tri and L > 0
+        if not tri:
+            L = 1.0
+        for s in range(2):
+            h = k if s == 0 else K + k
+            lv = la if s == 0 else lb
+            lo = lb if s == 0 else la
+            cx = (lv * lv + L * L - lo * lo) / (2.0 * L)
+            cy2 = lv * lv - cx * cx
+            cy = np.sqrt(cy2) if cy2 > 0.0 else 0.0
+            e_emit[h] = ci[k, 1 + s]
+            e_tgt[h] = ci[k, 0]
+            e_oth[h] = ci[k, 2 - s] if (tri and cy > 0) else -1
+            e_led[h] = lv if ce[k, s] else np.inf
+            e_L[h] = L
+            e_cx[h] = cx
+            e_cy[h] = cy
+            keep[h] = np.isfinite(e_led[h]) or e_oth[h] >= 0
+    # counting sort by emitter (stable: entry order within an emitter kept)
+    start = np.zeros(n + 1, np.int64)
+    for h in range(N):
+        if keep[h]:
+            start[e_emit[h] + 1] += 1
+    for v in range(n):
+        start[v + 1] += start[v]
+    fill = start[:-1].copy()
+    order = np.empty(start[n], np.int64)
+    for h in range(N):
+        if keep[h]:
+            v = e_emit[h]
+            order[fill[v]] = h
+            fill[v] += 1
+    # per emitter: stable insertion sort by (target, edge-only last)
+    for v in range(n):
+        for i in range(start[v] + 1, start[v + 1]):
+            h = order[i]
+            kt = e_tgt[h]
+            ke = 1 if e_oth[h] < 0 else 0
+            j = i - 1
+            while j >= start[v]:
+                g = order[j]
+                if e_tgt[g] < kt or (e_tgt[g] == kt and (1 if e_oth[g] < 0 else 0) <= ke):
+                    break
+                order[j + 1] = g
+                j -= 1
+            order[j + 1] = h
+    # count record rows: one per directed edge with at most two triangles
+    n_pairs = 0
+    n_tri = 0
+    nr = 0
+    i = 0
+    total = start[n]
+    while i < total:
+        h = order[i]
+        v = e_emit[h]
+        c = e_tgt[h]
+        j = i
+        t = 0
+        while j < total and e_emit[order[j]] == v and e_tgt[order[j]] == c:
+            if e_oth[order[j]] >= 0:
+                t += 1
+            j += 1
+        n_pairs += 1
+        n_tri += t
+        nr += max(1, (t + 1) // 2)
+        i = j
+    return order, total, e_emit, e_tgt, e_oth, e_led, e_L, e_cx, e_cy, nr, n_pairs, n_tri
 
-    def half(lv, lo, flag_v, other):
-        # frame of edge (v, o): v at the origin, o at (L, 0), target c at (cx, cy), cy > 0
-        cx = (lv * lv + L * L - lo * lo) / (2.0 * L)
-        cy = np.sqrt(np.maximum(lv * lv - cx * cx, 0.0))
-        coef = np.stack([L, 0.5 / L, cx, cy], axis=1)
-        ledge = np.where(flag_v, lv, _INF)
-        oth = np.where(tri & (cy > 0), other, -1)
-        return coef, ledge, oth
 
-    coef_a, ledge_a, oth_a = half(la, lb, ce[:, 0], b)
-    coef_b, ledge_b, oth_b = half(lb, la, ce[:, 1], a)
-    emit = np.concatenate([a, b])
-    tgt = np.concatenate([c, c])
-    oth = np.concatenate([oth_a, oth_b])
-    ledge = np.concatenate([ledge_a, ledge_b])
-    coef = np.concatenate([coef_a, coef_b])
-    # drop entries that can do nothing (virtual edge and no triangle update)
-    keep = np.isfinite(ledge) | (oth >= 0)
-    emit, tgt, oth, ledge, coef = emit[keep], tgt[keep], oth[keep], ledge[keep], coef[keep]
-    # sort by emitter, then target; group into directed edges (emitter, target)
-    order = np.lexsort((oth < 0, tgt, emit))
-    emit, tgt, oth, ledge, coef = emit[order], tgt[order], oth[order], ledge[order], coef[order]
-    new_pair = np.r_[True, (emit[1:] != emit[:-1]) | (tgt[1:] != tgt[:-1])]
-    pair_first = np.flatnonzero(new_pair)
-    pair_id = np.cumsum(new_pair) - 1
-    n_pairs = len(pair_first)
-    elen = np.full(n_pairs, _INF)
-    np.minimum.at(elen, pair_id, ledge)
-    nb = tgt[pair_first]
-    pstart = np.searchsorted(emit[pair_first], np.arange(n + 1)).astype(np.int32)
-    tri = oth >= 0
-    cstart = np.searchsorted(pair_id[tri], np.arange(n_pairs + 1)).astype(np.int32)
-    return (
-        pstart,
-        np.ascontiguousarray(nb, np.int32),
-        np.ascontiguousarray(elen, np.float64),
-        cstart,
-        np.ascontiguousarray(oth[tri], np.int32),
-        np.ascontiguousarray(coef[tri], np.float64),
-    )
+@njit(cache=True, nogil=True)
+def _fill_records(order, total, e_emit, e_tgt, e_oth, e_led, e_L, e_cx, e_cy, n, ri, rf):
+    """Second half of :func:`_records_from_corners`: write the record rows (``ri`` int32 and ``rf``
+    float64 column views of one buffer) and return ``rstart``."""
+    rstart = np.zeros(n + 1, np.int32)
+    r = 0
+    i = 0
+    v_next = 0
+    while i < total:
+        h = order[i]
+        v = e_emit[h]
+        c = e_tgt[h]
+        while v_next <= v:
+            rstart[v_next] = r
+            v_next += 1
+        j = i
+        elen = np.inf
+        while j < total and e_emit[order[j]] == v and e_tgt[order[j]] == c:
+            elen = min(elen, e_led[order[j]])
+            j += 1
+        # triangle entries come first within the group
+        q = i
+        while True:
+            ri[r, 0] = c
+            ri[r, 1] = c
+            ri[r, 2] = c
+            rf[r, 0] = elen
+            for s in range(2):
+                if q < j and e_oth[order[q]] >= 0:
+                    g = order[q]
+                    ri[r, 1 + s] = e_oth[g]
+                    rf[r, 1 + 3 * s] = e_L[g]
+                    rf[r, 2 + 3 * s] = e_cx[g]
+                    rf[r, 3 + 3 * s] = e_cy[g]
+                    q += 1
+            r += 1
+            if q >= j or e_oth[order[q]] < 0:
+                break
+        i = j
+    while v_next <= n:
+        rstart[v_next] = r
+        v_next += 1
+    return rstart
+
+
+def _records_from_corners(ci, cf, ce, n):
+    """Update records keyed by the accepted ("emitting") vertex, straight from the corner records.
+
+    Returns ``(rstart, ints, buf, n_directed_edges, n_update_triangles)``:
+    ``buf`` the (r, _REC_WORDS) float64 record buffer and ``ints`` its int32
+    view (see :func:`_record_entries` for the layout).
+    """
+    order, total, e_emit, e_tgt, e_oth, e_led, e_L, e_cx, e_cy, nr, n_pairs, n_tri = _record_entries(ci, cf, ce, n)
+    buf = np.zeros((nr, _REC_WORDS), np.float64)
+    ints = buf.view(np.int32)
+    rstart = _fill_records(order, total, e_emit, e_tgt, e_oth, e_led, e_L, e_cx, e_cy, n, ints[:, :3], buf[:, 2:])
+    return rstart, ints, buf, n_pairs, n_tri
 
 
 # --------------------------------------------------------------------------
@@ -320,55 +426,6 @@ _REC_WORDS = 9
 # heap position codes of vertices not in the heap
 _FAR = -1
 _DONE = -2
-
-
-@njit(cache=True, nogil=True)
-def _pack_records(pstart, nb, elen, cstart, oth, coef):
-    """Regroup the CSR update lists as ``(rstart, ints (r, 3), floats (r, 7))`` record rows.
-
-    A directed edge with more than two triangles (non-manifold edges, split
-    corners) takes several rows with the same target and edge length.
-    """
-    n = pstart.shape[0] - 1
-    nr = 0
-    for j in range(nb.shape[0]):
-        nr += max(1, (cstart[j + 1] - cstart[j] + 1) // 2)
-    rstart = np.zeros(n + 1, np.int32)
-    ri = np.empty((nr, 3), np.int32)
-    rf = np.zeros((nr, _REC_WORDS - 2), np.float64)
-    r = 0
-    for v in range(n):
-        rstart[v] = r
-        for j in range(pstart[v], pstart[v + 1]):
-            c = nb[j]
-            k = cstart[j]
-            k1 = cstart[j + 1]
-            while True:
-                ri[r, 0] = c
-                ri[r, 1] = c
-                ri[r, 2] = c
-                rf[r, 0] = elen[j]
-                for s in range(2):
-                    if k < k1:
-                        ri[r, 1 + s] = oth[k]
-                        rf[r, 1 + 3 * s] = coef[k, 0]
-                        rf[r, 2 + 3 * s] = coef[k, 2]
-                        rf[r, 3 + 3 * s] = coef[k, 3]
-                        k += 1
-                r += 1
-                if k >= k1:
-                    break
-    rstart[n] = r
-    return rstart, ri, rf
-
-
-def _record_buffer(ri, rf):
-    """One (r, _REC_WORDS) float64 buffer holding both, and its int32 view."""
-    buf = np.zeros((len(ri), _REC_WORDS), np.float64)
-    buf[:, 2:] = rf
-    ints = buf.view(np.int32)
-    ints[:, :3] = ri
-    return ints, buf
 
 
 def _prefetch_name():
@@ -553,6 +610,92 @@ def _distances_parallel(sources, n_chunks, out, new_of_old, rstart, ri, rf):
 
 
 @njit(cache=True, nogil=True)
+def _march_bounded(source, limit, dist, pos, hk, hv, rstart, ri, rf, out_v, out_d):
+    """:func:`_march` from one source, stopped before accepting a vertex farther than `limit`.
+
+    The accepted vertices (internal index, distance) are written to
+    ``out_v, out_d`` in acceptance order, at most ``len(out_v)`` of them; the
+    march is the exact prefix of the full one, so their distances equal the
+    full march's. Returns ``(count, heap size)``: ``count == len(out_v)``
+    means the buffer filled (the front may be cut short), and ``hv[:size]``
+    are the vertices still queued (``dist``/``pos`` of accepted and queued
+    vertices must be reset by the caller).
+    """
+    cap = out_v.shape[0]
+    dist[source] = 0.0
+    hk[0] = 0.0
+    hv[0] = source
+    pos[source] = 0
+    size = 1
+    count = 0
+    while size > 0 and count < cap:
+        dv = hk[0]
+        if dv > limit:
+            break
+        v = hv[0]
+        size -= 1
+        if size > 0:
+            _sift_down(hk, hv, pos, size, hk[size], hv[size])
+        pos[v] = _DONE
+        out_v[count] = v
+        out_d[count] = dv
+        count += 1
+        for r in range(rstart[v], rstart[v + 1]):
+            c = ri[r, 0]
+            pc = pos[c]
+            if pc == _DONE:
+                continue
+            best = dv + rf[r, 2]
+            o = ri[r, 1]
+            if pos[o] == _DONE:
+                best = _tri_update(dv, dist[o], rf[r, 3], rf[r, 4], rf[r, 5], best)
+            o = ri[r, 2]
+            if pos[o] == _DONE:
+                best = _tri_update(dv, dist[o], rf[r, 6], rf[r, 7], rf[r, 8], best)
+            if best < dist[c]:
+                dist[c] = best
+                if pc >= 0:
+                    _sift_up(hk, hv, pos, pc, best, c)
+                else:
+                    for q in range(rstart[c], rstart[c + 1]):
+                        _prefetch_row(ri, q)
+                    _sift_up(hk, hv, pos, size, best, c)
+                    size += 1
+    return count, size
+
+
+@njit(cache=True, parallel=True)
+def _bounded_parallel(sources, limit, n_chunks, out_v, out_d, counts, old_of_new, rstart, ri, rf):
+    """Bounded fronts: ``out_v[i, :counts[i]]`` (caller's vertex order) and ``out_d`` per source."""
+    n = old_of_new.shape[0]
+    m = sources.shape[0]
+    for ch in prange(n_chunks):
+        lo = ch * m // n_chunks
+        hi = (ch + 1) * m // n_chunks
+        if hi <= lo:
+            continue
+        dist = np.full(n, np.inf)
+        pos = np.full(n, _FAR, np.int32)
+        hk = np.empty(n + 1, np.float64)
+        hv = np.empty(n + 1, np.int32)
+        ov = np.empty(out_v.shape[1], np.int32)
+        od = np.empty(out_v.shape[1], np.float64)
+        for i in range(lo, hi):
+            count, size = _march_bounded(sources[i], limit, dist, pos, hk, hv, rstart, ri, rf, ov, od)
+            counts[i] = count
+            for t in range(count):
+                v = ov[t]
+                dist[v] = np.inf
+                pos[v] = _FAR
+                out_v[i, t] = old_of_new[v]
+                out_d[i, t] = od[t]
+            for t in range(size):
+                v = hv[t]
+                dist[v] = np.inf
+                pos[v] = _FAR
+
+
+@njit(cache=True, nogil=True)
 def _fps_steps(k0, k1, indices, radius, dist, chosen, comp, hk, hv, pos, rstart, ri, rf):
     """Farthest-point sampling steps ``k0 .. k1-1`` (``indices[k0]`` already chosen).
 
@@ -668,22 +811,33 @@ class GeodesicSolver:
         V, F = check_mesh(V, F, "GeodesicSolver")
         n = V.shape[0]
         self.n_vertices = n
-        self.mean_edge_length = _mesh.mean_edge_length(V, F) if len(_mesh.unique_edges(F)) else 0.0
-        count, labels = _mesh.connected_components(F, n)
+        # one edge list and adjacency for the statistics, components and ordering
+        E = _mesh.unique_edges(F)
+        self.mean_edge_length = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean()) if len(E) else 0.0
+        indptr, indices = _mesh._adjacency_csr(E[:, 0], E[:, 1], n)
+        adj = sp.csr_matrix((np.ones(len(indices)), indices, indptr), shape=(n, n))
+        _, labels = _connected_components(adj, directed=False)
         self.component_per_vertex = labels
-        lc = _mesh.largest_component(F, n)
+        area = float(_mesh.face_areas(V, F).sum())
+        self._area_per_vertex = max(area / max(int(np.count_nonzero(np.bincount(F.ravel(), minlength=n))), 1),
+                                    np.finfo(float).tiny)
+        referenced = np.zeros(n, bool)
+        referenced[F.ravel()] = True
+        counts = np.bincount(labels[referenced], minlength=labels.max() + 1)
+        lc = (labels == int(np.argmax(counts))) & referenced
         self.largest_component = np.flatnonzero(lc).astype(np.int64)
 
         # renumber for locality: new index = new_of_old[old]
-        adj = _mesh.vertex_adjacency(F, n)
-        old_of_new = np.asarray(reverse_cuthill_mckee(sp.csr_matrix(adj), symmetric_mode=True), np.int64)
+        old_of_new = np.asarray(reverse_cuthill_mckee(adj, symmetric_mode=True), np.int64)
         new_of_old = np.empty(n, np.int64)
         new_of_old[old_of_new] = np.arange(n)
         Vn = np.ascontiguousarray(V[old_of_new])
         Fn = new_of_old[F]
         # faces with a repeated index: keep their distinct pair as an edge
         rep = (Fn[:, 0] == Fn[:, 1]) | (Fn[:, 1] == Fn[:, 2]) | (Fn[:, 2] == Fn[:, 0])
-        Fgood = np.ascontiguousarray(Fn[~rep])
+        Fgood = Fn[~rep]
+        # faces in vertex-memory order (smallest new index): the per-emitter scatter stays cache-local
+        Fgood = np.ascontiguousarray(Fgood[np.argsort(Fgood.min(axis=1), kind="stable")])
         nbr = _face_neighbours(Fgood) if len(Fgood) else np.empty((0, 3), np.int64)
         ci, cf, ce, n_split, n_fail = _build_corners(Vn, Fgood, nbr, _MAX_UNFOLD)
         if rep.any():
@@ -697,18 +851,17 @@ class GeodesicSolver:
             ci = np.concatenate([ci, eci])
             cf = np.concatenate([cf, ecf])
             ce = np.concatenate([ce, ece])
-        pstart, nb, elen, cstart, oth, coef = _entries_from_corners(ci, cf, ce, n)
-        rstart, ri, rf = _pack_records(pstart, nb, elen, cstart, oth, coef)
+        rstart, ints, buf, n_pairs, n_tri = _records_from_corners(ci, cf, ce, n)
         self._rstart = rstart
-        self._ri, self._rf = _record_buffer(ri, rf)
+        self._ri, self._rf = ints, buf
         self._old_of_new = old_of_new
         self._new_of_old = new_of_old
         self.info = {
             "n_obtuse_split": int(n_split),
             "n_obtuse_unsplit": int(n_fail),
             "n_degenerate": int(np.count_nonzero(~np.isfinite(cf[:, 2]))),
-            "n_directed_edges": int(len(nb)),
-            "n_update_triangles": int(len(oth)),
+            "n_directed_edges": int(n_pairs),
+            "n_update_triangles": int(n_tri),
         }
 
     def _kernel_args(self):
@@ -767,6 +920,91 @@ class GeodesicSolver:
             _distances_parallel(src_new[lo:hi], n_chunks, out[lo:hi], self._new_of_old, *self._kernel_args())
             report(hi / len(src), f"geodesic distances: {hi}/{len(src)} sources")
         return out
+
+    def bounded_distances(self, sources, radius, *, progress=None):
+        """Geodesic distances from each source to the vertices within `radius` of it.
+
+        Parameters
+        ----------
+        sources : (k,) int array_like
+            Source vertex indices in ``[0, n)``.
+        radius : float
+            Fronts stop at this geodesic distance, ``>= 0``.
+        progress : callable, default=None
+            ``progress(fraction, message)``, called between batches of sources.
+
+        Returns
+        -------
+        indptr : (k + 1,) int64 ndarray
+            Entries of source ``i`` are ``indptr[i]:indptr[i + 1]``.
+        vertices : int32 ndarray
+            Vertex indices (caller's order), in order of increasing distance
+            within each source.
+        distances : float32 ndarray
+            Their distances, all ``<= radius``; identical to the entries of
+            :meth:`distances` (a bounded front is the exact prefix of the
+            full one).
+
+        Raises
+        ------
+        InvalidParameterError
+            For bad `sources` or a negative / non-finite `radius`.
+
+        Notes
+        -----
+        The cost is proportional to the vertices inside the fronts, so for
+        a radius of a few landmark spacings it is a small fraction of full
+        rows. Output buffers are sized from the mean vertex area and grown
+        (by re-marching the sources that filled them) when a front holds more.
+        """
+        caller = "GeodesicSolver.bounded_distances"
+        src = _check_sources(sources, self.n_vertices, caller)
+        radius = check_float(radius, "radius", caller, min=0.0)
+        report = as_progress(progress)
+        n = self.n_vertices
+        k = len(src)
+        if k == 0:
+            report(1.0, "bounded geodesic distances")
+            return np.zeros(1, np.int64), np.empty(0, np.int32), np.empty(0, np.float32)
+        # expected front size: disc area / mean vertex area, with a margin (fuller fronts re-march)
+        cap = int(min(n, 1.25 * np.pi * radius**2 / self._area_per_vertex + 64))
+        src_new = self._new_of_old[src]
+        threads = get_num_threads()
+        out_v = np.empty((k, cap), np.int32)
+        out_d = np.empty((k, cap), np.float32)
+        counts = np.zeros(k, np.int64)
+        size = k if progress is None else max(threads, -(-k // 20))
+        for lo in range(0, k, size):
+            hi = min(lo + size, k)
+            _bounded_parallel(src_new[lo:hi], float(radius), min(threads, hi - lo), out_v[lo:hi], out_d[lo:hi],
+                              counts[lo:hi], self._old_of_new.astype(np.int32), *self._kernel_args())
+            report(hi / k, f"bounded geodesic distances: {hi}/{k} sources")
+        extra = {}
+        full = np.flatnonzero(counts >= cap)
+        big = cap
+        while len(full) and big < n:  # fronts that filled their buffer: re-march with a larger one
+            big = min(n, 4 * big)
+            ev = np.empty((len(full), big), np.int32)
+            ed = np.empty((len(full), big), np.float32)
+            ec = np.zeros(len(full), np.int64)
+            _bounded_parallel(src_new[full], float(radius), min(threads, len(full)), ev, ed, ec,
+                              self._old_of_new.astype(np.int32), *self._kernel_args())
+            for j, i in enumerate(full):
+                extra[int(i)] = (ev[j, : ec[j]], ed[j, : ec[j]])
+                counts[i] = ec[j]
+            full = full[ec >= big]
+        indptr = np.zeros(k + 1, np.int64)
+        np.cumsum(counts, out=indptr[1:])
+        vertices = np.empty(indptr[-1], np.int32)
+        distances = np.empty(indptr[-1], np.float32)
+        for i in range(k):
+            a, b = indptr[i], indptr[i + 1]
+            if i in extra:
+                vertices[a:b], distances[a:b] = extra[i]
+            else:
+                vertices[a:b] = out_v[i, : b - a]
+                distances[a:b] = out_d[i, : b - a]
+        return indptr, vertices, distances
 
     def farthest_point_sampling(self, n_samples, *, seed=0, progress=None):
         """Pick well-spread vertices by farthest-point sampling on geodesic distance.

@@ -61,12 +61,58 @@ def unique_edges(F):
     F = np.asarray(F)
     if F.size == 0:
         return np.empty((0, 2), np.int64)
-    G = F[:, [1, 2, 0]]
-    lo = np.minimum(F, G).astype(np.int64).ravel()
-    hi = np.maximum(F, G).astype(np.int64).ravel()
-    # (lo << 32) | hi orders like (lo, hi) and unpacks with bit operations
-    keys = _sorted_unique(((lo << 32) | hi)[lo != hi])
-    return np.stack([keys >> 32, keys & 0xFFFFFFFF], axis=1)
+    n = int(F.max()) + 1
+    if F.min() < 0 or n > 2**31:  # outside the compiled path's index range: sort int64 keys
+        G = F[:, [1, 2, 0]]
+        lo = np.minimum(F, G).astype(np.int64).ravel()
+        hi = np.maximum(F, G).astype(np.int64).ravel()
+        keys = _sorted_unique(((lo << 32) | hi)[lo != hi])  # orders like (lo, hi)
+        return np.stack([keys >> 32, keys & 0xFFFFFFFF], axis=1)
+    return _unique_edges_kernel(np.ascontiguousarray(F, dtype=np.int64), n)
+
+
+@njit(cache=True)
+def _unique_edges_kernel(F, n):
+    """Sorted unique undirected edges: bucket the half-edges by smaller end (counting sort),
+    then insertion-sort and deduplicate each small bucket by larger end; O(m)."""
+    m = F.shape[0]
+    count = np.zeros(n + 1, np.int64)
+    for f in range(m):
+        for k in range(3):
+            a = F[f, k]
+            b = F[f, (k + 1) % 3]
+            if a != b:
+                count[min(a, b) + 1] += 1
+    for v in range(n):
+        count[v + 1] += count[v]
+    fill = count[:-1].copy()
+    other = np.empty(count[n], np.int64)
+    for f in range(m):
+        for k in range(3):
+            a = F[f, k]
+            b = F[f, (k + 1) % 3]
+            if a != b:
+                lo = min(a, b)
+                other[fill[lo]] = max(a, b)
+                fill[lo] += 1
+    out = np.empty((count[n], 2), np.int64)
+    e = 0
+    for v in range(n):
+        s0 = count[v]
+        s1 = count[v + 1]
+        for i in range(s0 + 1, s1):
+            x = other[i]
+            j = i - 1
+            while j >= s0 and other[j] > x:
+                other[j + 1] = other[j]
+                j -= 1
+            other[j + 1] = x
+        for i in range(s0, s1):
+            if i == s0 or other[i] != other[i - 1]:
+                out[e, 0] = v
+                out[e, 1] = other[i]
+                e += 1
+    return out[:e].copy()
 
 
 @njit(cache=True)
