@@ -60,11 +60,20 @@ def cut_holes(shape, *, fraction=0.2, n_holes=4, seed=0):
     W, H = shape.flat.max(axis=0)
     spacing = np.linalg.norm(shape.generators, axis=1).min()
     r = np.sqrt(W * H * fraction / n_holes / np.pi)
-    centres = []
-    while len(centres) < n_holes:
-        c = rng.uniform(r + spacing, [W - r - spacing, H - r - spacing])
-        if all(np.linalg.norm(c - o) > 2 * r + 0.5 * spacing for o in centres):
-            centres.append(c)
+    # Greedy random placement can paint itself into a corner (no room left for
+    # the last disc): draw a bounded number of candidates, then start over.
+    for _ in range(200):
+        centres = []
+        for _ in range(2000):
+            c = rng.uniform(r + spacing, [W - r - spacing, H - r - spacing])
+            if all(np.linalg.norm(c - o) > 2 * r + 0.5 * spacing for o in centres):
+                centres.append(c)
+                if len(centres) == n_holes:
+                    break
+        if len(centres) == n_holes:
+            break
+    else:
+        raise ValueError(f"cut_holes: cannot place {n_holes} separated holes of radius {r:.1f} on the sheet")
     keep = np.ones(len(shape.V), bool)
     for c in centres:
         keep &= np.linalg.norm(shape.flat - c, axis=1) > r
