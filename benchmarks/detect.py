@@ -37,8 +37,12 @@ def main():
     args = parser.parse_args()
 
     t0 = time.perf_counter()
-    warm = synthetic.make("square", n_vertices=4000)
-    detect_regularity(warm.V, warm.F, n_landmarks=100)
+    # Load every numba kernel: full and anchored distance rows (large meshes),
+    # with and without holes (closed loops, boundary-constrained pairs).
+    for name in ("square", "wall"):
+        warm = synthetic.make(name, n_vertices=4000)
+        detect_regularity(warm.V, warm.F, n_landmarks=100)
+        detect_regularity(warm.V, warm.F, n_landmarks=100, flatten_options={"n_anchors": 30})
     print(f"warm-up (numba compile or cache load): {time.perf_counter() - t0:.2f} s\n")
 
     header = f"{'shape':<12}{'vertices':>9}  {'stage':<22}{'regrid s':>9}"

@@ -280,6 +280,15 @@ def _flatten_once(n_vertices, n_landmarks, *, trace=False):
     )
 
 
+def _warm_up():
+    """Load (or compile) every numba kernel flatten uses: full rows and anchored rows."""
+    from regrid import flatten, synthetic
+
+    shape = synthetic.make("square", n_vertices=3000)
+    flatten(shape.V, shape.F, n_landmarks=50)
+    flatten(shape.V, shape.F, n_landmarks=50, n_anchors=20)
+
+
 def _flatten_child(n_vertices, n_landmarks):
     """Run one flatten row in a fresh interpreter so its peak RSS is its own."""
     import json
@@ -288,7 +297,7 @@ def _flatten_child(n_vertices, n_landmarks):
 
     code = (
         "import json, sys; sys.path.insert(0, %r); import flatten as b; "
-        "b._flatten_once(3000, 50); "  # numba cache load, not timed
+        "b._warm_up(); "  # numba cache load, not timed
         "print(json.dumps(b._flatten_once(%d, %d)))" % (os.path.dirname(os.path.abspath(__file__)), n_vertices, n_landmarks)
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -298,7 +307,7 @@ def _flatten_child(n_vertices, n_landmarks):
 def flatten_rows(n_vertices=50_000, n_landmarks=500, *, large=False):
     """Rows: whole flatten at n_vertices (in process, warm; plus a tracemalloc run), 200K and 1M (subprocesses)."""
     t0 = time.perf_counter()
-    _flatten_once(3000, 50)
+    _warm_up()
     warm = time.perf_counter() - t0
     rows = [_flatten_once(n_vertices, n_landmarks)]
     rows[0]["traced_mib"] = _flatten_once(n_vertices, n_landmarks, trace=True)["traced_mib"]
