@@ -4,6 +4,8 @@ matplotlib is imported inside the functions (Agg backend), so importing
 regrid never loads it. Functions return a Figure; saving is the caller's job.
 """
 
+import textwrap
+
 import numpy as np
 
 __all__ = ["stages_figure"]
@@ -118,7 +120,8 @@ def stages_figure(result, V, F):
             axes[2].annotate("", xy=t, xytext=(0, 0), arrowprops=dict(color=col, width=1.5, headwidth=6))
     ax = axes[4]
     if image is not None:
-        _show_image(ax, image, image.values, "refined grid" if result.detected else f"no grid: {result.reason}")
+        title = "refined grid" if result.detected else textwrap.fill(f"no grid: {result.reason}", 60)
+        _show_image(ax, image, image.values, title)
         if result.detected:
             grid = result.grids[0]
             P = grid.uv
