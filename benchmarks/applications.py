@@ -111,7 +111,7 @@ def super_resolution(seed, n_fine, n_coarse, detected):
     coarse = synthetic.stamped_sheet(n_vertices=n_coarse, seed=seed + 1, stamp="square")
     if detected:
         patch = synthetic.stamped_sheet(size=(50.0, 50.0), n_vertices=10_000, seed=seed + 2, stamp="square", bend="flat")
-        element = decompose(patch.V, patch.F, detect_regularity(patch.V, patch.F, n_landmarks=150)).element
+        element = decompose(patch.V, patch.F, detect_regularity(patch.V, patch.F, n_landmarks=150), pool_cells=True).element
         structure = detect_regularity(coarse.V, coarse.F, n_landmarks=150, seed=seed + 1)
     else:
         element = decompose(fine.V, fine.F, truth_frame(fine)).element

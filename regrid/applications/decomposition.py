@@ -649,6 +649,47 @@ def _consensus(detail, offset, node, use, frame, resolution, caller, interpolato
     return Element(heights, np.array(frame.generators, dtype=float), int(keep.sum()), spread)
 
 
+def _pooled_consensus(detail, offset, node, use, reference, frame, h_uv, resolution, *, k=16):
+    """Consensus element from the trusted in-cell samples of all cells pooled in cell coordinates.
+
+    Cells are kept when their RMS residual against ``reference`` (the
+    median element) is at most three times the median cell's; the height
+    at each of the R x R cell points is the Gaussian-weighted mean of its
+    ``k`` nearest pooled samples (periodic), with the mean pooled spacing as
+    the width. R defaults to two samples per pooled spacing, in [8, 256].
+    """
+    sel = use & (node >= 0) & np.isfinite(detail) & np.all(np.isfinite(offset), axis=1)
+    s, y, c = offset[sel], detail[sel], node[sel]
+    r2 = (y - evaluate_element(reference, s)) ** 2
+    n_nodes = len(frame.node_ij)
+    count = np.bincount(c, minlength=n_nodes)
+    rms = np.sqrt(np.bincount(c, weights=r2, minlength=n_nodes) / np.maximum(count, 1))
+    counted = count >= max(10, 0.6 * count.max())
+    if not np.any(counted):
+        return reference
+    good = counted & (rms <= 3.0 * np.median(rms[counted]) + 1e-12 * max(abs(reference.amplitude), 1e-300))
+    keep = good[c]
+    s, y = s[keep], y[keep]
+    G = np.asarray(frame.generators, dtype=float)
+    area = abs(np.linalg.det(G))
+    spacing = np.sqrt(area / max(len(y), 1)) # pooled spacing, uv units
+    cell = float(np.linalg.norm(G, axis=1).max())
+    if resolution is None:
+        resolution = int(np.clip(np.ceil(2.0 * cell / spacing), 8, 256))
+    # periodic copies, then neighbours in uv-shaped cell coordinates (s @ G)
+    shifts = np.array([(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)], dtype=float)
+    S = (s[None, :, :] + shifts[:, None, :]).reshape(-1, 2)
+    Y = np.tile(y, len(shifts))
+    near = np.all(np.abs(S) <= 0.5 + 4.0 * spacing / max(cell, 1e-300) + 0.1, axis=1)
+    S, Y = S[near], Y[near]
+    q = _cell_sample_offsets(resolution)
+    d, j = cKDTree(S @ G).query(q @ G, k=int(min(k, len(Y))))
+    w = np.exp(-0.5 * (d / spacing) ** 2) + 1e-300
+    heights = (np.sum(w * Y[j], axis=1) / np.sum(w, axis=1)).reshape(resolution, resolution)
+    spread = evaluate_element(Element(reference.spread, G), q).reshape(resolution, resolution)
+    return Element(heights, np.array(G), int(np.count_nonzero(good)), spread)
+
+
 def _element_gradient(element):
     """(2, R, R) periodic derivatives of the heights along s1 (columns) and s2 (rows)."""
     H = np.asarray(element.heights, dtype=float)
@@ -764,6 +805,7 @@ def decompose(
     resolution=None,
     align_nodes=True,
     fix_off_element=True,
+    pool_cells=False,
     progress=None,
 ):
     """Split a surface into a smooth base and normal detail over its lattice.
@@ -794,7 +836,15 @@ def decompose(
     resolution : int, default=None
         Samples per cell side of the consensus element, in [8, 1024]; None
         takes about two per edge length.
-    align_nodes : bool, default=True
+    pool_cells : bool, default=False
+        Build the final consensus element from the samples of all kept
+        cells pooled in cell coordinates (Gaussian-weighted local mean over
+        the nearest pooled samples, width their mean spacing) instead of the
+        median of per-cell interpolations; cells whose detail departs from
+        the median element by over three times the typical cell's residual
+        are left out. The pooled samples are ``sqrt(cells)`` times denser
+        than one cell's, so the element is sharper than the mesh (its
+        resolution follows, when `resolution` is None).
         Register every element against the consensus and move its node by
         the sub-cell shift found (two Gauss-Newton rounds), so elements are
         placed and averaged at sub-pixel accuracy.
@@ -837,6 +887,8 @@ def decompose(
     frame = _make_frame(uv, frame.generators, frame.origin, frame.node_ij, frame.node_uv, frame.validated, caller)
     h_uv = _uv_edge_length(uv, F)
     band = h_uv if band is None else _checks.check_float(band, "band", caller, min=0.0, min_exclusive=True)
+    pool_cells = _checks.check_bool(pool_cells, "pool_cells", caller)
+    user_resolution = resolution
     if resolution is None:
         resolution = default_resolution(frame, h_uv)
     resolution = _checks.check_int(resolution, "resolution", caller, min=8, max=1024)
@@ -886,6 +938,9 @@ def decompose(
         detail = np.einsum("ij,ij->i", V - base, normals)
         interpolator = LinearNDInterpolator(uv, np.where(~exclude, detail, np.nan))
         element = _consensus(detail, offset, node, ~exclude, frame, resolution, caller, interpolator)
+    if pool_cells:
+        element = _pooled_consensus(detail, offset, node, ~exclude, element, frame, h_uv,
+                                    None if user_resolution is None else resolution)
     progress(1.0, "done")
     return Decomposition(
         base=base, normals=normals, detail=detail, alpha=alpha, cell=cell, offset=offset,
@@ -895,7 +950,7 @@ def decompose(
     )
 
 
-def element_compensated(V, F, decomposition, trusted_per_vertex):
+def element_compensated(V, F, decomposition, trusted_per_vertex, *, method=None):
     """Re-solve the base with every trusted vertex as a boundary condition.
 
     A trusted vertex in a validated cell is fixed at ``V - normals * E(offset)``
@@ -905,8 +960,13 @@ def element_compensated(V, F, decomposition, trusted_per_vertex):
     rim instead of the grid lines around it. The detail of the returned
     decomposition is, by construction, the consensus element on trusted
     in-cell vertices, so use it only to fill untrusted regions.
+
+    ``method`` (``"laplace"``, ``"bilaplace"`` or ``"trilaplace"``) is the
+    interpolation of the untrusted regions; None keeps the decomposition's.
     """
     dec = decomposition
+    method = dec.info["method"] if method is None else _checks.check_choice(
+        method, "method", "element_compensated", _METHODS)
     V = np.asarray(V, dtype=float)
     trusted = np.asarray(trusted_per_vertex, dtype=bool)
     in_cell = trusted & (dec.node_per_vertex >= 0)
@@ -920,13 +980,13 @@ def element_compensated(V, F, decomposition, trusted_per_vertex):
     L, area = _cotan_laplacian(uv, F)
     border = np.zeros(len(V), dtype=bool)
     border[boundary_edges(F).ravel()] = True
-    base = _solve_base(L, area, fixed, values, dec.info["method"], dec.base, border)
+    base = _solve_base(L, area, fixed, values, method, dec.base, border)
     normals = _orient(vertex_normals(base, F), dec.normals)
     detail = np.einsum("ij,ij->i", V - base, normals)
     return Decomposition(
         base=base, normals=normals, detail=detail, alpha=dec.alpha, cell=dec.cell, offset=dec.offset,
         node_per_vertex=dec.node_per_vertex, in_lattice=dec.in_lattice, fixed=fixed, element=dec.element,
-        edge_length=dec.edge_length, info=dict(dec.info, compensated=True),
+        edge_length=dec.edge_length, info=dict(dec.info, compensated=True, fill_method=method),
     )
 
 

@@ -201,6 +201,7 @@ def complete_scan(
     method="trilaplace",
     band=None,
     compensate=True,
+    fill_method="bilaplace",
     progress=None,
 ):
     """Heal the filled regions of a scan with the consensus element of its lattice.
@@ -225,9 +226,9 @@ def complete_scan(
         blends into the scan; None is two mean edge lengths of the unfilled
         part.
     method : str, default="trilaplace"
-        Base interpolation across the holes: ``"laplace"``, ``"bilaplace"``
-        or ``"trilaplace"`` (reproduces cubic bending; holes span several
-        cells, where a biharmonic fill sags on a bent sheet).
+        Base interpolation of the decomposition that yields the consensus
+        element (and, when `compensate` is False, the base across the
+        holes): ``"laplace"``, ``"bilaplace"`` or ``"trilaplace"``.
     band : float, default=None
         Half-width (uv units) of the fixed strip around the grid lines; None
         is one mean edge length.
@@ -236,6 +237,16 @@ def complete_scan(
         consensus element), not only on the grid lines, so a hole's base is
         interpolated from its rim (see
         :func:`~regrid.applications.decomposition.element_compensated`).
+    fill_method : str, default="bilaplace"
+        Interpolation of the compensated base across the holes (used when
+        `compensate`): ``"laplace"``, ``"bilaplace"`` or ``"trilaplace"``.
+        The rim data (healthy positions less the consensus element) carry
+        the element's residual (amplitude and placement errors); a
+        triharmonic fill matches their second derivatives and turns that
+        residual into a bulge over a hole several cells wide, a biharmonic
+        one matches values and slopes only (measured on 20 % holes in a
+        bent sheet: base error 0.6 x elevation at a hole centre with
+        ``"trilaplace"``).
     progress : callable, default=None
         ``progress(fraction, message)``.
 
@@ -268,6 +279,7 @@ def complete_scan(
         _checks._fail("structure", caller, f"a detection of this mesh ({len(V)} vertices)", f"one of {len(frame.uv)} vertices")
     refine = _checks.check_bool(refine, "refine", caller)
     compensate = _checks.check_bool(compensate, "compensate", caller)
+    fill_method = _checks.check_choice(fill_method, "fill_method", caller, ("laplace", "bilaplace", "trilaplace"))
     progress = as_progress(progress)
     healthy_faces = ~filled[F].all(axis=1)
     E = unique_edges(F[healthy_faces]) if np.any(healthy_faces) else unique_edges(F)
@@ -287,7 +299,7 @@ def complete_scan(
         progress=subprogress(progress, 0.1, 0.9),
     )
     if compensate:
-        dec = element_compensated(V1, F1, dec, ~filled1)
+        dec = element_compensated(V1, F1, dec, ~filled1, method=fill_method)
     target = apply_element(dec, dec.element, dec.in_lattice)
     weight = np.zeros(len(V1))
     weight[filled1] = 1.0

@@ -22,7 +22,7 @@ from regrid.filters.applications import close_holes  # noqa: E402  (the filter l
 
 @pytest.mark.parametrize(
     "seed, refine_in_pymeshlab",
-    [(0, True), pytest.param(2, True, marks=pytest.mark.slow), pytest.param(0, False, marks=[pytest.mark.slow, pytest.mark.xfail(reason="flattening of the holey scan is distorted around the holes", strict=False)])],
+    [(0, True), pytest.param(1, True, marks=pytest.mark.slow), pytest.param(2, True, marks=pytest.mark.slow), pytest.param(0, False, marks=pytest.mark.slow)],
 )
 def test_completion_beats_smooth_fill(seed, refine_in_pymeshlab):
     intact = synthetic.stamped_sheet(n_vertices=12_000, seed=seed)
@@ -82,3 +82,5 @@ def test_completion_errors():
         complete_scan(intact.V, intact.F, np.zeros(len(intact.V), bool), frame, feather=-1.0)
     with pytest.raises(InvalidParameterError, match="'refine'"):
         complete_scan(intact.V, intact.F, np.zeros(len(intact.V), bool), frame, refine=1)
+    with pytest.raises(InvalidParameterError, match="'fill_method'"):
+        complete_scan(intact.V, intact.F, np.zeros(len(intact.V), bool), frame, fill_method="cubic")

@@ -55,17 +55,19 @@ def test_super_resolution_default_subdivisions_follow_element_resolution():
 
 @pytest.mark.slow
 def test_super_resolution_of_a_detected_scan_with_a_close_up_element():
-    # Truth: 40K vertices of the continuous surface (the 200K one of the
-    # benchmark gives the same ratio within noise). Coarse scan: 12K vertices,
+    # Truth: 40K vertices of the continuous surface (the benchmark uses 200K).
+    # Coarse scan: 12K vertices,
     # detected (150 landmarks). Element: consensus of a detected flat 50 x 50 mm
-    # close-up scan at 10K vertices. Measured ratio 2.17 (2.5 with the fine
-    # truth's own consensus element).
+    # close-up scan at 10K vertices, pooling the samples of all its cells
+    # (``pool_cells``): sharper than the median of per-cell interpolations.
+    # Measured ratio 2.60 (2.15 without pooling); with the benchmark's 200K
+    # truth (coarse seed 6, patch seed 7): 2.9 (1.8 without).
     fine = synthetic.stamped_sheet(n_vertices=40_000, seed=5, stamp="square")
     coarse = synthetic.stamped_sheet(n_vertices=12_000, seed=6, stamp="square")
     patch = synthetic.stamped_sheet(size=(50.0, 50.0), n_vertices=10_000, seed=7, stamp="square", bend="flat")
     detected_patch = detect_regularity(patch.V, patch.F, n_landmarks=150)
     assert detected_patch.detected
-    element = decompose(patch.V, patch.F, detected_patch).element
+    element = decompose(patch.V, patch.F, detected_patch, pool_cells=True).element
     result = detect_regularity(coarse.V, coarse.F, n_landmarks=150, seed=6)
     assert result.detected
     out = super_resolve(coarse.V, coarse.F, result, element, n_subdivisions=2)
@@ -87,5 +89,28 @@ def test_registration_recovers_a_shifted_element():
     # same connectivity (no subdivision): vertex-wise error against the input, whose element is the bump
     err = lambda V: np.sqrt(np.mean(np.sum((V - coarse.V) ** 2, axis=1)))  # noqa: E731
     assert err(out.V) * 3 < err(plain.V)
+    with pytest.raises(InvalidParameterError, match="'pool_cells'"):
+        decompose(coarse.V, coarse.F, frame, pool_cells=1)
     with pytest.raises(InvalidParameterError, match="'register'"):
         super_resolve(coarse.V, coarse.F, frame, moved, register=1)
+
+
+def test_pooled_element_is_sharper_than_the_per_cell_median():
+    # Flat sheet of raised squares at 4K vertices (edge ~1.7, a cell holds
+    # ~35 vertices); reference: the same surface's element at 30K vertices.
+    # Pooling ~80 cells' samples is ~9x denser than one cell, so it must track
+    # the reference's square edges better than the median of per-cell
+    # piecewise-linear interpolations.
+    from regrid.applications.decomposition import _cell_sample_offsets, evaluate_element
+
+    coarse = synthetic.stamped_sheet(n_vertices=4_000, seed=3, stamp="square", bend="flat")
+    fine = synthetic.stamped_sheet(n_vertices=30_000, seed=4, stamp="square", bend="flat")
+    ref = decompose(fine.V, fine.F, truth_frame(fine)).element
+    s = _cell_sample_offsets(ref.resolution)
+    errors = {}
+    for pool in (False, True):
+        el = decompose(coarse.V, coarse.F, truth_frame(coarse), pool_cells=pool).element
+        errors[pool] = np.sqrt(np.mean((evaluate_element(el, s) - ref.heights.ravel()) ** 2))
+    # measured (seeds 3, 8): 0.078 -> 0.013-0.015 elevation; bars at half the margin
+    assert errors[True] * 3 <= errors[False]
+    assert errors[True] <= 0.03 * coarse.elevation
