@@ -530,6 +530,40 @@ def _sift_down(hk, hv, pos, size, key, val):
     pos[val] = i
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _relax(v, dv, size, dist, pos, hk, hv, rstart, ri, rf):
+    """Update the neighbours of the just-accepted vertex ``v`` (distance ``dv``).
+
+    Each record of ``v`` is one target vertex with its edge length and up to
+    two triangles through already-accepted vertices; a lowered target is
+    decreased in the heap or, queued for the first time, pushed after its
+    own records are prefetched. Returns the new heap size.
+    """
+    for r in range(rstart[v], rstart[v + 1]):
+        c = ri[r, 0]
+        pc = pos[c]
+        if pc == _DONE:
+            continue
+        best = dv + rf[r, 2]
+        o = ri[r, 1]
+        if pos[o] == _DONE:
+            best = _tri_update(dv, dist[o], rf[r, 3], rf[r, 4], rf[r, 5], best)
+        o = ri[r, 2]
+        if pos[o] == _DONE:
+            best = _tri_update(dv, dist[o], rf[r, 6], rf[r, 7], rf[r, 8], best)
+        if best < dist[c]:
+            dist[c] = best
+            if pc >= 0:
+                _sift_up(hk, hv, pos, pc, best, c)  # decrease-key
+            else:
+                # first time queued: start loading its records now
+                for q in range(rstart[c], rstart[c + 1]):
+                    _prefetch_row(ri, q)
+                _sift_up(hk, hv, pos, size, best, c)
+                size += 1
+    return size
+
+
 @njit(cache=True, nogil=True)
 def _march(source, dist, pos, hk, hv, rstart, ri, rf):
     """One fast-marching front from ``source``, lowering ``dist`` in place.
@@ -560,28 +594,7 @@ def _march(source, dist, pos, hk, hv, rstart, ri, rf):
             _sift_down(hk, hv, pos, size, hk[size], hv[size])
         pos[v] = _DONE
         count += 1
-        for r in range(rstart[v], rstart[v + 1]):
-            c = ri[r, 0]
-            pc = pos[c]
-            if pc == _DONE:
-                continue
-            best = dv + rf[r, 2]
-            o = ri[r, 1]
-            if pos[o] == _DONE:
-                best = _tri_update(dv, dist[o], rf[r, 3], rf[r, 4], rf[r, 5], best)
-            o = ri[r, 2]
-            if pos[o] == _DONE:
-                best = _tri_update(dv, dist[o], rf[r, 6], rf[r, 7], rf[r, 8], best)
-            if best < dist[c]:
-                dist[c] = best
-                if pc >= 0:
-                    _sift_up(hk, hv, pos, pc, best, c)  # decrease-key
-                else:
-                    # first time queued: start loading its records now
-                    for q in range(rstart[c], rstart[c + 1]):
-                        _prefetch_row(ri, q)
-                    _sift_up(hk, hv, pos, size, best, c)
-                    size += 1
+        size = _relax(v, dv, size, dist, pos, hk, hv, rstart, ri, rf)
     return count
 
 
@@ -640,27 +653,7 @@ def _march_bounded(source, limit, dist, pos, hk, hv, rstart, ri, rf, out_v, out_
         out_v[count] = v
         out_d[count] = dv
         count += 1
-        for r in range(rstart[v], rstart[v + 1]):
-            c = ri[r, 0]
-            pc = pos[c]
-            if pc == _DONE:
-                continue
-            best = dv + rf[r, 2]
-            o = ri[r, 1]
-            if pos[o] == _DONE:
-                best = _tri_update(dv, dist[o], rf[r, 3], rf[r, 4], rf[r, 5], best)
-            o = ri[r, 2]
-            if pos[o] == _DONE:
-                best = _tri_update(dv, dist[o], rf[r, 6], rf[r, 7], rf[r, 8], best)
-            if best < dist[c]:
-                dist[c] = best
-                if pc >= 0:
-                    _sift_up(hk, hv, pos, pc, best, c)
-                else:
-                    for q in range(rstart[c], rstart[c + 1]):
-                        _prefetch_row(ri, q)
-                    _sift_up(hk, hv, pos, size, best, c)
-                    size += 1
+        size = _relax(v, dv, size, dist, pos, hk, hv, rstart, ri, rf)
     return count, size
 
 
