@@ -273,6 +273,21 @@ def close_holes(V, F, *, max_hole_edges=None, edge_length=None):
     return V2, F2, filled, new_faces
 
 
+def _detect_with_element(ms, kw, caller, progress):
+    """Check the element spec, detect the current mesh's grid, load the element for it.
+
+    ``kw`` holds the filter's keyword values (detection params, ``element``,
+    ``element_size``, ``element_height``). Returns ``(result, V, F, element)``.
+    """
+    _check_element_spec(kw["element"], caller)
+    detect = _detect_values(kw)
+    result, V, F = _detect_current(ms, detect, caller, progress)
+    el = load_element(kw["element"], result.grids[0].generators, element_size=kw["element_size"],
+                      element_height=kw["element_height"], own_height=_own_height(V, F, result),
+                      detect=detect, caller=caller)
+    return result, V, F, el
+
+
 # ------------------------------------------------------------------ filters
 @filter_def(
     name="meshing_regularize_elements",
@@ -315,13 +330,7 @@ def meshing_regularize_elements(ms, *, n_landmarks, seed, geodesic_backend, n_sm
 def meshing_substitute_elements(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma,
                                 min_elements, element, element_size, element_height, band, progress=None):
     caller = "meshing_substitute_elements"
-    kw = dict(locals())
-    _check_element_spec(element, caller)
-    detect = _detect_values(kw)
-    result, V, F = _detect_current(ms, detect, caller, progress)
-    el = load_element(element, result.grids[0].generators, element_size=element_size,
-                      element_height=element_height, own_height=_own_height(V, F, result), detect=detect,
-                      caller=caller)
+    result, V, F, el = _detect_with_element(ms, dict(locals()), caller, progress)
     out = apps.substitute_detail(V, F, result, el, band=_band(band))
     _replace_mesh(ms, out.V, F, _labelled_attributes(result, len(V)), labels=result.labels)
     _remember(caller, result, (V, F), (out.V, F), el)
@@ -389,13 +398,7 @@ def meshing_complete_scan(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, 
 def meshing_super_resolution(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma,
                              min_elements, element, element_size, element_height, n_subdivisions, progress=None):
     caller = "meshing_super_resolution"
-    kw = dict(locals())
-    _check_element_spec(element, caller)
-    detect = _detect_values(kw)
-    result, V, F = _detect_current(ms, detect, caller, progress)
-    el = load_element(element, result.grids[0].generators, element_size=element_size,
-                      element_height=element_height, own_height=_own_height(V, F, result), detect=detect,
-                      caller=caller)
+    result, V, F, el = _detect_with_element(ms, dict(locals()), caller, progress)
     out = apps.super_resolve(V, F, result, el, n_subdivisions=None if n_subdivisions < 0 else n_subdivisions)
     _replace_mesh(ms, out.V, out.F, {"u": out.uv[:, 0], "v": out.uv[:, 1]})
     _remember(caller, result, (V, F), (out.V, out.F), el)
