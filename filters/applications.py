@@ -52,7 +52,8 @@ MESH_EXTENSIONS = (".ply", ".obj", ".stl", ".off")
 IMAGE_EXTENSIONS = (".npy", ".png", ".tif", ".tiff")
 
 # ---------------------------------------------------------------- shared params
-_DETECT = list(regularity._DETECT_PARAMS)
+# the applications work on one grid: the first (strongest) one
+_DETECT = [p for p in regularity._DETECT_PARAMS if p.name != "max_grids"]
 _ELEMENT = String("element", "stamp:bump",
                   help="Element: a mesh file (its consensus element), a height image (.npy, .png, .tif) "
                        "or stamp:bump|dimple|cross|ring.")
@@ -90,7 +91,7 @@ def _detect_current(ms, detect, caller, progress=None):
 
 
 def _detect_values(kw):
-    return {p.name: kw[p.name] for p in _DETECT}
+    return {**{p.name: kw[p.name] for p in _DETECT}, "max_grids": 1}
 
 
 def _band(band):

@@ -281,7 +281,7 @@ def write_ply(path, V, F, *, labels=None, grid=None, uv=None, descriptor=None, n
     data = {"x": V[:, 0], "y": V[:, 1], "z": V[:, 2],
             "nx": normals[:, 0], "ny": normals[:, 1], "nz": normals[:, 2]}
     if colors is None and labels is not None:
-        colors = meshset.label_colors(labels)
+        colors = meshset.label_colors(labels, grid)
     if colors is not None:
         colors = _to_uint8(colors)
         for k, c in enumerate(("red", "green", "blue", "alpha")):

@@ -86,11 +86,12 @@ def get_vertex_attribute(ms, name, default=None):
         return default
 
 
-def label_colors(labels):
-    """(n, 4) uint8 RGBA per label (blue for 0): :func:`regrid.labels.label_colors`."""
+def label_colors(labels, grid=None):
+    """(n, 4) uint8 RGBA per label (blue for 0, one colour family per grid): :func:`regrid.labels.label_colors`."""
     from regrid.labels import label_colors as _colors
 
-    return np.asarray(_colors(np.asarray(labels)), dtype=np.uint8)
+    grid = None if grid is None else np.asarray(grid).astype(np.int64)
+    return np.asarray(_colors(np.asarray(labels).astype(np.int64), grid), dtype=np.uint8)
 
 
 def _snapshot(ms):
@@ -235,7 +236,7 @@ def set_vertex_labels(ms, labels, *, grid=None, color=True):
     if grid is not None:
         attrs["grid"] = grid
     set_vertex_attributes(ms, attrs, quality=labels.astype(np.float64),
-                          colors=label_colors(labels) if color else None)
+                          colors=label_colors(labels, grid) if color else None)
 
 
 def add_mesh(ms, V, F, *, name="", attributes=None, quality=None, colors=None, normals=None):

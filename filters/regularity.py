@@ -44,9 +44,12 @@ _PATCH = Int("patch", 21, min=3, max=255, help="Side of the accumulation-image p
 _SIGMA = Float("sigma", 0.075, min=1e-6, max=10.0, help="Width of the patch-similarity kernel.")
 _MIN_ELEMENTS = Int("min_elements", 4, min=1, max=100000,
                     help="Fewest validated elements for a grid to be reported.")
+_MAX_GRIDS = Int("max_grids", 0, min=0, max=regrid.MAX_GRIDS,
+                 help="Most grids to report: after each grid its cells are taken out and the search runs "
+                      "again on the rest; 0 searches until no further grid is found, 1 finds a single grid.")
 _COLOR = Bool("color_by_label", True, help="Also write a per-label vertex colour (label 0 blue).")
 
-_DETECT_PARAMS = [_N_LANDMARKS, _SEED, _BACKEND, _N_SMOOTH, _MAX_SIZE, _PATCH, _SIGMA, _MIN_ELEMENTS]
+_DETECT_PARAMS = [_N_LANDMARKS, _SEED, _BACKEND, _N_SMOOTH, _MAX_SIZE, _PATCH, _SIGMA, _MIN_ELEMENTS, _MAX_GRIDS]
 
 _LAST = {"key": None, "result": None, "V": None, "F": None}
 
@@ -140,7 +143,7 @@ def _n_smooth(value):
 
 
 def _detect(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma, min_elements,
-            use_stored, progress):
+            max_grids, use_stored, progress):
     """Run (or reuse) the pipeline on the current mesh; returns (result, V, F)."""
     V, F = meshset.current_arrays(ms, caller="regrid")
     flattening = _stored_flattening(ms, V, F) if use_stored else None
@@ -148,12 +151,13 @@ def _detect(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patc
     if descriptor is not None and not np.all(np.isfinite(descriptor)):
         descriptor = None
     params = dict(n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend, n_smooth=n_smooth,
-                  max_size=max_size, patch=patch, sigma=sigma, min_elements=min_elements)
+                  max_size=max_size, patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids)
     key = _key(V, F, None if flattening is None else flattening.uv, descriptor, params=params)
     if _LAST["key"] == key:
         return _LAST["result"], V, F
     options = dict(n_landmarks=n_landmarks, seed=seed, n_smooth=_n_smooth(n_smooth), max_size=max_size,
-                   patch=patch, sigma=sigma, min_elements=min_elements, flattening=flattening,
+                   patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids or None,
+                   flattening=flattening,
                    descriptor=descriptor, progress=progress)
     fopts = _flatten_options(geodesic_backend) if flattening is None else {}
     if fopts:
@@ -231,10 +235,10 @@ def compute_regularity_descriptor(ms, *, n_smooth, progress=None):
     returns="The grid summary: ``detected``, ``reason``, ``grids`` (generators, nodes, ...), ``timings``.",
 )
 def compute_intrinsic_grid(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma,
-                           min_elements, progress=None):
+                           min_elements, max_grids, progress=None):
     result, _, _ = _detect(ms, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
                            n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
-                           min_elements=min_elements, use_stored=True, progress=progress)
+                           min_elements=min_elements, max_grids=max_grids, use_stored=True, progress=progress)
     return summary(result)
 
 
@@ -252,10 +256,10 @@ def compute_intrinsic_grid(ms, *, n_landmarks, seed, geodesic_backend, n_smooth,
     returns="The grid summary (as compute_intrinsic_grid); all labels 0 when no grid is found.",
 )
 def compute_structure_labels(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma,
-                             min_elements, color_by_label, progress=None):
+                             min_elements, max_grids, color_by_label, progress=None):
     result, _, _ = _detect(ms, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
                            n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
-                           min_elements=min_elements, use_stored=True, progress=progress)
+                           min_elements=min_elements, max_grids=max_grids, use_stored=True, progress=progress)
     meshset.set_vertex_labels(ms, result.labels, grid=result.grid_per_vertex, color=color_by_label)
     return summary(result)
 
@@ -275,16 +279,16 @@ def compute_structure_labels(ms, *, n_landmarks, seed, geodesic_backend, n_smoot
     returns="The grid summary: ``detected``, ``reason``, ``grids``, ``timings``, ``parameters``.",
 )
 def compute_regularity_labels_per_vertex(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch,
-                                         sigma, min_elements, color_by_label, progress=None):
+                                         sigma, min_elements, max_grids, color_by_label, progress=None):
     result, V, _ = _detect(ms, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
                            n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
-                           min_elements=min_elements, use_stored=False, progress=progress)
+                           min_elements=min_elements, max_grids=max_grids, use_stored=False, progress=progress)
     attrs = {"label": result.labels, "grid": result.grid_per_vertex, **_uv_attributes(result, len(V))}
     if result.descriptor is not None:
         attrs["descriptor"] = result.descriptor
     labels = np.asarray(result.labels)
     meshset.set_vertex_attributes(ms, attrs, quality=labels.astype(np.float64),
-                                  colors=meshset.label_colors(labels) if color_by_label else None)
+                                  colors=meshset.label_colors(labels, result.grid_per_vertex) if color_by_label else None)
     return summary(result)
 
 

@@ -29,6 +29,7 @@ _EXPORTS = {
     "validate_elements": "validation",
     "labels_per_vertex": "labels",
     "detect_regularity": "pipeline",
+    "MAX_GRIDS": "pipeline",
 }
 
 __all__ = sorted(_EXPORTS) + ["synthetic", "__version__"]

@@ -16,7 +16,7 @@ from ._checks import check_float, check_int, _fail
 from ._progress import as_progress
 from .result import Accumulation, DescriptorImage
 
-__all__ = ["accumulation_image", "patch_similarity"]
+__all__ = ["accumulation_image", "patch_similarity", "accumulate_references"]
 
 
 def _gauss_window(patch):
@@ -233,7 +233,7 @@ def _energy_floor(cor, image):
 
 def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=96,
                        reference_area=160 * 160, hole_weight=1.0, min_weight=0.5, min_texture=0.05,
-                       progress=None):
+                       region=None, progress=None):
     """Accumulation image of patch repetitions over displacements (paper eq. 5).
 
     Parameters
@@ -266,6 +266,10 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=9
         A reference patch must have at least this fraction of the 2D texture
         (smallest structure-tensor eigenvalue, see Notes) of the most
         textured patches (99th percentile); 0 keeps every non-flat patch.
+    region : (H, W) bool ndarray, default=None
+        Pixels the search may use: reference and target patches are centred
+        only there (None: the whole domain). The multi-grid search passes the
+        domain minus the grids already found.
     progress : callable, default=None
         ``progress(fraction, message)``.
 
@@ -274,8 +278,12 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=9
     Accumulation
         ``image`` (S, S), centre pixel ``w = 0``, ``A[S//2 + dr, S//2 + dc]``
         for ``w = (dr, dc)`` in (row, col) pixels; ``pixel_size`` of `image`.
-        ``info``: ``pairs`` (S, S) number of reference pairs summed at each
-        ``w``, ``references`` (K, 2) their (row, col), ``channels``.
+        ``pairs`` (S, S) number of reference pairs summed at each ``w``,
+        ``references`` (K, 2) their (row, col), ``similarity`` (K, S, S)
+        float32 NCC of each reference with its displacement ``w`` (NaN where
+        no target patch), so that :func:`accumulate_references` can sum any
+        subset of references. ``info``: ``pairs``, ``references``,
+        ``channels``, ``stride``, ``sigma``.
 
     Raises
     ------
@@ -333,18 +341,28 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=9
     hole_weight = check_float(hole_weight, "hole_weight", caller, min=0.0)
     min_weight = check_float(min_weight, "min_weight", caller, min=0.0, max=1.0)
     min_texture = check_float(min_texture, "min_texture", caller, min=0.0, max=1.0)
+    H, W = image.values.shape
+    if region is not None:
+        region = np.asarray(region)
+        if region.shape != (H, W) or region.dtype != bool:
+            _fail("region", caller, f"None or a bool array of shape {(H, W)}", getattr(region, "shape", region))
     progress = as_progress(progress)
 
-    H, W = image.values.shape
     S = min(size, 2 * max(H, W) - 1)
     R = S // 2
     A = np.zeros((S, S))
     pairs = np.zeros((S, S))
     info = {"references": np.zeros((0, 2), np.int64), "channels": (), "pairs": pairs}
+
+    def result(sim=None):
+        sim = np.zeros((0, S, S), np.float32) if sim is None else sim
+        return Accumulation(image=A, pixel_size=float(image.pixel_size), info=info, pairs=pairs,
+                            references=info["references"], similarity=sim, sigma=sigma)
+
     channels, names = _channels(image, hole_weight, 0.5 * patch)
     if not channels:
         info["reason"] = "descriptor and hole channels are both constant"
-        return Accumulation(image=A, pixel_size=float(image.pixel_size), info=info)
+        return result()
     info["channels"] = names
     cor = _Correlator(channels, patch, image.domain)
     floor = _energy_floor(cor, image)
@@ -354,6 +372,8 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=9
     # mostly inside the domain and which are not flat.
     full_w = cor.g.sum()
     ok = (cor.weight >= min_weight * full_w) & (cor.norm2 >= floor) & image.domain
+    if region is not None:
+        ok &= region
     textured = np.ones(ok.shape, bool)
     if min_texture > 0 and ok.any():
         tex = _texture_2d(channels, patch / 4.0)
@@ -362,7 +382,7 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=9
     n_ok = int(ok.sum())
     if n_ok == 0:
         info["reason"] = "no textured patch lies inside the domain"
-        return Accumulation(image=A, pixel_size=float(image.pixel_size), info=info)
+        return result()
     n_references = int(max(np.ceil(n_references / 3),
                            min(n_references, np.round(n_references * reference_area / (H * W)))))
     stride = max(1, int(np.floor(np.sqrt(n_ok / n_references))))
@@ -378,6 +398,9 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=9
     # target patches obey the same support rule as references: a patch mostly
     # outside the domain would be compared on a sliver of pixels
     valid = (cor.weight >= min_weight * full_w) & textured
+    if region is not None:
+        valid &= region
+    sim = np.full((len(rr), S, S), np.nan, dtype=np.float32)
     chunk = 16
     for start in range(0, len(rr), chunk):
         r_k, c_k = rr[start: start + chunk], cc[start: start + chunk]
@@ -389,9 +412,57 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=9
             # z' rows r0 + dr for dr in [-R, R] clipped to the image
             a0, a1 = max(0, r0 - R), min(H, r0 + R + 1)
             b0, b1 = max(0, c0 - R), min(W, c0 + R + 1)
-            A[a0 - r0 + R: a1 - r0 + R, b0 - c0 + R: b1 - c0 + R] += E[k, a0:a1, b0:b1]
-            pairs[a0 - r0 + R: a1 - r0 + R, b0 - c0 + R: b1 - c0 + R] += valid[a0:a1, b0:b1]
+            win = (slice(a0 - r0 + R, a1 - r0 + R), slice(b0 - c0 + R, b1 - c0 + R))
+            A[win] += E[k, a0:a1, b0:b1]
+            pairs[win] += valid[a0:a1, b0:b1]
+            sim[start + k][win] = np.where(valid[a0:a1, b0:b1], N[k, a0:a1, b0:b1], np.nan)
         progress(0.1 + 0.9 * min(1.0, (start + chunk) / len(rr)), "accumulating")
     info["stride"] = stride
     info["sigma"] = sigma
-    return Accumulation(image=A, pixel_size=float(image.pixel_size), info=info)
+    return result(sim)
+
+
+def accumulate_references(accumulation, keep, *, region=None):
+    """The accumulation image of a subset of its reference patches.
+
+    Parameters
+    ----------
+    accumulation : Accumulation
+        Output of :func:`accumulation_image` (with its per-reference
+        ``similarity``).
+    keep : (K,) bool array_like
+        Which references to sum.
+    region : (H, W) bool ndarray, default=None
+        Pixels of the descriptor image the targets may lie in (None: all),
+        so that only pairs inside one patterned region are summed.
+
+    Returns
+    -------
+    Accumulation
+        The same kernel sum over the kept references only (``similarity`` and
+        ``references`` restricted to them): the accumulation image of the
+        region those references cover, without recomputing any correlation.
+    """
+    caller = "accumulate_references"
+    if not isinstance(accumulation, Accumulation) or accumulation.similarity is None:
+        _fail("accumulation", caller, "an Accumulation from accumulation_image", type(accumulation).__name__)
+    keep = np.asarray(keep, dtype=bool).reshape(-1)
+    if keep.shape != (len(accumulation.similarity),):
+        _fail("keep", caller, f"a bool array of shape ({len(accumulation.similarity)},)", keep.shape)
+    sim = accumulation.similarity[keep]
+    refs = accumulation.references[keep]
+    if region is not None:
+        sim = sim.copy()
+        S = sim.shape[1]
+        R = S // 2
+        pad = np.pad(np.asarray(region, dtype=bool), R)
+        for k, (r0, c0) in enumerate(refs):
+            sim[k][~pad[r0: r0 + S, c0: c0 + S]] = np.nan
+    ok = np.isfinite(sim)
+    inv2s2 = 1.0 / (2.0 * accumulation.sigma ** 2)
+    E = np.where(ok, np.exp(-(1.0 - np.clip(np.nan_to_num(sim), -1.0, 1.0)) * inv2s2), 0.0)
+    A = E.sum(axis=0)
+    pairs = ok.sum(axis=0).astype(np.float64)
+    info = dict(accumulation.info, pairs=pairs, references=refs)
+    return Accumulation(image=A, pixel_size=accumulation.pixel_size, info=info, pairs=pairs,
+                        references=refs, similarity=sim, sigma=accumulation.sigma)

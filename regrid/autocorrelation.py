@@ -12,44 +12,17 @@ sub-pixel peaks of ``A`` at all lattice points in range.
 import numpy as np
 import scipy.fft as sfft
 from scipy import ndimage
+from scipy.spatial import cKDTree
+
+from dataclasses import replace
 
 from ._checks import check_float, check_int, _fail
 from ._progress import as_progress
+from .accumulation import accumulate_references
+from .lattice import reduce_basis
 from .result import Accumulation, GridGenerators
 
 __all__ = ["find_generators", "reduce_basis", "polar_resample"]
-
-
-def reduce_basis(vectors):
-    """Lagrange-Gauss reduced, canonically oriented basis of a 2D lattice.
-
-    Parameters
-    ----------
-    vectors : (2, 2) float array_like
-        Rows ``b1, b2``, linearly independent.
-
-    Returns
-    -------
-    (2, 2) float64 ndarray
-        Rows ``t1, t2`` spanning the same lattice with ``|t1| <= |t2|`` and
-        ``|t1 . t2| <= |t1|^2 / 2``; ``t1`` points into the half-plane
-        ``x > 0`` (or along ``+y``) and ``t1 x t2 > 0``.
-    """
-    a, b = (np.array(v, dtype=float) for v in np.asarray(vectors, dtype=float))
-    for _ in range(64):
-        if a @ a > b @ b:
-            a, b = b, a
-        m = np.round((a @ b) / (a @ a))
-        if m == 0:
-            break
-        b = b - m * a
-    if a @ a > b @ b:
-        a, b = b, a
-    if a[0] < 0 or (a[0] == 0 and a[1] < 0):
-        a = -a
-    if a[0] * b[1] - a[1] * b[0] < 0:
-        b = -b
-    return np.array([a, b])
 
 
 def polar_resample(R, *, n_radii=None, n_angles=180):
@@ -82,7 +55,7 @@ def polar_resample(R, *, n_radii=None, n_angles=180):
 def _log_excess(acc):
     """``log A - median(log A)`` over displacements with pairs, 0 elsewhere; and that mask."""
     A = np.asarray(acc.image, dtype=float)
-    pairs = acc.info.get("pairs") if isinstance(acc.info, dict) else None
+    pairs = acc.pairs if acc.pairs is not None else (acc.info.get("pairs") if isinstance(acc.info, dict) else None)
     valid = A > 0 if pairs is None else (np.asarray(pairs) > 0) & (A > 0)
     L = np.zeros_like(A)
     if valid.sum() < 9:
@@ -197,7 +170,7 @@ def _score_basis(basis, peaks, heights, radius, tol_frac):
     return float(hit), float(expl)
 
 
-def find_generators(accumulation, *, n_candidates=10, min_length=2.5, min_peaks=6,
+def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_length=2.5, min_peaks=6,
                     min_prominence=3.0, min_confidence=0.3, progress=None):
     """Two grid generators from the polar autocorrelation of the accumulation image.
 
@@ -205,6 +178,9 @@ def find_generators(accumulation, *, n_candidates=10, min_length=2.5, min_peaks=
     ----------
     accumulation : Accumulation
         Output of :func:`regrid.accumulation_image`.
+    image_shape : (2,) int tuple, default=None
+        Shape of the descriptor image the accumulation came from (for the
+        regional search); None takes the extent of the reference patches.
     n_candidates : int, default=10
         Strongest autocorrelation peaks from which candidate bases are paired.
     min_length : float, default=2.5
@@ -284,6 +260,112 @@ def find_generators(accumulation, *, n_candidates=10, min_length=2.5, min_peaks=
     min_prominence = check_float(min_prominence, "min_prominence", caller, min=0.0)
     min_confidence = check_float(min_confidence, "min_confidence", caller, min=0.0, max=1.0)
     progress = as_progress(progress)
+    options = dict(n_candidates=n_candidates, min_length=min_length, min_peaks=min_peaks,
+                   min_prominence=min_prominence, min_confidence=min_confidence)
+    progress(0.05, "autocorrelation")
+    best = _search(accumulation, **options)
+    sim = accumulation.similarity
+    if sim is None or len(sim) < 2 or not best.info.get("bases"):
+        progress(1.0, "generators done")
+        return best
+    # Regional search: for each candidate basis, keep the reference patches
+    # whose own lattice translates repeat them, and search again on the
+    # accumulation image of those references alone (the pattern's region).
+    progress(0.5, "regional search")
+    wmax = _windowed_max(sim)
+    refs = accumulation.references
+    shape = tuple(image_shape) if image_shape is not None else tuple(refs.max(axis=0) + 1)
+    tried = []
+    for basis in best.info["bases"][:_REGIONAL_BASES]:
+        support = _reference_support(wmax, basis)
+        keep = support >= _SUPPORT_CONTRAST
+        if keep.sum() < _MIN_SUPPORTERS or any(np.array_equal(keep, t) for t in tried):
+            continue
+        tried.append(keep)
+        if keep.all():
+            cand = best
+        else:
+            region = _supported_region(accumulation, keep, shape)
+            cand = _search(accumulate_references(accumulation, keep, region=region), **options)
+        info = dict(cand.info, support=support, supporters=keep)
+        cand = replace(cand, info=info)
+        if _better(cand, best):
+            best = cand
+    progress(1.0, "generators done")
+    return best
+
+
+#: Candidate bases (best first) whose supporting references are searched again.
+_REGIONAL_BASES = 3
+#: A reference patch supports a lattice when the median NCC with its lattice
+#: translates exceeds that with its half-lattice translates by this much.
+#: Measured (50K sheets, `benchmarks/accuracy.py`): references on a lattice
+#: 0.6-1.1, on plain parts and random bumps -0.1-0.2.
+_SUPPORT_CONTRAST = 0.35
+#: Fewest supporting references for a regional search (a 2 x 2 block of
+#: elements at the default reference stride).
+_MIN_SUPPORTERS = 4
+
+
+def _better(a, b):
+    """Whether generator result `a` beats `b`: detected first, then confidence."""
+    return (bool(a.detected), a.confidence) > (bool(b.detected), b.confidence)
+
+
+def _supported_region(accumulation, keep, shape):
+    """Pixels whose nearest reference patch supports the lattice (and lies within one stride)."""
+    refs = np.asarray(accumulation.references, dtype=float)
+    tree = cKDTree(refs)
+    stride = float(np.median(tree.query(refs, k=2)[0][:, 1]))  # the references' spacing
+    rr, cc = np.mgrid[0: shape[0], 0: shape[1]]
+    pix = np.c_[rr.ravel(), cc.ravel()].astype(float)
+    d, idx = tree.query(pix)
+    ok = keep[idx] & (d <= 1.5 * stride)
+    return ok.reshape(shape)
+
+
+def _windowed_max(sim):
+    """(K, S, S) 3 x 3 maxima of the per-reference similarity, -inf where none."""
+    z = np.where(np.isfinite(sim), sim, -np.inf).astype(np.float32)
+    return ndimage.maximum_filter(z, size=(1, 3, 3), mode="constant", cval=-np.inf)
+
+
+def _reference_support(wmax, basis, rings=2.5):
+    """Per reference: median similarity at its lattice translates minus at the half-lattice ones.
+
+    Only translates within `rings` generator lengths are used (the
+    reference's neighbourhood), so a reference in a patterned region supports
+    that region's lattice wherever else the sheet is plain. NaN when fewer
+    than three translates have a target patch.
+    """
+    K, S, _ = wmax.shape
+    c = S // 2
+    radius = min(rings * float(np.hypot(*basis[1])), c - 1.0)
+    ij, P = _lattice_points(basis, radius)
+    half = np.array([[0.5, 0.5], [0.5, 0.0], [0.0, 0.5], [0.5, -0.5]])
+    Q = ((ij[:, None, :] + half[None]).reshape(-1, 2)) @ basis
+    Q = Q[np.hypot(Q[:, 0], Q[:, 1]) <= radius]
+    out = np.full(K, np.nan)
+    if len(P) < 3 or len(Q) < 3:
+        return out
+
+    def at(pts):
+        rc = np.rint(c + pts).astype(int)
+        rc = rc[np.all((rc >= 0) & (rc < S), axis=1)]
+        v = wmax[:, rc[:, 0], rc[:, 1]].astype(float)
+        return np.where(np.isfinite(v), v, np.nan)
+
+    on, off = at(P), at(Q)
+    n_on = np.isfinite(on).sum(axis=1)
+    n_off = np.isfinite(off).sum(axis=1)
+    ok = (n_on >= 3) & (n_off >= 3)
+    if ok.any():
+        out[ok] = np.nanmedian(on[ok], axis=1) - np.nanmedian(off[ok], axis=1)
+    return out
+
+
+def _search(accumulation, *, n_candidates, min_length, min_peaks, min_prominence, min_confidence):
+    """One generator search on an accumulation image (Notes 1-5 of :func:`find_generators`)."""
     ps = float(accumulation.pixel_size)
     S = accumulation.image.shape[0]
     nan = np.full((2, 2), np.nan)
@@ -295,7 +377,6 @@ def find_generators(accumulation, *, n_candidates=10, min_length=2.5, min_peaks=
     B, valid, _, mad = _log_excess(accumulation)
     if valid.sum() < 9 or not np.any(B[valid] != 0):
         return fail("the accumulation image is empty or constant")
-    progress(0.1, "autocorrelation")
     R = _autocorrelation(B, valid)
     polar = polar_resample(R)
     info = {"autocorrelation_cartesian": R}
@@ -305,7 +386,6 @@ def find_generators(accumulation, *, n_candidates=10, min_length=2.5, min_peaks=
     if len(peaks) < 2:
         return fail(f"fewer than two autocorrelation peaks ({len(peaks)}) beyond the central lobe",
                     polar=polar, info=info)
-    progress(0.4, "candidate bases")
     # Candidate pool: peaks at least half as high as the highest, shortest
     # first (the paper prefers shorter generators).
     strong = heights >= 0.5 * heights.max()
@@ -332,9 +412,10 @@ def find_generators(accumulation, *, n_candidates=10, min_length=2.5, min_peaks=
     close = [o for o in options if o[0] >= 0.95 * top]
     best = min(close, key=lambda o: o[1])
     basis, hit, expl = best[2], best[3], best[4]
-    info.update(hit_fraction=hit, explained_fraction=expl)
+    ranked = sorted(close, key=lambda o: o[1]) + sorted((o for o in options if o[0] < 0.95 * top),
+                                                        key=lambda o: -o[0])
+    info.update(hit_fraction=hit, explained_fraction=expl, bases=[o[2] for o in ranked])
 
-    progress(0.7, "least-squares fit")
     basis, n_fit, rms, z_med, found = _fit_to_accumulation(B, valid, basis, min_prominence)
     # canonical reduced basis in uv (u = col, v = row), then back to pixels
     vectors = reduce_basis(ps * basis[:, ::-1]) if n_fit >= 2 else ps * basis[:, ::-1]
@@ -343,7 +424,6 @@ def find_generators(accumulation, *, n_candidates=10, min_length=2.5, min_peaks=
     conf = float(np.clip(found * expl * (1.0 - np.exp(-z_med / 4.0)), 0.0, 1.0)) if n_fit else 0.0
     vectors_px = basis
     info["vectors_px"] = vectors_px
-    progress(1.0, "generators done")
     if n_fit < min_peaks:
         return fail(f"only {n_fit} lattice points of the accumulation image are prominent peaks "
                     f"(need {min_peaks})", conf, polar, info)

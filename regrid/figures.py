@@ -42,10 +42,10 @@ def _extent(image):
     return (x0, x0 + W * image.pixel_size, y0, y0 + H * image.pixel_size)
 
 
-def _label_rgb(labels):
+def _label_rgb(labels, grid=None):
     from .labels import label_colors
 
-    return label_colors(labels)[:, :3] / 255.0
+    return label_colors(labels, grid)[:, :3] / 255.0
 
 
 def stages_figure(result, V, F):
@@ -123,14 +123,22 @@ def stages_figure(result, V, F):
         title = "refined grid" if result.detected else textwrap.fill(f"no grid: {result.reason}", 60)
         _show_image(ax, image, image.values, title)
         if result.detected:
-            grid = result.grids[0]
-            P = grid.uv
-            for a, b in grid.edges:
-                ax.plot(P[[a, b], 0], P[[a, b], 1], "-", color="0.2", lw=0.6)
-            ok = result.elements[0].validated
-            ax.plot(P[ok, 0], P[ok, 1], "o", ms=3, color="lime", mec="k", mew=0.4)
-            ax.plot(P[~ok, 0], P[~ok, 1], "x", ms=3, color="r")
-    rgb = _label_rgb(result.labels)
+            from .labels import _GRID_HUES, _hsv_to_rgb
+
+            for g, grid in enumerate(result.grids):
+                colour = _hsv_to_rgb(np.array([_GRID_HUES[g % len(_GRID_HUES)]]), np.array([0.9]),
+                                     np.array([0.95]))[0]
+                P = grid.uv
+                for a, b in grid.edges:
+                    ax.plot(P[[a, b], 0], P[[a, b], 1], "-", color="0.2", lw=0.6)
+                ok = result.elements[g].validated
+                ax.plot(P[ok, 0], P[ok, 1], "o", ms=3.5, color=colour, mec="k", mew=0.4,
+                        label=f"grid {g}: {int(ok.sum())} elements")
+                ax.plot(P[~ok, 0], P[~ok, 1], "x", ms=3, color="0.3")
+            if len(result.grids) > 1:
+                ax.legend(fontsize=7, loc="upper right")
+                ax.set_title(f"{len(result.grids)} refined grids", fontsize=9)
+    rgb = _label_rgb(result.labels, result.grid_per_vertex if result.detected else None)
     face_rgb = rgb[F].mean(axis=1)
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 

@@ -260,13 +260,25 @@ def _local_fit(d, X):
     return X.mean(axis=0)
 
 
-def label_colors(labels):
+#: Base hue (turns) of each grid's colour family: red, green, orange, magenta,
+#: teal, yellow, purple-red, lime (none in the blue band of label 0).
+_GRID_HUES = (0.0, 0.33, 0.08, 0.86, 0.45, 0.15, 0.93, 0.25)
+#: Half-width of a family's hue band (turns).
+_FAMILY_SPREAD = 0.035
+
+
+def label_colors(labels, grid=None):
     """RGBA colour of each label: blue for 0, distinct non-blue colours for k >= 1.
 
     Parameters
     ----------
     labels : (n,) int ndarray
         Labels >= 0 (:func:`labels_per_vertex`).
+    grid : (n,) int ndarray, default=None
+        Grid index of each entry (-1 none, :func:`grid_per_vertex`). When
+        given, each grid's labels share one colour family (hues within
+        +-0.035 turns of the grid's base hue, brightness and saturation
+        varying per label), so several grids stay apart at a glance.
 
     Returns
     -------
@@ -279,7 +291,16 @@ def label_colors(labels):
     Raises
     ------
     InvalidParameterError
-        If `labels` is not an integer array of labels >= 0.
+        If `labels` is not an integer array of labels >= 0, or `grid` does
+        not match it.
+
+    Examples
+    --------
+    >>> label_colors(np.array([0, 1]))[0].tolist()
+    [0, 0, 255, 255]
+    >>> c = label_colors(np.array([1, 2, 3]), grid=np.array([0, 0, 1]))
+    >>> bool(c[0, 0] > c[0, 2]), bool(c[2, 1] > c[2, 0])  # grid 0 reddish, grid 1 greenish
+    (True, True)
     """
     caller = "label_colors"
     L = np.asarray(labels)
@@ -288,19 +309,30 @@ def label_colors(labels):
     L = L.astype(np.int64)
     if L.size and L.min() < 0:
         _fail("labels", caller, "labels >= 0", int(L.min()))
+    if grid is not None:
+        grid = np.asarray(grid)
+        if grid.shape != L.shape or not (np.issubdtype(grid.dtype, np.integer) or grid.size == 0):
+            _fail("grid", caller, f"None or an int array of shape {L.shape}", f"{grid.dtype} {grid.shape}")
     out = np.empty((len(L), 4), np.uint8)
     out[:] = _BLUE
-    k = L[L > 0]
+    on = L > 0
+    k = L[on]
     if len(k) == 0:
         return out
     t = np.mod(k * _GOLDEN, 1.0)
-    lo, hi = _BLUE_BAND
-    hue = np.where(t < lo / (1 - (hi - lo)), t * (1 - (hi - lo)), t * (1 - (hi - lo)) + (hi - lo))
-    hue = np.mod(hue, 1.0)
     sat = np.where((k // 2) % 2 == 0, 0.85, 0.6)
     val = np.where(k % 2 == 0, 0.95, 0.7)
-    out[L > 0, :3] = np.rint(255 * _hsv_to_rgb(hue, sat, val)).astype(np.uint8)
-    out[L > 0, 3] = 255
+    if grid is None:
+        lo, hi = _BLUE_BAND
+        hue = np.where(t < lo / (1 - (hi - lo)), t * (1 - (hi - lo)), t * (1 - (hi - lo)) + (hi - lo))
+        hue = np.mod(hue, 1.0)
+    else:
+        g = np.maximum(grid[on].astype(np.int64), 0) % len(_GRID_HUES)
+        hue = np.mod(np.asarray(_GRID_HUES)[g] + _FAMILY_SPREAD * (2 * t - 1), 1.0)
+        sat = np.where((k // 2) % 3 == 0, 0.95, np.where((k // 2) % 3 == 1, 0.7, 0.5))
+        val = np.where(k % 2 == 0, 0.95, 0.72)
+    out[on, :3] = np.rint(255 * _hsv_to_rgb(hue, sat, val)).astype(np.uint8)
+    out[on, 3] = 255
     return out
 
 

@@ -15,6 +15,7 @@ from scipy import fft, ndimage
 
 from ._checks import _fail, check_float
 from ._progress import as_progress
+from .lattice import reduce_basis
 from .result import DescriptorImage, Grid, GridGenerators
 
 __all__ = ["select_phase"]
@@ -71,21 +72,6 @@ def _check_grid(grid, name, caller):
 
 # ---------------------------------------------------------------------------
 # shared signal and lattice helpers
-
-
-def _reduce_basis(G):
-    """Lagrange-Gauss reduction: rows t1, t2 with |t1| <= |t2|, |t1.t2| <= |t1|^2/2."""
-    t1, t2 = np.array(G[0], float), np.array(G[1], float)
-    for _ in range(64):
-        if t1 @ t1 > t2 @ t2:
-            t1, t2 = t2, t1
-        m = np.round((t1 @ t2) / (t1 @ t1))
-        if m == 0:
-            break
-        t2 = t2 - m * t1
-    if t1 @ t1 > t2 @ t2:
-        t1, t2 = t2, t1
-    return np.stack([t1, t2])
 
 
 def _deep_holes(G):
@@ -343,7 +329,7 @@ def select_phase(image, generators, *, smoothing=0.15, oversampling=2, progress=
         _fail("generators", caller, "a GridGenerators", type(generators).__name__)
     if not generators.detected:
         _fail("generators", caller, "detected generators (detected=True)", generators.reason or False)
-    G = _reduce_basis(_check_vectors(generators.vectors, "generators", caller))
+    G = reduce_basis(_check_vectors(generators.vectors, "generators", caller))
     smoothing = check_float(smoothing, "smoothing", caller, min=0.0, max=1.0, min_exclusive=True)
     if isinstance(oversampling, bool) or not isinstance(oversampling, (int, np.integer)) or not 1 <= oversampling <= 8:
         _fail("oversampling", caller, "an int in the range [1, 8]", oversampling)

@@ -108,11 +108,22 @@ class Accumulation:
     image : (S, S) float64, S odd (257 by default); the centre pixel is w = 0.
     pixel_size : float, uv units per pixel of displacement (that of the
         descriptor image it came from).
+    pairs : (S, S) float64 number of (reference, target) pairs summed at each
+        w; None when unknown (then every positive pixel counts).
+    references : (K, 2) int64 (row, col) centres of the reference patches.
+    similarity : (K, S, S) float32 NCC of each reference with the patch at
+        each displacement, NaN where none; the image is
+        ``sum_k exp(-(1 - similarity[k]) / (2 sigma^2))``.
+    sigma : float, the kernel width of that sum.
     """
 
     image: np.ndarray
     pixel_size: float
     info: dict = field(default_factory=dict)
+    pairs: np.ndarray | None = None
+    references: np.ndarray | None = None
+    similarity: np.ndarray | None = None
+    sigma: float = 0.075
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,7 @@ def test_ply_round_trip_regrid(tmp_path, labelled, ascii):
     np.testing.assert_allclose(m.attributes["descriptor"], desc, rtol=1e-6, atol=1e-6)   # float32
     from regrid.filters.meshset import label_colors
 
-    np.testing.assert_array_equal(m.colors, label_colors(labels))
+    np.testing.assert_array_equal(m.colors, label_colors(labels, grid))   # one colour family per grid
     assert np.all(m.colors[labels == 0, 2] > m.colors[labels == 0, 0])     # label 0 is blue
 
 

@@ -32,7 +32,7 @@ def test_attributes_overwrite_and_survive_rebuilds(plate_ms):
     np.testing.assert_array_equal(meshset.get_vertex_attribute(plate_ms, "label"), np.arange(n) % 4)
     np.testing.assert_array_equal(plate_ms.current_mesh().vertex_scalar_array(), np.arange(n) % 4)
     col = plate_ms.current_mesh().vertex_color_matrix()
-    np.testing.assert_allclose(col, meshset.label_colors(np.arange(n) % 4) / 255.0, atol=1e-6)
+    np.testing.assert_allclose(col, meshset.label_colors(np.arange(n) % 4, np.zeros(n, int)) / 255.0, atol=1e-6)
     assert meshset.get_vertex_attribute(plate_ms, "nonexistent") is None
     with pytest.raises(Exception, match="attribute 'v' has 3 values"):
         meshset.set_vertex_attribute(plate_ms, "v", np.zeros(3))

@@ -223,9 +223,16 @@ def test_partially_patterned_sheet():
     assert g.confidence > 0.5
     # generators within the bars (5 %, 3 degrees); the grid is the one of the left part
     _assert_same_lattice(g.vectors, G, len_tol=0.05, ang_tol=3.0)
-    # without the 2D-texture rule on reference patches the plain part's 1D patches win
+    # without the 2D-texture rule on reference patches the plain part's 1D patches dominate the
+    # whole-image accumulation; the regional search (references that support the lattice) still
+    # finds the left part's lattice
     acc = accumulation_image(img, min_texture=0.0)
-    assert not find_generators(acc).detected
+    g0 = find_generators(acc)
+    assert g0.detected, g0.reason
+    _assert_same_lattice(g0.vectors, G, len_tol=0.05, ang_tol=3.0)
+    support = g0.info["supporters"]
+    refs_col = acc.references[:, 1] * acc.pixel_size  # supporters lie on the patterned side
+    assert np.mean(refs_col[support]) < np.mean(refs_col[~support])
 
 
 @pytest.mark.parametrize("noise,shot,n", [(0.7, 0.0, 45000), (0.0, 0.01, 16000)])

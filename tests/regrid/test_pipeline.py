@@ -89,9 +89,36 @@ def test_corrupted_scans_keep_most_nodes(name):
 @pytest.mark.parametrize("name", ["random_bumps", "plain"])
 def test_no_lattice_no_grid(name):
     shape, result = _run(name, 0)
-    n_nodes = int(np.count_nonzero(result.elements[0].validated)) if result.detected else 0
-    assert not result.detected or n_nodes < 5
-    if not result.detected:
-        assert result.reason
-        assert np.all(result.labels == 0) and np.all(result.grid_per_vertex == -1)
-        assert summary(result)["grids"] == []
+    assert not result.detected, [int(e.validated.sum()) for e in result.elements]  # 0 nodes
+    assert result.reason
+    assert np.all(result.labels == 0) and np.all(result.grid_per_vertex == -1)
+    assert summary(result)["grids"] == []
+
+
+@pytest.mark.parametrize("seed", (0, 1))
+def test_lattice_split_by_a_gap_stays_one_grid(seed):
+    # one 10 mm lattice on two bands with a plain gap of ~2 cells between them: same generators
+    # and phase on both sides, so it is one grid holding the nodes of both bands
+    W = 120.0
+    gap = (0.4 * W, 0.6 * W)
+    region = lambda p: (p[:, 0] < gap[0]) | (p[:, 0] > gap[1])  # noqa: E731
+    shape = synthetic.stamped_sheet(size=(W, 90.0), n_vertices=30_000, pattern_region=region, seed=seed)
+    result = detect_regularity(shape.V, shape.F, n_landmarks=N_LANDMARKS, seed=seed)
+    assert result.detected, result.reason
+    assert len(result.grids) == 1
+    recall, precision = _node_match(shape, result)
+    assert recall >= 0.9 and precision >= 0.9, (recall, precision)
+    left = shape.nodes_flat[:, 0] < W / 2
+    assert left.any() and (~left).any()
+    labels = result.labels
+    assert len(np.unique(labels[labels > 0])) == int(np.count_nonzero(result.elements[0].validated))
+
+
+@pytest.mark.parametrize("max_grids", (1, None))
+def test_max_grids_limits_the_search(max_grids):
+    shape, _ = _run("square", 0)
+    result = detect_regularity(shape.V, shape.F, n_landmarks=N_LANDMARKS, seed=0, max_grids=max_grids)
+    assert result.detected and len(result.grids) == 1
+    assert result.parameters["max_grids"] == (max_grids or 8)
+    with pytest.raises(Exception, match="max_grids"):
+        detect_regularity(shape.V, shape.F, max_grids=0)

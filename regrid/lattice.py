@@ -1,0 +1,145 @@
+"""2D lattices: reduced bases, comparison of two lattices, nearest nodes.
+
+Shared by the generator, phase and multi-grid stages (one definition of the
+Lagrange-Gauss reduction and of "the same lattice").
+"""
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+__all__ = ["reduce_basis", "lattice_invariants", "same_lattice", "phase_offset", "nearest_node_mask"]
+
+
+def reduce_basis(vectors):
+    """Lagrange-Gauss reduced, canonically oriented basis of a 2D lattice.
+
+    Parameters
+    ----------
+    vectors : (2, 2) float array_like
+        Rows ``b1, b2``, linearly independent.
+
+    Returns
+    -------
+    (2, 2) float64 ndarray
+        Rows ``t1, t2`` spanning the same lattice with ``|t1| <= |t2|`` and
+        ``|t1 . t2| <= |t1|^2 / 2``; ``t1`` points into the half-plane
+        ``x > 0`` (or along ``+y``) and ``t1 x t2 > 0``.
+
+    Examples
+    --------
+    >>> reduce_basis([[1.0, 0.0], [5.0, 1.0]]).tolist()
+    [[1.0, 0.0], [0.0, 1.0]]
+    """
+    a, b = (np.array(v, dtype=float) for v in np.asarray(vectors, dtype=float))
+    for _ in range(64):
+        if a @ a > b @ b:
+            a, b = b, a
+        m = np.round((a @ b) / (a @ a))
+        if m == 0:
+            break
+        b = b - m * a
+    if a @ a > b @ b:
+        a, b = b, a
+    if a[0] < 0 or (a[0] == 0 and a[1] < 0):
+        a = -a
+    if a[0] * b[1] - a[1] * b[0] < 0:
+        b = -b
+    return np.array([a, b])
+
+
+def lattice_invariants(vectors):
+    """(sorted generator lengths (2,), angle in degrees in [60, 90]) of the lattice.
+
+    Examples
+    --------
+    >>> lengths, angle = lattice_invariants([[2.0, 0.0], [0.0, 1.0]])
+    >>> lengths.tolist(), round(angle, 6)
+    ([1.0, 2.0], 90.0)
+    """
+    G = reduce_basis(vectors)
+    lengths = np.linalg.norm(G, axis=1)
+    cos = abs(float(G[0] @ G[1])) / max(float(lengths[0] * lengths[1]), 1e-300)
+    return np.sort(lengths), float(np.degrees(np.arccos(np.clip(cos, 0.0, 1.0))))
+
+
+def same_lattice(a, b, *, length_tol=0.03, angle_tol=2.0):
+    """Whether two bases span the same lattice up to a rotation-free tolerance.
+
+    Compares the reduced bases directly (not only their invariants): the
+    generators must agree within `length_tol` of the shortest length, up to
+    sign, and the angle between the lattices' first generators within
+    `angle_tol` degrees.
+
+    Examples
+    --------
+    >>> same_lattice([[10, 0], [0, 10]], [[0, 10.1], [-10, 0]])
+    True
+    >>> same_lattice([[10, 0], [0, 10]], [[10, 0], [5, 9]])
+    False
+    """
+    A, B = reduce_basis(a), reduce_basis(b)
+    scale = float(np.linalg.norm(A, axis=1).min())
+    tol = length_tol * scale + np.radians(angle_tol) * scale
+    for rows in (B, B[::-1]):
+        ok = True
+        for u, v in zip(A, rows):
+            if min(np.linalg.norm(u - v), np.linalg.norm(u + v)) > tol:
+                ok = False
+                break
+        if ok:
+            return True
+    # a square-like lattice may reduce to either of two equal-length pairs:
+    # test every short vector of B against A's generators
+    ij = np.array([(i, j) for i in (-1, 0, 1) for j in (-1, 0, 1) if (i, j) != (0, 0)])
+    P = ij @ B
+    return all(np.min(np.linalg.norm(P - u, axis=1)) <= tol for u in A)
+
+
+def phase_offset(generators, origin_a, origin_b):
+    """Lattice coordinates of ``origin_b - origin_a`` reduced to [-0.5, 0.5)^2.
+
+    Two grids with the same generators are one lattice when this is ~(0, 0).
+    """
+    G = np.asarray(generators, dtype=float)
+    f = np.linalg.solve(G.T, np.asarray(origin_b, float) - np.asarray(origin_a, float))
+    return f - np.round(f)
+
+
+def nearest_node_mask(points, node_uv, keep, generators, origin, *, bounds=None):
+    """Points whose nearest lattice node is one of the kept nodes.
+
+    Parameters
+    ----------
+    points : (p, 2) float ndarray
+        Query positions (uv).
+    node_uv : (k, 2) float ndarray
+        Known node positions (refined, possibly off the ideal lattice).
+    keep : (k,) bool ndarray
+        Which known nodes own their cell.
+    generators, origin : lattice of the grid; ideal nodes ``origin + ij G``
+        within `bounds` (``(lo, hi)`` uv corners, default the points' box)
+        that are not near a known node compete too, so a point far beyond the
+        known nodes is owned by none.
+
+    Returns
+    -------
+    (p,) bool ndarray
+    """
+    points = np.asarray(points, dtype=float)
+    G = np.asarray(generators, dtype=float)
+    lo, hi = (points.min(axis=0), points.max(axis=0)) if bounds is None else bounds
+    corners = np.array([[lo[0], lo[1]], [lo[0], hi[1]], [hi[0], lo[1]], [hi[0], hi[1]]])
+    f = np.linalg.solve(G.T, (corners - np.asarray(origin, float)).T).T
+    i0, j0 = np.floor(f.min(axis=0)).astype(int) - 1
+    i1, j1 = np.ceil(f.max(axis=0)).astype(int) + 1
+    ii, jj = np.meshgrid(np.arange(i0, i1 + 1), np.arange(j0, j1 + 1), indexing="ij")
+    ideal = np.asarray(origin, float) + np.c_[ii.ravel(), jj.ravel()] @ G
+    node_uv = np.asarray(node_uv, dtype=float)
+    short = float(np.linalg.norm(G, axis=1).min())
+    if len(node_uv):
+        d, _ = cKDTree(node_uv).query(ideal)
+        ideal = ideal[d > 0.5 * short]
+    sites = np.r_[node_uv, ideal]
+    owner = np.r_[np.asarray(keep, bool), np.zeros(len(ideal), bool)]
+    _, idx = cKDTree(sites).query(points)
+    return owner[idx]
