@@ -229,14 +229,18 @@ def cmd_detect(args):
 def cmd_synth(args):
     from regrid import synthetic
 
-    if args.name not in synthetic.NAMES:
+    known = synthetic.NAMES + synthetic.FAMILIES
+    if args.name not in known:
         from ._declare import unknown_name_message
 
-        raise InvalidParameterError("synth: " + unknown_name_message("shape", args.name, synthetic.NAMES))
+        raise InvalidParameterError("synth: " + unknown_name_message("shape", args.name, known))
     io.check_output_path(args.output, (".ply",), "output mesh")
     if args.truth:
         io.check_output_path(args.truth, (".json",), "truth file")
-    shape = synthetic.make(args.name, n_vertices=args.n_vertices, seed=args.seed)
+    if args.name in synthetic.FAMILIES:
+        shape = synthetic.make_family(args.name, n_vertices=args.n_vertices, seed=args.seed)
+    else:
+        shape = synthetic.make(args.name, n_vertices=args.n_vertices, seed=args.seed)
     io.write_ply(args.output, shape.V, shape.F, ascii=args.ascii)
     if args.truth:
         io.write_json(args.truth, shape.truth())
@@ -512,7 +516,9 @@ def build_parser():
     d.set_defaults(func=cmd_detect)
 
     s = sub.add_parser("synth", help="Generate a synthetic test shape with its ground truth.")
-    s.add_argument("name", metavar="NAME", help="Shape name (see regrid.synthetic.NAMES), e.g. square.")
+    s.add_argument("name", metavar="NAME", help="Shape name (regrid.synthetic.NAMES, e.g. square) or family "
+                                                "(regrid.synthetic.FAMILIES, e.g. multi_family: parameters "
+                                                "drawn from --seed).")
     s.add_argument("-o", "--output", required=True, metavar="mesh.ply")
     s.add_argument("--truth", metavar="truth.json", help="Write the ground truth as JSON.")
     s.add_argument("--n-vertices", type=int, default=50_000, help="Target vertex count (default: 50000).")

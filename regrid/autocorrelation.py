@@ -19,7 +19,7 @@ from dataclasses import replace
 from ._checks import check_float, check_int, _fail
 from ._progress import as_progress
 from .accumulation import accumulate_references
-from .lattice import reduce_basis
+from .lattice import reduce_basis, same_lattice
 from .result import Accumulation, GridGenerators
 
 __all__ = ["find_generators", "reduce_basis", "polar_resample"]
@@ -265,7 +265,7 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
     progress(0.05, "autocorrelation")
     best = _search(accumulation, **options)
     sim = accumulation.similarity
-    if sim is None or len(sim) < 2 or not best.info.get("bases"):
+    if sim is None or len(sim) < _MIN_SUPPORTERS:
         progress(1.0, "generators done")
         return best
     # Regional search: for each candidate basis, keep the reference patches
@@ -276,18 +276,21 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
     refs = accumulation.references
     shape = tuple(image_shape) if image_shape is not None else tuple(refs.max(axis=0) + 1)
     tried = []
-    for basis in best.info["bases"][:_REGIONAL_BASES]:
+    bases = list(best.info.get("bases", []))[:_REGIONAL_BASES] + _reference_bases(wmax, min_length)
+    for basis in bases:
         support = _reference_support(wmax, basis)
         keep = support >= _SUPPORT_CONTRAST
         if keep.sum() < _MIN_SUPPORTERS or any(np.array_equal(keep, t) for t in tried):
             continue
         tried.append(keep)
-        if keep.all():
+        # the region: pixels nearest to a supporting reference, or to one whose
+        # translates mostly fall off the surface (undecided, e.g. at a hole)
+        region = None if keep.all() else _supported_region(accumulation, keep | ~np.isfinite(support), shape)
+        if region is None:
             cand = best
         else:
-            region = _supported_region(accumulation, keep, shape)
             cand = _search(accumulate_references(accumulation, keep, region=region), **options)
-        info = dict(cand.info, support=support, supporters=keep)
+        info = dict(cand.info, support=support, supporters=keep, region=region)
         cand = replace(cand, info=info)
         if _better(cand, best):
             best = cand
@@ -297,14 +300,77 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
 
 #: Candidate bases (best first) whose supporting references are searched again.
 _REGIONAL_BASES = 3
-#: A reference patch supports a lattice when the median NCC with its lattice
-#: translates exceeds that with its half-lattice translates by this much.
-#: Measured (50K sheets, `benchmarks/accuracy.py`): references on a lattice
-#: 0.6-1.1, on plain parts and random bumps -0.1-0.2.
-_SUPPORT_CONTRAST = 0.35
+#: A reference patch supports a lattice when the fraction of its lattice
+#: translates that repeat it exceeds that of its half-lattice translates by
+#: this much (see `benchmarks/accuracy.py` for the measured distributions).
+_SUPPORT_CONTRAST = 0.3
 #: Fewest supporting references for a regional search (a 2 x 2 block of
 #: elements at the default reference stride).
 _MIN_SUPPORTERS = 4
+
+
+def _reference_bases(wmax, min_length, max_bases=_REGIONAL_BASES):
+    """Lattice hypotheses from the references' own repeats, most supported first.
+
+    Each reference's similarity over displacements peaks where its patch
+    repeats; its two shortest non-collinear repeats (local maxima above the
+    midpoint between its median similarity and 1) give that reference's
+    basis. References of one patterned region agree on it: bases are grouped
+    when they span the same lattice (:func:`regrid.lattice.same_lattice`),
+    and each group of at least `_MIN_SUPPORTERS` references gives its median
+    basis. So a lattice on a small part of the surface, or one of several
+    lattices, is a hypothesis even when the whole-image autocorrelation is
+    dominated by the rest.
+    """
+    K, S, _ = wmax.shape
+    c = S // 2
+    rr, cc = np.mgrid[0:S, 0:S]
+    d = np.hypot(rr - c, cc - c)
+    upper = (rr > c) | ((rr == c) & (cc > c))
+    zone = upper & (d >= min_length) & (d <= S / 3.0)
+    peak = (wmax >= ndimage.maximum_filter(wmax, size=(1, 5, 5), mode="constant", cval=-np.inf))
+    own = []
+    for k in range(K):
+        w = wmax[k]
+        finite = np.isfinite(w)
+        if finite.sum() < 16:
+            continue
+        level = 0.5 * (float(np.median(w[finite])) + 1.0)
+        sel = peak[k] & zone & finite & (w >= level)
+        if sel.sum() < 2:
+            continue
+        pr, pc = np.nonzero(sel)
+        vec = np.c_[pr - c, pc - c].astype(float)
+        vec = vec[np.argsort(np.hypot(vec[:, 0], vec[:, 1]), kind="stable")]
+        u = vec[0]
+        for v in vec[1:]:
+            if abs(u[0] * v[1] - u[1] * v[0]) >= np.sin(np.radians(25)) * np.hypot(*u) * np.hypot(*v):
+                own.append(reduce_basis([u, v]))
+                break
+    groups = []  # [representative basis, members]
+    for b in own:
+        for g in groups:
+            if same_lattice(g[0], b, length_tol=0.06, angle_tol=3.0):
+                g[1].append(b)
+                break
+        else:
+            groups.append([b, [b]])
+    groups = [g for g in groups if len(g[1]) >= _MIN_SUPPORTERS]
+    groups.sort(key=lambda g: -len(g[1]))
+    out = []
+    for rep, members in groups[:max_bases]:
+        # align every member to the representative (same lattice, maybe another reduced pair)
+        aligned = [_align(m, rep) for m in members]
+        out.append(np.median(np.array(aligned), axis=0))
+    return out
+
+
+def _align(basis, reference):
+    """`basis` rewritten with the integer combinations (and signs) closest to `reference`'s rows."""
+    M = np.rint(np.asarray(reference) @ np.linalg.inv(np.asarray(basis)))
+    if abs(round(float(np.linalg.det(M)))) != 1:
+        return np.asarray(reference, dtype=float)
+    return M @ basis
 
 
 def _better(a, b):
@@ -313,7 +379,7 @@ def _better(a, b):
 
 
 def _supported_region(accumulation, keep, shape):
-    """Pixels whose nearest reference patch supports the lattice (and lies within one stride)."""
+    """Pixels whose nearest reference patch is one of `keep` (and lies within 1.5 reference spacings)."""
     refs = np.asarray(accumulation.references, dtype=float)
     tree = cKDTree(refs)
     stride = float(np.median(tree.query(refs, k=2)[0][:, 1]))  # the references' spacing
@@ -331,12 +397,21 @@ def _windowed_max(sim):
 
 
 def _reference_support(wmax, basis, rings=2.5):
-    """Per reference: median similarity at its lattice translates minus at the half-lattice ones.
+    """Per reference: how much more often its lattice translates repeat it than its half-lattice ones.
 
-    Only translates within `rings` generator lengths are used (the
-    reference's neighbourhood), so a reference in a patterned region supports
-    that region's lattice wherever else the sheet is plain. NaN when fewer
-    than three translates have a target patch.
+    A translate repeats the reference when its similarity is above the
+    midpoint between the reference's median half-lattice similarity and 1
+    (its similarity with itself), a level that follows how much a patch
+    resembles its off-lattice surroundings (patches wider than a cell
+    resemble them more); the support
+    is the fraction of lattice translates that do minus the fraction of
+    half-lattice translates that do. Only translates within `rings`
+    generator lengths count (the reference's neighbourhood): a reference in
+    a patterned region supports its lattice wherever else the sheet is
+    plain, one at a region's border keeps the support of the translates on
+    its side, and one on another pattern meets the lattice's translates only
+    by chance (as often as the half-lattice ones). NaN when fewer than three
+    translates of either kind have a target patch.
     """
     K, S, _ = wmax.shape
     c = S // 2
@@ -360,7 +435,10 @@ def _reference_support(wmax, basis, rings=2.5):
     n_off = np.isfinite(off).sum(axis=1)
     ok = (n_on >= 3) & (n_off >= 3)
     if ok.any():
-        out[ok] = np.nanmedian(on[ok], axis=1) - np.nanmedian(off[ok], axis=1)
+        level = 0.5 * (np.nanmedian(off[ok], axis=1)[:, None] + 1.0)
+        hit_on = np.sum(on[ok] >= level, axis=1) / n_on[ok]
+        hit_off = np.sum(off[ok] >= level, axis=1) / n_off[ok]
+        out[ok] = hit_on - hit_off
     return out
 
 

@@ -260,9 +260,9 @@ def _local_fit(d, X):
     return X.mean(axis=0)
 
 
-#: Base hue (turns) of each grid's colour family: red, green, orange, magenta,
-#: teal, yellow, purple-red, lime (none in the blue band of label 0).
-_GRID_HUES = (0.0, 0.33, 0.08, 0.86, 0.45, 0.15, 0.93, 0.25)
+#: Base hue (turns) of each grid's colour family: red, green, magenta, yellow,
+#: teal, orange, lime, pink (none in the blue band of label 0).
+_GRID_HUES = (0.0, 0.33, 0.86, 0.15, 0.45, 0.07, 0.25, 0.93)
 #: Half-width of a family's hue band (turns).
 _FAMILY_SPREAD = 0.035
 

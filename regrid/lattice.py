@@ -7,7 +7,8 @@ Lagrange-Gauss reduction and of "the same lattice").
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["reduce_basis", "lattice_invariants", "same_lattice", "phase_offset", "nearest_node_mask"]
+__all__ = ["reduce_basis", "lattice_invariants", "lattice_errors", "same_lattice", "phase_offset",
+           "nearest_node_mask"]
 
 
 def reduce_basis(vectors):
@@ -60,6 +61,44 @@ def lattice_invariants(vectors):
     lengths = np.linalg.norm(G, axis=1)
     cos = abs(float(G[0] @ G[1])) / max(float(lengths[0] * lengths[1]), 1e-300)
     return np.sort(lengths), float(np.degrees(np.arccos(np.clip(cos, 0.0, 1.0))))
+
+
+def _unimodular(span=2):
+    r = np.arange(-span, span + 1)
+    M = np.stack(np.meshgrid(r, r, r, r, indexing="ij"), axis=-1).reshape(-1, 2, 2)
+    return M[np.abs(np.round(np.linalg.det(M))) == 1].astype(float)
+
+
+_UNIMODULAR = _unimodular()
+
+
+def lattice_errors(detected, truth):
+    """(max relative generator length error, angle error in degrees) of a lattice against the truth.
+
+    Rotation, reflection and basis invariant: the detected basis is first
+    changed by the small unimodular matrix that brings its Gram matrix
+    closest to the truth's, so two bases of one lattice compare equal even
+    where the Lagrange-Gauss reduction is ambiguous (``|t1 . t2|`` close to
+    ``|t1|^2 / 2``) and rounding picks the other reduced pair.
+
+    Examples
+    --------
+    >>> lattice_errors([[0.0, 10.0], [-10.0, 10.0]], [[10.0, 0.0], [0.0, 10.0]])
+    (0.0, 0.0)
+    """
+    D = np.asarray(detected, dtype=float)
+    T = np.asarray(truth, dtype=float)
+    g = D @ D.T
+    t = T @ T.T
+    cand = _UNIMODULAR @ g @ np.transpose(_UNIMODULAR, (0, 2, 1))
+    best = cand[np.argmin(np.abs(cand - t).sum(axis=(1, 2)))]
+    if best[0, 1] * t[0, 1] < 0:  # the sign of one generator is free
+        best = best * np.array([[1, -1], [-1, 1]])
+    lengths = np.sqrt(np.diag(best))
+    true_lengths = np.sqrt(np.diag(t))
+    angle = np.degrees(np.arccos(np.clip(best[0, 1] / (lengths[0] * lengths[1]), -1, 1)))
+    true_angle = np.degrees(np.arccos(np.clip(t[0, 1] / (true_lengths[0] * true_lengths[1]), -1, 1)))
+    return float(np.max(np.abs(lengths / true_lengths - 1.0))), float(abs(angle - true_angle))
 
 
 def same_lattice(a, b, *, length_tol=0.03, angle_tol=2.0):

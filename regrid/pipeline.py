@@ -5,9 +5,11 @@ phase -> (2x image) refinement -> validation -> labels (paper sections 3-4).
 """
 
 import time
-from dataclasses import replace
+import warnings
+from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from . import _checks
 from ._progress import as_progress, subprogress
@@ -17,7 +19,7 @@ from .descriptor import compute_descriptor
 from .descriptor_image import choose_pixel_size, rasterize_descriptor
 from .labels import grid_per_vertex as _grid_per_vertex
 from .labels import labels_per_vertex, node_positions
-from .lattice import nearest_node_mask, phase_offset, same_lattice
+from .lattice import nearest_node_mask, phase_offset, reduce_basis, same_lattice
 from .lmds import flatten
 from .phase import select_phase
 from .refinement import refine_grid
@@ -30,6 +32,10 @@ __all__ = ["detect_regularity", "MIN_ELEMENTS", "MAX_GRIDS"]
 #: 2 x 2 block is the smallest arrangement that shows two independent
 #: repetitions; fewer is indistinguishable from chance coincidences.
 MIN_ELEMENTS = 4
+
+#: A grid after the first needs this many times `min_elements` validated
+#: elements (4 -> 8: more than a 2 x 3 block).
+_EXTRA_GRID_FACTOR = 2
 
 #: Most grids one search reports (each further grid costs one accumulation
 #: image and one grid search on what is left of the surface).
@@ -179,7 +185,7 @@ def detect_regularity(
     taken = np.zeros(image_2x.values.shape, bool)  # 2x pixels owned by a grid found so far
     for search in range(max_grids):
         frac = search / max_grids
-        region = _downsample_mask(taken, image.values.shape) if search else None
+        region = _resample_mask(taken, image_2x, image) if search else None
         if region is not None and not np.any(image.domain & ~region):
             break
         accumulation = accumulation_image(image, patch=patch, sigma=sigma,
@@ -193,29 +199,34 @@ def detect_regularity(
         if not generators.detected:
             reason = generators.reason or "no lattice in the autocorrelation"
             break
-        grid = select_phase(_masked(image, region), generators)
-        clock.lap("phase")
+        work_1x = _masked(image, region)
         work_2x = _masked(image_2x, taken if search else None)
-        grid = refine_grid(work_2x, grid)
-        clock.lap("refinement")
-        if not _independent(grid.generators):
+        grid, elements = _grid_from(work_1x, work_2x, generators, clock)
+        if grid is None:
             reason = "the refined generators are collinear"
             break
-        elements = validate_elements(work_2x, grid)
-        clock.lap("validation")
         n_valid = int(np.count_nonzero(elements.validated))
-        if not elements.detected or n_valid < min_elements:
+        # a further search runs on what is left (a multiple comparison over
+        # fragments of the surface): its grid must show twice the elements
+        need = min_elements if search == 0 else _EXTRA_GRID_FACTOR * min_elements
+        if not elements.detected or n_valid < need:
             reason = elements.reason or (f"only {n_valid} structural elements validated "
-                                         f"(at least {min_elements} needed)")
+                                         f"(at least {need} needed)")
             break
+        # a regional search knows where its lattice is: only the cells there are
+        # taken out, so nodes validated by coincidence on another pattern leave
+        # that pattern to the next search (and lose the arbitration below)
+        support = _Support.of(generators, accumulation, image, image_2x)
         owned = _owned_pixels(image_2x, grid, elements)
-        merged = _merge_into(found, grid, elements)
+        merged = _merge_into(found, grid, elements, support)
         if merged is None:
-            found.append((grid, elements))
-        taken |= owned
+            found.append((grid, elements, support))
+        taken |= owned if support is None else owned & support.mask
         progress(0.75 + 0.2 * (search + 1) / max_grids, f"grid {search + 1}: {n_valid} elements")
 
     accumulation, generators = first
+    found = _arbitrate(found, image_2x)
+    found = _arbitrate_by_element(found, image_2x)
     if not found:
         progress(1.0, "no grid")
         zeros = np.zeros(len(V), dtype=np.int32)
@@ -228,7 +239,7 @@ def detect_regularity(
 
     grids, all_elements, per_grid, node_xyz, node_vertex = [], [], [], [], []
     offset = 0
-    for grid, elements in found:
+    for grid, elements, _ in found:
         elements = _offset_labels(elements, offset)
         offset += int(np.count_nonzero(elements.validated))
         grids.append(grid)
@@ -256,6 +267,208 @@ def _independent(G, min_sin=0.25):
     return bool(np.all(np.isfinite(G)) and n.min() > 0 and abs(np.linalg.det(G)) >= min_sin * n[0] * n[1])
 
 
+def _grid_from(image, image_2x, generators, clock):
+    """Phase, refinement and validation for `generators`; (grid, elements), or (None, None).
+
+    When the generators fitted to the validated nodes differ from the
+    autocorrelation's by more than 0.5 % (a small or partial region gives
+    a coarse estimate, and refinement then drifts over the cells far from
+    the phase origin), the three steps run once more from the fitted ones.
+    """
+    for attempt in range(2):
+        grid = select_phase(image, generators)
+        clock.lap("phase")
+        grid = refine_grid(image_2x, grid)
+        clock.lap("refinement")
+        if not _independent(grid.generators):
+            return None, None
+        elements = validate_elements(image_2x, grid)
+        grid = _fit_validated(grid, elements)
+        clock.lap("validation")
+        G0 = np.asarray(generators.vectors, dtype=float)
+        change = np.abs(np.asarray(grid.generators) - G0).max() / np.linalg.norm(G0, axis=1).min()
+        if attempt or not elements.detected or change <= 0.005:
+            break
+        generators = replace(generators, vectors=reduce_basis(grid.generators))
+    return grid, elements
+
+
+#: A node leaves its grid when its patch correlates with another grid's
+#: consensus element better than with its own by this much.
+_ELEMENT_MARGIN = 0.1
+
+
+def _arbitrate_by_element(found, image):
+    """Drop validated nodes whose element looks like another grid's element rather than their own.
+
+    Every grid's consensus element is the per-pixel median of the descriptor
+    over its validated nodes, on a disc of 0.45 x the shortest generator of
+    all grids (so all compare on the same support); each node's patch is
+    correlated (masked NCC over covered pixels) with every consensus. A node
+    matching another grid's element better by `_ELEMENT_MARGIN` sits on that
+    grid's pattern by coincidence of position (two lattices of similar
+    spacing side by side) and is dropped; equally shaped elements of two
+    lattices are left to the support arbitration.
+    """
+    if len(found) < 2:
+        return found
+    px = float(image.pixel_size)
+    short = min(float(np.linalg.norm(g.generators, axis=1).min()) for g, _, _ in found)
+    r = max(2, int(np.ceil(0.45 * short / px)))
+    o = np.arange(-r, r + 1)
+    off = np.stack(np.meshgrid(o, o, indexing="ij"), axis=-1).reshape(-1, 2)
+    off = off[np.hypot(off[:, 0], off[:, 1]) <= r]
+    H, W = image.values.shape
+
+    def patches(grid, elements):
+        rc = np.rint(image.uv_to_pixel(grid.uv[elements.validated])).astype(int)
+        pix = rc[:, None, :] + off[None]
+        inside = (pix[..., 0] >= 0) & (pix[..., 0] < H) & (pix[..., 1] >= 0) & (pix[..., 1] < W)
+        pr, pc = np.clip(pix[..., 0], 0, H - 1), np.clip(pix[..., 1], 0, W - 1)
+        ok = inside & image.covered[pr, pc]
+        return np.where(ok, image.values[pr, pc], np.nan), ok
+
+    data = [patches(g, e) for g, e, _ in found]
+    with warnings.catch_warnings():  # offsets never covered are all-NaN columns: 0 below
+        warnings.simplefilter("ignore", RuntimeWarning)
+        templates = [np.nan_to_num(np.nanmedian(P, axis=0)) if len(P) else None for P, _ in data]
+
+    def ncc(P, M, T):
+        M = M.astype(float)
+        n = np.maximum(M.sum(axis=1), 1.0)
+        Pz = np.nan_to_num(P)
+        mp, mt = (Pz * M).sum(axis=1) / n, (T[None] * M).sum(axis=1) / n
+        a, b = (Pz - mp[:, None]) * M, (T[None] - mt[:, None]) * M
+        den = np.sqrt((a * a).sum(axis=1) * (b * b).sum(axis=1))
+        return np.where(den > 0, (a * b).sum(axis=1) / np.where(den > 0, den, 1.0), 0.0)
+
+    out = []
+    for g, (grid, elements, support) in enumerate(found):
+        P, M = data[g]
+        if len(P) and templates[g] is not None:
+            own = ncc(P, M, templates[g])
+            other = np.max([ncc(P, M, T) for h, T in enumerate(templates) if h != g and T is not None], axis=0)
+            drop = np.zeros(len(elements.validated), bool)
+            drop[np.flatnonzero(elements.validated)] = other > own + _ELEMENT_MARGIN
+            elements = _drop_nodes(elements, drop)
+        if int(np.count_nonzero(elements.validated)) >= 2:
+            out.append((_fit_validated(grid, elements), elements, support))
+    return out
+
+
+def _drop_nodes(elements, drop):
+    """`elements` with the nodes in `drop` no longer validated (labels renumbered 1, 2, ...)."""
+    validated = elements.validated & ~drop
+    if np.array_equal(validated, elements.validated):
+        return elements
+    new = np.zeros(len(validated), np.int32)
+    new[validated] = np.arange(1, int(validated.sum()) + 1, dtype=np.int32)
+    lut = np.zeros(int(elements.node_label.max()) + 1, np.int32)
+    lut[elements.node_label[elements.validated]] = new[elements.validated]
+    return replace(elements, validated=validated, node_label=new, label_image=lut[elements.label_image])
+
+
+@dataclass(frozen=True)
+class _Support:
+    """Where a regional generator search found its lattice: a pixel mask and per-reference support."""
+
+    mask: np.ndarray  # (H, W) bool over the 2x image
+    refs_uv: np.ndarray  # (k, 2) reference patch centres
+    values: np.ndarray  # (k,) their support (hit fraction on - off the lattice)
+    spacing: float  # the references' spacing (uv units)
+
+    @classmethod
+    def of(cls, generators, accumulation, image, image_2x):
+        """The support of a regional search, or None when the whole surface supports the lattice."""
+        region = generators.info.get("region")
+        if region is None:
+            return None
+        refs_uv = image.pixel_to_uv(np.asarray(accumulation.references, dtype=float))
+        spacing = float(np.median(cKDTree(refs_uv).query(refs_uv, k=2)[0][:, 1])) if len(refs_uv) > 1 else 0.0
+        return cls(_resample_mask(region, image, image_2x), refs_uv,
+                   np.asarray(generators.info["support"], dtype=float), spacing)
+
+    def at(self, uv):
+        """Support of the nearest reference to each point (NaN beyond 1.5 reference spacings)."""
+        d, k = cKDTree(self.refs_uv).query(np.asarray(uv, dtype=float))
+        return np.where(d <= 1.5 * self.spacing, self.values[np.minimum(k, len(self.values) - 1)], np.nan)
+
+    def union(self, other):
+        return _Support(self.mask | other.mask, np.r_[self.refs_uv, other.refs_uv],
+                        np.r_[self.values, other.values], max(self.spacing, other.spacing))
+
+
+#: Where two regional searches claim a node, the one whose nearest reference
+#: supports its lattice more (hit fraction) by this much keeps it.
+_SUPPORT_MARGIN = 0.2
+
+
+def _arbitrate(found, image):
+    """Settle nodes claimed by two grids: a node goes to the grid whose references support it.
+
+    A validated node of grid g is dropped from g when another grid h claims
+    it and g's evidence is weaker: h's regional search supported its pixel
+    (or, for a lattice over the whole surface, it lies in one of h's cells)
+    and either g's did not, or h's nearest reference supports h's lattice
+    more than g's nearest one supports g's by `_SUPPORT_MARGIN`. Grids left
+    with fewer than two validated nodes are removed; the result keeps the
+    search order.
+    """
+    if len(found) < 2:
+        return found
+    owned = [_owned_pixels(image, g, e) for g, e, _ in found]
+    out = []
+    for a, (grid, elements, support) in enumerate(found):
+        if support is not None:
+            rc = np.rint(image.uv_to_pixel(grid.uv)).astype(int)
+            rc = np.clip(rc, 0, np.array(image.values.shape) - 1)
+            mine = support.mask[rc[:, 0], rc[:, 1]]
+            strength = support.at(grid.uv)
+            drop = np.zeros(len(rc), bool)
+            for b, (_, _, other) in enumerate(found):
+                if b == a:
+                    continue
+                claim = (owned[b] if other is None else other.mask)[rc[:, 0], rc[:, 1]]
+                stronger = np.zeros(len(rc), bool)
+                if other is not None:
+                    with np.errstate(invalid="ignore"):
+                        stronger = other.at(grid.uv) > strength + _SUPPORT_MARGIN
+                drop |= claim & (~mine | stronger)
+            elements = _drop_nodes(elements, drop)
+        if int(np.count_nonzero(elements.validated)) >= 2:
+            out.append((_fit_validated(grid, elements), elements, support))
+    return out
+
+
+def _fit_validated(grid, elements, min_nodes=6):
+    """`grid` with generators and origin fitted by least squares to its validated nodes.
+
+    ``uv = origin + ij G`` over the validated (refined) node positions: on a
+    small region the refinement's generators can be off by a few percent,
+    while tens of validated nodes pin the lattice to a small fraction of a
+    pixel. Kept as is with fewer than `min_nodes` nodes or a rank-deficient
+    index set.
+    """
+    ok = np.asarray(elements.validated, dtype=bool)
+    if ok.sum() < min_nodes:
+        return grid
+    X = np.c_[np.ones(int(ok.sum())), np.asarray(grid.ij, float)[ok]]
+    if np.linalg.matrix_rank(X) < 3:
+        return grid
+    sol, *_ = np.linalg.lstsq(X, np.asarray(grid.uv, float)[ok], rcond=None)
+    G = sol[1:]
+    if not _independent(G):
+        return grid
+    return replace(grid, generators=G, origin=sol[0])
+
+
+def _independent(G, min_sin=0.25):
+    """Whether two generator rows span a lattice (the angle between them is at least ~15 degrees)."""
+    G = np.asarray(G, dtype=float)
+    n = np.linalg.norm(G, axis=1)
+    return bool(np.all(np.isfinite(G)) and n.min() > 0 and abs(np.linalg.det(G)) >= min_sin * n[0] * n[1])
+
+
 def _masked(image, taken):
     """`image` with the pixels in `taken` removed from the surface (outside the domain)."""
     if taken is None or not taken.any():
@@ -266,12 +479,15 @@ def _masked(image, taken):
                    hole=(domain & ~covered).astype(np.float64), face=np.where(covered, image.face, -1))
 
 
-def _downsample_mask(mask_2x, shape):
-    """A 2x-image pixel mask on the 1x image: a pixel is in it when its 2x pixel centre is."""
-    H, W = shape
-    rows = np.minimum(2 * np.arange(H), mask_2x.shape[0] - 1)
-    cols = np.minimum(2 * np.arange(W), mask_2x.shape[1] - 1)
-    return mask_2x[np.ix_(rows, cols)]
+def _resample_mask(mask, source, target):
+    """A pixel mask of the image `source` on the pixels of `target` (nearest pixel centre in uv)."""
+    H, W = target.values.shape
+    rr, cc = np.mgrid[0:H, 0:W]
+    rc = np.rint(source.uv_to_pixel(target.pixel_to_uv(np.c_[rr.ravel(), cc.ravel()]))).astype(int)
+    inside = np.all((rc >= 0) & (rc < np.array(mask.shape)), axis=1)
+    out = np.zeros(H * W, bool)
+    out[inside] = mask[rc[inside, 0], rc[inside, 1]]
+    return out.reshape(H, W)
 
 
 def _owned_pixels(image, grid, elements):
@@ -283,13 +499,13 @@ def _owned_pixels(image, grid, elements):
     return own.reshape(H, W) | (elements.label_image > 0)
 
 
-def _merge_into(found, grid, elements):
+def _merge_into(found, grid, elements, support):
     """Merge a new grid into an earlier one of the same lattice and phase; its index or None.
 
     One lattice split by a gap is one grid: same generators (within 3 % and
     2 degrees) and an origin offset within a quarter cell of a lattice vector.
     """
-    for g, (old, old_el) in enumerate(found):
+    for g, (old, old_el, old_support) in enumerate(found):
         if not same_lattice(old.generators, grid.generators):
             continue
         f = phase_offset(old.generators, old.origin, grid.origin)
@@ -310,7 +526,8 @@ def _merge_into(found, grid, elements):
             validated=np.r_[old_el.validated, new_el.validated],
             node_label=np.r_[old_el.node_label, new_el.node_label],
             score=np.r_[old_el.score, new_el.score])
-        found[g] = (merged_grid, merged_el)
+        union = None if old_support is None or support is None else old_support.union(support)
+        found[g] = (_fit_validated(merged_grid, merged_el), merged_el, union)
         return g
     return None
 

@@ -239,7 +239,9 @@ def refine_grid(
         step = ij_k[E[:, 1]] - ij_k[E[:, 0]]
         expected = np.linalg.norm(step @ G_new, axis=1)
         length = np.linalg.norm(uv_k[E[:, 1]] - uv_k[E[:, 0]], axis=1)
-        E = E[np.abs(length / expected - 1.0) <= 0.3]
+        # a degenerate fit (kept nodes on one line) has zero-length steps
+        ok = expected > 0
+        E = E[ok & (np.abs(length / np.where(ok, expected, 1.0) - 1.0) <= 0.3)]
     res = np.linalg.norm(uv_k - _apply_affine(A, ij_k), axis=1) if len(ij_k) else np.zeros(0)
     residual = float(np.sqrt(np.mean(res**2)) / short) if len(res) else float("nan")
     progress(1.0, "refinement done")

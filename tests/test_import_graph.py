@@ -53,12 +53,26 @@ def test_no_pymeshlab_or_filters_in_regrid():
             assert "filters" not in name.split("."), f"{path} imports the filters layer"
 
 
-def test_stages_import_only_earlier_stages():
+def _stage_modules():
+    """(stage, path, depth): the top-level modules, and the modules of a stage package (regrid/synthetic/)."""
     for path in ROOT.glob("*.py"):
-        if path.stem not in STAGES:
+        yield path.stem, path, 1
+    for init in ROOT.glob("*/__init__.py"):
+        for path in init.parent.glob("*.py"):
+            yield init.parent.name, path, 2
+
+
+def test_stages_import_only_earlier_stages():
+    for stage, path, depth in _stage_modules():
+        if stage not in STAGES:
             continue
-        position = STAGES.index(path.stem)
+        position = STAGES.index(stage)
         for name in _imports(path):
+            if depth == 2:
+                if name.startswith(".") and not name.startswith(".."):
+                    continue  # a sibling inside the package
+                if name.startswith(".."):
+                    name = name[1:]  # relative to regrid/
             module = _local_module(name)
             if module is None or module not in STAGES:
                 continue

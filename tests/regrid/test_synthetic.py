@@ -1,5 +1,6 @@
 """Tests of regrid.synthetic: the generated shapes carry exact ground truth."""
 
+import functools
 import json
 
 import numpy as np
@@ -517,3 +518,333 @@ def test_bad_parameters_name_the_parameter(kwargs, param):
 def test_make_rejects_unknown_names():
     with pytest.raises(InvalidParameterError, match="'name' parameter of make"):
         synthetic.make("colosseum")
+
+
+# --------------------------------------------------------------------------
+# per-lattice truth of the named shapes
+
+
+@pytest.mark.parametrize("name", synthetic.NAMES)
+def test_named_shapes_have_one_lattice_equal_to_the_top_level(name):
+    s = synthetic.make(name, n_vertices=3_000)
+    if s.generators is None:
+        assert s.lattices == () and s.truth()["lattices"] == []
+        return
+    (lat,) = s.lattices
+    assert isinstance(lat, synthetic.LatticeTruth)
+    np.testing.assert_array_equal(lat.generators, s.generators)
+    np.testing.assert_array_equal(lat.nodes_flat, s.nodes_flat)
+    np.testing.assert_array_equal(lat.nodes_xyz, s.nodes_xyz)
+    np.testing.assert_array_equal(lat.structured, s.structured)
+    assert lat.stamp == s.params["stamp"] and lat.stamp_radius == s.stamp_radius
+    assert lat.sign == (-1 if lat.stamp in ("dimple", "hole", "window") else 1)
+    W, H = s.params["size"]
+    np.testing.assert_allclose(lat.origin, [W / 2, H / 2])  # origin None: the sheet centre
+    t = json.loads(json.dumps(s.truth()))["lattices"][0]
+    assert t["generators"] == s.generators.tolist() and t["nodes_flat"] == s.nodes_flat.tolist()
+    assert t["stamp"] == lat.stamp and t["sign"] == lat.sign and t["n_structured"] == int(s.structured.sum())
+
+
+def test_stamp_none_and_empty_regions_keep_the_lattice_convention():
+    s = synthetic.stamped_sheet(n_vertices=2_000, stamp="none", bend="flat")
+    assert s.lattices == () and s.generators is not None  # the requested generators, no elements
+    s = synthetic.stamped_sheet(n_vertices=2_000, bend="flat", pattern_region=(0.0, 0.0, 1.0, 1.0))
+    (lat,) = s.lattices
+    assert len(lat.nodes_flat) == 0 and not lat.structured.any()
+
+
+# --------------------------------------------------------------------------
+# parameterised families (every parameter drawn from the seed)
+
+FAMILY_SEEDS = range(5)
+N_FAMILY = 6_000
+
+
+@functools.lru_cache(maxsize=None)
+def family(name, seed):
+    return synthetic.make_family(name, seed=seed, n_vertices=N_FAMILY)
+
+
+def boundary_loop_count(F, n):
+    edges, uses = unique_edges(F, return_counts=True)
+    b = edges[uses == 1]
+    A = coo_matrix((np.ones(len(b)), (b[:, 0], b[:, 1])), shape=(n, n))
+    _, lab = connected_components(A, directed=False)
+    return len(np.unique(lab[np.unique(b)]))
+
+
+def star_radius(theta, r0, terms):
+    return r0 * (1 + sum(a * np.cos(k * theta + ph) for k, a, ph in terms))
+
+
+def star_outline(hole, m=1024):
+    t = np.arange(m) * 2 * np.pi / m
+    r = star_radius(t, hole["r0"], hole["terms"])
+    return np.asarray(hole["centre"]) + r[:, None] * np.stack([np.cos(t), np.sin(t)], 1)
+
+
+def grid_points(W, H, cell=0.25):
+    x = np.arange(cell / 2, W, cell)
+    y = np.arange(cell / 2, H, cell)
+    return np.stack(np.meshgrid(x, y, indexing="ij"), -1).reshape(-1, 2)
+
+
+def lattice_angle_deg(G):
+    c = G[0] @ G[1] / np.linalg.norm(G[0]) / np.linalg.norm(G[1])
+    return np.degrees(np.arccos(abs(c)))
+
+
+def test_families_are_the_public_names():
+    assert synthetic.FAMILIES == ("partial_family", "holes_family", "multi_family")
+    for bad in ("partial", "holes", "", None):
+        with pytest.raises(InvalidParameterError, match="'name' parameter of make_family"):
+            synthetic.make_family(bad, seed=0)
+    with pytest.raises(InvalidParameterError, match="'seed' parameter of make_family"):
+        synthetic.make_family("holes_family", seed=-1)
+    with pytest.raises(InvalidParameterError, match="'seed' parameter of make_family"):
+        synthetic.make_family("holes_family", seed=1.0)
+    with pytest.raises(InvalidParameterError, match="'n_vertices' parameter of make_family"):
+        synthetic.make_family("holes_family", seed=0, n_vertices=10)
+    with pytest.raises(InvalidParameterError, match="'name' parameter of make"):
+        synthetic.make("holes_family")  # families only through make_family
+
+
+@pytest.mark.parametrize("name", synthetic.FAMILIES)
+@pytest.mark.parametrize("seed", FAMILY_SEEDS)
+def test_family_mesh_and_truth(name, seed):
+    s = family(name, seed)
+    p = s.params
+    assert s.name == name and p["family"] == name and p["seed"] == seed and p["n_vertices"] == N_FAMILY
+    W, H = p["size"]
+    assert 100 <= W <= 160 and 80 <= H <= 120
+    assert p["bend"] in ("flat", "cylinder", "sine_roll", "cone")
+    assert 0.7 <= s.elevation <= 1.3
+    # a valid mesh: one component, CCW, no slivers, manifold, no bow-ties
+    n = len(s.V)
+    assert abs(n - N_FAMILY) <= 0.05 * N_FAMILY
+    assert n_components(s.F, n) == 1
+    assert np.all(np.bincount(s.F.ravel(), minlength=n) > 0)
+    assert np.all(flat_area(s.flat, s.F) > 0)
+    assert min_angles_deg(s.flat, s.F).min() > 10.0
+    edges, uses = unique_edges(s.F, return_counts=True)
+    assert uses.max() <= 2
+    assert set(np.unique(np.bincount(edges[uses == 1].ravel(), minlength=n))) <= {0, 2}
+    # the bend is an isometry of the flat coordinates
+    P, _ = synthetic.bend_sheet(s.flat, size=(W, H), bend=p["bend"], bend_params=p["bend_params"])
+    np.testing.assert_array_equal(P, s.base)
+    # truth per lattice; top level = lattice 0, structured = union
+    assert 1 <= len(s.lattices) <= 3
+    np.testing.assert_array_equal(s.generators, s.lattices[0].generators)
+    np.testing.assert_array_equal(s.nodes_flat, s.lattices[0].nodes_flat)
+    np.testing.assert_array_equal(s.structured, np.logical_or.reduce([lat.structured for lat in s.lattices]))
+    for lat, rec in zip(s.lattices, p["lattices"], strict=True):
+        G = lat.generators
+        np.testing.assert_array_equal(G, synthetic.reduce_generators(G))
+        assert 8.0 - 1e-9 <= np.linalg.norm(G[0]) <= 14.0 + 1e-9
+        assert 60.0 - 1e-6 <= lattice_angle_deg(G) <= 90.0 + 1e-6
+        assert np.linalg.norm(G[1]) <= 1.25 * np.linalg.norm(G[0]) * (1 + 1e-9)
+        assert synthetic.lattice_error(G, rec["drawn_generators"]) < 1e-9
+        assert 0.25 * np.linalg.norm(G[0]) - 1e-9 <= lat.stamp_radius <= 0.35 * np.linalg.norm(G[0]) + 1e-9
+        assert lat.sign in (-1, 1) and lat.stamp in ("bump", "dimple", "square", "asymmetric")
+        assert lat.sign == -1 if lat.stamp == "dimple" else True
+        assert len(lat.nodes_flat) >= 9
+        np.testing.assert_array_equal(lat.structured, nearest_true_node_cell(s.flat, G, lat.nodes_flat))
+        Pn, _ = synthetic.bend_sheet(lat.nodes_flat, size=(W, H), bend=p["bend"], bend_params=p["bend_params"])
+        np.testing.assert_allclose(lat.nodes_xyz, Pn, atol=1e-12)
+        # the origin is a lattice point: the nodes are origin + integer combinations
+        ij = (lat.nodes_flat - lat.origin) @ np.linalg.inv(G)
+        np.testing.assert_allclose(ij, np.round(ij), atol=1e-9)
+        r = lat.stamp_radius
+        assert np.all((lat.nodes_flat >= r - 1e-9) & (lat.nodes_flat <= np.array([W, H]) - r + 1e-9))
+    truth = json.loads(json.dumps(s.truth()))
+    assert len(truth["lattices"]) == len(s.lattices) and truth["params"]["family"] == name
+    # displacement only along the normal, and only within the support of an element
+    d = normal_displacement(s)
+    np.testing.assert_allclose(s.V - s.base, d[:, None] * s.normals, atol=1e-12)
+    radius = max([lat.stamp_radius for lat in s.lattices] + [q["stamp_radius"] for q in p.get("distractors", [])])
+    centres = s.elements_flat
+    if name == "holes_family":  # the elements mostly in holes, dropped from the truth, are stamped too
+        lat = s.lattices[0]
+        ij = np.stack(np.meshgrid(np.arange(-30, 31), np.arange(-30, 31), indexing="ij"), -1).reshape(-1, 2)
+        L = lat.origin + ij @ lat.generators
+        centres = L[np.all((L >= lat.stamp_radius) & (L <= np.array([W, H]) - lat.stamp_radius), axis=1)]
+    dist, _ = cKDTree(centres).query(s.flat)
+    assert np.all(d[dist >= radius] == 0)
+    assert np.abs(d).max() <= s.elevation * 1.6 + 1e-12  # asymmetric cap + side cap: 1.6 at most
+
+
+@pytest.mark.parametrize("name", synthetic.FAMILIES)
+def test_family_is_deterministic_and_seed_dependent(name):
+    s = family(name, 0)
+    again = synthetic.make_family(name, seed=0, n_vertices=N_FAMILY)
+    for field in ("V", "F", "flat", "structured", "nodes_flat", "elements_flat"):
+        np.testing.assert_array_equal(getattr(again, field), getattr(s, field))
+    assert json.dumps(again.truth()) == json.dumps(s.truth())
+    other = family(name, 1)
+    assert other.V.shape != s.V.shape or not np.array_equal(other.V, s.V)
+    assert other.params["size"] != s.params["size"]
+    # the layout does not depend on the resolution
+    coarse = synthetic.make_family(name, seed=0, n_vertices=2_000)
+    np.testing.assert_array_equal(coarse.lattices[0].generators, s.lattices[0].generators)
+    layout, coarse_layout = s.truth()["params"], coarse.truth()["params"]
+    for q in (layout, coarse_layout):
+        q.pop("n_vertices")
+    assert json.dumps(coarse_layout, sort_keys=True) == json.dumps(layout, sort_keys=True)
+
+
+def partial_field(region, P):
+    L = region["scale"]
+    if region["kind"] == "band":
+        phi = (P - region["centre"]) @ np.asarray(region["normal"]) / L
+    else:
+        phi = np.linalg.norm(P - region["centre"], axis=1) / L
+    for kx, ky, a, ph in region["waves"]:
+        phi = phi + a * np.cos(2 * np.pi * (P[:, 0] * kx + P[:, 1] * ky) + ph)
+    return phi
+
+
+@pytest.mark.parametrize("seed", FAMILY_SEEDS)
+def test_partial_family_region_and_distractors(seed):
+    s = family("partial_family", seed)
+    p, region = s.params, s.params["region"]
+    W, H = p["size"]
+    (lat,) = s.lattices
+    assert lat.stamp in ("bump", "dimple")
+    # the region covers the drawn fraction (40-80 %) of the sheet, on an independent raster
+    assert 0.4 <= region["fraction_target"] <= 0.8 and 0.4 <= region["fraction"] <= 0.8
+    frac = np.mean(partial_field(region, grid_points(W, H)) < region["threshold"])
+    assert frac == pytest.approx(region["fraction_target"], abs=0.01)
+    # its border is one wavy curve: the waves' slopes stay below the base slope
+    slope = sum(2 * np.pi * a * np.hypot(kx, ky) for kx, ky, a, _ in region["waves"]) * region["scale"]
+    assert slope < 1.0
+    # every lattice point whose support fits and whose centre is in the region is a node
+    G, r = lat.generators, lat.stamp_radius
+    ij = np.stack(np.meshgrid(np.arange(-30, 31), np.arange(-30, 31), indexing="ij"), -1).reshape(-1, 2)
+    L = lat.origin + ij @ G
+    fits = np.all((L >= r) & (L <= np.array([W, H]) - r), axis=1)
+    inside = fits & (partial_field(region, L) < region["threshold"])
+    assert len(lat.nodes_flat) == inside.sum()
+    assert cKDTree(L[inside]).query(lat.nodes_flat)[0].max() < 1e-9
+    # the structured part follows the region, up to about half a cell along its border
+    area = vertex_areas(s.flat, s.F)
+    assert area[s.structured].sum() / area.sum() == pytest.approx(region["fraction_target"], abs=0.12)
+    # distractors: 0-8, stamped, never nodes, a spacing away from every node and each other
+    D = p["distractors"]
+    assert 0 <= len(D) == p["n_distractors"] <= p["n_distractors_drawn"] <= 8
+    spacing = np.linalg.norm(G[0])
+    np.testing.assert_array_equal(s.elements_flat[: len(lat.nodes_flat)], lat.nodes_flat)
+    if not D:
+        assert len(s.elements_flat) == len(lat.nodes_flat)
+        return
+    C = np.array([q["centre"] for q in D])
+    np.testing.assert_array_equal(s.elements_flat[len(lat.nodes_flat):], C)
+    assert cKDTree(lat.nodes_flat).query(C)[0].min() >= spacing
+    if len(C) > 1:
+        assert cKDTree(C).query(C, k=2)[0][:, 1].min() >= spacing
+    assert np.all(partial_field(region, C) >= region["threshold"])  # in the plain part
+    d = normal_displacement(s)
+    for q in D:
+        assert q["stamp"] in ("bump", "dimple", "square", "asymmetric")
+        assert 0.8 * r - 1e-9 <= q["stamp_radius"] <= 1.2 * r + 1e-9
+        near = np.linalg.norm(s.flat - q["centre"], axis=1) < q["stamp_radius"]
+        assert not s.structured[near].any()  # a distractor never touches a true node's cell
+        assert np.abs(d[near]).max() > 0.3 * s.elevation  # ... but it is stamped
+
+
+@pytest.mark.parametrize("seed", FAMILY_SEEDS)
+def test_holes_family_star_holes_touch_the_outline(seed):
+    s = family("holes_family", seed)
+    p = s.params
+    W, H = p["size"]
+    holes = p["holes"]
+    # 30-45 % of the area removed, met within 1 % by the mesh itself
+    assert 0.30 <= p["removed_fraction_target"] <= 0.45 and 0.30 <= p["removed_fraction"] <= 0.45
+    assert p["removed_fraction"] == pytest.approx(p["removed_fraction_target"], abs=0.004)
+    removed = 1 - flat_area(s.flat, s.F).sum() / (W * H)
+    assert removed == pytest.approx(p["removed_fraction_target"], abs=0.01)
+    # 6-12 star holes; at least 3 of them cross the sheet outline (recomputed from the profiles)
+    assert 6 <= len(holes) == p["n_holes"] <= 12
+    outlines = [star_outline(h) for h in holes]
+    crossing = [bool(np.any((O < 0) | (O > [W, H]))) for O in outlines]
+    assert crossing == [h["touches_outline"] for h in holes]
+    assert sum(crossing) == p["n_touching"] >= 3
+    # holes touching the outline merge with it: one outer loop plus one per interior hole
+    assert boundary_loop_count(s.F, len(s.V)) == 1 + len(holes) - sum(crossing)
+    # no vertex inside a hole; every hole rim is sampled on the true outline
+    rim_count = []
+    for h in holes:
+        q = s.flat - h["centre"]
+        rho = np.hypot(q[:, 0], q[:, 1])
+        r = star_radius(np.arctan2(q[:, 1], q[:, 0]), h["r0"], h["terms"])
+        assert np.all(rho >= r - 0.01)  # polygon of 1024 sides: chord error < 0.01 mm
+        rim_count.append(np.sum(np.abs(rho - r) < 0.01))
+    assert min(rim_count) >= 8
+    # holes are pairwise apart, and interior ones clear of the outline, by the drawn gap
+    gap = p["gap"]
+    for i in range(len(holes)):
+        if not crossing[i]:
+            O = outlines[i]
+            assert np.min(np.minimum.reduce([O[:, 0], W - O[:, 0], O[:, 1], H - O[:, 1]])) >= gap - 0.05
+        for j in range(i):
+            assert cKDTree(outlines[j]).query(outlines[i])[0].min() >= gap - 0.05
+    # the lattice covers the whole sheet; nodes whose disc is mostly in holes are dropped
+    (lat,) = s.lattices
+    r = lat.stamp_radius
+    inside_any = np.zeros(len(lat.nodes_flat))
+    k = np.arange(61) + 0.5
+    disc = np.sqrt(k / 61)[:, None] * np.stack([np.cos(k * 2.39996), np.sin(k * 2.39996)], 1) * r
+    for h in holes:
+        S = lat.nodes_flat[:, None, :] + disc[None] - h["centre"]
+        rr = star_radius(np.arctan2(S[..., 1], S[..., 0]), h["r0"], h["terms"])
+        inside_any += np.mean(np.hypot(S[..., 0], S[..., 1]) < rr, axis=1)
+    assert np.all(inside_any <= 0.5 + 0.05)
+
+
+def multi_margins(regions, P):
+    if regions["layout"] == "bands":
+        u = P @ np.asarray(regions["normal"])
+        return np.stack([np.minimum(u - lo, hi - u) for lo, hi in regions["intervals"]], 1)
+    Q, w = np.asarray(regions["sites"]), np.asarray(regions["weights"])
+    score = -((P[:, None, :] - Q[None]) ** 2).sum(-1) + w
+    out = []
+    for i in range(len(Q) - 1):
+        m = np.min([(score[:, i] - score[:, j]) / (2 * np.linalg.norm(Q[i] - Q[j])) for j in range(len(Q)) if j != i],
+                   axis=0)
+        out.append(m - regions["gap"] / 2)
+    return np.stack(out, 1)
+
+
+@pytest.mark.parametrize("seed", FAMILY_SEEDS)
+def test_multi_family_lattices_on_separate_regions(seed):
+    s = family("multi_family", seed)
+    p, regions = s.params, s.params["regions"]
+    W, H = p["size"]
+    assert 2 <= len(s.lattices) == p["n_lattices"] <= 3
+    # each region covers 25-50 % of the sheet (independent raster)
+    margins = multi_margins(regions, grid_points(W, H))
+    frac = np.mean(margins >= 0, axis=0)
+    assert np.all((frac >= 0.25 - 0.002) & (frac <= 0.5 + 0.002))
+    np.testing.assert_allclose(frac, regions["fractions"], atol=0.005)
+    assert np.all(np.sum(margins >= 0, axis=1) <= 1)  # the regions do not overlap
+    if regions["gap"] > 0:
+        # a plain gap: points of different regions are at least `gap` apart (0.5 mm raster)
+        G = grid_points(W, H, 0.5)
+        inside = multi_margins(regions, G) >= 0
+        for i in range(inside.shape[1]):
+            for j in range(i):
+                assert cKDTree(G[inside[:, j]]).query(G[inside[:, i]])[0].min() >= regions["gap"] - 0.75
+    for i, lat in enumerate(s.lattices):
+        # nodes and their structured vertices lie in their own region
+        assert np.all(multi_margins(regions, lat.nodes_flat)[:, i] > 0)
+        assert np.all(multi_margins(regions, s.flat[lat.structured])[:, i] >= -1e-9)
+        for j, other in enumerate(s.lattices[:i]):
+            assert not np.any(lat.structured & other.structured)  # disjoint masks
+            dmin = cKDTree(other.nodes_flat).query(lat.nodes_flat)[0].min()
+            assert dmin >= lat.stamp_radius + other.stamp_radius  # supports never overlap
+    # each lattice is stamped with its own element and sign
+    d = normal_displacement(s)
+    for lat in s.lattices:
+        dist, _ = cKDTree(lat.nodes_flat).query(s.flat)
+        near = dist < 0.2 * lat.stamp_radius
+        assert np.all(np.sign(d[near]) == lat.sign)
+    assert len(s.elements_flat) == sum(len(lat.nodes_flat) for lat in s.lattices)

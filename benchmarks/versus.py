@@ -1,0 +1,65 @@
+"""Detection time of this checkout against another one (e.g. the previous main), in one run.
+
+Usage:
+    git worktree add /tmp/old <commit>
+    python3 benchmarks/versus.py /tmp/old [--shapes square,oblique,wall] [--n-vertices 50000] [--repeats 3]
+
+Each (checkout, shape) pair runs in its own process with that checkout's
+``regrid`` first on ``sys.path``; after a warm-up detection (numba cache
+loads), ``detect_regularity`` is timed `--repeats` times and the median is
+printed, with the grids found. The runs of the two checkouts alternate, so
+load changes on the machine hit both alike.
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+
+CHILD = r"""
+import json, sys, time
+sys.path.insert(0, sys.argv[1])
+import numpy as np
+from regrid import detect_regularity, synthetic
+name, n, repeats = sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+warm = synthetic.make(name, n_vertices=4000)
+detect_regularity(warm.V, warm.F, n_landmarks=100)
+shape = synthetic.make(name, n_vertices=n)
+times = []
+for _ in range(repeats):
+    t0 = time.perf_counter()
+    r = detect_regularity(shape.V, shape.F, n_landmarks=500)
+    times.append(time.perf_counter() - t0)
+print(json.dumps({"times": times, "grids": len(r.grids) if r.detected else 0,
+                  "elements": int(sum(e.validated.sum() for e in r.elements)) if r.detected else 0,
+                  "labels": int(np.unique(r.labels).size)}))
+"""
+
+
+def _run(root, name, n, repeats):
+    out = subprocess.run([sys.executable, "-c", CHILD, root, name, str(n), str(repeats)], check=True,
+                         capture_output=True, text=True, env=dict(os.environ, PYTHONWARNINGS="ignore"))
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("other", help="root of the other checkout (holds its regrid/ package)")
+    parser.add_argument("--shapes", default="square,oblique,wall")
+    parser.add_argument("--n-vertices", type=int, default=50_000)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    print(f"{'shape':<12}{'this s':>9}{'other s':>9}{'ratio':>8}  grids/elements this | other")
+    for name in args.shapes.split(","):
+        a = _run(here, name, args.n_vertices, args.repeats)
+        b = _run(os.path.abspath(args.other), name, args.n_vertices, args.repeats)
+        ta = sorted(a["times"])[len(a["times"]) // 2]
+        tb = sorted(b["times"])[len(b["times"]) // 2]
+        print(f"{name:<12}{ta:>9.2f}{tb:>9.2f}{ta / tb:>8.2f}  {a['grids']}/{a['elements']} | "
+              f"{b['grids']}/{b['elements']}", flush=True)
+
+
+if __name__ == "__main__":
+    main()

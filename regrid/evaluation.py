@@ -1,0 +1,102 @@
+"""Scoring a detection against a synthetic shape's exact truth (tests and benchmarks).
+
+One definition of the accuracy numbers the README quotes: generator length
+and angle errors, node recall and precision (a node matches when it lies
+within 0.35 of the shortest true generator of a true node, in 3D), lattice
+cell IoU and wrong-grid elements, per true lattice.
+"""
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .lattice import lattice_errors
+
+__all__ = ["MATCH_TOLERANCE", "score_detection"]
+
+#: A detected node matches a true node within this fraction of the shortest
+#: true generator (3D distance on the surface).
+MATCH_TOLERANCE = 0.35
+
+
+def _validated_xyz(result, g):
+    ok = np.asarray(result.elements[g].validated, dtype=bool)
+    return np.asarray(result.node_xyz[g], dtype=float)[ok]
+
+
+def _within(a, b, tol):
+    """Fraction of the points `a` with a point of `b` within `tol` (0 if `a` or `b` is empty)."""
+    if len(a) == 0 or len(b) == 0:
+        return 0.0
+    d, _ = cKDTree(b).query(a)
+    return float(np.mean(d <= tol))
+
+
+def score_detection(shape, result, *, tolerance=MATCH_TOLERANCE):
+    """Accuracy of `result` on the synthetic `shape`, per true lattice.
+
+    Parameters
+    ----------
+    shape : regrid.synthetic.SyntheticShape
+        The input with its truth (``lattices``).
+    result : RegularityResult
+        :func:`regrid.detect_regularity` on ``shape.V, shape.F``.
+    tolerance : float, default=0.35
+        Node match radius as a fraction of the shortest true generator.
+
+    Returns
+    -------
+    dict
+        ``n_grids`` detected, ``n_nodes`` validated nodes in all grids,
+        ``lattices``: one dict per true lattice with ``grid`` (index of the
+        detected grid matched to it, the one holding most of its nodes, or
+        None), ``length_error`` (max relative error of the sorted generator
+        lengths), ``angle_error_deg``, ``recall``, ``precision``, ``iou``
+        (vertices of the grid's elements against the lattice's cells) and
+        ``wrong_grid`` (elements of the matched grid sitting on another true
+        lattice's node); ``spurious_grids``: detected grids matched to no
+        true lattice.
+
+    Examples
+    --------
+    >>> from regrid import synthetic, detect_regularity
+    >>> s = synthetic.make("square", n_vertices=8000)
+    >>> r = detect_regularity(s.V, s.F, n_landmarks=150)
+    >>> m = score_detection(s, r)["lattices"][0]
+    >>> m["recall"] > 0.9 and m["length_error"] < 0.02
+    True
+    """
+    grids = list(result.grids) if result.detected else []
+    found = [_validated_xyz(result, g) for g in range(len(grids))]
+    lattices = list(getattr(shape, "lattices", ()))
+    out = {"n_grids": len(grids), "n_nodes": int(sum(len(f) for f in found)), "lattices": [],
+           "spurious_grids": 0}
+    used = set()
+    for li, lat in enumerate(lattices):
+        tol = tolerance * float(np.linalg.norm(lat.generators, axis=1).min())
+        truth = np.asarray(lat.nodes_xyz, dtype=float)
+        hits = [(_within(f, truth, tol) * len(f), g) for g, f in enumerate(found)]
+        best = max(hits, default=(0.0, None))
+        entry = {"grid": None, "length_error": np.inf, "angle_error_deg": np.inf, "recall": 0.0,
+                 "precision": 0.0, "iou": 0.0, "wrong_grid": 0, "n_true": int(len(truth))}
+        if best[1] is not None and best[0] > 0:
+            g = best[1]
+            used.add(g)
+            length_error, angle_error = lattice_errors(grids[g].generators, lat.generators)
+            mine = np.asarray(result.grid_per_vertex) == g
+            cells = np.asarray(lat.structured, dtype=bool)
+            others = [np.asarray(o.nodes_xyz, float) for k, o in enumerate(lattices) if k != li]
+            wrong = 0
+            if others and len(found[g]):
+                other = np.concatenate([o for o in others if len(o)] or [np.zeros((0, 3))])
+                if len(other):
+                    d_other, _ = cKDTree(other).query(found[g])
+                    d_own, _ = cKDTree(truth).query(found[g]) if len(truth) else (np.full(len(found[g]), np.inf), None)
+                    wrong = int(np.count_nonzero((d_other <= tol) & (d_other < d_own)))
+            entry.update(
+                grid=g, length_error=length_error, angle_error_deg=angle_error,
+                recall=_within(truth, found[g], tol), precision=_within(found[g], truth, tol),
+                iou=float(np.count_nonzero(mine & cells) / max(np.count_nonzero(mine | cells), 1)),
+                wrong_grid=wrong, n_found=int(len(found[g])))
+        out["lattices"].append(entry)
+    out["spurious_grids"] = int(len(grids) - len(used))
+    return out

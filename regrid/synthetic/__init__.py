@@ -1,0 +1,57 @@
+"""Generated stamped and embossed surfaces with exact ground truth.
+
+Every shape is built in a flat rectangle ``[0, W] x [0, H]`` (millimetres):
+jittered hexagonal samples plus straight boundary samples are triangulated
+with :class:`scipy.spatial.Delaunay` (an irregular triangulation, never grid
+connectivity), elements ("stamps") are placed on a lattice of nodes, the sheet
+is bent by an exact isometry (or, for ``"sphere_cap"``, the exponential map)
+and the stamps displace the vertices along the normal of the bent base surface.
+Holes (windows, perforations, missing parts) are cut out of the triangulation
+with sampled outlines, so their rims are clean.
+
+The ground truth (lattice generators, node positions in the flat domain and on
+the surface, the structured-vertex mask, elevation, mean edge length) is exact
+by construction; see :class:`SyntheticShape`.
+
+Randomness comes from ``seed`` only. Independent random streams are used for
+the triangulation, the missing parts, random element positions, element
+heights and the two noises, so e.g. ``noise=0.7`` and ``noise=0`` with the
+same seed give the same triangulation and differ only by the noise.
+
+Parameterised *families* (:data:`FAMILIES`, :func:`make_family`) draw every
+parameter from the seed: a lattice on a wavy-bordered region with
+off-lattice distractors, a lattice on a sheet with random star-shaped holes,
+and two or three lattices on separate regions of one sheet.
+
+The package is split by job: ``truth`` (:class:`SyntheticShape`,
+:class:`LatticeTruth`), ``basis`` (lattice bases), ``cuts`` (hole outlines
+and signed distances), ``triangulate``, ``bends``, ``stamps``, ``sheet``
+(:func:`stamped_sheet` and the element layers), ``shapes`` (named shapes and
+plates) and ``families``.
+"""
+
+from .basis import lattice_error, reduce_generators
+from .bends import BENDS, bend_sheet
+from .families import FAMILIES, make_family
+from .shapes import NAMES, flat_plate, make, plate_with_hole, rolled_plate
+from .sheet import stamped_sheet
+from .stamps import STAMPS
+from .truth import LatticeTruth, SyntheticShape
+
+__all__ = [
+    "SyntheticShape",
+    "LatticeTruth",
+    "NAMES",
+    "FAMILIES",
+    "STAMPS",
+    "BENDS",
+    "make",
+    "make_family",
+    "stamped_sheet",
+    "bend_sheet",
+    "reduce_generators",
+    "lattice_error",
+    "flat_plate",
+    "rolled_plate",
+    "plate_with_hole",
+]

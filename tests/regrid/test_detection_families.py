@@ -1,0 +1,77 @@
+"""Detection on shape families whose parameters are drawn from the seed (issue 8).
+
+Each family runs over five seeds: a lattice on part of the sheet behind a
+random wavy border with off-lattice distractors, random star/blob holes
+removing 30-45 % of the area (several merging with the outline), and two or
+three different lattices on one sheet. Bars: generators within 2 % (lengths)
+and 1.5 degrees, node recall >= 0.85 and precision >= 0.9, lattice-cell IoU
+>= 0.7, every true lattice found by its own grid and no element in the wrong
+grid; negatives give no grid and 0 nodes.
+"""
+
+import numpy as np
+import pytest
+
+from regrid import detect_regularity, flatten, synthetic
+from regrid.evaluation import score_detection
+
+N_VERTICES = 30_000
+N_LANDMARKS = 300
+SEEDS = (0, 1, 2, 3, 4)
+
+
+def _detect(shape, seed):
+    return detect_regularity(shape.V, shape.F, n_landmarks=N_LANDMARKS, seed=seed)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("family", synthetic.FAMILIES)
+def test_family_lattices_found_at_the_bars(family, seed):
+    shape = synthetic.make_family(family, seed=seed, n_vertices=N_VERTICES)
+    result = _detect(shape, seed)
+    assert result.detected, result.reason
+    score = score_detection(shape, result)
+    grids = [m["grid"] for m in score["lattices"]]
+    assert None not in grids and len(set(grids)) == len(grids), grids  # each lattice its own grid
+    for m in score["lattices"]:
+        assert m["length_error"] <= 0.02 and m["angle_error_deg"] <= 1.5, m
+        assert m["recall"] >= 0.85 and m["precision"] >= 0.9, m
+        assert m["iou"] >= 0.7, m
+        assert m["wrong_grid"] == 0, m
+    assert score["spurious_grids"] == 0
+    # labels unique across grids, grid index per vertex consistent with the labels
+    labelled = result.labels > 0
+    assert np.all(result.grid_per_vertex[labelled] >= 0) and np.all(result.grid_per_vertex[~labelled] == -1)
+    for g, el in enumerate(result.elements):
+        own = np.unique(result.labels[result.grid_per_vertex == g])
+        assert set(own[own > 0]) <= set(el.node_label[el.validated].tolist())
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_flattening_with_large_holes_touching_the_outline(seed):
+    # 30-45 % of the area removed by star/blob holes, several merging with the outline: the map
+    # must stay isometric (no stretch along an axis, no fold) against the true flat coordinates
+    shape = synthetic.make_family("holes_family", seed=seed, n_vertices=15_000)
+    assert 0.3 <= shape.params["removed_fraction"] <= 0.45 and shape.params["n_touching"] >= 3
+    fl = flatten(shape.V, shape.F, n_landmarks=200, seed=seed)
+    ok = fl.flattened
+    a = fl.uv[ok] - fl.uv[ok].mean(axis=0)
+    b = shape.flat[ok] - shape.flat[ok].mean(axis=0)
+    A = np.linalg.lstsq(a, b, rcond=None)[0]  # best linear map uv -> flat
+    scales = np.linalg.svd(A, compute_uv=False)
+    assert np.all(np.abs(scales - 1.0) <= 0.02), scales
+    U, _, Vt = np.linalg.svd(a.T @ b)
+    R = U @ Vt  # best rotation or reflection
+    rms = np.sqrt(np.mean(np.sum((a @ R - b) ** 2, axis=1)))
+    assert rms <= 0.01 * np.ptp(b, axis=0).max(), rms
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("name", ["random_bumps", "plain"])
+def test_negatives_give_no_grid_and_no_node(name, seed):
+    shape = synthetic.make(name, n_vertices=20_000, seed=seed)
+    result = _detect(shape, seed)
+    assert not result.detected, [int(e.validated.sum()) for e in result.elements]
+    assert score_detection(shape, result)["n_nodes"] == 0
+    assert np.all(result.labels == 0) and np.all(result.grid_per_vertex == -1)
