@@ -354,10 +354,11 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=9
     pairs = np.zeros((S, S))
     info = {"references": np.zeros((0, 2), np.int64), "channels": (), "pairs": pairs}
 
-    def result(sim=None):
+    def result(sim=None, kernel=None):
         sim = np.zeros((0, S, S), np.float32) if sim is None else sim
+        kernel = np.zeros((0, S, S), np.float32) if kernel is None else kernel
         return Accumulation(image=A, pixel_size=float(image.pixel_size), info=info, pairs=pairs,
-                            references=info["references"], similarity=sim, sigma=sigma)
+                            references=info["references"], similarity=sim, kernel=kernel, sigma=sigma)
 
     channels, names = _channels(image, hole_weight, 0.5 * patch)
     if not channels:
@@ -401,6 +402,7 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=9
     if region is not None:
         valid &= region
     sim = np.full((len(rr), S, S), np.nan, dtype=np.float32)
+    kernel = np.zeros((len(rr), S, S), dtype=np.float32)
     chunk = 16
     for start in range(0, len(rr), chunk):
         r_k, c_k = rr[start: start + chunk], cc[start: start + chunk]
@@ -416,10 +418,11 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=9
             A[win] += E[k, a0:a1, b0:b1]
             pairs[win] += valid[a0:a1, b0:b1]
             sim[start + k][win] = np.where(valid[a0:a1, b0:b1], N[k, a0:a1, b0:b1], np.nan)
+            kernel[start + k][win] = E[k, a0:a1, b0:b1]
         progress(0.1 + 0.9 * min(1.0, (start + chunk) / len(rr)), "accumulating")
     info["stride"] = stride
     info["sigma"] = sigma
-    return result(sim)
+    return result(sim, kernel)
 
 
 def accumulate_references(accumulation, keep, *, region=None):
@@ -450,19 +453,23 @@ def accumulate_references(accumulation, keep, *, region=None):
     if keep.shape != (len(accumulation.similarity),):
         _fail("keep", caller, f"a bool array of shape ({len(accumulation.similarity)},)", keep.shape)
     sim = accumulation.similarity[keep]
+    kernel = accumulation.kernel[keep] if accumulation.kernel is not None else None
     refs = accumulation.references[keep]
+    if kernel is None or len(kernel) != len(sim):  # an Accumulation built without kernels
+        inv2s2 = 1.0 / (2.0 * accumulation.sigma ** 2)
+        kernel = np.exp((np.minimum(np.nan_to_num(sim, nan=-np.inf), 1.0) - 1.0) * inv2s2).astype(np.float32)
+    ok = np.isfinite(sim)
     if region is not None:
-        sim = sim.copy()
         S = sim.shape[1]
         R = S // 2
         pad = np.pad(np.asarray(region, dtype=bool), R)
+        sim = sim.copy()
         for k, (r0, c0) in enumerate(refs):
-            sim[k][~pad[r0: r0 + S, c0: c0 + S]] = np.nan
-    ok = np.isfinite(sim)
-    inv2s2 = 1.0 / (2.0 * accumulation.sigma ** 2)
-    E = np.where(ok, np.exp(-(1.0 - np.clip(np.nan_to_num(sim), -1.0, 1.0)) * inv2s2), 0.0)
-    A = E.sum(axis=0)
+            ok[k] &= pad[r0: r0 + S, c0: c0 + S]
+        sim[~ok] = np.nan
+        kernel = np.where(ok, kernel, np.float32(0.0))
+    A = kernel.sum(axis=0, dtype=np.float64)
     pairs = ok.sum(axis=0).astype(np.float64)
     info = dict(accumulation.info, pairs=pairs, references=refs)
     return Accumulation(image=A, pixel_size=accumulation.pixel_size, info=info, pairs=pairs,
-                        references=refs, similarity=sim, sigma=accumulation.sigma)
+                        references=refs, similarity=sim, kernel=kernel, sigma=accumulation.sigma)

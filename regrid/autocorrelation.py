@@ -272,13 +272,31 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
     # whose own lattice translates repeat them, and search again on the
     # accumulation image of those references alone (the pattern's region).
     progress(0.5, "regional search")
-    wmax = _windowed_max(sim)
     refs = accumulation.references
     shape = tuple(image_shape) if image_shape is not None else tuple(refs.max(axis=0) + 1)
+    if best.detected:
+        # a lattice over (nearly) the whole surface: no region to search apart
+        support = _reference_support(sim, best.info["vectors_px"], adaptive=True)
+        decided = np.isfinite(support)
+        keep = support >= _SUPPORT_CONTRAST
+        if decided.any() and keep[decided].mean() >= _FULL_SUPPORT:
+            progress(1.0, "generators done")
+            return replace(best, info=dict(best.info, support=support, supporters=keep, region=None,
+                                           full_support=True))
     tried = []
-    bases = list(best.info.get("bases", []))[:_REGIONAL_BASES] + _reference_bases(wmax, min_length)
-    for basis in bases:
-        support = _reference_support(wmax, basis)
+    queue = list(best.info.get("bases", []))[:_REGIONAL_BASES]
+    own_done = False
+    while True:
+        if not queue:
+            # then hypotheses from the references' own repeats, unless a
+            # confident lattice is already in hand
+            if own_done or (best.detected and best.confidence >= _CONFIDENT):
+                break
+            queue, own_done = _reference_bases(sim, min_length), True
+            if not queue:
+                break
+        basis = queue.pop(0)
+        support = _reference_support(sim, basis)
         keep = support >= _SUPPORT_CONTRAST
         if keep.sum() < _MIN_SUPPORTERS or any(np.array_equal(keep, t) for t in tried):
             continue
@@ -304,12 +322,17 @@ _REGIONAL_BASES = 3
 #: translates that repeat it exceeds that of its half-lattice translates by
 #: this much (see `benchmarks/accuracy.py` for the measured distributions).
 _SUPPORT_CONTRAST = 0.3
+#: Confidence above which the references' own hypotheses are not needed.
+_CONFIDENT = 0.6
+#: A detected lattice that this fraction of the decided references supports
+#: covers the surface: no regional search, and no further grid is searched.
+_FULL_SUPPORT = 0.9
 #: Fewest supporting references for a regional search (a 2 x 2 block of
 #: elements at the default reference stride).
 _MIN_SUPPORTERS = 4
 
 
-def _reference_bases(wmax, min_length, max_bases=_REGIONAL_BASES):
+def _reference_bases(sim, min_length, max_bases=_REGIONAL_BASES):
     """Lattice hypotheses from the references' own repeats, most supported first.
 
     Each reference's similarity over displacements peaks where its patch
@@ -322,13 +345,19 @@ def _reference_bases(wmax, min_length, max_bases=_REGIONAL_BASES):
     lattices, is a hypothesis even when the whole-image autocorrelation is
     dominated by the rest.
     """
-    K, S, _ = wmax.shape
+    K, S, _ = sim.shape
+    # only displacements up to S / 3 (the generator search range) matter
+    half = min(S // 2, int(np.ceil(S / 3.0)) + 3)
+    c0 = S // 2
+    wmax = np.where(np.isfinite(sim[:, c0 - half: c0 + half + 1, c0 - half: c0 + half + 1]),
+                    sim[:, c0 - half: c0 + half + 1, c0 - half: c0 + half + 1], -np.inf)
+    S = wmax.shape[1]
     c = S // 2
     rr, cc = np.mgrid[0:S, 0:S]
     d = np.hypot(rr - c, cc - c)
     upper = (rr > c) | ((rr == c) & (cc > c))
-    zone = upper & (d >= min_length) & (d <= S / 3.0)
-    peak = (wmax >= ndimage.maximum_filter(wmax, size=(1, 5, 5), mode="constant", cval=-np.inf))
+    zone = upper & (d >= min_length) & (d <= (2 * c0 + 1) / 3.0)
+    peak = wmax >= ndimage.maximum_filter(wmax, size=(1, 5, 5), mode="constant", cval=-np.inf)
     own = []
     for k in range(K):
         w = wmax[k]
@@ -390,20 +419,18 @@ def _supported_region(accumulation, keep, shape):
     return ok.reshape(shape)
 
 
-def _windowed_max(sim):
-    """(K, S, S) 3 x 3 maxima of the per-reference similarity, -inf where none."""
-    z = np.where(np.isfinite(sim), sim, -np.inf).astype(np.float32)
-    return ndimage.maximum_filter(z, size=(1, 3, 3), mode="constant", cval=-np.inf)
-
-
-def _reference_support(wmax, basis, rings=2.5):
+def _reference_support(sim, basis, rings=2.5, adaptive=False):
     """Per reference: how much more often its lattice translates repeat it than its half-lattice ones.
 
     A translate repeats the reference when its similarity is above the
     midpoint between the reference's median half-lattice similarity and 1
     (its similarity with itself), a level that follows how much a patch
     resembles its off-lattice surroundings (patches wider than a cell
-    resemble them more); the support
+    resemble them more); `adaptive` puts the midpoint below the reference's
+    best lattice translate instead, which follows noise (it lowers every
+    repeat) but also lets a similar neighbouring pattern count, so it only
+    decides whether a lattice covers the whole surface. The
+    support
     is the fraction of lattice translates that do minus the fraction of
     half-lattice translates that do. Only translates within `rings`
     generator lengths count (the reference's neighbourhood): a reference in
@@ -413,7 +440,7 @@ def _reference_support(wmax, basis, rings=2.5):
     by chance (as often as the half-lattice ones). NaN when fewer than three
     translates of either kind have a target patch.
     """
-    K, S, _ = wmax.shape
+    K, S, _ = sim.shape
     c = S // 2
     radius = min(rings * float(np.hypot(*basis[1])), c - 1.0)
     ij, P = _lattice_points(basis, radius)
@@ -425,9 +452,14 @@ def _reference_support(wmax, basis, rings=2.5):
         return out
 
     def at(pts):
+        """3 x 3 windowed maxima of every reference's similarity at the displacements `pts`."""
         rc = np.rint(c + pts).astype(int)
-        rc = rc[np.all((rc >= 0) & (rc < S), axis=1)]
-        v = wmax[:, rc[:, 0], rc[:, 1]].astype(float)
+        rc = rc[np.all((rc >= 1) & (rc < S - 1), axis=1)]
+        v = np.full((K, len(rc)), -np.inf, dtype=np.float32)
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                v = np.fmax(v, sim[:, rc[:, 0] + dr, rc[:, 1] + dc])
+        v = v.astype(float)
         return np.where(np.isfinite(v), v, np.nan)
 
     on, off = at(P), at(Q)
@@ -435,7 +467,8 @@ def _reference_support(wmax, basis, rings=2.5):
     n_off = np.isfinite(off).sum(axis=1)
     ok = (n_on >= 3) & (n_off >= 3)
     if ok.any():
-        level = 0.5 * (np.nanmedian(off[ok], axis=1)[:, None] + 1.0)
+        top = np.nanmax(on[ok], axis=1) if adaptive else 1.0
+        level = 0.5 * (np.nanmedian(off[ok], axis=1) + top)[:, None]
         hit_on = np.sum(on[ok] >= level, axis=1) / n_on[ok]
         hit_off = np.sum(off[ok] >= level, axis=1) / n_off[ok]
         out[ok] = hit_on - hit_off

@@ -33,6 +33,9 @@ __all__ = ["detect_regularity", "MIN_ELEMENTS", "MAX_GRIDS"]
 #: repetitions; fewer is indistinguishable from chance coincidences.
 MIN_ELEMENTS = 4
 
+#: Reference patches of the accumulation image of the whole surface.
+_N_REFERENCES = 96
+
 #: A grid after the first needs this many times `min_elements` validated
 #: elements (4 -> 8: more than a 2 x 3 block).
 _EXTRA_GRID_FACTOR = 2
@@ -188,7 +191,12 @@ def detect_regularity(
         region = _resample_mask(taken, image_2x, image) if search else None
         if region is not None and not np.any(image.domain & ~region):
             break
-        accumulation = accumulation_image(image, patch=patch, sigma=sigma,
+        left = None if region is None else image.domain & ~region
+        # a residual gets references in proportion to the surface left (at
+        # least a third of the default), at the same reference density
+        n_refs = _N_REFERENCES if left is None else int(max(
+            _N_REFERENCES // 3, round(_N_REFERENCES * left.sum() / max(image.domain.sum(), 1))))
+        accumulation = accumulation_image(image, patch=patch, sigma=sigma, n_references=n_refs,
                                           region=None if region is None else ~region)
         clock.lap("accumulation")
         generators = find_generators(accumulation, image_shape=image.values.shape)
@@ -222,6 +230,8 @@ def detect_regularity(
         if merged is None:
             found.append((grid, elements, support))
         taken |= owned if support is None else owned & support.mask
+        if generators.info.get("full_support"):
+            break  # the lattice covers the surface: nothing is left to search
         progress(0.75 + 0.2 * (search + 1) / max_grids, f"grid {search + 1}: {n_valid} elements")
 
     accumulation, generators = first

@@ -114,6 +114,8 @@ class Accumulation:
     similarity : (K, S, S) float32 NCC of each reference with the patch at
         each displacement, NaN where none; the image is
         ``sum_k exp(-(1 - similarity[k]) / (2 sigma^2))``.
+    kernel : (K, S, S) float32 the terms of that sum per reference (0 where
+        no target patch), so any subset of references sums without recomputing.
     sigma : float, the kernel width of that sum.
     """
 
@@ -123,6 +125,7 @@ class Accumulation:
     pairs: np.ndarray | None = None
     references: np.ndarray | None = None
     similarity: np.ndarray | None = None
+    kernel: np.ndarray | None = None
     sigma: float = 0.075
 
 
