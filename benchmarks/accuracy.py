@@ -7,7 +7,8 @@ For each shape and seed, one row per true lattice: generator length error
 (max over the two sorted lengths, %), angle error (degrees), node recall and
 precision (a node matches within 0.35 x the shortest true generator, in 3D),
 lattice-cell label IoU, elements in the wrong grid, and the seconds taken.
-Negative shapes (no lattice) print the number of grids and nodes found, which
+Negative shapes (no lattice: random bumps, a plain sheet, and pure normal noise
+of 0.7 x the elevation on it) print the number of grids and nodes found, which
 must be 0. The last table gives the decision statistics of positives and
 negatives side by side (generator confidence, threshold 0.3), the measured
 separation behind the "no grid" rule. Every accuracy number in the README
@@ -22,12 +23,13 @@ import numpy as np
 from regrid import detect_regularity, synthetic
 from regrid.evaluation import score_detection
 
-NEGATIVES = ("random_bumps", "plain")
+#: Extra negative shapes: name -> (named shape, overrides).
+EXTRA = {"plain_noise": ("plain", {"noise": 0.7})}
 
 
-def _run(shape, n_landmarks, seed):
+def _run(shape, n_landmarks):
     t0 = time.perf_counter()
-    result = detect_regularity(shape.V, shape.F, n_landmarks=n_landmarks, seed=seed)
+    result = detect_regularity(shape.V, shape.F, n_landmarks=n_landmarks, seed=0)
     return result, time.perf_counter() - t0
 
 
@@ -35,8 +37,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="0,1,2")
     parser.add_argument("--n-vertices", type=int, default=50_000)
-    parser.add_argument("--n-landmarks", type=int, default=300)
-    parser.add_argument("--shapes", default=",".join(synthetic.NAMES))
+    parser.add_argument("--n-landmarks", type=int, default=500)
+    parser.add_argument("--shapes", default=",".join(synthetic.NAMES + tuple(EXTRA)))
     parser.add_argument("--families", default=",".join(synthetic.FAMILIES))
     args = parser.parse_args()
     seeds = [int(s) for s in args.seeds.split(",") if s]
@@ -50,9 +52,12 @@ def main():
     worst = {}
     for name, family in jobs:
         for seed in seeds:
-            shape = (synthetic.make_family(name, seed=seed, n_vertices=args.n_vertices) if family
-                     else synthetic.make(name, seed=seed, n_vertices=args.n_vertices))
-            result, seconds = _run(shape, args.n_landmarks, seed)
+            if family:
+                shape = synthetic.make_family(name, seed=seed, n_vertices=args.n_vertices)
+            else:
+                base, overrides = EXTRA.get(name, (name, {}))
+                shape = synthetic.make(base, seed=seed, n_vertices=args.n_vertices, **overrides)
+            result, seconds = _run(shape, args.n_landmarks)
             score = score_detection(shape, result)
             conf = float(result.generators.confidence) if result.generators is not None else 0.0
             if not shape.lattices:

@@ -274,8 +274,8 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
     progress(0.5, "regional search")
     refs = accumulation.references
     shape = tuple(image_shape) if image_shape is not None else tuple(refs.max(axis=0) + 1)
-    if best.detected:
-        # a lattice over (nearly) the whole surface: no region to search apart
+    if best.detected and best.confidence >= _CONFIDENT:
+        # a confident lattice over (nearly) the whole surface: no region to search apart
         support = _reference_support(sim, best.info["vectors_px"], adaptive=True)
         decided = np.isfinite(support)
         keep = support >= _SUPPORT_CONTRAST
@@ -324,8 +324,8 @@ _REGIONAL_BASES = 3
 _SUPPORT_CONTRAST = 0.3
 #: Confidence above which the references' own hypotheses are not needed.
 _CONFIDENT = 0.6
-#: A detected lattice that this fraction of the decided references supports
-#: covers the surface: no regional search, and no further grid is searched.
+#: A confidently detected lattice that this fraction of the decided references
+#: supports covers the surface: no regional search, and no further grid is searched.
 _FULL_SUPPORT = 0.9
 #: Fewest supporting references for a regional search (a 2 x 2 block of
 #: elements at the default reference stride).

@@ -68,9 +68,10 @@ def test_flattening_with_large_holes_touching_the_outline(seed):
 
 
 @pytest.mark.parametrize("seed", SEEDS)
-@pytest.mark.parametrize("name", ["random_bumps", "plain"])
-def test_negatives_give_no_grid_and_no_node(name, seed):
-    shape = synthetic.make(name, n_vertices=20_000, seed=seed)
+@pytest.mark.parametrize("name, noise", [("random_bumps", 0.0), ("plain", 0.0), ("plain", 0.7)])
+def test_negatives_give_no_grid_and_no_node(name, noise, seed):
+    # random bumps, a plain sheet and pure normal noise (0.7 x the stamp elevation) on it
+    shape = synthetic.make(name, n_vertices=20_000, seed=seed, noise=noise)
     result = _detect(shape, seed)
     assert not result.detected, [int(e.validated.sum()) for e in result.elements]
     assert score_detection(shape, result)["n_nodes"] == 0
