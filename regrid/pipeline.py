@@ -411,16 +411,19 @@ class _Support:
 #: Where two regional searches claim a node, the one whose nearest reference
 #: supports its lattice more (hit fraction) by this much keeps it.
 _SUPPORT_MARGIN = 0.2
+#: ... or, where the first grid's references do not reach, supports it this much.
+_SUPPORT_CLAIM = 0.5
 
 
 def _arbitrate(found, image):
     """Settle nodes claimed by two grids: a node goes to the grid whose references support it.
 
     A validated node of grid g is dropped from g when another grid h claims
-    it and g's evidence is weaker: h's regional search supported its pixel
-    (or, for a lattice over the whole surface, it lies in one of h's cells)
-    and either g's did not, or h's nearest reference supports h's lattice
-    more than g's nearest one supports g's by `_SUPPORT_MARGIN`. Grids left
+    it with stronger evidence: h's regional search supported its pixel and
+    h's nearest reference supports h's lattice more than g's nearest one
+    supports g's by `_SUPPORT_MARGIN` (or by `_SUPPORT_CLAIM` where g's
+    region does not reach); a lattice over the whole surface claims the
+    nodes in its cells outside g's region. Grids left
     with fewer than two validated nodes are removed; the result keeps the
     search order.
     """
@@ -438,12 +441,13 @@ def _arbitrate(found, image):
             for b, (_, _, other) in enumerate(found):
                 if b == a:
                     continue
-                claim = (owned[b] if other is None else other.mask)[rc[:, 0], rc[:, 1]]
-                stronger = np.zeros(len(rc), bool)
-                if other is not None:
-                    with np.errstate(invalid="ignore"):
-                        stronger = other.at(grid.uv) > strength + _SUPPORT_MARGIN
-                drop |= claim & (~mine | stronger)
+                if other is None:  # a lattice over the whole surface claims its cells
+                    drop |= owned[b][rc[:, 0], rc[:, 1]] & ~mine
+                    continue
+                with np.errstate(invalid="ignore"):
+                    theirs = other.at(grid.uv)
+                    stronger = (theirs > strength + _SUPPORT_MARGIN) | (~mine & (theirs >= _SUPPORT_CLAIM))
+                drop |= other.mask[rc[:, 0], rc[:, 1]] & stronger
             elements = _drop_nodes(elements, drop)
         if int(np.count_nonzero(elements.validated)) >= 2:
             out.append((_fit_validated(grid, elements), elements, support))
@@ -522,8 +526,11 @@ def _merge_into(found, grid, elements, support):
         if np.max(np.abs(f)) > 0.25:
             continue
         G = np.asarray(old.generators, dtype=float)
-        ij_new = np.rint(np.linalg.solve(G.T, (np.asarray(grid.uv, float) - old.origin).T).T)
-        ij = np.r_[old.ij, ij_new.astype(np.int64)]
+        ij_new = np.rint(np.linalg.solve(G.T, (np.asarray(grid.uv, float) - old.origin).T).T).astype(np.int64)
+        # a node the earlier grid already validated is not added twice
+        have = {tuple(x) for x in old.ij[old_el.validated].tolist()}
+        elements = _drop_nodes(elements, np.array([tuple(x) in have for x in ij_new.tolist()], bool))
+        ij = np.r_[old.ij, ij_new]
         n_old = len(old.ij)
         merged_grid = replace(
             old, ij=ij, uv=np.r_[old.uv, grid.uv], score=np.r_[old.score, grid.score],
