@@ -182,7 +182,7 @@ def detect_regularity(
     image_2x = rasterize_descriptor(F, uv, descriptor, pixel_size=pixel_size / 2)
     clock.lap("descriptor_image")
 
-    found = []  # per grid: (grid, elements)
+    found = []  # per grid: (grid, elements, support or None)
     first = None  # (accumulation, generators) of the first search, kept for figures
     reason = ""
     taken = np.zeros(image_2x.values.shape, bool)  # 2x pixels owned by a grid found so far
