@@ -7,8 +7,7 @@ Lagrange-Gauss reduction and of "the same lattice").
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["reduce_basis", "lattice_invariants", "lattice_errors", "same_lattice", "phase_offset",
-           "nearest_node_mask"]
+__all__ = ["reduce_basis", "lattice_errors", "same_lattice", "phase_offset", "nearest_node_mask"]
 
 
 def reduce_basis(vectors):
@@ -48,21 +47,6 @@ def reduce_basis(vectors):
     return np.array([a, b])
 
 
-def lattice_invariants(vectors):
-    """(sorted generator lengths (2,), angle in degrees in [60, 90]) of the lattice.
-
-    Examples
-    --------
-    >>> lengths, angle = lattice_invariants([[2.0, 0.0], [0.0, 1.0]])
-    >>> lengths.tolist(), round(angle, 6)
-    ([1.0, 2.0], 90.0)
-    """
-    G = reduce_basis(vectors)
-    lengths = np.linalg.norm(G, axis=1)
-    cos = abs(float(G[0] @ G[1])) / max(float(lengths[0] * lengths[1]), 1e-300)
-    return np.sort(lengths), float(np.degrees(np.arccos(np.clip(cos, 0.0, 1.0))))
-
-
 def _unimodular(span=2):
     r = np.arange(-span, span + 1)
     M = np.stack(np.meshgrid(r, r, r, r, indexing="ij"), axis=-1).reshape(-1, 2, 2)
@@ -86,8 +70,8 @@ def lattice_errors(detected, truth):
     >>> lattice_errors([[0.0, 10.0], [-10.0, 10.0]], [[10.0, 0.0], [0.0, 10.0]])
     (0.0, 0.0)
     """
-    D = np.asarray(detected, dtype=float)
-    T = np.asarray(truth, dtype=float)
+    D = reduce_basis(detected)
+    T = reduce_basis(truth)
     g = D @ D.T
     t = T @ T.T
     cand = _UNIMODULAR @ g @ np.transpose(_UNIMODULAR, (0, 2, 1))
@@ -135,7 +119,7 @@ def same_lattice(a, b, *, length_tol=0.03, angle_tol=2.0):
 
 
 def phase_offset(generators, origin_a, origin_b):
-    """Lattice coordinates of ``origin_b - origin_a`` reduced to [-0.5, 0.5)^2.
+    """Lattice coordinates of ``origin_b - origin_a`` reduced to [-0.5, 0.5] (each).
 
     Two grids with the same generators are one lattice when this is ~(0, 0).
     """

@@ -1,0 +1,75 @@
+"""The shared 2D lattice helpers: reduction, comparison, phase, cell ownership."""
+
+import numpy as np
+import pytest
+
+from regrid.lattice import lattice_errors, nearest_node_mask, phase_offset, reduce_basis, same_lattice
+
+
+def _random_basis(rng):
+    a = rng.uniform(8, 14)
+    angle = np.radians(rng.uniform(60, 90))
+    rot = rng.uniform(0, 2 * np.pi)
+    G = np.array([[a, 0.0], [a * rng.uniform(1.0, 1.2) * np.cos(angle), a * rng.uniform(1.0, 1.2) * np.sin(angle)]])
+    R = np.array([[np.cos(rot), np.sin(rot)], [-np.sin(rot), np.cos(rot)]])
+    return G @ R
+
+
+def _unimodular(rng):
+    while True:
+        M = rng.integers(-3, 4, size=(2, 2))
+        if abs(round(np.linalg.det(M))) == 1:
+            return M
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_reduction_and_errors_are_basis_invariant(seed):
+    rng = np.random.default_rng(seed)
+    G = _random_basis(rng)
+    B = _unimodular(rng) @ G  # another basis of the same lattice
+    R = reduce_basis(B)
+    l1, l2 = np.linalg.norm(R, axis=1)
+    assert l1 <= l2 + 1e-9 and abs(R[0] @ R[1]) <= 0.5 * l1 * l1 + 1e-9
+    assert abs(abs(np.linalg.det(R)) - abs(np.linalg.det(G))) < 1e-6 * abs(np.linalg.det(G))
+    assert same_lattice(G, B)
+    length, angle = lattice_errors(B, G)
+    assert length < 1e-9 and angle < 1e-6
+    # a rotated and mirrored copy is the same lattice for the errors (uv frames are arbitrary)
+    t = rng.uniform(0, 2 * np.pi)
+    Q = np.array([[np.cos(t), np.sin(t)], [np.sin(t), -np.cos(t)]])
+    length, angle = lattice_errors(B @ Q, G)
+    assert length < 1e-9 and angle < 1e-6
+    # a 2 % longer lattice reads 2 %
+    length, _ = lattice_errors(1.02 * B, G)
+    assert abs(length - 0.02) < 1e-9
+
+
+def test_same_lattice_rejects_different_lattices():
+    G = np.array([[10.0, 0.0], [0.0, 10.0]])
+    assert same_lattice(G, G * 1.01)
+    assert not same_lattice(G, G * 1.1)
+    assert not same_lattice(G, [[10.0, 0.0], [5.0, 8.66]])
+    assert not same_lattice(G, G @ np.array([[np.cos(0.2), np.sin(0.2)], [-np.sin(0.2), np.cos(0.2)]]))
+
+
+def test_phase_offset():
+    G = np.array([[10.0, 0.0], [3.0, 9.0]])
+    o = np.array([1.0, 2.0])
+    assert np.allclose(phase_offset(G, o, o + 3 * G[0] - 2 * G[1]), 0.0, atol=1e-12)
+    assert np.allclose(np.abs(phase_offset(G, o, o + 0.5 * G[0])), [0.5, 0.0])
+    assert np.allclose(phase_offset(G, o, o + 2.25 * G[1]), [0.0, 0.25])
+
+
+def test_nearest_node_mask_owns_the_cells_of_kept_nodes():
+    G = np.array([[10.0, 0.0], [0.0, 10.0]])
+    ij = np.array([(i, j) for i in range(4) for j in range(4)])
+    uv = ij @ G
+    keep = ij[:, 0] < 2  # the left half of the nodes
+    x = np.linspace(-4.9, 34.9, 80)
+    P = np.stack(np.meshgrid(x, x, indexing="ij"), axis=-1).reshape(-1, 2)
+    own = nearest_node_mask(P, uv, keep, G, (0.0, 0.0))
+    np.testing.assert_array_equal(own, P[:, 0] < 15.0)
+    # points beyond the known nodes belong to the ideal lattice points there, not to a kept node
+    far = nearest_node_mask(np.array([[-9.0, 0.0]]), uv, np.ones(len(uv), bool), G, (0.0, 0.0),
+                            bounds=(np.array([-20.0, -20.0]), np.array([40.0, 40.0])))
+    assert not far[0]
