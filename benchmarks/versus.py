@@ -4,11 +4,14 @@ Usage:
     git worktree add /tmp/old <commit>
     python3 benchmarks/versus.py /tmp/old [--shapes square,oblique,wall] [--n-vertices 50000] [--repeats 3]
 
-Each (checkout, shape) pair runs in its own process with that checkout's
-``regrid`` first on ``sys.path``; after a warm-up detection (numba cache
-loads), ``detect_regularity`` is timed `--repeats` times and the median is
-printed, with the grids found. The runs of the two checkouts alternate, so
-load changes on the machine hit both alike.
+Two tables. In process: each (checkout, shape) pair runs in its own process
+with that checkout's ``regrid`` first on ``sys.path``; after a warm-up
+detection (numba cache loads), ``detect_regularity`` is timed `--repeats`
+times and the median is printed, with the grids found. As users run it:
+``regrid detect SHAPE.ply -o OUT.ply`` as a fresh process per call (each
+checkout's own CLI, on the same PLY written once), wall time, median of
+`--repeats` after one untimed run. The runs of the two checkouts alternate,
+so load changes on the machine hit both alike.
 """
 
 import argparse
@@ -16,6 +19,8 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
+import time
 
 CHILD = r"""
 import json, sys, time
@@ -35,6 +40,34 @@ print(json.dumps({"times": times, "grids": len(r.grids) if r.detected else 0,
                   "elements": int(sum(e.validated.sum() for e in r.elements)) if r.detected else 0,
                   "labels": int(np.unique(r.labels).size)}))
 """
+
+
+# Runs one checkout's CLI: its `regrid` package from ROOT and its `filters/`
+# directory as `regrid.filters` (how pyproject.toml installs it).
+CLI = r"""
+import importlib.util, sys
+root = sys.argv[1]
+sys.path.insert(0, root)
+import regrid
+spec = importlib.util.spec_from_file_location("regrid.filters", root + "/filters/__init__.py",
+                                              submodule_search_locations=[root + "/filters"])
+module = importlib.util.module_from_spec(spec)
+sys.modules["regrid.filters"] = module
+spec.loader.exec_module(module)
+from regrid.filters.cli import main
+sys.exit(main(sys.argv[2:]))
+"""
+
+
+def _cli_wall(root, ply, out, repeats):
+    times = []
+    for k in range(repeats + 1):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", CLI, root, "detect", ply, "-o", out, "--quiet"], check=True,
+                       capture_output=True, env=dict(os.environ, PYTHONWARNINGS="ignore"))
+        if k:  # the first run loads caches
+            times.append(time.perf_counter() - t0)
+    return sorted(times)[len(times) // 2]
 
 
 def _run(root, name, n, repeats):
@@ -59,6 +92,16 @@ def main():
         tb = sorted(b["times"])[len(b["times"]) // 2]
         print(f"{name:<12}{ta:>9.2f}{tb:>9.2f}{ta / tb:>8.2f}  {a['grids']}/{a['elements']} | "
               f"{b['grids']}/{b['elements']}", flush=True)
+    print(f"\n`regrid detect` as a process (wall, median of {args.repeats})")
+    print(f"{'shape':<12}{'this s':>9}{'other s':>9}{'ratio':>8}")
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in args.shapes.split(","):
+            ply = os.path.join(tmp, f"{name}.ply")
+            subprocess.run([sys.executable, "-c", CLI, here, "synth", name, "-o", ply, "--n-vertices",
+                            str(args.n_vertices), "--quiet"], check=True, capture_output=True)
+            ta = _cli_wall(here, ply, os.path.join(tmp, "a.ply"), args.repeats)
+            tb = _cli_wall(os.path.abspath(args.other), ply, os.path.join(tmp, "b.ply"), args.repeats)
+            print(f"{name:<12}{ta:>9.2f}{tb:>9.2f}{ta / tb:>8.2f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -231,7 +231,11 @@ def _energy_floor(cor, image):
     return 0.01 * full
 
 
-def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=96,
+#: Reference patches of an accumulation image of a whole surface (default).
+N_REFERENCES = 96
+
+
+def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=N_REFERENCES,
                        reference_area=160 * 160, hole_weight=1.0, min_weight=0.5, min_texture=0.05,
                        region=None, progress=None):
     """Accumulation image of patch repetitions over displacements (paper eq. 5).

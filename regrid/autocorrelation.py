@@ -9,12 +9,12 @@ grid), Lagrange-Gauss reduced and finally fitted by least squares to the
 sub-pixel peaks of ``A`` at all lattice points in range.
 """
 
+from dataclasses import replace
+
 import numpy as np
 import scipy.fft as sfft
 from scipy import ndimage
 from scipy.spatial import cKDTree
-
-from dataclasses import replace
 
 from ._checks import check_float, check_int, _fail
 from ._progress import as_progress
@@ -320,7 +320,8 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
 _REGIONAL_BASES = 3
 #: A reference patch supports a lattice when the fraction of its lattice
 #: translates that repeat it exceeds that of its half-lattice translates by
-#: this much (see `benchmarks/accuracy.py` for the measured distributions).
+#: this much (chance level is 0: a reference on another pattern meets both
+#: kinds of translate equally often).
 _SUPPORT_CONTRAST = 0.3
 #: Confidence above which the references' own hypotheses are not needed.
 _CONFIDENT = 0.6
@@ -429,9 +430,8 @@ def _reference_support(sim, basis, rings=2.5, adaptive=False):
     resemble them more); `adaptive` puts the midpoint below the reference's
     best lattice translate instead, which follows noise (it lowers every
     repeat) but also lets a similar neighbouring pattern count, so it only
-    decides whether a lattice covers the whole surface. The
-    support
-    is the fraction of lattice translates that do minus the fraction of
+    decides whether a lattice covers the whole surface. The support is the
+    fraction of lattice translates that do minus the fraction of
     half-lattice translates that do. Only translates within `rings`
     generator lengths count (the reference's neighbourhood): a reference in
     a patterned region supports its lattice wherever else the sheet is

@@ -90,7 +90,7 @@ def score_detection(shape, result, *, tolerance=MATCH_TOLERANCE):
                 other = np.concatenate([o for o in others if len(o)] or [np.zeros((0, 3))])
                 if len(other):
                     d_other, _ = cKDTree(other).query(found[g])
-                    d_own, _ = cKDTree(truth).query(found[g]) if len(truth) else (np.full(len(found[g]), np.inf), None)
+                    d_own, _ = cKDTree(truth).query(found[g])  # truth is not empty: it matched
                     wrong = int(np.count_nonzero((d_other <= tol) & (d_other < d_own)))
             entry.update(
                 grid=g, length_error=length_error, angle_error_deg=angle_error,

@@ -13,7 +13,7 @@ from scipy.spatial import cKDTree
 
 from . import _checks
 from ._progress import as_progress, subprogress
-from .accumulation import accumulation_image
+from .accumulation import N_REFERENCES, accumulation_image
 from .autocorrelation import find_generators
 from .descriptor import compute_descriptor
 from .descriptor_image import choose_pixel_size, rasterize_descriptor
@@ -24,7 +24,7 @@ from .lmds import flatten
 from .phase import select_phase
 from .refinement import refine_grid
 from .result import Flattening, RegularityResult
-from .validation import validate_elements
+from .validation import masked_correlation, validate_elements
 
 __all__ = ["detect_regularity", "MIN_ELEMENTS", "MAX_GRIDS"]
 
@@ -32,9 +32,6 @@ __all__ = ["detect_regularity", "MIN_ELEMENTS", "MAX_GRIDS"]
 #: 2 x 2 block is the smallest arrangement that shows two independent
 #: repetitions; fewer is indistinguishable from chance coincidences.
 MIN_ELEMENTS = 4
-
-#: Reference patches of the accumulation image of the whole surface.
-_N_REFERENCES = 96
 
 #: A grid after the first needs this many times `min_elements` validated
 #: elements (4 -> 8: more than a 2 x 3 block).
@@ -194,8 +191,8 @@ def detect_regularity(
         left = None if region is None else image.domain & ~region
         # a residual gets references in proportion to the surface left (at
         # least a third of the default), at the same reference density
-        n_refs = _N_REFERENCES if left is None else int(max(
-            _N_REFERENCES // 3, round(_N_REFERENCES * left.sum() / max(image.domain.sum(), 1))))
+        n_refs = N_REFERENCES if left is None else int(max(
+            N_REFERENCES // 3, round(N_REFERENCES * left.sum() / max(image.domain.sum(), 1))))
         accumulation = accumulation_image(image, patch=patch, sigma=sigma, n_references=n_refs,
                                           region=None if region is None else ~region)
         clock.lap("accumulation")
@@ -343,21 +340,13 @@ def _arbitrate_by_element(found, image):
         warnings.simplefilter("ignore", RuntimeWarning)
         templates = [np.nan_to_num(np.nanmedian(P, axis=0)) if len(P) else None for P, _ in data]
 
-    def ncc(P, M, T):
-        M = M.astype(float)
-        n = np.maximum(M.sum(axis=1), 1.0)
-        Pz = np.nan_to_num(P)
-        mp, mt = (Pz * M).sum(axis=1) / n, (T[None] * M).sum(axis=1) / n
-        a, b = (Pz - mp[:, None]) * M, (T[None] - mt[:, None]) * M
-        den = np.sqrt((a * a).sum(axis=1) * (b * b).sum(axis=1))
-        return np.where(den > 0, (a * b).sum(axis=1) / np.where(den > 0, den, 1.0), 0.0)
-
     out = []
     for g, (grid, elements, support) in enumerate(found):
         P, M = data[g]
         if len(P) and templates[g] is not None:
-            own = ncc(P, M, templates[g])
-            other = np.max([ncc(P, M, T) for h, T in enumerate(templates) if h != g and T is not None], axis=0)
+            own = masked_correlation(P, M, templates[g])
+            others = [masked_correlation(P, M, T) for h, T in enumerate(templates) if h != g and T is not None]
+            other = np.max(others, axis=0)
             drop = np.zeros(len(elements.validated), bool)
             drop[np.flatnonzero(elements.validated)] = other > own + _ELEMENT_MARGIN
             elements = _drop_nodes(elements, drop)

@@ -241,8 +241,8 @@ def validate_elements(
         seen = (obs & support[None]).sum(axis=(1, 2))
         observed = seen / support.sum()
         coverage = (region & agree & support[None]).sum(axis=(1, 2)) / np.maximum(seen, 1)
-        score = _masked_correlation(P[:, cell], (obs & defined[None])[:, cell], Tf[cell])
-        null = _masked_correlation(null_P, null_M & defined[cell][None], Tf[cell])
+        score = masked_correlation(P[:, cell], (obs & defined[None])[:, cell], Tf[cell])
+        null = masked_correlation(null_P, null_M & defined[cell][None], Tf[cell])
         score_min = max(min_score, float(np.quantile(null, _NULL_QUANTILE))) if len(null) >= 8 else max(
             min_score, 0.5)
         validated = (coverage >= min_coverage) & (observed >= _MIN_OBSERVED) & (score >= score_min)
@@ -282,8 +282,12 @@ def _mean_degree(ij, mask):
     return 2.0 * len(_unit_edges(ij[mask])) / k if k else 0.0
 
 
-def _masked_correlation(P, M, T):
-    """Normalised correlation of each row ``P[k]`` (k, m) with ``T`` (m,) over its own mask ``M[k]``."""
+def masked_correlation(P, M, T):
+    """Normalised correlation of each row ``P[k]`` (k, m) with ``T`` (m,) over its own mask ``M[k]``.
+
+    Rows with fewer than 4 mask pixels or no variance get 0. Shared with the
+    multi-grid arbitration of :mod:`regrid.pipeline`.
+    """
     M = M.astype(float)
     cnt = M.sum(axis=1)
     c = np.maximum(cnt, 1.0)
