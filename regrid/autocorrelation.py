@@ -301,17 +301,20 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
         if keep.sum() < _MIN_SUPPORTERS or any(np.array_equal(keep, t) for t in tried):
             continue
         tried.append(keep)
-        # the region: pixels nearest to a supporting reference, or to one whose
-        # translates mostly fall off the surface (undecided, e.g. at a hole)
-        region = None if keep.all() else _supported_region(accumulation, keep | ~np.isfinite(support), shape)
-        if region is None:
-            cand = best
-        else:
-            cand = _search(accumulate_references(accumulation, keep, region=region), **options)
-        info = dict(cand.info, support=support, supporters=keep, region=region)
-        cand = replace(cand, info=info)
+        undecided = ~np.isfinite(support)
+        cand = _regional(accumulation, keep, undecided, shape, best, options, support)
         if _better(cand, best):
             best = cand
+        if cand.confidence < _CONFIDENT:
+            # one hypothesis may stand for two neighbouring lattices of similar
+            # spacing: search the groups of supporters that fit different ones
+            for sub, _ in _split_supporters(sim, basis, keep):
+                if any(np.array_equal(sub, t) for t in tried):
+                    continue
+                tried.append(sub)
+                cand = _regional(accumulation, sub, undecided & ~keep, shape, best, options, support)
+                if _better(cand, best):
+                    best = cand
     progress(1.0, "generators done")
     return best
 
@@ -395,12 +398,138 @@ def _reference_bases(sim, min_length, max_bases=_REGIONAL_BASES):
     return out
 
 
+#: Per-reference basis fits, (rings, window) per pass: the first pass looks
+#: for the reference's repeats over its nearest cells, within 0.3 of a
+#: generator of the hypothesis; the second, from the first fit, twice as far
+#: and within 0.15 (a neighbouring lattice a few per cent apart drifts out of
+#: that window after two or three cells).
+_FIT_PASSES = ((1.6, 0.3), (3.2, 0.15))
+#: Fitted bases of one lattice agree to about 1 % (sub-pixel peaks two or
+#: three cells out); two lattices whose generators differ by more than this
+#: fraction of their length are told apart.
+_SPLIT_TOL = 0.04
+
+
+def _fit_reference_bases(sim, basis, rows):
+    """Each reference's own basis near `basis`: a least-squares fit to its similarity peaks.
+
+    For reference ``k`` the lattice points of the current basis within a few
+    cells are looked up in ``sim[k]``: where the window around a point holds
+    an interior local maximum above the reference's repeat level (midpoint of
+    its median similarity and 1), its sub-pixel position is a repeat with
+    known integer coordinates; ``B_k`` is the least-squares basis through
+    them (passes in `_FIT_PASSES`). References of one region agree on
+    ``B_k``; references of a neighbouring, slightly different lattice that
+    the hypothesis also covers fit their own. NaN rows where fewer than four
+    repeats, or collinear ones, were found.
+    """
+    K, S, _ = sim.shape
+    c = S // 2
+    out = np.full((len(rows), 2, 2), np.nan)
+    for n, k in enumerate(rows):
+        w = sim[k]
+        finite = np.isfinite(w)
+        if finite.sum() < 16:
+            continue
+        level = 0.5 * (float(np.median(w[finite])) + 1.0)
+        z = np.where(finite, w, -1.0)
+        Bk = np.asarray(basis, dtype=float)
+        for rings, tol in _FIT_PASSES:
+            lengths = np.linalg.norm(Bk, axis=1)
+            ij, P = _lattice_points(Bk, min(rings * lengths.max(), c - 2.0))
+            fit = _fit_repeats(z, level, ij, c + P, max(1, int(round(tol * lengths.min()))))
+            if fit is None:
+                break
+            Bk = fit
+            out[n] = fit
+    return out
+
+
+def _fit_repeats(z, level, ij, pts, win):
+    """Least-squares basis through the interior window maxima of `z` above `level` near `pts`."""
+    S = z.shape[0]
+    rc = np.rint(pts).astype(int)
+    inside = np.all((rc - win >= 1) & (rc + win <= S - 2), axis=1)
+    ij, rc = ij[inside], rc[inside]
+    if len(rc) < 4:
+        return None
+    off = np.arange(-win, win + 1)
+    n = len(off)
+    vals = z[rc[:, 0, None, None] + off[None, :, None], rc[:, 1, None, None] + off[None, None, :]]
+    flat = vals.reshape(len(rc), -1)
+    a = np.argmax(flat, axis=1)
+    ar, ac = np.divmod(a, n)
+    hit = (flat[np.arange(len(rc)), a] >= level) & (ar > 0) & (ar < n - 1) & (ac > 0) & (ac < n - 1)
+    if hit.sum() < 4:
+        return None
+    r = rc[hit, 0] + off[ar[hit]]
+    q = rc[hit, 1] + off[ac[hit]]
+    peaks = np.array([_subpixel(z, int(a), int(b)) for a, b in zip(r, q)]) - S // 2
+    IJ = ij[hit].astype(float)
+    if np.linalg.matrix_rank(IJ) < 2:
+        return None
+    return np.linalg.lstsq(IJ, peaks, rcond=None)[0]
+
+
+def _split_supporters(sim, basis, keep):
+    """Supporters of `basis` grouped by the lattice they fit: ``[(keep_mask, basis), ...]``.
+
+    Empty unless the supporters' own fits (:func:`_fit_reference_bases`)
+    fall into at least two groups of `_MIN_SUPPORTERS` references whose
+    bases differ by more than `_SPLIT_TOL` (average linkage, generators
+    compared row by row relative to their length). One hypothesis then
+    stands for two neighbouring lattices of similar spacing, and each group
+    is searched on its own.
+    """
+    from scipy.cluster.hierarchy import fcluster, linkage
+
+    rows = np.flatnonzero(keep)
+    if len(rows) < 2 * _MIN_SUPPORTERS:
+        return []
+    fits = _fit_reference_bases(sim, basis, rows)
+    ok = np.isfinite(fits).all(axis=(1, 2))
+    rows, fits = rows[ok], fits[ok]
+    if len(rows) < 2 * _MIN_SUPPORTERS:
+        return []
+    scale = np.linalg.norm(basis, axis=1)
+    # the distance between two fits: their worst generator's relative difference
+    diff = np.linalg.norm(fits[:, None] - fits[None], axis=3) / scale
+    dist = diff.max(axis=2)[np.triu_indices(len(fits), 1)]
+    groups = fcluster(linkage(dist, method="average"), _SPLIT_TOL, criterion="distance")
+    out = []
+    for g in np.unique(groups):
+        members = groups == g
+        if members.sum() >= _MIN_SUPPORTERS:
+            mask = np.zeros(len(keep), dtype=bool)
+            mask[rows[members]] = True
+            out.append((mask, np.median(fits[members], axis=0)))
+    if len(out) < 2:
+        return []
+    out.sort(key=lambda t: -t[0].sum())
+    return out
+
+
 def _align(basis, reference):
     """`basis` rewritten with the integer combinations (and signs) closest to `reference`'s rows."""
     M = np.rint(np.asarray(reference) @ np.linalg.inv(np.asarray(basis)))
     if abs(round(float(np.linalg.det(M)))) != 1:
         return np.asarray(reference, dtype=float)
     return M @ basis
+
+
+def _regional(accumulation, keep, undecided, shape, whole, options, support):
+    """The generator search on the accumulation of the references `keep` alone, within their region.
+
+    The region: pixels nearest to a kept reference, or to an undecided one
+    (whose translates mostly fall off the surface, e.g. at a hole). When
+    every reference is kept, the whole-image result `whole` stands.
+    """
+    region = None if keep.all() else _supported_region(accumulation, keep | undecided, shape)
+    if region is None:
+        cand = whole
+    else:
+        cand = _search(accumulate_references(accumulation, keep, region=region), **options)
+    return replace(cand, info=dict(cand.info, support=support, supporters=keep, region=region))
 
 
 def _better(a, b):

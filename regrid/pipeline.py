@@ -9,6 +9,7 @@ import warnings
 from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from . import _checks
@@ -204,8 +205,13 @@ def detect_regularity(
         if not generators.detected:
             reason = generators.reason or "no lattice in the autocorrelation"
             break
-        work_1x = _masked(image, region)
-        work_2x = _masked(image_2x, taken if search else None)
+        # the lattice's cells are looked for where its references support it
+        # (and one cell beyond): elsewhere a neighbouring lattice of similar
+        # spacing and stamp would pass validation node by node
+        outside = _beyond(generators, image)
+        work_1x = _masked(image, _union(region, outside))
+        work_2x = _masked(image_2x, _union(taken if search else None,
+                                           None if outside is None else _resample_mask(outside, image, image_2x)))
         grid, elements = _grid_from(work_1x, work_2x, generators, clock)
         if grid is None:
             reason = "the refined generators are collinear"
@@ -465,11 +471,20 @@ def _fit_validated(grid, elements, min_nodes=6):
     return replace(grid, generators=G, origin=sol[0])
 
 
-def _independent(G, min_sin=0.25):
-    """Whether two generator rows span a lattice (the angle between them is at least ~15 degrees)."""
-    G = np.asarray(G, dtype=float)
-    n = np.linalg.norm(G, axis=1)
-    return bool(np.all(np.isfinite(G)) and n.min() > 0 and abs(np.linalg.det(G)) >= min_sin * n[0] * n[1])
+def _beyond(generators, image):
+    """Pixels of `image` farther than one cell from the region of a regional search; None without one."""
+    region = generators.info.get("region")
+    if region is None or not region.any():
+        return None
+    reach = float(np.linalg.norm(generators.vectors, axis=1).max()) / image.pixel_size
+    return ndimage.distance_transform_edt(~region) > reach
+
+
+def _union(a, b):
+    """The union of two optional masks (None: empty)."""
+    if a is None or b is None:
+        return b if a is None else a
+    return a | b
 
 
 def _masked(image, taken):

@@ -21,7 +21,9 @@ same seed give the same triangulation and differ only by the noise.
 Parameterised *families* (:data:`FAMILIES`, :func:`make_family`) draw every
 parameter from the seed: a lattice on a wavy-bordered region with
 off-lattice distractors, a lattice on a sheet with random star-shaped holes,
-and two or three lattices on separate regions of one sheet.
+and two or three lattices on separate regions of one sheet; and, as
+negatives (:data:`NEGATIVE_FAMILIES`), an irregular bond: elements in
+courses at random positions along them, periodic in one direction only.
 
 The package is split by job: ``truth`` (:class:`SyntheticShape`,
 :class:`LatticeTruth`), ``basis`` (lattice bases), ``cuts`` (hole outlines
@@ -32,7 +34,7 @@ plates) and ``families``.
 
 from .basis import lattice_error, reduce_generators
 from .bends import BENDS, bend_sheet
-from .families import FAMILIES, make_family
+from .families import FAMILIES, NEGATIVE_FAMILIES, make_family
 from .shapes import NAMES, flat_plate, make, plate_with_hole, rolled_plate
 from .sheet import stamped_sheet
 from .stamps import STAMPS
@@ -43,6 +45,7 @@ __all__ = [
     "LatticeTruth",
     "NAMES",
     "FAMILIES",
+    "NEGATIVE_FAMILIES",
     "STAMPS",
     "BENDS",
     "make",

@@ -32,9 +32,11 @@ from .cuts import _inside_star, _star_polygon, _star_radius, _StarCuts
 from .sheet import _build_sheet, _Layer, _shape
 from .stamps import _disc_samples
 
-__all__ = ["FAMILIES", "make_family"]
+__all__ = ["FAMILIES", "NEGATIVE_FAMILIES", "make_family"]
 
 FAMILIES = ("partial_family", "holes_family", "multi_family")
+#: Families without a lattice (negatives): a detector must find no grid on them.
+NEGATIVE_FAMILIES = ("bond_family",)
 
 _CALLER = "make_family"
 _WIDTH = (100.0, 160.0)
@@ -57,6 +59,8 @@ _HOLE_VERTICES = 1024  # outline polygon vertices per hole (~0.1 mm segments)
 _REGION_FRACTION = (0.25, 0.5)
 _MIN_NODES = 9  # lattice nodes per region of multi_family, at least 3 rows across in every direction
 _CELL = 0.4  # raster cell (mm) of the layout checks
+_BOND_GAP = (1.1, 2.3)  # bond_family: element gaps along a course, in course spacings
+_BOND_STAMPS = ("square", "bump")
 
 
 def make_family(name, *, seed, n_vertices=50_000):
@@ -110,6 +114,15 @@ def make_family(name, *, seed, n_vertices=50_000):
           only when its whole Voronoi cell lies in its lattice's region, so
           the per-lattice ``structured`` masks are disjoint; each lattice
           has at least 9 nodes, 3 rows across in every direction.
+        - ``"bond_family"`` (one of :data:`NEGATIVE_FAMILIES`: no lattice):
+          an irregular bond. Elements (``"square"`` or ``"bump"``, radius
+          0.25-0.35 of the course spacing, squares aligned with the courses)
+          sit in straight parallel courses (orientation 0-180 degrees) a
+          constant spacing of 8-14 mm apart, at random positions along each
+          course: gaps drawn uniformly in 1.1-2.3 spacings, each course
+          starting at its own random offset. Periodic across the courses,
+          random along them, so there is no 2D lattice; ``lattices`` is
+          empty and ``structured`` all False.
     seed : int
         Seed of every random choice (``>= 0``).
     n_vertices : int, default=50000
@@ -137,12 +150,15 @@ def make_family(name, *, seed, n_vertices=50_000):
     >>> len(s.lattices) >= 2, s.params["family"]
     (True, 'multi_family')
     """
-    _check_choice(name, "name", _CALLER, FAMILIES)
+    every = FAMILIES + NEGATIVE_FAMILIES
+    _check_choice(name, "name", _CALLER, every)
     seed = _check_int(seed, "seed", _CALLER, lo=0)
     n_vertices = _check_int(n_vertices, "n_vertices", _CALLER, lo=100)
-    build = {"partial_family": _partial_family, "holes_family": _holes_family, "multi_family": _multi_family}[name]
-    # one child per family, so one seed gives unrelated shapes in different families
-    family_seq = np.random.SeedSequence(seed).spawn(len(FAMILIES))[FAMILIES.index(name)]
+    build = {"partial_family": _partial_family, "holes_family": _holes_family, "multi_family": _multi_family,
+             "bond_family": _bond_family}[name]
+    # one child per family, so one seed gives unrelated shapes in different
+    # families (child k does not depend on how many are spawned)
+    family_seq = np.random.SeedSequence(seed).spawn(len(every))[every.index(name)]
     s_draw, s_layout, s_tri = family_seq.spawn(3)
     params = {"family": name, "seed": seed, "n_vertices": n_vertices}
     rng = np.random.default_rng(s_draw)
@@ -687,3 +703,36 @@ def _multi_family(params, rng, rl):
     params.update(lattices=[_lattice_record(lat, len(c)) for lat, c in zip(lats, chosen)], n_lattices=n_lat,
                   regions=layout)
     return [_lattice_layer(lat, c) for lat, c in zip(lats, chosen)], []
+
+
+# --------------------------------------------------------------------------
+# bond_family: an irregular bond (a negative: courses, but no lattice)
+
+
+def _bond_family(params, rng, rl):
+    W, H = params["size"]
+    spacing = float(rng.uniform(*_SPACING))
+    orientation = float(rng.uniform(0.0, 180.0))
+    stamp = _BOND_STAMPS[int(rng.integers(len(_BOND_STAMPS)))]
+    radius = float(rng.uniform(*_RADIUS) * spacing)
+    a = np.radians(orientation)
+    along = np.array([np.cos(a), np.sin(a)])
+    across = np.array([-np.sin(a), np.cos(a)])
+    centre = np.array([W / 2.0, H / 2.0])
+    reach = 0.5 * float(np.hypot(W, H))
+    n_courses = int(np.ceil(reach / spacing))
+    shift = float(rng.uniform(0.0, spacing))
+    centres = []
+    for k in range(-n_courses, n_courses + 1):
+        # positions along the course: a random start, then random gaps
+        t = -reach - float(rl.uniform(0.0, _BOND_GAP[1] * spacing))
+        while t <= reach:
+            centres.append(centre + t * along + (k * spacing + shift) * across)
+            t += float(rl.uniform(*_BOND_GAP)) * spacing
+    centres = np.array(centres)
+    fits = np.all((centres >= radius) & (centres <= np.array([W, H]) - radius), axis=1)
+    centres = centres[fits]
+    params.update(lattices=[], bond={"spacing": spacing, "orientation_deg": orientation, "stamp": stamp,
+                                     "stamp_radius": radius, "gap": list(_BOND_GAP),
+                                     "n_elements": int(len(centres))})
+    return [_Layer(centres, stamp=stamp, radius=radius, angle=a)], []

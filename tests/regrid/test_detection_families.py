@@ -6,7 +6,9 @@ removing 30-45 % of the area (several merging with the outline), and two or
 three different lattices on one sheet. Bars: generators within 2 % (lengths)
 and 1.5 degrees, node recall >= 0.85 and precision >= 0.9, lattice-cell IoU
 >= 0.7, every true lattice found by its own grid and no element in the wrong
-grid; negatives give no grid and 0 nodes.
+grid; negatives (random bumps, plain and noisy sheets, irregular bonds:
+courses with elements at random positions along them) give no grid and 0
+nodes.
 """
 
 import numpy as np
@@ -75,4 +77,16 @@ def test_negatives_give_no_grid_and_no_node(name, noise, seed):
     result = _detect(shape, seed)
     assert not result.detected, [int(e.validated.sum()) for e in result.elements]
     assert score_detection(shape, result)["n_nodes"] == 0
+    assert np.all(result.labels == 0) and np.all(result.grid_per_vertex == -1)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("family", synthetic.NEGATIVE_FAMILIES)
+def test_negative_families_give_no_grid_and_no_node(family, seed):
+    # an irregular bond is periodic across its courses only: no 2D lattice
+    shape = synthetic.make_family(family, seed=seed, n_vertices=N_VERTICES)
+    assert shape.lattices == () or len(shape.lattices) == 0
+    result = _detect(shape, seed)
+    assert not result.detected, [int(e.validated.sum()) for e in result.elements]
     assert np.all(result.labels == 0) and np.all(result.grid_per_vertex == -1)

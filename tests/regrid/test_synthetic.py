@@ -673,6 +673,39 @@ def test_family_mesh_and_truth(name, seed):
     assert np.abs(d).max() <= s.elevation * 1.6 + 1e-12  # asymmetric cap + side cap: 1.6 at most
 
 
+@pytest.mark.parametrize("seed", FAMILY_SEEDS)
+def test_bond_family_is_periodic_across_courses_and_random_along_them(seed):
+    s = family("bond_family", seed)
+    bond = s.params["bond"]
+    assert synthetic.NEGATIVE_FAMILIES == ("bond_family",)
+    assert s.lattices == () or len(s.lattices) == 0
+    assert s.generators is None and not s.structured.any() and len(s.nodes_flat) == 0
+    h, r = bond["spacing"], bond["stamp_radius"]
+    assert 8.0 <= h <= 14.0 and 0.25 * h - 1e-9 <= r <= 0.35 * h + 1e-9
+    a = np.radians(bond["orientation_deg"])
+    along, across = np.array([np.cos(a), np.sin(a)]), np.array([-np.sin(a), np.cos(a)])
+    E = s.elements_flat
+    assert len(E) == bond["n_elements"] >= 20
+    W, H = s.params["size"]
+    assert np.all((E >= r - 1e-9) & (E <= np.array([W, H]) - r + 1e-9))
+    # courses: a constant spacing apart
+    y = E @ across / h
+    course = np.round(y - y.min())
+    np.testing.assert_allclose(y - y.min(), course, atol=1e-9)
+    # along a course: gaps of 1.1-2.3 spacings (a cut course at the outline may skip one)
+    gaps = []
+    for k in np.unique(course):
+        x = np.sort(E[course == k] @ along)
+        gaps.extend(np.diff(x) / h)
+    gaps = np.array(gaps)
+    assert gaps.min() >= 1.1 - 1e-9 and np.median(gaps) <= 2.3
+    # random along the courses: positions on neighbouring courses do not line up
+    # (the fractional positions in units of the median gap are spread out)
+    frac = np.mod(E @ along / np.median(gaps) / h, 1.0)
+    hist = np.histogram(frac, bins=4, range=(0, 1))[0]
+    assert hist.min() >= 0.1 * len(E)
+
+
 @pytest.mark.parametrize("name", synthetic.FAMILIES)
 def test_family_is_deterministic_and_seed_dependent(name):
     s = family(name, 0)
