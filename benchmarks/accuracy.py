@@ -7,12 +7,14 @@ For each shape and seed, one row per true lattice: generator length error
 (max over the two sorted lengths, %), angle error (degrees), node recall and
 precision (a node matches within 0.35 x the shortest true generator, in 3D),
 lattice-cell label IoU, elements in the wrong grid, and the seconds taken.
-Negative shapes (no lattice: random bumps, a plain sheet, and pure normal noise
-of 0.7 x the elevation on it) print the number of grids and nodes found, which
-must be 0. The last table gives the decision statistics of positives and
-negatives side by side (generator confidence, threshold 0.3), the measured
-separation behind the "no grid" rule. Every accuracy number in the README
-comes from this script.
+Negative shapes (no lattice: random bumps, a plain sheet, pure normal noise of
+0.7 x the elevation on it, and the irregular bonds of ``bond_family``) print
+the number of grids and nodes found, which must be 0, and the reason given.
+The last tables give the decision statistics of positives and negatives side
+by side: the generator confidence (threshold 0.3) and, for negatives that
+pass it, the validation's rule (validated nodes need 1.5 validated lattice
+neighbours on average; positives' grids show their mean). Every accuracy
+number in the README comes from this script.
 """
 
 import argparse
@@ -39,7 +41,7 @@ def main():
     parser.add_argument("--n-vertices", type=int, default=50_000)
     parser.add_argument("--n-landmarks", type=int, default=500)
     parser.add_argument("--shapes", default=",".join(synthetic.NAMES + tuple(EXTRA)))
-    parser.add_argument("--families", default=",".join(synthetic.FAMILIES))
+    parser.add_argument("--families", default=",".join(synthetic.FAMILIES + synthetic.NEGATIVE_FAMILIES))
     args = parser.parse_args()
     seeds = [int(s) for s in args.seeds.split(",") if s]
     jobs = [(n, False) for n in args.shapes.split(",") if n] + [(n, True) for n in args.families.split(",") if n]
@@ -49,6 +51,7 @@ def main():
     print(header)
     print("-" * len(header))
     decisions = {"positive": [], "negative": []}
+    degrees, rejections = [], []
     worst = {}
     for name, family in jobs:
         for seed in seeds:
@@ -62,11 +65,14 @@ def main():
             conf = float(result.generators.confidence) if result.generators is not None else 0.0
             if not shape.lattices:
                 decisions["negative"].append(conf)
+                if conf >= 0.3:
+                    rejections.append(f"{name} {seed}: confidence {conf:.2f}, {result.reason}")
                 print(f"{name:<16}{seed:>5}{'-':>4}{score['n_grids']:>5}{'':>10}{'':>8}{'':>8}{'':>8}"
                       f"{'':>6}{'':>6}{score['n_nodes']:>7}{seconds:>6.1f}"
-                      + ("" if score["n_grids"] == 0 else "   FALSE POSITIVE"))
+                      + ("   FALSE POSITIVE" if score["n_grids"] else f"   {result.reason[:60]}"))
                 continue
             decisions["positive"].append(conf)
+            degrees.extend(float(e.info.get("mean_degree", np.nan)) for e in result.elements)
             for li, m in enumerate(score["lattices"]):
                 grid = "-" if m["grid"] is None else str(m["grid"])
                 print(f"{name:<16}{seed:>5}{li:>4}{grid:>5}{100 * m['length_error']:>10.2f}"
@@ -92,6 +98,14 @@ def main():
             v = np.sort(values)
             print(f"  {kind:<9} n={len(v):<3} min {v[0]:.2f}  median {np.median(v):.2f}  max {v[-1]:.2f}  "
                   f"all: {' '.join(f'{x:.2f}' for x in v)}")
+    if degrees:
+        d = np.sort(np.asarray(degrees)[np.isfinite(degrees)])
+        print(f"\nvalidated lattice neighbours per node, positives' grids (rule: >= 1.5): n={len(d)} "
+              f"min {d[0]:.2f}  median {np.median(d):.2f}  max {d[-1]:.2f}")
+    if rejections:
+        print("negatives past the confidence threshold, rejected by validation:")
+        for line in rejections:
+            print("  " + line)
 
 
 if __name__ == "__main__":

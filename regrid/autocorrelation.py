@@ -210,7 +210,14 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
         ``vectors_px`` (2, 2) (row, col) pixels, ``n_peaks`` lattice peaks
         used in the fit, ``fit_rms_px`` their residual, ``hit_fraction``,
         ``explained_fraction``, ``prominence`` (median robust z-score of the
-        lattice peaks), ``autocorrelation_cartesian``, ``peaks_px``.
+        lattice peaks), ``autocorrelation_cartesian``, ``peaks_px``; from
+        the regional search ``support`` (per reference), ``supporters``
+        (bool per reference), ``region`` (bool pixel mask of the descriptor
+        image, None for the whole surface), ``full_support`` (the lattice
+        covers the surface), ``split`` (the supporters were one of the
+        groups of a hypothesis that stood for two neighbouring lattices) and
+        ``crowded`` (``split``, or a different lattice was also detected in
+        this search: another pattern stands beside this one).
 
     Raises
     ------
@@ -250,6 +257,14 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
        half-lattice points (a null with the same max-bias), so a denser
        false lattice fails ``found`` and a sparser one (whose half points are
        real peaks) fails the prominence.
+    6. Regional search: each hypothesis (the best bases of 3, then those the
+       references agree on) is searched again on the accumulation of the
+       references that support it (:func:`_reference_support`), within
+       their region. A hypothesis that is not confident, and finally the
+       winner, has its supporters grouped by their own fitted bases
+       (:func:`_split_supporters`): two neighbouring lattices of similar
+       spacing support each other within a few cells, and each group is
+       searched on its own.
     """
     caller = "find_generators"
     if not isinstance(accumulation, Accumulation):
@@ -284,6 +299,7 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
             return replace(best, info=dict(best.info, support=support, supporters=keep, region=None,
                                            full_support=True))
     tried = []
+    lattices = []  # every detected candidate's generators
     queue = list(best.info.get("bases", []))[:_REGIONAL_BASES]
     own_done = False
     while True:
@@ -303,6 +319,7 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
         tried.append(keep)
         undecided = ~np.isfinite(support)
         cand = _regional(accumulation, keep, undecided, shape, best, options, support)
+        lattices += [cand.vectors] if cand.detected else []
         if _better(cand, best):
             best = cand
         if cand.confidence < _CONFIDENT:
@@ -312,11 +329,41 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
                 if any(np.array_equal(sub, t) for t in tried):
                     continue
                 tried.append(sub)
-                cand = _regional(accumulation, sub, undecided & ~keep, shape, best, options, support)
+                cand = _regional(accumulation, sub, undecided & ~keep, shape, best, options, support, split=True)
+                lattices += [cand.vectors] if cand.detected else []
                 if _better(cand, best):
                     best = cand
+    if best.detected and "supporters" in best.info:
+        best = _check_split(accumulation, best, shape, options)
+        # another lattice found beside it in this search: its neighbourhood is crowded
+        crowded = best.info["split"] or any(not same_lattice(v, best.vectors) for v in lattices)
+        best = replace(best, info=dict(best.info, crowded=crowded))
     progress(1.0, "generators done")
     return best
+
+
+def _check_split(accumulation, best, shape, options):
+    """`best`, or the best lattice of its supporters' groups when they hold two different lattices.
+
+    A confident lattice's supporters may still stand for two neighbouring
+    lattices of similar spacing (each supports the other within a few
+    cells). Its supporters are grouped by their own fitted bases; when the
+    groups' searches find lattices that differ from `best`'s, its region
+    mixes two patterns, and the most confident group result (with its own
+    region) replaces it.
+    """
+    support = best.info["support"]
+    keep = best.info["supporters"]
+    groups = _split_supporters(accumulation.similarity, best.info["vectors_px"], keep)
+    if not groups:
+        return best
+    undecided = ~np.isfinite(support) & ~keep
+    cands = [_regional(accumulation, sub, undecided, shape, best, options, support, split=True)
+             for sub, _ in groups]
+    cands = [c for c in cands if c.detected]
+    if not any(not same_lattice(c.vectors, best.vectors) for c in cands):
+        return best  # one lattice (its groups differ by distortion only)
+    return max(cands, key=lambda c: c.confidence)
 
 
 #: Candidate bases (best first) whose supporting references are searched again.
@@ -474,12 +521,15 @@ def _fit_repeats(z, level, ij, pts, win):
 def _split_supporters(sim, basis, keep):
     """Supporters of `basis` grouped by the lattice they fit: ``[(keep_mask, basis), ...]``.
 
-    Empty unless the supporters' own fits (:func:`_fit_reference_bases`)
-    fall into at least two groups of `_MIN_SUPPORTERS` references whose
-    bases differ by more than `_SPLIT_TOL` (average linkage, generators
-    compared row by row relative to their length). One hypothesis then
-    stands for two neighbouring lattices of similar spacing, and each group
-    is searched on its own.
+    The supporters' own fits (:func:`_fit_reference_bases`) are grouped by
+    average linkage (generators compared row by row, relative to their
+    length), groups being more than `_SPLIT_TOL` apart; supporters whose fit
+    fails (fewer than four repeats near the hypothesis' lattice points: a
+    lattice of another orientation, or a border) form one more group, with
+    `basis` as its basis. Empty unless at least two groups of
+    `_MIN_SUPPORTERS` references result: one hypothesis then may stand for
+    two neighbouring lattices of similar spacing, and each group is searched
+    on its own.
     """
     from scipy.cluster.hierarchy import fcluster, linkage
 
@@ -488,21 +538,25 @@ def _split_supporters(sim, basis, keep):
         return []
     fits = _fit_reference_bases(sim, basis, rows)
     ok = np.isfinite(fits).all(axis=(1, 2))
-    rows, fits = rows[ok], fits[ok]
-    if len(rows) < 2 * _MIN_SUPPORTERS:
-        return []
-    scale = np.linalg.norm(basis, axis=1)
-    # the distance between two fits: their worst generator's relative difference
-    diff = np.linalg.norm(fits[:, None] - fits[None], axis=3) / scale
-    dist = diff.max(axis=2)[np.triu_indices(len(fits), 1)]
-    groups = fcluster(linkage(dist, method="average"), _SPLIT_TOL, criterion="distance")
     out = []
-    for g in np.unique(groups):
-        members = groups == g
-        if members.sum() >= _MIN_SUPPORTERS:
-            mask = np.zeros(len(keep), dtype=bool)
-            mask[rows[members]] = True
-            out.append((mask, np.median(fits[members], axis=0)))
+
+    def group(members, b):
+        mask = np.zeros(len(keep), dtype=bool)
+        mask[members] = True
+        out.append((mask, b))
+
+    if ok.sum() >= 2:
+        scale = np.linalg.norm(basis, axis=1)
+        f = fits[ok]
+        # the distance between two fits: their worst generator's relative difference
+        diff = (np.linalg.norm(f[:, None] - f[None], axis=3) / scale).max(axis=2)
+        labels = fcluster(linkage(diff[np.triu_indices(len(f), 1)], method="average"), _SPLIT_TOL,
+                          criterion="distance")
+        for g in np.unique(labels):
+            if np.sum(labels == g) >= _MIN_SUPPORTERS:
+                group(rows[ok][labels == g], np.median(f[labels == g], axis=0))
+    if np.sum(~ok) >= _MIN_SUPPORTERS:
+        group(rows[~ok], np.asarray(basis, dtype=float))
     if len(out) < 2:
         return []
     out.sort(key=lambda t: -t[0].sum())
@@ -517,19 +571,21 @@ def _align(basis, reference):
     return M @ basis
 
 
-def _regional(accumulation, keep, undecided, shape, whole, options, support):
+def _regional(accumulation, keep, undecided, shape, whole, options, support, split=False):
     """The generator search on the accumulation of the references `keep` alone, within their region.
 
     The region: pixels nearest to a kept reference, or to an undecided one
     (whose translates mostly fall off the surface, e.g. at a hole). When
-    every reference is kept, the whole-image result `whole` stands.
+    every reference is kept, the whole-image result `whole` stands. `split`
+    marks a group of a split hypothesis (``info["split"]``): another lattice
+    of similar spacing stands beside its region.
     """
     region = None if keep.all() else _supported_region(accumulation, keep | undecided, shape)
     if region is None:
         cand = whole
     else:
         cand = _search(accumulate_references(accumulation, keep, region=region), **options)
-    return replace(cand, info=dict(cand.info, support=support, supporters=keep, region=region))
+    return replace(cand, info=dict(cand.info, support=support, supporters=keep, region=region, split=split))
 
 
 def _better(a, b):

@@ -38,6 +38,11 @@ MIN_ELEMENTS = 4
 #: elements (4 -> 8: more than a 2 x 3 block).
 _EXTRA_GRID_FACTOR = 2
 
+#: Regional lattice hypotheses whose grid fails validation, after a first grid
+#: was found, before the search for further grids stops (each failure leaves
+#: its region out of the next search).
+_MAX_FAILED = 2
+
 #: Most grids one search reports (each further grid costs one accumulation
 #: image and one grid search on what is left of the surface).
 MAX_GRIDS = 8
@@ -184,9 +189,12 @@ def detect_regularity(
     first = None  # (accumulation, generators) of the first search, kept for figures
     reason = ""
     taken = np.zeros(image_2x.values.shape, bool)  # 2x pixels owned by a grid found so far
-    for search in range(max_grids):
-        frac = search / max_grids
-        region = _resample_mask(taken, image_2x, image) if search else None
+    skipped = np.zeros(image_2x.values.shape, bool)  # regions whose lattice hypothesis failed
+    n_failed = 0
+    while len(found) < max_grids:
+        frac = len(found) / max_grids
+        excluded = taken | skipped
+        region = _resample_mask(excluded, image_2x, image) if excluded.any() else None
         if region is not None and not np.any(image.domain & ~region):
             break
         left = None if region is None else image.domain & ~region
@@ -194,52 +202,65 @@ def detect_regularity(
         # least a third of the default), at the same reference density
         n_refs = N_REFERENCES if left is None else int(max(
             N_REFERENCES // 3, round(N_REFERENCES * left.sum() / max(image.domain.sum(), 1))))
-        accumulation = accumulation_image(image, patch=patch, sigma=sigma, n_references=n_refs,
-                                          region=None if region is None else ~region)
+        # the residual surface alone: patches near a found grid do not see its elements
+        accumulation = accumulation_image(_masked(image, region), patch=patch, sigma=sigma,
+                                          n_references=n_refs, region=None if region is None else ~region)
         clock.lap("accumulation")
         generators = find_generators(accumulation, image_shape=image.values.shape)
         clock.lap("generators")
         if first is None:
             first = (accumulation, generators)
-        progress(0.75 + 0.2 * frac, f"grid {search + 1}: generators")
+        progress(0.75 + 0.2 * frac, f"grid {len(found) + 1}: generators")
         if not generators.detected:
-            reason = generators.reason or "no lattice in the autocorrelation"
+            reason = reason or generators.reason or "no lattice in the autocorrelation"
             break
-        # the lattice's cells are looked for where its references support it
-        # (and one cell beyond): elsewhere a neighbouring lattice of similar
-        # spacing and stamp would pass validation node by node
-        outside = _beyond(generators, image)
-        work_1x = _masked(image, _union(region, outside))
-        work_2x = _masked(image_2x, _union(taken if search else None,
-                                           None if outside is None else _resample_mask(outside, image, image_2x)))
+        # a regional lattice with another one beside it is looked for only
+        # where its references support it (and a cell beyond): elsewhere a
+        # neighbour of similar spacing would pass validation node by node
+        outside = _beyond(generators, image) if generators.info.get("crowded") else None
+        outside_2x = None if outside is None else _resample_mask(outside, image, image_2x)
+        taken_1x = _resample_mask(taken, image_2x, image) if taken.any() else None
+        work_1x = _masked(image, _union(taken_1x, outside))
+        work_2x = _masked(image_2x, _union(taken if taken.any() else None, outside_2x))
         grid, elements = _grid_from(work_1x, work_2x, generators, clock)
-        if grid is None:
-            reason = "the refined generators are collinear"
-            break
-        n_valid = int(np.count_nonzero(elements.validated))
+        n_valid = 0 if grid is None else int(np.count_nonzero(elements.validated))
         # a further search runs on what is left (a multiple comparison over
         # fragments of the surface): its grid must show twice the elements
-        need = min_elements if search == 0 else _EXTRA_GRID_FACTOR * min_elements
-        if not elements.detected or n_valid < need:
-            reason = elements.reason or (f"only {n_valid} structural elements validated "
-                                         f"(at least {need} needed)")
-            break
-        # a regional search knows where its lattice is: only the cells there are
-        # taken out, so nodes validated by coincidence on another pattern leave
-        # that pattern to the next search (and lose the arbitration below)
+        need = min_elements if not found else _EXTRA_GRID_FACTOR * min_elements
+        if grid is None or not elements.detected or n_valid < need:
+            if grid is None:
+                why = "the refined generators are collinear"
+            else:
+                why = elements.reason or f"only {n_valid} structural elements validated (at least {need} needed)"
+            reason = reason or why
+            # after a grid was found, a regional hypothesis that fails leaves
+            # its region out of the next search (another lattice may stand
+            # beside it); a failure before any grid, on the whole surface, or
+            # a third one, ends the search
+            n_failed += 1
+            if not found or generators.info.get("region") is None or n_failed > _MAX_FAILED:
+                break
+            skipped |= _resample_mask(generators.info["region"], image, image_2x)
+            continue
         support = _Support.of(generators, accumulation, image, image_2x)
         owned = _owned_pixels(image_2x, grid, elements)
         merged = _merge_into(found, grid, elements, support)
         if merged is None:
             found.append((grid, elements, support))
-        taken |= owned if support is None else owned & support.mask
+        # the grid's cells are taken out of the next searches: all of them
+        # when it grew within reach of its region, else those in the region
+        # its references support (nodes validated by coincidence on another
+        # pattern leave that pattern to the next search); nodes taken on
+        # another pattern lose the arbitrations below
+        taken |= owned if outside_2x is not None or support is None else owned & support.mask
         if generators.info.get("full_support"):
             break  # the lattice covers the surface: nothing is left to search
-        progress(0.75 + 0.2 * (search + 1) / max_grids, f"grid {search + 1}: {n_valid} elements")
+        progress(0.75 + 0.2 * len(found) / max_grids, f"grid {len(found)}: {n_valid} elements")
 
     accumulation, generators = first
     found = _arbitrate(found, image_2x)
     found = _arbitrate_by_element(found, image_2x)
+    found = _arbitrate_by_lattice(found)
     if not found:
         progress(1.0, "no grid")
         zeros = np.zeros(len(V), dtype=np.int32)
@@ -361,6 +382,59 @@ def _arbitrate_by_element(found, image):
     return out
 
 
+#: A node is an outlier of its grid's lattice when its residual's robust
+#: z-score (median, 1.4826 x MAD, the MAD at least `_RESIDUAL_FLOOR` cells)
+#: exceeds this. Validated nodes of one lattice sit within 0.001-0.08 cells
+#: of it (50K-vertex named shapes, normal noise the largest).
+_RESIDUAL_Z = 4.0
+_RESIDUAL_FLOOR = 0.01
+
+
+def _lattice_residual(grid, uv):
+    """Distance from each point to the nearest node of `grid`'s lattice, in shortest generators."""
+    G = np.asarray(grid.generators, dtype=float)
+    d = np.asarray(uv, dtype=float) - grid.origin
+    ij = np.rint(np.linalg.solve(G.T, d.T).T)
+    return np.linalg.norm(d - ij @ G, axis=1) / float(np.linalg.norm(G, axis=1).min())
+
+
+def _arbitrate_by_lattice(found):
+    """Drop validated nodes, next to another grid, that its lattice places better than their own.
+
+    Where two lattices of similar spacing meet, a grid may validate an
+    element of its neighbour that lies near one of its own lattice points.
+    For the nodes of grid g within 1.5 cells of a validated node of grid h:
+    the node leaves g when h's lattice predicts its position better than
+    g's does, or when its residual in g's lattice is an outlier among g's
+    nodes (robust z-score above `_RESIDUAL_Z`). Grids left with fewer than
+    two validated nodes are removed.
+    """
+    if len(found) < 2:
+        return found
+    nodes = [np.asarray(g.uv, float)[e.validated] for g, e, _ in found]
+    out = []
+    for a, (grid, elements, support) in enumerate(found):
+        uv = nodes[a]
+        if len(uv) == 0:
+            continue
+        own = _lattice_residual(grid, uv)
+        mad = 1.4826 * float(np.median(np.abs(own - np.median(own))))
+        outlier = own > np.median(own) + _RESIDUAL_Z * max(mad, _RESIDUAL_FLOOR)
+        drop = np.zeros(len(uv), bool)
+        for b, (other, _, _) in enumerate(found):
+            if b == a or len(nodes[b]) == 0:
+                continue
+            reach = 1.5 * float(np.linalg.norm(other.generators, axis=1).max())
+            near = cKDTree(nodes[b]).query(uv)[0] <= reach
+            drop |= near & ((_lattice_residual(other, uv) < own) | outlier)
+        full = np.zeros(len(elements.validated), bool)
+        full[np.flatnonzero(elements.validated)] = drop
+        elements = _drop_nodes(elements, full)
+        if int(np.count_nonzero(elements.validated)) >= 2:
+            out.append((_fit_validated(grid, elements), elements, support))
+    return out
+
+
 def _drop_nodes(elements, drop):
     """`elements` with the nodes in `drop` no longer validated (labels renumbered 1, 2, ...)."""
     validated = elements.validated & ~drop
@@ -471,12 +545,16 @@ def _fit_validated(grid, elements, min_nodes=6):
     return replace(grid, generators=G, origin=sol[0])
 
 
+#: A regional grid grows this many (longest) generators beyond its region.
+_REACH = 1.0
+
+
 def _beyond(generators, image):
-    """Pixels of `image` farther than one cell from the region of a regional search; None without one."""
+    """Pixels of `image` farther than `_REACH` cells from the region of a regional search; None without one."""
     region = generators.info.get("region")
     if region is None or not region.any():
         return None
-    reach = float(np.linalg.norm(generators.vectors, axis=1).max()) / image.pixel_size
+    reach = _REACH * float(np.linalg.norm(generators.vectors, axis=1).max()) / image.pixel_size
     return ndimage.distance_transform_edt(~region) > reach
 
 

@@ -32,8 +32,12 @@ __all__ = ["validate_elements"]
 # element, as fractions of the strongest element signal (99th percentile).
 _FLOOR = 0.1
 _MIN_RELIEF = 0.2
-# Least mean number of validated lattice neighbours of a validated node.
-_MIN_DEGREE = 1.5
+# Least mean number of validated lattice neighbours of a validated node: the
+# middle of the measured gap between irregular bonds (courses with elements at
+# random positions along them; chance clusters reach 1.33-1.47, 30K-vertex
+# bond_family seeds 0-19) and lattices (2.0 and more: a 2 x 2 block has 2,
+# holes removing 30-45 % of a sheet 2.08; families seeds 0-3 at 30K).
+_MIN_DEGREE = 1.75
 # A consensus offset is support when it differs from the background by this
 # many standard errors of the median over the nodes.
 _SIGNIFICANCE = 4.0
@@ -134,11 +138,13 @@ def validate_elements(
       when the consensus element has no support (fewer than 4 pixels: the
       nodes share no element, as on a random pattern) or when fewer than
       ``max(min_nodes, ceil(min_fraction * n_nodes))`` nodes validate, or when
-      the validated nodes have on average fewer than 1.5 validated lattice
+      the validated nodes have on average fewer than 1.75 validated lattice
       neighbours (ij differing by one in i or j; 4 inside a patterned
-      region, 1.5 for a single row of 4): validated nodes scattered over a
-      lattice forced onto an irregular pattern, where refinement lets
-      isolated nodes snap onto random features.
+      region, 2 for a 2 x 2 block, 2 - 2 / n for a single row of n):
+      validated nodes scattered over a lattice forced onto an irregular
+      pattern, where refinement lets isolated nodes snap onto random
+      features, or chance alignments along the courses of an irregular
+      bond.
     """
     caller = "validate_elements"
     _check_image(image_2x, "image_2x", caller)

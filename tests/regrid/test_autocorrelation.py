@@ -245,3 +245,56 @@ def test_partial_sheet_under_noise(noise, shot, n):
     assert g.detected, g.reason
     assert g.confidence > 0.5  # threshold 0.3; negatives score 0 (tests above)
     _assert_same_lattice(g.vectors, G, len_tol=0.05, ang_tol=3.0)
+
+
+def _two_lattice_image(rng, size=(150, 240)):
+    """Bumps on lattice A (left 45 %) and on A scaled by 1 + d and turned (right 45 %), a plain gap between."""
+    t = rng.uniform(0, np.pi)
+    spacing = rng.uniform(11.0, 13.0)
+    angle = np.radians(rng.uniform(65, 90))
+    A = spacing * np.array([[np.cos(t), np.sin(t)], [1.1 * np.cos(t + angle), 1.1 * np.sin(t + angle)]])
+    d = rng.uniform(0.06, 0.12)
+    turn = np.radians(rng.uniform(-4, 4))
+    R = np.array([[np.cos(turn), np.sin(turn)], [-np.sin(turn), np.cos(turn)]])
+    B = (1 + d) * A @ R
+    H, W = size
+    left = _lattice_nodes(A[0], A[1], size, origin=rng.uniform(0, 5, 2))
+    right = _lattice_nodes(B[0], B[1], size, origin=rng.uniform(0, 5, 2))
+    left = left[left[:, 1] < 0.45 * W]
+    right = right[right[:, 1] > 0.55 * W]
+    return _image(_bump_image(size, np.r_[left, right], s=2.0)), A, B
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_neighbouring_lattices_of_similar_spacing_are_told_apart(seed):
+    # two lattices 6-12 % apart in spacing (and up to 4 degrees in orientation) side by side:
+    # the generators are one of them, not a blend, and its supporters lie on its side
+    from regrid.autocorrelation import _split_supporters
+
+    rng = np.random.default_rng(SEED + seed)
+    img, A, B = _two_lattice_image(rng)
+    acc = accumulation_image(img)
+    g = find_generators(acc, image_shape=img.values.shape)
+    assert g.detected, g.reason
+    # vectors are (u, v) = (col, row): compare in pixel (row, col) units
+    got = g.vectors[:, ::-1]
+    errors = []
+    for truth in (A, B):
+        M = got @ np.linalg.inv(reduce_basis(truth))
+        errors.append(np.abs(M - np.rint(M)).max())
+    which = int(np.argmin(errors))
+    _assert_same_lattice(got, (A, B)[which], len_tol=0.02, ang_tol=1.5)
+    cols = acc.references[:, 1]
+    side = cols < 0.5 * img.values.shape[1] if which == 0 else cols > 0.5 * img.values.shape[1]
+    keep = g.info["supporters"]
+    assert np.mean(side[keep]) >= 0.9
+    # a blended hypothesis (the mean of both, in the accumulation's pixels) is split into the
+    # two sides' supporters
+    Ar, Br = reduce_basis(A), reduce_basis(B)
+    blend = 0.5 * (Ar + np.rint(Ar @ np.linalg.inv(Br)) @ Br) / acc.pixel_size
+    groups = _split_supporters(acc.similarity, blend, np.ones(len(acc.references), bool))
+    assert len(groups) >= 2
+    left = cols < 0.5 * img.values.shape[1]
+    purity = [max(np.mean(left[m]), np.mean(~left[m])) for m, _ in groups[:2]]
+    assert min(purity) >= 0.9, purity
+    assert {bool(np.mean(left[m]) > 0.5) for m, _ in groups[:2]} == {True, False}

@@ -122,3 +122,40 @@ def test_max_grids_limits_the_search(max_grids):
     assert result.parameters["max_grids"] == (max_grids or 8)
     with pytest.raises(Exception, match="max_grids"):
         detect_regularity(shape.V, shape.F, max_grids=0)
+
+
+def _grid_and_elements(G, origin, ij, uv):
+    from regrid.result import Elements, Grid
+
+    n = len(ij)
+    grid = Grid(generators=np.asarray(G, float), origin=np.asarray(origin, float), ij=np.asarray(ij),
+                uv=np.asarray(uv, float), score=np.ones(n), edges=np.zeros((0, 2), np.int64), confidence=0.9)
+    elements = Elements(label_image=np.zeros((4, 4), np.int32), validated=np.ones(n, bool),
+                        node_label=np.arange(1, n + 1, dtype=np.int32), score=np.ones(n), template=np.zeros((3, 3)))
+    return grid, elements
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_node_of_the_neighbouring_lattice_leaves_the_grid_that_took_it(seed):
+    # two lattices 8 % apart side by side; grid A took one of B's elements next to its own
+    # border (within its validation tolerance): A's lattice places it worse than B's does
+    from regrid.pipeline import _arbitrate_by_lattice
+
+    rng = np.random.default_rng(seed)
+    a = rng.uniform(9.0, 12.0)
+    GA = np.array([[a, 0.0], [0.0, a]])
+    GB = 1.08 * GA @ np.array([[np.cos(0.05), np.sin(0.05)], [-np.sin(0.05), np.cos(0.05)]])
+    oA, oB = np.zeros(2), np.array([8.0 * a, 0.3 * a])
+    ijA = np.array([(i, j) for i in range(6) for j in range(6)])
+    ijB = np.array([(i, j) for i in range(6) for j in range(6)])
+    uvA = oA + ijA @ GA + rng.normal(scale=0.01 * a, size=(len(ijA), 2))
+    uvB = oB + ijB @ GB + rng.normal(scale=0.01 * a, size=(len(ijB), 2))
+    # B's node (0, 2), on B's lattice exactly, validated by A as its nearest lattice point
+    stolen = oB + np.array([0, 2]) @ GB
+    ij_a = np.r_[ijA, [[int(round(((stolen - oA) @ np.linalg.inv(GA))[0])), 2]]]
+    uv_a = np.r_[uvA, [stolen]]
+    found = [(*_grid_and_elements(GA, oA, ij_a, uv_a), None), (*_grid_and_elements(GB, oB, ijB, uvB), None)]
+    out = _arbitrate_by_lattice(found)
+    kept_a = out[0][1].validated
+    assert not kept_a[-1] and kept_a[:-1].all()
+    assert out[1][1].validated.all()  # B keeps all of its own
