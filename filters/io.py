@@ -1,10 +1,11 @@
 """Mesh files: read PLY/OBJ/STL/OFF, write labelled PLYs, write every output atomically.
 
-PLY files are read with plyfile so regrid's own per-vertex properties
+PLY files are read and written with numpy (:mod:`.ply`; plyfile reads
+files with mixed polygon sizes), so regrid's own per-vertex properties
 (``quality``, ``label``, ``grid``, ``u``, ``v``, ``descriptor``, colours)
-survive a round trip; the other formats are loaded by pymeshlab. Labelled
-PLYs are written with plyfile (pymeshlab drops extra vertex properties and
-writes custom attributes only as doubles). Every output goes to a temporary
+survive a round trip with their types (pymeshlab drops extra vertex
+properties and writes custom attributes only as doubles); the other formats
+are loaded by pymeshlab. Every output goes to a temporary
 file in the target directory and is then moved into place with
 ``os.replace``, so a failed run never leaves a partial file.
 """
@@ -91,40 +92,51 @@ def read_mesh(path):
 
 
 def _read_ply(path):
-    import plyfile
+    from . import ply as plyio
 
     try:
-        ply = plyfile.PlyData.read(path)
-        names = [e.name for e in ply.elements]
-        if "vertex" not in names:
+        try:
+            elements, _, _ = plyio.read(path)
+        except plyio.VariableListLength:
+            elements = _read_plyfile(path)                 # mixed polygon sizes: plyfile reads row by row
+        if "vertex" not in elements:
             raise InputFileError(f"{_name(path)}: PLY file has no 'vertex' element.")
-        vert = ply["vertex"].data
-        V = np.column_stack([np.asarray(vert[c], dtype=np.float64) for c in ("x", "y", "z")]) \
-            if len(vert) else np.zeros((0, 3))
+        vert = elements["vertex"]
+        missing = [c for c in ("x", "y", "z") if c not in vert]
+        if missing:
+            raise InputFileError(f"{_name(path)}: PLY vertices have no {', '.join(missing)} property.")
+        V = np.column_stack([np.asarray(vert[c], dtype=np.float64) for c in ("x", "y", "z")])
         F = np.zeros((0, 3), dtype=np.int64)
-        if "face" in names and len(ply["face"].data):
-            fdata = ply["face"].data
-            key = "vertex_indices" if "vertex_indices" in fdata.dtype.names else (
-                "vertex_index" if "vertex_index" in fdata.dtype.names else None)
+        face = elements.get("face", {})
+        if face and len(next(iter(face.values()))):
+            key = "vertex_indices" if "vertex_indices" in face else (
+                "vertex_index" if "vertex_index" in face else None)
             if key is None:
                 raise InputFileError(f"{_name(path)}: PLY faces have no 'vertex_indices' property.")
-            F = _triangulate(fdata[key])
+            F = _triangulate(face[key])
     except InputFileError:
         raise
-    except Exception as exc:  # plyfile raises many types for bad/truncated data
+    except Exception as exc:  # a malformed file raises many types (ply.PlyError, plyfile's, numpy's)
         raise InputFileError(f"{_name(path)}: unreadable or truncated PLY file ({type(exc).__name__}: "
                              f"{str(exc).strip() or 'no details'}).") from exc
-    props = vert.dtype.names or ()
-    attributes = {a: np.asarray(vert[a]) for a in _PLY_SCALARS if a in props}
+    attributes = {a: np.asarray(vert[a]) for a in _PLY_SCALARS if a in vert}
     colors = None
-    if all(c in props for c in ("red", "green", "blue")):
+    if all(c in vert for c in ("red", "green", "blue")):
         cols = [np.asarray(vert[c]) for c in ("red", "green", "blue")]
-        cols.append(np.asarray(vert["alpha"]) if "alpha" in props else np.full(len(V), 255))
+        cols.append(np.asarray(vert["alpha"]) if "alpha" in vert else np.full(len(V), 255))
         colors = _to_uint8(np.column_stack(cols))
     normals = None
-    if all(c in props for c in ("nx", "ny", "nz")):
+    if all(c in vert for c in ("nx", "ny", "nz")):
         normals = np.column_stack([np.asarray(vert[c], dtype=np.float64) for c in ("nx", "ny", "nz")])
     return MeshFile(path, V, F, attributes, colors, normals)
+
+
+def _read_plyfile(path):
+    """Elements as :func:`.ply.read` returns them, read by plyfile (any list lengths; lists stay ragged)."""
+    import plyfile
+
+    data = plyfile.PlyData.read(path)
+    return {e.name: {p: e.data[p] for p in e.data.dtype.names or ()} for e in data.elements}
 
 
 def _to_uint8(c):
@@ -136,6 +148,14 @@ def _to_uint8(c):
 
 def _triangulate(faces):
     """Polygon index lists -> triangles (fan); vectorised per polygon size."""
+    if isinstance(faces, np.ndarray) and faces.ndim == 2:     # one polygon size (numpy reader)
+        faces = np.asarray(faces, dtype=np.int64)
+        k = faces.shape[1]
+        if k == 3:
+            return faces
+        if k < 3:
+            return np.zeros((0, 3), dtype=np.int64)
+        return np.concatenate([faces[:, [0, j, j + 1]] for j in range(1, k - 1)])
     faces = list(faces)
     sizes = np.array([len(f) for f in faces])
     if sizes.size and np.all(sizes == 3):
@@ -257,7 +277,7 @@ def _json_safe(x):
 
 def write_ply(path, V, F, *, labels=None, grid=None, uv=None, descriptor=None, normals=None,
               colors=None, ascii=False):
-    """Write a labelled PLY with plyfile, atomically.
+    """Write a labelled PLY (the bytes plyfile would write), atomically.
 
     Vertex properties: ``x, y, z`` double (round trips exact), ``nx, ny, nz`` float32, ``red, green, blue,
     alpha`` uchar, ``quality`` float32 (= label), ``label`` int32, ``grid``
@@ -266,11 +286,10 @@ def write_ply(path, V, F, *, labels=None, grid=None, uv=None, descriptor=None, n
     Properties whose array is None are left out (``labels=None`` writes no
     quality/label/colour unless ``colors`` is given).
     """
-    import plyfile
-
     from regrid.mesh import vertex_normals
 
     from . import meshset
+    from . import ply as plyio
 
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
@@ -306,12 +325,5 @@ def write_ply(path, V, F, *, labels=None, grid=None, uv=None, descriptor=None, n
         vert[name] = data[name]
     face = np.empty(len(F), dtype=[("vertex_indices", "i4", (3,))])
     face["vertex_indices"] = F
-    ply = plyfile.PlyData(
-        [plyfile.PlyElement.describe(vert, "vertex"),
-         plyfile.PlyElement.describe(face, "face", len_types={"vertex_indices": "u1"},
-                                     val_types={"vertex_indices": "i4"})],
-        text=bool(ascii),
-        comments=["written by regrid"],
-    )
     with atomic_path(path) as tmp:
-        ply.write(tmp)
+        plyio.write(tmp, [("vertex", vert), ("face", face)], text=bool(ascii), comments=["written by regrid"])
