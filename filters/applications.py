@@ -26,7 +26,6 @@ MeshSet changes then.
 import os
 
 import numpy as np
-import pymeshlab
 
 from regrid import applications as apps
 from regrid.errors import NoGridError
@@ -249,6 +248,8 @@ def close_holes(V, F, *, max_hole_edges=None, edge_length=None):
     new_faces : (m',) bool ndarray
         The faces the fill created.
     """
+    import pymeshlab
+
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     loops = boundary_loops(F)
@@ -369,6 +370,8 @@ def meshing_complete_scan(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, 
     h = mean_edge_length(V, F)
     V2, F2, filled, _ = close_holes(V, F, max_hole_edges=max_hole_size or None,
                                     edge_length=h if refine_fill else None)
+    import pymeshlab
+
     work = pymeshlab.MeshSet()
     meshset.add_mesh(work, V2, F2, name=ms.current_mesh().label())
     result, _, _ = _detect_current(work, _detect_values(kw), caller, progress)

@@ -133,15 +133,22 @@ def _write_meshset_ply(path, ms, *, ascii=False):
 
     V, F = meshset.current_arrays(ms, caller="regrid")
     data = meshset.current_vertex_data(ms)
-    a = data["attributes"]
+    _write_labelled_ply(path, V, F, data["attributes"], quality=data["quality"], normals=data["normals"],
+                        colors=data["colors"], ascii=ascii)
+
+
+def _write_labelled_ply(path, V, F, attributes, *, quality, normals, colors, ascii=False):
+    """A labelled PLY from per-vertex regrid attributes (``label``, ``grid``, ``u``, ``v``, ``descriptor``)."""
+    a = attributes
     uv = np.column_stack([a["u"], a["v"]]) if "u" in a and "v" in a else None
     labels = a.get("label")
-    if labels is None and data["quality"] is not None:
-        labels = data["quality"]
+    if labels is None and quality is not None:
+        labels = quality
     io.write_ply(path, V, F, labels=None if labels is None else np.round(labels).astype(np.int32),
                  grid=None if "grid" not in a else np.round(a["grid"]).astype(np.int32), uv=uv,
-                 descriptor=a.get("descriptor"), normals=data["normals"] if data["normals"].shape == V.shape else None,
-                 colors=data["colors"], ascii=ascii)
+                 descriptor=a.get("descriptor"),
+                 normals=normals if normals is not None and normals.shape == V.shape else None,
+                 colors=colors, ascii=ascii)
 
 
 def _status(args, text):
@@ -152,25 +159,45 @@ def _status(args, text):
 # ----------------------------------------------------------------- commands
 def _detect_one(input_path, output, *, values, prepare_values, report=None, figure=None, export_mlx=None,
                 ascii=False, progress=None):
-    """Shared by ``detect``, ``demo`` and ``batch``: returns (report dict, result)."""
-    from . import meshset, regularity
+    """Shared by ``detect``, ``demo`` and ``batch``: returns (report dict, result).
+
+    Without ``prepare_values`` no MeshLab filter runs, so the mesh goes from
+    the file to the pipeline and back as arrays and pymeshlab is never
+    imported; the PLY written is the one "Detect and Label" on a MeshSet
+    gives. ``--prepare`` runs MeshLab's cleaning on a MeshSet first.
+    """
+    from . import regularity
 
     io.check_output_path(output, (".ply",), "output mesh")
     for path, exts, what in ((report, (".json",), "report"), (figure, FIGURE_EXTENSIONS, "figure"),
                              (export_mlx, (".mlx",), "script")):
         if path is not None:
             io.check_output_path(path, exts, what)
-    ms, mesh = io.load_meshset(input_path)
-    diagonal = meshset.mesh_diagonal(ms)
     steps = []
     prep = None
-    if prepare_values is not None:
+    if prepare_values is None:
+        mesh = io.read_mesh(input_path)
+        V, F = mesh.V, mesh.F
+        diagonal = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+        params = REGISTRY[DETECT].check_params(values)
+        color_by_label = params.pop("color_by_label")
+        result = regularity.detect_arrays(V, F, progress=progress, **params)
+        attributes, quality, colors = regularity.label_attributes(result, len(V), color_by_label=color_by_label)
+        if colors is None:                      # kept colours; MeshLab's default is white
+            colors = mesh.colors if mesh.colors is not None else np.full((len(V), 4), 255, np.uint8)
+        _write_labelled_ply(output, V, F, attributes, quality=quality, normals=mesh.normals, colors=colors,
+                            ascii=ascii)
+    else:
+        from . import meshset
+
+        ms, mesh = io.load_meshset(input_path)
+        diagonal = meshset.mesh_diagonal(ms)
         prep = meshset.run_filter(ms, REGISTRY[PREPARE], prepare_values, progress=None)
         steps.append((PREPARE, prepare_values))
-    meshset.run_filter(ms, REGISTRY[DETECT], values, progress=progress)
+        meshset.run_filter(ms, REGISTRY[DETECT], values, progress=progress)
+        result, V, F = regularity.last_result()
+        _write_meshset_ply(output, ms, ascii=ascii)
     steps.append((DETECT, values))
-    result, V, F = regularity.last_result()
-    _write_meshset_ply(output, ms, ascii=ascii)
     from regrid.result import summary
 
     extra = {"filter": DETECT, **{k: _jsonable(v) for k, v in values.items()}}

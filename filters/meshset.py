@@ -4,10 +4,12 @@ pymeshlab's ``Mesh`` has no setters for vertex colour or quality and refuses to
 add a custom attribute that already exists, so writing per-vertex data
 rebuilds the current mesh (same vertices, faces, normals, colours, quality and
 regrid's custom attributes) and puts it back in the same layer position.
+
+pymeshlab is imported by the functions that call it, so importing this module
+(as every filter declaration does) does not load MeshLab.
 """
 
 import numpy as np
-import pymeshlab
 
 from regrid.errors import InvalidMeshError
 
@@ -32,6 +34,8 @@ ATTRIBUTES = ("label", "grid", "u", "v", "descriptor", "corr", "filled")
 
 
 def _layer_name(ms):
+    import pymeshlab
+
     try:
         m = ms.current_mesh()
     except pymeshlab.PyMeshLabException as exc:
@@ -71,6 +75,8 @@ def mesh_diagonal(ms):
 
 
 def has_vertex_attribute(ms, name):
+    import pymeshlab
+
     try:
         ms.current_mesh().vertex_custom_scalar_attribute_array(name)
         return True
@@ -80,6 +86,8 @@ def has_vertex_attribute(ms, name):
 
 def get_vertex_attribute(ms, name, default=None):
     """Custom per-vertex scalar attribute ``name`` as (n,) float64, or ``default`` if absent."""
+    import pymeshlab
+
     try:
         return np.array(ms.current_mesh().vertex_custom_scalar_attribute_array(name), dtype=np.float64)
     except pymeshlab.PyMeshLabException:
@@ -120,6 +128,8 @@ def replace_current_mesh(ms, snap):
     color, quality, name, attributes), keeping the layer order and the other
     layers' regrid attributes. pymeshlab has no setters for colour, quality or
     an existing custom attribute, so every write-back goes through this."""
+    import pymeshlab
+
     n = len(snap["V"])
     kwargs = {"vertex_matrix": snap["V"], "face_matrix": snap["F"]}
     if snap["normals"] is not None and snap["normals"].shape == (n, 3):
@@ -170,6 +180,8 @@ def _mesh_kwargs(m):
 
 
 def _copy_attributes(src, dst):
+    import pymeshlab
+
     for a in ATTRIBUTES:
         try:
             dst.add_vertex_custom_scalar_attribute(np.array(src.vertex_custom_scalar_attribute_array(a)), a)
@@ -241,6 +253,8 @@ def set_vertex_labels(ms, labels, *, grid=None, color=True):
 
 def add_mesh(ms, V, F, *, name="", attributes=None, quality=None, colors=None, normals=None):
     """Add ``V, F`` (and per-vertex data) as a new current layer."""
+    import pymeshlab
+
     kw = {"vertex_matrix": np.asarray(V, dtype=np.float64),
           "face_matrix": np.asarray(F, dtype=np.int32).reshape(-1, 3)}
     if normals is not None:
@@ -258,6 +272,8 @@ def add_mesh(ms, V, F, *, name="", attributes=None, quality=None, colors=None, n
 
 def run_filter(ms, fdef, kwargs, *, progress=None):
     """Check ``kwargs`` against ``fdef``, resolve Percentages, run the implementation."""
+    import pymeshlab
+
     values = fdef.check_params(kwargs)
     if not isinstance(ms, pymeshlab.MeshSet):
         raise FilterError(f"{fdef.name}: the first argument must be a pymeshlab.MeshSet; "

@@ -23,7 +23,6 @@ from dataclasses import dataclass, field
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
-import pymeshlab
 
 from regrid.errors import InvalidParameterError
 
@@ -204,6 +203,8 @@ def _meshlab_params(entry, f, where, path, i, name):
 
 
 def _meshlab_value(ptype, attrs, spec, pw, pname):
+    import pymeshlab
+
     def bad(expect):
         shown = {k: v for k, v in attrs.items() if k not in ("description", "tooltip", "name", "type")}
         raise ScriptError(f"{pw}: parameter {pname!r} ({ptype}) must be {expect}; got {shown}.")
@@ -261,6 +262,8 @@ def run_script(ms, steps, *, path="script.mlx", progress=None):
     FilterError
         A filter failed; the message names the file, step and filter.
     """
+    import pymeshlab
+
     from regrid._progress import subprogress
 
     out = []

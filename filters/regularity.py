@@ -3,13 +3,15 @@
 Each filter is one ``@filter_def`` declaration; the body reads arrays through
 :mod:`regrid.filters.meshset`, calls regrid's public functions and writes back
 through :mod:`regrid.filters.meshset`. Algorithms live in ``regrid/``.
+:func:`detect_arrays` and :func:`label_attributes` are the detection filter
+on plain arrays, for the command line's MeshSet-free path; pymeshlab is
+imported only where a MeshLab filter runs.
 """
 
 import hashlib
 import math
 
 import numpy as np
-import pymeshlab
 
 import regrid
 from regrid.mesh import connected_components, face_areas, mean_edge_length
@@ -74,6 +76,8 @@ class PymeshlabGeodesicSolver:
     """
 
     def __init__(self, V, F):
+        import pymeshlab
+
         self.V = np.asarray(V, dtype=np.float64)
         self.F = np.asarray(F, dtype=np.int64)
         self.n_vertices = len(self.V)
@@ -150,11 +154,24 @@ def _detect(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patc
     descriptor = meshset.get_vertex_attribute(ms, "descriptor") if use_stored else None
     if descriptor is not None and not np.all(np.isfinite(descriptor)):
         descriptor = None
+    result = detect_arrays(V, F, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
+                           n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
+                           min_elements=min_elements, max_grids=max_grids, flattening=flattening,
+                           descriptor=descriptor, progress=progress)
+    return result, V, F
+
+
+def detect_arrays(V, F, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma, min_elements,
+                  max_grids, flattening=None, descriptor=None, progress=None):
+    """The detection of the filters on arrays (the filters' parameter values); reuses the last identical run.
+
+    Also what :func:`last_result` returns afterwards.
+    """
     params = dict(n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend, n_smooth=n_smooth,
                   max_size=max_size, patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids)
     key = _key(V, F, None if flattening is None else flattening.uv, descriptor, params=params)
     if _LAST["key"] == key:
-        return _LAST["result"], V, F
+        return _LAST["result"]
     options = dict(n_landmarks=n_landmarks, seed=seed, n_smooth=_n_smooth(n_smooth), max_size=max_size,
                    patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids or None,
                    flattening=flattening,
@@ -164,7 +181,17 @@ def _detect(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patc
         options["flatten_options"] = fopts
     result = regrid.detect_regularity(V, F, **options)
     _LAST.update(key=key, result=result, V=V, F=F)
-    return result, V, F
+    return result
+
+
+def label_attributes(result, n_vertices, *, color_by_label):
+    """What "Detect and Label" writes per vertex: ``(attributes, quality, colors or None)``."""
+    attrs = {"label": result.labels, "grid": result.grid_per_vertex, **_uv_attributes(result, n_vertices)}
+    if result.descriptor is not None:
+        attrs["descriptor"] = result.descriptor
+    labels = np.asarray(result.labels)
+    colors = meshset.label_colors(labels, result.grid_per_vertex) if color_by_label else None
+    return attrs, labels.astype(np.float64), colors
 
 
 def _uv_attributes(result, n):
@@ -283,12 +310,8 @@ def compute_regularity_labels_per_vertex(ms, *, n_landmarks, seed, geodesic_back
     result, V, _ = _detect(ms, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
                            n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
                            min_elements=min_elements, max_grids=max_grids, use_stored=False, progress=progress)
-    attrs = {"label": result.labels, "grid": result.grid_per_vertex, **_uv_attributes(result, len(V))}
-    if result.descriptor is not None:
-        attrs["descriptor"] = result.descriptor
-    labels = np.asarray(result.labels)
-    meshset.set_vertex_attributes(ms, attrs, quality=labels.astype(np.float64),
-                                  colors=meshset.label_colors(labels, result.grid_per_vertex) if color_by_label else None)
+    attrs, quality, colors = label_attributes(result, len(V), color_by_label=color_by_label)
+    meshset.set_vertex_attributes(ms, attrs, quality=quality, colors=colors)
     return summary(result)
 
 
@@ -314,6 +337,8 @@ def compute_regularity_labels_per_vertex(ms, *, n_landmarks, seed, geodesic_back
              "``unreferenced_removed``, ``non_manifold_fixed``, ``components_removed``, ``target_edge_length``."),
 )
 def meshing_prepare_scan(ms, *, target_vertices, min_component_diameter, iterations, progress=None):
+    import pymeshlab
+
     V, F = meshset.current_arrays(ms, caller="meshing_prepare_scan")
     report = {"vertices_before": len(V), "faces_before": len(F)}
     m = ms.current_mesh

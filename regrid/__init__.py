@@ -35,13 +35,21 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS) + ["synthetic", "__version__"]
 
 
-def __getattr__(name):
-    if name == "synthetic":
-        return importlib.import_module(".synthetic", __name__)
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'regrid' has no attribute {name!r}")
-    return getattr(importlib.import_module(f".{module}", __name__), name)
+def _lazy_exports(package, exports, *, submodules=()):
+    """A package's ``__getattr__``: ``exports`` (name -> module) imported on first use (PEP 562)."""
+
+    def __getattr__(name):
+        if name in submodules:
+            return importlib.import_module(f".{name}", package)
+        module = exports.get(name)
+        if module is None:
+            raise AttributeError(f"module {package!r} has no attribute {name!r}")
+        return getattr(importlib.import_module(f".{module}", package), name)
+
+    return __getattr__
+
+
+__getattr__ = _lazy_exports(__name__, _EXPORTS, submodules=("synthetic",))
 
 
 def __dir__():

@@ -18,33 +18,21 @@ returns new arrays; files and pymeshlab are the filter layer's business
 (:mod:`regrid.filters.applications`).
 """
 
+from .. import _lazy_exports
 from ..errors import IncompatibleLatticesError, InvalidElementError, NoGridError
-from .correspondence import (
-    Correspondence,
-    LatticeMatch,
-    correspondence_figure,
-    lattice_symmetries,
-    match_lattices,
-    structural_correspondence,
-)
-from .decomposition import (
-    STAMPS,
-    Decomposition,
-    Element,
-    LatticeFrame,
-    decompose,
-    evaluate_element,
-    image_element,
-    lattice_coordinates,
-    lattice_frame,
-    lattice_to_uv,
-    point_to_surface_distance,
-    sample_surface,
-    stamp_element,
-)
-from .detail_substitution import DetailSubstitution, regularize_detail, substitute_detail
-from .scan_completion import ScanCompletion, complete_scan, refine_filled
-from .super_resolution import SuperResolution, super_resolve
+
+# Public names -> their module, imported on first use (the command line builds its
+# parser from the filter declarations without loading scipy.interpolate and friends).
+_EXPORTS = {
+    **dict.fromkeys(("Correspondence", "LatticeMatch", "correspondence_figure", "lattice_symmetries",
+                     "match_lattices", "structural_correspondence"), "correspondence"),
+    **dict.fromkeys(("STAMPS", "Decomposition", "Element", "LatticeFrame", "decompose", "evaluate_element",
+                     "image_element", "lattice_coordinates", "lattice_frame", "lattice_to_uv",
+                     "point_to_surface_distance", "sample_surface", "stamp_element"), "decomposition"),
+    **dict.fromkeys(("DetailSubstitution", "regularize_detail", "substitute_detail"), "detail_substitution"),
+    **dict.fromkeys(("ScanCompletion", "complete_scan", "refine_filled"), "scan_completion"),
+    **dict.fromkeys(("SuperResolution", "super_resolve"), "super_resolution"),
+}
 
 __all__ = [
     "NoGridError",
@@ -78,3 +66,9 @@ __all__ = [
     "lattice_symmetries",
     "correspondence_figure",
 ]
+
+__getattr__ = _lazy_exports(__name__, _EXPORTS)
+
+
+def __dir__():
+    return __all__

@@ -268,3 +268,80 @@ def test_batch_in_parallel_processes(detected, tmp_path):
     la = io.read_mesh(out / "a.ply").attributes["label"]
     lb = io.read_mesh(out / "b.ply").attributes["label"]
     assert la.max() > 0 and np.array_equal(la, lb)               # same input, same seed: same labels
+
+
+# ------------------------------------------------ the detect path without MeshLab
+_MODULES = r"""
+import json, sys
+from regrid.filters.cli import main
+rc = main(sys.argv[1:])
+print(json.dumps({"rc": rc, **{m: m in sys.modules for m in ("pymeshlab", "matplotlib", "plyfile")}}))
+"""
+
+
+def _modules_after(argv):
+    out = subprocess.run([sys.executable, "-c", _MODULES] + [str(a) for a in argv], capture_output=True, text=True,
+                         check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_detect_does_not_import_pymeshlab(tmp_path):
+    shape = synthetic.make("square", n_vertices=3000)
+    io.write_ply(tmp_path / "s.ply", shape.V, shape.F)
+    base = ["detect", tmp_path / "s.ply", "-o", tmp_path / "l.ply", "--n-landmarks", "100", "--quiet"]
+    plain = _modules_after(base + ["--report", tmp_path / "r.json", "--export-mlx", tmp_path / "d.mlx"])
+    assert plain == {"rc": 0, "pymeshlab": False, "matplotlib": False, "plyfile": False}
+    # the same check sees MeshLab when a MeshLab filter runs, matplotlib when a figure is drawn
+    prepared = _modules_after(base + ["--prepare", "--target-vertices", "0"])
+    assert prepared["rc"] == 0 and prepared["pymeshlab"] and not prepared["matplotlib"]
+    figure = _modules_after(base + ["--figure", tmp_path / "f.png"])
+    assert figure["rc"] == 0 and figure["matplotlib"] and not figure["pymeshlab"]
+
+
+def _vertex_table(path):
+    from regrid.filters import ply
+
+    return ply.read(path)[0]
+
+
+@pytest.mark.parametrize("name", synthetic.NAMES)
+def test_detect_writes_what_the_meshset_filter_writes(tmp_path, name):
+    """`regrid detect` (arrays) against "Detect and Label" on a MeshSet (`regrid apply`, the former path):
+    the same vertices, faces, labels, grids, quality, colours, u, v and descriptor; the input's normals."""
+    from regrid.filters import regularity
+
+    shape = synthetic.make(name, n_vertices=6000)
+    io.write_ply(tmp_path / "in.ply", shape.V, shape.F)
+    opts = ["--n-landmarks", "150", "--quiet"]
+    assert main(["apply", "compute_regularity_labels_per_vertex", str(tmp_path / "in.ply"),
+                 "-o", str(tmp_path / "meshset.ply")] + opts) == 0
+    regularity._LAST.update(key=None, result=None)                 # detect again, not from the cache
+    assert main(["detect", str(tmp_path / "in.ply"), "-o", str(tmp_path / "arrays.ply")] + opts) == 0
+    a, b, given = (_vertex_table(tmp_path / f) for f in ("meshset.ply", "arrays.ply", "in.ply"))
+    np.testing.assert_array_equal(a["face"]["vertex_indices"], b["face"]["vertex_indices"])
+    assert list(a["vertex"]) == list(b["vertex"])
+    for prop in a["vertex"]:
+        if prop not in ("nx", "ny", "nz"):                          # MeshLab recomputes normals, unnormalised
+            np.testing.assert_array_equal(a["vertex"][prop], b["vertex"][prop], err_msg=prop)
+        else:
+            np.testing.assert_array_equal(b["vertex"][prop], given["vertex"][prop], err_msg=prop)
+    if name in ("square", "plain"):
+        assert (b["vertex"]["label"].max() > 0) == (name == "square")
+
+
+def test_detect_without_normals_or_colours(tmp_path):
+    """A bare PLY (x, y, z, faces): unit normals; --no-color-by-label keeps MeshLab's default white."""
+    import plyfile
+
+    shape = synthetic.make("square", n_vertices=3000)
+    vert = np.empty(len(shape.V), dtype=[("x", "f8"), ("y", "f8"), ("z", "f8")])
+    vert["x"], vert["y"], vert["z"] = shape.V.T
+    face = np.empty(len(shape.F), dtype=[("vertex_indices", "i4", (3,))])
+    face["vertex_indices"] = shape.F
+    plyfile.PlyData([plyfile.PlyElement.describe(vert, "vertex"),
+                     plyfile.PlyElement.describe(face, "face")]).write(str(tmp_path / "bare.ply"))
+    assert main(["detect", str(tmp_path / "bare.ply"), "-o", str(tmp_path / "l.ply"), "--no-color-by-label",
+                 "--n-landmarks", "100", "--quiet"]) == 0
+    m = io.read_mesh(tmp_path / "l.ply")
+    np.testing.assert_allclose(np.linalg.norm(m.normals, axis=1), 1.0, atol=1e-6)
+    assert np.all(m.colors == 255) and m.attributes["label"].max() > 0
