@@ -29,6 +29,23 @@ PAPER = {
 TWO_D = ("descriptor_image", "accumulation", "generators", "phase", "refinement", "validation", "labels")
 
 
+def warm_up():
+    """Load every numba kernel: full and anchored distance rows (large meshes), with and without
+    holes (closed loops, boundary-constrained pairs). Returns the seconds it took."""
+    t0 = time.perf_counter()
+    for name in ("square", "wall"):
+        warm = synthetic.make(name, n_vertices=4000)
+        detect_regularity(warm.V, warm.F, n_landmarks=100)
+        detect_regularity(warm.V, warm.F, n_landmarks=100, flatten_options={"n_anchors": 30})
+    return time.perf_counter() - t0
+
+
+def stage_groups(timings):
+    """``{"flatten", "descriptor", "2D stages", "total"}`` seconds from ``result.timings``."""
+    return {"flatten": timings.get("flatten", 0.0), "descriptor": timings.get("descriptor", 0.0),
+            "2D stages": sum(timings.get(s, 0.0) for s in TWO_D), "total": timings["total"]}
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--shapes", default="square,oblique,wall,sphere_cap")
@@ -36,14 +53,7 @@ def main():
     parser.add_argument("--n-landmarks", type=int, default=500)
     args = parser.parse_args()
 
-    t0 = time.perf_counter()
-    # Load every numba kernel: full and anchored distance rows (large meshes),
-    # with and without holes (closed loops, boundary-constrained pairs).
-    for name in ("square", "wall"):
-        warm = synthetic.make(name, n_vertices=4000)
-        detect_regularity(warm.V, warm.F, n_landmarks=100)
-        detect_regularity(warm.V, warm.F, n_landmarks=100, flatten_options={"n_anchors": 30})
-    print(f"warm-up (numba compile or cache load): {time.perf_counter() - t0:.2f} s\n")
+    print(f"warm-up (numba compile or cache load): {warm_up():.2f} s\n")
 
     header = f"{'shape':<12}{'vertices':>9}  {'stage':<22}{'regrid s':>9}"
     print(header)
@@ -56,7 +66,7 @@ def main():
             if stage == "total":
                 continue
             print(f"{name:<12}{len(shape.V):>9}  {stage:<22}{seconds:>9.3f}")
-        two_d = sum(t.get(s, 0.0) for s in TWO_D)
+        two_d = stage_groups(t)["2D stages"]
         print(f"{name:<12}{len(shape.V):>9}  {'2D stages (image..labels)':<22}{two_d:>9.3f}")
         paper = PAPER.get(name, {}).get("total")
         ratio = f"   paper (Matlab): {paper} s, {paper / t['total']:.0f}x" if paper else ""

@@ -59,11 +59,16 @@ sys.exit(main(sys.argv[2:]))
 """
 
 
+def cli_argv(root, *args):
+    """The command line that runs ``regrid ARGS`` with the checkout at ``root``."""
+    return [sys.executable, "-c", CLI, os.fspath(root), *map(str, args)]
+
+
 def _cli_wall(root, ply, out, repeats):
     times = []
     for k in range(repeats + 1):
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-c", CLI, root, "detect", ply, "-o", out, "--quiet"], check=True,
+        subprocess.run(cli_argv(root, "detect", ply, "-o", out, "--quiet"), check=True,
                        capture_output=True, env=dict(os.environ, PYTHONWARNINGS="ignore"))
         if k:  # the first run loads caches
             times.append(time.perf_counter() - t0)
@@ -97,8 +102,8 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.shapes.split(","):
             ply = os.path.join(tmp, f"{name}.ply")
-            subprocess.run([sys.executable, "-c", CLI, here, "synth", name, "-o", ply, "--n-vertices",
-                            str(args.n_vertices), "--quiet"], check=True, capture_output=True)
+            subprocess.run(cli_argv(here, "synth", name, "-o", ply, "--n-vertices", args.n_vertices, "--quiet"),
+                           check=True, capture_output=True)
             ta = _cli_wall(here, ply, os.path.join(tmp, "a.ply"), args.repeats)
             tb = _cli_wall(os.path.abspath(args.other), ply, os.path.join(tmp, "b.ply"), args.repeats)
             print(f"{name:<12}{ta:>9.2f}{tb:>9.2f}{ta / tb:>8.2f}", flush=True)

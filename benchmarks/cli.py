@@ -1,0 +1,267 @@
+"""`regrid detect` and `regrid batch` as users run them: separate processes, cold and warm, peak RSS.
+
+Usage:
+    python3 benchmarks/cli.py [--sizes 50000,250000,1000000,2000000] [--timeout 900]
+                              [--old /tmp/old] [--shapes square,oblique,...] [--batch-files 20]
+
+1. Per size (the "square" shape, written once as a binary PLY): ``regrid
+   detect IN.ply -o OUT.ply --report R.json`` as a fresh process. *cold* is
+   the first run after numba's cache of the checkout (``regrid/**/__pycache__/
+   *.nbi, *.nbc``) was removed: compilation included; the cache as it was is
+   put back at the end. *warm* is the median of ``--repeats`` later runs
+   (default 3 up to 250K vertices, 1 above). *total* is the pipeline total the
+   run reports, *overhead* = warm wall - total (being a process: imports,
+   reading, numba cache loads, writing). *steady* is ``detect_regularity``
+   in a process that detected before (``benchmarks/detect.py``'s warm-up),
+   with its stage groups. Peak RSS of each child comes from ``os.wait4``.
+2. With ``--old``: every named shape at 50K vertices through both checkouts'
+   ``regrid detect`` (same PLY), warm wall and whether the labels are
+   identical.
+3. ``regrid batch`` on ``--batch-files`` generated files (square, seeds
+   0..N-1), ``--jobs 1`` and ``--jobs 2``: files per minute and the
+   amortised wall per file against the steady in-process total.
+
+A run longer than ``--timeout`` seconds is killed and printed as "timeout".
+Each checkout runs its own code (``versus.cli_argv``: its ``regrid`` package
+first on ``sys.path``, its ``filters/`` as ``regrid.filters``); runs of the
+two checkouts alternate, so load changes hit both alike.
+"""
+
+import argparse
+import glob
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from versus import cli_argv  # noqa: E402  (a sibling script, not a package)
+
+HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BENCH = os.path.dirname(os.path.abspath(__file__))
+SIZES = (50_000, 250_000, 1_000_000, 2_000_000)
+
+# detect_regularity after benchmarks/detect.py's warm-up, with the checkout ROOT's regrid.
+STEADY = r"""
+import json, sys
+sys.path[:0] = [sys.argv[1], sys.argv[2]]
+import detect as bench
+from regrid import detect_regularity, synthetic
+n, repeats = int(sys.argv[3]), int(sys.argv[4])
+bench.warm_up()
+shape = synthetic.make("square", n_vertices=n)
+runs = [bench.stage_groups(detect_regularity(shape.V, shape.F, n_landmarks=500).timings) for _ in range(repeats)]
+print(json.dumps(sorted(runs, key=lambda t: t["total"])[len(runs) // 2]))
+"""
+
+
+def run(argv, timeout):
+    """Run ``argv``; ``{"wall", "rss_mib", "stdout"}``, or None past ``timeout`` s. Raises on failure."""
+    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(argv, stdout=out, stderr=err, env=dict(os.environ, PYTHONWARNINGS="ignore"),
+                                start_new_session=True)
+        while True:
+            pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+            wall = time.perf_counter() - t0
+            if pid:
+                break
+            if wall > timeout:
+                os.killpg(proc.pid, signal.SIGKILL)
+                os.wait4(proc.pid, 0)
+                proc.returncode = -9                   # reaped here; keeps Popen from waiting again
+                return None
+            time.sleep(0.02)
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        out.seek(0)
+        err.seek(0)
+        if proc.returncode:
+            raise RuntimeError(f"{' '.join(argv[3:])} failed ({proc.returncode}): {err.read().decode()[-800:]}")
+        return {"wall": wall, "rss_mib": usage.ru_maxrss / 1024, "stdout": out.read().decode()}
+
+
+def numba_cache(root):
+    """numba's cache files of a checkout (``cache=True`` writes them next to the modules)."""
+    return sorted(glob.glob(os.path.join(root, "regrid", "**", "__pycache__", "*.nb[ic]"), recursive=True))
+
+
+class CacheAside:
+    """Moves each checkout's numba cache aside on entry and puts it back on exit; ``clear(root)`` empties it."""
+
+    def __init__(self, roots):
+        self.roots = roots
+
+    def __enter__(self):
+        self.backup = tempfile.mkdtemp(prefix="regrid-numba-cache-")
+        for k, root in enumerate(self.roots):
+            for f in numba_cache(root):
+                dest = os.path.join(self.backup, str(k), os.path.relpath(f, root))
+                os.makedirs(os.path.dirname(dest), exist_ok=True)
+                shutil.move(f, dest)
+        return self
+
+    def clear(self, root):
+        for f in numba_cache(root):
+            os.remove(f)
+
+    def __exit__(self, *exc):
+        for k, root in enumerate(self.roots):
+            self.clear(root)
+            saved = os.path.join(self.backup, str(k))
+            for f in glob.glob(os.path.join(saved, "**", "*.nb[ic]"), recursive=True):
+                shutil.move(f, os.path.join(root, os.path.relpath(f, saved)))
+        shutil.rmtree(self.backup, ignore_errors=True)
+
+
+def _write_shape(path, name, n, seed=0):
+    from regrid import synthetic
+    from regrid.filters import io
+
+    shape = synthetic.make(name, n_vertices=n, seed=seed)
+    io.write_ply(path, shape.V, shape.F)
+    return len(shape.V)
+
+
+def _detect(root, ply, tmp, timeout):
+    out, rep = os.path.join(tmp, "out.ply"), os.path.join(tmp, "r.json")
+    r = run(cli_argv(root, "detect", ply, "-o", out, "--report", rep, "--quiet"), timeout)
+    if r is not None:
+        with open(rep) as fh:
+            r["total"] = json.load(fh)["timings"]["total"]
+    return r
+
+
+def _labels(path):
+    from regrid.filters import io
+
+    return io.read_mesh(path).attributes["label"]
+
+
+def _fmt(x, spec=".2f"):
+    return "timeout" if x is None else format(x, spec)
+
+
+def _median(runs):
+    if any(r is None for r in runs):
+        return None
+    return sorted(runs, key=lambda r: r["wall"])[len(runs) // 2]
+
+
+def sizes_table(checkouts, sizes, args, cache, tmp):
+    print("`regrid detect` as a process, square shape; s = seconds, RSS = peak of the child (MiB)")
+    print("| vertices | checkout | cold wall | warm wall | reported total | overhead | overhead/total "
+          "| RSS warm | steady total | flatten | descriptor | 2D stages |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    rows = {}
+    for n in sizes:
+        ply = os.path.join(tmp, f"square_{n}.ply")
+        nv = _write_shape(ply, "square", n)
+        repeats = args.repeats or (3 if n <= 250_000 else 1)
+        for label, root in checkouts:
+            cold = None
+            if args.cold:                              # the cold run also leaves the cache the warm runs load
+                cache.clear(root)
+                cold = _detect(root, ply, tmp, args.timeout)
+            else:
+                _detect(root, ply, tmp, args.timeout)
+            warm = steady = None
+            if cold is not None or not args.cold:      # a size that timed out cold is not run again
+                warm = _median([_detect(root, ply, tmp, args.timeout) for _ in range(repeats)])
+            if warm is not None:
+                steady = run([sys.executable, "-c", STEADY, root, BENCH, str(n), str(repeats)], args.timeout)
+            s = json.loads(steady["stdout"].strip().splitlines()[-1]) if steady else {}
+            over = None if warm is None else warm["wall"] - warm["total"]
+            rows[(n, label)] = {"warm": warm, "steady": s}
+            print(f"| {nv:,} | {label} | {_fmt(cold and cold['wall']) if args.cold else '-'} "
+                  f"| {_fmt(warm and warm['wall'])} | {_fmt(warm and warm['total'])} | {_fmt(over)} "
+                  f"| {_fmt(over and over / warm['total'] * 100, '.0f')}{' %' if over else ''} "
+                  f"| {_fmt(warm and warm['rss_mib'], '.0f')} | {_fmt(s.get('total'))} | {_fmt(s.get('flatten'))} "
+                  f"| {_fmt(s.get('descriptor'))} | {_fmt(s.get('2D stages'))} |", flush=True)
+    if len(checkouts) == 2:
+        print("\nwarm wall, old / this:", ", ".join(
+            f"{n:,}: {_fmt(_ratio(rows[(n, 'old')]['warm'], rows[(n, 'this')]['warm']))}x" for n in sizes))
+    return rows
+
+
+def _ratio(a, b):
+    return None if a is None or b is None else a["wall"] / b["wall"]
+
+
+def shapes_table(checkouts, shapes, n, args, tmp):
+    print(f"\nNamed shapes, `regrid detect` as a process ({n:,} vertices, warm, one run each after one untimed)")
+    print("| shape | this wall | old wall | old / this | labels identical | elements |")
+    print("|---|---|---|---|---|---|")
+    for name in shapes:
+        ply = os.path.join(tmp, f"{name}.ply")
+        _write_shape(ply, name, n)
+        walls, labels = {}, {}
+        for label, root in checkouts:
+            _detect(root, ply, tmp, args.timeout)
+            r = _detect(root, ply, tmp, args.timeout)
+            walls[label] = r
+            labels[label] = _labels(os.path.join(tmp, "out.ply")) if r else None
+        same = (labels["this"] is not None and labels["old"] is not None
+                and np.array_equal(labels["this"], labels["old"]))
+        elements = "-" if labels["this"] is None else len(np.unique(labels["this"][labels["this"] > 0]))
+        print(f"| {name} | {_fmt(walls['this'] and walls['this']['wall'])} "
+              f"| {_fmt(walls['old'] and walls['old']['wall'])} | {_fmt(_ratio(walls['old'], walls['this']))} "
+              f"| {'yes' if same else 'NO'} | {elements} |", flush=True)
+
+
+def batch_table(checkouts, n_files, n, steady, args, tmp):
+    src = os.path.join(tmp, "batch_in")
+    os.makedirs(src, exist_ok=True)
+    for k in range(n_files):
+        _write_shape(os.path.join(src, f"square_{k:02d}.ply"), "square", n, seed=k)
+    print(f"\n`regrid batch` on {n_files} generated files (square, {n:,} vertices, seeds 0..{n_files - 1})")
+    print("| checkout | jobs | wall | files/min | wall per file | steady in-process total | RSS |")
+    print("|---|---|---|---|---|---|---|")
+    for jobs in (1, 2):
+        for label, root in checkouts:
+            out = os.path.join(tmp, f"batch_out_{label}_{jobs}")
+            r = run(cli_argv(root, "batch", src, "-o", out, "--jobs", jobs, "--force", "--quiet"),
+                    args.timeout * n_files)
+            shutil.rmtree(out, ignore_errors=True)
+            total = steady.get(label, {}).get("total")
+            print(f"| {label} | {jobs} | {_fmt(r and r['wall'], '.1f')} "
+                  f"| {_fmt(r and n_files / r['wall'] * 60, '.1f')} | {_fmt(r and r['wall'] / n_files)} "
+                  f"| {_fmt(total)} | {_fmt(r and r['rss_mib'], '.0f')} |", flush=True)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", default=",".join(map(str, SIZES)), help="vertex counts (default: %(default)s)")
+    parser.add_argument("--timeout", type=float, default=900.0, help="seconds per run before 'timeout'")
+    parser.add_argument("--repeats", type=int, default=0, help="warm runs per size (default 3 to 250K, 1 above)")
+    parser.add_argument("--old", help="root of another checkout to run beside this one (e.g. the previous main)")
+    parser.add_argument("--shapes", default=None, help="named shapes for the label check (default: all)")
+    parser.add_argument("--shape-vertices", type=int, default=50_000)
+    parser.add_argument("--batch-files", type=int, default=20, help="files of the batch run; 0 skips it")
+    parser.add_argument("--batch-vertices", type=int, default=50_000)
+    parser.add_argument("--no-cold", dest="cold", action="store_false", help="skip the cold runs")
+    args = parser.parse_args()
+    checkouts = [("this", HERE)] + ([("old", os.path.abspath(args.old))] if args.old else [])
+    sizes = [int(s) for s in args.sizes.split(",") if s]
+    print(f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}, {time.strftime('%Y-%m-%d %H:%M')}")
+    with tempfile.TemporaryDirectory() as tmp, CacheAside([root for _, root in checkouts]) as cache:
+        rows = sizes_table(checkouts, sizes, args, cache, tmp)
+        if args.old:
+            from regrid import synthetic
+
+            shapes = args.shapes.split(",") if args.shapes else list(synthetic.NAMES)
+            shapes_table(checkouts, shapes, args.shape_vertices, args, tmp)
+        if args.batch_files:
+            steady = {label: rows[(args.batch_vertices, label)]["steady"] for label, _ in checkouts
+                      if (args.batch_vertices, label) in rows}
+            batch_table(checkouts, args.batch_files, args.batch_vertices, steady, args, tmp)
+    print(f"\nload at the end {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
