@@ -8,8 +8,9 @@ Usage:
    detect IN.ply -o OUT.ply --report R.json`` as a fresh process. *cold* is
    the first run after numba's cache of the checkout (``regrid/**/__pycache__/
    *.nbi, *.nbc``) was removed: compilation included; the cache as it was is
-   put back at the end. *warm* is the median of ``--repeats`` later runs
-   (default 3 up to 250K vertices, 1 above). *total* is the pipeline total the
+   put back at the end (also on SIGTERM or Ctrl-C). *warm* is the median of
+   ``--repeats`` later runs (default 3 up to 250K vertices, 1 above), the
+   checkouts alternating run by run. *total* is the pipeline total the
    run reports, *overhead* = warm wall - total (being a process: imports,
    reading, numba cache loads, writing). *steady* is ``detect_regularity``
    in a process that detected before (``benchmarks/detect.py``'s warm-up),
@@ -67,17 +68,22 @@ def run(argv, timeout):
         t0 = time.perf_counter()
         proc = subprocess.Popen(argv, stdout=out, stderr=err, env=dict(os.environ, PYTHONWARNINGS="ignore"),
                                 start_new_session=True)
-        while True:
-            pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
-            wall = time.perf_counter() - t0
-            if pid:
-                break
-            if wall > timeout:
-                os.killpg(proc.pid, signal.SIGKILL)
-                os.wait4(proc.pid, 0)
-                proc.returncode = -9                   # reaped here; keeps Popen from waiting again
+        try:
+            while True:
+                pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+                wall = time.perf_counter() - t0
+                if pid:
+                    break
+                if wall > timeout:
+                    raise TimeoutError
+                time.sleep(0.02)
+        except BaseException as exc:                   # timeout, or this benchmark interrupted: no orphans
+            os.killpg(proc.pid, signal.SIGKILL)
+            os.wait4(proc.pid, 0)
+            proc.returncode = -9                       # reaped here; keeps Popen from waiting again
+            if isinstance(exc, TimeoutError):
                 return None
-            time.sleep(0.02)
+            raise
         proc.returncode = os.waitstatus_to_exitcode(status)
         out.seek(0)
         err.seek(0)
@@ -163,25 +169,29 @@ def sizes_table(checkouts, sizes, args, cache, tmp):
         ply = os.path.join(tmp, f"square_{n}.ply")
         nv = _write_shape(ply, "square", n)
         repeats = args.repeats or (3 if n <= 250_000 else 1)
+        cold, warm, steady = {}, {}, {}
         for label, root in checkouts:
-            cold = None
             if args.cold:                              # the cold run also leaves the cache the warm runs load
                 cache.clear(root)
-                cold = _detect(root, ply, tmp, args.timeout)
-            else:
-                _detect(root, ply, tmp, args.timeout)
-            warm = steady = None
-            if cold is not None or not args.cold:      # a size that timed out cold is not run again
-                warm = _median([_detect(root, ply, tmp, args.timeout) for _ in range(repeats)])
-            if warm is not None:
-                steady = run([sys.executable, "-c", STEADY, root, BENCH, str(n), str(repeats)], args.timeout)
-            s = json.loads(steady["stdout"].strip().splitlines()[-1]) if steady else {}
-            over = None if warm is None else warm["wall"] - warm["total"]
-            rows[(n, label)] = {"warm": warm, "steady": s}
-            print(f"| {nv:,} | {label} | {_fmt(cold and cold['wall']) if args.cold else '-'} "
-                  f"| {_fmt(warm and warm['wall'])} | {_fmt(warm and warm['total'])} | {_fmt(over)} "
-                  f"| {_fmt(over and over / warm['total'] * 100, '.0f')}{' %' if over else ''} "
-                  f"| {_fmt(warm and warm['rss_mib'], '.0f')} | {_fmt(s.get('total'))} | {_fmt(s.get('flatten'))} "
+            cold[label] = _detect(root, ply, tmp, args.timeout)
+        # Warm runs alternate between the checkouts, run by run; a size that timed out cold is not run again.
+        live = [(label, root) for label, root in checkouts if cold[label] is not None]
+        for _ in range(repeats):
+            for label, root in live:
+                warm.setdefault(label, []).append(_detect(root, ply, tmp, args.timeout))
+        for label, root in checkouts:
+            w = warm[label] = _median(warm.get(label, [None]))
+            r = None if w is None else run([sys.executable, "-c", STEADY, root, BENCH, str(n), str(repeats)],
+                                           args.timeout)
+            steady[label] = {} if r is None else json.loads(r["stdout"].strip().splitlines()[-1])
+        for label, _ in checkouts:
+            w, s, c = warm[label], steady[label], cold[label]
+            over = None if w is None else w["wall"] - w["total"]
+            rows[(n, label)] = {"warm": w, "steady": s}
+            print(f"| {nv:,} | {label} | {_fmt(c and c['wall']) if args.cold else '-'} "
+                  f"| {_fmt(w and w['wall'])} | {_fmt(w and w['total'])} | {_fmt(over)} "
+                  f"| {_fmt(over and over / w['total'] * 100, '.0f')}{' %' if over else ''} "
+                  f"| {_fmt(w and w['rss_mib'], '.0f')} | {_fmt(s.get('total'))} | {_fmt(s.get('flatten'))} "
                   f"| {_fmt(s.get('descriptor'))} | {_fmt(s.get('2D stages'))} |", flush=True)
     if len(checkouts) == 2:
         print("\nwarm wall, old / this:", ", ".join(
@@ -246,6 +256,7 @@ def main():
     parser.add_argument("--batch-vertices", type=int, default=50_000)
     parser.add_argument("--no-cold", dest="cold", action="store_false", help="skip the cold runs")
     args = parser.parse_args()
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))      # so the numba cache is put back
     checkouts = [("this", HERE)] + ([("old", os.path.abspath(args.old))] if args.old else [])
     sizes = [int(s) for s in args.sizes.split(",") if s]
     print(f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}, {time.strftime('%Y-%m-%d %H:%M')}")
