@@ -181,9 +181,7 @@ def sizes_table(checkouts, sizes, args, cache, tmp):
                 warm.setdefault(label, []).append(_detect(root, ply, tmp, args.timeout))
         for label, root in checkouts:
             w = warm[label] = _median(warm.get(label, [None]))
-            r = None if w is None else run([sys.executable, "-c", STEADY, root, BENCH, str(n), str(repeats)],
-                                           args.timeout)
-            steady[label] = {} if r is None else json.loads(r["stdout"].strip().splitlines()[-1])
+            steady[label] = {} if w is None else _steady(root, n, repeats, args.timeout)
         for label, _ in checkouts:
             w, s, c = warm[label], steady[label], cold[label]
             over = None if w is None else w["wall"] - w["total"]
@@ -224,6 +222,12 @@ def shapes_table(checkouts, shapes, n, args, tmp):
               f"| {'yes' if same else 'NO'} | {elements} |", flush=True)
 
 
+def _steady(root, n, repeats, timeout):
+    """Stage groups of ``detect_regularity`` at ``n`` vertices in a warmed-up process, or {} on timeout."""
+    r = run([sys.executable, "-c", STEADY, root, BENCH, str(n), str(repeats)], timeout)
+    return {} if r is None else json.loads(r["stdout"].strip().splitlines()[-1])
+
+
 def batch_table(checkouts, n_files, n, steady, args, tmp):
     src = os.path.join(tmp, "batch_in")
     os.makedirs(src, exist_ok=True)
@@ -238,7 +242,9 @@ def batch_table(checkouts, n_files, n, steady, args, tmp):
             r = run(cli_argv(root, "batch", src, "-o", out, "--jobs", jobs, "--force", "--quiet"),
                     args.timeout * n_files)
             shutil.rmtree(out, ignore_errors=True)
-            total = steady.get(label, {}).get("total")
+            if label not in steady:                    # --sizes without the batch size
+                steady[label] = _steady(root, n, 3, args.timeout)
+            total = steady[label].get("total")
             print(f"| {label} | {jobs} | {_fmt(r and r['wall'], '.1f')} "
                   f"| {_fmt(r and n_files / r['wall'] * 60, '.1f')} | {_fmt(r and r['wall'] / n_files)} "
                   f"| {_fmt(total)} | {_fmt(r and r['rss_mib'], '.0f')} |", flush=True)
@@ -261,7 +267,7 @@ def main():
     sizes = [int(s) for s in args.sizes.split(",") if s]
     print(f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}, {time.strftime('%Y-%m-%d %H:%M')}")
     with tempfile.TemporaryDirectory() as tmp, CacheAside([root for _, root in checkouts]) as cache:
-        rows = sizes_table(checkouts, sizes, args, cache, tmp)
+        rows = sizes_table(checkouts, sizes, args, cache, tmp) if sizes else {}
         if args.old:
             from regrid import synthetic
 
