@@ -178,7 +178,7 @@ def _detect_one(input_path, output, *, values, prepare_values, report=None, figu
     if prepare_values is None:
         mesh = io.read_mesh(input_path)
         V, F = mesh.V, mesh.F
-        diagonal = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+        diagonal = _diagonal(V)
         params = REGISTRY[DETECT].check_params(values)
         color_by_label = params.pop("color_by_label")
         result = regularity.detect_arrays(V, F, progress=progress, **params)
@@ -217,6 +217,11 @@ def _detect_one(input_path, output, *, values, prepare_values, report=None, figu
                          header=f"Exported by regrid detect from {os.path.basename(input_path)}.\n"
                                 f"Expected result: {_expected(result)}")
     return rep_out, result
+
+
+def _diagonal(V):
+    """Bounding-box diagonal (what Percentage parameters refer to; MeshLab's value)."""
+    return float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
 
 
 def _jsonable(v):
@@ -376,16 +381,16 @@ def cmd_run(args):
 
 
 def cmd_export_mlx(args):
-    from . import meshset, mlx
+    from . import mlx
 
     values = _filter_values(args, REGISTRY[DETECT])
     io.check_output_path(args.output, (".mlx",), "script")
-    ms, _ = io.load_meshset(args.input)
+    mesh = io.read_mesh(args.input)
     steps = []
     if args.prepare:
         steps.append((PREPARE, _filter_values(args, REGISTRY[PREPARE])))
     steps.append((DETECT, values))
-    mlx.write_script(args.output, steps, diagonal=meshset.mesh_diagonal(ms),
+    mlx.write_script(args.output, steps, diagonal=_diagonal(mesh.V),
                      header=f"Exported by regrid export-mlx for {os.path.basename(args.input)} "
                             "(Percentage values in its mesh units).")
     _status(args, f"wrote {args.output}")
