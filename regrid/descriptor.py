@@ -11,7 +11,7 @@ import numpy as np
 
 from ._checks import check_float, check_int, check_mesh
 from ._progress import as_progress
-from .mesh import SMOOTHING_FRACTION, smoothing_steps, umbrella_smooth, vertex_adjacency, vertex_normals
+from .mesh import SMOOTHING_FRACTION, base_offset, smoothing_radius, smoothing_steps, vertex_adjacency
 
 __all__ = ["compute_descriptor", "default_n_smooth", "despike", "SMOOTHING_FRACTION"]
 
@@ -110,8 +110,10 @@ def compute_descriptor(V, F, *, n_smooth=None, despike_k=5.0, progress=None):
         Triangles, zero-based indices into `V`. Their orientation defines the
         normal, hence the sign of the descriptor.
     n_smooth : int, default=None
-        Number of umbrella-Laplacian smoothing steps (paper eq. 4). None picks
-        :func:`default_n_smooth`: a smoothing radius of 4 % of ``sqrt(area)``.
+        Number of umbrella-Laplacian smoothing steps (paper eq. 4), i.e. a
+        smoothing radius of ``h sqrt(n_smooth / 2)``. None: a radius of 4 % of
+        ``sqrt(area)`` (:func:`default_n_smooth` steps on meshes where that
+        is at most 16 edges, see Notes).
     despike_k : float, default=5.0
         Outlier threshold of :func:`despike` (robust standard deviations of
         the one-ring median residual); 0 disables despiking.
@@ -137,7 +139,16 @@ def compute_descriptor(V, F, *, n_smooth=None, despike_k=5.0, progress=None):
     applied to ``x`` and ``n_p`` are the area-weighted vertex normals of the
     smoothed mesh, computed with the faces as given: with counter-clockwise
     faces seen from outside, bumps on the outward side are positive and dents
-    negative. Flipping every face flips the sign.
+    negative. Flipping every face flips the sign. The steps run as one
+    Chebyshev series (``~9 sqrt(n_smooth)`` sweeps). A fixed radius spans
+    more edges as the resolution grows (``n_smooth ~ n``, a cost ``~ n^2``):
+    when it spans more than 16 edges the diffusion runs on a clustered copy
+    with 8 edges per radius and every vertex takes its height over the
+    blended tangent planes of that base surface
+    (:func:`regrid.mesh.base_offset`), at a cost linear in ``n``; the
+    descriptor images of the 250K- and 1M-vertex synthetic sheets correlate
+    with the full-resolution ones at NCC >= 0.98
+    (``benchmarks/scaling.py``).
 
     Why the default: the descriptor is a high-pass filter ``x - G_r * x``.
     A periodic coating of period ``p`` is kept with gain ``1 - exp(-2 pi^2
@@ -150,8 +161,7 @@ def compute_descriptor(V, F, *, n_smooth=None, despike_k=5.0, progress=None):
     on 10 mm lattices of 1 mm bumps on 160-250 mm sheets of 6-40K vertices
     and a 6.25 mm lattice of 0.1 mm bumps, stamp vertices separate from
     plain ones with AUC 1.0 (> 0.98 asserted in the tests) for the default
-    and for any ``n_smooth`` in 10..160. Smoothing costs ``n_smooth`` sparse
-    products, ~0.3 s at 20K vertices (50 steps) on a loaded 2-core machine.
+    and for any ``n_smooth`` in 10..160.
 
     Examples
     --------
@@ -165,16 +175,16 @@ def compute_descriptor(V, F, *, n_smooth=None, despike_k=5.0, progress=None):
     """
     caller = "compute_descriptor"
     V, F = check_mesh(V, F, caller)
-    if n_smooth is None:
-        n_smooth = default_n_smooth(V, F)
-    n_smooth = check_int(n_smooth, "n_smooth", caller, min=1)
+    if n_smooth is not None:
+        n_smooth = check_int(n_smooth, "n_smooth", caller, min=1)
     despike_k = check_float(despike_k, "despike_k", caller, min=0.0)
     progress = as_progress(progress)
     progress(0.0, "smoothing")
-    Xp = umbrella_smooth(V, F, n_smooth)
-    progress(0.8, "normals")
-    N = vertex_normals(Xp, F)
-    c = np.einsum("ij,ij->i", V - Xp, N)
+    if n_smooth is None:
+        c, _ = base_offset(V, F, radius=smoothing_radius(V, F))
+    else:
+        c, _ = base_offset(V, F, n_steps=n_smooth)
+    progress(0.8, "base surface done")
     referenced = np.zeros(len(V), bool)
     referenced[F.ravel()] = True
     c[~referenced] = 0.0

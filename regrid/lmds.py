@@ -27,7 +27,6 @@ import warnings
 
 import numpy as np
 import scipy.linalg
-from scipy.special import gammaln
 import scipy.sparse as sp
 from numba import njit, prange
 from scipy.sparse.csgraph import connected_components
@@ -694,7 +693,7 @@ class _Umbrella:
         if X.ndim != 2 or X.shape[1] != 3:
             return X + weight * ((self.inv[:, None] * (self.A @ X)) - X) * (self.inv > 0)[:, None]
         out = np.empty_like(X)
-        kernel = _umbrella_kernel_parallel if len(X) >= _PARALLEL_SWEEP else _umbrella_kernel
+        kernel = _umbrella_kernel_parallel if len(X) >= _mesh._PARALLEL_SWEEP else _umbrella_kernel
         kernel(self.indptr, self.indices, self.data, self.inv, X, float(weight), out)
         return out
 
@@ -703,133 +702,7 @@ class _Umbrella:
         return self.blend(X, 1.0) * (self.inv > 0)[:, None]
 
 
-def _umbrella_steps(M, has, X, n_steps):
-    """``n_steps`` umbrella steps (operator ``M``) of the vertices in ``has``."""
-    X = X.copy()
-    for _ in range(n_steps):
-        X[has] = (M @ X)[has]
-    return X
-
-
-def _power_chebyshev(s, *, eps=1e-9):
-    """Chebyshev coefficients ``c`` with ``x^s = sum_k c_k T_k(x)`` on [-1, 1], tail below `eps` dropped.
-
-    ``x^s = 2^(1-s) sum' binom(s, (s-k)/2) T_k(x)`` over ``k = s, s-2, ...``
-    (the ``k = 0`` term halved): the coefficients are the distribution of
-    ``|walk position|`` after ``s`` +-1 steps, so they concentrate on
-    ``k <~ sqrt(s)`` and a degree ``~ sqrt(2 s ln(1/eps))`` series is exact to
-    `eps` (sum of the dropped ``|c_k|``, and ``|T_k| <= 1``).
-    """
-    k = np.arange(s + 1)
-    c = np.zeros(s + 1)
-    par = (s - k) % 2 == 0
-    j = (s - k[par]) // 2
-    c[par] = np.exp(gammaln(s + 1) - gammaln(j + 1) - gammaln(s - j + 1) + (1 - s) * np.log(2.0))
-    c[0] *= 0.5
-    tail = np.cumsum(c[::-1])[::-1]  # tail[k] = sum_{q >= k} c_q
-    keep = np.flatnonzero(tail > eps)
-    return c[: (keep[-1] + 1 if len(keep) else 1)]
-
-
-@njit(parallel=True, cache=True)
-def _walk_times(indptr, indices, data, inv, X, out):
-    """``out = M X`` for the umbrella operator ``M = diag(inv) A``; rows with ``inv == 0`` keep X."""
-    n, p = X.shape
-    for v in prange(n):
-        if inv[v] == 0.0:
-            for c in range(p):
-                out[v, c] = X[v, c]
-            continue
-        for c in range(p):
-            t = 0.0
-            for q in range(indptr[v], indptr[v + 1]):
-                t += data[q] * X[indices[q], c]
-            out[v, c] = inv[v] * t
-
-
-def _chebyshev_step_py(indptr, indices, data, unit, inv, T1, T0, Y, coef):
-    """``T0 <- 2 M T1 - T0`` (the next Chebyshev term, in place) and ``Y += coef * T0``; (n, 3) arrays."""
-    n = T1.shape[0]
-    for v in prange(n):
-        w = inv[v]
-        if w == 0.0:
-            m0, m1, m2 = T1[v, 0], T1[v, 1], T1[v, 2]
-        else:
-            m0 = 0.0
-            m1 = 0.0
-            m2 = 0.0
-            if unit:  # adjacency of ones: skip reading the weights (the sweep is memory bound)
-                for q in range(indptr[v], indptr[v + 1]):
-                    j = indices[q]
-                    m0 += T1[j, 0]
-                    m1 += T1[j, 1]
-                    m2 += T1[j, 2]
-            else:
-                for q in range(indptr[v], indptr[v + 1]):
-                    j = indices[q]
-                    a = data[q]
-                    m0 += a * T1[j, 0]
-                    m1 += a * T1[j, 1]
-                    m2 += a * T1[j, 2]
-            m0 *= w
-            m1 *= w
-            m2 *= w
-        t = 2.0 * m0 - T0[v, 0]
-        T0[v, 0] = t
-        Y[v, 0] += coef * t
-        t = 2.0 * m1 - T0[v, 1]
-        T0[v, 1] = t
-        Y[v, 1] += coef * t
-        t = 2.0 * m2 - T0[v, 2]
-        T0[v, 2] = t
-        Y[v, 2] += coef * t
-
-
-# fine-grained (one mesh sweep per call): serial below ~100K vertices, where a
-# parallel region's wake-up costs more than the sweep on a busy machine
-_chebyshev_step = njit(cache=True)(_chebyshev_step_py)
-_chebyshev_step_parallel = njit(parallel=True, cache=True)(_chebyshev_step_py)
-_PARALLEL_SWEEP = 100_000
-
-
-def _walk_polynomial(A, inv, X, coef):
-    """``sum_k coef[k] T_k(M) X`` for the umbrella operator ``M = diag(inv) A`` (compiled recurrence)."""
-    A = A.tocsr()
-    indptr, indices = A.indptr, A.indices
-    data = np.asarray(A.data, np.float64)
-    T0 = np.array(X, dtype=np.float64)
-    if T0.ndim != 2 or T0.shape[1] != 3:  # the compiled step is written for (n, 3) positions
-        return np.stack([_walk_polynomial(A, inv, np.tile(T0[:, [c]], (1, 3)), coef)[:, 0]
-                         for c in range(T0.reshape(len(T0), -1).shape[1])], axis=1)
-    Y = coef[0] * T0
-    if len(coef) == 1:
-        return Y
-    T1 = np.empty_like(T0)
-    _walk_times(indptr, indices, data, inv, T0, T1)
-    Y += coef[1] * T1
-    step = _chebyshev_step_parallel if len(T0) >= _PARALLEL_SWEEP else _chebyshev_step
-    unit = bool(np.all(data == 1.0))
-    for k in range(2, len(coef)):
-        step(indptr, indices, data, unit, inv, T1, T0, Y, coef[k])
-        T0, T1 = T1, T0
-    return Y
-
-
-def _twiced_lowpass(A, inv, X, n_steps):
-    """``2 S(X) - S(S(X))`` with ``S`` = `n_steps` umbrella steps, as one Chebyshev series.
-
-    Equal to ``2 M^s X - M^(2s) X`` (rows with ``inv == 0`` fixed) to ~1e-9
-    relative, at degree ``~ sqrt(4 s ln 1e9)`` instead of ``3 s`` steps
-    (``M`` is similar to a symmetric matrix with spectrum in [-1, 1]).
-    """
-    c1 = _power_chebyshev(n_steps)
-    c2 = _power_chebyshev(2 * n_steps)
-    coef = -c2.copy()
-    coef[: len(c1)] += 2.0 * c1
-    return _walk_polynomial(A, inv, X, coef)
-
-
-def _denoise(V, F, A, h, *, max_steps, relief_steps=0, spike_factor=4.0, block=5, min_gain=0.05):
+def _denoise(V, F, A, h, *, max_steps, relief_radius=0.0, spike_factor=4.0, block=5, min_gain=0.05):
     """Copy of ``V`` with outlier spikes removed and up to `max_steps` Taubin steps.
 
     The offset of a vertex is its position minus the mean of its neighbours;
@@ -850,11 +723,13 @@ def _denoise(V, F, A, h, *, max_steps, relief_steps=0, spike_factor=4.0, block=5
     drift (boundary shrinkage, vertices sliding inside the surface) would
     move vertices away from the surface point whose uv they receive.
 
-    With ``relief_steps > 0`` the relief itself (stamps, and the noise the
+    With ``relief_radius > 0`` the relief itself (stamps, and the noise the
     Taubin steps leave at longer wavelengths) is removed too, so geodesics
-    follow the base surface the lattice lives on: ``2 S(X) - S(S(X))`` with
-    ``S`` that many umbrella steps, a low-pass whose shrinkage of curved
-    surfaces cancels to first order ("twicing"). Measured on the 50K-vertex
+    follow the base surface the lattice lives on: every vertex moves along
+    the base normal onto ``2 S(X) - S(S(X))``, ``S`` the umbrella diffusion
+    of that radius, a low-pass whose shrinkage of curved surfaces cancels to
+    first order ("twicing"); :func:`regrid.mesh.base_offset` evaluates it at
+    linear cost (on a clustered copy when the radius spans many edges). Measured on the 50K-vertex
     synthetic sheets (10 mm lattice, 1 mm bumps, 300 landmarks), median
     scale error of uv against the true flat distances: clean "square" +0.58 %
     without, -0.08 % with; "gaussian_noise" (0.7 x bump height) +3.1 %
@@ -901,16 +776,17 @@ def _denoise(V, F, A, h, *, max_steps, relief_steps=0, spike_factor=4.0, block=5
             rough = new
             break
         rough = new
-    if relief_steps:
-        X = _twiced_lowpass(A, inv, X, relief_steps)
-    if steps or relief_steps:
+    if relief_radius > 0:
+        c, N = _mesh.base_offset(X, F, radius=relief_radius, measure=X0, twiced=True)
+        X = X0 - c[:, None] * N
+    elif steps:
         N = normals(X)
         X = X0 + np.einsum("ij,ij->i", X - X0, N)[:, None] * N
     shift = np.linalg.norm(X - V, axis=1)
     stats = {
         "n_spikes": int(np.count_nonzero(spike)),
         "n_taubin_steps": int(steps),
-        "n_relief_steps": int(relief_steps),
+        "relief_radius": float(relief_radius),
         "roughness_before": rough_before,
         "roughness_after": rough,
         "rms_shift": float(np.sqrt(np.mean(shift**2))),
@@ -923,14 +799,25 @@ def _close_holes(V, F, loops):
     """Fan every inner loop to a virtual centroid vertex.
 
     ``loops`` are the boundary loops; the outer one is the loop of the
-    largest 3D length. Returns ``(V_closed, F_closed, outer_loops, n_closed)``
-    with the virtual vertices appended after the real ones.
+    largest 3D length, together with every loop that shares a vertex with it
+    (directly or through other loops): a boundary pinched at a non-manifold
+    vertex is walked as several loops, and fanning a piece of the outer
+    boundary would add a shortcut outside the surface. Returns
+    ``(V_closed, F_closed, outer_loops, n_closed)`` with the virtual vertices
+    appended after the real ones.
     """
     if len(loops) <= 1:
         return V, F, list(loops), 0
     lengths = [np.linalg.norm(V[lp] - V[np.roll(lp, -1)], axis=1).sum() for lp in loops]
     outer = int(np.argmax(lengths))
-    inner = [lp for i, lp in enumerate(loops) if i != outer and len(lp) >= 3]
+    # loops joined by shared vertices: components of the loop-vertex incidence graph
+    q = len(loops)
+    which = np.repeat(np.arange(q), [len(lp) for lp in loops])
+    verts = np.concatenate(loops)
+    G = sp.csr_matrix((np.ones(len(verts)), (which, q + verts)), shape=(q + len(V), q + len(V)))
+    group = connected_components(G, directed=False)[1][:q]
+    is_outer = group == group[outer]
+    inner = [lp for i, lp in enumerate(loops) if not is_outer[i] and len(lp) >= 3]
     if not inner:
         return V, F, list(loops), 0
     n = len(V)
@@ -942,7 +829,7 @@ def _close_holes(V, F, loops):
         fans.append(np.c_[np.roll(lp, -1), lp, np.full(len(lp), c)])
     Vc = np.concatenate([V, centres])
     Fc = np.concatenate([F, np.concatenate(fans)]).astype(np.int64)
-    others = [lp for i, lp in enumerate(loops) if i == outer or len(lp) < 3]
+    others = [lp for i, lp in enumerate(loops) if is_outer[i] or len(lp) < 3]
     return Vc, Fc, others, len(inner)
 
 
@@ -991,6 +878,158 @@ _MIN_ANCHORS = 64
 # Bounded fronts reach this many landmark covering radii (99 % of the
 # vertices have their 16 nearest landmarks within 4 radii on an FPS sample).
 _BOUND_RADII = 4.0
+
+
+#: Mean edges per landmark spacing on the copy the geodesics run on. The
+#: 50K-vertex synthetic sheets with 500 landmarks have ~10 and flatten to
+#: 0.04 % of their diameter (RMS), as the same sheets at 1M vertices do.
+EDGES_PER_SPACING = 10.0
+
+
+def _coarse_cell(V, F, n_landmarks, edge_length):
+    """Cluster cell for the geodesic copy, or 0 when the mesh is not much finer than the landmarks need.
+
+    ``spacing / EDGES_PER_SPACING`` with ``spacing = sqrt(2 area / (sqrt(3) m))``
+    (the nearest-neighbour distance of ``m`` landmarks packed hexagonally);
+    used when it is at least twice the mean edge length (the copy then has
+    at most about a quarter of the vertices).
+    """
+    area = float(_mesh.face_areas(V, F).sum())
+    spacing = np.sqrt(2.0 * area / (np.sqrt(3.0) * n_landmarks))
+    cell = spacing / EDGES_PER_SPACING
+    return float(cell) if edge_length > 0 and cell >= 2.0 * edge_length else 0.0
+
+
+@njit(parallel=True, cache=True)
+def _first_order_kernel(X, cluster, Xk, kptr, kind, inv_two_var, U, J, out):
+    """``out_i = sum_j w_ij (U_j + J_j (x_i - X_j))`` over the cluster of ``i`` and its neighbours,
+    Gaussian partition-of-unity weights ``w_ij``."""
+    p = U.shape[1]
+    for i in prange(X.shape[0]):
+        c = cluster[i]
+        total = 0.0
+        acc = np.zeros(p)
+        for t in range(-1, kptr[c + 1] - kptr[c]):
+            j = c if t < 0 else kind[kptr[c] + t]
+            d0 = X[i, 0] - Xk[j, 0]
+            d1 = X[i, 1] - Xk[j, 1]
+            d2 = X[i, 2] - Xk[j, 2]
+            w = np.exp(-(d0 * d0 + d1 * d1 + d2 * d2) * inv_two_var)
+            if t < 0:
+                w = max(w, 1e-300)  # the own cluster always counts
+            for a in range(p):
+                acc[a] += w * (U[j, a] + J[j, a, 0] * d0 + J[j, a, 1] * d1 + J[j, a, 2] * d2)
+            total += w
+        for a in range(p):
+            out[i, a] = acc[a] / total
+
+
+class _CoarseCopy:
+    """A clustered copy of a fine surface (:func:`regrid.mesh.cluster_vertices`), its largest
+    component as a mesh (``V``, ``F``), and the map of values on it back to the fine vertices."""
+
+    def __init__(self, V, F, cell):
+        Xk, Fk, cluster, Ek = _mesh.cluster_vertices(V, F, cell)
+        k = len(Xk)
+        keep = _mesh.largest_component(Fk, k)
+        self.V, self.F, self.kept = _mesh.submesh(Xk, Fk, keep)
+        self.Xk, self.Ek, self.cluster, self.X = Xk, Ek, cluster, np.asarray(V, np.float64)
+        d2 = ((self.X - Xk[cluster]) ** 2).sum(axis=1)
+        order = np.lexsort((d2, cluster))
+        first = order[np.r_[True, cluster[order][1:] != cluster[order][:-1]]]  # per cluster, in order
+        self.representative = first[self.kept]  # fine vertex nearest each copy vertex's centroid
+        indptr, indices = _mesh._adjacency_csr(Ek[:, 0], Ek[:, 1], k)
+        self.kptr, self.kind = indptr.astype(np.int64), indices.astype(np.int64)
+        self.A = sp.csr_matrix((np.ones(len(indices)), indices, indptr), shape=(k, k))
+        N = _mesh.vertex_normals(Xk, Fk)
+        lost = ~np.any(N != 0, axis=1)
+        if lost.any():  # clusters whose faces all collapsed: their neighbours' normal
+            N[lost] = (self.A @ N)[lost]
+            N[lost] /= np.maximum(np.linalg.norm(N[lost], axis=1, keepdims=True), 1e-300)
+        self.N = N
+        e2 = np.sum((Xk[Ek[:, 0]] - Xk[Ek[:, 1]]) ** 2, axis=1)
+        self.sigma = float(np.sqrt(e2.mean())) if len(e2) else float(cell)
+
+    def loops(self, fine_loops):
+        """Boundary loops of the fine mesh as loops of copy vertices (repeats in a row dropped)."""
+        index = np.full(len(self.Xk), -1, np.int64)
+        index[self.kept] = np.arange(len(self.kept))
+        out = []
+        for lp in fine_loops:
+            c = index[self.cluster[lp]]
+            c = c[c >= 0]
+            if len(c):
+                c = c[np.r_[True, c[1:] != c[:-1]]]
+                if len(c) > 1 and c[0] == c[-1]:
+                    c = c[:-1]
+                out.append(c)
+        return out
+
+    def to_fine(self, values):
+        """(ns, p) values on the copy's vertices -> (n, p) on the fine vertices, to first order.
+
+        Every cluster gets a least-squares tangential gradient ``J_j`` of the
+        values over its neighbours (clusters outside the copy, or whose
+        neighbours hardly span the plane, their neighbours' mean gradient
+        and, outside the copy, extrapolated value), and a fine vertex the partition-of-unity
+        blend of the linear extrapolations ``U_j + J_j (x - X_j)``: exact for
+        values linear along a plane, ``O(h**2)`` on a smooth map otherwise
+        (``h`` the copy's edge), where a blend of the plain values would be
+        off by ``O(h)``.
+        """
+        values = np.asarray(values, np.float64).reshape(len(self.kept), -1)
+        k, p = len(self.Xk), values.shape[1]
+        U = np.zeros((k, p))
+        U[self.kept] = values
+        measured = np.zeros(k, bool)
+        measured[self.kept] = True
+        i = np.r_[self.Ek[:, 0], self.Ek[:, 1]]
+        j = np.r_[self.Ek[:, 1], self.Ek[:, 0]]
+        both = measured[i] & measured[j]  # gradients from the values the copy computed
+        i, j = i[both], j[both]
+        dX = self.Xk[j] - self.Xk[i]
+        dX -= np.einsum("ij,ij->i", dX, self.N[i])[:, None] * self.N[i]  # tangential part
+        dU = U[j] - U[i]
+        S = np.stack([np.bincount(i, weights=dX[:, a] * dX[:, b], minlength=k)
+                      for a in range(3) for b in range(3)], axis=1).reshape(k, 3, 3)
+        T = np.stack([np.bincount(i, weights=dU[:, a] * dX[:, b], minlength=k)
+                      for a in range(p) for b in range(3)], axis=1).reshape(k, p, 3)
+        # pseudo-inverse of the tangential second moment: the normal direction (eigenvalue ~0)
+        # gets no gradient, nor a direction the neighbours hardly span (collinear at a corner)
+        w, Q = np.linalg.eigh(S)
+        inv = np.where(w > 0.05 * w[:, -1:], 1.0 / np.maximum(w, 1e-300), 0.0)
+        J = np.einsum("ipa,iab,ib,icb->ipc", T, Q, inv, Q)
+        # such clusters, and those outside the copy, take their neighbours' mean gradient
+        # (repeated: a corner's neighbours may be such clusters too)
+        good = (w[:, 1] >= 0.05 * w[:, 2]) & measured
+        for _ in range(8):
+            Jg = (self.A @ np.where(good[:, None], J.reshape(k, -1), 0.0)).reshape(k, p, 3)
+            n_good = self.A @ good.astype(np.float64)
+            fix = ~good & (n_good > 0)
+            if not fix.any():
+                break
+            J[fix] = Jg[fix] / n_good[fix, None, None]
+            good |= fix
+        # clusters outside the copy: the mean of their known neighbours' linear extrapolations
+        known = measured.copy()
+        i_all = np.r_[self.Ek[:, 0], self.Ek[:, 1]]
+        j_all = np.r_[self.Ek[:, 1], self.Ek[:, 0]]
+        while not known.all():
+            e = known[j_all] & ~known[i_all]
+            if not e.any():  # cannot happen: the clusters of a connected surface are connected
+                U[~known] = values.mean(axis=0)
+                break
+            a, b = i_all[e], j_all[e]
+            ext = U[b] + np.einsum("ipc,ic->ip", J[b], self.Xk[a] - self.Xk[b])
+            cnt = np.bincount(a, minlength=k)
+            new = cnt > 0
+            for q in range(p):
+                U[new, q] = np.bincount(a, weights=ext[:, q], minlength=k)[new] / cnt[new]
+            known |= new
+        out = np.empty((len(self.X), p))
+        _first_order_kernel(self.X, self.cluster, self.Xk, self.kptr, self.kind, 0.5 / self.sigma**2,
+                            U, np.ascontiguousarray(J), out)
+        return out
 
 
 def _auto_anchors(n_vertices, n_landmarks):
@@ -1110,6 +1149,7 @@ def flatten(
     smooth_relief=True,
     geodesic_solver=None,
     n_anchors=None,
+    coarse_to_fine=True,
     progress=None,
 ):
     """Flatten a surface into the plane by landmark MDS.
@@ -1161,7 +1201,7 @@ def flatten(
         With `denoise`, also remove the relief (stamps, long-wavelength
         noise) from the geodesic copy by a shrink-compensated umbrella
         low-pass of radius 4 % of ``sqrt(area)`` (see
-        :func:`regrid.mesh.smoothing_steps`), so distances are measured on
+        :func:`regrid.mesh.base_offset`), so distances are measured on
         the base surface; vertices move only along the normal.
     geodesic_solver : callable, default=None
         Alternative backend for the landmark distance rows:
@@ -1179,6 +1219,11 @@ def flatten(
         while ``n_vertices * n_landmarks <= 5e6`` (e.g. 500 landmarks up to
         10K vertices), else ``max(64, 5e6 // n_vertices)`` (100 at 50K, 64
         from 80K vertices on).
+    coarse_to_fine : bool, default=True
+        When the mesh is much finer than the landmarks need (see Notes),
+        compute the geodesics, landmarks, MDS and interpolation on a
+        clustered copy of the prepared surface, then map the coordinates to
+        every vertex to first order. False always flattens the mesh itself.
     progress : callable, default=None
         ``progress(fraction, message)``.
 
@@ -1264,6 +1309,23 @@ def flatten(
     (bent, holes, bite, windows) the flat RMS is unchanged to 1e-5 of the
     diameter.
 
+    Coarse to fine (`coarse_to_fine`): the landmark spacing ``sqrt(2 area /
+    (sqrt(3) m))`` needs about ``EDGES_PER_SPACING`` (10) edges, what the
+    50K-vertex sheets have at 500 landmarks. When a cell of a tenth of the
+    spacing is at least two mean edges, the prepared (denoised,
+    relief-removed) surface is clustered with that cell
+    (:func:`regrid.mesh.cluster_vertices`, its largest component kept) and
+    everything from the boundary loops to the interpolation runs on the
+    copy; each vertex then takes the partition-of-unity blend of the copy's
+    coordinates extrapolated along their least-squares gradients
+    (``_CoarseCopy.to_fine``), exact for a map linear on a plane and
+    ``O(h_copy**2 / R)`` on a surface bent to radius ``R``. The copy has
+    about ``100 m`` vertices whatever the resolution, so above ~200K
+    vertices (500 landmarks) the geodesics cost a constant and the rest is
+    linear. `landmarks` are then the vertices nearest the copy's landmark
+    clusters; ``info["n_coarse_vertices"]`` and ``info["coarse_cell"]``
+    report the copy (0 when the mesh itself was flattened).
+
     Examples
     --------
     >>> import numpy as np
@@ -1291,6 +1353,7 @@ def flatten(
     smooth_relief = check_bool(smooth_relief, "smooth_relief", caller)
     if n_anchors is not None:
         n_anchors = check_int(n_anchors, "n_anchors", caller, min=3)
+    coarse_to_fine = check_bool(coarse_to_fine, "coarse_to_fine", caller)
     if geodesic_solver is not None and not callable(geodesic_solver):
         _fail("geodesic_solver", caller, "a callable (V, F) -> solver, or None", geodesic_solver)
     report = as_progress(progress)
@@ -1333,16 +1396,28 @@ def flatten(
     if denoise:
         Vd, denoise_stats = _denoise(
             Vc, Fc, Ac, edge_length, max_steps=n_denoise_steps,
-            relief_steps=_mesh.smoothing_steps(Vc, Fc) if smooth_relief else 0,
+            relief_radius=_mesh.smoothing_radius(Vc, Fc) if smooth_relief else 0.0,
         )
     else:
         Vd, denoise_stats = Vc, {}
-    loops = _mesh.boundary_loops(Fc)
+    # -- coarse-to-fine: geodesics on a clustered copy of a much finer mesh ---
+    t = time.perf_counter()
+    cell = _coarse_cell(Vd, Fc, n_landmarks, edge_length) if coarse_to_fine and geodesic_solver is None else 0.0
+    coarse = _CoarseCopy(Vd, Fc, cell) if cell > 0 else None
+    if coarse is not None and len(coarse.V) < 4 * n_landmarks:
+        coarse = None  # not enough vertices to carry the landmarks: flatten the mesh itself
+    Vs, Fs = (Vd, Fc) if coarse is None else (coarse.V, coarse.F)
+    ns = len(Vs)
+    t_coarsen = time.perf_counter() - t
+    # the copy's own boundary has clustering defects (pinches, slivers): its holes
+    # and outer boundary are the mesh's loops, mapped to clusters
+    loops = _mesh.boundary_loops(Fc) if coarse is None else coarse.loops(_mesh.boundary_loops(Fc))
     if close_holes:
-        Vg, Fg, open_loops, n_closed = _close_holes(Vd, Fc, loops)
+        Vg, Fg, open_loops, n_closed = _close_holes(Vs, Fs, loops)
     else:
-        Vg, Fg, open_loops, n_closed = Vd, Fc, loops, 0
-    timings["prepare"] = time.perf_counter() - t_start
+        Vg, Fg, open_loops, n_closed = Vs, Fs, loops, 0
+    timings["prepare"] = time.perf_counter() - t_start - t_coarsen
+    timings["coarsen"] = t_coarsen
     report(0.02, "flatten: surface prepared")
 
     # -- landmarks and the one distance matrix -------------------------------
@@ -1354,18 +1429,18 @@ def flatten(
     # virtual hole centres must not become landmarks: sample a few extra and skip them
     n_ask = min(n_landmarks + n_closed, len(Vg))
     fps = solver.farthest_point_sampling(n_ask, seed=seed, progress=subprogress(progress, 0.08, 0.12))
-    real = fps.indices < nc
+    real = fps.indices < ns
     landmarks = fps.indices[real][:n_landmarks].astype(np.int64)
     radius = fps.radius[real][:n_landmarks]
     timings["fps"] = time.perf_counter() - t
     t = time.perf_counter()
     m = n_landmarks
-    n_rows = m if geodesic_solver is not None else min(m, _auto_anchors(nc, m) if n_anchors is None else n_anchors)
+    n_rows = m if geodesic_solver is not None else min(m, _auto_anchors(ns, m) if n_anchors is None else n_anchors)
     sparse_rows = n_rows < m
     if not sparse_rows:
         rows = solver if geodesic_solver is None else geodesic_solver(Vg, Fg)
         D = rows.distances(landmarks, out_dtype=np.float32, progress=subprogress(progress, 0.12, 0.8))
-        Dv = D[:, :nc]  # a view: virtual vertices are the last columns
+        Dv = D[:, :ns]  # a view: virtual vertices are the last columns
         DL = np.asarray(Dv[:, landmarks], dtype=np.float64)
         DL = 0.5 * (DL + DL.T)
         np.fill_diagonal(DL, 0.0)
@@ -1375,7 +1450,7 @@ def flatten(
     else:
         # anchors: the first n_rows landmarks (an FPS prefix, itself well spread) get full rows
         D = solver.distances(landmarks[:n_rows], out_dtype=np.float32, progress=subprogress(progress, 0.12, 0.6))
-        Dv = D[:, :nc]
+        Dv = D[:, :ns]
         bound = _BOUND_RADII * float(radius[-1]) * (1.0 + constraint_tol)
         indptr, verts, dists = solver.bounded_distances(
             landmarks[n_rows:], bound, progress=subprogress(progress, 0.6, 0.8)
@@ -1434,12 +1509,12 @@ def flatten(
         uv_comp = interpolate(DL, U, Dv, refine=refine_interpolation, n_neighbors=n_neighbors)
     else:
         k = min(n_neighbors, m)
-        seed_d, seed_i = _seed_nearest(indptr, verts, dists, n_rows, nc, k)
+        seed_d, seed_i = _seed_nearest(indptr, verts, dists, n_rows, ns, k)
         Ua = U[:n_rows]
         centre = Ua.mean(axis=0)
         P = np.ascontiguousarray(np.linalg.pinv(Ua - centre))
         Daa = DL[:n_rows, :n_rows]
-        uv_comp = np.empty((nc, 2))
+        uv_comp = np.empty((ns, 2))
         _interpolate_kernel(Dv, P, (Daa * Daa).mean(axis=0), centre, U, np.arange(n_rows), seed_d, seed_i, k,
                             20 if refine_interpolation else 0, max(spacing / 10.0, np.finfo(float).tiny),
                             uv_comp)
@@ -1447,6 +1522,12 @@ def flatten(
     interp_err = float(np.linalg.norm(check - U, axis=1).max() / spacing) if spacing > 0 else 0.0
     uv_comp[landmarks] = U
     timings["interpolation"] = time.perf_counter() - t
+    if coarse is not None:  # every vertex of the component from the copy's map, to first order
+        t = time.perf_counter()
+        uv_comp = coarse.to_fine(uv_comp)
+        landmarks = coarse.representative[landmarks]
+        uv_comp[landmarks] = U  # a landmark's vertex keeps its SMACOF position, as on the mesh itself
+        timings["transfer"] = time.perf_counter() - t
     idx = np.flatnonzero(flattened)
     orig_of_comp = np.full(nc, n, np.int64)
     np.minimum.at(orig_of_comp, comp_of[idx], idx)  # first original vertex of each merged one
@@ -1470,6 +1551,8 @@ def flatten(
         "landmark_spacing": spacing,
         "interpolation_error": interp_err,
         "n_anchors": int(n_rows),
+        "n_coarse_vertices": int(ns) if coarse is not None else 0,
+        "coarse_cell": float(cell) if coarse is not None else 0.0,
     }
     return Flattening(
         uv=uv,

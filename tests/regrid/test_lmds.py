@@ -163,6 +163,54 @@ def test_sheet_with_holes(sheet):
     assert err_plain > 1.5 * err_full
 
 
+@pytest.fixture(scope="module")
+def fine_stamped():
+    """A 30K-vertex bent, stamped sheet: with 60 landmarks (spacing ~14 mm) it is much finer than they need."""
+    P, F = _jittered_sheet(30000)
+    V, N = _bend(P)
+    return V + _bumps(P)[:, None] * N, F, P
+
+
+def test_coarse_to_fine_matches_the_flat_coordinates(fine_stamped):
+    V, F, P = fine_stamped
+    res = flatten(V, F, n_landmarks=60)
+    full = flatten(V, F, n_landmarks=60, coarse_to_fine=False)
+    n_copy = res.info["n_coarse_vertices"]
+    assert 0 < n_copy < len(V) / 4 and full.info["n_coarse_vertices"] == 0  # the copy was used, and not
+    diam = _diameter(P)
+    # the bar of the full-resolution test above; measured 0.18 % (copy) and 0.17 % (mesh itself)
+    assert _rigid_rms(res.uv, P) <= 0.005 * diam
+    assert _rigid_rms(res.uv, P) <= 1.25 * _rigid_rms(full.uv, P)
+    assert abs(_scale(res.uv, P) - 1) < 0.005
+    np.testing.assert_allclose(res.uv[res.landmarks], res.landmark_uv)
+    assert res.flattened.all() and np.isfinite(res.uv).all()
+
+
+def test_coarse_to_fine_keeps_the_holes():
+    P, F = _jittered_sheet(30000, keep=_outside_holes)
+    V, _ = _bend(P)
+    res = flatten(V, F, n_landmarks=60)
+    assert res.info["n_coarse_vertices"] > 0
+    # the copy's holes are the mesh's loops mapped to clusters (its own boundary has clustering
+    # defects); measured 0.10 % of the diameter, as on the mesh itself
+    assert res.info["n_holes_closed"] == len(HOLES)
+    assert _rigid_rms(res.uv, P) <= 0.005 * _diameter(P)
+
+
+def test_coarse_copy_carries_linear_maps_exactly():
+    from regrid.lmds import _CoarseCopy
+
+    P, F = _jittered_sheet(8000)
+    Q, _ = np.linalg.qr(np.random.default_rng(RNG_SEED).standard_normal((3, 3)))
+    V = np.c_[P, np.zeros(len(P))] @ Q.T
+    copy = _CoarseCopy(V, F, 4.0)
+    A = np.array([[0.3, -1.2, 0.0], [2.0, 0.5, 0.0]]) @ Q.T  # linear along the plane
+    values = copy.V @ A.T + [1.0, -2.0]
+    np.testing.assert_allclose(copy.to_fine(values), V @ A.T + [1.0, -2.0], atol=1e-9)
+    # the plain blend (no gradients) would be off by a fraction of a cell
+    assert len(copy.V) < len(V) / 8
+
+
 def test_window_wall_lattice_stretch():
     """The issue's case: a 120-degree wall with a grid of windows, stretch of the two lattice directions."""
     s = synthetic.make("wall", n_vertices=10000)
