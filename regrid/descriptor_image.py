@@ -76,11 +76,9 @@ def _prepare(F, uv, descriptor, caller):
     descriptor = np.asarray(descriptor, dtype=np.float64)
     if descriptor.shape != (len(uv),):
         _fail("descriptor", caller, f"an ({len(uv)},) float array", f"array of shape {descriptor.shape}")
-    good = np.all(np.isfinite(uv[F]), axis=(1, 2))
+    good, used, edge = _flattened_faces(F, uv)
     if not good.any():
         _fail("uv", caller, "finite on at least one face", "NaN on every face")
-    used = np.zeros(len(uv), bool)
-    used[F[good].ravel()] = True
     used = np.flatnonzero(used)
     if not np.all(np.isfinite(descriptor[used])):
         _fail("descriptor", caller, "finite on the flattened vertices", "NaN or inf values")
@@ -88,11 +86,32 @@ def _prepare(F, uv, descriptor, caller):
     hi = uv[used].max(axis=0)
     if not np.all(hi - lo > 0):
         _fail("uv", caller, "spanning a 2D region", f"extent {hi - lo}")
-    # Mean uv edge length over the rasterised faces.
-    Fg = F[good]
-    e = np.concatenate([uv[Fg[:, 1]] - uv[Fg[:, 0]], uv[Fg[:, 2]] - uv[Fg[:, 1]], uv[Fg[:, 0]] - uv[Fg[:, 2]]])
-    edge = float(np.linalg.norm(e, axis=1).mean())
     return F, uv, descriptor, lo, hi, edge
+
+
+@numba.njit(cache=True, nogil=True)
+def _flattened_faces(F, uv):
+    """Faces with finite uv, the vertices they use, and their mean uv edge length (one pass)."""
+    good = np.zeros(F.shape[0], np.bool_)
+    used = np.zeros(uv.shape[0], np.bool_)
+    total = 0.0
+    count = 0
+    for f in range(F.shape[0]):
+        ok = True
+        for k in range(3):
+            v = F[f, k]
+            if not (np.isfinite(uv[v, 0]) and np.isfinite(uv[v, 1])):
+                ok = False
+        if not ok:
+            continue
+        good[f] = True
+        for k in range(3):
+            a = F[f, k]
+            b = F[f, (k + 1) % 3]
+            used[a] = True
+            total += np.sqrt((uv[b, 0] - uv[a, 0]) ** 2 + (uv[b, 1] - uv[a, 1]) ** 2)
+        count += 3
+    return good, used, total / max(count, 1)
 
 
 def prefilter_steps(pixel_size, edge_length):
@@ -109,11 +128,19 @@ def prefilter_steps(pixel_size, edge_length):
     return int(min(64, np.round(3.0 * (0.5 * pixel_size / edge_length) ** 2)))
 
 
+#: Above this many face-averaging steps (pixels wider than ~3.3 uv edges) the
+#: prefilter runs on a grid (:func:`_grid_prefiltered`): the step count grows
+#: with ``(pixel / h)**2``, so on the mesh its cost would grow as ``n**2``.
+_MESH_PREFILTER_MAX_STEPS = 8
+
+
 def _prefiltered(F, uv, descriptor, pixel_size, edge):
     """The descriptor averaged over the pixel footprint (face averaging on the flattened faces)."""
     steps = prefilter_steps(pixel_size, edge)
     if steps == 0:
         return descriptor
+    if steps > _MESH_PREFILTER_MAX_STEPS:
+        return _grid_prefiltered(F, uv, descriptor, 0.5 * pixel_size)
     Fg = F[np.all(np.isfinite(uv[F]), axis=(1, 2))]
     n, m = len(descriptor), len(Fg)
     inc = sp.csr_matrix((np.full(3 * m, 1.0 / 3.0), (np.repeat(np.arange(m), 3), Fg.ravel())), shape=(m, n))
@@ -125,6 +152,66 @@ def _prefiltered(F, uv, descriptor, pixel_size, edge):
         y = back @ (inc @ x)
         x[has] = y[has]
     return x
+
+
+def _bilinear(uv, origin, cell, shape):
+    """Bilinear stencil of points on a grid: (4, k) flat cell indices and weights."""
+    g = (uv - origin) / cell
+    i0 = np.floor(g).astype(np.int64)
+    f = g - i0
+    H, W = shape
+    idx, wts = [], []
+    for dy in (0, 1):
+        for dx in (0, 1):
+            idx.append((i0[:, 1] + dy) * W + (i0[:, 0] + dx))
+            wts.append((f[:, 0] if dx else 1 - f[:, 0]) * (f[:, 1] if dy else 1 - f[:, 1]))
+    return np.array(idx), np.array(wts)
+
+
+@numba.njit(cache=True, nogil=True)
+def _vertex_uv_areas(F, uv):
+    """A third of the uv area of every face with finite uv, summed at its corners."""
+    a = np.zeros(uv.shape[0])
+    for f in range(F.shape[0]):
+        i, j, k = F[f, 0], F[f, 1], F[f, 2]
+        s = 0.5 * abs((uv[j, 0] - uv[i, 0]) * (uv[k, 1] - uv[i, 1]) - (uv[k, 0] - uv[i, 0]) * (uv[j, 1] - uv[i, 1]))
+        if np.isfinite(s):
+            a[i] += s / 3.0
+            a[j] += s / 3.0
+            a[k] += s / 3.0
+    return a
+
+
+def _grid_prefiltered(F, uv, descriptor, radius):
+    """The descriptor smoothed by a Gaussian of std `radius` in uv, by normalised convolution on a grid.
+
+    Every vertex is splatted (bilinearly, with its uv area) onto a grid of
+    cell ``radius / 2``; the value and weight grids are blurred so that
+    splat, blur and the bilinear read-back at the vertex add up to the
+    variance ``radius**2``, and each vertex reads back their ratio. The
+    face-averaging steps act as the same Gaussian on the mesh (a random walk
+    of variance ``h**2 / 3`` a step); here the cost is ``O(n + cells)``
+    whatever ``radius / h``. Vertices off the flattened faces keep their value.
+    """
+    a = _vertex_uv_areas(np.ascontiguousarray(F, dtype=np.int64), uv)
+    used = a > 0
+    cell = 0.5 * radius
+    pad = 4.0 * radius
+    origin = uv[used].min(axis=0) - pad
+    W, H = (np.ceil((uv[used].max(axis=0) + pad - origin) / cell).astype(np.int64) + 2).tolist()
+    idx, wts = _bilinear(uv[used], origin, cell, (H, W))
+    weight = (wts * a[used]).ravel()
+    mass = np.bincount(idx.ravel(), weights=weight, minlength=H * W).reshape(H, W)
+    value = np.bincount(idx.ravel(), weights=weight * np.tile(descriptor[used], 4), minlength=H * W).reshape(H, W)
+    # a bilinear splat and a bilinear read-back each add a per-axis variance cell**2 / 6
+    sigma = np.sqrt(max(radius**2 - cell**2 / 3.0, 0.0)) / cell
+    mass = ndimage.gaussian_filter(mass, sigma, mode="constant", truncate=4.0)
+    value = ndimage.gaussian_filter(value, sigma, mode="constant", truncate=4.0)
+    m = (wts * mass.ravel()[idx]).sum(axis=0)
+    v = (wts * value.ravel()[idx]).sum(axis=0)
+    out = np.array(descriptor, dtype=np.float64)
+    out[np.flatnonzero(used)] = v / np.maximum(m, 1e-300)
+    return out
 
 
 def _default_pixel_size(lo, hi, max_size):
@@ -400,6 +487,11 @@ def rasterize_descriptor(F, uv, descriptor, *, pixel_size=None, max_size=128, sc
     0.29): nothing for pixels finer than ~1.2 edges, 3-4 steps for the
     128-pixel image of a 50K-vertex sheet, whose vertex noise it divides by
     ~2.5 while a stamp spanning a few pixels keeps ~90 % of its height.
+    Beyond 8 steps (the count grows as ``(pixel / h)**2``, the cost as
+    ``n**2``) the same Gaussian runs as a normalised convolution on a grid
+    of cell ``r / 2`` (``_grid_prefiltered``), linear in ``n``; on the
+    250K-vertex "square" sheet its 128-pixel image has NCC 0.9999 with the
+    face-averaged one.
     """
     caller = "rasterize_descriptor"
     max_size = check_int(max_size, "max_size", caller, min=16)

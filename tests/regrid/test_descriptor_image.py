@@ -128,3 +128,22 @@ def test_errors():
         rasterize_descriptor(F, np.full_like(P, np.nan), c)
     with pytest.raises(InvalidParameterError, match="'F'"):
         rasterize_descriptor(F + len(P), P, c)
+
+
+@pytest.mark.parametrize("pixel", [1.0, 3.0])  # ~7 and ~60 face-averaging steps: mesh and grid prefilter
+def test_prefilter_damps_a_sinusoid_as_a_gaussian_of_half_a_pixel(pixel):
+    from regrid.descriptor_image import _MESH_PREFILTER_MAX_STEPS, _prefiltered, prefilter_steps
+
+    P, F = _sheet(60.0, 40_000)  # h ~ 0.3
+    edge = np.mean(np.linalg.norm(P[F[:, 0]] - P[F[:, 1]], axis=1))
+    assert (prefilter_steps(pixel, edge) > _MESH_PREFILTER_MAX_STEPS) == (pixel > 2)  # both paths
+    period = 4.0 * pixel
+    c = np.sin(2 * np.pi * (P[:, 0] + 0.3 * P[:, 1]) / period)
+    out = _prefiltered(F, P, c, pixel, edge)
+    inner = np.all((P > 3 * pixel) & (P < 60 - 3 * pixel), axis=1)
+    gain = float(c[inner] @ out[inner] / (c[inner] @ c[inner]))
+    r = pixel / 2
+    predicted = np.exp(-2 * np.pi**2 * (r / period) ** 2 * (1 + 0.3**2))  # 0.714 (|k| has the 1.09)
+    # measured 0.706 (mesh) and 0.714 (grid); a radius 5 % off moves the gain by 0.024
+    assert abs(gain - predicted) < 0.015, (gain, predicted)
+    np.testing.assert_allclose(_prefiltered(F, P, np.full(len(P), 2.5), pixel, edge), 2.5, rtol=1e-12)
