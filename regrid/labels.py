@@ -6,7 +6,7 @@ colour map (unstructured parts in blue, as in the paper's Figure 4).
 """
 
 import numpy as np
-from scipy.spatial import cKDTree
+from numba import njit
 
 from ._checks import _fail, check_float, check_mesh
 from .result import DescriptorImage, Elements
@@ -138,13 +138,15 @@ def node_positions(V, F, uv, node_uv, *, image=None, radius=None):
     radius : float, default=None
         Radius in uv of the neighbourhood fitted for a node in a hole; None
         means twice the distance from the node to its nearest flattened
-        vertex, and at least three median uv edge lengths.
+        vertex, and at least three median uv edge lengths (the median over
+        at most ~100K evenly strided faces).
 
     Returns
     -------
     xyz : (k, 3) float ndarray
         Surface point of each node: barycentric interpolation in the flattened
-        triangle containing it, or, for a node in a hole or outside the
+        triangle containing it (the one `image` shows at the node's pixel,
+        else one around its 8 nearest vertices), or, for a node in a hole or outside the
         flattened triangles (a window centre), the value at the node of a
         least-squares quadratic map uv -> xyz fitted to the flattened vertices
         within `radius` (affine when too few). NaN when no vertex is flattened.
@@ -176,13 +178,12 @@ def node_positions(V, F, uv, node_uv, *, image=None, radius=None):
         return xyz, vertex
     fin = np.all(np.isfinite(node_uv), axis=1)
     vids = np.nonzero(flat)[0]
-    vtree = cKDTree(uv[vids])
-    dist, nn = vtree.query(node_uv[fin])
-    vertex[fin] = vids[nn]
+    vgrid = _PlaneGrid(uv[vids])
+    near = [vgrid.nearest(q) for q in node_uv[fin]]  # a few hundred nodes: one small query each
+    vertex[fin] = vids[np.array([i[0] for _, i in near], np.int64)]
     dist_all = np.full(k, np.inf)
-    dist_all[fin] = dist
+    dist_all[fin] = [d[0] for d, _ in near]
 
-    faces = F[np.all(flat[F], axis=1)]
     face_of = np.full(k, -1, np.int64)
     bary = np.zeros((k, 3))
     todo = np.nonzero(fin)[0]
@@ -200,39 +201,96 @@ def node_positions(V, F, uv, node_uv, *, image=None, radius=None):
             face_of[rows] = cand[okc][hit]
             bary[rows] = b[hit]
         todo = todo[face_of[todo] < 0]
-    if len(todo) and len(faces):
-        centroid = uv[faces].mean(axis=1)
-        ftree = cKDTree(centroid)
-        nq = min(16, len(faces))
-        _, cf = ftree.query(node_uv[todo], k=nq)
-        cf = cf.reshape(len(todo), nq)
-        tri = uv[faces[cf]]  # (t, nq, 3, 2)
-        b = _barycentric(tri.reshape(-1, 3, 2), np.repeat(node_uv[todo], nq, axis=0)).reshape(len(todo), nq, 3)
-        inside = np.all(b >= -1e-9, axis=2)
-        has = inside.any(axis=1)
-        first = np.argmax(inside, axis=1)
-        rows = todo[has]
-        face_of[rows] = -2  # marks: found in `faces`
-        sel_f = faces[cf[has, first[has]]]
-        bary[rows] = b[has, first[has]]
-        xyz[rows] = np.einsum("ka,kad->kd", bary[rows], V[sel_f])
-        todo = todo[~has]
+    if len(todo):  # nodes the image did not place (faces finer than its pixels): the faces around
+        # their 8 nearest vertices (a face holding a point has one of them as a corner)
+        near8 = [vids[vgrid.nearest(q, k=8)[1]] for q in node_uv[todo]]
+        mark = np.zeros(len(V), bool)
+        mark[np.concatenate(near8)] = True
+        faces = F[mark[F].any(axis=1) & np.all(flat[F], axis=1)]
+        found = np.zeros(len(todo), bool)
+        for r, (t, nv) in enumerate(zip(todo, near8)):
+            cf = faces[np.isin(faces, nv).any(axis=1)]
+            if not len(cf):
+                continue
+            b = _barycentric(uv[cf], np.repeat(node_uv[t][None], len(cf), axis=0))
+            inside = np.flatnonzero(np.all(b >= -1e-9, axis=1))
+            if len(inside):
+                found[r] = True
+                face_of[t] = -2  # marks: found around the nearest vertices
+                bary[t] = b[inside[0]]
+                xyz[t] = bary[t] @ V[cf[inside[0]]]
+        todo = todo[~found]
     direct = face_of >= 0
     if np.any(direct):
         xyz[direct] = np.einsum("ka,kad->kd", bary[direct], V[F[face_of[direct]]])
 
     if len(todo):
-        e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+        Fs = F[:: max(1, len(F) // 100_000)]  # the median edge, from at most ~100K evenly strided faces
+        e = np.concatenate([Fs[:, [0, 1]], Fs[:, [1, 2]], Fs[:, [2, 0]]])
         e = e[flat[e[:, 0]] & flat[e[:, 1]]]
         h = float(np.median(np.linalg.norm(uv[e[:, 0]] - uv[e[:, 1]], axis=1))) if len(e) else 0.0
         for t in todo:  # nodes in holes are few (one per window); each is a small fit
             rad = radius if radius is not None else max(2.0 * dist_all[t], 3.0 * h)
-            idx = vtree.query_ball_point(node_uv[t], rad)
+            idx = vgrid.within(node_uv[t], rad)
             if len(idx) < 12:
-                _, idx = vtree.query(node_uv[t], k=min(12, len(vids)))
-                idx = np.atleast_1d(idx)
+                _, idx = vgrid.nearest(node_uv[t], k=12)
             xyz[t] = _local_fit(uv[vids[idx]] - node_uv[t], V[vids[idx]])
     return xyz, vertex
+
+
+@njit(cache=True)
+def _bucket(key, n_cells):
+    """Counting sort of cell keys: (start (n_cells + 1,), order (n,)), points of cell c at order[start[c]:start[c + 1]]."""
+    start = np.zeros(n_cells + 1, np.int64)
+    for k in key:
+        start[k + 1] += 1
+    for c in range(n_cells):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(len(key), np.int64)
+    for i in range(len(key)):
+        order[fill[key[i]]] = i
+        fill[key[i]] += 1
+    return start, order
+
+
+class _PlaneGrid:
+    """Points of the plane bucketed on a uniform grid (~4 a cell): exact nearest and radius
+    queries for a few points at O(n) set-up, where a k-d tree costs O(n log n)."""
+
+    def __init__(self, P):
+        self.P = np.asarray(P, np.float64)
+        self.lo = self.P.min(axis=0)
+        span = np.maximum(self.P.max(axis=0) - self.lo, 1e-300)
+        self.cell = float(max(np.sqrt(4.0 * span[0] * span[1] / len(self.P)), span.max() / 4096, 1e-300))
+        self.shape = (np.floor(span / self.cell).astype(np.int64) + 1).tolist()
+        ij = np.minimum(np.floor((self.P - self.lo) / self.cell).astype(np.int64), np.array(self.shape) - 1)
+        self.start, self.order = _bucket(ij[:, 0] * self.shape[1] + ij[:, 1], self.shape[0] * self.shape[1])
+
+    def _box(self, q, r):
+        """Indices of the points in the cells meeting the square of half-side r around q."""
+        a = np.clip(np.floor((q - r - self.lo) / self.cell).astype(np.int64), 0, np.array(self.shape) - 1)
+        b = np.clip(np.floor((q + r - self.lo) / self.cell).astype(np.int64), 0, np.array(self.shape) - 1)
+        rows = [self.order[self.start[i * self.shape[1] + a[1]]:self.start[i * self.shape[1] + b[1] + 1]]
+                for i in range(a[0], b[0] + 1)]
+        return np.concatenate(rows) if rows else np.empty(0, np.int64)
+
+    def within(self, q, r):
+        """Indices of the points within distance r of q."""
+        idx = self._box(q, r)
+        return idx[np.sum((self.P[idx] - q) ** 2, axis=1) <= r * r]
+
+    def nearest(self, q, k=1):
+        """(distances, indices) of the k points nearest q (fewer when there are fewer), nearest first."""
+        k = min(k, len(self.P))
+        r = self.cell
+        while True:
+            idx = self._box(q, r)
+            d = np.sqrt(np.sum((self.P[idx] - q) ** 2, axis=1))
+            if np.count_nonzero(d <= r) >= k:  # every point within r lies in the box: these are exact
+                best = np.argsort(d, kind="stable")[:k]
+                return d[best], idx[best]
+            r *= 2.0
 
 
 def _barycentric(tri, p):

@@ -176,3 +176,17 @@ def test_label_colors():
         label_colors(np.array([0, -1]))
     with pytest.raises(InvalidParameterError, match="'labels'"):
         label_colors(np.array([0.5]))
+
+
+def test_plane_grid_queries_are_exact():
+    from regrid.labels import _PlaneGrid
+
+    rng = np.random.default_rng(7)
+    P = np.r_[rng.random((5000, 2)) * [40.0, 10.0], [[200.0, -30.0]]]  # a far outlier stretches the grid
+    grid = _PlaneGrid(P)
+    for q in np.r_[rng.random((30, 2)) * [60.0, 30.0] - 10.0, [[150.0, 0.0]]]:  # inside, outside, far
+        d = np.linalg.norm(P - q, axis=1)
+        dist, idx = grid.nearest(q, k=12)
+        np.testing.assert_allclose(dist, np.sort(d)[:12])
+        np.testing.assert_allclose(d[idx], dist)
+        assert set(grid.within(q, 3.0).tolist()) == set(np.flatnonzero(d <= 3.0).tolist())
