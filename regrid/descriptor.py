@@ -145,10 +145,12 @@ def compute_descriptor(V, F, *, n_smooth=None, despike_k=5.0, progress=None):
     when it spans more than 16 edges the diffusion runs on a clustered copy
     with 8 edges per radius and every vertex takes its height over the
     blended tangent planes of that base surface
-    (:func:`regrid.mesh.base_offset`), at a cost linear in ``n``; the
-    descriptor images of the 250K- and 1M-vertex synthetic sheets correlate
-    with the full-resolution ones at NCC >= 0.98
-    (``benchmarks/scaling.py``).
+    (:func:`regrid.mesh.base_offset`), at a cost linear in ``n``. Measured
+    (``benchmarks/scaling.py``): the descriptor images of the stamped
+    synthetic sheets at 250K and 1M vertices correlate with those of the
+    steps on the mesh itself at NCC 0.98-0.999; on the hole-only wall and
+    perforated plate, whose descriptor is only the bend's leakage and
+    border artefacts, at 0.70-0.95, with the same elements detected.
 
     Why the default: the descriptor is a high-pass filter ``x - G_r * x``.
     A periodic coating of period ``p`` is kept with gain ``1 - exp(-2 pi^2
