@@ -14,12 +14,13 @@ from dataclasses import replace
 import numpy as np
 import scipy.fft as sfft
 from scipy import ndimage
-from scipy.spatial import cKDTree
 
 from ._checks import check_float, check_int, _fail
 from ._progress import as_progress
 from .accumulation import accumulate_references
-from .lattice import reduce_basis, same_lattice
+from .lattice import lattice_points, reduce_basis, same_lattice
+from .repeats import (MIN_SUPPORTERS, SUPPORT_CONTRAST, reference_bases, reference_support, split_supporters,
+                      subpixel_peak, supported_region)
 from .result import Accumulation, GridGenerators
 
 __all__ = ["find_generators", "reduce_basis", "polar_resample"]
@@ -87,24 +88,6 @@ def _autocorrelation(B, valid):
     return R
 
 
-def _subpixel(Z, r, c):
-    """Quadratic (separable parabola) peak offset of Z around integer (r, c)."""
-    out = [float(r), float(c)]
-    for ax in range(2):
-        if ax == 0:
-            if r <= 0 or r >= Z.shape[0] - 1:
-                continue
-            a, b, d = Z[r - 1, c], Z[r, c], Z[r + 1, c]
-        else:
-            if c <= 0 or c >= Z.shape[1] - 1:
-                continue
-            a, b, d = Z[r, c - 1], Z[r, c], Z[r, c + 1]
-        den = a - 2 * b + d
-        if den < 0:
-            out[ax] += float(np.clip(0.5 * (a - d) / den, -0.5, 0.5))
-    return out
-
-
 def _ray_min(R, u, c):
     """Minimum of R along the segment from the centre to displacement u."""
     n = int(np.ceil(np.hypot(*u))) * 2 + 2
@@ -126,7 +109,7 @@ def _autocorr_peaks(R, *, min_length, max_length, min_height):
     rr, cc = rr[keep], cc[keep]
     peaks, heights = [], []
     for r, q in zip(rr, cc):
-        rs, cs = _subpixel(R, r, q)
+        rs, cs = subpixel_peak(R, r, q)
         u = np.array([rs - c, cs - c])
         h = float(R[r, q])
         # prominence along the ray: the peak must be separated from the centre lobe
@@ -142,22 +125,9 @@ def _autocorr_peaks(R, *, min_length, max_length, min_height):
     return peaks[order], heights[order]
 
 
-def _lattice_points(basis, radius, *, exclude_zero=True):
-    t1, t2 = basis
-    det = abs(t1[0] * t2[1] - t1[1] * t2[0])
-    k = int(np.ceil(radius * max(np.hypot(*t1), np.hypot(*t2)) / det)) + 1
-    i, j = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1), indexing="ij")
-    ij = np.c_[i.ravel(), j.ravel()]
-    P = ij @ basis
-    keep = np.hypot(P[:, 0], P[:, 1]) <= radius
-    if exclude_zero:
-        keep &= np.any(ij != 0, axis=1)
-    return ij[keep], P[keep]
-
-
 def _score_basis(basis, peaks, heights, radius, tol_frac):
     """(hit fraction of predicted points, explained fraction of peak height)."""
-    ij, P = _lattice_points(basis, radius)
+    ij, P = lattice_points(basis, radius)
     # symmetric peak set: use both +u and -u
     allp = np.r_[peaks, -peaks]
     allh = np.r_[heights, heights]
@@ -168,6 +138,15 @@ def _score_basis(basis, peaks, heights, radius, tol_frac):
     hit = (d.min(axis=1) <= tol).mean()
     expl = (allh * (d.min(axis=0) <= tol)).sum() / allh.sum()
     return float(hit), float(expl)
+
+
+#: Candidate bases (best first) whose supporting references are searched again.
+_REGIONAL_BASES = 3
+#: Confidence above which the references' own hypotheses are not needed.
+_CONFIDENT = 0.6
+#: A confidently detected lattice that this fraction of the decided references
+#: supports covers the surface: no regional search, and no further grid is searched.
+_FULL_SUPPORT = 0.9
 
 
 def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_length=2.5, min_peaks=6,
@@ -259,10 +238,10 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
        real peaks) fails the prominence.
     6. Regional search: each hypothesis (the best bases of 3, then those the
        references agree on) is searched again on the accumulation of the
-       references that support it (:func:`_reference_support`), within
+       references that support it (:func:`reference_support`), within
        their region. A hypothesis that is not confident, and finally the
        winner, has its supporters grouped by their own fitted bases
-       (:func:`_split_supporters`): two neighbouring lattices of similar
+       (:func:`split_supporters`): two neighbouring lattices of similar
        spacing support each other within a few cells, and each group is
        searched on its own.
     """
@@ -280,7 +259,7 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
     progress(0.05, "autocorrelation")
     best = _search(accumulation, **options)
     sim = accumulation.similarity
-    if sim is None or len(sim) < _MIN_SUPPORTERS:
+    if sim is None or len(sim) < MIN_SUPPORTERS:
         progress(1.0, "generators done")
         return best
     # Regional search: for each candidate basis, keep the reference patches
@@ -291,9 +270,9 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
     shape = tuple(image_shape) if image_shape is not None else tuple(refs.max(axis=0) + 1)
     if best.detected and best.confidence >= _CONFIDENT:
         # a confident lattice over (nearly) the whole surface: no region to search apart
-        support = _reference_support(sim, best.info["vectors_px"], adaptive=True)
+        support = reference_support(sim, best.info["vectors_px"], adaptive=True)
         decided = np.isfinite(support)
-        keep = support >= _SUPPORT_CONTRAST
+        keep = support >= SUPPORT_CONTRAST
         if decided.any() and keep[decided].mean() >= _FULL_SUPPORT:
             progress(1.0, "generators done")
             return replace(best, info=dict(best.info, support=support, supporters=keep, region=None,
@@ -308,13 +287,13 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
             # confident lattice is already in hand
             if own_done or (best.detected and best.confidence >= _CONFIDENT):
                 break
-            queue, own_done = _reference_bases(sim, min_length), True
+            queue, own_done = reference_bases(sim, min_length, max_bases=_REGIONAL_BASES), True
             if not queue:
                 break
         basis = queue.pop(0)
-        support = _reference_support(sim, basis)
-        keep = support >= _SUPPORT_CONTRAST
-        if keep.sum() < _MIN_SUPPORTERS or any(np.array_equal(keep, t) for t in tried):
+        support = reference_support(sim, basis)
+        keep = support >= SUPPORT_CONTRAST
+        if keep.sum() < MIN_SUPPORTERS or any(np.array_equal(keep, t) for t in tried):
             continue
         tried.append(keep)
         undecided = ~np.isfinite(support)
@@ -325,7 +304,7 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
         if cand.confidence < _CONFIDENT:
             # one hypothesis may stand for two neighbouring lattices of similar
             # spacing: search the groups of supporters that fit different ones
-            for sub, _ in _split_supporters(sim, basis, keep):
+            for sub, _ in split_supporters(sim, basis, keep):
                 if any(np.array_equal(sub, t) for t in tried):
                     continue
                 tried.append(sub)
@@ -354,7 +333,7 @@ def _check_split(accumulation, best, shape, options):
     """
     support = best.info["support"]
     keep = best.info["supporters"]
-    groups = _split_supporters(accumulation.similarity, best.info["vectors_px"], keep)
+    groups = split_supporters(accumulation.similarity, best.info["vectors_px"], keep)
     if not groups:
         return best
     undecided = ~np.isfinite(support) & ~keep
@@ -366,211 +345,6 @@ def _check_split(accumulation, best, shape, options):
     return max(cands, key=lambda c: c.confidence)
 
 
-#: Candidate bases (best first) whose supporting references are searched again.
-_REGIONAL_BASES = 3
-#: A reference patch supports a lattice when the fraction of its lattice
-#: translates that repeat it exceeds that of its half-lattice translates by
-#: this much (chance level is 0: a reference on another pattern meets both
-#: kinds of translate equally often).
-_SUPPORT_CONTRAST = 0.3
-#: Confidence above which the references' own hypotheses are not needed.
-_CONFIDENT = 0.6
-#: A confidently detected lattice that this fraction of the decided references
-#: supports covers the surface: no regional search, and no further grid is searched.
-_FULL_SUPPORT = 0.9
-#: Fewest supporting references for a regional search (a 2 x 2 block of
-#: elements at the default reference stride).
-_MIN_SUPPORTERS = 4
-
-
-def _reference_bases(sim, min_length, max_bases=_REGIONAL_BASES):
-    """Lattice hypotheses from the references' own repeats, most supported first.
-
-    Each reference's similarity over displacements peaks where its patch
-    repeats; its two shortest non-collinear repeats (local maxima above the
-    midpoint between its median similarity and 1) give that reference's
-    basis. References of one patterned region agree on it: bases are grouped
-    when they span the same lattice (:func:`regrid.lattice.same_lattice`),
-    and each group of at least `_MIN_SUPPORTERS` references gives its median
-    basis. So a lattice on a small part of the surface, or one of several
-    lattices, is a hypothesis even when the whole-image autocorrelation is
-    dominated by the rest.
-    """
-    K, S, _ = sim.shape
-    # only displacements up to S / 3 (the generator search range) matter
-    half = min(S // 2, int(np.ceil(S / 3.0)) + 3)
-    c0 = S // 2
-    wmax = np.where(np.isfinite(sim[:, c0 - half: c0 + half + 1, c0 - half: c0 + half + 1]),
-                    sim[:, c0 - half: c0 + half + 1, c0 - half: c0 + half + 1], -np.inf)
-    S = wmax.shape[1]
-    c = S // 2
-    rr, cc = np.mgrid[0:S, 0:S]
-    d = np.hypot(rr - c, cc - c)
-    upper = (rr > c) | ((rr == c) & (cc > c))
-    zone = upper & (d >= min_length) & (d <= (2 * c0 + 1) / 3.0)
-    peak = wmax >= ndimage.maximum_filter(wmax, size=(1, 5, 5), mode="constant", cval=-np.inf)
-    own = []
-    for k in range(K):
-        w = wmax[k]
-        finite = np.isfinite(w)
-        if finite.sum() < 16:
-            continue
-        level = 0.5 * (float(np.median(w[finite])) + 1.0)
-        sel = peak[k] & zone & finite & (w >= level)
-        if sel.sum() < 2:
-            continue
-        pr, pc = np.nonzero(sel)
-        vec = np.c_[pr - c, pc - c].astype(float)
-        vec = vec[np.argsort(np.hypot(vec[:, 0], vec[:, 1]), kind="stable")]
-        u = vec[0]
-        for v in vec[1:]:
-            if abs(u[0] * v[1] - u[1] * v[0]) >= np.sin(np.radians(25)) * np.hypot(*u) * np.hypot(*v):
-                own.append(reduce_basis([u, v]))
-                break
-    groups = []  # [representative basis, members]
-    for b in own:
-        for g in groups:
-            if same_lattice(g[0], b, length_tol=0.06, angle_tol=3.0):
-                g[1].append(b)
-                break
-        else:
-            groups.append([b, [b]])
-    groups = [g for g in groups if len(g[1]) >= _MIN_SUPPORTERS]
-    groups.sort(key=lambda g: -len(g[1]))
-    out = []
-    for rep, members in groups[:max_bases]:
-        # align every member to the representative (same lattice, maybe another reduced pair)
-        aligned = [_align(m, rep) for m in members]
-        out.append(np.median(np.array(aligned), axis=0))
-    return out
-
-
-#: Per-reference basis fits, (rings, window) per pass: the first pass looks
-#: for the reference's repeats over its nearest cells, within 0.3 of a
-#: generator of the hypothesis; the second, from the first fit, twice as far
-#: and within 0.15 (a neighbouring lattice a few per cent apart drifts out of
-#: that window after two or three cells).
-_FIT_PASSES = ((1.6, 0.3), (3.2, 0.15))
-#: Fitted bases of one lattice agree to about 1 % (sub-pixel peaks two or
-#: three cells out); two lattices whose generators differ by more than this
-#: fraction of their length are told apart.
-_SPLIT_TOL = 0.04
-
-
-def _fit_reference_bases(sim, basis, rows):
-    """Each reference's own basis near `basis`: a least-squares fit to its similarity peaks.
-
-    For reference ``k`` the lattice points of the current basis within a few
-    cells are looked up in ``sim[k]``: where the window around a point holds
-    an interior local maximum above the reference's repeat level (midpoint of
-    its median similarity and 1), its sub-pixel position is a repeat with
-    known integer coordinates; ``B_k`` is the least-squares basis through
-    them (passes in `_FIT_PASSES`). References of one region agree on
-    ``B_k``; references of a neighbouring, slightly different lattice that
-    the hypothesis also covers fit their own. NaN rows where fewer than four
-    repeats, or collinear ones, were found.
-    """
-    K, S, _ = sim.shape
-    c = S // 2
-    out = np.full((len(rows), 2, 2), np.nan)
-    for n, k in enumerate(rows):
-        w = sim[k]
-        finite = np.isfinite(w)
-        if finite.sum() < 16:
-            continue
-        level = 0.5 * (float(np.median(w[finite])) + 1.0)
-        z = np.where(finite, w, -1.0)
-        Bk = np.asarray(basis, dtype=float)
-        for rings, tol in _FIT_PASSES:
-            lengths = np.linalg.norm(Bk, axis=1)
-            ij, P = _lattice_points(Bk, min(rings * lengths.max(), c - 2.0))
-            fit = _fit_repeats(z, level, ij, c + P, max(1, int(round(tol * lengths.min()))))
-            if fit is None:
-                break
-            Bk = fit
-            out[n] = fit
-    return out
-
-
-def _fit_repeats(z, level, ij, pts, win):
-    """Least-squares basis through the interior window maxima of `z` above `level` near `pts`."""
-    S = z.shape[0]
-    rc = np.rint(pts).astype(int)
-    inside = np.all((rc - win >= 1) & (rc + win <= S - 2), axis=1)
-    ij, rc = ij[inside], rc[inside]
-    if len(rc) < 4:
-        return None
-    off = np.arange(-win, win + 1)
-    n = len(off)
-    vals = z[rc[:, 0, None, None] + off[None, :, None], rc[:, 1, None, None] + off[None, None, :]]
-    flat = vals.reshape(len(rc), -1)
-    a = np.argmax(flat, axis=1)
-    ar, ac = np.divmod(a, n)
-    hit = (flat[np.arange(len(rc)), a] >= level) & (ar > 0) & (ar < n - 1) & (ac > 0) & (ac < n - 1)
-    if hit.sum() < 4:
-        return None
-    r = rc[hit, 0] + off[ar[hit]]
-    q = rc[hit, 1] + off[ac[hit]]
-    peaks = np.array([_subpixel(z, int(a), int(b)) for a, b in zip(r, q)]) - S // 2
-    IJ = ij[hit].astype(float)
-    if np.linalg.matrix_rank(IJ) < 2:
-        return None
-    return np.linalg.lstsq(IJ, peaks, rcond=None)[0]
-
-
-def _split_supporters(sim, basis, keep):
-    """Supporters of `basis` grouped by the lattice they fit: ``[(keep_mask, basis), ...]``.
-
-    The supporters' own fits (:func:`_fit_reference_bases`) are grouped by
-    average linkage (generators compared row by row, relative to their
-    length), groups being more than `_SPLIT_TOL` apart; supporters whose fit
-    fails (fewer than four repeats near the hypothesis' lattice points: a
-    lattice of another orientation, or a border) form one more group, with
-    `basis` as its basis. Empty unless at least two groups of
-    `_MIN_SUPPORTERS` references result: one hypothesis then may stand for
-    two neighbouring lattices of similar spacing, and each group is searched
-    on its own.
-    """
-    from scipy.cluster.hierarchy import fcluster, linkage
-
-    rows = np.flatnonzero(keep)
-    if len(rows) < 2 * _MIN_SUPPORTERS:
-        return []
-    fits = _fit_reference_bases(sim, basis, rows)
-    ok = np.isfinite(fits).all(axis=(1, 2))
-    out = []
-
-    def group(members, b):
-        mask = np.zeros(len(keep), dtype=bool)
-        mask[members] = True
-        out.append((mask, b))
-
-    if ok.sum() >= 2:
-        scale = np.linalg.norm(basis, axis=1)
-        f = fits[ok]
-        # the distance between two fits: their worst generator's relative difference
-        diff = (np.linalg.norm(f[:, None] - f[None], axis=3) / scale).max(axis=2)
-        labels = fcluster(linkage(diff[np.triu_indices(len(f), 1)], method="average"), _SPLIT_TOL,
-                          criterion="distance")
-        for g in np.unique(labels):
-            if np.sum(labels == g) >= _MIN_SUPPORTERS:
-                group(rows[ok][labels == g], np.median(f[labels == g], axis=0))
-    if np.sum(~ok) >= _MIN_SUPPORTERS:
-        group(rows[~ok], np.asarray(basis, dtype=float))
-    if len(out) < 2:
-        return []
-    out.sort(key=lambda t: -t[0].sum())
-    return out
-
-
-def _align(basis, reference):
-    """`basis` rewritten with the integer combinations (and signs) closest to `reference`'s rows."""
-    M = np.rint(np.asarray(reference) @ np.linalg.inv(np.asarray(basis)))
-    if abs(round(float(np.linalg.det(M)))) != 1:
-        return np.asarray(reference, dtype=float)
-    return M @ basis
-
-
 def _regional(accumulation, keep, undecided, shape, whole, options, support, split=False):
     """The generator search on the accumulation of the references `keep` alone, within their region.
 
@@ -580,7 +354,7 @@ def _regional(accumulation, keep, undecided, shape, whole, options, support, spl
     marks a group of a split hypothesis (``info["split"]``): another lattice
     of similar spacing stands beside its region.
     """
-    region = None if keep.all() else _supported_region(accumulation, keep | undecided, shape)
+    region = None if keep.all() else supported_region(accumulation, keep | undecided, shape)
     if region is None:
         cand = whole
     else:
@@ -591,73 +365,6 @@ def _regional(accumulation, keep, undecided, shape, whole, options, support, spl
 def _better(a, b):
     """Whether generator result `a` beats `b`: detected first, then confidence."""
     return (bool(a.detected), a.confidence) > (bool(b.detected), b.confidence)
-
-
-def _supported_region(accumulation, keep, shape):
-    """Pixels whose nearest reference patch is one of `keep` (and lies within 1.5 reference spacings)."""
-    refs = np.asarray(accumulation.references, dtype=float)
-    tree = cKDTree(refs)
-    stride = float(np.median(tree.query(refs, k=2)[0][:, 1]))  # the references' spacing
-    rr, cc = np.mgrid[0: shape[0], 0: shape[1]]
-    pix = np.c_[rr.ravel(), cc.ravel()].astype(float)
-    d, idx = tree.query(pix)
-    ok = keep[idx] & (d <= 1.5 * stride)
-    return ok.reshape(shape)
-
-
-def _reference_support(sim, basis, rings=2.5, adaptive=False):
-    """Per reference: how much more often its lattice translates repeat it than its half-lattice ones.
-
-    A translate repeats the reference when its similarity is above the
-    midpoint between the reference's median half-lattice similarity and 1
-    (its similarity with itself), a level that follows how much a patch
-    resembles its off-lattice surroundings (patches wider than a cell
-    resemble them more); `adaptive` puts the midpoint below the reference's
-    best lattice translate instead, which follows noise (it lowers every
-    repeat) but also lets a similar neighbouring pattern count, so it only
-    decides whether a lattice covers the whole surface. The support is the
-    fraction of lattice translates that do minus the fraction of
-    half-lattice translates that do. Only translates within `rings`
-    generator lengths count (the reference's neighbourhood): a reference in
-    a patterned region supports its lattice wherever else the sheet is
-    plain, one at a region's border keeps the support of the translates on
-    its side, and one on another pattern meets the lattice's translates only
-    by chance (as often as the half-lattice ones). NaN when fewer than three
-    translates of either kind have a target patch.
-    """
-    K, S, _ = sim.shape
-    c = S // 2
-    radius = min(rings * float(np.hypot(*basis[1])), c - 1.0)
-    ij, P = _lattice_points(basis, radius)
-    half = np.array([[0.5, 0.5], [0.5, 0.0], [0.0, 0.5], [0.5, -0.5]])
-    Q = ((ij[:, None, :] + half[None]).reshape(-1, 2)) @ basis
-    Q = Q[np.hypot(Q[:, 0], Q[:, 1]) <= radius]
-    out = np.full(K, np.nan)
-    if len(P) < 3 or len(Q) < 3:
-        return out
-
-    def at(pts):
-        """3 x 3 windowed maxima of every reference's similarity at the displacements `pts`."""
-        rc = np.rint(c + pts).astype(int)
-        rc = rc[np.all((rc >= 1) & (rc < S - 1), axis=1)]
-        v = np.full((K, len(rc)), -np.inf, dtype=np.float32)
-        for dr in (-1, 0, 1):
-            for dc in (-1, 0, 1):
-                v = np.fmax(v, sim[:, rc[:, 0] + dr, rc[:, 1] + dc])
-        v = v.astype(float)
-        return np.where(np.isfinite(v), v, np.nan)
-
-    on, off = at(P), at(Q)
-    n_on = np.isfinite(on).sum(axis=1)
-    n_off = np.isfinite(off).sum(axis=1)
-    ok = (n_on >= 3) & (n_off >= 3)
-    if ok.any():
-        top = np.nanmax(on[ok], axis=1) if adaptive else 1.0
-        level = 0.5 * (np.nanmedian(off[ok], axis=1) + top)[:, None]
-        hit_on = np.sum(on[ok] >= level, axis=1) / n_on[ok]
-        hit_off = np.sum(off[ok] >= level, axis=1) / n_off[ok]
-        out[ok] = hit_on - hit_off
-    return out
 
 
 def _search(accumulation, *, n_candidates, min_length, min_peaks, min_prominence, min_confidence):
@@ -771,7 +478,7 @@ def _fit_to_accumulation(B, valid, basis, min_prominence):
     Zs = np.where(valid, B, np.min(B[valid]) - 1.0)
     n_fit, rms, z_med, found = 0, np.nan, 0.0, 0.0
     for _ in range(2):
-        ij, P = _lattice_points(basis, radius)
+        ij, P = lattice_points(basis, radius)
         if len(P) == 0:
             break
         win = 1  # 3x3: the basis from the autocorrelation peaks is sub-pixel accurate
@@ -792,7 +499,7 @@ def _fit_to_accumulation(B, valid, basis, min_prominence):
             rq, is_max = _locate(Z, rc[k], win)
             if not is_max:
                 continue
-            rs, qs = _subpixel(Zs, *rq)
+            rs, qs = subpixel_peak(Zs, *rq)
             obs.append([rs - c, qs - c])
             idx.append(ij[k])
             zs.append(zval[k])

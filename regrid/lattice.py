@@ -166,3 +166,17 @@ def nearest_node_mask(points, node_uv, keep, generators, origin, *, bounds=None)
     owner = np.r_[np.asarray(keep, bool), np.zeros(len(ideal), bool)]
     _, idx = cKDTree(sites).query(points)
     return owner[idx]
+
+
+def lattice_points(basis, radius, *, exclude_zero=True):
+    """Lattice points ``ij @ basis`` within `radius` of the origin: ``(ij, points)`` (origin excluded by default)."""
+    t1, t2 = basis
+    det = abs(t1[0] * t2[1] - t1[1] * t2[0])
+    k = int(np.ceil(radius * max(np.hypot(*t1), np.hypot(*t2)) / det)) + 1
+    i, j = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1), indexing="ij")
+    ij = np.c_[i.ravel(), j.ravel()]
+    P = ij @ basis
+    keep = np.hypot(P[:, 0], P[:, 1]) <= radius
+    if exclude_zero:
+        keep &= np.any(ij != 0, axis=1)
+    return ij[keep], P[keep]

@@ -13,7 +13,7 @@ ROOT = pathlib.Path(regrid.__file__).parent
 # Pipeline order; a stage may import only modules to its left.
 STAGES = [
     "errors", "_checks", "_progress", "result", "mesh", "synthetic", "geodesics", "lmds",
-    "descriptor", "descriptor_image", "accumulation", "autocorrelation", "phase",
+    "descriptor", "descriptor_image", "accumulation", "repeats", "autocorrelation", "phase",
     "refinement", "validation", "labels", "pipeline", "figures",
 ]
 

@@ -269,7 +269,7 @@ def _two_lattice_image(rng, size=(150, 240)):
 def test_neighbouring_lattices_of_similar_spacing_are_told_apart(seed):
     # two lattices 6-12 % apart in spacing (and up to 4 degrees in orientation) side by side:
     # the generators are one of them, not a blend, and its supporters lie on its side
-    from regrid.autocorrelation import _split_supporters
+    from regrid.repeats import split_supporters
 
     rng = np.random.default_rng(SEED + seed)
     img, A, B = _two_lattice_image(rng)
@@ -292,7 +292,7 @@ def test_neighbouring_lattices_of_similar_spacing_are_told_apart(seed):
     # two sides' supporters
     Ar, Br = reduce_basis(A), reduce_basis(B)
     blend = 0.5 * (Ar + np.rint(Ar @ np.linalg.inv(Br)) @ Br) / acc.pixel_size
-    groups = _split_supporters(acc.similarity, blend, np.ones(len(acc.references), bool))
+    groups = split_supporters(acc.similarity, blend, np.ones(len(acc.references), bool))
     assert len(groups) >= 2
     left = cols < 0.5 * img.values.shape[1]
     purity = [max(np.mean(left[m]), np.mean(~left[m])) for m, _ in groups[:2]]
