@@ -24,6 +24,7 @@ import numpy as np
 
 from regrid import detect_regularity, synthetic
 from regrid.evaluation import score_detection
+from regrid.validation import MIN_DEGREE
 
 #: Extra negative shapes: name -> (named shape, overrides).
 EXTRA = {"plain_noise": ("plain", {"noise": 0.7})}
@@ -100,7 +101,7 @@ def main():
                   f"all: {' '.join(f'{x:.2f}' for x in v)}")
     if degrees:
         d = np.sort(np.asarray(degrees)[np.isfinite(degrees)])
-        print(f"\nvalidated lattice neighbours per node, positives' grids (rule: >= 1.5): n={len(d)} "
+        print(f"\nvalidated lattice neighbours per node, positives' grids (rule: >= {MIN_DEGREE}): n={len(d)} "
               f"min {d[0]:.2f}  median {np.median(d):.2f}  max {d[-1]:.2f}")
     if rejections:
         print("negatives past the confidence threshold, rejected by validation:")

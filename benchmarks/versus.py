@@ -7,7 +7,9 @@ Usage:
 Two tables. In process: each (checkout, shape) pair runs in its own process
 with that checkout's ``regrid`` first on ``sys.path``; after a warm-up
 detection (numba cache loads), ``detect_regularity`` is timed `--repeats`
-times and the median is printed, with the grids found. As users run it:
+times and the median is printed, with the grids found, and the median of its
+grid search (the stages from the accumulation image to the labels, from the
+result's timings). As users run it:
 ``regrid detect SHAPE.ply -o OUT.ply`` as a fresh process per call (each
 checkout's own CLI, on the same PLY written once), wall time, median of
 `--repeats` after one untimed run. The runs of the two checkouts alternate,
@@ -28,15 +30,18 @@ sys.path.insert(0, sys.argv[1])
 import numpy as np
 from regrid import detect_regularity, synthetic
 name, n, repeats = sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+# the stages after the descriptor image: the grid search, from accumulation to labels
+SEARCH = ("accumulation", "generators", "phase", "refinement", "validation", "labels")
 warm = synthetic.make(name, n_vertices=4000)
 detect_regularity(warm.V, warm.F, n_landmarks=100)
 shape = synthetic.make(name, n_vertices=n)
-times = []
+times, searches = [], []
 for _ in range(repeats):
     t0 = time.perf_counter()
     r = detect_regularity(shape.V, shape.F, n_landmarks=500)
     times.append(time.perf_counter() - t0)
-print(json.dumps({"times": times, "grids": len(r.grids) if r.detected else 0,
+    searches.append(sum(v for k, v in r.timings.items() if k in SEARCH))
+print(json.dumps({"times": times, "search": searches, "grids": len(r.grids) if r.detected else 0,
                   "elements": int(sum(e.validated.sum() for e in r.elements)) if r.detected else 0,
                   "labels": int(np.unique(r.labels).size)}))
 """
@@ -81,6 +86,10 @@ def _run(root, name, n, repeats):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def _median(values):
+    return sorted(values)[len(values) // 2]
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("other", help="root of the other checkout (holds its regrid/ package)")
@@ -89,14 +98,16 @@ def main():
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    print(f"{'shape':<12}{'this s':>9}{'other s':>9}{'ratio':>8}  grids/elements this | other")
+    print("In process: detect_regularity total, and its grid search (accumulation to labels)")
+    print(f"{'shape':<12}{'this s':>9}{'other s':>9}{'ratio':>8}{'search':>9}{'other':>9}{'ratio':>8}"
+          "  grids/elements this | other")
     for name in args.shapes.split(","):
         a = _run(here, name, args.n_vertices, args.repeats)
         b = _run(os.path.abspath(args.other), name, args.n_vertices, args.repeats)
-        ta = sorted(a["times"])[len(a["times"]) // 2]
-        tb = sorted(b["times"])[len(b["times"]) // 2]
-        print(f"{name:<12}{ta:>9.2f}{tb:>9.2f}{ta / tb:>8.2f}  {a['grids']}/{a['elements']} | "
-              f"{b['grids']}/{b['elements']}", flush=True)
+        ta, tb = _median(a["times"]), _median(b["times"])
+        sa, sb = _median(a["search"]), _median(b["search"])
+        print(f"{name:<12}{ta:>9.2f}{tb:>9.2f}{ta / tb:>8.2f}{sa:>9.2f}{sb:>9.2f}{sa / sb:>8.2f}  "
+              f"{a['grids']}/{a['elements']} | {b['grids']}/{b['elements']}", flush=True)
     print(f"\n`regrid detect` as a process (wall, median of {args.repeats})")
     print(f"{'shape':<12}{'this s':>9}{'other s':>9}{'ratio':>8}")
     with tempfile.TemporaryDirectory() as tmp:

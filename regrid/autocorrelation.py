@@ -18,7 +18,7 @@ from scipy import ndimage
 from ._checks import check_float, check_int, _fail
 from ._progress import as_progress
 from .accumulation import accumulate_references
-from .lattice import lattice_points, reduce_basis, same_lattice
+from .lattice import lattice_points, reduce_basis, same_lattice, sublattice
 from .repeats import (MIN_SUPPORTERS, SUPPORT_CONTRAST, reference_bases, reference_support, split_supporters,
                       subpixel_peak, supported_region)
 from .result import Accumulation, GridGenerators
@@ -195,8 +195,9 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
         image, None for the whole surface), ``full_support`` (the lattice
         covers the surface), ``split`` (the supporters were one of the
         groups of a hypothesis that stood for two neighbouring lattices) and
-        ``crowded`` (``split``, or a different lattice was also detected in
-        this search: another pattern stands beside this one).
+        ``crowded`` (``split``, or a different lattice, not a sub- or
+        superlattice of this one, was also detected in this search: another
+        pattern stands beside this one).
 
     Raises
     ------
@@ -313,16 +314,24 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
                 if _better(cand, best):
                     best = cand
     if best.detected and "supporters" in best.info:
-        best = _check_split(accumulation, best, shape, options)
-        # another lattice found beside it in this search: its neighbourhood is crowded
-        crowded = best.info["split"] or any(not same_lattice(v, best.vectors) for v in lattices)
+        best, more = _check_split(accumulation, best, shape, options)
+        # another lattice (not a sub- or superlattice of this one) found beside
+        # it in this search: its neighbourhood is crowded
+        crowded = any(not _nested(v, best.vectors) for v in lattices + more)
         best = replace(best, info=dict(best.info, crowded=crowded))
     progress(1.0, "generators done")
     return best
 
 
+def _nested(a, b):
+    """Whether the lattices of bases `a` and `b` are the same, or one contains the other."""
+    return same_lattice(a, b) or sublattice(a, b) or sublattice(b, a)
+
+
 def _check_split(accumulation, best, shape, options):
     """`best`, or the best lattice of its supporters' groups when they hold two different lattices.
+
+    Returns the chosen result and the generators every group detected.
 
     A confident lattice's supporters may still stand for two neighbouring
     lattices of similar spacing (each supports the other within a few
@@ -335,14 +344,15 @@ def _check_split(accumulation, best, shape, options):
     keep = best.info["supporters"]
     groups = split_supporters(accumulation.similarity, best.info["vectors_px"], keep)
     if not groups:
-        return best
+        return best, []
     undecided = ~np.isfinite(support) & ~keep
     cands = [_regional(accumulation, sub, undecided, shape, best, options, support, split=True)
              for sub, _ in groups]
     cands = [c for c in cands if c.detected]
+    found = [c.vectors for c in cands]
     if not any(not same_lattice(c.vectors, best.vectors) for c in cands):
-        return best  # one lattice (its groups differ by distortion only)
-    return max(cands, key=lambda c: c.confidence)
+        return best, found  # one lattice (its groups differ by distortion only)
+    return max(cands, key=lambda c: c.confidence), found
 
 
 def _regional(accumulation, keep, undecided, shape, whole, options, support, split=False):

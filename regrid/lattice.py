@@ -180,3 +180,24 @@ def lattice_points(basis, radius, *, exclude_zero=True):
     if exclude_zero:
         keep &= np.any(ij != 0, axis=1)
     return ij[keep], P[keep]
+
+
+def sublattice(a, b, *, tol=0.03):
+    """Whether the lattice of basis `a` lies in the lattice of basis `b` (or is it).
+
+    ``a = M b`` with an integer matrix `M` (``|det M| >= 1``), the rows of
+    `a` matching ``M b`` within `tol` of their length: every node of `a`'s
+    lattice is a node of `b`'s, as for a sparser reading (``2 t1``,
+    ``5 t2``, ...) of the same pattern.
+
+    Examples
+    --------
+    >>> sublattice([[20, 0], [0, 10]], [[10, 0], [0, 10]])
+    True
+    >>> sublattice([[10, 0], [0, 10]], [[20, 0], [0, 10]])
+    False
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    M = np.rint(a @ np.linalg.inv(b))
+    return bool(abs(round(float(np.linalg.det(M)))) >= 1
+                and np.all(np.linalg.norm(a - M @ b, axis=1) <= tol * np.linalg.norm(a, axis=1)))

@@ -20,7 +20,7 @@ from .descriptor import compute_descriptor
 from .descriptor_image import choose_pixel_size, rasterize_descriptor
 from .labels import grid_per_vertex as _grid_per_vertex
 from .labels import labels_per_vertex, node_positions
-from .lattice import nearest_node_mask, phase_offset, reduce_basis, same_lattice
+from .lattice import nearest_node_mask, phase_offset, reduce_basis, same_lattice, sublattice
 from .lmds import flatten
 from .phase import select_phase
 from .refinement import refine_grid
@@ -600,9 +600,12 @@ def _merge_into(found, grid, elements, support):
 
     One lattice split by a gap is one grid: same generators (within 3 % and
     2 degrees) and an origin offset within a quarter cell of a lattice vector.
+    A new grid whose lattice lies in an earlier one's (a sparser reading of
+    the same pattern, e.g. its remnant at a region's border read with a
+    generator five cells long) merges into it the same way.
     """
     for g, (old, old_el, old_support) in enumerate(found):
-        if not same_lattice(old.generators, grid.generators):
+        if not (same_lattice(old.generators, grid.generators) or sublattice(grid.generators, old.generators)):
             continue
         f = phase_offset(old.generators, old.origin, grid.origin)
         if np.max(np.abs(f)) > 0.25:

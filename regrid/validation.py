@@ -26,18 +26,19 @@ from .phase import (
 )
 from .result import Elements
 
-__all__ = ["validate_elements"]
+__all__ = ["validate_elements", "MIN_DEGREE"]
 
 # Relative noise floor of the tolerance and minimum relief of the consensus
 # element, as fractions of the strongest element signal (99th percentile).
 _FLOOR = 0.1
 _MIN_RELIEF = 0.2
-# Least mean number of validated lattice neighbours of a validated node: the
-# middle of the measured gap between irregular bonds (courses with elements at
-# random positions along them; chance clusters reach 1.33-1.47, 30K-vertex
-# bond_family seeds 0-19) and lattices (2.0 and more: a 2 x 2 block has 2,
-# holes removing 30-45 % of a sheet 2.08; families seeds 0-3 at 30K).
-_MIN_DEGREE = 1.75
+#: Least mean number of validated lattice neighbours of a validated node, in
+#: the measured gap between chance clusters (irregular bonds and noise:
+#: 1.50-1.69 on the draws that came closest, bond_family seeds 0-19 at 30K
+#: vertices and plain + noise at 50K; one bond draw reaches 1.85, see the
+#: README's limitations) and lattices (2.0 and more: a 2 x 2 block has 2; the
+#: 41 grids of benchmarks/accuracy.py at 50K 2.08-3.81).
+MIN_DEGREE = 1.75
 # A consensus offset is support when it differs from the background by this
 # many standard errors of the median over the nodes.
 _SIGNIFICANCE = 4.0
@@ -162,7 +163,7 @@ def validate_elements(
     need = max(min_nodes, int(np.ceil(min_fraction * n)))
     rule = (f"detected iff the consensus element has support, at least max(min_nodes={min_nodes}, "
             f"ceil(min_fraction={min_fraction:g} * n_nodes)) = {need} nodes validate, and they have on "
-            f"average at least {_MIN_DEGREE} validated lattice neighbours")
+            f"average at least {MIN_DEGREE} validated lattice neighbours")
     px = float(image_2x.pixel_size)
     short, _ = _spacing(G)
     half = int(np.ceil(0.5 * (np.linalg.norm(G[0]) + np.linalg.norm(G[1])) / px)) + 1
@@ -261,12 +262,12 @@ def validate_elements(
             "support": support, "tolerance_map": np.where(cell, tol, np.nan), "rule": rule,
             "n_required": need}
     template = np.where(defined, T, np.nan)
-    if n_passed < need or degree < _MIN_DEGREE:
+    if n_passed < need or degree < MIN_DEGREE:
         if n_passed < need:
             info["reason"] = f"only {n_passed} of {n} nodes validated; {need} needed"
         else:
             info["reason"] = (f"the validated nodes are scattered: they have {degree:.2f} validated "
-                              f"lattice neighbours on average; {_MIN_DEGREE} needed")
+                              f"lattice neighbours on average; {MIN_DEGREE} needed")
         return Elements(label_image=np.zeros(shape, np.int32), validated=np.zeros(n, bool),
                         node_label=np.zeros(n, np.int32), score=score, template=template,
                         info=info, detected=False, reason=info["reason"])

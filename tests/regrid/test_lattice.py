@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from regrid.lattice import lattice_errors, nearest_node_mask, phase_offset, reduce_basis, same_lattice
+from regrid.lattice import lattice_errors, nearest_node_mask, phase_offset, reduce_basis, same_lattice, sublattice
 
 
 def _random_basis(rng):
@@ -73,3 +73,20 @@ def test_nearest_node_mask_owns_the_cells_of_kept_nodes():
     far = nearest_node_mask(np.array([[-9.0, 0.0]]), uv, np.ones(len(uv), bool), G, (0.0, 0.0),
                             bounds=(np.array([-20.0, -20.0]), np.array([40.0, 40.0])))
     assert not far[0]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_sublattice_holds_for_sparser_readings_only(seed):
+    rng = np.random.default_rng(seed)
+    t = rng.uniform(0, np.pi)
+    R = np.array([[np.cos(t), np.sin(t)], [-np.sin(t), np.cos(t)]])
+    B = rng.uniform(8, 14) * np.array([[1.0, 0.0], [rng.uniform(-0.4, 0.4), rng.uniform(0.9, 1.2)]]) @ R
+    for M in ([[2, 0], [0, 1]], [[1, 0], [1, 5]], [[1, 1], [0, 3]], [[0, 1], [1, 0]]):
+        A = np.asarray(M, float) @ B
+        assert sublattice(A, B)  # every node of A's lattice is one of B's
+        assert sublattice(B, A) == (abs(round(np.linalg.det(M))) == 1)
+    # a neighbouring lattice 6-12 % apart, or turned by 5 degrees, is not in it
+    assert not sublattice(B * (1 + rng.uniform(0.06, 0.12)), B)
+    c, s = np.cos(np.radians(5)), np.sin(np.radians(5))
+    assert not sublattice(B @ np.array([[c, s], [-s, c]]), B)
+    assert not sublattice(2 * B @ np.array([[c, s], [-s, c]]), B)
