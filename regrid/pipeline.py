@@ -193,8 +193,11 @@ def detect_regularity(
     n_failed = 0
     while len(found) < max_grids:
         frac = len(found) / max_grids
-        excluded = taken | skipped
-        region = _resample_mask(excluded, image_2x, image) if excluded.any() else None
+        taken_1x = _resample_mask(taken, image_2x, image) if taken.any() else None
+        if skipped.any():
+            region = _resample_mask(taken | skipped, image_2x, image)
+        else:
+            region = taken_1x
         if region is not None and not np.any(image.domain & ~region):
             break
         left = None if region is None else image.domain & ~region
@@ -219,7 +222,6 @@ def detect_regularity(
         # neighbour of similar spacing would pass validation node by node
         outside = _beyond(generators, image) if generators.info.get("crowded") else None
         outside_2x = None if outside is None else _resample_mask(outside, image, image_2x)
-        taken_1x = _resample_mask(taken, image_2x, image) if taken.any() else None
         work_1x = _masked(image, _union(taken_1x, outside))
         work_2x = _masked(image_2x, _union(taken if taken.any() else None, outside_2x))
         grid, elements = _grid_from(work_1x, work_2x, generators, clock)
