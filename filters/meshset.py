@@ -20,7 +20,6 @@ __all__ = [
     "current_arrays",
     "mesh_diagonal",
     "get_vertex_attribute",
-    "has_vertex_attribute",
     "set_vertex_attribute",
     "set_vertex_attributes",
     "set_vertex_labels",
@@ -72,16 +71,6 @@ def mesh_diagonal(ms):
     """Bounding-box diagonal of the current mesh (what Percentage params refer to)."""
     _layer_name(ms)
     return float(ms.current_mesh().bounding_box().diagonal())
-
-
-def has_vertex_attribute(ms, name):
-    import pymeshlab
-
-    try:
-        ms.current_mesh().vertex_custom_scalar_attribute_array(name)
-        return True
-    except pymeshlab.PyMeshLabException:
-        return False
 
 
 def get_vertex_attribute(ms, name, default=None):

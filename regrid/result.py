@@ -237,7 +237,7 @@ class RegularityResult:
         return bool(self.detected)
 
 
-def _grid_summary(grid, elements, node_xyz, node_vertex, generators):
+def _grid_summary(grid, elements, node_xyz, node_vertex):
     G = np.asarray(grid.generators, dtype=float)
     lengths = np.linalg.norm(G, axis=1)
     cos = float(np.dot(G[0], G[1]) / max(lengths[0] * lengths[1], 1e-300))
@@ -280,7 +280,7 @@ def summary(result):
         for g, grid in enumerate(result.grids):
             elements = result.elements[g] if g < len(result.elements) else None
             grids.append(
-                _grid_summary(grid, elements, result.node_xyz[g], result.node_vertex[g], result.generators)
+                _grid_summary(grid, elements, result.node_xyz[g], result.node_vertex[g])
             )
     return {
         "detected": bool(result.detected),
