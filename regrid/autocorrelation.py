@@ -305,7 +305,7 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
         if cand.confidence < _CONFIDENT:
             # one hypothesis may stand for two neighbouring lattices of similar
             # spacing: search the groups of supporters that fit different ones
-            for sub, _ in split_supporters(sim, basis, keep):
+            for sub in split_supporters(sim, basis, keep):
                 if any(np.array_equal(sub, t) for t in tried):
                     continue
                 tried.append(sub)
@@ -347,7 +347,7 @@ def _check_split(accumulation, best, shape, options):
         return best, []
     undecided = ~np.isfinite(support) & ~keep
     cands = [_regional(accumulation, sub, undecided, shape, best, options, support, split=True)
-             for sub, _ in groups]
+             for sub in groups]
     cands = [c for c in cands if c.detected]
     found = [c.vectors for c in cands]
     if not any(not same_lattice(c.vectors, best.vectors) for c in cands):

@@ -186,14 +186,14 @@ def _fit_repeats(z, level, ij, pts, win):
 
 
 def split_supporters(sim, basis, keep):
-    """Supporters of `basis` grouped by the lattice they fit: ``[(keep_mask, basis), ...]``.
+    """Supporters of `basis` grouped by the lattice they fit: boolean masks over the references, largest first.
 
     The supporters' own fits (:func:`fit_reference_bases`) are grouped by
     average linkage (generators compared row by row, relative to their
     length), groups being more than `_SPLIT_TOL` apart; supporters whose fit
     fails (fewer than four repeats near the hypothesis' lattice points: a
-    lattice of another orientation, or a border) form one more group, with
-    `basis` as its basis. Empty unless at least two groups of
+    lattice of another orientation, or a border) form one more group. Empty
+    unless at least two groups of
     `MIN_SUPPORTERS` references result: one hypothesis then may stand for
     two neighbouring lattices of similar spacing, and each group is searched
     on its own.
@@ -205,13 +205,7 @@ def split_supporters(sim, basis, keep):
         return []
     fits = fit_reference_bases(sim, basis, rows)
     ok = np.isfinite(fits).all(axis=(1, 2))
-    out = []
-
-    def group(members, b):
-        mask = np.zeros(len(keep), dtype=bool)
-        mask[members] = True
-        out.append((mask, b))
-
+    groups = []
     if ok.sum() >= 2:
         scale = np.linalg.norm(basis, axis=1)
         f = fits[ok]
@@ -219,15 +213,17 @@ def split_supporters(sim, basis, keep):
         diff = (np.linalg.norm(f[:, None] - f[None], axis=3) / scale).max(axis=2)
         labels = fcluster(linkage(diff[np.triu_indices(len(f), 1)], method="average"), _SPLIT_TOL,
                           criterion="distance")
-        for g in np.unique(labels):
-            if np.sum(labels == g) >= MIN_SUPPORTERS:
-                group(rows[ok][labels == g], np.median(f[labels == g], axis=0))
+        groups = [rows[ok][labels == g] for g in np.unique(labels) if np.sum(labels == g) >= MIN_SUPPORTERS]
     if np.sum(~ok) >= MIN_SUPPORTERS:
-        group(rows[~ok], np.asarray(basis, dtype=float))
-    if len(out) < 2:
+        groups.append(rows[~ok])
+    if len(groups) < 2:
         return []
-    out.sort(key=lambda t: -t[0].sum())
-    return out
+    masks = []
+    for members in sorted(groups, key=len, reverse=True):
+        mask = np.zeros(len(keep), dtype=bool)
+        mask[members] = True
+        masks.append(mask)
+    return masks
 
 
 def _align(basis, reference):

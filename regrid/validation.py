@@ -32,12 +32,12 @@ __all__ = ["validate_elements", "MIN_DEGREE"]
 # element, as fractions of the strongest element signal (99th percentile).
 _FLOOR = 0.1
 _MIN_RELIEF = 0.2
-#: Least mean number of validated lattice neighbours of a validated node, in
-#: the measured gap between chance clusters (irregular bonds and noise:
-#: 1.50-1.69 on the draws that came closest, bond_family seeds 0-19 at 30K
-#: vertices and plain + noise at 50K; one bond draw reaches 1.85, see the
-#: README's limitations) and lattices (2.0 and more: a 2 x 2 block has 2; the
-#: 41 grids of benchmarks/accuracy.py at 50K 2.08-3.81).
+#: Least mean number of validated lattice neighbours of a validated node,
+#: between chance clusters that fail it (irregular bonds and noise: up to
+#: 1.50-1.69, bond_family seeds 0-19 at 30K vertices and plain + noise at
+#: 50K; some bond draws still pass it, see the README's limitations) and
+#: lattices (2.0 and more: a 2 x 2 block has 2; the 41 grids of
+#: benchmarks/accuracy.py at 50K 2.08-3.81).
 MIN_DEGREE = 1.75
 # A consensus offset is support when it differs from the background by this
 # many standard errors of the median over the nodes.

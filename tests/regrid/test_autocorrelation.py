@@ -295,6 +295,6 @@ def test_neighbouring_lattices_of_similar_spacing_are_told_apart(seed):
     groups = split_supporters(acc.similarity, blend, np.ones(len(acc.references), bool))
     assert len(groups) >= 2
     left = cols < 0.5 * img.values.shape[1]
-    purity = [max(np.mean(left[m]), np.mean(~left[m])) for m, _ in groups[:2]]
+    purity = [max(np.mean(left[m]), np.mean(~left[m])) for m in groups[:2]]
     assert min(purity) >= 0.9, purity
-    assert {bool(np.mean(left[m]) > 0.5) for m, _ in groups[:2]} == {True, False}
+    assert {bool(np.mean(left[m]) > 0.5) for m in groups[:2]} == {True, False}
