@@ -11,9 +11,12 @@ Negative shapes (no lattice: random bumps, a plain sheet, pure normal noise of
 0.7 x the elevation on it, and the irregular bonds of ``bond_family``) print
 the number of grids and nodes found, which must be 0, and the reason given.
 The last tables give the decision statistics of positives and negatives side
-by side: the generator confidence (threshold 0.3) and, for negatives that
-pass it, the validation's rule (validated nodes need 1.5 validated lattice
-neighbours on average; positives' grids show their mean). Every accuracy
+by side: the generator confidence (threshold 0.3), the validation's rule
+(validated nodes need 1.75 validated lattice neighbours on average;
+positives' grids show their mean), the lattice share of every grid that
+validated (the share of its element's matches around it that lie on its
+lattice; rule >= 0.875), and for negatives past the confidence threshold
+the reason they were rejected. Every accuracy
 number in the README comes from this script.
 """
 
@@ -24,7 +27,7 @@ import numpy as np
 
 from regrid import detect_regularity, synthetic
 from regrid.evaluation import score_detection
-from regrid.validation import MIN_DEGREE
+from regrid.validation import MIN_DEGREE, MIN_LATTICE_SHARE
 
 #: Extra negative shapes: name -> (named shape, overrides).
 EXTRA = {"plain_noise": ("plain", {"noise": 0.7})}
@@ -53,6 +56,7 @@ def main():
     print("-" * len(header))
     decisions = {"positive": [], "negative": []}
     degrees, rejections = [], []
+    shares = {"positive": [], "negative": []}  # lattice share of validated grids (kept or rejected)
     worst = {}
     for name, family in jobs:
         for seed in seeds:
@@ -64,6 +68,8 @@ def main():
             result, seconds = _run(shape, args.n_landmarks)
             score = score_detection(shape, result)
             conf = float(result.generators.confidence) if result.generators is not None else 0.0
+            kind = "positive" if shape.lattices else "negative"
+            shares[kind].extend(float(e.info["lattice_share"]) for e in result.elements + result.rejected)
             if not shape.lattices:
                 decisions["negative"].append(conf)
                 if conf >= 0.3:
@@ -103,8 +109,13 @@ def main():
         d = np.sort(np.asarray(degrees)[np.isfinite(degrees)])
         print(f"\nvalidated lattice neighbours per node, positives' grids (rule: >= {MIN_DEGREE}): n={len(d)} "
               f"min {d[0]:.2f}  median {np.median(d):.2f}  max {d[-1]:.2f}")
+    print(f"\nlattice share of the grids that validated (rule: >= {MIN_LATTICE_SHARE})")
+    for kind, values in shares.items():
+        if values:
+            v = np.sort(values)
+            print(f"  {kind:<9} n={len(v):<3} min {v[0]:.2f}  median {np.median(v):.2f}  max {v[-1]:.2f}")
     if rejections:
-        print("negatives past the confidence threshold, rejected by validation:")
+        print("negatives past the confidence threshold, rejected by validation or the lattice share:")
         for line in rejections:
             print("  " + line)
 

@@ -25,7 +25,7 @@ from .lmds import flatten
 from .phase import select_phase
 from .refinement import refine_grid
 from .result import Flattening, RegularityResult
-from .validation import masked_correlation, validate_elements
+from .validation import MIN_LATTICE_SHARE, element_matches, masked_correlation, validate_elements
 
 __all__ = ["detect_regularity", "MIN_ELEMENTS", "MAX_GRIDS"]
 
@@ -263,6 +263,9 @@ def detect_regularity(
     found = _arbitrate(found, image_2x)
     found = _arbitrate_by_element(found, image_2x)
     found = _arbitrate_by_lattice(found)
+    found, rejected = _explained(found, image_2x)
+    if rejected and not found:
+        reason = rejected[0].reason
     if not found:
         progress(1.0, "no grid")
         zeros = np.zeros(len(V), dtype=np.int32)
@@ -270,7 +273,7 @@ def detect_regularity(
             detected=False, reason=reason, flattening=flattening, descriptor=descriptor,
             image=image_2x, accumulation=accumulation, generators=generators,
             grids=(), labels=zeros, grid_per_vertex=np.full(len(V), -1, dtype=np.int32),
-            timings=clock.total(), parameters=parameters,
+            rejected=tuple(rejected), timings=clock.total(), parameters=parameters,
         )
 
     grids, all_elements, per_grid, node_xyz, node_vertex = [], [], [], [], []
@@ -292,7 +295,7 @@ def detect_regularity(
         detected=True, reason="", flattening=flattening, descriptor=descriptor, image=image_2x,
         accumulation=accumulation, generators=generators, grids=tuple(grids), labels=labels,
         grid_per_vertex=grids_of_vertex, elements=tuple(all_elements), node_xyz=tuple(node_xyz),
-        node_vertex=tuple(node_vertex), timings=clock.total(), parameters=parameters,
+        node_vertex=tuple(node_vertex), rejected=tuple(rejected), timings=clock.total(), parameters=parameters,
     )
 
 
@@ -435,6 +438,45 @@ def _arbitrate_by_lattice(found):
         if int(np.count_nonzero(elements.validated)) >= 2:
             out.append((_fit_validated(grid, elements), elements, support))
     return out
+
+
+def _explained(found, image):
+    """Keep the grids whose lattice explains the elements around them; (kept, rejected Elements).
+
+    Validation judges each node on its own cell; a cluster of elements that
+    lines up by chance within an irregular pattern (the courses of a random
+    bond) passes it. Such a cluster has the pattern's other elements next to
+    it, off its lattice, while a lattice has its element at its lattice
+    points only: a grid stays when at least :data:`MIN_LATTICE_SHARE` of its
+    element's matches within a cell of its nodes lie on its lattice
+    (:func:`regrid.validation.element_matches`; matches on another grid's
+    elements do not count). Each element's ``info["lattice_share"]`` records
+    the share; a rejected grid's ``reason`` says it. Rejecting a grid frees
+    its elements, so the others are judged again until none is rejected.
+    """
+    shares = {}
+    rejected = []
+    while True:
+        drop = None
+        for g, (grid, elements, _) in enumerate(found):
+            others = [e.label_image > 0 for h, (_, e, _) in enumerate(found) if h != g]
+            exclude = np.any(others, axis=0) if others else None
+            _, on = element_matches(image, grid, elements, exclude=exclude)
+            shares[g] = float(np.mean(on)) if len(on) else 1.0
+            if shares[g] < MIN_LATTICE_SHARE and (drop is None or shares[g] < shares[drop]):
+                drop = g
+        if drop is None:
+            break
+        grid, elements, _ = found.pop(drop)
+        n = int(np.count_nonzero(elements.validated))
+        why = (f"the {n} validated elements line up by chance: only {shares[drop]:.0%} of the places "
+               f"around them that look like their element lie on their lattice ({MIN_LATTICE_SHARE:.1%} needed)")
+        rejected.append(replace(elements, detected=False, reason=why,
+                                info={**elements.info, "lattice_share": shares[drop]}))
+        shares = {}
+    kept = [(grid, replace(elements, info={**elements.info, "lattice_share": shares[g]}), support)
+            for g, (grid, elements, support) in enumerate(found)]
+    return kept, rejected
 
 
 def _drop_nodes(elements, drop):

@@ -215,6 +215,10 @@ class RegularityResult:
     elements : per grid, the :class:`Elements` it validated.
     node_xyz, node_vertex : per grid, (k, 3) float64 node positions mapped
         back to the surface and (k,) int64 nearest vertex.
+    rejected : the :class:`Elements` of grids that validated but whose
+        lattice does not explain the elements around them (chance
+        alignments in an irregular pattern), with their ``reason`` and
+        ``info["lattice_share"]``; kept for diagnostics.
     """
 
     detected: bool
@@ -230,6 +234,7 @@ class RegularityResult:
     elements: tuple = ()
     node_xyz: tuple = ()
     node_vertex: tuple = ()
+    rejected: tuple = ()
     timings: dict = field(default_factory=dict)
     parameters: dict = field(default_factory=dict)
 
@@ -263,6 +268,7 @@ def _grid_summary(grid, elements, node_xyz, node_vertex):
         "origin": [float(x) for x in grid.origin],
         "nodes": nodes,
         "elements": len(nodes),
+        "lattice_share": float(elements.info.get("lattice_share", float("nan"))) if elements is not None else None,
     }
 
 
@@ -271,7 +277,8 @@ def summary(result):
 
     Keys: ``detected``, ``reason``, ``grids`` (generators, generator_lengths,
     angle_deg, confidence, origin, nodes [ij, uv, xyz, vertex, score, label],
-    elements), ``timings`` (seconds per stage and ``total``), ``parameters``.
+    elements, lattice_share: the share of the element's matches around the
+    grid that lie on its lattice), ``timings`` (seconds per stage and ``total``), ``parameters``.
     Only validated nodes are listed; an empty ``grids`` list means no
     regular structure was found.
     """

@@ -10,7 +10,7 @@ covers enough of the consensus element and resembles it.
 
 
 import numpy as np
-from scipy import ndimage
+from scipy import fft, ndimage
 from scipy.spatial import cKDTree
 
 from ._checks import check_float, check_int
@@ -26,7 +26,7 @@ from .phase import (
 )
 from .result import Elements
 
-__all__ = ["validate_elements", "MIN_DEGREE"]
+__all__ = ["validate_elements", "element_matches", "MIN_DEGREE", "MIN_LATTICE_SHARE"]
 
 # Relative noise floor of the tolerance and minimum relief of the consensus
 # element, as fractions of the strongest element signal (99th percentile).
@@ -39,6 +39,13 @@ _MIN_RELIEF = 0.2
 #: lattices (2.0 and more: a 2 x 2 block has 2; the 41 grids of
 #: benchmarks/accuracy.py at 50K 2.08-3.81).
 MIN_DEGREE = 1.75
+#: Least share of the grid's element matches around its nodes that sit on
+#: its lattice (see :func:`element_matches`). A lattice explains the elements
+#: around it: 0.96-1.0 on every grid of benchmarks/accuracy.py (50K vertices,
+#: named shapes and families, seeds 0-2), against 0.74-0.79 on the chance
+#: clusters that irregular bonds (bond_family seeds 9, 11 and 12) pass
+#: validation with; the threshold lies between the two.
+MIN_LATTICE_SHARE = 0.875
 # A consensus offset is support when it differs from the background by this
 # many standard errors of the median over the nodes.
 _SIGNIFICANCE = 4.0
@@ -281,6 +288,92 @@ def validate_elements(
     progress(1.0, "validation done")
     return Elements(label_image=label_image, validated=validated, node_label=node_label, score=score,
                     template=template, info=info, detected=True, reason="")
+
+
+def element_matches(image_2x, grid, elements, *, exclude=None):
+    """Where the grid's consensus element recurs within one cell of its validated nodes.
+
+    The normalised correlation of the element signal with the consensus
+    element (:attr:`Elements.template`, over its lattice cell) is computed at
+    every pixel; its local maxima (at least 0.4 of the shortest generator
+    apart) within the longest generator of a validated node that reach the
+    midpoint between the validation's score threshold and the 10th
+    percentile of the validated nodes' scores are the *matches*: places that
+    look like the element as much as a typical element does, not merely
+    more than noise. A match is on the lattice when it lies within 0.25 of
+    the shortest generator of a lattice point.
+
+    On a lattice the element recurs at the lattice points only, so nearly
+    every match is on it; a cluster of elements that happens to line up
+    within an irregular pattern has the pattern's other elements around it,
+    off the lattice.
+
+    Parameters
+    ----------
+    image_2x : DescriptorImage
+        The image `elements` were validated on.
+    grid : Grid
+        The validated grid.
+    elements : Elements
+        Its elements (``detected``).
+    exclude : (H, W) bool ndarray, default=None
+        Pixels whose matches do not count (another grid's elements).
+
+    Returns
+    -------
+    uv : (m, 2) float64
+        The matches' positions.
+    on_lattice : (m,) bool
+        Whether each lies on the grid's lattice.
+    """
+    G = np.asarray(grid.generators, dtype=float)
+    short, _ = _spacing(G)
+    long = float(np.linalg.norm(G, axis=1).max())
+    T = np.asarray(elements.template, dtype=float)
+    nodes = np.asarray(grid.uv, dtype=float)[elements.validated]
+    if len(nodes) == 0 or not np.any(np.isfinite(T)):
+        return np.zeros((0, 2)), np.zeros(0, bool)
+    z = _element_signal(image_2x, short, G)
+    C = _template_correlation(z, T)
+    px = float(image_2x.pixel_size)
+    scores = np.asarray(elements.score, dtype=float)[elements.validated]
+    level = 0.5 * (float(elements.info.get("score_threshold", 0.0)) + float(np.quantile(scores, 0.1)))
+    r = max(1, int(0.4 * short / px))
+    o = np.arange(-r, r + 1)
+    disc = np.hypot(*np.meshgrid(o, o, indexing="ij")) <= r
+    peak = (C >= level) & (C == ndimage.maximum_filter(C, footprint=disc, mode="constant", cval=-np.inf))
+    peak &= np.asarray(image_2x.domain, bool)
+    if exclude is not None:
+        peak &= ~np.asarray(exclude, bool)
+    rc = np.argwhere(peak)
+    uv = image_2x.pixel_to_uv(rc.astype(float))
+    near = cKDTree(nodes).query(uv)[0] <= long if len(uv) else np.zeros(0, bool)
+    uv = uv[near]
+    d = uv - np.asarray(grid.origin, dtype=float)
+    ij = np.rint(np.linalg.solve(G.T, d.T).T)
+    on = np.linalg.norm(d - ij @ G, axis=1) <= 0.25 * short
+    return uv, on
+
+
+def _template_correlation(z, T):
+    """Normalised correlation of `z` with template `T` (NaN outside its support) centred at every pixel."""
+    m = np.isfinite(T)
+    k = float(m.sum())
+    t = np.where(m, T - (T[m].mean() if k else 0.0), 0.0)
+    norm_t = float(np.sqrt(np.sum(t * t)))
+    H, W = z.shape
+    h, w = T.shape
+    shape = (H + h - 1, W + w - 1)
+
+    def correlate(a, b):  # sum over template offsets, template centred on each pixel
+        full = fft.irfft2(fft.rfft2(a, shape) * fft.rfft2(b[::-1, ::-1], shape), shape)
+        return full[h // 2:h // 2 + H, w // 2:w // 2 + W]
+
+    mf = m.astype(float)
+    s1, s2 = correlate(z, mf), correlate(z * z, mf)
+    var = np.maximum(s2 - s1 * s1 / max(k, 1.0), 0.0)
+    ok = var > 1e-12 * max(k, 1.0)
+    return np.where(ok, correlate(z, t) / (np.sqrt(np.where(ok, var, 1.0)) * max(norm_t, 1e-300)), 0.0)
 
 
 def _mean_degree(ij, mask):

@@ -90,3 +90,19 @@ def test_negative_families_give_no_grid_and_no_node(family, seed):
     result = _detect(shape, seed)
     assert not result.detected, [int(e.validated.sum()) for e in result.elements]
     assert np.all(result.labels == 0) and np.all(result.grid_per_vertex == -1)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", (9, 11, 12))
+def test_bonds_whose_elements_line_up_by_chance_give_no_grid(seed):
+    # at 50K vertices and the CLI's defaults these draws validate a small
+    # cluster (9-16 nodes, 1.9-2.2 lattice neighbours per node) of elements
+    # that line up by chance; the pattern's other elements around it lie off
+    # its lattice, and the lattice-share rule rejects it
+    from regrid.validation import MIN_LATTICE_SHARE
+
+    shape = synthetic.make_family("bond_family", seed=seed, n_vertices=50_000)
+    result = detect_regularity(shape.V, shape.F, n_landmarks=500, seed=0)
+    assert not result.detected and np.all(result.labels == 0)
+    assert result.rejected and "by chance" in result.reason
+    assert all(e.info["lattice_share"] < MIN_LATTICE_SHARE for e in result.rejected)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from lattice_images import gens, make_image, perturb
+from lattice_images import gens, lattice_nodes, make_image, perturb
 
 from regrid.errors import InvalidParameterError
 from regrid.phase import select_phase
@@ -203,3 +203,32 @@ def test_shot_noise_spikes_do_not_break_elements():
     assert el.detected, el.reason
     inner = np.all((grid.uv > 8) & (grid.uv < 120), axis=1)
     assert np.mean(el.validated[inner]) >= 0.9
+
+
+def test_element_matches_lie_on_the_lattice_unless_elements_stand_between():
+    # the lattice on the left half; then the same element at off-lattice
+    # places next to it (half a cell from the nearest node), as around a
+    # cluster that lines up by chance within an irregular pattern
+    from regrid.validation import MIN_LATTICE_SHARE, element_matches
+
+    s = np.array([3.3, 4.7])
+    left = lambda u: u[:, 0] < 60  # noqa: E731
+    image, image_2x, _ = _pair(G_HEX, s, noise=0.03, pattern=left)
+    grid = refine_grid(image_2x, select_phase(image, gens(G_HEX)))
+    el = validate_elements(image_2x, grid)
+    assert el.detected
+    uv, on = element_matches(image_2x, grid, el)
+    assert len(uv) >= 0.9 * el.validated.sum() and np.mean(on) >= 0.97
+
+    ij, nodes = lattice_nodes(G_HEX, s, (128, 128))
+    rng = np.random.default_rng(7)
+    deep = nodes[(nodes[:, 0] > 50) & (nodes[:, 0] < 64) & (nodes[:, 1] > 10) & (nodes[:, 1] < 118)]
+    extra = deep + 0.5 * G_HEX[0] + rng.uniform(-0.5, 0.5, deep.shape)
+    both = np.r_[nodes[left(nodes)], extra]
+    cluttered, _ = make_image(G_HEX, s, size=(256, 256), pixel_size=0.5, noise=0.03, nodes=both)
+    uv2, on2 = element_matches(cluttered, grid, el)
+    assert np.mean(on2) < MIN_LATTICE_SHARE
+    # the off-lattice matches are the added elements
+    assert np.all(cKDTree(extra).query(uv2[~on2])[0] < 1.5)
+    reach = cKDTree(grid.uv[el.validated]).query(extra)[0] <= 0.8 * np.linalg.norm(G_HEX, axis=1).max()
+    assert (~on2).sum() >= 0.8 * reach.sum() >= 8
