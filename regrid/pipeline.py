@@ -16,6 +16,7 @@ from . import _checks
 from ._progress import as_progress, subprogress
 from .accumulation import N_REFERENCES, accumulation_image
 from .autocorrelation import find_generators
+from .charts import MAX_GLOBAL_DISTORTION, detect_on_charts, surface_topology
 from .descriptor import compute_descriptor
 from .descriptor_image import choose_pixel_size, rasterize_descriptor
 from .labels import grid_per_vertex as _grid_per_vertex
@@ -24,7 +25,7 @@ from .lattice import nearest_node_mask, phase_offset, reduce_basis, same_lattice
 from .lmds import flatten
 from .phase import select_phase
 from .refinement import refine_grid
-from .result import Flattening, RegularityResult
+from .result import Elements, Flattening, Grid, RegularityResult
 from .validation import MIN_LATTICE_SHARE, element_matches, masked_correlation, validate_elements
 
 __all__ = ["detect_regularity", "MIN_ELEMENTS", "MAX_GRIDS"]
@@ -168,17 +169,40 @@ def detect_regularity(
     parameters = dict(n_landmarks=n_landmarks, seed=seed, n_smooth=n_smooth, max_size=max_size,
                       patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids)
     clock = _Clock()
-
+    topology = surface_topology(V, F)
+    charts_why = None
     if flattening is None:
-        flattening = flatten(V, F, n_landmarks=n_landmarks, seed=seed,
-                             progress=subprogress(progress, 0.0, 0.6), **(flatten_options or {}))
-        clock.timings.update({f"flatten.{k}": v for k, v in flattening.timings.items()})
-        clock.lap("flatten")
+        if topology.closed:
+            charts_why = f"the surface is closed ({topology.kind}): no single flattening unrolls it"
+        else:
+            flattening = flatten(V, F, n_landmarks=n_landmarks, seed=seed,
+                                 progress=subprogress(progress, 0.0, 0.6), **(flatten_options or {}))
+            clock.timings.update({f"flatten.{k}": v for k, v in flattening.timings.items()})
+            clock.lap("flatten")
+            if flattening.distortion > MAX_GLOBAL_DISTORTION:
+                charts_why = (f"the global flattening of this {topology.kind} distorts its geodesics by "
+                              f"{flattening.distortion:.1%} (at most {MAX_GLOBAL_DISTORTION:.0%} trusted)")
     if descriptor is None:
         descriptor = compute_descriptor(V, F, n_smooth=n_smooth)
         clock.lap("descriptor")
-    progress(0.65, "descriptor")
+    progress(0.65 if charts_why is None else 0.1, "descriptor")
+    grid_options = dict(max_size=max_size, patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids)
+    if charts_why is not None:
+        def on_chart(Vc, Fc, *, flattening, descriptor):
+            return _detect_flat(Vc, Fc, flattening, descriptor, _Clock(), as_progress(None), parameters,
+                                topology=None, **grid_options)
 
+        out = detect_on_charts(V, F, detect=on_chart, descriptor=descriptor, topology=topology, why=charts_why,
+                               n_landmarks=n_landmarks, seed=seed, progress=subprogress(progress, 0.1, 0.95))
+        clock.lap("charts")
+        return _result_from_charts(V, F, out, descriptor, clock, parameters, progress)
+    return _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, topology=topology,
+                        **grid_options)
+
+
+def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, topology, max_size, patch,
+                 sigma, min_elements, max_grids):
+    """The disc pipeline after the flattening and descriptor: images, grid search, labels."""
     uv = flattening.uv
     pixel_size = choose_pixel_size(F, uv, descriptor, max_size=max_size)
     image = rasterize_descriptor(F, uv, descriptor, pixel_size=pixel_size)
@@ -273,7 +297,7 @@ def detect_regularity(
             detected=False, reason=reason, flattening=flattening, descriptor=descriptor,
             image=image_2x, accumulation=accumulation, generators=generators,
             grids=(), labels=zeros, grid_per_vertex=np.full(len(V), -1, dtype=np.int32),
-            rejected=tuple(rejected), timings=clock.total(), parameters=parameters,
+            rejected=tuple(rejected), timings=clock.total(), parameters=parameters, topology=topology,
         )
 
     grids, all_elements, per_grid, node_xyz, node_vertex = [], [], [], [], []
@@ -296,7 +320,61 @@ def detect_regularity(
         accumulation=accumulation, generators=generators, grids=tuple(grids), labels=labels,
         grid_per_vertex=grids_of_vertex, elements=tuple(all_elements), node_xyz=tuple(node_xyz),
         node_vertex=tuple(node_vertex), rejected=tuple(rejected), timings=clock.total(), parameters=parameters,
+        topology=topology, wraps=(None,) * len(grids),
     )
+
+
+def _result_from_charts(V, F, out, descriptor, clock, parameters, progress):
+    """The RegularityResult of a chart cover: one grid per stitched lattice (see :mod:`regrid.charts`)."""
+    charts = out["charts"]
+    grids, elements, node_xyz, node_vertex, wraps = [], [], [], [], []
+    offset = 0
+    for g in out["grids"]:
+        G = np.asarray(g["generators"], float)
+        ij = np.asarray(g["ij"], np.int64)
+        k = len(ij)
+        key = {tuple(x): r for r, x in enumerate(ij.tolist())}
+        edges = [(r, key[(a + di, b + dj)]) for r, (a, b) in enumerate(ij.tolist())
+                 for di, dj in ((1, 0), (0, 1)) if (a + di, b + dj) in key]
+        confidence = float(np.median([charts[c].result.grids[gk].confidence for c, gk in g["items"]]))
+        grids.append(Grid(generators=G, origin=np.zeros(2), ij=ij, uv=ij @ G, score=np.asarray(g["score"]),
+                          edges=np.asarray(edges, np.int64).reshape(-1, 2), confidence=confidence,
+                          info={"charts": len(g["items"])}))
+        c0, g0 = g["items"][0]
+        root = charts[c0].result.elements[g0]
+        shares = [charts[c].result.elements[gk].info.get("lattice_share", np.nan) for c, gk in g["items"]]
+        elements.append(Elements(label_image=np.zeros((1, 1), np.int32), validated=np.ones(k, bool),
+                                 node_label=np.arange(offset + 1, offset + k + 1, dtype=np.int32),
+                                 score=np.asarray(g["score"]), template=root.template,
+                                 info={"lattice_share": float(np.nanmedian(shares)), "charts": len(g["items"])}))
+        offset += k
+        node_xyz.append(np.asarray(g["xyz"]))
+        node_vertex.append(np.asarray(g["vertex"]))
+        wraps.append(g["wrap"])
+    uv = out["uv"]
+    distortion = max((ch.result.flattening.distortion for ch in charts), default=np.nan)
+    E = np.asarray(F)[:, [0, 1]]
+    flattening = Flattening(uv=uv, landmarks=np.array([ch.centre for ch in charts], np.int64),
+                            landmark_uv=np.zeros((0, 2)), stress=np.zeros(0), distortion=float(distortion),
+                            flattened=np.isfinite(uv).all(axis=1),
+                            edge_length=float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean()),
+                            info={"method": "charts", "n_charts": len(charts), "chart_radius": out["radius"]})
+    detected = bool(grids)
+    shown = charts[out["grids"][0]["items"][0][0]].result if detected else (charts[0].result if charts else None)
+    reason = "" if detected else "no chart found a lattice" + (f" ({shown.reason})" if shown is not None else "")
+    summary = tuple({"centre": ch.centre, "n_vertices": int(len(ch.vertices)), "detected": bool(ch.result.detected),
+                     "distortion": float(ch.result.flattening.distortion)} for ch in charts)
+    progress(1.0, "done" if detected else "no grid")
+    return RegularityResult(
+        detected=detected, reason=reason, flattening=flattening, descriptor=descriptor,
+        image=None if shown is None else shown.image,
+        accumulation=None if shown is None else shown.accumulation,
+        generators=None if shown is None else shown.generators, grids=tuple(grids),
+        labels=out["labels"] if detected else np.zeros(len(V), np.int32),
+        grid_per_vertex=out["grid_per_vertex"] if detected else np.full(len(V), -1, np.int32),
+        elements=tuple(elements), node_xyz=tuple(node_xyz), node_vertex=tuple(node_vertex),
+        timings=clock.total(), parameters=parameters, topology=out["topology"], wraps=tuple(wraps),
+        charts=summary, charts_why=out["why"])
 
 
 def _independent(G, min_sin=0.25):

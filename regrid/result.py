@@ -219,6 +219,17 @@ class RegularityResult:
         lattice does not explain the elements around them (chance
         alignments in an irregular pattern), with their ``reason`` and
         ``info["lattice_share"]``; kept for diagnostics.
+    topology : :class:`regrid.charts.Topology` of the surface.
+    wraps : per grid, the wrap (lattice indices of the vector that goes once
+        around a periodic surface) or None.
+    charts : one dict per chart (``centre``, ``n_vertices``, ``detected``,
+        ``distortion``) when the surface was covered by local charts, else
+        empty; ``charts_why`` says why charts were used. With charts,
+        ``flattening.uv`` holds lattice-frame coordinates (real lattice
+        indices times the generators, from the nearest chart that found
+        the lattice; on a periodic surface they jump by the wrap at one
+        seam), and ``image``/``accumulation``/``generators`` are those of
+        the chart that holds the first grid's root.
     """
 
     detected: bool
@@ -235,6 +246,10 @@ class RegularityResult:
     node_xyz: tuple = ()
     node_vertex: tuple = ()
     rejected: tuple = ()
+    topology: object = None
+    wraps: tuple = ()
+    charts: tuple = ()
+    charts_why: str = ""
     timings: dict = field(default_factory=dict)
     parameters: dict = field(default_factory=dict)
 
@@ -242,7 +257,7 @@ class RegularityResult:
         return bool(self.detected)
 
 
-def _grid_summary(grid, elements, node_xyz, node_vertex):
+def _grid_summary(grid, elements, node_xyz, node_vertex, wrap=None):
     G = np.asarray(grid.generators, dtype=float)
     lengths = np.linalg.norm(G, axis=1)
     cos = float(np.dot(G[0], G[1]) / max(lengths[0] * lengths[1], 1e-300))
@@ -269,6 +284,7 @@ def _grid_summary(grid, elements, node_xyz, node_vertex):
         "nodes": nodes,
         "elements": len(nodes),
         "lattice_share": float(elements.info.get("lattice_share", float("nan"))) if elements is not None else None,
+        "wrap": None if wrap is None else [int(x) for x in wrap],
     }
 
 
@@ -286,8 +302,9 @@ def summary(result):
     if result.detected:
         for g, grid in enumerate(result.grids):
             elements = result.elements[g] if g < len(result.elements) else None
+            wrap = result.wraps[g] if g < len(result.wraps) else None
             grids.append(
-                _grid_summary(grid, elements, result.node_xyz[g], result.node_vertex[g])
+                _grid_summary(grid, elements, result.node_xyz[g], result.node_vertex[g], wrap)
             )
     return {
         "detected": bool(result.detected),
@@ -295,4 +312,16 @@ def summary(result):
         "grids": grids,
         "timings": {k: float(v) for k, v in result.timings.items()},
         "parameters": dict(result.parameters),
+        "topology": _topology_summary(result),
     }
+
+
+def _topology_summary(result):
+    if result.topology is None:
+        return None
+    out = dict(result.topology.as_dict())
+    out["flattening"] = "charts" if result.charts else "global"
+    out["why"] = result.charts_why or "one global flattening (a disc-like surface, low distortion)"
+    if result.charts:
+        out["charts"] = [dict(c) for c in result.charts]
+    return out

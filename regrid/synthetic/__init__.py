@@ -34,6 +34,7 @@ plates) and ``families``.
 
 from .basis import lattice_error, reduce_generators
 from .bends import BENDS, bend_sheet
+from .closed import CLOSED_FAMILIES, make_closed
 from .families import FAMILIES, NEGATIVE_FAMILIES, make_family
 from .shapes import NAMES, flat_plate, make, plate_with_hole, rolled_plate
 from .sheet import stamped_sheet
@@ -46,10 +47,12 @@ __all__ = [
     "NAMES",
     "FAMILIES",
     "NEGATIVE_FAMILIES",
+    "CLOSED_FAMILIES",
     "STAMPS",
     "BENDS",
     "make",
     "make_family",
+    "make_closed",
     "stamped_sheet",
     "bend_sheet",
     "reduce_generators",

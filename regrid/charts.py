@@ -1,0 +1,444 @@
+"""Closed and complex surfaces: topology, local charts, and one lattice stitched from them.
+
+A single planar flattening cannot unroll a closed surface (a tyre, a capped
+cylinder) nor, without tearing, a tube. :func:`surface_topology` says what
+the surface is; where one global flattening is not trustworthy (the surface
+is closed, or the landmark MDS of the whole surface is distorted), the
+surface is covered by overlapping geodesic discs (*charts*), each flattened
+by the same landmark MDS and searched for a lattice on its own, and the
+charts' lattices are stitched into one (:func:`detect_on_charts`):
+
+1. **Cover.** Chart centres are farthest-point samples (geodesic) until
+   every vertex lies within 0.6 R of one, R the chart radius; so neighbour
+   charts share a band at least 0.8 R wide. R starts at 0.3 sqrt(area) and
+   shrinks by a quarter until the first chart is a topological disc whose
+   flattening distorts its geodesics by at most :data:`MAX_CHART_DISTORTION`.
+2. **Per chart.** The chart's submesh is flattened (landmarks in proportion
+   to its area) and searched by the disc pipeline, with the descriptor of
+   the whole surface (no chart border effects).
+3. **Stitch.** Two charts that validated nodes at the same places (3D,
+   within 0.35 of the shortest generator) relate their lattice indices by an
+   integer affine map ``ij' = ij M + t`` (``|det M| = 1``, fitted on the
+   matched nodes, kept when 80 % agree). A spanning tree of these maps
+   expresses every chart in the first chart's lattice indices; each
+   remaining map closes a loop, and a loop that comes back shifted by a
+   lattice vector goes around the surface: the *wrap*. Nodes equal modulo
+   the wrap are one node. The lattice's generators are the median metric
+   (Gram matrix) over the charts, so they do not depend on one chart.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from . import mesh as _mesh
+from .geodesics import GeodesicSolver
+from .lattice import reduce_basis
+from .lmds import flatten
+
+__all__ = ["Topology", "surface_topology", "detect_on_charts", "MAX_GLOBAL_DISTORTION", "MAX_CHART_DISTORTION"]
+
+#: A global flattening is trusted up to this distortion (relative RMS error of
+#: planar against geodesic landmark distances). Disc-like test shapes measure
+#: 0.0000-0.0039 (square, sphere cap, 35 % missing, wall, perforated plate,
+#: families; 30K vertices); an open tube flattened as a disc 0.24.
+MAX_GLOBAL_DISTORTION = 0.03
+#: Largest distortion of one chart's flattening.
+MAX_CHART_DISTORTION = 0.01
+_COVER = 0.6  # every vertex within this many chart radii of a centre
+_MATCH = 0.35  # nodes of two charts match within this many shortest generators
+_AGREE = 0.8  # share of matched nodes an integer map must place exactly
+
+
+@dataclass(frozen=True)
+class Topology:
+    """What a surface is: ``euler = V - E + F``, boundary loops, genus (of the largest component).
+
+    kind : "disc", "annulus", "sphere", "torus", or e.g. "genus 2 with 3 boundaries".
+    """
+
+    n_components: int
+    euler: int
+    n_boundaries: int
+    genus: int
+    closed: bool
+    kind: str
+
+    def as_dict(self):
+        return {"components": self.n_components, "euler": self.euler, "boundaries": self.n_boundaries,
+                "genus": self.genus, "closed": self.closed, "kind": self.kind}
+
+
+def surface_topology(V, F):
+    """The topology of the largest connected component of ``V, F``.
+
+    Examples
+    --------
+    >>> from regrid import synthetic
+    >>> from regrid.charts import surface_topology
+    >>> surface_topology(*(lambda s: (s.V, s.F))(synthetic.make("square", n_vertices=2000))).kind
+    'disc'
+    """
+    F = np.asarray(F, dtype=np.int64)
+    n = len(V)
+    n_comp, labels = _mesh.connected_components(F, n)
+    used = np.zeros(n, bool)
+    used[F.ravel()] = True
+    comp_sizes = np.bincount(labels[used], minlength=n_comp)
+    n_components = int(np.count_nonzero(comp_sizes))
+    big = int(np.argmax(comp_sizes))
+    Fb = F[labels[F[:, 0]] == big]
+    nv = int(np.count_nonzero(used & (labels == big)))
+    ne = len(_mesh.unique_edges(Fb))
+    euler = nv - ne + len(Fb)
+    b = len(_mesh.boundary_loops(Fb))
+    genus = max(0, (2 - euler - b) // 2)
+    names = {(0, 1): "disc", (0, 2): "annulus", (0, 0): "sphere", (1, 0): "torus"}
+    kind = names.get((genus, b), f"genus {genus} with {b} boundaries")
+    return Topology(n_components=n_components, euler=int(euler), n_boundaries=int(b), genus=int(genus),
+                    closed=b == 0, kind=kind)
+
+
+@dataclass(frozen=True)
+class Chart:
+    """One geodesic disc of the cover and what the disc pipeline found on it."""
+
+    centre: int  # vertex index of the centre
+    vertices: np.ndarray  # (k,) mesh indices of the chart's vertices
+    distance: np.ndarray  # (k,) their geodesic distance to the centre
+    result: object  # RegularityResult of the chart
+
+
+def _chart(solver, V, F, centre, radius):
+    """The largest piece of the geodesic disc of `radius` about `centre`: (vertices, distances, Vc, Fc)."""
+    _, verts, dists = solver.bounded_distances([int(centre)], float(radius))
+    mask = np.zeros(len(V), bool)
+    mask[verts] = True
+    Vc, Fc, old = _mesh.submesh(V, F, mask)
+    keep = _mesh.largest_component(Fc, len(Vc))
+    Vc, Fc, old2 = _mesh.submesh(Vc, Fc, keep)
+    vertices = old[old2]
+    dist = np.full(len(V), np.inf)
+    dist[verts] = dists
+    return vertices, dist[vertices], Vc, Fc
+
+
+def _is_disc(Fc, n):
+    return surface_topology(np.zeros((n, 3)), Fc).kind == "disc"
+
+
+def _landmarks(n_landmarks, chart_area, area):
+    return int(np.clip(round(1.5 * n_landmarks * chart_area / max(area, 1e-300)), min(100, n_landmarks),
+                       n_landmarks))
+
+
+def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500, seed=0, progress=None):
+    """Detect one lattice over a surface no single flattening unrolls.
+
+    Parameters
+    ----------
+    V, F : the mesh.
+    detect : callable ``detect(Vc, Fc, flattening=..., descriptor=...)`` -> RegularityResult
+        The disc pipeline, run on each chart.
+    descriptor : (n,) float ndarray, the descriptor of the whole surface.
+    topology : Topology of the surface; why : str, why charts are used.
+    n_landmarks, seed : as for :func:`regrid.detect_regularity` (landmarks of
+        a chart in proportion to its area, 100 at least).
+    progress : callable ``progress(fraction, message)`` or None.
+
+    Returns
+    -------
+    dict
+        ``charts`` (list of :class:`Chart`), ``radius``, ``grids``: one dict per
+        stitched lattice with ``generators`` (2, 2), ``ij`` (k, 2) node
+        indices (one per node, canonical modulo the wrap), ``xyz`` (k, 3),
+        ``vertex`` (k,), ``score`` (k,), ``wrap`` ((2,) int or None),
+        ``items`` [(chart, grid)], ``maps`` {(chart, grid): (M, t)};
+        ``labels`` (n,) int32 and ``grid_per_vertex`` (n,) int32 and ``uv``
+        (n, 2) lattice-frame coordinates (NaN where no chart found the lattice).
+    """
+    progress = progress or (lambda f, m: None)
+    V = np.asarray(V, dtype=float)
+    F = np.asarray(F, dtype=np.int64)
+    solver = GeodesicSolver(V, F)
+    area = float(_mesh.face_areas(V, F).sum())
+    # chart radius: shrink until the first chart is a disc flattened without distortion
+    R = 0.3 * np.sqrt(area)
+    first = int(solver.farthest_point_sampling(1, seed=seed).indices[0])
+    for _ in range(8):
+        verts, dist, Vc, Fc = _chart(solver, V, F, first, R)
+        if _is_disc(Fc, len(Vc)):
+            ca = float(_mesh.face_areas(Vc, Fc).sum())
+            fl = flatten(Vc, Fc, n_landmarks=_landmarks(n_landmarks, ca, area), seed=seed)
+            if fl.distortion <= MAX_CHART_DISTORTION:
+                break
+        R *= 0.75
+    progress(0.1, f"charts of radius {R:.3g}")
+    n_est = int(np.ceil(area / (np.pi * (_COVER * R) ** 2) * 2.5)) + 4
+    n_est = min(n_est, len(solver.largest_component))
+    fps = solver.farthest_point_sampling(n_est, seed=seed)
+    rad = np.asarray(fps.radius)
+    k = int(np.argmax(rad <= _COVER * R)) if np.any(rad <= _COVER * R) else len(rad)
+    centres = np.asarray(fps.indices[:max(k, 1)], dtype=np.int64)
+    charts = []
+    for c, centre in enumerate(centres):
+        verts, dist, Vc, Fc = _chart(solver, V, F, centre, R)
+        if len(Fc) < 50:
+            continue
+        ca = float(_mesh.face_areas(Vc, Fc).sum())
+        fl = flatten(Vc, Fc, n_landmarks=_landmarks(n_landmarks, ca, area), seed=seed)
+        res = detect(Vc, Fc, flattening=fl, descriptor=np.asarray(descriptor)[verts])
+        charts.append(Chart(centre=int(centre), vertices=verts, distance=dist, result=res))
+        progress(0.1 + 0.8 * (c + 1) / len(centres), f"chart {c + 1}/{len(centres)}")
+    grids = _stitch(charts)
+    labels, grid_of_vertex, uv = _per_vertex(len(V), charts, grids)
+    return {"charts": charts, "radius": R, "grids": grids, "labels": labels, "grid_per_vertex": grid_of_vertex,
+            "uv": uv, "topology": topology, "why": why}
+
+
+# ---------------------------------------------------------------------------
+# stitching
+
+
+def _items(charts):
+    """Every (chart, grid) with validated nodes: their ij, xyz, vertex, score, centre distance."""
+    out = []
+    for c, ch in enumerate(charts):
+        r = ch.result
+        if not r.detected:
+            continue
+        for g, (grid, el) in enumerate(zip(r.grids, r.elements)):
+            ok = np.asarray(el.validated, bool)
+            if not ok.any():
+                continue
+            vert_local = np.asarray(r.node_vertex[g])[ok]
+            out.append({"chart": c, "grid": g, "ij": np.asarray(grid.ij, np.int64)[ok],
+                        "xyz": np.asarray(r.node_xyz[g], float)[ok], "vertex": ch.vertices[vert_local],
+                        "score": np.asarray(el.score, float)[ok], "central": ch.distance[vert_local],
+                        "label": np.asarray(el.node_label)[ok], "G": np.asarray(grid.generators, float),
+                        "origin": np.asarray(grid.origin, float)})
+    return out
+
+
+def _integer_map(a, b):
+    """Integer affine map ``b = a M + t`` fitted on matched indices; (M, t, agreement) or None."""
+    if len(a) < 4:
+        return None
+    X = np.c_[a, np.ones(len(a))].astype(float)
+    if np.linalg.matrix_rank(X) < 3:
+        return None
+    sol, *_ = np.linalg.lstsq(X, b.astype(float), rcond=None)
+    M = np.rint(sol[:2]).astype(np.int64)
+    if abs(round(np.linalg.det(M))) != 1:
+        return None
+    d = b - a @ M
+    vals, counts = np.unique(d, axis=0, return_counts=True)
+    t = vals[int(np.argmax(counts))]
+    agree = float(np.mean(np.all(d == t, axis=1)))
+    return (M, t, agree) if agree >= _AGREE else None
+
+
+def _matches(p, q):
+    """Indices of the nodes of items p and q at the same place (mutual nearest, within tolerance)."""
+    short = min(np.linalg.norm(p["G"], axis=1).min(), np.linalg.norm(q["G"], axis=1).min())
+    tol = _MATCH * short
+    d, j = cKDTree(q["xyz"]).query(p["xyz"])
+    back = cKDTree(p["xyz"]).query(q["xyz"])[1]
+    i = np.flatnonzero((d <= tol) & (back[j] == np.arange(len(p["xyz"]))))
+    return i, j[i]
+
+
+def _stitch(charts):
+    """One global lattice per connected set of chart grids (see the module notes)."""
+    items = _items(charts)
+    edges = {}
+    for a in range(len(items)):
+        for b in range(a + 1, len(items)):
+            if items[a]["chart"] == items[b]["chart"]:
+                continue
+            i, j = _matches(items[a], items[b])
+            m = _integer_map(items[a]["ij"][i], items[b]["ij"][j])
+            if m is not None:
+                edges[(a, b)] = (m[0], m[1], i, j)
+    # components, largest item first as the root of each
+    order = sorted(range(len(items)), key=lambda k: -len(items[k]["ij"]))
+    maps, comp = {}, {}
+    grids = []
+    for root in order:
+        if root in maps:
+            continue
+        maps[root] = (np.eye(2, dtype=np.int64), np.zeros(2, np.int64))
+        comp[root] = len(grids)
+        members, queue, loops = [root], [root], []
+        while queue:
+            p = queue.pop(0)
+            for (a, b), (M, t, i, j) in edges.items():
+                if p not in (a, b):
+                    continue
+                q = b if p == a else a
+                # the map from p's indices to q's
+                Mpq, tpq = (M, t) if p == a else _inverse(M, t)
+                Mp, tp = maps[p]
+                Mi, ti = _inverse(Mpq, tpq)  # q -> p
+                Mq, tq = Mi @ Mp, ti @ Mp + tp
+                if q not in maps:
+                    maps[q] = (Mq, tq)
+                    comp[q] = comp[root]
+                    members.append(q)
+                    queue.append(q)
+                else:
+                    loops.append((q, Mq, tq))
+        wraps = []
+        for q, Mq, tq in loops:
+            Mo, to = maps[q]
+            if not np.array_equal(Mo, Mq):
+                continue
+            d = tq - to  # one node's global indices via the two paths differ by this
+            if np.any(d != 0):
+                wraps.append(d)
+        wrap = _primitive_wrap(wraps)
+        grids.append(_global_grid(items, members, maps, wrap))
+    return grids
+
+
+def _inverse(M, t):
+    Mi = np.rint(np.linalg.inv(M)).astype(np.int64)
+    return Mi, -t @ Mi
+
+
+def _primitive_wrap(wraps):
+    """The shortest lattice vector that all loop shifts are multiples of (None without a loop shift)."""
+    if not wraps:
+        return None
+    W = np.array(wraps, dtype=np.int64)
+    w0 = W[int(np.argmin(np.abs(W).sum(axis=1)))]
+    g = np.gcd.reduce(np.abs(w0))
+    u = w0 // max(g, 1)
+    cross = W[:, 0] * u[1] - W[:, 1] * u[0]
+    W = W[cross == 0]  # shifts along one direction (a tube's circumference)
+    n = (W @ u) // int(u @ u)
+    k = int(np.gcd.reduce(np.abs(n))) if len(n) else 1
+    w = k * u
+    if w[0] < 0 or (w[0] == 0 and w[1] < 0):
+        w = -w
+    return w
+
+
+def _canonical(ij, wrap):
+    """Representatives modulo `wrap`: each index shifted by whole wraps into one period."""
+    if wrap is None:
+        return ij
+    w = np.asarray(wrap, dtype=np.int64)
+    k = np.floor((ij @ w) / float(w @ w) + 1e-9).astype(np.int64)
+    return ij - k[:, None] * w[None]
+
+
+def _global_grid(items, members, maps, wrap):
+    """Nodes of the stitched lattice (every node once) and its consensus generators."""
+    rows = []
+    grams, weights = [], []
+    for m in members:
+        it = items[m]
+        M, t = maps[m]
+        gij = _canonical(it["ij"] @ M + t, wrap)
+        rows.append((m, gij))
+        # the global basis in this chart's uv: rows of M^-1 G
+        B = np.linalg.inv(M) @ it["G"]
+        grams.append(B @ B.T)
+        weights.append(len(it["ij"]))
+    gram = np.median(np.array(grams), axis=0)
+    g1 = np.sqrt(gram[0, 0])
+    c = gram[0, 1] / g1
+    G = np.array([[g1, 0.0], [c, np.sqrt(max(gram[1, 1] - c * c, 1e-300))]])
+    # nodes: one per class, taken from the chart where it is most central
+    best = {}
+    for m, gij in rows:
+        it = items[m]
+        for r, key in enumerate(map(tuple, gij.tolist())):
+            cand = (it["central"][r], m, r)
+            if key not in best or cand < best[key]:
+                best[key] = cand
+    keys = sorted(best)
+    ij = np.array(keys, dtype=np.int64).reshape(-1, 2)
+    xyz = np.array([items[best[k][1]]["xyz"][best[k][2]] for k in keys]).reshape(-1, 3)
+    vertex = np.array([items[best[k][1]]["vertex"][best[k][2]] for k in keys], dtype=np.int64)
+    score = np.array([items[best[k][1]]["score"][best[k][2]] for k in keys])
+    # reduced generators, indices and wrap in the reduced basis
+    Gr = reduce_basis(G)
+    U = np.rint(Gr @ np.linalg.inv(G)).astype(np.int64)  # Gr = U G
+    Ui = np.rint(np.linalg.inv(U)).astype(np.int64)
+    ij = ij @ Ui
+    wrap_r = None if wrap is None else np.asarray(wrap) @ Ui
+    node_of = {k: n for n, k in enumerate(keys)}
+    return {"generators": Gr, "ij": ij, "xyz": xyz, "vertex": vertex, "score": score,
+            "wrap": None if wrap_r is None else [int(x) for x in wrap_r], "wrap_original": wrap,
+            "items": [(items[m]["chart"], items[m]["grid"]) for m in members],
+            "maps": {(items[m]["chart"], items[m]["grid"]): maps[m] for m in members},
+            "node_of": node_of, "basis_change": Ui, "G_unreduced": G,
+            "item_data": {(items[m]["chart"], items[m]["grid"]): items[m] for m in members}}
+
+
+# ---------------------------------------------------------------------------
+# per-vertex outputs
+
+
+def _per_vertex(n, charts, grids):
+    """Labels (global node numbers), grid index and lattice-frame uv per vertex.
+
+    Each vertex takes its value from the chart nearest (geodesically, to the
+    centre) among those that label it; uv from the nearest chart that found
+    the lattice, as ``real lattice indices @ generators`` in the global
+    frame (the lattice coordinates: on a periodic surface they jump by the
+    wrap at one seam).
+    """
+    labels = np.zeros(n, np.int32)
+    grid_of = np.full(n, -1, np.int32)
+    uv = np.full((n, 2), np.nan)
+    best_label = np.full(n, np.inf)
+    best_uv = np.full(n, np.inf)
+    offset = 0
+    owner = {}
+    for gi, g in enumerate(grids):
+        for key in g["items"]:
+            owner[key] = (gi, offset)
+        offset += len(g["ij"])
+    for c, ch in enumerate(charts):
+        r = ch.result
+        if not r.detected:
+            continue
+        for gk in range(len(r.grids)):
+            key = (c, gk)
+            if key not in owner:
+                continue
+            gi, off = owner[key]
+            g = grids[gi]
+            it = g["item_data"][key]
+            M, t = g["maps"][key]
+            # chart element label -> global node number (1-based, unique over grids)
+            lut = np.zeros(int(max(np.max(r.labels), it["label"].max())) + 1, np.int32)
+            gij = _canonical(it["ij"] @ M + t, g["wrap_original"])
+            for lab, key_ij in zip(it["label"], map(tuple, gij.tolist())):
+                node = g["node_of"].get(key_ij)
+                if node is not None:
+                    lut[lab] = off + node + 1
+            mine = np.asarray(r.grid_per_vertex) == gk
+            lab_local = np.where(mine, np.asarray(r.labels), 0)
+            glabel = lut[np.clip(lab_local, 0, len(lut) - 1)]
+            d = ch.distance
+            take = (glabel > 0) & (d < best_label[ch.vertices])
+            labels[ch.vertices[take]] = glabel[take]
+            best_label[ch.vertices[take]] = d[take]
+            # uv: lattice coordinates through this chart's map
+            cuv = np.asarray(r.flattening.uv, float)
+            real = np.linalg.solve(it["G"].T, (cuv - it["origin"]).T).T @ M + t
+            if g["wrap_original"] is not None:
+                w = np.asarray(g["wrap_original"], float)
+                real = real - np.floor(real @ w / (w @ w) + 1e-9)[:, None] * w[None]
+            xy = real @ g["G_unreduced"]
+            take = np.isfinite(xy).all(axis=1) & (d < best_uv[ch.vertices])
+            uv[ch.vertices[take]] = xy[take]
+            grid_of[ch.vertices[take]] = gi
+            best_uv[ch.vertices[take]] = d[take]
+    grid_of[labels == 0] = np.where(np.isfinite(best_uv[labels == 0]), grid_of[labels == 0], -1)
+    return labels, grid_of, uv

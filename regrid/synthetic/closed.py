@@ -1,0 +1,331 @@
+"""Closed and periodic surfaces with exact lattice truth: tubes, capped cylinders and tyres.
+
+A lattice on a cylinder (or on the tread band of a tyre) wraps: going once
+around the surface is a lattice vector, the *wrap*. These shapes are built
+from a periodic triangulation (no seam: every vertex once, the triangles
+across the cut joined), so a lattice detector must find the wrap itself.
+
+- ``"tube_family"``: an open tube (an annulus: two boundary loops) of radius
+  ``C / 2 pi`` and length 6-9 lattice spacings, elements on an oblique
+  lattice whose wrap ``a t1 + b t2`` (``a`` in 12-18, ``b`` in 1-4, so the
+  lattice runs helically) is the circumference.
+- ``"capped_family"``: the same tube closed by two plain flat caps (a closed
+  surface of genus 0); the caps carry no element.
+- ``"tyre_family"``: a torus (closed, genus 1) of tube radius ``r`` and
+  centre-line radius 3-4 ``r``, tread elements on the outer band of the
+  cross-section (half-width 20-26 degrees, 2.3-3 lattice spacings wide) on
+  a lattice in the two angle directions, wrapping around the circumference.
+  The band's metric varies with the distance from the axis; the truth's
+  generators are those at the band's mean radius, within 1.7 % of the local
+  lattice anywhere on it.
+
+Coordinates: ``flat`` holds the periodic parameter coordinates (arc length
+around, arc length along), the seam at 0; ``params["wrap"]`` is the wrap in
+the truth's (reduced) generators and ``params["wrap_vector"]`` in flat mm.
+"""
+
+import numpy as np
+from scipy.spatial import Delaunay
+
+from ._checks import _check_choice, _check_int
+from .basis import reduce_generators
+from .stamps import _relief_sign, _stamp_height
+from .truth import LatticeTruth, SyntheticShape
+
+__all__ = ["CLOSED_FAMILIES", "make_closed"]
+
+CLOSED_FAMILIES = ("tube_family", "capped_family", "tyre_family")
+_CALLER = "make_closed"
+_STAMPS = ("bump", "dimple", "square")
+
+
+def make_closed(name, *, seed, n_vertices=50_000):
+    """A closed or periodic surface of :data:`CLOSED_FAMILIES`, every parameter drawn from `seed`.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`CLOSED_FAMILIES`.
+    seed : int
+        Seed of every random choice (``>= 0``).
+    n_vertices : int, default=50000
+        Target vertex count (within a few percent).
+
+    Returns
+    -------
+    SyntheticShape
+        With one :class:`LatticeTruth`; ``params["wrap"]`` the wrap in the
+        truth's generators, ``params["wrap_vector"]`` in flat mm.
+
+    Examples
+    --------
+    >>> from regrid import synthetic
+    >>> s = synthetic.make_closed("tube_family", seed=0, n_vertices=4000)
+    >>> s.params["topology"], len(s.params["wrap"])
+    ('annulus', 2)
+    """
+    _check_choice(name, "name", _CALLER, CLOSED_FAMILIES)
+    seed = _check_int(seed, "seed", _CALLER, lo=0)
+    n_vertices = _check_int(n_vertices, "n_vertices", _CALLER, lo=500)
+    seq = np.random.SeedSequence([seed, CLOSED_FAMILIES.index(name), 9]).spawn(2)
+    rng, rt = np.random.default_rng(seq[0]), np.random.default_rng(seq[1])
+    if name == "tyre_family":
+        return _tyre(name, seed, n_vertices, rng, rt)
+    return _tube(name, seed, n_vertices, rng, rt, capped=name == "capped_family")
+
+
+def _draw_lattice(rng):
+    """Generators (rows, lattice frame), stamp, stamp radius and elevation."""
+    s1 = float(rng.uniform(8.0, 12.0))
+    s2 = s1 * float(rng.uniform(1.0, 1.25))
+    alpha = np.radians(float(rng.uniform(62.0, 88.0)))
+    G = np.array([[s1, 0.0], [s2 * np.cos(alpha), s2 * np.sin(alpha)]])
+    stamp = _STAMPS[int(rng.integers(len(_STAMPS)))]
+    radius = float(rng.uniform(0.25, 0.33)) * s1
+    elevation = float(rng.uniform(0.07, 0.12)) * s1
+    return G, stamp, radius, elevation
+
+
+def _rotate_to(G, w):
+    """Rotate the rows of `G` so that the vector `w` (lattice frame) points along +x."""
+    a = -np.arctan2(w[1], w[0])
+    R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    return G @ R.T
+
+
+def _periodic_delaunay(P, period_x, period_y=None):
+    """Triangles of points `P` periodic in x (and y): each periodic triangle once, indices into P."""
+    n = len(P)
+    shifts = [(dx, dy) for dx in (-1, 0, 1) for dy in ((-1, 0, 1) if period_y else (0,))]
+    tiles = np.concatenate([P + np.array([dx * period_x, dy * (period_y or 0.0)]) for dx, dy in shifts])
+    tri = Delaunay(tiles).simplices
+    c = tiles[tri].mean(axis=1)
+    keep = (c[:, 0] >= 0) & (c[:, 0] < period_x)
+    if period_y:
+        keep &= (c[:, 1] >= 0) & (c[:, 1] < period_y)
+    F = tri[keep] % n
+    a, b, d = P[F[:, 0]], P[F[:, 1]], P[F[:, 2]]
+    # counter-clockwise in the parameter plane (unwrapped per triangle)
+    e1, e2 = b - a, d - a
+    for k, per in ((0, period_x), (1, period_y)):
+        if per:
+            e1[:, k] -= per * np.round(e1[:, k] / per)
+            e2[:, k] -= per * np.round(e2[:, k] / per)
+    flip = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0] < 0
+    F[flip] = F[flip][:, [0, 2, 1]]
+    return F.astype(np.int64)
+
+
+def _hex_points(width, height, h, rng, *, open_ends):
+    """Jittered hexagonal samples of [0, width) x [0, height], periodic in x (rows exact at the ends)."""
+    n_rows = max(2, int(round(height / (h * np.sqrt(3) / 2)))) + 1
+    m = max(6, int(round(width / h)))
+    ys = np.linspace(0.0, height, n_rows) if open_ends else np.arange(n_rows - 1) * height / (n_rows - 1)
+    pts = []
+    for r, y in enumerate(ys):
+        x = (np.arange(m) + 0.5 * (r % 2)) * width / m
+        end = open_ends and (r == 0 or r == len(ys) - 1)
+        jx = 0.0 if end else rng.uniform(-0.15, 0.15, m) * width / m
+        jy = 0.0 if end else rng.uniform(-0.15, 0.15, m) * (ys[1] - ys[0])
+        pts.append(np.c_[(x + jx) % width, np.full(m, y) + jy])
+    return np.concatenate(pts), m
+
+
+def _nearest_periodic(P, G, origin, period):
+    """Nearest lattice point of each point of `P` (periodic in x with `period`): (ij, offset)."""
+    coef = np.linalg.solve(G.T, (P - origin).T).T
+    base = np.floor(coef)
+    best = np.full(len(P), np.inf)
+    ij = np.zeros((len(P), 2))
+    off = np.zeros((len(P), 2))
+    for di in (-1, 0, 1, 2):
+        for dj in (-1, 0, 1, 2):
+            c = base + np.array([di, dj])
+            d = P - (origin + c @ G)
+            d[:, 0] -= period * np.round(d[:, 0] / period)
+            n = np.einsum("ij,ij->i", d, d)
+            better = n < best
+            best[better], ij[better], off[better] = n[better], c[better], d[better]
+    return ij.astype(np.int64), off
+
+
+def _lattice_in_strip(G, origin, period, y0, y1):
+    """Lattice points with 0 <= x < period and y0 <= y <= y1 (one per periodic class)."""
+    corners = np.array([[0, y0], [period, y0], [0, y1], [period, y1]], float) - origin
+    coef = np.linalg.solve(G.T, corners.T).T
+    lo, hi = np.floor(coef.min(0)) - 1, np.ceil(coef.max(0)) + 1
+    i, j = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1), indexing="ij")
+    ij = np.c_[i.ravel(), j.ravel()]
+    P = origin + ij @ G
+    keep = (P[:, 0] >= 0) & (P[:, 0] < period) & (P[:, 1] >= y0) & (P[:, 1] <= y1)
+    return ij[keep], P[keep]
+
+
+def _wrap_in(G_reduced, w):
+    """Integer coordinates of the flat vector `w` in the basis `G_reduced`."""
+    return [int(x) for x in np.rint(np.linalg.solve(np.asarray(G_reduced).T, w))]
+
+
+def _tube(name, seed, n_vertices, rng, rt, *, capped):
+    G0, stamp, radius, elevation = _draw_lattice(rng)
+    a, b = int(rng.integers(12, 19)), int(rng.integers(1, 5))
+    w = a * G0[0] + b * G0[1]
+    G = _rotate_to(G0, w)
+    C = float(np.linalg.norm(w))
+    R = C / (2 * np.pi)
+    L = float(rng.uniform(6.0, 9.0)) * float(np.linalg.norm(G0[0]))
+    origin = np.array([rng.uniform(0, C), rng.uniform(0, L)])
+    # the cylinder side takes its share of the vertices; caps the rest
+    side_area, cap_area = C * L, 2 * np.pi * R * R if capped else 0.0
+    h = np.sqrt(2.0 * (side_area + cap_area) / (np.sqrt(3.0) * n_vertices))
+    P, m = _hex_points(C, L, h, rt, open_ends=True)
+    F = _periodic_delaunay(P, C)
+    theta = P[:, 0] / R
+    base = np.c_[R * np.cos(theta), R * np.sin(theta), P[:, 1]]
+    normals = np.c_[np.cos(theta), np.sin(theta), np.zeros(len(P))]
+    # stamps: offset from the nearest lattice point; only whole elements on the side
+    ij, off = _nearest_periodic(P, G, origin, C)
+    node_ij, node_flat = _lattice_in_strip(G, origin, C, radius, L - radius)
+    keys = {tuple(k) for k in node_ij.tolist()}
+    canon = _canonical(ij, G, origin, C)
+    is_node = np.array([tuple(k) in keys for k in canon.tolist()], bool)
+    angle = float(np.arctan2(G[0, 1], G[0, 0]))
+    height = np.where(is_node, _stamp_height(stamp, off, radius, angle), 0.0)
+    V = base + elevation * height[:, None] * normals
+    flat = P.copy()
+    n_side = len(P)
+    if capped:
+        V, F, flat, base, normals = _add_caps(V, F, flat, base, normals, R, L, m, h, rt)
+    nodes_xyz = np.c_[R * np.cos(node_flat[:, 0] / R), R * np.sin(node_flat[:, 0] / R), node_flat[:, 1]]
+    structured = np.zeros(len(V), bool)
+    structured[:n_side] = is_node
+    Gr = reduce_generators(G)
+    params = {"family": name, "seed": seed, "n_vertices": n_vertices, "radius": R, "length": L,
+              "circumference": C, "stamp": stamp, "stamp_radius": radius, "elevation": elevation,
+              "wrap": _wrap_in(Gr, np.array([C, 0.0])), "wrap_vector": [C, 0.0],
+              "topology": "sphere" if capped else "annulus"}
+    return _closed_shape(name, V, F, flat, base, normals, Gr, origin, node_flat, nodes_xyz, structured,
+                         stamp, radius, elevation, params)
+
+
+def _canonical(ij, G, origin, period):
+    """Lattice indices shifted by whole wraps so that their point has 0 <= x < period."""
+    P = origin + ij @ G
+    k = np.floor(P[:, 0] / period)
+    w = np.linalg.solve(G.T, np.array([period, 0.0]))
+    return np.rint(ij - k[:, None] * w[None]).astype(np.int64)
+
+
+def _add_caps(V, F, flat, base, normals, R, L, m, h, rng):
+    """Close the tube with two plain flat discs sharing its end rings."""
+    Vs, Fs = [V], [F]
+    flats, bases, norms = [flat], [base], [normals]
+    n = len(V)
+    ring_ids = {0.0: np.flatnonzero(np.isclose(flat[:, 1], 0.0)), L: np.flatnonzero(np.isclose(flat[:, 1], L))}
+    for z, sign in ((0.0, -1.0), (L, 1.0)):
+        ring = ring_ids[z]
+        # interior: jittered hex samples at least h/2 inside the rim
+        g = np.arange(-R, R + h, h)
+        X, Y = np.meshgrid(g, g * np.sqrt(3) / 2)
+        X = X + 0.5 * h * (np.arange(X.shape[0]) % 2)[:, None]
+        Q = np.c_[X.ravel(), Y.ravel()] + rng.uniform(-0.15, 0.15, (X.size, 2)) * h
+        Q = Q[np.hypot(Q[:, 0], Q[:, 1]) < R - 0.6 * h]
+        rim = V[ring][:, :2] / np.linalg.norm(V[ring][:, :2], axis=1, keepdims=True) * R
+        pts = np.r_[rim, Q]
+        tri = Delaunay(pts).simplices
+        ids = np.r_[ring, n + np.arange(len(Q))]
+        Fc = ids[tri]
+        e1, e2 = pts[tri[:, 1]] - pts[tri[:, 0]], pts[tri[:, 2]] - pts[tri[:, 0]]
+        ccw = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0] > 0
+        want = ccw if sign > 0 else ~ccw  # outward normal +z on top, -z at the bottom
+        Fc[~want] = Fc[~want][:, [0, 2, 1]]
+        Vq = np.c_[Q, np.full(len(Q), z)]
+        Vs.append(Vq), Fs.append(Fc), bases.append(Vq)
+        norms.append(np.tile([0.0, 0.0, sign], (len(Q), 1)))
+        flats.append(np.full((len(Q), 2), np.nan))
+        n += len(Q)
+    return np.concatenate(Vs), np.concatenate(Fs), np.concatenate(flats), np.concatenate(bases), np.concatenate(norms)
+
+
+def _tyre(name, seed, n_vertices, rng, rt):
+    r = 40.0
+    Rm = float(rng.uniform(3.0, 4.0)) * r
+    half = np.radians(float(rng.uniform(20.0, 26.0)))
+    # the band's mean radius from the axis (area-weighted) sets the flat scale
+    phi = np.linspace(-half, half, 201)
+    rho = Rm + r * np.cos(phi)
+    mean_rho = float(np.sum(rho * rho) / np.sum(rho))
+    C = 2 * np.pi * mean_rho  # flat circumference at the mean radius
+    band = 2 * half * r
+    s1 = band / float(rng.uniform(2.3, 3.0))
+    s2 = s1 * float(rng.uniform(1.0, 1.2))
+    alpha = np.radians(float(rng.uniform(62.0, 88.0)))
+    G0 = np.array([[s1, 0.0], [s2 * np.cos(alpha), s2 * np.sin(alpha)]])
+    a0 = C / s1
+    # wrap a t1 + b t2 along the circumference: pick b, then a and rescale the lattice to fit exactly
+    b = int(rng.integers(0, 3))
+    w0 = np.round(a0) * G0[0] + b * G0[1]
+    a = int(np.round(a0))
+    G0 = G0 * (C / np.linalg.norm(w0))
+    w = a * G0[0] + b * G0[1]
+    G = _rotate_to(G0, w)
+    stamp = _STAMPS[int(rng.integers(len(_STAMPS)))]
+    s_short = float(np.linalg.norm(G0, axis=1).min())
+    radius = float(rng.uniform(0.25, 0.33)) * s_short
+    elevation = float(rng.uniform(0.07, 0.12)) * s_short
+    # periodic parameter plane: x = mean_rho * theta in [0, C), y = r * phi in [-pi r, pi r)
+    Cy = 2 * np.pi * r
+    area = 4 * np.pi**2 * Rm * r
+    h = np.sqrt(2.0 * area / (np.sqrt(3.0) * n_vertices))
+    # uniform in true area: each row's count follows its circumference
+    n_rows = int(round(Cy / (h * np.sqrt(3) / 2)))
+    pts = []
+    for k in range(n_rows):
+        y = (k + 0.5) * Cy / n_rows - np.pi * r
+        circ = 2 * np.pi * (Rm + r * np.cos(y / r))
+        m = max(8, int(round(circ / h)))
+        x = (np.arange(m) + rt.uniform(0, 1)) * C / m
+        pts.append(np.c_[(x + rt.uniform(-0.15, 0.15, m) * C / m) % C,
+                         np.full(m, y) + rt.uniform(-0.15, 0.15, m) * Cy / n_rows])
+    P = np.concatenate(pts)
+    P[:, 1] = (P[:, 1] + np.pi * r) % Cy - np.pi * r
+    Pshift = P + np.array([0.0, np.pi * r])
+    F = _periodic_delaunay(Pshift, C, Cy)
+    theta, ph = P[:, 0] / mean_rho, P[:, 1] / r
+    rr = Rm + r * np.cos(ph)
+    base = np.c_[rr * np.cos(theta), rr * np.sin(theta), r * np.sin(ph)]
+    normals = np.c_[np.cos(ph) * np.cos(theta), np.cos(ph) * np.sin(theta), np.sin(ph)]
+    origin = np.array([rt.uniform(0, C), rt.uniform(-0.3, 0.3) * s1])
+    # element offsets in true arc lengths: the x offset scales with the local radius
+    ij, off = _nearest_periodic(P, G, origin, C)
+    off = off * np.c_[rr / mean_rho, np.ones(len(P))]
+    node_ij, node_flat = _lattice_in_strip(G, origin, C, -half * r + radius, half * r - radius)
+    keys = {tuple(k) for k in node_ij.tolist()}
+    canon = _canonical(ij, G, origin, C)
+    is_node = np.array([tuple(k) in keys for k in canon.tolist()], bool) & (np.abs(P[:, 1]) <= half * r + s1)
+    angle = float(np.arctan2(G[0, 1], G[0, 0]))
+    height = np.where(is_node, _stamp_height(stamp, off, radius, angle), 0.0)
+    V = base + elevation * height[:, None] * normals
+    nt, npf = node_flat[:, 0] / mean_rho, node_flat[:, 1] / r
+    nr = Rm + r * np.cos(npf)
+    nodes_xyz = np.c_[nr * np.cos(nt), nr * np.sin(nt), r * np.sin(npf)]
+    Gr = reduce_generators(G)
+    params = {"family": name, "seed": seed, "n_vertices": n_vertices, "tube_radius": r, "centre_radius": Rm,
+              "band_half_angle_deg": float(np.degrees(half)), "mean_radius": mean_rho, "circumference": C,
+              "stamp": stamp, "stamp_radius": radius, "elevation": elevation,
+              "wrap": _wrap_in(Gr, np.array([C, 0.0])), "wrap_vector": [C, 0.0], "topology": "torus"}
+    return _closed_shape(name, V, F, P, base, normals, Gr, origin, node_flat, nodes_xyz, is_node,
+                         stamp, radius, elevation, params)
+
+
+def _closed_shape(name, V, F, flat, base, normals, G, origin, node_flat, nodes_xyz, structured,
+                  stamp, radius, elevation, params):
+    E = np.r_[F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]
+    edge = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
+    sign = _relief_sign(stamp)
+    lat = LatticeTruth(generators=G, origin=origin, nodes_flat=node_flat, nodes_xyz=nodes_xyz,
+                       structured=structured, stamp=stamp, stamp_radius=radius, sign=sign)
+    return SyntheticShape(name=name, V=V, F=F, flat=flat, generators=G, nodes_flat=node_flat,
+                          nodes_xyz=nodes_xyz, structured=structured, elevation=elevation, edge_length=edge,
+                          base=base, params=params, node_heights=np.ones(len(node_flat)), normals=normals,
+                          elements_flat=node_flat, stamp_radius=radius, lattices=(lat,))
