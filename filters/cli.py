@@ -109,6 +109,7 @@ def build_report(summary, *, input_path, n_vertices, n_faces, extra_parameters=N
         "version": REPORT_VERSION,
         "input": {"path": os.fspath(input_path), "vertices": int(n_vertices), "faces": int(n_faces)},
         "grids": summary.get("grids", []),
+        "topology": summary.get("topology"),
         "timings": summary.get("timings", {}),
         "parameters": parameters,
     }
@@ -261,7 +262,7 @@ def cmd_detect(args):
 def cmd_synth(args):
     from regrid import synthetic
 
-    known = synthetic.NAMES + synthetic.FAMILIES
+    known = synthetic.NAMES + synthetic.FAMILIES + synthetic.NEGATIVE_FAMILIES + synthetic.CLOSED_FAMILIES
     if args.name not in known:
         from ._declare import unknown_name_message
 
@@ -269,7 +270,9 @@ def cmd_synth(args):
     io.check_output_path(args.output, (".ply",), "output mesh")
     if args.truth:
         io.check_output_path(args.truth, (".json",), "truth file")
-    if args.name in synthetic.FAMILIES:
+    if args.name in synthetic.CLOSED_FAMILIES:
+        shape = synthetic.make_closed(args.name, n_vertices=args.n_vertices, seed=args.seed)
+    elif args.name in synthetic.FAMILIES + synthetic.NEGATIVE_FAMILIES:
         shape = synthetic.make_family(args.name, n_vertices=args.n_vertices, seed=args.seed)
     else:
         shape = synthetic.make(args.name, n_vertices=args.n_vertices, seed=args.seed)

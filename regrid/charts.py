@@ -15,7 +15,9 @@ charts' lattices are stitched into one (:func:`detect_on_charts`):
    flattening distorts its geodesics by at most :data:`MAX_CHART_DISTORTION`.
 2. **Per chart.** The chart's submesh is flattened (landmarks in proportion
    to its area) and searched by the disc pipeline, with the descriptor of
-   the whole surface (no chart border effects).
+   the whole surface (no chart border effects). A chart without relief
+   (its descriptor's 98th percentile below a sixth of the surface's 99th:
+   the plain inside of a tyre) is left out before it is flattened.
 3. **Stitch.** Two charts that validated nodes at the same places (3D,
    within 0.35 of the shortest generator) relate their lattice indices by an
    integer affine map ``ij' = ij M + t`` (``|det M| = 1``, fitted on the
@@ -37,7 +39,7 @@ from .geodesics import GeodesicSolver
 from .lattice import reduce_basis
 from .lmds import flatten
 
-__all__ = ["Topology", "surface_topology", "detect_on_charts", "MAX_GLOBAL_DISTORTION", "MAX_CHART_DISTORTION"]
+__all__ = ["Topology", "surface_topology", "split_at_creases", "detect_on_charts", "CREASE_DEGREES", "MAX_GLOBAL_DISTORTION", "MAX_CHART_DISTORTION"]
 
 #: A global flattening is trusted up to this distortion (relative RMS error of
 #: planar against geodesic landmark distances). Disc-like test shapes measure
@@ -46,7 +48,10 @@ __all__ = ["Topology", "surface_topology", "detect_on_charts", "MAX_GLOBAL_DISTO
 MAX_GLOBAL_DISTORTION = 0.03
 #: Largest distortion of one chart's flattening.
 MAX_CHART_DISTORTION = 0.01
-_COVER = 0.6  # every vertex within this many chart radii of a centre
+_COVER = 0.7  # every vertex within this many chart radii of a centre
+_START = 0.45  # first chart radius, in sqrt(area)
+_PROBES = 5  # centres the chart radius is measured at
+_PLAIN = 1.0 / 6.0  # a chart is plain below this share of the surface's relief (see detect_on_charts)
 _MATCH = 0.35  # nodes of two charts match within this many shortest generators
 _AGREE = 0.8  # share of matched nodes an integer map must place exactly
 
@@ -100,6 +105,50 @@ def surface_topology(V, F):
                     closed=b == 0, kind=kind)
 
 
+#: Adjacent faces whose normals differ by more than this meet at a crease
+#: (a cylinder's rim against a flat cap: 90 degrees). Smooth stamps bend
+#: the normal by a few degrees per edge on the 50K-vertex test shapes.
+CREASE_DEGREES = 50.0
+#: Pieces between creases smaller than this share of the area are dropped.
+_MIN_PIECE = 0.05
+
+
+def split_at_creases(V, F, *, degrees=CREASE_DEGREES):
+    """Faces grouped into the pieces that creases separate, largest first (pieces under 5 % dropped).
+
+    Two faces sharing an edge are in one piece unless their normals differ by
+    more than `degrees`. A closed part built of smooth panels (a cylinder
+    with flat caps) falls apart into its panels, each then flattened or
+    charted on its own, so no chart straddles the crease, whose sharp
+    relief would dominate a chart's descriptor image.
+
+    Returns
+    -------
+    list of (k,) int64 ndarrays of face indices.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    F = np.asarray(F, dtype=np.int64)
+    m = len(F)
+    N = _mesh.face_normals(V, F)
+    H = np.r_[F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]
+    face = np.tile(np.arange(m), 3)
+    key = np.minimum(H[:, 0], H[:, 1]) * len(V) + np.maximum(H[:, 0], H[:, 1])
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    pair = np.flatnonzero(ks[1:] == ks[:-1])
+    a, b = face[order[pair]], face[order[pair + 1]]
+    smooth = np.einsum("ij,ij->i", N[a], N[b]) >= np.cos(np.radians(degrees))
+    adj = coo_matrix((np.ones(int(smooth.sum())), (a[smooth], b[smooth])), shape=(m, m))
+    n_pieces, label = connected_components(adj, directed=False)
+    area = _mesh.face_areas(V, F)
+    piece_area = np.bincount(label, weights=area, minlength=n_pieces)
+    keep = np.flatnonzero(piece_area >= _MIN_PIECE * area.sum())
+    keep = keep[np.argsort(-piece_area[keep])]
+    return [np.flatnonzero(label == k) for k in keep]
+
+
 @dataclass(frozen=True)
 class Chart:
     """One geodesic disc of the cover and what the disc pipeline found on it."""
@@ -124,6 +173,20 @@ def _chart(solver, V, F, centre, radius):
     return vertices, dist[vertices], Vc, Fc
 
 
+def _largest_radius(solver, V, F, centre, start, n_landmarks, area, seed):
+    """The largest of ``start * 0.75^k`` (k < 8) whose chart about `centre` is a disc flattened within bounds."""
+    R = start
+    for _ in range(8):
+        verts, dist, Vc, Fc = _chart(solver, V, F, centre, R)
+        if len(Fc) >= 50 and _is_disc(Fc, len(Vc)):
+            ca = float(_mesh.face_areas(Vc, Fc).sum())
+            if flatten(Vc, Fc, n_landmarks=_landmarks(n_landmarks, ca, area) // 2, seed=seed).distortion \
+                    <= MAX_CHART_DISTORTION:
+                return R
+        R *= 0.75
+    return R
+
+
 def _is_disc(Fc, n):
     return surface_topology(np.zeros((n, 3)), Fc).kind == "disc"
 
@@ -133,7 +196,8 @@ def _landmarks(n_landmarks, chart_area, area):
                        n_landmarks))
 
 
-def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500, seed=0, progress=None):
+def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500, seed=0, min_nodes=8,
+                     progress=None):
     """Detect one lattice over a surface no single flattening unrolls.
 
     Parameters
@@ -145,6 +209,7 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
     topology : Topology of the surface; why : str, why charts are used.
     n_landmarks, seed : as for :func:`regrid.detect_regularity` (landmarks of
         a chart in proportion to its area, 100 at least).
+    min_nodes : int, fewest nodes of a stitched grid.
     progress : callable ``progress(fraction, message)`` or None.
 
     Returns
@@ -163,17 +228,11 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
     F = np.asarray(F, dtype=np.int64)
     solver = GeodesicSolver(V, F)
     area = float(_mesh.face_areas(V, F).sum())
-    # chart radius: shrink until the first chart is a disc flattened without distortion
-    R = 0.3 * np.sqrt(area)
-    first = int(solver.farthest_point_sampling(1, seed=seed).indices[0])
-    for _ in range(8):
-        verts, dist, Vc, Fc = _chart(solver, V, F, first, R)
-        if _is_disc(Fc, len(Vc)):
-            ca = float(_mesh.face_areas(Vc, Fc).sum())
-            fl = flatten(Vc, Fc, n_landmarks=_landmarks(n_landmarks, ca, area), seed=seed)
-            if fl.distortion <= MAX_CHART_DISTORTION:
-                break
-        R *= 0.75
+    # chart radius: the median, over a few well-spread centres, of the largest
+    # radius whose chart is a disc flattened within MAX_CHART_DISTORTION
+    probes = solver.farthest_point_sampling(min(_PROBES, len(solver.largest_component)), seed=seed).indices
+    R = float(np.median([_largest_radius(solver, V, F, c, _START * np.sqrt(area), n_landmarks, area, seed)
+                         for c in probes]))
     progress(0.1, f"charts of radius {R:.3g}")
     n_est = int(np.ceil(area / (np.pi * (_COVER * R) ** 2) * 2.5)) + 4
     n_est = min(n_est, len(solver.largest_component))
@@ -182,16 +241,31 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
     k = int(np.argmax(rad <= _COVER * R)) if np.any(rad <= _COVER * R) else len(rad)
     centres = np.asarray(fps.indices[:max(k, 1)], dtype=np.int64)
     charts = []
+    relief = np.abs(np.nan_to_num(np.asarray(descriptor, float)))
+    floor = _PLAIN * float(np.percentile(relief, 99.0))
     for c, centre in enumerate(centres):
-        verts, dist, Vc, Fc = _chart(solver, V, F, centre, R)
-        if len(Fc) < 50:
+        # a plain chart (no relief beyond the noise: its descriptor's 98th
+        # percentile below a sixth of the surface's 99th) holds no element
+        _, verts0, _ = solver.bounded_distances([int(centre)], float(R))
+        if len(verts0) and float(np.percentile(relief[verts0], 98.0)) < floor:
             continue
-        ca = float(_mesh.face_areas(Vc, Fc).sum())
-        fl = flatten(Vc, Fc, n_landmarks=_landmarks(n_landmarks, ca, area), seed=seed)
+        # a chart across a crease or a strongly curved part shrinks (twice at most) or is left out
+        for r in (R, 0.75 * R, 0.5625 * R):
+            verts, dist, Vc, Fc = _chart(solver, V, F, centre, r)
+            if len(Fc) < 50 or not _is_disc(Fc, len(Vc)):
+                fl = None
+                continue
+            ca = float(_mesh.face_areas(Vc, Fc).sum())
+            fl = flatten(Vc, Fc, n_landmarks=_landmarks(n_landmarks, ca, area), seed=seed)
+            if fl.distortion <= MAX_CHART_DISTORTION:
+                break
+            fl = None
+        if fl is None:
+            continue
         res = detect(Vc, Fc, flattening=fl, descriptor=np.asarray(descriptor)[verts])
         charts.append(Chart(centre=int(centre), vertices=verts, distance=dist, result=res))
         progress(0.1 + 0.8 * (c + 1) / len(centres), f"chart {c + 1}/{len(centres)}")
-    grids = _stitch(charts)
+    grids = _stitch(charts, min_nodes)
     labels, grid_of_vertex, uv = _per_vertex(len(V), charts, grids)
     return {"charts": charts, "radius": R, "grids": grids, "labels": labels, "grid_per_vertex": grid_of_vertex,
             "uv": uv, "topology": topology, "why": why}
@@ -249,7 +323,7 @@ def _matches(p, q):
     return i, j[i]
 
 
-def _stitch(charts):
+def _stitch(charts, min_nodes):
     """One global lattice per connected set of chart grids (see the module notes)."""
     items = _items(charts)
     edges = {}
@@ -299,7 +373,33 @@ def _stitch(charts):
                 wraps.append(d)
         wrap = _primitive_wrap(wraps)
         grids.append(_global_grid(items, members, maps, wrap))
-    return grids
+    return _distinct(grids, min_nodes)
+
+
+def _distinct(grids, min_nodes):
+    """The stitched grids, largest first, each without the nodes an earlier one has; small ones dropped.
+
+    Charts whose lattice did not stitch to the others (too few shared nodes)
+    repeat nodes of a larger grid: those nodes stay with the larger grid.
+    """
+    kept, taken = [], []
+    for g in sorted(grids, key=lambda g: -len(g["ij"])):
+        keep = np.ones(len(g["ij"]), bool)
+        short = float(np.linalg.norm(g["generators"], axis=1).min())
+        if taken:
+            d, _ = cKDTree(np.concatenate(taken)).query(g["xyz"])
+            keep = d > 0.5 * short
+        if keep.sum() < min_nodes:
+            continue
+        if not keep.all():
+            drop = {k for k, n in g["node_of"].items() if not keep[n]}
+            new_index = np.cumsum(keep) - 1
+            g = {**g, "ij": g["ij"][keep], "xyz": g["xyz"][keep], "vertex": g["vertex"][keep],
+                 "score": g["score"][keep],
+                 "node_of": {k: int(new_index[n]) for k, n in g["node_of"].items() if k not in drop}}
+        kept.append(g)
+        taken.append(g["xyz"])
+    return kept
 
 
 def _inverse(M, t):
@@ -397,6 +497,7 @@ def _per_vertex(n, charts, grids):
     uv = np.full((n, 2), np.nan)
     best_label = np.full(n, np.inf)
     best_uv = np.full(n, np.inf)
+    best_cell = np.full(n, np.inf)
     offset = 0
     owner = {}
     for gi, g in enumerate(grids):
@@ -438,7 +539,9 @@ def _per_vertex(n, charts, grids):
             xy = real @ g["G_unreduced"]
             take = np.isfinite(xy).all(axis=1) & (d < best_uv[ch.vertices])
             uv[ch.vertices[take]] = xy[take]
-            grid_of[ch.vertices[take]] = gi
             best_uv[ch.vertices[take]] = d[take]
-    grid_of[labels == 0] = np.where(np.isfinite(best_uv[labels == 0]), grid_of[labels == 0], -1)
+            # the grid's cells: as the chart's own disc pipeline marks them
+            take = mine & (d < best_cell[ch.vertices])
+            grid_of[ch.vertices[take]] = gi
+            best_cell[ch.vertices[take]] = d[take]
     return labels, grid_of, uv

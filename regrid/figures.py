@@ -84,7 +84,11 @@ def stages_figure(result, V, F):
         ax.tripcolor(uv[:, 0], uv[:, 1], F[ok], c, shading="gouraud", cmap="coolwarm", vmin=-lim, vmax=lim)
         lm = result.flattening.landmark_uv
         ax.plot(lm[:, 0], lm[:, 1], ".", ms=2, color="k")
-        ax.set_title(f"flattening (distortion {result.flattening.distortion:.2%})", fontsize=9)
+        if result.charts:
+            ax.set_title(f"{len(result.charts)} local charts stitched: lattice-frame uv "
+                         f"(chart distortion <= {result.flattening.distortion:.2%})", fontsize=9)
+        else:
+            ax.set_title(f"flattening (distortion {result.flattening.distortion:.2%})", fontsize=9)
         ax.set_aspect("equal")
 
     image = result.image
@@ -121,7 +125,15 @@ def stages_figure(result, V, F):
     ax = axes[4]
     if image is not None:
         title = "refined grid" if result.detected else textwrap.fill(f"no grid: {result.reason}", 60)
-        _show_image(ax, image, image.values, title)
+        if result.charts and uv is not None and result.detected:
+            # the stitched lattice in its own frame, over the unrolled surface
+            ok = np.all(np.isfinite(uv[F]), axis=(1, 2))
+            ax.tripcolor(uv[:, 0], uv[:, 1], F[ok], np.zeros(len(V)), shading="flat", cmap="Greys", vmin=0, vmax=4)
+            wraps = ", ".join(str(w) for w in result.wraps if w is not None)
+            ax.set_title("stitched lattice" + (f" (wrap {wraps})" if wraps else ""), fontsize=9)
+            ax.set_aspect("equal")
+        else:
+            _show_image(ax, image, image.values, title)
         if result.detected:
             from .labels import _GRID_HUES, _hsv_to_rgb
 

@@ -16,7 +16,8 @@ from . import _checks
 from ._progress import as_progress, subprogress
 from .accumulation import N_REFERENCES, accumulation_image
 from .autocorrelation import find_generators
-from .charts import MAX_GLOBAL_DISTORTION, detect_on_charts, surface_topology
+from .charts import MAX_GLOBAL_DISTORTION, detect_on_charts, split_at_creases, surface_topology
+from .mesh import face_areas, submesh
 from .descriptor import compute_descriptor
 from .descriptor_image import choose_pixel_size, rasterize_descriptor
 from .labels import grid_per_vertex as _grid_per_vertex
@@ -188,12 +189,19 @@ def detect_regularity(
     progress(0.65 if charts_why is None else 0.1, "descriptor")
     grid_options = dict(max_size=max_size, patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids)
     if charts_why is not None:
+        pieces = split_at_creases(V, F)
+        if len(pieces) >= 2 and _area(V, F[np.concatenate(pieces)]) >= _PIECES_COVER * _area(V, F):
+            return _detect_pieces(V, F, pieces, topology, charts_why, clock, parameters, progress,
+                                  dict(n_landmarks=n_landmarks, seed=seed, n_smooth=n_smooth,
+                                       flatten_options=flatten_options, **grid_options))
+
         def on_chart(Vc, Fc, *, flattening, descriptor):
             return _detect_flat(Vc, Fc, flattening, descriptor, _Clock(), as_progress(None), parameters,
                                 topology=None, **grid_options)
 
         out = detect_on_charts(V, F, detect=on_chart, descriptor=descriptor, topology=topology, why=charts_why,
-                               n_landmarks=n_landmarks, seed=seed, progress=subprogress(progress, 0.1, 0.95))
+                               n_landmarks=n_landmarks, seed=seed, min_nodes=_EXTRA_GRID_FACTOR * min_elements,
+                               progress=subprogress(progress, 0.1, 0.95))
         clock.lap("charts")
         return _result_from_charts(V, F, out, descriptor, clock, parameters, progress)
     return _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, topology=topology,
@@ -322,6 +330,77 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
         node_vertex=tuple(node_vertex), rejected=tuple(rejected), timings=clock.total(), parameters=parameters,
         topology=topology, wraps=(None,) * len(grids),
     )
+
+
+#: Creases split a surface only when the pieces kept cover this share of it
+#: (a noisy scan has sharp edges everywhere and would fall apart).
+_PIECES_COVER = 0.9
+
+
+def _area(V, F):
+    return float(face_areas(V, F).sum())
+
+
+def _detect_pieces(V, F, pieces, topology, why, clock, parameters, progress, options):
+    """Detection on each piece between creases, combined into one result over the whole mesh."""
+    results, maps = [], []
+    for k, faces in enumerate(pieces):
+        mask = np.zeros(len(V), bool)
+        mask[np.asarray(F)[faces].ravel()] = True
+        Vp, Fp, old = submesh(V, F, mask)
+        sub = subprogress(progress, 0.1 + 0.85 * k / len(pieces), 0.1 + 0.85 * (k + 1) / len(pieces))
+        results.append(detect_regularity(Vp, Fp, progress=sub, **options))
+        maps.append(old)
+    n = len(V)
+    labels = np.zeros(n, np.int32)
+    grid_of = np.full(n, -1, np.int32)
+    uv = np.full((n, 2), np.nan)
+    grids, elements, node_xyz, node_vertex, wraps, rejected, charts = [], [], [], [], [], [], []
+    descriptor = np.full(n, np.nan)
+    offset = 0
+    for r, old in zip(results, maps):
+        charts.extend(r.charts)
+        if r.descriptor is not None:
+            descriptor[old] = r.descriptor
+        rejected.extend(r.rejected)
+        if r.flattening is not None:
+            ok = np.isfinite(r.flattening.uv).all(axis=1)
+            uv[old[ok]] = r.flattening.uv[ok]
+        if not r.detected:
+            continue
+        lab = np.asarray(r.labels)
+        labels[old[lab > 0]] = lab[lab > 0] + offset
+        gpv = np.asarray(r.grid_per_vertex)
+        grid_of[old[gpv >= 0]] = gpv[gpv >= 0] + len(grids)
+        for g, e in enumerate(r.elements):
+            elements.append(_offset_labels(e, offset))
+            offset += int(np.count_nonzero(e.validated))
+            grids.append(r.grids[g])
+            node_xyz.append(r.node_xyz[g])
+            node_vertex.append(old[np.asarray(r.node_vertex[g])])
+            wraps.append(r.wraps[g] if g < len(r.wraps) else None)
+    detected = bool(grids)
+    shown = next((r for r in results if r.detected), results[0])
+    reasons = "; ".join(f"piece {k + 1}: {r.reason}" for k, r in enumerate(results) if not r.detected)
+    E = np.asarray(F)[:, [0, 1]]
+    flattening = Flattening(uv=uv, landmarks=np.zeros(0, np.int64), landmark_uv=np.zeros((0, 2)),
+                            stress=np.zeros(0), distortion=float(max(
+                                (r.flattening.distortion for r in results if r.flattening is not None),
+                                default=np.nan)),
+                            flattened=np.isfinite(uv).all(axis=1),
+                            edge_length=float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean()),
+                            info={"method": "pieces", "n_pieces": len(pieces)})
+    clock.lap("pieces")
+    progress(1.0, "done" if detected else "no grid")
+    return RegularityResult(
+        detected=detected, reason="" if detected else reasons, flattening=flattening,
+        descriptor=descriptor, image=shown.image, accumulation=shown.accumulation, generators=shown.generators,
+        grids=tuple(grids), labels=labels, grid_per_vertex=grid_of, elements=tuple(elements),
+        node_xyz=tuple(node_xyz), node_vertex=tuple(node_vertex), rejected=tuple(rejected),
+        timings=clock.total(), parameters=parameters, topology=topology, wraps=tuple(wraps),
+        charts=tuple(charts),
+        charts_why=f"{why}; its creases split it into {len(pieces)} pieces, each flattened or charted on its own "
+                   f"({', '.join(r.topology.kind for r in results)})")
 
 
 def _result_from_charts(V, F, out, descriptor, clock, parameters, progress):

@@ -14,7 +14,7 @@ ROOT = pathlib.Path(regrid.__file__).parent
 STAGES = [
     "errors", "_checks", "_progress", "result", "mesh", "synthetic", "geodesics", "lmds",
     "descriptor", "descriptor_image", "accumulation", "repeats", "autocorrelation", "phase",
-    "refinement", "validation", "labels", "pipeline", "figures",
+    "refinement", "validation", "labels", "charts", "pipeline", "figures",
 ]
 
 

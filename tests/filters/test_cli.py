@@ -167,7 +167,7 @@ def test_detect_end_to_end(detected):
     assert len(labels) == len(shape.V)
     np.testing.assert_array_equal(m.attributes["quality"], labels)
     rep = json.loads((out / "r.json").read_text())
-    assert set(rep) == {"version", "input", "grids", "timings", "parameters"} and rep["version"] == 1
+    assert set(rep) == {"version", "input", "grids", "topology", "timings", "parameters"} and rep["version"] == 1
     assert rep["input"] == {"path": str(path), "vertices": len(shape.V), "faces": len(shape.F)}
     assert "total" in rep["timings"] and rep["parameters"]["n_landmarks"] == 150
     n_truth = len(shape.truth()["nodes_flat"])

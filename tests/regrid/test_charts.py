@@ -1,0 +1,99 @@
+"""Closed and periodic surfaces (issue 9): topology, local charts, stitching and the wrap.
+
+Known answers: generated tubes whose helical lattice wraps by a known lattice
+vector (``regrid.synthetic.make_closed``), and the integer algebra of the
+stitching on hand-made index sets.
+"""
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from regrid import detect_regularity, synthetic
+from regrid.charts import _canonical, _integer_map, _primitive_wrap, surface_topology
+from regrid.evaluation import score_detection
+
+
+@pytest.mark.parametrize("name, kind", [("tube_family", "annulus"), ("capped_family", "sphere"),
+                                        ("tyre_family", "torus")])
+def test_topology_of_the_closed_families(name, kind):
+    s = synthetic.make_closed(name, seed=0, n_vertices=4000)
+    t = surface_topology(s.V, s.F)
+    assert t.kind == kind == s.params["topology"]
+    assert t.closed == (kind != "annulus") and t.n_components == 1
+
+
+def test_topology_of_a_sheet_and_of_a_sheet_with_holes():
+    assert surface_topology(*_VF(synthetic.make("square", n_vertices=3000))).kind == "disc"
+    t = surface_topology(*_VF(synthetic.make("wall", n_vertices=6000)))
+    assert t.genus == 0 and t.n_boundaries > 1 and not t.closed
+
+
+def _VF(s):
+    return s.V, s.F
+
+
+def test_integer_map_and_wrap_algebra():
+    rng = np.random.default_rng(3)
+    a = rng.integers(-6, 7, size=(30, 2))
+    M = np.array([[0, 1], [-1, 0]])
+    t = np.array([5, -2])
+    b = a @ M + t
+    b[:3] += 1  # a few wrong matches are outvoted
+    got = _integer_map(a, b)
+    assert got is not None and np.array_equal(got[0], M) and np.array_equal(got[1], t)
+    assert _integer_map(a[:3], b[:3]) is None  # too few to fit
+    assert _primitive_wrap([np.array([26, 4]), np.array([-13, -2]), np.array([39, 6])]).tolist() == [13, 2]
+    assert _primitive_wrap([]) is None
+    w = np.array([13, 2])
+    ij = np.array([[0, 0], [13, 2], [-13, -2], [5, 7]])
+    c = _canonical(ij, w)
+    assert np.array_equal(c[0], c[1]) and np.array_equal(c[0], c[2]) and not np.array_equal(c[0], c[3])
+
+
+def test_a_sheet_takes_the_global_flattening():
+    s = synthetic.make("square", n_vertices=8000)
+    r = detect_regularity(s.V, s.F, n_landmarks=150)
+    assert r.detected and r.charts == () and r.topology.kind == "disc"
+    assert r.wraps == (None,) * len(r.grids)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", (0, 1, 2))
+def test_tube_lattice_and_wrap_found_on_charts(seed):
+    s = synthetic.make_closed("tube_family", seed=seed, n_vertices=30_000)
+    r = detect_regularity(s.V, s.F, n_landmarks=300, seed=seed)
+    assert r.detected, r.reason
+    assert r.charts and "distorts" in r.charts_why and r.topology.kind == "annulus"
+    (m,) = score_detection(s, r)["lattices"]
+    assert m["length_error"] <= 0.02 and m["angle_error_deg"] <= 1.5, m
+    assert m["recall"] >= 0.9 and m["precision"] >= 0.95, m
+    # every node once: no two reported nodes closer than half the shortest generator
+    X = np.concatenate([np.asarray(x)[e.validated] for x, e in zip(r.node_xyz, r.elements)])
+    short = float(np.linalg.norm(r.grids[0].generators, axis=1).min())
+    assert cKDTree(X).query(X, k=2)[0][:, 1].min() >= 0.5 * short
+    # the wrap: the lattice vector once around the tube (a multi-start helix when
+    # its indices share a factor), the truth's up to the basis' mirror
+    w = np.asarray(r.wraps[0])
+    assert np.linalg.norm(w @ r.grids[0].generators) == pytest.approx(s.params["circumference"], rel=0.02)
+    assert sorted(np.abs(w).tolist()) == sorted(np.abs(s.params["wrap"]).tolist())
+    # labels are unique over the whole surface: one label per node
+    assert set(np.unique(r.labels)) - {0} <= set(range(1, len(X) + 1))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", (0, 1, 2))
+def test_capped_cylinder_side_found_caps_unstructured(seed):
+    # closed (genus 0): the rim creases split it into the side (an open
+    # tube, charted) and two plain caps (discs, no grid)
+    s = synthetic.make_closed("capped_family", seed=seed, n_vertices=30_000)
+    r = detect_regularity(s.V, s.F, n_landmarks=300, seed=seed)
+    assert r.detected, r.reason
+    assert r.topology.kind == "sphere" and r.topology.closed and "3 pieces" in r.charts_why
+    (m,) = score_detection(s, r)["lattices"]
+    assert m["length_error"] <= 0.02 and m["angle_error_deg"] <= 1.5, m
+    assert m["recall"] >= 0.9 and m["precision"] >= 0.95, m
+    caps = np.isnan(s.flat[:, 0])
+    assert np.all(r.labels[caps] == 0)
+    w = np.asarray(r.wraps[0])
+    assert sorted(np.abs(w).tolist()) == sorted(np.abs(s.params["wrap"]).tolist())
