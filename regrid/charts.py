@@ -16,8 +16,9 @@ charts' lattices are stitched into one (:func:`detect_on_charts`):
 2. **Per chart.** The chart's submesh is flattened (landmarks in proportion
    to its area) and searched by the disc pipeline, with the descriptor of
    the whole surface (no chart border effects). A chart without relief
-   (its descriptor's 98th percentile below a sixth of the surface's 99th:
-   the plain inside of a tyre) is left out before it is flattened.
+   (the 98th percentile of its descriptor's deviation from the chart's
+   median below a sixth of the most structured chart's: the plain inside
+   of a tyre) is left out before it is flattened.
 3. **Stitch.** Two charts that validated nodes at the same places (3D,
    within 0.35 of the shortest generator) relate their lattice indices by an
    integer affine map ``ij' = ij M + t`` (``|det M| = 1``, fitted on the
@@ -50,8 +51,9 @@ MAX_GLOBAL_DISTORTION = 0.03
 MAX_CHART_DISTORTION = 0.01
 _COVER = 0.7  # every vertex within this many chart radii of a centre
 _START = 0.45  # first chart radius, in sqrt(area)
-_PROBES = 5  # centres the chart radius is measured at
-_PLAIN = 1.0 / 6.0  # a chart is plain below this share of the surface's relief (see detect_on_charts)
+_PROBES = 3  # centres the chart radius is measured at
+_CHART_LANDMARKS = 150  # most landmarks of one chart
+_PLAIN = 1.0 / 6.0  # a chart is plain below this share of the most structured chart's relief
 _MATCH = 0.35  # nodes of two charts match within this many shortest generators
 _AGREE = 0.8  # share of matched nodes an integer map must place exactly
 
@@ -173,15 +175,13 @@ def _chart(solver, V, F, centre, radius):
     return vertices, dist[vertices], Vc, Fc
 
 
-def _largest_radius(solver, V, F, centre, start, n_landmarks, area, seed):
+def _largest_radius(solver, V, F, centre, start, n_landmarks, seed):
     """The largest of ``start * 0.75^k`` (k < 8) whose chart about `centre` is a disc flattened within bounds."""
     R = start
     for _ in range(8):
         verts, dist, Vc, Fc = _chart(solver, V, F, centre, R)
         if len(Fc) >= 50 and _is_disc(Fc, len(Vc)):
-            ca = float(_mesh.face_areas(Vc, Fc).sum())
-            if flatten(Vc, Fc, n_landmarks=_landmarks(n_landmarks, ca, area) // 2, seed=seed).distortion \
-                    <= MAX_CHART_DISTORTION:
+            if flatten(Vc, Fc, n_landmarks=min(64, n_landmarks), seed=seed).distortion <= MAX_CHART_DISTORTION:
                 return R
         R *= 0.75
     return R
@@ -192,8 +192,14 @@ def _is_disc(Fc, n):
 
 
 def _landmarks(n_landmarks, chart_area, area):
-    return int(np.clip(round(1.5 * n_landmarks * chart_area / max(area, 1e-300)), min(100, n_landmarks),
-                       n_landmarks))
+    """Landmarks of a chart: the surface's density, between 64 and :data:`_CHART_LANDMARKS`.
+
+    A chart is a disc of small distortion; a hundred-odd landmarks flatten it
+    as well as the surface's 500 do a sheet (distortion 0.04-0.1 % on the
+    tube charts), and the chart's cost grows with its landmarks.
+    """
+    return int(np.clip(round(n_landmarks * chart_area / max(area, 1e-300)), min(64, n_landmarks),
+                       min(_CHART_LANDMARKS, n_landmarks)))
 
 
 def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500, seed=0, min_nodes=8,
@@ -231,7 +237,7 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
     # chart radius: the median, over a few well-spread centres, of the largest
     # radius whose chart is a disc flattened within MAX_CHART_DISTORTION
     probes = solver.farthest_point_sampling(min(_PROBES, len(solver.largest_component)), seed=seed).indices
-    R = float(np.median([_largest_radius(solver, V, F, c, _START * np.sqrt(area), n_landmarks, area, seed)
+    R = float(np.median([_largest_radius(solver, V, F, c, _START * np.sqrt(area), n_landmarks, seed)
                          for c in probes]))
     progress(0.1, f"charts of radius {R:.3g}")
     n_est = int(np.ceil(area / (np.pi * (_COVER * R) ** 2) * 2.5)) + 4
@@ -241,13 +247,18 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
     k = int(np.argmax(rad <= _COVER * R)) if np.any(rad <= _COVER * R) else len(rad)
     centres = np.asarray(fps.indices[:max(k, 1)], dtype=np.int64)
     charts = []
-    relief = np.abs(np.nan_to_num(np.asarray(descriptor, float)))
-    floor = _PLAIN * float(np.percentile(relief, 99.0))
-    for c, centre in enumerate(centres):
-        # a plain chart (no relief beyond the noise: its descriptor's 98th
-        # percentile below a sixth of the surface's 99th) holds no element
+    # a plain chart holds no element: its relief (98th percentile of the
+    # descriptor's deviation from the chart's median, so a smooth baseline
+    # left by the curvature does not count) is below a sixth of the most
+    # structured chart's
+    d = np.nan_to_num(np.asarray(descriptor, float))
+    relief = []
+    for centre in centres:
         _, verts0, _ = solver.bounded_distances([int(centre)], float(R))
-        if len(verts0) and float(np.percentile(relief[verts0], 98.0)) < floor:
+        relief.append(float(np.percentile(np.abs(d[verts0] - np.median(d[verts0])), 98.0)) if len(verts0) else 0.0)
+    floor = _PLAIN * max(relief, default=0.0)
+    for c, centre in enumerate(centres):
+        if relief[c] < floor:
             continue
         # a chart across a crease or a strongly curved part shrinks (twice at most) or is left out
         for r in (R, 0.75 * R, 0.5625 * R):

@@ -175,6 +175,12 @@ def detect_regularity(
     if flattening is None:
         if topology.closed:
             charts_why = f"the surface is closed ({topology.kind}): no single flattening unrolls it"
+        elif topology.kind != "disc" and (quick := _quick_distortion(V, F, n_landmarks, seed)) > MAX_GLOBAL_DISTORTION:
+            # a surface with several boundaries may be a tube: a coarse
+            # flattening (100 landmarks) tells before the full one is paid
+            clock.lap("flatten.quick")
+            charts_why = (f"the global flattening of this {topology.kind} distorts its geodesics by "
+                          f"{quick:.1%} (at most {MAX_GLOBAL_DISTORTION:.0%} trusted)")
         else:
             flattening = flatten(V, F, n_landmarks=n_landmarks, seed=seed,
                                  progress=subprogress(progress, 0.0, 0.6), **(flatten_options or {}))
@@ -335,6 +341,11 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
 #: Creases split a surface only when the pieces kept cover this share of it
 #: (a noisy scan has sharp edges everywhere and would fall apart).
 _PIECES_COVER = 0.9
+
+
+def _quick_distortion(V, F, n_landmarks, seed):
+    """Distortion of a coarse global flattening (at most 100 landmarks)."""
+    return float(flatten(V, F, n_landmarks=min(100, n_landmarks), seed=seed).distortion)
 
 
 def _area(V, F):
