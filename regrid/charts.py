@@ -16,9 +16,9 @@ charts' lattices are stitched into one (:func:`detect_on_charts`):
 2. **Per chart.** The chart's submesh is flattened (landmarks in proportion
    to its area) and searched by the disc pipeline, with the descriptor of
    the whole surface (no chart border effects). A chart without relief
-   (the 98th percentile of its descriptor's deviation from the chart's
-   median below a sixth of the most structured chart's: the plain inside
-   of a tyre) is left out before it is flattened.
+   (the 98th percentile of its descriptor's high-pass, the descriptor minus
+   20 umbrella steps of itself, below a sixth of the most structured
+   chart's: the plain inside of a tyre) is left out before it is flattened.
 3. **Stitch.** Two charts that validated nodes at the same places (3D,
    within 0.35 of the shortest generator) relate their lattice indices by an
    integer affine map ``ij' = ij M + t`` (``|det M| = 1``, fitted on the
@@ -54,6 +54,8 @@ _START = 0.45  # first chart radius, in sqrt(area)
 _PROBES = 3  # centres the chart radius is measured at
 _CHART_LANDMARKS = 150  # most landmarks of one chart
 _PLAIN = 1.0 / 6.0  # a chart is plain below this share of the most structured chart's relief
+_HIGH_PASS_STEPS = 20  # umbrella steps of the smooth part removed from the descriptor for the relief
+# (tyre_family seed 0, 30K: plain charts 0.05-0.26, charts on the tread 0.64-0.92)
 _MATCH = 0.35  # nodes of two charts match within this many shortest generators
 _AGREE = 0.8  # share of matched nodes an integer map must place exactly
 
@@ -248,14 +250,15 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
     centres = np.asarray(fps.indices[:max(k, 1)], dtype=np.int64)
     charts = []
     # a plain chart holds no element: its relief (98th percentile of the
-    # descriptor's deviation from the chart's median, so a smooth baseline
-    # left by the curvature does not count) is below a sixth of the most
-    # structured chart's
+    # descriptor's high-pass, so the smooth baseline that curvature leaves in
+    # the descriptor does not count) is below a sixth of the most structured
+    # chart's
     d = np.nan_to_num(np.asarray(descriptor, float))
+    high = np.abs(d - _mesh.umbrella_smooth(d[:, None], F, _HIGH_PASS_STEPS)[:, 0])
     relief = []
     for centre in centres:
         _, verts0, _ = solver.bounded_distances([int(centre)], float(R))
-        relief.append(float(np.percentile(np.abs(d[verts0] - np.median(d[verts0])), 98.0)) if len(verts0) else 0.0)
+        relief.append(float(np.percentile(high[verts0], 98.0)) if len(verts0) else 0.0)
     floor = _PLAIN * max(relief, default=0.0)
     for c, centre in enumerate(centres):
         if relief[c] < floor:
