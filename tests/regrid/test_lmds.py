@@ -198,7 +198,7 @@ def test_coarse_to_fine_keeps_the_holes():
 
 
 def test_coarse_copy_carries_linear_maps_exactly():
-    from regrid.lmds import _CoarseCopy
+    from regrid.lmds.coarse import _CoarseCopy
 
     P, F = _jittered_sheet(8000)
     Q, _ = np.linalg.qr(np.random.default_rng(RNG_SEED).standard_normal((3, 3)))

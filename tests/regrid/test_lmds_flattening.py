@@ -1,0 +1,97 @@
+"""Tests of the steps of regrid.lmds.flattening, each run alone on small planar sheets whose flat
+coordinates are the vertices themselves (the whole of `flatten` is tested in test_lmds.py)."""
+
+import numpy as np
+import pytest
+from scipy.spatial import Delaunay
+
+from regrid.lmds import flattening as fl
+
+
+def _sheet(n=1600, seed=0, hole=False):
+    """Delaunay sheet of jittered grid points in [0, 60] x [0, 40] (z = 0); optional round hole."""
+    rng = np.random.default_rng(seed)
+    h = np.sqrt(60.0 * 40.0 / n)
+    xs, ys = np.meshgrid(np.arange(0.0, 60.0 + 1e-9, h), np.arange(0.0, 40.0 + 1e-9, h))
+    P = np.c_[xs.ravel(), ys.ravel()] + rng.uniform(-0.2, 0.2, (xs.size, 2)) * h
+    F = Delaunay(P).simplices
+    if hole:
+        F = F[np.linalg.norm(P[F].mean(axis=1) - [30.0, 20.0], axis=1) > 6.0]
+        used = np.zeros(len(P), bool)
+        used[F.ravel()] = True
+        P, F = P[used], (np.cumsum(used) - 1)[F]
+    return np.c_[P, np.zeros(len(P))], F
+
+
+@pytest.fixture(scope="module")
+def holed():
+    V, F = _sheet(hole=True)
+    comp = fl._largest_component(V, F)
+    surface = fl._prepare_surface(comp, 30, denoise=False)
+    return V, F, comp, surface
+
+
+def test_largest_component_drops_the_smaller_piece_and_merges_duplicates():
+    V, F = _sheet(400)
+    far = V[:3] + [500.0, 0.0, 0.0]
+    V2 = np.r_[V, V[:1], far]  # one duplicate of vertex 0, and a lone triangle far away
+    n = len(V)
+    F2 = np.r_[F, [[n, F[0, 1], F[0, 2]], [n + 1, n + 2, n + 3]]]
+    comp = fl._largest_component(V2, F2)
+    assert comp.n_merged == 1
+    assert np.array_equal(comp.flattened, np.r_[np.ones(n + 1, bool), np.zeros(3, bool)])
+    assert comp.comp_of[n] == comp.comp_of[0]  # the duplicate maps to its original
+    assert len(comp.V) == n and comp.A.shape == (n, n)
+
+
+def test_prepare_surface_closes_the_inner_hole_only(holed):
+    V, F, comp, surface = holed
+    assert surface.coarse is None and surface.cell == 0.0
+    assert surface.n_closed == 1
+    assert len(surface.V_geodesic) == len(surface.V) + 1  # one virtual centre, after the real vertices
+    assert len(surface.open_loops) == 1  # the outline stays open
+    assert np.array_equal(surface.V, comp.V)  # denoise=False: the component itself
+
+
+def test_landmark_rows_anchors_know_the_full_rows_values(holed):
+    _, _, _, surface = holed
+    full = fl._landmark_rows(surface, 30)
+    part = fl._landmark_rows(surface, 30, n_anchors=8)
+    assert not full.sparse and part.sparse and part.n_rows == 8
+    assert np.array_equal(full.landmarks, part.landmarks)
+    assert np.allclose(full.DL, full.DL.T) and np.all(np.diag(full.DL) == 0)
+    known = part.known
+    off = ~np.eye(30, dtype=bool)
+    assert known[:8][off[:8]].all()  # anchors have full rows
+    # the same march, bounded (one-way values where the other way is unknown, not the two-way mean)
+    assert np.allclose(part.DL[known], full.DL[known], rtol=0.01)
+    assert not known.all()  # far pairs of non-anchors are unknown
+
+
+def test_pair_weights_drop_pairs_along_the_outline_only_when_constrained(holed):
+    _, _, _, surface = holed
+    rows = fl._landmark_rows(surface, 30)
+    free = fl._pair_weights(surface, rows, constrained=False)
+    assert free.weights is None and free.n_pairs_dropped == 0 and free.n_pairs == 30 * 29 // 2
+    kept = fl._pair_weights(surface, rows)
+    if kept.n_pairs_dropped:
+        assert kept.weights.sum() / 2 == kept.n_pairs - kept.n_pairs_dropped
+
+
+def test_interpolation_places_the_landmarks_on_their_embedding(holed):
+    V, _, comp, surface = holed
+    rows = fl._landmark_rows(surface, 30)
+    U = fl.smacof(rows.DL, fl._initial_embedding(rows))[0]
+    spacing = fl._landmark_spacing(rows)
+    uv, error = fl._interpolate_vertices(rows, U, spacing)
+    assert uv.shape == (len(surface.V), 2)
+    assert np.array_equal(uv[rows.landmarks], U)
+    assert error < 0.05
+    uv_in, landmarks = fl._to_input_vertices(comp, surface, rows, uv, U)
+    assert np.array_equal(uv_in[landmarks], U)
+    # a planar sheet flattens onto itself up to a rigid motion: distances are kept
+    i, j = np.triu_indices(40, 1)
+    d_uv = np.linalg.norm(uv_in[i] - uv_in[j], axis=1)
+    d_3d = np.linalg.norm(V[i] - V[j], axis=1)
+    assert np.allclose(d_uv, d_3d, rtol=0.05, atol=0.3)
+    assert fl._distortion(U, rows.DL, None) < 0.02
