@@ -17,12 +17,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from regrid import detect_regularity, synthetic  # noqa: E402
 from regrid.applications.correspondence import lattice_symmetries, structural_correspondence  # noqa: E402
 from regrid.errors import NoGridError  # noqa: E402
-from regrid.applications.decomposition import (  # noqa: E402
-    decompose,
-    point_to_surface_distance,
-    sample_surface,
-    stamp_element,
-)
+from regrid.applications.decomposition import decompose  # noqa: E402
+from regrid.applications.elements import stamp_element  # noqa: E402
+from regrid.applications.sampling import point_to_surface_distance, sample_surface  # noqa: E402
 from regrid.applications.detail_substitution import regularize_detail, substitute_detail  # noqa: E402
 from regrid.applications.scan_completion import complete_scan  # noqa: E402
 from regrid.applications.super_resolution import super_resolve  # noqa: E402

@@ -1,8 +1,10 @@
 """Applications of detected regularity (paper section 4).
 
-- :mod:`.decomposition`: base/detail decomposition over a detected lattice,
-  the consensus element, built-in and image elements (the shared base of the
-  applications);
+- shared by the applications: :mod:`.decomposition` (base/detail
+  decomposition over a detected lattice), :mod:`.lattice_frame` (the input
+  type, lattice coordinates), :mod:`.elements` (built-in and image elements),
+  :mod:`.consensus` (the consensus element), :mod:`.base_surface` (the
+  Laplace-type solves), :mod:`.subdivision` and :mod:`.sampling`;
 - :mod:`.detail_substitution`: substitute every element, or regularise to the
   consensus element (fig. 7);
 - :mod:`.scan_completion`: heal the filled holes of a scan by consensus

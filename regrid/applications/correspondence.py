@@ -23,15 +23,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .. import _checks
-from .decomposition import (
-    IncompatibleLatticesError,
-    _extend_uv,
-    _make_frame,
-    _uv_edge_length,
-    as_lattice_frame,
-    lattice_coordinates,
-    lattice_to_uv,
-)
+from ..errors import IncompatibleLatticesError
+from .base_surface import extend_uv
+from .decomposition import uv_edge_length
+from .lattice_frame import as_lattice_frame, lattice_coordinates, lattice_to_uv, make_frame
 
 __all__ = [
     "LatticeMatch",
@@ -248,15 +243,15 @@ def structural_correspondence(V_source, F_source, source, V_target, F_target, ta
     for frame, V, name in ((A, Vs, "source"), (B, Vt, "target")):
         if len(frame.uv) != len(V):
             _checks._fail(name, caller, f"a detection of its mesh ({len(V)} vertices)", f"one of {len(frame.uv)} vertices")
-    A = _make_frame(_extend_uv(Vs, Fs, A.uv), A.generators, A.origin, A.node_ij, A.node_uv, A.validated, caller)
-    B = _make_frame(_extend_uv(Vt, Ft, B.uv), B.generators, B.origin, B.node_ij, B.node_uv, B.validated, caller)
+    A = make_frame(extend_uv(Vs, Fs, A.uv), A.generators, A.origin, A.node_ij, A.node_uv, A.validated, caller)
+    B = make_frame(extend_uv(Vt, Ft, B.uv), B.generators, B.origin, B.node_ij, B.node_uv, B.validated, caller)
     match = match_lattices(A, B, tol=tol)
     alpha_a = lattice_coordinates(A)
     alpha_b = match.map(alpha_a)
     target_uv = lattice_to_uv(B, alpha_b)
     tree = cKDTree(B.uv)
     dist, corr = tree.query(target_uv)
-    h_b = _uv_edge_length(B.uv, Ft)
+    h_b = uv_edge_length(B.uv, Ft)
     lo_a, hi_a = A.node_ij[A.validated].min(axis=0) - 0.5, A.node_ij[A.validated].max(axis=0) + 0.5
     lo_b, hi_b = B.node_ij[B.validated].min(axis=0) - 0.5, B.node_ij[B.validated].max(axis=0) + 0.5
     valid = np.all((alpha_a >= lo_a) & (alpha_a <= hi_a), axis=1)

@@ -21,7 +21,8 @@ import numpy as np
 
 from .. import _checks
 from .._progress import as_progress, subprogress
-from .decomposition import Decomposition, _check_element, decompose, evaluate_element
+from .decomposition import decompose, Decomposition
+from .elements import check_element, evaluate_element
 
 __all__ = ["DetailSubstitution", "substitute_detail", "regularize_detail"]
 
@@ -93,7 +94,7 @@ def substitute_detail(V, F, structure, element, *, method="bilaplace", band=None
     """
     caller = "substitute_detail"
     V, F = _checks.check_mesh(V, F, caller)
-    element = _check_element(element, caller)
+    element = check_element(element, caller)
     progress = as_progress(progress)
     dec = decompose(V, F, structure, method=method, band=band, progress=subprogress(progress, 0.0, 0.9))
     return _apply(V, dec, element, progress)

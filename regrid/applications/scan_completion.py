@@ -21,17 +21,10 @@ from scipy.spatial import cKDTree
 from .. import _checks
 from .._progress import as_progress, subprogress
 from ..mesh import unique_edges
-from .decomposition import (
-    Decomposition,
-    _check_mask,
-    _extend_uv,
-    _make_frame,
-    apply_element,
-    as_lattice_frame,
-    decompose,
-    element_compensated,
-    subdivide_midpoint,
-)
+from .base_surface import extend_uv
+from .decomposition import apply_element, check_vertex_mask, decompose, Decomposition, element_compensated
+from .lattice_frame import as_lattice_frame, make_frame
+from .subdivision import subdivide_midpoint
 
 __all__ = ["ScanCompletion", "complete_scan", "refine_filled"]
 
@@ -273,7 +266,7 @@ def complete_scan(
     """
     caller = "complete_scan"
     V, F = _checks.check_mesh(V, F, caller)
-    filled = _check_mask(filled_per_vertex, len(V), "filled_per_vertex", caller)
+    filled = check_vertex_mask(filled_per_vertex, len(V), "filled_per_vertex", caller)
     frame = as_lattice_frame(structure, caller)
     if len(frame.uv) != len(V):
         _checks._fail("structure", caller, f"a detection of this mesh ({len(V)} vertices)", f"one of {len(frame.uv)} vertices")
@@ -288,11 +281,11 @@ def complete_scan(
         feather = 2.0 * h
     feather = _checks.check_float(feather, "feather", caller, min=0.0)
     progress(0.02, "flattened coordinates of the fill")
-    uv = _extend_uv(V, F, frame.uv)
+    uv = extend_uv(V, F, frame.uv)
     V1, F1, filled1 = V, F, filled
     if refine:
         V1, F1, filled1, uv = refine_filled(V, F, filled, uv, edge_length=h)
-    frame1 = _make_frame(uv, frame.generators, frame.origin, frame.node_ij, frame.node_uv, frame.validated, caller)
+    frame1 = make_frame(uv, frame.generators, frame.origin, frame.node_ij, frame.node_uv, frame.validated, caller)
     progress(0.1, "decomposition")
     dec = decompose(
         V1, F1, frame1, method=method, band=band, exclude_per_vertex=filled1,

@@ -15,19 +15,12 @@ import numpy as np
 
 from .. import _checks
 from .._progress import as_progress, subprogress
-from .decomposition import (
-    Decomposition,
-    _cell_sample_offsets,
-    _check_element,
-    _node_shifts,
-    evaluate_element,
-    _extend_uv,
-    _make_frame,
-    _uv_edge_length,
-    as_lattice_frame,
-    decompose,
-    subdivide_midpoint,
-)
+from .base_surface import extend_uv
+from .consensus import node_shifts
+from .decomposition import decompose, Decomposition, uv_edge_length
+from .elements import cell_sample_offsets, check_element, evaluate_element
+from .lattice_frame import as_lattice_frame, make_frame
+from .subdivision import subdivide_midpoint
 
 __all__ = ["SuperResolution", "super_resolve"]
 
@@ -107,15 +100,15 @@ def super_resolve(V, F, structure, element, *, n_subdivisions=None, method="bila
     """
     caller = "super_resolve"
     V, F = _checks.check_mesh(V, F, caller)
-    element = _check_element(element, caller)
+    element = check_element(element, caller)
     frame = as_lattice_frame(structure, caller)
     if len(frame.uv) != len(V):
         _checks._fail("structure", caller, f"a detection of this mesh ({len(V)} vertices)", f"one of {len(frame.uv)} vertices")
     register = _checks.check_bool(register, "register", caller)
     progress = as_progress(progress)
-    uv = _extend_uv(V, F, frame.uv)
+    uv = extend_uv(V, F, frame.uv)
     if n_subdivisions is None:
-        h_uv = _uv_edge_length(uv, F)
+        h_uv = uv_edge_length(uv, F)
         cell = float(np.linalg.norm(frame.generators, axis=1).max())
         sample = cell / element.resolution
         n_subdivisions = int(np.clip(np.ceil(np.log2(max(h_uv / sample, 1.0))), 0, 3))
@@ -124,7 +117,7 @@ def super_resolve(V, F, structure, element, *, n_subdivisions=None, method="bila
     for k in range(n_subdivisions):
         progress(0.3 * k / max(n_subdivisions, 1), "subdividing")
         V1, F1, (uv,), _ = subdivide_midpoint(V1, F1, (uv,))
-    frame1 = _make_frame(uv, frame.generators, frame.origin, frame.node_ij, frame.node_uv, frame.validated, caller)
+    frame1 = make_frame(uv, frame.generators, frame.origin, frame.node_ij, frame.node_uv, frame.validated, caller)
     dec = decompose(V1, F1, frame1, method=method, band=band, progress=subprogress(progress, 0.3, 0.95))
     changed = (dec.node_per_vertex >= 0) & np.all(np.isfinite(dec.offset), axis=1)
     s = dec.offset
@@ -134,7 +127,7 @@ def super_resolve(V, F, structure, element, *, n_subdivisions=None, method="bila
         # shifts are applied at evaluation (no resampling of the element, which would blur it)
         delta = _global_shift(element, dec.element)
         s = dec.offset + delta
-        local = _node_shifts(dec.detail, s, dec.node_per_vertex, changed, element, len(dec.info["frame"].node_ij))
+        local = node_shifts(dec.detail, s, dec.node_per_vertex, changed, element, len(dec.info["frame"].node_ij))
         s = s + np.where(changed[:, None], local[np.maximum(dec.node_per_vertex, 0)], 0.0)
         info = {"global_shift": delta, "local_shift_max": float(np.abs(local).max(initial=0.0))}
     E = np.zeros(len(V1))
@@ -153,7 +146,7 @@ def _global_shift(element, reference):
     """
     R = element.resolution
     A = np.asarray(element.heights, dtype=float)
-    B = evaluate_element(reference, _cell_sample_offsets(R)).reshape(R, R)
+    B = evaluate_element(reference, cell_sample_offsets(R)).reshape(R, R)
     A = A - A.mean()
     B = B - B.mean()
     C = np.real(np.fft.ifft2(np.fft.fft2(A) * np.conj(np.fft.fft2(B))))

@@ -7,7 +7,8 @@ filter implementation, :func:`regrid.filters.applications.close_holes`.
 
 import numpy as np
 
-from regrid.applications.decomposition import LatticeFrame, point_to_surface_distance, sample_surface
+from regrid.applications.lattice_frame import LatticeFrame
+from regrid.applications.sampling import point_to_surface_distance, sample_surface
 from regrid.mesh import submesh
 
 __all__ = ["truth_frame", "true_detail", "gram", "true_heights", "cut_holes", "rms_to"]

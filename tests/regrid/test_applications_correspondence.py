@@ -15,7 +15,8 @@ from regrid.applications.correspondence import (
     match_lattices,
     structural_correspondence,
 )
-from regrid.applications.decomposition import IncompatibleLatticesError, LatticeFrame
+from regrid.errors import IncompatibleLatticesError
+from regrid.applications.lattice_frame import LatticeFrame
 from regrid.errors import InvalidParameterError
 
 N_VERTICES = 8_000

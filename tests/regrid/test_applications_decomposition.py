@@ -10,20 +10,12 @@ import numpy as np
 import pytest
 
 from regrid import synthetic
-from regrid.applications.decomposition import (
-    InvalidElementError,
-    LatticeFrame,
-    NoGridError,
-    decompose,
-    evaluate_element,
-    image_element,
-    lattice_coordinates,
-    lattice_frame,
-    lattice_to_uv,
-    point_to_surface_distance,
-    stamp_element,
-    subdivide_midpoint,
-)
+from regrid.errors import InvalidElementError, NoGridError
+from regrid.applications.decomposition import decompose
+from regrid.applications.elements import evaluate_element, image_element, stamp_element
+from regrid.applications.lattice_frame import lattice_coordinates, lattice_frame, lattice_to_uv, LatticeFrame
+from regrid.applications.sampling import point_to_surface_distance
+from regrid.applications.subdivision import subdivide_midpoint
 from regrid.errors import InvalidParameterError
 from regrid.result import RegularityResult
 from tests.regrid._app_helpers import true_detail, truth_frame

@@ -11,12 +11,9 @@ import numpy as np
 import pytest
 
 from regrid import detect_regularity, synthetic
-from regrid.applications.decomposition import (
-    InvalidElementError,
-    NoGridError,
-    decompose,
-    stamp_element,
-)
+from regrid.errors import InvalidElementError, NoGridError
+from regrid.applications.decomposition import decompose
+from regrid.applications.elements import stamp_element
 from regrid.applications.detail_substitution import regularize_detail, substitute_detail
 from regrid.errors import InvalidParameterError
 from tests.regrid._app_helpers import gram, true_heights, truth_frame

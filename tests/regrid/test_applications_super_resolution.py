@@ -11,12 +11,9 @@ import numpy as np
 import pytest
 
 from regrid import detect_regularity, synthetic
-from regrid.applications.decomposition import (
-    decompose,
-    point_to_surface_distance,
-    sample_surface,
-    stamp_element,
-)
+from regrid.applications.decomposition import decompose
+from regrid.applications.elements import stamp_element
+from regrid.applications.sampling import point_to_surface_distance, sample_surface
 from regrid.applications.super_resolution import super_resolve
 from regrid.errors import InvalidParameterError
 from tests.regrid._app_helpers import truth_frame
@@ -75,13 +72,13 @@ def test_super_resolution_of_a_detected_scan_with_a_close_up_element():
 
 
 def test_registration_recovers_a_shifted_element():
-    from regrid.applications.decomposition import Element, _cell_sample_offsets, evaluate_element
+    from regrid.applications.elements import cell_sample_offsets, Element, evaluate_element
 
     coarse = synthetic.stamped_sheet(n_vertices=4_000, seed=2)
     frame = truth_frame(coarse)
     element = stamp_element("bump", frame.generators, height=coarse.elevation, resolution=64)
     shift = np.array([0.125, -0.0625])  # whole samples: no resampling blur
-    moved = Element(evaluate_element(element, _cell_sample_offsets(64) + shift).reshape(64, 64), element.generators)
+    moved = Element(evaluate_element(element, cell_sample_offsets(64) + shift).reshape(64, 64), element.generators)
     out = super_resolve(coarse.V, coarse.F, frame, moved, n_subdivisions=0)
     # moved(s + delta) ~ consensus(s) = element(s): delta = -shift within a tenth of a sample
     np.testing.assert_allclose(out.info["global_shift"], -shift, atol=0.1 / 64)
@@ -101,12 +98,12 @@ def test_pooled_element_is_sharper_than_the_per_cell_median():
     # Pooling ~80 cells' samples is ~9x denser than one cell, so it must track
     # the reference's square edges better than the median of per-cell
     # piecewise-linear interpolations.
-    from regrid.applications.decomposition import _cell_sample_offsets, evaluate_element
+    from regrid.applications.elements import cell_sample_offsets, evaluate_element
 
     coarse = synthetic.stamped_sheet(n_vertices=4_000, seed=3, stamp="square", bend="flat")
     fine = synthetic.stamped_sheet(n_vertices=30_000, seed=4, stamp="square", bend="flat")
     ref = decompose(fine.V, fine.F, truth_frame(fine)).element
-    s = _cell_sample_offsets(ref.resolution)
+    s = cell_sample_offsets(ref.resolution)
     errors = {}
     for pool in (False, True):
         el = decompose(coarse.V, coarse.F, truth_frame(coarse), pool_cells=pool).element
