@@ -11,7 +11,8 @@ import numpy as np
 __all__ = ["stages_figure"]
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the Agg backend, imported on first use (a clear ImportError if missing)."""
     try:
         import matplotlib
 
@@ -68,7 +69,7 @@ def stages_figure(result, V, F):
     -------
     matplotlib.figure.Figure
     """
-    plt = _pyplot()
+    plt = pyplot()
     V = np.asarray(V, float)
     F = np.asarray(F)
     fig = plt.figure(figsize=(15, 9.5))
@@ -123,10 +124,10 @@ def stages_figure(result, V, F):
         title = "refined grid" if result.detected else textwrap.fill(f"no grid: {result.reason}", 60)
         _show_image(ax, image, image.values, title)
         if result.detected:
-            from .labels import _GRID_HUES, _hsv_to_rgb
+            from .labels import GRID_HUES, hsv_to_rgb
 
             for g, grid in enumerate(result.grids):
-                colour = _hsv_to_rgb(np.array([_GRID_HUES[g % len(_GRID_HUES)]]), np.array([0.9]),
+                colour = hsv_to_rgb(np.array([GRID_HUES[g % len(GRID_HUES)]]), np.array([0.9]),
                                      np.array([0.95]))[0]
                 P = grid.uv
                 for a, b in grid.edges:

@@ -807,7 +807,7 @@ class GeodesicSolver:
         # one edge list and adjacency for the statistics, components and ordering
         E = _mesh.unique_edges(F)
         self.mean_edge_length = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean()) if len(E) else 0.0
-        indptr, indices = _mesh._adjacency_csr(E[:, 0], E[:, 1], n)
+        indptr, indices = _mesh.adjacency_csr(E[:, 0], E[:, 1], n)
         adj = sp.csr_matrix((np.ones(len(indices)), indices, indptr), shape=(n, n))
         _, labels = _connected_components(adj, directed=False)
         self.component_per_vertex = labels

@@ -320,7 +320,7 @@ def _local_fit(d, X):
 
 #: Base hue (turns) of each grid's colour family: red, green, magenta, yellow,
 #: teal, orange, lime, pink (none in the blue band of label 0).
-_GRID_HUES = (0.0, 0.33, 0.86, 0.15, 0.45, 0.07, 0.25, 0.93)
+GRID_HUES = (0.0, 0.33, 0.86, 0.15, 0.45, 0.07, 0.25, 0.93)
 #: Half-width of a family's hue band (turns).
 _FAMILY_SPREAD = 0.035
 
@@ -385,16 +385,17 @@ def label_colors(labels, grid=None):
         hue = np.where(t < lo / (1 - (hi - lo)), t * (1 - (hi - lo)), t * (1 - (hi - lo)) + (hi - lo))
         hue = np.mod(hue, 1.0)
     else:
-        g = np.maximum(grid[on].astype(np.int64), 0) % len(_GRID_HUES)
-        hue = np.mod(np.asarray(_GRID_HUES)[g] + _FAMILY_SPREAD * (2 * t - 1), 1.0)
+        g = np.maximum(grid[on].astype(np.int64), 0) % len(GRID_HUES)
+        hue = np.mod(np.asarray(GRID_HUES)[g] + _FAMILY_SPREAD * (2 * t - 1), 1.0)
         sat = np.where((k // 2) % 3 == 0, 0.95, np.where((k // 2) % 3 == 1, 0.7, 0.5))
         val = np.where(k % 2 == 0, 0.95, 0.72)
-    out[on, :3] = np.rint(255 * _hsv_to_rgb(hue, sat, val)).astype(np.uint8)
+    out[on, :3] = np.rint(255 * hsv_to_rgb(hue, sat, val)).astype(np.uint8)
     out[on, 3] = 255
     return out
 
 
-def _hsv_to_rgb(h, s, v):
+def hsv_to_rgb(h, s, v):
+    """(k, 3) RGB in [0, 1] of hue, saturation and value arrays (k,), each in [0, 1]."""
     i = np.floor(h * 6.0).astype(int) % 6
     f = h * 6.0 - np.floor(h * 6.0)
     p, q, t = v * (1 - s), v * (1 - f * s), v * (1 - (1 - f) * s)

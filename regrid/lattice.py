@@ -10,41 +10,70 @@ from scipy.spatial import cKDTree
 __all__ = ["reduce_basis", "lattice_errors", "same_lattice", "phase_offset", "nearest_node_mask"]
 
 
-def reduce_basis(vectors):
+def reduce_basis(vectors, *, acute=False, rtol=0.0):
     """Lagrange-Gauss reduced, canonically oriented basis of a 2D lattice.
+
+    The one definition of the reduction: the stages and :mod:`regrid.synthetic`
+    (:func:`regrid.synthetic.reduce_generators`, ``acute=True, rtol=1e-12``) call it.
 
     Parameters
     ----------
     vectors : (2, 2) float array_like
         Rows ``b1, b2``, linearly independent.
+    acute : bool, default=False
+        Sign convention. False: ``t1 x t2 > 0``. True: ``t1 . t2 >= 0``, and
+        ``t1 x t2 > 0`` where that choice is free (``t1 . t2 = 0``, or
+        ``t2 - t1`` as short as ``t2``, which is then taken).
+    rtol : float, default=0.0
+        A vector replaces a shorter one during the reduction only when its
+        squared length is below ``1 - rtol`` times that one's (a tie within
+        `rtol` keeps the order given), and with ``rtol > 0`` the first step
+        that finds no shorter vector ends the reduction.
 
     Returns
     -------
     (2, 2) float64 ndarray
         Rows ``t1, t2`` spanning the same lattice with ``|t1| <= |t2|`` and
         ``|t1 . t2| <= |t1|^2 / 2``; ``t1`` points into the half-plane
-        ``x > 0`` (or along ``+y``) and ``t1 x t2 > 0``.
+        ``x > 0`` (or along ``+y``); the sign of ``t2`` as `acute` says.
 
     Examples
     --------
     >>> reduce_basis([[1.0, 0.0], [5.0, 1.0]]).tolist()
     [[1.0, 0.0], [0.0, 1.0]]
+    >>> reduce_basis([[10.0, 0.0], [7.0, -10.0]]).tolist()
+    [[10.0, 0.0], [-3.0, 10.0]]
+    >>> reduce_basis([[10.0, 0.0], [7.0, -10.0]], acute=True).tolist()
+    [[10.0, 0.0], [3.0, 10.0]]
     """
     a, b = (np.array(v, dtype=float) for v in np.asarray(vectors, dtype=float))
+    if a @ a > b @ b:
+        a, b = b, a
     for _ in range(64):
-        if a @ a > b @ b:
-            a, b = b, a
         m = np.round((a @ b) / (a @ a))
         if m == 0:
             break
         b = b - m * a
-    if a @ a > b @ b:
-        a, b = b, a
+        if b @ b < (a @ a) * (1.0 - rtol):
+            a, b = b, a
+        elif rtol > 0:
+            break  # no shorter within rtol: done, without rounding again (which can tip an exact tie)
     if a[0] < 0 or (a[0] == 0 and a[1] < 0):
         a = -a
-    if a[0] * b[1] - a[1] * b[0] < 0:
+    if not acute:
+        if a[0] * b[1] - a[1] * b[0] < 0:
+            b = -b
+        return np.array([a, b])
+    if a @ b < 0:
         b = -b
-    return np.array([a, b])
+    if a[0] * b[1] - a[1] * b[0] < 0:
+        # flipping b changes the sign of a . b; only allowed when a . b == 0,
+        # or when b - a (the reflected choice) is as short as b
+        if abs(a @ b) <= 1e-12 * (a @ a):
+            b = -b
+        elif abs((b - a) @ (b - a) - b @ b) <= 1e-9 * (b @ b):
+            b = a - b
+    return np.array([a, b], dtype=np.float64)
 
 
 def _unimodular(span=2):

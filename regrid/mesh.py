@@ -120,7 +120,7 @@ def _unique_edges_kernel(F, n):
 
 
 @njit(cache=True)
-def _adjacency_csr(lo, hi, n):
+def adjacency_csr(lo, hi, n):
     """CSR pattern of the symmetric adjacency of sorted unique edges (lo < hi), rows sorted."""
     indptr = np.zeros(n + 1, np.int64)
     for k in range(lo.shape[0]):
@@ -144,7 +144,7 @@ def _adjacency_csr(lo, hi, n):
 def vertex_adjacency(F, n_vertices):
     """Symmetric (n, n) CSR matrix with 1 where two vertices share an edge."""
     E = unique_edges(F)
-    indptr, indices = _adjacency_csr(E[:, 0], E[:, 1], int(n_vertices))
+    indptr, indices = adjacency_csr(E[:, 0], E[:, 1], int(n_vertices))
     return sp.csr_matrix((np.ones(len(indices)), indices, indptr), shape=(n_vertices, n_vertices))
 
 
@@ -440,7 +440,7 @@ def _chebyshev_step_py(indptr, indices, data, unit, inv, T1, T0, Y, coef):
 # parallel region's wake-up costs more than the sweep on a busy machine
 _chebyshev_step = njit(cache=True)(_chebyshev_step_py)
 _chebyshev_step_parallel = njit(parallel=True, cache=True)(_chebyshev_step_py)
-_PARALLEL_SWEEP = 100_000
+PARALLEL_SWEEP = 100_000
 
 
 def _walk_polynomial(A, inv, X, coef):
@@ -458,7 +458,7 @@ def _walk_polynomial(A, inv, X, coef):
     T1 = np.empty_like(T0)
     _walk_times(indptr, indices, data, inv, T0, T1)
     Y += coef[1] * T1
-    step = _chebyshev_step_parallel if len(T0) >= _PARALLEL_SWEEP else _chebyshev_step
+    step = _chebyshev_step_parallel if len(T0) >= PARALLEL_SWEEP else _chebyshev_step
     unit = bool(np.all(data == 1.0))
     for k in range(2, len(coef)):
         step(indptr, indices, data, unit, inv, T1, T0, Y, coef[k])
@@ -600,7 +600,7 @@ def cluster_transfer(X, cluster, Xk, Ek, sigma):
     """(n, k) CSR partition of unity: each vertex's Gaussian weights (std `sigma`) over its
     cluster and that cluster's neighbours; rows sum to 1, so ``W @ f`` blends coarse values."""
     k = len(Xk)
-    kptr, kind = _adjacency_csr(Ek[:, 0], Ek[:, 1], k)
+    kptr, kind = adjacency_csr(Ek[:, 0], Ek[:, 1], k)
     kptr = kptr.astype(np.int64)
     per = kptr[1:] - kptr[:-1] + 1
     indptr = np.zeros(len(X) + 1, np.int64)
@@ -683,7 +683,7 @@ def base_offset(X, F, *, radius=None, n_steps=None, measure=None, twiced=False):
     lowpass = _twiced_lowpass if twiced else (lambda A, inv, P, s: _walk_polynomial(A, inv, P, _power_chebyshev(s)))
 
     def operator(E, k):
-        indptr, indices = _adjacency_csr(E[:, 0], E[:, 1], k)
+        indptr, indices = adjacency_csr(E[:, 0], E[:, 1], k)
         A = sp.csr_matrix((np.ones(len(indices)), indices, indptr), shape=(k, k))
         valence = np.diff(indptr)
         return A, np.where(valence > 0, 1.0 / np.maximum(valence, 1), 0.0)

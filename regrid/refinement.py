@@ -14,19 +14,19 @@ from scipy import fft, ndimage
 
 from ._checks import check_float, check_int
 from ._progress import as_progress
-from .phase import (
-    _bilinear,
-    _check_grid,
-    _check_image,
-    _deep_holes,
-    _element_signal,
-    _evidence,
-    _nanmedian0,
-    _normalized_blur,
-    _quadratic_peak,
-    _sample,
-    _spacing,
-    _unit_edges,
+from .grid_geometry import (
+    bilinear,
+    check_grid,
+    check_descriptor_image,
+    deep_holes,
+    element_signal,
+    element_evidence,
+    nanmedian0,
+    normalized_blur,
+    quadratic_peak,
+    sample_image,
+    lattice_spacing,
+    unit_edges,
 )
 from .result import Grid
 
@@ -127,8 +127,8 @@ def refine_grid(
     the reliable nodes.
     """
     caller = "refine_grid"
-    _check_image(image_2x, "image_2x", caller)
-    G, ij, uv0 = _check_grid(grid, "grid", caller)
+    check_descriptor_image(image_2x, "image_2x", caller)
+    G, ij, uv0 = check_grid(grid, "grid", caller)
     search_radius = check_float(search_radius, "search_radius", caller, min=0.0, max=0.5, min_exclusive=True)
     max_deviation = check_float(max_deviation, "max_deviation", caller, min=0.0, max=0.5)
     n_iterations = check_int(n_iterations, "n_iterations", caller, min=1, max=20)
@@ -146,9 +146,9 @@ def refine_grid(
                           "domain_fraction": np.zeros(0), "lattice_residual": float("nan")})
 
     px = float(image_2x.pixel_size)
-    short, _ = _spacing(G)
-    z = _element_signal(image_2x, short, G)
-    observed, _ = _evidence(image_2x, G)
+    short, _ = lattice_spacing(G)
+    z = element_signal(image_2x, short, G)
+    observed, _ = element_evidence(image_2x, G)
     R = max(int(np.ceil(0.5 * short / px)), 2)
     r = max(int(np.ceil(search_radius * short / px)), 1)
     matcher = _Matcher(image_2x, z, observed, R, r)
@@ -234,7 +234,7 @@ def refine_grid(
     G_new = np.asarray(A[1:], float)
     origin = np.asarray(A[0], float)
     ij_k, uv_k = ij[kept], pos[kept]
-    E = _unit_edges(ij_k)
+    E = unit_edges(ij_k)
     if len(E):
         step = ij_k[E[:, 1]] - ij_k[E[:, 0]]
         expected = np.linalg.norm(step @ G_new, axis=1)
@@ -270,7 +270,7 @@ def _common_offset(image, z, observed, uv, short, r):
     """uv offset within ``r`` pixels maximising the summed local variation at ``uv + offset``."""
     px = float(image.pixel_size)
     window = max(0.15 * short / px, 0.75)
-    variation, _ = _normalized_blur(np.abs(z), observed, window)
+    variation, _ = normalized_blur(np.abs(z), observed, window)
     coeffs = ndimage.spline_filter(np.where(observed, variation, 0.0), order=3, mode="constant")
     o = np.arange(-r, r + 0.5, 0.5)
     dr, dc = np.meshgrid(o, o, indexing="ij")
@@ -280,7 +280,7 @@ def _common_offset(image, z, observed, uv, short, r):
     f = vals.reshape(pts.shape[:-1]).sum(axis=-1)
     i, j = np.unravel_index(np.argmax(f), f.shape)
     if 0 < i < len(o) - 1 and 0 < j < len(o) - 1:
-        fi, fj = _quadratic_peak(f[i - 1:i + 2, j - 1:j + 2])
+        fi, fj = quadratic_peak(f[i - 1:i + 2, j - 1:j + 2])
     else:
         fi = fj = 0.0
     return px * np.array([o[j] + 0.5 * fj, o[i] + 0.5 * fi])
@@ -325,7 +325,7 @@ class _Matcher:
 
     def domain_fraction(self, uv):
         """Observed fraction of the patch around each node (bilinear)."""
-        return _sample(self.fraction, self.image.uv_to_pixel(uv))
+        return sample_image(self.fraction, self.image.uv_to_pixel(uv))
 
     def consensus(self, uv, limit=256):
         """Per-offset median of the observed patch pixels over the nodes at ``uv``
@@ -333,9 +333,9 @@ class _Matcher:
         more hardly changes)."""
         uv = uv[:: max(1, int(np.ceil(len(uv) / limit)))]
         rc = self.image.uv_to_pixel(uv)[:, None, None, :] + self.off[None]
-        P, D = _bilinear((self.z, self.m), rc)
+        P, D = bilinear((self.z, self.m), rc)
         D = D >= 0.5
-        T = _nanmedian0(np.where(D, P, np.nan))
+        T = nanmedian0(np.where(D, P, np.nan))
         return np.where(np.isfinite(T), T, 0.0)
 
     def ncc_map(self, T):
@@ -385,7 +385,7 @@ class _Matcher:
 
     def correlation_at(self, uv, C):
         """The map ``C`` at ``uv`` (bilinear)."""
-        return _sample(C, self.image.uv_to_pixel(uv))
+        return sample_image(C, self.image.uv_to_pixel(uv))
 
     def null(self, uv, C, G):
         """Null sample of the node correlations: the best correlation in a search
@@ -394,7 +394,7 @@ class _Matcher:
         mostly observed.
         """
         uv = uv[:: max(1, int(np.ceil(len(uv) / 128)))]  # a null sample of <= 256 windows
-        mids = np.concatenate([uv + h for h in _deep_holes(G)])
+        mids = np.concatenate([uv + h for h in deep_holes(G)])
         ok = self.domain_fraction(mids) >= 0.5
         if not np.any(ok):
             return np.zeros(0)
@@ -403,7 +403,7 @@ class _Matcher:
 
 
 def _parabolic_batch(fm, f0, fp):
-    """Vectorised :func:`regrid.phase._parabolic`: vertex offsets in [-0.5, 0.5]."""
+    """Vectorised :func:`regrid.grid_geometry.parabolic_peak`: vertex offsets in [-0.5, 0.5]."""
     den = fm - 2.0 * f0 + fp
     ok = den < 0
     return np.where(ok, np.clip(0.5 * (fm - fp) / np.where(ok, den, -1.0), -0.5, 0.5), 0.0)

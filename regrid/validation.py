@@ -15,14 +15,14 @@ from scipy.spatial import cKDTree
 
 from ._checks import check_float, check_int
 from ._progress import as_progress
-from .phase import (
-    _check_grid,
-    _check_image,
-    _element_signal,
-    _evidence,
-    _nanmedian0,
-    _spacing,
-    _unit_edges,
+from .grid_geometry import (
+    check_grid,
+    check_descriptor_image,
+    element_signal,
+    element_evidence,
+    nanmedian0,
+    lattice_spacing,
+    unit_edges,
 )
 from .result import Elements
 
@@ -148,8 +148,8 @@ def validate_elements(
       bond.
     """
     caller = "validate_elements"
-    _check_image(image_2x, "image_2x", caller)
-    G, ij, uv = _check_grid(grid, "grid", caller)
+    check_descriptor_image(image_2x, "image_2x", caller)
+    G, ij, uv = check_grid(grid, "grid", caller)
     tolerance = check_float(tolerance, "tolerance", caller, min=0.0, min_exclusive=True)
     min_coverage = check_float(min_coverage, "min_coverage", caller, min=0.0, max=1.0)
     min_score = check_float(min_score, "min_score", caller, min=-1.0, max=1.0)
@@ -165,7 +165,7 @@ def validate_elements(
             f"ceil(min_fraction={min_fraction:g} * n_nodes)) = {need} nodes validate, and they have on "
             f"average at least {MIN_DEGREE} validated lattice neighbours")
     px = float(image_2x.pixel_size)
-    short, _ = _spacing(G)
+    short, _ = lattice_spacing(G)
     half = int(np.ceil(0.5 * (np.linalg.norm(G[0]) + np.linalg.norm(G[1])) / px)) + 1
     o = np.arange(-half, half + 1)
     off = np.stack(np.meshgrid(o, o, indexing="ij"), axis=-1)  # (p, p, 2) integer (row, col)
@@ -182,9 +182,9 @@ def validate_elements(
     if n == 0:
         return _empty(shape, cell, "the grid has no nodes", rule, need)
 
-    z = _element_signal(image_2x, short, G)
+    z = element_signal(image_2x, short, G)
     domain = np.asarray(image_2x.domain, bool)
-    observed_img, hole = _evidence(image_2x, G)
+    observed_img, hole = element_evidence(image_2x, G)
     g = float(np.percentile(np.abs(z[observed_img]), 99.0)) if np.any(observed_img) else 0.0
     if not g > 0:
         return _empty(shape, cell, "the descriptor image is constant", rule, need, n)
@@ -218,9 +218,9 @@ def validate_elements(
                 break
             ref = validated
         Pv = np.where(obs[ref], P[ref], np.nan)
-        T = _nanmedian0(Pv)
-        Hc = _nanmedian0(np.where(obs[ref], Hk[ref].astype(float), np.nan)) >= 0.5
-        mad = 1.4826 * _nanmedian0(np.abs(Pv - T[None]))
+        T = nanmedian0(Pv)
+        Hc = nanmedian0(np.where(obs[ref], Hk[ref].astype(float), np.nan)) >= 0.5
+        mad = 1.4826 * nanmedian0(np.abs(Pv - T[None]))
         count = np.sum(obs[ref], axis=0)
         defined = cell & np.isfinite(T)
         T = np.where(defined, T, np.nan)
@@ -286,7 +286,7 @@ def validate_elements(
 def _mean_degree(ij, mask):
     """Mean number of ``mask`` lattice neighbours (unit steps in i or j) of the ``mask`` nodes."""
     k = int(np.count_nonzero(mask))
-    return 2.0 * len(_unit_edges(ij[mask])) / k if k else 0.0
+    return 2.0 * len(unit_edges(ij[mask])) / k if k else 0.0
 
 
 def masked_correlation(P, M, T):

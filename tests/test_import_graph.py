@@ -1,5 +1,7 @@
-"""The data flows one way: regrid/ never imports pymeshlab or filters, and a
-stage imports only earlier stages (STYLE.md section 1)."""
+"""The data flows one way: regrid/ never imports pymeshlab or filters, a stage
+imports only earlier stages and shared modules, applications never import each
+other, no module borrows another's private names, and no modules import each
+other in a cycle (STYLE.md section 1)."""
 
 import ast
 import pathlib
@@ -9,10 +11,18 @@ import sys
 import regrid
 
 ROOT = pathlib.Path(regrid.__file__).parent
+FILTERS = ROOT.parent / "filters"
+APPLICATIONS = ROOT / "applications"
+# The applications proper; the other modules of applications/ are shared by them.
+APPLICATION_MODULES = {"detail_substitution", "scan_completion", "super_resolution", "correspondence"}
+# Stage packages whose modules are one job split over files: siblings may share private helpers.
+PACKAGES_SHARING_PRIVATES = {ROOT / "synthetic", ROOT / "lmds"}
 
 # Pipeline order; a stage may import only modules to its left.
+# `lattice` and `grid_geometry` are shared modules (lattice bases; checks, signal and
+# sampling of the grid stages) placed before the first stage that uses them.
 STAGES = [
-    "errors", "_checks", "_progress", "result", "mesh", "synthetic", "geodesics", "lmds",
+    "errors", "_checks", "_progress", "result", "mesh", "lattice", "grid_geometry", "synthetic", "geodesics", "lmds",
     "descriptor", "descriptor_image", "accumulation", "repeats", "autocorrelation", "phase",
     "refinement", "validation", "labels", "pipeline", "figures",
 ]
@@ -77,3 +87,142 @@ def test_stages_import_only_earlier_stages():
             if module is None or module not in STAGES:
                 continue
             assert STAGES.index(module) < position, f"{path.name} imports later stage {module}"
+
+
+def test_applications_never_import_each_other():
+    for path in APPLICATIONS.glob("*.py"):
+        for name in _imports(path):
+            module = name.lstrip(".").split(".")[0] if name.startswith(".") and not name.startswith("..") else None
+            if name.startswith("regrid.applications."):
+                module = name.split(".")[2]
+            if module in APPLICATION_MODULES and module != path.stem:
+                assert path.stem not in APPLICATION_MODULES, f"application {path.name} imports application {module}"
+
+
+def _python_files():
+    yield from ROOT.rglob("*.py")
+    yield from FILTERS.glob("*.py")
+
+
+def _private_borrowings(path):
+    """``(line, text)`` of each private name ``_x`` this file takes from another, non-private module:
+    ``from m import _x``, or ``m._x`` on a module bound by an import."""
+    tree = ast.parse(path.read_text())
+    modules = set()  # local names bound to imported modules
+    found = []
+    siblings_ok = path.parent in PACKAGES_SHARING_PRIVATES
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            source = (node.module or "").split(".")[-1]
+            for alias in node.names:
+                if node.module is None or alias.name[0].islower() and (node.module or "").split(".")[-1] != alias.name:
+                    # `from . import mesh as _mesh`, `from regrid import mesh`: a module or a name
+                    modules.add(alias.asname or alias.name)
+                if alias.name.startswith("_") and not source.startswith("_") and node.module is not None:
+                    if siblings_ok and node.level == 1:
+                        continue
+                    found.append((node.lineno, f"from {node.module} import {alias.name}"))
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                modules.add(alias.asname or alias.name.split(".")[0])
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in modules
+                and node.attr.startswith("_") and not node.attr.startswith("__")
+                and not node.value.id.lstrip("_").startswith("_")):
+            owner = node.value.id
+            if owner.startswith("_") and owner.lstrip("_") in {"checks", "progress", "declare"}:
+                continue  # a private module's names are its package's
+            found.append((node.lineno, f"{owner}.{node.attr}"))
+    return found
+
+
+# filters/batch.py is being reworked together with the cli.py <-> batch.py cycle (see below).
+BORROWING_EXEMPT = {FILTERS / "batch.py"}
+
+
+def test_no_module_borrows_private_names_of_another():
+    """Shared helpers get public names in a shared module; ``_x`` stays inside its module (or its
+    stage package, or comes from a private module such as ``_checks``)."""
+    bad = []
+    for path in ROOT.rglob("*.py"):
+        if path in BORROWING_EXEMPT:
+            continue
+        bad += [f"{path.relative_to(ROOT.parent)}:{line}: {text}" for line, text in _private_borrowings(path)]
+    assert not bad, "private names used across modules:\n" + "\n".join(bad)
+
+
+def _module_graph(files, package_of):
+    """{module: set of local modules it imports, anywhere in the file (lazy imports included)}."""
+    graph = {}
+    for path in files:
+        me = package_of(path)
+        deps = set()
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.level:
+                parts = me.split(".")[: len(me.split(".")) - node.level]
+                base = ".".join(parts + ([node.module] if node.module else []))
+                names = [base] if node.module else []
+                names += [f"{base}.{a.name}" for a in node.names]
+                deps.update(n for n in names if n in graph or n in _ALL_MODULES)
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                deps.update(n for n in (node.module, *(f"{node.module}.{a.name}" for a in node.names))
+                            if n in _ALL_MODULES)
+            elif isinstance(node, ast.Import):
+                deps.update(a.name for a in node.names if a.name in _ALL_MODULES)
+        deps.discard(me)
+        graph[me] = {d for d in deps if not me.startswith(d + ".") and d != me.rsplit(".", 1)[0]}
+    return graph
+
+
+def _dotted(path):
+    if path.parent == FILTERS:
+        return "regrid.filters" + ("" if path.stem == "__init__" else "." + path.stem)
+    rel = path.relative_to(ROOT.parent).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+_ALL_MODULES = {_dotted(p) for p in _python_files()}
+
+# Being broken by moving the shared command bodies into one module (issue 12); remove then.
+ALLOWED_CYCLES = [{"regrid.filters.cli", "regrid.filters.batch"}]
+
+
+def _cycles(graph):
+    """Strongly connected components with more than one module (Tarjan)."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = set()
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.add(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(comp)
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_no_import_cycles():
+    graph = _module_graph(list(_python_files()), _dotted)
+    cycles = [c for c in _cycles(graph) if c not in ALLOWED_CYCLES]
+    assert not cycles, f"modules importing each other: {cycles}"

@@ -299,9 +299,9 @@ def correspondence_figure(V_source, F_source, V_target, F_target, correspondence
     n_checks = _checks.check_int(n_checks, "n_checks", caller, min=1, max=32)
     if not isinstance(correspondence, Correspondence):
         _checks._fail("correspondence", caller, "a Correspondence", type(correspondence).__name__)
-    from ..figures import _pyplot
+    from ..figures import pyplot
 
-    plt = _pyplot()
+    plt = pyplot()
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     Vs, Fs = _checks.check_mesh(V_source, F_source, caller)

@@ -68,7 +68,7 @@ class _CoarseCopy:
         order = np.lexsort((d2, cluster))
         first = order[np.r_[True, cluster[order][1:] != cluster[order][:-1]]]  # per cluster, in order
         self.representative = first[self.kept]  # fine vertex nearest each copy vertex's centroid
-        indptr, indices = _mesh._adjacency_csr(Ek[:, 0], Ek[:, 1], k)
+        indptr, indices = _mesh.adjacency_csr(Ek[:, 0], Ek[:, 1], k)
         self.kptr, self.kind = indptr.astype(np.int64), indices.astype(np.int64)
         self.A = sp.csr_matrix((np.ones(len(indices)), indices, indptr), shape=(k, k))
         N = _mesh.vertex_normals(Xk, Fk)

@@ -17,7 +17,7 @@ from .. import mesh as _mesh
 
 def _adjacency(E, n):
     """CSR vertex adjacency (as :func:`regrid.mesh.vertex_adjacency`) from sorted unique edges ``E``."""
-    indptr, indices = _mesh._adjacency_csr(E[:, 0], E[:, 1], n)
+    indptr, indices = _mesh.adjacency_csr(E[:, 0], E[:, 1], n)
     return sp.csr_matrix((np.ones(len(indices)), indices, indptr), shape=(n, n))
 
 
@@ -143,7 +143,7 @@ class _Umbrella:
         if X.ndim != 2 or X.shape[1] != 3:
             return X + weight * ((self.inv[:, None] * (self.A @ X)) - X) * (self.inv > 0)[:, None]
         out = np.empty_like(X)
-        kernel = _umbrella_kernel_parallel if len(X) >= _mesh._PARALLEL_SWEEP else _umbrella_kernel
+        kernel = _umbrella_kernel_parallel if len(X) >= _mesh.PARALLEL_SWEEP else _umbrella_kernel
         kernel(self.indptr, self.indices, self.data, self.inv, X, float(weight), out)
         return out
 

@@ -1,13 +1,14 @@
-"""Lattice bases: Lagrange-Gauss reduction, comparison of two lattices, nodes, Voronoi cells."""
+"""Lattice bases: the Lagrange-Gauss reduction (:func:`regrid.lattice.reduce_basis`), comparison of two lattices, nodes, Voronoi cells."""
 
 import numpy as np
 from scipy.spatial import Voronoi
 
+from ..lattice import reduce_basis
 from ._checks import _check_generators
 
 
 def reduce_generators(generators):
-    """Lagrange-Gauss reduce a 2D lattice basis.
+    """Lagrange-Gauss reduce a 2D lattice basis (:func:`regrid.lattice.reduce_basis` with ``acute=True``).
 
     Parameters
     ----------
@@ -34,30 +35,7 @@ def reduce_generators(generators):
     >>> reduce_generators([[10.0, 0.0], [13.0, 10.0]]).tolist()
     [[10.0, 0.0], [3.0, 10.0]]
     """
-    G = _check_generators(generators, "reduce_generators")
-    a, b = G[0].copy(), G[1].copy()
-    if a @ a > b @ b:
-        a, b = b, a
-    for _ in range(200):  # converges in O(log) steps; the bound guards bad floats
-        mu = np.round((a @ b) / (a @ a))
-        b = b - mu * a
-        if b @ b < a @ a * (1.0 - 1e-12):
-            a, b = b, a
-        else:
-            break
-    if a[0] < 0 or (a[0] == 0 and a[1] < 0):
-        a = -a
-    # among b, -b, b - a, ... pick the shortest-equivalent with a . b >= 0
-    if a @ b < 0:
-        b = -b
-    if a[0] * b[1] - a[1] * b[0] < 0:
-        # flipping b changes the sign of a . b; only allowed when a . b == 0
-        # or when b - a (reflected choice) is equally short.
-        if abs(a @ b) <= 1e-12 * (a @ a):
-            b = -b
-        elif abs((b - a) @ (b - a) - b @ b) <= 1e-9 * (b @ b):
-            b = a - b
-    return np.array([a, b], dtype=np.float64)
+    return reduce_basis(_check_generators(generators, "reduce_generators"), acute=True, rtol=1e-12)
 
 
 def lattice_error(generators, reference):

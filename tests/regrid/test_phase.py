@@ -11,7 +11,8 @@ import pytest
 from lattice_images import gens, make_image
 
 from regrid.errors import InvalidParameterError
-from regrid.phase import _unit_edges, select_phase
+from regrid.grid_geometry import unit_edges
+from regrid.phase import select_phase
 from regrid.result import DescriptorImage, GridGenerators
 
 # oblique lattice, spacing ~10 px (|t1| = 10.0, |t2| = 9.97), 67 degrees apart
@@ -96,7 +97,7 @@ def test_unit_edges_helper_matches_brute_force():
     rng = np.random.default_rng(20100726)
     ij = np.unique(rng.integers(-4, 5, size=(50, 2)), axis=0)
     rng.shuffle(ij)
-    E = _unit_edges(ij)
+    E = unit_edges(ij)
     brute = {(a, b) for a in range(len(ij)) for b in range(a + 1, len(ij))
              if np.abs(ij[a] - ij[b]).sum() == 1}
     assert {tuple(e) for e in E} == brute

@@ -1,0 +1,271 @@
+"""Lattice geometry on the descriptor image, shared by the phase, refinement and validation stages.
+
+Input checks of the grid stages (:func:`check_descriptor_image`,
+:func:`check_grid`), the element signal and evidence the three stages score
+(:func:`element_signal`, :func:`element_evidence`), lattice helpers
+(:func:`deep_holes`, :func:`lattice_spacing`, :func:`unit_edges`) and image
+sampling (:func:`bilinear`, :func:`sample_image`, :func:`normalized_blur`,
+:func:`quadratic_peak`).
+"""
+
+import numpy as np
+from scipy import fft, ndimage
+
+from ._checks import _fail
+from .result import DescriptorImage, Grid
+
+__all__ = [
+    "CLIP", "HOLE_VALUE", "check_descriptor_image", "check_vectors", "check_grid", "deep_holes", "lattice_spacing",
+    "gaussian_blur", "normalized_blur", "element_evidence", "element_signal", "unit_edges", "nanmedian0",
+    "bilinear", "sample_image", "quadratic_peak", "parabolic_peak",
+]
+
+# Value the element signal takes on hole pixels: at the clip limit, i.e. at
+# least as extreme as any descriptor value, so that a hole is a feature.
+CLIP = 1.5
+HOLE_VALUE = CLIP
+
+
+# ---------------------------------------------------------------------------
+# input checks shared by the grid stages
+
+
+def check_descriptor_image(image, name, caller):
+    """`image` if it is a usable :class:`~regrid.result.DescriptorImage`; raises InvalidParameterError otherwise."""
+    if not isinstance(image, DescriptorImage):
+        _fail(name, caller, "a DescriptorImage", type(image).__name__)
+    values = np.asarray(image.values)
+    if values.ndim != 2 or values.shape[0] < 2 or values.shape[1] < 2:
+        _fail(name, caller, "a DescriptorImage with a 2-D image of at least 2 x 2 pixels", values.shape)
+    for attr in ("covered", "domain", "hole"):
+        if np.shape(getattr(image, attr)) != values.shape:
+            _fail(name, caller, f"a DescriptorImage whose '{attr}' has the shape of 'values'",
+                  np.shape(getattr(image, attr)))
+    if not (np.isfinite(image.pixel_size) and image.pixel_size > 0):
+        _fail(name, caller, "a DescriptorImage with a positive pixel_size", image.pixel_size)
+    if not np.any(image.domain):
+        _fail(name, caller, "a DescriptorImage with a non-empty domain", "an empty domain")
+    return image
+
+
+def check_vectors(vectors, name, caller):
+    """(2, 2) float64 array of two finite, linearly independent generators; raises InvalidParameterError otherwise."""
+    G = np.asarray(vectors, dtype=float)
+    if G.shape != (2, 2) or not np.all(np.isfinite(G)):
+        _fail(name, caller, "finite (2, 2) generator vectors", G.tolist() if G.size <= 4 else G.shape)
+    det = G[0, 0] * G[1, 1] - G[0, 1] * G[1, 0]
+    if abs(det) <= 1e-12 * max(np.sum(G * G), 1e-300):
+        _fail(name, caller, "two linearly independent generator vectors", G.tolist())
+    return G
+
+
+def check_grid(grid, name, caller):
+    """``(G, ij, uv)`` of a usable :class:`~regrid.result.Grid`; raises InvalidParameterError otherwise."""
+    if not isinstance(grid, Grid):
+        _fail(name, caller, "a Grid", type(grid).__name__)
+    G = check_vectors(grid.generators, name, caller)
+    ij = np.asarray(grid.ij)
+    uv = np.asarray(grid.uv, dtype=float)
+    if ij.ndim != 2 or ij.shape[1] != 2 or uv.shape != ij.shape:
+        _fail(name, caller, "a Grid with (k, 2) 'ij' and 'uv' of equal shape", (ij.shape, uv.shape))
+    if not np.all(np.isfinite(uv)):
+        _fail(name, caller, "a Grid with finite node positions", "non-finite uv")
+    return G, ij.astype(np.int64), uv
+
+
+# ---------------------------------------------------------------------------
+# shared signal and lattice helpers
+
+
+def deep_holes(G):
+    """(2, 2) uv offsets from a node of the two Voronoi vertices of the lattice per cell.
+
+    They are the points farthest from every node (the circumcentres of the
+    two triangles of the cell), where an off-lattice (null) sample is least
+    influenced by the elements. ``G`` is a reduced basis.
+    """
+    t1, t2 = np.asarray(G[0], float), np.asarray(G[1], float)
+    if t1 @ t2 < 0:
+        t2 = -t2  # an acute pair of the reduced basis spans the Delaunay triangles
+
+    def circumcentre(a, b):  # of the triangle (0, a, b)
+        M = 2.0 * np.array([a, b])
+        return np.linalg.solve(M, np.array([a @ a, b @ b]))
+
+    return np.stack([circumcentre(t1, t2), t1 + t2 - circumcentre(t1, t2)])
+
+
+def lattice_spacing(G):
+    """(shortest, longest) generator length."""
+    n = np.linalg.norm(G, axis=1)
+    return float(n.min()), float(n.max())
+
+
+def gaussian_blur(a, sigma):
+    """Gaussian blur with zero padding; by FFT (Gaussian transfer function) for wide kernels."""
+    a = np.asarray(a, float)
+    if sigma <= 6.0:
+        return ndimage.gaussian_filter(a, sigma, mode="constant")
+    pad = int(np.ceil(4.0 * sigma))
+    N = tuple(fft.next_fast_len(n + pad, real=True) for n in a.shape)
+    fr = fft.fftfreq(N[0])[:, None]
+    fc = fft.rfftfreq(N[1])[None, :]
+    gain = np.exp(-2.0 * np.pi**2 * sigma**2 * (fr * fr + fc * fc))
+    return fft.irfft2(fft.rfft2(a, s=N) * gain, s=N)[: a.shape[0], : a.shape[1]]
+
+
+def normalized_blur(data, weight, sigma):
+    """Gaussian blur of ``data`` restricted to ``weight`` (normalised convolution)."""
+    num = gaussian_blur(data * weight, sigma)
+    den = gaussian_blur(np.asarray(weight, float), sigma)
+    return num / np.maximum(den, 1e-12), den
+
+
+def element_evidence(image, G=None):
+    """Masks of the pixels that carry evidence about the elements.
+
+    Returns ``(observed, feature_hole)``: ``feature_hole`` are the hole pixels
+    of the domain (``domain & ~covered``) that can be an element feature, i.e.
+    whose 8-connected hole component is smaller than one lattice cell
+    ``|det G|`` (a window, a perforation: surrounded by web within its cell);
+    a larger hole cannot be one element's feature and is missing data.
+    ``observed`` is ``covered | feature_hole`` (within the domain). Without
+    `G` every hole is a feature.
+    """
+    domain = np.asarray(image.domain, bool)
+    covered = np.asarray(image.covered, bool) & domain
+    hole = (np.asarray(image.hole, float) > 0.5) & domain & ~covered
+    if G is not None and np.any(hole):
+        px = float(image.pixel_size)
+        cell = abs(float(G[0, 0] * G[1, 1] - G[0, 1] * G[1, 0])) / (px * px)
+        lab, n = ndimage.label(hole, structure=np.ones((3, 3), bool))
+        area = np.bincount(lab.ravel(), minlength=n + 1)
+        small = area <= cell
+        small[0] = False
+        hole = small[lab]
+    return covered | hole, hole
+
+
+def element_signal(image, spacing, G=None):
+    """Normalised element signal ``z`` on the image grid, 0 outside the domain.
+
+    The descriptor minus its local mean (Gaussian window of half a lattice
+    spacing over covered pixels), divided by the 99th percentile of its
+    magnitude and clipped to ``[-1.5, 1.5]``; hole pixels of the domain take
+    the clip value 1.5, so a hole (a window, a perforation) is an element
+    feature as strong as the strongest descriptor relief. With the generators
+    `G`, holes larger than a lattice cell are missing data (see
+    :func:`element_evidence`) and take 0, like the pixels outside the domain.
+    """
+    px = float(image.pixel_size)
+    domain = np.asarray(image.domain, bool)
+    covered = np.asarray(image.covered, bool) & domain
+    _, hole = element_evidence(image, G)
+    d = np.where(covered, np.asarray(image.values, float), 0.0)
+    d = np.where(np.isfinite(d), d, 0.0)
+    z = np.zeros(d.shape)
+    if np.any(covered):
+        local_mean, _ = normalized_blur(d, covered, max(0.5 * spacing / px, 1.0))
+        r = np.where(covered, d - local_mean, 0.0)
+        scale = np.percentile(np.abs(r[covered]), 99.0)
+        if not scale > 0:
+            scale = np.max(np.abs(r[covered]))
+        if scale > 0:
+            z = np.clip(r / scale, -CLIP, CLIP)
+    z[hole] = HOLE_VALUE
+    z[~domain] = 0.0
+    return z
+
+
+def unit_edges(ij):
+    """(e, 2) row pairs of nodes whose ij differ by (1, 0) or (0, 1), sorted."""
+    ij = np.asarray(ij, np.int64)
+    if len(ij) == 0:
+        return np.zeros((0, 2), np.int64)
+    lo = ij.min(axis=0) - 1
+    span = ij.max(axis=0) - lo + 2
+    key = (ij[:, 0] - lo[0]) * span[1] + (ij[:, 1] - lo[1])
+    order = np.argsort(key)
+    skey = key[order]
+    pairs = []
+    for step in ((1, 0), (0, 1)):
+        nkey = key + step[0] * span[1] + step[1]
+        pos = np.searchsorted(skey, nkey)
+        pos = np.minimum(pos, len(skey) - 1)
+        hit = skey[pos] == nkey
+        pairs.append(np.stack([np.nonzero(hit)[0], order[pos[hit]]], axis=1))
+    E = np.concatenate(pairs).astype(np.int64)
+    E = np.sort(E, axis=1)
+    if len(E):
+        E = E[np.lexsort((E[:, 1], E[:, 0]))]
+    return E
+
+
+def nanmedian0(P):
+    """Median over axis 0 ignoring NaN (NaN where all are NaN); a sort, faster than nanmedian."""
+    P = np.asarray(P, float)
+    if len(P) == 0:
+        return np.full(P.shape[1:], np.nan)
+    S = np.sort(P, axis=0)  # NaN sort last
+    cnt = np.sum(np.isfinite(P), axis=0)
+    lo = np.clip((cnt - 1) // 2, 0, len(P) - 1)
+    hi = np.clip(cnt // 2, 0, len(P) - 1)
+    a = np.take_along_axis(S, lo[None], axis=0)[0]
+    b = np.take_along_axis(S, hi[None], axis=0)[0]
+    return np.where(cnt > 0, 0.5 * (a + b), np.nan)
+
+
+def bilinear(images, rc):
+    """Bilinear samples of several same-shape images at fractional (row, col) ``rc`` (..., 2); 0 outside.
+
+    Equivalent to ``sample_image(img, rc)`` for each image, sharing the indices and
+    weights (a gather, faster than ``map_coordinates`` for many points).
+    """
+    rc = np.asarray(rc, float)
+    H, W = np.shape(images[0])
+    r0 = np.floor(rc[..., 0])
+    c0 = np.floor(rc[..., 1])
+    fr, fc = rc[..., 0] - r0, rc[..., 1] - c0
+    r0 = r0.astype(np.int64)
+    c0 = c0.astype(np.int64)
+    out = [np.zeros(rc.shape[:-1]) for _ in images]
+    for dr, dc, w in ((0, 0, (1 - fr) * (1 - fc)), (0, 1, (1 - fr) * fc), (1, 0, fr * (1 - fc)), (1, 1, fr * fc)):
+        r, c = r0 + dr, c0 + dc
+        ok = (r >= 0) & (r < H) & (c >= 0) & (c < W)
+        flat = np.where(ok, np.clip(r, 0, H - 1) * W + np.clip(c, 0, W - 1), 0)
+        wk = np.where(ok, w, 0.0)
+        for o, img in zip(out, images):
+            o += wk * np.asarray(img, float).ravel()[flat]
+    return out
+
+
+def sample_image(img, rc, order=1):
+    """Bilinear samples of ``img`` at fractional (row, col) ``rc`` (..., 2); 0 outside."""
+    rc = np.asarray(rc, float)
+    flat = rc.reshape(-1, 2).T
+    out = ndimage.map_coordinates(img, flat, order=order, mode="constant", cval=0.0)
+    return out.reshape(rc.shape[:-1])
+
+
+def quadratic_peak(f3):
+    """Sub-sample offset (in [-1, 1]^2) of the maximum of a 2-D quadratic fitted to 3 x 3 samples.
+
+    A full quadratic (with the cross term) is needed: along a sheared basis
+    the two axes are coupled, and two separate 1-D parabolas are biased.
+    """
+    x, y = np.meshgrid([-1.0, 0.0, 1.0], [-1.0, 0.0, 1.0], indexing="ij")
+    A = np.column_stack([np.ones(9), x.ravel(), y.ravel(), x.ravel() ** 2, x.ravel() * y.ravel(), y.ravel() ** 2])
+    c = np.linalg.lstsq(A, f3.ravel(), rcond=None)[0]
+    Hm = np.array([[2 * c[3], c[4]], [c[4], 2 * c[5]]])
+    if not np.all(np.isfinite(Hm)) or np.linalg.det(Hm) <= 0 or Hm[0, 0] >= 0:
+        return (parabolic_peak(f3[0, 1], f3[1, 1], f3[2, 1]), parabolic_peak(f3[1, 0], f3[1, 1], f3[1, 2]))
+    off = np.linalg.solve(Hm, -c[1:3])
+    return tuple(np.clip(off, -1.0, 1.0))
+
+
+def parabolic_peak(fm, f0, fp):
+    """Offset in (-0.5, 0.5) of the vertex of the parabola through three samples."""
+    den = fm - 2.0 * f0 + fp
+    if den >= 0:
+        return 0.0
+    return float(np.clip(0.5 * (fm - fp) / den, -0.5, 0.5))
