@@ -389,6 +389,9 @@ class FilterDef:
     params: tuple
     func: object = field(repr=False)
     returns: str = ""
+    #: The implementation returns ``(dict, details)``: the dict, and what the command line needs
+    #: beyond it (the detection, the meshes before and after); see :func:`meshset.run_filter_with_details`.
+    details: bool = False
 
     @property
     def param_map(self):
@@ -428,14 +431,16 @@ def _declared_signature(params):
     return inspect.Signature(sig)
 
 
-def filter_def(*, name, label, category, description, params, returns=""):
+def filter_def(*, name, label, category, description, params, returns="", details=False):
     """Declare a filter and register it in :data:`REGISTRY`.
 
     The decorated function must have the signature
     ``func(ms, *, <one keyword-only argument per declared param>, progress=None)``;
     this is checked here, at import time. The returned callable checks its
     keyword arguments against the declaration, resolves Percentages against
-    the current mesh and calls the implementation.
+    the current mesh and calls the implementation. With ``details=True`` the
+    implementation returns ``(dict, details)``, and the filter the dict (the
+    details reach a caller only through :func:`meshset.run_filter_with_details`).
     """
     params = tuple(params)
     names = [p.name for p in params]
@@ -466,7 +471,7 @@ def filter_def(*, name, label, category, description, params, returns=""):
                 + ("" if pos == ["ms"] else f", positional {pos} (only 'ms')")
             )
         fdef = FilterDef(name=name, label=label, category=category, description=description,
-                         params=params, func=func, returns=returns)
+                         params=params, func=func, returns=returns, details=details)
         REGISTRY[name] = fdef
 
         @functools.wraps(func)

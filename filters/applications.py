@@ -43,7 +43,6 @@ __all__ = [
     "compute_structural_correspondence",
     "close_holes",
     "load_element",
-    "last_application",
     "application_figure",
 ]
 
@@ -52,7 +51,7 @@ IMAGE_EXTENSIONS = (".npy", ".png", ".tif", ".tiff")
 
 # ---------------------------------------------------------------- shared params
 # the applications work on one grid: the first (strongest) one
-_DETECT = [p for p in regularity._DETECT_PARAMS if p.name != "max_grids"]
+_DETECT = [p for p in regularity.DETECT_PARAMS if p.name != "max_grids"]
 _ELEMENT = String("element", "stamp:bump",
                   help="Element: a mesh file (its consensus element), a height image (.npy, .png, .tif) "
                        "or stamp:bump|dimple|cross|ring.")
@@ -64,27 +63,18 @@ _ELEMENT_HEIGHT = Float("element_height", 0.0, min=0.0,
 _BAND = Float("band", 0.0, min=0.0,
               help="Half-width of the fixed strip around the grid lines, mesh units; 0 is one edge length.")
 
-_LAST = {"name": None, "result": None, "before": None, "after": None, "element": None, "extra": None}
-
-
-def last_application():
-    """State of the last application filter run (for figures and reports), or None.
-
-    A dict with ``name``, ``result`` (the detection), ``before`` and ``after``
-    (``(V, F)`` pairs), ``element`` and ``extra``.
-    """
-    return None if _LAST["name"] is None else dict(_LAST)
-
-
-def _remember(name, result, before, after, element, extra=None):
-    _LAST.update(name=name, result=result, before=before, after=after, element=element, extra=extra)
+def _state(name, result, before, after, element, extra=None):
+    """The details an application filter returns beside its dict (for figures and the command line;
+    :func:`meshset.run_filter_with_details`): ``name``, ``result`` (the detection), ``before`` and
+    ``after`` (``(V, F)`` pairs), ``element`` and ``extra``."""
+    return {"name": name, "result": result, "before": before, "after": after, "element": element, "extra": extra}
 
 
 # ------------------------------------------------------------------ helpers
 def _detect_current(ms, detect, caller, progress=None):
-    result, V, F = regularity._detect(ms, use_stored=True, progress=progress, **detect)
+    result, V, F = regularity.detect_current(ms, use_stored=True, progress=progress, **detect)
     if not result.detected:
-        raise NoGridError(f"{caller}: no grid found on {meshset._layer_name(ms)} ({result.reason}); "
+        raise NoGridError(f"{caller}: no grid found on {meshset.layer_name(ms)} ({result.reason}); "
                           "nothing to work on.")
     return result, V, F
 
@@ -130,7 +120,7 @@ def _grid_summary(result):
 
 
 # ----------------------------------------------------------------- elements
-def _check_element_spec(spec, caller):
+def check_element_spec(spec, caller):
     """Fail early (before any detection) on a malformed spec or a missing file."""
     spec = spec.strip()
     if spec.startswith("stamp:"):
@@ -200,7 +190,7 @@ def load_element(spec, generators, *, element_size=0.0, element_height=0.0, own_
     detect : dict, default=None
         Detection parameters for a mesh-file element.
     """
-    spec = _check_element_spec(spec, caller)
+    spec = check_element_spec(spec, caller)
     G = np.asarray(generators, dtype=np.float64)
     if spec.startswith("stamp:"):
         height = element_height if element_height > 0 else own_height()
@@ -213,7 +203,7 @@ def load_element(spec, generators, *, element_size=0.0, element_height=0.0, own_
     from . import io
 
     ms2, _ = io.load_meshset(spec)
-    result, V, F = regularity._detect(ms2, use_stored=True, progress=None, **(detect or {}))
+    result, V, F = regularity.detect_current(ms2, use_stored=True, progress=None, **(detect or {}))
     if not result.detected:
         raise NoGridError(f"{os.path.basename(spec)}: no grid found on the element mesh ({result.reason}).")
     return apps.decompose(V, F, result).element
@@ -281,7 +271,7 @@ def _detect_with_element(ms, kw, caller, progress):
     ``kw`` holds the filter's keyword values (detection params, ``element``,
     ``element_size``, ``element_height``). Returns ``(result, V, F, element)``.
     """
-    _check_element_spec(kw["element"], caller)
+    check_element_spec(kw["element"], caller)
     detect = _detect_values(kw)
     result, V, F = _detect_current(ms, detect, caller, progress)
     el = load_element(kw["element"], result.grids[0].generators, element_size=kw["element_size"],
@@ -303,6 +293,7 @@ def _detect_with_element(ms, kw, caller, progress):
     ),
     params=_DETECT + [_BAND],
     returns="``changed_vertices``, ``element_height``, ``n_elements`` and the grid summary.",
+    details=True,
 )
 def meshing_regularize_elements(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma,
                                 min_elements, band, progress=None):
@@ -311,9 +302,9 @@ def meshing_regularize_elements(ms, *, n_landmarks, seed, geodesic_backend, n_sm
     result, V, F = _detect_current(ms, _detect_values(kw), caller, progress)
     out = apps.regularize_detail(V, F, result, band=_band(band))
     _replace_mesh(ms, out.V, F, _labelled_attributes(result, len(V)), labels=result.labels)
-    _remember(caller, result, (V, F), (out.V, F), out.element)
+    state = _state(caller, result, (V, F), (out.V, F), out.element)
     return {"changed_vertices": int(out.changed_per_vertex.sum()), "element_height": out.element.amplitude,
-            "n_elements": int(out.decomposition.element.n_nodes), **_grid_summary(result)}
+            "n_elements": int(out.decomposition.element.n_nodes), **_grid_summary(result)}, state
 
 
 @filter_def(
@@ -328,6 +319,7 @@ def meshing_regularize_elements(ms, *, n_landmarks, seed, geodesic_backend, n_sm
     ),
     params=_DETECT + [_ELEMENT, _ELEMENT_SIZE, _ELEMENT_HEIGHT, _BAND],
     returns="``changed_vertices``, ``element_height`` (the new element's) and the grid summary.",
+    details=True,
 )
 def meshing_substitute_elements(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma,
                                 min_elements, element, element_size, element_height, band, progress=None):
@@ -335,9 +327,9 @@ def meshing_substitute_elements(ms, *, n_landmarks, seed, geodesic_backend, n_sm
     result, V, F, el = _detect_with_element(ms, dict(locals()), caller, progress)
     out = apps.substitute_detail(V, F, result, el, band=_band(band))
     _replace_mesh(ms, out.V, F, _labelled_attributes(result, len(V)), labels=result.labels)
-    _remember(caller, result, (V, F), (out.V, F), el)
+    state = _state(caller, result, (V, F), (out.V, F), el)
     return {"changed_vertices": int(out.changed_per_vertex.sum()), "element_height": el.amplitude,
-            **_grid_summary(result)}
+            **_grid_summary(result)}, state
 
 
 @filter_def(
@@ -358,6 +350,7 @@ def meshing_substitute_elements(ms, *, n_landmarks, seed, geodesic_backend, n_sm
                    help="Width of the seam blend, % of the bounding-box diagonal; 0 is two edge lengths."),
     ],
     returns="``filled_vertices``, ``added_vertices``, ``holes_closed`` and the grid summary.",
+    details=True,
 )
 def meshing_complete_scan(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma,
                           min_elements, max_hole_size, refine_fill, feather, progress=None):
@@ -378,10 +371,11 @@ def meshing_complete_scan(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, 
     healed = apps.complete_scan(V2, F2, filled, result, feather=None if feather <= 0 else feather)
     _replace_mesh(ms, healed.V, healed.F, {"filled": healed.filled_per_vertex.astype(np.float64),
                                            "u": healed.uv[:, 0], "v": healed.uv[:, 1]})
-    _remember(caller, result, (V, F), (healed.V, healed.F), healed.decomposition.element,
+    state = _state(caller, result, (V, F), (healed.V, healed.F), healed.decomposition.element,
               {"filled_per_vertex": healed.filled_per_vertex})
     return {"filled_vertices": int(healed.filled_per_vertex.sum()), "added_vertices": int(len(healed.V) - len(V)),
-            "holes_closed": int(n_holes - max(len(boundary_loops(healed.F)) - 1, 0)), **_grid_summary(result)}
+            "holes_closed": int(n_holes - max(len(boundary_loops(healed.F)) - 1, 0)),
+            **_grid_summary(result)}, state
 
 
 @filter_def(
@@ -398,6 +392,7 @@ def meshing_complete_scan(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, 
                       Int("n_subdivisions", -1, min=-1, max=4,
                           help="1-to-4 subdivisions; -1 follows the element's sample spacing (at most 3).")],
     returns="``vertices``, ``n_subdivisions``, ``element_height`` and the grid summary.",
+    details=True,
 )
 def meshing_super_resolution(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma,
                              min_elements, element, element_size, element_height, n_subdivisions, progress=None):
@@ -405,9 +400,9 @@ def meshing_super_resolution(ms, *, n_landmarks, seed, geodesic_backend, n_smoot
     result, V, F, el = _detect_with_element(ms, dict(locals()), caller, progress)
     out = apps.super_resolve(V, F, result, el, n_subdivisions=None if n_subdivisions < 0 else n_subdivisions)
     _replace_mesh(ms, out.V, out.F, {"u": out.uv[:, 0], "v": out.uv[:, 1]})
-    _remember(caller, result, (V, F), (out.V, out.F), el)
+    state = _state(caller, result, (V, F), (out.V, out.F), el)
     return {"vertices": int(len(out.V)), "n_subdivisions": int(out.n_subdivisions),
-            "element_height": el.amplitude, **_grid_summary(result)}
+            "element_height": el.amplitude, **_grid_summary(result)}, state
 
 
 @filter_def(
@@ -423,6 +418,7 @@ def meshing_super_resolution(ms, *, n_landmarks, seed, geodesic_backend, n_smoot
     params=_DETECT + [Int("target_layer", -1, min=-1,
                           help="Mesh id of the target layer; -1 is the other layer of a two-layer MeshSet.")],
     returns="``valid_vertices``, ``match`` (matrix, offset, scale, ambiguity), ``nodes`` (matched pairs).",
+    details=True,
 )
 def compute_structural_correspondence(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch,
                                       sigma, min_elements, target_layer, progress=None):
@@ -447,8 +443,9 @@ def compute_structural_correspondence(ms, *, n_landmarks, seed, geodesic_backend
     ra, Va, Fa = _detect_current(ms, detect, caller, progress)
     c = apps.structural_correspondence(Va, Fa, ra, Vb, Fb, rb)
     meshset.set_vertex_attributes(ms, {"corr": c.corr.astype(np.float64)})
-    _remember(caller, ra, (Va, Fa), (Vb, Fb), None, {"correspondence": c, "target_result": rb})
-    return {"valid_vertices": int(c.valid.sum()), "match": _match_dict(c.match), "nodes": _node_pairs(ra, rb, c)}
+    state = _state(caller, ra, (Va, Fa), (Vb, Fb), None, {"correspondence": c, "target_result": rb})
+    out = {"valid_vertices": int(c.valid.sum()), "match": _match_dict(c.match), "nodes": _node_pairs(ra, rb, c)}
+    return out, state
 
 
 def _match_dict(m):
@@ -472,7 +469,8 @@ def _node_pairs(ra, rb, c):
 
 # ------------------------------------------------------------------ figure
 def application_figure(state, *, title=None):
-    """Before / after figure of the last application (``last_application()``); matplotlib Figure."""
+    """Before / after figure of an application filter's run from its details (the ``state`` that
+    :func:`meshset.run_filter_with_details` returns); matplotlib Figure."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)

@@ -194,8 +194,8 @@ def _detect_one(input_path, output, *, values, prepare_values, report=None, figu
         diagonal = meshset.mesh_diagonal(ms)
         prep = meshset.run_filter(ms, REGISTRY[PREPARE], prepare_values, progress=None)
         steps.append((PREPARE, prepare_values))
-        meshset.run_filter(ms, REGISTRY[DETECT], values, progress=progress)
-        result, V, F = regularity.last_result()
+        _, detail = meshset.run_filter_with_details(ms, REGISTRY[DETECT], values, progress=progress)
+        result, V, F = detail["result"], detail["V"], detail["F"]
         _write_meshset_ply(output, ms, ascii=ascii)
     steps.append((DETECT, values))
     from regrid.result import summary
@@ -344,25 +344,24 @@ def cmd_apply(args):
 
 def run_mlx(script, input_path, output, *, report=None, ascii=False, progress=None):
     """Validate ``script`` fully, then run it on ``input_path`` and write ``output`` (and ``report``)."""
-    from . import meshset, mlx, regularity
+    from . import meshset, mlx
 
     steps = mlx.parse_script(script)
     io.check_output_path(output, (".ply",), "output mesh")
     if report:
         io.check_output_path(report, (".json",), "report")
     ms, mesh = io.load_meshset(input_path)
-    regularity._LAST.update(key=None, result=None)
-    results = mlx.run_script(ms, steps, path=script, progress=progress)
+    results, details = mlx.run_script_with_details(ms, steps, path=script, progress=progress)
     meshset.current_arrays(ms, caller=os.path.basename(script))
     _write_meshset_ply(output, ms, ascii=ascii)
     rep = {"version": REPORT_VERSION, "script": os.fspath(script),
            "input": {"path": os.fspath(input_path), "vertices": len(mesh.V), "faces": len(mesh.F)},
            "steps": results}
-    last = regularity.last_result()
+    last = next((d["result"] for d in reversed(details) if d is not None), None)  # the last detection
     if last is not None:
         from regrid.result import summary
 
-        s = summary(last[0])
+        s = summary(last)
         rep.update(grids=s["grids"], timings=s["timings"], parameters=s["parameters"])
     if report:
         io.write_json(report, rep)
@@ -432,7 +431,7 @@ def cmd_application(args):
     values = _filter_values(args, fdef, skip=("element",))
     if "element" in fdef.param_map:
         values = fdef.check_params({**values, "element": args.element})
-        applications._check_element_spec(values["element"], fdef.name)
+        applications.check_element_spec(values["element"], fdef.name)
     io.check_output_path(args.output, (".ply",), "output mesh")
     if args.report:
         io.check_output_path(args.report, (".json",), "report")
@@ -451,10 +450,9 @@ def cmd_application(args):
         inputs["target"] = {"path": os.fspath(args.target), "vertices": len(tmesh.V), "faces": len(tmesh.F)}
     bar = ProgressBar(quiet=args.quiet)
     try:
-        res = meshset.run_filter(ms, fdef, values, progress=bar)
+        res, state = meshset.run_filter_with_details(ms, fdef, values, progress=bar)
     finally:
         bar.close()
-    state = applications.last_application()
     if args.command == "correspond":
         _write_ply_with_corr(args.output, ms, state["extra"]["correspondence"].corr, ascii=args.ascii)
     else:

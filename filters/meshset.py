@@ -26,13 +26,14 @@ __all__ = [
     "label_colors",
     "add_mesh",
     "run_filter",
+    "run_filter_with_details",
 ]
 
 #: Custom per-vertex scalar attributes regrid writes (kept across rebuilds).
 ATTRIBUTES = ("label", "grid", "u", "v", "descriptor", "corr", "filled")
 
 
-def _layer_name(ms):
+def layer_name(ms):
     import pymeshlab
 
     try:
@@ -51,7 +52,7 @@ def current_arrays(ms, *, caller="regrid"):
         Empty mesh, point cloud (no faces) or non-finite coordinates; the
         message names the layer and ``caller``.
     """
-    name = _layer_name(ms)
+    name = layer_name(ms)
     m = ms.current_mesh()
     if not m.is_compact():
         m.compact()
@@ -69,7 +70,7 @@ def current_arrays(ms, *, caller="regrid"):
 
 def mesh_diagonal(ms):
     """Bounding-box diagonal of the current mesh (what Percentage params refer to)."""
-    _layer_name(ms)
+    layer_name(ms)
     return float(ms.current_mesh().bounding_box().diagonal())
 
 
@@ -260,14 +261,21 @@ def add_mesh(ms, V, F, *, name="", attributes=None, quality=None, colors=None, n
 
 
 def run_filter(ms, fdef, kwargs, *, progress=None):
-    """Check ``kwargs`` against ``fdef``, resolve Percentages, run the implementation."""
+    """Check ``kwargs`` against ``fdef``, resolve Percentages, run the implementation; its dict."""
+    return run_filter_with_details(ms, fdef, kwargs, progress=progress)[0]
+
+
+def run_filter_with_details(ms, fdef, kwargs, *, progress=None):
+    """:func:`run_filter`, returning ``(dict, details)``: ``details`` is what a filter declared with
+    ``details=True`` returns beyond its dict (a dict with at least ``result``, the detection), else None."""
     import pymeshlab
 
     values = fdef.check_params(kwargs)
     if not isinstance(ms, pymeshlab.MeshSet):
         raise FilterError(f"{fdef.name}: the first argument must be a pymeshlab.MeshSet; "
                           f"got {type(ms).__name__}.")
-    _layer_name(ms)
+    layer_name(ms)
     if any(type(p).__name__ == "Percentage" for p in fdef.params):
         values = fdef.resolve(values, mesh_diagonal(ms))
-    return fdef.func(ms, progress=progress, **values)
+    out = fdef.func(ms, progress=progress, **values)
+    return out if fdef.details else (out, None)

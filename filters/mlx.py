@@ -262,26 +262,33 @@ def run_script(ms, steps, *, path="script.mlx", progress=None):
     FilterError
         A filter failed; the message names the file, step and filter.
     """
+    return run_script_with_details(ms, steps, path=path, progress=progress)[0]
+
+
+def run_script_with_details(ms, steps, *, path="script.mlx", progress=None):
+    """:func:`run_script`, returning ``(results, details)``: ``details[k]`` what step ``k``'s filter
+    returns beyond its dict (see :func:`meshset.run_filter_with_details`; None for most filters)."""
     import pymeshlab
 
     from regrid._progress import subprogress
 
-    out = []
+    out, details = [], []
     for k, step in enumerate(steps):
         sub = subprogress(progress, k / len(steps), (k + 1) / len(steps))
         sub(0.0, step.name)
         try:
             if step.kind == "regrid":
-                res = meshset.run_filter(ms, REGISTRY[step.target], step.params, progress=sub)
+                res, detail = meshset.run_filter_with_details(ms, REGISTRY[step.target], step.params, progress=sub)
             else:
-                res = ms.apply_filter(step.target, **step.params)
+                res, detail = ms.apply_filter(step.target, **step.params), None
         except pymeshlab.PyMeshLabException as exc:
             msg = str(exc).strip().replace("\n", " ")
             raise FilterError(f"{_where(path, step.index, step.name, step.line)}: {msg}") from exc
         except FilterError as exc:
             raise FilterError(f"{_where(path, step.index, step.name, step.line)}: {exc}") from exc
         out.append({"filter": step.name, "kind": step.kind, "result": _plain(res)})
-    return out
+        details.append(detail)
+    return out, details
 
 
 def _plain(res):

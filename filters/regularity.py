@@ -8,7 +8,6 @@ on plain arrays, for the command line's MeshSet-free path; pymeshlab is
 imported only where a MeshLab filter runs.
 """
 
-import hashlib
 import math
 
 import numpy as np
@@ -29,7 +28,6 @@ __all__ = [
     "compute_regularity_labels_per_vertex",
     "meshing_prepare_scan",
     "PymeshlabGeodesicSolver",
-    "last_result",
 ]
 
 # ---------------------------------------------------------------- shared params
@@ -51,17 +49,7 @@ _MAX_GRIDS = Int("max_grids", 0, min=0, max=regrid.MAX_GRIDS,
                       "again on the rest; 0 searches until no further grid is found, 1 finds a single grid.")
 _COLOR = Bool("color_by_label", True, help="Also write a per-label vertex colour (label 0 blue).")
 
-_DETECT_PARAMS = [_N_LANDMARKS, _SEED, _BACKEND, _N_SMOOTH, _MAX_SIZE, _PATCH, _SIGMA, _MIN_ELEMENTS, _MAX_GRIDS]
-
-_LAST = {"key": None, "result": None, "V": None, "F": None}
-
-
-def last_result():
-    """``(RegularityResult, V, F)`` of the most recent detection run by a filter, or None."""
-    if _LAST["result"] is None:
-        return None
-    return _LAST["result"], _LAST["V"], _LAST["F"]
-
+DETECT_PARAMS = [_N_LANDMARKS, _SEED, _BACKEND, _N_SMOOTH, _MAX_SIZE, _PATCH, _SIGMA, _MIN_ELEMENTS, _MAX_GRIDS]
 
 # ------------------------------------------------------- pymeshlab geodesics
 class PymeshlabGeodesicSolver:
@@ -113,19 +101,6 @@ def _flatten_options(backend):
 
 
 # ------------------------------------------------------------------ helpers
-def _key(*arrays, params):
-    h = hashlib.blake2b(digest_size=16)
-    for a in arrays:
-        if a is None:
-            h.update(b"none")
-        else:
-            a = np.ascontiguousarray(a)
-            h.update(str(a.shape).encode() + a.dtype.str.encode())
-            h.update(a.tobytes())
-    h.update(repr(sorted(params.items())).encode())
-    return h.hexdigest()
-
-
 def _stored_flattening(ms, V, F):
     u = meshset.get_vertex_attribute(ms, "u")
     v = meshset.get_vertex_attribute(ms, "v")
@@ -146,8 +121,8 @@ def _n_smooth(value):
     return None if value < 0 else value
 
 
-def _detect(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma, min_elements,
-            max_grids, use_stored, progress):
+def detect_current(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma, min_elements,
+                   max_grids, use_stored, progress):
     """Run (or reuse) the pipeline on the current mesh; returns (result, V, F)."""
     V, F = meshset.current_arrays(ms, caller="regrid")
     flattening = _stored_flattening(ms, V, F) if use_stored else None
@@ -163,15 +138,7 @@ def _detect(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patc
 
 def detect_arrays(V, F, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma, min_elements,
                   max_grids, flattening=None, descriptor=None, progress=None):
-    """The detection of the filters on arrays (the filters' parameter values); reuses the last identical run.
-
-    Also what :func:`last_result` returns afterwards.
-    """
-    params = dict(n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend, n_smooth=n_smooth,
-                  max_size=max_size, patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids)
-    key = _key(V, F, None if flattening is None else flattening.uv, descriptor, params=params)
-    if _LAST["key"] == key:
-        return _LAST["result"]
+    """The detection of the filters on arrays (the filters' parameter values)."""
     options = dict(n_landmarks=n_landmarks, seed=seed, n_smooth=_n_smooth(n_smooth), max_size=max_size,
                    patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids or None,
                    flattening=flattening,
@@ -179,9 +146,7 @@ def detect_arrays(V, F, *, n_landmarks, seed, geodesic_backend, n_smooth, max_si
     fopts = _flatten_options(geodesic_backend) if flattening is None else {}
     if fopts:
         options["flatten_options"] = fopts
-    result = regrid.detect_regularity(V, F, **options)
-    _LAST.update(key=key, result=result, V=V, F=F)
-    return result
+    return regrid.detect_regularity(V, F, **options)
 
 
 def label_attributes(result, n_vertices, *, color_by_label):
@@ -258,15 +223,16 @@ def compute_regularity_descriptor(ms, *, n_smooth, progress=None):
         "'descriptor' vertex attributes when present (from the flattening and descriptor filters), "
         "otherwise computes them."
     ),
-    params=list(_DETECT_PARAMS),
+    params=list(DETECT_PARAMS),
     returns="The grid summary: ``detected``, ``reason``, ``grids`` (generators, nodes, ...), ``timings``.",
+    details=True,
 )
 def compute_intrinsic_grid(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma,
                            min_elements, max_grids, progress=None):
-    result, _, _ = _detect(ms, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
-                           n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
-                           min_elements=min_elements, max_grids=max_grids, use_stored=True, progress=progress)
-    return summary(result)
+    result, V, F = detect_current(ms, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
+                                  n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
+                                  min_elements=min_elements, max_grids=max_grids, use_stored=True, progress=progress)
+    return summary(result), {"result": result, "V": V, "F": F}
 
 
 @filter_def(
@@ -279,16 +245,17 @@ def compute_intrinsic_grid(ms, *, n_landmarks, seed, geodesic_backend, n_smooth,
         "index (-1 none), and vertex colours show the labels (0 blue). Uses the 'u', 'v' and "
         "'descriptor' attributes when present, otherwise computes them."
     ),
-    params=list(_DETECT_PARAMS) + [_COLOR],
+    params=list(DETECT_PARAMS) + [_COLOR],
     returns="The grid summary (as compute_intrinsic_grid); all labels 0 when no grid is found.",
+    details=True,
 )
 def compute_structure_labels(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma,
                              min_elements, max_grids, color_by_label, progress=None):
-    result, _, _ = _detect(ms, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
-                           n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
-                           min_elements=min_elements, max_grids=max_grids, use_stored=True, progress=progress)
+    result, V, F = detect_current(ms, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
+                                  n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
+                                  min_elements=min_elements, max_grids=max_grids, use_stored=True, progress=progress)
     meshset.set_vertex_labels(ms, result.labels, grid=result.grid_per_vertex, color=color_by_label)
-    return summary(result)
+    return summary(result), {"result": result, "V": V, "F": F}
 
 
 @filter_def(
@@ -302,17 +269,18 @@ def compute_structure_labels(ms, *, n_landmarks, seed, geodesic_backend, n_smoot
         "'label'; 0 marks unstructured vertices, coloured blue, k >= 1 the k-th element. Also writes "
         "the attributes 'grid', 'u', 'v' and 'descriptor'. Always recomputes from the geometry."
     ),
-    params=list(_DETECT_PARAMS) + [_COLOR],
+    params=list(DETECT_PARAMS) + [_COLOR],
     returns="The grid summary: ``detected``, ``reason``, ``grids``, ``timings``, ``parameters``.",
+    details=True,
 )
 def compute_regularity_labels_per_vertex(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch,
                                          sigma, min_elements, max_grids, color_by_label, progress=None):
-    result, V, _ = _detect(ms, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
-                           n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
-                           min_elements=min_elements, max_grids=max_grids, use_stored=False, progress=progress)
+    result, V, F = detect_current(ms, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
+                                  n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
+                                  min_elements=min_elements, max_grids=max_grids, use_stored=False, progress=progress)
     attrs, quality, colors = label_attributes(result, len(V), color_by_label=color_by_label)
     meshset.set_vertex_attributes(ms, attrs, quality=quality, colors=colors)
-    return summary(result)
+    return summary(result), {"result": result, "V": V, "F": F}
 
 
 @filter_def(

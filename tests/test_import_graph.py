@@ -144,7 +144,7 @@ def test_no_module_borrows_private_names_of_another():
     """Shared helpers get public names in a shared module; ``_x`` stays inside its module (or its
     stage package, or comes from a private module such as ``_checks``)."""
     bad = []
-    for path in ROOT.rglob("*.py"):
+    for path in _python_files():
         if path in BORROWING_EXEMPT:
             continue
         bad += [f"{path.relative_to(ROOT.parent)}:{line}: {text}" for line, text in _private_borrowings(path)]

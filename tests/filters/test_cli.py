@@ -308,14 +308,11 @@ def _vertex_table(path):
 def test_detect_writes_what_the_meshset_filter_writes(tmp_path, name):
     """`regrid detect` (arrays) against "Detect and Label" on a MeshSet (`regrid apply`, the former path):
     the same vertices, faces, labels, grids, quality, colours, u, v and descriptor; the input's normals."""
-    from regrid.filters import regularity
-
     shape = synthetic.make(name, n_vertices=6000)
     io.write_ply(tmp_path / "in.ply", shape.V, shape.F)
     opts = ["--n-landmarks", "150", "--quiet"]
     assert main(["apply", "compute_regularity_labels_per_vertex", str(tmp_path / "in.ply"),
                  "-o", str(tmp_path / "meshset.ply")] + opts) == 0
-    regularity._LAST.update(key=None, result=None)                 # detect again, not from the cache
     assert main(["detect", str(tmp_path / "in.ply"), "-o", str(tmp_path / "arrays.ply")] + opts) == 0
     a, b, given = (_vertex_table(tmp_path / f) for f in ("meshset.ply", "arrays.ply", "in.ply"))
     np.testing.assert_array_equal(a["face"]["vertex_indices"], b["face"]["vertex_indices"])

@@ -66,3 +66,17 @@ def test_pymeshlab_backend_flattens_like_fast_marching(plate_ms):
                               meshset.get_vertex_attribute(plate_ms, "v")])
         ratio = np.linalg.norm(uv[a] - uv[b], axis=1)[far] / np.linalg.norm(V[a] - V[b], axis=1)[far]
         assert abs(np.median(ratio) - 1) < 0.01 and np.percentile(abs(ratio - 1), 95) < 0.03, backend
+
+
+def test_detection_returns_its_details_and_no_module_keeps_state(plate_ms):
+    """What the command line needs beyond a filter's dict comes back from the call, not from a global."""
+    from regrid.filters import applications, regularity
+    from regrid.result import summary
+
+    fdef = rf.get_filter("compute_regularity_labels_per_vertex")
+    res, detail = meshset.run_filter_with_details(plate_ms, fdef, {"n_landmarks": 60})
+    assert set(detail) == {"result", "V", "F"} and len(detail["V"]) == plate_ms.current_mesh().vertex_number()
+    assert res == summary(detail["result"])
+    assert meshset.run_filter_with_details(plate_ms, rf.get_filter("compute_regularity_descriptor"), {})[1] is None
+    for module in (regularity, applications):
+        assert not [k for k, v in vars(module).items() if k.isupper() and isinstance(v, dict) and k.startswith("_")]
