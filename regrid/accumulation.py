@@ -286,7 +286,7 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=N
         ``references`` (K, 2) their (row, col), ``similarity`` (K, S, S)
         float32 NCC of each reference with its displacement ``w`` (NaN where
         no target patch), so that :func:`accumulate_references` can sum any
-        subset of references. ``info``: ``pairs``, ``references``,
+        subset of references. ``info``: ``references``,
         ``channels``, ``stride``, ``sigma``.
 
     Raises
@@ -356,7 +356,7 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=N
     R = S // 2
     A = np.zeros((S, S))
     pairs = np.zeros((S, S))
-    info = {"references": np.zeros((0, 2), np.int64), "channels": (), "pairs": pairs}
+    info = {"references": np.zeros((0, 2), np.int64), "channels": ()}
 
     def result(sim=None, kernel=None):
         sim = np.zeros((0, S, S), np.float32) if sim is None else sim
@@ -474,6 +474,6 @@ def accumulate_references(accumulation, keep, *, region=None):
         kernel = np.where(ok, kernel, np.float32(0.0))
     A = kernel.sum(axis=0, dtype=np.float64)
     pairs = ok.sum(axis=0).astype(np.float64)
-    info = dict(accumulation.info, pairs=pairs, references=refs)
+    info = dict(accumulation.info, references=refs)
     return Accumulation(image=A, pixel_size=accumulation.pixel_size, info=info, pairs=pairs,
                         references=refs, similarity=sim, kernel=kernel, sigma=accumulation.sigma)

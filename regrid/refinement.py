@@ -90,13 +90,13 @@ def refine_grid(
         ``uv``; ``score`` their correlation with the consensus element,
         clipped to [0, 1]; ``edges`` unit steps between kept nodes whose
         length is within 30% of the refined generator; ``generators`` and
-        ``origin`` from the robust affine fit ``uv = origin + ij @ generators``.
+        ``origin`` from the robust affine fit ``uv = origin + ij @ generators``;
+        ``lattice_residual`` the RMS distance of kept nodes to the affine
+        lattice, in units of the shortest generator, lower is better.
         ``info``: ``kept`` (k_in,) bool per input node, ``correlation``
         (k_in,) per input node, ``domain_fraction`` (k_in,) observed fraction
         of each patch, ``threshold`` the keep threshold used,
         ``null_correlation`` the null sample it came from,
-        ``lattice_residual`` (RMS distance of kept nodes to the affine
-        lattice, in units of the shortest generator, lower is better),
         ``patch_radius_px`` and ``search_radius_px``.
 
     Raises
@@ -143,7 +143,7 @@ def refine_grid(
         return Grid(generators=G, origin=np.asarray(grid.origin, float), ij=ij, uv=uv0, score=np.zeros(0),
                     edges=np.zeros((0, 2), np.int64), confidence=float(grid.confidence),
                     info={"kept": np.zeros(0, bool), "correlation": np.zeros(0),
-                          "domain_fraction": np.zeros(0), "lattice_residual": float("nan")})
+                          "domain_fraction": np.zeros(0)})
 
     px = float(image_2x.pixel_size)
     short, _ = lattice_spacing(G)
@@ -253,11 +253,11 @@ def refine_grid(
         score=np.clip(corr[kept], 0.0, 1.0),
         edges=E.astype(np.int64),
         confidence=float(grid.confidence),
+        lattice_residual=float(residual),
         info={
             "kept": kept,
             "correlation": corr,
             "domain_fraction": frac,
-            "lattice_residual": residual,
             "threshold": thr,
             "null_correlation": null,
             "patch_radius_px": R,

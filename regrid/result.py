@@ -110,6 +110,7 @@ class Accumulation:
         descriptor image it came from).
     pairs : (S, S) float64 number of (reference, target) pairs summed at each
         w; None when unknown (then every positive pixel counts).
+    info : dict, diagnostics (``channels``, ...), not read by later stages.
     references : (K, 2) int64 (row, col) centres of the reference patches.
     similarity : (K, S, S) float32 NCC of each reference with the patch at
         each displacement, NaN where none; the image is
@@ -162,6 +163,11 @@ class Grid:
     score : (k,) float64 per-node match score in [0, 1], higher is better.
     edges : (e, 2) int64 pairs of node rows joined by a kept connection.
     confidence : float in [0, 1], higher is better.
+    lattice_residual : float, lower is better: RMS distance of the refined
+        nodes to the affine lattice, in units of the shortest generator (NaN
+        before refinement, or without nodes).
+    info : dict, diagnostics of the stage that made the grid (not read by
+        later stages).
     """
 
     generators: np.ndarray
@@ -172,6 +178,7 @@ class Grid:
     edges: np.ndarray
     confidence: float
     info: dict = field(default_factory=dict)
+    lattice_residual: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -210,6 +217,10 @@ class Elements:
 class RegularityResult:
     """Everything :func:`regrid.detect_regularity` found; ``bool(result) is result.detected``.
 
+    image : the descriptor image at twice the resolution of the one the
+        accumulation was computed on (``image.pixel_size`` is half of
+        ``accumulation.pixel_size``): the image refinement, validation and
+        the labels use, and on which ``Elements.label_image`` lies.
     labels : (n,) int32, 0 unstructured, k >= 1 the k-th structural element.
     grid_per_vertex : (n,) int32, -1 none, else index into ``grids``.
     elements : per grid, the :class:`Elements` it validated.
@@ -289,3 +300,4 @@ def summary(result):
         "timings": {k: float(v) for k, v in result.timings.items()},
         "parameters": dict(result.parameters),
     }
+

@@ -96,6 +96,15 @@ class Decomposition:
         Consensus element (median of the validated nodes' details).
     edge_length : float
         Mean edge length of the mesh.
+    uv : (n, 2) float64 ndarray
+        Flattened coordinates of every vertex (the frame's, extended to
+        vertices it left out).
+    frame : LatticeFrame
+        The lattice frame of the decomposition, on ``uv``.
+    method : str
+        Base interpolation, ``"laplace"``, ``"bilaplace"`` or ``"trilaplace"``.
+    info : dict
+        Diagnostics only (``band``, ``resolution``, ``uv_edge_length``, ...).
     """
 
     base: np.ndarray
@@ -109,6 +118,9 @@ class Decomposition:
     fixed: np.ndarray
     element: Element
     edge_length: float
+    uv: np.ndarray
+    frame: LatticeFrame
+    method: str
     info: dict = field(default_factory=dict)
 
 
@@ -277,8 +289,7 @@ def decompose(
     return Decomposition(
         base=base, normals=normals, detail=detail, alpha=alpha, cell=cell, offset=offset,
         node_per_vertex=node, in_lattice=in_lattice, fixed=fixed, element=element, edge_length=h,
-        info={"method": method, "band": band, "resolution": resolution, "uv": uv, "uv_edge_length": h_uv,
-              "frame": frame},
+        uv=uv, frame=frame, method=method, info={"band": band, "resolution": resolution, "uv_edge_length": h_uv},
     )
 
 
@@ -297,7 +308,7 @@ def element_compensated(V, F, decomposition, trusted_per_vertex, *, method=None)
     interpolation of the untrusted regions; None keeps the decomposition's.
     """
     dec = decomposition
-    method = dec.info["method"] if method is None else _checks.check_choice(
+    method = dec.method if method is None else _checks.check_choice(
         method, "method", "element_compensated", BASE_METHODS)
     V = np.asarray(V, dtype=float)
     trusted = np.asarray(trusted_per_vertex, dtype=bool)
@@ -308,7 +319,7 @@ def element_compensated(V, F, decomposition, trusted_per_vertex, *, method=None)
     values = np.where((trusted & ~in_cell & ~dec.fixed)[:, None], dec.base, values)
     values = np.where((dec.fixed & ~in_cell)[:, None], dec.base, values)
     fixed = trusted | dec.fixed
-    uv = dec.info["uv"]
+    uv = dec.uv
     L, area = cotan_laplacian(uv, F)
     border = np.zeros(len(V), dtype=bool)
     border[boundary_edges(F).ravel()] = True
@@ -318,7 +329,8 @@ def element_compensated(V, F, decomposition, trusted_per_vertex, *, method=None)
     return Decomposition(
         base=base, normals=normals, detail=detail, alpha=dec.alpha, cell=dec.cell, offset=dec.offset,
         node_per_vertex=dec.node_per_vertex, in_lattice=dec.in_lattice, fixed=fixed, element=dec.element,
-        edge_length=dec.edge_length, info=dict(dec.info, compensated=True, fill_method=method),
+        edge_length=dec.edge_length, uv=dec.uv, frame=dec.frame, method=dec.method,
+        info=dict(dec.info, compensated=True, fill_method=method),
     )
 
 

@@ -127,7 +127,7 @@ def super_resolve(V, F, structure, element, *, n_subdivisions=None, method="bila
         # shifts are applied at evaluation (no resampling of the element, which would blur it)
         delta = _global_shift(element, dec.element)
         s = dec.offset + delta
-        local = node_shifts(dec.detail, s, dec.node_per_vertex, changed, element, len(dec.info["frame"].node_ij))
+        local = node_shifts(dec.detail, s, dec.node_per_vertex, changed, element, len(dec.frame.node_ij))
         s = s + np.where(changed[:, None], local[np.maximum(dec.node_per_vertex, 0)], 0.0)
         info = {"global_shift": delta, "local_shift_max": float(np.abs(local).max(initial=0.0))}
     E = np.zeros(len(V1))

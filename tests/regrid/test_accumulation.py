@@ -43,7 +43,7 @@ def _log_peaks(acc, threshold):
     """Displacements (row, col) of 3x3 local maxima of log A above median + threshold."""
     A = acc.image
     L = np.log(np.maximum(A, 1e-300))
-    ok = acc.info["pairs"] > 0
+    ok = acc.pairs > 0
     med = np.median(L[ok])
     loc = (L >= ndimage.maximum_filter(L, 3)) & (L > med + threshold) & ok
     loc[:2] = loc[-2:] = loc[:, :2] = loc[:, -2:] = False  # truncated peaks at the border

@@ -57,7 +57,7 @@ def test_refined_nodes_follow_a_deformed_lattice(G):
     assert np.median(refined.score) > 0.8
     # the fitted generators are closer to the truth than the perturbed ones
     assert _basis_error(refined.generators, G) < 0.5 * _basis_error(G_bad, G)
-    assert refined.info["lattice_residual"] < 0.1
+    assert refined.lattice_residual < 0.1
 
 
 def test_unpatterned_and_masked_nodes_are_dropped():
