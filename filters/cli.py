@@ -138,8 +138,10 @@ def _write_meshset_ply(path, ms, *, ascii=False):
 
 
 def _write_labelled_ply(path, V, F, attributes, *, quality, normals, colors, ascii=False):
-    """A labelled PLY from per-vertex regrid attributes (``label``, ``grid``, ``u``, ``v``, ``descriptor``)."""
+    """A labelled PLY from per-vertex regrid attributes (``label``, ``grid``, ``u``, ``v``, ``descriptor``,
+    and the others of ``vertex_attributes.ATTRIBUTES``, such as ``filled`` and ``corr``)."""
     a = attributes
+    named = ("label", "grid", "u", "v", "descriptor")
     uv = np.column_stack([a["u"], a["v"]]) if "u" in a and "v" in a else None
     labels = a.get("label")
     if labels is None and quality is not None:
@@ -148,7 +150,7 @@ def _write_labelled_ply(path, V, F, attributes, *, quality, normals, colors, asc
                  grid=None if "grid" not in a else np.round(a["grid"]).astype(np.int32), uv=uv,
                  descriptor=a.get("descriptor"),
                  normals=normals if normals is not None and normals.shape == V.shape else None,
-                 colors=colors, ascii=ascii)
+                 colors=colors, attributes={k: v for k, v in a.items() if k not in named}, ascii=ascii)
 
 
 def _status(args, text):
@@ -453,10 +455,7 @@ def cmd_application(args):
         res, state = meshset.run_filter_with_details(ms, fdef, values, progress=bar)
     finally:
         bar.close()
-    if args.command == "correspond":
-        _write_ply_with_corr(args.output, ms, state["extra"]["correspondence"].corr, ascii=args.ascii)
-    else:
-        _write_meshset_ply(args.output, ms, ascii=args.ascii)
+    _write_meshset_ply(args.output, ms, ascii=args.ascii)  # with 'corr' or 'filled' where the filter wrote them
     if args.report:
         io.write_json(args.report, {"version": REPORT_VERSION, "filter": fdef.name, "input": inputs,
                                     "parameters": {k: _jsonable(v) for k, v in values.items()}, "result": res})
@@ -464,19 +463,6 @@ def cmd_application(args):
         _write_application_figure(args.figure, state, title=f"{args.command}: {os.path.basename(args.input)}")
     _status(args, f"{args.command}: {os.path.basename(args.input)} -> {args.output}")
     return 0
-
-
-def _write_ply_with_corr(path, ms, corr, *, ascii=False):
-    """The source mesh as a labelled PLY plus the per-vertex int32 property ``corr``."""
-    import numpy.lib.recfunctions as rfn
-    import plyfile
-
-    with io.atomic_path(path) as tmp:
-        _write_meshset_ply(tmp, ms, ascii=ascii)
-        ply = plyfile.PlyData.read(tmp)
-        vert = rfn.append_fields(ply["vertex"].data, "corr", np.asarray(corr, dtype=np.int32), usemask=False)
-        elements = [plyfile.PlyElement.describe(vert, "vertex")] + [e for e in ply.elements if e.name != "vertex"]
-        plyfile.PlyData(elements, text=bool(ascii), comments=list(ply.comments)).write(tmp)
 
 
 def _write_application_figure(path, state, *, title):

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import InputFileError
+from .vertex_attributes import ATTRIBUTES, VERTEX_ATTRIBUTES
 
 __all__ = [
     "MESH_EXTENSIONS",
@@ -32,7 +33,7 @@ __all__ = [
 ]
 
 MESH_EXTENSIONS = (".ply", ".obj", ".stl", ".off")
-_PLY_SCALARS = ("quality", "label", "grid", "u", "v", "descriptor")
+_PLY_SCALARS = ("quality",) + ATTRIBUTES
 
 
 @dataclass
@@ -40,7 +41,7 @@ class MeshFile:
     """A mesh read from a file: ``V`` (n,3) float64, ``F`` (m,3) int64, per-vertex extras.
 
     attributes : dict name -> (n,) array of the regrid properties found
-        (``quality``, ``label``, ``grid``, ``u``, ``v``, ``descriptor``).
+        (``quality`` and those of :data:`.vertex_attributes.VERTEX_ATTRIBUTES`).
     colors : (n, 4) uint8 RGBA or None. normals : (n, 3) float64 or None.
     """
 
@@ -190,17 +191,11 @@ def _read_pymeshlab(path):
 
 
 def _check_arrays(mesh):
-    name = _name(mesh.path)
-    if len(mesh.V) == 0:
-        raise InputFileError(f"{name}: mesh is empty (0 vertices).")
-    if len(mesh.F) == 0:
-        raise InputFileError(f"{name}: mesh has 0 faces (a point cloud); regrid needs a triangle mesh.")
-    bad = ~np.all(np.isfinite(mesh.V), axis=1)
-    if bad.any():
-        raise InputFileError(f"{name}: {int(bad.sum())} of {len(mesh.V)} vertices have NaN or infinite coordinates.")
-    if mesh.F.min() < 0 or mesh.F.max() >= len(mesh.V):
-        raise InputFileError(f"{name}: face indices must lie in [0, {len(mesh.V) - 1}]; got range "
-                             f"[{mesh.F.min()}, {mesh.F.max()}].")
+    from regrid.mesh import mesh_problem  # numba and scipy load only once a mesh is read
+
+    problem = mesh_problem(mesh.V, mesh.F)
+    if problem is not None:
+        raise InputFileError(f"{_name(mesh.path)}: {problem}.")
 
 
 def load_meshset(path):
@@ -252,37 +247,24 @@ def atomic_path(path):
 
 def write_json(path, obj):
     """Write JSON atomically (indent 1, NaN written as null)."""
-    text = json.dumps(_json_safe(obj), indent=1)
+    from regrid.result import jsonable
+
+    text = json.dumps(jsonable(obj, finite=True), indent=1)
     with atomic_path(path) as tmp:
         with open(tmp, "w") as fh:
             fh.write(text + "\n")
 
 
-def _json_safe(x):
-    if isinstance(x, dict):
-        return {str(k): _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _json_safe(x.tolist())
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        x = float(x)
-        return x if np.isfinite(x) else None
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return x
-
-
 def write_ply(path, V, F, *, labels=None, grid=None, uv=None, descriptor=None, normals=None,
-              colors=None, ascii=False):
+              colors=None, attributes=None, ascii=False):
     """Write a labelled PLY (the bytes plyfile would write), atomically.
 
     Vertex properties: ``x, y, z`` double (round trips exact), ``nx, ny, nz`` float32, ``red, green, blue,
     alpha`` uchar, ``quality`` float32 (= label), ``label`` int32, ``grid``
     int32, ``u, v`` float32 (NaN where not flattened), ``descriptor``
-    float32. Faces: ``vertex_indices`` list (uchar count, int32 index).
+    float32, then ``attributes`` (the other regrid attributes by name, such as
+    ``corr`` and ``filled``, typed as :data:`.vertex_attributes.VERTEX_ATTRIBUTES`
+    says). Faces: ``vertex_indices`` list (uchar count, int32 index).
     Properties whose array is None are left out (``labels=None`` writes no
     quality/label/colour unless ``colors`` is given).
     """
@@ -320,6 +302,16 @@ def write_ply(path, V, F, *, labels=None, grid=None, uv=None, descriptor=None, n
     if descriptor is not None:
         cols.append(("descriptor", "f4"))
         data["descriptor"] = np.asarray(descriptor, dtype=np.float32)
+    attributes = attributes or {}
+    unknown = set(attributes) - set(VERTEX_ATTRIBUTES)
+    if unknown:
+        raise ValueError(f"write_ply: unknown vertex attributes {sorted(unknown)}; known: {', '.join(ATTRIBUTES)}")
+    for name in ATTRIBUTES:  # the other regrid attributes, in table order
+        if name in attributes:
+            kind = VERTEX_ATTRIBUTES[name]
+            cols.append((name, kind))
+            value = np.asarray(attributes[name])
+            data[name] = (np.round(value) if kind.startswith("i") else value).astype(kind)
     vert = np.empty(n, dtype=cols)
     for name, _ in cols:
         vert[name] = data[name]

@@ -12,8 +12,10 @@ pymeshlab is imported by the functions that call it, so importing this module
 import numpy as np
 
 from regrid.errors import InvalidMeshError
+from regrid.mesh import mesh_problem
 
 from .errors import FilterError
+from .vertex_attributes import ATTRIBUTES as _VERTEX_ATTRIBUTE_NAMES
 
 __all__ = [
     "ATTRIBUTES",
@@ -29,8 +31,8 @@ __all__ = [
     "run_filter_with_details",
 ]
 
-#: Custom per-vertex scalar attributes regrid writes (kept across rebuilds).
-ATTRIBUTES = ("label", "grid", "u", "v", "descriptor", "corr", "filled")
+#: Custom per-vertex scalar attributes regrid writes (kept across rebuilds); see :mod:`.vertex_attributes`.
+ATTRIBUTES = _VERTEX_ATTRIBUTE_NAMES
 
 
 def layer_name(ms):
@@ -58,13 +60,9 @@ def current_arrays(ms, *, caller="regrid"):
         m.compact()
     V = np.array(m.vertex_matrix(), dtype=np.float64)
     F = np.array(m.face_matrix(), dtype=np.int64).reshape(-1, 3)
-    if len(V) == 0:
-        raise InvalidMeshError(f"{name}: mesh has 0 vertices; {caller} needs a triangle mesh.")
-    if len(F) == 0:
-        raise InvalidMeshError(f"{name}: mesh has 0 faces (a point cloud); {caller} needs a triangle mesh.")
-    bad = ~np.all(np.isfinite(V), axis=1)
-    if bad.any():
-        raise InvalidMeshError(f"{name}: {int(bad.sum())} vertices have NaN or infinite coordinates.")
+    problem = mesh_problem(V, F, needs=caller)
+    if problem is not None:
+        raise InvalidMeshError(f"{name}: {problem}.")
     return V, F
 
 

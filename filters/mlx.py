@@ -25,6 +25,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from regrid.errors import InvalidParameterError
+from regrid.result import jsonable
 
 from . import meshset
 from ._declare import REGISTRY, Absolute, Percentage, unknown_name_message
@@ -286,21 +287,9 @@ def run_script_with_details(ms, steps, *, path="script.mlx", progress=None):
             raise FilterError(f"{_where(path, step.index, step.name, step.line)}: {msg}") from exc
         except FilterError as exc:
             raise FilterError(f"{_where(path, step.index, step.name, step.line)}: {exc}") from exc
-        out.append({"filter": step.name, "kind": step.kind, "result": _plain(res)})
+        out.append({"filter": step.name, "kind": step.kind, "result": jsonable(res)})
         details.append(detail)
     return out, details
-
-
-def _plain(res):
-    if isinstance(res, dict):
-        return {k: _plain(v) for k, v in res.items()}
-    if isinstance(res, np.ndarray):
-        return res.tolist()
-    if isinstance(res, (list, tuple)):
-        return [_plain(v) for v in res]
-    if isinstance(res, (np.floating, np.integer, np.bool_)):
-        return res.item()
-    return res
 
 
 def script_text(filters, *, diagonal, header=None):

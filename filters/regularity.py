@@ -31,7 +31,7 @@ __all__ = [
 ]
 
 # ---------------------------------------------------------------- shared params
-_N_LANDMARKS = Int("n_landmarks", 500, min=16, max=20000,
+_N_LANDMARKS = Int("n_landmarks", 500, min=regrid.MIN_LANDMARKS, max=20000,
                    help="Farthest-point landmarks of the landmark-MDS flattening.")
 _SEED = Int("seed", 0, min=0, help="Seed of the first landmark; results are deterministic for a seed.")
 _BACKEND = Enum("geodesic_backend", "fmm", choices=("fmm", "pymeshlab"),
@@ -42,8 +42,9 @@ _MAX_SIZE = Int("max_size", 128, min=32, max=4096,
                 help="Largest side of the descriptor image in pixels (doubled for refinement).")
 _PATCH = Int("patch", 21, min=3, max=255, help="Side of the accumulation-image patches, in pixels.")
 _SIGMA = Float("sigma", 0.075, min=1e-6, max=10.0, help="Width of the patch-similarity kernel.")
-_MIN_ELEMENTS = Int("min_elements", 4, min=1, max=100000,
-                    help="Fewest validated elements for a grid to be reported.")
+_MIN_ELEMENTS = Int("min_elements", regrid.MIN_ELEMENTS, min=regrid.MIN_ELEMENTS, max=100000,
+                    help="Fewest validated elements for a grid to be reported (validation itself needs "
+                         f"{regrid.MIN_ELEMENTS}, so fewer would change nothing).")
 _MAX_GRIDS = Int("max_grids", 0, min=0, max=regrid.MAX_GRIDS,
                  help="Most grids to report: after each grid its cells are taken out and the search runs "
                       "again on the rest; 0 searches until no further grid is found, 1 finds a single grid.")

@@ -20,6 +20,7 @@ _EXPORTS = {
     "geodesic_distances": "geodesics",
     "farthest_point_sampling": "geodesics",
     "flatten": "lmds",
+    "MIN_LANDMARKS": "lmds",
     "compute_descriptor": "descriptor",
     "rasterize_descriptor": "descriptor_image",
     "accumulation_image": "accumulation",
@@ -30,6 +31,7 @@ _EXPORTS = {
     "labels_per_vertex": "labels",
     "detect_regularity": "pipeline",
     "MAX_GRIDS": "pipeline",
+    "MIN_ELEMENTS": "pipeline",
 }
 
 __all__ = sorted(_EXPORTS) + ["synthetic", "__version__"]

@@ -56,37 +56,55 @@ def _range_text(kind, lo, hi, lo_exclusive=False):
     return f"{kind} in the range {'(' if lo_exclusive else '['}{lo}, {hi}]"
 
 
-def check_mesh(V, F, caller):
-    """Validate and convert a triangle mesh; returns ``(V float64 (n,3), F int64 (m,3))``.
+def mesh_problem(V, F, *, needs="regrid"):
+    """What keeps ``V, F`` from being a triangle mesh, as a message, or None when nothing does.
 
-    Raises InvalidMeshError for empty meshes, point clouds (no faces), wrong
-    shapes, non-finite coordinates and face indices out of range. Inputs are
-    never modified (copies are made when a conversion is needed).
+    The one definition of a valid mesh (:func:`check_mesh` here; the filter
+    layer's MeshSet and file readers, through :func:`regrid.mesh.mesh_problem`,
+    put their layer or file name in front): ``V`` an (n, 3) numeric array with
+    ``n >= 1`` and finite coordinates, ``F`` an (m, 3) array of integer
+    (or integral float) indices into ``V`` with ``m >= 1``. `needs` names
+    what needs the mesh.
+
+    Examples
+    --------
+    >>> mesh_problem([[0.0, 0, 0]], np.zeros((0, 3), int), needs="flatten")
+    'mesh has 0 faces (a point cloud); flatten needs a triangle mesh'
     """
     V = np.asarray(V)
     F = np.asarray(F)
     if V.ndim != 2 or V.shape[1] != 3:
-        raise InvalidMeshError(f"{caller}: V must be an (n, 3) array of vertex positions; got shape {V.shape}.")
+        return f"V must be an (n, 3) array of vertex positions; got shape {V.shape}"
     if V.shape[0] == 0:
-        raise InvalidMeshError(f"{caller}: mesh has 0 vertices.")
+        return f"mesh has 0 vertices; {needs} needs a triangle mesh"
     if not np.issubdtype(V.dtype, np.number):
-        raise InvalidMeshError(f"{caller}: V must be numeric; got dtype {V.dtype}.")
-    V = np.ascontiguousarray(V, dtype=np.float64)
-    if not np.all(np.isfinite(V)):
-        bad = int(np.count_nonzero(~np.all(np.isfinite(V), axis=1)))
-        raise InvalidMeshError(f"{caller}: {bad} vertices have NaN or infinite coordinates.")
+        return f"V must be numeric; got dtype {V.dtype}"
+    finite = np.all(np.isfinite(V), axis=1)
+    if not finite.all():
+        return f"{int(np.count_nonzero(~finite))} of {len(V)} vertices have NaN or infinite coordinates"
     if F.size == 0:
-        raise InvalidMeshError(f"{caller}: mesh has 0 faces; a triangle mesh is needed (got a point cloud).")
+        return f"mesh has 0 faces (a point cloud); {needs} needs a triangle mesh"
     if F.ndim != 2 or F.shape[1] != 3:
-        raise InvalidMeshError(f"{caller}: F must be an (m, 3) array of triangles; got shape {F.shape}.")
-    if not np.issubdtype(F.dtype, np.integer):
-        if np.issubdtype(F.dtype, np.floating) and np.all(F == np.round(F)):
-            F = F.astype(np.int64)
-        else:
-            raise InvalidMeshError(f"{caller}: F must hold integer vertex indices; got dtype {F.dtype}.")
-    F = np.ascontiguousarray(F, dtype=np.int64)
+        return f"F must be an (m, 3) array of triangles; got shape {F.shape}"
+    if not np.issubdtype(F.dtype, np.integer) and not (
+            np.issubdtype(F.dtype, np.floating) and np.all(F == np.round(F))):
+        return f"F must hold integer vertex indices; got dtype {F.dtype}"
     if F.min() < 0 or F.max() >= V.shape[0]:
-        raise InvalidMeshError(
-            f"{caller}: face indices must lie in [0, {V.shape[0] - 1}]; got range [{F.min()}, {F.max()}]."
-        )
+        return f"face indices must lie in [0, {V.shape[0] - 1}]; got range [{int(F.min())}, {int(F.max())}]"
+    return None
+
+
+def check_mesh(V, F, caller):
+    """Validate and convert a triangle mesh; returns ``(V float64 (n,3), F int64 (m,3))``.
+
+    Raises InvalidMeshError for what :func:`mesh_problem` finds: empty
+    meshes, point clouds (no faces), wrong shapes, non-finite coordinates and
+    face indices out of range. Inputs are never modified (copies are made
+    when a conversion is needed).
+    """
+    problem = mesh_problem(V, F, needs=caller)
+    if problem is not None:
+        raise InvalidMeshError(f"{caller}: {problem}.")
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    F = np.ascontiguousarray(F, dtype=np.int64)
     return V, F

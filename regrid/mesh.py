@@ -10,7 +10,10 @@ from numba import njit, prange
 from scipy.special import gammaln
 from scipy.sparse.csgraph import connected_components as _cc
 
+from ._checks import mesh_problem
+
 __all__ = [
+    "mesh_problem",
     "edges",
     "unique_edges",
     "vertex_adjacency",

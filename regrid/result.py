@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = [
+    "jsonable",
     "FarthestPointSamples",
     "Flattening",
     "DescriptorImage",
@@ -301,3 +302,34 @@ def summary(result):
         "parameters": dict(result.parameters),
     }
 
+
+def jsonable(obj, *, finite=False):
+    """`obj` with numpy arrays and scalars as Python lists and numbers, for ``json.dumps``.
+
+    The one JSON cleaning of reports, script results and synthetic truths:
+    dicts (keys as ``str``), lists and tuples recursively, arrays as nested
+    lists, numpy scalars as ``int``, ``float`` or ``bool``; other objects as
+    their ``repr``. With ``finite=True`` NaN and infinities become None
+    (JSON has no NaN).
+
+    Examples
+    --------
+    >>> jsonable({"a": np.arange(2), "b": (np.float32(0.5), np.nan)}, finite=True)
+    {'a': [0, 1], 'b': [0.5, None]}
+    """
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v, finite=finite) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v, finite=finite) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist(), finite=finite)
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        x = float(obj)
+        return None if finite and not np.isfinite(x) else x
+    if obj is None or isinstance(obj, str):
+        return obj
+    return repr(obj)

@@ -31,7 +31,10 @@ from .interpolation import _interpolate_kernel, interpolate
 from .mds import _pairwise, classical_scaling, smacof
 from .surface import _adjacency, _close_holes, _denoise
 
-__all__ = ["flatten"]
+__all__ = ["flatten", "MIN_LANDMARKS"]
+
+#: Fewest landmarks a flattening takes (classical scaling in the plane needs three points).
+MIN_LANDMARKS = 3
 
 
 @dataclass(frozen=True)
@@ -537,7 +540,7 @@ def flatten(
     caller = "flatten"
     t_start = time.perf_counter()
     V, F = check_mesh(V, F, caller)
-    n_landmarks = check_int(n_landmarks, "n_landmarks", caller, min=3)
+    n_landmarks = check_int(n_landmarks, "n_landmarks", caller, min=MIN_LANDMARKS)
     seed = check_int(seed, "seed", caller, min=0)
     close_holes = check_bool(close_holes, "close_holes", caller)
     constrained = check_bool(constrained, "constrained", caller)
@@ -559,7 +562,7 @@ def flatten(
     n = V.shape[0]
 
     comp = _largest_component(V, F, caller)
-    n_landmarks = check_int(n_landmarks, "n_landmarks", caller, min=3, max=len(comp.V))
+    n_landmarks = check_int(n_landmarks, "n_landmarks", caller, min=MIN_LANDMARKS, max=len(comp.V))
     n_dropped = int(n - np.count_nonzero(comp.flattened))
     if n_dropped:
         warnings.warn(

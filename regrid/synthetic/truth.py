@@ -4,6 +4,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..result import jsonable
+
 
 @dataclass(frozen=True)
 class LatticeTruth:
@@ -193,19 +195,5 @@ class SyntheticShape:
             "n_vertices": int(len(self.V)),
             "n_structured": int(np.count_nonzero(self.structured)),
             "lattices": [lat.truth() for lat in self.lattices],
-            "params": _jsonable(self.params),
+            "params": jsonable(self.params),
         }
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, (np.floating, np.integer, np.bool_)):
-        return obj.item()
-    if obj is None or isinstance(obj, (str, int, float, bool)):
-        return obj
-    return repr(obj)

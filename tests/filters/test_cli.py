@@ -88,7 +88,7 @@ def test_filters_lists_every_filter_and_param(capsys):
     (lambda d: _cloud(d), r"c\.ply: mesh has 0 faces \(a point cloud\)"),
     (lambda d: _nan(d), r"n\.ply: 1 of 3 vertices have NaN"),
     (lambda d: _w(d / "e.ply", "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\n"
-                              "property float z\nend_header\n"), r"e\.ply: mesh is empty"),
+                              "property float z\nend_header\n"), r"e\.ply: mesh has 0 vertices"),
 ])
 def test_detect_input_errors_exit_2_without_output(tmp_path, capsys, make, match):
     inp = make(tmp_path)

@@ -142,7 +142,7 @@ def test_read_errors_name_file_and_problem(tmp_path, plate):
         io.read_mesh(tmp_path / "nan.ply")
     hdr = "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\n" \
           "element face 0\nproperty list uchar int vertex_indices\nend_header\n"
-    with pytest.raises(InputFileError, match=r"nov\.ply: mesh is empty \(0 vertices\)"):
+    with pytest.raises(InputFileError, match=r"nov\.ply: mesh has 0 vertices; regrid needs a triangle mesh"):
         io.read_mesh(_write(tmp_path / "nov.ply", hdr))
 
 

@@ -42,7 +42,7 @@ def test_unknown_parameter_names_file_step_line_and_suggests(tmp_path):
      r"line 4: parameter 'stepSmoothNum' has type RichFloat; 'Laplacian Smooth' expects RichInt"),
     (' <filter name="Regularity: Detect and Label">\n  <Param name="n_landmarks" type="RichInt" value="2"/>\n'
      ' </filter>\n', r"line 4: The 'n_landmarks' parameter of Regularity: Detect and Label must be an int in the "
-                     r"range \[16, 20000\]\. Got 2 instead\."),
+                     r"range \[3, 20000\]\. Got 2 instead\."),
     (' <filter name="Regularity: Detect and Label">\n  <Param name="n_landmarks" type="RichFloat" value="200"/>\n'
      ' </filter>\n', r"line 4: parameter 'n_landmarks' has type RichFloat; Regularity: Detect and Label declares "
                      r"RichInt"),

@@ -131,6 +131,10 @@ def test_complete_closes_the_holes(tmp_path, capsys):
     assert len(boundary_loops(m.F)) == 1 and len(m.V) > len(V)  # only the outer border left, fill refined
     rep = json.loads((tmp_path / "c.json").read_text())["result"]
     assert rep["holes_closed"] == 2 and rep["added_vertices"] == len(m.V) - len(V)
+    # the 'filled' attribute the filter documents reaches the PLY: 1 on the filled vertices, 0 on the input's
+    filled = m.attributes["filled"]
+    assert set(np.unique(filled)) == {0.0, 1.0} and int(filled.sum()) == rep["filled_vertices"]
+    assert rep["filled_vertices"] >= rep["added_vertices"]
 
 
 def test_correspond_writes_corr_and_matches(files, tmp_path, capsys):
