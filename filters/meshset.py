@@ -29,6 +29,7 @@ __all__ = [
     "add_mesh",
     "run_filter",
     "run_filter_with_details",
+    "put_current_mesh",
 ]
 
 #: Custom per-vertex scalar attributes regrid writes (kept across rebuilds); see :mod:`.vertex_attributes`.
@@ -113,9 +114,9 @@ def _snapshot(ms):
 
 def replace_current_mesh(ms, snap):
     """Rebuild the current mesh of ``ms`` from a snapshot dict (V, F, normals,
-    color, quality, name, attributes), keeping the layer order and the other
-    layers' regrid attributes. pymeshlab has no setters for colour, quality or
-    an existing custom attribute, so every write-back goes through this."""
+    color, quality, name, attributes), keeping the layer order and every other
+    layer whole (:func:`put_current_mesh`). pymeshlab has no setters for colour,
+    quality or an existing custom attribute, so every write-back goes through this."""
     import pymeshlab
 
     n = len(snap["V"])
@@ -129,23 +130,31 @@ def replace_current_mesh(ms, snap):
     mesh = pymeshlab.Mesh(**kwargs)
     for a, values in snap["attributes"].items():
         mesh.add_vertex_custom_scalar_attribute(np.asarray(values, dtype=np.float64), a)
+    put_current_mesh(ms, mesh, snap["name"])
+
+
+def put_current_mesh(ms, mesh, name):
+    """Put ``mesh`` (a ``pymeshlab.Mesh``) in place of the current layer of ``ms``, named ``name``.
+
+    The layer order and ids (0, 1, ... as after loading) are kept, and the
+    other layers whole: ``MeshSet.add_mesh`` copies a mesh with everything it
+    holds (vertex and face colours and quality, texture coordinates, custom
+    attributes), so they are copied aside, the MeshSet cleared and every
+    layer added back in order. The one thing no pymeshlab call keeps is the
+    vertex normals: ``add_mesh`` recomputes them (area-weighted, not unit
+    length), on every layer, as it does for any mesh it is given.
+    """
+    import pymeshlab
+
     ids = mesh_ids(ms)
     cur = ms.current_mesh_id()
-    # Re-add every layer in order so the rebuilt one keeps its position.
-    layers = []
+    aside = pymeshlab.MeshSet()
     for i in ids:
-        if i == cur:
-            layers.append((mesh, snap["name"]))
-        else:
-            layers.append((ms.mesh(i), ms.mesh(i).label()))
-    copies = [(pymeshlab.Mesh(**_mesh_kwargs(m)) if m is not mesh else m, name, m) for m, name in layers]
-    # Custom attributes of other layers are kept through _mesh_kwargs' companion copy.
-    for c, _, orig in copies:
-        if orig is not mesh:
-            _copy_attributes(orig, c)
+        aside.add_mesh(mesh if i == cur else ms.mesh(i), mesh_name=name if i == cur else ms.mesh(i).label())
     ms.clear()
-    for k, (c, name, orig) in enumerate(copies):
-        ms.add_mesh(c, mesh_name=name, set_as_current=(ids[k] == cur))
+    for k, j in enumerate(mesh_ids(aside)):
+        layer = aside.mesh(j)
+        ms.add_mesh(layer, mesh_name=layer.label(), set_as_current=(ids[k] == cur))
 
 
 def mesh_ids(ms):
@@ -156,25 +165,6 @@ def mesh_ids(ms):
             ids.append(i)
         i += 1
     return ids
-
-
-def _mesh_kwargs(m):
-    kw = {"vertex_matrix": np.array(m.vertex_matrix()), "face_matrix": np.array(m.face_matrix()).reshape(-1, 3)}
-    if m.has_vertex_color():
-        kw["v_color_matrix"] = np.array(m.vertex_color_matrix())
-    if m.has_vertex_scalar():
-        kw["v_scalar_array"] = np.array(m.vertex_scalar_array())
-    return kw
-
-
-def _copy_attributes(src, dst):
-    import pymeshlab
-
-    for a in ATTRIBUTES:
-        try:
-            dst.add_vertex_custom_scalar_attribute(np.array(src.vertex_custom_scalar_attribute_array(a)), a)
-        except pymeshlab.PyMeshLabException:
-            pass
 
 
 def set_vertex_attributes(ms, attributes, *, quality=None, colors=None):

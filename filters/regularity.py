@@ -310,12 +310,17 @@ def meshing_prepare_scan(ms, *, target_vertices, min_component_diameter, iterati
 
     V, F = meshset.current_arrays(ms, caller="meshing_prepare_scan")
     report = {"vertices_before": len(V), "faces_before": len(F)}
-    m = ms.current_mesh
+    # every step runs on a copy, which replaces the current layer only once all succeeded: a failing
+    # step leaves the MeshSet as it was
+    name = ms.current_mesh().label()
+    work = pymeshlab.MeshSet()
+    work.add_mesh(ms.current_mesh(), mesh_name=name)
+    m = work.current_mesh
 
     def step(name, **kw):
         before = (m().vertex_number(), m().face_number())
         try:
-            ms.apply_filter(name, **kw)
+            work.apply_filter(name, **kw)
         except pymeshlab.PyMeshLabException as exc:
             raise FilterError(f"meshing_prepare_scan: pymeshlab filter {name} failed: "
                               f"{str(exc).strip().splitlines()[0]}") from exc
@@ -328,10 +333,10 @@ def meshing_prepare_scan(ms, *, target_vertices, min_component_diameter, iterati
     nm_verts = step("meshing_repair_non_manifold_vertices")
     report["non_manifold_fixed"] = {"edge_faces_removed": int(nm_edges[1]),
                                     "vertices_split": int(-nm_verts[0])}
-    n_comp_before = _n_components(ms)
+    n_comp_before = _n_components(work)
     step("meshing_remove_connected_component_by_diameter",
          mincomponentdiag=pymeshlab.PureValue(min_component_diameter))
-    report["components_removed"] = n_comp_before - _n_components(ms)
+    report["components_removed"] = n_comp_before - _n_components(work)
     if m().vertex_number() == 0 or m().face_number() == 0:
         raise FilterError("meshing_prepare_scan: no faces left after cleaning "
                           f"(min_component_diameter {min_component_diameter:g} mesh units too large?).")
@@ -339,7 +344,7 @@ def meshing_prepare_scan(ms, *, target_vertices, min_component_diameter, iterati
         progress(0.3, "cleaned")
     report["target_edge_length"] = None
     if target_vertices > 0:
-        Vc, Fc = meshset.current_arrays(ms, caller="meshing_prepare_scan")
+        Vc, Fc = meshset.current_arrays(work, caller="meshing_prepare_scan")
         area = float(face_areas(Vc, Fc).sum())
         # An equilateral triangulation with edge h has about 2 area / (sqrt(3) h^2) vertices.
         h = math.sqrt(2.0 * area / (math.sqrt(3.0) * target_vertices))
@@ -353,10 +358,11 @@ def meshing_prepare_scan(ms, *, target_vertices, min_component_diameter, iterati
             h *= math.sqrt(count / target_vertices)        # vertex count ~ 1 / h^2; remesh again
         if progress is not None:
             progress(1.0, "resampled")
-        meshset.clear_vertex_attributes(ms)             # regrid attributes are stale after resampling
+        meshset.clear_vertex_attributes(work)           # regrid attributes are stale after resampling
     report["vertices_after"] = m().vertex_number()
     report["faces_after"] = m().face_number()
-    meshset.current_arrays(ms, caller="meshing_prepare_scan")
+    meshset.current_arrays(work, caller="meshing_prepare_scan")
+    meshset.put_current_mesh(ms, work.current_mesh(), name)
     return {k: (int(v) if isinstance(v, (int, np.integer)) else v) for k, v in report.items()}
 
 

@@ -6,6 +6,7 @@ import pytest
 
 from regrid.errors import InvalidMeshError
 from regrid.filters import meshset
+from regrid.filters.errors import FilterError
 
 
 def test_current_arrays_round_trip(plate_ms, plate):
@@ -53,3 +54,60 @@ def test_label_colors_distinct_and_blue_for_zero():
     assert c.dtype == np.uint8 and c.shape == (8, 4)
     assert c[0, 2] > c[0, 0] and c[0, 2] > c[0, 1]                   # 0: blue
     assert len({tuple(x) for x in c}) == 8
+
+
+def _layer_state(m):
+    """Everything a layer holds that a rebuild could lose."""
+    state = {"V": m.vertex_matrix(), "F": m.face_matrix(), "normals": m.vertex_normal_matrix(),
+             "label": m.label()}
+    if m.has_face_color():
+        state["face_color"] = m.face_color_matrix()
+    if m.has_wedge_tex_coord():
+        state["wedge_uv"] = m.wedge_tex_coord_matrix()
+    state["attr"] = m.vertex_custom_scalar_attribute_array("label")
+    return {k: np.array(v) if not isinstance(v, str) else v for k, v in state.items()}
+
+
+def test_writing_the_current_layer_keeps_the_other_layers_whole(plate):
+    """Wedge texture coordinates, face colours and custom attributes of the other layers survive; their
+    normals are recomputed by pymeshlab's add_mesh (no call keeps them) and keep their direction."""
+    import pymeshlab
+
+    ms = pymeshlab.MeshSet()
+    ms.create_sphere(subdiv=2)
+    ms.compute_color_random_per_face()
+    ms.compute_texcoord_parametrization_flat_plane_per_wedge()
+    other = ms.current_mesh()
+    other.add_vertex_custom_scalar_attribute(np.arange(other.vertex_number(), dtype=float), "label")
+    before = _layer_state(ms.current_mesh())
+    other_id = ms.current_mesh_id()
+    V, F = plate
+    ms.add_mesh(pymeshlab.Mesh(V, F.astype(np.int32)), mesh_name="plate")
+    plate_id = ms.current_mesh_id()
+    meshset.set_vertex_attributes(ms, {"label": np.ones(len(V))}, quality=np.ones(len(V)))
+    assert meshset.mesh_ids(ms) == [other_id, plate_id] and ms.current_mesh_id() == plate_id
+    assert np.all(meshset.get_vertex_attribute(ms, "label") == 1.0)
+    after = _layer_state(ms.mesh(other_id))
+    assert set(after) == set(before) >= {"face_color", "wedge_uv", "attr", "normals"}
+    for key in set(before) - {"normals"}:
+        np.testing.assert_array_equal(after[key], before[key], err_msg=key)
+    unit = [N / np.linalg.norm(N, axis=1, keepdims=True) for N in (before["normals"], after["normals"])]
+    assert np.min(np.sum(unit[0] * unit[1], axis=1)) > 0.99
+
+
+def test_a_failing_prepare_scan_leaves_the_meshset_as_it_was(plate):
+    """The cleaning steps change the mesh (duplicates removed) before the check that fails."""
+    import pymeshlab
+
+    import regrid.filters as rf
+
+    V, F = plate
+    V2 = np.vstack([V, V[:5]])  # five unreferenced duplicates: cleaning removes them
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(V2, F.astype(np.int32)), mesh_name="plate")
+    before = (np.array(ms.current_mesh().vertex_matrix()), np.array(ms.current_mesh().face_matrix()))
+    with pytest.raises(FilterError, match="no faces left after cleaning"):
+        rf.meshing_prepare_scan(ms, target_vertices=0, min_component_diameter=100.0)
+    assert ms.mesh_number() == 1 and ms.current_mesh().label() == "plate"
+    np.testing.assert_array_equal(ms.current_mesh().vertex_matrix(), before[0])
+    np.testing.assert_array_equal(ms.current_mesh().face_matrix(), before[1])
