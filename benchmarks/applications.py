@@ -48,7 +48,7 @@ def substitution(seed, n):
         "<1%, element sign flipped", dt)
 
 
-def regularise(seed, n):
+def regularize(seed, n):
     s = synthetic.stamped_sheet(n_vertices=n, seed=seed, element_heights=(0.7, 1.3))
     r = detect_regularity(s.V, s.F, n_landmarks=200, seed=seed)
     t = time.perf_counter()
@@ -61,7 +61,7 @@ def regularise(seed, n):
     d1 = np.abs(h1[kept] / np.median(h1[kept]) - 1)
     dec1 = decompose(out.V, s.F, r)
     move = np.abs(np.einsum("ij,ij->i", dec1.base - out.decomposition.base, out.decomposition.normals)).max()
-    row(f"regularise (seed {seed}, {n // 1000}K)",
+    row(f"regularize (seed {seed}, {n // 1000}K)",
         f"var {100 * d0:.0f}% -> max {100 * d1.max():.1f}% rms {100 * np.sqrt(np.mean(d1**2)):.1f}%, base {100 * move / s.elevation:.2f}%",
         "var <5%, base <2% elev", dt)
 
@@ -133,7 +133,7 @@ def main():
     for s in seeds:
         substitution(s, n)
     for s in seeds:
-        regularise(s + 3, 15_000)
+        regularize(s + 3, 15_000)
     for s in seeds:
         completion(s, 12_000, True)
     completion(0, 12_000, False)

@@ -500,8 +500,24 @@ def _docstring(fdef):
     return "\n".join(lines)
 
 
+#: Old display label -> current one; an old label still works and warns with DeprecationWarning.
+DEPRECATED_LABELS = {"Regularity: Regularise Elements": "Regularity: Regularize Elements"}
+
+
+def current_label(label):
+    """`label`, or the current label if it is a deprecated one (with a DeprecationWarning)."""
+    if label in DEPRECATED_LABELS:
+        import warnings
+
+        new = DEPRECATED_LABELS[label]
+        warnings.warn(f"the filter label {label!r} is deprecated; use {new!r}", DeprecationWarning, stacklevel=3)
+        return new
+    return label
+
+
 def get_filter(name_or_label):
     """The :class:`FilterDef` by snake_case name or display label, else InvalidParameterError."""
+    name_or_label = current_label(name_or_label)
     if name_or_label in REGISTRY:
         return REGISTRY[name_or_label]
     for f in REGISTRY.values():

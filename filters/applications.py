@@ -1,4 +1,4 @@
-"""Application filters (paper section 4): regularise, substitute, complete, super-resolve, correspond.
+"""Application filters (paper section 4): regularize, substitute, complete, super-resolve, correspond.
 
 Each filter is one ``@filter_def`` declaration, like :mod:`.regularity`: the
 body reads arrays through :mod:`.meshset`, detects the grid (reusing the
@@ -102,7 +102,7 @@ def _replace_mesh(ms, V, F, attributes=None, labels=None):
     meshset.replace_current_mesh(ms, snap)
 
 
-def _labelled_attributes(result, n):
+def _labelled_attributes(result):
     attrs = {"grid": np.asarray(result.grid_per_vertex, dtype=np.float64)}
     if result.flattening is not None:
         uv = np.asarray(result.flattening.uv, dtype=np.float64)
@@ -283,7 +283,7 @@ def _detect_with_element(ms, kw, caller, progress):
 # ------------------------------------------------------------------ filters
 @filter_def(
     name="meshing_regularize_elements",
-    label="Regularity: Regularise Elements",
+    label="Regularity: Regularize Elements",
     category=Category.SMOOTHING | Category.REMESHING,
     description=(
         "Detects the grid, splits the surface into a smooth base and normal detail (paper section 4, "
@@ -301,7 +301,7 @@ def meshing_regularize_elements(ms, *, n_landmarks, seed, geodesic_backend, n_sm
     kw = dict(locals())
     result, V, F = _detect_current(ms, _detect_values(kw), caller, progress)
     out = apps.regularize_detail(V, F, result, band=_band(band))
-    _replace_mesh(ms, out.V, F, _labelled_attributes(result, len(V)), labels=result.labels)
+    _replace_mesh(ms, out.V, F, _labelled_attributes(result), labels=result.labels)
     state = _state(caller, result, (V, F), (out.V, F), out.element)
     return {"changed_vertices": int(out.changed_per_vertex.sum()), "element_height": out.element.amplitude,
             "n_elements": int(out.decomposition.element.n_nodes), **_grid_summary(result)}, state
@@ -326,7 +326,7 @@ def meshing_substitute_elements(ms, *, n_landmarks, seed, geodesic_backend, n_sm
     caller = "meshing_substitute_elements"
     result, V, F, el = _detect_with_element(ms, dict(locals()), caller, progress)
     out = apps.substitute_detail(V, F, result, el, band=_band(band))
-    _replace_mesh(ms, out.V, F, _labelled_attributes(result, len(V)), labels=result.labels)
+    _replace_mesh(ms, out.V, F, _labelled_attributes(result), labels=result.labels)
     state = _state(caller, result, (V, F), (out.V, F), el)
     return {"changed_vertices": int(out.changed_per_vertex.sum()), "element_height": el.amplitude,
             **_grid_summary(result)}, state

@@ -410,14 +410,16 @@ def cmd_batch(args):
 # ------------------------------------------------------- application commands
 #: Application subcommands (paper section 4) -> their filter declaration.
 APPLICATIONS = {
-    "regularise": "meshing_regularize_elements",
+    "regularize": "meshing_regularize_elements",
     "substitute": "meshing_substitute_elements",
     "complete": "meshing_complete_scan",
     "superres": "meshing_super_resolution",
     "correspond": "compute_structural_correspondence",
 }
+#: Old subcommand -> current one; the old one still runs and warns with DeprecationWarning.
+DEPRECATED_COMMANDS = {"regularise": "regularize"}
 _APP_HELP = {
-    "regularise": "Replace every element by the consensus element (conceal irregularities).",
+    "regularize": "Replace every element by the consensus element (conceal irregularities).",
     "substitute": "Replace every element by another (mesh file, height image or stamp:KIND).",
     "complete": "Close the holes of a scan (MeshLab) and heal them by consensus transfer along the grid.",
     "superres": "Super-resolve a coarse scan with a high-resolution element.",
@@ -426,9 +428,14 @@ _APP_HELP = {
 
 
 def cmd_application(args):
-    """``regularise``, ``substitute``, ``complete``, ``superres``, ``correspond``: one filter, PLY out."""
+    """``regularize``, ``substitute``, ``complete``, ``superres``, ``correspond``: one filter, PLY out."""
+    import warnings
+
     from . import meshset
 
+    if args.command in DEPRECATED_COMMANDS:
+        old, args.command = args.command, DEPRECATED_COMMANDS[args.command]
+        warnings.warn(f"'{PROG} {old}' is deprecated; use '{PROG} {args.command}'", DeprecationWarning, stacklevel=2)
     fdef = REGISTRY[APPLICATIONS[args.command]]
     values = _filter_values(args, fdef, skip=("element",))
     if "element" in fdef.param_map:
@@ -477,9 +484,10 @@ def _write_application_figure(path, state, *, title):
 
 
 def _add_application_parsers(sub):
-    for cmd, name in APPLICATIONS.items():
+    for cmd, name in [*APPLICATIONS.items(), *((o, APPLICATIONS[n]) for o, n in DEPRECATED_COMMANDS.items())]:
         fdef = REGISTRY[name]
-        a = sub.add_parser(cmd, help=_APP_HELP[cmd], description=f"{fdef.label}. {fdef.description}")
+        help_ = _APP_HELP[cmd] if cmd in _APP_HELP else f"Deprecated alias of '{DEPRECATED_COMMANDS[cmd]}'."
+        a = sub.add_parser(cmd, help=help_, description=f"{fdef.label}. {fdef.description}")
         a.add_argument("input", metavar="A" if cmd == "correspond" else "INPUT",
                        help="Source mesh file (.ply, .obj, .stl, .off)." if cmd == "correspond"
                        else "Mesh file (.ply, .obj, .stl, .off).")

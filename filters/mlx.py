@@ -28,7 +28,7 @@ from regrid.errors import InvalidParameterError
 from regrid.result import jsonable
 
 from . import meshset
-from ._declare import REGISTRY, Absolute, Percentage, unknown_name_message
+from ._declare import REGISTRY, Absolute, Percentage, current_label, unknown_name_message
 from .errors import FilterError, ScriptError
 
 __all__ = ["Step", "parse_script", "run_script", "write_script", "script_text", "meshlab_names"]
@@ -131,6 +131,7 @@ def parse_script(path, *, text=None):
         where = _where(path, i, name, f["line"])
         if not name:
             raise ScriptError(f"{where}: <filter> has no 'name' attribute.")
+        name = current_label(name)
         if name in labels or name in REGISTRY:
             fdef = labels.get(name) or REGISTRY[name]
             steps.append(Step(i, name, f["line"], "regrid", fdef.name, _regrid_params(fdef, f, where, path, i, name)))
@@ -138,7 +139,7 @@ def parse_script(path, *, text=None):
             display = name if name in table else by_python[name]
             entry = table[display]
             steps.append(Step(i, name, f["line"], "meshlab", entry["python"],
-                              _meshlab_params(entry, f, where, path, i, name)))
+                              _meshlab_params(entry, f, path, i, name)))
         else:
             known = sorted(labels) + sorted(table)
             raise ScriptError(f"{where}: " + unknown_name_message("filter", name, known, max_known=8))
@@ -181,7 +182,7 @@ def _regrid_params(fdef, f, where, path, i, name):
     return values
 
 
-def _meshlab_params(entry, f, where, path, i, name):
+def _meshlab_params(entry, f, path, i, name):
     known = entry["params"]
     values = {}
     for attrs, line in f["params"]:

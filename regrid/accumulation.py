@@ -218,13 +218,13 @@ def patch_similarity(image, rc, *, patch=21, hole_weight=1.0):
     if not channels:
         return np.zeros(image.values.shape)
     cor = _Correlator(channels, patch, image.domain)
-    floor = _energy_floor(cor, image)
+    floor = _energy_floor(cor)
     r, c = np.array([int(rc[0])]), np.array([int(rc[1])])
     T, tn = cor.references(r, c)
     return (cor.ncc(T, tn, floor) * cor.overlap(r, c))[0]
 
 
-def _energy_floor(cor, image):
+def _energy_floor(cor):
     full = cor.g.sum() * len(cor.padded)
     # A patch with less than 1 % of the energy of a unit-variance patch is flat:
     # its NCC would only amplify noise.
@@ -370,7 +370,7 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=N
         return result()
     info["channels"] = names
     cor = _Correlator(channels, patch, image.domain)
-    floor = _energy_floor(cor, image)
+    floor = _energy_floor(cor)
     progress(0.1, "patch statistics")
 
     # Reference patches: a regular stride over the pixels whose window is

@@ -5,7 +5,7 @@
   type, lattice coordinates), :mod:`.elements` (built-in and image elements),
   :mod:`.consensus` (the consensus element), :mod:`.base_surface` (the
   Laplace-type solves), :mod:`.subdivision` and :mod:`.sampling`;
-- :mod:`.detail_substitution`: substitute every element, or regularise to the
+- :mod:`.detail_substitution`: substitute every element, or regularize to the
   consensus element (fig. 7);
 - :mod:`.scan_completion`: heal the filled holes of a scan by consensus
   transfer along the grid (fig. 8);

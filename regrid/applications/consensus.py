@@ -10,7 +10,7 @@ from .elements import Element, cell_sample_offsets, evaluate_element
 from .lattice_frame import lattice_to_uv
 
 
-def consensus_element(detail, offset, node, use, frame, resolution, caller, interpolator=None):
+def consensus_element(detail, node, use, frame, resolution, caller, interpolator=None):
     """Median over validated nodes of their detail resampled on the cell grid.
 
     Each node's detail is sampled at the R x R cell points by piecewise
@@ -44,7 +44,7 @@ def consensus_element(detail, offset, node, use, frame, resolution, caller, inte
     return Element(heights, np.array(frame.generators, dtype=float), int(keep.sum()), spread)
 
 
-def pooled_consensus(detail, offset, node, use, reference, frame, h_uv, resolution, *, k=16):
+def pooled_consensus(detail, offset, node, use, reference, frame, resolution, *, k=16):
     """Consensus element from the trusted in-cell samples of all cells pooled in cell coordinates.
 
     Cells are kept when their RMS residual against ``reference`` (the

@@ -254,7 +254,7 @@ def decompose(
     detail = np.einsum("ij,ij->i", V - base, normals)
     values = np.where(~exclude, detail, np.nan)
     interpolator = LinearNDInterpolator(uv, values)
-    element = consensus_element(detail, offset, node, ~exclude, frame, resolution, caller, interpolator)
+    element = consensus_element(detail, node, ~exclude, frame, resolution, caller, interpolator)
     if align_nodes:
         # Register each element against the consensus, move its node by the
         # shift found (the detection's nodes are only pixel-accurate), and
@@ -267,7 +267,7 @@ def decompose(
             frame = make_frame(uv, frame.generators, frame.origin, frame.node_ij, node_uv, frame.validated, caller)
             alpha = lattice_coordinates(frame)
             cell, offset, node, in_lattice = cell_geometry(frame, alpha)
-            element = consensus_element(detail, offset, node, ~exclude, frame, resolution, caller, interpolator)
+            element = consensus_element(detail, node, ~exclude, frame, resolution, caller, interpolator)
     if fix_off_element:
         # Second base: grid lines plus every trusted in-cell vertex off the
         # element's support, with the cells of the final (aligned) nodes.
@@ -281,9 +281,9 @@ def decompose(
         normals = _orient(vertex_normals(base, F), vertex_normals(V, F))
         detail = np.einsum("ij,ij->i", V - base, normals)
         interpolator = LinearNDInterpolator(uv, np.where(~exclude, detail, np.nan))
-        element = consensus_element(detail, offset, node, ~exclude, frame, resolution, caller, interpolator)
+        element = consensus_element(detail, node, ~exclude, frame, resolution, caller, interpolator)
     if pool_cells:
-        element = pooled_consensus(detail, offset, node, ~exclude, element, frame, h_uv,
+        element = pooled_consensus(detail, offset, node, ~exclude, element, frame,
                                     None if user_resolution is None else resolution)
     progress(1.0, "done")
     return Decomposition(

@@ -131,3 +131,10 @@ def test_regrid_filters_round_trip_through_mlx(tmp_path):
                 assert got.value == pytest.approx(want.value)
             else:
                 assert got == want
+
+
+def test_deprecated_label_still_parses_and_warns(tmp_path):
+    body = ' <filter name="Regularity: Regularise Elements">\n  <Param name="n_landmarks" type="RichInt" value="200"/>\n </filter>\n'
+    with pytest.warns(DeprecationWarning, match="'Regularity: Regularise Elements' is deprecated"):
+        steps = mlx.parse_script(_script(tmp_path, body))
+    assert [s.target for s in steps] == ["meshing_regularize_elements"]

@@ -1,4 +1,4 @@
-"""The application subcommands (``regrid regularise|substitute|complete|superres|correspond``).
+"""The application subcommands (``regrid regularize|substitute|complete|superres|correspond``).
 
 End-to-end runs on small synthetic sheets (6K vertices, 150 landmarks: the
 detection's smallest reliable setting) and the error paths: no grid, missing
@@ -52,10 +52,10 @@ def test_application_subcommands_follow_their_declarations(capsys):
                 assert "--" + p.name.replace("_", "-") in out
 
 
-def test_regularise_writes_ply_report_and_figure(files, tmp_path, capsys):
+def test_regularize_writes_ply_report_and_figure(files, tmp_path, capsys):
     d, sheet = files
     out, rep, fig = tmp_path / "r.ply", tmp_path / "r.json", tmp_path / "r.png"
-    rc, err = _run(["regularise", str(d / "sheet.ply"), "-o", str(out), "--report", str(rep), "--figure", str(fig)],
+    rc, err = _run(["regularize", str(d / "sheet.ply"), "-o", str(out), "--report", str(rep), "--figure", str(fig)],
                    capsys)
     assert rc == 0, err
     m = io.read_mesh(out)
@@ -97,8 +97,15 @@ def test_substitute_stamp_npy_and_png_elements(files, tmp_path, capsys):
     assert abs(np.median(detail(io.read_mesh(tmp_path / "p.ply").V)[at_nodes]) - 0.5) < 0.1
 
 
+def test_regularise_is_a_deprecated_alias(files, tmp_path, capsys):
+    d, _ = files
+    with pytest.warns(DeprecationWarning, match="'regrid regularise' is deprecated; use 'regrid regularize'"):
+        rc, err = _run(["regularise", str(d / "plain.ply"), "-o", str(tmp_path / "o.ply")], capsys)
+    assert rc == 1 and "no grid found on plain" in err  # the same command underneath
+
+
 @pytest.mark.parametrize("argv,rc_want,match", [
-    (["regularise", "{d}/plain.ply"], 1, r"no grid found on plain"),
+    (["regularize", "{d}/plain.ply"], 1, r"no grid found on plain"),
     (["superres", "{d}/plain.ply", "--element", "stamp:bump"], 1, r"no grid found on plain"),
     (["substitute", "{d}/sheet.ply", "--element", "{d}/missing.npy"], 2, r"missing\.npy: no such element file"),
     (["superres", "{d}/sheet.ply", "--element", "{d}/fine.ply"], 2, r"fine\.ply: no such element file"),
