@@ -13,6 +13,11 @@ types and values) before its first filter runs; pymeshlab's own
 used. Every error names the file, the filter step, its line and the parameter:
 ``detect.mlx, filter 2 ("Regularity: Detect and Label"), line 7: unknown
 parameter 'n_landmark'; did you mean 'n_landmarks'? known: ...``
+
+Lengths: a ``RichAbsPerc`` value is in mesh units, as MeshLab writes it; a
+``RichPercentage`` value is a percentage of the current mesh's bounding-box
+diagonal when the filter runs (MeshLab's Percentage value type), so a script
+written with it works whatever unit the scan is in (the shipped scripts do).
 """
 
 import functools
@@ -160,12 +165,19 @@ def _regrid_params(fdef, f, where, path, i, name):
             raise ScriptError(f"{pw}: " + unknown_name_message("parameter", str(pname), list(known)))
         p = known[pname]
         ptype = attrs.get("type")
-        if ptype is not None and ptype != p.mlx_type:
+        relative = isinstance(p, Percentage) and ptype == "RichPercentage"  # % of the bounding-box diagonal
+        if ptype is not None and ptype != p.mlx_type and not relative:
             raise ScriptError(f"{pw}: parameter {pname!r} has type {ptype}; {fdef.label} declares {p.mlx_type}.")
         if "value" not in attrs:
             raise ScriptError(f"{pw}: parameter {pname!r} has no 'value' attribute.")
         try:
-            if isinstance(p, Percentage):                       # RichAbsPerc holds mesh units
+            if relative:                                        # resolved when the filter runs
+                try:
+                    values[pname] = p.check(float(attrs["value"]), fdef.label)
+                except ValueError:
+                    raise InvalidParameterError(f"The '{pname}' parameter of {fdef.label} must be a percentage "
+                                                f"of the bounding-box diagonal. Got {attrs['value']!r} instead.") from None
+            elif isinstance(p, Percentage):                     # RichAbsPerc holds mesh units
                 try:
                     values[pname] = p.check(Absolute(float(attrs["value"])), fdef.label)
                 except ValueError:
@@ -224,6 +236,8 @@ def _meshlab_value(ptype, attrs, spec, pw, pname):
             x = float(value)
             if not np.isfinite(x):
                 bad("a finite length")
+            if ptype == "RichPercentage":                      # % of the bounding-box diagonal
+                return pymeshlab.PercentageValue(x)
             return pymeshlab.PureValue(x)                      # MeshLab writes the absolute value
         if ptype == "RichBool":
             t = str(value).strip().lower()

@@ -41,10 +41,10 @@ def reduce_basis(vectors, *, acute=False, rtol=0.0):
     --------
     >>> reduce_basis([[1.0, 0.0], [5.0, 1.0]]).tolist()
     [[1.0, 0.0], [0.0, 1.0]]
-    >>> reduce_basis([[10.0, 0.0], [7.0, -10.0]]).tolist()
+    >>> reduce_basis([[10.0, 0.0], [-3.0, 10.0]]).tolist()
     [[10.0, 0.0], [-3.0, 10.0]]
-    >>> reduce_basis([[10.0, 0.0], [7.0, -10.0]], acute=True).tolist()
-    [[10.0, 0.0], [3.0, 10.0]]
+    >>> reduce_basis([[10.0, 0.0], [-3.0, 10.0]], acute=True).tolist()
+    [[10.0, 0.0], [3.0, -10.0]]
     """
     a, b = (np.array(v, dtype=float) for v in np.asarray(vectors, dtype=float))
     if a @ a > b @ b:

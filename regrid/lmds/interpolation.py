@@ -63,6 +63,7 @@ def interpolate(landmark_distances, landmark_uv, distances, *, refine=True, n_ne
     Examples
     --------
     >>> import numpy as np
+    >>> from regrid.lmds import classical_scaling
     >>> P = np.random.default_rng(1).random((30, 2))
     >>> D = np.linalg.norm(P[:, None] - P[None], axis=2)
     >>> U = classical_scaling(D)

@@ -204,6 +204,7 @@ def test_shipped_detect_script(detected, tmp_path):
     assert [s["kind"] for s in rep["steps"]] == ["meshlab", "meshlab", "regrid"]
 
 
+@pytest.mark.slow
 def test_shipped_noisy_script(tmp_path):
     # the issue's noise level: normal noise with std 0.7 x the bump elevation
     shape = synthetic.make("gaussian_noise", n_vertices=30_000)
@@ -251,6 +252,7 @@ def test_batch_with_a_failing_file_and_skip(detected, tmp_path, capsys):
     assert os.stat(out / "a.ply").st_mtime_ns == mtime
 
 
+@pytest.mark.slow
 def test_batch_in_parallel_processes(detected, tmp_path):
     """--jobs 2: files are spread over worker processes; results equal the serial run's."""
     _, _, path, _ = detected
@@ -304,7 +306,8 @@ def _vertex_table(path):
     return ply.read(path)[0]
 
 
-@pytest.mark.parametrize("name", synthetic.NAMES)
+@pytest.mark.parametrize("name", [n if n in ("square", "plain") else pytest.param(n, marks=pytest.mark.slow)
+                                  for n in synthetic.NAMES])
 def test_detect_writes_what_the_meshset_filter_writes(tmp_path, name):
     """`regrid detect` (arrays) against "Detect and Label" on a MeshSet (`regrid apply`, the former path):
     the same vertices, faces, labels, grids, quality, colours, u, v and descriptor; the input's normals."""
@@ -342,3 +345,15 @@ def test_detect_without_normals_or_colours(tmp_path):
     m = io.read_mesh(tmp_path / "l.ply")
     np.testing.assert_allclose(np.linalg.norm(m.normals, axis=1), 1.0, atol=1e-6)
     assert np.all(m.colors == 255) and m.attributes["label"].max() > 0
+
+
+def test_demo_writes_what_the_readme_lists(tmp_path, capsys):
+    """`regrid demo` (the README's first command) on a small sheet: every file it lists, a detected grid."""
+    out = tmp_path / "demo_out"
+    assert main(["demo", str(out), "--n-vertices", "6000", "--n-landmarks", "150"]) == 0
+    assert sorted(os.listdir(out)) == ["detect.mlx", "report.json", "square.ply", "square_labels.ply",
+                                      "square_truth.json", "stages.png"]
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["grids"] and rep["grids"][0]["elements"] > 0
+    assert io.read_mesh(out / "square_labels.ply").attributes["label"].max() > 0
+    assert "elements found" in capsys.readouterr().err

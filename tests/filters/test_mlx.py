@@ -138,3 +138,18 @@ def test_deprecated_label_still_parses_and_warns(tmp_path):
     with pytest.warns(DeprecationWarning, match="'Regularity: Regularise Elements' is deprecated"):
         steps = mlx.parse_script(_script(tmp_path, body))
     assert [s.target for s in steps] == ["meshing_regularize_elements"]
+
+
+def test_percentage_values_are_relative_absolute_values_mesh_units(tmp_path):
+    """RichPercentage: % of the bounding-box diagonal (resolved when the filter runs); RichAbsPerc: mesh units."""
+    from regrid.filters import Absolute
+
+    def parsed(ptype, value):
+        body = (' <filter name="Regularity: Prepare Scan">\n'
+                f'  <Param name="min_component_diameter" type="{ptype}" value="{value}"/>\n </filter>\n')
+        return mlx.parse_script(_script(tmp_path, body))[0].params["min_component_diameter"]
+
+    assert parsed("RichPercentage", "3.5") == 3.5
+    assert parsed("RichAbsPerc", "5") == Absolute(5.0)
+    with pytest.raises(ScriptError, match="must be a percentage of the bounding-box diagonal"):
+        parsed("RichPercentage", "abc")

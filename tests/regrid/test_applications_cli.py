@@ -67,6 +67,7 @@ def test_regularize_writes_ply_report_and_figure(files, tmp_path, capsys):
     assert np.sqrt(np.mean(np.sum((m.V - sheet.V) ** 2, axis=1))) < 0.05 * sheet.elevation
 
 
+@pytest.mark.slow
 def test_substitute_stamp_npy_and_png_elements(files, tmp_path, capsys):
     d, sheet = files
     at_nodes = np.argmin(np.linalg.norm(sheet.flat[:, None] - sheet.nodes_flat[None], axis=2), axis=0)

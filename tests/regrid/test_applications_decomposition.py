@@ -21,7 +21,8 @@ from regrid.result import RegularityResult
 from tests.regrid._app_helpers import true_detail, truth_frame
 
 
-@pytest.mark.parametrize("bend", ["flat", "sine_roll", "cone"])
+@pytest.mark.parametrize("bend", ["flat", pytest.param("sine_roll", marks=pytest.mark.slow),
+                                  pytest.param("cone", marks=pytest.mark.slow)])
 def test_decompose_recovers_base_and_detail(bend):
     shape = synthetic.stamped_sheet(n_vertices=10_000, bend=bend, seed=11)
     V0, F0 = shape.V.copy(), shape.F.copy()

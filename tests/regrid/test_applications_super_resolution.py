@@ -24,6 +24,7 @@ def _rms(V, F, truth, n=20_000):
     return float(np.sqrt(np.mean(d**2)))
 
 
+@pytest.mark.slow
 def test_super_resolution_halves_the_error_of_a_coarse_scan():
     # "square" stamps (raised rounded squares) have edges a 5K-vertex scan
     # cannot represent; the same continuous surface sampled at 40K is the truth.
@@ -37,6 +38,7 @@ def test_super_resolution_halves_the_error_of_a_coarse_scan():
     assert rms_super * 2 <= rms_coarse
 
 
+@pytest.mark.slow
 def test_super_resolution_default_subdivisions_follow_element_resolution():
     coarse = synthetic.stamped_sheet(n_vertices=2_000, seed=1)
     frame = truth_frame(coarse)
@@ -92,6 +94,7 @@ def test_registration_recovers_a_shifted_element():
         super_resolve(coarse.V, coarse.F, frame, moved, register=1)
 
 
+@pytest.mark.slow
 def test_pooled_element_is_sharper_than_the_per_cell_median():
     # Flat sheet of raised squares at 4K vertices (edge ~1.7, a cell holds
     # ~35 vertices); reference: the same surface's element at 30K vertices.

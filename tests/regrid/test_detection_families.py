@@ -20,6 +20,8 @@ from regrid.evaluation import score_detection
 N_VERTICES = 30_000
 N_LANDMARKS = 300
 SEEDS = (0, 1, 2, 3, 4)
+#: Seed 0 runs by default; the others are marked slow (``.ci/run`` runs them too).
+SEEDS_0_FAST = (0, *(pytest.param(s, marks=pytest.mark.slow) for s in SEEDS[1:]))
 
 
 def _detect(shape, seed):
@@ -50,7 +52,7 @@ def test_family_lattices_found_at_the_bars(family, seed):
         assert set(own[own > 0]) <= set(el.node_label[el.validated].tolist())
 
 
-@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("seed", SEEDS_0_FAST)
 def test_flattening_with_large_holes_touching_the_outline(seed):
     # 30-45 % of the area removed by star/blob holes, several merging with the outline: the map
     # must stay isometric (no stretch along an axis, no fold) against the true flat coordinates
@@ -69,7 +71,7 @@ def test_flattening_with_large_holes_touching_the_outline(seed):
     assert rms <= 0.01 * np.ptp(b, axis=0).max(), rms
 
 
-@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("seed", SEEDS_0_FAST)
 @pytest.mark.parametrize("name, noise", [("random_bumps", 0.0), ("plain", 0.0), ("plain", 0.7)])
 def test_negatives_give_no_grid_and_no_node(name, noise, seed):
     # random bumps, a plain sheet and pure normal noise (0.7 x the stamp elevation) on it
@@ -89,4 +91,5 @@ def test_negative_families_give_no_grid_and_no_node(family, seed):
     assert shape.lattices == () or len(shape.lattices) == 0
     result = _detect(shape, seed)
     assert not result.detected, [int(e.validated.sum()) for e in result.elements]
+    assert score_detection(shape, result)["n_nodes"] == 0
     assert np.all(result.labels == 0) and np.all(result.grid_per_vertex == -1)

@@ -11,11 +11,14 @@ import pytest
 from scipy.spatial import cKDTree
 
 from regrid import detect_regularity, synthetic
+from regrid.evaluation import score_detection
 from regrid.result import summary
 
 N_VERTICES = 50_000
 N_LANDMARKS = 300
 SEEDS = (0, 1)
+#: Seed 0 runs by default; the others are marked slow (``.ci/run`` runs them too).
+SEEDS_0_FAST = (0, *(pytest.param(s, marks=pytest.mark.slow) for s in SEEDS[1:]))
 
 
 def _basis_invariants(G):
@@ -58,7 +61,7 @@ def _assert_generators(shape, result, length_tol=0.05, angle_tol=3.0):
     assert abs(angle - true_angle) <= angle_tol
 
 
-@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("seed", SEEDS_0_FAST)
 @pytest.mark.parametrize("name", ["square", "oblique", "wall", "sphere_cap"])
 def test_lattice_shapes(name, seed):
     shape, result = _run(name, seed)
@@ -78,7 +81,8 @@ def test_partial_sheet_leaves_plain_part_unstructured():
     assert np.mean(result.labels[plain] > 0) < 0.1
 
 
-@pytest.mark.parametrize("name", ["missing", "gaussian_noise", "shot_noise"])
+@pytest.mark.parametrize("name", ["missing", pytest.param("gaussian_noise", marks=pytest.mark.slow),
+                                  pytest.param("shot_noise", marks=pytest.mark.slow)])
 def test_corrupted_scans_keep_most_nodes(name):
     shape, result = _run(name, 0)
     _assert_generators(shape, result)
@@ -89,13 +93,14 @@ def test_corrupted_scans_keep_most_nodes(name):
 @pytest.mark.parametrize("name", ["random_bumps", "plain"])
 def test_no_lattice_no_grid(name):
     shape, result = _run(name, 0)
-    assert not result.detected, [int(e.validated.sum()) for e in result.elements]  # 0 nodes
-    assert result.reason
+    assert not result.detected, [int(e.validated.sum()) for e in result.elements]
+    assert score_detection(shape, result)["n_nodes"] == 0  # no grid, and not one node either
+    assert result.grids == () and result.node_xyz == () and result.reason
     assert np.all(result.labels == 0) and np.all(result.grid_per_vertex == -1)
     assert summary(result)["grids"] == []
 
 
-@pytest.mark.parametrize("seed", (0, 1))
+@pytest.mark.parametrize("seed", SEEDS_0_FAST)
 def test_lattice_split_by_a_gap_stays_one_grid(seed):
     # one 10 mm lattice on two bands with a plain gap of ~2 cells between them: same generators
     # and phase on both sides, so it is one grid holding the nodes of both bands
@@ -135,7 +140,7 @@ def _grid_and_elements(G, origin, ij, uv):
     return grid, elements
 
 
-@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("seed", (0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)))
 def test_a_node_of_the_neighbouring_lattice_leaves_the_grid_that_took_it(seed):
     # two lattices 8 % apart side by side; grid A took one of B's elements next to its own
     # border (within its validation tolerance): A's lattice places it worse than B's does
