@@ -45,6 +45,7 @@ def test_decompose_recovers_base_and_detail(bend):
     assert dec.element.n_nodes == len(shape.nodes_flat)
 
 
+@pytest.mark.slow
 def test_laplace_sags_where_bilaplace_does_not():
     # The paper's harmonic base drops below a rolled sheet inside each cell;
     # the biharmonic one reproduces the bending (documented divergence).

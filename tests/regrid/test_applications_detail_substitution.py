@@ -22,7 +22,8 @@ N_VERTICES = 8_000
 N_LANDMARKS = 150
 
 
-@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)])
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2])
 def test_bumps_to_dimples_keeps_the_lattice(seed):
     shape = synthetic.stamped_sheet(n_vertices=N_VERTICES, seed=seed, stamp="bump")
     before = detect_regularity(shape.V, shape.F, n_landmarks=N_LANDMARKS, seed=seed)

@@ -52,7 +52,8 @@ def test_family_lattices_found_at_the_bars(family, seed):
         assert set(own[own > 0]) <= set(el.node_label[el.validated].tolist())
 
 
-@pytest.mark.parametrize("seed", SEEDS_0_FAST)
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", SEEDS)
 def test_flattening_with_large_holes_touching_the_outline(seed):
     # 30-45 % of the area removed by star/blob holes, several merging with the outline: the map
     # must stay isometric (no stretch along an axis, no fold) against the true flat coordinates
