@@ -139,8 +139,10 @@ def _write_meshset_ply(path, ms, *, ascii=False):
 
 
 def _write_labelled_ply(path, V, F, attributes, *, quality, normals, colors, ascii=False):
-    """A labelled PLY from per-vertex regrid attributes (``label``, ``grid``, ``u``, ``v``, ``descriptor``)."""
+    """A labelled PLY from per-vertex regrid attributes (``label``, ``grid``, ``u``, ``v``, ``descriptor``,
+    and the others of ``vertex_attributes.ATTRIBUTES``, such as ``filled`` and ``corr``)."""
     a = attributes
+    named = ("label", "grid", "u", "v", "descriptor")
     uv = np.column_stack([a["u"], a["v"]]) if "u" in a and "v" in a else None
     labels = a.get("label")
     if labels is None and quality is not None:
@@ -149,7 +151,7 @@ def _write_labelled_ply(path, V, F, attributes, *, quality, normals, colors, asc
                  grid=None if "grid" not in a else np.round(a["grid"]).astype(np.int32), uv=uv,
                  descriptor=a.get("descriptor"),
                  normals=normals if normals is not None and normals.shape == V.shape else None,
-                 colors=colors, ascii=ascii)
+                 colors=colors, attributes={k: v for k, v in a.items() if k not in named}, ascii=ascii)
 
 
 def _status(args, text):
@@ -195,8 +197,8 @@ def _detect_one(input_path, output, *, values, prepare_values, report=None, figu
         diagonal = meshset.mesh_diagonal(ms)
         prep = meshset.run_filter(ms, REGISTRY[PREPARE], prepare_values, progress=None)
         steps.append((PREPARE, prepare_values))
-        meshset.run_filter(ms, REGISTRY[DETECT], values, progress=progress)
-        result, V, F = regularity.last_result()
+        _, detail = meshset.run_filter_with_details(ms, REGISTRY[DETECT], values, progress=progress)
+        result, V, F = detail["result"], detail["V"], detail["F"]
         _write_meshset_ply(output, ms, ascii=ascii)
     steps.append((DETECT, values))
     from regrid.result import summary
@@ -347,25 +349,24 @@ def cmd_apply(args):
 
 def run_mlx(script, input_path, output, *, report=None, ascii=False, progress=None):
     """Validate ``script`` fully, then run it on ``input_path`` and write ``output`` (and ``report``)."""
-    from . import meshset, mlx, regularity
+    from . import meshset, mlx
 
     steps = mlx.parse_script(script)
     io.check_output_path(output, (".ply",), "output mesh")
     if report:
         io.check_output_path(report, (".json",), "report")
     ms, mesh = io.load_meshset(input_path)
-    regularity._LAST.update(key=None, result=None)
-    results = mlx.run_script(ms, steps, path=script, progress=progress)
+    results, details = mlx.run_script_with_details(ms, steps, path=script, progress=progress)
     meshset.current_arrays(ms, caller=os.path.basename(script))
     _write_meshset_ply(output, ms, ascii=ascii)
     rep = {"version": REPORT_VERSION, "script": os.fspath(script),
            "input": {"path": os.fspath(input_path), "vertices": len(mesh.V), "faces": len(mesh.F)},
            "steps": results}
-    last = regularity.last_result()
+    last = next((d["result"] for d in reversed(details) if d is not None), None)  # the last detection
     if last is not None:
         from regrid.result import summary
 
-        s = summary(last[0])
+        s = summary(last)
         rep.update(grids=s["grids"], timings=s["timings"], parameters=s["parameters"])
     if report:
         io.write_json(report, rep)
@@ -412,14 +413,16 @@ def cmd_batch(args):
 # ------------------------------------------------------- application commands
 #: Application subcommands (paper section 4) -> their filter declaration.
 APPLICATIONS = {
-    "regularise": "meshing_regularize_elements",
+    "regularize": "meshing_regularize_elements",
     "substitute": "meshing_substitute_elements",
     "complete": "meshing_complete_scan",
     "superres": "meshing_super_resolution",
     "correspond": "compute_structural_correspondence",
 }
+#: Old subcommand -> current one; the old one still runs and warns with DeprecationWarning.
+DEPRECATED_COMMANDS = {"regularise": "regularize"}
 _APP_HELP = {
-    "regularise": "Replace every element by the consensus element (conceal irregularities).",
+    "regularize": "Replace every element by the consensus element (conceal irregularities).",
     "substitute": "Replace every element by another (mesh file, height image or stamp:KIND).",
     "complete": "Close the holes of a scan (MeshLab) and heal them by consensus transfer along the grid.",
     "superres": "Super-resolve a coarse scan with a high-resolution element.",
@@ -428,14 +431,19 @@ _APP_HELP = {
 
 
 def cmd_application(args):
-    """``regularise``, ``substitute``, ``complete``, ``superres``, ``correspond``: one filter, PLY out."""
+    """``regularize``, ``substitute``, ``complete``, ``superres``, ``correspond``: one filter, PLY out."""
+    import warnings
+
     from . import meshset
 
+    if args.command in DEPRECATED_COMMANDS:
+        old, args.command = args.command, DEPRECATED_COMMANDS[args.command]
+        warnings.warn(f"'{PROG} {old}' is deprecated; use '{PROG} {args.command}'", DeprecationWarning, stacklevel=2)
     fdef = REGISTRY[APPLICATIONS[args.command]]
     values = _filter_values(args, fdef, skip=("element",))
     if "element" in fdef.param_map:
         values = fdef.check_params({**values, "element": args.element})
-        applications._check_element_spec(values["element"], fdef.name)
+        applications.check_element_spec(values["element"], fdef.name)
     io.check_output_path(args.output, (".ply",), "output mesh")
     if args.report:
         io.check_output_path(args.report, (".json",), "report")
@@ -454,14 +462,10 @@ def cmd_application(args):
         inputs["target"] = {"path": os.fspath(args.target), "vertices": len(tmesh.V), "faces": len(tmesh.F)}
     bar = ProgressBar(quiet=args.quiet)
     try:
-        res = meshset.run_filter(ms, fdef, values, progress=bar)
+        res, state = meshset.run_filter_with_details(ms, fdef, values, progress=bar)
     finally:
         bar.close()
-    state = applications.last_application()
-    if args.command == "correspond":
-        _write_ply_with_corr(args.output, ms, state["extra"]["correspondence"].corr, ascii=args.ascii)
-    else:
-        _write_meshset_ply(args.output, ms, ascii=args.ascii)
+    _write_meshset_ply(args.output, ms, ascii=args.ascii)  # with 'corr' or 'filled' where the filter wrote them
     if args.report:
         io.write_json(args.report, {"version": REPORT_VERSION, "filter": fdef.name, "input": inputs,
                                     "parameters": {k: _jsonable(v) for k, v in values.items()}, "result": res})
@@ -469,19 +473,6 @@ def cmd_application(args):
         _write_application_figure(args.figure, state, title=f"{args.command}: {os.path.basename(args.input)}")
     _status(args, f"{args.command}: {os.path.basename(args.input)} -> {args.output}")
     return 0
-
-
-def _write_ply_with_corr(path, ms, corr, *, ascii=False):
-    """The source mesh as a labelled PLY plus the per-vertex int32 property ``corr``."""
-    import numpy.lib.recfunctions as rfn
-    import plyfile
-
-    with io.atomic_path(path) as tmp:
-        _write_meshset_ply(tmp, ms, ascii=ascii)
-        ply = plyfile.PlyData.read(tmp)
-        vert = rfn.append_fields(ply["vertex"].data, "corr", np.asarray(corr, dtype=np.int32), usemask=False)
-        elements = [plyfile.PlyElement.describe(vert, "vertex")] + [e for e in ply.elements if e.name != "vertex"]
-        plyfile.PlyData(elements, text=bool(ascii), comments=list(ply.comments)).write(tmp)
 
 
 def _write_application_figure(path, state, *, title):
@@ -496,9 +487,10 @@ def _write_application_figure(path, state, *, title):
 
 
 def _add_application_parsers(sub):
-    for cmd, name in APPLICATIONS.items():
+    for cmd, name in [*APPLICATIONS.items(), *((o, APPLICATIONS[n]) for o, n in DEPRECATED_COMMANDS.items())]:
         fdef = REGISTRY[name]
-        a = sub.add_parser(cmd, help=_APP_HELP[cmd], description=f"{fdef.label}. {fdef.description}")
+        help_ = _APP_HELP[cmd] if cmd in _APP_HELP else f"Deprecated alias of '{DEPRECATED_COMMANDS[cmd]}'."
+        a = sub.add_parser(cmd, help=help_, description=f"{fdef.label}. {fdef.description}")
         a.add_argument("input", metavar="A" if cmd == "correspond" else "INPUT",
                        help="Source mesh file (.ply, .obj, .stl, .off)." if cmd == "correspond"
                        else "Mesh file (.ply, .obj, .stl, .off).")

@@ -12,8 +12,10 @@ pymeshlab is imported by the functions that call it, so importing this module
 import numpy as np
 
 from regrid.errors import InvalidMeshError
+from regrid.mesh import mesh_problem
 
 from .errors import FilterError
+from .vertex_attributes import ATTRIBUTES as _VERTEX_ATTRIBUTE_NAMES
 
 __all__ = [
     "ATTRIBUTES",
@@ -26,13 +28,15 @@ __all__ = [
     "label_colors",
     "add_mesh",
     "run_filter",
+    "run_filter_with_details",
+    "put_current_mesh",
 ]
 
-#: Custom per-vertex scalar attributes regrid writes (kept across rebuilds).
-ATTRIBUTES = ("label", "grid", "u", "v", "descriptor", "corr", "filled")
+#: Custom per-vertex scalar attributes regrid writes (kept across rebuilds); see :mod:`.vertex_attributes`.
+ATTRIBUTES = _VERTEX_ATTRIBUTE_NAMES
 
 
-def _layer_name(ms):
+def layer_name(ms):
     import pymeshlab
 
     try:
@@ -51,25 +55,21 @@ def current_arrays(ms, *, caller="regrid"):
         Empty mesh, point cloud (no faces) or non-finite coordinates; the
         message names the layer and ``caller``.
     """
-    name = _layer_name(ms)
+    name = layer_name(ms)
     m = ms.current_mesh()
     if not m.is_compact():
         m.compact()
     V = np.array(m.vertex_matrix(), dtype=np.float64)
     F = np.array(m.face_matrix(), dtype=np.int64).reshape(-1, 3)
-    if len(V) == 0:
-        raise InvalidMeshError(f"{name}: mesh has 0 vertices; {caller} needs a triangle mesh.")
-    if len(F) == 0:
-        raise InvalidMeshError(f"{name}: mesh has 0 faces (a point cloud); {caller} needs a triangle mesh.")
-    bad = ~np.all(np.isfinite(V), axis=1)
-    if bad.any():
-        raise InvalidMeshError(f"{name}: {int(bad.sum())} vertices have NaN or infinite coordinates.")
+    problem = mesh_problem(V, F, needs=caller)
+    if problem is not None:
+        raise InvalidMeshError(f"{name}: {problem}.")
     return V, F
 
 
 def mesh_diagonal(ms):
     """Bounding-box diagonal of the current mesh (what Percentage params refer to)."""
-    _layer_name(ms)
+    layer_name(ms)
     return float(ms.current_mesh().bounding_box().diagonal())
 
 
@@ -114,9 +114,9 @@ def _snapshot(ms):
 
 def replace_current_mesh(ms, snap):
     """Rebuild the current mesh of ``ms`` from a snapshot dict (V, F, normals,
-    color, quality, name, attributes), keeping the layer order and the other
-    layers' regrid attributes. pymeshlab has no setters for colour, quality or
-    an existing custom attribute, so every write-back goes through this."""
+    color, quality, name, attributes), keeping the layer order and every other
+    layer whole (:func:`put_current_mesh`). pymeshlab has no setters for colour,
+    quality or an existing custom attribute, so every write-back goes through this."""
     import pymeshlab
 
     n = len(snap["V"])
@@ -130,23 +130,31 @@ def replace_current_mesh(ms, snap):
     mesh = pymeshlab.Mesh(**kwargs)
     for a, values in snap["attributes"].items():
         mesh.add_vertex_custom_scalar_attribute(np.asarray(values, dtype=np.float64), a)
+    put_current_mesh(ms, mesh, snap["name"])
+
+
+def put_current_mesh(ms, mesh, name):
+    """Put ``mesh`` (a ``pymeshlab.Mesh``) in place of the current layer of ``ms``, named ``name``.
+
+    The layer order and ids (0, 1, ... as after loading) are kept, and the
+    other layers whole: ``MeshSet.add_mesh`` copies a mesh with everything it
+    holds (vertex and face colours and quality, texture coordinates, custom
+    attributes), so they are copied aside, the MeshSet cleared and every
+    layer added back in order. The one thing no pymeshlab call keeps is the
+    vertex normals: ``add_mesh`` recomputes them (area-weighted, not unit
+    length), on every layer, as it does for any mesh it is given.
+    """
+    import pymeshlab
+
     ids = mesh_ids(ms)
     cur = ms.current_mesh_id()
-    # Re-add every layer in order so the rebuilt one keeps its position.
-    layers = []
+    aside = pymeshlab.MeshSet()
     for i in ids:
-        if i == cur:
-            layers.append((mesh, snap["name"]))
-        else:
-            layers.append((ms.mesh(i), ms.mesh(i).label()))
-    copies = [(pymeshlab.Mesh(**_mesh_kwargs(m)) if m is not mesh else m, name, m) for m, name in layers]
-    # Custom attributes of other layers are kept through _mesh_kwargs' companion copy.
-    for c, _, orig in copies:
-        if orig is not mesh:
-            _copy_attributes(orig, c)
+        aside.add_mesh(mesh if i == cur else ms.mesh(i), mesh_name=name if i == cur else ms.mesh(i).label())
     ms.clear()
-    for k, (c, name, orig) in enumerate(copies):
-        ms.add_mesh(c, mesh_name=name, set_as_current=(ids[k] == cur))
+    for k, j in enumerate(mesh_ids(aside)):
+        layer = aside.mesh(j)
+        ms.add_mesh(layer, mesh_name=layer.label(), set_as_current=(ids[k] == cur))
 
 
 def mesh_ids(ms):
@@ -157,25 +165,6 @@ def mesh_ids(ms):
             ids.append(i)
         i += 1
     return ids
-
-
-def _mesh_kwargs(m):
-    kw = {"vertex_matrix": np.array(m.vertex_matrix()), "face_matrix": np.array(m.face_matrix()).reshape(-1, 3)}
-    if m.has_vertex_color():
-        kw["v_color_matrix"] = np.array(m.vertex_color_matrix())
-    if m.has_vertex_scalar():
-        kw["v_scalar_array"] = np.array(m.vertex_scalar_array())
-    return kw
-
-
-def _copy_attributes(src, dst):
-    import pymeshlab
-
-    for a in ATTRIBUTES:
-        try:
-            dst.add_vertex_custom_scalar_attribute(np.array(src.vertex_custom_scalar_attribute_array(a)), a)
-        except pymeshlab.PyMeshLabException:
-            pass
 
 
 def set_vertex_attributes(ms, attributes, *, quality=None, colors=None):
@@ -260,14 +249,21 @@ def add_mesh(ms, V, F, *, name="", attributes=None, quality=None, colors=None, n
 
 
 def run_filter(ms, fdef, kwargs, *, progress=None):
-    """Check ``kwargs`` against ``fdef``, resolve Percentages, run the implementation."""
+    """Check ``kwargs`` against ``fdef``, resolve Percentages, run the implementation; its dict."""
+    return run_filter_with_details(ms, fdef, kwargs, progress=progress)[0]
+
+
+def run_filter_with_details(ms, fdef, kwargs, *, progress=None):
+    """:func:`run_filter`, returning ``(dict, details)``: ``details`` is what a filter declared with
+    ``details=True`` returns beyond its dict (a dict with at least ``result``, the detection), else None."""
     import pymeshlab
 
     values = fdef.check_params(kwargs)
     if not isinstance(ms, pymeshlab.MeshSet):
         raise FilterError(f"{fdef.name}: the first argument must be a pymeshlab.MeshSet; "
                           f"got {type(ms).__name__}.")
-    _layer_name(ms)
+    layer_name(ms)
     if any(type(p).__name__ == "Percentage" for p in fdef.params):
         values = fdef.resolve(values, mesh_diagonal(ms))
-    return fdef.func(ms, progress=progress, **values)
+    out = fdef.func(ms, progress=progress, **values)
+    return out if fdef.details else (out, None)

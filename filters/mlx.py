@@ -13,6 +13,11 @@ types and values) before its first filter runs; pymeshlab's own
 used. Every error names the file, the filter step, its line and the parameter:
 ``detect.mlx, filter 2 ("Regularity: Detect and Label"), line 7: unknown
 parameter 'n_landmark'; did you mean 'n_landmarks'? known: ...``
+
+Lengths: a ``RichAbsPerc`` value is in mesh units, as MeshLab writes it; a
+``RichPercentage`` value is a percentage of the current mesh's bounding-box
+diagonal when the filter runs (MeshLab's Percentage value type), so a script
+written with it works whatever unit the scan is in (the shipped scripts do).
 """
 
 import functools
@@ -25,9 +30,10 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from regrid.errors import InvalidParameterError
+from regrid.result import jsonable
 
 from . import meshset
-from ._declare import REGISTRY, Absolute, Percentage, unknown_name_message
+from ._declare import REGISTRY, Absolute, Percentage, current_label, unknown_name_message
 from .errors import FilterError, ScriptError
 
 __all__ = ["Step", "parse_script", "run_script", "write_script", "script_text", "meshlab_names"]
@@ -130,6 +136,7 @@ def parse_script(path, *, text=None):
         where = _where(path, i, name, f["line"])
         if not name:
             raise ScriptError(f"{where}: <filter> has no 'name' attribute.")
+        name = current_label(name)
         if name in labels or name in REGISTRY:
             fdef = labels.get(name) or REGISTRY[name]
             steps.append(Step(i, name, f["line"], "regrid", fdef.name, _regrid_params(fdef, f, where, path, i, name)))
@@ -137,7 +144,7 @@ def parse_script(path, *, text=None):
             display = name if name in table else by_python[name]
             entry = table[display]
             steps.append(Step(i, name, f["line"], "meshlab", entry["python"],
-                              _meshlab_params(entry, f, where, path, i, name)))
+                              _meshlab_params(entry, f, path, i, name)))
         else:
             known = sorted(labels) + sorted(table)
             raise ScriptError(f"{where}: " + unknown_name_message("filter", name, known, max_known=8))
@@ -158,12 +165,19 @@ def _regrid_params(fdef, f, where, path, i, name):
             raise ScriptError(f"{pw}: " + unknown_name_message("parameter", str(pname), list(known)))
         p = known[pname]
         ptype = attrs.get("type")
-        if ptype is not None and ptype != p.mlx_type:
+        relative = isinstance(p, Percentage) and ptype == "RichPercentage"  # % of the bounding-box diagonal
+        if ptype is not None and ptype != p.mlx_type and not relative:
             raise ScriptError(f"{pw}: parameter {pname!r} has type {ptype}; {fdef.label} declares {p.mlx_type}.")
         if "value" not in attrs:
             raise ScriptError(f"{pw}: parameter {pname!r} has no 'value' attribute.")
         try:
-            if isinstance(p, Percentage):                       # RichAbsPerc holds mesh units
+            if relative:                                        # resolved when the filter runs
+                try:
+                    values[pname] = p.check(float(attrs["value"]), fdef.label)
+                except ValueError:
+                    raise InvalidParameterError(f"The '{pname}' parameter of {fdef.label} must be a percentage "
+                                                f"of the bounding-box diagonal. Got {attrs['value']!r} instead.") from None
+            elif isinstance(p, Percentage):                     # RichAbsPerc holds mesh units
                 try:
                     values[pname] = p.check(Absolute(float(attrs["value"])), fdef.label)
                 except ValueError:
@@ -180,7 +194,7 @@ def _regrid_params(fdef, f, where, path, i, name):
     return values
 
 
-def _meshlab_params(entry, f, where, path, i, name):
+def _meshlab_params(entry, f, path, i, name):
     known = entry["params"]
     values = {}
     for attrs, line in f["params"]:
@@ -222,6 +236,8 @@ def _meshlab_value(ptype, attrs, spec, pw, pname):
             x = float(value)
             if not np.isfinite(x):
                 bad("a finite length")
+            if ptype == "RichPercentage":                      # % of the bounding-box diagonal
+                return pymeshlab.PercentageValue(x)
             return pymeshlab.PureValue(x)                      # MeshLab writes the absolute value
         if ptype == "RichBool":
             t = str(value).strip().lower()
@@ -262,38 +278,33 @@ def run_script(ms, steps, *, path="script.mlx", progress=None):
     FilterError
         A filter failed; the message names the file, step and filter.
     """
+    return run_script_with_details(ms, steps, path=path, progress=progress)[0]
+
+
+def run_script_with_details(ms, steps, *, path="script.mlx", progress=None):
+    """:func:`run_script`, returning ``(results, details)``: ``details[k]`` what step ``k``'s filter
+    returns beyond its dict (see :func:`meshset.run_filter_with_details`; None for most filters)."""
     import pymeshlab
 
     from regrid._progress import subprogress
 
-    out = []
+    out, details = [], []
     for k, step in enumerate(steps):
         sub = subprogress(progress, k / len(steps), (k + 1) / len(steps))
         sub(0.0, step.name)
         try:
             if step.kind == "regrid":
-                res = meshset.run_filter(ms, REGISTRY[step.target], step.params, progress=sub)
+                res, detail = meshset.run_filter_with_details(ms, REGISTRY[step.target], step.params, progress=sub)
             else:
-                res = ms.apply_filter(step.target, **step.params)
+                res, detail = ms.apply_filter(step.target, **step.params), None
         except pymeshlab.PyMeshLabException as exc:
             msg = str(exc).strip().replace("\n", " ")
             raise FilterError(f"{_where(path, step.index, step.name, step.line)}: {msg}") from exc
         except FilterError as exc:
             raise FilterError(f"{_where(path, step.index, step.name, step.line)}: {exc}") from exc
-        out.append({"filter": step.name, "kind": step.kind, "result": _plain(res)})
-    return out
-
-
-def _plain(res):
-    if isinstance(res, dict):
-        return {k: _plain(v) for k, v in res.items()}
-    if isinstance(res, np.ndarray):
-        return res.tolist()
-    if isinstance(res, (list, tuple)):
-        return [_plain(v) for v in res]
-    if isinstance(res, (np.floating, np.integer, np.bool_)):
-        return res.item()
-    return res
+        out.append({"filter": step.name, "kind": step.kind, "result": jsonable(res)})
+        details.append(detail)
+    return out, details
 
 
 def script_text(filters, *, diagonal, header=None):

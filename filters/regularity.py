@@ -8,7 +8,6 @@ on plain arrays, for the command line's MeshSet-free path; pymeshlab is
 imported only where a MeshLab filter runs.
 """
 
-import hashlib
 import math
 
 import numpy as np
@@ -29,11 +28,10 @@ __all__ = [
     "compute_regularity_labels_per_vertex",
     "meshing_prepare_scan",
     "PymeshlabGeodesicSolver",
-    "last_result",
 ]
 
 # ---------------------------------------------------------------- shared params
-_N_LANDMARKS = Int("n_landmarks", 500, min=16, max=20000,
+_N_LANDMARKS = Int("n_landmarks", 500, min=regrid.MIN_LANDMARKS, max=20000,
                    help="Farthest-point landmarks of the landmark-MDS flattening.")
 _SEED = Int("seed", 0, min=0, help="Seed of the first landmark; results are deterministic for a seed.")
 _BACKEND = Enum("geodesic_backend", "fmm", choices=("fmm", "pymeshlab"),
@@ -44,24 +42,15 @@ _MAX_SIZE = Int("max_size", 128, min=32, max=4096,
                 help="Largest side of the descriptor image in pixels (doubled for refinement).")
 _PATCH = Int("patch", 21, min=3, max=255, help="Side of the accumulation-image patches, in pixels.")
 _SIGMA = Float("sigma", 0.075, min=1e-6, max=10.0, help="Width of the patch-similarity kernel.")
-_MIN_ELEMENTS = Int("min_elements", 4, min=1, max=100000,
-                    help="Fewest validated elements for a grid to be reported.")
+_MIN_ELEMENTS = Int("min_elements", regrid.MIN_ELEMENTS, min=regrid.MIN_ELEMENTS, max=100000,
+                    help="Fewest validated elements for a grid to be reported (validation itself needs "
+                         f"{regrid.MIN_ELEMENTS}, so fewer would change nothing).")
 _MAX_GRIDS = Int("max_grids", 0, min=0, max=regrid.MAX_GRIDS,
                  help="Most grids to report: after each grid its cells are taken out and the search runs "
                       "again on the rest; 0 searches until no further grid is found, 1 finds a single grid.")
 _COLOR = Bool("color_by_label", True, help="Also write a per-label vertex colour (label 0 blue).")
 
-_DETECT_PARAMS = [_N_LANDMARKS, _SEED, _BACKEND, _N_SMOOTH, _MAX_SIZE, _PATCH, _SIGMA, _MIN_ELEMENTS, _MAX_GRIDS]
-
-_LAST = {"key": None, "result": None, "V": None, "F": None}
-
-
-def last_result():
-    """``(RegularityResult, V, F)`` of the most recent detection run by a filter, or None."""
-    if _LAST["result"] is None:
-        return None
-    return _LAST["result"], _LAST["V"], _LAST["F"]
-
+DETECT_PARAMS = [_N_LANDMARKS, _SEED, _BACKEND, _N_SMOOTH, _MAX_SIZE, _PATCH, _SIGMA, _MIN_ELEMENTS, _MAX_GRIDS]
 
 # ------------------------------------------------------- pymeshlab geodesics
 class PymeshlabGeodesicSolver:
@@ -113,19 +102,6 @@ def _flatten_options(backend):
 
 
 # ------------------------------------------------------------------ helpers
-def _key(*arrays, params):
-    h = hashlib.blake2b(digest_size=16)
-    for a in arrays:
-        if a is None:
-            h.update(b"none")
-        else:
-            a = np.ascontiguousarray(a)
-            h.update(str(a.shape).encode() + a.dtype.str.encode())
-            h.update(a.tobytes())
-    h.update(repr(sorted(params.items())).encode())
-    return h.hexdigest()
-
-
 def _stored_flattening(ms, V, F):
     u = meshset.get_vertex_attribute(ms, "u")
     v = meshset.get_vertex_attribute(ms, "v")
@@ -146,8 +122,8 @@ def _n_smooth(value):
     return None if value < 0 else value
 
 
-def _detect(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma, min_elements,
-            max_grids, use_stored, progress):
+def detect_current(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma, min_elements,
+                   max_grids, use_stored, progress):
     """Run (or reuse) the pipeline on the current mesh; returns (result, V, F)."""
     V, F = meshset.current_arrays(ms, caller="regrid")
     flattening = _stored_flattening(ms, V, F) if use_stored else None
@@ -163,15 +139,7 @@ def _detect(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patc
 
 def detect_arrays(V, F, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma, min_elements,
                   max_grids, flattening=None, descriptor=None, progress=None):
-    """The detection of the filters on arrays (the filters' parameter values); reuses the last identical run.
-
-    Also what :func:`last_result` returns afterwards.
-    """
-    params = dict(n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend, n_smooth=n_smooth,
-                  max_size=max_size, patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids)
-    key = _key(V, F, None if flattening is None else flattening.uv, descriptor, params=params)
-    if _LAST["key"] == key:
-        return _LAST["result"]
+    """The detection of the filters on arrays (the filters' parameter values)."""
     options = dict(n_landmarks=n_landmarks, seed=seed, n_smooth=_n_smooth(n_smooth), max_size=max_size,
                    patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids or None,
                    flattening=flattening,
@@ -179,9 +147,7 @@ def detect_arrays(V, F, *, n_landmarks, seed, geodesic_backend, n_smooth, max_si
     fopts = _flatten_options(geodesic_backend) if flattening is None else {}
     if fopts:
         options["flatten_options"] = fopts
-    result = regrid.detect_regularity(V, F, **options)
-    _LAST.update(key=key, result=result, V=V, F=F)
-    return result
+    return regrid.detect_regularity(V, F, **options)
 
 
 def label_attributes(result, n_vertices, *, color_by_label):
@@ -258,15 +224,16 @@ def compute_regularity_descriptor(ms, *, n_smooth, progress=None):
         "'descriptor' vertex attributes when present (from the flattening and descriptor filters), "
         "otherwise computes them."
     ),
-    params=list(_DETECT_PARAMS),
+    params=list(DETECT_PARAMS),
     returns="The grid summary: ``detected``, ``reason``, ``grids`` (generators, nodes, ...), ``timings``.",
+    details=True,
 )
 def compute_intrinsic_grid(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma,
                            min_elements, max_grids, progress=None):
-    result, _, _ = _detect(ms, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
-                           n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
-                           min_elements=min_elements, max_grids=max_grids, use_stored=True, progress=progress)
-    return summary(result)
+    result, V, F = detect_current(ms, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
+                                  n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
+                                  min_elements=min_elements, max_grids=max_grids, use_stored=True, progress=progress)
+    return summary(result), {"result": result, "V": V, "F": F}
 
 
 @filter_def(
@@ -279,16 +246,17 @@ def compute_intrinsic_grid(ms, *, n_landmarks, seed, geodesic_backend, n_smooth,
         "index (-1 none), and vertex colours show the labels (0 blue). Uses the 'u', 'v' and "
         "'descriptor' attributes when present, otherwise computes them."
     ),
-    params=list(_DETECT_PARAMS) + [_COLOR],
+    params=list(DETECT_PARAMS) + [_COLOR],
     returns="The grid summary (as compute_intrinsic_grid); all labels 0 when no grid is found.",
+    details=True,
 )
 def compute_structure_labels(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma,
                              min_elements, max_grids, color_by_label, progress=None):
-    result, _, _ = _detect(ms, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
-                           n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
-                           min_elements=min_elements, max_grids=max_grids, use_stored=True, progress=progress)
+    result, V, F = detect_current(ms, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
+                                  n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
+                                  min_elements=min_elements, max_grids=max_grids, use_stored=True, progress=progress)
     meshset.set_vertex_labels(ms, result.labels, grid=result.grid_per_vertex, color=color_by_label)
-    return summary(result)
+    return summary(result), {"result": result, "V": V, "F": F}
 
 
 @filter_def(
@@ -302,17 +270,18 @@ def compute_structure_labels(ms, *, n_landmarks, seed, geodesic_backend, n_smoot
         "'label'; 0 marks unstructured vertices, coloured blue, k >= 1 the k-th element. Also writes "
         "the attributes 'grid', 'u', 'v' and 'descriptor'. Always recomputes from the geometry."
     ),
-    params=list(_DETECT_PARAMS) + [_COLOR],
+    params=list(DETECT_PARAMS) + [_COLOR],
     returns="The grid summary: ``detected``, ``reason``, ``grids``, ``timings``, ``parameters``.",
+    details=True,
 )
 def compute_regularity_labels_per_vertex(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch,
                                          sigma, min_elements, max_grids, color_by_label, progress=None):
-    result, V, _ = _detect(ms, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
-                           n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
-                           min_elements=min_elements, max_grids=max_grids, use_stored=False, progress=progress)
+    result, V, F = detect_current(ms, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
+                                  n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
+                                  min_elements=min_elements, max_grids=max_grids, use_stored=False, progress=progress)
     attrs, quality, colors = label_attributes(result, len(V), color_by_label=color_by_label)
     meshset.set_vertex_attributes(ms, attrs, quality=quality, colors=colors)
-    return summary(result)
+    return summary(result), {"result": result, "V": V, "F": F}
 
 
 @filter_def(
@@ -341,12 +310,17 @@ def meshing_prepare_scan(ms, *, target_vertices, min_component_diameter, iterati
 
     V, F = meshset.current_arrays(ms, caller="meshing_prepare_scan")
     report = {"vertices_before": len(V), "faces_before": len(F)}
-    m = ms.current_mesh
+    # every step runs on a copy, which replaces the current layer only once all succeeded: a failing
+    # step leaves the MeshSet as it was
+    name = ms.current_mesh().label()
+    work = pymeshlab.MeshSet()
+    work.add_mesh(ms.current_mesh(), mesh_name=name)
+    m = work.current_mesh
 
     def step(name, **kw):
         before = (m().vertex_number(), m().face_number())
         try:
-            ms.apply_filter(name, **kw)
+            work.apply_filter(name, **kw)
         except pymeshlab.PyMeshLabException as exc:
             raise FilterError(f"meshing_prepare_scan: pymeshlab filter {name} failed: "
                               f"{str(exc).strip().splitlines()[0]}") from exc
@@ -359,10 +333,10 @@ def meshing_prepare_scan(ms, *, target_vertices, min_component_diameter, iterati
     nm_verts = step("meshing_repair_non_manifold_vertices")
     report["non_manifold_fixed"] = {"edge_faces_removed": int(nm_edges[1]),
                                     "vertices_split": int(-nm_verts[0])}
-    n_comp_before = _n_components(ms)
+    n_comp_before = _n_components(work)
     step("meshing_remove_connected_component_by_diameter",
          mincomponentdiag=pymeshlab.PureValue(min_component_diameter))
-    report["components_removed"] = n_comp_before - _n_components(ms)
+    report["components_removed"] = n_comp_before - _n_components(work)
     if m().vertex_number() == 0 or m().face_number() == 0:
         raise FilterError("meshing_prepare_scan: no faces left after cleaning "
                           f"(min_component_diameter {min_component_diameter:g} mesh units too large?).")
@@ -370,7 +344,7 @@ def meshing_prepare_scan(ms, *, target_vertices, min_component_diameter, iterati
         progress(0.3, "cleaned")
     report["target_edge_length"] = None
     if target_vertices > 0:
-        Vc, Fc = meshset.current_arrays(ms, caller="meshing_prepare_scan")
+        Vc, Fc = meshset.current_arrays(work, caller="meshing_prepare_scan")
         area = float(face_areas(Vc, Fc).sum())
         # An equilateral triangulation with edge h has about 2 area / (sqrt(3) h^2) vertices.
         h = math.sqrt(2.0 * area / (math.sqrt(3.0) * target_vertices))
@@ -384,10 +358,11 @@ def meshing_prepare_scan(ms, *, target_vertices, min_component_diameter, iterati
             h *= math.sqrt(count / target_vertices)        # vertex count ~ 1 / h^2; remesh again
         if progress is not None:
             progress(1.0, "resampled")
-        meshset.clear_vertex_attributes(ms)             # regrid attributes are stale after resampling
+        meshset.clear_vertex_attributes(work)           # regrid attributes are stale after resampling
     report["vertices_after"] = m().vertex_number()
     report["faces_after"] = m().face_number()
-    meshset.current_arrays(ms, caller="meshing_prepare_scan")
+    meshset.current_arrays(work, caller="meshing_prepare_scan")
+    meshset.put_current_mesh(ms, work.current_mesh(), name)
     return {k: (int(v) if isinstance(v, (int, np.integer)) else v) for k, v in report.items()}
 
 

@@ -218,13 +218,13 @@ def patch_similarity(image, rc, *, patch=21, hole_weight=1.0):
     if not channels:
         return np.zeros(image.values.shape)
     cor = _Correlator(channels, patch, image.domain)
-    floor = _energy_floor(cor, image)
+    floor = _energy_floor(cor)
     r, c = np.array([int(rc[0])]), np.array([int(rc[1])])
     T, tn = cor.references(r, c)
     return (cor.ncc(T, tn, floor) * cor.overlap(r, c))[0]
 
 
-def _energy_floor(cor, image):
+def _energy_floor(cor):
     full = cor.g.sum() * len(cor.padded)
     # A patch with less than 1 % of the energy of a unit-variance patch is flat:
     # its NCC would only amplify noise.
@@ -286,7 +286,7 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=N
         ``references`` (K, 2) their (row, col), ``similarity`` (K, S, S)
         float32 NCC of each reference with its displacement ``w`` (NaN where
         no target patch), so that :func:`accumulate_references` can sum any
-        subset of references. ``info``: ``pairs``, ``references``,
+        subset of references. ``info``: ``references``,
         ``channels``, ``stride``, ``sigma``.
 
     Raises
@@ -356,7 +356,7 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=N
     R = S // 2
     A = np.zeros((S, S))
     pairs = np.zeros((S, S))
-    info = {"references": np.zeros((0, 2), np.int64), "channels": (), "pairs": pairs}
+    info = {"references": np.zeros((0, 2), np.int64), "channels": ()}
 
     def result(sim=None, kernel=None):
         sim = np.zeros((0, S, S), np.float32) if sim is None else sim
@@ -370,7 +370,7 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=N
         return result()
     info["channels"] = names
     cor = _Correlator(channels, patch, image.domain)
-    floor = _energy_floor(cor, image)
+    floor = _energy_floor(cor)
     progress(0.1, "patch statistics")
 
     # Reference patches: a regular stride over the pixels whose window is
@@ -474,6 +474,6 @@ def accumulate_references(accumulation, keep, *, region=None):
         kernel = np.where(ok, kernel, np.float32(0.0))
     A = kernel.sum(axis=0, dtype=np.float64)
     pairs = ok.sum(axis=0).astype(np.float64)
-    info = dict(accumulation.info, pairs=pairs, references=refs)
+    info = dict(accumulation.info, references=refs)
     return Accumulation(image=A, pixel_size=accumulation.pixel_size, info=info, pairs=pairs,
                         references=refs, similarity=sim, kernel=kernel, sigma=accumulation.sigma)

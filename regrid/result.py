@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = [
+    "jsonable",
     "FarthestPointSamples",
     "Flattening",
     "DescriptorImage",
@@ -110,6 +111,7 @@ class Accumulation:
         descriptor image it came from).
     pairs : (S, S) float64 number of (reference, target) pairs summed at each
         w; None when unknown (then every positive pixel counts).
+    info : dict, diagnostics (``channels``, ...), not read by later stages.
     references : (K, 2) int64 (row, col) centres of the reference patches.
     similarity : (K, S, S) float32 NCC of each reference with the patch at
         each displacement, NaN where none; the image is
@@ -162,6 +164,11 @@ class Grid:
     score : (k,) float64 per-node match score in [0, 1], higher is better.
     edges : (e, 2) int64 pairs of node rows joined by a kept connection.
     confidence : float in [0, 1], higher is better.
+    lattice_residual : float, lower is better: RMS distance of the refined
+        nodes to the affine lattice, in units of the shortest generator (NaN
+        before refinement, or without nodes).
+    info : dict, diagnostics of the stage that made the grid (not read by
+        later stages).
     """
 
     generators: np.ndarray
@@ -172,6 +179,7 @@ class Grid:
     edges: np.ndarray
     confidence: float
     info: dict = field(default_factory=dict)
+    lattice_residual: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -210,6 +218,10 @@ class Elements:
 class RegularityResult:
     """Everything :func:`regrid.detect_regularity` found; ``bool(result) is result.detected``.
 
+    image : the descriptor image at twice the resolution of the one the
+        accumulation was computed on (``image.pixel_size`` is half of
+        ``accumulation.pixel_size``): the image refinement, validation and
+        the labels use, and on which ``Elements.label_image`` lies.
     labels : (n,) int32, 0 unstructured, k >= 1 the k-th structural element.
     grid_per_vertex : (n,) int32, -1 none, else index into ``grids``.
     elements : per grid, the :class:`Elements` it validated.
@@ -325,3 +337,35 @@ def _topology_summary(result):
     if result.charts:
         out["charts"] = [dict(c) for c in result.charts]
     return out
+
+
+def jsonable(obj, *, finite=False):
+    """`obj` with numpy arrays and scalars as Python lists and numbers, for ``json.dumps``.
+
+    The one JSON cleaning of reports, script results and synthetic truths:
+    dicts (keys as ``str``), lists and tuples recursively, arrays as nested
+    lists, numpy scalars as ``int``, ``float`` or ``bool``; other objects as
+    their ``repr``. With ``finite=True`` NaN and infinities become None
+    (JSON has no NaN).
+
+    Examples
+    --------
+    >>> jsonable({"a": np.arange(2), "b": (np.float32(0.5), np.nan)}, finite=True)
+    {'a': [0, 1], 'b': [0.5, None]}
+    """
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v, finite=finite) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v, finite=finite) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist(), finite=finite)
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        x = float(obj)
+        return None if finite and not np.isfinite(x) else x
+    if obj is None or isinstance(obj, str):
+        return obj
+    return repr(obj)

@@ -42,7 +42,7 @@ def test_unknown_parameter_names_file_step_line_and_suggests(tmp_path):
      r"line 4: parameter 'stepSmoothNum' has type RichFloat; 'Laplacian Smooth' expects RichInt"),
     (' <filter name="Regularity: Detect and Label">\n  <Param name="n_landmarks" type="RichInt" value="2"/>\n'
      ' </filter>\n', r"line 4: The 'n_landmarks' parameter of Regularity: Detect and Label must be an int in the "
-                     r"range \[16, 20000\]\. Got 2 instead\."),
+                     r"range \[3, 20000\]\. Got 2 instead\."),
     (' <filter name="Regularity: Detect and Label">\n  <Param name="n_landmarks" type="RichFloat" value="200"/>\n'
      ' </filter>\n', r"line 4: parameter 'n_landmarks' has type RichFloat; Regularity: Detect and Label declares "
                      r"RichInt"),
@@ -131,3 +131,25 @@ def test_regrid_filters_round_trip_through_mlx(tmp_path):
                 assert got.value == pytest.approx(want.value)
             else:
                 assert got == want
+
+
+def test_deprecated_label_still_parses_and_warns(tmp_path):
+    body = ' <filter name="Regularity: Regularise Elements">\n  <Param name="n_landmarks" type="RichInt" value="200"/>\n </filter>\n'
+    with pytest.warns(DeprecationWarning, match="'Regularity: Regularise Elements' is deprecated"):
+        steps = mlx.parse_script(_script(tmp_path, body))
+    assert [s.target for s in steps] == ["meshing_regularize_elements"]
+
+
+def test_percentage_values_are_relative_absolute_values_mesh_units(tmp_path):
+    """RichPercentage: % of the bounding-box diagonal (resolved when the filter runs); RichAbsPerc: mesh units."""
+    from regrid.filters import Absolute
+
+    def parsed(ptype, value):
+        body = (' <filter name="Regularity: Prepare Scan">\n'
+                f'  <Param name="min_component_diameter" type="{ptype}" value="{value}"/>\n </filter>\n')
+        return mlx.parse_script(_script(tmp_path, body))[0].params["min_component_diameter"]
+
+    assert parsed("RichPercentage", "3.5") == 3.5
+    assert parsed("RichAbsPerc", "5") == Absolute(5.0)
+    with pytest.raises(ScriptError, match="must be a percentage of the bounding-box diagonal"):
+        parsed("RichPercentage", "abc")

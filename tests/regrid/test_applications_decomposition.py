@@ -10,26 +10,19 @@ import numpy as np
 import pytest
 
 from regrid import synthetic
-from regrid.applications.decomposition import (
-    InvalidElementError,
-    LatticeFrame,
-    NoGridError,
-    decompose,
-    evaluate_element,
-    image_element,
-    lattice_coordinates,
-    lattice_frame,
-    lattice_to_uv,
-    point_to_surface_distance,
-    stamp_element,
-    subdivide_midpoint,
-)
+from regrid.errors import InvalidElementError, NoGridError
+from regrid.applications.decomposition import decompose
+from regrid.applications.elements import evaluate_element, image_element, stamp_element
+from regrid.applications.lattice_frame import lattice_coordinates, lattice_frame, lattice_to_uv, LatticeFrame
+from regrid.applications.sampling import point_to_surface_distance
+from regrid.applications.subdivision import subdivide_midpoint
 from regrid.errors import InvalidParameterError
 from regrid.result import RegularityResult
 from tests.regrid._app_helpers import true_detail, truth_frame
 
 
-@pytest.mark.parametrize("bend", ["flat", "sine_roll", "cone"])
+@pytest.mark.parametrize("bend", ["flat", pytest.param("sine_roll", marks=pytest.mark.slow),
+                                  pytest.param("cone", marks=pytest.mark.slow)])
 def test_decompose_recovers_base_and_detail(bend):
     shape = synthetic.stamped_sheet(n_vertices=10_000, bend=bend, seed=11)
     V0, F0 = shape.V.copy(), shape.F.copy()
@@ -52,6 +45,7 @@ def test_decompose_recovers_base_and_detail(bend):
     assert dec.element.n_nodes == len(shape.nodes_flat)
 
 
+@pytest.mark.slow
 def test_laplace_sags_where_bilaplace_does_not():
     # The paper's harmonic base drops below a rolled sheet inside each cell;
     # the biharmonic one reproduces the bending (documented divergence).

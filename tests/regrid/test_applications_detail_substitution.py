@@ -11,12 +11,9 @@ import numpy as np
 import pytest
 
 from regrid import detect_regularity, synthetic
-from regrid.applications.decomposition import (
-    InvalidElementError,
-    NoGridError,
-    decompose,
-    stamp_element,
-)
+from regrid.errors import InvalidElementError, NoGridError
+from regrid.applications.decomposition import decompose
+from regrid.applications.elements import stamp_element
 from regrid.applications.detail_substitution import regularize_detail, substitute_detail
 from regrid.errors import InvalidParameterError
 from tests.regrid._app_helpers import gram, true_heights, truth_frame
@@ -25,7 +22,8 @@ N_VERTICES = 8_000
 N_LANDMARKS = 150
 
 
-@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)])
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2])
 def test_bumps_to_dimples_keeps_the_lattice(seed):
     shape = synthetic.stamped_sheet(n_vertices=N_VERTICES, seed=seed, stamp="bump")
     before = detect_regularity(shape.V, shape.F, n_landmarks=N_LANDMARKS, seed=seed)
