@@ -40,15 +40,15 @@ def process_one(path, out_dir, script, values, prepare_values):
     """Process one file; returns a status dict (never raises for a bad file)."""
     from regrid.errors import RegridError
 
-    from . import cli
+    from . import commands
 
     ply, rep = _outputs(path, out_dir)
     t0 = time.perf_counter()
     try:
         if script:
-            report = cli.run_mlx(script, path, ply, report=None)
+            report = commands.run_mlx(script, path, ply, report=None)
         else:
-            report, _ = cli._detect_one(path, ply, values=values, prepare_values=prepare_values)
+            report, _ = commands.detect_one(path, ply, values=values, prepare_values=prepare_values)
             report.pop("detected", None), report.pop("reason", None)
         io.write_json(rep, report)
         grids = report.get("grids", [])
@@ -66,7 +66,7 @@ def run_batch(pattern, out_dir, *, script=None, jobs=1, force=False, values=None
               quiet=False, debug=False):
     """Run the batch; prints a summary table, writes ``summary.json``; exit status 0, or 1 if any failed."""
     from . import mlx
-    from .cli import ProgressBar
+    from .progress import ProgressBar
 
     files = find_inputs(pattern)
     if jobs < 1:

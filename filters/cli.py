@@ -16,47 +16,16 @@ import numpy as np
 
 from regrid.errors import InvalidMeshError, InvalidParameterError
 
-from . import applications, io
+from . import applications, commands, io
 from ._declare import REGISTRY, Bool, Enum, Percentage
+from .commands import DETECT, FIGURE_EXTENSIONS, PREPARE, REPORT_VERSION
 from .errors import InputFileError, ScriptError
+from .progress import ProgressBar
 
 __all__ = ["main", "build_parser", "ProgressBar"]
 
 PROG = "regrid"
-DETECT = "compute_regularity_labels_per_vertex"
-PREPARE = "meshing_prepare_scan"
-REPORT_VERSION = 1
-FIGURE_EXTENSIONS = (".png", ".pdf", ".svg", ".jpg")
 _USAGE_ERRORS = (InputFileError, InvalidMeshError, InvalidParameterError, ScriptError)
-
-
-class ProgressBar:
-    """A small progress bar on stderr: ``progress(fraction, message)``; silent off a TTY or quiet."""
-
-    def __init__(self, *, quiet=False, stream=None, width=28, prefix=""):
-        self.stream = stream if stream is not None else sys.stderr
-        self.enabled = not quiet and hasattr(self.stream, "isatty") and self.stream.isatty()
-        self.width = width
-        self.prefix = prefix
-        self._last = -1.0
-
-    def __call__(self, fraction, message=""):
-        if not self.enabled:
-            return
-        fraction = min(max(float(fraction), 0.0), 1.0)
-        if fraction - self._last < 0.005 and fraction < 1.0:
-            return
-        self._last = fraction
-        n = int(round(fraction * self.width))
-        text = f"\r{self.prefix}[{'#' * n}{'.' * (self.width - n)}] {fraction * 100:5.1f}% {message[:40]:<40}"
-        self.stream.write(text)
-        self.stream.flush()
-
-    def close(self):
-        if self.enabled and self._last >= 0:
-            self.stream.write("\n")
-            self.stream.flush()
-        self._last = -1.0
 
 
 # ----------------------------------------------------------- option helpers
@@ -100,142 +69,12 @@ def _common(parser):
 
 
 # ---------------------------------------------------------------- reporting
-def build_report(summary, *, input_path, n_vertices, n_faces, extra_parameters=None):
-    """The REPORT.json object (version 1) from ``regrid.result.summary(result)``."""
-    parameters = dict(summary.get("parameters", {}))
-    if extra_parameters:
-        parameters.update(extra_parameters)
-    return {
-        "version": REPORT_VERSION,
-        "input": {"path": os.fspath(input_path), "vertices": int(n_vertices), "faces": int(n_faces)},
-        "grids": summary.get("grids", []),
-        "timings": summary.get("timings", {}),
-        "parameters": parameters,
-    }
-
-
-def _write_figure(path, result, V, F):
-    from regrid.figures import stages_figure
-
-    fig = stages_figure(result, V, F)
-    try:
-        with io.atomic_path(path) as tmp:
-            fig.savefig(tmp, format=os.path.splitext(path)[1][1:].lower(), dpi=110)
-    finally:
-        import matplotlib.pyplot as plt
-
-        plt.close(fig)
-
-
-def _write_meshset_ply(path, ms, *, ascii=False):
-    """Write the current mesh of ``ms`` with its regrid attributes as a labelled PLY."""
-    from . import meshset
-
-    V, F = meshset.current_arrays(ms, caller="regrid")
-    data = meshset.current_vertex_data(ms)
-    _write_labelled_ply(path, V, F, data["attributes"], quality=data["quality"], normals=data["normals"],
-                        colors=data["colors"], ascii=ascii)
-
-
-def _write_labelled_ply(path, V, F, attributes, *, quality, normals, colors, ascii=False):
-    """A labelled PLY from per-vertex regrid attributes (``label``, ``grid``, ``u``, ``v``, ``descriptor``)."""
-    a = attributes
-    uv = np.column_stack([a["u"], a["v"]]) if "u" in a and "v" in a else None
-    labels = a.get("label")
-    if labels is None and quality is not None:
-        labels = quality
-    io.write_ply(path, V, F, labels=None if labels is None else np.round(labels).astype(np.int32),
-                 grid=None if "grid" not in a else np.round(a["grid"]).astype(np.int32), uv=uv,
-                 descriptor=a.get("descriptor"),
-                 normals=normals if normals is not None and normals.shape == V.shape else None,
-                 colors=colors, ascii=ascii)
-
-
 def _status(args, text):
     if not getattr(args, "quiet", False):
         print(text, file=sys.stderr)
 
 
 # ----------------------------------------------------------------- commands
-def _detect_one(input_path, output, *, values, prepare_values, report=None, figure=None, export_mlx=None,
-                ascii=False, progress=None):
-    """Shared by ``detect``, ``demo`` and ``batch``: returns (report dict, result).
-
-    Without ``prepare_values`` no MeshLab filter runs, so the mesh goes from
-    the file to the pipeline and back as arrays and pymeshlab is never
-    imported; the PLY written is the one "Detect and Label" on a MeshSet
-    gives. ``--prepare`` runs MeshLab's cleaning on a MeshSet first.
-    """
-    from . import regularity
-
-    io.check_output_path(output, (".ply",), "output mesh")
-    for path, exts, what in ((report, (".json",), "report"), (figure, FIGURE_EXTENSIONS, "figure"),
-                             (export_mlx, (".mlx",), "script")):
-        if path is not None:
-            io.check_output_path(path, exts, what)
-    steps = []
-    prep = None
-    if prepare_values is None:
-        mesh = io.read_mesh(input_path)
-        V, F = mesh.V, mesh.F
-        diagonal = _diagonal(V)
-        params = REGISTRY[DETECT].check_params(values)
-        color_by_label = params.pop("color_by_label")
-        result = regularity.detect_arrays(V, F, progress=progress, **params)
-        attributes, quality, colors = regularity.label_attributes(result, len(V), color_by_label=color_by_label)
-        if colors is None:                      # kept colours; MeshLab's default is white
-            colors = mesh.colors if mesh.colors is not None else np.full((len(V), 4), 255, np.uint8)
-        _write_labelled_ply(output, V, F, attributes, quality=quality, normals=mesh.normals, colors=colors,
-                            ascii=ascii)
-    else:
-        from . import meshset
-
-        ms, mesh = io.load_meshset(input_path)
-        diagonal = meshset.mesh_diagonal(ms)
-        prep = meshset.run_filter(ms, REGISTRY[PREPARE], prepare_values, progress=None)
-        steps.append((PREPARE, prepare_values))
-        meshset.run_filter(ms, REGISTRY[DETECT], values, progress=progress)
-        result, V, F = regularity.last_result()
-        _write_meshset_ply(output, ms, ascii=ascii)
-    steps.append((DETECT, values))
-    from regrid.result import summary
-
-    extra = {"filter": DETECT, **{k: _jsonable(v) for k, v in values.items()}}
-    if prep is not None:
-        extra["prepare"] = prep
-    rep = build_report(summary(result), input_path=input_path, n_vertices=len(mesh.V), n_faces=len(mesh.F),
-                       extra_parameters=extra)
-    rep_out = dict(rep, detected=bool(result.detected), reason=result.reason)
-    if report is not None:
-        io.write_json(report, rep)
-    if figure is not None:
-        _write_figure(figure, result, V, F)
-    if export_mlx is not None:
-        from . import mlx
-
-        mlx.write_script(export_mlx, steps, diagonal=diagonal,
-                         header=f"Exported by regrid detect from {os.path.basename(input_path)}.\n"
-                                f"Expected result: {_expected(result)}")
-    return rep_out, result
-
-
-def _diagonal(V):
-    """Bounding-box diagonal (what Percentage parameters refer to; MeshLab's value)."""
-    return float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
-
-
-def _jsonable(v):
-    from ._declare import Absolute
-
-    return {"absolute": v.value} if isinstance(v, Absolute) else v
-
-
-def _expected(result):
-    if not result.detected:
-        return f"no grid ({result.reason})."
-    return f"{int(np.max(result.labels))} structural elements labelled 1..N in vertex quality; 0 elsewhere."
-
-
 def _prepare_values(args):
     if not getattr(args, "prepare", False):
         return None
@@ -247,8 +86,9 @@ def cmd_detect(args):
     values = _filter_values(args, REGISTRY[DETECT])
     prep = _prepare_values(args)
     try:
-        rep, result = _detect_one(args.input, args.output, values=values, prepare_values=prep, report=args.report,
-                                  figure=args.figure, export_mlx=args.export_mlx, ascii=args.ascii, progress=bar)
+        rep, result = commands.detect_one(args.input, args.output, values=values, prepare_values=prep,
+                                          report=args.report, figure=args.figure, export_mlx=args.export_mlx,
+                                          ascii=args.ascii, progress=bar)
     finally:
         bar.close()
     n = sum(g["elements"] for g in rep["grids"])
@@ -292,10 +132,10 @@ def cmd_demo(args):
     bar = ProgressBar(quiet=args.quiet)
     values = _filter_values(args, REGISTRY[DETECT])
     try:
-        rep, result = _detect_one(mesh_path, os.path.join(out, "square_labels.ply"), values=values,
-                                  prepare_values=None, report=os.path.join(out, "report.json"),
-                                  figure=None if args.no_figure else os.path.join(out, "stages.png"),
-                                  export_mlx=os.path.join(out, "detect.mlx"), progress=bar)
+        rep, result = commands.detect_one(mesh_path, os.path.join(out, "square_labels.ply"), values=values,
+                                          prepare_values=None, report=os.path.join(out, "report.json"),
+                                          figure=None if args.no_figure else os.path.join(out, "stages.png"),
+                                          export_mlx=os.path.join(out, "detect.mlx"), progress=bar)
     finally:
         bar.close()
     n = sum(g["elements"] for g in rep["grids"])
@@ -335,44 +175,18 @@ def cmd_apply(args):
         res = meshset.run_filter(ms, fdef, values, progress=bar)
     finally:
         bar.close()
-    _write_meshset_ply(args.output, ms, ascii=args.ascii)
+    commands.write_meshset_ply(args.output, ms, ascii=args.ascii)
     if args.report:
         io.write_json(args.report, {"version": REPORT_VERSION, "filter": fdef.name, "result": res})
     _status(args, f"{fdef.name}: {os.path.basename(args.input)} -> {args.output}")
     return 0
 
 
-def run_mlx(script, input_path, output, *, report=None, ascii=False, progress=None):
-    """Validate ``script`` fully, then run it on ``input_path`` and write ``output`` (and ``report``)."""
-    from . import meshset, mlx, regularity
-
-    steps = mlx.parse_script(script)
-    io.check_output_path(output, (".ply",), "output mesh")
-    if report:
-        io.check_output_path(report, (".json",), "report")
-    ms, mesh = io.load_meshset(input_path)
-    regularity._LAST.update(key=None, result=None)
-    results = mlx.run_script(ms, steps, path=script, progress=progress)
-    meshset.current_arrays(ms, caller=os.path.basename(script))
-    _write_meshset_ply(output, ms, ascii=ascii)
-    rep = {"version": REPORT_VERSION, "script": os.fspath(script),
-           "input": {"path": os.fspath(input_path), "vertices": len(mesh.V), "faces": len(mesh.F)},
-           "steps": results}
-    last = regularity.last_result()
-    if last is not None:
-        from regrid.result import summary
-
-        s = summary(last[0])
-        rep.update(grids=s["grids"], timings=s["timings"], parameters=s["parameters"])
-    if report:
-        io.write_json(report, rep)
-    return rep
-
-
 def cmd_run(args):
     bar = ProgressBar(quiet=args.quiet)
     try:
-        rep = run_mlx(args.script, args.input, args.output, report=args.report, ascii=args.ascii, progress=bar)
+        rep = commands.run_mlx(args.script, args.input, args.output, report=args.report, ascii=args.ascii,
+                               progress=bar)
     finally:
         bar.close()
     _status(args, f"{os.path.basename(args.script)}: {len(rep['steps'])} filters on "
@@ -390,7 +204,7 @@ def cmd_export_mlx(args):
     if args.prepare:
         steps.append((PREPARE, _filter_values(args, REGISTRY[PREPARE])))
     steps.append((DETECT, values))
-    mlx.write_script(args.output, steps, diagonal=_diagonal(mesh.V),
+    mlx.write_script(args.output, steps, diagonal=commands.mesh_diagonal(mesh.V),
                      header=f"Exported by regrid export-mlx for {os.path.basename(args.input)} "
                             "(Percentage values in its mesh units).")
     _status(args, f"wrote {args.output}")
@@ -458,10 +272,10 @@ def cmd_application(args):
     if args.command == "correspond":
         _write_ply_with_corr(args.output, ms, state["extra"]["correspondence"].corr, ascii=args.ascii)
     else:
-        _write_meshset_ply(args.output, ms, ascii=args.ascii)
+        commands.write_meshset_ply(args.output, ms, ascii=args.ascii)
     if args.report:
         io.write_json(args.report, {"version": REPORT_VERSION, "filter": fdef.name, "input": inputs,
-                                    "parameters": {k: _jsonable(v) for k, v in values.items()}, "result": res})
+                                    "parameters": {k: commands.jsonable(v) for k, v in values.items()}, "result": res})
     if args.figure:
         _write_application_figure(args.figure, state, title=f"{args.command}: {os.path.basename(args.input)}")
     _status(args, f"{args.command}: {os.path.basename(args.input)} -> {args.output}")
@@ -474,7 +288,7 @@ def _write_ply_with_corr(path, ms, corr, *, ascii=False):
     import plyfile
 
     with io.atomic_path(path) as tmp:
-        _write_meshset_ply(tmp, ms, ascii=ascii)
+        commands.write_meshset_ply(tmp, ms, ascii=ascii)
         ply = plyfile.PlyData.read(tmp)
         vert = rfn.append_fields(ply["vertex"].data, "corr", np.asarray(corr, dtype=np.int32), usemask=False)
         elements = [plyfile.PlyElement.describe(vert, "vertex")] + [e for e in ply.elements if e.name != "vertex"]
@@ -482,14 +296,7 @@ def _write_ply_with_corr(path, ms, corr, *, ascii=False):
 
 
 def _write_application_figure(path, state, *, title):
-    fig = applications.application_figure(state, title=title)
-    try:
-        with io.atomic_path(path) as tmp:
-            fig.savefig(tmp, format=os.path.splitext(path)[1][1:].lower(), dpi=110)
-    finally:
-        import matplotlib.pyplot as plt
-
-        plt.close(fig)
+    commands.save_figure(path, applications.application_figure(state, title=title))
 
 
 def _add_application_parsers(sub):

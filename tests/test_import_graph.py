@@ -77,3 +77,60 @@ def test_stages_import_only_earlier_stages():
             if module is None or module not in STAGES:
                 continue
             assert STAGES.index(module) < position, f"{path.name} imports later stage {module}"
+
+
+FILTERS = ROOT.parent / "filters"
+
+
+def _filters_graph():
+    """module -> the filters modules it imports (relative imports, at the top or inside a function)."""
+    modules = {path.stem for path in FILTERS.glob("*.py")}
+    graph = {}
+    for path in FILTERS.glob("*.py"):
+        edges = set()
+        for name in _imports(path):
+            if name.startswith("regrid.filters."):
+                name = "." + name[len("regrid.filters."):]
+            module = _local_module(name) if name.startswith(".") else None
+            if module in modules and module != path.stem:
+                edges.add(module)
+        graph[path.stem] = edges
+    return graph
+
+
+def _cycle(graph):
+    """One import cycle of ``graph`` as a list of modules, or None (depth-first search)."""
+    state, stack = {}, []
+
+    def visit(node):
+        state[node] = "open"
+        stack.append(node)
+        for nxt in sorted(graph[node]):
+            if state.get(nxt) == "open":
+                return stack[stack.index(nxt):] + [nxt]
+            if nxt not in state:
+                found = visit(nxt)
+                if found:
+                    return found
+        stack.pop()
+        state[node] = "done"
+        return None
+
+    for node in sorted(graph):
+        if node not in state:
+            found = visit(node)
+            if found:
+                return found
+    return None
+
+
+def test_filters_layer_has_no_import_cycle():
+    graph = _filters_graph()
+    assert {"cli", "batch", "commands"} <= graph.keys()
+    assert "commands" in graph["batch"] and "commands" in graph["cli"]      # the scan sees lazy imports
+    assert _cycle(graph) is None, " -> ".join(_cycle(graph))
+
+
+def test_cycle_search_finds_a_planted_cycle():
+    assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == ["a", "b", "c", "a"]
+    assert _cycle({"a": {"b"}, "b": set()}) is None
