@@ -19,13 +19,13 @@ from regrid.errors import InvalidMeshError, InvalidParameterError
 from . import applications, commands, io
 from ._declare import REGISTRY, Bool, Enum, Percentage
 from .commands import DETECT, FIGURE_EXTENSIONS, PREPARE, REPORT_VERSION
-from .errors import InputFileError, ScriptError
+from .errors import InputFileError, MissingDependencyError, ScriptError
 from .progress import ProgressBar
 
 __all__ = ["main", "build_parser", "ProgressBar"]
 
 PROG = "regrid"
-_USAGE_ERRORS = (InputFileError, InvalidMeshError, InvalidParameterError, ScriptError)
+_USAGE_ERRORS = (InputFileError, InvalidMeshError, InvalidParameterError, ScriptError, MissingDependencyError)
 
 
 # ----------------------------------------------------------- option helpers
@@ -216,8 +216,22 @@ def cmd_batch(args):
 
     values = _filter_values(args, REGISTRY[DETECT])
     prep = _prepare_values(args)
-    return batch.run_batch(args.input, args.output, script=args.script, jobs=args.jobs, force=args.force,
-                           values=values, prepare_values=prep, quiet=args.quiet, debug=args.debug)
+    return batch.run_batch(args.input, args.output, script=args.script, jobs=args.jobs, scheduler=args.scheduler,
+                           force=args.force, values=values, prepare_values=prep, figures=args.figures,
+                           views=args.views, quiet=args.quiet, debug=args.debug)
+
+
+def cmd_view(args):
+    from . import pages
+
+    io.check_output_path(args.output, (".html",), "viewer page")
+    report = None
+    if args.report:
+        report = pages.read_report(args.report)
+    mesh = io.read_mesh(args.input)
+    pages.write_view(args.output, mesh, report=report, title=os.path.basename(args.input))
+    _status(args, f"view: {os.path.basename(args.input)} ({len(mesh.V)} vertices) -> {args.output}")
+    return 0
 
 
 # ------------------------------------------------------- application commands
@@ -414,6 +428,11 @@ def build_parser():
     b.add_argument("-o", "--output", required=True, metavar="OUT_DIR")
     b.add_argument("--script", metavar="S.mlx", help="Run this .mlx instead of the default detection.")
     b.add_argument("--jobs", type=int, default=1, help="Parallel worker processes (default: 1).")
+    b.add_argument("--scheduler", metavar="tcp://HOST:PORT|local:N",
+                   help="Run the files on a dask.distributed cluster: a running scheduler's address, or local:N "
+                        "for N single-threaded worker processes here (needs pip install 'regrid[dask]').")
+    b.add_argument("--figures", action="store_true", help="Also write each scan's stage figure NAME.png.")
+    b.add_argument("--views", action="store_true", help="Also write each scan's 3D viewer page NAME.html.")
     b.add_argument("--force", action="store_true", help="Redo files whose outputs exist.")
     b.add_argument("--prepare", action=argparse.BooleanOptionalAction, default=False,
                    help="Clean and resample each scan first.")
@@ -421,6 +440,14 @@ def build_parser():
     _add_filter_options(b, REGISTRY[PREPARE], group_title="--prepare parameters")
     _common(b)
     b.set_defaults(func=cmd_batch)
+
+    w = sub.add_parser("view", help="Write an interactive 3D view (one offline HTML file) of a labelled PLY.")
+    w.add_argument("input", metavar="LABELS.ply", help="A labelled PLY (regrid detect / batch output).")
+    w.add_argument("-o", "--output", required=True, metavar="VIEW.html", help="The HTML page to write.")
+    w.add_argument("--report", metavar="REPORT.json",
+                   help="The detection report: draws its nodes and grid lines (default: nodes at label centres).")
+    _common(w)
+    w.set_defaults(func=cmd_view)
 
     e = sub.add_parser("export-mlx", help="Write the detection pipeline as a MeshLab .mlx script.")
     e.add_argument("input", metavar="INPUT", help="Mesh the script is for (Percentage values use its size).")

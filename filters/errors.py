@@ -2,7 +2,8 @@
 
 from regrid.errors import InvalidMeshError, InvalidParameterError, RegridError
 
-__all__ = ["FilterError", "ScriptError", "InputFileError", "InvalidMeshError", "InvalidParameterError"]
+__all__ = ["FilterError", "ScriptError", "InputFileError", "MissingDependencyError", "InvalidMeshError",
+           "InvalidParameterError"]
 
 
 class FilterError(RegridError):
@@ -15,3 +16,7 @@ class ScriptError(RegridError, ValueError):
 
 class InputFileError(RegridError, ValueError):
     """An input or output file is missing, unreadable, of the wrong kind, or holds an unusable mesh."""
+
+
+class MissingDependencyError(RegridError, ImportError):
+    """An optional dependency is not installed; the message names the ``pip install 'regrid[EXTRA]'`` to run."""

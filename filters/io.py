@@ -13,6 +13,7 @@ file in the target directory and is then moved into place with
 import contextlib
 import json
 import os
+import re
 import tempfile
 from dataclasses import dataclass, field
 
@@ -28,6 +29,7 @@ __all__ = [
     "write_ply",
     "write_json",
     "atomic_path",
+    "remove_stale_temporaries",
     "check_output_path",
 ]
 
@@ -231,13 +233,19 @@ def check_output_path(path, allowed, what="output file"):
     return path
 
 
+def _temporary_affixes(path):
+    """The directory, prefix and suffix of :func:`atomic_path`'s temporary names for ``path``."""
+    path = os.fspath(path)
+    base, ext = os.path.splitext(os.path.basename(path))
+    return os.path.dirname(os.path.abspath(path)), f".{base}.", f".tmp{ext}"
+
+
 @contextlib.contextmanager
 def atomic_path(path):
     """Yield a temporary path next to ``path``; move it to ``path`` only if the block succeeds."""
     path = os.fspath(path)
-    d = os.path.dirname(os.path.abspath(path))
-    base, ext = os.path.splitext(os.path.basename(path))
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=f".{base}.", suffix=f".tmp{ext}")
+    d, prefix, suffix = _temporary_affixes(path)
+    fd, tmp = tempfile.mkstemp(dir=d, prefix=prefix, suffix=suffix)
     os.close(fd)
     umask = os.umask(0)
     os.umask(umask)
@@ -248,6 +256,23 @@ def atomic_path(path):
     finally:
         if os.path.exists(tmp):
             os.remove(tmp)
+
+
+def remove_stale_temporaries(path):
+    """Remove the temporary files :func:`atomic_path` left for ``path`` in a killed process; returns their names.
+
+    Only names of the exact form ``atomic_path`` makes (``.BASE.XXXXXXXX.tmpEXT``) are removed.
+    """
+    d, prefix, suffix = _temporary_affixes(path)
+    pattern = re.compile(re.escape(prefix) + r"[a-z0-9_]{8}" + re.escape(suffix))
+    removed = []
+    with contextlib.suppress(FileNotFoundError):
+        for name in os.listdir(d):
+            if pattern.fullmatch(name):
+                with contextlib.suppress(FileNotFoundError):
+                    os.remove(os.path.join(d, name))
+                removed.append(name)
+    return removed
 
 
 def write_json(path, obj):

@@ -243,7 +243,7 @@ def test_batch_with_a_failing_file_and_skip(detected, tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     status = {os.path.basename(r["input"]): r["status"] for r in summary["files"]}
     assert status == {"a.ply": "ok", "broken.ply": "failed"}
-    assert sorted(os.listdir(out)) == ["a.json", "a.ply", "summary.json"]
+    assert sorted(os.listdir(out)) == ["a.json", "a.ply", "a.thumb.png", "index.html", "summary.json"]
     mtime = os.stat(out / "a.ply").st_mtime_ns
     main(["batch", str(src), "-o", str(out), "--quiet"])
     summary = json.loads((out / "summary.json").read_text())
