@@ -94,7 +94,7 @@ def connect(spec, *, timeout=10):
             # the scheduler of a LocalCluster runs in this process and reads this setting
             stack.enter_context(dask.config.set({"distributed.scheduler.allowed-failures": LOCAL_ALLOWED_FAILURES}))
             cluster = stack.enter_context(distributed.LocalCluster(
-                n_workers=value, threads_per_worker=1, processes=True, dashboard_address=None))
+                n_workers=value, threads_per_worker=1, processes=True, dashboard_address=":0"))
             address = cluster.scheduler_address
         else:
             address = value

@@ -35,7 +35,8 @@ def test_console_script_help():
         assert cmd in out.stdout
 
 
-@pytest.mark.parametrize("cmd", ["detect", "synth", "demo", "filters", "docs", "run", "batch", "export-mlx", "apply"])
+@pytest.mark.parametrize("cmd", ["detect", "synth", "demo", "filters", "docs", "run", "batch", "export-mlx", "apply",
+                                 "view"])
 def test_every_subcommand_has_help(cmd, capsys):
     assert cmd in _subcommands()
     out = _help([cmd], capsys)
@@ -345,3 +346,10 @@ def test_detect_without_normals_or_colours(tmp_path):
     m = io.read_mesh(tmp_path / "l.ply")
     np.testing.assert_allclose(np.linalg.norm(m.normals, axis=1), 1.0, atol=1e-6)
     assert np.all(m.colors == 255) and m.attributes["label"].max() > 0
+
+
+def test_batch_help_lists_the_cluster_and_page_options(capsys):
+    out = _help(["batch"], capsys)
+    for flag in ("--scheduler", "--figures", "--views", "--jobs", "--force"):
+        assert flag in out
+    assert "regrid[dask]" in out

@@ -159,6 +159,21 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path):
     assert (os.stat(target).st_mode & 0o644) == 0o644
 
 
+def test_stale_temporaries_of_a_killed_write_are_removed(tmp_path):
+    target = tmp_path / "a.ply"
+    with io.atomic_path(target) as tmp:                       # as a killed process leaves it
+        _write(tmp, "partial")
+        leftover = os.path.basename(tmp)
+        os.link(tmp, tmp_path / "keep")                       # survive the context's own clean-up
+    os.replace(tmp_path / "keep", tmp_path / leftover)
+    os.remove(target)
+    for other in (".a.b.12345678.tmp.ply", ".a.1234567.tmp.ply", "a.ply.bak", ".a.12345678.tmp.json"):
+        _write(tmp_path / other, "not ours")                  # another file's temporary, or not atomic_path's
+    assert io.remove_stale_temporaries(target) == [leftover]
+    assert sorted(os.listdir(tmp_path)) == sorted([".a.b.12345678.tmp.ply", ".a.1234567.tmp.ply", "a.ply.bak",
+                                                   ".a.12345678.tmp.json"])
+
+
 def test_load_meshset_keeps_regrid_attributes(tmp_path, labelled):
     from regrid.filters import meshset
 
