@@ -80,13 +80,17 @@ def _rows(out):
 
 def test_batch_on_a_dask_cluster_matches_the_serial_run_and_resumes(tmp_path):
     src = _inputs(tmp_path, N_FILES)
+    (src / "broken.ply").write_text("ply\ngarbage")                 # fails alone, on whichever worker
     serial = tmp_path / "serial"
-    assert main(["batch", str(src), "-o", str(serial), "--jobs", "1"] + FAST) == 0
+    assert main(["batch", str(src), "-o", str(serial), "--jobs", "1"] + FAST) == 1
     out = tmp_path / "cluster"
     with dask_cluster(tmp_path) as (address, workers):
-        assert main(["batch", str(src), "-o", str(out), "--scheduler", address] + FAST) == 0
+        assert main(["batch", str(src), "-o", str(out), "--scheduler", address] + FAST) == 1
         summary, rows = _rows(out)
-        assert summary["ok"] == N_FILES and len(rows) == N_FILES
+        assert summary["ok"] == N_FILES and len(rows) == N_FILES + 1
+        broken = rows.pop("broken.ply")
+        assert broken["status"] == "failed" and "unreadable or truncated PLY" in broken["error"]
+        assert broken["worker"] in workers
         for name, row in rows.items():
             a = io.read_mesh(serial / name).attributes
             b = io.read_mesh(out / name).attributes
@@ -96,9 +100,9 @@ def test_batch_on_a_dask_cluster_matches_the_serial_run_and_resumes(tmp_path):
             assert row["elements"] == _rows(serial)[1][name]["elements"] and row["seconds"] > 0
         assert {row["worker"] for row in rows.values()} == set(workers)     # both workers took files
         mtimes = {p.name: p.stat().st_mtime_ns for p in out.glob("*.ply")}
-        assert main(["batch", str(src), "-o", str(out), "--scheduler", address] + FAST) == 0
+        assert main(["batch", str(src), "-o", str(out), "--scheduler", address] + FAST) == 1
         summary, rows = _rows(out)
-        assert summary["skipped"] == N_FILES and summary["ok"] == 0
+        assert summary["skipped"] == N_FILES and summary["ok"] == 0 and rows["broken.ply"]["status"] == "failed"
         assert {p.name: p.stat().st_mtime_ns for p in out.glob("*.ply")} == mtimes
 
 
