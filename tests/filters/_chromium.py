@@ -22,9 +22,9 @@ _LOCAL = ("file:", "data:", "about:", "blob:")
 
 
 def find():
-    """The Chromium executable (``$REGRID_CHROMIUM`` first), or None."""
+    """The Chromium executable, or None; ``$REGRID_CHROMIUM`` (a name or path) replaces the search."""
     if os.environ.get("REGRID_CHROMIUM"):
-        return os.environ["REGRID_CHROMIUM"]
+        return shutil.which(os.environ["REGRID_CHROMIUM"])
     for name in NAMES:
         path = shutil.which(name)
         if path:
