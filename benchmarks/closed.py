@@ -31,12 +31,12 @@ def _make(name, seed, n):
 
 
 def _cli_seconds(shape, tmp):
-    from filters import io
+    from regrid.filters import io
 
     path = os.path.join(tmp, "in.ply")
     io.write_ply(path, shape.V, shape.F)
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "filters", "detect", path, "-o", os.path.join(tmp, "out.ply"), "--quiet"],
+    subprocess.run([sys.executable, "-m", "regrid.filters", "detect", path, "-o", os.path.join(tmp, "out.ply"), "--quiet"],
                    check=True)
     return time.perf_counter() - t0
 

@@ -136,8 +136,7 @@ def _private_borrowings(path):
     return found
 
 
-# filters/batch.py is being reworked together with the cli.py <-> batch.py cycle (see below).
-BORROWING_EXEMPT = {FILTERS / "batch.py"}
+BORROWING_EXEMPT = set()
 
 
 def test_no_module_borrows_private_names_of_another():
@@ -187,8 +186,7 @@ def _dotted(path):
 
 _ALL_MODULES = {_dotted(p) for p in _python_files()}
 
-# Being broken by moving the shared command bodies into one module (issue 12); remove then.
-ALLOWED_CYCLES = [{"regrid.filters.cli", "regrid.filters.batch"}]
+ALLOWED_CYCLES = []
 
 
 def _cycles(graph):
@@ -226,3 +224,59 @@ def test_no_import_cycles():
     graph = _module_graph(list(_python_files()), _dotted)
     cycles = [c for c in _cycles(graph) if c not in ALLOWED_CYCLES]
     assert not cycles, f"modules importing each other: {cycles}"
+
+
+
+
+def _filters_graph():
+    """module -> the filters modules it imports (relative imports, at the top or inside a function)."""
+    modules = {path.stem for path in FILTERS.glob("*.py")}
+    graph = {}
+    for path in FILTERS.glob("*.py"):
+        edges = set()
+        for name in _imports(path):
+            if name.startswith("regrid.filters."):
+                name = "." + name[len("regrid.filters."):]
+            module = _local_module(name) if name.startswith(".") else None
+            if module in modules and module != path.stem:
+                edges.add(module)
+        graph[path.stem] = edges
+    return graph
+
+
+def _cycle(graph):
+    """One import cycle of ``graph`` as a list of modules, or None (depth-first search)."""
+    state, stack = {}, []
+
+    def visit(node):
+        state[node] = "open"
+        stack.append(node)
+        for nxt in sorted(graph[node]):
+            if state.get(nxt) == "open":
+                return stack[stack.index(nxt):] + [nxt]
+            if nxt not in state:
+                found = visit(nxt)
+                if found:
+                    return found
+        stack.pop()
+        state[node] = "done"
+        return None
+
+    for node in sorted(graph):
+        if node not in state:
+            found = visit(node)
+            if found:
+                return found
+    return None
+
+
+def test_filters_layer_has_no_import_cycle():
+    graph = _filters_graph()
+    assert {"cli", "batch", "commands"} <= graph.keys()
+    assert "commands" in graph["batch"] and "commands" in graph["cli"]      # the scan sees lazy imports
+    assert _cycle(graph) is None, " -> ".join(_cycle(graph))
+
+
+def test_cycle_search_finds_a_planted_cycle():
+    assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == ["a", "b", "c", "a"]
+    assert _cycle({"a": {"b"}, "b": set()}) is None

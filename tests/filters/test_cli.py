@@ -35,7 +35,8 @@ def test_console_script_help():
         assert cmd in out.stdout
 
 
-@pytest.mark.parametrize("cmd", ["detect", "synth", "demo", "filters", "docs", "run", "batch", "export-mlx", "apply"])
+@pytest.mark.parametrize("cmd", ["detect", "synth", "demo", "filters", "docs", "run", "batch", "export-mlx", "apply",
+                                 "view"])
 def test_every_subcommand_has_help(cmd, capsys):
     assert cmd in _subcommands()
     out = _help([cmd], capsys)
@@ -244,7 +245,7 @@ def test_batch_with_a_failing_file_and_skip(detected, tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     status = {os.path.basename(r["input"]): r["status"] for r in summary["files"]}
     assert status == {"a.ply": "ok", "broken.ply": "failed"}
-    assert sorted(os.listdir(out)) == ["a.json", "a.ply", "summary.json"]
+    assert sorted(os.listdir(out)) == ["a.json", "a.ply", "a.thumb.png", "index.html", "summary.json"]
     mtime = os.stat(out / "a.ply").st_mtime_ns
     main(["batch", str(src), "-o", str(out), "--quiet"])
     summary = json.loads((out / "summary.json").read_text())
@@ -357,3 +358,10 @@ def test_demo_writes_what_the_readme_lists(tmp_path, capsys):
     assert rep["grids"] and rep["grids"][0]["elements"] > 0
     assert io.read_mesh(out / "square_labels.ply").attributes["label"].max() > 0
     assert "elements found" in capsys.readouterr().err
+
+
+def test_batch_help_lists_the_cluster_and_page_options(capsys):
+    out = _help(["batch"], capsys)
+    for flag in ("--scheduler", "--figures", "--views", "--jobs", "--force"):
+        assert flag in out
+    assert "regrid[dask]" in out
