@@ -9,8 +9,8 @@ by the same landmark MDS and searched for a lattice on its own, and the
 charts' lattices are stitched into one (:func:`detect_on_charts`):
 
 1. **Cover.** Chart centres are farthest-point samples (geodesic) until
-   every vertex lies within 0.6 R of one, R the chart radius; so neighbour
-   charts share a band at least 0.8 R wide. R starts at 0.3 sqrt(area) and
+   every vertex lies within 0.8 R of one, R the chart radius; so neighbour
+   charts share a band at least 0.4 R wide. R starts at 0.3 sqrt(area) and
    shrinks by a quarter until the first chart is a topological disc whose
    flattening distorts its geodesics by at most :data:`MAX_CHART_DISTORTION`.
 2. **Per chart.** The chart's submesh is flattened (landmarks in proportion
@@ -21,8 +21,12 @@ charts' lattices are stitched into one (:func:`detect_on_charts`):
    chart's: the plain inside of a tyre) is left out before it is flattened.
 3. **Stitch.** Two charts that validated nodes at the same places (3D,
    within 0.35 of the shortest generator) relate their lattice indices by an
-   integer affine map ``ij' = ij M + t`` (``|det M| = 1``, fitted on the
-   matched nodes, kept when 80 % agree). A spanning tree of these maps
+   integer affine map ``ij' = ij M + t``: M is the unimodular matrix under
+   which the two charts' generators have the same metric and that places
+   most of the matched nodes exactly (kept when 80 % agree, 3 matches at
+   least; a thin overlap whose shared nodes lie on one line still fixes it).
+   Two charts that overlap in two places around a tube agree on one shift
+   per place; the shifts differ by the wrap. A spanning tree of these maps
    expresses every chart in the first chart's lattice indices; each
    remaining map closes a loop, and a loop that comes back shifted by a
    lattice vector goes around the surface: the *wrap*. Nodes equal modulo
@@ -49,7 +53,7 @@ __all__ = ["Topology", "surface_topology", "split_at_creases", "detect_on_charts
 MAX_GLOBAL_DISTORTION = 0.03
 #: Largest distortion of one chart's flattening.
 MAX_CHART_DISTORTION = 0.01
-_COVER = 0.7  # every vertex within this many chart radii of a centre
+_COVER = 0.8  # every vertex within this many chart radii of a centre
 _START = 0.45  # first chart radius, in sqrt(area)
 _PROBES = 3  # centres the chart radius is measured at
 _CHART_LANDMARKS = 150  # most landmarks of one chart
@@ -309,22 +313,63 @@ def _items(charts):
     return out
 
 
-def _integer_map(a, b):
-    """Integer affine map ``b = a M + t`` fitted on matched indices; (M, t, agreement) or None."""
-    if len(a) < 4:
+def _unimodular(span=2):
+    """Every 2 x 2 integer matrix with entries in [-span, span] and determinant +-1."""
+    r = np.arange(-span, span + 1)
+    M = np.stack(np.meshgrid(r, r, r, r, indexing="ij"), axis=-1).reshape(-1, 2, 2)
+    det = M[:, 0, 0] * M[:, 1, 1] - M[:, 0, 1] * M[:, 1, 0]
+    return M[np.abs(det) == 1]
+
+
+_CANDIDATES = _unimodular()
+
+
+def _integer_map(a, b, Ga=None, Gb=None, *, metric_tol=0.05):
+    """Integer affine map ``b = a M + t`` between matched lattice indices; (M, t, agreement, others) or None.
+
+    ``others``: further shifts that at least 2 (and a fifth of the) matches
+    agree on, where two charts overlap in two places around a periodic
+    surface; each differs from ``t`` by a wrap (in ``b``'s indices).
+
+    With both charts' generators, the candidates are the unimodular M (entries
+    within +-2) under which the two lattices have the same metric
+    (``Ga Ga^T = (M Gb)(M Gb)^T`` within `metric_tol`), so a map is found
+    even when the shared nodes lie on one line (a thin overlap); M is the
+    candidate that places most matches exactly. Without generators, M is
+    the rounded least-squares fit.
+    """
+    n = len(a)
+    if n < (3 if Ga is not None else 4):
         return None
-    X = np.c_[a, np.ones(len(a))].astype(float)
-    if np.linalg.matrix_rank(X) < 3:
+    if Ga is None:
+        X = np.c_[a, np.ones(n)].astype(float)
+        if np.linalg.matrix_rank(X) < 3:
+            return None
+        sol, *_ = np.linalg.lstsq(X, b.astype(float), rcond=None)
+        cands = [np.rint(sol[:2]).astype(np.int64)]
+    else:
+        gram_a = Ga @ Ga.T
+        MG = _CANDIDATES @ Gb  # (k, 2, 2)
+        gram_b = MG @ np.transpose(MG, (0, 2, 1))
+        err = np.abs(gram_b - gram_a).max(axis=(1, 2)) / np.abs(gram_a).max()
+        cands = _CANDIDATES[err <= metric_tol]
+    best = None
+    for M in cands:
+        if abs(round(np.linalg.det(M))) != 1:
+            continue
+        d = b - a @ M
+        vals, counts = np.unique(d, axis=0, return_counts=True)
+        order = np.argsort(-counts, kind="stable")
+        # two charts larger than half a tube's girth overlap on both sides:
+        # each side agrees on its own shift, and the shifts differ by the wrap
+        shifts = [vals[k] for k in order if counts[k] >= max(2, 0.2 * n)] or [vals[order[0]]]
+        agree = float(sum(counts[k] for k in order if counts[k] >= max(2, 0.2 * n)) / n)
+        key = (int(counts[order[0]]), agree)
+        if best is None or key > best[0]:
+            best = (key, np.asarray(M, np.int64), shifts[0], agree, shifts[1:])
+    if best is None or best[3] < _AGREE:
         return None
-    sol, *_ = np.linalg.lstsq(X, b.astype(float), rcond=None)
-    M = np.rint(sol[:2]).astype(np.int64)
-    if abs(round(np.linalg.det(M))) != 1:
-        return None
-    d = b - a @ M
-    vals, counts = np.unique(d, axis=0, return_counts=True)
-    t = vals[int(np.argmax(counts))]
-    agree = float(np.mean(np.all(d == t, axis=1)))
-    return (M, t, agree) if agree >= _AGREE else None
+    return best[1], best[2], best[3], best[4]
 
 
 def _matches(p, q):
@@ -340,15 +385,16 @@ def _matches(p, q):
 def _stitch(charts, min_nodes):
     """One global lattice per connected set of chart grids (see the module notes)."""
     items = _items(charts)
-    edges = {}
+    edges, extra_shifts = {}, {}
     for a in range(len(items)):
         for b in range(a + 1, len(items)):
             if items[a]["chart"] == items[b]["chart"]:
                 continue
             i, j = _matches(items[a], items[b])
-            m = _integer_map(items[a]["ij"][i], items[b]["ij"][j])
+            m = _integer_map(items[a]["ij"][i], items[b]["ij"][j], items[a]["G"], items[b]["G"])
             if m is not None:
                 edges[(a, b)] = (m[0], m[1], i, j)
+                extra_shifts[(a, b)] = [m[1] - t2 for t2 in m[3]]
     # components, largest item first as the root of each
     order = sorted(range(len(items)), key=lambda k: -len(items[k]["ij"]))
     maps, comp = {}, {}
@@ -378,6 +424,9 @@ def _stitch(charts, min_nodes):
                 else:
                     loops.append((q, Mq, tq))
         wraps = []
+        for (a, b), shifts in extra_shifts.items():  # one pair overlapping twice: its shifts differ by a wrap
+            if a in maps and b in maps and comp.get(a) == comp[root]:
+                wraps.extend(np.asarray(w) @ maps[b][0] for w in shifts)
         for q, Mq, tq in loops:
             Mo, to = maps[q]
             if not np.array_equal(Mo, Mq):

@@ -43,6 +43,15 @@ def test_integer_map_and_wrap_algebra():
     got = _integer_map(a, b)
     assert got is not None and np.array_equal(got[0], M) and np.array_equal(got[1], t)
     assert _integer_map(a[:3], b[:3]) is None  # too few to fit
+    # with both charts' generators: the metric fixes M even on collinear
+    # matches, and two overlaps around a tube give two shifts a wrap apart
+    G = np.array([[8.2, -1.1], [3.9, 7.9]])
+    line = np.c_[np.arange(-3, 3), np.zeros(6, int)]
+    got = _integer_map(line, line + [7, 1], G, G)
+    assert got is not None and np.array_equal(got[0], np.eye(2)) and got[1].tolist() == [7, 1] and not got[3]
+    two = _integer_map(np.r_[line, line + [0, 3]], np.r_[line + [7, 1], line + [0, 3] + [-6, -1]], G, G)
+    assert two is not None and [sorted(np.abs(two[1] - w).tolist()) for w in two[3]] == [[2, 13]]
+    assert _integer_map(line, line + [7, 1], G, G * [1.2, 1.0]) is None  # the metrics differ
     assert _primitive_wrap([np.array([26, 4]), np.array([-13, -2]), np.array([39, 6])]).tolist() == [13, 2]
     assert _primitive_wrap([]) is None
     w = np.array([13, 2])
