@@ -125,17 +125,17 @@ def check_element_spec(spec, caller):
     spec = spec.strip()
     if spec.startswith("stamp:"):
         kind = spec[len("stamp:"):]
-        if kind not in apps.STAMPS:
+        if kind not in apps.ELEMENT_STAMPS:
             from ._declare import unknown_name_message
 
-            raise InputFileError(f"{caller}: element {spec!r}: " + unknown_name_message("stamp", kind, apps.STAMPS))
+            raise InputFileError(f"{caller}: element {spec!r}: " + unknown_name_message("stamp", kind, apps.ELEMENT_STAMPS))
         return spec
     ext = os.path.splitext(spec)[1].lower()
     if ext not in MESH_EXTENSIONS + IMAGE_EXTENSIONS:
         raise InputFileError(f"{os.path.basename(spec) or spec!r}: unsupported element "
                              f"{'file extension ' + repr(ext) if ext else 'specification'}; expected a mesh "
                              f"({', '.join(MESH_EXTENSIONS)}), a height image ({', '.join(IMAGE_EXTENSIONS)}) "
-                             f"or stamp:{'|'.join(apps.STAMPS)}.")
+                             f"or stamp:{'|'.join(apps.ELEMENT_STAMPS)}.")
     if not os.path.isfile(spec):
         raise InputFileError(f"{os.path.basename(spec)}: no such element file.")
     return spec

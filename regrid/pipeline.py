@@ -23,18 +23,14 @@ from .descriptor_image import choose_pixel_size, rasterize_descriptor
 from .labels import grid_per_vertex as _grid_per_vertex
 from .labels import labels_per_vertex, node_positions
 from .lattice import nearest_node_mask, phase_offset, reduce_basis, same_lattice, sublattice
-from .lmds import flatten
+from .lmds import MIN_LANDMARKS, flatten
 from .phase import select_phase
 from .refinement import refine_grid
 from .result import Elements, Flattening, Grid, RegularityResult
-from .validation import MIN_LATTICE_SHARE, element_matches, masked_correlation, validate_elements
+from .validation import MIN_ELEMENTS, MIN_LATTICE_SHARE, element_matches, masked_correlation, validate_elements
 
 __all__ = ["detect_regularity", "MIN_ELEMENTS", "MAX_GRIDS"]
 
-#: Fewest validated structural elements for a grid to count as detected. A
-#: 2 x 2 block is the smallest arrangement that shows two independent
-#: repetitions; fewer is indistinguishable from chance coincidences.
-MIN_ELEMENTS = 4
 
 #: A grid after the first needs this many times `min_elements` validated
 #: elements (4 -> 8: more than a 2 x 3 block).
@@ -152,7 +148,7 @@ def detect_regularity(
     (True, True)
     """
     V, F = _checks.check_mesh(V, F, _CALLER)
-    n_landmarks = _checks.check_int(n_landmarks, "n_landmarks", _CALLER, min=3)
+    n_landmarks = _checks.check_int(n_landmarks, "n_landmarks", _CALLER, min=MIN_LANDMARKS)
     seed = _checks.check_int(seed, "seed", _CALLER, min=0)
     max_size = _checks.check_int(max_size, "max_size", _CALLER, min=32, max=4096)
     patch = _checks.check_int(patch, "patch", _CALLER, min=3, max=255)

@@ -26,7 +26,12 @@ from .grid_geometry import (
 )
 from .result import Elements
 
-__all__ = ["validate_elements", "element_matches", "MIN_DEGREE", "MIN_LATTICE_SHARE"]
+__all__ = ["validate_elements", "element_matches", "MIN_ELEMENTS", "MIN_DEGREE", "MIN_LATTICE_SHARE"]
+
+#: Fewest validated structural elements for a grid to count as detected. A
+#: 2 x 2 block is the smallest arrangement that shows two independent
+#: repetitions; fewer is indistinguishable from chance coincidences.
+MIN_ELEMENTS = 4
 
 # Relative noise floor of the tolerance and minimum relief of the consensus
 # element, as fractions of the strongest element signal (99th percentile).
@@ -62,7 +67,7 @@ def validate_elements(
     tolerance=3.0,
     min_coverage=0.5,
     min_score=0.2,
-    min_nodes=4,
+    min_nodes=MIN_ELEMENTS,
     min_fraction=0.1,
     progress=None,
 ):

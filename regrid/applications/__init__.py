@@ -28,7 +28,7 @@ from ..errors import IncompatibleLatticesError, InvalidElementError, NoGridError
 _EXPORTS = {
     **dict.fromkeys(("Correspondence", "LatticeMatch", "correspondence_figure", "lattice_symmetries",
                      "match_lattices", "structural_correspondence"), "correspondence"),
-    **dict.fromkeys(("STAMPS", "Decomposition", "Element", "LatticeFrame", "decompose", "evaluate_element",
+    **dict.fromkeys(("ELEMENT_STAMPS", "Decomposition", "Element", "LatticeFrame", "decompose", "evaluate_element",
                      "image_element", "lattice_coordinates", "lattice_frame", "lattice_to_uv",
                      "point_to_surface_distance", "sample_surface", "stamp_element"), "decomposition"),
     **dict.fromkeys(("DetailSubstitution", "regularize_detail", "substitute_detail"), "detail_substitution"),
@@ -43,7 +43,7 @@ __all__ = [
     "LatticeFrame",
     "Element",
     "Decomposition",
-    "STAMPS",
+    "ELEMENT_STAMPS",
     "lattice_frame",
     "lattice_coordinates",
     "lattice_to_uv",

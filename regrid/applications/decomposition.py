@@ -37,7 +37,7 @@ from ..errors import IncompatibleLatticesError, InvalidElementError, NoGridError
 from ..mesh import boundary_edges, mean_edge_length, taubin_smooth, unique_edges, vertex_normals
 from .base_surface import BASE_METHODS, cotan_laplacian, extend_uv, solve_base
 from .consensus import consensus_element, node_shifts, off_support, pooled_consensus
-from .elements import STAMPS, Element, evaluate_element, image_element, stamp_element
+from .elements import ELEMENT_STAMPS, Element, evaluate_element, image_element, stamp_element
 from .lattice_frame import (LatticeFrame, as_lattice_frame, cell_geometry, grid_line_distance, lattice_coordinates,
                             lattice_frame, lattice_to_uv, make_frame)
 from .sampling import point_to_surface_distance, sample_surface
@@ -58,7 +58,7 @@ __all__ = [
     "evaluate_element",
     "stamp_element",
     "image_element",
-    "STAMPS",
+    "ELEMENT_STAMPS",
     "point_to_surface_distance",
     "element_compensated",
     "apply_element",

@@ -12,10 +12,12 @@ from scipy.ndimage import map_coordinates
 from .. import _checks
 from ..errors import InvalidElementError
 
-__all__ = ["Element", "evaluate_element", "stamp_element", "image_element", "STAMPS"]
+__all__ = ["Element", "evaluate_element", "stamp_element", "image_element", "ELEMENT_STAMPS"]
 
-#: Built-in stamps of :func:`stamp_element`.
-STAMPS = ("bump", "dimple", "cross", "ring")
+#: Built-in stamps of :func:`stamp_element` (``stamp:NAME`` in detail
+#: substitution); the synthetic shapes' element profiles are
+#: :data:`regrid.synthetic.STAMPS`.
+ELEMENT_STAMPS = ("bump", "dimple", "cross", "ring")
 
 
 @dataclass(frozen=True)
@@ -91,7 +93,7 @@ def stamp_element(kind, generators, *, height, radius=0.3, resolution=64):
     Parameters
     ----------
     kind : str
-        One of :data:`STAMPS`: ``"bump"`` (raised cos^2 cap), ``"dimple"``
+        One of :data:`ELEMENT_STAMPS`: ``"bump"`` (raised cos^2 cap), ``"dimple"``
         (the sunken cap), ``"cross"`` (two ridges along ``t1`` and ``t2``),
         ``"ring"`` (an annular ridge).
     generators : (2, 2) float array_like
@@ -113,7 +115,7 @@ def stamp_element(kind, generators, *, height, radius=0.3, resolution=64):
         For an unknown `kind` or an out-of-range value.
     """
     caller = "stamp_element"
-    kind = _checks.check_choice(kind, "kind", caller, STAMPS)
+    kind = _checks.check_choice(kind, "kind", caller, ELEMENT_STAMPS)
     height = _checks.check_float(height, "height", caller, min=0.0, min_exclusive=True)
     radius = _checks.check_float(radius, "radius", caller, min=0.0, max=0.5, min_exclusive=True)
     R = _checks.check_int(resolution, "resolution", caller, min=8, max=1024)
