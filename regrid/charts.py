@@ -41,7 +41,7 @@ from scipy.spatial import cKDTree
 
 from . import mesh as _mesh
 from .geodesics import GeodesicSolver
-from .lattice import reduce_basis
+from .lattice import reduce_basis, unimodular_matrices
 from .lmds import flatten
 
 __all__ = ["Topology", "surface_topology", "split_at_creases", "detect_on_charts", "CREASE_DEGREES", "MAX_GLOBAL_DISTORTION", "MAX_CHART_DISTORTION"]
@@ -313,15 +313,7 @@ def _items(charts):
     return out
 
 
-def _unimodular(span=2):
-    """Every 2 x 2 integer matrix with entries in [-span, span] and determinant +-1."""
-    r = np.arange(-span, span + 1)
-    M = np.stack(np.meshgrid(r, r, r, r, indexing="ij"), axis=-1).reshape(-1, 2, 2)
-    det = M[:, 0, 0] * M[:, 1, 1] - M[:, 0, 1] * M[:, 1, 0]
-    return M[np.abs(det) == 1]
-
-
-_CANDIDATES = _unimodular()
+_CANDIDATES = unimodular_matrices()
 
 
 def _integer_map(a, b, Ga=None, Gb=None, *, metric_tol=0.05):

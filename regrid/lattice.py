@@ -76,13 +76,24 @@ def reduce_basis(vectors, *, acute=False, rtol=0.0):
     return np.array([a, b], dtype=np.float64)
 
 
-def _unimodular(span=2):
+def unimodular_matrices(span=2):
+    """(k, 2, 2) int64: every integer matrix with entries in ``[-span, span]`` and determinant +-1.
+
+    The basis changes between two bases of one lattice that are both nearly
+    reduced; in row-major order of the entries.
+
+    Examples
+    --------
+    >>> len(unimodular_matrices(1)), len(unimodular_matrices(2))
+    (40, 104)
+    """
     r = np.arange(-span, span + 1)
     M = np.stack(np.meshgrid(r, r, r, r, indexing="ij"), axis=-1).reshape(-1, 2, 2)
-    return M[np.abs(np.round(np.linalg.det(M))) == 1].astype(float)
+    det = M[:, 0, 0] * M[:, 1, 1] - M[:, 0, 1] * M[:, 1, 0]
+    return M[np.abs(det) == 1].astype(np.int64)
 
 
-_UNIMODULAR = _unimodular()
+_UNIMODULAR = unimodular_matrices().astype(float)
 
 
 def lattice_errors(detected, truth):

@@ -17,13 +17,13 @@ Imports only the shared decomposition module of the applications.
 """
 
 from dataclasses import dataclass, field
-from itertools import product
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from .. import _checks
 from ..errors import IncompatibleLatticesError
+from ..lattice import unimodular_matrices
 from .base_surface import extend_uv
 from .decomposition import uv_edge_length
 from .lattice_frame import as_lattice_frame, lattice_coordinates, lattice_to_uv, make_frame
@@ -110,15 +110,6 @@ def _gram(G):
     return g / np.sqrt(abs(np.linalg.det(g)))
 
 
-def _unimodular(max_entry=2):
-    r = range(-max_entry, max_entry + 1)
-    out = []
-    for a, b, c, d in product(r, r, r, r):
-        if abs(a * d - b * c) == 1:
-            out.append(np.array([[a, b], [c, d]], dtype=np.int64))
-    return out
-
-
 def lattice_symmetries(generators, *, tol=0.05):
     """Point symmetry group of a lattice as integer matrices in its basis.
 
@@ -128,7 +119,7 @@ def lattice_symmetries(generators, *, tol=0.05):
     """
     G = np.asarray(generators, dtype=float)
     g = _gram(G)
-    sym = [P for P in _unimodular(1) if np.abs(P @ g @ P.T - g).max() <= tol * np.abs(g).max()]
+    sym = [P for P in unimodular_matrices(1) if np.abs(P @ g @ P.T - g).max() <= tol * np.abs(g).max()]
     return tuple(sym)
 
 
@@ -160,7 +151,7 @@ def match_lattices(source, target, *, tol=0.1):
     B = as_lattice_frame(target, caller, "target")
     ga, gb = _gram(A.generators), _gram(B.generators)
     best, best_res = None, np.inf
-    for M in _unimodular(2):
+    for M in unimodular_matrices(2):
         # alpha_b = alpha_a @ M  <=>  basis of A expressed in B: M @ G_b
         res = np.abs(M @ gb @ M.T - ga).max() / np.abs(ga).max()
         if res < best_res - 1e-12:
