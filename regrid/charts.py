@@ -167,9 +167,18 @@ class Chart:
     result: object  # RegularityResult of the chart
 
 
-def _chart(solver, V, F, centre, radius):
-    """The largest piece of the geodesic disc of `radius` about `centre`: (vertices, distances, Vc, Fc)."""
-    _, verts, dists = solver.bounded_distances([int(centre)], float(radius))
+def _chart(solver, V, F, centre, radius, front=None):
+    """The largest piece of the geodesic disc of `radius` about `centre`: (vertices, distances, Vc, Fc).
+
+    `front`: the ``(vertices, distances)`` of a bounded front from `centre`
+    at least `radius` long, reused instead of marching again (a bounded
+    front is the exact prefix of a longer one).
+    """
+    if front is None:
+        _, verts, dists = solver.bounded_distances([int(centre)], float(radius))
+    else:
+        keep = front[1] <= radius
+        verts, dists = front[0][keep], front[1][keep]
     mask = np.zeros(len(V), bool)
     mask[verts] = True
     Vc, Fc, old = _mesh.submesh(V, F, mask)
@@ -259,9 +268,10 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
     # chart's
     d = np.nan_to_num(np.asarray(descriptor, float))
     high = np.abs(d - _mesh.umbrella_smooth(d[:, None], F, _HIGH_PASS_STEPS)[:, 0])
-    relief = []
+    relief, fronts = [], []
     for centre in centres:
-        _, verts0, _ = solver.bounded_distances([int(centre)], float(R))
+        _, verts0, dists0 = solver.bounded_distances([int(centre)], float(R))
+        fronts.append((verts0, dists0))
         relief.append(float(np.percentile(high[verts0], 98.0)) if len(verts0) else 0.0)
     floor = _PLAIN * max(relief, default=0.0)
     for c, centre in enumerate(centres):
@@ -269,7 +279,7 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
             continue
         # a chart across a crease or a strongly curved part shrinks (twice at most) or is left out
         for r in (R, 0.75 * R, 0.5625 * R):
-            verts, dist, Vc, Fc = _chart(solver, V, F, centre, r)
+            verts, dist, Vc, Fc = _chart(solver, V, F, centre, r, front=fronts[c])
             if len(Fc) < 50 or not _is_disc(Fc, len(Vc)):
                 fl = None
                 continue
