@@ -598,7 +598,7 @@ def _march(source, dist, pos, hk, hv, rstart, ri, rf):
     return count
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, nogil=True)
 def _distances_parallel(sources, n_chunks, out, new_of_old, rstart, ri, rf):
     """Rows ``out[i] = distances from sources[i]`` (internal order in, original order out)."""
     n = new_of_old.shape[0]
@@ -657,7 +657,7 @@ def _march_bounded(source, limit, dist, pos, hk, hv, rstart, ri, rf, out_v, out_
     return count, size
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, nogil=True)
 def _bounded_parallel(sources, limit, n_chunks, out_v, out_d, counts, old_of_new, rstart, ri, rf):
     """Bounded fronts: ``out_v[i, :counts[i]]`` (caller's vertex order) and ``out_d`` per source."""
     n = old_of_new.shape[0]

@@ -238,7 +238,7 @@ def node_positions(V, F, uv, node_uv, *, image=None, radius=None):
     return xyz, vertex
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _bucket(key, n_cells):
     """Counting sort of cell keys: (start (n_cells + 1,), order (n,)), points of cell c at order[start[c]:start[c + 1]]."""
     start = np.zeros(n_cells + 1, np.int64)

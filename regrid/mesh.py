@@ -78,7 +78,7 @@ def unique_edges(F):
     return _unique_edges_kernel(np.ascontiguousarray(F, dtype=np.int64), n)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _unique_edges_kernel(F, n):
     """Sorted unique undirected edges: bucket the half-edges by smaller end (counting sort),
     then insertion-sort and deduplicate each small bucket by larger end; O(m)."""
@@ -122,7 +122,7 @@ def _unique_edges_kernel(F, n):
     return out[:e].copy()
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def adjacency_csr(lo, hi, n):
     """CSR pattern of the symmetric adjacency of sorted unique edges (lo < hi), rows sorted."""
     indptr = np.zeros(n + 1, np.int64)
@@ -153,34 +153,87 @@ def vertex_adjacency(F, n_vertices):
 
 def face_normals(V, F, *, normalize=True):
     """(m, 3) face normals; with ``normalize=False`` their length is twice the area."""
-    V = np.asarray(V, dtype=float)
-    N = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    if normalize:
-        length = np.linalg.norm(N, axis=1, keepdims=True)
-        N = N / np.where(length > 0, length, 1.0)
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    F = np.ascontiguousarray(F, dtype=np.int64)
+    N = np.empty((len(F), 3))
+    _face_normals_kernel(V, F, bool(normalize), N, np.empty(0))
     return N
 
 
 def face_areas(V, F):
     """(m,) triangle areas."""
-    return 0.5 * np.linalg.norm(face_normals(V, F, normalize=False), axis=1)
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    F = np.ascontiguousarray(F, dtype=np.int64)
+    area = np.empty(len(F))
+    _face_normals_kernel(V, F, False, np.empty((0, 3)), area)
+    return area
+
+
+@njit(parallel=True, cache=True, nogil=True)
+def _face_normals_kernel(V, F, normalize, N, area):
+    """Cross products ``(V[b] - V[a]) x (V[c] - V[a])`` into ``N`` (unit if `normalize`) and/or half
+    their lengths into ``area``; the same operations in the same order as ``np.cross`` and
+    ``np.linalg.norm`` (bit-identical results, no temporaries)."""
+    for f in prange(F.shape[0]):
+        a, b, c = F[f, 0], F[f, 1], F[f, 2]
+        u0 = V[b, 0] - V[a, 0]
+        u1 = V[b, 1] - V[a, 1]
+        u2 = V[b, 2] - V[a, 2]
+        w0 = V[c, 0] - V[a, 0]
+        w1 = V[c, 1] - V[a, 1]
+        w2 = V[c, 2] - V[a, 2]
+        n0 = u1 * w2 - u2 * w1
+        n1 = u2 * w0 - u0 * w2
+        n2 = u0 * w1 - u1 * w0
+        if area.shape[0]:
+            area[f] = 0.5 * np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+        if N.shape[0]:
+            if normalize:
+                length = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+                if length > 0:
+                    n0 /= length
+                    n1 /= length
+                    n2 /= length
+            N[f, 0] = n0
+            N[f, 1] = n1
+            N[f, 2] = n2
 
 
 def vertex_normals(V, F):
     """(n, 3) area-weighted unit vertex normals (zero for unreferenced vertices)."""
-    V = np.asarray(V, dtype=float)
-    Nf = face_normals(V, F, normalize=False)
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    F = np.ascontiguousarray(F, dtype=np.int64)
     N = np.zeros_like(V)
-    for k in range(3):
-        np.add.at(N, F[:, k], Nf)
+    _corner_sums(F, face_normals(V, F, normalize=False), N)
     length = np.linalg.norm(N, axis=1, keepdims=True)
     return N / np.where(length > 0, length, 1.0)
+
+
+@njit(cache=True, nogil=True)
+def _corner_sums(F, Nf, N):
+    """``N[F[f, k]] += Nf[f]`` corner by corner, faces in order (the order of ``np.add.at``)."""
+    for k in range(3):
+        for f in range(F.shape[0]):
+            v = F[f, k]
+            for a in range(3):
+                N[v, a] += Nf[f, a]
 
 
 def mean_edge_length(V, F):
     """Mean length of the undirected edges."""
     E = unique_edges(F)
-    return float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
+    return float(_edge_lengths(np.ascontiguousarray(V, dtype=np.float64), E).mean())
+
+
+@njit(parallel=True, cache=True, nogil=True)
+def _edge_lengths(V, E):
+    out = np.empty(E.shape[0])
+    for e in prange(E.shape[0]):
+        d0 = V[E[e, 0], 0] - V[E[e, 1], 0]
+        d1 = V[E[e, 0], 1] - V[E[e, 1], 1]
+        d2 = V[E[e, 0], 2] - V[E[e, 1], 2]
+        out[e] = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    return out
 
 
 def connected_components(F, n_vertices):
@@ -198,20 +251,50 @@ def largest_component(F, n_vertices):
 
 
 def boundary_edges(F):
-    """(b, 2) directed boundary half-edges: undirected edges used by exactly one face."""
+    """(b, 2) directed boundary half-edges: undirected edges used by exactly one face, in face order."""
     H = edges(F)
-    n = int(H.max()) + 1 if len(H) else 1
-    keys = _edge_keys(H, n)
-    order = np.argsort(keys, kind="stable")
-    ks = keys[order]
-    single = np.ones(len(ks), bool)  # key differs from both sorted neighbours
-    if len(ks) > 1:
-        same = ks[1:] == ks[:-1]
-        single[1:] &= ~same
-        single[:-1] &= ~same
-    keep = np.zeros(len(H), bool)
-    keep[order[single]] = True
-    return H[keep]
+    if len(H) == 0:
+        return H
+    H = np.ascontiguousarray(H, dtype=np.int64)
+    return H[_single_half_edges(H, int(H.max()) + 1)]
+
+
+@njit(cache=True, nogil=True)
+def _single_half_edges(H, n):
+    """Mask of the half-edges whose undirected edge occurs once: bucketed by smaller end
+    (counting sort), each small bucket sorted by larger end; O(m)."""
+    count = np.zeros(n + 1, np.int64)
+    for e in range(H.shape[0]):
+        count[min(H[e, 0], H[e, 1]) + 1] += 1
+    for v in range(n):
+        count[v + 1] += count[v]
+    fill = count[:-1].copy()
+    slot = np.empty(H.shape[0], np.int64)  # half-edge ids bucketed by their smaller end
+    for e in range(H.shape[0]):
+        lo = min(H[e, 0], H[e, 1])
+        slot[fill[lo]] = e
+        fill[lo] += 1
+    keep = np.zeros(H.shape[0], np.bool_)
+    for v in range(n):
+        s0, s1 = count[v], count[v + 1]
+        for i in range(s0 + 1, s1):  # insertion sort by larger end (buckets hold a valence's worth)
+            x = slot[i]
+            hx = max(H[x, 0], H[x, 1])
+            j = i - 1
+            while j >= s0 and max(H[slot[j], 0], H[slot[j], 1]) > hx:
+                slot[j + 1] = slot[j]
+                j -= 1
+            slot[j + 1] = x
+        i = s0
+        while i < s1:
+            hi = max(H[slot[i], 0], H[slot[i], 1])
+            j = i + 1
+            while j < s1 and max(H[slot[j], 0], H[slot[j], 1]) == hi:
+                j += 1
+            if j == i + 1:
+                keep[slot[i]] = True
+            i = j
+    return keep
 
 
 def boundary_loops(F):
@@ -385,7 +468,7 @@ def _power_chebyshev(s, *, eps=1e-9):
     return c / c.sum()  # T_k(1) = 1: constants (translations) pass exactly, as through x^s
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, nogil=True)
 def _walk_times(indptr, indices, data, inv, X, out):
     """``out = M X`` for the umbrella operator ``M = diag(inv) A``; rows with ``inv == 0`` keep X."""
     n, p = X.shape
@@ -441,8 +524,8 @@ def _chebyshev_step_py(indptr, indices, data, unit, inv, T1, T0, Y, coef):
 
 # fine-grained (one mesh sweep per call): serial below ~100K vertices, where a
 # parallel region's wake-up costs more than the sweep on a busy machine
-_chebyshev_step = njit(cache=True)(_chebyshev_step_py)
-_chebyshev_step_parallel = njit(parallel=True, cache=True)(_chebyshev_step_py)
+_chebyshev_step = njit(cache=True, nogil=True)(_chebyshev_step_py)
+_chebyshev_step_parallel = njit(parallel=True, cache=True, nogil=True)(_chebyshev_step_py)
 PARALLEL_SWEEP = 100_000
 
 
@@ -572,7 +655,7 @@ def cluster_vertices(V, F, cell):
     return Vk, Fk, cluster, Ek
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _transfer_rows(X, cluster, Xk, kptr, kind, inv_two_var, indptr, indices, weights):
     """Gaussian partition-of-unity weights of every vertex over its cluster and the cluster's neighbours."""
     for i in range(X.shape[0]):

@@ -4,6 +4,7 @@ flatten -> descriptor -> descriptor image -> accumulation -> generators ->
 phase -> (2x image) refinement -> validation -> labels (paper sections 3-4).
 """
 
+import threading
 import time
 import warnings
 from dataclasses import dataclass, replace
@@ -46,6 +47,59 @@ _MAX_FAILED = 2
 MAX_GRIDS = 8
 
 _CALLER = "detect_regularity"
+
+
+class _Beside:
+    """``fn(*args, **kwargs)`` run on a second thread while the caller goes on; ``result()`` joins.
+
+    Used for the descriptor, which needs only the mesh, beside the
+    flattening: both spend their time in numba kernels and numpy calls that
+    release the GIL. Runs inline (at ``result()``) when numba's threading
+    layer is not thread-safe (``workqueue``: two threads launching parallel
+    kernels at once would abort). ``seconds`` is the call's own wall time.
+    """
+
+    def __init__(self, fn, *args, **kwargs):
+        self._call = lambda: fn(*args, **kwargs)
+        self._value = self._error = None
+        self.seconds = 0.0
+        self._thread = None
+        if _threadsafe_kernels():
+            self._thread = threading.Thread(target=self._run, name="regrid-descriptor", daemon=True)
+            self._thread.start()
+
+    def _run(self):
+        t = time.perf_counter()
+        try:
+            self._value = self._call()
+        except BaseException as error:  # re-raised by result() in the caller's thread
+            self._error = error
+        self.seconds = time.perf_counter() - t
+
+    def join(self):
+        if self._thread is not None:
+            self._thread.join()
+
+    def result(self):
+        if self._thread is None:
+            self._run()
+        else:
+            self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self._value
+
+
+def _threadsafe_kernels():
+    """Whether numba's threading layer lets two threads run parallel kernels at once."""
+    import numba
+
+    try:
+        layer = numba.threading_layer()
+    except ValueError:  # chosen at the first parallel launch: make one
+        face_areas(np.zeros((3, 3)), np.array([[0, 1, 2]]))
+        layer = numba.threading_layer()
+    return layer != "workqueue"
 
 
 class _Clock:
@@ -154,6 +208,8 @@ def detect_regularity(
     patch = _checks.check_int(patch, "patch", _CALLER, min=3, max=255)
     sigma = _checks.check_float(sigma, "sigma", _CALLER, min=0.0, min_exclusive=True)
     min_elements = _checks.check_int(min_elements, "min_elements", _CALLER, min=1)
+    if n_smooth is not None:
+        n_smooth = _checks.check_int(n_smooth, "n_smooth", _CALLER, min=1)
     max_grids = MAX_GRIDS if max_grids is None else _checks.check_int(max_grids, "max_grids", _CALLER,
                                                                         min=1, max=MAX_GRIDS)
     if flattening is not None and not isinstance(flattening, Flattening):
@@ -166,28 +222,20 @@ def detect_regularity(
     parameters = dict(n_landmarks=n_landmarks, seed=seed, n_smooth=n_smooth, max_size=max_size,
                       patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids)
     clock = _Clock()
-    topology = surface_topology(V, F)
-    charts_why = None
-    if flattening is None:
-        if topology.closed:
-            charts_why = f"the surface is closed ({topology.kind}): no single flattening unrolls it"
-        elif topology.kind != "disc" and (quick := _quick_distortion(V, F, n_landmarks, seed)) > MAX_GLOBAL_DISTORTION:
-            # a surface with several boundaries may be a tube: a coarse
-            # flattening (100 landmarks) tells before the full one is paid
-            clock.lap("flatten.quick")
-            charts_why = (f"the global flattening of this {topology.kind} distorts its geodesics by "
-                          f"{quick:.1%} (at most {MAX_GLOBAL_DISTORTION:.0%} trusted)")
-        else:
-            flattening = flatten(V, F, n_landmarks=n_landmarks, seed=seed,
-                                 progress=subprogress(progress, 0.0, 0.6), **(flatten_options or {}))
-            clock.timings.update({f"flatten.{k}": v for k, v in flattening.timings.items()})
-            clock.lap("flatten")
-            if flattening.distortion > MAX_GLOBAL_DISTORTION:
-                charts_why = (f"the global flattening of this {topology.kind} distorts its geodesics by "
-                              f"{flattening.distortion:.1%} (at most {MAX_GLOBAL_DISTORTION:.0%} trusted)")
-    if descriptor is None:
-        descriptor = compute_descriptor(V, F, n_smooth=n_smooth)
-        clock.lap("descriptor")
+    # the descriptor needs only the mesh: it runs beside the flattening
+    beside = None if descriptor is not None else _Beside(compute_descriptor, V, F, n_smooth=n_smooth)
+    try:
+        topology = surface_topology(V, F)
+        flattening, charts_why = _choose_flattening(V, F, flattening, topology, clock, progress, n_landmarks=n_landmarks,
+                                                    seed=seed, flatten_options=flatten_options)
+    except BaseException:
+        if beside is not None:
+            beside.join()  # no work left running behind an error
+        raise
+    if beside is not None:
+        descriptor = beside.result()
+        clock.lap("descriptor.wait")  # what the flattening left of it
+        clock.timings["descriptor"] = beside.seconds
     progress(0.65 if charts_why is None else 0.1, "descriptor")
     grid_options = dict(max_size=max_size, patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids)
     if charts_why is not None:
@@ -208,6 +256,30 @@ def detect_regularity(
         return _result_from_charts(V, F, out, descriptor, clock, parameters, progress)
     return _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, topology=topology,
                         **grid_options)
+
+
+
+def _choose_flattening(V, F, flattening, topology, clock, progress, *, n_landmarks, seed, flatten_options):
+    """``(flattening, charts_why)``: the global flattening, or None and why charts are needed."""
+    charts_why = None
+    if flattening is None:
+        if topology.closed:
+            charts_why = f"the surface is closed ({topology.kind}): no single flattening unrolls it"
+        elif topology.kind != "disc" and (quick := _quick_distortion(V, F, n_landmarks, seed)) > MAX_GLOBAL_DISTORTION:
+            # a surface with several boundaries may be a tube: a coarse
+            # flattening (100 landmarks) tells before the full one is paid
+            clock.lap("flatten.quick")
+            charts_why = (f"the global flattening of this {topology.kind} distorts its geodesics by "
+                          f"{quick:.1%} (at most {MAX_GLOBAL_DISTORTION:.0%} trusted)")
+        else:
+            flattening = flatten(V, F, n_landmarks=n_landmarks, seed=seed,
+                                 progress=subprogress(progress, 0.0, 0.6), **(flatten_options or {}))
+            clock.timings.update({f"flatten.{k}": v for k, v in flattening.timings.items()})
+            clock.lap("flatten")
+            if flattening.distortion > MAX_GLOBAL_DISTORTION:
+                charts_why = (f"the global flattening of this {topology.kind} distorts its geodesics by "
+                              f"{flattening.distortion:.1%} (at most {MAX_GLOBAL_DISTORTION:.0%} trusted)")
+    return flattening, charts_why
 
 
 def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, topology, max_size, patch,

@@ -242,6 +242,11 @@ class RegularityResult:
         the lattice; on a periodic surface they jump by the wrap at one
         seam), and ``image``/``accumulation``/``generators`` are those of
         the chart that holds the first grid's root.
+    timings : wall seconds per stage and ``total`` (the whole call). The
+        descriptor runs on a second thread beside the flattening:
+        ``descriptor`` is its own wall time, ``descriptor.wait`` what the
+        caller still waited for it after the flattening, so the stages sum
+        to more than ``total``.
     """
 
     detected: bool

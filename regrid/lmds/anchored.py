@@ -48,7 +48,7 @@ def _sparse_landmark_matrix(Da, landmarks, indptr, verts, dists, n_graph):
     return DL
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, nogil=True)
 def _boundary_rows_estimate(Al, Ab, Dab, bidx, indptr, verts, dists, floor, out):
     """Distances landmark -> boundary vertex for the constraint test, (m, b).
 
@@ -80,7 +80,7 @@ def _boundary_rows_estimate(Al, Ab, Dab, bidx, indptr, verts, dists, floor, out)
                 out[i, p] = dists[t]
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, nogil=True)
 def _seed_nearest(indptr, verts, dists, first_row, nc, k):
     """Per vertex (< nc), the k nearest landmarks seen by the bounded fronts (ascending, inf-padded).
 

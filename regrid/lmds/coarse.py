@@ -30,7 +30,7 @@ def _coarse_cell(V, F, n_landmarks, edge_length):
     return float(cell) if edge_length > 0 and cell >= 2.0 * edge_length else 0.0
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, nogil=True)
 def _first_order_kernel(X, cluster, Xk, kptr, kind, inv_two_var, U, J, out):
     """``out_i = sum_j w_ij (U_j + J_j (x_i - X_j))`` over the cluster of ``i`` and its neighbours,
     Gaussian partition-of-unity weights ``w_ij``."""

@@ -9,7 +9,7 @@ import numpy as np
 from numba import njit, prange
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, nogil=True)
 def _touching_pairs(Db, DL, radius, eps):
     """(m, m) bool: pairs (i, j) with a boundary vertex p, farther than `radius` from both,
     such that ``Db[i, p] + Db[j, p] <= DL[i, j] (1 + eps)``."""

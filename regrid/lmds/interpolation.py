@@ -101,7 +101,7 @@ def interpolate(landmark_distances, landmark_uv, distances, *, refine=True, n_ne
     return out
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, nogil=True)
 def _interpolate_kernel(D, P, delta_bar, centre, U, row_ids, seed_d, seed_i, k, n_steps, floor, out):
     """Landmark-MDS formula plus weighted single-point Guttman steps, per column of D.
 

@@ -75,7 +75,7 @@ def classical_scaling(D, n_components=2):
     return Q * np.sqrt(np.maximum(w, 0.0))[None, :]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _orthonormalise(Y, seed_col):
     """Modified Gram-Schmidt (twice) on the columns of Y in place; a column that vanishes is re-seeded."""
     m, p = Y.shape
@@ -103,7 +103,7 @@ def _orthonormalise(Y, seed_col):
             Y[r, j] /= nrm
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _sym_times(B, Q):
     """``B @ Q`` for symmetric dense B and thin Q (compiled, serial)."""
     m, p = Q.shape
@@ -166,7 +166,7 @@ def _raw_stress(D, W, E):
     return 0.5 * float(np.einsum("ij,ij,ij->", W, R, R))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _stress_and_guttman(D, W, X, BX):
     """Raw stress ``sum_{i<j} w (d - |x_i - x_j|)^2`` of X, and ``BX = B(X) X`` (written in place).
 
@@ -204,7 +204,7 @@ def _stress_and_guttman(D, W, X, BX):
     return 0.5 * part.sum()
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _cholesky(A):
     """Lower Cholesky factor of a symmetric positive definite matrix (compiled, row-oriented)."""
     m = A.shape[0]
@@ -223,7 +223,7 @@ def _cholesky(A):
     return L
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _pinv_apply(L, B):
     """``V^+ B`` with ``V^+ = (V + 11^T/m)^-1 - 11^T/m`` and ``L L^T = V + 11^T/m``."""
     m, p = B.shape

@@ -27,7 +27,7 @@ def _row_median(A, values):
     return _row_median_kernel(A.indptr, A.indices, np.asarray(values, np.float64))
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, nogil=True)
 def _row_median_kernel(indptr, indices, values):
     n = indptr.shape[0] - 1
     med = np.full(n, np.nan)
@@ -48,7 +48,7 @@ def _row_median_kernel(indptr, indices, values):
     return med
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, nogil=True)
 def _row_max_kernel(indptr, indices, data, values):
     """``max_j A_vj * values_j`` over the stored entries of each row (0 for empty rows), like
     ``A.multiply(values).max(axis=1)`` of a non-negative A."""
@@ -88,11 +88,11 @@ def _umbrella_kernel_py(indptr, indices, data, inv, X, weight, out):
         out[v, 2] = X[v, 2] + weight * (w * m2 - X[v, 2])
 
 
-_umbrella_kernel = njit(cache=True)(_umbrella_kernel_py)
-_umbrella_kernel_parallel = njit(parallel=True, cache=True)(_umbrella_kernel_py)
+_umbrella_kernel = njit(cache=True, nogil=True)(_umbrella_kernel_py)
+_umbrella_kernel_parallel = njit(parallel=True, cache=True, nogil=True)(_umbrella_kernel_py)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _normal_sums(X, F, n):
     """Sum of the (area-weighted) face normals at every vertex."""
     N = np.zeros((n, 3))

@@ -103,3 +103,47 @@ def test_cluster_vertices_partitions_into_compact_connected_pieces():
     assert 5 < len(V) / len(Vk) < 12
     assert np.all(Fk[:, 0] != Fk[:, 1]) and np.all(Ek[:, 0] < Ek[:, 1])
     assert len(np.unique(np.sort(Fk, axis=1), axis=0)) == len(Fk)
+
+
+# ---------------------------------------------------------------- primitives
+def _holed_sheet(seed):
+    """A jittered sheet, bent, with a random set of faces removed (holes touching the outline too)
+    and a few degenerate faces (repeated or collinear corners)."""
+    rng = np.random.default_rng(seed)
+    P, F = _sheet(10.0, int(rng.integers(300, 900)), seed=seed)
+    V = np.c_[P, 0.05 * (P[:, 0] - 5.0) ** 2] @ _rotation(seed).T
+    F = F[rng.random(len(F)) > 0.15]
+    bad = rng.integers(0, len(V), (4, 3))
+    bad[:2, 1] = bad[:2, 0]
+    return V, np.vstack([F, bad])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_compiled_normals_areas_and_lengths_are_numpy_to_the_bit(seed):
+    V, F = _holed_sheet(seed)
+    N = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    length = np.linalg.norm(N, axis=1, keepdims=True)
+    assert np.array_equal(mesh.face_normals(V, F, normalize=False), N)
+    assert np.array_equal(mesh.face_normals(V, F), N / np.where(length > 0, length, 1.0))
+    assert np.array_equal(mesh.face_areas(V, F), 0.5 * length[:, 0])
+    S = np.zeros_like(V)
+    for k in range(3):
+        np.add.at(S, F[:, k], N)
+    norm = np.linalg.norm(S, axis=1, keepdims=True)
+    assert np.array_equal(mesh.vertex_normals(V, F), S / np.where(norm > 0, norm, 1.0))
+    E = mesh.unique_edges(F)
+    assert mesh.mean_edge_length(V, F) == float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_boundary_edges_are_the_half_edges_of_edges_used_once(seed):
+    _, F = _holed_sheet(seed)
+    H = mesh.edges(F)
+    key = [tuple(sorted(e)) for e in H.tolist()]
+    uses = {}
+    for k in key:
+        uses[k] = uses.get(k, 0) + 1
+    expected = H[[uses[k] == 1 for k in key]]  # in face order
+    B = mesh.boundary_edges(F)
+    assert len(expected) > 10 and np.array_equal(B, expected)
+    assert mesh.boundary_edges(np.zeros((0, 3), np.int64)).shape == (0, 2)

@@ -164,3 +164,29 @@ def test_a_node_of_the_neighbouring_lattice_leaves_the_grid_that_took_it(seed):
     kept_a = out[0][1].validated
     assert not kept_a[-1] and kept_a[:-1].all()
     assert out[1][1].validated.all()  # B keeps all of its own
+
+
+def test_descriptor_beside_the_flattening_gives_the_same_labels(monkeypatch):
+    """The descriptor runs on a second thread; inline (a thread-unsafe numba layer) and precomputed
+    give the same result, and an error in the flattening leaves no thread running."""
+    import threading
+
+    from regrid import compute_descriptor, pipeline
+
+    shape = synthetic.make("square", n_vertices=8_000, seed=3)
+    beside = detect_regularity(shape.V, shape.F, n_landmarks=100)
+    assert beside.timings["descriptor"] > 0 and "descriptor.wait" in beside.timings
+    given = detect_regularity(shape.V, shape.F, n_landmarks=100, descriptor=compute_descriptor(shape.V, shape.F))
+    monkeypatch.setattr(pipeline, "_threadsafe_kernels", lambda: False)
+    inline = detect_regularity(shape.V, shape.F, n_landmarks=100)
+    assert beside.detected and np.array_equal(beside.labels, given.labels)
+    assert np.array_equal(beside.labels, inline.labels)
+    monkeypatch.undo()
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("flattening failed")
+
+    monkeypatch.setattr(pipeline, "flatten", broken)
+    with pytest.raises(RuntimeError, match="flattening failed"):
+        detect_regularity(shape.V, shape.F, n_landmarks=100)
+    assert not any(t.name == "regrid-descriptor" for t in threading.enumerate())
