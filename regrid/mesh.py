@@ -263,37 +263,35 @@ def boundary_edges(F):
 def _single_half_edges(H, n):
     """Mask of the half-edges whose undirected edge occurs once: bucketed by smaller end
     (counting sort), each small bucket sorted by larger end; O(m)."""
+    m = H.shape[0]
     count = np.zeros(n + 1, np.int64)
-    for e in range(H.shape[0]):
+    for e in range(m):
         count[min(H[e, 0], H[e, 1]) + 1] += 1
     for v in range(n):
         count[v + 1] += count[v]
     fill = count[:-1].copy()
-    slot = np.empty(H.shape[0], np.int64)  # half-edge ids bucketed by their smaller end
-    for e in range(H.shape[0]):
+    far = np.empty(m, np.int64)  # larger end and half-edge id, bucketed by the smaller end
+    eid = np.empty(m, np.int64)
+    for e in range(m):
         lo = min(H[e, 0], H[e, 1])
-        slot[fill[lo]] = e
+        far[fill[lo]] = max(H[e, 0], H[e, 1])
+        eid[fill[lo]] = e
         fill[lo] += 1
-    keep = np.zeros(H.shape[0], np.bool_)
+    keep = np.zeros(m, np.bool_)
     for v in range(n):
         s0, s1 = count[v], count[v + 1]
-        for i in range(s0 + 1, s1):  # insertion sort by larger end (buckets hold a valence's worth)
-            x = slot[i]
-            hx = max(H[x, 0], H[x, 1])
+        for i in range(s0 + 1, s1):  # insertion sort by larger end (a bucket holds a valence's worth)
+            x, y = far[i], eid[i]
             j = i - 1
-            while j >= s0 and max(H[slot[j], 0], H[slot[j], 1]) > hx:
-                slot[j + 1] = slot[j]
+            while j >= s0 and far[j] > x:
+                far[j + 1] = far[j]
+                eid[j + 1] = eid[j]
                 j -= 1
-            slot[j + 1] = x
-        i = s0
-        while i < s1:
-            hi = max(H[slot[i], 0], H[slot[i], 1])
-            j = i + 1
-            while j < s1 and max(H[slot[j], 0], H[slot[j], 1]) == hi:
-                j += 1
-            if j == i + 1:
-                keep[slot[i]] = True
-            i = j
+            far[j + 1] = x
+            eid[j + 1] = y
+        for i in range(s0, s1):
+            if (i == s0 or far[i] != far[i - 1]) and (i + 1 == s1 or far[i] != far[i + 1]):
+                keep[eid[i]] = True
     return keep
 
 
@@ -348,6 +346,8 @@ def merge_duplicate_vertices(V, F, *, tol=0.0):
     F = np.asarray(F)
     n = len(V)
     key = np.round(V / tol) if tol > 0 else V
+    if not _has_equal_rows(np.ascontiguousarray(key, dtype=np.float64)):
+        return V, remove_degenerate_faces(F), np.arange(n)
     order = np.lexsort(key.T[::-1])
     sorted_key = key[order]
     new_group = np.r_[True, np.any(sorted_key[1:] != sorted_key[:-1], axis=1)]
@@ -361,6 +361,36 @@ def merge_duplicate_vertices(V, F, *, tol=0.0):
     index = np.empty(n, np.int64)
     index[order] = rank[group]
     return V[np.sort(first)], remove_degenerate_faces(index[F]), index
+
+
+@njit(cache=True, nogil=True)
+def _has_equal_rows(K):
+    """Whether two rows of ``K`` are equal (``==``, so 0.0 equals -0.0): one pass of an
+    open-addressing hash table of row indices; O(n)."""
+    n = K.shape[0]
+    size = 1
+    while size < 2 * n:
+        size *= 2
+    table = np.full(size, -1, np.int64)
+    for i in range(n):
+        h = np.uint64(1469598103934665603)
+        for a in range(K.shape[1]):
+            x = K[i, a] + 0.0  # -0.0 hashes as 0.0
+            h = (h ^ np.uint64(np.int64(np.float64(x).view(np.int64)))) * np.uint64(1099511628211)
+            h ^= h >> np.uint64(29)
+        slot = np.int64(h & np.uint64(size - 1))
+        while table[slot] >= 0:
+            j = table[slot]
+            same = True
+            for a in range(K.shape[1]):
+                if K[i, a] != K[j, a]:
+                    same = False
+                    break
+            if same:
+                return True
+            slot = (slot + 1) & (size - 1)
+        table[slot] = i
+    return False
 
 
 def remove_degenerate_faces(F, V=None, *, min_area=0.0):

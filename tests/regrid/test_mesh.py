@@ -147,3 +147,16 @@ def test_boundary_edges_are_the_half_edges_of_edges_used_once(seed):
     B = mesh.boundary_edges(F)
     assert len(expected) > 10 and np.array_equal(B, expected)
     assert mesh.boundary_edges(np.zeros((0, 3), np.int64)).shape == (0, 2)
+
+
+def test_merge_duplicate_vertices_finds_exact_duplicates_or_returns_the_mesh():
+    V, F = _holed_sheet(7)
+    V = V.copy()
+    V[np.abs(V) < 1e-12] = 0.0
+    same = mesh.merge_duplicate_vertices(V, F)
+    assert same[0] is V and np.array_equal(same[2], np.arange(len(V)))
+    assert np.array_equal(same[1], mesh.remove_degenerate_faces(F))
+    W = np.vstack([V, V[[3, 40]], [[-0.0, 0.0, -0.0], [0.0, -0.0, 0.0]]])  # two copies, and 0 == -0
+    Vm, Fm, index = mesh.merge_duplicate_vertices(W, F)
+    assert len(Vm) == len(V) + 1 and index[len(V)] == index[3] and index[len(V) + 1] == index[40]
+    assert index[len(V) + 2] == index[len(V) + 3] == len(V)
