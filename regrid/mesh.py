@@ -219,9 +219,9 @@ def _corner_sums(F, Nf, N):
                 N[v, a] += Nf[f, a]
 
 
-def mean_edge_length(V, F):
-    """Mean length of the undirected edges."""
-    E = unique_edges(F)
+def mean_edge_length(V, F, *, edges=None):
+    """Mean length of the undirected edges (`edges`: ``unique_edges(F)`` when already at hand)."""
+    E = unique_edges(F) if edges is None else edges
     return float(_edge_lengths(np.ascontiguousarray(V, dtype=np.float64), E).mean())
 
 
@@ -626,7 +626,7 @@ def smoothing_radius(V, F, *, fraction=SMOOTHING_FRACTION):
     return fraction * float(np.sqrt(face_areas(V, F).sum()))
 
 
-def cluster_vertices(V, F, cell):
+def cluster_vertices(V, F, cell, *, edges=None):
     """Coarse copy by vertex clustering: cubes of side `cell`, each split into connected pieces.
 
     Parameters
@@ -635,6 +635,8 @@ def cluster_vertices(V, F, cell):
     F : (m, 3) int ndarray
     cell : float
         Side of the cubic cells (mesh units), > 0.
+    edges : (e, 2) int ndarray, default=None
+        ``unique_edges(F)`` when the caller has it.
 
     Returns
     -------
@@ -662,7 +664,7 @@ def cluster_vertices(V, F, cell):
     g = np.floor((V - V.min(axis=0)) / float(cell)).astype(np.int64)
     dims = g.max(axis=0) + 1
     key = g[:, 0] + dims[0] * (g[:, 1] + dims[1] * g[:, 2])
-    E = unique_edges(F)
+    E = unique_edges(F) if edges is None else edges
     inside = key[E[:, 0]] == key[E[:, 1]]
     Ei = E[inside]
     G = sp.csr_matrix((np.ones(len(Ei)), (Ei[:, 0], Ei[:, 1])), shape=(n, n))
@@ -790,7 +792,8 @@ def base_offset(X, F, *, radius=None, n_steps=None, measure=None, twiced=False):
     F = np.asarray(F, dtype=np.int64)
     Y = X if measure is None else np.asarray(measure, dtype=np.float64)
     n = len(X)
-    h = mean_edge_length(X, F)
+    E = unique_edges(F)
+    h = mean_edge_length(X, F, edges=E)
     if (radius is None) == (n_steps is None):
         raise ValueError("base_offset: give exactly one of radius and n_steps")
     if radius is None:
@@ -806,11 +809,11 @@ def base_offset(X, F, *, radius=None, n_steps=None, measure=None, twiced=False):
 
     if not (h > 0) or radius <= 2.0 * EDGES_PER_RADIUS * h:
         s = int(n_steps) if n_steps is not None else max(4, int(round(2.0 * (radius / max(h, 1e-300)) ** 2)))
-        A, inv = operator(unique_edges(F), n)
+        A, inv = operator(E, n)
         P = lowpass(A, inv, X, s)
         N = vertex_normals(P, F)
         return np.einsum("ij,ij->i", Y - P, N), N
-    Xk, Fk, cluster, Ek = cluster_vertices(X, F, radius / EDGES_PER_RADIUS)
+    Xk, Fk, cluster, Ek = cluster_vertices(X, F, radius / EDGES_PER_RADIUS, edges=E)
     k = len(Xk)
     A, inv = operator(Ek, k)
     valence = np.asarray(A.sum(axis=1)).ravel()
