@@ -9,7 +9,7 @@ import numpy as np
 from numba import njit
 
 from ._checks import _fail, check_float, check_mesh
-from .result import DescriptorImage, Elements
+from .result import DescriptorImage, ValidatedElements
 
 __all__ = ["labels_per_vertex", "grid_per_vertex", "node_positions", "label_colors"]
 
@@ -36,7 +36,7 @@ def labels_per_vertex(uv, image, elements, *, flattened=None):
     image : DescriptorImage
         The image the elements were grown on (its grid gives the pixels of
         ``elements.label_image``).
-    elements : Elements
+    elements : ValidatedElements
         Validated elements (:func:`regrid.validate_elements`).
     flattened : (n,) bool ndarray, default=None
         Vertices that received uv; None means the rows of `uv` that are finite.
@@ -61,11 +61,11 @@ def labels_per_vertex(uv, image, elements, *, flattened=None):
     uv = _as_uv(uv, "uv", caller)
     if not isinstance(image, DescriptorImage):
         _fail("image", caller, "a DescriptorImage", type(image).__name__)
-    if not isinstance(elements, Elements):
-        _fail("elements", caller, "an Elements", type(elements).__name__)
+    if not isinstance(elements, ValidatedElements):
+        _fail("elements", caller, "a ValidatedElements", type(elements).__name__)
     L = np.asarray(elements.label_image)
     if L.shape != np.shape(image.values):
-        _fail("elements", caller, f"Elements grown on an image of shape {np.shape(image.values)}",
+        _fail("elements", caller, f"ValidatedElements grown on an image of shape {np.shape(image.values)}",
               f"a label image of shape {L.shape}")
     ok = np.all(np.isfinite(uv), axis=1)
     if flattened is not None:

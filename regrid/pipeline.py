@@ -26,7 +26,7 @@ from .lattice import nearest_node_mask, phase_offset, reduce_basis, same_lattice
 from .lmds import MIN_LANDMARKS, flatten
 from .phase import select_phase
 from .refinement import refine_grid
-from .result import Elements, Flattening, Grid, RegularityResult
+from .result import Flattening, Grid, RegularityResult, ValidatedElements
 from .validation import MIN_ELEMENTS, MIN_LATTICE_SHARE, element_matches, masked_correlation, validate_elements
 
 __all__ = ["detect_regularity", "MIN_ELEMENTS", "MAX_GRIDS"]
@@ -429,7 +429,7 @@ def _result_from_charts(V, F, out, descriptor, clock, parameters, progress):
         c0, g0 = g["items"][0]
         root = charts[c0].result.elements[g0]
         shares = [charts[c].result.elements[gk].info.get("lattice_share", np.nan) for c, gk in g["items"]]
-        elements.append(Elements(label_image=np.zeros((1, 1), np.int32), validated=np.ones(k, bool),
+        elements.append(ValidatedElements(label_image=np.zeros((1, 1), np.int32), validated=np.ones(k, bool),
                                  node_label=np.arange(offset + 1, offset + k + 1, dtype=np.int32),
                                  score=np.asarray(g["score"]), template=root.template,
                                  info={"lattice_share": float(np.nanmedian(shares)), "charts": len(g["items"])}))
@@ -605,7 +605,7 @@ def _arbitrate_by_lattice(found):
 
 
 def _explained(found, image):
-    """Keep the grids whose lattice explains the elements around them; (kept, rejected Elements).
+    """Keep the grids whose lattice explains the elements around them; (kept, rejected ValidatedElements).
 
     Validation judges each node on its own cell; a cluster of elements that
     lines up by chance within an irregular pattern (the courses of a random

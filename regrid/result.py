@@ -20,7 +20,7 @@ __all__ = [
     "Accumulation",
     "GridGenerators",
     "Grid",
-    "Elements",
+    "ValidatedElements",
     "RegularityResult",
 ]
 
@@ -183,8 +183,10 @@ class Grid:
 
 
 @dataclass(frozen=True)
-class Elements:
-    """Structural elements validated by greedy growth (paper section 3.3).
+class ValidatedElements:
+    """Structural elements validated by greedy growth (paper section 3.3): the label image and
+    per-node verdicts of one grid (one element as a height field over a lattice cell, for the
+    applications, is :class:`regrid.applications.Element`).
 
     label_image : (H, W) int32 over the image the elements were grown on:
         0 no element, k >= 1 the element of grid node ``node_label == k``.
@@ -221,13 +223,13 @@ class RegularityResult:
     image : the descriptor image at twice the resolution of the one the
         accumulation was computed on (``image.pixel_size`` is half of
         ``accumulation.pixel_size``): the image refinement, validation and
-        the labels use, and on which ``Elements.label_image`` lies.
+        the labels use, and on which ``ValidatedElements.label_image`` lies.
     labels : (n,) int32, 0 unstructured, k >= 1 the k-th structural element.
     grid_per_vertex : (n,) int32, -1 none, else index into ``grids``.
-    elements : per grid, the :class:`Elements` it validated.
+    elements : per grid, the :class:`ValidatedElements` it validated.
     node_xyz, node_vertex : per grid, (k, 3) float64 node positions mapped
         back to the surface and (k,) int64 nearest vertex.
-    rejected : the :class:`Elements` of grids that validated but whose
+    rejected : the :class:`ValidatedElements` of grids that validated but whose
         lattice does not explain the elements around them (chance
         alignments in an irregular pattern), with their ``reason`` and
         ``info["lattice_share"]``; kept for diagnostics.

@@ -24,7 +24,7 @@ from .grid_geometry import (
     lattice_spacing,
     unit_edges,
 )
-from .result import Elements
+from .result import ValidatedElements
 
 __all__ = ["validate_elements", "element_matches", "MIN_ELEMENTS", "MIN_DEGREE", "MIN_LATTICE_SHARE"]
 
@@ -104,7 +104,7 @@ def validate_elements(
 
     Returns
     -------
-    Elements
+    ValidatedElements
         ``label_image`` over `image_2x` (0 no element, k the k-th validated
         node in row order), ``validated``, ``node_label``, ``score`` (the
         correlation of each node's cell with the consensus, higher is better),
@@ -280,7 +280,7 @@ def validate_elements(
         else:
             info["reason"] = (f"the validated nodes are scattered: they have {degree:.2f} validated "
                               f"lattice neighbours on average; {MIN_DEGREE} needed")
-        return Elements(label_image=np.zeros(shape, np.int32), validated=np.zeros(n, bool),
+        return ValidatedElements(label_image=np.zeros(shape, np.int32), validated=np.zeros(n, bool),
                         node_label=np.zeros(n, np.int32), score=score, template=template,
                         info=info, detected=False, reason=info["reason"])
 
@@ -291,7 +291,7 @@ def validate_elements(
     k_idx = np.nonzero(keep)
     label_image[pix[k_idx][:, 0], pix[k_idx][:, 1]] = node_label[k_idx[0]]
     progress(1.0, "validation done")
-    return Elements(label_image=label_image, validated=validated, node_label=node_label, score=score,
+    return ValidatedElements(label_image=label_image, validated=validated, node_label=node_label, score=score,
                     template=template, info=info, detected=True, reason="")
 
 
@@ -299,7 +299,7 @@ def element_matches(image_2x, grid, elements, *, exclude=None):
     """Where the grid's consensus element recurs within one cell of its validated nodes.
 
     The normalised correlation of the element signal with the consensus
-    element (:attr:`Elements.template`, over its lattice cell) is computed at
+    element (:attr:`ValidatedElements.template`, over its lattice cell) is computed at
     every pixel; its local maxima (at least 0.4 of the shortest generator
     apart) within the longest generator of a validated node that reach the
     midpoint between the validation's score threshold and the 10th
@@ -319,7 +319,7 @@ def element_matches(image_2x, grid, elements, *, exclude=None):
         The image `elements` were validated on.
     grid : Grid
         The validated grid.
-    elements : Elements
+    elements : ValidatedElements
         Its elements (``detected``).
     exclude : (H, W) bool ndarray, default=None
         Pixels whose matches do not count (another grid's elements).
@@ -452,6 +452,6 @@ def _empty(shape, cell, reason, rule, need, n=0, template=None):
         template = np.full(cell.shape, np.nan)
     info = {"n_validated": 0, "n_nodes": n, "coverage": np.zeros(n), "support": np.zeros(cell.shape, bool),
             "tolerance_map": np.full(cell.shape, np.nan), "rule": rule, "n_required": need, "reason": reason}
-    return Elements(label_image=np.zeros(shape, np.int32), validated=np.zeros(n, bool),
+    return ValidatedElements(label_image=np.zeros(shape, np.int32), validated=np.zeros(n, bool),
                     node_label=np.zeros(n, np.int32), score=np.zeros(n),
                     template=np.where(cell, template, np.nan), info=info, detected=False, reason=reason)

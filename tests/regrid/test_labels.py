@@ -10,7 +10,7 @@ from scipy.spatial import Delaunay
 
 from regrid.errors import InvalidMeshError, InvalidParameterError
 from regrid.labels import grid_per_vertex, label_colors, labels_per_vertex, node_positions
-from regrid.result import DescriptorImage, Elements
+from regrid.result import DescriptorImage, ValidatedElements
 
 RNG_SEED = 20100726
 
@@ -63,7 +63,7 @@ def test_labels_per_vertex_reads_the_label_image():
     L = np.zeros((H, W), np.int32)
     for k, (x, y) in enumerate(centres, start=1):
         L[np.hypot(cc * 0.5 - x, rr * 0.5 - y) < 4.0] = k
-    el = Elements(label_image=L, validated=np.ones(16, bool), node_label=np.arange(1, 17, dtype=np.int32),
+    el = ValidatedElements(label_image=L, validated=np.ones(16, bool), node_label=np.arange(1, 17, dtype=np.int32),
                   score=np.ones(16), template=np.zeros((3, 3)))
     lab = labels_per_vertex(uv, image, el)
     assert lab.dtype == np.int32 and lab.shape == (len(uv),)
@@ -86,7 +86,7 @@ def test_labels_per_vertex_reads_the_label_image():
     keep[:20] = False
     keep[inner.nonzero()[0][:5]] = False
     assert np.array_equal(lab2[keep], lab[keep])
-    rejected = Elements(**{**el.__dict__, "detected": False, "reason": "too few"})
+    rejected = ValidatedElements(**{**el.__dict__, "detected": False, "reason": "too few"})
     assert not labels_per_vertex(uv, image, rejected).any()
     with pytest.raises(InvalidParameterError, match="'elements'"):
         labels_per_vertex(uv, _image((32.0, 32.0), 0.5), el)

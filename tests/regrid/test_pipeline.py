@@ -130,12 +130,12 @@ def test_max_grids_limits_the_search(max_grids):
 
 
 def _grid_and_elements(G, origin, ij, uv):
-    from regrid.result import Elements, Grid
+    from regrid.result import Grid, ValidatedElements
 
     n = len(ij)
     grid = Grid(generators=np.asarray(G, float), origin=np.asarray(origin, float), ij=np.asarray(ij),
                 uv=np.asarray(uv, float), score=np.ones(n), edges=np.zeros((0, 2), np.int64), confidence=0.9)
-    elements = Elements(label_image=np.zeros((4, 4), np.int32), validated=np.ones(n, bool),
+    elements = ValidatedElements(label_image=np.zeros((4, 4), np.int32), validated=np.ones(n, bool),
                         node_label=np.arange(1, n + 1, dtype=np.int32), score=np.ones(n), template=np.zeros((3, 3)))
     return grid, elements
 
