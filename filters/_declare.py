@@ -1,8 +1,32 @@
-"""Filter declarations: typed params, MeshLab categories, ``@filter_def`` and ``REGISTRY``.
+"""Filter declarations: typed params, parameter groups, MeshLab categories, ``@filter_def``, ``REGISTRY``.
 
 One declaration per filter; the Python signature check, CLI options, ``.mlx``
 parsing and validation, the filter list and ``docs/filters.md`` are all derived
 from it (see STYLE.md section 4).
+
+Groups
+------
+Every param names one of :data:`GROUPS` (``group="flattening"``); ``--help``,
+``regrid filters`` and ``docs/filters.md`` list a filter's params by group, in
+the order of :data:`GROUPS`.
+
+Optional ("auto") parameters
+----------------------------
+A param declared with ``auto="what it means"`` is optional: ``None`` asks the
+filter to derive the value (usually from the mesh), and the declared default
+is often ``None``. The three front ends spell it
+
+- Python: ``n_smooth=None`` (or leave the keyword out when the default is None);
+- command line: ``--n-smooth auto`` (or leave the option out);
+- ``.mlx``: ``value`` = the param's ``mlx_auto`` number (``-1`` for ``n_smooth``),
+  written on export and read back as None, since MeshLab's ``RichInt`` /
+  ``RichFloat`` / ``RichAbsPerc`` hold a number and MeshLab must still load the
+  script; ``mlx_auto`` lies outside the param's range, so no explicit value is
+  lost. A hand-written ``value="auto"`` is read as None too.
+
+``mlx_auto`` is the sentinel these params took before they were optional
+(``-1`` or ``0``): old ``.mlx`` scripts keep their meaning, and Python or CLI
+values equal to it still mean auto but warn with DeprecationWarning.
 """
 
 import difflib
@@ -11,12 +35,16 @@ import functools
 import inspect
 import math
 import numbers
+import warnings
 from dataclasses import dataclass, field
 
+from regrid._checks import _fail, _range_text
 from regrid.errors import InvalidParameterError
 
 __all__ = [
     "Category",
+    "GROUPS",
+    "AUTO",
     "Param",
     "Int",
     "Float",
@@ -77,11 +105,19 @@ _MESHLAB_NAMES = {
     Category.RANGE_MAP: "RangeMap",
 }
 
+#: Parameter groups, in the order ``--help`` and the docs list them: name -> what its params set.
+GROUPS = {
+    "scan preparation": "Cleaning and resampling with MeshLab's own filters, before detection.",
+    "flattening": "Geodesic distances and the landmark-MDS flattening (paper section 3.1).",
+    "descriptor": "The detail descriptor and its image (section 3.2).",
+    "grid search": "Accumulation, generators, phase and validation (sections 3.2-3.3).",
+    "element": "The element an application maps onto the grid (section 4).",
+    "application": "How an application changes the mesh (section 4).",
+    "output": "What else is written to the mesh.",
+}
 
-def _fail(name, caller, constraint, value):
-    raise InvalidParameterError(
-        f"The '{name}' parameter of {caller} must be {constraint}. Got {value!r} instead."
-    )
+#: The command-line and ``.mlx`` word for None of an optional param.
+AUTO = "auto"
 
 
 def suggest(name, known, n=3):
@@ -117,27 +153,83 @@ class Absolute:
 
 @dataclass(frozen=True)
 class Param:
-    """Base class of a declared filter parameter (MeshLab's ``RichParameter``)."""
+    """Base class of a declared filter parameter (MeshLab's ``RichParameter``).
+
+    name, default, help : the snake_case name, the declared default and a one-line help.
+    group : one of :data:`GROUPS`.
+    auto : non-empty for an optional param: what None ("auto") means, e.g. "derived from the mesh".
+    mlx_auto : the number ``.mlx`` files hold for None (see the module doc); outside the range.
+    """
 
     name: str
     default: object
     help: str = ""
+    group: str = ""
+    auto: str = ""
+    mlx_auto: object = None
 
     #: MeshLab's type name in ``.mlx`` files.
     mlx_type = "RichString"
     #: Name of the type in the filter list and docs.
     type_name = "str"
 
+    @property
+    def optional(self):
+        """True when None ("auto") is a value of this param."""
+        return bool(self.auto)
+
     def check(self, value, caller):
-        """Return ``value`` converted, or raise InvalidParameterError naming this param."""
+        """Return ``value`` converted (None for auto), or raise InvalidParameterError naming this param."""
+        if value is None:
+            if self.optional:
+                return None
+            self._reject(caller, self._constraint(), value)
+        if self.optional and self._is_legacy_auto(value):
+            warnings.warn(f"{caller}: {self.name}={value!r} for {AUTO} is deprecated; pass None "
+                          f"(command line and .mlx: {AUTO})", DeprecationWarning, stacklevel=2)
+            return None
+        return self._check(value, caller)
+
+    def _check(self, value, caller):
+        """:meth:`check` of a value that is not None."""
         raise NotImplementedError
 
+    def _constraint(self):
+        """What a value must be, for error messages: ``an int in the range [1, 10]``."""
+        return "a str"
+
+    def _reject(self, caller, constraint, value):
+        if self.optional:
+            constraint += f" or None ({AUTO}: {self.auto})"
+        _fail(self.name, caller, constraint, value)
+
+    def _is_legacy_auto(self, value):
+        """Whether ``value`` is the former sentinel ``mlx_auto`` (a number, not a bool)."""
+        return (isinstance(value, numbers.Real) and not isinstance(value, bool)
+                and value == self.mlx_auto)
+
     def parse_text(self, text, caller):
-        """Parse a CLI / ``.mlx`` string value, then :meth:`check` it."""
-        return self.check(text, caller)
+        """Parse a command-line string value (``auto`` is None), then :meth:`check` it."""
+        if self.optional and str(text).strip().lower() == AUTO:
+            return None
+        return self.check(self._parse(str(text).strip(), caller), caller)
+
+    def _parse(self, text, caller):
+        return text
+
+    def from_mlx(self, text, caller, *, mlx_type=None):
+        """The value of a ``.mlx`` ``<Param value=...>`` of type ``mlx_type``: ``mlx_auto`` (or ``auto``) is
+        None, silently (the file's encoding of None, not a deprecated spelling)."""
+        t = str(text).strip()
+        if self.optional and (t.lower() == AUTO or self._is_legacy_auto(_number_or_none(t))):
+            return None
+        return self.parse_text(t, caller)
 
     def to_text(self, value):
-        """The ``.mlx`` ``value`` attribute for a (checked) value."""
+        """The text of a (checked) value on the command line and in the docs (``auto`` for None)."""
+        return AUTO if value is None else self._to_text(value)
+
+    def _to_text(self, value):
         return str(value)
 
     def constraint(self):
@@ -145,22 +237,30 @@ class Param:
         return ""
 
     def mlx_attributes(self, value, *, diagonal=None):
-        """Attributes of the ``<Param>`` element MeshLab writes for ``value``."""
-        return {"name": self.name, "type": self.mlx_type, "value": self.to_text(value),
-                "description": self.name.replace("_", " "), "tooltip": self.help}
+        """Attributes of the ``<Param>`` element MeshLab writes for ``value`` (``mlx_auto`` for None)."""
+        tooltip = self.help + (f" {self._to_text(self.mlx_auto)}: {AUTO}, {self.auto}." if self.optional else "")
+        return {"name": self.name, "type": self.mlx_type,
+                "value": self._to_text(self.mlx_auto if value is None else value),
+                "description": self.name.replace("_", " "), "tooltip": tooltip}
 
     def cli_default_text(self):
         return self.to_text(self.default)
 
 
-def _range_text(kind, lo, hi):
-    if lo is None and hi is None:
-        return kind
-    if hi is None:
-        return f"{kind} >= {lo}"
-    if lo is None:
-        return f"{kind} <= {hi}"
-    return f"{kind} in the range [{lo}, {hi}]"
+def _number_or_none(text):
+    try:
+        return float(text)
+    except ValueError:
+        return None
+
+
+def _bounds_ok(value, lo, hi, lo_exclusive=False):
+    return ((lo is None or (value > lo if lo_exclusive else value >= lo)) and (hi is None or value <= hi))
+
+
+def _bounds_text(lo, hi, lo_exclusive=False):
+    """``[1, 10]``, ``>= 0``, ``> 0``: the range alone, '' when unbounded."""
+    return _range_text("", lo, hi, lo_exclusive).strip()
 
 
 @dataclass(frozen=True)
@@ -172,58 +272,55 @@ class Int(Param):
     mlx_type = "RichInt"
     type_name = "int"
 
-    def check(self, value, caller):
-        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-            _fail(self.name, caller, _range_text("an int", self.min, self.max), value)
-        value = int(value)
-        if (self.min is not None and value < self.min) or (self.max is not None and value > self.max):
-            _fail(self.name, caller, _range_text("an int", self.min, self.max), value)
-        return value
+    def _constraint(self):
+        return _range_text("an int", self.min, self.max)
 
-    def parse_text(self, text, caller):
+    def _check(self, value, caller):
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral) \
+                or not _bounds_ok(int(value), self.min, self.max):
+            self._reject(caller, self._constraint(), value)
+        return int(value)
+
+    def _parse(self, text, caller):
         try:
-            value = int(str(text).strip())
+            return int(text)
         except ValueError:
-            _fail(self.name, caller, _range_text("an int", self.min, self.max), text)
-        return self.check(value, caller)
+            self._reject(caller, self._constraint(), text)
 
     def constraint(self):
-        return _range_text("", self.min, self.max).strip()
+        return _bounds_text(self.min, self.max)
 
 
 @dataclass(frozen=True)
 class Float(Param):
-    """A finite float parameter (``RichFloat``), optionally bounded."""
+    """A finite float parameter (``RichFloat``), optionally bounded (``min_exclusive``: ``value > min``)."""
 
     min: float | None = None
     max: float | None = None
+    min_exclusive: bool = False
     mlx_type = "RichFloat"
     type_name = "float"
 
     def _constraint(self):
-        return _range_text("a finite float", self.min, self.max)
+        return _range_text("a finite float", self.min, self.max, self.min_exclusive)
 
-    def check(self, value, caller):
-        if isinstance(value, bool) or not isinstance(value, numbers.Real):
-            _fail(self.name, caller, self._constraint(), value)
-        value = float(value)
-        if (not math.isfinite(value) or (self.min is not None and value < self.min)
-                or (self.max is not None and value > self.max)):
-            _fail(self.name, caller, self._constraint(), value)
-        return value
+    def _check(self, value, caller):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) \
+                or not _bounds_ok(float(value), self.min, self.max, self.min_exclusive):
+            self._reject(caller, self._constraint(), value)
+        return float(value)
 
-    def parse_text(self, text, caller):
+    def _parse(self, text, caller):
         try:
-            value = float(str(text).strip())
+            return float(text)
         except ValueError:
-            _fail(self.name, caller, self._constraint(), text)
-        return self.check(value, caller)
+            self._reject(caller, self._constraint(), text)
 
-    def to_text(self, value):
+    def _to_text(self, value):
         return repr(float(value))
 
     def constraint(self):
-        return _range_text("", self.min, self.max).strip()
+        return _bounds_text(self.min, self.max, self.min_exclusive)
 
 
 @dataclass(frozen=True)
@@ -233,20 +330,23 @@ class Bool(Param):
     mlx_type = "RichBool"
     type_name = "bool"
 
-    def check(self, value, caller):
+    def _constraint(self):
+        return "a bool"
+
+    def _check(self, value, caller):
         if type(value).__name__ not in ("bool", "bool_"):
-            _fail(self.name, caller, "a bool", value)
+            self._reject(caller, self._constraint(), value)
         return bool(value)
 
-    def parse_text(self, text, caller):
-        t = str(text).strip().lower()
+    def _parse(self, text, caller):
+        t = text.lower()
         if t in ("true", "1", "yes", "on"):
             return True
         if t in ("false", "0", "no", "off"):
             return False
-        _fail(self.name, caller, "a bool (true or false)", text)
+        self._reject(caller, "a bool (true or false)", text)
 
-    def to_text(self, value):
+    def _to_text(self, value):
         return "true" if value else "false"
 
 
@@ -257,9 +357,9 @@ class String(Param):
     mlx_type = "RichString"
     type_name = "str"
 
-    def check(self, value, caller):
+    def _check(self, value, caller):
         if not isinstance(value, str):
-            _fail(self.name, caller, "a str", value)
+            self._reject(caller, self._constraint(), value)
         return value
 
 
@@ -271,23 +371,24 @@ class Enum(Param):
     mlx_type = "RichEnum"
     type_name = "enum"
 
-    def check(self, value, caller):
+    def _constraint(self):
+        return "one of " + ", ".join(repr(c) for c in self.choices)
+
+    def _check(self, value, caller):
         if not isinstance(value, str) or value not in self.choices:
-            _fail(self.name, caller, "one of " + ", ".join(repr(c) for c in self.choices), value)
+            self._reject(caller, self._constraint(), value)
         return value
 
-    def parse_text(self, text, caller):
-        t = str(text).strip()
-        if t in self.choices:
-            return t
-        if t.lstrip("-").isdigit():                # MeshLab writes the index
-            i = int(t)
+    def _parse(self, text, caller):
+        if text in self.choices:
+            return text
+        if text.lstrip("-").isdigit():                # MeshLab writes the index
+            i = int(text)
             if 0 <= i < len(self.choices):
                 return self.choices[i]
-        _fail(self.name, caller, "one of " + ", ".join(repr(c) for c in self.choices)
-              + f" (or an index 0..{len(self.choices) - 1})", text)
+        self._reject(caller, self._constraint() + f" (or an index 0..{len(self.choices) - 1})", text)
 
-    def to_text(self, value):
+    def _to_text(self, value):
         return str(self.choices.index(value))
 
     def constraint(self):
@@ -301,7 +402,7 @@ class Enum(Param):
         return attrs
 
     def cli_default_text(self):
-        return self.default
+        return AUTO if self.default is None else self.default
 
 
 @dataclass(frozen=True)
@@ -310,52 +411,71 @@ class Percentage(Param):
 
     The Python API and CLI take a percentage (or :class:`Absolute` /
     ``pymeshlab.PureValue`` in mesh units); ``.mlx`` files hold the absolute
-    value as MeshLab writes it. The filter implementation always receives
-    mesh units (resolved by :meth:`resolve`).
+    value as MeshLab writes it (or, type ``RichPercentage``, a percentage).
+    The filter implementation always receives mesh units (resolved by
+    :meth:`resolve`; None stays None).
     """
 
     min: float | None = 0.0
     max: float | None = 100.0
+    min_exclusive: bool = False
     mlx_type = "RichAbsPerc"
     type_name = "percentage"
 
     def _constraint(self):
-        return _range_text("a finite float (% of the bounding-box diagonal)", self.min, self.max) \
-            + " or Absolute(mesh units)"
+        return _range_text("a finite float (% of the bounding-box diagonal)", self.min, self.max,
+                           self.min_exclusive) + " or Absolute(mesh units)"
 
-    def check(self, value, caller):
+    def _is_legacy_auto(self, value):
+        if isinstance(value, Absolute) or type(value).__name__ in ("PureValue", "PercentageValue"):
+            value = value.value if isinstance(value, Absolute) else value.value()
+        return super()._is_legacy_auto(value)
+
+    def _check(self, value, caller):
         if isinstance(value, Absolute) or type(value).__name__ == "PureValue":
             raw = value.value if isinstance(value, Absolute) else value.value()
-            if isinstance(raw, bool) or not isinstance(raw, numbers.Real) or not math.isfinite(raw) or raw < 0:
-                _fail(self.name, caller, "a non-negative finite length in mesh units", raw)
+            if isinstance(raw, bool) or not isinstance(raw, numbers.Real) or not math.isfinite(raw) \
+                    or not _bounds_ok(raw, 0.0, None, self.min_exclusive):
+                self._reject(caller, f"a {'positive' if self.min_exclusive else 'non-negative'} finite length "
+                                     "in mesh units", raw)
             return Absolute(float(raw))
         if type(value).__name__ == "PercentageValue":
             value = value.value()
-        if isinstance(value, bool) or not isinstance(value, numbers.Real):
-            _fail(self.name, caller, self._constraint(), value)
-        value = float(value)
-        if (not math.isfinite(value) or (self.min is not None and value < self.min)
-                or (self.max is not None and value > self.max)):
-            _fail(self.name, caller, self._constraint(), value)
-        return value
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) \
+                or not _bounds_ok(float(value), self.min, self.max, self.min_exclusive):
+            self._reject(caller, self._constraint(), value)
+        return float(value)
 
-    def parse_text(self, text, caller):
+    def _parse(self, text, caller):
         """CLI text: ``1.5`` (percent), ``1.5%`` (percent) or ``0.02abs`` (mesh units)."""
-        t = str(text).strip()
         try:
-            if t.endswith("abs"):
-                return self.check(Absolute(float(t[:-3])), caller)
-            return self.check(float(t.rstrip("%")), caller)
+            if text.endswith("abs"):
+                return Absolute(float(text[:-3]))
+            return float(text.rstrip("%"))
         except ValueError:
-            _fail(self.name, caller, self._constraint(), text)
+            self._reject(caller, self._constraint(), text)
+
+    def from_mlx(self, text, caller, *, mlx_type=None):
+        """``RichAbsPerc`` (the default type) holds mesh units, ``RichPercentage`` % of the diagonal."""
+        relative = mlx_type == "RichPercentage"
+        t = str(text).strip()
+        if self.optional and t.lower() == AUTO:
+            return None
+        x = _number_or_none(t)
+        if x is None:
+            what = "a percentage of the bounding-box diagonal" if relative else "a length in mesh units"
+            self._reject(caller, what, t)
+        if self.optional and self._is_legacy_auto(x):
+            return None
+        return self.check(x if relative else Absolute(x), caller)
 
     def resolve(self, value, diagonal):
-        """Mesh units for a checked value (percent of ``diagonal`` or Absolute)."""
-        if isinstance(value, Absolute):
-            return value.value
+        """Mesh units for a checked value (percent of ``diagonal`` or Absolute; None stays None)."""
+        if value is None or isinstance(value, Absolute):
+            return value if value is None else value.value
         return value / 100.0 * float(diagonal)
 
-    def to_text(self, value):
+    def _to_text(self, value):
         if isinstance(value, Absolute):
             return repr(value.value)
         return repr(float(value))
@@ -363,15 +483,15 @@ class Percentage(Param):
     def mlx_attributes(self, value, *, diagonal=None):
         if diagonal is None:
             raise ValueError("a Percentage needs the mesh diagonal to be written as RichAbsPerc")
-        absolute = self.resolve(value, diagonal)
         attrs = super().mlx_attributes(value, diagonal=diagonal)
+        absolute = self.mlx_auto if value is None else self.resolve(value, diagonal)
         attrs["value"] = f"{absolute:.9g}"
         attrs["min"] = f"{(self.min or 0.0) / 100.0 * diagonal:.9g}"
         attrs["max"] = f"{(self.max if self.max is not None else 100.0) / 100.0 * diagonal:.9g}"
         return attrs
 
     def constraint(self):
-        return _range_text("", self.min, self.max).strip() + " % of bbox diagonal"
+        return _bounds_text(self.min, self.max, self.min_exclusive) + " % of bbox diagonal"
 
 
 #: Every declared filter by name, in declaration order.
@@ -414,6 +534,11 @@ class FilterDef:
             values[p.name] = p.check(kwargs[p.name], caller) if p.name in kwargs else p.check(p.default, caller)
         return values
 
+    def params_by_group(self):
+        """``[(group, [params])]`` in the order of :data:`GROUPS` (declaration order within a group)."""
+        return [(g, [p for p in self.params if p.group == g]) for g in GROUPS
+                if any(p.group == g for p in self.params)]
+
     def resolve(self, values, diagonal):
         """Percentages -> mesh units (the values the implementation receives)."""
         out = dict(values)
@@ -429,6 +554,19 @@ def _declared_signature(params):
         sig.append(inspect.Parameter(p.name, inspect.Parameter.KEYWORD_ONLY, default=p.default))
     sig.append(inspect.Parameter("progress", inspect.Parameter.KEYWORD_ONLY, default=None))
     return inspect.Signature(sig)
+
+
+def _check_mlx_auto(name, p):
+    """An optional param's ``mlx_auto`` must be a number outside its range (else a value would read as auto)."""
+    if not isinstance(p.mlx_auto, numbers.Real) or isinstance(p.mlx_auto, bool):
+        raise TypeError(f"filter {name}: optional parameter {p.name!r} needs a number mlx_auto "
+                        "(its value in .mlx files for None)")
+    try:
+        p._check(p.mlx_auto, "")
+    except InvalidParameterError:
+        return
+    raise TypeError(f"filter {name}: mlx_auto {p.mlx_auto!r} of {p.name!r} is a valid value; it must lie "
+                    "outside the range")
 
 
 def filter_def(*, name, label, category, description, params, returns="", details=False):
@@ -455,6 +593,11 @@ def filter_def(*, name, label, category, description, params, returns="", detail
             raise TypeError(f"filter {name}: parameter name {p.name!r} must be snake_case")
         if not p.help:
             raise TypeError(f"filter {name}: parameter {p.name!r} needs a one-line help")
+        if p.group not in GROUPS:
+            raise TypeError(f"filter {name}: parameter {p.name!r} has group {p.group!r}; "
+                            f"groups: {', '.join(GROUPS)}")
+        if p.optional:
+            _check_mlx_auto(name, p)
         p.check(p.default, f"{name} (declared default)")
 
     def decorate(func):
@@ -492,8 +635,9 @@ def _docstring(fdef):
     lines = [fdef.label + ".", "", fdef.description, "", "Parameters", "----------",
              "ms : pymeshlab.MeshSet", "    The current mesh is read (and written where described)."]
     for p in fdef.params:
-        lines.append(f"{p.name} : {p.type_name}, default={p.default!r}")
-        lines.append(f"    {p.help}" + (f" Range: {p.constraint()}." if p.constraint() else ""))
+        lines.append(f"{p.name} : {p.type_name}{' or None' if p.optional else ''}, default={p.default!r}")
+        lines.append(f"    {p.help}" + (f" Range: {p.constraint()}." if p.constraint() else "")
+                     + (f" None (``{AUTO}``): {p.auto}." if p.optional else "") + f" Group: {p.group}.")
     lines += ["progress : callable, default=None", "    ``progress(fraction, message)``."]
     if fdef.returns:
         lines += ["", "Returns", "-------", "dict", "    " + fdef.returns]

@@ -12,11 +12,11 @@ An *element* parameter is one of
   grid is detected and its consensus element used;
 - a height image: ``.npy`` (heights in mesh units) or ``.png`` / ``.tif`` /
   ``.tiff`` (grey levels scaled to ``element_height``), read with numpy or
-  scikit-image, of physical width ``element_size`` mesh units (0: one cell)
+  scikit-image, of physical width ``element_size`` mesh units (auto: one cell)
   and the height its aspect ratio gives, centred on the node, columns along
   the first generator;
 - ``stamp:bump``, ``stamp:dimple``, ``stamp:cross`` or ``stamp:ring``, of peak
-  height ``element_height`` (0: the input's own element height).
+  height ``element_height`` (auto: the input's own element height).
 
 A filter that finds no grid raises :class:`regrid.errors.NoGridError`, an
 element that is not there :class:`.errors.InputFileError`; nothing in the
@@ -52,16 +52,16 @@ IMAGE_EXTENSIONS = (".npy", ".png", ".tif", ".tiff")
 # ---------------------------------------------------------------- shared params
 # the applications work on one grid: the first (strongest) one
 _DETECT = [p for p in regularity.DETECT_PARAMS if p.name != "max_grids"]
-_ELEMENT = String("element", "stamp:bump",
+_ELEMENT = String("element", "stamp:bump", group="element",
                   help="Element: a mesh file (its consensus element), a height image (.npy, .png, .tif) "
                        "or stamp:bump|dimple|cross|ring.")
-_ELEMENT_SIZE = Float("element_size", 0.0, min=0.0,
-                      help="Physical width of a height image in mesh units; 0 is one lattice cell.")
-_ELEMENT_HEIGHT = Float("element_height", 0.0, min=0.0,
-                        help="Peak height of a stamp, or mesh units of a PNG/TIFF grey level 1; "
-                             "0 is the input's own element height.")
-_BAND = Float("band", 0.0, min=0.0,
-              help="Half-width of the fixed strip around the grid lines, mesh units; 0 is one edge length.")
+_ELEMENT_SIZE = Float("element_size", None, min=0.0, min_exclusive=True, group="element", mlx_auto=0.0,
+                      auto="one lattice cell", help="Physical width of a height image in mesh units.")
+_ELEMENT_HEIGHT = Float("element_height", None, min=0.0, min_exclusive=True, group="element", mlx_auto=0.0,
+                        auto="the input's own element height",
+                        help="Peak height of a stamp, or mesh units of a PNG/TIFF grey level 1.")
+_BAND = Float("band", None, min=0.0, min_exclusive=True, group="application", mlx_auto=0.0,
+              auto="one edge length", help="Half-width of the fixed strip around the grid lines, mesh units.")
 
 def _state(name, result, before, after, element, extra=None):
     """The details an application filter returns beside its dict (for figures and the command line;
@@ -81,10 +81,6 @@ def _detect_current(ms, detect, caller, progress=None):
 
 def _detect_values(kw):
     return {**{p.name: kw[p.name] for p in _DETECT}, "max_grids": 1}
-
-
-def _band(band):
-    return None if band <= 0 else band
 
 
 def _replace_mesh(ms, V, F, attributes=None, labels=None):
@@ -162,14 +158,14 @@ def _read_height_image(path, element_height, own_height):
             img = img[..., :3].mean(axis=2) if img.shape[2] >= 3 else img[..., 0]
         top = img.max()
         img = img / top if top > 0 else img
-        scale = element_height if element_height > 0 else own_height()
+        scale = own_height() if element_height is None else element_height
     if img.ndim != 2 or min(img.shape) < 2 or not np.all(np.isfinite(img)):
         raise InputFileError(f"{name}: a height image must be a finite 2-D array of at least 2 x 2 pixels; "
                              f"got shape {img.shape}.")
     return img * scale
 
 
-def load_element(spec, generators, *, element_size=0.0, element_height=0.0, own_height=None, detect=None,
+def load_element(spec, generators, *, element_size=None, element_height=None, own_height=None, detect=None,
                  caller="load_element"):
     """The :class:`regrid.applications.Element` an *element* parameter names (see the module doc).
 
@@ -179,11 +175,11 @@ def load_element(spec, generators, *, element_size=0.0, element_height=0.0, own_
         Mesh file, height image or ``stamp:<kind>``.
     generators : (2, 2) float array
         Lattice of the mesh the element is for.
-    element_size : float, default=0.0
-        Physical width of a height image (mesh units); 0 is one cell (the
+    element_size : float, default=None
+        Physical width of a height image (mesh units); None is one cell (the
         longest generator).
-    element_height : float, default=0.0
-        Stamp height, or PNG/TIFF scale; 0 asks ``own_height()``.
+    element_height : float, default=None
+        Stamp height, or PNG/TIFF scale; None asks ``own_height()``.
     own_height : callable, default=None
         ``own_height() -> float``, the input's element height (only called
         when needed).
@@ -193,12 +189,12 @@ def load_element(spec, generators, *, element_size=0.0, element_height=0.0, own_
     spec = check_element_spec(spec, caller)
     G = np.asarray(generators, dtype=np.float64)
     if spec.startswith("stamp:"):
-        height = element_height if element_height > 0 else own_height()
+        height = own_height() if element_height is None else element_height
         return apps.stamp_element(spec[len("stamp:"):], G, height=height)
     ext = os.path.splitext(spec)[1].lower()
     if ext in IMAGE_EXTENSIONS:
         img = _read_height_image(spec, element_height, own_height)
-        width = element_size if element_size > 0 else float(np.linalg.norm(G, axis=1).max())
+        width = float(np.linalg.norm(G, axis=1).max()) if element_size is None else element_size
         return apps.image_element(img, (width, width * img.shape[0] / img.shape[1]), G)
     from . import io
 
@@ -300,7 +296,7 @@ def meshing_regularize_elements(ms, *, n_landmarks, seed, geodesic_backend, n_sm
     caller = "meshing_regularize_elements"
     kw = dict(locals())
     result, V, F = _detect_current(ms, _detect_values(kw), caller, progress)
-    out = apps.regularize_detail(V, F, result, band=_band(band))
+    out = apps.regularize_detail(V, F, result, band=band)
     _replace_mesh(ms, out.V, F, _labelled_attributes(result), labels=result.labels)
     state = _state(caller, result, (V, F), (out.V, F), out.element)
     return {"changed_vertices": int(out.changed_per_vertex.sum()), "element_height": out.element.amplitude,
@@ -325,7 +321,7 @@ def meshing_substitute_elements(ms, *, n_landmarks, seed, geodesic_backend, n_sm
                                 min_elements, element, element_size, element_height, band, progress=None):
     caller = "meshing_substitute_elements"
     result, V, F, el = _detect_with_element(ms, dict(locals()), caller, progress)
-    out = apps.substitute_detail(V, F, result, el, band=_band(band))
+    out = apps.substitute_detail(V, F, result, el, band=band)
     _replace_mesh(ms, out.V, F, _labelled_attributes(result), labels=result.labels)
     state = _state(caller, result, (V, F), (out.V, F), el)
     return {"changed_vertices": int(out.changed_per_vertex.sum()), "element_height": el.amplitude,
@@ -343,11 +339,12 @@ def meshing_substitute_elements(ms, *, n_landmarks, seed, geodesic_backend, n_sm
         "blends the seams. Replaces the current mesh (more vertices); 'filled' holds 1 on filled vertices."
     ),
     params=_DETECT + [
-        Int("max_hole_size", 0, min=0, max=10_000_000,
-            help="Largest hole to close, in boundary edges; 0 closes all but the outer border."),
-        Bool("refine_fill", True, help="Refine MeshLab's fill to the mesh's edge length before detection."),
-        Percentage("feather", 0.0, min=0.0, max=100.0,
-                   help="Width of the seam blend, % of the bounding-box diagonal; 0 is two edge lengths."),
+        Int("max_hole_size", None, min=1, max=10_000_000, group="application", mlx_auto=0,
+            auto="every hole but the outer border", help="Largest hole to close, in boundary edges."),
+        Bool("refine_fill", True, group="application",
+             help="Refine MeshLab's fill to the mesh's edge length before detection."),
+        Percentage("feather", None, min=0.0, max=100.0, min_exclusive=True, group="application", mlx_auto=0.0,
+                   auto="two edge lengths", help="Width of the seam blend, % of the bounding-box diagonal."),
     ],
     returns="``filled_vertices``, ``added_vertices``, ``holes_closed`` and the grid summary.",
     details=True,
@@ -361,14 +358,14 @@ def meshing_complete_scan(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, 
     from regrid.mesh import mean_edge_length
 
     h = mean_edge_length(V, F)
-    V2, F2, filled, _ = close_holes(V, F, max_hole_edges=max_hole_size or None,
+    V2, F2, filled, _ = close_holes(V, F, max_hole_edges=max_hole_size,
                                     edge_length=h if refine_fill else None)
     import pymeshlab
 
     work = pymeshlab.MeshSet()
     meshset.add_mesh(work, V2, F2, name=ms.current_mesh().label())
     result, _, _ = _detect_current(work, _detect_values(kw), caller, progress)
-    healed = apps.complete_scan(V2, F2, filled, result, feather=None if feather <= 0 else feather)
+    healed = apps.complete_scan(V2, F2, filled, result, feather=feather)
     _replace_mesh(ms, healed.V, healed.F, {"filled": healed.filled_per_vertex.astype(np.float64),
                                            "u": healed.uv[:, 0], "v": healed.uv[:, 1]})
     state = _state(caller, result, (V, F), (healed.V, healed.F), healed.decomposition.element,
@@ -389,8 +386,8 @@ def meshing_complete_scan(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, 
         "to the coarse detail by local registration. Replaces the current mesh (4^k times the faces)."
     ),
     params=_DETECT + [_ELEMENT, _ELEMENT_SIZE, _ELEMENT_HEIGHT,
-                      Int("n_subdivisions", -1, min=-1, max=4,
-                          help="1-to-4 subdivisions; -1 follows the element's sample spacing (at most 3).")],
+                      Int("n_subdivisions", None, min=0, max=4, group="application", mlx_auto=-1,
+                          auto="follows the element's sample spacing (at most 3)", help="1-to-4 subdivisions.")],
     returns="``vertices``, ``n_subdivisions``, ``element_height`` and the grid summary.",
     details=True,
 )
@@ -398,7 +395,7 @@ def meshing_super_resolution(ms, *, n_landmarks, seed, geodesic_backend, n_smoot
                              min_elements, element, element_size, element_height, n_subdivisions, progress=None):
     caller = "meshing_super_resolution"
     result, V, F, el = _detect_with_element(ms, dict(locals()), caller, progress)
-    out = apps.super_resolve(V, F, result, el, n_subdivisions=None if n_subdivisions < 0 else n_subdivisions)
+    out = apps.super_resolve(V, F, result, el, n_subdivisions=n_subdivisions)
     _replace_mesh(ms, out.V, out.F, {"u": out.uv[:, 0], "v": out.uv[:, 1]})
     state = _state(caller, result, (V, F), (out.V, out.F), el)
     return {"vertices": int(len(out.V)), "n_subdivisions": int(out.n_subdivisions),
@@ -415,8 +412,8 @@ def meshing_super_resolution(ms, *, n_landmarks, seed, geodesic_backend, n_smoot
         "change of basis, phase and symmetry, and maps every source vertex through its lattice coordinates. "
         "Writes the custom attribute 'corr' (target vertex index, -1 where invalid) to the source."
     ),
-    params=_DETECT + [Int("target_layer", -1, min=-1,
-                          help="Mesh id of the target layer; -1 is the other layer of a two-layer MeshSet.")],
+    params=_DETECT + [Int("target_layer", None, min=0, group="application", mlx_auto=-1,
+                          auto="the other layer of a two-layer MeshSet", help="Mesh id of the target layer.")],
     returns="``valid_vertices``, ``match`` (matrix, offset, scale, ambiguity), ``nodes`` (matched pairs).",
     details=True,
 )
@@ -427,10 +424,11 @@ def compute_structural_correspondence(ms, *, n_landmarks, seed, geodesic_backend
     detect = _detect_values(kw)
     source_id = ms.current_mesh_id()
     ids = meshset.mesh_ids(ms)
-    if target_layer < 0:
+    if target_layer is None:
         others = [i for i in ids if i != source_id]
         if len(others) != 1:
-            raise FilterError(f"{caller}: target_layer -1 needs exactly two layers; the MeshSet has {len(ids)}.")
+            raise FilterError(f"{caller}: target_layer auto (the other layer) needs exactly two layers; "
+                              f"the MeshSet has {len(ids)}.")
         target_layer = others[0]
     if target_layer not in ids or target_layer == source_id:
         raise FilterError(f"{caller}: target layer {target_layer} is not another layer of the MeshSet "

@@ -17,7 +17,7 @@ import numpy as np
 from regrid.errors import InvalidMeshError, InvalidParameterError
 
 from . import applications, commands, io
-from ._declare import REGISTRY, Bool, Enum, Percentage
+from ._declare import AUTO, GROUPS, REGISTRY, Bool, Enum, Percentage
 from .commands import DETECT, FIGURE_EXTENSIONS, PREPARE, REPORT_VERSION
 from .errors import InputFileError, MissingDependencyError, ScriptError
 from .progress import ProgressBar
@@ -33,22 +33,29 @@ def _flag(name):
     return "--" + name.replace("_", "-")
 
 
-def _add_filter_options(parser, fdef, *, skip=(), group_title=None):
-    """One CLI option per declared param; values are parsed by the declaration (one error format)."""
-    group = parser.add_argument_group(group_title or f"{fdef.name} parameters")
-    for p in fdef.params:
-        if p.name in skip:
+def _add_filter_options(parser, fdef, *, skip=(), prefix=""):
+    """One CLI option per declared param, in one argparse group per parameter group; values are parsed
+    by the declaration (one error format). An optional param takes ``auto`` (or is left out)."""
+    for group, params in fdef.params_by_group():
+        params = [p for p in params if p.name not in skip]
+        if not params:
             continue
-        extra = f" [{p.constraint()}]" if p.constraint() else ""
-        extra = extra.replace("%", "%%")                    # argparse %-formats help strings
-        if isinstance(p, Bool):
-            group.add_argument(_flag(p.name), dest=p.name, action=argparse.BooleanOptionalAction, default=None,
-                               help=f"{p.help} (default: {p.to_text(p.default)})".replace("%", "%%"))
-        else:
-            meta = {Enum: "{" + ",".join(getattr(p, "choices", ())) + "}", Percentage: "PERCENT"}.get(type(p))
-            group.add_argument(_flag(p.name), dest=p.name, default=None, metavar=meta or p.type_name.upper(),
-                               help=f"{p.help} (default: {p.cli_default_text()})".replace("%", "%%") + extra)
-    return group
+        arg_group = parser.add_argument_group(f"{prefix}{group} parameters", GROUPS[group])
+        for p in params:
+            text = p.help + (f" {AUTO}: {p.auto}." if p.optional else "")
+            extra = f" [{p.constraint()}]" if p.constraint() else ""
+            if isinstance(p, Bool):
+                arg_group.add_argument(_flag(p.name), dest=p.name, action=argparse.BooleanOptionalAction,
+                                       default=None, help=_escape(f"{text} (default: {p.to_text(p.default)})"))
+            else:
+                meta = {Enum: "{" + ",".join(getattr(p, "choices", ())) + "}", Percentage: "PERCENT"}.get(type(p))
+                meta = (meta or p.type_name.upper()) + (f"|{AUTO}" if p.optional else "")
+                arg_group.add_argument(_flag(p.name), dest=p.name, default=None, metavar=meta,
+                                       help=_escape(f"{text} (default: {p.cli_default_text()}){extra}"))
+
+
+def _escape(text):
+    return text.replace("%", "%%")                    # argparse %-formats help strings
 
 
 def _filter_values(args, fdef, *, skip=()):
@@ -357,7 +364,7 @@ def build_parser():
     d.add_argument("--prepare", action=argparse.BooleanOptionalAction, default=False,
                    help="Clean and resample the scan first (Regularity: Prepare Scan); default off.")
     _add_filter_options(d, REGISTRY[DETECT])
-    _add_filter_options(d, REGISTRY[PREPARE], group_title="--prepare parameters")
+    _add_filter_options(d, REGISTRY[PREPARE], prefix="--prepare: ")
     _common(d)
     d.set_defaults(func=cmd_detect)
 
@@ -430,7 +437,7 @@ def build_parser():
     b.add_argument("--prepare", action=argparse.BooleanOptionalAction, default=False,
                    help="Clean and resample each scan first.")
     _add_filter_options(b, REGISTRY[DETECT])
-    _add_filter_options(b, REGISTRY[PREPARE], group_title="--prepare parameters")
+    _add_filter_options(b, REGISTRY[PREPARE], prefix="--prepare: ")
     _common(b)
     b.set_defaults(func=cmd_batch)
 
@@ -448,7 +455,7 @@ def build_parser():
     e.add_argument("--prepare", action=argparse.BooleanOptionalAction, default=False,
                    help="Start with Regularity: Prepare Scan.")
     _add_filter_options(e, REGISTRY[DETECT])
-    _add_filter_options(e, REGISTRY[PREPARE], group_title="--prepare parameters")
+    _add_filter_options(e, REGISTRY[PREPARE], prefix="--prepare: ")
     _common(e)
     e.set_defaults(func=cmd_export_mlx)
 

@@ -1,6 +1,6 @@
 """The filter reference (``docs/filters.md``, ``regrid filters``), generated from REGISTRY."""
 
-from ._declare import REGISTRY
+from ._declare import AUTO, GROUPS, REGISTRY
 
 __all__ = ["markdown", "text_list"]
 
@@ -9,14 +9,24 @@ def _flag(name):
     return "--" + name.replace("_", "-")
 
 
+def _range_and_auto(p):
+    """``in the range [1, 10]; auto: derived from the mesh`` (either part may be missing)."""
+    parts = [p.constraint()] if p.constraint() else []
+    if p.optional:
+        parts.append(f"{AUTO}: {p.auto}")
+    return "; ".join(parts)
+
+
 def text_list():
-    """Plain-text list of every filter with its parameters (``regrid filters``)."""
+    """Plain-text list of every filter with its parameters by group (``regrid filters``)."""
     out = []
     for f in REGISTRY.values():
         out.append(f'{f.name}  ("{f.label}")  [{", ".join(f.category.meshlab_names)}]')
-        for p in f.params:
-            rng = f" {p.constraint()}" if p.constraint() else ""
-            out.append(f"    {p.name} : {p.type_name} = {p.cli_default_text()}{rng}  -- {p.help}")
+        for group, params in f.params_by_group():
+            out.append(f"  {group}:")
+            for p in params:
+                rng = f" {_range_and_auto(p)}" if _range_and_auto(p) else ""
+                out.append(f"    {p.name} : {p.type_name} = {p.cli_default_text()}{rng}  -- {p.help}")
         out.append("")
     return "\n".join(out)
 
@@ -36,16 +46,30 @@ def markdown():
         "(`Absolute(x)` or `pymeshlab.PureValue(x)`, or `--name 0.5abs`, for mesh units) and absolute",
         "values in `.mlx` files (`RichAbsPerc`, as MeshLab writes them).",
         "",
+        f"**Optional parameters** (default `{AUTO}` below, or an *{AUTO}* entry in the range column) take",
+        f"`None` in Python, `{AUTO}` on the command line (`--n-smooth {AUTO}`, or leave the option out), and in",
+        "`.mlx` files the number in the `.mlx auto` column (MeshLab's numeric types cannot hold None, so",
+        "exported scripts stay loadable by MeshLab; that number lies outside the range, and",
+        f"`value=\"{AUTO}\"` is read as well). The number is the sentinel these parameters took before they",
+        "were optional, so older scripts keep their meaning; in Python and on the command line it still works",
+        "but warns with DeprecationWarning.",
+        "",
+        "**Parameter groups** (each filter lists its parameters by group, as `--help` does):",
+        "",
     ]
+    out += [f"- *{g}*: {text}" for g, text in GROUPS.items()]
+    out.append("")
     for f in REGISTRY.values():
         out += [f"## `{f.name}`", "", f"**{f.label}** — categories: {', '.join(f.category.meshlab_names)}", "",
                 f.description, ""]
         if f.returns:
             out += [f"Returns: {f.returns}", ""]
-        out += ["| parameter | CLI | type (.mlx) | default | range | description |",
-                "|---|---|---|---|---|---|"]
-        for p in f.params:
-            out.append(f"| `{p.name}` | `{_flag(p.name)}` | {p.type_name} (`{p.mlx_type}`) | "
-                       f"`{p.cli_default_text()}` | {p.constraint() or '—'} | {p.help} |")
+        out += ["| group | parameter | CLI | type (.mlx) | default | range | .mlx auto | description |",
+                "|---|---|---|---|---|---|---|---|"]
+        for group, params in f.params_by_group():
+            for p in params:
+                auto = f"`{p.mlx_attributes(None, diagonal=1.0)['value']}`" if p.optional else "—"
+                out.append(f"| {group} | `{p.name}` | `{_flag(p.name)}` | {p.type_name} (`{p.mlx_type}`) | "
+                           f"`{p.cli_default_text()}` | {_range_and_auto(p) or '—'} | {auto} | {p.help} |")
         out.append("")
     return "\n".join(out)

@@ -33,7 +33,7 @@ from regrid.errors import InvalidParameterError
 from regrid.result import jsonable
 
 from . import meshset
-from ._declare import REGISTRY, Absolute, Percentage, current_label, unknown_name_message
+from ._declare import REGISTRY, Percentage, current_label, unknown_name_message
 from .errors import FilterError, ScriptError
 
 __all__ = ["Step", "parse_script", "run_script", "write_script", "script_text", "meshlab_names"]
@@ -171,20 +171,7 @@ def _regrid_params(fdef, f, where, path, i, name):
         if "value" not in attrs:
             raise ScriptError(f"{pw}: parameter {pname!r} has no 'value' attribute.")
         try:
-            if relative:                                        # resolved when the filter runs
-                try:
-                    values[pname] = p.check(float(attrs["value"]), fdef.label)
-                except ValueError:
-                    raise InvalidParameterError(f"The '{pname}' parameter of {fdef.label} must be a percentage "
-                                                f"of the bounding-box diagonal. Got {attrs['value']!r} instead.") from None
-            elif isinstance(p, Percentage):                     # RichAbsPerc holds mesh units
-                try:
-                    values[pname] = p.check(Absolute(float(attrs["value"])), fdef.label)
-                except ValueError:
-                    raise InvalidParameterError(f"The '{pname}' parameter of {fdef.label} must be a length "
-                                                f"in mesh units. Got {attrs['value']!r} instead.") from None
-            else:
-                values[pname] = p.parse_text(attrs["value"], fdef.label)
+            values[pname] = p.from_mlx(attrs["value"], fdef.label, mlx_type=ptype)
         except InvalidParameterError as exc:
             raise ScriptError(f"{pw}: {exc}") from None
     try:

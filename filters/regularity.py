@@ -31,24 +31,28 @@ __all__ = [
 ]
 
 # ---------------------------------------------------------------- shared params
-_N_LANDMARKS = Int("n_landmarks", 500, min=regrid.MIN_LANDMARKS, max=20000,
+_N_LANDMARKS = Int("n_landmarks", 500, min=regrid.MIN_LANDMARKS, max=20000, group="flattening",
                    help="Farthest-point landmarks of the landmark-MDS flattening.")
-_SEED = Int("seed", 0, min=0, help="Seed of the first landmark; results are deterministic for a seed.")
-_BACKEND = Enum("geodesic_backend", "fmm", choices=("fmm", "pymeshlab"),
+_SEED = Int("seed", 0, min=0, group="flattening",
+            help="Seed of the first landmark; results are deterministic for a seed.")
+_BACKEND = Enum("geodesic_backend", "fmm", choices=("fmm", "pymeshlab"), group="flattening",
                 help="Geodesic distances: regrid's fast marching, or pymeshlab's geodesic filter.")
-_N_SMOOTH = Int("n_smooth", -1, min=-1, max=10000,
-                help="Umbrella smoothing steps of the descriptor's base surface; -1 derives them from the mesh.")
-_MAX_SIZE = Int("max_size", 128, min=32, max=4096,
+_N_SMOOTH = Int("n_smooth", None, min=1, max=10000, group="descriptor", mlx_auto=-1,
+                auto="derived from the mesh (a smoothing radius of a fixed share of the square root of its area)",
+                help="Umbrella smoothing steps of the descriptor's base surface.")
+_MAX_SIZE = Int("max_size", 128, min=32, max=4096, group="descriptor",
                 help="Largest side of the descriptor image in pixels (doubled for refinement).")
-_PATCH = Int("patch", 21, min=3, max=255, help="Side of the accumulation-image patches, in pixels.")
-_SIGMA = Float("sigma", 0.075, min=1e-6, max=10.0, help="Width of the patch-similarity kernel.")
-_MIN_ELEMENTS = Int("min_elements", regrid.MIN_ELEMENTS, min=regrid.MIN_ELEMENTS, max=100000,
+_PATCH = Int("patch", 21, min=3, max=255, group="grid search",
+             help="Side of the accumulation-image patches, in pixels.")
+_SIGMA = Float("sigma", 0.075, min=1e-6, max=10.0, group="grid search", help="Width of the patch-similarity kernel.")
+_MIN_ELEMENTS = Int("min_elements", regrid.MIN_ELEMENTS, min=regrid.MIN_ELEMENTS, max=100000, group="grid search",
                     help="Fewest validated elements for a grid to be reported (validation itself needs "
                          f"{regrid.MIN_ELEMENTS}, so fewer would change nothing).")
-_MAX_GRIDS = Int("max_grids", 0, min=0, max=regrid.MAX_GRIDS,
+_MAX_GRIDS = Int("max_grids", None, min=1, max=regrid.MAX_GRIDS, group="grid search", mlx_auto=0,
+                 auto=f"search until no further grid is found (at most {regrid.MAX_GRIDS})",
                  help="Most grids to report: after each grid its cells are taken out and the search runs "
-                      "again on the rest; 0 searches until no further grid is found, 1 finds a single grid.")
-_COLOR = Bool("color_by_label", True, help="Also write a per-label vertex colour (label 0 blue).")
+                      "again on the rest; 1 finds a single grid.")
+_COLOR = Bool("color_by_label", True, group="output", help="Also write a per-label vertex colour (label 0 blue).")
 
 DETECT_PARAMS = [_N_LANDMARKS, _SEED, _BACKEND, _N_SMOOTH, _MAX_SIZE, _PATCH, _SIGMA, _MIN_ELEMENTS, _MAX_GRIDS]
 
@@ -118,10 +122,6 @@ def _stored_flattening(ms, V, F):
                       info={"source": "u, v vertex attributes"})
 
 
-def _n_smooth(value):
-    return None if value < 0 else value
-
-
 def detect_current(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma, min_elements,
                    max_grids, use_stored, progress):
     """Run (or reuse) the pipeline on the current mesh; returns (result, V, F)."""
@@ -140,9 +140,8 @@ def detect_current(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_siz
 def detect_arrays(V, F, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma, min_elements,
                   max_grids, flattening=None, descriptor=None, progress=None):
     """The detection of the filters on arrays (the filters' parameter values)."""
-    options = dict(n_landmarks=n_landmarks, seed=seed, n_smooth=_n_smooth(n_smooth), max_size=max_size,
-                   patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids or None,
-                   flattening=flattening,
+    options = dict(n_landmarks=n_landmarks, seed=seed, n_smooth=n_smooth, max_size=max_size, patch=patch,
+                   sigma=sigma, min_elements=min_elements, max_grids=max_grids, flattening=flattening,
                    descriptor=descriptor, progress=progress)
     fopts = _flatten_options(geodesic_backend) if flattening is None else {}
     if fopts:
@@ -209,7 +208,7 @@ def compute_intrinsic_flattening(ms, *, n_landmarks, seed, geodesic_backend, pro
 )
 def compute_regularity_descriptor(ms, *, n_smooth, progress=None):
     V, F = meshset.current_arrays(ms, caller="compute_regularity_descriptor")
-    d = np.asarray(regrid.compute_descriptor(V, F, n_smooth=_n_smooth(n_smooth)), dtype=np.float64)
+    d = np.asarray(regrid.compute_descriptor(V, F, n_smooth=n_smooth), dtype=np.float64)
     meshset.set_vertex_attributes(ms, {"descriptor": d})
     return {"min": float(d.min()), "max": float(d.max()), "std": float(d.std())}
 
@@ -296,11 +295,13 @@ def compute_regularity_labels_per_vertex(ms, *, n_landmarks, seed, geodesic_back
         "surface area; adjusted once if the count is off by more than 15 %). Replaces the current mesh."
     ),
     params=[
-        Int("target_vertices", 50_000, min=0, max=5_000_000,
-            help="Vertex count to resample to; 0 keeps the mesh's own sampling (cleaning only)."),
-        Percentage("min_component_diameter", 10.0, min=0.0, max=100.0,
+        Int("target_vertices", 50_000, min=1, max=5_000_000, group="scan preparation", mlx_auto=0,
+            auto="the mesh's own sampling (cleaning only, no resampling)",
+            help="Vertex count to resample to."),
+        Percentage("min_component_diameter", 10.0, min=0.0, max=100.0, group="scan preparation",
                    help="Remove components whose diameter is below this, % of bounding-box diagonal."),
-        Int("iterations", 6, min=1, max=100, help="Iterations of each isotropic remeshing pass."),
+        Int("iterations", 6, min=1, max=100, group="scan preparation",
+            help="Iterations of each isotropic remeshing pass."),
     ],
     returns=("``vertices_before/after``, ``faces_before/after``, ``duplicates_removed``, "
              "``unreferenced_removed``, ``non_manifold_fixed``, ``components_removed``, ``target_edge_length``."),
@@ -343,7 +344,7 @@ def meshing_prepare_scan(ms, *, target_vertices, min_component_diameter, iterati
     if progress is not None:
         progress(0.3, "cleaned")
     report["target_edge_length"] = None
-    if target_vertices > 0:
+    if target_vertices is not None:
         Vc, Fc = meshset.current_arrays(work, caller="meshing_prepare_scan")
         area = float(face_areas(Vc, Fc).sum())
         # An equilateral triangulation with edge h has about 2 area / (sqrt(3) h^2) vertices.

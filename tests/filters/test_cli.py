@@ -45,12 +45,20 @@ def test_every_subcommand_has_help(cmd, capsys):
 
 @pytest.mark.parametrize("name", list(REGISTRY))
 def test_apply_help_lists_every_param_as_in_docs(name, capsys):
+    """Every param under its group's heading, the groups in the order of GROUPS, in --help as in the docs."""
     out = _help(["apply", name], capsys)
     doc = open(os.path.join(ROOT, "docs", "filters.md")).read()
-    for p in REGISTRY[name].params:
-        flag = "--" + p.name.replace("_", "-")
-        assert flag in out and p.help.split(";")[0][:30] in " ".join(out.split())
-        assert f"| `{p.name}` | `{flag}` |" in doc
+    section = doc.split(f"## `{name}`\n")[1].split("\n## ")[0]
+    headings = [out.index(f"\n{g} parameters:\n") for g, _ in REGISTRY[name].params_by_group()]
+    assert headings == sorted(headings)
+    for (group, params), start, end in zip(REGISTRY[name].params_by_group(), headings, headings[1:] + [len(out)]):
+        for p in params:
+            flag = "--" + p.name.replace("_", "-")
+            assert out.find(flag, start, end) > 0, f"{flag} not under '{group} parameters'"
+            assert p.help.split(";")[0][:30] in " ".join(out.split())
+            assert f"| {group} | `{p.name}` | `{flag}` |" in section
+            if p.optional:
+                assert f"{flag} {p.type_name.upper() if p.type_name != 'percentage' else 'PERCENT'}|auto" in out
 
 
 def test_detect_help_has_detect_params(capsys):
@@ -295,7 +303,7 @@ def test_detect_does_not_import_pymeshlab(tmp_path):
     plain = _modules_after(base + ["--report", tmp_path / "r.json", "--export-mlx", tmp_path / "d.mlx"])
     assert plain == {"rc": 0, "pymeshlab": False, "matplotlib": False, "plyfile": False}
     # the same check sees MeshLab when a MeshLab filter runs, matplotlib when a figure is drawn
-    prepared = _modules_after(base + ["--prepare", "--target-vertices", "0"])
+    prepared = _modules_after(base + ["--prepare", "--target-vertices", "auto"])
     assert prepared["rc"] == 0 and prepared["pymeshlab"] and not prepared["matplotlib"]
     figure = _modules_after(base + ["--figure", tmp_path / "f.png"])
     assert figure["rc"] == 0 and figure["matplotlib"] and not figure["pymeshlab"]

@@ -107,7 +107,7 @@ def test_a_failing_prepare_scan_leaves_the_meshset_as_it_was(plate):
     ms.add_mesh(pymeshlab.Mesh(V2, F.astype(np.int32)), mesh_name="plate")
     before = (np.array(ms.current_mesh().vertex_matrix()), np.array(ms.current_mesh().face_matrix()))
     with pytest.raises(FilterError, match="no faces left after cleaning"):
-        rf.meshing_prepare_scan(ms, target_vertices=0, min_component_diameter=100.0)
+        rf.meshing_prepare_scan(ms, target_vertices=None, min_component_diameter=100.0)
     assert ms.mesh_number() == 1 and ms.current_mesh().label() == "plate"
     np.testing.assert_array_equal(ms.current_mesh().vertex_matrix(), before[0])
     np.testing.assert_array_equal(ms.current_mesh().face_matrix(), before[1])

@@ -125,7 +125,8 @@ def test_regrid_filters_round_trip_through_mlx(tmp_path):
     for s in parsed:
         fdef = REGISTRY[s.target]
         for p in fdef.params:
-            want = Absolute(p.default / 100 * 50.0) if isinstance(p, Percentage) else p.default
+            want = Absolute(p.default / 100 * 50.0) if isinstance(p, Percentage) and p.default is not None \
+                else p.default
             got = s.params[p.name]
             if isinstance(want, Absolute):
                 assert got.value == pytest.approx(want.value)

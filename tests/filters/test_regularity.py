@@ -32,10 +32,10 @@ def test_prepare_scan_cleans_and_resamples(plate):
 
 def test_prepare_scan_percentage_in_bbox_units(plate_ms):
     # the plate's diameter is its bounding-box diagonal: 90 % keeps it, 100 % removes everything
-    rep = rf.meshing_prepare_scan(plate_ms, target_vertices=0, min_component_diameter=90.0)
+    rep = rf.meshing_prepare_scan(plate_ms, target_vertices=None, min_component_diameter=90.0)
     assert rep["vertices_after"] == rep["vertices_before"] and rep["components_removed"] == 0
     with pytest.raises(FilterError, match="meshing_prepare_scan: no faces left after cleaning"):
-        rf.meshing_prepare_scan(plate_ms, target_vertices=0, min_component_diameter=100.0)
+        rf.meshing_prepare_scan(plate_ms, target_vertices=None, min_component_diameter=100.0)
 
 
 def test_pymeshlab_geodesics_match_euclidean_on_a_plate():
