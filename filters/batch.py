@@ -106,7 +106,7 @@ def _finished_row(path, out):
 
 
 def run_batch(pattern, out_dir, *, script=None, jobs=1, scheduler=None, force=False, values=None,
-              prepare_values=None, figures=False, views=False, quiet=False, debug=False):
+              prepare_values=None, figures=False, views=False, quiet=False):
     """Run the batch; prints a summary table, writes ``summary.json`` and ``index.html``.
 
     ``scheduler`` (``tcp://HOST:PORT`` or ``local:N``) runs the files on a

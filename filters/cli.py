@@ -227,7 +227,7 @@ def cmd_batch(args):
     prep = _prepare_values(args)
     return batch.run_batch(args.input, args.output, script=args.script, jobs=args.jobs, scheduler=args.scheduler,
                            force=args.force, values=values, prepare_values=prep, figures=args.figures,
-                           views=args.views, quiet=args.quiet, debug=args.debug)
+                           views=args.views, quiet=args.quiet)
 
 
 def cmd_view(args):

@@ -41,7 +41,8 @@ def check_bool(value, name, caller):
 
 
 def check_choice(value, name, caller, choices):
-    if value not in choices:
+    """Return ``value``, one of the string options ``choices``, or raise InvalidParameterError naming ``name``."""
+    if not isinstance(value, str) or value not in choices:
         _fail(name, caller, "one of " + ", ".join(repr(c) for c in choices), value)
     return value
 

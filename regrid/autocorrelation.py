@@ -447,7 +447,7 @@ def _search(accumulation, *, n_candidates, min_length, min_peaks, min_prominence
                           autocorrelation=polar, info=info)
 
 
-def _window_max(z, zmax, P, c, win):
+def _window_max(z, zmax, P, c):
     """Windowed maxima of z at displacements P (k, 2): values, (row, col), local-max flags.
 
     ``zmax`` is ``maximum_filter(z, 2 win + 1)``; the location is searched
@@ -496,13 +496,13 @@ def _fit_to_accumulation(B, valid, basis, min_prominence):
         half = np.array([[0.5, 0.5], [0.5, 0.0], [0.0, 0.5], [0.5, -0.5]])
         Q = ((ij[:, None, :] + half[None]).reshape(-1, 2)) @ basis
         Q = Q[np.hypot(Q[:, 0], Q[:, 1]) <= radius]
-        null, _, _ = _window_max(Z, zmax, Q, c, win)
+        null, _, _ = _window_max(Z, zmax, Q, c)
         null = null[np.isfinite(null)]
         if len(null) < 4:
             break
         med = float(np.median(null))
         spread = max(1.4826 * float(np.median(np.abs(null - med))), 1e-3 * (float(np.abs(B[valid]).max()) + 1e-12))
-        vals, rc, inside = _window_max(Z, zmax, P, c, win)
+        vals, rc, inside = _window_max(Z, zmax, P, c)
         zval = (vals - med) / spread
         obs, idx, zs = [], [], []
         for k in np.flatnonzero(inside & np.isfinite(zval) & (zval >= min_prominence)):

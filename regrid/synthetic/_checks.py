@@ -1,46 +1,23 @@
-"""Parameter checks of the shape generators (one message format, see regrid/_checks.py)."""
+"""Parameter checks of the shape generators: the checks of regrid/_checks.py (one message format), under the
+names the generators use, plus the pair and lattice checks only they need."""
 
 import numpy as np
 
-from ..errors import InvalidParameterError
+from .._checks import _fail, check_choice, check_float, check_int
 
-
-def _fail(name, caller, constraint, value):
-    raise InvalidParameterError(
-        f"The '{name}' parameter of {caller} must be {constraint}. Got {value!r} instead."
-    )
+__all__ = ["_fail", "_check_real", "_check_int", "_check_choice", "_check_pair", "_check_generators"]
 
 
 def _check_real(value, name, caller, *, lo=None, hi=None, lo_open=False):
-    text = "a float"
-    if lo is not None and hi is not None:
-        text += f" in the range {'(' if lo_open else '['}{lo}, {hi}]"
-    elif lo is not None:
-        text += f" {'>' if lo_open else '>='} {lo}"
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        _fail(name, caller, text, value)
-    v = float(value)
-    if not np.isfinite(v) or (lo is not None and (v <= lo if lo_open else v < lo)) or (hi is not None and v > hi):
-        _fail(name, caller, text, value)
-    return v
+    return check_float(value, name, caller, min=lo, max=hi, min_exclusive=lo_open)
 
 
 def _check_int(value, name, caller, *, lo=None, hi=None):
-    text = "an int" + (f" >= {lo}" if lo is not None and hi is None else "")
-    if lo is not None and hi is not None:
-        text = f"an int in the range [{lo}, {hi}]"
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        _fail(name, caller, text, value)
-    v = int(value)
-    if (lo is not None and v < lo) or (hi is not None and v > hi):
-        _fail(name, caller, text, value)
-    return v
+    return check_int(value, name, caller, min=lo, max=hi)
 
 
 def _check_choice(value, name, caller, choices):
-    if not isinstance(value, str) or value not in choices:
-        _fail(name, caller, "one of " + ", ".join(repr(c) for c in choices), value)
-    return value
+    return check_choice(value, name, caller, choices)
 
 
 def _check_pair(value, name, caller, *, positive=True):
