@@ -56,8 +56,7 @@ def polar_resample(R, *, n_radii=None, n_angles=180):
 def _log_excess(acc):
     """``log A - median(log A)`` over displacements with pairs, 0 elsewhere; and that mask."""
     A = np.asarray(acc.image, dtype=float)
-    pairs = acc.pairs if acc.pairs is not None else (acc.info.get("pairs") if isinstance(acc.info, dict) else None)
-    valid = A > 0 if pairs is None else (np.asarray(pairs) > 0) & (A > 0)
+    valid = A > 0 if acc.pairs is None else (np.asarray(acc.pairs) > 0) & (A > 0)
     L = np.zeros_like(A)
     if valid.sum() < 9:
         return L, valid, 0.0, 1.0

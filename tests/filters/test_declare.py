@@ -268,3 +268,25 @@ def test_auto_gives_the_same_result_as_omitting_it_end_to_end(tmp_path, plate_ms
     ms = fresh()
     apply(ms, "compute_regularity_descriptor", n_smooth=2)
     assert np.abs(descriptor(ms) - runs["omitted"]).max() > 1e-3 * np.abs(runs["omitted"]).max()
+
+
+def test_declared_defaults_are_the_librarys():
+    """A param the filters pass straight to a regrid function has that function's default (auto is None in both)."""
+    import regrid
+    from regrid import applications as apps
+
+    library = {
+        "compute_intrinsic_grid": regrid.detect_regularity,
+        "meshing_regularize_elements": apps.regularize_detail,
+        "meshing_super_resolution": apps.super_resolve,
+        "meshing_complete_scan": apps.complete_scan,
+    }
+    compared = 0
+    for name, func in library.items():
+        defaults = {k: q.default for k, q in inspect.signature(func).parameters.items()
+                    if q.default is not inspect.Parameter.empty}
+        for p in REGISTRY[name].params:
+            if p.name in defaults:
+                assert p.default == defaults[p.name], (name, p.name)
+                compared += 1
+    assert compared >= 10
