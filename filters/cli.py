@@ -12,8 +12,6 @@ import os
 import sys
 import traceback
 
-import numpy as np
-
 from regrid.errors import InvalidMeshError, InvalidParameterError
 
 from . import applications, commands, io
