@@ -125,13 +125,21 @@ class CacheAside:
         shutil.rmtree(self.backup, ignore_errors=True)
 
 
-def _write_shape(path, name, n, seed=0):
-    from regrid import synthetic
-    from regrid.filters import io
+# Shapes are generated in a child: a child's peak RSS as os.wait4 reports it includes the
+# image it was forked from (Linux keeps the pre-exec high-water mark), so this process stays small.
+WRITE_SHAPE = r"""
+import sys
+from regrid import synthetic
+from regrid.filters import io
+shape = synthetic.make(sys.argv[2], n_vertices=int(sys.argv[3]), seed=int(sys.argv[4]))
+io.write_ply(sys.argv[1], shape.V, shape.F)
+print(len(shape.V))
+"""
 
-    shape = synthetic.make(name, n_vertices=n, seed=seed)
-    io.write_ply(path, shape.V, shape.F)
-    return len(shape.V)
+
+def _write_shape(path, name, n, seed=0):
+    r = run([sys.executable, "-c", WRITE_SHAPE, path, name, str(n), str(seed)], 3600)
+    return int(r["stdout"].split()[-1])
 
 
 def _detect(root, ply, tmp, timeout):
