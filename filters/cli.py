@@ -79,6 +79,28 @@ def _status(args, text):
         print(text, file=sys.stderr)
 
 
+def _compiled_kernels_cached(roots=None):
+    """Whether numba has cached regrid's fast-marching kernel (``cache=True`` files) under `roots`:
+    by default wherever numba keeps them, next to the module, under ``NUMBA_CACHE_DIR`` or in
+    the user-wide cache."""
+    import glob
+
+    if roots is None:
+        import regrid
+
+        roots = [os.path.join(os.path.dirname(regrid.__file__), "__pycache__")]
+        roots += [d for d in (os.environ.get("NUMBA_CACHE_DIR"), os.path.expanduser("~/.cache/numba")) if d]
+    name = "geodesics._distances_parallel-*.nbi"
+    return any(glob.glob(os.path.join(root, "**", name), recursive=True) for root in roots)
+
+
+def _first_run_notice(args):
+    """One line on stderr before the first run after install, which compiles the numba kernels."""
+    if not getattr(args, "quiet", False) and not _compiled_kernels_cached():
+        _status(args, "regrid: first run after installing: compiling the numba kernels "
+                      "(about half a minute on 2 cores; later runs load them from the cache)")
+
+
 # ----------------------------------------------------------------- commands
 def _prepare_values(args):
     if not getattr(args, "prepare", False):
@@ -87,6 +109,7 @@ def _prepare_values(args):
 
 
 def cmd_detect(args):
+    _first_run_notice(args)
     bar = ProgressBar(quiet=args.quiet)
     values = _filter_values(args, REGISTRY[DETECT])
     prep = _prepare_values(args)
@@ -136,6 +159,7 @@ def cmd_demo(args):
     mesh_path = os.path.join(out, "square.ply")
     io.write_ply(mesh_path, shape.V, shape.F)
     io.write_json(os.path.join(out, "square_truth.json"), shape.truth())
+    _first_run_notice(args)
     bar = ProgressBar(quiet=args.quiet)
     values = _filter_values(args, REGISTRY[DETECT])
     try:
@@ -223,6 +247,7 @@ def cmd_batch(args):
 
     values = _filter_values(args, REGISTRY[DETECT])
     prep = _prepare_values(args)
+    _first_run_notice(args)
     return batch.run_batch(args.input, args.output, script=args.script, jobs=args.jobs, scheduler=args.scheduler,
                            force=args.force, values=values, prepare_values=prep, figures=args.figures,
                            views=args.views, quiet=args.quiet)

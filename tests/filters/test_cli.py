@@ -373,3 +373,21 @@ def test_batch_help_lists_the_cluster_and_page_options(capsys):
     for flag in ("--scheduler", "--figures", "--views", "--jobs", "--force"):
         assert flag in out
     assert "regrid[dask]" in out
+
+
+
+def test_first_run_notice_only_without_compiled_kernels(tmp_path, monkeypatch, capsys):
+    """The first run after install compiles the numba kernels: one line says so; none once they are cached."""
+    import argparse
+
+    from regrid.filters import cli as cli_module
+
+    assert not cli_module._compiled_kernels_cached([str(tmp_path)])
+    cached = tmp_path / "regrid" / "__pycache__" / "geodesics._distances_parallel-601.py311.nbi"
+    cached.parent.mkdir(parents=True)
+    cached.write_bytes(b"")
+    assert cli_module._compiled_kernels_cached([str(tmp_path)])
+    for cached_now, quiet, says in ((False, False, True), (True, False, False), (False, True, False)):
+        monkeypatch.setattr(cli_module, "_compiled_kernels_cached", lambda roots=None, c=cached_now: c)
+        cli_module._first_run_notice(argparse.Namespace(quiet=quiet))
+        assert ("compiling the numba kernels" in capsys.readouterr().err) == says
