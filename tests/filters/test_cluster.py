@@ -106,6 +106,7 @@ def test_batch_on_a_dask_cluster_matches_the_serial_run_and_resumes(tmp_path):
         assert {p.name: p.stat().st_mtime_ns for p in out.glob("*.ply")} == mtimes
 
 
+@pytest.mark.slow  # ~16 s: a cluster of worker processes; .ci/run runs it
 def test_a_worker_killed_mid_batch_leaves_every_file_done_once(tmp_path):
     n = 8
     src = _inputs(tmp_path, n)
@@ -141,6 +142,7 @@ def test_a_worker_killed_mid_batch_leaves_every_file_done_once(tmp_path):
         assert json.loads((out / f"scan{k}.json").read_text())["grids"]
 
 
+@pytest.mark.slow  # ~16 s: a cluster of worker processes; .ci/run runs it
 def test_local_cluster_and_bad_schedulers(tmp_path, capsys):
     src = _inputs(tmp_path, 2)
     out = tmp_path / "out"
