@@ -15,7 +15,7 @@ import numpy as np
 import scipy.fft as sfft
 from scipy import ndimage
 
-from ._checks import check_float, check_int, _fail
+from ._checks import check_bool, check_float, check_int, _fail
 from ._progress import as_progress
 from .accumulation import accumulate_references
 from .lattice import lattice_points, reduce_basis, same_lattice, sublattice
@@ -125,9 +125,15 @@ def _autocorr_peaks(R, *, min_length, max_length, min_height):
     return peaks[order], heights[order]
 
 
-def _score_basis(basis, peaks, heights, radius, tol_frac):
-    """(hit fraction of predicted points, explained fraction of peak height)."""
+def _score_basis(basis, peaks, heights, radius, tol_frac, defined=None):
+    """(hit fraction of predicted points, explained fraction of peak height).
+
+    `defined`: (S, S) bool or None; predicted points where it is False are
+    not counted.
+    """
     ij, P = lattice_points(basis, radius)
+    if defined is not None and len(P):
+        P = P[_defined(defined, P)]
     # symmetric peak set: use both +u and -u
     allp = np.r_[peaks, -peaks]
     allh = np.r_[heights, heights]
@@ -150,7 +156,7 @@ _FULL_SUPPORT = 0.9
 
 
 def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_length=2.5, min_peaks=6,
-                    min_prominence=3.0, min_confidence=0.3, progress=None):
+                    min_prominence=3.0, min_confidence=0.3, clip_to_overlap=False, progress=None):
     """Two grid generators from the polar autocorrelation of the accumulation image.
 
     Parameters
@@ -177,6 +183,14 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
         vertex noise of 0.7 x the bump height 0.83-0.85, with 1 % spikes
         0.77-0.80, partially patterned 0.71-0.76; random bumps and plain
         sheets 0.0 (they never reach the fit: 0-1 prominent points).
+    clip_to_overlap : bool, default=False
+        Count predicted lattice points (the hit fraction of Note 3 and the
+        found fraction of Note 5) only at displacements the image can show:
+        where the autocorrelation has its overlap, respectively where the
+        accumulation image has pairs. An image narrower than half the
+        accumulation's radius in one direction (a chart of a narrow tread
+        band) otherwise counts the lattice points beyond its extent as
+        misses. False counts every lattice point in range (the global path).
     progress : callable, default=None
         ``progress(fraction, message)``.
 
@@ -254,9 +268,10 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
     min_peaks = check_int(min_peaks, "min_peaks", caller, min=2)
     min_prominence = check_float(min_prominence, "min_prominence", caller, min=0.0)
     min_confidence = check_float(min_confidence, "min_confidence", caller, min=0.0, max=1.0)
+    clip_to_overlap = check_bool(clip_to_overlap, "clip_to_overlap", caller)
     progress = as_progress(progress)
     options = dict(n_candidates=n_candidates, min_length=min_length, min_peaks=min_peaks,
-                   min_prominence=min_prominence, min_confidence=min_confidence)
+                   min_prominence=min_prominence, min_confidence=min_confidence, clip_to_overlap=clip_to_overlap)
     progress(0.05, "autocorrelation")
     best = _search(accumulation, **options)
     sim = accumulation.similarity
@@ -377,7 +392,8 @@ def _better(a, b):
     return (bool(a.detected), a.confidence) > (bool(b.detected), b.confidence)
 
 
-def _search(accumulation, *, n_candidates, min_length, min_peaks, min_prominence, min_confidence):
+def _search(accumulation, *, n_candidates, min_length, min_peaks, min_prominence, min_confidence,
+            clip_to_overlap=False):
     """One generator search on an accumulation image (Notes 1-5 of :func:`find_generators`)."""
     ps = float(accumulation.pixel_size)
     S = accumulation.image.shape[0]
@@ -416,7 +432,8 @@ def _search(accumulation, *, n_candidates, min_length, min_peaks, min_prominence
             basis = reduce_basis([u, v])
             if np.hypot(*basis[0]) < min_length:
                 continue
-            hit, expl = _score_basis(basis, peaks, heights, search, 0.2)
+            hit, expl = _score_basis(basis, peaks, heights, search, 0.2,
+                                     defined=R != 0 if clip_to_overlap else None)
             area = abs(basis[0, 0] * basis[1, 1] - basis[0, 1] * basis[1, 0])
             options.append((hit * expl, area, basis, hit, expl))
     if not options:
@@ -429,7 +446,8 @@ def _search(accumulation, *, n_candidates, min_length, min_peaks, min_prominence
                                                         key=lambda o: -o[0])
     info.update(hit_fraction=hit, explained_fraction=expl, bases=[o[2] for o in ranked])
 
-    basis, n_fit, rms, z_med, found = _fit_to_accumulation(B, valid, basis, min_prominence)
+    basis, n_fit, rms, z_med, found = _fit_to_accumulation(B, valid, basis, min_prominence,
+                                                           clip_to_overlap=clip_to_overlap)
     # canonical reduced basis in uv (u = col, v = row), then back to pixels
     vectors = reduce_basis(ps * basis[:, ::-1]) if n_fit >= 2 else ps * basis[:, ::-1]
     basis = vectors[:, ::-1] / ps
@@ -472,8 +490,21 @@ def _locate(z, rc, win):
     return (r, q), bool(z[r, q] >= z[r - 1:r + 2, q - 1:q + 2].max())
 
 
-def _fit_to_accumulation(B, valid, basis, min_prominence):
+def _defined(mask, P):
+    """Whether the centred (S, S) `mask` is True at the displacements P (k, 2) (False outside it)."""
+    c = mask.shape[0] // 2
+    rc = np.rint(c + np.asarray(P, float)).astype(int)
+    inside = np.all((rc >= 0) & (rc < mask.shape[0]), axis=1)
+    out = np.zeros(len(rc), bool)
+    out[inside] = mask[rc[inside, 0], rc[inside, 1]]
+    return out
+
+
+def _fit_to_accumulation(B, valid, basis, min_prominence, *, clip_to_overlap=False):
     """Least-squares lattice fit to the prominent sub-pixel maxima of B near lattice points.
+
+    With `clip_to_overlap`, the found fraction counts only the lattice points
+    where the accumulation is defined (`valid`).
 
     Prominence of a lattice point: its windowed maximum of B compared with the
     windowed maxima at the half-lattice points (cell centres and edge
@@ -514,6 +545,8 @@ def _fit_to_accumulation(B, valid, basis, min_prominence):
             idx.append(ij[k])
             zs.append(zval[k])
         near = np.hypot(P[:, 0], P[:, 1]) <= 0.5 * radius
+        if clip_to_overlap:
+            near &= _defined(valid, P)
         n_near = max(int(near.sum()), 1)
         n_fit = len(obs)
         if n_fit < 2:

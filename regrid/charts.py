@@ -34,7 +34,7 @@ charts' lattices are stitched into one (:func:`detect_on_charts`):
    (Gram matrix) over the charts, so they do not depend on one chart.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -57,11 +57,18 @@ _COVER = 0.8  # every vertex within this many chart radii of a centre
 _START = 0.45  # first chart radius, in sqrt(area)
 _PROBES = 3  # centres the chart radius is measured at
 _CHART_LANDMARKS = 150  # most landmarks of one chart
+#: Chart radius in lattice periods (when the geometry allows it): a chart ten
+#: periods across fills the disc pipeline's 128-pixel image at 12.5 pixels
+#: per period, the resolution ``choose_pixel_size`` asks for (12), so no
+#: chart needs a larger image; and the 0.4 radii two neighbouring charts
+#: share hold two periods.
+_CHART_PERIODS = 5.0
 _PLAIN = 1.0 / 6.0  # a chart is plain below this share of the most structured chart's relief
 _HIGH_PASS_STEPS = 20  # umbrella steps of the smooth part removed from the descriptor for the relief
 # (tyre_family seed 0, 30K: plain charts 0.05-0.26, charts on the tread 0.64-0.92)
 _MATCH = 0.35  # nodes of two charts match within this many shortest generators
 _AGREE = 0.8  # share of matched nodes an integer map must place exactly
+_SAME_METRIC = 0.25  # two charts' lattices differing more in metric are not one lattice
 
 
 @dataclass(frozen=True)
@@ -206,6 +213,10 @@ def _is_disc(Fc, n):
     return surface_topology(np.zeros((n, 3)), Fc).kind == "disc"
 
 
+def _is_annulus(Fc, n):
+    return surface_topology(np.zeros((n, 3)), Fc).kind == "annulus"
+
+
 def _landmarks(n_landmarks, chart_area, area):
     """Landmarks of a chart: the surface's density, between 64 and :data:`_CHART_LANDMARKS`.
 
@@ -215,6 +226,79 @@ def _landmarks(n_landmarks, chart_area, area):
     """
     return int(np.clip(round(n_landmarks * chart_area / max(area, 1e-300)), min(64, n_landmarks),
                        min(_CHART_LANDMARKS, n_landmarks)))
+
+
+#: Where the relief is concentrated (a tyre's tread band) charts cover only
+#: this structured region when it holds less than this share of the area.
+_REGION_SHARE = 0.9
+#: A component of the structured region is charted when it holds at least
+#: this share of the strong-relief vertices (lone noise vertices are not).
+_REGION_MIN_STRONG = 0.05
+#: Plain parts enclosed by the structured region are charted with it when
+#: they hold less than this share of the area (the gaps between elements).
+_REGION_FILL = 0.05
+
+
+def _relief(F, descriptor):
+    """Per-vertex relief: the descriptor's high-pass (the descriptor minus 20 umbrella steps of itself)."""
+    d = np.nan_to_num(np.asarray(descriptor, float))
+    return np.abs(d - _mesh.umbrella_smooth(d[:, None], F, _HIGH_PASS_STEPS)[:, 0])
+
+
+def structured_region(V, F, relief):
+    """The vertices near strong relief, or None where that is (almost) the whole surface.
+
+    A vertex has *strong* relief when its `relief` exceeds the universal
+    threshold of the plain surface's noise, ``sigma sqrt(2 ln n)`` with
+    ``sigma = median(relief) / 0.6745`` (Donoho & Johnstone: pure Gaussian
+    noise on `n` vertices stays below it; the median is the plain surface's
+    as long as the elements cover less than half of it). The region is every
+    vertex within the descriptor's smoothing radius (4 % of sqrt(area), the
+    scale the relief is measured at, so whole elements and a plain border)
+    of a strong vertex, in edge rings; its components holding under
+    :data:`_REGION_MIN_STRONG` of the strong vertices (noise) are dropped,
+    and plain parts it encloses that hold under :data:`_REGION_FILL` of the
+    area (gaps between elements) are added. None when the region holds at
+    least :data:`_REGION_SHARE` of the area or there is no strong vertex.
+
+    On the tyre-like torus (``tyre_family``) the tread band holds every
+    strong vertex: plain vertices reach 0.72-1.06 of the threshold, element
+    peaks 1.1-4.6 times it (30K vertices, seeds 0-5).
+    """
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(V)
+    relief = np.asarray(relief, float)
+    used = np.zeros(n, bool)
+    used[np.asarray(F).ravel()] = True
+    sigma = float(np.median(relief[used])) / 0.6745
+    strong = used & (relief > sigma * np.sqrt(2.0 * np.log(max(int(used.sum()), 2))))
+    if not strong.any():
+        return None
+    A = _mesh.vertex_adjacency(F, n).tocsr()
+    rings = int(np.ceil(_mesh.smoothing_radius(V, F) / max(_mesh.mean_edge_length(V, F), 1e-300)))
+    region = strong.copy()
+    for _ in range(rings):
+        region |= (A @ region.astype(np.float64)) > 0
+    vertex_area = np.zeros(n)
+    fa = _mesh.face_areas(V, F)
+    for k in range(3):
+        np.add.at(vertex_area, np.asarray(F)[:, k], fa / 3.0)
+    total = float(vertex_area.sum())
+    # noise: components of the region with few strong vertices
+    idx = np.flatnonzero(region)
+    n_comp, lab = connected_components(A[idx][:, idx], directed=False)
+    n_strong = np.bincount(lab, weights=strong[idx], minlength=n_comp)
+    region[idx[n_strong[lab] < _REGION_MIN_STRONG * strong.sum()]] = False
+    # gaps: small plain parts the region encloses
+    idx = np.flatnonzero(used & ~region)
+    if len(idx):
+        n_comp, lab = connected_components(A[idx][:, idx], directed=False)
+        small = np.bincount(lab, weights=vertex_area[idx], minlength=n_comp) < _REGION_FILL * total
+        region[idx[small[lab]]] = True
+    if vertex_area[region].sum() >= _REGION_SHARE * total:
+        return None
+    return region
 
 
 def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500, seed=0, min_nodes=8,
@@ -247,56 +331,157 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
     progress = progress or (lambda f, m: None)
     V = np.asarray(V, dtype=float)
     F = np.asarray(F, dtype=np.int64)
+    descriptor = np.asarray(descriptor, float)
+    area = float(_mesh.face_areas(V, F).sum())
+    high = _relief(F, descriptor)
+    region = structured_region(V, F, high)
+    # a plain chart holds no element: its relief (98th percentile of the
+    # descriptor's high-pass, so the smooth baseline that curvature leaves in
+    # the descriptor does not count) is below a sixth of the most structured
+    # chart's
+    # a band (an annulus: a tube, a tread) is flattened once, cut open, and
+    # charted along its length; other parts are covered by geodesic discs
+    charts, seam_shifts, parts = [], {}, []
+    for Vp, Fp, old in _parts(V, F, region):
+        strip = _strip(Vp, Fp, area, n_landmarks, seed) if _is_annulus(Fp, len(Vp)) else None
+        if strip is None:
+            parts.append((Vp, Fp, old))
+            continue
+        seam_shifts[len(charts)] = strip["shift"]
+        charts.append(_strip_chart(strip, old, detect, descriptor))
+    covers = [_cover(Vp, Fp, old, high, n_landmarks=n_landmarks, seed=seed) for Vp, Fp, old in parts]
+    # the radius from the measured period: a first chart, at the most
+    # structured centre, gives the lattice; charts of _CHART_PERIODS periods
+    # (if the geometry allows that much) then cover the surface
+    first, period = _first_chart(covers, detect, descriptor, area, n_landmarks, seed) if covers else (None, None)
+    if period is not None and _CHART_PERIODS * period < covers[0]["radius"]:
+        covers = [_cover(Vp, Fp, old, high, n_landmarks=n_landmarks, seed=seed, radius=_CHART_PERIODS * period)
+                  for Vp, Fp, old in parts]
+        first = None
+    R = covers[0]["radius"] if covers else float("nan")
+    progress(0.1, f"charts of radius {R:.3g}")
+    # a plain chart holds no element: its relief (98th percentile of the
+    # descriptor's high-pass, so the smooth baseline that curvature leaves in
+    # the descriptor does not count) is below a sixth of the most structured
+    # chart's
+    floor = _PLAIN * max((x for c in covers for x in c["relief"]), default=0.0)
+    n_centres = sum(len(c["centres"]) for c in covers)
+    done = 0
+    for k, cover in enumerate(covers):
+        for c, centre in enumerate(cover["centres"]):
+            done += 1
+            if cover["relief"][c] < floor:
+                continue
+            if first is not None and first[0] == (k, c):
+                chart = first[1]
+            else:
+                chart = _flatten_chart(cover, c, area, n_landmarks, seed)
+                if chart is None:
+                    continue
+                chart = _detect_chart(chart, detect, descriptor)
+            charts.append(chart)
+            progress(0.1 + 0.8 * done / n_centres, f"chart {done}/{n_centres}")
+    grids = _stitch(charts, min_nodes, seam_shifts)
+    labels, grid_of_vertex, uv = _per_vertex(len(V), charts, grids)
+    return {"charts": charts, "radius": R, "grids": grids, "labels": labels, "grid_per_vertex": grid_of_vertex,
+            "uv": uv, "topology": topology, "why": why, "period": period,
+            "region_share": 1.0 if region is None else float(np.mean(region))}
+
+
+def _flatten_chart(cover, c, area, n_landmarks, seed, radius=None):
+    """Chart `c` of `cover` flattened: ``(centre, vertices, distance, Vc, Fc, flattening)``, or None.
+
+    A chart across a crease or a strongly curved part shrinks (twice at most)
+    until it is a disc flattened within :data:`MAX_CHART_DISTORTION`, or is
+    left out. `vertices` are the surface's indices.
+    """
+    r0 = cover["radius"] if radius is None else radius
+    for r in (r0, 0.75 * r0, 0.5625 * r0):
+        verts, dist, Vc, Fc = _chart(cover["solver"], cover["V"], cover["F"], cover["centres"][c], r,
+                                     front=cover["fronts"][c] if r <= cover["radius"] else None)
+        if len(Fc) < 50 or not _is_disc(Fc, len(Vc)):
+            continue
+        ca = float(_mesh.face_areas(Vc, Fc).sum())
+        fl = flatten(Vc, Fc, n_landmarks=_landmarks(n_landmarks, ca, area), seed=seed)
+        if fl.distortion <= MAX_CHART_DISTORTION:
+            return int(cover["old"][cover["centres"][c]]), cover["old"][verts], dist, Vc, Fc, fl
+    return None
+
+
+def _detect_chart(flat_chart, detect, descriptor):
+    centre, verts, dist, Vc, Fc, fl = flat_chart
+    res = detect(Vc, Fc, flattening=fl, descriptor=descriptor[verts])
+    return Chart(centre=centre, vertices=verts, distance=dist, result=res)
+
+
+def _first_chart(covers, detect, descriptor, area, n_landmarks, seed):
+    """``(((part, centre index), Chart) or None, period or None)``: the chart at the most structured centre.
+
+    The chart is searched at the cover's radius and, if no lattice is found,
+    at 0.75 and 0.5625 of it (a chart much longer than wide, on a narrow
+    band, resolves the period by too few pixels); the period is the
+    shortest generator of the first lattice found.
+    """
+    k, c = max(((k, c) for k, cov in enumerate(covers) for c in range(len(cov["centres"]))),
+               key=lambda kc: covers[kc[0]]["relief"][kc[1]])
+    R = covers[k]["radius"]
+    for r in (R, 0.75 * R, 0.5625 * R):
+        flat = _flatten_chart(covers[k], c, area, n_landmarks, seed, radius=r)
+        if flat is None:
+            continue
+        chart = _detect_chart(flat, detect, descriptor)
+        if chart.result.detected:
+            period = float(np.linalg.norm(chart.result.grids[0].generators, axis=1).min())
+            return (((k, c), chart) if r == R else None), period
+    return None, None
+
+
+def _parts(V, F, region):
+    """``(V, F, old)`` of each piece charted: the whole surface, or each component of `region` (largest first)."""
+    if region is None:
+        return [(V, F, np.arange(len(V)))]
+    Vr, Fr, old = _mesh.submesh(V, F, region)
+    n_comp, lab = _mesh.connected_components(Fr, len(Vr))
+    sizes = np.bincount(lab[Fr[:, 0]], minlength=n_comp)
+    out = []
+    for k in np.argsort(-sizes, kind="stable"):
+        if sizes[k] < 50:
+            break
+        Vp, Fp, sub = _mesh.submesh(Vr, Fr, lab == k)
+        out.append((Vp, Fp, old[sub]))
+    return out
+
+
+def _cover(V, F, old, high, *, n_landmarks, seed, radius=None):
+    """Chart radius, centres and their bounded fronts (with relief) on one piece ``V, F``.
+
+    The radius is the median, over a few well-spread centres, of the largest
+    radius whose chart is a disc flattened within MAX_CHART_DISTORTION; the
+    centres are farthest-point samples until every vertex is within
+    :data:`_COVER` radii of one. `old` maps the piece's vertices to the
+    surface's (whose relief `high` is). `radius`: the chart radius, if already known.
+    """
     solver = GeodesicSolver(V, F)
     area = float(_mesh.face_areas(V, F).sum())
-    # chart radius: the median, over a few well-spread centres, of the largest
-    # radius whose chart is a disc flattened within MAX_CHART_DISTORTION
-    probes = solver.farthest_point_sampling(min(_PROBES, len(solver.largest_component)), seed=seed).indices
-    R = float(np.median([_largest_radius(solver, V, F, c, _START * np.sqrt(area), n_landmarks, seed)
-                         for c in probes]))
-    progress(0.1, f"charts of radius {R:.3g}")
+    if radius is None:
+        probes = solver.farthest_point_sampling(min(_PROBES, len(solver.largest_component)), seed=seed).indices
+        R = float(np.median([_largest_radius(solver, V, F, c, _START * np.sqrt(area), n_landmarks, seed)
+                             for c in probes]))
+    else:
+        R = float(radius)
     n_est = int(np.ceil(area / (np.pi * (_COVER * R) ** 2) * 2.5)) + 4
     n_est = min(n_est, len(solver.largest_component))
     fps = solver.farthest_point_sampling(n_est, seed=seed)
     rad = np.asarray(fps.radius)
     k = int(np.argmax(rad <= _COVER * R)) if np.any(rad <= _COVER * R) else len(rad)
     centres = np.asarray(fps.indices[:max(k, 1)], dtype=np.int64)
-    charts = []
-    # a plain chart holds no element: its relief (98th percentile of the
-    # descriptor's high-pass, so the smooth baseline that curvature leaves in
-    # the descriptor does not count) is below a sixth of the most structured
-    # chart's
-    d = np.nan_to_num(np.asarray(descriptor, float))
-    high = np.abs(d - _mesh.umbrella_smooth(d[:, None], F, _HIGH_PASS_STEPS)[:, 0])
     relief, fronts = [], []
     for centre in centres:
         _, verts0, dists0 = solver.bounded_distances([int(centre)], float(R))
         fronts.append((verts0, dists0))
-        relief.append(float(np.percentile(high[verts0], 98.0)) if len(verts0) else 0.0)
-    floor = _PLAIN * max(relief, default=0.0)
-    for c, centre in enumerate(centres):
-        if relief[c] < floor:
-            continue
-        # a chart across a crease or a strongly curved part shrinks (twice at most) or is left out
-        for r in (R, 0.75 * R, 0.5625 * R):
-            verts, dist, Vc, Fc = _chart(solver, V, F, centre, r, front=fronts[c])
-            if len(Fc) < 50 or not _is_disc(Fc, len(Vc)):
-                fl = None
-                continue
-            ca = float(_mesh.face_areas(Vc, Fc).sum())
-            fl = flatten(Vc, Fc, n_landmarks=_landmarks(n_landmarks, ca, area), seed=seed)
-            if fl.distortion <= MAX_CHART_DISTORTION:
-                break
-            fl = None
-        if fl is None:
-            continue
-        res = detect(Vc, Fc, flattening=fl, descriptor=np.asarray(descriptor)[verts])
-        charts.append(Chart(centre=int(centre), vertices=verts, distance=dist, result=res))
-        progress(0.1 + 0.8 * (c + 1) / len(centres), f"chart {c + 1}/{len(centres)}")
-    grids = _stitch(charts, min_nodes)
-    labels, grid_of_vertex, uv = _per_vertex(len(V), charts, grids)
-    return {"charts": charts, "radius": R, "grids": grids, "labels": labels, "grid_per_vertex": grid_of_vertex,
-            "uv": uv, "topology": topology, "why": why}
+        relief.append(float(np.percentile(high[old[verts0]], 98.0)) if len(verts0) else 0.0)
+    return {"V": V, "F": F, "old": old, "solver": solver, "radius": R, "centres": centres, "fronts": fronts,
+            "relief": relief}
 
 
 # ---------------------------------------------------------------------------
@@ -334,11 +519,14 @@ def _integer_map(a, b, Ga=None, Gb=None, *, metric_tol=0.05):
     surface; each differs from ``t`` by a wrap (in ``b``'s indices).
 
     With both charts' generators, the candidates are the unimodular M (entries
-    within +-2) under which the two lattices have the same metric
-    (``Ga Ga^T = (M Gb)(M Gb)^T`` within `metric_tol`), so a map is found
-    even when the shared nodes lie on one line (a thin overlap); M is the
-    candidate that places most matches exactly. Without generators, M is
-    the rounded least-squares fit.
+    within +-2) under which the two lattices have the closest metric
+    (``Ga Ga^T`` against ``(M Gb)(M Gb)^T``, relative to the largest entry:
+    within `metric_tol` of the closest, which must itself be within
+    :data:`_SAME_METRIC`), so a map is found even when the shared nodes lie
+    on one line (a thin overlap), and between charts of a band two or three
+    rows wide, whose generator across the band each chart measures to a few
+    percent only; M is the candidate that places most matches exactly.
+    Without generators, M is the rounded least-squares fit.
     """
     n = len(a)
     if n < (3 if Ga is not None else 4):
@@ -354,7 +542,9 @@ def _integer_map(a, b, Ga=None, Gb=None, *, metric_tol=0.05):
         MG = _CANDIDATES @ Gb  # (k, 2, 2)
         gram_b = MG @ np.transpose(MG, (0, 2, 1))
         err = np.abs(gram_b - gram_a).max(axis=(1, 2)) / np.abs(gram_a).max()
-        cands = _CANDIDATES[err <= metric_tol]
+        if err.min() > _SAME_METRIC:
+            return None
+        cands = _CANDIDATES[err <= err.min() + metric_tol]
     best = None
     for M in cands:
         if abs(round(np.linalg.det(M))) != 1:
@@ -384,8 +574,14 @@ def _matches(p, q):
     return i, j[i]
 
 
-def _stitch(charts, min_nodes):
-    """One global lattice per connected set of chart grids (see the module notes)."""
+def _stitch(charts, min_nodes, seam_shifts=None):
+    """One global lattice per connected set of chart grids (see the module notes).
+
+    `seam_shifts`: {chart: flat vector} for charts that are a band cut open
+    (:func:`_strip_charts`): the lattice vector nearest that vector (within
+    :data:`_MATCH` shortest generators) is a wrap.
+    """
+    seam_shifts = seam_shifts or {}
     items = _items(charts)
     edges, extra_shifts = {}, {}
     for a in range(len(items)):
@@ -426,6 +622,14 @@ def _stitch(charts, min_nodes):
                 else:
                     loops.append((q, Mq, tq))
         wraps = []
+        for m in members:  # a band cut open: its seam shift in lattice indices
+            it = items[m]
+            if it["chart"] in seam_shifts:
+                w = np.linalg.solve(it["G"].T, np.asarray(seam_shifts[it["chart"]], float))
+                wi = np.rint(w).astype(np.int64)
+                short = float(np.linalg.norm(it["G"], axis=1).min())
+                if np.any(wi != 0) and np.linalg.norm((w - wi) @ it["G"]) <= _MATCH * short:
+                    wraps.append(wi @ maps[m][0])
         for (a, b), shifts in extra_shifts.items():  # one pair overlapping twice: its shifts differ by a wrap
             if a in maps and b in maps and comp.get(a) == comp[root]:
                 wraps.extend(np.asarray(w) @ maps[b][0] for w in shifts)
@@ -610,3 +814,160 @@ def _per_vertex(n, charts, grids):
             grid_of[ch.vertices[take]] = gi
             best_cell[ch.vertices[take]] = d[take]
     return labels, grid_of, uv
+
+
+# ---------------------------------------------------------------------------
+# an annulus cut open
+
+
+def cut_annulus(V, F):
+    """Cut an annulus open along the shortest edge path between its two boundary loops.
+
+    Returns
+    -------
+    (Vd, Fd, old, seam) or None
+        ``Vd`` (n + k, 3): the vertices, then a copy of each of the k path
+        vertices, moved by 1e-4 of the mean edge towards the faces it takes
+        (so a duplicate merge does not join the cut again); ``Fd`` the faces,
+        those on the right of the path (walked from the first loop to the
+        second) using the copies; ``old`` (n + k,) the vertex of ``V, F``;
+        ``seam`` (k, 2) the two vertices of ``Vd`` of each path vertex (left,
+        right). None unless ``V, F`` has exactly two boundary loops and the
+        path splits each vertex's fan in two.
+    """
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    F = np.asarray(F, dtype=np.int64)
+    n = len(V)
+    loops = _mesh.boundary_loops(F)
+    if len(loops) != 2:
+        return None
+    E = _mesh.unique_edges(F)
+    w = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
+    G = csr_matrix((np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])), shape=(n, n))
+    dist, pred, _ = dijkstra(G, indices=loops[0], min_only=True, return_predecessors=True)
+    end = int(loops[1][np.argmin(dist[loops[1]])])
+    if not np.isfinite(dist[end]):
+        return None
+    path = [end]
+    while pred[path[-1]] >= 0:
+        path.append(int(pred[path[-1]]))
+    path = np.array(path[::-1], dtype=np.int64)  # first loop -> second loop
+    if len(path) < 2:
+        return None
+    cut = {(int(a), int(b)) for a, b in zip(path[:-1], path[1:])}
+    cut |= {(b, a) for a, b in cut}
+    # faces around each path vertex: a Python loop over the path only (tens of vertices)
+    order = np.argsort(F.ravel(), kind="stable")
+    starts = np.searchsorted(F.ravel()[order], np.arange(n + 1))
+    Fd = F.copy()
+    h = float(w.mean())
+    Vd, old, seam = [np.asarray(V, float)], [np.arange(n)], []
+    for i, v in enumerate(path):
+        faces = order[starts[v]:starts[v + 1]] // 3
+        # left face: the one where the path's edge at v runs in the face's order
+        a, b = (v, path[i + 1]) if i + 1 < len(path) else (path[i - 1], v)
+        group = _fan_groups(F, faces, int(v), cut)
+        if len(set(group.values())) != 2:
+            return None
+        left = next(f for f in faces if _runs(F[f], a, b))
+        right = [f for f in faces if group[f] != group[left]]
+        copy = n + i
+        for f in right:
+            Fd[f][Fd[f] == v] = copy
+        c = np.asarray(V)[F[right]].mean(axis=(0, 1))
+        Vd.append(np.asarray(V)[v] + 1e-4 * h * (c - V[v]) / max(np.linalg.norm(c - V[v]), 1e-300))
+        old.append([v])
+        seam.append((int(v), copy))
+    return np.vstack(Vd), Fd, np.concatenate(old), np.array(seam, dtype=np.int64)
+
+
+def _runs(face, a, b):
+    """Whether the directed edge a -> b is one of the face's edges in its orientation."""
+    k = int(np.flatnonzero(face == a)[0]) if a in face else -1
+    return k >= 0 and int(face[(k + 1) % 3]) == b
+
+
+def _fan_groups(F, faces, v, cut):
+    """Faces around vertex v grouped by the edges (v, u) they share that are not cut: {face: group}."""
+    parent = {int(f): int(f) for f in faces}
+
+    def find(x):
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    by_edge = {}
+    for f in faces:
+        for u in F[f]:
+            if u != v and (v, int(u)) not in cut:
+                by_edge.setdefault(int(u), []).append(int(f))
+    for fs in by_edge.values():
+        for g in fs[1:]:
+            parent[find(g)] = find(fs[0])
+    return {int(f): find(int(f)) for f in faces}
+
+
+#: A band (an annulus) is one chart, cut open, when it is at most this many
+#: times as long as wide: a tube's image is then close to the square the
+#: disc pipeline is built for. A longer band (a tyre's tread, 2-3 elements
+#: wide and ~90 around) is covered by geodesic charts: a strip ~20 times as
+#: long as wide validates only ~15 % of its nodes in one lattice (tyre_family
+#: seed 0, 30K).
+_STRIP_ASPECT = 3.0
+
+
+def _strip(Vp, Fp, area, n_landmarks, seed):
+    """One flattening of an annulus cut open, or None (see :func:`_strip_chart`).
+
+    None also when the band is longer than :data:`_STRIP_ASPECT` times its
+    width (measured before flattening: its boundary loops' mean length
+    against the area over it), or its flattening distorts by more than
+    :data:`MAX_CHART_DISTORTION`.
+
+    Returns a dict: ``uv`` (n + k, 2) of the cut mesh's vertices, rotated so
+    that the seam shift (the flat vector from a path vertex's left copy to
+    its right copy) points along +x; ``shift`` that vector (length, 0);
+    ``length``, ``width`` (area / length); ``Vd, Fd, old, seam`` as
+    :func:`cut_annulus` returns them; ``flattening``.
+    """
+    part_area = float(_mesh.face_areas(Vp, Fp).sum())
+    loops = _mesh.boundary_loops(Fp)
+    around = float(np.mean([np.linalg.norm(Vp[lp] - Vp[np.roll(lp, -1)], axis=1).sum() for lp in loops]))
+    if around > _STRIP_ASPECT * part_area / max(around, 1e-300):
+        return None
+    cut = cut_annulus(Vp, Fp)
+    if cut is None:
+        return None
+    Vd, Fd, old, seam = cut
+    m = int(np.clip(round(n_landmarks * part_area / max(area, 1e-300)), min(64, n_landmarks), n_landmarks))
+    fl = flatten(Vd, Fd, n_landmarks=m, seed=seed)
+    if fl.distortion > MAX_CHART_DISTORTION or not np.all(fl.flattened):
+        return None
+    t = np.median(fl.uv[seam[:, 1]] - fl.uv[seam[:, 0]], axis=0)
+    length = float(np.hypot(*t))
+    if length <= 0:
+        return None
+    c, s = t / length
+    Rot = np.array([[c, s], [-s, c]])  # t -> (length, 0)
+    uv = fl.uv @ Rot.T
+    return {"uv": uv, "rotation": Rot, "shift": np.array([length, 0.0]), "length": length, "width": part_area / length,
+            "Vd": Vd, "Fd": Fd, "old": old, "seam": seam, "flattening": fl}
+
+
+def _strip_chart(strip, old, detect, descriptor):
+    """The chart of a band cut open and flattened once (:func:`_strip`); `old` maps its vertices to the surface's.
+
+    Its *seam shift* (the flat vector between the two copies of the cut) is
+    the wrap, in the chart's lattice (see :func:`_stitch`). A node's
+    centrality is its distance from the strip's middle across the cut, so a
+    node seen at both ends is taken from the end where more of it lies inside.
+    """
+    uv, fl = strip["uv"], strip["flattening"]
+    d = np.abs(uv[:, 0] - 0.5 * (uv[:, 0].min() + uv[:, 0].max()))
+    verts = old[strip["old"]]
+    flat = replace(fl, uv=uv, landmark_uv=fl.landmark_uv @ strip["rotation"].T)
+    res = detect(strip["Vd"], strip["Fd"], flattening=flat, descriptor=descriptor[verts])
+    return Chart(centre=int(verts[np.argmin(d)]), vertices=verts, distance=d, result=res)

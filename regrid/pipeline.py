@@ -199,7 +199,7 @@ def detect_regularity(
 
         def on_chart(Vc, Fc, *, flattening, descriptor):
             return _detect_flat(Vc, Fc, flattening, descriptor, _Clock(), as_progress(None), parameters,
-                                topology=None, **grid_options)
+                                topology=None, chart=True, **grid_options)
 
         out = detect_on_charts(V, F, detect=on_chart, descriptor=descriptor, topology=topology, why=charts_why,
                                n_landmarks=n_landmarks, seed=seed, min_nodes=_EXTRA_GRID_FACTOR * min_elements,
@@ -211,8 +211,14 @@ def detect_regularity(
 
 
 def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, topology, max_size, patch,
-                 sigma, min_elements, max_grids):
-    """The disc pipeline after the flattening and descriptor: images, grid search, labels."""
+                 sigma, min_elements, max_grids, chart=False):
+    """The disc pipeline after the flattening and descriptor: images, grid search, labels.
+
+    `chart`: the surface is one chart of a cover (see :mod:`regrid.charts`),
+    often a narrow strip of a tread band: lattice points beyond the image's
+    extent are not counted against a lattice hypothesis
+    (``find_generators(clip_to_overlap=True)``).
+    """
     uv = flattening.uv
     pixel_size = choose_pixel_size(F, uv, descriptor, max_size=max_size)
     image = rasterize_descriptor(F, uv, descriptor, pixel_size=pixel_size)
@@ -243,7 +249,7 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
         accumulation = accumulation_image(_masked(image, region), patch=patch, sigma=sigma,
                                           n_references=n_refs, region=None if region is None else ~region)
         clock.lap("accumulation")
-        generators = find_generators(accumulation, image_shape=image.values.shape)
+        generators = find_generators(accumulation, image_shape=image.values.shape, clip_to_overlap=chart)
         clock.lap("generators")
         if first is None:
             first = (accumulation, generators)
