@@ -1,6 +1,6 @@
 """Closed and periodic surfaces against a disc of the same size, in one run.
 
-Usage: python3 benchmarks/closed.py [--n-vertices 50000] [--seeds 0] [--shapes tube_family,capped_family]
+Usage: python3 benchmarks/closed.py [--n-vertices 50000] [--seeds 0] [--shapes tube_family,capped_family,tyre_family]
                                     [--no-cli]
 
 For each shape (a disc, ``square``, first, then the closed families of
@@ -45,7 +45,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n-vertices", type=int, default=50_000)
     parser.add_argument("--seeds", default="0")
-    parser.add_argument("--shapes", default="tube_family,capped_family")
+    parser.add_argument("--shapes", default="tube_family,capped_family,tyre_family")
     parser.add_argument("--no-cli", action="store_true", help="skip the process timings")
     args = parser.parse_args()
     seeds = [int(s) for s in args.seeds.split(",") if s]

@@ -172,6 +172,7 @@ class Chart:
     vertices: np.ndarray  # (k,) mesh indices of the chart's vertices
     distance: np.ndarray  # (k,) their geodesic distance to the centre
     result: object  # RegularityResult of the chart
+    frame: object = None  # windows of one band flattening share a frame id (their uv agree)
 
 
 def _chart(solver, V, F, centre, radius, front=None):
@@ -341,14 +342,19 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
     # chart's
     # a band (an annulus: a tube, a tread) is flattened once, cut open, and
     # charted along its length; other parts are covered by geodesic discs
-    charts, seam_shifts, parts = [], {}, []
+    charts, seam_shifts, seams, parts = [], {}, {}, []
     for Vp, Fp, old in _parts(V, F, region):
         strip = _strip(Vp, Fp, area, n_landmarks, seed) if _is_annulus(Fp, len(Vp)) else None
         if strip is None:
             parts.append((Vp, Fp, old))
             continue
-        seam_shifts[len(charts)] = strip["shift"]
-        charts.append(_strip_chart(strip, old, detect, descriptor))
+        if strip["length"] <= _STRIP_ASPECT * strip["width"]:
+            seam_shifts[len(charts)] = strip["shift"]
+            charts.append(_strip_chart(strip, old, detect, descriptor))
+        else:
+            frame = len(seams)
+            seams[frame] = strip["seam_map"]
+            charts.extend(_strip_windows(strip, Vp, Fp, old, detect, descriptor, frame))
     covers = [_cover(Vp, Fp, old, high, n_landmarks=n_landmarks, seed=seed) for Vp, Fp, old in parts]
     # the radius from the measured period: a first chart, at the most
     # structured centre, gives the lattice; charts of _CHART_PERIODS periods
@@ -381,7 +387,7 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
                 chart = _detect_chart(chart, detect, descriptor)
             charts.append(chart)
             progress(0.1 + 0.8 * done / n_centres, f"chart {done}/{n_centres}")
-    grids = _stitch(charts, min_nodes, seam_shifts)
+    grids = _stitch(charts, min_nodes, seam_shifts, seams)
     labels, grid_of_vertex, uv = _per_vertex(len(V), charts, grids)
     return {"charts": charts, "radius": R, "grids": grids, "labels": labels, "grid_per_vertex": grid_of_vertex,
             "uv": uv, "topology": topology, "why": why, "period": period,
@@ -504,7 +510,8 @@ def _items(charts):
                         "xyz": np.asarray(r.node_xyz[g], float)[ok], "vertex": ch.vertices[vert_local],
                         "score": np.asarray(el.score, float)[ok], "central": ch.distance[vert_local],
                         "label": np.asarray(el.node_label)[ok], "G": np.asarray(grid.generators, float),
-                        "origin": np.asarray(grid.origin, float)})
+                        "origin": np.asarray(grid.origin, float), "uv": np.asarray(grid.uv, float)[ok],
+                        "frame": ch.frame})
     return out
 
 
@@ -574,12 +581,14 @@ def _matches(p, q):
     return i, j[i]
 
 
-def _stitch(charts, min_nodes, seam_shifts=None):
+def _stitch(charts, min_nodes, seam_shifts=None, seams=None):
     """One global lattice per connected set of chart grids (see the module notes).
 
     `seam_shifts`: {chart: flat vector} for charts that are a band cut open
     (:func:`_strip_charts`): the lattice vector nearest that vector (within
-    :data:`_MATCH` shortest generators) is a wrap.
+    :data:`_MATCH` shortest generators) is a wrap. `seams`: {frame: seam
+    map} of bands searched in windows (:func:`_strip_windows`): windows of
+    one frame relate by their uv, and the first and last across the cut.
     """
     seam_shifts = seam_shifts or {}
     items = _items(charts)
@@ -588,11 +597,18 @@ def _stitch(charts, min_nodes, seam_shifts=None):
         for b in range(a + 1, len(items)):
             if items[a]["chart"] == items[b]["chart"]:
                 continue
+            if items[a]["frame"] is not None and items[a]["frame"] == items[b]["frame"]:
+                pa, pb = _frame_matches(items[a], items[b])
+                m = _integer_map(pa, pb, items[a]["G"], items[b]["G"])
+                if m is not None:
+                    edges[(a, b)] = (m[0], m[1], None, None)
+                continue
             i, j = _matches(items[a], items[b])
             m = _integer_map(items[a]["ij"][i], items[b]["ij"][j], items[a]["G"], items[b]["G"])
             if m is not None:
                 edges[(a, b)] = (m[0], m[1], i, j)
                 extra_shifts[(a, b)] = [m[1] - t2 for t2 in m[3]]
+    edges.update(_seam_edges(items, seams or {}))
     # components, largest item first as the root of each
     order = sorted(range(len(items)), key=lambda k: -len(items[k]["ij"]))
     maps, comp = {}, {}
@@ -640,9 +656,62 @@ def _stitch(charts, min_nodes, seam_shifts=None):
             d = tq - to  # one node's global indices via the two paths differ by this
             if np.any(d != 0):
                 wraps.append(d)
+        if not wraps:
+            wraps = _bridged_wraps(charts, items, members, maps)
         wrap = _primitive_wrap(wraps)
         grids.append(_global_grid(items, members, maps, wrap))
     return _distinct(grids, min_nodes)
+
+
+def _bridged_wraps(charts, items, members, maps, *, min_nodes=3):
+    """Wraps found inside single charts: nodes of two branches of the stitching tree, seen in one flattening.
+
+    A ring of charts around a band whose one chart found no lattice (or did
+    not stitch) is a path, not a loop. That chart's flattening still holds
+    the stitched nodes of both its neighbours: an affine lattice fit
+    ``uv = o + ij B`` to the nodes of one item (chart grid) predicts the
+    indices of another item's nodes; when they all differ from their
+    stitched indices by one lattice vector (within a quarter cell), that
+    vector is a wrap.
+    """
+    wraps = []
+    for ch in charts:
+        fl = ch.result.flattening
+        if fl is None:
+            continue
+        local = {int(v): k for k, v in enumerate(ch.vertices)}
+        groups = []
+        for m in members:
+            it = items[m]
+            inside = [(r, local[int(v)]) for r, v in enumerate(it["vertex"]) if int(v) in local]
+            if len(inside) < min_nodes:
+                continue
+            r, k = map(np.asarray, zip(*inside))
+            uv = np.asarray(fl.uv, float)[k]
+            ij = it["ij"][r] @ maps[m][0] + maps[m][1]
+            ok = np.isfinite(uv).all(axis=1)
+            groups.append((ij[ok], uv[ok]))
+        if len(groups) < 2:
+            continue
+        groups.sort(key=lambda g: -len(g[0]))
+        ij0, uv0 = groups[0]
+        X = np.c_[ij0, np.ones(len(ij0))].astype(float)
+        if len(ij0) < min_nodes or np.linalg.matrix_rank(X) < 3:
+            continue
+        sol, *_ = np.linalg.lstsq(X, uv0, rcond=None)
+        B, o = sol[:2], sol[2]
+        if abs(np.linalg.det(B)) < 1e-12:
+            continue
+        short = float(np.linalg.norm(B, axis=1).min())
+        if np.sqrt(np.mean(np.sum((X @ sol - uv0) ** 2, axis=1))) > 0.25 * short:
+            continue  # the item's own nodes do not fit one affine lattice here
+        for ij, uv in groups[1:]:
+            d = np.linalg.solve(B.T, (uv - o).T).T - ij
+            w = np.rint(np.median(d, axis=0)).astype(np.int64)
+            close = np.linalg.norm((d - w) @ B, axis=1) <= 0.25 * short
+            if np.any(w != 0) and close.mean() >= _AGREE:
+                wraps.append(w)
+    return wraps
 
 
 def _distinct(grids, min_nodes):
@@ -913,19 +982,30 @@ def _fan_groups(F, faces, v, cut):
 #: A band (an annulus) is one chart, cut open, when it is at most this many
 #: times as long as wide: a tube's image is then close to the square the
 #: disc pipeline is built for. A longer band (a tyre's tread, 2-3 elements
-#: wide and ~90 around) is covered by geodesic charts: a strip ~20 times as
-#: long as wide validates only ~15 % of its nodes in one lattice (tyre_family
-#: seed 0, 30K).
+#: wide and ~90 around) is searched in windows of this aspect along its one
+#: flattening: the whole strip, ~20 times as long as wide, validates only
+#: ~15 % of its nodes in one lattice (tyre_family seed 0, 30K).
 _STRIP_ASPECT = 3.0
+#: Neighbouring windows are this many window lengths apart (so every place is
+#: in two windows, and one window that finds nothing leaves no gap).
+_STRIP_STEP = 0.5
+
+
+def _rigid(A, B):
+    """Least-squares rotation and translation ``(R, t)`` with ``B ~ A R^T + t`` (2D Procrustes, no reflection)."""
+    ca, cb = A.mean(axis=0), B.mean(axis=0)
+    U, _, Wt = np.linalg.svd((A - ca).T @ (B - cb))
+    D = np.diag([1.0, np.sign(np.linalg.det(U @ Wt))])
+    R = (U @ D @ Wt).T
+    return R, cb - ca @ R.T
 
 
 def _strip(Vp, Fp, area, n_landmarks, seed):
     """One flattening of an annulus cut open, or None (see :func:`_strip_chart`).
 
-    None also when the band is longer than :data:`_STRIP_ASPECT` times its
-    width (measured before flattening: its boundary loops' mean length
-    against the area over it), or its flattening distorts by more than
-    :data:`MAX_CHART_DISTORTION`.
+    None when its flattening distorts by more than :data:`MAX_CHART_DISTORTION`.
+    ``seam_map`` is the rigid map ``(R, t)`` (``x -> x R^T + t``) taking the
+    left copies of the cut to the right ones.
 
     Returns a dict: ``uv`` (n + k, 2) of the cut mesh's vertices, rotated so
     that the seam shift (the flat vector from a path vertex's left copy to
@@ -934,10 +1014,6 @@ def _strip(Vp, Fp, area, n_landmarks, seed):
     :func:`cut_annulus` returns them; ``flattening``.
     """
     part_area = float(_mesh.face_areas(Vp, Fp).sum())
-    loops = _mesh.boundary_loops(Fp)
-    around = float(np.mean([np.linalg.norm(Vp[lp] - Vp[np.roll(lp, -1)], axis=1).sum() for lp in loops]))
-    if around > _STRIP_ASPECT * part_area / max(around, 1e-300):
-        return None
     cut = cut_annulus(Vp, Fp)
     if cut is None:
         return None
@@ -953,7 +1029,7 @@ def _strip(Vp, Fp, area, n_landmarks, seed):
     c, s = t / length
     Rot = np.array([[c, s], [-s, c]])  # t -> (length, 0)
     uv = fl.uv @ Rot.T
-    return {"uv": uv, "rotation": Rot, "shift": np.array([length, 0.0]), "length": length, "width": part_area / length,
+    return {"uv": uv, "rotation": Rot, "seam_map": _rigid(uv[seam[:, 0]], uv[seam[:, 1]]), "shift": np.array([length, 0.0]), "length": length, "width": part_area / length,
             "Vd": Vd, "Fd": Fd, "old": old, "seam": seam, "flattening": fl}
 
 
@@ -971,3 +1047,85 @@ def _strip_chart(strip, old, detect, descriptor):
     flat = replace(fl, uv=uv, landmark_uv=fl.landmark_uv @ strip["rotation"].T)
     res = detect(strip["Vd"], strip["Fd"], flattening=flat, descriptor=descriptor[verts])
     return Chart(centre=int(verts[np.argmin(d)]), vertices=verts, distance=d, result=res)
+
+
+def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame):
+    """Charts of a long band: windows along its one flattening (cut open), sharing its uv frame.
+
+    Windows are :data:`_STRIP_ASPECT` times as long as the band is wide, every
+    :data:`_STRIP_STEP` window lengths, none across the cut. The first window
+    (from the strip's middle outwards) whose disc pipeline finds a lattice
+    gives the generators; every other window is searched with them (same
+    frame, so no accumulation image or generator search of its own). They are
+    stitched in the common frame and across the cut by the seam map (see
+    :func:`_stitch`).
+    """
+    uv, length, width = strip["uv"], strip["length"], strip["width"]
+    Vd, Fd, oldd = strip["Vd"], strip["Fd"], strip["old"]
+    fl = strip["flattening"]
+    window = _STRIP_ASPECT * width
+    x = uv[:, 0]
+    lo, hi = float(x.min()), float(x.max())
+    n_windows = max(2, int(np.ceil((hi - lo - window) / (_STRIP_STEP * window))) + 1)
+    centres = np.linspace(lo + 0.5 * window, hi - 0.5 * window, n_windows)
+    order = np.argsort(np.abs(centres - 0.5 * (lo + hi)), kind="stable")
+    generators, out = None, []
+    for k in order:
+        gap = np.abs(x - centres[k])
+        Vc, Fc, sub = _mesh.submesh(Vd, Fd, gap <= 0.5 * window)
+        keep = _mesh.largest_component(Fc, len(Vc))
+        Vc, Fc, sub2 = _mesh.submesh(Vc, Fc, keep)
+        sub = sub[sub2]
+        if len(Fc) < 50:
+            continue
+        flat = replace(fl, uv=uv[sub], flattened=np.ones(len(sub), bool), landmarks=np.zeros(0, np.int64),
+                       landmark_uv=np.zeros((0, 2)), stress=np.zeros(0))
+        verts = old[oldd[sub]]
+        res = detect(Vc, Fc, flattening=flat, descriptor=descriptor[verts], generators=generators)
+        if generators is None and res.detected:
+            generators = res.generators if res.generators is not None and res.generators.detected else None
+        out.append(Chart(centre=int(verts[np.argmin(gap[sub])]), vertices=verts, distance=gap[sub], result=res,
+                         frame=frame))
+    return out
+
+
+def _frame_matches(p, q, reach=6.0):
+    """Node pairs of items p, q of one frame: q's nodes near p's, given p's lattice indices by rounding.
+
+    Returns ``(a, b)``: (k, 2) indices in p's and q's lattices of the same
+    nodes. In a common uv frame p's lattice predicts q's nodes (within
+    :data:`_MATCH` of its shortest generator) up to `reach` cells (longest
+    generators) beyond its own, so two windows relate even where few nodes
+    were validated by both, or a window between them found none.
+    """
+    Gp = p["G"]
+    short = float(np.linalg.norm(Gp, axis=1).min())
+    d, _ = cKDTree(p["uv"]).query(q["uv"])
+    near = d <= reach * float(np.linalg.norm(Gp, axis=1).max()) * 1.01
+    real = np.linalg.solve(Gp.T, (q["uv"][near] - p["origin"]).T).T
+    a = np.rint(real).astype(np.int64)
+    ok = np.linalg.norm((real - a) @ Gp, axis=1) <= _MATCH * short
+    return a[ok], q["ij"][near][ok]
+
+
+def _seam_edges(items, seams):
+    """Integer maps across the cut of each band: {(a, b): (M, t, None, None)} from the seam map.
+
+    An item near the cut's left side (of the two with the smallest x of their
+    nodes) has its nodes mapped by the seam map beyond the right end, where an
+    item near the right side (of the two with the largest) predicts their
+    indices; the nearest pair that agrees on an integer map gives the edge.
+    """
+    edges = {}
+    for frame, (R, t) in seams.items():
+        mine = [k for k, it in enumerate(items) if it["frame"] == frame]
+        lefts = sorted(mine, key=lambda k: items[k]["uv"][:, 0].min())[:2]
+        rights = sorted(mine, key=lambda k: -items[k]["uv"][:, 0].max())[:2]
+        for a, b in ((a, b) for a in lefts for b in rights if a != b):
+            moved = dict(items[a], uv=items[a]["uv"] @ R.T + t)
+            pb, pa = _frame_matches(items[b], moved, reach=np.inf)  # b's indices of a's nodes across the cut
+            m = _integer_map(pa, pb, items[a]["G"] @ R.T, items[b]["G"])
+            if m is not None:  # keyed (b, a), never a key of the frame's own edges (a < b there)
+                edges[(b, a) if a < b else (a, b)] = (*(_inverse(m[0], m[1]) if a < b else (m[0], m[1])), None, None)
+                break
+    return edges

@@ -197,9 +197,9 @@ def detect_regularity(
                                   dict(n_landmarks=n_landmarks, seed=seed, n_smooth=n_smooth,
                                        flatten_options=flatten_options, **grid_options))
 
-        def on_chart(Vc, Fc, *, flattening, descriptor):
+        def on_chart(Vc, Fc, *, flattening, descriptor, generators=None):
             return _detect_flat(Vc, Fc, flattening, descriptor, _Clock(), as_progress(None), parameters,
-                                topology=None, chart=True, **grid_options)
+                                topology=None, chart=True, generators=generators, **grid_options)
 
         out = detect_on_charts(V, F, detect=on_chart, descriptor=descriptor, topology=topology, why=charts_why,
                                n_landmarks=n_landmarks, seed=seed, min_nodes=_EXTRA_GRID_FACTOR * min_elements,
@@ -211,14 +211,17 @@ def detect_regularity(
 
 
 def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, topology, max_size, patch,
-                 sigma, min_elements, max_grids, chart=False):
+                 sigma, min_elements, max_grids, chart=False, generators=None):
     """The disc pipeline after the flattening and descriptor: images, grid search, labels.
 
     `chart`: the surface is one chart of a cover (see :mod:`regrid.charts`),
     often a narrow strip of a tread band: lattice points beyond the image's
     extent are not counted against a lattice hypothesis
-    (``find_generators(clip_to_overlap=True)``).
+    (``find_generators(clip_to_overlap=True)``). `generators`: a lattice
+    already found in the same uv frame (another window of one flattening):
+    no accumulation image or generator search, one grid from these.
     """
+    known = generators
     uv = flattening.uv
     pixel_size = choose_pixel_size(F, uv, descriptor, max_size=max_size)
     image = rasterize_descriptor(F, uv, descriptor, pixel_size=pixel_size)
@@ -246,11 +249,14 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
         n_refs = N_REFERENCES if left is None else int(max(
             N_REFERENCES // 3, round(N_REFERENCES * left.sum() / max(image.domain.sum(), 1))))
         # the residual surface alone: patches near a found grid do not see its elements
-        accumulation = accumulation_image(_masked(image, region), patch=patch, sigma=sigma,
-                                          n_references=n_refs, region=None if region is None else ~region)
-        clock.lap("accumulation")
-        generators = find_generators(accumulation, image_shape=image.values.shape, clip_to_overlap=chart)
-        clock.lap("generators")
+        if known is not None:
+            accumulation, generators = None, replace(known, info={"full_support": True})
+        else:
+            accumulation = accumulation_image(_masked(image, region), patch=patch, sigma=sigma,
+                                              n_references=n_refs, region=None if region is None else ~region)
+            clock.lap("accumulation")
+            generators = find_generators(accumulation, image_shape=image.values.shape, clip_to_overlap=chart)
+            clock.lap("generators")
         if first is None:
             first = (accumulation, generators)
         progress(0.75 + 0.2 * frac, f"grid {len(found) + 1}: generators")

@@ -298,3 +298,20 @@ def test_neighbouring_lattices_of_similar_spacing_are_told_apart(seed):
     purity = [max(np.mean(left[m]), np.mean(~left[m])) for m in groups[:2]]
     assert min(purity) >= 0.9, purity
     assert {bool(np.mean(left[m]) > 0.5) for m in groups[:2]} == {True, False}
+
+
+def test_a_narrow_strip_is_scored_on_the_displacements_it_shows():
+    # a band three cells wide (a chart of a tyre's tread): lattice points more
+    # than its width across it cannot show in the accumulation image; counted
+    # as misses they lower the found fraction, with clip_to_overlap they do not
+    t1, t2 = np.array([0.0, 13.0]), np.array([12.0, 5.0])
+    shape = (40, 200)
+    img = _image(_bump_image(shape, _lattice_nodes(t1, t2, shape)))
+    acc = accumulation_image(img)
+    plain = find_generators(acc, image_shape=shape)
+    clipped = find_generators(acc, image_shape=shape, clip_to_overlap=True)
+    assert clipped.detected, clipped.reason
+    _assert_same_lattice(clipped.vectors, np.array([t1, t2])[:, ::-1])
+    assert clipped.info["found_fraction"] > plain.info.get("found_fraction", 0.0)
+    with pytest.raises(InvalidParameterError, match="'clip_to_overlap'"):
+        find_generators(acc, clip_to_overlap=1)

@@ -10,7 +10,11 @@ import pytest
 from scipy.spatial import cKDTree
 
 from regrid import detect_regularity, synthetic
-from regrid.charts import _canonical, _integer_map, _primitive_wrap, surface_topology
+from regrid import mesh as _mesh
+from regrid.charts import (_canonical, _integer_map, _primitive_wrap, _relief, cut_annulus, structured_region,
+                           surface_topology)
+from regrid.descriptor import compute_descriptor
+from regrid.lmds import flatten
 from regrid.evaluation import score_detection
 
 
@@ -58,6 +62,40 @@ def test_integer_map_and_wrap_algebra():
     ij = np.array([[0, 0], [13, 2], [-13, -2], [5, 7]])
     c = _canonical(ij, w)
     assert np.array_equal(c[0], c[1]) and np.array_equal(c[0], c[2]) and not np.array_equal(c[0], c[3])
+
+
+def test_cut_annulus_opens_a_tube_along_one_seam():
+    s = synthetic.make_closed("tube_family", seed=0, n_vertices=4000)
+    Vd, Fd, old, seam = cut_annulus(s.V, s.F)
+    assert surface_topology(Vd, Fd).kind == "disc"
+    h = s.edge_length
+    # each path vertex once more, its copy at the same place (1e-4 edges off),
+    # the path from one end ring to the other
+    assert len(Vd) == len(s.V) + len(seam) and np.array_equal(old[seam[:, 1]], seam[:, 0])
+    assert np.abs(Vd[seam[:, 1]] - Vd[seam[:, 0]]).max() <= 2e-4 * h
+    z = s.flat[seam[:, 0], 1]
+    assert z.min() == 0.0 and z.max() == pytest.approx(s.params["length"])
+    # flattened, the two copies of the cut lie one circumference apart (the wrap)
+    fl = flatten(Vd, Fd, n_landmarks=100)
+    shift = np.linalg.norm(np.median(fl.uv[seam[:, 1]] - fl.uv[seam[:, 0]], axis=0))
+    assert shift == pytest.approx(s.params["circumference"], rel=0.01)
+    assert cut_annulus(*_VF(synthetic.make("square", n_vertices=2000))) is None  # one boundary loop
+
+
+def test_structured_region_is_the_tread_band():
+    # the tyre's tread band holds every element; the plain rest of the torus is
+    # left out (it is charted no more), but for a margin of the descriptor's radius
+    s = synthetic.make_closed("tyre_family", seed=0, n_vertices=15_000)
+    d = compute_descriptor(s.V, s.F)
+    region = structured_region(s.V, s.F, _relief(s.F, d))
+    assert region is not None and np.all(region[s.structured])
+    band = np.radians(s.params["band_half_angle_deg"]) * s.params["tube_radius"]
+    margin = _mesh.smoothing_radius(s.V, s.F)
+    assert np.abs(s.flat[region, 1]).max() <= band + 2 * margin
+    assert region.mean() < 0.5
+    # a tube is patterned all over: no region to cut out
+    t = synthetic.make_closed("tube_family", seed=0, n_vertices=8000)
+    assert structured_region(t.V, t.F, _relief(t.F, compute_descriptor(t.V, t.F))) is None
 
 
 def test_a_sheet_takes_the_global_flattening():
