@@ -354,7 +354,7 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
         else:
             frame = len(seams)
             seams[frame] = strip["seam_map"]
-            charts.extend(_strip_windows(strip, Vp, Fp, old, detect, descriptor, frame))
+            charts.extend(_strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landmarks, seed))
     covers = [_cover(Vp, Fp, old, high, n_landmarks=n_landmarks, seed=seed) for Vp, Fp, old in parts]
     # the radius from the measured period: a first chart, at the most
     # structured centre, gives the lattice; charts of _CHART_PERIODS periods
@@ -598,8 +598,7 @@ def _stitch(charts, min_nodes, seam_shifts=None, seams=None):
             if items[a]["chart"] == items[b]["chart"]:
                 continue
             if items[a]["frame"] is not None and items[a]["frame"] == items[b]["frame"]:
-                pa, pb = _frame_matches(items[a], items[b])
-                m = _integer_map(pa, pb, items[a]["G"], items[b]["G"])
+                m = _frame_map(items[a], items[b])
                 if m is not None:
                     edges[(a, b)] = (m[0], m[1], None, None)
                 continue
@@ -1049,7 +1048,7 @@ def _strip_chart(strip, old, detect, descriptor):
     return Chart(centre=int(verts[np.argmin(d)]), vertices=verts, distance=d, result=res)
 
 
-def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame):
+def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landmarks, seed):
     """Charts of a long band: windows along its one flattening (cut open), sharing its uv frame.
 
     Windows are :data:`_STRIP_ASPECT` times as long as the band is wide, every
@@ -1068,24 +1067,64 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame):
     lo, hi = float(x.min()), float(x.max())
     n_windows = max(2, int(np.ceil((hi - lo - window) / (_STRIP_STEP * window))) + 1)
     centres = np.linspace(lo + 0.5 * window, hi - 0.5 * window, n_windows)
+    step = float(centres[1] - centres[0])
     order = np.argsort(np.abs(centres - 0.5 * (lo + hi)), kind="stable")
-    generators, out = None, []
-    for k in order:
-        gap = np.abs(x - centres[k])
+    def search(c, generators):
+        gap = np.abs(x - c)
         Vc, Fc, sub = _mesh.submesh(Vd, Fd, gap <= 0.5 * window)
         keep = _mesh.largest_component(Fc, len(Vc))
         Vc, Fc, sub2 = _mesh.submesh(Vc, Fc, keep)
         sub = sub[sub2]
         if len(Fc) < 50:
-            continue
+            return None
         flat = replace(fl, uv=uv[sub], flattened=np.ones(len(sub), bool), landmarks=np.zeros(0, np.int64),
                        landmark_uv=np.zeros((0, 2)), stress=np.zeros(0))
         verts = old[oldd[sub]]
         res = detect(Vc, Fc, flattening=flat, descriptor=descriptor[verts], generators=generators)
-        if generators is None and res.detected:
-            generators = res.generators if res.generators is not None and res.generators.detected else None
-        out.append(Chart(centre=int(verts[np.argmin(gap[sub])]), vertices=verts, distance=gap[sub], result=res,
-                         frame=frame))
+        return Chart(centre=int(verts[np.argmin(gap[sub])]), vertices=verts, distance=gap[sub], result=res,
+                     frame=frame)
+
+    generators, out, failed = None, [], []
+    for k in order:
+        chart = search(centres[k], generators)
+        if chart is None:
+            continue
+        res = chart.result
+        if generators is None and res.detected and res.generators is not None and res.generators.detected:
+            generators = res.generators
+        if not res.detected:
+            failed.append(centres[k])
+        out.append(chart)
+    # a window that found nothing leaves its neighbours a cell or two apart, too
+    # far to relate (the band bends a little in its flattening): windows half a
+    # step to either side are searched with the lattice instead
+    if generators is not None:
+        for c in failed:
+            for shifted in (c - 0.5 * step, c + 0.5 * step):
+                if lo + 0.5 * window <= shifted <= hi - 0.5 * window:
+                    chart = search(shifted, generators)
+                    if chart is not None and chart.result.detected:
+                        out.append(chart)
+    # across the cut: a window of the uncut band, flattened on its own (the two
+    # ends of one long flattening agree to a few tenths of a cell only),
+    # stitched to the end windows by their shared nodes; it closes the loop
+    n = len(Vp)
+    xp = x[:n]  # the band's own vertices (a path vertex: its left copy, at the start)
+    ends = np.zeros(n, bool)
+    ends[strip["seam"][:, 0]] = True
+    mask = (xp <= lo + 0.5 * window) | (xp >= hi - 0.5 * window) | ends
+    Vc, Fc, sub = _mesh.submesh(Vp, Fp, mask)
+    keep = _mesh.largest_component(Fc, len(Vc))
+    Vc, Fc, sub2 = _mesh.submesh(Vc, Fc, keep)
+    sub = sub[sub2]
+    if len(Fc) >= 50 and _is_disc(Fc, len(Vc)):
+        ca = float(_mesh.face_areas(Vc, Fc).sum())
+        flat = flatten(Vc, Fc, n_landmarks=_landmarks(n_landmarks, ca, area), seed=seed)
+        if flat.distortion <= MAX_CHART_DISTORTION:
+            verts = old[sub]
+            dist = np.minimum(xp[sub] - lo, hi - xp[sub])
+            res = detect(Vc, Fc, flattening=flat, descriptor=descriptor[verts])
+            out.append(Chart(centre=int(verts[np.argmin(dist)]), vertices=verts, distance=dist, result=res))
     return out
 
 
@@ -1108,6 +1147,29 @@ def _frame_matches(p, q, reach=6.0):
     return a[ok], q["ij"][near][ok]
 
 
+def _frame_map(p, q):
+    """Integer map ``ij_q = ij_p M + t`` between two items of one frame, or None.
+
+    In a common uv frame ``M = G_p G_q^-1`` (rounded; within 0.2 of an
+    integer matrix, unimodular), so a band two rows wide, whose matches
+    alone leave a shear along its rows open, still gets the right one; ``t``
+    is the shift most of the predicted pairs (:func:`_frame_matches`, 3 at
+    least) agree on, :data:`_AGREE` of them.
+    """
+    X = p["G"] @ np.linalg.inv(q["G"])
+    M = np.rint(X).astype(np.int64)
+    if np.abs(X - M).max() > 0.2 or abs(round(np.linalg.det(M))) != 1:
+        return None
+    a, b = _frame_matches(p, q)
+    if len(a) < 3:
+        return None
+    vals, counts = np.unique(b - a @ M, axis=0, return_counts=True)
+    k = int(np.argmax(counts))
+    if counts[k] < _AGREE * len(a):
+        return None
+    return M, vals[k]
+
+
 def _seam_edges(items, seams):
     """Integer maps across the cut of each band: {(a, b): (M, t, None, None)} from the seam map.
 
@@ -1123,7 +1185,7 @@ def _seam_edges(items, seams):
         rights = sorted(mine, key=lambda k: -items[k]["uv"][:, 0].max())[:2]
         for a, b in ((a, b) for a in lefts for b in rights if a != b):
             moved = dict(items[a], uv=items[a]["uv"] @ R.T + t)
-            pb, pa = _frame_matches(items[b], moved, reach=np.inf)  # b's indices of a's nodes across the cut
+            pb, pa = _frame_matches(items[b], moved)  # b's indices of a's nodes across the cut
             m = _integer_map(pa, pb, items[a]["G"] @ R.T, items[b]["G"])
             if m is not None:  # keyed (b, a), never a key of the frame's own edges (a < b there)
                 edges[(b, a) if a < b else (a, b)] = (*(_inverse(m[0], m[1]) if a < b else (m[0], m[1])), None, None)

@@ -219,7 +219,8 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
     extent are not counted against a lattice hypothesis
     (``find_generators(clip_to_overlap=True)``). `generators`: a lattice
     already found in the same uv frame (another window of one flattening):
-    no accumulation image or generator search, one grid from these.
+    no accumulation image or generator search, one grid from these, and no
+    lattice-share judgement (:func:`_explained`) of it.
     """
     known = generators
     uv = flattening.uv
@@ -309,7 +310,10 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
     found = _arbitrate(found, image_2x)
     found = _arbitrate_by_element(found, image_2x)
     found = _arbitrate_by_lattice(found)
-    found, rejected = _explained(found, image_2x)
+    # a window searched with a lattice already found and judged on its band
+    # (see regrid.charts) is not judged again: two or three rows cut at both
+    # ends hold few whole elements among many partial matches
+    found, rejected = (found, []) if known is not None else _explained(found, image_2x, chart=chart)
     if rejected and not found:
         reason = rejected[0].reason
     if not found:
@@ -616,7 +620,7 @@ def _arbitrate_by_lattice(found):
     return out
 
 
-def _explained(found, image):
+def _explained(found, image, chart=False):
     """Keep the grids whose lattice explains the elements around them; (kept, rejected Elements).
 
     Validation judges each node on its own cell; a cluster of elements that
@@ -629,13 +633,19 @@ def _explained(found, image):
     elements do not count). Each element's ``info["lattice_share"]`` records
     the share; a rejected grid's ``reason`` says it. Rejecting a grid frees
     its elements, so the others are judged again until none is rejected.
+    On a `chart` (a window of a band, a geodesic disc) the chart's border cuts
+    elements in part: matches within half the shortest generator of the
+    image's domain border do not count either.
     """
     shares = {}
     rejected = []
+    inside = ndimage.distance_transform_edt(np.asarray(image.domain, bool)) * float(image.pixel_size) if chart else None
     while True:
         drop = None
         for g, (grid, elements, _) in enumerate(found):
             others = [e.label_image > 0 for h, (_, e, _) in enumerate(found) if h != g]
+            if inside is not None:
+                others.append(inside <= 0.5 * float(np.linalg.norm(grid.generators, axis=1).min()))
             exclude = np.any(others, axis=0) if others else None
             _, on = element_matches(image, grid, elements, exclude=exclude)
             shares[g] = float(np.mean(on)) if len(on) else 1.0
