@@ -655,62 +655,9 @@ def _stitch(charts, min_nodes, seam_shifts=None, seams=None):
             d = tq - to  # one node's global indices via the two paths differ by this
             if np.any(d != 0):
                 wraps.append(d)
-        if not wraps:
-            wraps = _bridged_wraps(charts, items, members, maps)
         wrap = _primitive_wrap(wraps)
         grids.append(_global_grid(items, members, maps, wrap))
     return _distinct(grids, min_nodes)
-
-
-def _bridged_wraps(charts, items, members, maps, *, min_nodes=3):
-    """Wraps found inside single charts: nodes of two branches of the stitching tree, seen in one flattening.
-
-    A ring of charts around a band whose one chart found no lattice (or did
-    not stitch) is a path, not a loop. That chart's flattening still holds
-    the stitched nodes of both its neighbours: an affine lattice fit
-    ``uv = o + ij B`` to the nodes of one item (chart grid) predicts the
-    indices of another item's nodes; when they all differ from their
-    stitched indices by one lattice vector (within a quarter cell), that
-    vector is a wrap.
-    """
-    wraps = []
-    for ch in charts:
-        fl = ch.result.flattening
-        if fl is None:
-            continue
-        local = {int(v): k for k, v in enumerate(ch.vertices)}
-        groups = []
-        for m in members:
-            it = items[m]
-            inside = [(r, local[int(v)]) for r, v in enumerate(it["vertex"]) if int(v) in local]
-            if len(inside) < min_nodes:
-                continue
-            r, k = map(np.asarray, zip(*inside))
-            uv = np.asarray(fl.uv, float)[k]
-            ij = it["ij"][r] @ maps[m][0] + maps[m][1]
-            ok = np.isfinite(uv).all(axis=1)
-            groups.append((ij[ok], uv[ok]))
-        if len(groups) < 2:
-            continue
-        groups.sort(key=lambda g: -len(g[0]))
-        ij0, uv0 = groups[0]
-        X = np.c_[ij0, np.ones(len(ij0))].astype(float)
-        if len(ij0) < min_nodes or np.linalg.matrix_rank(X) < 3:
-            continue
-        sol, *_ = np.linalg.lstsq(X, uv0, rcond=None)
-        B, o = sol[:2], sol[2]
-        if abs(np.linalg.det(B)) < 1e-12:
-            continue
-        short = float(np.linalg.norm(B, axis=1).min())
-        if np.sqrt(np.mean(np.sum((X @ sol - uv0) ** 2, axis=1))) > 0.25 * short:
-            continue  # the item's own nodes do not fit one affine lattice here
-        for ij, uv in groups[1:]:
-            d = np.linalg.solve(B.T, (uv - o).T).T - ij
-            w = np.rint(np.median(d, axis=0)).astype(np.int64)
-            close = np.linalg.norm((d - w) @ B, axis=1) <= 0.25 * short
-            if np.any(w != 0) and close.mean() >= _AGREE:
-                wraps.append(w)
-    return wraps
 
 
 def _distinct(grids, min_nodes):
@@ -988,15 +935,32 @@ _STRIP_ASPECT = 3.0
 #: Neighbouring windows are this many window lengths apart (so every place is
 #: in two windows, and one window that finds nothing leaves no gap).
 _STRIP_STEP = 0.5
+#: Landmark spacings across a band's flattening, at least.
+_ACROSS = 4
 
 
-def _rigid(A, B):
-    """Least-squares rotation and translation ``(R, t)`` with ``B ~ A R^T + t`` (2D Procrustes, no reflection)."""
+def _rigid(A, B, *, mirror=False):
+    """Least-squares rotation (a reflection too, with `mirror`) and translation ``(R, t)``, ``B ~ A R^T + t``."""
     ca, cb = A.mean(axis=0), B.mean(axis=0)
     U, _, Wt = np.linalg.svd((A - ca).T @ (B - cb))
-    D = np.diag([1.0, np.sign(np.linalg.det(U @ Wt))])
+    D = np.diag([1.0, 1.0 if mirror else np.sign(np.linalg.det(U @ Wt))])
     R = (U @ D @ Wt).T
     return R, cb - ca @ R.T
+
+
+def _same_lattice_as(result, generators):
+    """Whether `result`'s first grid has `generators`' metric under some small unimodular basis change.
+
+    The metric, not the vectors: the band bends by a few degrees along its
+    flattening, so a window's lattice is the band's turned a little.
+    """
+    if not result.detected:
+        return False
+    Gw = np.asarray(result.grids[0].generators, float)
+    MG = _CANDIDATES @ np.asarray(generators.vectors, float)
+    gram = Gw @ Gw.T
+    err = np.abs(MG @ np.transpose(MG, (0, 2, 1)) - gram).max(axis=(1, 2)) / np.abs(gram).max()
+    return bool(err.min() <= _SAME_METRIC)
 
 
 def _strip(Vp, Fp, area, n_landmarks, seed):
@@ -1017,7 +981,14 @@ def _strip(Vp, Fp, area, n_landmarks, seed):
     if cut is None:
         return None
     Vd, Fd, old, seam = cut
-    m = int(np.clip(round(n_landmarks * part_area / max(area, 1e-300)), min(64, n_landmarks), n_landmarks))
+    # the surface's landmark density, and at least 4 landmark spacings across
+    # the band (a tread two or three elements wide: with fewer, the
+    # interpolation stretches it across by a few percent), at most n_landmarks
+    around = float(np.mean([np.linalg.norm(Vp[lp] - Vp[np.roll(lp, -1)], axis=1).sum()
+                            for lp in _mesh.boundary_loops(Fp)]))
+    across = part_area / max(around, 1e-300)
+    m = int(np.clip(round(max(n_landmarks * part_area / max(area, 1e-300), _ACROSS ** 2 * around / across)),
+                    min(64, n_landmarks), n_landmarks))
     fl = flatten(Vd, Fd, n_landmarks=m, seed=seed)
     if fl.distortion > MAX_CHART_DISTORTION or not np.all(fl.flattened):
         return None
@@ -1052,10 +1023,11 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
     """Charts of a long band: windows along its one flattening (cut open), sharing its uv frame.
 
     Windows are :data:`_STRIP_ASPECT` times as long as the band is wide, every
-    :data:`_STRIP_STEP` window lengths, none across the cut. The first window
-    (from the strip's middle outwards) whose disc pipeline finds a lattice
-    gives the generators; every other window is searched with them (same
-    frame, so no accumulation image or generator search of its own). They are
+    :data:`_STRIP_STEP` window lengths, none across the cut. The disc
+    pipeline on three windows spread along the band gives the generators
+    (the lattice most of them find); every other window is searched with
+    them (same frame, so no accumulation image or generator search of its
+    own), and a window whose grid is not that lattice counts as failed. They are
     stitched in the common frame and across the cut by the seam map (see
     :func:`_stitch`).
     """
@@ -1080,19 +1052,41 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
         flat = replace(fl, uv=uv[sub], flattened=np.ones(len(sub), bool), landmarks=np.zeros(0, np.int64),
                        landmark_uv=np.zeros((0, 2)), stress=np.zeros(0))
         verts = old[oldd[sub]]
-        res = detect(Vc, Fc, flattening=flat, descriptor=descriptor[verts], generators=generators)
-        return Chart(centre=int(verts[np.argmin(gap[sub])]), vertices=verts, distance=gap[sub], result=res,
-                     frame=frame)
+        a = _direction(uv[sub])
+        known = None
+        if generators is not None:  # the band's lattice, turned as the band turns here
+            g, a0 = generators
+            R = np.array([[np.cos(a - a0), -np.sin(a - a0)], [np.sin(a - a0), np.cos(a - a0)]])
+            known = replace(g, vectors=np.asarray(g.vectors, float) @ R.T)
+        res = detect(Vc, Fc, flattening=flat, descriptor=descriptor[verts], generators=known)
+        chart = Chart(centre=int(verts[np.argmin(gap[sub])]), vertices=verts, distance=gap[sub], result=res,
+                      frame=frame)
+        return chart, a
 
-    generators, out, failed = None, [], []
+    # the band's lattice: the disc pipeline on three windows spread along it
+    # (the middle one and a third of the band to either side), and the
+    # lattice most of them find (the most confident of those); a window may
+    # find a wrong second generator across a band two or three rows wide
+    mid = 0.5 * (lo + hi)
+    probes = list(dict.fromkeys(int(np.argmin(np.abs(centres - c))) for c in (mid, mid - length / 3, mid + length / 3)))
+    full = {k: search(centres[k], None) for k in probes}
+    found = [(ch.result, a) for ch, a in filter(None, full.values())
+             if ch.result.detected and ch.result.generators is not None and ch.result.generators.detected]
+    best = max(found, key=lambda ra: (sum(_same_lattice_as(o, ra[0].generators) for o, _ in found),
+                                      ra[0].generators.confidence)) if found else None
+    generators = None if best is None else (best[0].generators, best[1])
+    out, failed = [], []
     for k in order:
-        chart = search(centres[k], generators)
-        if chart is None:
+        got = full[k] if k in full else search(centres[k], generators)
+        if got is None:
             continue
+        chart, a = got
         res = chart.result
         if generators is None and res.detected and res.generators is not None and res.generators.detected:
-            generators = res.generators
-        if not res.detected:
+            generators = (res.generators, a)
+        elif generators is not None and not _same_lattice_as(res, generators[0]):
+            chart = replace(chart, result=replace(res, detected=False, reason="not the band's lattice"))
+        if not chart.result.detected:
             failed.append(centres[k])
         out.append(chart)
     # a window that found nothing leaves its neighbours a cell or two apart, too
@@ -1102,9 +1096,9 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
         for c in failed:
             for shifted in (c - 0.5 * step, c + 0.5 * step):
                 if lo + 0.5 * window <= shifted <= hi - 0.5 * window:
-                    chart = search(shifted, generators)
-                    if chart is not None and chart.result.detected:
-                        out.append(chart)
+                    got = search(shifted, generators)
+                    if got is not None and _same_lattice_as(got[0].result, generators[0]):
+                        out.append(got[0])
     # across the cut: a window of the uncut band, flattened on its own (the two
     # ends of one long flattening agree to a few tenths of a cell only),
     # stitched to the end windows by their shared nodes; it closes the loop
@@ -1123,9 +1117,31 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
         if flat.distortion <= MAX_CHART_DISTORTION:
             verts = old[sub]
             dist = np.minimum(xp[sub] - lo, hi - xp[sub])
-            res = detect(Vc, Fc, flattening=flat, descriptor=descriptor[verts])
+            known = None
+            if generators is not None:  # the band's lattice in this window's frame: aligned on its left part
+                g, a0 = generators
+                left = (xp[sub] <= lo + 0.5 * window) & ~ends[sub]
+                a = _direction(uv[sub[left]])
+                turn = np.array([[np.cos(a - a0), -np.sin(a - a0)], [np.sin(a - a0), np.cos(a - a0)]])
+                R, _ = _rigid(uv[sub[left]], flat.uv[left], mirror=_mirrored(uv[sub[left]], flat.uv[left]))
+                known = replace(g, vectors=np.asarray(g.vectors, float) @ turn.T @ R.T)
+            res = detect(Vc, Fc, flattening=flat, descriptor=descriptor[verts], generators=known)
             out.append(Chart(centre=int(verts[np.argmin(dist)]), vertices=verts, distance=dist, result=res))
     return out
+
+
+def _direction(P):
+    """Angle (radians, within 90 degrees of +x) of the long axis of the points P (k, 2)."""
+    Q = P - P.mean(axis=0)
+    _, vec = np.linalg.eigh(Q.T @ Q)
+    a = float(np.arctan2(vec[1, 1], vec[0, 1]))
+    return (a + 0.5 * np.pi) % np.pi - 0.5 * np.pi
+
+
+def _mirrored(A, B):
+    """Whether the point sets A and B (k, 2) correspond by a reflection rather than a rotation."""
+    A, B = A - A.mean(axis=0), B - B.mean(axis=0)
+    return bool(np.linalg.det(A.T @ B) < 0)
 
 
 def _frame_matches(p, q, reach=6.0):

@@ -444,11 +444,14 @@ def _result_from_charts(V, F, out, descriptor, clock, parameters, progress):
                           info={"charts": len(g["items"])}))
         c0, g0 = g["items"][0]
         root = charts[c0].result.elements[g0]
-        shares = [charts[c].result.elements[gk].info.get("lattice_share", np.nan) for c, gk in g["items"]]
+        # windows searched with a known lattice are not judged by the lattice share (see _detect_flat)
+        shares = [x for c, gk in g["items"]
+                  if np.isfinite(x := charts[c].result.elements[gk].info.get("lattice_share", np.nan))]
         elements.append(Elements(label_image=np.zeros((1, 1), np.int32), validated=np.ones(k, bool),
                                  node_label=np.arange(offset + 1, offset + k + 1, dtype=np.int32),
                                  score=np.asarray(g["score"]), template=root.template,
-                                 info={"lattice_share": float(np.nanmedian(shares)), "charts": len(g["items"])}))
+                                 info={"lattice_share": float(np.median(shares)) if shares else float("nan"),
+                                       "charts": len(g["items"])}))
         offset += k
         node_xyz.append(np.asarray(g["xyz"]))
         node_vertex.append(np.asarray(g["vertex"]))
