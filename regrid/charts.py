@@ -4,36 +4,50 @@ A single planar flattening cannot unroll a closed surface (a tyre, a capped
 cylinder) nor, without tearing, a tube. :func:`surface_topology` says what
 the surface is; where one global flattening is not trustworthy (the surface
 is closed, or the landmark MDS of the whole surface is distorted), the
-surface is covered by overlapping geodesic discs (*charts*), each flattened
-by the same landmark MDS and searched for a lattice on its own, and the
-charts' lattices are stitched into one (:func:`detect_on_charts`):
+surface is covered by *charts*, each flattened by the same landmark MDS and
+searched for a lattice by the disc pipeline, and the charts' lattices are
+stitched into one (:func:`detect_on_charts`):
 
-1. **Cover.** Chart centres are farthest-point samples (geodesic) until
-   every vertex lies within 0.8 R of one, R the chart radius; so neighbour
-   charts share a band at least 0.4 R wide. R starts at 0.3 sqrt(area) and
-   shrinks by a quarter until the first chart is a topological disc whose
-   flattening distorts its geodesics by at most :data:`MAX_CHART_DISTORTION`.
-2. **Per chart.** The chart's submesh is flattened (landmarks in proportion
-   to its area) and searched by the disc pipeline, with the descriptor of
-   the whole surface (no chart border effects). A chart without relief
-   (the 98th percentile of its descriptor's high-pass, the descriptor minus
-   20 umbrella steps of itself, below a sixth of the most structured
-   chart's: the plain inside of a tyre) is left out before it is flattened.
-3. **Stitch.** Two charts that validated nodes at the same places (3D,
-   within 0.35 of the shortest generator) relate their lattice indices by an
-   integer affine map ``ij' = ij M + t``: M is the unimodular matrix under
-   which the two charts' generators have the same metric and that places
-   most of the matched nodes exactly (kept when 80 % agree, 3 matches at
-   least; a thin overlap whose shared nodes lie on one line still fixes it).
-   Two charts that overlap in two places around a tube agree on one shift
-   per place; the shifts differ by the wrap. A spanning tree of these maps
-   expresses every chart in the first chart's lattice indices; each
-   remaining map closes a loop, and a loop that comes back shifted by a
-   lattice vector goes around the surface: the *wrap*. Nodes equal modulo
-   the wrap are one node. The lattice's generators are the median metric
-   (Gram matrix) over the charts, so they do not depend on one chart.
+0. **Where the relief is.** Only the structured region is charted
+   (:func:`structured_region`: strong relief over the universal noise
+   threshold, with a margin of the descriptor's radius): a tyre's tread
+   band, not the plain rest of the torus. Each of its components is a piece.
+1. **A band** (a piece that is an annulus: a tube, a tread band) is cut
+   open along the shortest path between its boundaries
+   (:func:`cut_annulus`) and flattened once (nearly flat intrinsically:
+   0.02-0.4 % distortion on the test shapes). A band at most
+   :data:`_STRIP_ASPECT` times as long as wide (a tube) is one chart, and
+   its *seam shift*, the flat vector between the two copies of the cut, is
+   the wrap. A longer band (a tread, ~90 elements around and 2-3 across) is
+   searched in windows of that aspect along the one flattening (they share
+   its uv frame); the lattice found by most of three spread windows is
+   passed to the others (turned as the band turns in its flattening), and
+   one window across the cut is flattened on its own (:func:`_strip_windows`).
+2. **Other pieces** are covered by geodesic discs: farthest-point centres
+   until every vertex lies within 0.8 R of one. R is the largest radius
+   (from 0.45 sqrt(area), shrinking by quarters; median over three probes)
+   whose chart is a disc flattened within :data:`MAX_CHART_DISTORTION`, and
+   at most :data:`_CHART_PERIODS` lattice periods as measured on a first
+   chart at the most structured centre. A chart without relief (the 98th
+   percentile of its descriptor's high-pass below a sixth of the most
+   structured chart's) is left out before it is flattened. Every chart is
+   searched with the descriptor of the whole surface (no border effects).
+3. **Stitch.** Windows of one frame relate their lattice indices by an
+   integer affine map ``ij' = ij M + t`` with ``M = G G'^-1`` and ``t``
+   from one window's lattice predicting the other's nodes; other charts
+   relate by the nodes they validated at the same places (3D, within 0.35
+   of the shortest generator): M is the unimodular matrix under which the
+   two charts' generators have the closest metric and that places most of
+   the matched nodes exactly (80 % agree, 3 matches at least). Two charts
+   that overlap in two places around a tube agree on one shift per place;
+   the shifts differ by the wrap. A spanning tree of these maps expresses
+   every chart in one chart's lattice indices; a loop of maps that comes
+   back shifted by a lattice vector goes around the surface: the *wrap*.
+   Nodes equal modulo the wrap are one node. The lattice's generators are
+   the median metric (Gram matrix) over the charts.
 """
 
+import heapq
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -44,7 +58,8 @@ from .geodesics import GeodesicSolver
 from .lattice import reduce_basis, unimodular_matrices
 from .lmds import flatten
 
-__all__ = ["Topology", "surface_topology", "split_at_creases", "detect_on_charts", "CREASE_DEGREES", "MAX_GLOBAL_DISTORTION", "MAX_CHART_DISTORTION"]
+__all__ = ["Topology", "surface_topology", "split_at_creases", "structured_region", "cut_annulus", "detect_on_charts",
+           "CREASE_DEGREES", "MAX_GLOBAL_DISTORTION", "MAX_CHART_DISTORTION"]
 
 #: A global flattening is trusted up to this distortion (relative RMS error of
 #: planar against geodesic landmark distances). Disc-like test shapes measure
@@ -230,8 +245,11 @@ def _landmarks(n_landmarks, chart_area, area):
 
 
 #: Where the relief is concentrated (a tyre's tread band) charts cover only
-#: this structured region when it holds less than this share of the area.
-_REGION_SHARE = 0.9
+#: the structured region, when it holds at most this share of the area:
+#: then most of the surface is plain and charting it would cost the most.
+#: A patterned surface keeps all of it (on a tube of square stamps, 30K
+#: seed 7, the region misses a channel between two element columns: 73 %).
+_REGION_SHARE = 0.5
 #: A component of the structured region is charted when it holds at least
 #: this share of the strong-relief vertices (lone noise vertices are not).
 _REGION_MIN_STRONG = 0.05
@@ -249,6 +267,22 @@ def _relief(F, descriptor):
 def structured_region(V, F, relief):
     """The vertices near strong relief, or None where that is (almost) the whole surface.
 
+    Parameters
+    ----------
+    V : (n, 3) float ndarray
+        Vertex positions.
+    F : (m, 3) int ndarray
+        Triangles.
+    relief : (n,) float ndarray
+        Per-vertex relief, e.g. the descriptor's high-pass (``_relief``).
+
+    Returns
+    -------
+    (n,) bool ndarray or None
+        The region to chart; None to chart the whole surface.
+
+    Notes
+    -----
     A vertex has *strong* relief when its `relief` exceeds the universal
     threshold of the plain surface's noise, ``sigma sqrt(2 ln n)`` with
     ``sigma = median(relief) / 0.6745`` (Donoho & Johnstone: pure Gaussian
@@ -309,8 +343,10 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
     Parameters
     ----------
     V, F : the mesh.
-    detect : callable ``detect(Vc, Fc, flattening=..., descriptor=...)`` -> RegularityResult
-        The disc pipeline, run on each chart.
+    detect : callable ``detect(Vc, Fc, flattening=..., descriptor=..., generators=None)`` -> RegularityResult
+        The disc pipeline, run on each chart; `generators` (GridGenerators),
+        when given, is a lattice already found in the chart's uv frame (a
+        window of a band), searched without a generator search of its own.
     descriptor : (n,) float ndarray, the descriptor of the whole surface.
     topology : Topology of the surface; why : str, why charts are used.
     n_landmarks, seed : as for :func:`regrid.detect_regularity` (landmarks of
@@ -321,7 +357,10 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
     Returns
     -------
     dict
-        ``charts`` (list of :class:`Chart`), ``radius``, ``grids``: one dict per
+        ``charts`` (list of :class:`Chart`), ``radius`` (of the geodesic
+        charts; NaN when only bands were charted), ``period`` (the lattice
+        period that set it, or None), ``region_share`` (of the vertices
+        charted), ``grids``: one dict per
         stitched lattice with ``generators`` (2, 2), ``ij`` (k, 2) node
         indices (one per node, canonical modulo the wrap), ``xyz`` (k, 3),
         ``vertex`` (k,), ``score`` (k,), ``wrap`` ((2,) int or None),
@@ -364,8 +403,8 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
         covers = [_cover(Vp, Fp, old, high, n_landmarks=n_landmarks, seed=seed, radius=_CHART_PERIODS * period)
                   for Vp, Fp, old in parts]
         first = None
-    R = covers[0]["radius"] if covers else float("nan")
-    progress(0.1, f"charts of radius {R:.3g}")
+    R = covers[0]["radius"] if covers else float("nan")  # NaN: bands only, no geodesic charts
+    progress(0.1, f"{len(charts)} band charts" + (f", charts of radius {R:.3g}" if covers else ""))
     # a plain chart holds no element: its relief (98th percentile of the
     # descriptor's high-pass, so the smooth baseline that curvature leaves in
     # the descriptor does not count) is below a sixth of the most structured
@@ -600,15 +639,22 @@ def _stitch(charts, min_nodes, seam_shifts=None, seams=None):
             if items[a]["frame"] is not None and items[a]["frame"] == items[b]["frame"]:
                 m = _frame_map(items[a], items[b])
                 if m is not None:
-                    edges[(a, b)] = (m[0], m[1], None, None)
+                    edges[(a, b)] = m
                 continue
             i, j = _matches(items[a], items[b])
             m = _integer_map(items[a]["ij"][i], items[b]["ij"][j], items[a]["G"], items[b]["G"])
             if m is not None:
-                edges[(a, b)] = (m[0], m[1], i, j)
+                edges[(a, b)] = (m[0], m[1], m[2] * len(i))
                 extra_shifts[(a, b)] = [m[1] - t2 for t2 in m[3]]
     edges.update(_seam_edges(items, seams or {}))
-    # components, largest item first as the root of each
+    incident = {}
+    for key in edges:
+        for k in key:
+            incident.setdefault(k, []).append(key)
+    # components, largest item first as the root of each; within one, the maps
+    # agreed on by most node pairs first (a maximum spanning tree), so a map
+    # a cell off closes a loop (and is no wrap, see _same_places) rather than
+    # carrying its error into the tree
     order = sorted(range(len(items)), key=lambda k: -len(items[k]["ij"]))
     maps, comp = {}, {}
     grids = []
@@ -617,25 +663,29 @@ def _stitch(charts, min_nodes, seam_shifts=None, seams=None):
             continue
         maps[root] = (np.eye(2, dtype=np.int64), np.zeros(2, np.int64))
         comp[root] = len(grids)
-        members, queue, loops = [root], [root], []
-        while queue:
-            p = queue.pop(0)
-            for (a, b), (M, t, i, j) in edges.items():
-                if p not in (a, b):
-                    continue
-                q = b if p == a else a
-                # the map from p's indices to q's
-                Mpq, tpq = (M, t) if p == a else _inverse(M, t)
-                Mp, tp = maps[p]
-                Mi, ti = _inverse(Mpq, tpq)  # q -> p
-                Mq, tq = Mi @ Mp, ti @ Mp + tp
-                if q not in maps:
-                    maps[q] = (Mq, tq)
-                    comp[q] = comp[root]
-                    members.append(q)
-                    queue.append(q)
-                else:
-                    loops.append((q, Mq, tq))
+        members, loops = [root], []
+        heap = [(-edges[key][2], n, root, key) for n, key in enumerate(incident.get(root, []))]
+        heapq.heapify(heap)
+        count = len(heap)
+        while heap:
+            _, _, p, (a, b) = heapq.heappop(heap)
+            M, t, _ = edges[(a, b)]
+            q = b if p == a else a
+            # the map from p's indices to q's
+            Mpq, tpq = (M, t) if p == a else _inverse(M, t)
+            Mp, tp = maps[p]
+            Mi, ti = _inverse(Mpq, tpq)  # q -> p
+            Mq, tq = Mi @ Mp, ti @ Mp + tp
+            if q not in maps:
+                maps[q] = (Mq, tq)
+                comp[q] = comp[root]
+                members.append(q)
+                for key in incident.get(q, []):
+                    if key != (a, b):
+                        heapq.heappush(heap, (-edges[key][2], count, q, key))
+                        count += 1
+            else:
+                loops.append((q, Mq, tq))
         wraps = []
         for m in members:  # a band cut open: its seam shift in lattice indices
             it = items[m]
@@ -655,9 +705,38 @@ def _stitch(charts, min_nodes, seam_shifts=None, seams=None):
             d = tq - to  # one node's global indices via the two paths differ by this
             if np.any(d != 0):
                 wraps.append(d)
-        wrap = _primitive_wrap(wraps)
+        wrap = _primitive_wrap(_same_places(wraps, items, members, maps))
         grids.append(_global_grid(items, members, maps, wrap))
     return _distinct(grids, min_nodes)
+
+
+def _same_places(wraps, items, members, maps):
+    """The candidate wraps under which the stitched nodes are one place in 3D.
+
+    A wrap maps every node onto itself: where the stitched lattice holds
+    nodes ``ij`` and ``ij + w`` (one node reached by two paths), they lie
+    within :data:`_MATCH` of the shortest generator of each other (median
+    over such pairs). A loop of maps that disagree by a cell (a wrong shift
+    between two charts) gives a short shift whose pairs are neighbouring
+    nodes, a cell apart: it is no wrap. A candidate without such pairs stays.
+    """
+    if not wraps:
+        return wraps
+    xyz, keys = {}, []
+    for m in members:
+        it = items[m]
+        M, t = maps[m]
+        for key, x in zip(map(tuple, (it["ij"] @ M + t).tolist()), it["xyz"]):
+            xyz.setdefault(key, x)
+    short = min(float(np.linalg.norm(items[m]["G"], axis=1).min()) for m in members)
+    kept = []
+    for w in wraps:
+        w = [int(v) for v in w]
+        d = [np.linalg.norm(xyz[k] - xyz[(k[0] + w[0], k[1] + w[1])]) for k in xyz
+             if (k[0] + w[0], k[1] + w[1]) in xyz]
+        if not d or float(np.median(d)) <= _MATCH * short:
+            kept.append(np.asarray(w, np.int64))
+    return kept
 
 
 def _distinct(grids, min_nodes):
@@ -743,7 +822,19 @@ def _global_grid(items, members, maps, wrap):
             cand = (it["central"][r], m, r)
             if key not in best or cand < best[key]:
                 best[key] = cand
-    keys = sorted(best)
+    # one node at one place: where two charts' maps disagree by a cell (a
+    # band two rows wide leaves that open at times) the same element gets two
+    # indices; the one seen most centrally stays
+    keys = sorted(best, key=lambda k: best[k])
+    X = np.array([items[best[k][1]]["xyz"][best[k][2]] for k in keys]).reshape(-1, 3)
+    short = float(np.sqrt(min(np.linalg.eigvalsh(gram).min(), gram[0, 0], gram[1, 1])))
+    taken = np.zeros(len(keys), bool)
+    tree = cKDTree(X) if len(X) else None
+    for n in range(len(keys)):
+        if not taken[n]:
+            near = tree.query_ball_point(X[n], 0.5 * short)
+            taken[[k for k in near if k > n]] = True
+    keys = sorted(k for n, k in enumerate(keys) if not taken[n])
     ij = np.array(keys, dtype=np.int64).reshape(-1, 2)
     xyz = np.array([items[best[k][1]]["xyz"][best[k][2]] for k in keys]).reshape(-1, 3)
     vertex = np.array([items[best[k][1]]["vertex"][best[k][2]] for k in keys], dtype=np.int64)
@@ -837,6 +928,13 @@ def _per_vertex(n, charts, grids):
 
 def cut_annulus(V, F):
     """Cut an annulus open along the shortest edge path between its two boundary loops.
+
+    Parameters
+    ----------
+    V : (n, 3) float ndarray
+        Vertex positions.
+    F : (m, 3) int ndarray
+        Triangles of an annulus (two boundary loops).
 
     Returns
     -------
@@ -946,6 +1044,17 @@ def _rigid(A, B, *, mirror=False):
     D = np.diag([1.0, 1.0 if mirror else np.sign(np.linalg.det(U @ Wt))])
     R = (U @ D @ Wt).T
     return R, cb - ca @ R.T
+
+
+def _lattice_of(result):
+    """The lattice `result` found, as GridGenerators with its first grid's fitted (reduced) generators, or None.
+
+    The fitted generators, not the autocorrelation's: those can be several
+    percent off on a window two or three rows wide.
+    """
+    if not result.detected or result.generators is None or not result.generators.detected:
+        return None
+    return replace(result.generators, vectors=reduce_basis(np.asarray(result.grids[0].generators, float)))
 
 
 def _same_lattice_as(result, generators):
@@ -1070,11 +1179,10 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
     mid = 0.5 * (lo + hi)
     probes = list(dict.fromkeys(int(np.argmin(np.abs(centres - c))) for c in (mid, mid - length / 3, mid + length / 3)))
     full = {k: search(centres[k], None) for k in probes}
-    found = [(ch.result, a) for ch, a in filter(None, full.values())
-             if ch.result.detected and ch.result.generators is not None and ch.result.generators.detected]
-    best = max(found, key=lambda ra: (sum(_same_lattice_as(o, ra[0].generators) for o, _ in found),
+    found = [(ch.result, a) for ch, a in filter(None, full.values()) if _lattice_of(ch.result) is not None]
+    best = max(found, key=lambda ra: (sum(_same_lattice_as(o, _lattice_of(ra[0])) for o, _ in found),
                                       ra[0].generators.confidence)) if found else None
-    generators = None if best is None else (best[0].generators, best[1])
+    generators = None if best is None else (_lattice_of(best[0]), best[1])
     out, failed = [], []
     for k in order:
         got = full[k] if k in full else search(centres[k], generators)
@@ -1082,8 +1190,8 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
             continue
         chart, a = got
         res = chart.result
-        if generators is None and res.detected and res.generators is not None and res.generators.detected:
-            generators = (res.generators, a)
+        if generators is None and _lattice_of(res) is not None:
+            generators = (_lattice_of(res), a)
         elif generators is not None and not _same_lattice_as(res, generators[0]):
             chart = replace(chart, result=replace(res, detected=False, reason="not the band's lattice"))
         if not chart.result.detected:
@@ -1106,7 +1214,7 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
     xp = x[:n]  # the band's own vertices (a path vertex: its left copy, at the start)
     ends = np.zeros(n, bool)
     ends[strip["seam"][:, 0]] = True
-    mask = (xp <= lo + 0.5 * window) | (xp >= hi - 0.5 * window) | ends
+    mask = (xp <= lo + window) | (xp >= hi - window) | ends
     Vc, Fc, sub = _mesh.submesh(Vp, Fp, mask)
     keep = _mesh.largest_component(Fc, len(Vc))
     Vc, Fc, sub2 = _mesh.submesh(Vc, Fc, keep)
@@ -1120,7 +1228,7 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
             known = None
             if generators is not None:  # the band's lattice in this window's frame: aligned on its left part
                 g, a0 = generators
-                left = (xp[sub] <= lo + 0.5 * window) & ~ends[sub]
+                left = (xp[sub] <= lo + window) & ~ends[sub]
                 a = _direction(uv[sub[left]])
                 turn = np.array([[np.cos(a - a0), -np.sin(a - a0)], [np.sin(a - a0), np.cos(a - a0)]])
                 R, _ = _rigid(uv[sub[left]], flat.uv[left], mirror=_mirrored(uv[sub[left]], flat.uv[left]))
@@ -1164,13 +1272,13 @@ def _frame_matches(p, q, reach=6.0):
 
 
 def _frame_map(p, q):
-    """Integer map ``ij_q = ij_p M + t`` between two items of one frame, or None.
+    """Integer map ``ij_q = ij_p M + t`` between two items of one frame, and its support; or None.
 
     In a common uv frame ``M = G_p G_q^-1`` (rounded; within 0.2 of an
     integer matrix, unimodular), so a band two rows wide, whose matches
     alone leave a shear along its rows open, still gets the right one; ``t``
     is the shift most of the predicted pairs (:func:`_frame_matches`, 3 at
-    least) agree on, :data:`_AGREE` of them.
+    least) agree on, :data:`_AGREE` of them; the support is their number.
     """
     X = p["G"] @ np.linalg.inv(q["G"])
     M = np.rint(X).astype(np.int64)
@@ -1183,11 +1291,11 @@ def _frame_map(p, q):
     k = int(np.argmax(counts))
     if counts[k] < _AGREE * len(a):
         return None
-    return M, vals[k]
+    return M, vals[k], int(counts[k])
 
 
 def _seam_edges(items, seams):
-    """Integer maps across the cut of each band: {(a, b): (M, t, None, None)} from the seam map.
+    """Integer maps across the cut of each band: {(a, b): (M, t, support)} from the seam map.
 
     An item near the cut's left side (of the two with the smallest x of their
     nodes) has its nodes mapped by the seam map beyond the right end, where an
@@ -1200,10 +1308,11 @@ def _seam_edges(items, seams):
         lefts = sorted(mine, key=lambda k: items[k]["uv"][:, 0].min())[:2]
         rights = sorted(mine, key=lambda k: -items[k]["uv"][:, 0].max())[:2]
         for a, b in ((a, b) for a in lefts for b in rights if a != b):
-            moved = dict(items[a], uv=items[a]["uv"] @ R.T + t)
-            pb, pa = _frame_matches(items[b], moved)  # b's indices of a's nodes across the cut
-            m = _integer_map(pa, pb, items[a]["G"] @ R.T, items[b]["G"])
+            # a's lattice and nodes carried across the cut, into b's part of the frame
+            moved = dict(items[a], uv=items[a]["uv"] @ R.T + t, G=items[a]["G"] @ R.T,
+                         origin=items[a]["origin"] @ R.T + t)
+            m = _frame_map(moved, items[b])
             if m is not None:  # keyed (b, a), never a key of the frame's own edges (a < b there)
-                edges[(b, a) if a < b else (a, b)] = (*(_inverse(m[0], m[1]) if a < b else (m[0], m[1])), None, None)
+                edges[(b, a) if a < b else (a, b)] = (*(_inverse(m[0], m[1]) if a < b else (m[0], m[1])), m[2])
                 break
     return edges

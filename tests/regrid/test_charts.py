@@ -105,13 +105,17 @@ def test_a_sheet_takes_the_global_flattening():
     assert r.wraps == (None,) * len(r.grids)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("seed", (0, 1, 2))
-def test_tube_lattice_and_wrap_found_on_charts(seed):
-    s = synthetic.make_closed("tube_family", seed=seed, n_vertices=30_000)
+def _detected(name, seed):
+    """A 30K closed shape of `name` and its detection (300 landmarks, landmark seed = shape seed)."""
+    s = synthetic.make_closed(name, seed=seed, n_vertices=30_000)
     r = detect_regularity(s.V, s.F, n_landmarks=300, seed=seed)
     assert r.detected, r.reason
-    assert r.charts and "distorts" in r.charts_why and r.topology.kind == "annulus"
+    return s, r
+
+
+def _assert_issue_bars(s, r):
+    """Issue 9's bars on a periodic shape: lattice within 2 %, node recall >= 0.9 and precision
+    >= 0.95, every node once, the wrap exact, labels unique over the surface."""
     (m,) = score_detection(s, r)["lattices"]
     assert m["length_error"] <= 0.02 and m["angle_error_deg"] <= 1.5, m
     assert m["recall"] >= 0.9 and m["precision"] >= 0.95, m
@@ -119,8 +123,8 @@ def test_tube_lattice_and_wrap_found_on_charts(seed):
     X = np.concatenate([np.asarray(x)[e.validated] for x, e in zip(r.node_xyz, r.elements)])
     short = float(np.linalg.norm(r.grids[0].generators, axis=1).min())
     assert cKDTree(X).query(X, k=2)[0][:, 1].min() >= 0.5 * short
-    # the wrap: the lattice vector once around the tube (a multi-start helix when
-    # its indices share a factor), the truth's up to the basis' mirror
+    # the wrap: the lattice vector once around (a multi-start helix when its
+    # indices share a factor), the truth's up to the basis' mirror
     w = np.asarray(r.wraps[0])
     assert np.linalg.norm(w @ r.grids[0].generators) == pytest.approx(s.params["circumference"], rel=0.02)
     assert sorted(np.abs(w).tolist()) == sorted(np.abs(s.params["wrap"]).tolist())
@@ -130,17 +134,35 @@ def test_tube_lattice_and_wrap_found_on_charts(seed):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", (0, 1, 2))
+def test_tube_lattice_and_wrap_found_on_charts(seed):
+    # an annulus: cut open along one seam and flattened once, the seam shift is the wrap
+    s, r = _detected("tube_family", seed)
+    assert r.charts and "distorts" in r.charts_why and r.topology.kind == "annulus"
+    _assert_issue_bars(s, r)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", (0, 1, 2))
+def test_tyre_tread_lattice_and_wrap_found_on_charts(seed):
+    # a torus whose tread band (2-3 elements wide, ~90 around) carries the
+    # lattice: only the band is charted (windows along its one flattening)
+    s, r = _detected("tyre_family", seed)
+    assert r.topology.kind == "torus" and r.charts and len(r.grids) == 1
+    _assert_issue_bars(s, r)
+    band = np.radians(s.params["band_half_angle_deg"]) * s.params["tube_radius"]
+    margin = _mesh.smoothing_radius(s.V, s.F)
+    centres = [c["centre"] for c in r.charts]
+    assert np.abs(s.flat[centres, 1]).max() <= band + 2 * margin
+    assert np.all(r.labels[np.abs(s.flat[:, 1]) > band + 2 * margin] == 0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", (0, 1, 2))
 def test_capped_cylinder_side_found_caps_unstructured(seed):
     # closed (genus 0): the rim creases split it into the side (an open
     # tube, charted) and two plain caps (discs, no grid)
-    s = synthetic.make_closed("capped_family", seed=seed, n_vertices=30_000)
-    r = detect_regularity(s.V, s.F, n_landmarks=300, seed=seed)
-    assert r.detected, r.reason
+    s, r = _detected("capped_family", seed)
     assert r.topology.kind == "sphere" and r.topology.closed and "3 pieces" in r.charts_why
-    (m,) = score_detection(s, r)["lattices"]
-    assert m["length_error"] <= 0.02 and m["angle_error_deg"] <= 1.5, m
-    assert m["recall"] >= 0.9 and m["precision"] >= 0.95, m
+    _assert_issue_bars(s, r)
     caps = np.isnan(s.flat[:, 0])
     assert np.all(r.labels[caps] == 0)
-    w = np.asarray(r.wraps[0])
-    assert sorted(np.abs(w).tolist()) == sorted(np.abs(s.params["wrap"]).tolist())
