@@ -80,6 +80,8 @@ def stages_figure(result, V, F):
     ax = axes[0]
     if uv is not None:
         ok = np.all(np.isfinite(uv[F]), axis=(1, 2))
+        # vertices without uv (no chart found the lattice there) are in no drawn triangle
+        uv = np.where(np.isfinite(uv), uv, np.nanmean(uv[np.isfinite(uv).all(axis=1)], axis=0)) if ok.any() else uv
         c = result.descriptor if result.descriptor is not None else np.zeros(len(V))
         lim = np.percentile(np.abs(c), 99) or 1.0
         ax.tripcolor(uv[:, 0], uv[:, 1], F[ok], c, shading="gouraud", cmap="coolwarm", vmin=-lim, vmax=lim)

@@ -465,7 +465,11 @@ def _result_from_charts(V, F, out, descriptor, clock, parameters, progress):
                             edge_length=float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean()),
                             info={"method": "charts", "n_charts": len(charts), "chart_radius": out["radius"]})
     detected = bool(grids)
-    shown = charts[out["grids"][0]["items"][0][0]].result if detected else (charts[0].result if charts else None)
+    # the stage images of a chart that searched its own generators (a band's
+    # windows searched with the band's lattice have no accumulation image)
+    shown = (next((charts[c].result for c, _ in out["grids"][0]["items"] if charts[c].result.accumulation is not None),
+                  charts[out["grids"][0]["items"][0][0]].result) if detected
+             else (charts[0].result if charts else None))
     reason = "" if detected else "no chart found a lattice" + (f" ({shown.reason})" if shown is not None else "")
     summary = tuple({"centre": ch.centre, "n_vertices": int(len(ch.vertices)), "detected": bool(ch.result.detected),
                      "distortion": float(ch.result.flattening.distortion)} for ch in charts)
