@@ -4,37 +4,51 @@ A single planar flattening cannot unroll a closed surface (a tyre, a capped
 cylinder) nor, without tearing, a tube. :func:`surface_topology` says what
 the surface is; where one global flattening is not trustworthy (the surface
 is closed, or the landmark MDS of the whole surface is distorted), the
-surface is covered by overlapping geodesic discs (*charts*), each flattened
-by the same landmark MDS and searched for a lattice on its own, and the
-charts' lattices are stitched into one (:func:`detect_on_charts`):
+surface is covered by *charts*, each flattened by the same landmark MDS and
+searched for a lattice by the disc pipeline, and the charts' lattices are
+stitched into one (:func:`detect_on_charts`):
 
-1. **Cover.** Chart centres are farthest-point samples (geodesic) until
-   every vertex lies within 0.8 R of one, R the chart radius; so neighbour
-   charts share a band at least 0.4 R wide. R starts at 0.3 sqrt(area) and
-   shrinks by a quarter until the first chart is a topological disc whose
-   flattening distorts its geodesics by at most :data:`MAX_CHART_DISTORTION`.
-2. **Per chart.** The chart's submesh is flattened (landmarks in proportion
-   to its area) and searched by the disc pipeline, with the descriptor of
-   the whole surface (no chart border effects). A chart without relief
-   (the 98th percentile of its descriptor's high-pass, the descriptor minus
-   20 umbrella steps of itself, below a sixth of the most structured
-   chart's: the plain inside of a tyre) is left out before it is flattened.
-3. **Stitch.** Two charts that validated nodes at the same places (3D,
-   within 0.35 of the shortest generator) relate their lattice indices by an
-   integer affine map ``ij' = ij M + t``: M is the unimodular matrix under
-   which the two charts' generators have the same metric and that places
-   most of the matched nodes exactly (kept when 80 % agree, 3 matches at
-   least; a thin overlap whose shared nodes lie on one line still fixes it).
-   Two charts that overlap in two places around a tube agree on one shift
-   per place; the shifts differ by the wrap. A spanning tree of these maps
-   expresses every chart in the first chart's lattice indices; each
-   remaining map closes a loop, and a loop that comes back shifted by a
-   lattice vector goes around the surface: the *wrap*. Nodes equal modulo
-   the wrap are one node. The lattice's generators are the median metric
-   (Gram matrix) over the charts, so they do not depend on one chart.
+0. **Where the relief is.** Only the structured region is charted
+   (:func:`structured_region`: strong relief over the universal noise
+   threshold, with a margin of the descriptor's radius): a tyre's tread
+   band, not the plain rest of the torus. Each of its components is a piece.
+1. **A band** (a piece that is an annulus: a tube, a tread band) is cut
+   open along the shortest path between its boundaries
+   (:func:`cut_annulus`) and flattened once (nearly flat intrinsically:
+   0.02-0.4 % distortion on the test shapes). A band at most
+   :data:`_STRIP_ASPECT` times as long as wide (a tube) is one chart, and
+   its *seam shift*, the flat vector between the two copies of the cut, is
+   the wrap. A longer band (a tread, ~90 elements around and 2-3 across) is
+   searched in windows of that aspect along the one flattening (they share
+   its uv frame); the lattice found by most of three spread windows is
+   passed to the others (turned as the band turns in its flattening), and
+   one window across the cut is flattened on its own (:func:`_strip_windows`).
+2. **Other pieces** are covered by geodesic discs: farthest-point centres
+   until every vertex lies within 0.8 R of one. R is the largest radius
+   (from 0.45 sqrt(area), shrinking by quarters; median over three probes)
+   whose chart is a disc flattened within :data:`MAX_CHART_DISTORTION`, and
+   at most :data:`_CHART_PERIODS` lattice periods as measured on a first
+   chart at the most structured centre. A chart without relief (the 98th
+   percentile of its descriptor's high-pass below a sixth of the most
+   structured chart's) is left out before it is flattened. Every chart is
+   searched with the descriptor of the whole surface (no border effects).
+3. **Stitch.** Windows of one frame relate their lattice indices by an
+   integer affine map ``ij' = ij M + t`` with ``M = G G'^-1`` and ``t``
+   from one window's lattice predicting the other's nodes; other charts
+   relate by the nodes they validated at the same places (3D, within 0.35
+   of the shortest generator): M is the unimodular matrix under which the
+   two charts' generators have the closest metric and that places most of
+   the matched nodes exactly (80 % agree, 3 matches at least). Two charts
+   that overlap in two places around a tube agree on one shift per place;
+   the shifts differ by the wrap. A spanning tree of these maps expresses
+   every chart in one chart's lattice indices; a loop of maps that comes
+   back shifted by a lattice vector goes around the surface: the *wrap*.
+   Nodes equal modulo the wrap are one node. The lattice's generators are
+   the median metric (Gram matrix) over the charts.
 """
 
-from dataclasses import dataclass
+import heapq
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -44,7 +58,8 @@ from .geodesics import GeodesicSolver
 from .lattice import reduce_basis, unimodular_matrices
 from .lmds import flatten
 
-__all__ = ["Topology", "surface_topology", "split_at_creases", "detect_on_charts", "CREASE_DEGREES", "MAX_GLOBAL_DISTORTION", "MAX_CHART_DISTORTION"]
+__all__ = ["Topology", "surface_topology", "split_at_creases", "structured_region", "cut_annulus", "detect_on_charts",
+           "CREASE_DEGREES", "MAX_GLOBAL_DISTORTION", "MAX_CHART_DISTORTION"]
 
 #: A global flattening is trusted up to this distortion (relative RMS error of
 #: planar against geodesic landmark distances). Disc-like test shapes measure
@@ -57,11 +72,18 @@ _COVER = 0.8  # every vertex within this many chart radii of a centre
 _START = 0.45  # first chart radius, in sqrt(area)
 _PROBES = 3  # centres the chart radius is measured at
 _CHART_LANDMARKS = 150  # most landmarks of one chart
+#: Chart radius in lattice periods (when the geometry allows it): a chart ten
+#: periods across fills the disc pipeline's 128-pixel image at 12.5 pixels
+#: per period, the resolution ``choose_pixel_size`` asks for (12), so no
+#: chart needs a larger image; and the 0.4 radii two neighbouring charts
+#: share hold two periods.
+_CHART_PERIODS = 5.0
 _PLAIN = 1.0 / 6.0  # a chart is plain below this share of the most structured chart's relief
 _HIGH_PASS_STEPS = 20  # umbrella steps of the smooth part removed from the descriptor for the relief
 # (tyre_family seed 0, 30K: plain charts 0.05-0.26, charts on the tread 0.64-0.92)
 _MATCH = 0.35  # nodes of two charts match within this many shortest generators
 _AGREE = 0.8  # share of matched nodes an integer map must place exactly
+_SAME_METRIC = 0.25  # two charts' lattices differing more in metric are not one lattice
 
 
 @dataclass(frozen=True)
@@ -165,6 +187,7 @@ class Chart:
     vertices: np.ndarray  # (k,) mesh indices of the chart's vertices
     distance: np.ndarray  # (k,) their geodesic distance to the centre
     result: object  # RegularityResult of the chart
+    frame: object = None  # windows of one band flattening share a frame id (their uv agree)
 
 
 def _chart(solver, V, F, centre, radius, front=None):
@@ -206,6 +229,10 @@ def _is_disc(Fc, n):
     return surface_topology(np.zeros((n, 3)), Fc).kind == "disc"
 
 
+def _is_annulus(Fc, n):
+    return surface_topology(np.zeros((n, 3)), Fc).kind == "annulus"
+
+
 def _landmarks(n_landmarks, chart_area, area):
     """Landmarks of a chart: the surface's density, between 64 and :data:`_CHART_LANDMARKS`.
 
@@ -217,6 +244,98 @@ def _landmarks(n_landmarks, chart_area, area):
                        min(_CHART_LANDMARKS, n_landmarks)))
 
 
+#: Where the relief is concentrated (a tyre's tread band) charts cover only
+#: the structured region, when it holds at most this share of the area:
+#: then most of the surface is plain and charting it would cost the most.
+#: A patterned surface keeps all of it (on a tube of square stamps, 30K
+#: seed 7, the region misses a channel between two element columns: 73 %).
+_REGION_SHARE = 0.5
+#: A component of the structured region is charted when it holds at least
+#: this share of the strong-relief vertices (lone noise vertices are not).
+_REGION_MIN_STRONG = 0.05
+#: Plain parts enclosed by the structured region are charted with it when
+#: they hold less than this share of the area (the gaps between elements).
+_REGION_FILL = 0.05
+
+
+def _relief(F, descriptor):
+    """Per-vertex relief: the descriptor's high-pass (the descriptor minus 20 umbrella steps of itself)."""
+    d = np.nan_to_num(np.asarray(descriptor, float))
+    return np.abs(d - _mesh.umbrella_smooth(d[:, None], F, _HIGH_PASS_STEPS)[:, 0])
+
+
+def structured_region(V, F, relief):
+    """The vertices near strong relief, or None where that is (almost) the whole surface.
+
+    Parameters
+    ----------
+    V : (n, 3) float ndarray
+        Vertex positions.
+    F : (m, 3) int ndarray
+        Triangles.
+    relief : (n,) float ndarray
+        Per-vertex relief, e.g. the descriptor's high-pass (``_relief``).
+
+    Returns
+    -------
+    (n,) bool ndarray or None
+        The region to chart; None to chart the whole surface.
+
+    Notes
+    -----
+    A vertex has *strong* relief when its `relief` exceeds the universal
+    threshold of the plain surface's noise, ``sigma sqrt(2 ln n)`` with
+    ``sigma = median(relief) / 0.6745`` (Donoho & Johnstone: pure Gaussian
+    noise on `n` vertices stays below it; the median is the plain surface's
+    as long as the elements cover less than half of it). The region is every
+    vertex within the descriptor's smoothing radius (4 % of sqrt(area), the
+    scale the relief is measured at, so whole elements and a plain border)
+    of a strong vertex, in edge rings; its components holding under
+    :data:`_REGION_MIN_STRONG` of the strong vertices (noise) are dropped,
+    and plain parts it encloses that hold under :data:`_REGION_FILL` of the
+    area (gaps between elements) are added. None when the region holds at
+    least :data:`_REGION_SHARE` of the area or there is no strong vertex.
+
+    On the tyre-like torus (``tyre_family``) the tread band holds every
+    strong vertex: plain vertices reach 0.72-1.06 of the threshold, element
+    peaks 1.1-4.6 times it (30K vertices, seeds 0-5).
+    """
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(V)
+    relief = np.asarray(relief, float)
+    used = np.zeros(n, bool)
+    used[np.asarray(F).ravel()] = True
+    sigma = float(np.median(relief[used])) / 0.6745
+    strong = used & (relief > sigma * np.sqrt(2.0 * np.log(max(int(used.sum()), 2))))
+    if not strong.any():
+        return None
+    A = _mesh.vertex_adjacency(F, n).tocsr()
+    rings = int(np.ceil(_mesh.smoothing_radius(V, F) / max(_mesh.mean_edge_length(V, F), 1e-300)))
+    region = strong.copy()
+    for _ in range(rings):
+        region |= (A @ region.astype(np.float64)) > 0
+    vertex_area = np.zeros(n)
+    fa = _mesh.face_areas(V, F)
+    for k in range(3):
+        np.add.at(vertex_area, np.asarray(F)[:, k], fa / 3.0)
+    total = float(vertex_area.sum())
+    # noise: components of the region with few strong vertices
+    idx = np.flatnonzero(region)
+    n_comp, lab = connected_components(A[idx][:, idx], directed=False)
+    n_strong = np.bincount(lab, weights=strong[idx], minlength=n_comp)
+    region[idx[n_strong[lab] < _REGION_MIN_STRONG * strong.sum()]] = False
+    # gaps: small plain parts the region encloses
+    idx = np.flatnonzero(used & ~region)
+    if len(idx):
+        n_comp, lab = connected_components(A[idx][:, idx], directed=False)
+        small = np.bincount(lab, weights=vertex_area[idx], minlength=n_comp) < _REGION_FILL * total
+        region[idx[small[lab]]] = True
+    if vertex_area[region].sum() >= _REGION_SHARE * total:
+        return None
+    return region
+
+
 def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500, seed=0, min_nodes=8,
                      progress=None):
     """Detect one lattice over a surface no single flattening unrolls.
@@ -224,8 +343,10 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
     Parameters
     ----------
     V, F : the mesh.
-    detect : callable ``detect(Vc, Fc, flattening=..., descriptor=...)`` -> RegularityResult
-        The disc pipeline, run on each chart.
+    detect : callable ``detect(Vc, Fc, flattening=..., descriptor=..., generators=None)`` -> RegularityResult
+        The disc pipeline, run on each chart; `generators` (GridGenerators),
+        when given, is a lattice already found in the chart's uv frame (a
+        window of a band), searched without a generator search of its own.
     descriptor : (n,) float ndarray, the descriptor of the whole surface.
     topology : Topology of the surface; why : str, why charts are used.
     n_landmarks, seed : as for :func:`regrid.detect_regularity` (landmarks of
@@ -236,7 +357,10 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
     Returns
     -------
     dict
-        ``charts`` (list of :class:`Chart`), ``radius``, ``grids``: one dict per
+        ``charts`` (list of :class:`Chart`), ``radius`` (of the geodesic
+        charts; NaN when only bands were charted), ``period`` (the lattice
+        period that set it, or None), ``region_share`` (of the vertices
+        charted), ``grids``: one dict per
         stitched lattice with ``generators`` (2, 2), ``ij`` (k, 2) node
         indices (one per node, canonical modulo the wrap), ``xyz`` (k, 3),
         ``vertex`` (k,), ``score`` (k,), ``wrap`` ((2,) int or None),
@@ -247,56 +371,162 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
     progress = progress or (lambda f, m: None)
     V = np.asarray(V, dtype=float)
     F = np.asarray(F, dtype=np.int64)
+    descriptor = np.asarray(descriptor, float)
+    area = float(_mesh.face_areas(V, F).sum())
+    high = _relief(F, descriptor)
+    region = structured_region(V, F, high)
+    # a plain chart holds no element: its relief (98th percentile of the
+    # descriptor's high-pass, so the smooth baseline that curvature leaves in
+    # the descriptor does not count) is below a sixth of the most structured
+    # chart's
+    # a band (an annulus: a tube, a tread) is flattened once, cut open, and
+    # charted along its length; other parts are covered by geodesic discs
+    charts, seam_shifts, seams, parts = [], {}, {}, []
+    for Vp, Fp, old in _parts(V, F, region):
+        strip = _strip(Vp, Fp, area, n_landmarks, seed) if _is_annulus(Fp, len(Vp)) else None
+        if strip is None:
+            parts.append((Vp, Fp, old))
+            continue
+        if strip["length"] <= _STRIP_ASPECT * strip["width"]:
+            seam_shifts[len(charts)] = strip["shift"]
+            charts.append(_strip_chart(strip, old, detect, descriptor))
+        else:
+            frame = len(seams)
+            seams[frame] = strip["seam_map"]
+            charts.extend(_strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landmarks, seed))
+    covers = [_cover(Vp, Fp, old, high, n_landmarks=n_landmarks, seed=seed) for Vp, Fp, old in parts]
+    # the radius from the measured period: a first chart, at the most
+    # structured centre, gives the lattice; charts of _CHART_PERIODS periods
+    # (if the geometry allows that much) then cover the surface
+    first, period = _first_chart(covers, detect, descriptor, area, n_landmarks, seed) if covers else (None, None)
+    if period is not None and _CHART_PERIODS * period < covers[0]["radius"]:
+        covers = [_cover(Vp, Fp, old, high, n_landmarks=n_landmarks, seed=seed, radius=_CHART_PERIODS * period)
+                  for Vp, Fp, old in parts]
+        first = None
+    R = covers[0]["radius"] if covers else float("nan")  # NaN: bands only, no geodesic charts
+    progress(0.1, f"{len(charts)} band charts" + (f", charts of radius {R:.3g}" if covers else ""))
+    # a plain chart holds no element: its relief (98th percentile of the
+    # descriptor's high-pass, so the smooth baseline that curvature leaves in
+    # the descriptor does not count) is below a sixth of the most structured
+    # chart's
+    floor = _PLAIN * max((x for c in covers for x in c["relief"]), default=0.0)
+    n_centres = sum(len(c["centres"]) for c in covers)
+    done = 0
+    for k, cover in enumerate(covers):
+        for c, centre in enumerate(cover["centres"]):
+            done += 1
+            if cover["relief"][c] < floor:
+                continue
+            if first is not None and first[0] == (k, c):
+                chart = first[1]
+            else:
+                chart = _flatten_chart(cover, c, area, n_landmarks, seed)
+                if chart is None:
+                    continue
+                chart = _detect_chart(chart, detect, descriptor)
+            charts.append(chart)
+            progress(0.1 + 0.8 * done / n_centres, f"chart {done}/{n_centres}")
+    grids = _stitch(charts, min_nodes, seam_shifts, seams)
+    labels, grid_of_vertex, uv = _per_vertex(len(V), charts, grids)
+    return {"charts": charts, "radius": R, "grids": grids, "labels": labels, "grid_per_vertex": grid_of_vertex,
+            "uv": uv, "topology": topology, "why": why, "period": period,
+            "region_share": 1.0 if region is None else float(np.mean(region))}
+
+
+def _flatten_chart(cover, c, area, n_landmarks, seed, radius=None):
+    """Chart `c` of `cover` flattened: ``(centre, vertices, distance, Vc, Fc, flattening)``, or None.
+
+    A chart across a crease or a strongly curved part shrinks (twice at most)
+    until it is a disc flattened within :data:`MAX_CHART_DISTORTION`, or is
+    left out. `vertices` are the surface's indices.
+    """
+    r0 = cover["radius"] if radius is None else radius
+    for r in (r0, 0.75 * r0, 0.5625 * r0):
+        verts, dist, Vc, Fc = _chart(cover["solver"], cover["V"], cover["F"], cover["centres"][c], r,
+                                     front=cover["fronts"][c] if r <= cover["radius"] else None)
+        if len(Fc) < 50 or not _is_disc(Fc, len(Vc)):
+            continue
+        ca = float(_mesh.face_areas(Vc, Fc).sum())
+        fl = flatten(Vc, Fc, n_landmarks=_landmarks(n_landmarks, ca, area), seed=seed)
+        if fl.distortion <= MAX_CHART_DISTORTION:
+            return int(cover["old"][cover["centres"][c]]), cover["old"][verts], dist, Vc, Fc, fl
+    return None
+
+
+def _detect_chart(flat_chart, detect, descriptor):
+    centre, verts, dist, Vc, Fc, fl = flat_chart
+    res = detect(Vc, Fc, flattening=fl, descriptor=descriptor[verts])
+    return Chart(centre=centre, vertices=verts, distance=dist, result=res)
+
+
+def _first_chart(covers, detect, descriptor, area, n_landmarks, seed):
+    """``(((part, centre index), Chart) or None, period or None)``: the chart at the most structured centre.
+
+    The chart is searched at the cover's radius and, if no lattice is found,
+    at 0.75 and 0.5625 of it (a chart much longer than wide, on a narrow
+    band, resolves the period by too few pixels); the period is the
+    shortest generator of the first lattice found.
+    """
+    k, c = max(((k, c) for k, cov in enumerate(covers) for c in range(len(cov["centres"]))),
+               key=lambda kc: covers[kc[0]]["relief"][kc[1]])
+    R = covers[k]["radius"]
+    for r in (R, 0.75 * R, 0.5625 * R):
+        flat = _flatten_chart(covers[k], c, area, n_landmarks, seed, radius=r)
+        if flat is None:
+            continue
+        chart = _detect_chart(flat, detect, descriptor)
+        if chart.result.detected:
+            period = float(np.linalg.norm(chart.result.grids[0].generators, axis=1).min())
+            return (((k, c), chart) if r == R else None), period
+    return None, None
+
+
+def _parts(V, F, region):
+    """``(V, F, old)`` of each piece charted: the whole surface, or each component of `region` (largest first)."""
+    if region is None:
+        return [(V, F, np.arange(len(V)))]
+    Vr, Fr, old = _mesh.submesh(V, F, region)
+    n_comp, lab = _mesh.connected_components(Fr, len(Vr))
+    sizes = np.bincount(lab[Fr[:, 0]], minlength=n_comp)
+    out = []
+    for k in np.argsort(-sizes, kind="stable"):
+        if sizes[k] < 50:
+            break
+        Vp, Fp, sub = _mesh.submesh(Vr, Fr, lab == k)
+        out.append((Vp, Fp, old[sub]))
+    return out
+
+
+def _cover(V, F, old, high, *, n_landmarks, seed, radius=None):
+    """Chart radius, centres and their bounded fronts (with relief) on one piece ``V, F``.
+
+    The radius is the median, over a few well-spread centres, of the largest
+    radius whose chart is a disc flattened within MAX_CHART_DISTORTION; the
+    centres are farthest-point samples until every vertex is within
+    :data:`_COVER` radii of one. `old` maps the piece's vertices to the
+    surface's (whose relief `high` is). `radius`: the chart radius, if already known.
+    """
     solver = GeodesicSolver(V, F)
     area = float(_mesh.face_areas(V, F).sum())
-    # chart radius: the median, over a few well-spread centres, of the largest
-    # radius whose chart is a disc flattened within MAX_CHART_DISTORTION
-    probes = solver.farthest_point_sampling(min(_PROBES, len(solver.largest_component)), seed=seed).indices
-    R = float(np.median([_largest_radius(solver, V, F, c, _START * np.sqrt(area), n_landmarks, seed)
-                         for c in probes]))
-    progress(0.1, f"charts of radius {R:.3g}")
+    if radius is None:
+        probes = solver.farthest_point_sampling(min(_PROBES, len(solver.largest_component)), seed=seed).indices
+        R = float(np.median([_largest_radius(solver, V, F, c, _START * np.sqrt(area), n_landmarks, seed)
+                             for c in probes]))
+    else:
+        R = float(radius)
     n_est = int(np.ceil(area / (np.pi * (_COVER * R) ** 2) * 2.5)) + 4
     n_est = min(n_est, len(solver.largest_component))
     fps = solver.farthest_point_sampling(n_est, seed=seed)
     rad = np.asarray(fps.radius)
     k = int(np.argmax(rad <= _COVER * R)) if np.any(rad <= _COVER * R) else len(rad)
     centres = np.asarray(fps.indices[:max(k, 1)], dtype=np.int64)
-    charts = []
-    # a plain chart holds no element: its relief (98th percentile of the
-    # descriptor's high-pass, so the smooth baseline that curvature leaves in
-    # the descriptor does not count) is below a sixth of the most structured
-    # chart's
-    d = np.nan_to_num(np.asarray(descriptor, float))
-    high = np.abs(d - _mesh.umbrella_smooth(d[:, None], F, _HIGH_PASS_STEPS)[:, 0])
     relief, fronts = [], []
     for centre in centres:
         _, verts0, dists0 = solver.bounded_distances([int(centre)], float(R))
         fronts.append((verts0, dists0))
-        relief.append(float(np.percentile(high[verts0], 98.0)) if len(verts0) else 0.0)
-    floor = _PLAIN * max(relief, default=0.0)
-    for c, centre in enumerate(centres):
-        if relief[c] < floor:
-            continue
-        # a chart across a crease or a strongly curved part shrinks (twice at most) or is left out
-        for r in (R, 0.75 * R, 0.5625 * R):
-            verts, dist, Vc, Fc = _chart(solver, V, F, centre, r, front=fronts[c])
-            if len(Fc) < 50 or not _is_disc(Fc, len(Vc)):
-                fl = None
-                continue
-            ca = float(_mesh.face_areas(Vc, Fc).sum())
-            fl = flatten(Vc, Fc, n_landmarks=_landmarks(n_landmarks, ca, area), seed=seed)
-            if fl.distortion <= MAX_CHART_DISTORTION:
-                break
-            fl = None
-        if fl is None:
-            continue
-        res = detect(Vc, Fc, flattening=fl, descriptor=np.asarray(descriptor)[verts])
-        charts.append(Chart(centre=int(centre), vertices=verts, distance=dist, result=res))
-        progress(0.1 + 0.8 * (c + 1) / len(centres), f"chart {c + 1}/{len(centres)}")
-    grids = _stitch(charts, min_nodes)
-    labels, grid_of_vertex, uv = _per_vertex(len(V), charts, grids)
-    return {"charts": charts, "radius": R, "grids": grids, "labels": labels, "grid_per_vertex": grid_of_vertex,
-            "uv": uv, "topology": topology, "why": why}
+        relief.append(float(np.percentile(high[old[verts0]], 98.0)) if len(verts0) else 0.0)
+    return {"V": V, "F": F, "old": old, "solver": solver, "radius": R, "centres": centres, "fronts": fronts,
+            "relief": relief}
 
 
 # ---------------------------------------------------------------------------
@@ -319,7 +549,8 @@ def _items(charts):
                         "xyz": np.asarray(r.node_xyz[g], float)[ok], "vertex": ch.vertices[vert_local],
                         "score": np.asarray(el.score, float)[ok], "central": ch.distance[vert_local],
                         "label": np.asarray(el.node_label)[ok], "G": np.asarray(grid.generators, float),
-                        "origin": np.asarray(grid.origin, float)})
+                        "origin": np.asarray(grid.origin, float), "uv": np.asarray(grid.uv, float)[ok],
+                        "frame": ch.frame})
     return out
 
 
@@ -334,11 +565,14 @@ def _integer_map(a, b, Ga=None, Gb=None, *, metric_tol=0.05):
     surface; each differs from ``t`` by a wrap (in ``b``'s indices).
 
     With both charts' generators, the candidates are the unimodular M (entries
-    within +-2) under which the two lattices have the same metric
-    (``Ga Ga^T = (M Gb)(M Gb)^T`` within `metric_tol`), so a map is found
-    even when the shared nodes lie on one line (a thin overlap); M is the
-    candidate that places most matches exactly. Without generators, M is
-    the rounded least-squares fit.
+    within +-2) under which the two lattices have the closest metric
+    (``Ga Ga^T`` against ``(M Gb)(M Gb)^T``, relative to the largest entry:
+    within `metric_tol` of the closest, which must itself be within
+    :data:`_SAME_METRIC`), so a map is found even when the shared nodes lie
+    on one line (a thin overlap), and between charts of a band two or three
+    rows wide, whose generator across the band each chart measures to a few
+    percent only; M is the candidate that places most matches exactly.
+    Without generators, M is the rounded least-squares fit.
     """
     n = len(a)
     if n < (3 if Ga is not None else 4):
@@ -354,7 +588,9 @@ def _integer_map(a, b, Ga=None, Gb=None, *, metric_tol=0.05):
         MG = _CANDIDATES @ Gb  # (k, 2, 2)
         gram_b = MG @ np.transpose(MG, (0, 2, 1))
         err = np.abs(gram_b - gram_a).max(axis=(1, 2)) / np.abs(gram_a).max()
-        cands = _CANDIDATES[err <= metric_tol]
+        if err.min() > _SAME_METRIC:
+            return None
+        cands = _CANDIDATES[err <= err.min() + metric_tol]
     best = None
     for M in cands:
         if abs(round(np.linalg.det(M))) != 1:
@@ -384,20 +620,41 @@ def _matches(p, q):
     return i, j[i]
 
 
-def _stitch(charts, min_nodes):
-    """One global lattice per connected set of chart grids (see the module notes)."""
+def _stitch(charts, min_nodes, seam_shifts=None, seams=None):
+    """One global lattice per connected set of chart grids (see the module notes).
+
+    `seam_shifts`: {chart: flat vector} for charts that are a band cut open
+    (:func:`_strip_charts`): the lattice vector nearest that vector (within
+    :data:`_MATCH` shortest generators) is a wrap. `seams`: {frame: seam
+    map} of bands searched in windows (:func:`_strip_windows`): windows of
+    one frame relate by their uv, and the first and last across the cut.
+    """
+    seam_shifts = seam_shifts or {}
     items = _items(charts)
     edges, extra_shifts = {}, {}
     for a in range(len(items)):
         for b in range(a + 1, len(items)):
             if items[a]["chart"] == items[b]["chart"]:
                 continue
+            if items[a]["frame"] is not None and items[a]["frame"] == items[b]["frame"]:
+                m = _frame_map(items[a], items[b])
+                if m is not None:
+                    edges[(a, b)] = m
+                continue
             i, j = _matches(items[a], items[b])
             m = _integer_map(items[a]["ij"][i], items[b]["ij"][j], items[a]["G"], items[b]["G"])
             if m is not None:
-                edges[(a, b)] = (m[0], m[1], i, j)
+                edges[(a, b)] = (m[0], m[1], m[2] * len(i))
                 extra_shifts[(a, b)] = [m[1] - t2 for t2 in m[3]]
-    # components, largest item first as the root of each
+    edges.update(_seam_edges(items, seams or {}))
+    incident = {}
+    for key in edges:
+        for k in key:
+            incident.setdefault(k, []).append(key)
+    # components, largest item first as the root of each; within one, the maps
+    # agreed on by most node pairs first (a maximum spanning tree), so a map
+    # a cell off closes a loop (and is no wrap, see _same_places) rather than
+    # carrying its error into the tree
     order = sorted(range(len(items)), key=lambda k: -len(items[k]["ij"]))
     maps, comp = {}, {}
     grids = []
@@ -406,26 +663,38 @@ def _stitch(charts, min_nodes):
             continue
         maps[root] = (np.eye(2, dtype=np.int64), np.zeros(2, np.int64))
         comp[root] = len(grids)
-        members, queue, loops = [root], [root], []
-        while queue:
-            p = queue.pop(0)
-            for (a, b), (M, t, i, j) in edges.items():
-                if p not in (a, b):
-                    continue
-                q = b if p == a else a
-                # the map from p's indices to q's
-                Mpq, tpq = (M, t) if p == a else _inverse(M, t)
-                Mp, tp = maps[p]
-                Mi, ti = _inverse(Mpq, tpq)  # q -> p
-                Mq, tq = Mi @ Mp, ti @ Mp + tp
-                if q not in maps:
-                    maps[q] = (Mq, tq)
-                    comp[q] = comp[root]
-                    members.append(q)
-                    queue.append(q)
-                else:
-                    loops.append((q, Mq, tq))
+        members, loops = [root], []
+        heap = [(-edges[key][2], n, root, key) for n, key in enumerate(incident.get(root, []))]
+        heapq.heapify(heap)
+        count = len(heap)
+        while heap:
+            _, _, p, (a, b) = heapq.heappop(heap)
+            M, t, _ = edges[(a, b)]
+            q = b if p == a else a
+            # the map from p's indices to q's
+            Mpq, tpq = (M, t) if p == a else _inverse(M, t)
+            Mp, tp = maps[p]
+            Mi, ti = _inverse(Mpq, tpq)  # q -> p
+            Mq, tq = Mi @ Mp, ti @ Mp + tp
+            if q not in maps:
+                maps[q] = (Mq, tq)
+                comp[q] = comp[root]
+                members.append(q)
+                for key in incident.get(q, []):
+                    if key != (a, b):
+                        heapq.heappush(heap, (-edges[key][2], count, q, key))
+                        count += 1
+            else:
+                loops.append((q, Mq, tq))
         wraps = []
+        for m in members:  # a band cut open: its seam shift in lattice indices
+            it = items[m]
+            if it["chart"] in seam_shifts:
+                w = np.linalg.solve(it["G"].T, np.asarray(seam_shifts[it["chart"]], float))
+                wi = np.rint(w).astype(np.int64)
+                short = float(np.linalg.norm(it["G"], axis=1).min())
+                if np.any(wi != 0) and np.linalg.norm((w - wi) @ it["G"]) <= _MATCH * short:
+                    wraps.append(wi @ maps[m][0])
         for (a, b), shifts in extra_shifts.items():  # one pair overlapping twice: its shifts differ by a wrap
             if a in maps and b in maps and comp.get(a) == comp[root]:
                 wraps.extend(np.asarray(w) @ maps[b][0] for w in shifts)
@@ -436,9 +705,38 @@ def _stitch(charts, min_nodes):
             d = tq - to  # one node's global indices via the two paths differ by this
             if np.any(d != 0):
                 wraps.append(d)
-        wrap = _primitive_wrap(wraps)
+        wrap = _primitive_wrap(_same_places(wraps, items, members, maps))
         grids.append(_global_grid(items, members, maps, wrap))
     return _distinct(grids, min_nodes)
+
+
+def _same_places(wraps, items, members, maps):
+    """The candidate wraps under which the stitched nodes are one place in 3D.
+
+    A wrap maps every node onto itself: where the stitched lattice holds
+    nodes ``ij`` and ``ij + w`` (one node reached by two paths), they lie
+    within :data:`_MATCH` of the shortest generator of each other (median
+    over such pairs). A loop of maps that disagree by a cell (a wrong shift
+    between two charts) gives a short shift whose pairs are neighbouring
+    nodes, a cell apart: it is no wrap. A candidate without such pairs stays.
+    """
+    if not wraps:
+        return wraps
+    xyz, keys = {}, []
+    for m in members:
+        it = items[m]
+        M, t = maps[m]
+        for key, x in zip(map(tuple, (it["ij"] @ M + t).tolist()), it["xyz"]):
+            xyz.setdefault(key, x)
+    short = min(float(np.linalg.norm(items[m]["G"], axis=1).min()) for m in members)
+    kept = []
+    for w in wraps:
+        w = [int(v) for v in w]
+        d = [np.linalg.norm(xyz[k] - xyz[(k[0] + w[0], k[1] + w[1])]) for k in xyz
+             if (k[0] + w[0], k[1] + w[1]) in xyz]
+        if not d or float(np.median(d)) <= _MATCH * short:
+            kept.append(np.asarray(w, np.int64))
+    return kept
 
 
 def _distinct(grids, min_nodes):
@@ -524,7 +822,19 @@ def _global_grid(items, members, maps, wrap):
             cand = (it["central"][r], m, r)
             if key not in best or cand < best[key]:
                 best[key] = cand
-    keys = sorted(best)
+    # one node at one place: where two charts' maps disagree by a cell (a
+    # band two rows wide leaves that open at times) the same element gets two
+    # indices; the one seen most centrally stays
+    keys = sorted(best, key=lambda k: best[k])
+    X = np.array([items[best[k][1]]["xyz"][best[k][2]] for k in keys]).reshape(-1, 3)
+    short = float(np.sqrt(min(np.linalg.eigvalsh(gram).min(), gram[0, 0], gram[1, 1])))
+    taken = np.zeros(len(keys), bool)
+    tree = cKDTree(X) if len(X) else None
+    for n in range(len(keys)):
+        if not taken[n]:
+            near = tree.query_ball_point(X[n], 0.5 * short)
+            taken[[k for k in near if k > n]] = True
+    keys = sorted(k for n, k in enumerate(keys) if not taken[n])
     ij = np.array(keys, dtype=np.int64).reshape(-1, 2)
     xyz = np.array([items[best[k][1]]["xyz"][best[k][2]] for k in keys]).reshape(-1, 3)
     vertex = np.array([items[best[k][1]]["vertex"][best[k][2]] for k in keys], dtype=np.int64)
@@ -610,3 +920,399 @@ def _per_vertex(n, charts, grids):
             grid_of[ch.vertices[take]] = gi
             best_cell[ch.vertices[take]] = d[take]
     return labels, grid_of, uv
+
+
+# ---------------------------------------------------------------------------
+# an annulus cut open
+
+
+def cut_annulus(V, F):
+    """Cut an annulus open along the shortest edge path between its two boundary loops.
+
+    Parameters
+    ----------
+    V : (n, 3) float ndarray
+        Vertex positions.
+    F : (m, 3) int ndarray
+        Triangles of an annulus (two boundary loops).
+
+    Returns
+    -------
+    (Vd, Fd, old, seam) or None
+        ``Vd`` (n + k, 3): the vertices, then a copy of each of the k path
+        vertices, moved by 1e-4 of the mean edge towards the faces it takes
+        (so a duplicate merge does not join the cut again); ``Fd`` the faces,
+        those on the right of the path (walked from the first loop to the
+        second) using the copies; ``old`` (n + k,) the vertex of ``V, F``;
+        ``seam`` (k, 2) the two vertices of ``Vd`` of each path vertex (left,
+        right). None unless ``V, F`` has exactly two boundary loops and the
+        path splits each vertex's fan in two.
+    """
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    F = np.asarray(F, dtype=np.int64)
+    n = len(V)
+    loops = _mesh.boundary_loops(F)
+    if len(loops) != 2:
+        return None
+    E = _mesh.unique_edges(F)
+    w = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
+    G = csr_matrix((np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])), shape=(n, n))
+    dist, pred, _ = dijkstra(G, indices=loops[0], min_only=True, return_predecessors=True)
+    end = int(loops[1][np.argmin(dist[loops[1]])])
+    if not np.isfinite(dist[end]):
+        return None
+    path = [end]
+    while pred[path[-1]] >= 0:
+        path.append(int(pred[path[-1]]))
+    path = np.array(path[::-1], dtype=np.int64)  # first loop -> second loop
+    if len(path) < 2:
+        return None
+    cut = {(int(a), int(b)) for a, b in zip(path[:-1], path[1:])}
+    cut |= {(b, a) for a, b in cut}
+    # faces around each path vertex: a Python loop over the path only (tens of vertices)
+    order = np.argsort(F.ravel(), kind="stable")
+    starts = np.searchsorted(F.ravel()[order], np.arange(n + 1))
+    Fd = F.copy()
+    h = float(w.mean())
+    Vd, old, seam = [np.asarray(V, float)], [np.arange(n)], []
+    for i, v in enumerate(path):
+        faces = order[starts[v]:starts[v + 1]] // 3
+        # left face: the one where the path's edge at v runs in the face's order
+        a, b = (v, path[i + 1]) if i + 1 < len(path) else (path[i - 1], v)
+        group = _fan_groups(F, faces, int(v), cut)
+        if len(set(group.values())) != 2:
+            return None
+        left = next(f for f in faces if _runs(F[f], a, b))
+        right = [f for f in faces if group[f] != group[left]]
+        copy = n + i
+        for f in right:
+            Fd[f][Fd[f] == v] = copy
+        c = np.asarray(V)[F[right]].mean(axis=(0, 1))
+        Vd.append(np.asarray(V)[v] + 1e-4 * h * (c - V[v]) / max(np.linalg.norm(c - V[v]), 1e-300))
+        old.append([v])
+        seam.append((int(v), copy))
+    return np.vstack(Vd), Fd, np.concatenate(old), np.array(seam, dtype=np.int64)
+
+
+def _runs(face, a, b):
+    """Whether the directed edge a -> b is one of the face's edges in its orientation."""
+    k = int(np.flatnonzero(face == a)[0]) if a in face else -1
+    return k >= 0 and int(face[(k + 1) % 3]) == b
+
+
+def _fan_groups(F, faces, v, cut):
+    """Faces around vertex v grouped by the edges (v, u) they share that are not cut: {face: group}."""
+    parent = {int(f): int(f) for f in faces}
+
+    def find(x):
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    by_edge = {}
+    for f in faces:
+        for u in F[f]:
+            if u != v and (v, int(u)) not in cut:
+                by_edge.setdefault(int(u), []).append(int(f))
+    for fs in by_edge.values():
+        for g in fs[1:]:
+            parent[find(g)] = find(fs[0])
+    return {int(f): find(int(f)) for f in faces}
+
+
+#: A band (an annulus) is one chart, cut open, when it is at most this many
+#: times as long as wide: a tube's image is then close to the square the
+#: disc pipeline is built for. A longer band (a tyre's tread, 2-3 elements
+#: wide and ~90 around) is searched in windows of this aspect along its one
+#: flattening: the whole strip, ~20 times as long as wide, validates only
+#: ~15 % of its nodes in one lattice (tyre_family seed 0, 30K).
+_STRIP_ASPECT = 3.0
+#: Neighbouring windows are this many window lengths apart (so every place is
+#: in two windows, and one window that finds nothing leaves no gap).
+_STRIP_STEP = 0.5
+#: Landmark spacings across a band's flattening, at least.
+_ACROSS = 4
+
+
+def _rigid(A, B, *, mirror=False):
+    """Least-squares rotation (a reflection too, with `mirror`) and translation ``(R, t)``, ``B ~ A R^T + t``."""
+    ca, cb = A.mean(axis=0), B.mean(axis=0)
+    U, _, Wt = np.linalg.svd((A - ca).T @ (B - cb))
+    D = np.diag([1.0, 1.0 if mirror else np.sign(np.linalg.det(U @ Wt))])
+    R = (U @ D @ Wt).T
+    return R, cb - ca @ R.T
+
+
+def _lattice_of(result):
+    """The lattice `result` found, as GridGenerators with its first grid's fitted (reduced) generators, or None.
+
+    The fitted generators, not the autocorrelation's: those can be several
+    percent off on a window two or three rows wide.
+    """
+    if not result.detected or result.generators is None or not result.generators.detected:
+        return None
+    return replace(result.generators, vectors=reduce_basis(np.asarray(result.grids[0].generators, float)))
+
+
+def _same_lattice_as(result, generators):
+    """Whether `result`'s first grid has `generators`' metric under some small unimodular basis change.
+
+    The metric, not the vectors: the band bends by a few degrees along its
+    flattening, so a window's lattice is the band's turned a little.
+    """
+    if not result.detected:
+        return False
+    Gw = np.asarray(result.grids[0].generators, float)
+    MG = _CANDIDATES @ np.asarray(generators.vectors, float)
+    gram = Gw @ Gw.T
+    err = np.abs(MG @ np.transpose(MG, (0, 2, 1)) - gram).max(axis=(1, 2)) / np.abs(gram).max()
+    return bool(err.min() <= _SAME_METRIC)
+
+
+def _strip(Vp, Fp, area, n_landmarks, seed):
+    """One flattening of an annulus cut open, or None (see :func:`_strip_chart`).
+
+    None when its flattening distorts by more than :data:`MAX_CHART_DISTORTION`.
+    ``seam_map`` is the rigid map ``(R, t)`` (``x -> x R^T + t``) taking the
+    left copies of the cut to the right ones.
+
+    Returns a dict: ``uv`` (n + k, 2) of the cut mesh's vertices, rotated so
+    that the seam shift (the flat vector from a path vertex's left copy to
+    its right copy) points along +x; ``shift`` that vector (length, 0);
+    ``length``, ``width`` (area / length); ``Vd, Fd, old, seam`` as
+    :func:`cut_annulus` returns them; ``flattening``.
+    """
+    part_area = float(_mesh.face_areas(Vp, Fp).sum())
+    cut = cut_annulus(Vp, Fp)
+    if cut is None:
+        return None
+    Vd, Fd, old, seam = cut
+    # the surface's landmark density, and at least 4 landmark spacings across
+    # the band (a tread two or three elements wide: with fewer, the
+    # interpolation stretches it across by a few percent), at most n_landmarks
+    around = float(np.mean([np.linalg.norm(Vp[lp] - Vp[np.roll(lp, -1)], axis=1).sum()
+                            for lp in _mesh.boundary_loops(Fp)]))
+    across = part_area / max(around, 1e-300)
+    m = int(np.clip(round(max(n_landmarks * part_area / max(area, 1e-300), _ACROSS ** 2 * around / across)),
+                    min(64, n_landmarks), n_landmarks))
+    fl = flatten(Vd, Fd, n_landmarks=m, seed=seed)
+    if fl.distortion > MAX_CHART_DISTORTION or not np.all(fl.flattened):
+        return None
+    t = np.median(fl.uv[seam[:, 1]] - fl.uv[seam[:, 0]], axis=0)
+    length = float(np.hypot(*t))
+    if length <= 0:
+        return None
+    c, s = t / length
+    Rot = np.array([[c, s], [-s, c]])  # t -> (length, 0)
+    uv = fl.uv @ Rot.T
+    return {"uv": uv, "rotation": Rot, "seam_map": _rigid(uv[seam[:, 0]], uv[seam[:, 1]]), "shift": np.array([length, 0.0]), "length": length, "width": part_area / length,
+            "Vd": Vd, "Fd": Fd, "old": old, "seam": seam, "flattening": fl}
+
+
+def _strip_chart(strip, old, detect, descriptor):
+    """The chart of a band cut open and flattened once (:func:`_strip`); `old` maps its vertices to the surface's.
+
+    Its *seam shift* (the flat vector between the two copies of the cut) is
+    the wrap, in the chart's lattice (see :func:`_stitch`). A node's
+    centrality is its distance from the strip's middle across the cut, so a
+    node seen at both ends is taken from the end where more of it lies inside.
+    """
+    uv, fl = strip["uv"], strip["flattening"]
+    d = np.abs(uv[:, 0] - 0.5 * (uv[:, 0].min() + uv[:, 0].max()))
+    verts = old[strip["old"]]
+    flat = replace(fl, uv=uv, landmark_uv=fl.landmark_uv @ strip["rotation"].T)
+    res = detect(strip["Vd"], strip["Fd"], flattening=flat, descriptor=descriptor[verts])
+    return Chart(centre=int(verts[np.argmin(d)]), vertices=verts, distance=d, result=res)
+
+
+def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landmarks, seed):
+    """Charts of a long band: windows along its one flattening (cut open), sharing its uv frame.
+
+    Windows are :data:`_STRIP_ASPECT` times as long as the band is wide, every
+    :data:`_STRIP_STEP` window lengths, none across the cut. The disc
+    pipeline on three windows spread along the band gives the generators
+    (the lattice most of them find); every other window is searched with
+    them (same frame, so no accumulation image or generator search of its
+    own), and a window whose grid is not that lattice counts as failed. They are
+    stitched in the common frame and across the cut by the seam map (see
+    :func:`_stitch`).
+    """
+    uv, length, width = strip["uv"], strip["length"], strip["width"]
+    Vd, Fd, oldd = strip["Vd"], strip["Fd"], strip["old"]
+    fl = strip["flattening"]
+    window = _STRIP_ASPECT * width
+    x = uv[:, 0]
+    lo, hi = float(x.min()), float(x.max())
+    n_windows = max(2, int(np.ceil((hi - lo - window) / (_STRIP_STEP * window))) + 1)
+    centres = np.linspace(lo + 0.5 * window, hi - 0.5 * window, n_windows)
+    step = float(centres[1] - centres[0])
+    order = np.argsort(np.abs(centres - 0.5 * (lo + hi)), kind="stable")
+    def search(c, generators):
+        gap = np.abs(x - c)
+        Vc, Fc, sub = _mesh.submesh(Vd, Fd, gap <= 0.5 * window)
+        keep = _mesh.largest_component(Fc, len(Vc))
+        Vc, Fc, sub2 = _mesh.submesh(Vc, Fc, keep)
+        sub = sub[sub2]
+        if len(Fc) < 50:
+            return None
+        flat = replace(fl, uv=uv[sub], flattened=np.ones(len(sub), bool), landmarks=np.zeros(0, np.int64),
+                       landmark_uv=np.zeros((0, 2)), stress=np.zeros(0))
+        verts = old[oldd[sub]]
+        a = _direction(uv[sub])
+        known = None
+        if generators is not None:  # the band's lattice, turned as the band turns here
+            g, a0 = generators
+            R = np.array([[np.cos(a - a0), -np.sin(a - a0)], [np.sin(a - a0), np.cos(a - a0)]])
+            known = replace(g, vectors=np.asarray(g.vectors, float) @ R.T)
+        res = detect(Vc, Fc, flattening=flat, descriptor=descriptor[verts], generators=known)
+        chart = Chart(centre=int(verts[np.argmin(gap[sub])]), vertices=verts, distance=gap[sub], result=res,
+                      frame=frame)
+        return chart, a
+
+    # the band's lattice: the disc pipeline on three windows spread along it
+    # (the middle one and a third of the band to either side), and the
+    # lattice most of them find (the most confident of those); a window may
+    # find a wrong second generator across a band two or three rows wide
+    mid = 0.5 * (lo + hi)
+    probes = list(dict.fromkeys(int(np.argmin(np.abs(centres - c))) for c in (mid, mid - length / 3, mid + length / 3)))
+    full = {k: search(centres[k], None) for k in probes}
+    found = [(ch.result, a) for ch, a in filter(None, full.values()) if _lattice_of(ch.result) is not None]
+    best = max(found, key=lambda ra: (sum(_same_lattice_as(o, _lattice_of(ra[0])) for o, _ in found),
+                                      ra[0].generators.confidence)) if found else None
+    generators = None if best is None else (_lattice_of(best[0]), best[1])
+    out, failed = [], []
+    for k in order:
+        got = full[k] if k in full else search(centres[k], generators)
+        if got is None:
+            continue
+        chart, a = got
+        res = chart.result
+        if generators is None and _lattice_of(res) is not None:
+            generators = (_lattice_of(res), a)
+        elif generators is not None and not _same_lattice_as(res, generators[0]):
+            chart = replace(chart, result=replace(res, detected=False, reason="not the band's lattice"))
+        if not chart.result.detected:
+            failed.append(centres[k])
+        out.append(chart)
+    # a window that found nothing leaves its neighbours a cell or two apart, too
+    # far to relate (the band bends a little in its flattening): windows half a
+    # step to either side are searched with the lattice instead
+    if generators is not None:
+        for c in failed:
+            for shifted in (c - 0.5 * step, c + 0.5 * step):
+                if lo + 0.5 * window <= shifted <= hi - 0.5 * window:
+                    got = search(shifted, generators)
+                    if got is not None and _same_lattice_as(got[0].result, generators[0]):
+                        out.append(got[0])
+    # across the cut: a window of the uncut band, flattened on its own (the two
+    # ends of one long flattening agree to a few tenths of a cell only),
+    # stitched to the end windows by their shared nodes; it closes the loop
+    n = len(Vp)
+    xp = x[:n]  # the band's own vertices (a path vertex: its left copy, at the start)
+    ends = np.zeros(n, bool)
+    ends[strip["seam"][:, 0]] = True
+    mask = (xp <= lo + window) | (xp >= hi - window) | ends
+    Vc, Fc, sub = _mesh.submesh(Vp, Fp, mask)
+    keep = _mesh.largest_component(Fc, len(Vc))
+    Vc, Fc, sub2 = _mesh.submesh(Vc, Fc, keep)
+    sub = sub[sub2]
+    if len(Fc) >= 50 and _is_disc(Fc, len(Vc)):
+        ca = float(_mesh.face_areas(Vc, Fc).sum())
+        flat = flatten(Vc, Fc, n_landmarks=_landmarks(n_landmarks, ca, area), seed=seed)
+        if flat.distortion <= MAX_CHART_DISTORTION:
+            verts = old[sub]
+            dist = np.minimum(xp[sub] - lo, hi - xp[sub])
+            known = None
+            if generators is not None:  # the band's lattice in this window's frame: aligned on its left part
+                g, a0 = generators
+                left = (xp[sub] <= lo + window) & ~ends[sub]
+                a = _direction(uv[sub[left]])
+                turn = np.array([[np.cos(a - a0), -np.sin(a - a0)], [np.sin(a - a0), np.cos(a - a0)]])
+                R, _ = _rigid(uv[sub[left]], flat.uv[left], mirror=_mirrored(uv[sub[left]], flat.uv[left]))
+                known = replace(g, vectors=np.asarray(g.vectors, float) @ turn.T @ R.T)
+            res = detect(Vc, Fc, flattening=flat, descriptor=descriptor[verts], generators=known)
+            out.append(Chart(centre=int(verts[np.argmin(dist)]), vertices=verts, distance=dist, result=res))
+    return out
+
+
+def _direction(P):
+    """Angle (radians, within 90 degrees of +x) of the long axis of the points P (k, 2)."""
+    Q = P - P.mean(axis=0)
+    _, vec = np.linalg.eigh(Q.T @ Q)
+    a = float(np.arctan2(vec[1, 1], vec[0, 1]))
+    return (a + 0.5 * np.pi) % np.pi - 0.5 * np.pi
+
+
+def _mirrored(A, B):
+    """Whether the point sets A and B (k, 2) correspond by a reflection rather than a rotation."""
+    A, B = A - A.mean(axis=0), B - B.mean(axis=0)
+    return bool(np.linalg.det(A.T @ B) < 0)
+
+
+def _frame_matches(p, q, reach=6.0):
+    """Node pairs of items p, q of one frame: q's nodes near p's, given p's lattice indices by rounding.
+
+    Returns ``(a, b)``: (k, 2) indices in p's and q's lattices of the same
+    nodes. In a common uv frame p's lattice predicts q's nodes (within
+    :data:`_MATCH` of its shortest generator) up to `reach` cells (longest
+    generators) beyond its own, so two windows relate even where few nodes
+    were validated by both, or a window between them found none.
+    """
+    Gp = p["G"]
+    short = float(np.linalg.norm(Gp, axis=1).min())
+    d, _ = cKDTree(p["uv"]).query(q["uv"])
+    near = d <= reach * float(np.linalg.norm(Gp, axis=1).max()) * 1.01
+    real = np.linalg.solve(Gp.T, (q["uv"][near] - p["origin"]).T).T
+    a = np.rint(real).astype(np.int64)
+    ok = np.linalg.norm((real - a) @ Gp, axis=1) <= _MATCH * short
+    return a[ok], q["ij"][near][ok]
+
+
+def _frame_map(p, q):
+    """Integer map ``ij_q = ij_p M + t`` between two items of one frame, and its support; or None.
+
+    In a common uv frame ``M = G_p G_q^-1`` (rounded; within 0.2 of an
+    integer matrix, unimodular), so a band two rows wide, whose matches
+    alone leave a shear along its rows open, still gets the right one; ``t``
+    is the shift most of the predicted pairs (:func:`_frame_matches`, 3 at
+    least) agree on, :data:`_AGREE` of them; the support is their number.
+    """
+    X = p["G"] @ np.linalg.inv(q["G"])
+    M = np.rint(X).astype(np.int64)
+    if np.abs(X - M).max() > 0.2 or abs(round(np.linalg.det(M))) != 1:
+        return None
+    a, b = _frame_matches(p, q)
+    if len(a) < 3:
+        return None
+    vals, counts = np.unique(b - a @ M, axis=0, return_counts=True)
+    k = int(np.argmax(counts))
+    if counts[k] < _AGREE * len(a):
+        return None
+    return M, vals[k], int(counts[k])
+
+
+def _seam_edges(items, seams):
+    """Integer maps across the cut of each band: {(a, b): (M, t, support)} from the seam map.
+
+    An item near the cut's left side (of the two with the smallest x of their
+    nodes) has its nodes mapped by the seam map beyond the right end, where an
+    item near the right side (of the two with the largest) predicts their
+    indices; the nearest pair that agrees on an integer map gives the edge.
+    """
+    edges = {}
+    for frame, (R, t) in seams.items():
+        mine = [k for k, it in enumerate(items) if it["frame"] == frame]
+        lefts = sorted(mine, key=lambda k: items[k]["uv"][:, 0].min())[:2]
+        rights = sorted(mine, key=lambda k: -items[k]["uv"][:, 0].max())[:2]
+        for a, b in ((a, b) for a in lefts for b in rights if a != b):
+            # a's lattice and nodes carried across the cut, into b's part of the frame
+            moved = dict(items[a], uv=items[a]["uv"] @ R.T + t, G=items[a]["G"] @ R.T,
+                         origin=items[a]["origin"] @ R.T + t)
+            m = _frame_map(moved, items[b])
+            if m is not None:  # keyed (b, a), never a key of the frame's own edges (a < b there)
+                edges[(b, a) if a < b else (a, b)] = (*(_inverse(m[0], m[1]) if a < b else (m[0], m[1])), m[2])
+                break
+    return edges

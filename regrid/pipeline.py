@@ -245,9 +245,9 @@ def detect_regularity(
                                   dict(n_landmarks=n_landmarks, seed=seed, n_smooth=n_smooth,
                                        flatten_options=flatten_options, **grid_options))
 
-        def on_chart(Vc, Fc, *, flattening, descriptor):
+        def on_chart(Vc, Fc, *, flattening, descriptor, generators=None):
             return _detect_flat(Vc, Fc, flattening, descriptor, _Clock(), as_progress(None), parameters,
-                                topology=None, **grid_options)
+                                topology=None, chart=True, generators=generators, **grid_options)
 
         out = detect_on_charts(V, F, detect=on_chart, descriptor=descriptor, topology=topology, why=charts_why,
                                n_landmarks=n_landmarks, seed=seed, min_nodes=_EXTRA_GRID_FACTOR * min_elements,
@@ -283,8 +283,18 @@ def _choose_flattening(V, F, flattening, topology, clock, progress, *, n_landmar
 
 
 def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, topology, max_size, patch,
-                 sigma, min_elements, max_grids):
-    """The disc pipeline after the flattening and descriptor: images, grid search, labels."""
+                 sigma, min_elements, max_grids, chart=False, generators=None):
+    """The disc pipeline after the flattening and descriptor: images, grid search, labels.
+
+    `chart`: the surface is one chart of a cover (see :mod:`regrid.charts`),
+    often a narrow strip of a tread band: lattice points beyond the image's
+    extent are not counted against a lattice hypothesis
+    (``find_generators(clip_to_overlap=True)``). `generators`: a lattice
+    already found in the same uv frame (another window of one flattening):
+    no accumulation image or generator search, one grid from these, and no
+    lattice-share judgement (:func:`_explained`) of it.
+    """
+    known = generators
     uv = flattening.uv
     pixel_size = choose_pixel_size(F, uv, descriptor, max_size=max_size)
     image = rasterize_descriptor(F, uv, descriptor, pixel_size=pixel_size)
@@ -312,11 +322,14 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
         n_refs = N_REFERENCES if left is None else int(max(
             N_REFERENCES // 3, round(N_REFERENCES * left.sum() / max(image.domain.sum(), 1))))
         # the residual surface alone: patches near a found grid do not see its elements
-        accumulation = accumulation_image(_masked(image, region), patch=patch, sigma=sigma,
-                                          n_references=n_refs, region=None if region is None else ~region)
-        clock.lap("accumulation")
-        generators = find_generators(accumulation, image_shape=image.values.shape)
-        clock.lap("generators")
+        if known is not None:
+            accumulation, generators = None, replace(known, info={"full_support": True})
+        else:
+            accumulation = accumulation_image(_masked(image, region), patch=patch, sigma=sigma,
+                                              n_references=n_refs, region=None if region is None else ~region)
+            clock.lap("accumulation")
+            generators = find_generators(accumulation, image_shape=image.values.shape, clip_to_overlap=chart)
+            clock.lap("generators")
         if first is None:
             first = (accumulation, generators)
         progress(0.75 + 0.2 * frac, f"grid {len(found) + 1}: generators")
@@ -369,7 +382,10 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
     found = _arbitrate(found, image_2x)
     found = _arbitrate_by_element(found, image_2x)
     found = _arbitrate_by_lattice(found)
-    found, rejected = _explained(found, image_2x)
+    # a window searched with a lattice already found and judged on its band
+    # (see regrid.charts) is not judged again: two or three rows cut at both
+    # ends hold few whole elements among many partial matches
+    found, rejected = (found, []) if known is not None else _explained(found, image_2x, chart=chart)
     if rejected and not found:
         reason = rejected[0].reason
     if not found:
@@ -500,11 +516,14 @@ def _result_from_charts(V, F, out, descriptor, clock, parameters, progress):
                           info={"charts": len(g["items"])}))
         c0, g0 = g["items"][0]
         root = charts[c0].result.elements[g0]
-        shares = [charts[c].result.elements[gk].info.get("lattice_share", np.nan) for c, gk in g["items"]]
+        # windows searched with a known lattice are not judged by the lattice share (see _detect_flat)
+        shares = [x for c, gk in g["items"]
+                  if np.isfinite(x := charts[c].result.elements[gk].info.get("lattice_share", np.nan))]
         elements.append(ValidatedElements(label_image=np.zeros((1, 1), np.int32), validated=np.ones(k, bool),
                                  node_label=np.arange(offset + 1, offset + k + 1, dtype=np.int32),
                                  score=np.asarray(g["score"]), template=root.template,
-                                 info={"lattice_share": float(np.nanmedian(shares)), "charts": len(g["items"])}))
+                                 info={"lattice_share": float(np.median(shares)) if shares else float("nan"),
+                                       "charts": len(g["items"])}))
         offset += k
         node_xyz.append(np.asarray(g["xyz"]))
         node_vertex.append(np.asarray(g["vertex"]))
@@ -518,7 +537,11 @@ def _result_from_charts(V, F, out, descriptor, clock, parameters, progress):
                             edge_length=float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean()),
                             info={"method": "charts", "n_charts": len(charts), "chart_radius": out["radius"]})
     detected = bool(grids)
-    shown = charts[out["grids"][0]["items"][0][0]].result if detected else (charts[0].result if charts else None)
+    # the stage images of a chart that searched its own generators (a band's
+    # windows searched with the band's lattice have no accumulation image)
+    shown = (next((charts[c].result for c, _ in out["grids"][0]["items"] if charts[c].result.accumulation is not None),
+                  charts[out["grids"][0]["items"][0][0]].result) if detected
+             else (charts[0].result if charts else None))
     reason = "" if detected else "no chart found a lattice" + (f" ({shown.reason})" if shown is not None else "")
     summary = tuple({"centre": ch.centre, "n_vertices": int(len(ch.vertices)), "detected": bool(ch.result.detected),
                      "distortion": float(ch.result.flattening.distortion)} for ch in charts)
@@ -676,7 +699,7 @@ def _arbitrate_by_lattice(found):
     return out
 
 
-def _explained(found, image):
+def _explained(found, image, chart=False):
     """Keep the grids whose lattice explains the elements around them; (kept, rejected ValidatedElements).
 
     Validation judges each node on its own cell; a cluster of elements that
@@ -689,13 +712,19 @@ def _explained(found, image):
     elements do not count). Each element's ``info["lattice_share"]`` records
     the share; a rejected grid's ``reason`` says it. Rejecting a grid frees
     its elements, so the others are judged again until none is rejected.
+    On a `chart` (a window of a band, a geodesic disc) the chart's border cuts
+    elements in part: matches within half the shortest generator of the
+    image's domain border do not count either.
     """
     shares = {}
     rejected = []
+    inside = ndimage.distance_transform_edt(np.asarray(image.domain, bool)) * float(image.pixel_size) if chart else None
     while True:
         drop = None
         for g, (grid, elements, _) in enumerate(found):
             others = [e.label_image > 0 for h, (_, e, _) in enumerate(found) if h != g]
+            if inside is not None:
+                others.append(inside <= 0.5 * float(np.linalg.norm(grid.generators, axis=1).min()))
             exclude = np.any(others, axis=0) if others else None
             _, on = element_matches(image, grid, elements, exclude=exclude)
             shares[g] = float(np.mean(on)) if len(on) else 1.0
