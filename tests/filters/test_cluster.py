@@ -78,6 +78,7 @@ def _rows(out):
     return summary, {os.path.basename(r["input"]): r for r in summary["files"]}
 
 
+@pytest.mark.slow  # ~25 s: a scheduler and workers in processes; .ci/run runs it
 def test_batch_on_a_dask_cluster_matches_the_serial_run_and_resumes(tmp_path):
     src = _inputs(tmp_path, N_FILES)
     (src / "broken.ply").write_text("ply\ngarbage")                 # fails alone, on whichever worker

@@ -22,7 +22,8 @@ from regrid.filters.applications import close_holes  # noqa: E402  (the filter l
 
 @pytest.mark.parametrize(
     "seed, refine_in_pymeshlab",
-    [(0, True), pytest.param(1, True, marks=pytest.mark.slow), pytest.param(2, True, marks=pytest.mark.slow), pytest.param(0, False, marks=pytest.mark.slow)],
+    # ~15 s each (MeshLab hole filling and refinement); .ci/run runs them with -m slow
+    [pytest.param(0, True, marks=pytest.mark.slow), pytest.param(1, True, marks=pytest.mark.slow), pytest.param(2, True, marks=pytest.mark.slow), pytest.param(0, False, marks=pytest.mark.slow)],
 )
 def test_completion_beats_smooth_fill(seed, refine_in_pymeshlab):
     intact = synthetic.stamped_sheet(n_vertices=12_000, seed=seed)

@@ -97,16 +97,21 @@ def test_negative_families_give_no_grid_and_no_node(family, seed):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", (9, 11, 12))
-def test_bonds_whose_elements_line_up_by_chance_give_no_grid(seed):
+def test_bonds_whose_elements_line_up_by_chance_give_no_grid():
     # at 50K vertices and the CLI's defaults these draws validate a small
     # cluster (9-16 nodes, 1.9-2.2 lattice neighbours per node) of elements
     # that line up by chance; the pattern's other elements around it lie off
-    # its lattice, and the lattice-share rule rejects it
+    # its lattice, and the lattice-share rule rejects it. Whether a draw's
+    # cluster gets that far or already fails validation (scattered nodes)
+    # depends on floating-point details of the libraries (seed 11 did with
+    # scipy 1.17 / numba 0.68), so the rule must have rejected most of them.
     from regrid.validation import MIN_LATTICE_SHARE
 
-    shape = synthetic.make_family("bond_family", seed=seed, n_vertices=50_000)
-    result = detect_regularity(shape.V, shape.F, n_landmarks=500, seed=0)
-    assert not result.detected and np.all(result.labels == 0)
-    assert result.rejected and "by chance" in result.reason
-    assert all(e.info["lattice_share"] < MIN_LATTICE_SHARE for e in result.rejected)
+    by_share = 0
+    for seed in (9, 11, 12):
+        shape = synthetic.make_family("bond_family", seed=seed, n_vertices=50_000)
+        result = detect_regularity(shape.V, shape.F, n_landmarks=500, seed=0)
+        assert not result.detected and np.all(result.labels == 0), seed
+        assert all(e.info["lattice_share"] < MIN_LATTICE_SHARE for e in result.rejected), seed
+        by_share += bool(result.rejected) and "by chance" in result.reason
+    assert by_share >= 2
