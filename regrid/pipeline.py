@@ -258,7 +258,6 @@ def detect_regularity(
                         **grid_options)
 
 
-
 def _choose_flattening(V, F, flattening, topology, clock, progress, *, n_landmarks, seed, flatten_options):
     """``(flattening, charts_why)``: the global flattening, or None and why charts are needed."""
     charts_why = None
