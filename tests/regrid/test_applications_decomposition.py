@@ -21,7 +21,8 @@ from regrid.result import RegularityResult
 from tests.regrid._app_helpers import true_detail, truth_frame
 
 
-@pytest.mark.parametrize("bend", ["flat", pytest.param("sine_roll", marks=pytest.mark.slow),
+# ~10 s each; .ci/run runs them with -m slow (the default suite keeps the plain-plane case)
+@pytest.mark.parametrize("bend", [pytest.param("flat", marks=pytest.mark.slow), pytest.param("sine_roll", marks=pytest.mark.slow),
                                   pytest.param("cone", marks=pytest.mark.slow)])
 def test_decompose_recovers_base_and_detail(bend):
     shape = synthetic.stamped_sheet(n_vertices=10_000, bend=bend, seed=11)
