@@ -52,6 +52,7 @@ def test_application_subcommands_follow_their_declarations(capsys):
                 assert "--" + p.name.replace("_", "-") in out
 
 
+@pytest.mark.slow  # ~6 s with its figure; .ci/run runs it
 def test_regularize_writes_ply_report_and_figure(files, tmp_path, capsys):
     d, sheet = files
     out, rep, fig = tmp_path / "r.ply", tmp_path / "r.json", tmp_path / "r.png"
