@@ -12,11 +12,12 @@ import numpy as np
 from scipy import fft, ndimage
 
 from ._checks import _fail
+from .lattice import reduce_basis
 from .result import DescriptorImage, Grid
 
 __all__ = [
     "CLIP", "HOLE_VALUE", "check_descriptor_image", "check_vectors", "check_grid", "deep_holes", "lattice_spacing",
-    "gaussian_blur", "normalized_blur", "element_evidence", "element_signal", "unit_edges", "nanmedian0",
+    "gaussian_blur", "normalized_blur", "cell_mean", "element_evidence", "element_signal", "unit_edges", "nanmedian0",
     "bilinear", "sample_image", "quadratic_peak", "parabolic_peak",
 ]
 
@@ -146,16 +147,63 @@ def element_evidence(image, G=None):
     return covered | hole, hole
 
 
-def element_signal(image, spacing, G=None):
+def cell_mean(data, weight, G, pixel_size):
+    """Mean of ``data`` over the lattice cell centred on each pixel, restricted to ``weight``.
+
+    The cell is the parallelogram ``a t1 + b t2`` (``|a|, |b| <= 1/2``) of the
+    reduced basis of the uv generators `G` (rows), rasterised with 4 x 4
+    sub-samples per pixel; normalised convolution, like :func:`normalized_blur`.
+
+    A cell is a fundamental domain of the lattice, so a lattice-periodic
+    signal has the same mean over every cell, wherever it is centred; and
+    the mean over the cell about a node is flat while the node's element
+    stays inside the cell (the element moves within it, no neighbour enters),
+    whatever lies beyond: it has no gradient at the nodes of a grid's last
+    row, as a Gaussian window has (see :func:`element_signal`).
+    """
+    from scipy.signal import fftconvolve
+
+    Gp = reduce_basis(np.asarray(G, float))[:, ::-1] / float(pixel_size)  # (row, col) pixel vectors
+    ext = int(np.ceil(0.5 * np.abs(Gp).sum(axis=0).max())) + 1
+    r, c = np.meshgrid(np.arange(-ext, ext + 1.0), np.arange(-ext, ext + 1.0), indexing="ij")
+    to_cell = np.linalg.inv(Gp.T)
+    sub = (np.arange(4) + 0.5) / 4.0 - 0.5
+    K = np.zeros(r.shape)
+    for dr in sub:
+        for dc in sub:
+            ab = np.stack([r + dr, c + dc], axis=-1) @ to_cell.T
+            K += np.all(np.abs(ab) <= 0.5, axis=-1)
+    K /= K.sum()
+    w = np.asarray(weight, float)
+    num = fftconvolve(np.asarray(data, float) * w, K, mode="same")
+    den = fftconvolve(w, K, mode="same")
+    return num / np.maximum(den, 1e-12)
+
+
+def element_signal(image, spacing, G=None, *, local_mean="gaussian"):
     """Normalised element signal ``z`` on the image grid, 0 outside the domain.
 
-    The descriptor minus its local mean (Gaussian window of half a lattice
-    spacing over covered pixels), divided by the 99th percentile of its
-    magnitude and clipped to ``[-1.5, 1.5]``; hole pixels of the domain take
-    the clip value 1.5, so a hole (a window, a perforation) is an element
-    feature as strong as the strongest descriptor relief. With the generators
-    `G`, holes larger than a lattice cell are missing data (see
-    :func:`element_evidence`) and take 0, like the pixels outside the domain.
+    The descriptor minus its local mean (over covered pixels), divided by
+    the 99th percentile of its magnitude and clipped to ``[-1.5, 1.5]``;
+    hole pixels of the domain take the clip value 1.5, so a hole (a window,
+    a perforation) is an element feature as strong as the strongest
+    descriptor relief. With the generators `G`, holes larger than a lattice
+    cell are missing data (see :func:`element_evidence`) and take 0, like
+    the pixels outside the domain.
+
+    `local_mean`: ``"gaussian"``, a Gaussian window of half a lattice
+    spacing; ``"cell"`` (needs `G`), the mean over the lattice cell about
+    each pixel (:func:`cell_mean`), for locating nodes. A Gaussian window
+    about a node of a grid's last row holds the neighbouring row on one side
+    only, so its mean rises inwards and the node's element, less that mean,
+    peaks outwards: on a tyre's tread (2-3 rows) the refined nodes of the two
+    edge rows lay 1.65 % of the generator across the band too far apart
+    (median over the windows, against the true nodes in each window's uv;
+    tyre_family seed 0, 30K), 0.43 % after a last search on the signal less
+    its cell mean (:func:`regrid.refine_grid`). The cell mean is unbiased
+    only while an element fits in its cell: Gaussian bumps of std 0.15
+    spacing in a band of two rows, rows 0.1 % too far apart (1.1-1.2 % with the
+    Gaussian window); of std 0.25 (overlapping), 4.6 % (5.8 %).
     """
     px = float(image.pixel_size)
     domain = np.asarray(image.domain, bool)
@@ -165,8 +213,11 @@ def element_signal(image, spacing, G=None):
     d = np.where(np.isfinite(d), d, 0.0)
     z = np.zeros(d.shape)
     if np.any(covered):
-        local_mean, _ = normalized_blur(d, covered, max(0.5 * spacing / px, 1.0))
-        r = np.where(covered, d - local_mean, 0.0)
+        if local_mean == "cell" and G is not None:
+            local = cell_mean(d, covered, G, px)
+        else:
+            local, _ = normalized_blur(d, covered, max(0.5 * spacing / px, 1.0))
+        r = np.where(covered, d - local, 0.0)
         scale = np.percentile(np.abs(r[covered]), 99.0)
         if not scale > 0:
             scale = np.max(np.abs(r[covered]))

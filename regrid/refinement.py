@@ -121,6 +121,11 @@ def refine_grid(
     rejection of outliers; the per-node predictions of the final rounds come
     from a lattice fitted to each node's neighbours (Gaussian weights over
     about two cells, leaving the node out), which follows a smooth deformation.
+    The reliable nodes are then searched once more (as many rounds) on the
+    element signal less its mean over the lattice cell rather than over a
+    Gaussian window, which pushes the nodes of a grid's last row outwards
+    (see :func:`regrid.grid_geometry.element_signal`); the lattice fit and
+    the keep decisions stay those of the Gaussian signal.
     Correlation aligns nodes with each other only, so a common offset left by
     the phase is finally removed by shifting all nodes (within the search
     radius) to maximise the phase criterion of :func:`regrid.select_phase` at
@@ -216,6 +221,14 @@ def refine_grid(
         good = usable & (c >= thr) & ~far
         A = _robust_affine(ij[usable], q[usable], w[usable] * (~far[usable]), r * px)
         progress(0.5 + 0.45 * (it + 1) / n_iterations, "refinement: local lattice")
+
+    # the reliable nodes' last positions: searched once more on the element
+    # signal less its mean over the lattice cell, which (unlike the Gaussian
+    # window) does not push the nodes of a grid's last row outwards
+    cell = _Matcher(image_2x, element_signal(image_2x, short, G, local_mean="cell"), observed, R, r)
+    for _ in range(n_iterations):
+        q, _, border = cell.search(pos, cell.ncc_map(cell.consensus(pos[good] if good.sum() >= 3 else pos[usable])))
+        pos = np.where((good & ~border)[:, None], q, pos)
 
     # re-centre: the correlation aligns the nodes with each other, not with the
     # elements, so a common offset left by the phase (with approximate

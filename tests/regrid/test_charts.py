@@ -142,9 +142,7 @@ def test_tube_lattice_and_wrap_found_on_charts(seed):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", (pytest.param(0, marks=pytest.mark.xfail(
-    strict=True, reason="generator length error 2.07 % (bar 2 %): the second generator, across a tread of "
-                        "two or three rows, is measured long")), 1, 2))
+@pytest.mark.parametrize("seed", (0, 1, 2))
 def test_tyre_tread_lattice_and_wrap_found_on_charts(seed):
     # a torus whose tread band (2-3 elements wide, ~90 around) carries the
     # lattice: only the band is charted (windows along its one flattening)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from lattice_images import gens, make_image, perturb
+from lattice_images import gens, lattice_nodes, make_image, perturb
 
 from regrid.errors import InvalidParameterError
 from regrid.phase import select_phase
@@ -58,6 +58,36 @@ def test_refined_nodes_follow_a_deformed_lattice(G):
     # the fitted generators are closer to the truth than the perturbed ones
     assert _basis_error(refined.generators, G) < 0.5 * _basis_error(G_bad, G)
     assert refined.lattice_residual < 0.1
+
+
+def _bumps(nodes, size, pixel_size, sigma, seed):
+    """DescriptorImage of Gaussian bumps (no ring: a positive element, as the descriptor of a stamp) at `nodes`."""
+    H, W = size
+    rr, cc = np.mgrid[0:H, 0:W] * pixel_size
+    values = sum(np.exp(-((cc - x) ** 2 + (rr - y) ** 2) / (2 * sigma**2)) for x, y in nodes)
+    values = values + 0.05 * np.random.default_rng(seed).standard_normal((H, W))
+    every = np.ones((H, W), bool)
+    return DescriptorImage(values=values, covered=every, domain=every, hole=np.zeros((H, W)),
+                           face=np.full((H, W), -1, np.int64), bary=np.zeros((H, W, 3)), origin=np.zeros(2),
+                           pixel_size=float(pixel_size))
+
+
+def test_the_two_rows_of_a_band_are_not_pushed_apart():
+    # a band two rows wide: each row has its neighbour on one side only; a
+    # Gaussian local mean of the element signal rises towards it and pushed
+    # both rows outwards (measured: rows 0.11-0.12 uv too far apart, 1.2 % of
+    # the row spacing); the last search, on the signal less its cell mean, 0.008-0.01
+    G = G_OBLIQUE
+    _, uv = lattice_nodes(G, np.array([3.3, 61.7]), (128, 128))
+    truth = uv[(uv[:, 1] > 55) & (uv[:, 1] < 75)]
+    for seed in (0, 1):
+        image, image_2x = (_bumps(truth, (n, n), px, 1.5, seed) for n, px in ((128, 1.0), (256, 0.5)))
+        refined = refine_grid(image_2x, select_phase(image, gens(G)))
+        d, j = cKDTree(truth).query(refined.uv)
+        assert np.all(d < 0.1 * 10.0) and len(np.unique(j)) == len(j) == 28  # every element in the image once
+        dy = refined.uv[:, 1] - truth[j, 1]
+        upper = truth[j, 1] > 65
+        assert abs(dy[upper].mean() - dy[~upper].mean()) < 0.03
 
 
 def test_unpatterned_and_masked_nodes_are_dropped():
