@@ -1,4 +1,4 @@
-"""Closed and periodic surfaces with exact lattice truth: tubes, capped cylinders and tyres.
+"""Closed and periodic surfaces with exact lattice truth: tubes, capped cylinders, tyres and patterned tori.
 
 A lattice on a cylinder (or on the tread band of a tyre) wraps: going once
 around the surface is a lattice vector, the *wrap*. These shapes are built
@@ -18,10 +18,21 @@ across the cut joined), so a lattice detector must find the wrap itself.
   The band's metric varies with the distance from the axis; the truth's
   generators are those at the band's mean radius, within 1.7 % of the local
   lattice anywhere on it.
+- ``"torus_family"``: a torus patterned all over: elements on a lattice in
+  the two angle directions (``na`` around the axis, ``nb`` around the tube,
+  each row around the tube shifted by ``k / nb`` of a cell, so both wraps
+  are lattice vectors). A torus is not developable: the spacing around the
+  axis grows from the inner to the outer equator (by ``(R + r) / (R - r)``,
+  1.7-2x), so no flattening carries one lattice; each small chart sees a
+  nearly regular one. The truth's generators are the lattice's at the inner
+  equator (the shortest spacing), so a match tolerance in their units is a
+  fraction of the local spacing everywhere; ``params["wrap"]`` is None.
 
 Coordinates: ``flat`` holds the periodic parameter coordinates (arc length
-around, arc length along), the seam at 0; ``params["wrap"]`` is the wrap in
-the truth's (reduced) generators and ``params["wrap_vector"]`` in flat mm.
+around, arc length along; on a torus arc length around at the mean radius,
+or at the centre line for ``"torus_family"``, and along the tube), the seam
+at 0; ``params["wrap"]`` is the wrap in the truth's (reduced) generators and
+``params["wrap_vector"]`` in flat mm.
 """
 
 import numpy as np
@@ -34,7 +45,7 @@ from .truth import LatticeTruth, SyntheticShape
 
 __all__ = ["CLOSED_FAMILIES", "make_closed"]
 
-CLOSED_FAMILIES = ("tube_family", "capped_family", "tyre_family")
+CLOSED_FAMILIES = ("tube_family", "capped_family", "tyre_family", "torus_family")
 _CALLER = "make_closed"
 _STAMPS = ("bump", "dimple", "square")
 
@@ -71,6 +82,8 @@ def make_closed(name, *, seed, n_vertices=50_000):
     rng, rt = np.random.default_rng(seq[0]), np.random.default_rng(seq[1])
     if name == "tyre_family":
         return _tyre(name, seed, n_vertices, rng, rt)
+    if name == "torus_family":
+        return _torus(name, seed, n_vertices, rng, rt)
     return _tube(name, seed, n_vertices, rng, rt, capped=name == "capped_family")
 
 
@@ -178,7 +191,7 @@ def _tube(name, seed, n_vertices, rng, rt, *, capped):
     # the cylinder side takes its share of the vertices; caps the rest
     side_area, cap_area = C * L, 2 * np.pi * R * R if capped else 0.0
     h = np.sqrt(2.0 * (side_area + cap_area) / (np.sqrt(3.0) * n_vertices))
-    P, m = _hex_points(C, L, h, rt, open_ends=True)
+    P, _ = _hex_points(C, L, h, rt, open_ends=True)
     F = _periodic_delaunay(P, C)
     theta = P[:, 0] / R
     base = np.c_[R * np.cos(theta), R * np.sin(theta), P[:, 1]]
@@ -195,7 +208,7 @@ def _tube(name, seed, n_vertices, rng, rt, *, capped):
     flat = P.copy()
     n_side = len(P)
     if capped:
-        V, F, flat, base, normals = _add_caps(V, F, flat, base, normals, R, L, m, h, rt)
+        V, F, flat, base, normals = _add_caps(V, F, flat, base, normals, R, L, h, rt)
     nodes_xyz = np.c_[R * np.cos(node_flat[:, 0] / R), R * np.sin(node_flat[:, 0] / R), node_flat[:, 1]]
     structured = np.zeros(len(V), bool)
     structured[:n_side] = is_node
@@ -216,7 +229,7 @@ def _canonical(ij, G, origin, period):
     return np.rint(ij - k[:, None] * w[None]).astype(np.int64)
 
 
-def _add_caps(V, F, flat, base, normals, R, L, m, h, rng):
+def _add_caps(V, F, flat, base, normals, R, L, h, rng):
     """Close the tube with two plain flat discs sharing its end rings."""
     Vs, Fs = [V], [F]
     flats, bases, norms = [flat], [base], [normals]
@@ -247,6 +260,45 @@ def _add_caps(V, F, flat, base, normals, R, L, m, h, rng):
     return np.concatenate(Vs), np.concatenate(Fs), np.concatenate(flats), np.concatenate(bases), np.concatenate(norms)
 
 
+def _torus_mesh(r, Rm, rho_x, n_vertices, rng):
+    """A torus of tube radius `r` and centre-line radius `Rm`, triangulated without a seam.
+
+    Periodic parameter plane ``x = rho_x theta`` in ``[0, 2 pi rho_x)``, ``y = r phi`` in
+    ``[-pi r, pi r)`` (phi = 0 on the outer equator); samples in rows of
+    constant ``y``, each row's count following its circumference (uniform in
+    true area), jittered. Returns ``P`` (n, 2), ``F``, ``base`` (n, 3),
+    ``normals`` (n, 3) and ``rr`` (n,), each vertex's distance from the axis.
+    """
+    C = 2 * np.pi * rho_x
+    Cy = 2 * np.pi * r
+    area = 4 * np.pi**2 * Rm * r
+    h = np.sqrt(2.0 * area / (np.sqrt(3.0) * n_vertices))
+    n_rows = int(round(Cy / (h * np.sqrt(3) / 2)))
+    pts = []
+    for k in range(n_rows):
+        y = (k + 0.5) * Cy / n_rows - np.pi * r
+        circ = 2 * np.pi * (Rm + r * np.cos(y / r))
+        m = max(8, int(round(circ / h)))
+        x = (np.arange(m) + rng.uniform(0, 1)) * C / m
+        pts.append(np.c_[(x + rng.uniform(-0.15, 0.15, m) * C / m) % C,
+                         np.full(m, y) + rng.uniform(-0.15, 0.15, m) * Cy / n_rows])
+    P = np.concatenate(pts)
+    P[:, 1] = (P[:, 1] + np.pi * r) % Cy - np.pi * r
+    F = _periodic_delaunay(P + np.array([0.0, np.pi * r]), C, Cy)
+    theta, ph = P[:, 0] / rho_x, P[:, 1] / r
+    rr = Rm + r * np.cos(ph)
+    base = np.c_[rr * np.cos(theta), rr * np.sin(theta), r * np.sin(ph)]
+    normals = np.c_[np.cos(ph) * np.cos(theta), np.cos(ph) * np.sin(theta), np.sin(ph)]
+    return P, F, base, normals, rr
+
+
+def _on_torus(flat, r, Rm, rho_x):
+    """Points of the parameter plane (see :func:`_torus_mesh`) on the torus."""
+    t, p = flat[:, 0] / rho_x, flat[:, 1] / r
+    rho = Rm + r * np.cos(p)
+    return np.c_[rho * np.cos(t), rho * np.sin(t), r * np.sin(p)]
+
+
 def _tyre(name, seed, n_vertices, rng, rt):
     r = 40.0
     Rm = float(rng.uniform(3.0, 4.0)) * r
@@ -273,28 +325,7 @@ def _tyre(name, seed, n_vertices, rng, rt):
     s_short = float(np.linalg.norm(G0, axis=1).min())
     radius = float(rng.uniform(0.25, 0.33)) * s_short
     elevation = float(rng.uniform(0.07, 0.12)) * s_short
-    # periodic parameter plane: x = mean_rho * theta in [0, C), y = r * phi in [-pi r, pi r)
-    Cy = 2 * np.pi * r
-    area = 4 * np.pi**2 * Rm * r
-    h = np.sqrt(2.0 * area / (np.sqrt(3.0) * n_vertices))
-    # uniform in true area: each row's count follows its circumference
-    n_rows = int(round(Cy / (h * np.sqrt(3) / 2)))
-    pts = []
-    for k in range(n_rows):
-        y = (k + 0.5) * Cy / n_rows - np.pi * r
-        circ = 2 * np.pi * (Rm + r * np.cos(y / r))
-        m = max(8, int(round(circ / h)))
-        x = (np.arange(m) + rt.uniform(0, 1)) * C / m
-        pts.append(np.c_[(x + rt.uniform(-0.15, 0.15, m) * C / m) % C,
-                         np.full(m, y) + rt.uniform(-0.15, 0.15, m) * Cy / n_rows])
-    P = np.concatenate(pts)
-    P[:, 1] = (P[:, 1] + np.pi * r) % Cy - np.pi * r
-    Pshift = P + np.array([0.0, np.pi * r])
-    F = _periodic_delaunay(Pshift, C, Cy)
-    theta, ph = P[:, 0] / mean_rho, P[:, 1] / r
-    rr = Rm + r * np.cos(ph)
-    base = np.c_[rr * np.cos(theta), rr * np.sin(theta), r * np.sin(ph)]
-    normals = np.c_[np.cos(ph) * np.cos(theta), np.cos(ph) * np.sin(theta), np.sin(ph)]
+    P, F, base, normals, rr = _torus_mesh(r, Rm, mean_rho, n_vertices, rt)
     origin = np.array([rt.uniform(0, C), rt.uniform(-0.3, 0.3) * s1])
     # element offsets in true arc lengths: the x offset scales with the local radius
     ij, off = _nearest_periodic(P, G, origin, C)
@@ -306,9 +337,7 @@ def _tyre(name, seed, n_vertices, rng, rt):
     angle = float(np.arctan2(G[0, 1], G[0, 0]))
     height = np.where(is_node, _stamp_height(stamp, off, radius, angle), 0.0)
     V = base + elevation * height[:, None] * normals
-    nt, npf = node_flat[:, 0] / mean_rho, node_flat[:, 1] / r
-    nr = Rm + r * np.cos(npf)
-    nodes_xyz = np.c_[nr * np.cos(nt), nr * np.sin(nt), r * np.sin(npf)]
+    nodes_xyz = _on_torus(node_flat, r, Rm, mean_rho)
     Gr = reduce_generators(G)
     params = {"family": name, "seed": seed, "n_vertices": n_vertices, "tube_radius": r, "centre_radius": Rm,
               "band_half_angle_deg": float(np.degrees(half)), "mean_radius": mean_rho, "circumference": C,
@@ -316,6 +345,50 @@ def _tyre(name, seed, n_vertices, rng, rt):
               "wrap": _wrap_in(Gr, np.array([C, 0.0])), "wrap_vector": [C, 0.0], "topology": "torus"}
     return _closed_shape(name, V, F, P, base, normals, Gr, origin, node_flat, nodes_xyz, is_node,
                          stamp, radius, elevation, params)
+
+
+def _torus(name, seed, n_vertices, rng, rt):
+    r = 40.0
+    Rm = float(rng.uniform(3.0, 4.0)) * r
+    nb = int(rng.integers(14, 19))  # elements around the tube, 14-18 mm apart
+    s_b = 2 * np.pi * r / nb
+    na = int(round(2 * np.pi * Rm / (s_b * float(rng.uniform(0.9, 1.2)))))  # around the axis
+    k = int(round(float(rng.uniform(0.2, 0.5)) * nb))  # row shift, in nb-ths of a cell
+    # angle lattice (theta, phi): (2 pi / na, 0) and (2 pi k / (na nb), 2 pi / nb); both wraps are lattice vectors
+    A = np.array([[2 * np.pi / na, 0.0], [2 * np.pi * k / (na * nb), 2 * np.pi / nb]])
+    G = A * np.array([Rm, r])  # in the parameter plane, x = Rm theta, y = r phi
+    inner = reduce_generators(A * np.array([Rm - r, r]))  # the local lattice at the inner equator
+    s_short = float(np.linalg.norm(inner, axis=1).min())
+    stamp = _STAMPS[int(rng.integers(len(_STAMPS)))]
+    radius = float(rng.uniform(0.25, 0.33)) * s_short
+    elevation = float(rng.uniform(0.07, 0.12)) * s_short
+    P, F, base, normals, rr = _torus_mesh(r, Rm, Rm, n_vertices, rt)
+    origin = np.array([rt.uniform(0, 2 * np.pi * Rm), rt.uniform(-np.pi, np.pi) * r])
+    # nearest lattice point over both periods, offsets in true arc lengths
+    C, Cy = 2 * np.pi * Rm, 2 * np.pi * r
+    coef = np.floor(np.linalg.solve(G.T, (P - origin).T).T)
+    best, off = np.full(len(P), np.inf), np.zeros((len(P), 2))
+    for di in (-1, 0, 1, 2):
+        for dj in (-1, 0, 1, 2):
+            d = P - (origin + (coef + [di, dj]) @ G)
+            d -= np.array([C, Cy]) * np.round(d / np.array([C, Cy]))
+            d[:, 0] *= rr / Rm
+            n2 = np.einsum("ij,ij->i", d, d)
+            better = n2 < best
+            best[better], off[better] = n2[better], d[better]
+    angle = float(np.arctan2(G[0, 1], G[0, 0]))
+    height = _stamp_height(stamp, off, radius, angle)
+    V = base + elevation * height[:, None] * normals
+    i, j = np.meshgrid(np.arange(na), np.arange(nb), indexing="ij")
+    node_flat = origin + np.c_[i.ravel(), j.ravel()] @ G
+    node_flat[:, 0] %= C
+    node_flat[:, 1] = (node_flat[:, 1] + np.pi * r) % Cy - np.pi * r
+    nodes_xyz = _on_torus(node_flat, r, Rm, Rm)
+    params = {"family": name, "seed": seed, "n_vertices": n_vertices, "tube_radius": r, "centre_radius": Rm,
+              "na": na, "nb": nb, "row_shift": k, "stamp": stamp, "stamp_radius": radius,
+              "elevation": elevation, "wrap": None, "topology": "torus"}
+    return _closed_shape(name, V, F, P, base, normals, inner, origin, node_flat, nodes_xyz,
+                         np.ones(len(V), bool), stamp, radius, elevation, params)
 
 
 def _closed_shape(name, V, F, flat, base, normals, G, origin, node_flat, nodes_xyz, structured,

@@ -19,7 +19,7 @@ from regrid.evaluation import score_detection
 
 
 @pytest.mark.parametrize("name, kind", [("tube_family", "annulus"), ("capped_family", "sphere"),
-                                        ("tyre_family", "torus")])
+                                        ("tyre_family", "torus"), ("torus_family", "torus")])
 def test_topology_of_the_closed_families(name, kind):
     s = synthetic.make_closed(name, seed=0, n_vertices=4000)
     t = surface_topology(s.V, s.F)
@@ -166,3 +166,44 @@ def test_capped_cylinder_side_found_caps_unstructured(seed):
     _assert_issue_bars(s, r)
     caps = np.isnan(s.flat[:, 0])
     assert np.all(r.labels[caps] == 0)
+
+
+def test_torus_family_truth():
+    # a lattice in the two angle directions over the whole torus: na x nb
+    # nodes, each on an element, the truth's generators the inner equator's
+    # (the shortest spacing), parameters drawn from the seed
+    s = synthetic.make_closed("torus_family", seed=1, n_vertices=6000)
+    p = s.params
+    assert len(s.nodes_xyz) == p["na"] * p["nb"] and s.params["wrap"] is None and np.all(s.structured)
+    short = float(np.linalg.norm(s.generators, axis=1).min())
+    d = cKDTree(s.nodes_xyz).query(s.nodes_xyz, k=2)[0][:, 1]
+    assert d.min() == pytest.approx(short, rel=0.02)  # nearest nodes: at the inner equator
+    assert d.max() > 1.3 * short  # farther apart outside: no flattening carries one lattice
+    relief = np.einsum("ij,ij->i", s.V - s.base, s.normals) * s.lattices[0].sign
+    near = cKDTree(s.V).query(s.nodes_xyz)[1]
+    assert np.median(relief[near]) > 0.5 * s.elevation
+    q = synthetic.make_closed("torus_family", seed=2, n_vertices=6000).params
+    assert (q["na"], q["nb"], q["centre_radius"]) != (p["na"], p["nb"], p["centre_radius"])
+
+
+@pytest.mark.slow
+def test_fully_patterned_torus_takes_geodesic_charts():
+    # no band to cut open: the whole torus is covered by geodesic discs. It is
+    # not developable (the spacing around the axis doubles from the inner to
+    # the outer equator), so the answer is local regularity: grids whose nodes
+    # are true nodes, each once, or no grid with the reason. About 90 charts
+    # (their radius is bounded by the flattening's distortion, so their number
+    # by the total absolute curvature, 8 pi on any torus): ~2 min.
+    s = synthetic.make_closed("torus_family", seed=0, n_vertices=20_000)
+    r = detect_regularity(s.V, s.F, n_landmarks=300, seed=0)
+    assert r.topology.kind == "torus" and "closed" in r.charts_why and len(r.charts) > 10
+    assert np.isfinite(r.flattening.info["chart_radius"])  # geodesic charts, not a band
+    if not r.detected:
+        assert r.reason
+        return
+    X = np.concatenate([np.asarray(x)[e.validated] for x, e in zip(r.node_xyz, r.elements)])
+    short = float(np.linalg.norm(s.generators, axis=1).min())  # the shortest spacing anywhere
+    d, _ = cKDTree(s.nodes_xyz).query(X)
+    assert np.mean(d <= 0.35 * short) >= 0.95
+    assert cKDTree(X).query(X, k=2)[0][:, 1].min() >= 0.5 * short
+    assert set(np.unique(r.labels)) - {0} <= set(range(1, len(X) + 1))
