@@ -43,8 +43,15 @@ stitched into one (:func:`detect_on_charts`):
    the shifts differ by the wrap. A spanning tree of these maps expresses
    every chart in one chart's lattice indices; a loop of maps that comes
    back shifted by a lattice vector goes around the surface: the *wrap*.
-   Nodes equal modulo the wrap are one node. The lattice's generators are
-   the median metric (Gram matrix) over the charts.
+   Nodes equal modulo the wrap are one node. A chart joins the tree only
+   where its metric in the root's indices is within :data:`_SAME_METRIC` of
+   the root's, so a chain of close metrics that drifts off (around the tube
+   of a patterned torus, not developable) starts grids of its own: regions
+   of local regularity. The lattice's generators are the median metric
+   (Gram matrix) over the charts; ``metric_spread`` the largest relative
+   Gram difference of a chart from it (tyre windows 0.02-0.11, tubes 0, the
+   largest grid on a patterned torus 0.19; tyre_family and torus_family
+   seed 0, 30K and 20K).
 """
 
 import heapq
@@ -364,6 +371,7 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
         stitched lattice with ``generators`` (2, 2), ``ij`` (k, 2) node
         indices (one per node, canonical modulo the wrap), ``xyz`` (k, 3),
         ``vertex`` (k,), ``score`` (k,), ``wrap`` ((2,) int or None),
+        ``metric_spread`` (see the module notes),
         ``items`` [(chart, grid)], ``maps`` {(chart, grid): (M, t)};
         ``labels`` (n,) int32 and ``grid_per_vertex`` (n,) int32 and ``uv``
         (n, 2) lattice-frame coordinates (NaN where no chart found the lattice).
@@ -677,6 +685,9 @@ def _stitch(charts, min_nodes, seam_shifts=None, seams=None):
             Mi, ti = _inverse(Mpq, tpq)  # q -> p
             Mq, tq = Mi @ Mp, ti @ Mp + tp
             if q not in maps:
+                Bq = np.linalg.inv(Mq) @ items[q]["G"]  # the root's index basis in q's uv
+                if _gram_gap(items[root]["G"] @ items[root]["G"].T, Bq @ Bq.T) > _SAME_METRIC:
+                    continue  # a chain of close metrics drifting off (a torus): not the root's lattice
                 maps[q] = (Mq, tq)
                 comp[q] = comp[root]
                 members.append(q)
@@ -737,6 +748,11 @@ def _same_places(wraps, items, members, maps):
         if not d or float(np.median(d)) <= _MATCH * short:
             kept.append(np.asarray(w, np.int64))
     return kept
+
+
+def _gram_gap(A, B):
+    """Largest entry of the difference of two metrics (Gram matrices), relative to A's largest."""
+    return float(np.abs(B - A).max() / np.abs(A).max())
 
 
 def _distinct(grids, min_nodes):
@@ -811,6 +827,10 @@ def _global_grid(items, members, maps, wrap):
         grams.append(B @ B.T)
         weights.append(len(it["ij"]))
     gram = np.median(np.array(grams), axis=0)
+    # how far the charts' metrics lie from the consensus (relative Gram
+    # difference): a few hundredths on a developable part, more where the
+    # surface bends its lattice (a torus)
+    spread = max(_gram_gap(gram, g) for g in grams)
     g1 = np.sqrt(gram[0, 0])
     c = gram[0, 1] / g1
     G = np.array([[g1, 0.0], [c, np.sqrt(max(gram[1, 1] - c * c, 1e-300))]])
@@ -846,7 +866,7 @@ def _global_grid(items, members, maps, wrap):
     ij = ij @ Ui
     wrap_r = None if wrap is None else np.asarray(wrap) @ Ui
     node_of = {k: n for n, k in enumerate(keys)}
-    return {"generators": Gr, "ij": ij, "xyz": xyz, "vertex": vertex, "score": score,
+    return {"generators": Gr, "ij": ij, "xyz": xyz, "vertex": vertex, "score": score, "metric_spread": spread,
             "wrap": None if wrap_r is None else [int(x) for x in wrap_r], "wrap_original": wrap,
             "items": [(items[m]["chart"], items[m]["grid"]) for m in members],
             "maps": {(items[m]["chart"], items[m]["grid"]): maps[m] for m in members},

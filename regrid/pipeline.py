@@ -512,7 +512,7 @@ def _result_from_charts(V, F, out, descriptor, clock, parameters, progress):
         confidence = float(np.median([charts[c].result.grids[gk].confidence for c, gk in g["items"]]))
         grids.append(Grid(generators=G, origin=np.zeros(2), ij=ij, uv=ij @ G, score=np.asarray(g["score"]),
                           edges=np.asarray(edges, np.int64).reshape(-1, 2), confidence=confidence,
-                          info={"charts": len(g["items"])}))
+                          info={"charts": len(g["items"]), "metric_spread": g["metric_spread"]}))
         c0, g0 = g["items"][0]
         root = charts[c0].result.elements[g0]
         # windows searched with a known lattice are not judged by the lattice share (see _detect_flat)
