@@ -49,9 +49,9 @@ stitched into one (:func:`detect_on_charts`):
    of a patterned torus, not developable) starts grids of its own: regions
    of local regularity. The lattice's generators are the median metric
    (Gram matrix) over the charts; ``metric_spread`` the largest relative
-   Gram difference of a chart from it (tyre windows 0.02-0.11, tubes 0, the
-   largest grid on a patterned torus 0.19; tyre_family and torus_family
-   seed 0, 30K and 20K).
+   Gram difference of a chart from it (tyre windows 0.02-0.13, tubes 0, the
+   largest grid on a patterned torus 0.19; tyre_family 30K seeds 0-2 and
+   50K seeds 0-7, torus_family seed 0, 20K).
 """
 
 import heapq
