@@ -161,8 +161,6 @@ def cell_mean(data, weight, G, pixel_size):
     whatever lies beyond: it has no gradient at the nodes of a grid's last
     row, as a Gaussian window has (see :func:`element_signal`).
     """
-    from scipy.signal import fftconvolve
-
     Gp = reduce_basis(np.asarray(G, float))[:, ::-1] / float(pixel_size)  # (row, col) pixel vectors
     ext = int(np.ceil(0.5 * np.abs(Gp).sum(axis=0).max())) + 1
     r, c = np.meshgrid(np.arange(-ext, ext + 1.0), np.arange(-ext, ext + 1.0), indexing="ij")
@@ -175,9 +173,20 @@ def cell_mean(data, weight, G, pixel_size):
             K += np.all(np.abs(ab) <= 0.5, axis=-1)
     K /= K.sum()
     w = np.asarray(weight, float)
-    num = fftconvolve(np.asarray(data, float) * w, K, mode="same")
-    den = fftconvolve(w, K, mode="same")
+    num, den = _convolve_same(np.stack([np.asarray(data, float) * w, w]), K)
     return num / np.maximum(den, 1e-12)
+
+
+def _convolve_same(stack, K):
+    """Each image of ``stack`` (k, h, w) convolved with ``K`` (odd sides), cropped to (h, w) about its
+    centre, by one real FFT (``scipy.fft``: importing ``scipy.signal`` for this would cost a detect
+    process ~0.5 s)."""
+    h, w = stack.shape[1:]
+    full = (h + K.shape[0] - 1, w + K.shape[1] - 1)
+    shape = tuple(fft.next_fast_len(n, real=True) for n in full)
+    out = fft.irfft2(fft.rfft2(stack, shape) * fft.rfft2(K, shape), shape)
+    r0, c0 = (K.shape[0] - 1) // 2, (K.shape[1] - 1) // 2
+    return out[:, r0:r0 + h, c0:c0 + w]
 
 
 def element_signal(image, spacing, G=None, *, local_mean="gaussian"):
