@@ -59,8 +59,9 @@ spec = importlib.util.spec_from_file_location("regrid.filters", root + "/filters
 module = importlib.util.module_from_spec(spec)
 sys.modules["regrid.filters"] = module
 spec.loader.exec_module(module)
-from regrid.filters.cli import main
-sys.exit(main(sys.argv[2:]))
+from regrid.filters import cli
+# the console script's entry (checkouts before it have only main)
+sys.exit(getattr(cli, "console", cli.main)(sys.argv[2:]))
 """
 
 

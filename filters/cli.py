@@ -8,6 +8,7 @@ never leaves a partial file.
 """
 
 import argparse
+import gc
 import os
 import sys
 import traceback
@@ -20,7 +21,7 @@ from .commands import DETECT, FIGURE_EXTENSIONS, PREPARE, REPORT_VERSION
 from .errors import InputFileError, MissingDependencyError, ScriptError
 from .progress import ProgressBar
 
-__all__ = ["main", "build_parser", "ProgressBar"]
+__all__ = ["main", "console", "build_parser", "ProgressBar"]
 
 PROG = "regrid"
 _USAGE_ERRORS = (InputFileError, InvalidMeshError, InvalidParameterError, ScriptError, MissingDependencyError)
@@ -509,5 +510,24 @@ def _error(args, exc, code):
     return code
 
 
+def console(argv=None):
+    """The ``regrid`` console script: :func:`main` in a process that ends when it returns.
+
+    Python's cyclic garbage collector would otherwise walk every object of
+    numpy, scipy and numba, once per full collection during the run and once
+    more at exit (~0.25 s of a 50K-vertex ``regrid detect``). Freezing moves
+    the objects that exist into a generation the collector skips: once after
+    the imports, and once before exit. Objects are still freed by reference
+    counting; only cycles that existed at a freeze stay until the process
+    ends, which is why in-process callers (tests, ``python -c``) call
+    :func:`main`, not this.
+    """
+    gc.freeze()
+    try:
+        return main(argv)
+    finally:
+        gc.freeze()
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(console())

@@ -4,6 +4,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -33,6 +34,25 @@ def test_console_script_help():
     assert out.returncode == 0
     for cmd in ("detect", "synth", "demo", "filters", "apply", "run", "batch", "export-mlx", "docs"):
         assert cmd in out.stdout
+
+
+def test_console_entry_is_main_with_the_collector_frozen(tmp_path):
+    # the installed script and `python -m regrid.filters` run console(): main's exit
+    # status and output, with the objects of the imports frozen out of the collector
+    import tomllib
+
+    with open(Path(__file__).parents[2] / "pyproject.toml", "rb") as f:
+        assert tomllib.load(f)["project"]["scripts"]["regrid"] == "regrid.filters.cli:console"
+    code = ("import gc, sys\nfrom regrid.filters.cli import console\n"
+            "status = console(sys.argv[1:])\nprint('frozen', gc.get_freeze_count())\nsys.exit(status)")
+    out = subprocess.run([sys.executable, "-c", code, "synth", "square", "-o", str(tmp_path / "s.ply"),
+                          "--n-vertices", "2000"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert int(out.stdout.split("frozen")[-1]) > 10_000 and (tmp_path / "s.ply").is_file()
+    bad = subprocess.run([sys.executable, "-c", code, "detect", str(tmp_path / "missing.ply"),
+                          "-o", str(tmp_path / "o.ply")],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "missing.ply" in bad.stderr
 
 
 @pytest.mark.parametrize("cmd", ["detect", "synth", "demo", "filters", "docs", "run", "batch", "export-mlx", "apply",
