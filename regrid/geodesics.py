@@ -999,15 +999,20 @@ class GeodesicSolver:
                 distances[a:b] = out_d[i, : b - a]
         return indptr, vertices, distances
 
-    def farthest_point_sampling(self, n_samples, *, seed=0, progress=None):
+    def farthest_point_sampling(self, n_samples, *, seed=0, n_candidates=None, progress=None):
         """Pick well-spread vertices by farthest-point sampling on geodesic distance.
 
         Parameters
         ----------
         n_samples : int
-            Number of samples, ``1 <= n_samples <= len(largest_component)``.
+            Number of samples, ``1 <= n_samples <=`` the candidates.
         seed : int, default=0
             Seed of ``np.random.default_rng`` that draws the first sample.
+        n_candidates : int, default=None
+            Only vertices ``0 .. n_candidates - 1`` of the largest component
+            are sampled (the distances still run over every vertex), e.g. the
+            real vertices of a mesh whose holes were filled by virtual ones
+            appended after them. None: every vertex.
         progress : callable, default=None
             ``progress(fraction, message)``, called every few samples.
 
@@ -1038,6 +1043,11 @@ class GeodesicSolver:
         """
         caller = "GeodesicSolver.farthest_point_sampling"
         comp_old = self.largest_component
+        if n_candidates is not None:
+            n_candidates = check_int(n_candidates, "n_candidates", caller, min=1)
+            comp_old = comp_old[comp_old < n_candidates]
+            if len(comp_old) == 0:
+                _fail("n_candidates", caller, "above a vertex index of the largest component", n_candidates)
         n_samples = check_int(n_samples, "n_samples", caller, min=1, max=len(comp_old))
         seed = check_int(seed, "seed", caller, min=0)
         report = as_progress(progress)

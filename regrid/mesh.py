@@ -45,7 +45,7 @@ SMOOTHING_FRACTION = 0.04
 def edges(F):
     """(3m, 2) directed half-edges ``(F[:, k], F[:, k+1])`` in face order."""
     F = np.asarray(F)
-    return np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]], axis=0)
+    return np.concatenate([F[:, :2], F[:, 1:], F[:, ::-2]], axis=0)  # slices: (0 1), (1 2), (2 0)
 
 
 def _edge_keys(E, n):
@@ -93,7 +93,7 @@ def _unique_edges_kernel(F, n):
     for v in range(n):
         count[v + 1] += count[v]
     fill = count[:-1].copy()
-    other = np.empty(count[n], np.int64)
+    other = np.empty(count[n], np.int32)  # n <= 2**31 (checked by the caller): half the traffic
     for f in range(m):
         for k in range(3):
             a = F[f, k]
@@ -251,33 +251,53 @@ def largest_component(F, n_vertices):
 
 
 def boundary_edges(F):
-    """(b, 2) directed boundary half-edges: undirected edges used by exactly one face, in face order."""
-    H = edges(F)
-    if len(H) == 0:
-        return H
-    H = np.ascontiguousarray(H, dtype=np.int64)
-    return H[_single_half_edges(H, int(H.max()) + 1)]
+    """(b, 2) directed boundary half-edges: undirected edges used by exactly one face, in face order.
+
+    Face order is that of :func:`edges`: half-edge ``k * m + f`` is
+    ``(F[f, k], F[f, (k + 1) % 3])``.
+    """
+    F = np.ascontiguousarray(F, dtype=np.int64)
+    if F.size == 0:
+        return np.empty((0, 2), np.int64)
+    m, n = len(F), int(F.max()) + 1
+    if F.min() < 0 or 3 * m >= 2**31 or n > 2**31:  # outside the compiled path's index range
+        ids = _single_half_edge_ids_by_sorting(F, n)
+    else:
+        ids = _single_half_edge_ids(F, n)
+    f, k = ids % m, ids // m
+    return np.stack([F[f, k], F[f, (k + 1) % 3]], axis=1)
+
+
+def _single_half_edge_ids_by_sorting(F, n):
+    """:func:`_single_half_edge_ids` by sorting int64 keys (any index range)."""
+    _, inverse, uses = np.unique(_edge_keys(edges(F), n), return_inverse=True, return_counts=True)
+    return np.flatnonzero(uses[inverse] == 1)
 
 
 @njit(cache=True, nogil=True)
-def _single_half_edges(H, n):
-    """Mask of the half-edges whose undirected edge occurs once: bucketed by smaller end
-    (counting sort), each small bucket sorted by larger end; O(m)."""
-    m = H.shape[0]
+def _single_half_edge_ids(F, n):
+    """Ascending ids ``k * m + f`` of the half-edges whose undirected edge occurs once: bucketed
+    by smaller end (counting sort), each small bucket sorted by larger end; O(m). Reads the faces
+    directly (no half-edge array); 32-bit buckets, as ``3 m`` and ``n`` fit (``unique_edges``)."""
+    m = F.shape[0]
     count = np.zeros(n + 1, np.int64)
-    for e in range(m):
-        count[min(H[e, 0], H[e, 1]) + 1] += 1
+    for f in range(m):
+        for k in range(3):
+            count[min(F[f, k], F[f, (k + 1) % 3]) + 1] += 1
     for v in range(n):
         count[v + 1] += count[v]
     fill = count[:-1].copy()
-    far = np.empty(m, np.int64)  # larger end and half-edge id, bucketed by the smaller end
-    eid = np.empty(m, np.int64)
-    for e in range(m):
-        lo = min(H[e, 0], H[e, 1])
-        far[fill[lo]] = max(H[e, 0], H[e, 1])
-        eid[fill[lo]] = e
-        fill[lo] += 1
-    keep = np.zeros(m, np.bool_)
+    far = np.empty(3 * m, np.int32)  # larger end and half-edge id, bucketed by the smaller end
+    eid = np.empty(3 * m, np.int32)
+    for f in range(m):
+        for k in range(3):
+            a, b = F[f, k], F[f, (k + 1) % 3]
+            lo = min(a, b)
+            far[fill[lo]] = max(a, b)
+            eid[fill[lo]] = k * m + f
+            fill[lo] += 1
+    out = np.empty(3 * m, np.int64)
+    nb = 0
     for v in range(n):
         s0, s1 = count[v], count[v + 1]
         for i in range(s0 + 1, s1):  # insertion sort by larger end (a bucket holds a valence's worth)
@@ -291,8 +311,9 @@ def _single_half_edges(H, n):
             eid[j + 1] = y
         for i in range(s0, s1):
             if (i == s0 or far[i] != far[i - 1]) and (i + 1 == s1 or far[i] != far[i + 1]):
-                keep[eid[i]] = True
-    return keep
+                out[nb] = eid[i]
+                nb += 1
+    return np.sort(out[:nb])
 
 
 def boundary_loops(F):

@@ -14,8 +14,9 @@ intrinsic one on real scans:
 * distances are computed on a *denoised copy* of the surface (outlier spikes
   replaced, a few Taubin steps), so that measurement noise does not inflate
   geodesic lengths; the coordinates returned are for the original vertices;
-* interior holes are closed by virtual fan triangles used only for the
-  distances, so geodesics cross windows instead of bending around them;
+* interior holes are closed by virtual triangles (rings shrunk towards the
+  hole's centre) used only for the distances, so geodesics cross windows
+  instead of bending around them;
 * landmark pairs whose geodesic runs along the (outer) boundary are dropped
   from the stress, the topologically constrained MDS of Rosman et al. (paper
   ref. [38]), which removes the distortion of sheets with bites out of their

@@ -65,8 +65,8 @@ class _Surface:
 
     ``V, F`` the (denoised) component or its clustered copy (``coarse``,
     None when the component itself is used; ``cell`` its cluster size);
-    ``V_geodesic, F_geodesic`` the same with inner holes closed by
-    ``n_closed`` virtual vertices appended after the real ones;
+    ``V_geodesic, F_geodesic`` the same with its ``n_closed`` inner holes
+    filled by virtual vertices and faces appended after the real ones;
     ``open_loops`` the boundary loops left open; ``denoise_stats`` what the
     denoising did; ``seconds_coarsen`` the time spent on the copy.
     """
@@ -193,12 +193,11 @@ def _landmark_rows(surface, n_landmarks, *, seed=0, n_anchors=None, constraint_t
     timings["solver"] = time.perf_counter() - t
     report(0.08, "flatten: geodesic solver built")
     t = time.perf_counter()
-    # virtual hole centres must not become landmarks: sample a few extra and skip them
-    n_ask = min(n_landmarks + surface.n_closed, len(Vg))
-    fps = solver.farthest_point_sampling(n_ask, seed=seed, progress=subprogress(progress, 0.08, 0.12))
-    real = fps.indices < ns
-    landmarks = fps.indices[real][:n_landmarks].astype(np.int64)
-    radius = fps.radius[real][:n_landmarks]
+    # the virtual vertices that fill holes (appended after the real ones) never become landmarks
+    fps = solver.farthest_point_sampling(n_landmarks, seed=seed, n_candidates=ns,
+                                         progress=subprogress(progress, 0.08, 0.12))
+    landmarks = fps.indices.astype(np.int64)
+    radius = fps.radius
     timings["fps"] = time.perf_counter() - t
     t = time.perf_counter()
     m = n_landmarks
@@ -368,8 +367,9 @@ def flatten(
         Seed of the random first landmark.
     close_holes : bool, default=True
         Close every inner boundary loop (all but the one of largest 3D
-        length) with virtual fan triangles, used only for the geodesics, so
-        that distances cross holes instead of bending around them.
+        length) with virtual triangles (rings shrunk towards the hole's
+        centre), used only for the geodesics, so that distances cross holes
+        instead of bending around them.
     constrained : bool, default=True
         Drop landmark pairs whose geodesic runs along the boundary left open
         (topologically constrained MDS, Rosman et al.) and fit the rest by

@@ -2,8 +2,8 @@
 
 Distances are computed on a *denoised copy* of the surface (outlier spikes
 replaced, a few Taubin steps, the relief removed), so that measurement noise
-does not inflate geodesic lengths; interior holes are closed by virtual fan
-triangles used only for the distances, so geodesics cross windows instead of
+does not inflate geodesic lengths; interior holes are closed by virtual
+triangles (rings shrunk towards the hole's centre) used only for the distances, so geodesics cross windows instead of
 bending around them.
 """
 
@@ -245,16 +245,21 @@ def _denoise(V, F, A, h, *, max_steps, relief_radius=0.0, spike_factor=4.0, bloc
     return X, stats
 
 
-def _close_holes(V, F, loops):
-    """Fan every inner loop to a virtual centroid vertex.
+#: Spacing of the rings that fill a closed hole, in mean rim edges (see :func:`_ring_fill`).
+FILL_SPACING = 2.0
+
+
+def _close_holes(V, F, loops, *, spacing=FILL_SPACING):
+    """Fill every inner loop with virtual triangles, used only for the geodesics.
 
     ``loops`` are the boundary loops; the outer one is the loop of the
     largest 3D length, together with every loop that shares a vertex with it
     (directly or through other loops): a boundary pinched at a non-manifold
-    vertex is walked as several loops, and fanning a piece of the outer
-    boundary would add a shortcut outside the surface. Returns
-    ``(V_closed, F_closed, outer_loops, n_closed)`` with the virtual vertices
-    appended after the real ones.
+    boundary vertex is walked as several loops, and filling a piece of the
+    outer boundary would add a shortcut outside the surface. Each inner loop
+    gets a :func:`_ring_fill` (rings `spacing` rim edges apart). Returns
+    ``(V_closed, F_closed, outer_loops, n_closed)`` with the virtual
+    vertices appended after the real ones.
     """
     if len(loops) <= 1:
         return V, F, list(loops), 0
@@ -270,14 +275,82 @@ def _close_holes(V, F, loops):
     inner = [lp for i, lp in enumerate(loops) if not is_outer[i] and len(lp) >= 3]
     if not inner:
         return V, F, list(loops), 0
+    added_V, added_F = [], []
     n = len(V)
-    centres = np.array([V[lp].mean(axis=0) for lp in inner])
-    fans = []
-    for i, lp in enumerate(inner):  # one short vectorised step per hole
-        c = n + i
-        # boundary half-edges run a -> b in face orientation; the fill face is (b, a, c)
-        fans.append(np.c_[np.roll(lp, -1), lp, np.full(len(lp), c)])
-    Vc = np.concatenate([V, centres])
-    Fc = np.concatenate([F, np.concatenate(fans)]).astype(np.int64)
+    for lp in inner:
+        Vf, Ff = _ring_fill(V, np.asarray(lp, np.int64), n, spacing)
+        added_V.append(Vf)
+        added_F.append(Ff)
+        n += len(Vf)
+    Vc = np.concatenate([V, *added_V])
+    Fc = np.concatenate([F, *added_F]).astype(np.int64)
     others = [lp for i, lp in enumerate(loops) if is_outer[i] or len(lp) < 3]
     return Vc, Fc, others, len(inner)
+
+
+def _ring_fill(V, loop, first, spacing):
+    """Virtual vertices and faces that close one hole: rings shrunk towards the rim's centroid.
+
+    Ring ``k`` of ``K`` (about ``rim radius / (spacing h)``, ``h`` the mean
+    rim edge) is the rim scaled by ``k / K`` about its centroid, resampled at
+    about ``spacing h`` by arc length; consecutive rings are zipped into
+    triangles by arc-length fraction, and the innermost is fanned to the
+    centroid. The fill is a disc glued to the rim edge by edge, oriented as
+    the mesh (a rim half-edge ``a -> b`` of the mesh gets the fill face on
+    its other side), with triangles near the rim's size wherever the rim is
+    star-shaped about its centroid. A fan of the rim to the centroid alone
+    has long thin triangles, over which first-order fast marching
+    overestimates a crossing by up to ~20 % (measured on holed, bent
+    sheets); over the rings, crossings are within ~0.3 %.
+
+    ``first`` is the index the first virtual vertex gets. Returns
+    ``(Vf, Ff)``.
+    """
+    R = V[loop]
+    c = R.mean(axis=0)
+    step = np.linalg.norm(R - np.roll(R, -1, axis=0), axis=1)
+    h = float(step.mean())
+    total = float(step.sum())
+    radius = float(np.linalg.norm(R - c, axis=1).max())
+    n_rings = int(np.ceil(radius / (spacing * h))) if h > 0 else 1
+    # arc-length fraction of each rim vertex (the rim is a closed polyline)
+    frac = np.r_[0.0, np.cumsum(step)[:-1]] / max(total, 1e-300)
+    rings = [(loop, frac)]
+    pts = []
+    nxt = first
+    for k in range(n_rings - 1, 0, -1):
+        t = k / n_rings
+        count = int(np.ceil(t * total / (spacing * h)))
+        if count < 6:
+            break
+        f = np.arange(count) / count
+        # rim point at each fraction (linear along the closed polyline), scaled towards c
+        P = np.stack([np.interp(f, np.r_[frac, 1.0], np.r_[R[:, d], R[0, d]]) for d in range(3)], axis=1)
+        pts.append(c + t * (P - c))
+        rings.append((np.arange(nxt, nxt + count), f))
+        nxt += count
+    centre = nxt
+    pts.append(c[None])
+    faces = [_zip_rings(*rings[i], *rings[i + 1]) for i in range(len(rings) - 1)]
+    inner = rings[-1][0]
+    faces.append(np.c_[np.roll(inner, -1), inner, np.full(len(inner), centre)])
+    return np.concatenate(pts), np.concatenate(faces).astype(np.int64)
+
+
+def _zip_rings(outer, f_out, inner, f_in):
+    """Triangles between two closed rings (vertex ids, ascending arc-length fractions from 0): walk
+    both by fraction, each step advancing the ring whose next vertex comes first. Orientation as a
+    fan ``(b, a, centre)`` of an outer edge ``a -> b``."""
+    a, b = len(outer), len(inner)
+    i = j = 0
+    tri = []
+    while i < a or j < b:
+        next_out = f_out[i + 1] if i + 1 < a else 1.0
+        next_in = f_in[j + 1] if j + 1 < b else 1.0
+        if j == b or (i < a and next_out <= next_in):
+            tri.append((outer[(i + 1) % a], outer[i], inner[j % b]))
+            i += 1
+        else:
+            tri.append((outer[i % a], inner[j], inner[(j + 1) % b]))
+            j += 1
+    return np.array(tri, np.int64)

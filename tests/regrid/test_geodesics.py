@@ -229,6 +229,26 @@ def test_fps_stays_on_largest_component():
         solver.farthest_point_sampling(len(big) + 1)
 
 
+def test_fps_samples_only_the_candidates_but_measures_over_every_vertex():
+    # a plate whose right half is "virtual" (appended after the candidates): never sampled, but
+    # distances still run across it
+    V, F, P = _plate(40, 20)
+    order = np.argsort(P[:, 0], kind="stable")  # left half first
+    rank = np.empty(len(V), np.int64)
+    rank[order] = np.arange(len(V))
+    V, F, P = V[order], rank[F], P[order]
+    k = int(np.count_nonzero(P[:, 0] < np.median(P[:, 0])))
+    solver = GeodesicSolver(V, F)
+    fps = solver.farthest_point_sampling(25, seed=2, n_candidates=k)
+    assert np.all(fps.indices < k) and len(np.unique(fps.indices)) == 25
+    D = solver.distances(fps.indices, out_dtype=np.float64)
+    np.testing.assert_allclose(fps.radius[1], D[0, :k].max(), rtol=1e-9)  # the farthest candidate
+    assert np.array_equal(solver.farthest_point_sampling(25, seed=2, n_candidates=len(V)).indices,
+                          solver.farthest_point_sampling(25, seed=2).indices)
+    with pytest.raises(InvalidParameterError, match="'n_candidates'"):
+        solver.farthest_point_sampling(5, n_candidates=0)
+
+
 def test_degenerate_inputs_do_not_crash():
     V, F, P = _plate(40, 40)
     n = len(V)

@@ -48,7 +48,10 @@ def test_prepare_surface_closes_the_inner_hole_only(holed):
     V, F, comp, surface = holed
     assert surface.coarse is None and surface.cell == 0.0
     assert surface.n_closed == 1
-    assert len(surface.V_geodesic) == len(surface.V) + 1  # one virtual centre, after the real vertices
+    n, n_virtual = len(surface.V), len(surface.V_geodesic) - len(surface.V)
+    assert np.array_equal(surface.V_geodesic[:n], surface.V)  # the virtual vertices come after the real ones
+    # rings about 2 rim edges apart fill the hole of radius 6 (rim edge ~1.2): a few dozen vertices
+    assert 5 < n_virtual < 60
     assert len(surface.open_loops) == 1  # the outline stays open
     assert np.array_equal(surface.V, comp.V)  # denoise=False: the component itself
 
@@ -95,3 +98,44 @@ def test_interpolation_places_the_landmarks_on_their_embedding(holed):
     d_3d = np.linalg.norm(V[i] - V[j], axis=1)
     assert np.allclose(d_uv, d_3d, rtol=0.05, atol=0.3)
     assert fl._distortion(U, rows.DL, None) < 0.02
+
+
+def _star_hole_sheet(seed):
+    """A plane sheet (z = 0) with one star-shaped hole of random lobes; parameters drawn from `seed`."""
+    rng = np.random.default_rng(seed)
+    V, F = _sheet(6000, seed=seed)
+    lobes, amp, phase = int(rng.integers(3, 7)), rng.uniform(0.15, 0.35), rng.uniform(0, 2 * np.pi)
+    c = V[F].mean(axis=1)[:, :2] - [30.0, 20.0]
+    r = 9.0 * (1 + amp * np.cos(lobes * np.arctan2(c[:, 1], c[:, 0]) + phase))
+    F = F[np.hypot(c[:, 0], c[:, 1]) > r]
+    used = np.zeros(len(V), bool)
+    used[F.ravel()] = True
+    return V[used], (np.cumsum(used) - 1)[F]
+
+
+@pytest.mark.parametrize("seed", (0, 1, 2))
+def test_hole_fill_is_an_oriented_disc_crossed_at_the_plane_distance(seed):
+    from regrid import mesh
+    from regrid.geodesics import GeodesicSolver
+    from regrid.lmds.surface import _close_holes
+
+    V, F = _star_hole_sheet(seed)
+    loops = mesh.boundary_loops(F)
+    Vc, Fc, open_loops, n_closed = _close_holes(V, F, loops)
+    assert n_closed == 1 and len(open_loops) == 1 and np.array_equal(Vc[: len(V)], V)
+    # a disc glued edge to edge: one boundary loop left, each directed half-edge once
+    assert len(mesh.boundary_loops(Fc)) == 1
+    H = mesh.edges(Fc)
+    assert len(np.unique(H, axis=0)) == len(H)
+    assert np.all(mesh.face_areas(Vc, Fc) > 0)
+    # across the filled hole, fast marching gives the plane's straight-line distance
+    rim = loops[1] if len(loops[1]) < len(loops[0]) else loops[0]
+    src = rim[:: max(1, len(rim) // 12)]
+    D = np.asarray(GeodesicSolver(Vc, Fc).distances(src))[:, rim]
+    E = np.linalg.norm(V[src][:, None] - V[rim][None], axis=2)
+    far = E > 6.0
+    ratio = D[far] / E[far]
+    # measured: rings 99th percentile 1.0009-1.0024, max <= 1.0044; a fan of the rim to the
+    # centroid (the previous fill) 1.0057-1.0081 and up to 1.0127 on these seeds
+    assert ratio.min() > 0.999 and np.percentile(ratio, 99) < 1.005 and ratio.max() < 1.01, \
+        np.percentile(ratio, [50, 99, 100])
