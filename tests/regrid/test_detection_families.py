@@ -53,10 +53,13 @@ def test_family_lattices_found_at_the_bars(family, seed):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("seed", SEEDS + (55, 56, 57))
 def test_flattening_with_large_holes_touching_the_outline(seed):
     # 30-45 % of the area removed by star/blob holes, several merging with the outline: the map
-    # must stay isometric (no stretch along an axis, no fold) against the true flat coordinates
+    # must stay isometric (no stretch along an axis, no fold, no lobe turned about a neck)
+    # against the true flat coordinates. Measured: RMS 0.08-0.18 % of the extent on these
+    # seeds; with the inner holes fanned to their centre (before the ring fill) seed 55 was at
+    # 1.28 % (at 50K vertices a lobe turned 10 degrees there)
     shape = synthetic.make_family("holes_family", seed=seed, n_vertices=15_000)
     assert 0.3 <= shape.params["removed_fraction"] <= 0.45 and shape.params["n_touching"] >= 3
     fl = flatten(shape.V, shape.F, n_landmarks=200, seed=seed)
@@ -69,7 +72,7 @@ def test_flattening_with_large_holes_touching_the_outline(seed):
     U, _, Vt = np.linalg.svd(a.T @ b)
     R = U @ Vt  # best rotation or reflection
     rms = np.sqrt(np.mean(np.sum((a @ R - b) ** 2, axis=1)))
-    assert rms <= 0.01 * np.ptp(b, axis=0).max(), rms
+    assert rms <= 0.004 * np.ptp(b, axis=0).max(), rms
 
 
 @pytest.mark.parametrize("seed", SEEDS_0_FAST)
