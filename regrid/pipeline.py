@@ -338,16 +338,26 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
         # a regional lattice with another one beside it is looked for only
         # where its references support it (and a cell beyond): elsewhere a
         # neighbour of similar spacing would pass validation node by node
-        outside = _beyond(generators, image) if generators.info.get("crowded") else None
-        outside_2x = None if outside is None else _resample_mask(outside, image, image_2x)
-        work_1x = _masked(image, _union(taken_1x, outside))
-        work_2x = _masked(image_2x, _union(taken if taken.any() else None, outside_2x))
-        grid, elements = _grid_from(work_1x, work_2x, generators, clock)
-        n_valid = 0 if grid is None else int(np.count_nonzero(elements.validated))
         # a further search runs on what is left (a multiple comparison over
         # fragments of the surface): its grid must show twice the elements
         need = min_elements if not found else _EXTRA_GRID_FACTOR * min_elements
-        if grid is None or not elements.detected or n_valid < need:
+        confine = bool(generators.info.get("crowded"))
+        while True:
+            outside = _beyond(generators, image) if confine else None
+            outside_2x = None if outside is None else _resample_mask(outside, image, image_2x)
+            work_1x = _masked(image, _union(taken_1x, outside))
+            work_2x = _masked(image_2x, _union(taken if taken.any() else None, outside_2x))
+            grid, elements = _grid_from(work_1x, work_2x, generators, clock)
+            n_valid = 0 if grid is None else int(np.count_nonzero(elements.validated))
+            # a regional lattice that fails over the whole surface is tried once
+            # more where its references support it: another pattern's elements
+            # elsewhere can mislead its phase and refinement (two small lattices
+            # of one stamp kind side by side)
+            failed = grid is None or not elements.detected or n_valid < need
+            if not failed or confine or _beyond(generators, image) is None:
+                break
+            confine = True
+        if failed:
             if grid is None:
                 why = "the refined generators are collinear"
             else:

@@ -33,7 +33,22 @@ def _detect(shape, seed):
 @pytest.mark.parametrize("family", synthetic.FAMILIES)
 def test_family_lattices_found_at_the_bars(family, seed):
     shape = synthetic.make_family(family, seed=seed, n_vertices=N_VERTICES)
-    result = _detect(shape, seed)
+    _assert_family_bars(shape, _detect(shape, seed))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("family, seed", [("multi_family", s) for s in range(56, 62)] +
+                         [("holes_family", s) for s in (55, 56, 57)])
+def test_family_lattices_found_at_the_cli_defaults(family, seed):
+    # draws beyond the seeds above, at the CLI's 50K vertices and 500 landmarks. Before the
+    # confined retry of a failed regional lattice, multi_family seed 60 (two small lattices of
+    # square stamps side by side) gave no grid; before the ring fill of holes, holes_family
+    # seed 55 gave a second, turned grid on a lobe of the sheet
+    shape = synthetic.make_family(family, seed=seed, n_vertices=50_000)
+    _assert_family_bars(shape, detect_regularity(shape.V, shape.F, n_landmarks=500, seed=0))
+
+
+def _assert_family_bars(shape, result):
     assert result.detected, result.reason
     score = score_detection(shape, result)
     grids = [m["grid"] for m in score["lattices"]]
