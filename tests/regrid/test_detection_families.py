@@ -33,7 +33,22 @@ def _detect(shape, seed):
 @pytest.mark.parametrize("family", synthetic.FAMILIES)
 def test_family_lattices_found_at_the_bars(family, seed):
     shape = synthetic.make_family(family, seed=seed, n_vertices=N_VERTICES)
-    result = _detect(shape, seed)
+    _assert_family_bars(shape, _detect(shape, seed))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("family, seed", [("multi_family", s) for s in range(56, 62)] +
+                         [("holes_family", s) for s in (55, 56, 57)])
+def test_family_lattices_found_at_the_cli_defaults(family, seed):
+    # draws beyond the seeds above, at the CLI's 50K vertices and 500 landmarks. Before the
+    # confined retry of a failed regional lattice, multi_family seed 60 (two small lattices of
+    # square stamps side by side) gave no grid; before the ring fill of holes, holes_family
+    # seed 55 gave a second, turned grid on a lobe of the sheet
+    shape = synthetic.make_family(family, seed=seed, n_vertices=50_000)
+    _assert_family_bars(shape, detect_regularity(shape.V, shape.F, n_landmarks=500, seed=0))
+
+
+def _assert_family_bars(shape, result):
     assert result.detected, result.reason
     score = score_detection(shape, result)
     grids = [m["grid"] for m in score["lattices"]]
@@ -53,10 +68,13 @@ def test_family_lattices_found_at_the_bars(family, seed):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("seed", SEEDS + (55, 56, 57))
 def test_flattening_with_large_holes_touching_the_outline(seed):
     # 30-45 % of the area removed by star/blob holes, several merging with the outline: the map
-    # must stay isometric (no stretch along an axis, no fold) against the true flat coordinates
+    # must stay isometric (no stretch along an axis, no fold, no lobe turned about a neck)
+    # against the true flat coordinates. Measured: RMS 0.08-0.18 % of the extent on these
+    # seeds; with the inner holes fanned to their centre (before the ring fill) seed 55 was at
+    # 1.28 % (at 50K vertices a lobe turned 10 degrees there)
     shape = synthetic.make_family("holes_family", seed=seed, n_vertices=15_000)
     assert 0.3 <= shape.params["removed_fraction"] <= 0.45 and shape.params["n_touching"] >= 3
     fl = flatten(shape.V, shape.F, n_landmarks=200, seed=seed)
@@ -69,7 +87,7 @@ def test_flattening_with_large_holes_touching_the_outline(seed):
     U, _, Vt = np.linalg.svd(a.T @ b)
     R = U @ Vt  # best rotation or reflection
     rms = np.sqrt(np.mean(np.sum((a @ R - b) ** 2, axis=1)))
-    assert rms <= 0.01 * np.ptp(b, axis=0).max(), rms
+    assert rms <= 0.004 * np.ptp(b, axis=0).max(), rms
 
 
 @pytest.mark.parametrize("seed", SEEDS_0_FAST)
