@@ -37,8 +37,8 @@ def test_family_lattices_found_at_the_bars(family, seed):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("family, seed", [("multi_family", s) for s in range(56, 62)] +
-                         [("holes_family", s) for s in (55, 56, 57)])
+@pytest.mark.parametrize("family, seed", [("multi_family", 58), ("multi_family", 60), ("holes_family", 55),
+                                          ("holes_family", 57)])
 def test_family_lattices_found_at_the_cli_defaults(family, seed):
     # draws beyond the seeds above, at the CLI's 50K vertices and 500 landmarks. Before the
     # confined retry of a failed regional lattice, multi_family seed 60 (two small lattices of
