@@ -335,12 +335,12 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
         if not generators.detected:
             reason = reason or generators.reason or "no lattice in the autocorrelation"
             break
-        # a regional lattice with another one beside it is looked for only
-        # where its references support it (and a cell beyond): elsewhere a
-        # neighbour of similar spacing would pass validation node by node
         # a further search runs on what is left (a multiple comparison over
         # fragments of the surface): its grid must show twice the elements
         need = min_elements if not found else _EXTRA_GRID_FACTOR * min_elements
+        # a regional lattice with another one beside it is looked for only
+        # where its references support it (and a cell beyond): elsewhere a
+        # neighbour of similar spacing would pass validation node by node
         confine = bool(generators.info.get("crowded"))
         while True:
             outside = _beyond(generators, image) if confine else None
@@ -354,7 +354,8 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
             # elsewhere can mislead its phase and refinement (two small lattices
             # of one stamp kind side by side)
             failed = grid is None or not elements.detected or n_valid < need
-            if not failed or confine or _beyond(generators, image) is None:
+            region = generators.info.get("region")
+            if not failed or confine or region is None or not region.any():
                 break
             confine = True
         if failed:
