@@ -3,8 +3,8 @@
 Distances are computed on a *denoised copy* of the surface (outlier spikes
 replaced, a few Taubin steps, the relief removed), so that measurement noise
 does not inflate geodesic lengths; interior holes are closed by virtual
-triangles (rings shrunk towards the hole's centre) used only for the distances, so geodesics cross windows instead of
-bending around them.
+triangles (rings shrunk towards the hole's centre) used only for the
+distances, so geodesics cross windows instead of bending around them.
 """
 
 import numpy as np
@@ -300,8 +300,10 @@ def _ring_fill(V, loop, first, spacing):
     its other side), with triangles near the rim's size wherever the rim is
     star-shaped about its centroid. A fan of the rim to the centroid alone
     has long thin triangles, over which first-order fast marching
-    overestimates a crossing by up to ~20 % (measured on holed, bent
-    sheets); over the rings, crossings are within ~0.3 %.
+    overestimated crossings by up to 20 % (99th percentile 4.6 %); over the
+    rings they are within 0.3 % (99th percentile 0.1 %): landmark pairs
+    whose flat segment crosses a filled hole, against the true flat
+    distance, on ``holes_family`` seed 55 (50K vertices).
 
     ``first`` is the index the first virtual vertex gets. Returns
     ``(Vf, Ff)``.

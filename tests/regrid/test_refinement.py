@@ -221,29 +221,22 @@ def test_missing_data_hole_nodes_on_its_rim_are_kept():
     assert np.mean(d[ring] < 0.1 * 10.0) >= 0.9
 
 
-def test_cell_mean_is_the_normalised_cell_convolution_and_flat_on_a_periodic_signal():
+def test_cell_mean_is_flat_on_a_periodic_signal_and_convolves_as_scipy_signal():
     from scipy.signal import fftconvolve
 
-    from regrid.grid_geometry import cell_mean
+    from regrid.grid_geometry import _convolve_same, cell_mean
 
     rng = np.random.default_rng(3)
     G = np.array([[9.0, 1.5], [2.0, 8.0]])  # uv generators (mm), pixel 0.5 mm
     x, y = np.meshgrid(np.arange(160) * 0.5, np.arange(140) * 0.5)
     k = np.linalg.solve(G.T, np.stack([x.ravel(), y.ravel()]))  # lattice coordinates of each pixel
     periodic = (np.cos(2 * np.pi * k[0]) + 0.5 * np.sin(2 * np.pi * k[1])).reshape(x.shape)
-    w = (rng.random(x.shape) > 0.2).astype(float)
-    m = cell_mean(periodic, np.ones_like(w), G, 0.5)
+    m = cell_mean(periodic, np.ones(x.shape), G, 0.5)
     inner = (slice(20, -20), slice(20, -20))
     assert np.abs(m[inner]).max() < 0.02  # a periodic signal of zero mean: every cell mean ~0
-    # the convolution itself: scipy.signal's, to rounding, on a partial weight
-    m = cell_mean(periodic, w, G, 0.5)
-    K = None
-    for size in range(3, 60, 2):  # the kernel: the cell mean of a unit impulse, read back
-        imp = np.zeros((size, size))
-        imp[size // 2, size // 2] = 1.0
-        if size > 45:
-            K = cell_mean(imp, np.ones_like(imp), G, 0.5)
-            break
-    num = fftconvolve(periodic * w, K[::-1, ::-1] / K.sum(), mode="same")
-    den = fftconvolve(w, K[::-1, ::-1] / K.sum(), mode="same")
-    np.testing.assert_allclose(m[inner], (num / den)[inner], atol=1e-9)
+    # the convolution under it: scipy.signal's 'same' mode, to rounding, on odd kernels of either shape
+    for shape, ks in (((50, 70), (9, 9)), ((33, 41), (15, 7))):
+        a, K = rng.random(shape), rng.random(ks)
+        np.testing.assert_allclose(_convolve_same(np.stack([a, 2 * a]), K),
+                                   [fftconvolve(a, K, mode="same"), fftconvolve(2 * a, K, mode="same")],
+                                   rtol=0, atol=1e-12)
