@@ -3,7 +3,8 @@
 Input checks of the grid stages (:func:`check_descriptor_image`,
 :func:`check_grid`), the element signal and evidence the three stages score
 (:func:`element_signal`, :func:`element_evidence`), lattice helpers
-(:func:`deep_holes`, :func:`lattice_spacing`, :func:`unit_edges`) and image
+(:func:`deep_holes`, :func:`lattice_spacing`, :func:`unit_edges`,
+:func:`local_lattice`) and image
 sampling (:func:`bilinear`, :func:`sample_image`, :func:`normalized_blur`,
 :func:`quadratic_peak`).
 """
@@ -17,7 +18,9 @@ from .result import DescriptorImage, Grid
 
 __all__ = [
     "CLIP", "HOLE_VALUE", "check_descriptor_image", "check_vectors", "check_grid", "deep_holes", "lattice_spacing",
-    "gaussian_blur", "normalized_blur", "cell_mean", "element_evidence", "element_signal", "unit_edges", "nanmedian0",
+    "gaussian_blur", "normalized_blur", "cell_mean", "element_evidence", "element_signal", "unit_edges", "local_lattice",
+    "lattice_drift", "local_generators",
+    "nanmedian0",
     "bilinear", "sample_image", "quadratic_peak", "parabolic_peak",
 ]
 
@@ -259,6 +262,132 @@ def unit_edges(ij):
     if len(E):
         E = E[np.lexsort((E[:, 1], E[:, 0]))]
     return E
+
+
+def local_lattice(query, ij, uv, *, sigma=1.5, reach=3, ridge=1e-6):
+    """The lattice of the nodes ``(ij, uv)`` around each index of `query`: ``(uv, generators)``.
+
+    A weighted affine fit ``uv = a + (ij - query) @ B`` per query index
+    (`uv` may have any number of columns: node positions on the surface give
+    its generators in 3-D),
+    Gaussian weights over `sigma` cells and nodes beyond `reach` cells
+    (Chebyshev) left out, so the fit follows a lattice whose spacing and
+    angle drift smoothly. Returns the predicted position ``a`` (q, 2) and
+    the local generators ``B`` (q, 2, d) (rows: the steps of i and j). A
+    query whose neighbours lie on one line is extended along it (the tiny
+    `ridge`, relative to the summed weights, keeps the fit defined); one
+    with no neighbour gets NaN.
+
+    Examples
+    --------
+    >>> ij = np.array([(i, j) for i in range(4) for j in range(4)])
+    >>> uv, B = local_lattice([[4, 0]], ij, ij @ np.array([[2.0, 0.0], [0.0, 3.0]]))
+    >>> bool(np.allclose(uv, [[8.0, 0.0]], atol=1e-4)), bool(np.allclose(B[0], [[2.0, 0.0], [0.0, 3.0]], atol=1e-4))
+    (True, True)
+    """
+    q = np.asarray(query, float).reshape(-1, 2)
+    ijf = np.asarray(ij, float).reshape(-1, 2)
+    uv = np.asarray(uv, float).reshape(len(ijf), -1)
+    out = np.full((len(q), 3, uv.shape[1]), np.nan)
+    if len(ijf) == 0:
+        return out[:, 0], out[:, 1:]
+    for s in range(0, len(q), 256):  # chunks bound the (chunk, nodes, 3, 3) memory
+        sl = slice(s, min(s + 256, len(q)))
+        rel = ijf[None, :, :] - q[sl, None, :]
+        W = np.exp(-(rel**2).sum(-1) / (2 * sigma * sigma)) * (np.abs(rel).max(-1) <= reach)
+        X = np.concatenate([np.ones(rel.shape[:2] + (1,)), rel], axis=-1)
+        M = np.einsum("kl,kla,klb->kab", W, X, X) + ridge * W.sum(axis=1)[:, None, None] * np.eye(3)[None]
+        M[W.sum(axis=1) <= 0] = np.eye(3)
+        rhs = np.einsum("kl,kla,lc->kac", W, X, uv)
+        sol = np.linalg.solve(M, rhs)
+        sol[W.sum(axis=1) <= 0] = np.nan
+        out[sl] = sol
+    return out[:, 0], out[:, 1:]
+
+
+def _span(B):
+    """Area spanned by the two generator rows of each ``B`` (k, 2, d); 0 where undefined."""
+    a, b = np.nan_to_num(B[:, 0]), np.nan_to_num(B[:, 1])
+    return np.sqrt(np.maximum((a * a).sum(-1) * (b * b).sum(-1) - (a * b).sum(-1) ** 2, 0.0))
+
+
+def _has_neighbours(ij):
+    """Whether each node has all four of its lattice neighbours among `ij`."""
+    have = {tuple(x) for x in ij.tolist()}
+    return np.array([all((a + da, b + db) in have for da, db in ((1, 0), (-1, 0), (0, 1), (0, -1)))
+                     for a, b in ij.tolist()], bool)
+
+
+def local_generators(ij, points):
+    """Each node's generators (k, 2, d) from its 3 x 3 lattice neighbourhood.
+
+    A node whose neighbourhood does not span two directions (half the area
+    of the wider fit) takes the fit over the nodes within three cells
+    (:func:`local_lattice`); NaN for a node without neighbours.
+    """
+    ij = np.asarray(ij, np.int64).reshape(-1, 2)
+    _, near = local_lattice(ij, ij, points, sigma=1.0, reach=1)
+    _, wide = local_lattice(ij, ij, points, sigma=1.5, reach=3)
+    return np.where((_span(near) >= 0.5 * _span(wide))[:, None, None], near, wide)
+
+
+def lattice_drift(ij, points):
+    """How a lattice's local generators vary over its nodes: ``(local, median, drift)``.
+
+    ``local`` (k, 2, d): each node's generators (:func:`local_generators`).
+    ``median`` (2, d) and ``drift`` are read off the lattice fitted over
+    about two cells around each node (Gaussian weights over 1.5 cells,
+    :func:`local_lattice`), at the nodes with all four lattice neighbours
+    (all nodes when fewer than 8 have them): ``median`` the per-coordinate
+    median of those generators; ``drift``: ``length`` (2,) half the range
+    (5th to 95th percentile) of each generator's length relative to its
+    median length; ``angle_deg`` half
+    that range of the angle between the two generators and ``turn_deg`` of
+    the first generator's direction relative to the median's;
+    ``max_length_dev`` the largest relative deviation of a length from its
+    median and ``max_angle_dev_deg`` of the angle, over all nodes; ``nodes``
+    the count it was measured on. For an exact lattice every value is 0.
+
+    Examples
+    --------
+    >>> ij = np.array([(i, j) for i in range(5) for j in range(5)])
+    >>> _, median, drift = lattice_drift(ij, ij @ np.array([[2.0, 0.0], [1.0, 2.0]]))
+    >>> bool(np.allclose(median, [[2.0, 0.0], [1.0, 2.0]], atol=1e-4)), np.round(drift["length"], 4).tolist()
+    (True, [0.0, 0.0])
+    """
+    ij = np.asarray(ij, np.int64).reshape(-1, 2)
+    points = np.asarray(points, float).reshape(len(ij), -1)
+    local = local_generators(ij, points)
+    _, smooth = local_lattice(ij, ij, points, sigma=1.5, reach=3)
+    ok = np.all(np.isfinite(smooth), axis=(1, 2)) & (_span(smooth) > 0)
+    # the spread is read where a node has its four lattice neighbours, off
+    # the grid's border (one-sided fits there), once there are enough such
+    interior = ok & _has_neighbours(ij)
+    if interior.sum() >= 8:
+        ok = interior
+    d = points.shape[1]
+    if ok.sum() < 2:
+        nan = float("nan")
+        return local, np.full((2, d), np.nan), {"length": [nan, nan], "angle_deg": nan, "turn_deg": nan,
+                                                 "max_length_dev": nan, "max_angle_dev_deg": nan,
+                                                 "nodes": int(ok.sum())}
+    B = smooth[ok]
+    median = np.median(B, axis=0)
+    lengths = np.linalg.norm(B, axis=2)  # (k, 2)
+    rel = lengths / np.linalg.norm(median, axis=1)[None] - 1.0
+    cos = (B[:, 0] * B[:, 1]).sum(-1) / np.maximum(lengths[:, 0] * lengths[:, 1], 1e-300)
+    angle = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    m0 = median[0] / max(float(np.linalg.norm(median[0])), 1e-300)
+    turn = np.degrees(np.arccos(np.clip(B[:, 0] @ m0 / np.maximum(lengths[:, 0], 1e-300), -1.0, 1.0)))
+    half = lambda x: 0.5 * float(np.subtract(*np.percentile(x, [95, 5])))  # noqa: E731
+    return local, median, {
+        "length": [half(rel[:, 0]), half(rel[:, 1])],
+        "angle_deg": half(angle),
+        "turn_deg": half(turn),
+        "max_length_dev": float(np.abs(rel).max()),
+        "max_angle_dev_deg": float(np.abs(angle - np.median(angle)).max()),
+        "nodes": int(ok.sum()),
+    }
 
 
 def nanmedian0(P):

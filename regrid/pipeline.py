@@ -21,6 +21,7 @@ from .charts import MAX_GLOBAL_DISTORTION, detect_on_charts, split_at_creases, s
 from .mesh import face_areas, submesh
 from .descriptor import compute_descriptor
 from .descriptor_image import choose_pixel_size, rasterize_descriptor
+from .grid_geometry import lattice_drift
 from .labels import grid_per_vertex as _grid_per_vertex
 from .labels import labels_per_vertex, node_positions
 from .lattice import nearest_node_mask, phase_offset, reduce_basis, same_lattice, sublattice
@@ -354,6 +355,13 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
             # elsewhere can mislead its phase and refinement (two small lattices
             # of one stamp kind side by side)
             failed = grid is None or not elements.detected or n_valid < need
+            if not failed:
+                # a near-regular lattice drifts away from the affine lattice
+                # of its refinement and out of the region whose references
+                # support its median lattice: track it from its elements
+                grid, elements = _track_beyond(_masked(image_2x, taken if taken.any() else None), grid, elements,
+                                               clock)
+                n_valid = int(np.count_nonzero(elements.validated))
             region = generators.info.get("region")
             if not failed or confine or region is None or not region.any():
                 break
@@ -413,7 +421,7 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
     for grid, elements, _ in found:
         elements = _offset_labels(elements, offset)
         offset += int(np.count_nonzero(elements.validated))
-        grids.append(grid)
+        grids.append(_with_drift(grid, elements.validated))
         all_elements.append(elements)
         per_grid.append(labels_per_vertex(uv, image_2x, elements, flattened=flattening.flattened))
         xyz, vid = node_positions(V, F, uv, grid.uv, image=image_2x)
@@ -521,9 +529,11 @@ def _result_from_charts(V, F, out, descriptor, clock, parameters, progress):
         edges = [(r, key[(a + di, b + dj)]) for r, (a, b) in enumerate(ij.tolist())
                  for di, dj in ((1, 0), (0, 1)) if (a + di, b + dj) in key]
         confidence = float(np.median([charts[c].result.grids[gk].confidence for c, gk in g["items"]]))
-        grids.append(Grid(generators=G, origin=np.zeros(2), ij=ij, uv=ij @ G, score=np.asarray(g["score"]),
-                          edges=np.asarray(edges, np.int64).reshape(-1, 2), confidence=confidence,
-                          info={"charts": len(g["items"]), "metric_spread": g["metric_spread"]}))
+        grid = Grid(generators=G, origin=np.zeros(2), ij=ij, uv=ij @ G, score=np.asarray(g["score"]),
+                    edges=np.asarray(edges, np.int64).reshape(-1, 2), confidence=confidence,
+                    info={"charts": len(g["items"]), "metric_spread": g["metric_spread"]})
+        # a stitched grid's uv is its lattice itself: the drift is measured on the surface
+        grids.append(_with_drift(grid, np.ones(k, bool), points=np.asarray(g["xyz"], float)))
         c0, g0 = g["items"][0]
         root = charts[c0].result.elements[g0]
         # windows searched with a known lattice are not judged by the lattice share (see _detect_flat)
@@ -568,6 +578,23 @@ def _result_from_charts(V, F, out, descriptor, clock, parameters, progress):
         charts=summary, charts_why=out["why"])
 
 
+def _with_drift(grid, validated, points=None):
+    """`grid` with ``info`` ``drift``, ``median_generators`` and per-node ``local_generators``.
+
+    Measured over the validated nodes' positions: `points` (the nodes on the
+    surface, for a stitched grid), else their uv (see
+    :func:`regrid.grid_geometry.lattice_drift`); the rows of the other nodes
+    are NaN.
+    """
+    validated = np.asarray(validated, bool)
+    at = np.asarray(grid.uv if points is None else points, float)
+    local, median, drift = lattice_drift(np.asarray(grid.ij)[validated], at[validated])
+    full = np.full((len(validated),) + local.shape[1:], np.nan)
+    full[validated] = local
+    drift["space"] = "uv" if points is None else "xyz"
+    return replace(grid, info={**grid.info, "drift": drift, "median_generators": median, "local_generators": full})
+
+
 def _independent(G, min_sin=0.25):
     """Whether two generator rows span a lattice (the angle between them is at least ~15 degrees)."""
     G = np.asarray(G, dtype=float)
@@ -599,6 +626,27 @@ def _grid_from(image, image_2x, generators, clock):
             break
         generators = replace(generators, vectors=reduce_basis(grid.generators))
     return grid, elements
+
+
+def _track_beyond(image_2x, grid, elements, clock):
+    """`grid` followed node by node over `image_2x` from its validated nodes; (grid, elements).
+
+    The refinement tracks the lattice from the validated nodes outwards
+    (:func:`regrid.refine_grid`); the tracked grid replaces the input when
+    more of its nodes validate.
+    """
+    ok = np.asarray(elements.validated, bool)
+    start = replace(grid, ij=np.asarray(grid.ij)[ok], uv=np.asarray(grid.uv)[ok],
+                    score=np.asarray(elements.score, float)[ok], edges=np.zeros((0, 2), np.int64))
+    tracked = refine_grid(image_2x, start)
+    clock.lap("refinement")
+    if not _independent(tracked.generators):
+        return grid, elements
+    tracked_elements = validate_elements(image_2x, tracked)
+    clock.lap("validation")
+    if not tracked_elements.detected or np.count_nonzero(tracked_elements.validated) <= ok.sum():
+        return grid, elements
+    return _fit_validated(tracked, tracked_elements), tracked_elements
 
 
 #: A node leaves its grid when its patch correlates with another grid's

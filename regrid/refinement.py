@@ -11,6 +11,7 @@ nodes and connections that do not correspond to a structural element.
 
 import numpy as np
 from scipy import fft, ndimage
+from scipy.spatial import cKDTree
 
 from ._checks import check_float, check_int
 from ._progress import as_progress
@@ -26,6 +27,7 @@ from .grid_geometry import (
     quadratic_peak,
     sample_image,
     lattice_spacing,
+    local_generators,
     unit_edges,
 )
 from .result import Grid
@@ -43,6 +45,7 @@ def refine_grid(
     min_correlation=0.2,
     null_quantile=0.9,
     min_domain_fraction=0.5,
+    track=True,
     progress=None,
 ):
     """Re-fit the grid nodes by local correlation with the consensus element.
@@ -80,20 +83,26 @@ def refine_grid(
         covered ones and the holes smaller than a lattice cell (element
         features), not the pixels outside the domain nor larger holes
         (missing data).
+    track : bool, default=True
+        Follow the lattice node by node beyond the nodes the affine fits
+        reach (see Notes): a near-regular pattern, whose spacing and angle
+        drift smoothly, becomes one grid. False keeps the input's nodes only.
     progress : callable, default=None
         ``progress(fraction, message)``.
 
     Returns
     -------
     Grid
-        The kept nodes (rows of the input grid in their order) with refined
+        The kept nodes (rows of the input grid in their order, then the
+        nodes added by tracking) with refined
         ``uv``; ``score`` their correlation with the consensus element,
         clipped to [0, 1]; ``edges`` unit steps between kept nodes whose
         length is within 30% of the refined generator; ``generators`` and
         ``origin`` from the robust affine fit ``uv = origin + ij @ generators``;
         ``lattice_residual`` the RMS distance of kept nodes to the affine
         lattice, in units of the shortest generator, lower is better.
-        ``info``: ``kept`` (k_in,) bool per input node, ``correlation``
+        ``info``: ``kept`` (k_in,) bool per input node, ``tracked`` (k,)
+        bool per output node (added by the tracking), ``correlation``
         (k_in,) per input node, ``domain_fraction`` (k_in,) observed fraction
         of each patch, ``threshold`` the keep threshold used,
         ``null_correlation`` the null sample it came from,
@@ -121,6 +130,16 @@ def refine_grid(
     rejection of outliers; the per-node predictions of the final rounds come
     from a lattice fitted to each node's neighbours (Gaussian weights over
     about two cells, leaving the node out), which follows a smooth deformation.
+    A near-regular pattern drifts by more than the search radius over a few
+    cells, so the lattice is then *tracked* (deformed-lattice tracking, in
+    the spirit of Hays, Leordeanu, Efros & Liu, ECCV 2006, and Park et al.,
+    PAMI 2009): every lattice neighbour of the reliable nodes, within the
+    input grid or beyond it, is predicted one step of the local generators
+    from each of its reliable lattice neighbours, searched there, and
+    becomes reliable when its correlation passes the same null threshold,
+    it stays within `max_deviation` of the prediction and farther than half
+    a spacing from every reliable node; the front advances until no node is
+    added.
     The reliable nodes are then searched once more (as many rounds) on the
     element signal less its mean over the lattice cell rather than over a
     Gaussian window, which pushes the nodes of a grid's last row outwards
@@ -222,28 +241,51 @@ def refine_grid(
         A = _robust_affine(ij[usable], q[usable], w[usable] * (~far[usable]), r * px)
         progress(0.5 + 0.45 * (it + 1) / n_iterations, "refinement: local lattice")
 
+    # --- stage C: track the lattice node by node beyond the affine fit -------
+    # a near-regular pattern drifts away from any one affine lattice; each
+    # node next to the reliable ones is predicted from its reliable
+    # neighbours alone and searched there, until no node is added
+    n_before = len(ij)
+    if track:
+        # an input node is searched again only where the affine lattice put
+        # it off the surface: one it searched on the surface keeps the affine
+        # prediction (on a noisy lattice more accurate than a step from
+        # noisy neighbours)
+        retry = ~good & ~usable
+        ij, pos, good, usable = _track(matcher, C, thr, ij, pos, good, retry, short, dev_max, min_domain_fraction)
+        if len(ij) > n_before and good.sum() >= 3:
+            A = _fit_affine(ij[good], pos[good], np.ones(int(good.sum())))
+        progress(0.95, "refinement: tracking")
+
     # the reliable nodes' last positions: searched once more on the element
     # signal less its mean over the lattice cell, which (unlike the Gaussian
     # window) does not push the nodes of a grid's last row outwards
+    # (the consensus and the common offset below are read at the input's
+    # reliable nodes: tracked nodes at the surface's border see part of
+    # their element and would shift every node)
+    ref = good & (np.arange(len(ij)) < n_before)
+    ref = ref if ref.sum() >= 3 else (good if good.sum() >= 3 else usable)
     cell = _Matcher(image_2x, element_signal(image_2x, short, G, local_mean="cell"), observed, R, r)
     for _ in range(n_iterations):
-        q, _, border = cell.search(pos, cell.ncc_map(cell.consensus(pos[good] if good.sum() >= 3 else pos[usable])))
+        q, _, border = cell.search(pos, cell.ncc_map(cell.consensus(pos[ref])))
         pos = np.where((good & ~border)[:, None], q, pos)
 
     # re-centre: the correlation aligns the nodes with each other, not with the
     # elements, so a common offset left by the phase (with approximate
     # generators) survives it; shift all nodes by the common offset that
     # maximises the phase criterion (local variation) at the reliable nodes.
-    pos = pos + _common_offset(image_2x, z, observed, pos[good] if good.sum() >= 3 else pos[usable], short, r)
+    pos = pos + _common_offset(image_2x, z, observed, pos[ref], short, r)
 
     # correlation at the final positions (nodes put back at the prediction included)
-    T = matcher.consensus(pos[good] if good.sum() >= 3 else pos[usable])
+    T = matcher.consensus(pos[ref])
     C = matcher.ncc_map(T)
     corr = matcher.correlation_at(pos, C)
     frac = matcher.domain_fraction(pos)
     thr, null = threshold(C, pos[frac >= min_domain_fraction])
     kept = (corr >= thr) & (frac >= min_domain_fraction)
 
+    # the input's rows first, then the nodes the tracking added
+    n_in = len(grid.ij)
     G_new = np.asarray(A[1:], float)
     origin = np.asarray(A[0], float)
     ij_k, uv_k = ij[kept], pos[kept]
@@ -268,9 +310,10 @@ def refine_grid(
         confidence=float(grid.confidence),
         lattice_residual=float(residual),
         info={
-            "kept": kept,
-            "correlation": corr,
-            "domain_fraction": frac,
+            "kept": kept[:n_in],
+            "correlation": corr[:n_in],
+            "domain_fraction": frac[:n_in],
+            "tracked": np.arange(len(ij_k)) >= int(kept[:n_in].sum()),
             "threshold": thr,
             "null_correlation": null,
             "patch_radius_px": R,
@@ -488,4 +531,116 @@ def _local_affine(ij, q, w, A, sigma=2.0, ridge=0.5):
         rhs[:, 1:, :] += ridge * A[1:][None]
         rhs[:, 0, :] += 1e-9 * glob[sl]
         out[sl] = np.linalg.solve(M, rhs)[:, 0, :]
+    return out
+
+
+def _track(matcher, C, thr, ij, pos, good, retry, short, dev_max, min_domain_fraction):
+    """Grow the reliable nodes over their lattice neighbours; ``(ij, pos, good, usable)`` extended.
+
+    Rows of the input come first, in their order; tracked nodes beyond the
+    input's index set are appended; an input node that is not reliable is a
+    candidate only where `retry` says so. A candidate is searched again whenever
+    more of its lattice neighbours have become reliable since its last
+    search (its prediction is then better determined). An input node that is
+    not reliable keeps its position, a tracked one its first prediction.
+    """
+    ij = np.asarray(ij, np.int64)
+    pos = np.asarray(pos, float).copy()
+    good = np.asarray(good, bool).copy()
+    if good.sum() < 3:
+        return ij, pos, good, matcher.domain_fraction(pos) >= min_domain_fraction
+    row = {tuple(x): k for k, x in enumerate(ij.tolist())}
+    IJ, P, Gd = list(map(tuple, ij.tolist())), list(pos), list(good)
+    # reliable neighbours at a candidate's last search (never again: 5)
+    support_seen = [0 if r else 5 for r in np.asarray(retry, bool).tolist()]
+    steps = ((1, 0), (-1, 0), (0, 1), (0, -1))
+    front = {}
+    for k in np.flatnonzero(good):
+        for s in steps:
+            key = (IJ[k][0] + s[0], IJ[k][1] + s[1])
+            front[key] = front.get(key, 0) + 1
+    while True:
+        cand = [key for key, count in front.items()
+                if not (key in row and Gd[row[key]]) and count > (support_seen[row[key]] if key in row else 0)]
+        if not cand:
+            break
+        keys = np.array(cand, np.int64)
+        ok_rows = np.flatnonzero(Gd)
+        pred = _step_prediction(keys, np.array(IJ)[ok_rows], np.array(P)[ok_rows])
+        frac = matcher.domain_fraction(pred)
+        q, c, border = matcher.search(pred, C)
+        far = np.linalg.norm(q - pred, axis=1) > dev_max
+        d_near = _nearest_distance(np.array(P)[ok_rows], q)
+        ok = (frac >= min_domain_fraction) & (c >= thr) & ~border & ~far & (d_near > 0.5 * short)
+        # two candidates may find the same element: the better one is kept
+        ok &= _first_of_close(q, np.where(ok, c, -np.inf), 0.5 * short)
+        for t, key in enumerate(cand):
+            r = row.get(key)
+            if r is None:
+                r = row[key] = len(IJ)
+                IJ.append(key)
+                P.append(q[t] if ok[t] else pred[t])
+                Gd.append(False)
+                support_seen.append(0)
+            support_seen[r] = front[key]
+            if ok[t]:
+                P[r] = q[t]
+                Gd[r] = True
+                for s in steps:
+                    nb = (key[0] + s[0], key[1] + s[1])
+                    front[nb] = front.get(nb, 0) + 1
+        if not np.any(ok):
+            break
+    IJ, P, Gd = np.array(IJ, np.int64), np.array(P, float), np.array(Gd, bool)
+    return IJ, P, Gd, matcher.domain_fraction(P) >= min_domain_fraction
+
+
+def _step_prediction(query, ij, uv):
+    """Each query index predicted one lattice step from its neighbours among the nodes ``(ij, uv)``.
+
+    Every node's local generators come from its 3 x 3 neighbourhood, or a
+    wider one where those neighbours do not span the plane
+    (:func:`regrid.grid_geometry.local_generators`); a query is the mean of
+    ``uv_n + step @ B_n`` over its 4-neighbours n. One step of the local lattice follows a lattice whose
+    spacing drifts: an affine fit over several cells, extrapolated to a
+    front, is off by its curvature (a quarter of a cell was measured on a
+    warped sheet at +-10 % strain).
+    """
+    ij = np.asarray(ij, np.int64)
+    B = local_generators(ij, uv)
+    row = {tuple(x): k for k, x in enumerate(ij.tolist())}
+    out = np.zeros((len(query), 2))
+    count = np.zeros(len(query))
+    for t, (a, b) in enumerate(np.asarray(query, np.int64).tolist()):
+        for da, db in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            k = row.get((a - da, b - db))
+            if k is not None:
+                out[t] += uv[k] + da * B[k, 0] + db * B[k, 1]
+                count[t] += 1
+    return out / np.maximum(count, 1)[:, None]
+
+
+def _nearest_distance(points, query):
+    if len(points) == 0:
+        return np.full(len(query), np.inf)
+    return cKDTree(points).query(query)[0]
+
+
+def _first_of_close(q, score, radius):
+    """Mask of the points of `q` that no better-scoring point lies within `radius` of."""
+    keep = np.isfinite(score)
+    if keep.sum() < 2:
+        return keep
+    idx = np.flatnonzero(keep)
+    order = idx[np.argsort(-score[idx])]
+    tree = cKDTree(q[order])
+    out = np.zeros(len(q), bool)
+    taken = np.zeros(len(order), bool)
+    for a in range(len(order)):
+        if taken[a]:
+            continue
+        out[order[a]] = True
+        for b in tree.query_ball_point(q[order[a]], radius):
+            if b > a:
+                taken[b] = True
     return out

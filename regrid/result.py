@@ -280,6 +280,8 @@ def _grid_summary(grid, elements, node_xyz, node_vertex, wrap=None):
     G = np.asarray(grid.generators, dtype=float)
     lengths = np.linalg.norm(G, axis=1)
     cos = float(np.dot(G[0], G[1]) / max(lengths[0] * lengths[1], 1e-300))
+    local = grid.info.get("local_generators")
+    median = grid.info.get("median_generators")
     nodes = []
     for r in range(len(grid.ij)):
         if elements is not None and not elements.validated[r]:
@@ -294,6 +296,8 @@ def _grid_summary(grid, elements, node_xyz, node_vertex, wrap=None):
                 "label": int(elements.node_label[r]) if elements is not None else 0,
             }
         )
+        if local is not None and np.all(np.isfinite(local[r])):
+            nodes[-1]["local_generators"] = np.asarray(local[r], float).tolist()
     return {
         "generators": G.tolist(),
         "generator_lengths": lengths.tolist(),
@@ -304,6 +308,8 @@ def _grid_summary(grid, elements, node_xyz, node_vertex, wrap=None):
         "elements": len(nodes),
         "lattice_share": float(elements.info.get("lattice_share", float("nan"))) if elements is not None else None,
         "wrap": None if wrap is None else [int(x) for x in wrap],
+        "median_generators": None if median is None else jsonable(np.asarray(median, float), finite=True),
+        "drift": None if "drift" not in grid.info else jsonable(grid.info["drift"], finite=True),
     }
 
 
@@ -311,9 +317,15 @@ def summary(result):
     """JSON-serialisable summary of a :class:`RegularityResult` (the report's core).
 
     Keys: ``detected``, ``reason``, ``grids`` (generators, generator_lengths,
-    angle_deg, confidence, origin, nodes [ij, uv, xyz, vertex, score, label],
-    elements, lattice_share: the share of the element's matches around the
-    grid that lie on its lattice), ``timings`` (seconds per stage and ``total``), ``parameters``.
+    angle_deg, confidence, origin, nodes [ij, uv, xyz, vertex, score, label,
+    local_generators: the node's own generators, see
+    :func:`regrid.grid_geometry.lattice_drift`], elements, lattice_share:
+    the share of the element's matches around the grid that lie on its
+    lattice, median_generators: the median of the nodes' local generators,
+    drift: how far they spread — ``length`` per generator and ``angle_deg``
+    as half the 5-95 % range, ``turn_deg``, ``max_length_dev``,
+    ``max_angle_dev_deg``, ``nodes``, and ``space``, ``"uv"`` or ``"xyz"``
+    for a grid stitched over charts), ``timings`` (seconds per stage and ``total``), ``parameters``.
     Only validated nodes are listed; an empty ``grids`` list means no
     regular structure was found.
     """

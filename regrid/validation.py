@@ -22,6 +22,7 @@ from .grid_geometry import (
     element_evidence,
     nanmedian0,
     lattice_spacing,
+    local_lattice,
     unit_edges,
 )
 from .result import ValidatedElements
@@ -354,10 +355,27 @@ def element_matches(image_2x, grid, elements, *, exclude=None):
     uv = image_2x.pixel_to_uv(rc.astype(float))
     near = cKDTree(nodes).query(uv)[0] <= long if len(uv) else np.zeros(0, bool)
     uv = uv[near]
-    d = uv - np.asarray(grid.origin, dtype=float)
-    ij = np.rint(np.linalg.solve(G.T, d.T).T)
-    on = np.linalg.norm(d - ij @ G, axis=1) <= 0.25 * short
-    return uv, on
+    return uv, _near_lattice_point(uv, np.asarray(grid.ij)[elements.validated], nodes, 0.25 * short)
+
+
+def _near_lattice_point(points, ij, nodes, radius):
+    """Whether each point lies within `radius` of a lattice point of the nodes ``(ij, nodes)``.
+
+    The lattice point is read off the local lattice of the nearest node
+    (:func:`regrid.grid_geometry.local_lattice`), so a near-regular
+    lattice, whose spacing and angle drift, is followed where one affine
+    lattice would leave its far nodes off it.
+    """
+    if len(points) == 0:
+        return np.zeros(0, bool)
+    ij = np.asarray(ij, np.int64)
+    k = cKDTree(nodes).query(points)[1]
+    _, B = local_lattice(ij, ij, nodes)
+    B = np.where(np.isfinite(B), B, np.nan)
+    step = np.rint(np.linalg.solve(np.transpose(B[k], (0, 2, 1)), (points - nodes[k])[..., None])[..., 0])
+    step = np.nan_to_num(step).astype(np.int64)
+    at, _ = local_lattice(ij[k] + step, ij, nodes)
+    return np.linalg.norm(points - at, axis=1) <= radius
 
 
 def _template_correlation(z, T):
