@@ -23,19 +23,24 @@ parameter from the seed: a lattice on a wavy-bordered region with
 off-lattice distractors, a lattice on a sheet with random star-shaped holes,
 and two or three lattices on separate regions of one sheet; and, as
 negatives (:data:`NEGATIVE_FAMILIES`), an irregular bond: elements in
-courses at random positions along them, periodic in one direction only.
+courses at random positions along them, periodic in one direction only;
+and near-regular lattices (:data:`NEARREGULAR_FAMILIES`): nodes moved by a
+smooth warp so that the local spacing and angle drift across the pattern,
+with the median and per-node generators and their drift
+(:func:`lattice_drift`) as truth.
 
 The package is split by job: ``truth`` (:class:`SyntheticShape`,
 :class:`LatticeTruth`), ``basis`` (lattice bases), ``cuts`` (hole outlines
 and signed distances), ``triangulate``, ``bends``, ``stamps``, ``sheet``
 (:func:`stamped_sheet` and the element layers), ``shapes`` (named shapes and
-plates) and ``families``.
+plates), ``families`` and ``nearregular``.
 """
 
 from .basis import lattice_error, reduce_generators
 from .bends import BENDS, bend_sheet
 from .closed import CLOSED_FAMILIES, make_closed
-from .families import FAMILIES, NEGATIVE_FAMILIES, make_family
+from .families import FAMILIES, NEARREGULAR_FAMILIES, NEGATIVE_FAMILIES, make_family
+from .nearregular import lattice_drift
 from .shapes import NAMES, flat_plate, make, plate_with_hole, rolled_plate
 from .sheet import stamped_sheet
 from .stamps import STAMPS
@@ -48,6 +53,7 @@ __all__ = [
     "FAMILIES",
     "NEGATIVE_FAMILIES",
     "CLOSED_FAMILIES",
+    "NEARREGULAR_FAMILIES",
     "STAMPS",
     "BENDS",
     "make",
@@ -57,6 +63,7 @@ __all__ = [
     "bend_sheet",
     "reduce_generators",
     "lattice_error",
+    "lattice_drift",
     "flat_plate",
     "rolled_plate",
     "plate_with_hole",

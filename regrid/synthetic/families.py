@@ -29,14 +29,17 @@ from ._checks import _check_choice, _check_int
 from .basis import _ij_keys, _lattice_nodes, _nearest_lattice_index, _voronoi_cell, reduce_generators
 from .bends import _bend_defaults
 from .cuts import _inside_star, _star_polygon, _star_radius, _StarCuts
+from .nearregular import _nearregular_family
 from .sheet import _build_sheet, _Layer, _shape
 from .stamps import _disc_samples
 
-__all__ = ["FAMILIES", "NEGATIVE_FAMILIES", "make_family"]
+__all__ = ["FAMILIES", "NEGATIVE_FAMILIES", "NEARREGULAR_FAMILIES", "make_family"]
 
 FAMILIES = ("partial_family", "holes_family", "multi_family")
 #: Families without a lattice (negatives): a detector must find no grid on them.
 NEGATIVE_FAMILIES = ("bond_family",)
+#: Families whose lattice is only nearly regular: local spacing and angle drift across the pattern.
+NEARREGULAR_FAMILIES = ("nearregular_family",)
 
 _CALLER = "make_family"
 _WIDTH = (100.0, 160.0)
@@ -69,7 +72,8 @@ def make_family(name, *, seed, n_vertices=50_000):
     Parameters
     ----------
     name : str
-        One of :data:`FAMILIES`:
+        One of :data:`FAMILIES`, :data:`NEGATIVE_FAMILIES` or
+        :data:`NEARREGULAR_FAMILIES`:
 
         - ``"partial_family"``: one lattice (``"bump"`` or ``"dimple"``) on a
           region covering 40-80 % of the sheet (target drawn in
@@ -123,6 +127,28 @@ def make_family(name, *, seed, n_vertices=50_000):
           starting at its own random offset. Periodic across the courses,
           random along them, so there is no 2D lattice; ``lattices`` is
           empty and ``structured`` all False.
+        - ``"nearregular_family"`` (one of :data:`NEARREGULAR_FAMILIES`):
+          one lattice whose local spacing and angle drift smoothly across
+          the pattern (see :mod:`regrid.synthetic.nearregular`). Kind
+          ``"square"``, ``"oblique"`` (angle 65-82 degrees, ``|t2| / |t1|``
+          1.05-1.2), ``"hexagonal"`` or ``"staggered"`` (centred
+          rectangular, cell height / pitch 1.2-2.4, not within 0.08 of
+          sqrt(3)); shortest unwarped generator ``min(W, H) / 11-16``
+          (5-11 mm), orientation 0-180 degrees; the nodes moved by a smooth
+          warp (``z + a P(z) + b conj(Q(z))``, ``P, Q`` cubic polynomials)
+          calibrated so that the drift of the local generators (see
+          :func:`regrid.synthetic.lattice_drift`) meets targets drawn in
+          6.5-11.5 % (``max(drift["length"])``) and 3.2-5.8 degrees
+          (``drift["angle_deg"]``), met within 15 % and always inside
+          6-12 % and 3-6 degrees. Elements ``"bead"`` (stamp ``"bump"``)
+          or ``"lug"`` (``"square"``, each turned to its node's local
+          ``t1``), radius 0.25-0.33 of the spacing, at the warped nodes
+          whose support lies at least one (longest) spacing inside the
+          outline. The truth's ``generators`` are the median of the local
+          generators; the lattice also has ``ij``, ``local_generators``
+          and ``drift`` (see :class:`LatticeTruth`), and ``structured``
+          marks the warped Voronoi cells of the nodes (the vertex's
+          unwarped position is nearest to a node's unwarped position).
     seed : int
         Seed of every random choice (``>= 0``).
     n_vertices : int, default=50000
@@ -150,12 +176,12 @@ def make_family(name, *, seed, n_vertices=50_000):
     >>> len(s.lattices) >= 2, s.params["family"]
     (True, 'multi_family')
     """
-    every = FAMILIES + NEGATIVE_FAMILIES
+    every = FAMILIES + NEGATIVE_FAMILIES + NEARREGULAR_FAMILIES
     _check_choice(name, "name", _CALLER, every)
     seed = _check_int(seed, "seed", _CALLER, lo=0)
     n_vertices = _check_int(n_vertices, "n_vertices", _CALLER, lo=100)
     build = {"partial_family": _partial_family, "holes_family": _holes_family, "multi_family": _multi_family,
-             "bond_family": _bond_family}[name]
+             "bond_family": _bond_family, "nearregular_family": None}[name]
     # one child per family, so one seed gives unrelated shapes in different
     # families (child k does not depend on how many are spawned)
     family_seq = np.random.SeedSequence(seed).spawn(len(every))[every.index(name)]
@@ -167,6 +193,8 @@ def make_family(name, *, seed, n_vertices=50_000):
     bend, bend_params = _draw_bend(rng, W, H)
     elevation = float(rng.uniform(*_ELEVATION))
     params.update(size=(W, H), bend=bend, bend_params=bend_params, elevation=elevation)
+    if name == "nearregular_family":
+        return _nearregular_family(params, rng, s_tri)
     layers, missing = build(params, rng, np.random.default_rng(s_layout))
     sheet = _build_sheet(
         (W, H), n_vertices, s_tri, layers, missing=missing, bend=bend, bend_params=bend_params, elevation=elevation,

@@ -222,7 +222,8 @@ class _Layer:
     :class:`LatticeTruth`; an off-lattice layer (random bumps, distractors)
     has ``generators`` None. ``polarity`` multiplies the stamp profile (-1
     sinks a raised shape); ``angle`` (radians) orients ``"asymmetric"``,
-    ``"square"`` and ``"window"`` elements. Hole stamps carry their cut.
+    ``"square"`` and ``"window"`` elements: one float for all, or one per
+    element (not for windows). Hole stamps carry their cut.
     """
 
     def __init__(self, centres, *, stamp, radius, angle=0.0, heights=None, polarity=1.0, generators=None,
@@ -230,7 +231,7 @@ class _Layer:
         self.centres = np.asarray(centres, dtype=float).reshape(-1, 2)
         self.stamp = stamp
         self.radius = float(radius)
-        self.angle = float(angle)
+        self.angle = float(angle) if np.ndim(angle) == 0 else np.asarray(angle, dtype=float).reshape(len(self.centres))
         self.heights = np.ones(len(self.centres)) if heights is None else np.asarray(heights, dtype=float)
         self.polarity = float(polarity)
         self.generators = generators
@@ -294,7 +295,8 @@ def _build_sheet(size, n_vertices, seed_tri, layers, *, missing, bend, bend_para
         pairs = vtree.sparse_distance_matrix(etree, layer.radius, output_type="ndarray")
         vi = pairs["i"].astype(np.int64)
         ei = pairs["j"].astype(np.int64)
-        prof = _stamp_height(layer.stamp, flat[vi] - layer.centres[ei], layer.radius, layer.angle) * layer.heights[ei]
+        angle = layer.angle if np.ndim(layer.angle) == 0 else layer.angle[ei]
+        prof = _stamp_height(layer.stamp, flat[vi] - layer.centres[ei], layer.radius, angle) * layer.heights[ei]
         if layer.polarity != 1.0:
             prof = prof * layer.polarity
         disp = np.bincount(vi, weights=prof, minlength=len(flat)) * elevation

@@ -33,6 +33,21 @@ class LatticeTruth:
     sign : int
         +1 for raised elements, -1 for sunk ones (``"dimple"`` and sunk
         shapes; perforations, ``"hole"`` and ``"window"``, count as sunk).
+    ij : (k, 2) int64 ndarray or None
+        Lattice indices of the nodes in `generators` (near-regular lattices
+        only, see :mod:`regrid.synthetic.nearregular`; None elsewhere).
+    local_generators : (k, 2, 2) float64 ndarray or None
+        Near-regular lattices: the generators at each node (rows ``t1, t2``
+        in the basis of `generators`, flat mm), the Jacobian of the warp
+        applied to the unwarped generators; `generators` is their
+        component-wise median. None for a regular lattice.
+    drift : dict or None
+        Near-regular lattices: the spread of `local_generators` over the
+        nodes (see :func:`regrid.synthetic.lattice_drift`): ``length`` (per
+        generator, half the range of its length over its median length),
+        ``angle_deg`` (half the range of the angle between ``t1`` and
+        ``t2``), ``max_length_dev`` and ``max_angle_dev_deg`` (largest
+        deviation from the median). None for a regular lattice.
 
     Examples
     --------
@@ -50,6 +65,9 @@ class LatticeTruth:
     stamp: str
     stamp_radius: float
     sign: int
+    ij: np.ndarray | None = None
+    local_generators: np.ndarray | None = None
+    drift: dict | None = None
 
     def truth(self):
         """JSON-serialisable ground truth of this lattice.
@@ -58,7 +76,8 @@ class LatticeTruth:
         -------
         dict
             ``generators`` (2 rows), ``origin``, ``nodes_flat``, ``nodes_xyz``,
-            ``stamp``, ``stamp_radius``, ``sign`` and ``n_structured``.
+            ``stamp``, ``stamp_radius``, ``sign`` and ``n_structured``; for a
+            near-regular lattice also ``ij``, ``local_generators`` and ``drift``.
 
         Examples
         --------
@@ -66,7 +85,7 @@ class LatticeTruth:
         >>> synthetic.make("square", n_vertices=3000).lattices[0].truth()["generators"]
         [[10.0, 0.0], [0.0, 10.0]]
         """
-        return {
+        out = {
             "generators": self.generators.tolist(),
             "origin": self.origin.tolist(),
             "nodes_flat": self.nodes_flat.tolist(),
@@ -76,6 +95,11 @@ class LatticeTruth:
             "sign": int(self.sign),
             "n_structured": int(np.count_nonzero(self.structured)),
         }
+        for key in ("ij", "local_generators", "drift"):
+            value = getattr(self, key)
+            if value is not None:
+                out[key] = jsonable(value)
+        return out
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,231 @@
+"""Tests of the near-regular synthetic families: the truth (nodes, local generators, drift) is exact."""
+
+import functools
+import json
+
+import numpy as np
+import pytest
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from regrid import synthetic
+
+SEEDS = range(5)
+N = 4_000  # vertices: the truth is analytic, the mesh only has to resolve the elements
+
+
+@functools.lru_cache(maxsize=None)
+def nearregular(seed, n_vertices=N):
+    return synthetic.make_family("nearregular_family", seed=seed, n_vertices=n_vertices)
+
+
+# --------------------------------------------------------------------------
+# helpers (independent re-implementations; none calls the module's privates)
+
+
+def edge_uses(F):
+    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    n = int(F.max()) + 1
+    keys, counts = np.unique(E[:, 0] * n + E[:, 1], return_counts=True)
+    return np.stack([keys // n, keys % n], axis=1), counts
+
+
+def n_components(F, n):
+    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]]])
+    A = coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n))
+    return connected_components(A, directed=False)[0]
+
+
+def assert_manifold(F, n, *, closed):
+    edges, uses = edge_uses(F)
+    assert np.all(np.bincount(F.ravel(), minlength=n) > 0)
+    assert n_components(F, n) == 1
+    if closed:
+        assert np.all(uses == 2)
+    else:
+        assert uses.max() <= 2
+        # boundary vertices have exactly two boundary edges (no bow-ties on the outline)
+        assert set(np.unique(np.bincount(edges[uses == 1].ravel(), minlength=n))) <= {0, 2}
+
+
+def drift_of(T):
+    """The drift of local generators (k, 2, 2), from its definition in the docstring of lattice_drift."""
+    lengths = np.hypot(T[..., 0], T[..., 1])
+    med = np.median(lengths, axis=0)
+    ang = np.degrees(np.arccos(np.einsum("ni,ni->n", T[:, 0], T[:, 1]) / lengths.prod(axis=1)))
+    return {"length": (np.ptp(lengths, axis=0) / (2 * med)).tolist(), "angle_deg": np.ptp(ang) / 2,
+            "max_length_dev": np.abs(lengths / med - 1).max(), "max_angle_dev_deg": np.abs(ang - np.median(ang)).max()}
+
+
+def central_differences(ij, X):
+    """Per generator m: (rows, (X[ij + e_m] - X[ij - e_m]) / 2) for the nodes with both neighbours."""
+    index = {tuple(k): r for r, k in enumerate(ij.tolist())}
+    out = []
+    for e in ((1, 0), (0, 1)):
+        rows, diff = [], []
+        for r, (i, j) in enumerate(ij.tolist()):
+            a, b = index.get((i + e[0], j + e[1])), index.get((i - e[0], j - e[1]))
+            if a is not None and b is not None:
+                rows.append(r)
+                diff.append(0.5 * (X[a] - X[b]))
+        out.append((np.array(rows), np.array(diff)))
+    return out
+
+
+def cos2(t):
+    t = np.minimum(np.abs(t), 1.0)
+    return 0.5 * (1 + np.cos(np.pi * t))
+
+
+# --------------------------------------------------------------------------
+# nearregular_family
+
+
+def test_nearregular_is_registered_and_keeps_the_old_families():
+    assert synthetic.NEARREGULAR_FAMILIES[0] == "nearregular_family"
+    assert not set(synthetic.NEARREGULAR_FAMILIES) & set(synthetic.FAMILIES)
+    s = nearregular(0)
+    assert s.name == s.params["family"] == "nearregular_family" and s.params["seed"] == 0
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_nearregular_mesh_and_node_truth(seed):
+    s = nearregular(seed)
+    p = s.params
+    (lat,) = s.lattices
+    rec = p["lattices"][0]
+    W, H = p["size"]
+    n = len(s.V)
+    assert abs(n - N) <= 0.03 * N
+    assert_manifold(s.F, n, closed=False)
+    assert rec["kind"] in ("square", "oblique", "hexagonal", "staggered")
+    assert (rec["element"], lat.stamp) in (("bead", "bump"), ("lug", "square"))
+    # top level = the one lattice
+    np.testing.assert_array_equal(s.generators, lat.generators)
+    np.testing.assert_array_equal(s.nodes_flat, lat.nodes_flat)
+    np.testing.assert_array_equal(s.structured, lat.structured)
+    assert len(lat.nodes_flat) == len(lat.ij) == len(lat.local_generators) >= 30
+    P, _ = synthetic.bend_sheet(lat.nodes_flat, size=(W, H), bend=p["bend"], bend_params=p["bend_params"])
+    np.testing.assert_allclose(lat.nodes_xyz, P, atol=1e-12)
+    # a plain surround of at least one spacing between the elements and the outline
+    spacing = np.linalg.norm(lat.generators, axis=1).max()
+    edge = np.minimum.reduce([lat.nodes_flat[:, 0], W - lat.nodes_flat[:, 0], lat.nodes_flat[:, 1],
+                              H - lat.nodes_flat[:, 1]])
+    assert edge.min() >= 0.88 * spacing + lat.stamp_radius
+    # the nodes are not a regular lattice: the best affine fit misses them by more than 2 % of the spacing
+    A = np.c_[lat.ij, np.ones(len(lat.ij))]
+    fit, *_ = np.linalg.lstsq(A, lat.nodes_flat, rcond=None)
+    assert np.abs(A @ fit - lat.nodes_flat).max() > 0.02 * spacing
+    json.dumps(s.truth())  # serialisable, the near-regular fields included
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_nearregular_local_generators_are_the_node_differences(seed):
+    lat = nearregular(seed).lattices[0]
+    T = lat.local_generators
+    for m, (rows, diff) in enumerate(central_differences(lat.ij, lat.nodes_flat)):
+        assert len(rows) >= 10
+        err = np.linalg.norm(diff - T[rows, m], axis=1) / np.linalg.norm(T[rows, m], axis=1)
+        assert err.max() < 0.01  # central differences: third-order error, ~0.2 % measured
+    # the median generators are the component-wise median of the local ones, a reduced basis
+    np.testing.assert_allclose(lat.generators, np.median(T, axis=0), atol=1e-12)
+    assert synthetic.lattice_error(lat.generators, synthetic.reduce_generators(lat.generators)) < 1e-9
+    G = lat.generators
+    assert np.linalg.norm(G[0]) <= np.linalg.norm(G[1]) * (1 + 1e-9)
+    assert abs(G[0] @ G[1]) <= 0.5 * G[0] @ G[0] * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_nearregular_drift_is_measured_and_in_the_drawn_range(seed):
+    s = nearregular(seed)
+    lat = s.lattices[0]
+    d = drift_of(lat.local_generators)
+    assert set(lat.drift) == {"length", "angle_deg", "max_length_dev", "max_angle_dev_deg"}
+    np.testing.assert_allclose(lat.drift["length"], d["length"], rtol=1e-9)
+    for key in ("angle_deg", "max_length_dev", "max_angle_dev_deg"):
+        assert lat.drift[key] == pytest.approx(d[key], rel=1e-9)
+    assert 0.06 <= max(d["length"]) <= 0.12
+    assert 3.0 <= d["angle_deg"] <= 6.0
+    target = s.params["lattices"][0]["drift_target"]
+    assert max(d["length"]) == pytest.approx(target["length"], rel=0.15)
+    assert d["angle_deg"] == pytest.approx(target["angle_deg"], rel=0.15)
+
+
+def element_profile(stamp, d, r, t1):
+    """Unit stamp profile at offsets d (k, 2): a bead (cos^2 of the distance) or a lug (rounded square,
+    superellipse of exponent 6, sides along the unit vectors t1 (k, 2), plateau out to half its radius)."""
+    if stamp == "bump":
+        return cos2(np.hypot(d[:, 0], d[:, 1]) / r)
+    x = np.einsum("ij,ij->i", d, t1)
+    y = d[:, 1] * t1[:, 0] - d[:, 0] * t1[:, 1]
+    q = (np.abs(x) ** 6 + np.abs(y) ** 6) ** (1 / 6) * 2 ** (0.5 - 1 / 6) / r
+    return cos2(np.maximum(q - 0.5, 0.0) / 0.5)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_nearregular_elements_are_centred_on_the_nodes_and_aligned_with_the_local_lattice(seed):
+    s = nearregular(seed)
+    lat = s.lattices[0]
+    r = lat.stamp_radius
+    h = np.einsum("ij,ij->i", s.V - s.base, s.normals)
+    dist, near = cKDTree(lat.nodes_flat).query(s.flat)
+    assert np.all(h[dist >= r] == 0)
+    # the profile about the node, lugs turned to their node's local t1: exact
+    t1 = lat.local_generators[:, 0] / np.linalg.norm(lat.local_generators[:, 0], axis=1, keepdims=True)
+    inside = dist < r
+    d = s.flat[inside] - lat.nodes_flat[near[inside]]
+    np.testing.assert_allclose(h[inside], s.elevation * element_profile(lat.stamp, d, r, t1[near[inside]]),
+                               rtol=0, atol=1e-12)
+    if lat.stamp == "bump":  # a bead's profile decreases with the distance: the nearest vertex is the peak
+        _, vn = cKDTree(s.flat).query(lat.nodes_flat)
+        top = np.full(len(lat.nodes_flat), -np.inf)
+        np.maximum.at(top, near[inside], h[inside])
+        np.testing.assert_array_equal(h[vn], top)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_nearregular_structured_is_the_warped_cells(seed):
+    s = nearregular(seed)
+    lat = s.lattices[0]
+    T = lat.local_generators
+    tree = cKDTree(lat.nodes_flat)
+    d, near = tree.query(s.flat)
+    shortest = np.linalg.norm(T, axis=2).min()
+    longest = np.linalg.norm(T, axis=2).max()
+    assert np.all(s.structured[d < 0.4 * shortest])  # well inside a cell
+    assert not np.any(s.structured & (d > 0.8 * longest))  # beyond the farthest corner of any cell
+    # the structured area is the sum of the local cell areas |det T| (mesh-resolution tolerance)
+    a = s.flat[s.F[:, 1]] - s.flat[s.F[:, 0]]
+    b = s.flat[s.F[:, 2]] - s.flat[s.F[:, 0]]
+    area = 0.5 * np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+    per_vertex = np.bincount(s.F.ravel(), weights=np.repeat(area / 3, 3), minlength=len(s.V))
+    cells = np.abs(np.linalg.det(T)).sum()
+    assert per_vertex[s.structured].sum() == pytest.approx(cells, rel=0.05)
+
+
+def test_nearregular_is_deterministic_and_seed_dependent():
+    a = nearregular(1)
+    b = synthetic.make_family("nearregular_family", seed=1, n_vertices=N)
+    np.testing.assert_array_equal(a.V, b.V)
+    np.testing.assert_array_equal(a.nodes_flat, b.nodes_flat)
+    assert not np.array_equal(a.nodes_flat[:5], nearregular(2).nodes_flat[:5])
+    # the layout does not depend on the vertex count
+    c = synthetic.make_family("nearregular_family", seed=1, n_vertices=2_000)
+    np.testing.assert_array_equal(a.nodes_flat, c.nodes_flat)
+
+
+def test_nearregular_covers_every_kind_and_element():
+    kinds, elements = set(), set()
+    for seed in range(12):
+        s = synthetic.make_family("nearregular_family", seed=seed, n_vertices=500)
+        kinds.add(s.params["lattices"][0]["kind"])
+        elements.add(s.params["lattices"][0]["element"])
+    assert kinds == {"square", "oblique", "hexagonal", "staggered"} and elements == {"bead", "lug"}
+
+
+def test_lattice_drift_of_a_regular_lattice_is_zero():
+    T = np.tile([[10.0, 0.0], [3.0, 9.0]], (7, 1, 1))
+    d = synthetic.lattice_drift(T)
+    assert d == {"length": [0.0, 0.0], "angle_deg": pytest.approx(0.0, abs=1e-12), "max_length_dev": 0.0,
+                 "max_angle_dev_deg": pytest.approx(0.0, abs=1e-12)}
