@@ -30,6 +30,7 @@ from .basis import _ij_keys, _lattice_nodes, _nearest_lattice_index, _voronoi_ce
 from .bends import _bend_defaults
 from .cuts import _inside_star, _star_polygon, _star_radius, _StarCuts
 from .nearregular import _nearregular_family
+from .wall import _tapered_wall_family
 from .sheet import _build_sheet, _Layer, _shape
 from .stamps import _disc_samples
 
@@ -39,7 +40,7 @@ FAMILIES = ("partial_family", "holes_family", "multi_family")
 #: Families without a lattice (negatives): a detector must find no grid on them.
 NEGATIVE_FAMILIES = ("bond_family",)
 #: Families whose lattice is only nearly regular: local spacing and angle drift across the pattern.
-NEARREGULAR_FAMILIES = ("nearregular_family",)
+NEARREGULAR_FAMILIES = ("nearregular_family", "tapered_wall_family")
 
 _CALLER = "make_family"
 _WIDTH = (100.0, 160.0)
@@ -149,6 +150,21 @@ def make_family(name, *, seed, n_vertices=50_000):
           and ``drift`` (see :class:`LatticeTruth`), and ``structured``
           marks the warped Voronoi cells of the nodes (the vertex's
           unwarped position is nearest to a node's unwarped position).
+        - ``"tapered_wall_family"`` (one of :data:`NEARREGULAR_FAMILIES`):
+          not a bent sheet but an open band of a cone (a tapered mug wall,
+          see :mod:`regrid.synthetic.wall`), 150-220 degrees around, with
+          8-13 staggered rows of round beads (stamp ``"bump"``) 5-9 mm
+          apart along the slant, the same count in every row, one angular
+          step apart around the axis (the pitch along the median row
+          0.9-1.4 row spacings); the bottom row at radius 30-60 mm, the
+          top row's radius such that the pitch along a row drifts by
+          8.5-11.5 % (``(r_top - r_bottom) / (r_top + r_bottom)``,
+          ``params["lattices"][0]["row_pitch_drift"]``); bead radius
+          0.25-0.33 of the shortest spacing, height 0.08-0.15 row
+          spacings, a plain band of one (longest) spacing around.
+          ``flat`` holds the exact development (apex at the origin), and
+          the truth fields are those of ``"nearregular_family"``;
+          ``params`` has no ``size`` or ``bend``.
     seed : int
         Seed of every random choice (``>= 0``).
     n_vertices : int, default=50000
@@ -181,13 +197,15 @@ def make_family(name, *, seed, n_vertices=50_000):
     seed = _check_int(seed, "seed", _CALLER, lo=0)
     n_vertices = _check_int(n_vertices, "n_vertices", _CALLER, lo=100)
     build = {"partial_family": _partial_family, "holes_family": _holes_family, "multi_family": _multi_family,
-             "bond_family": _bond_family, "nearregular_family": None}[name]
+             "bond_family": _bond_family, "nearregular_family": None, "tapered_wall_family": None}[name]
     # one child per family, so one seed gives unrelated shapes in different
     # families (child k does not depend on how many are spawned)
     family_seq = np.random.SeedSequence(seed).spawn(len(every))[every.index(name)]
     s_draw, s_layout, s_tri = family_seq.spawn(3)
     params = {"family": name, "seed": seed, "n_vertices": n_vertices}
     rng = np.random.default_rng(s_draw)
+    if name == "tapered_wall_family":  # not a bent sheet: a band of a cone
+        return _tapered_wall_family(params, rng, s_tri)
     W = float(rng.uniform(*_WIDTH))
     H = float(rng.uniform(*_HEIGHT))
     bend, bend_params = _draw_bend(rng, W, H)

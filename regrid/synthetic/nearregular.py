@@ -84,20 +84,20 @@ def _median_basis(local):
     """Median generators of (k, 2, 2) local generators in a reduced basis, and the change of basis.
 
     Returns ``(M, U)``: ``U`` unimodular, ``M`` the component-wise median of
-    ``U @ local[n]`` over the nodes, chosen so that ``M`` is Lagrange-Gauss
-    reduced (the basis is changed until the median of the changed local
-    generators is reduced; the median is not linear, so this may take more
-    than one step).
+    ``U @ local[n]`` over the nodes, Lagrange-Gauss reduced within 5 %
+    (``|t1| <= 1.05 |t2|``, ``|t1 . t2| <= 1.05 |t1|^2 / 2``): the basis is
+    changed until the median of the changed local generators is; the median
+    is not linear, and for a rhombic lattice two reduced bases tie, so
+    the tolerance keeps the first found.
     """
     U = np.eye(2)
     for _ in range(6):
         med = np.median(np.einsum("ab,nbi->nai", U, local), axis=0)
-        M = reduce_generators(med)
-        step = np.rint(M @ np.linalg.inv(med))
-        if np.array_equal(step, np.eye(2)):
+        n1, n2 = np.linalg.norm(med, axis=1)
+        if n1 <= 1.05 * n2 and abs(med[0] @ med[1]) <= 1.05 * 0.5 * n1 * n1:
             break
-        U = step @ U
-    return med, U
+        U = np.rint(reduce_generators(med) @ np.linalg.inv(med)) @ U
+    return np.median(np.einsum("ab,nbi->nai", U, local), axis=0), U
 
 
 def _draw_base(rng, kind):
@@ -213,21 +213,36 @@ def _calibrate(warp, G, origin, lo, hi, reach, length_target, angle_target):
     return d
 
 
-def _nearregular_truth(warp, G, origin, base_nodes, ij, nodes_flat):
-    """Median generators, node indices in their basis and local generators (all from the unwarped nodes)."""
+def _in_median_basis(warp, G, base_nodes):
+    """``(M, U, local)``: median generators, the change of basis from `G` and the local generators in it."""
     local = _local(warp, G, base_nodes)
     M, U = _median_basis(local)
-    local = np.einsum("ab,nbi->nai", U, local)
-    ij_m = np.rint(ij @ np.linalg.inv(U)).astype(np.int64)
-    return M, U, ij_m, local
+    return M, U, np.einsum("ab,nbi->nai", U, local)
 
 
-def _structured(flat, warp, G, origin, ij, alive):
-    """Vertices in the warped Voronoi cell of a true node: the unwarped point's nearest lattice node is one."""
-    base = warp.inverse(flat)
-    vij = _nearest_lattice_index(base, G, origin)
-    keys = set(map(tuple, ij[alive].tolist()))
-    return np.fromiter((tuple(k) in keys for k in vij.tolist()), dtype=bool, count=len(flat))
+def _warped_truth(warp, G, origin, base_nodes, ij, flat, nodes_xyz, *, stamp, stamp_radius):
+    """The :class:`LatticeTruth` of the lattice ``origin + ij @ G`` moved by `warp`, on a mesh with `flat`.
+
+    ``structured`` marks the vertices whose unwarped position is nearest (of
+    the lattice ``G``, reduced) to a node's unwarped position: the warped
+    Voronoi cells of the nodes.
+    """
+    M, U, local = _in_median_basis(warp, G, base_nodes)
+    vij = _nearest_lattice_index(warp.inverse(flat), G, origin)
+    keys = set(map(tuple, ij.tolist()))
+    structured = np.fromiter((tuple(k) in keys for k in vij.tolist()), dtype=bool, count=len(flat))
+    return LatticeTruth(
+        generators=M, origin=warp(origin)[0], nodes_flat=warp(base_nodes), nodes_xyz=nodes_xyz,
+        structured=structured, stamp=stamp, stamp_radius=stamp_radius, sign=1,
+        ij=np.rint(ij @ np.linalg.inv(U)).astype(np.int64), local_generators=local, drift=lattice_drift(local),
+    )
+
+
+def _with_lattice(shape, truth):
+    """`shape` with `truth` as its one lattice (top-level fields included)."""
+    return replace(shape, generators=truth.generators, nodes_flat=truth.nodes_flat, nodes_xyz=truth.nodes_xyz,
+                   structured=truth.structured, node_heights=np.ones(len(truth.nodes_flat)),
+                   elements_flat=truth.nodes_flat, lattices=(truth,))
 
 
 def _draw_nearregular(rng, size):
@@ -262,15 +277,16 @@ def _draw_nearregular(rng, size):
         warp = _Warp(centre, R, _draw_coefficients(rng), _draw_coefficients(rng), targets["length"] / 5.0,
                      np.radians(targets["angle_deg"]) / 5.0)
         d = _calibrate(warp, G, origin, lo, hi, reach, targets["length"], targets["angle_deg"])
-        if _LENGTH_DRIFT[0] <= max(d["length"]) <= _LENGTH_DRIFT[1] and _ANGLE_DRIFT[0] <= d["angle_deg"] <= _ANGLE_DRIFT[1]:
+        if (_LENGTH_DRIFT[0] <= max(d["length"]) <= _LENGTH_DRIFT[1]
+                and _ANGLE_DRIFT[0] <= d["angle_deg"] <= _ANGLE_DRIFT[1]):
             break
     else:  # pragma: no cover - not reached for the tested seeds
         raise RuntimeError("nearregular_family: no warp meets the drift targets")
     base_nodes, ij, centres = _warped_nodes(warp, G, origin, lo, hi, reach)
     return {"kind": kind, "element": element, "stamp": ELEMENTS[element], "spacing": spacing, "shape": shape,
             "orientation_deg": orientation, "generators": G, "origin": origin, "stamp_radius": radius,
-            "targets": targets, "warp": warp, "warp_attempts": attempt + 1, "margin": margin, "base_nodes": base_nodes, "ij": ij,
-            "centres": centres}
+            "targets": targets, "warp": warp, "warp_attempts": attempt + 1, "margin": margin,
+            "base_nodes": base_nodes, "ij": ij, "centres": centres}
 
 
 def _element_angles(local):
@@ -283,26 +299,22 @@ def _nearregular_family(params, rng, s_tri):
     W, H = params["size"]
     lat = _draw_nearregular(rng, (W, H))
     warp, G, origin = lat["warp"], lat["generators"], lat["origin"]
-    M, U, ij_m, local = _nearregular_truth(warp, G, origin, lat["base_nodes"], lat["ij"], lat["centres"])
+    _, _, local = _in_median_basis(warp, G, lat["base_nodes"])
     layer = _Layer(lat["centres"], stamp=lat["stamp"], radius=lat["stamp_radius"], angle=_element_angles(local))
     sheet = _build_sheet((W, H), params["n_vertices"], s_tri, [layer], missing=[], bend=params["bend"],
                          bend_params=params["bend_params"], elevation=params["elevation"])
-    alive = sheet["alive"][0]
+    if not sheet["alive"][0].all():  # pragma: no cover - no cuts, and the elements are inside the sheet
+        raise RuntimeError("nearregular_family: an element is off the sheet")
     params.update(lattices=[{
         "kind": lat["kind"], "element": lat["element"], "stamp": lat["stamp"], "spacing": lat["spacing"],
         "shape": lat["shape"], "orientation_deg": lat["orientation_deg"], "unwarped_generators": G.tolist(),
         "unwarped_origin": origin.tolist(), "stamp_radius": lat["stamp_radius"], "drift_target": lat["targets"],
-        "warp": warp.record(), "warp_attempts": lat["warp_attempts"], "margin": lat["margin"], "n_elements": int(np.count_nonzero(alive)),
+        "warp": warp.record(), "warp_attempts": lat["warp_attempts"], "margin": lat["margin"],
+        "n_elements": len(lat["centres"]),
     }])
     shape = _shape(params["family"], sheet, params=params, elevation=params["elevation"],
                    stamp_radius=lat["stamp_radius"])
-    nodes_flat = lat["centres"][alive]
-    nodes_xyz = _bend(nodes_flat, (W, H), params["bend"], params["bend_params"])[0]
-    structured = _structured(sheet["flat"], warp, G, origin, lat["ij"], alive)
-    truth = LatticeTruth(
-        generators=M, origin=warp(origin)[0], nodes_flat=nodes_flat, nodes_xyz=nodes_xyz, structured=structured,
-        stamp=lat["stamp"], stamp_radius=lat["stamp_radius"], sign=1, ij=ij_m[alive], local_generators=local[alive],
-        drift=lattice_drift(local[alive]),
-    )
-    return replace(shape, generators=M, nodes_flat=nodes_flat, nodes_xyz=nodes_xyz, structured=structured,
-                   node_heights=np.ones(len(nodes_flat)), lattices=(truth,))
+    nodes_xyz = _bend(lat["centres"], (W, H), params["bend"], params["bend_params"])[0]
+    truth = _warped_truth(warp, G, origin, lat["base_nodes"], lat["ij"], sheet["flat"], nodes_xyz,
+                          stamp=lat["stamp"], stamp_radius=lat["stamp_radius"])
+    return _with_lattice(shape, truth)

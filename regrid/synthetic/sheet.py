@@ -291,15 +291,7 @@ def _build_sheet(size, n_vertices, seed_tri, layers, *, missing, bend, bend_para
     for layer in layers:
         if not len(layer.centres) or layer.stamp in _HOLE_STAMPS:
             continue
-        etree = cKDTree(layer.centres)
-        pairs = vtree.sparse_distance_matrix(etree, layer.radius, output_type="ndarray")
-        vi = pairs["i"].astype(np.int64)
-        ei = pairs["j"].astype(np.int64)
-        angle = layer.angle if np.ndim(layer.angle) == 0 else layer.angle[ei]
-        prof = _stamp_height(layer.stamp, flat[vi] - layer.centres[ei], layer.radius, angle) * layer.heights[ei]
-        if layer.polarity != 1.0:
-            prof = prof * layer.polarity
-        disp = np.bincount(vi, weights=prof, minlength=len(flat)) * elevation
+        disp = _stamp_displacement(flat, layer, vtree) * elevation
         V += disp[:, None] * normals
     if noise > 0:
         V += (rng_noise.normal(size=len(V)) * noise * elevation)[:, None] * normals
@@ -312,6 +304,19 @@ def _build_sheet(size, n_vertices, seed_tri, layers, *, missing, bend, bend_para
         "flat": flat, "F": F, "h": h, "base": base, "normals": normals, "V": V, "layers": layers,
         "alive": alive, "size": (W, H), "bend": bend, "bend_params": bend_params,
     }
+
+
+def _stamp_displacement(flat, layer, vtree=None):
+    """(n,) unit-elevation displacement of the flat points by the elements of one (non-hole) layer."""
+    vtree = cKDTree(flat) if vtree is None else vtree
+    pairs = vtree.sparse_distance_matrix(cKDTree(layer.centres), layer.radius, output_type="ndarray")
+    vi = pairs["i"].astype(np.int64)
+    ei = pairs["j"].astype(np.int64)
+    angle = layer.angle if np.ndim(layer.angle) == 0 else layer.angle[ei]
+    prof = _stamp_height(layer.stamp, flat[vi] - layer.centres[ei], layer.radius, angle) * layer.heights[ei]
+    if layer.polarity != 1.0:
+        prof = prof * layer.polarity
+    return np.bincount(vi, weights=prof, minlength=len(flat))
 
 
 def _lattice_truth(layer, alive, sheet):

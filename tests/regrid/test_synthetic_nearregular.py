@@ -13,11 +13,19 @@ from regrid import synthetic
 
 SEEDS = range(5)
 N = 4_000  # vertices: the truth is analytic, the mesh only has to resolve the elements
+N_WALL = 8_000  # a wall holds 100-500 beads: 15-80 vertices each
 
 
 @functools.lru_cache(maxsize=None)
-def nearregular(seed, n_vertices=N):
-    return synthetic.make_family("nearregular_family", seed=seed, n_vertices=n_vertices)
+def draw(name, seed):
+    return synthetic.make_family(name, seed=seed, n_vertices=N_WALL if name == "tapered_wall_family" else N)
+
+
+def nearregular(seed):
+    return draw("nearregular_family", seed)
+
+
+BOTH = pytest.mark.parametrize("name", synthetic.NEARREGULAR_FAMILIES)
 
 
 # --------------------------------------------------------------------------
@@ -120,31 +128,38 @@ def test_nearregular_mesh_and_node_truth(seed):
     json.dumps(s.truth())  # serialisable, the near-regular fields included
 
 
+@BOTH
 @pytest.mark.parametrize("seed", SEEDS)
-def test_nearregular_local_generators_are_the_node_differences(seed):
-    lat = nearregular(seed).lattices[0]
+def test_local_generators_are_the_node_differences(name, seed):
+    lat = draw(name, seed).lattices[0]
     T = lat.local_generators
     for m, (rows, diff) in enumerate(central_differences(lat.ij, lat.nodes_flat)):
         assert len(rows) >= 10
         err = np.linalg.norm(diff - T[rows, m], axis=1) / np.linalg.norm(T[rows, m], axis=1)
         assert err.max() < 0.01  # central differences: third-order error, ~0.2 % measured
-    # the median generators are the component-wise median of the local ones, a reduced basis
+    # the median generators are the component-wise median of the local ones, a basis reduced within 5 %
     np.testing.assert_allclose(lat.generators, np.median(T, axis=0), atol=1e-12)
-    assert synthetic.lattice_error(lat.generators, synthetic.reduce_generators(lat.generators)) < 1e-9
     G = lat.generators
-    assert np.linalg.norm(G[0]) <= np.linalg.norm(G[1]) * (1 + 1e-9)
-    assert abs(G[0] @ G[1]) <= 0.5 * G[0] @ G[0] * (1 + 1e-9)
+    assert np.linalg.norm(G[0]) <= np.linalg.norm(G[1]) * 1.05
+    assert abs(G[0] @ G[1]) <= 0.5 * G[0] @ G[0] * 1.05
 
 
+@BOTH
 @pytest.mark.parametrize("seed", SEEDS)
-def test_nearregular_drift_is_measured_and_in_the_drawn_range(seed):
-    s = nearregular(seed)
-    lat = s.lattices[0]
+def test_drift_is_that_of_the_local_generators(name, seed):
+    lat = draw(name, seed).lattices[0]
     d = drift_of(lat.local_generators)
     assert set(lat.drift) == {"length", "angle_deg", "max_length_dev", "max_angle_dev_deg"}
     np.testing.assert_allclose(lat.drift["length"], d["length"], rtol=1e-9)
     for key in ("angle_deg", "max_length_dev", "max_angle_dev_deg"):
         assert lat.drift[key] == pytest.approx(d[key], rel=1e-9)
+    assert json.loads(json.dumps(draw(name, seed).truth()))["lattices"][0]["drift"] == pytest.approx(lat.drift)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_nearregular_drift_is_in_the_drawn_range(seed):
+    s = nearregular(seed)
+    d = s.lattices[0].drift
     assert 0.06 <= max(d["length"]) <= 0.12
     assert 3.0 <= d["angle_deg"] <= 6.0
     target = s.params["lattices"][0]["drift_target"]
@@ -163,9 +178,10 @@ def element_profile(stamp, d, r, t1):
     return cos2(np.maximum(q - 0.5, 0.0) / 0.5)
 
 
+@BOTH
 @pytest.mark.parametrize("seed", SEEDS)
-def test_nearregular_elements_are_centred_on_the_nodes_and_aligned_with_the_local_lattice(seed):
-    s = nearregular(seed)
+def test_elements_are_centred_on_the_nodes_and_aligned_with_the_local_lattice(name, seed):
+    s = draw(name, seed)
     lat = s.lattices[0]
     r = lat.stamp_radius
     h = np.einsum("ij,ij->i", s.V - s.base, s.normals)
@@ -184,9 +200,10 @@ def test_nearregular_elements_are_centred_on_the_nodes_and_aligned_with_the_loca
         np.testing.assert_array_equal(h[vn], top)
 
 
+@BOTH
 @pytest.mark.parametrize("seed", SEEDS)
-def test_nearregular_structured_is_the_warped_cells(seed):
-    s = nearregular(seed)
+def test_structured_is_the_warped_cells(name, seed):
+    s = draw(name, seed)
     lat = s.lattices[0]
     T = lat.local_generators
     tree = cKDTree(lat.nodes_flat)
@@ -229,3 +246,71 @@ def test_lattice_drift_of_a_regular_lattice_is_zero():
     d = synthetic.lattice_drift(T)
     assert d == {"length": [0.0, 0.0], "angle_deg": pytest.approx(0.0, abs=1e-12), "max_length_dev": 0.0,
                  "max_angle_dev_deg": pytest.approx(0.0, abs=1e-12)}
+
+
+# --------------------------------------------------------------------------
+# tapered_wall_family
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_tapered_wall_is_a_developed_cone_band(seed):
+    s = draw("tapered_wall_family", seed)
+    w = s.params["lattices"][0]
+    n = len(s.V)
+    assert abs(n - N_WALL) <= 0.03 * N_WALL
+    assert_manifold(s.F, n, closed=False)
+    a = s.flat[s.F[:, 1]] - s.flat[s.F[:, 0]]
+    b = s.flat[s.F[:, 2]] - s.flat[s.F[:, 0]]
+    assert np.all(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0] > 0)  # counter-clockwise in the development
+    c = b - a
+    cosines = [np.einsum("ij,ij->i", u, v) / np.linalg.norm(u, axis=1) / np.linalg.norm(v, axis=1)
+               for u, v in ((a, b), (-a, c), (-b, -c))]
+    assert np.degrees(np.arccos(np.clip(np.max(cosines, axis=0), -1, 1))).min() > 10.0  # no slivers
+    # the development is exact: distance to the apex = |flat|, angle around the axis * sin(alpha) = polar angle
+    sin_a = w["sin_half_angle"]
+    cos_a = np.sqrt(1 - sin_a**2)
+    apex = np.array([0.0, 0.0, -w["rho_bottom"] * cos_a])
+    np.testing.assert_allclose(np.linalg.norm(s.base - apex, axis=1), np.hypot(*s.flat.T), rtol=1e-12)
+    theta = np.arctan2(s.base[:, 1], s.base[:, 0])
+    np.testing.assert_allclose(theta * sin_a, np.arctan2(s.flat[:, 0], s.flat[:, 1]), atol=1e-12)
+    span = np.degrees(np.ptp(theta))
+    assert 150 <= span <= 220 and span == pytest.approx(w["span_deg"], rel=1e-6)
+    # outward normals: away from the axis
+    assert np.all(np.einsum("ij,ij->i", s.normals[:, :2], s.base[:, :2]) > 0)
+    # beads raised along the normal only
+    h = np.einsum("ij,ij->i", s.V - s.base, s.normals)
+    np.testing.assert_allclose(s.V - s.base, h[:, None] * s.normals, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_tapered_wall_rows_have_the_same_count_and_drifting_pitch(seed):
+    s = draw("tapered_wall_family", seed)
+    w = s.params["lattices"][0]
+    lat = s.lattices[0]
+    X = lat.nodes_xyz
+    radius = np.hypot(X[:, 0], X[:, 1])
+    rows = np.round((radius - radius.min()) / (w["row_spacing"] * w["sin_half_angle"])).astype(int)
+    counts = np.bincount(rows)
+    assert len(counts) == w["n_rows"] >= 8 and np.all(counts == counts[0]) and counts[0] >= 8
+    theta = np.degrees(np.arctan2(X[:, 1], X[:, 0]))
+    starts = []
+    for k in range(len(counts)):
+        t = np.sort(theta[rows == k])
+        np.testing.assert_allclose(np.diff(t), w["step_deg"], rtol=1e-9)  # the same angular step in every row
+        starts.append(t[0])
+    # staggered: odd rows start half a step later
+    np.testing.assert_allclose(np.diff(starts) * (-1) ** np.arange(len(starts) - 1), 0.5 * w["step_deg"], rtol=1e-9)
+    # rows along the slant, row_spacing apart; the pitch along a row grows with the radius
+    r_rows = np.array([radius[rows == k].mean() for k in range(len(counts))])
+    pitch = r_rows * np.radians(w["step_deg"])
+    drift = np.ptp(pitch) / (2 * np.median(pitch))
+    assert 0.08 <= drift <= 0.12 and drift == pytest.approx(w["row_pitch_drift"], rel=1e-9)
+    z = X[:, 2]
+    slant = np.hypot(np.diff([z[rows == k].mean() for k in range(len(counts))]), np.diff(r_rows))
+    np.testing.assert_allclose(slant, w["row_spacing"], rtol=1e-9)
+    # every node is a bead on the wall, a plain band of one spacing around
+    assert lat.stamp == "bump" and w["kind"] == "staggered"
+    longest = np.linalg.norm(lat.local_generators, axis=2).max()
+    rho = np.hypot(*lat.nodes_flat.T)
+    assert rho.min() - w["rho_bottom"] >= longest + lat.stamp_radius - 1e-9
+    assert w["rho_top"] - rho.max() >= longest + lat.stamp_radius - 1e-9
