@@ -3,7 +3,10 @@
 One definition of the accuracy numbers the README quotes: generator length
 and angle errors, node recall and precision (a node matches when it lies
 within 0.35 of the shortest true generator of a true node, in 3D), lattice
-cell IoU and wrong-grid elements, per true lattice.
+cell IoU and wrong-grid elements, per true lattice; for a near-regular
+lattice (truth with ``drift``, :func:`regrid.synthetic.lattice_drift`) the
+generators compared are the true *median* generators, and a grid reporting
+``info["drift"]`` (same keys) gets a drift error.
 """
 
 import numpy as np
@@ -11,11 +14,13 @@ from scipy.spatial import cKDTree
 
 from .lattice import lattice_errors
 
-__all__ = ["MATCH_TOLERANCE", "score_detection"]
+__all__ = ["MATCH_TOLERANCE", "DRIFT_KEYS", "drift_error", "score_detection"]
 
 #: A detected node matches a true node within this fraction of the shortest
 #: true generator (3D distance on the surface).
 MATCH_TOLERANCE = 0.35
+#: Keys of a drift (truth ``LatticeTruth.drift``, detection ``Grid.info["drift"]``).
+DRIFT_KEYS = ("length", "angle_deg", "max_length_dev", "max_angle_dev_deg")
 
 
 def _validated_xyz(result, g):
@@ -29,6 +34,43 @@ def _within(a, b, tol):
         return 0.0
     d, _ = cKDTree(b).query(a)
     return float(np.mean(d <= tol))
+
+
+def drift_error(detected, truth):
+    """Absolute error of a detected lattice drift against the true one, per key of :data:`DRIFT_KEYS`.
+
+    Parameters
+    ----------
+    detected, truth : dict
+        Drifts as :func:`regrid.synthetic.lattice_drift` returns them.
+        ``length`` (one value per generator) is compared through its
+        largest entry, since two bases of one lattice may list their
+        generators in either order.
+
+    Returns
+    -------
+    dict
+        ``length`` (fraction), ``angle_deg``, ``max_length_dev`` (fraction),
+        ``max_angle_dev_deg``: ``|detected - truth|``, lower is better; NaN
+        for a key the detection lacks.
+
+    Examples
+    --------
+    >>> t = {"length": [0.08, 0.05], "angle_deg": 4.0, "max_length_dev": 0.09, "max_angle_dev_deg": 4.5}
+    >>> d = {"length": [0.06, 0.07], "angle_deg": 3.0, "max_length_dev": 0.09, "max_angle_dev_deg": 4.5}
+    >>> {k: round(v, 6) for k, v in drift_error(d, t).items()}
+    {'length': 0.01, 'angle_deg': 1.0, 'max_length_dev': 0.0, 'max_angle_dev_deg': 0.0}
+    """
+    out = {}
+    for key in DRIFT_KEYS:
+        if key not in detected:
+            out[key] = float("nan")
+            continue
+        a, b = detected[key], truth[key]
+        if key == "length":
+            a, b = np.max(a), np.max(b)
+        out[key] = float(abs(float(a) - float(b)))
+    return out
 
 
 def score_detection(shape, result, *, tolerance=MATCH_TOLERANCE):
@@ -53,8 +95,12 @@ def score_detection(shape, result, *, tolerance=MATCH_TOLERANCE):
         lengths), ``angle_error_deg``, ``recall``, ``precision``, ``iou``
         (vertices of the grid's elements against the lattice's cells) and
         ``wrong_grid`` (elements of the matched grid sitting on another true
-        lattice's node); ``spurious_grids``: detected grids matched to no
-        true lattice.
+        lattice's node) and ``drift_error`` (:func:`drift_error` of the
+        grid's ``info["drift"]`` against the lattice's ``drift``, None
+        unless both have one); ``spurious_grids``: detected grids matched
+        to no true lattice. For a near-regular lattice the length and
+        angle errors are against its median generators (its
+        ``generators``).
 
     Examples
     --------
@@ -77,7 +123,7 @@ def score_detection(shape, result, *, tolerance=MATCH_TOLERANCE):
         hits = [(_within(f, truth, tol) * len(f), g) for g, f in enumerate(found)]
         best = max(hits, default=(0.0, None))
         entry = {"grid": None, "length_error": np.inf, "angle_error_deg": np.inf, "recall": 0.0,
-                 "precision": 0.0, "iou": 0.0, "wrong_grid": 0, "n_true": int(len(truth))}
+                 "precision": 0.0, "iou": 0.0, "wrong_grid": 0, "n_true": int(len(truth)), "drift_error": None}
         if best[1] is not None and best[0] > 0:
             g = best[1]
             used.add(g)
@@ -97,6 +143,9 @@ def score_detection(shape, result, *, tolerance=MATCH_TOLERANCE):
                 recall=_within(truth, found[g], tol), precision=_within(found[g], truth, tol),
                 iou=float(np.count_nonzero(mine & cells) / max(np.count_nonzero(mine | cells), 1)),
                 wrong_grid=wrong, n_found=int(len(found[g])))
+            found_drift = (grids[g].info or {}).get("drift")
+            if found_drift is not None and getattr(lat, "drift", None) is not None:
+                entry["drift_error"] = drift_error(found_drift, lat.drift)
         out["lattices"].append(entry)
     out["spurious_grids"] = int(len(grids) - len(used))
     return out
