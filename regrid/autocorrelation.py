@@ -327,7 +327,13 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
                 lattices += [cand.vectors] if cand.detected else []
                 if _better(cand, best):
                     best = cand
-    if best.detected and "supporters" in best.info:
+    if not best.detected:
+        best = _local_search(accumulation, shape, best, options)
+    if best.detected and best.info.get("local"):
+        # a lattice that holds only locally: searched for within its tile
+        # first (and tracked beyond it by the refinement)
+        best = replace(best, info=dict(best.info, crowded=True))
+    elif best.detected and "supporters" in best.info:
         best, more = _check_split(accumulation, best, shape, options)
         # another lattice (not a sub- or superlattice of this one) found beside
         # it in this search: its neighbourhood is crowded
@@ -384,6 +390,45 @@ def _regional(accumulation, keep, undecided, shape, whole, options, support, spl
     else:
         cand = _search(accumulate_references(accumulation, keep, region=region), **options)
     return replace(cand, info=dict(cand.info, support=support, supporters=keep, region=region, split=split))
+
+
+#: Tiles of the local search: this many along the longer side of the image,
+#: at half-tile steps.
+_LOCAL_TILES = 3
+#: The local search tries the tiles holding the most references, at most this many.
+_LOCAL_TRIES = 6
+
+
+def _local_search(accumulation, shape, best, options):
+    """The generator search on square tiles of the image when no lattice holds over all of it.
+
+    A near-regular pattern whose lattice turns or stretches across the
+    surface (the rows of a tapered wall, developed, are arcs) smears every
+    peak of the whole-image accumulation but the central one; within a
+    tile of a third of the image the lattice changes little. The
+    references within each tile (tiles of a third of the longer side, at
+    half-tile steps, the :data:`_LOCAL_TRIES` holding most references) are
+    searched on their own (:func:`_regional`); the most confident result
+    is marked ``info["local"]``, its tile's references its supporters.
+    """
+    refs = np.asarray(accumulation.references, float)
+    side = max(shape) / _LOCAL_TILES
+    if len(refs) < MIN_SUPPORTERS or side <= 0:
+        return best
+    starts = [np.arange(0.0, max(n - side, 0.0) + 0.5 * side, 0.5 * side) for n in shape]
+    tiles = []
+    for r0 in starts[0]:
+        for c0 in starts[1]:
+            keep = ((refs[:, 0] >= r0) & (refs[:, 0] < r0 + side) & (refs[:, 1] >= c0) & (refs[:, 1] < c0 + side))
+            if keep.sum() >= MIN_SUPPORTERS and not keep.all():
+                tiles.append(keep)
+    tiles.sort(key=lambda k: -int(k.sum()))
+    none = np.zeros(len(refs), bool)
+    for keep in tiles[:_LOCAL_TRIES]:
+        cand = _regional(accumulation, keep, none, shape, best, options, keep.astype(float))
+        if _better(cand, best):
+            best = replace(cand, info=dict(cand.info, local=True))
+    return best
 
 
 def _better(a, b):

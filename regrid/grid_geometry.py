@@ -19,7 +19,7 @@ from .result import DescriptorImage, Grid
 __all__ = [
     "CLIP", "HOLE_VALUE", "check_descriptor_image", "check_vectors", "check_grid", "deep_holes", "lattice_spacing",
     "gaussian_blur", "normalized_blur", "cell_mean", "element_evidence", "element_signal", "unit_edges", "local_lattice",
-    "lattice_drift", "local_generators",
+    "lattice_drift", "local_generators", "node_generators",
     "nanmedian0",
     "bilinear", "sample_image", "quadratic_peak", "parabolic_peak",
 ]
@@ -86,17 +86,39 @@ def deep_holes(G):
 
     They are the points farthest from every node (the circumcentres of the
     two triangles of the cell), where an off-lattice (null) sample is least
-    influenced by the elements. ``G`` is a reduced basis.
+    influenced by the elements. ``G`` is a reduced basis, or (k, 2, 2) one
+    per node (then (2, k, 2)).
     """
-    t1, t2 = np.asarray(G[0], float), np.asarray(G[1], float)
-    if t1 @ t2 < 0:
-        t2 = -t2  # an acute pair of the reduced basis spans the Delaunay triangles
+    G = np.asarray(G, float)
+    t1, t2 = G[..., 0, :], G[..., 1, :]
+    # an acute pair of the reduced basis spans the Delaunay triangles
+    t2 = np.where(((t1 * t2).sum(-1) < 0)[..., None], -t2, t2)
+    # circumcentre c of the triangle (0, t1, t2): 2 [t1; t2] c = [|t1|^2, |t2|^2]
+    M = 2.0 * np.stack([t1, t2], axis=-2)
+    c = np.linalg.solve(M, np.stack([(t1 * t1).sum(-1), (t2 * t2).sum(-1)], axis=-1)[..., None])[..., 0]
+    return np.stack([c, t1 + t2 - c])
 
-    def circumcentre(a, b):  # of the triangle (0, a, b)
-        M = 2.0 * np.array([a, b])
-        return np.linalg.solve(M, np.array([a @ a, b @ b]))
 
-    return np.stack([circumcentre(t1, t2), t1 + t2 - circumcentre(t1, t2)])
+def node_generators(ij, uv, G):
+    """Each node's own generators (k, 2, 2): its local lattice, or `G` where it has none.
+
+    The local lattice of :func:`local_generators`, kept where it spans at
+    least half the area of `G`'s cell and no generator is more than half
+    again as long as `G`'s (a node among few neighbours is fitted poorly);
+    a lattice that drifts (a near-regular pattern) has its cells, and so its
+    off-lattice points, turned and stretched node by node.
+    """
+    G = np.asarray(G, float)
+    k = len(ij)
+    out = np.broadcast_to(G, (k, 2, 2)).copy()
+    if k < 3:
+        return out
+    B = local_generators(ij, uv)
+    long = np.linalg.norm(B, axis=2).max(axis=1) if k else np.zeros(0)
+    ok = (np.all(np.isfinite(B), axis=(1, 2)) & (_span(B) >= 0.5 * abs(np.linalg.det(G)))
+          & (long <= 1.5 * np.linalg.norm(G, axis=1).max()))
+    out[ok] = B[ok]
+    return out
 
 
 def lattice_spacing(G):
@@ -311,13 +333,6 @@ def _span(B):
     return np.sqrt(np.maximum((a * a).sum(-1) * (b * b).sum(-1) - (a * b).sum(-1) ** 2, 0.0))
 
 
-def _has_neighbours(ij):
-    """Whether each node has all four of its lattice neighbours among `ij`."""
-    have = {tuple(x) for x in ij.tolist()}
-    return np.array([all((a + da, b + db) in have for da, db in ((1, 0), (-1, 0), (0, 1), (0, -1)))
-                     for a, b in ij.tolist()], bool)
-
-
 def local_generators(ij, points):
     """Each node's generators (k, 2, d) from its 3 x 3 lattice neighbourhood.
 
@@ -335,18 +350,16 @@ def lattice_drift(ij, points):
     """How a lattice's local generators vary over its nodes: ``(local, median, drift)``.
 
     ``local`` (k, 2, d): each node's generators (:func:`local_generators`).
-    ``median`` (2, d) and ``drift`` are read off the lattice fitted over
-    about two cells around each node (Gaussian weights over 1.5 cells,
-    :func:`local_lattice`), at the nodes with all four lattice neighbours
-    (all nodes when fewer than 8 have them): ``median`` the per-coordinate
-    median of those generators; ``drift``: ``length`` (2,) half the range
-    (5th to 95th percentile) of each generator's length relative to its
-    median length; ``angle_deg`` half
-    that range of the angle between the two generators and ``turn_deg`` of
-    the first generator's direction relative to the median's;
-    ``max_length_dev`` the largest relative deviation of a length from its
-    median and ``max_angle_dev_deg`` of the angle, over all nodes; ``nodes``
-    the count it was measured on. For an exact lattice every value is 0.
+    ``median`` (2, d): their per-coordinate median. ``drift``: ``length``
+    (2,) half the range of each generator's length relative to its median
+    length (a spacing drifting by +-6 % reads 0.06); ``angle_deg`` half the
+    range of the angle between the two generators; ``turn_deg`` the largest
+    angle of a node's first generator from the median's; ``max_length_dev`` the
+    largest relative deviation of a length from its median and
+    ``max_angle_dev_deg`` of the angle; ``nodes`` the count measured on (the
+    same definition as the synthetic truth,
+    :func:`regrid.synthetic.lattice_drift`). For an exact lattice every
+    value is 0.
 
     Examples
     --------
@@ -358,32 +371,26 @@ def lattice_drift(ij, points):
     ij = np.asarray(ij, np.int64).reshape(-1, 2)
     points = np.asarray(points, float).reshape(len(ij), -1)
     local = local_generators(ij, points)
-    _, smooth = local_lattice(ij, ij, points, sigma=1.5, reach=3)
-    ok = np.all(np.isfinite(smooth), axis=(1, 2)) & (_span(smooth) > 0)
-    # the spread is read where a node has its four lattice neighbours, off
-    # the grid's border (one-sided fits there), once there are enough such
-    interior = ok & _has_neighbours(ij)
-    if interior.sum() >= 8:
-        ok = interior
+    ok = np.all(np.isfinite(local), axis=(1, 2)) & (_span(local) > 0)
     d = points.shape[1]
     if ok.sum() < 2:
         nan = float("nan")
         return local, np.full((2, d), np.nan), {"length": [nan, nan], "angle_deg": nan, "turn_deg": nan,
                                                  "max_length_dev": nan, "max_angle_dev_deg": nan,
                                                  "nodes": int(ok.sum())}
-    B = smooth[ok]
+    B = local[ok]
     median = np.median(B, axis=0)
     lengths = np.linalg.norm(B, axis=2)  # (k, 2)
-    rel = lengths / np.linalg.norm(median, axis=1)[None] - 1.0
+    rel = lengths / np.median(lengths, axis=0)[None] - 1.0
     cos = (B[:, 0] * B[:, 1]).sum(-1) / np.maximum(lengths[:, 0] * lengths[:, 1], 1e-300)
     angle = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
     m0 = median[0] / max(float(np.linalg.norm(median[0])), 1e-300)
     turn = np.degrees(np.arccos(np.clip(B[:, 0] @ m0 / np.maximum(lengths[:, 0], 1e-300), -1.0, 1.0)))
-    half = lambda x: 0.5 * float(np.subtract(*np.percentile(x, [95, 5])))  # noqa: E731
+    half = lambda x: 0.5 * float(np.ptp(x))  # noqa: E731
     return local, median, {
         "length": [half(rel[:, 0]), half(rel[:, 1])],
         "angle_deg": half(angle),
-        "turn_deg": half(turn),
+        "turn_deg": float(turn.max()),
         "max_length_dev": float(np.abs(rel).max()),
         "max_angle_dev_deg": float(np.abs(angle - np.median(angle)).max()),
         "nodes": int(ok.sum()),

@@ -644,6 +644,7 @@ def _track_beyond(image_2x, grid, elements, clock):
         return grid, elements
     tracked_elements = validate_elements(image_2x, tracked)
     clock.lap("validation")
+
     if not tracked_elements.detected or np.count_nonzero(tracked_elements.validated) <= ok.sum():
         return grid, elements
     return _fit_validated(tracked, tracked_elements), tracked_elements

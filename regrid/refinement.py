@@ -28,6 +28,7 @@ from .grid_geometry import (
     sample_image,
     lattice_spacing,
     local_generators,
+    node_generators,
     unit_edges,
 )
 from .result import Grid
@@ -181,9 +182,9 @@ def refine_grid(
     if not np.any(usable):
         usable = frac >= frac.max()
 
-    def threshold(C, at):
+    def threshold(C, at, cells=G):
         """Keep threshold: above the null (off-lattice) correlations of the same map."""
-        null = matcher.null(at, C, G)
+        null = matcher.null(at, C, cells)
         if len(null) < 8:
             return max(min_correlation, 0.5), null
         return max(min_correlation, float(np.quantile(null, null_quantile))), null
@@ -281,8 +282,13 @@ def refine_grid(
     C = matcher.ncc_map(T)
     corr = matcher.correlation_at(pos, C)
     frac = matcher.domain_fraction(pos)
-    thr, null = threshold(C, pos[frac >= min_domain_fraction])
-    kept = (corr >= thr) & (frac >= min_domain_fraction)
+    inside = frac >= min_domain_fraction
+    # off-lattice points of each node's own cell: a tracked lattice turns
+    # and stretches, and the input lattice's cells would fall on elements
+    own = node_generators(ij[good], pos[good], G)
+    near = cKDTree(pos[good]).query(pos)[1] if good.sum() >= 3 else np.zeros(len(pos), np.int64)
+    thr, null = threshold(C, pos[inside], own[near][inside] if good.sum() >= 3 else G)
+    kept = (corr >= thr) & inside
 
     # the input's rows first, then the nodes the tracking added
     n_in = len(grid.ij)
@@ -449,8 +455,11 @@ class _Matcher:
         nodes (the points farthest from the lattice), where the patch is
         mostly observed.
         """
-        uv = uv[:: max(1, int(np.ceil(len(uv) / 128)))]  # a null sample of <= 256 windows
-        mids = np.concatenate([uv + h for h in deep_holes(G)])
+        step = max(1, int(np.ceil(len(uv) / 128)))  # a null sample of <= 256 windows
+        uv = uv[::step]
+        G = np.asarray(G, float)
+        holes = deep_holes(G)[:, None, :] if G.ndim == 2 else deep_holes(G[::step])  # (2, 1 or k, 2)
+        mids = np.concatenate(list(uv[None] + holes))
         ok = self.domain_fraction(mids) >= 0.5
         if not np.any(ok):
             return np.zeros(0)

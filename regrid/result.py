@@ -323,7 +323,7 @@ def summary(result):
     the share of the element's matches around the grid that lie on its
     lattice, median_generators: the median of the nodes' local generators,
     drift: how far they spread — ``length`` per generator and ``angle_deg``
-    as half the 5-95 % range, ``turn_deg``, ``max_length_dev``,
+    as half their range, ``turn_deg``, ``max_length_dev``,
     ``max_angle_dev_deg``, ``nodes``, and ``space``, ``"uv"`` or ``"xyz"``
     for a grid stitched over charts), ``timings`` (seconds per stage and ``total``), ``parameters``.
     Only validated nodes are listed; an empty ``grids`` list means no

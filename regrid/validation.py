@@ -23,6 +23,7 @@ from .grid_geometry import (
     nanmedian0,
     lattice_spacing,
     local_lattice,
+    node_generators,
     unit_edges,
 )
 from .result import ValidatedElements
@@ -224,7 +225,7 @@ def validate_elements(
     score_prior = np.nan_to_num(np.asarray(grid.score, float), nan=0.0)
     ref = score_prior >= np.median(score_prior) if len(score_prior) == n else np.ones(n, bool)
     validated = np.zeros(n, bool)
-    null_P, null_M = _null_patches(z, observed_img, _null_positions(rc, G, px), off, cell)
+    null_P, null_M = _null_patches(z, observed_img, _null_positions(rc, node_generators(ij, uv, G), px), off, cell)
     for step in range(2):
         if step == 1:
             if validated.sum() < 3:
@@ -445,11 +446,14 @@ def _owned(uv, pix, valid, image):
     return own
 
 
-def _null_positions(rc, G, px, limit=64):
-    """Off-lattice (row, col) positions, half a cell from (at most `limit`) nodes, for a null sample."""
+def _null_positions(rc, B, px, limit=64):
+    """Off-lattice (row, col) positions, half a cell from (at most `limit`) nodes, for a null sample.
+
+    `B` (k, 2, 2): each node's own generators (a drifting lattice turns its cells).
+    """
     step = max(1, int(np.ceil(len(rc) / limit)))
-    base = rc[::step]
-    halves = [0.5 * v[::-1] / px for v in (G[0], G[1], G[0] + G[1], G[0] - G[1])]
+    base, B = rc[::step], B[::step]
+    halves = [0.5 * v[:, ::-1] / px for v in (B[:, 0], B[:, 1], B[:, 0] + B[:, 1], B[:, 0] - B[:, 1])]
     return np.concatenate([base + h for h in halves])
 
 
