@@ -8,14 +8,16 @@ never leaves a partial file.
 """
 
 import argparse
+import functools
 import gc
 import os
 import sys
 import traceback
+import warnings
 
 from regrid.errors import InvalidMeshError, InvalidParameterError
 
-from . import applications, commands, io
+from . import applications, commands, io, regularity
 from ._declare import AUTO, GROUPS, REGISTRY, Bool, Enum, Percentage
 from .commands import DETECT, FIGURE_EXTENSIONS, PREPARE, REPORT_VERSION
 from .errors import InputFileError, MissingDependencyError, ScriptError
@@ -32,9 +34,12 @@ def _flag(name):
     return "--" + name.replace("_", "-")
 
 
-def _add_filter_options(parser, fdef, *, skip=(), prefix=""):
+def _add_filter_options(parser, fdef, *, skip=(), prefix="", bare=None):
     """One CLI option per declared param, in one argparse group per parameter group; values are parsed
-    by the declaration (one error format). An optional param takes ``auto`` (or is left out)."""
+    by the declaration (one error format). An optional param takes ``auto`` (or is left out).
+    ``bare`` maps a param name to the value its flag means when given without one (``--prepare``: on),
+    and adds ``--no-NAME`` for ``off``."""
+    bare = bare or {}
     for group, params in fdef.params_by_group():
         params = [p for p in params if p.name not in skip]
         if not params:
@@ -46,11 +51,21 @@ def _add_filter_options(parser, fdef, *, skip=(), prefix=""):
             if isinstance(p, Bool):
                 arg_group.add_argument(_flag(p.name), dest=p.name, action=argparse.BooleanOptionalAction,
                                        default=None, help=_escape(f"{text} (default: {p.to_text(p.default)})"))
-            else:
-                meta = {Enum: "{" + ",".join(getattr(p, "choices", ())) + "}", Percentage: "PERCENT"}.get(type(p))
-                meta = (meta or p.type_name.upper()) + (f"|{AUTO}" if p.optional else "")
-                arg_group.add_argument(_flag(p.name), dest=p.name, default=None, metavar=meta,
-                                       help=_escape(f"{text} (default: {p.cli_default_text()}){extra}"))
+                continue
+            meta = {Enum: "{" + ",".join(getattr(p, "choices", ())) + "}", Percentage: "PERCENT"}.get(type(p))
+            meta = (meta or p.type_name.upper()) + (f"|{AUTO}" if p.optional else "")
+            kw = {"nargs": "?", "const": bare[p.name]} if p.name in bare else {}
+            alone = f"; {_flag(p.name)} alone: {bare[p.name]}" if p.name in bare else ""
+            arg_group.add_argument(_flag(p.name), dest=p.name, default=None, metavar=meta, **kw,
+                                   help=_escape(f"{text} (default: {p.cli_default_text()}{alone}){extra}"))
+            if p.name in bare:
+                arg_group.add_argument("--no-" + _flag(p.name)[2:], dest=p.name, action="store_const", const="off",
+                                       help=f"Same as {_flag(p.name)} off.")
+
+
+def _add_prepare_options(parser):
+    """The options of "Regularity: Prepare Scan" (``--prepare [auto|on|off]``, ``--reconstruct``, ...)."""
+    _add_filter_options(parser, REGISTRY[PREPARE], prefix="--prepare: ", bare={"prepare": "on"})
 
 
 def _escape(text):
@@ -104,8 +119,6 @@ def _first_run_notice(args):
 
 # ----------------------------------------------------------------- commands
 def _prepare_values(args):
-    if not getattr(args, "prepare", False):
-        return None
     return _filter_values(args, REGISTRY[PREPARE])
 
 
@@ -121,10 +134,20 @@ def cmd_detect(args):
     finally:
         bar.close()
     n = sum(g["elements"] for g in rep["grids"])
-    _status(args, f"{os.path.basename(args.input)}: " + (f"{n} elements on {len(rep['grids'])} grid(s)"
-                                                          if result.detected else f"no grid ({result.reason})")
-            + f" -> {args.output}")
+    _status(args, f"{os.path.basename(args.input)}: {_prepare_text(rep)}; "
+                  + (f"{n} elements on {len(rep['grids'])} grid(s)" if result.detected else f"no grid ({result.reason})")
+                  + f" -> {args.output}")
     return 0
+
+
+def _prepare_text(rep):
+    """``prepare auto: prepared 1642 -> 49876 vertices (long thin triangles: ...)``, from the report."""
+    p = rep["prepare"]
+    done = (f"prepared {p['vertices_before']} -> {p['vertices_after']} vertices" if p["applied"]
+            else f"left as it is ({p['vertices_after']} vertices)")
+    rec = rep.get("reconstruction")
+    rec = f"reconstructed {rec['faces']} faces from {rec['points']} points (ball pivoting); " if rec else ""
+    return f"{rec}prepare {p['mode']}: {done} ({p['why']})"
 
 
 def cmd_synth(args):
@@ -207,9 +230,10 @@ def cmd_apply(args):
         res = meshset.run_filter(ms, fdef, values, progress=bar)
     finally:
         bar.close()
-    commands.write_meshset_ply(args.output, ms, ascii=args.ascii)
-    if args.report:
-        io.write_json(args.report, {"version": REPORT_VERSION, "filter": fdef.name, "result": res})
+    with io.atomic_paths([args.output, args.report]) as (ply_tmp, report_tmp):   # both or neither
+        commands.write_meshset_ply(ply_tmp, ms, ascii=args.ascii)
+        if args.report:
+            io.write_json(report_tmp, {"version": REPORT_VERSION, "filter": fdef.name, "result": res})
     _status(args, f"{fdef.name}: {os.path.basename(args.input)} -> {args.output}")
     return 0
 
@@ -230,11 +254,12 @@ def cmd_export_mlx(args):
     from . import mlx
 
     values = _filter_values(args, REGISTRY[DETECT])
+    prep = _prepare_values(args)
     io.check_output_path(args.output, (".mlx",), "script")
-    mesh = io.read_mesh(args.input)
-    steps = []
-    if args.prepare:
-        steps.append((PREPARE, _filter_values(args, REGISTRY[PREPARE])))
+    mesh = io.read_mesh(args.input, allow_points=prep["reconstruct"])
+    steps = [] if len(mesh.F) else [(PREPARE, prep)]  # a point cloud: reconstruction, then prepare as given
+    if len(mesh.F) and regularity.prepare_decision(mesh.V, mesh.F, mode=prep["prepare"])["applied"]:
+        steps.append((PREPARE, {**prep, "prepare": "on"}))     # what `regrid detect` runs on this mesh
     steps.append((DETECT, values))
     mlx.write_script(args.output, steps, diagonal=commands.mesh_diagonal(mesh.V),
                      header=f"Exported by regrid export-mlx for {os.path.basename(args.input)} "
@@ -289,8 +314,6 @@ _APP_HELP = {
 
 def cmd_application(args):
     """``regularize``, ``substitute``, ``complete``, ``superres``, ``correspond``: one filter, PLY out."""
-    import warnings
-
     from . import meshset
 
     if args.command in DEPRECATED_COMMANDS:
@@ -322,12 +345,14 @@ def cmd_application(args):
         res, state = meshset.run_filter_with_details(ms, fdef, values, progress=bar)
     finally:
         bar.close()
-    commands.write_meshset_ply(args.output, ms, ascii=args.ascii)  # with 'corr' or 'filled' where the filter wrote them
-    if args.report:
-        io.write_json(args.report, {"version": REPORT_VERSION, "filter": fdef.name, "input": inputs,
-                                    "parameters": {k: commands.jsonable(v) for k, v in values.items()}, "result": res})
-    if args.figure:
-        _write_application_figure(args.figure, state, title=f"{args.command}: {os.path.basename(args.input)}")
+    with io.atomic_paths([args.output, args.report, args.figure]) as (ply_tmp, report_tmp, figure_tmp):
+        commands.write_meshset_ply(ply_tmp, ms, ascii=args.ascii)  # with 'corr' or 'filled' where the filter wrote them
+        if args.report:
+            io.write_json(report_tmp, {"version": REPORT_VERSION, "filter": fdef.name, "input": inputs,
+                                       "parameters": {k: commands.jsonable(v) for k, v in values.items()},
+                                       "result": res})
+        if args.figure:
+            _write_application_figure(figure_tmp, state, title=f"{args.command}: {os.path.basename(args.input)}")
     _status(args, f"{args.command}: {os.path.basename(args.input)} -> {args.output}")
     return 0
 
@@ -385,10 +410,8 @@ def build_parser():
     d.add_argument("--figure", metavar="STAGES.png", help="Write a figure of the pipeline stages.")
     d.add_argument("--export-mlx", metavar="X.mlx", help="Write the pipeline run as a MeshLab script.")
     d.add_argument("--ascii", action="store_true", help="Write an ASCII PLY (default binary).")
-    d.add_argument("--prepare", action=argparse.BooleanOptionalAction, default=False,
-                   help="Clean and resample the scan first (Regularity: Prepare Scan); default off.")
     _add_filter_options(d, REGISTRY[DETECT])
-    _add_filter_options(d, REGISTRY[PREPARE], prefix="--prepare: ")
+    _add_prepare_options(d)
     _common(d)
     d.set_defaults(func=cmd_detect)
 
@@ -458,10 +481,8 @@ def build_parser():
     b.add_argument("--figures", action="store_true", help="Also write each scan's stage figure NAME.png.")
     b.add_argument("--views", action="store_true", help="Also write each scan's 3D viewer page NAME.html.")
     b.add_argument("--force", action="store_true", help="Redo files whose outputs exist.")
-    b.add_argument("--prepare", action=argparse.BooleanOptionalAction, default=False,
-                   help="Clean and resample each scan first.")
     _add_filter_options(b, REGISTRY[DETECT])
-    _add_filter_options(b, REGISTRY[PREPARE], prefix="--prepare: ")
+    _add_prepare_options(b)
     _common(b)
     b.set_defaults(func=cmd_batch)
 
@@ -476,10 +497,8 @@ def build_parser():
     e = sub.add_parser("export-mlx", help="Write the detection pipeline as a MeshLab .mlx script.")
     e.add_argument("input", metavar="INPUT", help="Mesh the script is for (Percentage values use its size).")
     e.add_argument("-o", "--output", required=True, metavar="X.mlx")
-    e.add_argument("--prepare", action=argparse.BooleanOptionalAction, default=False,
-                   help="Start with Regularity: Prepare Scan.")
     _add_filter_options(e, REGISTRY[DETECT])
-    _add_filter_options(e, REGISTRY[PREPARE], prefix="--prepare: ")
+    _add_prepare_options(e)
     _common(e)
     e.set_defaults(func=cmd_export_mlx)
 
@@ -491,6 +510,18 @@ def main(argv=None):
     """Entry point of the ``regrid`` console script; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    with warnings.catch_warnings():             # restores the caller's showwarning (tests call main in-process)
+        warnings.showwarning = functools.partial(_show_warning, f"{PROG} {args.command}")
+        return _run(args)
+
+
+def _show_warning(prog, message, category, filename, lineno, file=None, line=None):
+    """A warning as one line, ``regrid detect: warning: ...``: no file, line number or source line."""
+    text = " ".join(str(message).split()) or category.__name__
+    print(f"{prog}: warning: {text}", file=sys.stderr if file is None else file)
+
+
+def _run(args):
     try:
         return int(args.func(args) or 0)
     except _USAGE_ERRORS as exc:

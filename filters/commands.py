@@ -12,6 +12,7 @@ import numpy as np
 
 from . import io
 from ._declare import REGISTRY
+from .errors import InputFileError
 
 __all__ = ["DETECT", "PREPARE", "REPORT_VERSION", "FIGURE_EXTENSIONS", "build_report", "detect_one", "run_mlx",
            "write_figure", "save_figure", "write_meshset_ply", "write_labelled_ply", "mesh_diagonal", "jsonable"]
@@ -85,10 +86,12 @@ def detect_one(input_path, output, *, values, prepare_values, report=None, figur
                ascii=False, progress=None):
     """Shared by ``detect``, ``demo`` and ``batch``: returns (report dict, result).
 
-    Without ``prepare_values`` no MeshLab filter runs, so the mesh goes from
-    the file to the pipeline and back as arrays and pymeshlab is never
-    imported; the PLY written is the one "Detect and Label" on a MeshSet
-    gives. ``--prepare`` runs MeshLab's cleaning on a MeshSet first.
+    ``prepare_values`` are the values of "Regularity: Prepare Scan" (None: ``prepare="off"``, no
+    reconstruction). When its ``prepare`` decides against resampling (:func:`.regularity.prepare_decision`)
+    and the file has faces, no MeshLab filter runs: the mesh goes from the file to the pipeline and back
+    as arrays and pymeshlab is never imported; the PLY written is the one "Detect and Label" on a
+    MeshSet gives. Otherwise the filter runs on a MeshSet first (reconstruction, cleaning, resampling).
+    Every output is written to a temporary file and all are moved into place only once all succeeded.
     """
     from . import regularity
 
@@ -97,30 +100,43 @@ def detect_one(input_path, output, *, values, prepare_values, report=None, figur
                              (export_mlx, (".mlx",), "script")):
         if path is not None:
             io.check_output_path(path, exts, what)
+    pvalues = REGISTRY[PREPARE].check_params(prepare_values if prepare_values is not None else {"prepare": "off"})
+    params = REGISTRY[DETECT].check_params(values)
+    mesh = io.read_mesh(input_path, allow_points=True)
+    cloud = len(mesh.F) == 0
+    if cloud and not pvalues["reconstruct"]:
+        raise InputFileError(regularity.point_cloud_message(os.path.basename(os.fspath(input_path))))
+    decision = None if cloud else regularity.prepare_decision(mesh.V, mesh.F, mode=pvalues["prepare"])
     steps = []
     prep = None
-    if prepare_values is None:
-        mesh = io.read_mesh(input_path)
+    if not cloud and not decision["applied"]:
         V, F = mesh.V, mesh.F
         diagonal = mesh_diagonal(V)
-        params = REGISTRY[DETECT].check_params(values)
         color_by_label = params.pop("color_by_label")
         result = regularity.detect_arrays(V, F, progress=progress, **params)
         attributes, quality, colors = regularity.label_attributes(result, len(V), color_by_label=color_by_label)
         if colors is None:                      # kept colours; MeshLab's default is white
             colors = mesh.colors if mesh.colors is not None else np.full((len(V), 4), 255, np.uint8)
-        write_labelled_ply(output, V, F, attributes, quality=quality, normals=mesh.normals, colors=colors,
-                           ascii=ascii)
+
+        def write_mesh(path):
+            write_labelled_ply(path, V, F, attributes, quality=quality, normals=mesh.normals, colors=colors,
+                               ascii=ascii)
     else:
         from . import meshset
 
-        ms, mesh = io.load_meshset(input_path)
+        ms = io.meshset_of(mesh)
         diagonal = meshset.mesh_diagonal(ms)
-        prep = meshset.run_filter(ms, REGISTRY[PREPARE], prepare_values, progress=None)
-        steps.append((PREPARE, prepare_values))
+        if progress is not None:
+            progress(0.0, "reconstructing" if cloud else "preparing")
+        prep = meshset.run_filter(ms, REGISTRY[PREPARE], pvalues, progress=None)
+        # the script reproduces what ran: reconstruction, and cleaning + resampling where they were applied
+        steps.append((PREPARE, {**pvalues, "prepare": "on" if prep["prepare"]["applied"] else "off"}))
+        decision = prep["prepare"]
         _, detail = meshset.run_filter_with_details(ms, REGISTRY[DETECT], values, progress=progress)
         result, V, F = detail["result"], detail["V"], detail["F"]
-        write_meshset_ply(output, ms, ascii=ascii)
+
+        def write_mesh(path):
+            write_meshset_ply(path, ms, ascii=ascii)
     steps.append((DETECT, values))
     from regrid.result import summary
 
@@ -129,17 +145,26 @@ def detect_one(input_path, output, *, values, prepare_values, report=None, figur
         extra["prepare"] = prep
     rep = build_report(summary(result), input_path=input_path, n_vertices=len(mesh.V), n_faces=len(mesh.F),
                        extra_parameters=extra)
-    rep_out = dict(rep, detected=bool(result.detected), reason=result.reason)
-    if report is not None:
-        io.write_json(report, rep)
-    if figure is not None:
-        write_figure(figure, result, V, F)
-    if export_mlx is not None:
-        from . import mlx
+    rep["prepare"] = {**{k: decision[k] for k in ("mode", "applied", "why")},
+                      "vertices_before": len(mesh.V) if prep is None else prep["vertices_before"],
+                      "vertices_after": len(V), "faces_after": len(F),
+                      **{k: decision[k] for k in ("edge_over_sqrt_area", "thin_face_share")}}
+    if prep is not None and prep["reconstruction"] is not None:
+        rep["reconstruction"] = prep["reconstruction"]
+    rep.update(detected=bool(result.detected), reason=result.reason)
+    rep_out = dict(rep)
+    with io.atomic_paths([output, report, figure, export_mlx]) as (ply_tmp, report_tmp, figure_tmp, mlx_tmp):
+        write_mesh(ply_tmp)
+        if report is not None:
+            io.write_json(report_tmp, rep)
+        if figure is not None:
+            write_figure(figure_tmp, result, V, F)
+        if export_mlx is not None:
+            from . import mlx
 
-        mlx.write_script(export_mlx, steps, diagonal=diagonal,
-                         header=f"Exported by regrid detect from {os.path.basename(input_path)}.\n"
-                                f"Expected result: {_expected(result)}")
+            mlx.write_script(mlx_tmp, steps, diagonal=diagonal,
+                             header=f"Exported by regrid detect from {os.path.basename(input_path)}.\n"
+                                    f"Expected result: {_expected(result)}")
     return rep_out, result
 
 
@@ -172,7 +197,6 @@ def run_mlx(script, input_path, output, *, report=None, ascii=False, progress=No
     ms, mesh = io.load_meshset(input_path)
     results, details = mlx.run_script_with_details(ms, steps, path=script, progress=progress)
     meshset.current_arrays(ms, caller=os.path.basename(script))
-    write_meshset_ply(output, ms, ascii=ascii)
     rep = {"version": REPORT_VERSION, "script": os.fspath(script),
            "input": {"path": os.fspath(input_path), "vertices": len(mesh.V), "faces": len(mesh.F)},
            "steps": results}
@@ -182,6 +206,8 @@ def run_mlx(script, input_path, output, *, report=None, ascii=False, progress=No
 
         s = summary(last)
         rep.update(grids=s["grids"], timings=s["timings"], parameters=s["parameters"])
-    if report:
-        io.write_json(report, rep)
+    with io.atomic_paths([output, report]) as (ply_tmp, report_tmp):   # both or neither
+        write_meshset_ply(ply_tmp, ms, ascii=ascii)
+        if report:
+            io.write_json(report_tmp, rep)
     return rep

@@ -27,9 +27,11 @@ __all__ = [
     "MeshFile",
     "read_mesh",
     "load_meshset",
+    "meshset_of",
     "write_ply",
     "write_json",
     "atomic_path",
+    "atomic_paths",
     "remove_stale_temporaries",
     "check_output_path",
 ]
@@ -69,8 +71,10 @@ def _check_extension(path, allowed, what):
     return ext
 
 
-def read_mesh(path):
+def read_mesh(path, *, allow_points=False):
     """Read a triangle mesh file; raise InputFileError naming the file and the problem.
+
+    ``allow_points=True`` also accepts a point cloud (a file without faces: ``F`` is (0, 3)).
 
     Raises
     ------
@@ -90,7 +94,7 @@ def read_mesh(path):
         mesh = _read_ply(path)
     else:
         mesh = _read_pymeshlab(path)
-    _check_arrays(mesh)
+    _check_arrays(mesh, allow_points=allow_points)
     return mesh
 
 
@@ -192,26 +196,35 @@ def _read_pymeshlab(path):
     return MeshFile(path, V, F, attributes, colors, None)
 
 
-def _check_arrays(mesh):
+def _check_arrays(mesh, *, allow_points=False):
     from regrid.mesh import mesh_problem  # numba and scipy load only once a mesh is read
 
-    problem = mesh_problem(mesh.V, mesh.F)
+    F = mesh.F
+    if allow_points and np.asarray(F).size == 0:
+        F = np.zeros((1, 3), dtype=np.int64)        # a point cloud: check the vertices only
+    problem = mesh_problem(mesh.V, F)
     if problem is not None:
         raise InputFileError(f"{_name(mesh.path)}: {problem}.")
 
 
-def load_meshset(path):
+def load_meshset(path, *, allow_points=False):
     """A ``pymeshlab.MeshSet`` holding the file's mesh (regrid attributes kept), and the MeshFile."""
+    mesh = read_mesh(path, allow_points=allow_points)
+    return meshset_of(mesh), mesh
+
+
+def meshset_of(mesh):
+    """A ``pymeshlab.MeshSet`` holding a :class:`MeshFile` (regrid attributes kept), named after its file."""
     import pymeshlab
 
     from . import meshset
 
-    mesh = read_mesh(path)
+    path = mesh.path
     ms = pymeshlab.MeshSet()
     extras = {k: v for k, v in mesh.attributes.items() if k in meshset.ATTRIBUTES}
     meshset.add_mesh(ms, mesh.V, mesh.F, name=os.path.splitext(_name(path))[0], attributes=extras,
                      quality=mesh.attributes.get("quality"), colors=mesh.colors, normals=mesh.normals)
-    return ms, mesh
+    return ms
 
 
 def check_output_path(path, allowed, what="output file"):
@@ -238,19 +251,35 @@ def _temporary_affixes(path):
 @contextlib.contextmanager
 def atomic_path(path):
     """Yield a temporary path next to ``path``; move it to ``path`` only if the block succeeds."""
-    path = os.fspath(path)
-    d, prefix, suffix = _temporary_affixes(path)
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=prefix, suffix=suffix)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)                  # mkstemp creates 0600; outputs get normal modes
-    try:
+    with atomic_paths([path]) as (tmp,):
         yield tmp
-        os.replace(tmp, path)
+
+
+@contextlib.contextmanager
+def atomic_paths(paths):
+    """Yield one temporary path next to each of ``paths`` (None stays None); move them all into place
+    only if the block succeeds, so a failure in any output leaves every path as it was."""
+    made = []
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        for path in paths:
+            if not path:                            # None (or "") is an output not asked for
+                made.append(None)
+                continue
+            d, prefix, suffix = _temporary_affixes(path)
+            fd, tmp = tempfile.mkstemp(dir=d, prefix=prefix, suffix=suffix)
+            os.close(fd)
+            made.append(tmp)
+            os.chmod(tmp, 0o666 & ~umask)          # mkstemp creates 0600; outputs get normal modes
+        yield list(made)
+        for path, tmp in zip(paths, made):
+            if tmp:
+                os.replace(tmp, os.fspath(path))
     finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+        for tmp in made:
+            if tmp is not None and os.path.exists(tmp):
+                os.remove(tmp)
 
 
 def remove_stale_temporaries(path):

@@ -18,7 +18,7 @@ from regrid.result import Flattening, summary
 
 from . import meshset
 from ._declare import Bool, Category, Enum, Float, Int, Percentage, filter_def
-from .errors import FilterError
+from .errors import FilterError, InvalidMeshError
 
 __all__ = [
     "compute_intrinsic_flattening",
@@ -27,6 +27,9 @@ __all__ = [
     "compute_structure_labels",
     "compute_regularity_labels_per_vertex",
     "meshing_prepare_scan",
+    "prepare_decision",
+    "reconstruct_surface",
+    "point_cloud_message",
     "PymeshlabGeodesicSolver",
 ]
 
@@ -283,18 +286,115 @@ def compute_regularity_labels_per_vertex(ms, *, n_landmarks, seed, geodesic_back
     return summary(result), {"result": result, "V": V, "F": F}
 
 
+# ------------------------------------------------------------ scan preparation
+#: ``prepare="auto"`` resamples a mesh whose mean edge exceeds this share of the square root of its area:
+#: two pixels of the descriptor image of a square chart of that area at the default ``max_size`` (128 px),
+#: about 4,700 vertices on a well-shaped mesh (``2 / sqrt(3) * (128 / 2) ** 2``).
+COARSE_EDGE = 2.0 / _MAX_SIZE.default
+#: A face is long and thin when its longest edge exceeds this multiple of its shortest altitude
+#: (``max_edge ** 2 / (2 area)``): 1.15 for an equilateral triangle, 2 for a right isosceles one.
+THIN_RATIO = 3.0
+#: ``prepare="auto"`` resamples a mesh with more than this share of long thin faces (regrid's synthetic
+#: meshes have at most 0.5 %, the decimated scans of ``shared/scans`` 15 % to 76 %).
+THIN_SHARE = 0.10
+#: Ball-pivoting radius of ``reconstruct``, in median nearest-neighbour distances of the points.
+BALL_RADIUS = 2.0
+
+_PREPARE = Enum("prepare", "auto", choices=("auto", "on", "off"), group="scan preparation",
+                help="Clean and resample the scan first: on; off; or auto, only when the mesh is coarse (mean "
+                     f"edge above {COARSE_EDGE:.4g} of the square root of its area) or has long thin triangles "
+                     f"(over {THIN_SHARE:.0%} of faces with longest edge above {THIN_RATIO:g}x their shortest "
+                     "altitude).")
+_RECONSTRUCT = Bool("reconstruct", False, group="scan preparation",
+                    help="Build a triangle mesh from a point cloud (a mesh without faces) by ball pivoting, "
+                         f"radius {BALL_RADIUS:g}x the median nearest-neighbour distance, normals computed if "
+                         "missing; without it a point cloud is refused.")
+
+
+def point_cloud_message(name, *, flag="--reconstruct"):
+    """The refusal of a point cloud, naming the option that reconstructs it."""
+    return (f"{name}: mesh has 0 faces (a point cloud); pass {flag} to build a triangle mesh from its points "
+            "(ball pivoting).")
+
+
+def thin_face_share(V, F):
+    """Share of the faces of ``V, F`` whose longest edge exceeds :data:`THIN_RATIO` times their shortest altitude."""
+    E = V[F[:, [1, 2, 0]]] - V[F]
+    longest = np.max(np.einsum("ijk,ijk->ij", E, E), axis=1)
+    twice_area = 2.0 * face_areas(V, F)
+    return float(np.mean(longest > THIN_RATIO * np.maximum(twice_area, np.finfo(float).tiny)))
+
+
+def prepare_decision(V, F, *, mode):
+    """Whether ``prepare=mode`` cleans and resamples ``V, F``, with the measured reason.
+
+    Returns a dict: ``mode``, ``applied`` (bool), ``why`` (one line), ``edge_over_sqrt_area`` (the mean edge
+    over the square root of the area; coarse above :data:`COARSE_EDGE`) and ``thin_face_share`` (long thin
+    faces; too many above :data:`THIN_SHARE`).
+    """
+    edge = mean_edge_length(V, F) / math.sqrt(max(float(face_areas(V, F).sum()), np.finfo(float).tiny))
+    thin = thin_face_share(V, F)
+    coarse, needles = edge > COARSE_EDGE, thin > THIN_SHARE
+    measured = (f"mean edge {edge:.4g} of sqrt(area) ({'above' if coarse else 'within'} {COARSE_EDGE:.4g}), "
+                f"{thin:.1%} long thin faces ({'above' if needles else 'within'} {THIN_SHARE:.0%})")
+    if mode == "auto":
+        applied = bool(coarse or needles)
+        why = (" and ".join(w for w, on in (("coarse", coarse), ("long thin triangles", needles)) if on)
+               if applied else "well sampled") + ": " + measured
+    else:
+        applied = mode == "on"
+        why = f"prepare={mode}: " + measured
+    return {"mode": mode, "applied": applied, "why": why, "edge_over_sqrt_area": float(edge),
+            "thin_face_share": thin}
+
+
+def reconstruct_surface(ms):
+    """Replace the current point cloud of ``ms`` by a ball-pivoting triangle mesh; returns a report dict."""
+    import pymeshlab
+    from scipy.spatial import cKDTree
+
+    m = ms.current_mesh()
+    P = np.array(m.vertex_matrix(), dtype=np.float64)
+    if len(P) < 3:
+        raise FilterError(f"reconstruct: {len(P)} points; a surface needs at least 3.")
+    spacing = float(np.median(cKDTree(P).query(P, k=2)[0][:, 1]))
+    if not spacing > 0:
+        raise FilterError("reconstruct: the median nearest-neighbour distance is 0 (duplicate points); "
+                          "remove duplicates first.")
+    normals = np.array(m.vertex_normal_matrix(), dtype=np.float64)
+    computed = not (normals.shape == P.shape and np.all(np.isfinite(normals))
+                    and np.all(np.linalg.norm(normals, axis=1) > 0.5))
+    try:
+        if computed:
+            ms.compute_normal_for_point_clouds(k=10)
+        ms.generate_surface_reconstruction_ball_pivoting(ballradius=pymeshlab.PureValue(BALL_RADIUS * spacing))
+        ms.meshing_remove_unreferenced_vertices()
+    except pymeshlab.PyMeshLabException as exc:
+        raise FilterError(f"reconstruct: pymeshlab ball pivoting failed: {str(exc).strip().splitlines()[0]}") from exc
+    if ms.current_mesh().face_number() == 0:
+        raise FilterError(f"reconstruct: ball pivoting (radius {BALL_RADIUS * spacing:.4g}) built no faces.")
+    return {"method": "ball pivoting", "points": len(P), "point_spacing": spacing,
+            "ball_radius": BALL_RADIUS * spacing, "normals_computed": bool(computed),
+            "vertices": ms.current_mesh().vertex_number(), "faces": ms.current_mesh().face_number()}
+
+
 @filter_def(
     name="meshing_prepare_scan",
     label="Regularity: Prepare Scan",
     category=Category.CLEANING | Category.REMESHING,
     description=(
-        "Prepares a raw scan for detection with MeshLab's own filters: removes duplicate and "
+        "Prepares a raw scan for detection with MeshLab's own filters. A point cloud is first turned into "
+        "a triangle mesh by ball pivoting ('reconstruct'; refused without it). Then, when 'prepare' is on "
+        "(or auto and the mesh is coarse or has long thin triangles): removes duplicate and "
         "unreferenced vertices, repairs non-manifold edges and vertices, removes small connected "
         "components (diameter below a % of the bounding-box diagonal), then resamples to about "
         "'target_vertices' vertices with isotropic explicit remeshing (target edge length from the "
-        "surface area; adjusted once if the count is off by more than 15 %). Replaces the current mesh."
+        "surface area; adjusted once if the count is off by more than 15 %; new vertices lie on the "
+        "surface, so the relief is kept). Replaces the current mesh."
     ),
     params=[
+        _PREPARE,
+        _RECONSTRUCT,
         Int("target_vertices", 50_000, min=1, max=5_000_000, group="scan preparation", mlx_auto=0,
             auto="the mesh's own sampling (cleaning only, no resampling)",
             help="Vertex count to resample to."),
@@ -303,20 +403,47 @@ def compute_regularity_labels_per_vertex(ms, *, n_landmarks, seed, geodesic_back
         Int("iterations", 6, min=1, max=100, group="scan preparation",
             help="Iterations of each isotropic remeshing pass."),
     ],
-    returns=("``vertices_before/after``, ``faces_before/after``, ``duplicates_removed``, "
+    returns=("``prepare`` (``mode``, ``applied``, ``why``, the measures), ``reconstruction`` (or None), "
+             "``vertices_before/after``, ``faces_before/after``, ``duplicates_removed``, "
              "``unreferenced_removed``, ``non_manifold_fixed``, ``components_removed``, ``target_edge_length``."),
 )
-def meshing_prepare_scan(ms, *, target_vertices, min_component_diameter, iterations, progress=None):
+def meshing_prepare_scan(ms, *, prepare, reconstruct, target_vertices, min_component_diameter, iterations,
+                         progress=None):
     import pymeshlab
 
-    V, F = meshset.current_arrays(ms, caller="meshing_prepare_scan")
-    report = {"vertices_before": len(V), "faces_before": len(F)}
+    name = meshset.layer_name(ms)
+    m0 = ms.current_mesh()
+    report = {"vertices_before": m0.vertex_number(), "faces_before": m0.face_number(), "reconstruction": None}
+    if m0.vertex_number() > 0 and m0.face_number() == 0 and not reconstruct:
+        raise InvalidMeshError(point_cloud_message(name, flag="reconstruct=True (--reconstruct)"))
     # every step runs on a copy, which replaces the current layer only once all succeeded: a failing
     # step leaves the MeshSet as it was
-    name = ms.current_mesh().label()
+    label = m0.label()
     work = pymeshlab.MeshSet()
-    work.add_mesh(ms.current_mesh(), mesh_name=name)
+    work.add_mesh(m0, mesh_name=label)
     m = work.current_mesh
+    if m().face_number() == 0 and m().vertex_number() > 0:
+        report["reconstruction"] = reconstruct_surface(work)
+    V, F = meshset.current_arrays(work, caller="meshing_prepare_scan")
+    report["prepare"] = prepare_decision(V, F, mode=prepare)
+    if report["prepare"]["applied"]:
+        report.update(_clean_and_resample(work, target_vertices=target_vertices,
+                                          min_component_diameter=min_component_diameter, iterations=iterations,
+                                          progress=progress))
+    report["vertices_after"] = m().vertex_number()
+    report["faces_after"] = m().face_number()
+    meshset.current_arrays(work, caller="meshing_prepare_scan")
+    if report["prepare"]["applied"] or report["reconstruction"] is not None:
+        meshset.put_current_mesh(ms, work.current_mesh(), label)
+    return {k: (int(v) if isinstance(v, (int, np.integer)) else v) for k, v in report.items()}
+
+
+def _clean_and_resample(work, *, target_vertices, min_component_diameter, iterations, progress):
+    """MeshLab's cleaning, then isotropic remeshing to about ``target_vertices`` (None: cleaning only)."""
+    import pymeshlab
+
+    m = work.current_mesh
+    report = {}
 
     def step(name, **kw):
         before = (m().vertex_number(), m().face_number())
@@ -360,10 +487,6 @@ def meshing_prepare_scan(ms, *, target_vertices, min_component_diameter, iterati
         if progress is not None:
             progress(1.0, "resampled")
         meshset.clear_vertex_attributes(work)           # regrid attributes are stale after resampling
-    report["vertices_after"] = m().vertex_number()
-    report["faces_after"] = m().face_number()
-    meshset.current_arrays(work, caller="meshing_prepare_scan")
-    meshset.put_current_mesh(ms, work.current_mesh(), name)
     return {k: (int(v) if isinstance(v, (int, np.integer)) else v) for k, v in report.items()}
 
 

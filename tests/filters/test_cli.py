@@ -196,8 +196,15 @@ def test_detect_end_to_end(detected):
     assert len(labels) == len(shape.V)
     np.testing.assert_array_equal(m.attributes["quality"], labels)
     rep = json.loads((out / "r.json").read_text())
-    assert set(rep) == {"version", "input", "grids", "topology", "timings", "parameters"} and rep["version"] == 1
+    assert set(rep) == {"version", "input", "grids", "topology", "timings", "parameters", "prepare", "detected",
+                        "reason"}
+    assert rep["detected"] is True and rep["reason"] == ""
+    assert rep["version"] == 1
     assert rep["input"] == {"path": str(path), "vertices": len(shape.V), "faces": len(shape.F)}
+    # a well-shaped 10K sheet is left as it is by --prepare auto (the default), and the report says why
+    assert rep["prepare"]["mode"] == "auto" and rep["prepare"]["applied"] is False
+    assert rep["prepare"]["why"].startswith("well sampled: mean edge")
+    assert rep["prepare"]["vertices_before"] == rep["prepare"]["vertices_after"] == len(shape.V)
     assert "total" in rep["timings"] and rep["parameters"]["n_landmarks"] == 150
     n_truth = len(shape.truth()["nodes_flat"])
     assert len(rep["grids"]) >= 1
@@ -317,7 +324,8 @@ def _modules_after(argv):
 
 
 def test_detect_does_not_import_pymeshlab(tmp_path):
-    shape = synthetic.make("square", n_vertices=3000)
+    # 6000 vertices: well sampled, so --prepare auto (the default) leaves it to the arrays path
+    shape = synthetic.make("square", n_vertices=6000)
     io.write_ply(tmp_path / "s.ply", shape.V, shape.F)
     base = ["detect", tmp_path / "s.ply", "-o", tmp_path / "l.ply", "--n-landmarks", "100", "--quiet"]
     plain = _modules_after(base + ["--report", tmp_path / "r.json", "--export-mlx", tmp_path / "d.mlx"])
@@ -370,7 +378,7 @@ def test_detect_without_normals_or_colours(tmp_path):
     plyfile.PlyData([plyfile.PlyElement.describe(vert, "vertex"),
                      plyfile.PlyElement.describe(face, "face")]).write(str(tmp_path / "bare.ply"))
     assert main(["detect", str(tmp_path / "bare.ply"), "-o", str(tmp_path / "l.ply"), "--no-color-by-label",
-                 "--n-landmarks", "100", "--quiet"]) == 0
+                 "--n-landmarks", "100", "--prepare", "off", "--quiet"]) == 0
     m = io.read_mesh(tmp_path / "l.ply")
     np.testing.assert_allclose(np.linalg.norm(m.normals, axis=1), 1.0, atol=1e-6)
     assert np.all(m.colors == 255) and m.attributes["label"].max() > 0
@@ -411,3 +419,120 @@ def test_first_run_notice_only_without_compiled_kernels(tmp_path, monkeypatch, c
         monkeypatch.setattr(cli_module, "_compiled_kernels_cached", lambda roots=None, c=cached_now: c)
         cli_module._first_run_notice(argparse.Namespace(quiet=quiet))
         assert ("compiling the numba kernels" in capsys.readouterr().err) == says
+
+
+# ------------------------------------------- --prepare auto|on|off, --reconstruct, all or nothing, warnings
+def test_prepare_takes_auto_on_off_and_the_old_flags():
+    parse = build_parser().parse_args
+    base = ["detect", "in.ply", "-o", "o.ply"]
+    assert parse(base).prepare is None                              # left out: the declared default, auto
+    assert REGISTRY["meshing_prepare_scan"].param_map["prepare"].default == "auto"
+    for extra, want in ((["--prepare"], "on"), (["--no-prepare"], "off"), (["--prepare", "auto"], "auto"),
+                        (["--prepare", "on"], "on"), (["--prepare", "off"], "off")):
+        assert parse(base + extra).prepare == want, extra
+    for cmd in (["batch", "d", "-o", "o"], ["export-mlx", "in.ply", "-o", "x.mlx"]):
+        assert parse(cmd + ["--prepare"]).prepare == "on" and parse(cmd + ["--no-prepare"]).prepare == "off"
+
+
+def test_prepare_rejects_other_values(tmp_path, capsys):
+    assert main(["detect", str(tmp_path / "in.ply"), "-o", str(tmp_path / "o.ply"), "--prepare", "always"]) == 2
+    assert "The 'prepare' parameter of meshing_prepare_scan must be one of 'auto', 'on', 'off'" \
+           in capsys.readouterr().err
+
+
+def test_detect_auto_prepare_resamples_a_coarse_mesh(tmp_path, capsys):
+    # 3000 vertices: a mean edge of 0.020 sqrt(area), coarser than COARSE_EDGE (two descriptor pixels)
+    shape = synthetic.make("square", n_vertices=3000)
+    io.write_ply(tmp_path / "s.ply", shape.V, shape.F)
+    rc = main(["detect", str(tmp_path / "s.ply"), "-o", str(tmp_path / "l.ply"), "--report", str(tmp_path / "r.json"),
+               "--export-mlx", str(tmp_path / "d.mlx"), "--target-vertices", "6000", "--n-landmarks", "150"])
+    err = capsys.readouterr().err
+    assert rc == 0
+    rep = json.loads((tmp_path / "r.json").read_text())
+    p = rep["prepare"]
+    assert p["mode"] == "auto" and p["applied"] is True and p["why"].startswith("coarse: mean edge")
+    assert p["vertices_before"] == len(shape.V) and abs(p["vertices_after"] - 6000) <= 0.15 * 6000
+    assert len(io.read_mesh(tmp_path / "l.ply").V) == p["vertices_after"]
+    assert f"prepare auto: prepared {len(shape.V)} -> {p['vertices_after']} vertices (coarse: mean edge" in err
+    # the exported script reproduces the run: Prepare Scan with prepare 'on' (index 1), then detection
+    script = (tmp_path / "d.mlx").read_text()
+    assert script.index('"Regularity: Prepare Scan"') < script.index('"Regularity: Detect and Label"')
+    assert 'name="prepare" type="RichEnum" value="1"' in script
+
+
+def _point_cloud(tmp_path, n_vertices):
+    shape = synthetic.make("square", n_vertices=n_vertices)
+    io.write_ply(tmp_path / "cloud.ply", shape.V, np.zeros((0, 3), int))     # vertices only, no faces
+    assert len(io.read_mesh(tmp_path / "cloud.ply", allow_points=True).F) == 0
+    return tmp_path / "cloud.ply", shape
+
+
+def test_detect_refuses_a_point_cloud_naming_reconstruct(tmp_path, capsys):
+    cloud, _ = _point_cloud(tmp_path, 3000)
+    (tmp_path / "out").mkdir()
+    assert main(["detect", str(cloud), "-o", str(tmp_path / "out" / "l.ply")] + FAST) == 2
+    err = capsys.readouterr().err
+    assert "cloud.ply: mesh has 0 faces (a point cloud); pass --reconstruct to build a triangle mesh" in err
+    assert os.listdir(tmp_path / "out") == []
+
+
+@pytest.mark.parametrize("n_vertices", [10_000, pytest.param(20_000, marks=pytest.mark.slow)])
+def test_detect_reconstructs_a_point_cloud_and_finds_its_grid(tmp_path, n_vertices):
+    from regrid.synthetic.basis import reduce_generators
+
+    cloud, shape = _point_cloud(tmp_path, n_vertices)
+    out = subprocess.run([sys.executable, "-m", "regrid.filters", "detect", str(cloud), "-o", str(tmp_path / "l.ply"),
+                          "--report", str(tmp_path / "r.json"), "--reconstruct", "--n-landmarks", "150", "--quiet"],
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    rep = json.loads((tmp_path / "r.json").read_text())
+    assert rep["reconstruction"]["method"] == "ball pivoting" and rep["reconstruction"]["points"] == len(shape.V)
+    assert len(rep["grids"]) >= 1
+    # the recovered lattice is the truth's (reduced bases, up to sign and order) within 3 % of its length
+    got = np.abs(np.asarray(reduce_generators(np.asarray(rep["grids"][0]["generators"]))))
+    want = np.abs(np.asarray(reduce_generators(shape.generators)))
+    order = np.argsort(-got[:, 0])
+    np.testing.assert_allclose(got[order], want[np.argsort(-want[:, 0])], atol=0.03 * np.linalg.norm(want[0]))
+    assert len(io.read_mesh(tmp_path / "l.ply").F) == rep["reconstruction"]["faces"]
+
+
+def test_a_failing_figure_leaves_no_output(tmp_path, capsys, monkeypatch):
+    from regrid.filters import commands
+
+    shape = synthetic.make("square", n_vertices=3000)
+    io.write_ply(tmp_path / "s.ply", shape.V, shape.F)
+    out = tmp_path / "out"
+    out.mkdir()
+
+    def broken(path, *args, **kwargs):
+        with open(path, "wb") as fh:                    # a figure half-written, then the renderer fails
+            fh.write(b"\x89PNG")
+        raise RuntimeError("renderer crashed")
+
+    monkeypatch.setattr(commands, "write_figure", broken)
+    rc = main(["detect", str(tmp_path / "s.ply"), "-o", str(out / "l.ply"), "--report", str(out / "r.json"),
+               "--export-mlx", str(out / "d.mlx"), "--figure", str(out / "f.png"), "--prepare", "off"] + FAST)
+    assert rc == 1 and "renderer crashed" in capsys.readouterr().err
+    assert os.listdir(out) == []                         # no PLY, report, script, figure or temporary file
+    # an existing output is left as it was
+    (out / "l.ply").write_text("old")
+    assert main(["detect", str(tmp_path / "s.ply"), "-o", str(out / "l.ply"), "--figure", str(out / "f.png"),
+                 "--prepare", "off"] + FAST) == 1
+    assert os.listdir(out) == ["l.ply"] and (out / "l.ply").read_text() == "old"
+
+
+def test_a_warning_prints_as_one_line_without_source(tmp_path):
+    # two components: the sheet and a small far triangle patch; flatten warns about the second
+    shape = synthetic.make("square", n_vertices=3000)
+    V = np.vstack([shape.V, shape.V[:3] + [500.0, 0, 0]])
+    F = np.vstack([shape.F, [[len(shape.V), len(shape.V) + 1, len(shape.V) + 2]]])
+    io.write_ply(tmp_path / "two.ply", V, F)
+    out = subprocess.run([sys.executable, "-m", "regrid.filters", "detect", str(tmp_path / "two.ply"),
+                          "-o", str(tmp_path / "l.ply"), "--prepare", "off", "--n-landmarks", "100", "--quiet"],
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    lines = out.stderr.strip().splitlines()
+    warned = [ln for ln in lines if "warning" in ln.lower()]
+    assert warned and all(ln.startswith("regrid detect: warning: ") for ln in warned), out.stderr
+    assert any("outside the largest connected component" in ln for ln in warned)
+    assert not any(".py:" in ln or "warn(" in ln or ln.startswith(" ") for ln in lines), out.stderr

@@ -1,0 +1,50 @@
+"""`regrid detect` on real scans (tests/data/scans, see its NOTICE): meshes as they come from a scanner's
+publisher, decimated, with long thin triangles, holes and closed topology."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from regrid.filters import io
+
+SCANS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "data", "scans")
+#: On main at the time of writing, the charts stage stops most scans with an internal error
+#: ("The 'n_landmarks' parameter of flatten must be an int in the range [3, k]"); fixed on another branch.
+CHARTS_N_LANDMARKS = pytest.mark.xfail(strict=False, reason="internal n_landmarks error in regrid/charts.py "
+                                                            "(being fixed on another branch)")
+
+
+@pytest.mark.parametrize("name", [
+    pytest.param("mosaic.obj", marks=CHARTS_N_LANDMARKS),
+    pytest.param("hammer_peg.obj", marks=[CHARTS_N_LANDMARKS, pytest.mark.slow]),
+    pytest.param("re_mug.obj", marks=[CHARTS_N_LANDMARKS, pytest.mark.slow]),
+])
+def test_detect_on_a_real_scan(tmp_path, name):
+    """As a process, at the defaults but a smaller resampling (10K vertices) and 150 landmarks: exit 0,
+    a grid or a "no grid" reason in the report, a labelled PLY of the prepared mesh, --prepare auto's
+    decision (each of these decimated scans has long thin triangles) in the report."""
+    out = subprocess.run([sys.executable, "-m", "regrid.filters", "detect", os.path.join(SCANS, name),
+                          "-o", str(tmp_path / "l.ply"), "--report", str(tmp_path / "r.json"),
+                          "--target-vertices", "10000", "--n-landmarks", "150", "--quiet"],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    rep = json.loads((tmp_path / "r.json").read_text())
+    assert rep["grids"] or rep["reason"]
+    assert rep["detected"] == bool(rep["grids"])
+    assert rep["prepare"]["applied"] is True and "long thin triangles" in rep["prepare"]["why"]
+    labelled = io.read_mesh(tmp_path / "l.ply")
+    assert len(labelled.V) == rep["prepare"]["vertices_after"] and "label" in labelled.attributes
+    assert not [ln for ln in out.stderr.splitlines() if "warning" in ln and not ln.startswith("regrid detect: ")]
+
+
+def test_the_scans_are_the_ones_the_notice_names():
+    import hashlib
+
+    notice = open(os.path.join(SCANS, "NOTICE")).read()
+    assert "CC BY 4.0" in notice
+    for name in sorted(f for f in os.listdir(SCANS) if f.endswith(".obj")):
+        digest = hashlib.sha256(open(os.path.join(SCANS, name), "rb").read()).hexdigest()
+        assert f"{digest}  {name}" in notice, name
