@@ -224,7 +224,7 @@ def cmd_apply(args):
     io.check_output_path(args.output, (".ply",), "output mesh")
     if args.report:
         io.check_output_path(args.report, (".json",), "report")
-    ms, _ = io.load_meshset(args.input)
+    ms, _ = io.load_meshset(args.input, allow_points=True)   # the filter refuses a point cloud it cannot use
     bar = ProgressBar(quiet=args.quiet)
     try:
         res = meshset.run_filter(ms, fdef, values, progress=bar)

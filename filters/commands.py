@@ -194,7 +194,7 @@ def run_mlx(script, input_path, output, *, report=None, ascii=False, progress=No
     io.check_output_path(output, (".ply",), "output mesh")
     if report:
         io.check_output_path(report, (".json",), "report")
-    ms, mesh = io.load_meshset(input_path)
+    ms, mesh = io.load_meshset(input_path, allow_points=True)   # a script may start by reconstructing it
     results, details = mlx.run_script_with_details(ms, steps, path=script, progress=progress)
     meshset.current_arrays(ms, caller=os.path.basename(script))
     rep = {"version": REPORT_VERSION, "script": os.fspath(script),

@@ -302,7 +302,7 @@ BALL_RADIUS = 2.0
 
 _PREPARE = Enum("prepare", "auto", choices=("auto", "on", "off"), group="scan preparation",
                 help="Clean and resample the scan first: on; off; or auto, only when the mesh is coarse (mean "
-                     f"edge above {COARSE_EDGE:.4g} of the square root of its area) or has long thin triangles "
+                     f"edge above 1/{1 / COARSE_EDGE:g} of the square root of its area) or has long thin triangles "
                      f"(over {THIN_SHARE:.0%} of faces with longest edge above {THIN_RATIO:g}x their shortest "
                      "altitude).")
 _RECONSTRUCT = Bool("reconstruct", False, group="scan preparation",
@@ -335,7 +335,7 @@ def prepare_decision(V, F, *, mode):
     edge = mean_edge_length(V, F) / math.sqrt(max(float(face_areas(V, F).sum()), np.finfo(float).tiny))
     thin = thin_face_share(V, F)
     coarse, needles = edge > COARSE_EDGE, thin > THIN_SHARE
-    measured = (f"mean edge {edge:.4g} of sqrt(area) ({'above' if coarse else 'within'} {COARSE_EDGE:.4g}), "
+    measured = (f"mean edge {edge:.4g} of sqrt(area) ({'above' if coarse else 'within'} 1/{1 / COARSE_EDGE:g}), "
                 f"{thin:.1%} long thin faces ({'above' if needles else 'within'} {THIN_SHARE:.0%})")
     if mode == "auto":
         applied = bool(coarse or needles)

@@ -476,11 +476,10 @@ def test_detect_refuses_a_point_cloud_naming_reconstruct(tmp_path, capsys):
     assert os.listdir(tmp_path / "out") == []
 
 
-@pytest.mark.parametrize("n_vertices", [10_000, pytest.param(20_000, marks=pytest.mark.slow)])
-def test_detect_reconstructs_a_point_cloud_and_finds_its_grid(tmp_path, n_vertices):
+def test_detect_reconstructs_a_point_cloud_and_finds_its_grid(tmp_path):
     from regrid.synthetic.basis import reduce_generators
 
-    cloud, shape = _point_cloud(tmp_path, n_vertices)
+    cloud, shape = _point_cloud(tmp_path, 20_000)
     out = subprocess.run([sys.executable, "-m", "regrid.filters", "detect", str(cloud), "-o", str(tmp_path / "l.ply"),
                           "--report", str(tmp_path / "r.json"), "--reconstruct", "--n-landmarks", "150", "--quiet"],
                          capture_output=True, text=True)

@@ -154,3 +154,25 @@ def test_percentage_values_are_relative_absolute_values_mesh_units(tmp_path):
     assert parsed("RichAbsPerc", "5") == Absolute(5.0)
     with pytest.raises(ScriptError, match="must be a percentage of the bounding-box diagonal"):
         parsed("RichPercentage", "abc")
+
+
+def test_a_script_reconstructs_a_point_cloud_with_prepare_scan(tmp_path):
+    """`regrid run` on a file without faces: "Regularity: Prepare Scan" with reconstruct true builds the
+    mesh (ball pivoting); without it the step stops with the point-cloud message and nothing is written."""
+    from regrid import synthetic
+    from regrid.filters import io
+    from regrid.filters.cli import main
+
+    shape = synthetic.make("square", n_vertices=3000)
+    io.write_ply(tmp_path / "cloud.ply", shape.V, np.zeros((0, 3), int))
+    step = (' <filter name="Regularity: Prepare Scan">\n'
+            '  <Param name="reconstruct" type="RichBool" value="{}"/>\n'
+            '  <Param name="prepare" type="RichEnum" value="2"/>\n </filter>\n')   # 2: off
+    script = _script(tmp_path, step.format("true"), "rec.mlx")
+    assert main(["run", str(script), str(tmp_path / "cloud.ply"), "-o", str(tmp_path / "m.ply"), "--quiet"]) == 0
+    m = io.read_mesh(tmp_path / "m.ply")
+    # nearly every point becomes a vertex (ball pivoting may leave a few corner points out), ~2 faces each
+    assert len(m.V) >= 0.99 * len(shape.V) and abs(len(m.F) - 2 * len(m.V)) < 0.05 * 2 * len(m.V)
+    refused = _script(tmp_path, step.format("false"), "norec.mlx")
+    assert main(["run", str(refused), str(tmp_path / "cloud.ply"), "-o", str(tmp_path / "n.ply"), "--quiet"]) == 2
+    assert not (tmp_path / "n.ply").exists()

@@ -17,11 +17,12 @@ CHARTS_N_LANDMARKS = pytest.mark.xfail(strict=False, reason="internal n_landmark
                                                             "(being fixed on another branch)")
 
 
-@pytest.mark.parametrize("name", [
-    pytest.param("mosaic.obj", marks=CHARTS_N_LANDMARKS),
-    pytest.param("hammer_peg.obj", marks=[CHARTS_N_LANDMARKS, pytest.mark.slow]),
-    pytest.param("re_mug.obj", marks=[CHARTS_N_LANDMARKS, pytest.mark.slow]),
-])
+NAMES = ("mosaic.obj", "hammer_peg.obj", "re_mug.obj")
+
+
+@pytest.mark.slow  # 18-38 s each on 2 shared cores
+@CHARTS_N_LANDMARKS
+@pytest.mark.parametrize("name", NAMES)
 def test_detect_on_a_real_scan(tmp_path, name):
     """As a process, at the defaults but a smaller resampling (10K vertices) and 150 landmarks: exit 0,
     a grid or a "no grid" reason in the report, a labelled PLY of the prepared mesh, --prepare auto's
@@ -38,6 +39,16 @@ def test_detect_on_a_real_scan(tmp_path, name):
     labelled = io.read_mesh(tmp_path / "l.ply")
     assert len(labelled.V) == rep["prepare"]["vertices_after"] and "label" in labelled.attributes
     assert not [ln for ln in out.stderr.splitlines() if "warning" in ln and not ln.startswith("regrid detect: ")]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_auto_prepare_resamples_each_decimated_scan(name):
+    """The publishers' decimation left long thin triangles on every scan: --prepare auto resamples them."""
+    from regrid.filters.regularity import THIN_SHARE, prepare_decision
+
+    mesh = io.read_mesh(os.path.join(SCANS, name))
+    d = prepare_decision(mesh.V, mesh.F, mode="auto")
+    assert d["applied"] is True and d["thin_face_share"] > THIN_SHARE and "long thin triangles" in d["why"]
 
 
 def test_the_scans_are_the_ones_the_notice_names():
