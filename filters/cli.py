@@ -3,8 +3,9 @@
 Exit status: 0 on success (also when no grid is found), 2 for usage and input
 errors, 1 for processing failures. Errors are one line on stderr naming the
 file and the problem; ``--debug`` adds the traceback. Outputs are written to a
-temporary file in the target directory and moved into place, so a failed run
-never leaves a partial file.
+temporary file in the target directory, and all of a command's outputs are moved
+into place only once every one was written, so a failed run leaves none.
+Warnings print as one line, ``regrid detect: warning: ...`` (:func:`console`).
 """
 
 import argparse
@@ -510,18 +511,6 @@ def main(argv=None):
     """Entry point of the ``regrid`` console script; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    with warnings.catch_warnings():             # restores the caller's showwarning (tests call main in-process)
-        warnings.showwarning = functools.partial(_show_warning, f"{PROG} {args.command}")
-        return _run(args)
-
-
-def _show_warning(prog, message, category, filename, lineno, file=None, line=None):
-    """A warning as one line, ``regrid detect: warning: ...``: no file, line number or source line."""
-    text = " ".join(str(message).split()) or category.__name__
-    print(f"{prog}: warning: {text}", file=sys.stderr if file is None else file)
-
-
-def _run(args):
     try:
         return int(args.func(args) or 0)
     except _USAGE_ERRORS as exc:
@@ -542,7 +531,9 @@ def _error(args, exc, code):
 
 
 def console(argv=None):
-    """The ``regrid`` console script: :func:`main` in a process that ends when it returns.
+    """The ``regrid`` console script: :func:`main` in a process that ends when it returns, each
+    warning printed as one line (``regrid detect: warning: ...``; in-process callers of :func:`main`
+    keep their own warning handling, pytest's included).
 
     Python's cyclic garbage collector would otherwise walk every object of
     numpy, scipy and numba, once per full collection during the run and once
@@ -555,9 +546,25 @@ def console(argv=None):
     """
     gc.freeze()
     try:
-        return main(argv)
+        with warnings.catch_warnings():
+            warnings.showwarning = functools.partial(_show_warning, _command_name(argv))
+            return main(argv)
     finally:
         gc.freeze()
+
+
+def _command_name(argv):
+    """``regrid detect``: the program and its subcommand, as error lines name them."""
+    words = sys.argv[1:] if argv is None else list(argv)
+    command = next((w for w in words if not str(w).startswith("-")), None)
+    return f"{PROG} {command}" if command else PROG
+
+
+def _show_warning(prog, message, category, filename, lineno, file=None, line=None):
+    """A warning as one line, ``regrid detect: warning: ...``: no file, line number or source line
+    (Python's default format prints the line of code that warned)."""
+    text = " ".join(str(message).split()) or category.__name__
+    print(f"{prog}: warning: {text}", file=sys.stderr if file is None else file)
 
 
 if __name__ == "__main__":
