@@ -3,19 +3,22 @@
 Exit status: 0 on success (also when no grid is found), 2 for usage and input
 errors, 1 for processing failures. Errors are one line on stderr naming the
 file and the problem; ``--debug`` adds the traceback. Outputs are written to a
-temporary file in the target directory and moved into place, so a failed run
-never leaves a partial file.
+temporary file in the target directory, and all of a command's outputs are moved
+into place only once every one was written, so a failed run leaves none.
+Warnings print as one line, ``regrid detect: warning: ...`` (:func:`console`).
 """
 
 import argparse
+import functools
 import gc
 import os
 import sys
 import traceback
+import warnings
 
 from regrid.errors import InvalidMeshError, InvalidParameterError
 
-from . import applications, commands, io
+from . import applications, commands, io, regularity
 from ._declare import AUTO, GROUPS, REGISTRY, Bool, Enum, Percentage
 from .commands import DETECT, FIGURE_EXTENSIONS, PREPARE, REPORT_VERSION
 from .errors import InputFileError, MissingDependencyError, ScriptError
@@ -32,9 +35,12 @@ def _flag(name):
     return "--" + name.replace("_", "-")
 
 
-def _add_filter_options(parser, fdef, *, skip=(), prefix=""):
+def _add_filter_options(parser, fdef, *, skip=(), prefix="", bare=None):
     """One CLI option per declared param, in one argparse group per parameter group; values are parsed
-    by the declaration (one error format). An optional param takes ``auto`` (or is left out)."""
+    by the declaration (one error format). An optional param takes ``auto`` (or is left out).
+    ``bare`` maps a param name to the value its flag means when given without one (``--prepare``: on),
+    and adds ``--no-NAME`` for ``off``."""
+    bare = bare or {}
     for group, params in fdef.params_by_group():
         params = [p for p in params if p.name not in skip]
         if not params:
@@ -46,11 +52,21 @@ def _add_filter_options(parser, fdef, *, skip=(), prefix=""):
             if isinstance(p, Bool):
                 arg_group.add_argument(_flag(p.name), dest=p.name, action=argparse.BooleanOptionalAction,
                                        default=None, help=_escape(f"{text} (default: {p.to_text(p.default)})"))
-            else:
-                meta = {Enum: "{" + ",".join(getattr(p, "choices", ())) + "}", Percentage: "PERCENT"}.get(type(p))
-                meta = (meta or p.type_name.upper()) + (f"|{AUTO}" if p.optional else "")
-                arg_group.add_argument(_flag(p.name), dest=p.name, default=None, metavar=meta,
-                                       help=_escape(f"{text} (default: {p.cli_default_text()}){extra}"))
+                continue
+            meta = {Enum: "{" + ",".join(getattr(p, "choices", ())) + "}", Percentage: "PERCENT"}.get(type(p))
+            meta = (meta or p.type_name.upper()) + (f"|{AUTO}" if p.optional else "")
+            kw = {"nargs": "?", "const": bare[p.name]} if p.name in bare else {}
+            alone = f"; {_flag(p.name)} alone: {bare[p.name]}" if p.name in bare else ""
+            arg_group.add_argument(_flag(p.name), dest=p.name, default=None, metavar=meta, **kw,
+                                   help=_escape(f"{text} (default: {p.cli_default_text()}{alone}){extra}"))
+            if p.name in bare:
+                arg_group.add_argument("--no-" + _flag(p.name)[2:], dest=p.name, action="store_const", const="off",
+                                       help=f"Same as {_flag(p.name)} off.")
+
+
+def _add_prepare_options(parser):
+    """The options of "Regularity: Prepare Scan" (``--prepare [auto|on|off]``, ``--reconstruct``, ...)."""
+    _add_filter_options(parser, REGISTRY[PREPARE], prefix="--prepare: ", bare={"prepare": "on"})
 
 
 def _escape(text):
@@ -104,8 +120,6 @@ def _first_run_notice(args):
 
 # ----------------------------------------------------------------- commands
 def _prepare_values(args):
-    if not getattr(args, "prepare", False):
-        return None
     return _filter_values(args, REGISTRY[PREPARE])
 
 
@@ -121,10 +135,20 @@ def cmd_detect(args):
     finally:
         bar.close()
     n = sum(g["elements"] for g in rep["grids"])
-    _status(args, f"{os.path.basename(args.input)}: " + (f"{n} elements on {len(rep['grids'])} grid(s)"
-                                                          if result.detected else f"no grid ({result.reason})")
-            + f" -> {args.output}")
+    _status(args, f"{os.path.basename(args.input)}: {_prepare_text(rep)}; "
+                  + (f"{n} elements on {len(rep['grids'])} grid(s)" if result.detected else f"no grid ({result.reason})")
+                  + f" -> {args.output}")
     return 0
+
+
+def _prepare_text(rep):
+    """``prepare auto: prepared 1642 -> 49876 vertices (long thin triangles: ...)``, from the report."""
+    p = rep["prepare"]
+    done = (f"prepared {p['vertices_before']} -> {p['vertices_after']} vertices" if p["applied"]
+            else f"left as it is ({p['vertices_after']} vertices)")
+    rec = rep.get("reconstruction")
+    rec = f"reconstructed {rec['faces']} faces from {rec['points']} points (ball pivoting); " if rec else ""
+    return f"{rec}prepare {p['mode']}: {done} ({p['why']})"
 
 
 def cmd_synth(args):
@@ -201,15 +225,16 @@ def cmd_apply(args):
     io.check_output_path(args.output, (".ply",), "output mesh")
     if args.report:
         io.check_output_path(args.report, (".json",), "report")
-    ms, _ = io.load_meshset(args.input)
+    ms, _ = io.load_meshset(args.input, allow_points=True)   # the filter refuses a point cloud it cannot use
     bar = ProgressBar(quiet=args.quiet)
     try:
         res = meshset.run_filter(ms, fdef, values, progress=bar)
     finally:
         bar.close()
-    commands.write_meshset_ply(args.output, ms, ascii=args.ascii)
-    if args.report:
-        io.write_json(args.report, {"version": REPORT_VERSION, "filter": fdef.name, "result": res})
+    with io.atomic_paths([args.output, args.report]) as (ply_tmp, report_tmp):   # both or neither
+        commands.write_meshset_ply(ply_tmp, ms, ascii=args.ascii)
+        if args.report:
+            io.write_json(report_tmp, {"version": REPORT_VERSION, "filter": fdef.name, "result": res})
     _status(args, f"{fdef.name}: {os.path.basename(args.input)} -> {args.output}")
     return 0
 
@@ -230,11 +255,12 @@ def cmd_export_mlx(args):
     from . import mlx
 
     values = _filter_values(args, REGISTRY[DETECT])
+    prep = _prepare_values(args)
     io.check_output_path(args.output, (".mlx",), "script")
-    mesh = io.read_mesh(args.input)
-    steps = []
-    if args.prepare:
-        steps.append((PREPARE, _filter_values(args, REGISTRY[PREPARE])))
+    mesh = io.read_mesh(args.input, allow_points=prep["reconstruct"])
+    steps = [] if len(mesh.F) else [(PREPARE, prep)]  # a point cloud: reconstruction, then prepare as given
+    if len(mesh.F) and regularity.prepare_decision(mesh.V, mesh.F, mode=prep["prepare"])["applied"]:
+        steps.append((PREPARE, {**prep, "prepare": "on"}))     # what `regrid detect` runs on this mesh
     steps.append((DETECT, values))
     mlx.write_script(args.output, steps, diagonal=commands.mesh_diagonal(mesh.V),
                      header=f"Exported by regrid export-mlx for {os.path.basename(args.input)} "
@@ -289,8 +315,6 @@ _APP_HELP = {
 
 def cmd_application(args):
     """``regularize``, ``substitute``, ``complete``, ``superres``, ``correspond``: one filter, PLY out."""
-    import warnings
-
     from . import meshset
 
     if args.command in DEPRECATED_COMMANDS:
@@ -322,12 +346,14 @@ def cmd_application(args):
         res, state = meshset.run_filter_with_details(ms, fdef, values, progress=bar)
     finally:
         bar.close()
-    commands.write_meshset_ply(args.output, ms, ascii=args.ascii)  # with 'corr' or 'filled' where the filter wrote them
-    if args.report:
-        io.write_json(args.report, {"version": REPORT_VERSION, "filter": fdef.name, "input": inputs,
-                                    "parameters": {k: commands.jsonable(v) for k, v in values.items()}, "result": res})
-    if args.figure:
-        _write_application_figure(args.figure, state, title=f"{args.command}: {os.path.basename(args.input)}")
+    with io.atomic_paths([args.output, args.report, args.figure]) as (ply_tmp, report_tmp, figure_tmp):
+        commands.write_meshset_ply(ply_tmp, ms, ascii=args.ascii)  # with 'corr' or 'filled' where the filter wrote them
+        if args.report:
+            io.write_json(report_tmp, {"version": REPORT_VERSION, "filter": fdef.name, "input": inputs,
+                                       "parameters": {k: commands.jsonable(v) for k, v in values.items()},
+                                       "result": res})
+        if args.figure:
+            _write_application_figure(figure_tmp, state, title=f"{args.command}: {os.path.basename(args.input)}")
     _status(args, f"{args.command}: {os.path.basename(args.input)} -> {args.output}")
     return 0
 
@@ -385,10 +411,8 @@ def build_parser():
     d.add_argument("--figure", metavar="STAGES.png", help="Write a figure of the pipeline stages.")
     d.add_argument("--export-mlx", metavar="X.mlx", help="Write the pipeline run as a MeshLab script.")
     d.add_argument("--ascii", action="store_true", help="Write an ASCII PLY (default binary).")
-    d.add_argument("--prepare", action=argparse.BooleanOptionalAction, default=False,
-                   help="Clean and resample the scan first (Regularity: Prepare Scan); default off.")
     _add_filter_options(d, REGISTRY[DETECT])
-    _add_filter_options(d, REGISTRY[PREPARE], prefix="--prepare: ")
+    _add_prepare_options(d)
     _common(d)
     d.set_defaults(func=cmd_detect)
 
@@ -458,10 +482,8 @@ def build_parser():
     b.add_argument("--figures", action="store_true", help="Also write each scan's stage figure NAME.png.")
     b.add_argument("--views", action="store_true", help="Also write each scan's 3D viewer page NAME.html.")
     b.add_argument("--force", action="store_true", help="Redo files whose outputs exist.")
-    b.add_argument("--prepare", action=argparse.BooleanOptionalAction, default=False,
-                   help="Clean and resample each scan first.")
     _add_filter_options(b, REGISTRY[DETECT])
-    _add_filter_options(b, REGISTRY[PREPARE], prefix="--prepare: ")
+    _add_prepare_options(b)
     _common(b)
     b.set_defaults(func=cmd_batch)
 
@@ -476,10 +498,8 @@ def build_parser():
     e = sub.add_parser("export-mlx", help="Write the detection pipeline as a MeshLab .mlx script.")
     e.add_argument("input", metavar="INPUT", help="Mesh the script is for (Percentage values use its size).")
     e.add_argument("-o", "--output", required=True, metavar="X.mlx")
-    e.add_argument("--prepare", action=argparse.BooleanOptionalAction, default=False,
-                   help="Start with Regularity: Prepare Scan.")
     _add_filter_options(e, REGISTRY[DETECT])
-    _add_filter_options(e, REGISTRY[PREPARE], prefix="--prepare: ")
+    _add_prepare_options(e)
     _common(e)
     e.set_defaults(func=cmd_export_mlx)
 
@@ -511,7 +531,9 @@ def _error(args, exc, code):
 
 
 def console(argv=None):
-    """The ``regrid`` console script: :func:`main` in a process that ends when it returns.
+    """The ``regrid`` console script: :func:`main` in a process that ends when it returns, each
+    warning printed as one line (``regrid detect: warning: ...``; in-process callers of :func:`main`
+    keep their own warning handling, pytest's included).
 
     Python's cyclic garbage collector would otherwise walk every object of
     numpy, scipy and numba, once per full collection during the run and once
@@ -524,9 +546,25 @@ def console(argv=None):
     """
     gc.freeze()
     try:
-        return main(argv)
+        with warnings.catch_warnings():
+            warnings.showwarning = functools.partial(_show_warning, _command_name(argv))
+            return main(argv)
     finally:
         gc.freeze()
+
+
+def _command_name(argv):
+    """``regrid detect``: the program and its subcommand, as error lines name them."""
+    words = sys.argv[1:] if argv is None else list(argv)
+    command = next((w for w in words if not str(w).startswith("-")), None)
+    return f"{PROG} {command}" if command else PROG
+
+
+def _show_warning(prog, message, category, filename, lineno, file=None, line=None):
+    """A warning as one line, ``regrid detect: warning: ...``: no file, line number or source line
+    (Python's default format prints the line of code that warned)."""
+    text = " ".join(str(message).split()) or category.__name__
+    print(f"{prog}: warning: {text}", file=sys.stderr if file is None else file)
 
 
 if __name__ == "__main__":
