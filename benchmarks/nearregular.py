@@ -1,0 +1,46 @@
+"""Near-regular lattices: one grid per pattern, its lattice and its drift (issue 19).
+
+Runs :func:`regrid.detect_regularity` with its defaults on draws of the
+near-regular families of :mod:`regrid.synthetic` and prints, per draw, the
+grids found, recall, precision, the error of the median lattice, the true
+and detected drift and the time in process.
+
+    python3 benchmarks/nearregular.py --seeds 10,11,12,13,14
+"""
+
+import argparse
+import time
+
+import numpy as np
+
+from regrid import detect_regularity, synthetic
+from regrid.evaluation import score_detection
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--families", default=",".join(synthetic.NEARREGULAR_FAMILIES))
+    ap.add_argument("--seeds", default="10,11,12,13,14")
+    ap.add_argument("--vertices", type=int, default=50_000)
+    args = ap.parse_args(argv)
+    print("| family | seed | nodes | grids | recall | precision | lattice | angle | drift (true) | drift (found) | s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for fam in args.families.split(","):
+        for seed in map(int, args.seeds.split(",")):
+            shape = synthetic.make_family(fam, seed=seed, n_vertices=args.vertices)
+            t = time.perf_counter()
+            result = detect_regularity(shape.V, shape.F)
+            dt = time.perf_counter() - t
+            m = score_detection(shape, result)
+            lat = m["lattices"][0]
+            truth = shape.lattices[0].drift
+            found = result.grids[lat["grid"]].info.get("drift", {}) if lat["grid"] is not None else {}
+            fmt = lambda d: ("-" if not d else  # noqa: E731
+                             f"{100 * max(d['length']):.1f} % / {d['angle_deg']:.1f} deg")
+            print(f"| {fam} | {seed} | {len(shape.lattices[0].nodes_flat)} | {m['n_grids']} | {lat['recall']:.3f} | "
+                  f"{lat['precision']:.3f} | {100 * lat['length_error']:.2f} % | {lat['angle_error_deg']:.2f} | "
+                  f"{fmt(truth)} | {fmt(found)} | {dt:.1f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
