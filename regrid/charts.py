@@ -63,7 +63,7 @@ from scipy.spatial import cKDTree
 from . import mesh as _mesh
 from .geodesics import GeodesicSolver
 from .lattice import reduce_basis, unimodular_matrices
-from .lmds import flatten
+from .lmds import flatten, flattenable_vertices
 
 __all__ = ["Topology", "surface_topology", "split_at_creases", "structured_region", "cut_annulus", "detect_on_charts",
            "CREASE_DEGREES", "MAX_GLOBAL_DISTORTION", "MAX_CHART_DISTORTION"]
@@ -79,6 +79,21 @@ _COVER = 0.8  # every vertex within this many chart radii of a centre
 _START = 0.45  # first chart radius, in sqrt(area)
 _PROBES = 3  # centres the chart radius is measured at
 _CHART_LANDMARKS = 150  # most landmarks of one chart
+#: Fewest vertices a chart must have to be flattened (landmark MDS takes 64
+#: landmarks at least, and a lattice of 6 elements, each a few vertices
+#: across with gaps between, has about that many): a smaller chart (on a
+#: strongly curved or coarse mesh, e.g. a 1K-vertex sphere) holds no lattice
+#: and is left out, with the count in the result's reason.
+_MIN_CHART_VERTICES = 64
+#: Before any lattice is found, the cover stops after the first chart (the
+#: most structured centre, three radii) and this many next most structured
+#: charts found none: where the strongest relief repeats nowhere, the
+#: plainer charts hold no lattice either, and a plain scan of 50K vertices
+#: would otherwise flatten hundreds of charts (a prepared mug: 215).
+_PROBE_CHARTS = 4
+#: Most geodesic charts of one cover; beyond it the most structured are kept.
+#: The fully patterned torus (``torus_family``, 20K) takes about 90.
+_MAX_CHARTS = 128
 #: Chart radius in lattice periods (when the geometry allows it): a chart ten
 #: periods across fills the disc pipeline's 128-pixel image at 12.5 pixels
 #: per period, the resolution ``choose_pixel_size`` asks for (12), so no
@@ -226,10 +241,21 @@ def _largest_radius(solver, V, F, centre, start, n_landmarks, seed):
     for _ in range(8):
         verts, dist, Vc, Fc = _chart(solver, V, F, centre, R)
         if len(Fc) >= 50 and _is_disc(Fc, len(Vc)):
-            if flatten(Vc, Fc, n_landmarks=min(64, n_landmarks), seed=seed).distortion <= MAX_CHART_DISTORTION:
+            m = _chart_landmarks(min(64, n_landmarks), Vc, Fc)
+            if m is None:
+                break  # smaller charts are smaller still: none holds a lattice
+            if flatten(Vc, Fc, n_landmarks=m, seed=seed).distortion <= MAX_CHART_DISTORTION:
                 return R
         R *= 0.75
     return R
+
+
+def _chart_landmarks(m, Vc, Fc):
+    """`m` landmarks clamped to what the chart ``Vc, Fc`` can flatten; None for a chart too small for a lattice."""
+    n = flattenable_vertices(Vc, Fc)
+    if n < _MIN_CHART_VERTICES:
+        return None
+    return int(min(m, n))
 
 
 def _is_disc(Fc, n):
@@ -418,27 +444,73 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
     # the descriptor does not count) is below a sixth of the most structured
     # chart's
     floor = _PLAIN * max((x for c in covers for x in c["relief"]), default=0.0)
-    n_centres = sum(len(c["centres"]) for c in covers)
-    done = 0
-    for k, cover in enumerate(covers):
-        for c, centre in enumerate(cover["centres"]):
-            done += 1
-            if cover["relief"][c] < floor:
-                continue
+    skipped = {"plain": 0, "small": 0, "distorted": 0, "budget": 0, "probed": 0}
+    # the centres charted: not plain, and at most _MAX_CHARTS, the most structured
+    todo = [(k, c) for k, cover in enumerate(covers) for c in range(len(cover["centres"]))]
+    rank = {kc: r for r, kc in enumerate(sorted(todo, key=lambda kc: -covers[kc[0]]["relief"][kc[1]]))}
+    plain = {kc for kc in todo if covers[kc[0]]["relief"][kc[1]] < floor}
+    over = set(sorted((kc for kc in todo if kc not in plain), key=rank.get)[_MAX_CHARTS:])
+    skipped["plain"], skipped["budget"] = len(plain), len(over)
+    todo = [kc for kc in todo if kc not in plain and kc not in over]
+    done_charts = {}  # (part, centre) -> Chart or None, flattened and searched
+
+    def chart_at(k, c):
+        if (k, c) not in done_charts:
             if first is not None and first[0] == (k, c):
-                chart = first[1]
+                done_charts[(k, c)] = first[1]
             else:
-                chart = _flatten_chart(cover, c, area, n_landmarks, seed)
-                if chart is None:
-                    continue
-                chart = _detect_chart(chart, detect, descriptor)
+                flat = _flatten_chart(covers[k], c, area, n_landmarks, seed)
+                if isinstance(flat, str):
+                    skipped[flat] += 1
+                    done_charts[(k, c)] = None
+                else:
+                    done_charts[(k, c)] = _light(_detect_chart(flat, detect, descriptor), keep=not done_charts)
+        return done_charts[(k, c)]
+
+    # no lattice at the most structured centre: the next most structured
+    # charts decide whether any chart is worth flattening (_PROBE_CHARTS)
+    if covers and period is None and not any(ch.result.detected for ch in charts):
+        probe = [kc for kc in sorted(todo, key=rank.get) if first is None or kc != first[0]][:_PROBE_CHARTS]
+        if not any(ch is not None and ch.result.detected for ch in (chart_at(k, c) for k, c in probe)):
+            skipped["probed"] = len(todo) - len(probe) - (first is not None)
+            todo = [kc for kc in todo if kc in done_charts or (first is not None and kc == first[0])]
+    n_centres = max(len(todo), 1)
+    for done, (k, c) in enumerate(todo, 1):
+        chart = chart_at(k, c)
+        if chart is not None:
             charts.append(chart)
-            progress(0.1 + 0.8 * done / n_centres, f"chart {done}/{n_centres}")
+        progress(0.1 + 0.8 * done / n_centres, f"chart {done}/{n_centres}")
     grids = _stitch(charts, min_nodes, seam_shifts, seams)
     labels, grid_of_vertex, uv = _per_vertex(len(V), charts, grids)
     return {"charts": charts, "radius": R, "grids": grids, "labels": labels, "grid_per_vertex": grid_of_vertex,
-            "uv": uv, "topology": topology, "why": why, "period": period,
+            "uv": uv, "topology": topology, "why": why, "period": period, "skipped": skipped,
+            "skipped_reason": _skipped_reason(skipped),
             "region_share": 1.0 if region is None else float(np.mean(region))}
+
+
+def _skipped_reason(skipped):
+    """The charts a cover left out, in words ("" when none)."""
+    words = {"small": f"too small for a lattice (under {_MIN_CHART_VERTICES} vertices)",
+             "distorted": f"not flattened within {MAX_CHART_DISTORTION:.0%}",
+             "plain": f"plain (relief under {_PLAIN:.2g} of the most structured chart's)",
+             "budget": f"beyond the {_MAX_CHARTS} most structured",
+             "probed": f"not searched, as the {_PROBE_CHARTS + 1} most structured found no lattice"}
+    parts = [f"{n} {words[k]}" for k, n in skipped.items() if n]
+    return "charts left out: " + ", ".join(parts) if parts else ""
+
+
+def _light(chart, *, keep=False):
+    """`chart` without the stage images of a chart that found no lattice (unless `keep`).
+
+    A chart's descriptor image, accumulation (with every reference's
+    similarity map) and generator search are what a figure of it shows; a
+    cover of a few hundred charts that kept them all held 5 GB (a prepared
+    50K toy scan). The first chart keeps them for the result's figures.
+    """
+    if keep or chart.result.detected:
+        return chart
+    return replace(chart, result=replace(chart.result, image=None, accumulation=None, generators=None,
+                                         descriptor=None))
 
 
 def _flatten_chart(cover, c, area, n_landmarks, seed, radius=None):
@@ -455,10 +527,13 @@ def _flatten_chart(cover, c, area, n_landmarks, seed, radius=None):
         if len(Fc) < 50 or not _is_disc(Fc, len(Vc)):
             continue
         ca = float(_mesh.face_areas(Vc, Fc).sum())
-        fl = flatten(Vc, Fc, n_landmarks=_landmarks(n_landmarks, ca, area), seed=seed)
+        m = _chart_landmarks(_landmarks(n_landmarks, ca, area), Vc, Fc)
+        if m is None:
+            return "small"  # smaller radii give smaller charts
+        fl = flatten(Vc, Fc, n_landmarks=m, seed=seed)
         if fl.distortion <= MAX_CHART_DISTORTION:
             return int(cover["old"][cover["centres"][c]]), cover["old"][verts], dist, Vc, Fc, fl
-    return None
+    return "distorted"
 
 
 def _detect_chart(flat_chart, detect, descriptor):
@@ -470,6 +545,9 @@ def _detect_chart(flat_chart, detect, descriptor):
 def _first_chart(covers, detect, descriptor, area, n_landmarks, seed):
     """``(((part, centre index), Chart) or None, period or None)``: the chart at the most structured centre.
 
+    The chart returned is the one at the cover's radius (None when that one
+    could not be flattened), whether or not it found the lattice.
+
     The chart is searched at the cover's radius and, if no lattice is found,
     at 0.75 and 0.5625 of it (a chart much longer than wide, on a narrow
     band, resolves the period by too few pixels); the period is the
@@ -478,15 +556,18 @@ def _first_chart(covers, detect, descriptor, area, n_landmarks, seed):
     k, c = max(((k, c) for k, cov in enumerate(covers) for c in range(len(cov["centres"]))),
                key=lambda kc: covers[kc[0]]["relief"][kc[1]])
     R = covers[k]["radius"]
+    at_R = None  # the chart at the cover's radius, searched: the cover reuses it
     for r in (R, 0.75 * R, 0.5625 * R):
         flat = _flatten_chart(covers[k], c, area, n_landmarks, seed, radius=r)
-        if flat is None:
+        if isinstance(flat, str):
             continue
         chart = _detect_chart(flat, detect, descriptor)
+        if r == R:
+            at_R = ((k, c), chart)
         if chart.result.detected:
             period = float(np.linalg.norm(chart.result.grids[0].generators, axis=1).min())
-            return (((k, c), chart) if r == R else None), period
-    return None, None
+            return at_R, period
+    return at_R, None
 
 
 def _parts(V, F, region):
@@ -1116,8 +1197,11 @@ def _strip(Vp, Fp, area, n_landmarks, seed):
     around = float(np.mean([np.linalg.norm(Vp[lp] - Vp[np.roll(lp, -1)], axis=1).sum()
                             for lp in _mesh.boundary_loops(Fp)]))
     across = part_area / max(around, 1e-300)
-    m = int(np.clip(round(max(n_landmarks * part_area / max(area, 1e-300), _ACROSS ** 2 * around / across)),
-                    min(64, n_landmarks), n_landmarks))
+    m = _chart_landmarks(int(np.clip(round(max(n_landmarks * part_area / max(area, 1e-300),
+                                               _ACROSS ** 2 * around / across)), min(64, n_landmarks), n_landmarks)),
+                         Vd, Fd)
+    if m is None:
+        return None
     fl = flatten(Vd, Fd, n_landmarks=m, seed=seed)
     if fl.distortion > MAX_CHART_DISTORTION or not np.all(fl.flattened):
         return None
@@ -1239,9 +1323,10 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
     keep = _mesh.largest_component(Fc, len(Vc))
     Vc, Fc, sub2 = _mesh.submesh(Vc, Fc, keep)
     sub = sub[sub2]
-    if len(Fc) >= 50 and _is_disc(Fc, len(Vc)):
-        ca = float(_mesh.face_areas(Vc, Fc).sum())
-        flat = flatten(Vc, Fc, n_landmarks=_landmarks(n_landmarks, ca, area), seed=seed)
+    ca = float(_mesh.face_areas(Vc, Fc).sum())
+    m = _chart_landmarks(_landmarks(n_landmarks, ca, area), Vc, Fc) if len(Fc) >= 50 else None
+    if m is not None and _is_disc(Fc, len(Vc)):
+        flat = flatten(Vc, Fc, n_landmarks=m, seed=seed)
         if flat.distortion <= MAX_CHART_DISTORTION:
             verts = old[sub]
             dist = np.minimum(xp[sub] - lo, hi - xp[sub])

@@ -24,7 +24,7 @@ from .descriptor_image import choose_pixel_size, rasterize_descriptor
 from .labels import grid_per_vertex as _grid_per_vertex
 from .labels import labels_per_vertex, node_positions
 from .lattice import nearest_node_mask, phase_offset, reduce_basis, same_lattice, sublattice
-from .lmds import MIN_LANDMARKS, flatten
+from .lmds import MIN_LANDMARKS, flatten, flattenable_vertices
 from .phase import select_phase
 from .refinement import refine_grid
 from .result import Flattening, Grid, RegularityResult, ValidatedElements
@@ -262,6 +262,8 @@ def _choose_flattening(V, F, flattening, topology, clock, progress, *, n_landmar
     """``(flattening, charts_why)``: the global flattening, or None and why charts are needed."""
     charts_why = None
     if flattening is None:
+        # a mesh with fewer vertices than landmarks flattens with all of them
+        n_landmarks = min(n_landmarks, max(flattenable_vertices(V, F), MIN_LANDMARKS))
         if topology.closed:
             charts_why = f"the surface is closed ({topology.kind}): no single flattening unrolls it"
         elif topology.kind != "disc" and (quick := _quick_distortion(V, F, n_landmarks, seed)) > MAX_GLOBAL_DISTORTION:
@@ -553,6 +555,8 @@ def _result_from_charts(V, F, out, descriptor, clock, parameters, progress):
                   charts[out["grids"][0]["items"][0][0]].result) if detected
              else (charts[0].result if charts else None))
     reason = "" if detected else "no chart found a lattice" + (f" ({shown.reason})" if shown is not None else "")
+    if not detected and out.get("skipped_reason"):
+        reason += f"; {out['skipped_reason']}"
     summary = tuple({"centre": ch.centre, "n_vertices": int(len(ch.vertices)), "detected": bool(ch.result.detected),
                      "distortion": float(ch.result.flattening.distortion)} for ch in charts)
     progress(1.0, "done" if detected else "no grid")

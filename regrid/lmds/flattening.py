@@ -31,7 +31,7 @@ from .interpolation import _interpolate_kernel, interpolate
 from .mds import _pairwise, classical_scaling, smacof
 from .surface import _adjacency, _close_holes, _denoise
 
-__all__ = ["flatten", "MIN_LANDMARKS"]
+__all__ = ["flatten", "flattenable_vertices", "MIN_LANDMARKS"]
 
 #: Fewest landmarks a flattening takes (classical scaling in the plane needs three points).
 MIN_LANDMARKS = 3
@@ -146,6 +146,27 @@ def _largest_component(V, F, caller="flatten"):
     Ac = Am if nc == len(Vm) else _adjacency(Ec, nc)
     return _Component(V=Vc, F=Fc, A=Ac, comp_of=index_in_comp[merged_of], n_merged=int(n - len(Vm)),
                       edge_length=edge_length)
+
+
+def flattenable_vertices(V, F):
+    """How many vertices :func:`flatten` embeds: those of the largest component, duplicates merged.
+
+    This is the most landmarks `flatten` accepts for ``V, F``; a caller that
+    derives a landmark count from areas clamps it to this.
+
+    Examples
+    --------
+    >>> from regrid import synthetic
+    >>> s = synthetic.make("square", n_vertices=2000)
+    >>> flattenable_vertices(s.V, s.F) == len(s.V)
+    True
+    """
+    Vm, Fm, _ = _mesh.merge_duplicate_vertices(np.asarray(V, float), np.asarray(F, np.int64))
+    if len(Fm) == 0:
+        return 0
+    labels = _mesh.connected_components(Fm, len(Vm))[1]
+    largest = int(np.argmax(np.bincount(labels[Fm[:, 0]])))  # by faces, as flatten picks it
+    return int(np.count_nonzero(labels == largest))
 
 
 def _prepare_surface(comp, n_landmarks, *, denoise=True, n_denoise_steps=40, smooth_relief=True,

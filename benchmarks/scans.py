@@ -1,0 +1,151 @@
+"""Real scans as they come, against a 50K disc, each as a ``regrid detect`` process.
+
+Usage: python3 benchmarks/scans.py [--scans "../shared/scans/*.obj"] [--modes default,prepared]
+                                   [--mem-limit-gb 8] [--timeout 600] [--python PYTHON] [--keep DIR]
+
+For the disc reference (``regrid demo``'s square, 50K vertices, written as a
+PLY here) and then every scan, once per mode of :data:`MODES` (the CLI flags
+of that mode; edit them there when the CLI changes), runs ``PYTHON -m
+regrid.filters detect SCAN -o OUT.ply --report OUT.json`` and prints one row:
+file, mode, vertices (after preparation where the report says so), exit code,
+grids or the reason there is none (the CLI's last stderr line otherwise),
+wall seconds, ratio to the disc's, and peak RSS of the process (MB, from
+``os.wait4``). Each process runs under an address-space limit
+(``--mem-limit-gb``, so a blow-up ends as a MemoryError, exit 1, rather than
+taking the machine) and a wall-clock timeout (exit ``timeout``).
+
+The numba kernels are compiled (or loaded from the cache) by a warm-up run on
+a small sheet first, so the first row does not pay for compiling.
+"""
+
+import argparse
+import glob
+import json
+import os
+import resource
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+#: CLI flags of each mode, after ``detect IN -o OUT --report R``. The CLI's
+#: ``--prepare`` is becoming ``--prepare auto|on|off``: change it here.
+MODES = {
+    "default": [],
+    "prepared": ["--prepare", "--target-vertices", "50000"],
+}
+
+_HERE = os.path.dirname(os.path.abspath(__file__))
+_SCANS = os.path.join(_HERE, "..", "..", "shared", "scans", "*.obj")
+
+
+def _count_vertices(path):
+    if path.endswith(".obj"):
+        with open(path, "rb") as f:
+            return sum(1 for line in f if line.startswith(b"v "))
+    return None
+
+
+def _run(python, args, *, mem_limit, timeout, env):
+    """``(exit code or 'timeout', seconds, peak RSS in MB, stderr)`` of one process."""
+
+    def limit():
+        if mem_limit:
+            resource.setrlimit(resource.RLIMIT_AS, (mem_limit, mem_limit))
+        os.setsid()
+
+    with tempfile.TemporaryFile() as err:
+        t0 = time.perf_counter()
+        proc = subprocess.Popen([python, "-m", "regrid.filters", *args], stdout=subprocess.DEVNULL, stderr=err,
+                                preexec_fn=limit, env=env)
+        deadline = t0 + timeout
+        status = rusage = None
+        while True:
+            pid, status, rusage = os.wait4(proc.pid, os.WNOHANG)
+            if pid:
+                break
+            if time.perf_counter() > deadline:
+                os.killpg(proc.pid, signal.SIGKILL)
+                _, status, rusage = os.wait4(proc.pid, 0)
+                status = None
+                break
+            time.sleep(0.05)
+        seconds = time.perf_counter() - t0
+        proc.returncode = 0  # reaped above; keep Popen from waiting again
+        err.seek(0)
+        text = err.read().decode("utf-8", "replace")
+    code = "timeout" if status is None else (os.waitstatus_to_exitcode(status))
+    return code, seconds, rusage.ru_maxrss / 1024.0, text
+
+
+def _outcome(code, report_path, stderr):
+    lines = [ln.strip() for ln in stderr.splitlines() if ln.strip()]
+    last = lines[-1] if lines else ""
+    if code == 0 and os.path.exists(report_path):
+        with open(report_path) as f:
+            rep = json.load(f)
+        grids = rep.get("grids", [])
+        if grids:
+            return f"{len(grids)} grid(s), {sum(g.get('elements', 0) for g in grids)} elements", rep
+        why = last.split("no grid", 1)[-1].strip(" ()->") if "no grid" in last else last
+        return f"no grid: {why}", rep
+    return last, None
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scans", default=_SCANS, help="glob of the scans (default: ../shared/scans/*.obj)")
+    parser.add_argument("--modes", default=",".join(MODES), help=f"comma-separated, of {', '.join(MODES)}")
+    parser.add_argument("--mem-limit-gb", type=float, default=8.0, help="address-space limit per process (0: none)")
+    parser.add_argument("--timeout", type=float, default=600.0, help="seconds per process")
+    parser.add_argument("--python", default=sys.executable, help="the interpreter whose regrid runs")
+    parser.add_argument("--keep", default=None, help="write outputs and reports here (default: a temporary folder)")
+    parser.add_argument("--reason-width", type=int, default=70)
+    args = parser.parse_args()
+    modes = [m for m in args.modes.split(",") if m]
+    mem_limit = int(args.mem_limit_gb * 2**30) if args.mem_limit_gb > 0 else 0
+    env = dict(os.environ)
+    scans = sorted(glob.glob(args.scans))
+    with tempfile.TemporaryDirectory() as tmp:
+        out = args.keep or tmp
+        os.makedirs(out, exist_ok=True)
+        disc = os.path.join(out, "disc_square_50k.ply")
+        warm = os.path.join(out, "warmup_square_5k.ply")
+        code = (f"from regrid import synthetic; from regrid.filters import io\n"
+                f"for n, p in ((50_000, {disc!r}), (5_000, {warm!r})):\n"
+                f"    s = synthetic.make('square', n_vertices=n); io.write_ply(p, s.V, s.F)\n")
+        subprocess.run([args.python, "-c", code], check=True, env=env)
+        _run(args.python, ["detect", warm, "-o", os.path.join(out, "warmup.ply"), "--quiet"],
+             mem_limit=mem_limit, timeout=args.timeout, env=env)
+        header = (f"{'file':<22}{'mode':<10}{'vertices':>9}{'exit':>8}  {'grids / reason':<{args.reason_width}}"
+                  f"{'s':>7}{'x disc':>7}{'peak MB':>9}")
+        print(header)
+        print("-" * len(header))
+        disc_s = None
+        jobs = [(disc, "default")] + [(s, m) for s in scans for m in modes]
+        for path, mode in jobs:
+            name = os.path.basename(path)
+            stem = f"{os.path.splitext(name)[0]}.{mode}"
+            report = os.path.join(out, stem + ".json")
+            if os.path.exists(report):
+                os.remove(report)
+            cli = ["detect", path, "-o", os.path.join(out, stem + ".ply"), "--report", report, *MODES[mode]]
+            code, seconds, rss, stderr = _run(args.python, cli, mem_limit=mem_limit, timeout=args.timeout, env=env)
+            what, rep = _outcome(code, report, stderr)
+            if disc_s is None:
+                disc_s = seconds
+            n = None
+            if rep is not None:
+                n = (rep.get("parameters", {}).get("prepare", {}) or {}).get("vertices_after") \
+                    or rep.get("input", {}).get("vertices")
+            n = n if n is not None else _count_vertices(path)
+            if code == 1 and "MemoryError" in stderr or "Cannot allocate" in stderr:
+                what = f"memory limit ({args.mem_limit_gb:g} GB): {what}"
+            what = what if len(what) <= args.reason_width - 1 else what[:args.reason_width - 2] + "…"
+            print(f"{name:<22}{mode:<10}{n if n is not None else '?':>9}{code!s:>8}  {what:<{args.reason_width}}"
+                  f"{seconds:7.1f}{seconds / disc_s:7.2f}{rss:9.0f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
