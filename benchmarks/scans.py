@@ -8,7 +8,8 @@ PLY here) and then every scan, once per mode of :data:`MODES` (the CLI flags
 of that mode; edit them there when the CLI changes), runs ``PYTHON -m
 regrid.filters detect SCAN -o OUT.ply --report OUT.json`` and prints one row:
 file, mode, vertices (after preparation where the report says so), exit code,
-grids or the reason there is none (the CLI's last stderr line otherwise),
+grids or the reason there is none (the CLI's last stderr line otherwise;
+in full below the table),
 wall seconds, ratio to the disc's, and peak RSS of the process (MB, from
 ``os.wait4``). Each process runs under an address-space limit
 (``--mem-limit-gb``, so a blow-up ends as a MemoryError, exit 1, rather than
@@ -88,7 +89,8 @@ def _outcome(code, report_path, stderr):
         grids = rep.get("grids", [])
         if grids:
             return f"{len(grids)} grid(s), {sum(g.get('elements', 0) for g in grids)} elements", rep
-        why = last.split("no grid", 1)[-1].strip(" ()->") if "no grid" in last else last
+        # the CLI's line: "NAME: no grid (REASON) -> OUT.ply"
+        why = last.rsplit(" -> ", 1)[0].split(": no grid (", 1)[-1].removesuffix(")") if "no grid" in last else last
         return f"no grid: {why}", rep
     return last, None
 
@@ -123,6 +125,7 @@ def main():
         print(header)
         print("-" * len(header))
         disc_s = None
+        full = []
         jobs = [(disc, "default")] + [(s, m) for s in scans for m in modes]
         for path, mode in jobs:
             name = os.path.basename(path)
@@ -139,12 +142,17 @@ def main():
             if rep is not None:
                 n = (rep.get("parameters", {}).get("prepare", {}) or {}).get("vertices_after") \
                     or rep.get("input", {}).get("vertices")
-            n = n if n is not None else _count_vertices(path)
+            if n is None:  # no report: the input's own count, marked when preparation would have changed it
+                n = f"{_count_vertices(path)}{'*' if MODES[mode] else ''}"
             if code == 1 and "MemoryError" in stderr or "Cannot allocate" in stderr:
                 what = f"memory limit ({args.mem_limit_gb:g} GB): {what}"
+            full.append((name, mode, what))
             what = what if len(what) <= args.reason_width - 1 else what[:args.reason_width - 2] + "…"
             print(f"{name:<22}{mode:<10}{n if n is not None else '?':>9}{code!s:>8}  {what:<{args.reason_width}}"
                   f"{seconds:7.1f}{seconds / disc_s:7.2f}{rss:9.0f}", flush=True)
+        print("\n* vertices of the input (the run left no report of its preparation)\n")
+        for name, mode, what in full:
+            print(f"{name} ({mode}): {what}")
 
 
 if __name__ == "__main__":

@@ -5,9 +5,11 @@ vector (``regrid.synthetic.make_closed``), and the integer algebra of the
 stitching on hand-made index sets.
 """
 
+import os
+
 import numpy as np
 import pytest
-from scipy.spatial import cKDTree
+from scipy.spatial import ConvexHull, Delaunay, cKDTree
 
 from regrid import detect_regularity, synthetic
 from regrid import mesh as _mesh
@@ -207,3 +209,89 @@ def test_fully_patterned_torus_takes_geodesic_charts():
     assert np.mean(d <= 0.35 * short) >= 0.95
     assert cKDTree(X).query(X, k=2)[0][:, 1].min() >= 0.5 * short
     assert set(np.unique(r.labels)) - {0} <= set(range(1, len(X) + 1))
+
+
+# ---------------------------------------------------------------------------
+# meshes as they come (issue 19): small or plain meshes end in "no grid" with
+# a reason, never in an internal parameter error
+
+
+def _sphere(n, radius=50.0):
+    """A closed sphere of `n` Fibonacci points (their convex hull), outward faces."""
+    k = np.arange(n) + 0.5
+    polar, azimuth = np.arccos(1.0 - 2.0 * k / n), np.pi * (1.0 + 5.0**0.5) * k
+    P = np.c_[np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar), np.cos(polar)]
+    F = ConvexHull(P).simplices
+    normal = np.cross(P[F[:, 1]] - P[F[:, 0]], P[F[:, 2]] - P[F[:, 0]])
+    inward = np.einsum("ij,ij->i", normal, P[F].mean(axis=1)) < 0
+    F[inward] = F[inward][:, ::-1]
+    return radius * P, F
+
+
+def _plain_torus(n_around, n_across, R=50.0, r=20.0):
+    """A plain closed torus (genus 1, like a mug with its handle) on a periodic quad grid, split."""
+    u, v = np.meshgrid(np.arange(n_around) * 2 * np.pi / n_around, np.arange(n_across) * 2 * np.pi / n_across,
+                       indexing="ij")
+    V = np.c_[((R + r * np.cos(v)) * np.cos(u)).ravel(), ((R + r * np.cos(v)) * np.sin(u)).ravel(),
+              (r * np.sin(v)).ravel()]
+    i, j = np.meshgrid(np.arange(n_around), np.arange(n_across), indexing="ij")
+    a, b = i * n_across + j, ((i + 1) % n_around) * n_across + j
+    c, d = ((i + 1) % n_around) * n_across + (j + 1) % n_across, i * n_across + (j + 1) % n_across
+    F = np.r_[np.c_[a.ravel(), b.ravel(), c.ravel()], np.c_[a.ravel(), c.ravel(), d.ravel()]]
+    return V, F
+
+
+def _plain_disc(n, seed=20100726):
+    rng = np.random.default_rng(seed)
+    r, t = np.sqrt(rng.random(n)), 2 * np.pi * rng.random(n)
+    P = 50.0 * np.c_[r * np.cos(t), r * np.sin(t)]
+    return np.c_[P, np.zeros(n)], Delaunay(P).simplices
+
+
+def _assert_no_grid(r, n):
+    assert not r.detected and not bool(r) and r.reason
+    assert r.labels.shape == (n,) and not r.labels.any() and np.all(r.grid_per_vertex == -1)
+
+
+def test_a_small_closed_sphere_is_no_grid_with_the_charts_left_out():
+    # 1K vertices: a chart flattened within 1 % is a few dozen vertices, under
+    # the 64 landmarks a chart takes (this raised an n_landmarks error); the
+    # cover stops once its most structured charts find nothing
+    V, F = _sphere(1000)
+    assert surface_topology(V, F).kind == "sphere"
+    r = detect_regularity(V, F)
+    _assert_no_grid(r, len(V))
+    assert "charts left out" in r.reason and r.topology.closed
+
+
+def test_a_small_plain_torus_is_no_grid_without_charting_it_all():
+    # genus 1 and plain (a mug's topology, no pattern): no lattice, and only
+    # the first chart and the next few most structured are flattened
+    V, F = _plain_torus(50, 30)
+    r = detect_regularity(V, F)
+    _assert_no_grid(r, len(V))
+    assert r.topology.kind == "torus" and "not searched, as the 5 most structured found no lattice" in r.reason
+    assert 1 <= len(r.charts) <= 5
+
+
+@pytest.mark.parametrize("n", (300, 1000))
+def test_a_small_open_disc_flattens_with_as_many_landmarks_as_it_has(n):
+    # fewer vertices than the 500 default landmarks: flattened with all of them
+    V, F = _plain_disc(n)
+    r = detect_regularity(V, F)
+    _assert_no_grid(r, n)
+    assert len(r.flattening.landmarks) == min(500, n)
+
+
+@pytest.mark.slow
+def test_a_plain_scanned_mug_is_no_grid():
+    # a real scan (a handle, decimated by its publisher, split along its texture seams, so an open
+    # disc as read; tests/data/scans/NOTICE.md): nothing regular on it. It raised an n_landmarks
+    # error; now "no grid" with the charts it left out
+    from regrid.filters import io
+
+    path = os.path.join(os.path.dirname(__file__), "..", "data", "scans", "re_mug.obj")
+    mesh = io.read_mesh(path)
+    r = detect_regularity(mesh.V, mesh.F)
+    _assert_no_grid(r, len(mesh.V))
+    assert r.charts_why and "charts left out" in r.reason

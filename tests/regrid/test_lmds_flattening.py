@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from scipy.spatial import Delaunay
 
+from regrid.errors import InvalidParameterError, RegridWarning
 from regrid.lmds import flattening as fl
 
 
@@ -139,3 +140,17 @@ def test_hole_fill_is_an_oriented_disc_crossed_at_the_plane_distance(seed):
     # centroid (the previous fill) 1.0057-1.0081 and up to 1.0127 on these seeds
     assert ratio.min() > 0.999 and np.percentile(ratio, 99) < 1.005 and ratio.max() < 1.01, \
         np.percentile(ratio, [50, 99, 100])
+
+
+def test_flattenable_vertices_is_the_most_landmarks_flatten_accepts():
+    # the sheet, one duplicate of vertex 0 and a lone triangle far away: the
+    # largest component with the duplicate merged, as flatten counts it
+    V, F = _sheet(400)
+    n = len(V)
+    V2 = np.r_[V, V[:1], V[:3] + [500.0, 0.0, 0.0]]
+    F2 = np.r_[F, [[n, F[0, 1], F[0, 2]], [n + 1, n + 2, n + 3]]]
+    assert fl.flattenable_vertices(V2, F2) == n
+    with pytest.warns(RegridWarning, match="outside the largest connected component"):
+        assert len(fl.flatten(V2, F2, n_landmarks=n).landmarks) == n
+    with pytest.raises(InvalidParameterError, match=rf"'n_landmarks'.*\[3, {n}\]"):
+        fl.flatten(V2, F2, n_landmarks=n + 1)
