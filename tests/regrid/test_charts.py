@@ -286,7 +286,7 @@ def test_a_small_open_disc_flattens_with_as_many_landmarks_as_it_has(n):
 @pytest.mark.slow
 def test_a_plain_scanned_mug_is_no_grid():
     # a real scan (a handle, decimated by its publisher, split along its texture seams, so an open
-    # disc as read; tests/data/scans/NOTICE.md): nothing regular on it. It raised an n_landmarks
+    # disc as read; tests/data/scans/NOTICE): nothing regular on it. It raised an n_landmarks
     # error; now "no grid" with the charts it left out
     from regrid.filters import io
 
