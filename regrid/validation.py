@@ -356,14 +356,14 @@ def element_matches(image_2x, grid, elements, *, exclude=None):
     uv = image_2x.pixel_to_uv(rc.astype(float))
     near = cKDTree(nodes).query(uv)[0] <= long if len(uv) else np.zeros(0, bool)
     uv = uv[near]
-    return uv, _near_lattice_point(uv, np.asarray(grid.ij)[elements.validated], nodes, 0.25 * short)
+    return uv, _near_lattice_point(uv, np.asarray(grid.ij)[elements.validated], nodes, G, 0.25 * short)
 
 
-def _near_lattice_point(points, ij, nodes, radius):
+def _near_lattice_point(points, ij, nodes, G, radius):
     """Whether each point lies within `radius` of a lattice point of the nodes ``(ij, nodes)``.
 
     The lattice point is read off the local lattice of the nearest node
-    (:func:`regrid.grid_geometry.local_lattice`), so a near-regular
+    (:func:`regrid.grid_geometry.local_lattice`; `G` where it has none), so a near-regular
     lattice, whose spacing and angle drift, is followed where one affine
     lattice would leave its far nodes off it.
     """
@@ -371,10 +371,9 @@ def _near_lattice_point(points, ij, nodes, radius):
         return np.zeros(0, bool)
     ij = np.asarray(ij, np.int64)
     k = cKDTree(nodes).query(points)[1]
-    _, B = local_lattice(ij, ij, nodes)
-    B = np.where(np.isfinite(B), B, np.nan)
+    B = node_generators(ij, nodes, G)  # G where a node's neighbours do not span a cell
     step = np.rint(np.linalg.solve(np.transpose(B[k], (0, 2, 1)), (points - nodes[k])[..., None])[..., 0])
-    step = np.nan_to_num(step).astype(np.int64)
+    step = step.astype(np.int64)
     at, _ = local_lattice(ij[k] + step, ij, nodes)
     return np.linalg.norm(points - at, axis=1) <= radius
 
