@@ -3,7 +3,8 @@
 Runs :func:`regrid.detect_regularity` with its defaults on draws of the
 near-regular families of :mod:`regrid.synthetic` and prints, per draw, the
 grids found, recall, precision, the error of the median lattice, the true
-and detected drift and the time in process.
+drift and the detected drift's error (in the truth's basis; the larger
+generator's ``length`` and ``angle_deg``) and the time in process.
 
     python3 benchmarks/nearregular.py --seeds 10,11,12,13,14
 """
@@ -23,7 +24,7 @@ def main(argv=None):
     ap.add_argument("--seeds", default="10,11,12,13,14")
     ap.add_argument("--vertices", type=int, default=50_000)
     args = ap.parse_args(argv)
-    print("| family | seed | nodes | grids | recall | precision | lattice | angle | drift (true) | drift (found) | s |")
+    print("| family | seed | nodes | grids | recall | precision | lattice | angle | drift (true) | drift error | s |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for fam in args.families.split(","):
         for seed in map(int, args.seeds.split(",")):
@@ -34,12 +35,13 @@ def main(argv=None):
             m = score_detection(shape, result)
             lat = m["lattices"][0]
             truth = shape.lattices[0].drift
-            found = result.grids[lat["grid"]].info.get("drift", {}) if lat["grid"] is not None else {}
+            error = lat["drift_error"]  # in the truth's basis
+            error = None if not error else {"length": [error["length"]], "angle_deg": error["angle_deg"]}
             fmt = lambda d: ("-" if not d else  # noqa: E731
                              f"{100 * max(d['length']):.1f} % / {d['angle_deg']:.1f} deg")
             print(f"| {fam} | {seed} | {len(shape.lattices[0].nodes_flat)} | {m['n_grids']} | {lat['recall']:.3f} | "
                   f"{lat['precision']:.3f} | {100 * lat['length_error']:.2f} % | {lat['angle_error_deg']:.2f} | "
-                  f"{fmt(truth)} | {fmt(found)} | {dt:.1f} |", flush=True)
+                  f"{fmt(truth)} | {fmt(error)} | {dt:.1f} |", flush=True)
 
 
 if __name__ == "__main__":

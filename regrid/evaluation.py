@@ -36,6 +36,30 @@ def _within(a, b, tol):
     return float(np.mean(d <= tol))
 
 
+def _drift_in_basis(grid, generators):
+    """The grid's drift measured in the basis of `generators` (the truth's), or as the grid reports it.
+
+    A lattice has several reduced bases (a hexagonal one three), and a
+    generator's drift depends on which: the grid's per-node local generators
+    (``info["local_generators"]``, in uv) are mapped by the unimodular
+    change of basis that takes the grid's median generators to
+    `generators` before the drift is taken. Grids without local generators
+    in uv (stitched over charts) give their own ``info["drift"]``.
+    """
+    info = grid.info or {}
+    local, median = info.get("local_generators"), info.get("median_generators")
+    if local is None or median is None or np.shape(median) != (2, 2):
+        return info.get("drift")
+    local = np.asarray(local, float)
+    local = local[np.all(np.isfinite(local), axis=(1, 2))]
+    U = np.rint(np.asarray(generators, float) @ np.linalg.inv(np.asarray(median, float)))
+    if len(local) < 2 or abs(abs(np.linalg.det(U)) - 1.0) > 1e-6:
+        return info.get("drift")
+    from .synthetic import lattice_drift
+
+    return lattice_drift(np.einsum("ab,nbi->nai", U, local))
+
+
 def drift_error(detected, truth):
     """Absolute error of a detected lattice drift against the true one, per key of :data:`DRIFT_KEYS`.
 
@@ -143,7 +167,7 @@ def score_detection(shape, result, *, tolerance=MATCH_TOLERANCE):
                 recall=_within(truth, found[g], tol), precision=_within(found[g], truth, tol),
                 iou=float(np.count_nonzero(mine & cells) / max(np.count_nonzero(mine | cells), 1)),
                 wrong_grid=wrong, n_found=int(len(found[g])))
-            found_drift = (grids[g].info or {}).get("drift")
+            found_drift = _drift_in_basis(grids[g], lat.generators)
             if found_drift is not None and getattr(lat, "drift", None) is not None:
                 entry["drift_error"] = drift_error(found_drift, lat.drift)
         out["lattices"].append(entry)

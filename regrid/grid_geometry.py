@@ -20,6 +20,7 @@ __all__ = [
     "CLIP", "HOLE_VALUE", "check_descriptor_image", "check_vectors", "check_grid", "deep_holes", "lattice_spacing",
     "gaussian_blur", "normalized_blur", "cell_mean", "element_evidence", "element_signal", "unit_edges", "local_lattice",
     "lattice_drift", "local_generators", "node_generators",
+    "lattice_index",
     "nanmedian0",
     "bilinear", "sample_image", "quadratic_peak", "parabolic_peak",
 ]
@@ -119,6 +120,28 @@ def node_generators(ij, uv, G):
           & (long <= 1.5 * np.linalg.norm(G, axis=1).max()))
     out[ok] = B[ok]
     return out
+
+
+def lattice_index(points, ij, nodes, G):
+    """Lattice indices (p, 2) of `points` read off the local lattice of their nearest node.
+
+    ``ij``, ``nodes``: a grid's nodes; each point takes its nearest node's
+    index plus the rounded steps of that node's own generators
+    (:func:`node_generators`) to it, so the indices of a lattice that
+    drifts stay those of its nodes where one affine lattice would slip by a
+    row far from its origin.
+    """
+    points = np.asarray(points, float).reshape(-1, 2)
+    ij = np.asarray(ij, np.int64).reshape(-1, 2)
+    nodes = np.asarray(nodes, float).reshape(-1, 2)
+    if len(points) == 0 or len(nodes) == 0:
+        return np.zeros((len(points), 2), np.int64)
+    from scipy.spatial import cKDTree
+
+    k = cKDTree(nodes).query(points)[1]
+    B = node_generators(ij, nodes, G)
+    step = np.linalg.solve(np.transpose(B[k], (0, 2, 1)), (points - nodes[k])[..., None])[..., 0]
+    return ij[k] + np.rint(step).astype(np.int64)
 
 
 def lattice_spacing(G):

@@ -181,8 +181,9 @@ def nearest_node_mask(points, node_uv, keep, generators, origin, *, bounds=None)
         Which known nodes own their cell.
     generators, origin : lattice of the grid; ideal nodes ``origin + ij G``
         within `bounds` (``(lo, hi)`` uv corners, default the points' box)
-        that are not near a known node compete too, so a point far beyond the
-        known nodes is owned by none.
+        farther than 0.75 of the shortest generator from every known node
+        compete too, so a point far beyond the known nodes (or in the cell
+        of a missing one) is owned by none.
 
     Returns
     -------
@@ -200,8 +201,12 @@ def nearest_node_mask(points, node_uv, keep, generators, origin, *, bounds=None)
     node_uv = np.asarray(node_uv, dtype=float)
     short = float(np.linalg.norm(G, axis=1).min())
     if len(node_uv):
+        # farther than any point of a cell from its own node (the covering
+        # radius, 0.58 of a hexagonal lattice's spacing): ideal nodes of a
+        # lattice that drifts away from `generators` fall between the known
+        # nodes and do not compete there
         d, _ = cKDTree(node_uv).query(ideal)
-        ideal = ideal[d > 0.5 * short]
+        ideal = ideal[d > 0.75 * short]
     sites = np.r_[node_uv, ideal]
     owner = np.r_[np.asarray(keep, bool), np.zeros(len(ideal), bool)]
     _, idx = cKDTree(sites).query(points)

@@ -21,7 +21,7 @@ from .charts import MAX_GLOBAL_DISTORTION, detect_on_charts, split_at_creases, s
 from .mesh import face_areas, submesh
 from .descriptor import compute_descriptor
 from .descriptor_image import choose_pixel_size, rasterize_descriptor
-from .grid_geometry import lattice_drift
+from .grid_geometry import lattice_drift, lattice_index, local_lattice, node_generators
 from .labels import grid_per_vertex as _grid_per_vertex
 from .labels import labels_per_vertex, node_positions
 from .lattice import nearest_node_mask, phase_offset, reduce_basis, same_lattice, sublattice
@@ -357,12 +357,13 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
             # elsewhere can mislead its phase and refinement (two small lattices
             # of one stamp kind side by side)
             failed = grid is None or not elements.detected or n_valid < need
+            tracked = False
             if not failed:
                 # a near-regular lattice drifts away from the affine lattice
                 # of its refinement and out of the region whose references
                 # support its median lattice: track it from its elements
-                grid, elements = _track_beyond(_masked(image_2x, taken if taken.any() else None), grid, elements,
-                                               clock)
+                grid, elements, tracked = _track_beyond(_masked(image_2x, taken if taken.any() else None), grid,
+                                                        elements, clock)
                 n_valid = int(np.count_nonzero(elements.validated))
             region = generators.info.get("region")
             if not failed or confine or region is None or not region.any():
@@ -393,7 +394,8 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
         # its references support (nodes validated by coincidence on another
         # pattern leave that pattern to the next search); nodes taken on
         # another pattern lose the arbitrations below
-        taken |= owned if outside_2x is not None or support is None else owned & support.mask
+        # (a grid tracked node by node beyond its region owns the cells it reached)
+        taken |= owned if outside_2x is not None or support is None or tracked else owned & support.mask
         if generators.info.get("full_support"):
             break  # the lattice covers the surface: nothing is left to search
         progress(0.75 + 0.2 * len(found) / max_grids, f"grid {len(found)}: {n_valid} elements")
@@ -633,11 +635,11 @@ def _grid_from(image, image_2x, generators, clock):
 
 
 def _track_beyond(image_2x, grid, elements, clock):
-    """`grid` followed node by node over `image_2x` from its validated nodes; (grid, elements).
+    """`grid` followed node by node over `image_2x` from its validated nodes; (grid, elements, tracked).
 
     The refinement tracks the lattice from the validated nodes outwards
-    (:func:`regrid.refine_grid`); the tracked grid replaces the input when
-    more of its nodes validate.
+    (:func:`regrid.refine_grid`); the tracked grid replaces the input
+    (``tracked`` True) when more of its nodes validate.
     """
     ok = np.asarray(elements.validated, bool)
     start = replace(grid, ij=np.asarray(grid.ij)[ok], uv=np.asarray(grid.uv)[ok],
@@ -645,13 +647,12 @@ def _track_beyond(image_2x, grid, elements, clock):
     tracked = refine_grid(image_2x, start)
     clock.lap("refinement")
     if not _independent(tracked.generators):
-        return grid, elements
+        return grid, elements, False
     tracked_elements = validate_elements(image_2x, tracked)
     clock.lap("validation")
-
     if not tracked_elements.detected or np.count_nonzero(tracked_elements.validated) <= ok.sum():
-        return grid, elements
-    return _fit_validated(tracked, tracked_elements), tracked_elements
+        return grid, elements, False
+    return _fit_validated(tracked, tracked_elements), tracked_elements, True
 
 
 #: A node leaves its grid when its patch correlates with another grid's
@@ -967,23 +968,56 @@ def _owned_pixels(image, grid, elements):
     return own.reshape(H, W) | (elements.label_image > 0)
 
 
+#: A new grid continues an earlier one's lattice where its nodes within this
+#: many (longest) generators of the earlier grid's nodes are read off it.
+_CONTINUE_REACH = 2.5
+
+
+def _continues(old, mine, grid, elements):
+    """Whether `grid` is the same lattice and phase as `old` (its validated nodes `mine`).
+
+    Same generators (within 3 % and 2 degrees), or a sublattice, and an
+    origin offset within a quarter cell of a lattice vector. A near-regular
+    lattice drifts by more than that across the surface, so where the new
+    grid's validated nodes come within :data:`_CONTINUE_REACH` cells of the
+    old grid's, they are compared with the old grid's local lattice there
+    instead (the median of the nearest old nodes' own generators, and each
+    new node's offset from the lattice point the old nodes predict).
+    """
+    G_old = np.asarray(old.generators, float)
+    same = lambda A: same_lattice(A, grid.generators) or sublattice(grid.generators, A)  # noqa: E731
+    new = np.asarray(grid.uv, float)[np.asarray(elements.validated, bool)]
+    ij_o, uv_o = np.asarray(old.ij)[mine], np.asarray(old.uv, float)[mine]
+    if len(new) and len(uv_o) >= 3:
+        d, k = cKDTree(uv_o).query(new)
+        near = d <= _CONTINUE_REACH * float(np.linalg.norm(G_old, axis=1).max())
+        if near.any():
+            B = node_generators(ij_o, uv_o, G_old)[k[near]]
+            if not same(np.median(B, axis=0)):
+                return False
+            at, _ = local_lattice(lattice_index(new[near], ij_o, uv_o, G_old), ij_o, uv_o)
+            frac = np.linalg.solve(np.transpose(B, (0, 2, 1)), (new[near] - at)[..., None])[..., 0]
+            return bool(np.median(np.abs(np.nan_to_num(frac, nan=1.0)).max(axis=1)) <= 0.25)
+    if not same(G_old):
+        return False
+    return bool(np.max(np.abs(phase_offset(G_old, old.origin, grid.origin))) <= 0.25)
+
+
 def _merge_into(found, grid, elements, support):
     """Merge a new grid into an earlier one of the same lattice and phase; its index or None.
 
-    One lattice split by a gap is one grid: same generators (within 3 % and
-    2 degrees) and an origin offset within a quarter cell of a lattice vector.
-    A new grid whose lattice lies in an earlier one's (a sparser reading of
-    the same pattern, e.g. its remnant at a region's border read with a
+    One lattice split by a gap is one grid (see :func:`_continues`). A new
+    grid whose lattice lies in an earlier one's (a sparser reading of the
+    same pattern, e.g. its remnant at a region's border read with a
     generator five cells long) merges into it the same way.
     """
     for g, (old, old_el, old_support) in enumerate(found):
-        if not (same_lattice(old.generators, grid.generators) or sublattice(grid.generators, old.generators)):
+        mine = np.asarray(old_el.validated, bool)
+        if not _continues(old, mine, grid, elements):
             continue
-        f = phase_offset(old.generators, old.origin, grid.origin)
-        if np.max(np.abs(f)) > 0.25:
-            continue
-        G = np.asarray(old.generators, dtype=float)
-        ij_new = np.rint(np.linalg.solve(G.T, (np.asarray(grid.uv, float) - old.origin).T).T).astype(np.int64)
+        # indices in the earlier grid's own (local) lattice: one that drifts
+        # slips by rows far from its origin in any single affine lattice
+        ij_new = lattice_index(grid.uv, np.asarray(old.ij)[mine], np.asarray(old.uv, float)[mine], old.generators)
         # a node the earlier grid already validated is not added twice
         have = {tuple(x) for x in old.ij[old_el.validated].tolist()}
         elements = _drop_nodes(elements, np.array([tuple(x) in have for x in ij_new.tolist()], bool))

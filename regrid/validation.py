@@ -22,6 +22,7 @@ from .grid_geometry import (
     element_evidence,
     nanmedian0,
     lattice_spacing,
+    lattice_index,
     local_lattice,
     node_generators,
     unit_edges,
@@ -369,12 +370,7 @@ def _near_lattice_point(points, ij, nodes, G, radius):
     """
     if len(points) == 0:
         return np.zeros(0, bool)
-    ij = np.asarray(ij, np.int64)
-    k = cKDTree(nodes).query(points)[1]
-    B = node_generators(ij, nodes, G)  # G where a node's neighbours do not span a cell
-    step = np.rint(np.linalg.solve(np.transpose(B[k], (0, 2, 1)), (points - nodes[k])[..., None])[..., 0])
-    step = step.astype(np.int64)
-    at, _ = local_lattice(ij[k] + step, ij, nodes)
+    at, _ = local_lattice(lattice_index(points, ij, nodes, G), ij, nodes)
     return np.linalg.norm(points - at, axis=1) <= radius
 
 

@@ -102,7 +102,7 @@ def test_near_regular_family_is_one_grid(family, seed):
     assert m["n_grids"] == 1
     assert lat["recall"] >= 0.9 and lat["precision"] >= 0.9
     assert lat["length_error"] <= 0.02
-    truth = shape.lattices[0].drift
-    found = result.grids[0].info["drift"]
-    assert abs(max(found["length"]) - max(truth["length"])) <= max(0.25 * max(truth["length"]), 0.005)
-    assert abs(found["angle_deg"] - truth["angle_deg"]) <= max(0.25 * truth["angle_deg"], 0.5)
+    # the drift in the truth's basis (a hexagonal lattice has three reduced bases)
+    truth, error = shape.lattices[0].drift, lat["drift_error"]
+    assert error["length"] <= max(0.25 * max(truth["length"]), 0.005)
+    assert error["angle_deg"] <= max(0.25 * truth["angle_deg"], 0.5)
