@@ -334,19 +334,27 @@ def local_lattice(query, ij, uv, *, sigma=1.5, reach=3, ridge=1e-6):
     ijf = np.asarray(ij, float).reshape(-1, 2)
     uv = np.asarray(uv, float).reshape(len(ijf), -1)
     out = np.full((len(q), 3, uv.shape[1]), np.nan)
-    if len(ijf) == 0:
+    if len(ijf) == 0 or len(q) == 0:
         return out[:, 0], out[:, 1:]
-    for s in range(0, len(q), 256):  # chunks bound the (chunk, nodes, 3, 3) memory
-        sl = slice(s, min(s + 256, len(q)))
-        rel = ijf[None, :, :] - q[sl, None, :]
-        W = np.exp(-(rel**2).sum(-1) / (2 * sigma * sigma)) * (np.abs(rel).max(-1) <= reach)
-        X = np.concatenate([np.ones(rel.shape[:2] + (1,)), rel], axis=-1)
-        M = np.einsum("kl,kla,klb->kab", W, X, X) + ridge * W.sum(axis=1)[:, None, None] * np.eye(3)[None]
-        M[W.sum(axis=1) <= 0] = np.eye(3)
-        rhs = np.einsum("kl,kla,lc->kac", W, X, uv)
-        sol = np.linalg.solve(M, rhs)
-        sol[W.sum(axis=1) <= 0] = np.nan
-        out[sl] = sol
+    # each query's nodes within `reach` (Chebyshev), padded to one width
+    from scipy.spatial import cKDTree
+
+    near = cKDTree(ijf).query_ball_point(q, r=reach + 1e-9, p=np.inf)
+    width = max(1, max(len(x) for x in near))
+    idx = np.zeros((len(q), width), np.int64)
+    have = np.zeros((len(q), width), bool)
+    for t, x in enumerate(near):
+        idx[t, :len(x)] = x
+        have[t, :len(x)] = True
+    rel = ijf[idx] - q[:, None, :]
+    W = np.exp(-(rel**2).sum(-1) / (2 * sigma * sigma)) * have
+    X = np.concatenate([np.ones(rel.shape[:2] + (1,)), rel], axis=-1)
+    total = W.sum(axis=1)
+    M = np.einsum("kl,kla,klb->kab", W, X, X) + ridge * total[:, None, None] * np.eye(3)[None]
+    M[total <= 0] = np.eye(3)
+    rhs = np.einsum("kl,kla,klc->kac", W, X, uv[idx])
+    out = np.linalg.solve(M, rhs)
+    out[total <= 0] = np.nan
     return out[:, 0], out[:, 1:]
 
 
@@ -356,16 +364,18 @@ def _span(B):
     return np.sqrt(np.maximum((a * a).sum(-1) * (b * b).sum(-1) - (a * b).sum(-1) ** 2, 0.0))
 
 
-def local_generators(ij, points):
+def local_generators(ij, points, rows=None):
     """Each node's generators (k, 2, d) from its 3 x 3 lattice neighbourhood.
 
     A node whose neighbourhood does not span two directions (half the area
     of the wider fit) takes the fit over the nodes within three cells
-    (:func:`local_lattice`); NaN for a node without neighbours.
+    (:func:`local_lattice`); NaN for a node without neighbours. `rows`:
+    only those nodes' generators (all by default).
     """
     ij = np.asarray(ij, np.int64).reshape(-1, 2)
-    _, near = local_lattice(ij, ij, points, sigma=1.0, reach=1)
-    _, wide = local_lattice(ij, ij, points, sigma=1.5, reach=3)
+    at = ij if rows is None else ij[np.asarray(rows, np.int64)]
+    _, near = local_lattice(at, ij, points, sigma=1.0, reach=1)
+    _, wide = local_lattice(at, ij, points, sigma=1.5, reach=3)
     return np.where((_span(near) >= 0.5 * _span(wide))[:, None, None], near, wide)
 
 

@@ -610,22 +610,25 @@ def _step_prediction(query, ij, uv):
     Every node's local generators come from its 3 x 3 neighbourhood, or a
     wider one where those neighbours do not span the plane
     (:func:`regrid.grid_geometry.local_generators`); a query is the mean of
-    ``uv_n + step @ B_n`` over its 4-neighbours n. One step of the local lattice follows a lattice whose
-    spacing drifts: an affine fit over several cells, extrapolated to a
+    ``uv_n + step @ B_n`` over its 4-neighbours n. One step of the local
+    lattice follows a lattice whose spacing drifts: an affine fit over several cells, extrapolated to a
     front, is off by its curvature (a quarter of a cell was measured on a
     warped sheet at +-10 % strain).
     """
     ij = np.asarray(ij, np.int64)
-    B = local_generators(ij, uv)
     row = {tuple(x): k for k, x in enumerate(ij.tolist())}
+    steps = ((1, 0), (-1, 0), (0, 1), (0, -1))
+    pairs = [(t, row[(a - da, b - db)], da, db) for t, (a, b) in enumerate(np.asarray(query, np.int64).tolist())
+             for da, db in steps if (a - da, b - db) in row]
     out = np.zeros((len(query), 2))
     count = np.zeros(len(query))
-    for t, (a, b) in enumerate(np.asarray(query, np.int64).tolist()):
-        for da, db in ((1, 0), (-1, 0), (0, 1), (0, -1)):
-            k = row.get((a - da, b - db))
-            if k is not None:
-                out[t] += uv[k] + da * B[k, 0] + db * B[k, 1]
-                count[t] += 1
+    if not pairs:
+        return out
+    t, k, da, db = (np.array(x) for x in zip(*pairs))
+    used, inverse = np.unique(k, return_inverse=True)  # only the front's neighbours need generators
+    B = local_generators(ij, uv, rows=used)[inverse]
+    np.add.at(out, t, uv[k] + da[:, None] * B[:, 0] + db[:, None] * B[:, 1])
+    np.add.at(count, t, 1.0)
     return out / np.maximum(count, 1)[:, None]
 
 
