@@ -18,10 +18,8 @@ from .result import DescriptorImage, Grid
 
 __all__ = [
     "CLIP", "HOLE_VALUE", "check_descriptor_image", "check_vectors", "check_grid", "deep_holes", "lattice_spacing",
-    "gaussian_blur", "normalized_blur", "cell_mean", "element_evidence", "element_signal", "unit_edges", "local_lattice",
-    "lattice_drift", "local_generators", "node_generators",
-    "lattice_index",
-    "nanmedian0",
+    "gaussian_blur", "normalized_blur", "cell_mean", "element_evidence", "element_signal", "unit_edges",
+    "local_lattice", "lattice_drift", "local_generators", "node_generators", "lattice_index", "nanmedian0",
     "bilinear", "sample_image", "quadratic_peak", "parabolic_peak",
 ]
 

@@ -227,8 +227,9 @@ def detect_regularity(
     beside = None if descriptor is not None else _Beside(compute_descriptor, V, F, n_smooth=n_smooth)
     try:
         topology = surface_topology(V, F)
-        flattening, charts_why = _choose_flattening(V, F, flattening, topology, clock, progress, n_landmarks=n_landmarks,
-                                                    seed=seed, flatten_options=flatten_options)
+        flattening, charts_why = _choose_flattening(V, F, flattening, topology, clock, progress,
+                                                    n_landmarks=n_landmarks, seed=seed,
+                                                    flatten_options=flatten_options)
     except BaseException:
         if beside is not None:
             beside.join()  # no work left running behind an error
@@ -644,7 +645,7 @@ def _track_beyond(image_2x, grid, elements, clock):
     ok = np.asarray(elements.validated, bool)
     start = replace(grid, ij=np.asarray(grid.ij)[ok], uv=np.asarray(grid.uv)[ok],
                     score=np.asarray(elements.score, float)[ok], edges=np.zeros((0, 2), np.int64))
-    tracked = refine_grid(image_2x, start)
+    tracked = refine_grid(image_2x, start, reliable=True)
     clock.lap("refinement")
     if not _independent(tracked.generators):
         return grid, elements, False

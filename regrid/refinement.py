@@ -47,6 +47,7 @@ def refine_grid(
     null_quantile=0.9,
     min_domain_fraction=0.5,
     track=True,
+    reliable=False,
     progress=None,
 ):
     """Re-fit the grid nodes by local correlation with the consensus element.
@@ -88,6 +89,9 @@ def refine_grid(
         Follow the lattice node by node beyond the nodes the affine fits
         reach (see Notes): a near-regular pattern, whose spacing and angle
         drift smoothly, becomes one grid. False keeps the input's nodes only.
+    reliable : bool, default=False
+        The input's nodes are elements already located (a validated grid's):
+        the affine stages are skipped and the tracking starts from them.
     progress : callable, default=None
         ``progress(fraction, message)``.
 
@@ -189,58 +193,68 @@ def refine_grid(
             return max(min_correlation, 0.5), null
         return max(min_correlation, float(np.quantile(null, null_quantile))), null
 
-    # --- stage A: global affine lattice on growing rings of nodes -------------
-    # The rings grow around the node whose 5 x 5 neighbourhood has the highest
-    # summed phase score, i.e. inside the patterned part of the domain.
-    prior = np.clip(np.nan_to_num(np.asarray(grid.score, float), nan=0.0), 0.0, None) * usable
-    if len(prior) != n:
-        prior = usable.astype(float)
-    near = _box_sum(ij, prior, 2)
-    centre = ij[int(np.argmax(near))]
-    ring = np.max(np.abs(ij - centre), axis=1)
-    A = _fit_affine(ij, uv0, np.ones(n))
-    pos = uv0.copy()
-    trusted = usable & (prior >= np.median(prior[usable]))
-    radius = 2.0
-    stage = 0
-    while True:
-        sel = usable & (ring <= radius)
-        if sel.sum() < 3:
-            sel = usable
-        pred = _apply_affine(A, ij)
-        ref = sel & trusted
-        T = matcher.consensus(pos[ref] if ref.sum() >= 3 else pred[sel])
-        C = matcher.ncc_map(T)
-        q, c, border = matcher.search(pred[sel], C)
-        thr, _ = threshold(C, q)
-        w = np.clip(c, 0.0, None) * (~border) * (c >= thr)
-        A = _robust_affine(ij[sel], q, w, r * px)
-        idx = np.nonzero(sel)[0]
-        pos[idx] = q
-        trusted[idx] = (c >= thr) & ~border
-        stage += 1
-        progress(0.5 * min(stage / 4.0, 1.0), "refinement: global lattice")
-        if radius >= ring.max():
-            break
-        radius *= 2.0
+    if reliable:
+        # the nodes are refined elements already (a validated grid): its own
+        # consensus and lattice, and on to the tracking
+        pos, good = uv0.copy(), usable.copy()
+        far = border = np.zeros(n, bool)
+        C = matcher.ncc_map(matcher.consensus(pos[good] if good.sum() >= 3 else pos))
+        thr, _ = threshold(C, pos[usable], node_generators(ij, uv0, G)[usable])
+        A = _fit_affine(ij, uv0, np.ones(n))
+        dev_max = max_deviation * short
+    else:
+        # --- stage A: global affine lattice on growing rings of nodes -------------
+        # The rings grow around the node whose 5 x 5 neighbourhood has the highest
+        # summed phase score, i.e. inside the patterned part of the domain.
+        prior = np.clip(np.nan_to_num(np.asarray(grid.score, float), nan=0.0), 0.0, None) * usable
+        if len(prior) != n:
+            prior = usable.astype(float)
+        near = _box_sum(ij, prior, 2)
+        centre = ij[int(np.argmax(near))]
+        ring = np.max(np.abs(ij - centre), axis=1)
+        A = _fit_affine(ij, uv0, np.ones(n))
+        pos = uv0.copy()
+        trusted = usable & (prior >= np.median(prior[usable]))
+        radius = 2.0
+        stage = 0
+        while True:
+            sel = usable & (ring <= radius)
+            if sel.sum() < 3:
+                sel = usable
+            pred = _apply_affine(A, ij)
+            ref = sel & trusted
+            T = matcher.consensus(pos[ref] if ref.sum() >= 3 else pred[sel])
+            C = matcher.ncc_map(T)
+            q, c, border = matcher.search(pred[sel], C)
+            thr, _ = threshold(C, q)
+            w = np.clip(c, 0.0, None) * (~border) * (c >= thr)
+            A = _robust_affine(ij[sel], q, w, r * px)
+            idx = np.nonzero(sel)[0]
+            pos[idx] = q
+            trusted[idx] = (c >= thr) & ~border
+            stage += 1
+            progress(0.5 * min(stage / 4.0, 1.0), "refinement: global lattice")
+            if radius >= ring.max():
+                break
+            radius *= 2.0
 
-    # --- stage B: consensus, local search, local lattice fit ------------------
-    pos = np.where(trusted[:, None], pos, _apply_affine(A, ij))
-    good = trusted.copy()
-    dev_max = max_deviation * short
-    for it in range(n_iterations):
-        T = matcher.consensus(pos[good] if good.sum() >= 3 else pos[usable])
-        C = matcher.ncc_map(T)
-        q, c, border = matcher.search(pos, C)
-        thr, _ = threshold(C, q[usable])
-        w = np.clip(c, 0.0, None) * (~border) * usable * (c >= thr)
-        pred = _local_affine(ij, q, w, A)
-        d = q - pred
-        far = np.linalg.norm(d, axis=1) > dev_max
-        pos = np.where(far[:, None], pred, q)
-        good = usable & (c >= thr) & ~far
-        A = _robust_affine(ij[usable], q[usable], w[usable] * (~far[usable]), r * px)
-        progress(0.5 + 0.45 * (it + 1) / n_iterations, "refinement: local lattice")
+        # --- stage B: consensus, local search, local lattice fit ------------------
+        pos = np.where(trusted[:, None], pos, _apply_affine(A, ij))
+        good = trusted.copy()
+        dev_max = max_deviation * short
+        for it in range(n_iterations):
+            T = matcher.consensus(pos[good] if good.sum() >= 3 else pos[usable])
+            C = matcher.ncc_map(T)
+            q, c, border = matcher.search(pos, C)
+            thr, _ = threshold(C, q[usable])
+            w = np.clip(c, 0.0, None) * (~border) * usable * (c >= thr)
+            pred = _local_affine(ij, q, w, A)
+            d = q - pred
+            far = np.linalg.norm(d, axis=1) > dev_max
+            pos = np.where(far[:, None], pred, q)
+            good = usable & (c >= thr) & ~far
+            A = _robust_affine(ij[usable], q[usable], w[usable] * (~far[usable]), r * px)
+            progress(0.5 + 0.45 * (it + 1) / n_iterations, "refinement: local lattice")
 
     # --- stage C: track the lattice node by node beyond the affine fit -------
     # a near-regular pattern drifts away from any one affine lattice; each
