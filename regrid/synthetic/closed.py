@@ -27,12 +27,23 @@ across the cut joined), so a lattice detector must find the wrap itself.
   nearly regular one. The truth's generators are the lattice's at the inner
   equator (the shortest spacing), so a match tolerance in their units is a
   fraction of the local spacing everywhere; ``params["wrap"]`` is None.
+- ``"cup_family"``: a solid cup's closed surface (genus 0; see
+  :mod:`regrid.synthetic.cup`): inner floor, inner wall, rounded rim,
+  outer wall and underside, a surface of revolution with filleted corners;
+  6-10 staggered rows of round beads on the middle band of the outer wall
+  only, the same count in every row (so the rows close around the wall:
+  ``params["wrap"]``), the wall a cone (two thirds of the draws: the pitch
+  along a row drifting 8.5-11.5 % from the bottom row to the top, as on
+  ``"tapered_wall_family"``) or a cylinder. Near-regular truth
+  (``local_generators``, ``drift``, ``ij``); ``flat`` is the outer wall's
+  development (NaN elsewhere).
 
 Coordinates: ``flat`` holds the periodic parameter coordinates (arc length
 around, arc length along; on a torus arc length around at the mean radius,
 or at the centre line for ``"torus_family"``, and along the tube), the seam
-at 0; ``params["wrap"]`` is the wrap in the truth's (reduced) generators and
-``params["wrap_vector"]`` in flat mm.
+at 0 (``"cup_family"``: the development of its outer wall, see
+:mod:`regrid.synthetic.cup`); ``params["wrap"]`` is the wrap in the truth's
+(reduced) generators and ``params["wrap_vector"]`` in flat mm.
 """
 
 import numpy as np
@@ -40,12 +51,13 @@ from scipy.spatial import Delaunay
 
 from ._checks import _check_choice, _check_int
 from .basis import reduce_generators
+from .cup import _cup
 from .stamps import _relief_sign, _stamp_height
 from .truth import LatticeTruth, SyntheticShape
 
 __all__ = ["CLOSED_FAMILIES", "make_closed"]
 
-CLOSED_FAMILIES = ("tube_family", "capped_family", "tyre_family", "torus_family")
+CLOSED_FAMILIES = ("tube_family", "capped_family", "tyre_family", "torus_family", "cup_family")
 _CALLER = "make_closed"
 _STAMPS = ("bump", "dimple", "square")
 
@@ -84,6 +96,8 @@ def make_closed(name, *, seed, n_vertices=50_000):
         return _tyre(name, seed, n_vertices, rng, rt)
     if name == "torus_family":
         return _torus(name, seed, n_vertices, rng, rt)
+    if name == "cup_family":
+        return _cup(name, seed, n_vertices, rng, rt)
     return _tube(name, seed, n_vertices, rng, rt, capped=name == "capped_family")
 
 

@@ -220,17 +220,17 @@ def _in_median_basis(warp, G, base_nodes):
     return M, U, np.einsum("ab,nbi->nai", U, local)
 
 
-def _warped_truth(warp, G, origin, base_nodes, ij, flat, nodes_xyz, *, stamp, stamp_radius):
-    """The :class:`LatticeTruth` of the lattice ``origin + ij @ G`` moved by `warp`, on a mesh with `flat`.
-
-    ``structured`` marks the vertices whose unwarped position is nearest (of
-    the lattice ``G``, reduced) to a node's unwarped position: the warped
-    Voronoi cells of the nodes.
-    """
-    M, U, local = _in_median_basis(warp, G, base_nodes)
+def _warped_cells(flat, warp, G, origin, ij):
+    """Vertices in the warped Voronoi cell of a node ``origin + ij @ G``: their unwarped position is
+    nearest (of the lattice ``G``, reduced) to a node's unwarped position."""
     vij = _nearest_lattice_index(warp.inverse(flat), G, origin)
     keys = set(map(tuple, ij.tolist()))
-    structured = np.fromiter((tuple(k) in keys for k in vij.tolist()), dtype=bool, count=len(flat))
+    return np.fromiter((tuple(k) in keys for k in vij.tolist()), dtype=bool, count=len(flat))
+
+
+def _warped_truth(warp, G, origin, base_nodes, ij, nodes_xyz, structured, *, stamp, stamp_radius):
+    """The :class:`LatticeTruth` of the lattice ``origin + ij @ G`` moved by `warp`."""
+    M, U, local = _in_median_basis(warp, G, base_nodes)
     return LatticeTruth(
         generators=M, origin=warp(origin)[0], nodes_flat=warp(base_nodes), nodes_xyz=nodes_xyz,
         structured=structured, stamp=stamp, stamp_radius=stamp_radius, sign=1,
@@ -315,6 +315,7 @@ def _nearregular_family(params, rng, s_tri):
     shape = _shape(params["family"], sheet, params=params, elevation=params["elevation"],
                    stamp_radius=lat["stamp_radius"])
     nodes_xyz = _bend(lat["centres"], (W, H), params["bend"], params["bend_params"])[0]
-    truth = _warped_truth(warp, G, origin, lat["base_nodes"], lat["ij"], sheet["flat"], nodes_xyz,
-                          stamp=lat["stamp"], stamp_radius=lat["stamp_radius"])
+    cells = _warped_cells(sheet["flat"], warp, G, origin, lat["ij"])
+    truth = _warped_truth(warp, G, origin, lat["base_nodes"], lat["ij"], nodes_xyz, cells, stamp=lat["stamp"],
+                          stamp_radius=lat["stamp_radius"])
     return _with_lattice(shape, truth)

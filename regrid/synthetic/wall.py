@@ -28,7 +28,7 @@ from scipy.spatial import Delaunay
 
 from .. import mesh as _mesh
 from .basis import reduce_generators
-from .nearregular import _warped_truth, _with_lattice
+from .nearregular import _warped_cells, _warped_truth, _with_lattice
 from .sheet import _Layer, _stamp_displacement
 from .triangulate import _compact
 from .truth import SyntheticShape
@@ -193,7 +193,8 @@ def _tapered_wall_family(params, rng, s_tri):
     layer = _Layer(centres, stamp="bump", radius=w["stamp_radius"])
     V = base + (w["elevation"] * _stamp_displacement(flat, layer))[:, None] * normals
     nodes_xyz = _on_cone(centres, sin_a, rho_bot)[0]
-    truth = _warped_truth(warp, G, np.zeros(2), base_nodes, ij_r, flat, nodes_xyz, stamp="bump",
+    cells = _warped_cells(flat, warp, G, np.zeros(2), ij_r)
+    truth = _warped_truth(warp, G, np.zeros(2), base_nodes, ij_r, nodes_xyz, cells, stamp="bump",
                           stamp_radius=w["stamp_radius"])
     row_pitch = np.linalg.norm(warp.jacobian(base_nodes) @ np.array([pitch, 0.0]), axis=1)
     w.update(rho_bottom=rho_bot, rho_top=rho_top, developed_half_angle_deg=float(np.degrees(half)),

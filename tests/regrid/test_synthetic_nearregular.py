@@ -314,3 +314,137 @@ def test_tapered_wall_rows_have_the_same_count_and_drifting_pitch(seed):
     rho = np.hypot(*lat.nodes_flat.T)
     assert rho.min() - w["rho_bottom"] >= longest + lat.stamp_radius - 1e-9
     assert w["rho_top"] - rho.max() >= longest + lat.stamp_radius - 1e-9
+
+
+# --------------------------------------------------------------------------
+# cup_family (closed)
+
+N_CUP = 6_000
+
+
+@functools.lru_cache(maxsize=None)
+def cup(seed):
+    return synthetic.make_closed("cup_family", seed=seed, n_vertices=N_CUP)
+
+
+def profile_points(segments, per_mm=400):
+    """Dense samples (k, 2) of the recorded profile (lines and arcs in the (r, z) half plane)."""
+    out = []
+    for seg in segments:
+        if seg[0] == "line":
+            a, b = np.asarray(seg[1]), np.asarray(seg[2])
+            t = np.linspace(0, 1, max(2, int(np.linalg.norm(b - a) * per_mm)))
+            out.append(a + t[:, None] * (b - a))
+        else:
+            c, f, a0, a1 = np.asarray(seg[1]), seg[2], seg[3], seg[4]
+            t = np.linspace(a0, a1, max(2, int(f * abs(a1 - a0) * per_mm)))
+            out.append(c + f * np.c_[np.cos(t), np.sin(t)])
+    return np.concatenate(out)
+
+
+def wall_frame(s):
+    """(theta around the axis, radius, z) of the base surface and the wall's sin(alpha)."""
+    c = s.params["lattices"][0]
+    return np.arctan2(s.base[:, 1], s.base[:, 0]), np.hypot(s.base[:, 0], s.base[:, 1]), s.base[:, 2], c
+
+
+def once_around(P, c, k):
+    """Developed points `P` moved `k` times around the wall: rotated by 2 pi sin(alpha) on a cone, shifted
+    by the circumference on a cylinder."""
+    if not c["tapered"]:
+        return P + [k * 2 * np.pi * c["bottom_row_radius"], 0.0]
+    t = k * 2 * np.pi * c["sin_half_angle"]
+    return P @ np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]])
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_cup_is_a_watertight_oriented_sphere_of_the_profile(seed):
+    s = cup(seed)
+    n, F = len(s.V), s.F
+    assert abs(n - N_CUP) <= 0.03 * N_CUP
+    assert_manifold(F, n, closed=True)
+    D = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    assert len(np.unique(D[:, 0] * n + D[:, 1])) == len(D)  # each directed edge once: consistently oriented
+    assert n - len(D) // 2 + len(F) == 2  # Euler characteristic of a sphere (genus 0)
+    assert s.params["topology"] == "sphere"
+    # every base vertex on the surface of revolution of the recorded profile
+    prof = profile_points(s.params["profile"])
+    d, _ = cKDTree(prof).query(np.c_[np.hypot(s.base[:, 0], s.base[:, 1]), s.base[:, 2]])
+    assert d.max() < 0.005  # samples 0.0025 mm apart
+    # outward: face normals agree with the vertex normals, the volume is the profile's (Pappus), positive
+    fn = np.cross(s.base[F[:, 1]] - s.base[F[:, 0]], s.base[F[:, 2]] - s.base[F[:, 0]])
+    assert np.all(np.einsum("ij,ij->i", fn, s.normals[F].sum(axis=1)) > 0)
+    vol = np.einsum("ij,ij->i", s.base[F[:, 0]], np.cross(s.base[F[:, 1]], s.base[F[:, 2]])).sum() / 6
+    r, z = prof[:, 0], prof[:, 1]
+    pappus = -np.pi * np.sum(0.5 * (r[1:] ** 2 + r[:-1] ** 2) * np.diff(z))  # closed by the axis (r = 0)
+    assert vol == pytest.approx(pappus, rel=0.02)  # inscribed polygons: below by ~(h / R)^2
+    np.testing.assert_allclose(np.linalg.norm(s.normals, axis=1), 1.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_cup_wall_development_and_beads(seed):
+    s = cup(seed)
+    theta, radius, z, c = wall_frame(s)
+    lat = s.lattices[0]
+    wall = np.isfinite(s.flat[:, 0])
+    assert 0.15 < wall.mean() < 0.6 and np.all(np.isnan(s.flat[~wall]))
+    sin_a = c["sin_half_angle"]
+    if c["tapered"]:
+        # developed: |flat| = slant distance to the apex, polar angle = theta sin(alpha)
+        cos_a = np.sqrt(1 - sin_a**2)
+        z_apex = (z - radius * cos_a / sin_a)[wall]
+        np.testing.assert_allclose(z_apex, z_apex[0], atol=1e-9)  # one apex: the wall is a cone
+        np.testing.assert_allclose(np.hypot(*s.flat[wall].T), np.hypot(radius, z - z_apex[0])[wall], rtol=1e-12)
+        np.testing.assert_allclose(np.arctan2(*s.flat[wall].T), theta[wall] * sin_a, atol=1e-12)
+        assert 0.08 <= c["pitch_drift"] <= 0.12
+    else:
+        R = c["bottom_row_radius"]
+        np.testing.assert_allclose(radius[wall], R, rtol=1e-12)
+        np.testing.assert_allclose(s.flat[wall], np.c_[R * theta, z][wall], atol=1e-9)
+        assert lat.drift == {"length": [0.0, 0.0], "angle_deg": 0.0, "max_length_dev": 0.0, "max_angle_dev_deg": 0.0}
+    # beads: cos^2 of the developed distance to the nearest node (across the seam too), on the wall only
+    h = np.einsum("ij,ij->i", s.V - s.base, s.normals)
+    assert np.all(h[~wall] == 0)
+    nodes = np.concatenate([once_around(lat.nodes_flat, c, k) for k in (-1, 0, 1)])
+    dist, _ = cKDTree(nodes).query(s.flat[wall])
+    np.testing.assert_allclose(h[wall], s.elevation * cos2(dist / lat.stamp_radius), atol=1e-9)
+    # the nodes on the base surface
+    P = lat.nodes_xyz
+    developed = np.arctan2(*lat.nodes_flat.T) / sin_a if c["tapered"] else lat.nodes_flat[:, 0] / c["bottom_row_radius"]
+    np.testing.assert_allclose(np.arctan2(P[:, 1], P[:, 0]), developed, atol=1e-9)
+    assert not np.any(lat.structured & ~wall)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_cup_rows_close_around_the_wall(seed):
+    s = cup(seed)
+    c = s.params["lattices"][0]
+    lat = s.lattices[0]
+    P = lat.nodes_xyz
+    radius, z = np.hypot(P[:, 0], P[:, 1]), P[:, 2]
+    rows = np.round((z - z.min()) / (c["row_spacing"] * np.sqrt(1 - c["sin_half_angle"] ** 2))).astype(int)
+    counts = np.bincount(rows)
+    assert len(counts) == c["n_rows"] and np.all(counts == c["n_per_row"])
+    wrap = np.array(s.params["wrap"])
+    np.testing.assert_allclose(wrap @ lat.generators, s.params["wrap_vector"], atol=1e-9)
+    for k in range(len(counts)):
+        order = np.argsort(np.arctan2(P[rows == k, 1], P[rows == k, 0]))
+        ij = lat.ij[rows == k][order]
+        step = np.diff(ij, axis=0)
+        # one step along the row everywhere; n steps are the wrap (the lattice closes around the wall)
+        assert len(np.unique(step, axis=0)) == 1 and np.array_equal(len(ij) * step[0], wrap)
+        theta = np.sort(np.degrees(np.arctan2(P[rows == k, 1], P[rows == k, 0])))
+        np.testing.assert_allclose(np.diff(theta), c["step_deg"], rtol=1e-9)
+    # local generators: the node differences (central, within one chart), and the drift recomputed
+    for m, (rows_m, diff) in enumerate(central_differences(lat.ij, lat.nodes_flat)):
+        err = np.linalg.norm(diff - lat.local_generators[rows_m, m], axis=1)
+        assert len(rows_m) >= 10 and np.max(err / np.linalg.norm(lat.local_generators[rows_m, m], axis=1)) < 0.01
+    d = drift_of(lat.local_generators)
+    assert max(d["length"]) == pytest.approx(max(lat.drift["length"]), abs=1e-12)
+    assert d["angle_deg"] == pytest.approx(lat.drift["angle_deg"], abs=1e-9)
+
+
+def test_cup_draws_tapered_and_straight_walls():
+    tapered = {synthetic.make_closed("cup_family", seed=k, n_vertices=600).params["lattices"][0]["tapered"]
+               for k in range(6)}
+    assert tapered == {True, False}
