@@ -39,6 +39,7 @@ plates), ``families`` and ``nearregular``.
 from .basis import lattice_error, reduce_generators
 from .bends import BENDS, bend_sheet
 from .closed import CLOSED_FAMILIES, make_closed
+from .decimation import decimate, make_decimated
 from .families import FAMILIES, NEARREGULAR_FAMILIES, NEGATIVE_FAMILIES, make_family
 from .nearregular import lattice_drift
 from .shapes import NAMES, flat_plate, make, plate_with_hole, rolled_plate
@@ -59,6 +60,8 @@ __all__ = [
     "make",
     "make_family",
     "make_closed",
+    "decimate",
+    "make_decimated",
     "stamped_sheet",
     "bend_sheet",
     "reduce_generators",

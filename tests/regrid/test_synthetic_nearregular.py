@@ -448,3 +448,86 @@ def test_cup_draws_tapered_and_straight_walls():
     tapered = {synthetic.make_closed("cup_family", seed=k, n_vertices=600).params["lattices"][0]["tapered"]
                for k in range(6)}
     assert tapered == {True, False}
+
+
+# --------------------------------------------------------------------------
+# decimated variants
+
+N_FINE = 8_000
+
+
+@functools.lru_cache(maxsize=None)
+def fine(name, seed):
+    return synthetic.make_family(name, seed=seed, n_vertices=N_FINE)
+
+
+def flat_areas(P, F):
+    a, b = P[F[:, 1]] - P[F[:, 0]], P[F[:, 2]] - P[F[:, 0]]
+    return 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+
+
+def boundary_vertex_count(F, n):
+    edges, uses = edge_uses(F)
+    return len(np.unique(edges[uses == 1]))
+
+
+@pytest.mark.parametrize("name, seed, n", [("nearregular_family", 0, 2_000), ("holes_family", 1, 2_500),
+                                           ("tapered_wall_family", 2, 3_000)])
+def test_decimate_keeps_vertices_and_truth_with_long_thin_triangles(name, seed, n):
+    s = fine(name, seed)
+    d = synthetic.decimate(s, n, seed=seed)
+    m = len(d.V)
+    assert abs(m - n) <= 0.03 * n
+    assert_manifold(d.F, m, closed=False)
+    assert np.all(flat_areas(d.flat, d.F) > 0)
+    # every kept vertex is an original one, with its truth
+    dist, src = cKDTree(s.flat).query(d.flat)
+    assert np.all(dist == 0)
+    for a, b in ((d.V, s.V), (d.base, s.base), (d.normals, s.normals)):
+        np.testing.assert_array_equal(a, b[src])
+    np.testing.assert_array_equal(d.structured, s.structured[src])
+    for la, lb in zip(d.lattices, s.lattices, strict=True):
+        np.testing.assert_array_equal(la.structured, lb.structured[src])
+        np.testing.assert_array_equal(la.nodes_flat, lb.nodes_flat)
+        np.testing.assert_array_equal(la.generators, lb.generators)
+    # the same domain: area within the outline's chord error, holes kept (the same number of outline loops)
+    assert flat_areas(d.flat, d.F).sum() == pytest.approx(flat_areas(s.flat, s.F).sum(), rel=0.02)
+    from regrid.mesh import boundary_loops
+    assert len(boundary_loops(d.F)) == len(boundary_loops(s.F))
+    # stretched: half the triangles are at least twice as long as they are high (isotropic Delaunay: ~1.2)
+    dec = d.params["decimation"]
+    assert dec["median_aspect"] > 2.0 and 3.0 <= dec["aspect"] <= 6.0
+    E = np.concatenate([d.F[:, [0, 1]], d.F[:, [1, 2]], d.F[:, [2, 0]]])
+    mean_edge = np.linalg.norm(d.V[E[:, 0]] - d.V[E[:, 1]], axis=1).mean()
+    assert dec["edges_per_element"] == pytest.approx(2 * s.stamp_radius / mean_edge)
+
+
+def test_decimate_is_deterministic_and_seeded():
+    s = nearregular(0)
+    a, b = synthetic.decimate(s, 600, seed=4), synthetic.decimate(s, 600, seed=4)
+    np.testing.assert_array_equal(a.F, b.F)
+    np.testing.assert_array_equal(a.V, b.V)
+    assert synthetic.decimate(s, 600, seed=5).params["decimation"]["aspect"] != a.params["decimation"]["aspect"]
+
+
+def test_decimate_rejects_what_it_cannot_do():
+    from regrid.errors import InvalidParameterError
+
+    closed = synthetic.make_closed("cup_family", seed=0, n_vertices=1_000)
+    with pytest.raises(InvalidParameterError, match="'shape' parameter of decimate"):
+        synthetic.decimate(closed, 200)
+    s = nearregular(0)
+    with pytest.raises(InvalidParameterError, match="'n_vertices' parameter of decimate"):
+        synthetic.decimate(s, len(s.V))
+    with pytest.raises(InvalidParameterError, match="'seed' parameter of decimate"):
+        synthetic.decimate(s, 500, seed=-1)
+
+
+def test_make_decimated_draws_2_to_4_edges_per_element():
+    d = synthetic.make_decimated("partial_family", seed=1, n_fine=12_000)
+    dec = d.params["decimation"]
+    assert 2.0 <= dec["edges_per_element_target"] <= 4.0
+    assert 2_000 * 0.97 <= len(d.V) <= 6_000 * 1.03  # at most half of n_fine
+    assert 2_000 * 1.03 < len(d.V) < 6_000 * 0.97  # this draw is not at a bound (seed-dependent) ...
+    assert dec["edges_per_element"] == pytest.approx(dec["edges_per_element_target"], rel=0.15)  # ... so met
+    assert dec["median_aspect"] > 2.0 and dec["n_fine"] == 12_000
