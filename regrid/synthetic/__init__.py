@@ -33,7 +33,9 @@ The package is split by job: ``truth`` (:class:`SyntheticShape`,
 :class:`LatticeTruth`), ``basis`` (lattice bases), ``cuts`` (hole outlines
 and signed distances), ``triangulate``, ``bends``, ``stamps``, ``sheet``
 (:func:`stamped_sheet` and the element layers), ``shapes`` (named shapes and
-plates), ``families`` and ``nearregular``.
+plates), ``families``, ``nearregular`` (warped lattices), ``wall`` (a
+tapered mug wall), ``cup`` (a closed cup with a handle) and ``decimation``
+(:func:`decimate`, :func:`make_decimated`: publishers' coarse meshes).
 """
 
 from .basis import lattice_error, reduce_generators

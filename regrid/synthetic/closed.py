@@ -27,9 +27,10 @@ across the cut joined), so a lattice detector must find the wrap itself.
   nearly regular one. The truth's generators are the lattice's at the inner
   equator (the shortest spacing), so a match tolerance in their units is a
   fraction of the local spacing everywhere; ``params["wrap"]`` is None.
-- ``"cup_family"``: a solid cup's closed surface (genus 0; see
-  :mod:`regrid.synthetic.cup`): inner floor, inner wall, rounded rim,
-  outer wall and underside, a surface of revolution with filleted corners;
+- ``"cup_family"``: a solid cup's closed surface with a handle (genus 1;
+  see :mod:`regrid.synthetic.cup`): inner floor, inner wall, rounded rim,
+  outer wall and underside, a surface of revolution with filleted corners,
+  and a tube from the wall's plain band above the rows to the one below;
   6-10 staggered rows of round beads on the middle band of the outer wall
   only, the same count in every row (so the rows close around the wall:
   ``params["wrap"]``), the wall a cone (two thirds of the draws: the pitch
@@ -72,7 +73,8 @@ def make_closed(name, *, seed, n_vertices=50_000):
     seed : int
         Seed of every random choice (``>= 0``).
     n_vertices : int, default=50000
-        Target vertex count (within a few percent).
+        Target vertex count (within a few percent); at least 500, for
+        ``"cup_family"`` 2000 (its handle needs a few vertices across).
 
     Returns
     -------
@@ -89,7 +91,7 @@ def make_closed(name, *, seed, n_vertices=50_000):
     """
     _check_choice(name, "name", _CALLER, CLOSED_FAMILIES)
     seed = _check_int(seed, "seed", _CALLER, lo=0)
-    n_vertices = _check_int(n_vertices, "n_vertices", _CALLER, lo=500)
+    n_vertices = _check_int(n_vertices, "n_vertices", _CALLER, lo=2_000 if name == "cup_family" else 500)
     seq = np.random.SeedSequence([seed, CLOSED_FAMILIES.index(name), 9]).spawn(2)
     rng, rt = np.random.default_rng(seq[0]), np.random.default_rng(seq[1])
     if name == "tyre_family":

@@ -1,20 +1,26 @@
-"""A closed cup: outer wall, rim, inner wall and bottom, beads in staggered rows on the outer wall.
+"""A closed cup with a handle: beads in staggered rows on the outer wall, the rest plain.
 
 ``"cup_family"`` (through :func:`regrid.synthetic.make_closed`) is a solid
 cup's surface: a surface of revolution of a closed profile (the inner floor
 from the axis outwards, the inner wall up, a rounded rim, the outer wall
 down, the underside back to the axis; the corners rounded by circular
-fillets), so it is watertight and of genus 0. The outer wall is a cone
-(tapered, the radius growing upwards) or a cylinder; its middle band
-carries staggered rows of round beads, the same count in every row, so the
-lattice closes around the wall (the *wrap*) and, on a taper, the pitch
-along a row grows with the radius (as on ``"tapered_wall_family"``, whose
-truth fields it shares). Everything else is plain.
+fillets), plus a handle: a tube of radius 4-6 mm swept along a planar cubic
+Bezier curve that leaves the wall along its normal from a root in the plain
+band above the rows, reaches 20-30 mm out and comes back to a root in the
+plain band below, stitched into a round hole (1.5 tube radii) at each root.
+The surface is watertight, consistently oriented outwards and of genus 1.
+The outer wall is a cone (tapered, the radius growing upwards) or a
+cylinder; its middle band carries staggered rows of round beads, the same
+count in every row, so the lattice closes around the wall (the *wrap*) and,
+on a taper, the pitch along a row grows with the radius (as on
+``"tapered_wall_family"``, whose truth fields it shares).
 
 Triangulation: rings of vertices at arc-length steps along the profile
 (each vertex jittered along the profile and around the axis), each ring's
 count following its circumference, consecutive rings zipped by angle, a fan
-at each pole: every edge in exactly two triangles, oriented outwards.
+at each pole; the handle's rings likewise along its curve, each end zipped
+to the boundary of its root hole. The handle's vertices come last (from
+``params["handle"]["first_vertex"]`` on).
 
 Coordinates: ``flat`` is the outer wall's development, NaN elsewhere. On a
 cone, ``rho (sin phi, cos phi)`` (``rho`` the slant distance from the
@@ -44,6 +50,10 @@ _ELEVATION = (0.08, 0.15)  # of the row spacing
 _PLAIN = (1.3, 2.5)  # plain band below and above the rows, in longest spacings (plus the bead radius)
 _THICKNESS = (3.0, 5.0)  # wall thickness (mm)
 _BASE = (4.0, 8.0)  # bottom thickness (mm)
+_HANDLE_RADIUS = (4.0, 6.0)  # the handle tube's radius (mm)
+_HANDLE_REACH = (20.0, 30.0)  # the handle's farthest distance from the wall (mm)
+_HOLE = 1.5  # root hole radius on the wall / tube radius (the strip between them joins the two)
+_ROOT_GAP = 2.0  # plain wall between a root hole and the beads (mm)
 
 
 class _ShiftWarp:
@@ -149,16 +159,19 @@ def _zip_rings(a, ta, b, tb):
     return tris
 
 
-def _revolve(segs, n_vertices, rng):
+def _revolve(segs, n_vertices, rng, extra_area=0.0):
     """Mesh the surface of revolution of the profile `segs` (both ends on the axis).
 
-    Returns ``s`` (n,) arc length along the profile, ``theta`` (n,), ``F``
-    (outward), ``h`` the vertex spacing.
+    ``extra_area`` (mm^2) is surface to be added later at the same spacing
+    (it takes its share of `n_vertices`). Returns ``s`` (n,) arc length
+    along the profile, ``theta`` (n,), ``F`` (outward), ``h`` the vertex
+    spacing.
     """
     L = float(sum(_segment_length(g) for g in segs))
     fine = np.linspace(0.0, L, 4001)
     r_fine = _profile_at(segs, fine)[0][:, 0]
     area = 2 * np.pi * float(np.sum(0.5 * (r_fine[1:] + r_fine[:-1]) * np.diff(fine)))
+    n_vertices = n_vertices * area / (area + extra_area)
     h = np.sqrt(2.0 * area / (np.sqrt(3.0) * n_vertices))
     for _ in range(2):  # the spacing from the area, then corrected once from the count
         n_rings = max(3, int(round(L / (h * np.sqrt(3.0) / 2.0))))
@@ -203,6 +216,113 @@ def _on_revolution(segs, s, theta):
 
 
 # --------------------------------------------------------------------------
+# the handle: a tube swept along a planar curve, stitched into two holes of the wall
+
+
+def _bezier(P, t):
+    """Points and unit tangents of the cubic Bezier curve with control points P (4, 3) at `t`."""
+    t = t[:, None]
+    X = (1 - t) ** 3 * P[0] + 3 * (1 - t) ** 2 * t * P[1] + 3 * (1 - t) * t**2 * P[2] + t**3 * P[3]
+    D = 3 * (1 - t) ** 2 * (P[1] - P[0]) + 6 * (1 - t) * t * (P[2] - P[1]) + 3 * t**2 * (P[3] - P[2])
+    return X, D / np.linalg.norm(D, axis=1, keepdims=True)
+
+
+def _oriented_like(F, new):
+    """`new` triangles flipped where needed so that, glued to the oriented `F`, every edge runs both ways.
+
+    A sweep over the new triangles (a few thousand at most) fixes each one
+    that shares an edge with an already oriented triangle, until all are
+    fixed: the gluing is a strip between rings, so a sweep fixes its
+    neighbours' ring and the sweeps are as many as the tube's rings.
+    """
+    seen = set(map(tuple, np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]).tolist()))
+    out = new.copy()
+    todo = list(range(len(new)))
+    while todo:
+        left = []
+        for f in todo:
+            a, b, c = out[f]
+            edges = ((a, b), (b, c), (c, a))
+            if any(e in seen for e in edges):  # an oriented neighbour runs the same way: flip
+                out[f] = (a, c, b)
+            elif not any((e[1], e[0]) in seen for e in edges):
+                left.append(f)
+                continue
+            a, b, c = out[f]
+            seen.update(((a, b), (b, c), (c, a)))
+        if len(left) == len(todo):  # pragma: no cover - the new triangles touch the oriented ones
+            raise RuntimeError("cup_family: the handle is not connected to the wall")
+        todo = left
+    return out
+
+
+def _add_handle(mesh, roots, handle, h, rng):
+    """Cut a hole around each root of the wall and join the two holes by a tube.
+
+    ``mesh``: dict of ``V, F, base, normals, flat, structured, local`` (local:
+    (n, 2) wall coordinates around the first root axis: arc length around
+    and along the profile, NaN off the wall); ``roots``: two (point, outward
+    normal, local coordinates) of the wall. Returns the new mesh dict (the
+    handle's vertices appended) and the handle's record.
+    """
+    V, F = mesh["V"], mesh["F"]
+    cut = np.zeros(len(V), bool)
+    for _, _, (u0, v0) in roots:
+        du, dv = mesh["local"][:, 0] - u0, mesh["local"][:, 1] - v0
+        d = np.hypot(du, dv)
+        cut |= d < handle["hole_radius"]  # NaN (off the wall): False
+        cut[np.nanargmin(d)] = True  # on a coarse mesh, the hole is at least one vertex's star
+    F = F[~cut[F].any(axis=1)]
+    kept = np.zeros(len(V), bool)
+    kept[F.ravel()] = True  # the cut vertices, and any left without a triangle
+    F = (np.cumsum(kept) - 1)[F]
+    out = {k: mesh[k][kept] for k in ("V", "base", "normals", "flat", "structured")}
+    loops = _mesh.boundary_loops(F)
+    if len(loops) != 2:  # pragma: no cover - the holes are discs of several vertex spacings
+        raise RuntimeError("cup_family: a handle root is not one hole")
+    (A, nA, _), (B, nB, _) = roots
+    t = np.radians(handle["theta_deg"])
+    bn = np.array([-np.sin(t), np.cos(t), 0.0])  # perpendicular to the handle's plane (the roots' half plane)
+    r, lift, L = handle["radius"], 0.3 * handle["radius"], handle["reach"] / 0.75
+    ctrl = np.array([A + lift * nA, A + L * nA, B + L * nB, B + lift * nB])
+    fine = np.linspace(0.0, 1.0, 2001)
+    Xf, _ = _bezier(ctrl, fine)
+    arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(Xf, axis=0), axis=1))]
+    n_st = max(4, int(round(arc[-1] / (h * np.sqrt(3.0) / 2.0)))) + 1
+    C, T = _bezier(ctrl, np.interp(np.linspace(0.0, arc[-1], n_st), arc, fine))
+    m = max(6, int(round(2 * np.pi * r / h)))
+    n0 = len(out["V"])
+    rings, pts, nrm = [], [], []
+    for k in range(n_st):
+        e1 = np.cross(T[k], bn)
+        phi = 2 * np.pi * (np.arange(m) + rng.uniform()) / m + rng.uniform(-0.2, 0.2, m) * 2 * np.pi / m
+        radial = np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * bn
+        rings.append((n0 + k * m + np.arange(m), np.mod(phi + np.pi, 2 * np.pi) - np.pi, e1))
+        pts.append(C[k] + r * radial)
+        nrm.append(radial)
+    tris = []
+    for k in range(n_st - 1):
+        tris += _zip_rings(rings[k][0], rings[k][1], rings[k + 1][0], rings[k + 1][1])
+    Vall = np.concatenate([out["V"], *pts])
+    first = int(np.argmin([np.linalg.norm(Vall[lp].mean(axis=0) - C[0]) for lp in loops]))
+    for loop, k in ((loops[first], 0), (loops[1 - first], n_st - 1)):
+        d = Vall[loop] - C[k]
+        ang = np.arctan2(d @ bn, d @ rings[k][2])
+        tris += _zip_rings(np.asarray(loop), ang, rings[k][0], rings[k][1])
+    Fh = _oriented_like(F, np.array(tris, dtype=np.int64))
+    tube = np.concatenate(pts)
+    out["V"] = Vall
+    out["F"] = np.concatenate([F, Fh])
+    out["base"] = np.concatenate([out["base"], tube])
+    out["normals"] = np.concatenate([out["normals"], *nrm])
+    out["flat"] = np.concatenate([out["flat"], np.full((len(tube), 2), np.nan)])
+    out["structured"] = np.concatenate([out["structured"], np.zeros(len(tube), bool)])
+    record = dict(handle, first_vertex=int(n0), n_removed=int(np.count_nonzero(~kept)), length=float(arc[-1]),
+                  roots=[A.tolist(), B.tolist()], control_points=ctrl.tolist())
+    return out, record
+
+
+# --------------------------------------------------------------------------
 # the family
 
 
@@ -231,6 +351,17 @@ def _draw_cup(rng):
             "elevation": float(rng.uniform(*_ELEVATION)) * s, "phase": float(rng.uniform())}
 
 
+def _draw_handle(rng, c):
+    """The handle (tube radius, reach, angle) drawn after the cup; the plain bands widened to hold its roots."""
+    radius = float(rng.uniform(*_HANDLE_RADIUS))
+    hole = _HOLE * radius
+    need = c["stamp_radius"] + 2 * (_ROOT_GAP + hole)
+    c["plain_below"] = max(c["plain_below"], need + float(rng.uniform(0.0, 2.0)))
+    c["plain_above"] = max(c["plain_above"], need + 0.5 * c["thickness"] + float(rng.uniform(0.0, 2.0)))
+    return {"radius": radius, "hole_radius": hole, "reach": float(rng.uniform(*_HANDLE_REACH)),
+            "theta_deg": float(rng.uniform(-180.0, 180.0))}
+
+
 def _cup_profile(c):
     """The cup's profile (segments) and the outer wall's straight part: (segs, wall index, z of the rows)."""
     sin_a = c["sin_half_angle"]
@@ -257,11 +388,22 @@ def _cup_profile(c):
 
 def _cup(name, seed, n_vertices, rng, rt):
     c = _draw_cup(rng)
+    handle = _draw_handle(rng, c)
     segs, wall, geo = _cup_profile(c)
-    s, theta, F, h = _revolve(segs, n_vertices, rt)
+    sin_a, cos_a, n = c["sin_half_angle"], geo["cos_a"], c["n_per_row"]
+    # the handle's roots: on the wall's plain bands, above the top row and below the bottom one
+    s_wall = sum(_segment_length(g) for g in segs[:wall])
+    top = segs[wall][1][1]  # z where the straight wall starts (below the rim's fillet)
+    offset = c["stamp_radius"] + _ROOT_GAP + handle["hole_radius"]
+    z_rows = (geo["z_row0"], geo["z_row0"] + (c["n_rows"] - 1) * c["row_spacing"] * cos_a)
+    s_roots = np.array([s_wall + (top - z_rows[1]) / cos_a - offset, s_wall + (top - z_rows[0]) / cos_a + offset])
+    th = np.radians(handle["theta_deg"])
+    P_roots, N_roots, _ = _on_revolution(segs, s_roots, np.full(2, th))
+    gap = float(np.linalg.norm(P_roots[0] - P_roots[1]))
+    extra = 2 * np.pi * handle["radius"] * (gap + 2 * handle["reach"]) - 2 * np.pi * handle["hole_radius"] ** 2
+    s, theta, F, h = _revolve(segs, n_vertices, rt, extra_area=extra)
     base, normals, seg_of = _on_revolution(segs, s, theta)
     on_wall = seg_of == wall
-    sin_a, cos_a, n = c["sin_half_angle"], geo["cos_a"], c["n_per_row"]
     pitch, rs = c["pitch"], c["row_spacing"]
     # the lattice plane: node (row k, m-th bead) = i t1 + j t2, j = k, i = m - floor(k / 2)
     G0 = np.array([[pitch, 0.0], [0.5 * pitch, rs]])
@@ -310,6 +452,12 @@ def _cup(name, seed, n_vertices, rng, rt):
     row = np.rint(vij[:, 1]).astype(int)
     structured = np.zeros(len(s), bool)
     structured[on_wall] = (row >= 0) & (row < c["n_rows"])
+    local = np.full((len(s), 2), np.nan)
+    local[on_wall] = np.c_[r_v * np.angle(np.exp(1j * (th_v - th))), s[on_wall]]
+    mesh, handle = _add_handle(
+        {"V": V, "F": F, "base": base, "normals": normals, "flat": flat, "structured": structured, "local": local},
+        [(P_roots[0], N_roots[0], (0.0, s_roots[0])), (P_roots[1], N_roots[1], (0.0, s_roots[1]))], handle, h, rt)
+    V, F, base, normals, flat, structured = (mesh[k] for k in ("V", "F", "base", "normals", "flat", "structured"))
     truth = _warped_truth(warp, G, np.zeros(2), Q, ij_r, to_xyz(centres), structured, stamp="bump",
                           stamp_radius=c["stamp_radius"])
     # the wrap n t1 (lattice plane) in the truth's indices (those of the median basis)
@@ -318,7 +466,7 @@ def _cup(name, seed, n_vertices, rng, rt):
     c.update(warp=warp.record(), kind="staggered", element="bead", stamp="bump", unwarped_generators=G.tolist(),
              n_elements=len(Q), wall_z=[0.0, geo["z_top"]])
     params = {"family": name, "seed": seed, "n_vertices": n_vertices, "elevation": c["elevation"],
-              "lattices": [c], "topology": "sphere", "wrap": wrap,
+              "lattices": [c], "topology": "torus", "handle": handle, "wrap": wrap,
               "wrap_vector": (np.array(wrap) @ truth.generators).tolist(),
               "profile": [[g[0]] + [np.asarray(x).tolist() if np.ndim(x) else float(x) for x in g[1:]]
                           for g in segs]}

@@ -357,27 +357,45 @@ def once_around(P, c, k):
     return P @ np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]])
 
 
+def bezier(P, t):
+    t = t[:, None]
+    return (1 - t) ** 3 * P[0] + 3 * (1 - t) ** 2 * t * P[1] + 3 * (1 - t) * t**2 * P[2] + t**3 * P[3]
+
+
 @pytest.mark.parametrize("seed", SEEDS)
-def test_cup_is_a_watertight_oriented_sphere_of_the_profile(seed):
+def test_cup_is_a_watertight_oriented_torus_of_the_profile_and_a_handle(seed):
     s = cup(seed)
     n, F = len(s.V), s.F
     assert abs(n - N_CUP) <= 0.03 * N_CUP
     assert_manifold(F, n, closed=True)
     D = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
     assert len(np.unique(D[:, 0] * n + D[:, 1])) == len(D)  # each directed edge once: consistently oriented
-    assert n - len(D) // 2 + len(F) == 2  # Euler characteristic of a sphere (genus 0)
-    assert s.params["topology"] == "sphere"
-    # every base vertex on the surface of revolution of the recorded profile
+    assert n - len(D) // 2 + len(F) == 0  # Euler characteristic of a torus (genus 1)
+    assert s.params["topology"] == "torus"
+    handle = s.params["handle"]
+    cupv = np.arange(n) < handle["first_vertex"]
+    # the cup's vertices on the surface of revolution of the recorded profile
     prof = profile_points(s.params["profile"])
-    d, _ = cKDTree(prof).query(np.c_[np.hypot(s.base[:, 0], s.base[:, 1]), s.base[:, 2]])
+    d, _ = cKDTree(prof).query(np.c_[np.hypot(s.base[cupv, 0], s.base[cupv, 1]), s.base[cupv, 2]])
     assert d.max() < 0.005  # samples 0.0025 mm apart
-    # outward: face normals agree with the vertex normals, the volume is the profile's (Pappus), positive
+    # the handle's vertices on a tube of its radius about its centre curve
+    curve = bezier(np.asarray(handle["control_points"]), np.linspace(0, 1, 20001))
+    d, _ = cKDTree(curve).query(s.base[~cupv])
+    np.testing.assert_allclose(d, handle["radius"], rtol=1e-3)
+    assert 4.0 <= handle["radius"] <= 6.0
+    # no element near the handle's roots: they are on the plain wall
+    roots = np.asarray(handle["roots"])
+    assert cKDTree(s.lattices[0].nodes_xyz).query(roots)[0].min() > handle["hole_radius"] + s.stamp_radius
+    # outward: face normals agree with the vertex normals, the volume is the profile's (Pappus) plus the tube's
     fn = np.cross(s.base[F[:, 1]] - s.base[F[:, 0]], s.base[F[:, 2]] - s.base[F[:, 0]])
-    assert np.all(np.einsum("ij,ij->i", fn, s.normals[F].sum(axis=1)) > 0)
+    on_cup = cupv[F].all(axis=1)
+    assert np.all(np.einsum("ij,ij->i", fn, s.normals[F].sum(axis=1))[on_cup] > 0)
     vol = np.einsum("ij,ij->i", s.base[F[:, 0]], np.cross(s.base[F[:, 1]], s.base[F[:, 2]])).sum() / 6
     r, z = prof[:, 0], prof[:, 1]
     pappus = -np.pi * np.sum(0.5 * (r[1:] ** 2 + r[:-1] ** 2) * np.diff(z))  # closed by the axis (r = 0)
-    assert vol == pytest.approx(pappus, rel=0.02)  # inscribed polygons: below by ~(h / R)^2
+    tube = np.pi * handle["radius"] ** 2 * handle["length"]
+    assert vol == pytest.approx(pappus + tube, rel=0.03)  # inscribed polygons: below by ~(h / R)^2
+    assert vol > pappus
     np.testing.assert_allclose(np.linalg.norm(s.normals, axis=1), 1.0, atol=1e-12)
 
 
@@ -388,6 +406,7 @@ def test_cup_wall_development_and_beads(seed):
     lat = s.lattices[0]
     wall = np.isfinite(s.flat[:, 0])
     assert 0.15 < wall.mean() < 0.6 and np.all(np.isnan(s.flat[~wall]))
+    assert not np.any(wall[s.params["handle"]["first_vertex"]:])
     sin_a = c["sin_half_angle"]
     if c["tapered"]:
         # developed: |flat| = slant distance to the apex, polar angle = theta sin(alpha)
@@ -445,8 +464,12 @@ def test_cup_rows_close_around_the_wall(seed):
 
 
 def test_cup_draws_tapered_and_straight_walls():
-    tapered = {synthetic.make_closed("cup_family", seed=k, n_vertices=600).params["lattices"][0]["tapered"]
-               for k in range(6)}
+    tapered = set()
+    for k in range(6):
+        s = synthetic.make_closed("cup_family", seed=k, n_vertices=2_000)  # the coarsest allowed
+        tapered.add(s.params["lattices"][0]["tapered"])
+        assert_manifold(s.F, len(s.V), closed=True)
+        assert len(s.V) - 3 * len(s.F) // 2 + len(s.F) == 0  # genus 1 even at the coarsest
     assert tapered == {True, False}
 
 
@@ -513,7 +536,7 @@ def test_decimate_is_deterministic_and_seeded():
 def test_decimate_rejects_what_it_cannot_do():
     from regrid.errors import InvalidParameterError
 
-    closed = synthetic.make_closed("cup_family", seed=0, n_vertices=1_000)
+    closed = synthetic.make_closed("cup_family", seed=0, n_vertices=2_000)
     with pytest.raises(InvalidParameterError, match="'shape' parameter of decimate"):
         synthetic.decimate(closed, 200)
     s = nearregular(0)
