@@ -104,7 +104,9 @@ def make_family(name, *, seed, n_vertices=50_000):
           with the boundary), the rest at least ``gap = max(0.5 |t1|, 4)`` mm
           inside; holes are pairwise ``gap`` apart and the remaining sheet is
           one piece without necks or tips thinner than ``gap`` (checked on a
-          raster). Nodes whose element is mostly gone are dropped.
+          raster). Nodes whose element is mostly gone are dropped. Draws
+          with 35-45 % removed, 3-6 holes biting into the outline: seeds 0,
+          1, 2, 4, 7, 8, 9, 10 (of 0-11; measured).
         - ``"multi_family"``: two or three lattices, each with its own
           spacing, angle, orientation, shape (``"bump"``, ``"square"``,
           ``"asymmetric"``) and sign (a sunk bump is a ``"dimple"``), each on

@@ -18,7 +18,18 @@ shears. The local generators at a node are the Jacobian of ``w`` applied to
 ``a`` and ``b`` are set (by a fixed-point iteration on the nodes) so that
 the measured drift (:func:`lattice_drift`) meets the drawn targets.
 
-The same truth fields serve the tapered wall of :mod:`regrid.synthetic.wall`.
+Truth (:class:`LatticeTruth`, shared by :mod:`regrid.synthetic.wall` and
+:mod:`regrid.synthetic.cup`, whose warps map the lattice plane onto a cone's
+development): ``local_generators`` are the Jacobian at each node applied to
+the unwarped generators, then changed by one unimodular matrix into the
+basis in which their component-wise median, ``generators``, is
+Lagrange-Gauss reduced (within 5 %: the median is not linear, and rhombic
+lattices tie); ``ij`` are the nodes' indices in that basis; ``drift`` is
+:func:`lattice_drift` of ``local_generators``; ``structured`` marks the
+warped Voronoi cells (a vertex whose unwarped position's nearest lattice
+point is a node). A detector reporting a drift should measure it the same
+way: generators per node in one basis for all nodes, then
+:func:`lattice_drift`.
 """
 
 from dataclasses import replace
@@ -35,7 +46,7 @@ __all__ = ["lattice_drift"]
 KINDS = ("square", "oblique", "hexagonal", "staggered")
 ELEMENTS = {"bead": "bump", "lug": "square"}
 _ACROSS = (11.0, 16.0)  # the sheet's shorter side in spacings (shortest unwarped generator): 5-11 mm
-_RADIUS = (0.25, 0.33)  # of the shortest median generator
+_RADIUS = (0.25, 0.33)  # of the spacing (the shortest unwarped generator)
 _LENGTH_DRIFT = (0.06, 0.12)  # drift["length"] (larger of the two), targets drawn 0.005 inside
 _ANGLE_DRIFT = (3.0, 6.0)  # drift["angle_deg"], targets drawn 0.2 degrees inside
 _SQRT3 = float(np.sqrt(3.0))

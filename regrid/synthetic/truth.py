@@ -15,7 +15,8 @@ class LatticeTruth:
     ----------
     generators : (2, 2) float64 ndarray
         Lattice generators (rows) in flat mm, Lagrange-Gauss reduced (see
-        :func:`reduce_generators`).
+        :func:`reduce_generators`); for a near-regular lattice the
+        component-wise median of `local_generators`, reduced within 5 %.
     origin : (2,) float64 ndarray
         One lattice point (flat mm); the lattice is ``origin + i t1 + j t2``.
     nodes_flat : (k, 2) float64 ndarray
@@ -109,8 +110,9 @@ class SyntheticShape:
     Attributes
     ----------
     name : str
-        Shape name (one of :data:`NAMES` or :data:`FAMILIES`, or
-        ``"stamped_sheet"``).
+        Shape name (one of :data:`NAMES`, :data:`FAMILIES`,
+        :data:`NEGATIVE_FAMILIES`, :data:`NEARREGULAR_FAMILIES` or
+        :data:`CLOSED_FAMILIES`, or ``"stamped_sheet"``).
     V : (n, 3) float64 ndarray
         Final surface: bent, stamped, holes cut, noise added.
     F : (m, 3) int64 ndarray
@@ -118,7 +120,10 @@ class SyntheticShape:
     flat : (n, 2) float64 ndarray
         True flat (intrinsic) coordinates of each vertex in mm, in
         ``[0, W] x [0, H]``; for ``"sphere_cap"`` the exponential-map
-        coordinates about the sheet centre ``(W/2, H/2)`` (offset by it).
+        coordinates about the sheet centre ``(W/2, H/2)`` (offset by it);
+        for ``"tapered_wall_family"`` the cone's development (apex at the
+        origin); for closed shapes see :mod:`regrid.synthetic.closed` (NaN
+        where a vertex has none).
     generators : (2, 2) float64 ndarray or None
         True lattice generators (rows) in flat mm, Lagrange-Gauss reduced (see
         :func:`reduce_generators`); None when there is no lattice. With several

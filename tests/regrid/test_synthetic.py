@@ -833,6 +833,19 @@ def test_holes_family_star_holes_touch_the_outline(seed):
     assert np.all(inside_any <= 0.5 + 0.05)
 
 
+def test_holes_family_draws_35_to_45_percent_missing_with_bites_into_the_outline():
+    # the "missing" case: most draws remove 35-45 % with holes merged into the outline (seed-dependent:
+    # of seeds 0-4, all but 3)
+    draws = [family("holes_family", seed).params for seed in FAMILY_SEEDS]
+    missing = [p for p in draws if 0.35 <= p["removed_fraction"] <= 0.45 and p["n_touching"] >= 3]
+    assert len(missing) >= 3
+    for p in missing:
+        s = family("holes_family", p["seed"])
+        W, H = p["size"]
+        assert 1 - flat_area(s.flat, s.F).sum() / (W * H) >= 0.34  # the mesh itself is missing that much
+        assert boundary_loop_count(s.F, len(s.V)) < 1 + p["n_holes"]  # some holes merged with the outline
+
+
 def multi_margins(regions, P):
     if regions["layout"] == "bands":
         u = P @ np.asarray(regions["normal"])
