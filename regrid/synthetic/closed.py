@@ -92,6 +92,11 @@ def make_closed(name, *, seed, n_vertices=50_000):
     _check_choice(name, "name", _CALLER, CLOSED_FAMILIES)
     seed = _check_int(seed, "seed", _CALLER, lo=0)
     n_vertices = _check_int(n_vertices, "n_vertices", _CALLER, lo=2_000 if name == "cup_family" else 500)
+    return _make_closed(name, seed, n_vertices)
+
+
+def _make_closed(name, seed, n_vertices, aspect=1.0):
+    """:func:`make_closed` after its checks; ``aspect`` (``"cup_family"`` only) stretches the triangles."""
     seq = np.random.SeedSequence([seed, CLOSED_FAMILIES.index(name), 9]).spawn(2)
     rng, rt = np.random.default_rng(seq[0]), np.random.default_rng(seq[1])
     if name == "tyre_family":
@@ -99,7 +104,7 @@ def make_closed(name, *, seed, n_vertices=50_000):
     if name == "torus_family":
         return _torus(name, seed, n_vertices, rng, rt)
     if name == "cup_family":
-        return _cup(name, seed, n_vertices, rng, rt)
+        return _cup(name, seed, n_vertices, rng, rt, aspect)
     return _tube(name, seed, n_vertices, rng, rt, capped=name == "capped_family")
 
 

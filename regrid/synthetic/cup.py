@@ -159,11 +159,13 @@ def _zip_rings(a, ta, b, tb):
     return tris
 
 
-def _revolve(segs, n_vertices, rng, extra_area=0.0):
+def _revolve(segs, n_vertices, rng, extra_area=0.0, aspect=1.0):
     """Mesh the surface of revolution of the profile `segs` (both ends on the axis).
 
     ``extra_area`` (mm^2) is surface to be added later at the same spacing
-    (it takes its share of `n_vertices`). Returns ``s`` (n,) arc length
+    (it takes its share of `n_vertices`); ``aspect`` stretches the
+    triangles along the profile (rings ``sqrt(aspect)`` times farther
+    apart, vertices on a ring as many times closer). Returns ``s`` (n,) arc length
     along the profile, ``theta`` (n,), ``F`` (outward), ``h`` the vertex
     spacing.
     """
@@ -173,12 +175,12 @@ def _revolve(segs, n_vertices, rng, extra_area=0.0):
     area = 2 * np.pi * float(np.sum(0.5 * (r_fine[1:] + r_fine[:-1]) * np.diff(fine)))
     n_vertices = n_vertices * area / (area + extra_area)
     h = np.sqrt(2.0 * area / (np.sqrt(3.0) * n_vertices))
-    for _ in range(2):  # the spacing from the area, then corrected once from the count
-        n_rings = max(3, int(round(L / (h * np.sqrt(3.0) / 2.0))))
+    for _ in range(4):  # the spacing from the area, then corrected from the count
+        n_rings = max(3, int(round(L / (h * np.sqrt(3.0 * aspect) / 2.0))))
         ds = L / n_rings
         s_ring = np.arange(1, n_rings) * ds
         r_ring = _profile_at(segs, s_ring)[0][:, 0]
-        counts = np.maximum(6, np.rint(2 * np.pi * r_ring / h)).astype(int)
+        counts = np.maximum(6, np.rint(2 * np.pi * r_ring * np.sqrt(aspect) / h)).astype(int)
         n = int(counts.sum()) + 2
         if abs(n - n_vertices) <= 0.01 * n_vertices:
             break
@@ -256,14 +258,15 @@ def _oriented_like(F, new):
     return out
 
 
-def _add_handle(mesh, roots, handle, h, rng):
+def _add_handle(mesh, roots, handle, h, rng, aspect=1.0):
     """Cut a hole around each root of the wall and join the two holes by a tube.
 
     ``mesh``: dict of ``V, F, base, normals, flat, structured, local`` (local:
     (n, 2) wall coordinates around the first root axis: arc length around
     and along the profile, NaN off the wall); ``roots``: two (point, outward
     normal, local coordinates) of the wall. Returns the new mesh dict (the
-    handle's vertices appended) and the handle's record.
+    handle's vertices appended) and the handle's record. ``aspect``
+    stretches the tube's triangles along it, as :func:`_revolve` does.
     """
     V, F = mesh["V"], mesh["F"]
     cut = np.zeros(len(V), bool)
@@ -272,7 +275,14 @@ def _add_handle(mesh, roots, handle, h, rng):
         d = np.hypot(du, dv)
         cut |= d < handle["hole_radius"]  # NaN (off the wall): False
         cut[np.nanargmin(d)] = True  # on a coarse mesh, the hole is at least one vertex's star
-    F = F[~cut[F].any(axis=1)]
+    for _ in range(len(V)):  # widen the holes where their outline pinches (a vertex on it twice)
+        Fk = F[~cut[F].any(axis=1)]
+        outline = _mesh.boundary_edges(Fk)
+        pinch = np.bincount(outline.ravel(), minlength=len(V)) > 2
+        if not pinch.any():
+            break
+        cut |= pinch
+    F = Fk
     kept = np.zeros(len(V), bool)
     kept[F.ravel()] = True  # the cut vertices, and any left without a triangle
     F = (np.cumsum(kept) - 1)[F]
@@ -288,9 +298,9 @@ def _add_handle(mesh, roots, handle, h, rng):
     fine = np.linspace(0.0, 1.0, 2001)
     Xf, _ = _bezier(ctrl, fine)
     arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(Xf, axis=0), axis=1))]
-    n_st = max(4, int(round(arc[-1] / (h * np.sqrt(3.0) / 2.0)))) + 1
+    n_st = max(4, int(round(arc[-1] / (h * np.sqrt(3.0 * aspect) / 2.0)))) + 1
     C, T = _bezier(ctrl, np.interp(np.linspace(0.0, arc[-1], n_st), arc, fine))
-    m = max(6, int(round(2 * np.pi * r / h)))
+    m = max(6, int(round(2 * np.pi * r * np.sqrt(aspect) / h)))
     n0 = len(out["V"])
     rings, pts, nrm = [], [], []
     for k in range(n_st):
@@ -306,9 +316,16 @@ def _add_handle(mesh, roots, handle, h, rng):
     Vall = np.concatenate([out["V"], *pts])
     first = int(np.argmin([np.linalg.norm(Vall[lp].mean(axis=0) - C[0]) for lp in loops]))
     for loop, k in ((loops[first], 0), (loops[1 - first], n_st - 1)):
+        # the hole's outline in its own order (it need not be star-shaped about the root), turning the way
+        # the ring's angles do, parameterised by arc length from the angle of its first vertex
+        loop = np.asarray(loop)
         d = Vall[loop] - C[k]
         ang = np.arctan2(d @ bn, d @ rings[k][2])
-        tris += _zip_rings(np.asarray(loop), ang, rings[k][0], rings[k][1])
+        if np.sum(np.angle(np.exp(1j * np.diff(np.r_[ang, ang[0]])))) < 0:
+            loop, ang = loop[::-1], ang[::-1]
+        step = np.linalg.norm(Vall[np.roll(loop, -1)] - Vall[loop], axis=1)
+        turn = ang[0] + 2 * np.pi * np.r_[0.0, np.cumsum(step)[:-1]] / step.sum()
+        tris += _zip_rings(loop, np.angle(np.exp(1j * turn)), rings[k][0], rings[k][1])
     Fh = _oriented_like(F, np.array(tris, dtype=np.int64))
     tube = np.concatenate(pts)
     out["V"] = Vall
@@ -386,7 +403,7 @@ def _cup_profile(c):
     return _filleted(pts, radii), 6, {"z_row0": z_row0, "z_top": z_top, "r_z0": r_z0, "cos_a": cos_a}
 
 
-def _cup(name, seed, n_vertices, rng, rt):
+def _cup(name, seed, n_vertices, rng, rt, aspect=1.0):
     c = _draw_cup(rng)
     handle = _draw_handle(rng, c)
     segs, wall, geo = _cup_profile(c)
@@ -401,7 +418,7 @@ def _cup(name, seed, n_vertices, rng, rt):
     P_roots, N_roots, _ = _on_revolution(segs, s_roots, np.full(2, th))
     gap = float(np.linalg.norm(P_roots[0] - P_roots[1]))
     extra = 2 * np.pi * handle["radius"] * (gap + 2 * handle["reach"]) - 2 * np.pi * handle["hole_radius"] ** 2
-    s, theta, F, h = _revolve(segs, n_vertices, rt, extra_area=extra)
+    s, theta, F, h = _revolve(segs, n_vertices, rt, extra_area=extra, aspect=aspect)
     base, normals, seg_of = _on_revolution(segs, s, theta)
     on_wall = seg_of == wall
     pitch, rs = c["pitch"], c["row_spacing"]
@@ -456,7 +473,8 @@ def _cup(name, seed, n_vertices, rng, rt):
     local[on_wall] = np.c_[r_v * np.angle(np.exp(1j * (th_v - th))), s[on_wall]]
     mesh, handle = _add_handle(
         {"V": V, "F": F, "base": base, "normals": normals, "flat": flat, "structured": structured, "local": local},
-        [(P_roots[0], N_roots[0], (0.0, s_roots[0])), (P_roots[1], N_roots[1], (0.0, s_roots[1]))], handle, h, rt)
+        [(P_roots[0], N_roots[0], (0.0, s_roots[0])), (P_roots[1], N_roots[1], (0.0, s_roots[1]))], handle, h, rt,
+        aspect)
     V, F, base, normals, flat, structured = (mesh[k] for k in ("V", "F", "base", "normals", "flat", "structured"))
     truth = _warped_truth(warp, G, np.zeros(2), Q, ij_r, to_xyz(centres), structured, stamp="bump",
                           stamp_radius=c["stamp_radius"])

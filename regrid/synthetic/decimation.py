@@ -18,6 +18,8 @@ from scipy.spatial import Delaunay, cKDTree
 
 from .. import mesh as _mesh
 from ._checks import _check_int, _fail
+from .closed import _make_closed
+from .families import make_family
 from .triangulate import _compact, _keep_largest
 
 __all__ = ["decimate", "make_decimated"]
@@ -83,8 +85,8 @@ def decimate(shape, n_vertices, *, seed=0):
         generators unchanged. ``params["decimation"]`` records ``seed``,
         ``aspect``, ``direction_deg``, the cell size and the measured
         ``edges_per_element`` (element diameter ``2 stamp_radius`` over
-        the mean edge length) and ``median_aspect`` (longest edge over the
-        height on it, per triangle).
+        the mean edge length), ``mean_edge`` and ``median_aspect`` (longest
+        edge over the height on it, per triangle, on the base surface).
 
     Raises
     ------
@@ -156,13 +158,14 @@ def make_decimated(name, *, seed, n_fine=40_000):
     ----------
     name : str
         A :func:`make_family` family (:data:`FAMILIES`, :data:`NEGATIVE_FAMILIES`
-        or :data:`NEARREGULAR_FAMILIES`).
+        or :data:`NEARREGULAR_FAMILIES`), or ``"cup_family"``.
     seed : int
         Seed of the family draw, of the edges per element (drawn in [2, 4])
-        and of :func:`decimate`.
+        and of the stretch.
     n_fine : int, default=40000
         Vertices of the family shape that is decimated (at least 4000;
-        the decimated count is at most half of it).
+        the decimated count is at most half of it). Not used for
+        ``"cup_family"``.
 
     Returns
     -------
@@ -171,6 +174,11 @@ def make_decimated(name, *, seed, n_fine=40_000):
         at the vertex count in [2000, min(10000, n_fine / 2)] that gives the drawn edges per
         element (``params["decimation"]["edges_per_element_target"]``; met
         within about 10 % unless the count hits a bound, then the bound).
+        ``"cup_family"`` has no planar chart: it is built again at that
+        count with its rings stretched along the profile (aspect 3-6: rings
+        ``sqrt(aspect)`` times farther apart, their vertices as many times
+        closer), the same draw as ``make_closed("cup_family", seed=seed)``
+        otherwise, so its truth is exact.
 
     Raises
     ------
@@ -184,19 +192,27 @@ def make_decimated(name, *, seed, n_fine=40_000):
     >>> abs(len(d.V) - 2000) <= 60, d.params["decimation"]["n_fine"]
     (True, 4000)
     """
-    from .families import make_family
-
     n_fine = _check_int(n_fine, "n_fine", "make_decimated", lo=4_000)
-    shape = make_family(name, seed=seed, n_vertices=n_fine)
     target = float(np.random.default_rng(np.random.SeedSequence([seed, 28])).uniform(*_EDGES_PER_ELEMENT))
-    n_probe = min(_PROBE, len(shape.V) // 2)
-    probe = decimate(shape, n_probe, seed=seed)
-    epe = probe.params["decimation"]["edges_per_element"]
-    # the mean edge scales as 1 / sqrt(vertex count)
-    n = int(np.clip(round(len(probe.V) * (target / epe) ** 2), _VERTICES[0], min(_VERTICES[1], len(shape.V) // 2)))
-    out = probe if n == n_probe else decimate(shape, n, seed=seed)
+    if name == "cup_family":
+        seed = _check_int(seed, "seed", "make_decimated", lo=0)
+        aspect = float(np.random.default_rng(np.random.SeedSequence([seed, 27])).uniform(*_ASPECT))
+        probe = _make_closed(name, seed, _PROBE, aspect)
+        epe = _measured(probe.V, probe.F, probe.stamp_radius, probe.base)["edges_per_element"]
+        n = int(np.clip(round(len(probe.V) * (target / epe) ** 2), *_VERTICES))
+        out = probe if n == _PROBE else _make_closed(name, seed, n, aspect)
+        out.params["decimation"] = dict(_measured(out.V, out.F, out.stamp_radius, out.base), seed=seed,
+                                        aspect=aspect, stretched="along the profile")
+    else:
+        shape = make_family(name, seed=seed, n_vertices=n_fine)
+        n_probe = min(_PROBE, len(shape.V) // 2)
+        probe = decimate(shape, n_probe, seed=seed)
+        epe = probe.params["decimation"]["edges_per_element"]
+        # the mean edge scales as 1 / sqrt(vertex count)
+        n = int(np.clip(round(len(probe.V) * (target / epe) ** 2), _VERTICES[0], min(_VERTICES[1], len(shape.V) // 2)))
+        out = probe if n == n_probe else decimate(shape, n, seed=seed)
+        out.params["decimation"]["n_fine"] = n_fine
     out.params["decimation"]["edges_per_element_target"] = target
-    out.params["decimation"]["n_fine"] = n_fine
     return out
 
 
@@ -237,24 +253,26 @@ def _subset(shape, vertices, F, *, seed, aspect, direction, cell):
     """`shape` restricted to the original `vertices` with the new triangles `F` (indices into `vertices`)."""
     V = shape.V[vertices]
     lattices = tuple(replace(lat, structured=np.asarray(lat.structured)[vertices]) for lat in shape.lattices)
-    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    mean_edge = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
     params = dict(shape.params)
-    params["decimation"] = {
-        "seed": seed, "n_vertices": int(len(vertices)), "aspect": aspect, "direction_deg": float(np.degrees(direction)),
-        "cell": [float(c) for c in cell], "mean_edge": mean_edge,
-        "edges_per_element": float(2 * shape.stamp_radius / mean_edge) if shape.stamp_radius else None,
-        "median_aspect": _median_aspect(shape.flat[vertices], F),
-    }
+    params["decimation"] = dict(
+        _measured(V, F, shape.stamp_radius, shape.base[vertices]), seed=seed, n_vertices=int(len(vertices)),
+        aspect=aspect, direction_deg=float(np.degrees(direction)), cell=[float(c) for c in cell])
     return replace(shape, V=V, F=F, flat=shape.flat[vertices], base=shape.base[vertices],
                    normals=shape.normals[vertices], structured=np.asarray(shape.structured)[vertices],
                    edge_length=_mesh.mean_edge_length(V, F), params=params, lattices=lattices)
 
 
+def _measured(V, F, stamp_radius, base):
+    """``mean_edge``, ``edges_per_element`` (element diameter / mean edge) and ``median_aspect`` of a mesh."""
+    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    mean_edge = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
+    return {"mean_edge": mean_edge, "edges_per_element": float(2 * stamp_radius / mean_edge) if stamp_radius else None,
+            "median_aspect": _median_aspect(base, F)}
+
+
 def _median_aspect(P, F):
-    """Median over the triangles of longest edge / height on it."""
+    """Median over the triangles (points P, 3D) of longest edge / height on it."""
     e = np.stack([np.linalg.norm(P[F[:, (i + 1) % 3]] - P[F[:, i]], axis=1) for i in range(3)], axis=1)
-    a, b = P[F[:, 1]] - P[F[:, 0]], P[F[:, 2]] - P[F[:, 0]]
-    area = 0.5 * np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+    area = 0.5 * np.linalg.norm(np.cross(P[F[:, 1]] - P[F[:, 0]], P[F[:, 2]] - P[F[:, 0]]), axis=1)
     longest = e.max(axis=1)
     return float(np.median(longest / (2 * area / longest)))

@@ -554,3 +554,18 @@ def test_make_decimated_draws_2_to_4_edges_per_element():
     assert 2_000 * 1.03 < len(d.V) < 6_000 * 0.97  # this draw is not at a bound (seed-dependent) ...
     assert dec["edges_per_element"] == pytest.approx(dec["edges_per_element_target"], rel=0.15)  # ... so met
     assert dec["median_aspect"] > 2.0 and dec["n_fine"] == 12_000
+
+
+def test_make_decimated_cup_is_the_same_cup_with_stretched_triangles():
+    d = synthetic.make_decimated("cup_family", seed=2)
+    s = cup(2)
+    dec = d.params["decimation"]
+    assert 2_000 * 0.97 <= len(d.V) <= 10_000 * 1.03 and 3.0 <= dec["aspect"] <= 6.0
+    assert_manifold(d.F, len(d.V), closed=True)
+    assert len(d.V) - 3 * len(d.F) // 2 + len(d.F) == 0  # still genus 1
+    assert dec["median_aspect"] > 2.5  # the ring-zipped cup alone: ~1.2
+    # the same draw: nodes, generators and drift as the cup at another vertex count
+    np.testing.assert_allclose(d.nodes_xyz, s.nodes_xyz, atol=1e-9)
+    np.testing.assert_allclose(d.generators, s.generators, atol=1e-9)
+    assert d.lattices[0].drift == pytest.approx(s.lattices[0].drift)
+    assert dec["edges_per_element"] == pytest.approx(2 * d.stamp_radius / dec["mean_edge"])
