@@ -463,6 +463,30 @@ def test_cup_rows_close_around_the_wall(seed):
     assert d["angle_deg"] == pytest.approx(lat.drift["angle_deg"], abs=1e-9)
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(5, 25))
+def test_many_draws_are_valid(seed):
+    # the properties the fast tests check on seeds 0-4, on 20 more draws of each family (coarse meshes)
+    for name in synthetic.NEARREGULAR_FAMILIES:
+        s = synthetic.make_family(name, seed=seed, n_vertices=3_000)
+        lat = s.lattices[0]
+        assert_manifold(s.F, len(s.V), closed=False)
+        assert abs(len(s.V) - 3_000) <= 90 and len(lat.nodes_flat) >= 30
+        d = drift_of(lat.local_generators)
+        np.testing.assert_allclose(lat.drift["length"], d["length"], rtol=1e-9)
+        if name == "nearregular_family":
+            assert 0.06 <= max(d["length"]) <= 0.12 and 3.0 <= d["angle_deg"] <= 6.0
+        else:
+            assert 0.08 <= s.params["lattices"][0]["row_pitch_drift"] <= 0.12
+        for m, (rows, diff) in enumerate(central_differences(lat.ij, lat.nodes_flat)):
+            err = np.linalg.norm(diff - lat.local_generators[rows, m], axis=1)
+            assert np.max(err / np.linalg.norm(lat.local_generators[rows, m], axis=1)) < 0.01
+    c = synthetic.make_closed("cup_family", seed=seed, n_vertices=3_000)
+    assert_manifold(c.F, len(c.V), closed=True)
+    assert len(c.V) - 3 * len(c.F) // 2 + len(c.F) == 0
+    assert json.loads(json.dumps(c.truth()))["params"]["topology"] == "torus"
+
+
 def test_cup_draws_tapered_and_straight_walls():
     tapered = set()
     for k in range(6):
