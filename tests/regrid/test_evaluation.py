@@ -137,7 +137,8 @@ def test_elements_in_the_wrong_grid_are_counted():
     X = np.concatenate([a.nodes_xyz, b.nodes_xyz[:3]])  # three of b's elements put in a's grid
     r = fake_result(s, [(a.generators, X, {}, a.structured), truth_grid(b)])
     m = score_detection(s, r)["lattices"]
-    assert m[0]["grid"] == 0 and m[0]["wrong_grid"] == 3 and m[0]["precision"] == pytest.approx(len(a.nodes_xyz) / len(X))
+    assert m[0]["grid"] == 0 and m[0]["wrong_grid"] == 3
+    assert m[0]["precision"] == pytest.approx(len(a.nodes_xyz) / len(X))
     assert m[1]["grid"] == 1 and m[1]["wrong_grid"] == 0
     # the truth itself has no wrong-grid elements
     clean = score_detection(s, fake_result(s, [truth_grid(lat) for lat in s.lattices]))["lattices"]
