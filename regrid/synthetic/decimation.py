@@ -26,6 +26,7 @@ __all__ = ["decimate", "make_decimated"]
 
 _CALLER = "decimate"
 _ASPECT = (3.0, 6.0)  # drawn: cell length / cell width of the stretched grid
+_DENSITY = (2.0, 4.0)  # drawn: kept vertices per area on the elements / on the plain parts
 _EDGES_PER_ELEMENT = (2.0, 4.0)  # make_decimated: element diameter / mean edge length, drawn
 _VERTICES = (2_000, 10_000)  # make_decimated: vertex counts it may choose
 _PROBE = 4_000  # make_decimated: the first decimation, which measures edges per element
@@ -43,19 +44,19 @@ def _inside(points, flat, F, tree, k=12):
     return np.any((l1 >= tol) & (l2 >= tol) & (1 - l1 - l2 >= tol), axis=1)
 
 
-def _pick(flat, cell_along, cell_across, direction, offset, keep_first):
-    """One vertex per occupied cell of a stretched grid (the one nearest the cell centre), plus `keep_first`."""
+def _pick(flat, cell_along, cell_across, direction, offset, candidates):
+    """(n,) mask: of the `candidates` (mask), the one nearest the centre of each occupied cell of a stretched grid."""
+    ids = np.flatnonzero(candidates)
     c, s = np.cos(direction), np.sin(direction)
-    u = np.c_[(flat[:, 0] * c + flat[:, 1] * s) / cell_along, (-flat[:, 0] * s + flat[:, 1] * c) / cell_across]
-    u = u + offset
+    P = flat[ids]
+    u = np.c_[(P[:, 0] * c + P[:, 1] * s) / cell_along, (-P[:, 0] * s + P[:, 1] * c) / cell_across] + offset
     cell = np.floor(u)
     d = np.sum((u - cell - 0.5) ** 2, axis=1)
     key = cell[:, 0] * 1e7 + cell[:, 1]
     order = np.lexsort((d, key))
-    first = np.r_[True, key[order][1:] != key[order][:-1]]
+    first = np.r_[True, key[order][1:] != key[order][:-1]] if len(order) else np.zeros(0, bool)
     chosen = np.zeros(len(flat), bool)
-    chosen[order[first]] = True
-    chosen[keep_first] = True
+    chosen[ids[order[first]]] = True
     return chosen
 
 
@@ -71,8 +72,9 @@ def decimate(shape, n_vertices, *, seed=0):
     n_vertices : int
         Target vertex count (within 3 %), ``100 <= n_vertices <= len(shape.V) / 2``.
     seed : int, default=0
-        Seed of the stretch (aspect 3-6, direction 0-180 degrees) and of the
-        grid's phase.
+        Seed of the stretch (aspect 3-6, direction 0-180 degrees), of the
+        density on the elements (2-4 times that on the plain parts) and of
+        the grid's phase.
 
     Returns
     -------
@@ -83,10 +85,12 @@ def decimate(shape, n_vertices, *, seed=0):
         triangulation (Delaunay in ``flat``, the triangles outside the
         original domain dropped, the largest component kept), nodes and
         generators unchanged. ``params["decimation"]`` records ``seed``,
-        ``aspect``, ``direction_deg``, the cell size and the measured
-        ``edges_per_element`` (element diameter ``2 stamp_radius`` over
-        the mean edge length), ``mean_edge`` and ``median_aspect`` (longest
-        edge over the height on it, per triangle, on the base surface).
+        ``aspect``, ``direction_deg``, ``density``, the cell size and the
+        measured ``element_edge`` (mean length of the edges with both ends
+        in an element's support), ``edges_per_element`` (element diameter
+        ``2 stamp_radius`` over ``element_edge``), ``mean_edge`` and
+        ``median_aspect`` (longest edge over the height on it, per
+        triangle, on the base surface).
 
     Raises
     ------
@@ -97,9 +101,11 @@ def decimate(shape, n_vertices, *, seed=0):
     -----
     Each kept vertex is one of the originals, picked as the one nearest the
     centre of its cell of a grid stretched ``aspect`` times along a random
-    direction, plus every few vertices of the outline (about one per cell
-    width); the triangles of a stretched point set are stretched too, as
-    a publisher's quadric-error decimation leaves them on flat parts. The
+    direction (cells ``density`` times smaller on the elements: a
+    quadric-error decimation keeps more of the relief), plus every few
+    vertices of the outline (about one per cell width); the triangles of a
+    stretched point set are stretched too, as a publisher's decimation
+    leaves them on flat parts. The
     domain is kept (area within 2 %, the same holes) from 2000 vertices up
     on the family shapes (measured on seeds 0-3); much coarser, a neck
     narrower than a cell can be lost with the triangles across it.
@@ -121,14 +127,17 @@ def decimate(shape, n_vertices, *, seed=0):
     aspect = float(rng.uniform(*_ASPECT))
     direction = float(rng.uniform(0.0, np.pi))
     offset = rng.uniform(size=2)
+    density = float(rng.uniform(*_DENSITY))
+    relief = _relief(shape)
     F0 = np.asarray(shape.F)
     loops = _mesh.boundary_loops(F0)
     area = float(np.sum(np.abs(_mesh.face_areas(np.c_[flat, np.zeros(len(flat))], F0))))
     h = np.sqrt(area / n_vertices)  # cell area per kept vertex
     for _ in range(8):  # the cell size from the area, then corrected from the count
         along, across = h * np.sqrt(aspect), h / np.sqrt(aspect)
-        outline = _outline_samples(flat, loops, across * 1.5)
-        keep = _pick(flat, along, across, direction, offset, outline)
+        keep = _pick(flat, along, across, direction, offset, ~relief)
+        keep |= _pick(flat, along / np.sqrt(density), across / np.sqrt(density), direction, offset, relief)
+        keep[_outline_samples(flat, loops, across * 1.5)] = True
         n = int(np.count_nonzero(keep))
         if abs(n - n_vertices) <= 0.01 * n_vertices:
             break
@@ -148,7 +157,8 @@ def decimate(shape, n_vertices, *, seed=0):
         ok &= _inside(q, flat, F0, tree)
     F = _manifold(F[ok], len(P))
     sub, F, _ = _keep_largest(*_compact(idx, F))
-    return _subset(shape, sub, F, seed=seed, aspect=aspect, direction=direction, cell=(along, across))
+    return _subset(shape, sub, F, seed=seed, aspect=aspect, direction=direction, cell=(along, across),
+                   density=density)
 
 
 def make_decimated(name, *, seed, n_fine=40_000):
@@ -198,10 +208,10 @@ def make_decimated(name, *, seed, n_fine=40_000):
         seed = _check_int(seed, "seed", "make_decimated", lo=0)
         aspect = float(np.random.default_rng(np.random.SeedSequence([seed, 27])).uniform(*_ASPECT))
         probe = _make_closed(name, seed, _PROBE, aspect)
-        epe = _measured(probe.V, probe.F, probe.stamp_radius, probe.base)["edges_per_element"]
+        epe = _measured(probe.V, probe.F, probe.stamp_radius, probe.base, _relief(probe))["edges_per_element"]
         n = int(np.clip(round(len(probe.V) * (target / epe) ** 2), *_VERTICES))
         out = probe if n == _PROBE else _make_closed(name, seed, n, aspect)
-        out.params["decimation"] = dict(_measured(out.V, out.F, out.stamp_radius, out.base), seed=seed,
+        out.params["decimation"] = dict(_measured(out.V, out.F, out.stamp_radius, out.base, _relief(out)), seed=seed,
                                         aspect=aspect, stretched="along the profile")
     else:
         shape = make_family(name, seed=seed, n_vertices=n_fine)
@@ -249,24 +259,35 @@ def _manifold(F, n):
     return F
 
 
-def _subset(shape, vertices, F, *, seed, aspect, direction, cell):
+def _relief(shape):
+    """(n,) bool: vertices the elements displace (their support), where decimation keeps more vertices."""
+    h = np.einsum("ij,ij->i", shape.V - shape.base, shape.normals)
+    return np.abs(h) > 1e-9 * shape.elevation
+
+
+def _subset(shape, vertices, F, *, seed, aspect, direction, cell, density):
     """`shape` restricted to the original `vertices` with the new triangles `F` (indices into `vertices`)."""
     V = shape.V[vertices]
     lattices = tuple(replace(lat, structured=np.asarray(lat.structured)[vertices]) for lat in shape.lattices)
     params = dict(shape.params)
     params["decimation"] = dict(
-        _measured(V, F, shape.stamp_radius, shape.base[vertices]), seed=seed, n_vertices=int(len(vertices)),
-        aspect=aspect, direction_deg=float(np.degrees(direction)), cell=[float(c) for c in cell])
+        _measured(V, F, shape.stamp_radius, shape.base[vertices], _relief(shape)[vertices]), seed=seed,
+        n_vertices=int(len(vertices)), aspect=aspect, direction_deg=float(np.degrees(direction)),
+        cell=[float(c) for c in cell], density=density)
     return replace(shape, V=V, F=F, flat=shape.flat[vertices], base=shape.base[vertices],
                    normals=shape.normals[vertices], structured=np.asarray(shape.structured)[vertices],
                    edge_length=_mesh.mean_edge_length(V, F), params=params, lattices=lattices)
 
 
-def _measured(V, F, stamp_radius, base):
-    """``mean_edge``, ``edges_per_element`` (element diameter / mean edge) and ``median_aspect`` of a mesh."""
+def _measured(V, F, stamp_radius, base, relief):
+    """``mean_edge``, ``element_edge`` (mean length of the edges on elements: both ends in an element's
+    support), ``edges_per_element`` (element diameter / element_edge) and ``median_aspect`` of a mesh."""
     E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    mean_edge = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
-    return {"mean_edge": mean_edge, "edges_per_element": float(2 * stamp_radius / mean_edge) if stamp_radius else None,
+    length = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
+    on = relief[E[:, 0]] & relief[E[:, 1]]
+    element_edge = float(length[on].mean()) if np.count_nonzero(on) >= 10 else float(length.mean())
+    return {"mean_edge": float(length.mean()), "element_edge": element_edge,
+            "edges_per_element": float(2 * stamp_radius / element_edge) if stamp_radius else None,
             "median_aspect": _median_aspect(base, F)}
 
 

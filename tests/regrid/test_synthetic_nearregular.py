@@ -545,8 +545,14 @@ def test_decimate_keeps_vertices_and_truth_with_long_thin_triangles(name, seed, 
     dec = d.params["decimation"]
     assert dec["median_aspect"] > 2.0 and 3.0 <= dec["aspect"] <= 6.0
     E = np.concatenate([d.F[:, [0, 1]], d.F[:, [1, 2]], d.F[:, [2, 0]]])
-    mean_edge = np.linalg.norm(d.V[E[:, 0]] - d.V[E[:, 1]], axis=1).mean()
-    assert dec["edges_per_element"] == pytest.approx(2 * s.stamp_radius / mean_edge)
+    length = np.linalg.norm(d.V[E[:, 0]] - d.V[E[:, 1]], axis=1)
+    relief = np.abs(np.einsum("ij,ij->i", d.V - d.base, d.normals)) > 0
+    on = relief[E[:, 0]] & relief[E[:, 1]]
+    assert dec["edges_per_element"] == pytest.approx(2 * s.stamp_radius / length[on].mean())
+    # denser on the elements: (kept / original) vertices on the relief over the same off it
+    kept_on = np.count_nonzero(relief) / np.count_nonzero(np.abs(np.einsum("ij,ij->i", s.V - s.base, s.normals)) > 0)
+    kept_off = np.count_nonzero(~relief) / np.count_nonzero(np.einsum("ij,ij->i", s.V - s.base, s.normals) == 0)
+    assert 2.0 <= dec["density"] <= 4.0 and kept_on / kept_off > 1.4
 
 
 def test_decimate_is_deterministic_and_seeded():
@@ -571,7 +577,7 @@ def test_decimate_rejects_what_it_cannot_do():
 
 
 def test_make_decimated_draws_2_to_4_edges_per_element():
-    d = synthetic.make_decimated("partial_family", seed=1, n_fine=12_000)
+    d = synthetic.make_decimated("multi_family", seed=1, n_fine=12_000)
     dec = d.params["decimation"]
     assert 2.0 <= dec["edges_per_element_target"] <= 4.0
     assert 2_000 * 0.97 <= len(d.V) <= 6_000 * 1.03  # at most half of n_fine
@@ -592,4 +598,4 @@ def test_make_decimated_cup_is_the_same_cup_with_stretched_triangles():
     np.testing.assert_allclose(d.nodes_xyz, s.nodes_xyz, atol=1e-9)
     np.testing.assert_allclose(d.generators, s.generators, atol=1e-9)
     assert d.lattices[0].drift == pytest.approx(s.lattices[0].drift)
-    assert dec["edges_per_element"] == pytest.approx(2 * d.stamp_radius / dec["mean_edge"])
+    assert dec["edges_per_element"] == pytest.approx(2 * d.stamp_radius / dec["element_edge"])
