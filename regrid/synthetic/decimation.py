@@ -105,10 +105,14 @@ def decimate(shape, n_vertices, *, seed=0):
     quadric-error decimation keeps more of the relief), plus every few
     vertices of the outline (about one per cell width); the triangles of a
     stretched point set are stretched too, as a publisher's decimation
-    leaves them on flat parts. The
-    domain is kept (area within 2 %, the same holes) from 2000 vertices up
-    on the family shapes (measured on seeds 0-3); much coarser, a neck
-    narrower than a cell can be lost with the triangles across it.
+    leaves them on flat parts; a band one cell long along the outline is
+    kept dense too. Triangles reaching outside the original domain are
+    dropped, so the domain shrinks where cells are coarse next to a concave
+    outline. Measured (seeds 0-3, from 20000 vertices, 2000-9000 kept):
+    manifold, the count within 3 %, the area within 1.1 % and the same
+    holes on every family but ``"holes_family"``, whose star tips cost
+    4.2 % of the area at 2000 vertices, 2.8 % at 3000 (once a neck, merging
+    a hole with the outline), 1.5 % at 5000 and 0.3 % at 9000.
 
     Examples
     --------
@@ -131,12 +135,15 @@ def decimate(shape, n_vertices, *, seed=0):
     relief = _relief(shape)
     F0 = np.asarray(shape.F)
     loops = _mesh.boundary_loops(F0)
+    rim = cKDTree(flat[np.concatenate(loops)]) if loops else cKDTree(flat[:1] + np.inf)
     area = float(np.sum(np.abs(_mesh.face_areas(np.c_[flat, np.zeros(len(flat))], F0))))
     h = np.sqrt(area / n_vertices)  # cell area per kept vertex
     for _ in range(8):  # the cell size from the area, then corrected from the count
         along, across = h * np.sqrt(aspect), h / np.sqrt(aspect)
-        keep = _pick(flat, along, across, direction, offset, ~relief)
-        keep |= _pick(flat, along / np.sqrt(density), across / np.sqrt(density), direction, offset, relief)
+        # dense on the elements and along the outline (long triangles there would cut its concave parts)
+        dense = relief | (rim.query(flat, distance_upper_bound=along)[0] <= along)
+        keep = _pick(flat, along, across, direction, offset, ~dense)
+        keep |= _pick(flat, along / np.sqrt(density), across / np.sqrt(density), direction, offset, dense)
         keep[_outline_samples(flat, loops, across * 1.5)] = True
         n = int(np.count_nonzero(keep))
         if abs(n - n_vertices) <= 0.01 * n_vertices:

@@ -549,9 +549,13 @@ def test_decimate_keeps_vertices_and_truth_with_long_thin_triangles(name, seed, 
     relief = np.abs(np.einsum("ij,ij->i", d.V - d.base, d.normals)) > 0
     on = relief[E[:, 0]] & relief[E[:, 1]]
     assert dec["edges_per_element"] == pytest.approx(2 * s.stamp_radius / length[on].mean())
-    # denser on the elements: (kept / original) vertices on the relief over the same off it
-    kept_on = np.count_nonzero(relief) / np.count_nonzero(np.abs(np.einsum("ij,ij->i", s.V - s.base, s.normals)) > 0)
-    kept_off = np.count_nonzero(~relief) / np.count_nonzero(np.einsum("ij,ij->i", s.V - s.base, s.normals) == 0)
+    # denser on the elements: (kept / original) vertices on the relief over the same on the plain interior
+    # (the outline keeps a dense band one cell length wide)
+    edges, uses = edge_uses(s.F)
+    inner = lambda P: cKDTree(s.flat[np.unique(edges[uses == 1])]).query(P)[0] > dec["cell"][0]
+    h0 = np.einsum("ij,ij->i", s.V - s.base, s.normals)
+    kept_on = np.count_nonzero(relief) / np.count_nonzero(h0 != 0)
+    kept_off = np.count_nonzero(~relief & inner(d.flat)) / np.count_nonzero((h0 == 0) & inner(s.flat))
     assert 2.0 <= dec["density"] <= 4.0 and kept_on / kept_off > 1.4
 
 
