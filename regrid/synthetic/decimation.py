@@ -17,9 +17,9 @@ import numpy as np
 from scipy.spatial import Delaunay, cKDTree
 
 from .. import mesh as _mesh
-from ._checks import _check_int, _fail
+from ._checks import _check_choice, _check_int, _fail
 from .closed import _make_closed
-from .families import make_family
+from .families import FAMILIES, NEARREGULAR_FAMILIES, NEGATIVE_FAMILIES, make_family
 from .triangulate import _compact, _keep_largest
 
 __all__ = ["decimate", "make_decimated"]
@@ -209,10 +209,11 @@ def make_decimated(name, *, seed, n_fine=40_000):
     >>> abs(len(d.V) - 2000) <= 60, d.params["decimation"]["n_fine"]
     (True, 4000)
     """
+    _check_choice(name, "name", "make_decimated", FAMILIES + NEGATIVE_FAMILIES + NEARREGULAR_FAMILIES + ("cup_family",))
+    seed = _check_int(seed, "seed", "make_decimated", lo=0)
     n_fine = _check_int(n_fine, "n_fine", "make_decimated", lo=4_000)
     target = float(np.random.default_rng(np.random.SeedSequence([seed, 28])).uniform(*_EDGES_PER_ELEMENT))
     if name == "cup_family":
-        seed = _check_int(seed, "seed", "make_decimated", lo=0)
         aspect = float(np.random.default_rng(np.random.SeedSequence([seed, 27])).uniform(*_ASPECT))
         probe = _make_closed(name, seed, _PROBE, aspect)
         epe = _measured(probe.V, probe.F, probe.stamp_radius, probe.base, _relief(probe))["edges_per_element"]

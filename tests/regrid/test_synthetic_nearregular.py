@@ -578,6 +578,12 @@ def test_decimate_rejects_what_it_cannot_do():
         synthetic.decimate(s, len(s.V))
     with pytest.raises(InvalidParameterError, match="'seed' parameter of decimate"):
         synthetic.decimate(s, 500, seed=-1)
+    with pytest.raises(InvalidParameterError, match="'name' parameter of make_decimated"):
+        synthetic.make_decimated("tube_family", seed=0)  # closed, and no planar chart: only the cup
+    with pytest.raises(InvalidParameterError, match="'seed' parameter of make_decimated"):
+        synthetic.make_decimated("cup_family", seed=-2)
+    with pytest.raises(InvalidParameterError, match="'n_fine' parameter of make_decimated"):
+        synthetic.make_decimated("holes_family", seed=0, n_fine=3_000)
 
 
 def test_make_decimated_draws_2_to_4_edges_per_element():
