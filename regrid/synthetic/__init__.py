@@ -33,12 +33,15 @@ The package is split by job: ``truth`` (:class:`SyntheticShape`,
 :class:`LatticeTruth`), ``basis`` (lattice bases), ``cuts`` (hole outlines
 and signed distances), ``triangulate``, ``bends``, ``stamps``, ``sheet``
 (:func:`stamped_sheet` and the element layers), ``shapes`` (named shapes and
-plates), ``families`` and ``nearregular``.
+plates), ``families``, ``nearregular`` (warped lattices), ``wall`` (a
+tapered mug wall), ``cup`` (a closed cup with a handle) and ``decimation``
+(:func:`decimate`, :func:`make_decimated`: publishers' coarse meshes).
 """
 
 from .basis import lattice_error, reduce_generators
 from .bends import BENDS, bend_sheet
 from .closed import CLOSED_FAMILIES, make_closed
+from .decimation import decimate, make_decimated
 from .families import FAMILIES, NEARREGULAR_FAMILIES, NEGATIVE_FAMILIES, make_family
 from .nearregular import lattice_drift
 from .shapes import NAMES, flat_plate, make, plate_with_hole, rolled_plate
@@ -59,6 +62,8 @@ __all__ = [
     "make",
     "make_family",
     "make_closed",
+    "decimate",
+    "make_decimated",
     "stamped_sheet",
     "bend_sheet",
     "reduce_generators",

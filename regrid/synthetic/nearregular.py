@@ -18,7 +18,18 @@ shears. The local generators at a node are the Jacobian of ``w`` applied to
 ``a`` and ``b`` are set (by a fixed-point iteration on the nodes) so that
 the measured drift (:func:`lattice_drift`) meets the drawn targets.
 
-The same truth fields serve the tapered wall of :mod:`regrid.synthetic.wall`.
+Truth (:class:`LatticeTruth`, shared by :mod:`regrid.synthetic.wall` and
+:mod:`regrid.synthetic.cup`, whose warps map the lattice plane onto a cone's
+development): ``local_generators`` are the Jacobian at each node applied to
+the unwarped generators, then changed by one unimodular matrix into the
+basis in which their component-wise median, ``generators``, is
+Lagrange-Gauss reduced (within 5 %: the median is not linear, and rhombic
+lattices tie); ``ij`` are the nodes' indices in that basis; ``drift`` is
+:func:`lattice_drift` of ``local_generators``; ``structured`` marks the
+warped Voronoi cells (a vertex whose unwarped position's nearest lattice
+point is a node). A detector reporting a drift should measure it the same
+way: generators per node in one basis for all nodes, then
+:func:`lattice_drift`.
 """
 
 from dataclasses import replace
@@ -35,7 +46,7 @@ __all__ = ["lattice_drift"]
 KINDS = ("square", "oblique", "hexagonal", "staggered")
 ELEMENTS = {"bead": "bump", "lug": "square"}
 _ACROSS = (11.0, 16.0)  # the sheet's shorter side in spacings (shortest unwarped generator): 5-11 mm
-_RADIUS = (0.25, 0.33)  # of the shortest median generator
+_RADIUS = (0.25, 0.33)  # of the spacing (the shortest unwarped generator)
 _LENGTH_DRIFT = (0.06, 0.12)  # drift["length"] (larger of the two), targets drawn 0.005 inside
 _ANGLE_DRIFT = (3.0, 6.0)  # drift["angle_deg"], targets drawn 0.2 degrees inside
 _SQRT3 = float(np.sqrt(3.0))
@@ -220,17 +231,17 @@ def _in_median_basis(warp, G, base_nodes):
     return M, U, np.einsum("ab,nbi->nai", U, local)
 
 
-def _warped_truth(warp, G, origin, base_nodes, ij, flat, nodes_xyz, *, stamp, stamp_radius):
-    """The :class:`LatticeTruth` of the lattice ``origin + ij @ G`` moved by `warp`, on a mesh with `flat`.
-
-    ``structured`` marks the vertices whose unwarped position is nearest (of
-    the lattice ``G``, reduced) to a node's unwarped position: the warped
-    Voronoi cells of the nodes.
-    """
-    M, U, local = _in_median_basis(warp, G, base_nodes)
+def _warped_cells(flat, warp, G, origin, ij):
+    """Vertices in the warped Voronoi cell of a node ``origin + ij @ G``: their unwarped position is
+    nearest (of the lattice ``G``, reduced) to a node's unwarped position."""
     vij = _nearest_lattice_index(warp.inverse(flat), G, origin)
     keys = set(map(tuple, ij.tolist()))
-    structured = np.fromiter((tuple(k) in keys for k in vij.tolist()), dtype=bool, count=len(flat))
+    return np.fromiter((tuple(k) in keys for k in vij.tolist()), dtype=bool, count=len(flat))
+
+
+def _warped_truth(warp, G, origin, base_nodes, ij, nodes_xyz, structured, *, stamp, stamp_radius):
+    """The :class:`LatticeTruth` of the lattice ``origin + ij @ G`` moved by `warp`."""
+    M, U, local = _in_median_basis(warp, G, base_nodes)
     return LatticeTruth(
         generators=M, origin=warp(origin)[0], nodes_flat=warp(base_nodes), nodes_xyz=nodes_xyz,
         structured=structured, stamp=stamp, stamp_radius=stamp_radius, sign=1,
@@ -315,6 +326,7 @@ def _nearregular_family(params, rng, s_tri):
     shape = _shape(params["family"], sheet, params=params, elevation=params["elevation"],
                    stamp_radius=lat["stamp_radius"])
     nodes_xyz = _bend(lat["centres"], (W, H), params["bend"], params["bend_params"])[0]
-    truth = _warped_truth(warp, G, origin, lat["base_nodes"], lat["ij"], sheet["flat"], nodes_xyz,
-                          stamp=lat["stamp"], stamp_radius=lat["stamp_radius"])
+    cells = _warped_cells(sheet["flat"], warp, G, origin, lat["ij"])
+    truth = _warped_truth(warp, G, origin, lat["base_nodes"], lat["ij"], nodes_xyz, cells, stamp=lat["stamp"],
+                          stamp_radius=lat["stamp_radius"])
     return _with_lattice(shape, truth)
