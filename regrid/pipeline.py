@@ -620,7 +620,10 @@ def _grid_from(image, image_2x, generators, clock):
     for attempt in range(2):
         grid = select_phase(image, generators)
         clock.lap("phase")
-        grid = refine_grid(image_2x, grid)
+        # (the lattice is tracked beyond the affine fit from the validated
+        # nodes only, see _track_beyond: a node the affine stages lost is
+        # not tracked from unvalidated neighbours)
+        grid = refine_grid(image_2x, grid, track=False)
         clock.lap("refinement")
         if not _independent(grid.generators):
             return None, None
