@@ -154,7 +154,8 @@ def _prepare_text(rep):
 def cmd_synth(args):
     from regrid import synthetic
 
-    known = synthetic.NAMES + synthetic.FAMILIES + synthetic.NEGATIVE_FAMILIES + synthetic.CLOSED_FAMILIES
+    families = synthetic.FAMILIES + synthetic.NEGATIVE_FAMILIES + synthetic.NEARREGULAR_FAMILIES
+    known = synthetic.NAMES + families + synthetic.CLOSED_FAMILIES
     if args.name not in known:
         from ._declare import unknown_name_message
 
@@ -164,7 +165,7 @@ def cmd_synth(args):
         io.check_output_path(args.truth, (".json",), "truth file")
     if args.name in synthetic.CLOSED_FAMILIES:
         shape = synthetic.make_closed(args.name, n_vertices=args.n_vertices, seed=args.seed)
-    elif args.name in synthetic.FAMILIES + synthetic.NEGATIVE_FAMILIES:
+    elif args.name in families:
         shape = synthetic.make_family(args.name, n_vertices=args.n_vertices, seed=args.seed)
     else:
         shape = synthetic.make(args.name, n_vertices=args.n_vertices, seed=args.seed)
@@ -418,8 +419,8 @@ def build_parser():
 
     s = sub.add_parser("synth", help="Generate a synthetic test shape with its ground truth.")
     s.add_argument("name", metavar="NAME", help="Shape name (regrid.synthetic.NAMES, e.g. square) or family "
-                                                "(regrid.synthetic.FAMILIES, e.g. multi_family: parameters "
-                                                "drawn from --seed).")
+                                                "(regrid.synthetic.FAMILIES, NEARREGULAR_FAMILIES, CLOSED_FAMILIES, "
+                                                "e.g. tapered_wall_family: parameters drawn from --seed).")
     s.add_argument("-o", "--output", required=True, metavar="mesh.ply")
     s.add_argument("--truth", metavar="truth.json", help="Write the ground truth as JSON.")
     s.add_argument("--n-vertices", type=int, default=50_000, help="Target vertex count (default: 50000).")
