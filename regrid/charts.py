@@ -32,6 +32,14 @@ stitched into one (:func:`detect_on_charts`):
    percentile of its descriptor's high-pass below a sixth of the most
    structured chart's) is left out before it is flattened. Every chart is
    searched with the descriptor of the whole surface (no border effects).
+   **Bounded cost** (meshes as they come): a chart under
+   :data:`_MIN_CHART_VERTICES` vertices is left out (and landmark counts
+   never exceed a chart's vertices); when the first chart finds no lattice,
+   the :data:`_PROBE_CHARTS` next most structured are searched and, if none
+   finds one either, the rest are not (a plain scan); at most
+   :data:`_MAX_CHARTS` charts, the most structured; a chart that found no
+   lattice keeps no stage images. The result's reason counts the charts
+   left out, by cause.
 3. **Stitch.** Windows of one frame relate their lattice indices by an
    integer affine map ``ij' = ij M + t`` with ``M = G G'^-1`` and ``t``
    from one window's lattice predicting the other's nodes; other charts
@@ -610,8 +618,12 @@ def _cover(V, F, old, high, *, n_landmarks, seed, radius=None):
     k = int(np.argmax(rad <= _COVER * R)) if np.any(rad <= _COVER * R) else len(rad)
     centres = np.asarray(fps.indices[:max(k, 1)], dtype=np.int64)
     relief, fronts = [], []
-    for centre in centres:
-        _, verts0, dists0 = solver.bounded_distances([int(centre)], float(R))
+    # every centre's front in one parallel call (each is exactly the front
+    # marched alone; one call per centre cost a prepared 50K scan 9 s for
+    # its ~500 centres, mostly the kernel launch)
+    indptr, verts, dists = solver.bounded_distances(centres, float(R))
+    for i in range(len(centres)):
+        verts0, dists0 = verts[indptr[i]:indptr[i + 1]], dists[indptr[i]:indptr[i + 1]]
         fronts.append((verts0, dists0))
         relief.append(float(np.percentile(high[old[verts0]], 98.0)) if len(verts0) else 0.0)
     return {"V": V, "F": F, "old": old, "solver": solver, "radius": R, "centres": centres, "fronts": fronts,
