@@ -843,6 +843,10 @@ def base_offset(X, F, *, radius=None, n_steps=None, measure=None, twiced=False):
                                                                    inv[:, None] * (A @ Xk))
     var = float(valence @ spread / valence.sum()) if valence.sum() > 0 else h * h
     s = max(4, int(round(2.0 * radius**2 / var)))
+    # a walk on k clusters has mixed long before k^2 steps (a path's mixing
+    # time); a mesh of a few vertices collapses to clusters whose spread is
+    # ~0 and asked for 10^16 steps
+    s = min(s, max(4, 2 * k * k))
     P = lowpass(A, inv, Xk, s)
     Nk = vertex_normals(P, Fk)
     lost = ~np.any(Nk != 0, axis=1)  # clusters whose faces all collapsed: their neighbours' normal

@@ -274,9 +274,10 @@ def test_a_small_plain_torus_is_no_grid_without_charting_it_all():
     assert 1 <= len(r.charts) <= 5
 
 
-@pytest.mark.parametrize("n", (300, 1000))
+@pytest.mark.parametrize("n", (3, 4, 300, 1000))
 def test_a_small_open_disc_flattens_with_as_many_landmarks_as_it_has(n):
-    # fewer vertices than the 500 default landmarks: flattened with all of them
+    # fewer vertices than the 500 default landmarks: flattened with all of
+    # them (3 and 4: the descriptor's low-pass asked for 10^16 umbrella steps)
     V, F = _plain_disc(n)
     r = detect_regularity(V, F)
     _assert_no_grid(r, n)
