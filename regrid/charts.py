@@ -526,22 +526,38 @@ def _flatten_chart(cover, c, area, n_landmarks, seed, radius=None):
 
     A chart across a crease or a strongly curved part shrinks (twice at most)
     until it is a disc flattened within :data:`MAX_CHART_DISTORTION`, or is
-    left out. `vertices` are the surface's indices.
+    left out ("small" or "distorted"). `vertices` are the surface's indices.
+    Each radius of a centre is tried once per cover (``cover["tried"]``):
+    the first chart's retries at 0.75 and 0.5625 of the radius shrink from
+    there and met the same radii again (a prepared 50K scan: 9 flattenings
+    of that centre, 5 of them repeats).
     """
     r0 = cover["radius"] if radius is None else radius
     for r in (r0, 0.75 * r0, 0.5625 * r0):
-        verts, dist, Vc, Fc = _chart(cover["solver"], cover["V"], cover["F"], cover["centres"][c], r,
-                                     front=cover["fronts"][c] if r <= cover["radius"] else None)
-        if len(Fc) < 50 or not _is_disc(Fc, len(Vc)):
+        key = (int(c), round(r / cover["radius"], 9))
+        if key not in cover["tried"]:
+            cover["tried"][key] = _flatten_at(cover, c, r, area, n_landmarks, seed)
+        got = cover["tried"][key]
+        if got is None:
             continue
-        ca = float(_mesh.face_areas(Vc, Fc).sum())
-        m = _chart_landmarks(_landmarks(n_landmarks, ca, area), Vc, Fc)
-        if m is None:
-            return "small"  # smaller radii give smaller charts
-        fl = flatten(Vc, Fc, n_landmarks=m, seed=seed)
-        if fl.distortion <= MAX_CHART_DISTORTION:
-            return int(cover["old"][cover["centres"][c]]), cover["old"][verts], dist, Vc, Fc, fl
+        return got
     return "distorted"
+
+
+def _flatten_at(cover, c, r, area, n_landmarks, seed):
+    """One radius of :func:`_flatten_chart`: the flattened chart, "small", "distorted", or None (not a disc)."""
+    verts, dist, Vc, Fc = _chart(cover["solver"], cover["V"], cover["F"], cover["centres"][c], r,
+                                 front=cover["fronts"][c] if r <= cover["radius"] else None)
+    if len(Fc) < 50 or not _is_disc(Fc, len(Vc)):
+        return None
+    ca = float(_mesh.face_areas(Vc, Fc).sum())
+    m = _chart_landmarks(_landmarks(n_landmarks, ca, area), Vc, Fc)
+    if m is None:
+        return "small"  # smaller radii give smaller charts
+    fl = flatten(Vc, Fc, n_landmarks=m, seed=seed)
+    if fl.distortion <= MAX_CHART_DISTORTION:
+        return int(cover["old"][cover["centres"][c]]), cover["old"][verts], dist, Vc, Fc, fl
+    return None
 
 
 def _detect_chart(flat_chart, detect, descriptor):
@@ -565,11 +581,14 @@ def _first_chart(covers, detect, descriptor, area, n_landmarks, seed):
                key=lambda kc: covers[kc[0]]["relief"][kc[1]])
     R = covers[k]["radius"]
     at_R = None  # the chart at the cover's radius, searched: the cover reuses it
+    searched = {}  # id of a flattening -> its chart (two radii can shrink to one flattening)
     for r in (R, 0.75 * R, 0.5625 * R):
         flat = _flatten_chart(covers[k], c, area, n_landmarks, seed, radius=r)
         if isinstance(flat, str):
             continue
-        chart = _detect_chart(flat, detect, descriptor)
+        if id(flat[5]) not in searched:
+            searched[id(flat[5])] = _detect_chart(flat, detect, descriptor)
+        chart = searched[id(flat[5])]
         if r == R:
             at_R = ((k, c), chart)
         if chart.result.detected:
@@ -627,7 +646,7 @@ def _cover(V, F, old, high, *, n_landmarks, seed, radius=None):
         fronts.append((verts0, dists0))
         relief.append(float(np.percentile(high[old[verts0]], 98.0)) if len(verts0) else 0.0)
     return {"V": V, "F": F, "old": old, "solver": solver, "radius": R, "centres": centres, "fronts": fronts,
-            "relief": relief}
+            "relief": relief, "tried": {}}
 
 
 # ---------------------------------------------------------------------------
