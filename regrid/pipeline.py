@@ -553,7 +553,8 @@ def _result_from_charts(V, F, out, descriptor, clock, parameters, progress):
     # windows searched with the band's lattice have no accumulation image)
     shown = (next((charts[c].result for c, _ in out["grids"][0]["items"] if charts[c].result.accumulation is not None),
                   charts[out["grids"][0]["items"][0][0]].result) if detected
-             else (charts[0].result if charts else None))
+             else next((ch.result for ch in charts if ch.result.image is not None),
+                       charts[0].result if charts else None))
     reason = "" if detected else "no chart found a lattice" + (f" ({shown.reason})" if shown is not None else "")
     if not detected and out.get("skipped_reason"):
         reason += f"; {out['skipped_reason']}"
