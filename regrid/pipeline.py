@@ -21,7 +21,7 @@ from .charts import MAX_GLOBAL_DISTORTION, detect_on_charts, split_at_creases, s
 from .mesh import face_areas, submesh
 from .descriptor import compute_descriptor
 from .descriptor_image import choose_pixel_size, rasterize_descriptor
-from .grid_geometry import lattice_drift, lattice_index, local_lattice, node_generators
+from .grid_geometry import lattice_drift, lattice_index, local_lattice, node_generators, unit_edges
 from .labels import grid_per_vertex as _grid_per_vertex
 from .labels import labels_per_vertex, node_positions
 from .lattice import nearest_node_mask, phase_offset, reduce_basis, same_lattice, sublattice
@@ -642,13 +642,15 @@ def _grid_from(image, image_2x, generators, clock):
 def _track_beyond(image_2x, grid, elements, clock):
     """`grid` followed node by node over `image_2x` from its validated nodes; (grid, elements, tracked).
 
-    The refinement tracks the lattice from the validated nodes outwards
-    (:func:`regrid.refine_grid`); the tracked grid replaces the input
+    The refinement tracks the lattice outwards (:func:`regrid.refine_grid`)
+    from the largest piece of validated nodes joined by lattice steps
+    (:func:`_largest_piece`); the tracked grid replaces the input
     (``tracked`` True) when more of its nodes validate.
     """
     ok = np.asarray(elements.validated, bool)
-    start = replace(grid, ij=np.asarray(grid.ij)[ok], uv=np.asarray(grid.uv)[ok],
-                    score=np.asarray(elements.score, float)[ok], edges=np.zeros((0, 2), np.int64))
+    seed = _largest_piece(grid, ok)
+    start = replace(grid, ij=np.asarray(grid.ij)[seed], uv=np.asarray(grid.uv)[seed],
+                    score=np.asarray(elements.score, float)[seed], edges=np.zeros((0, 2), np.int64))
     tracked = refine_grid(image_2x, start, reliable=True)
     clock.lap("refinement")
     if not _independent(tracked.generators):
@@ -658,6 +660,38 @@ def _track_beyond(image_2x, grid, elements, clock):
     if not tracked_elements.detected or np.count_nonzero(tracked_elements.validated) <= ok.sum():
         return grid, elements, False
     return _fit_validated(tracked, tracked_elements), tracked_elements, True
+
+
+def _largest_piece(grid, validated):
+    """Mask of the largest set of validated nodes joined by unit lattice steps of about one generator.
+
+    An affine lattice laid over a pattern that drifts matches it again
+    where it has slipped by a whole row: those nodes validate, but with
+    indices one row off. Tracking starts from the largest joined piece and
+    reaches the others node by node, with their right indices.
+    """
+    validated = np.asarray(validated, bool)
+    rows = np.flatnonzero(validated)
+    if len(rows) < 3:
+        return validated
+    ij = np.asarray(grid.ij, np.int64)[rows]
+    uv = np.asarray(grid.uv, float)[rows]
+    G = np.asarray(grid.generators, float)
+    E = unit_edges(ij)
+    if len(E) == 0:
+        return validated
+    step = ij[E[:, 1]] - ij[E[:, 0]]
+    d = (uv[E[:, 1]] - uv[E[:, 0]]) - step @ G
+    E = E[np.linalg.norm(d, axis=1) <= 0.3 * float(np.linalg.norm(G, axis=1).min())]
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    A = coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(len(rows), len(rows)))
+    _, comp = connected_components(A, directed=False)
+    big = np.bincount(comp).argmax()
+    out = np.zeros_like(validated)
+    out[rows[comp == big]] = True
+    return out if out.sum() >= 3 else validated
 
 
 #: A node leaves its grid when its patch correlates with another grid's
@@ -1008,6 +1042,39 @@ def _continues(old, mine, grid, elements):
     return bool(np.max(np.abs(phase_offset(G_old, old.origin, grid.origin))) <= 0.25)
 
 
+def _indices_in(old, mine, grid, elements):
+    """The lattice indices of `grid`'s nodes in `old`'s lattice (its validated nodes `mine`).
+
+    Where the two grids meet, each new node is read off the old grid's
+    local lattice (:func:`regrid.grid_geometry.lattice_index`); the integer
+    change of basis and shift those readings fit then carries the new
+    grid's own indices over, so a node far from the old grid keeps its place
+    in its own grid (one affine lattice, or a local one extrapolated over
+    several cells, slips by rows on a lattice that drifts). Without three
+    such readings off one line, or when they fit no unimodular change, each
+    node is read off the old grid's local lattice.
+    """
+    ij_o, uv_o = np.asarray(old.ij)[mine], np.asarray(old.uv, float)[mine]
+    read = lattice_index(grid.uv, ij_o, uv_o, old.generators)
+    new_ij = np.asarray(grid.ij, np.int64)
+    ok = np.asarray(elements.validated, bool)
+    if len(uv_o) < 3 or ok.sum() < 3:
+        return read
+    d, _ = cKDTree(uv_o).query(np.asarray(grid.uv, float))
+    near = ok & (d <= _CONTINUE_REACH * float(np.linalg.norm(old.generators, axis=1).max()))
+    X = np.c_[new_ij[near], np.ones(int(near.sum()))].astype(float)
+    if near.sum() < 3 or np.linalg.matrix_rank(X) < 3:
+        return read
+    M, *_ = np.linalg.lstsq(X, read[near].astype(float), rcond=None)
+    U = np.rint(M[:2]).astype(np.int64)  # ij_old = ij_new @ U + t
+    if abs(round(float(np.linalg.det(U)))) != 1:
+        return read
+    t = np.rint(np.median(read[near] - new_ij[near] @ U, axis=0)).astype(np.int64)
+    if np.mean(np.all(new_ij[near] @ U + t == read[near], axis=1)) < 0.5:
+        return read
+    return new_ij @ U + t
+
+
 def _merge_into(found, grid, elements, support):
     """Merge a new grid into an earlier one of the same lattice and phase; its index or None.
 
@@ -1020,9 +1087,7 @@ def _merge_into(found, grid, elements, support):
         mine = np.asarray(old_el.validated, bool)
         if not _continues(old, mine, grid, elements):
             continue
-        # indices in the earlier grid's own (local) lattice: one that drifts
-        # slips by rows far from its origin in any single affine lattice
-        ij_new = lattice_index(grid.uv, np.asarray(old.ij)[mine], np.asarray(old.uv, float)[mine], old.generators)
+        ij_new = _indices_in(old, mine, grid, elements)
         # a node the earlier grid already validated is not added twice
         have = {tuple(x) for x in old.ij[old_el.validated].tolist()}
         elements = _drop_nodes(elements, np.array([tuple(x) in have for x in ij_new.tolist()], bool))
