@@ -1,6 +1,6 @@
 """Real scans as they come, against a 50K disc, each as a ``regrid detect`` process.
 
-Usage: python3 benchmarks/scans.py [--scans "../shared/scans/*.obj"] [--modes default,prepared]
+Usage: python3 benchmarks/scans.py [--scans "../shared/scans/*.obj"] [--modes default,off]
                                    [--mem-limit-gb 8] [--timeout 600] [--python PYTHON] [--keep DIR]
 
 For the disc reference (``regrid demo``'s square, 50K vertices, written as a
@@ -30,11 +30,12 @@ import sys
 import tempfile
 import time
 
-#: CLI flags of each mode, after ``detect IN -o OUT --report R``. The CLI's
-#: ``--prepare`` is becoming ``--prepare auto|on|off``: change it here.
+#: CLI flags of each mode, after ``detect IN -o OUT --report R``: the
+#: defaults (``--prepare auto``: resampled to 50K vertices where the scan is
+#: coarse or has long thin triangles) and the scan as it is.
 MODES = {
     "default": [],
-    "prepared": ["--prepare", "--target-vertices", "50000"],
+    "off": ["--prepare", "off"],
 }
 
 _HERE = os.path.dirname(os.path.abspath(__file__))

@@ -78,8 +78,12 @@ def stages_figure(result, V, F):
 
     uv = result.flattening.uv if result.flattening is not None else None
     ax = axes[0]
-    if uv is not None:
-        ok = np.all(np.isfinite(uv[F]), axis=(1, 2))
+    ok = np.all(np.isfinite(uv[F]), axis=(1, 2)) if uv is not None else None
+    if uv is not None and not ok.any():
+        # a charted "no grid": no chart kept its flattening
+        ax.set_title("no flattening kept (no chart found a lattice)", fontsize=9)
+        ax.set_axis_off()
+    elif uv is not None:
         # vertices without uv (no chart found the lattice there) are in no drawn triangle
         uv = np.where(np.isfinite(uv), uv, np.nanmean(uv[np.isfinite(uv).all(axis=1)], axis=0)) if ok.any() else uv
         c = result.descriptor if result.descriptor is not None else np.zeros(len(V))
@@ -128,9 +132,8 @@ def stages_figure(result, V, F):
     ax = axes[4]
     if image is not None:
         title = "refined grid" if result.detected else textwrap.fill(f"no grid: {result.reason}", 60)
-        if result.charts and uv is not None and result.detected:
+        if result.charts and uv is not None and result.detected and ok.any():
             # the stitched lattice in its own frame, over the unrolled surface
-            ok = np.all(np.isfinite(uv[F]), axis=(1, 2))
             ax.tripcolor(uv[:, 0], uv[:, 1], F[ok], np.zeros(len(V)), shading="flat", cmap="Greys", vmin=0, vmax=4)
             wraps = ", ".join(str(w) for w in result.wraps if w is not None)
             ax.set_title("stitched lattice" + (f" (wrap {wraps})" if wraps else ""), fontsize=9)
@@ -153,6 +156,13 @@ def stages_figure(result, V, F):
             if len(result.grids) > 1:
                 ax.legend(fontsize=7, loc="upper right")
                 ax.set_title(f"{len(result.grids)} refined grids", fontsize=9)
+    if image is None:
+        ax.text(0.5, 0.5, textwrap.fill(f"no grid: {result.reason}", 50), ha="center", va="center",
+                fontsize=9, transform=ax.transAxes)
+        ax.set_axis_off()
+    for ax in axes:  # the stages this result has no picture of
+        if not (ax.images or ax.collections or ax.lines or ax.texts):
+            ax.set_axis_off()
     rgb = _label_rgb(result.labels, result.grid_per_vertex if result.detected else None)
     face_rgb = rgb[F].mean(axis=1)
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection

@@ -262,6 +262,12 @@ def test_a_small_closed_sphere_is_no_grid_with_the_charts_left_out():
     r = detect_regularity(V, F)
     _assert_no_grid(r, len(V))
     assert "charts left out" in r.reason and r.topology.closed
+    # its stage figure says why (it raised on the charted result's empty flattening)
+    pytest.importorskip("matplotlib")
+    from regrid.figures import stages_figure
+
+    fig = stages_figure(r, V, F)
+    assert any(r.reason[:20] in t.get_text().replace("\n", " ") for ax in fig.axes for t in ax.texts)
 
 
 def test_a_small_plain_torus_is_no_grid_without_charting_it_all():
