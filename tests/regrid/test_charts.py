@@ -267,7 +267,8 @@ def test_a_small_closed_sphere_is_no_grid_with_the_charts_left_out():
     from regrid.figures import stages_figure
 
     fig = stages_figure(r, V, F)
-    assert any(r.reason[:20] in t.get_text().replace("\n", " ") for ax in fig.axes for t in ax.texts)
+    shown = [t.get_text() for ax in fig.axes for t in ax.texts] + [ax.get_title() for ax in fig.axes]
+    assert any(r.reason[:20] in t.replace("\n", " ") for t in shown)
 
 
 def test_a_small_plain_torus_is_no_grid_without_charting_it_all():
