@@ -48,6 +48,22 @@ def test_family_lattices_found_at_the_cli_defaults(family, seed):
     _assert_family_bars(shape, detect_regularity(shape.V, shape.F, n_landmarks=500, seed=0))
 
 
+#: holes_family draws that remove 35-45 % of the sheet with 3-6 holes biting into the outline
+#: (regrid.synthetic.make_family's docstring, measured by tests/regrid/test_synthetic.py)
+MISSING_SEEDS = (0, 1, 2, 4, 7, 8, 9, 10)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", MISSING_SEEDS)
+def test_35_to_45_percent_missing_at_the_cli_defaults(seed):
+    # issue 19's bar: recall >= 0.85 and the lattice within 2 % / 1.5 degrees on every such draw
+    # (measured at 50K, 2026-12-23: one grid each, recall 0.966-1.000, precision >= 0.977, length
+    # errors <= 0.17 %, angles <= 0.14 degrees)
+    shape = synthetic.make_family("holes_family", seed=seed, n_vertices=50_000)
+    assert 0.35 <= shape.params["removed_fraction"] <= 0.45 and shape.params["n_touching"] >= 3
+    _assert_family_bars(shape, detect_regularity(shape.V, shape.F))
+
+
 def _assert_family_bars(shape, result):
     assert result.detected, result.reason
     score = score_detection(shape, result)
