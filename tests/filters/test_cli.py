@@ -353,7 +353,9 @@ def test_detect_writes_what_the_meshset_filter_writes(tmp_path, name):
     opts = ["--n-landmarks", "150", "--quiet"]
     assert main(["apply", "compute_regularity_labels_per_vertex", str(tmp_path / "in.ply"),
                  "-o", str(tmp_path / "meshset.ply")] + opts) == 0
-    assert main(["detect", str(tmp_path / "in.ply"), "-o", str(tmp_path / "arrays.ply")] + opts) == 0
+    # the same input on both paths: `detect` would resample a coarse mesh (--prepare auto)
+    assert main(["detect", str(tmp_path / "in.ply"), "-o", str(tmp_path / "arrays.ply"), "--prepare", "off"]
+                + opts) == 0
     a, b, given = (_vertex_table(tmp_path / f) for f in ("meshset.ply", "arrays.ply", "in.ply"))
     np.testing.assert_array_equal(a["face"]["vertex_indices"], b["face"]["vertex_indices"])
     assert list(a["vertex"]) == list(b["vertex"])

@@ -11,20 +11,16 @@ import pytest
 from regrid.filters import io
 
 SCANS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "data", "scans")
-#: On main at the time of writing, the charts stage stops most scans with an internal error
-#: ("The 'n_landmarks' parameter of flatten must be an int in the range [3, k]"); fixed on another branch.
-CHARTS_N_LANDMARKS = pytest.mark.xfail(strict=False, reason="internal n_landmarks error in regrid/charts.py "
-                                                            "(being fixed on another branch)")
 
 
 NAMES = ("mosaic.obj", "hammer_peg.obj", "re_mug.obj")
 
 
 @pytest.mark.slow  # 18-38 s each on 2 shared cores
-@CHARTS_N_LANDMARKS
 @pytest.mark.parametrize("name", NAMES)
 def test_detect_on_a_real_scan(tmp_path, name):
-    """As a process, at the defaults but a smaller resampling (10K vertices) and 150 landmarks: exit 0,
+    """As a process, at the defaults but a smaller resampling (10K vertices) and 150 landmarks: exit 0
+    (these scans raised an internal n_landmarks error in the charts before 2026-12-23),
     a grid or a "no grid" reason in the report, a labelled PLY of the prepared mesh, --prepare auto's
     decision (each of these decimated scans has long thin triangles) in the report."""
     out = subprocess.run([sys.executable, "-m", "regrid.filters", "detect", os.path.join(SCANS, name),
