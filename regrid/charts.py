@@ -344,7 +344,11 @@ def structured_region(V, F, relief):
     if not strong.any():
         return None
     A = _mesh.vertex_adjacency(F, n).tocsr()
-    rings = int(np.ceil(_mesh.smoothing_radius(V, F) / max(_mesh.mean_edge_length(V, F), 1e-300)))
+    radius = _mesh.smoothing_radius(V, F)
+    strong = _without_ridges(V, A, strong, radius)
+    if not strong.any():
+        return None
+    rings = int(np.ceil(radius / max(_mesh.mean_edge_length(V, F), 1e-300)))
     region = strong.copy()
     for _ in range(rings):
         region |= (A @ region.astype(np.float64)) > 0
@@ -367,6 +371,43 @@ def structured_region(V, F, relief):
     if vertex_area[region].sum() >= _REGION_SHARE * total:
         return None
     return region
+
+
+#: A connected set of strong-relief vertices wider than this many descriptor
+#: radii (its 3D bounding box's diagonal) is a *ridge*: a rim, a fillet, a
+#: crease, the relief a profile's curvature leaves along a curve, not an
+#: element, which lies within one lattice cell. Measured (50K): tread
+#: elements of tyre_family seed 0 up to 1.6 radii (neighbours merged); on
+#: cup_family seed 0 the beads 0.1-0.2, the handle's roots 1.9-2.5, and the
+#: rim and the foot 10.6-12, which hold 70 % of the strong vertices (their
+#: relief 1.9-3.3 times the threshold, the beads' 1.0-1.3) and, with their
+#: margin, made the region 60 % of the surface.
+_RIDGE = 3.0
+#: ... or wider than this many times the median extent of the strong sets:
+#: a lattice's elements are many sets of one size, a ridge that the
+#: threshold breaks into pieces (a rim) a few wider ones (tyre_family seed
+#: 0: median 0.3 radii, widest 1.6; cup_family seeds 1-2: beads 0.1-0.2, the
+#: rim's pieces 0.65-1.7).
+_RIDGE_TYPICAL = 6.0
+
+
+def _without_ridges(V, A, strong, radius):
+    """`strong` without its ridges (:data:`_RIDGE`); unchanged when every strong vertex is on one."""
+    from scipy.sparse.csgraph import connected_components
+
+    idx = np.flatnonzero(strong)
+    n_comp, lab = connected_components(A[idx][:, idx], directed=False)
+    lo = np.full((n_comp, 3), np.inf)
+    hi = np.full((n_comp, 3), -np.inf)
+    np.minimum.at(lo, lab, V[idx])
+    np.maximum.at(hi, lab, V[idx])
+    extent = np.linalg.norm(hi - lo, axis=1)
+    ridge = extent > min(_RIDGE * radius, _RIDGE_TYPICAL * float(np.median(extent)))
+    if ridge.all():
+        return strong
+    out = strong.copy()
+    out[idx[ridge[lab]]] = False
+    return out
 
 
 def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500, seed=0, min_nodes=8,
