@@ -463,12 +463,17 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
             parts.append((Vp, Fp, old))
             continue
         if strip["length"] <= _STRIP_ASPECT * strip["width"]:
-            seam_shifts[len(charts)] = strip["shift"]
-            charts.append(_strip_chart(strip, old, detect, descriptor))
-        else:
-            frame = len(seams)
-            seams[frame] = strip["seam_map"]
-            charts.extend(_strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landmarks, seed))
+            chart = _strip_chart(strip, old, detect, descriptor)
+            if chart.result.detected:
+                seam_shifts[len(charts)] = strip["shift"]
+                charts.append(chart)
+                continue
+            # no lattice over the whole band (a wide band of small elements on
+            # a cone, whose rows turn by ~15 degrees along its flattening: a
+            # tapered cup's wall): searched in windows, as a long band is
+        frame = len(seams)
+        seams[frame] = strip["seam_map"]
+        charts.extend(_strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landmarks, seed))
     covers = [_cover(Vp, Fp, old, high, n_landmarks=n_landmarks, seed=seed) for Vp, Fp, old in parts]
     # the radius from the measured period: a first chart, at the most
     # structured centre, gives the lattice; charts of _CHART_PERIODS periods
@@ -770,7 +775,10 @@ def _stitch(charts, min_nodes, seam_shifts=None, seams=None):
                 m = _frame_map(items[a], items[b])
                 if m is not None:
                     edges[(a, b)] = m
-                continue
+                    continue
+                # the frame's lattice does not predict the other window's
+                # nodes (a cone's band, its rows turning and its pitch
+                # drifting along the band): related by their shared nodes
             i, j = _matches(items[a], items[b])
             m = _integer_map(items[a]["ij"][i], items[b]["ij"][j], items[a]["G"], items[b]["G"])
             if m is not None:
@@ -1288,7 +1296,7 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
     uv, length, width = strip["uv"], strip["length"], strip["width"]
     Vd, Fd, oldd = strip["Vd"], strip["Fd"], strip["old"]
     fl = strip["flattening"]
-    window = _STRIP_ASPECT * width
+    window = min(_STRIP_ASPECT * width, length / _STRIP_ASPECT)
     x = uv[:, 0]
     lo, hi = float(x.min()), float(x.max())
     n_windows = max(2, int(np.ceil((hi - lo - window) / (_STRIP_STEP * window))) + 1)
@@ -1359,7 +1367,10 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
     xp = x[:n]  # the band's own vertices (a path vertex: its left copy, at the start)
     ends = np.zeros(n, bool)
     ends[strip["seam"][:, 0]] = True
-    mask = (xp <= lo + window) | (xp >= hi - window) | ends
+    # (a window to either side, at most a third of the band in all: a short
+    # band's lattice turns too much over more, on a cone)
+    reach = min(window, length / 6.0)
+    mask = (xp <= lo + reach) | (xp >= hi - reach) | ends
     Vc, Fc, sub = _mesh.submesh(Vp, Fp, mask)
     keep = _mesh.largest_component(Fc, len(Vc))
     Vc, Fc, sub2 = _mesh.submesh(Vc, Fc, keep)
@@ -1374,7 +1385,7 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
             known = None
             if generators is not None:  # the band's lattice in this window's frame: aligned on its left part
                 g, a0 = generators
-                left = (xp[sub] <= lo + window) & ~ends[sub]
+                left = (xp[sub] <= lo + reach) & ~ends[sub]
                 a = _direction(uv[sub[left]])
                 turn = np.array([[np.cos(a - a0), -np.sin(a - a0)], [np.sin(a - a0), np.cos(a - a0)]])
                 R, _ = _rigid(uv[sub[left]], flat.uv[left], mirror=_mirrored(uv[sub[left]], flat.uv[left]))
@@ -1385,11 +1396,18 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
 
 
 def _direction(P):
-    """Angle (radians, within 90 degrees of +x) of the long axis of the points P (k, 2)."""
-    Q = P - P.mean(axis=0)
-    _, vec = np.linalg.eigh(Q.T @ Q)
-    a = float(np.arctan2(vec[1, 1], vec[0, 1]))
-    return (a + 0.5 * np.pi) % np.pi - 0.5 * np.pi
+    """Angle (radians, within 90 degrees of +x) of a band's piece P (k, 2) along +x: its halves' centroids' chord.
+
+    The chord from the centroid of the points left of their median x to that
+    of the others: along the band for a window as long as wide too (a wide
+    band's), where the long axis of the points is either way.
+    """
+    x = P[:, 0]
+    right = x > np.median(x)
+    if right.all() or not right.any():
+        return 0.0
+    d = P[right].mean(axis=0) - P[~right].mean(axis=0)
+    return float(np.arctan2(d[1], d[0]))
 
 
 def _mirrored(A, B):
@@ -1430,14 +1448,15 @@ def _frame_map(p, q):
     M = np.rint(X).astype(np.int64)
     if np.abs(X - M).max() > 0.2 or abs(round(np.linalg.det(M))) != 1:
         return None
-    a, b = _frame_matches(p, q)
-    if len(a) < 3:
-        return None
-    vals, counts = np.unique(b - a @ M, axis=0, return_counts=True)
-    k = int(np.argmax(counts))
-    if counts[k] < _AGREE * len(a):
-        return None
-    return M, vals[k], int(counts[k])
+    for reach in (6.0, 2.0):  # nearer nodes only where the far ones disagree (a lattice drifting along a cone)
+        a, b = _frame_matches(p, q, reach)
+        if len(a) < 3:
+            return None
+        vals, counts = np.unique(b - a @ M, axis=0, return_counts=True)
+        k = int(np.argmax(counts))
+        if counts[k] >= _AGREE * len(a):
+            return M, vals[k], int(counts[k])
+    return None
 
 
 def _seam_edges(items, seams):
