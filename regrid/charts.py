@@ -1336,18 +1336,29 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
     best = max(found, key=lambda ra: (sum(_same_lattice_as(o, _lattice_of(ra[0])) for o, _ in found),
                                       ra[0].generators.confidence)) if found else None
     generators = None if best is None else (_lattice_of(best[0]), best[1])
+    # each window is searched with the lattice of the nearest window that
+    # found the band's (from the middle out): on a cone the lattice turns and
+    # its pitch drifts along the band, by more than a metric tolerance end to end
+    lattices = []  # (window centre, (lattice, direction))
+
+    def nearest(c):
+        return min(lattices, key=lambda cl: abs(cl[0] - c))[1] if lattices else generators
+
     out, failed = [], []
     for k in order:
-        got = full[k] if k in full else search(centres[k], generators)
+        known = nearest(centres[k])
+        got = full[k] if k in full else search(centres[k], known)
         if got is None:
             continue
         chart, a = got
         res = chart.result
         if generators is None and _lattice_of(res) is not None:
-            generators = (_lattice_of(res), a)
-        elif generators is not None and not _same_lattice_as(res, generators[0]):
+            generators = known = (_lattice_of(res), a)
+        if known is not None and not _same_lattice_as(res, known[0]):
             chart = replace(chart, result=replace(res, detected=False, reason="not the band's lattice"))
-        if not chart.result.detected:
+        if chart.result.detected:
+            lattices.append((centres[k], (_lattice_of(chart.result), a)))
+        else:
             failed.append(centres[k])
         out.append(chart)
     # a window that found nothing leaves its neighbours a cell or two apart, too
@@ -1357,8 +1368,9 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
         for c in failed:
             for shifted in (c - 0.5 * step, c + 0.5 * step):
                 if lo + 0.5 * window <= shifted <= hi - 0.5 * window:
-                    got = search(shifted, generators)
-                    if got is not None and _same_lattice_as(got[0].result, generators[0]):
+                    known = nearest(shifted)
+                    got = search(shifted, known)
+                    if got is not None and _same_lattice_as(got[0].result, known[0]):
                         out.append(got[0])
     # across the cut: a window of the uncut band, flattened on its own (the two
     # ends of one long flattening agree to a few tenths of a cell only),
@@ -1384,13 +1396,15 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
             dist = np.minimum(xp[sub] - lo, hi - xp[sub])
             known = None
             if generators is not None:  # the band's lattice in this window's frame: aligned on its left part
-                g, a0 = generators
+                g, a0 = nearest(lo)
                 left = (xp[sub] <= lo + reach) & ~ends[sub]
                 a = _direction(uv[sub[left]])
                 turn = np.array([[np.cos(a - a0), -np.sin(a - a0)], [np.sin(a - a0), np.cos(a - a0)]])
                 R, _ = _rigid(uv[sub[left]], flat.uv[left], mirror=_mirrored(uv[sub[left]], flat.uv[left]))
                 known = replace(g, vectors=np.asarray(g.vectors, float) @ turn.T @ R.T)
             res = detect(Vc, Fc, flattening=flat, descriptor=descriptor[verts], generators=known)
+            if not res.detected and known is not None:  # the lattice carried over misses here: its own search
+                res = detect(Vc, Fc, flattening=flat, descriptor=descriptor[verts])
             out.append(Chart(centre=int(verts[np.argmin(dist)]), vertices=verts, distance=dist, result=res))
     return out
 
