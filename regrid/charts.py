@@ -1348,13 +1348,15 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
     for k in order:
         known = nearest(centres[k])
         got = full[k] if k in full else search(centres[k], known)
+        if got is not None and not got[0].result.detected and known is not None and k not in full:
+            got = search(centres[k], None)  # the lattice carried over misses here: its own search
         if got is None:
             continue
         chart, a = got
         res = chart.result
         if generators is None and _lattice_of(res) is not None:
             generators = known = (_lattice_of(res), a)
-        if known is not None and not _same_lattice_as(res, known[0]):
+        if known is not None and res.detected and not _same_lattice_as(res, known[0]):
             chart = replace(chart, result=replace(res, detected=False, reason="not the band's lattice"))
         if chart.result.detected:
             lattices.append((centres[k], (_lattice_of(chart.result), a)))
