@@ -10,8 +10,9 @@ stitched into one (:func:`detect_on_charts`):
 
 0. **Where the relief is.** Only the structured region is charted
    (:func:`structured_region`: strong relief over the universal noise
-   threshold, with a margin of the descriptor's radius): a tyre's tread
-   band, not the plain rest of the torus. Each of its components is a piece.
+   threshold, ridges left out, with a margin of the descriptor's radius): a
+   tyre's tread band, not the plain rest of the torus; a cup's band of
+   beads, not its rim, foot or handle. Each of its components is a piece.
 1. **A band** (a piece that is an annulus: a tube, a tread band) is cut
    open along the shortest path between its boundaries
    (:func:`cut_annulus`) and flattened once (nearly flat intrinsically:
@@ -19,6 +20,8 @@ stitched into one (:func:`detect_on_charts`):
    :data:`_STRIP_ASPECT` times as long as wide (a tube) is one chart, and
    its *seam shift*, the flat vector between the two copies of the cut, is
    the wrap. A longer band (a tread, ~90 elements around and 2-3 across) is
+   (or a short one whose single chart finds nothing: a cone's wide band,
+   its rows turning along the flattening) is
    searched in windows of that aspect along the one flattening (they share
    its uv frame); the lattice found by most of three spread windows is
    passed to the others (turned as the band turns in its flattening), and
@@ -1284,12 +1287,15 @@ def _strip_chart(strip, old, detect, descriptor):
 def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landmarks, seed):
     """Charts of a long band: windows along its one flattening (cut open), sharing its uv frame.
 
-    Windows are :data:`_STRIP_ASPECT` times as long as the band is wide, every
-    :data:`_STRIP_STEP` window lengths, none across the cut. The disc
+    Windows are :data:`_STRIP_ASPECT` times as long as the band is wide (at
+    most a third of the band: a short band whose one chart found nothing),
+    every :data:`_STRIP_STEP` window lengths, none across the cut. The disc
     pipeline on three windows spread along the band gives the generators
     (the lattice most of them find); every other window is searched with
-    them (same frame, so no accumulation image or generator search of its
-    own), and a window whose grid is not that lattice counts as failed. They are
+    the lattice of the nearest window that found it (same frame, so no
+    accumulation image or generator search of its own; its own search where
+    that finds nothing), and a window whose grid is not that lattice counts
+    as failed. They are
     stitched in the common frame and across the cut by the seam map (see
     :func:`_stitch`).
     """
