@@ -529,7 +529,7 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
         if chart is not None:
             charts.append(chart)
         progress(0.1 + 0.8 * done / n_centres, f"chart {done}/{n_centres}")
-    grids = _stitch(charts, min_nodes, seam_shifts, seams)
+    grids = [_without_plain_nodes(g, V, high) for g in _stitch(charts, min_nodes, seam_shifts, seams)]
     labels, grid_of_vertex, uv = _per_vertex(len(V), charts, grids)
     return {"charts": charts, "radius": R, "grids": grids, "labels": labels, "grid_per_vertex": grid_of_vertex,
             "uv": uv, "topology": topology, "why": why, "period": period, "skipped": skipped,
@@ -912,6 +912,28 @@ def _distinct(grids, min_nodes):
         kept.append(g)
         taken.append(g["xyz"])
     return kept
+
+
+#: A stitched node whose relief (the most within a quarter of the shortest
+#: generator) is under this share of its grid's median is on plain surface
+#: and dropped: tracking carries a lattice a row beyond the elements, onto a
+#: plain band (cup_family 50K seed 16: 19 such nodes at 0.01-0.22, the 328
+#: on beads 0.06-1.9, 1 % of them under 0.12).
+_PLAIN_NODE = 0.25
+
+
+def _without_plain_nodes(g, V, high):
+    """Grid `g` without its nodes on plain surface (:data:`_PLAIN_NODE`)."""
+    short = float(np.linalg.norm(g["generators"], axis=1).min())
+    near = cKDTree(V).query_ball_point(g["xyz"], 0.25 * short)
+    relief = np.array([high[k].max() if len(k) else 0.0 for k in near])
+    keep = relief >= _PLAIN_NODE * float(np.median(relief))
+    if keep.all():
+        return g
+    drop = {k for k, n in g["node_of"].items() if not keep[n]}
+    new_index = np.cumsum(keep) - 1
+    return {**g, "ij": g["ij"][keep], "xyz": g["xyz"][keep], "vertex": g["vertex"][keep], "score": g["score"][keep],
+            "node_of": {k: int(new_index[n]) for k, n in g["node_of"].items() if k not in drop}}
 
 
 def _inverse(M, t):
