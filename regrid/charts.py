@@ -10,8 +10,9 @@ stitched into one (:func:`detect_on_charts`):
 
 0. **Where the relief is.** Only the structured region is charted
    (:func:`structured_region`: strong relief over the universal noise
-   threshold, with a margin of the descriptor's radius): a tyre's tread
-   band, not the plain rest of the torus. Each of its components is a piece.
+   threshold, ridges left out, with a margin of the descriptor's radius): a
+   tyre's tread band, not the plain rest of the torus; a cup's band of
+   beads, not its rim, foot or handle. Each of its components is a piece.
 1. **A band** (a piece that is an annulus: a tube, a tread band) is cut
    open along the shortest path between its boundaries
    (:func:`cut_annulus`) and flattened once (nearly flat intrinsically:
@@ -19,6 +20,8 @@ stitched into one (:func:`detect_on_charts`):
    :data:`_STRIP_ASPECT` times as long as wide (a tube) is one chart, and
    its *seam shift*, the flat vector between the two copies of the cut, is
    the wrap. A longer band (a tread, ~90 elements around and 2-3 across) is
+   (or a short one whose single chart finds nothing: a cone's wide band,
+   its rows turning along the flattening) is
    searched in windows of that aspect along the one flattening (they share
    its uv frame); the lattice found by most of three spread windows is
    passed to the others (turned as the band turns in its flattening), and
@@ -352,7 +355,11 @@ def structured_region(V, F, relief):
     if not strong.any():
         return None
     A = _mesh.vertex_adjacency(F, n).tocsr()
-    rings = int(np.ceil(_mesh.smoothing_radius(V, F) / max(_mesh.mean_edge_length(V, F), 1e-300)))
+    radius = _mesh.smoothing_radius(V, F)
+    strong = _without_ridges(V, A, strong, radius)
+    if not strong.any():
+        return None
+    rings = int(np.ceil(radius / max(_mesh.mean_edge_length(V, F), 1e-300)))
     region = strong.copy()
     for _ in range(rings):
         region |= (A @ region.astype(np.float64)) > 0
@@ -375,6 +382,43 @@ def structured_region(V, F, relief):
     if vertex_area[region].sum() >= _REGION_SHARE * total:
         return None
     return region
+
+
+#: A connected set of strong-relief vertices wider than this many descriptor
+#: radii (its 3D bounding box's diagonal) is a *ridge*: a rim, a fillet, a
+#: crease, the relief a profile's curvature leaves along a curve, not an
+#: element, which lies within one lattice cell. Measured (50K): tread
+#: elements of tyre_family seed 0 up to 1.6 radii (neighbours merged); on
+#: cup_family seed 0 the beads 0.1-0.2, the handle's roots 1.9-2.5, and the
+#: rim and the foot 10.6-12, which hold 70 % of the strong vertices (their
+#: relief 1.9-3.3 times the threshold, the beads' 1.0-1.3) and, with their
+#: margin, made the region 60 % of the surface.
+_RIDGE = 3.0
+#: ... or wider than this many times the median extent of the strong sets:
+#: a lattice's elements are many sets of one size, a ridge that the
+#: threshold breaks into pieces (a rim) a few wider ones (tyre_family seed
+#: 0: median 0.3 radii, widest 1.6; cup_family seeds 1-2: beads 0.1-0.2, the
+#: rim's pieces 0.65-1.7).
+_RIDGE_TYPICAL = 6.0
+
+
+def _without_ridges(V, A, strong, radius):
+    """`strong` without its ridges (:data:`_RIDGE`); unchanged when every strong vertex is on one."""
+    from scipy.sparse.csgraph import connected_components
+
+    idx = np.flatnonzero(strong)
+    n_comp, lab = connected_components(A[idx][:, idx], directed=False)
+    lo = np.full((n_comp, 3), np.inf)
+    hi = np.full((n_comp, 3), -np.inf)
+    np.minimum.at(lo, lab, V[idx])
+    np.maximum.at(hi, lab, V[idx])
+    extent = np.linalg.norm(hi - lo, axis=1)
+    ridge = extent > min(_RIDGE * radius, _RIDGE_TYPICAL * float(np.median(extent)))
+    if ridge.all():
+        return strong
+    out = strong.copy()
+    out[idx[ridge[lab]]] = False
+    return out
 
 
 def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500, seed=0, min_nodes=8,
@@ -430,12 +474,17 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
             parts.append((Vp, Fp, old))
             continue
         if strip["length"] <= _STRIP_ASPECT * strip["width"]:
-            seam_shifts[len(charts)] = strip["shift"]
-            charts.append(_strip_chart(strip, old, detect, descriptor))
-        else:
-            frame = len(seams)
-            seams[frame] = strip["seam_map"]
-            charts.extend(_strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landmarks, seed))
+            chart = _strip_chart(strip, old, detect, descriptor)
+            if chart.result.detected:
+                seam_shifts[len(charts)] = strip["shift"]
+                charts.append(chart)
+                continue
+            # no lattice over the whole band (a wide band of small elements on
+            # a cone, whose rows turn by ~15 degrees along its flattening: a
+            # tapered cup's wall): searched in windows, as a long band is
+        frame = len(seams)
+        seams[frame] = strip["seam_map"]
+        charts.extend(_strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landmarks, seed))
     covers = [_cover(Vp, Fp, old, high, n_landmarks=n_landmarks, seed=seed) for Vp, Fp, old in parts]
     # the radius from the measured period: a first chart, at the most
     # structured centre, gives the lattice; charts of _CHART_PERIODS periods
@@ -488,7 +537,7 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
         if chart is not None:
             charts.append(chart)
         progress(0.1 + 0.8 * done / n_centres, f"chart {done}/{n_centres}")
-    grids = _stitch(charts, min_nodes, seam_shifts, seams)
+    grids = [_without_plain_nodes(g, V, high) for g in _stitch(charts, min_nodes, seam_shifts, seams)]
     labels, grid_of_vertex, uv = _per_vertex(len(V), charts, grids)
     return {"charts": charts, "radius": R, "grids": grids, "labels": labels, "grid_per_vertex": grid_of_vertex,
             "uv": uv, "topology": topology, "why": why, "period": period, "skipped": skipped,
@@ -760,7 +809,10 @@ def _stitch(charts, min_nodes, seam_shifts=None, seams=None):
                 m = _frame_map(items[a], items[b])
                 if m is not None:
                     edges[(a, b)] = m
-                continue
+                    continue
+                # the frame's lattice does not predict the other window's
+                # nodes (a cone's band, its rows turning and its pitch
+                # drifting along the band): related by their shared nodes
             i, j = _matches(items[a], items[b])
             m = _integer_map(items[a]["ij"][i], items[b]["ij"][j], items[a]["G"], items[b]["G"])
             if m is not None:
@@ -891,6 +943,28 @@ def _distinct(grids, min_nodes):
         kept.append(g)
         taken.append(g["xyz"])
     return kept
+
+
+#: A stitched node whose relief (the most within a quarter of the shortest
+#: generator) is under this share of its grid's median is on plain surface
+#: and dropped: tracking carries a lattice a row beyond the elements, onto a
+#: plain band (cup_family 50K seed 16: 19 such nodes at 0.01-0.22, the 328
+#: on beads 0.06-1.9, 1 % of them under 0.12).
+_PLAIN_NODE = 0.25
+
+
+def _without_plain_nodes(g, V, high):
+    """Grid `g` without its nodes on plain surface (:data:`_PLAIN_NODE`)."""
+    short = float(np.linalg.norm(g["generators"], axis=1).min())
+    near = cKDTree(V).query_ball_point(g["xyz"], 0.25 * short)
+    relief = np.array([high[k].max() if len(k) else 0.0 for k in near])
+    keep = relief >= _PLAIN_NODE * float(np.median(relief))
+    if keep.all():
+        return g
+    drop = {k for k, n in g["node_of"].items() if not keep[n]}
+    new_index = np.cumsum(keep) - 1
+    return {**g, "ij": g["ij"][keep], "xyz": g["xyz"][keep], "vertex": g["vertex"][keep], "score": g["score"][keep],
+            "node_of": {k: int(new_index[n]) for k, n in g["node_of"].items() if k not in drop}}
 
 
 def _inverse(M, t):
@@ -1266,19 +1340,22 @@ def _strip_chart(strip, old, detect, descriptor):
 def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landmarks, seed):
     """Charts of a long band: windows along its one flattening (cut open), sharing its uv frame.
 
-    Windows are :data:`_STRIP_ASPECT` times as long as the band is wide, every
-    :data:`_STRIP_STEP` window lengths, none across the cut. The disc
+    Windows are :data:`_STRIP_ASPECT` times as long as the band is wide (at
+    most a third of the band: a short band whose one chart found nothing),
+    every :data:`_STRIP_STEP` window lengths, none across the cut. The disc
     pipeline on three windows spread along the band gives the generators
     (the lattice most of them find); every other window is searched with
-    them (same frame, so no accumulation image or generator search of its
-    own), and a window whose grid is not that lattice counts as failed. They are
+    the lattice of the nearest window that found it (same frame, so no
+    accumulation image or generator search of its own; its own search where
+    that finds nothing), and a window whose grid is not that lattice counts
+    as failed. They are
     stitched in the common frame and across the cut by the seam map (see
     :func:`_stitch`).
     """
     uv, length, width = strip["uv"], strip["length"], strip["width"]
     Vd, Fd, oldd = strip["Vd"], strip["Fd"], strip["old"]
     fl = strip["flattening"]
-    window = _STRIP_ASPECT * width
+    window = min(_STRIP_ASPECT * width, length / _STRIP_ASPECT)
     x = uv[:, 0]
     lo, hi = float(x.min()), float(x.max())
     n_windows = max(2, int(np.ceil((hi - lo - window) / (_STRIP_STEP * window))) + 1)
@@ -1318,18 +1395,31 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
     best = max(found, key=lambda ra: (sum(_same_lattice_as(o, _lattice_of(ra[0])) for o, _ in found),
                                       ra[0].generators.confidence)) if found else None
     generators = None if best is None else (_lattice_of(best[0]), best[1])
+    # each window is searched with the lattice of the nearest window that
+    # found the band's (from the middle out): on a cone the lattice turns and
+    # its pitch drifts along the band, by more than a metric tolerance end to end
+    lattices = []  # (window centre, (lattice, direction))
+
+    def nearest(c):
+        return min(lattices, key=lambda cl: abs(cl[0] - c))[1] if lattices else generators
+
     out, failed = [], []
     for k in order:
-        got = full[k] if k in full else search(centres[k], generators)
+        known = nearest(centres[k])
+        got = full[k] if k in full else search(centres[k], known)
+        if got is not None and not got[0].result.detected and known is not None and k not in full:
+            got = search(centres[k], None)  # the lattice carried over misses here: its own search
         if got is None:
             continue
         chart, a = got
         res = chart.result
         if generators is None and _lattice_of(res) is not None:
-            generators = (_lattice_of(res), a)
-        elif generators is not None and not _same_lattice_as(res, generators[0]):
+            generators = known = (_lattice_of(res), a)
+        if known is not None and res.detected and not _same_lattice_as(res, known[0]):
             chart = replace(chart, result=replace(res, detected=False, reason="not the band's lattice"))
-        if not chart.result.detected:
+        if chart.result.detected:
+            lattices.append((centres[k], (_lattice_of(chart.result), a)))
+        else:
             failed.append(centres[k])
         out.append(chart)
     # a window that found nothing leaves its neighbours a cell or two apart, too
@@ -1339,8 +1429,9 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
         for c in failed:
             for shifted in (c - 0.5 * step, c + 0.5 * step):
                 if lo + 0.5 * window <= shifted <= hi - 0.5 * window:
-                    got = search(shifted, generators)
-                    if got is not None and _same_lattice_as(got[0].result, generators[0]):
+                    known = nearest(shifted)
+                    got = search(shifted, known)
+                    if got is not None and _same_lattice_as(got[0].result, known[0]):
                         out.append(got[0])
     # across the cut: a window of the uncut band, flattened on its own (the two
     # ends of one long flattening agree to a few tenths of a cell only),
@@ -1349,7 +1440,10 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
     xp = x[:n]  # the band's own vertices (a path vertex: its left copy, at the start)
     ends = np.zeros(n, bool)
     ends[strip["seam"][:, 0]] = True
-    mask = (xp <= lo + window) | (xp >= hi - window) | ends
+    # (a window to either side, at most a third of the band in all: a short
+    # band's lattice turns too much over more, on a cone)
+    reach = min(window, length / 6.0)
+    mask = (xp <= lo + reach) | (xp >= hi - reach) | ends
     Vc, Fc, sub = _mesh.submesh(Vp, Fp, mask)
     keep = _mesh.largest_component(Fc, len(Vc))
     Vc, Fc, sub2 = _mesh.submesh(Vc, Fc, keep)
@@ -1363,23 +1457,32 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
             dist = np.minimum(xp[sub] - lo, hi - xp[sub])
             known = None
             if generators is not None:  # the band's lattice in this window's frame: aligned on its left part
-                g, a0 = generators
-                left = (xp[sub] <= lo + window) & ~ends[sub]
+                g, a0 = nearest(lo)
+                left = (xp[sub] <= lo + reach) & ~ends[sub]
                 a = _direction(uv[sub[left]])
                 turn = np.array([[np.cos(a - a0), -np.sin(a - a0)], [np.sin(a - a0), np.cos(a - a0)]])
                 R, _ = _rigid(uv[sub[left]], flat.uv[left], mirror=_mirrored(uv[sub[left]], flat.uv[left]))
                 known = replace(g, vectors=np.asarray(g.vectors, float) @ turn.T @ R.T)
             res = detect(Vc, Fc, flattening=flat, descriptor=descriptor[verts], generators=known)
+            if not res.detected and known is not None:  # the lattice carried over misses here: its own search
+                res = detect(Vc, Fc, flattening=flat, descriptor=descriptor[verts])
             out.append(Chart(centre=int(verts[np.argmin(dist)]), vertices=verts, distance=dist, result=res))
     return out
 
 
 def _direction(P):
-    """Angle (radians, within 90 degrees of +x) of the long axis of the points P (k, 2)."""
-    Q = P - P.mean(axis=0)
-    _, vec = np.linalg.eigh(Q.T @ Q)
-    a = float(np.arctan2(vec[1, 1], vec[0, 1]))
-    return (a + 0.5 * np.pi) % np.pi - 0.5 * np.pi
+    """Angle (radians, within 90 degrees of +x) of a band's piece P (k, 2) along +x: its halves' centroids' chord.
+
+    The chord from the centroid of the points left of their median x to that
+    of the others: along the band for a window as long as wide too (a wide
+    band's), where the long axis of the points is either way.
+    """
+    x = P[:, 0]
+    right = x > np.median(x)
+    if right.all() or not right.any():
+        return 0.0
+    d = P[right].mean(axis=0) - P[~right].mean(axis=0)
+    return float(np.arctan2(d[1], d[0]))
 
 
 def _mirrored(A, B):
@@ -1420,14 +1523,15 @@ def _frame_map(p, q):
     M = np.rint(X).astype(np.int64)
     if np.abs(X - M).max() > 0.2 or abs(round(np.linalg.det(M))) != 1:
         return None
-    a, b = _frame_matches(p, q)
-    if len(a) < 3:
-        return None
-    vals, counts = np.unique(b - a @ M, axis=0, return_counts=True)
-    k = int(np.argmax(counts))
-    if counts[k] < _AGREE * len(a):
-        return None
-    return M, vals[k], int(counts[k])
+    for reach in (6.0, 2.0):  # nearer nodes only where the far ones disagree (a lattice drifting along a cone)
+        a, b = _frame_matches(p, q, reach)
+        if len(a) < 3:
+            return None
+        vals, counts = np.unique(b - a @ M, axis=0, return_counts=True)
+        k = int(np.argmax(counts))
+        if counts[k] >= _AGREE * len(a):
+            return M, vals[k], int(counts[k])
+    return None
 
 
 def _seam_edges(items, seams):
