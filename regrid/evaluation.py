@@ -12,6 +12,7 @@ generators compared are the true *median* generators, and a grid reporting
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .grid_geometry import generator_spread
 from .lattice import lattice_errors
 
 __all__ = ["MATCH_TOLERANCE", "DRIFT_KEYS", "drift_error", "score_detection"]
@@ -55,9 +56,7 @@ def _drift_in_basis(grid, generators):
     U = np.rint(np.asarray(generators, float) @ np.linalg.inv(np.asarray(median, float)))
     if len(local) < 2 or abs(abs(np.linalg.det(U)) - 1.0) > 1e-6:
         return info.get("drift")
-    from .synthetic import lattice_drift
-
-    return lattice_drift(np.einsum("ab,nbi->nai", U, local))
+    return generator_spread(np.einsum("ab,nbi->nai", U, local))
 
 
 def drift_error(detected, truth):

@@ -11,6 +11,7 @@ sampling (:func:`bilinear`, :func:`sample_image`, :func:`normalized_blur`,
 
 import numpy as np
 from scipy import fft, ndimage
+from scipy.spatial import cKDTree
 
 from ._checks import _fail
 from .lattice import reduce_basis
@@ -19,7 +20,8 @@ from .result import DescriptorImage, Grid
 __all__ = [
     "CLIP", "HOLE_VALUE", "check_descriptor_image", "check_vectors", "check_grid", "deep_holes", "lattice_spacing",
     "gaussian_blur", "normalized_blur", "cell_mean", "element_evidence", "element_signal", "unit_edges",
-    "local_lattice", "lattice_drift", "local_generators", "node_generators", "lattice_index", "nanmedian0",
+    "local_lattice", "lattice_drift", "local_generators", "node_generators", "lattice_index",
+    "generator_spread", "nanmedian0",
     "bilinear", "sample_image", "quadratic_peak", "parabolic_peak",
 ]
 
@@ -134,8 +136,6 @@ def lattice_index(points, ij, nodes, G):
     nodes = np.asarray(nodes, float).reshape(-1, 2)
     if len(points) == 0 or len(nodes) == 0:
         return np.zeros((len(points), 2), np.int64)
-    from scipy.spatial import cKDTree
-
     k = cKDTree(nodes).query(points)[1]
     B = node_generators(ij, nodes, G)
     step = np.linalg.solve(np.transpose(B[k], (0, 2, 1)), (points - nodes[k])[..., None])[..., 0]
@@ -335,8 +335,6 @@ def local_lattice(query, ij, uv, *, sigma=1.5, reach=3, ridge=1e-6):
     if len(ijf) == 0 or len(q) == 0:
         return out[:, 0], out[:, 1:]
     # each query's nodes within `reach` (Chebyshev), padded to one width
-    from scipy.spatial import cKDTree
-
     near = cKDTree(ijf).query_ball_point(q, r=reach + 1e-9, p=np.inf)
     width = max(1, max(len(x) for x in near))
     idx = np.zeros((len(q), width), np.int64)
@@ -409,7 +407,21 @@ def lattice_drift(ij, points):
         return local, np.full((2, d), np.nan), {"length": [nan, nan], "angle_deg": nan, "turn_deg": nan,
                                                  "max_length_dev": nan, "max_angle_dev_deg": nan,
                                                  "nodes": int(ok.sum())}
-    B = local[ok]
+    median = np.median(local[ok], axis=0)
+    return local, median, {**generator_spread(local[ok]), "nodes": int(ok.sum())}
+
+
+def generator_spread(local):
+    """How far per-node generators (k, 2, d), all in one basis, spread: the drift of :func:`lattice_drift`.
+
+    ``length`` (2,) half the range of each generator's length relative to
+    its median length; ``angle_deg`` half the range of the angle between the
+    two generators; ``turn_deg`` the largest angle of a node's first
+    generator from the median's; ``max_length_dev`` and
+    ``max_angle_dev_deg`` the largest deviations from the medians. The one
+    definition of the detection's drift and the synthetic truth's.
+    """
+    B = np.asarray(local, float)
     median = np.median(B, axis=0)
     lengths = np.linalg.norm(B, axis=2)  # (k, 2)
     rel = lengths / np.median(lengths, axis=0)[None] - 1.0
@@ -418,13 +430,12 @@ def lattice_drift(ij, points):
     m0 = median[0] / max(float(np.linalg.norm(median[0])), 1e-300)
     turn = np.degrees(np.arccos(np.clip(B[:, 0] @ m0 / np.maximum(lengths[:, 0], 1e-300), -1.0, 1.0)))
     half = lambda x: 0.5 * float(np.ptp(x))  # noqa: E731
-    return local, median, {
+    return {
         "length": [half(rel[:, 0]), half(rel[:, 1])],
         "angle_deg": half(angle),
         "turn_deg": float(turn.max()),
         "max_length_dev": float(np.abs(rel).max()),
         "max_angle_dev_deg": float(np.abs(angle - np.median(angle)).max()),
-        "nodes": int(ok.sum()),
     }
 
 

@@ -11,6 +11,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from . import _checks
@@ -683,9 +685,6 @@ def _largest_piece(grid, validated):
     step = ij[E[:, 1]] - ij[E[:, 0]]
     d = (uv[E[:, 1]] - uv[E[:, 0]]) - step @ G
     E = E[np.linalg.norm(d, axis=1) <= 0.3 * float(np.linalg.norm(G, axis=1).min())]
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     A = coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(len(rows), len(rows)))
     _, comp = connected_components(A, directed=False)
     big = np.bincount(comp).argmax()

@@ -36,6 +36,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..grid_geometry import generator_spread
 from .basis import _lattice_nodes, _nearest_lattice_index, reduce_generators
 from .bends import _bend
 from .sheet import _build_sheet, _Layer, _shape
@@ -78,17 +79,8 @@ def lattice_drift(local_generators):
     >>> [round(x, 3) for x in d["length"]], d["angle_deg"]
     ([0.091, 0.05], 0.0)
     """
-    T = np.asarray(local_generators, dtype=float).reshape(-1, 2, 2)
-    lengths = np.linalg.norm(T, axis=2)  # (k, 2)
-    med = np.median(lengths, axis=0)
-    cos = np.sum(T[:, 0] * T[:, 1], axis=1) / (lengths[:, 0] * lengths[:, 1])
-    angle = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
-    return {
-        "length": [float(x) for x in (lengths.max(axis=0) - lengths.min(axis=0)) / (2.0 * med)],
-        "angle_deg": float(0.5 * (angle.max() - angle.min())),
-        "max_length_dev": float(np.max(np.abs(lengths / med - 1.0))),
-        "max_angle_dev_deg": float(np.max(np.abs(angle - np.median(angle)))),
-    }
+    spread = generator_spread(np.asarray(local_generators, dtype=float).reshape(-1, 2, 2))
+    return {k: spread[k] for k in ("length", "angle_deg", "max_length_dev", "max_angle_dev_deg")}
 
 
 def _median_basis(local):
