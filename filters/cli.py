@@ -240,7 +240,20 @@ def cmd_apply(args):
     return 0
 
 
+def cmd_scripts(args):
+    from . import mlx
+
+    shipped = mlx.shipped_scripts()
+    width = max((len(n) for n in shipped), default=0)
+    for name, (path, about) in shipped.items():
+        print(f"{name:<{width}}  {about}" if not args.paths else f"{name:<{width}}  {path}")
+    return 0
+
+
 def cmd_run(args):
+    from . import mlx
+
+    args.script = mlx.resolve_script(args.script)
     bar = ProgressBar(quiet=args.quiet)
     try:
         rep = commands.run_mlx(args.script, args.input, args.output, report=args.report, ascii=args.ascii,
@@ -273,8 +286,12 @@ def cmd_export_mlx(args):
 def cmd_batch(args):
     from . import batch
 
+    from . import mlx
+
     values = _filter_values(args, REGISTRY[DETECT])
     prep = _prepare_values(args)
+    if args.script:
+        args.script = mlx.resolve_script(args.script)
     _first_run_notice(args)
     return batch.run_batch(args.input, args.output, script=args.script, jobs=args.jobs, scheduler=args.scheduler,
                            force=args.force, values=values, prepare_values=prep, figures=args.figures,
@@ -464,7 +481,8 @@ def build_parser():
         fa.set_defaults(func=cmd_apply)
 
     r = sub.add_parser("run", help="Run a MeshLab .mlx script (MeshLab and regrid filters) on a mesh.")
-    r.add_argument("script", metavar="SCRIPT.mlx")
+    r.add_argument("script", metavar="SCRIPT.mlx",
+                   help="A script file, or the name of a shipped script (`regrid scripts` lists them).")
     r.add_argument("input", metavar="INPUT")
     r.add_argument("-o", "--output", required=True, metavar="OUTPUT.ply")
     r.add_argument("--report", metavar="R.json", help="Write each step's result (and the grid) as JSON.")
@@ -472,10 +490,16 @@ def build_parser():
     _common(r)
     r.set_defaults(func=cmd_run)
 
+    t = sub.add_parser("scripts", help="List the shipped .mlx scripts (regrid run NAME runs one by name).")
+    t.add_argument("--paths", action="store_true", help="Print each script's file instead of its description.")
+    _common(t)
+    t.set_defaults(func=cmd_scripts)
+
     b = sub.add_parser("batch", help="Detect (or run a script) on many files, skipping finished ones.")
     b.add_argument("input", metavar="INPUT_GLOB_OR_DIR", help="A directory or a glob like 'scans/*.ply'.")
     b.add_argument("-o", "--output", required=True, metavar="OUT_DIR")
-    b.add_argument("--script", metavar="S.mlx", help="Run this .mlx instead of the default detection.")
+    b.add_argument("--script", metavar="S.mlx",
+                   help="Run this .mlx (a file or a shipped script's name) instead of the default detection.")
     b.add_argument("--jobs", type=int, default=1, help="Parallel worker processes (default: 1).")
     b.add_argument("--scheduler", metavar="tcp://HOST:PORT|local:N",
                    help="Run the files on a dask.distributed cluster: a running scheduler's address, or local:N "

@@ -36,9 +36,14 @@ from . import meshset
 from ._declare import REGISTRY, Percentage, current_label, unknown_name_message
 from .errors import FilterError, ScriptError
 
-__all__ = ["Step", "parse_script", "run_script", "write_script", "script_text", "meshlab_names"]
+__all__ = ["Step", "parse_script", "run_script", "write_script", "script_text", "meshlab_names",
+           "shipped_scripts", "resolve_script"]
 
 _NAMES_PATH = os.path.join(os.path.dirname(os.path.abspath(__file__)), "meshlab_names.json")
+# The shipped scripts: next to this module in an installed wheel (package data of
+# regrid.filters.meshlab_scripts), at the repository root in a source checkout.
+_SCRIPT_DIRS = (os.path.join(os.path.dirname(os.path.abspath(__file__)), "meshlab_scripts"),
+                os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "meshlab_scripts"))
 _STRING_TYPES = ("RichString", "RichFileOpen", "RichFileSave", "RichOpenFile", "RichSaveFile")
 
 
@@ -47,6 +52,52 @@ def meshlab_names():
     """The generated table: ``{"filters": {display name: {"python", "params"}}, ...}``."""
     with open(_NAMES_PATH) as fh:
         return json.load(fh)
+
+
+def shipped_scripts():
+    """The shipped ``.mlx`` scripts: ``{name: (path, one-line description)}``, name without ``.mlx``.
+
+    The description is the first line of the script's leading comment, less its
+    ``NAME.mlx:`` prefix.
+    """
+    folder = next((d for d in _SCRIPT_DIRS if os.path.isdir(d)), None)
+    if folder is None:
+        return {}
+    out = {}
+    for entry in sorted(os.listdir(folder)):
+        if not entry.endswith(".mlx"):
+            continue
+        path = os.path.join(folder, entry)
+        with open(path, encoding="utf-8", errors="replace") as fh:
+            text = fh.read(4096)
+        start = text.find("<!--")
+        lines = text[start + 4:].strip().splitlines() if start >= 0 else []
+        first = lines[0].strip() if lines else ""
+        if first.startswith(entry + ":"):
+            first = first[len(entry) + 1:].strip()
+        out[entry[:-4]] = (path, first)
+    return out
+
+
+def resolve_script(script):
+    """The path of ``script``: an existing file as given, else a shipped script by name
+    (``detect`` or ``detect.mlx``, :func:`shipped_scripts`).
+
+    Raises
+    ------
+    ScriptError
+        Neither a file nor a shipped name; the message lists the shipped names.
+    """
+    script = os.fspath(script)
+    if os.path.exists(script):
+        return script
+    shipped = shipped_scripts()
+    name = script[:-4] if script.endswith(".mlx") else script
+    if os.path.basename(name) == name and name in shipped:
+        return shipped[name][0]
+    known = ", ".join(shipped) or "none found"
+    raise ScriptError(f"{script}: no such file, and not the name of a shipped script "
+                      f"(shipped: {known}; `regrid scripts` lists them).")
 
 
 @dataclass

@@ -229,15 +229,37 @@ def test_exported_mlx_reproduces_labels(detected, tmp_path):
     np.testing.assert_array_equal(a, b)
 
 
+def test_scripts_lists_every_shipped_script(capsys):
+    assert main(["scripts"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    shipped = sorted(f[:-4] for f in os.listdir(SCRIPTS) if f.endswith(".mlx"))
+    assert [ln.split()[0] for ln in lines] == shipped
+    assert all(len(ln.split()) > 2 for ln in lines)               # each with its header's description
+    assert main(["scripts", "--paths"]) == 0
+    paths = [ln.split()[1] for ln in capsys.readouterr().out.splitlines()]
+    assert [os.path.realpath(p) for p in paths] == [os.path.realpath(os.path.join(SCRIPTS, n + ".mlx"))
+                                                     for n in shipped]
+
+
+def test_run_refuses_an_unknown_script_name_listing_the_shipped(tmp_path, capsys):
+    io.write_ply(tmp_path / "m.ply", np.eye(3), np.array([[0, 1, 2]]))
+    assert main(["run", "detekt", str(tmp_path / "m.ply"), "-o", str(tmp_path / "o.ply")]) == 2
+    err = capsys.readouterr().err
+    assert "detekt" in err and "detect_noisy" in err and "regrid scripts" in err
+    assert not (tmp_path / "o.ply").exists()
+
+
 def test_shipped_detect_script(detected, tmp_path):
     _, out, path, shape = detected
-    assert main(["run", os.path.join(SCRIPTS, "detect.mlx"), str(path), "-o", str(tmp_path / "d.ply"),
+    # by name, as `regrid scripts` lists it: the shipped meshlab_scripts/detect.mlx
+    assert main(["run", "detect", str(path), "-o", str(tmp_path / "d.ply"),
                  "--report", str(tmp_path / "r.json"), "--quiet"]) == 0
     labels = io.read_mesh(tmp_path / "d.ply").attributes["label"]
     n_truth = len(shape.truth()["nodes_flat"])
     assert len(np.unique(labels[labels > 0])) >= n_truth // 2      # header: labels 1..N on the bumps
     rep = json.loads((tmp_path / "r.json").read_text())
     assert [s["kind"] for s in rep["steps"]] == ["meshlab", "meshlab", "regrid"]
+    assert os.path.realpath(rep["script"]) == os.path.realpath(os.path.join(SCRIPTS, "detect.mlx"))
 
 
 @pytest.mark.slow
