@@ -1,6 +1,6 @@
 """Benchmark of the section-4 applications: measured errors and times next to the issue's bars.
 
-Run: ``python benchmarks/applications.py [--quick]``. Prints one table row per
+Run: ``python benchmarks/applications.py [--quick] [--markdown]``. Prints one table row per
 application. Uses pymeshlab for the baseline hole fill (benchmarks may; regrid/
 does not). Timings are wall-clock on a shared machine: noisy.
 """
@@ -14,6 +14,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from _markdown import Report, add_option  # noqa: E402
 from regrid import detect_regularity, synthetic  # noqa: E402
 from regrid.applications.correspondence import lattice_symmetries, structural_correspondence  # noqa: E402
 from regrid.errors import NoGridError  # noqa: E402
@@ -27,11 +28,12 @@ from regrid.filters.applications import close_holes  # noqa: E402  (MeshLab's fi
 from tests.regrid._app_helpers import cut_holes, gram, rms_to, true_heights, truth_frame  # noqa: E402
 
 ROWS = []
+TABLE = []          # the output table, set by main()
 
 
 def row(name, measured, bar, seconds):
     ROWS.append((name, measured, bar, seconds))
-    print(f"{name:<44} {measured:<44} {bar:<34} {seconds:7.1f}", flush=True)
+    TABLE[0].row(name, measured, bar, f"{seconds:.1f}")
 
 
 def substitution(seed, n):
@@ -126,10 +128,13 @@ def super_resolution(seed, n_fine, n_coarse, detected):
 def main():
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--quick", action="store_true", help="one seed, smaller meshes")
+    add_option(p)
     args = p.parse_args()
     seeds = (0,) if args.quick else (0, 1, 2)
     n = 8_000 if args.quick else 15_000
-    print(f"{'application':<44} {'measured':<44} {'bar (issue)':<34} {'time s':>7}")
+    out = Report(args.markdown, "Applications (paper section 4)" + (" (--quick: one seed, smaller meshes)"
+                                                                     if args.quick else ""))
+    TABLE[:] = [out.table(["application", "measured", "bar", "time s"], widths=(44, 44, 34, 7))]
     for s in seeds:
         substitution(s, n)
     for s in seeds:

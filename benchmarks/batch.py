@@ -29,6 +29,8 @@ import time
 
 import numpy as np
 
+from _markdown import Report, add_option
+
 
 def _free_port():
     with socket.socket() as s:
@@ -58,7 +60,10 @@ def main():
     parser.add_argument("--vertices", type=int, default=50_000)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--workers", type=int, default=2)
+    add_option(parser)
     args = parser.parse_args()
+    out_ = Report(args.markdown, f"Batch: `regrid batch` as a pool and on dask ({args.files} files, "
+                                 f"{args.vertices:,} vertices)")
     from regrid import synthetic
     from regrid.filters import io
 
@@ -93,14 +98,14 @@ def main():
         log.close()
     base = np.median(walls[f"--jobs {w}"])
     load = os.getloadavg()
-    print(f"\n`regrid batch` on {args.files} files (square, {args.vertices:,} vertices), median of {args.repeats}, "
-          f"{os.cpu_count()} CPUs, load average after {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f}\n")
-    print("| configuration | wall (s) | files / minute | wall / --jobs wall |")
-    print("|---|---|---|---|")
+    table = out_.table(["configuration", "wall (s)", "files / minute", "wall / --jobs wall"],
+                       caption=f"`regrid batch` on {args.files} files (square, {args.vertices:,} vertices), median of "
+                               f"{args.repeats}, {os.cpu_count()} CPUs, load average after {load[0]:.1f} / "
+                               f"{load[1]:.1f} / {load[2]:.1f}")
     for name, t in walls.items():
         m = float(np.median(t))
         runs = ", ".join(f"{x:.1f}" for x in t)
-        print(f"| `{name}` | {m:.1f} ({runs}) | {60 * args.files / m:.1f} | {m / base:.2f} |")
+        table.row(f"`{name}`", f"{m:.1f} ({runs})", f"{60 * args.files / m:.1f}", f"{m / base:.2f}")
 
 
 if __name__ == "__main__":

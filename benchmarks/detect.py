@@ -1,10 +1,11 @@
 """End-to-end detection benchmark: per-stage wall time of `regrid detect`.
 
-Usage: python3 benchmarks/detect.py [--shapes square,oblique,wall,sphere_cap] [--n-vertices 50000]
+Usage: python3 benchmarks/detect.py [--shapes square,oblique,wall,sphere_cap] [--n-vertices 50000] [--markdown]
 
-Prints one table row per shape and stage, beside the paper's Matlab timings
-(Table 1, 2 GHz Core Duo). numba compilation is warmed up on a small mesh
-first and reported separately, so the rows are steady state.
+Prints one table row per shape (total, flatten, descriptor, the 2D stages,
+the paper's Matlab total from its Table 1, 2 GHz Core Duo, and what was
+found) and one per shape and stage. numba compilation is warmed up on a
+small mesh first and reported separately, so the rows are steady state.
 """
 
 import argparse
@@ -13,6 +14,7 @@ import time
 
 import numpy as np
 
+from _markdown import Report, add_option
 from regrid import detect_regularity, synthetic
 
 # Table 1 of the paper (seconds), for the closest shapes.
@@ -46,38 +48,37 @@ def stage_groups(timings):
             "2D stages": sum(timings.get(s, 0.0) for s in TWO_D), "total": timings["total"]}
 
 
-def main():
+def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--shapes", default="square,oblique,wall,sphere_cap")
     parser.add_argument("--n-vertices", type=int, default=50_000)
     parser.add_argument("--n-landmarks", type=int, default=500)
-    args = parser.parse_args()
+    add_option(parser)
+    args = parser.parse_args(argv)
 
-    print(f"warm-up (numba compile or cache load): {warm_up():.2f} s\n")
-
-    header = f"{'shape':<12}{'vertices':>9}  {'stage':<22}{'regrid s':>9}"
-    print(header)
-    print("-" * len(header))
+    out = Report(args.markdown, f"Detection: end to end in one process ({args.n_landmarks} landmarks)",
+                 argv=None if argv is None else [__file__] + list(argv))
+    out.note(f"warm-up (numba compile or cache load, not in the rows): {warm_up():.2f} s")
+    results = []
+    totals = out.table(["shape", "vertices", "total s", "flatten s", "descriptor s", "2D stages s", "paper (Matlab)",
+                        "found", "truth"], caption="Totals (the descriptor runs beside the flattening)")
     for name in args.shapes.split(","):
         shape = synthetic.make(name, n_vertices=args.n_vertices)
         result = detect_regularity(shape.V, shape.F, n_landmarks=args.n_landmarks)
-        t = result.timings
-        for stage, seconds in t.items():
-            if stage == "total":
-                continue
-            print(f"{name:<12}{len(shape.V):>9}  {stage:<22}{seconds:>9.3f}")
-        two_d = stage_groups(t)["2D stages"]
-        print(f"{name:<12}{len(shape.V):>9}  {'2D stages (image..labels)':<22}{two_d:>9.3f}")
+        results.append((name, len(shape.V), result.timings))
+        g = stage_groups(result.timings)
         paper = PAPER.get(name, {}).get("total")
-        ratio = f"   paper (Matlab): {paper} s, {paper / t['total']:.0f}x" if paper else ""
-        print(f"{name:<12}{len(shape.V):>9}  {'TOTAL':<22}{t['total']:>9.3f}{ratio}")
-        found = (f"grid {np.round(result.grids[0].generators, 2).tolist()}, "
-                 f"{int(result.labels.max())} elements" if result else f"no grid: {result.reason}")
-        truth = None if shape.generators is None else np.round(shape.generators, 2).tolist()
-        print(f"{'':<12}{'':>9}  found {found}; truth {truth}")
-        print()
+        found = (f"grid {np.round(result.grids[0].generators, 2).tolist()}, {int(result.labels.max())} elements"
+                 if result else f"no grid: {result.reason}")
+        truth = "-" if shape.generators is None else str(np.round(shape.generators, 2).tolist())
+        totals.row(name, f"{len(shape.V):,}", f"{g['total']:.2f}", f"{g['flatten']:.2f}", f"{g['descriptor']:.2f}",
+                   f"{g['2D stages']:.2f}", f"{paper} s ({paper / g['total']:.0f}x)" if paper else "-", found, truth)
+    stages = out.table(["shape", "stage", "s"], caption="Every stage (seconds)")
+    for name, _, t in results:
+        for stage, seconds in t.items():
+            stages.row(name, stage, f"{seconds:.3f}")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"peak RSS: {peak:.0f} MiB")
+    out.note(f"peak RSS of the process: {peak:.0f} MiB")
 
 
 if __name__ == "__main__":

@@ -57,6 +57,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import Delaunay
 
+from _markdown import Report, add_option
+
 SEED = 20100726
 
 
@@ -221,26 +223,19 @@ def geodesic_rows(n_vertices=50_000, n_sources=500, *, repeats=2, quick=False):
     return rows, notes, dict(n_vertices=len(V), n_faces=len(F), h=h, n_sources=n_sources)
 
 
-def print_geodesic_table(rows, notes, meta):
-    print(
-        f"\nGeodesic distances: {meta['n_sources']} sources on an irregular plate, "
-        f"{meta['n_vertices']} vertices, {meta['n_faces']} faces, h={meta['h']:.3f}; "
-        "errors relative, over pairs > 5h"
-    )
-    head = (
-        f"{'method':34s} {'total s':>9s} {'cpu s':>8s} {'ms/src':>8s} {'cpu ms/src':>10s} {'x regrid':>9s} "
-        f"{'flat mean':>10s} {'flat max':>9s} {'cyl mean':>9s} {'cyl max':>9s}  note"
-    )
-    print(head)
-    print("-" * len(head))
+def print_geodesic_table(out, rows, notes, meta):
+    table = out.table(["method", "total s", "cpu s", "ms/src", "cpu ms/src", "x regrid", "flat mean", "flat max",
+                       "cyl mean", "cyl max", "note"], widths=(34, 9, 8, 8, 10, 9, 10, 9, 9, 9, 8),
+                      caption=f"Geodesic distances: {meta['n_sources']} sources on an irregular plate, "
+                              f"{meta['n_vertices']} vertices, {meta['n_faces']} faces, h={meta['h']:.3f}; "
+                              "errors relative, over pairs > 5h")
     ref = rows[0][1]
     for label, sec, cpu, ms, fm, fx, cm, cx, note in rows:
-        print(
-            f"{label:34s} {sec:9.2f} {cpu:8.2f} {ms:8.2f} {1e3 * cpu / meta['n_sources']:10.2f} {sec / ref:9.1f} "
-            f"{100 * fm:9.3f}% {100 * fx:8.3f}% {100 * cm:8.3f}% {100 * cx:8.3f}%  {note}"
-        )
+        table.row(label, f"{sec:.2f}", f"{cpu:.2f}", f"{ms:.2f}", f"{1e3 * cpu / meta['n_sources']:.2f}",
+                  f"{sec / ref:.1f}", f"{100 * fm:.3f}%", f"{100 * fx:.3f}%", f"{100 * cm:.3f}%", f"{100 * cx:.3f}%",
+                  note)
     for key, value in notes.items():
-        print(f"  {key}: {value:.2f} s")
+        out.note(f"{key}: {value:.2f} s")
 
 
 # ---------------------------------------------------------------- flatten (landmark MDS)
@@ -304,15 +299,15 @@ def _flatten_child(n_vertices, n_landmarks):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def flatten_rows(n_vertices=50_000, n_landmarks=500, *, large=False):
-    """Rows: whole flatten at n_vertices (in process, warm; plus a tracemalloc run), 200K and 1M (subprocesses)."""
+def flatten_rows(n_vertices=50_000, n_landmarks=500, *, sizes=(200_000,)):
+    """Rows: whole flatten at n_vertices (in process, warm; plus a tracemalloc run), then each of ``sizes``
+    in its own subprocess."""
     t0 = time.perf_counter()
     _warm_up()
     warm = time.perf_counter() - t0
     rows = [_flatten_once(n_vertices, n_landmarks)]
     rows[0]["traced_mib"] = _flatten_once(n_vertices, n_landmarks, trace=True)["traced_mib"]
     rows[0]["note"] = "in process (RSS includes the warm-up)"
-    sizes = [200_000] + ([1_000_000] if large else [])
     for n in sizes:
         row = _flatten_child(n, n_landmarks)
         row["note"] = "own subprocess"
@@ -320,18 +315,16 @@ def flatten_rows(n_vertices=50_000, n_landmarks=500, *, large=False):
     return rows, warm
 
 
-def print_flatten_table(rows, warm):
-    print(f"\nflatten (landmark MDS) on synthetic 'square' (sine roll + bumps); warm-up {warm:.2f} s (not in rows)")
-    head = (f"{'vertices':>9s} {'m':>4s} {'anch':>4s} {'wall s':>7s} {'cpu s':>6s} {'load':>5s} "
-            + " ".join(f"{k[:8]:>8s}" for k in FLATTEN_STAGES)
-            + f" {'traced MiB':>10s} {'RSS MiB':>8s} {'iter':>5s} {'rms %diam':>9s}  note")
-    print(head)
-    print("-" * len(head))
+def print_flatten_table(out, rows, warm):
+    columns = (["vertices", "m", "anch", "wall s", "cpu s", "load"] + [k[:8] for k in FLATTEN_STAGES]
+               + ["traced MiB", "RSS MiB", "iter", "rms %diam", "note"])
+    table = out.table(columns, widths=[9, 4, 4, 7, 6, 5] + [8] * len(FLATTEN_STAGES) + [10, 8, 5, 9, 8],
+                      caption=f"flatten (landmark MDS) on synthetic 'square' (sine roll + bumps); warm-up "
+                              f"{warm:.2f} s (not in rows)")
     for r in rows:
-        print(f"{r['n_vertices']:9d} {r['n_landmarks']:4d} {r['n_anchors']:4d} {r['wall']:7.2f} {r['cpu']:6.1f} "
-              f"{r['load']:5.2f} "
-              + " ".join(f"{r['stages'][k]:8.2f}" for k in FLATTEN_STAGES)
-              + f" {r['traced_mib']:10.0f} {r['rss_mib']:8.0f} {r['iterations']:5d} {r['rms_pct']:9.3f}  {r['note']}")
+        table.row(f"{r['n_vertices']:,}", r["n_landmarks"], r["n_anchors"], f"{r['wall']:.2f}", f"{r['cpu']:.1f}",
+                  f"{r['load']:.2f}", *(f"{r['stages'][k]:.2f}" for k in FLATTEN_STAGES), f"{r['traced_mib']:.0f}",
+                  f"{r['rss_mib']:.0f}", r["iterations"], f"{r['rms_pct']:.3f}", r["note"])
 
 
 def main(argv=None):
@@ -342,16 +335,22 @@ def main(argv=None):
     parser.add_argument("--sections", default="geodesics,flatten", help="comma-separated: geodesics, flatten")
     parser.add_argument("--large", action="store_true", help="add the 1M-vertex flatten row (minutes)")
     parser.add_argument("--quick", action="store_true", help="geodesics: regrid only, skip the slow peer methods")
+    parser.add_argument("--child-sizes", default="200000",
+                        help="flatten: the sizes run in their own subprocess (comma-separated; empty: none)")
+    add_option(parser)
     args = parser.parse_args(argv)
     sections = args.sections.split(",")
-    print(f"load average before: {os.getloadavg()[0]:.2f} (2 cores shared with other users)")
+    out = Report(args.markdown, f"Geodesics and flattening ({args.n_vertices:,} vertices, {args.n_sources} sources)",
+                 argv=None if argv is None else [__file__] + list(argv))
+    out.note(f"load average before: {os.getloadavg()[0]:.2f}")
     if "geodesics" in sections:
         rows, notes, meta = geodesic_rows(args.n_vertices, args.n_sources, repeats=args.repeats, quick=args.quick)
-        print_geodesic_table(rows, notes, meta)
+        print_geodesic_table(out, rows, notes, meta)
     if "flatten" in sections:
-        rows, warm = flatten_rows(args.n_vertices, args.n_sources, large=args.large)
-        print_flatten_table(rows, warm)
-    print(f"load average after: {os.getloadavg()[0]:.2f}")
+        sizes = [int(s) for s in args.child_sizes.split(",") if s] + ([1_000_000] if args.large else [])
+        rows, warm = flatten_rows(args.n_vertices, args.n_sources, sizes=sizes)
+        print_flatten_table(out, rows, warm)
+    out.note(f"load average after: {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ grids found, recall, precision, the error of the median lattice, the true
 drift and the detected drift's error (in the truth's basis; the larger
 generator's ``length`` and ``angle_deg``) and the time in process.
 
-    python3 benchmarks/nearregular.py --seeds 10,11,12,13,14
+    python3 benchmarks/nearregular.py --seeds 10,11,12,13,14 [--markdown]
 """
 
 import argparse
@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 
+from _markdown import Report, add_option
 from regrid import detect_regularity, synthetic
 from regrid.evaluation import score_detection
 
@@ -23,9 +24,12 @@ def main(argv=None):
     ap.add_argument("--families", default=",".join(synthetic.NEARREGULAR_FAMILIES))
     ap.add_argument("--seeds", default="10,11,12,13,14")
     ap.add_argument("--vertices", type=int, default=50_000)
+    add_option(ap)
     args = ap.parse_args(argv)
-    print("| family | seed | nodes | grids | recall | precision | lattice | angle | drift (true) | drift error | s |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    out = Report(args.markdown, f"Near-regular lattices ({args.vertices:,} vertices, detection defaults)",
+                 argv=None if argv is None else [__file__] + list(argv))
+    table = out.table(["family", "seed", "nodes", "grids", "recall", "precision", "lattice", "angle", "drift (true)",
+                       "drift error", "s"])
     for fam in args.families.split(","):
         for seed in map(int, args.seeds.split(",")):
             shape = synthetic.make_family(fam, seed=seed, n_vertices=args.vertices)
@@ -39,9 +43,9 @@ def main(argv=None):
             error = None if not error else {"length": [error["length"]], "angle_deg": error["angle_deg"]}
             fmt = lambda d: ("-" if not d else  # noqa: E731
                              f"{100 * max(d['length']):.1f} % / {d['angle_deg']:.1f} deg")
-            print(f"| {fam} | {seed} | {len(shape.lattices[0].nodes_flat)} | {m['n_grids']} | {lat['recall']:.3f} | "
-                  f"{lat['precision']:.3f} | {100 * lat['length_error']:.2f} % | {lat['angle_error_deg']:.2f} | "
-                  f"{fmt(truth)} | {fmt(error)} | {dt:.1f} |", flush=True)
+            table.row(fam, seed, len(shape.lattices[0].nodes_flat), m["n_grids"], f"{lat['recall']:.3f}",
+                      f"{lat['precision']:.3f}", f"{100 * lat['length_error']:.2f} %", f"{lat['angle_error_deg']:.2f}",
+                      fmt(truth), fmt(error), f"{dt:.1f}")
 
 
 if __name__ == "__main__":

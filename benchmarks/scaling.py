@@ -2,6 +2,7 @@
 
 Usage: python3 benchmarks/scaling.py [--sizes 50000,250000,1000000] [--shape square]
                                      [--sections stages,flatten,ncc] [--ncc-shapes ...] [--ncc-sizes ...]
+                                     [--markdown]
 
 Sections (each size runs in a fresh interpreter, so its peak RSS is its own;
 numba kernels are loaded on a small mesh first, not timed):
@@ -29,6 +30,8 @@ import sys
 import time
 
 import numpy as np
+
+from _markdown import Report, add_option
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 
@@ -146,70 +149,71 @@ STAGE_ORDER = ("generation", "flatten.prepare", "flatten.coarsen", "flatten.solv
                "phase", "refinement", "validation", "labels", "total")
 
 
-def section_stages(sizes, shape, n_landmarks):
+def section_stages(out, sizes, shape, n_landmarks):
     runs = [_child("stages", n, shape, n_landmarks) for n in sizes]
-    runs = [r for r in runs if "error" not in r or print(f"size {r['n']}: {r['error']}")]
+    runs = [r for r in runs if "error" not in r or out.note(f"size {r['n']}: {r['error']}")]
     if not runs:
         return
-    print(f"\n## Per-stage wall time, '{shape}', {n_landmarks} landmarks (seconds, in process)\n")
-    head = "| stage | " + " | ".join(f"{r['n']:,}" for r in runs) + " | " + " | ".join(
-        f"{b['n'] // 1000}K/{a['n'] // 1000}K" for a, b in zip(runs, runs[1:])) + " |"
-    print(head)
-    print("|" + "---|" * (1 + 2 * len(runs) - 1))
+    table = out.table(["stage"] + [f"{r['n']:,}" for r in runs]
+                      + [f"{b['n'] // 1000}K/{a['n'] // 1000}K" for a, b in zip(runs, runs[1:])],
+                      caption=f"Per-stage wall time, '{shape}', {n_landmarks} landmarks (seconds, in process)",
+                      widths=[22] + [9] * (2 * len(runs) - 1))
+    blank = [""] * (len(runs) - 1)
     for stage in STAGE_ORDER:
         vals = [r["generation"] if stage == "generation" else r["timings"].get(stage) for r in runs]
         if all(v is None for v in vals):
             continue
         cells = [f"{v:.2f}" if v is not None else "-" for v in vals]
         ratios = [f"{b / a:.1f}x" if a and b and a > 0.02 else "-" for a, b in zip(vals, vals[1:])]
-        name = f"**{stage}**" if stage == "total" else stage
-        print(f"| {name} | " + " | ".join(cells) + " | " + " | ".join(ratios) + " |")
-    print("| peak RSS (MiB) | " + " | ".join(f"{r['rss_mib']:.0f}" for r in runs) + " |" + " |" * (len(runs) - 1))
-    print("| total / first size | " + " | ".join(f"{r['timings']['total'] / runs[0]['timings']['total']:.1f}x"
-                                                for r in runs) + " |" + " |" * (len(runs) - 1))
-    print()
+        name = f"**{stage}**" if stage == "total" and out.markdown else stage
+        table.row(name, *cells, *ratios)
+    table.row("peak RSS (MiB)", *(f"{r['rss_mib']:.0f}" for r in runs), *blank)
+    table.row("total / first size", *(f"{r['timings']['total'] / runs[0]['timings']['total']:.1f}x" for r in runs),
+              *blank)
     for r in runs:
         found = (f"{r['n_grids']} grid(s), {r['elements']} elements, lengths {r['lengths']}" if r["detected"]
                  else f"no grid: {r['reason']}")
-        print(f"- {r['n']:,} vertices: {found}; flatten RMS {r['rms_pct']:.3f} % of the diameter; "
-              f"geodesic copy {r['n_coarse']:,} vertices (0 = the mesh itself); load {r['load']:.1f}")
+        out.note(f"- {r['n']:,} vertices: {found}; flatten RMS {r['rms_pct']:.3f} % of the diameter; "
+                 f"geodesic copy {r['n_coarse']:,} vertices (0 = the mesh itself); load {r['load']:.1f}")
 
 
-def _rows(kind, cases, n_landmarks, row):
+def _rows(table, kind, cases, n_landmarks, row):
     """One child run per (size, shape) case, one table row each (or its error)."""
     for n, shape in cases:
         r = _child(kind, n, shape, n_landmarks)
-        print(f"| {shape} | {n:,} | error: {r['error']} |" if "error" in r else row(r), flush=True)
+        if "error" in r:
+            table.row(shape, f"{n:,}", f"error: {r['error']}", *[""] * (len(table.columns) - 3))
+        else:
+            table.row(*row(r))
 
 
-def section_flatten(sizes, shapes, n_landmarks):
-    print(f"\n## Flattening: coarse-to-fine vs the mesh itself ({n_landmarks} landmarks)\n")
-    print("| shape | vertices | copy vertices | coarse-to-fine s | RMS % diam | full resolution s | RMS % diam |")
-    print("|---|---|---|---|---|---|---|")
+def section_flatten(out, sizes, shapes, n_landmarks):
+    table = out.table(["shape", "vertices", "copy vertices", "coarse-to-fine s", "RMS % diam", "full resolution s",
+                       "RMS % diam"],
+                      caption=f"Flattening: coarse-to-fine vs the mesh itself ({n_landmarks} landmarks)")
 
     def row(r):
         a, b = r["rows"]
-        return (f"| {r['shape']} | {r['n']:,} | {a['n_coarse']:,} | {a['wall']:.2f} | {a['rms_pct']:.3f} | "
-                f"{b['wall']:.2f} | {b['rms_pct']:.3f} |")
+        return (r["shape"], f"{r['n']:,}", f"{a['n_coarse']:,}", f"{a['wall']:.2f}", f"{a['rms_pct']:.3f}",
+                f"{b['wall']:.2f}", f"{b['rms_pct']:.3f}")
 
-    _rows("flatten", [(n, s) for s in shapes for n in sizes], n_landmarks, row)
+    _rows(table, "flatten", [(n, s) for s in shapes for n in sizes], n_landmarks, row)
 
 
-def section_ncc(sizes, shapes, n_landmarks):
-    print("\n## Descriptor image: new (base_offset) vs previous (umbrella steps on the full mesh)\n")
-    print("| shape | vertices | old steps | NCC image | NCC 2x image | vertex corr | new s | old s (Chebyshev) "
-          "| old: grids / elements | new: grids / elements |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+def section_ncc(out, sizes, shapes, n_landmarks):
+    table = out.table(["shape", "vertices", "old steps", "NCC image", "NCC 2x image", "vertex corr", "new s",
+                       "old s (Chebyshev)", "old: grids / elements", "new: grids / elements"],
+                      caption="Descriptor image: base_offset vs umbrella steps on the full mesh")
 
     def cell(s):
         return f"{s['n_grids']} / {s['elements']}" if s["detected"] else "none"
 
     def row(r):
-        return (f"| {r['shape']} | {r['n']:,} | {r['steps_old']} | {r['ncc']:.4f} | {r['ncc_2x']:.4f} | "
-                f"{r['vertex_corr']:.4f} | {r['t_new']:.2f} | {r['t_old_chebyshev']:.2f} | {cell(r['old'])} | "
-                f"{cell(r['new'])} |")
+        return (r["shape"], f"{r['n']:,}", r["steps_old"], f"{r['ncc']:.4f}", f"{r['ncc_2x']:.4f}",
+                f"{r['vertex_corr']:.4f}", f"{r['t_new']:.2f}", f"{r['t_old_chebyshev']:.2f}", cell(r["old"]),
+                cell(r["new"]))
 
-    _rows("ncc", [(n, s) for n in sizes for s in shapes], n_landmarks, row)
+    _rows(table, "ncc", [(n, s) for n in sizes for s in shapes], n_landmarks, row)
 
 
 def main():
@@ -224,20 +228,22 @@ def main():
     p.add_argument("--ncc-sizes", default="250000")
     p.add_argument("--worker", choices=("stages", "flatten", "ncc"), help=argparse.SUPPRESS)
     p.add_argument("--n", type=int, help=argparse.SUPPRESS)
+    add_option(p)
     args = p.parse_args()
     if args.worker:
         fn = {"stages": worker_stages, "flatten": worker_flatten, "ncc": worker_ncc}[args.worker]
         print(json.dumps(fn(args.n, args.shape, args.n_landmarks)))
         return
-    print(f"machine: {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}; {time.strftime('%Y-%m-%d %H:%M')}")
+    out = Report(args.markdown, f"Scaling: per-stage cost against the vertex count ('{args.shape}')")
+    out.note(f"machine: {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}; {time.strftime('%Y-%m-%d %H:%M')}")
     sections = args.sections.split(",")
     ints = lambda s: [int(x) for x in s.split(",") if x]  # noqa: E731
     if "stages" in sections:
-        section_stages(ints(args.sizes), args.shape, args.n_landmarks)
+        section_stages(out, ints(args.sizes), args.shape, args.n_landmarks)
     if "flatten" in sections:
-        section_flatten(ints(args.flatten_sizes), args.flatten_shapes.split(","), args.n_landmarks)
+        section_flatten(out, ints(args.flatten_sizes), args.flatten_shapes.split(","), args.n_landmarks)
     if "ncc" in sections:
-        section_ncc(ints(args.ncc_sizes), args.ncc_shapes.split(","), args.n_landmarks)
+        section_ncc(out, ints(args.ncc_sizes), args.ncc_shapes.split(","), args.n_landmarks)
 
 
 if __name__ == "__main__":

@@ -2,6 +2,7 @@
 
 Usage: python3 benchmarks/scans.py [--scans "../shared/scans/*.obj"] [--modes default,off]
                                    [--mem-limit-gb 8] [--timeout 600] [--python PYTHON] [--keep DIR]
+                                   [--markdown]
 
 For the disc reference (``regrid demo``'s square, 50K vertices, written as a
 PLY here) and then every scan, once per mode of :data:`MODES` (the CLI flags
@@ -29,6 +30,8 @@ import subprocess
 import sys
 import tempfile
 import time
+
+from _markdown import Report, add_option
 
 #: CLI flags of each mode, after ``detect IN -o OUT --report R``: the
 #: defaults (``--prepare auto``: resampled to 50K vertices where the scan is
@@ -105,7 +108,9 @@ def main():
     parser.add_argument("--python", default=sys.executable, help="the interpreter whose regrid runs")
     parser.add_argument("--keep", default=None, help="write outputs and reports here (default: a temporary folder)")
     parser.add_argument("--reason-width", type=int, default=70)
+    add_option(parser)
     args = parser.parse_args()
+    report_out = Report(args.markdown, "Real scans as they come, against a 50K disc (`regrid detect` processes)")
     modes = [m for m in args.modes.split(",") if m]
     mem_limit = int(args.mem_limit_gb * 2**30) if args.mem_limit_gb > 0 else 0
     env = dict(os.environ)
@@ -121,10 +126,8 @@ def main():
         subprocess.run([args.python, "-c", code], check=True, env=env)
         _run(args.python, ["detect", warm, "-o", os.path.join(out, "warmup.ply"), "--quiet"],
              mem_limit=mem_limit, timeout=args.timeout, env=env)
-        header = (f"{'file':<22}{'mode':<10}{'vertices':>9}{'exit':>8}  {'grids / reason':<{args.reason_width}}"
-                  f"{'s':>7}{'x disc':>7}{'peak MB':>9}")
-        print(header)
-        print("-" * len(header))
+        table = report_out.table(["file", "mode", "vertices", "exit", "grids / reason", "s", "x disc", "peak MB"],
+                                 widths=(22, 10, 9, 6, args.reason_width, 7, 7, 9))
         disc_s = None
         full = []
         jobs = [(disc, "default")] + [(s, m) for s in scans for m in modes]
@@ -149,11 +152,12 @@ def main():
                 what = f"memory limit ({args.mem_limit_gb:g} GB): {what}"
             full.append((name, mode, what))
             what = what if len(what) <= args.reason_width - 1 else what[:args.reason_width - 2] + "…"
-            print(f"{name:<22}{mode:<10}{n if n is not None else '?':>9}{code!s:>8}  {what:<{args.reason_width}}"
-                  f"{seconds:7.1f}{seconds / disc_s:7.2f}{rss:9.0f}", flush=True)
-        print("\n* vertices of the input (the run left no report of its preparation)\n")
+            table.row(name, mode, n if n is not None else "?", code, what, f"{seconds:.1f}", f"{seconds / disc_s:.2f}",
+                      f"{rss:.0f}")
+        report_out.note("\\* vertices of the input (the run left no report of its preparation)"
+                        if args.markdown else "* vertices of the input (the run left no report of its preparation)")
         for name, mode, what in full:
-            print(f"{name} ({mode}): {what}")
+            report_out.note(f"- {name} ({mode}): {what}")
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
 Usage:
     git worktree add /tmp/old <commit>
     python3 benchmarks/versus.py /tmp/old [--shapes square,oblique,wall] [--n-vertices 50000] [--repeats 3]
+                                          [--markdown]
 
 Two tables. In process: each (checkout, shape) pair runs in its own process
 with that checkout's ``regrid`` first on ``sys.path``; after a warm-up
@@ -23,6 +24,8 @@ import subprocess
 import sys
 import tempfile
 import time
+
+from _markdown import Report, add_option
 
 CHILD = r"""
 import json, sys, time
@@ -97,20 +100,22 @@ def main():
     parser.add_argument("--shapes", default="square,oblique,wall")
     parser.add_argument("--n-vertices", type=int, default=50_000)
     parser.add_argument("--repeats", type=int, default=3)
+    add_option(parser)
     args = parser.parse_args()
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    print("In process: detect_regularity total, and its grid search (accumulation to labels)")
-    print(f"{'shape':<12}{'this s':>9}{'other s':>9}{'ratio':>8}{'search':>9}{'other':>9}{'ratio':>8}"
-          "  grids/elements this | other")
+    out = Report(args.markdown, f"This checkout against {args.other} ({args.n_vertices:,} vertices)")
+    table = out.table(["shape", "this s", "other s", "ratio", "search", "other", "ratio", "grids/elements this",
+                       "other"], widths=(12, 7, 7, 6, 7, 7, 6, 8, 8),
+                      caption="In process: detect_regularity total, and its grid search (accumulation to labels)")
     for name in args.shapes.split(","):
         a = _run(here, name, args.n_vertices, args.repeats)
         b = _run(os.path.abspath(args.other), name, args.n_vertices, args.repeats)
         ta, tb = _median(a["times"]), _median(b["times"])
         sa, sb = _median(a["search"]), _median(b["search"])
-        print(f"{name:<12}{ta:>9.2f}{tb:>9.2f}{ta / tb:>8.2f}{sa:>9.2f}{sb:>9.2f}{sa / sb:>8.2f}  "
-              f"{a['grids']}/{a['elements']} | {b['grids']}/{b['elements']}", flush=True)
-    print(f"\n`regrid detect` as a process (wall, median of {args.repeats})")
-    print(f"{'shape':<12}{'this s':>9}{'other s':>9}{'ratio':>8}")
+        table.row(name, f"{ta:.2f}", f"{tb:.2f}", f"{ta / tb:.2f}", f"{sa:.2f}", f"{sb:.2f}", f"{sa / sb:.2f}",
+                  f"{a['grids']}/{a['elements']}", f"{b['grids']}/{b['elements']}")
+    table = out.table(["shape", "this s", "other s", "ratio"], widths=(12, 7, 7, 6),
+                      caption=f"`regrid detect` as a process (wall, median of {args.repeats})")
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.shapes.split(","):
             ply = os.path.join(tmp, f"{name}.ply")
@@ -118,7 +123,7 @@ def main():
                            check=True, capture_output=True)
             ta = _cli_wall(here, ply, os.path.join(tmp, "a.ply"), args.repeats)
             tb = _cli_wall(os.path.abspath(args.other), ply, os.path.join(tmp, "b.ply"), args.repeats)
-            print(f"{name:<12}{ta:>9.2f}{tb:>9.2f}{ta / tb:>8.2f}", flush=True)
+            table.row(name, f"{ta:.2f}", f"{tb:.2f}", f"{ta / tb:.2f}")
 
 
 if __name__ == "__main__":

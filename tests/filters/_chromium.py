@@ -32,6 +32,11 @@ def find():
     return None
 
 
+def required():
+    """True under ``CI=true`` (``.ci/run`` sets it): a missing Chromium fails the page tests there."""
+    return os.environ.get("CI", "").strip().lower() in ("1", "true", "yes")
+
+
 class Browser:
     """One headless Chromium process; use as a context manager."""
 

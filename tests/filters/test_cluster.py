@@ -64,11 +64,11 @@ def dask_cluster(tmp_path, n_workers=2):
         log.close()
 
 
-def _inputs(tmp_path, n):
+def _inputs(tmp_path, n, n_vertices=10_000):
     src = tmp_path / "in"
     src.mkdir()
     for seed in range(n):
-        shape = synthetic.make("square" if seed % 2 == 0 else "oblique", n_vertices=10_000, seed=seed)
+        shape = synthetic.make("square" if seed % 2 == 0 else "oblique", n_vertices=n_vertices, seed=seed)
         io.write_ply(src / f"scan{seed}.ply", shape.V, shape.F)
     return src
 
@@ -76,6 +76,18 @@ def _inputs(tmp_path, n):
 def _rows(out):
     summary = json.loads((out / "summary.json").read_text())
     return summary, {os.path.basename(r["input"]): r for r in summary["files"]}
+
+
+def test_one_file_on_a_real_scheduler_and_worker(tmp_path):
+    """The default suite's cluster test: a `dask scheduler` and one `dask worker` process, one small file."""
+    src = _inputs(tmp_path, 1, n_vertices=6_000)
+    out = tmp_path / "out"
+    with dask_cluster(tmp_path, n_workers=1) as (address, workers):
+        assert main(["batch", str(src), "-o", str(out), "--scheduler", address] + FAST) == 0
+    summary, rows = _rows(out)
+    assert summary["ok"] == 1 and rows["scan0.ply"]["worker"] in workers      # it ran there, not here
+    assert io.read_mesh(out / "scan0.ply").attributes["label"].max() > 0
+    assert json.loads((out / "scan0.json").read_text())["grids"]
 
 
 @pytest.mark.slow  # ~25 s: a scheduler and workers in processes; .ci/run runs it

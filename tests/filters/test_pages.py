@@ -2,7 +2,8 @@
 
 The pages are opened in a real headless Chromium from ``file://`` with the
 network off (``_chromium``); those tests skip, saying so, where no Chromium
-is installed (``.ci/run`` installs the Debian package).
+is installed, and fail under ``CI=true`` (``.ci/run`` sets it and installs a
+Chromium first).
 """
 
 import base64
@@ -48,8 +49,11 @@ def batch_out(tmp_path_factory):
 def browser():
     exe = _chromium.find()
     if exe is None:
-        pytest.skip("no Chromium found (chromium, chromium-browser, google-chrome or $REGRID_CHROMIUM); "
-                    "install the Debian 'chromium' package to run the page tests")
+        why = ("no Chromium found (chromium, chromium-browser, google-chrome or $REGRID_CHROMIUM); "
+               "install the Debian 'chromium' package to run the page tests")
+        if _chromium.required():
+            pytest.fail(why + " (CI=true: a missing browser fails the run)")
+        pytest.skip(why)
     with _chromium.Browser(exe) as b:
         yield b
 
