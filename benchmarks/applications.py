@@ -1,4 +1,4 @@
-"""Benchmark of the section-4 applications: measured errors and times next to the issue's bars.
+"""Benchmark of the section-4 applications: measured errors and times next to their bars.
 
 Run: ``python benchmarks/applications.py [--quick] [--markdown]``. Prints one table row per
 application. Uses pymeshlab for the baseline hole fill (benchmarks may; regrid/

@@ -1,4 +1,4 @@
-"""Near-regular lattices: one grid per pattern, its lattice and its drift (issue 19).
+"""Near-regular lattices: one grid per pattern, its lattice and its drift.
 
 Runs :func:`regrid.detect_regularity` with its defaults on draws of the
 near-regular families of :mod:`regrid.synthetic` and prints, per draw, the

@@ -2,7 +2,7 @@
 
 One declaration per filter; the Python signature check, CLI options, ``.mlx``
 parsing and validation, the filter list and ``docs/filters.md`` are all derived
-from it (see STYLE.md section 4).
+from it (see docs/STYLE.md section 4).
 
 Groups
 ------

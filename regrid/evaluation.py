@@ -1,6 +1,6 @@
 """Scoring a detection against a synthetic shape's exact truth (tests and benchmarks).
 
-One definition of the accuracy numbers the README quotes: generator length
+One definition of the accuracy numbers the docs quote: generator length
 and angle errors, node recall and precision (a node matches when it lies
 within 0.35 of the shortest true generator of a true node, in 3D), lattice
 cell IoU and wrong-grid elements, per true lattice; for a near-regular

@@ -252,10 +252,10 @@ def element_signal(image, spacing, G=None, *, local_mean="gaussian"):
     about a node of a grid's last row holds the neighbouring row on one side
     only, so its mean rises inwards and the node's element, less that mean,
     peaks outwards: on a tyre's tread (2-3 rows) the refined nodes of the two
-    edge rows lay 1.65 % of the generator across the band too far apart
-    (median over the windows, against the true nodes in each window's uv;
-    tyre_family seed 0, 30K), 0.43 % after a last search on the signal less
-    its cell mean (:func:`regrid.refine_grid`). The cell mean is unbiased
+    edge rows lie 1.65 % of the generator across the band too far apart
+    with the Gaussian window, 0.43 % with a last search on the signal less
+    its cell mean (:func:`regrid.refine_grid`; median over the windows,
+    against the true nodes in each window's uv; tyre_family seed 0, 30K). The cell mean is unbiased
     only while an element fits in its cell: Gaussian bumps of std 0.15
     spacing in a band of two rows, rows 0.1 % too far apart (1.1-1.2 % with the
     Gaussian window); of std 0.25 (overlapping), 4.6 % (5.8 %).

@@ -43,7 +43,7 @@ _MIN_RELIEF = 0.2
 #: Least mean number of validated lattice neighbours of a validated node,
 #: between chance clusters that fail it (irregular bonds and noise: up to
 #: 1.50-1.69, bond_family seeds 0-19 at 30K vertices and plain + noise at
-#: 50K; some bond draws still pass it, see the README's limitations) and
+#: 50K; some bond draws still pass it, see docs/algorithm.md, section 7) and
 #: lattices (2.0 and more: a 2 x 2 block has 2; the 41 grids of
 #: benchmarks/accuracy.py at 50K 2.08-3.81).
 MIN_DEGREE = 1.75

@@ -1,7 +1,7 @@
 """The data flows one way: regrid/ never imports pymeshlab or filters, a stage
 imports only earlier stages and shared modules, applications never import each
 other, no module borrows another's private names, and no modules import each
-other in a cycle (STYLE.md section 1)."""
+other in a cycle (docs/STYLE.md section 1)."""
 
 import ast
 import pathlib

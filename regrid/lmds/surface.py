@@ -300,7 +300,7 @@ def _ring_fill(V, loop, first, spacing):
     its other side), with triangles near the rim's size wherever the rim is
     star-shaped about its centroid. A fan of the rim to the centroid alone
     has long thin triangles, over which first-order fast marching
-    overestimated crossings by up to 20 % (99th percentile 4.6 %); over the
+    overestimates crossings by up to 20 % (99th percentile 4.6 %); over the
     rings they are within 0.3 % (99th percentile 0.1 %): landmark pairs
     whose flat segment crosses a filled hole, against the true flat
     distance, on ``holes_family`` seed 55 (50K vertices).
