@@ -109,12 +109,17 @@ def main(argv=None):
         if name in only:
             print(f"benchmarks_md: {name}: python3 {command}", file=sys.stderr, flush=True)
             bodies[name] = run_section(command)
-    tmp = args.output + ".tmp"
-    with open(tmp, "w") as fh:
-        fh.write(document(bodies))
-    os.replace(tmp, args.output)
+            _write(args.output, document(bodies))          # after each section: a failure keeps the others
+    _write(args.output, document(bodies))
     print(f"benchmarks_md: wrote {args.output}", file=sys.stderr)
     return 0
+
+
+def _write(path, text):
+    tmp = path + ".tmp"
+    with open(tmp, "w") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
 
 
 if __name__ == "__main__":
