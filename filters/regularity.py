@@ -478,7 +478,7 @@ def _clean_and_resample(work, *, target_vertices, min_component_diameter, iterat
         h = math.sqrt(2.0 * area / (math.sqrt(3.0) * target_vertices))
         for attempt in range(2):
             step("meshing_isotropic_explicit_remeshing", iterations=iterations, targetlen=pymeshlab.PureValue(h),
-                 maxsurfdist=pymeshlab.PureValue(h), checksurfdist=True)
+                 maxsurfdist=pymeshlab.PureValue(h), checksurfdist=False)
             count = m().vertex_number()
             report["target_edge_length"] = h
             if abs(count - target_vertices) <= 0.15 * target_vertices or attempt == 1:

@@ -74,7 +74,7 @@ from scipy.spatial import cKDTree
 from . import mesh as _mesh
 from .geodesics import GeodesicSolver
 from .lattice import reduce_basis, unimodular_matrices
-from .lmds import flatten, flattenable_vertices
+from .lmds import flatten, flattenable_vertices, flattening_distortion
 
 __all__ = ["Topology", "surface_topology", "split_at_creases", "structured_region", "cut_annulus", "detect_on_charts",
            "CREASE_DEGREES", "MAX_GLOBAL_DISTORTION", "MAX_CHART_DISTORTION"]
@@ -255,7 +255,7 @@ def _largest_radius(solver, V, F, centre, start, n_landmarks, seed):
             m = _chart_landmarks(min(64, n_landmarks), Vc, Fc)
             if m is None:
                 break  # smaller charts are smaller still: none holds a lattice
-            if flatten(Vc, Fc, n_landmarks=m, seed=seed).distortion <= MAX_CHART_DISTORTION:
+            if flattening_distortion(Vc, Fc, n_landmarks=m, seed=seed) <= MAX_CHART_DISTORTION:
                 return R
         R *= 0.75
     return R

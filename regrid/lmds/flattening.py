@@ -10,6 +10,7 @@ their distance rows), :func:`_initial_embedding` (classical scaling),
 the previous steps' results and can be run alone.
 """
 
+import inspect
 import time
 import warnings
 from dataclasses import dataclass
@@ -352,6 +353,44 @@ def _distortion(U, DL, weights):
     return float(np.sqrt(np.sum(W * (E - DL) ** 2) / max(np.sum(W * DL**2), np.finfo(float).tiny)))
 
 
+def _embed_landmarks(V, F, caller, t_start, timings, report, progress, *, n_landmarks, seed, close_holes,
+                     constrained, denoise, tol, max_iter, n_denoise_steps, constraint_tol, smooth_relief,
+                     geodesic_solver, n_anchors, coarse_to_fine):
+    """The steps of :func:`flatten` up to the landmarks' planar coordinates (checked arguments)."""
+    n = V.shape[0]
+    comp = _largest_component(V, F, caller)
+    n_landmarks = check_int(n_landmarks, "n_landmarks", caller, min=MIN_LANDMARKS, max=len(comp.V))
+    n_dropped = int(n - np.count_nonzero(comp.flattened))
+    if n_dropped:
+        warnings.warn(
+            f"flatten: {n_dropped} of {n} vertices lie outside the largest connected component "
+            "and are not flattened (their uv is NaN).",
+            RegridWarning,
+            stacklevel=4,
+        )
+    surface = _prepare_surface(comp, n_landmarks, denoise=denoise, n_denoise_steps=n_denoise_steps,
+                               smooth_relief=smooth_relief, coarse_to_fine=coarse_to_fine and geodesic_solver is None,
+                               close_holes=close_holes)
+    timings["prepare"] = time.perf_counter() - t_start - surface.seconds_coarsen
+    timings["coarsen"] = surface.seconds_coarsen
+    report(0.02, "flatten: surface prepared")
+
+    rows = _landmark_rows(surface, n_landmarks, seed=seed, n_anchors=n_anchors, constraint_tol=constraint_tol,
+                          geodesic_solver=geodesic_solver, progress=progress, timings=timings)
+
+    t = time.perf_counter()
+    X0 = _initial_embedding(rows)
+    timings["classical"] = time.perf_counter() - t
+    t = time.perf_counter()
+    spacing = _landmark_spacing(rows)
+    pairs = _pair_weights(surface, rows, constrained=constrained, constraint_tol=constraint_tol)
+    U, stress = smacof(rows.DL, X0, weights=pairs.weights, tol=tol, max_iter=max_iter)
+    timings["smacof"] = time.perf_counter() - t
+    report(0.85, "flatten: landmarks embedded")
+
+    return comp, surface, rows, pairs, spacing, U, stress, n_dropped
+
+
 def flatten(
     V,
     F,
@@ -581,36 +620,11 @@ def flatten(
     report = as_progress(progress)
     timings = {}
     n = V.shape[0]
-
-    comp = _largest_component(V, F, caller)
-    n_landmarks = check_int(n_landmarks, "n_landmarks", caller, min=MIN_LANDMARKS, max=len(comp.V))
-    n_dropped = int(n - np.count_nonzero(comp.flattened))
-    if n_dropped:
-        warnings.warn(
-            f"flatten: {n_dropped} of {n} vertices lie outside the largest connected component "
-            "and are not flattened (their uv is NaN).",
-            RegridWarning,
-            stacklevel=2,
-        )
-    surface = _prepare_surface(comp, n_landmarks, denoise=denoise, n_denoise_steps=n_denoise_steps,
-                               smooth_relief=smooth_relief, coarse_to_fine=coarse_to_fine and geodesic_solver is None,
-                               close_holes=close_holes)
-    timings["prepare"] = time.perf_counter() - t_start - surface.seconds_coarsen
-    timings["coarsen"] = surface.seconds_coarsen
-    report(0.02, "flatten: surface prepared")
-
-    rows = _landmark_rows(surface, n_landmarks, seed=seed, n_anchors=n_anchors, constraint_tol=constraint_tol,
-                          geodesic_solver=geodesic_solver, progress=progress, timings=timings)
-
-    t = time.perf_counter()
-    X0 = _initial_embedding(rows)
-    timings["classical"] = time.perf_counter() - t
-    t = time.perf_counter()
-    spacing = _landmark_spacing(rows)
-    pairs = _pair_weights(surface, rows, constrained=constrained, constraint_tol=constraint_tol)
-    U, stress = smacof(rows.DL, X0, weights=pairs.weights, tol=tol, max_iter=max_iter)
-    timings["smacof"] = time.perf_counter() - t
-    report(0.85, "flatten: landmarks embedded")
+    comp, surface, rows, pairs, spacing, U, stress, n_dropped = _embed_landmarks(
+        V, F, caller, t_start, timings, report, progress, n_landmarks=n_landmarks, seed=seed,
+        close_holes=close_holes, constrained=constrained, denoise=denoise, tol=tol, max_iter=max_iter,
+        n_denoise_steps=n_denoise_steps, constraint_tol=constraint_tol, smooth_relief=smooth_relief,
+        geodesic_solver=geodesic_solver, n_anchors=n_anchors, coarse_to_fine=coarse_to_fine)
 
     t = time.perf_counter()
     uv_surface, interp_err = _interpolate_vertices(rows, U, spacing, refine=refine_interpolation,
@@ -649,3 +663,31 @@ def flatten(
         timings=timings,
         info=info,
     )
+
+
+def flattening_distortion(V, F, *, n_landmarks=500, seed=0):
+    """The :attr:`Flattening.distortion` that :func:`flatten` with the same arguments reports, without its uv.
+
+    The distortion is measured at the landmarks alone, so the placement of
+    the other vertices (interpolation and its refinement) is skipped: a
+    cheaper answer to "does this surface flatten within a bound?".
+
+    Examples
+    --------
+    >>> from regrid import synthetic
+    >>> s = synthetic.make("square", n_vertices=2000)
+    >>> flattening_distortion(s.V, s.F, n_landmarks=40) == flatten(s.V, s.F, n_landmarks=40).distortion
+    True
+    """
+    caller = "flattening_distortion"
+    t_start = time.perf_counter()
+    V, F = check_mesh(V, F, caller)
+    n_landmarks = check_int(n_landmarks, "n_landmarks", caller, min=MIN_LANDMARKS)
+    seed = check_int(seed, "seed", caller, min=0)
+    # flatten's defaults for every step before the interpolation
+    skipped = ("n_landmarks", "seed", "progress", "refine_interpolation", "n_neighbors")
+    defaults = {k: p.default for k, p in inspect.signature(flatten).parameters.items()
+                if p.kind is inspect.Parameter.KEYWORD_ONLY and k not in skipped}
+    _, _, rows, pairs, _, U, _, _ = _embed_landmarks(V, F, caller, t_start, {}, as_progress(None), None,
+                                                     n_landmarks=n_landmarks, seed=seed, **defaults)
+    return _distortion(U, rows.DL, pairs.weights)

@@ -12,7 +12,7 @@ from scipy.spatial import Delaunay
 from regrid import synthetic
 from regrid.errors import InvalidMeshError, InvalidParameterError, RegridWarning
 from regrid.geodesics import GeodesicSolver
-from regrid.lmds import classical_scaling, flatten, interpolate, smacof
+from regrid.lmds import classical_scaling, flatten, flattening_distortion, interpolate, smacof
 
 RNG_SEED = 20100726
 SIZE = (110.0, 90.0)
@@ -162,6 +162,20 @@ def test_sheet_with_holes(sheet):
     # measured: full 0.06 %, plain 0.42 % of the diameter (geodesics bend around the holes)
     assert err_plain > 1.5 * err_full
 
+
+
+def test_flattening_distortion_is_flattens_without_the_uv(sheet):
+    # the same steps up to the landmarks' embedding: the same number, on a
+    # bent sheet with closed holes and on a large piece of a sphere (distorted)
+    P, F = _jittered_sheet(6000, keep=_outside_holes)
+    V, _ = _bend(P)
+    assert flattening_distortion(V, F, n_landmarks=80, seed=3) == flatten(V, F, n_landmarks=80, seed=3).distortion
+    a, b = (P - P.mean(axis=0)).T / np.ptp(P[:, 0]) * 2.0  # about a radian each way
+    C = np.c_[np.cos(b) * np.sin(a), np.sin(b), np.cos(b) * np.cos(a)]
+    d = flattening_distortion(C, F, n_landmarks=60)
+    assert d == flatten(C, F, n_landmarks=60).distortion and d > 0.01
+    with pytest.raises(InvalidParameterError, match="n_landmarks"):
+        flattening_distortion(V, F, n_landmarks=2)
 
 @pytest.fixture(scope="module")
 def fine_stamped():
