@@ -7,12 +7,8 @@ Each shape of :func:`regrid.synthetic.make` is generated at every size (same
 parameters, only the sampling differs) and detected with the defaults. The
 first size is the reference. Per other size it prints:
 
-- ``lattice %`` and ``angle deg``: :func:`regrid.lattice.lattice_errors` of
-  each grid against the reference grid it matches (the worst over grids);
-- ``elements %``: relative difference of the element count;
-- ``IoU``: intersection over union of the structured vertices (label > 0),
-  each vertex of the finer mesh taking the label of its nearest reference
-  vertex;
+- ``lattice %``, ``angle deg``, ``elements %``, ``IoU``: the measures of
+  :func:`regrid.evaluation.agreement` against the reference;
 - the bars: lattice within 1 %, elements within 2 %, IoU >= 0.9.
 
 Each size runs in a fresh interpreter (its peak RSS is its own); the
@@ -21,51 +17,28 @@ numba kernels are loaded on a small mesh first.
 
 import argparse
 import os
+import pickle
 import subprocess
 import sys
 import tempfile
+from types import SimpleNamespace
 
-import numpy as np
+from regrid.evaluation import agreement
 
 LATTICE_BAR, ELEMENTS_BAR, IOU_BAR = 0.01, 0.02, 0.9
 
 
 def _run_one(shape, n, out):
-    """Detect `shape` at `n` vertices in this interpreter; save V, labels and the grids to `out` (.npz)."""
+    """Detect `shape` at `n` vertices in this interpreter; pickle the mesh and the result to `out`."""
     from regrid import detect_regularity, synthetic
 
     warm = synthetic.make("square", n_vertices=4000)
     detect_regularity(warm.V, warm.F, n_landmarks=100)
     s = synthetic.make(shape, n_vertices=n)
     r = detect_regularity(s.V, s.F)
-    gens = np.array([g.generators for g in r.grids]) if r.grids else np.zeros((0, 2, 2))
-    np.savez(out, V=s.V, labels=r.labels, generators=gens, elements=int(r.labels.max()),
-             reason=str(r.reason))
-
-
-def compare(ref, other):
-    """Measures of `other` (a dict of arrays, as saved by :func:`_run_one`) against `ref`."""
-    from scipy.spatial import cKDTree
-
-    from regrid.lattice import lattice_errors
-
-    length, angle = 0.0, 0.0
-    for g in other["generators"]:
-        errs = [lattice_errors(g, h) for h in ref["generators"]]
-        if not errs:
-            return {"lattice": np.inf, "angle": np.inf, "elements": np.inf, "iou": 0.0}
-        e = min(errs)
-        length, angle = max(length, e[0]), max(angle, e[1])
-    if len(other["generators"]) != len(ref["generators"]):
-        length = angle = np.inf
-    n_ref, n_other = int(ref["elements"]), int(other["elements"])
-    elements = abs(n_other - n_ref) / max(n_ref, 1)
-    nearest = cKDTree(ref["V"]).query(other["V"])[1]
-    a = ref["labels"][nearest] > 0
-    b = other["labels"] > 0
-    union = np.count_nonzero(a | b)
-    iou = np.count_nonzero(a & b) / union if union else 1.0
-    return {"lattice": float(length), "angle": float(angle), "elements": float(elements), "iou": float(iou)}
+    light = SimpleNamespace(grids=[SimpleNamespace(generators=g.generators) for g in r.grids], labels=r.labels)
+    with open(out, "wb") as f:
+        pickle.dump((s.V, light), f)
 
 
 def main():
@@ -84,14 +57,16 @@ def main():
         for shape in args.shapes.split(","):
             runs = {}
             for n in sizes:
-                out = os.path.join(tmp, f"{shape}_{n}.npz")
+                out = os.path.join(tmp, f"{shape}_{n}.pickle")
                 subprocess.run([sys.executable, os.path.abspath(__file__), "--one", shape, str(n), out], check=True)
-                runs[n] = dict(np.load(out))
-            ref = runs[sizes[0]]
+                with open(out, "rb") as f:
+                    runs[n] = pickle.load(f)
+            (V0, r0) = runs[sizes[0]]
             for n in sizes[1:]:
-                m = compare(ref, runs[n])
+                V, r = runs[n]
+                m = agreement(V0, r0, V, r)
                 ok = m["lattice"] <= LATTICE_BAR and m["elements"] <= ELEMENTS_BAR and m["iou"] >= IOU_BAR
-                rows.append((shape, n, len(runs[n]["generators"]), int(runs[n]["elements"]), int(ref["elements"]),
+                rows.append((shape, n, len(r.grids), int(r.labels.max(initial=0)), int(r0.labels.max(initial=0)),
                              100 * m["lattice"], m["angle"], 100 * m["elements"], m["iou"], "yes" if ok else "NO"))
     header = ("shape", "vertices", "grids", "elements", f"at {sizes[0]}", "lattice %", "angle deg",
               "elements %", "IoU", "bars met")

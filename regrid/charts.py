@@ -468,6 +468,7 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
     # a band (an annulus: a tube, a tread) is flattened once, cut open, and
     # charted along its length; other parts are covered by geodesic discs
     charts, seam_shifts, seams, parts = [], {}, {}, []
+    windows_unsearched = 0
     for Vp, Fp, old in _parts(V, F, region):
         strip = _strip(Vp, Fp, area, n_landmarks, seed) if _is_annulus(Fp, len(Vp)) else None
         if strip is None:
@@ -484,7 +485,10 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
             # tapered cup's wall): searched in windows, as a long band is
         frame = len(seams)
         seams[frame] = strip["seam_map"]
-        charts.extend(_strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landmarks, seed))
+        band_charts, unsearched = _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landmarks,
+                                                 seed)
+        charts.extend(band_charts)
+        windows_unsearched += unsearched
     covers = [_cover(Vp, Fp, old, high, n_landmarks=n_landmarks, seed=seed) for Vp, Fp, old in parts]
     # the radius from the measured period: a first chart, at the most
     # structured centre, gives the lattice; charts of _CHART_PERIODS periods
@@ -501,7 +505,7 @@ def detect_on_charts(V, F, *, detect, descriptor, topology, why, n_landmarks=500
     # the descriptor does not count) is below a sixth of the most structured
     # chart's
     floor = _PLAIN * max((x for c in covers for x in c["relief"]), default=0.0)
-    skipped = {"plain": 0, "small": 0, "distorted": 0, "budget": 0, "probed": 0}
+    skipped = {"plain": 0, "small": 0, "distorted": 0, "budget": 0, "probed": 0, "windows": windows_unsearched}
     # the centres charted: not plain, and at most _MAX_CHARTS, the most structured
     todo = [(k, c) for k, cover in enumerate(covers) for c in range(len(cover["centres"]))]
     rank = {kc: r for r, kc in enumerate(sorted(todo, key=lambda kc: -covers[kc[0]]["relief"][kc[1]]))}
@@ -551,7 +555,8 @@ def _skipped_reason(skipped):
              "distorted": f"not flattened within {MAX_CHART_DISTORTION:.0%}",
              "plain": f"plain (relief under {_PLAIN:.2g} of the most structured chart's)",
              "budget": f"beyond the {_MAX_CHARTS} most structured",
-             "probed": f"not searched, as the {_PROBE_CHARTS + 1} most structured found no lattice"}
+             "probed": f"not searched, as the {_PROBE_CHARTS + 1} most structured found no lattice",
+             "windows": "band windows not searched, as three spread along the band found no lattice"}
     parts = [f"{n} {words[k]}" for k, n in skipped.items() if n]
     return "charts left out: " + ", ".join(parts) if parts else ""
 
@@ -1350,7 +1355,8 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
     that finds nothing), and a window whose grid is not that lattice counts
     as failed. They are
     stitched in the common frame and across the cut by the seam map (see
-    :func:`_stitch`).
+    :func:`_stitch`). Returns ``(charts, windows not searched)``: none of
+    the others is searched when none of the three finds a lattice.
     """
     uv, length, width = strip["uv"], strip["length"], strip["width"]
     Vd, Fd, oldd = strip["Vd"], strip["Fd"], strip["old"]
@@ -1395,6 +1401,11 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
     best = max(found, key=lambda ra: (sum(_same_lattice_as(o, _lattice_of(ra[0])) for o, _ in found),
                                       ra[0].generators.confidence)) if found else None
     generators = None if best is None else (_lattice_of(best[0]), best[1])
+    if generators is None:
+        # no lattice in the windows spread along the band: the others, whose
+        # relief is no different, are not searched (a plain band of 18 windows
+        # cost 31 s, each a full search)
+        return [ch for ch, _ in filter(None, full.values())], n_windows - len(full)
     # each window is searched with the lattice of the nearest window that
     # found the band's (from the middle out): on a cone the lattice turns and
     # its pitch drifts along the band, by more than a metric tolerance end to end
@@ -1467,7 +1478,7 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
             if not res.detected and known is not None:  # the lattice carried over misses here: its own search
                 res = detect(Vc, Fc, flattening=flat, descriptor=descriptor[verts])
             out.append(Chart(centre=int(verts[np.argmin(dist)]), vertices=verts, distance=dist, result=res))
-    return out
+    return out, 0
 
 
 def _direction(P):

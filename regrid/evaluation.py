@@ -15,7 +15,7 @@ from scipy.spatial import cKDTree
 from .grid_geometry import generator_spread
 from .lattice import lattice_errors
 
-__all__ = ["MATCH_TOLERANCE", "DRIFT_KEYS", "drift_error", "score_detection"]
+__all__ = ["MATCH_TOLERANCE", "DRIFT_KEYS", "agreement", "drift_error", "score_detection"]
 
 #: A detected node matches a true node within this fraction of the shortest
 #: true generator (3D distance on the surface).
@@ -172,3 +172,37 @@ def score_detection(shape, result, *, tolerance=MATCH_TOLERANCE):
         out["lattices"].append(entry)
     out["spurious_grids"] = int(len(grids) - len(used))
     return out
+
+
+def agreement(V_ref, result_ref, V, result):
+    """How far `result` on the mesh `V` agrees with `result_ref` on `V_ref` (one surface, two samplings).
+
+    The measures of resolution invariance: ``lattice`` (largest relative
+    generator length error of any grid against the reference grid nearest
+    it, inf when the grid counts differ), ``angle`` (degrees, likewise),
+    ``elements`` (relative difference of the element counts) and ``iou``
+    (structured vertices, label > 0, each vertex of `V` taking the label of
+    its nearest vertex of `V_ref`).
+
+    Examples
+    --------
+    >>> from regrid import detect_regularity, synthetic
+    >>> s = synthetic.make("square", n_vertices=8000)
+    >>> r = detect_regularity(s.V, s.F, n_landmarks=150)
+    >>> agreement(s.V, r, s.V, r)
+    {'lattice': 0.0, 'angle': 0.0, 'elements': 0.0, 'iou': 1.0}
+    """
+    ref = [g.generators for g in result_ref.grids]
+    length = angle = 0.0
+    if len(ref) != len(result.grids):
+        length = angle = np.inf
+    else:
+        for g in result.grids:
+            e = min((lattice_errors(g.generators, h) for h in ref), default=(np.inf, np.inf))
+            length, angle = max(length, e[0]), max(angle, e[1])
+    n_ref, n = int(result_ref.labels.max(initial=0)), int(result.labels.max(initial=0))
+    nearest = cKDTree(np.asarray(V_ref, float)).query(np.asarray(V, float))[1]
+    a, b = result_ref.labels[nearest] > 0, result.labels > 0
+    union = int(np.count_nonzero(a | b))
+    return {"lattice": float(length), "angle": float(angle), "elements": abs(n - n_ref) / max(n_ref, 1),
+            "iou": float(np.count_nonzero(a & b) / union) if union else 1.0}

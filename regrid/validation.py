@@ -29,7 +29,7 @@ from .grid_geometry import (
 )
 from .result import ValidatedElements
 
-__all__ = ["validate_elements", "element_matches", "MIN_ELEMENTS", "MIN_DEGREE", "MIN_LATTICE_SHARE"]
+__all__ = ["validate_elements", "element_matches", "close_seams", "MIN_ELEMENTS", "MIN_DEGREE", "MIN_LATTICE_SHARE"]
 
 #: Fewest validated structural elements for a grid to count as detected. A
 #: 2 x 2 block is the smallest arrangement that shows two independent
@@ -293,6 +293,7 @@ def validate_elements(
     keep = region & obs & validated[:, None, None]  # missing data is never labelled
     k_idx = np.nonzero(keep)
     label_image[pix[k_idx][:, 0], pix[k_idx][:, 1]] = node_label[k_idx[0]]
+    label_image = close_seams(label_image, observed_img & domain)
     progress(1.0, "validation done")
     return ValidatedElements(label_image=label_image, validated=validated, node_label=node_label, score=score,
                     template=template, info=info, detected=True, reason="")
@@ -417,6 +418,36 @@ def masked_correlation(P, M, T):
     den = np.sqrt(np.maximum(stt - st * st, 0.0) * np.maximum(spp - sp * sp, 0.0))
     ok = (den > 1e-12) & (cnt >= 4)
     return np.where(ok, num / np.where(ok, den, 1.0), 0.0)
+
+
+def close_seams(labels, allowed):
+    """`labels` (an element label image) with its one-pixel seams closed.
+
+    Each node's pixels are its cell's offsets from its rounded pixel, cut
+    where another node is nearer: two neighbouring cells, rounded apart,
+    can leave a line of one pixel between them that no cell holds. Such a
+    pixel (unlabelled, `allowed`, between two labelled pixels on a row or a
+    column) takes the label above (or to the left of) it. Wider gaps, the
+    plain surround of an element, stay unlabelled.
+
+    Examples
+    --------
+    >>> L = np.array([[1, 0, 2], [1, 0, 2], [0, 0, 0]])
+    >>> close_seams(L, np.ones((3, 3), bool))
+    array([[1, 1, 2],
+           [1, 1, 2],
+           [0, 0, 0]])
+    """
+    L = np.asarray(labels)
+    P = np.pad(L, 1)
+    up, down, left, right = P[:-2, 1:-1], P[2:, 1:-1], P[1:-1, :-2], P[1:-1, 2:]
+    seam = (L == 0) & np.asarray(allowed, bool)
+    vertical = seam & (up > 0) & (down > 0)
+    horizontal = seam & (left > 0) & (right > 0) & ~vertical
+    out = L.copy()
+    out[vertical] = up[vertical]
+    out[horizontal] = left[horizontal]
+    return out
 
 
 def _owned(uv, pix, valid, image):
