@@ -293,7 +293,12 @@ def validate_elements(
     keep = region & obs & validated[:, None, None]  # missing data is never labelled
     k_idx = np.nonzero(keep)
     label_image[pix[k_idx][:, 0], pix[k_idx][:, 1]] = node_label[k_idx[0]]
-    label_image = close_seams(label_image, observed_img & domain)
+    tree = cKDTree(uv)
+
+    def owner(r, c):
+        return node_label[tree.query(image_2x.pixel_to_uv(np.stack([r, c], 1).astype(float)))[1]]
+
+    label_image = close_seams(label_image, observed_img & domain, owner)
     progress(1.0, "validation done")
     return ValidatedElements(label_image=label_image, validated=validated, node_label=node_label, score=score,
                     template=template, info=info, detected=True, reason="")
@@ -420,33 +425,33 @@ def masked_correlation(P, M, T):
     return np.where(ok, num / np.where(ok, den, 1.0), 0.0)
 
 
-def close_seams(labels, allowed):
+def close_seams(labels, allowed, owner):
     """`labels` (an element label image) with its one-pixel seams closed.
 
     Each node's pixels are its cell's offsets from its rounded pixel, cut
     where another node is nearer: two neighbouring cells, rounded apart,
     can leave a line of one pixel between them that no cell holds. Such a
     pixel (unlabelled, `allowed`, between two labelled pixels on a row or a
-    column) takes the label above (or to the left of) it. Wider gaps, the
+    column) takes the label of its owner, ``owner(rows, cols)``: the label
+    of the node nearest to it (0 keeps it unlabelled). Wider gaps, the
     plain surround of an element, stay unlabelled.
 
     Examples
     --------
     >>> L = np.array([[1, 0, 2], [1, 0, 2], [0, 0, 0]])
-    >>> close_seams(L, np.ones((3, 3), bool))
+    >>> close_seams(L, np.ones((3, 3), bool), lambda r, c: np.where(r == 0, 1, 2))
     array([[1, 1, 2],
-           [1, 1, 2],
+           [1, 2, 2],
            [0, 0, 0]])
     """
     L = np.asarray(labels)
     P = np.pad(L, 1)
     up, down, left, right = P[:-2, 1:-1], P[2:, 1:-1], P[1:-1, :-2], P[1:-1, 2:]
-    seam = (L == 0) & np.asarray(allowed, bool)
-    vertical = seam & (up > 0) & (down > 0)
-    horizontal = seam & (left > 0) & (right > 0) & ~vertical
+    seam = (L == 0) & np.asarray(allowed, bool) & (((up > 0) & (down > 0)) | ((left > 0) & (right > 0)))
     out = L.copy()
-    out[vertical] = up[vertical]
-    out[horizontal] = left[horizontal]
+    r, c = np.nonzero(seam)
+    if len(r):
+        out[r, c] = owner(r, c)
     return out
 
 
