@@ -22,6 +22,7 @@ from . import applications, commands, io, regularity
 from ._declare import AUTO, GROUPS, REGISTRY, Bool, Enum, Percentage
 from .commands import DETECT, FIGURE_EXTENSIONS, PREPARE, REPORT_VERSION
 from .errors import InputFileError, MissingDependencyError, ScriptError
+from .pages import VIEW_MAX_BYTES
 from .progress import ProgressBar
 
 __all__ = ["main", "console", "build_parser", "ProgressBar"]
@@ -285,12 +286,17 @@ def cmd_view(args):
     from . import pages
 
     io.check_output_path(args.output, (".html",), "viewer page")
+    if not args.max_mb > 0:
+        raise InvalidParameterError(f"view: --max-mb must be > 0 (megabytes of the page's mesh); got {args.max_mb}.")
     report = None
     if args.report:
         report = pages.read_report(args.report)
     mesh = io.read_mesh(args.input)
-    pages.write_view(args.output, mesh, report=report, title=os.path.basename(args.input))
-    _status(args, f"view: {os.path.basename(args.input)} ({len(mesh.V)} vertices) -> {args.output}")
+    shown = pages.write_view(args.output, mesh, report=report, title=os.path.basename(args.input),
+                             max_bytes=args.max_mb * 1e6)
+    what = f"a display mesh of {len(shown.V)} of {len(mesh.V)} vertices" if shown.decimated else \
+        f"{len(mesh.V)} vertices"
+    _status(args, f"view: {os.path.basename(args.input)} ({what}) -> {args.output}")
     return 0
 
 
@@ -493,6 +499,9 @@ def build_parser():
     w.add_argument("-o", "--output", required=True, metavar="VIEW.html", help="The HTML page to write.")
     w.add_argument("--report", metavar="REPORT.json",
                    help="The detection report: draws its nodes and grid lines (default: nodes at label centres).")
+    w.add_argument("--max-mb", type=float, default=VIEW_MAX_BYTES / 1e6, metavar="MB",
+                   help="Byte budget of the page's mesh (default %(default)g MB); a larger mesh is shown decimated "
+                        "with its label boundaries kept (the PLY stays whole).")
     _common(w)
     w.set_defaults(func=cmd_view)
 

@@ -120,32 +120,48 @@ def _overlays(mesh, report):
     return nodes, lines
 
 
-def write_view(path, mesh, *, report=None, title=""):
+#: Byte budget of a viewer page's mesh arrays; a larger mesh is shown as a decimated display mesh.
+VIEW_MAX_BYTES = 12_000_000
+
+
+def write_view(path, mesh, *, report=None, title="", max_bytes=VIEW_MAX_BYTES):
     """Write the interactive viewer page of a labelled mesh (:class:`.io.MeshFile`), atomically.
 
     The mesh is moved to its view frame (:func:`.raster.view_frame`, looking at
     its widest side) and scaled to unit radius; overlays get the same transform.
+    A mesh whose arrays would take more than ``max_bytes`` is shown as a
+    decimated display mesh (:func:`.display.display_mesh`: label boundaries
+    kept, each display vertex carrying its own full-mesh vertex's colours);
+    the page says so. Colourings, nodes and grid lines come from the full mesh.
     """
     from regrid.mesh import vertex_normals
 
+    from . import display
+
     io.check_output_path(path, (".html",), "viewer page")
+    if not max_bytes > 0:
+        raise InputFileError(f"{os.path.basename(path)}: the viewer page's byte budget must be > 0; got {max_bytes}.")
+    colorings = vertex_colorings(mesh)
+    a = mesh.attributes
+    keys = display.region_keys(a.get("label", a.get("quality")), a.get("grid"))
+    shown = display.display_mesh(mesh.V, mesh.F, keys, max_bytes=max_bytes, n_colorings=len(colorings))
     center, R = raster.view_frame(mesh.V, tilt_deg=0.0, normals=mesh.normals)
-    P = (mesh.V - center) @ R.T
-    radius = max(float(np.linalg.norm(P, axis=1).max()), 1e-12)
+    P = (shown.V - center) @ R.T
+    radius = max(float(np.linalg.norm((mesh.V - center) @ R.T, axis=1).max()), 1e-12)
     P /= radius
-    N = vertex_normals(P, mesh.F)
+    N = vertex_normals(P, shown.F)
     nodes, lines = _overlays(mesh, report)
     if nodes:
         xyz = (np.array([n[:3] for n in nodes]) - center) @ R.T / radius
         nodes = [[*map(float, p), int(n[3])] for p, n in zip(xyz, nodes)]
-    colorings = vertex_colorings(mesh)
     data = {
         "title": title,
-        "vertices": len(P), "faces": len(mesh.F),
+        "vertices": len(P), "faces": len(shown.F),
+        "full_vertices": len(mesh.V), "full_faces": len(mesh.F), "decimated": shown.decimated,
         "positions": _b64(P, "<f4"),
         "normals": _b64(np.round(np.clip(N, -1, 1) * 127), "i1"),
-        "indices": _b64(mesh.F, "<u4"),
-        "colorings": {k: _b64(v, "u1") for k, v in colorings.items()},
+        "indices": _b64(shown.F, "<u4"),
+        "colorings": {k: _b64(v[shown.source], "u1") for k, v in colorings.items()},
         "nodes": nodes, "lines": lines,
         "grids": [{"elements": g.get("elements"), "generator_lengths": g.get("generator_lengths"),
                    "angle_deg": g.get("angle_deg")} for g in (report or {}).get("grids", [])],
@@ -155,6 +171,7 @@ def write_view(path, mesh, *, report=None, title=""):
     with io.atomic_path(path) as tmp:
         with open(tmp, "w", encoding="utf-8") as fh:
             fh.write(page)
+    return shown
 
 
 # -------------------------------------------------------------------- index
@@ -341,7 +358,10 @@ html, body { margin: 0; height: 100%; overflow: hidden; font: 13px sans-serif; b
     for (var c = 0; c < 3; c++) { lineXYZ[6 * k + c] = nodeXYZ[3 * l[0] + c]; lineXYZ[6 * k + 3 + c] = nodeXYZ[3 * l[1] + c]; }
   });
   var nodeBuf = buffer(gl.ARRAY_BUFFER, nodeXYZ), lineBuf = buffer(gl.ARRAY_BUFFER, lineXYZ);
-  var text = D.vertices + " vertices, " + D.faces + " faces, " + D.nodes.length + " nodes";
+  var text = D.decimated ?
+    "decimated display mesh: " + D.vertices + " of " + D.full_vertices + " vertices, " + D.faces + " of " +
+    D.full_faces + " faces (label boundaries kept; the PLY holds the full mesh), " + D.nodes.length + " nodes" :
+    D.vertices + " vertices, " + D.faces + " faces, " + D.nodes.length + " nodes";
   D.grids.forEach(function (g, k) {
     text += "\\ngrid " + (k + 1) + ": " + g.elements + " elements, |g| " +
       (g.generator_lengths || []).map(function (v) { return v.toPrecision(4); }).join(", ") +
@@ -415,7 +435,9 @@ html, body { margin: 0; height: 100%; overflow: hidden; font: 13px sans-serif; b
   ["coloring", "nodes", "lines"].forEach(function (id) { document.getElementById(id).addEventListener("change", draw); });
   window.addEventListener("resize", draw);
   draw();
-  window.regridView = { vertices: D.vertices, faces: D.faces, nodes: D.nodes.length, lines: D.lines.length,
+  window.regridView = { vertices: D.vertices, faces: D.faces, full_vertices: D.full_vertices,
+                        full_faces: D.full_faces, decimated: D.decimated, info: info.textContent,
+                        nodes: D.nodes.length, lines: D.lines.length,
                         colorings: Object.keys(D.colorings), drawn: true };
 })();
 </script></body></html>

@@ -18,6 +18,7 @@ from regrid.filters import io, pages, raster
 from regrid.filters.cli import main
 
 from tests.filters import _chromium
+from tests.filters.test_display import truth_labels
 
 FAST = ["--n-landmarks", "150", "--quiet"]
 NAMES = ["a.ply", "b.ply"]
@@ -42,6 +43,18 @@ def batch_out(tmp_path_factory):
     out = root / "out"
     assert main(["batch", str(src), "-o", str(out), "--views", "--figures"] + FAST) == 1
     return out
+
+
+@pytest.fixture(scope="module")
+def large_scan(tmp_path_factory):
+    """A 60K-vertex scan labelled from its truth, as a PLY with labels, grid and descriptor."""
+    root = tmp_path_factory.mktemp("large")
+    shape = synthetic.make("square", n_vertices=60_000, seed=2)
+    labels = truth_labels(shape)
+    height = np.linalg.norm(shape.V - shape.base, axis=1)
+    io.write_ply(root / "large.ply", shape.V, shape.F, labels=labels, grid=np.where(labels > 0, 0, -1),
+                 descriptor=height)
+    return root / "large.ply"
 
 
 @pytest.fixture(scope="module")
@@ -116,6 +129,32 @@ def test_view_errors_name_the_file(batch_out, tmp_path, capsys):
     assert "bad.json: unreadable report" in capsys.readouterr().err
 
 
+def test_view_of_a_large_scan_shows_a_decimated_display_mesh(large_scan, tmp_path, capsys):
+    before = large_scan.read_bytes()
+    page = tmp_path / "v.html"
+    assert main(["view", str(large_scan), "-o", str(page), "--max-mb", "1"]) == 0
+    assert large_scan.read_bytes() == before                     # the full-resolution PLY is untouched
+    mesh = io.read_mesh(large_scan)
+    data = json.loads(re.search(r'type="application/json">(.*?)</script>', page.read_text(), re.S).group(1))
+    assert data["decimated"] and data["full_vertices"] == len(mesh.V) and data["vertices"] < len(mesh.V) / 3
+    assert page.stat().st_size < 1.1e6                           # the budget holds the page, not just the mesh
+    assert f"a display mesh of {data['vertices']} of {len(mesh.V)} vertices" in capsys.readouterr().err
+    P = np.frombuffer(base64.b64decode(data["positions"]), "<f4").reshape(-1, 3)
+    rgb = np.frombuffer(base64.b64decode(data["colorings"]["label"]), "u1").reshape(-1, 3)
+    assert len(P) == len(rgb) == data["vertices"]
+    # every label's colour is on the page (nodes at label centres come from the full mesh)
+    full = pages.vertex_colorings(mesh)["label"]
+    assert {tuple(c) for c in np.unique(rgb, axis=0)} == {tuple(c) for c in np.unique(full, axis=0)}
+    assert len(data["nodes"]) == len(np.unique(mesh.attributes["label"])) - 1
+
+
+def test_view_budget_must_be_positive(batch_out, tmp_path, capsys):
+    assert main(["view", str(batch_out / "a.ply"), "-o", str(tmp_path / "v.html"), "--max-mb", "0",
+                 "--quiet"]) == 2
+    assert "--max-mb must be > 0" in capsys.readouterr().err
+    assert not (tmp_path / "v.html").exists()
+
+
 def test_batch_writes_thumbnails_views_and_figures(batch_out):
     for stem in ("a", "b"):
         for ext in (".thumb.png", ".html", ".png", ".json", ".ply"):
@@ -184,3 +223,18 @@ def test_viewer_page_in_chromium(batch_out, browser):
     grid_rgb = pages.vertex_colorings(mesh)["grid"]
     assert _share_of_label_colours(shot[lit], grid_rgb) > 0.5
     assert page.errors() == []
+
+
+def test_decimated_viewer_page_in_chromium(large_scan, browser, tmp_path):
+    page_path = tmp_path / "v.html"
+    assert main(["view", str(large_scan), "-o", str(page_path), "--max-mb", "1", "--quiet"]) == 0
+    page = browser.open(page_path.as_uri(), settle=1.0)
+    assert page.errors() == [] and page.remote_requests() == []
+    state = page.evaluate("window.regridView")
+    mesh = io.read_mesh(large_scan)
+    assert state["drawn"] and state["decimated"] and state["full_vertices"] == len(mesh.V)
+    assert f"decimated display mesh: {state['vertices']} of {len(mesh.V)} vertices" in state["info"]
+    shot = _png(page.screenshot())[..., :3]
+    lit = np.abs(shot.astype(int) - np.array([30, 31, 36])).max(axis=2) > 12
+    assert lit.mean() > 0.1
+    assert _share_of_label_colours(shot[lit], pages.vertex_colorings(mesh)["label"]) > 0.5
