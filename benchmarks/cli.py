@@ -2,7 +2,12 @@
 
 Usage:
     python3 benchmarks/cli.py [--sizes 50000,250000,1000000,2000000] [--timeout 900]
-                              [--old /tmp/old] [--shapes square,oblique,...] [--batch-files 20]
+                              [--old /tmp/old] [--shapes square,oblique,...] [--shape-runs 2]
+                              [--no-shapes] [--batch-files 20] [--markdown]
+
+Before anything is timed, one untimed warm-up process per checkout
+(``WARM_UP``: every numba kernel compiled or loaded into the checkout's cache,
+pymeshlab's libraries read once) -- unless the cold runs of 1. do that.
 
 1. Per size (the "square" shape, written once as a binary PLY): ``regrid
    detect IN.ply -o OUT.ply --report R.json`` as a fresh process. *cold* is
@@ -15,13 +20,17 @@ Usage:
    reading, numba cache loads, writing). *steady* is ``detect_regularity``
    in a process that detected before (``benchmarks/detect.py``'s warm-up),
    with its stage groups. Peak RSS of each child comes from ``os.wait4``.
-2. With ``--old``: every named shape at 50K vertices through both checkouts'
-   ``regrid detect`` (same PLY), warm wall and whether the labels are
-   identical.
+2. Every named shape (``--shapes``, default all of ``synthetic.NAMES``) at
+   ``--shape-vertices`` (50K) through each checkout's ``regrid detect`` (same
+   PLY), after a warm-up process: the least wall of ``--shape-runs`` runs,
+   interleaved (every shape and checkout once, then again), its ratio to the
+   square's least wall in the same checkout beside the issue's bar (1.5x),
+   and with ``--old`` the old checkout's and whether the labels are identical.
 3. ``regrid batch`` on ``--batch-files`` generated files (square, seeds
    0..N-1), ``--jobs 1`` and ``--jobs 2``: files per minute and the
    amortised wall per file against the steady in-process total.
 
+``--markdown`` heads the tables with the command, date, commit and machine.
 A run longer than ``--timeout`` seconds is killed and printed as "timeout".
 Each checkout runs its own code (``versus.cli_argv``: its ``regrid`` package
 first on ``sys.path``, its ``filters/`` as ``regrid.filters``); runs of the
@@ -42,7 +51,8 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from versus import cli_argv  # noqa: E402  (a sibling script, not a package)
+from _markdown import preamble, table  # noqa: E402  (sibling scripts, not a package)
+from versus import cli_argv  # noqa: E402
 
 HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BENCH = os.path.dirname(os.path.abspath(__file__))
@@ -209,25 +219,75 @@ def _ratio(a, b):
     return None if a is None or b is None else a["wall"] / b["wall"]
 
 
+#: The issue's bar on a named shape's process wall, as a multiple of the square's (least of 2 interleaved runs).
+SHAPE_BAR = 1.5
+
+
+def within(ratio, bar):
+    """``"yes"`` / ``"NO"`` / ``"-"`` for a ratio against its bar."""
+    return "-" if ratio is None or bar is None else "yes" if ratio <= bar else "NO"
+
+
 def shapes_table(checkouts, shapes, n, args, tmp):
-    print(f"\nNamed shapes, `regrid detect` as a process ({n:,} vertices, warm, one run each after one untimed)")
-    print("| shape | this wall | old wall | old / this | labels identical | elements |")
-    print("|---|---|---|---|---|---|")
-    for name in shapes:
-        ply = os.path.join(tmp, f"{name}.ply")
-        _write_shape(ply, name, n)
-        walls, labels = {}, {}
-        for label, root in checkouts:
-            _detect(root, ply, tmp, args.timeout)
-            r = _detect(root, ply, tmp, args.timeout)
-            walls[label] = r
-            labels[label] = _labels(os.path.join(tmp, "out.ply")) if r else None
-        same = (labels["this"] is not None and labels["old"] is not None
-                and np.array_equal(labels["this"], labels["old"]))
-        elements = "-" if labels["this"] is None else len(np.unique(labels["this"][labels["this"] > 0]))
-        print(f"| {name} | {_fmt(walls['this'] and walls['this']['wall'])} "
-              f"| {_fmt(walls['old'] and walls['old']['wall'])} | {_fmt(_ratio(walls['old'], walls['this']))} "
-              f"| {'yes' if same else 'NO'} | {elements} |", flush=True)
+    """Every named shape at ``n`` vertices through each checkout's `regrid detect`: the least of
+    ``--shape-runs`` walls, the runs interleaved (all shapes and checkouts once, then again), and
+    the ratio to the square's least wall in the same checkout, beside the bar."""
+    plys = {}
+    for name in dict.fromkeys(["square", *shapes]):
+        plys[name] = os.path.join(tmp, f"{name}.ply")
+        _write_shape(plys[name], name, n)
+    walls, labels = {}, {}
+    for _ in range(args.shape_runs):
+        for name, ply in plys.items():
+            for label, root in checkouts:
+                r = _detect(root, ply, tmp, args.timeout)
+                walls.setdefault((name, label), []).append(None if r is None else r["wall"])
+                if r is not None:
+                    labels[(name, label)] = _labels(os.path.join(tmp, "out.ply"))
+    least = {k: None if None in v else min(v) for k, v in walls.items()}
+    header = ["shape", "this wall (least)", "runs", "x square", "bar", "within"]
+    if len(checkouts) == 2:
+        header += ["old wall (least)", "old x square", "old / this", "labels identical"]
+    header += ["elements"]
+    rows = []
+    for name in plys:
+        this = least[(name, "this")]
+        ratio = _over(this, least[("square", "this")])
+        bar = 1.0 if name == "square" else SHAPE_BAR
+        row = [name, this, ", ".join(_fmt(w) for w in walls[(name, "this")]), ratio, f"{bar:g}x",
+               "-" if name == "square" else within(ratio, bar)]
+        if len(checkouts) == 2:
+            old = least[(name, "old")]
+            a, b = labels.get((name, "this")), labels.get((name, "old"))
+            same = a is not None and b is not None and np.array_equal(a, b)
+            row += [old, _over(old, least[("square", "old")]), _over(old, this), "yes" if same else "NO"]
+        lab = labels.get((name, "this"))
+        row.append("-" if lab is None else len(np.unique(lab[lab > 0])))
+        rows.append(row)
+    print(f"\nNamed shapes, `regrid detect` as a process ({n:,} vertices, after the warm-up process; wall s, "
+          f"least of {args.shape_runs} runs interleaved; bar: <= {SHAPE_BAR:g}x the square)")
+    print(table(rows, header), flush=True)
+
+
+def _over(a, b):
+    return None if a is None or b is None else a / b
+
+
+# One untimed process per checkout before any timing: numba compiles (or loads) every kernel into
+# the checkout's cache (benchmarks/detect.py's warm_up_paths), pymeshlab's libraries come into the page cache.
+WARM_UP = r"""
+import sys
+sys.path[:0] = [sys.argv[1], sys.argv[2]]
+import detect as bench
+bench.warm_up_paths()
+import pymeshlab  # noqa: F401
+"""
+
+
+def warm_up(root, timeout=1800):
+    """Run the untimed warm-up process for the checkout at ``root``; its wall seconds."""
+    r = run([sys.executable, "-c", WARM_UP, os.fspath(root), BENCH], timeout)
+    return r["wall"]
 
 
 def _steady(root, n, repeats, timeout):
@@ -269,16 +329,29 @@ def main():
     parser.add_argument("--batch-files", type=int, default=20, help="files of the batch run; 0 skips it")
     parser.add_argument("--batch-vertices", type=int, default=50_000)
     parser.add_argument("--no-cold", dest="cold", action="store_false", help="skip the cold runs")
+    parser.add_argument("--shape-runs", type=int, default=2, help="interleaved runs per named shape (default 2)")
+    parser.add_argument("--no-shapes", dest="shapes_on", action="store_false", help="skip the named-shape table")
+    parser.add_argument("--markdown", action="store_true", help="head the tables with the command, date, commit "
+                                                               "and machine (markdown)")
     args = parser.parse_args()
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))      # so the numba cache is put back
     checkouts = [("this", HERE)] + ([("old", os.path.abspath(args.old))] if args.old else [])
     sizes = [int(s) for s in args.sizes.split(",") if s]
-    print(f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}, {time.strftime('%Y-%m-%d %H:%M')}")
+    if args.markdown:
+        print(preamble())
+    else:
+        print(f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}, {time.strftime('%Y-%m-%d %H:%M')}")
     with tempfile.TemporaryDirectory() as tmp, CacheAside([root for _, root in checkouts]) as cache:
+        if not (sizes and args.cold):                  # cold runs compile; without them the warm-up does
+            for label, root in checkouts:
+                print(f"warm-up process ({label}, untimed): {warm_up(root, args.timeout):.1f} s", flush=True)
         rows = sizes_table(checkouts, sizes, args, cache, tmp) if sizes else {}
-        if args.old:
+        if args.shapes_on:
             from regrid import synthetic
 
+            if sizes and args.cold:                    # each size's cold run cleared the cache: fill it once more
+                for label, root in checkouts:
+                    print(f"\nwarm-up process ({label}, untimed): {warm_up(root, args.timeout):.1f} s", flush=True)
             shapes = args.shapes.split(",") if args.shapes else list(synthetic.NAMES)
             shapes_table(checkouts, shapes, args.shape_vertices, args, tmp)
         if args.batch_files:

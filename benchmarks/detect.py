@@ -40,6 +40,19 @@ def warm_up():
     return time.perf_counter() - t0
 
 
+def warm_up_paths():
+    """:func:`warm_up`, then the kernels of the other paths: the clustered ones (copy + transfer, on a
+    mesh fine enough for them), and charts and wraps on a closed surface. Returns the seconds it took."""
+    t0 = time.perf_counter()
+    warm_up()
+    shape = synthetic.make("square", n_vertices=30_000)
+    detect_regularity(shape.V, shape.F, n_landmarks=60)
+    if hasattr(synthetic, "make_closed"):               # an older checkout's regrid may have none
+        shape = synthetic.make_closed("capped_family", seed=0, n_vertices=6000)
+        detect_regularity(shape.V, shape.F, n_landmarks=100)
+    return time.perf_counter() - t0
+
+
 def stage_groups(timings):
     """``{"flatten", "descriptor", "2D stages", "total"}`` seconds from ``result.timings``."""
     return {"flatten": timings.get("flatten", 0.0), "descriptor": timings.get("descriptor", 0.0),

@@ -438,7 +438,8 @@ html, body { margin: 0; height: 100%; overflow: hidden; font: 13px sans-serif; b
   window.regridView = { vertices: D.vertices, faces: D.faces, full_vertices: D.full_vertices,
                         full_faces: D.full_faces, decimated: D.decimated, info: info.textContent,
                         nodes: D.nodes.length, lines: D.lines.length,
-                        colorings: Object.keys(D.colorings), drawn: true };
+                        colorings: Object.keys(D.colorings), drawn: true,
+                        ready_ms: Math.round(performance.now()) };   // since navigation: parsed, uploaded, drawn
 })();
 </script></body></html>
 """
