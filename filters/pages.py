@@ -15,7 +15,7 @@ import os
 import numpy as np
 
 from . import io, raster
-from .errors import InputFileError
+from .errors import InputFileError, InvalidParameterError
 
 __all__ = ["read_report", "vertex_colorings", "write_thumbnail", "write_view", "write_index"]
 
@@ -140,7 +140,7 @@ def write_view(path, mesh, *, report=None, title="", max_bytes=VIEW_MAX_BYTES):
 
     io.check_output_path(path, (".html",), "viewer page")
     if not max_bytes > 0:
-        raise InputFileError(f"{os.path.basename(path)}: the viewer page's byte budget must be > 0; got {max_bytes}.")
+        raise InvalidParameterError(f"write_view: max_bytes (the page's mesh budget) must be > 0; got {max_bytes}.")
     colorings = vertex_colorings(mesh)
     a = mesh.attributes
     keys = display.region_keys(a.get("label", a.get("quality")), a.get("grid"))
@@ -360,7 +360,7 @@ html, body { margin: 0; height: 100%; overflow: hidden; font: 13px sans-serif; b
   var nodeBuf = buffer(gl.ARRAY_BUFFER, nodeXYZ), lineBuf = buffer(gl.ARRAY_BUFFER, lineXYZ);
   var text = D.decimated ?
     "decimated display mesh: " + D.vertices + " of " + D.full_vertices + " vertices, " + D.faces + " of " +
-    D.full_faces + " faces (label boundaries kept; the PLY holds the full mesh), " + D.nodes.length + " nodes" :
+    D.full_faces + " faces\\n(label boundaries kept; the PLY holds the full mesh), " + D.nodes.length + " nodes" :
     D.vertices + " vertices, " + D.faces + " faces, " + D.nodes.length + " nodes";
   D.grids.forEach(function (g, k) {
     text += "\\ngrid " + (k + 1) + ": " + g.elements + " elements, |g| " +

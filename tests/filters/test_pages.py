@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from regrid import synthetic
+from regrid.errors import InvalidParameterError
 from regrid.filters import io, pages, raster
 from regrid.filters.cli import main
 
@@ -152,6 +153,8 @@ def test_view_budget_must_be_positive(batch_out, tmp_path, capsys):
     assert main(["view", str(batch_out / "a.ply"), "-o", str(tmp_path / "v.html"), "--max-mb", "0",
                  "--quiet"]) == 2
     assert "--max-mb must be > 0" in capsys.readouterr().err
+    with pytest.raises(InvalidParameterError, match="max_bytes"):
+        pages.write_view(tmp_path / "v.html", io.read_mesh(batch_out / "a.ply"), max_bytes=-1)
     assert not (tmp_path / "v.html").exists()
 
 
