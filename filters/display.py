@@ -128,6 +128,9 @@ def region_keys(labels, grid):
     """One int per vertex from its label and grid (either may be None); None when both are."""
     if labels is None and grid is None:
         return None
-    cols = [np.round(np.nan_to_num(np.asarray(a, dtype=np.float64))).astype(np.int64)
+    cols = [np.round(np.nan_to_num(np.asarray(a, dtype=np.float64))).astype(np.int64).reshape(-1)
             for a in (labels, grid) if a is not None]
-    return np.unique(np.column_stack(cols), axis=0, return_inverse=True)[1].reshape(-1)
+    if len(cols) == 1:
+        return cols[0]
+    label, g = cols
+    return label * (int(g.max()) - int(g.min()) + 1) + (g - g.min())       # one key per (label, grid) pair
