@@ -10,9 +10,9 @@ labels it. Then ``regrid view`` runs as a process (wall, peak RSS), and the
 page is opened in headless Chromium (``tests/filters/_chromium.py``: software
 WebGL, network off): *page ready* is the page's own clock (``performance.now()``
 from navigation start) when its script has parsed the mesh, uploaded it and
-issued the draw; *load* is this process's clock from opening a tab to the
+issued the draw; *load* is this process's clock from the navigation to the
 load event, *first shot* to the first screenshot after it (the frame
-rasterised by software WebGL). The page's size is set beside
+rasterised by software WebGL); the browser opened one blank tab before. The page's size is set beside
 what the full mesh would take (:func:`regrid.filters.display.page_bytes`).
 """
 
@@ -64,13 +64,13 @@ def _labelled(tmp, name, n, detect, timeout):
 
 
 def _open(browser, page):
+    """Seconds from navigation to the load event and to the first screenshot; the page's state and errors."""
+    tab = browser.open("file://" + page, settle=0.0)
     t0 = time.perf_counter()
-    tab = browser.open(page.as_uri() if hasattr(page, "as_uri") else "file://" + page, settle=0.0)
-    load = time.perf_counter() - t0
     tab.screenshot()
-    shot = time.perf_counter() - t0
+    shot = tab.load_seconds + time.perf_counter() - t0
     state = tab.evaluate("window.regridView") or {}
-    return load, shot, state, tab.errors()
+    return tab.load_seconds, shot, state, tab.errors()
 
 
 def main():
@@ -94,6 +94,7 @@ def main():
     with tempfile.TemporaryDirectory() as tmp, _chromium.Browser(exe) as browser:
         for n in [int(s) for s in args.sizes.split(",") if s]:
             ply, nv, nf = _labelled(tmp, args.shape, n, args.detect, args.timeout)
+            browser.open("about:blank", settle=0.0)      # untimed: the browser's first tab
             page = os.path.join(tmp, f"{args.shape}_{n}.html")
             view = run(cli_argv(ROOT, "view", ply, "-o", page, "--quiet"), args.timeout)
             load, shot, state, errors = _open(browser, page)

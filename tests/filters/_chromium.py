@@ -102,7 +102,7 @@ class Browser:
                 return e
 
     def open(self, url, *, settle=0.5):
-        """Open ``url`` offline in a fresh tab; returns a :class:`Page`."""
+        """Open ``url`` offline in a fresh tab; returns a :class:`Page` (``load_seconds``: navigation to load event)."""
         target = self.send("Target.createTarget", {"url": "about:blank"})["targetId"]
         session = self.send("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
         for domain in ("Runtime", "Log", "Page", "Network"):
@@ -112,10 +112,13 @@ class Browser:
         self.send("Emulation.setDeviceMetricsOverride", {"width": self.width, "height": self.height,
                                                          "deviceScaleFactor": 1, "mobile": False}, session=session)
         self.events.clear()
+        t0 = time.monotonic()
         self.send("Page.navigate", {"url": url}, session=session)
         self.wait_event("Page.loadEventFired")
+        page = Page(self, session)
+        page.load_seconds = time.monotonic() - t0            # navigation to the load event
         time.sleep(settle)
-        return Page(self, session)
+        return page
 
     def __enter__(self):
         return self
