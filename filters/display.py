@@ -59,10 +59,16 @@ def page_bytes(n_vertices, n_faces, n_colorings):
     return int(np.ceil(raw * _BASE64))
 
 
-def face_budget(max_bytes, n_colorings):
-    """The most faces whose display mesh fits ``max_bytes`` (a decimated surface has about one vertex per two faces)."""
-    per_face = page_bytes(1, 2, n_colorings) / 2
-    return max(int(max_bytes // per_face), 1)
+def face_budget(max_bytes, n_colorings, n_border=0):
+    """The most faces whose display mesh fits ``max_bytes``.
+
+    A surface with ``B`` border vertices has about ``(F + B) / 2`` vertices for
+    ``F`` faces (Euler's formula, its genus small), and a decimation keeps
+    every border vertex, so they are paid for first.
+    """
+    per_vertex = page_bytes(1, 0, n_colorings)
+    per_face = page_bytes(0, 1, n_colorings) + per_vertex / 2
+    return max(int((max_bytes - per_vertex * n_border / 2) // per_face), 1)
 
 
 def display_mesh(V, F, keys, *, max_bytes, n_colorings):
@@ -84,8 +90,8 @@ def display_mesh(V, F, keys, *, max_bytes, n_colorings):
     Returns
     -------
     DisplayMesh
-        With fewer faces than :func:`face_budget` unless the label-boundary
-        strip alone holds more (it is never decimated).
+        With at most :func:`face_budget` faces (border vertices paid for)
+        unless the label-boundary strip alone holds more (it is never decimated).
     """
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
@@ -101,6 +107,10 @@ def display_mesh(V, F, keys, *, max_bytes, n_colorings):
         return identity
     import pymeshlab
 
+    from regrid.mesh import boundary_edges
+
+    target = face_budget(max_bytes, n_colorings, len(np.unique(boundary_edges(F)))) - int((~inside).sum())
+
     # vertex quality carries each vertex's index through the collapse (integers are exact in it up to 2^53)
     mesh = pymeshlab.Mesh(vertex_matrix=V, face_matrix=F.astype(np.int32),
                           v_scalar_array=np.arange(len(V), dtype=np.float64),
@@ -110,7 +120,7 @@ def display_mesh(V, F, keys, *, max_bytes, n_colorings):
     try:
         ms.compute_selection_by_condition_per_face(condselect="fq > 0.5")
         ms.meshing_decimation_quadric_edge_collapse(
-            targetfacenum=max(face_budget(max_bytes, n_colorings) - int((~inside).sum()), 1),  # counts selected faces
+            targetfacenum=max(target, 1),                 # with selected=True it counts the selected faces
             selected=True, preserveboundary=True,
             boundaryweight=1.0, preservenormal=True, planarquadric=True, qualitythr=0.3, autoclean=True)
     except pymeshlab.PyMeshLabException as exc:

@@ -43,8 +43,9 @@ def decimated(request):
 
 def test_the_display_mesh_fits_the_budget(decimated):
     shape, labels, budget, shown = decimated
-    assert shown.decimated and len(shown.F) <= display.face_budget(budget, N_COLORINGS)
-    assert display.page_bytes(len(shown.V), len(shown.F), N_COLORINGS) <= 1.05 * budget
+    border = len(np.unique(boundary_edges(shape.F)))
+    assert shown.decimated and len(shown.F) <= display.face_budget(budget, N_COLORINGS, border)
+    assert 0.9 * budget <= display.page_bytes(len(shown.V), len(shown.F), N_COLORINGS) <= 1.02 * budget
     assert len(shown.V) < 0.4 * len(shape.V)
 
 
