@@ -13,7 +13,8 @@ command, date (UTC), commit and machine that produced it, and every table is
 a markdown table; ``tools/benchmarks_md.py`` runs the scripts and writes their
 sections into docs/benchmarks.md. Without it, tables are aligned text, as a
 terminal shows them. Rows are printed as they come (``flush``), so a long run
-shows its progress either way.
+shows its progress either way. A script that collects its rows first prints
+``preamble()`` and then ``table(rows, header)``.
 """
 
 import datetime
@@ -23,7 +24,7 @@ import shlex
 import subprocess
 import sys
 
-__all__ = ["add_option", "provenance", "Report", "Table"]
+__all__ = ["add_option", "provenance", "preamble", "table", "Report", "Table"]
 
 
 def add_option(parser):
@@ -118,3 +119,24 @@ class Table:
             self.report._print("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
         else:
             self.report._print(self._text(cells))
+
+
+def preamble(argv=None):
+    """The provenance lines of a markdown section (command, date, commit, machine), as one string."""
+    p = provenance(argv)
+    return f"`{p['command']}`\n\n{p['date']}, commit {p['commit']}; {p['machine']}.\n"
+
+
+def _cell(x):
+    if x is None:
+        return "-"
+    if isinstance(x, float):
+        return f"{x:.3g}" if abs(x) < 100 else f"{x:.0f}"
+    return str(x).replace("|", "\\|")
+
+
+def table(rows, header):
+    """A whole markdown table of `rows` (sequences of cells; floats to 3 significant digits) under `header`."""
+    lines = ["| " + " | ".join(map(str, header)) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(_cell(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines)
