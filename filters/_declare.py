@@ -47,6 +47,7 @@ __all__ = [
     "AUTO",
     "Param",
     "Int",
+    "Subset",
     "Float",
     "Bool",
     "Enum",
@@ -361,6 +362,31 @@ class String(Param):
         if not isinstance(value, str):
             self._reject(caller, self._constraint(), value)
         return value
+
+
+@dataclass(frozen=True)
+class Subset(Param):
+    """A comma-separated, non-empty subset of a small documented set of strings (``RichString``).
+
+    The value is normalised to the declared order of `choices` (``"frieze,lattice"`` is
+    ``"lattice,frieze"``).
+    """
+
+    choices: tuple = ()
+    mlx_type = "RichString"
+    type_name = "subset"
+
+    def _constraint(self):
+        return "a comma-separated, non-empty subset of " + ", ".join(repr(c) for c in self.choices)
+
+    def _check(self, value, caller):
+        names = [n.strip() for n in value.split(",")] if isinstance(value, str) else None
+        if not names or any(n not in self.choices for n in names):
+            self._reject(caller, self._constraint(), value)
+        return ",".join(c for c in self.choices if c in names)
+
+    def constraint(self):
+        return "subset of {" + ", ".join(repr(c) for c in self.choices) + "}"
 
 
 @dataclass(frozen=True)

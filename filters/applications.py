@@ -50,8 +50,8 @@ MESH_EXTENSIONS = (".ply", ".obj", ".stl", ".off")
 IMAGE_EXTENSIONS = (".npy", ".png", ".tif", ".tiff")
 
 # ---------------------------------------------------------------- shared params
-# the applications work on one grid: the first (strongest) one
-_DETECT = [p for p in regularity.DETECT_PARAMS if p.name != "max_grids"]
+# the applications work on one lattice grid: the first (strongest) one
+_DETECT = [p for p in regularity.DETECT_PARAMS if p.name not in ("max_grids", "kinds")]
 _ELEMENT = String("element", "stamp:bump", group="element",
                   help="Element: a mesh file (its consensus element), a height image (.npy, .png, .tif) "
                        "or stamp:bump|dimple|cross|ring.")
@@ -80,7 +80,7 @@ def _detect_current(ms, detect, caller, progress=None):
 
 
 def _detect_values(kw):
-    return {**{p.name: kw[p.name] for p in _DETECT}, "max_grids": 1}
+    return {**{p.name: kw[p.name] for p in _DETECT}, "max_grids": 1, "kinds": "lattice"}
 
 
 def _replace_mesh(ms, V, F, attributes=None, labels=None):

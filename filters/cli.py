@@ -154,7 +154,8 @@ def _prepare_text(rep):
 def cmd_synth(args):
     from regrid import synthetic
 
-    families = synthetic.FAMILIES + synthetic.NEGATIVE_FAMILIES + synthetic.NEARREGULAR_FAMILIES
+    families = (synthetic.FAMILIES + synthetic.NEGATIVE_FAMILIES + synthetic.NEARREGULAR_FAMILIES
+                + synthetic.FRIEZE_FAMILIES + synthetic.FRIEZE_NEGATIVE_FAMILIES)
     known = synthetic.NAMES + families + synthetic.CLOSED_FAMILIES
     if args.name not in known:
         from ._declare import unknown_name_message
@@ -419,7 +420,7 @@ def build_parser():
 
     s = sub.add_parser("synth", help="Generate a synthetic test shape with its ground truth.")
     s.add_argument("name", metavar="NAME", help="Shape name (regrid.synthetic.NAMES, e.g. square) or family "
-                                                "(regrid.synthetic.FAMILIES, NEARREGULAR_FAMILIES, CLOSED_FAMILIES, "
+                                                "(regrid.synthetic.FAMILIES, NEARREGULAR_FAMILIES, FRIEZE_FAMILIES, CLOSED_FAMILIES, "
                                                 "e.g. tapered_wall_family: parameters drawn from --seed).")
     s.add_argument("-o", "--output", required=True, metavar="mesh.ply")
     s.add_argument("--truth", metavar="truth.json", help="Write the ground truth as JSON.")

@@ -147,8 +147,9 @@ def write_view(path, mesh, *, report=None, title=""):
         "indices": _b64(mesh.F, "<u4"),
         "colorings": {k: _b64(v, "u1") for k, v in colorings.items()},
         "nodes": nodes, "lines": lines,
-        "grids": [{"elements": g.get("elements"), "generator_lengths": g.get("generator_lengths"),
-                   "angle_deg": g.get("angle_deg")} for g in (report or {}).get("grids", [])],
+        "grids": [{"kind": g.get("kind", "lattice"), "elements": g.get("elements"),
+                   "generator_lengths": g.get("generator_lengths"), "angle_deg": g.get("angle_deg")}
+                  for g in (report or {}).get("grids", [])],
     }
     page = _VIEW_HTML.replace("__TITLE__", html.escape(title or "regrid view"))
     page = page.replace("__DATA__", json.dumps(data).replace("</", "<\\/"))
@@ -169,7 +170,8 @@ def _index_row(row, out_dir):
     if row.get("report") and os.path.exists(row["report"]):
         report = read_report(row["report"])
     grids = report.get("grids", [])
-    lengths = "; ".join(", ".join(_fmt(v) for v in g.get("generator_lengths", [])) for g in grids)
+    lengths = "; ".join((f"{g['kind']} " if g.get("kind", "lattice") != "lattice" else "")
+                        + ", ".join(_fmt(v) for v in g.get("generator_lengths", [])) for g in grids)
     angles = "; ".join(_fmt(g.get("angle_deg"), 4) for g in grids)
     cells = [("scan", name, html.escape(name))]
     status = row["status"]
@@ -343,9 +345,9 @@ html, body { margin: 0; height: 100%; overflow: hidden; font: 13px sans-serif; b
   var nodeBuf = buffer(gl.ARRAY_BUFFER, nodeXYZ), lineBuf = buffer(gl.ARRAY_BUFFER, lineXYZ);
   var text = D.vertices + " vertices, " + D.faces + " faces, " + D.nodes.length + " nodes";
   D.grids.forEach(function (g, k) {
-    text += "\\ngrid " + (k + 1) + ": " + g.elements + " elements, |g| " +
+    text += "\\ngrid " + (k + 1) + " (" + (g.kind || "lattice") + "): " + g.elements + " elements, |g| " +
       (g.generator_lengths || []).map(function (v) { return v.toPrecision(4); }).join(", ") +
-      ", angle " + (g.angle_deg === null ? "?" : g.angle_deg.toFixed(1)) + " deg";
+      (g.kind === "frieze" ? ", one row" : ", angle " + (g.angle_deg === null ? "?" : g.angle_deg.toFixed(1)) + " deg");
   });
   info.textContent = text + "\\ndrag: rotate, wheel: zoom";
 

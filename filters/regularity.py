@@ -17,7 +17,7 @@ from regrid.mesh import connected_components, face_areas, mean_edge_length
 from regrid.result import Flattening, summary
 
 from . import meshset
-from ._declare import Bool, Category, Enum, Float, Int, Percentage, filter_def
+from ._declare import Bool, Category, Enum, Float, Int, Percentage, Subset, filter_def
 from .errors import FilterError, InvalidMeshError
 
 __all__ = [
@@ -55,9 +55,12 @@ _MAX_GRIDS = Int("max_grids", None, min=1, max=regrid.MAX_GRIDS, group="grid sea
                  auto=f"search until no further grid is found (at most {regrid.MAX_GRIDS})",
                  help="Most grids to report: after each grid its cells are taken out and the search runs "
                       "again on the rest; 1 finds a single grid.")
+_KINDS = Subset("kinds", ",".join(regrid.KINDS), choices=regrid.KINDS, group="grid search",
+                help="Kinds of grid to report: lattice (two generators), frieze (one row of at least "
+                     f"{regrid.FRIEZE_MIN_ELEMENTS} elements, one generator); max_grids counts all kinds.")
 _COLOR = Bool("color_by_label", True, group="output", help="Also write a per-label vertex colour (label 0 blue).")
 
-DETECT_PARAMS = [_N_LANDMARKS, _SEED, _BACKEND, _N_SMOOTH, _MAX_SIZE, _PATCH, _SIGMA, _MIN_ELEMENTS, _MAX_GRIDS]
+DETECT_PARAMS = [_N_LANDMARKS, _SEED, _BACKEND, _N_SMOOTH, _MAX_SIZE, _PATCH, _SIGMA, _MIN_ELEMENTS, _MAX_GRIDS, _KINDS]
 
 # ------------------------------------------------------- pymeshlab geodesics
 class PymeshlabGeodesicSolver:
@@ -126,7 +129,7 @@ def _stored_flattening(ms, V, F):
 
 
 def detect_current(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma, min_elements,
-                   max_grids, use_stored, progress):
+                   max_grids, kinds, use_stored, progress):
     """Run (or reuse) the pipeline on the current mesh; returns (result, V, F)."""
     V, F = meshset.current_arrays(ms, caller="regrid")
     flattening = _stored_flattening(ms, V, F) if use_stored else None
@@ -135,17 +138,17 @@ def detect_current(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_siz
         descriptor = None
     result = detect_arrays(V, F, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
                            n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
-                           min_elements=min_elements, max_grids=max_grids, flattening=flattening,
+                           min_elements=min_elements, max_grids=max_grids, kinds=kinds, flattening=flattening,
                            descriptor=descriptor, progress=progress)
     return result, V, F
 
 
 def detect_arrays(V, F, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma, min_elements,
-                  max_grids, flattening=None, descriptor=None, progress=None):
+                  max_grids, kinds, flattening=None, descriptor=None, progress=None):
     """The detection of the filters on arrays (the filters' parameter values)."""
     options = dict(n_landmarks=n_landmarks, seed=seed, n_smooth=n_smooth, max_size=max_size, patch=patch,
-                   sigma=sigma, min_elements=min_elements, max_grids=max_grids, flattening=flattening,
-                   descriptor=descriptor, progress=progress)
+                   sigma=sigma, min_elements=min_elements, max_grids=max_grids, kinds=kinds,
+                   flattening=flattening, descriptor=descriptor, progress=progress)
     fopts = _flatten_options(geodesic_backend) if flattening is None else {}
     if fopts:
         options["flatten_options"] = fopts
@@ -231,10 +234,10 @@ def compute_regularity_descriptor(ms, *, n_smooth, progress=None):
     details=True,
 )
 def compute_intrinsic_grid(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma,
-                           min_elements, max_grids, progress=None):
+                           min_elements, max_grids, kinds, progress=None):
     result, V, F = detect_current(ms, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
                                   n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
-                                  min_elements=min_elements, max_grids=max_grids, use_stored=True, progress=progress)
+                                  min_elements=min_elements, max_grids=max_grids, kinds=kinds, use_stored=True, progress=progress)
     return summary(result), {"result": result, "V": V, "F": F}
 
 
@@ -253,10 +256,10 @@ def compute_intrinsic_grid(ms, *, n_landmarks, seed, geodesic_backend, n_smooth,
     details=True,
 )
 def compute_structure_labels(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma,
-                             min_elements, max_grids, color_by_label, progress=None):
+                             min_elements, max_grids, kinds, color_by_label, progress=None):
     result, V, F = detect_current(ms, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
                                   n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
-                                  min_elements=min_elements, max_grids=max_grids, use_stored=True, progress=progress)
+                                  min_elements=min_elements, max_grids=max_grids, kinds=kinds, use_stored=True, progress=progress)
     meshset.set_vertex_labels(ms, result.labels, grid=result.grid_per_vertex, color=color_by_label)
     return summary(result), {"result": result, "V": V, "F": F}
 
@@ -277,10 +280,10 @@ def compute_structure_labels(ms, *, n_landmarks, seed, geodesic_backend, n_smoot
     details=True,
 )
 def compute_regularity_labels_per_vertex(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch,
-                                         sigma, min_elements, max_grids, color_by_label, progress=None):
+                                         sigma, min_elements, max_grids, kinds, color_by_label, progress=None):
     result, V, F = detect_current(ms, n_landmarks=n_landmarks, seed=seed, geodesic_backend=geodesic_backend,
                                   n_smooth=n_smooth, max_size=max_size, patch=patch, sigma=sigma,
-                                  min_elements=min_elements, max_grids=max_grids, use_stored=False, progress=progress)
+                                  min_elements=min_elements, max_grids=max_grids, kinds=kinds, use_stored=False, progress=progress)
     attrs, quality, colors = label_attributes(result, len(V), color_by_label=color_by_label)
     meshset.set_vertex_attributes(ms, attrs, quality=quality, colors=colors)
     return summary(result), {"result": result, "V": V, "F": F}

@@ -32,6 +32,9 @@ _EXPORTS = {
     "detect_regularity": "pipeline",
     "MAX_GRIDS": "pipeline",
     "MIN_ELEMENTS": "pipeline",
+    "KINDS": "frieze",
+    "FRIEZE_MIN_ELEMENTS": "frieze",
+    "find_friezes": "frieze",
 }
 
 __all__ = sorted(_EXPORTS) + ["synthetic", "__version__"]

@@ -96,6 +96,22 @@ def drift_error(detected, truth):
     return out
 
 
+def _generator_errors(found, found_kind, truth, truth_kind):
+    """(length error, angle error in degrees) of detected generators against true ones of the same kind.
+
+    Lattices: :func:`regrid.lattice.lattice_errors`. Friezes (one generator):
+    the relative error of its length, and NaN for the angle (a row's
+    direction in the flattening is arbitrary; there is no second generator
+    to measure it from). A grid of the other kind: both infinite.
+    """
+    if found_kind != truth_kind:
+        return np.inf, np.inf
+    if truth_kind != "frieze":
+        return lattice_errors(found, truth)
+    la, lb = float(np.linalg.norm(found)), float(np.linalg.norm(truth))
+    return abs(la - lb) / lb, float("nan")
+
+
 def score_detection(shape, result, *, tolerance=MATCH_TOLERANCE):
     """Accuracy of `result` on the synthetic `shape`, per true lattice.
 
@@ -112,10 +128,13 @@ def score_detection(shape, result, *, tolerance=MATCH_TOLERANCE):
     -------
     dict
         ``n_grids`` detected, ``n_nodes`` validated nodes in all grids,
-        ``lattices``: one dict per true lattice with ``grid`` (index of the
+        ``lattices``: one dict per true lattice (or frieze, truth ``kind
+        "frieze"``) with ``grid`` (index of the
         detected grid matched to it, the one holding most of its nodes, or
-        None), ``length_error`` (max relative error of the sorted generator
-        lengths), ``angle_error_deg``, ``recall``, ``precision``, ``iou``
+        None), ``kind`` (that grid's) and ``kind_ok`` (the same as the
+        truth's), ``length_error`` (max relative error of the sorted generator
+        lengths; for a frieze of its one generator, infinite for a grid of
+        the other kind), ``angle_error_deg`` (NaN for a frieze), ``recall``, ``precision``, ``iou``
         (vertices of the grid's elements against the lattice's cells) and
         ``wrong_grid`` (elements of the matched grid sitting on another true
         lattice's node) and ``drift_error`` (:func:`drift_error` of the
@@ -145,12 +164,15 @@ def score_detection(shape, result, *, tolerance=MATCH_TOLERANCE):
         truth = np.asarray(lat.nodes_xyz, dtype=float)
         hits = [(_within(f, truth, tol) * len(f), g) for g, f in enumerate(found)]
         best = max(hits, default=(0.0, None))
-        entry = {"grid": None, "length_error": np.inf, "angle_error_deg": np.inf, "recall": 0.0,
+        entry = {"grid": None, "kind": None, "kind_ok": False, "length_error": np.inf, "angle_error_deg": np.inf,
+                 "recall": 0.0,
                  "precision": 0.0, "iou": 0.0, "wrong_grid": 0, "n_true": int(len(truth)), "drift_error": None}
         if best[1] is not None and best[0] > 0:
             g = best[1]
             used.add(g)
-            length_error, angle_error = lattice_errors(grids[g].generators, lat.generators)
+            kind = getattr(grids[g], "kind", "lattice")
+            length_error, angle_error = _generator_errors(grids[g].generators, kind, lat.generators,
+                                                          getattr(lat, "kind", "lattice"))
             mine = np.asarray(result.grid_per_vertex) == g
             cells = np.asarray(lat.structured, dtype=bool)
             others = [np.asarray(o.nodes_xyz, float) for k, o in enumerate(lattices) if k != li]
@@ -165,7 +187,8 @@ def score_detection(shape, result, *, tolerance=MATCH_TOLERANCE):
                 grid=g, length_error=length_error, angle_error_deg=angle_error,
                 recall=_within(truth, found[g], tol), precision=_within(found[g], truth, tol),
                 iou=float(np.count_nonzero(mine & cells) / max(np.count_nonzero(mine | cells), 1)),
-                wrong_grid=wrong, n_found=int(len(found[g])))
+                wrong_grid=wrong, n_found=int(len(found[g])), kind=kind,
+                kind_ok=kind == getattr(lat, "kind", "lattice"))
             found_drift = _drift_in_basis(grids[g], lat.generators)
             if found_drift is not None and getattr(lat, "drift", None) is not None:
                 entry["drift_error"] = drift_error(found_drift, lat.drift)

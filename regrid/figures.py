@@ -54,7 +54,8 @@ def stages_figure(result, V, F):
 
     Panels: flattening (uv mesh coloured by descriptor), descriptor image,
     accumulation image, autocorrelation with the chosen generators, refined
-    grid on the descriptor image, labelled surface (unstructured in blue).
+    grid on the descriptor image (a frieze: its row, squares at its nodes and
+    an arrow for its generator), labelled surface (unstructured in blue).
 
     Parameters
     ----------
@@ -150,12 +151,20 @@ def stages_figure(result, V, F):
                 for a, b in grid.edges:
                     ax.plot(P[[a, b], 0], P[[a, b], 1], "-", color="0.2", lw=0.6)
                 ok = result.elements[g].validated
-                ax.plot(P[ok, 0], P[ok, 1], "o", ms=3.5, color=colour, mec="k", mew=0.4,
-                        label=f"grid {g}: {int(ok.sum())} elements")
+                if grid.kind == "frieze":  # the row through its nodes, and its generator from the first
+                    ax.plot(P[ok, 0], P[ok, 1], "-", color=colour, lw=1.2)
+                    first = P[np.flatnonzero(ok)[0]] if ok.any() else grid.origin
+                    ax.annotate("", xy=first + grid.generators[0], xytext=first,
+                                arrowprops=dict(color=colour, width=1.0, headwidth=5))
+                ax.plot(P[ok, 0], P[ok, 1], "o" if grid.kind == "lattice" else "s", ms=3.5, color=colour, mec="k",
+                        mew=0.4, label=f"{grid.kind} {g}: {int(ok.sum())} elements")
                 ax.plot(P[~ok, 0], P[~ok, 1], "x", ms=3, color="0.3")
+            kinds = sorted({grid.kind for grid in result.grids})
             if len(result.grids) > 1:
                 ax.legend(fontsize=7, loc="upper right")
-                ax.set_title(f"{len(result.grids)} refined grids", fontsize=9)
+                ax.set_title(f"{len(result.grids)} refined grids ({', '.join(kinds)})", fontsize=9)
+            elif kinds == ["frieze"]:
+                ax.set_title("frieze: one row, one generator", fontsize=9)
     if image is None:
         ax.text(0.5, 0.5, textwrap.fill(f"no grid: {result.reason}", 50), ha="center", va="center",
                 fontsize=9, transform=ax.transAxes)

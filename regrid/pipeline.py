@@ -23,6 +23,7 @@ from .charts import MAX_GLOBAL_DISTORTION, detect_on_charts, split_at_creases, s
 from .mesh import face_areas, submesh
 from .descriptor import compute_descriptor
 from .descriptor_image import choose_pixel_size, rasterize_descriptor
+from .frieze import KINDS, check_kinds, find_friezes, one_row, row_generators
 from .grid_geometry import lattice_drift, lattice_index, local_lattice, node_generators, unit_edges
 from .labels import grid_per_vertex as _grid_per_vertex
 from .labels import labels_per_vertex, node_positions
@@ -133,6 +134,7 @@ def detect_regularity(
     sigma=0.075,
     min_elements=MIN_ELEMENTS,
     max_grids=None,
+    kinds="lattice,frieze",
     flattening=None,
     descriptor=None,
     flatten_options=None,
@@ -166,7 +168,15 @@ def detect_regularity(
         Most grids to report; None searches until no further grid is found
         (at most :data:`MAX_GRIDS`). After each grid its lattice cells are
         taken out of the images and the search runs again on the rest; 1 is
-        the single-grid search.
+        the single-grid search. Counts grids of every kind.
+    kinds : str, default="lattice,frieze"
+        Comma-separated kinds of grid to report, a subset of
+        :data:`regrid.frieze.KINDS`: ``lattice`` (two generators) and
+        ``frieze`` (one row of at least 4 elements, one generator, see
+        :mod:`regrid.frieze`; searched on surfaces with a global
+        flattening). A lattice is never reported as friezes: its cells
+        are left out of the frieze search whether or not lattices are
+        reported.
     flattening : Flattening, default=None
         A precomputed flattening of the same mesh (skips that stage).
     descriptor : (n,) float ndarray, default=None
@@ -221,9 +231,11 @@ def detect_regularity(
         descriptor = np.asarray(descriptor, dtype=float)
         if descriptor.shape != (len(V),):
             _checks._fail("descriptor", _CALLER, f"an array of shape ({len(V)},)", descriptor.shape)
+    kinds = check_kinds(kinds, _CALLER)
     progress = as_progress(progress)
     parameters = dict(n_landmarks=n_landmarks, seed=seed, n_smooth=n_smooth, max_size=max_size,
-                      patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids)
+                      patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids,
+                      kinds=",".join(kinds))
     clock = _Clock()
     # the descriptor needs only the mesh: it runs beside the flattening
     beside = None if descriptor is not None else _Beside(compute_descriptor, V, F, n_smooth=n_smooth)
@@ -241,7 +253,8 @@ def detect_regularity(
         clock.lap("descriptor.wait")  # what the flattening left of it
         clock.timings["descriptor"] = beside.seconds
     progress(0.65 if charts_why is None else 0.1, "descriptor")
-    grid_options = dict(max_size=max_size, patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids)
+    grid_options = dict(max_size=max_size, patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids,
+                        kinds=",".join(kinds))
     if charts_why is not None:
         pieces = split_at_creases(V, F)
         if len(pieces) >= 2 and _area(V, F[np.concatenate(pieces)]) >= _PIECES_COVER * _area(V, F):
@@ -288,7 +301,7 @@ def _choose_flattening(V, F, flattening, topology, clock, progress, *, n_landmar
 
 
 def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, topology, max_size, patch,
-                 sigma, min_elements, max_grids, chart=False, generators=None):
+                 sigma, min_elements, max_grids, kinds=",".join(KINDS), chart=False, generators=None):
     """The disc pipeline after the flattening and descriptor: images, grid search, labels.
 
     `chart`: the surface is one chart of a cover (see :mod:`regrid.charts`),
@@ -413,6 +426,9 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
     found, rejected = (found, []) if known is not None else _explained(found, image_2x, chart=chart)
     if rejected and not found:
         reason = rejected[0].reason
+    if known is None and not chart:
+        found, reason = _friezes(found, image_2x, first, kinds, reason, min_elements, max_grids)
+        clock.lap("friezes")
     if not found:
         progress(1.0, "no grid")
         zeros = np.zeros(len(V), dtype=np.int32)
@@ -428,7 +444,7 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
     for grid, elements, _ in found:
         elements = _offset_labels(elements, offset)
         offset += int(np.count_nonzero(elements.validated))
-        grids.append(_with_drift(grid, elements.validated))
+        grids.append(grid if grid.kind == "frieze" else _with_drift(grid, elements.validated))
         all_elements.append(elements)
         per_grid.append(labels_per_vertex(uv, image_2x, elements, flattened=flattening.flattened))
         xyz, vid = node_positions(V, F, uv, grid.uv, image=image_2x)
@@ -445,6 +461,39 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
         node_vertex=tuple(node_vertex), rejected=tuple(rejected), timings=clock.total(), parameters=parameters,
         topology=topology, wraps=(None,) * len(grids),
     )
+
+
+def _friezes(found, image_2x, first, kinds, reason, min_elements, max_grids):
+    """`found` with its one-row "lattices" replaced by the friezes found beside the lattices; and the reason.
+
+    A lattice grid whose validated nodes hold no two parallel rows of two
+    neighbours (:func:`regrid.frieze.one_row`) is a row with a spurious
+    second generator: it is dropped, and its generators join the candidates
+    of the frieze search (:func:`regrid.frieze.find_friezes`) on the
+    pixels no lattice owns. Only the kinds in `kinds` are kept, at most
+    `max_grids` grids in all.
+    """
+    kinds = kinds.split(",")
+    rows = [f for f in found if one_row(f[0], f[1].validated)]
+    found = [f for f in found if not any(f is r for r in rows)]
+    if "frieze" in kinds:
+        accumulation, generators = first
+        candidates = [np.asarray(g.generators, float) for g, _, _ in rows]
+        if generators is not None and np.all(np.isfinite(generators.vectors)):
+            candidates.append(np.asarray(generators.vectors, float))
+        candidates.append(row_generators(accumulation))
+        owned = [_owned_pixels(image_2x, g, e) for g, e, _ in found]
+        search = find_friezes(image_2x, np.concatenate(candidates), exclude=np.any(owned, axis=0) if owned else None,
+                              lattices=[g for g, _, _ in found], min_elements=min_elements)
+        found = found + [(g, e, None) for g, e in search.grids]
+        if not found:
+            reason = f"{reason}; {search.reason}" if reason else search.reason
+    elif rows and not found:
+        reason = "the only lattice found is one row of elements (a frieze; friezes are not searched)"
+    if "lattice" not in kinds:
+        found = [f for f in found if f[0].kind != "lattice"]
+        reason = reason if found else f"{reason}; lattices are not reported (kinds)"
+    return found[:max_grids], reason
 
 
 #: Creases split a surface only when the pieces kept cover this share of it

@@ -157,7 +157,8 @@ class GridGenerators:
 class Grid:
     """A lattice of nodes in the flattened domain (after phase and refinement).
 
-    generators : (2, 2) float64 rows t1, t2 (uv units).
+    generators : (2, 2) float64 rows t1, t2 (uv units); for a frieze (1, 2),
+        the one generator ``t`` of its row.
     origin : (2,) uv of the lattice node ij = (0, 0) after phase selection.
     ij : (k, 2) int64 lattice indices of the kept nodes.
     uv : (k, 2) float64 refined node positions.
@@ -169,6 +170,8 @@ class Grid:
         before refinement, or without nodes).
     info : dict, diagnostics of the stage that made the grid (not read by
         later stages).
+    kind : str, ``"lattice"`` (two generators) or ``"frieze"`` (one row:
+        ``ij`` is ``[i, 0]``, see :mod:`regrid.frieze`).
     """
 
     generators: np.ndarray
@@ -180,6 +183,7 @@ class Grid:
     confidence: float
     info: dict = field(default_factory=dict)
     lattice_residual: float = float("nan")
+    kind: str = "lattice"
 
 
 @dataclass(frozen=True)
@@ -279,7 +283,10 @@ class RegularityResult:
 def _grid_summary(grid, elements, node_xyz, node_vertex, wrap=None):
     G = np.asarray(grid.generators, dtype=float)
     lengths = np.linalg.norm(G, axis=1)
-    cos = float(np.dot(G[0], G[1]) / max(lengths[0] * lengths[1], 1e-300))
+    angle = None
+    if len(G) == 2:
+        cos = float(np.dot(G[0], G[1]) / max(lengths[0] * lengths[1], 1e-300))
+        angle = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
     local = grid.info.get("local_generators")
     median = grid.info.get("median_generators")
     nodes = []
@@ -299,9 +306,10 @@ def _grid_summary(grid, elements, node_xyz, node_vertex, wrap=None):
         if local is not None and np.all(np.isfinite(local[r])):
             nodes[-1]["local_generators"] = np.asarray(local[r], float).tolist()
     return {
+        "kind": grid.kind,
         "generators": G.tolist(),
         "generator_lengths": lengths.tolist(),
-        "angle_deg": float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))),
+        "angle_deg": angle,
         "confidence": float(grid.confidence),
         "origin": [float(x) for x in grid.origin],
         "nodes": nodes,
@@ -316,8 +324,10 @@ def _grid_summary(grid, elements, node_xyz, node_vertex, wrap=None):
 def summary(result):
     """JSON-serialisable summary of a :class:`RegularityResult` (the report's core).
 
-    Keys: ``detected``, ``reason``, ``grids`` (generators, generator_lengths,
-    angle_deg, confidence, origin, nodes [ij, uv, xyz, vertex, score, label,
+    Keys: ``detected``, ``reason``, ``grids`` (kind: ``"lattice"`` or
+    ``"frieze"``; generators: two rows for a lattice, one for a frieze, whose
+    nodes have ``ij = [i, 0]``; generator_lengths; angle_deg between the two
+    generators, None for a frieze; confidence, origin, nodes [ij, uv, xyz, vertex, score, label,
     local_generators: the node's own generators, see
     :func:`regrid.grid_geometry.lattice_drift`], elements, lattice_share:
     the share of the element's matches around the grid that lie on its

@@ -27,7 +27,9 @@ courses at random positions along them, periodic in one direction only;
 and near-regular lattices (:data:`NEARREGULAR_FAMILIES`): nodes moved by a
 smooth warp so that the local spacing and angle drift across the pattern,
 with the median and per-node generators and their drift
-(:func:`lattice_drift`) as truth.
+(:func:`lattice_drift`) as truth; friezes (:data:`FRIEZE_FAMILIES`: one
+or more rows of elements with one generator each, truth ``kind="frieze"``)
+and their negatives (:data:`FRIEZE_NEGATIVE_FAMILIES`).
 
 The package is split by job: ``truth`` (:class:`SyntheticShape`,
 :class:`LatticeTruth`), ``basis`` (lattice bases), ``cuts`` (hole outlines
@@ -42,7 +44,9 @@ from .basis import lattice_error, reduce_generators
 from .bends import BENDS, bend_sheet
 from .closed import CLOSED_FAMILIES, make_closed
 from .decimation import decimate, make_decimated
-from .families import FAMILIES, NEARREGULAR_FAMILIES, NEGATIVE_FAMILIES, make_family
+from .families import (FAMILIES, FRIEZE_FAMILIES, FRIEZE_NEGATIVE_FAMILIES, NEARREGULAR_FAMILIES, NEGATIVE_FAMILIES,
+                       make_family)
+from .frieze import frieze_row
 from .nearregular import lattice_drift
 from .shapes import NAMES, flat_plate, make, plate_with_hole, rolled_plate
 from .sheet import stamped_sheet
@@ -57,6 +61,8 @@ __all__ = [
     "NEGATIVE_FAMILIES",
     "CLOSED_FAMILIES",
     "NEARREGULAR_FAMILIES",
+    "FRIEZE_FAMILIES",
+    "FRIEZE_NEGATIVE_FAMILIES",
     "STAMPS",
     "BENDS",
     "make",
@@ -64,6 +70,7 @@ __all__ = [
     "make_closed",
     "decimate",
     "make_decimated",
+    "frieze_row",
     "stamped_sheet",
     "bend_sheet",
     "reduce_generators",

@@ -21,6 +21,8 @@ Drawn for every family (see :data:`FAMILIES` for the layouts):
   0-180 degrees, origin at a random phase, stamp radius 0.25-0.35 ``|t1|``.
 """
 
+from dataclasses import replace
+
 import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
@@ -29,12 +31,15 @@ from ._checks import _check_choice, _check_int
 from .basis import _ij_keys, _lattice_nodes, _nearest_lattice_index, _voronoi_cell, reduce_generators
 from .bends import _bend_defaults
 from .cuts import _inside_star, _star_polygon, _star_radius, _StarCuts
+from .frieze import BUILDERS as _FRIEZE_BUILDERS
+from .frieze import FRIEZE_FAMILIES, FRIEZE_NEGATIVE_FAMILIES, frieze_truths
 from .nearregular import _nearregular_family
 from .wall import _tapered_wall_family
 from .sheet import _build_sheet, _Layer, _shape
 from .stamps import _disc_samples
 
-__all__ = ["FAMILIES", "NEGATIVE_FAMILIES", "NEARREGULAR_FAMILIES", "make_family"]
+__all__ = ["FAMILIES", "NEGATIVE_FAMILIES", "NEARREGULAR_FAMILIES", "FRIEZE_FAMILIES", "FRIEZE_NEGATIVE_FAMILIES",
+           "make_family"]
 
 FAMILIES = ("partial_family", "holes_family", "multi_family")
 #: Families without a lattice (negatives): a detector must find no grid on them.
@@ -167,6 +172,22 @@ def make_family(name, *, seed, n_vertices=50_000):
           ``flat`` holds the exact development (apex at the origin), and
           the truth fields are those of ``"nearregular_family"``;
           ``params`` has no ``size`` or ``bend``.
+        - ``"frieze_family"`` (one of :data:`FRIEZE_FAMILIES`): one row of
+          4-12 elements (``"bump"``, ``"square"`` or ``"asymmetric"``,
+          radius 0.25-0.35 of the pitch) at a pitch of 8-14 mm, within 25
+          degrees of the sheet's longer side, across-offset up to 0.15
+          ``min(W, H)`` from the centre, shortened until every element lies
+          half a pitch inside the outline; plus 0-3 off-row distractors (half
+          the row's stamp, half another), 2 pitches from every element.
+          ``lattices`` holds one :class:`LatticeTruth` with ``kind
+          "frieze"`` (see :mod:`regrid.synthetic.frieze`).
+        - ``"friezes_family"``: two or three parallel rows (within 10 degrees
+          of the longer side), neighbouring pitches in a ratio 1.25-1.7,
+          1.3-1.8 largest pitches apart across; one frieze truth per row.
+        - ``"band_bumps_family"`` and ``"single_element_family"`` (the
+          :data:`FRIEZE_NEGATIVE_FAMILIES`): bumps along a band at random
+          gaps (0.9-2.2 spacings, jittered up to 0.6 spacings across), and
+          one element on a plain sheet; ``lattices`` is empty.
     seed : int
         Seed of every random choice (``>= 0``).
     n_vertices : int, default=50000
@@ -194,12 +215,13 @@ def make_family(name, *, seed, n_vertices=50_000):
     >>> len(s.lattices) >= 2, s.params["family"]
     (True, 'multi_family')
     """
-    every = FAMILIES + NEGATIVE_FAMILIES + NEARREGULAR_FAMILIES
+    every = FAMILIES + NEGATIVE_FAMILIES + NEARREGULAR_FAMILIES + FRIEZE_FAMILIES + FRIEZE_NEGATIVE_FAMILIES
     _check_choice(name, "name", _CALLER, every)
     seed = _check_int(seed, "seed", _CALLER, lo=0)
     n_vertices = _check_int(n_vertices, "n_vertices", _CALLER, lo=100)
     build = {"partial_family": _partial_family, "holes_family": _holes_family, "multi_family": _multi_family,
-             "bond_family": _bond_family, "nearregular_family": None, "tapered_wall_family": None}[name]
+             "bond_family": _bond_family, "nearregular_family": None, "tapered_wall_family": None,
+             **_FRIEZE_BUILDERS}[name]
     # one child per family, so one seed gives unrelated shapes in different
     # families (child k does not depend on how many are spawned)
     family_seq = np.random.SeedSequence(seed).spawn(len(every))[every.index(name)]
@@ -219,7 +241,12 @@ def make_family(name, *, seed, n_vertices=50_000):
     sheet = _build_sheet(
         (W, H), n_vertices, s_tri, layers, missing=missing, bend=bend, bend_params=bend_params, elevation=elevation,
     )
-    return _shape(name, sheet, params=params, elevation=elevation, stamp_radius=layers[0].radius)
+    shape = _shape(name, sheet, params=params, elevation=elevation, stamp_radius=layers[0].radius)
+    rows = frieze_truths(sheet)
+    if rows:  # friezes: one LatticeTruth (kind "frieze") per row, the first at the top level
+        shape = replace(shape, lattices=tuple(rows), generators=rows[0].generators, nodes_flat=rows[0].nodes_flat,
+                        nodes_xyz=rows[0].nodes_xyz, structured=np.logical_or.reduce([r.structured for r in rows]))
+    return shape
 
 
 # --------------------------------------------------------------------------

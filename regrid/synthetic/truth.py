@@ -42,6 +42,12 @@ class LatticeTruth:
         in the basis of `generators`, flat mm), the Jacobian of the warp
         applied to the unwarped generators; `generators` is their
         component-wise median. None for a regular lattice.
+    kind : str
+        ``"lattice"`` (two generators) or ``"frieze"`` (one row of elements:
+        `generators` is (1, 2), the pitch along the row, and `ij` is
+        ``[i, 0]``; `structured` marks the square cells, one pitch on a side
+        and aligned with the row, centred on the nodes). See
+        :mod:`regrid.synthetic.frieze`.
     drift : dict or None
         Near-regular lattices: the spread of `local_generators` over the
         nodes (see :func:`regrid.synthetic.lattice_drift`): ``length`` (per
@@ -69,6 +75,7 @@ class LatticeTruth:
     ij: np.ndarray | None = None
     local_generators: np.ndarray | None = None
     drift: dict | None = None
+    kind: str = "lattice"
 
     def truth(self):
         """JSON-serialisable ground truth of this lattice.
@@ -77,7 +84,7 @@ class LatticeTruth:
         -------
         dict
             ``generators`` (2 rows), ``origin``, ``nodes_flat``, ``nodes_xyz``,
-            ``stamp``, ``stamp_radius``, ``sign`` and ``n_structured``; for a
+            ``stamp``, ``stamp_radius``, ``sign``, ``n_structured`` and ``kind``; for a
             near-regular lattice also ``ij``, ``local_generators`` and ``drift``.
 
         Examples
@@ -95,6 +102,7 @@ class LatticeTruth:
             "stamp_radius": float(self.stamp_radius),
             "sign": int(self.sign),
             "n_structured": int(np.count_nonzero(self.structured)),
+            "kind": self.kind,
         }
         for key in ("ij", "local_generators", "drift"):
             value = getattr(self, key)

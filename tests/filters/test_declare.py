@@ -7,7 +7,7 @@ import pytest
 
 from regrid.errors import InvalidParameterError
 from regrid.filters import REGISTRY, Absolute, apply
-from regrid.filters._declare import (AUTO, GROUPS, Bool, Category, Enum, Float, Int, Percentage, filter_def,
+from regrid.filters._declare import (AUTO, GROUPS, Bool, Category, Enum, Float, Int, Percentage, Subset, filter_def,
                                      suggest, unknown_name_message)
 
 
@@ -40,6 +40,8 @@ def _bad_values(p):
         bad = [1, "yes"]
     elif isinstance(p, Enum):
         bad = [3, "no_such_choice"]
+    elif isinstance(p, Subset):
+        bad = [3, "no_such_choice", "", "lattice,no_such_choice"]
     elif isinstance(p, (Int, Float, Percentage)):
         bad = ["3", "auto"]
         if p.min is not None:

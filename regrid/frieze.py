@@ -1,0 +1,491 @@
+"""Friezes: rows of repeated elements with one generator (issue 23).
+
+A frieze is a one-parameter grid: elements at ``origin + i t`` along one row
+and no second generator (the dividers of a file sorter, a row of windows).
+The lattice search (sections 3.2-3.3 of the paper) needs two generators; a
+row gives it none or a spurious one. :func:`find_friezes` searches the
+descriptor image for rows instead, from the candidate row generators the
+accumulation image offers (:func:`row_generators`):
+
+1. candidate elements: local maxima of the pooled magnitude of the element
+   signal (as in phase selection), at least a quarter of the strongest;
+2. links: two candidates one generator apart (within a quarter of it) whose
+   patches (discs of 0.45 ``|t|``) correlate by at least 0.5; chains of
+   linked candidates are rows;
+3. per row: the consensus element (per-pixel median of the row's patches),
+   each node moved to the best match of the consensus nearby (sub-pixel),
+   ``origin`` and ``t`` fitted by least squares to ``uv_i = origin + i t``,
+   the row extended while its predicted nodes lie on the surface;
+4. validation, the null test of :func:`regrid.validate_elements` for one
+   row: a node is an element when its patch correlates with the consensus
+   more than 0.3 and more than the 95th percentile of the same correlation
+   half a pitch along the row (between elements) and half and one pitch
+   across it (off the row);
+5. a row needs `min_elements` validated elements. Rows found from several
+   candidate generators that share elements keep the one with more (then
+   the shorter generator); two rows of the same generator side by side (one
+   or two pitches apart across) are a lattice, not friezes, and are dropped.
+
+:func:`one_row` tells whether a lattice grid's validated nodes are a single
+row (no second row of two neighbouring elements): such a "lattice" has a
+spurious second generator and is a frieze.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from ._checks import _fail
+from .grid_geometry import element_evidence, element_signal, nanmedian0, normalized_blur
+from .result import Grid, ValidatedElements
+from .validation import masked_correlation
+
+__all__ = ["FRIEZE_MIN_ELEMENTS", "KINDS", "check_kinds", "find_friezes", "one_row", "row_generators",
+           "FriezeSearch"]
+
+#: Kinds of grid a detection reports (``Grid.kind``); ``kinds`` of :func:`regrid.detect_regularity`.
+KINDS = ("lattice", "frieze")
+
+#: Fewest elements in a row for a frieze (issue 23: fewer is "no grid").
+FRIEZE_MIN_ELEMENTS = 4
+
+_PEAK_FLOOR = 0.25  # candidate elements: pooled signal at least this share of the strongest
+_LINK_TOL = 0.25  # of |t|: a link's end lies this close to the predicted position
+_LINK_NCC = 0.5  # least patch correlation of a link
+_PATCH = 0.45  # patch radius, of |t|
+_PATCH_SAMPLES = 6  # patch samples along a radius (a sparser grid of pixels on large patches)
+_MIN_SCORE = 0.4  # absolute floor of a node's correlation with the consensus
+_TYPICAL = 0.6  # ... and at least this share of the median correlation of the linked elements
+_NULL_QUANTILE = 0.95
+_MAX_RMS = 0.1  # of |t|: RMS residual of a row's nodes about the fitted row
+_SAME_T = (0.03, 3.0)  # relative length and degrees: two rows have the same generator
+_N_CANDIDATES = 8
+
+
+@dataclass(frozen=True)
+class FriezeSearch:
+    """Output of :func:`find_friezes`.
+
+    grids : tuple of (Grid, ValidatedElements), one per frieze (``Grid.kind
+        == "frieze"``, ``generators`` (1, 2), ``ij`` ``[i, 0]``).
+    longest : int, the most validated elements of any row seen, reported
+        or not (for the "no grid" reason).
+    reason : str, why no frieze was reported ("" when one was).
+    """
+
+    grids: tuple
+    longest: int
+    reason: str
+
+
+def check_kinds(kinds, caller):
+    """The tuple of kinds named in the comma-separated `kinds` (a subset of :data:`KINDS`, not empty)."""
+    names = tuple(k.strip() for k in kinds.split(",")) if isinstance(kinds, str) else None
+    if not names or any(k not in KINDS for k in names):
+        _fail("kinds", caller, "a comma-separated, non-empty subset of " + ", ".join(repr(k) for k in KINDS), kinds)
+    return tuple(k for k in KINDS if k in names)
+
+
+def row_generators(accumulation, *, n_candidates=_N_CANDIDATES, min_length=2.5):
+    """Candidate row generators (uv vectors) from the peaks of the accumulation image.
+
+    A row of ``n`` elements puts peaks of ``A`` at ``k t`` for ``|k| < n``.
+    The candidates are the half-plane local maxima of ``log A`` (robust
+    z-score against its median, at least 3) at least `min_length` pixels from
+    the centre and within a third of the image, ranked by the z-score of the
+    weaker of ``t`` and ``2 t`` (a row of four or more elements has both).
+
+    Parameters
+    ----------
+    accumulation : Accumulation
+        :func:`regrid.accumulation_image` output.
+    n_candidates : int, default=8
+        Most candidates returned.
+    min_length : float, default=2.5
+        Shortest candidate in pixels.
+
+    Returns
+    -------
+    (k, 2) float ndarray
+        Candidate generators in uv units, best first.
+    """
+    if accumulation is None:
+        return np.zeros((0, 2))
+    A = np.asarray(accumulation.image, float)
+    ok = A > 0 if accumulation.pairs is None else (np.asarray(accumulation.pairs) > 0) & (A > 0)
+    if ok.sum() < 9:
+        return np.zeros((0, 2))
+    L = np.where(ok, np.log(np.where(ok, A, 1.0)), -np.inf)
+    med = float(np.median(L[ok]))
+    mad = max(1.4826 * float(np.median(np.abs(L[ok] - med))), 1e-9)
+    Z = np.where(ok, (L - med) / mad, -np.inf)
+    S = A.shape[0]
+    c = S // 2
+    peak = (Z >= ndimage.maximum_filter(Z, size=5, mode="constant", cval=-np.inf)) & (Z >= 3.0)
+    rr, cc = np.nonzero(peak)
+    d = np.c_[rr - c, cc - c].astype(float)
+    n = np.hypot(d[:, 0], d[:, 1])
+    half = (d[:, 0] > 0) | ((d[:, 0] == 0) & (d[:, 1] > 0))
+    keep = half & (n >= min_length) & (n <= S / 3.0)
+    d = d[keep]
+    Zmax = ndimage.maximum_filter(Z, size=3, mode="constant", cval=-np.inf)
+    twice = np.rint(c + 2 * d).astype(int)
+    inside = np.all((twice >= 0) & (twice < S), axis=1)
+    z1 = Z[rr[keep], cc[keep]]
+    z2 = np.full(len(d), -np.inf)
+    z2[inside] = Zmax[twice[inside, 0], twice[inside, 1]]
+    order = np.argsort(-np.minimum(z1, z2), kind="stable")[:n_candidates]
+    return float(accumulation.pixel_size) * d[order][:, ::-1]
+
+
+def one_row(grid, validated):
+    """Whether a lattice grid's validated nodes lack two parallel rows of two neighbouring nodes.
+
+    A 2D lattice shows each generator twice: two rows (along either
+    generator) each holding two nodes one step apart. A row of elements plus
+    a node or two off it (a distractor that happened to fit a spurious
+    second generator) does not.
+    """
+    ij = np.asarray(grid.ij, np.int64)[np.asarray(validated, bool)]
+    for m in (0, 1):
+        step = np.zeros(2, np.int64)
+        step[m] = 1
+        have = {tuple(x) for x in ij.tolist()}
+        rows = {int(x[1 - m]) for x in ij.tolist() if tuple(x + step) in have}
+        if len(rows) >= 2:
+            return False
+    return True
+
+
+def find_friezes(image_2x, candidates, *, exclude=None, lattices=(), min_elements=FRIEZE_MIN_ELEMENTS):
+    """Rows of repeated elements (friezes) on the descriptor image; see the module notes.
+
+    Parameters
+    ----------
+    image_2x : DescriptorImage
+        The descriptor image the elements are validated and labelled on.
+    candidates : (k, 2) float ndarray
+        Candidate row generators in uv units (:func:`row_generators`, the
+        generators of a failed lattice hypothesis).
+    exclude : (H, W) bool ndarray, default=None
+        Pixels of `image_2x` already owned by a grid: no element there.
+    lattices : sequence of Grid, default=()
+        Lattice grids found on the same surface: a row along one of their
+        lattice vectors within two cells of their nodes continues them and
+        is not a frieze.
+    min_elements : int, default=4
+        Fewest validated elements of a frieze (at least 4).
+
+    Returns
+    -------
+    FriezeSearch
+    """
+    min_elements = max(int(min_elements), FRIEZE_MIN_ELEMENTS)
+    px = float(image_2x.pixel_size)
+    domain = np.asarray(image_2x.domain, bool)
+    free = domain if exclude is None else domain & ~np.asarray(exclude, bool)
+    rows, longest = [], 0
+    signals = {}
+    candidates = np.asarray(candidates, float).reshape(-1, 2)
+    # a peak of the accumulation may be a multiple of a row's generator (the row's ``2 t``)
+    candidates = np.concatenate([candidates, candidates / 2.0, candidates / 3.0])
+    tried = []
+    for t in candidates:
+        if any(_same_t(t, u) for u in tried):
+            continue
+        tried.append(t)
+        L = float(np.linalg.norm(t))
+        if not np.isfinite(L) or L < 3.0 * px:
+            continue
+        key = round(L / px * 4) / 4  # one signal per pitch (quarter pixels)
+        if key not in signals:
+            signals[key] = _signal(image_2x, L)
+        z, observed, v = signals[key]
+        for row in _rows(image_2x, z, observed, v, free, t):
+            longest = max(longest, int(row["validated"].sum()))
+            if row["validated"].sum() >= min_elements:
+                rows.append(row)
+    rows = _distinct(rows)
+    rows, why = _not_lattice(rows, lattices)
+    out = tuple(_as_grid(image_2x, row, free) for row in rows)
+    if out:
+        return FriezeSearch(out, longest, "")
+    if why:
+        reason = why
+    elif longest >= 2:
+        reason = f"the longest row of repeated elements has {longest} (a frieze needs {min_elements})"
+    else:
+        reason = "no row of repeated elements"
+    return FriezeSearch((), longest, reason)
+
+
+def _signal(image, L):
+    z = element_signal(image, L)
+    observed, _ = element_evidence(image)
+    v, _ = normalized_blur(np.abs(z), observed, max(0.15 * L / float(image.pixel_size), 0.75))
+    return z, observed, np.where(observed, v, 0.0)
+
+
+def _disc(r, step=1):
+    """Integer offsets (k, 2) of the disc of radius `r` pixels, every `step`-th row and column."""
+    o = np.arange(-(r // step) * step, r + 1, step)
+    off = np.stack(np.meshgrid(o, o, indexing="ij"), axis=-1).reshape(-1, 2)
+    return off[np.hypot(off[:, 0], off[:, 1]) <= r + 1e-9]
+
+
+def _patches(z, observed, rc, off):
+    """(k, m) patch values and masks at integer pixel centres `rc` (k, 2)."""
+    H, W = z.shape
+    pix = np.rint(rc).astype(np.int64)[:, None, :] + off[None]
+    inside = (pix[..., 0] >= 0) & (pix[..., 0] < H) & (pix[..., 1] >= 0) & (pix[..., 1] < W)
+    pr, pc = np.clip(pix[..., 0], 0, H - 1), np.clip(pix[..., 1], 0, W - 1)
+    M = inside & observed[pr, pc]
+    return np.where(M, z[pr, pc], 0.0), M
+
+
+def _rows(image, z, observed, v, free, t):
+    """The validated rows along generator `t` (dicts: ij, uv, score, validated, t, origin)."""
+    px = float(image.pixel_size)
+    L = float(np.linalg.norm(t))
+    r = max(2, int(round(_PATCH * L / px)))
+    off = _disc(r, max(1, r // _PATCH_SAMPLES))  # about (2 _PATCH_SAMPLES)^2 pi / 4 samples per patch
+    rc = _candidates(v, free, max(1, int(0.4 * L / px)))
+    if len(rc) < FRIEZE_MIN_ELEMENTS:
+        return []
+    uv = image.pixel_to_uv(rc)
+    P, M = _patches(z, observed, rc, off)
+    tree = cKDTree(uv)
+    links = []
+    for k in (1, 2):  # one element missing in a row still links its neighbours
+        d, j = tree.query(uv + k * t, distance_upper_bound=_LINK_TOL * L)
+        a = np.flatnonzero(np.isfinite(d))
+        b = j[a]
+        if len(a):
+            ncc = _pair_ncc(P[a], M[a], P[b], M[b])
+            links += [(x, y) for x, y, c in zip(a, b, ncc) if c >= _LINK_NCC]
+    if not links:
+        return []
+    E = np.array(links)
+    A = coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(len(uv), len(uv)))
+    n_comp, comp = connected_components(A, directed=False)
+    out = []
+    for c in range(n_comp):
+        members = np.flatnonzero(comp == c)
+        if len(members) < FRIEZE_MIN_ELEMENTS - 1:  # a row of four with one element unlinked has three
+            continue
+        row = _fit_row(image, z, observed, free, uv[members], t, off)
+        if row is not None:
+            out.append(row)
+    return out
+
+
+def _candidates(v, free, r):
+    """(k, 2) pixels of the local maxima of `v` (square window of side 2 r + 1) over `free`, at least
+    :data:`_PEAK_FLOOR` of the strongest."""
+    vv = np.where(free, v, 0.0)
+    if not np.any(vv > 0):
+        return np.zeros((0, 2))
+    peak = (vv == ndimage.maximum_filter(vv, size=2 * r + 1, mode="constant")) & (vv >= _PEAK_FLOOR * vv.max())
+    return np.argwhere(peak & free).astype(float)
+
+
+def _pair_ncc(P, M, Q, N):
+    """Row-wise normalised correlation of patches P[k] and Q[k] over their common mask."""
+    W = (M & N).astype(float)
+    n = np.maximum(W.sum(axis=1), 1.0)
+    mp, mq = (W * P).sum(axis=1) / n, (W * Q).sum(axis=1) / n
+    a, b = W * (P - mp[:, None]), W * (Q - mq[:, None])
+    den = np.sqrt((a * a).sum(axis=1) * (b * b).sum(axis=1))
+    ok = (den > 1e-12) & (W.sum(axis=1) >= 4)
+    return np.where(ok, (a * b).sum(axis=1) / np.where(ok, den, 1.0), 0.0)
+
+
+def _fit_row(image, z, observed, free, uv, t, off):
+    """Consensus, sub-pixel nodes, least-squares row, extension and validation of one chain."""
+    px = float(image.pixel_size)
+    L = float(np.linalg.norm(t))
+    reach = max(1, int(0.1 * L / px))
+    i = np.rint((uv - uv[0]) @ t / (L * L)).astype(int)
+    _, first = np.unique(i, return_index=True)  # one node per index
+    uv, i = uv[first], i[first]
+    for _ in range(2):  # the chain's nodes: consensus, snap, fit
+        T = _consensus(z, observed, image.uv_to_pixel(uv), off)
+        uv = _snap(image, z, observed, uv, T, off, reach)
+        sol, *_ = np.linalg.lstsq(np.c_[np.ones(len(i)), i], uv, rcond=None)
+        origin, t = sol[0], sol[1]
+        L = float(np.linalg.norm(t))
+        res = uv - (origin + i[:, None] * t)
+        if not L > 0 or np.sqrt(np.mean(np.sum(res * res, axis=1))) > _MAX_RMS * L:
+            return None
+    # extend the row while its predicted nodes lie on the free surface
+    lo, hi = int(i.min()), int(i.max())
+    while _on(image, free, origin + (lo - 1) * t):
+        lo -= 1
+    while _on(image, free, origin + (hi + 1) * t):
+        hi += 1
+    have = dict(zip(i.tolist(), uv))
+    linked = np.isin(np.arange(lo, hi + 1), i)
+    i = np.arange(lo, hi + 1)
+    uv = np.array([have.get(k, origin + k * t) for k in i.tolist()])
+    uv[~linked] = _snap(image, z, observed, uv[~linked], T, off, reach) if (~linked).any() else uv[~linked]
+    score, seen = _scores(z, observed, image.uv_to_pixel(uv), off, T)
+    across = np.array([-t[1], t[0]])
+    nulls = [uv + 0.5 * t] + [uv + s * across for s in (0.5, -0.5, 1.0, -1.0)]
+    null, null_seen = _scores(z, observed, image.uv_to_pixel(np.concatenate(nulls)), off, T)
+    null = null[null_seen >= 0.5]
+    thr = max(_MIN_SCORE, float(np.quantile(null, _NULL_QUANTILE))) if len(null) >= 8 else max(_MIN_SCORE, 0.5)
+    # an element looks like the row's elements as much as a typical one does, not merely more than noise
+    thr = max(thr, _TYPICAL * float(np.median(score[linked])))
+    relief = np.count_nonzero(np.abs(np.nan_to_num(T)) >= 0.2)
+    validated = (score >= thr) & (seen >= 0.5) & (relief >= 4)
+    validated = _longest_run(i, validated)
+    step = int(np.gcd.reduce(np.diff(i[validated]))) if validated.sum() >= 2 else 1
+    if step > 1:  # elements at every other (third) node: the row's generator is step * t
+        keep = (i - i[validated][0]) % step == 0
+        i, uv, score, validated = (i[keep] - i[validated][0]) // step, uv[keep], score[keep], validated[keep]
+        t = step * t
+    if validated.sum() >= 2:
+        sol, *_ = np.linalg.lstsq(np.c_[np.ones(int(validated.sum())), i[validated]], uv[validated], rcond=None)
+        origin, t = sol[0], sol[1]
+        uv = np.where(validated[:, None], uv, origin + i[:, None] * t)
+    i0 = int(i[validated].min()) if validated.any() else 0  # the first element is node [0, 0]
+    return {"i": i - i0, "uv": uv, "score": score, "validated": validated, "t": t, "origin": origin + i0 * t,
+            "threshold": thr}
+
+
+def _longest_run(i, ok):
+    """`ok` restricted to its longest run of indices with gaps of at most one unvalidated node."""
+    idx = np.flatnonzero(ok)
+    if len(idx) == 0:
+        return ok
+    runs, start = [], 0
+    for k in range(1, len(idx) + 1):
+        if k == len(idx) or i[idx[k]] - i[idx[k - 1]] > 2:
+            runs.append(idx[start:k])
+            start = k
+    best = max(runs, key=len)
+    out = np.zeros_like(ok)
+    out[best] = True
+    return out
+
+
+def _on(image, mask, uv):
+    rc = np.rint(image.uv_to_pixel(np.asarray(uv, float)[None]))[0].astype(int)
+    H, W = mask.shape
+    return bool(0 <= rc[0] < H and 0 <= rc[1] < W and mask[rc[0], rc[1]])
+
+
+def _consensus(z, observed, rc, off):
+    P, M = _patches(z, observed, rc, off)
+    return nanmedian0(np.where(M, P, np.nan))
+
+
+def _scores(z, observed, rc, off, T):
+    """Correlation of the patch at each position with the consensus `T`, and its observed share."""
+    P, M = _patches(z, observed, rc, off)
+    ok = np.isfinite(T)
+    M = M & ok[None]
+    return masked_correlation(P, M, np.nan_to_num(T)), M.sum(axis=1) / max(int(ok.sum()), 1)
+
+
+def _snap(image, z, observed, uv, T, off, reach):
+    """Each node moved to its best correlation with `T` within `reach` pixels (parabolic sub-pixel)."""
+    rc0 = np.rint(image.uv_to_pixel(uv))
+    o = np.arange(-reach, reach + 1)
+    grid = np.stack(np.meshgrid(o, o, indexing="ij"), axis=-1).reshape(-1, 2)
+    C = _scores(z, observed, (rc0[:, None, :] + grid[None]).reshape(-1, 2), off, T)[0]
+    C = C.reshape(len(uv), len(o), len(o))
+    best = np.array([np.unravel_index(np.argmax(c), c.shape) for c in C])
+    sub = np.zeros((len(uv), 2))
+    for k, (a, b) in enumerate(best):
+        for axis, (x, n) in enumerate(((a, len(o)), (b, len(o)))):
+            if 0 < x < n - 1:
+                f = C[k, x - 1:x + 2, b] if axis == 0 else C[k, a, x - 1:x + 2]
+                den = f[0] - 2 * f[1] + f[2]
+                sub[k, axis] = 0.5 * (f[0] - f[2]) / den if den < 0 else 0.0
+    rc = rc0 + o[best] + np.clip(sub, -0.5, 0.5)
+    return image.pixel_to_uv(rc)
+
+
+def _same_t(a, b):
+    la, lb = np.linalg.norm(a), np.linalg.norm(b)
+    cos = abs(float(a @ b)) / max(la * lb, 1e-300)
+    return abs(la - lb) <= _SAME_T[0] * max(la, lb) and np.degrees(np.arccos(min(cos, 1.0))) <= _SAME_T[1]
+
+
+def _distinct(rows):
+    """Rows that share no element: of two sharing one, the one with more elements (then shorter t)."""
+    rows = sorted(rows, key=lambda r: (-int(r["validated"].sum()), float(np.linalg.norm(r["t"]))))
+    kept = []
+    for row in rows:
+        mine = row["uv"][row["validated"]]
+        tol = 0.35 * float(np.linalg.norm(row["t"]))
+        if any(len(k["uv"][k["validated"]]) and cKDTree(k["uv"][k["validated"]]).query(mine)[0].min() <= tol
+               for k in kept):
+            continue
+        kept.append(row)
+    return kept
+
+
+def _not_lattice(rows, lattices):
+    """Drop rows that are a lattice: two of one generator side by side, or a row continuing a lattice grid."""
+    drop = set()
+    for a in range(len(rows)):
+        for b in range(a + 1, len(rows)):
+            ta, tb = rows[a]["t"], rows[b]["t"]
+            if not _same_t(ta, tb):
+                continue
+            L = float(np.linalg.norm(ta))
+            gap = cKDTree(rows[a]["uv"][rows[a]["validated"]]).query(rows[b]["uv"][rows[b]["validated"]])[0].min()
+            if gap <= 2.5 * L:
+                drop |= {a, b}
+    why = "rows of one generator side by side form a lattice, not friezes" if drop else ""
+    for a, row in enumerate(rows):
+        mine = row["uv"][row["validated"]]
+        for g in lattices:
+            G = np.asarray(g.generators, float)
+            reach = 2.0 * float(np.linalg.norm(G, axis=1).max())
+            near = len(g.uv) and cKDTree(np.asarray(g.uv, float)).query(mine)[0].min() <= reach
+            coef = np.linalg.solve(G.T, row["t"])
+            on = np.all(np.abs(coef - np.rint(coef)) <= 0.05) and np.any(np.rint(coef) != 0)
+            if near and on:
+                drop.add(a)
+    return [r for a, r in enumerate(rows) if a not in drop], why
+
+
+def _as_grid(image, row, free):
+    """(Grid, ValidatedElements) of a validated row; labels on the square cells of side |t| about the nodes."""
+    t, origin = np.asarray(row["t"], float), np.asarray(row["origin"], float)
+    i = np.asarray(row["i"], np.int64)
+    ok = np.asarray(row["validated"], bool)
+    node_label = np.zeros(len(i), np.int32)
+    node_label[ok] = np.arange(1, int(ok.sum()) + 1, dtype=np.int32)
+    H, W = free.shape
+    rr, cc = np.mgrid[0:H, 0:W]
+    pix = np.c_[rr.ravel(), cc.ravel()]
+    uv = image.pixel_to_uv(pix.astype(float))
+    L = float(np.linalg.norm(t))
+    along, across = t / L, np.array([-t[1], t[0]]) / L
+    nodes = row["uv"][ok]
+    label = np.zeros(H * W, np.int32)
+    if len(nodes):
+        _, k = cKDTree(nodes).query(uv)
+        d = uv - nodes[k]
+        inside = (np.abs(d @ along) <= 0.5 * L) & (np.abs(d @ across) <= 0.5 * L) & free.ravel()
+        label[inside] = node_label[ok][k[inside]]
+    order = np.argsort(i)
+    ij = np.c_[i, np.zeros(len(i), np.int64)][order]
+    edges = np.array([(a, a + 1) for a in range(len(i) - 1) if ij[a + 1, 0] - ij[a, 0] == 1], np.int64).reshape(-1, 2)
+    score = np.asarray(row["score"], float)[order]
+    grid = Grid(generators=t[None, :], origin=origin, ij=ij, uv=np.asarray(row["uv"], float)[order],
+                score=np.clip(score, 0.0, 1.0), edges=edges,
+                confidence=float(np.clip(np.median(score[ok[order]]) if ok.any() else 0.0, 0.0, 1.0)),
+                info={"score_threshold": float(row["threshold"])}, kind="frieze")
+    elements = ValidatedElements(label_image=label.reshape(H, W), validated=ok[order], node_label=node_label[order],
+                                 score=score, template=np.zeros((1, 1)),
+                                 info={"score_threshold": float(row["threshold"]), "n_nodes": int(len(i))})
+    return grid, elements
