@@ -21,10 +21,16 @@ accumulation image offers (:func:`row_generators`):
    more than 0.3 and more than the 95th percentile of the same correlation
    half a pitch along the row (between elements) and half and one pitch
    across it (off the row);
-5. a row needs `min_elements` validated elements. Rows found from several
-   candidate generators that share elements keep the one with more (then
-   the shorter generator); two rows of the same generator side by side (one
-   or two pitches apart across) are a lattice, not friezes, and are dropped.
+5. a row needs `min_elements` validated elements, and its elements' median
+   score must exceed the median null score by 0.3. Two parallel rows whose
+   generators are equal or one a multiple (2, 3) of the other, side by side
+   (at least 0.3 of the shorter pitch apart across, within 2.5 of the longer
+   pitch) are a lattice,
+   not friezes, and are dropped, as is a row along a lattice vector of a
+   lattice grid within two of its cells; of the rows left, rows found from
+   several candidate generators that share elements keep the one with more
+   (then the shorter generator). A frieze's elements lie within 0.1 pitch
+   of their row (RMS 0.04): elements at merely even gaps are not one.
 
 :func:`one_row` tells whether a lattice grid's validated nodes are a single
 row (no second row of two neighbouring elements): such a "lattice" has a
@@ -61,7 +67,10 @@ _PATCH_SAMPLES = 6  # patch samples along a radius (a sparser grid of pixels on 
 _MIN_SCORE = 0.4  # absolute floor of a node's correlation with the consensus
 _TYPICAL = 0.6  # ... and at least this share of the median correlation of the linked elements
 _NULL_QUANTILE = 0.95
-_MAX_RMS = 0.1  # of |t|: RMS residual of a row's nodes about the fitted row
+_MIN_SEEN = 0.8  # least observed share of an element's patch
+_CONTRAST = 0.3  # least (median element score) - (median null score) of a row
+_MAX_RMS = 0.1  # of |t|: RMS residual of a chain's nodes about the fitted row
+_ROW_RMS, _ROW_MAX = 0.04, 0.1  # of |t|: RMS and largest residual of a frieze's elements about its row
 _SAME_T = (0.03, 3.0)  # relative length and degrees: two rows have the same generator
 _N_CANDIDATES = 8
 
@@ -201,16 +210,19 @@ def find_friezes(image_2x, candidates, *, exclude=None, lattices=(), min_element
         L = float(np.linalg.norm(t))
         if not np.isfinite(L) or L < 3.0 * px:
             continue
-        key = round(L / px * 4) / 4  # one signal per pitch (quarter pixels)
+        if free.sum() * px * px < 0.5 * min_elements * L * L:
+            continue  # too little surface left for a row of `min_elements` elements this far apart
+        key = round(4 * np.log2(L))  # one element signal per quarter octave of pitch
         if key not in signals:
-            signals[key] = _signal(image_2x, L)
+            signals[key] = _signal(image_2x, 2.0 ** (key / 4))
         z, observed, v = signals[key]
         for row in _rows(image_2x, z, observed, v, free, t):
             longest = max(longest, int(row["validated"].sum()))
             if row["validated"].sum() >= min_elements:
                 rows.append(row)
-    rows = _distinct(rows)
+    rows = _distinct(rows, same_line=True)
     rows, why = _not_lattice(rows, lattices)
+    rows = _distinct(rows)
     out = tuple(_as_grid(image_2x, row, free) for row in rows)
     if out:
         return FriezeSearch(out, longest, "")
@@ -253,7 +265,9 @@ def _rows(image, z, observed, v, free, t):
     L = float(np.linalg.norm(t))
     r = max(2, int(round(_PATCH * L / px)))
     off = _disc(r, max(1, r // _PATCH_SAMPLES))  # about (2 _PATCH_SAMPLES)^2 pi / 4 samples per patch
-    rc = _candidates(v, free, max(1, int(0.4 * L / px)))
+    # candidates whose patch lies on the surface: the rim of the domain repeats its pixel staircase
+    inner = free & (ndimage.distance_transform_edt(np.pad(np.asarray(image.domain, bool), 1))[1:-1, 1:-1] > r)
+    rc = _candidates(v, inner, max(1, int(0.4 * L / px)))
     if len(rc) < FRIEZE_MIN_ELEMENTS:
         return []
     uv = image.pixel_to_uv(rc)
@@ -337,11 +351,12 @@ def _fit_row(image, z, observed, free, uv, t, off):
     nulls = [uv + 0.5 * t] + [uv + s * across for s in (0.5, -0.5, 1.0, -1.0)]
     null, null_seen = _scores(z, observed, image.uv_to_pixel(np.concatenate(nulls)), off, T)
     null = null[null_seen >= 0.5]
+    null_median = float(np.median(null)) if len(null) else 0.0
     thr = max(_MIN_SCORE, float(np.quantile(null, _NULL_QUANTILE))) if len(null) >= 8 else max(_MIN_SCORE, 0.5)
     # an element looks like the row's elements as much as a typical one does, not merely more than noise
     thr = max(thr, _TYPICAL * float(np.median(score[linked])))
     relief = np.count_nonzero(np.abs(np.nan_to_num(T)) >= 0.2)
-    validated = (score >= thr) & (seen >= 0.5) & (relief >= 4)
+    validated = (score >= thr) & (seen >= _MIN_SEEN) & (relief >= 4)
     validated = _longest_run(i, validated)
     step = int(np.gcd.reduce(np.diff(i[validated]))) if validated.sum() >= 2 else 1
     if step > 1:  # elements at every other (third) node: the row's generator is step * t
@@ -351,10 +366,16 @@ def _fit_row(image, z, observed, free, uv, t, off):
     if validated.sum() >= 2:
         sol, *_ = np.linalg.lstsq(np.c_[np.ones(int(validated.sum())), i[validated]], uv[validated], rcond=None)
         origin, t = sol[0], sol[1]
+        res = np.linalg.norm(uv[validated] - (origin + i[validated, None] * t), axis=1) / float(np.linalg.norm(t))
+        if np.sqrt(np.mean(res ** 2)) > _ROW_RMS or res.max() > _ROW_MAX:
+            validated = np.zeros_like(validated)  # elements at roughly even gaps, not a row of one generator
         uv = np.where(validated[:, None], uv, origin + i[:, None] * t)
     i0 = int(i[validated].min()) if validated.any() else 0  # the first element is node [0, 0]
+    contrast = float(np.median(score[validated])) - null_median if validated.any() else 0.0
+    if contrast < _CONTRAST:  # the element is everywhere around the row too: a lattice, or texture
+        validated = np.zeros_like(validated)
     return {"i": i - i0, "uv": uv, "score": score, "validated": validated, "t": t, "origin": origin + i0 * t,
-            "threshold": thr}
+            "threshold": thr, "contrast": contrast}
 
 
 def _longest_run(i, ok):
@@ -417,17 +438,37 @@ def _same_t(a, b):
     return abs(la - lb) <= _SAME_T[0] * max(la, lb) and np.degrees(np.arccos(min(cos, 1.0))) <= _SAME_T[1]
 
 
-def _distinct(rows):
-    """Rows that share no element: of two sharing one, the one with more elements (then shorter t)."""
+def _parallel(a, b, degrees=_SAME_T[1]):
+    cos = abs(float(a @ b)) / max(float(np.linalg.norm(a) * np.linalg.norm(b)), 1e-300)
+    return np.degrees(np.arccos(min(cos, 1.0))) <= degrees
+
+
+def _distinct(rows, same_line=False):
+    """Rows that share no element: of two sharing one, the one with more elements (then shorter t).
+
+    With `same_line`, only rows along one line (parallel, less than 0.3 of the
+    shorter pitch apart across) compete: one row read with a multiple of its
+    generator, or a chain of its elements read with a longer one.
+    """
     rows = sorted(rows, key=lambda r: (-int(r["validated"].sum()), float(np.linalg.norm(r["t"]))))
     kept = []
     for row in rows:
         mine = row["uv"][row["validated"]]
-        tol = 0.35 * float(np.linalg.norm(row["t"]))
-        if any(len(k["uv"][k["validated"]]) and cKDTree(k["uv"][k["validated"]]).query(mine)[0].min() <= tol
-               for k in kept):
-            continue
-        kept.append(row)
+        L = float(np.linalg.norm(row["t"]))
+        clash = False
+        for k in kept:
+            theirs = k["uv"][k["validated"]]
+            Lk = float(np.linalg.norm(k["t"]))
+            if not len(theirs) or cKDTree(theirs).query(mine)[0].min() > 0.35 * min(L, Lk):
+                continue
+            if same_line:
+                normal = np.array([-k["t"][1], k["t"][0]]) / Lk
+                if not _parallel(row["t"], k["t"]) or abs(float((row["origin"] - k["origin"]) @ normal)) >= 0.3 * min(L, Lk):
+                    continue
+            clash = True
+            break
+        if not clash:
+            kept.append(row)
     return kept
 
 
@@ -437,11 +478,14 @@ def _not_lattice(rows, lattices):
     for a in range(len(rows)):
         for b in range(a + 1, len(rows)):
             ta, tb = rows[a]["t"], rows[b]["t"]
-            if not _same_t(ta, tb):
-                continue
-            L = float(np.linalg.norm(ta))
+            if not any(_same_t(k * ta, tb) or _same_t(ta, k * tb) for k in (1, 2, 3)):
+                continue  # rows of one lattice have one generator, or a multiple of it
+            L = float(min(np.linalg.norm(ta), np.linalg.norm(tb)))
+            normal = np.array([-ta[1], ta[0]]) / float(np.linalg.norm(ta))
+            across = abs(float((rows[b]["origin"] - rows[a]["origin"]) @ normal))
             gap = cKDTree(rows[a]["uv"][rows[a]["validated"]]).query(rows[b]["uv"][rows[b]["validated"]])[0].min()
-            if gap <= 2.5 * L:
+            if 0.3 * L <= across and gap <= 2.5 * float(max(np.linalg.norm(ta), np.linalg.norm(tb))):
+                # (closer across: one row, found twice)
                 drop |= {a, b}
     why = "rows of one generator side by side form a lattice, not friezes" if drop else ""
     for a, row in enumerate(rows):

@@ -470,14 +470,16 @@ def _friezes(found, image_2x, first, kinds, reason, min_elements, max_grids):
     neighbours (:func:`regrid.frieze.one_row`) is a row with a spurious
     second generator: it is dropped, and its generators join the candidates
     of the frieze search (:func:`regrid.frieze.find_friezes`) on the
-    pixels no lattice owns. Only the kinds in `kinds` are kept, at most
-    `max_grids` grids in all.
+    pixels no lattice kept owns; a lattice over the whole surface
+    (``full_support``) leaves no search. Only the kinds in `kinds` are
+    kept, at most `max_grids` grids in all.
     """
     kinds = kinds.split(",")
     rows = [f for f in found if one_row(f[0], f[1].validated)]
     found = [f for f in found if not any(f is r for r in rows)]
-    if "frieze" in kinds:
-        accumulation, generators = first
+    accumulation, generators = first
+    covered = bool(found) and generators is not None and bool(generators.info.get("full_support"))
+    if "frieze" in kinds and not covered:
         candidates = [np.asarray(g.generators, float) for g, _, _ in rows]
         if generators is not None and np.all(np.isfinite(generators.vectors)):
             candidates.append(np.asarray(generators.vectors, float))
@@ -492,7 +494,7 @@ def _friezes(found, image_2x, first, kinds, reason, min_elements, max_grids):
         reason = "the only lattice found is one row of elements (a frieze; friezes are not searched)"
     if "lattice" not in kinds:
         found = [f for f in found if f[0].kind != "lattice"]
-        reason = reason if found else f"{reason}; lattices are not reported (kinds)"
+        reason = reason if found else "; ".join(x for x in (reason, "lattices are not reported (kinds)") if x)
     return found[:max_grids], reason
 
 

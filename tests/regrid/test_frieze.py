@@ -1,0 +1,120 @@
+"""Friezes (issue 23): rows of repeated elements reported as one-generator grids.
+
+Families with exact truth (regrid.synthetic.FRIEZE_FAMILIES), five seeds each: one row of 4-12
+elements with off-row distractors on a bent sheet, and two or three parallel rows of different
+pitch. Bars: every row found by a grid of kind "frieze", its element count exact, its pitch within
+2 %, recall >= 0.85 and precision >= 0.9, no other grid. Negatives (random bumps in a band, a
+single element) and a row of three give no grid; a lattice is never reported as friezes.
+"""
+
+import functools
+
+import numpy as np
+import pytest
+
+from regrid import InvalidParameterError, detect_regularity, synthetic
+from regrid.evaluation import score_detection
+from regrid.frieze import FRIEZE_MIN_ELEMENTS, check_kinds, one_row
+from regrid.result import Grid, summary
+
+N_VERTICES = 30_000
+N_LANDMARKS = 300
+SEEDS = (0, 1, 2, 3, 4)
+#: Seed 0 runs by default; the others are marked slow.
+SEEDS_0_FAST = (0, *(pytest.param(s, marks=pytest.mark.slow) for s in SEEDS[1:]))
+
+
+def _detect(shape, seed=0, **options):
+    return detect_regularity(shape.V, shape.F, n_landmarks=N_LANDMARKS, seed=seed, **options)
+
+
+@functools.lru_cache(maxsize=None)
+def _row(n_elements, n_vertices=15_000):
+    return synthetic.frieze_row(n_elements, n_vertices=n_vertices)
+
+
+@pytest.mark.parametrize("seed", SEEDS_0_FAST)
+@pytest.mark.parametrize("family", synthetic.FRIEZE_FAMILIES)
+def test_frieze_families_at_the_bars(family, seed):
+    shape = synthetic.make_family(family, seed=seed, n_vertices=N_VERTICES)
+    result = _detect(shape, seed)
+    assert result.detected, result.reason
+    score = score_detection(shape, result)
+    assert score["n_grids"] == len(shape.lattices) and score["spurious_grids"] == 0, score
+    assert len({m["grid"] for m in score["lattices"]}) == len(shape.lattices)  # each row its own grid
+    for m in score["lattices"]:
+        assert m["kind"] == "frieze" and m["kind_ok"], m
+        assert m["n_found"] == m["n_true"], m  # the count exact
+        assert m["length_error"] <= 0.02, m
+        assert m["recall"] >= 0.85 and m["precision"] >= 0.9, m
+    report = summary(result)
+    for g in report["grids"]:
+        assert g["kind"] == "frieze" and len(g["generators"]) == 1 and g["angle_deg"] is None
+        assert all(node["ij"][1] == 0 for node in g["nodes"])
+        assert sorted(node["ij"][0] for node in g["nodes"]) == list(range(g["elements"]))
+    # one label per element across the rows, each vertex in at most one grid
+    assert int(result.labels.max()) == sum(g["elements"] for g in report["grids"])
+    labelled = result.labels > 0
+    assert np.all(result.grid_per_vertex[labelled] >= 0) and np.all(result.grid_per_vertex[~labelled] == -1)
+
+
+@pytest.mark.parametrize("seed", SEEDS_0_FAST)
+@pytest.mark.parametrize("family", synthetic.FRIEZE_NEGATIVE_FAMILIES)
+def test_frieze_negatives_give_no_grid(family, seed):
+    shape = synthetic.make_family(family, seed=seed, n_vertices=N_VERTICES)
+    result = _detect(shape, seed)
+    assert not result.detected and result.reason, (family, seed, [g.kind for g in result.grids])
+    assert not result.labels.any()
+
+
+def test_a_row_of_nine_bumps_on_a_bent_sheet_is_one_frieze():
+    # issue 23's example: 9 round bumps 13 mm apart on a bent 140 x 70 mm sheet ("no grid" before)
+    shape = _row(9)
+    result = _detect(shape)
+    assert result.detected, result.reason
+    (grid,) = result.grids
+    assert grid.kind == "frieze" and int(result.elements[0].validated.sum()) == 9
+    assert abs(np.linalg.norm(grid.generators) / 13.0 - 1.0) <= 0.02
+
+
+def test_a_row_of_three_is_no_grid_with_the_reason():
+    result = _detect(_row(3))
+    assert not result.detected
+    assert f"a frieze needs {FRIEZE_MIN_ELEMENTS}" in result.reason, result.reason
+
+
+def test_kinds_select_what_is_reported():
+    row = _row(6)
+    assert [g.kind for g in _detect(row).grids] == ["frieze"]
+    result = _detect(row, kinds="lattice")
+    assert not result.detected and not result.labels.any()
+    square = synthetic.make("square", n_vertices=12_000)
+    found = _detect(square)
+    assert found.detected and {g.kind for g in found.grids} == {"lattice"}
+    # a lattice is never reported as friezes, also when lattices are not asked for
+    assert not _detect(square, kinds="frieze").detected
+
+
+def test_kinds_is_checked_naming_the_parameter():
+    shape = _row(4, n_vertices=2_000)
+    for bad in ("lattice,rotational", "", 3, "frieze,"):
+        with pytest.raises(InvalidParameterError, match="'kinds' parameter of detect_regularity"):
+            detect_regularity(shape.V, shape.F, kinds=bad)
+    assert check_kinds("frieze,lattice", "caller") == ("lattice", "frieze")
+
+
+def _grid(ij):
+    ij = np.asarray(ij, np.int64)
+    return Grid(generators=np.eye(2), origin=np.zeros(2), ij=ij, uv=ij.astype(float), score=np.ones(len(ij)),
+                edges=np.zeros((0, 2), np.int64), confidence=1.0)
+
+
+def test_one_row_tells_a_row_plus_a_stray_node_from_a_lattice():
+    row_and_stray = [[i, 0] for i in range(8)] + [[0, 1]]
+    assert one_row(_grid(row_and_stray), np.ones(9, bool))
+    block = [[0, 0], [1, 0], [0, 1], [1, 1]]  # the smallest lattice: two rows of two
+    assert not one_row(_grid(block), np.ones(4, bool))
+    column_pairs = [[0, j] for j in range(5)] + [[1, j] for j in range(5)]
+    assert not one_row(_grid(column_pairs), np.ones(10, bool))
+    # only validated nodes count: the second row is not validated
+    assert one_row(_grid(block), np.array([True, True, False, False]))
