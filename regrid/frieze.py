@@ -73,6 +73,7 @@ _MAX_RMS = 0.1  # of |t|: RMS residual of a chain's nodes about the fitted row
 _ROW_RMS, _ROW_MAX = 0.04, 0.1  # of |t|: RMS and largest residual of a frieze's elements about its row
 _SAME_T = (0.03, 3.0)  # relative length and degrees: two rows have the same generator
 _N_CANDIDATES = 8
+_PEAK_Z = 2.0  # least robust z-score of log A at a candidate generator
 
 
 @dataclass(frozen=True)
@@ -104,9 +105,12 @@ def row_generators(accumulation, *, n_candidates=_N_CANDIDATES, min_length=2.5):
 
     A row of ``n`` elements puts peaks of ``A`` at ``k t`` for ``|k| < n``.
     The candidates are the half-plane local maxima of ``log A`` (robust
-    z-score against its median, at least 3) at least `min_length` pixels from
-    the centre and within a third of the image, ranked by the z-score of the
+    z-score against its median at least 2: most references of a row in a
+    plain surround see no repeat, and the row's peaks reached z 2.3-2.5 on
+    ``frieze_row(9)`` at 15K vertices) at least `min_length` pixels from the
+    centre and within a third of the image, ranked by the z-score of the
     weaker of ``t`` and ``2 t`` (a row of four or more elements has both).
+    They are hypotheses: :func:`find_friezes` tests each on the image.
 
     Parameters
     ----------
@@ -134,7 +138,7 @@ def row_generators(accumulation, *, n_candidates=_N_CANDIDATES, min_length=2.5):
     Z = np.where(ok, (L - med) / mad, -np.inf)
     S = A.shape[0]
     c = S // 2
-    peak = (Z >= ndimage.maximum_filter(Z, size=5, mode="constant", cval=-np.inf)) & (Z >= 3.0)
+    peak = (Z >= ndimage.maximum_filter(Z, size=5, mode="constant", cval=-np.inf)) & (Z >= _PEAK_Z)
     rr, cc = np.nonzero(peak)
     d = np.c_[rr - c, cc - c].astype(float)
     n = np.hypot(d[:, 0], d[:, 1])
@@ -201,7 +205,7 @@ def find_friezes(image_2x, candidates, *, exclude=None, lattices=(), min_element
     signals = {}
     candidates = np.asarray(candidates, float).reshape(-1, 2)
     # a peak of the accumulation may be a multiple of a row's generator (the row's ``2 t``)
-    candidates = np.concatenate([candidates, candidates / 2.0, candidates / 3.0])
+    candidates = np.concatenate([candidates, candidates / 2.0, candidates / 3.0, _pair_generators(image_2x, free)])
     tried = []
     for t in candidates:
         if any(_same_t(t, u) for u in tried):
@@ -233,6 +237,37 @@ def find_friezes(image_2x, candidates, *, exclude=None, lattices=(), min_element
     else:
         reason = "no row of repeated elements"
     return FriezeSearch((), longest, reason)
+
+
+def _pair_generators(image, free, n_max=_N_CANDIDATES):
+    """Candidate generators from pairs of alike elements: the shortest distinct displacements.
+
+    The accumulation image of a short row in a large plain surround shows
+    its repeat too weakly (a row of three: no peak of z >= 2); here
+    candidate elements (the maxima of the pooled element signal at a scale
+    of a tenth of the image's shorter side) whose patches correlate by at
+    least :data:`_LINK_NCC` give their displacements directly.
+    """
+    px = float(image.pixel_size)
+    L = 0.1 * min(np.shape(image.values)) * px
+    z, observed, v = _signal(image, L)
+    r = max(2, int(round(_PATCH * L / px)))
+    inner = free & (ndimage.distance_transform_edt(np.pad(np.asarray(image.domain, bool), 1))[1:-1, 1:-1] > r)
+    rc = _candidates(v, inner, max(1, int(0.4 * L / px)))[:64]
+    if len(rc) < 2:
+        return np.zeros((0, 2))
+    P, M = _patches(z, observed, rc, _disc(r, max(1, r // _PATCH_SAMPLES)))
+    a, b = np.triu_indices(len(rc), 1)
+    alike = _pair_ncc(P[a], M[a], P[b], M[b]) >= _LINK_NCC
+    d = image.pixel_to_uv(rc[b[alike]]) - image.pixel_to_uv(rc[a[alike]])
+    d = d[np.argsort(np.linalg.norm(d, axis=1))]
+    out = []
+    for t in d:
+        if not any(_same_t(t, u) for u in out):
+            out.append(t)
+        if len(out) >= n_max:
+            break
+    return np.array(out).reshape(-1, 2)
 
 
 def _signal(image, L):
