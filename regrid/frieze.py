@@ -7,6 +7,9 @@ row gives it none or a spurious one. :func:`find_friezes` searches the
 descriptor image for rows instead, from the candidate row generators the
 accumulation image offers (:func:`row_generators`):
 
+0. candidate generators: the accumulation's peaks, a half and a third of
+   each; when they give no frieze, displacements between pairs of alike
+   elements (:func:`_pair_generators`);
 1. candidate elements: local maxima of the pooled magnitude of the element
    signal (as in phase selection), at least a quarter of the strongest;
 2. links: two candidates one generator apart (within a quarter of it) whose
@@ -22,7 +25,9 @@ accumulation image offers (:func:`row_generators`):
    half a pitch along the row (between elements) and half and one pitch
    across it (off the row);
 5. a row needs `min_elements` validated elements, and its elements' median
-   score must exceed the median null score by 0.3. Two parallel rows whose
+   score must exceed by 0.3 both the median null score and that of the
+   nulls between its elements (a stripe of the descriptor along a bent
+   plain sheet is translation invariant along itself: no element). Two parallel rows whose
    generators are equal or one a multiple (2, 3) of the other, side by side
    (at least 0.3 of the shorter pitch apart across, within 2.5 of the longer
    pitch) are a lattice,
@@ -30,7 +35,8 @@ accumulation image offers (:func:`row_generators`):
    lattice grid within two of its cells; of the rows left, rows found from
    several candidate generators that share elements keep the one with more
    (then the shorter generator). A frieze's elements lie within 0.1 pitch
-   of their row (RMS 0.04): elements at merely even gaps are not one.
+   of their row (RMS 0.04): elements at merely even gaps are not one; and
+   its element does not recur beside the row (:func:`_alone`).
 
 :func:`one_row` tells whether a lattice grid's validated nodes are a single
 row (no second row of two neighbouring elements): such a "lattice" has a
@@ -48,7 +54,7 @@ from scipy.spatial import cKDTree
 from ._checks import _fail
 from .grid_geometry import element_evidence, element_signal, nanmedian0, normalized_blur
 from .result import Grid, ValidatedElements
-from .validation import masked_correlation
+from .validation import MIN_LATTICE_SHARE, masked_correlation
 
 __all__ = ["FRIEZE_MIN_ELEMENTS", "KINDS", "check_kinds", "find_friezes", "one_row", "row_generators",
            "FriezeSearch"]
@@ -205,25 +211,30 @@ def find_friezes(image_2x, candidates, *, exclude=None, lattices=(), min_element
     signals = {}
     candidates = np.asarray(candidates, float).reshape(-1, 2)
     # a peak of the accumulation may be a multiple of a row's generator (the row's ``2 t``)
-    candidates = np.concatenate([candidates, candidates / 2.0, candidates / 3.0, _pair_generators(image_2x, free)])
+    candidates = np.concatenate([candidates, candidates / 2.0, candidates / 3.0])
     tried = []
-    for t in candidates:
-        if any(_same_t(t, u) for u in tried):
-            continue
-        tried.append(t)
-        L = float(np.linalg.norm(t))
-        if not np.isfinite(L) or L < 3.0 * px:
-            continue
-        if free.sum() * px * px < 0.5 * min_elements * L * L:
-            continue  # too little surface left for a row of `min_elements` elements this far apart
-        key = round(4 * np.log2(L))  # one element signal per quarter octave of pitch
-        if key not in signals:
-            signals[key] = _signal(image_2x, 2.0 ** (key / 4))
-        z, observed, v = signals[key]
-        for row in _rows(image_2x, z, observed, v, free, t):
-            longest = max(longest, int(row["validated"].sum()))
-            if row["validated"].sum() >= min_elements:
-                rows.append(row)
+    for attempt in range(2):
+        if attempt:  # no frieze from the accumulation's peaks: those of pairs of alike elements
+            if rows:
+                break
+            candidates = _pair_generators(image_2x, free)
+        for t in candidates:
+            if any(_same_t(t, u) for u in tried):
+                continue
+            tried.append(t)
+            L = float(np.linalg.norm(t))
+            if not np.isfinite(L) or L < 3.0 * px:
+                continue
+            if free.sum() * px * px < 0.5 * min_elements * L * L:
+                continue  # too little surface left for a row of `min_elements` elements this far apart
+            key = round(4 * np.log2(L))  # one element signal per quarter octave of pitch
+            if key not in signals:
+                signals[key] = _signal(image_2x, 2.0 ** (key / 4))
+            z, observed, v = signals[key]
+            for row in _rows(image_2x, z, observed, v, free, t):
+                longest = max(longest, int(row["validated"].sum()))
+                if row["validated"].sum() >= min_elements:
+                    rows.append(row)
     rows = _distinct(rows, same_line=True)
     rows, why = _not_lattice(rows, lattices)
     rows = _distinct(rows)
@@ -232,6 +243,8 @@ def find_friezes(image_2x, candidates, *, exclude=None, lattices=(), min_element
         return FriezeSearch(out, longest, "")
     if why:
         reason = why
+    elif longest >= min_elements:
+        reason = "every row of repeated elements continues a lattice"
     elif longest >= 2:
         reason = f"the longest row of repeated elements has {longest} (a frieze needs {min_elements})"
     else:
@@ -328,8 +341,31 @@ def _rows(image, z, observed, v, free, t):
             continue
         row = _fit_row(image, z, observed, free, uv[members], t, off)
         if row is not None:
-            out.append(row)
+            out.append(_alone(row, z, observed, rc, uv, off))
     return out
+
+
+def _alone(row, z, observed, rc, uv, off):
+    """`row`, no longer validated when its element recurs beside it, off the row.
+
+    A frieze's element is found on its row: of the candidate elements within
+    1.2 pitches of its elements that look like them (the node threshold),
+    at least :data:`MIN_LATTICE_SHARE` lie on the row (within 0.3 pitch of
+    a node). Random bumps have others around any four that line up.
+    """
+    ok = row["validated"]
+    if not ok.any():
+        return row
+    L = float(np.linalg.norm(row["t"]))
+    d_el = cKDTree(row["uv"][ok]).query(uv)[0]
+    d_row = cKDTree(row["uv"]).query(uv)[0]
+    near = (d_el <= 1.2 * L) & (d_row > 0.3 * L)
+    if not near.any():
+        return row
+    alike = int(np.count_nonzero(_scores(z, observed, rc[near], off, row["template"])[0] >= row["threshold"]))
+    if ok.sum() / (ok.sum() + alike) >= MIN_LATTICE_SHARE:
+        return row
+    return {**row, "validated": np.zeros_like(ok)}
 
 
 def _candidates(v, free, r):
@@ -385,8 +421,13 @@ def _fit_row(image, z, observed, free, uv, t, off):
     across = np.array([-t[1], t[0]])
     nulls = [uv + 0.5 * t] + [uv + s * across for s in (0.5, -0.5, 1.0, -1.0)]
     null, null_seen = _scores(z, observed, image.uv_to_pixel(np.concatenate(nulls)), off, T)
-    null = null[null_seen >= 0.5]
-    null_median = float(np.median(null)) if len(null) else 0.0
+    along = np.zeros(len(null_seen), bool)
+    along[:len(uv)] = True  # the first block: half a pitch along the row
+    ok = null_seen >= 0.5
+    null_median = float(np.median(null[ok])) if ok.any() else 0.0
+    # an element is localised along its row: between two elements the patch is not one
+    along_median = float(np.median(null[ok & along])) if (ok & along).any() else 0.0
+    null = null[ok]
     thr = max(_MIN_SCORE, float(np.quantile(null, _NULL_QUANTILE))) if len(null) >= 8 else max(_MIN_SCORE, 0.5)
     # an element looks like the row's elements as much as a typical one does, not merely more than noise
     thr = max(thr, _TYPICAL * float(np.median(score[linked])))
@@ -406,11 +447,12 @@ def _fit_row(image, z, observed, free, uv, t, off):
             validated = np.zeros_like(validated)  # elements at roughly even gaps, not a row of one generator
         uv = np.where(validated[:, None], uv, origin + i[:, None] * t)
     i0 = int(i[validated].min()) if validated.any() else 0  # the first element is node [0, 0]
-    contrast = float(np.median(score[validated])) - null_median if validated.any() else 0.0
+    typical = float(np.median(score[validated])) if validated.any() else 0.0
+    contrast = typical - max(null_median, along_median) if validated.any() else 0.0
     if contrast < _CONTRAST:  # the element is everywhere around the row too: a lattice, or texture
         validated = np.zeros_like(validated)
     return {"i": i - i0, "uv": uv, "score": score, "validated": validated, "t": t, "origin": origin + i0 * t,
-            "threshold": thr, "contrast": contrast}
+            "threshold": thr, "contrast": contrast, "template": T}
 
 
 def _longest_run(i, ok):
