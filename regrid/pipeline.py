@@ -427,6 +427,7 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
     if rejected and not found:
         reason = rejected[0].reason
     if known is None and not chart:
+        clock.lap("arbitration")
         found, reason = _friezes(found, image_2x, first, kinds, reason, min_elements, max_grids)
         clock.lap("friezes")
     if not found:
