@@ -20,23 +20,27 @@ accumulation image offers (:func:`row_generators`):
    ``origin`` and ``t`` fitted by least squares to ``uv_i = origin + i t``,
    the row extended while its predicted nodes lie on the surface;
 4. validation, the null test of :func:`regrid.validate_elements` for one
-   row: a node is an element when its patch correlates with the consensus
-   more than 0.3 and more than the 95th percentile of the same correlation
-   half a pitch along the row (between elements) and half and one pitch
-   across it (off the row);
-5. a row needs `min_elements` validated elements, and its elements' median
-   score must exceed by 0.3 both the median null score and that of the
-   nulls between its elements (a stripe of the descriptor along a bent
-   plain sheet is translation invariant along itself: no element). Two parallel rows whose
-   generators are equal or one a multiple (2, 3) of the other, side by side
-   (at least 0.3 of the shorter pitch apart across, within 2.5 of the longer
-   pitch) are a lattice,
-   not friezes, and are dropped, as is a row along a lattice vector of a
-   lattice grid within two of its cells; of the rows left, rows found from
-   several candidate generators that share elements keep the one with more
-   (then the shorter generator). A frieze's elements lie within 0.1 pitch
-   of their row (RMS 0.04): elements at merely even gaps are not one; and
-   its element does not recur beside the row (:func:`_alone`).
+   row: a node is an element when its patch (at least 80 % on the
+   surface) correlates with the consensus more than 0.4, more than 0.6 of
+   the median over the linked elements, and more than the 95th percentile
+   of the same correlation half a pitch along the row (between elements)
+   and half and one pitch across it (off the row);
+5. a row needs `min_elements` validated elements in one run (gaps of one
+   node at most), within 0.1 pitch of their fitted row (RMS 0.04: elements
+   at merely even gaps are not a row); its elements' median score exceeds
+   by 0.3 both the median null score and that of the nulls between its
+   elements (a descriptor stripe along a bent plain sheet is translation
+   invariant along itself: no element); its element does not recur
+   beside the row (:func:`_alone`: random bumps that line up have others
+   around them); and its elements stand out of the surface
+   (:func:`_prominent`);
+6. rows: two parallel rows whose generators are equal or one a multiple
+   (2, 3) of the other, side by side (at least 0.3 of the shorter pitch
+   apart across, within 2.5 of the longer pitch) are a lattice, not
+   friezes, and are dropped, as is a row along a lattice vector of a
+   lattice grid within two of its cells; rows found from several candidate
+   generators that share elements keep the one with more (then the shorter
+   generator).
 
 :func:`one_row` tells whether a lattice grid's validated nodes are a single
 row (no second row of two neighbouring elements): such a "lattice" has a
@@ -74,6 +78,7 @@ _MIN_SCORE = 0.4  # absolute floor of a node's correlation with the consensus
 _TYPICAL = 0.6  # ... and at least this share of the median correlation of the linked elements
 _NULL_QUANTILE = 0.95
 _MIN_SEEN = 0.8  # least observed share of an element's patch
+_PROMINENCE = 3.0  # pooled element signal at a frieze's elements over its median on the free surface
 _CONTRAST = 0.3  # least (median element score) - (median null score) of a row
 _MAX_RMS = 0.1  # of |t|: RMS residual of a chain's nodes about the fitted row
 _ROW_RMS, _ROW_MAX = 0.04, 0.1  # of |t|: RMS and largest residual of a frieze's elements about its row
@@ -318,6 +323,7 @@ def _rows(image, z, observed, v, free, t):
     rc = _candidates(v, inner, max(1, int(0.4 * L / px)))
     if len(rc) < FRIEZE_MIN_ELEMENTS:
         return []
+    background = float(np.median(v[free]))
     uv = image.pixel_to_uv(rc)
     P, M = _patches(z, observed, rc, off)
     tree = cKDTree(uv)
@@ -341,8 +347,27 @@ def _rows(image, z, observed, v, free, t):
             continue
         row = _fit_row(image, z, observed, free, uv[members], t, off)
         if row is not None:
-            out.append(_alone(row, z, observed, rc, uv, off))
+            out.append(_prominent(image, _alone(row, z, observed, rc, uv, off), v, background))
     return out
+
+
+def _prominent(image, row, v, background):
+    """`row`, no longer validated unless its elements stand out of the surface's background.
+
+    The pooled element signal `v` at its elements (median) must be
+    :data:`_PROMINENCE` times its median over the free surface,
+    `background`: 6-230 on the friezes of the families and of
+    ``frieze_row`` at 15K vertices, 1.3 on a 6K-vertex plain bent sheet
+    whose triangulation ripples its descriptor along a stripe.
+    """
+    ok = row["validated"]
+    if not ok.any():
+        return row
+    rc = np.rint(image.uv_to_pixel(row["uv"][ok])).astype(int)
+    rc = np.clip(rc, 0, np.array(v.shape) - 1)
+    if float(np.median(v[rc[:, 0], rc[:, 1]])) >= _PROMINENCE * background:
+        return row
+    return {**row, "validated": np.zeros_like(ok)}
 
 
 def _alone(row, z, observed, rc, uv, off):
