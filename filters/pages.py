@@ -163,8 +163,9 @@ def write_view(path, mesh, *, report=None, title="", max_bytes=VIEW_MAX_BYTES):
         "indices": _b64(shown.F, "<u4"),
         "colorings": {k: _b64(v[shown.source], "u1") for k, v in colorings.items()},
         "nodes": nodes, "lines": lines,
-        "grids": [{"elements": g.get("elements"), "generator_lengths": g.get("generator_lengths"),
-                   "angle_deg": g.get("angle_deg")} for g in (report or {}).get("grids", [])],
+        "grids": [{"kind": g.get("kind", "lattice"), "elements": g.get("elements"),
+                   "generator_lengths": g.get("generator_lengths"), "angle_deg": g.get("angle_deg")}
+                  for g in (report or {}).get("grids", [])],
     }
     page = _VIEW_HTML.replace("__TITLE__", html.escape(title or "regrid view"))
     page = page.replace("__DATA__", json.dumps(data).replace("</", "<\\/"))
@@ -186,7 +187,8 @@ def _index_row(row, out_dir):
     if row.get("report") and os.path.exists(row["report"]):
         report = read_report(row["report"])
     grids = report.get("grids", [])
-    lengths = "; ".join(", ".join(_fmt(v) for v in g.get("generator_lengths", [])) for g in grids)
+    lengths = "; ".join((f"{g['kind']} " if g.get("kind", "lattice") != "lattice" else "")
+                        + ", ".join(_fmt(v) for v in g.get("generator_lengths", [])) for g in grids)
     angles = "; ".join(_fmt(g.get("angle_deg"), 4) for g in grids)
     cells = [("scan", name, html.escape(name))]
     status = row["status"]
@@ -363,9 +365,9 @@ html, body { margin: 0; height: 100%; overflow: hidden; font: 13px sans-serif; b
     D.full_faces + " faces\\n(label boundaries kept; the PLY holds the full mesh), " + D.nodes.length + " nodes" :
     D.vertices + " vertices, " + D.faces + " faces, " + D.nodes.length + " nodes";
   D.grids.forEach(function (g, k) {
-    text += "\\ngrid " + (k + 1) + ": " + g.elements + " elements, |g| " +
+    text += "\\ngrid " + (k + 1) + " (" + (g.kind || "lattice") + "): " + g.elements + " elements, |g| " +
       (g.generator_lengths || []).map(function (v) { return v.toPrecision(4); }).join(", ") +
-      ", angle " + (g.angle_deg === null ? "?" : g.angle_deg.toFixed(1)) + " deg";
+      (g.kind === "frieze" ? ", one row" : ", angle " + (g.angle_deg === null ? "?" : g.angle_deg.toFixed(1)) + " deg");
   });
   info.textContent = text + "\\ndrag: rotate, wheel: zoom";
 
