@@ -116,7 +116,10 @@ def score_detection(shape, result, *, tolerance=MATCH_TOLERANCE):
         detected grid matched to it, the one holding most of its nodes, or
         None), ``length_error`` (max relative error of the sorted generator
         lengths), ``angle_error_deg``, ``recall``, ``precision``, ``iou``
-        (vertices of the grid's elements against the lattice's cells) and
+        (vertices of the grid's elements against the lattice's cells),
+        ``offset`` (median distance of the grid's nodes to their nearest
+        true node, as a fraction of the shortest true generator: 0 for the
+        truth, 1/3 for nodes a third of a cell off that still match) and
         ``wrong_grid`` (elements of the matched grid sitting on another true
         lattice's node) and ``drift_error`` (:func:`drift_error` of the
         grid's ``info["drift"]`` against the lattice's ``drift``, None
@@ -141,12 +144,14 @@ def score_detection(shape, result, *, tolerance=MATCH_TOLERANCE):
            "spurious_grids": 0}
     used = set()
     for li, lat in enumerate(lattices):
-        tol = tolerance * float(np.linalg.norm(lat.generators, axis=1).min())
+        short = float(np.linalg.norm(lat.generators, axis=1).min())
+        tol = tolerance * short
         truth = np.asarray(lat.nodes_xyz, dtype=float)
         hits = [(_within(f, truth, tol) * len(f), g) for g, f in enumerate(found)]
         best = max(hits, default=(0.0, None))
         entry = {"grid": None, "length_error": np.inf, "angle_error_deg": np.inf, "recall": 0.0,
-                 "precision": 0.0, "iou": 0.0, "wrong_grid": 0, "n_true": int(len(truth)), "drift_error": None}
+                 "precision": 0.0, "iou": 0.0, "offset": np.inf, "wrong_grid": 0, "n_true": int(len(truth)),
+                 "drift_error": None}
         if best[1] is not None and best[0] > 0:
             g = best[1]
             used.add(g)
@@ -165,6 +170,7 @@ def score_detection(shape, result, *, tolerance=MATCH_TOLERANCE):
                 grid=g, length_error=length_error, angle_error_deg=angle_error,
                 recall=_within(truth, found[g], tol), precision=_within(found[g], truth, tol),
                 iou=float(np.count_nonzero(mine & cells) / max(np.count_nonzero(mine | cells), 1)),
+                offset=float(np.median(cKDTree(truth).query(found[g])[0])) / short if len(found[g]) else np.inf,
                 wrong_grid=wrong, n_found=int(len(found[g])))
             found_drift = _drift_in_basis(grids[g], lat.generators)
             if found_drift is not None and getattr(lat, "drift", None) is not None:

@@ -168,3 +168,56 @@ def test_no_detection_scores_zero():
     out = score_detection(s, fake_result(s, []))
     (m,) = out["lattices"]
     assert out["n_grids"] == 0 and m["grid"] is None and m["recall"] == 0.0 and m["length_error"] == np.inf
+
+
+def _shifted(s, lat, shift_flat):
+    """The lattice's true nodes moved along the sheet by `shift_flat` (flat mm), on the surface."""
+    p = s.params
+    X, _ = synthetic.bend_sheet(lat.nodes_flat + shift_flat, size=p["size"], bend=p["bend"],
+                                bend_params=p["bend_params"])
+    return X
+
+
+def test_nodes_a_third_of_a_cell_off_are_penalised():
+    s = nearregular()
+    lat = s.lattices[0]
+    G = lat.generators
+    short = np.linalg.norm(G, axis=1).min()
+    (m,) = score_detection(s, fake_result(s, [truth_grid(lat)]))["lattices"]
+    assert m["offset"] < 1e-9
+    # a third of the shortest generator: within the match tolerance (0.35), so recall and precision
+    # stay, but the offset says it
+    along = G[np.argmin(np.linalg.norm(G, axis=1))] / 3.0
+    (m,) = score_detection(s, fake_result(s, [(G, _shifted(s, lat, along), {}, lat.structured)]))["lattices"]
+    assert m["recall"] == 1.0 and m["offset"] == pytest.approx(1.0 / 3.0, rel=0.03)
+    # a third of the cell's long diagonal (at least sqrt(2)/3 of the shortest generator): nothing matches
+    diagonal = max(G[0] + G[1], G[0] - G[1], key=np.linalg.norm) / 3.0
+    assert np.linalg.norm(diagonal) >= np.sqrt(2.0) / 3.0 * short > MATCH_TOLERANCE * short
+    out = score_detection(s, fake_result(s, [(G, _shifted(s, lat, diagonal), {}, lat.structured)]))
+    (m,) = out["lattices"]
+    assert m["grid"] is None and m["recall"] == 0.0 and m["precision"] == 0.0 and out["spurious_grids"] == 1
+
+
+def test_two_lattices_merged_into_one_grid_are_penalised():
+    s = multi()
+    a, b = s.lattices[:2]
+    X = np.concatenate([a.nodes_xyz, b.nodes_xyz])  # one grid holds both lattices' nodes
+    out = score_detection(s, fake_result(s, [(a.generators, X, {}, a.structured | b.structured)]))
+    ma, mb = out["lattices"][:2]
+    # both lattices point at the one grid (the families' bar: each lattice its own grid)
+    assert ma["grid"] == mb["grid"] == 0 and out["spurious_grids"] == 0
+    assert ma["wrong_grid"] == len(b.nodes_xyz) and mb["wrong_grid"] == len(a.nodes_xyz)
+    assert ma["precision"] == pytest.approx(len(a.nodes_xyz) / len(X))
+    assert mb["precision"] == pytest.approx(len(b.nodes_xyz) / len(X))
+    assert ma["iou"] < 1.0 and mb["iou"] < 1.0
+    assert mb["length_error"] > 0.02 or mb["angle_error_deg"] > 1.5  # b measured with a's generators
+
+
+def test_a_spurious_grid_on_a_negative_is_counted():
+    # a shape without a lattice: any grid is spurious and its nodes count
+    s = synthetic.make("random_bumps", n_vertices=2_000, seed=0)
+    assert s.lattices == () or len(s.lattices) == 0
+    G = np.array([[10.0, 0.0], [0.0, 10.0]])
+    out = score_detection(s, fake_result(s, [(G, s.V[:12], {}, np.zeros(len(s.V), bool))]))
+    assert out["n_grids"] == 1 and out["n_nodes"] == 12 and out["spurious_grids"] == 1
+    assert score_detection(s, fake_result(s, []))["n_nodes"] == 0
