@@ -39,6 +39,13 @@ across the cut joined), so a lattice detector must find the wrap itself.
   (``local_generators``, ``drift``, ``ij``); ``flat`` is the outer wall's
   development (NaN elsewhere).
 
+Negatives (``elements``, :data:`ELEMENTS`): the same surface with no element
+(``"plain"``, every family) or with as many elements as the lattice would
+have at random (Poisson-disc) positions in the same region, pairwise at
+least 0.8 of the lattice's shortest spacing apart (``"random"``; tubes, capped
+tubes, tyres and tori); their truth has no lattice (``lattices == ()``,
+``generators`` None) and ``elements_flat`` holds the random centres.
+
 Coordinates: ``flat`` holds the periodic parameter coordinates (arc length
 around, arc length along; on a torus arc length around at the mean radius,
 or at the centre line for ``"torus_family"``, and along the tube), the seam
@@ -47,23 +54,27 @@ at 0 (``"cup_family"``: the development of its outer wall, see
 (reduced) generators and ``params["wrap_vector"]`` in flat mm.
 """
 
+from dataclasses import replace
+
 import numpy as np
-from scipy.spatial import Delaunay
+from scipy.spatial import Delaunay, cKDTree
 
 from ._checks import _check_choice, _check_int
 from .basis import reduce_generators
 from .cup import _cup
-from .stamps import _relief_sign, _stamp_height
+from .stamps import _poisson_disc, _relief_sign, _stamp_height
 from .truth import LatticeTruth, SyntheticShape
 
-__all__ = ["CLOSED_FAMILIES", "make_closed"]
+__all__ = ["CLOSED_FAMILIES", "ELEMENTS", "make_closed"]
 
 CLOSED_FAMILIES = ("tube_family", "capped_family", "tyre_family", "torus_family", "cup_family")
+#: What a closed shape carries: its lattice, nothing, or its elements at random places (negatives).
+ELEMENTS = ("lattice", "plain", "random")
 _CALLER = "make_closed"
 _STAMPS = ("bump", "dimple", "square")
 
 
-def make_closed(name, *, seed, n_vertices=50_000):
+def make_closed(name, *, seed, n_vertices=50_000, elements="lattice"):
     """A closed or periodic surface of :data:`CLOSED_FAMILIES`, every parameter drawn from `seed`.
 
     Parameters
@@ -75,12 +86,18 @@ def make_closed(name, *, seed, n_vertices=50_000):
     n_vertices : int, default=50000
         Target vertex count (within a few percent); at least 500, for
         ``"cup_family"`` 2000 (its handle needs a few vertices across).
+    elements : {"lattice", "plain", "random"}, default="lattice"
+        The elements: on their lattice, none (the same surface plain), or
+        the same number at random positions (not for ``"cup_family"``);
+        the last two are negatives, with no lattice in their truth. The
+        surface's parameters and triangulation are the same for a seed.
 
     Returns
     -------
     SyntheticShape
         With one :class:`LatticeTruth`; ``params["wrap"]`` the wrap in the
-        truth's generators, ``params["wrap_vector"]`` in flat mm.
+        truth's generators, ``params["wrap_vector"]`` in flat mm. A negative
+        has ``lattices == ()``, ``params["elements"]`` its kind.
 
     Examples
     --------
@@ -88,24 +105,61 @@ def make_closed(name, *, seed, n_vertices=50_000):
     >>> s = synthetic.make_closed("tube_family", seed=0, n_vertices=4000)
     >>> s.params["topology"], len(s.params["wrap"])
     ('annulus', 2)
+    >>> t = synthetic.make_closed("tube_family", seed=0, n_vertices=4000, elements="random")
+    >>> t.lattices, len(t.elements_flat) > 0
+    ((), True)
     """
     _check_choice(name, "name", _CALLER, CLOSED_FAMILIES)
     seed = _check_int(seed, "seed", _CALLER, lo=0)
     n_vertices = _check_int(n_vertices, "n_vertices", _CALLER, lo=2_000 if name == "cup_family" else 500)
-    return _make_closed(name, seed, n_vertices)
+    _check_choice(elements, "elements", _CALLER, ("lattice", "plain") if name == "cup_family" else ELEMENTS)
+    return _make_closed(name, seed, n_vertices, elements=elements)
 
 
-def _make_closed(name, seed, n_vertices, aspect=1.0):
+def _make_closed(name, seed, n_vertices, aspect=1.0, elements="lattice"):
     """:func:`make_closed` after its checks; ``aspect`` (``"cup_family"`` only) stretches the triangles."""
-    seq = np.random.SeedSequence([seed, CLOSED_FAMILIES.index(name), 9]).spawn(2)
+    seq = np.random.SeedSequence([seed, CLOSED_FAMILIES.index(name), 9]).spawn(3)
     rng, rt = np.random.default_rng(seq[0]), np.random.default_rng(seq[1])
-    if name == "tyre_family":
-        return _tyre(name, seed, n_vertices, rng, rt)
-    if name == "torus_family":
-        return _torus(name, seed, n_vertices, rng, rt)
     if name == "cup_family":
-        return _cup(name, seed, n_vertices, rng, rt, aspect)
-    return _tube(name, seed, n_vertices, rng, rt, capped=name == "capped_family")
+        shape = _cup(name, seed, n_vertices, rng, rt, aspect, plain=elements == "plain")
+        return shape if elements == "lattice" else _negative(shape, elements, shape.V, np.zeros((0, 2)))
+    make = {"tyre_family": _tyre, "torus_family": _torus}.get(name)
+    negative = None if elements == "lattice" else (elements, np.random.default_rng(seq[2]))
+    if make is not None:
+        return make(name, seed, n_vertices, rng, rt, negative)
+    return _tube(name, seed, n_vertices, rng, rt, negative, capped=name == "capped_family")
+
+
+def _random_heights(negative, P, lo, hi, periods, spacing, stamp, radius, scale_x=None):
+    """Element heights of a negative at the vertices `P` (flat), and its element centres.
+
+    ``"plain"``: none. ``"random"``: Poisson-disc centres in the box
+    ``[lo, hi]`` (pairwise at least ``0.8 spacing`` apart, kept that far
+    from the box's far end along a periodic axis so that none overlaps
+    across the seam), each vertex's offset taken to its nearest centre over
+    the periods (``periods``: one per axis, None where not periodic), its x
+    offset times ``scale_x`` (true arc length on a torus).
+    """
+    kind, rng = negative
+    if kind == "plain":
+        return np.zeros(len(P)), np.zeros((0, 2))
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    hi = hi - [0.8 * spacing if per else 0.0 for per in periods]
+    centres = _poisson_disc(lo, hi, spacing, rng)
+    shifts = [(dx, dy) for dx in ((-1, 0, 1) if periods[0] else (0,)) for dy in ((-1, 0, 1) if periods[1] else (0,))]
+    copies = np.concatenate([centres + [dx * (periods[0] or 0.0), dy * (periods[1] or 0.0)] for dx, dy in shifts])
+    _, k = cKDTree(copies).query(P)
+    off = P - copies[k]
+    if scale_x is not None:
+        off[:, 0] *= scale_x
+    return _stamp_height(stamp, off, radius, 0.0), centres
+
+
+def _negative(shape, kind, V, centres):
+    """`shape` with its surface `V` and no lattice: the truth of a negative (no node, nothing structured)."""
+    return replace(shape, V=V, generators=None, nodes_flat=np.zeros((0, 2)), nodes_xyz=np.zeros((0, 3)),
+                   structured=np.zeros(len(V), bool), node_heights=np.zeros(0), elements_flat=centres,
+                   lattices=(), params={**shape.params, "elements": kind, "wrap": None, "wrap_vector": None})
 
 
 def _draw_lattice(rng):
@@ -200,7 +254,7 @@ def _wrap_in(G_reduced, w):
     return [int(x) for x in np.rint(np.linalg.solve(np.asarray(G_reduced).T, w))]
 
 
-def _tube(name, seed, n_vertices, rng, rt, *, capped):
+def _tube(name, seed, n_vertices, rng, rt, negative=None, *, capped):
     G0, stamp, radius, elevation = _draw_lattice(rng)
     a, b = int(rng.integers(12, 19)), int(rng.integers(1, 5))
     w = a * G0[0] + b * G0[1]
@@ -225,6 +279,9 @@ def _tube(name, seed, n_vertices, rng, rt, *, capped):
     is_node = np.array([tuple(k) in keys for k in canon.tolist()], bool)
     angle = float(np.arctan2(G[0, 1], G[0, 0]))
     height = np.where(is_node, _stamp_height(stamp, off, radius, angle), 0.0)
+    if negative is not None:
+        height, centres = _random_heights(negative, P, (0.0, radius), (C, L - radius), (C, None),
+                                          float(np.linalg.norm(G0[0])), stamp, radius)
     V = base + elevation * height[:, None] * normals
     flat = P.copy()
     n_side = len(P)
@@ -238,8 +295,9 @@ def _tube(name, seed, n_vertices, rng, rt, *, capped):
               "circumference": C, "stamp": stamp, "stamp_radius": radius, "elevation": elevation,
               "wrap": _wrap_in(Gr, np.array([C, 0.0])), "wrap_vector": [C, 0.0],
               "topology": "sphere" if capped else "annulus"}
-    return _closed_shape(name, V, F, flat, base, normals, Gr, origin, node_flat, nodes_xyz, structured,
-                         stamp, radius, elevation, params)
+    shape = _closed_shape(name, V, F, flat, base, normals, Gr, origin, node_flat, nodes_xyz, structured,
+                          stamp, radius, elevation, params)
+    return shape if negative is None else _negative(shape, negative[0], V, centres)
 
 
 def _canonical(ij, G, origin, period):
@@ -320,7 +378,7 @@ def _on_torus(flat, r, Rm, rho_x):
     return np.c_[rho * np.cos(t), rho * np.sin(t), r * np.sin(p)]
 
 
-def _tyre(name, seed, n_vertices, rng, rt):
+def _tyre(name, seed, n_vertices, rng, rt, negative=None):
     r = 40.0
     Rm = float(rng.uniform(3.0, 4.0)) * r
     half = np.radians(float(rng.uniform(20.0, 26.0)))
@@ -357,6 +415,9 @@ def _tyre(name, seed, n_vertices, rng, rt):
     is_node = np.array([tuple(k) in keys for k in canon.tolist()], bool) & (np.abs(P[:, 1]) <= half * r + s1)
     angle = float(np.arctan2(G[0, 1], G[0, 0]))
     height = np.where(is_node, _stamp_height(stamp, off, radius, angle), 0.0)
+    if negative is not None:
+        height, centres = _random_heights(negative, P, (0.0, -half * r + radius), (C, half * r - radius), (C, None),
+                                          s_short, stamp, radius, scale_x=rr / mean_rho)
     V = base + elevation * height[:, None] * normals
     nodes_xyz = _on_torus(node_flat, r, Rm, mean_rho)
     Gr = reduce_generators(G)
@@ -364,11 +425,12 @@ def _tyre(name, seed, n_vertices, rng, rt):
               "band_half_angle_deg": float(np.degrees(half)), "mean_radius": mean_rho, "circumference": C,
               "stamp": stamp, "stamp_radius": radius, "elevation": elevation,
               "wrap": _wrap_in(Gr, np.array([C, 0.0])), "wrap_vector": [C, 0.0], "topology": "torus"}
-    return _closed_shape(name, V, F, P, base, normals, Gr, origin, node_flat, nodes_xyz, is_node,
-                         stamp, radius, elevation, params)
+    shape = _closed_shape(name, V, F, P, base, normals, Gr, origin, node_flat, nodes_xyz, is_node,
+                          stamp, radius, elevation, params)
+    return shape if negative is None else _negative(shape, negative[0], V, centres)
 
 
-def _torus(name, seed, n_vertices, rng, rt):
+def _torus(name, seed, n_vertices, rng, rt, negative=None):
     r = 40.0
     Rm = float(rng.uniform(3.0, 4.0)) * r
     nb = int(rng.integers(14, 19))  # elements around the tube, 14-18 mm apart
@@ -399,6 +461,10 @@ def _torus(name, seed, n_vertices, rng, rt):
             best[better], off[better] = n2[better], d[better]
     angle = float(np.arctan2(G[0, 1], G[0, 0]))
     height = _stamp_height(stamp, off, radius, angle)
+    if negative is not None:  # as dense as the lattice in the parameter plane
+        height, centres = _random_heights(negative, P, (0.0, -np.pi * r), (C, np.pi * r), (C, Cy),
+                                          float(np.linalg.norm(reduce_generators(G), axis=1).min()), stamp, radius,
+                                          scale_x=rr / Rm)
     V = base + elevation * height[:, None] * normals
     i, j = np.meshgrid(np.arange(na), np.arange(nb), indexing="ij")
     node_flat = origin + np.c_[i.ravel(), j.ravel()] @ G
@@ -408,8 +474,9 @@ def _torus(name, seed, n_vertices, rng, rt):
     params = {"family": name, "seed": seed, "n_vertices": n_vertices, "tube_radius": r, "centre_radius": Rm,
               "na": na, "nb": nb, "row_shift": k, "stamp": stamp, "stamp_radius": radius,
               "elevation": elevation, "wrap": None, "topology": "torus"}
-    return _closed_shape(name, V, F, P, base, normals, inner, origin, node_flat, nodes_xyz,
-                         np.ones(len(V), bool), stamp, radius, elevation, params)
+    shape = _closed_shape(name, V, F, P, base, normals, inner, origin, node_flat, nodes_xyz,
+                          np.ones(len(V), bool), stamp, radius, elevation, params)
+    return shape if negative is None else _negative(shape, negative[0], V, centres)
 
 
 def _closed_shape(name, V, F, flat, base, normals, G, origin, node_flat, nodes_xyz, structured,

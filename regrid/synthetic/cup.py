@@ -403,7 +403,7 @@ def _cup_profile(c):
     return _filleted(pts, radii), 6, {"z_row0": z_row0, "z_top": z_top, "r_z0": r_z0, "cos_a": cos_a}
 
 
-def _cup(name, seed, n_vertices, rng, rt, aspect=1.0):
+def _cup(name, seed, n_vertices, rng, rt, aspect=1.0, plain=False):
     c = _draw_cup(rng)
     handle = _draw_handle(rng, c)
     segs, wall, geo = _cup_profile(c)
@@ -462,7 +462,7 @@ def _cup(name, seed, n_vertices, rng, rt, aspect=1.0):
     copies = np.concatenate([warp(Q + [dx, 0.0]) for dx in (-period, 0.0, period)])
     layer = _Layer(copies, stamp="bump", radius=c["stamp_radius"])
     height = np.zeros(len(s))
-    height[on_wall] = _stamp_displacement(flat_wall, layer)
+    height[on_wall] = 0.0 if plain else _stamp_displacement(flat_wall, layer)
     V = base + (c["elevation"] * height)[:, None] * normals
     # structured: the wall vertices whose nearest lattice point (in the plane, any wrap) is in a row
     vij = _nearest_lattice_index(warp.inverse(flat_wall), G, np.zeros(2)) @ G @ np.linalg.inv(G0)

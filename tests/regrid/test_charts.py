@@ -211,6 +211,50 @@ def test_fully_patterned_torus_takes_geodesic_charts():
     assert set(np.unique(r.labels)) - {0} <= set(range(1, len(X) + 1))
 
 
+@pytest.mark.parametrize("name, elements", [("tube_family", "plain"), ("tube_family", "random"),
+                                            ("tyre_family", "random"), ("cup_family", "plain"),
+                                            pytest.param("capped_family", "random", marks=pytest.mark.slow),
+                                            pytest.param("torus_family", "random", marks=pytest.mark.slow)])
+def test_closed_negatives_truth(name, elements):
+    # the same surface and triangulation as the lattice draw of the seed, with no element or with
+    # about as many at random places, pairwise 0.8 of the lattice's shortest spacing apart at least
+    s = synthetic.make_closed(name, seed=1, n_vertices=4000, elements=elements)
+    pos = synthetic.make_closed(name, seed=1, n_vertices=4000)
+    assert s.lattices == () and s.generators is None and not s.structured.any() and len(s.nodes_xyz) == 0
+    assert s.params["elements"] == elements and s.params["topology"] == pos.params["topology"]
+    assert np.array_equal(s.F, pos.F) and np.allclose(s.base, pos.base)
+    relief = np.einsum("ij,ij->i", s.V - s.base, s.normals)
+    if elements == "plain":
+        assert np.abs(relief).max() < 1e-9 * s.edge_length and len(s.elements_flat) == 0
+        return
+    assert np.abs(relief).max() == pytest.approx(pos.elevation, rel=0.05)
+    assert 0.6 <= len(s.elements_flat) / len(pos.nodes_flat) <= 1.5
+    spacing = float(np.linalg.norm(pos.generators, axis=1).min())
+    d = cKDTree(s.elements_flat).query(s.elements_flat, k=2)[0][:, 1]
+    assert d.min() >= 0.8 * spacing * (1 - 1e-9) or name == "torus_family"  # torus: in its parameter plane
+    with pytest.raises(Exception, match="elements"):
+        synthetic.make_closed("cup_family", seed=0, n_vertices=3000, elements="random")
+
+
+def _assert_closed_negative(s, r):
+    assert not r.detected and r.reason, [int(e.validated.sum()) for e in r.elements]
+    assert score_detection(s, r)["n_nodes"] == 0
+    assert np.all(r.labels == 0) and np.all(r.grid_per_vertex == -1)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", (0, 1))
+@pytest.mark.parametrize("name, elements", [("tube_family", "plain"), ("tyre_family", "plain"),
+                                            ("cup_family", "plain"), ("tube_family", "random"),
+                                            ("tyre_family", "random"), ("torus_family", "random"),
+                                            ("capped_family", "random")])
+def test_closed_negatives_give_no_grid(name, elements, seed):
+    # a plain tube, tyre and cup, and random bumps on a tube, a tyre's band and a torus: no grid and
+    # not one node (each 20-90 s at 15K vertices)
+    s = synthetic.make_closed(name, seed=seed, n_vertices=15_000, elements=elements)
+    _assert_closed_negative(s, detect_regularity(s.V, s.F, n_landmarks=300, seed=seed))
+
+
 # ---------------------------------------------------------------------------
 # meshes as they come (issue 19): small or plain meshes end in "no grid" with
 # a reason, never in an internal parameter error

@@ -1,14 +1,15 @@
 """End-to-end detection on synthetic shapes whose lattice is known by construction.
 
-Bars from the detection issue: generators within 5% in length and 3 degrees in
-angle; >= 90% of true nodes matched within 0.35 x the shortest generator and
->= 90% of reported nodes matching a true one; structured-mask IoU >= 0.7;
-under corruption >= 80% of nodes still found; no grid on random bumps.
+The documented bars, scored by :func:`regrid.evaluation.score_detection`:
+generators within 2 % in length and 1.5 degrees in angle; >= 90 % of true
+nodes matched within 0.35 x the shortest generator and >= 90 % of reported
+nodes matching a true one, no spurious grid; structured-mask IoU >= 0.7;
+under corruption >= 80 % of the nodes still found, at the same precision;
+no grid on random bumps.
 """
 
 import numpy as np
 import pytest
-from scipy.spatial import cKDTree
 
 from regrid import detect_regularity, synthetic
 from regrid.evaluation import score_detection
@@ -29,13 +30,11 @@ def _basis_invariants(G):
 
 
 def _node_match(shape, result):
-    """(recall, precision) of detected node positions against the true ones, in 3D."""
-    tol = 0.35 * np.min(np.linalg.norm(shape.generators, axis=1))
-    found = result.node_xyz[0][result.elements[0].validated]
-    truth = shape.nodes_xyz
-    d_truth, _ = cKDTree(found).query(truth)
-    d_found, _ = cKDTree(truth).query(found)
-    return float(np.mean(d_truth <= tol)), float(np.mean(d_found <= tol))
+    """(recall, precision) of the detected nodes against the true ones, in 3D (the first grid's)."""
+    score = score_detection(shape, result)
+    (m,) = score["lattices"]
+    assert m["grid"] == 0 and score["spurious_grids"] == 0, score
+    return m["recall"], m["precision"]
 
 
 def _iou(a, b):
@@ -53,7 +52,8 @@ def _run(name, seed, **overrides):
     return _cache[key]
 
 
-def _assert_generators(shape, result, length_tol=0.05, angle_tol=3.0):
+def _assert_generators(shape, result, length_tol=0.02, angle_tol=1.5):
+    # measured on these shapes (50K, 300 landmarks): at most 0.62 % and 0.06 degrees (docs/heldout.md)
     assert result.detected, result.reason
     lengths, angle = _basis_invariants(result.grids[0].generators)
     true_lengths, true_angle = _basis_invariants(shape.generators)
@@ -75,6 +75,8 @@ def test_lattice_shapes(name, seed):
 def test_partial_sheet_leaves_plain_part_unstructured():
     shape, result = _run("partial", 0)
     _assert_generators(shape, result)
+    recall, precision = _node_match(shape, result)
+    assert recall >= 0.9 and precision >= 0.9, (recall, precision)
     assert _iou(result.labels > 0, shape.structured) >= 0.7
     plain = shape.params["plain_mask"] if "plain_mask" in shape.params else ~shape.structured
     # Vertices well inside the unpatterned part must not be labelled.
@@ -86,8 +88,8 @@ def test_partial_sheet_leaves_plain_part_unstructured():
 def test_corrupted_scans_keep_most_nodes(name):
     shape, result = _run(name, 0)
     _assert_generators(shape, result)
-    recall, _ = _node_match(shape, result)
-    assert recall >= 0.8, recall
+    recall, precision = _node_match(shape, result)
+    assert recall >= 0.8 and precision >= 0.9, (recall, precision)
 
 
 @pytest.mark.parametrize("name", ["random_bumps", "plain"])
