@@ -14,7 +14,8 @@ Splits:
       lattice to score and is left out), and as negatives random bumps, a
       noisy plain sheet, irregular bonds and the closed negatives
       (``make_closed(elements="plain" | "random")``).
---kinds picks some of the split's kinds (``family`` or ``family/plain``...).
+--kinds picks kinds (``family``, ``family/plain``, ``family/random``, ``family/bond``, a named shape);
+the split then gives only the seeds.
 
 Per draw and true lattice: generator length error (max over the two sorted
 lengths, %), angle error (degrees), node recall and precision (a node matches
@@ -31,8 +32,8 @@ values on positives and negatives and the margin to its threshold:
   grids', negatives the highest of any validation with enough nodes;
 - lattice share (``MIN_LATTICE_SHARE``): positives their grids' (stitched
   grids the median of their charts), negatives the highest of any grid judged;
-  the windows searched with a known lattice (tyres, cups) are listed apart,
-  as the rule is applied there too;
+  the windows searched with a known lattice (along a band: tyres, cups) are
+  listed apart: their share is recorded, not judged;
 - the global flattening's distortion (``MAX_GLOBAL_DISTORTION``): sheets
   stay global below it, tubes (two boundaries) take charts above it;
 - the metric spread of a stitched grid over its charts (``_SAME_METRIC``).
@@ -64,8 +65,9 @@ BARS = {"length_error": 0.02, "angle_error_deg": 1.5, "recall": 0.85, "precision
 CONFIDENCE = 0.3  # find_generators' min_confidence
 HELDOUT_FIRST_SEED = 1000
 CLOSED_POSITIVES = ("tube_family", "capped_family", "tyre_family", "cup_family")
-CLOSED_NEGATIVES = ("tube_family/plain", "tube_family/random", "capped_family/random", "tyre_family/plain",
-                    "tyre_family/random", "torus_family/random", "cup_family/plain")
+CLOSED_NEGATIVES = ("tube_family/plain", "tube_family/random", "tube_family/bond", "capped_family/random",
+                    "tyre_family/plain", "tyre_family/random", "tyre_family/bond", "torus_family/random",
+                    "cup_family/plain")
 
 
 def heldout_kinds():
@@ -92,22 +94,14 @@ class _Recorder:
     """Wraps the pipeline's generator search, validation and lattice-share judgement to record their values."""
 
     def __init__(self):
-        self.known = False
         self.reset()
-        self._flat, self._find = pipeline._detect_flat, pipeline.find_generators
-        self._validate, self._explained = pipeline.validate_elements, pipeline._explained
-        pipeline._detect_flat, pipeline.find_generators = self.detect_flat, self.find_generators
-        pipeline.validate_elements, pipeline._explained = self.validate, self.explained
+        self._find, self._validate, self._explained = (pipeline.find_generators, pipeline.validate_elements,
+                                                       pipeline._explained)
+        pipeline.find_generators, pipeline.validate_elements = self.find_generators, self.validate
+        pipeline._explained = self.explained
 
     def reset(self):
         self.values = defaultdict(list)
-
-    def detect_flat(self, *args, **kwargs):
-        before, self.known = self.known, kwargs.get("generators") is not None
-        try:
-            return self._flat(*args, **kwargs)
-        finally:
-            self.known = before
 
     def find_generators(self, *args, **kwargs):
         out = self._find(*args, **kwargs)
@@ -121,11 +115,11 @@ class _Recorder:
             self.values["degree"].append(float(info["mean_degree"]))
         return out
 
-    def explained(self, found, image, chart=False):
-        kept, rejected = self._explained(found, image, chart=chart)
+    def explained(self, found, image, chart=False, judge=True):
+        kept, rejected = self._explained(found, image, chart=chart, judge=judge)
         shares = [float(e.info["lattice_share"]) for _, e, _ in kept] + [float(e.info["lattice_share"])
                                                                            for e in rejected]
-        self.values["share_known" if self.known else "share"].extend(shares)
+        self.values["share" if judge else "share_known"].extend(shares)
         return kept, rejected
 
 
@@ -297,9 +291,10 @@ def main(argv=None):
     args = parser.parse_args(argv)
     every = heldout_kinds() if args.split == "heldout" else calibration_kinds()
     kinds = [k for k in args.kinds.split(",") if k] or list(every)
-    unknown = [k for k in kinds if k not in every]
+    known = set(heldout_kinds() + calibration_kinds()) | {f"{n}/bond" for n in CLOSED_POSITIVES[:3]}
+    unknown = [k for k in kinds if k not in known]
     if unknown:
-        parser.error(f"--kinds: {', '.join(unknown)} not in the {args.split} split ({', '.join(every)})")
+        parser.error(f"--kinds: {', '.join(unknown)} unknown (kinds: {', '.join(sorted(known))})")
     if args.split == "heldout":
         if args.draws < 1:
             parser.error("--draws must be at least 1")
@@ -311,9 +306,8 @@ def main(argv=None):
     for kind in kinds:
         for seed in seeds:
             rows.append(run_draw(kind, seed, args.n_vertices, args.n_landmarks, recorder))
-            if not args.markdown:
-                r = rows[-1]
-                print(f"  {kind} {seed}: {r['seconds']:.0f} s", file=sys.stderr, flush=True)
+            r = rows[-1]
+            print(f"  {kind} {seed}: {r['score']['n_grids']} grids, {r['seconds']:.0f} s", file=sys.stderr, flush=True)
     md = args.markdown
     title = "### " if md else ""
     if md:

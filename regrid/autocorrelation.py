@@ -182,6 +182,8 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
         vertex noise of 0.7 x the bump height 0.83-0.85, with 1 % spikes
         0.77-0.80, partially patterned 0.71-0.76; random bumps and plain
         sheets 0.0 (they never reach the fit: 0-1 prominent points).
+        Calibrated on the named shapes, seeds 0-2; held out:
+        ``benchmarks/accuracy.py --split heldout`` (docs/heldout.md).
     clip_to_overlap : bool, default=False
         Count predicted lattice points (the hit fraction of Note 3 and the
         found fraction of Note 5) only at displacements the image can show:

@@ -83,6 +83,7 @@ __all__ = ["Topology", "surface_topology", "split_at_creases", "structured_regio
 #: planar against geodesic landmark distances). Disc-like test shapes measure
 #: 0.0000-0.0039 (square, sphere cap, 35 % missing, wall, perforated plate,
 #: families; 30K vertices); an open tube flattened as a disc 0.24.
+#: Calibrated on: those shapes and tube_family seeds 0-2; held out: ``benchmarks/accuracy.py --split heldout``.
 MAX_GLOBAL_DISTORTION = 0.03
 #: Largest distortion of one chart's flattening.
 MAX_CHART_DISTORTION = 0.01
@@ -111,12 +112,14 @@ _MAX_CHARTS = 128
 #: chart needs a larger image; and the 0.4 radii two neighbouring charts
 #: share hold two periods.
 _CHART_PERIODS = 5.0
-_PLAIN = 1.0 / 6.0  # a chart is plain below this share of the most structured chart's relief
+_PLAIN = 1.0 / 6.0  # a chart is plain below this share of the most structured chart's relief (calibrated below)
 _HIGH_PASS_STEPS = 20  # umbrella steps of the smooth part removed from the descriptor for the relief
 # (tyre_family seed 0, 30K: plain charts 0.05-0.26, charts on the tread 0.64-0.92)
 _MATCH = 0.35  # nodes of two charts match within this many shortest generators
 _AGREE = 0.8  # share of matched nodes an integer map must place exactly
-_SAME_METRIC = 0.25  # two charts' lattices differing more in metric are not one lattice
+#: Two charts' lattices differing more in metric are not one lattice. Calibrated on: tube and capped families
+#: seeds 0-2 (their tests); held out: the stitched grids' metric spread, ``benchmarks/accuracy.py --split heldout``.
+_SAME_METRIC = 0.25
 
 
 @dataclass(frozen=True)

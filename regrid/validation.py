@@ -46,6 +46,8 @@ _MIN_RELIEF = 0.2
 #: 50K; some bond draws still pass it, see the README's limitations) and
 #: lattices (2.0 and more: a 2 x 2 block has 2; the 41 grids of
 #: benchmarks/accuracy.py at 50K 2.08-3.81).
+#: Calibrated on: bond_family seeds 0-19 (30K), plain + noise seeds 0-2 (50K), the calibration split's grids;
+#: held out: ``benchmarks/accuracy.py --split heldout`` (docs/heldout.md).
 MIN_DEGREE = 1.75
 #: Least share of the grid's element matches around its nodes that sit on
 #: its lattice (see :func:`element_matches`). A lattice explains the elements
@@ -53,6 +55,8 @@ MIN_DEGREE = 1.75
 #: named shapes and families, seeds 0-2), against 0.74-0.79 on the chance
 #: clusters that irregular bonds (bond_family seeds 9, 11 and 12) pass
 #: validation with; the threshold lies between the two.
+#: Calibrated on: bond_family seeds 9, 11, 12 (50K) against the calibration split (seeds 0-2);
+#: held out: ``benchmarks/accuracy.py --split heldout`` (docs/heldout.md).
 MIN_LATTICE_SHARE = 0.875
 # A consensus offset is support when it differs from the background by this
 # many standard errors of the median over the nodes.

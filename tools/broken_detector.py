@@ -3,11 +3,12 @@
 Usage: python3 tools/broken_detector.py MODE [pytest arguments ...]
 
 MODE is one of
-  none   every detection returns no grid (the reason says it was broken here);
-  shift  every node is moved by a third of its cell's long diagonal (at least
-         sqrt(2)/3 of the shortest spacing, beyond the scorer's match radius);
-  grid   a detection that found nothing returns one grid of 3 x 3 nodes on
-         the mesh's first vertices (a false grid on a negative).
+  none   no grid, without running the detector (the reason says it was broken);
+  shift  the detector's result with every node moved by a third of its cell's
+         long diagonal (at least sqrt(2)/3 of the shortest spacing, beyond the
+         scorer's match radius);
+  grid   one grid of 3 x 3 nodes on the mesh's first vertices, without running
+         the detector (a false grid on a negative).
 
 ``regrid.detect_regularity`` is replaced before pytest imports the tests, in
 this process only; nothing in ``regrid/`` changes. A test that can fail
@@ -21,15 +22,15 @@ import numpy as np
 
 import regrid
 from regrid import pipeline
-from regrid.result import Grid, ValidatedElements
+from regrid.result import Grid, RegularityResult, ValidatedElements
 
 MODES = ("none", "shift", "grid")
 
 
-def _no_grid(result, n):
-    return replace(result, detected=False, reason="broken detector: no grid", grids=(), elements=(), node_xyz=(),
-                   node_vertex=(), labels=np.zeros(n, np.int32), grid_per_vertex=np.full(n, -1, np.int32),
-                   wraps=())
+def _no_grid(n):
+    return RegularityResult(detected=False, reason="broken detector: no grid", flattening=None, descriptor=None,
+                            image=None, accumulation=None, generators=None, grids=(), labels=np.zeros(n, np.int32),
+                            grid_per_vertex=np.full(n, -1, np.int32))
 
 
 def _step(ij, X, axis):
@@ -58,9 +59,7 @@ def _shifted(result):
     return replace(result, node_xyz=tuple(moved))
 
 
-def _false_grid(result, V):
-    if result.detected:
-        return result
+def _false_grid(V):
     n, k = len(V), 9
     ij = np.array([(i, j) for i in range(3) for j in range(3)])
     grid = Grid(generators=np.eye(2), origin=np.zeros(2), ij=ij, uv=ij.astype(float), score=np.ones(k),
@@ -70,7 +69,7 @@ def _false_grid(result, V):
                                  template=np.zeros((1, 1)))
     labels, per = np.zeros(n, np.int32), np.full(n, -1, np.int32)
     labels[:k], per[:k] = np.arange(1, k + 1), 0
-    return replace(result, detected=True, reason="", grids=(grid,), elements=(elements,),
+    return replace(_no_grid(n), detected=True, reason="", grids=(grid,), elements=(elements,),
                    node_xyz=(np.asarray(V[:k], float),), node_vertex=(np.arange(k),), labels=labels,
                    grid_per_vertex=per, wraps=(None,))
 
@@ -80,12 +79,11 @@ def broken(mode):
     real = pipeline.detect_regularity
 
     def detect_regularity(V, F, *args, **kwargs):
-        result = real(V, F, *args, **kwargs)
         if mode == "none":
-            return _no_grid(result, len(V))
-        if mode == "shift":
-            return _shifted(result)
-        return _false_grid(result, np.asarray(V))
+            return _no_grid(len(V))
+        if mode == "grid":
+            return _false_grid(np.asarray(V))
+        return _shifted(real(V, F, *args, **kwargs))
 
     return detect_regularity
 

@@ -40,11 +40,14 @@ across the cut joined), so a lattice detector must find the wrap itself.
   development (NaN elsewhere).
 
 Negatives (``elements``, :data:`ELEMENTS`): the same surface with no element
-(``"plain"``, every family) or with as many elements as the lattice would
-have at random (Poisson-disc) positions in the same region, pairwise at
-least 0.8 of the lattice's shortest spacing apart (``"random"``; tubes, capped
-tubes, tyres and tori); their truth has no lattice (``lattices == ()``,
-``generators`` None) and ``elements_flat`` holds the random centres.
+(``"plain"``, every family), with about as many elements as the lattice has
+at random (Poisson-disc) positions in the same region, pairwise at least 0.8
+of the lattice's shortest spacing apart (``"random"``; tubes, capped tubes,
+tyres and tori), or an irregular bond (``"bond"``; tubes, capped tubes and
+tyres): courses around the surface one shortest spacing apart, elements at
+random positions along each (gaps of 1.1-2.3 spacings, as ``bond_family``),
+periodic across the courses only. Their truth has no lattice (``lattices ==
+()``, ``generators`` None) and ``elements_flat`` holds the element centres.
 
 Coordinates: ``flat`` holds the periodic parameter coordinates (arc length
 around, arc length along; on a torus arc length around at the mean radius,
@@ -69,7 +72,8 @@ __all__ = ["CLOSED_FAMILIES", "ELEMENTS", "make_closed"]
 
 CLOSED_FAMILIES = ("tube_family", "capped_family", "tyre_family", "torus_family", "cup_family")
 #: What a closed shape carries: its lattice, nothing, or its elements at random places (negatives).
-ELEMENTS = ("lattice", "plain", "random")
+ELEMENTS = ("lattice", "plain", "random", "bond")
+_BOND_GAP = (1.1, 2.3)  # "bond": gaps along a course, in spacings
 _CALLER = "make_closed"
 _STAMPS = ("bump", "dimple", "square")
 
@@ -86,11 +90,12 @@ def make_closed(name, *, seed, n_vertices=50_000, elements="lattice"):
     n_vertices : int, default=50000
         Target vertex count (within a few percent); at least 500, for
         ``"cup_family"`` 2000 (its handle needs a few vertices across).
-    elements : {"lattice", "plain", "random"}, default="lattice"
-        The elements: on their lattice, none (the same surface plain), or
-        the same number at random positions (not for ``"cup_family"``);
-        the last two are negatives, with no lattice in their truth. The
-        surface's parameters and triangulation are the same for a seed.
+    elements : {"lattice", "plain", "random", "bond"}, default="lattice"
+        The elements: on their lattice, none (the same surface plain),
+        about as many at random positions (not for ``"cup_family"``), or
+        in courses at random positions along them (tubes and tyres only);
+        all but the first are negatives, with no lattice in their truth.
+        The surface's parameters and triangulation are the same for a seed.
 
     Returns
     -------
@@ -112,7 +117,8 @@ def make_closed(name, *, seed, n_vertices=50_000, elements="lattice"):
     _check_choice(name, "name", _CALLER, CLOSED_FAMILIES)
     seed = _check_int(seed, "seed", _CALLER, lo=0)
     n_vertices = _check_int(n_vertices, "n_vertices", _CALLER, lo=2_000 if name == "cup_family" else 500)
-    _check_choice(elements, "elements", _CALLER, ("lattice", "plain") if name == "cup_family" else ELEMENTS)
+    allowed = {"cup_family": ELEMENTS[:2], "torus_family": ELEMENTS[:3]}.get(name, ELEMENTS)
+    _check_choice(elements, "elements", _CALLER, allowed)
     return _make_closed(name, seed, n_vertices, elements=elements)
 
 
@@ -136,16 +142,28 @@ def _random_heights(negative, P, lo, hi, periods, spacing, stamp, radius, scale_
     ``"plain"``: none. ``"random"``: Poisson-disc centres in the box
     ``[lo, hi]`` (pairwise at least ``0.8 spacing`` apart, kept that far
     from the box's far end along a periodic axis so that none overlaps
-    across the seam), each vertex's offset taken to its nearest centre over
-    the periods (``periods``: one per axis, None where not periodic), its x
-    offset times ``scale_x`` (true arc length on a torus).
+    across the seam); ``"bond"``: courses along x `spacing` apart, centres
+    along each at gaps of :data:`_BOND_GAP` spacings from a random start
+    (the gap across the seam too). Each vertex's offset is taken to its
+    nearest centre over the periods (``periods``: one per axis, None where
+    not periodic), its x offset times ``scale_x`` (true arc length on a torus).
     """
     kind, rng = negative
     if kind == "plain":
         return np.zeros(len(P)), np.zeros((0, 2))
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    hi = hi - [0.8 * spacing if per else 0.0 for per in periods]
-    centres = _poisson_disc(lo, hi, spacing, rng)
+    if kind == "bond":
+        rows = lo[1] + 0.5 * ((hi[1] - lo[1]) % spacing) + spacing * np.arange(int((hi[1] - lo[1]) // spacing) + 1)
+        centres = []
+        for y in rows:
+            x = rng.uniform(0.0, spacing) + np.cumsum(rng.uniform(*_BOND_GAP, size=int(periods[0] / spacing) + 2)
+                                                      * spacing)
+            x = x[x <= x[0] + periods[0] - _BOND_GAP[0] * spacing] % periods[0]
+            centres.append(np.c_[x, np.full(len(x), y)])
+        centres = np.concatenate(centres)
+    else:
+        hi = hi - [0.8 * spacing if per else 0.0 for per in periods]
+        centres = _poisson_disc(lo, hi, spacing, rng)
     shifts = [(dx, dy) for dx in ((-1, 0, 1) if periods[0] else (0,)) for dy in ((-1, 0, 1) if periods[1] else (0,))]
     copies = np.concatenate([centres + [dx * (periods[0] or 0.0), dy * (periods[1] or 0.0)] for dx, dy in shifts])
     _, k = cKDTree(copies).query(P)
