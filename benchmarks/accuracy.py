@@ -2,7 +2,7 @@
 
 Usage: python3 benchmarks/accuracy.py [--split calibration|heldout] [--draws N] [--seeds 0,1,2]
                                       [--kinds NAME,...] [--n-vertices 50000] [--n-landmarks 500]
-                                      [--markdown]
+                                      [--landmark-seed 0|draw] [--markdown]
 
 Splits:
   calibration (default): the named shapes and the sheet families on --seeds
@@ -133,12 +133,12 @@ def _distortion(result):
     return None
 
 
-def run_draw(kind, seed, n_vertices, n_landmarks, recorder):
+def run_draw(kind, seed, n_vertices, n_landmarks, recorder, landmark_seed=0):
     """Score one draw: a dict with the per-lattice scores and the rule values."""
     shape = make_shape(kind, seed, n_vertices)
     recorder.reset()
     t0 = time.perf_counter()
-    result = detect_regularity(shape.V, shape.F, n_landmarks=n_landmarks, seed=0)
+    result = detect_regularity(shape.V, shape.F, n_landmarks=n_landmarks, seed=landmark_seed)
     seconds = time.perf_counter() - t0
     score = score_detection(shape, result)
     positive = bool(shape.lattices)
@@ -287,6 +287,8 @@ def main(argv=None):
     parser.add_argument("--kinds", default="", help="comma-separated kinds of the split (default: all)")
     parser.add_argument("--n-vertices", type=int, default=50_000)
     parser.add_argument("--n-landmarks", type=int, default=500)
+    parser.add_argument("--landmark-seed", choices=("0", "draw"), default="0",
+                        help="the detection's landmark seed: 0, or the draw's seed (as the tests run)")
     parser.add_argument("--markdown", action="store_true", help="tables in Markdown, with the command and machine")
     args = parser.parse_args(argv)
     every = heldout_kinds() if args.split == "heldout" else calibration_kinds()
@@ -305,7 +307,8 @@ def main(argv=None):
     rows = []
     for kind in kinds:
         for seed in seeds:
-            rows.append(run_draw(kind, seed, args.n_vertices, args.n_landmarks, recorder))
+            rows.append(run_draw(kind, seed, args.n_vertices, args.n_landmarks, recorder,
+                                 landmark_seed=seed if args.landmark_seed == "draw" else 0))
             r = rows[-1]
             print(f"  {kind} {seed}: {r['score']['n_grids']} grids, {r['seconds']:.0f} s", file=sys.stderr, flush=True)
     md = args.markdown

@@ -3,12 +3,15 @@
 Usage: python3 tools/broken_detector.py MODE [pytest arguments ...]
 
 MODE is one of
-  none   no grid, without running the detector (the reason says it was broken);
+  none   the detector's result without its grids (the reason says it was broken);
   shift  the detector's result with every node moved by a third of its cell's
          long diagonal (at least sqrt(2)/3 of the shortest spacing, beyond the
          scorer's match radius);
   grid   one grid of 3 x 3 nodes on the mesh's first vertices, without running
-         the detector (a false grid on a negative).
+         the detector (a false grid on a negative);
+  lax    not the detector but the scorer: score_detection matching nodes
+         within 0.7 (not 0.35) of the shortest generator and reporting no
+         offset (for the scorer's own tests).
 
 ``regrid.detect_regularity`` is replaced before pytest imports the tests, in
 this process only; nothing in ``regrid/`` changes. A test that can fail
@@ -21,16 +24,20 @@ from dataclasses import replace
 import numpy as np
 
 import regrid
-from regrid import pipeline
+from regrid import evaluation, pipeline
 from regrid.result import Grid, RegularityResult, ValidatedElements
 
-MODES = ("none", "shift", "grid")
+MODES = ("none", "shift", "grid", "lax")
 
 
-def _no_grid(n):
-    return RegularityResult(detected=False, reason="broken detector: no grid", flattening=None, descriptor=None,
-                            image=None, accumulation=None, generators=None, grids=(), labels=np.zeros(n, np.int32),
-                            grid_per_vertex=np.full(n, -1, np.int32))
+def _no_grid(n, result=None):
+    if result is None:
+        result = RegularityResult(detected=False, reason="", flattening=None, descriptor=None, image=None,
+                                  accumulation=None, generators=None, grids=(), labels=np.zeros(n, np.int32),
+                                  grid_per_vertex=np.full(n, -1, np.int32))
+    return replace(result, detected=False, reason="broken detector: no grid", grids=(), elements=(), node_xyz=(),
+                   node_vertex=(), labels=np.zeros(n, np.int32), grid_per_vertex=np.full(n, -1, np.int32),
+                   wraps=())
 
 
 def _step(ij, X, axis):
@@ -79,11 +86,10 @@ def broken(mode):
     real = pipeline.detect_regularity
 
     def detect_regularity(V, F, *args, **kwargs):
-        if mode == "none":
-            return _no_grid(len(V))
         if mode == "grid":
             return _false_grid(np.asarray(V))
-        return _shifted(real(V, F, *args, **kwargs))
+        result = real(V, F, *args, **kwargs)
+        return _no_grid(len(V), result) if mode == "none" else _shifted(result)
 
     return detect_regularity
 
@@ -93,7 +99,18 @@ def main(argv):
         sys.exit(f"usage: broken_detector.py {{{','.join(MODES)}}} [pytest arguments ...]")
     import pytest
 
-    regrid.detect_regularity = pipeline.detect_regularity = broken(argv[0])
+    if argv[0] == "lax":
+        real = evaluation.score_detection
+
+        def score_detection(shape, result, *, tolerance=None):
+            out = real(shape, result, tolerance=0.7)
+            for m in out["lattices"]:
+                m["offset"] = 0.0
+            return out
+
+        evaluation.score_detection = score_detection
+    else:
+        regrid.detect_regularity = pipeline.detect_regularity = broken(argv[0])
     return pytest.main(["-p", "no:cacheprovider", "-o", "addopts=", *argv[1:]])
 
 

@@ -188,8 +188,9 @@ def test_torus_family_truth():
     assert (q["na"], q["nb"], q["centre_radius"]) != (p["na"], p["nb"], p["centre_radius"])
 
 
-#: The fully patterned torus' node recall bar (all grids together; measured: see below).
-TORUS_RECALL = 0.85
+#: The fully patterned torus' node recall bar, all grids together (measured at 20K, 300 landmarks:
+#: 651 of 686 true nodes, 0.95, in 9 grids, every node a true one; docs/heldout.md).
+TORUS_RECALL = 0.9
 
 
 @pytest.mark.slow
