@@ -32,8 +32,8 @@ values on positives and negatives and the margin to its threshold:
   grids', negatives the highest of any validation with enough nodes;
 - lattice share (``MIN_LATTICE_SHARE``): positives their grids' (stitched
   grids the median of their charts), negatives the highest of any grid judged;
-  the windows searched with a known lattice (along a band: tyres, cups) are
-  listed apart: their share is recorded, not judged;
+  the windows searched with a known lattice (along a band: tubes, tyres,
+  cups) are listed apart (every share seen there, kept or rejected);
 - the global flattening's distortion (``MAX_GLOBAL_DISTORTION``): sheets
   stay global below it, tubes (two boundaries) take charts above it;
 - the metric spread of a stitched grid over its charts (``_SAME_METRIC``).
@@ -94,14 +94,22 @@ class _Recorder:
     """Wraps the pipeline's generator search, validation and lattice-share judgement to record their values."""
 
     def __init__(self):
+        self.known = False
         self.reset()
-        self._find, self._validate, self._explained = (pipeline.find_generators, pipeline.validate_elements,
-                                                       pipeline._explained)
-        pipeline.find_generators, pipeline.validate_elements = self.find_generators, self.validate
-        pipeline._explained = self.explained
+        self._flat, self._find = pipeline._detect_flat, pipeline.find_generators
+        self._validate, self._explained = pipeline.validate_elements, pipeline._explained
+        pipeline._detect_flat, pipeline.find_generators = self.detect_flat, self.find_generators
+        pipeline.validate_elements, pipeline._explained = self.validate, self.explained
 
     def reset(self):
         self.values = defaultdict(list)
+
+    def detect_flat(self, *args, **kwargs):
+        before, self.known = self.known, kwargs.get("generators") is not None
+        try:
+            return self._flat(*args, **kwargs)
+        finally:
+            self.known = before
 
     def find_generators(self, *args, **kwargs):
         out = self._find(*args, **kwargs)
@@ -115,11 +123,11 @@ class _Recorder:
             self.values["degree"].append(float(info["mean_degree"]))
         return out
 
-    def explained(self, found, image, chart=False, judge=True):
-        kept, rejected = self._explained(found, image, chart=chart, judge=judge)
+    def explained(self, found, image, chart=False):
+        kept, rejected = self._explained(found, image, chart=chart)
         shares = [float(e.info["lattice_share"]) for _, e, _ in kept] + [float(e.info["lattice_share"])
                                                                            for e in rejected]
-        self.values["share" if judge else "share_known"].extend(shares)
+        self.values["share_known" if self.known else "share"].extend(shares)
         return kept, rejected
 
 

@@ -296,8 +296,8 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
     extent are not counted against a lattice hypothesis
     (``find_generators(clip_to_overlap=True)``). `generators`: a lattice
     already found in the same uv frame (another window of one flattening):
-    no accumulation image or generator search, one grid from these, and no
-    lattice-share judgement (:func:`_explained`) of it.
+    no accumulation image or generator search, one grid from these, judged
+    by its lattice share (:func:`_explained`) as every grid is.
     """
     known = generators
     uv = flattening.uv
@@ -407,11 +407,10 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
     found = _arbitrate(found, image_2x)
     found = _arbitrate_by_element(found, image_2x)
     found = _arbitrate_by_lattice(found)
-    # a window searched with a lattice already found and judged on its band
-    # (see regrid.charts) is not judged again, its share only recorded: two or
-    # three rows cut at both ends hold few whole elements among many partial
-    # matches (its measured false-grid rate: docs/heldout.md)
-    found, rejected = _explained(found, image_2x, chart=chart, judge=known is None)
+    # a window searched with a lattice already found is judged too: on random
+    # bumps a lattice found by chance on one window validates chance clusters on
+    # others (docs/heldout.md); a tread window it rejects is searched on its own
+    found, rejected = _explained(found, image_2x, chart=chart)
     if rejected and not found:
         reason = rejected[0].reason
     if not found:
@@ -544,7 +543,7 @@ def _result_from_charts(V, F, out, descriptor, clock, parameters, progress):
         grids.append(_with_drift(grid, np.ones(k, bool), points=np.asarray(g["xyz"], float)))
         c0, g0 = g["items"][0]
         root = charts[c0].result.elements[g0]
-        # the median lattice share of its windows (those searched with a known lattice recorded, not judged)
+        # the median lattice share of its windows
         shares = [x for c, gk in g["items"]
                   if np.isfinite(x := charts[c].result.elements[gk].info.get("lattice_share", np.nan))]
         elements.append(ValidatedElements(label_image=np.zeros((1, 1), np.int32), validated=np.ones(k, bool),
@@ -802,7 +801,7 @@ def _arbitrate_by_lattice(found):
     return out
 
 
-def _explained(found, image, chart=False, judge=True):
+def _explained(found, image, chart=False):
     """Keep the grids whose lattice explains the elements around them; (kept, rejected ValidatedElements).
 
     Validation judges each node on its own cell; a cluster of elements that
@@ -817,8 +816,7 @@ def _explained(found, image, chart=False, judge=True):
     its elements, so the others are judged again until none is rejected.
     On a `chart` (a window of a band, a geodesic disc) the chart's border cuts
     elements in part: matches within half the shortest generator of the
-    image's domain border do not count either. With ``judge=False`` the
-    shares are recorded and no grid is rejected.
+    image's domain border do not count either.
     """
     shares = {}
     rejected = []
@@ -832,7 +830,7 @@ def _explained(found, image, chart=False, judge=True):
             exclude = np.any(others, axis=0) if others else None
             _, on = element_matches(image, grid, elements, exclude=exclude)
             shares[g] = float(np.mean(on)) if len(on) else 1.0
-            if judge and shares[g] < MIN_LATTICE_SHARE and (drop is None or shares[g] < shares[drop]):
+            if shares[g] < MIN_LATTICE_SHARE and (drop is None or shares[g] < shares[drop]):
                 drop = g
         if drop is None:
             break
