@@ -311,6 +311,7 @@ def main(argv=None):
         seeds = list(range(HELDOUT_FIRST_SEED, HELDOUT_FIRST_SEED + args.draws))
     else:
         seeds = [int(s) for s in args.seeds.split(",") if s]
+    commit, started = _commit(), datetime.date.today().isoformat()  # as the run starts
     recorder = _Recorder()
     rows = []
     for kind in kinds:
@@ -323,7 +324,7 @@ def main(argv=None):
     title = "### " if md else ""
     if md:
         print(f"`python3 benchmarks/accuracy.py {' '.join(argv if argv is not None else sys.argv[1:])}` — "
-              f"{datetime.date.today().isoformat()}, commit {_commit()}, {platform.machine()} "
+              f"{started}, commit {commit}, {platform.machine()} "
               f"{platform.python_version()}, split {args.split}, seeds {seeds[0]}-{seeds[-1]}, "
               f"{args.n_vertices} vertices, {args.n_landmarks} landmarks\n")
     print(f"{title}Draws\n")

@@ -188,8 +188,8 @@ def test_torus_family_truth():
     assert (q["na"], q["nb"], q["centre_radius"]) != (p["na"], p["nb"], p["centre_radius"])
 
 
-#: The fully patterned torus' node recall bar, all grids together (measured at 20K, 300 landmarks:
-#: 651 of 686 true nodes, 0.95, in 9 grids, every node a true one; docs/heldout.md).
+#: The fully patterned torus' node recall bar, all grids together (measured with this test's own
+#: computation at 20K, 300 landmarks: 651 of 686 true nodes, 0.95, in 9 grids, every node a true one).
 TORUS_RECALL = 0.9
 
 
@@ -255,7 +255,7 @@ def _assert_closed_negative(s, r):
 
 
 #: Closed negatives measured to give a false grid (docs/heldout.md): random bumps on a tube, seed 0 at 15K,
-#: validate a cluster of 16 nodes on one window whose lattice share (0.92) passes the rule.
+#: validate a cluster of 8 nodes on one window, a chance cluster that passes every rule (lattice share 1.00).
 _FALSE_GRIDS = {("tube_family", "random", 0)}
 
 
