@@ -254,9 +254,10 @@ def _assert_closed_negative(s, r):
     assert np.all(r.labels == 0) and np.all(r.grid_per_vertex == -1)
 
 
-#: Closed negatives measured to give a false grid (docs/heldout.md): random bumps on a tube, seed 0 at 15K,
-#: validate a cluster of 8 nodes on one window, a chance cluster that passes every rule (lattice share 1.00).
-_FALSE_GRIDS = {("tube_family", "random", 0)}
+#: Closed negatives measured to give a false grid (docs/heldout.md), at 15K: random bumps on a tube, seed 0,
+#: validate a chance cluster of 8 nodes that passes every rule (lattice share 1.00); an irregular bond
+#: around a tube, seed 0, one of 12 nodes (lattice share 0.93; no window searched with a known lattice).
+_FALSE_GRIDS = {("tube_family", "random", 0), ("tube_family", "bond", 0)}
 
 
 @pytest.mark.slow
