@@ -309,8 +309,8 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
     extent are not counted against a lattice hypothesis
     (``find_generators(clip_to_overlap=True)``). `generators`: a lattice
     already found in the same uv frame (another window of one flattening):
-    no accumulation image or generator search, one grid from these, and no
-    lattice-share judgement (:func:`_explained`) of it.
+    no accumulation image or generator search, one grid from these, judged
+    by its lattice share (:func:`_explained`) as every grid is.
     """
     known = generators
     uv = flattening.uv
@@ -420,10 +420,10 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
     found = _arbitrate(found, image_2x)
     found = _arbitrate_by_element(found, image_2x)
     found = _arbitrate_by_lattice(found)
-    # a window searched with a lattice already found and judged on its band
-    # (see regrid.charts) is not judged again: two or three rows cut at both
-    # ends hold few whole elements among many partial matches
-    found, rejected = (found, []) if known is not None else _explained(found, image_2x, chart=chart)
+    # a window searched with a lattice already found is judged too: on random
+    # bumps a lattice found by chance on one window validates chance clusters on
+    # others (docs/heldout.md); a tread window it rejects is searched on its own
+    found, rejected = _explained(found, image_2x, chart=chart)
     if rejected and not found:
         reason = rejected[0].reason
     if known is None and not chart:
@@ -595,7 +595,7 @@ def _result_from_charts(V, F, out, descriptor, clock, parameters, progress):
         grids.append(_with_drift(grid, np.ones(k, bool), points=np.asarray(g["xyz"], float)))
         c0, g0 = g["items"][0]
         root = charts[c0].result.elements[g0]
-        # windows searched with a known lattice are not judged by the lattice share (see _detect_flat)
+        # the median lattice share of its windows
         shares = [x for c, gk in g["items"]
                   if np.isfinite(x := charts[c].result.elements[gk].info.get("lattice_share", np.nan))]
         elements.append(ValidatedElements(label_image=np.zeros((1, 1), np.int32), validated=np.ones(k, bool),
