@@ -7,6 +7,7 @@ import pytest
 import regrid.filters as rf
 from regrid.filters import Absolute, meshset
 from regrid.errors import InvalidMeshError
+from regrid.mesh import vertex_normals
 from regrid.filters.errors import FilterError
 from regrid.filters.regularity import (COARSE_EDGE, THIN_RATIO, THIN_SHARE, PymeshlabGeodesicSolver,
                                        prepare_decision, thin_face_share)
@@ -104,6 +105,23 @@ def test_thin_face_share_counts_faces_by_edge_over_altitude():
     assert THIN_RATIO > 2 and thin_face_share(V, F) == 0.5
     assert thin_face_share(V, F[:1]) == 0.0 and thin_face_share(V, F[1:]) == 1.0
 
+
+
+@pytest.mark.parametrize("seed", (0, 1))
+def test_normal_noise_is_not_long_thin_triangles_but_decimation_is(seed):
+    # heavy noise along the normal (0.7 of the elevation) tilts the faces of a
+    # well-sampled sheet: long and thin in 3D, not in the tangent plane, so
+    # auto leaves the mesh as it is; a decimated draw's slivers stay slivers
+    from regrid import synthetic
+
+    rng = np.random.default_rng(seed)
+    s = synthetic.make("square", n_vertices=20_000)
+    normals = vertex_normals(s.V, s.F)
+    noisy = s.V + rng.normal(0.0, 0.7 * s.elevation, (len(s.V), 1)) * normals
+    d = prepare_decision(noisy, s.F, mode="auto")
+    assert d["thin_face_share"] < THIN_SHARE and d["applied"] is False, d
+    dec = synthetic.make_decimated("nearregular_family", seed=seed)
+    assert prepare_decision(dec.V, dec.F, mode="auto")["thin_face_share"] > THIN_SHARE
 
 def test_prepare_decision_auto_resamples_coarse_or_thin_meshes_only():
     from regrid import synthetic
