@@ -509,6 +509,10 @@ def _quick_distortion(V, F, n_landmarks, seed):
     return float(flatten(V, F, n_landmarks=min(100, n_landmarks), seed=seed).distortion)
 
 
+#: Fewest landmarks of a piece between creases (a chart's most, see regrid.charts).
+_PIECE_LANDMARKS = 150
+
+
 def _area(V, F):
     return float(face_areas(V, F).sum())
 
@@ -516,12 +520,17 @@ def _area(V, F):
 def _detect_pieces(V, F, pieces, topology, why, clock, parameters, progress, options):
     """Detection on each piece between creases, combined into one result over the whole mesh."""
     results, maps = [], []
+    area = _area(V, F)
     for k, faces in enumerate(pieces):
         mask = np.zeros(len(V), bool)
         mask[np.asarray(F)[faces].ravel()] = True
         Vp, Fp, old = submesh(V, F, mask)
         sub = subprogress(progress, 0.1 + 0.85 * k / len(pieces), 0.1 + 0.85 * (k + 1) / len(pieces))
-        results.append(detect_regularity(Vp, Fp, progress=sub, **options))
+        # the surface's landmark density on each piece (a cap of a tenth of
+        # the area flattened with all 500 cost a capped cylinder 2x the disc)
+        share = _area(Vp, Fp) / max(area, np.finfo(float).tiny)
+        landmarks = int(min(options["n_landmarks"], max(_PIECE_LANDMARKS, round(options["n_landmarks"] * share))))
+        results.append(detect_regularity(Vp, Fp, progress=sub, **{**options, "n_landmarks": landmarks}))
         maps.append(old)
     n = len(V)
     labels = np.zeros(n, np.int32)
