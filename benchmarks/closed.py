@@ -44,6 +44,9 @@ BARS = {"square": 1.0, "tube_family": 2.0, "capped_family": 2.0, "tyre_family": 
         **{name: 1.5 for name in PLAIN}}
 
 
+TITLE = "Closed and periodic surfaces against a 50K disc (in-process and `regrid detect` processes)"
+
+
 def _make(name, seed, n):
     """``(V, F, shape or None)``; a plain object has no truth to score."""
     if name in PLAIN:
@@ -89,8 +92,11 @@ def main():
     args = parser.parse_args()
     seeds = [int(s) for s in args.seeds.split(",") if s]
     names = ["square"] + [n for n in args.shapes.split(",") if n and n != "square"]
-    print(f"warm-up process (untimed): {warm_up(HERE):.1f} s", flush=True)
-    print(f"warm-up in this process (untimed): {warm_up_paths():.1f} s", flush=True)
+    if args.markdown:
+        print(f"## {TITLE}\n\n{preamble()}", flush=True)
+    warm = (f"warm-up process (untimed): {warm_up(HERE):.1f} s; "
+            f"warm-up in this process (untimed): {warm_up_paths():.1f} s")
+    print(warm + ("\n" if args.markdown else ""), flush=True)
     header = ["shape", "seed", "vertices", "topology", "flattening", "grids", "recall", "precision", "len err %",
               "wrap", "detect s", "x disc", "cli s", "x disc", "bar", "within"]
     if not args.markdown:
@@ -122,7 +128,6 @@ def main():
                     print(" | ".join("-" if x is None else f"{x:.2f}" if isinstance(x, float) else str(x)
                                      for x in rows[-1]), flush=True)
     if args.markdown:
-        print(preamble())
         print(table(rows, header))
     print(f"\nbars on the process ratio ({'in-process: --no-cli' if args.no_cli else 'cli s / disc'}): "
           "tube, capped, tyre <= 2x; plain closed objects <= 1.5x")

@@ -34,6 +34,8 @@ SECTIONS = [
     ("applications", "benchmarks/applications.py --quick --markdown"),
     ("batch", "benchmarks/batch.py --files 4 --vertices 20000 --repeats 1 --markdown"),
     ("scans", "benchmarks/scans.py --modes default --markdown"),
+    ("closed", "benchmarks/closed.py --markdown"),
+    ("resolution", "benchmarks/resolution.py --shapes wall,perforated --sizes 50000,1000000 --markdown"),
 ]
 
 INTRO = """\
@@ -50,9 +52,9 @@ defaults, to fit the CPU available when they were written: each section's
 command says which. The same command without the size options gives the
 full-size table.
 
-Accuracy (`benchmarks/accuracy.py`), the `regrid detect` process
-(`benchmarks/cli.py`) and closed surfaces (`benchmarks/closed.py`) print
-their own tables and have no section here yet; `benchmarks/versus.py
+Accuracy (`benchmarks/accuracy.py`, held out: [heldout.md](heldout.md)) and
+the `regrid detect` process (`benchmarks/cli.py`) print their own tables and
+have no section here yet; `benchmarks/versus.py
 OTHER_CHECKOUT` compares this checkout with another one and needs that
 checkout. Earlier full-size measurements of all of them, with the state of
 the code they were taken on, are in [CHANGELOG.md](../CHANGELOG.md).
