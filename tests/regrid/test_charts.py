@@ -255,9 +255,9 @@ def _assert_closed_negative(s, r):
 
 
 #: Closed negatives measured to give a false grid (docs/heldout.md), at 15K: random bumps on a tube, seed 0,
-#: validate a chance cluster of 8 nodes that passes every rule (lattice share 1.00); an irregular bond
-#: around a tube, seed 0, one of 12 nodes (lattice share 0.93; no window searched with a known lattice).
-_FALSE_GRIDS = {("tube_family", "random", 0), ("tube_family", "bond", 0)}
+#: validate a chance cluster of 8 nodes that passes every rule (lattice share 1.00). (The irregular bond
+#: around a tube, seed 0, gave one of 12 nodes until its plain band windows were no longer searched.)
+_FALSE_GRIDS = {("tube_family", "random", 0)}
 
 
 @pytest.mark.slow
