@@ -29,7 +29,8 @@ def main():
         for seed in seeds:
             shape = synthetic.make_family(family, seed=seed, n_vertices=args.n_vertices)
             t0 = time.perf_counter()
-            result = detect_regularity(shape.V, shape.F, n_landmarks=args.n_landmarks, seed=seed)
+            result = detect_regularity(shape.V, shape.F, n_landmarks=args.n_landmarks, seed=seed,
+                                       kinds="lattice,frieze")
             seconds = time.perf_counter() - t0
             frieze_s = result.timings.get("friezes", float("nan"))
             score = score_detection(shape, result)

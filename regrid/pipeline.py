@@ -134,7 +134,7 @@ def detect_regularity(
     sigma=0.075,
     min_elements=MIN_ELEMENTS,
     max_grids=None,
-    kinds="lattice,frieze",
+    kinds="lattice",
     flattening=None,
     descriptor=None,
     flatten_options=None,
@@ -169,12 +169,14 @@ def detect_regularity(
         (at most :data:`MAX_GRIDS`). After each grid its lattice cells are
         taken out of the images and the search runs again on the rest; 1 is
         the single-grid search. Counts grids of every kind.
-    kinds : str, default="lattice,frieze"
+    kinds : str, default="lattice"
         Comma-separated kinds of grid to report, a subset of
         :data:`regrid.frieze.KINDS`: ``lattice`` (two generators) and
         ``frieze`` (one row of at least 4 elements, one generator, see
         :mod:`regrid.frieze`; searched on surfaces with a global
-        flattening). A lattice is never reported as friezes: its cells
+        flattening). Friezes are asked for (``"lattice,frieze"``), not
+        searched by default: they still report a row of a brick bond's
+        course and of the rim of a near-regular lattice as friezes. A lattice is never reported as friezes: its cells
         are left out of the frieze search whether or not lattices are
         reported.
     flattening : Flattening, default=None

@@ -25,7 +25,8 @@ SEEDS_0_FAST = (0, *(pytest.param(s, marks=pytest.mark.slow) for s in SEEDS[1:])
 
 
 def _detect(shape, seed=0, **options):
-    return detect_regularity(shape.V, shape.F, n_landmarks=N_LANDMARKS, seed=seed, **options)
+    return detect_regularity(shape.V, shape.F, n_landmarks=N_LANDMARKS, seed=seed,
+                             **{"kinds": "lattice,frieze", **options})
 
 
 @functools.lru_cache(maxsize=None)
