@@ -176,9 +176,9 @@ def detect_regularity(
         :mod:`regrid.frieze`; searched on surfaces with a global
         flattening). Friezes are asked for (``"lattice,frieze"``), not
         searched by default: they still report a row of a brick bond's
-        course and of the rim of a near-regular lattice as friezes. A lattice is never reported as friezes: its cells
-        are left out of the frieze search whether or not lattices are
-        reported.
+        course and of the rim of a near-regular lattice as friezes. A
+        lattice is never reported as friezes: its cells are left out of the
+        frieze search whether or not lattices are reported.
     flattening : Flattening, default=None
         A precomputed flattening of the same mesh (skips that stage).
     descriptor : (n,) float ndarray, default=None
