@@ -1405,9 +1405,8 @@ def _strip_windows(strip, Vp, Fp, old, detect, descriptor, frame, area, n_landma
                                       ra[0].generators.confidence)) if found else None
     generators = None if best is None else (_lattice_of(best[0]), best[1])
     if generators is None:
-        # no lattice in the windows spread along the band: the others, whose
-        # relief is no different, are not searched (a plain band of 18 windows
-        # cost 31 s, each a full search)
+        # no lattice in the windows spread along the band: the others, each a
+        # full search of its own, are not searched
         return [ch for ch, _ in filter(None, full.values())], n_windows - len(full)
     # each window is searched with the lattice of the nearest window that
     # found the band's (from the middle out): on a cone the lattice turns and

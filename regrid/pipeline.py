@@ -528,8 +528,8 @@ def _detect_pieces(V, F, pieces, topology, why, clock, parameters, progress, opt
         mask[np.asarray(F)[faces].ravel()] = True
         Vp, Fp, old = submesh(V, F, mask)
         sub = subprogress(progress, 0.1 + 0.85 * k / len(pieces), 0.1 + 0.85 * (k + 1) / len(pieces))
-        # the surface's landmark density on each piece (a cap of a tenth of
-        # the area flattened with all 500 cost a capped cylinder 2x the disc)
+        # the surface's landmark density on each piece, not all the landmarks
+        # on each (benchmarks/closed.py: plain_capped)
         share = _area(Vp, Fp) / max(area, np.finfo(float).tiny)
         landmarks = int(min(options["n_landmarks"], max(_PIECE_LANDMARKS, round(options["n_landmarks"] * share))))
         results.append(detect_regularity(Vp, Fp, progress=sub, **{**options, "n_landmarks": landmarks}))

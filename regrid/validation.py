@@ -297,10 +297,8 @@ def validate_elements(
     keep = region & obs & validated[:, None, None]  # missing data is never labelled
     k_idx = np.nonzero(keep)
     label_image[pix[k_idx][:, 0], pix[k_idx][:, 1]] = node_label[k_idx[0]]
-    tree = cKDTree(uv)
-
-    def owner(r, c):
-        return node_label[tree.query(image_2x.pixel_to_uv(np.stack([r, c], 1).astype(float)))[1]]
+    def owner(r, c):  # called only when there are seams
+        return node_label[cKDTree(uv).query(image_2x.pixel_to_uv(np.stack([r, c], 1).astype(float)))[1]]
 
     label_image = close_seams(label_image, observed_img & domain, owner)
     progress(1.0, "validation done")
