@@ -153,7 +153,10 @@ def test_drift_is_that_of_the_local_generators(name, seed):
     np.testing.assert_allclose(lat.drift["length"], d["length"], rtol=1e-9)
     for key in ("angle_deg", "max_length_dev", "max_angle_dev_deg"):
         assert lat.drift[key] == pytest.approx(d[key], rel=1e-9)
-    assert json.loads(json.dumps(draw(name, seed).truth()))["lattices"][0]["drift"] == pytest.approx(lat.drift)
+    stored = json.loads(json.dumps(draw(name, seed).truth()))["lattices"][0]["drift"]
+    assert set(stored) == set(lat.drift)
+    for key, value in lat.drift.items():  # pytest.approx takes no nested containers (pytest >= 9.1)
+        np.testing.assert_allclose(stored[key], value, rtol=1e-12)
 
 
 @pytest.mark.parametrize("seed", SEEDS)
