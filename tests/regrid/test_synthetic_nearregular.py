@@ -610,5 +610,7 @@ def test_make_decimated_cup_is_the_same_cup_with_stretched_triangles():
     # the same draw: nodes, generators and drift as the cup at another vertex count
     np.testing.assert_allclose(d.nodes_xyz, s.nodes_xyz, atol=1e-9)
     np.testing.assert_allclose(d.generators, s.generators, atol=1e-9)
-    assert d.lattices[0].drift == pytest.approx(s.lattices[0].drift)
+    assert set(d.lattices[0].drift) == set(s.lattices[0].drift)
+    for key, value in s.lattices[0].drift.items():  # approx takes no nested containers (pytest >= 9.1)
+        np.testing.assert_allclose(d.lattices[0].drift[key], value, rtol=1e-6)
     assert dec["edges_per_element"] == pytest.approx(2 * d.stamp_radius / dec["element_edge"])
