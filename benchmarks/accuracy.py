@@ -54,7 +54,7 @@ from collections import defaultdict
 
 import numpy as np
 
-from regrid import charts, detect_regularity, pipeline, synthetic
+from regrid import arbitration, charts, detect_regularity, pipeline, search, synthetic
 from regrid.evaluation import score_detection
 from regrid.validation import MIN_DEGREE, MIN_LATTICE_SHARE
 
@@ -96,10 +96,10 @@ class _Recorder:
     def __init__(self):
         self.known = False
         self.reset()
-        self._flat, self._find = pipeline._detect_flat, pipeline.find_generators
-        self._validate, self._explained = pipeline.validate_elements, pipeline._explained
-        pipeline._detect_flat, pipeline.find_generators = self.detect_flat, self.find_generators
-        pipeline.validate_elements, pipeline._explained = self.validate, self.explained
+        self._flat, self._find = pipeline._detect_flat, search.find_generators
+        self._validate, self._explained = search.validate_elements, arbitration.reject_chance_alignments
+        pipeline._detect_flat, search.find_generators = self.detect_flat, self.find_generators
+        search.validate_elements, arbitration.reject_chance_alignments = self.validate, self.explained
 
     def reset(self):
         self.values = defaultdict(list)

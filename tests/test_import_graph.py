@@ -20,11 +20,13 @@ PACKAGES_SHARING_PRIVATES = {ROOT / "synthetic", ROOT / "lmds"}
 
 # Pipeline order; a stage may import only modules to its left.
 # `lattice` and `grid_geometry` are shared modules (lattice bases; checks, signal and
-# sampling of the grid stages) placed before the first stage that uses them.
+# sampling of the grid stages) placed before the first stage that uses them. The multi-grid
+# search (`search`, settled by `arbitration`) and the assembly of its result (`assembly`)
+# come before `charts`, which may use them; `pipeline` only conducts.
 STAGES = [
     "errors", "_checks", "_progress", "result", "mesh", "lattice", "grid_geometry", "synthetic", "geodesics", "lmds",
     "descriptor", "descriptor_image", "accumulation", "repeats", "autocorrelation", "phase",
-    "refinement", "validation", "labels", "charts", "pipeline", "figures",
+    "refinement", "validation", "labels", "arbitration", "search", "assembly", "charts", "pipeline", "figures",
 ]
 
 

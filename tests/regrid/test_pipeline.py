@@ -146,7 +146,7 @@ def _grid_and_elements(G, origin, ij, uv):
 def test_a_node_of_the_neighbouring_lattice_leaves_the_grid_that_took_it(seed):
     # two lattices 8 % apart side by side; grid A took one of B's elements next to its own
     # border (within its validation tolerance): A's lattice places it worse than B's does
-    from regrid.pipeline import _arbitrate_by_lattice
+    from regrid.arbitration import arbitrate_by_lattice
 
     rng = np.random.default_rng(seed)
     a = rng.uniform(9.0, 12.0)
@@ -162,7 +162,7 @@ def test_a_node_of_the_neighbouring_lattice_leaves_the_grid_that_took_it(seed):
     ij_a = np.r_[ijA, [[int(round(((stolen - oA) @ np.linalg.inv(GA))[0])), 2]]]
     uv_a = np.r_[uvA, [stolen]]
     found = [(*_grid_and_elements(GA, oA, ij_a, uv_a), None), (*_grid_and_elements(GB, oB, ijB, uvB), None)]
-    out = _arbitrate_by_lattice(found)
+    out = arbitrate_by_lattice(found)
     kept_a = out[0][1].validated
     assert not kept_a[-1] and kept_a[:-1].all()
     assert out[1][1].validated.all()  # B keeps all of its own
