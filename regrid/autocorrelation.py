@@ -6,10 +6,12 @@ reinforces that structure (every pair of peaks adds to the lattice vector
 between them). Peaks of the autocorrelation give candidate generators; the
 candidate basis that explains the peak set best is kept (ties: the denser
 grid), Lagrange-Gauss reduced and finally fitted by least squares to the
-sub-pixel peaks of ``A`` at all lattice points in range.
+sub-pixel peaks of ``A`` at all lattice points in range. That whole-image
+search is then run again per lattice hypothesis on the references that
+support it (:mod:`regrid.regional`).
 """
 
-from dataclasses import replace
+from functools import partial
 
 import numpy as np
 import scipy.fft as sfft
@@ -17,10 +19,9 @@ from scipy import ndimage
 
 from ._checks import check_bool, check_float, check_int, _fail
 from ._progress import as_progress
-from .accumulation import accumulate_references
-from .lattice import lattice_points, reduce_basis, same_lattice, sublattice
-from .repeats import (MIN_SUPPORTERS, SUPPORT_CONTRAST, reference_bases, reference_support, split_supporters,
-                      subpixel_peak, supported_region)
+from .lattice import lattice_points, reduce_basis
+from .regional import regional_search
+from .repeats import MIN_SUPPORTERS, subpixel_peak
 from .result import Accumulation, GridGenerators
 
 __all__ = ["find_generators", "reduce_basis", "polar_resample"]
@@ -145,14 +146,6 @@ def _score_basis(basis, peaks, heights, radius, tol_frac, defined=None):
     return float(hit), float(expl)
 
 
-#: Candidate bases (best first) whose supporting references are searched again.
-_REGIONAL_BASES = 3
-#: Confidence above which the references' own hypotheses are not needed.
-_CONFIDENT = 0.6
-#: A confidently detected lattice that this fraction of the decided references
-#: supports covers the surface: no regional search, and no further grid is searched.
-_FULL_SUPPORT = 0.9
-
 
 def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_length=2.5, min_peaks=6,
                     min_prominence=3.0, min_confidence=0.3, clip_to_overlap=False, progress=None):
@@ -200,19 +193,16 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
     GridGenerators
         ``vectors`` rows ``t1, t2`` in uv units (a reduced basis, see
         :func:`reduce_basis`); ``autocorrelation`` the polar autocorrelation
-        (radius in pixels x 180 angles over ``[0, pi)``). ``info``:
-        ``vectors_px`` (2, 2) (row, col) pixels, ``n_peaks`` lattice peaks
-        used in the fit, ``fit_rms_px`` their residual, ``hit_fraction``,
-        ``explained_fraction``, ``prominence`` (median robust z-score of the
-        lattice peaks), ``autocorrelation_cartesian``, ``peaks_px``; from
-        the regional search ``support`` (per reference), ``supporters``
-        (bool per reference), ``region`` (bool pixel mask of the descriptor
-        image, None for the whole surface), ``full_support`` (the lattice
-        covers the surface), ``split`` (the supporters were one of the
-        groups of a hypothesis that stood for two neighbouring lattices) and
-        ``crowded`` (``split``, or a different lattice, not a sub- or
-        superlattice of this one, was also detected in this search: another
-        pattern stands beside this one).
+        (radius in pixels x 180 angles over ``[0, pi)``); ``vectors_px``
+        the basis in (row, col) pixels and ``bases`` the candidate bases.
+        The regional search (:mod:`regrid.regional`) sets ``support``,
+        ``supporters``, ``region``, ``full_support``, ``split``, ``local``
+        and ``crowded`` (see :class:`regrid.result.GridGenerators`).
+        ``info`` (diagnostics): ``n_peaks`` lattice peaks used in the fit,
+        ``fit_rms_px`` their residual, ``hit_fraction``,
+        ``explained_fraction``, ``found_fraction``, ``prominence`` (median
+        robust z-score of the lattice peaks), ``autocorrelation_cartesian``,
+        ``peaks_px``.
 
     Raises
     ------
@@ -279,163 +269,10 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
     if sim is None or len(sim) < MIN_SUPPORTERS:
         progress(1.0, "generators done")
         return best
-    # Regional search: for each candidate basis, keep the reference patches
-    # whose own lattice translates repeat them, and search again on the
-    # accumulation image of those references alone (the pattern's region).
     progress(0.5, "regional search")
-    refs = accumulation.references
-    shape = tuple(image_shape) if image_shape is not None else tuple(refs.max(axis=0) + 1)
-    if best.detected and best.confidence >= _CONFIDENT:
-        # a confident lattice over (nearly) the whole surface: no region to search apart
-        support = reference_support(sim, best.info["vectors_px"], adaptive=True)
-        decided = np.isfinite(support)
-        keep = support >= SUPPORT_CONTRAST
-        if decided.any() and keep[decided].mean() >= _FULL_SUPPORT:
-            progress(1.0, "generators done")
-            return replace(best, info=dict(best.info, support=support, supporters=keep, region=None,
-                                           full_support=True))
-    tried = []
-    lattices = []  # every detected candidate's generators
-    queue = list(best.info.get("bases", []))[:_REGIONAL_BASES]
-    own_done = False
-    while True:
-        if not queue:
-            # then hypotheses from the references' own repeats, unless a
-            # confident lattice is already in hand
-            if own_done or (best.detected and best.confidence >= _CONFIDENT):
-                break
-            queue, own_done = reference_bases(sim, min_length, max_bases=_REGIONAL_BASES), True
-            if not queue:
-                break
-        basis = queue.pop(0)
-        support = reference_support(sim, basis)
-        keep = support >= SUPPORT_CONTRAST
-        if keep.sum() < MIN_SUPPORTERS or any(np.array_equal(keep, t) for t in tried):
-            continue
-        tried.append(keep)
-        undecided = ~np.isfinite(support)
-        cand = _regional(accumulation, keep, undecided, shape, best, options, support)
-        lattices += [cand.vectors] if cand.detected else []
-        if _better(cand, best):
-            best = cand
-        if cand.confidence < _CONFIDENT:
-            # one hypothesis may stand for two neighbouring lattices of similar
-            # spacing: search the groups of supporters that fit different ones
-            for sub in split_supporters(sim, basis, keep):
-                if any(np.array_equal(sub, t) for t in tried):
-                    continue
-                tried.append(sub)
-                cand = _regional(accumulation, sub, undecided & ~keep, shape, best, options, support, split=True)
-                lattices += [cand.vectors] if cand.detected else []
-                if _better(cand, best):
-                    best = cand
-    if not best.detected:
-        best = _local_search(accumulation, shape, best, options)
-    if best.detected and best.info.get("local"):
-        # a lattice that holds only locally: searched for within its tile
-        # first (and tracked beyond it by the refinement)
-        best = replace(best, info=dict(best.info, crowded=True))
-    elif best.detected and "supporters" in best.info:
-        best, more = _check_split(accumulation, best, shape, options)
-        # another lattice (not a sub- or superlattice of this one) found beside
-        # it in this search: its neighbourhood is crowded
-        crowded = any(not _nested(v, best.vectors) for v in lattices + more)
-        best = replace(best, info=dict(best.info, crowded=crowded))
+    best = regional_search(accumulation, best, image_shape, partial(_search, **options), min_length=min_length)
     progress(1.0, "generators done")
     return best
-
-
-def _nested(a, b):
-    """Whether the lattices of bases `a` and `b` are the same, or one contains the other."""
-    return same_lattice(a, b) or sublattice(a, b) or sublattice(b, a)
-
-
-def _check_split(accumulation, best, shape, options):
-    """`best`, or the best lattice of its supporters' groups when they hold two different lattices.
-
-    Returns the chosen result and the generators every group detected.
-
-    A confident lattice's supporters may still stand for two neighbouring
-    lattices of similar spacing (each supports the other within a few
-    cells). Its supporters are grouped by their own fitted bases; when the
-    groups' searches find lattices that differ from `best`'s, its region
-    mixes two patterns, and the most confident group result (with its own
-    region) replaces it.
-    """
-    support = best.info["support"]
-    keep = best.info["supporters"]
-    groups = split_supporters(accumulation.similarity, best.info["vectors_px"], keep)
-    if not groups:
-        return best, []
-    undecided = ~np.isfinite(support) & ~keep
-    cands = [_regional(accumulation, sub, undecided, shape, best, options, support, split=True)
-             for sub in groups]
-    cands = [c for c in cands if c.detected]
-    found = [c.vectors for c in cands]
-    if not any(not same_lattice(c.vectors, best.vectors) for c in cands):
-        return best, found  # one lattice (its groups differ by distortion only)
-    return max(cands, key=lambda c: c.confidence), found
-
-
-def _regional(accumulation, keep, undecided, shape, whole, options, support, split=False):
-    """The generator search on the accumulation of the references `keep` alone, within their region.
-
-    The region: pixels nearest to a kept reference, or to an undecided one
-    (whose translates mostly fall off the surface, e.g. at a hole). When
-    every reference is kept, the whole-image result `whole` stands. `split`
-    marks a group of a split hypothesis (``info["split"]``): another lattice
-    of similar spacing stands beside its region.
-    """
-    region = None if keep.all() else supported_region(accumulation, keep | undecided, shape)
-    if region is None:
-        cand = whole
-    else:
-        cand = _search(accumulate_references(accumulation, keep, region=region), **options)
-    return replace(cand, info=dict(cand.info, support=support, supporters=keep, region=region, split=split))
-
-
-#: Tiles of the local search: this many along the longer side of the image,
-#: at half-tile steps.
-_LOCAL_TILES = 3
-#: The local search tries the tiles holding the most references, at most this many.
-_LOCAL_TRIES = 6
-
-
-def _local_search(accumulation, shape, best, options):
-    """The generator search on square tiles of the image when no lattice holds over all of it.
-
-    A near-regular pattern whose lattice turns or stretches across the
-    surface (the rows of a tapered wall, developed, are arcs) smears every
-    peak of the whole-image accumulation but the central one; within a
-    tile of a third of the image the lattice changes little. The
-    references within each tile (tiles of a third of the longer side, at
-    half-tile steps, the :data:`_LOCAL_TRIES` holding most references) are
-    searched on their own (:func:`_regional`); the most confident result
-    is marked ``info["local"]``, its tile's references its supporters.
-    """
-    refs = np.asarray(accumulation.references, float)
-    side = max(shape) / _LOCAL_TILES
-    if len(refs) < MIN_SUPPORTERS or side <= 0:
-        return best
-    starts = [np.arange(0.0, max(n - side, 0.0) + 0.5 * side, 0.5 * side) for n in shape]
-    tiles = []
-    for r0 in starts[0]:
-        for c0 in starts[1]:
-            keep = ((refs[:, 0] >= r0) & (refs[:, 0] < r0 + side) & (refs[:, 1] >= c0) & (refs[:, 1] < c0 + side))
-            if keep.sum() >= MIN_SUPPORTERS and not keep.all():
-                tiles.append(keep)
-    tiles.sort(key=lambda k: -int(k.sum()))
-    none = np.zeros(len(refs), bool)
-    for keep in tiles[:_LOCAL_TRIES]:
-        cand = _regional(accumulation, keep, none, shape, best, options, keep.astype(float))
-        if _better(cand, best):
-            best = replace(cand, info=dict(cand.info, local=True))
-    return best
-
-
-def _better(a, b):
-    """Whether generator result `a` beats `b`: detected first, then confidence."""
-    return (bool(a.detected), a.confidence) > (bool(b.detected), b.confidence)
 
 
 def _search(accumulation, *, n_candidates, min_length, min_peaks, min_prominence, min_confidence,
@@ -445,9 +282,9 @@ def _search(accumulation, *, n_candidates, min_length, min_peaks, min_prominence
     S = accumulation.image.shape[0]
     nan = np.full((2, 2), np.nan)
 
-    def fail(reason, conf=0.0, polar=None, info=None):
+    def fail(reason, conf=0.0, polar=None, info=None, **fitted):
         return GridGenerators(vectors=nan.copy(), confidence=float(conf), detected=False, reason=reason,
-                              autocorrelation=polar, info=info or {})
+                              autocorrelation=polar, info=info or {}, **fitted)
 
     B, valid, _, mad = _log_excess(accumulation)
     if valid.sum() < 9 or not np.any(B[valid] != 0):
@@ -490,7 +327,8 @@ def _search(accumulation, *, n_candidates, min_length, min_peaks, min_prominence
     basis, hit, expl = best[2], best[3], best[4]
     ranked = sorted(close, key=lambda o: o[1]) + sorted((o for o in options if o[0] < 0.95 * top),
                                                         key=lambda o: -o[0])
-    info.update(hit_fraction=hit, explained_fraction=expl, bases=[o[2] for o in ranked])
+    info.update(hit_fraction=hit, explained_fraction=expl)
+    fitted = dict(bases=tuple(o[2] for o in ranked))
 
     basis, n_fit, rms, z_med, found = _fit_to_accumulation(B, valid, basis, min_prominence,
                                                            clip_to_overlap=clip_to_overlap)
@@ -499,16 +337,15 @@ def _search(accumulation, *, n_candidates, min_length, min_peaks, min_prominence
     basis = vectors[:, ::-1] / ps
     info.update(n_peaks=n_fit, fit_rms_px=rms, prominence=z_med, found_fraction=found)
     conf = float(np.clip(found * expl * (1.0 - np.exp(-z_med / 4.0)), 0.0, 1.0)) if n_fit else 0.0
-    vectors_px = basis
-    info["vectors_px"] = vectors_px
+    fitted["vectors_px"] = basis
     if n_fit < min_peaks:
         return fail(f"only {n_fit} lattice points of the accumulation image are prominent peaks "
-                    f"(need {min_peaks})", conf, polar, info)
+                    f"(need {min_peaks})", conf, polar, info, **fitted)
     if conf < min_confidence:
         return fail(f"confidence {conf:.2f} below {min_confidence:.2f} (found {found:.2f}, "
-                    f"explained {expl:.2f}, prominence {z_med:.1f})", conf, polar, info)
+                    f"explained {expl:.2f}, prominence {z_med:.1f})", conf, polar, info, **fitted)
     return GridGenerators(vectors=vectors, confidence=conf, detected=True, reason="",
-                          autocorrelation=polar, info=info)
+                          autocorrelation=polar, info=info, **fitted)
 
 
 def _window_max(z, zmax, P, c):

@@ -633,5 +633,6 @@ def _as_grid(image, row, free):
                 info={"score_threshold": float(row["threshold"])}, kind="frieze")
     elements = ValidatedElements(label_image=label.reshape(H, W), validated=ok[order], node_label=node_label[order],
                                  score=score, template=np.zeros((1, 1)),
-                                 info={"score_threshold": float(row["threshold"]), "n_nodes": int(len(i))})
+                                 info={"score_threshold": float(row["threshold"]), "n_nodes": int(len(i))},
+                                 score_threshold=float(row["threshold"]))
     return grid, elements

@@ -33,7 +33,7 @@ MAX_GRIDS = 8
 _CALLER = "detect_regularity"
 
 
-class _Beside:
+class _SecondThreadCall:
     """``fn(*args, **kwargs)`` run on a second thread while the caller goes on; ``result()`` joins.
 
     Used for the descriptor, which needs only the mesh, beside the
@@ -220,7 +220,7 @@ def detect_regularity(
                       kinds=",".join(kinds))
     clock = _Clock()
     # the descriptor needs only the mesh: it runs beside the flattening
-    beside = None if descriptor is not None else _Beside(compute_descriptor, V, F, n_smooth=n_smooth)
+    beside = None if descriptor is not None else _SecondThreadCall(compute_descriptor, V, F, n_smooth=n_smooth)
     try:
         topology = surface_topology(V, F)
         flattening, charts_why = _choose_flattening(V, F, flattening, topology, clock, progress,

@@ -140,6 +140,31 @@ class GridGenerators:
     confidence : float in [0, 1], higher is better.
     detected : bool; ``reason`` says why not when False.
     autocorrelation : the (polar) autocorrelation image kept for figures.
+    info : dict, diagnostics of the search (``n_peaks``, ``hit_fraction``,
+        ...), not read by later stages.
+
+    What the later steps read (set by :func:`regrid.find_generators`):
+
+    vectors_px : (2, 2) float64 the fitted basis in (row, col) pixels of
+        the accumulation image; None when no basis was fitted.
+    bases : tuple of (2, 2) candidate bases in pixels, best first (the
+        hypotheses of the regional search).
+    support : (k,) float64 per reference patch, its support of the lattice
+        (hit fraction on - off the lattice, NaN undecided); None without a
+        regional search.
+    supporters : (k,) bool, the references that support it; None without
+        a regional search.
+    region : (H, W) bool pixel mask of the descriptor image where the
+        regional search found the lattice; None for the whole surface.
+    full_support : bool, the lattice covers the surface (no further grid
+        is searched).
+    split : bool, the supporters were one group of a hypothesis that
+        stood for two neighbouring lattices.
+    local : bool, the lattice holds only within one tile of the image.
+    crowded : bool, another pattern stands beside this one (the lattice
+        holds only locally, or a different lattice, not a sub- or
+        superlattice of this one, was detected in the same search): its
+        grid is looked for within its region first.
     """
 
     vectors: np.ndarray
@@ -148,6 +173,15 @@ class GridGenerators:
     reason: str = ""
     autocorrelation: np.ndarray | None = None
     info: dict = field(default_factory=dict)
+    vectors_px: np.ndarray | None = None
+    bases: tuple = ()
+    support: np.ndarray | None = None
+    supporters: np.ndarray | None = None
+    region: np.ndarray | None = None
+    full_support: bool = False
+    split: bool = False
+    local: bool = False
+    crowded: bool = False
 
     def __bool__(self):
         return bool(self.detected)
@@ -205,6 +239,10 @@ class ValidatedElements:
         answer": too few nodes validate, or the nodes share no element); then
         no node is validated and ``label_image`` is all 0.
     reason : str, why ``detected`` is False ("" otherwise).
+    score_threshold : float, the least score of a validated element (what
+        :func:`regrid.validation.element_matches` counts as a match starts
+        from it); 0.0 when the validation stopped before scoring.
+    info : dict, diagnostics of the validation, not read by later stages.
     """
 
     label_image: np.ndarray
@@ -215,6 +253,7 @@ class ValidatedElements:
     info: dict = field(default_factory=dict)
     detected: bool = True
     reason: str = ""
+    score_threshold: float = 0.0
 
     def __bool__(self):
         return bool(self.detected)

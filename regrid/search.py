@@ -29,6 +29,7 @@ from .grid_geometry import lattice_index, local_lattice, node_generators, unit_e
 from .lattice import phase_offset, reduce_basis, same_lattice, sublattice
 from .phase import select_phase
 from .refinement import refine_grid
+from .result import GridGenerators
 from .validation import validate_elements
 
 __all__ = ["GridSearch", "GridAttempt", "Support", "EXTRA_GRID_FACTOR", "grid_from", "track_beyond",
@@ -116,9 +117,9 @@ class GridSearch:
             # a regional lattice with another one beside it is looked for only
             # where its references support it (and a cell beyond): elsewhere a
             # neighbour of similar spacing would pass validation node by node
-            confine = bool(generators.info.get("crowded"))
+            confine = generators.crowded
             attempt = self.try_grid(generators, taken_1x, need, confine=confine)
-            region = generators.info.get("region")
+            region = generators.region
             if attempt.failed and not confine and region is not None and region.any():
                 attempt = self.retry_confined(generators, taken_1x, need)
             if attempt.failed:
@@ -152,7 +153,7 @@ class GridSearch:
             N_REFERENCES // 3, round(N_REFERENCES * left.sum() / max(image.domain.sum(), 1))))
         # the residual surface alone: patches near a found grid do not see its elements
         if self.known is not None:
-            accumulation, generators = None, replace(self.known, info={"full_support": True})
+            accumulation, generators = None, _given_lattice(self.known)
         else:
             accumulation = accumulation_image(masked(image, region), patch=self.patch, sigma=self.sigma,
                                               n_references=n_refs, region=None if region is None else ~region)
@@ -168,7 +169,7 @@ class GridSearch:
         """A :class:`GridAttempt` from `generators` on the surface not taken (and, when `confine`, within
         a cell of the hypothesis' region); a grid that validates is then tracked beyond its affine fit."""
         image, image_2x, taken = self.image, self.image_2x, self.taken
-        outside = _beyond_region(generators, image) if confine else None
+        outside = _beyond_reach_of_region(generators, image) if confine else None
         outside_2x = None if outside is None else resample_mask(outside, image, image_2x)
         work_1x = masked(image, _union(taken_1x, outside))
         work_2x = masked(image_2x, _union(taken if taken.any() else None, outside_2x))
@@ -210,9 +211,9 @@ class GridSearch:
                    or f"only {attempt.n_valid} structural elements validated (at least {need} needed)")
         self.reason = self.reason or why
         self.n_failed += 1
-        if not self.found or generators.info.get("region") is None or self.n_failed > _MAX_FAILED:
+        if not self.found or generators.region is None or self.n_failed > _MAX_FAILED:
             return False
-        self.skipped |= resample_mask(generators.info["region"], self.image, self.image_2x)
+        self.skipped |= resample_mask(generators.region, self.image, self.image_2x)
         return True
 
     def take(self, accumulation, generators, attempt):
@@ -233,11 +234,21 @@ class GridSearch:
             self.found.append((grid, elements, support))
         whole = attempt.outside_2x is not None or support is None or attempt.tracked
         self.taken |= owned if whole else owned & support.mask
-        if generators.info.get("full_support"):
+        if generators.full_support:
             return False  # the lattice covers the surface: nothing is left to search
         self.progress(0.75 + 0.2 * len(self.found) / self.max_grids,
                       f"grid {len(self.found)}: {attempt.n_valid} elements")
         return True
+
+
+def _given_lattice(known):
+    """The hypothesis of a lattice already found in the same uv frame: its generators over the whole surface.
+
+    Only the vectors, confidence and autocorrelation of `known` are kept:
+    no region, support or crowding of the search that found it.
+    """
+    return GridGenerators(vectors=known.vectors, confidence=known.confidence, detected=known.detected,
+                          reason=known.reason, autocorrelation=known.autocorrelation, full_support=True)
 
 
 def grid_from(image, image_2x, generators, clock):
@@ -333,13 +344,13 @@ class Support:
     @classmethod
     def of(cls, generators, accumulation, image, image_2x):
         """The support of a regional search, or None when the whole surface supports the lattice."""
-        region = generators.info.get("region")
+        region = generators.region
         if region is None:
             return None
         refs_uv = image.pixel_to_uv(np.asarray(accumulation.references, dtype=float))
         spacing = float(np.median(cKDTree(refs_uv).query(refs_uv, k=2)[0][:, 1])) if len(refs_uv) > 1 else 0.0
         return cls(resample_mask(region, image, image_2x), refs_uv,
-                   np.asarray(generators.info["support"], dtype=float), spacing)
+                   np.asarray(generators.support, dtype=float), spacing)
 
     def at(self, uv):
         """Support of the nearest reference to each point (NaN beyond 1.5 reference spacings)."""
@@ -351,9 +362,9 @@ class Support:
                         np.r_[self.values, other.values], max(self.spacing, other.spacing))
 
 
-def _beyond_region(generators, image):
+def _beyond_reach_of_region(generators, image):
     """Pixels of `image` farther than `_REACH` cells from the region of a regional search; None without one."""
-    region = generators.info.get("region")
+    region = generators.region
     if region is None or not region.any():
         return None
     reach = _REACH * float(np.linalg.norm(generators.vectors, axis=1).max()) / image.pixel_size
@@ -509,7 +520,7 @@ def with_friezes(found, image_2x, first, kinds, reason, min_elements, max_grids)
     rows = [f for f in found if one_row(f[0], f[1].validated)]
     found = [f for f in found if not any(f is r for r in rows)]
     accumulation, generators = first
-    covered = bool(found) and generators is not None and bool(generators.info.get("full_support"))
+    covered = bool(found) and generators is not None and generators.full_support
     if "frieze" in kinds and not covered:
         candidates = [np.asarray(g.generators, float) for g, _, _ in rows]
         if generators is not None and np.all(np.isfinite(generators.vectors)):

@@ -289,7 +289,7 @@ def validate_elements(
                               f"lattice neighbours on average; {MIN_DEGREE} needed")
         return ValidatedElements(label_image=np.zeros(shape, np.int32), validated=np.zeros(n, bool),
                         node_label=np.zeros(n, np.int32), score=score, template=template,
-                        info=info, detected=False, reason=info["reason"])
+                        info=info, detected=False, reason=info["reason"], score_threshold=score_min)
 
     node_label = np.zeros(n, np.int32)
     node_label[validated] = np.arange(1, n_passed + 1, dtype=np.int32)
@@ -303,7 +303,7 @@ def validate_elements(
     label_image = close_seams(label_image, observed_img & domain, owner)
     progress(1.0, "validation done")
     return ValidatedElements(label_image=label_image, validated=validated, node_label=node_label, score=score,
-                    template=template, info=info, detected=True, reason="")
+                    template=template, info=info, detected=True, reason="", score_threshold=score_min)
 
 
 def element_matches(image_2x, grid, elements, *, exclude=None):
@@ -353,7 +353,7 @@ def element_matches(image_2x, grid, elements, *, exclude=None):
     C = _template_correlation(z, T)
     px = float(image_2x.pixel_size)
     scores = np.asarray(elements.score, dtype=float)[elements.validated]
-    level = 0.5 * (float(elements.info.get("score_threshold", 0.0)) + float(np.quantile(scores, 0.1)))
+    level = 0.5 * (float(elements.score_threshold) + float(np.quantile(scores, 0.1)))
     r = max(1, int(0.4 * short / px))
     o = np.arange(-r, r + 1)
     disc = np.hypot(*np.meshgrid(o, o, indexing="ij")) <= r

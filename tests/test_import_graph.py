@@ -25,7 +25,7 @@ PACKAGES_SHARING_PRIVATES = {ROOT / "synthetic", ROOT / "lmds"}
 # come before `charts`, which may use them; `pipeline` only conducts.
 STAGES = [
     "errors", "_checks", "_progress", "result", "mesh", "lattice", "grid_geometry", "synthetic", "geodesics", "lmds",
-    "descriptor", "descriptor_image", "accumulation", "repeats", "autocorrelation", "phase",
+    "descriptor", "descriptor_image", "accumulation", "repeats", "regional", "autocorrelation", "phase",
     "refinement", "validation", "labels", "arbitration", "search", "assembly", "charts", "pipeline", "figures",
 ]
 
@@ -282,3 +282,47 @@ def test_filters_layer_has_no_import_cycle():
 def test_cycle_search_finds_a_planted_cycle():
     assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == ["a", "b", "c", "a"]
     assert _cycle({"a": {"b"}, "b": set()}) is None
+
+
+# Modules that read a stage result's ``info`` (diagnostics): they draw, evaluate or report it.
+DIAGNOSTICS_CONSUMERS = {ROOT / "figures.py", ROOT / "evaluation.py", ROOT / "result.py"}
+# (module, key) reads of diagnostics outside those, each with its reason: the stitched grid's
+# elements carry the median lattice share of its windows (a diagnostic of diagnostics).
+DIAGNOSTICS_READS_ALLOWED = {(ROOT / "assembly.py", "lattice_share")}
+
+
+def _info_reads(tree):
+    """``(line, key)`` of each read of ``x.info[key]``, ``x.info.get(key)`` or ``key in x.info``."""
+    def key(node):
+        return node.value if isinstance(node, ast.Constant) else ast.unparse(node)
+
+    found = []
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Subscript) and isinstance(node.ctx, ast.Load)
+                and isinstance(node.value, ast.Attribute) and node.value.attr == "info"):
+            found.append((node.lineno, key(node.slice)))
+        elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "get"
+              and isinstance(node.func.value, ast.Attribute) and node.func.value.attr == "info" and node.args):
+            found.append((node.lineno, key(node.args[0])))
+        elif isinstance(node, ast.Compare) and any(isinstance(op, (ast.In, ast.NotIn)) for op in node.ops):
+            if any(isinstance(c, ast.Attribute) and c.attr == "info" for c in node.comparators):
+                found.append((node.lineno, key(node.left)))
+    return found
+
+
+def test_no_stage_reads_another_stages_info():
+    """What a later stage reads is a typed field of the stage result; ``info`` is diagnostics only
+    (read by figures, evaluation and the result's summary). Applications read their own records."""
+    bad = []
+    for path in ROOT.rglob("*.py"):
+        if path in DIAGNOSTICS_CONSUMERS or APPLICATIONS in path.parents:
+            continue
+        for line, key in _info_reads(ast.parse(path.read_text())):
+            if (path, key) not in DIAGNOSTICS_READS_ALLOWED:
+                bad.append(f"{path.relative_to(ROOT.parent)}:{line}: info[{key!r}]")
+    assert not bad, "stages reading diagnostics (make them typed fields of the result):\n" + "\n".join(bad)
+
+
+def test_info_scan_finds_planted_reads():
+    code = "a = g.info['region']\nb = g.info.get('crowded')\nc = 'split' in g.info\ninfo['x'] = 1\nd = info['x']\n"
+    assert _info_reads(ast.parse(code)) == [(1, "region"), (2, "crowded"), (3, "split")]

@@ -74,7 +74,7 @@ def test_known_lattices_in_uv_units(name):
     # least squares over many peaks: length errors far below a pixel
     err_px = np.abs(np.sort(np.linalg.norm(g.vectors, axis=1)) - np.sort(np.linalg.norm(reduce_basis(true_uv), axis=1))) / ps
     assert err_px.max() < 0.05 and g.info["n_peaks"] >= 50
-    np.testing.assert_allclose(g.info["vectors_px"], g.vectors[:, ::-1] / ps)
+    np.testing.assert_allclose(g.vectors_px, g.vectors[:, ::-1] / ps)
     assert g.autocorrelation.shape == (257 // 2 + 1, 180)
 
 
@@ -230,7 +230,7 @@ def test_partially_patterned_sheet():
     g0 = find_generators(acc)
     assert g0.detected, g0.reason
     _assert_same_lattice(g0.vectors, G, len_tol=0.05, ang_tol=3.0)
-    support = g0.info["supporters"]
+    support = g0.supporters
     refs_col = acc.references[:, 1] * acc.pixel_size  # supporters lie on the patterned side
     assert np.mean(refs_col[support]) < np.mean(refs_col[~support])
 
@@ -286,7 +286,7 @@ def test_neighbouring_lattices_of_similar_spacing_are_told_apart(seed):
     _assert_same_lattice(got, (A, B)[which], len_tol=0.02, ang_tol=1.5)
     cols = acc.references[:, 1]
     side = cols < 0.5 * img.values.shape[1] if which == 0 else cols > 0.5 * img.values.shape[1]
-    keep = g.info["supporters"]
+    keep = g.supporters
     assert np.mean(side[keep]) >= 0.9
     # a blended hypothesis (the mean of both, in the accumulation's pixels) is split into the
     # two sides' supporters
