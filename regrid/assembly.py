@@ -7,7 +7,7 @@ across grids), the grids' drift (:func:`with_drift`), and the combined
 flattening of pieces or charts.
 """
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -16,7 +16,23 @@ from .labels import grid_per_vertex, labels_per_vertex, node_positions
 from .result import Flattening, Grid, RegularityResult, ValidatedElements
 from .search import offset_labels
 
-__all__ = ["result_from_grids", "no_grid_result", "result_from_pieces", "result_from_charts", "with_drift"]
+__all__ = ["StageOutputs", "result_from_grids", "no_grid_result", "result_from_pieces", "result_from_charts",
+           "with_drift"]
+
+
+@dataclass(frozen=True)
+class StageOutputs:
+    """What the stages before the grid search made of one flattened surface (kept in its result).
+
+    accumulation, generators : those of the search's first hypothesis (for
+    figures); None for a search with a lattice already found.
+    """
+
+    flattening: Flattening
+    descriptor: np.ndarray
+    image_2x: object
+    accumulation: object
+    generators: object
 
 
 def _face_edge_length(V, F):
@@ -25,25 +41,23 @@ def _face_edge_length(V, F):
     return float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
 
 
-def no_grid_result(V, search, *, reason, rejected, clock, parameters, topology):
-    """The negative RegularityResult of a search on one flattening (`search`: its stage outputs)."""
+def no_grid_result(V, stages, *, reason, rejected, clock, parameters, topology):
+    """The negative RegularityResult of a search on one flattening (`stages`: a :class:`StageOutputs`)."""
     zeros = np.zeros(len(V), dtype=np.int32)
     return RegularityResult(
-        detected=False, reason=reason, flattening=search["flattening"], descriptor=search["descriptor"],
-        image=search["image_2x"], accumulation=search["accumulation"], generators=search["generators"],
+        detected=False, reason=reason, flattening=stages.flattening, descriptor=stages.descriptor,
+        image=stages.image_2x, accumulation=stages.accumulation, generators=stages.generators,
         grids=(), labels=zeros, grid_per_vertex=np.full(len(V), -1, dtype=np.int32),
         rejected=tuple(rejected), timings=clock.total(), parameters=parameters, topology=topology,
     )
 
 
-def result_from_grids(V, F, search, found, *, rejected, clock, parameters, topology, progress):
+def result_from_grids(V, F, stages, found, *, rejected, clock, parameters, topology, progress):
     """The RegularityResult of the grids `found` on one flattening: labels, node positions and drift.
 
-    `search` holds the stage outputs of that flattening: ``flattening``,
-    ``descriptor``, ``image_2x``, ``accumulation`` and ``generators`` (those
-    of the first search, for figures).
+    `stages`: the :class:`StageOutputs` of that flattening.
     """
-    flattening, image_2x = search["flattening"], search["image_2x"]
+    flattening, image_2x = stages.flattening, stages.image_2x
     uv = flattening.uv
     grids, all_elements, per_grid, node_xyz, node_vertex = [], [], [], [], []
     offset = 0
@@ -61,8 +75,8 @@ def result_from_grids(V, F, search, found, *, rejected, clock, parameters, topol
     clock.lap("labels")
     progress(1.0, "done")
     return RegularityResult(
-        detected=True, reason="", flattening=flattening, descriptor=search["descriptor"], image=image_2x,
-        accumulation=search["accumulation"], generators=search["generators"], grids=tuple(grids), labels=labels,
+        detected=True, reason="", flattening=flattening, descriptor=stages.descriptor, image=image_2x,
+        accumulation=stages.accumulation, generators=stages.generators, grids=tuple(grids), labels=labels,
         grid_per_vertex=grids_of_vertex, elements=tuple(all_elements), node_xyz=tuple(node_xyz),
         node_vertex=tuple(node_vertex), rejected=tuple(rejected), timings=clock.total(), parameters=parameters,
         topology=topology, wraps=(None,) * len(grids),

@@ -1,7 +1,13 @@
-"""The detection pipeline: the only module that knows the stage order.
+"""The detection pipeline: the only module that knows the stage order, and which path a surface takes.
 
 flatten -> descriptor -> descriptor image -> accumulation -> generators ->
 phase -> (2x image) refinement -> validation -> labels (paper sections 3-4).
+
+A surface one flattening unrolls is searched for grids on it
+(:class:`regrid.search.GridSearch`, then :func:`regrid.arbitration.arbitrate`
+and the friezes); one split by creases is detected piece by piece; a
+closed or distorted one on a chart cover (:mod:`regrid.charts`).
+:mod:`regrid.assembly` turns what they found into one RegularityResult.
 """
 
 import threading
@@ -12,7 +18,7 @@ import numpy as np
 from . import _checks
 from ._progress import as_progress, subprogress
 from .arbitration import arbitrate
-from .assembly import no_grid_result, result_from_charts, result_from_grids, result_from_pieces
+from .assembly import StageOutputs, no_grid_result, result_from_charts, result_from_grids, result_from_pieces
 from .charts import MAX_GLOBAL_DISTORTION, detect_on_charts, split_at_creases, surface_topology
 from .descriptor import compute_descriptor
 from .descriptor_image import choose_pixel_size, rasterize_descriptor
@@ -317,8 +323,8 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
         clock.lap("arbitration")
         found, reason = with_friezes(found, image_2x, search.first, kinds, reason, min_elements, max_grids)
         clock.lap("friezes")
-    stages = dict(flattening=flattening, descriptor=descriptor, image_2x=image_2x, accumulation=accumulation,
-                  generators=generators)
+    stages = StageOutputs(flattening=flattening, descriptor=descriptor, image_2x=image_2x,
+                          accumulation=accumulation, generators=generators)
     if not found:
         progress(1.0, "no grid")
         return no_grid_result(V, stages, reason=reason, rejected=rejected, clock=clock, parameters=parameters,
