@@ -36,7 +36,7 @@ values on positives and negatives and the margin to its threshold:
   cups) are listed apart (every share seen there, kept or rejected);
 - the global flattening's distortion (``MAX_GLOBAL_DISTORTION``): sheets
   stay global below it, tubes (two boundaries) take charts above it;
-- the metric spread of a stitched grid over its charts (``_SAME_METRIC``).
+- the metric spread of a stitched grid over its charts (``regrid.charts.SAME_METRIC``).
 
 The rule values are recorded by wrapping the pipeline's own functions in this
 process (nothing in regrid changes). A margin is ``min(positives) - threshold``
@@ -271,9 +271,9 @@ def rules_table(rows, markdown):
                 f"{sum(x > thr for x in sheets)} / {sum(x <= thr for x in tubes)}"])
     spread = [x for r in pos for x in r["metric_spread"]]
     dsp, _, spmax = _dist(spread)
-    out.append([f"stitched grids' metric spread <= {charts._SAME_METRIC}", dsp, "",
-                "-" if spmax is None else f"{charts._SAME_METRIC - spmax:+.3f}", "",
-                f"{sum(x > charts._SAME_METRIC for x in spread)} / -"])
+    out.append([f"stitched grids' metric spread <= {charts.SAME_METRIC}", dsp, "",
+                "-" if spmax is None else f"{charts.SAME_METRIC - spmax:+.3f}", "",
+                f"{sum(x > charts.SAME_METRIC for x in spread)} / -"])
     header = ["rule", "positives", "negatives (closest to passing, per draw)", "margin positives",
               "margin negatives", "wrong side (pos / neg)"]
     return _table(header, out, markdown)

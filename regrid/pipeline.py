@@ -588,54 +588,54 @@ def _detect_pieces(V, F, pieces, topology, why, clock, parameters, progress, opt
 
 def _result_from_charts(V, F, out, descriptor, clock, parameters, progress):
     """The RegularityResult of a chart cover: one grid per stitched lattice (see :mod:`regrid.charts`)."""
-    charts = out["charts"]
+    charts = out.charts
     grids, elements, node_xyz, node_vertex, wraps = [], [], [], [], []
     offset = 0
-    for g in out["grids"]:
-        G = np.asarray(g["generators"], float)
-        ij = np.asarray(g["ij"], np.int64)
+    for g in out.grids:
+        G = np.asarray(g.generators, float)
+        ij = np.asarray(g.ij, np.int64)
         k = len(ij)
         key = {tuple(x): r for r, x in enumerate(ij.tolist())}
         edges = [(r, key[(a + di, b + dj)]) for r, (a, b) in enumerate(ij.tolist())
                  for di, dj in ((1, 0), (0, 1)) if (a + di, b + dj) in key]
-        confidence = float(np.median([charts[c].result.grids[gk].confidence for c, gk in g["items"]]))
-        grid = Grid(generators=G, origin=np.zeros(2), ij=ij, uv=ij @ G, score=np.asarray(g["score"]),
+        confidence = float(np.median([charts[c].result.grids[gk].confidence for c, gk in g.members]))
+        grid = Grid(generators=G, origin=np.zeros(2), ij=ij, uv=ij @ G, score=np.asarray(g.score),
                     edges=np.asarray(edges, np.int64).reshape(-1, 2), confidence=confidence,
-                    info={"charts": len(g["items"]), "metric_spread": g["metric_spread"]})
+                    info={"charts": len(g.members), "metric_spread": g.metric_spread})
         # a stitched grid's uv is its lattice itself: the drift is measured on the surface
-        grids.append(_with_drift(grid, np.ones(k, bool), points=np.asarray(g["xyz"], float)))
-        c0, g0 = g["items"][0]
+        grids.append(_with_drift(grid, np.ones(k, bool), points=np.asarray(g.xyz, float)))
+        c0, g0 = g.members[0]
         root = charts[c0].result.elements[g0]
         # the median lattice share of its windows
-        shares = [x for c, gk in g["items"]
+        shares = [x for c, gk in g.members
                   if np.isfinite(x := charts[c].result.elements[gk].info.get("lattice_share", np.nan))]
         elements.append(ValidatedElements(label_image=np.zeros((1, 1), np.int32), validated=np.ones(k, bool),
                                  node_label=np.arange(offset + 1, offset + k + 1, dtype=np.int32),
-                                 score=np.asarray(g["score"]), template=root.template,
+                                 score=np.asarray(g.score), template=root.template,
                                  info={"lattice_share": float(np.median(shares)) if shares else float("nan"),
-                                       "charts": len(g["items"])}))
+                                       "charts": len(g.members)}))
         offset += k
-        node_xyz.append(np.asarray(g["xyz"]))
-        node_vertex.append(np.asarray(g["vertex"]))
-        wraps.append(g["wrap"])
-    uv = out["uv"]
+        node_xyz.append(np.asarray(g.xyz))
+        node_vertex.append(np.asarray(g.vertex))
+        wraps.append(g.wrap)
+    uv = out.uv
     distortion = max((ch.result.flattening.distortion for ch in charts), default=np.nan)
     E = np.asarray(F)[:, [0, 1]]
     flattening = Flattening(uv=uv, landmarks=np.array([ch.centre for ch in charts], np.int64),
                             landmark_uv=np.zeros((0, 2)), stress=np.zeros(0), distortion=float(distortion),
                             flattened=np.isfinite(uv).all(axis=1),
                             edge_length=float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean()),
-                            info={"method": "charts", "n_charts": len(charts), "chart_radius": out["radius"]})
+                            info={"method": "charts", "n_charts": len(charts), "chart_radius": out.radius})
     detected = bool(grids)
     # the stage images of a chart that searched its own generators (a band's
     # windows searched with the band's lattice have no accumulation image)
-    shown = (next((charts[c].result for c, _ in out["grids"][0]["items"] if charts[c].result.accumulation is not None),
-                  charts[out["grids"][0]["items"][0][0]].result) if detected
+    shown = (next((charts[c].result for c, _ in out.grids[0].members if charts[c].result.accumulation is not None),
+                  charts[out.grids[0].members[0][0]].result) if detected
              else next((ch.result for ch in charts if ch.result.image is not None),
                        charts[0].result if charts else None))
     reason = "" if detected else "no chart found a lattice" + (f" ({shown.reason})" if shown is not None else "")
-    if not detected and out.get("skipped_reason"):
-        reason += f"; {out['skipped_reason']}"
+    if not detected and out.skipped_reason:
+        reason += f"; {out.skipped_reason}"
     summary = tuple({"centre": ch.centre, "n_vertices": int(len(ch.vertices)), "detected": bool(ch.result.detected),
                      "distortion": float(ch.result.flattening.distortion)} for ch in charts)
     progress(1.0, "done" if detected else "no grid")
@@ -644,11 +644,11 @@ def _result_from_charts(V, F, out, descriptor, clock, parameters, progress):
         image=None if shown is None else shown.image,
         accumulation=None if shown is None else shown.accumulation,
         generators=None if shown is None else shown.generators, grids=tuple(grids),
-        labels=out["labels"] if detected else np.zeros(len(V), np.int32),
-        grid_per_vertex=out["grid_per_vertex"] if detected else np.full(len(V), -1, np.int32),
+        labels=out.labels if detected else np.zeros(len(V), np.int32),
+        grid_per_vertex=out.grid_per_vertex if detected else np.full(len(V), -1, np.int32),
         elements=tuple(elements), node_xyz=tuple(node_xyz), node_vertex=tuple(node_vertex),
-        timings=clock.total(), parameters=parameters, topology=out["topology"], wraps=tuple(wraps),
-        charts=summary, charts_why=out["why"])
+        timings=clock.total(), parameters=parameters, topology=out.topology, wraps=tuple(wraps),
+        charts=summary, charts_why=out.why)
 
 
 def _with_drift(grid, validated, points=None):

@@ -13,8 +13,8 @@ from scipy.spatial import ConvexHull, Delaunay, cKDTree
 
 from regrid import detect_regularity, synthetic
 from regrid import mesh as _mesh
-from regrid.charts import (_canonical, _integer_map, _primitive_wrap, _relief, cut_annulus, structured_region,
-                           surface_topology)
+from regrid.charts import (canonical_indices, cut_annulus, descriptor_relief, integer_map, primitive_wrap,
+                           structured_region, surface_topology)
 from regrid.descriptor import compute_descriptor
 from regrid.lmds import flatten
 from regrid.evaluation import score_detection
@@ -46,23 +46,23 @@ def test_integer_map_and_wrap_algebra():
     t = np.array([5, -2])
     b = a @ M + t
     b[:3] += 1  # a few wrong matches are outvoted
-    got = _integer_map(a, b)
+    got = integer_map(a, b)
     assert got is not None and np.array_equal(got[0], M) and np.array_equal(got[1], t)
-    assert _integer_map(a[:3], b[:3]) is None  # too few to fit
+    assert integer_map(a[:3], b[:3]) is None  # too few to fit
     # with both charts' generators: the metric fixes M even on collinear
     # matches, and two overlaps around a tube give two shifts a wrap apart
     G = np.array([[8.2, -1.1], [3.9, 7.9]])
     line = np.c_[np.arange(-3, 3), np.zeros(6, int)]
-    got = _integer_map(line, line + [7, 1], G, G)
+    got = integer_map(line, line + [7, 1], G, G)
     assert got is not None and np.array_equal(got[0], np.eye(2)) and got[1].tolist() == [7, 1] and not got[3]
-    two = _integer_map(np.r_[line, line + [0, 3]], np.r_[line + [7, 1], line + [0, 3] + [-6, -1]], G, G)
+    two = integer_map(np.r_[line, line + [0, 3]], np.r_[line + [7, 1], line + [0, 3] + [-6, -1]], G, G)
     assert two is not None and [sorted(np.abs(two[1] - w).tolist()) for w in two[3]] == [[2, 13]]
-    assert _integer_map(line, line + [7, 1], G, G * [1.2, 1.0]) is None  # the metrics differ
-    assert _primitive_wrap([np.array([26, 4]), np.array([-13, -2]), np.array([39, 6])]).tolist() == [13, 2]
-    assert _primitive_wrap([]) is None
+    assert integer_map(line, line + [7, 1], G, G * [1.2, 1.0]) is None  # the metrics differ
+    assert primitive_wrap([np.array([26, 4]), np.array([-13, -2]), np.array([39, 6])]).tolist() == [13, 2]
+    assert primitive_wrap([]) is None
     w = np.array([13, 2])
     ij = np.array([[0, 0], [13, 2], [-13, -2], [5, 7]])
-    c = _canonical(ij, w)
+    c = canonical_indices(ij, w)
     assert np.array_equal(c[0], c[1]) and np.array_equal(c[0], c[2]) and not np.array_equal(c[0], c[3])
 
 
@@ -89,7 +89,7 @@ def test_structured_region_is_the_tread_band():
     # left out (it is charted no more), but for a margin of the descriptor's radius
     s = synthetic.make_closed("tyre_family", seed=0, n_vertices=15_000)
     d = compute_descriptor(s.V, s.F)
-    region = structured_region(s.V, s.F, _relief(s.F, d))
+    region = structured_region(s.V, s.F, descriptor_relief(s.F, d))
     assert region is not None and np.all(region[s.structured])
     band = np.radians(s.params["band_half_angle_deg"]) * s.params["tube_radius"]
     margin = _mesh.smoothing_radius(s.V, s.F)
@@ -97,7 +97,7 @@ def test_structured_region_is_the_tread_band():
     assert region.mean() < 0.5
     # a tube is patterned all over: no region to cut out
     t = synthetic.make_closed("tube_family", seed=0, n_vertices=8000)
-    assert structured_region(t.V, t.F, _relief(t.F, compute_descriptor(t.V, t.F))) is None
+    assert structured_region(t.V, t.F, descriptor_relief(t.F, compute_descriptor(t.V, t.F))) is None
 
 
 def test_a_sheet_takes_the_global_flattening():

@@ -15,7 +15,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from regrid import detect_regularity, synthetic
-from regrid.charts import _parts, _relief, structured_region, surface_topology
+from regrid.charts import descriptor_relief, region_pieces, structured_region, surface_topology
 from regrid.descriptor import compute_descriptor
 from regrid.evaluation import score_detection
 
@@ -33,11 +33,12 @@ def test_cup_structured_region_is_the_bead_band():
     # strong relief; left out, the region is a band (an annulus) holding every
     # bead and not the handle (but for its roots), under half the surface
     s = synthetic.make_closed("cup_family", seed=3, n_vertices=50_000)
-    region = structured_region(s.V, s.F, _relief(s.F, compute_descriptor(s.V, s.F)))
+    region = structured_region(s.V, s.F, descriptor_relief(s.F, compute_descriptor(s.V, s.F)))
     assert region is not None and region.mean() < 0.5
     assert np.all(region[_beads(s)]) and region[_handle(s)].mean() < 0.5  # but for its roots
-    Vp, Fp, old = _parts(s.V, s.F, region)[0]
-    assert surface_topology(Vp, Fp).kind == "annulus" and np.all(np.isin(np.flatnonzero(_beads(s)), old))
+    piece = region_pieces(s.V, s.F, region)[0]
+    assert surface_topology(piece.V, piece.F).kind == "annulus"
+    assert np.all(np.isin(np.flatnonzero(_beads(s)), piece.surface_vertices))
 
 
 def _assert_cup_bars(s, r, *, recall):
