@@ -26,6 +26,10 @@ STAGES = [
     "descriptor", "descriptor_image", "accumulation", "repeats", "autocorrelation", "phase",
     "refinement", "validation", "labels", "charts", "pipeline", "figures",
 ]
+# `charts` is a package (regrid/charts/): each module may import earlier stages, and its
+# siblings to its left here, by their public names (it is not in PACKAGES_SHARING_PRIVATES).
+CHARTS_MODULES = ["topology", "creases", "relief", "chart", "metric", "cut", "cover", "bands", "maps", "stitch",
+                  "per_vertex", "detect", "__init__"]
 
 
 def _imports(path):
@@ -87,6 +91,19 @@ def test_stages_import_only_earlier_stages():
             if module is None or module not in STAGES:
                 continue
             assert STAGES.index(module) < position, f"{path.name} imports later stage {module}"
+
+
+def test_charts_modules_import_only_siblings_to_their_left():
+    package = ROOT / "charts"
+    assert package not in PACKAGES_SHARING_PRIVATES
+    assert sorted(p.stem for p in package.glob("*.py")) == sorted(CHARTS_MODULES)
+    for path in package.glob("*.py"):
+        position = CHARTS_MODULES.index(path.stem)
+        for name in _imports(path):
+            if name.startswith(".") and not name.startswith(".."):
+                sibling = name[1:].split(".")[0]
+                if sibling:
+                    assert CHARTS_MODULES.index(sibling) < position, f"charts/{path.name} imports charts/{sibling}"
 
 
 def test_applications_never_import_each_other():
