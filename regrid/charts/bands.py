@@ -162,10 +162,10 @@ def band_chart(band, surface_vertices, detect, descriptor):
     centrality is its distance from the strip's middle across the cut, so a
     node seen at both ends is taken from the end where more of it lies inside.
     """
-    uv, fl = band.uv, band.flattening
+    uv, flattening = band.uv, band.flattening
     d = np.abs(uv[:, 0] - 0.5 * (uv[:, 0].min() + uv[:, 0].max()))
     verts = surface_vertices[band.piece_vertices]
-    flat = replace(fl, uv=uv, landmark_uv=fl.landmark_uv @ band.rotation.T)
+    flat = replace(flattening, uv=uv, landmark_uv=flattening.landmark_uv @ band.rotation.T)
     res = detect(band.V_cut, band.F_cut, flattening=flat, descriptor=descriptor[verts])
     return Chart(centre=int(verts[np.argmin(d)]), vertices=verts, distance=d, result=res)
 
