@@ -79,7 +79,7 @@ class StitchedGrid:
     member_grids: dict
 
 
-def chart_grids(charts):
+def grids_of_charts(charts):
     """Every :class:`ChartGrid` with validated nodes, in chart order."""
     out = []
     for c, ch in enumerate(charts):
@@ -100,31 +100,32 @@ def chart_grids(charts):
     return out
 
 
-def _edges(items, seams):
+def _edges(chart_grids, seams):
     """``(edges, extra_shifts)``: {(a, b): (M, t, support)} between chart grids, and the second shifts of a pair."""
     edges, extra_shifts = {}, {}
-    for a in range(len(items)):
-        for b in range(a + 1, len(items)):
-            if items[a].chart == items[b].chart:
+    for a in range(len(chart_grids)):
+        for b in range(a + 1, len(chart_grids)):
+            p, q = chart_grids[a], chart_grids[b]
+            if p.chart == q.chart:
                 continue
-            if items[a].frame is not None and items[a].frame == items[b].frame:
-                m = frame_map(items[a], items[b])
+            if p.frame is not None and p.frame == q.frame:
+                m = frame_map(p, q)
                 if m is not None:
                     edges[(a, b)] = m
                     continue
                 # the frame's lattice does not predict the other window's
                 # nodes (a cone's band, its rows turning and its pitch
                 # drifting along the band): related by their shared nodes
-            i, j = node_matches(items[a], items[b])
-            m = integer_map(items[a].ij[i], items[b].ij[j], items[a].generators, items[b].generators)
+            i, j = node_matches(p, q)
+            m = integer_map(p.ij[i], q.ij[j], p.generators, q.generators)
             if m is not None:
                 edges[(a, b)] = (m[0], m[1], m[2] * len(i))
                 extra_shifts[(a, b)] = [m[1] - t2 for t2 in m[3]]
-    edges.update(seam_edges(items, seams))
+    edges.update(seam_edges(chart_grids, seams))
     return edges, extra_shifts
 
 
-def _grow_tree(root, items, edges, incident, maps, comp, grid_index):
+def _grow_tree(root, chart_grids, edges, incident, maps, comp, grid_index):
     """Chart grids joined to `root`, most supported maps first: ``(members, loops)``; fills `maps` and `comp`.
 
     A maximum spanning tree, so a map a cell off closes a loop (and is no
@@ -137,7 +138,7 @@ def _grow_tree(root, items, edges, incident, maps, comp, grid_index):
     heap = [(-edges[key][2], n, root, key) for n, key in enumerate(incident.get(root, []))]
     heapq.heapify(heap)
     count = len(heap)
-    root_gram = items[root].generators @ items[root].generators.T
+    root_gram = chart_grids[root].generators @ chart_grids[root].generators.T
     while heap:
         _, _, p, (a, b) = heapq.heappop(heap)
         M, t, _ = edges[(a, b)]
@@ -148,7 +149,7 @@ def _grow_tree(root, items, edges, incident, maps, comp, grid_index):
         Mi, ti = inverse_map(Mpq, tpq)  # q -> p
         Mq, tq = Mi @ Mp, ti @ Mp + tp
         if q not in maps:
-            Bq = np.linalg.inv(Mq) @ items[q].generators  # the root's index basis in q's uv
+            Bq = np.linalg.inv(Mq) @ chart_grids[q].generators  # the root's index basis in q's uv
             if gram_gap(root_gram, Bq @ Bq.T) > SAME_METRIC:
                 continue  # a chain of close metrics drifting off (a torus): not the root's lattice
             maps[q] = (Mq, tq)
@@ -163,11 +164,11 @@ def _grow_tree(root, items, edges, incident, maps, comp, grid_index):
     return members, loops
 
 
-def _candidate_wraps(root, members, loops, items, maps, comp, seam_shifts, extra_shifts):
+def _candidate_wraps(root, members, loops, chart_grids, maps, comp, seam_shifts, extra_shifts):
     """Lattice vectors (root's indices) that may be the wrap: seam shifts, a pair's second shifts, loop shifts."""
     wraps = []
     for m in members:  # a band cut open: its seam shift in lattice indices
-        it = items[m]
+        it = chart_grids[m]
         if it.chart in seam_shifts:
             w = np.linalg.solve(it.generators.T, np.asarray(seam_shifts[it.chart], float))
             wi = np.rint(w).astype(np.int64)
@@ -198,27 +199,27 @@ def stitch(charts, min_nodes, seam_shifts=None, seams=None):
     relate by their uv, and the first and last across the cut.
     """
     seam_shifts = seam_shifts or {}
-    items = chart_grids(charts)
-    edges, extra_shifts = _edges(items, seams or {})
+    chart_grids = grids_of_charts(charts)
+    edges, extra_shifts = _edges(chart_grids, seams or {})
     incident = {}
     for key in edges:
         for k in key:
             incident.setdefault(k, []).append(key)
     # components, largest chart grid first as the root of each
-    order = sorted(range(len(items)), key=lambda k: -len(items[k].ij))
+    order = sorted(range(len(chart_grids)), key=lambda k: -len(chart_grids[k].ij))
     maps, comp = {}, {}
     grids = []
     for root in order:
         if root in maps:
             continue
-        members, loops = _grow_tree(root, items, edges, incident, maps, comp, len(grids))
-        wraps = _candidate_wraps(root, members, loops, items, maps, comp, seam_shifts, extra_shifts)
-        wrap = primitive_wrap(same_places(wraps, items, members, maps))
-        grids.append(_global_grid(items, members, maps, wrap))
+        members, loops = _grow_tree(root, chart_grids, edges, incident, maps, comp, len(grids))
+        wraps = _candidate_wraps(root, members, loops, chart_grids, maps, comp, seam_shifts, extra_shifts)
+        wrap = primitive_wrap(same_places(wraps, chart_grids, members, maps))
+        grids.append(_global_grid(chart_grids, members, maps, wrap))
     return distinct_grids(grids, min_nodes)
 
 
-def same_places(wraps, items, members, maps):
+def same_places(wraps, chart_grids, members, maps):
     """The candidate wraps under which the stitched nodes are one place in 3D.
 
     A wrap maps every node onto itself: where the stitched lattice holds
@@ -232,11 +233,11 @@ def same_places(wraps, items, members, maps):
         return wraps
     xyz = {}
     for m in members:
-        it = items[m]
+        it = chart_grids[m]
         M, t = maps[m]
         for key, x in zip(map(tuple, (it.ij @ M + t).tolist()), it.xyz):
             xyz.setdefault(key, x)
-    short = min(float(np.linalg.norm(items[m].generators, axis=1).min()) for m in members)
+    short = min(float(np.linalg.norm(chart_grids[m].generators, axis=1).min()) for m in members)
     kept = []
     for w in wraps:
         w = [int(v) for v in w]
@@ -323,12 +324,12 @@ def canonical_indices(ij, wrap):
     return ij - k[:, None] * w[None]
 
 
-def _consensus_metric(items, members, maps):
+def _consensus_metric(chart_grids, members, maps):
     """``(gram, spread)``: the median metric of the members in the root's indices and the largest gap from it."""
     grams = []
     for m in members:
         # the global basis in this chart's uv: rows of M^-1 G
-        B = np.linalg.inv(maps[m][0]) @ items[m].generators
+        B = np.linalg.inv(maps[m][0]) @ chart_grids[m].generators
         grams.append(B @ B.T)
     gram = np.median(np.array(grams), axis=0)
     # how far the charts' metrics lie from the consensus (relative Gram
@@ -337,7 +338,7 @@ def _consensus_metric(items, members, maps):
     return gram, max(gram_gap(gram, g) for g in grams)
 
 
-def _one_node_per_place(items, members, maps, wrap, short):
+def _one_node_per_place(chart_grids, members, maps, wrap, short):
     """``{index: (centrality, member, row)}``: each node class once, from the member where it is most central.
 
     One node at one place: where two charts' maps disagree by a cell (a band
@@ -346,14 +347,14 @@ def _one_node_per_place(items, members, maps, wrap, short):
     """
     best = {}
     for m in members:
-        it = items[m]
+        it = chart_grids[m]
         M, t = maps[m]
         for r, key in enumerate(map(tuple, canonical_indices(it.ij @ M + t, wrap).tolist())):
             cand = (it.central[r], m, r)
             if key not in best or cand < best[key]:
                 best[key] = cand
     keys = sorted(best, key=lambda k: best[k])
-    X = np.array([items[best[k][1]].xyz[best[k][2]] for k in keys]).reshape(-1, 3)
+    X = np.array([chart_grids[best[k][1]].xyz[best[k][2]] for k in keys]).reshape(-1, 3)
     taken = np.zeros(len(keys), bool)
     tree = cKDTree(X) if len(X) else None
     for n in range(len(keys)):
@@ -363,28 +364,28 @@ def _one_node_per_place(items, members, maps, wrap, short):
     return {k: best[k] for n, k in enumerate(keys) if not taken[n]}
 
 
-def _global_grid(items, members, maps, wrap):
+def _global_grid(chart_grids, members, maps, wrap):
     """The :class:`StitchedGrid` of `members` (every node once) with their consensus generators."""
-    gram, spread = _consensus_metric(items, members, maps)
+    gram, spread = _consensus_metric(chart_grids, members, maps)
     g1 = np.sqrt(gram[0, 0])
     c = gram[0, 1] / g1
     G = np.array([[g1, 0.0], [c, np.sqrt(max(gram[1, 1] - c * c, 1e-300))]])
     short = float(np.sqrt(min(np.linalg.eigvalsh(gram).min(), gram[0, 0], gram[1, 1])))
-    best = _one_node_per_place(items, members, maps, wrap, short)
+    best = _one_node_per_place(chart_grids, members, maps, wrap, short)
     keys = sorted(best)
     ij = np.array(keys, dtype=np.int64).reshape(-1, 2)
-    xyz = np.array([items[best[k][1]].xyz[best[k][2]] for k in keys]).reshape(-1, 3)
-    vertex = np.array([items[best[k][1]].vertex[best[k][2]] for k in keys], dtype=np.int64)
-    score = np.array([items[best[k][1]].score[best[k][2]] for k in keys])
+    xyz = np.array([chart_grids[best[k][1]].xyz[best[k][2]] for k in keys]).reshape(-1, 3)
+    vertex = np.array([chart_grids[best[k][1]].vertex[best[k][2]] for k in keys], dtype=np.int64)
+    score = np.array([chart_grids[best[k][1]].score[best[k][2]] for k in keys])
     # reduced generators, indices and wrap in the reduced basis
     Gr = reduce_basis(G)
     U = np.rint(Gr @ np.linalg.inv(G)).astype(np.int64)  # Gr = U G
     Ui = np.rint(np.linalg.inv(U)).astype(np.int64)
     ij = ij @ Ui
     wrap_r = None if wrap is None else np.asarray(wrap) @ Ui
-    keyed = [(items[m].chart, items[m].grid) for m in members]
+    keyed = [(chart_grids[m].chart, chart_grids[m].grid) for m in members]
     return StitchedGrid(generators=Gr, ij=ij, xyz=xyz, vertex=vertex, score=score, metric_spread=spread,
                         wrap=None if wrap_r is None else [int(x) for x in wrap_r], wrap_unreduced=wrap,
                         members=keyed, maps={k: maps[m] for k, m in zip(keyed, members)},
                         node_of={k: n for n, k in enumerate(keys)}, basis_change=Ui, generators_unreduced=G,
-                        member_grids={k: items[m] for k, m in zip(keyed, members)})
+                        member_grids={k: chart_grids[m] for k, m in zip(keyed, members)})
