@@ -41,10 +41,8 @@ def structured_region(V, F, relief):
 
     Parameters
     ----------
-    V : (n, 3) float ndarray
-        Vertex positions.
-    F : (m, 3) int ndarray
-        Triangles.
+    V, F : (n, 3) float and (m, 3) int ndarrays
+        The mesh: vertex positions and triangles.
     relief : (n,) float ndarray
         Per-vertex relief, e.g. the descriptor's high-pass (:func:`descriptor_relief`).
 
