@@ -373,8 +373,6 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=N
     floor = _energy_floor(cor)
     progress(0.1, "patch statistics")
 
-    # Reference patches: a regular stride over the pixels whose window is
-    # mostly inside the domain and which are not flat.
     full_w = cor.g.sum()
     ok = (cor.weight >= min_weight * full_w) & (cor.norm2 >= floor) & image.domain
     if region is not None:
@@ -384,10 +382,30 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=N
         tex = _texture_2d(channels, patch / 4.0)
         textured = tex >= min_texture * np.percentile(tex[ok], 99)
         ok &= textured
-    n_ok = int(ok.sum())
-    if n_ok == 0:
+    if not ok.any():
         info["reason"] = "no textured patch lies inside the domain"
         return result()
+    rr, cc, stride = _reference_pixels(ok, n_references, reference_area)
+    info["references"] = np.c_[rr, cc].astype(np.int64)
+    # target patches obey the same support rule as references: a patch mostly
+    # outside the domain would be compared on a sliver of pixels
+    valid = (cor.weight >= min_weight * full_w) & textured
+    if region is not None:
+        valid &= region
+    sim, kernel = _accumulate(cor, floor, rr, cc, valid, sigma, A, pairs, progress)
+    info["stride"] = stride
+    info["sigma"] = sigma
+    return result(sim, kernel)
+
+
+def _reference_pixels(ok, n_references, reference_area):
+    """Reference patch centres: a regular stride over the pixels `ok` (mostly inside the domain, not flat).
+
+    The count follows `n_references` per `reference_area` pixels, between a
+    third of `n_references` and `n_references`. Returns rows, columns and the stride.
+    """
+    H, W = ok.shape
+    n_ok = int(ok.sum())
     n_references = int(max(np.ceil(n_references / 3),
                            min(n_references, np.round(n_references * reference_area / (H * W)))))
     stride = max(1, int(np.floor(np.sqrt(n_ok / n_references))))
@@ -398,13 +416,18 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=N
     if len(rr) > n_references:
         pick = np.round(np.linspace(0, len(rr) - 1, n_references)).astype(int)
         rr, cc = rr[pick], cc[pick]
-    info["references"] = np.c_[rr, cc].astype(np.int64)
+    return rr, cc, stride
+
+
+def _accumulate(cor, floor, rr, cc, valid, sigma, A, pairs, progress):
+    """Add each reference's similarity kernel over its (S, S) window of offsets to `A` and `pairs` (in place).
+
+    Returns the per-reference similarity (NaN at invalid targets) and kernel, (K, S, S) float32.
+    """
+    H, W = valid.shape
+    S = A.shape[0]
+    R = S // 2
     inv2s2 = 1.0 / (2.0 * sigma ** 2)
-    # target patches obey the same support rule as references: a patch mostly
-    # outside the domain would be compared on a sliver of pixels
-    valid = (cor.weight >= min_weight * full_w) & textured
-    if region is not None:
-        valid &= region
     sim = np.full((len(rr), S, S), np.nan, dtype=np.float32)
     kernel = np.zeros((len(rr), S, S), dtype=np.float32)
     chunk = 16
@@ -424,9 +447,7 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=N
             sim[start + k][win] = np.where(valid[a0:a1, b0:b1], N[k, a0:a1, b0:b1], np.nan)
             kernel[start + k][win] = E[k, a0:a1, b0:b1]
         progress(0.1 + 0.9 * min(1.0, (start + chunk) / len(rr)), "accumulating")
-    info["stride"] = stride
-    info["sigma"] = sigma
-    return result(sim, kernel)
+    return sim, kernel
 
 
 def accumulate_references(accumulation, keep, *, region=None):

@@ -10,27 +10,21 @@ nodes and connections that do not correspond to a structural element.
 
 
 import numpy as np
-from scipy import fft, ndimage
 from scipy.spatial import cKDTree
 
 from ._checks import check_float, check_int
 from ._progress import as_progress
 from .grid_geometry import (
-    bilinear,
-    check_grid,
     check_descriptor_image,
-    deep_holes,
-    element_signal,
+    check_grid,
     element_evidence,
-    nanmedian0,
-    normalized_blur,
-    quadratic_peak,
-    sample_image,
+    element_signal,
     lattice_spacing,
-    local_generators,
     node_generators,
     unit_edges,
 )
+from .lattice_tracking import apply_affine, box_sum, fit_affine, local_affine, robust_affine, track_lattice
+from .node_matching import NodeMatcher, common_offset
 from .result import Grid
 
 __all__ = ["refine_grid"]
@@ -180,81 +174,25 @@ def refine_grid(
     observed, _ = element_evidence(image_2x, G)
     R = max(int(np.ceil(0.5 * short / px)), 2)
     r = max(int(np.ceil(search_radius * short / px)), 1)
-    matcher = _Matcher(image_2x, z, observed, R, r)
+    matcher = NodeMatcher(image_2x, z, observed, R, r)
     frac = matcher.domain_fraction(uv0)
     usable = frac >= min_domain_fraction
     if not np.any(usable):
         usable = frac >= frac.max()
-
-    def threshold(C, at, cells=G):
-        """Keep threshold: above the null (off-lattice) correlations of the same map."""
-        null = matcher.null(at, C, cells)
-        if len(null) < 8:
-            return max(min_correlation, 0.5), null
-        return max(min_correlation, float(np.quantile(null, null_quantile))), null
+    threshold = _KeepThreshold(matcher, G, min_correlation, null_quantile)
+    dev_max = max_deviation * short
 
     if reliable:
         # the nodes are refined elements already (a validated grid): its own
         # consensus and lattice, and on to the tracking
         pos, good = uv0.copy(), usable.copy()
-        far = border = np.zeros(n, bool)
         C = matcher.ncc_map(matcher.consensus(pos[good] if good.sum() >= 3 else pos))
         thr, _ = threshold(C, pos[usable], node_generators(ij, uv0, G)[usable])
-        A = _fit_affine(ij, uv0, np.ones(n))
-        dev_max = max_deviation * short
+        A = fit_affine(ij, uv0, np.ones(n))
     else:
-        # --- stage A: global affine lattice on growing rings of nodes -------------
-        # The rings grow around the node whose 5 x 5 neighbourhood has the highest
-        # summed phase score, i.e. inside the patterned part of the domain.
-        prior = np.clip(np.nan_to_num(np.asarray(grid.score, float), nan=0.0), 0.0, None) * usable
-        if len(prior) != n:
-            prior = usable.astype(float)
-        near = _box_sum(ij, prior, 2)
-        centre = ij[int(np.argmax(near))]
-        ring = np.max(np.abs(ij - centre), axis=1)
-        A = _fit_affine(ij, uv0, np.ones(n))
-        pos = uv0.copy()
-        trusted = usable & (prior >= np.median(prior[usable]))
-        radius = 2.0
-        stage = 0
-        while True:
-            sel = usable & (ring <= radius)
-            if sel.sum() < 3:
-                sel = usable
-            pred = _apply_affine(A, ij)
-            ref = sel & trusted
-            T = matcher.consensus(pos[ref] if ref.sum() >= 3 else pred[sel])
-            C = matcher.ncc_map(T)
-            q, c, border = matcher.search(pred[sel], C)
-            thr, _ = threshold(C, q)
-            w = np.clip(c, 0.0, None) * (~border) * (c >= thr)
-            A = _robust_affine(ij[sel], q, w, r * px)
-            idx = np.nonzero(sel)[0]
-            pos[idx] = q
-            trusted[idx] = (c >= thr) & ~border
-            stage += 1
-            progress(0.5 * min(stage / 4.0, 1.0), "refinement: global lattice")
-            if radius >= ring.max():
-                break
-            radius *= 2.0
-
-        # --- stage B: consensus, local search, local lattice fit ------------------
-        pos = np.where(trusted[:, None], pos, _apply_affine(A, ij))
-        good = trusted.copy()
-        dev_max = max_deviation * short
-        for it in range(n_iterations):
-            T = matcher.consensus(pos[good] if good.sum() >= 3 else pos[usable])
-            C = matcher.ncc_map(T)
-            q, c, border = matcher.search(pos, C)
-            thr, _ = threshold(C, q[usable])
-            w = np.clip(c, 0.0, None) * (~border) * usable * (c >= thr)
-            pred = _local_affine(ij, q, w, A)
-            d = q - pred
-            far = np.linalg.norm(d, axis=1) > dev_max
-            pos = np.where(far[:, None], pred, q)
-            good = usable & (c >= thr) & ~far
-            A = _robust_affine(ij[usable], q[usable], w[usable] * (~far[usable]), r * px)
-            progress(0.5 + 0.45 * (it + 1) / n_iterations, "refinement: local lattice")
+        A, pos, trusted = _global_lattice(matcher, threshold, grid, ij, uv0, usable, r * px, progress)
+        A, pos, good, C, thr = _local_lattice(matcher, threshold, ij, A, pos, trusted, usable, dev_max, r * px,
+                                              n_iterations, progress)
 
     # --- stage C: track the lattice node by node beyond the affine fit -------
     # a near-regular pattern drifts away from any one affine lattice; each
@@ -267,30 +205,133 @@ def refine_grid(
         # prediction (on a noisy lattice more accurate than a step from
         # noisy neighbours)
         retry = ~good & ~usable
-        ij, pos, good, usable = _track(matcher, C, thr, ij, pos, good, retry, short, dev_max, min_domain_fraction)
+        ij, pos, good, usable = track_lattice(matcher, C, thr, ij, pos, good, retry, short, dev_max, min_domain_fraction)
         if len(ij) > n_before and good.sum() >= 3:
-            A = _fit_affine(ij[good], pos[good], np.ones(int(good.sum())))
+            A = fit_affine(ij[good], pos[good], np.ones(int(good.sum())))
         progress(0.95, "refinement: tracking")
 
-    # the reliable nodes' last positions: searched once more on the element
-    # signal less its mean over the lattice cell, which (unlike the Gaussian
-    # window) does not push the nodes of a grid's last row outwards
     # (the consensus and the common offset below are read at the input's
     # reliable nodes: tracked nodes at the surface's border see part of
     # their element and would shift every node)
-    ref = good & (np.arange(len(ij)) < n_before)
-    ref = ref if ref.sum() >= 3 else (good if good.sum() >= 3 else usable)
-    cell = _Matcher(image_2x, element_signal(image_2x, short, G, local_mean="cell"), observed, R, r)
-    for _ in range(n_iterations):
-        q, _, border = cell.search(pos, cell.ncc_map(cell.consensus(pos[ref])))
-        pos = np.where((good & ~border)[:, None], q, pos)
+    ref = _at_least_three(good & (np.arange(len(ij)) < n_before), _at_least_three(good, usable))
+    cell = NodeMatcher(image_2x, element_signal(image_2x, short, G, local_mean="cell"), observed, R, r)
+    pos = _cell_search(cell, pos, good, ref, n_iterations)
 
     # re-centre: the correlation aligns the nodes with each other, not with the
     # elements, so a common offset left by the phase (with approximate
     # generators) survives it; shift all nodes by the common offset that
     # maximises the phase criterion (local variation) at the reliable nodes.
-    pos = pos + _common_offset(image_2x, z, observed, pos[ref], short, r)
+    pos = pos + common_offset(image_2x, z, observed, pos[ref], short, r)
 
+    corr, frac, kept, thr, null = _final_keep(matcher, threshold, ij, pos, good, ref, min_domain_fraction)
+    refined = _refined_grid(grid, A, ij, pos, corr, frac, kept, thr, null, short, R, r)
+    progress(1.0, "refinement done")
+    return refined
+
+
+def _at_least_three(mask, fallback):
+    """`mask` where it selects three nodes or more (enough for a consensus or a fit), else `fallback`."""
+    return mask if mask.sum() >= 3 else fallback
+
+
+class _KeepThreshold:
+    """Keep threshold on a correlation map: above the null (off-lattice) correlations of the same map."""
+
+    def __init__(self, matcher, G, min_correlation, null_quantile):
+        self.matcher, self.G = matcher, G
+        self.min_correlation, self.null_quantile = min_correlation, null_quantile
+
+    def __call__(self, C, at, cells=None):
+        """(threshold, null sample) of map `C` around the nodes `at` with lattice cells `cells` (default the grid's)."""
+        null = self.matcher.null(at, C, self.G if cells is None else cells)
+        if len(null) < 8:
+            return max(self.min_correlation, 0.5), null
+        return max(self.min_correlation, float(np.quantile(null, self.null_quantile))), null
+
+
+def _global_lattice(matcher, threshold, grid, ij, uv0, usable, scale, progress):
+    """Stage A: the global affine lattice fitted on growing rings of nodes.
+
+    The rings grow around the node whose 5 x 5 neighbourhood has the highest
+    summed phase score, i.e. inside the patterned part of the domain.
+    Returns the affine fit ``A``, the searched positions and the trusted mask.
+    """
+    n = len(ij)
+    prior = np.clip(np.nan_to_num(np.asarray(grid.score, float), nan=0.0), 0.0, None) * usable
+    if len(prior) != n:
+        prior = usable.astype(float)
+    near = box_sum(ij, prior, 2)
+    centre = ij[int(np.argmax(near))]
+    ring = np.max(np.abs(ij - centre), axis=1)
+    A = fit_affine(ij, uv0, np.ones(n))
+    pos = uv0.copy()
+    trusted = usable & (prior >= np.median(prior[usable]))
+    radius = 2.0
+    stage = 0
+    while True:
+        sel = _at_least_three(usable & (ring <= radius), usable)
+        pred = apply_affine(A, ij)
+        ref = sel & trusted
+        T = matcher.consensus(pos[ref] if ref.sum() >= 3 else pred[sel])
+        C = matcher.ncc_map(T)
+        q, c, border = matcher.search(pred[sel], C)
+        thr, _ = threshold(C, q)
+        w = np.clip(c, 0.0, None) * (~border) * (c >= thr)
+        A = robust_affine(ij[sel], q, w, scale)
+        idx = np.nonzero(sel)[0]
+        pos[idx] = q
+        trusted[idx] = (c >= thr) & ~border
+        stage += 1
+        progress(0.5 * min(stage / 4.0, 1.0), "refinement: global lattice")
+        if radius >= ring.max():
+            break
+        radius *= 2.0
+    return A, pos, trusted
+
+
+def _local_lattice(matcher, threshold, ij, A, pos, trusted, usable, dev_max, scale, n_iterations, progress):
+    """Stage B: rounds of consensus, local search and local lattice fit.
+
+    A node found farther than `dev_max` from the prediction of its
+    neighbours' lattice is put back at the prediction. Returns the affine fit,
+    the positions, the reliable mask, the last correlation map and its keep threshold.
+    """
+    pos = np.where(trusted[:, None], pos, apply_affine(A, ij))
+    good = trusted.copy()
+    for it in range(n_iterations):
+        T = matcher.consensus(pos[_at_least_three(good, usable)])
+        C = matcher.ncc_map(T)
+        q, c, border = matcher.search(pos, C)
+        thr, _ = threshold(C, q[usable])
+        w = np.clip(c, 0.0, None) * (~border) * usable * (c >= thr)
+        pred = local_affine(ij, q, w, A)
+        d = q - pred
+        far = np.linalg.norm(d, axis=1) > dev_max
+        pos = np.where(far[:, None], pred, q)
+        good = usable & (c >= thr) & ~far
+        A = robust_affine(ij[usable], q[usable], w[usable] * (~far[usable]), scale)
+        progress(0.5 + 0.45 * (it + 1) / n_iterations, "refinement: local lattice")
+    return A, pos, good, C, thr
+
+
+def _cell_search(cell, pos, good, ref, n_iterations):
+    """The reliable nodes' last positions, searched on the element signal less its mean over the lattice cell.
+
+    Unlike the Gaussian window, the cell mean does not push the nodes of a
+    grid's last row outwards; the other nodes stay where they are.
+    """
+    for _ in range(n_iterations):
+        q, _, border = cell.search(pos, cell.ncc_map(cell.consensus(pos[ref])))
+        pos = np.where((good & ~border)[:, None], q, pos)
+    return pos
+
+
+def _final_keep(matcher, threshold, ij, pos, good, ref, min_domain_fraction):
+    """Correlation at the final positions and the keep decision: above the null threshold and observed enough.
+
+    Returns the correlation, the observed fraction, the kept mask, the
+    threshold and its null sample.
+    """
     # correlation at the final positions (nodes put back at the prediction included)
     T = matcher.consensus(pos[ref])
     C = matcher.ncc_map(T)
@@ -299,12 +340,18 @@ def refine_grid(
     inside = frac >= min_domain_fraction
     # off-lattice points of each node's own cell: a tracked lattice turns
     # and stretches, and the input lattice's cells would fall on elements
-    own = node_generators(ij[good], pos[good], G)
+    own = node_generators(ij[good], pos[good], threshold.G)
     near = cKDTree(pos[good]).query(pos)[1] if good.sum() >= 3 else np.zeros(len(pos), np.int64)
-    thr, null = threshold(C, pos[inside], own[near][inside] if good.sum() >= 3 else G)
+    thr, null = threshold(C, pos[inside], own[near][inside] if good.sum() >= 3 else threshold.G)
     kept = (corr >= thr) & inside
+    return corr, frac, kept, thr, null
 
-    # the input's rows first, then the nodes the tracking added
+
+def _refined_grid(grid, A, ij, pos, corr, frac, kept, thr, null, short, R, r):
+    """The output :class:`Grid`: kept nodes (the input's rows first, then the tracked ones) and their unit edges.
+
+    An edge is kept where its length is within 30% of the refined generator step.
+    """
     n_in = len(grid.ij)
     G_new = np.asarray(A[1:], float)
     origin = np.asarray(A[0], float)
@@ -317,9 +364,8 @@ def refine_grid(
         # a degenerate fit (kept nodes on one line) has zero-length steps
         ok = expected > 0
         E = E[ok & (np.abs(length / np.where(ok, expected, 1.0) - 1.0) <= 0.3)]
-    res = np.linalg.norm(uv_k - _apply_affine(A, ij_k), axis=1) if len(ij_k) else np.zeros(0)
+    res = np.linalg.norm(uv_k - apply_affine(A, ij_k), axis=1) if len(ij_k) else np.zeros(0)
     residual = float(np.sqrt(np.mean(res**2)) / short) if len(res) else float("nan")
-    progress(1.0, "refinement done")
     return Grid(
         generators=G_new,
         origin=origin,
@@ -342,331 +388,3 @@ def refine_grid(
     )
 
 
-def _common_offset(image, z, observed, uv, short, r):
-    """uv offset within ``r`` pixels maximising the summed local variation at ``uv + offset``."""
-    px = float(image.pixel_size)
-    window = max(0.15 * short / px, 0.75)
-    variation, _ = normalized_blur(np.abs(z), observed, window)
-    coeffs = ndimage.spline_filter(np.where(observed, variation, 0.0), order=3, mode="constant")
-    o = np.arange(-r, r + 0.5, 0.5)
-    dr, dc = np.meshgrid(o, o, indexing="ij")
-    rc = image.uv_to_pixel(uv)
-    pts = rc[None, None] + np.stack([dr, dc], -1)[:, :, None, :]
-    vals = ndimage.map_coordinates(coeffs, pts.reshape(-1, 2).T, order=3, mode="constant", prefilter=False)
-    f = vals.reshape(pts.shape[:-1]).sum(axis=-1)
-    i, j = np.unravel_index(np.argmax(f), f.shape)
-    if 0 < i < len(o) - 1 and 0 < j < len(o) - 1:
-        fi, fj = quadratic_peak(f[i - 1:i + 2, j - 1:j + 2])
-    else:
-        fi = fj = 0.0
-    return px * np.array([o[j] + 0.5 * fj, o[i] + 0.5 * fi])
-
-
-class _Matcher:
-    """Masked normalised cross-correlation of a template over the whole image.
-
-    The image's FFTs and the windowed sums of the image are computed once;
-    each template then costs two forward and three inverse FFTs of the image
-    size, and every node's search reads the correlation map in its window.
-    Unobserved pixels (outside the domain, missing data) are left out of the
-    correlation (masked NCC), so a node next to a missing part is compared
-    on what remains of it.
-    """
-
-    def __init__(self, image, z, observed, R, r):
-        self.image = image
-        self.z = z
-        self.m = observed.astype(float)
-        self.R = R
-        self.r = r
-        H, W = z.shape
-        self.shape = (H, W)
-        self.N = (fft.next_fast_len(H + 2 * R + 1, real=True), fft.next_fast_len(W + 2 * R + 1, real=True))
-        p = 2 * R + 1
-        self.npx = p * p
-        f = z * self.m
-        # single precision FFTs: the correlations need ~1e-4, float32 gives ~1e-6
-        self.Ff = fft.rfft2(f.astype(np.float32), s=self.N)
-        self.Fm = fft.rfft2(self.m.astype(np.float32), s=self.N)
-        box = lambda a: ndimage.uniform_filter(a, size=p, mode="constant") * self.npx  # noqa: E731
-        self.box_m = box(self.m)
-        self.box_f = box(f)
-        self.box_f2 = box(f * z)
-        o = np.arange(-R, R + 1)
-        self.off = np.stack(np.meshgrid(o, o, indexing="ij"), axis=-1).astype(float)  # (p, p, 2)
-        o = np.arange(-r, r + 1)
-        self.win = np.stack(np.meshgrid(o, o, indexing="ij"), axis=-1)  # (w, w, 2) int
-        self.fraction = self.box_m / self.npx
-        self._null_min = 0.25  # least observed fraction of a patch for a correlation
-
-    def domain_fraction(self, uv):
-        """Observed fraction of the patch around each node (bilinear)."""
-        return sample_image(self.fraction, self.image.uv_to_pixel(uv))
-
-    def consensus(self, uv, limit=256):
-        """Per-offset median of the observed patch pixels over the nodes at ``uv``
-        (at most `limit` of them, evenly spread over the list: a median over
-        more hardly changes)."""
-        uv = uv[:: max(1, int(np.ceil(len(uv) / limit)))]
-        rc = self.image.uv_to_pixel(uv)[:, None, None, :] + self.off[None]
-        P, D = bilinear((self.z, self.m), rc)
-        D = D >= 0.5
-        T = nanmedian0(np.where(D, P, np.nan))
-        return np.where(np.isfinite(T), T, 0.0)
-
-    def ncc_map(self, T):
-        """(H, W) masked NCC of template ``T`` centred on each pixel; 0 where undefined."""
-        H, W = self.shape
-        R = self.R
-        o = np.arange(-R, R + 1)
-        K = np.zeros(self.N, np.float32)
-        idx = np.ix_(o % self.N[0], o % self.N[1])
-        K[idx] = T
-        FK = np.conj(fft.rfft2(K))
-        K[idx] = T * T
-        FK2 = np.conj(fft.rfft2(K))
-        back = lambda X: fft.irfft2(X, s=self.N)[:H, :W].astype(float)  # noqa: E731
-        c_ft = back(self.Ff * FK)
-        c_mt = back(self.Fm * FK)
-        c_mt2 = back(self.Fm * FK2)
-        bm = np.maximum(self.box_m, 1e-9)
-        num = c_ft - self.box_f * c_mt / bm
-        vf = np.maximum(self.box_f2 - self.box_f**2 / bm, 0.0)
-        vt = np.maximum(c_mt2 - c_mt**2 / bm, 0.0)
-        den = np.sqrt(vf * vt)
-        scale = max(float(np.sum(T * T)), 1e-300)
-        ok = (self.box_m >= self._null_min * self.npx) & (den > 1e-9 * scale)
-        return np.where(ok, np.clip(num / np.where(ok, den, 1.0), -1.0, 1.0), 0.0)
-
-    def search(self, uv, C):
-        """Best position of each node in its search window of the map ``C``: (uv', ncc, on_border)."""
-        H, W = self.shape
-        rc = self.image.uv_to_pixel(uv)
-        a = np.rint(rc).astype(np.int64)
-        pix = a[:, None, None, :] + self.win[None]
-        inside = (pix[..., 0] >= 0) & (pix[..., 0] < H) & (pix[..., 1] >= 0) & (pix[..., 1] < W)
-        vals = np.where(inside, C[np.clip(pix[..., 0], 0, H - 1), np.clip(pix[..., 1], 0, W - 1)], -2.0)
-        k, m, _ = vals.shape
-        flat = vals.reshape(k, -1)
-        best = np.argmax(flat, axis=1)
-        br, bc = np.unravel_index(best, (m, m))
-        peak = flat[np.arange(k), best]
-        border = (br == 0) | (bc == 0) | (br == m - 1) | (bc == m - 1)
-        i = np.arange(k)
-        brc, bcc = np.clip(br, 1, m - 2), np.clip(bc, 1, m - 2)
-        dr = _parabolic_batch(vals[i, brc - 1, bc], peak, vals[i, brc + 1, bc]) * ((br > 0) & (br < m - 1))
-        dc = _parabolic_batch(vals[i, br, bcc - 1], peak, vals[i, br, bcc + 1]) * ((bc > 0) & (bc < m - 1))
-        new_rc = a + np.stack([br + dr - self.r, bc + dc - self.r], axis=1)
-        return self.image.pixel_to_uv(new_rc), np.maximum(peak, -1.0), border
-
-    def correlation_at(self, uv, C):
-        """The map ``C`` at ``uv`` (bilinear)."""
-        return sample_image(C, self.image.uv_to_pixel(uv))
-
-    def null(self, uv, C, G):
-        """Null sample of the node correlations: the best correlation in a search
-        window centred on each of the two lattice Voronoi vertices next to the
-        nodes (the points farthest from the lattice), where the patch is
-        mostly observed.
-        """
-        step = max(1, int(np.ceil(len(uv) / 128)))  # a null sample of <= 256 windows
-        uv = uv[::step]
-        G = np.asarray(G, float)
-        holes = deep_holes(G)[:, None, :] if G.ndim == 2 else deep_holes(G[::step])  # (2, 1 or k, 2)
-        mids = np.concatenate(list(uv[None] + holes))
-        ok = self.domain_fraction(mids) >= 0.5
-        if not np.any(ok):
-            return np.zeros(0)
-        _, c, _ = self.search(mids[ok], C)
-        return c
-
-
-def _parabolic_batch(fm, f0, fp):
-    """Vectorised :func:`regrid.grid_geometry.parabolic_peak`: vertex offsets in [-0.5, 0.5]."""
-    den = fm - 2.0 * f0 + fp
-    ok = den < 0
-    return np.where(ok, np.clip(0.5 * (fm - fp) / np.where(ok, den, -1.0), -0.5, 0.5), 0.0)
-
-
-def _box_sum(ij, values, half):
-    """Sum of ``values`` over the nodes within ``half`` lattice steps (Chebyshev) of each node."""
-    lo = ij.min(axis=0)
-    shape = ij.max(axis=0) - lo + 1
-    acc = np.zeros(shape)
-    np.add.at(acc, (ij[:, 0] - lo[0], ij[:, 1] - lo[1]), values)
-    box = ndimage.uniform_filter(acc, size=2 * half + 1, mode="constant") * (2 * half + 1) ** 2
-    return box[ij[:, 0] - lo[0], ij[:, 1] - lo[1]]
-
-
-def _fit_affine(ij, uv, w):
-    """Weighted least squares uv = a + ij @ B; returns (3, 2) rows a, B[0], B[1]."""
-    X = np.column_stack([np.ones(len(ij)), ij.astype(float)])
-    sw = np.sqrt(np.clip(w, 0.0, None))[:, None]
-    sol, *_ = np.linalg.lstsq(X * sw, uv * sw, rcond=None)
-    return sol
-
-
-def _apply_affine(A, ij):
-    return A[0] + ij.astype(float) @ A[1:]
-
-
-def _robust_affine(ij, uv, w, scale):
-    """Affine fit with the correlation weights and rejection of residuals > ``scale``."""
-    w = np.asarray(w, float)
-    if np.count_nonzero(w > 0) < 3 or np.linalg.matrix_rank(
-            np.column_stack([np.ones(np.count_nonzero(w > 0)), ij[w > 0]])) < 3:
-        w = np.ones(len(ij))
-    A = _fit_affine(ij, uv, w)
-    for _ in range(3):
-        res = np.linalg.norm(uv - _apply_affine(A, ij), axis=1)
-        cut = max(scale, 2.5 * 1.4826 * np.median(res[w > 0])) if np.any(w > 0) else scale
-        wi = w * (res <= cut)
-        if np.count_nonzero(wi > 0) < 3:
-            break
-        X = np.column_stack([np.ones(np.count_nonzero(wi > 0)), ij[wi > 0]])
-        if np.linalg.matrix_rank(X) < 3:
-            break
-        A = _fit_affine(ij, uv, wi)
-    return A
-
-
-def _local_affine(ij, q, w, A, sigma=2.0, ridge=0.5):
-    """Per-node prediction from an affine lattice fitted to its neighbours.
-
-    Gaussian weights over ``sigma`` cells in ij times the reliability ``w``,
-    the node itself left out; the linear part is pulled towards the global
-    fit ``A`` with weight ``ridge`` so that a node with neighbours on one
-    side only stays well determined.
-    """
-    ijf = ij.astype(float)
-    out = np.empty((len(ij), 2))
-    glob = _apply_affine(A, ij)
-    reg = np.diag([1e-9, ridge, ridge])
-    for s in range(0, len(ij), 256):  # chunks of nodes bound the (chunk, k, 3, 3) memory
-        sl = slice(s, min(s + 256, len(ij)))
-        rel = ijf[None, :, :] - ijf[sl, None, :]  # (c, l, 2), design centred on each node
-        W = np.exp(-(rel**2).sum(-1) / (2 * sigma * sigma)) * w[None, :]
-        W[np.arange(sl.stop - sl.start), np.arange(sl.start, sl.stop)] = 0.0  # leave the node out
-        X = np.concatenate([np.ones(rel.shape[:2] + (1,)), rel], axis=-1)  # (c, l, 3)
-        M = np.einsum("kl,kla,klb->kab", W, X, X) + reg[None]
-        rhs = np.einsum("kl,kla,lc->kac", W, X, q)
-        # prior: the global lattice (linear part with weight ridge, intercept negligibly)
-        rhs[:, 1:, :] += ridge * A[1:][None]
-        rhs[:, 0, :] += 1e-9 * glob[sl]
-        out[sl] = np.linalg.solve(M, rhs)[:, 0, :]
-    return out
-
-
-def _track(matcher, C, thr, ij, pos, good, retry, short, dev_max, min_domain_fraction):
-    """Grow the reliable nodes over their lattice neighbours; ``(ij, pos, good, usable)`` extended.
-
-    Rows of the input come first, in their order; tracked nodes beyond the
-    input's index set are appended; an input node that is not reliable is a
-    candidate only where `retry` says so. A candidate is searched again whenever
-    more of its lattice neighbours have become reliable since its last
-    search (its prediction is then better determined). An input node that is
-    not reliable keeps its position, a tracked one its first prediction.
-    """
-    ij = np.asarray(ij, np.int64)
-    pos = np.asarray(pos, float).copy()
-    good = np.asarray(good, bool).copy()
-    if good.sum() < 3:
-        return ij, pos, good, matcher.domain_fraction(pos) >= min_domain_fraction
-    row = {tuple(x): k for k, x in enumerate(ij.tolist())}
-    IJ, P, Gd = list(map(tuple, ij.tolist())), list(pos), list(good)
-    # reliable neighbours at a candidate's last search (never again: 5)
-    support_seen = [0 if r else 5 for r in np.asarray(retry, bool).tolist()]
-    steps = ((1, 0), (-1, 0), (0, 1), (0, -1))
-    front = {}
-    for k in np.flatnonzero(good):
-        for s in steps:
-            key = (IJ[k][0] + s[0], IJ[k][1] + s[1])
-            front[key] = front.get(key, 0) + 1
-    while True:
-        cand = [key for key, count in front.items()
-                if not (key in row and Gd[row[key]]) and count > (support_seen[row[key]] if key in row else 0)]
-        if not cand:
-            break
-        keys = np.array(cand, np.int64)
-        ok_rows = np.flatnonzero(Gd)
-        pred = _step_prediction(keys, np.array(IJ)[ok_rows], np.array(P)[ok_rows])
-        frac = matcher.domain_fraction(pred)
-        q, c, border = matcher.search(pred, C)
-        far = np.linalg.norm(q - pred, axis=1) > dev_max
-        d_near = _nearest_distance(np.array(P)[ok_rows], q)
-        ok = (frac >= min_domain_fraction) & (c >= thr) & ~border & ~far & (d_near > 0.5 * short)
-        # two candidates may find the same element: the better one is kept
-        ok &= _first_of_close(q, np.where(ok, c, -np.inf), 0.5 * short)
-        for t, key in enumerate(cand):
-            r = row.get(key)
-            if r is None:
-                r = row[key] = len(IJ)
-                IJ.append(key)
-                P.append(q[t] if ok[t] else pred[t])
-                Gd.append(False)
-                support_seen.append(0)
-            support_seen[r] = front[key]
-            if ok[t]:
-                P[r] = q[t]
-                Gd[r] = True
-                for s in steps:
-                    nb = (key[0] + s[0], key[1] + s[1])
-                    front[nb] = front.get(nb, 0) + 1
-        if not np.any(ok):
-            break
-    IJ, P, Gd = np.array(IJ, np.int64), np.array(P, float), np.array(Gd, bool)
-    return IJ, P, Gd, matcher.domain_fraction(P) >= min_domain_fraction
-
-
-def _step_prediction(query, ij, uv):
-    """Each query index predicted one lattice step from its neighbours among the nodes ``(ij, uv)``.
-
-    Every node's local generators come from its 3 x 3 neighbourhood, or a
-    wider one where those neighbours do not span the plane
-    (:func:`regrid.grid_geometry.local_generators`); a query is the mean of
-    ``uv_n + step @ B_n`` over its 4-neighbours n. One step of the local
-    lattice follows a lattice whose spacing drifts: an affine fit over several cells, extrapolated to a
-    front, is off by its curvature (a quarter of a cell was measured on a
-    warped sheet at +-10 % strain).
-    """
-    ij = np.asarray(ij, np.int64)
-    row = {tuple(x): k for k, x in enumerate(ij.tolist())}
-    steps = ((1, 0), (-1, 0), (0, 1), (0, -1))
-    pairs = [(t, row[(a - da, b - db)], da, db) for t, (a, b) in enumerate(np.asarray(query, np.int64).tolist())
-             for da, db in steps if (a - da, b - db) in row]
-    out = np.zeros((len(query), 2))
-    count = np.zeros(len(query))
-    if not pairs:
-        return out
-    t, k, da, db = (np.array(x) for x in zip(*pairs))
-    used, inverse = np.unique(k, return_inverse=True)  # only the front's neighbours need generators
-    B = local_generators(ij, uv, rows=used)[inverse]
-    np.add.at(out, t, uv[k] + da[:, None] * B[:, 0] + db[:, None] * B[:, 1])
-    np.add.at(count, t, 1.0)
-    return out / np.maximum(count, 1)[:, None]
-
-
-def _nearest_distance(points, query):
-    if len(points) == 0:
-        return np.full(len(query), np.inf)
-    return cKDTree(points).query(query)[0]
-
-
-def _first_of_close(q, score, radius):
-    """Mask of the points of `q` that no better-scoring point lies within `radius` of."""
-    keep = np.isfinite(score)
-    if keep.sum() < 2:
-        return keep
-    idx = np.flatnonzero(keep)
-    order = idx[np.argsort(-score[idx])]
-    tree = cKDTree(q[order])
-    out = np.zeros(len(q), bool)
-    taken = np.zeros(len(order), bool)
-    for a in range(len(order)):
-        if taken[a]:
-            continue
-        out[order[a]] = True
-        for b in tree.query_ball_point(q[order[a]], radius):
-            if b > a:
-                taken[b] = True
-    return out

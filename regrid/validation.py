@@ -9,6 +9,8 @@ covers enough of the consensus element and resembles it.
 """
 
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy import fft, ndimage
 from scipy.spatial import cKDTree
@@ -185,6 +187,69 @@ def validate_elements(
             f"average at least {MIN_DEGREE} validated lattice neighbours")
     px = float(image_2x.pixel_size)
     short, _ = lattice_spacing(G)
+    off, cell = _cell_offsets(G, px)
+    if n == 0:
+        return _empty(shape, cell, "the grid has no nodes", rule, need)
+
+    z = element_signal(image_2x, short, G)
+    domain = np.asarray(image_2x.domain, bool)
+    observed_img, hole = element_evidence(image_2x, G)
+    g = float(np.percentile(np.abs(z[observed_img]), 99.0)) if np.any(observed_img) else 0.0
+    if not g > 0:
+        return _empty(shape, cell, "the descriptor image is constant", rule, need, n)
+
+    rc, pix, P, Hk, valid, obs = _node_patches(image_2x, uv, off, cell, z, observed_img, hole, domain)
+    progress(0.3, "validation: consensus")
+
+    seed = np.hypot(off[..., 0], off[..., 1]) <= max(1.5, 0.05 * short / px)
+    score_prior = np.nan_to_num(np.asarray(grid.score, float), nan=0.0)
+    ref = score_prior >= np.median(score_prior) if len(score_prior) == n else np.ones(n, bool)
+    validated = np.zeros(n, bool)
+    null_P, null_M = _null_patches(z, observed_img, _null_positions(rc, node_generators(ij, uv, G), px), off, cell)
+    for step in range(2):
+        if step == 1:
+            if validated.sum() < 3:
+                break
+            ref = validated
+        consensus = _Consensus.at(P, Hk, obs, ref, cell, g, tolerance)
+        if consensus.support.sum() < 4:
+            if step == 0:
+                return _empty(shape, cell, "the consensus element is flat: the nodes share no element",
+                              rule, need, n, template=consensus.T)
+            break
+        growth = _grow_elements(consensus, P, Hk, obs, valid, seed, null_P, null_M, cell, min_score)
+        validated = (growth.coverage >= min_coverage) & (growth.observed >= _MIN_OBSERVED) & (
+            growth.score >= growth.score_min)
+        progress(0.4 + 0.3 * (step + 1), "validation: growth")
+
+    n_passed = int(validated.sum())
+    degree = _mean_degree(ij, validated)
+    info = {"n_validated": n_passed, "n_nodes": n, "mean_degree": degree, "coverage": growth.coverage,
+            "observed": growth.observed, "score_threshold": growth.score_min, "null_score": growth.null,
+            "support": consensus.support, "tolerance_map": np.where(cell, consensus.tol, np.nan), "rule": rule,
+            "n_required": need}
+    template = np.where(consensus.defined, consensus.T, np.nan)
+    if n_passed < need or degree < MIN_DEGREE:
+        if n_passed < need:
+            info["reason"] = f"only {n_passed} of {n} nodes validated; {need} needed"
+        else:
+            info["reason"] = (f"the validated nodes are scattered: they have {degree:.2f} validated "
+                              f"lattice neighbours on average; {MIN_DEGREE} needed")
+        return ValidatedElements(label_image=np.zeros(shape, np.int32), validated=np.zeros(n, bool),
+                        node_label=np.zeros(n, np.int32), score=growth.score, template=template,
+                        info=info, detected=False, reason=info["reason"])
+
+    label_image, node_label = _label_elements(image_2x, uv, pix, growth.region & obs, validated, observed_img & domain)
+    progress(1.0, "validation done")
+    return ValidatedElements(label_image=label_image, validated=validated, node_label=node_label,
+                             score=growth.score, template=template, info=info, detected=True, reason="")
+
+
+def _cell_offsets(G, px):
+    """(p, p, 2) integer pixel offsets (row, col) around a node and the (p, p) mask of its lattice Voronoi cell.
+
+    The square of offsets is cropped to the cell plus a one-pixel margin.
+    """
     half = int(np.ceil(0.5 * (np.linalg.norm(G[0]) + np.linalg.norm(G[1])) / px)) + 1
     o = np.arange(-half, half + 1)
     off = np.stack(np.meshgrid(o, o, indexing="ij"), axis=-1)  # (p, p, 2) integer (row, col)
@@ -198,21 +263,21 @@ def validate_elements(
     if keep_half < half:
         sl = slice(half - keep_half, half + keep_half + 1)
         off, cell = off[sl, sl], cell[sl, sl]
-    if n == 0:
-        return _empty(shape, cell, "the grid has no nodes", rule, need)
+    return off, cell
 
-    z = element_signal(image_2x, short, G)
-    domain = np.asarray(image_2x.domain, bool)
-    observed_img, hole = element_evidence(image_2x, G)
-    g = float(np.percentile(np.abs(z[observed_img]), 99.0)) if np.any(observed_img) else 0.0
-    if not g > 0:
-        return _empty(shape, cell, "the descriptor image is constant", rule, need, n)
 
-    # per node: patch of the element signal, hole channel and validity
+def _node_patches(image_2x, uv, off, cell, z, observed_img, hole, domain):
+    """Per node: the patch of the element signal, the hole channel and which pixels are valid and evidence.
+
+    Returns the nodes' (row, col), the (n, p, p, 2) labelled pixels, the
+    signal `P`, the hole channel `Hk`, `valid` (in the image, the domain, the
+    cell, and nearer to the node than to any other) and `obs` (valid and
+    evidence, not missing data).
+    """
     rc = image_2x.uv_to_pixel(uv)
     anchor = np.rint(rc).astype(np.int64)
     pix = anchor[:, None, None, :] + off[None]  # (n, p, p) labelled pixels
-    H, W = shape
+    H, W = np.shape(image_2x.values)
     inside = (pix[..., 0] >= 0) & (pix[..., 0] < H) & (pix[..., 1] >= 0) & (pix[..., 1] < W)
     pr = np.clip(pix[..., 0], 0, H - 1)
     pc = np.clip(pix[..., 1], 0, W - 1)
@@ -222,20 +287,23 @@ def validate_elements(
     obs = valid & observed_img[pr, pc]  # pixels that are evidence (not missing data)
     valid &= _owned(uv, pix, valid, image_2x)
     obs &= valid
-    progress(0.3, "validation: consensus")
+    return rc, pix, P, Hk, valid, obs
 
-    seed = np.hypot(off[..., 0], off[..., 1]) <= max(1.5, 0.05 * short / px)
-    structure = np.zeros((3, 3, 3), bool)
-    structure[1] = ndimage.generate_binary_structure(2, 1)
-    score_prior = np.nan_to_num(np.asarray(grid.score, float), nan=0.0)
-    ref = score_prior >= np.median(score_prior) if len(score_prior) == n else np.ones(n, bool)
-    validated = np.zeros(n, bool)
-    null_P, null_M = _null_patches(z, observed_img, _null_positions(rc, node_generators(ij, uv, G), px), off, cell)
-    for step in range(2):
-        if step == 1:
-            if validated.sum() < 3:
-                break
-            ref = validated
+
+@dataclass(frozen=True)
+class _Consensus:
+    """The consensus element over reference nodes: per-pixel median, hole channel, tolerance and support."""
+
+    T: np.ndarray
+    Hc: np.ndarray
+    defined: np.ndarray
+    tol: np.ndarray
+    support: np.ndarray
+    bg: float
+
+    @classmethod
+    def at(cls, P, Hk, obs, ref, cell, g, tolerance):
+        """The consensus of the patches `P` (hole channel `Hk`, evidence `obs`) of the nodes `ref`."""
         Pv = np.where(obs[ref], P[ref], np.nan)
         T = nanmedian0(Pv)
         Hc = nanmedian0(np.where(obs[ref], Hk[ref].astype(float), np.nan)) >= 0.5
@@ -250,60 +318,63 @@ def validate_elements(
         se = 1.2533 * mad / np.sqrt(np.maximum(count, 1))
         bg = float(np.nanmedian(T[defined])) if np.any(defined) else 0.0
         support = defined & ((np.abs(T - bg) > np.maximum(_SIGNIFICANCE * se, _MIN_RELIEF * g)) | Hc)
-        if support.sum() < 4:
-            if step == 0:
-                return _empty(shape, cell, "the consensus element is flat: the nodes share no element",
-                              rule, need, n, template=T)
-            break
-        Tf = np.where(defined, T, bg)
-        # a pixel matches when it is missing data (no evidence against the
-        # element) or agrees with the consensus; coverage counts evidence only
-        agree = obs & (np.abs(P - Tf[None]) <= tol[None]) & (Hk == Hc[None])
-        match = valid & (agree | ~obs)
-        lab, _ = ndimage.label(match, structure=structure)
-        ids = np.unique(lab[:, seed])
-        ids = ids[ids > 0]
-        region = np.isin(lab, ids)
-        seen = (obs & support[None]).sum(axis=(1, 2))
-        observed = seen / support.sum()
-        coverage = (region & agree & support[None]).sum(axis=(1, 2)) / np.maximum(seen, 1)
-        score = masked_correlation(P[:, cell], (obs & defined[None])[:, cell], Tf[cell])
-        null = masked_correlation(null_P, null_M & defined[cell][None], Tf[cell])
-        score_min = max(min_score, float(np.quantile(null, _NULL_QUANTILE))) if len(null) >= 8 else max(
-            min_score, 0.5)
-        validated = (coverage >= min_coverage) & (observed >= _MIN_OBSERVED) & (score >= score_min)
-        progress(0.4 + 0.3 * (step + 1), "validation: growth")
+        return cls(T=T, Hc=Hc, defined=defined, tol=tol, support=support, bg=bg)
 
+
+@dataclass(frozen=True)
+class _Growth:
+    """Each node's element grown against a consensus: region, observed share, coverage and score."""
+
+    region: np.ndarray
+    observed: np.ndarray
+    coverage: np.ndarray
+    score: np.ndarray
+    null: np.ndarray
+    score_min: float
+
+
+def _grow_elements(consensus, P, Hk, obs, valid, seed, null_P, null_M, cell, min_score):
+    """Grow each node's region of matching pixels from its seed and score it against the consensus.
+
+    A pixel matches when it is missing data (no evidence against the
+    element) or agrees with the consensus; coverage counts evidence only.
+    The score threshold is the larger of `min_score` and a high quantile of
+    the off-lattice (null) scores.
+    """
+    defined, support, Hc = consensus.defined, consensus.support, consensus.Hc
+    Tf = np.where(defined, consensus.T, consensus.bg)
+    agree = obs & (np.abs(P - Tf[None]) <= consensus.tol[None]) & (Hk == Hc[None])
+    match = valid & (agree | ~obs)
+    structure = np.zeros((3, 3, 3), bool)
+    structure[1] = ndimage.generate_binary_structure(2, 1)
+    lab, _ = ndimage.label(match, structure=structure)
+    ids = np.unique(lab[:, seed])
+    ids = ids[ids > 0]
+    region = np.isin(lab, ids)
+    seen = (obs & support[None]).sum(axis=(1, 2))
+    observed = seen / support.sum()
+    coverage = (region & agree & support[None]).sum(axis=(1, 2)) / np.maximum(seen, 1)
+    score = masked_correlation(P[:, cell], (obs & defined[None])[:, cell], Tf[cell])
+    null = masked_correlation(null_P, null_M & defined[cell][None], Tf[cell])
+    score_min = max(min_score, float(np.quantile(null, _NULL_QUANTILE))) if len(null) >= 8 else max(
+        min_score, 0.5)
+    return _Growth(region=region, observed=observed, coverage=coverage, score=score, null=null, score_min=score_min)
+
+
+def _label_elements(image_2x, uv, pix, labelled, validated, allowed):
+    """Label image of the validated nodes' regions (missing data never labelled), seams closed; and node labels."""
     n_passed = int(validated.sum())
-    degree = _mean_degree(ij, validated)
-    info = {"n_validated": n_passed, "n_nodes": n, "mean_degree": degree, "coverage": coverage,
-            "observed": observed, "score_threshold": score_min, "null_score": null,
-            "support": support, "tolerance_map": np.where(cell, tol, np.nan), "rule": rule,
-            "n_required": need}
-    template = np.where(defined, T, np.nan)
-    if n_passed < need or degree < MIN_DEGREE:
-        if n_passed < need:
-            info["reason"] = f"only {n_passed} of {n} nodes validated; {need} needed"
-        else:
-            info["reason"] = (f"the validated nodes are scattered: they have {degree:.2f} validated "
-                              f"lattice neighbours on average; {MIN_DEGREE} needed")
-        return ValidatedElements(label_image=np.zeros(shape, np.int32), validated=np.zeros(n, bool),
-                        node_label=np.zeros(n, np.int32), score=score, template=template,
-                        info=info, detected=False, reason=info["reason"])
-
-    node_label = np.zeros(n, np.int32)
+    node_label = np.zeros(len(uv), np.int32)
     node_label[validated] = np.arange(1, n_passed + 1, dtype=np.int32)
-    label_image = np.zeros(shape, np.int32)
-    keep = region & obs & validated[:, None, None]  # missing data is never labelled
+    label_image = np.zeros(np.shape(image_2x.values), np.int32)
+    keep = labelled & validated[:, None, None]  # missing data is never labelled
     k_idx = np.nonzero(keep)
     label_image[pix[k_idx][:, 0], pix[k_idx][:, 1]] = node_label[k_idx[0]]
+
     def owner(r, c):  # called only when there are seams
         return node_label[cKDTree(uv).query(image_2x.pixel_to_uv(np.stack([r, c], 1).astype(float)))[1]]
 
-    label_image = close_seams(label_image, observed_img & domain, owner)
-    progress(1.0, "validation done")
-    return ValidatedElements(label_image=label_image, validated=validated, node_label=node_label, score=score,
-                    template=template, info=info, detected=True, reason="")
+    return close_seams(label_image, allowed, owner), node_label
 
 
 def element_matches(image_2x, grid, elements, *, exclude=None):
