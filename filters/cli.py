@@ -398,14 +398,14 @@ def _add_application_parsers(sub):
         if cmd == "correspond":
             a.add_argument("target", metavar="B", help="Target mesh file with an equivalent lattice.")
         out = "A_CORR.ply" if cmd == "correspond" else "OUTPUT.ply"
-        a.add_argument("-o", "--output", required=True, metavar=out,
-                       help="PLY to write" + (" (the source with a per-vertex int32 'corr': target vertex, -1 none)."
-                                              if cmd == "correspond" else "."))
-        a.add_argument("--report", metavar="MATCHES.json" if cmd == "correspond" else "REPORT.json",
-                       help="Write the JSON report" + (" (lattice match and matched nodes)." if cmd == "correspond"
-                                                       else " (the filter's result and the grid)."))
+        _add_outputs(a, out,
+                     output_help="PLY to write" + (" (the source with a per-vertex int32 'corr': target vertex, "
+                                                   "-1 none)." if cmd == "correspond" else "."),
+                     report=("MATCHES.json" if cmd == "correspond" else "REPORT.json",
+                             "Write the JSON report" + (" (lattice match and matched nodes)." if cmd == "correspond"
+                                                        else " (the filter's result and the grid).")),
+                     ascii_help=_BINARY_DEFAULT)
         a.add_argument("--figure", metavar="FIGURE.png", help="Write a before/after figure.")
-        a.add_argument("--ascii", action="store_true", help="Write an ASCII PLY (default binary).")
         skip = ("target_layer",)
         if "element" in fdef.param_map:
             p = fdef.param_map["element"]
@@ -417,42 +417,66 @@ def _add_application_parsers(sub):
 
 
 # ------------------------------------------------------------------- parser
-def build_parser():
-    """The argparse parser of ``regrid`` (subcommands and filter options from REGISTRY)."""
-    p = argparse.ArgumentParser(
-        prog=PROG,
-        description="Intrinsic regularity detection on 3D meshes (Mitra, Bronstein & Bronstein 2010): "
-                    "regrid's pymeshlab filters from the command line.",
-        epilog="Exit status: 0 success (also when no grid is found), 2 usage/input error, 1 processing failure.",
-    )
-    sub = p.add_subparsers(dest="command", metavar="COMMAND")
-    sub.required = True
+_ASCII_HELP = "Write an ASCII PLY."
+_BINARY_DEFAULT = "Write an ASCII PLY (default binary)."
 
+
+def _add_outputs(parser, output, *, output_help=None, report=None, ascii_help=None, required=True, default=None):
+    """The output options every writing command shares: ``-o/--output``, and ``--report`` and ``--ascii`` where asked.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    output : str
+        Metavar of ``-o/--output``.
+    output_help : str, default=None
+        Its help text.
+    report : (str, str), default=None
+        Metavar and help of ``--report``; None declares no ``--report``.
+    ascii_help : str, default=None
+        Help of ``--ascii``; None declares no ``--ascii``.
+    required, default
+        Whether ``-o`` is required, and its default when it is not.
+    """
+    kwargs = {"required": True} if required else {"default": default}
+    parser.add_argument("-o", "--output", metavar=output, help=output_help, **kwargs)
+    if report is not None:
+        parser.add_argument("--report", metavar=report[0], help=report[1])
+    if ascii_help is not None:
+        parser.add_argument("--ascii", action="store_true", help=ascii_help)
+
+
+def _add_detect_parser(sub):
     d = sub.add_parser("detect", help="Detect the grid and write a labelled PLY (+ report, figure).",
                        description=REGISTRY[DETECT].description)
     d.add_argument("input", metavar="INPUT", help="Mesh file (.ply, .obj, .stl, .off).")
-    d.add_argument("-o", "--output", required=True, metavar="OUTPUT.ply", help="Labelled PLY to write.")
-    d.add_argument("--report", metavar="REPORT.json", help="Write the JSON report (grids, timings, parameters).")
+    _add_outputs(d, "OUTPUT.ply", output_help="Labelled PLY to write.",
+                 report=("REPORT.json", "Write the JSON report (grids, timings, parameters)."),
+                 ascii_help=_BINARY_DEFAULT)
     d.add_argument("--figure", metavar="STAGES.png", help="Write a figure of the pipeline stages.")
     d.add_argument("--export-mlx", metavar="X.mlx", help="Write the pipeline run as a MeshLab script.")
-    d.add_argument("--ascii", action="store_true", help="Write an ASCII PLY (default binary).")
     _add_filter_options(d, REGISTRY[DETECT])
     _add_prepare_options(d)
     _common(d)
     d.set_defaults(func=cmd_detect)
 
+
+def _add_synth_parser(sub):
     s = sub.add_parser("synth", help="Generate a synthetic test shape with its ground truth.")
     s.add_argument("name", metavar="NAME", help="Shape name (regrid.synthetic.NAMES, e.g. square) or family "
                                                 "(regrid.synthetic.FAMILIES, NEARREGULAR_FAMILIES, FRIEZE_FAMILIES, CLOSED_FAMILIES, "
                                                 "e.g. tapered_wall_family: parameters drawn from --seed).")
-    s.add_argument("-o", "--output", required=True, metavar="mesh.ply")
+    _add_outputs(s, "mesh.ply", ascii_help=_ASCII_HELP)
     s.add_argument("--truth", metavar="truth.json", help="Write the ground truth as JSON.")
     s.add_argument("--n-vertices", type=int, default=50_000, help="Target vertex count (default: 50000).")
     s.add_argument("--seed", type=int, default=0, help="Seed (default: 0).")
-    s.add_argument("--ascii", action="store_true", help="Write an ASCII PLY.")
     _common(s)
     s.set_defaults(func=cmd_synth)
 
+
+def _add_listing_parsers(sub):
+    """The commands that print or write the package's own material: demo, filters, docs."""
     m = sub.add_parser("demo", help="Synthesise the 'square' shape, detect, write PLY + report + figure.")
     m.add_argument("out_dir", nargs="?", default="regrid_demo", metavar="OUT_DIR",
                    help="Output directory (default: regrid_demo).")
@@ -469,31 +493,34 @@ def build_parser():
     f.set_defaults(func=cmd_filters)
 
     g = sub.add_parser("docs", help="Regenerate the filter reference docs/filters.md.")
-    g.add_argument("-o", "--output", default=os.path.join("docs", "filters.md"), metavar="FILE.md",
-                   help="Output file (default: docs/filters.md).")
+    _add_outputs(g, "FILE.md", output_help="Output file (default: docs/filters.md).", required=False,
+                 default=os.path.join("docs", "filters.md"))
     _common(g)
     g.set_defaults(func=cmd_docs)
 
+
+def _add_apply_parser(sub):
     a = sub.add_parser("apply", help="Apply one regrid filter to a mesh file.")
     asub = a.add_subparsers(dest="filter", metavar="FILTER")
     asub.required = True
     for fdef in REGISTRY.values():
         fa = asub.add_parser(fdef.name, help=fdef.label, description=f"{fdef.label}. {fdef.description}")
         fa.add_argument("input", metavar="INPUT")
-        fa.add_argument("-o", "--output", required=True, metavar="OUTPUT.ply")
-        fa.add_argument("--report", metavar="R.json", help="Write the filter's returned dict as JSON.")
-        fa.add_argument("--ascii", action="store_true", help="Write an ASCII PLY.")
+        _add_outputs(fa, "OUTPUT.ply", report=("R.json", "Write the filter's returned dict as JSON."),
+                     ascii_help=_ASCII_HELP)
         _add_filter_options(fa, fdef)
         _common(fa)
         fa.set_defaults(func=cmd_apply)
 
+
+def _add_script_parsers(sub):
+    """The MeshLab script commands: run, scripts."""
     r = sub.add_parser("run", help="Run a MeshLab .mlx script (MeshLab and regrid filters) on a mesh.")
     r.add_argument("script", metavar="SCRIPT.mlx",
                    help="A script file, or the name of a shipped script (`regrid scripts` lists them).")
     r.add_argument("input", metavar="INPUT")
-    r.add_argument("-o", "--output", required=True, metavar="OUTPUT.ply")
-    r.add_argument("--report", metavar="R.json", help="Write each step's result (and the grid) as JSON.")
-    r.add_argument("--ascii", action="store_true", help="Write an ASCII PLY.")
+    _add_outputs(r, "OUTPUT.ply", report=("R.json", "Write each step's result (and the grid) as JSON."),
+                 ascii_help=_ASCII_HELP)
     _common(r)
     r.set_defaults(func=cmd_run)
 
@@ -502,9 +529,11 @@ def build_parser():
     _common(t)
     t.set_defaults(func=cmd_scripts)
 
+
+def _add_batch_parser(sub):
     b = sub.add_parser("batch", help="Detect (or run a script) on many files, skipping finished ones.")
     b.add_argument("input", metavar="INPUT_GLOB_OR_DIR", help="A directory or a glob like 'scans/*.ply'.")
-    b.add_argument("-o", "--output", required=True, metavar="OUT_DIR")
+    _add_outputs(b, "OUT_DIR")
     b.add_argument("--script", metavar="S.mlx",
                    help="Run this .mlx (a file or a shipped script's name) instead of the default detection.")
     b.add_argument("--jobs", type=int, default=1, help="Parallel worker processes (default: 1).")
@@ -519,11 +548,14 @@ def build_parser():
     _common(b)
     b.set_defaults(func=cmd_batch)
 
+
+def _add_view_parsers(sub):
+    """The commands that write a view of a run rather than a mesh: view, export-mlx."""
     w = sub.add_parser("view", help="Write an interactive 3D view (one offline HTML file) of a labelled PLY.")
     w.add_argument("input", metavar="LABELS.ply", help="A labelled PLY (regrid detect / batch output).")
-    w.add_argument("-o", "--output", required=True, metavar="VIEW.html", help="The HTML page to write.")
-    w.add_argument("--report", metavar="REPORT.json",
-                   help="The detection report: draws its nodes and grid lines (default: nodes at label centres).")
+    _add_outputs(w, "VIEW.html", output_help="The HTML page to write.",
+                 report=("REPORT.json", "The detection report: draws its nodes and grid lines "
+                                        "(default: nodes at label centres)."))
     w.add_argument("--max-mb", type=float, default=VIEW_MAX_BYTES / 1e6, metavar="MB",
                    help="Byte budget of the page's mesh (default %(default)g MB); a larger mesh is shown decimated "
                         "with its label boundaries kept (the PLY stays whole).")
@@ -532,12 +564,30 @@ def build_parser():
 
     e = sub.add_parser("export-mlx", help="Write the detection pipeline as a MeshLab .mlx script.")
     e.add_argument("input", metavar="INPUT", help="Mesh the script is for (Percentage values use its size).")
-    e.add_argument("-o", "--output", required=True, metavar="X.mlx")
+    _add_outputs(e, "X.mlx")
     _add_filter_options(e, REGISTRY[DETECT])
     _add_prepare_options(e)
     _common(e)
     e.set_defaults(func=cmd_export_mlx)
 
+
+def build_parser():
+    """The argparse parser of ``regrid`` (subcommands and filter options from REGISTRY)."""
+    p = argparse.ArgumentParser(
+        prog=PROG,
+        description="Intrinsic regularity detection on 3D meshes (Mitra, Bronstein & Bronstein 2010): "
+                    "regrid's pymeshlab filters from the command line.",
+        epilog="Exit status: 0 success (also when no grid is found), 2 usage/input error, 1 processing failure.",
+    )
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    _add_detect_parser(sub)
+    _add_synth_parser(sub)
+    _add_listing_parsers(sub)
+    _add_apply_parser(sub)
+    _add_script_parsers(sub)
+    _add_batch_parser(sub)
+    _add_view_parsers(sub)
     _add_application_parsers(sub)
     return p
 

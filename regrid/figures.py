@@ -77,8 +77,23 @@ def stages_figure(result, V, F):
     axes = [fig.add_subplot(2, 3, k + 1) for k in range(5)]
     ax3d = fig.add_subplot(2, 3, 6, projection="3d")
 
+    uv, ok = _flattening_panel(axes[0], result, V, F)
+    image = result.image
+    if image is not None:
+        _show_image(axes[1], image, image.values, "descriptor image")
+    _generator_panels(axes[2], axes[3], result)
+    _grid_panel(axes[4], result, V, F, uv, ok)
+    for ax in axes:  # the stages this result has no picture of
+        if not (ax.images or ax.collections or ax.lines or ax.texts):
+            ax.set_axis_off()
+    _surface_panel(ax3d, result, V, F)
+    fig.tight_layout()
+    return fig
+
+
+def _flattening_panel(ax, result, V, F):
+    """The flattened surface coloured by the descriptor, with its landmarks; returns the uv drawn and the faces kept."""
     uv = result.flattening.uv if result.flattening is not None else None
-    ax = axes[0]
     ok = np.all(np.isfinite(uv[F]), axis=(1, 2)) if uv is not None else None
     if uv is not None and not ok.any():
         # a charted "no grid": no chart kept its flattening
@@ -98,23 +113,24 @@ def stages_figure(result, V, F):
         else:
             ax.set_title(f"flattening (distortion {result.flattening.distortion:.2%})", fontsize=9)
         ax.set_aspect("equal")
+    return uv, ok
 
-    image = result.image
-    if image is not None:
-        _show_image(axes[1], image, image.values, "descriptor image")
+
+def _generator_panels(ax_acc, ax_gen, result):
+    """The accumulation image with the generators, and the polar autocorrelation (or the generators alone)."""
     acc = result.accumulation
     gens = result.generators
     if acc is not None:
         S = acc.image.shape[0]
         half = S // 2 * acc.pixel_size
         shown = np.log1p(acc.image / max(np.median(acc.image[acc.image > 0]) if np.any(acc.image > 0) else 1, 1e-12))
-        axes[2].imshow(shown, origin="lower", cmap="magma", extent=(-half, half, -half, half))
+        ax_acc.imshow(shown, origin="lower", cmap="magma", extent=(-half, half, -half, half))
         if gens is not None and gens.detected:
             zoom = min(half, 4 * np.linalg.norm(gens.vectors, axis=1).max())
-            axes[2].set_xlim(-zoom, zoom)
-            axes[2].set_ylim(-zoom, zoom)
-        axes[2].set_title("accumulation image (log, displacement w)", fontsize=9)
-    ax = axes[3]
+            ax_acc.set_xlim(-zoom, zoom)
+            ax_acc.set_ylim(-zoom, zoom)
+        ax_acc.set_title("accumulation image (log, displacement w)", fontsize=9)
+    ax = ax_gen
     if gens is not None and gens.autocorrelation is not None:
         ac = np.asarray(gens.autocorrelation)
         ax.imshow(ac, origin="lower", cmap="viridis", aspect="auto")
@@ -125,12 +141,16 @@ def stages_figure(result, V, F):
             for r, c in gens.info["polar_peaks"]:
                 ax.plot(c, r, "r+", ms=10)
     elif acc is not None and gens is not None and gens.detected:
-        ax.imshow(acc.image, origin="lower", cmap="viridis", extent=axes[2].images[0].get_extent())
+        ax.imshow(acc.image, origin="lower", cmap="viridis", extent=ax_acc.images[0].get_extent())
         ax.set_title("generators", fontsize=9)
     if gens is not None and gens.detected and acc is not None:
         for t, col in zip(gens.vectors, ("r", "y")):
-            axes[2].annotate("", xy=t, xytext=(0, 0), arrowprops=dict(color=col, width=1.5, headwidth=6))
-    ax = axes[4]
+            ax_acc.annotate("", xy=t, xytext=(0, 0), arrowprops=dict(color=col, width=1.5, headwidth=6))
+
+
+def _grid_panel(ax, result, V, F, uv, ok):
+    """The refined grids over the descriptor image (or the stitched lattice over the unrolled surface)."""
+    image = result.image
     if image is not None:
         title = "refined grid" if result.detected else textwrap.fill(f"no grid: {result.reason}", 60)
         if result.charts and uv is not None and result.detected and ok.any():
@@ -169,9 +189,10 @@ def stages_figure(result, V, F):
         ax.text(0.5, 0.5, textwrap.fill(f"no grid: {result.reason}", 50), ha="center", va="center",
                 fontsize=9, transform=ax.transAxes)
         ax.set_axis_off()
-    for ax in axes:  # the stages this result has no picture of
-        if not (ax.images or ax.collections or ax.lines or ax.texts):
-            ax.set_axis_off()
+
+
+def _surface_panel(ax3d, result, V, F):
+    """The labelled surface in 3D (at most about 40,000 faces drawn)."""
     rgb = _label_rgb(result.labels, result.grid_per_vertex if result.detected else None)
     face_rgb = rgb[F].mean(axis=1)
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
@@ -187,5 +208,3 @@ def stages_figure(result, V, F):
     n_el = int(result.labels.max()) if result.detected else 0
     ax3d.set_title(f"labelled surface ({n_el} elements)", fontsize=9)
     ax3d.set_axis_off()
-    fig.tight_layout()
-    return fig

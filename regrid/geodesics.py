@@ -259,6 +259,19 @@ def _record_entries(ci, cf, ce, n):
     time (see ``_REC_WORDS``). Returns the sorted entries and the counts
     (rows, directed edges, triangle entries) for :func:`_fill_records`.
     """
+    e_emit, e_tgt, e_oth, e_led, e_L, e_cx, e_cy, keep = _corner_entries(ci, cf, ce)
+    order, start = _sort_entries(e_emit, e_tgt, e_oth, keep, n)
+    total = start[n]
+    nr, n_pairs, n_tri = _count_record_rows(order, total, e_emit, e_tgt, e_oth)
+    return order, total, e_emit, e_tgt, e_oth, e_led, e_L, e_cx, e_cy, nr, n_pairs, n_tri
+
+
+@njit(cache=True, nogil=True)
+def _corner_entries(ci, cf, ce):
+    """The two entries of every corner record (emitter ``a`` and emitter ``b``), and which to keep.
+
+    An entry is kept when it has a finite edge length or a proper triangle frame.
+    """
     K = ci.shape[0]
     N = 2 * K
     e_emit = np.empty(N, np.int64)
@@ -297,6 +310,16 @@ def _record_entries(ci, cf, ce, n):
             e_cx[h] = cx
             e_cy[h] = cy
             keep[h] = np.isfinite(e_led[h]) or e_oth[h] >= 0
+    return e_emit, e_tgt, e_oth, e_led, e_L, e_cx, e_cy, keep
+
+
+@njit(cache=True, nogil=True)
+def _sort_entries(e_emit, e_tgt, e_oth, keep, n):
+    """Kept entries ordered by emitter (counting sort), then by target, triangle entries first (stable).
+
+    Returns the order and each emitter's start in it, ``(n + 1,)``.
+    """
+    N = e_emit.shape[0]
     # counting sort by emitter (stable: entry order within an emitter kept)
     start = np.zeros(n + 1, np.int64)
     for h in range(N):
@@ -325,12 +348,17 @@ def _record_entries(ci, cf, ce, n):
                 order[j + 1] = g
                 j -= 1
             order[j + 1] = h
+    return order, start
+
+
+@njit(cache=True, nogil=True)
+def _count_record_rows(order, total, e_emit, e_tgt, e_oth):
+    """Record rows (one per directed edge, two triangles a row), directed edges and triangle entries."""
     # count record rows: one per directed edge with at most two triangles
     n_pairs = 0
     n_tri = 0
     nr = 0
     i = 0
-    total = start[n]
     while i < total:
         h = order[i]
         v = e_emit[h]
@@ -345,7 +373,7 @@ def _record_entries(ci, cf, ce, n):
         n_tri += t
         nr += max(1, (t + 1) // 2)
         i = j
-    return order, total, e_emit, e_tgt, e_oth, e_led, e_L, e_cx, e_cy, nr, n_pairs, n_tri
+    return nr, n_pairs, n_tri
 
 
 @njit(cache=True, nogil=True)

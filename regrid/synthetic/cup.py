@@ -435,25 +435,7 @@ def _cup(name, seed, n_vertices, rng, rt, aspect=1.0, plain=False):
     r_v = np.hypot(X3[:, 0], X3[:, 1])
     th_v = np.arctan2(X3[:, 1], X3[:, 0])
     start = -np.pi + c["phase"] * 2 * np.pi / n  # the angle of Q_x = 0
-    if c["tapered"]:
-        z_apex = -geo["r_z0"] / np.tan(np.arcsin(sin_a))
-        rho_row0 = c["bottom_row_radius"] / sin_a
-        warp = _ConeWarp(rho_row0, start * sin_a, 2 * np.pi * sin_a / period)
-        rho_v = np.hypot(r_v, X3[:, 2] - z_apex)
-        flat_wall = rho_v[:, None] * np.c_[np.sin(th_v * sin_a), np.cos(th_v * sin_a)]
-
-        def to_xyz(D):
-            rho, phi = np.hypot(D[:, 0], D[:, 1]), np.arctan2(D[:, 0], D[:, 1])
-            t = phi / sin_a
-            return np.c_[rho * sin_a * np.cos(t), rho * sin_a * np.sin(t), z_apex + rho * cos_a]
-    else:
-        R = c["bottom_row_radius"]
-        warp = _ShiftWarp([R * start, geo["z_row0"]])
-        flat_wall = np.c_[R * th_v, X3[:, 2]]
-
-        def to_xyz(D):
-            t = D[:, 0] / R
-            return np.c_[R * np.cos(t), R * np.sin(t), D[:, 1]]
+    warp, flat_wall, to_xyz = _wall_development(c, geo, X3, r_v, th_v, start, period)
     flat = np.full((len(s), 2), np.nan)
     flat[on_wall] = flat_wall
     ij_r = np.rint(ij0 @ G0 @ np.linalg.inv(G)).astype(np.int64)
@@ -493,3 +475,34 @@ def _cup(name, seed, n_vertices, rng, rt, aspect=1.0, plain=False):
                            elevation=c["elevation"], edge_length=_mesh.mean_edge_length(V, F), base=base,
                            params=params, normals=normals, stamp_radius=c["stamp_radius"])
     return _with_lattice(shape, truth)
+
+
+def _wall_development(c, geo, X3, r_v, th_v, start, period):
+    """The wall's development: the warp from the lattice plane, the wall vertices in it, and its map to 3D.
+
+    A tapered wall unrolls as a cone (:class:`_ConeWarp`), a straight one as
+    a cylinder (:class:`_ShiftWarp`). ``X3`` are the wall vertices, ``r_v``
+    and ``th_v`` their radius and angle, ``start`` the angle of the lattice
+    plane's origin and ``period`` the wrap's length in it.
+    """
+    sin_a, cos_a = c["sin_half_angle"], geo["cos_a"]
+    if c["tapered"]:
+        z_apex = -geo["r_z0"] / np.tan(np.arcsin(sin_a))
+        rho_row0 = c["bottom_row_radius"] / sin_a
+        warp = _ConeWarp(rho_row0, start * sin_a, 2 * np.pi * sin_a / period)
+        rho_v = np.hypot(r_v, X3[:, 2] - z_apex)
+        flat_wall = rho_v[:, None] * np.c_[np.sin(th_v * sin_a), np.cos(th_v * sin_a)]
+
+        def to_xyz(D):
+            rho, phi = np.hypot(D[:, 0], D[:, 1]), np.arctan2(D[:, 0], D[:, 1])
+            t = phi / sin_a
+            return np.c_[rho * sin_a * np.cos(t), rho * sin_a * np.sin(t), z_apex + rho * cos_a]
+    else:
+        R = c["bottom_row_radius"]
+        warp = _ShiftWarp([R * start, geo["z_row0"]])
+        flat_wall = np.c_[R * th_v, X3[:, 2]]
+
+        def to_xyz(D):
+            t = D[:, 0] / R
+            return np.c_[R * np.cos(t), R * np.sin(t), D[:, 1]]
+    return warp, flat_wall, to_xyz

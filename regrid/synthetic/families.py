@@ -511,8 +511,6 @@ def _hole_layout(size, target, n_holes, n_touch, gap, rng):
     P = grid.reshape(-1, 2)
     coarse_cell = 1.0
     coarse = _raster(size, coarse_cell)
-    Pc = coarse.reshape(-1, 2)
-    perimeter = 2 * (W + H)
     A = target * W * H
     for attempt in range(300):
         n = max(_N_HOLES[0], n_holes - attempt // 8)  # fewer, larger holes when they do not fit ...
@@ -520,30 +518,7 @@ def _hole_layout(size, target, n_holes, n_touch, gap, rng):
         weights = rng.uniform(0.6, 1.4, size=n)
         weights[:k_touch] *= 1.3 + 0.2 * (attempt // 60)
         unit = A / float(0.55 * weights[:k_touch].sum() + weights[k_touch:].sum())
-        holes = []
-        for i in range(k_touch):
-            area = weights[i] * unit
-            kind, terms = _draw_profile(rng, 0.65 * gap, np.sqrt(area / np.pi))
-            r0 = np.sqrt(area / (np.pi * (1.0 + 0.5 * sum(a * a for _, a, _ in terms))))
-            for _ in range(50):
-                u = rng.uniform(0, perimeter)
-                if u < W:
-                    p, inward = np.array([u, 0.0]), np.array([0.0, 1.0])
-                elif u < W + H:
-                    p, inward = np.array([W, u - W]), np.array([-1.0, 0.0])
-                elif u < 2 * W + H:
-                    p, inward = np.array([u - W - H, H]), np.array([0.0, -1.0])
-                else:
-                    p, inward = np.array([0.0, u - 2 * W - H]), np.array([1.0, 0.0])
-                t = _rotated_terms(terms, rng.uniform(0, 2 * np.pi))
-                probe = _make_hole(p, r0, t)
-                hole = _make_hole(p + rng.uniform(-0.2, 0.45) * probe["rmin"] * inward, r0, t)
-                if _outside_depth(hole["poly"], W, H) >= 1.0 and _holes_clear(hole, holes, gap):
-                    hole.update(kind=kind, touches_outline=True)
-                    holes.append(hole)
-                    break
-            else:
-                break
+        holes = _outline_holes(rng, weights[:k_touch] * unit, gap, W, H)
         if len(holes) != k_touch:
             continue
         rest = A - float(np.mean(_removed(holes, P))) * W * H
@@ -551,51 +526,105 @@ def _hole_layout(size, target, n_holes, n_touch, gap, rng):
             continue
         order = k_touch + np.argsort(-weights[k_touch:])
         unit = rest / float(weights[k_touch:].sum())
-        blocked = _removed(holes, Pc).reshape(coarse.shape[:2])
-        for i in order:
-            area = weights[i] * unit
-            kind, terms = _draw_profile(rng, 0.65 * gap, np.sqrt(area / np.pi))
-            r0 = np.sqrt(area / (np.pi * (1.0 + 0.5 * sum(a * a for _, a, _ in terms))))
-            clearance = ndimage.distance_transform_edt(np.pad(~blocked, 1), sampling=coarse_cell)[1:-1, 1:-1].ravel()
-            placed = False
-            for _ in range(40):
-                t = _rotated_terms(terms, rng.uniform(0, 2 * np.pi))
-                probe = _make_hole((0.0, 0.0), r0, t)
-                need = (probe["rmax"] if _ < 20 else probe["rmin"]) + gap + coarse_cell
-                cand = np.flatnonzero(clearance >= need)
-                if len(cand) == 0:
-                    continue
-                hole = _make_hole(Pc[cand[int(rng.integers(len(cand)))]], r0, t)
-                if _outside_depth(hole["poly"], W, H) <= -gap and _holes_clear(hole, holes, gap):
-                    hole.update(kind=kind, touches_outline=False)
-                    holes.append(hole)
-                    blocked |= _removed([hole], Pc).reshape(coarse.shape[:2])
-                    placed = True
-                    break
-            if not placed:
-                break
+        holes = _interior_holes(rng, holes, weights[order] * unit, gap, coarse, coarse_cell, W, H)
         if len(holes) != n:
             continue
-        # a uniform scaling about the centres meets the target
-        for _ in range(6):
-            frac = float(np.mean(_removed(holes, P)))
-            if abs(frac - target) <= 0.004:
-                break
-            s = float(np.clip(np.sqrt(target / max(frac, 1e-9)), 0.9, 1.1))
-            holes = [dict(_make_hole(h["centre"], h["r0"] * s, h["terms"]), kind=h["kind"],
-                          touches_outline=h["touches_outline"]) for h in holes]
+        holes, frac = _scaled_to_target(holes, P, target)
         if abs(frac - target) > 0.004:
             continue
-        if not all((_outside_depth(h["poly"], W, H) >= 1.0) if h["touches_outline"]
-                   else (_outside_depth(h["poly"], W, H) <= -gap) for h in holes):
-            continue
-        if not all(_holes_clear(h, holes[:i], gap) for i, h in enumerate(holes)):
-            continue
-        material = ~_removed(holes, P).reshape(grid.shape[:2])
-        if not _sheet_is_sound(material, _CELL, 0.5 * gap):
+        if not _layout_is_valid(holes, grid, gap, W, H):
             continue
         return holes, frac, attempt + 1
     raise RuntimeError("holes_family: no hole layout found")  # pragma: no cover - not reached for seeds 0-399
+
+
+def _outline_holes(rng, areas, gap, W, H):
+    """Holes of the given `areas` crossing the outline of the ``W x H`` sheet, each tried 50 times.
+
+    Stops at the first hole that does not fit (the list is then shorter than `areas`).
+    """
+    perimeter = 2 * (W + H)
+    holes = []
+    for area in areas:
+        kind, terms = _draw_profile(rng, 0.65 * gap, np.sqrt(area / np.pi))
+        r0 = np.sqrt(area / (np.pi * (1.0 + 0.5 * sum(a * a for _, a, _ in terms))))
+        for _ in range(50):
+            u = rng.uniform(0, perimeter)
+            if u < W:
+                p, inward = np.array([u, 0.0]), np.array([0.0, 1.0])
+            elif u < W + H:
+                p, inward = np.array([W, u - W]), np.array([-1.0, 0.0])
+            elif u < 2 * W + H:
+                p, inward = np.array([u - W - H, H]), np.array([0.0, -1.0])
+            else:
+                p, inward = np.array([0.0, u - 2 * W - H]), np.array([1.0, 0.0])
+            t = _rotated_terms(terms, rng.uniform(0, 2 * np.pi))
+            probe = _make_hole(p, r0, t)
+            hole = _make_hole(p + rng.uniform(-0.2, 0.45) * probe["rmin"] * inward, r0, t)
+            if _outside_depth(hole["poly"], W, H) >= 1.0 and _holes_clear(hole, holes, gap):
+                hole.update(kind=kind, touches_outline=True)
+                holes.append(hole)
+                break
+        else:
+            break
+    return holes
+
+
+def _interior_holes(rng, holes, areas, gap, coarse, coarse_cell, W, H):
+    """`holes` and interior holes of the given `areas` (largest first), each where a clearance map fits it.
+
+    Stops at the first hole that does not fit in 40 draws.
+    """
+    Pc = coarse.reshape(-1, 2)
+    blocked = _removed(holes, Pc).reshape(coarse.shape[:2])
+    for area in areas:
+        kind, terms = _draw_profile(rng, 0.65 * gap, np.sqrt(area / np.pi))
+        r0 = np.sqrt(area / (np.pi * (1.0 + 0.5 * sum(a * a for _, a, _ in terms))))
+        clearance = ndimage.distance_transform_edt(np.pad(~blocked, 1), sampling=coarse_cell)[1:-1, 1:-1].ravel()
+        placed = False
+        for _ in range(40):
+            t = _rotated_terms(terms, rng.uniform(0, 2 * np.pi))
+            probe = _make_hole((0.0, 0.0), r0, t)
+            need = (probe["rmax"] if _ < 20 else probe["rmin"]) + gap + coarse_cell
+            cand = np.flatnonzero(clearance >= need)
+            if len(cand) == 0:
+                continue
+            hole = _make_hole(Pc[cand[int(rng.integers(len(cand)))]], r0, t)
+            if _outside_depth(hole["poly"], W, H) <= -gap and _holes_clear(hole, holes, gap):
+                hole.update(kind=kind, touches_outline=False)
+                holes.append(hole)
+                blocked |= _removed([hole], Pc).reshape(coarse.shape[:2])
+                placed = True
+                break
+        if not placed:
+            break
+    return holes
+
+
+def _scaled_to_target(holes, P, target):
+    """The holes scaled uniformly about their centres (up to 6 times) until they remove `target` of the points `P`.
+
+    Returns the holes and the fraction they remove.
+    """
+    for _ in range(6):
+        frac = float(np.mean(_removed(holes, P)))
+        if abs(frac - target) <= 0.004:
+            break
+        s = float(np.clip(np.sqrt(target / max(frac, 1e-9)), 0.9, 1.1))
+        holes = [dict(_make_hole(h["centre"], h["r0"] * s, h["terms"]), kind=h["kind"],
+                      touches_outline=h["touches_outline"]) for h in holes]
+    return holes, frac
+
+
+def _layout_is_valid(holes, grid, gap, W, H):
+    """Whether the holes keep their crossing / interior rule and their gaps, and leave a sound sheet."""
+    if not all((_outside_depth(h["poly"], W, H) >= 1.0) if h["touches_outline"]
+               else (_outside_depth(h["poly"], W, H) <= -gap) for h in holes):
+        return False
+    if not all(_holes_clear(h, holes[:i], gap) for i, h in enumerate(holes)):
+        return False
+    material = ~_removed(holes, grid.reshape(-1, 2)).reshape(grid.shape[:2])
+    return bool(_sheet_is_sound(material, _CELL, 0.5 * gap))
 
 
 def _holes_family(params, rng, rl):

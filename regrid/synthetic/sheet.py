@@ -151,18 +151,7 @@ def stamped_sheet(
         heights_range = _check_pair(element_heights, "element_heights", caller)
         if heights_range[0] > heights_range[1]:
             _fail("element_heights", caller, "a pair (lo, hi) with 0 < lo <= hi", element_heights)
-    region_fn = None
-    if pattern_region is not None:
-        if callable(pattern_region):
-            region_fn = pattern_region
-        else:
-            try:
-                box = np.asarray(pattern_region, dtype=float)
-            except (TypeError, ValueError):
-                box = None
-            if box is None or box.shape != (4,) or not np.all(np.isfinite(box)) or box[2] < box[0] or box[3] < box[1]:
-                _fail("pattern_region", caller, "None, a box (xmin, ymin, xmax, ymax) or a callable", pattern_region)
-            region_fn = lambda p, b=box: (p[:, 0] >= b[0]) & (p[:, 0] <= b[2]) & (p[:, 1] >= b[1]) & (p[:, 1] <= b[3])
+    region_fn = _region_test(pattern_region, caller)
 
     params = {
         "size": (W, H), "n_vertices": n_vertices,
@@ -183,14 +172,7 @@ def stamped_sheet(
     # ---- elements (flat) --------------------------------------------------
     lo = np.array([r, r])
     hi = np.array([W - r, H - r])
-    if stamp == "none":
-        centres = np.zeros((0, 2))
-        ij = np.zeros((0, 2), dtype=np.int64)
-    elif G is not None:
-        centres, ij = _lattice_nodes(G, o, lo, hi)
-    else:
-        centres = _poisson_disc(lo, hi, random_spacing, rng_elem)
-        ij = np.zeros((len(centres), 2), dtype=np.int64)
+    centres, ij = _element_centres(stamp, G, o, lo, hi, random_spacing, rng_elem)
     if region_fn is not None and len(centres):
         inside = np.asarray(region_fn(centres.copy()), dtype=bool).reshape(-1)
         if inside.shape != (len(centres),):
@@ -213,6 +195,31 @@ def stamped_sheet(
         elevation=elevation, noise=noise, shot_noise=shot_noise, rng_noise=rng_noise, rng_shot=rng_shot,
     )
     return _shape(name, sheet, params=params, elevation=elevation, stamp_radius=r, generators=G)
+
+
+def _region_test(pattern_region, caller):
+    """The pattern region as a test ``f(points) -> bool mask``: None, the callable itself, or a box's test."""
+    if pattern_region is None:
+        return None
+    if callable(pattern_region):
+        return pattern_region
+    try:
+        box = np.asarray(pattern_region, dtype=float)
+    except (TypeError, ValueError):
+        box = None
+    if box is None or box.shape != (4,) or not np.all(np.isfinite(box)) or box[2] < box[0] or box[3] < box[1]:
+        _fail("pattern_region", caller, "None, a box (xmin, ymin, xmax, ymax) or a callable", pattern_region)
+    return lambda p, b=box: (p[:, 0] >= b[0]) & (p[:, 0] <= b[2]) & (p[:, 1] >= b[1]) & (p[:, 1] <= b[3])
+
+
+def _element_centres(stamp, G, origin, lo, hi, random_spacing, rng):
+    """Element centres in the box ``[lo, hi]`` and their lattice indices: lattice nodes, a Poisson disc, or none."""
+    if stamp == "none":
+        return np.zeros((0, 2)), np.zeros((0, 2), dtype=np.int64)
+    if G is not None:
+        return _lattice_nodes(G, origin, lo, hi)
+    centres = _poisson_disc(lo, hi, random_spacing, rng)
+    return centres, np.zeros((len(centres), 2), dtype=np.int64)
 
 
 class _Layer:

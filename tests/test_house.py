@@ -1,0 +1,79 @@
+"""The house rules of issue 22 that a reader can check by counting: no function body over 80 lines of
+code (docstring aside) and no module over 600 lines, in regrid/ and filters/."""
+
+import ast
+import pathlib
+
+import regrid
+
+ROOT = pathlib.Path(regrid.__file__).parent
+PACKAGE_ROOTS = (ROOT, ROOT.parent / "filters")
+MAX_FUNCTION_LINES = 80
+MAX_MODULE_LINES = 600
+
+# owned by the issue-22 branches search/charts; removed at merge
+OWNED_BY_OTHER_BRANCHES = {
+    "regrid/pipeline.py", "regrid/charts.py", "regrid/charts", "regrid/autocorrelation.py", "regrid/search.py",
+    "regrid/arbitration.py",
+}
+# modules over the length limit that this branch has not split yet (each listed one is a to-do, not a rule)
+AWAITING_SPLIT = {
+    "regrid/geodesics.py", "regrid/mesh.py", "regrid/synthetic/families.py", "regrid/lmds/flattening.py",
+    "regrid/frieze.py", "filters/_declare.py", "filters/cli.py",
+}
+
+
+def _relative(path):
+    return path.relative_to(ROOT.parent).as_posix()
+
+
+def _exempt(path):
+    rel = _relative(path)
+    return any(rel == name or rel.startswith(name + "/") for name in OWNED_BY_OTHER_BRANCHES)
+
+
+def _modules():
+    for root in PACKAGE_ROOTS:
+        for path in sorted(root.rglob("*.py")):
+            if not _exempt(path):
+                yield path
+
+
+def body_lines(function):
+    """Lines of code of a function's body: the distinct lines its statements span, docstring excluded."""
+    body = function.body
+    if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant) \
+            and isinstance(body[0].value.value, str):
+        body = body[1:]
+    lines = set()
+    for statement in body:
+        for node in ast.walk(statement):
+            if hasattr(node, "lineno") and node.end_lineno is not None:
+                lines.update(range(node.lineno, node.end_lineno + 1))
+    return len(lines)
+
+
+def test_body_lines_counts_code_not_the_docstring():
+    tree = ast.parse('def f(x):\n    """Doc.\n\n    More.\n    """\n    y = (x +\n         1)\n    return y\n')
+    assert body_lines(tree.body[0]) == 3
+
+
+def test_no_function_body_over_the_limit():
+    long = []
+    for path in _modules():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and body_lines(node) > MAX_FUNCTION_LINES:
+                long.append(f"{_relative(path)}:{node.lineno} {node.name} ({body_lines(node)} lines)")
+    assert not long, "functions over the limit:\n" + "\n".join(long)
+
+
+def test_no_module_over_the_limit():
+    long = [f"{_relative(path)} ({n} lines)" for path in _modules()
+            if (n := len(path.read_text().splitlines())) > MAX_MODULE_LINES and _relative(path) not in AWAITING_SPLIT]
+    assert not long, "modules over the limit:\n" + "\n".join(long)
+
+
+def test_awaiting_split_lists_only_long_modules():
+    for rel in AWAITING_SPLIT:
+        path = ROOT.parent / rel
+        assert len(path.read_text().splitlines()) > MAX_MODULE_LINES, f"{rel} is short now: take it off the list"
