@@ -56,7 +56,9 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ._checks import _fail
-from .grid_geometry import element_evidence, element_signal, nanmedian0, normalized_blur
+from .element_signal import element_evidence, element_signal, normalized_blur
+from .image_sampling import nanmedian_first_axis, patch_pixels
+from .lattice import lattice_coordinates
 from .result import Grid, ValidatedElements
 from .validation import MIN_LATTICE_SHARE, masked_correlation
 
@@ -304,12 +306,9 @@ def _disc(r, step=1):
 
 def _patches(z, observed, rc, off):
     """(k, m) patch values and masks at integer pixel centres `rc` (k, 2)."""
-    H, W = z.shape
-    pix = np.rint(rc).astype(np.int64)[:, None, :] + off[None]
-    inside = (pix[..., 0] >= 0) & (pix[..., 0] < H) & (pix[..., 1] >= 0) & (pix[..., 1] < W)
-    pr, pc = np.clip(pix[..., 0], 0, H - 1), np.clip(pix[..., 1], 0, W - 1)
-    M = inside & observed[pr, pc]
-    return np.where(M, z[pr, pc], 0.0), M
+    at = patch_pixels(rc, off, z.shape)
+    M = at.inside & observed[at.rows, at.cols]
+    return np.where(M, z[at.rows, at.cols], 0.0), M
 
 
 def _rows(image, z, observed, v, free, t):
@@ -504,7 +503,7 @@ def _on(image, mask, uv):
 
 def _consensus(z, observed, rc, off):
     P, M = _patches(z, observed, rc, off)
-    return nanmedian0(np.where(M, P, np.nan))
+    return nanmedian_first_axis(np.where(M, P, np.nan))
 
 
 def _scores(z, observed, rc, off, T):
@@ -596,7 +595,7 @@ def _not_lattice(rows, lattices):
             G = np.asarray(g.generators, float)
             reach = 2.0 * float(np.linalg.norm(G, axis=1).max())
             near = len(g.uv) and cKDTree(np.asarray(g.uv, float)).query(mine)[0].min() <= reach
-            coef = np.linalg.solve(G.T, row["t"])
+            coef = lattice_coordinates(row["t"], G)
             on = np.all(np.abs(coef - np.rint(coef)) <= 0.05) and np.any(np.rint(coef) != 0)
             if near and on:
                 drop.add(a)

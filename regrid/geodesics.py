@@ -31,7 +31,6 @@ is one contiguous run of records, prefetched when the vertex is first queued.
 import numpy as np
 import scipy.sparse as sp
 from llvmlite import ir as _llvm_ir
-import numba
 from numba import get_num_threads, njit, prange
 from numba.core import cgutils, types
 from numba.extending import intrinsic
@@ -41,10 +40,7 @@ from scipy.sparse.csgraph import reverse_cuthill_mckee
 from . import mesh as _mesh
 from ._checks import _fail, check_float, check_int, check_mesh
 from ._progress import as_progress
-
-# numba tries TBB first and warns when the installed TBB is too old; OpenMP or
-# numba's own workqueue run these kernels just as well.
-numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
+from ._threads import prefer_threading_layer
 from .result import FarthestPointSamples
 
 __all__ = ["GeodesicSolver", "geodesic_distances", "farthest_point_sampling"]
@@ -938,6 +934,7 @@ class GeodesicSolver:
             batches = [(lo, min(lo + size, len(src))) for lo in range(0, len(src), size)]
         for lo, hi in batches:
             n_chunks = min(threads, hi - lo)
+            prefer_threading_layer()
             _distances_parallel(src_new[lo:hi], n_chunks, out[lo:hi], self._new_of_old, *self._kernel_args())
             report(hi / len(src), f"geodesic distances: {hi}/{len(src)} sources")
         return out
@@ -997,6 +994,7 @@ class GeodesicSolver:
         size = k if progress is None else max(threads, -(-k // 20))
         for lo in range(0, k, size):
             hi = min(lo + size, k)
+            prefer_threading_layer()
             _bounded_parallel(src_new[lo:hi], float(radius), min(threads, hi - lo), out_v[lo:hi], out_d[lo:hi],
                               counts[lo:hi], self._old_of_new.astype(np.int32), *self._kernel_args())
             report(hi / k, f"bounded geodesic distances: {hi}/{k} sources")
@@ -1008,6 +1006,7 @@ class GeodesicSolver:
             ev = np.empty((len(full), big), np.int32)
             ed = np.empty((len(full), big), np.float32)
             ec = np.zeros(len(full), np.int64)
+            prefer_threading_layer()
             _bounded_parallel(src_new[full], float(radius), min(threads, len(full)), ev, ed, ec,
                               self._old_of_new.astype(np.int32), *self._kernel_args())
             for j, i in enumerate(full):

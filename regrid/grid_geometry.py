@@ -1,85 +1,31 @@
-"""Lattice geometry on the descriptor image, shared by the phase, refinement and validation stages.
+"""Lattice geometry of a grid on the descriptor image: node generators, spacing, unit edges, local lattices.
 
-Input checks of the grid stages (:func:`check_descriptor_image`,
-:func:`check_grid`), the element signal and evidence the three stages score
-(:func:`element_signal`, :func:`element_evidence`), lattice helpers
-(:func:`deep_holes`, :func:`lattice_spacing`, :func:`unit_edges`,
-:func:`local_lattice`) and image
-sampling (:func:`bilinear`, :func:`sample_image`, :func:`normalized_blur`,
-:func:`quadratic_peak`).
+Shared by the phase, refinement and validation stages: the generators of
+each node from its neighbours (:func:`node_generators`,
+:func:`local_generators`, :func:`local_lattice`), the lattice's drift over a
+grid (:func:`lattice_drift`, :func:`generator_spread`), its deep holes and
+spacing, and the unit edges of an index set. The grid stages' input checks,
+element signal and image sampling, once here, have their own modules
+(:mod:`regrid.grid_checks`, :mod:`regrid.element_signal`,
+:mod:`regrid.image_sampling`) and are re-exported from this one for the
+modules that import them from it.
 """
 
 import numpy as np
-from scipy import fft, ndimage
 from scipy.spatial import cKDTree
 
-from ._checks import _fail
-from .lattice import reduce_basis
-from .result import DescriptorImage, Grid
+from .element_signal import CLIP, HOLE_VALUE, cell_mean, element_evidence, element_signal, gaussian_blur, normalized_blur
+from .grid_checks import check_descriptor_image, check_grid, check_vectors
+from .image_sampling import bilinear, nanmedian_first_axis, parabolic_peak, quadratic_peak, sample_image
 
 __all__ = [
-    "CLIP", "HOLE_VALUE", "check_descriptor_image", "check_vectors", "check_grid", "deep_holes", "lattice_spacing",
-    "gaussian_blur", "normalized_blur", "cell_mean", "element_evidence", "element_signal", "unit_edges",
-    "local_lattice", "lattice_drift", "local_generators", "node_generators", "lattice_index",
-    "generator_spread", "nanmedian0",
-    "bilinear", "sample_image", "quadratic_peak", "parabolic_peak",
+    "deep_holes", "lattice_spacing", "unit_edges", "local_lattice", "lattice_drift", "local_generators",
+    "node_generators", "lattice_index", "generator_spread",
+    # re-exported from their own modules
+    "CLIP", "HOLE_VALUE", "check_descriptor_image", "check_vectors", "check_grid",
+    "gaussian_blur", "normalized_blur", "cell_mean", "element_evidence", "element_signal",
+    "nanmedian_first_axis", "bilinear", "sample_image", "quadratic_peak", "parabolic_peak",
 ]
-
-# Value the element signal takes on hole pixels: at the clip limit, i.e. at
-# least as extreme as any descriptor value, so that a hole is a feature.
-CLIP = 1.5
-HOLE_VALUE = CLIP
-
-
-# ---------------------------------------------------------------------------
-# input checks shared by the grid stages
-
-
-def check_descriptor_image(image, name, caller):
-    """`image` if it is a usable :class:`~regrid.result.DescriptorImage`; raises InvalidParameterError otherwise."""
-    if not isinstance(image, DescriptorImage):
-        _fail(name, caller, "a DescriptorImage", type(image).__name__)
-    values = np.asarray(image.values)
-    if values.ndim != 2 or values.shape[0] < 2 or values.shape[1] < 2:
-        _fail(name, caller, "a DescriptorImage with a 2-D image of at least 2 x 2 pixels", values.shape)
-    for attr in ("covered", "domain", "hole"):
-        if np.shape(getattr(image, attr)) != values.shape:
-            _fail(name, caller, f"a DescriptorImage whose '{attr}' has the shape of 'values'",
-                  np.shape(getattr(image, attr)))
-    if not (np.isfinite(image.pixel_size) and image.pixel_size > 0):
-        _fail(name, caller, "a DescriptorImage with a positive pixel_size", image.pixel_size)
-    if not np.any(image.domain):
-        _fail(name, caller, "a DescriptorImage with a non-empty domain", "an empty domain")
-    return image
-
-
-def check_vectors(vectors, name, caller):
-    """(2, 2) float64 array of two finite, linearly independent generators; raises InvalidParameterError otherwise."""
-    G = np.asarray(vectors, dtype=float)
-    if G.shape != (2, 2) or not np.all(np.isfinite(G)):
-        _fail(name, caller, "finite (2, 2) generator vectors", G.tolist() if G.size <= 4 else G.shape)
-    det = G[0, 0] * G[1, 1] - G[0, 1] * G[1, 0]
-    if abs(det) <= 1e-12 * max(np.sum(G * G), 1e-300):
-        _fail(name, caller, "two linearly independent generator vectors", G.tolist())
-    return G
-
-
-def check_grid(grid, name, caller):
-    """``(G, ij, uv)`` of a usable :class:`~regrid.result.Grid`; raises InvalidParameterError otherwise."""
-    if not isinstance(grid, Grid):
-        _fail(name, caller, "a Grid", type(grid).__name__)
-    G = check_vectors(grid.generators, name, caller)
-    ij = np.asarray(grid.ij)
-    uv = np.asarray(grid.uv, dtype=float)
-    if ij.ndim != 2 or ij.shape[1] != 2 or uv.shape != ij.shape:
-        _fail(name, caller, "a Grid with (k, 2) 'ij' and 'uv' of equal shape", (ij.shape, uv.shape))
-    if not np.all(np.isfinite(uv)):
-        _fail(name, caller, "a Grid with finite node positions", "non-finite uv")
-    return G, ij.astype(np.int64), uv
-
-
-# ---------------------------------------------------------------------------
-# shared signal and lattice helpers
 
 
 def deep_holes(G):
@@ -146,141 +92,6 @@ def lattice_spacing(G):
     """(shortest, longest) generator length."""
     n = np.linalg.norm(G, axis=1)
     return float(n.min()), float(n.max())
-
-
-def gaussian_blur(a, sigma):
-    """Gaussian blur with zero padding; by FFT (Gaussian transfer function) for wide kernels."""
-    a = np.asarray(a, float)
-    if sigma <= 6.0:
-        return ndimage.gaussian_filter(a, sigma, mode="constant")
-    pad = int(np.ceil(4.0 * sigma))
-    N = tuple(fft.next_fast_len(n + pad, real=True) for n in a.shape)
-    fr = fft.fftfreq(N[0])[:, None]
-    fc = fft.rfftfreq(N[1])[None, :]
-    gain = np.exp(-2.0 * np.pi**2 * sigma**2 * (fr * fr + fc * fc))
-    return fft.irfft2(fft.rfft2(a, s=N) * gain, s=N)[: a.shape[0], : a.shape[1]]
-
-
-def normalized_blur(data, weight, sigma):
-    """Gaussian blur of ``data`` restricted to ``weight`` (normalised convolution)."""
-    num = gaussian_blur(data * weight, sigma)
-    den = gaussian_blur(np.asarray(weight, float), sigma)
-    return num / np.maximum(den, 1e-12), den
-
-
-def element_evidence(image, G=None):
-    """Masks of the pixels that carry evidence about the elements.
-
-    Returns ``(observed, feature_hole)``: ``feature_hole`` are the hole pixels
-    of the domain (``domain & ~covered``) that can be an element feature, i.e.
-    whose 8-connected hole component is smaller than one lattice cell
-    ``|det G|`` (a window, a perforation: surrounded by web within its cell);
-    a larger hole cannot be one element's feature and is missing data.
-    ``observed`` is ``covered | feature_hole`` (within the domain). Without
-    `G` every hole is a feature.
-    """
-    domain = np.asarray(image.domain, bool)
-    covered = np.asarray(image.covered, bool) & domain
-    hole = (np.asarray(image.hole, float) > 0.5) & domain & ~covered
-    if G is not None and np.any(hole):
-        px = float(image.pixel_size)
-        cell = abs(float(G[0, 0] * G[1, 1] - G[0, 1] * G[1, 0])) / (px * px)
-        lab, n = ndimage.label(hole, structure=np.ones((3, 3), bool))
-        area = np.bincount(lab.ravel(), minlength=n + 1)
-        small = area <= cell
-        small[0] = False
-        hole = small[lab]
-    return covered | hole, hole
-
-
-def cell_mean(data, weight, G, pixel_size):
-    """Mean of ``data`` over the lattice cell centred on each pixel, restricted to ``weight``.
-
-    The cell is the parallelogram ``a t1 + b t2`` (``|a|, |b| <= 1/2``) of the
-    reduced basis of the uv generators `G` (rows), rasterised with 4 x 4
-    sub-samples per pixel; normalised convolution, like :func:`normalized_blur`.
-
-    A cell is a fundamental domain of the lattice, so a lattice-periodic
-    signal has the same mean over every cell, wherever it is centred; and
-    the mean over the cell about a node is flat while the node's element
-    stays inside the cell (the element moves within it, no neighbour enters),
-    whatever lies beyond: it has no gradient at the nodes of a grid's last
-    row, as a Gaussian window has (see :func:`element_signal`).
-    """
-    Gp = reduce_basis(np.asarray(G, float))[:, ::-1] / float(pixel_size)  # (row, col) pixel vectors
-    ext = int(np.ceil(0.5 * np.abs(Gp).sum(axis=0).max())) + 1
-    r, c = np.meshgrid(np.arange(-ext, ext + 1.0), np.arange(-ext, ext + 1.0), indexing="ij")
-    to_cell = np.linalg.inv(Gp.T)
-    sub = (np.arange(4) + 0.5) / 4.0 - 0.5
-    K = np.zeros(r.shape)
-    for dr in sub:
-        for dc in sub:
-            ab = np.stack([r + dr, c + dc], axis=-1) @ to_cell.T
-            K += np.all(np.abs(ab) <= 0.5, axis=-1)
-    K /= K.sum()
-    w = np.asarray(weight, float)
-    num, den = _convolve_same(np.stack([np.asarray(data, float) * w, w]), K)
-    return num / np.maximum(den, 1e-12)
-
-
-def _convolve_same(stack, K):
-    """Each image of ``stack`` (k, h, w) convolved with ``K`` (odd sides), cropped to (h, w) about its
-    centre, by one real FFT (``scipy.fft``: importing ``scipy.signal`` for this would cost a detect
-    process ~0.5 s)."""
-    h, w = stack.shape[1:]
-    full = (h + K.shape[0] - 1, w + K.shape[1] - 1)
-    shape = tuple(fft.next_fast_len(n, real=True) for n in full)
-    out = fft.irfft2(fft.rfft2(stack, shape) * fft.rfft2(K, shape), shape)
-    r0, c0 = (K.shape[0] - 1) // 2, (K.shape[1] - 1) // 2
-    return out[:, r0:r0 + h, c0:c0 + w]
-
-
-def element_signal(image, spacing, G=None, *, local_mean="gaussian"):
-    """Normalised element signal ``z`` on the image grid, 0 outside the domain.
-
-    The descriptor minus its local mean (over covered pixels), divided by
-    the 99th percentile of its magnitude and clipped to ``[-1.5, 1.5]``;
-    hole pixels of the domain take the clip value 1.5, so a hole (a window,
-    a perforation) is an element feature as strong as the strongest
-    descriptor relief. With the generators `G`, holes larger than a lattice
-    cell are missing data (see :func:`element_evidence`) and take 0, like
-    the pixels outside the domain.
-
-    `local_mean`: ``"gaussian"``, a Gaussian window of half a lattice
-    spacing; ``"cell"`` (needs `G`), the mean over the lattice cell about
-    each pixel (:func:`cell_mean`), for locating nodes. A Gaussian window
-    about a node of a grid's last row holds the neighbouring row on one side
-    only, so its mean rises inwards and the node's element, less that mean,
-    peaks outwards: on a tyre's tread (2-3 rows) the refined nodes of the two
-    edge rows lie 1.65 % of the generator across the band too far apart
-    with the Gaussian window, 0.43 % with a last search on the signal less
-    its cell mean (:func:`regrid.refine_grid`; median over the windows,
-    against the true nodes in each window's uv; tyre_family seed 0, 30K). The cell mean is unbiased
-    only while an element fits in its cell: Gaussian bumps of std 0.15
-    spacing in a band of two rows, rows 0.1 % too far apart (1.1-1.2 % with the
-    Gaussian window); of std 0.25 (overlapping), 4.6 % (5.8 %).
-    """
-    px = float(image.pixel_size)
-    domain = np.asarray(image.domain, bool)
-    covered = np.asarray(image.covered, bool) & domain
-    _, hole = element_evidence(image, G)
-    d = np.where(covered, np.asarray(image.values, float), 0.0)
-    d = np.where(np.isfinite(d), d, 0.0)
-    z = np.zeros(d.shape)
-    if np.any(covered):
-        if local_mean == "cell" and G is not None:
-            local = cell_mean(d, covered, G, px)
-        else:
-            local, _ = normalized_blur(d, covered, max(0.5 * spacing / px, 1.0))
-        r = np.where(covered, d - local, 0.0)
-        scale = np.percentile(np.abs(r[covered]), 99.0)
-        if not scale > 0:
-            scale = np.max(np.abs(r[covered]))
-        if scale > 0:
-            z = np.clip(r / scale, -CLIP, CLIP)
-    z[hole] = HOLE_VALUE
-    z[~domain] = 0.0
-    return z
 
 
 def unit_edges(ij):
@@ -439,71 +250,3 @@ def generator_spread(local):
     }
 
 
-def nanmedian0(P):
-    """Median over axis 0 ignoring NaN (NaN where all are NaN); a sort, faster than nanmedian."""
-    P = np.asarray(P, float)
-    if len(P) == 0:
-        return np.full(P.shape[1:], np.nan)
-    S = np.sort(P, axis=0)  # NaN sort last
-    cnt = np.sum(np.isfinite(P), axis=0)
-    lo = np.clip((cnt - 1) // 2, 0, len(P) - 1)
-    hi = np.clip(cnt // 2, 0, len(P) - 1)
-    a = np.take_along_axis(S, lo[None], axis=0)[0]
-    b = np.take_along_axis(S, hi[None], axis=0)[0]
-    return np.where(cnt > 0, 0.5 * (a + b), np.nan)
-
-
-def bilinear(images, rc):
-    """Bilinear samples of several same-shape images at fractional (row, col) ``rc`` (..., 2); 0 outside.
-
-    Equivalent to ``sample_image(img, rc)`` for each image, sharing the indices and
-    weights (a gather, faster than ``map_coordinates`` for many points).
-    """
-    rc = np.asarray(rc, float)
-    H, W = np.shape(images[0])
-    r0 = np.floor(rc[..., 0])
-    c0 = np.floor(rc[..., 1])
-    fr, fc = rc[..., 0] - r0, rc[..., 1] - c0
-    r0 = r0.astype(np.int64)
-    c0 = c0.astype(np.int64)
-    out = [np.zeros(rc.shape[:-1]) for _ in images]
-    for dr, dc, w in ((0, 0, (1 - fr) * (1 - fc)), (0, 1, (1 - fr) * fc), (1, 0, fr * (1 - fc)), (1, 1, fr * fc)):
-        r, c = r0 + dr, c0 + dc
-        ok = (r >= 0) & (r < H) & (c >= 0) & (c < W)
-        flat = np.where(ok, np.clip(r, 0, H - 1) * W + np.clip(c, 0, W - 1), 0)
-        wk = np.where(ok, w, 0.0)
-        for o, img in zip(out, images):
-            o += wk * np.asarray(img, float).ravel()[flat]
-    return out
-
-
-def sample_image(img, rc, order=1):
-    """Bilinear samples of ``img`` at fractional (row, col) ``rc`` (..., 2); 0 outside."""
-    rc = np.asarray(rc, float)
-    flat = rc.reshape(-1, 2).T
-    out = ndimage.map_coordinates(img, flat, order=order, mode="constant", cval=0.0)
-    return out.reshape(rc.shape[:-1])
-
-
-def quadratic_peak(f3):
-    """Sub-sample offset (in [-1, 1]^2) of the maximum of a 2-D quadratic fitted to 3 x 3 samples.
-
-    A full quadratic (with the cross term) is needed: along a sheared basis
-    the two axes are coupled, and two separate 1-D parabolas are biased.
-    """
-    x, y = np.meshgrid([-1.0, 0.0, 1.0], [-1.0, 0.0, 1.0], indexing="ij")
-    A = np.column_stack([np.ones(9), x.ravel(), y.ravel(), x.ravel() ** 2, x.ravel() * y.ravel(), y.ravel() ** 2])
-    c = np.linalg.lstsq(A, f3.ravel(), rcond=None)[0]
-    Hm = np.array([[2 * c[3], c[4]], [c[4], 2 * c[5]]])
-    if not np.all(np.isfinite(Hm)) or np.linalg.det(Hm) <= 0 or Hm[0, 0] >= 0:
-        return (parabolic_peak(f3[0, 1], f3[1, 1], f3[2, 1]), parabolic_peak(f3[1, 0], f3[1, 1], f3[1, 2]))
-    off = np.linalg.solve(Hm, -c[1:3])
-    return tuple(np.clip(off, -1.0, 1.0))
-
-
-def parabolic_peak(fm, f0, fp):
-    """Offset in (-0.5, 0.5) of the vertex of the parabola through three samples."""
-    den = fm - 2.0 * f0 + fp
-    if den >= 0:
-        return 0.0
-    return float(np.clip(0.5 * (fm - fp) / den, -0.5, 0.5))

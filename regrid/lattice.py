@@ -1,4 +1,4 @@
-"""2D lattices: reduced bases, comparison of two lattices, nearest nodes.
+"""2D lattices: reduced bases, lattice coordinates and nearest nodes, comparison of two lattices.
 
 Shared by the generator, phase and multi-grid stages (one definition of the
 Lagrange-Gauss reduction and of "the same lattice").
@@ -7,7 +7,10 @@ Lagrange-Gauss reduction and of "the same lattice").
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["reduce_basis", "lattice_errors", "same_lattice", "phase_offset", "nearest_node_mask"]
+__all__ = [
+    "reduce_basis", "lattice_coordinates", "round_to_lattice", "nearest_lattice_index", "rotation_matrix",
+    "lattice_errors", "basis_mismatch", "same_lattice", "sublattice", "phase_offset", "nearest_node_mask",
+]
 
 
 def reduce_basis(vectors, *, acute=False, rtol=0.0):
@@ -74,6 +77,83 @@ def reduce_basis(vectors, *, acute=False, rtol=0.0):
         elif abs((b - a) @ (b - a) - b @ b) <= 1e-9 * (b @ b):
             b = a - b
     return np.array([a, b], dtype=np.float64)
+
+
+def lattice_coordinates(points, generators, origin=None):
+    """Fractional lattice coordinates ``f`` of points: ``points = origin + f @ generators``.
+
+    Parameters
+    ----------
+    points : (2,) or (n, 2) float array_like
+        One point or a set of points (uv).
+    generators : (2, 2) float array_like
+        The lattice basis (rows).
+    origin : (2,) float array_like, default=None
+        The lattice point of index (0, 0); None for the zero vector (the
+        points are then differences of positions).
+
+    Returns
+    -------
+    (2,) or (n, 2) float64 ndarray
+    """
+    G = np.asarray(generators, dtype=float)
+    P = np.asarray(points, dtype=float)
+    if origin is not None:
+        P = P - np.asarray(origin, dtype=float)
+    if P.ndim == 1:
+        return np.linalg.solve(G.T, P)
+    return np.linalg.solve(G.T, P.T).T
+
+
+def round_to_lattice(points, generators, origin=None):
+    """Integer lattice index of each point: its lattice coordinates rounded (int64).
+
+    The index of the lattice point nearest in lattice coordinates, which is
+    the nearest lattice point for points close to the lattice; use
+    :func:`nearest_lattice_index` for the nearest in distance anywhere.
+    """
+    return np.rint(lattice_coordinates(points, generators, origin)).astype(np.int64)
+
+
+def nearest_lattice_index(points, generators, origin):
+    """(n, 2) int indices (i, j) of the lattice point nearest each point (in distance; reduced basis)."""
+    Binv = np.linalg.inv(generators)
+    c = (points - origin) @ Binv
+    base = np.floor(c).astype(np.int64)
+    best = np.full(len(points), np.inf)
+    best_ij = base.copy()
+    for di in (-1, 0, 1, 2):  # 16 candidate cells: enough for a reduced basis
+        for dj in (-1, 0, 1, 2):
+            ij = base + np.array([di, dj])
+            d = points - (origin + ij @ generators)
+            d2 = np.einsum("ij,ij->i", d, d)
+            better = d2 < best
+            best[better] = d2[better]
+            best_ij[better] = ij[better]
+    return best_ij
+
+
+def rotation_matrix(angle):
+    """(2, 2) matrix of the counter-clockwise rotation by `angle` (radians) of column vectors.
+
+    Row vectors rotate as ``v @ rotation_matrix(angle).T``.
+    """
+    return np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+
+
+def basis_mismatch(a, b):
+    """Relative mismatch of two reduced bases: ``max |g - nearest lattice vector of the other| / |g|``, both ways.
+
+    0 for the same lattice; a sub-lattice scores 0 one way but not the other.
+    The measure behind :func:`regrid.synthetic.lattice_error` (which reduces
+    and checks its arguments first).
+    """
+    err = 0.0
+    for X, Y in ((a, b), (b, a)):
+        ij = nearest_lattice_index(X, Y, np.zeros(2))
+        d = np.linalg.norm(X - ij @ Y, axis=1) / np.linalg.norm(X, axis=1)
+        err = max(err, float(d.max()))
+    return err
 
 
 def unimodular_matrices(span=2):
@@ -163,8 +243,7 @@ def phase_offset(generators, origin_a, origin_b):
 
     Two grids with the same generators are one lattice when this is ~(0, 0).
     """
-    G = np.asarray(generators, dtype=float)
-    f = np.linalg.solve(G.T, np.asarray(origin_b, float) - np.asarray(origin_a, float))
+    f = lattice_coordinates(np.asarray(origin_b, float) - np.asarray(origin_a, float), generators)
     return f - np.round(f)
 
 
@@ -193,7 +272,7 @@ def nearest_node_mask(points, node_uv, keep, generators, origin, *, bounds=None)
     G = np.asarray(generators, dtype=float)
     lo, hi = (points.min(axis=0), points.max(axis=0)) if bounds is None else bounds
     corners = np.array([[lo[0], lo[1]], [lo[0], hi[1]], [hi[0], lo[1]], [hi[0], hi[1]]])
-    f = np.linalg.solve(G.T, (corners - np.asarray(origin, float)).T).T
+    f = lattice_coordinates(corners, G, origin)
     i0, j0 = np.floor(f.min(axis=0)).astype(int) - 1
     i1, j1 = np.ceil(f.max(axis=0)).astype(int) + 1
     ii, jj = np.meshgrid(np.arange(i0, i1 + 1), np.arange(j0, j1 + 1), indexing="ij")

@@ -11,6 +11,7 @@ from scipy.special import gammaln
 from scipy.sparse.csgraph import connected_components as _cc
 
 from ._checks import mesh_problem
+from ._threads import prefer_threading_layer
 
 __all__ = [
     "mesh_problem",
@@ -23,6 +24,7 @@ __all__ = [
     "mean_edge_length",
     "connected_components",
     "largest_component",
+    "largest_submesh",
     "boundary_edges",
     "boundary_loops",
     "merge_duplicate_vertices",
@@ -156,6 +158,7 @@ def face_normals(V, F, *, normalize=True):
     V = np.ascontiguousarray(V, dtype=np.float64)
     F = np.ascontiguousarray(F, dtype=np.int64)
     N = np.empty((len(F), 3))
+    prefer_threading_layer()
     _face_normals_kernel(V, F, bool(normalize), N, np.empty(0))
     return N
 
@@ -165,6 +168,7 @@ def face_areas(V, F):
     V = np.ascontiguousarray(V, dtype=np.float64)
     F = np.ascontiguousarray(F, dtype=np.int64)
     area = np.empty(len(F))
+    prefer_threading_layer()
     _face_normals_kernel(V, F, False, np.empty((0, 3)), area)
     return area
 
@@ -222,6 +226,7 @@ def _corner_sums(F, Nf, N):
 def mean_edge_length(V, F, *, edges=None):
     """Mean length of the undirected edges (`edges`: ``unique_edges(F)`` when already at hand)."""
     E = unique_edges(F) if edges is None else edges
+    prefer_threading_layer()
     return float(_edge_lengths(np.ascontiguousarray(V, dtype=np.float64), E).mean())
 
 
@@ -248,6 +253,11 @@ def largest_component(F, n_vertices):
     referenced[np.asarray(F).ravel()] = True
     counts = np.bincount(labels[referenced], minlength=labels.max() + 1)
     return (labels == int(np.argmax(counts))) & referenced
+
+
+def largest_submesh(V, F):
+    """The largest edge-connected component as a mesh: ``(V_sub, F_sub, old_index)`` (see :func:`submesh`)."""
+    return submesh(V, F, largest_component(F, len(V)))
 
 
 def boundary_edges(F):
@@ -593,8 +603,10 @@ def _walk_polynomial(A, inv, X, coef):
     if len(coef) == 1:
         return Y
     T1 = np.empty_like(T0)
+    prefer_threading_layer()
     _walk_times(indptr, indices, data, inv, T0, T1)
     Y += coef[1] * T1
+    prefer_threading_layer()
     step = _chebyshev_step_parallel if len(T0) >= PARALLEL_SWEEP else _chebyshev_step
     unit = bool(np.all(data == 1.0))
     for k in range(2, len(coef)):
@@ -603,7 +615,7 @@ def _walk_polynomial(A, inv, X, coef):
     return Y
 
 
-def _twiced_lowpass(A, inv, X, n_steps):
+def _twicing_lowpass(A, inv, X, n_steps):
     """``2 S(X) - S(S(X))`` with ``S`` = `n_steps` umbrella steps, as one Chebyshev series.
 
     Equal to ``2 M^s X - M^(2s) X`` (rows with ``inv == 0`` fixed) to ~1e-9
@@ -820,7 +832,7 @@ def base_offset(X, F, *, radius=None, n_steps=None, measure=None, twiced=False):
     if radius is None:
         radius = h * np.sqrt(0.5 * float(n_steps))
     radius = float(radius)
-    lowpass = _twiced_lowpass if twiced else (lambda A, inv, P, s: _walk_polynomial(A, inv, P, _power_chebyshev(s)))
+    lowpass = _twicing_lowpass if twiced else (lambda A, inv, P, s: _walk_polynomial(A, inv, P, _power_chebyshev(s)))
 
     def operator(E, k):
         indptr, indices = adjacency_csr(E[:, 0], E[:, 1], k)

@@ -10,7 +10,9 @@ criterion. Used by :func:`regrid.refine_grid`.
 import numpy as np
 from scipy import fft, ndimage
 
-from .grid_geometry import bilinear, deep_holes, nanmedian0, normalized_blur, quadratic_peak, sample_image
+from .element_signal import normalized_blur
+from .grid_geometry import deep_holes
+from .image_sampling import bilinear, nanmedian_first_axis, patch_pixels, quadratic_peak, sample_image
 
 __all__ = ["NodeMatcher", "common_offset"]
 
@@ -84,7 +86,7 @@ class NodeMatcher:
         rc = self.image.uv_to_pixel(uv)[:, None, None, :] + self.off[None]
         P, D = bilinear((self.z, self.m), rc)
         D = D >= 0.5
-        T = nanmedian0(np.where(D, P, np.nan))
+        T = nanmedian_first_axis(np.where(D, P, np.nan))
         return np.where(np.isfinite(T), T, 0.0)
 
     def ncc_map(self, T):
@@ -113,12 +115,10 @@ class NodeMatcher:
 
     def search(self, uv, C):
         """Best position of each node in its search window of the map ``C``: (uv', ncc, on_border)."""
-        H, W = self.shape
         rc = self.image.uv_to_pixel(uv)
         a = np.rint(rc).astype(np.int64)
-        pix = a[:, None, None, :] + self.win[None]
-        inside = (pix[..., 0] >= 0) & (pix[..., 0] < H) & (pix[..., 1] >= 0) & (pix[..., 1] < W)
-        vals = np.where(inside, C[np.clip(pix[..., 0], 0, H - 1), np.clip(pix[..., 1], 0, W - 1)], -2.0)
+        at = patch_pixels(rc, self.win, self.shape)
+        vals = np.where(at.inside, C[at.rows, at.cols], -2.0)
         k, m, _ = vals.shape
         flat = vals.reshape(k, -1)
         best = np.argmax(flat, axis=1)

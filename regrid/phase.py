@@ -15,9 +15,11 @@ from scipy import ndimage
 
 from ._checks import _fail, check_float
 from ._progress import as_progress
-from .grid_geometry import (check_descriptor_image, check_vectors, element_evidence, element_signal, lattice_spacing,
-                            normalized_blur, quadratic_peak, sample_image, unit_edges)
-from .lattice import reduce_basis
+from .element_signal import element_evidence, element_signal, normalized_blur
+from .grid_checks import check_descriptor_image, check_vectors
+from .grid_geometry import lattice_spacing, unit_edges
+from .image_sampling import quadratic_peak, sample_image
+from .lattice import lattice_coordinates, reduce_basis
 from .result import Grid, GridGenerators
 
 __all__ = ["select_phase"]
@@ -37,7 +39,7 @@ def _ij_range(image, origin, G, pad=1):
     """Integer (i, j) ranges covering the image rectangle for the lattice origin + ij @ G."""
     H, W = np.shape(image.values)
     corners = image.pixel_to_uv(np.array([[0, 0], [0, W - 1], [H - 1, 0], [H - 1, W - 1]], float))
-    coef = np.linalg.solve(G.T, (corners - origin).T).T  # (4, 2) fractional ij
+    coef = lattice_coordinates(corners, G, origin)  # (4, 2) fractional ij
     lo = np.floor(coef.min(axis=0)).astype(int) - pad
     hi = np.ceil(coef.max(axis=0)).astype(int) + pad
     return lo, hi

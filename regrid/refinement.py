@@ -14,15 +14,9 @@ from scipy.spatial import cKDTree
 
 from ._checks import check_float, check_int
 from ._progress import as_progress
-from .grid_geometry import (
-    check_descriptor_image,
-    check_grid,
-    element_evidence,
-    element_signal,
-    lattice_spacing,
-    node_generators,
-    unit_edges,
-)
+from .element_signal import element_evidence, element_signal
+from .grid_checks import check_descriptor_image, check_grid
+from .grid_geometry import lattice_spacing, node_generators, unit_edges
 from .lattice_tracking import apply_affine, box_sum, fit_affine, local_affine, robust_affine, track_lattice
 from .node_matching import NodeMatcher, common_offset
 from .result import Grid

@@ -17,18 +17,10 @@ from scipy.spatial import cKDTree
 
 from ._checks import check_float, check_int
 from ._progress import as_progress
-from .grid_geometry import (
-    check_grid,
-    check_descriptor_image,
-    element_signal,
-    element_evidence,
-    nanmedian0,
-    lattice_spacing,
-    lattice_index,
-    local_lattice,
-    node_generators,
-    unit_edges,
-)
+from .element_signal import element_evidence, element_signal
+from .grid_checks import check_descriptor_image, check_grid
+from .grid_geometry import lattice_index, lattice_spacing, local_lattice, node_generators, unit_edges
+from .image_sampling import nanmedian_first_axis, patch_pixels
 from .result import ValidatedElements
 
 __all__ = ["validate_elements", "element_matches", "close_seams", "MIN_ELEMENTS", "MIN_DEGREE", "MIN_LATTICE_SHARE"]
@@ -275,12 +267,8 @@ def _node_patches(image_2x, uv, off, cell, z, observed_img, hole, domain):
     evidence, not missing data).
     """
     rc = image_2x.uv_to_pixel(uv)
-    anchor = np.rint(rc).astype(np.int64)
-    pix = anchor[:, None, None, :] + off[None]  # (n, p, p) labelled pixels
-    H, W = np.shape(image_2x.values)
-    inside = (pix[..., 0] >= 0) & (pix[..., 0] < H) & (pix[..., 1] >= 0) & (pix[..., 1] < W)
-    pr = np.clip(pix[..., 0], 0, H - 1)
-    pc = np.clip(pix[..., 1], 0, W - 1)
+    at = patch_pixels(rc, off, np.shape(image_2x.values))
+    pix, inside, pr, pc = at.pix, at.inside, at.rows, at.cols  # pix: (n, p, p) labelled pixels
     valid = inside & domain[pr, pc] & cell[None]
     P = np.where(inside, z[pr, pc], 0.0)
     Hk = hole[pr, pc]
@@ -305,9 +293,9 @@ class _Consensus:
     def at(cls, P, Hk, obs, ref, cell, g, tolerance):
         """The consensus of the patches `P` (hole channel `Hk`, evidence `obs`) of the nodes `ref`."""
         Pv = np.where(obs[ref], P[ref], np.nan)
-        T = nanmedian0(Pv)
-        Hc = nanmedian0(np.where(obs[ref], Hk[ref].astype(float), np.nan)) >= 0.5
-        mad = 1.4826 * nanmedian0(np.abs(Pv - T[None]))
+        T = nanmedian_first_axis(Pv)
+        Hc = nanmedian_first_axis(np.where(obs[ref], Hk[ref].astype(float), np.nan)) >= 0.5
+        mad = 1.4826 * nanmedian_first_axis(np.abs(Pv - T[None]))
         count = np.sum(obs[ref], axis=0)
         defined = cell & np.isfinite(T)
         T = np.where(defined, T, np.nan)
@@ -564,13 +552,10 @@ def _null_positions(rc, B, px, limit=64):
 def _null_patches(z, observed, rc, off, cell):
     """Cell pixels (k, m) of the element signal and their evidence mask at off-lattice positions,
     keeping the positions whose cell is mostly observed."""
-    H, W = z.shape
-    pix = np.rint(rc).astype(np.int64)[:, None, :] + off[cell][None]
-    inside = (pix[..., 0] >= 0) & (pix[..., 0] < H) & (pix[..., 1] >= 0) & (pix[..., 1] < W)
-    pr, pc = np.clip(pix[..., 0], 0, H - 1), np.clip(pix[..., 1], 0, W - 1)
-    M = inside & observed[pr, pc]
+    at = patch_pixels(rc, off[cell], z.shape)
+    M = at.inside & observed[at.rows, at.cols]
     ok = M.mean(axis=1) >= 0.5
-    return np.where(inside, z[pr, pc], 0.0)[ok], M[ok]
+    return np.where(at.inside, z[at.rows, at.cols], 0.0)[ok], M[ok]
 
 
 def _empty(shape, cell, reason, rule, need, n=0, template=None):

@@ -77,3 +77,27 @@ def test_awaiting_split_lists_only_long_modules():
     for rel in AWAITING_SPLIT:
         path = ROOT.parent / rel
         assert len(path.read_text().splitlines()) > MAX_MODULE_LINES, f"{rel} is short now: take it off the list"
+
+
+def test_importing_regrid_leaves_numba_configuration_alone():
+    import subprocess
+    import sys
+
+    code = ("import numba; before = list(numba.config.THREADING_LAYER_PRIORITY); "
+            "import regrid, regrid.pipeline, regrid.geodesics, regrid.lmds, filters; "
+            "print(list(numba.config.THREADING_LAYER_PRIORITY) == before)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["True"]
+
+
+def test_the_threading_layer_is_chosen_before_the_first_parallel_kernel():
+    import subprocess
+    import sys
+
+    code = ("import numba, numpy as np; from regrid import mesh; "
+            "mesh.face_areas(np.zeros((3, 3)), np.array([[0, 1, 2]])); "
+            "from regrid._threads import PREFERRED_THREADING_LAYERS as p, prefer_threading_layer; "
+            "prefer_threading_layer(); "
+            "print(tuple(numba.config.THREADING_LAYER_PRIORITY) == p, numba.threading_layer() in p)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["True", "True"]

@@ -19,12 +19,15 @@ APPLICATION_MODULES = {"detail_substitution", "scan_completion", "super_resoluti
 PACKAGES_SHARING_PRIVATES = {ROOT / "synthetic", ROOT / "lmds"}
 
 # Pipeline order; a stage may import only modules to its left.
-# `lattice` and `grid_geometry` are shared modules (lattice bases; checks, signal and
-# sampling of the grid stages) placed before the first stage that uses them.
+# `lattice`, `grid_checks`, `element_signal`, `image_sampling` and `grid_geometry` are
+# shared modules (lattice bases; input checks, element signal, image sampling and lattice
+# geometry of the grid stages) placed before the first stage that uses them;
+# `node_matching` and `lattice_tracking` are the refinement's steps.
 STAGES = [
-    "errors", "_checks", "_progress", "result", "mesh", "lattice", "grid_geometry", "synthetic", "geodesics", "lmds",
+    "errors", "_checks", "_progress", "_threads", "result", "mesh", "lattice", "grid_checks", "element_signal",
+    "image_sampling", "grid_geometry", "synthetic", "geodesics", "lmds",
     "descriptor", "descriptor_image", "accumulation", "repeats", "autocorrelation", "phase",
-    "refinement", "validation", "labels", "charts", "pipeline", "figures",
+    "node_matching", "lattice_tracking", "refinement", "validation", "labels", "charts", "pipeline", "figures",
 ]
 
 

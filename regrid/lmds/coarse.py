@@ -8,6 +8,7 @@ import scipy.sparse as sp
 from numba import njit, prange
 
 from .. import mesh as _mesh
+from .._threads import prefer_threading_layer
 
 
 #: Mean edges per landmark spacing on the copy the geodesics run on. The
@@ -61,8 +62,7 @@ class _CoarseCopy:
     def __init__(self, V, F, cell):
         Xk, Fk, cluster, Ek = _mesh.cluster_vertices(V, F, cell)
         k = len(Xk)
-        keep = _mesh.largest_component(Fk, k)
-        self.V, self.F, self.kept = _mesh.submesh(Xk, Fk, keep)
+        self.V, self.F, self.kept = _mesh.largest_submesh(Xk, Fk)
         self.Xk, self.Ek, self.cluster, self.X = Xk, Ek, cluster, np.asarray(V, np.float64)
         d2 = ((self.X - Xk[cluster]) ** 2).sum(axis=1)
         order = np.lexsort((d2, cluster))
@@ -157,6 +157,7 @@ class _CoarseCopy:
                 U[new, q] = np.bincount(a, weights=ext[:, q], minlength=k)[new] / cnt[new]
             known |= new
         out = np.empty((len(self.X), p))
+        prefer_threading_layer()
         _first_order_kernel(self.X, self.cluster, self.Xk, self.kptr, self.kind, 0.5 / self.sigma**2,
                             U, np.ascontiguousarray(J), out)
         return out

@@ -8,6 +8,8 @@ bites out of their edge; the remaining pairs are fitted by weighted SMACOF.
 import numpy as np
 from numba import njit, prange
 
+from .._threads import prefer_threading_layer
+
 
 @njit(parallel=True, cache=True, nogil=True)
 def _touching_pairs(Db, DL, radius, eps):
@@ -34,6 +36,7 @@ def _kept_pairs(Db, DL, radius, eps):
     its end points: some boundary vertex p with ``d(i, p), d(j, p) > radius``
     has ``d(i, p) + d(p, j) <= d(i, j) (1 + eps)``.
     """
+    prefer_threading_layer()
     touching = _touching_pairs(np.ascontiguousarray(Db, dtype=np.float64), DL, float(radius), float(eps))
     touching |= touching.T
     keep = ~touching

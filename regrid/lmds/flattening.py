@@ -31,6 +31,7 @@ from .constraint import _kept_pairs
 from .interpolation import _interpolate_kernel, interpolate
 from .mds import _pairwise, classical_scaling, smacof
 from .surface import _adjacency, _close_holes, _denoise
+from .._threads import prefer_threading_layer
 
 __all__ = ["flatten", "flattenable_vertices", "MIN_LANDMARKS"]
 
@@ -286,6 +287,7 @@ def _pair_weights(surface, rows, *, constrained=True, constraint_tol=0.01):
             Al = np.ascontiguousarray(Dv[:, landmarks].T, dtype=np.float64)
             Ab = np.ascontiguousarray(Dv[:, boundary].T, dtype=np.float64)
             Db = np.empty((m, len(boundary)))
+            prefer_threading_layer()
             _boundary_rows_estimate(Al, Ab, np.ascontiguousarray(Dv[:, boundary], dtype=np.float64), bidx,
                                     *rows.fronts, rows.bound, Db)
         keep = _kept_pairs(Db, DL, float(rows.radius[-1]), constraint_tol)
@@ -312,12 +314,14 @@ def _interpolate_vertices(rows, U, spacing, *, refine=True, n_neighbors=16):
     else:
         na, ns = rows.n_rows, Dv.shape[1]
         k = min(n_neighbors, m)
+        prefer_threading_layer()
         seed_d, seed_i = _seed_nearest(*rows.fronts, na, ns, k)
         Ua = U[:na]
         centre = Ua.mean(axis=0)
         P = np.ascontiguousarray(np.linalg.pinv(Ua - centre))
         Daa = DL[:na, :na]
         uv = np.empty((ns, 2))
+        prefer_threading_layer()
         _interpolate_kernel(Dv, P, (Daa * Daa).mean(axis=0), centre, U, np.arange(na), seed_d, seed_i, k,
                             20 if refine else 0, max(spacing / 10.0, np.finfo(float).tiny), uv)
     check = uv[rows.landmarks]

@@ -9,6 +9,7 @@ import numpy as np
 from numba import njit, prange
 
 from .._checks import check_bool, check_int, _fail
+from .._threads import prefer_threading_layer
 from .mds import _check_square
 
 __all__ = ["interpolate"]
@@ -96,6 +97,7 @@ def interpolate(landmark_distances, landmark_uv, distances, *, refine=True, n_ne
     out = np.empty((Dk.shape[1], 2))
     no_seed_d = np.empty((0, n_neighbors), np.float32)
     no_seed_i = np.empty((0, n_neighbors), np.int32)
+    prefer_threading_layer()
     _interpolate_kernel(Dk, P, delta_bar, centre, U, np.arange(m), no_seed_d, no_seed_i, n_neighbors,
                         n_steps if refine else 0, floor, out)
     return out

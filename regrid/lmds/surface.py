@@ -13,6 +13,7 @@ from numba import njit, prange
 from scipy.sparse.csgraph import connected_components
 
 from .. import mesh as _mesh
+from .._threads import prefer_threading_layer
 
 
 def _adjacency(E, n):
@@ -24,6 +25,7 @@ def _adjacency(E, n):
 def _row_median(A, values):
     """Median of ``values`` over the column pattern of each row of CSR ``A`` (NaN for empty rows)."""
     A = A.tocsr()
+    prefer_threading_layer()
     return _row_median_kernel(A.indptr, A.indices, np.asarray(values, np.float64))
 
 
@@ -143,6 +145,7 @@ class _Umbrella:
         if X.ndim != 2 or X.shape[1] != 3:
             return X + weight * ((self.inv[:, None] * (self.A @ X)) - X) * (self.inv > 0)[:, None]
         out = np.empty_like(X)
+        prefer_threading_layer()
         kernel = _umbrella_kernel_parallel if len(X) >= _mesh.PARALLEL_SWEEP else _umbrella_kernel
         kernel(self.indptr, self.indices, self.data, self.inv, X, float(weight), out)
         return out
@@ -204,6 +207,7 @@ def _denoise(V, F, A, h, *, max_steps, relief_radius=0.0, spike_factor=4.0, bloc
     spike = np.zeros(n, bool)
     for _ in range(3):  # a spike inflates its neighbours' offsets: fix ring maxima, re-measure
         big = np.abs(a)
+        prefer_threading_layer()
         ring_max = _row_max_kernel(M.indptr, M.indices, M.data, big)
         new = has & ~spike & (big > spike_factor * scale) & (big >= ring_max)
         if not new.any():

@@ -1,9 +1,12 @@
-"""Lattice bases: the Lagrange-Gauss reduction (:func:`regrid.lattice.reduce_basis`), comparison of two lattices, nodes, Voronoi cells."""
+"""The synthetic shapes' lattice bases: checked reduction and comparison, nodes in a box, Voronoi cells.
+
+The reduction and the comparison are computed by :mod:`regrid.lattice`.
+"""
 
 import numpy as np
 from scipy.spatial import Voronoi
 
-from ..lattice import reduce_basis
+from ..lattice import basis_mismatch, reduce_basis
 from ._checks import _check_generators
 
 
@@ -66,14 +69,7 @@ def lattice_error(generators, reference):
     >>> lattice_error([[0.0, 10.0], [10.0, 10.0]], [[10.0, 0.0], [0.0, 10.0]])
     0.0
     """
-    A = reduce_generators(generators)
-    B = reduce_generators(reference)
-    err = 0.0
-    for X, Y in ((A, B), (B, A)):
-        ij = _nearest_lattice_index(X, Y, np.zeros(2))
-        d = np.linalg.norm(X - ij @ Y, axis=1) / np.linalg.norm(X, axis=1)
-        err = max(err, float(d.max()))
-    return err
+    return basis_mismatch(reduce_generators(generators), reduce_generators(reference))
 
 
 def _lattice_nodes(generators, origin, lo, hi):
@@ -88,24 +84,6 @@ def _lattice_nodes(generators, origin, lo, hi):
     P = origin + ij @ generators
     inside = np.all((P >= lo - 1e-9) & (P <= hi + 1e-9), axis=1)
     return P[inside], ij[inside]
-
-
-def _nearest_lattice_index(points, generators, origin):
-    """(n, 2) int indices (i, j) of the lattice point nearest each point (reduced basis)."""
-    Binv = np.linalg.inv(generators)
-    c = (points - origin) @ Binv
-    base = np.floor(c).astype(np.int64)
-    best = np.full(len(points), np.inf)
-    best_ij = base.copy()
-    for di in (-1, 0, 1, 2):  # 16 candidate cells: enough for a reduced basis
-        for dj in (-1, 0, 1, 2):
-            ij = base + np.array([di, dj])
-            d = points - (origin + ij @ generators)
-            d2 = np.einsum("ij,ij->i", d, d)
-            better = d2 < best
-            best[better] = d2[better]
-            best_ij[better] = ij[better]
-    return best_ij
 
 
 def _ij_keys(ij):

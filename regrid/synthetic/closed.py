@@ -62,6 +62,7 @@ from dataclasses import replace
 import numpy as np
 from scipy.spatial import Delaunay, cKDTree
 
+from ..lattice import lattice_coordinates, rotation_matrix, round_to_lattice
 from ._checks import _check_choice, _check_int
 from .basis import reduce_generators
 from .cup import _cup
@@ -194,9 +195,7 @@ def _draw_lattice(rng):
 
 def _rotate_to(G, w):
     """Rotate the rows of `G` so that the vector `w` (lattice frame) points along +x."""
-    a = -np.arctan2(w[1], w[0])
-    R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
-    return G @ R.T
+    return G @ rotation_matrix(-np.arctan2(w[1], w[0])).T
 
 
 def _periodic_delaunay(P, period_x, period_y=None):
@@ -239,8 +238,7 @@ def _hex_points(width, height, h, rng, *, open_ends):
 
 def _nearest_periodic(P, G, origin, period):
     """Nearest lattice point of each point of `P` (periodic in x with `period`): (ij, offset)."""
-    coef = np.linalg.solve(G.T, (P - origin).T).T
-    base = np.floor(coef)
+    base = np.floor(lattice_coordinates(P, G, origin))
     best = np.full(len(P), np.inf)
     ij = np.zeros((len(P), 2))
     off = np.zeros((len(P), 2))
@@ -258,7 +256,7 @@ def _nearest_periodic(P, G, origin, period):
 def _lattice_in_strip(G, origin, period, y0, y1):
     """Lattice points with 0 <= x < period and y0 <= y <= y1 (one per periodic class)."""
     corners = np.array([[0, y0], [period, y0], [0, y1], [period, y1]], float) - origin
-    coef = np.linalg.solve(G.T, corners.T).T
+    coef = lattice_coordinates(corners, G)
     lo, hi = np.floor(coef.min(0)) - 1, np.ceil(coef.max(0)) + 1
     i, j = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1), indexing="ij")
     ij = np.c_[i.ravel(), j.ravel()]
@@ -269,7 +267,7 @@ def _lattice_in_strip(G, origin, period, y0, y1):
 
 def _wrap_in(G_reduced, w):
     """Integer coordinates of the flat vector `w` in the basis `G_reduced`."""
-    return [int(x) for x in np.rint(np.linalg.solve(np.asarray(G_reduced).T, w))]
+    return [int(x) for x in round_to_lattice(w, G_reduced)]
 
 
 def _tube(name, seed, n_vertices, rng, rt, negative=None, *, capped):
@@ -467,7 +465,7 @@ def _torus(name, seed, n_vertices, rng, rt, negative=None):
     origin = np.array([rt.uniform(0, 2 * np.pi * Rm), rt.uniform(-np.pi, np.pi) * r])
     # nearest lattice point over both periods, offsets in true arc lengths
     C, Cy = 2 * np.pi * Rm, 2 * np.pi * r
-    coef = np.floor(np.linalg.solve(G.T, (P - origin).T).T)
+    coef = np.floor(lattice_coordinates(P, G, origin))
     best, off = np.full(len(P), np.inf), np.zeros((len(P), 2))
     for di in (-1, 0, 1, 2):
         for dj in (-1, 0, 1, 2):

@@ -33,8 +33,9 @@ cylinder the circumference, on a cone the median row's, along the row).
 
 import numpy as np
 
+from ..lattice import nearest_lattice_index
 from .. import mesh as _mesh
-from .basis import _nearest_lattice_index, reduce_generators
+from .basis import reduce_generators
 from .nearregular import _in_median_basis, _warped_truth, _with_lattice
 from .sheet import _Layer, _stamp_displacement
 from .truth import SyntheticShape
@@ -447,7 +448,7 @@ def _cup(name, seed, n_vertices, rng, rt, aspect=1.0, plain=False):
     height[on_wall] = 0.0 if plain else _stamp_displacement(flat_wall, layer)
     V = base + (c["elevation"] * height)[:, None] * normals
     # structured: the wall vertices whose nearest lattice point (in the plane, any wrap) is in a row
-    vij = _nearest_lattice_index(warp.inverse(flat_wall), G, np.zeros(2)) @ G @ np.linalg.inv(G0)
+    vij = nearest_lattice_index(warp.inverse(flat_wall), G, np.zeros(2)) @ G @ np.linalg.inv(G0)
     row = np.rint(vij[:, 1]).astype(int)
     structured = np.zeros(len(s), bool)
     structured[on_wall] = (row >= 0) & (row < c["n_rows"])

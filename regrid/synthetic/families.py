@@ -27,8 +27,9 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from ..lattice import nearest_lattice_index
 from ._checks import _check_choice, _check_int
-from .basis import _ij_keys, _lattice_nodes, _nearest_lattice_index, _voronoi_cell, reduce_generators
+from .basis import _ij_keys, _lattice_nodes, _voronoi_cell, reduce_generators
 from .bends import _bend_defaults
 from .cuts import _inside_star, _star_polygon, _star_radius, _StarCuts
 from .frieze import BUILDERS as _FRIEZE_BUILDERS
@@ -392,7 +393,7 @@ def _partial_family(params, rng, rl):
         if any(np.hypot(*(c - np.asarray(p["centre"]))) < dmin for p in placed):
             continue
         support = c + r * disc
-        if np.isin(_ij_keys(_nearest_lattice_index(support, G, o)), list(node_keys)).any():
+        if np.isin(_ij_keys(nearest_lattice_index(support, G, o)), list(node_keys)).any():
             continue  # inside a true node's Voronoi cell: would touch the structured part
         placed.append({"centre": c.tolist(), "stamp": stamp, "stamp_radius": r, "angle_deg": angle})
 

@@ -37,7 +37,8 @@ from dataclasses import replace
 import numpy as np
 
 from ..grid_geometry import generator_spread
-from .basis import _lattice_nodes, _nearest_lattice_index, reduce_generators
+from ..lattice import nearest_lattice_index, rotation_matrix
+from .basis import _lattice_nodes, reduce_generators
 from .bends import _bend
 from .sheet import _build_sheet, _Layer, _shape
 from .truth import LatticeTruth
@@ -226,7 +227,7 @@ def _in_median_basis(warp, G, base_nodes):
 def _warped_cells(flat, warp, G, origin, ij):
     """Vertices in the warped Voronoi cell of a node ``origin + ij @ G``: their unwarped position is
     nearest (of the lattice ``G``, reduced) to a node's unwarped position."""
-    vij = _nearest_lattice_index(warp.inverse(flat), G, origin)
+    vij = nearest_lattice_index(warp.inverse(flat), G, origin)
     keys = set(map(tuple, ij.tolist()))
     return np.fromiter((tuple(k) in keys for k in vij.tolist()), dtype=bool, count=len(flat))
 
@@ -264,7 +265,7 @@ def _draw_nearregular(rng, size):
     unit, shape = _draw_base(rng, kind)
     orientation = float(rng.uniform(0.0, 180.0))
     t = np.radians(orientation)
-    rot = np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]])
+    rot = rotation_matrix(t)
     G = reduce_generators(spacing * unit @ rot.T)
     origin = np.array([W / 2.0, H / 2.0]) + rng.uniform(size=2) @ G
     radius = float(rng.uniform(*_RADIUS) * spacing)

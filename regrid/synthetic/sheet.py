@@ -9,9 +9,10 @@ distractors with (:func:`_build_sheet`, :func:`_shape`).
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..lattice import nearest_lattice_index
 from .. import mesh as _mesh
 from ._checks import _check_choice, _check_generators, _check_int, _check_pair, _check_real, _fail
-from .basis import _lattice_nodes, _nearest_lattice_index, reduce_generators
+from .basis import _lattice_nodes, reduce_generators
 from .bends import BENDS, _bend, _bend_defaults
 from .cuts import _Cuts, _missing_cuts
 from .stamps import _HOLE_STAMPS, _WINDOW_HALF, STAMPS, _disc_samples, _poisson_disc, _relief_sign, _stamp_height
@@ -335,7 +336,7 @@ def _lattice_truth(layer, alive, sheet):
         node_heights = layer.heights[alive]
         # closed Voronoi cells: a vertex on a cell border (the sheet border often is
         # one) belongs to a true node when any of the equidistant lattice points is one
-        vij = _nearest_lattice_index(flat, G, o)
+        vij = nearest_lattice_index(flat, G, o)
         d_lattice = np.linalg.norm(flat - (o + vij @ G), axis=1)
         if len(nodes_flat):
             d_node, _ = cKDTree(nodes_flat).query(flat)

@@ -142,7 +142,7 @@ def _compact(P, F, *arrays):
 
 def _keep_largest(P, F):
     """Keep the largest connected component; returns ``(P, F, kept_vertex_mask)``."""
-    mask = _mesh.largest_component(F, len(P))
-    keep_face = mask[F[:, 0]]
-    remap = np.cumsum(mask) - 1
-    return P[mask], remap[F[keep_face]].astype(np.int64), mask
+    P_kept, F_kept, old_index = _mesh.largest_submesh(P, F)
+    mask = np.zeros(len(P), bool)
+    mask[old_index] = True
+    return P_kept, F_kept.astype(np.int64), mask

@@ -559,3 +559,14 @@ def test_a_warning_prints_as_one_line_without_source(tmp_path):
     assert warned and all(ln.startswith("regrid detect: warning: ") for ln in warned), out.stderr
     assert any("outside the largest connected component" in ln for ln in warned)
     assert not any(".py:" in ln or "warn(" in ln or ln.startswith(" ") for ln in lines), out.stderr
+
+
+def test_the_output_options_are_declared_once_and_mean_the_same_everywhere():
+    parser = build_parser()
+    args = parser.parse_args(["detect", "in.ply", "-o", "out.ply", "--report", "r.json", "--ascii"])
+    assert (args.output, args.report, args.ascii) == ("out.ply", "r.json", True)
+    args = parser.parse_args(["run", "s.mlx", "in.ply", "-o", "out.ply"])
+    assert (args.output, args.report, args.ascii) == ("out.ply", None, False)
+    assert parser.parse_args(["docs"]).output == os.path.join("docs", "filters.md")
+    with pytest.raises(SystemExit):
+        parser.parse_args(["synth", "square"])  # -o is required where a mesh is written

@@ -90,3 +90,44 @@ def test_sublattice_holds_for_sparser_readings_only(seed):
     c, s = np.cos(np.radians(5)), np.sin(np.radians(5))
     assert not sublattice(B @ np.array([[c, s], [-s, c]]), B)
     assert not sublattice(2 * B @ np.array([[c, s], [-s, c]]), B)
+
+
+def test_lattice_coordinates_and_rounding_invert_origin_plus_ij_g():
+    from regrid.lattice import lattice_coordinates, round_to_lattice
+
+    G = np.array([[10.0, 1.0], [3.0, 9.0]])
+    origin = np.array([2.0, -1.0])
+    ij = np.array([[0, 0], [2, -1], [-3, 4]])
+    P = origin + ij @ G
+    assert np.allclose(lattice_coordinates(P, G, origin), ij)
+    assert np.array_equal(round_to_lattice(P + 0.2, G, origin), ij)
+    assert np.allclose(lattice_coordinates(P[1] - origin, G), ij[1])  # one vector, no origin
+    assert round_to_lattice(P[2] - origin, G).tolist() == [-3, 4]
+
+
+def test_nearest_lattice_index_is_the_nearest_in_distance():
+    from regrid.lattice import nearest_lattice_index
+
+    G = np.array([[10.0, 0.0], [4.9, 9.0]])  # reduced, oblique: rounding the coordinates can miss
+    rng = np.random.default_rng(0)
+    P = rng.uniform(-30, 30, size=(200, 2))
+    ij = nearest_lattice_index(P, G, np.zeros(2))
+    d = np.linalg.norm(P - ij @ G, axis=1)
+    cand = np.array([(i, j) for i in range(-6, 7) for j in range(-6, 7)]) @ G
+    best = np.min(np.linalg.norm(P[:, None] - cand[None], axis=2), axis=1)
+    assert np.allclose(d, best)
+
+
+def test_rotation_matrix_turns_counter_clockwise():
+    from regrid.lattice import rotation_matrix
+
+    assert np.allclose(rotation_matrix(np.pi / 2) @ [1.0, 0.0], [0.0, 1.0])
+    assert np.allclose(np.array([1.0, 0.0]) @ rotation_matrix(np.pi / 2).T, [0.0, 1.0])
+
+
+def test_basis_mismatch_is_zero_for_one_lattice_and_not_for_a_sublattice():
+    from regrid.lattice import basis_mismatch
+
+    A = np.array([[10.0, 0.0], [0.0, 10.0]])
+    assert basis_mismatch(A, A) == 0.0
+    assert basis_mismatch(np.array([[20.0, 0.0], [0.0, 10.0]]), A) > 0.2

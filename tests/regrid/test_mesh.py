@@ -164,3 +164,12 @@ def test_merge_duplicate_vertices_finds_exact_duplicates_or_returns_the_mesh():
     Vm, Fm, index = mesh.merge_duplicate_vertices(W, F)
     assert len(Vm) == len(V) + 1 and index[len(V)] == index[3] and index[len(V) + 1] == index[40]
     assert index[len(V) + 2] == index[len(V) + 3] == len(V)
+
+
+def test_largest_submesh_keeps_the_biggest_component_with_its_old_indices():
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [5, 5, 0], [6, 5, 0], [5, 6, 0]], float)
+    F = np.array([[0, 1, 2], [1, 3, 2], [4, 5, 6]])
+    Vs, Fs, old = mesh.largest_submesh(V, F)
+    assert old.tolist() == [0, 1, 2, 3]
+    assert np.array_equal(Vs, V[:4])
+    assert np.array_equal(Fs, F[:2])

@@ -224,7 +224,7 @@ def test_missing_data_hole_nodes_on_its_rim_are_kept():
 def test_cell_mean_is_flat_on_a_periodic_signal_and_convolves_as_scipy_signal():
     from scipy.signal import fftconvolve
 
-    from regrid.grid_geometry import _convolve_same, cell_mean
+    from regrid.element_signal import _convolve_same, cell_mean
 
     rng = np.random.default_rng(3)
     G = np.array([[9.0, 1.5], [2.0, 8.0]])  # uv generators (mm), pixel 0.5 mm
@@ -240,3 +240,28 @@ def test_cell_mean_is_flat_on_a_periodic_signal_and_convolves_as_scipy_signal():
         np.testing.assert_allclose(_convolve_same(np.stack([a, 2 * a]), K),
                                    [fftconvolve(a, K, mode="same"), fftconvolve(2 * a, K, mode="same")],
                                    rtol=0, atol=1e-12)
+
+
+def test_reference_nodes_fall_back_below_three():
+    from regrid.refinement import _at_least_three
+
+    few, all_ = np.array([True, True, False, False]), np.ones(4, bool)
+    assert _at_least_three(few, all_) is all_
+    enough = np.array([True, True, True, False])
+    assert _at_least_three(enough, all_) is enough
+
+
+def test_keep_threshold_needs_eight_null_samples():
+    from regrid.refinement import _KeepThreshold
+
+    class Nulls:
+        def __init__(self, values):
+            self.values = np.asarray(values, float)
+
+        def null(self, at, C, cells):
+            return self.values
+
+    G = np.eye(2)
+    assert _KeepThreshold(Nulls([0.9] * 7), G, 0.2, 0.9)(None, None)[0] == 0.5  # too few: a fixed 0.5
+    assert _KeepThreshold(Nulls([0.1] * 20), G, 0.2, 0.9)(None, None)[0] == 0.2  # the floor
+    assert _KeepThreshold(Nulls(np.linspace(0, 1, 11)), G, 0.2, 0.9)(None, None)[0] == pytest.approx(0.9)

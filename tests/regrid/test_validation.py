@@ -232,3 +232,23 @@ def test_element_matches_lie_on_the_lattice_unless_elements_stand_between():
     assert np.all(cKDTree(extra).query(uv2[~on2])[0] < 1.5)
     reach = cKDTree(grid.uv[el.validated]).query(extra)[0] <= 0.8 * np.linalg.norm(G_HEX, axis=1).max()
     assert (~on2).sum() >= 0.8 * reach.sum() >= 8
+
+
+def test_cell_offsets_cover_the_voronoi_cell_with_a_margin():
+    from regrid.validation import _cell_offsets
+
+    off, cell = _cell_offsets(np.array([[10.0, 0.0], [0.0, 10.0]]), 1.0)
+    assert off.shape[:2] == cell.shape and off.shape[2] == 2
+    assert cell[off.shape[0] // 2, off.shape[1] // 2]  # the node's own pixel
+    assert not cell[0].any() and not cell[-1].any()  # the one-pixel margin
+    assert cell.sum() == 11 * 11  # |offset| <= 5 along both axes (ties on the cell's edges kept)
+
+
+def test_patch_pixels_clamp_and_mask_outside_the_image():
+    from regrid.image_sampling import patch_pixels
+
+    off = np.array([[-1, 0], [0, 0], [0, 1]])
+    at = patch_pixels(np.array([[0.2, 3.6]]), off, (5, 5))
+    assert at.pix.tolist() == [[[-1, 4], [0, 4], [0, 5]]]
+    assert at.inside.tolist() == [[False, True, False]]
+    assert at.rows.tolist() == [[0, 0, 0]] and at.cols.tolist() == [[4, 4, 4]]

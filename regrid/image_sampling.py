@@ -1,0 +1,119 @@
+"""Sampling a descriptor image: patches around pixels, bilinear samples, sub-pixel peaks, medians of patches.
+
+Shared by the grid stages (phase, refinement, validation, friezes).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+__all__ = ["PatchPixels", "patch_pixels", "bilinear", "sample_image", "quadratic_peak", "parabolic_peak",
+           "nanmedian_first_axis"]
+
+
+@dataclass(frozen=True)
+class PatchPixels:
+    """The pixels of patches around centres: ``pix`` (k, ..., 2) integer (row, col), possibly outside the image;
+    ``rows`` and ``cols`` the same clamped to the image (safe indices); ``inside`` whether each pixel is in it."""
+
+    pix: np.ndarray
+    rows: np.ndarray
+    cols: np.ndarray
+    inside: np.ndarray
+
+
+def patch_pixels(rc, offsets, shape):
+    """The pixels ``round(rc) + offsets`` of a patch around each centre, for gathering from an image of `shape`.
+
+    Parameters
+    ----------
+    rc : (k, 2) float ndarray
+        Patch centres, fractional (row, col); each is rounded to its pixel.
+    offsets : (..., 2) int ndarray
+        The patch's pixel offsets (a square ``(p, p, 2)`` or a list ``(m, 2)``).
+    shape : (int, int)
+        ``(H, W)`` of the image.
+
+    Returns
+    -------
+    PatchPixels
+        ``image[out.rows, out.cols]`` gathers the patches, ``(k, ...)``;
+        ``out.inside`` masks the pixels outside the image.
+    """
+    H, W = shape
+    centre = np.rint(rc).astype(np.int64)
+    pix = centre.reshape((len(centre),) + (1,) * (np.ndim(offsets) - 1) + (2,)) + offsets[None]
+    inside = (pix[..., 0] >= 0) & (pix[..., 0] < H) & (pix[..., 1] >= 0) & (pix[..., 1] < W)
+    return PatchPixels(pix=pix, rows=np.clip(pix[..., 0], 0, H - 1), cols=np.clip(pix[..., 1], 0, W - 1),
+                       inside=inside)
+
+
+def nanmedian_first_axis(P):
+    """Median over axis 0 ignoring NaN (NaN where all are NaN); a sort, faster than nanmedian."""
+    P = np.asarray(P, float)
+    if len(P) == 0:
+        return np.full(P.shape[1:], np.nan)
+    S = np.sort(P, axis=0)  # NaN sort last
+    cnt = np.sum(np.isfinite(P), axis=0)
+    lo = np.clip((cnt - 1) // 2, 0, len(P) - 1)
+    hi = np.clip(cnt // 2, 0, len(P) - 1)
+    a = np.take_along_axis(S, lo[None], axis=0)[0]
+    b = np.take_along_axis(S, hi[None], axis=0)[0]
+    return np.where(cnt > 0, 0.5 * (a + b), np.nan)
+
+
+def bilinear(images, rc):
+    """Bilinear samples of several same-shape images at fractional (row, col) ``rc`` (..., 2); 0 outside.
+
+    Equivalent to ``sample_image(img, rc)`` for each image, sharing the indices and
+    weights (a gather, faster than ``map_coordinates`` for many points).
+    """
+    rc = np.asarray(rc, float)
+    H, W = np.shape(images[0])
+    r0 = np.floor(rc[..., 0])
+    c0 = np.floor(rc[..., 1])
+    fr, fc = rc[..., 0] - r0, rc[..., 1] - c0
+    r0 = r0.astype(np.int64)
+    c0 = c0.astype(np.int64)
+    out = [np.zeros(rc.shape[:-1]) for _ in images]
+    for dr, dc, w in ((0, 0, (1 - fr) * (1 - fc)), (0, 1, (1 - fr) * fc), (1, 0, fr * (1 - fc)), (1, 1, fr * fc)):
+        r, c = r0 + dr, c0 + dc
+        ok = (r >= 0) & (r < H) & (c >= 0) & (c < W)
+        flat = np.where(ok, np.clip(r, 0, H - 1) * W + np.clip(c, 0, W - 1), 0)
+        wk = np.where(ok, w, 0.0)
+        for o, img in zip(out, images):
+            o += wk * np.asarray(img, float).ravel()[flat]
+    return out
+
+
+def sample_image(img, rc, order=1):
+    """Bilinear samples of ``img`` at fractional (row, col) ``rc`` (..., 2); 0 outside."""
+    rc = np.asarray(rc, float)
+    flat = rc.reshape(-1, 2).T
+    out = ndimage.map_coordinates(img, flat, order=order, mode="constant", cval=0.0)
+    return out.reshape(rc.shape[:-1])
+
+
+def quadratic_peak(f3):
+    """Sub-sample offset (in [-1, 1]^2) of the maximum of a 2-D quadratic fitted to 3 x 3 samples.
+
+    A full quadratic (with the cross term) is needed: along a sheared basis
+    the two axes are coupled, and two separate 1-D parabolas are biased.
+    """
+    x, y = np.meshgrid([-1.0, 0.0, 1.0], [-1.0, 0.0, 1.0], indexing="ij")
+    A = np.column_stack([np.ones(9), x.ravel(), y.ravel(), x.ravel() ** 2, x.ravel() * y.ravel(), y.ravel() ** 2])
+    c = np.linalg.lstsq(A, f3.ravel(), rcond=None)[0]
+    Hm = np.array([[2 * c[3], c[4]], [c[4], 2 * c[5]]])
+    if not np.all(np.isfinite(Hm)) or np.linalg.det(Hm) <= 0 or Hm[0, 0] >= 0:
+        return (parabolic_peak(f3[0, 1], f3[1, 1], f3[2, 1]), parabolic_peak(f3[1, 0], f3[1, 1], f3[1, 2]))
+    off = np.linalg.solve(Hm, -c[1:3])
+    return tuple(np.clip(off, -1.0, 1.0))
+
+
+def parabolic_peak(fm, f0, fp):
+    """Offset in (-0.5, 0.5) of the vertex of the parabola through three samples."""
+    den = fm - 2.0 * f0 + fp
+    if den >= 0:
+        return 0.0
+    return float(np.clip(0.5 * (fm - fp) / den, -0.5, 0.5))
