@@ -108,7 +108,7 @@ def _compiled_kernels_cached(roots=None):
 
         roots = [os.path.join(os.path.dirname(regrid.__file__), "__pycache__")]
         roots += [d for d in (os.environ.get("NUMBA_CACHE_DIR"), os.path.expanduser("~/.cache/numba")) if d]
-    name = "geodesics._distances_parallel-*.nbi"
+    name = "geodesic_march.distances_parallel-*.nbi"
     return any(glob.glob(os.path.join(root, "**", name), recursive=True) for root in roots)
 
 

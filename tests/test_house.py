@@ -18,7 +18,7 @@ OWNED_BY_OTHER_BRANCHES = {
 }
 # modules over the length limit that this branch has not split yet (each listed one is a to-do, not a rule)
 AWAITING_SPLIT = {
-    "regrid/geodesics.py", "regrid/mesh.py", "regrid/synthetic/families.py", "regrid/lmds/flattening.py",
+    "regrid/mesh.py", "regrid/synthetic/families.py", "regrid/lmds/flattening.py",
     "regrid/frieze.py", "filters/_declare.py", "filters/cli.py",
 }
 

@@ -25,7 +25,7 @@ PACKAGES_SHARING_PRIVATES = {ROOT / "synthetic", ROOT / "lmds"}
 # `node_matching` and `lattice_tracking` are the refinement's steps.
 STAGES = [
     "errors", "_checks", "_progress", "_threads", "result", "mesh", "lattice", "grid_checks", "element_signal",
-    "image_sampling", "grid_geometry", "synthetic", "geodesics", "lmds",
+    "image_sampling", "grid_geometry", "synthetic", "geodesic_records", "geodesic_march", "geodesics", "lmds",
     "descriptor", "descriptor_image", "accumulation", "repeats", "autocorrelation", "phase",
     "node_matching", "lattice_tracking", "refinement", "validation", "labels", "charts", "pipeline", "figures",
 ]

@@ -435,7 +435,7 @@ def test_first_run_notice_only_without_compiled_kernels(tmp_path, monkeypatch, c
     from regrid.filters import cli as cli_module
 
     assert not cli_module._compiled_kernels_cached([str(tmp_path)])
-    cached = tmp_path / "regrid" / "__pycache__" / "geodesics._distances_parallel-601.py311.nbi"
+    cached = tmp_path / "regrid" / "__pycache__" / "geodesic_march.distances_parallel-12.py311.nbi"
     cached.parent.mkdir(parents=True)
     cached.write_bytes(b"")
     assert cli_module._compiled_kernels_cached([str(tmp_path)])
