@@ -9,7 +9,7 @@ accumulation image offers (:func:`row_generators`):
 
 0. candidate generators: the accumulation's peaks, a half and a third of
    each; when they give no frieze, displacements between pairs of alike
-   elements (:func:`_pair_generators`);
+   elements (:func:`~regrid.frieze_rows.pair_generators`);
 1. candidate elements: local maxima of the pooled magnitude of the element
    signal (as in phase selection), at least a quarter of the strongest;
 2. links: two candidates one generator apart (within a quarter of it) whose
@@ -31,9 +31,9 @@ accumulation image offers (:func:`row_generators`):
    by 0.3 both the median null score and that of the nulls between its
    elements (a descriptor stripe along a bent plain sheet is translation
    invariant along itself: no element); its element does not recur
-   beside the row (:func:`_alone`: random bumps that line up have others
+   beside the row (:func:`~regrid.frieze_rows._alone`: random bumps that line up have others
    around them); and its elements stand out of the surface
-   (:func:`_prominent`);
+   (:func:`~regrid.frieze_rows._prominent`);
 6. rows: two parallel rows whose generators are equal or one a multiple
    (2, 3) of the other, side by side (at least 0.3 of the shorter pitch
    apart across, within 2.5 of the longer pitch) are a lattice, not
@@ -51,16 +51,20 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ._checks import _fail
-from .element_signal import element_evidence, element_signal, normalized_blur
-from .image_sampling import nanmedian_first_axis, patch_pixels
+from .frieze_rows import (
+    FRIEZE_MIN_ELEMENTS,
+    N_CANDIDATES,
+    SAME_T,
+    pair_generators,
+    pooled_signal,
+    same_generator,
+    validated_rows,
+)
 from .lattice import lattice_coordinates
 from .result import Grid, ValidatedElements
-from .validation import MIN_LATTICE_SHARE, masked_correlation
 
 __all__ = ["FRIEZE_MIN_ELEMENTS", "KINDS", "check_kinds", "find_friezes", "one_row", "row_generators",
            "FriezeSearch"]
@@ -68,24 +72,7 @@ __all__ = ["FRIEZE_MIN_ELEMENTS", "KINDS", "check_kinds", "find_friezes", "one_r
 #: Kinds of grid a detection reports (``Grid.kind``); ``kinds`` of :func:`regrid.detect_regularity`.
 KINDS = ("lattice", "frieze")
 
-#: Fewest elements in a row for a frieze (issue 23: fewer is "no grid").
-FRIEZE_MIN_ELEMENTS = 4
 
-_PEAK_FLOOR = 0.25  # candidate elements: pooled signal at least this share of the strongest
-_LINK_TOL = 0.25  # of |t|: a link's end lies this close to the predicted position
-_LINK_NCC = 0.5  # least patch correlation of a link
-_PATCH = 0.45  # patch radius, of |t|
-_PATCH_SAMPLES = 6  # patch samples along a radius (a sparser grid of pixels on large patches)
-_MIN_SCORE = 0.4  # absolute floor of a node's correlation with the consensus
-_TYPICAL = 0.6  # ... and at least this share of the median correlation of the linked elements
-_NULL_QUANTILE = 0.95
-_MIN_SEEN = 0.8  # least observed share of an element's patch
-_PROMINENCE = 3.0  # pooled element signal at a frieze's elements over its median on the free surface
-_CONTRAST = 0.3  # least (median element score) - (median null score) of a row
-_MAX_RMS = 0.1  # of |t|: RMS residual of a chain's nodes about the fitted row
-_ROW_RMS, _ROW_MAX = 0.04, 0.1  # of |t|: RMS and largest residual of a frieze's elements about its row
-_SAME_T = (0.03, 3.0)  # relative length and degrees: two rows have the same generator
-_N_CANDIDATES = 8
 _PEAK_Z = 2.0  # least robust z-score of log A at a candidate generator
 
 
@@ -113,7 +100,7 @@ def check_kinds(kinds, caller):
     return tuple(k for k in KINDS if k in names)
 
 
-def row_generators(accumulation, *, n_candidates=_N_CANDIDATES, min_length=2.5):
+def row_generators(accumulation, *, n_candidates=N_CANDIDATES, min_length=2.5):
     """Candidate row generators (uv vectors) from the peaks of the accumulation image.
 
     A row of ``n`` elements puts peaks of ``A`` at ``k t`` for ``|k| < n``.
@@ -224,9 +211,9 @@ def find_friezes(image_2x, candidates, *, exclude=None, lattices=(), min_element
         if attempt:  # no frieze from the accumulation's peaks: those of pairs of alike elements
             if rows:
                 break
-            candidates = _pair_generators(image_2x, free)
+            candidates = pair_generators(image_2x, free)
         for t in candidates:
-            if any(_same_t(t, u) for u in tried):
+            if any(same_generator(t, u) for u in tried):
                 continue
             tried.append(t)
             L = float(np.linalg.norm(t))
@@ -236,9 +223,9 @@ def find_friezes(image_2x, candidates, *, exclude=None, lattices=(), min_element
                 continue  # too little surface left for a row of `min_elements` elements this far apart
             key = round(4 * np.log2(L))  # one element signal per quarter octave of pitch
             if key not in signals:
-                signals[key] = _signal(image_2x, 2.0 ** (key / 4))
+                signals[key] = pooled_signal(image_2x, 2.0 ** (key / 4))
             z, observed, v = signals[key]
-            for row in _rows(image_2x, z, observed, v, free, t):
+            for row in validated_rows(image_2x, z, observed, v, free, t):
                 longest = max(longest, int(row["validated"].sum()))
                 if row["validated"].sum() >= min_elements:
                     rows.append(row)
@@ -259,287 +246,7 @@ def find_friezes(image_2x, candidates, *, exclude=None, lattices=(), min_element
     return FriezeSearch((), longest, reason)
 
 
-def _pair_generators(image, free, n_max=_N_CANDIDATES):
-    """Candidate generators from pairs of alike elements: the shortest distinct displacements.
-
-    The accumulation image of a short row in a large plain surround shows
-    its repeat too weakly (a row of three: no peak of z >= 2); here
-    candidate elements (the maxima of the pooled element signal at a scale
-    of a tenth of the image's shorter side) whose patches correlate by at
-    least :data:`_LINK_NCC` give their displacements directly.
-    """
-    px = float(image.pixel_size)
-    L = 0.1 * min(np.shape(image.values)) * px
-    z, observed, v = _signal(image, L)
-    r = max(2, int(round(_PATCH * L / px)))
-    inner = free & (ndimage.distance_transform_edt(np.pad(np.asarray(image.domain, bool), 1))[1:-1, 1:-1] > r)
-    rc = _candidates(v, inner, max(1, int(0.4 * L / px)))[:64]
-    if len(rc) < 2:
-        return np.zeros((0, 2))
-    P, M = _patches(z, observed, rc, _disc(r, max(1, r // _PATCH_SAMPLES)))
-    a, b = np.triu_indices(len(rc), 1)
-    alike = _pair_ncc(P[a], M[a], P[b], M[b]) >= _LINK_NCC
-    d = image.pixel_to_uv(rc[b[alike]]) - image.pixel_to_uv(rc[a[alike]])
-    d = d[np.argsort(np.linalg.norm(d, axis=1))]
-    out = []
-    for t in d:
-        if not any(_same_t(t, u) for u in out):
-            out.append(t)
-        if len(out) >= n_max:
-            break
-    return np.array(out).reshape(-1, 2)
-
-
-def _signal(image, L):
-    z = element_signal(image, L)
-    observed, _ = element_evidence(image)
-    v, _ = normalized_blur(np.abs(z), observed, max(0.15 * L / float(image.pixel_size), 0.75))
-    return z, observed, np.where(observed, v, 0.0)
-
-
-def _disc(r, step=1):
-    """Integer offsets (k, 2) of the disc of radius `r` pixels, every `step`-th row and column."""
-    o = np.arange(-(r // step) * step, r + 1, step)
-    off = np.stack(np.meshgrid(o, o, indexing="ij"), axis=-1).reshape(-1, 2)
-    return off[np.hypot(off[:, 0], off[:, 1]) <= r + 1e-9]
-
-
-def _patches(z, observed, rc, off):
-    """(k, m) patch values and masks at integer pixel centres `rc` (k, 2)."""
-    at = patch_pixels(rc, off, z.shape)
-    M = at.inside & observed[at.rows, at.cols]
-    return np.where(M, z[at.rows, at.cols], 0.0), M
-
-
-def _rows(image, z, observed, v, free, t):
-    """The validated rows along generator `t` (dicts: ij, uv, score, validated, t, origin)."""
-    px = float(image.pixel_size)
-    L = float(np.linalg.norm(t))
-    r = max(2, int(round(_PATCH * L / px)))
-    off = _disc(r, max(1, r // _PATCH_SAMPLES))  # about (2 _PATCH_SAMPLES)^2 pi / 4 samples per patch
-    # candidates whose patch lies on the surface: the rim of the domain repeats its pixel staircase
-    inner = free & (ndimage.distance_transform_edt(np.pad(np.asarray(image.domain, bool), 1))[1:-1, 1:-1] > r)
-    rc = _candidates(v, inner, max(1, int(0.4 * L / px)))
-    if len(rc) < FRIEZE_MIN_ELEMENTS:
-        return []
-    background = float(np.median(v[free]))
-    uv = image.pixel_to_uv(rc)
-    P, M = _patches(z, observed, rc, off)
-    tree = cKDTree(uv)
-    links = []
-    for k in (1, 2):  # one element missing in a row still links its neighbours
-        d, j = tree.query(uv + k * t, distance_upper_bound=_LINK_TOL * L)
-        a = np.flatnonzero(np.isfinite(d))
-        b = j[a]
-        if len(a):
-            ncc = _pair_ncc(P[a], M[a], P[b], M[b])
-            links += [(x, y) for x, y, c in zip(a, b, ncc) if c >= _LINK_NCC]
-    if not links:
-        return []
-    E = np.array(links)
-    A = coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(len(uv), len(uv)))
-    n_comp, comp = connected_components(A, directed=False)
-    out = []
-    for c in range(n_comp):
-        members = np.flatnonzero(comp == c)
-        if len(members) < FRIEZE_MIN_ELEMENTS - 1:  # a row of four with one element unlinked has three
-            continue
-        row = _fit_row(image, z, observed, free, uv[members], t, off)
-        if row is not None:
-            out.append(_prominent(image, _alone(row, z, observed, rc, uv, off), v, background))
-    return out
-
-
-def _prominent(image, row, v, background):
-    """`row`, no longer validated unless its elements stand out of the surface's background.
-
-    The pooled element signal `v` at its elements (median) must be
-    :data:`_PROMINENCE` times its median over the free surface,
-    `background`: 6-230 on the friezes of the families and of
-    ``frieze_row`` at 15K vertices, 1.3 on a 6K-vertex plain bent sheet
-    whose triangulation ripples its descriptor along a stripe.
-    """
-    ok = row["validated"]
-    if not ok.any():
-        return row
-    rc = np.rint(image.uv_to_pixel(row["uv"][ok])).astype(int)
-    rc = np.clip(rc, 0, np.array(v.shape) - 1)
-    if float(np.median(v[rc[:, 0], rc[:, 1]])) >= _PROMINENCE * background:
-        return row
-    return {**row, "validated": np.zeros_like(ok)}
-
-
-def _alone(row, z, observed, rc, uv, off):
-    """`row`, no longer validated when its element recurs beside it, off the row.
-
-    A frieze's element is found on its row: of the candidate elements within
-    1.2 pitches of its elements that look like them (the node threshold),
-    at least :data:`MIN_LATTICE_SHARE` lie on the row (within 0.3 pitch of
-    a node). Random bumps have others around any four that line up.
-    """
-    ok = row["validated"]
-    if not ok.any():
-        return row
-    L = float(np.linalg.norm(row["t"]))
-    d_el = cKDTree(row["uv"][ok]).query(uv)[0]
-    d_row = cKDTree(row["uv"]).query(uv)[0]
-    near = (d_el <= 1.2 * L) & (d_row > 0.3 * L)
-    if not near.any():
-        return row
-    alike = int(np.count_nonzero(_scores(z, observed, rc[near], off, row["template"])[0] >= row["threshold"]))
-    if ok.sum() / (ok.sum() + alike) >= MIN_LATTICE_SHARE:
-        return row
-    return {**row, "validated": np.zeros_like(ok)}
-
-
-def _candidates(v, free, r):
-    """(k, 2) pixels of the local maxima of `v` (square window of side 2 r + 1) over `free`, at least
-    :data:`_PEAK_FLOOR` of the strongest."""
-    vv = np.where(free, v, 0.0)
-    if not np.any(vv > 0):
-        return np.zeros((0, 2))
-    peak = (vv == ndimage.maximum_filter(vv, size=2 * r + 1, mode="constant")) & (vv >= _PEAK_FLOOR * vv.max())
-    return np.argwhere(peak & free).astype(float)
-
-
-def _pair_ncc(P, M, Q, N):
-    """Row-wise normalised correlation of patches P[k] and Q[k] over their common mask."""
-    W = (M & N).astype(float)
-    n = np.maximum(W.sum(axis=1), 1.0)
-    mp, mq = (W * P).sum(axis=1) / n, (W * Q).sum(axis=1) / n
-    a, b = W * (P - mp[:, None]), W * (Q - mq[:, None])
-    den = np.sqrt((a * a).sum(axis=1) * (b * b).sum(axis=1))
-    ok = (den > 1e-12) & (W.sum(axis=1) >= 4)
-    return np.where(ok, (a * b).sum(axis=1) / np.where(ok, den, 1.0), 0.0)
-
-
-def _fit_row(image, z, observed, free, uv, t, off):
-    """Consensus, sub-pixel nodes, least-squares row, extension and validation of one chain."""
-    px = float(image.pixel_size)
-    L = float(np.linalg.norm(t))
-    reach = max(1, int(0.1 * L / px))
-    i = np.rint((uv - uv[0]) @ t / (L * L)).astype(int)
-    _, first = np.unique(i, return_index=True)  # one node per index
-    uv, i = uv[first], i[first]
-    for _ in range(2):  # the chain's nodes: consensus, snap, fit
-        T = _consensus(z, observed, image.uv_to_pixel(uv), off)
-        uv = _snap(image, z, observed, uv, T, off, reach)
-        sol, *_ = np.linalg.lstsq(np.c_[np.ones(len(i)), i], uv, rcond=None)
-        origin, t = sol[0], sol[1]
-        L = float(np.linalg.norm(t))
-        res = uv - (origin + i[:, None] * t)
-        if not L > 0 or np.sqrt(np.mean(np.sum(res * res, axis=1))) > _MAX_RMS * L:
-            return None
-    # extend the row while its predicted nodes lie on the free surface
-    lo, hi = int(i.min()), int(i.max())
-    while _on(image, free, origin + (lo - 1) * t):
-        lo -= 1
-    while _on(image, free, origin + (hi + 1) * t):
-        hi += 1
-    have = dict(zip(i.tolist(), uv))
-    linked = np.isin(np.arange(lo, hi + 1), i)
-    i = np.arange(lo, hi + 1)
-    uv = np.array([have.get(k, origin + k * t) for k in i.tolist()])
-    uv[~linked] = _snap(image, z, observed, uv[~linked], T, off, reach) if (~linked).any() else uv[~linked]
-    score, seen = _scores(z, observed, image.uv_to_pixel(uv), off, T)
-    across = np.array([-t[1], t[0]])
-    nulls = [uv + 0.5 * t] + [uv + s * across for s in (0.5, -0.5, 1.0, -1.0)]
-    null, null_seen = _scores(z, observed, image.uv_to_pixel(np.concatenate(nulls)), off, T)
-    along = np.zeros(len(null_seen), bool)
-    along[:len(uv)] = True  # the first block: half a pitch along the row
-    ok = null_seen >= 0.5
-    null_median = float(np.median(null[ok])) if ok.any() else 0.0
-    # an element is localised along its row: between two elements the patch is not one
-    along_median = float(np.median(null[ok & along])) if (ok & along).any() else 0.0
-    null = null[ok]
-    thr = max(_MIN_SCORE, float(np.quantile(null, _NULL_QUANTILE))) if len(null) >= 8 else max(_MIN_SCORE, 0.5)
-    # an element looks like the row's elements as much as a typical one does, not merely more than noise
-    thr = max(thr, _TYPICAL * float(np.median(score[linked])))
-    relief = np.count_nonzero(np.abs(np.nan_to_num(T)) >= 0.2)
-    validated = (score >= thr) & (seen >= _MIN_SEEN) & (relief >= 4)
-    validated = _longest_run(i, validated)
-    step = int(np.gcd.reduce(np.diff(i[validated]))) if validated.sum() >= 2 else 1
-    if step > 1:  # elements at every other (third) node: the row's generator is step * t
-        keep = (i - i[validated][0]) % step == 0
-        i, uv, score, validated = (i[keep] - i[validated][0]) // step, uv[keep], score[keep], validated[keep]
-        t = step * t
-    if validated.sum() >= 2:
-        sol, *_ = np.linalg.lstsq(np.c_[np.ones(int(validated.sum())), i[validated]], uv[validated], rcond=None)
-        origin, t = sol[0], sol[1]
-        res = np.linalg.norm(uv[validated] - (origin + i[validated, None] * t), axis=1) / float(np.linalg.norm(t))
-        if np.sqrt(np.mean(res ** 2)) > _ROW_RMS or res.max() > _ROW_MAX:
-            validated = np.zeros_like(validated)  # elements at roughly even gaps, not a row of one generator
-        uv = np.where(validated[:, None], uv, origin + i[:, None] * t)
-    i0 = int(i[validated].min()) if validated.any() else 0  # the first element is node [0, 0]
-    typical = float(np.median(score[validated])) if validated.any() else 0.0
-    contrast = typical - max(null_median, along_median) if validated.any() else 0.0
-    if contrast < _CONTRAST:  # the element is everywhere around the row too: a lattice, or texture
-        validated = np.zeros_like(validated)
-    return {"i": i - i0, "uv": uv, "score": score, "validated": validated, "t": t, "origin": origin + i0 * t,
-            "threshold": thr, "contrast": contrast, "template": T}
-
-
-def _longest_run(i, ok):
-    """`ok` restricted to its longest run of indices with gaps of at most one unvalidated node."""
-    idx = np.flatnonzero(ok)
-    if len(idx) == 0:
-        return ok
-    runs, start = [], 0
-    for k in range(1, len(idx) + 1):
-        if k == len(idx) or i[idx[k]] - i[idx[k - 1]] > 2:
-            runs.append(idx[start:k])
-            start = k
-    best = max(runs, key=len)
-    out = np.zeros_like(ok)
-    out[best] = True
-    return out
-
-
-def _on(image, mask, uv):
-    rc = np.rint(image.uv_to_pixel(np.asarray(uv, float)[None]))[0].astype(int)
-    H, W = mask.shape
-    return bool(0 <= rc[0] < H and 0 <= rc[1] < W and mask[rc[0], rc[1]])
-
-
-def _consensus(z, observed, rc, off):
-    P, M = _patches(z, observed, rc, off)
-    return nanmedian_first_axis(np.where(M, P, np.nan))
-
-
-def _scores(z, observed, rc, off, T):
-    """Correlation of the patch at each position with the consensus `T`, and its observed share."""
-    P, M = _patches(z, observed, rc, off)
-    ok = np.isfinite(T)
-    M = M & ok[None]
-    return masked_correlation(P, M, np.nan_to_num(T)), M.sum(axis=1) / max(int(ok.sum()), 1)
-
-
-def _snap(image, z, observed, uv, T, off, reach):
-    """Each node moved to its best correlation with `T` within `reach` pixels (parabolic sub-pixel)."""
-    rc0 = np.rint(image.uv_to_pixel(uv))
-    o = np.arange(-reach, reach + 1)
-    grid = np.stack(np.meshgrid(o, o, indexing="ij"), axis=-1).reshape(-1, 2)
-    C = _scores(z, observed, (rc0[:, None, :] + grid[None]).reshape(-1, 2), off, T)[0]
-    C = C.reshape(len(uv), len(o), len(o))
-    best = np.array([np.unravel_index(np.argmax(c), c.shape) for c in C])
-    sub = np.zeros((len(uv), 2))
-    for k, (a, b) in enumerate(best):
-        for axis, (x, n) in enumerate(((a, len(o)), (b, len(o)))):
-            if 0 < x < n - 1:
-                f = C[k, x - 1:x + 2, b] if axis == 0 else C[k, a, x - 1:x + 2]
-                den = f[0] - 2 * f[1] + f[2]
-                sub[k, axis] = 0.5 * (f[0] - f[2]) / den if den < 0 else 0.0
-    rc = rc0 + o[best] + np.clip(sub, -0.5, 0.5)
-    return image.pixel_to_uv(rc)
-
-
-def _same_t(a, b):
-    la, lb = np.linalg.norm(a), np.linalg.norm(b)
-    cos = abs(float(a @ b)) / max(la * lb, 1e-300)
-    return abs(la - lb) <= _SAME_T[0] * max(la, lb) and np.degrees(np.arccos(min(cos, 1.0))) <= _SAME_T[1]
-
-
-def _parallel(a, b, degrees=_SAME_T[1]):
+def _parallel(a, b, degrees=SAME_T[1]):
     cos = abs(float(a @ b)) / max(float(np.linalg.norm(a) * np.linalg.norm(b)), 1e-300)
     return np.degrees(np.arccos(min(cos, 1.0))) <= degrees
 
@@ -579,7 +286,7 @@ def _not_lattice(rows, lattices):
     for a in range(len(rows)):
         for b in range(a + 1, len(rows)):
             ta, tb = rows[a]["t"], rows[b]["t"]
-            if not any(_same_t(k * ta, tb) or _same_t(ta, k * tb) for k in (1, 2, 3)):
+            if not any(same_generator(k * ta, tb) or same_generator(ta, k * tb) for k in (1, 2, 3)):
                 continue  # rows of one lattice have one generator, or a multiple of it
             L = float(min(np.linalg.norm(ta), np.linalg.norm(tb)))
             normal = np.array([-ta[1], ta[0]]) / float(np.linalg.norm(ta))

@@ -16,11 +16,6 @@ OWNED_BY_OTHER_BRANCHES = {
     "regrid/pipeline.py", "regrid/charts.py", "regrid/charts", "regrid/autocorrelation.py", "regrid/search.py",
     "regrid/arbitration.py",
 }
-# modules over the length limit that this branch has not split yet (each listed one is a to-do, not a rule)
-AWAITING_SPLIT = {
-    "regrid/mesh.py", "regrid/synthetic/families.py", "regrid/lmds/flattening.py",
-    "regrid/frieze.py", "filters/_declare.py", "filters/cli.py",
-}
 
 
 def _relative(path):
@@ -69,14 +64,8 @@ def test_no_function_body_over_the_limit():
 
 def test_no_module_over_the_limit():
     long = [f"{_relative(path)} ({n} lines)" for path in _modules()
-            if (n := len(path.read_text().splitlines())) > MAX_MODULE_LINES and _relative(path) not in AWAITING_SPLIT]
+            if (n := len(path.read_text().splitlines())) > MAX_MODULE_LINES]
     assert not long, "modules over the limit:\n" + "\n".join(long)
-
-
-def test_awaiting_split_lists_only_long_modules():
-    for rel in AWAITING_SPLIT:
-        path = ROOT.parent / rel
-        assert len(path.read_text().splitlines()) > MAX_MODULE_LINES, f"{rel} is short now: take it off the list"
 
 
 def test_importing_regrid_leaves_numba_configuration_alone():

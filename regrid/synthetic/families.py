@@ -24,20 +24,29 @@ Drawn for every family (see :data:`FAMILIES` for the layouts):
 from dataclasses import replace
 
 import numpy as np
-from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from ..lattice import nearest_lattice_index
 from ._checks import _check_choice, _check_int
-from .basis import _ij_keys, _lattice_nodes, _voronoi_cell, reduce_generators
-from .bends import _bend_defaults
-from .cuts import _inside_star, _star_polygon, _star_radius, _StarCuts
+from .basis import _ij_keys, _voronoi_cell
 from .frieze import BUILDERS as _FRIEZE_BUILDERS
 from .frieze import FRIEZE_FAMILIES, FRIEZE_NEGATIVE_FAMILIES, frieze_truths
 from .nearregular import _nearregular_family
 from .wall import _tapered_wall_family
 from .sheet import _build_sheet, _Layer, _shape
 from .stamps import _disc_samples
+from .family_draws import (
+    _CALLER,
+    _RADIUS,
+    _SPACING,
+    _box_nodes,
+    _draw_bend,
+    _draw_lattice,
+    _lattice_layer,
+    _lattice_record,
+    _raster,
+)
+from .holes import _holes_family
 
 __all__ = ["FAMILIES", "NEGATIVE_FAMILIES", "NEARREGULAR_FAMILIES", "FRIEZE_FAMILIES", "FRIEZE_NEGATIVE_FAMILIES",
            "make_family"]
@@ -48,27 +57,16 @@ NEGATIVE_FAMILIES = ("bond_family",)
 #: Families whose lattice is only nearly regular: local spacing and angle drift across the pattern.
 NEARREGULAR_FAMILIES = ("nearregular_family", "tapered_wall_family")
 
-_CALLER = "make_family"
 _WIDTH = (100.0, 160.0)
 _HEIGHT = (80.0, 120.0)
-_SPACING = (8.0, 14.0)
-_ANGLE = (60.0, 90.0)
-_RATIO = 1.25
-_RADIUS = (0.25, 0.35)
 _ELEVATION = (0.7, 1.3)
-_BENDS = ("flat", "cylinder", "sine_roll", "cone")
 _SHAPES = ("bump", "square", "asymmetric")  # multi_family shapes; a sunk bump is a "dimple"
 _DISTRACTOR_STAMPS = ("bump", "dimple", "square", "asymmetric")
 
 _PATTERN_FRACTION = (0.4, 0.8)
 _MAX_DISTRACTORS = 8
-_HOLE_FRACTION = (0.30, 0.45)
-_N_HOLES = (6, 12)
-_MIN_TOUCHING = 3
-_HOLE_VERTICES = 1024  # outline polygon vertices per hole (~0.1 mm segments)
 _REGION_FRACTION = (0.25, 0.5)
 _MIN_NODES = 9  # lattice nodes per region of multi_family, at least 3 rows across in every direction
-_CELL = 0.4  # raster cell (mm) of the layout checks
 _BOND_GAP = (1.1, 2.3)  # bond_family: element gaps along a course, in course spacings
 _BOND_STAMPS = ("square", "bump")
 
@@ -251,81 +249,6 @@ def make_family(name, *, seed, n_vertices=50_000):
 
 
 # --------------------------------------------------------------------------
-# common draws
-
-
-def _draw_bend(rng, W, H):
-    bend = _BENDS[int(rng.integers(len(_BENDS)))]
-    L = max(W, H)
-    if bend == "cylinder":
-        p = {"radius": float(rng.uniform(0.8, 1.6) * L)}
-    elif bend == "sine_roll":
-        p = {"amplitude": float(rng.uniform(0.15, 0.4)), "wavelength": float(rng.uniform(0.5, 0.8) * W),
-             "radius": float(rng.uniform(1.0, 2.0) * W)}
-    elif bend == "cone":
-        D = float(rng.uniform(1.0, 2.0) * H)
-        s = float(rng.uniform(0.55, 0.85))  # sine of the cone's half angle (1: flat)
-        p = {"apex_distance": D, "wrap": float(np.degrees(2 * np.arctan2(W / 2.0, D)) / s)}
-    else:
-        p = {}
-    return bend, _bend_defaults(bend, (W, H), p, _CALLER)
-
-
-def _draw_lattice(rng, size, *, shapes, signed):
-    """One lattice: a :class:`_Layer`-ready dict of generators, origin, stamp, polarity, radius."""
-    W, H = size
-    spacing = float(rng.uniform(*_SPACING))
-    angle = float(rng.uniform(*_ANGLE))
-    c = np.cos(np.radians(angle))
-    ratio = float(rng.uniform(1.0, min(_RATIO, 0.5 / c) if c > 0.5 / _RATIO else _RATIO))
-    orientation = float(rng.uniform(0.0, 180.0))
-    a, b = np.radians(orientation), np.radians(orientation + angle)
-    drawn = np.array([[np.cos(a), np.sin(a)], [ratio * np.cos(b), ratio * np.sin(b)]]) * spacing
-    G = reduce_generators(drawn)
-    origin = np.array([W / 2.0, H / 2.0]) + rng.uniform(size=2) @ G
-    shape = shapes[int(rng.integers(len(shapes)))]
-    sign = int(rng.choice([-1, 1])) if signed else 1
-    if shape == "bump" and sign < 0:
-        stamp, polarity = "dimple", 1.0
-    else:
-        stamp, polarity = shape, float(sign)
-    radius = float(rng.uniform(*_RADIUS) * spacing)
-    return {
-        "spacing": spacing, "angle_deg": angle, "ratio": ratio, "orientation_deg": orientation,
-        "drawn_generators": drawn, "generators": G, "origin": origin, "stamp": stamp, "polarity": polarity,
-        "sign": -1 if stamp == "dimple" else int(np.sign(polarity)), "stamp_radius": radius,
-    }
-
-
-def _lattice_layer(lat, centres):
-    G = lat["generators"]
-    return _Layer(centres, stamp=lat["stamp"], radius=lat["stamp_radius"], angle=float(np.arctan2(G[0, 1], G[0, 0])),
-                  polarity=lat["polarity"], generators=G, origin=lat["origin"])
-
-
-def _lattice_record(lat, n_nodes):
-    out = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in lat.items() if k != "polarity"}
-    out["n_elements"] = int(n_nodes)
-    return out
-
-
-def _raster(size, cell=_CELL):
-    """Cell centres (nx, ny, 2) of a raster of the flat sheet (equal-area cells)."""
-    W, H = size
-    nx, ny = int(np.ceil(W / cell)), int(np.ceil(H / cell))
-    x = (np.arange(nx) + 0.5) * (W / nx)
-    y = (np.arange(ny) + 0.5) * (H / ny)
-    return np.stack(np.meshgrid(x, y, indexing="ij"), axis=-1)
-
-
-def _box_nodes(lat, size):
-    """Lattice nodes whose support disc fits in the sheet, and their (i, j)."""
-    W, H = size
-    r = lat["stamp_radius"]
-    return _lattice_nodes(lat["generators"], lat["origin"], np.array([r, r]), np.array([W - r, H - r]))
-
-
-# --------------------------------------------------------------------------
 # partial_family: a lattice on a wavy-bordered region, plus distractors
 
 
@@ -404,250 +327,6 @@ def _partial_family(params, rng, rl):
     params.update(lattices=[_lattice_record(lat, len(centres))], region=region, n_distractors_drawn=n_drawn,
                   n_distractors=len(placed), distractors=placed)
     return layers, []
-
-
-# --------------------------------------------------------------------------
-# holes_family: a lattice on a sheet with star-shaped holes
-
-
-def _draw_profile(rng, rho_tip, r0_nominal):
-    """Radial profile terms ``[(k, a_k, phase_k)]`` and its kind; tips of the sheet kept blunt."""
-    if rng.uniform() < 0.4:
-        kind = "star"
-        terms = [[int(rng.integers(3, 6)), float(rng.uniform(0.15, 0.3)), float(rng.uniform(0, 2 * np.pi))],
-                 [2, float(rng.uniform(0.0, 0.06)), float(rng.uniform(0, 2 * np.pi))]]
-    else:
-        kind = "blob"
-        ks = np.sort(rng.choice(np.arange(2, 7), size=int(rng.integers(2, 5)), replace=False))
-        terms = [[int(k), float(rng.uniform(0.03, 0.2)), float(rng.uniform(0, 2 * np.pi))] for k in ks]
-        total = sum(t[1] for t in terms)
-        if total > 0.35:
-            for t in terms:
-                t[1] *= 0.35 / total
-    # where the outline is concave (a tip of the sheet pokes into the hole), its
-    # radius of curvature must stay above rho_tip: shrink the waviness until so
-    theta = np.linspace(0, 2 * np.pi, 2048, endpoint=False)
-    for _ in range(30):
-        r = _star_radius(theta, r0_nominal, terms)
-        r1 = sum(-k * a * np.sin(k * theta + ph) for k, a, ph in terms) * r0_nominal
-        r2 = sum(-k * k * a * np.cos(k * theta + ph) for k, a, ph in terms) * r0_nominal
-        kappa = (r * r + 2 * r1 * r1 - r * r2) / (r * r + r1 * r1) ** 1.5
-        if -kappa.min() <= 1.0 / rho_tip:
-            break
-        for t in terms:
-            t[1] *= 0.85
-    return kind, terms
-
-
-def _outside_depth(poly, W, H):
-    """How far (mm) the polygon reaches outside the sheet (negative: its clearance inside)."""
-    return float(np.max(np.maximum.reduce([-poly[:, 0], poly[:, 0] - W, -poly[:, 1], poly[:, 1] - H])))
-
-
-def _holes_clear(hole, others, gap):
-    """The hole is at least ``gap`` from each of the others, neither inside the other."""
-    for o in others:
-        if np.hypot(*(hole["centre"] - o["centre"])) > hole["rmax"] + o["rmax"] + gap:
-            continue
-        if "tree" not in o:
-            o["tree"] = cKDTree(o["poly"])
-        if o["tree"].query(hole["poly"], distance_upper_bound=gap)[0].min() < gap:
-            return False
-        if _inside_star(hole["centre"][None], o["centre"], o["poly"])[0] or \
-                _inside_star(o["centre"][None], hole["centre"], hole["poly"])[0]:
-            return False
-    return True
-
-
-def _make_hole(centre, r0, terms):
-    centre = np.asarray(centre, dtype=float)
-    poly = _star_polygon(centre, r0, terms, _HOLE_VERTICES)
-    d = np.linalg.norm(poly - centre, axis=1)
-    return {"centre": centre, "r0": float(r0), "terms": terms, "poly": poly, "rmax": float(d.max()),
-            "rmin": float(d.min())}
-
-
-def _removed(holes, P):
-    out = np.zeros(len(P), bool)
-    for h in holes:
-        d = P - h["centre"]
-        cand = np.flatnonzero(np.einsum("ij,ij->i", d, d) <= h["rmax"] ** 2)
-        out[cand] |= _inside_star(P[cand], h["centre"], h["poly"])
-    return out
-
-
-def _sheet_is_sound(material, cell, rho):
-    """One piece, and no neck or tip thinner than ``2 rho`` (morphological opening on the raster)."""
-    if ndimage.label(material)[1] != 1:
-        return False
-    m = np.pad(material, 1)  # the outside of the sheet is not material
-    eroded = ndimage.distance_transform_edt(m, sampling=cell) > rho
-    if not eroded.any():
-        return False
-    opened = m & (ndimage.distance_transform_edt(~eroded, sampling=cell) <= rho)
-    removed = m & ~opened
-    if not removed.any():
-        return True
-    # material farther than 1.6 rho from the opened set: a neck, or a tip sharper than ~45 degrees
-    return float(ndimage.distance_transform_edt(~opened, sampling=cell)[removed].max()) <= 1.6 * rho
-
-
-def _rotated_terms(terms, delta):
-    """Profile terms of the same hole turned by ``-delta`` (radians)."""
-    return [[k, a, float(np.mod(ph + k * delta, 2 * np.pi))] for k, a, ph in terms]
-
-
-def _hole_layout(size, target, n_holes, n_touch, gap, rng):
-    """Place the holes: ``n_touch`` crossing the outline, the rest inside; area ``target`` of the sheet.
-
-    The crossing holes are placed first and their removed area measured; the
-    interior ones are then sized to remove the rest and placed, largest
-    first, where a clearance map says a bounding disc fits; a last uniform
-    scaling meets the target. A layout breaking a rule (gaps, crossing,
-    soundness) is drawn again, with one hole fewer every 8 failures (down to
-    6) and one more crossing hole, larger, every 60.
-    """
-    W, H = size
-    grid = _raster(size)
-    P = grid.reshape(-1, 2)
-    coarse_cell = 1.0
-    coarse = _raster(size, coarse_cell)
-    A = target * W * H
-    for attempt in range(300):
-        n = max(_N_HOLES[0], n_holes - attempt // 8)  # fewer, larger holes when they do not fit ...
-        k_touch = min(n_touch + attempt // 60, n - 2)  # ... and more of the area on the outline
-        weights = rng.uniform(0.6, 1.4, size=n)
-        weights[:k_touch] *= 1.3 + 0.2 * (attempt // 60)
-        unit = A / float(0.55 * weights[:k_touch].sum() + weights[k_touch:].sum())
-        holes = _outline_holes(rng, weights[:k_touch] * unit, gap, W, H)
-        if len(holes) != k_touch:
-            continue
-        rest = A - float(np.mean(_removed(holes, P))) * W * H
-        if rest < 0.15 * A:
-            continue
-        order = k_touch + np.argsort(-weights[k_touch:])
-        unit = rest / float(weights[k_touch:].sum())
-        holes = _interior_holes(rng, holes, weights[order] * unit, gap, coarse, coarse_cell, W, H)
-        if len(holes) != n:
-            continue
-        holes, frac = _scaled_to_target(holes, P, target)
-        if abs(frac - target) > 0.004:
-            continue
-        if not _layout_is_valid(holes, grid, gap, W, H):
-            continue
-        return holes, frac, attempt + 1
-    raise RuntimeError("holes_family: no hole layout found")  # pragma: no cover - not reached for seeds 0-399
-
-
-def _outline_holes(rng, areas, gap, W, H):
-    """Holes of the given `areas` crossing the outline of the ``W x H`` sheet, each tried 50 times.
-
-    Stops at the first hole that does not fit (the list is then shorter than `areas`).
-    """
-    perimeter = 2 * (W + H)
-    holes = []
-    for area in areas:
-        kind, terms = _draw_profile(rng, 0.65 * gap, np.sqrt(area / np.pi))
-        r0 = np.sqrt(area / (np.pi * (1.0 + 0.5 * sum(a * a for _, a, _ in terms))))
-        for _ in range(50):
-            u = rng.uniform(0, perimeter)
-            if u < W:
-                p, inward = np.array([u, 0.0]), np.array([0.0, 1.0])
-            elif u < W + H:
-                p, inward = np.array([W, u - W]), np.array([-1.0, 0.0])
-            elif u < 2 * W + H:
-                p, inward = np.array([u - W - H, H]), np.array([0.0, -1.0])
-            else:
-                p, inward = np.array([0.0, u - 2 * W - H]), np.array([1.0, 0.0])
-            t = _rotated_terms(terms, rng.uniform(0, 2 * np.pi))
-            probe = _make_hole(p, r0, t)
-            hole = _make_hole(p + rng.uniform(-0.2, 0.45) * probe["rmin"] * inward, r0, t)
-            if _outside_depth(hole["poly"], W, H) >= 1.0 and _holes_clear(hole, holes, gap):
-                hole.update(kind=kind, touches_outline=True)
-                holes.append(hole)
-                break
-        else:
-            break
-    return holes
-
-
-def _interior_holes(rng, holes, areas, gap, coarse, coarse_cell, W, H):
-    """`holes` and interior holes of the given `areas` (largest first), each where a clearance map fits it.
-
-    Stops at the first hole that does not fit in 40 draws.
-    """
-    Pc = coarse.reshape(-1, 2)
-    blocked = _removed(holes, Pc).reshape(coarse.shape[:2])
-    for area in areas:
-        kind, terms = _draw_profile(rng, 0.65 * gap, np.sqrt(area / np.pi))
-        r0 = np.sqrt(area / (np.pi * (1.0 + 0.5 * sum(a * a for _, a, _ in terms))))
-        clearance = ndimage.distance_transform_edt(np.pad(~blocked, 1), sampling=coarse_cell)[1:-1, 1:-1].ravel()
-        placed = False
-        for _ in range(40):
-            t = _rotated_terms(terms, rng.uniform(0, 2 * np.pi))
-            probe = _make_hole((0.0, 0.0), r0, t)
-            need = (probe["rmax"] if _ < 20 else probe["rmin"]) + gap + coarse_cell
-            cand = np.flatnonzero(clearance >= need)
-            if len(cand) == 0:
-                continue
-            hole = _make_hole(Pc[cand[int(rng.integers(len(cand)))]], r0, t)
-            if _outside_depth(hole["poly"], W, H) <= -gap and _holes_clear(hole, holes, gap):
-                hole.update(kind=kind, touches_outline=False)
-                holes.append(hole)
-                blocked |= _removed([hole], Pc).reshape(coarse.shape[:2])
-                placed = True
-                break
-        if not placed:
-            break
-    return holes
-
-
-def _scaled_to_target(holes, P, target):
-    """The holes scaled uniformly about their centres (up to 6 times) until they remove `target` of the points `P`.
-
-    Returns the holes and the fraction they remove.
-    """
-    for _ in range(6):
-        frac = float(np.mean(_removed(holes, P)))
-        if abs(frac - target) <= 0.004:
-            break
-        s = float(np.clip(np.sqrt(target / max(frac, 1e-9)), 0.9, 1.1))
-        holes = [dict(_make_hole(h["centre"], h["r0"] * s, h["terms"]), kind=h["kind"],
-                      touches_outline=h["touches_outline"]) for h in holes]
-    return holes, frac
-
-
-def _layout_is_valid(holes, grid, gap, W, H):
-    """Whether the holes keep their crossing / interior rule and their gaps, and leave a sound sheet."""
-    if not all((_outside_depth(h["poly"], W, H) >= 1.0) if h["touches_outline"]
-               else (_outside_depth(h["poly"], W, H) <= -gap) for h in holes):
-        return False
-    if not all(_holes_clear(h, holes[:i], gap) for i, h in enumerate(holes)):
-        return False
-    material = ~_removed(holes, grid.reshape(-1, 2)).reshape(grid.shape[:2])
-    return bool(_sheet_is_sound(material, _CELL, 0.5 * gap))
-
-
-def _holes_family(params, rng, rl):
-    W, H = params["size"]
-    lat = _draw_lattice(rng, (W, H), shapes=("bump", "dimple"), signed=False)
-    target = float(rng.uniform(_HOLE_FRACTION[0] + 0.005, _HOLE_FRACTION[1] - 0.005))  # measured: within 0.004
-    n_holes = int(rng.integers(_N_HOLES[0], _N_HOLES[1] + 1))
-    n_touch = int(rng.integers(_MIN_TOUCHING, n_holes // 2 + 2))
-    gap = max(0.5 * lat["spacing"], 4.0)
-    holes, frac, attempts = _hole_layout((W, H), target, n_holes, n_touch, gap, rl)
-    # the cut is rebuilt from the recorded numbers, so params reproduce it exactly
-    records = [{"centre": h["centre"].tolist(), "r0": h["r0"], "terms": h["terms"], "profile": h["kind"],
-                "touches_outline": bool(h["touches_outline"])} for h in holes]
-    polys = [_star_polygon(r["centre"], r["r0"], r["terms"], _HOLE_VERTICES) for r in records]
-    cut = _StarCuts([r["centre"] for r in records], polys)
-    centres, _ = _box_nodes(lat, (W, H))
-    params.update(
-        lattices=[_lattice_record(lat, len(centres))], removed_fraction_target=target, removed_fraction=frac,
-        n_holes_drawn=n_holes, n_holes=len(holes), n_touching=int(sum(r["touches_outline"] for r in records)),
-        gap=gap, outline_vertices=_HOLE_VERTICES, layout_attempts=attempts, holes=records,
-    )
-    return [_lattice_layer(lat, centres)], [cut]
 
 
 # --------------------------------------------------------------------------

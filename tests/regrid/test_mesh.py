@@ -149,7 +149,7 @@ def test_boundary_edges_are_the_half_edges_of_edges_used_once(seed):
     # the path for index ranges past 32 bits finds the same half-edges
     n = int(F.max()) + 1
     F64 = np.ascontiguousarray(F, dtype=np.int64)
-    assert np.array_equal(mesh._single_half_edge_ids_by_sorting(F64, n), mesh._single_half_edge_ids(F64, n))
+    assert np.array_equal(mesh.topology._single_half_edge_ids_by_sorting(F64, n), mesh.topology._single_half_edge_ids(F64, n))
     assert mesh.boundary_edges(np.zeros((0, 3), np.int64)).shape == (0, 2)
 
 
