@@ -14,6 +14,7 @@ from scipy import ndimage
 from ._checks import check_float, check_int, _fail
 from ._progress import as_progress
 from .errors import InvalidParameterError
+from .image_sampling import local_maxima
 from .result import DescriptorImage
 
 __all__ = ["rasterize_descriptor", "choose_pixel_size", "estimate_period", "prefilter_steps"]
@@ -330,7 +331,7 @@ def estimate_period(image, *, min_repeats=4.0, min_correlation=0.15, min_period=
         r = np.where(den > 0.25 * den[R, R], num / np.maximum(den, 1e-12), 0.0)
         if r[R, R] > 0:
             r = r / r[R, R]
-        loc = half & (r >= min_correlation) & (r >= ndimage.maximum_filter(r, size=3, mode="nearest"))
+        loc = half & (r >= min_correlation) & local_maxima(r, size=3, mode="nearest")
         cand = np.argwhere(loc)
         best = (float("nan"), 0.0)
         if len(cand):

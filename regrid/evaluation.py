@@ -13,7 +13,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .grid_geometry import generator_spread
-from .lattice import lattice_errors
+from .lattice import integer_change_of_basis, lattice_errors
 
 __all__ = ["MATCH_TOLERANCE", "DRIFT_KEYS", "agreement", "drift_error", "score_detection"]
 
@@ -53,7 +53,7 @@ def _drift_in_basis(grid, generators):
         return info.get("drift")
     local = np.asarray(local, float)
     local = local[np.all(np.isfinite(local), axis=(1, 2))]
-    U = np.rint(np.asarray(generators, float) @ np.linalg.inv(np.asarray(median, float)))
+    U = integer_change_of_basis(generators, median)
     if len(local) < 2 or abs(abs(np.linalg.det(U)) - 1.0) > 1e-6:
         return info.get("drift")
     return generator_spread(np.einsum("ab,nbi->nai", U, local))

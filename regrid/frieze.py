@@ -63,6 +63,7 @@ from .frieze_rows import (
     same_generator,
     validated_rows,
 )
+from .image_sampling import local_maxima
 from .lattice import lattice_coordinates
 from .result import Grid, ValidatedElements
 
@@ -138,7 +139,7 @@ def row_generators(accumulation, *, n_candidates=N_CANDIDATES, min_length=2.5):
     Z = np.where(ok, (L - med) / mad, -np.inf)
     S = A.shape[0]
     c = S // 2
-    peak = (Z >= ndimage.maximum_filter(Z, size=5, mode="constant", cval=-np.inf)) & (Z >= _PEAK_Z)
+    peak = local_maxima(Z, size=5) & (Z >= _PEAK_Z)
     rr, cc = np.nonzero(peak)
     d = np.c_[rr - c, cc - c].astype(float)
     n = np.hypot(d[:, 0], d[:, 1])

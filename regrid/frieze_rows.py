@@ -14,7 +14,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from .element_signal import element_evidence, element_signal, normalized_blur
-from .image_sampling import nanmedian_first_axis, patch_pixels
+from .image_sampling import local_maxima, nanmedian_first_axis, patch_pixels
 from .validation import MIN_LATTICE_SHARE, masked_correlation
 
 __all__ = ["FRIEZE_MIN_ELEMENTS", "N_CANDIDATES", "SAME_T", "pair_generators", "pooled_signal", "same_generator", "validated_rows"]
@@ -212,7 +212,7 @@ def _candidates(v, free, r):
     vv = np.where(free, v, 0.0)
     if not np.any(vv > 0):
         return np.zeros((0, 2))
-    peak = (vv == ndimage.maximum_filter(vv, size=2 * r + 1, mode="constant")) & (vv >= _PEAK_FLOOR * vv.max())
+    peak = local_maxima(vv, size=2 * r + 1, cval=0.0) & (vv >= _PEAK_FLOOR * vv.max())
     return np.argwhere(peak & free).astype(float)
 
 

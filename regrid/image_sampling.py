@@ -8,8 +8,37 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-__all__ = ["PatchPixels", "patch_pixels", "bilinear", "sample_image", "quadratic_peak", "parabolic_peak",
-           "nanmedian_first_axis"]
+__all__ = ["PatchPixels", "patch_pixels", "local_maxima", "bilinear", "sample_image", "quadratic_peak",
+           "parabolic_peak", "nanmedian_first_axis"]
+
+
+# Not skimage.feature.peak_local_max: called as near as it allows
+# (footprint, min_distance=1, exclude_border=False) it finds the same peaks on
+# smooth, clipped and tied maps, but it drops the pixels at the map's minimum
+# (a strict threshold), extends the map by "nearest" (not the -inf border the
+# stages use under a disc footprint), and it is not faster on these maps:
+# benchmarks/peaks.py prints both, time and agreement.
+def local_maxima(image, *, size=None, footprint=None, mode="constant", cval=-np.inf):
+    """Mask of the pixels equal to the largest value of their neighbourhood (every pixel of a plateau).
+
+    Parameters
+    ----------
+    image : ndarray
+        The map (any dimension; NaN is never a maximum).
+    size, footprint
+        The neighbourhood, as for :func:`scipy.ndimage.maximum_filter`.
+    mode : str, default="constant"
+        How the neighbourhood extends past the border, as for
+        :func:`scipy.ndimage.maximum_filter`.
+    cval : float, default=-inf
+        The value past the border for ``mode="constant"``: -inf lets a
+        border pixel be a maximum of the part of its neighbourhood inside.
+
+    Returns
+    -------
+    bool ndarray of the shape of `image`
+    """
+    return image >= ndimage.maximum_filter(image, size=size, footprint=footprint, mode=mode, cval=cval)
 
 
 @dataclass(frozen=True)

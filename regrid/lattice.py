@@ -8,7 +8,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 __all__ = [
-    "reduce_basis", "lattice_coordinates", "round_to_lattice", "nearest_lattice_index", "rotation_matrix",
+    "reduce_basis", "integer_change_of_basis", "lattice_coordinates", "round_to_lattice", "nearest_lattice_index", "rotation_matrix",
     "lattice_errors", "basis_mismatch", "same_lattice", "sublattice", "phase_offset", "nearest_node_mask",
 ]
 
@@ -131,6 +131,14 @@ def nearest_lattice_index(points, generators, origin):
             best[better] = d2[better]
             best_ij[better] = ij[better]
     return best_ij
+
+
+def integer_change_of_basis(a, b):
+    """The rows of basis `a` as integer combinations of basis `b`'s: ``M`` (float, rounded) with ``a ~ M @ b``.
+
+    ``|det M| = 1`` when the two bases span one lattice; see :func:`sublattice`.
+    """
+    return np.rint(np.asarray(a, dtype=float) @ np.linalg.inv(np.asarray(b, dtype=float)))
 
 
 def rotation_matrix(angle):
@@ -322,6 +330,6 @@ def sublattice(a, b, *, tol=0.03):
     False
     """
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    M = np.rint(a @ np.linalg.inv(b))
+    M = integer_change_of_basis(a, b)
     return bool(abs(round(float(np.linalg.det(M)))) >= 1
                 and np.all(np.linalg.norm(a - M @ b, axis=1) <= tol * np.linalg.norm(a, axis=1)))

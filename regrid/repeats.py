@@ -13,10 +13,10 @@ searches the accumulation of the references these select.
 """
 
 import numpy as np
-from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from .lattice import lattice_points, reduce_basis, same_lattice
+from .image_sampling import local_maxima
+from .lattice import integer_change_of_basis, lattice_points, reduce_basis, same_lattice
 
 __all__ = ["MIN_SUPPORTERS", "SUPPORT_CONTRAST", "fit_reference_bases", "reference_bases", "reference_support",
            "split_supporters", "subpixel_peak", "supported_region"]
@@ -75,7 +75,7 @@ def reference_bases(sim, min_length, max_bases=3):
     d = np.hypot(rr - c, cc - c)
     upper = (rr > c) | ((rr == c) & (cc > c))
     zone = upper & (d >= min_length) & (d <= (2 * c0 + 1) / 3.0)
-    peak = wmax >= ndimage.maximum_filter(wmax, size=(1, 5, 5), mode="constant", cval=-np.inf)
+    peak = local_maxima(wmax, size=(1, 5, 5))
     own = []
     for k in range(K):
         w = wmax[k]
@@ -228,7 +228,7 @@ def split_supporters(sim, basis, keep):
 
 def _align(basis, reference):
     """`basis` rewritten with the integer combinations (and signs) closest to `reference`'s rows."""
-    M = np.rint(np.asarray(reference) @ np.linalg.inv(np.asarray(basis)))
+    M = integer_change_of_basis(reference, basis)
     if abs(round(float(np.linalg.det(M)))) != 1:
         return np.asarray(reference, dtype=float)
     return M @ basis

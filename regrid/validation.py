@@ -20,7 +20,7 @@ from ._progress import as_progress
 from .element_signal import element_evidence, element_signal
 from .grid_checks import check_descriptor_image, check_grid
 from .grid_geometry import lattice_index, lattice_spacing, local_lattice, node_generators, unit_edges
-from .image_sampling import nanmedian_first_axis, patch_pixels
+from .image_sampling import local_maxima, nanmedian_first_axis, patch_pixels
 from .result import ValidatedElements
 
 __all__ = ["validate_elements", "element_matches", "close_seams", "MIN_ELEMENTS", "MIN_DEGREE", "MIN_LATTICE_SHARE"]
@@ -416,7 +416,7 @@ def element_matches(image_2x, grid, elements, *, exclude=None):
     r = max(1, int(0.4 * short / px))
     o = np.arange(-r, r + 1)
     disc = np.hypot(*np.meshgrid(o, o, indexing="ij")) <= r
-    peak = (C >= level) & (C == ndimage.maximum_filter(C, footprint=disc, mode="constant", cval=-np.inf))
+    peak = (C >= level) & local_maxima(C, footprint=disc)
     peak &= np.asarray(image_2x.domain, bool)
     if exclude is not None:
         peak &= ~np.asarray(exclude, bool)

@@ -147,15 +147,28 @@ def _global_shift(element, reference):
     R = element.resolution
     A = np.asarray(element.heights, dtype=float)
     B = evaluate_element(reference, cell_sample_offsets(R)).reshape(R, R)
+    return periodic_shift(A, B) / R
+
+
+# Not skimage.registration.phase_cross_correlation: its sub-sample shift
+# comes from an upsampled DFT around the peak (and, by default, from the
+# phase correlation, which whitens the spectrum), not from this parabola, so
+# it gives other shifts, farther from the truth on smooth periodic elements
+# and slower: benchmarks/peaks.py compares the two, error and time.
+def periodic_shift(A, B):
+    """Shift ``(columns, rows)`` in samples, within half the period, of the peak of the circular
+    cross-correlation of two same-shape periodic samplings (``A(s + shift) ~ B(s)``), refined by a parabola
+    through its neighbours along each axis."""
+    R = A.shape[0]
     A = A - A.mean()
     B = B - B.mean()
     C = np.real(np.fft.ifft2(np.fft.fft2(A) * np.conj(np.fft.fft2(B))))
     r, c = np.unravel_index(int(np.argmax(C)), C.shape)
+
     def sub(m, p, q):
         den = m - 2 * p + q
         return 0.0 if abs(den) < 1e-300 else float(np.clip(0.5 * (m - q) / den, -0.5, 0.5))
     dr = sub(C[(r - 1) % R, c], C[r, c], C[(r + 1) % R, c])
     dc = sub(C[r, (c - 1) % R], C[r, c], C[r, (c + 1) % R])
     shift = np.array([c + dc, r + dr], dtype=float)  # samples along s1 (columns), s2 (rows)
-    shift = (shift + R / 2) % R - R / 2
-    return shift / R
+    return (shift + R / 2) % R - R / 2

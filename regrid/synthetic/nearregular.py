@@ -37,7 +37,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..grid_geometry import generator_spread
-from ..lattice import nearest_lattice_index, rotation_matrix
+from ..lattice import integer_change_of_basis, nearest_lattice_index, rotation_matrix
 from .basis import _lattice_nodes, reduce_generators
 from .bends import _bend
 from .sheet import _build_sheet, _Layer, _shape
@@ -100,7 +100,7 @@ def _median_basis(local):
         n1, n2 = np.linalg.norm(med, axis=1)
         if n1 <= 1.05 * n2 and abs(med[0] @ med[1]) <= 1.05 * 0.5 * n1 * n1:
             break
-        U = np.rint(reduce_generators(med) @ np.linalg.inv(med)) @ U
+        U = integer_change_of_basis(reduce_generators(med), med) @ U
     return np.median(np.einsum("ab,nbi->nai", U, local), axis=0), U
 
 

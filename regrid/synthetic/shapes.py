@@ -2,6 +2,7 @@
 
 import numpy as np
 
+from ..lattice import rotation_matrix
 from ._checks import _check_choice, _check_int, _check_pair, _check_real, _fail
 from .bends import _bend
 from .cuts import _Cuts
@@ -10,8 +11,7 @@ from .triangulate import _keep_largest, _triangulate
 
 
 def _rotated(generators, degrees):
-    t = np.radians(degrees)
-    R = np.array([[np.cos(t), np.sin(t)], [-np.sin(t), np.cos(t)]])  # row vectors: v @ R rotates CCW
+    R = rotation_matrix(np.radians(degrees)).T  # row vectors: v @ R rotates CCW
     return tuple(map(tuple, (np.asarray(generators, float) @ R).tolist()))
 
 

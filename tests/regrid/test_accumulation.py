@@ -166,3 +166,17 @@ def test_errors():
         accumulation_image(np.zeros((10, 10)))
     with pytest.raises(InvalidParameterError, match="'n_references'"):
         accumulation_image(img, n_references=0)
+
+
+def test_reference_pixels_take_a_regular_stride_capped_at_the_requested_count():
+    from regrid.accumulation import _reference_pixels
+
+    ok = np.zeros((64, 64), bool)
+    ok[8:56, 8:56] = True
+    rr, cc, stride = _reference_pixels(ok, 100, 64 * 64)
+    assert stride == int(np.floor(np.sqrt(ok.sum() / 100)))
+    assert len(rr) <= 100 and ok[rr, cc].all()
+    assert np.all((rr - stride // 2) % stride == 0) and np.all((cc - stride // 2) % stride == 0)
+    # a small area asks for fewer references, never under a third
+    rr_small, _, _ = _reference_pixels(ok, 90, 100)
+    assert len(rr_small) <= 90 and len(rr_small) >= 1

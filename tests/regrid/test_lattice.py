@@ -131,3 +131,11 @@ def test_basis_mismatch_is_zero_for_one_lattice_and_not_for_a_sublattice():
     A = np.array([[10.0, 0.0], [0.0, 10.0]])
     assert basis_mismatch(A, A) == 0.0
     assert basis_mismatch(np.array([[20.0, 0.0], [0.0, 10.0]]), A) > 0.2
+
+
+def test_integer_change_of_basis_writes_one_basis_in_the_other():
+    from regrid.lattice import integer_change_of_basis
+
+    b = np.array([[10.0, 0.0], [3.0, 9.0]])
+    M = np.array([[1.0, 1.0], [-1.0, 0.0]])
+    assert np.array_equal(integer_change_of_basis(M @ b + 0.1, b), M)

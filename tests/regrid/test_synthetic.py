@@ -894,3 +894,30 @@ def test_multi_family_lattices_on_separate_regions(seed):
         near = dist < 0.2 * lat.stamp_radius
         assert np.all(np.sign(d[near]) == lat.sign)
     assert len(s.elements_flat) == sum(len(lat.nodes_flat) for lat in s.lattices)
+
+
+def test_sheet_pattern_region_test_and_element_centres():
+    from regrid.synthetic.sheet import _element_centres, _region_test
+
+    inside = _region_test((0.0, 0.0, 10.0, 5.0), "stamped_sheet")
+    assert inside(np.array([[1.0, 1.0], [11.0, 1.0]])).tolist() == [True, False]
+    assert _region_test(None, "stamped_sheet") is None
+    G = np.array([[10.0, 0.0], [0.0, 10.0]])
+    centres, ij = _element_centres("none", G, np.zeros(2), np.zeros(2), np.full(2, 30.0), 5.0, None)
+    assert centres.shape == (0, 2) and ij.shape == (0, 2)
+    centres, ij = _element_centres("bump", G, np.zeros(2), np.zeros(2), np.full(2, 30.0), 5.0, None)
+    assert len(centres) == 16 and np.allclose(centres, ij @ G)
+
+
+def test_hole_layout_scaling_meets_the_target_and_validity_needs_the_gaps():
+    from regrid.synthetic.family_draws import _raster
+    from regrid.synthetic.holes import _layout_is_valid, _make_hole, _scaled_to_target
+
+    grid = _raster((40.0, 30.0))
+    P = grid.reshape(-1, 2)
+    holes = [dict(_make_hole(np.array([20.0, 15.0]), 4.0, []), kind="blob", touches_outline=False)]
+    scaled, frac = _scaled_to_target(holes, P, 0.05)
+    assert abs(frac - 0.05) <= 0.004 or scaled[0]["r0"] != holes[0]["r0"]
+    assert _layout_is_valid(holes, grid, 2.0, 40.0, 30.0)
+    twin = dict(_make_hole(np.array([24.0, 15.0]), 4.0, []), kind="blob", touches_outline=False)
+    assert not _layout_is_valid(holes + [twin], grid, 2.0, 40.0, 30.0)  # overlapping holes

@@ -252,3 +252,13 @@ def test_patch_pixels_clamp_and_mask_outside_the_image():
     assert at.pix.tolist() == [[[-1, 4], [0, 4], [0, 5]]]
     assert at.inside.tolist() == [[False, True, False]]
     assert at.rows.tolist() == [[0, 0, 0]] and at.cols.tolist() == [[4, 4, 4]]
+
+
+def test_local_maxima_keep_every_plateau_pixel_and_the_border():
+    from regrid.image_sampling import local_maxima
+
+    a = np.array([[0.0, 1.0, 1.0, 0.0, 3.0],
+                  [0.0, 0.0, 0.0, 0.0, 0.0]])
+    assert local_maxima(a, size=3).tolist() == [[False, True, True, False, True],
+                                                [False, False, False, False, False]]
+    assert local_maxima(np.full((2, 2), -np.inf), size=3).all()  # thresholds come after
