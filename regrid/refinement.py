@@ -136,7 +136,7 @@ def refine_grid(
     The reliable nodes are then searched once more (as many rounds) on the
     element signal less its mean over the lattice cell rather than over a
     Gaussian window, which pushes the nodes of a grid's last row outwards
-    (see :func:`regrid.grid_geometry.element_signal`); the lattice fit and
+    (see :func:`regrid.element_signal.element_signal`); the lattice fit and
     the keep decisions stay those of the Gaussian signal.
     Correlation aligns nodes with each other only, so a common offset left by
     the phase is finally removed by shifting all nodes (within the search
