@@ -73,7 +73,7 @@ def test_importing_regrid_leaves_numba_configuration_alone():
     import sys
 
     code = ("import numba; before = list(numba.config.THREADING_LAYER_PRIORITY); "
-            "import regrid, regrid.pipeline, regrid.geodesics, regrid.lmds, filters; "
+            "import regrid, regrid.pipeline, regrid.geodesics, regrid.lmds, regrid.filters; "
             "print(list(numba.config.THREADING_LAYER_PRIORITY) == before)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["True"]
