@@ -19,14 +19,18 @@ APPLICATION_MODULES = {"detail_substitution", "scan_completion", "super_resoluti
 PACKAGES_SHARING_PRIVATES = {ROOT / "synthetic", ROOT / "lmds"}
 
 # Pipeline order; a stage may import only modules to its left.
-# `lattice` and `grid_geometry` are shared modules (lattice bases; checks, signal and
-# sampling of the grid stages) placed before the first stage that uses them. The multi-grid
+# `lattice`, `grid_checks`, `element_signal`, `image_sampling` and `grid_geometry` are
+# shared modules (lattice bases; input checks, element signal, image sampling and lattice
+# geometry of the grid stages) placed before the first stage that uses them;
+# `node_matching` and `lattice_tracking` are the refinement's steps. The multi-grid
 # search (`search`, settled by `arbitration`) and the assembly of its result (`assembly`)
 # come before `charts`, which may use them; `pipeline` only conducts.
 STAGES = [
-    "errors", "_checks", "_progress", "result", "mesh", "lattice", "grid_geometry", "synthetic", "geodesics", "lmds",
+    "errors", "_checks", "_progress", "_threads", "result", "mesh", "lattice", "grid_checks", "element_signal",
+    "image_sampling", "grid_geometry", "synthetic", "geodesic_records", "geodesic_march", "geodesics", "lmds",
     "descriptor", "descriptor_image", "accumulation", "repeats", "regional", "autocorrelation", "phase",
-    "refinement", "validation", "labels", "arbitration", "search", "assembly", "charts", "pipeline", "figures",
+    "node_matching", "lattice_tracking", "refinement", "validation", "labels", "arbitration", "search", "assembly",
+    "charts", "pipeline", "figures",
 ]
 # `charts` is a package (regrid/charts/): each module may import earlier stages, and its
 # siblings to its left here, by their public names (it is not in PACKAGES_SHARING_PRIVATES).

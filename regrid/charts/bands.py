@@ -18,7 +18,7 @@ import numpy as np
 from .. import mesh as _mesh
 from ..lattice import reduce_basis
 from ..lmds import flatten
-from .chart import MAX_CHART_DISTORTION, Chart, chart_landmarks, landmarks_for_area, largest_submesh
+from .chart import MAX_CHART_DISTORTION, Chart, chart_landmarks, landmarks_for_area, largest_submesh_within
 from .cut import cut_annulus
 from .metric import SAME_METRIC, basis_change_errors
 from .topology import is_disc
@@ -233,7 +233,7 @@ class _BandWindows:
         """The :class:`Window` centred at `c`, searched with `lattice` (a BandLattice, or None: its own search)."""
         band, uv = self.band, self.band.uv
         gap = np.abs(self.x - c)
-        Vc, Fc, sub = largest_submesh(band.V_cut, band.F_cut, gap <= 0.5 * self.window)
+        Vc, Fc, sub = largest_submesh_within(band.V_cut, band.F_cut, gap <= 0.5 * self.window)
         if len(Fc) < 50:
             return None
         flat = replace(band.flattening, uv=uv[sub], flattened=np.ones(len(sub), bool),
@@ -321,7 +321,7 @@ def _window_across_cut(band, piece, windows, detect, descriptor, area, n_landmar
     ends[band.seam[:, 0]] = True
     reach = min(windows.window, band.length / 6.0)
     mask = (xp <= lo + reach) | (xp >= hi - reach) | ends
-    Vc, Fc, sub = largest_submesh(Vp, Fp, mask)
+    Vc, Fc, sub = largest_submesh_within(Vp, Fp, mask)
     ca = float(_mesh.face_areas(Vc, Fc).sum())
     m = chart_landmarks(landmarks_for_area(n_landmarks, ca, area), Vc, Fc) if len(Fc) >= 50 else None
     if m is None or not is_disc(Fc, len(Vc)):

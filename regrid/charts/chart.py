@@ -48,7 +48,7 @@ def detect_chart(flat_chart, detect, descriptor):
     return Chart(centre=flat_chart.centre, vertices=flat_chart.vertices, distance=flat_chart.distance, result=res)
 
 
-def largest_submesh(V, F, mask):
+def largest_submesh_within(V, F, mask):
     """The largest connected piece of the submesh of ``V, F`` on the vertices in `mask`.
 
     Returns
@@ -57,8 +57,7 @@ def largest_submesh(V, F, mask):
         Its vertices and triangles, and ``vertices`` (k,) the index in `V` of each of its vertices.
     """
     Vc, Fc, sub = _mesh.submesh(V, F, mask)
-    keep = _mesh.largest_component(Fc, len(Vc))
-    Vc, Fc, sub_of_largest = _mesh.submesh(Vc, Fc, keep)
+    Vc, Fc, sub_of_largest = _mesh.largest_submesh(Vc, Fc)
     return Vc, Fc, sub[sub_of_largest]
 
 

@@ -19,7 +19,7 @@ from .. import mesh as _mesh
 from ..geodesics import GeodesicSolver
 from ..lmds import flatten, flattening_distortion
 from .chart import (MAX_CHART_DISTORTION, MIN_CHART_VERTICES, FlatChart, chart_landmarks, detect_chart,
-                    landmarks_for_area, largest_submesh, without_stage_images)
+                    landmarks_for_area, largest_submesh_within, without_stage_images)
 from .topology import is_disc
 
 _COVER = 0.8  # every vertex within this many chart radii of a centre
@@ -82,7 +82,7 @@ def geodesic_disc(solver, V, F, centre, radius, front=None):
         verts, dists = front[0][keep], front[1][keep]
     mask = np.zeros(len(V), bool)
     mask[verts] = True
-    Vc, Fc, vertices = largest_submesh(V, F, mask)
+    Vc, Fc, vertices = largest_submesh_within(V, F, mask)
     dist = np.full(len(V), np.inf)
     dist[verts] = dists
     return vertices, dist[vertices], Vc, Fc

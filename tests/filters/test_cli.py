@@ -435,7 +435,7 @@ def test_first_run_notice_only_without_compiled_kernels(tmp_path, monkeypatch, c
     from regrid.filters import cli as cli_module
 
     assert not cli_module._compiled_kernels_cached([str(tmp_path)])
-    cached = tmp_path / "regrid" / "__pycache__" / "geodesics._distances_parallel-601.py311.nbi"
+    cached = tmp_path / "regrid" / "__pycache__" / "geodesic_march.distances_parallel-12.py311.nbi"
     cached.parent.mkdir(parents=True)
     cached.write_bytes(b"")
     assert cli_module._compiled_kernels_cached([str(tmp_path)])
@@ -559,3 +559,14 @@ def test_a_warning_prints_as_one_line_without_source(tmp_path):
     assert warned and all(ln.startswith("regrid detect: warning: ") for ln in warned), out.stderr
     assert any("outside the largest connected component" in ln for ln in warned)
     assert not any(".py:" in ln or "warn(" in ln or ln.startswith(" ") for ln in lines), out.stderr
+
+
+def test_the_output_options_are_declared_once_and_mean_the_same_everywhere():
+    parser = build_parser()
+    args = parser.parse_args(["detect", "in.ply", "-o", "out.ply", "--report", "r.json", "--ascii"])
+    assert (args.output, args.report, args.ascii) == ("out.ply", "r.json", True)
+    args = parser.parse_args(["run", "s.mlx", "in.ply", "-o", "out.ply"])
+    assert (args.output, args.report, args.ascii) == ("out.ply", None, False)
+    assert parser.parse_args(["docs"]).output == os.path.join("docs", "filters.md")
+    with pytest.raises(SystemExit):
+        parser.parse_args(["synth", "square"])  # -o is required where a mesh is written
