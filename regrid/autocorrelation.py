@@ -330,8 +330,8 @@ def _search(accumulation, *, n_candidates, min_length, min_peaks, min_prominence
     info.update(hit_fraction=hit, explained_fraction=expl)
     fitted = dict(bases=tuple(o[2] for o in ranked))
 
-    basis, n_fit, rms, z_med, found = _fit_to_accumulation(B, valid, basis, min_prominence,
-                                                           clip_to_overlap=clip_to_overlap)
+    basis, n_fit, rms, z_med, found, found_near = _fit_to_accumulation(B, valid, basis, min_prominence,
+                                                                       clip_to_overlap=clip_to_overlap)
     # canonical reduced basis in uv (u = col, v = row), then back to pixels
     vectors = reduce_basis(ps * basis[:, ::-1]) if n_fit >= 2 else ps * basis[:, ::-1]
     basis = vectors[:, ::-1] / ps
@@ -342,6 +342,11 @@ def _search(accumulation, *, n_candidates, min_length, min_peaks, min_prominence
         return fail(f"only {n_fit} lattice points of the accumulation image are prominent peaks "
                     f"(need {min_peaks})", conf, polar, info, **fitted)
     if conf < min_confidence:
+        near = float(np.clip(found_near * expl * (1.0 - np.exp(-z_med / 4.0)), 0.0, 1.0))
+        info["found_near_fraction"] = found_near
+        if near >= min_confidence and found_near >= NEAR_FOUND:
+            return GridGenerators(vectors=vectors, confidence=near, detected=True, reason="",
+                                  autocorrelation=polar, info=info, near_regular=True, **fitted)
         return fail(f"confidence {conf:.2f} below {min_confidence:.2f} (found {found:.2f}, "
                     f"explained {expl:.2f}, prominence {z_med:.1f})", conf, polar, info, **fitted)
     return GridGenerators(vectors=vectors, confidence=conf, detected=True, reason="",
@@ -383,6 +388,14 @@ def _defined(mask, P):
     return out
 
 
+#: A lattice whose accumulation peaks smear beyond the first rings (its spacing and angle drift) is
+#: near-regular when at least NEAR_FOUND of the lattice points within NEAR_PERIODS shortest generators of
+#: the centre are prominent peaks. Set on a real scan (a 60-degree sector of the Threshold bead bowl's wall:
+#: 1.0 within two periods, 0.75 within three); see tests/regrid/test_nearregular.py.
+NEAR_PERIODS = 3.0
+NEAR_FOUND = 0.7
+
+
 def _fit_to_accumulation(B, valid, basis, min_prominence, *, clip_to_overlap=False):
     """Least-squares lattice fit to the prominent sub-pixel maxima of B near lattice points.
 
@@ -400,7 +413,7 @@ def _fit_to_accumulation(B, valid, basis, min_prominence, *, clip_to_overlap=Fal
     radius = c - 2.0
     Z = np.where(valid, B, -np.inf)
     Zs = np.where(valid, B, np.min(B[valid]) - 1.0)
-    n_fit, rms, z_med, found = 0, np.nan, 0.0, 0.0
+    n_fit, rms, z_med, found, found_near = 0, np.nan, 0.0, 0.0, 0.0
     for _ in range(2):
         ij, P = lattice_points(basis, radius)
         if len(P) == 0:
@@ -433,7 +446,7 @@ def _fit_to_accumulation(B, valid, basis, min_prominence, *, clip_to_overlap=Fal
         n_near = max(int(near.sum()), 1)
         n_fit = len(obs)
         if n_fit < 2:
-            found = 0.0
+            found = found_near = 0.0
             break
         obs = np.array(obs)
         idx = np.array(idx, dtype=float)
@@ -445,5 +458,8 @@ def _fit_to_accumulation(B, valid, basis, min_prominence, *, clip_to_overlap=Fal
         z_med = float(np.median(zs))
         found_pts = {tuple(x) for x in idx.astype(int).tolist()}
         found = sum(tuple(x) in found_pts for x in ij[near].tolist()) / n_near
+        dist = np.hypot(P[:, 0], P[:, 1])
+        close = (dist > 0) & (dist <= NEAR_PERIODS * float(np.linalg.norm(sol, axis=1).min()) * 1.05)
+        found_near = sum(tuple(x) in found_pts for x in ij[close].tolist()) / max(int(close.sum()), 1)
         basis = sol
-    return basis, n_fit, rms, z_med, float(found)
+    return basis, n_fit, rms, z_med, float(found), float(found_near)

@@ -9,11 +9,15 @@ bumps, grooves) and discards low-frequency bending.
 import numba
 import numpy as np
 
-from ._checks import check_float, check_int, check_mesh
+from ._checks import _fail, check_float, check_int, check_mesh
 from ._progress import as_progress
-from .mesh import SMOOTHING_FRACTION, base_offset, smoothing_radius, smoothing_steps, vertex_adjacency
+from .mesh import SMOOTHING_FRACTION, base_offset, smoothing_radius, smoothing_steps, umbrella_power, vertex_adjacency
 
-__all__ = ["compute_descriptor", "default_n_smooth", "despike", "SMOOTHING_FRACTION"]
+__all__ = ["compute_descriptor", "default_n_smooth", "despike", "detail_band", "SMOOTHING_FRACTION",
+           "DETAIL_FRACTION"]
+
+#: Radius of the low-pass :func:`detail_band` removes from the descriptor, in sqrt(area).
+DETAIL_FRACTION = 0.02
 
 
 def default_n_smooth(V, F, *, fraction=SMOOTHING_FRACTION):
@@ -196,3 +200,40 @@ def compute_descriptor(V, F, *, n_smooth=None, despike_k=5.0, progress=None):
         c[~referenced] = 0.0
     progress(1.0, "descriptor done")
     return c
+
+
+def detail_band(V, F, descriptor, *, fraction=DETAIL_FRACTION):
+    """The descriptor less its own smooth part: a band-pass that keeps small elements on curved walls.
+
+    On a strongly curved surface (a flared bowl, a fillet at a foot) the
+    descriptor's offset from the smoothed surface carries the curvature
+    (``~ H r^2``), which varies smoothly over the wall and dominates small,
+    faint elements: the accumulation image of such a wall shows no repeat.
+    Removing the descriptor's own low-pass at ``fraction * sqrt(area)``
+    (umbrella steps as :func:`regrid.mesh.smoothing_steps`) leaves the
+    elements. Used as a second try where the descriptor finds no lattice
+    (:func:`regrid.detect_regularity`), not in place of it: elements wider
+    than the radius would lose their body.
+
+    Parameters
+    ----------
+    V : (n, 3) float ndarray
+        Vertex positions.
+    F : (m, 3) int ndarray
+        Triangles.
+    descriptor : (n,) float ndarray
+        Per-vertex descriptor (:func:`compute_descriptor`).
+    fraction : float, default=0.02
+        Radius of the removed low-pass, in ``sqrt(area)``.
+
+    Returns
+    -------
+    (n,) float64 ndarray
+    """
+    V, F = check_mesh(V, F, "detail_band")
+    fraction = check_float(fraction, "fraction", "detail_band", min=0.0, min_exclusive=True)
+    c = np.asarray(descriptor, dtype=np.float64)
+    if c.shape != (len(V),):
+        _fail("descriptor", "detail_band", f"an array of shape ({len(V)},)", c.shape)
+    steps = smoothing_steps(V, F, fraction=fraction)
+    return c - umbrella_power(c[:, None], F, steps)[:, 0]

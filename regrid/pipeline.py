@@ -20,7 +20,7 @@ from ._progress import as_progress, subprogress
 from .arbitration import arbitrate
 from .assembly import StageOutputs, no_grid_result, result_from_charts, result_from_grids, result_from_pieces
 from .charts import MAX_GLOBAL_DISTORTION, detect_on_charts, split_at_creases, surface_topology
-from .descriptor import compute_descriptor
+from .descriptor import compute_descriptor, detail_band
 from .descriptor_image import choose_pixel_size, rasterize_descriptor
 from .frieze import KINDS, check_kinds
 from .lmds import MIN_LANDMARKS, flatten, flattenable_vertices
@@ -259,8 +259,17 @@ def detect_regularity(
                                progress=subprogress(progress, 0.1, 0.95))
         clock.lap("charts")
         return result_from_charts(V, F, out, descriptor, clock=clock, parameters=parameters, progress=progress)
-    return _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, topology=topology,
-                        **grid_options)
+    result = _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, topology=topology,
+                          **grid_options)
+    if result.detected or beside is None:
+        return result
+    # a second try on the descriptor's detail band (faint elements on a curved wall)
+    second = _detect_flat(V, F, flattening, detail_band(V, F, descriptor), clock, as_progress(None),
+                          {**parameters, "descriptor_band": "detail"}, topology=topology, **grid_options)
+    if not second.detected:
+        return result
+    progress(1.0, "done")
+    return second
 
 
 def _choose_flattening(V, F, flattening, topology, clock, progress, *, n_landmarks, seed, flatten_options):

@@ -202,5 +202,6 @@ def _local_search(accumulation, shape, best, search):
 
 
 def _better(a, b):
-    """Whether generator result `a` beats `b`: detected first, then confidence."""
-    return (bool(a.detected), a.confidence) > (bool(b.detected), b.confidence)
+    """Whether generator result `a` beats `b`: detected first, then coherent over the whole accumulation
+    (not near-regular), then confidence."""
+    return (bool(a.detected), not a.near_regular, a.confidence) > (bool(b.detected), not b.near_regular, b.confidence)

@@ -161,6 +161,9 @@ class GridGenerators:
     split : bool, the supporters were one group of a hypothesis that
         stood for two neighbouring lattices.
     local : bool, the lattice holds only within one tile of the image.
+    near_regular : bool, the lattice holds only within the accumulation's
+        first rings (its spacing and angle drift): it ranks below every
+        lattice coherent over the whole accumulation.
     crowded : bool, another pattern stands beside this one (the lattice
         holds only locally, or a different lattice, not a sub- or
         superlattice of this one, was detected in the same search): its
@@ -181,6 +184,7 @@ class GridGenerators:
     full_support: bool = False
     split: bool = False
     local: bool = False
+    near_regular: bool = False
     crowded: bool = False
 
     def __bool__(self):

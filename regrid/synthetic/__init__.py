@@ -44,8 +44,8 @@ from .basis import lattice_error, reduce_generators
 from .bends import BENDS, bend_sheet
 from .closed import CLOSED_FAMILIES, make_closed
 from .decimation import decimate, make_decimated
-from .families import (FAMILIES, FRIEZE_FAMILIES, FRIEZE_NEGATIVE_FAMILIES, NEARREGULAR_FAMILIES, NEGATIVE_FAMILIES,
-                       make_family)
+from .families import (FAMILIES, FLARED_FAMILIES, FRIEZE_FAMILIES, FRIEZE_NEGATIVE_FAMILIES, NEARREGULAR_FAMILIES,
+                       NEGATIVE_FAMILIES, make_family)
 from .frieze import frieze_row
 from .nearregular import lattice_drift
 from .shapes import NAMES, flat_plate, make, plate_with_hole, rolled_plate
@@ -61,6 +61,7 @@ __all__ = [
     "NEGATIVE_FAMILIES",
     "CLOSED_FAMILIES",
     "NEARREGULAR_FAMILIES",
+    "FLARED_FAMILIES",
     "FRIEZE_FAMILIES",
     "FRIEZE_NEGATIVE_FAMILIES",
     "STAMPS",

@@ -49,13 +49,15 @@ from .family_draws import (
 from .holes import _holes_family
 
 __all__ = ["FAMILIES", "NEGATIVE_FAMILIES", "NEARREGULAR_FAMILIES", "FRIEZE_FAMILIES", "FRIEZE_NEGATIVE_FAMILIES",
-           "make_family"]
+           "FLARED_FAMILIES", "make_family"]
 
 FAMILIES = ("partial_family", "holes_family", "multi_family")
 #: Families without a lattice (negatives): a detector must find no grid on them.
 NEGATIVE_FAMILIES = ("bond_family",)
 #: Families whose lattice is only nearly regular: local spacing and angle drift across the pattern.
 NEARREGULAR_FAMILIES = ("nearregular_family", "tapered_wall_family")
+#: Near-regular walls beyond the near-regular bars: a flared bowl wall with faint beads.
+FLARED_FAMILIES = ("flared_wall_family",)
 
 _WIDTH = (100.0, 160.0)
 _HEIGHT = (80.0, 120.0)
@@ -171,6 +173,10 @@ def make_family(name, *, seed, n_vertices=50_000):
           ``flat`` holds the exact development (apex at the origin), and
           the truth fields are those of ``"nearregular_family"``;
           ``params`` has no ``size`` or ``bend``.
+        - ``"flared_wall_family"`` (:data:`FLARED_FAMILIES`): as
+          ``"tapered_wall_family"``, but a bowl's flared wall with faint
+          beads: the pitch along a row drifts by 20.5-29.5 % and the beads
+          stand 0.03-0.05 row spacings high.
         - ``"frieze_family"`` (one of :data:`FRIEZE_FAMILIES`): one row of
           4-12 elements (``"bump"``, ``"square"`` or ``"asymmetric"``,
           radius 0.25-0.35 of the pitch) at a pitch of 8-14 mm, within 25
@@ -214,21 +220,22 @@ def make_family(name, *, seed, n_vertices=50_000):
     >>> len(s.lattices) >= 2, s.params["family"]
     (True, 'multi_family')
     """
-    every = FAMILIES + NEGATIVE_FAMILIES + NEARREGULAR_FAMILIES + FRIEZE_FAMILIES + FRIEZE_NEGATIVE_FAMILIES
+    every = FAMILIES + NEGATIVE_FAMILIES + NEARREGULAR_FAMILIES + FRIEZE_FAMILIES + FRIEZE_NEGATIVE_FAMILIES \
+        + FLARED_FAMILIES  # appended: the families before keep their seeds
     _check_choice(name, "name", _CALLER, every)
     seed = _check_int(seed, "seed", _CALLER, lo=0)
     n_vertices = _check_int(n_vertices, "n_vertices", _CALLER, lo=100)
     build = {"partial_family": _partial_family, "holes_family": _holes_family, "multi_family": _multi_family,
              "bond_family": _bond_family, "nearregular_family": None, "tapered_wall_family": None,
-             **_FRIEZE_BUILDERS}[name]
+             "flared_wall_family": None, **_FRIEZE_BUILDERS}[name]
     # one child per family, so one seed gives unrelated shapes in different
     # families (child k does not depend on how many are spawned)
     family_seq = np.random.SeedSequence(seed).spawn(len(every))[every.index(name)]
     s_draw, s_layout, s_tri = family_seq.spawn(3)
     params = {"family": name, "seed": seed, "n_vertices": n_vertices}
     rng = np.random.default_rng(s_draw)
-    if name == "tapered_wall_family":  # not a bent sheet: a band of a cone
-        return _tapered_wall_family(params, rng, s_tri)
+    if name in ("tapered_wall_family", "flared_wall_family"):  # not a bent sheet: a band of a cone
+        return _tapered_wall_family(params, rng, s_tri, flared=name == "flared_wall_family")
     W = float(rng.uniform(*_WIDTH))
     H = float(rng.uniform(*_HEIGHT))
     bend, bend_params = _draw_bend(rng, W, H)

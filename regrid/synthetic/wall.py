@@ -41,6 +41,10 @@ _PITCH_DRIFT = (0.08, 0.12)  # (r_top - r_bottom) / (2 r_median) over the rows, 
 _SPAN = (150.0, 220.0)  # degrees around the axis
 _BEAD = (0.25, 0.33)  # bead radius / shortest local generator at the bottom row
 _ELEVATION = (0.08, 0.15)  # bead height / row spacing
+#: ``"flared_wall_family"``: a bowl's flared wall with faint beads (the Threshold bead bowl scan: radius 40 to
+#: 84 mm over the bead rows, relief ~0.3 mm on 6 mm rows).
+_FLARED_DRIFT = (0.2, 0.3)
+_FLARED_ELEVATION = (0.03, 0.05)
 _JITTER = 0.3
 _HEX_AREA = np.sqrt(3.0) / 2.0
 
@@ -141,12 +145,12 @@ def _on_cone(flat, sin_a, rho_bot):
     return X, N
 
 
-def _draw_wall(rng):
+def _draw_wall(rng, drift_range=_PITCH_DRIFT, elevation_range=_ELEVATION):
     """The cone, the band and the staggered rows (every drawn parameter); see :func:`make_family`."""
     r0 = float(rng.uniform(*_RADIUS))
     rows = int(rng.integers(_ROWS[0], _ROWS[1] + 1))
     s = float(rng.uniform(*_ROW_SPACING))
-    drift = float(rng.uniform(_PITCH_DRIFT[0] + 0.005, _PITCH_DRIFT[1] - 0.005))
+    drift = float(rng.uniform(drift_range[0] + 0.005, drift_range[1] - 0.005))
     # rows at radii r0 .. rK, (rK - r0) / (rK + r0) = drift (the median row's radius is their mean)
     rK = r0 * (1 + drift) / (1 - drift)
     sin_a = (rK - r0) / ((rows - 1) * s)
@@ -160,16 +164,16 @@ def _draw_wall(rng):
     longest = max(rK * dtheta, float(np.hypot(0.5 * rK * dtheta, s)))
     margin = longest + bead  # a plain surround of one (longest) spacing outside the elements
     n = int(np.floor((span - 2 * margin / r0) / dtheta - 0.5)) + 1  # beads per row, the stagger included
-    elevation = float(rng.uniform(*_ELEVATION)) * s
+    elevation = float(rng.uniform(*elevation_range)) * s
     return {"bottom_row_radius": r0, "top_row_radius": rK, "n_rows": rows, "row_spacing": s,
             "pitch_drift": drift, "sin_half_angle": sin_a, "pitch": pitch, "step_deg": float(np.degrees(dtheta)),
             "span_deg": float(np.degrees(span)), "n_per_row": n, "stamp_radius": bead, "margin": margin,
             "elevation": elevation}
 
 
-def _tapered_wall_family(params, rng, s_tri):
-    """Build ``"tapered_wall_family"`` (see :func:`make_family`)."""
-    w = _draw_wall(rng)
+def _tapered_wall_family(params, rng, s_tri, *, flared=False):
+    """Build ``"tapered_wall_family"`` or, `flared`, ``"flared_wall_family"`` (see :func:`make_family`)."""
+    w = _draw_wall(rng, _FLARED_DRIFT, _FLARED_ELEVATION) if flared else _draw_wall(rng)
     sin_a, s, pitch = w["sin_half_angle"], w["row_spacing"], w["pitch"]
     dtheta = np.radians(w["step_deg"])
     rho_row0 = w["bottom_row_radius"] / sin_a
@@ -189,7 +193,7 @@ def _tapered_wall_family(params, rng, s_tri):
     flat, F, h = _sector_mesh(rho_bot, rho_top, half, params["n_vertices"], s_tri)
     base, normals = _on_cone(flat, sin_a, rho_bot)
     if len(F) and np.sum(_mesh.face_normals(base, F, normalize=False) * normals[F[:, 0]]) < 0:
-        raise RuntimeError("tapered_wall_family: the triangles are not oriented outward")  # pragma: no cover
+        raise RuntimeError(f"{params['family']}: the triangles are not oriented outward")  # pragma: no cover
     layer = _Layer(centres, stamp="bump", radius=w["stamp_radius"])
     V = base + (w["elevation"] * _stamp_displacement(flat, layer))[:, None] * normals
     nodes_xyz = _on_cone(centres, sin_a, rho_bot)[0]

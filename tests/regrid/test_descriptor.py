@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial import Delaunay, cKDTree
 
+from regrid import synthetic
 from regrid.descriptor import compute_descriptor, default_n_smooth
 from regrid.errors import InvalidMeshError, InvalidParameterError
 
@@ -156,3 +157,23 @@ def test_despike_errors():
     V = np.c_[P, np.zeros(len(P))]
     with pytest.raises(InvalidParameterError, match="'despike_k'"):
         compute_descriptor(V, F, despike_k=-1.0)
+
+
+def test_detail_band_takes_the_curvature_out_of_a_flared_wall():
+    # faint beads on a flared cone: the descriptor's own smooth part (the
+    # wall's curvature, varying along the slant) is larger than the beads'
+    # contrast; the detail band keeps the beads and drops most of it
+    from regrid.descriptor import detail_band
+
+    shape = synthetic.make_family("flared_wall_family", seed=1, n_vertices=20_000)
+    c = compute_descriptor(shape.V, shape.F)
+    d = detail_band(shape.V, shape.F, c)
+    plain = ~shape.structured
+
+    def contrast(x):
+        return np.ptp(np.percentile(x[shape.structured], [5, 95])) / np.std(x[plain])
+
+    assert contrast(d) > 1.5 * contrast(c)
+    assert abs(np.mean(d)) < 0.1 * np.std(c)
+    with pytest.raises(InvalidParameterError, match="descriptor"):
+        detail_band(shape.V, shape.F, c[:-1])

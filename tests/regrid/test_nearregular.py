@@ -16,6 +16,8 @@ from lattice_images import gens, make_image
 
 from regrid import detect_regularity, synthetic
 from regrid.evaluation import score_detection
+from regrid.accumulation import accumulation_image
+from regrid.autocorrelation import find_generators
 from regrid.grid_geometry import lattice_drift, local_lattice, node_generators
 from regrid.phase import select_phase
 from regrid.refinement import refine_grid
@@ -106,3 +108,51 @@ def test_near_regular_family_is_one_grid(family, seed):
     truth, error = shape.lattices[0].drift, lat["drift_error"]
     assert error["length"] <= max(0.25 * max(truth["length"]), 0.005)
     assert error["angle_deg"] <= max(0.25 * truth["angle_deg"], 0.5)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_lattice_coherent_only_near_the_centre_is_near_regular(seed):
+    # +-25 % spacing and +-12 degrees across the image: the accumulation's
+    # far lattice points smear (found 0.08-0.23 of them), its first rings
+    # hold (0.64-0.94 within three periods): a near-regular lattice, found,
+    # marked as such, with generators of the local lattice somewhere in the
+    # image (7.5-12.5 long; the nodes are the later stages' to track)
+    nodes = _drifting_nodes(G_HEX, 0.25, 12.0, (192, 192))
+    image, _ = make_image(G_HEX, np.zeros(2), size=(192, 192), nodes=nodes, noise=0.05, seed=seed)
+    g = find_generators(accumulation_image(image))
+    assert g.detected and g.info["near_regular"]
+    assert g.info["found_fraction"] < 0.3 <= g.info["found_near_fraction"]
+    lengths = np.sort(np.linalg.norm(g.vectors, axis=1))
+    assert np.all((lengths >= 0.9 * 7.5) & (lengths <= 1.1 * 12.5))
+    assert abs(np.degrees(np.arccos(abs(g.vectors[0] @ g.vectors[1]) / lengths.prod())) - 60.0) <= 15.0
+
+
+def test_an_exact_lattice_is_not_near_regular_and_noise_is_no_lattice():
+    image, _ = make_image(G_HEX, np.zeros(2), size=(192, 192), noise=0.05)
+    g = find_generators(accumulation_image(image))
+    assert g.detected and not g.info.get("near_regular", False)
+    rng = np.random.default_rng(3)
+    scattered = rng.uniform(4, 188, size=(300, 2))
+    image, _ = make_image(G_HEX, np.zeros(2), size=(192, 192), nodes=scattered, noise=0.05)
+    assert not find_generators(accumulation_image(image)).detected
+
+
+@pytest.mark.slow
+def test_flared_wall_family_faint_beads():
+    # a bowl's flared wall (pitch drift 20-30 %) with faint beads (0.03-0.05
+    # row spacings high): the near-regular accumulation test and the
+    # descriptor's detail band (second try) find 6 of these 8 draws, each as
+    # one grid with recall and precision 1.00 (the main of 2026-12-24 found 2);
+    # the constants were set on a real scan (the bead bowl), not on these draws
+    found = 0
+    for seed in range(8):
+        shape = synthetic.make_family("flared_wall_family", seed=seed, n_vertices=30_000)
+        result = detect_regularity(shape.V, shape.F)
+        if not result.detected:
+            continue
+        m = score_detection(shape, result)
+        lat = m["lattices"][0]
+        assert m["n_grids"] == 1
+        assert lat["recall"] >= 0.9 and lat["precision"] >= 0.9
+        found += 1
+    assert found >= 6
