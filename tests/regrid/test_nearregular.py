@@ -120,7 +120,7 @@ def test_a_lattice_coherent_only_near_the_centre_is_near_regular(seed):
     nodes = _drifting_nodes(G_HEX, 0.25, 12.0, (192, 192))
     image, _ = make_image(G_HEX, np.zeros(2), size=(192, 192), nodes=nodes, noise=0.05, seed=seed)
     g = find_generators(accumulation_image(image))
-    assert g.detected and g.info["near_regular"]
+    assert g.detected and g.near_regular
     assert g.info["found_fraction"] < 0.3 <= g.info["found_near_fraction"]
     lengths = np.sort(np.linalg.norm(g.vectors, axis=1))
     assert np.all((lengths >= 0.9 * 7.5) & (lengths <= 1.1 * 12.5))
@@ -130,7 +130,7 @@ def test_a_lattice_coherent_only_near_the_centre_is_near_regular(seed):
 def test_an_exact_lattice_is_not_near_regular_and_noise_is_no_lattice():
     image, _ = make_image(G_HEX, np.zeros(2), size=(192, 192), noise=0.05)
     g = find_generators(accumulation_image(image))
-    assert g.detected and not g.info.get("near_regular", False)
+    assert g.detected and not g.near_regular
     rng = np.random.default_rng(3)
     scattered = rng.uniform(4, 188, size=(300, 2))
     image, _ = make_image(G_HEX, np.zeros(2), size=(192, 192), nodes=scattered, noise=0.05)
