@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from regrid.filters import io
@@ -55,3 +56,55 @@ def test_the_scans_are_the_ones_the_notice_names():
     for name in sorted(f for f in os.listdir(SCANS) if f.endswith(".obj")):
         digest = hashlib.sha256(open(os.path.join(SCANS, name), "rb").read()).hexdigest()
         assert f"{digest}  {name}" in notice, name
+
+
+def _outer_wall(V, F, half_angle_deg):
+    """The faces of a bowl's outer wall (normals pointing away from the axis) within `half_angle_deg` of
+    +x around the axis, in the bowl's principal frame (the axis is its thinnest direction), their largest
+    component: (V', F')."""
+    from regrid.mesh import face_normals, largest_component
+
+    P = V - V.mean(axis=0)
+    P = P @ np.linalg.svd(P, full_matrices=False)[2].T
+    axis = int(np.argmin(np.ptp(P, axis=0)))
+    a, b = [k for k in range(3) if k != axis]
+    centre = P[F].mean(axis=1)
+    radial = centre[:, [a, b]] / np.linalg.norm(centre[:, [a, b]], axis=1, keepdims=True)
+    N = face_normals(P, F)
+    outward = N[:, a] * radial[:, 0] + N[:, b] * radial[:, 1]
+    around = np.degrees(np.abs(np.arctan2(radial[:, 1], radial[:, 0])))
+    Fs = F[(outward > 0.3) & (around < half_angle_deg)]
+    used, Fs = np.unique(Fs, return_inverse=True)
+    Vs, Fs = P[used], Fs.reshape(-1, 3)
+    keep = largest_component(Fs, len(Vs))
+    Fs = Fs[keep[Fs].all(axis=1)]
+    used, Fs = np.unique(Fs, return_inverse=True)
+    return Vs[used], Fs.reshape(-1, 3)
+
+
+@pytest.mark.slow  # ~40 s on 2 shared cores
+def test_the_bead_bowls_wall_cut_open_is_one_near_regular_grid():
+    """The bead bowl's flared outer wall, 200 degrees of it cut open and prepared as the CLI does (50K
+    vertices): its faint beads (~0.3 mm) drift by a fifth along a row and turn with the developed cone.
+    Found on the descriptor's detail band (the curvature drowns them in the descriptor; before
+    2026-12-24: no repeat at all): one grid (measured: 360 beads, generators 5.55 / 5.10 mm, turning
+    72 degrees across the wall). Cut with ~400 more faces at the rim and foot (every face whose corners
+    are on the wall), it finds none: the wall's edges still matter."""
+    import pymeshlab
+
+    from regrid import detect_regularity
+    from regrid.filters.meshset import current_arrays
+    from regrid.filters.regularity import meshing_prepare_scan
+
+    ms = pymeshlab.MeshSet()
+    ms.load_new_mesh(os.path.join(SCANS, "beadbowl.obj"))
+    meshing_prepare_scan(ms, prepare="auto", reconstruct=False, target_vertices=50_000,
+                         min_component_diameter=10.0, iterations=6)
+    V, F = current_arrays(ms)
+    Vw, Fw = _outer_wall(V, F, 100.0)
+    result = detect_regularity(Vw, Fw)
+    assert result.detected and result.parameters["descriptor_band"] == "detail"
+    sizes = sorted((len(g.ij) for g in result.grids), reverse=True)
+    assert sizes[0] >= 250 and (len(sizes) == 1 or sizes[1] <= 0.1 * sizes[0])
+    big = max(result.grids, key=lambda g: len(g.ij))
+    assert np.all((np.linalg.norm(big.generators, axis=1) > 0.004) & (np.linalg.norm(big.generators, axis=1) < 0.007))
