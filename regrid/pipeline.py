@@ -29,7 +29,12 @@ from .result import Flattening
 from .search import EXTRA_GRID_FACTOR, GridSearch, with_friezes
 from .validation import MIN_ELEMENTS
 
-__all__ = ["detect_regularity", "MIN_ELEMENTS", "MAX_GRIDS"]
+__all__ = ["detect_regularity", "MIN_ELEMENTS", "MAX_GRIDS", "DETAIL_ELEMENT_FACTOR"]
+
+#: A grid found on the descriptor's detail band (the second try) needs this many times `min_elements`
+#: validated elements. The edges of irregular bricks line up by chance there (``bond_family`` seed 12 at
+#: 50K: 8 elements); the flared walls it is for hold 112-444 (``flared_wall_family`` seeds 0-15, 30K).
+DETAIL_ELEMENT_FACTOR = 4
 
 
 #: Most grids one search reports (each further grid costs one accumulation
@@ -263,9 +268,11 @@ def detect_regularity(
                           **grid_options)
     if result.detected or beside is None:
         return result
-    # a second try on the descriptor's detail band (faint elements on a curved wall)
+    # a second try on the descriptor's detail band (faint elements on a curved wall): a second look at
+    # the same surface, so its grids need DETAIL_ELEMENT_FACTOR times the elements
     second = _detect_flat(V, F, flattening, detail_band(V, F, descriptor), clock, as_progress(None),
-                          {**parameters, "descriptor_band": "detail"}, topology=topology, **grid_options)
+                          {**parameters, "descriptor_band": "detail"}, topology=topology,
+                          **{**grid_options, "min_elements": DETAIL_ELEMENT_FACTOR * min_elements})
     if not second.detected:
         return result
     progress(1.0, "done")
