@@ -17,7 +17,7 @@ from .errors import InvalidParameterError
 from .image_sampling import local_maxima
 from .result import DescriptorImage
 
-__all__ = ["rasterize_descriptor", "choose_pixel_size", "estimate_period", "prefilter_steps"]
+__all__ = ["rasterize_descriptor", "choose_pixel_size", "dominant_period", "estimate_period", "prefilter_steps"]
 
 _MARGIN = 1  # uncovered pixels around the uv bounding box: the exterior is connected
 #: Shortest repetition sought, in mean uv edge lengths: an element must span
@@ -404,18 +404,36 @@ def choose_pixel_size(F, uv, descriptor, *, max_size=128, min_period_px=12.0, ma
     extent = float((hi - lo).max())
     p0 = _default_pixel_size(lo, hi, max_size)
     floor = max(0.5 * edge, extent / (max_pixels - 1 - 2 * _MARGIN))
-    probe = max(extent / (probe_size - 1 - 2 * _MARGIN), 0.5 * edge)
-    if probe >= p0:
-        probe = p0
+    period = _probe_period(F, uv, descriptor, lo, hi, edge, min(p0, max(extent / (probe_size - 1 - 2 * _MARGIN),
+                                                                       0.5 * edge)))
+    if not np.isfinite(period):
+        return float(p0)
+    want = period / min_period_px
+    return float(min(p0, max(want, floor)))
+
+
+def dominant_period(F, uv, descriptor, *, probe_size=512):
+    """Length (uv units) of the shortest significant repetition of the descriptor; NaN if none.
+
+    The probe of :func:`choose_pixel_size` (Notes 2): a raster of at most
+    `probe_size` pixels, :func:`estimate_period` on it. A cheap test of
+    whether a descriptor repeats at all before a grid is searched on it.
+    """
+    caller = "dominant_period"
+    probe_size = check_int(probe_size, "probe_size", caller, min=16)
+    F, uv, descriptor, lo, hi, edge = _prepare(F, uv, descriptor, caller)
+    extent = float((hi - lo).max())
+    return _probe_period(F, uv, descriptor, lo, hi, edge, max(extent / (probe_size - 1 - 2 * _MARGIN), 0.5 * edge))
+
+
+def _probe_period(F, uv, descriptor, lo, hi, edge, probe):
+    """The dominant period (uv units) on a raster of pixel size `probe`; NaN if none."""
     # one face-averaging step (a Gaussian of std ~0.6 edges): divides vertex
     # noise by ~2 and keeps patterns of >= 4 edges
     smooth = _prefiltered(F, uv, descriptor, max(2.0 * probe, edge), edge)
     img = _rasterize(F, uv, smooth, lo, hi, probe, 1)
     period_px, _ = estimate_period(img, min_period=max(2.5, _MIN_PERIOD_EDGES * edge / probe))
-    if not np.isfinite(period_px):
-        return float(p0)
-    want = period_px * probe / min_period_px
-    return float(min(p0, max(want, floor)))
+    return float(period_px * probe) if np.isfinite(period_px) else float("nan")
 
 
 def rasterize_descriptor(F, uv, descriptor, *, pixel_size=None, max_size=128, scale=1.0,

@@ -21,7 +21,7 @@ from .arbitration import arbitrate
 from .assembly import StageOutputs, no_grid_result, result_from_charts, result_from_grids, result_from_pieces
 from .charts import MAX_GLOBAL_DISTORTION, detect_on_charts, split_at_creases, surface_topology
 from .descriptor import compute_descriptor, detail_band
-from .descriptor_image import choose_pixel_size, rasterize_descriptor
+from .descriptor_image import choose_pixel_size, dominant_period, rasterize_descriptor
 from .frieze import KINDS, check_kinds
 from .lmds import MIN_LANDMARKS, flatten, flattenable_vertices
 from .mesh import face_areas, submesh
@@ -29,12 +29,17 @@ from .result import Flattening
 from .search import EXTRA_GRID_FACTOR, GridSearch, with_friezes
 from .validation import MIN_ELEMENTS
 
-__all__ = ["detect_regularity", "MIN_ELEMENTS", "MAX_GRIDS", "DETAIL_ELEMENT_FACTOR"]
+__all__ = ["detect_regularity", "MIN_ELEMENTS", "MAX_GRIDS", "DETAIL_ELEMENT_FACTOR", "DETAIL_MIN_REPEATS"]
 
 #: A grid found on the descriptor's detail band (the second try) needs this many times `min_elements`
 #: validated elements. The edges of irregular bricks line up by chance there (``bond_family`` seed 12 at
 #: 50K: 8 elements); the flared walls it is for hold 112-444 (``flared_wall_family`` seeds 0-15, 30K).
 DETAIL_ELEMENT_FACTOR = 4
+#: The detail band is searched only where its dominant period repeats this many times across the
+#: flattening: its elements are small (the band keeps scales under 2 % of sqrt(area)). Flared walls:
+#: 27-60 repeats (``flared_wall_family`` seeds 1, 3-5; the bead bowl's wall); the 50K ``random_bumps``
+#: sheet's detail band: 4.7, a spurious period (others: none), so it is not searched twice.
+DETAIL_MIN_REPEATS = 8
 
 
 #: Most grids one search reports (each further grid costs one accumulation
@@ -268,9 +273,14 @@ def detect_regularity(
                           **grid_options)
     if result.detected or beside is None:
         return result
+    detail = detail_band(V, F, descriptor)
+    uv = flattening.uv[np.isfinite(flattening.uv).all(axis=1)]
+    period = dominant_period(F, flattening.uv, detail)
+    if not np.isfinite(period) or float(np.ptp(uv, axis=0).max()) < DETAIL_MIN_REPEATS * period:
+        return result  # the detail band holds no small repeated element: no second search
     # a second try on the descriptor's detail band (faint elements on a curved wall): a second look at
     # the same surface, so its grids need DETAIL_ELEMENT_FACTOR times the elements
-    second = _detect_flat(V, F, flattening, detail_band(V, F, descriptor), clock, as_progress(None),
+    second = _detect_flat(V, F, flattening, detail, clock, as_progress(None),
                           {**parameters, "descriptor_band": "detail"}, topology=topology,
                           **{**grid_options, "min_elements": DETAIL_ELEMENT_FACTOR * min_elements})
     if not second.detected:
