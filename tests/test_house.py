@@ -76,3 +76,16 @@ def test_the_threading_layer_is_chosen_before_the_first_parallel_kernel():
             "print(tuple(numba.config.THREADING_LAYER_PRIORITY) == p, numba.threading_layer() in p)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["True", "True"]
+
+
+def test_every_package_is_in_the_wheel():
+    """A module split into a package must join pyproject's `packages`, or `pip install .` leaves it out."""
+    tomllib = __import__("pytest").importorskip("tomllib")
+    project = ROOT.parent / "pyproject.toml"
+    packages = set(tomllib.loads(project.read_text())["tool"]["setuptools"]["packages"])
+    found = set()
+    for root, dotted in ((ROOT, "regrid"), (ROOT.parent / "filters", "regrid.filters")):
+        for init in root.rglob("__init__.py"):
+            parts = init.parent.relative_to(root).parts
+            found.add(".".join((dotted,) + parts))
+    assert found <= packages, sorted(found - packages)
