@@ -217,10 +217,8 @@ def detail_band(V, F, descriptor, *, fraction=DETAIL_FRACTION):
 
     Parameters
     ----------
-    V : (n, 3) float ndarray
-        Vertex positions.
-    F : (m, 3) int ndarray
-        Triangles.
+    V, F : (n, 3) float and (m, 3) int ndarrays
+        The mesh.
     descriptor : (n,) float ndarray
         Per-vertex descriptor (:func:`compute_descriptor`).
     fraction : float, default=0.02
