@@ -16,7 +16,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .. import mesh as _mesh
-from ..lattice import reduce_basis
+from ..lattice import reduce_basis, rotation_matrix
 from ..lmds import flatten
 from .chart import MAX_CHART_DISTORTION, Chart, chart_landmarks, landmarks_for_area, largest_submesh_within
 from .cut import cut_annulus
@@ -86,11 +86,6 @@ def rigid_map(A, B, *, mirror=False):
     D = np.diag([1.0, 1.0 if mirror else np.sign(np.linalg.det(U @ Wt))])
     R = (U @ D @ Wt).T
     return R, cb - ca @ R.T
-
-
-def _rotation(angle):
-    """The 2D rotation matrix by `angle` (radians)."""
-    return np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
 
 
 def _lattice_of(result):
@@ -243,7 +238,7 @@ class _BandWindows:
         known = None
         if lattice is not None:  # the band's lattice, turned as the band turns here
             g, a0 = lattice.generators, lattice.direction
-            known = replace(g, vectors=np.asarray(g.vectors, float) @ _rotation(a - a0).T)
+            known = replace(g, vectors=np.asarray(g.vectors, float) @ rotation_matrix(a - a0).T)
         res = self.detect(Vc, Fc, flattening=flat, descriptor=self.descriptor[verts], generators=known)
         chart = Chart(centre=int(verts[np.argmin(gap[sub])]), vertices=verts, distance=gap[sub], result=res,
                       frame=self.frame)
@@ -337,7 +332,7 @@ def _window_across_cut(band, piece, windows, detect, descriptor, area, n_landmar
     left = (xp[sub] <= lo + reach) & ~ends[sub]
     a = _direction(band.uv[sub[left]])
     R, _ = rigid_map(band.uv[sub[left]], flat.uv[left], mirror=_mirrored(band.uv[sub[left]], flat.uv[left]))
-    known = replace(g, vectors=np.asarray(g.vectors, float) @ _rotation(a - a0).T @ R.T)
+    known = replace(g, vectors=np.asarray(g.vectors, float) @ rotation_matrix(a - a0).T @ R.T)
     res = detect(Vc, Fc, flattening=flat, descriptor=descriptor[verts], generators=known)
     if not res.detected:  # the lattice carried over misses here: its own search
         res = detect(Vc, Fc, flattening=flat, descriptor=descriptor[verts])

@@ -16,6 +16,7 @@ from dataclasses import replace
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..lattice import lattice_coordinates
 from .metric import BASIS_CHANGES, SAME_METRIC, basis_change_errors
 
 NODE_MATCH = 0.35  # nodes of two charts match within this many shortest generators
@@ -101,7 +102,7 @@ def _frame_matches(p, q, reach=6.0):
     short = float(np.linalg.norm(Gp, axis=1).min())
     d, _ = cKDTree(p.uv).query(q.uv)
     near = d <= reach * float(np.linalg.norm(Gp, axis=1).max()) * 1.01
-    real = np.linalg.solve(Gp.T, (q.uv[near] - p.origin).T).T
+    real = lattice_coordinates(q.uv[near], Gp, p.origin)
     a = np.rint(real).astype(np.int64)
     ok = np.linalg.norm((real - a) @ Gp, axis=1) <= NODE_MATCH * short
     return a[ok], q.ij[near][ok]

@@ -2,6 +2,7 @@
 
 import numpy as np
 
+from ..lattice import lattice_coordinates
 from .stitch import canonical_indices
 
 
@@ -76,7 +77,7 @@ def _lattice_frame_uv(r, g, key):
     member = g.member_grids[key]
     M, t = g.maps[key]
     cuv = np.asarray(r.flattening.uv, float)
-    real = np.linalg.solve(member.generators.T, (cuv - member.origin).T).T @ M + t
+    real = lattice_coordinates(cuv, member.generators, member.origin) @ M + t
     if g.wrap_unreduced is not None:
         w = np.asarray(g.wrap_unreduced, float)
         real = real - np.floor(real @ w / (w @ w) + 1e-9)[:, None] * w[None]

@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..lattice import reduce_basis
+from ..lattice import integer_change_of_basis, reduce_basis
 from .maps import NODE_MATCH, frame_map, integer_map, inverse_map, node_matches, seam_edges
 from .metric import SAME_METRIC, gram_gap
 
@@ -379,7 +379,7 @@ def _global_grid(chart_grids, members, maps, wrap):
     score = np.array([chart_grids[best[k][1]].score[best[k][2]] for k in keys])
     # reduced generators, indices and wrap in the reduced basis
     Gr = reduce_basis(G)
-    U = np.rint(Gr @ np.linalg.inv(G)).astype(np.int64)  # Gr = U G
+    U = integer_change_of_basis(Gr, G).astype(np.int64)  # Gr = U G
     Ui = np.rint(np.linalg.inv(U)).astype(np.int64)
     ij = ij @ Ui
     wrap_r = None if wrap is None else np.asarray(wrap) @ Ui
