@@ -458,7 +458,8 @@ def _fit_to_accumulation(B, valid, basis, min_prominence, *, clip_to_overlap=Fal
         z_med = float(np.median(zs))
         found_pts = {tuple(x) for x in idx.astype(int).tolist()}
         found = sum(tuple(x) in found_pts for x in ij[near].tolist()) / n_near
-        dist = np.hypot(P[:, 0], P[:, 1])
+        dist = np.hypot(P[:, 0], P[:, 1])  # of the lattice points P of `basis`; `sol` is its refit
+        # 5 % slack: the points exactly NEAR_PERIODS generators out are counted whatever the refit's rounding
         close = (dist > 0) & (dist <= NEAR_PERIODS * float(np.linalg.norm(sol, axis=1).min()) * 1.05)
         found_near = sum(tuple(x) in found_pts for x in ij[close].tolist()) / max(int(close.sum()), 1)
         basis = sol
