@@ -276,7 +276,9 @@ def detect_regularity(
     detail = detail_band(V, F, descriptor)
     uv = flattening.uv[np.isfinite(flattening.uv).all(axis=1)]
     period = dominant_period(F, flattening.uv, detail)
+    clock.lap("detail_band")
     if not np.isfinite(period) or float(np.ptp(uv, axis=0).max()) < DETAIL_MIN_REPEATS * period:
+        clock.total()  # result.timings is the clock's: its total now holds the test above
         return result  # the detail band holds no small repeated element: no second search
     # a second try on the descriptor's detail band (faint elements on a curved wall): a second look at
     # the same surface, so its grids need DETAIL_ELEMENT_FACTOR times the elements
