@@ -35,6 +35,8 @@ _EXPORTS = {
     "KINDS": "frieze",
     "FRIEZE_MIN_ELEMENTS": "frieze",
     "find_friezes": "frieze",
+    "ROTATIONAL_MIN_ELEMENTS": "rotational",
+    "find_rotational": "rotational",
 }
 
 __all__ = sorted(_EXPORTS) + ["synthetic", "__version__"]

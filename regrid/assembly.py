@@ -64,7 +64,10 @@ def result_from_grids(V, F, stages, found, *, rejected, clock, parameters, topol
     for grid, elements, _ in found:
         elements = offset_labels(elements, offset)
         offset += int(np.count_nonzero(elements.validated))
-        grids.append(grid if grid.kind == "frieze" else with_drift(grid, elements.validated))
+        if grid.kind == "rotational":
+            c_xyz, c_vid = node_positions(V, F, uv, np.asarray(grid.centre, float)[None], image=image_2x)
+            grid = replace(grid, centre_xyz=np.asarray(c_xyz[0], float), centre_vertex=int(c_vid[0]))
+        grids.append(grid if grid.kind != "lattice" else with_drift(grid, elements.validated))
         all_elements.append(elements)
         per_grid.append(labels_per_vertex(uv, image_2x, elements, flattened=flattening.flattened))
         xyz, vid = node_positions(V, F, uv, grid.uv, image=image_2x)

@@ -15,7 +15,7 @@ from scipy.spatial import cKDTree
 from .grid_geometry import generator_spread
 from .lattice import integer_change_of_basis, lattice_errors
 
-__all__ = ["MATCH_TOLERANCE", "DRIFT_KEYS", "agreement", "drift_error", "score_detection"]
+__all__ = ["MATCH_TOLERANCE", "DRIFT_KEYS", "agreement", "drift_error", "score_detection", "score_rotational"]
 
 #: A detected node matches a true node within this fraction of the shortest
 #: true generator (3D distance on the surface).
@@ -234,3 +234,74 @@ def agreement(V_ref, result_ref, V, result):
     union = int(np.count_nonzero(a | b))
     return {"lattice": float(length), "angle": float(angle), "elements": abs(n - n_ref) / max(n_ref, 1),
             "iou": float(np.count_nonzero(a & b) / union) if union else 1.0}
+
+
+def _angle_step(grid, validated):
+    """The angular step (radians) fitted to a rotational grid's validated nodes about its centre.
+
+    Per ring, the angles ``theta_k`` of the nodes (index ``k``) less ``2 pi k /
+    n`` are made continuous about their circular mean; one slope over all
+    rings (one intercept each) fitted to ``theta_k`` against ``k``.
+    """
+    ij = np.asarray(grid.ij)[validated]
+    d = np.asarray(grid.uv, float)[validated] - np.asarray(grid.centre, float)
+    theta = np.arctan2(d[:, 1], d[:, 0])
+    n = int(grid.order)
+    rows, rhs = [], []
+    rings = np.unique(ij[:, 1])
+    for j, ring in enumerate(rings):
+        m = ij[:, 1] == ring
+        k = ij[m, 0].astype(float)
+        rest = theta[m] - 2 * np.pi * k / n
+        mean = np.angle(np.mean(np.exp(1j * rest)))
+        unwrapped = mean + np.angle(np.exp(1j * (rest - mean))) + 2 * np.pi * k / n
+        X = np.zeros((int(m.sum()), 1 + len(rings)))
+        X[:, 0] = k
+        X[:, 1 + j] = 1.0
+        rows.append(X)
+        rhs.append(unwrapped)
+    sol, *_ = np.linalg.lstsq(np.concatenate(rows), np.concatenate(rhs), rcond=None)
+    return float(sol[0])
+
+
+def score_rotational(shape, result, *, tolerance=MATCH_TOLERANCE):
+    """Scores of a detection against a synthetic shape's rotational truth (``kind "rotational"``).
+
+    The detected grid matched is the one holding most validated nodes
+    within `tolerance` of the shortest true chord (3D) of a true node.
+
+    Returns
+    -------
+    dict
+        ``kind`` of that grid (None without one) and ``kind_ok``,
+        ``order`` and ``order_ok`` (exact), ``step_error`` (relative error
+        of the angular step fitted to its nodes, :func:`_angle_step`,
+        against ``2 pi / n``), ``centre_error`` (3D distance of its centre
+        to the true one, in true chords), ``recall`` and ``precision``
+        (nodes, as in :func:`score_detection`), ``n_true``, ``n_found``.
+    """
+    truth = next(lat for lat in shape.lattices if getattr(lat, "kind", "") == "rotational")
+    info = shape.params["rotational"]
+    chord = float(np.linalg.norm(truth.generators, axis=1).min())
+    tol = tolerance * chord
+    true_xyz = np.asarray(truth.nodes_xyz, float)
+    grids = list(result.grids) if result.detected else []
+    found = [_validated_xyz(result, g) for g in range(len(grids))]
+    hits = [(_within(f, true_xyz, tol) * len(f), g) for g, f in enumerate(found)]
+    best = max(hits, default=(0.0, None))
+    out = {"kind": None, "kind_ok": False, "order": 0, "order_ok": False, "step_error": np.inf,
+           "centre_error": np.inf, "recall": 0.0, "precision": 0.0, "n_true": int(len(true_xyz)), "n_found": 0}
+    if best[1] is None or best[0] <= 0:
+        return out
+    g = best[1]
+    grid = grids[g]
+    out.update(kind=grid.kind, kind_ok=grid.kind == "rotational", recall=_within(true_xyz, found[g], tol),
+               precision=_within(found[g], true_xyz, tol), n_found=int(len(found[g])))
+    if grid.kind == "rotational":
+        ok = np.asarray(result.elements[g].validated, bool)
+        true_step = 2 * np.pi / int(info["order"])
+        out.update(order=int(grid.order), order_ok=int(grid.order) == int(info["order"]),
+                   step_error=abs(_angle_step(grid, ok) - true_step) / true_step)
+        if grid.centre_xyz is not None:
+            out["centre_error"] = float(np.linalg.norm(np.asarray(grid.centre_xyz) - info["centre_xyz"])) / chord
+    return out

@@ -71,7 +71,7 @@ __all__ = ["FRIEZE_MIN_ELEMENTS", "KINDS", "check_kinds", "find_friezes", "one_r
            "FriezeSearch"]
 
 #: Kinds of grid a detection reports (``Grid.kind``); ``kinds`` of :func:`regrid.detect_regularity`.
-KINDS = ("lattice", "frieze")
+KINDS = ("lattice", "frieze", "rotational")
 
 
 _PEAK_Z = 2.0  # least robust z-score of log A at a candidate generator

@@ -26,7 +26,8 @@ from .frieze import KINDS, check_kinds
 from .lmds import MIN_LANDMARKS, flatten, flattenable_vertices
 from .mesh import face_areas, submesh
 from .result import Flattening
-from .search import EXTRA_GRID_FACTOR, GridSearch, with_friezes
+from .rotational import with_rotational
+from .search import EXTRA_GRID_FACTOR, GridSearch, reported_kinds, with_friezes
 from .validation import MIN_ELEMENTS
 
 __all__ = ["detect_regularity", "MIN_ELEMENTS", "MAX_GRIDS", "DETAIL_ELEMENT_FACTOR", "DETAIL_MIN_REPEATS"]
@@ -167,14 +168,17 @@ def detect_regularity(
         the single-grid search. Counts grids of every kind.
     kinds : str, default="lattice"
         Comma-separated kinds of grid to report, a subset of
-        :data:`regrid.frieze.KINDS`: ``lattice`` (two generators) and
+        :data:`regrid.frieze.KINDS`: ``lattice`` (two generators),
         ``frieze`` (one row of at least 4 elements, one generator, see
         :mod:`regrid.frieze`; searched on surfaces with a global
         flattening). Friezes are asked for (``"lattice,frieze"``), not
         searched by default: they still report a row of a brick bond's
         course and of the rim of a near-regular lattice as friezes. A
         lattice is never reported as friezes: its cells are left out of the
-        frieze search whether or not lattices are reported.
+        frieze search whether or not lattices are reported. ``rotational``
+        (rings of at least 5 equal elements at equal angles about a centre,
+        see :mod:`regrid.rotational`) is searched, when asked for, on the
+        pixels the lattices leave (none when one covers the surface).
     flattening : Flattening, default=None
         A precomputed flattening of the same mesh (skips that stage).
     descriptor : (n,) float ndarray, default=None
@@ -351,6 +355,10 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
         clock.lap("arbitration")
         found, reason = with_friezes(found, image_2x, search.first, kinds, reason, min_elements, max_grids)
         clock.lap("friezes")
+        if "rotational" in kinds.split(","):
+            found, reason = with_rotational(found, image_2x, search.first, kinds, reason, max_grids)
+            clock.lap("rotational")
+        found, reason = reported_kinds(found, kinds, reason)
     stages = StageOutputs(flattening=flattening, descriptor=descriptor, image_2x=image_2x,
                           accumulation=accumulation, generators=generators)
     if not found:

@@ -208,8 +208,20 @@ class Grid:
         before refinement, or without nodes).
     info : dict, diagnostics of the stage that made the grid (not read by
         later stages).
-    kind : str, ``"lattice"`` (two generators) or ``"frieze"`` (one row:
-        ``ij`` is ``[i, 0]``, see :mod:`regrid.frieze`).
+    kind : str, ``"lattice"`` (two generators), ``"frieze"`` (one row:
+        ``ij`` is ``[i, 0]``, see :mod:`regrid.frieze`) or ``"rotational"``
+        (rings of ``order`` elements about ``centre``: ``ij`` is ``[k,
+        ring]``, ``generators`` (1, 2) the chord from node ``[0, 0]`` to
+        ``[1, 0]``, see :mod:`regrid.rotational`).
+
+    Rotational grids only (defaults elsewhere):
+
+    centre : (2,) float64 uv of the centre; None for other kinds.
+    order : int, elements per ring (0 for other kinds).
+    radii : (rings,) float64 radius of each ring (uv units), inner first.
+    centre_vertex : int, the vertex nearest the centre on the surface (-1
+        until the result is assembled, and for other kinds).
+    centre_xyz : (3,) float64 the centre on the surface (None likewise).
     """
 
     generators: np.ndarray
@@ -222,6 +234,11 @@ class Grid:
     info: dict = field(default_factory=dict)
     lattice_residual: float = float("nan")
     kind: str = "lattice"
+    centre: np.ndarray | None = None
+    order: int = 0
+    radii: np.ndarray | None = None
+    centre_vertex: int = -1
+    centre_xyz: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -348,7 +365,7 @@ def _grid_summary(grid, elements, node_xyz, node_vertex, wrap=None):
         )
         if local is not None and np.all(np.isfinite(local[r])):
             nodes[-1]["local_generators"] = np.asarray(local[r], float).tolist()
-    return {
+    out = {
         "kind": grid.kind,
         "generators": G.tolist(),
         "generator_lengths": lengths.tolist(),
@@ -362,15 +379,26 @@ def _grid_summary(grid, elements, node_xyz, node_vertex, wrap=None):
         "median_generators": None if median is None else jsonable(np.asarray(median, float), finite=True),
         "drift": None if "drift" not in grid.info else jsonable(grid.info["drift"], finite=True),
     }
+    if grid.kind == "rotational":
+        out.update(centre={"vertex": int(grid.centre_vertex),
+                           "xyz": None if grid.centre_xyz is None else [float(x) for x in grid.centre_xyz],
+                           "uv": [float(x) for x in grid.centre]},
+                   order=int(grid.order), radius=[float(r) for r in grid.radii],
+                   angle_step_deg=360.0 / int(grid.order))
+    return out
 
 
 def summary(result):
     """JSON-serialisable summary of a :class:`RegularityResult` (the report's core).
 
-    Keys: ``detected``, ``reason``, ``grids`` (kind: ``"lattice"`` or
-    ``"frieze"``; generators: two rows for a lattice, one for a frieze, whose
-    nodes have ``ij = [i, 0]``; generator_lengths; angle_deg between the two
-    generators, None for a frieze; confidence, origin, nodes [ij, uv, xyz, vertex, score, label,
+    Keys: ``detected``, ``reason``, ``grids`` (kind: ``"lattice"``,
+    ``"frieze"`` or ``"rotational"``; generators: two rows for a lattice, one
+    for a frieze, whose nodes have ``ij = [i, 0]``, and for a rotational grid
+    the chord from node ``[0, 0]`` to ``[1, 0]``; a rotational grid also has
+    ``centre`` {vertex, xyz, uv}, ``order``, ``radius`` (per ring, uv units,
+    inner first) and ``angle_step_deg``, its nodes ``ij = [k, ring]``;
+    generator_lengths; angle_deg between the two generators, None for a
+    frieze or rotational grid; confidence, origin, nodes [ij, uv, xyz, vertex, score, label,
     local_generators: the node's own generators, see
     :func:`regrid.grid_geometry.lattice_drift`], elements, lattice_share:
     the share of the element's matches around the grid that lie on its

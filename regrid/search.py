@@ -33,7 +33,7 @@ from .result import GridGenerators
 from .validation import validate_elements
 
 __all__ = ["GridSearch", "GridAttempt", "Support", "EXTRA_GRID_FACTOR", "grid_from", "track_beyond",
-           "largest_piece", "merge_into", "continues", "indices_in", "offset_labels", "with_friezes",
+           "largest_piece", "merge_into", "continues", "indices_in", "offset_labels", "with_friezes", "reported_kinds",
            "masked", "resample_mask"]
 
 #: A grid after the first needs this many times `min_elements` validated
@@ -513,8 +513,8 @@ def with_friezes(found, image_2x, first, kinds, reason, min_elements, max_grids)
     second generator: it is dropped, and its generators join the candidates
     of the frieze search (:func:`regrid.frieze.find_friezes`) on the
     pixels no lattice kept owns; a lattice over the whole surface
-    (``full_support``) leaves no search. Only the kinds in `kinds` are
-    kept, at most `max_grids` grids in all.
+    (``full_support``) leaves no search. At most `max_grids` grids in all
+    (:func:`reported_kinds` then keeps the kinds asked for).
     """
     kinds = kinds.split(",")
     rows = [f for f in found if one_row(f[0], f[1].validated)]
@@ -534,9 +534,15 @@ def with_friezes(found, image_2x, first, kinds, reason, min_elements, max_grids)
             reason = f"{reason}; {search.reason}" if reason else search.reason
     elif rows and not found:
         reason = "the only lattice found is one row of elements (a frieze; friezes are not searched)"
-    if "lattice" not in kinds:
-        found = [f for f in found if f[0].kind != "lattice"]
-        reason = reason if found else "; ".join(x for x in (reason, "lattices are not reported (kinds)") if x)
     return found[:max_grids], reason
+
+
+def reported_kinds(found, kinds, reason):
+    """`found` without its lattices unless `kinds` asks for them (they are searched all the same: a frieze
+    or rotational grid never takes a lattice's cells); and the reason."""
+    if "lattice" in kinds.split(","):
+        return found, reason
+    found = [f for f in found if f[0].kind != "lattice"]
+    return found, reason if found else "; ".join(x for x in (reason, "lattices are not reported (kinds)") if x)
 
 

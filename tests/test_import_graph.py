@@ -29,7 +29,8 @@ STAGES = [
     "errors", "_checks", "_progress", "_threads", "result", "mesh", "lattice", "grid_checks", "element_signal",
     "image_sampling", "grid_geometry", "synthetic", "geodesic_records", "geodesic_march", "geodesics", "lmds",
     "descriptor", "descriptor_image", "accumulation", "repeats", "regional", "autocorrelation", "phase",
-    "node_matching", "lattice_tracking", "refinement", "validation", "labels", "arbitration", "search", "assembly",
+    "node_matching", "lattice_tracking", "refinement", "validation", "labels", "arbitration", "search",
+    "rotational_centre", "rotational", "assembly",
     "charts", "pipeline", "figures",
 ]
 # `charts` is a package (regrid/charts/): each module may import earlier stages, and its

@@ -29,7 +29,9 @@ smooth warp so that the local spacing and angle drift across the pattern,
 with the median and per-node generators and their drift
 (:func:`lattice_drift`) as truth; friezes (:data:`FRIEZE_FAMILIES`: one
 or more rows of elements with one generator each, truth ``kind="frieze"``)
-and their negatives (:data:`FRIEZE_NEGATIVE_FAMILIES`).
+and their negatives (:data:`FRIEZE_NEGATIVE_FAMILIES`); rotational patterns
+(:data:`ROTATIONAL_FAMILIES`, :func:`make_rotational`: rosettes, ribs and teeth
+about a centre, truth ``kind="rotational"``) and their negatives.
 
 The package is split by job: ``truth`` (:class:`SyntheticShape`,
 :class:`LatticeTruth`), ``basis`` (lattice bases), ``cuts`` (hole outlines
@@ -48,6 +50,7 @@ from .families import (FAMILIES, FLARED_FAMILIES, FRIEZE_FAMILIES, FRIEZE_NEGATI
                        NEGATIVE_FAMILIES, make_family)
 from .frieze import frieze_row
 from .nearregular import lattice_drift
+from .rotational import ROTATIONAL_FAMILIES, ROTATIONAL_NEGATIVE_FAMILIES, make_rotational
 from .shapes import NAMES, flat_plate, make, plate_with_hole, rolled_plate
 from .sheet import stamped_sheet
 from .stamps import STAMPS
@@ -72,6 +75,9 @@ __all__ = [
     "decimate",
     "make_decimated",
     "frieze_row",
+    "ROTATIONAL_FAMILIES",
+    "ROTATIONAL_NEGATIVE_FAMILIES",
+    "make_rotational",
     "stamped_sheet",
     "bend_sheet",
     "reduce_generators",

@@ -1,0 +1,478 @@
+"""Rotational grids: equal elements at equal geodesic angles on circles about a centre (issue 23).
+
+A rotational grid is ``n`` elements (the order, 5-64) at angles ``theta_j +
+2 pi k / n`` on one or more concentric geodesic circles (rings) of radius
+``R_j`` about a centre: a rosette, the ribs of a shell, gear teeth, a bolt
+circle. The flattening keeps geodesic polar coordinates about the centre
+(nearly: it is a distance-preserving map), so the elements lie on circles
+of the descriptor image. :func:`find_rotational` searches the pixels no
+lattice owns:
+
+1. centres: :func:`regrid.rotational_centre.find_centres` (the best order
+   of the polar resampling's angular harmonics, coarse to fine);
+2. rings: about the best centre, the radii where the comb of the order's
+   harmonics holds at least :data:`_RING_SHARE` of its largest energy, in
+   runs (a ring of blobs is a short run, a ring of ribs a long one); its
+   radius is the energy-weighted mean radius of the run, its elements'
+   angles the peak of the ring's profile folded over one step;
+3. per ring, the patches (discs of 0.45 arc spacing, sampled in each
+   element's own frame: radial and tangential axes) and their consensus
+   (per-sample median), each node moved to its best match of the consensus
+   nearby, and the null test of friezes (:mod:`regrid.frieze`): a node is
+   an element when its patch, at least 80 % on the free surface,
+   correlates with the consensus more than 0.4, more than 0.6 of the
+   ring's median, and more than the 95th percentile of the same
+   correlation half a step away in angle (between elements) and beyond
+   the ring's radial extent (off the ring);
+4. a ring needs :data:`ROTATIONAL_MIN_ELEMENTS` validated elements, at least
+   :data:`_RING_FILL` of its nodes on the surface; its elements' median
+   score exceeds the median null score by :data:`_CONTRAST`, they stand out
+   of the surface (:data:`_PROMINENCE`), and the centre holds no element
+   like them (six equal neighbours about an equal element are a hexagonal
+   lattice's node, not a rosette);
+5. the centre is refitted to the validated elements (least squares over
+   the rings), and the rings of one order about it are one grid: ``ij =
+   [k, ring]``, labels on the annular sectors ``|dtheta| <= pi / n`` about
+   the nodes.
+
+:func:`with_rotational` runs the search on the pixels the lattices found
+leave (none when a lattice covers the surface): a ring never reuses a
+lattice's cells, and friezes lying on a ring found (its arcs) give way to it.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .arbitration import owned_pixels
+from .element_signal import normalized_blur
+from .image_sampling import bilinear, local_maxima, nanmedian_first_axis
+from .result import Grid, ValidatedElements
+from .rotational_centre import ORDERS, PolarSampler, find_centres, ring_spectra, search_inputs
+from .validation import masked_correlation
+
+__all__ = ["ROTATIONAL_MIN_ELEMENTS", "RotationalSearch", "find_rotational", "with_rotational"]
+
+#: Fewest validated elements of a ring (issue 23: an order below 5 is "no grid").
+ROTATIONAL_MIN_ELEMENTS = 5
+
+_RING_SHARE = 0.3  # a ring's radii: comb energy at least this share of the largest
+_WEAK_RING = 0.15  # a run whose peak is below this share of the largest is no ring
+_FOLD = 16  # profile samples per angular step
+_PATCH = 0.45  # patch radius, of the arc spacing
+_PATCH_SAMPLES = 6  # patch samples along a radius
+_SNAP = 0.2  # of the arc spacing (and of the step in angle): the reach of a node's snap
+_MIN_SCORE = 0.4
+_TYPICAL = 0.6
+_NULL_QUANTILE = 0.95
+_MIN_SEEN = 0.8
+_RING_FILL = 0.8  # least share of a ring's nodes on the surface that validate
+_CONTRAST = 0.3
+_RING_RMS = 0.07  # of the arc spacing: RMS offset of the elements from an even ring
+_ALONE_SHARE = 0.875  # least share of the alike elements about a ring that lie on it
+_PROMINENCE = 3.0  # blurred |descriptor| at the elements over its median on the free surface
+_MAX_CANDIDATES = 4
+
+
+@dataclass(frozen=True)
+class RotationalSearch:
+    """Output of :func:`find_rotational`.
+
+    grids : tuple of (Grid, ValidatedElements), one per rotational grid
+        (``Grid.kind == "rotational"``, ``ij`` ``[k, ring]``).
+    reason : str, why none was reported ("" when one was).
+    """
+
+    grids: tuple
+    reason: str
+
+
+def _ring_bands(sampler, c_half, reach, order):
+    """Rings about `c_half` (half-resolution pixels): (radius, half extent, weight) of each run, in those pixels."""
+    radii = np.arange(2.0, max(reach, 3.0), 0.5)
+    vals, cover = sampler.rings(c_half[None], radii)
+    P = ring_spectra(vals, cover, radii)[0]
+    a = P[:, order::order].sum(axis=1)
+    if not np.any(a > 0):
+        return []
+    on = a >= _RING_SHARE * a.max()
+    out, r = [], 0
+    while r < len(radii):
+        if not on[r]:
+            r += 1
+            continue
+        s = r
+        while r + 1 < len(radii) and (on[r + 1] or (r + 2 < len(radii) and on[r + 2])):
+            r += 1
+        run = slice(s, r + 1)
+        if a[run].max() >= max(_WEAK_RING, _RING_SHARE) * a.max():
+            R = float(np.sum(a[run] * radii[run]) / np.sum(a[run]))
+            out.append((R, 0.5 * float(radii[r] - radii[s]) + 0.5, float(a[run].sum())))
+        r += 1
+    return out
+
+
+def _ring_phase(sampler, c_half, R, extent, order):
+    """Angle (radians, uv) of element 0 of a ring: the peak of its profile folded over one step."""
+    radii = np.linspace(max(R - 0.5 * extent, 1.0), R + 0.5 * extent, 5)
+    M = order * _FOLD
+    vals, _ = sampler.rings(c_half[None], radii, M)
+    g = vals[0].mean(axis=0).reshape(order, _FOLD).mean(axis=0)
+    d = np.abs(g - np.median(g))
+    m = int(np.argmax(d))
+    y0, y1, y2 = d[m - 1], d[m], d[(m + 1) % _FOLD]
+    den = y0 - 2 * y1 + y2
+    sub = 0.5 * (y0 - y2) / den if den < 0 else 0.0
+    return 2.0 * np.pi * (m + float(np.clip(sub, -0.5, 0.5))) / M
+
+
+def _frame_offsets(rho, px):
+    """(m, 2) patch sample offsets (radial, tangential) in uv on a disc of radius `rho`."""
+    n = _PATCH_SAMPLES
+    step = max(rho / n, 0.5 * px)
+    o = np.arange(-int(rho / step), int(rho / step) + 1) * step
+    ab = np.stack(np.meshgrid(o, o, indexing="ij"), axis=-1).reshape(-1, 2)
+    return ab[np.hypot(ab[:, 0], ab[:, 1]) <= rho + 1e-9]
+
+
+def _patches(image, f, w, centre, R, theta, ab):
+    """Patch values and masks (k, m) of elements at radius `R`, angles `theta` (k,), in their own frames."""
+    R = np.broadcast_to(np.asarray(R, float), np.shape(theta))
+    er = np.stack([np.cos(theta), np.sin(theta)], axis=-1)
+    et = np.stack([-np.sin(theta), np.cos(theta)], axis=-1)
+    p = centre + R[:, None] * er
+    uv = p[:, None, :] + ab[None, :, 0, None] * er[:, None, :] + ab[None, :, 1, None] * et[:, None, :]
+    v, m = bilinear([f, w], image.uv_to_pixel(uv))
+    M = m >= 0.999
+    return np.where(M, v, 0.0), M
+
+
+def _scores(image, f, w, centre, R, theta, ab, T):
+    P, M = _patches(image, f, w, centre, R, theta, ab)
+    ok = np.isfinite(T)
+    M = M & ok[None]
+    return masked_correlation(P, M, np.nan_to_num(T)), M.sum(axis=1) / max(int(ok.sum()), 1)
+
+
+def _consensus(image, f, w, centre, R, theta, ab):
+    P, M = _patches(image, f, w, centre, R, theta, ab)
+    return nanmedian_first_axis(np.where(M, P, np.nan))
+
+
+def _snap(image, f, w, centre, R, theta, ab, T, s, radial):
+    """Radii and angles of the nodes moved to their best match of `T` within :data:`_SNAP` arc spacings."""
+    o = np.linspace(-_SNAP, _SNAP, 5)
+    dr = o * s if radial else np.zeros(1)
+    dt = o * s / float(np.median(R))
+    grid = np.stack(np.meshgrid(dr, dt, indexing="ij"), axis=-1).reshape(-1, 2)
+    k = len(theta)
+    Rs = (R[:, None] + grid[None, :, 0]).ravel()
+    ts = (theta[:, None] + grid[None, :, 1]).ravel()
+    C = _scores(image, f, w, centre, Rs, ts, ab, T)[0].reshape(k, len(grid))
+    best = np.argmax(C, axis=1)
+    return R + grid[best, 0], theta + grid[best, 1]
+
+
+@dataclass
+class _Ring:
+    """One ring's nodes and verdicts (uv units)."""
+
+    R: float
+    extent: float
+    theta0: float
+    radius: np.ndarray = None
+    theta: np.ndarray = None
+    score: np.ndarray = None
+    validated: np.ndarray = None
+    threshold: float = 0.0
+    contrast: float = 0.0
+    template: np.ndarray = None
+    ab: np.ndarray = None
+    found: int = 0
+
+
+def _validate_ring(image, f, w, centre, ring, order, others):
+    """Nodes of `ring` snapped, scored against their nulls and validated (in place); `others`: (R, extent) of
+    the other rings about the centre (no radial null within them)."""
+    px = float(image.pixel_size)
+    s = 2.0 * np.pi * ring.R / order
+    ab = _frame_offsets(_PATCH * s, px)
+    theta = ring.theta0 + 2.0 * np.pi * np.arange(order) / order
+    R = np.full(order, ring.R)
+    radial = ring.extent <= 0.5 * s  # a rib is not localised along its length
+    for _ in range(2):
+        T = _consensus(image, f, w, centre, R, theta, ab)
+        R, theta = _snap(image, f, w, centre, R, theta, ab, T, s, radial)
+    T = _consensus(image, f, w, centre, R, theta, ab)
+    score, seen = _scores(image, f, w, centre, R, theta, ab, T)
+    between, b_seen = _scores(image, f, w, centre, R, theta + np.pi / order, ab, T)
+    nulls, n_seen = [between], [b_seen]
+    for sign in (1.0, -1.0):
+        Rn = ring.R + sign * (ring.extent + 0.5 * s)
+        if Rn > 0.5 * s and not any(abs(Rn - Ro) <= eo + 0.5 * s for Ro, eo in others):
+            x, y = _scores(image, f, w, centre, np.full(order, Rn), theta, ab, T)
+            nulls.append(x)
+            n_seen.append(y)
+    null, null_seen = np.concatenate(nulls), np.concatenate(n_seen)
+    ok = null_seen >= 0.5
+    thr = max(_MIN_SCORE, float(np.quantile(null[ok], _NULL_QUANTILE))) if ok.sum() >= 8 else max(_MIN_SCORE, 0.5)
+    on = seen >= _MIN_SEEN
+    if np.any(on & (score >= thr)):  # as alike as a typical element, not merely more than noise
+        thr = max(thr, _TYPICAL * float(np.median(score[on & (score >= thr)])))
+    validated = on & (score >= thr)
+    null_median = max(float(np.median(null[ok])) if ok.any() else 0.0,
+                      float(np.median(between[b_seen >= 0.5])) if np.any(b_seen >= 0.5) else 0.0)
+    ring.radius, ring.theta, ring.score, ring.validated = R, theta, score, validated
+    ring.threshold, ring.template, ring.ab = thr, T, ab
+    ring.contrast = float(np.median(score[validated])) - null_median if validated.any() else 0.0
+    ring.found = int(validated.sum())
+    if (validated.sum() < _RING_FILL * max(int(on.sum()), 1) or ring.contrast < _CONTRAST
+            or _ring_rms(R, theta, validated, order) > _RING_RMS * s):
+        ring.validated = np.zeros_like(validated)
+    return ring
+
+
+def _ring_rms(R, theta, validated, order):
+    """RMS distance (uv) of the validated nodes from the nearest even ring (one radius, angles ``theta_0 +
+    2 pi k / n``): elements at merely roughly even angles are not a rotational grid."""
+    if validated.sum() < 2:
+        return 0.0
+    k = np.arange(len(theta))[validated]
+    rest = theta[validated] - 2.0 * np.pi * k / order
+    dt = np.angle(np.exp(1j * (rest - np.angle(np.mean(np.exp(1j * rest))))))
+    Rv = R[validated]
+    return float(np.sqrt(np.mean((Rv - Rv.mean()) ** 2 + (Rv * dt) ** 2)))
+
+
+def _relief(f, w, free, s, px):
+    """Blurred |descriptor - its median| on the free surface (the prominence and candidate-element map)."""
+    level = float(np.median(f[free & (w > 0)])) if np.any(free & (w > 0)) else 0.0
+    v, _ = normalized_blur(np.abs(f - level), w, max(0.15 * s / px, 0.75))
+    return np.where(w > 0, v, 0.0)
+
+
+def _alone(image, f, w, v, free, centre, ring, others):
+    """Whether the ring's element is found on the ring: of the alike candidates about it, a share of
+    :data:`_ALONE_SHARE` on it.
+
+    Candidates: the local maxima of the relief `v` within 1.5 arc spacings
+    of the ring's band but off it (and off the other rings' bands), at least
+    a quarter of the relief at its elements; alike when their patch, turned
+    to their own angle, scores the ring's threshold. Random bumps that
+    happen to circle a point have others around them.
+    """
+    n = len(ring.theta)
+    s = 2.0 * np.pi * ring.R / n
+    px = float(image.pixel_size)
+    peak = local_maxima(np.where(free, v, 0.0), size=max(3, 2 * int(0.4 * s / px) + 1), cval=0.0)
+    rc = np.argwhere(peak & free)
+    d = image.pixel_to_uv(rc.astype(float)) - centre
+    r = np.hypot(d[:, 0], d[:, 1])
+    off = (np.abs(r - ring.R) > ring.extent + 0.3 * s) & (np.abs(r - ring.R) <= ring.extent + 1.5 * s)
+    for Ro, eo in others:
+        off &= np.abs(r - Ro) > eo + 0.3 * s
+    el = centre + ring.radius[ring.validated, None] * np.c_[np.cos(ring.theta), np.sin(ring.theta)][ring.validated]
+    er = np.clip(np.rint(image.uv_to_pixel(el)).astype(int), 0, np.array(v.shape) - 1)
+    off &= v[rc[:, 0], rc[:, 1]] >= 0.25 * float(np.median(v[er[:, 0], er[:, 1]]))
+    if not off.any():
+        return True
+    theta = np.arctan2(d[off, 1], d[off, 0])
+    score, seen = _scores(image, f, w, centre, r[off], theta, ring.ab, ring.template)
+    alike = int(np.count_nonzero((score >= ring.threshold) & (seen >= 0.5)))
+    n_ok = int(ring.validated.sum())
+    return n_ok / (n_ok + alike) >= _ALONE_SHARE
+
+
+def _prominent(image, f, w, centre, rings, free):
+    """Whether the rings' elements stand out of the free surface (see :data:`_PROMINENCE`)."""
+    s = min(2.0 * np.pi * r.R / len(r.theta) for r in rings)
+    v = _relief(f, w, free, s, float(image.pixel_size))
+    uv = np.concatenate([centre + r.radius[r.validated, None] * np.c_[np.cos(r.theta), np.sin(r.theta)][r.validated]
+                         for r in rings])
+    rc = np.clip(np.rint(image.uv_to_pixel(uv)).astype(int), 0, np.array(v.shape) - 1)
+    return float(np.median(v[rc[:, 0], rc[:, 1]])) >= _PROMINENCE * float(np.median(v[free]))
+
+
+def _lattice_node(image, f, w, centre, ring):
+    """Whether the centre holds an element like the ring's (in any of the ring's frames): a lattice node."""
+    n = len(ring.theta)
+    score, seen = _scores(image, f, w, centre, np.zeros(n), ring.theta, ring.ab, ring.template)
+    return bool(np.any((score >= ring.threshold) & (seen >= _MIN_SEEN)))
+
+
+def _refit_centre(centre, rings):
+    """The centre and ring radii fitted (least squares) to the validated elements of `rings`."""
+    pts = [centre + r.radius[r.validated, None] * np.c_[np.cos(r.theta), np.sin(r.theta)][r.validated] for r in rings]
+    which = np.concatenate([np.full(len(p), j) for j, p in enumerate(pts)])
+    P = np.concatenate(pts)
+    c = np.asarray(centre, float).copy()
+    radii = np.array([np.mean(np.linalg.norm(p - c, axis=1)) for p in pts])
+    for _ in range(5):
+        d = P - c
+        L = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
+        J = np.zeros((len(P), 2 + len(rings)))
+        J[:, :2] = -d / L[:, None]
+        J[np.arange(len(P)), 2 + which] = -1.0
+        step, *_ = np.linalg.lstsq(J, -(L - radii[which]), rcond=None)
+        c, radii = c + step[:2], radii + step[2:]
+    return c, radii, P, which
+
+
+def _as_grid(image, free, centre, rings, order, centre_score):
+    """(Grid, ValidatedElements) of the validated rings about `centre` (uv); labels on annular sectors."""
+    rings = sorted(rings, key=lambda r: r.R)
+    c, radii, P, which = _refit_centre(centre, rings)
+    ij, uv, score, ok = [], [], [], []
+    for j, r in enumerate(rings):
+        mine = centre + r.radius[:, None] * np.c_[np.cos(r.theta), np.sin(r.theta)]
+        theta = np.arctan2(mine[:, 1] - c[1], mine[:, 0] - c[0])
+        ideal = c + radii[j] * np.c_[np.cos(theta), np.sin(theta)]
+        uv.append(np.where(r.validated[:, None], mine, ideal))
+        ij.append(np.c_[np.arange(order), np.full(order, j)])
+        score.append(r.score)
+        ok.append(r.validated)
+    ij, uv = np.concatenate(ij).astype(np.int64), np.concatenate(uv)
+    score, ok = np.clip(np.concatenate(score), 0.0, 1.0), np.concatenate(ok)
+    node_label = np.zeros(len(ij), np.int32)
+    node_label[ok] = np.arange(1, int(ok.sum()) + 1, dtype=np.int32)
+    label = _sector_labels(image, free, c, radii, rings, uv, ij, node_label, order)
+    edges = np.array([(a, a + 1 if ij[a, 0] < order - 1 else a - order + 1) for a in range(len(ij))], np.int64)
+    thr = float(min(r.threshold for r in rings))
+    grid = Grid(generators=(uv[1] - uv[0])[None, :], origin=uv[0], ij=ij, uv=uv, score=score, edges=edges,
+                confidence=float(np.clip(np.median(score[ok]), 0.0, 1.0)),
+                info={"score_threshold": thr, "centre_score": float(centre_score),
+                      "extent": [float(r.extent) for r in rings]},
+                kind="rotational", centre=np.asarray(c, float), order=int(order), radii=np.asarray(radii, float))
+    elements = ValidatedElements(label_image=label, validated=ok, node_label=node_label, score=score,
+                                 template=np.zeros((1, 1)), info={"score_threshold": thr, "n_nodes": int(len(ij))},
+                                 score_threshold=thr)
+    return grid, elements
+
+
+def _sector_labels(image, free, c, radii, rings, uv, ij, node_label, order):
+    """Label image: each validated node's annular sector (``|dtheta| <= pi / n``, ``|r - R| <= w``)."""
+    H, W = free.shape
+    rr, cc = np.mgrid[0:H, 0:W]
+    d = image.pixel_to_uv(np.c_[rr.ravel(), cc.ravel()].astype(float)) - c
+    r = np.hypot(d[:, 0], d[:, 1])
+    t = np.arctan2(d[:, 1], d[:, 0])
+    label = np.zeros(H * W, np.int32)
+    for j, ring in enumerate(rings):
+        w = max(0.5 * 2.0 * np.pi * radii[j] / order, ring.extent)
+        if len(radii) > 1:
+            w = min(w, 0.5 * float(np.min(np.abs(np.delete(radii, j) - radii[j]))))
+        rows = np.flatnonzero(ij[:, 1] == j)
+        node_t = np.arctan2(uv[rows, 1] - c[1], uv[rows, 0] - c[0])
+        band = (np.abs(r - radii[j]) <= w) & free.ravel()
+        diff = np.angle(np.exp(1j * (t[band, None] - node_t[None, :])))
+        k = np.argmin(np.abs(diff), axis=1)
+        inside = np.abs(diff[np.arange(len(k)), k]) <= np.pi / order
+        idx = np.flatnonzero(band)[inside]
+        label[idx] = node_label[rows[k[inside]]]
+    return label.reshape(H, W)
+
+
+def _try_centre(image, f, w, free, sampler, dist, cand):
+    """The rotational grid about one candidate centre, or None; and the most elements a ring validated."""
+    half = float(2.0 * image.pixel_size)  # uv per pixel of the centre search
+    c_half = (np.asarray(cand.rc, float) - 0.5) / 2.0
+    at = tuple(np.clip(np.rint(c_half).astype(int), 0, np.array(dist.shape) - 1))
+    bands = _ring_bands(sampler, c_half, float(dist[at]), cand.order)
+    centre = image.pixel_to_uv(np.asarray(cand.rc, float)[None])[0]
+    rings = []
+    for R, extent, _ in bands:
+        theta0 = _ring_phase(sampler, c_half, R, extent, cand.order)
+        rings.append(_Ring(R=R * half, extent=extent * half, theta0=theta0))
+    most = 0
+    for ring in rings:
+        others = [(o.R, o.extent) for o in rings if o is not ring]
+        _validate_ring(image, f, w, centre, ring, cand.order, others)
+        most = max(most, ring.found)
+    good = [r for r in rings if r.validated.sum() >= ROTATIONAL_MIN_ELEMENTS]
+    if not good or not _prominent(image, f, w, centre, good, free):
+        return None, most, ""
+    v = _relief(f, w, free, min(2.0 * np.pi * r.R / cand.order for r in good), float(image.pixel_size))
+    good = [r for r in good if _alone(image, f, w, v, free, centre, r, [(o.R, o.extent) for o in good if o is not r])]
+    if not good:
+        return None, most, "the ring's element recurs around it (a texture, not a ring)"
+    if any(_lattice_node(image, f, w, centre, r) for r in good):
+        return None, most, "the centre holds an element like its ring's (a lattice node's neighbours)"
+    return _as_grid(image, free, centre, good, cand.order, cand.score), most, ""
+
+
+def find_rotational(image_2x, *, exclude=None, max_grids=1):
+    """Rotational grids (rings of equal elements at equal angles about a centre); see the module notes.
+
+    Parameters
+    ----------
+    image_2x : DescriptorImage
+        The descriptor image the elements are validated and labelled on.
+    exclude : (H, W) bool ndarray, default=None
+        Pixels already owned by a grid: no element there.
+    max_grids : int, default=1
+        Most rotational grids (each found leaves its sectors out of the next search).
+
+    Returns
+    -------
+    RotationalSearch
+    """
+    domain = np.asarray(image_2x.domain, bool)
+    free = domain if exclude is None else domain & ~np.asarray(exclude, bool)
+    grids, most, why = [], 0, ""
+    while len(grids) < max_grids:
+        f2, w2, dist = search_inputs(image_2x, free)
+        sampler = PolarSampler(f2, w2, float(dist.max()) if dist.size else 0.0)
+        w = (np.asarray(image_2x.covered, bool) & free).astype(float)
+        f = np.where(w > 0, np.asarray(image_2x.values, float), 0.0)
+        found = None
+        for cand in find_centres(image_2x, free)[:_MAX_CANDIDATES]:
+            found, n, reason = _try_centre(image_2x, f, w, free, sampler, dist, cand)
+            most, why = max(most, n), why or reason
+            if found is not None:
+                break
+        if found is None:
+            break
+        grids.append(found)
+        free = free & ~(found[1].label_image > 0)
+    if grids:
+        return RotationalSearch(tuple(grids), "")
+    if why:
+        reason = why
+    elif most >= 2:
+        reason = f"the best ring about a centre holds {most} elements (a rotational grid needs {ROTATIONAL_MIN_ELEMENTS})"
+    else:
+        reason = "no ring of repeated elements about a centre"
+    return RotationalSearch((), reason)
+
+
+def with_rotational(found, image_2x, first, kinds, reason, max_grids):
+    """`found` with the rotational grids found on the pixels its lattices leave; and the reason.
+
+    Searched only when ``"rotational"`` is in `kinds`, fewer than `max_grids`
+    grids were found and no lattice covers the surface (``full_support``).
+    A frieze with half its elements or more on a ring's elements is an arc
+    of the ring: it is dropped.
+    """
+    if "rotational" not in kinds.split(",") or len(found) >= max_grids:
+        return found, reason
+    _, generators = first
+    lattices = [f for f in found if f[0].kind == "lattice"]
+    if lattices and generators is not None and generators.full_support:
+        return found, reason
+    owned = [owned_pixels(image_2x, g, e) for g, e, _ in lattices]
+    search = find_rotational(image_2x, exclude=np.any(owned, axis=0) if owned else None,
+                             max_grids=max_grids - len(lattices))
+    if not search.grids:
+        return found, (f"{reason}; {search.reason}" if reason else search.reason) if not found else reason
+    nodes = np.concatenate([g.uv[e.validated] for g, e in search.grids])
+    chord = min(float(np.linalg.norm(g.generators[0])) for g, _ in search.grids)
+    kept = []
+    for f in found:
+        if f[0].kind == "frieze":
+            mine = f[0].uv[f[1].validated]
+            if len(mine) and np.mean(cKDTree(nodes).query(mine)[0] <= 0.35 * chord) >= 0.5:
+                continue
+        kept.append(f)
+    out = kept + [(g, e, None) for g, e in search.grids]
+    return out[:max_grids], reason if not out else ""
