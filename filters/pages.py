@@ -164,7 +164,8 @@ def write_view(path, mesh, *, report=None, title="", max_bytes=VIEW_MAX_BYTES):
         "colorings": {k: _b64(v[shown.source], "u1") for k, v in colorings.items()},
         "nodes": nodes, "lines": lines,
         "grids": [{"kind": g.get("kind", "lattice"), "elements": g.get("elements"),
-                   "generator_lengths": g.get("generator_lengths"), "angle_deg": g.get("angle_deg")}
+                   "generator_lengths": g.get("generator_lengths"), "angle_deg": g.get("angle_deg"),
+                   "order": g.get("order"), "radius": g.get("radius")}
                   for g in (report or {}).get("grids", [])],
     }
     page = _VIEW_HTML.replace("__TITLE__", html.escape(title or "regrid view"))
@@ -188,7 +189,9 @@ def _index_row(row, out_dir):
         report = read_report(row["report"])
     grids = report.get("grids", [])
     lengths = "; ".join((f"{g['kind']} " if g.get("kind", "lattice") != "lattice" else "")
-                        + ", ".join(_fmt(v) for v in g.get("generator_lengths", [])) for g in grids)
+                        + (f"order {g.get('order')}, radius " + ", ".join(_fmt(v) for v in g.get("radius", []))
+                           if g.get("kind") == "rotational" else
+                           ", ".join(_fmt(v) for v in g.get("generator_lengths", []))) for g in grids)
     angles = "; ".join(_fmt(g.get("angle_deg"), 4) for g in grids)
     cells = [("scan", name, html.escape(name))]
     status = row["status"]
@@ -367,7 +370,9 @@ html, body { margin: 0; height: 100%; overflow: hidden; font: 13px sans-serif; b
   D.grids.forEach(function (g, k) {
     text += "\\ngrid " + (k + 1) + " (" + (g.kind || "lattice") + "): " + g.elements + " elements, |g| " +
       (g.generator_lengths || []).map(function (v) { return v.toPrecision(4); }).join(", ") +
-      (g.kind === "frieze" ? ", one row" : ", angle " + (g.angle_deg === null ? "?" : g.angle_deg.toFixed(1)) + " deg");
+      (g.kind === "frieze" ? ", one row" : g.kind === "rotational" ? ", order " + g.order + ", radius " +
+        (g.radius || []).map(function (v) { return v.toPrecision(4); }).join(", ") :
+        ", angle " + (g.angle_deg === null ? "?" : g.angle_deg.toFixed(1)) + " deg");
   });
   info.textContent = text + "\\ndrag: rotate, wheel: zoom";
 

@@ -176,8 +176,12 @@ def _grid_panel(ax, result, V, F, uv, ok):
                     first = P[np.flatnonzero(ok)[0]] if ok.any() else grid.origin
                     ax.annotate("", xy=first + grid.generators[0], xytext=first,
                                 arrowprops=dict(color=colour, width=1.0, headwidth=5))
-                ax.plot(P[ok, 0], P[ok, 1], "o" if grid.kind == "lattice" else "s", ms=3.5, color=colour, mec="k",
-                        mew=0.4, label=f"{grid.kind} {g}: {int(ok.sum())} elements")
+                if grid.kind == "rotational":  # its rings about the centre, and the centre
+                    _rings(ax, grid, colour)
+                marker = {"lattice": "o", "frieze": "s"}.get(grid.kind, "D")
+                label = f"{grid.kind} {g}: {int(ok.sum())} elements" + (
+                    f", order {grid.order}" if grid.kind == "rotational" else "")
+                ax.plot(P[ok, 0], P[ok, 1], marker, ms=3.5, color=colour, mec="k", mew=0.4, label=label)
                 ax.plot(P[~ok, 0], P[~ok, 1], "x", ms=3, color="0.3")
             kinds = sorted({grid.kind for grid in result.grids})
             if len(result.grids) > 1:
@@ -185,10 +189,22 @@ def _grid_panel(ax, result, V, F, uv, ok):
                 ax.set_title(f"{len(result.grids)} refined grids ({', '.join(kinds)})", fontsize=9)
             elif kinds == ["frieze"]:
                 ax.set_title("frieze: one row, one generator", fontsize=9)
+            elif kinds == ["rotational"]:
+                grid = result.grids[0]
+                ax.set_title(f"rotational: order {grid.order}, {len(grid.radii)} ring(s)", fontsize=9)
     if image is None:
         ax.text(0.5, 0.5, textwrap.fill(f"no grid: {result.reason}", 50), ha="center", va="center",
                 fontsize=9, transform=ax.transAxes)
         ax.set_axis_off()
+
+
+def _rings(ax, grid, colour):
+    """A rotational grid's circles of nodes and its centre."""
+    t = np.linspace(0.0, 2.0 * np.pi, 181)
+    c = np.asarray(grid.centre, float)
+    for R in grid.radii:
+        ax.plot(c[0] + R * np.cos(t), c[1] + R * np.sin(t), "-", color=colour, lw=1.0)
+    ax.plot([c[0]], [c[1]], "+", ms=8, color=colour, mew=1.5)
 
 
 def _surface_panel(ax3d, result, V, F):

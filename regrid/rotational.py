@@ -71,7 +71,7 @@ _RING_FILL = 0.8  # least share of a ring's nodes on the surface that validate
 _CONTRAST = 0.3
 _RING_RMS = 0.07  # of the arc spacing: RMS offset of the elements from an even ring
 _ALONE_SHARE = 0.875  # least share of the alike elements about a ring that lie on it
-_PROMINENCE = 3.0  # blurred |descriptor| at the elements over its median on the free surface
+_PROMINENCE = 2.0  # relief at the elements over that between them
 _MAX_CANDIDATES = 4
 
 
@@ -245,10 +245,11 @@ def _ring_rms(R, theta, validated, order):
     return float(np.sqrt(np.mean((Rv - Rv.mean()) ** 2 + (Rv * dt) ** 2)))
 
 
-def _relief(f, w, free, s, px):
-    """Blurred |descriptor - its median| on the free surface (the prominence and candidate-element map)."""
-    level = float(np.median(f[free & (w > 0)])) if np.any(free & (w > 0)) else 0.0
-    v, _ = normalized_blur(np.abs(f - level), w, max(0.15 * s / px, 0.75))
+def _relief(f, w, s, px):
+    """Blurred |descriptor - its local mean| (a disc of about one arc spacing `s`): the prominence and
+    candidate-element map, blind to the bend's slow change of the descriptor."""
+    mean, _ = normalized_blur(f, w, max(s / px, 1.0))
+    v, _ = normalized_blur(np.abs(f - mean), w, max(0.15 * s / px, 0.75))
     return np.where(w > 0, v, 0.0)
 
 
@@ -284,14 +285,19 @@ def _alone(image, f, w, v, free, centre, ring, others):
     return n_ok / (n_ok + alike) >= _ALONE_SHARE
 
 
-def _prominent(image, f, w, centre, rings, free):
-    """Whether the rings' elements stand out of the free surface (see :data:`_PROMINENCE`)."""
-    s = min(2.0 * np.pi * r.R / len(r.theta) for r in rings)
-    v = _relief(f, w, free, s, float(image.pixel_size))
-    uv = np.concatenate([centre + r.radius[r.validated, None] * np.c_[np.cos(r.theta), np.sin(r.theta)][r.validated]
-                         for r in rings])
-    rc = np.clip(np.rint(image.uv_to_pixel(uv)).astype(int), 0, np.array(v.shape) - 1)
-    return float(np.median(v[rc[:, 0], rc[:, 1]])) >= _PROMINENCE * float(np.median(v[free]))
+def _prominent(image, v, centre, rings):
+    """Whether the rings' elements stand out of the surface between them: the relief `v` at the elements
+    (median) at least :data:`_PROMINENCE` times that half a step away in angle."""
+    at, between = [], []
+    for r in rings:
+        ok = r.validated
+        for out, t in ((at, r.theta[ok]), (between, r.theta[ok] + np.pi / len(r.theta))):
+            out.append(centre + r.radius[ok, None] * np.c_[np.cos(t), np.sin(t)])
+    value = []
+    for uv in (np.concatenate(at), np.concatenate(between)):
+        rc = np.clip(np.rint(image.uv_to_pixel(uv)).astype(int), 0, np.array(v.shape) - 1)
+        value.append(float(np.median(v[rc[:, 0], rc[:, 1]])))
+    return value[0] >= _PROMINENCE * value[1]
 
 
 def _lattice_node(image, f, w, centre, ring):
@@ -390,9 +396,11 @@ def _try_centre(image, f, w, free, sampler, dist, cand):
         _validate_ring(image, f, w, centre, ring, cand.order, others)
         most = max(most, ring.found)
     good = [r for r in rings if r.validated.sum() >= ROTATIONAL_MIN_ELEMENTS]
-    if not good or not _prominent(image, f, w, centre, good, free):
+    if not good:
         return None, most, ""
-    v = _relief(f, w, free, min(2.0 * np.pi * r.R / cand.order for r in good), float(image.pixel_size))
+    v = _relief(f, w, min(2.0 * np.pi * r.R / cand.order for r in good), float(image.pixel_size))
+    if not _prominent(image, v, centre, good):
+        return None, most, "the elements of the best ring do not stand out of the surface between them"
     good = [r for r in good if _alone(image, f, w, v, free, centre, r, [(o.R, o.extent) for o in good if o is not r])]
     if not good:
         return None, most, "the ring's element recurs around it (a texture, not a ring)"

@@ -105,7 +105,8 @@ def lattice_frame(result, *, grid=0):
     Raises
     ------
     NoGridError
-        When ``result`` detected no grid.
+        When ``result`` detected no grid, or the grid is not a lattice
+        (a frieze or rotational grid has no lattice cells).
     InvalidParameterError
         When `grid` is out of range.
     """
@@ -115,6 +116,10 @@ def lattice_frame(result, *, grid=0):
         raise NoGridError(f"{caller}: the detection found no grid to work on ({reason}).")
     grid = _checks.check_int(grid, "grid", caller, min=0, max=len(result.grids) - 1)
     g = result.grids[grid]
+    kind = getattr(g, "kind", "lattice")
+    if kind != "lattice":
+        raise NoGridError(f"{caller}: grid {grid} is a {kind} grid; the applications (and correspondence, "
+                          "which pairs grids of one kind) work on lattice grids (two generators) only.")
     if grid < len(result.elements):
         validated = np.asarray(result.elements[grid].validated, dtype=bool)
     else:
