@@ -7,7 +7,8 @@ Per family: seeds run, the seeds whose grid is rotational with the exact order (
 seeds with no grid), the mean node recall and precision (a node matches within 0.35 of the inner
 ring's chord, in 3D), the worst angle-step error (%) and the mean seconds of the whole detection
 and of its rotational search; ``--rows`` prints one row per seed first. Also ``hexagonal`` (a
-hexagonal lattice, :func:`regrid.synthetic.make`): the seeds still one lattice, no rotational grid.
+hexagonal lattice of bumps, 10 mm, :func:`regrid.synthetic.stamped_sheet`): the seeds that are still
+one lattice and no rotational grid.
 The rotational numbers in the README come from this script.
 """
 
@@ -37,7 +38,8 @@ def _seeds(text):
 
 def _run(family, seed, args):
     if family == "hexagonal":
-        shape = synthetic.make("hexagonal", n_vertices=args.n_vertices, seed=seed)
+        shape = synthetic.stamped_sheet(generators=((10.0, 0.0), (5.0, 5.0 * np.sqrt(3))), n_vertices=args.n_vertices,
+                                        seed=seed, name="hexagonal")
     else:
         shape = synthetic.make_rotational(family, seed=seed, n_vertices=args.n_vertices)
     t0 = time.perf_counter()

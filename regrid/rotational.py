@@ -71,7 +71,7 @@ _RING_FILL = 0.8  # least share of a ring's nodes on the surface that validate
 _CONTRAST = 0.3
 _RING_RMS = 0.07  # of the arc spacing: RMS offset of the elements from an even ring
 _ALONE_SHARE = 0.875  # least share of the alike elements about a ring that lie on it
-_PROMINENCE = 2.0  # relief at the elements over that between them
+_PROMINENCE = 2.5  # relief at the elements over its median on the free surface (3.1-8.9 on the test images)
 _MAX_CANDIDATES = 4
 
 
@@ -108,7 +108,13 @@ def _ring_bands(sampler, c_half, reach, order):
         run = slice(s, r + 1)
         if a[run].max() >= max(_WEAK_RING, _RING_SHARE) * a.max():
             R = float(np.sum(a[run] * radii[run]) / np.sum(a[run]))
-            out.append((R, 0.5 * float(radii[r] - radii[s]) + 0.5, float(a[run].sum())))
+            half = 0.5 * float(radii[r] - radii[s])
+            if 2.0 * half <= 2.0 * np.pi * R / order:  # a ring of blobs: its peak (a rib's: its middle)
+                m = s + int(np.argmax(a[run]))
+                R = float(radii[m])
+                if 0 < m < len(radii) - 1 and (den := a[m - 1] - 2 * a[m] + a[m + 1]) < 0:
+                    R += 0.5 * float(np.clip((a[m - 1] - a[m + 1]) / den, -1.0, 1.0)) * 0.5
+            out.append((R, half + 0.5, float(a[run].sum())))
         r += 1
     return out
 
@@ -125,6 +131,25 @@ def _ring_phase(sampler, c_half, R, extent, order):
     den = y0 - 2 * y1 + y2
     sub = 0.5 * (y0 - y2) / den if den < 0 else 0.0
     return 2.0 * np.pi * (m + float(np.clip(sub, -0.5, 0.5))) / M
+
+
+def _ring_radius(image, f, centre, R, extent, theta0, order):
+    """The radius (uv) of a ring of blobs: the peak of the radial profile through its elements.
+
+    The comb's energy grows outwards across a blob (it looks narrower in
+    angle there): its peak lies beyond the blobs' centres.
+    """
+    px = float(image.pixel_size)
+    r = np.arange(max(R - extent - 2 * px, px), R + extent + 2 * px, 0.25 * px)
+    theta = theta0 + 2.0 * np.pi * np.arange(order) / order
+    theta = np.r_[theta, theta + np.pi / order]  # the elements, and between them
+    uv = centre + r[:, None, None] * np.stack([np.cos(theta), np.sin(theta)], axis=-1)[None]
+    (p,) = bilinear([f], image.uv_to_pixel(uv))
+    prof = np.abs(p[:, :order].mean(axis=1) - p[:, order:].mean(axis=1))  # the angular contrast at each radius
+    m = int(np.argmax(prof))
+    if 0 < m < len(r) - 1 and (den := prof[m - 1] - 2 * prof[m] + prof[m + 1]) < 0:
+        return float(r[m] + 0.5 * np.clip((prof[m - 1] - prof[m + 1]) / den, -1.0, 1.0) * 0.25 * px)
+    return float(r[m])
 
 
 def _frame_offsets(rho, px):
@@ -169,9 +194,15 @@ def _snap(image, f, w, centre, R, theta, ab, T, s, radial):
     k = len(theta)
     Rs = (R[:, None] + grid[None, :, 0]).ravel()
     ts = (theta[:, None] + grid[None, :, 1]).ravel()
-    C = _scores(image, f, w, centre, Rs, ts, ab, T)[0].reshape(k, len(grid))
-    best = np.argmax(C, axis=1)
-    return R + grid[best, 0], theta + grid[best, 1]
+    C = _scores(image, f, w, centre, Rs, ts, ab, T)[0].reshape(k, len(dr), len(dt))
+    best = np.array([np.unravel_index(np.argmax(c), c.shape) for c in C])
+    sub = np.zeros((k, 2))
+    for a, (i, j) in enumerate(best):  # parabolic sub-step along each axis
+        for axis, x, line in ((0, i, C[a, :, j]), (1, j, C[a, i, :])):
+            if 0 < x < len(line) - 1 and (den := line[x - 1] - 2 * line[x] + line[x + 1]) < 0:
+                sub[a, axis] = float(np.clip(0.5 * (line[x - 1] - line[x + 1]) / den, -0.5, 0.5))
+    step_r = dr[1] - dr[0] if len(dr) > 1 else 0.0
+    return R + dr[best[:, 0]] + sub[:, 0] * step_r, theta + dt[best[:, 1]] + sub[:, 1] * (dt[1] - dt[0])
 
 
 @dataclass
@@ -190,6 +221,7 @@ class _Ring:
     template: np.ndarray = None
     ab: np.ndarray = None
     found: int = 0
+    relief: float = 0.0
 
 
 def _validate_ring(image, f, w, centre, ring, order, others):
@@ -227,6 +259,8 @@ def _validate_ring(image, f, w, centre, ring, order, others):
     ring.threshold, ring.template, ring.ab = thr, T, ab
     ring.contrast = float(np.median(score[validated])) - null_median if validated.any() else 0.0
     ring.found = int(validated.sum())
+    P, M = _patches(image, f, w, centre, R[validated], theta[validated], ab)
+    ring.relief = float(np.median([np.std(p[m]) for p, m in zip(P, M)])) if validated.any() else 0.0
     if (validated.sum() < _RING_FILL * max(int(on.sum()), 1) or ring.contrast < _CONTRAST
             or _ring_rms(R, theta, validated, order) > _RING_RMS * s):
         ring.validated = np.zeros_like(validated)
@@ -257,10 +291,11 @@ def _alone(image, f, w, v, free, centre, ring, others):
     """Whether the ring's element is found on the ring: of the alike candidates about it, a share of
     :data:`_ALONE_SHARE` on it.
 
-    Candidates: the local maxima of the relief `v` within 1.5 arc spacings
-    of the ring's band but off it (and off the other rings' bands), at least
-    a quarter of the relief at its elements; alike when their patch, turned
-    to their own angle, scores the ring's threshold. Random bumps that
+    Candidates: the local maxima of the relief `v` within 1.2 arc spacings
+    of the ring's elements but off its band (and off the other rings'
+    bands), at least a quarter of the relief at its elements; alike when
+    their patch, turned to their own angle, scores the ring's threshold
+    and is half as tall as its elements' (not a faint echo). Random bumps that
     happen to circle a point have others around them.
     """
     n = len(ring.theta)
@@ -270,41 +305,40 @@ def _alone(image, f, w, v, free, centre, ring, others):
     rc = np.argwhere(peak & free)
     d = image.pixel_to_uv(rc.astype(float)) - centre
     r = np.hypot(d[:, 0], d[:, 1])
-    off = (np.abs(r - ring.R) > ring.extent + 0.3 * s) & (np.abs(r - ring.R) <= ring.extent + 1.5 * s)
+    el = centre + ring.radius[ring.validated, None] * np.c_[np.cos(ring.theta), np.sin(ring.theta)][ring.validated]
+    off = (np.abs(r - ring.R) > ring.extent + 0.3 * s) & (cKDTree(el).query(d + centre)[0] <= 1.2 * s)
     for Ro, eo in others:
         off &= np.abs(r - Ro) > eo + 0.3 * s
-    el = centre + ring.radius[ring.validated, None] * np.c_[np.cos(ring.theta), np.sin(ring.theta)][ring.validated]
     er = np.clip(np.rint(image.uv_to_pixel(el)).astype(int), 0, np.array(v.shape) - 1)
     off &= v[rc[:, 0], rc[:, 1]] >= 0.25 * float(np.median(v[er[:, 0], er[:, 1]]))
     if not off.any():
         return True
     theta = np.arctan2(d[off, 1], d[off, 0])
     score, seen = _scores(image, f, w, centre, r[off], theta, ring.ab, ring.template)
-    alike = int(np.count_nonzero((score >= ring.threshold) & (seen >= 0.5)))
+    P, M = _patches(image, f, w, centre, r[off], theta, ring.ab)
+    relief = np.array([np.std(p[m]) if m.sum() >= 4 else 0.0 for p, m in zip(P, M)])
+    alike = int(np.count_nonzero((score >= ring.threshold) & (seen >= 0.5) & (relief >= 0.5 * ring.relief)))
     n_ok = int(ring.validated.sum())
     return n_ok / (n_ok + alike) >= _ALONE_SHARE
 
 
-def _prominent(image, v, centre, rings):
-    """Whether the rings' elements stand out of the surface between them: the relief `v` at the elements
-    (median) at least :data:`_PROMINENCE` times that half a step away in angle."""
-    at, between = [], []
-    for r in rings:
-        ok = r.validated
-        for out, t in ((at, r.theta[ok]), (between, r.theta[ok] + np.pi / len(r.theta))):
-            out.append(centre + r.radius[ok, None] * np.c_[np.cos(t), np.sin(t)])
-    value = []
-    for uv in (np.concatenate(at), np.concatenate(between)):
-        rc = np.clip(np.rint(image.uv_to_pixel(uv)).astype(int), 0, np.array(v.shape) - 1)
-        value.append(float(np.median(v[rc[:, 0], rc[:, 1]])))
-    return value[0] >= _PROMINENCE * value[1]
+def _prominent(image, v, centre, rings, free):
+    """Whether the rings' elements stand out of the surface: the relief `v` at the elements (median) at
+    least :data:`_PROMINENCE` times its median over the free surface."""
+    uv = np.concatenate([centre + r.radius[r.validated, None] * np.c_[np.cos(r.theta), np.sin(r.theta)][r.validated]
+                         for r in rings])
+    rc = np.clip(np.rint(image.uv_to_pixel(uv)).astype(int), 0, np.array(v.shape) - 1)
+    return float(np.median(v[rc[:, 0], rc[:, 1]])) >= _PROMINENCE * float(np.median(v[free]))
 
 
 def _lattice_node(image, f, w, centre, ring):
     """Whether the centre holds an element like the ring's (in any of the ring's frames): a lattice node."""
     n = len(ring.theta)
     score, seen = _scores(image, f, w, centre, np.zeros(n), ring.theta, ring.ab, ring.template)
-    return bool(np.any((score >= ring.threshold) & (seen >= _MIN_SEEN)))
+    P, M = _patches(image, f, w, centre, 0.0, ring.theta[:1], ring.ab)
+    relief = float(np.std(P[0][M[0]])) if M[0].sum() >= 4 else 0.0
+    # as tall an element as the ring's, not a faint echo of their skirts
+    return bool(np.any((score >= ring.threshold) & (seen >= _MIN_SEEN)) and relief >= 0.5 * ring.relief)
 
 
 def _refit_centre(centre, rings):
@@ -389,7 +423,10 @@ def _try_centre(image, f, w, free, sampler, dist, cand):
     rings = []
     for R, extent, _ in bands:
         theta0 = _ring_phase(sampler, c_half, R, extent, cand.order)
-        rings.append(_Ring(R=R * half, extent=extent * half, theta0=theta0))
+        R, extent = R * half, extent * half
+        if 2.0 * extent <= 2.0 * np.pi * R / cand.order:
+            R = _ring_radius(image, f, centre, R, extent, theta0, cand.order)
+        rings.append(_Ring(R=R, extent=extent, theta0=theta0))
     most = 0
     for ring in rings:
         others = [(o.R, o.extent) for o in rings if o is not ring]
@@ -399,8 +436,8 @@ def _try_centre(image, f, w, free, sampler, dist, cand):
     if not good:
         return None, most, ""
     v = _relief(f, w, min(2.0 * np.pi * r.R / cand.order for r in good), float(image.pixel_size))
-    if not _prominent(image, v, centre, good):
-        return None, most, "the elements of the best ring do not stand out of the surface between them"
+    if not _prominent(image, v, centre, good, free):
+        return None, most, "the elements of the best ring do not stand out of the surface"
     good = [r for r in good if _alone(image, f, w, v, free, centre, r, [(o.R, o.extent) for o in good if o is not r])]
     if not good:
         return None, most, "the ring's element recurs around it (a texture, not a ring)"
