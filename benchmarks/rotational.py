@@ -9,7 +9,7 @@ ring's chord, in 3D), the worst angle-step error (%) and the mean seconds of the
 and of its rotational search; ``--rows`` prints one row per seed first. Also ``hexagonal`` (a
 hexagonal lattice of bumps, 10 mm, :func:`regrid.synthetic.stamped_sheet`): the seeds that are still
 one lattice and no rotational grid.
-The rotational numbers in the README come from this script.
+The rotational numbers in CHANGELOG.md come from this script.
 """
 
 import argparse

@@ -110,7 +110,10 @@ def _pieces_labels(n, results, maps):
         for g, e in enumerate(r.elements):
             out["elements"].append(offset_labels(e, offset))
             offset += int(np.count_nonzero(e.validated))
-            out["grids"].append(r.grids[g])
+            grid = r.grids[g]
+            if grid.kind == "rotational" and grid.centre_vertex >= 0:  # the piece's vertex, in the whole mesh
+                grid = replace(grid, centre_vertex=int(old[grid.centre_vertex]))
+            out["grids"].append(grid)
             out["node_xyz"].append(r.node_xyz[g])
             out["node_vertex"].append(old[np.asarray(r.node_vertex[g])])
             out["wraps"].append(r.wraps[g] if g < len(r.wraps) else None)

@@ -36,11 +36,12 @@ lattice owns:
    the nodes.
 
 :func:`with_rotational` runs the search on the pixels the lattices found
-leave (none when a lattice covers the surface): a ring never reuses a
-lattice's cells, and friezes lying on a ring found (its arcs) give way to it.
+leave (none when a lattice covers the surface; on surfaces with one global
+flattening, not on charts): a ring never reuses a lattice's cells, and
+friezes lying on a ring found (its arcs) give way to it.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -472,8 +473,13 @@ def find_rotational(image_2x, *, exclude=None, max_grids=1):
         f = np.where(w > 0, np.asarray(image_2x.values, float), 0.0)
         found = None
         for cand in find_centres(image_2x, free)[:_MAX_CANDIDATES]:
-            found, n, reason = _try_centre(image_2x, f, w, free, sampler, dist, cand)
-            most, why = max(most, n), why or reason
+            # the order, or a divisor of it: elements of two or three lobes put most energy on a multiple
+            for order in [cand.order] + [cand.order // k for k in (2, 3, 4)
+                                         if cand.order % k == 0 and cand.order // k >= ORDERS[0]]:
+                found, n, reason = _try_centre(image_2x, f, w, free, sampler, dist, replace(cand, order=order))
+                most, why = max(most, n), why or reason
+                if found is not None:
+                    break
             if found is not None:
                 break
         if found is None:
@@ -507,7 +513,7 @@ def with_rotational(found, image_2x, first, kinds, reason, max_grids):
         return found, reason
     owned = [owned_pixels(image_2x, g, e) for g, e, _ in lattices]
     search = find_rotational(image_2x, exclude=np.any(owned, axis=0) if owned else None,
-                             max_grids=max_grids - len(lattices))
+                             max_grids=max_grids - len(found))
     if not search.grids:
         return found, (f"{reason}; {search.reason}" if reason else search.reason) if not found else reason
     nodes = np.concatenate([g.uv[e.validated] for g, e in search.grids])

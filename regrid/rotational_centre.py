@@ -10,7 +10,7 @@ all its rings (rings wholly on the free surface only) that falls on the
 multiples of ``n``, less the share a flat spectrum would put there
 (:func:`order_scores`); of two orders one a multiple of the other, the
 comb of the smaller also collects the larger's energy, so an order counts
-only where its own harmonic holds at least a quarter of the strongest of
+only where its own harmonic holds at least a tenth of the strongest of
 its multiples (a divisor of the true order has none).
 
 A centre's harmonic falls off within about ``r / n`` of the true centre
@@ -38,7 +38,7 @@ N_ANGLES = 256
 _COVER = 0.97  # least share of a ring's samples on the free surface
 _MIN_WAVE = 2.0  # pixels (of the search): shortest arc wavelength 2 pi r / n an order is counted at
 _MIN_RADIUS = 2.0  # pixels (of the search): innermost ring
-_SHARE = 0.25  # an order's own harmonic against the strongest of its multiples
+_SHARE = 0.1  # an order's own harmonic against the strongest of its multiples
 _COARSE = 2.0  # pixels (of the search) between coarse centres
 _MAX_COARSE = 3000  # most coarse centres (the step grows on large images)
 _N_REFINED = 4  # coarse centres refined
