@@ -233,3 +233,21 @@ def test_hexagonal_lattice_stays_one_lattice():
 
 def test_min_elements_constant():
     assert ROTATIONAL_MIN_ELEMENTS == 5
+
+
+def test_filters_kinds_parameter_accepts_rotational():
+    from regrid.filters import regularity
+
+    (kinds,) = [p for p in regularity.DETECT_PARAMS if p.name == "kinds"]
+    assert kinds.check("rotational,lattice", "t") == "lattice,rotational"
+    assert kinds.parse_text("rotational", "t") == "rotational"
+    assert kinds.default == "lattice"
+
+
+def test_applications_refuse_a_rotational_grid_by_name():
+    from regrid.applications.lattice_frame import lattice_frame
+    from regrid.errors import NoGridError
+
+    _, result = _family("rosette_family", 0, N_FAST)
+    with pytest.raises(NoGridError, match="rotational grid"):
+        lattice_frame(result)
