@@ -98,7 +98,7 @@ def test_kinds_select_what_is_reported():
 
 def test_kinds_is_checked_naming_the_parameter():
     shape = _row(4, n_vertices=2_000)
-    for bad in ("lattice,rotational", "", 3, "frieze,"):
+    for bad in ("lattice,spiral", "", 3, "frieze,"):
         with pytest.raises(InvalidParameterError, match="'kinds' parameter of detect_regularity"):
             detect_regularity(shape.V, shape.F, kinds=bad)
     assert check_kinds("frieze,lattice", "caller") == ("lattice", "frieze")
