@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from .element_signal import gaussian_blur
+from .element_signal import normalized_blur
 from .image_sampling import bilinear, local_maxima
 
 __all__ = ["ORDERS", "N_ANGLES", "Centre", "find_centres", "order_scores", "PolarSampler", "ring_spectra"]
@@ -43,6 +43,7 @@ _COARSE = 2.0  # pixels (of the search) between coarse centres
 _MAX_COARSE = 3000  # most coarse centres (the step grows on large images)
 _N_REFINED = 4  # coarse centres refined
 _BATCH = 64  # centres sampled at once
+_HIGH_PASS = 4.0  # pixels (of the search): width of the local mean taken off the values
 
 
 @dataclass(frozen=True)
@@ -161,7 +162,8 @@ def search_inputs(image, free):
 
     Pixel ``(R, C)`` of the half-resolution arrays is the mean of pixels
     ``(2R .. 2R + 1, 2C .. 2C + 1)``: its centre is ``(2R + 0.5, 2C + 0.5)``
-    of the image.
+    of the image; the values are less their local mean (a Gaussian of
+    :data:`_HIGH_PASS` pixels over the surface).
     """
     w2 = (np.asarray(image.covered, bool) & np.asarray(free, bool)).astype(float)
     H, W = w2.shape
@@ -171,6 +173,10 @@ def search_inputs(image, free):
     num, den = block(np.asarray(image.values, float) * w2), block(w2)
     w = (den >= 3).astype(float)
     f = np.where(w > 0, num / np.maximum(den, 1.0), 0.0)
+    # less its local mean: a bent surface's descriptor changes slowly, and its rings' energy would
+    # lie in the first harmonics and drown the elements'
+    mean, _ = normalized_blur(f, w, _HIGH_PASS)
+    f = np.where(w > 0, f - mean, 0.0)
     dist = ndimage.distance_transform_edt(np.pad(w > 0, 1))[1:-1, 1:-1]
     return f, w, dist
 
