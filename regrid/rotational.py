@@ -501,9 +501,11 @@ def with_rotational(found, image_2x, first, kinds, reason, max_grids):
     """`found` with the rotational grids found on the pixels its lattices leave; and the reason.
 
     Searched only when ``"rotational"`` is in `kinds`, fewer than `max_grids`
-    grids were found and no lattice covers the surface (``full_support``).
-    A frieze with half its elements or more on a ring's elements is an arc
-    of the ring: it is dropped.
+    grids were found and no lattice covers the surface (``full_support``),
+    on the pixels no lattice owns. A frieze with half its elements or more
+    on a ring's elements is an arc of the ring: it is dropped; the cells of
+    the friezes kept are no ring's (the search runs again without them
+    where a ring took some).
     """
     if "rotational" not in kinds.split(",") or len(found) >= max_grids:
         return found, reason
@@ -512,12 +514,25 @@ def with_rotational(found, image_2x, first, kinds, reason, max_grids):
     if lattices and generators is not None and generators.full_support:
         return found, reason
     owned = [owned_pixels(image_2x, g, e) for g, e, _ in lattices]
-    search = find_rotational(image_2x, exclude=np.any(owned, axis=0) if owned else None,
-                             max_grids=max_grids - len(found))
+    exclude = np.any(owned, axis=0) if owned else np.zeros(image_2x.values.shape, bool)
+    search = find_rotational(image_2x, exclude=exclude, max_grids=max_grids - len(found))
     if not search.grids:
         return found, (f"{reason}; {search.reason}" if reason else search.reason) if not found else reason
-    nodes = np.concatenate([g.uv[e.validated] for g, e in search.grids])
-    chord = min(float(np.linalg.norm(g.generators[0])) for g, _ in search.grids)
+    kept = _friezes_off_rings(found, search.grids)
+    friezes = [e.label_image > 0 for g, e, _ in kept if g.kind == "frieze"]
+    rings = np.any([e.label_image > 0 for _, e in search.grids], axis=0)
+    if friezes and np.any(rings & np.any(friezes, axis=0)):  # a ring never takes a frieze's cells
+        search = find_rotational(image_2x, exclude=exclude | np.any(friezes, axis=0),
+                                 max_grids=max_grids - len(found))
+        kept = _friezes_off_rings(found, search.grids) if search.grids else found
+    out = kept + [(g, e, None) for g, e in search.grids]
+    return out[:max_grids], reason if not out else ""
+
+
+def _friezes_off_rings(found, grids):
+    """`found` without its friezes that have half their elements or more on the elements of `grids`."""
+    nodes = np.concatenate([g.uv[e.validated] for g, e in grids])
+    chord = min(float(np.linalg.norm(g.generators[0])) for g, _ in grids)
     kept = []
     for f in found:
         if f[0].kind == "frieze":
@@ -525,5 +540,4 @@ def with_rotational(found, image_2x, first, kinds, reason, max_grids):
             if len(mine) and np.mean(cKDTree(nodes).query(mine)[0] <= 0.35 * chord) >= 0.5:
                 continue
         kept.append(f)
-    out = kept + [(g, e, None) for g, e in search.grids]
-    return out[:max_grids], reason if not out else ""
+    return kept
