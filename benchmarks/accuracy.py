@@ -44,15 +44,13 @@ and ``threshold - max(negatives)``: negative means a draw on the wrong side.
 """
 
 import argparse
-import datetime
-import platform
 import re
-import subprocess
 import sys
 import time
 from collections import defaultdict
 
 import numpy as np
+from _markdown import add_option, preamble
 
 from regrid import arbitration, charts, detect_regularity, pipeline, search, synthetic
 from regrid.evaluation import score_detection
@@ -279,14 +277,6 @@ def rules_table(rows, markdown):
     return _table(header, out, markdown)
 
 
-def _commit():
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                              check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--split", choices=("calibration", "heldout"), default="calibration")
@@ -297,7 +287,7 @@ def main(argv=None):
     parser.add_argument("--n-landmarks", type=int, default=500)
     parser.add_argument("--landmark-seed", choices=("0", "draw"), default="0",
                         help="the detection's landmark seed: 0, or the draw's seed (as the tests run)")
-    parser.add_argument("--markdown", action="store_true", help="tables in Markdown, with the command and machine")
+    add_option(parser)
     args = parser.parse_args(argv)
     every = heldout_kinds() if args.split == "heldout" else calibration_kinds()
     kinds = [k for k in args.kinds.split(",") if k] or list(every)
@@ -311,7 +301,11 @@ def main(argv=None):
         seeds = list(range(HELDOUT_FIRST_SEED, HELDOUT_FIRST_SEED + args.draws))
     else:
         seeds = [int(s) for s in args.seeds.split(",") if s]
-    commit, started = _commit(), datetime.date.today().isoformat()  # as the run starts
+    md = args.markdown
+    if md:
+        print(f"## Accuracy, {args.split} split: {len(kinds)} kinds, seeds {seeds[0]}-{seeds[-1]}, "
+              f"{args.n_vertices:,} vertices, {args.n_landmarks} landmarks\n")
+        print(preamble(None if argv is None else ["benchmarks/accuracy.py", *argv]))
     recorder = _Recorder()
     rows = []
     for kind in kinds:
@@ -320,13 +314,7 @@ def main(argv=None):
                                  landmark_seed=seed if args.landmark_seed == "draw" else 0))
             r = rows[-1]
             print(f"  {kind} {seed}: {r['score']['n_grids']} grids, {r['seconds']:.0f} s", file=sys.stderr, flush=True)
-    md = args.markdown
     title = "### " if md else ""
-    if md:
-        print(f"`python3 benchmarks/accuracy.py {' '.join(argv if argv is not None else sys.argv[1:])}` — "
-              f"{started}, commit {commit}, {platform.machine()} "
-              f"{platform.python_version()}, split {args.split}, seeds {seeds[0]}-{seeds[-1]}, "
-              f"{args.n_vertices} vertices, {args.n_landmarks} landmarks\n")
     print(f"{title}Draws\n")
     print(draws_table(rows, md))
     print(f"\n{title}Bars, worst over draws and lattices\n")

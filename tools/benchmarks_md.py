@@ -26,7 +26,20 @@ DOC = os.path.join(ROOT, "docs", "benchmarks.md")
 #: (name, command after ``python3``), in document order. Sizes are kept small
 #: where the full run costs more CPU than a shared 2-core machine has to spare;
 #: the full-size commands are the scripts' defaults (drop the size options).
+SHEET_KINDS = ("partial_family,holes_family,multi_family,nearregular_family,tapered_wall_family,"
+               "random_bumps,plain_noise,bond_family")
+CLOSED_KINDS = "tube_family,capped_family,tyre_family,cup_family"
+CLOSED_NEGATIVE_KINDS = ("tube_family/plain,tube_family/random,tube_family/bond,capped_family/random,"
+                         "tyre_family/plain,tyre_family/random,tyre_family/bond,torus_family/random,cup_family/plain")
+
 SECTIONS = [
+    ("accuracy_sheets", f"benchmarks/accuracy.py --split heldout --draws 20 --kinds {SHEET_KINDS} "
+                        "--n-vertices 20000 --n-landmarks 300 --markdown"),
+    ("accuracy_closed", f"benchmarks/accuracy.py --split heldout --draws 20 --kinds {CLOSED_KINDS} "
+                        "--n-vertices 30000 --n-landmarks 300 --markdown"),
+    ("accuracy_closed_negatives", f"benchmarks/accuracy.py --split heldout --draws 20 --kinds {CLOSED_NEGATIVE_KINDS} "
+                                  "--n-vertices 20000 --n-landmarks 300 --markdown"),
+    ("friezes", "benchmarks/friezes.py --seeds 0,1,2,3,4 --n-vertices 30000 --markdown"),
     ("detect", "benchmarks/detect.py --markdown"),
     ("flatten", "benchmarks/flatten.py --quick --child-sizes '' --markdown"),
     ("scaling", "benchmarks/scaling.py --sections stages --sizes 50000,250000 --markdown"),
@@ -36,6 +49,7 @@ SECTIONS = [
     ("scans", "benchmarks/scans.py --modes default --markdown"),
     ("closed", "benchmarks/closed.py --markdown"),
     ("resolution", "benchmarks/resolution.py --shapes wall,perforated --sizes 50000,1000000 --markdown"),
+    ("cli", "benchmarks/cli.py --sizes 50000,250000 --batch-files 0 --markdown"),
 ]
 
 INTRO = """\
@@ -52,12 +66,12 @@ defaults, to fit the CPU available when they were written: each section's
 command says which. The same command without the size options gives the
 full-size table.
 
-Accuracy (`benchmarks/accuracy.py`, held out: [heldout.md](heldout.md)) and
-the `regrid detect` process (`benchmarks/cli.py`) print their own tables and
-have no section here yet; `benchmarks/versus.py
-OTHER_CHECKOUT` compares this checkout with another one and needs that
-checkout. Earlier full-size measurements of all of them, with the state of
-the code they were taken on, are in [CHANGELOG.md](../CHANGELOG.md).
+The accuracy sections come first: draws never used for any calibration or
+test (seeds 1000 and up, `benchmarks/accuracy.py --split heldout`), each rule's
+margin to its threshold, and every draw; [heldout.md](heldout.md) reads them.
+`benchmarks/versus.py OTHER_CHECKOUT` compares this checkout with another one
+and needs that checkout. Earlier measurements, with the state of the code they
+were taken on, are in [CHANGELOG.md](../CHANGELOG.md).
 """
 
 
