@@ -302,12 +302,34 @@ def _not_lattice(rows, lattices):
         for g in lattices:
             G = np.asarray(g.generators, float)
             reach = 2.0 * float(np.linalg.norm(G, axis=1).max())
-            near = len(g.uv) and cKDTree(np.asarray(g.uv, float)).query(mine)[0].min() <= reach
-            coef = lattice_coordinates(row["t"], G)
-            on = np.all(np.abs(coef - np.rint(coef)) <= 0.05) and np.any(np.rint(coef) != 0)
-            if near and on:
+            nodes = np.asarray(g.uv, float)
+            near = cKDTree(nodes).query(mine)[0] <= reach if len(nodes) else np.zeros(len(mine), bool)
+            if near.any() and any(_on_lattice(row["t"], B) for B in (G, _local_basis(g, mine[near], reach))):
                 drop.add(a)
     return [r for a, r in enumerate(rows) if a not in drop], why
+
+
+def _on_lattice(t, G):
+    """Whether `t` is a nonzero integer combination of the rows of `G` (within 0.05 of each coefficient)."""
+    if G is None:
+        return False
+    coef = lattice_coordinates(t, G)
+    return bool(np.all(np.abs(coef - np.rint(coef)) <= 0.05) and np.any(np.rint(coef) != 0))
+
+
+def _local_basis(grid, points, reach):
+    """The lattice generators of `grid` fitted to its nodes within 1.5 `reach` of `points` (None if too few).
+
+    A drifting (near-regular) lattice differs from its median generators at
+    its rim; a row of its unvalidated nodes there continues it all the same.
+    """
+    uv, ij = np.asarray(grid.uv, float), np.asarray(grid.ij, float)
+    close = cKDTree(points).query(uv)[0] <= 1.5 * reach
+    if close.sum() < 4 or np.linalg.matrix_rank(ij[close] - ij[close].mean(0)) < 2:
+        return None
+    A = np.c_[np.ones(int(close.sum())), ij[close]]
+    fit = np.linalg.lstsq(A, uv[close], rcond=None)[0]
+    return fit[1:]
 
 
 def _as_grid(image, row, free):

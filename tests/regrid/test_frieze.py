@@ -119,3 +119,33 @@ def test_one_row_tells_a_row_plus_a_stray_node_from_a_lattice():
     assert not one_row(_grid(column_pairs), np.ones(10, bool))
     # only validated nodes count: the second row is not validated
     assert one_row(_grid(block), np.array([True, True, False, False]))
+
+
+
+def _drifting_lattice_grid(stretch):
+    # a 7 x 5 lattice whose first generator grows by `stretch` per column (a near-regular rim)
+    ij = np.array([(i, j) for i in range(7) for j in range(5)], np.int64)
+    uv = np.stack([10.0 * ij[:, 0] * (1 + stretch * ij[:, 0]), 8.0 * ij[:, 1]], 1)
+    G = np.array([[10.0 * (1 + 6 * stretch), 0.0], [0.0, 8.0]])  # the median generators
+    return Grid(generators=G, origin=np.zeros(2), ij=ij, uv=uv, score=np.ones(len(ij)),
+                edges=np.zeros((0, 2), np.int64), confidence=1.0)
+
+
+def _row_along(t, first, n):
+    t, first = np.asarray(t, float), np.asarray(first, float)
+    return {"t": t, "origin": first, "uv": first + np.arange(n)[:, None] * t, "validated": np.ones(n, bool)}
+
+
+@pytest.mark.parametrize("stretch", [0.0, 0.02])
+def test_a_row_continuing_a_drifting_lattice_at_its_rim_is_not_a_frieze(stretch):
+    from regrid.frieze import _not_lattice, _on_lattice
+    grid = _drifting_lattice_grid(stretch)
+    rim = 10.0 * 6 * (1 + 6 * stretch)           # the last column
+    local = 10.0 * (1 + 13 * stretch)            # the pitch beyond it: 12.6 against a median of 11.2
+    # the lattice's unvalidated nodes beyond its rim, read as a row of its local pitch
+    beyond = _row_along([local, 0.0], [rim + local, 8.0], 4)
+    assert _on_lattice(beyond["t"], grid.generators) == (stretch == 0.0)   # the median basis misses it
+    # a row nearby whose pitch is no lattice vector stays a frieze
+    other = _row_along([0.0, 13.0], [rim + 2 * local, 0.0], 5)
+    kept, _ = _not_lattice([beyond, other], [grid])
+    assert len(kept) == 1 and kept[0] is other
