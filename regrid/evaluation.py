@@ -49,8 +49,8 @@ def _drift_in_basis(grid, generators):
     """
     info = grid.info or {}
     local, median = info.get("local_generators"), info.get("median_generators")
-    if local is None or median is None or np.shape(median) != (2, 2):
-        return info.get("drift")
+    if local is None or median is None or np.shape(median) != (2, 2) or np.shape(generators) != (2, 2):
+        return info.get("drift")  # (a lattice grid matched to a frieze's truth has no basis to map)
     local = np.asarray(local, float)
     local = local[np.all(np.isfinite(local), axis=(1, 2))]
     U = integer_change_of_basis(generators, median)

@@ -221,3 +221,14 @@ def test_a_spurious_grid_on_a_negative_is_counted():
     out = score_detection(s, fake_result(s, [(G, s.V[:12], {}, np.zeros(len(s.V), bool))]))
     assert out["n_grids"] == 1 and out["n_nodes"] == 12 and out["spurious_grids"] == 1
     assert score_detection(s, fake_result(s, []))["n_nodes"] == 0
+
+
+def test_a_lattice_grid_on_a_frieze_is_the_wrong_kind():
+    s = synthetic.frieze_row(6, n_vertices=3_000)
+    row = s.lattices[0]
+    assert np.shape(row.generators) == (1, 2) and row.kind == "frieze"
+    G = np.array([row.generators[0], [-row.generators[0][1], row.generators[0][0]]])
+    local = np.repeat(G[None], len(row.nodes_xyz), axis=0)
+    grid = (G, row.nodes_xyz, {"local_generators": local, "median_generators": G}, row.structured)
+    [m] = score_detection(s, fake_result(s, [grid]))["lattices"]
+    assert m["kind"] == "lattice" and not m["kind_ok"] and m["recall"] == 1.0
