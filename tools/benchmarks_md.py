@@ -29,16 +29,20 @@ DOC = os.path.join(ROOT, "docs", "benchmarks.md")
 SHEET_KINDS = ("partial_family,holes_family,multi_family,nearregular_family,tapered_wall_family,"
                "random_bumps,plain_noise,bond_family")
 CLOSED_KINDS = "tube_family,capped_family,tyre_family,cup_family"
-CLOSED_NEGATIVE_KINDS = ("tube_family/plain,tube_family/random,tube_family/bond,capped_family/random,"
-                         "tyre_family/plain,tyre_family/random,tyre_family/bond,torus_family/random,cup_family/plain")
+CLOSED_PLAIN_KINDS = "tube_family/plain,tyre_family/plain,cup_family/plain"
+CLOSED_TEXTURED_KINDS = ("tube_family/random,tube_family/bond,capped_family/random,tyre_family/random,"
+                         "tyre_family/bond,torus_family/random")
 
 SECTIONS = [
     ("accuracy_sheets", f"benchmarks/accuracy.py --split heldout --draws 20 --kinds {SHEET_KINDS} "
                         "--n-vertices 20000 --n-landmarks 300 --markdown"),
-    ("accuracy_closed", f"benchmarks/accuracy.py --split heldout --draws 20 --kinds {CLOSED_KINDS} "
+    # closed surfaces take charts: 20-130 s a draw here, so fewer draws of the costly kinds
+    ("accuracy_closed_plain", f"benchmarks/accuracy.py --split heldout --draws 20 --kinds {CLOSED_PLAIN_KINDS} "
+                              "--n-vertices 20000 --n-landmarks 300 --markdown"),
+    ("accuracy_closed_textured", f"benchmarks/accuracy.py --split heldout --draws 2 --kinds {CLOSED_TEXTURED_KINDS} "
+                                 "--n-vertices 20000 --n-landmarks 300 --markdown"),
+    ("accuracy_closed", f"benchmarks/accuracy.py --split heldout --draws 4 --kinds {CLOSED_KINDS} "
                         "--n-vertices 30000 --n-landmarks 300 --markdown"),
-    ("accuracy_closed_negatives", f"benchmarks/accuracy.py --split heldout --draws 20 --kinds {CLOSED_NEGATIVE_KINDS} "
-                                  "--n-vertices 20000 --n-landmarks 300 --markdown"),
     ("friezes", "benchmarks/friezes.py --seeds 0,1,2,3,4 --n-vertices 30000 --markdown"),
     ("detect", "benchmarks/detect.py --markdown"),
     ("flatten", "benchmarks/flatten.py --quick --child-sizes '' --markdown"),
