@@ -60,7 +60,8 @@ _CONTRAST = 0.3  # least (median element score) - (median null score) of a row
 _MAX_RMS = 0.1  # of |t|: RMS residual of a chain's nodes about the fitted row
 
 
-# of |t|: RMS and largest residual of a frieze's elements about its row
+# of |t|: RMS and largest residual of a frieze's elements about its row. The RMS
+# bar of a row of n elements is _ROW_RMS (n - 2) / 4 up to n = 6 (see _row_rms).
 _ROW_RMS = 0.04
 
 
@@ -183,6 +184,21 @@ def _prominent(image, row, v, background):
     return {**row, "validated": np.zeros_like(ok)}
 
 
+def _row_rms(n):
+    """The largest RMS residual (of the pitch) of a row of `n` elements about its fitted row.
+
+    Past the origin and the pitch a row of `n` has ``n - 2`` residuals, so
+    few elements fall on a row by chance more easily: four need half the
+    fit of six or more. Measured (30K vertices, 300 landmarks): the rows
+    of ``frieze_family`` and ``friezes_family`` seeds 0-4, 0.0002-0.0116
+    for four or five elements and up to 0.0183 for eleven; two chance rows
+    of four brick joints (``bond_family`` seeds 2 and 3), 0.026 and 0.030.
+    Held out (seeds 10-29 of the bond, 5-9 of the frieze families): two
+    bonds still give a chance row of 4 and 5; every true row keeps its kind.
+    """
+    return _ROW_RMS * min(1.0, (n - 2) / 4.0)
+
+
 def _alone(row, z, observed, rc, uv, off):
     """`row`, no longer validated when its element recurs beside it, off the row.
 
@@ -281,7 +297,7 @@ def _fit_row(image, z, observed, free, uv, t, off):
         sol, *_ = np.linalg.lstsq(np.c_[np.ones(int(validated.sum())), i[validated]], uv[validated], rcond=None)
         origin, t = sol[0], sol[1]
         res = np.linalg.norm(uv[validated] - (origin + i[validated, None] * t), axis=1) / float(np.linalg.norm(t))
-        if np.sqrt(np.mean(res ** 2)) > _ROW_RMS or res.max() > _ROW_MAX:
+        if np.sqrt(np.mean(res ** 2)) > _row_rms(int(validated.sum())) or res.max() > _ROW_MAX:
             validated = np.zeros_like(validated)  # elements at roughly even gaps, not a row of one generator
         uv = np.where(validated[:, None], uv, origin + i[:, None] * t)
     i0 = int(i[validated].min()) if validated.any() else 0  # the first element is node [0, 0]
