@@ -193,8 +193,8 @@ def _row_rms(n):
     of ``frieze_family`` and ``friezes_family`` seeds 0-4, 0.0002-0.0116
     for four or five elements and up to 0.0183 for eleven; two chance rows
     of four brick joints (``bond_family`` seeds 2 and 3), 0.026 and 0.030.
-    Held out (seeds 10-29 of the bond, 5-9 of the frieze families): two
-    bonds still give a chance row of 4 and 5; every true row keeps its kind.
+    Held out (``bond_family`` seeds 10-29): two still give a chance row,
+    of 4 and of 5 elements.
     """
     return _ROW_RMS * min(1.0, (n - 2) / 4.0)
 
