@@ -10,7 +10,7 @@ import numbers
 import warnings
 from dataclasses import dataclass
 
-from regrid._checks import _fail, _range_text
+from regrid._checks import raise_parameter_error, range_text
 
 __all__ = ["AUTO", "Absolute", "Param", "Int", "Float", "Bool", "String", "Subset", "Enum", "Percentage"]
 
@@ -86,7 +86,7 @@ class Param:
     def _reject(self, caller, constraint, value):
         if self.optional:
             constraint += f" or None ({AUTO}: {self.auto})"
-        _fail(self.name, caller, constraint, value)
+        raise_parameter_error(self.name, caller, constraint, value)
 
     def _is_legacy_auto(self, value):
         """Whether ``value`` is the former sentinel ``mlx_auto`` (a number, not a bool)."""
@@ -145,7 +145,7 @@ def _bounds_ok(value, lo, hi, lo_exclusive=False):
 
 def _bounds_text(lo, hi, lo_exclusive=False):
     """``[1, 10]``, ``>= 0``, ``> 0``: the range alone, '' when unbounded."""
-    return _range_text("", lo, hi, lo_exclusive).strip()
+    return range_text("", lo, hi, lo_exclusive).strip()
 
 
 @dataclass(frozen=True)
@@ -158,7 +158,7 @@ class Int(Param):
     type_name = "int"
 
     def _constraint(self):
-        return _range_text("an int", self.min, self.max)
+        return range_text("an int", self.min, self.max)
 
     def _check(self, value, caller):
         if isinstance(value, bool) or not isinstance(value, numbers.Integral) \
@@ -184,7 +184,7 @@ class Float(Param):
     type_name = "float"
 
     def _constraint(self):
-        return _range_text("a finite float", self.min, self.max, self.min_exclusive)
+        return range_text("a finite float", self.min, self.max, self.min_exclusive)
 
     def _check(self, value, caller):
         if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) \
@@ -327,7 +327,7 @@ class Percentage(Param):
     type_name = "percentage"
 
     def _constraint(self):
-        return _range_text("a finite float (% of the bounding-box diagonal)", self.min, self.max,
+        return range_text("a finite float (% of the bounding-box diagonal)", self.min, self.max,
                            self.min_exclusive) + " or Absolute(mesh units)"
 
     def _is_legacy_auto(self, value):

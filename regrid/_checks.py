@@ -7,7 +7,7 @@ import numpy as np
 from .errors import InvalidMeshError, InvalidParameterError
 
 
-def _fail(name, caller, constraint, value):
+def raise_parameter_error(name, caller, constraint, value):
     raise InvalidParameterError(
         f"The '{name}' parameter of {caller} must be {constraint}. Got {value!r} instead."
     )
@@ -16,38 +16,38 @@ def _fail(name, caller, constraint, value):
 def check_int(value, name, caller, *, min=None, max=None):
     """Return ``value`` as int, or raise InvalidParameterError naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        _fail(name, caller, _range_text("an int", min, max), value)
+        raise_parameter_error(name, caller, range_text("an int", min, max), value)
     value = int(value)
     if (min is not None and value < min) or (max is not None and value > max):
-        _fail(name, caller, _range_text("an int", min, max), value)
+        raise_parameter_error(name, caller, range_text("an int", min, max), value)
     return value
 
 
 def check_float(value, name, caller, *, min=None, max=None, min_exclusive=False):
     """Return ``value`` as float, or raise InvalidParameterError naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        _fail(name, caller, _range_text("a float", min, max, min_exclusive), value)
+        raise_parameter_error(name, caller, range_text("a float", min, max, min_exclusive), value)
     value = float(value)
     bad_min = min is not None and (value <= min if min_exclusive else value < min)
     if not np.isfinite(value) or bad_min or (max is not None and value > max):
-        _fail(name, caller, _range_text("a float", min, max, min_exclusive), value)
+        raise_parameter_error(name, caller, range_text("a float", min, max, min_exclusive), value)
     return value
 
 
 def check_bool(value, name, caller):
     if not isinstance(value, (bool, np.bool_)):
-        _fail(name, caller, "a bool", value)
+        raise_parameter_error(name, caller, "a bool", value)
     return bool(value)
 
 
 def check_choice(value, name, caller, choices):
     """Return ``value``, one of the string options ``choices``, or raise InvalidParameterError naming ``name``."""
     if not isinstance(value, str) or value not in choices:
-        _fail(name, caller, "one of " + ", ".join(repr(c) for c in choices), value)
+        raise_parameter_error(name, caller, "one of " + ", ".join(repr(c) for c in choices), value)
     return value
 
 
-def _range_text(kind, lo, hi, lo_exclusive=False):
+def range_text(kind, lo, hi, lo_exclusive=False):
     if lo is None and hi is None:
         return kind
     if hi is None:

@@ -12,7 +12,7 @@ import numpy as np
 import scipy.fft as sfft
 from scipy import ndimage
 
-from ._checks import check_float, check_int, _fail
+from ._checks import check_float, check_int, raise_parameter_error
 from ._progress import as_progress
 from .result import Accumulation, DescriptorImage
 
@@ -186,7 +186,7 @@ class _Correlator:
 
 def _check_image(image, caller):
     if not isinstance(image, DescriptorImage):
-        _fail("image", caller, "a DescriptorImage", type(image).__name__)
+        raise_parameter_error("image", caller, "a DescriptorImage", type(image).__name__)
 
 
 def patch_similarity(image, rc, *, patch=21, hole_weight=1.0):
@@ -213,7 +213,7 @@ def patch_similarity(image, rc, *, patch=21, hole_weight=1.0):
     _check_image(image, caller)
     patch = check_int(patch, "patch", caller, min=3)
     if patch % 2 == 0:
-        _fail("patch", caller, "an odd int >= 3", patch)
+        raise_parameter_error("patch", caller, "an odd int >= 3", patch)
     channels, _ = _channels(image, hole_weight, 0.5 * patch)
     if not channels:
         return np.zeros(image.values.shape)
@@ -335,10 +335,10 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=N
     _check_image(image, caller)
     size = check_int(size, "size", caller, min=3)
     if size % 2 == 0:
-        _fail("size", caller, "an odd int >= 3", size)
+        raise_parameter_error("size", caller, "an odd int >= 3", size)
     patch = check_int(patch, "patch", caller, min=3)
     if patch % 2 == 0:
-        _fail("patch", caller, "an odd int >= 3", patch)
+        raise_parameter_error("patch", caller, "an odd int >= 3", patch)
     sigma = check_float(sigma, "sigma", caller, min=0.0, min_exclusive=True)
     n_references = check_int(n_references, "n_references", caller, min=1)
     reference_area = check_int(reference_area, "reference_area", caller, min=1)
@@ -349,7 +349,8 @@ def accumulation_image(image, *, size=257, patch=21, sigma=0.075, n_references=N
     if region is not None:
         region = np.asarray(region)
         if region.shape != (H, W) or region.dtype != bool:
-            _fail("region", caller, f"None or a bool array of shape {(H, W)}", getattr(region, "shape", region))
+            raise_parameter_error("region", caller, f"None or a bool array of shape {(H, W)}",
+                                  getattr(region, "shape", region))
     progress = as_progress(progress)
 
     S = min(size, 2 * max(H, W) - 1)
@@ -473,10 +474,11 @@ def accumulate_references(accumulation, keep, *, region=None):
     """
     caller = "accumulate_references"
     if not isinstance(accumulation, Accumulation) or accumulation.similarity is None:
-        _fail("accumulation", caller, "an Accumulation from accumulation_image", type(accumulation).__name__)
+        raise_parameter_error("accumulation", caller, "an Accumulation from accumulation_image",
+                              type(accumulation).__name__)
     keep = np.asarray(keep, dtype=bool).reshape(-1)
     if keep.shape != (len(accumulation.similarity),):
-        _fail("keep", caller, f"a bool array of shape ({len(accumulation.similarity)},)", keep.shape)
+        raise_parameter_error("keep", caller, f"a bool array of shape ({len(accumulation.similarity)},)", keep.shape)
     sim = accumulation.similarity[keep]
     kernel = accumulation.kernel[keep] if accumulation.kernel is not None else None
     refs = accumulation.references[keep]

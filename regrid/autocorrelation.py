@@ -17,7 +17,7 @@ import numpy as np
 import scipy.fft as sfft
 from scipy import ndimage
 
-from ._checks import check_bool, check_float, check_int, _fail
+from ._checks import check_bool, check_float, check_int, raise_parameter_error
 from ._progress import as_progress
 from .lattice import lattice_points, reduce_basis
 from .regional import regional_search
@@ -253,7 +253,7 @@ def find_generators(accumulation, *, image_shape=None, n_candidates=10, min_leng
     """
     caller = "find_generators"
     if not isinstance(accumulation, Accumulation):
-        _fail("accumulation", caller, "an Accumulation", type(accumulation).__name__)
+        raise_parameter_error("accumulation", caller, "an Accumulation", type(accumulation).__name__)
     n_candidates = check_int(n_candidates, "n_candidates", caller, min=2)
     min_length = check_float(min_length, "min_length", caller, min=1.0)
     min_peaks = check_int(min_peaks, "min_peaks", caller, min=2)

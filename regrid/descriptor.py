@@ -9,7 +9,7 @@ bumps, grooves) and discards low-frequency bending.
 import numba
 import numpy as np
 
-from ._checks import _fail, check_float, check_int, check_mesh
+from ._checks import raise_parameter_error, check_float, check_int, check_mesh
 from ._progress import as_progress
 from .mesh import SMOOTHING_FRACTION, base_offset, smoothing_radius, smoothing_steps, umbrella_power, vertex_adjacency
 
@@ -232,6 +232,6 @@ def detail_band(V, F, descriptor, *, fraction=DETAIL_FRACTION):
     fraction = check_float(fraction, "fraction", "detail_band", min=0.0, min_exclusive=True)
     c = np.asarray(descriptor, dtype=np.float64)
     if c.shape != (len(V),):
-        _fail("descriptor", "detail_band", f"an array of shape ({len(V)},)", c.shape)
+        raise_parameter_error("descriptor", "detail_band", f"an array of shape ({len(V)},)", c.shape)
     steps = smoothing_steps(V, F, fraction=fraction)
     return c - umbrella_power(c[:, None], F, steps)[:, 0]

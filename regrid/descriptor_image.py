@@ -11,7 +11,7 @@ import scipy.fft as sfft
 import scipy.sparse as sp
 from scipy import ndimage
 
-from ._checks import check_float, check_int, _fail
+from ._checks import check_float, check_int, raise_parameter_error
 from ._progress import as_progress
 from .errors import InvalidParameterError
 from .image_sampling import local_maxima
@@ -67,26 +67,27 @@ def _raster_kernel(F, uv, origin, pixel_size, H, W, face_img, bary_img):
 def _prepare(F, uv, descriptor, caller):
     uv = np.asarray(uv, dtype=np.float64)
     if uv.ndim != 2 or uv.shape[1] != 2:
-        _fail("uv", caller, "an (n, 2) float array", f"array of shape {uv.shape}")
+        raise_parameter_error("uv", caller, "an (n, 2) float array", f"array of shape {uv.shape}")
     F = np.asarray(F)
     if F.ndim != 2 or F.shape[1] != 3 or F.shape[0] == 0 or not np.issubdtype(F.dtype, np.integer):
-        _fail("F", caller, "a non-empty (m, 3) int array", f"array of shape {F.shape}, dtype {F.dtype}")
+        raise_parameter_error("F", caller, "a non-empty (m, 3) int array", f"array of shape {F.shape}, dtype {F.dtype}")
     if F.min() < 0 or F.max() >= len(uv):
-        _fail("F", caller, f"indices in [0, {len(uv) - 1}]", f"range [{F.min()}, {F.max()}]")
+        raise_parameter_error("F", caller, f"indices in [0, {len(uv) - 1}]", f"range [{F.min()}, {F.max()}]")
     F = np.ascontiguousarray(F, dtype=np.int64)
     descriptor = np.asarray(descriptor, dtype=np.float64)
     if descriptor.shape != (len(uv),):
-        _fail("descriptor", caller, f"an ({len(uv)},) float array", f"array of shape {descriptor.shape}")
+        raise_parameter_error("descriptor", caller, f"an ({len(uv)},) float array",
+                              f"array of shape {descriptor.shape}")
     good, used, edge = _flattened_faces(F, uv)
     if not good.any():
-        _fail("uv", caller, "finite on at least one face", "NaN on every face")
+        raise_parameter_error("uv", caller, "finite on at least one face", "NaN on every face")
     used = np.flatnonzero(used)
     if not np.all(np.isfinite(descriptor[used])):
-        _fail("descriptor", caller, "finite on the flattened vertices", "NaN or inf values")
+        raise_parameter_error("descriptor", caller, "finite on the flattened vertices", "NaN or inf values")
     lo = uv[used].min(axis=0)
     hi = uv[used].max(axis=0)
     if not np.all(hi - lo > 0):
-        _fail("uv", caller, "spanning a 2D region", f"extent {hi - lo}")
+        raise_parameter_error("uv", caller, "spanning a 2D region", f"extent {hi - lo}")
     return F, uv, descriptor, lo, hi, edge
 
 

@@ -53,7 +53,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from ._checks import _fail
+from ._checks import raise_parameter_error
 from .frieze_rows import (
     FRIEZE_MIN_ELEMENTS,
     N_CANDIDATES,
@@ -97,7 +97,8 @@ def check_kinds(kinds, caller):
     """The tuple of kinds named in the comma-separated `kinds` (a subset of :data:`KINDS`, not empty)."""
     names = tuple(k.strip() for k in kinds.split(",")) if isinstance(kinds, str) else None
     if not names or any(k not in KINDS for k in names):
-        _fail("kinds", caller, "a comma-separated, non-empty subset of " + ", ".join(repr(k) for k in KINDS), kinds)
+        raise_parameter_error("kinds", caller,
+                              "a comma-separated, non-empty subset of " + ", ".join(repr(k) for k in KINDS), kinds)
     return tuple(k for k in KINDS if k in names)
 
 

@@ -35,7 +35,7 @@ from scipy.sparse.csgraph import connected_components as _connected_components
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from . import mesh as _mesh
-from ._checks import _fail, check_float, check_int, check_mesh
+from ._checks import raise_parameter_error, check_float, check_int, check_mesh
 from ._progress import as_progress
 from ._threads import prefer_threading_layer
 from .geodesic_march import bounded_parallel, distances_parallel, fps_steps
@@ -53,12 +53,12 @@ __all__ = ["GeodesicSolver", "geodesic_distances", "farthest_point_sampling"]
 def _check_sources(sources, n, caller):
     arr = np.asarray(sources)
     if arr.dtype == object or not (np.issubdtype(arr.dtype, np.integer) or arr.size == 0):
-        _fail("sources", caller, f"vertex indices (ints) in [0, {n - 1}]", sources)
+        raise_parameter_error("sources", caller, f"vertex indices (ints) in [0, {n - 1}]", sources)
     if arr.ndim > 1:
-        _fail("sources", caller, "a 1-D sequence of vertex indices", sources)
+        raise_parameter_error("sources", caller, "a 1-D sequence of vertex indices", sources)
     arr = arr.reshape(-1).astype(np.int64)
     if arr.size and (arr.min() < 0 or arr.max() >= n):
-        _fail("sources", caller, f"vertex indices (ints) in [0, {n - 1}]", sources)
+        raise_parameter_error("sources", caller, f"vertex indices (ints) in [0, {n - 1}]", sources)
     return arr
 
 
@@ -68,7 +68,7 @@ def _check_out_dtype(out_dtype, caller):
     except TypeError:
         dt = None
     if dt is None or dt.type not in (np.float32, np.float64):
-        _fail("out_dtype", caller, "np.float32 or np.float64", out_dtype)
+        raise_parameter_error("out_dtype", caller, "np.float32 or np.float64", out_dtype)
     return dt
 
 
@@ -378,7 +378,8 @@ class GeodesicSolver:
             n_candidates = check_int(n_candidates, "n_candidates", caller, min=1)
             comp_old = comp_old[comp_old < n_candidates]
             if len(comp_old) == 0:
-                _fail("n_candidates", caller, "above a vertex index of the largest component", n_candidates)
+                raise_parameter_error("n_candidates", caller, "above a vertex index of the largest component",
+                                      n_candidates)
         n_samples = check_int(n_samples, "n_samples", caller, min=1, max=len(comp_old))
         seed = check_int(seed, "seed", caller, min=0)
         report = as_progress(progress)

@@ -8,7 +8,7 @@ colour map (unstructured parts in blue, as in the paper's Figure 4).
 import numpy as np
 from numba import njit
 
-from ._checks import _fail, check_float, check_mesh
+from ._checks import raise_parameter_error, check_float, check_mesh
 from .result import DescriptorImage, ValidatedElements
 
 __all__ = ["labels_per_vertex", "grid_per_vertex", "node_positions", "label_colors"]
@@ -22,7 +22,7 @@ _GOLDEN = 0.6180339887498949
 def _as_uv(uv, name, caller):
     uv = np.asarray(uv, dtype=float)
     if uv.ndim != 2 or uv.shape[1] != 2:
-        _fail(name, caller, "an (n, 2) float array", f"shape {uv.shape}")
+        raise_parameter_error(name, caller, "an (n, 2) float array", f"shape {uv.shape}")
     return uv
 
 
@@ -60,18 +60,20 @@ def labels_per_vertex(uv, image, elements, *, flattened=None):
     caller = "labels_per_vertex"
     uv = _as_uv(uv, "uv", caller)
     if not isinstance(image, DescriptorImage):
-        _fail("image", caller, "a DescriptorImage", type(image).__name__)
+        raise_parameter_error("image", caller, "a DescriptorImage", type(image).__name__)
     if not isinstance(elements, ValidatedElements):
-        _fail("elements", caller, "a ValidatedElements", type(elements).__name__)
+        raise_parameter_error("elements", caller, "a ValidatedElements", type(elements).__name__)
     L = np.asarray(elements.label_image)
     if L.shape != np.shape(image.values):
-        _fail("elements", caller, f"ValidatedElements grown on an image of shape {np.shape(image.values)}",
-              f"a label image of shape {L.shape}")
+        raise_parameter_error("elements", caller,
+                              f"ValidatedElements grown on an image of shape {np.shape(image.values)}",
+                              f"a label image of shape {L.shape}")
     ok = np.all(np.isfinite(uv), axis=1)
     if flattened is not None:
         flattened = np.asarray(flattened)
         if flattened.shape != (len(uv),) or flattened.dtype != bool:
-            _fail("flattened", caller, f"a ({len(uv)},) bool array", f"{flattened.dtype} {flattened.shape}")
+            raise_parameter_error("flattened", caller, f"a ({len(uv)},) bool array",
+                                  f"{flattened.dtype} {flattened.shape}")
         ok &= flattened
     out = np.zeros(len(uv), np.int32)
     if not getattr(elements, "detected", True) or not np.any(ok):
@@ -109,9 +111,10 @@ def grid_per_vertex(labels_per_grid):
     if L.ndim == 1:
         L = L[None]
     if L.ndim != 2 or not (np.issubdtype(L.dtype, np.integer) or L.size == 0):
-        _fail("labels_per_grid", caller, "a sequence of (n,) int arrays of one length", f"shape {L.shape}")
+        raise_parameter_error("labels_per_grid", caller, "a sequence of (n,) int arrays of one length",
+                              f"shape {L.shape}")
     if L.size and L.min() < 0:
-        _fail("labels_per_grid", caller, "labels >= 0", int(L.min()))
+        raise_parameter_error("labels_per_grid", caller, "labels >= 0", int(L.min()))
     out = np.full(L.shape[1], -1, np.int32)
     hit = L > 0
     any_hit = hit.any(axis=0)
@@ -164,10 +167,10 @@ def node_positions(V, F, uv, node_uv, *, image=None, radius=None):
     V, F = check_mesh(V, F, caller)
     uv = _as_uv(uv, "uv", caller)
     if len(uv) != len(V):
-        _fail("uv", caller, f"an ({len(V)}, 2) array (one row per vertex)", f"shape {uv.shape}")
+        raise_parameter_error("uv", caller, f"an ({len(V)}, 2) array (one row per vertex)", f"shape {uv.shape}")
     node_uv = _as_uv(node_uv, "node_uv", caller)
     if image is not None and not isinstance(image, DescriptorImage):
-        _fail("image", caller, "a DescriptorImage or None", type(image).__name__)
+        raise_parameter_error("image", caller, "a DescriptorImage or None", type(image).__name__)
     if radius is not None:
         radius = check_float(radius, "radius", caller, min=0.0, min_exclusive=True)
     k = len(node_uv)
@@ -363,14 +366,15 @@ def label_colors(labels, grid=None):
     caller = "label_colors"
     L = np.asarray(labels)
     if L.ndim != 1 or not (np.issubdtype(L.dtype, np.integer) or L.size == 0):
-        _fail("labels", caller, "an (n,) int array", f"{L.dtype} {L.shape}")
+        raise_parameter_error("labels", caller, "an (n,) int array", f"{L.dtype} {L.shape}")
     L = L.astype(np.int64)
     if L.size and L.min() < 0:
-        _fail("labels", caller, "labels >= 0", int(L.min()))
+        raise_parameter_error("labels", caller, "labels >= 0", int(L.min()))
     if grid is not None:
         grid = np.asarray(grid)
         if grid.shape != L.shape or not (np.issubdtype(grid.dtype, np.integer) or grid.size == 0):
-            _fail("grid", caller, f"None or an int array of shape {L.shape}", f"{grid.dtype} {grid.shape}")
+            raise_parameter_error("grid", caller, f"None or an int array of shape {L.shape}",
+                                  f"{grid.dtype} {grid.shape}")
     out = np.empty((len(L), 4), np.uint8)
     out[:] = _BLUE
     on = L > 0

@@ -13,7 +13,7 @@ The helpers it shares with the later stages :mod:`regrid.refinement` and
 import numpy as np
 from scipy import ndimage
 
-from ._checks import _fail, check_float
+from ._checks import raise_parameter_error, check_float
 from ._progress import as_progress
 from .element_signal import element_evidence, element_signal, normalized_blur
 from .grid_checks import check_descriptor_image, check_vectors
@@ -102,13 +102,13 @@ def select_phase(image, generators, *, smoothing=0.15, oversampling=2, progress=
     caller = "select_phase"
     check_descriptor_image(image, "image", caller)
     if not isinstance(generators, GridGenerators):
-        _fail("generators", caller, "a GridGenerators", type(generators).__name__)
+        raise_parameter_error("generators", caller, "a GridGenerators", type(generators).__name__)
     if not generators.detected:
-        _fail("generators", caller, "detected generators (detected=True)", generators.reason or False)
+        raise_parameter_error("generators", caller, "detected generators (detected=True)", generators.reason or False)
     G = reduce_basis(check_vectors(generators.vectors, "generators", caller))
     smoothing = check_float(smoothing, "smoothing", caller, min=0.0, max=1.0, min_exclusive=True)
     if isinstance(oversampling, bool) or not isinstance(oversampling, (int, np.integer)) or not 1 <= oversampling <= 8:
-        _fail("oversampling", caller, "an int in the range [1, 8]", oversampling)
+        raise_parameter_error("oversampling", caller, "an int in the range [1, 8]", oversampling)
     progress = as_progress(progress)
     progress(0.0, "phase selection")
 

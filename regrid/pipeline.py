@@ -224,11 +224,11 @@ def detect_regularity(
     max_grids = MAX_GRIDS if max_grids is None else _checks.check_int(max_grids, "max_grids", _CALLER,
                                                                         min=1, max=MAX_GRIDS)
     if flattening is not None and not isinstance(flattening, Flattening):
-        _checks._fail("flattening", _CALLER, "a Flattening or None", type(flattening).__name__)
+        _checks.raise_parameter_error("flattening", _CALLER, "a Flattening or None", type(flattening).__name__)
     if descriptor is not None:
         descriptor = np.asarray(descriptor, dtype=float)
         if descriptor.shape != (len(V),):
-            _checks._fail("descriptor", _CALLER, f"an array of shape ({len(V)},)", descriptor.shape)
+            _checks.raise_parameter_error("descriptor", _CALLER, f"an array of shape ({len(V)},)", descriptor.shape)
     kinds = check_kinds(kinds, _CALLER)
     progress = as_progress(progress)
     parameters = dict(n_landmarks=n_landmarks, seed=seed, n_smooth=n_smooth, max_size=max_size,

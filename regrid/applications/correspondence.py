@@ -233,7 +233,8 @@ def structural_correspondence(V_source, F_source, source, V_target, F_target, ta
     B = as_lattice_frame(target, caller, "target")
     for frame, V, name in ((A, Vs, "source"), (B, Vt, "target")):
         if len(frame.uv) != len(V):
-            _checks._fail(name, caller, f"a detection of its mesh ({len(V)} vertices)", f"one of {len(frame.uv)} vertices")
+            _checks.raise_parameter_error(name, caller, f"a detection of its mesh ({len(V)} vertices)",
+                                          f"one of {len(frame.uv)} vertices")
     A = make_frame(extend_uv(Vs, Fs, A.uv), A.generators, A.origin, A.node_ij, A.node_uv, A.validated, caller)
     B = make_frame(extend_uv(Vt, Ft, B.uv), B.generators, B.origin, B.node_ij, B.node_uv, B.validated, caller)
     match = match_lattices(A, B, tol=tol)
@@ -289,7 +290,7 @@ def correspondence_figure(V_source, F_source, V_target, F_target, correspondence
     caller = "correspondence_figure"
     n_checks = _checks.check_int(n_checks, "n_checks", caller, min=1, max=32)
     if not isinstance(correspondence, Correspondence):
-        _checks._fail("correspondence", caller, "a Correspondence", type(correspondence).__name__)
+        _checks.raise_parameter_error("correspondence", caller, "a Correspondence", type(correspondence).__name__)
     from ..figures import pyplot
 
     plt = pyplot()

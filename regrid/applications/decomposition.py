@@ -219,7 +219,8 @@ def decompose(
     V, F = _checks.check_mesh(V, F, caller)
     frame = as_lattice_frame(structure, caller)
     if len(frame.uv) != len(V):
-        _checks._fail("structure", caller, f"a detection of this mesh ({len(V)} vertices)", f"one of {len(frame.uv)} vertices")
+        _checks.raise_parameter_error("structure", caller, f"a detection of this mesh ({len(V)} vertices)",
+                                      f"one of {len(frame.uv)} vertices")
     method = _checks.check_choice(method, "method", caller, BASE_METHODS)
     n_smooth = _checks.check_int(n_smooth, "n_smooth", caller, min=0)
     align_nodes = _checks.check_bool(align_nodes, "align_nodes", caller)
@@ -346,7 +347,8 @@ def check_vertex_mask(mask, n, name, caller):
         return np.zeros(n, dtype=bool)
     m = np.asarray(mask)
     if m.shape != (n,) or m.dtype != bool:
-        _checks._fail(name, caller, f"an ({n},) bool array", f"array of shape {m.shape} and dtype {m.dtype}")
+        _checks.raise_parameter_error(name, caller, f"an ({n},) bool array",
+                                      f"array of shape {m.shape} and dtype {m.dtype}")
     return m.copy()
 
 

@@ -57,7 +57,8 @@ class Element:
 
 def check_element(element, caller, name="element"):
     if not isinstance(element, Element):
-        _checks._fail(name, caller, "an Element (see stamp_element, image_element, decompose)", type(element).__name__)
+        _checks.raise_parameter_error(name, caller, "an Element (see stamp_element, image_element, decompose)",
+                                      type(element).__name__)
     H = np.asarray(element.heights)
     if H.ndim != 2 or H.shape[0] != H.shape[1] or H.shape[0] < 2:
         raise InvalidElementError(f"{caller}: element heights must be an (R, R) array with R >= 2; got shape {H.shape}.")
@@ -172,15 +173,16 @@ def image_element(heights, size, generators, *, resolution=None):
     caller = "image_element"
     img = np.asarray(heights, dtype=float)
     if img.ndim != 2 or min(img.shape) < 2:
-        _checks._fail("heights", caller, "an (h, w) float array with h, w >= 2", f"array of shape {img.shape}")
+        _checks.raise_parameter_error("heights", caller, "an (h, w) float array with h, w >= 2",
+                                      f"array of shape {img.shape}")
     if not np.all(np.isfinite(img)):
         raise InvalidElementError(f"{caller}: the height image contains NaN or infinite values.")
     try:
         width, tall = (float(x) for x in size)
     except (TypeError, ValueError):
-        _checks._fail("size", caller, "a pair of positive floats", size)
+        _checks.raise_parameter_error("size", caller, "a pair of positive floats", size)
     if not (width > 0 and tall > 0 and np.isfinite(width) and np.isfinite(tall)):
-        _checks._fail("size", caller, "a pair of positive floats", size)
+        _checks.raise_parameter_error("size", caller, "a pair of positive floats", size)
     G = _check_generators(generators, caller)
     if resolution is None:
         cell = float(np.linalg.norm(G, axis=1).max())
@@ -203,7 +205,8 @@ def _check_generators(generators, caller):
     try:
         G = np.asarray(generators, dtype=float)
     except (TypeError, ValueError):
-        _checks._fail("generators", caller, "a finite (2, 2) array of independent rows", generators)
+        _checks.raise_parameter_error("generators", caller, "a finite (2, 2) array of independent rows", generators)
     if G.shape != (2, 2) or not np.all(np.isfinite(G)) or abs(np.linalg.det(G)) <= 1e-12 * max(np.abs(G).max(), 1e-300) ** 2:
-        _checks._fail("generators", caller, "a finite (2, 2) array of independent rows", np.asarray(generators).tolist())
+        _checks.raise_parameter_error("generators", caller, "a finite (2, 2) array of independent rows",
+                                      np.asarray(generators).tolist())
     return G

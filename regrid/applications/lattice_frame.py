@@ -72,19 +72,21 @@ def make_frame(uv, generators, origin, node_ij, node_uv, validated, caller):
     node_uv = np.asarray(node_uv, dtype=np.float64)
     validated = np.asarray(validated, dtype=bool)
     if uv.ndim != 2 or uv.shape[1] != 2:
-        _checks._fail("uv", caller, "an (n, 2) float array", f"array of shape {uv.shape}")
+        _checks.raise_parameter_error("uv", caller, "an (n, 2) float array", f"array of shape {uv.shape}")
     if G.shape != (2, 2) or not np.all(np.isfinite(G)) or abs(np.linalg.det(G)) <= 1e-12 * max(
         np.abs(G).max(), 1e-300
     ) ** 2:
-        _checks._fail("generators", caller, "a finite (2, 2) array of independent rows", G.tolist())
+        _checks.raise_parameter_error("generators", caller, "a finite (2, 2) array of independent rows", G.tolist())
     if origin.shape != (2,) or not np.all(np.isfinite(origin)):
-        _checks._fail("origin", caller, "a finite (2,) array", origin.tolist())
+        _checks.raise_parameter_error("origin", caller, "a finite (2,) array", origin.tolist())
     if node_ij.ndim != 2 or node_ij.shape[1] != 2 or not np.issubdtype(node_ij.dtype, np.integer):
-        _checks._fail("node_ij", caller, "a (k, 2) int array", f"array of shape {node_ij.shape}")
+        _checks.raise_parameter_error("node_ij", caller, "a (k, 2) int array", f"array of shape {node_ij.shape}")
     if node_uv.shape != node_ij.shape:
-        _checks._fail("node_uv", caller, f"a {node_ij.shape} float array", f"array of shape {node_uv.shape}")
+        _checks.raise_parameter_error("node_uv", caller, f"a {node_ij.shape} float array",
+                                      f"array of shape {node_uv.shape}")
     if validated.shape != (len(node_ij),):
-        _checks._fail("validated", caller, f"a ({len(node_ij)},) bool array", f"array of shape {validated.shape}")
+        _checks.raise_parameter_error("validated", caller, f"a ({len(node_ij)},) bool array",
+                                      f"array of shape {validated.shape}")
     return LatticeFrame(uv, G, origin, node_ij.astype(np.int64), node_uv, validated)
 
 
@@ -132,7 +134,7 @@ def as_lattice_frame(structure, caller, name="structure"):
     elif hasattr(structure, "grids") and hasattr(structure, "flattening"):
         frame = lattice_frame(structure)
     else:
-        _checks._fail(name, caller, "a LatticeFrame or a RegularityResult", type(structure).__name__)
+        _checks.raise_parameter_error(name, caller, "a LatticeFrame or a RegularityResult", type(structure).__name__)
     if np.count_nonzero(frame.validated) == 0:
         raise NoGridError(f"{caller}: the grid has no validated node, so no element to work with.")
     return frame

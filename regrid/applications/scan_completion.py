@@ -269,7 +269,8 @@ def complete_scan(
     filled = check_vertex_mask(filled_per_vertex, len(V), "filled_per_vertex", caller)
     frame = as_lattice_frame(structure, caller)
     if len(frame.uv) != len(V):
-        _checks._fail("structure", caller, f"a detection of this mesh ({len(V)} vertices)", f"one of {len(frame.uv)} vertices")
+        _checks.raise_parameter_error("structure", caller, f"a detection of this mesh ({len(V)} vertices)",
+                                      f"one of {len(frame.uv)} vertices")
     refine = _checks.check_bool(refine, "refine", caller)
     compensate = _checks.check_bool(compensate, "compensate", caller)
     fill_method = _checks.check_choice(fill_method, "fill_method", caller, ("laplace", "bilaplace", "trilaplace"))

@@ -103,7 +103,8 @@ def super_resolve(V, F, structure, element, *, n_subdivisions=None, method="bila
     element = check_element(element, caller)
     frame = as_lattice_frame(structure, caller)
     if len(frame.uv) != len(V):
-        _checks._fail("structure", caller, f"a detection of this mesh ({len(V)} vertices)", f"one of {len(frame.uv)} vertices")
+        _checks.raise_parameter_error("structure", caller, f"a detection of this mesh ({len(V)} vertices)",
+                                      f"one of {len(frame.uv)} vertices")
     register = _checks.check_bool(register, "register", caller)
     progress = as_progress(progress)
     uv = extend_uv(V, F, frame.uv)

@@ -18,7 +18,7 @@ import warnings
 import numpy as np
 
 from .. import mesh as _mesh
-from .._checks import _fail, check_bool, check_float, check_int, check_mesh
+from .._checks import raise_parameter_error, check_bool, check_float, check_int, check_mesh
 from .._progress import as_progress
 from ..errors import RegridWarning
 from ..result import Flattening
@@ -325,7 +325,7 @@ def flatten(
         n_anchors = check_int(n_anchors, "n_anchors", caller, min=3)
     coarse_to_fine = check_bool(coarse_to_fine, "coarse_to_fine", caller)
     if geodesic_solver is not None and not callable(geodesic_solver):
-        _fail("geodesic_solver", caller, "a callable (V, F) -> solver, or None", geodesic_solver)
+        raise_parameter_error("geodesic_solver", caller, "a callable (V, F) -> solver, or None", geodesic_solver)
     report = as_progress(progress)
     timings = {}
     n = V.shape[0]

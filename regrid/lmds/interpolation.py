@@ -8,7 +8,7 @@ steps against its nearest landmarks.
 import numpy as np
 from numba import njit, prange
 
-from .._checks import check_bool, check_int, _fail
+from .._checks import check_bool, check_int, raise_parameter_error
 from .._threads import prefer_threading_layer
 from .mds import _check_square
 
@@ -74,14 +74,14 @@ def interpolate(landmark_distances, landmark_uv, distances, *, refine=True, n_ne
     caller = "interpolate"
     U = np.asarray(landmark_uv, dtype=np.float64)
     if U.ndim != 2 or U.shape[1] != 2 or not np.all(np.isfinite(U)):
-        _fail("landmark_uv", caller, "a finite (m, 2) array", f"array of shape {U.shape}")
+        raise_parameter_error("landmark_uv", caller, "a finite (m, 2) array", f"array of shape {U.shape}")
     m = U.shape[0]
     DL = _check_square(landmark_distances, "landmark_distances", caller)
     if DL.shape[0] != m:
-        _fail("landmark_distances", caller, f"an ({m}, {m}) array", f"array of shape {DL.shape}")
+        raise_parameter_error("landmark_distances", caller, f"an ({m}, {m}) array", f"array of shape {DL.shape}")
     Dk = np.asarray(distances)
     if Dk.ndim != 2 or Dk.shape[0] != m:
-        _fail("distances", caller, f"an ({m}, k) array", f"array of shape {Dk.shape}")
+        raise_parameter_error("distances", caller, f"an ({m}, k) array", f"array of shape {Dk.shape}")
     refine = check_bool(refine, "refine", caller)
     n_neighbors = min(check_int(n_neighbors, "n_neighbors", caller, min=1), m)
     n_steps = check_int(n_steps, "n_steps", caller, min=0)

@@ -10,7 +10,7 @@ import scipy.sparse as sp
 from numba import njit
 from scipy.sparse.csgraph import connected_components
 
-from .._checks import _fail, check_float, check_int
+from .._checks import raise_parameter_error, check_float, check_int
 
 __all__ = ["classical_scaling", "smacof"]
 
@@ -306,23 +306,24 @@ def smacof(D, X0, *, weights=None, tol=1e-5, max_iter=300):
     max_iter = check_int(max_iter, "max_iter", caller, min=0)
     X = np.array(X0, dtype=np.float64)
     if X.ndim != 2 or not np.all(np.isfinite(X)):
-        _fail("X0", caller, "a finite (m, p) array", f"array of shape {X.shape}")
+        raise_parameter_error("X0", caller, "a finite (m, p) array", f"array of shape {X.shape}")
     m = X.shape[0]
     D = np.asarray(D, dtype=np.float64)
     if D.shape != (m, m):
-        _fail("D", caller, f"an ({m}, {m}) array matching X0", f"array of shape {D.shape}")
+        raise_parameter_error("D", caller, f"an ({m}, {m}) array matching X0", f"array of shape {D.shape}")
     W = None
     if weights is not None:
         W = np.asarray(weights, dtype=np.float64)
         if W.shape != (m, m) or not np.all(np.isfinite(W)) or W.min() < 0:
-            _fail("weights", caller, f"a finite non-negative ({m}, {m}) array", f"array of shape {W.shape}")
+            raise_parameter_error("weights", caller, f"a finite non-negative ({m}, {m}) array",
+                                  f"array of shape {W.shape}")
         W = 0.5 * (W + W.T)
         np.fill_diagonal(W, 0.0)
         if m > 1 and connected_components(sp.csr_matrix(W > 0), directed=False)[0] > 1:
-            _fail("weights", caller, "a connected pair graph", "disconnected weights")
+            raise_parameter_error("weights", caller, "a connected pair graph", "disconnected weights")
         D = np.where(W > 0, D, 0.0)
     if not np.all(np.isfinite(D)):
-        _fail("D", caller, "finite where weights are positive", "non-finite distances")
+        raise_parameter_error("D", caller, "finite where weights are positive", "non-finite distances")
     D = 0.5 * (D + D.T)
     np.fill_diagonal(D, 0.0)
     X -= X.mean(axis=0)
@@ -358,5 +359,5 @@ def smacof(D, X0, *, weights=None, tol=1e-5, max_iter=300):
 def _check_square(D, name, caller):
     D = np.asarray(D, dtype=np.float64)
     if D.ndim != 2 or D.shape[0] != D.shape[1] or D.shape[0] == 0 or not np.all(np.isfinite(D)):
-        _fail(name, caller, "a finite square (m, m) array", f"array of shape {D.shape}")
+        raise_parameter_error(name, caller, "a finite square (m, m) array", f"array of shape {D.shape}")
     return D

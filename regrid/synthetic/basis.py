@@ -7,7 +7,7 @@ import numpy as np
 from scipy.spatial import Voronoi
 
 from ..lattice import basis_mismatch, reduce_basis
-from ._checks import _check_generators
+from ._checks import check_generators
 
 
 def reduce_generators(generators):
@@ -38,7 +38,7 @@ def reduce_generators(generators):
     >>> reduce_generators([[10.0, 0.0], [13.0, 10.0]]).tolist()
     [[10.0, 0.0], [3.0, 10.0]]
     """
-    return reduce_basis(_check_generators(generators, "reduce_generators"), acute=True, rtol=1e-12)
+    return reduce_basis(check_generators(generators, "reduce_generators"), acute=True, rtol=1e-12)
 
 
 def lattice_error(generators, reference):

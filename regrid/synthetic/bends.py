@@ -6,7 +6,8 @@ flat distances are geodesic distances on the bent sheet.
 
 import numpy as np
 
-from ._checks import _check_choice, _check_pair, _check_real, _fail
+from .._checks import check_choice, check_float, raise_parameter_error
+from ._checks import check_pair
 
 BENDS = ("flat", "cylinder", "sine_roll", "cone", "tilted_cylinder", "sphere_cap")
 
@@ -25,21 +26,22 @@ def _bend_defaults(bend, size, bend_params, caller):
     params = dict(defaults)
     if bend_params is not None:
         if not isinstance(bend_params, dict):
-            _fail("bend_params", caller, "None or a dict", bend_params)
+            raise_parameter_error("bend_params", caller, "None or a dict", bend_params)
         unknown = sorted(set(bend_params) - set(defaults))
         if unknown:
-            _fail("bend_params", caller, f"a dict with keys among {sorted(defaults)} for bend {bend!r}", bend_params)
+            raise_parameter_error("bend_params", caller, f"a dict with keys among {sorted(defaults)} for bend {bend!r}",
+                                  bend_params)
         params.update(bend_params)
     for key, value in params.items():
         lo_open = key not in ("axis_angle", "amplitude")
-        v = _check_real(value, "bend_params", caller, lo=None if key == "axis_angle" else 0.0, lo_open=lo_open)
+        v = check_float(value, "bend_params", caller, min=None if key == "axis_angle" else 0.0, min_exclusive=lo_open)
         params[key] = v
     if bend in ("cylinder", "tilted_cylinder") and params["radius"] <= 0:
-        _fail("bend_params", caller, "a dict with 'radius' > 0", bend_params)
+        raise_parameter_error("bend_params", caller, "a dict with 'radius' > 0", bend_params)
     if bend == "cone":
         phi = 2 * np.arctan2(W / 2.0, params["apex_distance"])
         if np.radians(params["wrap"]) <= phi or params["wrap"] >= 360.0:
-            _fail(
+            raise_parameter_error(
                 "bend_params", caller,
                 f"a dict whose cone 'wrap' (degrees) lies in ({np.degrees(phi):.4g}, 360)", bend_params,
             )
@@ -94,8 +96,8 @@ def bend_sheet(flat, *, size, bend="sine_roll", bend_params=None):
     (True, True)
     """
     caller = "bend_sheet"
-    size = tuple(_check_pair(size, "size", caller))
-    _check_choice(bend, "bend", caller, BENDS)
+    size = tuple(check_pair(size, "size", caller))
+    check_choice(bend, "bend", caller, BENDS)
     params = _bend_defaults(bend, size, bend_params, caller)
     flat = np.asarray(flat, dtype=np.float64).reshape(-1, 2)
     return _bend(flat, size, bend, params)

@@ -62,8 +62,8 @@ from dataclasses import replace
 import numpy as np
 from scipy.spatial import Delaunay, cKDTree
 
+from .._checks import check_choice, check_int
 from ..lattice import lattice_coordinates, rotation_matrix, round_to_lattice
-from ._checks import _check_choice, _check_int
 from .basis import reduce_generators
 from .cup import _cup
 from .stamps import _poisson_disc, _relief_sign, _stamp_height
@@ -115,11 +115,11 @@ def make_closed(name, *, seed, n_vertices=50_000, elements="lattice"):
     >>> t.lattices, len(t.elements_flat) > 0
     ((), True)
     """
-    _check_choice(name, "name", _CALLER, CLOSED_FAMILIES)
-    seed = _check_int(seed, "seed", _CALLER, lo=0)
-    n_vertices = _check_int(n_vertices, "n_vertices", _CALLER, lo=2_000 if name == "cup_family" else 500)
+    check_choice(name, "name", _CALLER, CLOSED_FAMILIES)
+    seed = check_int(seed, "seed", _CALLER, min=0)
+    n_vertices = check_int(n_vertices, "n_vertices", _CALLER, min=2_000 if name == "cup_family" else 500)
     allowed = {"cup_family": ELEMENTS[:2], "torus_family": ELEMENTS[:3]}.get(name, ELEMENTS)
-    _check_choice(elements, "elements", _CALLER, allowed)
+    check_choice(elements, "elements", _CALLER, allowed)
     return _make_closed(name, seed, n_vertices, elements=elements)
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.spatial import Delaunay, cKDTree
 
 from .. import mesh as _mesh
-from ._checks import _check_choice, _check_int, _fail
+from .._checks import check_choice, check_int, raise_parameter_error
 from .closed import _make_closed
 from .families import FAMILIES, NEARREGULAR_FAMILIES, NEGATIVE_FAMILIES, make_family
 from .triangulate import _compact, _keep_largest
@@ -124,9 +124,10 @@ def decimate(shape, n_vertices, *, seed=0):
     """
     flat = np.asarray(getattr(shape, "flat", np.zeros((0, 2))), dtype=float)
     if flat.ndim != 2 or len(flat) != len(shape.V) or not np.all(np.isfinite(flat)):
-        _fail("shape", _CALLER, "a SyntheticShape with a planar flat chart (finite everywhere)", shape.name)
-    n_vertices = _check_int(n_vertices, "n_vertices", _CALLER, lo=100, hi=len(shape.V) // 2)
-    seed = _check_int(seed, "seed", _CALLER, lo=0)
+        raise_parameter_error("shape", _CALLER, "a SyntheticShape with a planar flat chart (finite everywhere)",
+                              shape.name)
+    n_vertices = check_int(n_vertices, "n_vertices", _CALLER, min=100, max=len(shape.V) // 2)
+    seed = check_int(seed, "seed", _CALLER, min=0)
     rng = np.random.default_rng(np.random.SeedSequence([seed, 27]))
     aspect = float(rng.uniform(*_ASPECT))
     direction = float(rng.uniform(0.0, np.pi))
@@ -209,9 +210,9 @@ def make_decimated(name, *, seed, n_fine=40_000):
     >>> abs(len(d.V) - 2000) <= 60, d.params["decimation"]["n_fine"]
     (True, 4000)
     """
-    _check_choice(name, "name", "make_decimated", FAMILIES + NEGATIVE_FAMILIES + NEARREGULAR_FAMILIES + ("cup_family",))
-    seed = _check_int(seed, "seed", "make_decimated", lo=0)
-    n_fine = _check_int(n_fine, "n_fine", "make_decimated", lo=4_000)
+    check_choice(name, "name", "make_decimated", FAMILIES + NEGATIVE_FAMILIES + NEARREGULAR_FAMILIES + ("cup_family",))
+    seed = check_int(seed, "seed", "make_decimated", min=0)
+    n_fine = check_int(n_fine, "n_fine", "make_decimated", min=4_000)
     target = float(np.random.default_rng(np.random.SeedSequence([seed, 28])).uniform(*_EDGES_PER_ELEMENT))
     if name == "cup_family":
         aspect = float(np.random.default_rng(np.random.SeedSequence([seed, 27])).uniform(*_ASPECT))

@@ -26,8 +26,8 @@ from dataclasses import replace
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .._checks import check_choice, check_int
 from ..lattice import nearest_lattice_index
-from ._checks import _check_choice, _check_int
 from .basis import _ij_keys, _voronoi_cell
 from .frieze import BUILDERS as _FRIEZE_BUILDERS
 from .frieze import FRIEZE_FAMILIES, FRIEZE_NEGATIVE_FAMILIES, frieze_truths
@@ -222,9 +222,9 @@ def make_family(name, *, seed, n_vertices=50_000):
     """
     every = FAMILIES + NEGATIVE_FAMILIES + NEARREGULAR_FAMILIES + FRIEZE_FAMILIES + FRIEZE_NEGATIVE_FAMILIES \
         + FLARED_FAMILIES  # appended: the families before keep their seeds
-    _check_choice(name, "name", _CALLER, every)
-    seed = _check_int(seed, "seed", _CALLER, lo=0)
-    n_vertices = _check_int(n_vertices, "n_vertices", _CALLER, lo=100)
+    check_choice(name, "name", _CALLER, every)
+    seed = check_int(seed, "seed", _CALLER, min=0)
+    n_vertices = check_int(n_vertices, "n_vertices", _CALLER, min=100)
     build = {"partial_family": _partial_family, "holes_family": _holes_family, "multi_family": _multi_family,
              "bond_family": _bond_family, "nearregular_family": None, "tapered_wall_family": None,
              "flared_wall_family": None, **_FRIEZE_BUILDERS}[name]

@@ -21,7 +21,8 @@ from dataclasses import replace
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ._checks import _check_choice, _check_int, _check_pair, _check_real, _fail
+from .._checks import check_choice, check_float, check_int, raise_parameter_error
+from ._checks import check_pair
 from .bends import BENDS, _bend, _bend_defaults
 from .sheet import _build_sheet, _Layer, _shape
 from .stamps import _HOLE_STAMPS, STAMPS, _relief_sign
@@ -251,16 +252,17 @@ def frieze_row(n_elements, *, pitch=13.0, size=(140.0, 70.0), stamp="bump", bend
     ('frieze', 9, [[13.0, 0.0]])
     """
     caller = "frieze_row"
-    n_elements = _check_int(n_elements, "n_elements", caller, lo=1)
-    pitch = _check_real(pitch, "pitch", caller, lo=0.0, lo_open=True)
-    W, H = (float(x) for x in _check_pair(size, "size", caller))
-    _check_choice(stamp, "stamp", caller, tuple(s for s in STAMPS if s not in _HOLE_STAMPS))
-    _check_choice(bend, "bend", caller, BENDS)
-    n_vertices = _check_int(n_vertices, "n_vertices", caller, lo=100)
-    seed = _check_int(seed, "seed", caller, lo=0)
+    n_elements = check_int(n_elements, "n_elements", caller, min=1)
+    pitch = check_float(pitch, "pitch", caller, min=0.0, min_exclusive=True)
+    W, H = (float(x) for x in check_pair(size, "size", caller))
+    check_choice(stamp, "stamp", caller, tuple(s for s in STAMPS if s not in _HOLE_STAMPS))
+    check_choice(bend, "bend", caller, BENDS)
+    n_vertices = check_int(n_vertices, "n_vertices", caller, min=100)
+    seed = check_int(seed, "seed", caller, min=0)
     if n_elements * pitch > max(W, H):
-        _fail("n_elements", caller, f"at most {int(max(W, H) // pitch)} elements of pitch {pitch:g} on this sheet",
-              n_elements)
+        raise_parameter_error("n_elements", caller,
+                              f"at most {int(max(W, H) // pitch)} elements of pitch {pitch:g} on this sheet",
+                              n_elements)
     along = np.array([1.0, 0.0]) if W >= H else np.array([0.0, 1.0])
     origin = np.array([W, H]) / 2.0 - 0.5 * (n_elements - 1) * pitch * along
     layer = _row_layer(origin, along, pitch, n_elements, stamp, 0.3 * pitch)

@@ -2,8 +2,9 @@
 
 import numpy as np
 
+from .._checks import check_choice, check_float, check_int, raise_parameter_error
 from ..lattice import rotation_matrix
-from ._checks import _check_choice, _check_int, _check_pair, _check_real, _fail
+from ._checks import check_pair
 from .bends import _bend
 from .cuts import _Cuts
 from .sheet import stamped_sheet
@@ -101,7 +102,7 @@ def make(name, *, n_vertices=50_000, seed=0, **overrides):
     >>> make("square", n_vertices=5000).generators.tolist()
     [[10.0, 0.0], [0.0, 10.0]]
     """
-    _check_choice(name, "name", "make", NAMES)
+    check_choice(name, "name", "make", NAMES)
     kwargs = dict(_SHAPES[name])
     kwargs.update(overrides)
     kwargs["n_vertices"] = n_vertices
@@ -144,9 +145,9 @@ def flat_plate(*, size=(100.0, 80.0), n_vertices=10_000, seed=0):
     True
     """
     caller = "flat_plate"
-    W, H = _check_pair(size, "size", caller)
-    n_vertices = _check_int(n_vertices, "n_vertices", caller, lo=10)
-    seed = _check_int(seed, "seed", caller, lo=0)
+    W, H = check_pair(size, "size", caller)
+    n_vertices = check_int(n_vertices, "n_vertices", caller, min=10)
+    seed = check_int(seed, "seed", caller, min=0)
     P, F, _ = _triangulate((W, H), n_vertices, seed)
     return np.column_stack([P, np.zeros(len(P))]), F
 
@@ -185,10 +186,10 @@ def rolled_plate(*, size=(100.0, 80.0), radius=40.0, n_vertices=10_000, seed=0):
     True
     """
     caller = "rolled_plate"
-    W, H = _check_pair(size, "size", caller)
-    radius = _check_real(radius, "radius", caller, lo=W / (2 * np.pi), lo_open=True)
-    n_vertices = _check_int(n_vertices, "n_vertices", caller, lo=10)
-    seed = _check_int(seed, "seed", caller, lo=0)
+    W, H = check_pair(size, "size", caller)
+    radius = check_float(radius, "radius", caller, min=W / (2 * np.pi), min_exclusive=True)
+    n_vertices = check_int(n_vertices, "n_vertices", caller, min=10)
+    seed = check_int(seed, "seed", caller, min=0)
     P, F, _ = _triangulate((W, H), n_vertices, seed)
     V, _ = _bend(P, (W, H), "cylinder", {"radius": radius})
     return V, F, P
@@ -227,13 +228,15 @@ def plate_with_hole(*, size=(100.0, 80.0), hole_center=None, hole_radius=15.0, n
     True
     """
     caller = "plate_with_hole"
-    W, H = _check_pair(size, "size", caller)
-    c = np.array([W / 2, H / 2]) if hole_center is None else _check_pair(hole_center, "hole_center", caller, positive=False)
-    hole_radius = _check_real(hole_radius, "hole_radius", caller, lo=0.0, lo_open=True)
-    n_vertices = _check_int(n_vertices, "n_vertices", caller, lo=10)
-    seed = _check_int(seed, "seed", caller, lo=0)
+    W, H = check_pair(size, "size", caller)
+    c = np.array([W / 2, H / 2]) if hole_center is None else check_pair(hole_center, "hole_center", caller,
+                 positive=False)
+    hole_radius = check_float(hole_radius, "hole_radius", caller, min=0.0, min_exclusive=True)
+    n_vertices = check_int(n_vertices, "n_vertices", caller, min=10)
+    seed = check_int(seed, "seed", caller, min=0)
     if not (hole_radius < c[0] < W - hole_radius and hole_radius < c[1] < H - hole_radius):
-        _fail("hole_center", caller, f"a point at least hole_radius={hole_radius} inside the plate", hole_center)
+        raise_parameter_error("hole_center", caller, f"a point at least hole_radius={hole_radius} inside the plate",
+                              hole_center)
     cuts = [_Cuts("disc", c[None, :], radii=[hole_radius])]
     P, F, _ = _triangulate((W, H), n_vertices, seed, cuts)
     P, F, _ = _keep_largest(P, F)

@@ -9,9 +9,10 @@ distractors with (:func:`_build_sheet`, :func:`_shape`).
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..lattice import nearest_lattice_index
 from .. import mesh as _mesh
-from ._checks import _check_choice, _check_generators, _check_int, _check_pair, _check_real, _fail
+from .._checks import check_choice, check_float, check_int, raise_parameter_error
+from ..lattice import nearest_lattice_index
+from ._checks import check_generators, check_pair
 from .basis import _lattice_nodes, reduce_generators
 from .bends import BENDS, _bend, _bend_defaults
 from .cuts import _Cuts, _missing_cuts
@@ -121,37 +122,38 @@ def stamped_sheet(
     ([[10.0, 0.0], [0.0, 10.0]], 99)
     """
     caller = "stamped_sheet"
-    size_arr = _check_pair(size, "size", caller)
+    size_arr = check_pair(size, "size", caller)
     W, H = float(size_arr[0]), float(size_arr[1])
-    n_vertices = _check_int(n_vertices, "n_vertices", caller, lo=100)
-    stamp = _check_choice(stamp, "stamp", caller, STAMPS)
-    bend = _check_choice(bend, "bend", caller, BENDS)
+    n_vertices = check_int(n_vertices, "n_vertices", caller, min=100)
+    stamp = check_choice(stamp, "stamp", caller, STAMPS)
+    bend = check_choice(bend, "bend", caller, BENDS)
     bparams = _bend_defaults(bend, (W, H), bend_params, caller)
-    elevation = _check_real(elevation, "elevation", caller, lo=0.0, lo_open=True)
-    missing_fraction = _check_real(missing_fraction, "missing_fraction", caller, lo=0.0, hi=0.5)
-    noise = _check_real(noise, "noise", caller, lo=0.0)
-    shot_noise = _check_real(shot_noise, "shot_noise", caller, lo=0.0, hi=0.5)
-    random_spacing = _check_real(random_spacing, "random_spacing", caller, lo=0.0, lo_open=True)
-    seed = _check_int(seed, "seed", caller, lo=0)
+    elevation = check_float(elevation, "elevation", caller, min=0.0, min_exclusive=True)
+    missing_fraction = check_float(missing_fraction, "missing_fraction", caller, min=0.0, max=0.5)
+    noise = check_float(noise, "noise", caller, min=0.0)
+    shot_noise = check_float(shot_noise, "shot_noise", caller, min=0.0, max=0.5)
+    random_spacing = check_float(random_spacing, "random_spacing", caller, min=0.0, min_exclusive=True)
+    seed = check_int(seed, "seed", caller, min=0)
     if not isinstance(name, str):
-        _fail("name", caller, "a str", name)
-    G = None if generators is None else reduce_generators(_check_generators(generators, caller))
+        raise_parameter_error("name", caller, "a str", name)
+    G = None if generators is None else reduce_generators(check_generators(generators, caller))
     if origin is None:
         o = np.array([W / 2.0, H / 2.0])
     else:
-        o = _check_pair(origin, "origin", caller, positive=False)
+        o = check_pair(origin, "origin", caller, positive=False)
     spacing = float(np.linalg.norm(G[0])) if G is not None else random_spacing
     if stamp_radius is None:
         r = 0.3 * spacing
     else:
-        r = _check_real(stamp_radius, "stamp_radius", caller, lo=0.0, lo_open=True)
+        r = check_float(stamp_radius, "stamp_radius", caller, min=0.0, min_exclusive=True)
     if 2 * r >= min(W, H):
-        _fail("stamp_radius", caller, f"a float < {min(W, H) / 2} (half the shorter side)", stamp_radius)
+        raise_parameter_error("stamp_radius", caller, f"a float < {min(W, H) / 2} (half the shorter side)",
+                              stamp_radius)
     heights_range = None
     if element_heights is not None:
-        heights_range = _check_pair(element_heights, "element_heights", caller)
+        heights_range = check_pair(element_heights, "element_heights", caller)
         if heights_range[0] > heights_range[1]:
-            _fail("element_heights", caller, "a pair (lo, hi) with 0 < lo <= hi", element_heights)
+            raise_parameter_error("element_heights", caller, "a pair (lo, hi) with 0 < lo <= hi", element_heights)
     region_fn = _region_test(pattern_region, caller)
 
     params = {
@@ -177,7 +179,7 @@ def stamped_sheet(
     if region_fn is not None and len(centres):
         inside = np.asarray(region_fn(centres.copy()), dtype=bool).reshape(-1)
         if inside.shape != (len(centres),):
-            _fail("pattern_region", caller, "a callable returning one bool per point", pattern_region)
+            raise_parameter_error("pattern_region", caller, "a callable returning one bool per point", pattern_region)
         centres, ij = centres[inside], ij[inside]
     heights = np.ones(len(centres))
     if heights_range is not None:
@@ -209,7 +211,8 @@ def _region_test(pattern_region, caller):
     except (TypeError, ValueError):
         box = None
     if box is None or box.shape != (4,) or not np.all(np.isfinite(box)) or box[2] < box[0] or box[3] < box[1]:
-        _fail("pattern_region", caller, "None, a box (xmin, ymin, xmax, ymax) or a callable", pattern_region)
+        raise_parameter_error("pattern_region", caller, "None, a box (xmin, ymin, xmax, ymax) or a callable",
+                              pattern_region)
     return lambda p, b=box: (p[:, 0] >= b[0]) & (p[:, 0] <= b[2]) & (p[:, 1] >= b[1]) & (p[:, 1] <= b[3])
 
 
