@@ -15,17 +15,17 @@ _FULL_ROWS_BUDGET = 5.0e6
 _MIN_ANCHORS = 64
 # Bounded fronts reach this many landmark covering radii (99 % of the
 # vertices have their 16 nearest landmarks within 4 radii on an FPS sample).
-_BOUND_RADII = 4.0
+BOUND_RADII = 4.0
 
 
-def _auto_anchors(n_vertices, n_landmarks):
+def auto_anchors(n_vertices, n_landmarks):
     """Landmarks that get full rows: all of them up to the budget, else at least 64."""
     if n_vertices * n_landmarks <= _FULL_ROWS_BUDGET:
         return n_landmarks
     return int(min(n_landmarks, max(_MIN_ANCHORS, _FULL_ROWS_BUDGET // n_vertices)))
 
 
-def _sparse_landmark_matrix(Da, landmarks, indptr, verts, dists, n_graph):
+def sparse_landmark_matrix(Da, landmarks, indptr, verts, dists, n_graph):
     """(m, m) landmark distances from anchor rows and bounded fronts; NaN where unknown.
 
     Rows ``0..na-1`` are the anchors (full rows ``Da``), bounded front ``r``
@@ -49,7 +49,7 @@ def _sparse_landmark_matrix(Da, landmarks, indptr, verts, dists, n_graph):
 
 
 @njit(parallel=True, cache=True, nogil=True)
-def _boundary_rows_estimate(Al, Ab, Dab, bidx, indptr, verts, dists, floor, out):
+def boundary_rows_estimate(Al, Ab, Dab, bidx, indptr, verts, dists, floor, out):
     """Distances landmark -> boundary vertex for the constraint test, (m, b).
 
     Anchor rows are exact (``Dab``); another landmark's entry is exact where
@@ -81,7 +81,7 @@ def _boundary_rows_estimate(Al, Ab, Dab, bidx, indptr, verts, dists, floor, out)
 
 
 @njit(parallel=True, cache=True, nogil=True)
-def _seed_nearest(indptr, verts, dists, first_row, nc, k):
+def seed_nearest_landmarks(indptr, verts, dists, first_row, nc, k):
     """Per vertex (< nc), the k nearest landmarks seen by the bounded fronts (ascending, inf-padded).
 
     Front ``r`` belongs to landmark ``first_row + r``. Each thread owns a

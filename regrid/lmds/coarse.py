@@ -17,7 +17,7 @@ from .._threads import prefer_threading_layer
 EDGES_PER_SPACING = 10.0
 
 
-def _coarse_cell(V, F, n_landmarks, edge_length):
+def coarse_cell(V, F, n_landmarks, edge_length):
     """Cluster cell for the geodesic copy, or 0 when the mesh is not much finer than the landmarks need.
 
     ``spacing / EDGES_PER_SPACING`` with ``spacing = sqrt(2 area / (sqrt(3) m))``
@@ -55,7 +55,7 @@ def _first_order_kernel(X, cluster, Xk, kptr, kind, inv_two_var, U, J, out):
             out[i, a] = acc[a] / total
 
 
-class _CoarseCopy:
+class CoarseCopy:
     """A clustered copy of a fine surface (:func:`regrid.mesh.cluster_vertices`), its largest
     component as a mesh (``V``, ``F``), and the map of values on it back to the fine vertices."""
 

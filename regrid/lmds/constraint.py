@@ -29,7 +29,7 @@ def _touching_pairs(Db, DL, radius, eps):
     return out
 
 
-def _kept_pairs(Db, DL, radius, eps):
+def kept_pairs(Db, DL, radius, eps):
     """(m, m) bool, symmetric: landmark pairs kept by the topological constraint.
 
     Pair (i, j) is dropped when its geodesic touches the boundary away from

@@ -1,13 +1,13 @@
 """``flatten``: landmark-MDS flattening of a surface as a sequence of named steps.
 
 :func:`flatten` checks its options and runs, in order (the steps in
-:mod:`regrid.lmds.steps`): :func:`_largest_component`
-(merge duplicates, keep the largest component), :func:`_prepare_surface` (the
+:mod:`regrid.lmds.steps`): :func:`largest_component`
+(merge duplicates, keep the largest component), :func:`prepare_surface` (the
 denoised, relief-removed, hole-closed surface the geodesics run on, clustered
-when much finer than the landmarks need), :func:`_landmark_rows` (landmarks and
-their distance rows), :func:`_initial_embedding` (classical scaling),
-:func:`_pair_weights` (the topological constraint), :func:`smacof`,
-:func:`_interpolate_vertices` and :func:`_to_input_vertices`. Each step takes
+when much finer than the landmarks need), :func:`landmark_rows` (landmarks and
+their distance rows), :func:`initial_embedding` (classical scaling),
+:func:`pair_weights` (the topological constraint), :func:`smacof`,
+:func:`interpolate_vertices` and :func:`to_input_vertices`. Each step takes
 the previous steps' results and can be run alone.
 """
 
@@ -24,15 +24,15 @@ from ..errors import RegridWarning
 from ..result import Flattening
 from .mds import smacof
 from .steps import (
-    _distortion,
-    _initial_embedding,
-    _interpolate_vertices,
-    _landmark_rows,
-    _landmark_spacing,
-    _largest_component,
-    _pair_weights,
-    _prepare_surface,
-    _to_input_vertices,
+    initial_embedding,
+    interpolate_vertices,
+    landmark_distortion,
+    landmark_rows,
+    landmark_spacing,
+    largest_component,
+    pair_weights,
+    prepare_surface,
+    to_input_vertices,
 )
 
 __all__ = ["flatten", "flattenable_vertices", "MIN_LANDMARKS"]
@@ -67,7 +67,7 @@ def _embed_landmarks(V, F, caller, t_start, timings, report, progress, *, n_land
                      geodesic_solver, n_anchors, coarse_to_fine):
     """The steps of :func:`flatten` up to the landmarks' planar coordinates (checked arguments)."""
     n = V.shape[0]
-    comp = _largest_component(V, F, caller)
+    comp = largest_component(V, F, caller)
     n_landmarks = check_int(n_landmarks, "n_landmarks", caller, min=MIN_LANDMARKS, max=len(comp.V))
     n_dropped = int(n - np.count_nonzero(comp.flattened))
     if n_dropped:
@@ -77,22 +77,22 @@ def _embed_landmarks(V, F, caller, t_start, timings, report, progress, *, n_land
             RegridWarning,
             stacklevel=4,
         )
-    surface = _prepare_surface(comp, n_landmarks, denoise=denoise, n_denoise_steps=n_denoise_steps,
-                               smooth_relief=smooth_relief, coarse_to_fine=coarse_to_fine and geodesic_solver is None,
-                               close_holes=close_holes)
+    surface = prepare_surface(comp, n_landmarks, denoise=denoise, n_denoise_steps=n_denoise_steps,
+                              smooth_relief=smooth_relief, coarse_to_fine=coarse_to_fine and geodesic_solver is None,
+                              close_holes=close_holes)
     timings["prepare"] = time.perf_counter() - t_start - surface.seconds_coarsen
     timings["coarsen"] = surface.seconds_coarsen
     report(0.02, "flatten: surface prepared")
 
-    rows = _landmark_rows(surface, n_landmarks, seed=seed, n_anchors=n_anchors, constraint_tol=constraint_tol,
-                          geodesic_solver=geodesic_solver, progress=progress, timings=timings)
+    rows = landmark_rows(surface, n_landmarks, seed=seed, n_anchors=n_anchors, constraint_tol=constraint_tol,
+                         geodesic_solver=geodesic_solver, progress=progress, timings=timings)
 
     t = time.perf_counter()
-    X0 = _initial_embedding(rows)
+    X0 = initial_embedding(rows)
     timings["classical"] = time.perf_counter() - t
     t = time.perf_counter()
-    spacing = _landmark_spacing(rows)
-    pairs = _pair_weights(surface, rows, constrained=constrained, constraint_tol=constraint_tol)
+    spacing = landmark_spacing(rows)
+    pairs = pair_weights(surface, rows, constrained=constrained, constraint_tol=constraint_tol)
     U, stress = smacof(rows.DL, X0, weights=pairs.weights, tol=tol, max_iter=max_iter)
     timings["smacof"] = time.perf_counter() - t
     report(0.85, "flatten: landmarks embedded")
@@ -336,14 +336,14 @@ def flatten(
         geodesic_solver=geodesic_solver, n_anchors=n_anchors, coarse_to_fine=coarse_to_fine)
 
     t = time.perf_counter()
-    uv_surface, interp_err = _interpolate_vertices(rows, U, spacing, refine=refine_interpolation,
-                                                   n_neighbors=n_neighbors)
+    uv_surface, interp_err = interpolate_vertices(rows, U, spacing, refine=refine_interpolation,
+                                                  n_neighbors=n_neighbors)
     timings["interpolation"] = time.perf_counter() - t
     t = time.perf_counter()
-    uv, landmarks = _to_input_vertices(comp, surface, rows, uv_surface, U)
+    uv, landmarks = to_input_vertices(comp, surface, rows, uv_surface, U)
     if surface.coarse is not None:
         timings["transfer"] = time.perf_counter() - t
-    distortion = _distortion(U, rows.DL, pairs.weights)
+    distortion = landmark_distortion(U, rows.DL, pairs.weights)
     timings["total"] = time.perf_counter() - t_start
     report(1.0, "flatten: done")
     info = {
@@ -399,4 +399,4 @@ def flattening_distortion(V, F, *, n_landmarks=500, seed=0):
                 if p.kind is inspect.Parameter.KEYWORD_ONLY and k not in skipped}
     _, _, rows, pairs, _, U, _, _ = _embed_landmarks(V, F, caller, t_start, {}, as_progress(None), None,
                                                      n_landmarks=n_landmarks, seed=seed, **defaults)
-    return _distortion(U, rows.DL, pairs.weights)
+    return landmark_distortion(U, rows.DL, pairs.weights)

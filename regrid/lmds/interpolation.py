@@ -10,7 +10,7 @@ from numba import njit, prange
 
 from .._checks import check_bool, check_int, raise_parameter_error
 from .._threads import prefer_threading_layer
-from .mds import _check_square
+from .mds import check_square
 
 __all__ = ["interpolate"]
 
@@ -76,7 +76,7 @@ def interpolate(landmark_distances, landmark_uv, distances, *, refine=True, n_ne
     if U.ndim != 2 or U.shape[1] != 2 or not np.all(np.isfinite(U)):
         raise_parameter_error("landmark_uv", caller, "a finite (m, 2) array", f"array of shape {U.shape}")
     m = U.shape[0]
-    DL = _check_square(landmark_distances, "landmark_distances", caller)
+    DL = check_square(landmark_distances, "landmark_distances", caller)
     if DL.shape[0] != m:
         raise_parameter_error("landmark_distances", caller, f"an ({m}, {m}) array", f"array of shape {DL.shape}")
     Dk = np.asarray(distances)
@@ -98,13 +98,13 @@ def interpolate(landmark_distances, landmark_uv, distances, *, refine=True, n_ne
     no_seed_d = np.empty((0, n_neighbors), np.float32)
     no_seed_i = np.empty((0, n_neighbors), np.int32)
     prefer_threading_layer()
-    _interpolate_kernel(Dk, P, delta_bar, centre, U, np.arange(m), no_seed_d, no_seed_i, n_neighbors,
-                        n_steps if refine else 0, floor, out)
+    interpolate_kernel(Dk, P, delta_bar, centre, U, np.arange(m), no_seed_d, no_seed_i, n_neighbors,
+                       n_steps if refine else 0, floor, out)
     return out
 
 
 @njit(parallel=True, cache=True, nogil=True)
-def _interpolate_kernel(D, P, delta_bar, centre, U, row_ids, seed_d, seed_i, k, n_steps, floor, out):
+def interpolate_kernel(D, P, delta_bar, centre, U, row_ids, seed_d, seed_i, k, n_steps, floor, out):
     """Landmark-MDS formula plus weighted single-point Guttman steps, per column of D.
 
     Row ``i`` of ``D`` (and column ``i`` of ``P``, entry ``i`` of

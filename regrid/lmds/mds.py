@@ -55,7 +55,7 @@ def classical_scaling(D, n_components=2):
     >>> np.allclose(np.linalg.norm(X[:, None] - X[None], axis=2), D)
     True
     """
-    D = _check_square(D, "D", "classical_scaling")
+    D = check_square(D, "D", "classical_scaling")
     m = D.shape[0]
     k = check_int(n_components, "n_components", "classical_scaling", min=1, max=m)
     D2 = D * D
@@ -152,7 +152,7 @@ def _top_eigenpairs(B, k, *, extra=8, max_iter=300, rtol=1e-13):
     return None
 
 
-def _pairwise(X):
+def pairwise_distances(X):
     """(m, m) Euclidean distances between the rows of an (m, 2) array (no cancellation)."""
     diff = X[:, None, :] - X[None, :, :]
     return np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
@@ -356,7 +356,7 @@ def smacof(D, X0, *, weights=None, tol=1e-5, max_iter=300):
     return X, np.sqrt(np.asarray(history) / norm)
 
 
-def _check_square(D, name, caller):
+def check_square(D, name, caller):
     D = np.asarray(D, dtype=np.float64)
     if D.ndim != 2 or D.shape[0] != D.shape[1] or D.shape[0] == 0 or not np.all(np.isfinite(D)):
         raise_parameter_error(name, caller, "a finite square (m, m) array", f"array of shape {D.shape}")

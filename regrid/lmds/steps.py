@@ -1,12 +1,12 @@
 """The steps of :func:`regrid.lmds.flatten`, each a function of the previous steps' records.
 
-:func:`_largest_component` (merge duplicates, keep the largest component,
-a :class:`_Component`), :func:`_prepare_surface` (the surface the geodesics
-run on, a :class:`_Surface`), :func:`_landmark_rows` (landmarks and their
-distance rows, :class:`_LandmarkRows`), :func:`_initial_embedding`
-(classical scaling), :func:`_pair_weights` (the topological constraint,
-:class:`_PairWeights`), :func:`_interpolate_vertices` and
-:func:`_to_input_vertices`; :func:`_distortion` scores an embedding.
+:func:`largest_component` (merge duplicates, keep the largest component,
+a :class:`_Component`), :func:`prepare_surface` (the surface the geodesics
+run on, a :class:`_Surface`), :func:`landmark_rows` (landmarks and their
+distance rows, :class:`_LandmarkRows`), :func:`initial_embedding`
+(classical scaling), :func:`pair_weights` (the topological constraint,
+:class:`_PairWeights`), :func:`interpolate_vertices` and
+:func:`to_input_vertices`; :func:`landmark_distortion` scores an embedding.
 """
 
 import time
@@ -21,12 +21,12 @@ from .._progress import as_progress, subprogress
 from .._threads import prefer_threading_layer
 from ..errors import InvalidMeshError
 from ..geodesics import GeodesicSolver
-from .anchored import _BOUND_RADII, _auto_anchors, _boundary_rows_estimate, _seed_nearest, _sparse_landmark_matrix
-from .coarse import _coarse_cell, _CoarseCopy
-from .constraint import _kept_pairs
-from .interpolation import _interpolate_kernel, interpolate
-from .mds import _pairwise, classical_scaling
-from .surface import _adjacency, _close_holes, _denoise
+from .anchored import BOUND_RADII, auto_anchors, boundary_rows_estimate, seed_nearest_landmarks, sparse_landmark_matrix
+from .coarse import CoarseCopy, coarse_cell
+from .constraint import kept_pairs
+from .interpolation import interpolate, interpolate_kernel
+from .mds import classical_scaling, pairwise_distances
+from .surface import close_holes_virtually, denoised_copy, edge_adjacency
 
 
 @dataclass(frozen=True)
@@ -115,14 +115,14 @@ class _PairWeights:
     fallback: bool
 
 
-def _largest_component(V, F, caller="flatten"):
+def largest_component(V, F, caller="flatten"):
     """Merge exact duplicate vertices and keep the largest connected component (a :class:`_Component`)."""
     n = V.shape[0]
     Vm, Fm, merged_of = _mesh.merge_duplicate_vertices(V, F)
     if len(Fm) == 0:
         raise InvalidMeshError(f"{caller}: every face has a repeated vertex (after merging duplicates).")
     Em = _mesh.unique_edges(Fm)
-    Am = _adjacency(Em, len(Vm))  # one edge list and adjacency for components, denoising
+    Am = edge_adjacency(Em, len(Vm))  # one edge list and adjacency for components, denoising
     _, labels = connected_components(Am, directed=False)
     counts = np.bincount(labels[Fm[:, 0]], minlength=labels.max() + 1)
     comp = labels == int(np.argmax(counts))
@@ -135,16 +135,16 @@ def _largest_component(V, F, caller="flatten"):
     index_in_comp[comp_to_merged] = np.arange(nc)
     Ec = index_in_comp[Em[comp[Em[:, 0]]]]  # still sorted and unique (monotone renumbering)
     edge_length = float(np.linalg.norm(Vc[Ec[:, 0]] - Vc[Ec[:, 1]], axis=1).mean())
-    Ac = Am if nc == len(Vm) else _adjacency(Ec, nc)
+    Ac = Am if nc == len(Vm) else edge_adjacency(Ec, nc)
     return _Component(V=Vc, F=Fc, A=Ac, comp_of=index_in_comp[merged_of], n_merged=int(n - len(Vm)),
                       edge_length=edge_length)
 
 
-def _prepare_surface(comp, n_landmarks, *, denoise=True, n_denoise_steps=40, smooth_relief=True,
-                     coarse_to_fine=True, close_holes=True):
+def prepare_surface(comp, n_landmarks, *, denoise=True, n_denoise_steps=40, smooth_relief=True,
+                    coarse_to_fine=True, close_holes=True):
     """The :class:`_Surface` the geodesics of `n_landmarks` landmarks run on, from a :class:`_Component`."""
     if denoise:
-        Vd, denoise_stats = _denoise(
+        Vd, denoise_stats = denoised_copy(
             comp.V, comp.F, comp.A, comp.edge_length, max_steps=n_denoise_steps,
             relief_radius=_mesh.smoothing_radius(comp.V, comp.F) if smooth_relief else 0.0,
         )
@@ -152,8 +152,8 @@ def _prepare_surface(comp, n_landmarks, *, denoise=True, n_denoise_steps=40, smo
         Vd, denoise_stats = comp.V, {}
     # coarse to fine: geodesics on a clustered copy of a much finer mesh
     t = time.perf_counter()
-    cell = _coarse_cell(Vd, comp.F, n_landmarks, comp.edge_length) if coarse_to_fine else 0.0
-    coarse = _CoarseCopy(Vd, comp.F, cell) if cell > 0 else None
+    cell = coarse_cell(Vd, comp.F, n_landmarks, comp.edge_length) if coarse_to_fine else 0.0
+    coarse = CoarseCopy(Vd, comp.F, cell) if cell > 0 else None
     if coarse is not None and len(coarse.V) < 4 * n_landmarks:
         coarse = None  # not enough vertices to carry the landmarks: flatten the mesh itself
     Vs, Fs = (Vd, comp.F) if coarse is None else (coarse.V, coarse.F)
@@ -162,7 +162,7 @@ def _prepare_surface(comp, n_landmarks, *, denoise=True, n_denoise_steps=40, smo
     # and outer boundary are the mesh's loops, mapped to clusters
     loops = _mesh.boundary_loops(comp.F) if coarse is None else coarse.loops(_mesh.boundary_loops(comp.F))
     if close_holes:
-        Vg, Fg, open_loops, n_closed = _close_holes(Vs, Fs, loops)
+        Vg, Fg, open_loops, n_closed = close_holes_virtually(Vs, Fs, loops)
     else:
         Vg, Fg, open_loops, n_closed = Vs, Fs, loops, 0
     return _Surface(V=Vs, F=Fs, coarse=coarse, cell=float(cell) if coarse is not None else 0.0,
@@ -170,8 +170,8 @@ def _prepare_surface(comp, n_landmarks, *, denoise=True, n_denoise_steps=40, smo
                     denoise_stats=denoise_stats, seconds_coarsen=seconds_coarsen)
 
 
-def _landmark_rows(surface, n_landmarks, *, seed=0, n_anchors=None, constraint_tol=0.01,
-                   geodesic_solver=None, progress=None, timings=None):
+def landmark_rows(surface, n_landmarks, *, seed=0, n_anchors=None, constraint_tol=0.01,
+                  geodesic_solver=None, progress=None, timings=None):
     """Farthest-point landmarks of a :class:`_Surface` and their distances (a :class:`_LandmarkRows`).
 
     Fills `timings` (a dict, if given) with ``solver``, ``fps`` and ``distances`` seconds.
@@ -193,7 +193,7 @@ def _landmark_rows(surface, n_landmarks, *, seed=0, n_anchors=None, constraint_t
     timings["fps"] = time.perf_counter() - t
     t = time.perf_counter()
     m = n_landmarks
-    n_rows = m if geodesic_solver is not None else min(m, _auto_anchors(ns, m) if n_anchors is None else n_anchors)
+    n_rows = m if geodesic_solver is not None else min(m, auto_anchors(ns, m) if n_anchors is None else n_anchors)
     if n_rows == m:
         rows = solver if geodesic_solver is None else geodesic_solver(Vg, Fg)
         D = rows.distances(landmarks, out_dtype=np.float32, progress=subprogress(progress, 0.12, 0.8))
@@ -208,9 +208,9 @@ def _landmark_rows(surface, n_landmarks, *, seed=0, n_anchors=None, constraint_t
         # anchors: the first n_rows landmarks (an FPS prefix, itself well spread) get full rows
         D = solver.distances(landmarks[:n_rows], out_dtype=np.float32, progress=subprogress(progress, 0.12, 0.6))
         Dv = D[:, :ns]
-        bound = _BOUND_RADII * float(radius[-1]) * (1.0 + constraint_tol)
+        bound = BOUND_RADII * float(radius[-1]) * (1.0 + constraint_tol)
         fronts = solver.bounded_distances(landmarks[n_rows:], bound, progress=subprogress(progress, 0.6, 0.8))
-        DL_nan = _sparse_landmark_matrix(Dv, landmarks, *fronts, len(Vg))
+        DL_nan = sparse_landmark_matrix(Dv, landmarks, *fronts, len(Vg))
         known = np.isfinite(DL_nan)
         np.fill_diagonal(known, False)
         DL = np.where(known, DL_nan, 0.0)
@@ -219,7 +219,7 @@ def _landmark_rows(surface, n_landmarks, *, seed=0, n_anchors=None, constraint_t
                          fronts=fronts, bound=float(bound))
 
 
-def _initial_embedding(rows):
+def initial_embedding(rows):
     """(m, 2) start for SMACOF: classical scaling of all landmarks, or, with bounded fronts, of the
     anchors, the other landmarks placed by the landmark-MDS formula from their anchor distances."""
     if not rows.sparse:
@@ -229,14 +229,14 @@ def _initial_embedding(rows):
     return interpolate(rows.DL[:na, :na], Xa, rows.DL[:na], refine=False)
 
 
-def _landmark_spacing(rows):
+def landmark_spacing(rows):
     """Median distance of a landmark to its nearest (known) landmark."""
     m = len(rows.landmarks)
     DL_inf = np.where(np.eye(m, dtype=bool) | (False if rows.known is None else ~rows.known), np.inf, rows.DL)
     return float(np.median(DL_inf.min(axis=1)))
 
 
-def _pair_weights(surface, rows, *, constrained=True, constraint_tol=0.01):
+def pair_weights(surface, rows, *, constrained=True, constraint_tol=0.01):
     """The :class:`_PairWeights` of SMACOF: the known pairs, less those the topological constraint drops."""
     DL, known, landmarks = rows.DL, rows.known, rows.landmarks
     m = len(landmarks)
@@ -257,9 +257,9 @@ def _pair_weights(surface, rows, *, constrained=True, constraint_tol=0.01):
             Ab = np.ascontiguousarray(Dv[:, boundary].T, dtype=np.float64)
             Db = np.empty((m, len(boundary)))
             prefer_threading_layer()
-            _boundary_rows_estimate(Al, Ab, np.ascontiguousarray(Dv[:, boundary], dtype=np.float64), bidx,
-                                    *rows.fronts, rows.bound, Db)
-        keep = _kept_pairs(Db, DL, float(rows.radius[-1]), constraint_tol)
+            boundary_rows_estimate(Al, Ab, np.ascontiguousarray(Dv[:, boundary], dtype=np.float64), bidx,
+                                   *rows.fronts, rows.bound, Db)
+        keep = kept_pairs(Db, DL, float(rows.radius[-1]), constraint_tol)
         if known is not None:
             keep &= known
         n_known = n_pairs if known is None else int(np.count_nonzero(np.triu(known, 1)))
@@ -273,7 +273,7 @@ def _pair_weights(surface, rows, *, constrained=True, constraint_tol=0.01):
     return _PairWeights(weights=weights, n_pairs=n_pairs, n_pairs_dropped=int(n_pairs_dropped), fallback=fallback)
 
 
-def _interpolate_vertices(rows, U, spacing, *, refine=True, n_neighbors=16):
+def interpolate_vertices(rows, U, spacing, *, refine=True, n_neighbors=16):
     """(ns, 2) uv of every vertex of the geodesic surface from the landmarks' SMACOF positions `U`
     (landmarks keep `U`), and the largest distance of the formula's landmark positions from `U`
     relative to `spacing`."""
@@ -284,22 +284,22 @@ def _interpolate_vertices(rows, U, spacing, *, refine=True, n_neighbors=16):
         na, ns = rows.n_rows, Dv.shape[1]
         k = min(n_neighbors, m)
         prefer_threading_layer()
-        seed_d, seed_i = _seed_nearest(*rows.fronts, na, ns, k)
+        seed_d, seed_i = seed_nearest_landmarks(*rows.fronts, na, ns, k)
         Ua = U[:na]
         centre = Ua.mean(axis=0)
         P = np.ascontiguousarray(np.linalg.pinv(Ua - centre))
         Daa = DL[:na, :na]
         uv = np.empty((ns, 2))
         prefer_threading_layer()
-        _interpolate_kernel(Dv, P, (Daa * Daa).mean(axis=0), centre, U, np.arange(na), seed_d, seed_i, k,
-                            20 if refine else 0, max(spacing / 10.0, np.finfo(float).tiny), uv)
+        interpolate_kernel(Dv, P, (Daa * Daa).mean(axis=0), centre, U, np.arange(na), seed_d, seed_i, k,
+                           20 if refine else 0, max(spacing / 10.0, np.finfo(float).tiny), uv)
     check = uv[rows.landmarks]
     error = float(np.linalg.norm(check - U, axis=1).max() / spacing) if spacing > 0 else 0.0
     uv[rows.landmarks] = U
     return uv, error
 
 
-def _to_input_vertices(comp, surface, rows, uv_surface, U):
+def to_input_vertices(comp, surface, rows, uv_surface, U):
     """``(uv, landmarks)``: (n, 2) uv of the input vertices (NaN outside the component) and the
     landmarks as input vertex indices, from the geodesic surface's uv (mapped back from the
     clustered copy, if any, to first order; a landmark keeps its SMACOF position)."""
@@ -319,8 +319,8 @@ def _to_input_vertices(comp, surface, rows, uv_surface, U):
     return uv, orig_of_comp[landmarks]
 
 
-def _distortion(U, DL, weights):
+def landmark_distortion(U, DL, weights):
     """Relative RMS error of the planar against the geodesic landmark distances over the weighted pairs."""
-    E = _pairwise(U)
+    E = pairwise_distances(U)
     W = weights if weights is not None else 1.0 - np.eye(len(U))
     return float(np.sqrt(np.sum(W * (E - DL) ** 2) / max(np.sum(W * DL**2), np.finfo(float).tiny)))

@@ -16,7 +16,7 @@ from .. import mesh as _mesh
 from .._threads import prefer_threading_layer
 
 
-def _adjacency(E, n):
+def edge_adjacency(E, n):
     """CSR vertex adjacency (as :func:`regrid.mesh.vertex_adjacency`) from sorted unique edges ``E``."""
     indptr, indices = _mesh.adjacency_csr(E[:, 0], E[:, 1], n)
     return sp.csr_matrix((np.ones(len(indices)), indices, indptr), shape=(n, n))
@@ -155,7 +155,7 @@ class _Umbrella:
         return self.blend(X, 1.0) * (self.inv > 0)[:, None]
 
 
-def _denoise(V, F, A, h, *, max_steps, relief_radius=0.0, spike_factor=4.0, block=5, min_gain=0.05):
+def denoised_copy(V, F, A, h, *, max_steps, relief_radius=0.0, spike_factor=4.0, block=5, min_gain=0.05):
     """Copy of ``V`` with outlier spikes removed and up to `max_steps` Taubin steps.
 
     The offset of a vertex is its position minus the mean of its neighbours;
@@ -253,7 +253,7 @@ def _denoise(V, F, A, h, *, max_steps, relief_radius=0.0, spike_factor=4.0, bloc
 FILL_SPACING = 2.0
 
 
-def _close_holes(V, F, loops, *, spacing=FILL_SPACING):
+def close_holes_virtually(V, F, loops, *, spacing=FILL_SPACING):
     """Fill every inner loop with virtual triangles, used only for the geodesics.
 
     ``loops`` are the boundary loops; the outer one is the loop of the

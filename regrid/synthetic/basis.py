@@ -72,7 +72,7 @@ def lattice_error(generators, reference):
     return basis_mismatch(reduce_generators(generators), reduce_generators(reference))
 
 
-def _lattice_nodes(generators, origin, lo, hi):
+def lattice_nodes_in_box(generators, origin, lo, hi):
     """All lattice points ``origin + i t1 + j t2`` inside the box [lo, hi]; also (i, j)."""
     Binv = np.linalg.inv(generators)
     corners = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [lo[0], hi[1]], [hi[0], hi[1]]])
@@ -86,12 +86,12 @@ def _lattice_nodes(generators, origin, lo, hi):
     return P[inside], ij[inside]
 
 
-def _ij_keys(ij):
+def lattice_index_keys(ij):
     ij = np.asarray(ij, dtype=np.int64)
     return (ij[:, 0] + (1 << 20)) * (1 << 21) + (ij[:, 1] + (1 << 20))
 
 
-def _voronoi_cell(generators):
+def voronoi_cell(generators):
     """(p, 2) vertices (counter-clockwise) of the Voronoi cell of the lattice point 0.
 
     ``generators`` must be reduced (see :func:`reduce_generators`): then the

@@ -12,7 +12,7 @@ from ._checks import check_pair
 BENDS = ("flat", "cylinder", "sine_roll", "cone", "tilted_cylinder", "sphere_cap")
 
 
-def _bend_defaults(bend, size, bend_params, caller):
+def bend_parameters(bend, size, bend_params, caller):
     W, H = size
     L = max(W, H)
     defaults = {
@@ -98,12 +98,12 @@ def bend_sheet(flat, *, size, bend="sine_roll", bend_params=None):
     caller = "bend_sheet"
     size = tuple(check_pair(size, "size", caller))
     check_choice(bend, "bend", caller, BENDS)
-    params = _bend_defaults(bend, size, bend_params, caller)
+    params = bend_parameters(bend, size, bend_params, caller)
     flat = np.asarray(flat, dtype=np.float64).reshape(-1, 2)
-    return _bend(flat, size, bend, params)
+    return apply_bend(flat, size, bend, params)
 
 
-def _bend(flat, size, bend, p):
+def apply_bend(flat, size, bend, p):
     W, H = size
     x = flat[:, 0] - W / 2.0
     y = flat[:, 1] - H / 2.0

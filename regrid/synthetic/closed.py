@@ -65,8 +65,8 @@ from scipy.spatial import Delaunay, cKDTree
 from .._checks import check_choice, check_int
 from ..lattice import lattice_coordinates, rotation_matrix, round_to_lattice
 from .basis import reduce_generators
-from .cup import _cup
-from .stamps import _poisson_disc, _relief_sign, _stamp_height
+from .cup import build_cup
+from .stamps import poisson_disc, relief_sign, stamp_height
 from .truth import LatticeTruth, SyntheticShape
 
 __all__ = ["CLOSED_FAMILIES", "ELEMENTS", "make_closed"]
@@ -120,15 +120,15 @@ def make_closed(name, *, seed, n_vertices=50_000, elements="lattice"):
     n_vertices = check_int(n_vertices, "n_vertices", _CALLER, min=2_000 if name == "cup_family" else 500)
     allowed = {"cup_family": ELEMENTS[:2], "torus_family": ELEMENTS[:3]}.get(name, ELEMENTS)
     check_choice(elements, "elements", _CALLER, allowed)
-    return _make_closed(name, seed, n_vertices, elements=elements)
+    return build_closed(name, seed, n_vertices, elements=elements)
 
 
-def _make_closed(name, seed, n_vertices, aspect=1.0, elements="lattice"):
+def build_closed(name, seed, n_vertices, aspect=1.0, elements="lattice"):
     """:func:`make_closed` after its checks; ``aspect`` (``"cup_family"`` only) stretches the triangles."""
     seq = np.random.SeedSequence([seed, CLOSED_FAMILIES.index(name), 9]).spawn(3)
     rng, rt = np.random.default_rng(seq[0]), np.random.default_rng(seq[1])
     if name == "cup_family":
-        shape = _cup(name, seed, n_vertices, rng, rt, aspect, plain=elements == "plain")
+        shape = build_cup(name, seed, n_vertices, rng, rt, aspect, plain=elements == "plain")
         return shape if elements == "lattice" else _negative(shape, elements, shape.V, np.zeros((0, 2)))
     make = {"tyre_family": _tyre, "torus_family": _torus}.get(name)
     negative = None if elements == "lattice" else (elements, np.random.default_rng(seq[2]))
@@ -164,14 +164,14 @@ def _random_heights(negative, P, lo, hi, periods, spacing, stamp, radius, scale_
         centres = np.concatenate(centres)
     else:
         hi = hi - [0.8 * spacing if per else 0.0 for per in periods]
-        centres = _poisson_disc(lo, hi, spacing, rng)
+        centres = poisson_disc(lo, hi, spacing, rng)
     shifts = [(dx, dy) for dx in ((-1, 0, 1) if periods[0] else (0,)) for dy in ((-1, 0, 1) if periods[1] else (0,))]
     copies = np.concatenate([centres + [dx * (periods[0] or 0.0), dy * (periods[1] or 0.0)] for dx, dy in shifts])
     _, k = cKDTree(copies).query(P)
     off = P - copies[k]
     if scale_x is not None:
         off[:, 0] *= scale_x
-    return _stamp_height(stamp, off, radius, 0.0), centres
+    return stamp_height(stamp, off, radius, 0.0), centres
 
 
 def _negative(shape, kind, V, centres):
@@ -294,7 +294,7 @@ def _tube(name, seed, n_vertices, rng, rt, negative=None, *, capped):
     canon = _canonical(ij, G, origin, C)
     is_node = np.array([tuple(k) in keys for k in canon.tolist()], bool)
     angle = float(np.arctan2(G[0, 1], G[0, 0]))
-    height = np.where(is_node, _stamp_height(stamp, off, radius, angle), 0.0)
+    height = np.where(is_node, stamp_height(stamp, off, radius, angle), 0.0)
     if negative is not None:
         height, centres = _random_heights(negative, P, (0.0, radius), (C, L - radius), (C, None),
                                           float(np.linalg.norm(G0[0])), stamp, radius)
@@ -430,7 +430,7 @@ def _tyre(name, seed, n_vertices, rng, rt, negative=None):
     canon = _canonical(ij, G, origin, C)
     is_node = np.array([tuple(k) in keys for k in canon.tolist()], bool) & (np.abs(P[:, 1]) <= half * r + s1)
     angle = float(np.arctan2(G[0, 1], G[0, 0]))
-    height = np.where(is_node, _stamp_height(stamp, off, radius, angle), 0.0)
+    height = np.where(is_node, stamp_height(stamp, off, radius, angle), 0.0)
     if negative is not None:
         height, centres = _random_heights(negative, P, (0.0, -half * r + radius), (C, half * r - radius), (C, None),
                                           s_short, stamp, radius, scale_x=rr / mean_rho)
@@ -476,7 +476,7 @@ def _torus(name, seed, n_vertices, rng, rt, negative=None):
             better = n2 < best
             best[better], off[better] = n2[better], d[better]
     angle = float(np.arctan2(G[0, 1], G[0, 0]))
-    height = _stamp_height(stamp, off, radius, angle)
+    height = stamp_height(stamp, off, radius, angle)
     if negative is not None:  # as dense as the lattice in the parameter plane
         height, centres = _random_heights(negative, P, (0.0, -np.pi * r), (C, np.pi * r), (C, Cy),
                                           float(np.linalg.norm(reduce_generators(G), axis=1).min()), stamp, radius,
@@ -499,7 +499,7 @@ def _closed_shape(name, V, F, flat, base, normals, G, origin, node_flat, nodes_x
                   stamp, radius, elevation, params):
     E = np.r_[F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]
     edge = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
-    sign = _relief_sign(stamp)
+    sign = relief_sign(stamp)
     lat = LatticeTruth(generators=G, origin=origin, nodes_flat=node_flat, nodes_xyz=nodes_xyz,
                        structured=structured, stamp=stamp, stamp_radius=radius, sign=sign)
     return SyntheticShape(name=name, V=V, F=F, flat=flat, generators=G, nodes_flat=node_flat,

@@ -36,10 +36,10 @@ import numpy as np
 from ..lattice import nearest_lattice_index
 from .. import mesh as _mesh
 from .basis import reduce_generators
-from .nearregular import _in_median_basis, _warped_truth, _with_lattice
-from .sheet import _Layer, _stamp_displacement
+from .nearregular import in_median_basis, warped_truth, with_lattice
+from .sheet import ElementLayer, stamp_displacement
 from .truth import SyntheticShape
-from .wall import _ConeWarp
+from .wall import ConeWarp
 
 _ROWS = (6, 10)
 _ROW_SPACING = (5.0, 8.0)  # slant distance between rows (mm)
@@ -404,7 +404,7 @@ def _cup_profile(c):
     return _filleted(pts, radii), 6, {"z_row0": z_row0, "z_top": z_top, "r_z0": r_z0, "cos_a": cos_a}
 
 
-def _cup(name, seed, n_vertices, rng, rt, aspect=1.0, plain=False):
+def build_cup(name, seed, n_vertices, rng, rt, aspect=1.0, plain=False):
     c = _draw_cup(rng)
     handle = _draw_handle(rng, c)
     segs, wall, geo = _cup_profile(c)
@@ -443,9 +443,9 @@ def _cup(name, seed, n_vertices, rng, rt, aspect=1.0, plain=False):
     centres = warp(Q)
     # stamps in the development, the nodes repeated one wrap either side across the seam
     copies = np.concatenate([warp(Q + [dx, 0.0]) for dx in (-period, 0.0, period)])
-    layer = _Layer(copies, stamp="bump", radius=c["stamp_radius"])
+    layer = ElementLayer(copies, stamp="bump", radius=c["stamp_radius"])
     height = np.zeros(len(s))
-    height[on_wall] = 0.0 if plain else _stamp_displacement(flat_wall, layer)
+    height[on_wall] = 0.0 if plain else stamp_displacement(flat_wall, layer)
     V = base + (c["elevation"] * height)[:, None] * normals
     # structured: the wall vertices whose nearest lattice point (in the plane, any wrap) is in a row
     vij = nearest_lattice_index(warp.inverse(flat_wall), G, np.zeros(2)) @ G @ np.linalg.inv(G0)
@@ -459,10 +459,10 @@ def _cup(name, seed, n_vertices, rng, rt, aspect=1.0, plain=False):
         [(P_roots[0], N_roots[0], (0.0, s_roots[0])), (P_roots[1], N_roots[1], (0.0, s_roots[1]))], handle, h, rt,
         aspect)
     V, F, base, normals, flat, structured = (mesh[k] for k in ("V", "F", "base", "normals", "flat", "structured"))
-    truth = _warped_truth(warp, G, np.zeros(2), Q, ij_r, to_xyz(centres), structured, stamp="bump",
-                          stamp_radius=c["stamp_radius"])
+    truth = warped_truth(warp, G, np.zeros(2), Q, ij_r, to_xyz(centres), structured, stamp="bump",
+                         stamp_radius=c["stamp_radius"])
     # the wrap n t1 (lattice plane) in the truth's indices (those of the median basis)
-    _, U, _ = _in_median_basis(warp, G, Q)
+    _, U, _ = in_median_basis(warp, G, Q)
     wrap = [int(x) for x in np.rint(np.array([n, 0]) @ G0 @ np.linalg.inv(G) @ np.linalg.inv(U))]
     c.update(warp=warp.record(), kind="staggered", element="bead", stamp="bump", unwarped_generators=G.tolist(),
              n_elements=len(Q), wall_z=[0.0, geo["z_top"]])
@@ -475,13 +475,13 @@ def _cup(name, seed, n_vertices, rng, rt, aspect=1.0, plain=False):
                            nodes_flat=truth.nodes_flat, nodes_xyz=truth.nodes_xyz, structured=structured,
                            elevation=c["elevation"], edge_length=_mesh.mean_edge_length(V, F), base=base,
                            params=params, normals=normals, stamp_radius=c["stamp_radius"])
-    return _with_lattice(shape, truth)
+    return with_lattice(shape, truth)
 
 
 def _wall_development(c, geo, X3, r_v, th_v, start, period):
     """The wall's development: the warp from the lattice plane, the wall vertices in it, and its map to 3D.
 
-    A tapered wall unrolls as a cone (:class:`_ConeWarp`), a straight one as
+    A tapered wall unrolls as a cone (:class:`ConeWarp`), a straight one as
     a cylinder (:class:`_ShiftWarp`). ``X3`` are the wall vertices, ``r_v``
     and ``th_v`` their radius and angle, ``start`` the angle of the lattice
     plane's origin and ``period`` the wrap's length in it.
@@ -490,7 +490,7 @@ def _wall_development(c, geo, X3, r_v, th_v, start, period):
     if c["tapered"]:
         z_apex = -geo["r_z0"] / np.tan(np.arcsin(sin_a))
         rho_row0 = c["bottom_row_radius"] / sin_a
-        warp = _ConeWarp(rho_row0, start * sin_a, 2 * np.pi * sin_a / period)
+        warp = ConeWarp(rho_row0, start * sin_a, 2 * np.pi * sin_a / period)
         rho_v = np.hypot(r_v, X3[:, 2] - z_apex)
         flat_wall = rho_v[:, None] * np.c_[np.sin(th_v * sin_a), np.cos(th_v * sin_a)]
 

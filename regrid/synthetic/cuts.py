@@ -4,14 +4,14 @@ A cut family answers ``sdf(points, reach=...)`` (signed distance, negative
 inside, capped at ``reach``), ``outline(h)`` (samples exactly on the outline,
 spacing about ``h``; the triangulation keeps them so rims are clean),
 ``perimeter()`` and ``len()``. Kinds: discs, rotated rectangles (both
-:class:`_Cuts`) and star-shaped polygons (:class:`_StarCuts`).
+:class:`Cuts`) and star-shaped polygons (:class:`StarCuts`).
 """
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 
-class _Cuts:
+class Cuts:
     """A family of equal-kind cuts: discs (per-cut radius) or rotated rectangles."""
 
     def __init__(self, kind, centres, *, radii=None, half=None, angle=0.0):
@@ -90,7 +90,7 @@ class _Cuts:
         return (self.centres[:, None, :] + (local @ R)[None, :, :]).reshape(-1, 2)
 
 
-class _StarCuts:
+class StarCuts:
     """Star-shaped polygonal cuts: holes with a radial profile about their centres.
 
     Parameters
@@ -100,7 +100,7 @@ class _StarCuts:
     polygons : sequence of (M_k, 2) float arrays
         Outline of hole ``k``: vertex ``j`` lies at angle ``2 pi j / M_k``
         about ``centres[k]`` at a positive radius (counter-clockwise), so the
-        polygon is star-shaped about its centre; see :func:`_star_polygon`.
+        polygon is star-shaped about its centre; see :func:`star_polygon`.
 
     Notes
     -----
@@ -147,7 +147,7 @@ class _StarCuts:
             d = points - self.centres[k]
             cand = np.flatnonzero(np.einsum("ij,ij->i", d, d) <= self.rmax[k] ** 2)
             if len(cand):
-                out[cand] |= _inside_star(points[cand], self.centres[k], self.polygons[k])
+                out[cand] |= inside_star(points[cand], self.centres[k], self.polygons[k])
         return out
 
     def distance(self, points, *, reach):
@@ -208,7 +208,7 @@ class _StarCuts:
         return np.concatenate(pts)
 
 
-def _inside_star(points, centre, poly):
+def inside_star(points, centre, poly):
     """(n,) bool: strictly inside the star-shaped polygon (vertex ``j`` at angle ``2 pi j / M`` about ``centre``).
 
     The point's angle about the centre picks the one edge to test: the
@@ -223,7 +223,7 @@ def _inside_star(points, centre, poly):
     return e[:, 0] * q[:, 1] - e[:, 1] * q[:, 0] > 0
 
 
-def _star_radius(theta, r0, terms):
+def star_radius(theta, r0, terms):
     """Radial profile ``r0 (1 + sum_k a_k cos(k theta + phase_k))``; ``terms`` rows ``(k, a_k, phase_k)``."""
     theta = np.asarray(theta, dtype=float)
     s = np.ones_like(theta)
@@ -232,21 +232,21 @@ def _star_radius(theta, r0, terms):
     return r0 * s
 
 
-def _star_polygon(centre, r0, terms, n_vertices):
+def star_polygon(centre, r0, terms, n_vertices):
     """(n_vertices, 2) outline of a star-shaped hole: vertex ``j`` at angle ``2 pi j / n_vertices``."""
     theta = np.arange(n_vertices) * (2 * np.pi / n_vertices)
-    r = _star_radius(theta, r0, terms)
+    r = star_radius(theta, r0, terms)
     return np.asarray(centre, dtype=float) + r[:, None] * np.stack([np.cos(theta), np.sin(theta)], axis=1)
 
 
-def _cut_sdf(cuts, points, reach):
+def cuts_sdf(cuts, points, reach):
     out = np.full(len(points), float(reach))
     for cut in cuts:
         out = np.minimum(out, cut.sdf(points, reach=reach))
     return out
 
 
-def _cut_area_fraction(size, cuts):
+def cut_area_fraction(size, cuts):
     """Fraction of the flat rectangle inside the cuts (quadrature on a fine grid)."""
     W, H = size
     if not any(len(c) for c in cuts):
@@ -256,14 +256,14 @@ def _cut_area_fraction(size, cuts):
     x = (np.arange(nx) + 0.5) * (W / nx)
     y = (np.arange(ny) + 0.5) * (H / ny)
     P = np.stack(np.meshgrid(x, y, indexing="ij"), axis=-1).reshape(-1, 2)
-    return float(np.mean(_cut_sdf(cuts, P, 1.0) < 0))
+    return float(np.mean(cuts_sdf(cuts, P, 1.0) < 0))
 
 
 # --------------------------------------------------------------------------
 # missing parts
 
 
-def _missing_cuts(size, fraction, rng, reserve):
+def missing_part_cuts(size, fraction, rng, reserve):
     """A boundary bite (half disc) and two interior discs of total area ``fraction * W * H``."""
     W, H = size
     A = W * H * fraction
@@ -302,4 +302,4 @@ def _missing_cuts(size, fraction, rng, reserve):
         if placed == count:
             break
         count = 2 * (count - placed)
-    return _Cuts("disc", np.asarray(centres), radii=np.asarray(radii))
+    return Cuts("disc", np.asarray(centres), radii=np.asarray(radii))

@@ -18,9 +18,9 @@ from scipy.spatial import Delaunay, cKDTree
 
 from .. import mesh as _mesh
 from .._checks import check_choice, check_int, raise_parameter_error
-from .closed import _make_closed
+from .closed import build_closed
 from .families import FAMILIES, NEARREGULAR_FAMILIES, NEGATIVE_FAMILIES, make_family
-from .triangulate import _compact, _keep_largest
+from .triangulate import compact_mesh, keep_largest_component
 
 __all__ = ["decimate", "make_decimated"]
 
@@ -164,7 +164,7 @@ def decimate(shape, n_vertices, *, seed=0):
     for q in probes:
         ok &= _inside(q, flat, F0, tree)
     F = _manifold(F[ok], len(P))
-    sub, F, _ = _keep_largest(*_compact(idx, F))
+    sub, F, _ = keep_largest_component(*compact_mesh(idx, F))
     return _subset(shape, sub, F, seed=seed, aspect=aspect, direction=direction, cell=(along, across),
                    density=density)
 
@@ -216,10 +216,10 @@ def make_decimated(name, *, seed, n_fine=40_000):
     target = float(np.random.default_rng(np.random.SeedSequence([seed, 28])).uniform(*_EDGES_PER_ELEMENT))
     if name == "cup_family":
         aspect = float(np.random.default_rng(np.random.SeedSequence([seed, 27])).uniform(*_ASPECT))
-        probe = _make_closed(name, seed, _PROBE, aspect)
+        probe = build_closed(name, seed, _PROBE, aspect)
         epe = _measured(probe.V, probe.F, probe.stamp_radius, probe.base, _relief(probe))["edges_per_element"]
         n = int(np.clip(round(len(probe.V) * (target / epe) ** 2), *_VERTICES))
-        out = probe if n == _PROBE else _make_closed(name, seed, n, aspect)
+        out = probe if n == _PROBE else build_closed(name, seed, n, aspect)
         out.params["decimation"] = dict(_measured(out.V, out.F, out.stamp_radius, out.base, _relief(out)), seed=seed,
                                         aspect=aspect, stretched="along the profile")
     else:

@@ -28,25 +28,25 @@ from scipy.spatial import cKDTree
 
 from .._checks import check_choice, check_int
 from ..lattice import nearest_lattice_index
-from .basis import _ij_keys, _voronoi_cell
+from .basis import lattice_index_keys, voronoi_cell
 from .frieze import BUILDERS as _FRIEZE_BUILDERS
 from .frieze import FRIEZE_FAMILIES, FRIEZE_NEGATIVE_FAMILIES, frieze_truths
-from .nearregular import _nearregular_family
-from .wall import _tapered_wall_family
-from .sheet import _build_sheet, _Layer, _shape
-from .stamps import _disc_samples
+from .nearregular import nearregular_family
+from .wall import tapered_wall_family
+from .sheet import ElementLayer, assemble_shape, build_sheet
+from .stamps import disc_samples
 from .family_draws import (
-    _CALLER,
-    _RADIUS,
-    _SPACING,
-    _box_nodes,
-    _draw_bend,
-    _draw_lattice,
-    _lattice_layer,
-    _lattice_record,
-    _raster,
+    FAMILY_CALLER,
+    SPACING_RANGE,
+    STAMP_RADIUS_RANGE,
+    draw_bend,
+    draw_lattice,
+    lattice_layer,
+    lattice_record,
+    nodes_inside_sheet,
+    sheet_raster,
 )
-from .holes import _holes_family
+from .holes import holes_family
 
 __all__ = ["FAMILIES", "NEGATIVE_FAMILIES", "NEARREGULAR_FAMILIES", "FRIEZE_FAMILIES", "FRIEZE_NEGATIVE_FAMILIES",
            "FLARED_FAMILIES", "make_family"]
@@ -222,10 +222,10 @@ def make_family(name, *, seed, n_vertices=50_000):
     """
     every = FAMILIES + NEGATIVE_FAMILIES + NEARREGULAR_FAMILIES + FRIEZE_FAMILIES + FRIEZE_NEGATIVE_FAMILIES \
         + FLARED_FAMILIES  # appended: the families before keep their seeds
-    check_choice(name, "name", _CALLER, every)
-    seed = check_int(seed, "seed", _CALLER, min=0)
-    n_vertices = check_int(n_vertices, "n_vertices", _CALLER, min=100)
-    build = {"partial_family": _partial_family, "holes_family": _holes_family, "multi_family": _multi_family,
+    check_choice(name, "name", FAMILY_CALLER, every)
+    seed = check_int(seed, "seed", FAMILY_CALLER, min=0)
+    n_vertices = check_int(n_vertices, "n_vertices", FAMILY_CALLER, min=100)
+    build = {"partial_family": _partial_family, "holes_family": holes_family, "multi_family": _multi_family,
              "bond_family": _bond_family, "nearregular_family": None, "tapered_wall_family": None,
              "flared_wall_family": None, **_FRIEZE_BUILDERS}[name]
     # one child per family, so one seed gives unrelated shapes in different
@@ -235,19 +235,19 @@ def make_family(name, *, seed, n_vertices=50_000):
     params = {"family": name, "seed": seed, "n_vertices": n_vertices}
     rng = np.random.default_rng(s_draw)
     if name in ("tapered_wall_family", "flared_wall_family"):  # not a bent sheet: a band of a cone
-        return _tapered_wall_family(params, rng, s_tri, flared=name == "flared_wall_family")
+        return tapered_wall_family(params, rng, s_tri, flared=name == "flared_wall_family")
     W = float(rng.uniform(*_WIDTH))
     H = float(rng.uniform(*_HEIGHT))
-    bend, bend_params = _draw_bend(rng, W, H)
+    bend, bend_params = draw_bend(rng, W, H)
     elevation = float(rng.uniform(*_ELEVATION))
     params.update(size=(W, H), bend=bend, bend_params=bend_params, elevation=elevation)
     if name == "nearregular_family":
-        return _nearregular_family(params, rng, s_tri)
+        return nearregular_family(params, rng, s_tri)
     layers, missing = build(params, rng, np.random.default_rng(s_layout))
-    sheet = _build_sheet(
+    sheet = build_sheet(
         (W, H), n_vertices, s_tri, layers, missing=missing, bend=bend, bend_params=bend_params, elevation=elevation,
     )
-    shape = _shape(name, sheet, params=params, elevation=elevation, stamp_radius=layers[0].radius)
+    shape = assemble_shape(name, sheet, params=params, elevation=elevation, stamp_radius=layers[0].radius)
     rows = frieze_truths(sheet)
     if rows:  # friezes: one LatticeTruth (kind "frieze") per row, the first at the top level
         shape = replace(shape, lattices=tuple(rows), generators=rows[0].generators, nodes_flat=rows[0].nodes_flat,
@@ -274,7 +274,7 @@ def _field(region, P):
 
 def _partial_family(params, rng, rl):
     W, H = params["size"]
-    lat = _draw_lattice(rng, (W, H), shapes=("bump", "dimple"), signed=False)
+    lat = draw_lattice(rng, (W, H), shapes=("bump", "dimple"), signed=False)
     fraction = float(rng.uniform(_PATTERN_FRACTION[0] + 0.005, _PATTERN_FRACTION[1] - 0.005))  # measured: within 1e-4
     kind = ("band", "blob")[int(rng.integers(2))]
     L = float(np.hypot(W, H))
@@ -291,12 +291,12 @@ def _partial_family(params, rng, rl):
         waves.append([float(np.cos(psi) / lam), float(np.sin(psi) / lam), float(slope * lam / (2 * np.pi * L)),
                       float(rng.uniform(0, 2 * np.pi))])
     region.update(scale=L, waves=waves)
-    phi = _field(region, _raster((W, H)).reshape(-1, 2))
+    phi = _field(region, sheet_raster((W, H)).reshape(-1, 2))
     region["threshold"] = float(np.quantile(phi, fraction))
     region["fraction_target"] = fraction
     region["fraction"] = float(np.mean(phi < region["threshold"]))
 
-    centres, ij = _box_nodes(lat, (W, H))
+    centres, ij = nodes_inside_sheet(lat, (W, H))
     keep = _field(region, centres) < region["threshold"]
     centres, ij = centres[keep], ij[keep]
 
@@ -304,9 +304,9 @@ def _partial_family(params, rng, rl):
     n_drawn = int(rng.integers(0, _MAX_DISTRACTORS + 1))
     G, o = lat["generators"], lat["origin"]
     dmin = float(np.linalg.norm(G, axis=1).max())
-    node_keys = set(_ij_keys(ij).tolist())
+    node_keys = set(lattice_index_keys(ij).tolist())
     tree = cKDTree(centres) if len(centres) else None
-    disc = _disc_samples()
+    disc = disc_samples()
     placed = []
     for _ in range(400 * max(n_drawn, 1)):
         if len(placed) == n_drawn:
@@ -323,15 +323,15 @@ def _partial_family(params, rng, rl):
         if any(np.hypot(*(c - np.asarray(p["centre"]))) < dmin for p in placed):
             continue
         support = c + r * disc
-        if np.isin(_ij_keys(nearest_lattice_index(support, G, o)), list(node_keys)).any():
+        if np.isin(lattice_index_keys(nearest_lattice_index(support, G, o)), list(node_keys)).any():
             continue  # inside a true node's Voronoi cell: would touch the structured part
         placed.append({"centre": c.tolist(), "stamp": stamp, "stamp_radius": r, "angle_deg": angle})
 
-    layers = [_lattice_layer(lat, centres)]
+    layers = [lattice_layer(lat, centres)]
     for p in placed:
-        layers.append(_Layer([p["centre"]], stamp=p["stamp"], radius=p["stamp_radius"],
-                             angle=np.radians(p["angle_deg"])))
-    params.update(lattices=[_lattice_record(lat, len(centres))], region=region, n_distractors_drawn=n_drawn,
+        layers.append(ElementLayer([p["centre"]], stamp=p["stamp"], radius=p["stamp_radius"],
+                                   angle=np.radians(p["angle_deg"])))
+    params.update(lattices=[lattice_record(lat, len(centres))], region=region, n_distractors_drawn=n_drawn,
                   n_distractors=len(placed), distractors=placed)
     return layers, []
 
@@ -458,9 +458,9 @@ def _multi_family(params, rng, rl):
     has_gap = bool(rng.integers(2))
     gap_factor = float(rng.uniform(1.0, 1.5))
     params.update(gap_drawn=has_gap, gap_factor=gap_factor)
-    P = _raster((W, H)).reshape(-1, 2)
+    P = sheet_raster((W, H)).reshape(-1, 2)
     for attempt in range(300):
-        lats = [_draw_lattice(rng, (W, H), shapes=_SHAPES, signed=True) for _ in range(n_lat)]
+        lats = [draw_lattice(rng, (W, H), shapes=_SHAPES, signed=True) for _ in range(n_lat)]
         kind = layout_kind if attempt < 80 else ("voronoi" if layout_kind == "bands" else "bands")
         fractions = _draw_fractions(rl, n_lat, (W, H), kind, gap_factor if has_gap else 0.0, lats)
         if fractions is None:
@@ -474,8 +474,8 @@ def _multi_family(params, rng, rl):
             continue  # the power diagram's weights did not converge
         chosen = []
         for i, lat in enumerate(lats):
-            centres, _ = _box_nodes(lat, (W, H))
-            cell = _voronoi_cell(lat["generators"])
+            centres, _ = nodes_inside_sheet(lat, (W, H))
+            cell = voronoi_cell(lat["generators"])
             corners = (centres[:, None, :] + cell[None, :, :]).reshape(-1, 2)
             inside = (_region_margins(layout, corners)[:, i] > 1e-6).reshape(len(centres), -1).all(axis=1)
             chosen.append(centres[inside])
@@ -491,9 +491,9 @@ def _multi_family(params, rng, rl):
     layout["fractions"] = measured.tolist()
     layout["attempts"] = attempt + 1
     layout["layout_drawn"] = layout_kind
-    params.update(lattices=[_lattice_record(lat, len(c)) for lat, c in zip(lats, chosen)], n_lattices=n_lat,
+    params.update(lattices=[lattice_record(lat, len(c)) for lat, c in zip(lats, chosen)], n_lattices=n_lat,
                   regions=layout)
-    return [_lattice_layer(lat, c) for lat, c in zip(lats, chosen)], []
+    return [lattice_layer(lat, c) for lat, c in zip(lats, chosen)], []
 
 
 # --------------------------------------------------------------------------
@@ -502,10 +502,10 @@ def _multi_family(params, rng, rl):
 
 def _bond_family(params, rng, rl):
     W, H = params["size"]
-    spacing = float(rng.uniform(*_SPACING))
+    spacing = float(rng.uniform(*SPACING_RANGE))
     orientation = float(rng.uniform(0.0, 180.0))
     stamp = _BOND_STAMPS[int(rng.integers(len(_BOND_STAMPS)))]
-    radius = float(rng.uniform(*_RADIUS) * spacing)
+    radius = float(rng.uniform(*STAMP_RADIUS_RANGE) * spacing)
     a = np.radians(orientation)
     along = np.array([np.cos(a), np.sin(a)])
     across = np.array([-np.sin(a), np.cos(a)])
@@ -526,4 +526,4 @@ def _bond_family(params, rng, rl):
     params.update(lattices=[], bond={"spacing": spacing, "orientation_deg": orientation, "stamp": stamp,
                                      "stamp_radius": radius, "gap": list(_BOND_GAP),
                                      "n_elements": int(len(centres))})
-    return [_Layer(centres, stamp=stamp, radius=radius, angle=a)], []
+    return [ElementLayer(centres, stamp=stamp, radius=radius, angle=a)], []

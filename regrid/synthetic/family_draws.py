@@ -7,21 +7,21 @@ layout checks of :mod:`regrid.synthetic.families` and
 
 import numpy as np
 
-from .basis import _lattice_nodes, reduce_generators
-from .bends import _bend_defaults
-from .sheet import _Layer
+from .basis import lattice_nodes_in_box, reduce_generators
+from .bends import bend_parameters
+from .sheet import ElementLayer
 
 
-_CALLER = "make_family"
-_SPACING = (8.0, 14.0)
+FAMILY_CALLER = "make_family"
+SPACING_RANGE = (8.0, 14.0)
 _ANGLE = (60.0, 90.0)
 _RATIO = 1.25
-_RADIUS = (0.25, 0.35)
+STAMP_RADIUS_RANGE = (0.25, 0.35)
 _BENDS = ("flat", "cylinder", "sine_roll", "cone")
-_CELL = 0.4  # raster cell (mm) of the layout checks
+LAYOUT_CELL = 0.4  # raster cell (mm) of the layout checks
 
 
-def _draw_bend(rng, W, H):
+def draw_bend(rng, W, H):
     bend = _BENDS[int(rng.integers(len(_BENDS)))]
     L = max(W, H)
     if bend == "cylinder":
@@ -35,13 +35,13 @@ def _draw_bend(rng, W, H):
         p = {"apex_distance": D, "wrap": float(np.degrees(2 * np.arctan2(W / 2.0, D)) / s)}
     else:
         p = {}
-    return bend, _bend_defaults(bend, (W, H), p, _CALLER)
+    return bend, bend_parameters(bend, (W, H), p, FAMILY_CALLER)
 
 
-def _draw_lattice(rng, size, *, shapes, signed):
-    """One lattice: a :class:`_Layer`-ready dict of generators, origin, stamp, polarity, radius."""
+def draw_lattice(rng, size, *, shapes, signed):
+    """One lattice: an :class:`ElementLayer`-ready dict of generators, origin, stamp, polarity, radius."""
     W, H = size
-    spacing = float(rng.uniform(*_SPACING))
+    spacing = float(rng.uniform(*SPACING_RANGE))
     angle = float(rng.uniform(*_ANGLE))
     c = np.cos(np.radians(angle))
     ratio = float(rng.uniform(1.0, min(_RATIO, 0.5 / c) if c > 0.5 / _RATIO else _RATIO))
@@ -56,7 +56,7 @@ def _draw_lattice(rng, size, *, shapes, signed):
         stamp, polarity = "dimple", 1.0
     else:
         stamp, polarity = shape, float(sign)
-    radius = float(rng.uniform(*_RADIUS) * spacing)
+    radius = float(rng.uniform(*STAMP_RADIUS_RANGE) * spacing)
     return {
         "spacing": spacing, "angle_deg": angle, "ratio": ratio, "orientation_deg": orientation,
         "drawn_generators": drawn, "generators": G, "origin": origin, "stamp": stamp, "polarity": polarity,
@@ -64,19 +64,20 @@ def _draw_lattice(rng, size, *, shapes, signed):
     }
 
 
-def _lattice_layer(lat, centres):
+def lattice_layer(lat, centres):
     G = lat["generators"]
-    return _Layer(centres, stamp=lat["stamp"], radius=lat["stamp_radius"], angle=float(np.arctan2(G[0, 1], G[0, 0])),
-                  polarity=lat["polarity"], generators=G, origin=lat["origin"])
+    return ElementLayer(centres, stamp=lat["stamp"], radius=lat["stamp_radius"],
+                        angle=float(np.arctan2(G[0, 1], G[0, 0])), polarity=lat["polarity"], generators=G,
+                        origin=lat["origin"])
 
 
-def _lattice_record(lat, n_nodes):
+def lattice_record(lat, n_nodes):
     out = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in lat.items() if k != "polarity"}
     out["n_elements"] = int(n_nodes)
     return out
 
 
-def _raster(size, cell=_CELL):
+def sheet_raster(size, cell=LAYOUT_CELL):
     """Cell centres (nx, ny, 2) of a raster of the flat sheet (equal-area cells)."""
     W, H = size
     nx, ny = int(np.ceil(W / cell)), int(np.ceil(H / cell))
@@ -85,8 +86,8 @@ def _raster(size, cell=_CELL):
     return np.stack(np.meshgrid(x, y, indexing="ij"), axis=-1)
 
 
-def _box_nodes(lat, size):
+def nodes_inside_sheet(lat, size):
     """Lattice nodes whose support disc fits in the sheet, and their (i, j)."""
     W, H = size
     r = lat["stamp_radius"]
-    return _lattice_nodes(lat["generators"], lat["origin"], np.array([r, r]), np.array([W - r, H - r]))
+    return lattice_nodes_in_box(lat["generators"], lat["origin"], np.array([r, r]), np.array([W - r, H - r]))

@@ -23,9 +23,9 @@ from scipy.spatial import cKDTree
 
 from .._checks import check_choice, check_float, check_int, raise_parameter_error
 from ._checks import check_pair
-from .bends import BENDS, _bend, _bend_defaults
-from .sheet import _build_sheet, _Layer, _shape
-from .stamps import _HOLE_STAMPS, STAMPS, _relief_sign
+from .bends import BENDS, apply_bend, bend_parameters
+from .sheet import ElementLayer, assemble_shape, build_sheet
+from .stamps import HOLE_STAMPS, STAMPS, relief_sign
 from .truth import LatticeTruth
 
 __all__ = ["FRIEZE_FAMILIES", "FRIEZE_NEGATIVE_FAMILIES", "frieze_row"]
@@ -76,7 +76,7 @@ def _draw_row(rng, pitch):
 def _row_layer(origin, along, pitch, n, stamp, radius):
     t = pitch * along
     centres = origin + np.arange(n)[:, None] * t
-    layer = _Layer(centres, stamp=stamp, radius=radius, angle=float(np.arctan2(along[1], along[0])))
+    layer = ElementLayer(centres, stamp=stamp, radius=radius, angle=float(np.arctan2(along[1], along[0])))
     layer.frieze = {"generator": t, "origin": origin}
     return layer
 
@@ -103,7 +103,7 @@ def _distractors(rng, rows, W, H, pitch, radius, stamp, count):
         return []
     other = [s for s in _STAMPS if s != stamp]
     kinds = [stamp if k % 2 == 0 else other[int(rng.integers(len(other)))] for k in range(len(out))]
-    return [_Layer([p], stamp=s, radius=radius * float(rng.uniform(0.8, 1.2)), angle=float(rng.uniform(0, np.pi)))
+    return [ElementLayer([p], stamp=s, radius=radius * float(rng.uniform(0.8, 1.2)), angle=float(rng.uniform(0, np.pi)))
             for p, s in zip(out, kinds)]
 
 
@@ -170,7 +170,7 @@ def band_bumps_family(params, rng, rl):
     centres = np.array(centres)
     centres = centres[np.all((centres >= radius + 1) & (centres <= np.array([W, H]) - radius - 1), axis=1)]
     params.update(lattices=[], band={"spacing": spacing, "stamp_radius": radius, "n_elements": int(len(centres))})
-    return [_Layer(centres, stamp="bump", radius=radius)], []
+    return [ElementLayer(centres, stamp="bump", radius=radius)], []
 
 
 def single_element_family(params, rng, rl):
@@ -180,7 +180,7 @@ def single_element_family(params, rng, rl):
     stamp = _STAMPS[int(rng.integers(len(_STAMPS)))]
     p = rl.uniform([0.3 * W, 0.3 * H], [0.7 * W, 0.7 * H])
     params.update(lattices=[], single={"stamp": stamp, "stamp_radius": radius, "centre": p.tolist()})
-    return [_Layer([p], stamp=stamp, radius=radius)], []
+    return [ElementLayer([p], stamp=stamp, radius=radius)], []
 
 
 def frieze_truths(sheet):
@@ -202,10 +202,11 @@ def frieze_truths(sheet):
             _, k = cKDTree(nodes).query(flat)
             d = flat - nodes[k]
             structured = (np.abs(d @ along) <= 0.5 * L + 1e-9) & (np.abs(d @ across) <= 0.5 * L + 1e-9)
-        xyz = _bend(nodes, sheet["size"], sheet["bend"], sheet["bend_params"])[0] if len(nodes) else np.zeros((0, 3))
+        xyz = apply_bend(nodes, sheet["size"], sheet["bend"],
+                         sheet["bend_params"])[0] if len(nodes) else np.zeros((0, 3))
         out.append(LatticeTruth(generators=t[None, :], origin=np.asarray(f["origin"], float), nodes_flat=nodes,
                                 nodes_xyz=xyz, structured=structured, stamp=layer.stamp, stamp_radius=layer.radius,
-                                sign=_relief_sign(layer.stamp, layer.polarity), ij=ij, kind="frieze"))
+                                sign=relief_sign(layer.stamp, layer.polarity), ij=ij, kind="frieze"))
     return out
 
 
@@ -255,7 +256,7 @@ def frieze_row(n_elements, *, pitch=13.0, size=(140.0, 70.0), stamp="bump", bend
     n_elements = check_int(n_elements, "n_elements", caller, min=1)
     pitch = check_float(pitch, "pitch", caller, min=0.0, min_exclusive=True)
     W, H = (float(x) for x in check_pair(size, "size", caller))
-    check_choice(stamp, "stamp", caller, tuple(s for s in STAMPS if s not in _HOLE_STAMPS))
+    check_choice(stamp, "stamp", caller, tuple(s for s in STAMPS if s not in HOLE_STAMPS))
     check_choice(bend, "bend", caller, BENDS)
     n_vertices = check_int(n_vertices, "n_vertices", caller, min=100)
     seed = check_int(seed, "seed", caller, min=0)
@@ -266,12 +267,12 @@ def frieze_row(n_elements, *, pitch=13.0, size=(140.0, 70.0), stamp="bump", bend
     along = np.array([1.0, 0.0]) if W >= H else np.array([0.0, 1.0])
     origin = np.array([W, H]) / 2.0 - 0.5 * (n_elements - 1) * pitch * along
     layer = _row_layer(origin, along, pitch, n_elements, stamp, 0.3 * pitch)
-    bend_params = _bend_defaults(bend, (W, H), None, caller)
+    bend_params = bend_parameters(bend, (W, H), None, caller)
     params = {"n_elements": n_elements, "pitch": pitch, "size": (W, H), "stamp": stamp, "bend": bend,
               "n_vertices": n_vertices, "seed": seed}
-    sheet = _build_sheet((W, H), n_vertices, np.random.SeedSequence(seed), [layer], missing=[], bend=bend,
-                         bend_params=bend_params, elevation=1.0)
-    shape = _shape("frieze_row", sheet, params=params, elevation=1.0, stamp_radius=layer.radius)
+    sheet = build_sheet((W, H), n_vertices, np.random.SeedSequence(seed), [layer], missing=[], bend=bend,
+                        bend_params=bend_params, elevation=1.0)
+    shape = assemble_shape("frieze_row", sheet, params=params, elevation=1.0, stamp_radius=layer.radius)
     (row,) = frieze_truths(sheet)
     return replace(shape, lattices=(row,), generators=row.generators, nodes_flat=row.nodes_flat,
                    nodes_xyz=row.nodes_xyz, structured=row.structured)

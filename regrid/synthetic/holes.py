@@ -9,8 +9,8 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from .cuts import _inside_star, _star_polygon, _star_radius, _StarCuts
-from .family_draws import _CELL, _box_nodes, _draw_lattice, _lattice_layer, _lattice_record, _raster
+from .cuts import StarCuts, inside_star, star_polygon, star_radius
+from .family_draws import LAYOUT_CELL, draw_lattice, lattice_layer, lattice_record, nodes_inside_sheet, sheet_raster
 
 
 _HOLE_FRACTION = (0.30, 0.45)
@@ -37,7 +37,7 @@ def _draw_profile(rng, rho_tip, r0_nominal):
     # radius of curvature must stay above rho_tip: shrink the waviness until so
     theta = np.linspace(0, 2 * np.pi, 2048, endpoint=False)
     for _ in range(30):
-        r = _star_radius(theta, r0_nominal, terms)
+        r = star_radius(theta, r0_nominal, terms)
         r1 = sum(-k * a * np.sin(k * theta + ph) for k, a, ph in terms) * r0_nominal
         r2 = sum(-k * k * a * np.cos(k * theta + ph) for k, a, ph in terms) * r0_nominal
         kappa = (r * r + 2 * r1 * r1 - r * r2) / (r * r + r1 * r1) ** 1.5
@@ -62,15 +62,15 @@ def _holes_clear(hole, others, gap):
             o["tree"] = cKDTree(o["poly"])
         if o["tree"].query(hole["poly"], distance_upper_bound=gap)[0].min() < gap:
             return False
-        if _inside_star(hole["centre"][None], o["centre"], o["poly"])[0] or \
-                _inside_star(o["centre"][None], hole["centre"], hole["poly"])[0]:
+        if inside_star(hole["centre"][None], o["centre"], o["poly"])[0] or \
+                inside_star(o["centre"][None], hole["centre"], hole["poly"])[0]:
             return False
     return True
 
 
 def _make_hole(centre, r0, terms):
     centre = np.asarray(centre, dtype=float)
-    poly = _star_polygon(centre, r0, terms, _HOLE_VERTICES)
+    poly = star_polygon(centre, r0, terms, _HOLE_VERTICES)
     d = np.linalg.norm(poly - centre, axis=1)
     return {"centre": centre, "r0": float(r0), "terms": terms, "poly": poly, "rmax": float(d.max()),
             "rmin": float(d.min())}
@@ -81,7 +81,7 @@ def _removed(holes, P):
     for h in holes:
         d = P - h["centre"]
         cand = np.flatnonzero(np.einsum("ij,ij->i", d, d) <= h["rmax"] ** 2)
-        out[cand] |= _inside_star(P[cand], h["centre"], h["poly"])
+        out[cand] |= inside_star(P[cand], h["centre"], h["poly"])
     return out
 
 
@@ -117,10 +117,10 @@ def _hole_layout(size, target, n_holes, n_touch, gap, rng):
     6) and one more crossing hole, larger, every 60.
     """
     W, H = size
-    grid = _raster(size)
+    grid = sheet_raster(size)
     P = grid.reshape(-1, 2)
     coarse_cell = 1.0
-    coarse = _raster(size, coarse_cell)
+    coarse = sheet_raster(size, coarse_cell)
     A = target * W * H
     for attempt in range(300):
         n = max(_N_HOLES[0], n_holes - attempt // 8)  # fewer, larger holes when they do not fit ...
@@ -234,12 +234,12 @@ def _layout_is_valid(holes, grid, gap, W, H):
     if not all(_holes_clear(h, holes[:i], gap) for i, h in enumerate(holes)):
         return False
     material = ~_removed(holes, grid.reshape(-1, 2)).reshape(grid.shape[:2])
-    return bool(_sheet_is_sound(material, _CELL, 0.5 * gap))
+    return bool(_sheet_is_sound(material, LAYOUT_CELL, 0.5 * gap))
 
 
-def _holes_family(params, rng, rl):
+def holes_family(params, rng, rl):
     W, H = params["size"]
-    lat = _draw_lattice(rng, (W, H), shapes=("bump", "dimple"), signed=False)
+    lat = draw_lattice(rng, (W, H), shapes=("bump", "dimple"), signed=False)
     target = float(rng.uniform(_HOLE_FRACTION[0] + 0.005, _HOLE_FRACTION[1] - 0.005))  # measured: within 0.004
     n_holes = int(rng.integers(_N_HOLES[0], _N_HOLES[1] + 1))
     n_touch = int(rng.integers(_MIN_TOUCHING, n_holes // 2 + 2))
@@ -248,12 +248,12 @@ def _holes_family(params, rng, rl):
     # the cut is rebuilt from the recorded numbers, so params reproduce it exactly
     records = [{"centre": h["centre"].tolist(), "r0": h["r0"], "terms": h["terms"], "profile": h["kind"],
                 "touches_outline": bool(h["touches_outline"])} for h in holes]
-    polys = [_star_polygon(r["centre"], r["r0"], r["terms"], _HOLE_VERTICES) for r in records]
-    cut = _StarCuts([r["centre"] for r in records], polys)
-    centres, _ = _box_nodes(lat, (W, H))
+    polys = [star_polygon(r["centre"], r["r0"], r["terms"], _HOLE_VERTICES) for r in records]
+    cut = StarCuts([r["centre"] for r in records], polys)
+    centres, _ = nodes_inside_sheet(lat, (W, H))
     params.update(
-        lattices=[_lattice_record(lat, len(centres))], removed_fraction_target=target, removed_fraction=frac,
+        lattices=[lattice_record(lat, len(centres))], removed_fraction_target=target, removed_fraction=frac,
         n_holes_drawn=n_holes, n_holes=len(holes), n_touching=int(sum(r["touches_outline"] for r in records)),
         gap=gap, outline_vertices=_HOLE_VERTICES, layout_attempts=attempts, holes=records,
     )
-    return [_lattice_layer(lat, centres)], [cut]
+    return [lattice_layer(lat, centres)], [cut]

@@ -38,9 +38,9 @@ import numpy as np
 
 from ..grid_geometry import generator_spread
 from ..lattice import integer_change_of_basis, nearest_lattice_index, rotation_matrix
-from .basis import _lattice_nodes, reduce_generators
-from .bends import _bend
-from .sheet import _build_sheet, _Layer, _shape
+from .basis import lattice_nodes_in_box, reduce_generators
+from .bends import apply_bend
+from .sheet import ElementLayer, assemble_shape, build_sheet
 from .truth import LatticeTruth
 
 __all__ = ["lattice_drift"]
@@ -193,7 +193,7 @@ def _local(warp, G, base_nodes):
 
 def _warped_nodes(warp, G, origin, lo, hi, reach):
     """Base nodes whose warped position lies in the box [lo, hi]: (base positions, ij, warped positions)."""
-    P, ij = _lattice_nodes(G, origin, lo - reach, hi + reach)
+    P, ij = lattice_nodes_in_box(G, origin, lo - reach, hi + reach)
     X = warp(P)
     inside = np.all((X >= lo) & (X <= hi), axis=1)
     return P[inside], ij[inside], X[inside]
@@ -217,14 +217,14 @@ def _calibrate(warp, G, origin, lo, hi, reach, length_target, angle_target):
     return d
 
 
-def _in_median_basis(warp, G, base_nodes):
+def in_median_basis(warp, G, base_nodes):
     """``(M, U, local)``: median generators, the change of basis from `G` and the local generators in it."""
     local = _local(warp, G, base_nodes)
     M, U = _median_basis(local)
     return M, U, np.einsum("ab,nbi->nai", U, local)
 
 
-def _warped_cells(flat, warp, G, origin, ij):
+def warped_cells(flat, warp, G, origin, ij):
     """Vertices in the warped Voronoi cell of a node ``origin + ij @ G``: their unwarped position is
     nearest (of the lattice ``G``, reduced) to a node's unwarped position."""
     vij = nearest_lattice_index(warp.inverse(flat), G, origin)
@@ -232,9 +232,9 @@ def _warped_cells(flat, warp, G, origin, ij):
     return np.fromiter((tuple(k) in keys for k in vij.tolist()), dtype=bool, count=len(flat))
 
 
-def _warped_truth(warp, G, origin, base_nodes, ij, nodes_xyz, structured, *, stamp, stamp_radius):
+def warped_truth(warp, G, origin, base_nodes, ij, nodes_xyz, structured, *, stamp, stamp_radius):
     """The :class:`LatticeTruth` of the lattice ``origin + ij @ G`` moved by `warp`."""
-    M, U, local = _in_median_basis(warp, G, base_nodes)
+    M, U, local = in_median_basis(warp, G, base_nodes)
     return LatticeTruth(
         generators=M, origin=warp(origin)[0], nodes_flat=warp(base_nodes), nodes_xyz=nodes_xyz,
         structured=structured, stamp=stamp, stamp_radius=stamp_radius, sign=1,
@@ -242,7 +242,7 @@ def _warped_truth(warp, G, origin, base_nodes, ij, nodes_xyz, structured, *, sta
     )
 
 
-def _with_lattice(shape, truth):
+def with_lattice(shape, truth):
     """`shape` with `truth` as its one lattice (top-level fields included)."""
     return replace(shape, generators=truth.generators, nodes_flat=truth.nodes_flat, nodes_xyz=truth.nodes_xyz,
                    structured=truth.structured, node_heights=np.ones(len(truth.nodes_flat)),
@@ -298,15 +298,15 @@ def _element_angles(local):
     return np.arctan2(local[:, 0, 1], local[:, 0, 0])
 
 
-def _nearregular_family(params, rng, s_tri):
+def nearregular_family(params, rng, s_tri):
     """Build ``"nearregular_family"``: the drawn sheet (``params``) carrying one warped lattice."""
     W, H = params["size"]
     lat = _draw_nearregular(rng, (W, H))
     warp, G, origin = lat["warp"], lat["generators"], lat["origin"]
-    _, _, local = _in_median_basis(warp, G, lat["base_nodes"])
-    layer = _Layer(lat["centres"], stamp=lat["stamp"], radius=lat["stamp_radius"], angle=_element_angles(local))
-    sheet = _build_sheet((W, H), params["n_vertices"], s_tri, [layer], missing=[], bend=params["bend"],
-                         bend_params=params["bend_params"], elevation=params["elevation"])
+    _, _, local = in_median_basis(warp, G, lat["base_nodes"])
+    layer = ElementLayer(lat["centres"], stamp=lat["stamp"], radius=lat["stamp_radius"], angle=_element_angles(local))
+    sheet = build_sheet((W, H), params["n_vertices"], s_tri, [layer], missing=[], bend=params["bend"],
+                        bend_params=params["bend_params"], elevation=params["elevation"])
     if not sheet["alive"][0].all():  # pragma: no cover - no cuts, and the elements are inside the sheet
         raise RuntimeError("nearregular_family: an element is off the sheet")
     params.update(lattices=[{
@@ -316,10 +316,10 @@ def _nearregular_family(params, rng, s_tri):
         "warp": warp.record(), "warp_attempts": lat["warp_attempts"], "margin": lat["margin"],
         "n_elements": len(lat["centres"]),
     }])
-    shape = _shape(params["family"], sheet, params=params, elevation=params["elevation"],
-                   stamp_radius=lat["stamp_radius"])
-    nodes_xyz = _bend(lat["centres"], (W, H), params["bend"], params["bend_params"])[0]
-    cells = _warped_cells(sheet["flat"], warp, G, origin, lat["ij"])
-    truth = _warped_truth(warp, G, origin, lat["base_nodes"], lat["ij"], nodes_xyz, cells, stamp=lat["stamp"],
-                          stamp_radius=lat["stamp_radius"])
-    return _with_lattice(shape, truth)
+    shape = assemble_shape(params["family"], sheet, params=params, elevation=params["elevation"],
+                           stamp_radius=lat["stamp_radius"])
+    nodes_xyz = apply_bend(lat["centres"], (W, H), params["bend"], params["bend_params"])[0]
+    cells = warped_cells(sheet["flat"], warp, G, origin, lat["ij"])
+    truth = warped_truth(warp, G, origin, lat["base_nodes"], lat["ij"], nodes_xyz, cells, stamp=lat["stamp"],
+                         stamp_radius=lat["stamp_radius"])
+    return with_lattice(shape, truth)

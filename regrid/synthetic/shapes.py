@@ -5,10 +5,10 @@ import numpy as np
 from .._checks import check_choice, check_float, check_int, raise_parameter_error
 from ..lattice import rotation_matrix
 from ._checks import check_pair
-from .bends import _bend
-from .cuts import _Cuts
+from .bends import apply_bend
+from .cuts import Cuts
 from .sheet import stamped_sheet
-from .triangulate import _keep_largest, _triangulate
+from .triangulate import keep_largest_component, triangulate_sheet
 
 
 def _rotated(generators, degrees):
@@ -148,7 +148,7 @@ def flat_plate(*, size=(100.0, 80.0), n_vertices=10_000, seed=0):
     W, H = check_pair(size, "size", caller)
     n_vertices = check_int(n_vertices, "n_vertices", caller, min=10)
     seed = check_int(seed, "seed", caller, min=0)
-    P, F, _ = _triangulate((W, H), n_vertices, seed)
+    P, F, _ = triangulate_sheet((W, H), n_vertices, seed)
     return np.column_stack([P, np.zeros(len(P))]), F
 
 
@@ -190,8 +190,8 @@ def rolled_plate(*, size=(100.0, 80.0), radius=40.0, n_vertices=10_000, seed=0):
     radius = check_float(radius, "radius", caller, min=W / (2 * np.pi), min_exclusive=True)
     n_vertices = check_int(n_vertices, "n_vertices", caller, min=10)
     seed = check_int(seed, "seed", caller, min=0)
-    P, F, _ = _triangulate((W, H), n_vertices, seed)
-    V, _ = _bend(P, (W, H), "cylinder", {"radius": radius})
+    P, F, _ = triangulate_sheet((W, H), n_vertices, seed)
+    V, _ = apply_bend(P, (W, H), "cylinder", {"radius": radius})
     return V, F, P
 
 
@@ -237,7 +237,7 @@ def plate_with_hole(*, size=(100.0, 80.0), hole_center=None, hole_radius=15.0, n
     if not (hole_radius < c[0] < W - hole_radius and hole_radius < c[1] < H - hole_radius):
         raise_parameter_error("hole_center", caller, f"a point at least hole_radius={hole_radius} inside the plate",
                               hole_center)
-    cuts = [_Cuts("disc", c[None, :], radii=[hole_radius])]
-    P, F, _ = _triangulate((W, H), n_vertices, seed, cuts)
-    P, F, _ = _keep_largest(P, F)
+    cuts = [Cuts("disc", c[None, :], radii=[hole_radius])]
+    P, F, _ = triangulate_sheet((W, H), n_vertices, seed, cuts)
+    P, F, _ = keep_largest_component(P, F)
     return np.column_stack([P, np.zeros(len(P))]), F

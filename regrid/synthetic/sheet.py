@@ -1,9 +1,9 @@
 """The stamped sheet: elements on lattices, stamped on a bent, cut triangulation.
 
 :func:`stamped_sheet` is the single-lattice generator behind :func:`make`;
-the element layers it builds (:class:`_Layer`) are also what
+the element layers it builds (:class:`ElementLayer`) are also what
 :mod:`regrid.synthetic.families` stamps several lattices and off-lattice
-distractors with (:func:`_build_sheet`, :func:`_shape`).
+distractors with (:func:`build_sheet`, :func:`assemble_shape`).
 """
 
 import numpy as np
@@ -13,11 +13,11 @@ from .. import mesh as _mesh
 from .._checks import check_choice, check_float, check_int, raise_parameter_error
 from ..lattice import nearest_lattice_index
 from ._checks import check_generators, check_pair
-from .basis import _lattice_nodes, reduce_generators
-from .bends import BENDS, _bend, _bend_defaults
-from .cuts import _Cuts, _missing_cuts
-from .stamps import _HOLE_STAMPS, _WINDOW_HALF, STAMPS, _disc_samples, _poisson_disc, _relief_sign, _stamp_height
-from .triangulate import _keep_largest, _triangulate
+from .basis import lattice_nodes_in_box, reduce_generators
+from .bends import BENDS, apply_bend, bend_parameters
+from .cuts import Cuts, missing_part_cuts
+from .stamps import HOLE_STAMPS, STAMPS, WINDOW_HALF, disc_samples, poisson_disc, relief_sign, stamp_height
+from .triangulate import keep_largest_component, triangulate_sheet
 from .truth import LatticeTruth, SyntheticShape
 
 
@@ -127,7 +127,7 @@ def stamped_sheet(
     n_vertices = check_int(n_vertices, "n_vertices", caller, min=100)
     stamp = check_choice(stamp, "stamp", caller, STAMPS)
     bend = check_choice(bend, "bend", caller, BENDS)
-    bparams = _bend_defaults(bend, (W, H), bend_params, caller)
+    bparams = bend_parameters(bend, (W, H), bend_params, caller)
     elevation = check_float(elevation, "elevation", caller, min=0.0, min_exclusive=True)
     missing_fraction = check_float(missing_fraction, "missing_fraction", caller, min=0.0, max=0.5)
     noise = check_float(noise, "noise", caller, min=0.0)
@@ -187,17 +187,18 @@ def stamped_sheet(
     angle = float(np.arctan2(G[0, 1], G[0, 0])) if G is not None else 0.0
     layers = []
     if stamp != "none":
-        layers.append(_Layer(centres, stamp=stamp, radius=r, angle=angle, heights=heights, generators=G, origin=o))
+        layers.append(ElementLayer(centres, stamp=stamp, radius=r, angle=angle, heights=heights, generators=G,
+                                   origin=o))
 
     # ---- cuts, triangulation, bend, stamps, truth -----------------------
     missing = []
     if missing_fraction > 0:
-        missing.append(_missing_cuts((W, H), missing_fraction, rng_missing, reserve=max(2.0 * r, 0.05 * min(W, H))))
-    sheet = _build_sheet(
+        missing.append(missing_part_cuts((W, H), missing_fraction, rng_missing, reserve=max(2.0 * r, 0.05 * min(W, H))))
+    sheet = build_sheet(
         (W, H), n_vertices, seed_tri, layers, missing=missing, bend=bend, bend_params=bparams,
         elevation=elevation, noise=noise, shot_noise=shot_noise, rng_noise=rng_noise, rng_shot=rng_shot,
     )
-    return _shape(name, sheet, params=params, elevation=elevation, stamp_radius=r, generators=G)
+    return assemble_shape(name, sheet, params=params, elevation=elevation, stamp_radius=r, generators=G)
 
 
 def _region_test(pattern_region, caller):
@@ -221,12 +222,12 @@ def _element_centres(stamp, G, origin, lo, hi, random_spacing, rng):
     if stamp == "none":
         return np.zeros((0, 2)), np.zeros((0, 2), dtype=np.int64)
     if G is not None:
-        return _lattice_nodes(G, origin, lo, hi)
-    centres = _poisson_disc(lo, hi, random_spacing, rng)
+        return lattice_nodes_in_box(G, origin, lo, hi)
+    centres = poisson_disc(lo, hi, random_spacing, rng)
     return centres, np.zeros((len(centres), 2), dtype=np.int64)
 
 
-class _Layer:
+class ElementLayer:
     """One set of equal stamped elements on the flat sheet.
 
     A lattice layer has ``generators`` (reduced) and ``origin`` and becomes a
@@ -249,13 +250,13 @@ class _Layer:
         self.origin = None if origin is None else np.asarray(origin, dtype=float)
         self.cut = None
         if stamp == "hole":
-            self.cut = _Cuts("disc", self.centres, radii=np.full(len(self.centres), self.radius))
+            self.cut = Cuts("disc", self.centres, radii=np.full(len(self.centres), self.radius))
         elif stamp == "window":
-            self.cut = _Cuts("rect", self.centres, half=np.array(_WINDOW_HALF) * self.radius, angle=self.angle)
+            self.cut = Cuts("rect", self.centres, half=np.array(WINDOW_HALF) * self.radius, angle=self.angle)
 
 
-def _build_sheet(size, n_vertices, seed_tri, layers, *, missing, bend, bend_params, elevation, noise=0.0,
-                 shot_noise=0.0, rng_noise=None, rng_shot=None):
+def build_sheet(size, n_vertices, seed_tri, layers, *, missing, bend, bend_params, elevation, noise=0.0,
+                shot_noise=0.0, rng_noise=None, rng_shot=None):
     """Triangulate, cut, bend and stamp a sheet carrying element ``layers``.
 
     ``missing`` lists cut families of removed material (not elements); the
@@ -266,8 +267,8 @@ def _build_sheet(size, n_vertices, seed_tri, layers, *, missing, bend, bend_para
     """
     W, H = size
     cuts = [layer.cut for layer in layers if layer.cut is not None] + list(missing)
-    flat, F, h = _triangulate((W, H), n_vertices, seed_tri, cuts)
-    flat, F, _ = _keep_largest(flat, F)
+    flat, F, h = triangulate_sheet((W, H), n_vertices, seed_tri, cuts)
+    flat, F, _ = keep_largest_component(flat, F)
 
     # ---- which elements remain ------------------------------------------
     alive = []
@@ -277,7 +278,7 @@ def _build_sheet(size, n_vertices, seed_tri, layers, *, missing, bend, bend_para
         if not len(centres):
             alive.append(np.zeros(0, bool))
             continue
-        samples = centres[:, None, :] + r * _disc_samples()[None, :, :]
+        samples = centres[:, None, :] + r * disc_samples()[None, :, :]
         S = samples.reshape(-1, 2)
         present = np.ones(len(S), bool)
         for cut in missing:
@@ -287,22 +288,22 @@ def _build_sheet(size, n_vertices, seed_tri, layers, *, missing, bend, bend_para
         # as present, so test the hole samples against the element outline.
         dist, _ = vtree.query(S, distance_upper_bound=3 * h)
         far = ~np.isfinite(dist)
-        if layer.stamp in _HOLE_STAMPS:
+        if layer.stamp in HOLE_STAMPS:
             far &= layer.cut.sdf(S, reach=3 * h) >= 0  # inside a hole: not evidence of loss
         present &= ~far
         alive.append(present.reshape(len(centres), -1).mean(axis=1) >= 0.5)
 
     # ---- bend and stamp -----------------------------------------------------
-    base, normals = _bend(flat, (W, H), bend, bend_params)
+    base, normals = apply_bend(flat, (W, H), bend, bend_params)
     if len(F):
         fn = _mesh.face_normals(base, F, normalize=False)
         if np.sum(fn * normals[F[:, 0]]) < 0:  # orientation safety net
             normals = -normals
     V = base.copy()
     for layer in layers:
-        if not len(layer.centres) or layer.stamp in _HOLE_STAMPS:
+        if not len(layer.centres) or layer.stamp in HOLE_STAMPS:
             continue
-        disp = _stamp_displacement(flat, layer, vtree) * elevation
+        disp = stamp_displacement(flat, layer, vtree) * elevation
         V += disp[:, None] * normals
     if noise > 0:
         V += (rng_noise.normal(size=len(V)) * noise * elevation)[:, None] * normals
@@ -317,14 +318,14 @@ def _build_sheet(size, n_vertices, seed_tri, layers, *, missing, bend, bend_para
     }
 
 
-def _stamp_displacement(flat, layer, vtree=None):
+def stamp_displacement(flat, layer, vtree=None):
     """(n,) unit-elevation displacement of the flat points by the elements of one (non-hole) layer."""
     vtree = cKDTree(flat) if vtree is None else vtree
     pairs = vtree.sparse_distance_matrix(cKDTree(layer.centres), layer.radius, output_type="ndarray")
     vi = pairs["i"].astype(np.int64)
     ei = pairs["j"].astype(np.int64)
     angle = layer.angle if np.ndim(layer.angle) == 0 else layer.angle[ei]
-    prof = _stamp_height(layer.stamp, flat[vi] - layer.centres[ei], layer.radius, angle) * layer.heights[ei]
+    prof = stamp_height(layer.stamp, flat[vi] - layer.centres[ei], layer.radius, angle) * layer.heights[ei]
     if layer.polarity != 1.0:
         prof = prof * layer.polarity
     return np.bincount(vi, weights=prof, minlength=len(flat))
@@ -351,17 +352,17 @@ def _lattice_truth(layer, alive, sheet):
         node_heights = np.zeros(0)
         structured = np.zeros(len(flat), bool)
     if len(nodes_flat):
-        nodes_xyz = _bend(nodes_flat, sheet["size"], sheet["bend"], sheet["bend_params"])[0]
+        nodes_xyz = apply_bend(nodes_flat, sheet["size"], sheet["bend"], sheet["bend_params"])[0]
     else:
         nodes_xyz = np.zeros((0, 3))
     truth = LatticeTruth(
         generators=G, origin=o, nodes_flat=nodes_flat, nodes_xyz=nodes_xyz, structured=structured,
-        stamp=layer.stamp, stamp_radius=layer.radius, sign=_relief_sign(layer.stamp, layer.polarity),
+        stamp=layer.stamp, stamp_radius=layer.radius, sign=relief_sign(layer.stamp, layer.polarity),
     )
     return truth, node_heights
 
 
-def _shape(name, sheet, *, params, elevation, stamp_radius, generators=None):
+def assemble_shape(name, sheet, *, params, elevation, stamp_radius, generators=None):
     """Assemble the :class:`SyntheticShape` of a built sheet.
 
     The top-level truth is that of the first lattice layer (``structured``:

@@ -3,7 +3,7 @@
 import numpy as np
 
 STAMPS = ("bump", "dimple", "asymmetric", "square", "hole", "window", "none")
-_HOLE_STAMPS = ("hole", "window")
+HOLE_STAMPS = ("hole", "window")
 
 
 def _cos2(t):
@@ -18,10 +18,10 @@ _ASYM_OFFSET = 0.6  # side cap centre distance
 _ASYM_ANGLE = np.radians(35.0)  # side cap direction from t1
 _ASYM_HEIGHT = 0.6
 _SQUARE_P = 6.0    # superellipse exponent of the rounded square
-_WINDOW_HALF = (0.6, 0.8)  # window half sizes (fraction of the stamp radius): corners at the radius
+WINDOW_HALF = (0.6, 0.8)  # window half sizes (fraction of the stamp radius): corners at the radius
 
 
-def _stamp_height(stamp, d, r, angle):
+def stamp_height(stamp, d, r, angle):
     """Unit-elevation stamp profile at local offsets ``d`` (..., 2) from the element centre."""
     c, s = np.cos(angle), np.sin(angle)
     qx = d[..., 0] * c + d[..., 1] * s
@@ -43,7 +43,7 @@ def _stamp_height(stamp, d, r, angle):
     return np.zeros(d.shape[:-1])
 
 
-def _poisson_disc(lo, hi, spacing, rng):
+def poisson_disc(lo, hi, spacing, rng):
     """Dart-throwing positions in the box [lo, hi], pairwise at least ``0.8 spacing`` apart."""
     span = np.asarray(hi) - np.asarray(lo)
     if np.any(span < 0):
@@ -58,7 +58,7 @@ def _poisson_disc(lo, hi, spacing, rng):
     return accepted
 
 
-def _disc_samples(n=61):
+def disc_samples(n=61):
     """Sunflower samples of the unit disc (quadrature for element area fractions)."""
     k = np.arange(n) + 0.5
     r = np.sqrt(k / n)
@@ -66,8 +66,8 @@ def _disc_samples(n=61):
     return np.stack([r * np.cos(t), r * np.sin(t)], axis=1)
 
 
-def _relief_sign(stamp, polarity=1.0):
+def relief_sign(stamp, polarity=1.0):
     """+1 for a raised element, -1 for a sunk one (dimples; holes and windows count as sunk)."""
-    if stamp in _HOLE_STAMPS:
+    if stamp in HOLE_STAMPS:
         return -1
     return int(-np.sign(polarity)) if stamp == "dimple" else int(np.sign(polarity))

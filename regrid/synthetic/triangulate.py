@@ -9,7 +9,7 @@ import numpy as np
 from scipy.spatial import Delaunay, cKDTree
 
 from .. import mesh as _mesh
-from .cuts import _cut_area_fraction, _cut_sdf
+from .cuts import cut_area_fraction, cuts_sdf
 
 # Interior samples: hexagonal lattice jittered uniformly in a disc of this
 # radius (fraction of the spacing); boundary samples are jittered along the
@@ -31,7 +31,7 @@ _JUNCTION = 0.7
 def _spacing_for(size, n_vertices, cuts):
     """Sample spacing so that the triangulation has about ``n_vertices`` vertices."""
     W, H = size
-    frac = _cut_area_fraction(size, cuts)
+    frac = cut_area_fraction(size, cuts)
     area = W * H * (1.0 - frac)
     perimeter = 2 * (W + H)
     for cut in cuts:  # the outline length of the cuts, approximately
@@ -45,7 +45,7 @@ def _spacing_for(size, n_vertices, cuts):
     return 1.0 / x
 
 
-def _triangulate(size, n_vertices, seed, cuts=()):
+def triangulate_sheet(size, n_vertices, seed, cuts=()):
     """Irregular Delaunay triangulation of the rectangle minus the cuts.
 
     ``seed`` (int or SeedSequence) drives the sampling. The sample spacing is
@@ -69,9 +69,9 @@ def _triangulate(size, n_vertices, seed, cuts=()):
     keep = np.abs(area2) > 1e-3 * h * h  # boundary slivers of collinear samples
     if cuts:
         centroid = P[F].mean(axis=1)
-        keep &= _cut_sdf(cuts, centroid, 2 * h) >= 0
+        keep &= cuts_sdf(cuts, centroid, 2 * h) >= 0
     F = F[keep]
-    return _compact(P, F) + (h,)
+    return compact_mesh(P, F) + (h,)
 
 
 def _sample_points(size, h, rng, cuts):
@@ -103,15 +103,15 @@ def _sample_points(size, h, rng, cuts):
 
     if cuts:
         reach = 2 * h
-        P = P[_cut_sdf(cuts, P, reach) >= m]
-        B = B[_cut_sdf(cuts, B, reach) >= m]
+        P = P[cuts_sdf(cuts, P, reach) >= m]
+        B = B[cuts_sdf(cuts, B, reach) >= m]
         outlines = []
         for k, cut in enumerate(cuts):
             O = cut.outline(h)
             O = O[(O[:, 0] > m) & (O[:, 0] < W - m) & (O[:, 1] > m) & (O[:, 1] < H - m)]
             others = [c for q, c in enumerate(cuts) if q != k]
             if others:
-                O = O[_cut_sdf(others, O, reach) >= m]
+                O = O[cuts_sdf(others, O, reach) >= m]
             # the outline of a union of overlapping same-family cuts: keep samples
             # not strictly inside another cut of the family
             O = O[cut.sdf(O, reach=reach) >= -1e-9 * h]
@@ -122,7 +122,7 @@ def _sample_points(size, h, rng, cuts):
             # crossing point is a sample and the boundary and outline samples
             # next to it give way, so the corner of the sheet there is exact
             J = np.concatenate(junctions)
-            J = J[_cut_sdf(cuts, J, reach) >= -1e-9 * h]
+            J = J[cuts_sdf(cuts, J, reach) >= -1e-9 * h]
             if len(J):
                 tree = cKDTree(J)
                 B = B[tree.query(B)[0] >= _JUNCTION * h]
@@ -132,7 +132,7 @@ def _sample_points(size, h, rng, cuts):
     return np.concatenate([B, P])
 
 
-def _compact(P, F, *arrays):
+def compact_mesh(P, F, *arrays):
     used = np.zeros(len(P), bool)
     used[F.ravel()] = True
     remap = np.cumsum(used) - 1
@@ -140,7 +140,7 @@ def _compact(P, F, *arrays):
     return out + tuple(a[used] for a in arrays) if arrays else out
 
 
-def _keep_largest(P, F):
+def keep_largest_component(P, F):
     """Keep the largest connected component; returns ``(P, F, kept_vertex_mask)``."""
     P_kept, F_kept, old_index = _mesh.largest_submesh(P, F)
     mask = np.zeros(len(P), bool)

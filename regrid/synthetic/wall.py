@@ -28,9 +28,9 @@ from scipy.spatial import Delaunay
 
 from .. import mesh as _mesh
 from .basis import reduce_generators
-from .nearregular import _warped_cells, _warped_truth, _with_lattice
-from .sheet import _Layer, _stamp_displacement
-from .triangulate import _compact
+from .nearregular import warped_cells, warped_truth, with_lattice
+from .sheet import ElementLayer, stamp_displacement
+from .triangulate import compact_mesh
 from .truth import SyntheticShape
 
 _RADIUS = (30.0, 60.0)  # bottom row radius (mm)
@@ -49,7 +49,7 @@ _JITTER = 0.3
 _HEX_AREA = np.sqrt(3.0) / 2.0
 
 
-class _ConeWarp:
+class ConeWarp:
     """The map of the regular lattice plane ``q`` onto the developed band (see the module docstring)."""
 
     def __init__(self, rho0, phi0, kappa):
@@ -130,7 +130,7 @@ def _sector_mesh(rho0, rho1, half, n_vertices, rng_seed):
     c = P[F].mean(axis=1)
     # the inner arc is concave: the hull's triangles across it have their centroid inside rho0
     keep = (np.abs(area2) > 1e-3 * h * h) & (np.hypot(c[:, 0], c[:, 1]) > rho0)
-    P, F = _compact(P, F[keep])
+    P, F = compact_mesh(P, F[keep])
     return P, F, h
 
 
@@ -171,7 +171,7 @@ def _draw_wall(rng, drift_range=_PITCH_DRIFT, elevation_range=_ELEVATION):
             "elevation": elevation}
 
 
-def _tapered_wall_family(params, rng, s_tri, *, flared=False):
+def tapered_wall_family(params, rng, s_tri, *, flared=False):
     """Build ``"tapered_wall_family"`` or, `flared`, ``"flared_wall_family"`` (see :func:`make_family`)."""
     w = _draw_wall(rng, _FLARED_DRIFT, _FLARED_ELEVATION) if flared else _draw_wall(rng)
     sin_a, s, pitch = w["sin_half_angle"], w["row_spacing"], w["pitch"]
@@ -185,7 +185,7 @@ def _tapered_wall_family(params, rng, s_tri, *, flared=False):
     k, m = np.meshgrid(np.arange(w["n_rows"]), np.arange(w["n_per_row"]), indexing="ij")
     ij = np.c_[(m - k // 2).ravel(), k.ravel()]
     width = (w["n_per_row"] - 0.5) * dtheta  # the nodes' angular extent, the stagger included
-    warp = _ConeWarp(rho_row0, -0.5 * width * sin_a, dtheta * sin_a / pitch)
+    warp = ConeWarp(rho_row0, -0.5 * width * sin_a, dtheta * sin_a / pitch)
     G = reduce_generators(G0)  # the cells' nearest-node test needs a reduced basis
     ij_r = np.rint(ij @ G0 @ np.linalg.inv(G)).astype(np.int64)
     base_nodes = ij_r @ G
@@ -194,12 +194,12 @@ def _tapered_wall_family(params, rng, s_tri, *, flared=False):
     base, normals = _on_cone(flat, sin_a, rho_bot)
     if len(F) and np.sum(_mesh.face_normals(base, F, normalize=False) * normals[F[:, 0]]) < 0:
         raise RuntimeError(f"{params['family']}: the triangles are not oriented outward")  # pragma: no cover
-    layer = _Layer(centres, stamp="bump", radius=w["stamp_radius"])
-    V = base + (w["elevation"] * _stamp_displacement(flat, layer))[:, None] * normals
+    layer = ElementLayer(centres, stamp="bump", radius=w["stamp_radius"])
+    V = base + (w["elevation"] * stamp_displacement(flat, layer))[:, None] * normals
     nodes_xyz = _on_cone(centres, sin_a, rho_bot)[0]
-    cells = _warped_cells(flat, warp, G, np.zeros(2), ij_r)
-    truth = _warped_truth(warp, G, np.zeros(2), base_nodes, ij_r, nodes_xyz, cells, stamp="bump",
-                          stamp_radius=w["stamp_radius"])
+    cells = warped_cells(flat, warp, G, np.zeros(2), ij_r)
+    truth = warped_truth(warp, G, np.zeros(2), base_nodes, ij_r, nodes_xyz, cells, stamp="bump",
+                         stamp_radius=w["stamp_radius"])
     row_pitch = np.linalg.norm(warp.jacobian(base_nodes) @ np.array([pitch, 0.0]), axis=1)
     w.update(rho_bottom=rho_bot, rho_top=rho_top, developed_half_angle_deg=float(np.degrees(half)),
              warp=warp.record(), n_elements=len(centres), kind="staggered", element="bead", stamp="bump",
@@ -210,4 +210,4 @@ def _tapered_wall_family(params, rng, s_tri, *, flared=False):
                            nodes_flat=truth.nodes_flat, nodes_xyz=nodes_xyz, structured=truth.structured,
                            elevation=w["elevation"], edge_length=_mesh.mean_edge_length(base, F), base=base,
                            params=params, normals=normals, stamp_radius=w["stamp_radius"])
-    return _with_lattice(shape, truth)
+    return with_lattice(shape, truth)

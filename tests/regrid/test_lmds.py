@@ -212,12 +212,12 @@ def test_coarse_to_fine_keeps_the_holes():
 
 
 def test_coarse_copy_carries_linear_maps_exactly():
-    from regrid.lmds.coarse import _CoarseCopy
+    from regrid.lmds.coarse import CoarseCopy
 
     P, F = _jittered_sheet(8000)
     Q, _ = np.linalg.qr(np.random.default_rng(RNG_SEED).standard_normal((3, 3)))
     V = np.c_[P, np.zeros(len(P))] @ Q.T
-    copy = _CoarseCopy(V, F, 4.0)
+    copy = CoarseCopy(V, F, 4.0)
     A = np.array([[0.3, -1.2, 0.0], [2.0, 0.5, 0.0]]) @ Q.T  # linear along the plane
     values = copy.V @ A.T + [1.0, -2.0]
     np.testing.assert_allclose(copy.to_fine(values), V @ A.T + [1.0, -2.0], atol=1e-9)

@@ -27,8 +27,8 @@ def _sheet(n=1600, seed=0, hole=False):
 @pytest.fixture(scope="module")
 def holed():
     V, F = _sheet(hole=True)
-    comp = fl._largest_component(V, F)
-    surface = fl._prepare_surface(comp, 30, denoise=False)
+    comp = fl.largest_component(V, F)
+    surface = fl.prepare_surface(comp, 30, denoise=False)
     return V, F, comp, surface
 
 
@@ -38,7 +38,7 @@ def test_largest_component_drops_the_smaller_piece_and_merges_duplicates():
     V2 = np.r_[V, V[:1], far]  # one duplicate of vertex 0, and a lone triangle far away
     n = len(V)
     F2 = np.r_[F, [[n, F[0, 1], F[0, 2]], [n + 1, n + 2, n + 3]]]
-    comp = fl._largest_component(V2, F2)
+    comp = fl.largest_component(V2, F2)
     assert comp.n_merged == 1
     assert np.array_equal(comp.flattened, np.r_[np.ones(n + 1, bool), np.zeros(3, bool)])
     assert comp.comp_of[n] == comp.comp_of[0]  # the duplicate maps to its original
@@ -59,8 +59,8 @@ def test_prepare_surface_closes_the_inner_hole_only(holed):
 
 def test_landmark_rows_anchors_know_the_full_rows_values(holed):
     _, _, _, surface = holed
-    full = fl._landmark_rows(surface, 30)
-    part = fl._landmark_rows(surface, 30, n_anchors=8)
+    full = fl.landmark_rows(surface, 30)
+    part = fl.landmark_rows(surface, 30, n_anchors=8)
     assert not full.sparse and part.sparse and part.n_rows == 8
     assert np.array_equal(full.landmarks, part.landmarks)
     assert np.allclose(full.DL, full.DL.T) and np.all(np.diag(full.DL) == 0)
@@ -74,31 +74,31 @@ def test_landmark_rows_anchors_know_the_full_rows_values(holed):
 
 def test_pair_weights_drop_pairs_along_the_outline_only_when_constrained(holed):
     _, _, _, surface = holed
-    rows = fl._landmark_rows(surface, 30)
-    free = fl._pair_weights(surface, rows, constrained=False)
+    rows = fl.landmark_rows(surface, 30)
+    free = fl.pair_weights(surface, rows, constrained=False)
     assert free.weights is None and free.n_pairs_dropped == 0 and free.n_pairs == 30 * 29 // 2
-    kept = fl._pair_weights(surface, rows)
+    kept = fl.pair_weights(surface, rows)
     if kept.n_pairs_dropped:
         assert kept.weights.sum() / 2 == kept.n_pairs - kept.n_pairs_dropped
 
 
 def test_interpolation_places_the_landmarks_on_their_embedding(holed):
     V, _, comp, surface = holed
-    rows = fl._landmark_rows(surface, 30)
-    U = fl.smacof(rows.DL, fl._initial_embedding(rows))[0]
-    spacing = fl._landmark_spacing(rows)
-    uv, error = fl._interpolate_vertices(rows, U, spacing)
+    rows = fl.landmark_rows(surface, 30)
+    U = fl.smacof(rows.DL, fl.initial_embedding(rows))[0]
+    spacing = fl.landmark_spacing(rows)
+    uv, error = fl.interpolate_vertices(rows, U, spacing)
     assert uv.shape == (len(surface.V), 2)
     assert np.array_equal(uv[rows.landmarks], U)
     assert error < 0.05
-    uv_in, landmarks = fl._to_input_vertices(comp, surface, rows, uv, U)
+    uv_in, landmarks = fl.to_input_vertices(comp, surface, rows, uv, U)
     assert np.array_equal(uv_in[landmarks], U)
     # a planar sheet flattens onto itself up to a rigid motion: distances are kept
     i, j = np.triu_indices(40, 1)
     d_uv = np.linalg.norm(uv_in[i] - uv_in[j], axis=1)
     d_3d = np.linalg.norm(V[i] - V[j], axis=1)
     assert np.allclose(d_uv, d_3d, rtol=0.05, atol=0.3)
-    assert fl._distortion(U, rows.DL, None) < 0.02
+    assert fl.landmark_distortion(U, rows.DL, None) < 0.02
 
 
 def _star_hole_sheet(seed):
@@ -118,11 +118,11 @@ def _star_hole_sheet(seed):
 def test_hole_fill_is_an_oriented_disc_crossed_at_the_plane_distance(seed):
     from regrid import mesh
     from regrid.geodesics import GeodesicSolver
-    from regrid.lmds.surface import _close_holes
+    from regrid.lmds.surface import close_holes_virtually
 
     V, F = _star_hole_sheet(seed)
     loops = mesh.boundary_loops(F)
-    Vc, Fc, open_loops, n_closed = _close_holes(V, F, loops)
+    Vc, Fc, open_loops, n_closed = close_holes_virtually(V, F, loops)
     assert n_closed == 1 and len(open_loops) == 1 and np.array_equal(Vc[: len(V)], V)
     # a disc glued edge to edge: one boundary loop left, each directed half-edge once
     assert len(mesh.boundary_loops(Fc)) == 1

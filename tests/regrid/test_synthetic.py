@@ -910,10 +910,10 @@ def test_sheet_pattern_region_test_and_element_centres():
 
 
 def test_hole_layout_scaling_meets_the_target_and_validity_needs_the_gaps():
-    from regrid.synthetic.family_draws import _raster
+    from regrid.synthetic.family_draws import sheet_raster
     from regrid.synthetic.holes import _layout_is_valid, _make_hole, _scaled_to_target
 
-    grid = _raster((40.0, 30.0))
+    grid = sheet_raster((40.0, 30.0))
     P = grid.reshape(-1, 2)
     holes = [dict(_make_hole(np.array([20.0, 15.0]), 4.0, []), kind="blob", touches_outline=False)]
     scaled, frac = _scaled_to_target(holes, P, 0.05)
