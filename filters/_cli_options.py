@@ -14,7 +14,7 @@ def _flag(name):
     return "--" + name.replace("_", "-")
 
 
-def _add_filter_options(parser, fdef, *, skip=(), prefix="", bare=None):
+def add_filter_options(parser, fdef, *, skip=(), prefix="", bare=None):
     """One CLI option per declared param, in one argparse group per parameter group; values are parsed
     by the declaration (one error format). An optional param takes ``auto`` (or is left out).
     ``bare`` maps a param name to the value its flag means when given without one (``--prepare``: on),
@@ -43,16 +43,16 @@ def _add_filter_options(parser, fdef, *, skip=(), prefix="", bare=None):
                                        help=f"Same as {_flag(p.name)} off.")
 
 
-def _add_prepare_options(parser):
+def add_prepare_options(parser):
     """The options of "Regularity: Prepare Scan" (``--prepare [auto|on|off]``, ``--reconstruct``, ...)."""
-    _add_filter_options(parser, REGISTRY[PREPARE], prefix="--prepare: ", bare={"prepare": "on"})
+    add_filter_options(parser, REGISTRY[PREPARE], prefix="--prepare: ", bare={"prepare": "on"})
 
 
 def _escape(text):
     return text.replace("%", "%%")                    # argparse %-formats help strings
 
 
-def _filter_values(args, fdef, *, skip=()):
+def filter_values(args, fdef, *, skip=()):
     values = {}
     for p in fdef.params:
         if p.name in skip:
@@ -64,23 +64,23 @@ def _filter_values(args, fdef, *, skip=()):
     return fdef.check_params(values)
 
 
-def _common(parser):
+def add_common_options(parser):
     parser.add_argument("--quiet", action="store_true", help="No progress bar.")
     parser.add_argument("--debug", action="store_true", help="Show the traceback on errors.")
 
 
-def _status(args, text):
+def print_status(args, text):
     if not getattr(args, "quiet", False):
         print(text, file=sys.stderr)
 
 
-_ASCII_HELP = "Write an ASCII PLY."
+ASCII_HELP = "Write an ASCII PLY."
 
 
-_BINARY_DEFAULT = "Write an ASCII PLY (default binary)."
+ASCII_HELP_BINARY_DEFAULT = "Write an ASCII PLY (default binary)."
 
 
-def _add_outputs(parser, output, *, output_help=None, report=None, ascii_help=None, required=True, default=None):
+def add_output_options(parser, output, *, output_help=None, report=None, ascii_help=None, required=True, default=None):
     """The output options every writing command shares: ``-o/--output``, and ``--report`` and ``--ascii`` where asked.
 
     Parameters

@@ -20,14 +20,14 @@ from regrid.errors import InvalidMeshError, InvalidParameterError
 
 from . import applications, commands, io, regularity
 from ._cli_options import (
-    _ASCII_HELP,
-    _BINARY_DEFAULT,
-    _add_filter_options,
-    _add_outputs,
-    _add_prepare_options,
-    _common,
-    _filter_values,
-    _status,
+    ASCII_HELP,
+    ASCII_HELP_BINARY_DEFAULT,
+    add_common_options,
+    add_filter_options,
+    add_output_options,
+    add_prepare_options,
+    filter_values,
+    print_status,
 )
 from ._declare import REGISTRY
 from .commands import DETECT, FIGURE_EXTENSIONS, PREPARE, REPORT_VERSION
@@ -62,19 +62,19 @@ def _compiled_kernels_cached(roots=None):
 def _first_run_notice(args):
     """One line on stderr before the first run after install, which compiles the numba kernels."""
     if not getattr(args, "quiet", False) and not _compiled_kernels_cached():
-        _status(args, "regrid: first run after installing: compiling the numba kernels "
+        print_status(args, "regrid: first run after installing: compiling the numba kernels "
                       "(about half a minute on 2 cores; later runs load them from the cache)")
 
 
 # ----------------------------------------------------------------- commands
 def _prepare_values(args):
-    return _filter_values(args, REGISTRY[PREPARE])
+    return filter_values(args, REGISTRY[PREPARE])
 
 
 def cmd_detect(args):
     _first_run_notice(args)
     bar = ProgressBar(quiet=args.quiet)
-    values = _filter_values(args, REGISTRY[DETECT])
+    values = filter_values(args, REGISTRY[DETECT])
     prep = _prepare_values(args)
     try:
         rep, result = commands.detect_one(args.input, args.output, values=values, prepare_values=prep,
@@ -83,7 +83,7 @@ def cmd_detect(args):
     finally:
         bar.close()
     n = sum(g["elements"] for g in rep["grids"])
-    _status(args, f"{os.path.basename(args.input)}: {_prepare_text(rep)}; "
+    print_status(args, f"{os.path.basename(args.input)}: {_prepare_text(rep)}; "
                   + (f"{n} elements on {len(rep['grids'])} grid(s)" if result.detected else f"no grid ({result.reason})")
                   + f" -> {args.output}")
     return 0
@@ -121,7 +121,7 @@ def cmd_synth(args):
     io.write_ply(args.output, shape.V, shape.F, ascii=args.ascii)
     if args.truth:
         io.write_json(args.truth, shape.truth())
-    _status(args, f"{args.name}: {len(shape.V)} vertices, {len(shape.F)} faces -> {args.output}")
+    print_status(args, f"{args.name}: {len(shape.V)} vertices, {len(shape.F)} faces -> {args.output}")
     return 0
 
 
@@ -136,7 +136,7 @@ def cmd_demo(args):
     io.write_json(os.path.join(out, "square_truth.json"), shape.truth())
     _first_run_notice(args)
     bar = ProgressBar(quiet=args.quiet)
-    values = _filter_values(args, REGISTRY[DETECT])
+    values = filter_values(args, REGISTRY[DETECT])
     try:
         rep, result = commands.detect_one(mesh_path, os.path.join(out, "square_labels.ply"), values=values,
                                           prepare_values=None, report=os.path.join(out, "report.json"),
@@ -145,7 +145,7 @@ def cmd_demo(args):
     finally:
         bar.close()
     n = sum(g["elements"] for g in rep["grids"])
-    _status(args, f"demo: {n} elements found (truth: {len(shape.truth()['nodes_flat'])} bumps); files in {out}/")
+    print_status(args, f"demo: {n} elements found (truth: {len(shape.truth()['nodes_flat'])} bumps); files in {out}/")
     return 0
 
 
@@ -163,7 +163,7 @@ def cmd_docs(args):
     with io.atomic_path(args.output) as tmp:
         with open(tmp, "w") as fh:
             fh.write(docs.markdown())
-    _status(args, f"wrote {args.output}")
+    print_status(args, f"wrote {args.output}")
     return 0
 
 
@@ -171,7 +171,7 @@ def cmd_apply(args):
     from . import meshset
 
     fdef = REGISTRY[args.filter]
-    values = _filter_values(args, fdef)
+    values = filter_values(args, fdef)
     io.check_output_path(args.output, (".ply",), "output mesh")
     if args.report:
         io.check_output_path(args.report, (".json",), "report")
@@ -185,7 +185,7 @@ def cmd_apply(args):
         commands.write_meshset_ply(ply_tmp, ms, ascii=args.ascii)
         if args.report:
             io.write_json(report_tmp, {"version": REPORT_VERSION, "filter": fdef.name, "result": res})
-    _status(args, f"{fdef.name}: {os.path.basename(args.input)} -> {args.output}")
+    print_status(args, f"{fdef.name}: {os.path.basename(args.input)} -> {args.output}")
     return 0
 
 
@@ -209,7 +209,7 @@ def cmd_run(args):
                                progress=bar)
     finally:
         bar.close()
-    _status(args, f"{os.path.basename(args.script)}: {len(rep['steps'])} filters on "
+    print_status(args, f"{os.path.basename(args.script)}: {len(rep['steps'])} filters on "
                   f"{os.path.basename(args.input)} -> {args.output}")
     return 0
 
@@ -217,7 +217,7 @@ def cmd_run(args):
 def cmd_export_mlx(args):
     from . import mlx
 
-    values = _filter_values(args, REGISTRY[DETECT])
+    values = filter_values(args, REGISTRY[DETECT])
     prep = _prepare_values(args)
     io.check_output_path(args.output, (".mlx",), "script")
     mesh = io.read_mesh(args.input, allow_points=prep["reconstruct"])
@@ -228,7 +228,7 @@ def cmd_export_mlx(args):
     mlx.write_script(args.output, steps, diagonal=commands.mesh_diagonal(mesh.V),
                      header=f"Exported by regrid export-mlx for {os.path.basename(args.input)} "
                             "(Percentage values in its mesh units).")
-    _status(args, f"wrote {args.output}")
+    print_status(args, f"wrote {args.output}")
     return 0
 
 
@@ -237,7 +237,7 @@ def cmd_batch(args):
 
     from . import mlx
 
-    values = _filter_values(args, REGISTRY[DETECT])
+    values = filter_values(args, REGISTRY[DETECT])
     prep = _prepare_values(args)
     if args.script:
         args.script = mlx.resolve_script(args.script)
@@ -261,7 +261,7 @@ def cmd_view(args):
                              max_bytes=args.max_mb * 1e6)
     what = f"a display mesh of {len(shown.V)} of {len(mesh.V)} vertices" if shown.decimated else \
         f"{len(mesh.V)} vertices"
-    _status(args, f"view: {os.path.basename(args.input)} ({what}) -> {args.output}")
+    print_status(args, f"view: {os.path.basename(args.input)} ({what}) -> {args.output}")
     return 0
 
 
@@ -293,7 +293,7 @@ def cmd_application(args):
         old, args.command = args.command, DEPRECATED_COMMANDS[args.command]
         warnings.warn(f"'{PROG} {old}' is deprecated; use '{PROG} {args.command}'", DeprecationWarning, stacklevel=2)
     fdef = REGISTRY[APPLICATIONS[args.command]]
-    values = _filter_values(args, fdef, skip=("element",))
+    values = filter_values(args, fdef, skip=("element",))
     if "element" in fdef.param_map:
         values = fdef.check_params({**values, "element": args.element})
         applications.check_element_spec(values["element"], fdef.name)
@@ -326,7 +326,7 @@ def cmd_application(args):
                                        "result": res})
         if args.figure:
             _write_application_figure(figure_tmp, state, title=f"{args.command}: {os.path.basename(args.input)}")
-    _status(args, f"{args.command}: {os.path.basename(args.input)} -> {args.output}")
+    print_status(args, f"{args.command}: {os.path.basename(args.input)} -> {args.output}")
     return 0
 
 
@@ -345,21 +345,21 @@ def _add_application_parsers(sub):
         if cmd == "correspond":
             a.add_argument("target", metavar="B", help="Target mesh file with an equivalent lattice.")
         out = "A_CORR.ply" if cmd == "correspond" else "OUTPUT.ply"
-        _add_outputs(a, out,
-                     output_help="PLY to write" + (" (the source with a per-vertex int32 'corr': target vertex, "
+        add_output_options(a, out,
+                           output_help="PLY to write" + (" (the source with a per-vertex int32 'corr': target vertex, "
                                                    "-1 none)." if cmd == "correspond" else "."),
-                     report=("MATCHES.json" if cmd == "correspond" else "REPORT.json",
+                           report=("MATCHES.json" if cmd == "correspond" else "REPORT.json",
                              "Write the JSON report" + (" (lattice match and matched nodes)." if cmd == "correspond"
                                                         else " (the filter's result and the grid).")),
-                     ascii_help=_BINARY_DEFAULT)
+                           ascii_help=ASCII_HELP_BINARY_DEFAULT)
         a.add_argument("--figure", metavar="FIGURE.png", help="Write a before/after figure.")
         skip = ("target_layer",)
         if "element" in fdef.param_map:
             p = fdef.param_map["element"]
             a.add_argument("--element", required=True, metavar="ELEMENT", help=p.help)
             skip += ("element",)
-        _add_filter_options(a, fdef, skip=skip)
-        _common(a)
+        add_filter_options(a, fdef, skip=skip)
+        add_common_options(a)
         a.set_defaults(func=cmd_application)
 
 
@@ -370,14 +370,14 @@ def _add_detect_parser(sub):
     d = sub.add_parser("detect", help="Detect the grid and write a labelled PLY (+ report, figure).",
                        description=REGISTRY[DETECT].description)
     d.add_argument("input", metavar="INPUT", help="Mesh file (.ply, .obj, .stl, .off).")
-    _add_outputs(d, "OUTPUT.ply", output_help="Labelled PLY to write.",
-                 report=("REPORT.json", "Write the JSON report (grids, timings, parameters)."),
-                 ascii_help=_BINARY_DEFAULT)
+    add_output_options(d, "OUTPUT.ply", output_help="Labelled PLY to write.",
+                       report=("REPORT.json", "Write the JSON report (grids, timings, parameters)."),
+                       ascii_help=ASCII_HELP_BINARY_DEFAULT)
     d.add_argument("--figure", metavar="STAGES.png", help="Write a figure of the pipeline stages.")
     d.add_argument("--export-mlx", metavar="X.mlx", help="Write the pipeline run as a MeshLab script.")
-    _add_filter_options(d, REGISTRY[DETECT])
-    _add_prepare_options(d)
-    _common(d)
+    add_filter_options(d, REGISTRY[DETECT])
+    add_prepare_options(d)
+    add_common_options(d)
     d.set_defaults(func=cmd_detect)
 
 
@@ -386,11 +386,11 @@ def _add_synth_parser(sub):
     s.add_argument("name", metavar="NAME", help="Shape name (regrid.synthetic.NAMES, e.g. square) or family "
                                                 "(regrid.synthetic.FAMILIES, NEARREGULAR_FAMILIES, FRIEZE_FAMILIES, CLOSED_FAMILIES, "
                                                 "e.g. tapered_wall_family: parameters drawn from --seed).")
-    _add_outputs(s, "mesh.ply", ascii_help=_ASCII_HELP)
+    add_output_options(s, "mesh.ply", ascii_help=ASCII_HELP)
     s.add_argument("--truth", metavar="truth.json", help="Write the ground truth as JSON.")
     s.add_argument("--n-vertices", type=int, default=50_000, help="Target vertex count (default: 50000).")
     s.add_argument("--seed", type=int, default=0, help="Seed (default: 0).")
-    _common(s)
+    add_common_options(s)
     s.set_defaults(func=cmd_synth)
 
 
@@ -402,19 +402,19 @@ def _add_listing_parsers(sub):
     m.add_argument("--n-vertices", type=int, default=50_000, help="Vertices of the shape (default: 50000).")
     m.add_argument("--seed", type=int, default=0, help="Seed of the shape (default: 0).")
     m.add_argument("--no-figure", action="store_true", help="Skip the stage figure.")
-    _add_filter_options(m, REGISTRY[DETECT], skip=("seed",))
-    _common(m)
+    add_filter_options(m, REGISTRY[DETECT], skip=("seed",))
+    add_common_options(m)
     m.set_defaults(func=cmd_demo)
 
     f = sub.add_parser("filters", help="List every regrid filter with its parameters.")
     f.add_argument("--markdown", action="store_true", help="Print the Markdown reference (docs/filters.md).")
-    _common(f)
+    add_common_options(f)
     f.set_defaults(func=cmd_filters)
 
     g = sub.add_parser("docs", help="Regenerate the filter reference docs/filters.md.")
-    _add_outputs(g, "FILE.md", output_help="Output file (default: docs/filters.md).", required=False,
-                 default=os.path.join("docs", "filters.md"))
-    _common(g)
+    add_output_options(g, "FILE.md", output_help="Output file (default: docs/filters.md).", required=False,
+                       default=os.path.join("docs", "filters.md"))
+    add_common_options(g)
     g.set_defaults(func=cmd_docs)
 
 
@@ -425,10 +425,10 @@ def _add_apply_parser(sub):
     for fdef in REGISTRY.values():
         fa = asub.add_parser(fdef.name, help=fdef.label, description=f"{fdef.label}. {fdef.description}")
         fa.add_argument("input", metavar="INPUT")
-        _add_outputs(fa, "OUTPUT.ply", report=("R.json", "Write the filter's returned dict as JSON."),
-                     ascii_help=_ASCII_HELP)
-        _add_filter_options(fa, fdef)
-        _common(fa)
+        add_output_options(fa, "OUTPUT.ply", report=("R.json", "Write the filter's returned dict as JSON."),
+                           ascii_help=ASCII_HELP)
+        add_filter_options(fa, fdef)
+        add_common_options(fa)
         fa.set_defaults(func=cmd_apply)
 
 
@@ -438,21 +438,21 @@ def _add_script_parsers(sub):
     r.add_argument("script", metavar="SCRIPT.mlx",
                    help="A script file, or the name of a shipped script (`regrid scripts` lists them).")
     r.add_argument("input", metavar="INPUT")
-    _add_outputs(r, "OUTPUT.ply", report=("R.json", "Write each step's result (and the grid) as JSON."),
-                 ascii_help=_ASCII_HELP)
-    _common(r)
+    add_output_options(r, "OUTPUT.ply", report=("R.json", "Write each step's result (and the grid) as JSON."),
+                       ascii_help=ASCII_HELP)
+    add_common_options(r)
     r.set_defaults(func=cmd_run)
 
     t = sub.add_parser("scripts", help="List the shipped .mlx scripts (regrid run NAME runs one by name).")
     t.add_argument("--paths", action="store_true", help="Print each script's file instead of its description.")
-    _common(t)
+    add_common_options(t)
     t.set_defaults(func=cmd_scripts)
 
 
 def _add_batch_parser(sub):
     b = sub.add_parser("batch", help="Detect (or run a script) on many files, skipping finished ones.")
     b.add_argument("input", metavar="INPUT_GLOB_OR_DIR", help="A directory or a glob like 'scans/*.ply'.")
-    _add_outputs(b, "OUT_DIR")
+    add_output_options(b, "OUT_DIR")
     b.add_argument("--script", metavar="S.mlx",
                    help="Run this .mlx (a file or a shipped script's name) instead of the default detection.")
     b.add_argument("--jobs", type=int, default=1, help="Parallel worker processes (default: 1).")
@@ -462,9 +462,9 @@ def _add_batch_parser(sub):
     b.add_argument("--figures", action="store_true", help="Also write each scan's stage figure NAME.png.")
     b.add_argument("--views", action="store_true", help="Also write each scan's 3D viewer page NAME.html.")
     b.add_argument("--force", action="store_true", help="Redo files whose outputs exist.")
-    _add_filter_options(b, REGISTRY[DETECT])
-    _add_prepare_options(b)
-    _common(b)
+    add_filter_options(b, REGISTRY[DETECT])
+    add_prepare_options(b)
+    add_common_options(b)
     b.set_defaults(func=cmd_batch)
 
 
@@ -472,21 +472,21 @@ def _add_view_parsers(sub):
     """The commands that write a view of a run rather than a mesh: view, export-mlx."""
     w = sub.add_parser("view", help="Write an interactive 3D view (one offline HTML file) of a labelled PLY.")
     w.add_argument("input", metavar="LABELS.ply", help="A labelled PLY (regrid detect / batch output).")
-    _add_outputs(w, "VIEW.html", output_help="The HTML page to write.",
-                 report=("REPORT.json", "The detection report: draws its nodes and grid lines "
+    add_output_options(w, "VIEW.html", output_help="The HTML page to write.",
+                       report=("REPORT.json", "The detection report: draws its nodes and grid lines "
                                         "(default: nodes at label centres)."))
     w.add_argument("--max-mb", type=float, default=VIEW_MAX_BYTES / 1e6, metavar="MB",
                    help="Byte budget of the page's mesh (default %(default)g MB); a larger mesh is shown decimated "
                         "with its label boundaries kept (the PLY stays whole).")
-    _common(w)
+    add_common_options(w)
     w.set_defaults(func=cmd_view)
 
     e = sub.add_parser("export-mlx", help="Write the detection pipeline as a MeshLab .mlx script.")
     e.add_argument("input", metavar="INPUT", help="Mesh the script is for (Percentage values use its size).")
-    _add_outputs(e, "X.mlx")
-    _add_filter_options(e, REGISTRY[DETECT])
-    _add_prepare_options(e)
-    _common(e)
+    add_output_options(e, "X.mlx")
+    add_filter_options(e, REGISTRY[DETECT])
+    add_prepare_options(e)
+    add_common_options(e)
     e.set_defaults(func=cmd_export_mlx)
 
 

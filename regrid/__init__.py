@@ -7,7 +7,7 @@ numba fast-marching kernel); the pymeshlab filter layer is ``regrid.filters``.
 Public names are imported lazily, so ``import regrid`` does no work.
 """
 
-import importlib
+from . import _lazy
 
 __version__ = "0.1.0"
 
@@ -40,21 +40,7 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS) + ["synthetic", "__version__"]
 
 
-def _lazy_exports(package, exports, *, submodules=()):
-    """A package's ``__getattr__``: ``exports`` (name -> module) imported on first use (PEP 562)."""
-
-    def __getattr__(name):
-        if name in submodules:
-            return importlib.import_module(f".{name}", package)
-        module = exports.get(name)
-        if module is None:
-            raise AttributeError(f"module {package!r} has no attribute {name!r}")
-        return getattr(importlib.import_module(f".{module}", package), name)
-
-    return __getattr__
-
-
-__getattr__ = _lazy_exports(__name__, _EXPORTS, submodules=("synthetic",))
+__getattr__ = _lazy.lazy_exports(__name__, _EXPORTS, submodules=("synthetic",))
 
 
 def __dir__():

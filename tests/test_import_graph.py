@@ -15,8 +15,6 @@ FILTERS = ROOT.parent / "filters"
 APPLICATIONS = ROOT / "applications"
 # The applications proper; the other modules of applications/ are shared by them.
 APPLICATION_MODULES = {"detail_substitution", "scan_completion", "super_resolution", "correspondence"}
-# Stage packages whose modules are one job split over files: siblings may share private helpers.
-PACKAGES_SHARING_PRIVATES = {ROOT / "synthetic", ROOT / "lmds"}
 
 # Pipeline order; a stage may import only modules to its left.
 # `lattice`, `grid_checks`, `element_signal`, `image_sampling` and `grid_geometry` are
@@ -33,7 +31,7 @@ STAGES = [
     "charts", "pipeline", "figures",
 ]
 # `charts` is a package (regrid/charts/): each module may import earlier stages, and its
-# siblings to its left here, by their public names (it is not in PACKAGES_SHARING_PRIVATES).
+# siblings to its left here (by their public names, as every module does).
 CHARTS_MODULES = ["topology", "creases", "relief", "chart", "metric", "cut", "cover", "bands", "maps", "stitch",
                   "per_vertex", "detect", "__init__"]
 
@@ -101,7 +99,6 @@ def test_stages_import_only_earlier_stages():
 
 def test_charts_modules_import_only_siblings_to_their_left():
     package = ROOT / "charts"
-    assert package not in PACKAGES_SHARING_PRIVATES
     assert sorted(p.stem for p in package.glob("*.py")) == sorted(CHARTS_MODULES)
     for path in package.glob("*.py"):
         position = CHARTS_MODULES.index(path.stem)
@@ -127,50 +124,67 @@ def _python_files():
     yield from FILTERS.glob("*.py")
 
 
-def _private_borrowings(path):
-    """``(line, text)`` of each private name ``_x`` this file takes from another, non-private module:
-    ``from m import _x``, or ``m._x`` on a module bound by an import."""
-    tree = ast.parse(path.read_text())
+def _package(path):
+    """The dotted package a file's relative imports start from."""
+    me = _dotted(path)
+    return me if path.stem == "__init__" else me.rsplit(".", 1)[0]
+
+
+def _absolute(path, node):
+    """The dotted module of ``from ... import`` statement `node` in `path`."""
+    if not node.level:
+        return node.module or ""
+    parts = _package(path).split(".")
+    parts = parts[: len(parts) - node.level + 1]
+    return ".".join(parts + ([node.module] if node.module else []))
+
+
+def _private_borrowings(path, source=None):
+    """``(line, text)`` of each private name ``_x`` this file takes from another module, private
+    module or not: ``from m import _x``, or ``m._x`` on a module bound by an import. A private
+    module itself (``from . import _checks``) may be imported; its ``_names`` stay inside it."""
+    tree = ast.parse(path.read_text() if source is None else source)
     modules = set()  # local names bound to imported modules
     found = []
-    siblings_ok = path.parent in PACKAGES_SHARING_PRIVATES
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom):
-            source = (node.module or "").split(".")[-1]
+            base = _absolute(path, node)
             for alias in node.names:
-                if node.module is None or alias.name[0].islower() and (node.module or "").split(".")[-1] != alias.name:
-                    # `from . import mesh as _mesh`, `from regrid import mesh`: a module or a name
-                    modules.add(alias.asname or alias.name)
-                if alias.name.startswith("_") and not source.startswith("_") and node.module is not None:
-                    if siblings_ok and node.level == 1:
-                        continue
-                    found.append((node.lineno, f"from {node.module} import {alias.name}"))
+                if f"{base}.{alias.name}" in _ALL_MODULES:
+                    modules.add(alias.asname or alias.name)  # `from . import _checks`, `from regrid import mesh`
+                elif alias.name.startswith("_") and not alias.name.startswith("__"):
+                    found.append((node.lineno, f"from {'.' * node.level}{node.module or ''} import {alias.name}"))
         elif isinstance(node, ast.Import):
             for alias in node.names:
                 modules.add(alias.asname or alias.name.split(".")[0])
     for node in ast.walk(tree):
         if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in modules
-                and node.attr.startswith("_") and not node.attr.startswith("__")
-                and not node.value.id.lstrip("_").startswith("_")):
-            owner = node.value.id
-            if owner.startswith("_") and owner.lstrip("_") in {"checks", "progress", "declare"}:
-                continue  # a private module's names are its package's
-            found.append((node.lineno, f"{owner}.{node.attr}"))
+                and node.attr.startswith("_") and not node.attr.startswith("__")):
+            found.append((node.lineno, f"{node.value.id}.{node.attr}"))
     return found
 
 
-BORROWING_EXEMPT = set()
-
-
 def test_no_module_borrows_private_names_of_another():
-    """Shared helpers get public names in a shared module; ``_x`` stays inside its module (or its
-    stage package, or comes from a private module such as ``_checks``)."""
+    """Shared helpers get public names in the module that owns them; ``_x`` stays inside its module,
+    in regrid/ and filters/ alike (sibling modules of a package and private modules included)."""
     bad = []
     for path in _python_files():
-        if path in BORROWING_EXEMPT:
-            continue
         bad += [f"{path.relative_to(ROOT.parent)}:{line}: {text}" for line, text in _private_borrowings(path)]
     assert not bad, "private names used across modules:\n" + "\n".join(bad)
+
+
+def test_borrowing_scan_finds_planted_borrowings():
+    code = ("from .. import _checks, _lazy_exports\n"
+            "from . import steps\n"
+            "from .._checks import raise_parameter_error, _hidden\n"
+            "from .steps import _landmark_rows as rows\n"
+            "from regrid.synthetic.sheet import _shape\n"
+            "from .. import mesh as _mesh\n"
+            "a = _checks._secret(_mesh.largest_submesh, steps._private, _mesh._edges)\n")
+    found = [text for _, text in _private_borrowings(ROOT / "lmds" / "planted.py", code)]
+    assert found == ["from .. import _lazy_exports", "from .._checks import _hidden",
+                     "from .steps import _landmark_rows",
+                     "from regrid.synthetic.sheet import _shape", "_checks._secret", "steps._private", "_mesh._edges"]
 
 
 def _module_graph(files, package_of):

@@ -20,7 +20,7 @@ returns new arrays; files and pymeshlab are the filter layer's business
 (:mod:`regrid.filters.applications`).
 """
 
-from .. import _lazy_exports
+from .. import _lazy
 from ..errors import IncompatibleLatticesError, InvalidElementError, NoGridError
 
 # Public names -> their module, imported on first use (the command line builds its
@@ -69,7 +69,7 @@ __all__ = [
     "correspondence_figure",
 ]
 
-__getattr__ = _lazy_exports(__name__, _EXPORTS)
+__getattr__ = _lazy.lazy_exports(__name__, _EXPORTS)
 
 
 def __dir__():

@@ -173,7 +173,7 @@ def test_auto_is_the_same_value_in_python_cli_and_mlx(tmp_path, fdef, param):
     argv = ["apply", fdef.name, "in.ply", "-o", "out.ply", "--" + param.name.replace("_", "-"), AUTO]
     if "element" in fdef.param_map:
         argv += ["--element", "stamp:bump"]
-    command_line = cli._filter_values(cli.build_parser().parse_args(argv), fdef)
+    command_line = cli.filter_values(cli.build_parser().parse_args(argv), fdef)
     text = mlx.script_text([(fdef.name, {param.name: None})], diagonal=40.0)
     written = next(line for line in text.splitlines() if f'name="{param.name}"' in line)
     number = param.mlx_attributes(None, diagonal=40.0)["value"]
