@@ -1,4 +1,4 @@
-"""Friezes: rows of repeated elements with one generator (issue 23).
+"""Friezes: rows of repeated elements with one generator.
 
 A frieze is a one-parameter grid: elements at ``origin + i t`` along one row
 and no second generator (the dividers of a file sorter, a row of windows).

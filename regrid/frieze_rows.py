@@ -20,7 +20,7 @@ from .validation import MIN_LATTICE_SHARE, masked_correlation
 __all__ = ["FRIEZE_MIN_ELEMENTS", "N_CANDIDATES", "SAME_T", "pair_generators", "pooled_signal", "same_generator", "validated_rows"]
 
 
-#: Fewest elements in a row for a frieze (issue 23: fewer is "no grid").
+#: Fewest elements in a row for a frieze (fewer is "no grid").
 FRIEZE_MIN_ELEMENTS = 4
 
 

@@ -1,4 +1,4 @@
-"""Friezes: one row of repeated elements on a bent sheet, with exact truth (issue 23).
+"""Friezes: one row of repeated elements on a bent sheet, with exact truth.
 
 A frieze is repetition in one direction only: ``n`` equal elements at
 ``origin + i t`` (``i = 0 .. n - 1``), a plain surround and no second
