@@ -9,7 +9,8 @@ from scipy.spatial import cKDTree
 
 __all__ = [
     "reduce_basis", "integer_change_of_basis", "lattice_coordinates", "round_to_lattice", "nearest_lattice_index", "rotation_matrix",
-    "lattice_errors", "basis_mismatch", "same_lattice", "sublattice", "phase_offset", "nearest_node_mask",
+    "lattice_errors", "basis_mismatch", "BASIS_CHANGES", "metric_gap", "basis_change_errors", "same_lattice",
+    "sublattice", "phase_offset", "nearest_node_mask",
 ]
 
 
@@ -181,7 +182,32 @@ def unimodular_matrices(span=2):
     return M[np.abs(det) == 1].astype(np.int64)
 
 
-_UNIMODULAR = unimodular_matrices().astype(float)
+#: The integer basis changes between two nearly reduced bases of one lattice (unimodular, entries within +-2).
+BASIS_CHANGES = unimodular_matrices()
+
+
+def metric_gap(A, B):
+    """Largest entry of ``|B - A|`` relative to the largest of ``|A|``: how far the metric (Gram matrix)
+    `B` is from the metric `A`; one value per metric of a stack `B` (..., 2, 2)."""
+    return np.abs(B - A).max(axis=(-2, -1)) / np.abs(A).max()
+
+
+def basis_change_errors(G, H):
+    """Metric error of `H` under every basis change against `G`, relative to ``G G^T``'s largest entry.
+
+    Parameters
+    ----------
+    G, H : (2, 2) float ndarrays
+        Generators (rows) of two lattices.
+
+    Returns
+    -------
+    (k,) float ndarray
+        ``max |(M H)(M H)^T - G G^T| / max |G G^T|`` for each M of :data:`BASIS_CHANGES`
+        (:func:`metric_gap` of the changed metrics).
+    """
+    MH = BASIS_CHANGES @ H  # (k, 2, 2)
+    return metric_gap(G @ G.T, MH @ np.transpose(MH, (0, 2, 1)))
 
 
 def lattice_errors(detected, truth):
@@ -202,7 +228,7 @@ def lattice_errors(detected, truth):
     T = reduce_basis(truth)
     g = D @ D.T
     t = T @ T.T
-    cand = _UNIMODULAR @ g @ np.transpose(_UNIMODULAR, (0, 2, 1))
+    cand = BASIS_CHANGES @ g @ np.transpose(BASIS_CHANGES, (0, 2, 1))
     best = cand[np.argmin(np.abs(cand - t).sum(axis=(1, 2)))]
     if best[0, 1] * t[0, 1] < 0:  # the sign of one generator is free
         best = best * np.array([[1, -1], [-1, 1]])

@@ -13,7 +13,7 @@ into one (:func:`detect_on_charts`). One module per job:
 - :mod:`~regrid.charts.chart`: the chart record and its sizing rules;
 - :mod:`~regrid.charts.cover`: the geodesic-disc cover and the chart radius search;
 - :mod:`~regrid.charts.cut`, :mod:`~regrid.charts.bands`: a band cut open, and its windows;
-- :mod:`~regrid.charts.metric`, :mod:`~regrid.charts.maps`: lattices compared, integer maps between chart grids;
+- :mod:`~regrid.charts.metric`, :mod:`~regrid.charts.maps`: when two charts' lattices are one, integer maps between chart grids;
 - :mod:`~regrid.charts.stitch`, :mod:`~regrid.charts.per_vertex`: one lattice from the chart grids, per vertex;
 - :mod:`~regrid.charts.detect`: the steps in order (:func:`detect_on_charts`).
 

@@ -16,11 +16,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .. import mesh as _mesh
-from ..lattice import reduce_basis, rotation_matrix
+from ..lattice import basis_change_errors, reduce_basis, rotation_matrix
 from ..lmds import flatten
 from .chart import MAX_CHART_DISTORTION, Chart, chart_landmarks, landmarks_for_area, largest_submesh_within
 from .cut import cut_annulus
-from .metric import SAME_METRIC, basis_change_errors
+from .metric import SAME_METRIC
 from .topology import is_disc
 
 #: A band (an annulus) is one chart, cut open, when it is at most this many

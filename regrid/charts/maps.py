@@ -16,8 +16,8 @@ from dataclasses import replace
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..lattice import lattice_coordinates
-from .metric import BASIS_CHANGES, SAME_METRIC, basis_change_errors
+from ..lattice import BASIS_CHANGES, basis_change_errors, lattice_coordinates
+from .metric import SAME_METRIC
 
 NODE_MATCH = 0.35  # nodes of two charts match within this many shortest generators
 _AGREE = 0.8  # share of matched nodes an integer map must place exactly

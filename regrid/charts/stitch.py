@@ -20,9 +20,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..lattice import integer_change_of_basis, reduce_basis
+from ..lattice import integer_change_of_basis, metric_gap, reduce_basis
 from .maps import NODE_MATCH, frame_map, integer_map, inverse_map, node_matches, seam_edges
-from .metric import SAME_METRIC, gram_gap
+from .metric import SAME_METRIC
 
 
 @dataclass(frozen=True)
@@ -150,7 +150,7 @@ def _grow_tree(root, chart_grids, edges, incident, maps, comp, grid_index):
         Mq, tq = Mi @ Mp, ti @ Mp + tp
         if q not in maps:
             Bq = np.linalg.inv(Mq) @ chart_grids[q].generators  # the root's index basis in q's uv
-            if gram_gap(root_gram, Bq @ Bq.T) > SAME_METRIC:
+            if float(metric_gap(root_gram, Bq @ Bq.T)) > SAME_METRIC:
                 continue  # a chain of close metrics drifting off (a torus): not the root's lattice
             maps[q] = (Mq, tq)
             comp[q] = comp[root]
@@ -335,7 +335,7 @@ def _consensus_metric(chart_grids, members, maps):
     # how far the charts' metrics lie from the consensus (relative Gram
     # difference): a few hundredths on a developable part, more where the
     # surface bends its lattice (a torus)
-    return gram, max(gram_gap(gram, g) for g in grams)
+    return gram, max(float(metric_gap(gram, g)) for g in grams)
 
 
 def _one_node_per_place(chart_grids, members, maps, wrap, short):

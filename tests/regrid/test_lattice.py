@@ -133,6 +133,19 @@ def test_basis_mismatch_is_zero_for_one_lattice_and_not_for_a_sublattice():
     assert basis_mismatch(np.array([[20.0, 0.0], [0.0, 10.0]]), A) > 0.2
 
 
+def test_basis_change_errors_find_the_change_between_two_bases_of_one_lattice():
+    from regrid.lattice import BASIS_CHANGES, basis_change_errors, metric_gap
+
+    G = np.array([[10.0, 0.0], [3.0, 9.0]])
+    M = np.array([[1, 1], [-1, 0]])
+    err = basis_change_errors(G, M @ G)
+    assert err.shape == (len(BASIS_CHANGES),) and err.min() == 0.0
+    assert any(np.array_equal(C @ M, np.eye(2)) for C in BASIS_CHANGES[err == 0.0])  # M's inverse among them
+    assert basis_change_errors(G, 1.1 * G).min() > 0.1  # another metric under every change
+    A = G @ G.T
+    assert metric_gap(A, A) == 0.0 and metric_gap(A, np.stack([A, 2 * A])).tolist() == [0.0, 1.0]
+
+
 def test_integer_change_of_basis_writes_one_basis_in_the_other():
     from regrid.lattice import integer_change_of_basis
 
