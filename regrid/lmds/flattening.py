@@ -288,7 +288,7 @@ def flatten(
     everything from the boundary loops to the interpolation runs on the
     copy; each vertex then takes the partition-of-unity blend of the copy's
     coordinates extrapolated along their least-squares gradients
-    (``_CoarseCopy.to_fine``), exact for a map linear on a plane and
+    (``CoarseCopy.to_fine``), exact for a map linear on a plane and
     ``O(h_copy**2 / R)`` on a surface bent to radius ``R``. The copy has
     about ``100 m`` vertices whatever the resolution, so above ~200K
     vertices (500 landmarks) the geodesics cost a constant and the rest is
