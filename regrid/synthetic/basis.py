@@ -7,7 +7,7 @@ import numpy as np
 from scipy.spatial import Voronoi
 
 from ..lattice import basis_mismatch, reduce_basis
-from ._checks import _check_generators
+from ._checks import check_generators
 
 
 def reduce_generators(generators):
@@ -38,7 +38,7 @@ def reduce_generators(generators):
     >>> reduce_generators([[10.0, 0.0], [13.0, 10.0]]).tolist()
     [[10.0, 0.0], [3.0, 10.0]]
     """
-    return reduce_basis(_check_generators(generators, "reduce_generators"), acute=True, rtol=1e-12)
+    return reduce_basis(check_generators(generators, "reduce_generators"), acute=True, rtol=1e-12)
 
 
 def lattice_error(generators, reference):
@@ -72,7 +72,7 @@ def lattice_error(generators, reference):
     return basis_mismatch(reduce_generators(generators), reduce_generators(reference))
 
 
-def _lattice_nodes(generators, origin, lo, hi):
+def lattice_nodes_in_box(generators, origin, lo, hi):
     """All lattice points ``origin + i t1 + j t2`` inside the box [lo, hi]; also (i, j)."""
     Binv = np.linalg.inv(generators)
     corners = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [lo[0], hi[1]], [hi[0], hi[1]]])
@@ -86,12 +86,12 @@ def _lattice_nodes(generators, origin, lo, hi):
     return P[inside], ij[inside]
 
 
-def _ij_keys(ij):
+def lattice_index_keys(ij):
     ij = np.asarray(ij, dtype=np.int64)
     return (ij[:, 0] + (1 << 20)) * (1 << 21) + (ij[:, 1] + (1 << 20))
 
 
-def _voronoi_cell(generators):
+def voronoi_cell(generators):
     """(p, 2) vertices (counter-clockwise) of the Voronoi cell of the lattice point 0.
 
     ``generators`` must be reduced (see :func:`reduce_generators`): then the
