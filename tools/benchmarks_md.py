@@ -36,10 +36,9 @@ CLOSED_TEXTURED_KINDS = ("tube_family/random,tube_family/bond,capped_family/rand
 SECTIONS = [
     ("accuracy_sheets", f"benchmarks/accuracy.py --split heldout --draws 20 --kinds {SHEET_KINDS} "
                         "--n-vertices 20000 --n-landmarks 300 --markdown"),
-    # the textured closed negatives take charts (20-130 s a draw here): fewer draws of them
     ("accuracy_closed_plain", f"benchmarks/accuracy.py --split heldout --draws 20 --kinds {CLOSED_PLAIN_KINDS} "
                               "--n-vertices 20000 --n-landmarks 300 --markdown"),
-    ("accuracy_closed_textured", f"benchmarks/accuracy.py --split heldout --draws 2 --kinds {CLOSED_TEXTURED_KINDS} "
+    ("accuracy_closed_textured", f"benchmarks/accuracy.py --split heldout --draws 20 --kinds {CLOSED_TEXTURED_KINDS} "
                                  "--n-vertices 20000 --n-landmarks 300 --markdown"),
     ("accuracy_closed", f"benchmarks/accuracy.py --split heldout --draws 20 --kinds {CLOSED_KINDS} "
                         "--n-vertices 30000 --n-landmarks 300 --markdown"),
