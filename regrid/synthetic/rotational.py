@@ -33,10 +33,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from ._checks import _check_choice, _check_int
-from .bends import _bend, _bend_defaults
-from .family_draws import _draw_bend
-from .sheet import _build_sheet, _Layer, _shape
+from .._checks import check_choice, check_int
+from .bends import apply_bend, bend_parameters
+from .family_draws import draw_bend
+from .sheet import ElementLayer, assemble_shape, build_sheet
 from .truth import LatticeTruth
 
 __all__ = ["ROTATIONAL_FAMILIES", "ROTATIONAL_NEGATIVE_FAMILIES", "make_rotational"]
@@ -62,10 +62,10 @@ def _sheet(rng, bends):
     H = float(W * rng.uniform(0.85, 1.0))
     bend = bends[int(rng.integers(len(bends)))]
     if bend == "sphere_cap":
-        p = _bend_defaults(bend, (W, H), {"radius": float(rng.uniform(1.0, 1.6) * max(W, H))}, _CALLER)
+        p = bend_parameters(bend, (W, H), {"radius": float(rng.uniform(1.0, 1.6) * max(W, H))}, _CALLER)
     else:
         while True:
-            b, p = _draw_bend(rng, W, H)
+            b, p = draw_bend(rng, W, H)
             if b == bend:
                 break
     return W, H, bend, p
@@ -135,9 +135,9 @@ def _layers(pattern, centre):
             rho = pattern["stamp_radius"]
             steps = np.linspace(R_in, R_out, max(2, int(np.ceil((R_out - R_in) / (0.6 * rho))) + 1))
             chain = np.concatenate([_ring(centre, n, r, phase)[0] for r in steps])
-            layers.append(_Layer(chain, stamp="bump", radius=rho))
+            layers.append(ElementLayer(chain, stamp="bump", radius=rho))
         else:
-            layers.append(_Layer(nodes, stamp=pattern["stamp"], radius=pattern["stamp_radius"], angle=theta))
+            layers.append(ElementLayer(nodes, stamp=pattern["stamp"], radius=pattern["stamp_radius"], angle=theta))
     return layers
 
 
@@ -160,7 +160,7 @@ def _truth(sheet, pattern, centre):
         nodes.append(p)
         ij.append(np.c_[np.arange(n), np.full(n, j)])
     nodes, ij = np.concatenate(nodes), np.concatenate(ij).astype(np.int64)
-    xyz = _bend(nodes, sheet["size"], sheet["bend"], sheet["bend_params"])[0]
+    xyz = apply_bend(nodes, sheet["size"], sheet["bend"], sheet["bend_params"])[0]
     chord = nodes[1] - nodes[0]
     sign = -1 if pattern["stamp"] == "dimple" else 1
     return LatticeTruth(generators=chord[None, :], origin=nodes[0], nodes_flat=nodes, nodes_xyz=xyz,
@@ -178,7 +178,7 @@ def _annulus_bumps(rng, W, H, centre):
         rr = R + float(rng.uniform(-0.5, 0.5)) * arc
         pts.append(centre + rr * np.array([np.cos(t), np.sin(t)]))
         t += float(rng.uniform(0.6, 2.0)) * arc / R
-    return {"arc": arc, "radius": R, "n_elements": len(pts)}, [_Layer(np.array(pts), stamp="bump",
+    return {"arc": arc, "radius": R, "n_elements": len(pts)}, [ElementLayer(np.array(pts), stamp="bump",
                                                                       radius=float(rng.uniform(*_RADIUS) * arc))]
 
 
@@ -205,9 +205,9 @@ def make_rotational(name, *, seed, n_vertices=50_000):
     ('rotational', True)
     """
     every = ROTATIONAL_FAMILIES + ROTATIONAL_NEGATIVE_FAMILIES
-    _check_choice(name, "name", _CALLER, every)
-    seed = _check_int(seed, "seed", _CALLER, lo=0)
-    n_vertices = _check_int(n_vertices, "n_vertices", _CALLER, lo=100)
+    check_choice(name, "name", _CALLER, every)
+    seed = check_int(seed, "seed", _CALLER, min=0)
+    n_vertices = check_int(n_vertices, "n_vertices", _CALLER, min=100)
     s_draw, s_tri = np.random.SeedSequence([seed, every.index(name)]).spawn(2)
     rng = np.random.default_rng(s_draw)
     bends = ("flat", "cylinder", "cone") if name == "teeth_family" else _BENDS
@@ -230,14 +230,14 @@ def make_rotational(name, *, seed, n_vertices=50_000):
     else:
         arc = float(rng.uniform(*_ARC))
         p = rng.uniform([0.3 * W, 0.3 * H], [0.7 * W, 0.7 * H])
-        layers = [_Layer([p], stamp=_STAMPS[int(rng.integers(3))], radius=float(rng.uniform(*_RADIUS) * arc))]
+        layers = [ElementLayer([p], stamp=_STAMPS[int(rng.integers(3))], radius=float(rng.uniform(*_RADIUS) * arc))]
         params["single"] = {"centre": p.tolist()}
-    sheet = _build_sheet((W, H), n_vertices, s_tri, layers, missing=[], bend=bend, bend_params=bend_params,
+    sheet = build_sheet((W, H), n_vertices, s_tri, layers, missing=[], bend=bend, bend_params=bend_params,
                          elevation=elevation)
-    shape = _shape(name, sheet, params=params, elevation=elevation, stamp_radius=layers[0].radius)
+    shape = assemble_shape(name, sheet, params=params, elevation=elevation, stamp_radius=layers[0].radius)
     if pattern is None:
         return shape
     truth = _truth(sheet, pattern, centre)
-    params["rotational"]["centre_xyz"] = _bend(centre[None], (W, H), bend, bend_params)[0][0].tolist()
+    params["rotational"]["centre_xyz"] = apply_bend(centre[None], (W, H), bend, bend_params)[0][0].tolist()
     return replace(shape, lattices=(truth,), generators=truth.generators, nodes_flat=truth.nodes_flat,
                    nodes_xyz=truth.nodes_xyz, structured=truth.structured)
