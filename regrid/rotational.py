@@ -13,8 +13,9 @@ lattice owns:
 2. rings: about the best centre, the radii where the comb of the order's
    harmonics holds at least :data:`_RING_SHARE` of its largest energy, in
    runs (a ring of blobs is a short run, a ring of ribs a long one); its
-   radius is the energy-weighted mean radius of the run, its elements'
-   angles the peak of the ring's profile folded over one step;
+   radius is the middle of the run (of a blob ring: the peak of the angular
+   contrast along the radius), its elements' angles the peak of the ring's
+   profile folded over one step;
 3. per ring, the patches (discs of 0.45 arc spacing, sampled in each
    element's own frame: radial and tangential axes) and their consensus
    (per-sample median), each node moved to its best match of the consensus
@@ -94,7 +95,9 @@ def _ring_bands(sampler, c_half, reach, order):
     radii = np.arange(2.0, max(reach, 3.0), 0.5)
     vals, cover = sampler.rings(c_half[None], radii)
     P = ring_spectra(vals, cover, radii)[0]
-    a = P[:, order::order].sum(axis=1)
+    # the comb's energy per ring, times r^2: a rib of constant width fills a share ~1 / r of its
+    # step, so its harmonics' energy falls off as 1 / r^2 along it
+    a = P[:, order::order].sum(axis=1) * radii ** 2
     if not np.any(a > 0):
         return []
     on = a >= _RING_SHARE * a.max()
@@ -108,7 +111,7 @@ def _ring_bands(sampler, c_half, reach, order):
             r += 1
         run = slice(s, r + 1)
         if a[run].max() >= max(_WEAK_RING, _RING_SHARE) * a.max():
-            R = float(np.sum(a[run] * radii[run]) / np.sum(a[run]))
+            R = 0.5 * float(radii[r] + radii[s])
             half = 0.5 * float(radii[r] - radii[s])
             if 2.0 * half <= 2.0 * np.pi * R / order:  # a ring of blobs: its peak (a rib's: its middle)
                 m = s + int(np.argmax(a[run]))
@@ -447,6 +450,12 @@ def _try_centre(image, f, w, free, sampler, dist, cand):
     return _as_grid(image, free, centre, good, cand.order, cand.score), most, ""
 
 
+def _same_pattern(a, b):
+    """Whether two rotational grids share their order and centre (within half the shorter arc spacing)."""
+    s = min(2.0 * np.pi * float(np.min(g.radii)) / g.order for g in (a, b))
+    return a.order == b.order and float(np.linalg.norm(a.centre - b.centre)) <= 0.5 * s
+
+
 def find_rotational(image_2x, *, exclude=None, max_grids=1):
     """Rotational grids (rings of equal elements at equal angles about a centre); see the module notes.
 
@@ -482,8 +491,8 @@ def find_rotational(image_2x, *, exclude=None, max_grids=1):
                     break
             if found is not None:
                 break
-        if found is None:
-            break
+        if found is None or any(_same_pattern(found[0], g) for g, _ in grids):
+            break  # (the rest of an earlier pattern's elements: its ribs' ends)
         grids.append(found)
         free = free & ~(found[1].label_image > 0)
     if grids:
