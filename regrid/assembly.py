@@ -64,7 +64,10 @@ def result_from_grids(V, F, stages, found, *, rejected, clock, parameters, topol
     for grid, elements, _ in found:
         elements = offset_labels(elements, offset)
         offset += int(np.count_nonzero(elements.validated))
-        grids.append(grid if grid.kind == "frieze" else with_drift(grid, elements.validated))
+        if grid.kind == "rotational":
+            c_xyz, c_vid = node_positions(V, F, uv, np.asarray(grid.centre, float)[None], image=image_2x)
+            grid = replace(grid, centre_xyz=np.asarray(c_xyz[0], float), centre_vertex=int(c_vid[0]))
+        grids.append(grid if grid.kind != "lattice" else with_drift(grid, elements.validated))
         all_elements.append(elements)
         per_grid.append(labels_per_vertex(uv, image_2x, elements, flattened=flattening.flattened))
         xyz, vid = node_positions(V, F, uv, grid.uv, image=image_2x)
@@ -107,7 +110,10 @@ def _pieces_labels(n, results, maps):
         for g, e in enumerate(r.elements):
             out["elements"].append(offset_labels(e, offset))
             offset += int(np.count_nonzero(e.validated))
-            out["grids"].append(r.grids[g])
+            grid = r.grids[g]
+            if grid.kind == "rotational" and grid.centre_vertex >= 0:  # the piece's vertex, in the whole mesh
+                grid = replace(grid, centre_vertex=int(old[grid.centre_vertex]))
+            out["grids"].append(grid)
             out["node_xyz"].append(r.node_xyz[g])
             out["node_vertex"].append(old[np.asarray(r.node_vertex[g])])
             out["wraps"].append(r.wraps[g] if g < len(r.wraps) else None)
