@@ -134,7 +134,7 @@ def _distortion(result):
     m = re.search(r"distorts its geodesics by ([0-9.]+)%", result.charts_why or "")
     if m:
         return float(m.group(1)) / 100.0
-    if not result.charts and result.flattening is not None:
+    if not result.charts and result.flattening is not None and np.isfinite(result.flattening.distortion):
         return float(result.flattening.distortion)
     return None
 
