@@ -43,6 +43,7 @@ SECTIONS = [
     ("accuracy_closed", f"benchmarks/accuracy.py --split heldout --draws 20 --kinds {CLOSED_KINDS} "
                         "--n-vertices 30000 --n-landmarks 300 --markdown"),
     ("friezes", "benchmarks/friezes.py --seeds 0,1,2,3,4 --n-vertices 30000 --markdown"),
+    ("rotational", "benchmarks/rotational.py --seeds 60-79 --n-vertices 20000 --markdown"),
     ("detect", "benchmarks/detect.py --markdown"),
     ("flatten", "benchmarks/flatten.py --quick --child-sizes '' --markdown"),
     ("scaling", "benchmarks/scaling.py --sections stages --sizes 50000,250000 --markdown"),
