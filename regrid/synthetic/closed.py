@@ -14,8 +14,9 @@ across the cut joined), so a lattice detector must find the wrap itself.
 - ``"tyre_family"``: a torus (closed, genus 1) of tube radius ``r`` and
   centre-line radius 3-4 ``r``, tread elements on the outer band of the
   cross-section (half-width 20-26 degrees, 2.3-3 lattice spacings wide) on
-  a lattice in the two angle directions, wrapping around the circumference.
-  The band's metric varies with the distance from the axis; the truth's
+  a lattice in the two angle directions, wrapping around the circumference,
+  two rows across at least (a phase that leaves room for one row is moved
+  half a row across). The band's metric varies with the distance from the axis; the truth's
   generators are those at the band's mean radius, within 1.7 % of the local
   lattice anywhere on it.
 - ``"torus_family"``: a torus patterned all over: elements on a lattice in
@@ -422,10 +423,14 @@ def _tyre(name, seed, n_vertices, rng, rt, negative=None):
     elevation = float(rng.uniform(0.07, 0.12)) * s_short
     P, F, base, normals, rr = _torus_mesh(r, Rm, mean_rho, n_vertices, rt)
     origin = np.array([rt.uniform(0, C), rt.uniform(-0.3, 0.3) * s1])
+    node_ij, node_flat = _lattice_in_strip(G, origin, C, -half * r + radius, half * r - radius)
+    if len(node_flat) < 1.5 * a:
+        # one row around: a frieze, not a lattice; half a row across puts two rows on the band
+        origin = origin + np.array([0.0, 0.5 * abs(np.cross(G[0], G[1])) / np.linalg.norm(G[0])])
+        node_ij, node_flat = _lattice_in_strip(G, origin, C, -half * r + radius, half * r - radius)
     # element offsets in true arc lengths: the x offset scales with the local radius
     ij, off = _nearest_periodic(P, G, origin, C)
     off = off * np.c_[rr / mean_rho, np.ones(len(P))]
-    node_ij, node_flat = _lattice_in_strip(G, origin, C, -half * r + radius, half * r - radius)
     keys = {tuple(k) for k in node_ij.tolist()}
     canon = _canonical(ij, G, origin, C)
     is_node = np.array([tuple(k) in keys for k in canon.tolist()], bool) & (np.abs(P[:, 1]) <= half * r + s1)

@@ -84,6 +84,19 @@ def test_cut_annulus_opens_a_tube_along_one_seam():
     assert cut_annulus(*_VF(synthetic.make("square", n_vertices=2000))) is None  # one boundary loop
 
 
+@pytest.mark.parametrize("seed, n", [(8, 20_000), (10, 15_000), (0, 15_000)])
+def test_a_tyres_tread_carries_a_lattice_not_one_row(seed, n):
+    # draws (8 and 10 at these sizes) whose phase across the band left room for one row only
+    # (a frieze under lattice truth) get a second row; the others keep theirs
+    s = synthetic.make_closed("tyre_family", seed=seed, n_vertices=n)
+    t = s.lattices[0]
+    along = float(np.abs(t.generators[:, 0]).max())  # the wrap lies along x: the longest x step
+    around = s.params["circumference"] / along
+    assert len(t.nodes_xyz) >= 1.5 * around
+    y = np.asarray(t.nodes_flat)[:, 1]
+    assert y.max() - y.min() >= 0.5 * float(np.abs(t.generators[:, 1]).max())  # nodes across the band
+
+
 def test_structured_region_is_the_tread_band():
     # the tyre's tread band holds every element; the plain rest of the torus is
     # left out (it is charted no more), but for a margin of the descriptor's radius
