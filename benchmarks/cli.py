@@ -338,6 +338,7 @@ def main():
     checkouts = [("this", HERE)] + ([("old", os.path.abspath(args.old))] if args.old else [])
     sizes = [int(s) for s in args.sizes.split(",") if s]
     if args.markdown:
+        print("## `regrid detect` as a process: cold and warm starts, the named shapes against the square\n")
         print(preamble())
     else:
         print(f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}, {time.strftime('%Y-%m-%d %H:%M')}")
