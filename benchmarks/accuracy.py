@@ -69,7 +69,7 @@ CLOSED_NEGATIVES = ("tube_family/plain", "tube_family/random", "tube_family/bond
 
 
 def heldout_kinds():
-    return (synthetic.FAMILIES + synthetic.NEARREGULAR_FAMILIES + CLOSED_POSITIVES
+    return (synthetic.FAMILIES + synthetic.NEARREGULAR_FAMILIES + synthetic.FLARED_FAMILIES + CLOSED_POSITIVES
             + ("random_bumps", "plain_noise") + synthetic.NEGATIVE_FAMILIES + CLOSED_NEGATIVES)
 
 
@@ -82,7 +82,8 @@ def make_shape(kind, seed, n_vertices):
     name, _, elements = kind.partition("/")
     if name in synthetic.CLOSED_FAMILIES:
         return synthetic.make_closed(name, seed=seed, n_vertices=n_vertices, elements=elements or "lattice")
-    if name in synthetic.FAMILIES + synthetic.NEGATIVE_FAMILIES + synthetic.NEARREGULAR_FAMILIES:
+    if name in (synthetic.FAMILIES + synthetic.NEGATIVE_FAMILIES + synthetic.NEARREGULAR_FAMILIES
+                + synthetic.FLARED_FAMILIES):
         return synthetic.make_family(name, seed=seed, n_vertices=n_vertices)
     base, overrides = EXTRA.get(name, (name, {}))
     return synthetic.make(base, seed=seed, n_vertices=n_vertices, **overrides)

@@ -33,6 +33,8 @@ CLOSED_PLAIN_KINDS = "tube_family/plain,tyre_family/plain,cup_family/plain"
 CLOSED_TEXTURED_KINDS = ("tube_family/random,tube_family/bond,capped_family/random,tyre_family/random,"
                          "tyre_family/bond,torus_family/random")
 
+HELDOUT_SEEDS = ",".join(str(s) for s in range(1000, 1020))
+
 SECTIONS = [
     ("accuracy_sheets", f"benchmarks/accuracy.py --split heldout --draws 20 --kinds {SHEET_KINDS} "
                         "--n-vertices 20000 --n-landmarks 300 --markdown"),
@@ -42,7 +44,10 @@ SECTIONS = [
                                  "--n-vertices 20000 --n-landmarks 300 --markdown"),
     ("accuracy_closed", f"benchmarks/accuracy.py --split heldout --draws 20 --kinds {CLOSED_KINDS} "
                         "--n-vertices 30000 --n-landmarks 300 --markdown"),
+    ("accuracy_flared", "benchmarks/accuracy.py --split heldout --draws 20 --kinds flared_wall_family "
+                        "--n-vertices 30000 --n-landmarks 300 --markdown"),
     ("friezes", "benchmarks/friezes.py --seeds 0,1,2,3,4 --n-vertices 30000 --markdown"),
+    ("friezes_heldout", f"benchmarks/friezes.py --seeds {HELDOUT_SEEDS} --n-vertices 30000 --markdown"),
     ("rotational", "benchmarks/rotational.py --seeds 60-79 --n-vertices 20000 --markdown"),
     ("detect", "benchmarks/detect.py --markdown"),
     ("flatten", "benchmarks/flatten.py --quick --child-sizes '' --markdown"),
