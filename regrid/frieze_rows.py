@@ -55,6 +55,11 @@ _PROMINENCE = 3.0  # pooled element signal at a frieze's elements over its media
 
 
 _CONTRAST = 0.3  # least (median element score) - (median null score) of a row
+#: A validated element's pooled signal is at least this share of the row's median. Calibrated on:
+#: ``frieze_family`` and ``friezes_family`` seeds 0-4 at 30K (elements 0.50-1.9, the 132 of them);
+#: row ends extended onto the plain ~0.01 (``frieze_family`` seeds 20-59 at 20K: 6 such rows, each exact
+#: without its plain end; held out: ``docs/benchmarks.md``, section ``friezes_heldout``).
+_NODE_RELIEF = 0.25
 
 
 _MAX_RMS = 0.1  # of |t|: RMS residual of a chain's nodes about the fitted row
@@ -161,8 +166,30 @@ def validated_rows(image, z, observed, v, free, t):
             continue
         row = _fit_row(image, z, observed, free, uv[members], t, off)
         if row is not None:
-            out.append(_prominent(image, _alone(row, z, observed, rc, uv, off), v, background))
+            out.append(_on_relief(image, _prominent(image, _alone(row, z, observed, rc, uv, off), v, background), v))
     return out
+
+
+def _on_relief(image, row, v):
+    """`row` without the elements on plain surface, then its longest run of validated elements.
+
+    A node is on plain surface when the pooled element signal `v` there is
+    under :data:`_NODE_RELIEF` of its median over the row's elements: a row
+    extended past its last element, onto the plain, correlates with its
+    consensus at 0.55 there (the consensus of smooth relief is smooth too).
+    """
+    ok = np.asarray(row["validated"], bool)
+    if not ok.any():
+        return row
+    rc = np.clip(np.rint(image.uv_to_pixel(row["uv"])).astype(int), 0, np.array(v.shape) - 1)
+    at = v[rc[:, 0], rc[:, 1]]
+    keep = ok & (at >= _NODE_RELIEF * float(np.median(at[ok])))
+    if np.array_equal(keep, ok):
+        return row
+    i = np.asarray(row["i"])
+    keep = _longest_run(i, keep)
+    i0 = int(i[keep].min()) if keep.any() else 0  # the first element stays node [0, 0]
+    return {**row, "validated": keep, "i": i - i0, "origin": np.asarray(row["origin"]) + i0 * np.asarray(row["t"])}
 
 
 def _prominent(image, row, v, background):

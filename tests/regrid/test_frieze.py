@@ -149,3 +149,14 @@ def test_a_row_continuing_a_drifting_lattice_at_its_rim_is_not_a_frieze(stretch)
     other = _row_along([0.0, 13.0], [rim + 2 * local, 0.0], 5)
     kept, _ = _not_lattice([beyond, other], [grid])
     assert len(kept) == 1 and kept[0] is other
+
+
+@pytest.mark.parametrize("seed", [27, 35])
+def test_a_row_is_not_extended_onto_the_plain_past_its_last_element(seed):
+    # draws (20K) whose row the search carried one node past its end, onto plain surface that
+    # correlates with the smooth consensus at ~0.55: exactly the true elements now
+    s = synthetic.make_family("frieze_family", seed=seed, n_vertices=20_000)
+    r = detect_regularity(s.V, s.F, n_landmarks=300, seed=seed, kinds="lattice,frieze")
+    m = score_detection(s, r)["lattices"][0]
+    assert m["kind"] == "frieze" and m["recall"] == 1.0 and m["precision"] == 1.0
+    assert m["n_found"] == m["n_true"]
