@@ -1,4 +1,4 @@
-"""Frieze detection (issue 23) on the frieze families and their negatives.
+"""Frieze detection on the frieze families and their negatives.
 
 Usage: python3 benchmarks/friezes.py [--seeds 0,1,2,3,4] [--n-vertices 30000] [--n-landmarks 300] [--markdown]
 

@@ -1,4 +1,4 @@
-"""Rotational repetition (issue 23) on the rotational families and their negatives.
+"""Rotational repetition on the rotational families and their negatives.
 
 Usage: python3 benchmarks/rotational.py [--seeds 0-9] [--families rosette_family,...] [--n-vertices 20000]
        [--n-landmarks 300] [--rows] [--markdown]

@@ -1,4 +1,4 @@
-"""Rotational grids: equal elements at equal geodesic angles on circles about a centre (issue 23).
+"""Rotational grids: equal elements at equal geodesic angles on circles about a centre.
 
 A rotational grid is ``n`` elements (the order, 5-64) at angles ``theta_j +
 2 pi k / n`` on one or more concentric geodesic circles (rings) of radius
@@ -56,7 +56,7 @@ from .validation import masked_correlation
 
 __all__ = ["ROTATIONAL_MIN_ELEMENTS", "RotationalSearch", "find_rotational", "with_rotational"]
 
-#: Fewest validated elements of a ring (issue 23: an order below 5 is "no grid").
+#: Fewest validated elements of a ring (an order below 5 is "no grid").
 ROTATIONAL_MIN_ELEMENTS = 5
 
 _RING_SHARE = 0.3  # a ring's radii: comb energy at least this share of the largest
