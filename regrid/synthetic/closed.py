@@ -426,7 +426,7 @@ def _tyre(name, seed, n_vertices, rng, rt, negative=None):
     node_ij, node_flat = _lattice_in_strip(G, origin, C, -half * r + radius, half * r - radius)
     if len(node_flat) < 1.5 * a:
         # one row around: a frieze, not a lattice; half a row across puts two rows on the band
-        origin = origin + np.array([0.0, 0.5 * abs(np.cross(G[0], G[1])) / np.linalg.norm(G[0])])
+        origin = origin + np.array([0.0, 0.5 * abs(np.linalg.det(G)) / np.linalg.norm(G[0])])
         node_ij, node_flat = _lattice_in_strip(G, origin, C, -half * r + radius, half * r - radius)
     # element offsets in true arc lengths: the x offset scales with the local radius
     ij, off = _nearest_periodic(P, G, origin, C)
