@@ -15,7 +15,7 @@ from scipy.spatial import cKDTree
 
 from .element_signal import element_evidence, element_signal, normalized_blur
 from .image_sampling import local_maxima, nanmedian_first_axis, patch_pixels
-from .validation import MIN_LATTICE_SHARE, masked_correlation
+from .validation import MIN_LATTICE_SHARE, masked_correlation, null_threshold
 
 __all__ = ["FRIEZE_MIN_ELEMENTS", "N_CANDIDATES", "SAME_T", "pair_generators", "pooled_signal", "same_generator", "validated_rows"]
 
@@ -39,22 +39,16 @@ _PATCH = 0.45  # patch radius, of |t|
 _PATCH_SAMPLES = 6  # patch samples along a radius (a sparser grid of pixels on large patches)
 
 
-_MIN_SCORE = 0.4  # absolute floor of a node's correlation with the consensus
-
-
-_TYPICAL = 0.6  # ... and at least this share of the median correlation of the linked elements
-
-
-_NULL_QUANTILE = 0.95
-
-
-_MIN_SEEN = 0.8  # least observed share of an element's patch
+# The null test (with validation.null_threshold), shared with the rings of regrid.rotational:
+MIN_SCORE = 0.4  # absolute floor of a node's correlation with the consensus
+TYPICAL = 0.6  # ... and at least this share of the median correlation of the typical elements
+MIN_SEEN = 0.8  # least observed share of an element's patch
+CONTRAST = 0.3  # least (median element score) - (median null score) of a row (a ring)
 
 
 _PROMINENCE = 3.0  # pooled element signal at a frieze's elements over its median on the free surface
 
 
-_CONTRAST = 0.3  # least (median element score) - (median null score) of a row
 #: A validated element's pooled signal is at least this share of the row's median. Calibrated on:
 #: ``frieze_family`` and ``friezes_family`` seeds 0-4 at 30K (elements 0.50-1.9, the 132 of them);
 #: row ends extended onto the plain ~0.01 (``frieze_family`` seeds 20-59 at 20K: 6 such rows, each exact
@@ -309,11 +303,11 @@ def _fit_row(image, z, observed, free, uv, t, off):
     # an element is localised along its row: between two elements the patch is not one
     along_median = float(np.median(null[ok & along])) if (ok & along).any() else 0.0
     null = null[ok]
-    thr = max(_MIN_SCORE, float(np.quantile(null, _NULL_QUANTILE))) if len(null) >= 8 else max(_MIN_SCORE, 0.5)
+    thr = null_threshold(null, MIN_SCORE)
     # an element looks like the row's elements as much as a typical one does, not merely more than noise
-    thr = max(thr, _TYPICAL * float(np.median(score[linked])))
+    thr = max(thr, TYPICAL * float(np.median(score[linked])))
     relief = np.count_nonzero(np.abs(np.nan_to_num(T)) >= 0.2)
-    validated = (score >= thr) & (seen >= _MIN_SEEN) & (relief >= 4)
+    validated = (score >= thr) & (seen >= MIN_SEEN) & (relief >= 4)
     validated = _longest_run(i, validated)
     step = int(np.gcd.reduce(np.diff(i[validated]))) if validated.sum() >= 2 else 1
     if step > 1:  # elements at every other (third) node: the row's generator is step * t
@@ -330,7 +324,7 @@ def _fit_row(image, z, observed, free, uv, t, off):
     i0 = int(i[validated].min()) if validated.any() else 0  # the first element is node [0, 0]
     typical = float(np.median(score[validated])) if validated.any() else 0.0
     contrast = typical - max(null_median, along_median) if validated.any() else 0.0
-    if contrast < _CONTRAST:  # the element is everywhere around the row too: a lattice, or texture
+    if contrast < CONTRAST:  # the element is everywhere around the row too: a lattice, or texture
         validated = np.zeros_like(validated)
     return {"i": i - i0, "uv": uv, "score": score, "validated": validated, "t": t, "origin": origin + i0 * t,
             "threshold": thr, "contrast": contrast, "template": T}

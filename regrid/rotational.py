@@ -27,7 +27,7 @@ lattice owns:
    the ring's radial extent (off the ring);
 4. a ring needs :data:`ROTATIONAL_MIN_ELEMENTS` validated elements, at least
    :data:`_RING_FILL` of its nodes on the surface; its elements' median
-   score exceeds the median null score by :data:`_CONTRAST`, they stand out
+   score exceeds the median null score by :data:`~regrid.frieze_rows.CONTRAST`, they stand out
    of the surface (:data:`_PROMINENCE`), and the centre holds no element
    like them (six equal neighbours about an equal element are a hexagonal
    lattice's node, not a rosette);
@@ -49,10 +49,11 @@ from scipy.spatial import cKDTree
 
 from .arbitration import owned_pixels
 from .element_signal import normalized_blur
+from .frieze_rows import CONTRAST, MIN_SCORE, MIN_SEEN, TYPICAL
 from .image_sampling import bilinear, local_maxima, nanmedian_first_axis
 from .result import Grid, ValidatedElements
 from .rotational_centre import ORDERS, PolarSampler, find_centres, ring_spectra, search_inputs
-from .validation import masked_correlation
+from .validation import masked_correlation, null_threshold
 
 __all__ = ["ROTATIONAL_MIN_ELEMENTS", "RotationalSearch", "find_rotational", "with_rotational"]
 
@@ -65,12 +66,7 @@ _FOLD = 16  # profile samples per angular step
 _PATCH = 0.45  # patch radius, of the arc spacing
 _PATCH_SAMPLES = 6  # patch samples along a radius
 _SNAP = 0.2  # of the arc spacing (and of the step in angle): the reach of a node's snap
-_MIN_SCORE = 0.4
-_TYPICAL = 0.6
-_NULL_QUANTILE = 0.95
-_MIN_SEEN = 0.8
 _RING_FILL = 0.8  # least share of a ring's nodes on the surface that validate
-_CONTRAST = 0.3
 _RING_RMS = 0.07  # of the arc spacing: RMS offset of the elements from an even ring
 _ALONE_SHARE = 0.875  # least share of the alike elements about a ring that lie on it
 _PROMINENCE = 2.5  # relief at the elements over its median on the free surface (3.1-8.9 on the test images)
@@ -252,10 +248,10 @@ def _validate_ring(image, f, w, centre, ring, order, others):
             n_seen.append(y)
     null, null_seen = np.concatenate(nulls), np.concatenate(n_seen)
     ok = null_seen >= 0.5
-    thr = max(_MIN_SCORE, float(np.quantile(null[ok], _NULL_QUANTILE))) if ok.sum() >= 8 else max(_MIN_SCORE, 0.5)
-    on = seen >= _MIN_SEEN
+    thr = null_threshold(null[ok], MIN_SCORE)
+    on = seen >= MIN_SEEN
     if np.any(on & (score >= thr)):  # as alike as a typical element, not merely more than noise
-        thr = max(thr, _TYPICAL * float(np.median(score[on & (score >= thr)])))
+        thr = max(thr, TYPICAL * float(np.median(score[on & (score >= thr)])))
     validated = on & (score >= thr)
     null_median = max(float(np.median(null[ok])) if ok.any() else 0.0,
                       float(np.median(between[b_seen >= 0.5])) if np.any(b_seen >= 0.5) else 0.0)
@@ -265,7 +261,7 @@ def _validate_ring(image, f, w, centre, ring, order, others):
     ring.found = int(validated.sum())
     P, M = _patches(image, f, w, centre, R[validated], theta[validated], ab)
     ring.relief = float(np.median([np.std(p[m]) for p, m in zip(P, M)])) if validated.any() else 0.0
-    if (validated.sum() < _RING_FILL * max(int(on.sum()), 1) or ring.contrast < _CONTRAST
+    if (validated.sum() < _RING_FILL * max(int(on.sum()), 1) or ring.contrast < CONTRAST
             or _ring_rms(R, theta, validated, order) > _RING_RMS * s):
         ring.validated = np.zeros_like(validated)
     return ring
@@ -342,7 +338,7 @@ def _lattice_node(image, f, w, centre, ring):
     P, M = _patches(image, f, w, centre, 0.0, ring.theta[:1], ring.ab)
     relief = float(np.std(P[0][M[0]])) if M[0].sum() >= 4 else 0.0
     # as tall an element as the ring's, not a faint echo of their skirts
-    return bool(np.any((score >= ring.threshold) & (seen >= _MIN_SEEN)) and relief >= 0.5 * ring.relief)
+    return bool(np.any((score >= ring.threshold) & (seen >= MIN_SEEN)) and relief >= 0.5 * ring.relief)
 
 
 def _refit_centre(centre, rings):

@@ -23,7 +23,8 @@ from .grid_geometry import lattice_index, lattice_spacing, local_lattice, node_g
 from .image_sampling import local_maxima, nanmedian_first_axis, patch_pixels
 from .result import ValidatedElements
 
-__all__ = ["validate_elements", "element_matches", "close_seams", "MIN_ELEMENTS", "MIN_DEGREE", "MIN_LATTICE_SHARE"]
+__all__ = ["validate_elements", "element_matches", "close_seams", "MIN_ELEMENTS", "MIN_DEGREE", "MIN_LATTICE_SHARE",
+           "null_threshold"]
 
 #: Fewest validated structural elements for a grid to count as detected. A
 #: 2 x 2 block is the smallest arrangement that shows two independent
@@ -345,9 +346,16 @@ def _grow_elements(consensus, P, Hk, obs, valid, seed, null_P, null_M, cell, min
     coverage = (region & agree & support[None]).sum(axis=(1, 2)) / np.maximum(seen, 1)
     score = masked_correlation(P[:, cell], (obs & defined[None])[:, cell], Tf[cell])
     null = masked_correlation(null_P, null_M & defined[cell][None], Tf[cell])
-    score_min = max(min_score, float(np.quantile(null, _NULL_QUANTILE))) if len(null) >= 8 else max(
-        min_score, 0.5)
+    score_min = null_threshold(null, min_score)
     return _Growth(region=region, observed=observed, coverage=coverage, score=score, null=null, score_min=score_min)
+
+
+def null_threshold(null, min_score):
+    """The least correlation of an element with its consensus: `min_score`, and above the
+    :data:`_NULL_QUANTILE` of the correlations at the null places (off the lattice, between or beside
+    a row's or a ring's elements) when there are eight of them (else at least 0.5)."""
+    null = np.asarray(null, float)
+    return max(min_score, float(np.quantile(null, _NULL_QUANTILE))) if len(null) >= 8 else max(min_score, 0.5)
 
 
 def _label_elements(image_2x, uv, pix, labelled, validated, allowed):
