@@ -70,6 +70,10 @@ _RING_FILL = 0.8  # least share of a ring's nodes on the surface that validate
 _RING_RMS = 0.07  # of the arc spacing: RMS offset of the elements from an even ring
 _ALONE_SHARE = 0.875  # least share of the alike elements about a ring that lie on it
 _PROMINENCE = 2.5  # relief at the elements over its median on the free surface (3.1-8.9 on the test images)
+#: Of the arc spacing: the farthest a blob ring's element lies from a peak of the relief (its centre
+#: stands out most). rotational families seeds 0-5 (20K): at most 0.12; the chance rings of a brick
+#: bond (``bond_family`` seed 1003): 0.51-0.57 (the flanks of its bricks) and one node 0.96 (a gap).
+_PEAK_REACH = 0.3
 _MAX_CANDIDATES = 4
 
 
@@ -287,6 +291,12 @@ def _relief(f, w, s, px):
     return np.where(w > 0, v, 0.0)
 
 
+def _relief_peaks(v, free, s, px):
+    """(k, 2) pixels of the local maxima of the relief `v` on the `free` pixels, 0.8 arc spacings `s` apart."""
+    peak = local_maxima(np.where(free, v, 0.0), size=max(3, 2 * int(0.4 * s / px) + 1), cval=0.0)
+    return np.argwhere(peak & free)
+
+
 def _alone(image, f, w, v, free, centre, ring, others):
     """Whether the ring's element is found on the ring: of the alike candidates about it, a share of
     :data:`_ALONE_SHARE` on it.
@@ -301,8 +311,7 @@ def _alone(image, f, w, v, free, centre, ring, others):
     n = len(ring.theta)
     s = 2.0 * np.pi * ring.R / n
     px = float(image.pixel_size)
-    peak = local_maxima(np.where(free, v, 0.0), size=max(3, 2 * int(0.4 * s / px) + 1), cval=0.0)
-    rc = np.argwhere(peak & free)
+    rc = _relief_peaks(v, free, s, px)
     d = image.pixel_to_uv(rc.astype(float)) - centre
     r = np.hypot(d[:, 0], d[:, 1])
     el = centre + ring.radius[ring.validated, None] * np.c_[np.cos(ring.theta), np.sin(ring.theta)][ring.validated]
@@ -320,6 +329,33 @@ def _alone(image, f, w, v, free, centre, ring, others):
     alike = int(np.count_nonzero((score >= ring.threshold) & (seen >= 0.5) & (relief >= 0.5 * ring.relief)))
     n_ok = int(ring.validated.sum())
     return n_ok / (n_ok + alike) >= _ALONE_SHARE
+
+
+def _centred_on_peaks(image, v, free, centre, ring):
+    """Whether `ring` still holds an element pattern once its blob nodes off the relief's peaks are dropped.
+
+    A blob ring's element stands out most at its centre: a validated node
+    farther than :data:`_PEAK_REACH` arc spacings from every local maximum
+    of the relief `v` is dropped (in place); the ring is kept with
+    :data:`ROTATIONAL_MIN_ELEMENTS` nodes left and :data:`_RING_FILL` of
+    the ones it had. A ring of ribs (longer radially than half its arc
+    spacing) is not localised along its ribs and is kept as it is.
+    """
+    n = len(ring.theta)
+    s = 2.0 * np.pi * ring.R / n
+    if ring.extent > 0.5 * s:
+        return True
+    rc = _relief_peaks(v, free, s, float(image.pixel_size))
+    if len(rc) == 0:
+        return False
+    idx = np.flatnonzero(ring.validated)
+    el = centre + ring.radius[idx, None] * np.c_[np.cos(ring.theta[idx]), np.sin(ring.theta[idx])]
+    near = cKDTree(image.pixel_to_uv(rc.astype(float))).query(el)[0] <= _PEAK_REACH * s
+    before = len(idx)
+    ring.validated = ring.validated.copy()
+    ring.validated[idx[~near]] = False
+    kept = int(near.sum())
+    return kept >= ROTATIONAL_MIN_ELEMENTS and kept >= _RING_FILL * before
 
 
 def _prominent(image, v, centre, rings, free):
@@ -436,6 +472,9 @@ def _try_centre(image, f, w, free, sampler, dist, cand):
     if not good:
         return None, most, ""
     v = _relief(f, w, min(2.0 * np.pi * r.R / cand.order for r in good), float(image.pixel_size))
+    good = [r for r in good if _centred_on_peaks(image, v, free, centre, r)]
+    if not good:
+        return None, most, "the ring's elements are not centred on the relief (the flanks of other elements)"
     if not _prominent(image, v, centre, good, free):
         return None, most, "the elements of the best ring do not stand out of the surface"
     good = [r for r in good if _alone(image, f, w, v, free, centre, r, [(o.R, o.extent) for o in good if o is not r])]

@@ -3,7 +3,7 @@
 Usage: python3 tools/fingerprint.py [--n-vertices 20000] [-o OUT.json] [--compare BASE.json]
 
 Runs ``detect_regularity`` in this process on the named shapes, one draw of
-each synthetic family (open, closed, near-regular, frieze, negative) and
+each synthetic family (open, closed, near-regular, frieze, rotational, negative) and
 prints one line per input: the grids (kind, element count, generators to 1e-9)
 and a SHA-256 of the per-vertex labels. ``--compare`` exits 1 and names every
 input whose fingerprint differs from a stored one (written by ``-o``).
@@ -33,6 +33,9 @@ def inputs(n):
     for name in synthetic.CLOSED_FAMILIES:
         s = synthetic.make_closed(name, seed=0, n_vertices=n)
         yield f"{name}:0", s.V, s.F, "lattice"
+    for name in synthetic.ROTATIONAL_FAMILIES + synthetic.ROTATIONAL_NEGATIVE_FAMILIES:
+        s = synthetic.make_rotational(name, seed=1, n_vertices=n)
+        yield f"{name}:1", s.V, s.F, "lattice,frieze,rotational"
 
 
 def fingerprint(result):

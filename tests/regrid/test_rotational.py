@@ -101,6 +101,33 @@ def test_random_bumps_image_is_no_rotational_grid():
     assert find_rotational(image).grids == ()
 
 
+def test_a_blob_ring_keeps_its_nodes_on_the_elements_and_drops_those_on_their_flanks():
+    from regrid import rotational as rot
+
+    order, R = 10, 35.0
+    image, c, nodes = _rosette_image(order, (R,))
+    s = 2 * np.pi * R / order
+    w = np.asarray(image.covered, float)
+    free = np.asarray(image.domain, bool)
+    v = rot._relief(np.where(w > 0, image.values, 0.0), w, s, float(image.pixel_size))
+    theta = 0.3 + 2 * np.pi * np.arange(order) / order
+
+    def ring(radius):
+        return rot._Ring(R=R, extent=0.1 * s, theta0=0.3, radius=np.asarray(radius, float), theta=theta,
+                         validated=np.ones(order, bool))
+
+    on = ring(np.full(order, R))
+    assert rot._centred_on_peaks(image, v, free, c, on) and on.validated.all()
+    # every node half an arc spacing outwards, on the elements' outer flanks: no element pattern
+    flanks = ring(np.full(order, R + 0.5 * s))
+    assert not rot._centred_on_peaks(image, v, free, c, flanks)
+    assert not flanks.validated.any()
+    # one node of ten on a flank: that node alone is dropped
+    one = ring(np.where(np.arange(order) == 4, R + 0.5 * s, R))
+    assert rot._centred_on_peaks(image, v, free, c, one)
+    assert np.flatnonzero(~one.validated).tolist() == [4]
+
+
 def test_excluded_pixels_hold_no_element():
     image, c, _ = _rosette_image(10, (35.0,))
     H, W = image.values.shape
@@ -222,6 +249,16 @@ def test_rotational_negative(name, seed):
     shape, result = _family(name, seed)
     assert not result.detected, [(g.kind, g.order) for g in result.grids]
     assert result.reason
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", (7, 18))
+def test_an_irregular_brick_bond_holds_no_ring(seed):
+    """A staggered bond seats six bricks about a gap at roughly equal angles: ``bond_family`` seed 18 gave
+    a chance ring of 6 on the flanks of its bricks, seed 7 (with the detection's seed 0) another."""
+    shape = synthetic.make_family("bond_family", seed=seed, n_vertices=N_VERTICES)
+    result = detect_regularity(shape.V, shape.F, n_landmarks=N_LANDMARKS, kinds="lattice,frieze,rotational")
+    assert not result.detected, [(g.kind, len(g.ij)) for g in result.grids]
 
 
 @pytest.mark.slow
