@@ -71,8 +71,9 @@ _RING_RMS = 0.07  # of the arc spacing: RMS offset of the elements from an even 
 _ALONE_SHARE = 0.875  # least share of the alike elements about a ring that lie on it
 _PROMINENCE = 2.5  # relief at the elements over its median on the free surface (3.1-8.9 on the test images)
 #: Of the arc spacing: the farthest a blob ring's element lies from a peak of the relief (its centre
-#: stands out most). rotational families seeds 0-5 (20K): at most 0.12; the chance rings of a brick
-#: bond (``bond_family`` seed 1003): 0.51-0.57 (the flanks of its bricks) and one node 0.96 (a gap).
+#: stands out most). Calibrated on the rotational families' seeds 0-5 (20K): at most 0.12; and the
+#: chance ring of 6 on a brick bond (``bond_family`` seed 18): 0.62, on the flanks of its bricks.
+#: Held out: ``bond_family`` seeds 1000-1019 (seed 1003's rings: 0.51-0.57, and a node in a gap 0.96).
 _PEAK_REACH = 0.3
 _MAX_CANDIDATES = 4
 
