@@ -26,7 +26,7 @@ from ..errors import IncompatibleLatticesError
 from ..lattice import unimodular_matrices
 from .base_surface import extend_uv
 from .decomposition import uv_edge_length
-from .lattice_frame import as_lattice_frame, lattice_coordinates, lattice_to_uv, make_frame
+from .lattice_frame import as_lattice_frame, lattice_coordinates, lattice_to_uv, replace_frame
 
 __all__ = [
     "LatticeMatch",
@@ -235,8 +235,8 @@ def structural_correspondence(V_source, F_source, source, V_target, F_target, ta
         if len(frame.uv) != len(V):
             _checks.raise_parameter_error(name, caller, f"a detection of its mesh ({len(V)} vertices)",
                                           f"one of {len(frame.uv)} vertices")
-    A = make_frame(extend_uv(Vs, Fs, A.uv), A.generators, A.origin, A.node_ij, A.node_uv, A.validated, caller)
-    B = make_frame(extend_uv(Vt, Ft, B.uv), B.generators, B.origin, B.node_ij, B.node_uv, B.validated, caller)
+    A = replace_frame(A, caller, uv=extend_uv(Vs, Fs, A.uv))
+    B = replace_frame(B, caller, uv=extend_uv(Vt, Ft, B.uv))
     match = match_lattices(A, B, tol=tol)
     alpha_a = lattice_coordinates(A)
     alpha_b = match.map(alpha_a)

@@ -39,7 +39,7 @@ from .base_surface import BASE_METHODS, cotan_laplacian, extend_uv, solve_base
 from .consensus import consensus_element, node_shifts, off_support, pooled_consensus
 from .elements import ELEMENT_STAMPS, Element, evaluate_element, image_element, stamp_element
 from .lattice_frame import (LatticeFrame, as_lattice_frame, cell_geometry, grid_line_distance, lattice_coordinates,
-                            lattice_frame, lattice_to_uv, make_frame)
+                            lattice_frame, lattice_to_uv, replace_frame)
 from .sampling import point_to_surface_distance, sample_surface
 from .subdivision import subdivide_midpoint
 
@@ -229,7 +229,7 @@ def decompose(
     exclude = check_vertex_mask(exclude_per_vertex, len(V), "exclude_per_vertex", caller)
     progress = as_progress(progress)
     uv = extend_uv(V, F, frame.uv)
-    frame = make_frame(uv, frame.generators, frame.origin, frame.node_ij, frame.node_uv, frame.validated, caller)
+    frame = replace_frame(frame, caller, uv=uv)
     h_uv = uv_edge_length(uv, F)
     band = h_uv if band is None else _checks.check_float(band, "band", caller, min=0.0, min_exclusive=True)
     pool_cells = _checks.check_bool(pool_cells, "pool_cells", caller)
@@ -241,7 +241,7 @@ def decompose(
     alpha = lattice_coordinates(frame)
     cell, offset, node, in_lattice = cell_geometry(frame, alpha)
     progress(0.2, "base")
-    grid_line = grid_line_distance(frame, offset) <= band
+    grid_line = grid_line_distance(frame, alpha) <= band
     in_cell = (node >= 0) | (in_lattice & exclude)
     border = np.zeros(len(V), dtype=bool)
     border[boundary_edges(F).ravel()] = True
@@ -265,7 +265,7 @@ def decompose(
             shift = node_shifts(detail, offset, node, ~exclude, element, len(frame.node_ij))
             shift -= shift[frame.validated].mean(axis=0)  # the lattice as a whole stays put
             node_uv = lattice_to_uv(frame, frame.node_ij - shift)
-            frame = make_frame(uv, frame.generators, frame.origin, frame.node_ij, node_uv, frame.validated, caller)
+            frame = replace_frame(frame, caller, node_uv=node_uv)
             alpha = lattice_coordinates(frame)
             cell, offset, node, in_lattice = cell_geometry(frame, alpha)
             element = consensus_element(detail, node, ~exclude, frame, resolution, caller, interpolator)
@@ -275,7 +275,7 @@ def decompose(
         progress(0.95, "base off the elements")
         in_cell = (node >= 0) | (in_lattice & exclude)
         off = (node >= 0) & ~exclude & off_support(element, offset, h_uv)
-        grid_line = grid_line_distance(frame, offset) <= band
+        grid_line = grid_line_distance(frame, alpha) <= band
         fixed = ~exclude & (~in_cell | grid_line | border | off)
         values = np.where((fixed & ~in_cell)[:, None], smooth, V)
         base = solve_base(L, area, fixed, values, method, smooth, border)

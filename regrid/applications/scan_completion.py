@@ -23,7 +23,7 @@ from .._progress import as_progress, subprogress
 from ..mesh import unique_edges
 from .base_surface import extend_uv
 from .decomposition import apply_element, check_vertex_mask, decompose, Decomposition, element_compensated
-from .lattice_frame import as_lattice_frame, make_frame
+from .lattice_frame import as_lattice_frame, replace_frame
 from .subdivision import subdivide_midpoint
 
 __all__ = ["ScanCompletion", "complete_scan", "refine_filled"]
@@ -286,7 +286,7 @@ def complete_scan(
     V1, F1, filled1 = V, F, filled
     if refine:
         V1, F1, filled1, uv = refine_filled(V, F, filled, uv, edge_length=h)
-    frame1 = make_frame(uv, frame.generators, frame.origin, frame.node_ij, frame.node_uv, frame.validated, caller)
+    frame1 = replace_frame(frame, caller, uv=uv)
     progress(0.1, "decomposition")
     dec = decompose(
         V1, F1, frame1, method=method, band=band, exclude_per_vertex=filled1,

@@ -19,7 +19,7 @@ from .base_surface import extend_uv
 from .consensus import node_shifts
 from .decomposition import decompose, Decomposition, uv_edge_length
 from .elements import cell_sample_offsets, check_element, evaluate_element
-from .lattice_frame import as_lattice_frame, make_frame
+from .lattice_frame import as_lattice_frame, replace_frame
 from .subdivision import subdivide_midpoint
 
 __all__ = ["SuperResolution", "super_resolve"]
@@ -118,7 +118,7 @@ def super_resolve(V, F, structure, element, *, n_subdivisions=None, method="bila
     for k in range(n_subdivisions):
         progress(0.3 * k / max(n_subdivisions, 1), "subdividing")
         V1, F1, (uv,), _ = subdivide_midpoint(V1, F1, (uv,))
-    frame1 = make_frame(uv, frame.generators, frame.origin, frame.node_ij, frame.node_uv, frame.validated, caller)
+    frame1 = replace_frame(frame, caller, uv=uv)
     dec = decompose(V1, F1, frame1, method=method, band=band, progress=subprogress(progress, 0.3, 0.95))
     changed = (dec.node_per_vertex >= 0) & np.all(np.isfinite(dec.offset), axis=1)
     s = dec.offset
