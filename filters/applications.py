@@ -18,6 +18,11 @@ An *element* parameter is one of
 - ``stamp:bump``, ``stamp:dimple``, ``stamp:cross`` or ``stamp:ring``, of peak
   height ``element_height`` (auto: the input's own element height).
 
+Each works on one detected grid (``grid``, among the ``kinds`` asked for):
+regularization, substitution, super-resolution and scan completion on every
+kind, per element (a frieze's cells along its row, a rotational grid's
+annular sectors); correspondence between grids of one kind only.
+
 A filter that finds no grid raises :class:`regrid.errors.NoGridError`, an
 element that is not there :class:`.errors.InputFileError`; nothing in the
 MeshSet changes then.
@@ -27,7 +32,10 @@ import os
 
 import numpy as np
 
+import regrid
 from regrid import applications as apps
+# the function, not the module regrid.applications.lattice_frame (which shadows it once imported)
+from regrid.applications.decomposition import lattice_frame
 from regrid.errors import NoGridError
 from regrid.mesh import boundary_loops
 
@@ -50,8 +58,13 @@ MESH_EXTENSIONS = (".ply", ".obj", ".stl", ".off")
 IMAGE_EXTENSIONS = (".npy", ".png", ".tif", ".tiff")
 
 # ---------------------------------------------------------------- shared params
-# the applications work on one lattice grid: the first (strongest) one
-_DETECT = [p for p in regularity.DETECT_PARAMS if p.name not in ("max_grids", "kinds")]
+# the applications work on one grid, of the kinds asked for: the grid-th (0 the strongest); the search stops
+# after it (max_grids is grid + 1)
+_DETECT_NAMES = tuple(p.name for p in regularity.DETECT_PARAMS if p.name != "max_grids")
+_GRID = Int("grid", 0, min=0, max=regrid.MAX_GRIDS - 1, group="grid search",
+            help="Which detected grid to work on, strongest first (0), among the kinds asked for; in "
+                 "correspondence, the same index on the source and the target.")
+_DETECT = [p for p in regularity.DETECT_PARAMS if p.name != "max_grids"] + [_GRID]
 _ELEMENT = String("element", "stamp:bump", group="element",
                   help="Element: a mesh file (its consensus element), a height image (.npy, .png, .tif) "
                        "or stamp:bump|dimple|cross|ring.")
@@ -72,15 +85,21 @@ def _state(name, result, before, after, element, extra=None):
 
 # ------------------------------------------------------------------ helpers
 def _detect_current(ms, detect, caller, progress=None):
+    """Detect the current mesh's grids; returns ``(result, frame, V, F)``, the frame of grid ``detect["grid"]``."""
+    detect = dict(detect)
+    grid = detect.pop("grid")
     result, V, F = regularity.detect_current(ms, use_stored=True, progress=progress, **detect)
     if not result.detected:
         raise NoGridError(f"{caller}: no grid found on {meshset.layer_name(ms)} ({result.reason}); "
                           "nothing to work on.")
-    return result, V, F
+    if grid >= len(result.grids):
+        raise NoGridError(f"{caller}: grid {grid} asked for, but {meshset.layer_name(ms)} has "
+                          f"{len(result.grids)} grid(s) of kinds {detect['kinds']!r}.")
+    return result, lattice_frame(result, grid=grid), V, F
 
 
 def _detect_values(kw):
-    return {**{p.name: kw[p.name] for p in _DETECT}, "max_grids": 1, "kinds": "lattice"}
+    return {**{name: kw[name] for name in _DETECT_NAMES}, "grid": kw["grid"], "max_grids": kw["grid"] + 1}
 
 
 def _replace_mesh(ms, V, F, attributes=None, labels=None):
@@ -184,7 +203,7 @@ def load_element(spec, generators, *, element_size=None, element_height=None, ow
         ``own_height() -> float``, the input's element height (only called
         when needed).
     detect : dict, default=None
-        Detection parameters for a mesh-file element.
+        Detection parameters for a mesh-file element (its first grid of those kinds is used).
     """
     spec = check_element_spec(spec, caller)
     G = np.asarray(generators, dtype=np.float64)
@@ -199,14 +218,17 @@ def load_element(spec, generators, *, element_size=None, element_height=None, ow
     from . import io
 
     ms2, _ = io.load_meshset(spec)
-    result, V, F = regularity.detect_current(ms2, use_stored=True, progress=None, **(detect or {}))
+    detect = {k: v for k, v in (detect or {}).items() if k != "grid"}
+    if "max_grids" in detect:
+        detect["max_grids"] = 1
+    result, V, F = regularity.detect_current(ms2, use_stored=True, progress=None, **detect)
     if not result.detected:
         raise NoGridError(f"{os.path.basename(spec)}: no grid found on the element mesh ({result.reason}).")
     return apps.decompose(V, F, result).element
 
 
-def _own_height(V, F, result):
-    return lambda: abs(apps.decompose(V, F, result).element.amplitude)
+def _own_height(V, F, frame):
+    return lambda: abs(apps.decompose(V, F, frame).element.amplitude)
 
 
 # ---------------------------------------------------------------- hole fill
@@ -265,15 +287,15 @@ def _detect_with_element(ms, kw, caller, progress):
     """Check the element spec, detect the current mesh's grid, load the element for it.
 
     ``kw`` holds the filter's keyword values (detection params, ``element``,
-    ``element_size``, ``element_height``). Returns ``(result, V, F, element)``.
+    ``element_size``, ``element_height``). Returns ``(result, frame, V, F, element)``.
     """
     check_element_spec(kw["element"], caller)
     detect = _detect_values(kw)
-    result, V, F = _detect_current(ms, detect, caller, progress)
-    el = load_element(kw["element"], result.grids[0].generators, element_size=kw["element_size"],
-                      element_height=kw["element_height"], own_height=_own_height(V, F, result),
+    result, frame, V, F = _detect_current(ms, detect, caller, progress)
+    el = load_element(kw["element"], frame.generators, element_size=kw["element_size"],
+                      element_height=kw["element_height"], own_height=_own_height(V, F, frame),
                       detect=detect, caller=caller)
-    return result, V, F, el
+    return result, frame, V, F, el
 
 
 # ------------------------------------------------------------------ filters
@@ -282,7 +304,7 @@ def _detect_with_element(ms, kw, caller, progress):
     label="Regularity: Regularize Elements",
     category=Category.SMOOTHING | Category.REMESHING,
     description=(
-        "Detects the grid, splits the surface into a smooth base and normal detail (paper section 4, "
+        "Detects the grid (of any kind: see kinds and grid), splits the surface into a smooth base and normal detail (paper section 4, "
         "geometry substitution) and replaces the detail of every validated cell by the consensus element "
         "(the median of all elements), which conceals manufacturing or acquisition irregularities. The base "
         "is fixed on the grid lines and off the elements' support. Same connectivity; writes the labels."
@@ -292,11 +314,11 @@ def _detect_with_element(ms, kw, caller, progress):
     details=True,
 )
 def meshing_regularize_elements(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma,
-                                min_elements, band, progress=None):
+                                min_elements, kinds, grid, band, progress=None):
     caller = "meshing_regularize_elements"
     kw = dict(locals())
-    result, V, F = _detect_current(ms, _detect_values(kw), caller, progress)
-    out = apps.regularize_detail(V, F, result, band=band)
+    result, frame, V, F = _detect_current(ms, _detect_values(kw), caller, progress)
+    out = apps.regularize_detail(V, F, frame, band=band)
     _replace_mesh(ms, out.V, F, _labelled_attributes(result), labels=result.labels)
     state = _state(caller, result, (V, F), (out.V, F), out.element)
     return {"changed_vertices": int(out.changed_per_vertex.sum()), "element_height": out.element.amplitude,
@@ -308,7 +330,7 @@ def meshing_regularize_elements(ms, *, n_landmarks, seed, geodesic_backend, n_sm
     label="Regularity: Substitute Elements",
     category=Category.REMESHING,
     description=(
-        "Detects the grid and replaces the detail of every validated cell by another element, mapped onto "
+        "Detects the grid (any kind) and replaces the detail of every validated cell by another element, mapped onto "
         "the smooth base by normal displacement (paper section 4, fig. 7): the consensus element of another "
         "mesh file, a height image (.npy in mesh units, PNG/TIFF grey levels) of a given physical size, or "
         "a built-in stamp (stamp:bump, stamp:dimple, stamp:cross, stamp:ring). Same connectivity."
@@ -318,10 +340,11 @@ def meshing_regularize_elements(ms, *, n_landmarks, seed, geodesic_backend, n_sm
     details=True,
 )
 def meshing_substitute_elements(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma,
-                                min_elements, element, element_size, element_height, band, progress=None):
+                                min_elements, kinds, grid, element, element_size, element_height, band,
+                                progress=None):
     caller = "meshing_substitute_elements"
-    result, V, F, el = _detect_with_element(ms, dict(locals()), caller, progress)
-    out = apps.substitute_detail(V, F, result, el, band=band)
+    result, frame, V, F, el = _detect_with_element(ms, dict(locals()), caller, progress)
+    out = apps.substitute_detail(V, F, frame, el, band=band)
     _replace_mesh(ms, out.V, F, _labelled_attributes(result), labels=result.labels)
     state = _state(caller, result, (V, F), (out.V, F), el)
     return {"changed_vertices": int(out.changed_per_vertex.sum()), "element_height": el.amplitude,
@@ -350,7 +373,7 @@ def meshing_substitute_elements(ms, *, n_landmarks, seed, geodesic_backend, n_sm
     details=True,
 )
 def meshing_complete_scan(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma,
-                          min_elements, max_hole_size, refine_fill, feather, progress=None):
+                          min_elements, kinds, grid, max_hole_size, refine_fill, feather, progress=None):
     caller = "meshing_complete_scan"
     kw = dict(locals())
     V, F = meshset.current_arrays(ms, caller=caller)
@@ -364,8 +387,8 @@ def meshing_complete_scan(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, 
 
     work = pymeshlab.MeshSet()
     meshset.add_mesh(work, V2, F2, name=ms.current_mesh().label())
-    result, _, _ = _detect_current(work, _detect_values(kw), caller, progress)
-    healed = apps.complete_scan(V2, F2, filled, result, feather=feather)
+    result, frame, _, _ = _detect_current(work, _detect_values(kw), caller, progress)
+    healed = apps.complete_scan(V2, F2, filled, frame, feather=feather)
     _replace_mesh(ms, healed.V, healed.F, {"filled": healed.filled_per_vertex.astype(np.float64),
                                            "u": healed.uv[:, 0], "v": healed.uv[:, 1]})
     state = _state(caller, result, (V, F), (healed.V, healed.F), healed.decomposition.element,
@@ -392,10 +415,11 @@ def meshing_complete_scan(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, 
     details=True,
 )
 def meshing_super_resolution(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch, sigma,
-                             min_elements, element, element_size, element_height, n_subdivisions, progress=None):
+                             min_elements, kinds, grid, element, element_size, element_height, n_subdivisions,
+                             progress=None):
     caller = "meshing_super_resolution"
-    result, V, F, el = _detect_with_element(ms, dict(locals()), caller, progress)
-    out = apps.super_resolve(V, F, result, el, n_subdivisions=n_subdivisions)
+    result, frame, V, F, el = _detect_with_element(ms, dict(locals()), caller, progress)
+    out = apps.super_resolve(V, F, frame, el, n_subdivisions=n_subdivisions)
     _replace_mesh(ms, out.V, out.F, {"u": out.uv[:, 0], "v": out.uv[:, 1]})
     state = _state(caller, result, (V, F), (out.V, out.F), el)
     return {"vertices": int(len(out.V)), "n_subdivisions": int(out.n_subdivisions),
@@ -408,8 +432,10 @@ def meshing_super_resolution(ms, *, n_landmarks, seed, geodesic_backend, n_smoot
     category=Category.MEASURE | Category.QUALITY,
     description=(
         "Structural correspondence between the current mesh (source) and another layer (target) with an "
-        "equivalent lattice (paper section 4, fig. 9): detects both grids, matches the lattices up to a "
-        "change of basis, phase and symmetry, and maps every source vertex through its lattice coordinates. "
+        "equivalent grid of the same kind (paper section 4, fig. 9): detects both grids, matches them up to a "
+        "change of basis, phase and symmetry (lattices: GL(2, Z) and the point group; friezes: a shift, the "
+        "row reversed or mirrored; rotational grids of one order: the dihedral group), and maps every source "
+        "vertex through its lattice coordinates; grids of different kinds are refused. "
         "Writes the custom attribute 'corr' (target vertex index, -1 where invalid) to the source."
     ),
     params=_DETECT + [Int("target_layer", None, min=0, group="application", mlx_auto=-1,
@@ -418,7 +444,7 @@ def meshing_super_resolution(ms, *, n_landmarks, seed, geodesic_backend, n_smoot
     details=True,
 )
 def compute_structural_correspondence(ms, *, n_landmarks, seed, geodesic_backend, n_smooth, max_size, patch,
-                                      sigma, min_elements, target_layer, progress=None):
+                                      sigma, min_elements, kinds, grid, target_layer, progress=None):
     caller = "compute_structural_correspondence"
     kw = dict(locals())
     detect = _detect_values(kw)
@@ -435,33 +461,34 @@ def compute_structural_correspondence(ms, *, n_landmarks, seed, geodesic_backend
                           f"(layers {ids}, source {source_id}).")
     ms.set_current_mesh(target_layer)
     try:
-        rb, Vb, Fb = _detect_current(ms, detect, caller)
+        rb, fb, Vb, Fb = _detect_current(ms, detect, caller)
     finally:
         ms.set_current_mesh(source_id)
-    ra, Va, Fa = _detect_current(ms, detect, caller, progress)
-    c = apps.structural_correspondence(Va, Fa, ra, Vb, Fb, rb)
+    ra, fa, Va, Fa = _detect_current(ms, detect, caller, progress)
+    c = apps.structural_correspondence(Va, Fa, fa, Vb, Fb, fb)
     meshset.set_vertex_attributes(ms, {"corr": c.corr.astype(np.float64)})
     state = _state(caller, ra, (Va, Fa), (Vb, Fb), None, {"correspondence": c, "target_result": rb})
-    out = {"valid_vertices": int(c.valid.sum()), "match": _match_dict(c.match), "nodes": _node_pairs(ra, rb, c)}
+    out = {"valid_vertices": int(c.valid.sum()), "match": _match_dict(c.match),
+           "nodes": _node_pairs(ra, rb, c, grid)}
     return out, state
 
 
 def _match_dict(m):
-    return {"matrix": np.asarray(m.matrix).tolist(), "offset": np.asarray(m.offset).tolist(), "scale": m.scale,
+    return {"kind": m.kind, "matrix": np.asarray(m.matrix).tolist(), "offset": np.asarray(m.offset).tolist(), "scale": m.scale,
             "residual": m.residual, "overlap": int(m.overlap), "phase_ambiguous": bool(m.phase_ambiguous),
             "alternatives": [[np.asarray(a).tolist(), np.asarray(b).tolist()] for a, b in m.alternatives]}
 
 
-def _node_pairs(ra, rb, c):
-    ga, gb = ra.grids[0], rb.grids[0]
+def _node_pairs(ra, rb, c, grid):
+    ga, gb = ra.grids[grid], rb.grids[grid]
     out = []
     for i, j in enumerate(np.asarray(c.node_map)):
         if j < 0:
             continue
         out.append({"source_ij": np.asarray(ga.ij[i]).tolist(), "target_ij": np.asarray(gb.ij[j]).tolist(),
-                    "source_vertex": int(ra.node_vertex[0][i]), "target_vertex": int(rb.node_vertex[0][j]),
-                    "source_xyz": np.asarray(ra.node_xyz[0][i]).tolist(),
-                    "target_xyz": np.asarray(rb.node_xyz[0][j]).tolist()})
+                    "source_vertex": int(ra.node_vertex[grid][i]), "target_vertex": int(rb.node_vertex[grid][j]),
+                    "source_xyz": np.asarray(ra.node_xyz[grid][i]).tolist(),
+                    "target_xyz": np.asarray(rb.node_xyz[grid][j]).tolist()})
     return out
 
 

@@ -1,4 +1,8 @@
-"""Structural correspondence between two shapes with equivalent lattices (paper fig. 9).
+"""Structural correspondence between two shapes with equivalent grids of one kind (paper fig. 9).
+
+Grids are matched only within one kind: lattice with lattice, frieze with
+frieze, rotational with rotational (of the same order); any other pair
+raises :class:`IncompatibleLatticesError` naming both kinds.
 
 Given the detected grids of two shapes, the lattices are matched
 combinatorially: a unimodular change of basis ``M`` (in GL(2, Z)) relates
@@ -9,6 +13,13 @@ and the symmetry are chosen to maximise the overlap of the two node sets; the
 choices that explain the data equally well are reported in
 :class:`LatticeMatch` (``alternatives``), not hidden: intrinsic grids are
 only determined up to phase and symmetry (paper fig. 10).
+
+A frieze is one row: its map is ``alpha_0 -> +-alpha_0 + t`` along the row
+and ``alpha_1 -> +-alpha_1`` across it (reversing the row, mirroring across
+it). A rotational grid maps ``alpha_0 -> +-alpha_0 + t (mod order)``, ring to
+ring: the rotations by ``t`` steps and the reflections, the dihedral group
+D_n of its order. In both, the node sets choose ``t`` and the signs by their
+overlap; every map that ties is reported.
 
 The dense map follows lattice coordinates: a vertex's cell index and position
 in the cell are carried to the target lattice and back to its surface.
@@ -63,6 +74,11 @@ class LatticeMatch:
         Other maps with the same overlap: the remaining ambiguity.
     phase_ambiguous : bool
         True when the phase/symmetry is not determined by the node sets.
+    kind : str, default="lattice"
+        Kind of the two grids (``"lattice"``, ``"frieze"`` or ``"rotational"``).
+    order : int, default=0
+        Elements per ring of rotational grids: target ``alpha_0`` is taken
+        modulo it, in ``[-0.5, order - 0.5)`` (0 for other kinds).
     """
 
     matrix: np.ndarray
@@ -73,10 +89,15 @@ class LatticeMatch:
     overlap: int
     alternatives: tuple
     phase_ambiguous: bool
+    kind: str = "lattice"
+    order: int = 0
 
     def map(self, alpha):
         """Source lattice coordinates (k, 2) -> target lattice coordinates."""
-        return np.asarray(alpha, dtype=float) @ self.matrix + self.offset
+        out = np.asarray(alpha, dtype=float) @ self.matrix + self.offset
+        if self.order:
+            out[..., 0] = np.mod(out[..., 0] + 0.5, self.order) - 0.5
+        return out
 
 
 @dataclass(frozen=True)
@@ -124,12 +145,12 @@ def lattice_symmetries(generators, *, tol=0.05):
 
 
 def match_lattices(source, target, *, tol=0.1):
-    """Match two lattices combinatorially (GL(2, Z) basis change, symmetry, phase).
+    """Match two grids of one kind combinatorially (basis change, symmetry, phase).
 
     Parameters
     ----------
     source, target : LatticeFrame or RegularityResult
-        The two detected grids.
+        The two detected grids, of the same kind.
     tol : float, default=0.1
         Largest accepted relative mismatch of the normalised Gram matrices
         (shape of the unit cell), in (0, 1].
@@ -143,12 +164,30 @@ def match_lattices(source, target, *, tol=0.1):
     NoGridError
         When either structure holds no grid.
     IncompatibleLatticesError
-        When no unimodular basis change makes the cells alike within `tol`.
+        When the grids are of different kinds, rotational grids of different
+        orders, or no unimodular basis change makes two lattices' cells
+        alike within `tol`.
+
+    Notes
+    -----
+    Lattices: GL(2, Z) basis change, point symmetry and phase. Friezes: the
+    row reversed or not, mirrored across or not, and a shift along the row
+    (``tol`` does not apply: any two rows match up to scale; ``residual`` is
+    the relative mismatch of their cells' aspect ratios). Rotational grids:
+    a rotation by whole steps and a reflection (D_n), ring ``j`` to ring
+    ``j``; ``residual`` is the relative mismatch of the ring radii ratios.
     """
     caller = "match_lattices"
     tol = _checks.check_float(tol, "tol", caller, min=0.0, max=1.0, min_exclusive=True)
     A = as_lattice_frame(source, caller, "source")
     B = as_lattice_frame(target, caller, "target")
+    if A.kind != B.kind:
+        raise IncompatibleLatticesError(
+            f"{caller}: the source grid is a {A.kind} grid and the target a {B.kind} grid; correspondence "
+            "pairs grids of one kind only (lattice with lattice, frieze with frieze, rotational with "
+            "rotational of the same order).")
+    if A.kind != "lattice":
+        return _match_one_generator(A, B, caller)
     ga, gb = _gram(A.generators), _gram(B.generators)
     best, best_res = None, np.inf
     for M in unimodular_matrices(2):
@@ -164,33 +203,73 @@ def match_lattices(source, target, *, tol=0.1):
         )
     scale = float(np.sqrt(abs(np.linalg.det(B.generators)) / abs(np.linalg.det(A.generators))))
     symmetries = lattice_symmetries(A.generators, tol=max(tol / 2, 0.02))
+    return _best_phase(A, B, [P @ best for P in symmetries], symmetries, scale, float(best_res))
+
+
+def _match_one_generator(A, B, caller):
+    """:func:`match_lattices` of two friezes or two rotational grids."""
+    n = 0
+    flip = [np.diag([a, 1]).astype(np.int64) for a in (1, -1)]
+    if A.kind == "frieze":
+        matrices = [np.diag([a, b]).astype(np.int64) for a in (1, -1) for b in (1, -1)]
+        la, lb = np.linalg.norm(A.generators, axis=1), np.linalg.norm(B.generators, axis=1)
+        scale = float(lb[0] / la[0])
+        residual = abs((lb[1] / lb[0]) / (la[1] / la[0]) - 1.0)
+    else:
+        if A.order != B.order:
+            raise IncompatibleLatticesError(
+                f"{caller}: the rotational grids have different orders (source {A.order}, target {B.order} "
+                "elements per ring); rotational grids correspond only at the same order.")
+        n, matrices = A.order, flip
+        scale = float(B.radii[0] / A.radii[0])
+        J = min(len(A.radii), len(B.radii))
+        residual = float(np.abs((B.radii[:J] / B.radii[0]) / (A.radii[:J] / A.radii[0]) - 1.0).max())
+    return _best_phase(A, B, matrices, tuple(matrices), scale, residual, order=n, along_only=True)
+
+
+def _best_phase(A, B, matrices, symmetries, scale, residual, *, order=0, along_only=False):
+    """The map ``alpha @ M + t`` (M among `matrices`) putting most validated source nodes on target nodes.
+
+    ``order`` > 0 takes ``alpha_0`` modulo it (rotational); `along_only` keeps
+    ``t`` along the row or ring (``t_1 = 0``).
+    """
     ija = A.node_ij[A.validated]
     ijb = B.node_ij[B.validated]
     keys_b = {tuple(x) for x in ijb.tolist()}
     scored = []
-    for P in symmetries:
-        M = P @ best
+    for M in matrices:
         mapped = ija @ M
         # phase candidates: the offsets that put some source node on some target node
         diff = (ijb[None, :, :] - mapped[:, None, :]).reshape(-1, 2)
+        if order:
+            diff[:, 0] = np.mod(diff[:, 0], order)
+        if along_only:
+            diff = diff[diff[:, 1] == 0]
+        if len(diff) == 0:
+            continue
         offs, counts = np.unique(diff, axis=0, return_counts=True)
         for t in offs[counts >= counts.max() * 0.5]:
-            hit = sum((tuple(x) in keys_b) for x in (mapped + t).tolist())
+            moved = mapped + t
+            if order:
+                moved[:, 0] = np.mod(moved[:, 0], order)
+            hit = sum((tuple(x) in keys_b) for x in moved.tolist())
             scored.append((hit, M, t))
-    top = max(s[0] for s in scored)
+    if not scored:
+        scored = [(0, matrices[0], np.zeros(2, np.int64))]
+    top = max(sc[0] for sc in scored)
     winners = [(M, t) for h, M, t in scored if h == top]
     # deterministic choice: the identity-most matrix, then the smallest offset
     winners.sort(key=lambda mt: (np.abs(mt[0] - np.eye(2, dtype=np.int64)).sum(), np.abs(mt[1]).sum(), tuple(mt[1])))
     M, t = winners[0]
     return LatticeMatch(
-        matrix=M.astype(np.int64), offset=np.asarray(t, dtype=np.int64), scale=scale, residual=float(best_res),
-        symmetries=symmetries, overlap=int(top), alternatives=tuple((m, o) for m, o in winners[1:]),
-        phase_ambiguous=len(winners) > 1,
+        matrix=M.astype(np.int64), offset=np.asarray(t, dtype=np.int64), scale=scale, residual=residual,
+        symmetries=tuple(symmetries), overlap=int(top), alternatives=tuple((m, o) for m, o in winners[1:]),
+        phase_ambiguous=len(winners) > 1, kind=A.kind, order=int(order),
     )
 
 
 def structural_correspondence(V_source, F_source, source, V_target, F_target, target, *, tol=0.1):
-    """Dense vertex correspondence between two shapes through their lattices.
+    """Dense vertex correspondence between two shapes through their grids (of one kind).
 
     Parameters
     ----------
@@ -205,7 +284,7 @@ def structural_correspondence(V_source, F_source, source, V_target, F_target, ta
     F_target : (m', 3) int ndarray
         Target triangles.
     target : LatticeFrame or RegularityResult
-        Detected grid of the target.
+        Detected grid of the target, of the source's kind.
     tol : float, default=0.1
         Accepted relative mismatch of the unit cells (see :func:`match_lattices`).
 
@@ -218,7 +297,8 @@ def structural_correspondence(V_source, F_source, source, V_target, F_target, ta
     NoGridError
         When either structure holds no grid.
     IncompatibleLatticesError
-        When the lattices are not equivalent.
+        When the grids are not equivalent, or not of one kind (see
+        :func:`match_lattices`).
 
     Notes
     -----
