@@ -165,3 +165,27 @@ def test_correspond_writes_corr_and_matches(files, tmp_path, capsys):
     assert abs(np.linalg.det(np.array(res["match"]["matrix"]))) == 1
     # matched nodes are distinct on both sides
     assert len({tuple(n["target_ij"]) for n in nodes}) == len(nodes)
+
+
+@pytest.mark.slow  # ~30 s: three detections of a 6K-vertex row
+def test_substitute_on_a_frieze_honours_kinds(tmp_path, capsys):
+    # a row of 7 bumps: with the default kinds (lattice) there is no grid to work on; with
+    # --kinds lattice,frieze every element of the row is turned into a dimple
+    shape = synthetic.frieze_row(7, n_vertices=6_000, size=(110.0, 50.0))
+    src, out, rep = tmp_path / "row.ply", tmp_path / "out.ply", tmp_path / "out.json"
+    io.write_ply(src, shape.V, shape.F)
+    rc, err = _run(["substitute", str(src), "-o", str(out), "--element", "stamp:dimple"], capsys)
+    assert rc != 0 and "no grid" in err
+    rc, err = _run(["substitute", str(src), "-o", str(out), "--element", "stamp:dimple", "--kinds", "lattice,frieze",
+                    "--grid", "0", "--report", str(rep)], capsys)
+    assert rc == 0, err
+    r = json.loads(rep.read_text())
+    assert [g["kind"] for g in r["result"]["grids"]] == ["frieze"] and r["result"]["grids"][0]["elements"] == 7
+    V = io.read_mesh(out).V
+    centre = np.argmin(np.linalg.norm(shape.flat[:, None] - shape.nodes_flat[None], axis=2), axis=0)
+    detail = np.einsum("ij,ij->i", V - shape.base, shape.normals)
+    assert np.all(detail[centre] < -0.5 * shape.elevation), detail[centre]
+    # asking for a grid that is not there is a clear error
+    rc, err = _run(["substitute", str(src), "-o", str(out), "--element", "stamp:dimple", "--kinds", "lattice,frieze",
+                    "--grid", "1"], capsys)
+    assert rc != 0 and "grid 1 asked for" in err

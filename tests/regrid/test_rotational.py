@@ -244,10 +244,12 @@ def test_filters_kinds_parameter_accepts_rotational():
     assert kinds.default == "lattice"
 
 
-def test_applications_refuse_a_rotational_grid_by_name():
-    from regrid.applications.lattice_frame import lattice_frame
-    from regrid.errors import NoGridError
+def test_applications_take_a_rotational_grid_as_a_polar_frame():
+    from regrid.applications.lattice_frame import lattice_coordinates, lattice_frame
 
     _, result = _family("rosette_family", 0, N_FAST)
-    with pytest.raises(NoGridError, match="rotational grid"):
-        lattice_frame(result)
+    g = result.grids[0]
+    frame = lattice_frame(result)
+    assert frame.kind == "rotational" and frame.order == g.order and np.allclose(frame.radii, g.radii)
+    alpha = lattice_coordinates(frame, g.uv)  # the refined nodes sit at their own indices
+    assert np.allclose(alpha, frame.node_ij, atol=1e-6)
