@@ -142,7 +142,7 @@ def result_from_pieces(V, F, results, maps, *, why, clock, parameters, progress,
         node_xyz=tuple(p["node_xyz"]), node_vertex=tuple(p["node_vertex"]), rejected=tuple(p["rejected"]),
         timings=clock.total(), parameters=parameters, topology=topology, wraps=tuple(p["wraps"]),
         charts=tuple(p["charts"]),
-        charts_why=f"{why}; its creases split it into {len(results)} pieces, each flattened or charted on its own "
+        charts_why=f"{why} split it into {len(results)} pieces, each flattened or charted on its own "
                    f"({', '.join(r.topology.kind for r in results)})")
 
 

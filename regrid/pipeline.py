@@ -19,7 +19,7 @@ from . import _checks
 from ._progress import as_progress, subprogress
 from .arbitration import arbitrate
 from .assembly import StageOutputs, no_grid_result, result_from_charts, result_from_grids, result_from_pieces
-from .charts import MAX_GLOBAL_DISTORTION, detect_on_charts, split_at_creases, surface_topology
+from .charts import MAX_GLOBAL_DISTORTION, detect_on_charts, split_at_creases, split_into_panels, surface_topology
 from .descriptor import compute_descriptor, detail_band
 from .descriptor_image import choose_pixel_size, dominant_period, rasterize_descriptor
 from .frieze import KINDS, check_kinds
@@ -258,11 +258,15 @@ def detect_regularity(
     grid_options = dict(max_size=max_size, patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids,
                         kinds=",".join(kinds))
     if charts_why is not None:
-        pieces = split_at_creases(V, F)
-        if len(pieces) >= 2 and _area(V, F[np.concatenate(pieces)]) >= _PIECES_COVER * _area(V, F):
-            return _detect_pieces(V, F, pieces, topology, charts_why, clock, parameters, progress,
-                                  dict(n_landmarks=n_landmarks, seed=seed, n_smooth=n_smooth,
-                                       flatten_options=flatten_options, **grid_options))
+        pieces, split_by = split_at_creases(V, F), "creases"
+        if not _pieces_cover(V, F, pieces):
+            # flat panels are split off only when large: the pieces' cover is no test of them
+            pieces, split_by = split_into_panels(V, F), "flat panels"
+            clock.lap("panels")
+        if len(pieces) >= 2 and (split_by == "flat panels" or _pieces_cover(V, F, pieces)):
+            return _detect_pieces(V, F, pieces, topology, f"{charts_why}; its {split_by}", clock, parameters,
+                                  progress, dict(n_landmarks=n_landmarks, seed=seed, n_smooth=n_smooth,
+                                                 flatten_options=flatten_options, **grid_options))
 
         def on_chart(Vc, Fc, *, flattening, descriptor, generators=None):
             return _detect_flat(Vc, Fc, flattening, descriptor, _Clock(), as_progress(None), parameters,
@@ -369,11 +373,14 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
                              topology=topology, progress=progress)
 
 
-#: Creases split a surface only when the pieces kept cover this share of it
-#: (a noisy scan has sharp edges everywhere and would fall apart).
-#: Creases split a surface only when the pieces kept cover this share of it
+#: Creases (or flat panels) split a surface only when the pieces kept cover this share of it
 #: (a noisy scan has sharp edges everywhere and would fall apart).
 _PIECES_COVER = 0.9
+
+
+def _pieces_cover(V, F, pieces):
+    """Whether `pieces` (face index arrays) are two or more and cover :data:`_PIECES_COVER` of the area."""
+    return len(pieces) >= 2 and _area(V, F[np.concatenate(pieces)]) >= _PIECES_COVER * _area(V, F)
 
 
 def _quick_distortion(V, F, n_landmarks, seed):

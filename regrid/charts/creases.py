@@ -1,4 +1,5 @@
-"""Crease splitting: the faces of a surface grouped into the smooth pieces its creases separate."""
+"""Crease and panel splitting: the faces of a surface grouped into the smooth pieces its creases separate,
+or into the flat panels of a box-like object and the rest."""
 
 import numpy as np
 
@@ -10,6 +11,19 @@ from .. import mesh as _mesh
 CREASE_DEGREES = 50.0
 #: Pieces between creases smaller than this share of the area are dropped.
 _MIN_PIECE = 0.05
+#: A flat panel's core: faces whose normals, on the surface smoothed at the descriptor's radius (so
+#: elements do not count), lie within this angle of the panel's mean normal. A 30K cylinder's widest
+#: such strip is 2.8 % of its area (tube_family seeds 0-3), a tyre's 2.6 %, a cup's 3.9 %; the top
+#: of a scanned keyboard 31 %, of a tile set 24 %, of a file sorter's base 21 % (``../shared/scans``).
+PANEL_DEGREES = 5.0
+#: A panel is split off when its core holds at least this share of the area (the scans' plain mug,
+#: pitcher, boot and bead bowl: at most 4.3 %; a toy peg board 8 %).
+_MIN_PANEL = 0.15
+#: The panel grown from its core: connected faces within this angle of its normal (a keyboard's
+#: slightly cambered top: 39 % of the area against its core's 31 %).
+_PANEL_GROW_DEGREES = 15.0
+_MAX_PANELS = 6  # a box's faces
+_DIRECTIONS = 256  # candidate panel normals: the normals of this many faces, evenly spread by index
 
 
 def split_at_creases(V, F, *, degrees=CREASE_DEGREES):
@@ -46,3 +60,78 @@ def split_at_creases(V, F, *, degrees=CREASE_DEGREES):
     keep = np.flatnonzero(piece_area >= _MIN_PIECE * area.sum())
     keep = keep[np.argsort(-piece_area[keep])]
     return [np.flatnonzero(label == k) for k in keep]
+
+
+def split_into_panels(V, F):
+    """Faces grouped into the flat panels of a box-like surface and the pieces between them, largest first.
+
+    A keyboard, a tile set or a tray is a closed slab whose pattern lies on
+    one large flat face, joined to the others by rounded edges that are no
+    creases. Its panels are found on the surface smoothed at the
+    descriptor's radius (:func:`regrid.mesh.smoothing_steps`): the dominant
+    normal direction of the faces not yet in a panel, its core (the largest
+    connected set of faces within :data:`PANEL_DEGREES` of it), a panel when
+    the core holds :data:`_MIN_PANEL` of the area, grown to the connected
+    faces within :data:`_PANEL_GROW_DEGREES`. What the panels leave (the
+    sides, the rims) falls into its connected pieces (under 5 % dropped).
+
+    Returns
+    -------
+    list of (k,) int64 ndarrays of face indices; empty when the surface has no flat panel.
+    """
+    F = np.asarray(F, dtype=np.int64)
+    Vs = _mesh.umbrella_smooth(np.asarray(V, float), F, _mesh.smoothing_steps(V, F))
+    N = _mesh.face_normals(Vs, F)
+    area = _mesh.face_areas(V, F)
+    total = float(area.sum())
+    free = np.ones(len(F), bool)
+    panels = []
+    for _ in range(_MAX_PANELS):
+        idx = np.flatnonzero(free)
+        if len(idx) == 0:
+            break
+        n0 = _dominant_normal(N[idx], area[idx], np.cos(np.radians(PANEL_DEGREES)))
+        core = _largest_piece(F, idx[N[idx] @ n0 >= np.cos(np.radians(PANEL_DEGREES))], area, len(V))
+        if area[core].sum() < _MIN_PANEL * total:
+            break
+        grown = idx[N[idx] @ n0 >= np.cos(np.radians(_PANEL_GROW_DEGREES))]
+        panel = _piece_holding(F, grown, core[0], len(V))
+        panels.append(panel)
+        free[panel] = False
+    if not panels:
+        return []
+    rest = np.flatnonzero(free)
+    if len(rest):
+        n_rest, lab = _mesh.connected_components(F[rest], len(V))
+        face_lab = lab[F[rest, 0]]
+        panels += [rest[face_lab == k] for k in np.unique(face_lab)]
+    pieces = [p for p in panels if area[p].sum() >= _MIN_PIECE * total]
+    return sorted(pieces, key=lambda p: -float(area[p].sum()))
+
+
+def _dominant_normal(N, area, cos):
+    """The unit normal that the most area of faces with normals `N` lies within ``arccos(cos)`` of."""
+    cand = N[np.linspace(0, len(N) - 1, min(_DIRECTIONS, len(N))).astype(np.int64)]
+    mass = np.array([area[N @ c >= cos].sum() for c in cand])
+    n0 = cand[int(np.argmax(mass))]
+    for _ in range(3):  # the area-weighted mean of the faces about it
+        near = N @ n0 >= cos
+        m = (N[near] * area[near, None]).sum(axis=0)
+        n0 = m / np.linalg.norm(m) if np.linalg.norm(m) > 0 else n0
+    return n0
+
+
+def _largest_piece(F, faces, area, n_vertices):
+    """The largest (by area) connected piece of `faces`."""
+    if len(faces) == 0:
+        return faces
+    _, lab = _mesh.connected_components(F[faces], n_vertices)
+    face_lab = lab[F[faces, 0]]
+    return faces[face_lab == int(np.argmax(np.bincount(face_lab, weights=area[faces])))]
+
+
+def _piece_holding(F, faces, face, n_vertices):
+    """The connected piece of `faces` that holds `face`."""
+    _, lab = _mesh.connected_components(F[faces], n_vertices)
+    face_lab = lab[F[faces, 0]]
+    return faces[face_lab == lab[F[face, 0]]]
