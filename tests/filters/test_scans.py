@@ -58,6 +58,31 @@ def test_the_scans_are_the_ones_the_notice_names():
         assert f"{digest}  {name}" in notice, name
 
 
+@pytest.mark.slow  # ~10-20 s on 2 shared cores
+def test_the_keyboards_keys_are_found_on_its_top_panel(tmp_path):
+    """The scanned keyboard is a closed slab with rounded edges (no crease): split into its flat panels,
+    its top is one flattening on which the keys (the standard 19.05 mm pitch, rows staggered) are
+    lattices; before 2026-12-24 its charts held two or three keys each and it gave no grid. Measured:
+    two lattices of 67 and 36 keys, 19.0 x 20.6 mm, every labelled vertex on the top."""
+    out = subprocess.run([sys.executable, "-m", "regrid.filters", "detect", os.path.join(SCANS, "keyboard.obj"),
+                          "-o", str(tmp_path / "l.ply"), "--report", str(tmp_path / "r.json"), "--quiet"],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    rep = json.loads((tmp_path / "r.json").read_text())
+    assert "flat panels split it" in rep["topology"]["why"]
+    lattices = [g for g in rep["grids"] if g["kind"] == "lattice"]
+    assert lattices and sum(g["elements"] for g in lattices) >= 80  # of about 100 keys
+    for g in lattices:
+        assert 0.0185 <= min(np.linalg.norm(g["generators"], axis=1)) <= 0.0196
+    labelled = io.read_mesh(tmp_path / "l.ply")
+    P = labelled.V - labelled.V.mean(axis=0)
+    thin = np.linalg.svd(P, full_matrices=False)[2][2]  # the slab's normal
+    h = P @ thin
+    on = np.asarray(labelled.attributes["label"]) > 0
+    side = np.sign(np.median(h[on]))
+    assert np.all(side * h[on] > 0.0)  # the keys' side of the slab only
+
+
 def _outer_wall(V, F, half_angle_deg):
     """The faces of a bowl's outer wall (normals pointing away from the axis) within `half_angle_deg` of
     +x around the axis, in the bowl's principal frame (the axis is its thinnest direction), their largest

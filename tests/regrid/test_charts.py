@@ -380,3 +380,46 @@ def test_a_plain_scanned_mug_is_no_grid():
     r = detect_regularity(mesh.V, mesh.F)
     _assert_no_grid(r, len(mesh.V))
     assert r.charts_why and "charts left out" in r.reason
+
+
+def _rounded_box(size, radius, spacing):
+    """A closed rounded box (genus 0) from marching cubes of its signed distance: flat faces, round edges."""
+    from skimage.measure import marching_cubes
+
+    half = np.asarray(size, float) / 2.0
+    lo = -half - 2.37 * spacing  # grid nodes off the surface: no degenerate triangles
+    axes = [np.arange(a, -a + spacing, spacing) for a in lo]
+    X = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
+    q = np.abs(X) - (half - radius)
+    sdf = np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0) - radius
+    V, F, _, _ = marching_cubes(sdf, 0.0, spacing=(spacing,) * 3)
+    V, F, _ = _mesh.merge_duplicate_vertices(V + lo, F.astype(np.int64))
+    return V, F
+
+
+def test_a_rounded_box_splits_into_its_flat_panels_and_no_crease():
+    from regrid.charts import split_at_creases, split_into_panels
+
+    V, F = _rounded_box((120.0, 60.0, 12.0), 4.0, 1.0)
+    assert surface_topology(V, F).kind == "sphere"
+    assert len(split_at_creases(V, F)) == 1  # round edges: no crease
+    pieces = split_into_panels(V, F)
+    area = _mesh.face_areas(V, F)
+    total = area.sum()
+    up = [float(_mesh.face_normals(V, F[p]).mean(axis=0)[2]) for p in pieces]
+    # the top and the bottom (each 32 % of the area flat, a little more grown over the rim) and the sides
+    assert len(pieces) == 3 and sorted(round(u) for u in up) == [-1, 0, 1]
+    for p, u in zip(pieces, up):
+        c = V[F[p]].mean(axis=1)
+        if round(u) != 0:
+            assert 0.3 * total <= area[p].sum() <= 0.4 * total
+            assert np.ptp(c[:, 0]) >= 100.0 and np.ptp(c[:, 1]) >= 45.0 and np.ptp(c[:, 2]) <= 1.0
+    assert sum(area[p].sum() for p in pieces) >= 0.99 * total
+
+
+@pytest.mark.parametrize("name", ["tube_family", "tyre_family", "torus_family", "cup_family"])
+def test_curved_closed_surfaces_have_no_flat_panel(name):
+    from regrid.charts import split_into_panels
+
+    s = synthetic.make_closed(name, seed=0, n_vertices=10_000)
+    assert split_into_panels(s.V, s.F) == []
