@@ -227,6 +227,7 @@ class _Ring:
     ab: np.ndarray = None
     found: int = 0
     relief: float = 0.0
+    failed: str = ""  # why the ring's elements were not kept, in words
 
 
 def _validate_ring(image, f, w, centre, ring, order, others):
@@ -266,9 +267,14 @@ def _validate_ring(image, f, w, centre, ring, order, others):
     ring.found = int(validated.sum())
     P, M = _patches(image, f, w, centre, R[validated], theta[validated], ab)
     ring.relief = float(np.median([np.std(p[m]) for p, m in zip(P, M)])) if validated.any() else 0.0
-    if (validated.sum() < _RING_FILL * max(int(on.sum()), 1) or ring.contrast < CONTRAST
-            or _ring_rms(R, theta, validated, order) > _RING_RMS * s):
+    failed = [why for bad, why in (
+        (validated.sum() < _RING_FILL * max(int(on.sum()), 1), f"only {ring.found} of its {int(on.sum())} places "
+                                                               "on the surface hold one"),
+        (ring.contrast < CONTRAST, "they barely stand out of the surface between them"),
+        (_ring_rms(R, theta, validated, order) > _RING_RMS * s, "they lie at uneven angles")) if bad]
+    if failed:
         ring.validated = np.zeros_like(validated)
+        ring.failed = failed[0]
     return ring
 
 
@@ -471,6 +477,9 @@ def _try_centre(image, f, w, free, sampler, dist, cand):
         most = max(most, ring.found)
     good = [r for r in rings if r.validated.sum() >= ROTATIONAL_MIN_ELEMENTS]
     if not good:
+        best = max(rings, key=lambda r: r.found, default=None)
+        if best is not None and best.failed and best.found >= ROTATIONAL_MIN_ELEMENTS:
+            return None, most, f"the best ring about a centre holds {best.found} alike elements, but {best.failed}"
         return None, most, ""
     v = _relief(f, w, min(2.0 * np.pi * r.R / cand.order for r in good), float(image.pixel_size))
     good = [r for r in good if _centred_on_peaks(image, v, free, centre, r)]

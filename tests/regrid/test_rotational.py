@@ -80,6 +80,19 @@ def test_rosette_image_with_noise_and_a_second_search_beside_it():
     assert [g.order for g, _ in search.grids] == [9]
 
 
+def test_elements_at_uneven_angles_are_no_ring_and_the_reason_says_so():
+    order, R, size = 10, 35.0, (160, 160)
+    c = np.array([size[1] / 2.0 + 3.3, size[0] / 2.0 - 2.1])
+    jitter = np.random.default_rng(1).uniform(-0.2, 0.2, order)  # of a step: RMS 0.12 steps, 0.12 arc spacings
+    theta = 0.3 + 2 * np.pi * (np.arange(order) + jitter) / order
+    arc = 2 * np.pi * R / order
+    image, _ = make_image(np.eye(2) * arc, (0, 0), size=size, nodes=c + R * np.c_[np.cos(theta), np.sin(theta)],
+                          radius=0.12)
+    search = find_rotational(image)
+    assert search.grids == ()
+    assert search.reason == "the best ring about a centre holds 10 alike elements, but they lie at uneven angles"
+
+
 def test_four_elements_are_no_rotational_grid_with_a_reason():
     image, _, _ = _rosette_image(4, (30.0,))
     search = find_rotational(image)
