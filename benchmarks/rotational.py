@@ -8,7 +8,8 @@ seeds with no grid), the mean node recall and precision (a node matches within 0
 ring's chord, in 3D), the worst angle-step error (%) and the mean seconds of the whole detection
 and of its rotational search; ``--rows`` prints one row per seed first. Also ``hexagonal`` (a
 hexagonal lattice of bumps, 10 mm, :func:`regrid.synthetic.stamped_sheet`): the seeds that are still
-one lattice and no rotational grid.
+one lattice and no rotational grid; and ``bond_family`` (an irregular brick bond, a negative: a
+staggered course seats six bricks about a gap at nearly equal angles): the seeds with no grid.
 The rotational numbers in CHANGELOG.md come from this script.
 """
 
@@ -40,6 +41,8 @@ def _run(family, seed, args):
     if family == "hexagonal":
         shape = synthetic.stamped_sheet(generators=((10.0, 0.0), (5.0, 5.0 * np.sqrt(3))), n_vertices=args.n_vertices,
                                         seed=seed, name="hexagonal")
+    elif family == "bond_family":
+        shape = synthetic.make_family(family, seed=seed, n_vertices=args.n_vertices)
     else:
         shape = synthetic.make_rotational(family, seed=seed, n_vertices=args.n_vertices)
     t0 = time.perf_counter()
@@ -62,7 +65,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="0-9")
     parser.add_argument("--families", default=",".join(synthetic.ROTATIONAL_FAMILIES
-                                                       + synthetic.ROTATIONAL_NEGATIVE_FAMILIES + ("hexagonal",)))
+                                                       + synthetic.ROTATIONAL_NEGATIVE_FAMILIES
+                                                       + ("hexagonal", "bond_family")))
     parser.add_argument("--n-vertices", type=int, default=20_000)
     parser.add_argument("--n-landmarks", type=int, default=300)
     parser.add_argument("--rows", action="store_true", help="one row per seed before the summary")
@@ -90,7 +94,7 @@ def main():
         worst = f"{100 * max(r['step_error'] for r in rs):.2f}" if "step_error" in rs[0] else "-"
         t.row(family, len(rs), f"{sum(r['ok'] for r in rs)}/{len(rs)}", mean("recall"), mean("precision"), worst,
               f"{np.mean([r['seconds'] for r in rs]):.1f}", f"{np.mean([r['search'] for r in rs]):.2f}")
-    out.note("negatives (annulus_bumps_family, single_boss_family): 'right' counts the seeds with no grid; "
+    out.note("negatives (annulus_bumps_family, single_boss_family, bond_family): 'right' counts the seeds with no grid; "
              "hexagonal: the seeds that are one lattice and no rotational grid")
 
 
