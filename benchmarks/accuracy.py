@@ -2,7 +2,7 @@
 
 Usage: python3 benchmarks/accuracy.py [--split calibration|heldout] [--draws N] [--seeds 0,1,2]
                                       [--kinds NAME,...] [--n-vertices 50000] [--n-landmarks 500]
-                                      [--landmark-seed 0|draw] [--markdown]
+                                      [--landmark-seed 0|draw] [--grid-kinds lattice,...] [--markdown]
 
 Splits:
   calibration (default): the named shapes and the sheet families on --seeds
@@ -15,7 +15,9 @@ Splits:
       noisy plain sheet, irregular bonds and the closed negatives
       (``make_closed(elements="plain" | "random")``).
 --kinds picks kinds (``family``, ``family/plain``, ``family/random``, ``family/bond``, a named shape);
-the split then gives only the seeds.
+the split then gives only the seeds. --grid-kinds is the detection's ``kinds`` (the kinds of grid
+searched, default ``lattice`` as ``detect_regularity``'s): with friezes or rotational grids searched
+too, a lattice shape's extra frieze or ring counts as a spurious grid, a negative's as its nodes.
 
 Per draw and true lattice: generator length error (max over the two sorted
 lengths, %), angle error (degrees), node recall and precision (a node matches
@@ -140,12 +142,12 @@ def _distortion(result):
     return None
 
 
-def run_draw(kind, seed, n_vertices, n_landmarks, recorder, landmark_seed=0):
+def run_draw(kind, seed, n_vertices, n_landmarks, recorder, landmark_seed=0, grid_kinds="lattice"):
     """Score one draw: a dict with the per-lattice scores and the rule values."""
     shape = make_shape(kind, seed, n_vertices)
     recorder.reset()
     t0 = time.perf_counter()
-    result = detect_regularity(shape.V, shape.F, n_landmarks=n_landmarks, seed=landmark_seed)
+    result = detect_regularity(shape.V, shape.F, n_landmarks=n_landmarks, seed=landmark_seed, kinds=grid_kinds)
     seconds = time.perf_counter() - t0
     score = score_detection(shape, result)
     positive = bool(shape.lattices)
@@ -288,6 +290,8 @@ def main(argv=None):
     parser.add_argument("--n-landmarks", type=int, default=500)
     parser.add_argument("--landmark-seed", choices=("0", "draw"), default="0",
                         help="the detection's landmark seed: 0, or the draw's seed (as the tests run)")
+    parser.add_argument("--grid-kinds", default="lattice",
+                        help="the detection's kinds of grid (lattice, frieze, rotational; comma-separated)")
     add_option(parser)
     args = parser.parse_args(argv)
     every = heldout_kinds() if args.split == "heldout" else calibration_kinds()
@@ -305,14 +309,16 @@ def main(argv=None):
     md = args.markdown
     if md:
         print(f"## Accuracy, {args.split} split: {len(kinds)} kinds, seeds {seeds[0]}-{seeds[-1]}, "
-              f"{args.n_vertices:,} vertices, {args.n_landmarks} landmarks\n")
+              f"{args.n_vertices:,} vertices, {args.n_landmarks} landmarks"
+              + (f", grids of kinds {args.grid_kinds}" if args.grid_kinds != "lattice" else "") + "\n")
         print(preamble(None if argv is None else ["benchmarks/accuracy.py", *argv]))
     recorder = _Recorder()
     rows = []
     for kind in kinds:
         for seed in seeds:
             rows.append(run_draw(kind, seed, args.n_vertices, args.n_landmarks, recorder,
-                                 landmark_seed=seed if args.landmark_seed == "draw" else 0))
+                                 landmark_seed=seed if args.landmark_seed == "draw" else 0,
+                                 grid_kinds=args.grid_kinds))
             r = rows[-1]
             print(f"  {kind} {seed}: {r['score']['n_grids']} grids, {r['seconds']:.0f} s", file=sys.stderr, flush=True)
     title = "### " if md else ""
