@@ -10,7 +10,7 @@ Splits:
   heldout: seeds 1000, 1001, ... (--draws of them, 20 by default) of every
       family and negative kind, never used for a calibration or a test:
       the sheet families, the near-regular families, the closed families
-      (tube, capped tube, tyre, cup; the fully patterned torus has no
+      (tube, capped tube, tyre, cup, slab; the fully patterned torus has no
       lattice to score and is left out), and as negatives random bumps, a
       noisy plain sheet, irregular bonds and the closed negatives
       (``make_closed(elements="plain" | "random")``).
@@ -62,10 +62,10 @@ EXTRA = {"plain_noise": ("plain", {"noise": 0.7})}
 BARS = {"length_error": 0.02, "angle_error_deg": 1.5, "recall": 0.85, "precision": 0.9, "iou": 0.7}
 CONFIDENCE = 0.3  # find_generators' min_confidence
 HELDOUT_FIRST_SEED = 1000
-CLOSED_POSITIVES = ("tube_family", "capped_family", "tyre_family", "cup_family")
+CLOSED_POSITIVES = ("tube_family", "capped_family", "tyre_family", "cup_family", "slab_family")
 CLOSED_NEGATIVES = ("tube_family/plain", "tube_family/random", "tube_family/bond", "capped_family/random",
                     "tyre_family/plain", "tyre_family/random", "tyre_family/bond", "torus_family/random",
-                    "cup_family/plain")
+                    "cup_family/plain", "slab_family/plain", "slab_family/random")
 
 
 def heldout_kinds():

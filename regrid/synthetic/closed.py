@@ -39,12 +39,21 @@ across the cut joined), so a lattice detector must find the wrap itself.
   ``"tapered_wall_family"``) or a cylinder. Near-regular truth
   (``local_generators``, ``drift``, ``ij``); ``flat`` is the outer wall's
   development (NaN elsewhere).
+- ``"slab_family"``: a closed slab (genus 0; see :mod:`regrid.synthetic.slab`)
+  like a scanned keyboard, tile set or tray: a rounded rectangle in plan
+  (aspect 1.2-3.5), 0.08-0.2 of its width thick, every edge rounded by a
+  fillet of 0.3-0.5 of the thickness (no crease); bumps, dimples or square
+  keys on a square, hexagonal or oblique lattice on the top face only,
+  6-14 spacings along and 3 or more across, inside a plain margin of at
+  least one spacing; the sides and the bottom plain. Regular truth (with
+  ``ij``); ``flat`` is the top face's ``(x, y)`` (NaN off its flat part);
+  no wrap.
 
 Negatives (``elements``, :data:`ELEMENTS`): the same surface with no element
 (``"plain"``, every family), with about as many elements as the lattice has
 at random (Poisson-disc) positions in the same region, pairwise at least 0.8
 of the lattice's shortest spacing apart (``"random"``; tubes, capped tubes,
-tyres and tori), or an irregular bond (``"bond"``; tubes, capped tubes and
+tyres, tori and slabs), or an irregular bond (``"bond"``; tubes, capped tubes and
 tyres): courses around the surface one shortest spacing apart, elements at
 random positions along each (gaps of 1.1-2.3 spacings, as ``bond_family``),
 periodic across the courses only. Their truth has no lattice (``lattices ==
@@ -67,12 +76,13 @@ from .._checks import check_choice, check_int
 from ..lattice import lattice_coordinates, rotation_matrix, round_to_lattice
 from .basis import reduce_generators
 from .cup import build_cup
+from .slab import build_slab
 from .stamps import poisson_disc, relief_sign, stamp_height
 from .truth import LatticeTruth, SyntheticShape
 
 __all__ = ["CLOSED_FAMILIES", "ELEMENTS", "make_closed"]
 
-CLOSED_FAMILIES = ("tube_family", "capped_family", "tyre_family", "torus_family", "cup_family")
+CLOSED_FAMILIES = ("tube_family", "capped_family", "tyre_family", "torus_family", "cup_family", "slab_family")
 #: What a closed shape carries: its lattice, nothing, or its elements at random places (negatives).
 ELEMENTS = ("lattice", "plain", "random", "bond")
 _BOND_GAP = (1.1, 2.3)  # "bond": gaps along a course, in spacings
@@ -95,7 +105,8 @@ def make_closed(name, *, seed, n_vertices=50_000, elements="lattice"):
     elements : {"lattice", "plain", "random", "bond"}, default="lattice"
         The elements: on their lattice, none (the same surface plain),
         about as many at random positions (not for ``"cup_family"``), or
-        in courses at random positions along them (tubes and tyres only);
+        in courses at random positions along them (tubes and tyres only,
+        not ``"slab_family"``);
         all but the first are negatives, with no lattice in their truth.
         The surface's parameters and triangulation are the same for a seed.
 
@@ -119,7 +130,8 @@ def make_closed(name, *, seed, n_vertices=50_000, elements="lattice"):
     check_choice(name, "name", _CALLER, CLOSED_FAMILIES)
     seed = check_int(seed, "seed", _CALLER, min=0)
     n_vertices = check_int(n_vertices, "n_vertices", _CALLER, min=2_000 if name == "cup_family" else 500)
-    allowed = {"cup_family": ELEMENTS[:2], "torus_family": ELEMENTS[:3]}.get(name, ELEMENTS)
+    allowed = {"cup_family": ELEMENTS[:2], "torus_family": ELEMENTS[:3], "slab_family": ELEMENTS[:3]}.get(
+        name, ELEMENTS)
     check_choice(elements, "elements", _CALLER, allowed)
     return build_closed(name, seed, n_vertices, elements=elements)
 
@@ -131,7 +143,7 @@ def build_closed(name, seed, n_vertices, aspect=1.0, elements="lattice"):
     if name == "cup_family":
         shape = build_cup(name, seed, n_vertices, rng, rt, aspect, plain=elements == "plain")
         return shape if elements == "lattice" else _negative(shape, elements, shape.V, np.zeros((0, 2)))
-    make = {"tyre_family": _tyre, "torus_family": _torus}.get(name)
+    make = {"tyre_family": _tyre, "torus_family": _torus, "slab_family": build_slab}.get(name)
     negative = None if elements == "lattice" else (elements, np.random.default_rng(seq[2]))
     if make is not None:
         return make(name, seed, n_vertices, rng, rt, negative)
@@ -501,12 +513,12 @@ def _torus(name, seed, n_vertices, rng, rt, negative=None):
 
 
 def _closed_shape(name, V, F, flat, base, normals, G, origin, node_flat, nodes_xyz, structured,
-                  stamp, radius, elevation, params):
+                  stamp, radius, elevation, params, ij=None):
     E = np.r_[F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]
     edge = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
     sign = relief_sign(stamp)
     lat = LatticeTruth(generators=G, origin=origin, nodes_flat=node_flat, nodes_xyz=nodes_xyz,
-                       structured=structured, stamp=stamp, stamp_radius=radius, sign=sign)
+                       structured=structured, stamp=stamp, stamp_radius=radius, sign=sign, ij=ij)
     return SyntheticShape(name=name, V=V, F=F, flat=flat, generators=G, nodes_flat=node_flat,
                           nodes_xyz=nodes_xyz, structured=structured, elevation=elevation, edge_length=edge,
                           base=base, params=params, node_heights=np.ones(len(node_flat)), normals=normals,
