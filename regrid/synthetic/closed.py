@@ -41,7 +41,7 @@ across the cut joined), so a lattice detector must find the wrap itself.
   development (NaN elsewhere).
 - ``"slab_family"``: a closed slab (genus 0; see :mod:`regrid.synthetic.slab`)
   like a scanned keyboard, tile set or tray: a rounded rectangle in plan
-  (aspect 1.2-3.5), 0.08-0.2 of its width thick, every edge rounded by a
+  (aspect 1.2-3), 0.08-0.2 of its width thick, every edge rounded by a
   fillet of 0.3-0.5 of the thickness (no crease); bumps, dimples or square
   keys on a square, hexagonal or oblique lattice on the top face only,
   6-14 spacings along and 3 or more across, inside a plain margin of at

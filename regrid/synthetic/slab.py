@@ -3,8 +3,9 @@
 ``"slab_family"`` (through :func:`regrid.synthetic.make_closed`) looks like a
 scanned keyboard, tile set, tray or board: a closed surface of genus 0, the
 boundary of a solid slab whose plan outline is a rounded rectangle (half
-sizes ``A x B``, aspect ``A / B`` 1.2-3.5, corner radius 1.2-2.5 fillet
-radii) and whose cross-section is a rectangle of thickness ``t`` (0.08-0.2
+sizes ``A x B``, aspect ``A / B`` drawn in 1.2-3.5, a slab too narrow
+for three rows widened to hold them, so 1.2-3.0 in practice; corner radius
+1.2-2.5 fillet radii) and whose cross-section is a rectangle of thickness ``t`` (0.08-0.2
 of the width ``2 B``) with its four corners rounded by fillets of radius
 ``f`` (0.3-0.5 ``t``): a flat top and bottom, a vertical side strip, and
 rounded edges, so no edge is a crease. The top face's flat part carries
@@ -85,6 +86,7 @@ def _draw_slab(rng):
     if n_across < _ACROSS:  # too narrow for three rows: as wide as they need
         n_across = _ACROSS
         B = (radius + margin_y + 0.5 * n_across * row) / (1.0 - 2.0 * phi * tau)
+        A = X + radius + margin_x + 2.0 * phi * tau * B  # the same margin along, with this fillet
     t = 2.0 * tau * B
     f = phi * t
     Y = 0.5 * n_across * row
