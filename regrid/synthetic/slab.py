@@ -267,7 +267,29 @@ def _slab_mesh(c, n_vertices, rng):
 
 
 def slab_distance(c, X):
-    """Signed distance of points `X` (n, 3) from the slab of the draw `c` (negative inside)."""
+    """Signed distance of points `X` (n, 3) from the slab of the draw `c` (negative inside).
+
+    Parameters
+    ----------
+    c : dict
+        The draw: a ``"slab_family"`` shape's ``params`` (``half_length``,
+        ``half_width``, ``corner_radius``, ``fillet``, ``thickness``).
+    X : (n, 3) float ndarray
+        Points in the slab's frame (centred at the origin, length along x).
+
+    Returns
+    -------
+    (n,) float64 ndarray
+
+    Examples
+    --------
+    >>> from regrid import synthetic
+    >>> from regrid.synthetic.slab import slab_distance
+    >>> s = synthetic.make_closed("slab_family", seed=0, n_vertices=3000)
+    >>> bool(abs(slab_distance(s.params, s.base)).max() < 1e-9), bool(slab_distance(s.params, [[0, 0, 0]])[0] < 0)
+    (True, True)
+    """
+    X = np.asarray(X, dtype=float).reshape(-1, 3)
     A, B, Rc, f, t = c["half_length"], c["half_width"], c["corner_radius"], c["fillet"], c["thickness"]
     q = np.abs(X[:, :2]) - np.array([A - Rc, B - Rc])
     plan = np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(np.maximum(q[:, 0], q[:, 1]), 0.0) - Rc
