@@ -38,7 +38,8 @@ The package is split by job: ``truth`` (:class:`SyntheticShape`,
 and signed distances), ``triangulate``, ``bends``, ``stamps``, ``sheet``
 (:func:`stamped_sheet` and the element layers), ``shapes`` (named shapes and
 plates), ``families``, ``nearregular`` (warped lattices), ``wall`` (a
-tapered mug wall), ``cup`` (a closed cup with a handle) and ``decimation``
+tapered mug wall), ``cup`` (a closed cup with a handle), ``slab`` (a closed
+slab with rounded edges, its lattice on the top face) and ``decimation``
 (:func:`decimate`, :func:`make_decimated`: publishers' coarse meshes).
 """
 

@@ -73,10 +73,10 @@ import numpy as np
 from scipy.spatial import Delaunay, cKDTree
 
 from .._checks import check_choice, check_int
-from ..lattice import lattice_coordinates, rotation_matrix, round_to_lattice
+from ..lattice import lattice_coordinates, nearest_lattice_index, rotation_matrix, round_to_lattice
 from .basis import reduce_generators
 from .cup import build_cup
-from .slab import build_slab
+from .slab import draw_slab, slab_nodes, slab_surface
 from .stamps import poisson_disc, relief_sign, stamp_height
 from .truth import LatticeTruth, SyntheticShape
 
@@ -143,7 +143,7 @@ def build_closed(name, seed, n_vertices, aspect=1.0, elements="lattice"):
     if name == "cup_family":
         shape = build_cup(name, seed, n_vertices, rng, rt, aspect, plain=elements == "plain")
         return shape if elements == "lattice" else _negative(shape, elements, shape.V, np.zeros((0, 2)))
-    make = {"tyre_family": _tyre, "torus_family": _torus, "slab_family": build_slab}.get(name)
+    make = {"tyre_family": _tyre, "torus_family": _torus, "slab_family": _slab}.get(name)
     negative = None if elements == "lattice" else (elements, np.random.default_rng(seq[2]))
     if make is not None:
         return make(name, seed, n_vertices, rng, rt, negative)
@@ -509,6 +509,35 @@ def _torus(name, seed, n_vertices, rng, rt, negative=None):
               "elevation": elevation, "wrap": None, "topology": "torus"}
     shape = _closed_shape(name, V, F, P, base, normals, inner, origin, node_flat, nodes_xyz,
                           np.ones(len(V), bool), stamp, radius, elevation, params)
+    return shape if negative is None else _negative(shape, negative[0], V, centres)
+
+
+def _slab(name, seed, n_vertices, rng, rt, negative=None):
+    """``"slab_family"``: the slab of :mod:`regrid.synthetic.slab`, its elements on the top face only."""
+    c = draw_slab(rng)
+    base, normals, F, flat = slab_surface(c, n_vertices, rt)
+    G0, origin, node_flat = slab_nodes(c)
+    G = reduce_generators(G0)
+    ij = np.rint(round_to_lattice(node_flat - origin, G)).astype(np.int64).reshape(-1, 2)
+    top = np.isfinite(flat).all(axis=1)
+    P = flat[top]
+    stamp, radius = c["stamp"], c["stamp_radius"]
+    height = np.zeros(len(base))
+    if negative is None:
+        _, k = cKDTree(node_flat).query(P)
+        height[top] = stamp_height(stamp, P - node_flat[k], radius, 0.0)
+    else:  # in the lattice's window, as dense as it
+        height[top], centres = _random_heights(negative, P, origin, -origin, (None, None),
+                                               float(np.linalg.norm(G, axis=1).min()), stamp, radius)
+    V = base + c["elevation"] * height[:, None] * normals
+    keys = {tuple(x) for x in ij.tolist()}
+    structured = np.zeros(len(base), bool)
+    structured[top] = [tuple(x) in keys for x in nearest_lattice_index(P, G, origin).tolist()]
+    nodes_xyz = np.c_[node_flat, np.full(len(node_flat), 0.5 * c["thickness"])]
+    params = {"family": name, "seed": seed, "n_vertices": n_vertices, "topology": "sphere", "wrap": None,
+              "wrap_vector": None, "n_elements": int(len(node_flat)), **c}
+    shape = _closed_shape(name, V, F, flat, base, normals, G, origin, node_flat, nodes_xyz, structured,
+                          stamp, radius, c["elevation"], params, ij=ij)
     return shape if negative is None else _negative(shape, negative[0], V, centres)
 
 

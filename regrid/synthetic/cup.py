@@ -138,7 +138,7 @@ def _profile_at(segs, s):
 # the surface of revolution
 
 
-def _zip_rings(a, ta, b, tb):
+def zip_rings(a, ta, b, tb):
     """Triangles joining ring `a` (vertex ids, angles `ta`) to ring `b`: a closed strip, ``len(a) + len(b)``."""
     oa, ob = np.argsort(ta), np.argsort(tb)
     a, ta, b, tb = a[oa], ta[oa], b[ob], tb[ob]
@@ -201,7 +201,7 @@ def _revolve(segs, n_vertices, rng, extra_area=0.0, aspect=1.0):
     first = rings[0][0]
     tris += [(0, first[(k + 1) % len(first)], first[k]) for k in range(len(first))]
     for (a, ta), (b, tb) in zip(rings[:-1], rings[1:]):
-        tris += _zip_rings(a, ta, b, tb)
+        tris += zip_rings(a, ta, b, tb)
     end = rings[-1][0]
     tris += [(last, end[k], end[(k + 1) % len(end)]) for k in range(len(end))]
     F = np.array(tris, dtype=np.int64)[:, [0, 2, 1]]  # the strips run clockwise seen from outside
@@ -313,7 +313,7 @@ def _add_handle(mesh, roots, handle, h, rng, aspect=1.0):
         nrm.append(radial)
     tris = []
     for k in range(n_st - 1):
-        tris += _zip_rings(rings[k][0], rings[k][1], rings[k + 1][0], rings[k + 1][1])
+        tris += zip_rings(rings[k][0], rings[k][1], rings[k + 1][0], rings[k + 1][1])
     Vall = np.concatenate([out["V"], *pts])
     first = int(np.argmin([np.linalg.norm(Vall[lp].mean(axis=0) - C[0]) for lp in loops]))
     for loop, k in ((loops[first], 0), (loops[1 - first], n_st - 1)):
@@ -326,7 +326,7 @@ def _add_handle(mesh, roots, handle, h, rng, aspect=1.0):
             loop, ang = loop[::-1], ang[::-1]
         step = np.linalg.norm(Vall[np.roll(loop, -1)] - Vall[loop], axis=1)
         turn = ang[0] + 2 * np.pi * np.r_[0.0, np.cumsum(step)[:-1]] / step.sum()
-        tris += _zip_rings(loop, np.angle(np.exp(1j * turn)), rings[k][0], rings[k][1])
+        tris += zip_rings(loop, np.angle(np.exp(1j * turn)), rings[k][0], rings[k][1])
     Fh = _oriented_like(F, np.array(tris, dtype=np.int64))
     tube = np.concatenate(pts)
     out["V"] = Vall

@@ -35,12 +35,10 @@ part and NaN elsewhere (the fillets, the sides, the bottom). The truth's
 """
 
 import numpy as np
-from scipy.spatial import Delaunay, cKDTree
+from scipy.spatial import Delaunay
 
-from ..lattice import nearest_lattice_index, round_to_lattice
 from .basis import reduce_generators
-from .cup import _zip_rings
-from .stamps import stamp_height
+from .cup import zip_rings
 
 _KINDS = ("square", "hexagonal", "oblique")
 _STAMPS = ("bump", "dimple", "square")
@@ -57,7 +55,7 @@ _RADIUS = (0.25, 0.33)  # stamp support radius, of the shortest spacing
 _ELEVATION = (0.07, 0.12)  # of the shortest spacing
 
 
-def _draw_slab(rng):
+def draw_slab(rng):
     """The lattice, the element window and the slab's dimensions drawn from `rng`."""
     kind = _KINDS[int(rng.integers(len(_KINDS)))]
     s1 = float(rng.uniform(*_SPACING))
@@ -251,7 +249,7 @@ def _slab_mesh(c, n_vertices, rng):
         count += m
     tris = []
     for (a, ta, _), (b, tb, _) in zip(rings[:-1], rings[1:]):
-        tris += _zip_rings(a, ta, b, tb)
+        tris += zip_rings(a, ta, b, tb)
     band = np.array(tris, dtype=np.int64)
     V, Nv = np.concatenate(pts), np.concatenate(nrm)
     if np.sum(np.cross(V[band[:, 1]] - V[band[:, 0]], V[band[:, 2]] - V[band[:, 0]]) * Nv[band].mean(axis=1)) < 0:
@@ -301,51 +299,32 @@ def slab_distance(c, X):
 # the family
 
 
-def build_slab(name, seed, n_vertices, rng, rt, negative=None):
-    """The slab of ``"slab_family"`` for `seed`: its mesh, elements and truth (see the module docstring).
+def slab_surface(c, n_vertices, rng):
+    """The plain slab of the draw `c`, about `n_vertices` vertices: ``base, normals, F, flat``.
 
-    `negative` is None (elements on the lattice) or ``(kind, rng)`` as for
-    the other closed families (``"plain"`` or ``"random"``).
+    ``base`` (n, 3) on the slab exactly, ``normals`` its outward unit normals,
+    ``F`` outward triangles (see the module docstring for the triangulation,
+    jittered from `rng`), ``flat`` the top face's ``(x, y)``, NaN off its flat part.
     """
-    from .closed import _closed_shape, _negative, _random_heights
-
-    c = _draw_slab(rng)
-    G0 = np.asarray(c["unreduced_generators"])
-    X, Y = c["window"]
-    origin = np.array([-X, -Y])
-    base, normals, F, _ = _slab_mesh(c, n_vertices, rt)
+    base, normals, F, _ = _slab_mesh(c, n_vertices, rng)
     top = np.isclose(base[:, 2], 0.5 * c["thickness"]) & (normals[:, 2] > 1 - 1e-12)
     flat = np.full((len(base), 2), np.nan)
     flat[top] = base[top, :2]
-    # the nodes: the lattice points in the window (rows j = 0 .. n_across, each row's points with |x| <= X)
-    jj = np.arange(c["n_across"] + 1)
-    ii = np.arange(-c["n_across"] - 1, c["n_along"] + c["n_across"] + 2)
-    I, J = np.meshgrid(ii, jj, indexing="ij")
-    ij0 = np.c_[I.ravel(), J.ravel()]
-    Q = origin + ij0 @ G0
+    return base, normals, F, flat
+
+
+def slab_nodes(c):
+    """The lattice of the draw `c` on its top face: unreduced generators, origin and nodes (flat mm).
+
+    The nodes are the lattice points in the window ``|x| <= X``, ``|y| <= Y``
+    (``c["window"]``), rows ``j = 0 .. n_across`` from the origin at its
+    corner ``(-X, -Y)``.
+    """
+    G0 = np.asarray(c["unreduced_generators"])
+    X, Y = c["window"]
+    origin = np.array([-X, -Y])
+    i, j = np.meshgrid(np.arange(-c["n_across"] - 1, c["n_along"] + c["n_across"] + 2),
+                       np.arange(c["n_across"] + 1), indexing="ij")
+    Q = origin + np.c_[i.ravel(), j.ravel()] @ G0
     inside = (np.abs(Q[:, 0]) <= X + 1e-9) & (np.abs(Q[:, 1]) <= Y + 1e-9)
-    ij0, node_flat = ij0[inside], Q[inside]
-    G = reduce_generators(G0)
-    ij = np.rint(round_to_lattice(node_flat - origin, G)).astype(np.int64).reshape(-1, 2)
-    stamp, radius = c["stamp"], c["stamp_radius"]
-    height = np.zeros(len(base))
-    P = base[top, :2]
-    if negative is None:
-        _, k = cKDTree(node_flat).query(P)
-        height[top] = stamp_height(stamp, P - node_flat[k], radius, 0.0)
-        centres = node_flat
-    else:
-        lo, hi = origin, -origin
-        height[top], centres = _random_heights(negative, P, lo, hi, (None, None),
-                                               float(np.linalg.norm(G, axis=1).min()), stamp, radius)
-    V = base + c["elevation"] * height[:, None] * normals
-    structured = np.zeros(len(base), bool)
-    keys = {tuple(x) for x in ij.tolist()}
-    near = nearest_lattice_index(P, G, origin)
-    structured[top] = np.array([tuple(x) in keys for x in near.tolist()], bool)
-    nodes_xyz = np.c_[node_flat, np.full(len(node_flat), 0.5 * c["thickness"])]
-    params = {"family": name, "seed": seed, "n_vertices": n_vertices, "topology": "sphere", "wrap": None,
-              "wrap_vector": None, "n_elements": int(len(node_flat)), **c}
-    shape = _closed_shape(name, V, F, flat, base, normals, G, origin, node_flat, nodes_xyz, structured,
-                          stamp, radius, c["elevation"], params, ij=ij)
-    return shape if negative is None else _negative(shape, negative[0], V, centres)
+    return G0, origin, Q[inside]
