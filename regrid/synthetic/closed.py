@@ -39,12 +39,21 @@ across the cut joined), so a lattice detector must find the wrap itself.
   ``"tapered_wall_family"``) or a cylinder. Near-regular truth
   (``local_generators``, ``drift``, ``ij``); ``flat`` is the outer wall's
   development (NaN elsewhere).
+- ``"slab_family"``: a closed slab (genus 0; see :mod:`regrid.synthetic.slab`)
+  like a scanned keyboard, tile set or tray: a rounded rectangle in plan
+  (aspect 1.2-3), 0.08-0.2 of its width thick, every edge rounded by a
+  fillet of 0.3-0.5 of the thickness (no crease); bumps, dimples or square
+  keys on a square, hexagonal or oblique lattice on the top face only,
+  6-14 spacings along and 3 or more across, inside a plain margin of at
+  least one spacing; the sides and the bottom plain. Regular truth (with
+  ``ij``); ``flat`` is the top face's ``(x, y)`` (NaN off its flat part);
+  no wrap.
 
 Negatives (``elements``, :data:`ELEMENTS`): the same surface with no element
 (``"plain"``, every family), with about as many elements as the lattice has
 at random (Poisson-disc) positions in the same region, pairwise at least 0.8
 of the lattice's shortest spacing apart (``"random"``; tubes, capped tubes,
-tyres and tori), or an irregular bond (``"bond"``; tubes, capped tubes and
+tyres, tori and slabs), or an irregular bond (``"bond"``; tubes, capped tubes and
 tyres): courses around the surface one shortest spacing apart, elements at
 random positions along each (gaps of 1.1-2.3 spacings, as ``bond_family``),
 periodic across the courses only. Their truth has no lattice (``lattices ==
@@ -64,15 +73,16 @@ import numpy as np
 from scipy.spatial import Delaunay, cKDTree
 
 from .._checks import check_choice, check_int
-from ..lattice import lattice_coordinates, rotation_matrix, round_to_lattice
+from ..lattice import lattice_coordinates, nearest_lattice_index, rotation_matrix, round_to_lattice
 from .basis import reduce_generators
 from .cup import build_cup
+from .slab import draw_slab, slab_nodes, slab_surface
 from .stamps import poisson_disc, relief_sign, stamp_height
 from .truth import LatticeTruth, SyntheticShape
 
 __all__ = ["CLOSED_FAMILIES", "ELEMENTS", "make_closed"]
 
-CLOSED_FAMILIES = ("tube_family", "capped_family", "tyre_family", "torus_family", "cup_family")
+CLOSED_FAMILIES = ("tube_family", "capped_family", "tyre_family", "torus_family", "cup_family", "slab_family")
 #: What a closed shape carries: its lattice, nothing, or its elements at random places (negatives).
 ELEMENTS = ("lattice", "plain", "random", "bond")
 _BOND_GAP = (1.1, 2.3)  # "bond": gaps along a course, in spacings
@@ -95,7 +105,8 @@ def make_closed(name, *, seed, n_vertices=50_000, elements="lattice"):
     elements : {"lattice", "plain", "random", "bond"}, default="lattice"
         The elements: on their lattice, none (the same surface plain),
         about as many at random positions (not for ``"cup_family"``), or
-        in courses at random positions along them (tubes and tyres only);
+        in courses at random positions along them (tubes and tyres only,
+        not ``"slab_family"``);
         all but the first are negatives, with no lattice in their truth.
         The surface's parameters and triangulation are the same for a seed.
 
@@ -119,7 +130,8 @@ def make_closed(name, *, seed, n_vertices=50_000, elements="lattice"):
     check_choice(name, "name", _CALLER, CLOSED_FAMILIES)
     seed = check_int(seed, "seed", _CALLER, min=0)
     n_vertices = check_int(n_vertices, "n_vertices", _CALLER, min=2_000 if name == "cup_family" else 500)
-    allowed = {"cup_family": ELEMENTS[:2], "torus_family": ELEMENTS[:3]}.get(name, ELEMENTS)
+    allowed = {"cup_family": ELEMENTS[:2], "torus_family": ELEMENTS[:3], "slab_family": ELEMENTS[:3]}.get(
+        name, ELEMENTS)
     check_choice(elements, "elements", _CALLER, allowed)
     return build_closed(name, seed, n_vertices, elements=elements)
 
@@ -131,7 +143,7 @@ def build_closed(name, seed, n_vertices, aspect=1.0, elements="lattice"):
     if name == "cup_family":
         shape = build_cup(name, seed, n_vertices, rng, rt, aspect, plain=elements == "plain")
         return shape if elements == "lattice" else _negative(shape, elements, shape.V, np.zeros((0, 2)))
-    make = {"tyre_family": _tyre, "torus_family": _torus}.get(name)
+    make = {"tyre_family": _tyre, "torus_family": _torus, "slab_family": _slab}.get(name)
     negative = None if elements == "lattice" else (elements, np.random.default_rng(seq[2]))
     if make is not None:
         return make(name, seed, n_vertices, rng, rt, negative)
@@ -500,13 +512,42 @@ def _torus(name, seed, n_vertices, rng, rt, negative=None):
     return shape if negative is None else _negative(shape, negative[0], V, centres)
 
 
+def _slab(name, seed, n_vertices, rng, rt, negative=None):
+    """``"slab_family"``: the slab of :mod:`regrid.synthetic.slab`, its elements on the top face only."""
+    c = draw_slab(rng)
+    base, normals, F, flat = slab_surface(c, n_vertices, rt)
+    G0, origin, node_flat = slab_nodes(c)
+    G = reduce_generators(G0)
+    ij = np.rint(round_to_lattice(node_flat - origin, G)).astype(np.int64).reshape(-1, 2)
+    top = np.isfinite(flat).all(axis=1)
+    P = flat[top]
+    stamp, radius = c["stamp"], c["stamp_radius"]
+    height = np.zeros(len(base))
+    if negative is None:
+        _, k = cKDTree(node_flat).query(P)
+        height[top] = stamp_height(stamp, P - node_flat[k], radius, 0.0)
+    else:  # in the lattice's window, as dense as it
+        height[top], centres = _random_heights(negative, P, origin, -origin, (None, None),
+                                               float(np.linalg.norm(G, axis=1).min()), stamp, radius)
+    V = base + c["elevation"] * height[:, None] * normals
+    keys = {tuple(x) for x in ij.tolist()}
+    structured = np.zeros(len(base), bool)
+    structured[top] = [tuple(x) in keys for x in nearest_lattice_index(P, G, origin).tolist()]
+    nodes_xyz = np.c_[node_flat, np.full(len(node_flat), 0.5 * c["thickness"])]
+    params = {"family": name, "seed": seed, "n_vertices": n_vertices, "topology": "sphere", "wrap": None,
+              "wrap_vector": None, "n_elements": int(len(node_flat)), **c}
+    shape = _closed_shape(name, V, F, flat, base, normals, G, origin, node_flat, nodes_xyz, structured,
+                          stamp, radius, c["elevation"], params, ij=ij)
+    return shape if negative is None else _negative(shape, negative[0], V, centres)
+
+
 def _closed_shape(name, V, F, flat, base, normals, G, origin, node_flat, nodes_xyz, structured,
-                  stamp, radius, elevation, params):
+                  stamp, radius, elevation, params, ij=None):
     E = np.r_[F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]
     edge = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
     sign = relief_sign(stamp)
     lat = LatticeTruth(generators=G, origin=origin, nodes_flat=node_flat, nodes_xyz=nodes_xyz,
-                       structured=structured, stamp=stamp, stamp_radius=radius, sign=sign)
+                       structured=structured, stamp=stamp, stamp_radius=radius, sign=sign, ij=ij)
     return SyntheticShape(name=name, V=V, F=F, flat=flat, generators=G, nodes_flat=node_flat,
                           nodes_xyz=nodes_xyz, structured=structured, elevation=elevation, edge_length=edge,
                           base=base, params=params, node_heights=np.ones(len(node_flat)), normals=normals,
