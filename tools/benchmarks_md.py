@@ -46,6 +46,9 @@ SECTIONS = [
                         "--n-vertices 30000 --n-landmarks 300 --markdown"),
     ("accuracy_flared", "benchmarks/accuracy.py --split heldout --draws 20 --kinds flared_wall_family "
                         "--n-vertices 30000 --n-landmarks 300 --markdown"),
+    ("accuracy_slab", "benchmarks/accuracy.py --split heldout --draws 20 --kinds "
+                      "slab_family,slab_family/plain,slab_family/random --n-vertices 20000 --n-landmarks 300 "
+                      "--markdown"),
     ("friezes", "benchmarks/friezes.py --seeds 0,1,2,3,4 --n-vertices 30000 --markdown"),
     ("friezes_heldout", f"benchmarks/friezes.py --seeds {HELDOUT_SEEDS} --n-vertices 30000 --markdown"),
     ("rotational", "benchmarks/rotational.py --seeds 60-79 --n-vertices 20000 --markdown"),
