@@ -22,6 +22,12 @@ _MIN_PANEL = 0.15
 #: The panel grown from its core: connected faces within this angle of its normal (a keyboard's
 #: slightly cambered top: 39 % of the area against its core's 31 %).
 _PANEL_GROW_DEGREES = 15.0
+#: Before the surface is smoothed (umbrella steps over the descriptor's radius: 0.4 s at 50K), a
+#: cheap test: a panel's faces, within 10 degrees of one normal as they are, hold at least this
+#: share of the area. Measured (20K, seeds 0-1): tube, tyre, torus, cup 4.8-8.2 %; the scans' plain
+#: mug, pitcher, boot and bead bowl 4.1-8.2 %; the keyboard 32 %, the tile set 38 %, the slab family 41 %.
+_RAW_PANEL = 0.10
+_RAW_DEGREES = 10.0
 _MAX_PANELS = 6  # a box's faces
 _DIRECTIONS = 256  # candidate panel normals: the normals of this many faces, evenly spread by index
 
@@ -74,16 +80,23 @@ def split_into_panels(V, F):
     the core holds :data:`_MIN_PANEL` of the area, grown to the connected
     faces within :data:`_PANEL_GROW_DEGREES`. What the panels leave (the
     sides, the rims) falls into its connected pieces (under 5 % dropped).
+    A surface whose faces, unsmoothed, are nowhere :data:`_RAW_PANEL` of the
+    area within 10 degrees of one normal has no panel, and is not smoothed.
 
     Returns
     -------
     list of (k,) int64 ndarrays of face indices; empty when the surface has no flat panel.
     """
     F = np.asarray(F, dtype=np.int64)
-    Vs = _mesh.umbrella_smooth(np.asarray(V, float), F, _mesh.smoothing_steps(V, F))
-    N = _mesh.face_normals(Vs, F)
     area = _mesh.face_areas(V, F)
     total = float(area.sum())
+    raw = _mesh.face_normals(V, F)
+    cos_raw = np.cos(np.radians(_RAW_DEGREES))
+    every = max(len(F) // 8192, 1)  # the direction from a sample of the faces, its share from all
+    if area[raw @ _dominant_normal(raw[::every], area[::every], cos_raw) >= cos_raw].sum() < _RAW_PANEL * total:
+        return []
+    Vs = _mesh.umbrella_smooth(np.asarray(V, float), F, _mesh.smoothing_steps(V, F))
+    N = _mesh.face_normals(Vs, F)
     free = np.ones(len(F), bool)
     panels = []
     for _ in range(_MAX_PANELS):
