@@ -90,10 +90,11 @@ def _pieces_labels(n, results, maps):
     """Per-vertex labels, grid and uv over the whole mesh, and the grids' records, from the pieces' results."""
     out = dict(labels=np.zeros(n, np.int32), grid_of=np.full(n, -1, np.int32), uv=np.full((n, 2), np.nan),
                descriptor=np.full(n, np.nan), grids=[], elements=[], node_xyz=[], node_vertex=[], wraps=[],
-               rejected=[], charts=[])
+               rejected=[], charts=[], piece=np.full(n, -1, np.int32))
     labels, grid_of, uv, descriptor = out["labels"], out["grid_of"], out["uv"], out["descriptor"]
     offset = 0
-    for r, old in zip(results, maps):
+    for k, (r, old) in enumerate(zip(results, maps)):
+        out["piece"][old] = k
         out["charts"].extend(r.charts)
         if r.descriptor is not None:
             descriptor[old] = r.descriptor
@@ -132,7 +133,7 @@ def result_from_pieces(V, F, results, maps, *, why, clock, parameters, progress,
                                 (r.flattening.distortion for r in results if r.flattening is not None),
                                 default=np.nan)),
                             flattened=np.isfinite(uv).all(axis=1), edge_length=_face_edge_length(V, F),
-                            info={"method": "pieces", "n_pieces": len(results)})
+                            info={"method": "pieces", "n_pieces": len(results), "piece": p["piece"]})
     clock.lap("pieces")
     progress(1.0, "done" if detected else "no grid")
     return RegularityResult(

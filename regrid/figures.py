@@ -8,6 +8,8 @@ import textwrap
 
 import numpy as np
 
+from .result import grid_uv
+
 __all__ = ["stages_figure"]
 
 
@@ -93,7 +95,9 @@ def stages_figure(result, V, F):
 
 def _flattening_panel(ax, result, V, F):
     """The flattened surface coloured by the descriptor, with its landmarks; returns the uv drawn and the faces kept."""
-    uv = result.flattening.uv if result.flattening is not None else None
+    uv = None
+    if result.flattening is not None:  # a piece-by-piece result: the piece of the grid shown
+        uv = grid_uv(result, 0) if result.detected and result.grids else result.flattening.uv
     ok = np.all(np.isfinite(uv[F]), axis=(1, 2)) if uv is not None else None
     if uv is not None and not ok.any():
         # a charted "no grid": no chart kept its flattening

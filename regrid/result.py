@@ -14,6 +14,7 @@ import numpy as np
 
 __all__ = [
     "jsonable",
+    "grid_uv",
     "FarthestPointSamples",
     "Flattening",
     "DescriptorImage",
@@ -54,6 +55,10 @@ class Flattening:
         geodesic distances over the landmark pairs used.
     flattened : (n,) bool, vertices that received uv.
     edge_length : float, mean edge length of the flattened component.
+    info : dict, diagnostics; for a surface detected piece by piece (``method``
+        ``"pieces"``: between creases, or a box's flat panels) ``piece`` (n,)
+        int32, the piece of each vertex (-1 none): each piece's uv is in its
+        own flattening's frame (see :func:`grid_uv`).
     """
 
     uv: np.ndarray
@@ -428,11 +433,32 @@ def summary(result):
     }
 
 
+def grid_uv(result, grid):
+    """(n, 2) float64: the flattened coordinates in the frame of grid `grid`, NaN off the piece holding it.
+
+    A surface detected piece by piece keeps each piece's uv in its own
+    flattening's frame, so the uv of two pieces overlap; a grid's cells are
+    meaningful only on its own piece (the one holding most of its nodes'
+    vertices). Other results: ``result.flattening.uv`` as it is.
+    """
+    uv = result.flattening.uv
+    piece = (result.flattening.info or {}).get("piece")
+    if piece is None or grid >= len(result.node_vertex) or len(result.node_vertex[grid]) == 0:
+        return uv
+    own = np.asarray(piece)[np.asarray(result.node_vertex[grid], np.int64)]
+    own = own[own >= 0]
+    if len(own) == 0:
+        return uv
+    keep = np.asarray(piece) == int(np.bincount(own).argmax())
+    return np.where(keep[:, None], uv, np.nan)
+
+
 def _topology_summary(result):
     if result.topology is None:
         return None
     out = dict(result.topology.as_dict())
-    out["flattening"] = "charts" if result.charts else "global"
+    method = (result.flattening.info or {}).get("method") if result.flattening is not None else None
+    out["flattening"] = "pieces" if method == "pieces" else "charts" if result.charts else "global"
     out["why"] = result.charts_why or "one global flattening (a disc-like surface, low distortion)"
     if result.charts:
         out["charts"] = [dict(c) for c in result.charts]

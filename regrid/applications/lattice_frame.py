@@ -44,6 +44,7 @@ from scipy.spatial import cKDTree
 
 from .. import _checks
 from ..errors import NoGridError
+from ..result import grid_uv
 
 __all__ = ["LatticeFrame", "lattice_frame", "as_lattice_frame", "lattice_coordinates", "lattice_to_uv", "FRAME_KINDS"]
 
@@ -209,7 +210,7 @@ def lattice_frame(result, *, grid=0):
         validated = np.asarray(elements.validated, dtype=bool)
     else:
         validated = np.ones(len(g.ij), dtype=bool)
-    uv = result.flattening.uv
+    uv = grid_uv(result, grid)  # a piece-by-piece result: the grid's own piece
     if kind == "lattice":
         return make_frame(uv, g.generators, g.origin, g.ij, g.uv, validated, caller)
     regions = _element_regions(result.image, elements, g.uv)  # (node row, pixel uv less node uv) pairs

@@ -423,3 +423,20 @@ def test_curved_closed_surfaces_have_no_flat_panel(name):
 
     s = synthetic.make_closed(name, seed=0, n_vertices=10_000)
     assert split_into_panels(s.V, s.F) == []
+
+
+def test_a_grid_of_a_piece_by_piece_result_has_uv_on_its_own_piece_only():
+    """Pieces keep their own flattenings' frames, whose uv overlap: a grid's cells hold its piece only
+    (substitution must not stamp the caps of a capped cylinder whose uv fall in the side's cells)."""
+    from regrid.applications.decomposition import lattice_frame
+    from regrid.result import grid_uv
+
+    s = synthetic.make_closed("capped_family", seed=0, n_vertices=12_000)
+    result = detect_regularity(s.V, s.F, n_landmarks=200)
+    assert result.detected and result.flattening.info["method"] == "pieces"
+    piece = result.flattening.info["piece"]
+    side = np.bincount(piece[result.node_vertex[0]]).argmax()
+    assert np.isfinite(result.flattening.uv[piece != side]).all(axis=1).any()  # the caps' own frames
+    uv = grid_uv(result, 0)
+    assert np.isnan(uv[piece != side]).all() and np.isfinite(uv[piece == side]).all()
+    np.testing.assert_array_equal(lattice_frame(result).uv, uv)
