@@ -42,7 +42,7 @@ from .geodesic_march import bounded_parallel, distances_parallel, fps_steps
 from .geodesic_records import MAX_UNFOLD, build_corners, face_neighbours, records_from_corners
 from .result import FarthestPointSamples
 
-__all__ = ["GeodesicSolver", "geodesic_distances", "farthest_point_sampling"]
+__all__ = ["GeodesicSolver", "FarthestPointSampler", "geodesic_distances", "farthest_point_sampling"]
 
 
 # --------------------------------------------------------------------------
@@ -370,9 +370,49 @@ class GeodesicSolver:
         as one distance field; each new sample's front is truncated where it
         no longer lowers it (a multi-source fast march, extended one source
         at a time), so the total cost is about ``n log(n_samples)`` vertex
-        updates instead of ``n_samples`` full marches.
+        updates instead of ``n_samples`` full marches. The sampling is the
+        first `n_samples` of :meth:`farthest_point_sampler`'s sequence.
         """
         caller = "GeodesicSolver.farthest_point_sampling"
+        sampler = self.farthest_point_sampler(seed=seed, n_candidates=n_candidates, caller=caller)
+        return sampler.samples(n_samples, progress=progress, caller=caller)
+
+    def farthest_point_sampler(self, *, seed=0, n_candidates=None, caller="GeodesicSolver.farthest_point_sampler"):
+        """A :class:`FarthestPointSampler`: farthest-point sampling that continues where it stopped.
+
+        Parameters
+        ----------
+        seed : int, default=0
+            Seed of ``np.random.default_rng`` that draws the first sample.
+        n_candidates : int, default=None
+            Only vertices ``0 .. n_candidates - 1`` of the largest component
+            are sampled, as in :meth:`farthest_point_sampling`.
+        caller : str, default="GeodesicSolver.farthest_point_sampler"
+            Name in error messages.
+
+        Returns
+        -------
+        FarthestPointSampler
+            ``samples(k)`` gives the first ``k`` samples, computing only those
+            not drawn yet: ``samples(100)`` then ``samples(500)`` costs one
+            sampling of 500, and its first 100 are the earlier ones.
+
+        Raises
+        ------
+        InvalidParameterError
+            For a bad `seed` or `n_candidates`.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from scipy.spatial import Delaunay
+        >>> P = np.random.default_rng(0).random((300, 2))
+        >>> solver = GeodesicSolver(np.c_[P, np.zeros(len(P))], Delaunay(P).simplices)
+        >>> sampler = solver.farthest_point_sampler(seed=1)
+        >>> first = sampler.samples(10).indices
+        >>> bool(np.array_equal(sampler.samples(40).indices[:10], first))
+        True
+        """
         comp_old = self.largest_component
         if n_candidates is not None:
             n_candidates = check_int(n_candidates, "n_candidates", caller, min=1)
@@ -380,28 +420,68 @@ class GeodesicSolver:
             if len(comp_old) == 0:
                 raise_parameter_error("n_candidates", caller, "above a vertex index of the largest component",
                                       n_candidates)
-        n_samples = check_int(n_samples, "n_samples", caller, min=1, max=len(comp_old))
         seed = check_int(seed, "seed", caller, min=0)
-        report = as_progress(progress)
+        return FarthestPointSampler(self, comp_old, seed)
+
+
+class FarthestPointSampler:
+    """Farthest-point sampling of a :class:`GeodesicSolver`'s surface, continued on demand.
+
+    Made by :meth:`GeodesicSolver.farthest_point_sampler`. It keeps the
+    running minimum distance field of the samples drawn so far, so
+    ``samples(k)`` marches only from the samples after those already drawn;
+    the sequence is the one :meth:`GeodesicSolver.farthest_point_sampling`
+    draws with the same seed and candidates (each sample is a function of
+    the earlier ones alone), so every call returns a prefix of the same
+    sequence.
+    """
+
+    def __init__(self, solver, comp_old, seed):
+        self._solver = solver
+        self._comp = np.sort(solver._new_of_old[comp_old])
+        n = solver.n_vertices
         rng = np.random.default_rng(seed)
         first_old = int(comp_old[rng.integers(len(comp_old))])
-        n = self.n_vertices
-        comp = np.sort(self._new_of_old[comp_old])
-        indices = np.empty(n_samples, np.int64)
-        radius = np.empty(n_samples, np.float64)
-        indices[0] = self._new_of_old[first_old]
-        radius[0] = np.inf
-        dist = np.full(n, np.inf)
-        chosen = np.zeros(n, np.bool_)
-        pos = np.empty(n, np.int32)
-        hk = np.empty(n + 1, np.float64)
-        hv = np.empty(n + 1, np.int32)
-        step = n_samples if progress is None else max(1, -(-n_samples // 20))
-        for k0 in range(0, n_samples, step):
-            k1 = min(k0 + step, n_samples)
-            fps_steps(k0, k1, indices, radius, dist, chosen, comp, hk, hv, pos, *self._kernel_args())
-            report(k1 / n_samples, f"farthest point sampling: {k1}/{n_samples}")
-        return FarthestPointSamples(indices=self._old_of_new[indices], radius=radius)
+        # indices[count] is already picked (the next sample) once count samples are drawn
+        self._indices = np.array([solver._new_of_old[first_old]], np.int64)
+        self._radius = np.array([np.inf])
+        self._count = 0
+        self._dist = np.full(n, np.inf)
+        self._chosen = np.zeros(n, np.bool_)
+
+    @property
+    def n_candidates(self):
+        """Vertices that can be sampled (the most samples)."""
+        return len(self._comp)
+
+    def samples(self, n_samples, *, progress=None, caller="FarthestPointSampler.samples"):
+        """The first `n_samples` samples, a :class:`FarthestPointSamples` (see
+        :meth:`GeodesicSolver.farthest_point_sampling`); `progress` is called
+        every few new samples. Raises InvalidParameterError unless
+        ``1 <= n_samples <=`` :attr:`n_candidates`."""
+        n_samples = check_int(n_samples, "n_samples", caller, min=1, max=self.n_candidates)
+        report = as_progress(progress)
+        k0 = self._count
+        if n_samples > k0:
+            # room for the sample after the last one, picked by the last step
+            size = min(n_samples + 1, self.n_candidates)
+            indices, radius = np.empty(size, np.int64), np.empty(size, np.float64)
+            indices[: len(self._indices)], radius[: len(self._radius)] = self._indices, self._radius
+            self._indices, self._radius = indices, radius
+            n = self._solver.n_vertices
+            # the march's scratch (heap and positions), not kept between calls
+            hk, hv, pos = np.empty(n + 1, np.float64), np.empty(n + 1, np.int32), np.empty(n, np.int32)
+            step = n_samples - k0 if progress is None else max(1, -(-(n_samples - k0) // 20))
+            for lo in range(k0, n_samples, step):
+                hi = min(lo + step, n_samples)
+                fps_steps(lo, hi, indices, radius, self._dist, self._chosen, self._comp, hk, hv, pos,
+                          *self._solver._kernel_args())
+                self._count = hi
+                report((hi - k0) / (n_samples - k0), f"farthest point sampling: {hi}/{n_samples}")
+        else:
+            report(1.0, f"farthest point sampling: {n_samples}/{n_samples}")
+        return FarthestPointSamples(indices=self._solver._old_of_new[self._indices[:n_samples]],
+                                    radius=self._radius[:n_samples].copy())
 
 
 def geodesic_distances(V, F, sources, *, out_dtype=np.float32):

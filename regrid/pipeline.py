@@ -23,7 +23,7 @@ from .charts import MAX_GLOBAL_DISTORTION, detect_on_charts, split_at_creases, s
 from .descriptor import compute_descriptor, detail_band
 from .descriptor_image import choose_pixel_size, dominant_period, rasterize_descriptor
 from .frieze import KINDS, check_kinds
-from .lmds import MIN_LANDMARKS, flatten, flattenable_vertices
+from .lmds import MIN_LANDMARKS, flatten, flatten_prefix, flattenable_vertices
 from .mesh import face_areas, submesh
 from .result import Flattening
 from .rotational import with_rotational
@@ -297,27 +297,38 @@ def detect_regularity(
 
 def _choose_flattening(V, F, flattening, topology, clock, progress, *, n_landmarks, seed, flatten_options):
     """``(flattening, charts_why)``: the global flattening, or None and why charts are needed."""
-    charts_why = None
-    if flattening is None:
-        # a mesh with fewer vertices than landmarks flattens with all of them
-        n_landmarks = min(n_landmarks, max(flattenable_vertices(V, F), MIN_LANDMARKS))
-        if topology.closed:
-            charts_why = f"the surface is closed ({topology.kind}): no single flattening unrolls it"
-        elif topology.kind != "disc" and (quick := _quick_distortion(V, F, n_landmarks, seed)) > MAX_GLOBAL_DISTORTION:
-            # a surface with several boundaries may be a tube: a coarse
-            # flattening (100 landmarks) tells before the full one is paid
-            clock.lap("flatten.quick")
-            charts_why = (f"the global flattening of this {topology.kind} distorts its geodesics by "
-                          f"{quick:.1%} (at most {MAX_GLOBAL_DISTORTION:.0%} trusted)")
-        else:
-            flattening = flatten(V, F, n_landmarks=n_landmarks, seed=seed,
-                                 progress=subprogress(progress, 0.0, 0.6), **(flatten_options or {}))
-            clock.timings.update({f"flatten.{k}": v for k, v in flattening.timings.items()})
-            clock.lap("flatten")
-            if flattening.distortion > MAX_GLOBAL_DISTORTION:
-                charts_why = (f"the global flattening of this {topology.kind} distorts its geodesics by "
-                              f"{flattening.distortion:.1%} (at most {MAX_GLOBAL_DISTORTION:.0%} trusted)")
-    return flattening, charts_why
+    if flattening is not None:
+        return flattening, None
+    if topology.closed:
+        return None, f"the surface is closed ({topology.kind}): no single flattening unrolls it"
+    # a mesh with fewer vertices than landmarks flattens with all of them
+    options = dict(n_landmarks=min(n_landmarks, max(flattenable_vertices(V, F), MIN_LANDMARKS)), seed=seed,
+                   **(flatten_options or {}))
+    if topology.kind == "disc":
+        flattening = flatten(V, F, progress=subprogress(progress, 0.0, 0.6), **options)
+    else:
+        # a surface with several boundaries may be a tube: its first landmarks
+        # embedded tell before the others are paid, and the flattening goes on from them
+        prefix = flatten_prefix(V, F, n_first=min(_QUICK_LANDMARKS, options["n_landmarks"]), **options)
+        clock.lap("flatten.quick")
+        if prefix.distortion > MAX_GLOBAL_DISTORTION:
+            return None, _distorts(topology, prefix.distortion)
+        flattening = prefix.flatten(progress=subprogress(progress, 0.0, 0.6))
+    clock.timings.update({f"flatten.{k}": v for k, v in flattening.timings.items()})
+    clock.lap("flatten")
+    if flattening.distortion > MAX_GLOBAL_DISTORTION:
+        return None, _distorts(topology, flattening.distortion)
+    return flattening, None
+
+
+def _distorts(topology, distortion):
+    """Why a surface whose global flattening distorts its geodesics by `distortion` is charted."""
+    return (f"the global flattening of this {topology.kind} distorts its geodesics by "
+            f"{distortion:.1%} (at most {MAX_GLOBAL_DISTORTION:.0%} trusted)")
+
+
+#: Landmarks of the first look at a surface with several boundaries.
+_QUICK_LANDMARKS = 100
 
 
 def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, topology, max_size, patch,
@@ -374,11 +385,6 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
 #: Creases split a surface only when the pieces kept cover this share of it
 #: (a noisy scan has sharp edges everywhere and would fall apart).
 _PIECES_COVER = 0.9
-
-
-def _quick_distortion(V, F, n_landmarks, seed):
-    """Distortion of a coarse global flattening (at most 100 landmarks)."""
-    return float(flatten(V, F, n_landmarks=min(100, n_landmarks), seed=seed).distortion)
 
 
 #: Fewest landmarks of a piece between creases (a chart's most, see regrid.charts).

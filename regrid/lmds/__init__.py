@@ -30,8 +30,8 @@ meshes), :mod:`.coarse` (the clustered copy of a fine mesh),
 (:func:`flatten`, a sequence of named steps).
 """
 
-from .flattening import MIN_LANDMARKS, flatten, flattenable_vertices, flattening_distortion
+from .flattening import MIN_LANDMARKS, FlatteningPrefix, flatten, flatten_prefix, flattenable_vertices, flattening_distortion
 from .interpolation import interpolate
 from .mds import classical_scaling, smacof
 
-__all__ = ["flatten", "flattening_distortion", "flattenable_vertices", "classical_scaling", "smacof", "interpolate", "MIN_LANDMARKS"]
+__all__ = ["flatten", "flatten_prefix", "FlatteningPrefix", "flattening_distortion", "flattenable_vertices", "classical_scaling", "smacof", "interpolate", "MIN_LANDMARKS"]

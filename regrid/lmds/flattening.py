@@ -4,16 +4,20 @@
 :mod:`regrid.lmds.steps`): :func:`largest_component`
 (merge duplicates, keep the largest component), :func:`prepare_surface` (the
 denoised, relief-removed, hole-closed surface the geodesics run on, clustered
-when much finer than the landmarks need), :func:`landmark_rows` (landmarks and
+when much finer than the landmarks need), :func:`surface_geodesics` (its
+solver and landmark sampler), :func:`landmark_rows` (landmarks and
 their distance rows), :func:`initial_embedding` (classical scaling),
 :func:`pair_weights` (the topological constraint), :func:`smacof`,
 :func:`interpolate_vertices` and :func:`to_input_vertices`. Each step takes
-the previous steps' results and can be run alone.
+the previous steps' results and can be run alone. :func:`flatten_prefix`
+stops after the embedding of the first landmarks (a
+:class:`FlatteningPrefix`, whose ``flatten()`` continues to all of them).
 """
 
 import inspect
 import time
 import warnings
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -32,10 +36,11 @@ from .steps import (
     largest_component,
     pair_weights,
     prepare_surface,
+    surface_geodesics,
     to_input_vertices,
 )
 
-__all__ = ["flatten", "flattenable_vertices", "MIN_LANDMARKS"]
+__all__ = ["flatten", "flatten_prefix", "FlatteningPrefix", "flattenable_vertices", "MIN_LANDMARKS"]
 
 #: Fewest landmarks a flattening takes (classical scaling in the plane needs three points).
 MIN_LANDMARKS = 3
@@ -62,42 +67,193 @@ def flattenable_vertices(V, F):
     return int(np.count_nonzero(labels == largest))
 
 
-def _embed_landmarks(V, F, caller, t_start, timings, report, progress, *, n_landmarks, seed, close_holes,
-                     constrained, denoise, tol, max_iter, n_denoise_steps, constraint_tol, smooth_relief,
-                     geodesic_solver, n_anchors, coarse_to_fine):
-    """The steps of :func:`flatten` up to the landmarks' planar coordinates (checked arguments)."""
+def _checked_options(caller, options):
+    """:func:`flatten`'s keyword options (all of them, but `n_landmarks` and `progress`), checked."""
+    o = dict(options)
+    o["seed"] = check_int(o["seed"], "seed", caller, min=0)
+    for name in ("close_holes", "constrained", "denoise", "refine_interpolation", "smooth_relief", "coarse_to_fine"):
+        o[name] = check_bool(o[name], name, caller)
+    o["tol"] = check_float(o["tol"], "tol", caller, min=0.0, min_exclusive=True)
+    o["max_iter"] = check_int(o["max_iter"], "max_iter", caller, min=0)
+    o["n_denoise_steps"] = check_int(o["n_denoise_steps"], "n_denoise_steps", caller, min=0)
+    o["constraint_tol"] = check_float(o["constraint_tol"], "constraint_tol", caller, min=0.0)
+    o["n_neighbors"] = check_int(o["n_neighbors"], "n_neighbors", caller, min=1)
+    if o["n_anchors"] is not None:
+        o["n_anchors"] = check_int(o["n_anchors"], "n_anchors", caller, min=3)
+    if o["geodesic_solver"] is not None and not callable(o["geodesic_solver"]):
+        raise_parameter_error("geodesic_solver", caller, "a callable (V, F) -> solver, or None", o["geodesic_solver"])
+    return o
+
+
+def _prefix(caller, V, F, n_first, n_landmarks, progress, options):
+    """The :class:`FlatteningPrefix` of `n_first` of `n_landmarks` landmarks (arguments unchecked)."""
+    t_start = time.perf_counter()
+    V, F = check_mesh(V, F, caller)
+    n_landmarks = check_int(n_landmarks, "n_landmarks", caller, min=MIN_LANDMARKS)
+    n_first = check_int(n_first, "n_first", caller, min=MIN_LANDMARKS, max=n_landmarks)
+    o = _checked_options(caller, options)
+    report = as_progress(progress)
+    timings = {}
     n = V.shape[0]
     comp = largest_component(V, F, caller)
     n_landmarks = check_int(n_landmarks, "n_landmarks", caller, min=MIN_LANDMARKS, max=len(comp.V))
     n_dropped = int(n - np.count_nonzero(comp.flattened))
     if n_dropped:
         warnings.warn(
-            f"flatten: {n_dropped} of {n} vertices lie outside the largest connected component "
+            f"{caller}: {n_dropped} of {n} vertices lie outside the largest connected component "
             "and are not flattened (their uv is NaN).",
             RegridWarning,
             stacklevel=4,
         )
-    surface = prepare_surface(comp, n_landmarks, denoise=denoise, n_denoise_steps=n_denoise_steps,
-                              smooth_relief=smooth_relief, coarse_to_fine=coarse_to_fine and geodesic_solver is None,
-                              close_holes=close_holes)
+    # the surface is prepared for all the landmarks: the first ones run on it too
+    surface = prepare_surface(comp, n_landmarks, denoise=o["denoise"], n_denoise_steps=o["n_denoise_steps"],
+                              smooth_relief=o["smooth_relief"],
+                              coarse_to_fine=o["coarse_to_fine"] and o["geodesic_solver"] is None,
+                              close_holes=o["close_holes"])
     timings["prepare"] = time.perf_counter() - t_start - surface.seconds_coarsen
     timings["coarsen"] = surface.seconds_coarsen
     report(0.02, "flatten: surface prepared")
+    geodesics = surface_geodesics(surface, seed=o["seed"], timings=timings)
+    embedding = _embedding(surface, geodesics, n_first, o, progress, report, timings)
+    timings["total"] = time.perf_counter() - t_start
+    return FlatteningPrefix(n_first=n_first, n_landmarks=n_landmarks, distortion=embedding.distortion,
+                            timings=timings, _state=_PrefixState(comp, surface, geodesics, embedding, n_dropped, o))
 
-    rows = landmark_rows(surface, n_landmarks, seed=seed, n_anchors=n_anchors, constraint_tol=constraint_tol,
-                         geodesic_solver=geodesic_solver, progress=progress, timings=timings)
 
+@dataclass(frozen=True)
+class _Embedding:
+    """The landmarks' rows and planar coordinates `U` (SMACOF `stress` per iteration), the pair
+    weights, landmark spacing and distortion."""
+
+    rows: object
+    pairs: object
+    spacing: float
+    U: np.ndarray
+    stress: np.ndarray
+    distortion: float
+
+
+def _embedding(surface, geodesics, n_landmarks, o, progress, report, timings, earlier=None):
+    """The :class:`_Embedding` of the first `n_landmarks` landmarks of `geodesics` (checked options
+    `o`; `earlier`: the rows of fewer of them, see :func:`landmark_rows`)."""
+    rows = landmark_rows(surface, n_landmarks, n_anchors=o["n_anchors"], constraint_tol=o["constraint_tol"],
+                         geodesic_solver=o["geodesic_solver"], geodesics=geodesics, earlier=earlier,
+                         progress=progress, timings=timings)
     t = time.perf_counter()
     X0 = initial_embedding(rows)
     timings["classical"] = time.perf_counter() - t
     t = time.perf_counter()
     spacing = landmark_spacing(rows)
-    pairs = pair_weights(surface, rows, constrained=constrained, constraint_tol=constraint_tol)
-    U, stress = smacof(rows.DL, X0, weights=pairs.weights, tol=tol, max_iter=max_iter)
+    pairs = pair_weights(surface, rows, constrained=o["constrained"], constraint_tol=o["constraint_tol"])
+    U, stress = smacof(rows.DL, X0, weights=pairs.weights, tol=o["tol"], max_iter=o["max_iter"])
     timings["smacof"] = time.perf_counter() - t
     report(0.85, "flatten: landmarks embedded")
+    return _Embedding(rows=rows, pairs=pairs, spacing=spacing, U=U, stress=stress,
+                      distortion=landmark_distortion(U, rows.DL, pairs.weights))
 
-    return comp, surface, rows, pairs, spacing, U, stress, n_dropped
+
+@dataclass(frozen=True)
+class _PrefixState:
+    """What :meth:`FlatteningPrefix.flatten` continues from: the steps' records, the vertices
+    dropped and the checked options."""
+
+    comp: object
+    surface: object
+    geodesics: object
+    embedding: _Embedding
+    n_dropped: int
+    options: dict
+
+
+@dataclass(frozen=True)
+class FlatteningPrefix:
+    """The first landmarks of a :func:`flatten`, embedded; made by :func:`flatten_prefix`.
+
+    Attributes
+    ----------
+    n_first : int
+        Landmarks embedded: the first of the flattening's farthest-point order.
+    n_landmarks : int
+        Landmarks of the whole flattening (the surface is prepared for them).
+    distortion : float
+        :attr:`Flattening.distortion` of the `n_first` landmarks' embedding.
+    timings : dict
+        Seconds of ``prepare``, ``coarsen``, ``solver``, ``fps``,
+        ``distances``, ``classical``, ``smacof`` and ``total``.
+    """
+
+    n_first: int
+    n_landmarks: int
+    distortion: float
+    timings: dict
+    _state: _PrefixState = field(repr=False)
+
+    def flatten(self, *, progress=None):
+        """The :class:`Flattening` of all `n_landmarks`, continued from this prefix.
+
+        It equals ``flatten(V, F, n_landmarks=n_landmarks, ...)`` with the
+        prefix's arguments (the same float operations on the same values): the
+        prepared surface, its geodesic solver, the farthest-point sampling
+        and the full distance rows of the first landmarks are this prefix's,
+        and only the landmarks after `n_first` are sampled and marched. Its
+        ``timings`` hold the steps it runs, and the prefix's too when
+        ``n_first == n_landmarks`` (nothing left to embed; ``total`` then
+        counts both); ``progress(fraction, message)``.
+        May be called again: each call returns an equal flattening.
+
+        Examples
+        --------
+        >>> from regrid import synthetic
+        >>> s = synthetic.make("perforated", n_vertices=3000)
+        >>> prefix = flatten_prefix(s.V, s.F, n_first=30, n_landmarks=90)
+        >>> bool((prefix.flatten().uv == flatten(s.V, s.F, n_landmarks=90).uv).all())
+        True
+        """
+        st, o = self._state, self._state.options
+        report = as_progress(progress)
+        t_start = time.perf_counter()
+        fresh = self.n_first == self.n_landmarks
+        timings = dict(self.timings) if fresh else {}
+        embedding = st.embedding if fresh else _embedding(st.surface, st.geodesics, self.n_landmarks, o, progress,
+                                                          report, timings, earlier=st.embedding.rows)
+        rows, U, comp, surface = embedding.rows, embedding.U, st.comp, st.surface
+        t = time.perf_counter()
+        uv_surface, interp_err = interpolate_vertices(rows, U, embedding.spacing, refine=o["refine_interpolation"],
+                                                      n_neighbors=o["n_neighbors"])
+        timings["interpolation"] = time.perf_counter() - t
+        t = time.perf_counter()
+        uv, landmarks = to_input_vertices(comp, surface, rows, uv_surface, U)
+        if surface.coarse is not None:
+            timings["transfer"] = time.perf_counter() - t
+        timings["total"] = time.perf_counter() - t_start + (self.timings["total"] if fresh else 0.0)
+        report(1.0, "flatten: done")
+        pairs = embedding.pairs
+        info = {
+            "n_pairs": pairs.n_pairs,
+            "n_pairs_dropped": pairs.n_pairs_dropped,
+            "n_holes_closed": surface.n_closed,
+            "constraint_fallback": pairs.fallback,
+            "denoise": surface.denoise_stats,
+            "iterations": int(len(embedding.stress) - 1),
+            "n_vertices_dropped": st.n_dropped,
+            "n_duplicates_merged": comp.n_merged,
+            "landmark_spacing": embedding.spacing,
+            "interpolation_error": interp_err,
+            "n_anchors": rows.n_rows,
+            "n_coarse_vertices": int(len(surface.V)) if surface.coarse is not None else 0,
+            "coarse_cell": surface.cell,
+        }
+        return Flattening(
+            uv=uv,
+            landmarks=landmarks,
+            landmark_uv=U,
+            stress=embedding.stress,
+            distortion=embedding.distortion,
+            flattened=comp.flattened,
+            edge_length=comp.edge_length,
+            timings=timings,
+            info=info,
+        )
 
 
 def flatten(
@@ -306,72 +462,81 @@ def flatten(
     >>> res.uv.shape, bool(res.distortion < 0.02)
     ((400, 2), True)
     """
-    caller = "flatten"
-    t_start = time.perf_counter()
-    V, F = check_mesh(V, F, caller)
-    n_landmarks = check_int(n_landmarks, "n_landmarks", caller, min=MIN_LANDMARKS)
-    seed = check_int(seed, "seed", caller, min=0)
-    close_holes = check_bool(close_holes, "close_holes", caller)
-    constrained = check_bool(constrained, "constrained", caller)
-    denoise = check_bool(denoise, "denoise", caller)
-    tol = check_float(tol, "tol", caller, min=0.0, min_exclusive=True)
-    max_iter = check_int(max_iter, "max_iter", caller, min=0)
-    refine_interpolation = check_bool(refine_interpolation, "refine_interpolation", caller)
-    n_denoise_steps = check_int(n_denoise_steps, "n_denoise_steps", caller, min=0)
-    constraint_tol = check_float(constraint_tol, "constraint_tol", caller, min=0.0)
-    n_neighbors = check_int(n_neighbors, "n_neighbors", caller, min=1)
-    smooth_relief = check_bool(smooth_relief, "smooth_relief", caller)
-    if n_anchors is not None:
-        n_anchors = check_int(n_anchors, "n_anchors", caller, min=3)
-    coarse_to_fine = check_bool(coarse_to_fine, "coarse_to_fine", caller)
-    if geodesic_solver is not None and not callable(geodesic_solver):
-        raise_parameter_error("geodesic_solver", caller, "a callable (V, F) -> solver, or None", geodesic_solver)
-    report = as_progress(progress)
-    timings = {}
-    n = V.shape[0]
-    comp, surface, rows, pairs, spacing, U, stress, n_dropped = _embed_landmarks(
-        V, F, caller, t_start, timings, report, progress, n_landmarks=n_landmarks, seed=seed,
-        close_holes=close_holes, constrained=constrained, denoise=denoise, tol=tol, max_iter=max_iter,
-        n_denoise_steps=n_denoise_steps, constraint_tol=constraint_tol, smooth_relief=smooth_relief,
-        geodesic_solver=geodesic_solver, n_anchors=n_anchors, coarse_to_fine=coarse_to_fine)
+    return _prefix("flatten", V, F, n_landmarks, n_landmarks, progress, dict(
+        seed=seed, close_holes=close_holes, constrained=constrained, denoise=denoise, tol=tol, max_iter=max_iter,
+        refine_interpolation=refine_interpolation, n_denoise_steps=n_denoise_steps, constraint_tol=constraint_tol,
+        n_neighbors=n_neighbors, smooth_relief=smooth_relief, geodesic_solver=geodesic_solver,
+        n_anchors=n_anchors, coarse_to_fine=coarse_to_fine)).flatten(progress=progress)
 
-    t = time.perf_counter()
-    uv_surface, interp_err = interpolate_vertices(rows, U, spacing, refine=refine_interpolation,
-                                                  n_neighbors=n_neighbors)
-    timings["interpolation"] = time.perf_counter() - t
-    t = time.perf_counter()
-    uv, landmarks = to_input_vertices(comp, surface, rows, uv_surface, U)
-    if surface.coarse is not None:
-        timings["transfer"] = time.perf_counter() - t
-    distortion = landmark_distortion(U, rows.DL, pairs.weights)
-    timings["total"] = time.perf_counter() - t_start
-    report(1.0, "flatten: done")
-    info = {
-        "n_pairs": pairs.n_pairs,
-        "n_pairs_dropped": pairs.n_pairs_dropped,
-        "n_holes_closed": surface.n_closed,
-        "constraint_fallback": pairs.fallback,
-        "denoise": surface.denoise_stats,
-        "iterations": int(len(stress) - 1),
-        "n_vertices_dropped": n_dropped,
-        "n_duplicates_merged": comp.n_merged,
-        "landmark_spacing": spacing,
-        "interpolation_error": interp_err,
-        "n_anchors": rows.n_rows,
-        "n_coarse_vertices": int(len(surface.V)) if surface.coarse is not None else 0,
-        "coarse_cell": surface.cell,
-    }
-    return Flattening(
-        uv=uv,
-        landmarks=landmarks,
-        landmark_uv=U,
-        stress=stress,
-        distortion=distortion,
-        flattened=comp.flattened,
-        edge_length=comp.edge_length,
-        timings=timings,
-        info=info,
-    )
+
+def flatten_prefix(V, F, *, n_first=100, n_landmarks=500, seed=0, progress=None, **options):
+    """The first `n_first` of the `n_landmarks` landmarks of :func:`flatten`, embedded, to be continued.
+
+    A cheap look at a flattening before it is paid in full: the surface is
+    prepared as for `n_landmarks`, and the first `n_first` landmarks of the
+    farthest-point order are embedded as ``flatten`` embeds landmarks;
+    :meth:`FlatteningPrefix.flatten` then continues to all `n_landmarks`
+    without preparing, sampling or marching again what the prefix did.
+
+    Parameters
+    ----------
+    V, F : ndarray
+        The mesh, as for :func:`flatten`.
+    n_first : int, default=100
+        Landmarks of the prefix, ``3 <= n_first <= n_landmarks``.
+    n_landmarks : int, default=500
+        Landmarks of the whole flattening.
+    seed : int, default=0
+        Seed of the random first landmark.
+    progress : callable, default=None
+        ``progress(fraction, message)`` of the prefix.
+    **options
+        :func:`flatten`'s other keyword options, for the whole flattening.
+
+    Returns
+    -------
+    FlatteningPrefix
+        ``distortion`` of the prefix's embedding; ``flatten()`` the whole.
+
+    Raises
+    ------
+    InvalidMeshError, InvalidParameterError
+        As :func:`flatten` does (and for ``n_first > n_landmarks``); it warns
+        as ``flatten`` does too.
+    TypeError
+        For an option :func:`flatten` does not take.
+
+    Notes
+    -----
+    Farthest-point sampling is nested: sample ``k`` depends on the samples
+    before it alone, so the first `n_first` landmarks of `n_landmarks` are
+    the `n_first` landmarks sampled alone, and a distance row depends on
+    its source alone. The prefix's embedding equals
+    ``flatten(V, F, n_landmarks=n_first)``'s when the surface prepared for
+    `n_landmarks` is the one prepared for `n_first` (both or neither
+    clustered, see :func:`flatten`'s Notes, "Coarse to fine"); otherwise it
+    is the same count of landmarks on the finer of the two.
+
+    Examples
+    --------
+    >>> from regrid import synthetic
+    >>> s = synthetic.make("perforated", n_vertices=3000)
+    >>> prefix = flatten_prefix(s.V, s.F, n_first=30, n_landmarks=90)
+    >>> bool(prefix.distortion < 0.03), prefix.flatten().landmarks.shape
+    (True, (90,))
+    """
+    return _prefix("flatten_prefix", V, F, n_first, n_landmarks, progress, _with_defaults(
+        "flatten_prefix", dict(options, seed=seed)))
+
+
+def _with_defaults(caller, options):
+    """:func:`flatten`'s keyword options but `n_landmarks` and `progress`: its defaults, updated by `options`."""
+    defaults = {k: p.default for k, p in inspect.signature(flatten).parameters.items()
+                if p.kind is inspect.Parameter.KEYWORD_ONLY and k not in ("n_landmarks", "progress")}
+    unknown = sorted(set(options) - set(defaults))
+    if unknown:
+        raise TypeError(f"{caller}() got an unexpected keyword argument {unknown[0]!r}")
+    return {**defaults, **options}
 
 
 def flattening_distortion(V, F, *, n_landmarks=500, seed=0):
@@ -388,15 +553,5 @@ def flattening_distortion(V, F, *, n_landmarks=500, seed=0):
     >>> flattening_distortion(s.V, s.F, n_landmarks=40) == flatten(s.V, s.F, n_landmarks=40).distortion
     True
     """
-    caller = "flattening_distortion"
-    t_start = time.perf_counter()
-    V, F = check_mesh(V, F, caller)
-    n_landmarks = check_int(n_landmarks, "n_landmarks", caller, min=MIN_LANDMARKS)
-    seed = check_int(seed, "seed", caller, min=0)
-    # flatten's defaults for every step before the interpolation
-    skipped = ("n_landmarks", "seed", "progress", "refine_interpolation", "n_neighbors")
-    defaults = {k: p.default for k, p in inspect.signature(flatten).parameters.items()
-                if p.kind is inspect.Parameter.KEYWORD_ONLY and k not in skipped}
-    _, _, rows, pairs, _, U, _, _ = _embed_landmarks(V, F, caller, t_start, {}, as_progress(None), None,
-                                                     n_landmarks=n_landmarks, seed=seed, **defaults)
-    return landmark_distortion(U, rows.DL, pairs.weights)
+    return _prefix("flattening_distortion", V, F, n_landmarks, n_landmarks, None,
+                   _with_defaults("flattening_distortion", {"seed": seed})).distortion

@@ -2,7 +2,8 @@
 
 :func:`largest_component` (merge duplicates, keep the largest component,
 a :class:`_Component`), :func:`prepare_surface` (the surface the geodesics
-run on, a :class:`_Surface`), :func:`landmark_rows` (landmarks and their
+run on, a :class:`_Surface`), :func:`surface_geodesics` (its solver and
+landmark sampler, :class:`_Geodesics`), :func:`landmark_rows` (landmarks and their
 distance rows, :class:`_LandmarkRows`), :func:`initial_embedding`
 (classical scaling), :func:`pair_weights` (the topological constraint,
 :class:`_PairWeights`), :func:`interpolate_vertices` and
@@ -170,53 +171,87 @@ def prepare_surface(comp, n_landmarks, *, denoise=True, n_denoise_steps=40, smoo
                     denoise_stats=denoise_stats, seconds_coarsen=seconds_coarsen)
 
 
-def landmark_rows(surface, n_landmarks, *, seed=0, n_anchors=None, constraint_tol=0.01,
-                  geodesic_solver=None, progress=None, timings=None):
+@dataclass(frozen=True)
+class _Geodesics:
+    """The fast-marching solver of a :class:`_Surface`'s geodesic mesh and its farthest-point
+    sampler (the real vertices only), shared by every landmark count on the surface."""
+
+    solver: GeodesicSolver
+    sampler: object
+
+
+def surface_geodesics(surface, *, seed=0, timings=None):
+    """The :class:`_Geodesics` of a :class:`_Surface`; fills `timings` (a dict, if given) with ``solver``."""
+    t = time.perf_counter()
+    solver = GeodesicSolver(surface.V_geodesic, surface.F_geodesic)
+    if timings is not None:
+        timings["solver"] = time.perf_counter() - t
+    # the virtual vertices that fill holes (appended after the real ones) never become landmarks
+    return _Geodesics(solver=solver, sampler=solver.farthest_point_sampler(seed=seed, n_candidates=len(surface.V)))
+
+
+def landmark_rows(surface, n_landmarks, *, seed=0, n_anchors=None, constraint_tol=0.01, geodesic_solver=None,
+                  geodesics=None, earlier=None, progress=None, timings=None):
     """Farthest-point landmarks of a :class:`_Surface` and their distances (a :class:`_LandmarkRows`).
 
-    Fills `timings` (a dict, if given) with ``solver``, ``fps`` and ``distances`` seconds.
+    `geodesics`: the surface's :class:`_Geodesics` (None: made here, with
+    `seed`). `earlier`: the :class:`_LandmarkRows` of fewer landmarks from
+    the same `geodesics`, `n_anchors` and `geodesic_solver`; their
+    landmarks are the first ones here (the sampler continues from them), and
+    their full rows are taken instead of marched again (a row depends on its
+    source alone). Fills `timings` (a dict, if given) with ``fps`` and
+    ``distances`` seconds, and ``solver`` when `geodesics` is made here.
     """
     timings = {} if timings is None else timings
     report = as_progress(progress)
     Vg, Fg = surface.V_geodesic, surface.F_geodesic
     ns = len(surface.V)
-    t = time.perf_counter()
-    solver = GeodesicSolver(Vg, Fg)
-    timings["solver"] = time.perf_counter() - t
+    if geodesics is None:
+        geodesics = surface_geodesics(surface, seed=seed, timings=timings)
+    solver = geodesics.solver
     report(0.08, "flatten: geodesic solver built")
     t = time.perf_counter()
-    # the virtual vertices that fill holes (appended after the real ones) never become landmarks
-    fps = solver.farthest_point_sampling(n_landmarks, seed=seed, n_candidates=ns,
-                                         progress=subprogress(progress, 0.08, 0.12))
+    fps = geodesics.sampler.samples(n_landmarks, progress=subprogress(progress, 0.08, 0.12))
     landmarks = fps.indices.astype(np.int64)
     radius = fps.radius
     timings["fps"] = time.perf_counter() - t
     t = time.perf_counter()
     m = n_landmarks
     n_rows = m if geodesic_solver is not None else min(m, auto_anchors(ns, m) if n_anchors is None else n_anchors)
+    # the full rows already marched, of the first landmarks
+    done = None if earlier is None else earlier.D[:min(earlier.n_rows, n_rows)]
     if n_rows == m:
         rows = solver if geodesic_solver is None else geodesic_solver(Vg, Fg)
-        D = rows.distances(landmarks, out_dtype=np.float32, progress=subprogress(progress, 0.12, 0.8))
-        Dv = D[:, :ns]  # a view: virtual vertices are the last columns
+        Dv = _full_rows(rows, landmarks[:n_rows], done, ns, subprogress(progress, 0.12, 0.8))
         DL = np.asarray(Dv[:, landmarks], dtype=np.float64)
         DL = 0.5 * (DL + DL.T)
         np.fill_diagonal(DL, 0.0)
         if not np.all(np.isfinite(DL)):  # cannot happen on one component; guard the algebra
             DL = np.where(np.isfinite(DL), DL, np.nanmax(DL[np.isfinite(DL)]))
-        known, fronts, bound = None, None, 0.0
+        known_pairs, fronts, bound = None, None, 0.0
     else:
         # anchors: the first n_rows landmarks (an FPS prefix, itself well spread) get full rows
-        D = solver.distances(landmarks[:n_rows], out_dtype=np.float32, progress=subprogress(progress, 0.12, 0.6))
-        Dv = D[:, :ns]
+        Dv = _full_rows(solver, landmarks[:n_rows], done, ns, subprogress(progress, 0.12, 0.6))
         bound = BOUND_RADII * float(radius[-1]) * (1.0 + constraint_tol)
         fronts = solver.bounded_distances(landmarks[n_rows:], bound, progress=subprogress(progress, 0.6, 0.8))
         DL_nan = sparse_landmark_matrix(Dv, landmarks, *fronts, len(Vg))
-        known = np.isfinite(DL_nan)
-        np.fill_diagonal(known, False)
-        DL = np.where(known, DL_nan, 0.0)
+        known_pairs = np.isfinite(DL_nan)
+        np.fill_diagonal(known_pairs, False)
+        DL = np.where(known_pairs, DL_nan, 0.0)
     timings["distances"] = time.perf_counter() - t
-    return _LandmarkRows(landmarks=landmarks, radius=radius, D=Dv, DL=DL, known=known, n_rows=int(n_rows),
+    return _LandmarkRows(landmarks=landmarks, radius=radius, D=Dv, DL=DL, known=known_pairs, n_rows=int(n_rows),
                          fronts=fronts, bound=float(bound))
+
+
+def _full_rows(rows, sources, done, ns, progress):
+    """(len(sources), ns) float32 distance rows over the real vertices: the rows `done` of the first
+    sources (None: none), then ``rows.distances`` of the others."""
+    if done is not None and len(done) == len(sources):
+        return done
+    D = rows.distances(sources[0 if done is None else len(done):], out_dtype=np.float32, progress=progress)
+    if done is None:
+        return D[:, :ns]  # a view: virtual vertices are the last columns
+    return np.concatenate([done, D[:, :ns]])
 
 
 def initial_embedding(rows):

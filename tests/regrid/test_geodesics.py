@@ -212,6 +212,20 @@ def test_farthest_point_sampling(plate, plate_solver):
     assert fps.radius[2] > 0.4 * np.ptp(P[:, 0])
 
 
+def test_farthest_point_sampler_continues_the_one_sequence(plate, plate_solver):
+    once = plate_solver.farthest_point_sampling(60, seed=3)
+    sampler = plate_solver.farthest_point_sampler(seed=3)
+    first = sampler.samples(10)
+    more = sampler.samples(60)  # marches from samples 10..59 only
+    np.testing.assert_array_equal(more.indices, once.indices)
+    np.testing.assert_array_equal(more.radius, once.radius)
+    np.testing.assert_array_equal(first.indices, once.indices[:10])  # nested: the first 10 of 60
+    np.testing.assert_array_equal(first.radius, once.radius[:10])
+    np.testing.assert_array_equal(sampler.samples(25).indices, once.indices[:25])  # already drawn
+    with pytest.raises(InvalidParameterError, match="'n_samples'"):
+        sampler.samples(sampler.n_candidates + 1)
+
+
 def test_fps_stays_on_largest_component():
     V, F, _ = _plate(40, 40)
     Vs, Fs, _ = _plate(10, 10, seed=1)

@@ -72,6 +72,22 @@ def test_landmark_rows_anchors_know_the_full_rows_values(holed):
     assert not known.all()  # far pairs of non-anchors are unknown
 
 
+@pytest.mark.parametrize("n_anchors", (None, 20))
+def test_landmark_rows_from_earlier_rows_are_the_fresh_rows(holed, n_anchors):
+    _, _, _, surface = holed
+    geodesics = fl.surface_geodesics(surface)
+    earlier = fl.landmark_rows(surface, 12, geodesics=geodesics, n_anchors=n_anchors)
+    rows = fl.landmark_rows(surface, 30, geodesics=geodesics, n_anchors=n_anchors, earlier=earlier)
+    fresh = fl.landmark_rows(surface, 30, n_anchors=n_anchors)
+    assert np.array_equal(rows.landmarks[:12], earlier.landmarks)
+    for name in ("landmarks", "radius", "D", "DL"):
+        assert np.array_equal(getattr(rows, name), getattr(fresh, name)), name
+    assert rows.n_rows == fresh.n_rows == (30 if n_anchors is None else 20)
+    if n_anchors is not None:  # 12 rows taken, 8 marched, 10 bounded fronts
+        assert np.array_equal(rows.known, fresh.known)
+        assert all(np.array_equal(a, b) for a, b in zip(rows.fronts, fresh.fronts))
+
+
 def test_pair_weights_drop_pairs_along_the_outline_only_when_constrained(holed):
     _, _, _, surface = holed
     rows = fl.landmark_rows(surface, 30)
@@ -154,3 +170,40 @@ def test_flattenable_vertices_is_the_most_landmarks_flatten_accepts():
         assert len(fl.flatten(V2, F2, n_landmarks=n).landmarks) == n
     with pytest.raises(InvalidParameterError, match=rf"'n_landmarks'.*\[3, {n}\]"):
         fl.flatten(V2, F2, n_landmarks=n + 1)
+
+
+@pytest.fixture(scope="module")
+def perforated():
+    from regrid import synthetic
+    s = synthetic.make("perforated", n_vertices=6000)
+    return s.V, s.F
+
+
+@pytest.mark.parametrize("options", ({}, {"n_anchors": 150}))
+def test_a_prefix_continues_to_the_fresh_flattening(perforated, options):
+    V, F = perforated
+    prefix = fl.flatten_prefix(V, F, n_first=100, n_landmarks=500, **options)
+    first = fl.flatten(V, F, n_landmarks=100, **options)
+    # nothing clustered at 6K vertices: the prefix is the 100-landmark flattening's embedding
+    assert first.info["n_coarse_vertices"] == 0
+    assert prefix.distortion == first.distortion
+    resumed = prefix.flatten()
+    fresh = fl.flatten(V, F, n_landmarks=500, **options)
+    assert np.array_equal(resumed.landmarks, fresh.landmarks)
+    assert np.array_equal(resumed.landmarks[:100], first.landmarks)  # nested
+    for name in ("uv", "landmark_uv", "stress", "flattened"):
+        assert np.array_equal(getattr(resumed, name), getattr(fresh, name), equal_nan=True), name
+    assert resumed.distortion == fresh.distortion
+    assert resumed.info == fresh.info
+    assert "prepare" not in resumed.timings and "solver" not in resumed.timings  # the prefix's
+    assert np.array_equal(prefix.flatten().uv, resumed.uv, equal_nan=True)  # again: the same
+
+
+def test_flatten_prefix_checks_its_arguments(perforated):
+    V, F = perforated
+    with pytest.raises(InvalidParameterError, match="'n_first'"):
+        fl.flatten_prefix(V, F, n_first=60, n_landmarks=50)
+    with pytest.raises(TypeError, match="progres"):
+        fl.flatten_prefix(V, F, n_first=20, n_landmarks=50, progres=None)
+    with pytest.raises(InvalidParameterError, match="'tol'"):
+        fl.flatten_prefix(V, F, n_first=20, n_landmarks=50, tol=0.0)

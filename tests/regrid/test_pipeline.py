@@ -192,3 +192,21 @@ def test_descriptor_beside_the_flattening_gives_the_same_labels(monkeypatch):
     with pytest.raises(RuntimeError, match="flattening failed"):
         detect_regularity(shape.V, shape.F, n_landmarks=100)
     assert not any(t.name == "regrid-descriptor" for t in threading.enumerate())
+
+
+def test_a_surface_with_holes_is_flattened_on_from_its_first_look(monkeypatch):
+    """A plate with holes is first flattened with 100 landmarks (is it a tube?); the global
+    flattening goes on from that look (no second preparation) and is the fresh one."""
+    from regrid import flatten, pipeline
+
+    shape = synthetic.make("perforated", n_vertices=6000)
+
+    def fresh_not_called(*args, **kwargs):
+        raise AssertionError("a fresh flatten after the first look")
+
+    monkeypatch.setattr(pipeline, "flatten", fresh_not_called)
+    result = detect_regularity(shape.V, shape.F, n_landmarks=300)
+    assert result.topology.kind != "disc" and not result.charts
+    assert "flatten.quick" in result.timings and "flatten.prepare" not in result.timings
+    fresh = flatten(shape.V, shape.F, n_landmarks=300)
+    assert np.array_equal(result.flattening.uv, fresh.uv, equal_nan=True)
