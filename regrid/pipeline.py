@@ -309,11 +309,12 @@ def _choose_flattening(V, F, flattening, topology, clock, progress, *, n_landmar
     else:
         # a surface with several boundaries may be a tube: its first landmarks
         # embedded tell before the others are paid, and the flattening goes on from them
-        prefix = flatten_prefix(V, F, n_first=min(_QUICK_LANDMARKS, options["n_landmarks"]), **options)
+        prefix = flatten_prefix(V, F, n_first=min(_QUICK_LANDMARKS, options["n_landmarks"]),
+                                progress=subprogress(progress, 0.0, 0.1), **options)
         clock.lap("flatten.quick")
         if prefix.distortion > MAX_GLOBAL_DISTORTION:
             return None, _distorts(topology, prefix.distortion)
-        flattening = prefix.flatten(progress=subprogress(progress, 0.0, 0.6))
+        flattening = prefix.flatten(progress=subprogress(progress, 0.1, 0.6))
     clock.timings.update({f"flatten.{k}": v for k, v in flattening.timings.items()})
     clock.lap("flatten")
     if flattening.distortion > MAX_GLOBAL_DISTORTION:
