@@ -120,7 +120,7 @@ def _prefix(caller, V, F, n_first, n_landmarks, progress, options):
                             timings=timings, _state=_PrefixState(comp, surface, geodesics, embedding, n_dropped, o))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class _Embedding:
     """The landmarks' rows and planar coordinates `U` (SMACOF `stress` per iteration), the pair
     weights, landmark spacing and distortion."""
@@ -152,7 +152,7 @@ def _embedding(surface, geodesics, n_landmarks, o, progress, report, timings, ea
                       distortion=landmark_distortion(U, rows.DL, pairs.weights))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class _PrefixState:
     """What :meth:`FlatteningPrefix.flatten` continues from: the steps' records, the vertices
     dropped and the checked options."""
@@ -165,7 +165,7 @@ class _PrefixState:
     options: dict
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class FlatteningPrefix:
     """The first landmarks of a :func:`flatten`, embedded; made by :func:`flatten_prefix`.
 
