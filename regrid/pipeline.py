@@ -279,7 +279,10 @@ def detect_regularity(
         return result_from_charts(V, F, out, descriptor, clock=clock, parameters=parameters, progress=progress)
     result = _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, topology=topology,
                           **grid_options)
-    if result.detected or beside is None:
+    # rings and friezes alone do not end the search: about a node of a lattice the descriptor shows
+    # faintly (a tapered wall's beads, seen whole on the detail band) every ring is rotationally
+    # symmetric, so a lattice on the detail band outranks them
+    if beside is None or (result.detected and (_has_lattice(result) or "lattice" not in kinds)):
         return result
     detail = detail_band(V, F, descriptor)
     uv = flattening.uv[np.isfinite(flattening.uv).all(axis=1)]
@@ -293,10 +296,14 @@ def detect_regularity(
     second = _detect_flat(V, F, flattening, detail, clock, as_progress(None),
                           {**parameters, "descriptor_band": "detail"}, topology=topology,
                           **{**grid_options, "min_elements": DETAIL_ELEMENT_FACTOR * min_elements})
-    if not second.detected:
+    if not second.detected or (result.detected and not _has_lattice(second)):
         return result
     progress(1.0, "done")
     return second
+
+
+def _has_lattice(result):
+    return any(g.kind == "lattice" for g in result.grids)
 
 
 def _choose_flattening(V, F, flattening, topology, clock, progress, *, n_landmarks, seed, flatten_options):

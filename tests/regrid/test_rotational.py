@@ -275,6 +275,18 @@ def test_an_irregular_brick_bond_holds_no_ring(seed):
 
 
 @pytest.mark.slow
+def test_a_ring_about_a_lattice_node_gives_way_to_the_lattice_of_the_detail_band():
+    """A tapered wall's staggered beads (``tapered_wall_family`` seed 10, 20K): on the descriptor no
+    lattice passes, but six beads ring a bead (a ring of order 6 about a lattice node, the centre
+    test missed it); the detail band holds the whole lattice, which outranks the ring (measured:
+    222 nodes; before, with rotational grids asked for, the ring alone)."""
+    shape = synthetic.make_family("tapered_wall_family", seed=10, n_vertices=N_VERTICES)
+    result = _detect(shape, kinds="lattice,frieze,rotational")
+    assert [g.kind for g in result.grids] == ["lattice"] and result.parameters["descriptor_band"] == "detail"
+    assert len(result.grids[0].ij) >= 150
+
+
+@pytest.mark.slow
 def test_hexagonal_lattice_stays_one_lattice():
     shape = synthetic.stamped_sheet(generators=((10.0, 0.0), (5.0, 5.0 * np.sqrt(3))), n_vertices=N_VERTICES, seed=1)
     result = _detect(shape)
