@@ -30,7 +30,7 @@ from .rotational import with_rotational
 from .search import EXTRA_GRID_FACTOR, GridSearch, reported_kinds, with_friezes
 from .validation import MIN_ELEMENTS
 
-__all__ = ["detect_regularity", "MIN_ELEMENTS", "MAX_GRIDS", "DETAIL_ELEMENT_FACTOR", "DETAIL_MIN_REPEATS"]
+__all__ = ["detect_regularity", "MIN_ELEMENTS", "MAX_GRIDS", "DETAIL_ELEMENT_FACTOR", "DETAIL_MIN_REPEATS", "DETAIL_OUTRANKS"]
 
 #: A grid found on the descriptor's detail band (the second try) needs this many times `min_elements`
 #: validated elements. The edges of irregular bricks line up by chance there (``bond_family`` seed 12 at
@@ -41,6 +41,11 @@ DETAIL_ELEMENT_FACTOR = 4
 #: 27-60 repeats (``flared_wall_family`` seeds 1, 3-5; the bead bowl's wall); the 50K ``random_bumps``
 #: sheet's detail band: 4.7, a spurious period (others: none), so it is not searched twice.
 DETAIL_MIN_REPEATS = 8
+#: Where the descriptor found only rings or friezes, a lattice on the detail band replaces them when
+#: it holds this many times their elements: a ring of 6 about a bead of a tapered wall against the
+#: wall's 222 (``tapered_wall_family`` seed 10, 20K); three parallel friezes of 29 elements against a
+#: chance lattice of 25 across them on the detail band (``friezes_family`` seed 1006, 30K) stay.
+DETAIL_OUTRANKS = 2
 
 
 #: Most grids one search reports (each further grid costs one accumulation
@@ -281,7 +286,8 @@ def detect_regularity(
                           **grid_options)
     # rings and friezes alone do not end the search: about a node of a lattice the descriptor shows
     # faintly (a tapered wall's beads, seen whole on the detail band) every ring is rotationally
-    # symmetric, so a lattice on the detail band outranks them
+    # symmetric, so a lattice on the detail band outranks them when it holds DETAIL_OUTRANKS times
+    # their elements
     if beside is None or (result.detected and (_has_lattice(result) or "lattice" not in kinds)):
         return result
     detail = detail_band(V, F, descriptor)
@@ -296,7 +302,7 @@ def detect_regularity(
     second = _detect_flat(V, F, flattening, detail, clock, as_progress(None),
                           {**parameters, "descriptor_band": "detail"}, topology=topology,
                           **{**grid_options, "min_elements": DETAIL_ELEMENT_FACTOR * min_elements})
-    if not second.detected or (result.detected and not _has_lattice(second)):
+    if not second.detected or (result.detected and _elements(second, "lattice") < DETAIL_OUTRANKS * _elements(result)):
         return result
     progress(1.0, "done")
     return second
@@ -304,6 +310,12 @@ def detect_regularity(
 
 def _has_lattice(result):
     return any(g.kind == "lattice" for g in result.grids)
+
+
+def _elements(result, kind=None):
+    """Validated elements of `result`'s grids (of `kind` only, when given)."""
+    return sum(int(np.count_nonzero(e.validated)) for g, e in zip(result.grids, result.elements)
+               if kind is None or g.kind == kind)
 
 
 def _choose_flattening(V, F, flattening, topology, clock, progress, *, n_landmarks, seed, flatten_options):
