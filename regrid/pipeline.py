@@ -30,7 +30,8 @@ from .rotational import with_rotational
 from .search import EXTRA_GRID_FACTOR, GridSearch, reported_kinds, with_friezes
 from .validation import MIN_ELEMENTS
 
-__all__ = ["detect_regularity", "MIN_ELEMENTS", "MAX_GRIDS", "DETAIL_ELEMENT_FACTOR", "DETAIL_MIN_REPEATS", "DETAIL_OUTRANKS"]
+__all__ = ["detect_regularity", "MIN_ELEMENTS", "MAX_GRIDS", "DETAIL_ELEMENT_FACTOR", "DETAIL_MIN_REPEATS",
+           "DETAIL_OUTRANKS"]
 
 #: A grid found on the descriptor's detail band (the second try) needs this many times `min_elements`
 #: validated elements. The edges of irregular bricks line up by chance there (``bond_family`` seed 12 at
@@ -302,8 +303,10 @@ def detect_regularity(
     second = _detect_flat(V, F, flattening, detail, clock, as_progress(None),
                           {**parameters, "descriptor_band": "detail"}, topology=topology,
                           **{**grid_options, "min_elements": DETAIL_ELEMENT_FACTOR * min_elements})
-    if not second.detected or (result.detected and _elements(second, "lattice") < DETAIL_OUTRANKS * _elements(result)):
+    if not second.detected:
         return result
+    if result.detected and _elements(second, "lattice") < DETAIL_OUTRANKS * _elements(result):
+        return result  # the rings and friezes stand
     progress(1.0, "done")
     return second
 
