@@ -30,6 +30,7 @@ _RAW_PANEL = 0.10
 _RAW_DEGREES = 10.0
 _MAX_PANELS = 6  # a box's faces
 _DIRECTIONS = 256  # candidate panel normals: the normals of this many faces, evenly spread by index
+_SAMPLE = 8192  # faces the candidates are scored on
 
 
 def split_at_creases(V, F, *, degrees=CREASE_DEGREES):
@@ -92,8 +93,7 @@ def split_into_panels(V, F):
     total = float(area.sum())
     raw = _mesh.face_normals(V, F)
     cos_raw = np.cos(np.radians(_RAW_DEGREES))
-    every = max(len(F) // 8192, 1)  # the direction from a sample of the faces, its share from all
-    if area[raw @ _dominant_normal(raw[::every], area[::every], cos_raw) >= cos_raw].sum() < _RAW_PANEL * total:
+    if area[raw @ _dominant_normal(raw, area, cos_raw) >= cos_raw].sum() < _RAW_PANEL * total:
         return []
     Vs = _mesh.umbrella_smooth(np.asarray(V, float), F, _mesh.smoothing_steps(V, F))
     N = _mesh.face_normals(Vs, F)
@@ -115,17 +115,24 @@ def split_into_panels(V, F):
         return []
     rest = np.flatnonzero(free)
     if len(rest):
-        n_rest, lab = _mesh.connected_components(F[rest], len(V))
+        _, lab = _mesh.connected_components(F[rest], len(V))
         face_lab = lab[F[rest, 0]]
-        panels += [rest[face_lab == k] for k in np.unique(face_lab)]
+        order = np.argsort(face_lab, kind="stable")
+        panels += np.split(rest[order], np.flatnonzero(np.diff(face_lab[order])) + 1)
     pieces = [p for p in panels if area[p].sum() >= _MIN_PIECE * total]
     return sorted(pieces, key=lambda p: -float(area[p].sum()))
 
 
 def _dominant_normal(N, area, cos):
-    """The unit normal that the most area of faces with normals `N` lies within ``arccos(cos)`` of."""
-    cand = N[np.linspace(0, len(N) - 1, min(_DIRECTIONS, len(N))).astype(np.int64)]
-    mass = np.array([area[N @ c >= cos].sum() for c in cand])
+    """The unit normal that the most area of faces with normals `N` lies within ``arccos(cos)`` of.
+
+    The candidates (:data:`_DIRECTIONS` face normals) are scored on a sample of
+    the faces (every k-th, at most :data:`_SAMPLE`), the best refined on all.
+    """
+    every = max(len(N) // _SAMPLE, 1)
+    Ns, As = N[::every], area[::every]
+    cand = Ns[np.linspace(0, len(Ns) - 1, min(_DIRECTIONS, len(Ns))).astype(np.int64)]
+    mass = np.array([As[Ns @ c >= cos].sum() for c in cand])
     n0 = cand[int(np.argmax(mass))]
     for _ in range(3):  # the area-weighted mean of the faces about it
         near = N @ n0 >= cos
