@@ -34,8 +34,7 @@ import numpy as np
 
 import regrid
 from regrid import applications as apps
-# the function, not the module regrid.applications.lattice_frame (which shadows it once imported)
-from regrid.applications.decomposition import lattice_frame
+from regrid.applications.frames import lattice_frame
 from regrid.errors import NoGridError
 from regrid.mesh import boundary_loops
 

@@ -1,7 +1,7 @@
 """Applications of detected regularity (paper section 4).
 
 - shared by the applications: :mod:`.decomposition` (base/detail
-  decomposition over a detected lattice), :mod:`.lattice_frame` (the input
+  decomposition over a detected lattice), :mod:`.frames` (the input
   type, lattice coordinates), :mod:`.elements` (built-in and image elements),
   :mod:`.consensus` (the consensus element), :mod:`.base_surface` (the
   Laplace-type solves), :mod:`.subdivision` and :mod:`.sampling`;

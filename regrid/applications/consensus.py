@@ -7,7 +7,7 @@ from scipy.spatial import cKDTree
 
 from ..errors import InvalidElementError
 from .elements import Element, cell_sample_offsets, evaluate_element
-from .lattice_frame import lattice_to_uv
+from .frames import lattice_to_uv
 
 
 def consensus_element(detail, node, use, frame, resolution, caller, interpolator=None):

@@ -37,7 +37,7 @@ from ..errors import IncompatibleLatticesError
 from ..lattice import unimodular_matrices
 from .base_surface import extend_uv
 from .decomposition import uv_edge_length
-from .lattice_frame import as_lattice_frame, lattice_coordinates, lattice_to_uv, replace_frame
+from .frames import as_lattice_frame, lattice_coordinates, lattice_to_uv, replace_frame
 
 __all__ = [
     "LatticeMatch",

@@ -19,7 +19,7 @@ lattice and its nodes); :func:`lattice_frame` builds one from a
 :class:`regrid.result.RegularityResult`, and tests may build one from a known
 ground truth.
 
-The pieces live in sibling modules: :mod:`.lattice_frame` (the input type and
+The pieces live in sibling modules: :mod:`.frames` (the input type and
 lattice coordinates), :mod:`.elements` (elements and stamps),
 :mod:`.base_surface` (the Laplace-type solves), :mod:`.consensus` (the
 consensus element), :mod:`.subdivision` and :mod:`.sampling`; this module
@@ -38,7 +38,7 @@ from ..mesh import boundary_edges, mean_edge_length, taubin_smooth, unique_edges
 from .base_surface import BASE_METHODS, cotan_laplacian, extend_uv, solve_base
 from .consensus import consensus_element, node_shifts, off_support, pooled_consensus
 from .elements import ELEMENT_STAMPS, Element, evaluate_element, image_element, stamp_element
-from .lattice_frame import (LatticeFrame, as_lattice_frame, cell_geometry, grid_line_distance, lattice_coordinates,
+from .frames import (LatticeFrame, as_lattice_frame, cell_geometry, grid_line_distance, lattice_coordinates,
                             lattice_frame, lattice_to_uv, replace_frame)
 from .sampling import point_to_surface_distance, sample_surface
 from .subdivision import subdivide_midpoint

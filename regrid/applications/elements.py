@@ -1,6 +1,6 @@
 """Elements: height fields over a lattice cell (the consensus element, built-in stamps, height images).
 
-See :mod:`regrid.applications.lattice_frame` ("Cell coordinates") for the
+See :mod:`regrid.applications.frames` ("Cell coordinates") for the
 cell coordinates an :class:`Element` is sampled in.
 """
 

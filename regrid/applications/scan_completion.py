@@ -23,7 +23,7 @@ from .._progress import as_progress, subprogress
 from ..mesh import unique_edges
 from .base_surface import extend_uv
 from .decomposition import apply_element, check_vertex_mask, decompose, Decomposition, element_compensated
-from .lattice_frame import as_lattice_frame, replace_frame
+from .frames import as_lattice_frame, replace_frame
 from .subdivision import subdivide_midpoint
 
 __all__ = ["ScanCompletion", "complete_scan", "refine_filled"]

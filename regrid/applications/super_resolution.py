@@ -19,7 +19,7 @@ from .base_surface import extend_uv
 from .consensus import node_shifts
 from .decomposition import decompose, Decomposition, uv_edge_length
 from .elements import cell_sample_offsets, check_element, evaluate_element
-from .lattice_frame import as_lattice_frame, replace_frame
+from .frames import as_lattice_frame, replace_frame
 from .subdivision import subdivide_midpoint
 
 __all__ = ["SuperResolution", "super_resolve"]

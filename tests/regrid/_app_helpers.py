@@ -7,7 +7,7 @@ filter implementation, :func:`regrid.filters.applications.close_holes`.
 
 import numpy as np
 
-from regrid.applications.lattice_frame import LatticeFrame
+from regrid.applications.frames import LatticeFrame
 from regrid.applications.sampling import point_to_surface_distance, sample_surface
 from regrid.mesh import submesh
 

@@ -16,7 +16,7 @@ from regrid.applications.correspondence import (
     structural_correspondence,
 )
 from regrid.errors import IncompatibleLatticesError
-from regrid.applications.lattice_frame import LatticeFrame
+from regrid.applications.frames import LatticeFrame
 from regrid.errors import InvalidParameterError
 
 N_VERTICES = 8_000

@@ -13,7 +13,7 @@ from regrid import synthetic
 from regrid.errors import InvalidElementError, NoGridError
 from regrid.applications.decomposition import decompose
 from regrid.applications.elements import evaluate_element, image_element, stamp_element
-from regrid.applications.lattice_frame import lattice_coordinates, lattice_frame, lattice_to_uv, LatticeFrame
+from regrid.applications.frames import lattice_coordinates, lattice_frame, lattice_to_uv, LatticeFrame
 from regrid.applications.sampling import point_to_surface_distance
 from regrid.applications.subdivision import subdivide_midpoint
 from regrid.errors import InvalidParameterError

@@ -17,7 +17,7 @@ from regrid import detect_regularity, synthetic
 from regrid.applications.correspondence import match_lattices, structural_correspondence
 from regrid.applications.decomposition import lattice_coordinates, lattice_frame, lattice_to_uv, stamp_element
 from regrid.applications.detail_substitution import substitute_detail
-from regrid.applications.lattice_frame import LatticeFrame, cell_geometry, grid_line_distance, make_frame
+from regrid.applications.frames import LatticeFrame, cell_geometry, grid_line_distance, make_frame
 from regrid.applications.scan_completion import complete_scan
 from regrid.errors import IncompatibleLatticesError, InvalidParameterError
 from tests.regrid._app_helpers import true_detail
@@ -253,3 +253,14 @@ def test_correspondence_between_kinds_is_refused_naming_both():
                                   np.array([[0, 1, 2], [1, 3, 2], [2, 3, 4]]), _row_frame(5, 10.0),
                                   np.c_[np.arange(9), np.arange(9) % 2, np.zeros(9)].astype(float),
                                   np.array([[i, i + 1, i + 2] for i in range(7)]), _ring_frame(9))
+
+
+def test_the_package_name_lattice_frame_stays_the_function_after_its_modules_are_imported():
+    """A submodule named like the function would replace it on the package once imported."""
+    import importlib
+
+    import regrid.applications as apps
+
+    for name in ("scan_completion", "correspondence", "super_resolution", "detail_substitution", "frames"):
+        importlib.import_module(f"regrid.applications.{name}")
+    assert callable(apps.lattice_frame) and apps.lattice_frame.__name__ == "lattice_frame"

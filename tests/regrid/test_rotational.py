@@ -307,7 +307,7 @@ def test_filters_kinds_parameter_accepts_rotational():
 
 
 def test_applications_take_a_rotational_grid_as_a_polar_frame():
-    from regrid.applications.lattice_frame import lattice_coordinates, lattice_frame
+    from regrid.applications.frames import lattice_coordinates, lattice_frame
 
     _, result = _family("rosette_family", 0, N_FAST)
     g = result.grids[0]
