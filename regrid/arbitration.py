@@ -95,12 +95,20 @@ def drop_nodes(elements, drop):
 
 
 def owned_pixels(image, grid, elements):
-    """Pixels of `image` in the lattice cells of the validated nodes (and their elements)."""
+    """Pixels of `image` in the lattice cells of the validated nodes (and their elements).
+
+    The nearest node is looked up for the pixels outside the elements only;
+    the ideal nodes that compete are those over the whole image.
+    """
     H, W = image.values.shape
     rr, cc = np.mgrid[0:H, 0:W]
     uv = image.pixel_to_uv(np.c_[rr.ravel(), cc.ravel()])
-    own = nearest_node_mask(uv, grid.uv, elements.validated, grid.generators, grid.origin)
-    return own.reshape(H, W) | (elements.label_image > 0)
+    own = np.asarray(elements.label_image).ravel() > 0
+    free = ~own
+    if np.any(free):
+        own[free] = nearest_node_mask(uv[free], grid.uv, elements.validated, grid.generators, grid.origin,
+                                      bounds=(uv.min(axis=0), uv.max(axis=0)))
+    return own.reshape(H, W)
 
 
 def _drop_and_refit(found, drops):

@@ -5,11 +5,12 @@ Shared by the grid stages (phase, refinement, validation, friezes).
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from scipy import ndimage
 
-__all__ = ["PatchPixels", "patch_pixels", "local_maxima", "bilinear", "sample_image", "quadratic_peak",
-           "parabolic_peak", "nanmedian_first_axis"]
+__all__ = ["PatchPixels", "patch_pixels", "local_maxima", "local_maxima_at", "bilinear", "sample_image",
+           "quadratic_peak", "parabolic_peak", "nanmedian_first_axis"]
 
 
 # Not skimage.feature.peak_local_max: called as near as it allows
@@ -39,6 +40,48 @@ def local_maxima(image, *, size=None, footprint=None, mode="constant", cval=-np.
     bool ndarray of the shape of `image`
     """
     return image >= ndimage.maximum_filter(image, size=size, footprint=footprint, mode=mode, cval=cval)
+
+
+def local_maxima_at(image, where, footprint):
+    """``where & local_maxima(image, footprint=footprint)`` for a finite 2-D `image`, looked at `where` only.
+
+    Parameters
+    ----------
+    image : (H, W) float ndarray
+        The map, finite.
+    where : (H, W) bool ndarray
+        The pixels to test (a few of the map's: those above a level).
+    footprint : (h, w) bool ndarray
+        The neighbourhood, odd sides, centred; pixels past the border are
+        left out (the -inf border of :func:`local_maxima`).
+
+    Returns
+    -------
+    (H, W) bool ndarray
+    """
+    image = np.ascontiguousarray(image, dtype=float)
+    rows, cols = np.nonzero(where)
+    di, dj = np.nonzero(footprint)
+    h, w = np.shape(footprint)
+    out = np.zeros(image.shape, bool)
+    out[rows, cols] = _no_greater_neighbour(image, rows, cols, di - h // 2, dj - w // 2)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _no_greater_neighbour(image, rows, cols, di, dj):
+    """Per pixel (rows[k], cols[k]): no pixel at an offset (di, dj) inside the image is greater."""
+    H, W = image.shape
+    out = np.ones(len(rows), np.bool_)
+    for k in range(len(rows)):
+        v = image[rows[k], cols[k]]
+        for t in range(len(di)):
+            r = rows[k] + di[t]
+            c = cols[k] + dj[t]
+            if 0 <= r < H and 0 <= c < W and image[r, c] > v:
+                out[k] = False
+                break
+    return out
 
 
 @dataclass(frozen=True)
@@ -96,23 +139,45 @@ def bilinear(images, rc):
     """Bilinear samples of several same-shape images at fractional (row, col) ``rc`` (..., 2); 0 outside.
 
     Equivalent to ``sample_image(img, rc)`` for each image, sharing the indices and
-    weights (a gather, faster than ``map_coordinates`` for many points).
+    weights (one pass over the points, faster than ``map_coordinates`` for many points).
     """
     rc = np.asarray(rc, float)
+    flat = np.ascontiguousarray(rc.reshape(-1, 2))
     H, W = np.shape(images[0])
-    r0 = np.floor(rc[..., 0])
-    c0 = np.floor(rc[..., 1])
-    fr, fc = rc[..., 0] - r0, rc[..., 1] - c0
-    r0 = r0.astype(np.int64)
-    c0 = c0.astype(np.int64)
-    out = [np.zeros(rc.shape[:-1]) for _ in images]
-    for dr, dc, w in ((0, 0, (1 - fr) * (1 - fc)), (0, 1, (1 - fr) * fc), (1, 0, fr * (1 - fc)), (1, 1, fr * fc)):
-        r, c = r0 + dr, c0 + dc
-        ok = (r >= 0) & (r < H) & (c >= 0) & (c < W)
-        flat = np.where(ok, np.clip(r, 0, H - 1) * W + np.clip(c, 0, W - 1), 0)
-        wk = np.where(ok, w, 0.0)
-        for o, img in zip(out, images):
-            o += wk * np.asarray(img, float).ravel()[flat]
+    return [_bilinear_kernel(np.ascontiguousarray(img, dtype=float).reshape(H, W), flat).reshape(rc.shape[:-1])
+            for img in images]
+
+
+@numba.njit(cache=True, nogil=True)
+def _bilinear_kernel(img, rc):
+    """Bilinear samples of ``img`` (H, W) at the rows (row, col) of ``rc`` (k, 2); a corner outside weighs 0.
+
+    The four corners are added in the order (0, 0), (0, 1), (1, 0), (1, 1),
+    an outside corner as ``0 * img[0, 0]``.
+    """
+    H, W = img.shape
+    out = np.zeros(rc.shape[0])
+    for k in range(rc.shape[0]):
+        fr0 = np.floor(rc[k, 0])
+        fc0 = np.floor(rc[k, 1])
+        fr = rc[k, 0] - fr0
+        fc = rc[k, 1] - fc0
+        near = -1.0 <= fr0 <= H and -1.0 <= fc0 <= W  # else (NaN too) every corner is outside
+        r0 = np.int64(fr0) if near else -2
+        c0 = np.int64(fc0) if near else -2
+        acc = 0.0
+        for corner in range(4):
+            dr = corner // 2
+            dc = corner % 2
+            wr = fr if dr else 1 - fr
+            wc = fc if dc else 1 - fc
+            r = r0 + dr
+            c = c0 + dc
+            if 0 <= r < H and 0 <= c < W:
+                acc += (wr * wc) * img[r, c]
+            else:
+                acc += 0.0 * img[0, 0]
+        out[k] = acc
     return out
 
 

@@ -182,10 +182,10 @@ def node_positions(V, F, uv, node_uv, *, image=None, radius=None):
     fin = np.all(np.isfinite(node_uv), axis=1)
     vids = np.nonzero(flat)[0]
     vgrid = _PlaneGrid(uv[vids])
-    near = [vgrid.nearest(q) for q in node_uv[fin]]  # a few hundred nodes: one small query each
-    vertex[fin] = vids[np.array([i[0] for _, i in near], np.int64)]
+    dist, near = vgrid.nearest_many(node_uv[fin])
+    vertex[fin] = vids[near[:, 0]]
     dist_all = np.full(k, np.inf)
-    dist_all[fin] = [d[0] for d, _ in near]
+    dist_all[fin] = dist[:, 0]
 
     face_of = np.full(k, -1, np.int64)
     bary = np.zeros((k, 3))
@@ -206,22 +206,20 @@ def node_positions(V, F, uv, node_uv, *, image=None, radius=None):
         todo = todo[face_of[todo] < 0]
     if len(todo):  # nodes the image did not place (faces finer than its pixels): the faces around
         # their 8 nearest vertices (a face holding a point has one of them as a corner)
-        near8 = [vids[vgrid.nearest(q, k=8)[1]] for q in node_uv[todo]]
+        near8 = vids[vgrid.nearest_many(node_uv[todo], k=8)[1]]
         mark = np.zeros(len(V), bool)
-        mark[np.concatenate(near8)] = True
+        mark[near8.ravel()] = True
         faces = F[mark[F].any(axis=1) & np.all(flat[F], axis=1)]
+        node, face, b = _faces_around(faces, near8, uv, node_uv[todo])
+        first = np.flatnonzero(np.all(b >= -1e-9, axis=1))
+        nodes_in, at = np.unique(node[first], return_index=True)  # each node's first face holding it
+        for r, j in zip(nodes_in.tolist(), first[at].tolist()):
+            t = todo[r]
+            face_of[t] = -2  # marks: found around the nearest vertices
+            bary[t] = b[j]
+            xyz[t] = bary[t] @ V[faces[face[j]]]
         found = np.zeros(len(todo), bool)
-        for r, (t, nv) in enumerate(zip(todo, near8)):
-            cf = faces[np.isin(faces, nv).any(axis=1)]
-            if not len(cf):
-                continue
-            b = _barycentric(uv[cf], np.repeat(node_uv[t][None], len(cf), axis=0))
-            inside = np.flatnonzero(np.all(b >= -1e-9, axis=1))
-            if len(inside):
-                found[r] = True
-                face_of[t] = -2  # marks: found around the nearest vertices
-                bary[t] = b[inside[0]]
-                xyz[t] = bary[t] @ V[cf[inside[0]]]
+        found[nodes_in] = True
         todo = todo[~found]
     direct = face_of >= 0
     if np.any(direct):
@@ -232,13 +230,37 @@ def node_positions(V, F, uv, node_uv, *, image=None, radius=None):
         e = np.concatenate([Fs[:, [0, 1]], Fs[:, [1, 2]], Fs[:, [2, 0]]])
         e = e[flat[e[:, 0]] & flat[e[:, 1]]]
         h = float(np.median(np.linalg.norm(uv[e[:, 0]] - uv[e[:, 1]], axis=1))) if len(e) else 0.0
-        for t in todo:  # nodes in holes are few (one per window); each is a small fit
-            rad = radius if radius is not None else max(2.0 * dist_all[t], 3.0 * h)
-            idx = vgrid.within(node_uv[t], rad)
-            if len(idx) < 12:
-                _, idx = vgrid.nearest(node_uv[t], k=12)
+        # nodes in holes: each a small fit (one per window, or one per element of a perforated surface)
+        rad = np.full(len(todo), radius) if radius is not None else np.maximum(2.0 * dist_all[todo], 3.0 * h)
+        within = vgrid.within_many(node_uv[todo], rad)
+        few = [r for r, idx in enumerate(within) if len(idx) < 12]
+        if few:
+            nearest12 = vgrid.nearest_many(node_uv[todo[few]], k=12)[1]
+            for r, idx in zip(few, nearest12):
+                within[r] = idx
+        for t, idx in zip(todo, within):
             xyz[t] = _local_fit(uv[vids[idx]] - node_uv[t], V[vids[idx]])
     return xyz, vertex
+
+
+def _faces_around(faces, corners, uv, points):
+    """The faces having one of each point's `corners` as a vertex, and the point's barycentric coordinates in each.
+
+    Returns ``(point, face, bary)``: row indices into `points` and `faces`,
+    sorted by point and, for one point, by face; ``bary`` (m, 3).
+    """
+    if len(faces) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3))
+    order = np.argsort(faces.ravel(), kind="stable")
+    fv = faces.ravel()[order]
+    lo = np.searchsorted(fv, corners.ravel(), side="left")
+    hi = np.searchsorted(fv, corners.ravel(), side="right")
+    count = hi - lo
+    point_of = np.repeat(np.repeat(np.arange(len(points)), corners.shape[1]), count)
+    pos = np.repeat(lo - np.cumsum(count) + count, count) + np.arange(int(count.sum()))
+    key = np.unique(point_of * len(faces) + order[pos] // 3)
+    point, face = key // len(faces), key % len(faces)
+    return point, face, _barycentric(uv[faces[face]], points[point])
 
 
 @njit(cache=True, nogil=True)
@@ -270,30 +292,97 @@ class _PlaneGrid:
         ij = np.minimum(np.floor((self.P - self.lo) / self.cell).astype(np.int64), np.array(self.shape) - 1)
         self.start, self.order = _bucket(ij[:, 0] * self.shape[1] + ij[:, 1], self.shape[0] * self.shape[1])
 
-    def _box(self, q, r):
-        """Indices of the points in the cells meeting the square of half-side r around q."""
-        a = np.clip(np.floor((q - r - self.lo) / self.cell).astype(np.int64), 0, np.array(self.shape) - 1)
-        b = np.clip(np.floor((q + r - self.lo) / self.cell).astype(np.int64), 0, np.array(self.shape) - 1)
-        rows = [self.order[self.start[i * self.shape[1] + a[1]]:self.start[i * self.shape[1] + b[1] + 1]]
-                for i in range(a[0], b[0] + 1)]
-        return np.concatenate(rows) if rows else np.empty(0, np.int64)
+    def nearest_many(self, Q, k=1):
+        """(distances (q, k), indices (q, k)) of the k points nearest each row of `Q` (k at most the
+        number of points), nearest first; ties in the order of the cells, then of the points."""
+        Q = np.ascontiguousarray(Q, np.float64).reshape(-1, 2)
+        return _nearest_kernel(self.P, self.lo, self.cell, self.shape[0], self.shape[1], self.start, self.order,
+                               Q, min(k, len(self.P)))
+
+    def within_many(self, Q, r):
+        """Per row of `Q`, the indices of the points within distance ``r[i]`` of it, in the order of the cells."""
+        Q = np.ascontiguousarray(Q, np.float64).reshape(-1, 2)
+        r = np.broadcast_to(np.asarray(r, np.float64), len(Q)).copy()
+        ptr, idx = _within_kernel(self.P, self.lo, self.cell, self.shape[0], self.shape[1], self.start,
+                                  self.order, Q, r)
+        return [idx[ptr[i]:ptr[i + 1]] for i in range(len(Q))]
 
     def within(self, q, r):
         """Indices of the points within distance r of q."""
-        idx = self._box(q, r)
-        return idx[np.sum((self.P[idx] - q) ** 2, axis=1) <= r * r]
+        return self.within_many(q, r)[0]
 
     def nearest(self, q, k=1):
         """(distances, indices) of the k points nearest q (fewer when there are fewer), nearest first."""
-        k = min(k, len(self.P))
-        r = self.cell
+        d, i = self.nearest_many(q, k)
+        return d[0], i[0]
+
+
+@njit(cache=True, nogil=True)
+def _box(lo, cell, n0, n1, start, order, q0, q1, r, buf):
+    """Fill `buf` with the points of the cells meeting the square of half-side r around (q0, q1),
+    row of cells by row of cells; returns their number."""
+    a0 = min(max(np.int64(np.floor((q0 - r - lo[0]) / cell)), 0), n0 - 1)
+    a1 = min(max(np.int64(np.floor((q1 - r - lo[1]) / cell)), 0), n1 - 1)
+    b0 = min(max(np.int64(np.floor((q0 + r - lo[0]) / cell)), 0), n0 - 1)
+    b1 = min(max(np.int64(np.floor((q1 + r - lo[1]) / cell)), 0), n1 - 1)
+    m = 0
+    for i in range(a0, b0 + 1):
+        for t in range(start[i * n1 + a1], start[i * n1 + b1 + 1]):
+            buf[m] = order[t]
+            m += 1
+    return m
+
+
+@njit(cache=True, nogil=True)
+def _nearest_kernel(P, lo, cell, n0, n1, start, order, Q, k):
+    """k nearest points of each query: the box of half-side r (from one cell, doubling) until it holds
+    k points within r (every point within r lies in the box, so these are exact); stable by distance."""
+    dist = np.empty((len(Q), k))
+    idx = np.empty((len(Q), k), np.int64)
+    buf = np.empty(len(P), np.int64)
+    d = np.empty(len(P))
+    for j in range(len(Q)):
+        r = cell
         while True:
-            idx = self._box(q, r)
-            d = np.sqrt(np.sum((self.P[idx] - q) ** 2, axis=1))
-            if np.count_nonzero(d <= r) >= k:  # every point within r lies in the box: these are exact
-                best = np.argsort(d, kind="stable")[:k]
-                return d[best], idx[best]
+            m = _box(lo, cell, n0, n1, start, order, Q[j, 0], Q[j, 1], r, buf)
+            inside = 0
+            for t in range(m):
+                dx = P[buf[t], 0] - Q[j, 0]
+                dy = P[buf[t], 1] - Q[j, 1]
+                d[t] = np.sqrt(dx * dx + dy * dy)
+                if d[t] <= r:
+                    inside += 1
+            if inside >= k:
+                best = np.argsort(d[:m], kind="mergesort")[:k]
+                for s in range(k):
+                    dist[j, s] = d[best[s]]
+                    idx[j, s] = buf[best[s]]
+                break
             r *= 2.0
+    return dist, idx
+
+
+@njit(cache=True, nogil=True)
+def _within_kernel(P, lo, cell, n0, n1, start, order, Q, r):
+    """Points within r[j] of each query Q[j], in box order: (ptr (q + 1,), indices)."""
+    ptr = np.zeros(len(Q) + 1, np.int64)
+    buf = np.empty(len(P), np.int64)
+    out = np.empty(len(P), np.int64)
+    n = 0
+    for j in range(len(Q)):
+        m = _box(lo, cell, n0, n1, start, order, Q[j, 0], Q[j, 1], r[j], buf)
+        for t in range(m):
+            dx = P[buf[t], 0] - Q[j, 0]
+            dy = P[buf[t], 1] - Q[j, 1]
+            if dx * dx + dy * dy <= r[j] * r[j]:
+                if n == len(out):
+                    grown = np.empty(2 * len(out), np.int64)
+                    grown[:n] = out
+                    out = grown
+                out[n] = buf[t]
+                n += 1
+        ptr[j + 1] = n
+    return ptr, out[:n]
 
 
 def _barycentric(tri, p):

@@ -7,6 +7,7 @@ whole image and reads each node's best match in its search window;
 criterion. Used by :func:`regrid.refine_grid`.
 """
 
+import numba
 import numpy as np
 from scipy import fft, ndimage
 
@@ -73,6 +74,10 @@ class NodeMatcher:
         self.win = np.stack(np.meshgrid(o, o, indexing="ij"), axis=-1)  # (w, w, 2) int
         self.fraction = self.box_m / self.npx
         self._null_min = 0.25  # least observed fraction of a patch for a correlation
+        # the template-free terms of the NCC
+        self.bm = np.maximum(self.box_m, 1e-9)
+        self.vf = np.maximum(self.box_f2 - self.box_f**2 / self.bm, 0.0)
+        self.enough = self.box_m >= self._null_min * self.npx
 
     def domain_fraction(self, uv):
         """Observed fraction of the patch around each node (bilinear)."""
@@ -100,18 +105,10 @@ class NodeMatcher:
         FK = np.conj(fft.rfft2(K))
         K[idx] = T * T
         FK2 = np.conj(fft.rfft2(K))
-        back = lambda X: fft.irfft2(X, s=self.N)[:H, :W].astype(float)  # noqa: E731
-        c_ft = back(self.Ff * FK)
-        c_mt = back(self.Fm * FK)
-        c_mt2 = back(self.Fm * FK2)
-        bm = np.maximum(self.box_m, 1e-9)
-        num = c_ft - self.box_f * c_mt / bm
-        vf = np.maximum(self.box_f2 - self.box_f**2 / bm, 0.0)
-        vt = np.maximum(c_mt2 - c_mt**2 / bm, 0.0)
-        den = np.sqrt(vf * vt)
+        back = lambda X: fft.irfft2(X, s=self.N)[:H, :W]  # noqa: E731
         scale = max(float(np.sum(T * T)), 1e-300)
-        ok = (self.box_m >= self._null_min * self.npx) & (den > 1e-9 * scale)
-        return np.where(ok, np.clip(num / np.where(ok, den, 1.0), -1.0, 1.0), 0.0)
+        return _masked_ncc(back(self.Ff * FK), back(self.Fm * FK), back(self.Fm * FK2), self.box_f, self.bm,
+                           self.vf, self.enough, 1e-9 * scale)
 
     def search(self, uv, C):
         """Best position of each node in its search window of the map ``C``: (uv', ncc, on_border)."""
@@ -152,6 +149,36 @@ class NodeMatcher:
             return np.zeros(0)
         _, c, _ = self.search(mids[ok], C)
         return c
+
+
+@numba.njit(cache=True, nogil=True)
+def _masked_ncc(c_ft, c_mt, c_mt2, box_f, bm, vf, enough, min_den):
+    """The masked NCC from its windowed sums, pixel by pixel; 0 where the patch is not observed
+    `enough` or the spread is at most `min_den`.
+
+    ``c_ft``, ``c_mt``, ``c_mt2``: the correlations (single precision) of
+    the masked signal with the template, of the mask with the template and
+    with its square; ``box_f`` the windowed sum of the masked signal,
+    ``bm`` of the mask (at least 1e-9), ``vf`` the signal's windowed
+    variance term. Evaluated in double precision, each term as
+    ``num = c_ft - box_f * c_mt / bm``, ``vt = max(c_mt2 - c_mt**2 / bm, 0)``,
+    ``ncc = clip(num / sqrt(vf * vt), -1, 1)``.
+    """
+    H, W = bm.shape
+    out = np.zeros((H, W))
+    for i in range(H):
+        for j in range(W):
+            ft = np.float64(c_ft[i, j])
+            mt = np.float64(c_mt[i, j])
+            mt2 = np.float64(c_mt2[i, j])
+            num = ft - box_f[i, j] * mt / bm[i, j]
+            vt = mt2 - mt * mt / bm[i, j]
+            if not (vt >= 0.0 or vt != vt):  # numpy's maximum(vt, 0): NaN stays
+                vt = 0.0
+            den = np.sqrt(vf[i, j] * vt)
+            if enough[i, j] and den > min_den:
+                out[i, j] = min(max(num / den, -1.0), 1.0)
+    return out
 
 
 def _parabolic_batch(fm, f0, fp):

@@ -20,7 +20,7 @@ from ._progress import as_progress
 from .element_signal import element_evidence, element_signal
 from .grid_checks import check_descriptor_image, check_grid
 from .grid_geometry import lattice_index, lattice_spacing, local_lattice, node_generators, unit_edges
-from .image_sampling import local_maxima, nanmedian_first_axis, patch_pixels
+from .image_sampling import local_maxima_at, nanmedian_first_axis, patch_pixels
 from .result import ValidatedElements
 
 __all__ = ["validate_elements", "element_matches", "close_seams", "MIN_ELEMENTS", "MIN_DEGREE", "MIN_LATTICE_SHARE",
@@ -425,10 +425,10 @@ def element_matches(image_2x, grid, elements, *, exclude=None):
     r = max(1, int(0.4 * short / px))
     o = np.arange(-r, r + 1)
     disc = np.hypot(*np.meshgrid(o, o, indexing="ij")) <= r
-    peak = (C >= level) & local_maxima(C, footprint=disc)
-    peak &= np.asarray(image_2x.domain, bool)
+    candidate = (C >= level) & np.asarray(image_2x.domain, bool)
     if exclude is not None:
-        peak &= ~np.asarray(exclude, bool)
+        candidate &= ~np.asarray(exclude, bool)
+    peak = local_maxima_at(C, candidate, disc)
     rc = np.argwhere(peak)
     uv = image_2x.pixel_to_uv(rc.astype(float))
     near = cKDTree(nodes).query(uv)[0] <= long if len(uv) else np.zeros(0, bool)
@@ -460,15 +460,17 @@ def _template_correlation(z, T):
     h, w = T.shape
     shape = (H + h - 1, W + w - 1)
 
-    def correlate(a, b):  # sum over template offsets, template centred on each pixel
-        full = fft.irfft2(fft.rfft2(a, shape) * fft.rfft2(b[::-1, ::-1], shape), shape)
-        return full[h // 2:h // 2 + H, w // 2:w // 2 + W]
+    def correlate(fa, fb):  # transforms of the map and the flipped template: sum over the template's offsets
+        return fft.irfft2(fa * fb, shape)[h // 2:h // 2 + H, w // 2:w // 2 + W]
 
-    mf = m.astype(float)
-    s1, s2 = correlate(z, mf), correlate(z * z, mf)
+    def flipped(b):
+        return fft.rfft2(b[::-1, ::-1], shape)
+
+    fz, fm = fft.rfft2(z, shape), flipped(m.astype(float))  # each used twice
+    s1, s2 = correlate(fz, fm), correlate(fft.rfft2(z * z, shape), fm)
     var = np.maximum(s2 - s1 * s1 / max(k, 1.0), 0.0)
     ok = var > 1e-12 * max(k, 1.0)
-    return np.where(ok, correlate(z, t) / (np.sqrt(np.where(ok, var, 1.0)) * max(norm_t, 1e-300)), 0.0)
+    return np.where(ok, correlate(fz, flipped(t)) / (np.sqrt(np.where(ok, var, 1.0)) * max(norm_t, 1e-300)), 0.0)
 
 
 def _mean_degree(ij, mask):
