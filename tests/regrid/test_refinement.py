@@ -265,3 +265,34 @@ def test_keep_threshold_needs_eight_null_samples():
     assert _KeepThreshold(Nulls([0.9] * 7), G, 0.2, 0.9)(None, None)[0] == 0.5  # too few: a fixed 0.5
     assert _KeepThreshold(Nulls([0.1] * 20), G, 0.2, 0.9)(None, None)[0] == 0.2  # the floor
     assert _KeepThreshold(Nulls(np.linspace(0, 1, 11)), G, 0.2, 0.9)(None, None)[0] == pytest.approx(0.9)
+
+
+def test_masked_ncc_map_is_the_formula_in_double_precision():
+    from scipy import fft
+
+    from regrid.node_matching import NodeMatcher
+
+    rng = np.random.default_rng(5)
+    z = rng.standard_normal((40, 50))
+    observed = rng.random(z.shape) < 0.8
+    observed[:, :12] = False  # a part unobserved: some patches under the least observed fraction
+    matcher = NodeMatcher(None, z, observed, 4, 2)
+    T = rng.standard_normal((9, 9))
+    C = matcher.ncc_map(T)
+    # the same terms, array by array
+    K = np.zeros(matcher.N, np.float32)
+    idx = np.ix_(np.arange(-4, 5) % matcher.N[0], np.arange(-4, 5) % matcher.N[1])
+    K[idx] = T
+    FK = np.conj(fft.rfft2(K))
+    K[idx] = T * T
+    FK2 = np.conj(fft.rfft2(K))
+    back = lambda X: fft.irfft2(X, s=matcher.N)[:40, :50].astype(float)  # noqa: E731
+    c_ft, c_mt, c_mt2 = back(matcher.Ff * FK), back(matcher.Fm * FK), back(matcher.Fm * FK2)
+    bm = np.maximum(matcher.box_m, 1e-9)
+    num = c_ft - matcher.box_f * c_mt / bm
+    vf = np.maximum(matcher.box_f2 - matcher.box_f**2 / bm, 0.0)
+    den = np.sqrt(vf * np.maximum(c_mt2 - c_mt**2 / bm, 0.0))
+    ok = (matcher.box_m >= 0.25 * 81) & (den > 1e-9 * float(np.sum(T * T)))
+    want = np.where(ok, np.clip(num / np.where(ok, den, 1.0), -1.0, 1.0), 0.0)
+    assert np.any(ok) and not np.all(ok)
+    assert C.tobytes() == want.tobytes()

@@ -262,3 +262,33 @@ def test_local_maxima_keep_every_plateau_pixel_and_the_border():
     assert local_maxima(a, size=3).tolist() == [[False, True, True, False, True],
                                                 [False, False, False, False, False]]
     assert local_maxima(np.full((2, 2), -np.inf), size=3).all()  # thresholds come after
+
+
+def test_local_maxima_at_the_candidates_are_the_local_maxima_there():
+    from regrid.image_sampling import local_maxima, local_maxima_at
+
+    rng = np.random.default_rng(3)
+    a = np.round(rng.random((40, 50)) * 8) / 8  # plateaus
+    o = np.arange(-3, 4)
+    disc = np.hypot(*np.meshgrid(o, o, indexing="ij")) <= 3
+    where = rng.random(a.shape) < 0.3
+    assert np.array_equal(local_maxima_at(a, where, disc), where & local_maxima(a, footprint=disc))
+
+
+def test_bilinear_adds_the_four_corners_in_order():
+    from regrid.image_sampling import bilinear
+
+    rng = np.random.default_rng(4)
+    img = rng.standard_normal((7, 9))
+    rc = np.concatenate([rng.random((200, 2)) * [10.0, 12.0] - 1.5, [[np.nan, 2.0], [1e300, 3.0]]])
+    # the per-corner sum, in the order of the corners, an outside corner adding 0 * img[0, 0]
+    r0, c0 = np.floor(rc[:, 0]), np.floor(rc[:, 1])
+    fr, fc = rc[:, 0] - r0, rc[:, 1] - c0
+    want = np.zeros(len(rc))
+    for dr, dc, w in ((0, 0, (1 - fr) * (1 - fc)), (0, 1, (1 - fr) * fc), (1, 0, fr * (1 - fc)), (1, 1, fr * fc)):
+        r, c = r0 + dr, c0 + dc
+        ok = (r >= 0) & (r < 7) & (c >= 0) & (c < 9)
+        flat = np.where(ok, np.nan_to_num(r, nan=0.0) * 9 + np.nan_to_num(c, nan=0.0), 0).astype(np.int64)
+        want += np.where(ok, w, 0.0) * img.ravel()[flat]
+    (got,) = bilinear([img], rc)
+    assert got.tobytes() == want.tobytes()
