@@ -58,6 +58,7 @@ from .frieze_rows import (
     FRIEZE_MIN_ELEMENTS,
     N_CANDIDATES,
     SAME_T,
+    domain_depth,
     pair_generators,
     pooled_signal,
     same_generator,
@@ -209,11 +210,12 @@ def find_friezes(image_2x, candidates, *, exclude=None, lattices=(), min_element
     # a peak of the accumulation may be a multiple of a row's generator (the row's ``2 t``)
     candidates = np.concatenate([candidates, candidates / 2.0, candidates / 3.0])
     tried = []
+    depth = domain_depth(image_2x)
     for attempt in range(2):
         if attempt:  # no frieze from the accumulation's peaks: those of pairs of alike elements
             if rows:
                 break
-            candidates = pair_generators(image_2x, free)
+            candidates = pair_generators(image_2x, free, depth=depth)
         for t in candidates:
             if any(same_generator(t, u) for u in tried):
                 continue
@@ -227,7 +229,7 @@ def find_friezes(image_2x, candidates, *, exclude=None, lattices=(), min_element
             if key not in signals:
                 signals[key] = pooled_signal(image_2x, 2.0 ** (key / 4))
             z, observed, v = signals[key]
-            for row in validated_rows(image_2x, z, observed, v, free, t):
+            for row in validated_rows(image_2x, z, observed, v, free, t, depth=depth):
                 longest = max(longest, int(row["validated"].sum()))
                 if row["validated"].sum() >= min_elements:
                     rows.append(row)

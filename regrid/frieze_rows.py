@@ -17,7 +17,8 @@ from .element_signal import element_evidence, element_signal, normalized_blur
 from .image_sampling import local_maxima, nanmedian_first_axis, patch_pixels
 from .validation import MIN_LATTICE_SHARE, masked_correlation, null_threshold
 
-__all__ = ["FRIEZE_MIN_ELEMENTS", "N_CANDIDATES", "SAME_T", "pair_generators", "pooled_signal", "same_generator", "validated_rows"]
+__all__ = ["FRIEZE_MIN_ELEMENTS", "N_CANDIDATES", "SAME_T", "domain_depth", "pair_generators", "pooled_signal",
+           "same_generator", "validated_rows"]
 
 
 #: Fewest elements in a row for a frieze (fewer is "no grid").
@@ -49,6 +50,14 @@ CONTRAST = 0.3  # least (median element score) - (median null score) of a row (a
 _PROMINENCE = 3.0  # pooled element signal at a frieze's elements over its median on the free surface
 
 
+#: Chains are built from the candidate elements whose pooled signal is at least this share of
+#: ``_PROMINENCE`` times the free surface's median (every candidate still counts against a row in
+#: :func:`_alone`). Measured at 50K: the validated elements of ``frieze_family`` seed 3 and
+#: ``friezes_family`` seed 2 stand at 45-95 times the median; on ``missing`` all 4600 candidates
+#: left beside its lattice are under 1.5 times it.
+_CHAIN_FLOOR = 0.5
+
+
 #: A validated element's pooled signal is at least this share of the row's median. Calibrated on:
 #: ``frieze_family`` and ``friezes_family`` seeds 0-4 at 30K (elements 0.50-1.9, the 132 of them);
 #: row ends extended onto the plain ~0.01 (``frieze_family`` seeds 20-59 at 20K: 6 such rows, each exact
@@ -73,20 +82,26 @@ SAME_T = (0.03, 3.0)  # relative length and degrees: two rows have the same gene
 N_CANDIDATES = 8
 
 
-def pair_generators(image, free, n_max=N_CANDIDATES):
+def domain_depth(image):
+    """Each pixel's distance (pixels) to the nearest pixel off the image's domain (or past its border)."""
+    return ndimage.distance_transform_edt(np.pad(np.asarray(image.domain, bool), 1))[1:-1, 1:-1]
+
+
+def pair_generators(image, free, n_max=N_CANDIDATES, depth=None):
     """Candidate generators from pairs of alike elements: the shortest distinct displacements.
 
     The accumulation image of a short row in a large plain surround shows
     its repeat too weakly (a row of three: no peak of z >= 2); here
     candidate elements (the maxima of the pooled element signal at a scale
     of a tenth of the image's shorter side) whose patches correlate by at
-    least :data:`_LINK_NCC` give their displacements directly.
+    least :data:`_LINK_NCC` give their displacements directly. `depth`:
+    :func:`domain_depth` of `image`, when known.
     """
     px = float(image.pixel_size)
     L = 0.1 * min(np.shape(image.values)) * px
     z, observed, v = pooled_signal(image, L)
     r = max(2, int(round(_PATCH * L / px)))
-    inner = free & (ndimage.distance_transform_edt(np.pad(np.asarray(image.domain, bool), 1))[1:-1, 1:-1] > r)
+    inner = free & ((domain_depth(image) if depth is None else depth) > r)
     rc = _candidates(v, inner, max(1, int(0.4 * L / px)))[:64]
     if len(rc) < 2:
         return np.zeros((0, 2))
@@ -125,34 +140,47 @@ def _patches(z, observed, rc, off):
     return np.where(M, z[at.rows, at.cols], 0.0), M
 
 
-def validated_rows(image, z, observed, v, free, t):
-    """The validated rows along generator `t` (dicts: ij, uv, score, validated, t, origin)."""
+def validated_rows(image, z, observed, v, free, t, depth=None):
+    """The validated rows along generator `t` (dicts: ij, uv, score, validated, t, origin).
+
+    `depth`: :func:`domain_depth` of `image`, when known. Candidate elements
+    link to those one or two generators on (within :data:`_LINK_TOL`) whose
+    patches correlate by :data:`_LINK_NCC`; only chains that can hold three
+    elements are correlated at all.
+    """
     px = float(image.pixel_size)
     L = float(np.linalg.norm(t))
     r = max(2, int(round(_PATCH * L / px)))
     off = _disc(r, max(1, r // _PATCH_SAMPLES))  # about (2 _PATCH_SAMPLES)^2 pi / 4 samples per patch
     # candidates whose patch lies on the surface: the rim of the domain repeats its pixel staircase
-    inner = free & (ndimage.distance_transform_edt(np.pad(np.asarray(image.domain, bool), 1))[1:-1, 1:-1] > r)
+    inner = free & ((domain_depth(image) if depth is None else depth) > r)
     rc = _candidates(v, inner, max(1, int(0.4 * L / px)))
     if len(rc) < FRIEZE_MIN_ELEMENTS:
         return []
     background = float(np.median(v[free]))
     uv = image.pixel_to_uv(rc)
-    P, M = _patches(z, observed, rc, off)
-    tree = cKDTree(uv)
-    links = []
-    for k in (1, 2):  # one element missing in a row still links its neighbours
-        d, j = tree.query(uv + k * t, distance_upper_bound=_LINK_TOL * L)
-        a = np.flatnonzero(np.isfinite(d))
-        b = j[a]
-        if len(a):
-            ncc = _pair_ncc(P[a], M[a], P[b], M[b])
-            links += [(x, y) for x, y, c in zip(a, b, ncc) if c >= _LINK_NCC]
-    if not links:
+    strong = np.flatnonzero(v[rc[:, 0].astype(int), rc[:, 1].astype(int)] >= _CHAIN_FLOOR * _PROMINENCE * background)
+    if len(strong) < FRIEZE_MIN_ELEMENTS - 1:
         return []
-    E = np.array(links)
-    A = coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(len(uv), len(uv)))
-    n_comp, comp = connected_components(A, directed=False)
+    tree = cKDTree(uv[strong])
+    pairs = []
+    for k in (1, 2):  # one element missing in a row still links its neighbours
+        d, j = tree.query(uv[strong] + k * t, distance_upper_bound=_LINK_TOL * L)
+        a = np.flatnonzero(np.isfinite(d))
+        pairs.append(np.c_[strong[a], strong[j[a]]])
+    pairs = np.concatenate(pairs)
+    # a link's correlation only removes it: chains too short without it are dropped before correlating
+    pairs = pairs[_in_chains(pairs, len(uv))]
+    if not len(pairs):
+        return []
+    need = np.unique(pairs)
+    P, M = np.zeros((len(uv), len(off))), np.zeros((len(uv), len(off)), bool)
+    P[need], M[need] = _patches(z, observed, rc[need], off)
+    ncc = _pair_ncc(P[pairs[:, 0]], M[pairs[:, 0]], P[pairs[:, 1]], M[pairs[:, 1]])
+    E = pairs[ncc >= _LINK_NCC]
+    if not len(E):
+        return []
+    n_comp, comp = _components(E, len(uv))
     out = []
     for c in range(n_comp):
         members = np.flatnonzero(comp == c)
@@ -162,6 +190,21 @@ def validated_rows(image, z, observed, v, free, t):
         if row is not None:
             out.append(_on_relief(image, _prominent(image, _alone(row, z, observed, rc, uv, off), v, background), v))
     return out
+
+
+def _components(E, n):
+    """Connected components of the `n` nodes linked by the rows of `E` (k, 2): count and labels."""
+    A = coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n))
+    return connected_components(A, directed=False)
+
+
+def _in_chains(E, n):
+    """Which links `E` (k, 2) lie in a component of at least ``FRIEZE_MIN_ELEMENTS - 1`` nodes."""
+    if not len(E):
+        return np.zeros(0, bool)
+    _, comp = _components(E, n)
+    size = np.bincount(comp)
+    return size[comp[E[:, 0]]] >= FRIEZE_MIN_ELEMENTS - 1
 
 
 def _on_relief(image, row, v):
