@@ -14,7 +14,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from .element_signal import element_evidence, element_signal, normalized_blur
-from .image_sampling import local_maxima, nanmedian_first_axis, patch_pixels
+from .image_sampling import local_maxima, nanmedian_first_axis
 from .validation import MIN_LATTICE_SHARE, masked_correlation, null_threshold
 
 __all__ = ["FRIEZE_MIN_ELEMENTS", "N_CANDIDATES", "SAME_T", "domain_depth", "pair_generators", "pooled_signal",
@@ -134,10 +134,20 @@ def _disc(r, step=1):
 
 
 def _patches(z, observed, rc, off):
-    """(k, m) patch values and masks at integer pixel centres `rc` (k, 2)."""
-    at = patch_pixels(rc, off, z.shape)
-    M = at.inside & observed[at.rows, at.cols]
-    return np.where(M, z[at.rows, at.cols], 0.0), M
+    """(k, m) patch values and masks at pixel centres `rc` (k, 2, rounded), offsets `off` (m, 2).
+
+    :func:`regrid.image_sampling.patch_pixels` with one flat index per pixel
+    instead of clamped rows and columns: the rows' snapping and scoring
+    gather millions of pixels on a brick bond.
+    """
+    H, W = z.shape
+    c = np.rint(rc).astype(np.int64)
+    rows = c[:, 0, None] + off[None, :, 0]
+    cols = c[:, 1, None] + off[None, :, 1]
+    inside = (rows >= 0) & (rows < H) & (cols >= 0) & (cols < W)
+    flat = np.where(inside, rows * W + cols, 0)
+    M = inside & observed.ravel()[flat]
+    return np.where(M, z.ravel()[flat], 0.0), M
 
 
 def validated_rows(image, z, observed, v, free, t, depth=None):
