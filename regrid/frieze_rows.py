@@ -196,10 +196,34 @@ def validated_rows(image, z, observed, v, free, t, depth=None):
         members = np.flatnonzero(comp == c)
         if len(members) < FRIEZE_MIN_ELEMENTS - 1:  # a row of four with one element unlinked has three
             continue
+        if _crowded(members, strong, uv, t, z, observed, rc, off):
+            continue
         row = _fit_row(image, z, observed, free, uv[members], t, off)
         if row is not None:
             out.append(_on_relief(image, _prominent(image, _alone(row, z, observed, rc, uv, off), v, background), v))
     return out
+
+
+def _crowded(members, strong, uv, t, z, observed, rc, off):
+    """Whether more strong candidates beside a chain (off its line, within 1.2 pitches) look like its
+    elements than the chain holds: a brick bond's or random bumps' chance chain, which
+    :func:`_alone` would reject after the fit (it asks :data:`MIN_LATTICE_SHARE` of them on the row).
+
+    Alike is a patch correlation of :data:`_LINK_NCC` with the nearest element of the chain.
+    """
+    L = float(np.linalg.norm(t))
+    others = np.setdiff1d(strong, members)
+    if len(others) <= len(members):
+        return False
+    d, k = cKDTree(uv[members]).query(uv[others], distance_upper_bound=1.2 * L)
+    direction = t / L
+    rel = uv[others] - uv[members].mean(axis=0)
+    beside = np.isfinite(d) & (np.abs(rel[:, 0] * direction[1] - rel[:, 1] * direction[0]) > 0.3 * L)
+    if np.count_nonzero(beside) <= len(members):
+        return False
+    P, M = _patches(z, observed, rc[others[beside]], off)
+    Q, N = _patches(z, observed, rc[members[k[beside]]], off)
+    return int(np.count_nonzero(_pair_ncc(P, M, Q, N) >= _LINK_NCC)) > len(members)
 
 
 def _components(E, n):
