@@ -140,7 +140,7 @@ def arbitrate_by_support(found, image):
     """
     if len(found) < 2:
         return found
-    owned = [owned_pixels(image, g, e) for g, e, _ in found]
+    owned = {}  # the cells of a lattice over the whole surface, looked up where it claims nodes
     drops = []
     for a, (grid, _, support) in enumerate(found):
         if support is None:
@@ -155,6 +155,8 @@ def arbitrate_by_support(found, image):
             if b == a:
                 continue
             if other is None:  # a lattice over the whole surface claims its cells
+                if b not in owned:
+                    owned[b] = owned_pixels(image, found[b][0], found[b][1])
                 drop |= owned[b][rc[:, 0], rc[:, 1]] & ~mine
                 continue
             with np.errstate(invalid="ignore"):

@@ -37,8 +37,56 @@ def local_maxima(image, *, size=None, footprint=None, mode="constant", cval=-np.
     Returns
     -------
     bool ndarray of the shape of `image`
+
+    Notes
+    -----
+    A 2-D `footprint` whose rows are each one run centred on its middle
+    column (a disc) is taken row by row: the maximum over each run width
+    along the rows, then over the rows' shifts, the same maxima as
+    :func:`scipy.ndimage.maximum_filter` (a maximum does not depend on the
+    order it is taken in) at a cost that grows with the footprint's radius,
+    not its area. A map holding NaN, whose maximum does depend on that
+    order, takes the filter itself.
     """
+    widths = _centred_runs(footprint) if footprint is not None and mode == "constant" else None
+    image = np.asarray(image)
+    if (widths is not None and image.ndim == 2 and np.issubdtype(image.dtype, np.floating)
+            and not np.isnan(image).any()):
+        return image >= _maximum_by_rows(image, widths, cval)
     return image >= ndimage.maximum_filter(image, size=size, footprint=footprint, mode=mode, cval=cval)
+
+
+def _centred_runs(footprint):
+    """Per row of a 2-D odd-sided `footprint`, the half-width of its one run centred on the middle column;
+    None unless every row is such a run (or empty: -1)."""
+    fp = np.asarray(footprint, bool)
+    if fp.ndim != 2 or fp.shape[0] % 2 == 0 or fp.shape[1] % 2 == 0:
+        return None
+    c = fp.shape[1] // 2
+    widths = []
+    for row in fp:
+        on = np.flatnonzero(row)
+        w = -1 if len(on) == 0 else c - int(on[0])
+        if len(on) != max(2 * w + 1, 0) or (len(on) and on[-1] != c + w):
+            return None
+        widths.append(w)
+    return widths if max(widths) >= 0 else None
+
+
+def _maximum_by_rows(image, widths, cval):
+    """``maximum_filter(image, footprint, mode="constant", cval=cval)`` for a footprint of centred row runs of
+    half-widths `widths` (row ``k`` at row offset ``k - len(widths) // 2``), `image` without NaN."""
+    H = image.shape[0]
+    h = len(widths) // 2
+    # run maxima along the rows, then padded by h rows of cval: output row r of footprint row k reads row r + k
+    runs = {w: np.pad(ndimage.maximum_filter1d(image, 2 * w + 1, axis=1, mode="constant", cval=cval), ((h, h), (0, 0)),
+                      constant_values=cval)
+            for w in set(widths) if w >= 0}
+    out = None
+    for k, w in enumerate(widths):
+        if w >= 0:
+            out = runs[w][k: k + H].copy() if out is None else np.maximum(out, runs[w][k: k + H], out=out)
+    return out
 
 
 @dataclass(frozen=True)

@@ -17,8 +17,7 @@ import numpy as np
 
 from .accumulation import accumulate_references
 from .lattice import same_lattice, sublattice
-from .repeats import (MIN_SUPPORTERS, SUPPORT_CONTRAST, reference_bases, reference_support, split_supporters,
-                      supported_region)
+from .repeats import MIN_SUPPORTERS, SUPPORT_CONTRAST, ReferenceCells, reference_bases, reference_support, split_supporters
 
 __all__ = ["regional_search"]
 
@@ -50,15 +49,16 @@ def regional_search(accumulation, best, image_shape, search, *, min_length):
         keep = support >= SUPPORT_CONTRAST
         if decided.any() and keep[decided].mean() >= _FULL_SUPPORT:
             return replace(best, support=support, supporters=keep, region=None, full_support=True)
-    best, lattices = _best_hypothesis(accumulation, best, shape, search, min_length)
+    cells = ReferenceCells(accumulation, shape)  # each hypothesis' region: the pixels of its references
+    best, lattices = _best_hypothesis(accumulation, best, cells, search, min_length)
     if not best.detected:
-        best = _local_search(accumulation, shape, best, search)
+        best = _local_search(accumulation, cells, best, search)
     if best.detected and best.local:
         # a lattice that holds only locally: searched for within its tile
         # first (and tracked beyond it by the refinement)
         best = replace(best, crowded=True)
     elif best.detected and best.supporters is not None:
-        best, more = _check_split(accumulation, best, shape, search)
+        best, more = _check_split(accumulation, best, cells, search)
         # another lattice (not a sub- or superlattice of this one) found beside
         # it in this search: its neighbourhood is crowded
         crowded = any(not _nested(v, best.vectors) for v in lattices + more)
@@ -66,7 +66,7 @@ def regional_search(accumulation, best, image_shape, search, *, min_length):
     return best
 
 
-def _best_hypothesis(accumulation, best, shape, search, min_length):
+def _best_hypothesis(accumulation, best, cells, search, min_length):
     """The most confident regional result over the hypotheses, and every detected candidate's generators.
 
     Hypotheses: the best bases of the whole-image search, then (unless a
@@ -95,7 +95,7 @@ def _best_hypothesis(accumulation, best, shape, search, min_length):
             continue
         tried.append(keep)
         undecided = ~np.isfinite(support)
-        cand = _regional(accumulation, keep, undecided, shape, best, search, support)
+        cand = _regional(accumulation, keep, undecided, cells, best, search, support)
         lattices += [cand.vectors] if cand.detected else []
         if _better(cand, best):
             best = cand
@@ -106,7 +106,7 @@ def _best_hypothesis(accumulation, best, shape, search, min_length):
                 if any(np.array_equal(sub, t) for t in tried):
                     continue
                 tried.append(sub)
-                cand = _regional(accumulation, sub, undecided & ~keep, shape, best, search, support, split=True)
+                cand = _regional(accumulation, sub, undecided & ~keep, cells, best, search, support, split=True)
                 lattices += [cand.vectors] if cand.detected else []
                 if _better(cand, best):
                     best = cand
@@ -118,7 +118,7 @@ def _nested(a, b):
     return same_lattice(a, b) or sublattice(a, b) or sublattice(b, a)
 
 
-def _check_split(accumulation, best, shape, search):
+def _check_split(accumulation, best, cells, search):
     """`best`, or the best lattice of its supporters' groups when they hold two different lattices.
 
     Returns the chosen result and the generators every group detected.
@@ -136,7 +136,7 @@ def _check_split(accumulation, best, shape, search):
     if not groups:
         return best, []
     undecided = ~np.isfinite(support) & ~keep
-    cands = [_regional(accumulation, sub, undecided, shape, best, search, support, split=True)
+    cands = [_regional(accumulation, sub, undecided, cells, best, search, support, split=True)
              for sub in groups]
     cands = [c for c in cands if c.detected]
     found = [c.vectors for c in cands]
@@ -145,16 +145,17 @@ def _check_split(accumulation, best, shape, search):
     return max(cands, key=lambda c: c.confidence), found
 
 
-def _regional(accumulation, keep, undecided, shape, whole, search, support, split=False):
+def _regional(accumulation, keep, undecided, cells, whole, search, support, split=False):
     """The generator search on the accumulation of the references `keep` alone, within their region.
 
     The region: pixels nearest to a kept reference, or to an undecided one
     (whose translates mostly fall off the surface, e.g. at a hole). When
     every reference is kept, the whole-image result `whole` stands. `split`
     marks a group of a split hypothesis (``split``): another lattice
-    of similar spacing stands beside its region.
+    of similar spacing stands beside its region. `cells`: the image's
+    pixels by nearest reference (:class:`regrid.repeats.ReferenceCells`).
     """
-    region = None if keep.all() else supported_region(accumulation, keep | undecided, shape)
+    region = None if keep.all() else cells.region(keep | undecided)
     if region is None:
         cand = whole
     else:
@@ -169,7 +170,7 @@ _LOCAL_TILES = 3
 _LOCAL_TRIES = 6
 
 
-def _local_search(accumulation, shape, best, search):
+def _local_search(accumulation, cells, best, search):
     """The generator search on square tiles of the image when no lattice holds over all of it.
 
     A near-regular pattern whose lattice turns or stretches across the
@@ -182,6 +183,7 @@ def _local_search(accumulation, shape, best, search):
     is marked ``local``, its tile's references its supporters.
     """
     refs = np.asarray(accumulation.references, float)
+    shape = cells.shape
     side = max(shape) / _LOCAL_TILES
     if len(refs) < MIN_SUPPORTERS or side <= 0:
         return best
@@ -195,7 +197,7 @@ def _local_search(accumulation, shape, best, search):
     tiles.sort(key=lambda k: -int(k.sum()))
     none = np.zeros(len(refs), bool)
     for keep in tiles[:_LOCAL_TRIES]:
-        cand = _regional(accumulation, keep, none, shape, best, search, keep.astype(float))
+        cand = _regional(accumulation, keep, none, cells, best, search, keep.astype(float))
         if _better(cand, best):
             best = replace(cand, local=True)
     return best

@@ -19,7 +19,7 @@ from .image_sampling import local_maxima
 from .lattice import integer_change_of_basis, lattice_points, reduce_basis, same_lattice
 
 __all__ = ["MIN_SUPPORTERS", "SUPPORT_CONTRAST", "fit_reference_bases", "reference_bases", "reference_support",
-           "split_supporters", "subpixel_peak", "supported_region"]
+           "split_supporters", "subpixel_peak", "supported_region", "ReferenceCells"]
 
 #: A reference patch supports a lattice when the fraction of its lattice
 #: translates that repeat it exceeds that of its half-lattice translates by
@@ -236,14 +236,31 @@ def _align(basis, reference):
 
 def supported_region(accumulation, keep, shape):
     """Pixels whose nearest reference patch is one of `keep` (and lies within 1.5 reference spacings)."""
-    refs = np.asarray(accumulation.references, dtype=float)
-    tree = cKDTree(refs)
-    stride = float(np.median(tree.query(refs, k=2)[0][:, 1]))  # the references' spacing
-    rr, cc = np.mgrid[0: shape[0], 0: shape[1]]
-    pix = np.c_[rr.ravel(), cc.ravel()].astype(float)
-    d, idx = tree.query(pix)
-    ok = keep[idx] & (d <= 1.5 * stride)
-    return ok.reshape(shape)
+    return ReferenceCells(accumulation, shape).region(keep)
+
+
+class ReferenceCells:
+    """The nearest reference patch of every pixel of an image of `shape`, for the regions of many reference sets.
+
+    The pixels are looked up once, on the first :meth:`region`; each set of
+    references then costs one gather (:func:`supported_region` of each).
+    """
+
+    def __init__(self, accumulation, shape):
+        self.accumulation, self.shape = accumulation, tuple(shape)
+        self._nearest = None
+
+    def region(self, keep):
+        """Pixels whose nearest reference patch is one of `keep` (and lies within 1.5 reference spacings)."""
+        if self._nearest is None:
+            refs = np.asarray(self.accumulation.references, dtype=float)
+            tree = cKDTree(refs)
+            stride = float(np.median(tree.query(refs, k=2)[0][:, 1]))  # the references' spacing
+            rr, cc = np.mgrid[0: self.shape[0], 0: self.shape[1]]
+            d, idx = tree.query(np.c_[rr.ravel(), cc.ravel()].astype(float))
+            self._nearest = idx, d <= 1.5 * stride
+        idx, near = self._nearest
+        return (np.asarray(keep, bool)[idx] & near).reshape(self.shape)
 
 
 def reference_support(sim, basis, rings=2.5, adaptive=False):

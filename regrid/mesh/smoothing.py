@@ -45,8 +45,12 @@ def umbrella_smooth(V, F, n_steps, *, weight=1.0):
     """
     M, has = _umbrella_operator(F, len(V))
     X = np.array(V, dtype=float)
+    every = bool(has.all())
     for _ in range(int(n_steps)):
-        X[has] += weight * (M @ X - X)[has]
+        if every:
+            X += weight * (M @ X - X)
+        else:
+            X[has] += weight * (M @ X - X)[has]
     return X
 
 
