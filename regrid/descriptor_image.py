@@ -353,7 +353,7 @@ def estimate_period(image, *, min_repeats=4.0, min_correlation=0.15, min_period=
 
 
 def choose_pixel_size(F, uv, descriptor, *, max_size=128, min_period_px=12.0, max_pixels=1024,
-                      probe_size=512):
+                      probe_size=512, period=None):
     """Pixel size: ``max_size`` pixels over the largest uv extent, finer if the pattern needs it.
 
     Parameters
@@ -372,6 +372,11 @@ def choose_pixel_size(F, uv, descriptor, *, max_size=128, min_period_px=12.0, ma
         Cap on the largest image dimension.
     probe_size : int, default=512
         Largest dimension of the first raster used to measure the period.
+    period : float, default=None
+        The dominant period of these inputs as :func:`dominant_period` (same
+        `probe_size`) measured it, NaN for none: the probe of Notes 2 is then
+        not rastered again, unless it is capped at ``p0`` (a raster
+        :func:`dominant_period` does not make).
 
     Returns
     -------
@@ -405,8 +410,9 @@ def choose_pixel_size(F, uv, descriptor, *, max_size=128, min_period_px=12.0, ma
     extent = float((hi - lo).max())
     p0 = _default_pixel_size(lo, hi, max_size)
     floor = max(0.5 * edge, extent / (max_pixels - 1 - 2 * _MARGIN))
-    period = _probe_period(F, uv, descriptor, lo, hi, edge, min(p0, max(extent / (probe_size - 1 - 2 * _MARGIN),
-                                                                       0.5 * edge)))
+    probe = _probe_pixel_size(extent, edge, probe_size)
+    if period is None or probe > p0:
+        period = _probe_period(F, uv, descriptor, lo, hi, edge, min(p0, probe))
     if not np.isfinite(period):
         return float(p0)
     want = period / min_period_px
@@ -424,7 +430,12 @@ def dominant_period(F, uv, descriptor, *, probe_size=512):
     probe_size = check_int(probe_size, "probe_size", caller, min=16)
     F, uv, descriptor, lo, hi, edge = _prepare(F, uv, descriptor, caller)
     extent = float((hi - lo).max())
-    return _probe_period(F, uv, descriptor, lo, hi, edge, max(extent / (probe_size - 1 - 2 * _MARGIN), 0.5 * edge))
+    return _probe_period(F, uv, descriptor, lo, hi, edge, _probe_pixel_size(extent, edge, probe_size))
+
+
+def _probe_pixel_size(extent, edge, probe_size):
+    """Pixel size of the probe raster: `probe_size` pixels over the largest uv extent, never under ``h_uv / 2``."""
+    return max(extent / (probe_size - 1 - 2 * _MARGIN), 0.5 * edge)
 
 
 def _probe_period(F, uv, descriptor, lo, hi, edge, probe):

@@ -73,6 +73,10 @@ class NodeMatcher:
         self.win = np.stack(np.meshgrid(o, o, indexing="ij"), axis=-1)  # (w, w, 2) int
         self.fraction = self.box_m / self.npx
         self._null_min = 0.25  # least observed fraction of a patch for a correlation
+        # the image's terms of every template's correlation
+        self._bm = np.maximum(self.box_m, 1e-9)
+        self._vf = np.maximum(self.box_f2 - self.box_f**2 / self._bm, 0.0)
+        self._observed = self.box_m >= self._null_min * self.npx
 
     def domain_fraction(self, uv):
         """Observed fraction of the patch around each node (bilinear)."""
@@ -104,13 +108,12 @@ class NodeMatcher:
         c_ft = back(self.Ff * FK)
         c_mt = back(self.Fm * FK)
         c_mt2 = back(self.Fm * FK2)
-        bm = np.maximum(self.box_m, 1e-9)
+        bm = self._bm
         num = c_ft - self.box_f * c_mt / bm
-        vf = np.maximum(self.box_f2 - self.box_f**2 / bm, 0.0)
         vt = np.maximum(c_mt2 - c_mt**2 / bm, 0.0)
-        den = np.sqrt(vf * vt)
+        den = np.sqrt(self._vf * vt)
         scale = max(float(np.sum(T * T)), 1e-300)
-        ok = (self.box_m >= self._null_min * self.npx) & (den > 1e-9 * scale)
+        ok = self._observed & (den > 1e-9 * scale)
         return np.where(ok, np.clip(num / np.where(ok, den, 1.0), -1.0, 1.0), 0.0)
 
     def search(self, uv, C):

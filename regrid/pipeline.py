@@ -301,7 +301,7 @@ def detect_regularity(
     # a second try on the descriptor's detail band (faint elements on a curved wall): a second look at
     # the same surface, so its grids need DETAIL_ELEMENT_FACTOR times the elements
     second = _detect_flat(V, F, flattening, detail, clock, as_progress(None),
-                          {**parameters, "descriptor_band": "detail"}, topology=topology,
+                          {**parameters, "descriptor_band": "detail"}, topology=topology, period=period,
                           **{**grid_options, "min_elements": DETAIL_ELEMENT_FACTOR * min_elements})
     if not second.detected:
         return result
@@ -359,7 +359,7 @@ _QUICK_LANDMARKS = 100
 
 
 def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, topology, max_size, patch,
-                 sigma, min_elements, max_grids, kinds=",".join(KINDS), chart=False, generators=None):
+                 sigma, min_elements, max_grids, kinds=",".join(KINDS), chart=False, generators=None, period=None):
     """The disc pipeline after the flattening and descriptor: images, grid search, labels.
 
     `chart`: the surface is one chart of a cover (see :mod:`regrid.charts`),
@@ -369,11 +369,12 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
     already found in the same uv frame (another window of one flattening):
     no accumulation image or generator search, one grid from these, judged
     by its lattice share (:func:`regrid.arbitration.reject_chance_alignments`)
-    as every grid is.
+    as every grid is. `period`: the descriptor's dominant period on this
+    flattening when measured already (:func:`regrid.dominant_period`).
     """
     known = generators
     uv = flattening.uv
-    pixel_size = choose_pixel_size(F, uv, descriptor, max_size=max_size)
+    pixel_size = choose_pixel_size(F, uv, descriptor, max_size=max_size, period=period)
     image = rasterize_descriptor(F, uv, descriptor, pixel_size=pixel_size)
     image_2x = rasterize_descriptor(F, uv, descriptor, pixel_size=pixel_size / 2)
     clock.lap("descriptor_image")

@@ -265,6 +265,30 @@ def _two_lattice_image(rng, size=(150, 240)):
     return _image(_bump_image(size, np.r_[left, right], s=2.0)), A, B
 
 
+def test_reference_cells_give_each_set_of_references_the_pixels_nearest_to_it():
+    # the pixels are looked up once; each set of references gets the pixels whose nearest
+    # reference it holds, within 1.5 reference spacings
+    from regrid.repeats import ReferenceCells, supported_region
+
+    rng = np.random.default_rng(SEED)
+    img, _, _ = _two_lattice_image(rng)
+    acc = accumulation_image(img)
+    shape = img.values.shape
+    refs = acc.references.astype(float)
+    spacing = np.median(cKDTree(refs).query(refs, k=2)[0][:, 1])
+    rc = np.argwhere(np.ones(shape, bool)).astype(float)
+    d = np.linalg.norm(rc[:, None] - refs[None], axis=2)
+    nearest, near = np.argmin(d, axis=1), d.min(axis=1) <= 1.5 * spacing
+    two = np.sort(d, axis=1)[:, :2]
+    clear = (two[:, 1] - two[:, 0] > 1e-9).reshape(shape)  # pixels as near to two references hold either's
+    cells = ReferenceCells(acc, shape)
+    cols = acc.references[:, 1]
+    for keep in (cols < 0.5 * shape[1], rng.random(len(cols)) < 0.3, np.ones(len(cols), bool)):
+        want = (keep[nearest] & near).reshape(shape)
+        assert np.array_equal(cells.region(keep)[clear], want[clear])
+        assert np.array_equal(supported_region(acc, keep, shape), cells.region(keep))
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_neighbouring_lattices_of_similar_spacing_are_told_apart(seed):
     # two lattices 6-12 % apart in spacing (and up to 4 degrees in orientation) side by side:

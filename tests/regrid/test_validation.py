@@ -262,3 +262,28 @@ def test_local_maxima_keep_every_plateau_pixel_and_the_border():
     assert local_maxima(a, size=3).tolist() == [[False, True, True, False, True],
                                                 [False, False, False, False, False]]
     assert local_maxima(np.full((2, 2), -np.inf), size=3).all()  # thresholds come after
+
+
+@pytest.mark.parametrize("cval", [-np.inf, 0.0, 0.3])
+def test_local_maxima_under_a_disc_are_the_maximum_filters(cval):
+    # a footprint of centred row runs (a disc, or rows of any widths) is taken row by row: the
+    # same pixels as scipy's filter, ties and the border included; a map with NaN takes the filter
+    from scipy import ndimage
+
+    from regrid.image_sampling import local_maxima
+
+    rng = np.random.default_rng(7)
+    for trial in range(40):
+        H, W = rng.integers(1, 40, 2)
+        a = np.round(rng.normal(size=(H, W)), 1 if trial % 2 else 6)
+        r = int(rng.integers(0, 12))
+        o = np.arange(-r, r + 1)
+        disc = np.hypot(*np.meshgrid(o, o, indexing="ij")) <= r
+        if trial % 3 == 0:
+            disc = np.abs(o)[None, :] <= rng.integers(-1, r + 1, 2 * r + 1)[:, None]
+        if not disc.any():
+            continue
+        if trial % 5 == 0:
+            a[rng.integers(H), rng.integers(W)] = np.nan
+        want = a >= ndimage.maximum_filter(a, footprint=disc, mode="constant", cval=cval)
+        assert np.array_equal(local_maxima(a, footprint=disc, cval=cval), want), trial
