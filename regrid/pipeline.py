@@ -245,10 +245,14 @@ def detect_regularity(
                       patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids,
                       kinds=",".join(kinds))
     clock = _Clock()
-    # the descriptor needs only the mesh: it runs beside the flattening
-    beside = None if descriptor is not None else _SecondThreadCall(compute_descriptor, V, F, n_smooth=n_smooth)
+    own_descriptor = descriptor is None
+    topology = surface_topology(V, F)
+    # the descriptor needs only the mesh: it runs beside the flattening; a closed surface has none and is
+    # split or charted, and only a charted one needs the descriptor of the whole (pieces have their own)
+    beside = None
+    if own_descriptor and not (topology.closed and flattening is None):
+        beside = _SecondThreadCall(compute_descriptor, V, F, n_smooth=n_smooth)
     try:
-        topology = surface_topology(V, F)
         flattening, charts_why = _choose_flattening(V, F, flattening, topology, clock, progress,
                                                     n_landmarks=n_landmarks, seed=seed,
                                                     flatten_options=flatten_options)
@@ -274,6 +278,10 @@ def detect_regularity(
                                   progress, dict(n_landmarks=n_landmarks, seed=seed, n_smooth=n_smooth,
                                                  flatten_options=flatten_options, **grid_options))
 
+        if descriptor is None:
+            descriptor = compute_descriptor(V, F, n_smooth=n_smooth)
+            clock.lap("descriptor")
+
         def on_chart(Vc, Fc, *, flattening, descriptor, generators=None):
             return _detect_flat(Vc, Fc, flattening, descriptor, _Clock(), as_progress(None), parameters,
                                 topology=None, chart=True, generators=generators, **grid_options)
@@ -289,7 +297,7 @@ def detect_regularity(
     # faintly (a tapered wall's beads, seen whole on the detail band) every ring is rotationally
     # symmetric, so a lattice on the detail band outranks them when it holds DETAIL_OUTRANKS times
     # their elements
-    if beside is None or (result.detected and (_has_lattice(result) or "lattice" not in kinds)):
+    if not own_descriptor or (result.detected and (_has_lattice(result) or "lattice" not in kinds)):
         return result
     detail = detail_band(V, F, descriptor)
     uv = flattening.uv[np.isfinite(flattening.uv).all(axis=1)]
