@@ -97,10 +97,13 @@ def drop_nodes(elements, drop):
 def owned_pixels(image, grid, elements):
     """Pixels of `image` in the lattice cells of the validated nodes (and their elements)."""
     H, W = image.values.shape
-    rr, cc = np.mgrid[0:H, 0:W]
-    uv = image.pixel_to_uv(np.c_[rr.ravel(), cc.ravel()])
-    own = nearest_node_mask(uv, grid.uv, elements.validated, grid.generators, grid.origin)
-    return own.reshape(H, W) | (elements.label_image > 0)
+    own = np.broadcast_to(np.asarray(elements.label_image) > 0, (H, W)).copy()
+    rr, cc = np.nonzero(~own)  # an element's pixel is owned: only the others are looked up
+    # the cells' bounds are the image's (its corner pixels), wherever the pixels looked up lie
+    bounds = image.pixel_to_uv(np.array([[0, 0], [H - 1, W - 1]]))
+    own[rr, cc] = nearest_node_mask(image.pixel_to_uv(np.c_[rr, cc]), grid.uv, elements.validated, grid.generators,
+                                    grid.origin, bounds=(bounds[0], bounds[1]))
+    return own
 
 
 def _drop_and_refit(found, drops):

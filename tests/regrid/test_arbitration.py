@@ -5,7 +5,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from regrid.arbitration import arbitrate_by_support, drop_nodes, fit_validated, independent
+from regrid.arbitration import arbitrate_by_support, drop_nodes, fit_validated, independent, owned_pixels
+from regrid.lattice import nearest_node_mask
 from regrid.result import DescriptorImage, Grid, ValidatedElements
 
 
@@ -29,6 +30,23 @@ def _grid(origin, n=4, step=4.0, shape=(40, 40)):
 
 def _support(mask, strength):
     return SimpleNamespace(mask=mask, at=lambda uv: np.full(len(uv), strength))
+
+
+def test_owned_pixels_are_the_cells_of_the_kept_nodes_and_the_elements():
+    # the element pixels are owned without a look-up; the others are the kept nodes' cells over
+    # the whole image, however few pixels are looked up
+    image = _image()
+    grid, elements = _grid((6.0, 6.0))
+    validated = elements.validated.copy()
+    validated[:3] = False
+    labels = np.zeros((40, 40), np.int32)
+    labels[5:8, 5:30] = 1
+    labels[:, :] = np.where(np.arange(40)[None, :] < 30, labels, 2)  # most of the image labelled
+    elements = replace(elements, validated=validated, label_image=labels)
+    rr, cc = np.mgrid[0:40, 0:40]
+    uv = image.pixel_to_uv(np.c_[rr.ravel(), cc.ravel()])
+    cells = nearest_node_mask(uv, grid.uv, validated, grid.generators, grid.origin).reshape(40, 40)
+    assert np.array_equal(owned_pixels(image, grid, elements), cells | (labels > 0))
 
 
 def test_drop_nodes_renumbers_the_validated_labels():
