@@ -247,11 +247,7 @@ def detect_regularity(
     clock = _Clock()
     own_descriptor = descriptor is None
     topology = surface_topology(V, F)
-    # the descriptor needs only the mesh: it runs beside the flattening; a closed surface has none and is
-    # split or charted, and only a charted one needs the descriptor of the whole (pieces have their own)
-    beside = None
-    if own_descriptor and not (topology.closed and flattening is None):
-        beside = _SecondThreadCall(compute_descriptor, V, F, n_smooth=n_smooth)
+    beside = _descriptor_beside(V, F, topology, flattening, n_smooth) if own_descriptor else None
     try:
         flattening, charts_why = _choose_flattening(V, F, flattening, topology, clock, progress,
                                                     n_landmarks=n_landmarks, seed=seed,
@@ -278,19 +274,8 @@ def detect_regularity(
                                   progress, dict(n_landmarks=n_landmarks, seed=seed, n_smooth=n_smooth,
                                                  flatten_options=flatten_options, **grid_options))
 
-        if descriptor is None:
-            descriptor = compute_descriptor(V, F, n_smooth=n_smooth)
-            clock.lap("descriptor")
-
-        def on_chart(Vc, Fc, *, flattening, descriptor, generators=None):
-            return _detect_flat(Vc, Fc, flattening, descriptor, _Clock(), as_progress(None), parameters,
-                                topology=None, chart=True, generators=generators, **grid_options)
-
-        out = detect_on_charts(V, F, detect=on_chart, descriptor=descriptor, topology=topology, why=charts_why,
-                               n_landmarks=n_landmarks, seed=seed, min_nodes=EXTRA_GRID_FACTOR * min_elements,
-                               progress=subprogress(progress, 0.1, 0.95))
-        clock.lap("charts")
-        return result_from_charts(V, F, out, descriptor, clock=clock, parameters=parameters, progress=progress)
+        return _detect_charted(V, F, descriptor, topology, charts_why, clock, parameters, progress, grid_options,
+                               n_landmarks=n_landmarks, seed=seed, n_smooth=n_smooth)
     result = _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, topology=topology,
                           **grid_options)
     # rings and friezes alone do not end the search: about a node of a lattice the descriptor shows
@@ -317,6 +302,39 @@ def detect_regularity(
         return result  # the rings and friezes stand
     progress(1.0, "done")
     return second
+
+
+def _descriptor_beside(V, F, topology, flattening, n_smooth):
+    """The descriptor, which needs only the mesh, computed on a second thread beside the flattening.
+
+    None for a closed surface without a flattening: none is flattened (it is split or charted), and
+    only a charted one needs the descriptor of the whole (the pieces compute their own).
+    """
+    if topology.closed and flattening is None:
+        return None
+    return _SecondThreadCall(compute_descriptor, V, F, n_smooth=n_smooth)
+
+
+def _detect_charted(V, F, descriptor, topology, why, clock, parameters, progress, grid_options, *, n_landmarks,
+                    seed, n_smooth):
+    """Detection on a chart cover of the whole surface (:func:`regrid.charts.detect_on_charts`).
+
+    `descriptor`: the whole surface's; None computes it here.
+    """
+    if descriptor is None:
+        descriptor = compute_descriptor(V, F, n_smooth=n_smooth)
+        clock.lap("descriptor")
+
+    def on_chart(Vc, Fc, *, flattening, descriptor, generators=None):
+        return _detect_flat(Vc, Fc, flattening, descriptor, _Clock(), as_progress(None), parameters,
+                            topology=None, chart=True, generators=generators, **grid_options)
+
+    out = detect_on_charts(V, F, detect=on_chart, descriptor=descriptor, topology=topology, why=why,
+                           n_landmarks=n_landmarks, seed=seed,
+                           min_nodes=EXTRA_GRID_FACTOR * grid_options["min_elements"],
+                           progress=subprogress(progress, 0.1, 0.95))
+    clock.lap("charts")
+    return result_from_charts(V, F, out, descriptor, clock=clock, parameters=parameters, progress=progress)
 
 
 def _has_lattice(result):

@@ -17,7 +17,8 @@ import numpy as np
 
 from .accumulation import accumulate_references
 from .lattice import same_lattice, sublattice
-from .repeats import MIN_SUPPORTERS, SUPPORT_CONTRAST, ReferenceCells, reference_bases, reference_support, split_supporters
+from .repeats import (MIN_SUPPORTERS, SUPPORT_CONTRAST, ReferenceCells, reference_bases, reference_support,
+                      split_supporters)
 
 __all__ = ["regional_search"]
 
