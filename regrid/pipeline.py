@@ -245,10 +245,10 @@ def detect_regularity(
                       patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids,
                       kinds=",".join(kinds))
     clock = _Clock()
-    # the descriptor needs only the mesh: it runs beside the flattening
-    beside = None if descriptor is not None else _SecondThreadCall(compute_descriptor, V, F, n_smooth=n_smooth)
+    own_descriptor = descriptor is None
+    topology = surface_topology(V, F)
+    beside = _descriptor_beside(V, F, topology, flattening, n_smooth) if own_descriptor else None
     try:
-        topology = surface_topology(V, F)
         flattening, charts_why = _choose_flattening(V, F, flattening, topology, clock, progress,
                                                     n_landmarks=n_landmarks, seed=seed,
                                                     flatten_options=flatten_options)
@@ -274,22 +274,15 @@ def detect_regularity(
                                   progress, dict(n_landmarks=n_landmarks, seed=seed, n_smooth=n_smooth,
                                                  flatten_options=flatten_options, **grid_options))
 
-        def on_chart(Vc, Fc, *, flattening, descriptor, generators=None):
-            return _detect_flat(Vc, Fc, flattening, descriptor, _Clock(), as_progress(None), parameters,
-                                topology=None, chart=True, generators=generators, **grid_options)
-
-        out = detect_on_charts(V, F, detect=on_chart, descriptor=descriptor, topology=topology, why=charts_why,
-                               n_landmarks=n_landmarks, seed=seed, min_nodes=EXTRA_GRID_FACTOR * min_elements,
-                               progress=subprogress(progress, 0.1, 0.95))
-        clock.lap("charts")
-        return result_from_charts(V, F, out, descriptor, clock=clock, parameters=parameters, progress=progress)
+        return _detect_charted(V, F, descriptor, topology, charts_why, clock, parameters, progress, grid_options,
+                               n_landmarks=n_landmarks, seed=seed, n_smooth=n_smooth)
     result = _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, topology=topology,
                           **grid_options)
     # rings and friezes alone do not end the search: about a node of a lattice the descriptor shows
     # faintly (a tapered wall's beads, seen whole on the detail band) every ring is rotationally
     # symmetric, so a lattice on the detail band outranks them when it holds DETAIL_OUTRANKS times
     # their elements
-    if beside is None or (result.detected and (_has_lattice(result) or "lattice" not in kinds)):
+    if not own_descriptor or (result.detected and (_has_lattice(result) or "lattice" not in kinds)):
         return result
     detail = detail_band(V, F, descriptor)
     uv = flattening.uv[np.isfinite(flattening.uv).all(axis=1)]
@@ -301,7 +294,7 @@ def detect_regularity(
     # a second try on the descriptor's detail band (faint elements on a curved wall): a second look at
     # the same surface, so its grids need DETAIL_ELEMENT_FACTOR times the elements
     second = _detect_flat(V, F, flattening, detail, clock, as_progress(None),
-                          {**parameters, "descriptor_band": "detail"}, topology=topology,
+                          {**parameters, "descriptor_band": "detail"}, topology=topology, period=period,
                           **{**grid_options, "min_elements": DETAIL_ELEMENT_FACTOR * min_elements})
     if not second.detected:
         return result
@@ -309,6 +302,39 @@ def detect_regularity(
         return result  # the rings and friezes stand
     progress(1.0, "done")
     return second
+
+
+def _descriptor_beside(V, F, topology, flattening, n_smooth):
+    """The descriptor, which needs only the mesh, computed on a second thread beside the flattening.
+
+    None for a closed surface without a flattening: none is flattened (it is split or charted), and
+    only a charted one needs the descriptor of the whole (the pieces compute their own).
+    """
+    if topology.closed and flattening is None:
+        return None
+    return _SecondThreadCall(compute_descriptor, V, F, n_smooth=n_smooth)
+
+
+def _detect_charted(V, F, descriptor, topology, why, clock, parameters, progress, grid_options, *, n_landmarks,
+                    seed, n_smooth):
+    """Detection on a chart cover of the whole surface (:func:`regrid.charts.detect_on_charts`).
+
+    `descriptor`: the whole surface's; None computes it here.
+    """
+    if descriptor is None:
+        descriptor = compute_descriptor(V, F, n_smooth=n_smooth)
+        clock.lap("descriptor")
+
+    def on_chart(Vc, Fc, *, flattening, descriptor, generators=None):
+        return _detect_flat(Vc, Fc, flattening, descriptor, _Clock(), as_progress(None), parameters,
+                            topology=None, chart=True, generators=generators, **grid_options)
+
+    out = detect_on_charts(V, F, detect=on_chart, descriptor=descriptor, topology=topology, why=why,
+                           n_landmarks=n_landmarks, seed=seed,
+                           min_nodes=EXTRA_GRID_FACTOR * grid_options["min_elements"],
+                           progress=subprogress(progress, 0.1, 0.95))
+    clock.lap("charts")
+    return result_from_charts(V, F, out, descriptor, clock=clock, parameters=parameters, progress=progress)
 
 
 def _has_lattice(result):
@@ -359,7 +385,7 @@ _QUICK_LANDMARKS = 100
 
 
 def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, topology, max_size, patch,
-                 sigma, min_elements, max_grids, kinds=",".join(KINDS), chart=False, generators=None):
+                 sigma, min_elements, max_grids, kinds=",".join(KINDS), chart=False, generators=None, period=None):
     """The disc pipeline after the flattening and descriptor: images, grid search, labels.
 
     `chart`: the surface is one chart of a cover (see :mod:`regrid.charts`),
@@ -369,11 +395,12 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
     already found in the same uv frame (another window of one flattening):
     no accumulation image or generator search, one grid from these, judged
     by its lattice share (:func:`regrid.arbitration.reject_chance_alignments`)
-    as every grid is.
+    as every grid is. `period`: the descriptor's dominant period on this
+    flattening when measured already (:func:`regrid.dominant_period`).
     """
     known = generators
     uv = flattening.uv
-    pixel_size = choose_pixel_size(F, uv, descriptor, max_size=max_size)
+    pixel_size = choose_pixel_size(F, uv, descriptor, max_size=max_size, period=period)
     image = rasterize_descriptor(F, uv, descriptor, pixel_size=pixel_size)
     image_2x = rasterize_descriptor(F, uv, descriptor, pixel_size=pixel_size / 2)
     clock.lap("descriptor_image")
