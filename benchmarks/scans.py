@@ -16,8 +16,9 @@ wall seconds, ratio to the disc's, and peak RSS of the process (MB, from
 (``--mem-limit-gb``, so a blow-up ends as a MemoryError, exit 1, rather than
 taking the machine) and a wall-clock timeout (exit ``timeout``).
 
-The numba kernels are compiled (or loaded from the cache) by a warm-up run on
-a small sheet first, so the first row does not pay for compiling.
+The numba kernels are compiled (or loaded from the cache) by warm-up runs on
+a small sheet, slab and cup first (one flattening, flat panels, charts), so no
+row pays for compiling.
 """
 
 import argparse
@@ -119,13 +120,18 @@ def main():
         out = args.keep or tmp
         os.makedirs(out, exist_ok=True)
         disc = os.path.join(out, "disc_square_50k.ply")
-        warm = os.path.join(out, "warmup_square_5k.ply")
+        # warm-ups: a sheet (one flattening), a slab (flat panels) and a cup (charts), so that no
+        # scan's row pays for compiling the kernels of its path
+        warm = [os.path.join(out, f"warmup_{k}_5k.ply") for k in ("square", "slab", "cup")]
         code = (f"from regrid import synthetic; from regrid.filters import io\n"
-                f"for n, p in ((50_000, {disc!r}), (5_000, {warm!r})):\n"
-                f"    s = synthetic.make('square', n_vertices=n); io.write_ply(p, s.V, s.F)\n")
+                f"s = synthetic.make('square', n_vertices=50_000); io.write_ply({disc!r}, s.V, s.F)\n"
+                f"s = synthetic.make('square', n_vertices=5_000); io.write_ply({warm[0]!r}, s.V, s.F)\n"
+                f"for name, p in (('slab_family', {warm[1]!r}), ('cup_family', {warm[2]!r})):\n"
+                f"    s = synthetic.make_closed(name, seed=0, n_vertices=5_000); io.write_ply(p, s.V, s.F)\n")
         subprocess.run([args.python, "-c", code], check=True, env=env)
-        _run(args.python, ["detect", warm, "-o", os.path.join(out, "warmup.ply"), "--quiet"],
-             mem_limit=mem_limit, timeout=args.timeout, env=env)
+        for path in warm:
+            _run(args.python, ["detect", path, "-o", os.path.join(out, "warmup.ply"), "--quiet"],
+                 mem_limit=mem_limit, timeout=args.timeout, env=env)
         table = report_out.table(["file", "mode", "vertices", "exit", "grids / reason", "s", "x disc", "peak MB"],
                                  widths=(22, 10, 9, 6, args.reason_width, 7, 7, 9))
         disc_s = None
