@@ -183,10 +183,10 @@ def validated_rows(image, z, observed, v, free, t, depth=None):
     pairs = pairs[_in_chains(pairs, len(uv))]
     if not len(pairs):
         return []
-    need = np.unique(pairs)
-    P, M = np.zeros((len(uv), len(off))), np.zeros((len(uv), len(off)), bool)
-    P[need], M[need] = _patches(z, observed, rc[need], off)
-    ncc = _pair_ncc(P[pairs[:, 0]], M[pairs[:, 0]], P[pairs[:, 1]], M[pairs[:, 1]])
+    need, at = np.unique(pairs, return_inverse=True)  # patches of the linked candidates only
+    at = at.reshape(pairs.shape)
+    P, M = _patches(z, observed, rc[need], off)
+    ncc = _pair_ncc(P[at[:, 0]], M[at[:, 0]], P[at[:, 1]], M[at[:, 1]])
     E = pairs[ncc >= _LINK_NCC]
     if not len(E):
         return []
