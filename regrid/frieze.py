@@ -260,7 +260,10 @@ def _distinct(rows, same_line=False):
 
     With `same_line`, only rows along one line (parallel, less than 0.3 of the
     shorter pitch apart across) compete: one row read with a multiple of its
-    generator, or a chain of its elements read with a longer one.
+    generator, a chain of its elements read with a longer one, or the gaps
+    between its elements read as a row of the same generator half a pitch
+    on (the troughs between bumps are alike too): such rows clash when their
+    elements lie within 0.55 of the pitch.
     """
     rows = sorted(rows, key=lambda r: (-int(r["validated"].sum()), float(np.linalg.norm(r["t"]))))
     kept = []
@@ -271,7 +274,8 @@ def _distinct(rows, same_line=False):
         for k in kept:
             theirs = k["uv"][k["validated"]]
             Lk = float(np.linalg.norm(k["t"]))
-            if not len(theirs) or cKDTree(theirs).query(mine)[0].min() > 0.35 * min(L, Lk):
+            reach = 0.55 if same_line and same_generator(row["t"], k["t"]) else 0.35
+            if not len(theirs) or cKDTree(theirs).query(mine)[0].min() > reach * min(L, Lk):
                 continue
             if same_line:
                 normal = np.array([-k["t"][1], k["t"][0]]) / Lk

@@ -322,12 +322,35 @@ def _alone(row, z, observed, rc, uv, off):
 
 def _candidates(v, free, r):
     """(k, 2) pixels of the local maxima of `v` (square window of side 2 r + 1) over `free`, at least
-    :data:`_PEAK_FLOOR` of the strongest."""
+    :data:`_PEAK_FLOOR` of the strongest: one per plateau (:func:`_plateau_centres`)."""
     vv = np.where(free, v, 0.0)
     if not np.any(vv > 0):
         return np.zeros((0, 2))
     peak = local_maxima(vv, size=2 * r + 1, cval=0.0) & (vv >= _PEAK_FLOOR * vv.max())
-    return np.argwhere(peak & free).astype(float)
+    return _plateau_centres(peak & free, (2 * r + 1) ** 2)
+
+
+def _plateau_centres(peak, largest):
+    """(k, 2) pixels: one per 8-connected run of equal maxima in the mask `peak` (the pixel nearest its
+    centroid), in raster order of their first pixels; a run of more than `largest` pixels is none.
+
+    Adjacent maxima are equal, so a run is a plateau of the signal: the
+    clipped signal over a hole of the domain wider than the window, tens of
+    thousands of pixels on the flattened panels of a scanned box, is no
+    element, and a few tied pixels are one.
+    """
+    lab, n = ndimage.label(peak, structure=np.ones((3, 3), bool))
+    rc = np.argwhere(peak)
+    if n == len(rc):
+        return rc.astype(float)
+    which = lab[rc[:, 0], rc[:, 1]] - 1
+    size = np.bincount(which, minlength=n)
+    centroid = np.stack([np.bincount(which, rc[:, a], n) for a in (0, 1)], axis=1) / np.maximum(size, 1)[:, None]
+    d = np.sum((rc - centroid[which]) ** 2, axis=1)
+    order = np.lexsort((d, which))  # by run, nearest its centroid first
+    first = order[np.r_[True, which[order][1:] != which[order][:-1]]]
+    keep = first[size[which[first]] <= largest]
+    return rc[np.sort(keep)].astype(float)
 
 
 def _pair_ncc(P, M, Q, N):

@@ -374,6 +374,32 @@ def _prominent(image, v, centre, rings, free):
     return float(np.median(v[rc[:, 0], rc[:, 1]])) >= _PROMINENCE * float(np.median(v[free]))
 
 
+def _one_element(image, f, w, centre, ring):
+    """Whether every residue class of the ring's nodes (``k mod m``, m = 2 or 3 dividing the order) holds
+    the same element: the consensus of each class correlates with the others' at the ring's threshold.
+
+    A circle about the middle of a square tile crosses its four edges at
+    eight nearly even angles, alternate crossings mirror images: seven of
+    the eight match the consensus at 0.72 on the tile-set scan
+    (``mosaic.obj``), while its two classes correlate at -0.10 (0.98-1.00 on
+    the rotational families' seeds 0-5 at 20K).
+    """
+    k = np.flatnonzero(ring.validated)
+    P, M = _patches(image, f, w, centre, ring.radius[k], ring.theta[k], ring.ab)
+    n = len(ring.theta)
+    for m in (2, 3):
+        if n % m or n // m < 2:
+            continue
+        T = [nanmedian_first_axis(np.where(M[k % m == q], P[k % m == q], np.nan)) for q in range(m)
+             if np.any(k % m == q)]
+        for a in range(len(T)):
+            for b in range(a + 1, len(T)):
+                ok = np.isfinite(T[a]) & np.isfinite(T[b])
+                if masked_correlation(T[a][None], ok[None], np.nan_to_num(T[b]))[0] < ring.threshold:
+                    return False
+    return True
+
+
 def _lattice_node(image, f, w, centre, ring):
     """Whether the centre holds an element like the ring's (in any of the ring's frames): a lattice node."""
     n = len(ring.theta)
@@ -490,6 +516,8 @@ def _try_centre(image, f, w, free, sampler, dist, cand):
     good = [r for r in good if _alone(image, f, w, v, free, centre, r, [(o.R, o.extent) for o in good if o is not r])]
     if not good:
         return None, most, "the ring's element recurs around it (a texture, not a ring)"
+    if not all(_one_element(image, f, w, centre, r) for r in good):
+        return None, most, "alternate elements of the ring are unlike (two interleaved rings of mirror images)"
     if any(_lattice_node(image, f, w, centre, r) for r in good):
         return None, most, "the centre holds an element like its ring's (a lattice node's neighbours)"
     return _as_grid(image, free, centre, good, cand.order, cand.score), most, ""

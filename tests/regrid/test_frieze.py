@@ -160,3 +160,54 @@ def test_a_row_is_not_extended_onto_the_plain_past_its_last_element(seed):
     m = score_detection(s, r)["lattices"][0]
     assert m["kind"] == "frieze" and m["recall"] == 1.0 and m["precision"] == 1.0
     assert m["n_found"] == m["n_true"]
+
+
+def _row_image_beside_a_hole(n=7, pitch=18.0):
+    """A descriptor image (uv = pixels) with a row of `n` bumps `pitch` apart and, beside it, a hole of the
+    domain 75 x 130 pixels (no surface: the flattened panel of a scanned box leaves such holes)."""
+    import sys
+    from dataclasses import replace
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from lattice_images import make_image
+
+    nodes = np.c_[20.0 + pitch * np.arange(n), np.full(n, 40.0)]
+    image, _ = make_image(np.eye(2) * pitch, (0, 0), size=(160, 170), nodes=nodes, radius=0.15)
+    rr, cc = np.mgrid[0:160, 0:170]
+    gap = (rr > 75) & (rr < 150) & (cc > 20) & (cc < 150)
+    return replace(image, covered=image.covered & ~gap, hole=np.where(gap, 1.0, image.hole),
+                   values=np.where(gap, 0.0, image.values)), nodes
+
+
+def test_a_row_beside_a_hole_is_one_frieze_and_the_hole_holds_no_candidate():
+    """The hole's clipped signal is one plateau of ~9000 equal maxima: no candidate element (before
+    2026-12-24 each of its pixels was one, 5571 here and 59K on the tile-set scan's panels, and the
+    links between them took 18 s). The row is one frieze of its 7 bumps, not also a second row of the
+    troughs between them half a pitch on."""
+    from regrid.frieze import find_friezes
+    from regrid.frieze_rows import _candidates, pooled_signal
+
+    image, nodes = _row_image_beside_a_hole()
+    _, _, v = pooled_signal(image, 18.0)
+    rc = _candidates(v, np.asarray(image.domain, bool), 7)
+    assert len(rc) <= 2 * len(nodes)
+    search = find_friezes(image, np.array([[18.0, 0.0]]))
+    assert len(search.grids) == 1
+    grid, elements = search.grids[0]
+    assert grid.kind == "frieze" and int(elements.validated.sum()) == len(nodes)
+    assert np.allclose(np.sort(grid.uv[elements.validated][:, 0]), nodes[:, 0], atol=0.5)
+
+
+def test_plateau_centres_keep_one_pixel_per_small_plateau_and_none_of_a_large_one():
+    from regrid.frieze_rows import _plateau_centres
+
+    peak = np.zeros((40, 40), bool)
+    peak[3, 5] = peak[30, 8] = True  # single maxima
+    peak[10, 10:13] = True  # a tie of three: its middle
+    peak[20:35, 20:38] = True  # a plateau of 270 pixels, more than the window's 49
+    rc = _plateau_centres(peak, 49)
+    assert rc.tolist() == [[3.0, 5.0], [10.0, 11.0], [30.0, 8.0]]
+    single = np.zeros((5, 5), bool)
+    single[[1, 3], [1, 3]] = True
+    assert _plateau_centres(single, 49).tolist() == [[1.0, 1.0], [3.0, 3.0]]

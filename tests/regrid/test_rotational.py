@@ -100,6 +100,35 @@ def test_four_elements_are_no_rotational_grid_with_a_reason():
     assert search.reason
 
 
+def _segment_ring(order, R, alpha_deg, mirrored, size=170):
+    """A descriptor image of `order` short grooves at equal angles on a circle, each turned `alpha_deg` from
+    its radius; `mirrored`: every other one turned the other way (the mirror image of its neighbours)."""
+    image, _ = make_image(np.eye(2) * 12.0, (0, 0), size=(size, size), nodes=np.zeros((0, 2)))
+    rr, cc = np.mgrid[0:size, 0:size].astype(float)
+    c = np.array([size / 2 + 2.3, size / 2 - 1.7])
+    arc = 2 * np.pi * R / order
+    values = 0.01 * np.random.default_rng(1).standard_normal((size, size))
+    for k in range(order):
+        theta = 0.2 + 2 * np.pi * k / order
+        turn = theta + np.radians(alpha_deg) * (-1 if mirrored and k % 2 else 1)
+        du, dv = cc - c[0] - R * np.cos(theta), rr - c[1] - R * np.sin(theta)
+        along, across = du * np.cos(turn) + dv * np.sin(turn), dv * np.cos(turn) - du * np.sin(turn)
+        values += np.exp(-along ** 2 / (2 * (0.3 * arc) ** 2) - across ** 2 / (2 * (0.07 * arc) ** 2))
+    return replace(image, values=values)
+
+
+@pytest.mark.parametrize("order, R", [(6, 35.0), (8, 40.0)])
+@pytest.mark.parametrize("alpha", [30.0, 45.0])
+def test_alternate_mirror_images_are_no_ring_of_the_full_order(order, R, alpha):
+    """Equal grooves turned alike from their radii are a ring of `order`; turned alternately left and right
+    (a circle about a square tile's middle crossing its edges: the chance ring of 7 on the tile-set scan)
+    they are two interleaved rings of half the order, and no rotational grid, with the reason."""
+    ring = find_rotational(_segment_ring(order, R, alpha, mirrored=False))
+    assert [(g.order, int(e.validated.sum())) for g, e in ring.grids] == [(order, order)]
+    mirrored = find_rotational(_segment_ring(order, R, alpha, mirrored=True))
+    assert mirrored.grids == () and "mirror images" in mirrored.reason
+
+
 def test_hexagonal_lattice_image_is_not_a_rosette():
     G = np.array([[12.0, 0.0], [6.0, 12.0 * np.sqrt(3) / 2]])
     image, _ = make_image(G, (3.0, 4.0), size=(140, 140), radius=0.15)
