@@ -21,6 +21,7 @@ resolves apart, then refines the best few on finer grids.
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from scipy import ndimage
 
@@ -71,30 +72,56 @@ class PolarSampler:
 
     def __init__(self, f, w, reach):
         self.pad = int(np.ceil(reach)) + 2
-        g = np.asarray(f, float) + 1j * np.asarray(w, float)
-        self.g = np.pad(g, self.pad).ravel().astype(np.complex64)
-        self.width = g.shape[1] + 2 * self.pad
+        self.re = np.pad(np.asarray(f, float), self.pad).ravel().astype(np.float32)
+        self.im = np.pad(np.asarray(w, float), self.pad).ravel().astype(np.float32)
+        self.width = np.shape(f)[1] + 2 * self.pad
 
     def rings(self, centres, radii, n_angles=N_ANGLES):
         theta = 2.0 * np.pi * np.arange(n_angles) / n_angles
         off = np.asarray(radii, float)[:, None, None] * np.stack([np.sin(theta), np.cos(theta)], axis=-1)
-        centres = np.asarray(centres, float)
+        centres = np.asarray(centres, float).reshape(-1, 2)
         whole = np.rint(centres)
-        if np.all(whole == centres):
-            pos, base = off[None], whole.astype(np.int64)
-        else:
-            pos, base = centres[:, None, None, :] + off[None], np.zeros((len(centres), 2), np.int64)
-        lo = np.floor(pos)
-        fr = pos - lo
-        lo = lo.astype(np.int64)
-        i = (lo[..., 0] + self.pad) * self.width + lo[..., 1] + self.pad
-        i = i + (base[:, 0] * self.width + base[:, 1])[:, None, None]
-        a, b = fr[..., 0].astype(np.float32), fr[..., 1].astype(np.float32)
-        W = self.width
-        g = self.g
-        v = (g[i] * ((1 - a) * (1 - b)) + g[i + 1] * ((1 - a) * b) + g[i + W] * (a * (1 - b))
-             + g[i + W + 1] * (a * b))
-        return v.real.astype(float), v.imag.mean(axis=-1, dtype=float)
+        on_pixels = bool(np.all(whole == centres))
+        base = whole.astype(np.int64) if on_pixels else np.zeros((len(centres), 2), np.int64)
+        re, im = _ring_samples(self.re, self.im, self.width, self.pad, np.ascontiguousarray(off),
+                               np.ascontiguousarray(centres), base, on_pixels)
+        return re.astype(float), im.mean(axis=-1, dtype=float)
+
+
+@numba.njit(cache=True, nogil=True)
+def _ring_samples(re, im, width, pad, off, centres, base, on_pixels):
+    """Bilinear samples (C, R, M), real and imaginary parts in float32, of the padded flat image about
+    `centres` at the offsets `off` (R, M, 2): on whole pixels the offsets alone give the weights.
+
+    One pass per sample in the arithmetic of the complex64 gather it
+    replaces (float64 positions, float32 weights and sums, the corners
+    added in the order (0, 0), (0, 1), (1, 0), (1, 1)): the same values.
+    """
+    C, R, M = centres.shape[0], off.shape[0], off.shape[1]
+    out_re = np.empty((C, R, M), np.float32)
+    out_im = np.empty((C, R, M), np.float32)
+    one = np.float32(1.0)
+    for c in range(C):
+        shift = base[c, 0] * width + base[c, 1]
+        for r in range(R):
+            for m in range(M):
+                p0 = off[r, m, 0]
+                p1 = off[r, m, 1]
+                if not on_pixels:
+                    p0 = centres[c, 0] + p0
+                    p1 = centres[c, 1] + p1
+                l0 = np.floor(p0)
+                l1 = np.floor(p1)
+                a = np.float32(p0 - l0)
+                b = np.float32(p1 - l1)
+                i = (np.int64(l0) + pad) * width + np.int64(l1) + pad + shift
+                w00 = (one - a) * (one - b)
+                w01 = (one - a) * b
+                w10 = a * (one - b)
+                w11 = a * b
+                out_re[c, r, m] = re[i] * w00 + re[i + 1] * w01 + re[i + width] * w10 + re[i + width + 1] * w11
+                out_im[c, r, m] = im[i] * w00 + im[i + 1] * w01 + im[i + width] * w10 + im[i + width + 1] * w11
+    return out_re, out_im
 
 
 def ring_spectra(vals, cover, radii):
