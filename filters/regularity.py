@@ -55,12 +55,11 @@ _MAX_GRIDS = Int("max_grids", None, min=1, max=regrid.MAX_GRIDS, group="grid sea
                  auto=f"search until no further grid is found (at most {regrid.MAX_GRIDS})",
                  help="Most grids to report: after each grid its cells are taken out and the search runs "
                       "again on the rest; 1 finds a single grid.")
-_KINDS = Subset("kinds", "lattice", choices=regrid.KINDS, group="grid search",
+_KINDS = Subset("kinds", ",".join(regrid.KINDS), choices=regrid.KINDS, group="grid search",
                 help="Kinds of grid to report: lattice (two generators), frieze (one row of at least "
                      f"{regrid.FRIEZE_MIN_ELEMENTS} elements, one generator), rotational (rings of at "
                      f"least {regrid.ROTATIONAL_MIN_ELEMENTS} equal elements at equal angles about a centre); "
-                     "friezes and rotational grids are asked for, not searched by default; max_grids counts "
-                     "all kinds.")
+                     "max_grids counts all kinds.")
 _COLOR = Bool("color_by_label", True, group="output", help="Also write a per-label vertex colour (label 0 blue).")
 
 DETECT_PARAMS = [_N_LANDMARKS, _SEED, _BACKEND, _N_SMOOTH, _MAX_SIZE, _PATCH, _SIGMA, _MIN_ELEMENTS, _MAX_GRIDS, _KINDS]

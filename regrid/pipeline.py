@@ -137,7 +137,7 @@ def detect_regularity(
     sigma=0.075,
     min_elements=MIN_ELEMENTS,
     max_grids=None,
-    kinds="lattice",
+    kinds="lattice,frieze,rotational",
     flattening=None,
     descriptor=None,
     flatten_options=None,
@@ -172,19 +172,18 @@ def detect_regularity(
         (at most :data:`MAX_GRIDS`). After each grid its lattice cells are
         taken out of the images and the search runs again on the rest; 1 is
         the single-grid search. Counts grids of every kind.
-    kinds : str, default="lattice"
+    kinds : str, default="lattice,frieze,rotational"
         Comma-separated kinds of grid to report, a subset of
         :data:`regrid.frieze.KINDS`: ``lattice`` (two generators),
         ``frieze`` (one row of at least 4 elements, one generator, see
-        :mod:`regrid.frieze`; searched on surfaces with a global
-        flattening). Friezes are asked for (``"lattice,frieze"``), not
-        searched by default: they still report a row of a brick bond's
-        course and of the rim of a near-regular lattice as friezes. A
-        lattice is never reported as friezes: its cells are left out of the
-        frieze search whether or not lattices are reported. ``rotational``
-        (rings of at least 5 equal elements at equal angles about a centre,
-        see :mod:`regrid.rotational`) is searched, when asked for, on the
-        pixels the lattices leave (none when one covers the surface).
+        :mod:`regrid.frieze`) and ``rotational`` (rings of at least 5 equal
+        elements at equal angles about a centre, see
+        :mod:`regrid.rotational`). Friezes and rings are searched on the
+        pixels the lattices leave (none when one covers the surface), on
+        surfaces with one flattening or split into pieces, not on
+        geodesic-disc charts. A lattice is never reported as friezes: its
+        cells are left out of the frieze search whether or not lattices are
+        reported.
     flattening : Flattening, default=None
         A precomputed flattening of the same mesh (skips that stage).
     descriptor : (n,) float ndarray, default=None

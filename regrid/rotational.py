@@ -26,9 +26,9 @@ lattice owns:
    correlation half a step away in angle (between elements) and beyond
    the ring's radial extent (off the ring);
 4. a ring needs :data:`ROTATIONAL_MIN_ELEMENTS` validated elements, at least
-   :data:`_RING_FILL` of its nodes on the surface; its elements' median
+   :data:`~regrid.ring_checks.RING_FILL` of its nodes on the surface; its elements' median
    score exceeds the median null score by :data:`~regrid.frieze_rows.CONTRAST`, they stand out
-   of the surface (:data:`_PROMINENCE`), and the centre holds no element
+   of the surface (:mod:`regrid.ring_checks`), and the centre holds no element
    like them (six equal neighbours about an equal element are a hexagonal
    lattice's node, not a rosette);
 5. the centre is refitted to the validated elements (least squares over
@@ -48,33 +48,25 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .arbitration import owned_pixels
-from .element_signal import normalized_blur
 from .frieze_rows import CONTRAST, MIN_SCORE, MIN_SEEN, TYPICAL
-from .image_sampling import bilinear, local_maxima, nanmedian_first_axis
+from .image_sampling import bilinear
 from .result import Grid, ValidatedElements
+from .ring_checks import (MIN_ELEMENTS, RING_FILL, alone_on_ring, centred_on_peaks, frame_offsets, lattice_node,
+                          one_element, prominent, relief_map, ring_consensus, ring_patches, ring_scores)
 from .rotational_centre import ORDERS, PolarSampler, find_centres, ring_spectra, search_inputs
-from .validation import masked_correlation, null_threshold
+from .validation import null_threshold
 
 __all__ = ["ROTATIONAL_MIN_ELEMENTS", "RotationalSearch", "find_rotational", "with_rotational"]
 
 #: Fewest validated elements of a ring (an order below 5 is "no grid").
-ROTATIONAL_MIN_ELEMENTS = 5
+ROTATIONAL_MIN_ELEMENTS = MIN_ELEMENTS
 
 _RING_SHARE = 0.3  # a ring's radii: comb energy at least this share of the largest
 _WEAK_RING = 0.15  # a run whose peak is below this share of the largest is no ring
 _FOLD = 16  # profile samples per angular step
 _PATCH = 0.45  # patch radius, of the arc spacing
-_PATCH_SAMPLES = 6  # patch samples along a radius
 _SNAP = 0.2  # of the arc spacing (and of the step in angle): the reach of a node's snap
-_RING_FILL = 0.8  # least share of a ring's nodes on the surface that validate
 _RING_RMS = 0.07  # of the arc spacing: RMS offset of the elements from an even ring
-_ALONE_SHARE = 0.875  # least share of the alike elements about a ring that lie on it
-_PROMINENCE = 2.5  # relief at the elements over its median on the free surface (3.1-8.9 on the test images)
-#: Of the arc spacing: the farthest a blob ring's element lies from a peak of the relief (its centre
-#: stands out most). Calibrated on the rotational families' seeds 0-5 (20K): at most 0.12; and the
-#: chance ring of 6 on a brick bond (``bond_family`` seed 18): 0.62, on the flanks of its bricks.
-#: Held out: ``bond_family`` seeds 1000-1019 (seed 1003's rings: 0.51-0.57, and a node in a gap 0.96).
-_PEAK_REACH = 0.3
 _MAX_CANDIDATES = 4
 
 
@@ -157,39 +149,6 @@ def _ring_radius(image, f, centre, R, extent, theta0, order):
     return float(r[m])
 
 
-def _frame_offsets(rho, px):
-    """(m, 2) patch sample offsets (radial, tangential) in uv on a disc of radius `rho`."""
-    n = _PATCH_SAMPLES
-    step = max(rho / n, 0.5 * px)
-    o = np.arange(-int(rho / step), int(rho / step) + 1) * step
-    ab = np.stack(np.meshgrid(o, o, indexing="ij"), axis=-1).reshape(-1, 2)
-    return ab[np.hypot(ab[:, 0], ab[:, 1]) <= rho + 1e-9]
-
-
-def _patches(image, f, w, centre, R, theta, ab):
-    """Patch values and masks (k, m) of elements at radius `R`, angles `theta` (k,), in their own frames."""
-    R = np.broadcast_to(np.asarray(R, float), np.shape(theta))
-    er = np.stack([np.cos(theta), np.sin(theta)], axis=-1)
-    et = np.stack([-np.sin(theta), np.cos(theta)], axis=-1)
-    p = centre + R[:, None] * er
-    uv = p[:, None, :] + ab[None, :, 0, None] * er[:, None, :] + ab[None, :, 1, None] * et[:, None, :]
-    v, m = bilinear([f, w], image.uv_to_pixel(uv))
-    M = m >= 0.999
-    return np.where(M, v, 0.0), M
-
-
-def _scores(image, f, w, centre, R, theta, ab, T):
-    P, M = _patches(image, f, w, centre, R, theta, ab)
-    ok = np.isfinite(T)
-    M = M & ok[None]
-    return masked_correlation(P, M, np.nan_to_num(T)), M.sum(axis=1) / max(int(ok.sum()), 1)
-
-
-def _consensus(image, f, w, centre, R, theta, ab):
-    P, M = _patches(image, f, w, centre, R, theta, ab)
-    return nanmedian_first_axis(np.where(M, P, np.nan))
-
-
 def _snap(image, f, w, centre, R, theta, ab, T, s, radial):
     """Radii and angles of the nodes moved to their best match of `T` within :data:`_SNAP` arc spacings."""
     o = np.linspace(-_SNAP, _SNAP, 5)
@@ -199,7 +158,7 @@ def _snap(image, f, w, centre, R, theta, ab, T, s, radial):
     k = len(theta)
     Rs = (R[:, None] + grid[None, :, 0]).ravel()
     ts = (theta[:, None] + grid[None, :, 1]).ravel()
-    C = _scores(image, f, w, centre, Rs, ts, ab, T)[0].reshape(k, len(dr), len(dt))
+    C = ring_scores(image, f, w, centre, Rs, ts, ab, T)[0].reshape(k, len(dr), len(dt))
     best = np.array([np.unravel_index(np.argmax(c), c.shape) for c in C])
     sub = np.zeros((k, 2))
     for a, (i, j) in enumerate(best):  # parabolic sub-step along each axis
@@ -235,21 +194,21 @@ def _validate_ring(image, f, w, centre, ring, order, others):
     the other rings about the centre (no radial null within them)."""
     px = float(image.pixel_size)
     s = 2.0 * np.pi * ring.R / order
-    ab = _frame_offsets(_PATCH * s, px)
+    ab = frame_offsets(_PATCH * s, px)
     theta = ring.theta0 + 2.0 * np.pi * np.arange(order) / order
     R = np.full(order, ring.R)
     radial = ring.extent <= 0.5 * s  # a rib is not localised along its length
     for _ in range(2):
-        T = _consensus(image, f, w, centre, R, theta, ab)
+        T = ring_consensus(image, f, w, centre, R, theta, ab)
         R, theta = _snap(image, f, w, centre, R, theta, ab, T, s, radial)
-    T = _consensus(image, f, w, centre, R, theta, ab)
-    score, seen = _scores(image, f, w, centre, R, theta, ab, T)
-    between, b_seen = _scores(image, f, w, centre, R, theta + np.pi / order, ab, T)
+    T = ring_consensus(image, f, w, centre, R, theta, ab)
+    score, seen = ring_scores(image, f, w, centre, R, theta, ab, T)
+    between, b_seen = ring_scores(image, f, w, centre, R, theta + np.pi / order, ab, T)
     nulls, n_seen = [between], [b_seen]
     for sign in (1.0, -1.0):
         Rn = ring.R + sign * (ring.extent + 0.5 * s)
         if Rn > 0.5 * s and not any(abs(Rn - Ro) <= eo + 0.5 * s for Ro, eo in others):
-            x, y = _scores(image, f, w, centre, np.full(order, Rn), theta, ab, T)
+            x, y = ring_scores(image, f, w, centre, np.full(order, Rn), theta, ab, T)
             nulls.append(x)
             n_seen.append(y)
     null, null_seen = np.concatenate(nulls), np.concatenate(n_seen)
@@ -265,10 +224,10 @@ def _validate_ring(image, f, w, centre, ring, order, others):
     ring.threshold, ring.template, ring.ab = thr, T, ab
     ring.contrast = float(np.median(score[validated])) - null_median if validated.any() else 0.0
     ring.found = int(validated.sum())
-    P, M = _patches(image, f, w, centre, R[validated], theta[validated], ab)
+    P, M = ring_patches(image, f, w, centre, R[validated], theta[validated], ab)
     ring.relief = float(np.median([np.std(p[m]) for p, m in zip(P, M)])) if validated.any() else 0.0
     failed = [why for bad, why in (
-        (validated.sum() < _RING_FILL * max(int(on.sum()), 1), f"only {ring.found} of its {int(on.sum())} places "
+        (validated.sum() < RING_FILL * max(int(on.sum()), 1), f"only {ring.found} of its {int(on.sum())} places "
                                                                "on the surface hold one"),
         (ring.contrast < CONTRAST, "they barely stand out of the surface between them"),
         (_ring_rms(R, theta, validated, order) > _RING_RMS * s, "they lie at uneven angles")) if bad]
@@ -288,126 +247,6 @@ def _ring_rms(R, theta, validated, order):
     dt = np.angle(np.exp(1j * (rest - np.angle(np.mean(np.exp(1j * rest))))))
     Rv = R[validated]
     return float(np.sqrt(np.mean((Rv - Rv.mean()) ** 2 + (Rv * dt) ** 2)))
-
-
-def _relief(f, w, s, px):
-    """Blurred |descriptor - its local mean| (a disc of about one arc spacing `s`): the prominence and
-    candidate-element map, blind to the bend's slow change of the descriptor."""
-    mean, _ = normalized_blur(f, w, max(s / px, 1.0))
-    v, _ = normalized_blur(np.abs(f - mean), w, max(0.15 * s / px, 0.75))
-    return np.where(w > 0, v, 0.0)
-
-
-def _relief_peaks(v, free, s, px):
-    """(k, 2) pixels of the local maxima of the relief `v` on the `free` pixels, 0.8 arc spacings `s` apart."""
-    peak = local_maxima(np.where(free, v, 0.0), size=max(3, 2 * int(0.4 * s / px) + 1), cval=0.0)
-    return np.argwhere(peak & free)
-
-
-def _alone(image, f, w, v, free, centre, ring, others):
-    """Whether the ring's element is found on the ring: of the alike candidates about it, a share of
-    :data:`_ALONE_SHARE` on it.
-
-    Candidates: the local maxima of the relief `v` within 1.2 arc spacings
-    of the ring's elements but off its band (and off the other rings'
-    bands), at least a quarter of the relief at its elements; alike when
-    their patch, turned to their own angle, scores the ring's threshold
-    and is half as tall as its elements' (not a faint echo). Random bumps that
-    happen to circle a point have others around them.
-    """
-    n = len(ring.theta)
-    s = 2.0 * np.pi * ring.R / n
-    px = float(image.pixel_size)
-    rc = _relief_peaks(v, free, s, px)
-    d = image.pixel_to_uv(rc.astype(float)) - centre
-    r = np.hypot(d[:, 0], d[:, 1])
-    el = centre + ring.radius[ring.validated, None] * np.c_[np.cos(ring.theta), np.sin(ring.theta)][ring.validated]
-    off = (np.abs(r - ring.R) > ring.extent + 0.3 * s) & (cKDTree(el).query(d + centre)[0] <= 1.2 * s)
-    for Ro, eo in others:
-        off &= np.abs(r - Ro) > eo + 0.3 * s
-    er = np.clip(np.rint(image.uv_to_pixel(el)).astype(int), 0, np.array(v.shape) - 1)
-    off &= v[rc[:, 0], rc[:, 1]] >= 0.25 * float(np.median(v[er[:, 0], er[:, 1]]))
-    if not off.any():
-        return True
-    theta = np.arctan2(d[off, 1], d[off, 0])
-    score, seen = _scores(image, f, w, centre, r[off], theta, ring.ab, ring.template)
-    P, M = _patches(image, f, w, centre, r[off], theta, ring.ab)
-    relief = np.array([np.std(p[m]) if m.sum() >= 4 else 0.0 for p, m in zip(P, M)])
-    alike = int(np.count_nonzero((score >= ring.threshold) & (seen >= 0.5) & (relief >= 0.5 * ring.relief)))
-    n_ok = int(ring.validated.sum())
-    return n_ok / (n_ok + alike) >= _ALONE_SHARE
-
-
-def _centred_on_peaks(image, v, free, centre, ring):
-    """Whether `ring` still holds an element pattern once its blob nodes off the relief's peaks are dropped.
-
-    A blob ring's element stands out most at its centre: a validated node
-    farther than :data:`_PEAK_REACH` arc spacings from every local maximum
-    of the relief `v` is dropped (in place); the ring is kept with
-    :data:`ROTATIONAL_MIN_ELEMENTS` nodes left and :data:`_RING_FILL` of
-    the ones it had. A ring of ribs (longer radially than half its arc
-    spacing) is not localised along its ribs and is kept as it is.
-    """
-    n = len(ring.theta)
-    s = 2.0 * np.pi * ring.R / n
-    if ring.extent > 0.5 * s:
-        return True
-    rc = _relief_peaks(v, free, s, float(image.pixel_size))
-    if len(rc) == 0:
-        return False
-    idx = np.flatnonzero(ring.validated)
-    el = centre + ring.radius[idx, None] * np.c_[np.cos(ring.theta[idx]), np.sin(ring.theta[idx])]
-    near = cKDTree(image.pixel_to_uv(rc.astype(float))).query(el)[0] <= _PEAK_REACH * s
-    before = len(idx)
-    ring.validated = ring.validated.copy()
-    ring.validated[idx[~near]] = False
-    kept = int(near.sum())
-    return kept >= ROTATIONAL_MIN_ELEMENTS and kept >= _RING_FILL * before
-
-
-def _prominent(image, v, centre, rings, free):
-    """Whether the rings' elements stand out of the surface: the relief `v` at the elements (median) at
-    least :data:`_PROMINENCE` times its median over the free surface."""
-    uv = np.concatenate([centre + r.radius[r.validated, None] * np.c_[np.cos(r.theta), np.sin(r.theta)][r.validated]
-                         for r in rings])
-    rc = np.clip(np.rint(image.uv_to_pixel(uv)).astype(int), 0, np.array(v.shape) - 1)
-    return float(np.median(v[rc[:, 0], rc[:, 1]])) >= _PROMINENCE * float(np.median(v[free]))
-
-
-def _one_element(image, f, w, centre, ring):
-    """Whether every residue class of the ring's nodes (``k mod m``, m = 2 or 3 dividing the order) holds
-    the same element: the consensus of each class correlates with the others' at the ring's threshold.
-
-    A circle about the middle of a square tile crosses its four edges at
-    eight nearly even angles, alternate crossings mirror images: seven of
-    the eight match the consensus at 0.72 on the tile-set scan
-    (``mosaic.obj``), while its two classes correlate at -0.10 (0.98-1.00 on
-    the rotational families' seeds 0-5 at 20K).
-    """
-    k = np.flatnonzero(ring.validated)
-    P, M = _patches(image, f, w, centre, ring.radius[k], ring.theta[k], ring.ab)
-    n = len(ring.theta)
-    for m in (2, 3):
-        if n % m or n // m < 2:
-            continue
-        T = [nanmedian_first_axis(np.where(M[k % m == q], P[k % m == q], np.nan)) for q in range(m)
-             if np.any(k % m == q)]
-        for a in range(len(T)):
-            for b in range(a + 1, len(T)):
-                ok = np.isfinite(T[a]) & np.isfinite(T[b])
-                if masked_correlation(T[a][None], ok[None], np.nan_to_num(T[b]))[0] < ring.threshold:
-                    return False
-    return True
-
-
-def _lattice_node(image, f, w, centre, ring):
-    """Whether the centre holds an element like the ring's (in any of the ring's frames): a lattice node."""
-    n = len(ring.theta)
-    score, seen = _scores(image, f, w, centre, np.zeros(n), ring.theta, ring.ab, ring.template)
-    P, M = _patches(image, f, w, centre, 0.0, ring.theta[:1], ring.ab)
-    relief = float(np.std(P[0][M[0]])) if M[0].sum() >= 4 else 0.0
-    # as tall an element as the ring's, not a faint echo of their skirts
-    return bool(np.any((score >= ring.threshold) & (seen >= MIN_SEEN)) and relief >= 0.5 * ring.relief)
 
 
 def _refit_centre(centre, rings):
@@ -507,18 +346,18 @@ def _try_centre(image, f, w, free, sampler, dist, cand):
         if best is not None and best.failed and best.found >= ROTATIONAL_MIN_ELEMENTS:
             return None, most, f"the best ring about a centre holds {best.found} alike elements, but {best.failed}"
         return None, most, ""
-    v = _relief(f, w, min(2.0 * np.pi * r.R / cand.order for r in good), float(image.pixel_size))
-    good = [r for r in good if _centred_on_peaks(image, v, free, centre, r)]
+    v = relief_map(f, w, min(2.0 * np.pi * r.R / cand.order for r in good), float(image.pixel_size))
+    good = [r for r in good if centred_on_peaks(image, v, free, centre, r)]
     if not good:
         return None, most, "the ring's elements are not centred on the relief (the flanks of other elements)"
-    if not _prominent(image, v, centre, good, free):
+    if not prominent(image, v, centre, good, free):
         return None, most, "the elements of the best ring do not stand out of the surface"
-    good = [r for r in good if _alone(image, f, w, v, free, centre, r, [(o.R, o.extent) for o in good if o is not r])]
+    good = [r for r in good if alone_on_ring(image, f, w, v, free, centre, r, [(o.R, o.extent) for o in good if o is not r])]
     if not good:
         return None, most, "the ring's element recurs around it (a texture, not a ring)"
-    if not all(_one_element(image, f, w, centre, r) for r in good):
+    if not all(one_element(image, f, w, centre, r) for r in good):
         return None, most, "alternate elements of the ring are unlike (two interleaved rings of mirror images)"
-    if any(_lattice_node(image, f, w, centre, r) for r in good):
+    if any(lattice_node(image, f, w, centre, r) for r in good):
         return None, most, "the centre holds an element like its ring's (a lattice node's neighbours)"
     return _as_grid(image, free, centre, good, cand.order, cand.score), most, ""
 

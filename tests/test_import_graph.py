@@ -28,7 +28,7 @@ STAGES = [
     "image_sampling", "grid_geometry", "synthetic", "geodesic_records", "geodesic_march", "geodesics", "lmds",
     "descriptor", "descriptor_image", "accumulation", "repeats", "regional", "autocorrelation", "phase",
     "node_matching", "lattice_tracking", "refinement", "validation", "labels", "arbitration", "search",
-    "rotational_centre", "rotational", "assembly",
+    "rotational_centre", "ring_checks", "rotational", "assembly",
     "charts", "pipeline", "figures",
 ]
 # `charts` is a package (regrid/charts/): each module may import earlier stages, and its

@@ -169,14 +169,14 @@ def test_correspond_writes_corr_and_matches(files, tmp_path, capsys):
 
 @pytest.mark.slow  # ~30 s: three detections of a 6K-vertex row
 def test_substitute_on_a_frieze_honours_kinds(tmp_path, capsys):
-    # a row of 7 bumps: with the default kinds (lattice) there is no grid to work on; with
-    # --kinds lattice,frieze every element of the row is turned into a dimple
+    # a row of 7 bumps: with --kinds lattice there is no grid to work on; with the default kinds
+    # (every kind) every element of the row is turned into a dimple
     shape = synthetic.frieze_row(7, n_vertices=6_000, size=(110.0, 50.0))
     src, out, rep = tmp_path / "row.ply", tmp_path / "out.ply", tmp_path / "out.json"
     io.write_ply(src, shape.V, shape.F)
-    rc, err = _run(["substitute", str(src), "-o", str(out), "--element", "stamp:dimple"], capsys)
+    rc, err = _run(["substitute", str(src), "-o", str(out), "--element", "stamp:dimple", "--kinds", "lattice"], capsys)
     assert rc != 0 and "no grid" in err
-    rc, err = _run(["substitute", str(src), "-o", str(out), "--element", "stamp:dimple", "--kinds", "lattice,frieze",
+    rc, err = _run(["substitute", str(src), "-o", str(out), "--element", "stamp:dimple",
                     "--grid", "0", "--report", str(rep)], capsys)
     assert rc == 0, err
     r = json.loads(rep.read_text())

@@ -144,6 +144,7 @@ def test_random_bumps_image_is_no_rotational_grid():
 
 
 def test_a_blob_ring_keeps_its_nodes_on_the_elements_and_drops_those_on_their_flanks():
+    from regrid import ring_checks
     from regrid import rotational as rot
 
     order, R = 10, 35.0
@@ -151,7 +152,7 @@ def test_a_blob_ring_keeps_its_nodes_on_the_elements_and_drops_those_on_their_fl
     s = 2 * np.pi * R / order
     w = np.asarray(image.covered, float)
     free = np.asarray(image.domain, bool)
-    v = rot._relief(np.where(w > 0, image.values, 0.0), w, s, float(image.pixel_size))
+    v = ring_checks.relief_map(np.where(w > 0, image.values, 0.0), w, s, float(image.pixel_size))
     theta = 0.3 + 2 * np.pi * np.arange(order) / order
 
     def ring(radius):
@@ -159,14 +160,14 @@ def test_a_blob_ring_keeps_its_nodes_on_the_elements_and_drops_those_on_their_fl
                          validated=np.ones(order, bool))
 
     on = ring(np.full(order, R))
-    assert rot._centred_on_peaks(image, v, free, c, on) and on.validated.all()
+    assert ring_checks.centred_on_peaks(image, v, free, c, on) and on.validated.all()
     # every node half an arc spacing outwards, on the elements' outer flanks: no element pattern
     flanks = ring(np.full(order, R + 0.5 * s))
-    assert not rot._centred_on_peaks(image, v, free, c, flanks)
+    assert not ring_checks.centred_on_peaks(image, v, free, c, flanks)
     assert not flanks.validated.any()
     # one node of ten on a flank: that node alone is dropped
     one = ring(np.where(np.arange(order) == 4, R + 0.5 * s, R))
-    assert rot._centred_on_peaks(image, v, free, c, one)
+    assert ring_checks.centred_on_peaks(image, v, free, c, one)
     assert np.flatnonzero(~one.validated).tolist() == [4]
 
 
@@ -261,11 +262,14 @@ def test_family_truth_is_exact():
         synthetic.make_rotational("spiral_family", seed=0)
 
 
-def test_default_kinds_do_not_search_rotational():
-    shape, _ = _family("rosette_family", 0, N_FAST)
-    result = detect_regularity(shape.V, shape.F, n_landmarks=N_LANDMARKS)
-    assert all(g.kind != "rotational" for g in result.grids)
-    assert "rotational" not in result.timings
+def test_default_kinds_search_every_kind_and_lattice_only_skips_the_ring_search():
+    shape, found = _family("rosette_family", 0, N_FAST)
+    default = detect_regularity(shape.V, shape.F, n_landmarks=N_LANDMARKS, seed=0)
+    assert [g.kind for g in default.grids] == [g.kind for g in found.grids] == ["rotational"]
+    assert np.array_equal(default.labels, found.labels)
+    lattice = detect_regularity(shape.V, shape.F, n_landmarks=N_LANDMARKS, kinds="lattice")
+    assert all(g.kind == "lattice" for g in lattice.grids)
+    assert "rotational" not in lattice.timings
 
 
 # -------------------------------------------------------------------------- families (slow)
@@ -332,7 +336,7 @@ def test_filters_kinds_parameter_accepts_rotational():
     (kinds,) = [p for p in regularity.DETECT_PARAMS if p.name == "kinds"]
     assert kinds.check("rotational,lattice", "t") == "lattice,rotational"
     assert kinds.parse_text("rotational", "t") == "rotational"
-    assert kinds.default == "lattice"
+    assert kinds.default == "lattice,frieze,rotational"
 
 
 def test_applications_take_a_rotational_grid_as_a_polar_frame():
@@ -344,3 +348,26 @@ def test_applications_take_a_rotational_grid_as_a_polar_frame():
     assert frame.kind == "rotational" and frame.order == g.order and np.allclose(frame.radii, g.radii)
     alpha = lattice_coordinates(frame, g.uv)  # the refined nodes sit at their own indices
     assert np.allclose(alpha, frame.node_ij, atol=1e-6)
+
+
+@pytest.mark.parametrize("fractional", [False, True])
+def test_polar_sampler_rings_are_bilinear_samples_of_values_and_weight(fractional):
+    """The ring samples about whole-pixel and fractional centres are the bilinear samples of the values,
+    and the ring's cover the mean bilinear sample of the weight (float32 sums: within 1e-5 here)."""
+    from regrid.image_sampling import bilinear
+    from regrid.rotational_centre import PolarSampler
+
+    rng = np.random.default_rng(4)
+    f = rng.standard_normal((60, 70))
+    w = (rng.uniform(size=(60, 70)) > 0.2).astype(float)
+    sampler = PolarSampler(f, w, 20.0)
+    centres = rng.integers(15, 45, size=(5, 2)).astype(float)
+    if fractional:
+        centres += rng.uniform(-0.5, 0.5, size=centres.shape)
+    radii = np.arange(2.0, 14.0)
+    vals, cover = sampler.rings(centres, radii, 64)
+    theta = 2 * np.pi * np.arange(64) / 64
+    rc = centres[:, None, None, :] + radii[None, :, None, None] * np.stack([np.sin(theta), np.cos(theta)], -1)
+    want_f, want_w = bilinear([f, w], rc)
+    assert vals.shape == (5, len(radii), 64) and cover.shape == (5, len(radii))
+    assert np.allclose(vals, want_f, atol=1e-5) and np.allclose(cover, want_w.mean(axis=-1), atol=1e-5)
