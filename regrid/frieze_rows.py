@@ -339,18 +339,27 @@ def _plateau_centres(peak, largest):
     thousands of pixels on the flattened panels of a scanned box, is no
     element, and a few tied pixels are one.
     """
-    lab, n = ndimage.label(peak, structure=np.ones((3, 3), bool))
     rc = np.argwhere(peak)
-    if n == len(rc):
+    if not _touching(peak):
         return rc.astype(float)
+    lab, n = ndimage.label(peak, structure=np.ones((3, 3), bool))
     which = lab[rc[:, 0], rc[:, 1]] - 1
     size = np.bincount(which, minlength=n)
+    small = size[which] <= largest
+    rc, which = rc[small], which[small]
+    if not len(rc):
+        return np.zeros((0, 2))
     centroid = np.stack([np.bincount(which, rc[:, a], n) for a in (0, 1)], axis=1) / np.maximum(size, 1)[:, None]
     d = np.sum((rc - centroid[which]) ** 2, axis=1)
     order = np.lexsort((d, which))  # by run, nearest its centroid first
     first = order[np.r_[True, which[order][1:] != which[order][:-1]]]
-    keep = first[size[which[first]] <= largest]
-    return rc[np.sort(keep)].astype(float)
+    return rc[np.sort(first)].astype(float)
+
+
+def _touching(mask):
+    """Whether two pixels of `mask` are 8-neighbours."""
+    return bool(np.any(mask[1:] & mask[:-1]) or np.any(mask[:, 1:] & mask[:, :-1])
+                or np.any(mask[1:, 1:] & mask[:-1, :-1]) or np.any(mask[1:, :-1] & mask[:-1, 1:]))
 
 
 def _pair_ncc(P, M, Q, N):
