@@ -165,7 +165,8 @@ def one_element(image, f, w, centre, ring):
     eight nearly even angles, alternate crossings mirror images: seven of
     the eight match the consensus at 0.72 on the tile-set scan
     (``mosaic.obj``), while its two classes correlate at -0.10 (0.98-1.00 on
-    the rotational families' seeds 0-5 at 20K).
+    the rotational families' seeds 0-5 at 20K). Held out: the families' test
+    seeds 10-14 keep every ring (``tests/regrid/test_rotational.py``, slow).
     """
     k = np.flatnonzero(ring.validated)
     P, M = ring_patches(image, f, w, centre, ring.radius[k], ring.theta[k], ring.ab)
