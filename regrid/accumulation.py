@@ -490,7 +490,7 @@ def accumulate_references(accumulation, keep, *, region=None):
         S = sim.shape[1]
         R = S // 2
         pad = np.pad(np.asarray(region, dtype=bool), R)
-        sim = sim.copy()
+        # (`sim` is already a copy: boolean indexing copies)
         for k, (r0, c0) in enumerate(refs):
             ok[k] &= pad[r0: r0 + S, c0: c0 + S]
         sim[~ok] = np.nan

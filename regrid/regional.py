@@ -43,6 +43,7 @@ def regional_search(accumulation, best, image_shape, search, *, min_length):
     """
     refs = accumulation.references
     shape = tuple(image_shape) if image_shape is not None else tuple(refs.max(axis=0) + 1)
+    search = _RegionSearches(accumulation, search)
     if best.detected and best.confidence >= _CONFIDENT:
         # a confident lattice over (nearly) the whole surface: no region to search apart
         support = reference_support(accumulation.similarity, best.vectors_px, adaptive=True)
@@ -96,7 +97,7 @@ def _best_hypothesis(accumulation, best, cells, search, min_length):
             continue
         tried.append(keep)
         undecided = ~np.isfinite(support)
-        cand = _regional(accumulation, keep, undecided, cells, best, search, support)
+        cand = _regional(keep, undecided, cells, best, search, support)
         lattices += [cand.vectors] if cand.detected else []
         if _better(cand, best):
             best = cand
@@ -107,7 +108,7 @@ def _best_hypothesis(accumulation, best, cells, search, min_length):
                 if any(np.array_equal(sub, t) for t in tried):
                     continue
                 tried.append(sub)
-                cand = _regional(accumulation, sub, undecided & ~keep, cells, best, search, support, split=True)
+                cand = _regional(sub, undecided & ~keep, cells, best, search, support, split=True)
                 lattices += [cand.vectors] if cand.detected else []
                 if _better(cand, best):
                     best = cand
@@ -137,7 +138,7 @@ def _check_split(accumulation, best, cells, search):
     if not groups:
         return best, []
     undecided = ~np.isfinite(support) & ~keep
-    cands = [_regional(accumulation, sub, undecided, cells, best, search, support, split=True)
+    cands = [_regional(sub, undecided, cells, best, search, support, split=True)
              for sub in groups]
     cands = [c for c in cands if c.detected]
     found = [c.vectors for c in cands]
@@ -146,7 +147,7 @@ def _check_split(accumulation, best, cells, search):
     return max(cands, key=lambda c: c.confidence), found
 
 
-def _regional(accumulation, keep, undecided, cells, whole, search, support, split=False):
+def _regional(keep, undecided, cells, whole, search, support, split=False):
     """The generator search on the accumulation of the references `keep` alone, within their region.
 
     The region: pixels nearest to a kept reference, or to an undecided one
@@ -154,14 +155,34 @@ def _regional(accumulation, keep, undecided, cells, whole, search, support, spli
     every reference is kept, the whole-image result `whole` stands. `split`
     marks a group of a split hypothesis (``split``): another lattice
     of similar spacing stands beside its region. `cells`: the image's
-    pixels by nearest reference (:class:`regrid.repeats.ReferenceCells`).
+    pixels by nearest reference (:class:`regrid.repeats.ReferenceCells`);
+    `search`: a :class:`_RegionSearches`.
     """
     region = None if keep.all() else cells.region(keep | undecided)
-    if region is None:
-        cand = whole
-    else:
-        cand = search(accumulate_references(accumulation, keep, region=region))
+    cand = whole if region is None else search(keep, region)
     return replace(cand, support=support, supporters=keep, region=region, split=split)
+
+
+class _RegionSearches:
+    """``search(keep, region)``: the generator search on the accumulation of the references `keep` within
+    `region`, each pair searched once.
+
+    The hypotheses of one regional search meet the same references and
+    region again (a group of a split hypothesis that equals another's
+    supporters, or hypotheses whose undecided references differ only
+    outside the region): tyre_family seed 0 (50K), 5 of its charts' 50
+    searches were repeats. A repeat returns the same (frozen) result.
+    """
+
+    def __init__(self, accumulation, search):
+        self.accumulation, self.search = accumulation, search
+        self.done = {}
+
+    def __call__(self, keep, region):
+        key = (np.asarray(keep, bool).tobytes(), np.asarray(region, bool).tobytes())
+        if key not in self.done:
+            self.done[key] = self.search(accumulate_references(self.accumulation, keep, region=region))
+        return self.done[key]
 
 
 #: Tiles of the local search: this many along the longer side of the image,
@@ -198,7 +219,7 @@ def _local_search(accumulation, cells, best, search):
     tiles.sort(key=lambda k: -int(k.sum()))
     none = np.zeros(len(refs), bool)
     for keep in tiles[:_LOCAL_TRIES]:
-        cand = _regional(accumulation, keep, none, cells, best, search, keep.astype(float))
+        cand = _regional(keep, none, cells, best, search, keep.astype(float))
         if _better(cand, best):
             best = replace(cand, local=True)
     return best
