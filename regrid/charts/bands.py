@@ -6,8 +6,9 @@ the two copies of the cut, is the wrap. A longer band (a tread, ~90
 elements around and 2-3 across), or a short one whose single chart finds
 nothing (a cone's wide band, its rows turning along the flattening), is
 searched in windows of that aspect along the one flattening
-(:func:`band_windows`): they share its uv frame; the lattice found by most
-of three spread windows is passed to the others (turned as the band turns
+(:func:`band_windows`): they share its uv frame; the middle window's
+lattice, checked on two windows spread along the band (and outvoted by
+their own where it is not theirs), is passed to the others (turned as the band turns
 in its flattening), and one window across the cut is flattened on its own.
 """
 
@@ -171,8 +172,9 @@ def band_windows(band, piece, detect, descriptor, frame, area, n_landmarks, seed
     Windows are :data:`STRIP_ASPECT` times as long as the band is wide (at
     most a third of the band: a short band whose one chart found nothing),
     every :data:`_STRIP_STEP` window lengths, none across the cut. The disc
-    pipeline on three windows spread along the band gives the generators
-    (the lattice most of them find); every other window is searched with
+    pipeline on the middle window gives the generators, checked on two
+    windows a third of the band to either side (their own search where
+    they do not find it: the lattice most of the three find); every other window is searched with
     the lattice of the nearest window that found it (same frame, so no
     accumulation image or generator search of its own; its own search where
     that finds nothing), and a window whose grid is not that lattice counts
@@ -245,11 +247,27 @@ class _BandWindows:
         return Window(chart, a)
 
     def search_spread(self):
-        """{window: Window or None} of the middle window and those a third of the band to either side, searched."""
+        """{window: Window or None} of the middle window and those a third of the band to either side, searched.
+
+        The middle window is searched on its own; the two others with its
+        lattice (turned as the band turns), and on their own where that
+        lattice is not theirs (not found there, or refined to another
+        metric), so that they outvote a wrong middle lattice. Their own
+        search cost the most (tyre_family seed 0, 50K: 1.16 s of the
+        middle-third window's 1.2 s, four further hypotheses after the first
+        grid; searched with the lattice, 0.1 s each).
+        """
         mid = 0.5 * (self.lo + self.hi)
         third = self.band.length / 3
         probes = list(dict.fromkeys(int(np.argmin(np.abs(self.centres - c))) for c in (mid, mid - third, mid + third)))
-        return {k: self.search(self.centres[k], None) for k in probes}
+        spread = {probes[0]: self.search(self.centres[probes[0]], None)}
+        lattice = _band_lattice(spread)  # the middle window's, or None
+        for k in probes[1:]:
+            got = self.search(self.centres[k], lattice)
+            if lattice is not None and got is not None and not _same_lattice_as(got.chart.result, lattice.generators):
+                got = self.search(self.centres[k], None)
+            spread[k] = got
+        return spread
 
     def nearest(self, c):
         """The lattice of the found window nearest `c` (the band's, before any)."""
