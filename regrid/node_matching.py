@@ -49,35 +49,48 @@ class NodeMatcher:
     on what remains of it.
     """
 
-    def __init__(self, image, z, observed, R, r):
+    def __init__(self, image, z, observed, R, r, *, like=None):
+        """`like`: a NodeMatcher of the same image, `observed`, `R` and `r` (another signal `z`), whose
+        terms of the mask alone are taken instead of computed again."""
         self.image = image
         self.z = z
-        self.m = observed.astype(float)
         self.R = R
         self.r = r
         H, W = z.shape
         self.shape = (H, W)
-        self.N = (fft.next_fast_len(H + 2 * R + 1, real=True), fft.next_fast_len(W + 2 * R + 1, real=True))
         p = 2 * R + 1
-        self.npx = p * p
+        if like is None:
+            self._mask_terms(observed)
+        else:
+            for name in ("m", "N", "npx", "Fm", "box_m", "off", "win", "fraction"):
+                setattr(self, name, getattr(like, name))
         f = z * self.m
         # single precision FFTs: the correlations need ~1e-4, float32 gives ~1e-6
         self.Ff = fft.rfft2(f.astype(np.float32), s=self.N)
-        self.Fm = fft.rfft2(self.m.astype(np.float32), s=self.N)
         box = lambda a: ndimage.uniform_filter(a, size=p, mode="constant") * self.npx  # noqa: E731
-        self.box_m = box(self.m)
         self.box_f = box(f)
         self.box_f2 = box(f * z)
-        o = np.arange(-R, R + 1)
-        self.off = np.stack(np.meshgrid(o, o, indexing="ij"), axis=-1).astype(float)  # (p, p, 2)
-        o = np.arange(-r, r + 1)
-        self.win = np.stack(np.meshgrid(o, o, indexing="ij"), axis=-1)  # (w, w, 2) int
-        self.fraction = self.box_m / self.npx
         self._null_min = 0.25  # least observed fraction of a patch for a correlation
         # the template-free terms of the NCC
         self.bm = np.maximum(self.box_m, 1e-9)
         self.vf = np.maximum(self.box_f2 - self.box_f**2 / self.bm, 0.0)
         self.enough = self.box_m >= self._null_min * self.npx
+
+    def _mask_terms(self, observed):
+        """The terms of the observed mask alone: its FFT, windowed sums and fraction, and the offsets."""
+        H, W = self.shape
+        R, r = self.R, self.r
+        self.m = observed.astype(float)
+        self.N = (fft.next_fast_len(H + 2 * R + 1, real=True), fft.next_fast_len(W + 2 * R + 1, real=True))
+        p = 2 * R + 1
+        self.npx = p * p
+        self.Fm = fft.rfft2(self.m.astype(np.float32), s=self.N)
+        self.box_m = ndimage.uniform_filter(self.m, size=p, mode="constant") * self.npx
+        o = np.arange(-R, R + 1)
+        self.off = np.stack(np.meshgrid(o, o, indexing="ij"), axis=-1).astype(float)  # (p, p, 2)
+        o = np.arange(-r, r + 1)
+        self.win = np.stack(np.meshgrid(o, o, indexing="ij"), axis=-1)  # (w, w, 2) int
+        self.fraction = self.box_m / self.npx
 
     def domain_fraction(self, uv):
         """Observed fraction of the patch around each node (bilinear)."""

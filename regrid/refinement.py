@@ -208,7 +208,8 @@ def refine_grid(
     # reliable nodes: tracked nodes at the surface's border see part of
     # their element and would shift every node)
     ref = _at_least_three(good & (np.arange(len(ij)) < n_before), _at_least_three(good, usable))
-    cell = NodeMatcher(image_2x, element_signal(image_2x, short, G, local_mean="cell"), observed, R, r)
+    cell = NodeMatcher(image_2x, element_signal(image_2x, short, G, local_mean="cell"), observed, R, r,
+                       like=matcher)
     pos = _cell_search(cell, pos, good, ref, n_iterations)
 
     # re-centre: the correlation aligns the nodes with each other, not with the

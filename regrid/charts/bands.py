@@ -253,9 +253,10 @@ class _BandWindows:
         lattice (turned as the band turns), and on their own where that
         lattice is not theirs (not found there, or refined to another
         metric), so that they outvote a wrong middle lattice. Their own
-        search cost the most (tyre_family seed 0, 50K: 1.16 s of the
-        middle-third window's 1.2 s, four further hypotheses after the first
-        grid; searched with the lattice, 0.1 s each).
+        searches cost the most (tyre_family seed 0, 50K, load 1.5: the
+        window a third before the middle took 1.16 s on its own, five
+        generator searches for two grids, merged, and three that failed;
+        0.1 s with the middle's lattice, as every other window).
         """
         mid = 0.5 * (self.lo + self.hi)
         third = self.band.length / 3
