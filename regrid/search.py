@@ -229,13 +229,15 @@ class GridSearch:
         """
         grid, elements = attempt.grid, attempt.elements
         support = Support.of(generators, accumulation, self.image, self.image_2x)
-        owned = owned_pixels(self.image_2x, grid, elements)
         if merge_into(self.found, grid, elements, support) is None:
             self.found.append((grid, elements, support))
+        if generators.full_support:
+            # the lattice covers the surface: nothing is left to search, and no pixel
+            # to take (every window searched with a band's lattice ends here)
+            return False
+        owned = owned_pixels(self.image_2x, grid, elements)
         whole = attempt.outside_2x is not None or support is None or attempt.tracked
         self.taken |= owned if whole else owned & support.mask
-        if generators.full_support:
-            return False  # the lattice covers the surface: nothing is left to search
         self.progress(0.75 + 0.2 * len(self.found) / self.max_grids,
                       f"grid {len(self.found)}: {attempt.n_valid} elements")
         return True
