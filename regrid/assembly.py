@@ -192,7 +192,12 @@ def result_from_charts(V, F, out, descriptor, *, clock, parameters, progress):
                   charts[out.grids[0].members[0][0]].result) if detected
              else next((ch.result for ch in charts if ch.result.image is not None),
                        charts[0].result if charts else None))
-    reason = "" if detected else "no chart found a lattice" + (f" ({shown.reason})" if shown is not None else "")
+    if detected:
+        reason = ""
+    elif not charts and out.region_share == 0:
+        reason = "no element to chart: the only strong relief is on ridges (rims, creases, fillets)"
+    else:
+        reason = "no chart found a lattice" + (f" ({shown.reason})" if shown is not None else "")
     if not detected and out.skipped_reason:
         reason += f"; {out.skipped_reason}"
     summary = tuple({"centre": ch.centre, "n_vertices": int(len(ch.vertices)), "detected": bool(ch.result.detected),

@@ -64,7 +64,9 @@ def structured_region(V, F, relief):
     :data:`_REGION_MIN_STRONG` of the strong vertices (noise) are dropped,
     and plain parts it encloses that hold under :data:`_REGION_FILL` of the
     area (gaps between elements) are added. None when the region holds at
-    least :data:`_REGION_SHARE` of the area or there is no strong vertex.
+    least :data:`_REGION_SHARE` of the area or there is no strong vertex;
+    empty (nothing to chart) when the only strong relief is fewer than
+    :data:`_FEW_RIDGES` ridges (:data:`_RIDGE`: rims, creases, fillets).
 
     On the tyre-like torus (``tyre_family``) the tread band holds every
     strong vertex: plain vertices reach 0.72-1.06 of the threshold, element
@@ -82,9 +84,10 @@ def structured_region(V, F, relief):
         return None
     A = _mesh.vertex_adjacency(F, n).tocsr()
     radius = _mesh.smoothing_radius(V, F)
-    strong = _without_ridges(V, A, strong, radius)
-    if not strong.any():
-        return None
+    on_ridge, n_ridges = _ridges(V, A, strong, radius)
+    only_ridges = not (strong & ~on_ridge).any()
+    if not only_ridges:
+        strong &= ~on_ridge
     rings = int(np.ceil(radius / max(_mesh.mean_edge_length(V, F), 1e-300)))
     region = strong.copy()
     for _ in range(rings):
@@ -107,6 +110,8 @@ def structured_region(V, F, relief):
         region[idx[small[lab]]] = True
     if vertex_area[region].sum() >= _REGION_SHARE * total:
         return None
+    if only_ridges and n_ridges < _FEW_RIDGES:
+        return np.zeros(n, bool)
     return region
 
 
@@ -128,8 +133,16 @@ _RIDGE = 3.0
 _RIDGE_TYPICAL = 6.0
 
 
-def _without_ridges(V, A, strong, radius):
-    """`strong` without its ridges (:data:`_RIDGE`); unchanged when every strong vertex is on one."""
+#: Fewer ridges than this and no other strong relief are a plain object's rims,
+#: creases and fillets: nothing is charted (a plain tube's two rims, a plain capped
+#: tube's two rings where the caps meet it: 15-17 radii each, ``tube_family`` and
+#: ``capped_family`` seeds 0-1, 20K). More are a pattern of ridges (flutes, ribs),
+#: charted as before; a lattice has at least four elements.
+_FEW_RIDGES = 4
+
+
+def _ridges(V, A, strong, radius):
+    """``(on_ridge, n_ridges)``: the vertices of `strong` on its ridges (:data:`_RIDGE`), and how many ridges."""
     from scipy.sparse.csgraph import connected_components
 
     idx = np.flatnonzero(strong)
@@ -140,11 +153,9 @@ def _without_ridges(V, A, strong, radius):
     np.maximum.at(hi, lab, V[idx])
     extent = np.linalg.norm(hi - lo, axis=1)
     ridge = extent > min(_RIDGE * radius, _RIDGE_TYPICAL * float(np.median(extent)))
-    if ridge.all():
-        return strong
-    out = strong.copy()
-    out[idx[ridge[lab]]] = False
-    return out
+    out = np.zeros(len(strong), bool)
+    out[idx[ridge[lab]]] = True
+    return out, int(ridge.sum())
 
 
 @dataclass(frozen=True)

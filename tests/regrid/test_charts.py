@@ -358,6 +358,22 @@ def test_a_small_plain_torus_is_no_grid_without_charting_it_all():
     assert 1 <= len(r.charts) <= 5
 
 
+@pytest.mark.parametrize("seed", (0, 1, 2))
+def test_rims_and_creases_alone_are_not_charted(seed):
+    # a plain tube's only strong relief is its two rims, a plain capped tube's the rings where
+    # the caps meet it (ridges, not elements): nothing is charted, and the answer says why;
+    # the stamped twins keep their elements
+    tube = synthetic.make_closed("tube_family", seed=seed, n_vertices=12_000)
+    plain = structured_region(tube.base, tube.F, descriptor_relief(tube.F, compute_descriptor(tube.base, tube.F)))
+    assert plain is not None and not plain.any()
+    stamped = structured_region(tube.V, tube.F, descriptor_relief(tube.F, compute_descriptor(tube.V, tube.F)))
+    assert stamped is None or stamped[tube.structured].mean() > 0.9
+    capped = synthetic.make_closed("capped_family", seed=seed, n_vertices=12_000)
+    r = detect_regularity(capped.base, capped.F)
+    _assert_no_grid(r, len(capped.base))
+    assert "the only strong relief is on ridges" in r.reason and not r.charts
+
+
 @pytest.mark.parametrize("n", (3, 4, 300, 1000))
 def test_a_small_open_disc_flattens_with_as_many_landmarks_as_it_has(n):
     # fewer vertices than the 500 default landmarks: flattened with all of
