@@ -63,6 +63,9 @@ _CHAIN_FLOOR = 0.5
 #: row ends extended onto the plain ~0.01 (``frieze_family`` seeds 20-59 at 20K: 6 such rows, each exact
 #: without its plain end; held out: ``docs/benchmarks.md``, section ``friezes_heldout``).
 _NODE_RELIEF = 0.25
+#: The element signal midway between a row's elements over that at them, from which the row runs
+#: along a ridge (:func:`_not_along_a_ridge`).
+_ALONG_RIDGE = 0.5
 
 
 _MAX_RMS = 0.1  # of |t|: RMS residual of a chain's nodes about the fitted row
@@ -200,7 +203,8 @@ def validated_rows(image, z, observed, v, free, t, depth=None):
             continue
         row = _fit_row(image, z, observed, free, uv[members], t, off)
         if row is not None:
-            out.append(_on_relief(image, _prominent(image, _alone(row, z, observed, rc, uv, off), v, background), v))
+            row = _prominent(image, _alone(row, z, observed, rc, uv, off), v, background)
+            out.append(_on_relief(image, _not_along_a_ridge(image, row, z), v))
     return out
 
 
@@ -278,6 +282,29 @@ def _prominent(image, row, v, background):
     rc = np.rint(image.uv_to_pixel(row["uv"][ok])).astype(int)
     rc = np.clip(rc, 0, np.array(v.shape) - 1)
     if float(np.median(v[rc[:, 0], rc[:, 1]])) >= _PROMINENCE * background:
+        return row
+    return {**row, "validated": np.zeros_like(ok)}
+
+
+def _not_along_a_ridge(image, row, z):
+    """`row`, no longer validated where its element signal `z` midway between its elements is as high as at them.
+
+    Elements of a row stand apart: midway between two the signal falls to
+    the surface's or below it (the medians' ratio, midway over at the
+    elements, -0.35 to -0.03 on ``frieze_family`` seeds 0-2 and
+    ``friezes_family`` seeds 0, 2, 3 at 20K). Along a ridge (a panel's rim
+    whose sampling ripples it) it stays: 1.11 on the bottom panel of
+    ``slab_family`` seed 13 (20K), a row of 8 "elements" on a rim. A row whose
+    ratio is at least :data:`_ALONG_RIDGE` runs along one.
+    """
+    ok = np.asarray(row["validated"], bool)
+    if not ok.any():
+        return row
+    hi = np.array(z.shape) - 1
+    at = np.clip(np.rint(image.uv_to_pixel(row["uv"][ok])).astype(int), 0, hi)
+    mid = np.clip(np.rint(image.uv_to_pixel(row["uv"][ok] + 0.5 * np.asarray(row["t"], float))).astype(int), 0, hi)
+    on = float(np.median(z[at[:, 0], at[:, 1]]))
+    if on == 0 or float(np.median(z[mid[:, 0], mid[:, 1]])) / on < _ALONG_RIDGE:
         return row
     return {**row, "validated": np.zeros_like(ok)}
 
