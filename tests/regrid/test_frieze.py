@@ -211,3 +211,34 @@ def test_plateau_centres_keep_one_pixel_per_small_plateau_and_none_of_a_large_on
     single = np.zeros((5, 5), bool)
     single[[1, 3], [1, 3]] = True
     assert _plateau_centres(single, 49).tolist() == [[1.0, 1.0], [3.0, 3.0]]
+
+
+def _rippled_ridge(image, nodes, ripple, pitch=18.0):
+    """`image` with its row of bumps replaced by a ridge along the row whose height ripples with the pitch."""
+    from dataclasses import replace
+
+    H, W = image.values.shape
+    rr, cc = np.mgrid[0:H, 0:W].astype(float)
+    along = (cc >= nodes[0, 0] - pitch / 2) & (cc <= nodes[-1, 0] + pitch / 2)
+    ridge = np.exp(-((rr - nodes[0, 1]) ** 2) / (2 * 2.7**2)) * (1 + ripple * np.cos(2 * np.pi * (cc - nodes[0, 0]) / pitch))
+    return replace(image, values=np.where(image.covered, np.where(along, ridge, 0.0), image.values))
+
+
+@pytest.mark.parametrize("ripple", (0.1, 0.2))
+def test_a_rippled_ridge_is_no_frieze_but_its_separate_bumps_are(ripple):
+    """A ridge along a row whose height ripples with the pitch (a panel's rim whose sampling shows) is
+    no frieze: midway between its "elements" the signal stays as high as at them. The bumps of the same
+    row, standing apart, are one frieze."""
+    from regrid.frieze import find_friezes
+    from regrid.frieze_rows import _not_along_a_ridge, pooled_signal
+
+    image, nodes = _row_image_beside_a_hole()
+    rim = _rippled_ridge(image, nodes, ripple)
+    assert find_friezes(rim, np.array([[18.0, 0.0]])).grids == ()
+    search = find_friezes(image, np.array([[18.0, 0.0]]))
+    assert len(search.grids) == 1 and int(search.grids[0][1].validated.sum()) == len(nodes)
+    # the midpoint rule on its own (the validation's null already rejects this smooth ripple; on
+    # ``slab_family`` seed 13 it did not): the ridge's row is dropped, the bumps' row kept
+    row = {"validated": np.ones(len(nodes), bool), "uv": nodes, "t": np.array([18.0, 0.0])}
+    assert not _not_along_a_ridge(rim, row, pooled_signal(rim, 18.0)[0])["validated"].any()
+    assert _not_along_a_ridge(image, row, pooled_signal(image, 18.0)[0])["validated"].all()
