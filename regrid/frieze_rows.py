@@ -295,7 +295,8 @@ def _not_along_a_ridge(image, row, z):
     ``friezes_family`` seeds 0, 2, 3 at 20K). Along a ridge (a panel's rim
     whose sampling ripples it) it stays: 1.11 on the bottom panel of
     ``slab_family`` seed 13 (20K), a row of 8 "elements" on a rim. A row whose
-    ratio is at least :data:`_ALONG_RIDGE` runs along one.
+    ratio is at least :data:`_ALONG_RIDGE` runs along one. Held out: the 112
+    rows of section ``friezes_heldout`` (seeds 1000-1019, 30K) unchanged.
     """
     ok = np.asarray(row["validated"], bool)
     if not ok.any():
