@@ -256,7 +256,7 @@ def _on_relief(image, row, v):
     ok = np.asarray(row["validated"], bool)
     if not ok.any():
         return row
-    rc = np.clip(np.rint(image.uv_to_pixel(row["uv"])).astype(int), 0, np.array(v.shape) - 1)
+    rc = _nearest_pixels(image, row["uv"], v.shape)
     at = v[rc[:, 0], rc[:, 1]]
     keep = ok & (at >= _NODE_RELIEF * float(np.median(at[ok])))
     if np.array_equal(keep, ok):
@@ -279,8 +279,7 @@ def _prominent(image, row, v, background):
     ok = row["validated"]
     if not ok.any():
         return row
-    rc = np.rint(image.uv_to_pixel(row["uv"][ok])).astype(int)
-    rc = np.clip(rc, 0, np.array(v.shape) - 1)
+    rc = _nearest_pixels(image, row["uv"][ok], v.shape)
     if float(np.median(v[rc[:, 0], rc[:, 1]])) >= _PROMINENCE * background:
         return row
     return {**row, "validated": np.zeros_like(ok)}
@@ -301,13 +300,17 @@ def _not_along_a_ridge(image, row, z):
     ok = np.asarray(row["validated"], bool)
     if not ok.any():
         return row
-    hi = np.array(z.shape) - 1
-    at = np.clip(np.rint(image.uv_to_pixel(row["uv"][ok])).astype(int), 0, hi)
-    mid = np.clip(np.rint(image.uv_to_pixel(row["uv"][ok] + 0.5 * np.asarray(row["t"], float))).astype(int), 0, hi)
+    at = _nearest_pixels(image, row["uv"][ok], z.shape)
+    mid = _nearest_pixels(image, row["uv"][ok] + 0.5 * np.asarray(row["t"], float), z.shape)
     on = float(np.median(z[at[:, 0], at[:, 1]]))
     if on == 0 or float(np.median(z[mid[:, 0], mid[:, 1]])) / on < _ALONG_RIDGE:
         return row
     return {**row, "validated": np.zeros_like(ok)}
+
+
+def _nearest_pixels(image, uv, shape):
+    """(k, 2) int: the pixel of `image` nearest each uv point, clipped to an array of `shape`."""
+    return np.clip(np.rint(image.uv_to_pixel(uv)).astype(int), 0, np.array(shape) - 1)
 
 
 def _row_rms(n):
