@@ -37,7 +37,9 @@ accumulation image offers (:func:`row_generators`):
 6. rows: two parallel rows whose generators are equal or one a multiple
    (2, 3) of the other, side by side (at least 0.3 of the shorter pitch
    apart across, within 2.5 of the longer pitch) are a lattice, not
-   friezes, and are dropped, as is a row along a lattice vector of a
+   friezes, and are dropped, unless they belong to a stack of three or
+   more rows of one generator staggered unevenly (:func:`_staggered`: a
+   keyboard's rows, each a frieze), as is a row along a lattice vector of a
    lattice grid within two of its cells; rows found from several candidate
    generators that share elements keep the one with more (then the shorter
    generator).
@@ -289,8 +291,13 @@ def _distinct(rows, same_line=False):
 
 
 def _not_lattice(rows, lattices):
-    """Drop rows that are a lattice: two of one generator side by side, or a row continuing a lattice grid."""
+    """Drop rows that are a lattice: rows of one generator side by side, or a row continuing a lattice grid.
+
+    Rows of one generator side by side form a lattice unless they are three
+    or more staggered unevenly (:func:`_staggered`: a keyboard's rows).
+    """
     drop = set()
+    stack = []  # pairs of rows of the same generator side by side
     for a in range(len(rows)):
         for b in range(a + 1, len(rows)):
             ta, tb = rows[a]["t"], rows[b]["t"]
@@ -302,7 +309,13 @@ def _not_lattice(rows, lattices):
             gap = cKDTree(rows[a]["uv"][rows[a]["validated"]]).query(rows[b]["uv"][rows[b]["validated"]])[0].min()
             if 0.3 * L <= across and gap <= 2.5 * float(max(np.linalg.norm(ta), np.linalg.norm(tb))):
                 # (closer across: one row, found twice)
-                drop |= {a, b}
+                if same_generator(ta, tb):
+                    stack.append((a, b))
+                else:
+                    drop |= {a, b}
+    for group in _groups(stack, len(rows)):
+        if not _staggered([rows[a] for a in group]):
+            drop |= set(group)
     why = "rows of one generator side by side form a lattice, not friezes" if drop else ""
     for a, row in enumerate(rows):
         mine = row["uv"][row["validated"]]
@@ -314,6 +327,53 @@ def _not_lattice(rows, lattices):
             if near.any() and any(_on_lattice(row["t"], B) for B in (G, _local_basis(g, mine[near], reach))):
                 drop.add(a)
     return [r for a, r in enumerate(rows) if a not in drop], why
+
+
+#: Rows stacked side by side form one lattice when each is placed on the one before alike: the
+#: across spacings within this share of the pitch, and the shifts along (of the pitch, modulo one)
+#: within it. A near-regular lattice's second generator drifts by up to 12 % of its length from
+#: row to row; the shifts of a keyboard's rows differ by a quarter pitch.
+STAGGER_TOL = 0.15
+
+
+def _groups(pairs, n):
+    """The connected groups (sorted index lists) of at least two of the `n` rows linked by `pairs`."""
+    if not pairs:
+        return []
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    E = np.asarray(pairs)
+    _, comp = connected_components(coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n)), directed=False)
+    linked = np.unique(E)
+    return [sorted(int(a) for a in linked[comp[linked] == c]) for c in np.unique(comp[linked])]
+
+
+def _staggered(rows):
+    """Whether rows of one generator, side by side, are staggered unevenly: not one lattice.
+
+    Sorted across, each consecutive pair gives the across spacing and the
+    shift along (of the pitch, modulo one) of the second row's nodes from
+    the first's. Three or more rows are one lattice when every pair's
+    spacing and shift agree with the first pair's within
+    :data:`STAGGER_TOL`; two rows always are.
+    """
+    if len(rows) < 3:
+        return False
+    t = np.asarray(rows[0]["t"], float)
+    L = float(np.linalg.norm(t))
+    along, normal = t / L, np.array([-t[1], t[0]]) / L
+    nodes = [np.asarray(r["uv"], float)[np.asarray(r["validated"], bool)] for r in rows]
+    order = np.argsort([float(np.median(p @ normal)) for p in nodes])
+    spacing, shift = [], []
+    for a, b in zip(order[:-1], order[1:]):
+        d = nodes[b][:, None, :] - nodes[a][None, :, :]  # every node of b from every node of a
+        spacing.append(float(np.median(d @ normal)) / L)
+        s = (d @ along).ravel() / L
+        shift.append(float(np.angle(np.mean(np.exp(2j * np.pi * s))) / (2 * np.pi)))  # circular mean, mod 1
+    spacing, shift = np.array(spacing), np.array(shift)
+    off = np.abs((shift - shift[0] + 0.5) % 1.0 - 0.5)
+    return bool(np.any(np.abs(spacing - spacing[0]) > STAGGER_TOL) or np.any(off > STAGGER_TOL))
 
 
 def _on_lattice(t, G):

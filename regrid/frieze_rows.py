@@ -194,17 +194,26 @@ def validated_rows(image, z, observed, v, free, t, depth=None):
     if not len(E):
         return []
     n_comp, comp = _components(E, len(uv))
-    out = []
-    for c in range(n_comp):
-        members = np.flatnonzero(comp == c)
-        if len(members) < FRIEZE_MIN_ELEMENTS - 1:  # a row of four with one element unlinked has three
+    size = np.bincount(comp, minlength=n_comp)
+    # a row of four with one element unlinked has three
+    chains = [np.flatnonzero(comp == c) for c in range(n_comp) if size[c] >= FRIEZE_MIN_ELEMENTS - 1]
+    chained = np.flatnonzero(size[comp] >= FRIEZE_MIN_ELEMENTS - 1)
+    fitted = []
+    for members in chains:
+        # alike candidates on chains of their own (parallel rows of one generator: a staggered keyboard's)
+        # are those rows' elements, not a chance chain's crowd; whether the rows form a lattice is
+        # regrid.frieze's test of them together
+        siblings = np.setdiff1d(chained, members)
+        if _crowded(members, np.setdiff1d(strong, siblings), uv, t, z, observed, rc, off):
             continue
-        if _crowded(members, strong, uv, t, z, observed, rc, off):
-            continue
-        row = _fit_row(image, z, observed, free, uv[members], t, off)
+        row = _fit_row(image, z, observed, free, uv[members], t, off, siblings=uv[siblings])
         if row is not None:
-            row = _prominent(image, _alone(row, z, observed, rc, uv, off), v, background)
-            out.append(_on_relief(image, _not_along_a_ridge(image, row, z), v))
+            fitted.append(row)
+    out = []
+    for k, row in enumerate(fitted):
+        beside = [r["uv"][r["validated"]] for m, r in enumerate(fitted) if m != k and r["validated"].any()]
+        row = _prominent(image, _alone(row, z, observed, rc, uv, off, beside), v, background)
+        out.append(_on_relief(image, _not_along_a_ridge(image, row, z), v))
     return out
 
 
@@ -328,20 +337,23 @@ def _row_rms(n):
     return _ROW_RMS * min(1.0, (n - 2) / 4.0)
 
 
-def _alone(row, z, observed, rc, uv, off):
+def _alone(row, z, observed, rc, uv, off, beside=()):
     """`row`, no longer validated when its element recurs beside it, off the row.
 
     A frieze's element is found on its row: of the candidate elements within
     1.2 pitches of its elements that look like them (the node threshold),
     at least :data:`MIN_LATTICE_SHARE` lie on the row (within 0.3 pitch of
-    a node). Random bumps have others around any four that line up.
+    a node). Random bumps have others around any four that line up. The
+    elements of the rows `beside` it (validated elements of other rows of
+    the same generator, (k, 2) uv arrays) do not count: they are rows of
+    their own.
     """
     ok = row["validated"]
     if not ok.any():
         return row
     L = float(np.linalg.norm(row["t"]))
     d_el = cKDTree(row["uv"][ok]).query(uv)[0]
-    d_row = cKDTree(row["uv"]).query(uv)[0]
+    d_row = cKDTree(np.concatenate([row["uv"], *beside])).query(uv)[0]
     near = (d_el <= 1.2 * L) & (d_row > 0.3 * L)
     if not near.any():
         return row
@@ -404,8 +416,13 @@ def _pair_ncc(P, M, Q, N):
     return np.where(ok, (a * b).sum(axis=1) / np.where(ok, den, 1.0), 0.0)
 
 
-def _fit_row(image, z, observed, free, uv, t, off):
-    """Consensus, sub-pixel nodes, least-squares row, extension and validation of one chain."""
+def _fit_row(image, z, observed, free, uv, t, off, siblings=None):
+    """Consensus, sub-pixel nodes, least-squares row, extension and validation of one chain.
+
+    `siblings`: (k, 2) uv of the candidate elements on other chains of the
+    same generator; a null position within 0.3 pitch of one (a parallel
+    row's element across) is no null.
+    """
     px = float(image.pixel_size)
     L = float(np.linalg.norm(t))
     reach = max(1, int(0.1 * L / px))
@@ -435,10 +452,13 @@ def _fit_row(image, z, observed, free, uv, t, off):
     score, seen = _scores(z, observed, image.uv_to_pixel(uv), off, T)
     across = np.array([-t[1], t[0]])
     nulls = [uv + 0.5 * t] + [uv + s * across for s in (0.5, -0.5, 1.0, -1.0)]
-    null, null_seen = _scores(z, observed, image.uv_to_pixel(np.concatenate(nulls)), off, T)
+    nulls = np.concatenate(nulls)
+    null, null_seen = _scores(z, observed, image.uv_to_pixel(nulls), off, T)
     along = np.zeros(len(null_seen), bool)
     along[:len(uv)] = True  # the first block: half a pitch along the row
     ok = null_seen >= 0.5
+    if siblings is not None and len(siblings):
+        ok &= cKDTree(siblings).query(nulls)[0] > 0.3 * L
     null_median = float(np.median(null[ok])) if ok.any() else 0.0
     # an element is localised along its row: between two elements the patch is not one
     along_median = float(np.median(null[ok & along])) if (ok & along).any() else 0.0

@@ -189,6 +189,14 @@ def make_family(name, *, seed, n_vertices=50_000):
         - ``"friezes_family"``: two or three parallel rows (within 10 degrees
           of the longer side), neighbouring pitches in a ratio 1.25-1.7,
           1.3-1.8 largest pitches apart across; one frieze truth per row.
+        - ``"staggered_family"``: three to five parallel rows (within 10
+          degrees of the longer side) of one element (stamp and radius as
+          above) at one pitch of 8-14 mm, 1.0-1.4 pitches apart across, each
+          shifted along from the row before by its own amount (of the pitch,
+          consecutive shifts at least 0.3 apart modulo one, so no three rows
+          form a lattice; a keyboard's rows), each row 4-12 elements through
+          its own node; ``params["shifts"]`` holds the shifts; one frieze
+          truth per row.
         - ``"band_bumps_family"`` and ``"single_element_family"`` (the
           :data:`FRIEZE_NEGATIVE_FAMILIES`): bumps along a band at random
           gaps (0.9-2.2 spacings, jittered up to 0.6 spacings across), and
@@ -220,8 +228,8 @@ def make_family(name, *, seed, n_vertices=50_000):
     >>> len(s.lattices) >= 2, s.params["family"]
     (True, 'multi_family')
     """
-    every = FAMILIES + NEGATIVE_FAMILIES + NEARREGULAR_FAMILIES + FRIEZE_FAMILIES + FRIEZE_NEGATIVE_FAMILIES \
-        + FLARED_FAMILIES  # appended: the families before keep their seeds
+    every = FAMILIES + NEGATIVE_FAMILIES + NEARREGULAR_FAMILIES + FRIEZE_FAMILIES[:2] + FRIEZE_NEGATIVE_FAMILIES \
+        + FLARED_FAMILIES + FRIEZE_FAMILIES[2:]  # appended: the families before keep their seeds
     check_choice(name, "name", FAMILY_CALLER, every)
     seed = check_int(seed, "seed", FAMILY_CALLER, min=0)
     n_vertices = check_int(n_vertices, "n_vertices", FAMILY_CALLER, min=100)

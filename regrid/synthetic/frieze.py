@@ -4,7 +4,10 @@ A frieze is repetition in one direction only: ``n`` equal elements at
 ``origin + i t`` (``i = 0 .. n - 1``), a plain surround and no second
 generator. ``"frieze_family"`` is one such row (4-12 elements) with a few
 off-row distractors; ``"friezes_family"`` two or three parallel rows of
-different pitch that do not form a lattice. The negatives are
+different pitch that do not form a lattice; ``"staggered_family"`` three
+to five parallel rows of one element and one pitch, each shifted along
+the row from the one before by its own amount (a keyboard's rows), so
+that no three rows form a lattice. The negatives are
 ``"band_bumps_family"`` (random bumps in a band: a row without a pitch)
 and ``"single_element_family"`` (one element). All are drawn through
 :func:`regrid.synthetic.make_family`.
@@ -31,7 +34,7 @@ from .truth import LatticeTruth
 __all__ = ["FRIEZE_FAMILIES", "FRIEZE_NEGATIVE_FAMILIES", "frieze_row"]
 
 #: Families of one or more friezes (rows of elements with one generator each).
-FRIEZE_FAMILIES = ("frieze_family", "friezes_family")
+FRIEZE_FAMILIES = ("frieze_family", "friezes_family", "staggered_family")
 #: Negatives for the frieze search: a band of random bumps, a single element.
 FRIEZE_NEGATIVE_FAMILIES = ("band_bumps_family", "single_element_family")
 
@@ -44,6 +47,11 @@ _MAX_DISTRACTORS = 3
 _PITCH_RATIO = (1.25, 1.7)  # between the pitches of neighbouring rows of friezes_family
 _ROW_GAP = (1.3, 1.8)  # across-row spacing of friezes_family, in the largest pitch
 _TRIES = 200
+_STAGGER_ROWS = (3, 5)  # rows of staggered_family
+_STAGGER_GAP = (1.0, 1.4)  # its across-row spacing, in pitches (a keyboard's: 1.0)
+#: Least circular distance (of the pitch) between the shifts of consecutive rows of staggered_family:
+#: three rows whose shifts are equal form a lattice.
+_STAGGER_APART = 0.3
 
 
 def _axes(rng, W, H, tilt):
@@ -63,6 +71,16 @@ def _row(centre, along, pitch, n_max, W, H, margin):
         origin = centre - 0.5 * (n - 1) * pitch * along
         if _fits([origin, origin + (n - 1) * pitch * along], W, H, margin):
             return origin, n
+    return None, 0
+
+
+def _phased_row(node, along, pitch, n_max, W, H, margin):
+    """``(origin, n)`` of the longest row of at most `n_max` elements through `node` (a node of it) that fits."""
+    for n in range(n_max, 3, -1):
+        for first in sorted(range(-n + 1, 1), key=lambda j: abs(j + 0.5 * (n - 1))):  # most centred first
+            origin = node + first * pitch * along
+            if _fits([origin, origin + (n - 1) * pitch * along], W, H, margin):
+                return origin, n
     return None, 0
 
 
@@ -155,6 +173,33 @@ def friezes_family(params, rng, rl):
     return layers, []
 
 
+def staggered_family(params, rng, rl):
+    """Three to five parallel rows of one element at one pitch, staggered unevenly; see :func:`make_family`."""
+    W, H = params["size"]
+    pitch = float(rng.uniform(*_PITCH))
+    k = int(rng.integers(_STAGGER_ROWS[0], _STAGGER_ROWS[1] + 1))
+    gap = float(rng.uniform(*_STAGGER_GAP)) * pitch
+    _, stamp, radius = _draw_row(rng, pitch)
+    along, across = _axes(rng, W, H, 10.0)
+    while True:  # shifts of each row from the one before, consecutive ones apart (no three in a lattice)
+        shifts = rng.uniform(0.0, 1.0, k - 1)
+        step = np.abs(np.diff(shifts))
+        if np.all(np.minimum(step, 1.0 - step) >= _STAGGER_APART):
+            break
+    offsets = np.r_[0.0, np.cumsum(shifts)] - 0.5 * shifts.sum()
+    centre = np.array([W, H]) / 2.0
+    layers = []
+    for m in range(k):
+        line = centre + (m - 0.5 * (k - 1)) * gap * across + offsets[m] * pitch * along  # a node of row m
+        origin, n_fit = _phased_row(line, along, pitch, int(rl.integers(_N_ELEMENTS[0], _N_ELEMENTS[1] + 1)),
+                                    W, H, radius + 0.5 * pitch)
+        if n_fit >= 4:
+            layers.append(_row_layer(origin, along, pitch, n_fit, stamp, radius))
+    params.update(lattices=[_record(layer, len(layer.centres)) for layer in layers], row_gap=gap,
+                  shifts=shifts.tolist())
+    return layers, []
+
+
 def band_bumps_family(params, rng, rl):
     """Random bumps in a band (no pitch: gaps 0.9-2.2 spacings, jittered across); see :func:`make_family`."""
     W, H = params["size"]
@@ -210,7 +255,7 @@ def frieze_truths(sheet):
     return out
 
 
-BUILDERS = {"frieze_family": frieze_family, "friezes_family": friezes_family,
+BUILDERS = {"frieze_family": frieze_family, "friezes_family": friezes_family, "staggered_family": staggered_family,
             "band_bumps_family": band_bumps_family, "single_element_family": single_element_family}
 
 
