@@ -1,6 +1,7 @@
 """Frieze detection on the frieze families and their negatives.
 
-Usage: python3 benchmarks/friezes.py [--seeds 0,1,2,3,4] [--n-vertices 30000] [--n-landmarks 300] [--markdown]
+Usage: python3 benchmarks/friezes.py [--seeds 0,1,2,3,4] [--families F1,F2] [--n-vertices 30000]
+[--n-landmarks 300] [--markdown]
 
 One row per true row of elements (``regrid.synthetic.FRIEZE_FAMILIES``): the kind of the grid
 matched to it, the true and found element counts, the pitch error (%), node recall and precision
@@ -21,6 +22,8 @@ from regrid.evaluation import score_detection
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="0,1,2,3,4")
+    parser.add_argument("--families", default=",".join(synthetic.FRIEZE_FAMILIES + synthetic.FRIEZE_NEGATIVE_FAMILIES),
+                        help="comma-separated families (default: every frieze family and negative)")
     parser.add_argument("--n-vertices", type=int, default=30_000)
     parser.add_argument("--n-landmarks", type=int, default=300)
     add_option(parser)
@@ -29,7 +32,7 @@ def main():
     out = Report(args.markdown, f"Friezes ({args.n_vertices} vertices, {args.n_landmarks} landmarks)")
     rows = out.table(["family", "seed", "kind", "true", "found", "pitch %", "recall", "precision", "s", "frieze s",
                       "grids (negatives: reason)"])
-    for family in synthetic.FRIEZE_FAMILIES + synthetic.FRIEZE_NEGATIVE_FAMILIES:
+    for family in args.families.split(","):
         for seed in seeds:
             shape = synthetic.make_family(family, seed=seed, n_vertices=args.n_vertices)
             t0 = time.perf_counter()

@@ -38,15 +38,17 @@ accumulation image offers (:func:`row_generators`):
    (2, 3) of the other, side by side (at least 0.3 of the shorter pitch
    apart across, within 2.5 of the longer pitch) are a lattice, not
    friezes, and are dropped, unless they belong to a stack of three or
-   more rows of one generator staggered unevenly (:func:`_staggered`: a
-   keyboard's rows, each a frieze), as is a row along a lattice vector of a
-   lattice grid within two of its cells; rows found from several candidate
-   generators that share elements keep the one with more (then the shorter
+   more rows of one generator staggered unevenly
+   (:func:`~regrid.frieze_stacks.staggered`: a keyboard's rows, each a
+   frieze); a row along a lattice vector of a lattice grid within two of
+   its cells is dropped too; rows found from several candidate generators
+   that share elements keep the one with more (then the shorter
    generator).
 
 :func:`one_row` tells whether a lattice grid's validated nodes are a single
 row (no second row of two neighbouring elements): such a "lattice" has a
-spurious second generator and is a frieze.
+spurious second generator and is a frieze; lattices over rows staggered
+unevenly are searched again as friezes (:mod:`regrid.frieze_stacks`).
 """
 
 from dataclasses import dataclass
@@ -66,6 +68,7 @@ from .frieze_rows import (
     same_generator,
     validated_rows,
 )
+from .frieze_stacks import staggered
 from .image_sampling import local_maxima
 from .lattice import lattice_coordinates
 from .result import Grid, ValidatedElements
@@ -294,7 +297,7 @@ def _not_lattice(rows, lattices):
     """Drop rows that are a lattice: rows of one generator side by side, or a row continuing a lattice grid.
 
     Rows of one generator side by side form a lattice unless they are three
-    or more staggered unevenly (:func:`_staggered`: a keyboard's rows).
+    or more staggered unevenly (:func:`~regrid.frieze_stacks.staggered`: a keyboard's rows).
     """
     drop = set()
     stack = []  # pairs of rows of the same generator side by side
@@ -314,7 +317,7 @@ def _not_lattice(rows, lattices):
                 else:
                     drop |= {a, b}
     for group in _groups(stack, len(rows)):
-        if not _staggered([rows[a] for a in group]):
+        if not staggered([rows[a] for a in group]):
             drop |= set(group)
     why = "rows of one generator side by side form a lattice, not friezes" if drop else ""
     for a, row in enumerate(rows):
@@ -329,13 +332,6 @@ def _not_lattice(rows, lattices):
     return [r for a, r in enumerate(rows) if a not in drop], why
 
 
-#: Rows stacked side by side form one lattice when each is placed on the one before alike: the
-#: across spacings within this share of the pitch, and the shifts along (of the pitch, modulo one)
-#: within it. A near-regular lattice's second generator drifts by up to 12 % of its length from
-#: row to row; the shifts of a keyboard's rows differ by a quarter pitch.
-STAGGER_TOL = 0.15
-
-
 def _groups(pairs, n):
     """The connected groups (sorted index lists) of at least two of the `n` rows linked by `pairs`."""
     if not pairs:
@@ -347,33 +343,6 @@ def _groups(pairs, n):
     _, comp = connected_components(coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n)), directed=False)
     linked = np.unique(E)
     return [sorted(int(a) for a in linked[comp[linked] == c]) for c in np.unique(comp[linked])]
-
-
-def _staggered(rows):
-    """Whether rows of one generator, side by side, are staggered unevenly: not one lattice.
-
-    Sorted across, each consecutive pair gives the across spacing and the
-    shift along (of the pitch, modulo one) of the second row's nodes from
-    the first's. Three or more rows are one lattice when every pair's
-    spacing and shift agree with the first pair's within
-    :data:`STAGGER_TOL`; two rows always are.
-    """
-    if len(rows) < 3:
-        return False
-    t = np.asarray(rows[0]["t"], float)
-    L = float(np.linalg.norm(t))
-    along, normal = t / L, np.array([-t[1], t[0]]) / L
-    nodes = [np.asarray(r["uv"], float)[np.asarray(r["validated"], bool)] for r in rows]
-    order = np.argsort([float(np.median(p @ normal)) for p in nodes])
-    spacing, shift = [], []
-    for a, b in zip(order[:-1], order[1:]):
-        d = nodes[b][:, None, :] - nodes[a][None, :, :]  # every node of b from every node of a
-        spacing.append(float(np.median(d @ normal)) / L)
-        s = (d @ along).ravel() / L
-        shift.append(float(np.angle(np.mean(np.exp(2j * np.pi * s))) / (2 * np.pi)))  # circular mean, mod 1
-    spacing, shift = np.array(spacing), np.array(shift)
-    off = np.abs((shift - shift[0] + 0.5) % 1.0 - 0.5)
-    return bool(np.any(np.abs(spacing - spacing[0]) > STAGGER_TOL) or np.any(off > STAGGER_TOL))
 
 
 def _on_lattice(t, G):

@@ -25,6 +25,7 @@ from .accumulation import N_REFERENCES, accumulation_image
 from .arbitration import drop_nodes, fit_validated, independent, owned_pixels
 from .autocorrelation import find_generators
 from .frieze import find_friezes, one_row, row_generators
+from .frieze_stacks import as_friezes, stacks_of
 from .grid_geometry import lattice_index, local_lattice, node_generators, unit_edges
 from .lattice import phase_offset, reduce_basis, same_lattice, sublattice
 from .phase import select_phase
@@ -514,13 +515,22 @@ def with_friezes(found, image_2x, first, kinds, reason, min_elements, max_grids)
     neighbours (:func:`regrid.frieze.one_row`) is a row with a spurious
     second generator: it is dropped, and its generators join the candidates
     of the frieze search (:func:`regrid.frieze.find_friezes`) on the
-    pixels no lattice kept owns; a lattice over the whole surface
+    pixels no lattice kept owns. Lattices over rows staggered unevenly
+    (:func:`regrid.frieze_stacks.stacks_of`: one lattice's rows, or those of
+    lattices side by side along one generator) are searched as friezes too,
+    on their cells; the friezes replace them when they hold half their
+    elements (:func:`regrid.frieze_stacks.as_friezes`); a lattice over the whole surface
     (``full_support``) leaves no search. At most `max_grids` grids in all
     (:func:`reported_kinds` then keeps the kinds asked for).
     """
     kinds = kinds.split(",")
     rows = [f for f in found if one_row(f[0], f[1].validated)]
     found = [f for f in found if not any(f is r for r in rows)]
+    # a lattice over rows staggered unevenly, with the lattices of its rows' generator beside it, is searched
+    # again as friezes (its cells free, no row continues it)
+    order = list(found)
+    stacks = stacks_of(found) if "frieze" in kinds else []
+    found = [f for f in found if not any(f is r for r in stacks)]
     accumulation, generators = first
     covered = bool(found) and generators is not None and generators.full_support
     if "frieze" in kinds and not covered:
@@ -531,11 +541,15 @@ def with_friezes(found, image_2x, first, kinds, reason, min_elements, max_grids)
         owned = [owned_pixels(image_2x, g, e) for g, e, _ in found]
         search = find_friezes(image_2x, np.concatenate(candidates), exclude=np.any(owned, axis=0) if owned else None,
                               lattices=[g for g, _, _ in found], min_elements=min_elements)
-        found = found + [(g, e, None) for g, e in search.grids]
+        friezes = [(g, e, None) for g, e in search.grids]
+        kept, friezes = as_friezes(stacks, friezes)
+        found = [f for f in order if any(f is k for k in found + kept)] + friezes
         if not found:
             reason = f"{reason}; {search.reason}" if reason else search.reason
-    elif rows and not found:
-        reason = "the only lattice found is one row of elements (a frieze; friezes are not searched)"
+    else:
+        found = [f for f in order if any(f is k for k in found + stacks)]
+        if rows and not found:
+            reason = "the only lattice found is one row of elements (a frieze; friezes are not searched)"
     return found[:max_grids], reason
 
 

@@ -51,6 +51,9 @@ SECTIONS = [
                       "--markdown"),
     ("friezes", "benchmarks/friezes.py --seeds 0,1,2,3,4 --n-vertices 30000 --markdown"),
     ("friezes_heldout", f"benchmarks/friezes.py --seeds {HELDOUT_SEEDS} --n-vertices 30000 --markdown"),
+    # drawn after the rules for rows side by side were settled on the seeds above (CHANGELOG)
+    ("staggered_fresh", "benchmarks/friezes.py --families staggered_family --seeds "
+                        + ",".join(str(s) for s in range(3000, 3020)) + " --n-vertices 30000 --markdown"),
     ("rotational", "benchmarks/rotational.py --seeds 60-79 --n-vertices 20000 --markdown"),
     ("detect", "benchmarks/detect.py --markdown"),
     ("flatten", "benchmarks/flatten.py --quick --child-sizes '' --markdown"),

@@ -34,22 +34,8 @@ def _row(n_elements, n_vertices=15_000):
     return synthetic.frieze_row(n_elements, n_vertices=n_vertices)
 
 
-#: Draws where regrid answers otherwise today: two rows of the staggered family form a lattice
-#: of their own, which the lattice search reports before the rows are searched (the stack's other
-#: rows, staggered otherwise, are then no frieze either).
-KNOWN_GAPS = {("staggered_family", 2): "two of its five staggered rows are reported as a lattice"}
-
-
-def _family_draws():
-    for family in synthetic.FRIEZE_FAMILIES:
-        for seed in SEEDS:
-            marks = [pytest.mark.slow] if seed else []
-            if (family, seed) in KNOWN_GAPS:
-                marks.append(pytest.mark.xfail(strict=True, reason=KNOWN_GAPS[family, seed]))
-            yield pytest.param(family, seed, marks=marks, id=f"{family}-{seed}")
-
-
-@pytest.mark.parametrize("family, seed", _family_draws())
+@pytest.mark.parametrize("seed", SEEDS_0_FAST)
+@pytest.mark.parametrize("family", synthetic.FRIEZE_FAMILIES)
 def test_frieze_families_at_the_bars(family, seed):
     shape = synthetic.make_family(family, seed=seed, n_vertices=N_VERTICES)
     result = _detect(shape, seed)
@@ -271,28 +257,47 @@ def _stack(shifts, spacing=1.0, pitch=10.0, n=6):
     return rows
 
 
-@pytest.mark.parametrize("shifts, staggered", [
+@pytest.mark.parametrize("shifts, uneven", [
     ((0.5,), False),              # two rows always form a lattice
     ((0.5, 0.5), False),          # a centred-rectangular lattice
     ((0.3, 1.28, 0.33), False),   # shifts equal modulo the pitch, within the tolerance
     ((0.5, 0.25, 0.5), True),     # a keyboard's rows
     ((0.0, 0.4), True),
+    ((0.3, 0.32, 0.34, 0.36, 0.38), False),  # a drifting (near-regular) lattice
 ])
-def test_rows_of_one_generator_are_a_lattice_unless_staggered_unevenly(shifts, staggered):
-    from regrid.frieze import STAGGER_TOL, _not_lattice, _staggered
+def test_rows_of_one_generator_are_a_lattice_unless_staggered_unevenly(shifts, uneven):
+    from regrid.frieze import _not_lattice
+    from regrid.frieze_stacks import staggered
 
     rows = _stack(shifts)
-    assert _staggered(rows) is staggered
-    assert len(_not_lattice(rows, ())[0]) == (len(rows) if staggered else 0)
-    if not staggered and len(rows) >= 3:  # the across spacing counts as well as the shift
-        wide = _stack(shifts)
-        wide[-1] = {**wide[-1], "uv": wide[-1]["uv"] + np.array([0.0, 10.0 * (STAGGER_TOL + 0.1)])}
-        assert _staggered(wide)
+    assert staggered(rows) is uneven
+    assert len(_not_lattice(rows, ())[0]) == (len(rows) if uneven else 0)
+
+
+def test_one_row_bent_off_a_stack_of_ten_leaves_it_a_lattice():
+    from regrid.frieze_stacks import STAGGER_TOL, staggered
+
+    bent = _stack((0.5,) * 9)
+    bent[4] = {**bent[4], "uv": bent[4]["uv"] + np.array([10.0 * (STAGGER_TOL + 0.05), 0.0])}
+    assert not staggered(bent)  # a distorted flattening bends a row: three changes of shift of eight
+    assert staggered(_stack((0.5, 0.25, 0.5, 0.25, 0.5)))
+
+
+def test_rows_missing_from_a_stack_do_not_make_it_staggered():
+    from regrid.frieze_stacks import staggered
+
+    lattice = _stack((0.3,) * 5)
+    assert not staggered(lattice[:2] + lattice[3:])  # a row missing: two steps of 0.3 shift 0.6
+    assert not staggered(lattice[:2] + lattice[3:], index=[0, 1, 3, 4, 5])
+    assert not staggered(lattice[:2] + lattice[3:], index=[5, 4, 2, 1, 0])  # indices counting down across
+    keyboard = _stack((0.5, 0.25, 0.5, 0.25, 0.5))
+    assert staggered(keyboard[:1] + keyboard[2:])  # a row missing, the others still step unevenly
+    assert staggered(keyboard[:1] + keyboard[2:], index=[0, 2, 3, 4, 5])
 
 
 @pytest.mark.parametrize("seed", range(6))
 def test_the_staggered_family_is_rows_of_one_pitch_that_form_no_lattice(seed):
-    from regrid.frieze import _staggered
+    from regrid.frieze_stacks import staggered
 
     shape = synthetic.make_family("staggered_family", seed=seed, n_vertices=3000)
     rows = shape.lattices
@@ -303,4 +308,4 @@ def test_the_staggered_family_is_rows_of_one_pitch_that_form_no_lattice(seed):
     step = np.abs(np.diff(shifts))
     assert np.all(np.minimum(step, 1 - step) >= 0.3 - 1e-9)  # consecutive shifts apart: no three in a lattice
     as_rows = [{"t": t, "uv": r.nodes_flat, "validated": np.ones(len(r.nodes_flat), bool)} for r in rows]
-    assert _staggered(as_rows)
+    assert staggered(as_rows)
