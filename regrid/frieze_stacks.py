@@ -21,12 +21,12 @@ __all__ = ["STAGGER_TOL", "staggered", "rows_along", "stacks_of", "as_friezes"]
 
 
 #: Rows stacked side by side form one lattice when each is shifted along from the one before as
-#: that one is from its own: the median, over neighbouring pairs of pairs of rows, of the change of
-#: shift (of the pitch, modulo one) is at most this. Calibrated on the lattices that validation
+#: that one is from its own: fewer than half of the changes of shift (of the pitch, modulo one) from
+#: one neighbouring pair of rows to the next exceed this. Calibrated on the lattices that validation
 #: passes to arbitration (20K vertices, the defaults): the largest single change is 0.21 on a
-#: flared wall (``flared_wall_family`` seeds 0-5), 0.04 on the other sheet families (seeds 0-5) and
-#: 0.27 on a torus's charts (``torus_family`` seeds 0-2, which are not tested), the median far
-#: lower; the rows of ``staggered_family`` change by 0.3 or more, a keyboard's by a quarter.
+#: flared wall (``flared_wall_family`` seeds 0-5, one change among many), 0.04 on the other sheet
+#: families (seeds 0-5) and 0.27 on a torus's charts (``torus_family`` seeds 0-2, where friezes are
+#: not searched); the rows of ``staggered_family`` change by 0.3 or more, a keyboard's by a quarter.
 STAGGER_TOL = 0.15
 
 
@@ -50,10 +50,10 @@ def staggered(rows, index=None):
         nodes from the first's (of the pitch, modulo one; from each node to
         the nearest of the row before, so a pitch that drifts does not
         smear it), per step across (``m`` steps shift a lattice's row ``m``
-        times one step's shift), and the median change of it from pair to
-        pair exceeds :data:`STAGGER_TOL`. A lattice's rows repeat one shift
-        (or drift slowly, or a distorted flattening bends one row); two
-        rows always form a lattice.
+        times one step's shift), and at least half of its changes from pair
+        to pair exceed :data:`STAGGER_TOL`. A lattice's rows repeat one
+        shift (or drift slowly, or a distorted flattening bends one row);
+        two rows always form a lattice.
     """
     if len(rows) < 3:
         return False
@@ -81,7 +81,7 @@ def staggered(rows, index=None):
 
 def rows_along(grid, validated, t):
     """The rows of a lattice grid's `validated` nodes along its generator `t` (one of its two), as the
-    row dicts of :func:`~regrid.frieze_rows.staggered`: the nodes of one index across, at least
+    row dicts of :func:`staggered`: the nodes of one index across, at least
     :data:`~regrid.frieze_rows.FRIEZE_MIN_ELEMENTS` of them."""
     G = np.asarray(grid.generators, float)
     axis = int(np.argmin(np.linalg.norm(G - np.asarray(t, float), axis=1)))
@@ -109,7 +109,8 @@ def stacks_of(found):
                 if b is a:
                     continue
                 match = [u for u in np.asarray(b[0].generators, float) if same_generator(t, u)]
-                if match and cKDTree(_validated_uv(a)).query(_validated_uv(b))[0].min() <= 2.5 * float(np.linalg.norm(t)):
+                reach = 2.5 * float(np.linalg.norm(t))
+                if match and cKDTree(_validated_uv(a)).query(_validated_uv(b))[0].min() <= reach:
                     group.append((b, match[0]))
             rows = [row for f, u in group for row in rows_along(f[0], f[1].validated, u)]
             if staggered(rows):
@@ -131,14 +132,13 @@ def as_friezes(stacks, friezes):
     """
     if not stacks:
         return [], friezes
-    nodes = np.concatenate([np.asarray(g.uv, float)[np.asarray(e.validated, bool)] for g, e, _ in stacks])
+    nodes = np.concatenate([_validated_uv(f) for f in stacks])
     reach = 0.3 * min(float(np.linalg.norm(np.asarray(g.generators, float), axis=1).min()) for g, _, _ in stacks)
     tree = cKDTree(nodes)
-    on = [f for f in friezes if np.any(tree.query(np.asarray(f[0].uv, float)[np.asarray(f[1].validated, bool)])[0]
-                                        <= reach)]
+    on = [f for f in friezes if np.any(tree.query(_validated_uv(f))[0] <= reach)]
     held = np.zeros(len(nodes), bool)
-    for g, e, _ in on:
-        held |= cKDTree(np.asarray(g.uv, float)[np.asarray(e.validated, bool)]).query(nodes)[0] <= reach
+    for f in on:
+        held |= cKDTree(_validated_uv(f)).query(nodes)[0] <= reach
     if held.mean() >= 0.5:
         return [], friezes
     return stacks, [f for f in friezes if not any(f is o for o in on)]
