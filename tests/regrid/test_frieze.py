@@ -309,3 +309,33 @@ def test_the_staggered_family_is_rows_of_one_pitch_that_form_no_lattice(seed):
     assert np.all(np.minimum(step, 1 - step) >= 0.3 - 1e-9)  # consecutive shifts apart: no three in a lattice
     as_rows = [{"t": t, "uv": r.nodes_flat, "validated": np.ones(len(r.nodes_flat), bool)} for r in rows]
     assert staggered(as_rows)
+
+
+def _lattice_over(rows, kind="lattice"):
+    """A stand-in for a (Grid, ValidatedElements, support) triple over the rows of :func:`_stack`: what
+    :func:`regrid.frieze_stacks.stacks_of` reads (kind, generators, ij, uv, validated)."""
+    from types import SimpleNamespace
+
+    uv = np.concatenate([r["uv"] for r in rows])
+    ij = np.concatenate([np.c_[np.arange(len(r["uv"])), np.full(len(r["uv"]), j)] for j, r in enumerate(rows)])
+    second = rows[1]["origin"] - rows[0]["origin"] if len(rows) > 1 else np.array([0.0, 10.0])
+    grid = SimpleNamespace(kind=kind, generators=np.array([rows[0]["t"], second]), ij=ij, uv=uv)
+    return grid, SimpleNamespace(validated=np.ones(len(uv), bool)), None
+
+
+def test_lattices_over_staggered_rows_are_stacks_and_friezes_holding_them_replace_them():
+    from regrid.frieze_stacks import as_friezes, stacks_of
+
+    keyboard = _stack((0.5, 0.25, 0.5))
+    one = _lattice_over(keyboard)
+    assert stacks_of([one]) == [one]
+    assert stacks_of([_lattice_over(_stack((0.5, 0.5, 0.5)))]) == []  # one shift: a lattice
+    # two lattices of two rows each, side by side along the rows' generator: the four rows are staggered
+    low, high = _lattice_over(keyboard[:2]), _lattice_over(keyboard[2:])
+    assert stacks_of([low, high]) == [low, high]
+    assert stacks_of([low]) == []  # two rows alone always form a lattice
+    # the friezes replace the stack when they hold half its elements, else it stays and they go
+    rows = [_lattice_over([r]) for r in keyboard]
+    assert as_friezes([one], rows) == ([], rows)
+    kept, friezes = as_friezes([one], rows[:1])
+    assert kept == [one] and friezes == []
