@@ -30,7 +30,7 @@ __all__ = ["STAGGER_TOL", "staggered", "rows_along", "stacks_of", "as_friezes"]
 STAGGER_TOL = 0.15
 
 
-def staggered(rows, index=None):
+def staggered(rows):
     """Whether rows of one generator, side by side, are staggered unevenly: not one lattice.
 
     Parameters
@@ -38,9 +38,6 @@ def staggered(rows, index=None):
     rows : sequence of dict
         Each with ``t`` (the generator, the first row's is used), ``uv``
         (node positions) and ``validated`` (which nodes are elements).
-    index : sequence of int, default=None
-        Each row's index across, when known (a lattice grid's); None takes
-        the number of rows between two neighbours from their spacing.
 
     Returns
     -------
@@ -68,11 +65,7 @@ def staggered(rows, index=None):
         spacing.append(float(np.median(d @ normal)) / L)
         shift.append(float(np.angle(np.mean(np.exp(2j * np.pi * (d @ along) / L)))) / (2 * np.pi))
     spacing, shift = np.array(spacing), np.array(shift)
-    if index is None:
-        steps = np.rint(spacing / max(float(spacing.min()), 1e-300))
-    else:
-        steps = np.abs(np.diff(np.asarray(index, float)[order]))
-    steps = np.maximum(steps, 1.0)
+    steps = np.maximum(np.rint(spacing / max(float(spacing.min()), 1e-300)), 1.0)  # rows missing between
     m, n = steps[:-1], steps[1:]
     # of two neighbouring pairs m and n steps apart, n times the first's shift is m times the second's
     change = np.abs((n * shift[:-1] - m * shift[1:] + 0.5) % 1.0 - 0.5) / np.maximum(m, n)

@@ -288,11 +288,8 @@ def test_rows_missing_from_a_stack_do_not_make_it_staggered():
 
     lattice = _stack((0.3,) * 5)
     assert not staggered(lattice[:2] + lattice[3:])  # a row missing: two steps of 0.3 shift 0.6
-    assert not staggered(lattice[:2] + lattice[3:], index=[0, 1, 3, 4, 5])
-    assert not staggered(lattice[:2] + lattice[3:], index=[5, 4, 2, 1, 0])  # indices counting down across
     keyboard = _stack((0.5, 0.25, 0.5, 0.25, 0.5))
     assert staggered(keyboard[:1] + keyboard[2:])  # a row missing, the others still step unevenly
-    assert staggered(keyboard[:1] + keyboard[2:], index=[0, 2, 3, 4, 5])
 
 
 @pytest.mark.parametrize("seed", range(6))
