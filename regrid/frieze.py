@@ -62,7 +62,6 @@ from .frieze_rows import (
     FRIEZE_MIN_ELEMENTS,
     N_CANDIDATES,
     SAME_T,
-    _components,
     domain_depth,
     pair_generators,
     pooled_signal,
@@ -337,8 +336,11 @@ def _groups(pairs, n):
     """The connected groups (sorted index lists) of at least two of the `n` rows linked by `pairs`."""
     if not pairs:
         return []
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
     E = np.asarray(pairs)
-    _, comp = _components(E, n)
+    _, comp = connected_components(coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n)), directed=False)
     linked = np.unique(E)
     return [sorted(int(a) for a in linked[comp[linked] == c]) for c in np.unique(comp[linked])]
 
