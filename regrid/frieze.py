@@ -41,9 +41,12 @@ accumulation image offers (:func:`row_generators`):
    more rows of one generator staggered unevenly
    (:func:`~regrid.frieze_stacks.staggered`: a keyboard's rows, each a
    frieze); a row along a lattice vector of a lattice grid within two of
-   its cells is dropped too; rows found from several candidate generators
-   that share elements keep the one with more (then the shorter
-   generator).
+   its cells is dropped too, unless it is staggered unevenly from that
+   lattice's rows along its generator (then the lattice is a stack of
+   friezes, ``FriezeSearch.stacked``: two rows of a keyboard read as a
+   lattice, the third beside them); rows found from several candidate
+   generators that share elements keep the one with more (then the
+   shorter generator).
 
 :func:`one_row` tells whether a lattice grid's validated nodes are a single
 row (no second row of two neighbouring elements): such a "lattice" has a
@@ -68,7 +71,7 @@ from .frieze_rows import (
     same_generator,
     validated_rows,
 )
-from .frieze_stacks import staggered
+from .frieze_stacks import rows_along, staggered
 from .image_sampling import local_maxima
 from .lattice import lattice_coordinates
 from .result import Grid, ValidatedElements
@@ -92,11 +95,16 @@ class FriezeSearch:
     longest : int, the most validated elements of any row seen, reported
         or not (for the "no grid" reason).
     reason : str, why no frieze was reported ("" when one was).
+    stacked : tuple of int, the indices (into ``lattices``) of the lattice
+        grids a row lies beside, along one of their generators, staggered
+        unevenly from their rows (:func:`~regrid.frieze_stacks.staggered`):
+        they are rows of a stack of friezes, to be searched again as such.
     """
 
     grids: tuple
     longest: int
     reason: str
+    stacked: tuple = ()
 
 
 def check_kinds(kinds, caller):
@@ -194,10 +202,11 @@ def find_friezes(image_2x, candidates, *, exclude=None, lattices=(), min_element
         generators of a failed lattice hypothesis).
     exclude : (H, W) bool ndarray, default=None
         Pixels of `image_2x` already owned by a grid: no element there.
-    lattices : sequence of Grid, default=()
+    lattices : sequence of (Grid, ValidatedElements), default=()
         Lattice grids found on the same surface: a row along one of their
         lattice vectors within two cells of their nodes continues them and
-        is not a frieze.
+        is not a frieze, unless it is staggered unevenly from their rows
+        (``FriezeSearch.stacked``).
     min_elements : int, default=4
         Fewest validated elements of a frieze (at least 4).
 
@@ -239,11 +248,11 @@ def find_friezes(image_2x, candidates, *, exclude=None, lattices=(), min_element
                 if row["validated"].sum() >= min_elements:
                     rows.append(row)
     rows = _distinct(rows, same_line=True)
-    rows, why = _not_lattice(rows, lattices)
+    rows, why, stacked = _not_lattice(rows, lattices)
     rows = _distinct(rows)
     out = tuple(_as_grid(image_2x, row, free) for row in rows)
     if out:
-        return FriezeSearch(out, longest, "")
+        return FriezeSearch(out, longest, "", stacked)
     if why:
         reason = why
     elif longest >= min_elements:
@@ -252,7 +261,7 @@ def find_friezes(image_2x, candidates, *, exclude=None, lattices=(), min_element
         reason = f"the longest row of repeated elements has {longest} (a frieze needs {min_elements})"
     else:
         reason = "no row of repeated elements"
-    return FriezeSearch((), longest, reason)
+    return FriezeSearch((), longest, reason, stacked)
 
 
 def _parallel(a, b, degrees=SAME_T[1]):
@@ -298,8 +307,12 @@ def _not_lattice(rows, lattices):
 
     Rows of one generator side by side form a lattice unless they are three
     or more staggered unevenly (:func:`~regrid.frieze_stacks.staggered`: a keyboard's rows).
+    A row along a generator of a lattice grid, staggered unevenly from that
+    grid's rows along it (with the other rows of that generator), does not
+    continue it: it is kept with those rows, and the grid's index is among
+    the ``stacked`` returned with the rows kept and the reason.
     """
-    drop = set()
+    multiple = set()  # rows of a generator and its multiple side by side
     stack = []  # pairs of rows of the same generator side by side
     for a in range(len(rows)):
         for b in range(a + 1, len(rows)):
@@ -315,21 +328,32 @@ def _not_lattice(rows, lattices):
                 if same_generator(ta, tb):
                     stack.append((a, b))
                 else:
-                    drop |= {a, b}
+                    multiple |= {a, b}
+    side_by_side = set()
     for group in _groups(stack, len(rows)):
         if not staggered([rows[a] for a in group]):
-            drop |= set(group)
-    why = "rows of one generator side by side form a lattice, not friezes" if drop else ""
+            side_by_side |= set(group)
+    continues, beside, stacked = set(), set(), set()
     for a, row in enumerate(rows):
         mine = row["uv"][row["validated"]]
-        for g in lattices:
+        for k, (g, elements) in enumerate(lattices):
             G = np.asarray(g.generators, float)
             reach = 2.0 * float(np.linalg.norm(G, axis=1).max())
             nodes = np.asarray(g.uv, float)
             near = cKDTree(nodes).query(mine)[0] <= reach if len(nodes) else np.zeros(len(mine), bool)
-            if near.any() and any(_on_lattice(row["t"], B) for B in (G, _local_basis(g, mine[near], reach))):
-                drop.add(a)
-    return [r for a, r in enumerate(rows) if a not in drop], why
+            if not (near.any() and any(_on_lattice(row["t"], B) for B in (G, _local_basis(g, mine[near], reach)))):
+                continue
+            along = [u for u in G if same_generator(row["t"], u)]
+            kin = {b for b, r in enumerate(rows) if b == a or same_generator(r["t"], row["t"])} - multiple
+            if along and staggered(rows_along(g, elements.validated, along[0]) + [rows[b] for b in sorted(kin)]):
+                stacked.add(k)
+                beside |= kin
+            else:
+                continues.add(a)
+    lattice = (side_by_side - beside) | multiple
+    why = "rows of one generator side by side form a lattice, not friezes" if lattice else ""
+    drop = lattice | continues
+    return [r for a, r in enumerate(rows) if a not in drop], why, tuple(sorted(stacked))
 
 
 def _groups(pairs, n):

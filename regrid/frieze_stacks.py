@@ -43,7 +43,8 @@ def staggered(rows):
     -------
     bool
         True when three or more rows are shifted along unevenly: sorted
-        across, each neighbouring pair gives the shift of the second row's
+        across (rows less than 0.3 of the pitch apart across are one row),
+        each neighbouring pair gives the shift of the second row's
         nodes from the first's (of the pitch, modulo one; from each node to
         the nearest of the row before, so a pitch that drifts does not
         smear it), per step across (``m`` steps shift a lattice's row ``m``
@@ -58,7 +59,14 @@ def staggered(rows):
     L = float(np.linalg.norm(t))
     along, normal = t / L, np.array([-t[1], t[0]]) / L
     nodes = [np.asarray(r["uv"], float)[np.asarray(r["validated"], bool)] for r in rows]
-    order = np.argsort([float(np.median(p @ normal)) for p in nodes])
+    across = np.array([float(np.median(p @ normal)) for p in nodes])
+    order = np.argsort(across)
+    # a row and its continuation on the same line are one row
+    line = np.r_[0, np.cumsum(np.diff(across[order]) >= 0.3 * L)]
+    nodes = [np.concatenate([nodes[k] for k in order[line == c]]) for c in range(int(line[-1]) + 1)]
+    if len(nodes) < 3:
+        return False
+    order = range(len(nodes))
     spacing, shift = [], []
     for a, b in zip(order[:-1], order[1:]):
         d = nodes[b] - nodes[a][cKDTree(nodes[a]).query(nodes[b])[1]]

@@ -517,8 +517,9 @@ def with_friezes(found, image_2x, first, kinds, reason, min_elements, max_grids)
     of the frieze search (:func:`regrid.frieze.find_friezes`) on the
     pixels no lattice kept owns. Lattices over rows staggered unevenly
     (:func:`regrid.frieze_stacks.stacks_of`: one lattice's rows, or those of
-    lattices side by side along one generator) are searched as friezes too,
-    on their cells; the friezes replace them when they hold half their
+    lattices side by side along one generator; or a lattice beside a row
+    staggered from its rows, ``FriezeSearch.stacked``) are searched as
+    friezes too, on their cells; the friezes replace them when they hold half their
     elements (:func:`regrid.frieze_stacks.as_friezes`); a lattice over the whole surface
     (``full_support``) leaves no search. At most `max_grids` grids in all
     (:func:`reported_kinds` then keeps the kinds asked for).
@@ -538,9 +539,16 @@ def with_friezes(found, image_2x, first, kinds, reason, min_elements, max_grids)
         if generators is not None and np.all(np.isfinite(generators.vectors)):
             candidates.append(np.asarray(generators.vectors, float))
         candidates.append(row_generators(accumulation))
-        owned = [owned_pixels(image_2x, g, e) for g, e, _ in found]
-        search = find_friezes(image_2x, np.concatenate(candidates), exclude=np.any(owned, axis=0) if owned else None,
-                              lattices=[g for g, _, _ in found], min_elements=min_elements)
+        while True:
+            owned = [owned_pixels(image_2x, g, e) for g, e, _ in found]
+            search = find_friezes(image_2x, np.concatenate(candidates), exclude=np.any(owned, axis=0) if owned else None,
+                                  lattices=[(g, e) for g, e, _ in found], min_elements=min_elements)
+            if not search.stacked:
+                break
+            # a row staggered from the rows of a lattice beside it: that lattice is a stack too, searched again
+            late = [found[k] for k in search.stacked]
+            stacks += late
+            found = [f for f in found if not any(f is r for r in late)]
         friezes = [(g, e, None) for g, e in search.grids]
         kept, friezes = as_friezes(stacks, friezes)
         found = [f for f in order if any(f is k for k in found + kept)] + friezes

@@ -8,6 +8,7 @@ single element) and a row of three give no grid; a lattice is never reported as 
 """
 
 import functools
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -147,8 +148,27 @@ def test_a_row_continuing_a_drifting_lattice_at_its_rim_is_not_a_frieze(stretch)
     assert _on_lattice(beyond["t"], grid.generators) == (stretch == 0.0)   # the median basis misses it
     # a row nearby whose pitch is no lattice vector stays a frieze
     other = _row_along([0.0, 13.0], [rim + 2 * local, 0.0], 5)
-    kept, _ = _not_lattice([beyond, other], [grid])
-    assert len(kept) == 1 and kept[0] is other
+    kept, _, stacked = _not_lattice([beyond, other], [(grid, SimpleNamespace(validated=np.ones(len(grid.uv), bool)))])
+    assert len(kept) == 1 and kept[0] is other and stacked == ()
+
+
+def test_a_row_staggered_from_the_rows_of_a_lattice_beside_it_makes_that_lattice_a_stack():
+    from regrid.frieze import _not_lattice
+
+    # two rows of a keyboard read as a lattice, its third row beside them
+    keyboard = _stack((0.5, 0.25))
+    grid, elements, _ = _lattice_over(keyboard[:2])
+    kept, _, stacked = _not_lattice(keyboard[2:], [(grid, elements)])
+    assert len(kept) == 1 and kept[0] is keyboard[2] and stacked == (0,)
+    # the third row of a lattice continues it
+    lattice = _stack((0.5, 0.5))
+    grid, elements, _ = _lattice_over(lattice[:2])
+    assert _not_lattice(lattice[2:], [(grid, elements)]) == ([], "", ())
+    # the rest of a lattice's row, on its line, continues it whatever the shift
+    keyboard[1]["uv"] = keyboard[1]["uv"][:3]
+    on_line = {**keyboard[0], "uv": keyboard[0]["uv"] + np.array([60.0, 0.0])}
+    grid, elements, _ = _lattice_over(keyboard[:3])
+    assert _not_lattice([on_line], [(grid, elements)])[0] == []
 
 
 @pytest.mark.parametrize("seed", [27, 35])
@@ -311,7 +331,6 @@ def test_the_staggered_family_is_rows_of_one_pitch_that_form_no_lattice(seed):
 def _lattice_over(rows, kind="lattice"):
     """A stand-in for a (Grid, ValidatedElements, support) triple over the rows of :func:`_stack`: what
     :func:`regrid.frieze_stacks.stacks_of` reads (kind, generators, ij, uv, validated)."""
-    from types import SimpleNamespace
 
     uv = np.concatenate([r["uv"] for r in rows])
     ij = np.concatenate([np.c_[np.arange(len(r["uv"])), np.full(len(r["uv"]), j)] for j, r in enumerate(rows)])
