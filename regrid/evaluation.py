@@ -102,10 +102,14 @@ def _generator_errors(found, found_kind, truth, truth_kind):
     Lattices: :func:`regrid.lattice.lattice_errors`. Friezes (one generator):
     the relative error of its length, and NaN for the angle (a row's
     direction in the flattening is arbitrary; there is no second generator
-    to measure it from). A grid of the other kind: both infinite.
+    to measure it from). Rotational grids: both NaN (their order, angular
+    step and centre are scored by :func:`score_rotational`). A grid of the
+    other kind: both infinite.
     """
     if found_kind != truth_kind:
         return np.inf, np.inf
+    if truth_kind == "rotational":
+        return float("nan"), float("nan")
     if truth_kind != "frieze":
         return lattice_errors(found, truth)
     la, lb = float(np.linalg.norm(found)), float(np.linalg.norm(truth))
@@ -133,8 +137,9 @@ def score_detection(shape, result, *, tolerance=MATCH_TOLERANCE):
         detected grid matched to it, the one holding most of its nodes, or
         None), ``kind`` (that grid's) and ``kind_ok`` (the same as the
         truth's), ``length_error`` (max relative error of the sorted generator
-        lengths; for a frieze of its one generator, infinite for a grid of
-        the other kind), ``angle_error_deg`` (NaN for a frieze), ``recall``, ``precision``, ``iou``
+        lengths; for a frieze of its one generator, NaN for a rotational
+        grid, infinite for a grid of the other kind), ``angle_error_deg``
+        (NaN for a frieze or a rotational grid), ``recall``, ``precision``, ``iou``
         (vertices of the grid's elements against the lattice's cells),
         ``offset`` (median distance of the grid's nodes to their nearest
         true node, as a fraction of the shortest true generator: 0 for the

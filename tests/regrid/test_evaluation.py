@@ -232,3 +232,18 @@ def test_a_lattice_grid_on_a_frieze_is_the_wrong_kind():
     grid = (G, row.nodes_xyz, {"local_generators": local, "median_generators": G}, row.structured)
     [m] = score_detection(s, fake_result(s, [grid]))["lattices"]
     assert m["kind"] == "lattice" and not m["kind_ok"] and m["recall"] == 1.0
+
+
+def test_a_rotational_truth_is_scored_by_its_nodes():
+    from dataclasses import replace
+
+    shape = synthetic.make_rotational("rosette_family", seed=0, n_vertices=2_000)
+    lat = shape.lattices[0]
+    result = fake_result(shape, [truth_grid(lat)])
+    as_ring = replace(result, grids=(replace(result.grids[0], kind="rotational", order=len(lat.nodes_xyz)),))
+    m = score_detection(shape, as_ring)["lattices"][0]
+    assert m["kind_ok"] and m["recall"] == 1.0 and m["precision"] == 1.0
+    assert np.isnan(m["length_error"]) and np.isnan(m["angle_error_deg"])   # score_rotational scores the ring
+    # the same nodes as a lattice grid: the wrong kind
+    m = score_detection(shape, result)["lattices"][0]
+    assert not m["kind_ok"] and m["length_error"] == np.inf
