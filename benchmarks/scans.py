@@ -5,7 +5,8 @@ Usage: python3 benchmarks/scans.py [--scans "../shared/scans/*.obj"] [--modes de
                                    [--markdown]
 
 For the disc reference (``regrid demo``'s square, 50K vertices, written as a
-PLY here) and then every scan, once per mode of :data:`MODES` (the CLI flags
+PLY here; run first, after half the scans and last, the ratios against the
+median of the three) and every scan, once per mode of :data:`MODES` (the CLI flags
 of that mode; edit them there when the CLI changes), runs ``PYTHON -m
 regrid.filters detect SCAN -o OUT.ply --report OUT.json`` and prints one row:
 file, mode, vertices (after preparation where the report says so), exit code,
@@ -134,9 +135,12 @@ def main():
                  mem_limit=mem_limit, timeout=args.timeout, env=env)
         table = report_out.table(["file", "mode", "vertices", "exit", "grids / reason", "s", "x disc", "peak MB"],
                                  widths=(22, 10, 9, 6, args.reason_width, 7, 7, 9))
-        disc_s = None
-        full = []
-        jobs = [(disc, "default")] + [(s, m) for s in scans for m in modes]
+        full, rows = [], []
+        scan_jobs = [(s, m) for s in scans for m in modes]
+        half = len(scan_jobs) // 2
+        # the disc before, amid and after the scans: the reference is their median (one run of it
+        # moves by a third between runs on a shared machine)
+        jobs = [(disc, "default"), *scan_jobs[:half], (disc, "default"), *scan_jobs[half:], (disc, "default")]
         for path, mode in jobs:
             name = os.path.basename(path)
             stem = f"{os.path.splitext(name)[0]}.{mode}"
@@ -146,8 +150,6 @@ def main():
             cli = ["detect", path, "-o", os.path.join(out, stem + ".ply"), "--report", report, *MODES[mode]]
             code, seconds, rss, stderr = _run(args.python, cli, mem_limit=mem_limit, timeout=args.timeout, env=env)
             what, rep = _outcome(code, report, stderr)
-            if disc_s is None:
-                disc_s = seconds
             n = None
             if rep is not None:
                 n = (rep.get("parameters", {}).get("prepare", {}) or {}).get("vertices_after") \
@@ -156,10 +158,14 @@ def main():
                 n = f"{_count_vertices(path)}{'*' if MODES[mode] else ''}"
             if code == 1 and "MemoryError" in stderr or "Cannot allocate" in stderr:
                 what = f"memory limit ({args.mem_limit_gb:g} GB): {what}"
-            full.append((name, mode, what))
+            if path != disc or not full:
+                full.append((name, mode, what))
             what = what if len(what) <= args.reason_width - 1 else what[:args.reason_width - 2] + "…"
-            table.row(name, mode, n if n is not None else "?", code, what, f"{seconds:.1f}", f"{seconds / disc_s:.2f}",
-                      f"{rss:.0f}")
+            rows.append((path == disc, [name, mode, n if n is not None else "?", code, what, seconds, rss]))
+        disc_s = sorted(r[5] for is_disc, r in rows if is_disc)[1]
+        for _, r in rows:
+            table.row(*r[:5], f"{r[5]:.1f}", f"{r[5] / disc_s:.2f}", f"{r[6]:.0f}")
+        report_out.note(f"x disc: against the median of the disc's three runs ({disc_s:.1f} s)")
         report_out.note("\\* vertices of the input (the run left no report of its preparation)"
                         if args.markdown else "* vertices of the input (the run left no report of its preparation)")
         for name, mode, what in full:

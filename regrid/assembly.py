@@ -17,7 +17,7 @@ from .result import Flattening, Grid, RegularityResult, ValidatedElements
 from .search import offset_labels
 
 __all__ = ["StageOutputs", "result_from_grids", "no_grid_result", "result_from_pieces", "result_from_charts",
-           "with_drift"]
+           "result_from_part_row", "with_drift"]
 
 
 @dataclass(frozen=True)
@@ -232,3 +232,17 @@ def with_drift(grid, validated, points=None):
     return replace(grid, info={**grid.info, "drift": drift, "median_generators": median, "local_generators": full})
 
 
+def result_from_part_row(V, result, rows, *, clock, progress):
+    """`result`, a relief search that found no grid, with the row of parts `rows` (a :class:`regrid.parts.PartRow`).
+
+    No row: the same answer, the row's reason added to the result's. A row:
+    the one frieze, its parts labelled on the surface; the flattening and
+    the descriptor stay, the images go (the row was not found on them).
+    """
+    if not rows:
+        return replace(result, reason=f"{result.reason}; {rows.reason}", timings=clock.total())
+    progress(1.0, "done")
+    return replace(result, detected=True, reason="", image=None, accumulation=None, generators=None,
+                   grids=(rows.grid,), labels=rows.labels,
+                   grid_per_vertex=np.where(rows.labels > 0, 0, -1).astype(np.int32), elements=(rows.elements,),
+                   node_xyz=(rows.node_xyz,), node_vertex=(rows.node_vertex,), wraps=(None,), timings=clock.total())

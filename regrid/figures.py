@@ -79,7 +79,15 @@ def stages_figure(result, V, F):
     axes = [fig.add_subplot(2, 3, k + 1) for k in range(5)]
     ax3d = fig.add_subplot(2, 3, 6, projection="3d")
 
-    uv, ok = _flattening_panel(axes[0], result, V, F)
+    if _parts_row(result):
+        # found from the solid's thickness: the lattice search's flattening is not the row's
+        uv, ok = None, None
+        axes[0].text(0.5, 0.5, textwrap.fill("a row of parts standing on the body, found from the solid's "
+                                             "thickness with no flattening (no relief lattice)", 50),
+                     ha="center", va="center", fontsize=9, transform=axes[0].transAxes)
+        axes[0].set_axis_off()
+    else:
+        uv, ok = _flattening_panel(axes[0], result, V, F)
     image = result.image
     if image is not None:
         _show_image(axes[1], image, image.values, "descriptor image")
@@ -196,10 +204,31 @@ def _grid_panel(ax, result, V, F, uv, ok):
             elif kinds == ["rotational"]:
                 grid = result.grids[0]
                 ax.set_title(f"rotational: order {grid.order}, {len(grid.radii)} ring(s)", fontsize=9)
-    if image is None:
+    if image is None and _parts_row(result):
+        _parts_panel(ax, result)
+    elif image is None:
         ax.text(0.5, 0.5, textwrap.fill(f"no grid: {result.reason}", 50), ha="center", va="center",
                 fontsize=9, transform=ax.transAxes)
         ax.set_axis_off()
+
+
+def _parts_row(result):
+    """Whether every grid of `result` is a row of parts (:func:`regrid.parts.find_part_rows`)."""
+    return bool(result.detected and result.grids and all(g.info.get("parts") for g in result.grids))
+
+
+def _parts_panel(ax, result):
+    """A row of parts (found from the solid's thickness, on no image): its feet along the row and its gaps."""
+    grid = result.grids[0]
+    s = np.asarray(grid.uv, float)[:, 0]
+    ax.plot(s, np.zeros_like(s), "-", color="0.4", lw=1.0)
+    ax.plot(s, np.zeros_like(s), "s", ms=7, color="tab:red", mec="k", mew=0.5)
+    for a, b, gap in zip(s[:-1], s[1:], grid.info.get("gaps", [])):
+        ax.text(0.5 * (a + b), 0.02 * max(np.ptp(s), 1e-12), f"{gap:.4g}", ha="center", fontsize=7)
+    ax.set_ylim(-0.25 * max(np.ptp(s), 1e-12), 0.25 * max(np.ptp(s), 1e-12))
+    ax.set_yticks([])
+    ax.set_xlabel("geodesic distance along the row, between the parts' feet")
+    ax.set_title(f"frieze of parts: {len(s)} alike thin parts, pitch {float(grid.generators[0, 0]):.4g}", fontsize=9)
 
 
 def _rings(ax, grid, colour):

@@ -18,13 +18,15 @@ import numpy as np
 from . import _checks
 from ._progress import as_progress, subprogress
 from .arbitration import arbitrate
-from .assembly import StageOutputs, no_grid_result, result_from_charts, result_from_grids, result_from_pieces
+from .assembly import (StageOutputs, no_grid_result, result_from_charts, result_from_grids, result_from_part_row,
+                       result_from_pieces)
 from .charts import MAX_GLOBAL_DISTORTION, detect_on_charts, split_at_creases, split_into_panels, surface_topology
 from .descriptor import compute_descriptor, detail_band
 from .descriptor_image import choose_pixel_size, dominant_period, rasterize_descriptor
 from .frieze import KINDS, check_kinds
 from .lmds import MIN_LANDMARKS, flatten, flatten_prefix, flattenable_vertices
 from .mesh import face_areas, submesh
+from .parts import find_part_rows
 from .result import Flattening
 from .rotational import with_rotational
 from .search import EXTRA_GRID_FACTOR, GridSearch, reported_kinds, with_friezes
@@ -221,6 +223,14 @@ def detect_regularity(
     >>> bool(result), result.labels.shape == (len(shape.V),)
     (True, True)
     """
+    return _detect(V, F, part_rows=True, n_landmarks=n_landmarks, seed=seed, n_smooth=n_smooth, max_size=max_size,
+                   patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids, kinds=kinds,
+                   flattening=flattening, descriptor=descriptor, flatten_options=flatten_options, progress=progress)
+
+
+def _detect(V, F, *, part_rows, n_landmarks, seed, n_smooth, max_size, patch, sigma, min_elements, max_grids, kinds,
+            flattening=None, descriptor=None, flatten_options=None, progress=None):
+    """:func:`detect_regularity`; `part_rows` False skips the row of parts (a piece of a surface has none of its own)."""
     V, F = _checks.check_mesh(V, F, _CALLER)
     n_landmarks = _checks.check_int(n_landmarks, "n_landmarks", _CALLER, min=MIN_LANDMARKS)
     seed = _checks.check_int(seed, "seed", _CALLER, min=0)
@@ -244,6 +254,19 @@ def detect_regularity(
                       patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids,
                       kinds=",".join(kinds))
     clock = _Clock()
+    result = _search(V, F, clock, progress, parameters, kinds, n_landmarks=n_landmarks, seed=seed, n_smooth=n_smooth,
+                     max_size=max_size, patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids,
+                     flattening=flattening, descriptor=descriptor, flatten_options=flatten_options)
+    if result.detected or "frieze" not in kinds or not part_rows:
+        return result
+    rows = find_part_rows(V, F, min_elements=min_elements)
+    clock.lap("parts")
+    return result_from_part_row(V, result, rows, clock=clock, progress=progress)
+
+
+def _search(V, F, clock, progress, parameters, kinds, *, n_landmarks, seed, n_smooth, max_size, patch, sigma,
+            min_elements, max_grids, flattening, descriptor, flatten_options):
+    """The relief search of :func:`detect_regularity` after its checks (flattening, pieces or charts)."""
     own_descriptor = descriptor is None
     topology = surface_topology(V, F)
     beside = _descriptor_beside(V, F, topology, flattening, n_smooth) if own_descriptor else None
@@ -465,7 +488,7 @@ def _detect_pieces(V, F, pieces, topology, why, clock, parameters, progress, opt
         # on each (benchmarks/closed.py: plain_capped)
         share = _area(Vp, Fp) / max(area, np.finfo(float).tiny)
         landmarks = int(min(options["n_landmarks"], max(_PIECE_LANDMARKS, round(options["n_landmarks"] * share))))
-        results.append(detect_regularity(Vp, Fp, progress=sub, **{**options, "n_landmarks": landmarks}))
+        results.append(_detect(Vp, Fp, part_rows=False, progress=sub, **{**options, "n_landmarks": landmarks}))
         maps.append(old)
     return result_from_pieces(V, F, results, maps, why=why, clock=clock, parameters=parameters,
                               progress=progress, topology=topology)

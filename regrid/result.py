@@ -383,7 +383,11 @@ def _grid_summary(grid, elements, node_xyz, node_vertex, wrap=None):
         "wrap": None if wrap is None else [int(x) for x in wrap],
         "median_generators": None if median is None else jsonable(np.asarray(median, float), finite=True),
         "drift": None if "drift" not in grid.info else jsonable(grid.info["drift"], finite=True),
+        "source": "parts" if grid.info.get("parts") else "relief",
     }
+    if grid.info.get("parts"):
+        out.update(gaps=[float(x) for x in grid.info["gaps"]],
+                   part_vertices=[int(x) for x in grid.info["part_vertices"]])
     if grid.kind == "rotational":
         out.update(centre={"vertex": int(grid.centre_vertex),
                            "xyz": None if grid.centre_xyz is None else [float(x) for x in grid.centre_xyz],
@@ -411,7 +415,11 @@ def summary(result):
     drift: how far they spread — ``length`` per generator and ``angle_deg``
     as half their range, ``turn_deg``, ``max_length_dev``,
     ``max_angle_dev_deg``, ``nodes``, and ``space``, ``"uv"`` or ``"xyz"``
-    for a grid stitched over charts), ``timings`` (seconds per stage and ``total``), ``parameters``.
+    for a grid stitched over charts), source: ``"relief"`` (found in the
+    descriptor image) or ``"parts"`` (a row of alike thin parts standing on
+    the body, :func:`regrid.parts.find_part_rows`, which adds ``gaps``:
+    the geodesic distances between consecutive feet, and
+    ``part_vertices``), ``timings`` (seconds per stage and ``total``), ``parameters``.
     Only validated nodes are listed; an empty ``grids`` list means no
     regular structure was found.
     """

@@ -28,7 +28,7 @@ STAGES = [
     "image_sampling", "grid_geometry", "synthetic", "geodesic_records", "geodesic_march", "geodesics", "lmds",
     "descriptor", "descriptor_image", "accumulation", "repeats", "regional", "autocorrelation", "phase",
     "node_matching", "lattice_tracking", "refinement", "validation", "labels", "arbitration", "search",
-    "rotational_centre", "ring_checks", "rotational", "assembly",
+    "rotational_centre", "ring_checks", "rotational", "parts", "assembly",
     "charts", "pipeline", "figures",
 ]
 # `charts` is a package (regrid/charts/): each module may import earlier stages, and its
@@ -69,7 +69,11 @@ def test_no_pymeshlab_or_filters_in_regrid():
     for path in ROOT.rglob("*.py"):
         for name in _imports(path):
             assert not name.startswith("pymeshlab"), f"{path} imports pymeshlab"
-            assert "filters" not in name.split("."), f"{path} imports the filters layer"
+            # the project's own filters layer (filters, regrid.filters or a relative ..filters), not a
+            # third party's module of that name (skimage.filters)
+            parts = name.split(".")
+            assert not (parts[0] in ("filters", "regrid", "") and "filters" in parts), \
+                f"{path} imports the filters layer"
 
 
 def _stage_modules():

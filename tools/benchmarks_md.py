@@ -55,6 +55,7 @@ SECTIONS = [
     ("staggered_fresh", "benchmarks/friezes.py --families staggered_family --seeds "
                         + ",".join(str(s) for s in range(3000, 3020)) + " --n-vertices 30000 --markdown"),
     ("rotational", "benchmarks/rotational.py --seeds 60-79 --n-vertices 20000 --markdown"),
+    ("parts", "benchmarks/parts.py --seeds 20-39 --n-vertices 20000 --rows --markdown"),
     ("detect", "benchmarks/detect.py --markdown"),
     ("flatten", "benchmarks/flatten.py --quick --child-sizes '' --markdown"),
     ("scaling", "benchmarks/scaling.py --sections stages --sizes 50000,250000 --markdown"),

@@ -39,7 +39,8 @@ and signed distances), ``triangulate``, ``bends``, ``stamps``, ``sheet``
 (:func:`stamped_sheet` and the element layers), ``shapes`` (named shapes and
 plates), ``families``, ``nearregular`` (warped lattices), ``wall`` (a
 tapered mug wall), ``cup`` (a closed cup with a handle), ``slab`` (a closed
-slab with rounded edges, its lattice on the top face) and ``decimation``
+slab with rounded edges, its lattice on the top face), ``parts`` (a row of
+alike posts or arches standing on a closed slab, :func:`make_parts`) and ``decimation``
 (:func:`decimate`, :func:`make_decimated`: publishers' coarse meshes).
 """
 
@@ -51,6 +52,7 @@ from .families import (FAMILIES, FLARED_FAMILIES, FRIEZE_FAMILIES, FRIEZE_NEGATI
                        NEGATIVE_FAMILIES, make_family)
 from .frieze import frieze_row
 from .nearregular import lattice_drift
+from .parts import PARTS_FAMILIES, PARTS_NEGATIVE_FAMILIES, make_parts
 from .rotational import ROTATIONAL_FAMILIES, ROTATIONAL_NEGATIVE_FAMILIES, make_rotational
 from .shapes import NAMES, flat_plate, make, plate_with_hole, rolled_plate
 from .sheet import stamped_sheet
@@ -79,6 +81,9 @@ __all__ = [
     "ROTATIONAL_FAMILIES",
     "ROTATIONAL_NEGATIVE_FAMILIES",
     "make_rotational",
+    "PARTS_FAMILIES",
+    "PARTS_NEGATIVE_FAMILIES",
+    "make_parts",
     "stamped_sheet",
     "bend_sheet",
     "reduce_generators",

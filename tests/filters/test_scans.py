@@ -133,3 +133,27 @@ def test_the_bead_bowls_wall_cut_open_is_one_near_regular_grid():
     assert sizes[0] >= 250 and (len(sizes) == 1 or sizes[1] <= 0.1 * sizes[0])
     big = max(result.grids, key=lambda g: len(g.ij))
     assert np.all((np.linalg.norm(big.generators, axis=1) > 0.004) & (np.linalg.norm(big.generators, axis=1) < 0.007))
+
+
+@pytest.mark.slow  # ~25 s on 2 shared cores
+def test_the_file_sorters_dividers_are_one_frieze_of_five(tmp_path):
+    """The scanned file sorter: 5 arched dividers standing on a closed base, ~57 mm apart. They are parts of
+    their own (thin against the base), no relief: the frieze comes from the parts stage. Before
+    2026-12-25 it gave no grid. Measured: one frieze of 5, pitch 58.0 mm, gaps 56.5-59.7 mm, each divider
+    ~3,000 of the prepared mesh's vertices, the base unlabelled."""
+    out = subprocess.run([sys.executable, "-m", "regrid.filters", "detect", os.path.join(SCANS, "file_sorter.obj"),
+                          "-o", str(tmp_path / "l.ply"), "--report", str(tmp_path / "r.json"), "--quiet"],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    rep = json.loads((tmp_path / "r.json").read_text())
+    assert [(g["kind"], g["source"], g["elements"]) for g in rep["grids"]] == [("frieze", "parts", 5)]
+    g = rep["grids"][0]
+    assert 0.052 <= g["generator_lengths"][0] <= 0.062  # ~57 mm
+    assert max(abs(x / g["generator_lengths"][0] - 1) for x in g["gaps"]) <= 0.12
+    labelled = io.read_mesh(tmp_path / "l.ply")
+    label = np.asarray(labelled.attributes["label"])
+    assert sorted(np.unique(label[label > 0])) == [1, 2, 3, 4, 5]
+    counts = np.bincount(label[label > 0])[1:]
+    assert counts.min() >= 0.8 * counts.max()  # five alike dividers
+    # the base (everything else, most of the mesh) is unlabelled
+    assert np.count_nonzero(label <= 0) > 0.5 * len(label)

@@ -1,0 +1,95 @@
+"""Rows of repeated parts (issue 23: a file sorter's dividers): alike thin parts standing on a body.
+
+Families with exact truth (regrid.synthetic.PARTS_FAMILIES): 4-9 posts or arches in a row on a
+closed slab, flat or bent, with bigger posts off the row. Bars: one grid, of kind "frieze", found
+from the parts (``info["parts"]``), its element count exact, recall and precision 1, its pitch
+within 2 %. Negatives (alike parts at uneven gaps, or parts of their own sizes at even gaps) and a
+row of three give no grid with the reason; open sheets have no thin parts.
+"""
+
+import functools
+
+import numpy as np
+import pytest
+
+from regrid import detect_regularity, synthetic
+from regrid.errors import NoGridError
+from regrid.applications import lattice_frame
+from regrid.evaluation import score_detection
+from regrid.mesh import connected_components, submesh
+from regrid.parts import find_part_rows, thickness
+from regrid.result import summary
+
+N_VERTICES = 20_000
+# the parts are their own components (standing on the slab, not welded to it): the lattice stage
+# flattens the slab alone and says so
+pytestmark = pytest.mark.filterwarnings("ignore:.*outside the largest connected component")
+N_LANDMARKS = 300
+
+
+@functools.lru_cache(maxsize=None)
+def _shape(name, seed, n_vertices=N_VERTICES):
+    return synthetic.make_parts(name, seed=seed, n_vertices=n_vertices)
+
+
+@functools.lru_cache(maxsize=None)
+def _detected(name, seed):
+    s = _shape(name, seed)
+    return detect_regularity(s.V, s.F, n_landmarks=N_LANDMARKS)
+
+
+@pytest.mark.parametrize("seed", (0, *(pytest.param(s, marks=pytest.mark.slow) for s in (1, 2, 3, 4, 5))))
+def test_a_row_of_parts_is_one_frieze_at_the_bars(seed):
+    s = _shape("parts_family", seed)
+    r = _detected("parts_family", seed)
+    score = score_detection(s, r)
+    (m,) = score["lattices"]
+    assert r.detected and len(r.grids) == 1 and score["spurious_grids"] == 0, r.reason
+    assert r.grids[0].kind == "frieze" and r.grids[0].info["parts"] and m["kind_ok"]
+    assert m["n_found"] == m["n_true"] == s.params["n_parts"]
+    assert m["recall"] == 1.0 and m["precision"] == 1.0
+    assert m["length_error"] <= 0.02
+    # each part's vertices carry its element's label, nothing else does
+    assert set(np.unique(r.labels[s.structured])) == set(range(1, m["n_true"] + 1))
+    assert np.all(r.labels[~s.structured] == 0)
+    rep = summary(r)["grids"][0]
+    assert rep["kind"] == "frieze" and [n["ij"] for n in rep["nodes"]] == [[i, 0] for i in range(m["n_true"])]
+
+
+@pytest.mark.parametrize("seed", (0, 1, *(pytest.param(s, marks=pytest.mark.slow) for s in (2, 3, 4, 5))))
+def test_parts_at_uneven_gaps_or_of_other_sizes_are_no_grid(seed):
+    r = _detected("parts_negative_family", seed)
+    assert not r.detected and not r.grids
+    assert "thin parts" in r.reason
+
+
+def test_a_row_of_three_parts_is_no_grid_with_the_reason():
+    s = _shape("parts_family", 4)  # 4 arches: drop the last
+    _, comp = connected_components(s.F, len(s.V))
+    last = comp[np.argmin(np.linalg.norm(s.V - s.nodes_xyz[-1], axis=1) + 1e9 * ~s.structured)]
+    V, F, _ = submesh(s.V, s.F, comp != last)
+    r = find_part_rows(V, F)
+    assert not r and r.info["parts"] == 3 and "3 thin parts" in r.reason and "need 4" in r.reason
+
+
+def test_an_open_sheet_has_no_thin_parts():
+    s = synthetic.make("square", n_vertices=6000)
+    r = find_part_rows(s.V, s.F)
+    assert not r and "open surface" in r.reason
+
+
+def test_thickness_is_the_distance_through_the_solid():
+    """A closed slab: its top face's thickness is the slab's; an arch's tube: its diameter."""
+    s = _shape("parts_family", 0)
+    T = thickness(s.V, s.F)
+    top = np.isfinite(s.flat).all(axis=1)
+    t = s.params["thickness"]
+    assert abs(np.median(T[top]) / t - 1) < 0.1
+    tube = s.structured
+    assert abs(np.median(T[tube]) / (2 * s.params["radius"]) - 1) < 0.15
+
+
+def test_the_applications_refuse_a_row_of_parts():
+    r = _detected("parts_family", 0)
+    with pytest.raises(NoGridError, match="row of parts"):
+        lattice_frame(r)
