@@ -235,12 +235,14 @@ def with_drift(grid, validated, points=None):
 def result_from_part_row(V, result, rows, *, clock, progress):
     """`result`, a relief search that found no grid, with the row of parts `rows` (a :class:`regrid.parts.PartRow`).
 
-    No row: the same answer, the row's reason added to the result's. A row:
+    No row: the same answer, the row's reason added to the result's (not on
+    an open surface, where parts have no thickness to tell them by). A row:
     the one frieze, its parts labelled on the surface; the flattening and
     the descriptor stay, the images go (the row was not found on them).
     """
     if not rows:
-        return replace(result, reason=f"{result.reason}; {rows.reason}", timings=clock.total())
+        reason = result.reason if rows.open_surface else f"{result.reason}; {rows.reason}"
+        return replace(result, reason=reason, timings=clock.total())
     progress(1.0, "done")
     return replace(result, detected=True, reason="", image=None, accumulation=None, generators=None,
                    grids=(rows.grid,), labels=rows.labels,

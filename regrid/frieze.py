@@ -84,6 +84,8 @@ KINDS = ("lattice", "frieze", "rotational")
 
 
 _PEAK_Z = 2.0  # least robust z-score of log A at a candidate generator
+#: Searches again after taking the rows found off the surface (a faint row beside strong ones).
+_PEELS = 2
 
 
 @dataclass(frozen=True)
@@ -215,17 +217,53 @@ def find_friezes(image_2x, candidates, *, exclude=None, lattices=(), min_element
     FriezeSearch
     """
     min_elements = max(int(min_elements), FRIEZE_MIN_ELEMENTS)
-    px = float(image_2x.pixel_size)
     domain = np.asarray(image_2x.domain, bool)
     free = domain if exclude is None else domain & ~np.asarray(exclude, bool)
-    rows, longest = [], 0
     signals = {}
     candidates = np.asarray(candidates, float).reshape(-1, 2)
     # a peak of the accumulation may be a multiple of a row's generator (the row's ``2 t``)
     candidates = np.concatenate([candidates, candidates / 2.0, candidates / 3.0])
-    tried = []
     depth = domain_depth(image_2x)
-    for attempt in range(2):
+    search = dict(min_elements=min_elements, signals=signals, depth=depth)
+    rows, longest = _rows_on(image_2x, free, candidates, pairs=True, **search)
+    taken = np.zeros_like(free)
+    found = rows
+    for _ in range(_PEELS):
+        # the rows found are taken off the surface and the rest searched again: candidate elements must
+        # be a share of the strongest signal left, so a faint row beside a strong one shows only then
+        taken |= _cells(image_2x, found, free & ~taken)
+        left = free & ~taken
+        # candidates whose patch lies off the rows taken (their flanks repeat along them)
+        peeled = np.minimum(depth, ndimage.distance_transform_edt(np.pad(~taken, 1))[1:-1, 1:-1])
+        found, more = _rows_on(image_2x, left, candidates, pairs=False, **{**search, "depth": peeled})
+        longest = max(longest, more)
+        if not found:
+            break
+        rows += found
+    rows = _distinct(rows, same_line=True)
+    rows, why, stacked = _not_lattice(rows, lattices)
+    rows = _distinct(rows)
+    out = tuple(_as_grid(image_2x, row, free) for row in rows)
+    if out:
+        return FriezeSearch(out, longest, "", stacked)
+    if why:
+        reason = why
+    elif longest >= min_elements:
+        reason = "every row of repeated elements continues a lattice"
+    elif longest >= 2:
+        reason = f"the longest row of repeated elements has {longest} (a frieze needs {min_elements})"
+    else:
+        reason = "no row of repeated elements"
+    return FriezeSearch((), longest, reason, stacked)
+
+
+def _rows_on(image_2x, free, candidates, *, pairs, min_elements, signals, depth):
+    """(rows, longest): the validated rows of `min_elements` or more along the `candidates` on `free`,
+    and the most validated elements of any row; with `pairs`, the generators of pairs of alike elements
+    are tried when the candidates give no row."""
+    px = float(image_2x.pixel_size)
+    rows, longest, tried = [], 0, []
+    for attempt in range(2 if pairs else 1):
         if attempt:  # no frieze from the accumulation's peaks: those of pairs of alike elements
             if rows:
                 break
@@ -247,21 +285,22 @@ def find_friezes(image_2x, candidates, *, exclude=None, lattices=(), min_element
                 longest = max(longest, int(row["validated"].sum()))
                 if row["validated"].sum() >= min_elements:
                     rows.append(row)
-    rows = _distinct(rows, same_line=True)
-    rows, why, stacked = _not_lattice(rows, lattices)
-    rows = _distinct(rows)
-    out = tuple(_as_grid(image_2x, row, free) for row in rows)
-    if out:
-        return FriezeSearch(out, longest, "", stacked)
-    if why:
-        reason = why
-    elif longest >= min_elements:
-        reason = "every row of repeated elements continues a lattice"
-    elif longest >= 2:
-        reason = f"the longest row of repeated elements has {longest} (a frieze needs {min_elements})"
-    else:
-        reason = "no row of repeated elements"
-    return FriezeSearch((), longest, reason, stacked)
+    return rows, longest
+
+
+def _cells(image, rows, where):
+    """(H, W) bool: the pixels of `where` within half its pitch (a square about each node, in uv) of a
+    validated node of `rows`."""
+    out = np.zeros(where.shape, bool)
+    nodes = [np.asarray(r["uv"], float)[np.asarray(r["validated"], bool)] for r in rows]
+    pitch = np.concatenate([np.full(len(n), np.linalg.norm(r["t"])) for n, r in zip(nodes, rows)]) if rows else []
+    if not len(pitch):
+        return out
+    rc = np.argwhere(where)
+    d, k = cKDTree(np.concatenate(nodes)).query(image.pixel_to_uv(rc.astype(float)), p=np.inf)
+    near = d <= 0.5 * pitch[k]
+    out[rc[near, 0], rc[near, 1]] = True
+    return out
 
 
 def _parallel(a, b, degrees=SAME_T[1]):

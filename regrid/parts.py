@@ -73,6 +73,7 @@ ROW_GAP = 0.12
 ROW_STRAIGHT = 0.25
 _STEP = 1.2  # ratio of consecutive ray-march distances
 _SAMPLE = 2000  # vertices of the cheap pre-test
+_OPEN = "no thin parts: few rays meet an opposite side (an open surface)"
 
 
 @dataclass(frozen=True)
@@ -87,6 +88,7 @@ class PartRow:
     node_xyz, node_vertex : (k, 3) the feet on the surface and (k,) their vertices.
     reason : why there is no row ("" when there is).
     info : diagnostics: ``thin_ratio``, ``parts``, ``alike`` (largest group), ``threshold``.
+    open_surface : True when the surface is no solid (few rays meet an opposite side).
     """
 
     grid: Grid | None
@@ -96,6 +98,7 @@ class PartRow:
     node_vertex: np.ndarray
     reason: str
     info: dict
+    open_surface: bool = False
 
     def __bool__(self):
         return self.grid is not None
@@ -184,18 +187,16 @@ def find_part_rows(V, F, *, min_elements=4):
     empty = np.zeros(0, np.int64)
     min_elements = max(int(min_elements), FRIEZE_MIN_ELEMENTS)  # a row of fewer is no frieze
 
-    def none(reason, **info):
-        return PartRow(None, None, np.zeros(n, np.int32), np.zeros((0, 3)), empty, reason, info)
+    def none(reason, open_surface=False, **info):
+        return PartRow(None, None, np.zeros(n, np.int32), np.zeros((0, 3)), empty, reason, info, open_surface)
 
     N = outward_normals(V, F)
     sample = np.linspace(0, n - 1, min(n, _SAMPLE)).astype(np.int64)
-    splits = _thin_splits(thickness(V, F, vertices=sample, normals=N))
-    if isinstance(splits, str):
-        return none(splits)
-    T = thickness(V, F, normals=N)
-    splits = _thin_splits(T)
-    if isinstance(splits, str):
-        return none(splits)
+    for vertices in (sample, None):  # a cheap pre-test on a sample first
+        T = thickness(V, F, vertices=vertices, normals=N)
+        splits = _thin_splits(T)
+        if isinstance(splits, str):
+            return none(splits, open_surface=splits == _OPEN)
     area = _vertex_areas(V, F)
     best, failed = None, ((False, -1, 0.0), "", {})
     for thr, ratio in splits:
@@ -253,7 +254,7 @@ def _thin_splits(T):
 
     finite = T[np.isfinite(T) & (T > 0)]
     if len(finite) < 0.2 * len(T) or len(np.unique(finite)) < 3:
-        return "no thin parts: few rays meet an opposite side (an open surface)"
+        return _OPEN
     L = np.log(finite)
     cands = [float(threshold_otsu(L))]
     try:

@@ -107,15 +107,20 @@ def _record(layer, n):
 
 
 def _distractors(rng, rows, W, H, pitch, radius, stamp, count):
-    """Up to `count` off-row elements at least 2 pitches from every row element and from each other."""
+    """Up to `count` off-row elements at least 2 pitches from every row element and from each other, and
+    a pitch off each row's line (one on the line two pitches past its end is that row's element, one
+    missing between)."""
     taken = np.concatenate([layer.centres for layer in rows])
+    lines = [(np.asarray(layer.centres[0], float), _unit(np.asarray(layer.centres[-1], float) - layer.centres[0]))
+             for layer in rows if len(layer.centres) > 1]
     out = []
     for _ in range(_TRIES):
         if len(out) >= count:
             break
         p = rng.uniform([radius + 2, radius + 2], [W - radius - 2, H - radius - 2])
         near = np.r_[taken, np.array(out).reshape(-1, 2)]
-        if np.min(np.linalg.norm(near - p, axis=1)) >= 2.0 * pitch:
+        off_lines = all(abs(float((p - c)[0] * d[1] - (p - c)[1] * d[0])) >= pitch for c, d in lines)
+        if np.min(np.linalg.norm(near - p, axis=1)) >= 2.0 * pitch and off_lines:
             out.append(p)
     if not out:
         return []
@@ -123,6 +128,10 @@ def _distractors(rng, rows, W, H, pitch, radius, stamp, count):
     kinds = [stamp if k % 2 == 0 else other[int(rng.integers(len(other)))] for k in range(len(out))]
     return [ElementLayer([p], stamp=s, radius=radius * float(rng.uniform(0.8, 1.2)), angle=float(rng.uniform(0, np.pi)))
             for p, s in zip(out, kinds)]
+
+
+def _unit(v):
+    return v / max(float(np.linalg.norm(v)), 1e-300)
 
 
 def frieze_family(params, rng, rl):

@@ -73,9 +73,12 @@ def test_a_row_of_three_parts_is_no_grid_with_the_reason():
 
 
 def test_an_open_sheet_has_no_thin_parts():
-    s = synthetic.make("square", n_vertices=6000)
+    """No solid, no thickness: no row, and a sheet's "no grid" does not speak of parts."""
+    s = synthetic.make("plain", n_vertices=6000)
     r = find_part_rows(s.V, s.F)
-    assert not r and "open surface" in r.reason
+    assert not r and "open surface" in r.reason and r.open_surface
+    d = detect_regularity(s.V, s.F, n_landmarks=100)
+    assert not d and d.reason and "thin parts" not in d.reason
 
 
 def test_thickness_is_the_distance_through_the_solid():
