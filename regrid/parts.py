@@ -225,10 +225,11 @@ def _row_at(V, F, T, area, thr, ratio, min_elements):
                         f"{info['alike']})"), info
     body = np.ones(n, bool)
     body[np.concatenate(parts)] = False
+    grouped = sorted({k for g in groups for k in g})  # a part of several groups has one foot
+    feet_of = dict(zip(grouped, _feet(V, F, [parts[k] for k in grouped], body)))
     best = None
     for g in groups:
-        found = [(k, *foot) for k, foot in zip(g, _feet(V, F, [parts[k] for k in g], body))]
-        found = [f for f in found if f[1] >= 0]
+        found = [(k, *feet_of[k]) for k in g if feet_of[k][0] >= 0]
         if len(found) < min_elements:
             continue
         feet = [f[1] for f in found]

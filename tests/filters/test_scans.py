@@ -139,7 +139,7 @@ def test_the_bead_bowls_wall_cut_open_is_one_near_regular_grid():
 def test_the_file_sorters_dividers_are_one_frieze_of_five(tmp_path):
     """The scanned file sorter: 5 arched dividers standing on a closed base, ~57 mm apart. They are parts of
     their own (thin against the base), no relief: the frieze comes from the parts stage. Before
-    2026-12-25 it gave no grid. Measured: one frieze of 5, pitch 58.0 mm, gaps 56.5-59.7 mm, each divider
+    2026-12-25 it gave no grid. Measured: one frieze of 5, pitch 57.8 mm, gaps 56.5-58.8 mm, each divider
     ~3,000 of the prepared mesh's vertices, the base unlabelled."""
     out = subprocess.run([sys.executable, "-m", "regrid.filters", "detect", os.path.join(SCANS, "file_sorter.obj"),
                           "-o", str(tmp_path / "l.ply"), "--report", str(tmp_path / "r.json"), "--quiet"],
