@@ -9,15 +9,19 @@ and for the rows of lattice grids (:func:`rows_along`): the node-by-node
 lattice tracking follows a keyboard's rows across their steps, so the
 lattices over staggered rows (:func:`stacks_of`) are searched again as
 friezes, which replace them when they hold half their elements
-(:func:`as_friezes`).
+(:func:`as_friezes`). Where that search finds no row (elements packed so
+densely that none stands out from its surround, as a keyboard's keys), a
+lattice whose own rows are staggered unevenly is split into its rows
+(:func:`rows_of_stack`): its validated elements are the friezes' elements.
 """
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from .frieze_rows import FRIEZE_MIN_ELEMENTS, same_generator
+from .result import Grid, ValidatedElements
 
-__all__ = ["STAGGER_TOL", "staggered", "rows_along", "stacks_of", "as_friezes"]
+__all__ = ["STAGGER_TOL", "staggered", "rows_along", "stacks_of", "as_friezes", "rows_of_stack"]
 
 
 #: Rows stacked side by side form one lattice when each is shifted along from the one before as
@@ -143,3 +147,70 @@ def as_friezes(stacks, friezes):
     if held.mean() >= 0.5:
         return [], friezes
     return stacks, [f for f in friezes if not any(f is o for o in on)]
+
+
+def rows_of_stack(grid, elements, min_elements=FRIEZE_MIN_ELEMENTS):
+    """The friezes of a lattice grid whose own rows are staggered unevenly: one per row, or None.
+
+    The rows are those along the generator whose rows (:func:`rows_along`)
+    are staggered unevenly (:func:`staggered`); None when neither
+    generator's are (the lattice is a stack only with the lattices beside
+    it, and stays a lattice). A row is cut where two or more nodes in a
+    row are not validated (one missing element still continues it, as in
+    the frieze search) and each piece with `min_elements` validated
+    elements (at least :data:`~regrid.frieze_rows.FRIEZE_MIN_ELEMENTS`) is
+    a frieze: its generator and origin are the least-squares fit of its
+    validated nodes ``uv = origin + i t``, its nodes ``ij = [i, 0]`` the
+    lattice's nodes of that piece, its elements the lattice's (label image
+    pixels, scores and template).
+
+    Returns
+    -------
+    list of (Grid, ValidatedElements) or None
+    """
+    min_elements = max(int(min_elements), FRIEZE_MIN_ELEMENTS)
+    G = np.asarray(grid.generators, float)
+    ok = np.asarray(elements.validated, bool)
+    axes = [a for a in range(len(G)) if staggered(rows_along(grid, ok, G[a]))]
+    if grid.kind != "lattice" or not axes:
+        return None
+    axis = axes[0]
+    ij, uv = np.asarray(grid.ij, np.int64), np.asarray(grid.uv, float)
+    out = []
+    for j in np.unique(ij[:, 1 - axis]):
+        on = np.flatnonzero(ij[:, 1 - axis] == j)
+        on = on[np.argsort(ij[on, axis], kind="stable")]
+        i = ij[on, axis]
+        good = i[ok[on]]
+        if len(good) < min_elements:
+            continue
+        cuts = np.flatnonzero(np.diff(good) > 2)  # two or more missing in a row: another frieze
+        for piece in np.split(good, cuts + 1):
+            if len(piece) >= min_elements:
+                out.append(_frieze_of(grid, elements, on[(i >= piece[0]) & (i <= piece[-1])], axis))
+    return out
+
+
+def _frieze_of(grid, elements, rows, axis):
+    """(Grid, ValidatedElements) of the lattice nodes `rows` (indices, sorted along `axis`) as one frieze."""
+    ok = np.asarray(elements.validated, bool)[rows]
+    uv = np.asarray(grid.uv, float)[rows]
+    i = np.asarray(grid.ij, np.int64)[rows, axis]
+    i = i - i[0]
+    A = np.c_[np.ones(int(ok.sum())), i[ok]]
+    (origin, t), *_ = np.linalg.lstsq(A, uv[ok], rcond=None)
+    old = np.asarray(elements.node_label, np.int32)[rows]
+    node_label = np.zeros(len(rows), np.int32)
+    node_label[ok] = np.arange(1, int(ok.sum()) + 1, dtype=np.int32)
+    relabel = np.zeros(int(np.max(elements.label_image, initial=0)) + 1, np.int32)
+    relabel[old[ok]] = node_label[ok]
+    score = np.asarray(grid.score, float)[rows]
+    edges = np.array([(a, a + 1) for a in range(len(i) - 1) if i[a + 1] - i[a] == 1], np.int64).reshape(-1, 2)
+    info = {"from": "the rows of a lattice staggered unevenly", "score_threshold": float(elements.score_threshold)}
+    frieze = Grid(generators=np.asarray(t, float)[None, :], origin=np.asarray(origin, float), ij=np.c_[i, np.zeros_like(i)],
+                  uv=uv, score=score, edges=edges, confidence=float(np.clip(np.median(score[ok]), 0.0, 1.0)),
+                  info=info, kind="frieze")
+    mine = ValidatedElements(label_image=relabel[np.asarray(elements.label_image)], validated=ok, node_label=node_label,
+                             score=np.asarray(elements.score, float)[rows], template=elements.template,
+                             info={**info, "n_nodes": int(len(rows))}, score_threshold=float(elements.score_threshold))
+    return frieze, mine

@@ -317,6 +317,7 @@ def _search(V, F, clock, progress, parameters, kinds, *, n_landmarks, seed, n_sm
     # the same surface, so its grids need DETAIL_ELEMENT_FACTOR times the elements
     second = _detect_flat(V, F, flattening, detail, clock, as_progress(None),
                           {**parameters, "descriptor_band": "detail"}, topology=topology, period=period,
+                          row_min_elements=min_elements,
                           **{**grid_options, "min_elements": DETAIL_ELEMENT_FACTOR * min_elements})
     if not second.detected:
         return result
@@ -407,7 +408,8 @@ _QUICK_LANDMARKS = 100
 
 
 def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, topology, max_size, patch,
-                 sigma, min_elements, max_grids, kinds=",".join(KINDS), chart=False, generators=None, period=None):
+                 sigma, min_elements, max_grids, kinds=",".join(KINDS), chart=False, generators=None, period=None,
+                 row_min_elements=None):
     """The disc pipeline after the flattening and descriptor: images, grid search, labels.
 
     `chart`: the surface is one chart of a cover (see :mod:`regrid.charts`),
@@ -419,6 +421,9 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
     by its lattice share (:func:`regrid.arbitration.reject_chance_alignments`)
     as every grid is. `period`: the descriptor's dominant period on this
     flattening when measured already (:func:`regrid.dominant_period`).
+    `row_min_elements`: the fewest elements of each row when a lattice over
+    rows staggered unevenly is split into its rows (default `min_elements`;
+    :func:`regrid.search.with_friezes`).
     """
     known = generators
     uv = flattening.uv
@@ -440,7 +445,8 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
         reason = rejected[0].reason
     if known is None and not chart:
         clock.lap("arbitration")
-        found, reason = with_friezes(found, image_2x, search.first, kinds, reason, min_elements, max_grids)
+        found, reason = with_friezes(found, image_2x, search.first, kinds, reason, min_elements, max_grids,
+                                     row_min_elements=row_min_elements)
         clock.lap("friezes")
         if "rotational" in kinds.split(","):
             found, reason = with_rotational(found, image_2x, search.first, kinds, reason, max_grids)

@@ -25,7 +25,7 @@ from .accumulation import N_REFERENCES, accumulation_image
 from .arbitration import drop_nodes, fit_validated, independent, owned_pixels
 from .autocorrelation import find_generators
 from .frieze import find_friezes, one_row, row_generators
-from .frieze_stacks import as_friezes, stacks_of
+from .frieze_stacks import as_friezes, rows_of_stack, stacks_of
 from .grid_geometry import lattice_index, local_lattice, node_generators, unit_edges
 from .lattice import phase_offset, reduce_basis, same_lattice, sublattice
 from .phase import select_phase
@@ -508,7 +508,7 @@ def offset_labels(elements, offset):
                    node_label=np.where(elements.node_label > 0, elements.node_label + offset, 0).astype(np.int32))
 
 
-def with_friezes(found, image_2x, first, kinds, reason, min_elements, max_grids):
+def with_friezes(found, image_2x, first, kinds, reason, min_elements, max_grids, *, row_min_elements=None):
     """`found` with its one-row "lattices" replaced by the friezes found beside the lattices; and the reason.
 
     A lattice grid whose validated nodes hold no two parallel rows of two
@@ -522,8 +522,13 @@ def with_friezes(found, image_2x, first, kinds, reason, min_elements, max_grids)
     friezes too, on their cells; the friezes replace them when they hold half their
     elements (:func:`regrid.frieze_stacks.as_friezes`); a lattice over the whole surface
     (``full_support``) leaves no search. At most `max_grids` grids in all
-    (:func:`reported_kinds` then keeps the kinds asked for).
+    (:func:`reported_kinds` then keeps the kinds asked for). Where no row
+    of a stack validates on its own, a stack whose own rows are staggered
+    unevenly is split into its rows of `row_min_elements` (default
+    `min_elements`) or more (:func:`_split_stacks`): the stack met
+    `min_elements` as a whole.
     """
+    row_min = min_elements if row_min_elements is None else row_min_elements
     kinds = kinds.split(",")
     rows = [f for f in found if one_row(f[0], f[1].validated)]
     found = [f for f in found if not any(f is r for r in rows)]
@@ -551,14 +556,26 @@ def with_friezes(found, image_2x, first, kinds, reason, min_elements, max_grids)
             found = [f for f in found if not any(f is r for r in late)]
         friezes = [(g, e, None) for g, e in search.grids]
         kept, friezes = as_friezes(stacks, friezes)
-        found = [f for f in order if any(f is k for k in found + kept)] + friezes
+        kept, split = _split_stacks(kept, row_min)
+        found = [f for f in order if any(f is k for k in found + kept)] + friezes + split
         if not found:
             reason = f"{reason}; {search.reason}" if reason else search.reason
     else:
-        found = [f for f in order if any(f is k for k in found + stacks)]
+        stacks, split = _split_stacks(stacks, row_min)
+        found = [f for f in order if any(f is k for k in found + stacks)] + split
         if rows and not found:
             reason = "the only lattice found is one row of elements (a frieze; friezes are not searched)"
     return found[:max_grids], reason
+
+
+def _split_stacks(stacks, min_elements):
+    """``(lattices kept, friezes)``: the `stacks` whose own rows are staggered unevenly are their rows
+    (:func:`regrid.frieze_stacks.rows_of_stack`), the rest stay lattices. This follows the frieze search
+    of their cells, where no row of theirs validated on its own: elements packed so densely (a keyboard's
+    keys) that none stands out from its surround."""
+    split = [rows_of_stack(f[0], f[1], min_elements) for f in stacks]
+    return ([f for f, rows in zip(stacks, split) if not rows],
+            [(g, e, None) for rows in split for g, e in rows or ()])
 
 
 def reported_kinds(found, kinds, reason):

@@ -59,11 +59,14 @@ def test_the_scans_are_the_ones_the_notice_names():
 
 
 @pytest.mark.slow  # ~10-20 s on 2 shared cores
-def test_the_keyboards_keys_are_found_on_its_top_panel(tmp_path):
+def test_the_keyboards_keypad_is_a_lattice_and_its_staggered_rows_friezes(tmp_path):
     """The scanned keyboard is a closed slab with rounded edges (no crease): split into its flat panels,
-    its top is one flattening on which the keys (the standard 19.05 mm pitch, rows staggered) are
-    lattices; before 2026-12-24 its charts held two or three keys each and it gave no grid. Measured:
-    two lattices of 67 and 36 keys, 19.0 x 20.6 mm, every labelled vertex on the top."""
+    its top is one flattening holding the keys on the standard 19.05 mm pitch. The numeric keypad's keys
+    form a square lattice; the main block's rows are each shifted along from the one before by a
+    different amount (a half, a quarter key), so they are friezes, one per row. Before 2026-12-24 its
+    charts held two or three keys each and it gave no grid; until 2026-12-25 the main block was one
+    lattice over its staggered rows. Measured: a lattice of 36 keys and 5 friezes of 8-15 keys at
+    18.98-19.03 mm, every labelled vertex on the top."""
     out = subprocess.run([sys.executable, "-m", "regrid.filters", "detect", os.path.join(SCANS, "keyboard.obj"),
                           "-o", str(tmp_path / "l.ply"), "--report", str(tmp_path / "r.json"), "--quiet"],
                          capture_output=True, text=True, timeout=600)
@@ -71,9 +74,15 @@ def test_the_keyboards_keys_are_found_on_its_top_panel(tmp_path):
     rep = json.loads((tmp_path / "r.json").read_text())
     assert "flat panels split it" in rep["topology"]["why"]
     lattices = [g for g in rep["grids"] if g["kind"] == "lattice"]
-    assert lattices and sum(g["elements"] for g in lattices) >= 80  # of about 100 keys
-    for g in lattices:
-        assert 0.0185 <= min(np.linalg.norm(g["generators"], axis=1)) <= 0.0196
+    friezes = [g for g in rep["grids"] if g["kind"] == "frieze"]
+    assert len(lattices) == 1 and lattices[0]["elements"] >= 30  # the keypad: 4 x 4 keys and more
+    assert 0.0185 <= min(np.linalg.norm(lattices[0]["generators"], axis=1)) <= 0.0196
+    assert len(friezes) >= 4 and all(g["elements"] >= 4 for g in friezes)
+    t = np.array([g["generators"][0] for g in friezes])
+    assert np.all((0.0185 <= np.linalg.norm(t, axis=1)) & (np.linalg.norm(t, axis=1) <= 0.0196))
+    unit = t / np.linalg.norm(t, axis=1, keepdims=True)
+    assert np.all(np.abs(unit @ unit[0]) >= np.cos(np.radians(2.0)))  # parallel rows
+    assert sum(g["elements"] for g in rep["grids"]) >= 80  # of about 100 keys
     labelled = io.read_mesh(tmp_path / "l.ply")
     P = labelled.V - labelled.V.mean(axis=0)
     thin = np.linalg.svd(P, full_matrices=False)[2][2]  # the slab's normal

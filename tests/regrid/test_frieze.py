@@ -339,6 +339,58 @@ def _lattice_over(rows, kind="lattice"):
     return grid, SimpleNamespace(validated=np.ones(len(uv), bool)), None
 
 
+def _labelled_lattice(rows, drop=()):
+    """A lattice (Grid, ValidatedElements) over the rows of :func:`_stack`, as the lattice search fits
+    them: the first row's generator and the mean step across, nodes where the rows are, each node's
+    element a labelled disc on a 1-unit image; the nodes `drop` (indices) not validated."""
+    from regrid.result import Grid, ValidatedElements
+
+    uv = np.concatenate([r["uv"] for r in rows])
+    ij = np.concatenate([np.c_[np.arange(len(r["uv"])), np.full(len(r["uv"]), j)] for j, r in enumerate(rows)])
+    second = (rows[-1]["origin"] - rows[0]["origin"]) / (len(rows) - 1)
+    ok = np.ones(len(uv), bool)
+    ok[list(drop)] = False
+    node_label = np.zeros(len(uv), np.int32)
+    node_label[ok] = np.arange(1, ok.sum() + 1)
+    H, W = int(uv[:, 1].max()) + 10, int(uv[:, 0].max()) + 10
+    rr, cc = np.mgrid[0:H, 0:W]
+    label = np.zeros((H, W), np.int32)
+    for (u, v), k in zip(uv, node_label):
+        label[(cc - u) ** 2 + (rr - v) ** 2 <= 9] = k
+    grid = Grid(generators=np.array([rows[0]["t"], second]), origin=np.zeros(2), ij=ij, uv=uv,
+                score=np.full(len(uv), 0.8), edges=np.zeros((0, 2), np.int64), confidence=0.8)
+    elements = ValidatedElements(label_image=label, validated=ok, node_label=node_label,
+                                 score=np.full(len(uv), 0.7), template=np.zeros((1, 1)), score_threshold=0.5)
+    return grid, elements
+
+
+def test_a_lattice_over_rows_staggered_unevenly_is_split_into_its_rows():
+    from regrid.frieze_stacks import rows_of_stack
+
+    keyboard = _stack((0.5, 0.25, 0.5, 0.25), n=8)
+    grid, elements = _labelled_lattice(keyboard, drop=(8 + 2, 16 + 3, 16 + 4))
+    friezes = rows_of_stack(grid, elements)
+    # one frieze per row; the third row (two missing together) is cut in two, of which 3 + 3 nodes are
+    # too few
+    assert [int(e.validated.sum()) for _, e in friezes] == [8, 7, 8, 8]
+    for (g, e), row in zip(friezes, [keyboard[k] for k in (0, 1, 3, 4)]):
+        assert g.kind == "frieze" and g.generators.shape == (1, 2)
+        np.testing.assert_allclose(g.generators[0], row["t"], atol=1e-9)  # the row's own fit
+        np.testing.assert_allclose(g.origin, row["origin"], atol=1e-9)
+        assert np.all(g.ij[:, 1] == 0) and g.ij[0, 0] == 0 and np.all(np.diff(g.ij[:, 0]) == 1)
+        # each element keeps its lattice pixels, renumbered 1, 2, ... within the frieze
+        assert sorted(np.unique(e.label_image[e.label_image > 0])) == list(range(1, int(e.validated.sum()) + 1))
+        for k in np.flatnonzero(e.validated):
+            u, v = np.rint(g.uv[k]).astype(int)
+            assert e.label_image[v, u] == e.node_label[k]
+    # one element missing inside a row continues it (a frieze of 7 of its 8 nodes)
+    assert friezes[1][0].ij.shape[0] == 8 and not friezes[1][1].validated[2]
+    # rows stepped evenly are a lattice, not split; rows of three are too short to show a stagger
+    assert rows_of_stack(*_labelled_lattice(_stack((0.5, 0.5, 0.5, 0.5)))) is None
+    assert rows_of_stack(*_labelled_lattice(_stack((0.5, 0.25, 0.5), n=3))) is None
+    assert len(rows_of_stack(grid, elements, min_elements=8)) == 3
+
+
 def test_lattices_over_staggered_rows_are_stacks_and_friezes_holding_them_replace_them():
     from regrid.frieze_stacks import as_friezes, stacks_of
 
