@@ -21,7 +21,7 @@ from scipy.spatial import cKDTree
 from .frieze_rows import FRIEZE_MIN_ELEMENTS, same_generator
 from .result import Grid, ValidatedElements
 
-__all__ = ["STAGGER_TOL", "staggered", "rows_along", "stacks_of", "as_friezes", "rows_of_stack"]
+__all__ = ["STAGGER_TOL", "SPLIT_COHERENCE", "staggered", "rows_along", "stacks_of", "as_friezes", "rows_of_stack", "same_line"]
 
 
 #: Rows stacked side by side form one lattice when each is shifted along from the one before as
@@ -34,7 +34,15 @@ __all__ = ["STAGGER_TOL", "staggered", "rows_along", "stacks_of", "as_friezes", 
 STAGGER_TOL = 0.15
 
 
-def staggered(rows):
+#: A lattice is split into its rows (:func:`rows_of_stack`) only when each pair of neighbouring rows'
+#: nodes agree on their shift at least this well (``min_coherence`` of :func:`staggered`; 0.5 is a
+#: spread of about 0.19 of the pitch). The keyboard scan's pairs reach 0.8, a flared wall's lattice
+#: (``flared_wall_family`` seed 7, 30K, the defaults: its rows' pitches drift, so the shifts sweep
+#: along each row) stays under 0.5 on every pair while :func:`staggered` alone calls it uneven.
+SPLIT_COHERENCE = 0.5
+
+
+def staggered(rows, min_coherence=0.0):
     """Whether rows of one generator, side by side, are staggered unevenly: not one lattice.
 
     Parameters
@@ -53,7 +61,12 @@ def staggered(rows):
         the nearest of the row before, so a pitch that drifts does not
         smear it), per step across (``m`` steps shift a lattice's row ``m``
         times one step's shift), and at least half of its changes from pair
-        to pair exceed :data:`STAGGER_TOL`. A lattice's rows repeat one
+        to pair exceed :data:`STAGGER_TOL`. With `min_coherence`, each
+        pair's nodes must also agree on their shift: the length of the mean
+        of ``exp(2 pi i shift)`` over the pair's nodes at least that (1 when
+        every node of the second row sits at one shift from the first's; a
+        row whose pitch differs from the one before, as on a flared wall,
+        sweeps its shift along and falls towards 0). A lattice's rows repeat one
         shift (or drift slowly, or a distorted flattening bends one row);
         two rows always form a lattice.
     """
@@ -71,11 +84,15 @@ def staggered(rows):
     if len(nodes) < 3:
         return False
     order = range(len(nodes))
-    spacing, shift = [], []
+    spacing, shift, coherence = [], [], []
     for a, b in zip(order[:-1], order[1:]):
         d = nodes[b] - nodes[a][cKDTree(nodes[a]).query(nodes[b])[1]]
         spacing.append(float(np.median(d @ normal)) / L)
-        shift.append(float(np.angle(np.mean(np.exp(2j * np.pi * (d @ along) / L)))) / (2 * np.pi))
+        mean = np.mean(np.exp(2j * np.pi * (d @ along) / L))
+        shift.append(float(np.angle(mean)) / (2 * np.pi))
+        coherence.append(float(np.abs(mean)))
+    if min(coherence) < min_coherence:
+        return False
     spacing, shift = np.array(spacing), np.array(shift)
     steps = np.maximum(np.rint(spacing / max(float(spacing.min()), 1e-300)), 1.0)  # rows missing between
     m, n = steps[:-1], steps[1:]
@@ -153,7 +170,8 @@ def rows_of_stack(grid, elements, min_elements=FRIEZE_MIN_ELEMENTS):
     """The friezes of a lattice grid whose own rows are staggered unevenly: one per row, or None.
 
     The rows are those along the generator whose rows (:func:`rows_along`)
-    are staggered unevenly (:func:`staggered`); None when neither
+    are staggered unevenly, each pair at one shift (:func:`staggered` with
+    :data:`SPLIT_COHERENCE`); None when neither
     generator's are (the lattice is a stack only with the lattices beside
     it, and stays a lattice). A row is cut where two or more nodes in a
     row are not validated (one missing element still continues it, as in
@@ -171,7 +189,7 @@ def rows_of_stack(grid, elements, min_elements=FRIEZE_MIN_ELEMENTS):
     min_elements = max(int(min_elements), FRIEZE_MIN_ELEMENTS)
     G = np.asarray(grid.generators, float)
     ok = np.asarray(elements.validated, bool)
-    axes = [a for a in range(len(G)) if staggered(rows_along(grid, ok, G[a]))]
+    axes = [a for a in range(len(G)) if staggered(rows_along(grid, ok, G[a]), SPLIT_COHERENCE)]
     if grid.kind != "lattice" or not axes:
         return None
     axis = axes[0]
@@ -189,6 +207,22 @@ def rows_of_stack(grid, elements, min_elements=FRIEZE_MIN_ELEMENTS):
             if len(piece) >= min_elements:
                 out.append(_frieze_of(grid, elements, on[(i >= piece[0]) & (i <= piece[-1])], axis))
     return out
+
+
+def same_line(a, b):
+    """Whether friezes `a` and `b` ((Grid, ValidatedElements)) run along one line: one generator, and a
+    validated node of one within a pitch of the other's, less than 0.3 of the pitch across its line."""
+    ta, tb = np.asarray(a[0].generators, float)[0], np.asarray(b[0].generators, float)[0]
+    if not same_generator(ta, tb):
+        return False
+    L = float(np.linalg.norm(ta))
+    pa, pb = _validated_uv(a), _validated_uv(b)
+    if not len(pa) or not len(pb):
+        return False
+    d, k = cKDTree(pb).query(pa)
+    normal = np.array([-ta[1], ta[0]]) / L
+    across = np.abs((pa - pb[k]) @ normal)
+    return bool(np.any((d <= L) & (across < 0.3 * L)))
 
 
 def _frieze_of(grid, elements, rows, axis):

@@ -25,7 +25,7 @@ from .accumulation import N_REFERENCES, accumulation_image
 from .arbitration import drop_nodes, fit_validated, independent, owned_pixels
 from .autocorrelation import find_generators
 from .frieze import find_friezes, one_row, row_generators
-from .frieze_stacks import as_friezes, rows_of_stack, stacks_of
+from .frieze_stacks import as_friezes, rows_of_stack, same_line, stacks_of
 from .grid_geometry import lattice_index, local_lattice, node_generators, unit_edges
 from .lattice import phase_offset, reduce_basis, same_lattice, sublattice
 from .phase import select_phase
@@ -556,7 +556,7 @@ def with_friezes(found, image_2x, first, kinds, reason, min_elements, max_grids,
             found = [f for f in found if not any(f is r for r in late)]
         friezes = [(g, e, None) for g, e in search.grids]
         kept, friezes = as_friezes(stacks, friezes)
-        kept, split = _split_stacks(kept, row_min)
+        kept, split = _split_stacks(kept, row_min, friezes)
         found = [f for f in order if any(f is k for k in found + kept)] + friezes + split
         if not found:
             reason = f"{reason}; {search.reason}" if reason else search.reason
@@ -568,14 +568,18 @@ def with_friezes(found, image_2x, first, kinds, reason, min_elements, max_grids,
     return found[:max_grids], reason
 
 
-def _split_stacks(stacks, min_elements):
+def _split_stacks(stacks, min_elements, friezes=()):
     """``(lattices kept, friezes)``: the `stacks` whose own rows are staggered unevenly are their rows
     (:func:`regrid.frieze_stacks.rows_of_stack`), the rest stay lattices. This follows the frieze search
     of their cells, where no row of theirs validated on its own: elements packed so densely (a keyboard's
-    keys) that none stands out from its surround."""
+    keys) that none stands out from its surround. A row on the line of one of `friezes` (found by that
+    search, perhaps at another phase: on keys packed edge to edge the gaps between them repeat as the
+    keys do) is that frieze and is left out."""
+    beside = [(g, e) for g, e, _ in friezes]
     split = [rows_of_stack(f[0], f[1], min_elements) for f in stacks]
-    return ([f for f, rows in zip(stacks, split) if not rows],
-            [(g, e, None) for rows in split for g, e in rows or ()])
+    rows = [(g, e, None) for pieces in split for g, e in pieces or ()
+            if not any(same_line((g, e), other) for other in beside)]
+    return [f for f, pieces in zip(stacks, split) if not pieces], rows
 
 
 def reported_kinds(found, kinds, reason):

@@ -29,7 +29,8 @@ smooth warp so that the local spacing and angle drift across the pattern,
 with the median and per-node generators and their drift
 (:func:`lattice_drift`) as truth; friezes (:data:`FRIEZE_FAMILIES`: one
 or more rows of elements with one generator each, truth ``kind="frieze"``)
-and their negatives (:data:`FRIEZE_NEGATIVE_FAMILIES`); rotational patterns
+and their negatives (:data:`FRIEZE_NEGATIVE_FAMILIES`), and a keyboard's
+rows of keys packed edge to edge (:data:`DENSE_FRIEZE_FAMILIES`); rotational patterns
 (:data:`ROTATIONAL_FAMILIES`, :func:`make_rotational`: rosettes, ribs and teeth
 about a centre, truth ``kind="rotational"``) and their negatives.
 
@@ -48,8 +49,8 @@ from .basis import lattice_error, reduce_generators
 from .bends import BENDS, bend_sheet
 from .closed import CLOSED_FAMILIES, make_closed
 from .decimation import decimate, make_decimated
-from .families import (FAMILIES, FLARED_FAMILIES, FRIEZE_FAMILIES, FRIEZE_NEGATIVE_FAMILIES, NEARREGULAR_FAMILIES,
-                       NEGATIVE_FAMILIES, make_family)
+from .families import (DENSE_FRIEZE_FAMILIES, FAMILIES, FLARED_FAMILIES, FRIEZE_FAMILIES, FRIEZE_NEGATIVE_FAMILIES,
+                       NEARREGULAR_FAMILIES, NEGATIVE_FAMILIES, make_family)
 from .frieze import frieze_row
 from .nearregular import lattice_drift
 from .parts import PARTS_FAMILIES, PARTS_NEGATIVE_FAMILIES, make_parts
@@ -70,6 +71,7 @@ __all__ = [
     "FLARED_FAMILIES",
     "FRIEZE_FAMILIES",
     "FRIEZE_NEGATIVE_FAMILIES",
+    "DENSE_FRIEZE_FAMILIES",
     "STAMPS",
     "BENDS",
     "make",

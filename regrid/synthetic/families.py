@@ -30,7 +30,7 @@ from .._checks import check_choice, check_int
 from ..lattice import nearest_lattice_index
 from .basis import lattice_index_keys, voronoi_cell
 from .frieze import BUILDERS as _FRIEZE_BUILDERS
-from .frieze import FRIEZE_FAMILIES, FRIEZE_NEGATIVE_FAMILIES, frieze_truths
+from .frieze import DENSE_FRIEZE_FAMILIES, FRIEZE_FAMILIES, FRIEZE_NEGATIVE_FAMILIES, frieze_truths
 from .nearregular import nearregular_family
 from .wall import tapered_wall_family
 from .sheet import ElementLayer, assemble_shape, build_sheet
@@ -49,7 +49,7 @@ from .family_draws import (
 from .holes import holes_family
 
 __all__ = ["FAMILIES", "NEGATIVE_FAMILIES", "NEARREGULAR_FAMILIES", "FRIEZE_FAMILIES", "FRIEZE_NEGATIVE_FAMILIES",
-           "FLARED_FAMILIES", "make_family"]
+           "DENSE_FRIEZE_FAMILIES", "FLARED_FAMILIES", "make_family"]
 
 FAMILIES = ("partial_family", "holes_family", "multi_family")
 #: Families without a lattice (negatives): a detector must find no grid on them.
@@ -197,6 +197,15 @@ def make_family(name, *, seed, n_vertices=50_000):
           form a lattice; a keyboard's rows), each row 4-12 elements through
           its own node; ``params["shifts"]`` holds the shifts; one frieze
           truth per row.
+        - ``"keys_family"`` (:data:`DENSE_FRIEZE_FAMILIES`, not yet found at
+          the bars, see docs/limitations.md): a keyboard's rows: four or five rows of square
+          keys (``"square"``, half-side 0.38-0.44 of the pitch, so packed
+          nearly edge to edge) at one pitch of 8-14 mm, 1.0-1.1 pitches apart
+          across, each row shifted from the one before by 0.2-0.8 of the
+          pitch (no two neighbouring rows' keys in line), consecutive shifts
+          at least 0.25 apart modulo one (a keyboard steps by a quarter and
+          a half key), each row 8-14 keys
+          through its own node; one frieze truth per row.
         - ``"band_bumps_family"`` and ``"single_element_family"`` (the
           :data:`FRIEZE_NEGATIVE_FAMILIES`): bumps along a band at random
           gaps (0.9-2.2 spacings, jittered up to 0.6 spacings across), and
@@ -229,7 +238,7 @@ def make_family(name, *, seed, n_vertices=50_000):
     (True, 'multi_family')
     """
     every = FAMILIES + NEGATIVE_FAMILIES + NEARREGULAR_FAMILIES + FRIEZE_FAMILIES[:2] + FRIEZE_NEGATIVE_FAMILIES \
-        + FLARED_FAMILIES + FRIEZE_FAMILIES[2:]  # appended: the families before keep their seeds
+        + FLARED_FAMILIES + FRIEZE_FAMILIES[2:] + DENSE_FRIEZE_FAMILIES  # appended: the families before keep their seeds
     check_choice(name, "name", FAMILY_CALLER, every)
     seed = check_int(seed, "seed", FAMILY_CALLER, min=0)
     n_vertices = check_int(n_vertices, "n_vertices", FAMILY_CALLER, min=100)

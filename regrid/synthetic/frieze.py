@@ -7,7 +7,9 @@ off-row distractors; ``"friezes_family"`` two or three parallel rows of
 different pitch that do not form a lattice; ``"staggered_family"`` three
 to five parallel rows of one element and one pitch, each shifted along
 the row from the one before by its own amount (a keyboard's rows), so
-that no three rows form a lattice. The negatives are
+that no three rows form a lattice; ``"keys_family"`` the same with
+square keys packed nearly edge to edge (a keyboard's rows, four or five).
+The negatives are
 ``"band_bumps_family"`` (random bumps in a band: a row without a pitch)
 and ``"single_element_family"`` (one element). All are drawn through
 :func:`regrid.synthetic.make_family`.
@@ -31,10 +33,13 @@ from .sheet import ElementLayer, assemble_shape, build_sheet
 from .stamps import HOLE_STAMPS, STAMPS, relief_sign
 from .truth import LatticeTruth
 
-__all__ = ["FRIEZE_FAMILIES", "FRIEZE_NEGATIVE_FAMILIES", "frieze_row"]
+__all__ = ["FRIEZE_FAMILIES", "FRIEZE_NEGATIVE_FAMILIES", "DENSE_FRIEZE_FAMILIES", "frieze_row"]
 
 #: Families of one or more friezes (rows of elements with one generator each).
 FRIEZE_FAMILIES = ("frieze_family", "friezes_family", "staggered_family")
+#: Friezes the detector does not yet find at the bars (docs/limitations.md): a keyboard's rows of keys
+#: packed edge to edge.
+DENSE_FRIEZE_FAMILIES = ("keys_family",)
 #: Negatives for the frieze search: a band of random bumps, a single element.
 FRIEZE_NEGATIVE_FAMILIES = ("band_bumps_family", "single_element_family")
 
@@ -52,6 +57,16 @@ _STAGGER_GAP = (1.0, 1.4)  # its across-row spacing, in pitches (a keyboard's: 1
 #: Least circular distance (of the pitch) between the shifts of consecutive rows of staggered_family:
 #: three rows whose shifts are equal form a lattice.
 _STAGGER_APART = 0.3
+_KEY_RADIUS = (0.38, 0.44)  # half the side of keys_family's square keys, of the pitch (keycaps ~15 mm on 19.05)
+_KEY_GAP = (1.0, 1.1)  # its across-row spacing, in pitches
+_KEY_ROWS = (4, 5)
+_KEY_ELEMENTS = (8, 14)
+#: Least change of shift between consecutive rows of keys_family (a keyboard's rows step by a quarter
+#: and a half key).
+_KEY_APART = 0.25
+#: Its shifts from one row to the next, of the pitch: no two neighbouring rows' keys in line (two rows
+#: in line are a lattice of two rows).
+_KEY_SHIFT = (0.2, 0.8)
 
 
 def _axes(rng, W, H, tilt):
@@ -189,18 +204,38 @@ def staggered_family(params, rng, rl):
     k = int(rng.integers(_STAGGER_ROWS[0], _STAGGER_ROWS[1] + 1))
     gap = float(rng.uniform(*_STAGGER_GAP)) * pitch
     _, stamp, radius = _draw_row(rng, pitch)
+    return _staggered_rows(params, rng, rl, pitch=pitch, k=k, gap=gap, stamp=stamp, radius=radius,
+                           apart=_STAGGER_APART, n_range=_N_ELEMENTS)
+
+
+def keys_family(params, rng, rl):
+    """Four or five rows of square keys packed edge to edge, staggered like a keyboard's; see
+    :func:`make_family`."""
+    pitch = float(rng.uniform(*_PITCH))
+    k = int(rng.integers(_KEY_ROWS[0], _KEY_ROWS[1] + 1))
+    gap = float(rng.uniform(*_KEY_GAP)) * pitch
+    radius = float(rng.uniform(*_KEY_RADIUS)) * pitch
+    return _staggered_rows(params, rng, rl, pitch=pitch, k=k, gap=gap, stamp="square", radius=radius,
+                           apart=_KEY_APART, n_range=_KEY_ELEMENTS, shift=_KEY_SHIFT)
+
+
+def _staggered_rows(params, rng, rl, *, pitch, k, gap, stamp, radius, apart, n_range, shift=(0.0, 1.0)):
+    """`k` rows `gap` apart across, each shifted along from the one before by its own amount (in `shift`,
+    of the pitch), consecutive shifts at least `apart` (modulo one) apart, each of `n_range` elements
+    through its own node (shortened to fit): the layers, and ``params`` updated with their truth."""
+    W, H = params["size"]
     along, across = _axes(rng, W, H, 10.0)
     while True:  # shifts of each row from the one before, consecutive ones apart (no three in a lattice)
-        shifts = rng.uniform(0.0, 1.0, k - 1)
+        shifts = rng.uniform(shift[0], shift[1], k - 1)
         step = np.abs(np.diff(shifts))
-        if np.all(np.minimum(step, 1.0 - step) >= _STAGGER_APART):
+        if np.all(np.minimum(step, 1.0 - step) >= apart):
             break
     offsets = np.r_[0.0, np.cumsum(shifts)] - 0.5 * shifts.sum()
     centre = np.array([W, H]) / 2.0
     layers = []
     for m in range(k):
         line = centre + (m - 0.5 * (k - 1)) * gap * across + offsets[m] * pitch * along  # a node of row m
-        origin, n_fit = _phased_row(line, along, pitch, int(rl.integers(_N_ELEMENTS[0], _N_ELEMENTS[1] + 1)),
+        origin, n_fit = _phased_row(line, along, pitch, int(rl.integers(n_range[0], n_range[1] + 1)),
                                     W, H, radius + 0.5 * pitch)
         if n_fit >= 4:
             layers.append(_row_layer(origin, along, pitch, n_fit, stamp, radius))
@@ -265,7 +300,8 @@ def frieze_truths(sheet):
 
 
 BUILDERS = {"frieze_family": frieze_family, "friezes_family": friezes_family, "staggered_family": staggered_family,
-            "band_bumps_family": band_bumps_family, "single_element_family": single_element_family}
+            "keys_family": keys_family, "band_bumps_family": band_bumps_family,
+            "single_element_family": single_element_family}
 
 
 def frieze_row(n_elements, *, pitch=13.0, size=(140.0, 70.0), stamp="bump", bend="sine_roll", n_vertices=50_000,

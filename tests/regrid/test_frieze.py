@@ -8,6 +8,7 @@ single element) and a row of three give no grid; a lattice is never reported as 
 """
 
 import functools
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -328,6 +329,31 @@ def test_the_staggered_family_is_rows_of_one_pitch_that_form_no_lattice(seed):
     assert staggered(as_rows)
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_the_keys_family_is_a_keyboards_rows_of_packed_square_keys(seed):
+    from regrid.frieze_stacks import staggered
+
+    shape = synthetic.make_family("keys_family", seed=seed, n_vertices=3000)
+    rows = shape.lattices
+    assert 4 <= len(rows) <= 5 and all(r.kind == "frieze" and 4 <= len(r.nodes_flat) <= 14 for r in rows)
+    t = np.asarray(rows[0].generators[0])
+    pitch = float(np.linalg.norm(t))
+    assert all(np.allclose(r.generators[0], t) for r in rows) and 8.0 <= pitch <= 14.0
+    assert all(r.stamp == "square" and 0.38 <= r.stamp_radius / pitch <= 0.44 for r in rows)  # packed keys
+    shifts = np.asarray(shape.params["shifts"])
+    assert np.all((shifts >= 0.2) & (shifts <= 0.8))  # no two neighbouring rows' keys in line
+    step = np.abs(np.diff(shifts))
+    assert np.all(np.minimum(step, 1 - step) >= 0.25 - 1e-9)
+    assert 1.0 <= shape.params["row_gap"] / pitch <= 1.1
+    as_rows = [{"t": t, "uv": r.nodes_flat, "validated": np.ones(len(r.nodes_flat), bool)} for r in rows]
+    assert staggered(as_rows)
+    # each row's keys are its own: the nearest key of the next row is off its line along by the shift
+    along = t / pitch
+    for a, b, s in zip(rows[:-1], rows[1:], shifts):
+        d = (b.nodes_flat[0] - a.nodes_flat) @ along / pitch
+        assert np.min(np.abs(d - np.rint(d))) >= 0.2 - 1e-9
+
+
 def _lattice_over(rows, kind="lattice"):
     """A stand-in for a (Grid, ValidatedElements, support) triple over the rows of :func:`_stack`: what
     :func:`regrid.frieze_stacks.stacks_of` reads (kind, generators, ij, uv, validated)."""
@@ -389,6 +415,37 @@ def test_a_lattice_over_rows_staggered_unevenly_is_split_into_its_rows():
     assert rows_of_stack(*_labelled_lattice(_stack((0.5, 0.5, 0.5, 0.5)))) is None
     assert rows_of_stack(*_labelled_lattice(_stack((0.5, 0.25, 0.5), n=3))) is None
     assert len(rows_of_stack(grid, elements, min_elements=8)) == 3
+
+
+def test_rows_whose_pitch_drifts_are_not_split_as_a_keyboards():
+    from regrid.frieze_stacks import SPLIT_COHERENCE, rows_of_stack, staggered
+
+    keyboard = _stack((0.5, 0.25, 0.5, 0.25), n=12)
+    assert staggered(keyboard, SPLIT_COHERENCE)  # each pair of rows at one shift
+    # a flared wall's rows: one count per row, the pitch 6 % longer each row out, so the second row's
+    # nodes sweep through every shift against the first's
+    drifting = []
+    for k, r in enumerate(keyboard):
+        pitch = 10.0 * 1.06 ** k
+        uv = r["origin"] + np.c_[pitch * np.arange(12), np.zeros(12)]
+        drifting.append({**r, "uv": uv})
+    assert staggered(drifting)  # uneven changes of the smeared shifts
+    assert not staggered(drifting, SPLIT_COHERENCE)
+    assert rows_of_stack(*_labelled_lattice(drifting)) is None
+
+
+def test_a_row_of_a_split_stack_on_a_friezes_line_is_that_frieze():
+    from regrid.frieze_stacks import rows_of_stack, same_line
+
+    friezes = rows_of_stack(*_labelled_lattice(_stack((0.5, 0.25, 0.5, 0.25), n=8)))
+    # the same row read at another phase (the gaps between keys packed edge to edge): one line
+    g, e = friezes[0]
+    gaps = (replace(g, uv=g.uv + 0.45 * g.generators[0]), e)
+    assert same_line(friezes[0], gaps) and same_line(gaps, friezes[0])
+    assert not any(same_line(gaps, other) for other in friezes[1:])  # the rows beside: other lines
+    # another generator along the same line is another frieze
+    other = (replace(g, generators=1.5 * g.generators), e)
+    assert not same_line(friezes[0], other)
 
 
 def test_lattices_over_staggered_rows_are_stacks_and_friezes_holding_them_replace_them():
