@@ -21,7 +21,8 @@ from scipy.spatial import cKDTree
 from .frieze_rows import FRIEZE_MIN_ELEMENTS, same_generator
 from .result import Grid, ValidatedElements
 
-__all__ = ["STAGGER_TOL", "SPLIT_COHERENCE", "staggered", "rows_along", "stacks_of", "as_friezes", "rows_of_stack", "same_line"]
+__all__ = ["STAGGER_TOL", "SPLIT_COHERENCE", "staggered", "rows_along", "stacks_of", "as_friezes", "rows_of_stack",
+           "same_line"]
 
 
 #: Rows stacked side by side form one lattice when each is shifted along from the one before as
@@ -241,9 +242,9 @@ def _frieze_of(grid, elements, rows, axis):
     score = np.asarray(grid.score, float)[rows]
     edges = np.array([(a, a + 1) for a in range(len(i) - 1) if i[a + 1] - i[a] == 1], np.int64).reshape(-1, 2)
     info = {"from": "the rows of a lattice staggered unevenly", "score_threshold": float(elements.score_threshold)}
-    frieze = Grid(generators=np.asarray(t, float)[None, :], origin=np.asarray(origin, float), ij=np.c_[i, np.zeros_like(i)],
-                  uv=uv, score=score, edges=edges, confidence=float(np.clip(np.median(score[ok]), 0.0, 1.0)),
-                  info=info, kind="frieze")
+    frieze = Grid(generators=np.asarray(t, float)[None, :], origin=np.asarray(origin, float),
+                  ij=np.c_[i, np.zeros_like(i)], uv=uv, score=score, edges=edges,
+                  confidence=float(np.clip(np.median(score[ok]), 0.0, 1.0)), info=info, kind="frieze")
     mine = ValidatedElements(label_image=relabel[np.asarray(elements.label_image)], validated=ok, node_label=node_label,
                              score=np.asarray(elements.score, float)[rows], template=elements.template,
                              info={**info, "n_nodes": int(len(rows))}, score_threshold=float(elements.score_threshold))
