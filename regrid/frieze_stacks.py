@@ -39,7 +39,7 @@ STAGGER_TOL = 0.15
 #: nodes agree on their shift at least this well (``min_coherence`` of :func:`staggered`; 0.5 is a
 #: spread of about 0.19 of the pitch). The keyboard scan's pairs reach 0.8, a flared wall's lattice
 #: (``flared_wall_family`` seed 7, 30K, the defaults: its rows' pitches drift, so the shifts sweep
-#: along each row) stays under 0.5 on every pair while :func:`staggered` alone calls it uneven.
+#: along each row) has its least coherent pair under 0.5 while :func:`staggered` alone calls it uneven.
 SPLIT_COHERENCE = 0.5
 
 
@@ -187,11 +187,13 @@ def rows_of_stack(grid, elements, min_elements=FRIEZE_MIN_ELEMENTS):
     -------
     list of (Grid, ValidatedElements) or None
     """
+    if grid.kind != "lattice":
+        return None
     min_elements = max(int(min_elements), FRIEZE_MIN_ELEMENTS)
     G = np.asarray(grid.generators, float)
     ok = np.asarray(elements.validated, bool)
     axes = [a for a in range(len(G)) if staggered(rows_along(grid, ok, G[a]), SPLIT_COHERENCE)]
-    if grid.kind != "lattice" or not axes:
+    if not axes:
         return None
     axis = axes[0]
     ij, uv = np.asarray(grid.ij, np.int64), np.asarray(grid.uv, float)

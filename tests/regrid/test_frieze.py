@@ -349,7 +349,7 @@ def test_the_keys_family_is_a_keyboards_rows_of_packed_square_keys(seed):
     assert staggered(as_rows)
     # each row's keys are its own: the nearest key of the next row is off its line along by the shift
     along = t / pitch
-    for a, b, s in zip(rows[:-1], rows[1:], shifts):
+    for a, b in zip(rows[:-1], rows[1:]):
         d = (b.nodes_flat[0] - a.nodes_flat) @ along / pitch
         assert np.min(np.abs(d - np.rint(d))) >= 0.2 - 1e-9
 
