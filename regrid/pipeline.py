@@ -16,7 +16,8 @@ import time
 import numpy as np
 
 from . import _checks
-from ._progress import as_progress, subprogress
+from ._progress import as_progress, shared_progress, subprogress
+from ._parallel import map_in_threads, threadsafe_kernels
 from .arbitration import arbitrate
 from .assembly import (StageOutputs, no_grid_result, result_from_charts, result_from_grids, result_from_part_row,
                        result_from_pieces)
@@ -73,7 +74,7 @@ class _SecondThreadCall:
         self._value = self._error = None
         self.seconds = 0.0
         self._thread = None
-        if _threadsafe_kernels():
+        if threadsafe_kernels():
             self._thread = threading.Thread(target=self._run, name="regrid-descriptor", daemon=True)
             self._thread.start()
 
@@ -97,18 +98,6 @@ class _SecondThreadCall:
         if self._error is not None:
             raise self._error
         return self._value
-
-
-def _threadsafe_kernels():
-    """Whether numba's threading layer lets two threads run parallel kernels at once."""
-    import numba
-
-    try:
-        layer = numba.threading_layer()
-    except ValueError:  # chosen at the first parallel launch: make one
-        face_areas(np.zeros((3, 3)), np.array([[0, 1, 2]]))
-        layer = numba.threading_layer()
-    return layer != "workqueue"
 
 
 class _Clock:
@@ -483,18 +472,25 @@ def _area(V, F):
 
 def _detect_pieces(V, F, pieces, topology, why, clock, parameters, progress, options):
     """Detection on each piece between creases, combined into one result over the whole mesh."""
-    results, maps = [], []
+    jobs, maps = [], []
     area = _area(V, F)
-    for k, faces in enumerate(pieces):
+    for faces in pieces:
         mask = np.zeros(len(V), bool)
         mask[np.asarray(F)[faces].ravel()] = True
         Vp, Fp, old = submesh(V, F, mask)
-        sub = subprogress(progress, 0.1 + 0.85 * k / len(pieces), 0.1 + 0.85 * (k + 1) / len(pieces))
         # the surface's landmark density on each piece, not all the landmarks
         # on each (benchmarks/closed.py: plain_capped)
         share = _area(Vp, Fp) / max(area, np.finfo(float).tiny)
         landmarks = int(min(options["n_landmarks"], max(_PIECE_LANDMARKS, round(options["n_landmarks"] * share))))
-        results.append(_detect(Vp, Fp, part_rows=False, progress=sub, **{**options, "n_landmarks": landmarks}))
+        jobs.append((Vp, Fp, landmarks))
         maps.append(old)
+    # the pieces are independent: searched at once on the cores, their results in piece order
+    units = shared_progress(progress, 0.1, 0.95, [len(Vp) for Vp, _, _ in jobs])
+
+    def one(k):
+        Vp, Fp, landmarks = jobs[k]
+        return _detect(Vp, Fp, part_rows=False, progress=units[k], **{**options, "n_landmarks": landmarks})
+
+    results = map_in_threads(one, range(len(jobs)))
     return result_from_pieces(V, F, results, maps, why=why, clock=clock, parameters=parameters,
                               progress=progress, topology=topology)

@@ -24,7 +24,7 @@ APPLICATION_MODULES = {"detail_substitution", "scan_completion", "super_resoluti
 # search (`search`, settled by `arbitration`) and the assembly of its result (`assembly`)
 # come before `charts`, which may use them; `pipeline` only conducts.
 STAGES = [
-    "errors", "_checks", "_progress", "_threads", "result", "mesh", "lattice", "grid_checks", "element_signal",
+    "errors", "_checks", "_progress", "_threads", "result", "mesh", "_parallel", "lattice", "grid_checks", "element_signal",
     "image_sampling", "grid_geometry", "synthetic", "geodesic_records", "geodesic_march", "geodesics", "lmds",
     "descriptor", "descriptor_image", "accumulation", "repeats", "regional", "autocorrelation", "phase",
     "node_matching", "lattice_tracking", "refinement", "validation", "labels", "arbitration", "search",

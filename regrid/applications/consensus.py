@@ -1,7 +1,6 @@
 """The consensus element: the detail sampled in cell coordinates, robustly averaged over the nodes."""
 
 import numpy as np
-from scipy.interpolate import LinearNDInterpolator
 from scipy.ndimage import binary_dilation, map_coordinates
 from scipy.spatial import cKDTree
 
@@ -24,6 +23,8 @@ def consensus_element(detail, node, use, frame, resolution, caller, interpolator
     if not np.any(sel & (node >= 0)) or len(rows) == 0:
         raise InvalidElementError(f"{caller}: no vertex lies in a validated cell, so no consensus element exists.")
     if interpolator is None:
+        from scipy.interpolate import LinearNDInterpolator  # scipy.interpolate costs every CLI start ~0.5 s
+
         values = np.where(sel, detail, np.nan)
         ok = np.all(np.isfinite(frame.uv), axis=1)
         interpolator = LinearNDInterpolator(frame.uv[ok], values[ok])

@@ -29,7 +29,6 @@ re-exports their public names.
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.interpolate import LinearNDInterpolator
 
 from .. import _checks
 from .._progress import as_progress
@@ -254,6 +253,8 @@ def decompose(
     normals = _orient(vertex_normals(base, F), vertex_normals(V, F))
     detail = np.einsum("ij,ij->i", V - base, normals)
     values = np.where(~exclude, detail, np.nan)
+    from scipy.interpolate import LinearNDInterpolator  # scipy.interpolate costs every CLI start ~0.5 s
+
     interpolator = LinearNDInterpolator(uv, values)
     element = consensus_element(detail, node, ~exclude, frame, resolution, caller, interpolator)
     if align_nodes:

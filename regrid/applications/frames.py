@@ -39,7 +39,6 @@ and periodically in between. The maps, by ``kind``:
 from dataclasses import dataclass, field, fields
 
 import numpy as np
-from scipy.interpolate import LinearNDInterpolator
 from scipy.spatial import cKDTree
 
 from .. import _checks
@@ -314,6 +313,8 @@ class _Warp:
             order = np.argsort(ij[:, 0])
             self.row = (ij[order, 0], offset[order])
         elif len(ij) >= 3 and np.linalg.matrix_rank(ij - ij.mean(axis=0)) == 2:
+            from scipy.interpolate import LinearNDInterpolator  # scipy.interpolate costs every CLI start ~0.5 s
+
             self.linear = LinearNDInterpolator(ij, offset)
             self.tree = cKDTree(ij)
             self.offset = offset

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import mesh as _mesh
+from .._parallel import map_in_threads
 from ..geodesics import GeodesicSolver
 from ..lmds import flatten, flattening_distortion
 from .chart import (MAX_CHART_DISTORTION, MIN_CHART_VERTICES, FlatChart, chart_landmarks, detect_chart,
@@ -227,11 +228,11 @@ def covers_at_period(pieces, high, detect, descriptor, area, *, n_landmarks, see
     :data:`_CHART_PERIODS` periods (if the geometry allows that much) then
     cover the surface, and the first chart is searched again among them.
     """
-    covers = [geodesic_cover(p, high, n_landmarks=n_landmarks, seed=seed) for p in pieces]
+    covers = map_in_threads(lambda p: geodesic_cover(p, high, n_landmarks=n_landmarks, seed=seed), pieces)
     first, period = first_chart(covers, detect, descriptor, area, n_landmarks, seed) if covers else (None, None)
     if period is not None and _CHART_PERIODS * period < covers[0].radius:
-        covers = [geodesic_cover(p, high, n_landmarks=n_landmarks, seed=seed, radius=_CHART_PERIODS * period)
-                  for p in pieces]
+        covers = map_in_threads(lambda p: geodesic_cover(p, high, n_landmarks=n_landmarks, seed=seed,
+                                                         radius=_CHART_PERIODS * period), pieces)
         first = None
     return covers, first, period
 
@@ -248,20 +249,33 @@ class _CoverSearch:
     def is_first(self, kc):
         return self.first is not None and self.first.key == kc
 
-    def chart_at(self, k, c):
-        """The chart of centre `c` of cover `k` (None where it was left out, counted in ``skipped``)."""
-        if (k, c) not in self.done:
-            if self.is_first((k, c)):
-                self.done[(k, c)] = self.first.chart
-            else:
-                flat = flatten_chart(self.covers[k], c, self.area, self.n_landmarks, self.seed)
-                if isinstance(flat, str):
-                    self.skipped[flat] += 1
-                    self.done[(k, c)] = None
-                else:
-                    chart = detect_chart(flat, self.detect, self.descriptor)
-                    self.done[(k, c)] = without_stage_images(chart, keep=not self.done)
-        return self.done[(k, c)]
+    def charts_at(self, keys, on_done=None):
+        """The charts of the (cover, centre) pairs `keys` (None where left out, counted in ``skipped``).
+
+        Those not yet done are flattened and searched at once on the cores;
+        only the first chart done keeps its stage images, as when they are
+        searched one by one in the order of `keys`. ``on_done(k, n)`` as
+        the k-th of the n new charts is done.
+        """
+        new = [kc for kc in dict.fromkeys(keys) if kc not in self.done and not self.is_first(kc)]
+        keep_first = not self.done and not (keys and self.is_first(keys[0]))
+        flats = map_in_threads(self._flat_searched, new, on_done=on_done)
+        for i, (kc, got) in enumerate(zip(new, flats)):
+            if isinstance(got, str):
+                self.skipped[got] += 1
+                got = None
+            elif got is not None:
+                got = without_stage_images(got, keep=keep_first and i == 0)
+            self.done[kc] = got
+        for kc in keys:
+            if self.is_first(kc) and kc not in self.done:
+                self.done[kc] = self.first.chart
+        return [self.done[kc] for kc in keys]
+
+    def _flat_searched(self, kc):
+        """The chart of `kc` flattened and searched, or why it was left out (a key of ``skipped``)."""
+        flat = flatten_chart(self.covers[kc[0]], kc[1], self.area, self.n_landmarks, self.seed)
+        return flat if isinstance(flat, str) else detect_chart(flat, self.detect, self.descriptor)
 
 
 def _centres_to_chart(covers, skipped):
@@ -291,17 +305,11 @@ def search_covers(covers, first, *, probe, detect, descriptor, area, n_landmarks
     search = _CoverSearch(covers, first, detect, descriptor, area, n_landmarks, seed, skipped)
     if covers and probe:
         probes = [kc for kc in sorted(todo, key=rank.get) if not search.is_first(kc)][:_PROBE_CHARTS]
-        if not any(ch is not None and ch.result.detected for ch in (search.chart_at(k, c) for k, c in probes)):
+        if not any(ch is not None and ch.result.detected for ch in search.charts_at(probes)):
             skipped["probed"] = len(todo) - len(probes) - (first is not None)
             todo = [kc for kc in todo if kc in search.done or search.is_first(kc)]
-    charts = []
-    n_centres = max(len(todo), 1)
-    for done, (k, c) in enumerate(todo, 1):
-        chart = search.chart_at(k, c)
-        if chart is not None:
-            charts.append(chart)
-        progress(0.1 + 0.8 * done / n_centres, f"chart {done}/{n_centres}")
-    return charts
+    charts = search.charts_at(todo, on_done=lambda k, n: progress(0.1 + 0.8 * k / n, f"chart {k}/{n}"))
+    return [chart for chart in charts if chart is not None]
 
 
 def skipped_reason(skipped):

@@ -179,7 +179,7 @@ def test_descriptor_beside_the_flattening_gives_the_same_labels(monkeypatch):
     beside = detect_regularity(shape.V, shape.F, n_landmarks=100)
     assert beside.timings["descriptor"] > 0 and "descriptor.wait" in beside.timings
     given = detect_regularity(shape.V, shape.F, n_landmarks=100, descriptor=compute_descriptor(shape.V, shape.F))
-    monkeypatch.setattr(pipeline, "_threadsafe_kernels", lambda: False)
+    monkeypatch.setattr(pipeline, "threadsafe_kernels", lambda: False)
     inline = detect_regularity(shape.V, shape.F, n_landmarks=100)
     assert beside.detected and np.array_equal(beside.labels, given.labels)
     assert np.array_equal(beside.labels, inline.labels)
