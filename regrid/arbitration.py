@@ -25,7 +25,7 @@ from .lattice import nearest_node_mask
 from .validation import MIN_LATTICE_SHARE, element_matches, masked_correlation
 
 __all__ = ["arbitrate", "arbitrate_by_support", "arbitrate_by_element", "arbitrate_by_lattice",
-           "reject_chance_alignments", "drop_nodes", "fit_validated", "independent", "owned_pixels"]
+           "reject_chance_alignments", "reject_unsplit", "drop_nodes", "fit_validated", "independent", "owned_pixels"]
 
 #: Where two regional searches claim a node, the one whose nearest reference
 #: supports its lattice more (hit fraction) by this much keeps it.
@@ -45,12 +45,14 @@ _RESIDUAL_Z = 4.0
 _RESIDUAL_FLOOR = 0.01
 
 
-def arbitrate(found, image, *, chart=False):
-    """All arbitrations of `found` over the 2x `image`, in order; ``(kept, rejected ValidatedElements)``."""
+def arbitrate(found, image, *, chart=False, stays=None):
+    """All arbitrations of `found` over the 2x `image`, in order; ``(kept, rejected ValidatedElements)``.
+
+    `stays`: see :func:`reject_chance_alignments`."""
     found = arbitrate_by_support(found, image)
     found = arbitrate_by_element(found, image)
     found = arbitrate_by_lattice(found)
-    return reject_chance_alignments(found, image, chart=chart)
+    return reject_chance_alignments(found, image, chart=chart, stays=stays)
 
 
 def independent(G, min_sin=0.25):
@@ -289,7 +291,7 @@ def _lattice_shares(found, image, inside):
     return shares
 
 
-def reject_chance_alignments(found, image, chart=False):
+def reject_chance_alignments(found, image, chart=False, stays=None):
     """Keep the grids whose lattice explains the elements around them; (kept, rejected ValidatedElements).
 
     Validation judges each node on its own cell; a cluster of elements that
@@ -304,22 +306,41 @@ def reject_chance_alignments(found, image, chart=False):
     its elements, so the others are judged again until none is rejected.
     On a `chart` (a window of a band, a geodesic disc) the chart's border cuts
     elements in part: matches within half the shortest generator of the
-    image's domain border do not count either.
+    image's domain border do not count either. `stays`, a callable
+    ``stays(grid, elements) -> bool``: the grids it holds for are kept
+    whatever their share (a lattice over rows staggered unevenly, whose
+    off-lattice matches are its rows' elements at their own phases, and
+    which the frieze search then splits into those rows).
     """
     rejected = []
     inside = ndimage.distance_transform_edt(np.asarray(image.domain, bool)) * float(image.pixel_size) if chart else None
     while True:
         shares = _lattice_shares(found, image, inside)
-        low = [g for g in shares if shares[g] < MIN_LATTICE_SHARE]
+        low = [g for g in shares if shares[g] < MIN_LATTICE_SHARE and not (stays and stays(*found[g][:2]))]
         if not low:
             break
         drop = min(low, key=lambda g: (shares[g], g))
         _, elements, _ = found.pop(drop)
-        n = int(np.count_nonzero(elements.validated))
-        why = (f"the {n} validated elements line up by chance: only {shares[drop]:.0%} of the places "
-               f"around them that look like their element lie on their lattice ({MIN_LATTICE_SHARE:.1%} needed)")
-        rejected.append(replace(elements, detected=False, reason=why,
-                                info={**elements.info, "lattice_share": shares[drop]}))
+        rejected.append(_by_chance(elements, shares[drop]))
     kept = [(grid, replace(elements, info={**elements.info, "lattice_share": shares[g]}), support)
             for g, (grid, elements, support) in enumerate(found)]
     return kept, rejected
+
+
+def reject_unsplit(found, held):
+    """``(kept, rejected ValidatedElements)``: the lattices of `found` whose grid is one of `held` (kept
+    by :func:`reject_chance_alignments`' `stays` for the frieze search, under :data:`MIN_LATTICE_SHARE`)
+    and that are lattices still after it are rejected as chance alignments after all."""
+    low = [f for f in found if f[0].kind == "lattice" and any(f[0] is g for g in held)]
+    why = (f"line up by chance: under {MIN_LATTICE_SHARE:.1%} of the places around them that look like "
+           "their element lie on their lattice, and their rows are no friezes")
+    return ([f for f in found if not any(f is g for g in low)],
+            [replace(e, detected=False, reason=f"the {int(np.count_nonzero(e.validated))} validated elements {why}")
+             for _, e, _ in low])
+
+
+def _by_chance(elements, share):
+    n = int(np.count_nonzero(elements.validated))
+    why = (f"the {n} validated elements line up by chance: only {share:.0%} of the places "
+           f"around them that look like their element lie on their lattice ({MIN_LATTICE_SHARE:.1%} needed)")
+    return replace(elements, detected=False, reason=why, info={**elements.info, "lattice_share": share})

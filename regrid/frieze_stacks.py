@@ -22,7 +22,7 @@ from .frieze_rows import FRIEZE_MIN_ELEMENTS, same_generator
 from .result import Grid, ValidatedElements
 
 __all__ = ["STAGGER_TOL", "SPLIT_COHERENCE", "staggered", "rows_along", "stacks_of", "as_friezes", "rows_of_stack",
-           "same_line"]
+           "splits_into_rows", "same_line"]
 
 
 #: Rows stacked side by side form one lattice when each is shifted along from the one before as
@@ -210,6 +210,18 @@ def rows_of_stack(grid, elements, min_elements=FRIEZE_MIN_ELEMENTS):
             if len(piece) >= min_elements:
                 out.append(_frieze_of(grid, elements, on[(i >= piece[0]) & (i <= piece[-1])], axis))
     return out
+
+
+def splits_into_rows(kinds, min_elements):
+    """``stays(grid, elements)`` for :func:`regrid.arbitration.arbitrate`, or None when friezes are not
+    searched (`kinds`): whether a grid is a lattice whose own rows are staggered unevenly into rows of
+    `min_elements` or more (:func:`rows_of_stack`). Its lattice share is no test of it (its rows'
+    elements sit off its lattice, each row at its own phase): the frieze search replaces it by its rows
+    or by the friezes found on its cells (:func:`regrid.search.with_friezes`), and one left a lattice
+    is rejected after all (:func:`regrid.arbitration.reject_unsplit`)."""
+    if "frieze" not in kinds.split(","):
+        return None
+    return lambda grid, elements: bool(rows_of_stack(grid, elements, min_elements))
 
 
 def same_line(a, b):

@@ -18,13 +18,14 @@ import numpy as np
 from . import _checks
 from ._progress import as_progress, shared_progress, subprogress
 from ._parallel import map_in_threads, threadsafe_kernels
-from .arbitration import arbitrate
+from .arbitration import arbitrate, reject_unsplit
 from .assembly import (StageOutputs, no_grid_result, result_from_charts, result_from_grids, result_from_part_row,
                        result_from_pieces)
 from .charts import MAX_GLOBAL_DISTORTION, detect_on_charts, split_at_creases, split_into_panels, surface_topology
 from .descriptor import compute_descriptor, detail_band
 from .descriptor_image import choose_pixel_size, dominant_period, rasterize_descriptor
 from .frieze import KINDS, check_kinds
+from .frieze_stacks import splits_into_rows
 from .lmds import MIN_LANDMARKS, flatten, flatten_prefix, flattenable_vertices
 from .mesh import face_areas, submesh
 from .parts import find_part_rows
@@ -429,13 +430,27 @@ def _detect_flat(V, F, flattening, descriptor, clock, progress, parameters, *, t
     # a window searched with a lattice already found is judged too: on random
     # bumps a lattice found by chance on one window validates chance clusters on
     # others (docs/heldout.md); a tread window it rejects is searched on its own
-    found, rejected = arbitrate(found, image_2x, chart=chart)
+    splits = None if known is not None or chart else splits_into_rows(
+        kinds, min_elements if row_min_elements is None else row_min_elements)
+    held = []  # the grids kept for the frieze search whatever their lattice share
+
+    def stays(grid, elements):
+        if splits(grid, elements):
+            held.append(grid)
+            return True
+        return False
+
+    found, rejected = arbitrate(found, image_2x, chart=chart, stays=stays if splits else None)
     if rejected and not found:
         reason = rejected[0].reason
     if known is None and not chart:
         clock.lap("arbitration")
         found, reason = with_friezes(found, image_2x, search.first, kinds, reason, min_elements, max_grids,
                                      row_min_elements=row_min_elements)
+        found, late = reject_unsplit(found, held)  # a lattice `stays` kept that the frieze search left one
+        if late:
+            rejected = [*rejected, *late]
+            reason = reason if found else "; ".join(x for x in (late[0].reason, reason) if x)
         clock.lap("friezes")
         if "rotational" in kinds.split(","):
             found, reason = with_rotational(found, image_2x, search.first, kinds, reason, max_grids)

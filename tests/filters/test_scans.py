@@ -92,6 +92,22 @@ def test_the_keyboards_keypad_is_a_lattice_and_its_staggered_rows_friezes(tmp_pa
     assert np.all(side * h[on] > 0.0)  # the keys' side of the slab only
 
 
+@pytest.mark.slow  # ~20 s on 2 shared cores
+def test_the_keyboards_rows_are_friezes_after_another_remeshing(tmp_path):
+    """Remeshed with 5 iterations instead of 6, the main block's lattice over its staggered rows holds
+    only 82 % of its element matches on its lattice (each row's keys sit at the row's own phase), under
+    the 87.5 % that rejects chance alignments: it gave no grid until that test left such a lattice to
+    the frieze search. Measured: 5 friezes of 8-15 keys at 19.04-19.35 mm."""
+    out = subprocess.run([sys.executable, "-m", "regrid.filters", "detect", os.path.join(SCANS, "keyboard.obj"),
+                          "-o", str(tmp_path / "l.ply"), "--report", str(tmp_path / "r.json"), "--iterations", "5",
+                          "--quiet"], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    friezes = [g for g in json.loads((tmp_path / "r.json").read_text())["grids"] if g["kind"] == "frieze"]
+    assert len(friezes) >= 4 and sum(g["elements"] for g in friezes) >= 50
+    t = np.array([g["generators"][0] for g in friezes])
+    assert np.all((0.0185 <= np.linalg.norm(t, axis=1)) & (np.linalg.norm(t, axis=1) <= 0.0196))
+
+
 def _outer_wall(V, F, half_angle_deg):
     """The faces of a bowl's outer wall (normals pointing away from the axis) within `half_angle_deg` of
     +x around the axis, in the bowl's principal frame (the axis is its thinnest direction), their largest

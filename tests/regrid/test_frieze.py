@@ -417,6 +417,33 @@ def test_a_lattice_over_rows_staggered_unevenly_is_split_into_its_rows():
     assert len(rows_of_stack(grid, elements, min_elements=8)) == 3
 
 
+def test_a_lattice_over_staggered_rows_is_left_to_the_frieze_search_by_the_chance_test(monkeypatch):
+    """A keyboard's lattice has its rows' elements off its lattice (each row at its own phase): the
+    lattice-share test of chance alignments would reject it; with ``splits_into_rows`` it stays, for
+    the frieze search to split into its rows. An evenly stepped lattice with the same share is
+    rejected, and without friezes in the kinds so is the keyboard's."""
+    from regrid import arbitration
+    from regrid.frieze_stacks import splits_into_rows
+
+    keyboard = _labelled_lattice(_stack((0.5, 0.25, 0.5, 0.25), n=8))
+    even = _labelled_lattice(_stack((0.5, 0.5, 0.5, 0.5), n=8))
+    stays = splits_into_rows("lattice,frieze,rotational", 4)
+    assert stays(*keyboard) and not stays(*even)
+    assert not splits_into_rows("lattice,frieze", 9)(*keyboard)  # rows of 8: too short for 9
+    assert splits_into_rows("lattice,rotational", 4) is None
+    monkeypatch.setattr(arbitration, "_lattice_shares", lambda found, image, inside: {g: 0.8 for g in range(len(found))})
+    image = None  # the shares are given
+    kept, rejected = arbitration.reject_chance_alignments([(*keyboard, None), (*even, None)], image, stays=stays)
+    assert len(kept) == 1 and kept[0][0] is keyboard[0] and kept[0][1].info["lattice_share"] == 0.8
+    assert len(rejected) == 1 and "line up by chance" in rejected[0].reason
+    kept, rejected = arbitration.reject_chance_alignments([(*keyboard, None)], image)
+    assert not kept and len(rejected) == 1
+    # one the frieze search left a lattice is rejected after all; the others stay
+    kept, rejected = arbitration.reject_unsplit([(*keyboard, None), (*even, None)], held=[keyboard[0]])
+    assert [k[0] for k in kept] == [even[0]] and "their rows are no friezes" in rejected[0].reason
+    assert not rejected[0].detected and arbitration.reject_unsplit([(*even, None)], held=[]) == ([(*even, None)], [])
+
+
 def test_rows_whose_pitch_drifts_are_not_split_as_a_keyboards():
     from regrid.frieze_stacks import SPLIT_COHERENCE, rows_of_stack, staggered
 
