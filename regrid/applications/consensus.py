@@ -23,7 +23,7 @@ def consensus_element(detail, node, use, frame, resolution, caller, interpolator
     if not np.any(sel & (node >= 0)) or len(rows) == 0:
         raise InvalidElementError(f"{caller}: no vertex lies in a validated cell, so no consensus element exists.")
     if interpolator is None:
-        from scipy.interpolate import LinearNDInterpolator  # scipy.interpolate costs every CLI start ~0.5 s
+        from scipy.interpolate import LinearNDInterpolator  # here, not at every `regrid` start (~0.2 s)
 
         values = np.where(sel, detail, np.nan)
         ok = np.all(np.isfinite(frame.uv), axis=1)

@@ -253,7 +253,7 @@ def decompose(
     normals = _orient(vertex_normals(base, F), vertex_normals(V, F))
     detail = np.einsum("ij,ij->i", V - base, normals)
     values = np.where(~exclude, detail, np.nan)
-    from scipy.interpolate import LinearNDInterpolator  # scipy.interpolate costs every CLI start ~0.5 s
+    from scipy.interpolate import LinearNDInterpolator  # here, not at every `regrid` start (~0.2 s)
 
     interpolator = LinearNDInterpolator(uv, values)
     element = consensus_element(detail, node, ~exclude, frame, resolution, caller, interpolator)

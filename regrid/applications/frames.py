@@ -313,7 +313,7 @@ class _Warp:
             order = np.argsort(ij[:, 0])
             self.row = (ij[order, 0], offset[order])
         elif len(ij) >= 3 and np.linalg.matrix_rank(ij - ij.mean(axis=0)) == 2:
-            from scipy.interpolate import LinearNDInterpolator  # scipy.interpolate costs every CLI start ~0.5 s
+            from scipy.interpolate import LinearNDInterpolator  # here, not at every `regrid` start (~0.2 s)
 
             self.linear = LinearNDInterpolator(ij, offset)
             self.tree = cKDTree(ij)
