@@ -3,7 +3,7 @@
 Usage:
     git worktree add /tmp/old <commit>
     python3 benchmarks/versus.py /tmp/old [--shapes square,oblique,wall] [--n-vertices 50000] [--repeats 3]
-                                          [--markdown]
+                                          [--files '../shared/scans/*.obj'] [--markdown]
 
 Two tables. In process: each (checkout, shape) pair runs in its own process
 with that checkout's ``regrid`` first on ``sys.path``; after a warm-up
@@ -14,10 +14,15 @@ result's timings). As users run it:
 ``regrid detect SHAPE.ply -o OUT.ply`` as a fresh process per call (each
 checkout's own CLI, on the same PLY written once), wall time, median of
 `--repeats` after one untimed run. The runs of the two checkouts alternate,
-so load changes on the machine hit both alike.
+so load changes on the machine hit both alike. With `--files` (a glob of
+mesh files, e.g. the real scans) a third table times each file the same way
+and says whether the two checkouts wrote the same labelled PLY, byte for
+byte; `--shapes ""` leaves the synthetic shapes out.
 """
 
 import argparse
+import filecmp
+import glob
 import json
 import os
 import subprocess
@@ -100,30 +105,44 @@ def main():
     parser.add_argument("--shapes", default="square,oblique,wall")
     parser.add_argument("--n-vertices", type=int, default=50_000)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--files", default="", help="glob of mesh files also timed as processes")
     add_option(parser)
     args = parser.parse_args()
+    shapes = [name for name in args.shapes.split(",") if name]
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     out = Report(args.markdown, f"This checkout against {args.other} ({args.n_vertices:,} vertices)")
-    table = out.table(["shape", "this s", "other s", "ratio", "search", "other", "ratio", "grids/elements this",
-                       "other"], widths=(12, 7, 7, 6, 7, 7, 6, 8, 8),
-                      caption="In process: detect_regularity total, and its grid search (accumulation to labels)")
-    for name in args.shapes.split(","):
-        a = _run(here, name, args.n_vertices, args.repeats)
-        b = _run(os.path.abspath(args.other), name, args.n_vertices, args.repeats)
-        ta, tb = _median(a["times"]), _median(b["times"])
-        sa, sb = _median(a["search"]), _median(b["search"])
-        table.row(name, f"{ta:.2f}", f"{tb:.2f}", f"{ta / tb:.2f}", f"{sa:.2f}", f"{sb:.2f}", f"{sa / sb:.2f}",
-                  f"{a['grids']}/{a['elements']}", f"{b['grids']}/{b['elements']}")
-    table = out.table(["shape", "this s", "other s", "ratio"], widths=(12, 7, 7, 6),
-                      caption=f"`regrid detect` as a process (wall, median of {args.repeats})")
-    with tempfile.TemporaryDirectory() as tmp:
-        for name in args.shapes.split(","):
-            ply = os.path.join(tmp, f"{name}.ply")
-            subprocess.run(cli_argv(here, "synth", name, "-o", ply, "--n-vertices", args.n_vertices, "--quiet"),
-                           check=True, capture_output=True)
-            ta = _cli_wall(here, ply, os.path.join(tmp, "a.ply"), args.repeats)
-            tb = _cli_wall(os.path.abspath(args.other), ply, os.path.join(tmp, "b.ply"), args.repeats)
-            table.row(name, f"{ta:.2f}", f"{tb:.2f}", f"{ta / tb:.2f}")
+    if shapes:
+        table = out.table(["shape", "this s", "other s", "ratio", "search", "other", "ratio", "grids/elements this",
+                           "other"], widths=(12, 7, 7, 6, 7, 7, 6, 8, 8),
+                          caption="In process: detect_regularity total, and its grid search (accumulation to labels)")
+        for name in shapes:
+            a = _run(here, name, args.n_vertices, args.repeats)
+            b = _run(os.path.abspath(args.other), name, args.n_vertices, args.repeats)
+            ta, tb = _median(a["times"]), _median(b["times"])
+            sa, sb = _median(a["search"]), _median(b["search"])
+            table.row(name, f"{ta:.2f}", f"{tb:.2f}", f"{ta / tb:.2f}", f"{sa:.2f}", f"{sb:.2f}", f"{sa / sb:.2f}",
+                      f"{a['grids']}/{a['elements']}", f"{b['grids']}/{b['elements']}")
+        table = out.table(["shape", "this s", "other s", "ratio"], widths=(12, 7, 7, 6),
+                          caption=f"`regrid detect` as a process (wall, median of {args.repeats})")
+        with tempfile.TemporaryDirectory() as tmp:
+            for name in shapes:
+                ply = os.path.join(tmp, f"{name}.ply")
+                subprocess.run(cli_argv(here, "synth", name, "-o", ply, "--n-vertices", args.n_vertices, "--quiet"),
+                               check=True, capture_output=True)
+                ta = _cli_wall(here, ply, os.path.join(tmp, "a.ply"), args.repeats)
+                tb = _cli_wall(os.path.abspath(args.other), ply, os.path.join(tmp, "b.ply"), args.repeats)
+                table.row(name, f"{ta:.2f}", f"{tb:.2f}", f"{ta / tb:.2f}")
+    files = sorted(glob.glob(args.files)) if args.files else []
+    if files:
+        table = out.table(["file", "this s", "other s", "ratio", "same PLY"], widths=(16, 7, 7, 6, 8),
+                          caption=f"`regrid detect FILE` as a process (wall, median of {args.repeats})")
+        with tempfile.TemporaryDirectory() as tmp:
+            a, b = os.path.join(tmp, "a.ply"), os.path.join(tmp, "b.ply")
+            for path in files:
+                ta = _cli_wall(here, path, a, args.repeats)
+                tb = _cli_wall(os.path.abspath(args.other), path, b, args.repeats)
+                same = "yes" if filecmp.cmp(a, b, shallow=False) else "NO"
+                table.row(os.path.basename(path), f"{ta:.2f}", f"{tb:.2f}", f"{ta / tb:.2f}", same)
 
 
 if __name__ == "__main__":
