@@ -105,6 +105,11 @@ class _Recorder:
     def reset(self):
         self.values = defaultdict(list)
 
+    def restore(self):
+        """Put the wrapped functions back."""
+        pipeline._detect_flat, search.find_generators = self._flat, self._find
+        search.validate_elements, arbitration.reject_chance_alignments = self._validate, self._explained
+
     def detect_flat(self, *args, **kwargs):
         before, self.known = self.known, kwargs.get("generators") is not None
         try:
@@ -124,8 +129,8 @@ class _Recorder:
             self.values["degree"].append(float(info["mean_degree"]))
         return out
 
-    def explained(self, found, image, chart=False):
-        kept, rejected = self._explained(found, image, chart=chart)
+    def explained(self, *args, **kwargs):
+        kept, rejected = self._explained(*args, **kwargs)
         shares = [float(e.info["lattice_share"]) for _, e, _ in kept] + [float(e.info["lattice_share"])
                                                                            for e in rejected]
         self.values["share_known" if self.known else "share"].extend(shares)

@@ -82,3 +82,17 @@ def test_the_doc_is_the_tools_output():
     for name, body in bodies.items():
         script = commands[name].split()[0]
         assert body.splitlines()[2].startswith(f"`python3 {script}"), name
+
+
+def test_accuracy_recorder_wraps_the_rules_it_records():
+    # benchmarks/accuracy.py replaces pipeline functions by recording wrappers: a change of their
+    # signatures must show here, not first in a benchmark run
+    import accuracy
+
+    recorder = accuracy._Recorder()
+    try:
+        row = accuracy.run_draw("square", 0, 6000, 100, recorder)
+    finally:
+        recorder.restore()
+    assert row["positive"] and row["score"]["lattices"][0]["recall"] > 0.9
+    assert row["confidence"] and row["share"] and all(0.0 <= s <= 1.0 for s in row["share"])
