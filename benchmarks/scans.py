@@ -1,6 +1,6 @@
 """Real scans as they come, against a 50K disc, each as a ``regrid detect`` process.
 
-Usage: python3 benchmarks/scans.py [--scans "../shared/scans/*.obj"] [--modes default,off]
+Usage: python3 benchmarks/scans.py [--scans "../shared/scans/*.obj"] [--modes default,off,points]
                                    [--mem-limit-gb 8] [--timeout 600] [--python PYTHON] [--keep DIR]
                                    [--markdown]
 
@@ -37,11 +37,17 @@ from _markdown import Report, add_option
 
 #: CLI flags of each mode, after ``detect IN -o OUT --report R``: the
 #: defaults (``--prepare auto``: resampled to 50K vertices where the scan is
-#: coarse or has long thin triangles) and the scan as it is.
+#: coarse or has long thin triangles), the scan as it is, and the scan as a
+#: point cloud (:data:`CLOUD_POINTS` points of :func:`regrid.synthetic.scan_points`,
+#: no faces, no normals), reconstructed by ball pivoting.
 MODES = {
     "default": [],
     "off": ["--prepare", "off"],
+    "points": ["--reconstruct"],
 }
+#: Points of the "points" mode's cloud of each scan (about a 50K-vertex mesh's spacing, as a scanner's
+#: clouds are denser than the meshes made of them).
+CLOUD_POINTS = 60_000
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 _SCANS = os.path.join(_HERE, "..", "..", "shared", "scans", "*.obj")
@@ -112,8 +118,12 @@ def main():
     parser.add_argument("--reason-width", type=int, default=70)
     add_option(parser)
     args = parser.parse_args()
-    report_out = Report(args.markdown, "Real scans as they come, against a 50K disc (`regrid detect` processes)")
     modes = [m for m in args.modes.split(",") if m]
+    if not modes or set(modes) - set(MODES):
+        parser.error(f"--modes: {args.modes!r}; give comma-separated modes of {', '.join(MODES)}")
+    title = ("Real scans as point clouds, against a 50K disc (`regrid detect --reconstruct` processes)"
+             if modes == ["points"] else "Real scans as they come, against a 50K disc (`regrid detect` processes)")
+    report_out = Report(args.markdown, title)
     mem_limit = int(args.mem_limit_gb * 2**30) if args.mem_limit_gb > 0 else 0
     env = dict(os.environ)
     scans = sorted(glob.glob(args.scans))
@@ -133,6 +143,15 @@ def main():
         for path in warm:
             _run(args.python, ["detect", path, "-o", os.path.join(out, "warmup.ply"), "--quiet"],
                  mem_limit=mem_limit, timeout=args.timeout, env=env)
+        clouds = {}
+        if "points" in modes:  # each scan's cloud, written by this checkout's regrid (not timed)
+            clouds = {s: os.path.join(out, os.path.splitext(os.path.basename(s))[0] + ".cloud.ply") for s in scans}
+            code = ("import sys; from regrid import synthetic; from regrid.filters import io; import numpy as np\n"
+                    "for scan, cloud in zip(sys.argv[1::2], sys.argv[2::2]):\n"
+                    "    m = io.read_mesh(scan)\n"
+                    f"    P = synthetic.scan_points(m.V, m.F, n_points={CLOUD_POINTS})\n"
+                    "    io.write_ply(cloud, P, np.zeros((0, 3), np.int64))\n")
+            subprocess.run([sys.executable, "-c", code, *[x for kv in clouds.items() for x in kv]], check=True)
         table = report_out.table(["file", "mode", "vertices", "exit", "grids / reason", "s", "x disc", "peak MB"],
                                  widths=(22, 10, 9, 6, args.reason_width, 7, 7, 9))
         full, rows = [], []
@@ -147,7 +166,8 @@ def main():
             report = os.path.join(out, stem + ".json")
             if os.path.exists(report):
                 os.remove(report)
-            cli = ["detect", path, "-o", os.path.join(out, stem + ".ply"), "--report", report, *MODES[mode]]
+            source = clouds[path] if mode == "points" else path
+            cli = ["detect", source, "-o", os.path.join(out, stem + ".ply"), "--report", report, *MODES[mode]]
             code, seconds, rss, stderr = _run(args.python, cli, mem_limit=mem_limit, timeout=args.timeout, env=env)
             what, rep = _outcome(code, report, stderr)
             n = None

@@ -63,6 +63,7 @@ SECTIONS = [
     ("applications", "benchmarks/applications.py --quick --markdown"),
     ("batch", "benchmarks/batch.py --files 4 --vertices 20000 --repeats 1 --markdown"),
     ("scans", "benchmarks/scans.py --modes default --markdown"),
+    ("scans_points", "benchmarks/scans.py --modes points --markdown"),
     ("closed", "benchmarks/closed.py --markdown"),
     ("resolution", "benchmarks/resolution.py --shapes wall,perforated --sizes 50000,1000000 --markdown"),
     ("cli", "benchmarks/cli.py --sizes 50000,250000 --batch-files 0 --markdown"),

@@ -227,10 +227,12 @@ def connected_components(F, n_vertices):
 
 
 def largest_component(F, n_vertices):
-    """(n,) bool mask of the vertices of the largest edge-connected component."""
-    _, labels = connected_components(F, n_vertices)
+    """(n,) bool mask of the vertices of the largest edge-connected component (none when there is no face)."""
     referenced = np.zeros(n_vertices, bool)
-    referenced[np.asarray(F).ravel()] = True
+    referenced[np.asarray(F, dtype=np.int64).ravel()] = True
+    if not referenced.any():
+        return referenced
+    _, labels = connected_components(F, n_vertices)
     counts = np.bincount(labels[referenced], minlength=labels.max() + 1)
     return (labels == int(np.argmax(counts))) & referenced
 

@@ -41,8 +41,9 @@ and signed distances), ``triangulate``, ``bends``, ``stamps``, ``sheet``
 plates), ``families``, ``nearregular`` (warped lattices), ``wall`` (a
 tapered mug wall), ``cup`` (a closed cup with a handle), ``slab`` (a closed
 slab with rounded edges, its lattice on the top face), ``parts`` (a row of
-alike posts or arches standing on a closed slab, :func:`make_parts`) and ``decimation``
-(:func:`decimate`, :func:`make_decimated`: publishers' coarse meshes).
+alike posts or arches standing on a closed slab, :func:`make_parts`), ``decimation``
+(:func:`decimate`, :func:`make_decimated`: publishers' coarse meshes) and ``points``
+(:func:`scan_points`: a scanner's point cloud of a surface).
 """
 
 from .basis import lattice_error, reduce_generators
@@ -54,6 +55,7 @@ from .families import (DENSE_FRIEZE_FAMILIES, FAMILIES, FLARED_FAMILIES, FRIEZE_
 from .frieze import frieze_row
 from .nearregular import lattice_drift
 from .parts import PARTS_FAMILIES, PARTS_NEGATIVE_FAMILIES, make_parts
+from .points import scan_points
 from .rotational import ROTATIONAL_FAMILIES, ROTATIONAL_NEGATIVE_FAMILIES, make_rotational
 from .shapes import NAMES, flat_plate, make, plate_with_hole, rolled_plate
 from .sheet import stamped_sheet
@@ -78,6 +80,7 @@ __all__ = [
     "make_family",
     "make_closed",
     "decimate",
+    "scan_points",
     "make_decimated",
     "frieze_row",
     "ROTATIONAL_FAMILIES",

@@ -182,3 +182,49 @@ def test_the_file_sorters_dividers_are_one_frieze_of_five(tmp_path):
     assert counts.min() >= 0.8 * counts.max()  # five alike dividers
     # the base (everything else, most of the mesh) is unlabelled
     assert np.count_nonzero(label <= 0) > 0.5 * len(label)
+
+
+def _scan_cloud(tmp_path, name, n_points=60_000):
+    """The scan as a scanner's point cloud: about `n_points` evenly spaced points on it, no faces, no normals."""
+    from regrid.synthetic import scan_points
+
+    mesh = io.read_mesh(os.path.join(SCANS, name))
+    P = scan_points(mesh.V, mesh.F, n_points=n_points, seed=0)
+    path = tmp_path / (os.path.splitext(name)[0] + ".cloud.ply")
+    io.write_ply(path, P, np.zeros((0, 3), np.int64))
+    return path, len(P)
+
+
+def _detect_cloud(tmp_path, cloud):
+    out = subprocess.run([sys.executable, "-m", "regrid.filters", "detect", str(cloud), "--reconstruct",
+                          "-o", str(tmp_path / "l.ply"), "--report", str(tmp_path / "r.json"), "--quiet"],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    return json.loads((tmp_path / "r.json").read_text())
+
+
+@pytest.mark.slow  # ~15 s on 2 shared cores
+def test_the_file_sorter_as_a_point_cloud_gives_its_frieze_of_five(tmp_path):
+    """Issue 19, point clouds: the file sorter sampled as 61,718 points (no faces) and rebuilt by ball
+    pivoting (--reconstruct) gives the frieze of its mesh: measured one frieze of 5 parts at 57.5 mm (the
+    mesh: 57.8 mm). The rebuilt mesh (114,995 faces) has long thin triangles where two points fell
+    close, so --prepare auto resamples it, as it does a decimated scan."""
+    cloud, n = _scan_cloud(tmp_path, "file_sorter.obj")
+    rep = _detect_cloud(tmp_path, cloud)
+    rec = rep["reconstruction"]
+    assert rec["method"] == "ball pivoting" and rec["points"] == n and rec["normals_computed"] is True
+    assert [(g["kind"], g["source"], g["elements"]) for g in rep["grids"]] == [("frieze", "parts", 5)]
+    assert 0.052 <= rep["grids"][0]["generator_lengths"][0] <= 0.062
+    assert rep["prepare"]["applied"] is True and "long thin triangles" in rep["prepare"]["why"]
+    labelled = io.read_mesh(tmp_path / "l.ply")
+    assert len(labelled.V) == rep["prepare"]["vertices_after"]
+    label = np.asarray(labelled.attributes["label"])
+    assert sorted(np.unique(label[label > 0])) == [1, 2, 3, 4, 5]
+
+
+@pytest.mark.slow  # ~15 s on 2 shared cores
+def test_a_plain_mug_as_a_point_cloud_gives_no_grid(tmp_path):
+    cloud, _ = _scan_cloud(tmp_path, "re_mug.obj")
+    rep = _detect_cloud(tmp_path, cloud)
+    assert rep["detected"] is False and not rep["grids"] and rep["reason"]
+    assert np.all(np.asarray(io.read_mesh(tmp_path / "l.ply").attributes["label"]) <= 0)

@@ -173,3 +173,17 @@ def test_largest_submesh_keeps_the_biggest_component_with_its_old_indices():
     assert old.tolist() == [0, 1, 2, 3]
     assert np.array_equal(Vs, V[:4])
     assert np.array_equal(Fs, F[:2])
+
+
+def test_largest_submesh_of_no_faces_is_empty():
+    # a band window narrower than its triangles selects vertices but no whole face (a point cloud's
+    # reconstructed pitcher: its rim's band); before 2026-12-25 numpy raised "zero-size array"
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], float)
+    for F in (np.zeros((0, 3), np.int64), np.array([[0, 1, 2]])[:0]):
+        assert not mesh.largest_component(F, 3).any() and not mesh.largest_component(F, 0).any()
+        Vs, Fs, old = mesh.largest_submesh(V, F)
+        assert Vs.shape == (0, 3) and Fs.shape == (0, 3) and old.shape == (0,)
+    from regrid.charts.chart import largest_submesh_within
+
+    Vs, Fs, old = largest_submesh_within(V, np.array([[0, 1, 2]]), np.array([True, True, False]))
+    assert len(Vs) == len(Fs) == len(old) == 0

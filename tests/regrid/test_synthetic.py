@@ -921,3 +921,40 @@ def test_hole_layout_scaling_meets_the_target_and_validity_needs_the_gaps():
     assert _layout_is_valid(holes, grid, 2.0, 40.0, 30.0)
     twin = dict(_make_hole(np.array([24.0, 15.0]), 4.0, []), kind="blob", touches_outline=False)
     assert not _layout_is_valid(holes + [twin], grid, 2.0, 40.0, 30.0)  # overlapping holes
+
+
+@pytest.mark.parametrize("seed", (0, 1, 2))
+def test_scan_points_are_on_the_surface_and_spaced_like_a_scanners(seed):
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(seed)
+    R, L = rng.uniform(20, 60), rng.uniform(50, 150)
+    # an open cylinder of radius R and length L: every point must lie on it
+    t, z = np.meshgrid(np.linspace(0, 2 * np.pi, 120, endpoint=False), np.linspace(0, L, 60))
+    V = np.c_[R * np.cos(t.ravel()), R * np.sin(t.ravel()), z.ravel()]
+    i, j = np.meshgrid(np.arange(120), np.arange(59))
+    a = (j * 120 + i).ravel()
+    b = (j * 120 + (i + 1) % 120).ravel()
+    F = np.r_[np.c_[a, b, a + 120], np.c_[b, b + 120, a + 120]]
+    n = int(rng.integers(5_000, 20_000))
+    P = synthetic.scan_points(V, F, n_points=n, seed=seed)
+    assert 0.7 * n <= len(P) <= 1.3 * n
+    # on the facets: within the chord's sagitta of the true cylinder
+    sagitta = R * (1 - np.cos(np.pi / 120))
+    assert np.all(np.abs(np.hypot(P[:, 0], P[:, 1]) - R) <= sagitta * 1.001)
+    assert P[:, 2].min() >= 0 and P[:, 2].max() <= L
+    # evenly spaced: one point per voxel of edge sqrt(area / n), so few close pairs and no wide gap
+    voxel = np.sqrt(2 * np.pi * R * L / n)
+    d = cKDTree(P).query(P, k=2)[0][:, 1]
+    assert np.median(d) > 0.4 * voxel and np.quantile(d, 0.99) < 1.5 * voxel
+    gaps = cKDTree(P).query(synthetic.scan_points(V, F, n_points=n, seed=seed + 10))[0]
+    assert gaps.max() < 1.8 * voxel
+    np.testing.assert_array_equal(P, synthetic.scan_points(V, F, n_points=n, seed=seed))
+
+
+def test_scan_points_rejects_bad_parameters():
+    s = synthetic.make("square", n_vertices=1000)
+    with pytest.raises(InvalidParameterError, match="'n_points' parameter of scan_points"):
+        synthetic.scan_points(s.V, s.F, n_points=2)
+    with pytest.raises(InvalidParameterError, match="'seed' parameter of scan_points"):
+        synthetic.scan_points(s.V, s.F, n_points=100, seed=-1)
