@@ -12,7 +12,8 @@ the solid's thickness instead, with no flattening:
    fifth, hit where the nearest vertex to the ray's tip lies within a mean
    edge and faces the other way, the thickness where the ray crosses that
    vertex's tangent plane); a vertex of an open sheet has none
-   (``inf``);
+   (``inf``); on a mesh of over :data:`MAX_MARCHED` vertices that many
+   are marched and the others take their nearest marched vertex's;
 2. thin and thick: Otsu's threshold on the log thickness of the vertices
    that have one, and the two thresholds of its three-class form; a
    threshold splits off thin parts when the median thickness below it is
@@ -55,7 +56,7 @@ from .frieze_rows import FRIEZE_MIN_ELEMENTS
 from .geodesics import geodesic_distances
 from .result import Grid, ValidatedElements
 
-__all__ = ["ALIKE", "BODY_SHARE", "MIN_PART_VERTICES", "ROW_GAP", "ROW_STRAIGHT", "THIN_RATIO", "PartRow",
+__all__ = ["ALIKE", "BODY_SHARE", "MAX_MARCHED", "MIN_PART_VERTICES", "ROW_GAP", "ROW_STRAIGHT", "THIN_RATIO", "PartRow",
            "find_part_rows", "thickness"]
 
 #: The thin class's median thickness is at most this share of the thick class's (a file sorter's
@@ -73,6 +74,11 @@ ROW_GAP = 0.12
 ROW_STRAIGHT = 0.25
 _STEP = 1.2  # ratio of consecutive ray-march distances
 _SAMPLE = 2000  # vertices of the cheap pre-test
+#: Most vertices whose rays are marched: on a larger mesh the others take the thickness of the
+#: nearest marched one. The meshes regrid prepares (~50K) are marched whole; at 100K a part of
+#: MIN_PART_VERTICES at 50K has 60, so the sample still gives each part dozens. The march (~25
+#: nearest-vertex queries of the vertices not yet hit) took 9.4 s of a 781K-vertex mug's 37 s.
+MAX_MARCHED = 100_000
 _OPEN = "no thin parts: few rays meet an opposite side (an open surface)"
 
 
@@ -193,7 +199,7 @@ def find_part_rows(V, F, *, min_elements=4):
     N = outward_normals(V, F)
     sample = np.linspace(0, n - 1, min(n, _SAMPLE)).astype(np.int64)
     for vertices in (sample, None):  # a cheap pre-test on a sample first
-        T = thickness(V, F, vertices=vertices, normals=N)
+        T = _thickness_everywhere(V, F, N) if vertices is None else thickness(V, F, vertices=vertices, normals=N)
         splits = _thin_splits(T)
         if isinstance(splits, str):
             return none(splits, open_surface=splits == _OPEN)
@@ -206,6 +212,16 @@ def find_part_rows(V, F, *, min_elements=4):
         elif best is None or (len(row.grid.ij), row.grid.confidence) > (len(best.grid.ij), best.grid.confidence):
             best = row
     return best if best is not None else none(failed[1], **failed[2])
+
+
+def _thickness_everywhere(V, F, N):
+    """:func:`thickness` of every vertex, marched at :data:`MAX_MARCHED` of them at most (see there)."""
+    n = len(V)
+    if n <= MAX_MARCHED:
+        return thickness(V, F, normals=N)
+    marched = np.sort(np.random.default_rng(0).choice(n, MAX_MARCHED, replace=False))
+    T = thickness(V, F, vertices=marched, normals=N)
+    return T[cKDTree(V[marched]).query(V, workers=-1)[1]]
 
 
 def _row_at(V, F, T, area, thr, ratio, min_elements):

@@ -96,3 +96,22 @@ def test_the_applications_refuse_a_row_of_parts():
     r = _detected("parts_family", 0)
     with pytest.raises(NoGridError, match="row of parts"):
         lattice_frame(r)
+
+
+@pytest.mark.parametrize("seed", (0, 1, 2))
+def test_a_large_meshs_thickness_marched_at_a_sample_gives_the_same_row(seed, monkeypatch):
+    # MAX_MARCHED rays at most on a large mesh, the others taking their nearest marched vertex's: at a
+    # quarter of the vertices marched (a 400K mesh's share), the same row of the same parts
+    import regrid.parts as parts
+
+    s = _shape("parts_family", seed)
+    full = find_part_rows(s.V, s.F)
+    monkeypatch.setattr(parts, "MAX_MARCHED", len(s.V) // 4)
+    sampled = find_part_rows(s.V, s.F)
+    assert full and sampled
+    assert len(sampled.grid.ij) == len(full.grid.ij) == s.params["n_parts"]
+    assert np.array_equal(sampled.node_vertex, full.node_vertex)
+    assert abs(sampled.grid.generators[0][0] / full.grid.generators[0][0] - 1) < 0.01
+    # each part's vertices: all but a rim of a vertex or two where it meets the slab
+    a, b = sampled.labels > 0, full.labels > 0
+    assert np.count_nonzero(a & b) >= 0.95 * max(np.count_nonzero(a), np.count_nonzero(b))
