@@ -1,11 +1,12 @@
 """Rows of parts (a file sorter's dividers) on the parts families and their negatives.
 
-Usage: python3 benchmarks/parts.py [--seeds 0-5,10-19] [--families parts_family,parts_negative_family]
+Usage: python3 benchmarks/parts.py [--seeds 0-5,10-19]
+       [--families parts_family,parts_rows_family,parts_negative_family]
        [--n-vertices 20000] [--n-landmarks 300] [--rows] [--markdown]
 
-Per family: seeds run, the seeds right (positives: one grid, a frieze found from the parts, its
-element count exact; negatives: no grid), the mean node recall and precision and the worst pitch
-error (:func:`regrid.evaluation.score_detection`), the mean seconds of the whole detection and of
+Per family: seeds run, the seeds right (positives: one grid per true row, each a frieze found from
+the parts, its element count exact, no other grid; negatives: no grid), the mean over seeds of the
+worst row's node recall and precision, and the worst pitch error (:func:`regrid.evaluation.score_detection`), the mean seconds of the whole detection and of
 its parts stage; ``--rows`` prints one row per seed first. The parts numbers in CHANGELOG.md and
 docs/algorithm.md come from this script.
 """
@@ -45,10 +46,13 @@ def _run(family, seed, args):
     row = {"seconds": time.perf_counter() - t0, "stage": result.timings.get("parts", 0.0), "reason": result.reason,
            "found": [(g.kind, len(g.ij), bool(g.info.get("parts"))) for g in result.grids] if result.detected else [],
            "truth": f"{shape.params['n_parts']} {shape.params['kind']}s"}
-    if shape.lattices:
-        m = score_detection(shape, result)["lattices"][0]
-        row.update(recall=m["recall"], precision=m["precision"], length_error=m["length_error"],
-                   ok=row["found"] == [("frieze", shape.params["n_parts"], True)])
+    if shape.lattices:  # one frieze per true row, the longest first
+        score = score_detection(shape, result)
+        ms = score["lattices"]
+        want = sorted((("frieze", len(lat.ij), True) for lat in shape.lattices), key=lambda f: -f[1])
+        row.update(recall=min(m["recall"] for m in ms), precision=min(m["precision"] for m in ms),
+                   length_error=max(m["length_error"] for m in ms),
+                   ok=sorted(row["found"], key=lambda f: -f[1]) == want and score["spurious_grids"] == 0)
     else:
         row["ok"] = not result.detected
     return row
@@ -83,7 +87,8 @@ def main():
         worst = f"{100 * max(r['length_error'] for r in rs):.2f}" if "length_error" in rs[0] else "-"
         t.row(family, len(rs), f"{sum(r['ok'] for r in rs)}/{len(rs)}", mean("recall"), mean("precision"), worst,
               f"{np.mean([r['seconds'] for r in rs]):.1f}", f"{np.mean([r['stage'] for r in rs]):.2f}")
-    out.note("right: positives one frieze found from the parts with the exact count; negatives no grid")
+    out.note("right: positives one frieze per true row, found from the parts with the exact count, and no "
+             "other grid; negatives no grid. recall, precision: the worst row's, averaged over the seeds")
 
 
 if __name__ == "__main__":

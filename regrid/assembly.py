@@ -233,18 +233,30 @@ def with_drift(grid, validated, points=None):
 
 
 def result_from_part_row(V, result, rows, *, clock, progress):
-    """`result`, a relief search that found no grid, with the row of parts `rows` (a :class:`regrid.parts.PartRow`).
+    """`result`, a relief search that found no grid, with the rows of parts `rows` (a :class:`regrid.parts.PartRow`).
 
     No row: the same answer, the row's reason added to the result's (not on
-    an open surface, where parts have no thickness to tell them by). A row:
-    the one frieze, its parts labelled on the surface; the flattening and
-    the descriptor stay, the images go (the row was not found on them).
+    an open surface, where parts have no thickness to tell them by). Rows:
+    one frieze each (the longest first, then ``rows.more``), their parts
+    labelled on the surface; the flattening and the descriptor stay, the
+    images go (the rows were not found on them).
     """
     if not rows:
         reason = result.reason if rows.open_surface else f"{result.reason}; {rows.reason}"
         return replace(result, reason=reason, timings=clock.total())
     progress(1.0, "done")
+    every = (rows, *rows.more)
+    labels = np.zeros(len(V), np.int32)
+    grid_per_vertex = np.full(len(V), -1, np.int32)
+    elements, offset = [], 0
+    for g, row in enumerate(every):  # one frieze per row, its parts' labels after the rows before
+        mine = row.labels > 0
+        labels[mine] = row.labels[mine] + offset
+        grid_per_vertex[mine] = g
+        elements.append(offset_labels(row.elements, offset))
+        offset += int(np.count_nonzero(row.elements.validated))
     return replace(result, detected=True, reason="", image=None, accumulation=None, generators=None,
-                   grids=(rows.grid,), labels=rows.labels,
-                   grid_per_vertex=np.where(rows.labels > 0, 0, -1).astype(np.int32), elements=(rows.elements,),
-                   node_xyz=(rows.node_xyz,), node_vertex=(rows.node_vertex,), wraps=(None,), timings=clock.total())
+                   grids=tuple(r.grid for r in every), labels=labels, grid_per_vertex=grid_per_vertex,
+                   elements=tuple(elements), node_xyz=tuple(r.node_xyz for r in every),
+                   node_vertex=tuple(r.node_vertex for r in every), wraps=(None,) * len(every),
+                   timings=clock.total())

@@ -82,7 +82,8 @@ def stages_figure(result, V, F):
     if _parts_row(result):
         # found from the solid's thickness: the lattice search's flattening is not the row's
         uv, ok = None, None
-        axes[0].text(0.5, 0.5, textwrap.fill("a row of parts standing on the body, found from the solid's "
+        rows = "a row of parts" if len(result.grids) == 1 else f"{len(result.grids)} rows of parts"
+        axes[0].text(0.5, 0.5, textwrap.fill(f"{rows} standing on the body, found from the solid's "
                                              "thickness with no flattening (no relief lattice)", 50),
                      ha="center", va="center", fontsize=9, transform=axes[0].transAxes)
         axes[0].set_axis_off()
@@ -218,17 +219,25 @@ def _parts_row(result):
 
 
 def _parts_panel(ax, result):
-    """A row of parts (found from the solid's thickness, on no image): its feet along the row and its gaps."""
-    grid = result.grids[0]
-    s = np.asarray(grid.uv, float)[:, 0]
-    ax.plot(s, np.zeros_like(s), "-", color="0.4", lw=1.0)
-    ax.plot(s, np.zeros_like(s), "s", ms=7, color="tab:red", mec="k", mew=0.5)
-    for a, b, gap in zip(s[:-1], s[1:], grid.info.get("gaps", [])):
-        ax.text(0.5 * (a + b), 0.02 * max(np.ptp(s), 1e-12), f"{gap:.4g}", ha="center", fontsize=7)
-    ax.set_ylim(-0.25 * max(np.ptp(s), 1e-12), 0.25 * max(np.ptp(s), 1e-12))
+    """Rows of parts (found from the solid's thickness, on no image): each row's feet along it and its gaps."""
+    colours = ("tab:red", "tab:green", "tab:blue", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:olive")
+    span = max((float(np.ptp(np.asarray(g.uv, float)[:, 0])) for g in result.grids), default=1.0)
+    span = max(span, 1e-12)
+    for k, grid in enumerate(result.grids):  # one line per row, the longest on top
+        s = np.asarray(grid.uv, float)[:, 0]
+        y = np.full_like(s, -0.2 * span * k)
+        ax.plot(s, y, "-", color="0.4", lw=1.0)
+        ax.plot(s, y, "s", ms=7, color=colours[k % len(colours)], mec="k", mew=0.5)
+        for a, b, gap in zip(s[:-1], s[1:], grid.info.get("gaps", [])):
+            ax.text(0.5 * (a + b), y[0] + 0.02 * span, f"{gap:.4g}", ha="center", fontsize=7)
+    ax.set_ylim(-0.2 * span * (len(result.grids) - 1) - 0.25 * span, 0.25 * span)
     ax.set_yticks([])
     ax.set_xlabel("geodesic distance along the row, between the parts' feet")
-    ax.set_title(f"frieze of parts: {len(s)} alike thin parts, pitch {float(grid.generators[0, 0]):.4g}", fontsize=9)
+    rows = [f"{len(g.uv)} at {float(g.generators[0, 0]):.4g}" for g in result.grids]
+    what = (f"frieze of parts: {len(result.grids[0].uv)} alike thin parts, pitch "
+            f"{float(result.grids[0].generators[0, 0]):.4g}" if len(rows) == 1
+            else f"{len(rows)} friezes of parts: " + ", ".join(rows))
+    ax.set_title(textwrap.fill(what, 60), fontsize=9)
 
 
 def _rings(ax, grid, colour):

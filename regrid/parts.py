@@ -34,7 +34,9 @@ the solid's thickness instead, with no flattening:
    row holds), each step continuing the row straight on (the chain's
    geodesic distances are the sums of its gaps, within :data:`ROW_STRAIGHT`
    of a pitch: a ring of parts about a centre is no row); the longest
-   chain of at least `min_elements` feet is the frieze.
+   chain of at least `min_elements` feet is the frieze, and the longest
+   chain of the parts left is the next (a rack's second row of posts at
+   its own pitch), until no chain of `min_elements` is left.
 
 The frieze's nodes are the feet, ``ij = [i, 0]`` in row order, its uv the
 distance along the row (``i`` pitches from the first, measured), its
@@ -44,7 +46,7 @@ median part (1 is identical), the confidence is their median times the
 row's evenness (1 minus the largest gap deviation over :data:`ROW_GAP`).
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -95,6 +97,8 @@ class PartRow:
     reason : why there is no row ("" when there is).
     info : diagnostics: ``thin_ratio``, ``parts``, ``alike`` (largest group), ``threshold``.
     open_surface : True when the surface is no solid (few rays meet an opposite side).
+    more : further rows (PartRows, each of other parts, none longer than this one), e.g. a rack's
+        second row of posts at another pitch; their labels count from 1 as this row's do.
     """
 
     grid: Grid | None
@@ -105,6 +109,7 @@ class PartRow:
     reason: str
     info: dict
     open_surface: bool = False
+    more: tuple = ()
 
     def __bool__(self):
         return self.grid is not None
@@ -178,20 +183,31 @@ def outward_normals(V, F):
     return np.where((vol[comp] < 0)[:, None], -N, N)
 
 
-def find_part_rows(V, F, *, min_elements=4):
-    """The longest row of at least `min_elements` (4 or more) alike parts standing on the body.
+def find_part_rows(V, F, *, min_elements=4, max_rows=8):
+    """The longest row of at least `min_elements` (4 or more) alike parts standing on the body, and the others.
 
     See the module docstring for the steps.
 
+    Parameters
+    ----------
+    V, F : the mesh.
+    min_elements : int, default=4
+        Fewest parts of a row (4 at least).
+    max_rows : int, default=8
+        Most rows (the longest first).
+
     Returns
     -------
-    PartRow ; ``bool(row)`` tells whether a row was found, ``row.reason`` why not.
+    PartRow
+        The longest row, the further rows of other parts in its ``more``;
+        ``bool(row)`` tells whether a row was found, ``row.reason`` why not.
     """
     V = np.asarray(V, float)
     F = np.asarray(F, np.int64)
     n = len(V)
     empty = np.zeros(0, np.int64)
     min_elements = max(int(min_elements), FRIEZE_MIN_ELEMENTS)  # a row of fewer is no frieze
+    max_rows = max(int(max_rows), 1)
 
     def none(reason, open_surface=False, **info):
         return PartRow(None, None, np.zeros(n, np.int32), np.zeros((0, 3)), empty, reason, info, open_surface)
@@ -206,12 +222,16 @@ def find_part_rows(V, F, *, min_elements=4):
     area = _vertex_areas(V, F)
     best, failed = None, ((False, -1, 0.0), "", {})
     for thr, ratio in splits:
-        row = _row_at(V, F, T, area, thr, ratio, min_elements)
-        if isinstance(row, tuple):
-            failed = max(failed, row, key=lambda f: f[0])
-        elif best is None or (len(row.grid.ij), row.grid.confidence) > (len(best.grid.ij), best.grid.confidence):
-            best = row
-    return best if best is not None else none(failed[1], **failed[2])
+        rows = _row_at(V, F, T, area, thr, ratio, min_elements, max_rows)
+        if isinstance(rows, tuple):
+            failed = max(failed, rows, key=lambda f: f[0])
+            continue
+        row = rows[0]
+        if best is None or (len(row.grid.ij), row.grid.confidence) > (len(best[0].grid.ij), best[0].grid.confidence):
+            best = rows
+    if best is None:
+        return none(failed[1], **failed[2])
+    return replace(best[0], more=tuple(best[1:]))
 
 
 def _thickness_everywhere(V, F, N):
@@ -224,8 +244,8 @@ def _thickness_everywhere(V, F, N):
     return T[cKDTree(V[marched]).query(V, workers=-1)[1]]
 
 
-def _row_at(V, F, T, area, thr, ratio, min_elements):
-    """The PartRow of the parts thinner than `thr`, or (how telling, reason, info) when they hold no row."""
+def _row_at(V, F, T, area, thr, ratio, min_elements, max_rows):
+    """The PartRows of the parts thinner than `thr` (longest first), or (how telling, reason, info) when none."""
     n = len(V)
     parts = _parts(F, n, ~(T < thr))
     shape = np.array([_shape(V[p], area[p]) for p in parts]).reshape(len(parts), 4)
@@ -243,21 +263,42 @@ def _row_at(V, F, T, area, thr, ratio, min_elements):
     body[np.concatenate(parts)] = False
     grouped = sorted({k for g in groups for k in g})  # a part of several groups has one foot
     feet_of = dict(zip(grouped, _feet(V, F, [parts[k] for k in grouped], body)))
-    best = None
+    candidates = []
     for g in groups:
         found = [(k, *feet_of[k]) for k in g if feet_of[k][0] >= 0]
-        if len(found) < min_elements:
-            continue
-        feet = [f[1] for f in found]
-        D = geodesic_distances(V, F, np.asarray(feet), out_dtype=np.float64)[:, feet]
-        chain = _longest_chain(D)
-        if len(chain) >= min_elements and (best is None or len(chain) > len(best[0])):
-            best = ([found[c] for c in chain], D[np.ix_(chain, chain)])
-    if best is None:
+        if len(found) >= min_elements:
+            feet = [f[1] for f in found]
+            candidates.append((found, geodesic_distances(V, F, np.asarray(feet), out_dtype=np.float64)[:, feet]))
+    rows = _disjoint_rows(candidates, min_elements, max_rows)
+    if not rows:
         return ((True, *failed[1:]), f"{info['alike']} alike thin parts, but no {min_elements} of them stand in a "
                 f"row at even gaps", info)
-    chain, D = best
-    return _row(parts, shape, chain, D, n, info)
+    return [_row(parts, shape, chain, D, n, info) for chain, D in rows]
+
+
+def _disjoint_rows(candidates, min_elements, max_rows):
+    """Rows of distinct parts, longest first: ``[(chain, D)]``, at most `max_rows`.
+
+    `candidates`: per group of alike parts, ``(found, D)``: its parts with their feet and the geodesic
+    distances between the feet. Each round takes the longest chain (:func:`_longest_chain`) of any
+    group's parts not yet in a row; the rounds end when none holds `min_elements`.
+    """
+    rows, used = [], set()
+    while len(rows) < max_rows:
+        best = None
+        for found, D in candidates:
+            free = [i for i, f in enumerate(found) if f[0] not in used]
+            if len(free) < min_elements:
+                continue
+            sub = D[np.ix_(free, free)]
+            chain = _longest_chain(sub)
+            if len(chain) >= min_elements and (best is None or len(chain) > len(best[0])):
+                best = ([found[free[c]] for c in chain], sub[np.ix_(chain, chain)])
+        if best is None:
+            break
+        rows.append(best)
+        used |= {c[0] for c in best[0]}
+    return rows
 
 
 def _thin_splits(T):

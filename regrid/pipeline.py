@@ -249,7 +249,7 @@ def _detect(V, F, *, part_rows, n_landmarks, seed, n_smooth, max_size, patch, si
                      flattening=flattening, descriptor=descriptor, flatten_options=flatten_options)
     if result.detected or "frieze" not in kinds or not part_rows:
         return result
-    rows = find_part_rows(V, F, min_elements=min_elements)
+    rows = find_part_rows(V, F, min_elements=min_elements, max_rows=max_grids)
     clock.lap("parts")
     return result_from_part_row(V, result, rows, clock=clock, progress=progress)
 

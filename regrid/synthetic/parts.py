@@ -19,11 +19,16 @@ Every parameter is drawn from the seed by :func:`make_parts`:
   gaps but each part's size drawn 0.6-1.6 times, drawn again until no 4
   parts are alike (sizes within 1.4 times) at even gaps (within 20 % of
   their mean): no row;
+- ``"parts_rows_family"``: two parallel rows of alike posts, at
+  ``y = +-(0.4-0.6) B`` on a slab 1.3 times as wide, each at its own pitch
+  (the second 1.25-1.8 times the first, so the two are no lattice), 4-7
+  posts in the first and as many in the second as fit its length (at least
+  4), no distractors: two friezes;
 - the whole bent (even seeds flat, odd ones) about the slab's width
   direction on a cylinder of radius 1.5-4 times its length, the top face
   isometrically (its arc lengths kept: the true pitch is the geodesic one).
 
-Truth (positive family): one :class:`LatticeTruth` of ``kind="frieze"``,
+Truth (positive families): one :class:`LatticeTruth` of ``kind="frieze"`` per row,
 ``generators`` ``[[pitch, 0]]``, ``nodes_flat`` the feet on the top face
 (``(x, 0)`` in its own coordinates), ``nodes_xyz`` the same on the bent
 surface, ``ij = [i, 0]``, ``structured`` the row's parts' vertices.
@@ -38,8 +43,10 @@ from .truth import LatticeTruth, SyntheticShape
 
 __all__ = ["PARTS_FAMILIES", "PARTS_NEGATIVE_FAMILIES", "make_parts"]
 
-PARTS_FAMILIES = ("parts_family",)
+PARTS_FAMILIES = ("parts_family", "parts_rows_family")
 PARTS_NEGATIVE_FAMILIES = ("parts_negative_family",)
+#: Every family, in the order that keys their random streams (a family added later comes last).
+_STREAMS = ("parts_family", "parts_negative_family", "parts_rows_family")
 KINDS = ("post", "arch")
 _CALLER = "make_parts"
 _PITCH = (15.0, 40.0)
@@ -55,6 +62,10 @@ _ARCH_LEGS = (0.6, 0.8)  # leg offset from the centre line, of B
 _ARCH_HEIGHT = (0.8, 1.8)  # of B
 _DISTRACTOR_SCALE = (1.7, 2.2)
 _BEND_RADIUS = (1.5, 4.0)  # of the slab's length
+_ROWS_Y = (0.4, 0.6)  # the two rows' offsets from the centre line, of B
+_ROWS_PITCH = (1.25, 1.8)  # the second row's pitch, of the first's
+_ROWS_COUNT = (4, 7)
+_ROWS_WIDEN = 1.3  # the two-row slab's width against a one-row slab's
 
 
 def make_parts(name, *, seed, n_vertices=50_000):
@@ -79,11 +90,10 @@ def make_parts(name, *, seed, n_vertices=50_000):
     >>> s.lattices[0].kind, len(s.lattices[0].ij) == s.params["n_parts"]
     ('frieze', True)
     """
-    every = PARTS_FAMILIES + PARTS_NEGATIVE_FAMILIES
-    check_choice(name, "name", _CALLER, every)
+    check_choice(name, "name", _CALLER, PARTS_FAMILIES + PARTS_NEGATIVE_FAMILIES)
     seed = check_int(seed, "seed", _CALLER, min=0)
     n_vertices = check_int(n_vertices, "n_vertices", _CALLER, min=500)
-    s_draw, s_tri = np.random.SeedSequence([seed, every.index(name), 23]).spawn(2)
+    s_draw, s_tri = np.random.SeedSequence([seed, _STREAMS.index(name), 23]).spawn(2)
     rng, rt = np.random.default_rng(s_draw), np.random.default_rng(s_tri)
     p = _draw(rng, name, seed)
     slab = {"half_length": p["half_length"], "half_width": p["B"], "thickness": p["thickness"],
@@ -107,14 +117,17 @@ def make_parts(name, *, seed, n_vertices=50_000):
     flat = np.r_[flat, np.full((len(V) - len(flat), 2), np.nan)]
     feet = np.array([[q["x"], q["y"], 0.0] for q in p["parts"]])
     row = [k for k, q in enumerate(p["parts"]) if q["row"]]
-    nodes_flat = feet[row, :2]
-    nodes_xyz = _bend(feet[row], p["bend_radius"])
-    lattices = ()
-    if name in PARTS_FAMILIES:
-        lattices = (LatticeTruth(generators=np.array([[p["pitch"], 0.0]]), origin=nodes_flat[0].copy(),
-                                 nodes_flat=nodes_flat, nodes_xyz=nodes_xyz, structured=np.isin(owner, row),
-                                 stamp=p["kind"], stamp_radius=p["radius"], sign=1,
-                                 ij=np.c_[np.arange(len(row)), np.zeros(len(row), np.int64)], kind="frieze"),)
+    lattices = []
+    for r, pitch in enumerate(p["pitches"] if name in PARTS_FAMILIES else ()):
+        mine = [k for k in row if p["parts"][k]["row"] == r + 1]
+        lattices.append(LatticeTruth(generators=np.array([[pitch, 0.0]]), origin=feet[mine[0], :2].copy(),
+                                     nodes_flat=feet[mine, :2], nodes_xyz=_bend(feet[mine], p["bend_radius"]),
+                                     structured=np.isin(owner, mine), stamp=p["kind"], stamp_radius=p["radius"],
+                                     sign=1, ij=np.c_[np.arange(len(mine)), np.zeros(len(mine), np.int64)],
+                                     kind="frieze"))
+    lattices = tuple(lattices)
+    nodes_flat = lattices[0].nodes_flat if lattices else feet[row, :2]
+    nodes_xyz = lattices[0].nodes_xyz if lattices else _bend(feet[row], p["bend_radius"])
     E = np.r_[F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]
     edge = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
     params = {"family": name, "seed": seed, "n_vertices": n_vertices,
@@ -130,6 +143,8 @@ def make_parts(name, *, seed, n_vertices=50_000):
 
 def _draw(rng, name, seed):
     """The body, the parts and the bend of one draw (see the module notes)."""
+    if name == "parts_rows_family":
+        return _draw_rows(rng, seed)
     pitch = float(rng.uniform(*_PITCH))
     n = int(rng.integers(_COUNT[0], (_COUNT[1] if name in PARTS_FAMILIES else _NEGATIVE_COUNT) + 1))
     B = float(rng.uniform(*_HALF_WIDTH))
@@ -152,20 +167,44 @@ def _draw(rng, name, seed):
     margin = float(rng.uniform(*_MARGIN)) * pitch + radius
     half_length = 0.5 * float(np.ptp(x)) + margin
     parts = [{"kind": kind, "x": float(xi), "y": 0.0, "radius": radius * s, "height": height * s,
-              "legs": min(legs * s, 0.85 * B), "row": True} for xi, s in zip(x, scale)]
+              "legs": min(legs * s, 0.85 * B), "row": 1} for xi, s in zip(x, scale)]
     for _ in range(int(rng.integers(0, 3)) if name in PARTS_FAMILIES else 0):
         for _try in range(50):  # a bigger post off the row, a pitch from every part
             s = float(rng.uniform(*_DISTRACTOR_SCALE))
             q = {"kind": "post", "x": float(rng.uniform(-half_length + margin, half_length - margin)),
                  "y": float(rng.choice([-1, 1]) * rng.uniform(0.45, 0.7) * B), "radius": radius * s,
-                 "height": 0.6 * B * s, "legs": 0.0, "row": False}
+                 "height": 0.6 * B * s, "legs": 0.0, "row": 0}
             if min(np.hypot(q["x"] - r["x"], q["y"] - r["y"]) for r in parts) >= pitch and (
                     kind == "post" or abs(abs(q["y"]) - legs) > 4 * radius * s):
                 parts.append(q)
                 break
     bend = float(rng.uniform(*_BEND_RADIUS)) * 2 * half_length if seed % 2 else np.inf
-    return {"pitch": pitch, "n": n, "B": B, "thickness": thickness, "kind": kind, "radius": radius,
-            "height": height, "half_length": half_length, "bend_radius": bend, "parts": parts}
+    return {"pitch": pitch, "pitches": [pitch], "n": n, "B": B, "thickness": thickness, "kind": kind,
+            "radius": radius, "height": height, "half_length": half_length, "bend_radius": bend, "parts": parts}
+
+
+def _draw_rows(rng, seed):
+    """Two rows of alike posts at their own pitches (``"parts_rows_family"``, see the module notes)."""
+    p1 = float(rng.uniform(*_PITCH))
+    p2 = p1 * float(rng.uniform(*_ROWS_PITCH))
+    n1 = int(rng.integers(_ROWS_COUNT[0], _ROWS_COUNT[1] + 1))
+    n2 = max(_ROWS_COUNT[0], int(np.floor((n1 - 1) * p1 / p2)) + 1)
+    B = float(rng.uniform(*_HALF_WIDTH)) * _ROWS_WIDEN
+    thickness = float(rng.uniform(*_THICKNESS)) * 2 * B / _ROWS_WIDEN
+    radius = min(float(rng.uniform(*_RADIUS)) * p1, _RADIUS_CAP * thickness)
+    height = float(rng.uniform(*_POST_HEIGHT)) * B / _ROWS_WIDEN
+    y = float(rng.uniform(*_ROWS_Y)) * B
+    parts = []
+    for r, (pitch, n, side) in enumerate(((p1, n1, 1.0), (p2, n2, -1.0)), 1):
+        x = pitch * np.arange(n)
+        x -= 0.5 * x[-1]
+        parts += [{"kind": "post", "x": float(xi), "y": side * y, "radius": radius, "height": height, "legs": 0.0,
+                   "row": r} for xi in x]
+    margin = float(rng.uniform(*_MARGIN)) * p1 + radius
+    half_length = max(abs(q["x"]) for q in parts) + margin
+    bend = float(rng.uniform(*_BEND_RADIUS)) * 2 * half_length if seed % 2 else np.inf
+    return {"pitch": p1, "pitches": [p1, p2], "n": n1 + n2, "B": B, "thickness": thickness, "kind": "post",
+            "radius": radius, "height": height, "half_length": half_length, "bend_radius": bend, "parts": parts}
 
 
 def _has_row(x, scale, tolerance=0.2):

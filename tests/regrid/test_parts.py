@@ -1,7 +1,7 @@
 """Rows of repeated parts (issue 23: a file sorter's dividers): alike thin parts standing on a body.
 
 Families with exact truth (regrid.synthetic.PARTS_FAMILIES): 4-9 posts or arches in a row on a
-closed slab, flat or bent, with bigger posts off the row. Bars: one grid, of kind "frieze", found
+closed slab, flat or bent, with bigger posts off the row; two rows of posts at their own pitches. Bars: one grid, of kind "frieze", found
 from the parts (``info["parts"]``), its element count exact, recall and precision 1, its pitch
 within 2 %. Negatives (alike parts at uneven gaps, or parts of their own sizes at even gaps) and a
 row of three give no grid with the reason; open sheets have no thin parts.
@@ -54,6 +54,31 @@ def test_a_row_of_parts_is_one_frieze_at_the_bars(seed):
     assert np.all(r.labels[~s.structured] == 0)
     rep = summary(r)["grids"][0]
     assert rep["kind"] == "frieze" and [n["ij"] for n in rep["nodes"]] == [[i, 0] for i in range(m["n_true"])]
+
+
+@pytest.mark.parametrize("seed", (0, *(pytest.param(s, marks=pytest.mark.slow) for s in (1, 2, 3, 4, 5))))
+def test_two_rows_of_parts_at_their_own_pitches_are_two_friezes(seed):
+    # issue 23: parallel rows that form no lattice are separate friezes; the longest row first
+    s = _shape("parts_rows_family", seed)
+    r = _detected("parts_rows_family", seed)
+    score = score_detection(s, r)
+    assert r.detected and len(r.grids) == 2 and score["spurious_grids"] == 0, r.reason
+    assert all(g.kind == "frieze" and g.info["parts"] for g in r.grids)
+    assert len(r.grids[0].ij) >= len(r.grids[1].ij)
+    matched = sorted(m["grid"] for m in score["lattices"])
+    assert matched == [0, 1]  # each true row is one grid
+    for m in score["lattices"]:
+        assert m["kind_ok"] and m["n_found"] == m["n_true"]
+        assert m["recall"] == 1.0 and m["precision"] == 1.0 and m["length_error"] <= 0.02
+    # labels unique across the rows: the first row's parts 1..n1, the second's after them
+    n1, n2 = (len(g.ij) for g in r.grids)
+    assert set(np.unique(r.labels[r.grid_per_vertex == 0])) == set(range(1, n1 + 1))
+    assert set(np.unique(r.labels[r.grid_per_vertex == 1])) == set(range(n1 + 1, n1 + n2 + 1))
+    assert np.all(r.labels[~s.structured] == 0)
+    assert [list(e.node_label) for e in r.elements] == [list(range(1, n1 + 1)), list(range(n1 + 1, n1 + n2 + 1))]
+    # --max-grids counts them: one grid asked, the longest row alone
+    one = detect_regularity(s.V, s.F, n_landmarks=N_LANDMARKS, max_grids=1)
+    assert len(one.grids) == 1 and len(one.grids[0].ij) == n1
 
 
 @pytest.mark.parametrize("seed", (0, 1, *(pytest.param(s, marks=pytest.mark.slow) for s in (2, 3, 4, 5))))
@@ -115,3 +140,21 @@ def test_a_large_meshs_thickness_marched_at_a_sample_gives_the_same_row(seed, mo
     # each part's vertices: all but a rim of a vertex or two where it meets the slab
     a, b = sampled.labels > 0, full.labels > 0
     assert np.count_nonzero(a & b) >= 0.95 * max(np.count_nonzero(a), np.count_nonzero(b))
+
+
+def test_the_stage_figure_draws_every_row_of_parts():
+    from regrid.figures import pyplot, stages_figure
+
+    s = _shape("parts_rows_family", 0)
+    r = _detected("parts_rows_family", 0)
+    fig = stages_figure(r, s.V, s.F)
+    titles = [ax.get_title() for ax in fig.axes]
+    n1, n2 = (len(g.ij) for g in r.grids)
+    p1, p2 = (float(g.generators[0, 0]) for g in r.grids)
+    assert f"2 friezes of parts: {n1} at {p1:.4g}, {n2} at {p2:.4g}" in titles
+    texts = [t.get_text() for ax in fig.axes for t in ax.texts]
+    assert any(t.startswith("2 rows of parts standing on the body") for t in texts)
+    # every row's feet drawn: one marker line per row, as many markers as parts
+    markers = [len(line.get_xdata()) for ax in fig.axes for line in ax.get_lines() if line.get_marker() == "s"]
+    assert sorted(markers) == sorted([n1, n2])
+    pyplot().close(fig)
