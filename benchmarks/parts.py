@@ -1,12 +1,13 @@
 """Rows of parts (a file sorter's dividers) on the parts families and their negatives.
 
 Usage: python3 benchmarks/parts.py [--seeds 0-5,10-19]
-       [--families parts_family,parts_rows_family,parts_negative_family]
+       [--families parts_family,parts_rows_family,parts_ring_family,parts_negative_family]
        [--n-vertices 20000] [--n-landmarks 300] [--rows] [--markdown]
 
 Per family: seeds run, the seeds right (positives: one grid per true row, each a frieze found from
-the parts, its element count exact, no other grid; negatives: no grid), the mean over seeds of the
-worst row's node recall and precision, and the worst pitch error (:func:`regrid.evaluation.score_detection`), the mean seconds of the whole detection and of
+the parts, its element count exact, no other grid; a ring: one rotational grid of the exact order;
+negatives: no grid), the mean over seeds of the worst row's node recall and precision, and the
+worst pitch error (for a ring, of its angular step) (:func:`regrid.evaluation.score_detection`), the mean seconds of the whole detection and of
 its parts stage; ``--rows`` prints one row per seed first. The parts numbers in CHANGELOG.md and
 docs/algorithm.md come from this script.
 """
@@ -25,7 +26,7 @@ from _markdown import Report, add_option  # noqa: E402
 
 from regrid import detect_regularity, synthetic  # noqa: E402
 from regrid.errors import RegridWarning  # noqa: E402
-from regrid.evaluation import score_detection  # noqa: E402
+from regrid.evaluation import score_detection, score_rotational  # noqa: E402
 
 
 def _seeds(text):
@@ -46,7 +47,11 @@ def _run(family, seed, args):
     row = {"seconds": time.perf_counter() - t0, "stage": result.timings.get("parts", 0.0), "reason": result.reason,
            "found": [(g.kind, len(g.ij), bool(g.info.get("parts"))) for g in result.grids] if result.detected else [],
            "truth": f"{shape.params['n_parts']} {shape.params['kind']}s"}
-    if shape.lattices:  # one frieze per true row, the longest first
+    if shape.lattices and shape.lattices[0].kind == "rotational":  # one ring, its order exact
+        m = score_rotational(shape, result)
+        row.update(recall=m["recall"], precision=m["precision"], length_error=m["step_error"],
+                   ok=row["found"] == [("rotational", len(shape.lattices[0].ij), True)] and m["order_ok"])
+    elif shape.lattices:  # one frieze per true row, the longest first
         score = score_detection(shape, result)
         ms = score["lattices"]
         want = sorted((("frieze", len(lat.ij), True) for lat in shape.lattices), key=lambda f: -f[1])
@@ -88,7 +93,8 @@ def main():
         t.row(family, len(rs), f"{sum(r['ok'] for r in rs)}/{len(rs)}", mean("recall"), mean("precision"), worst,
               f"{np.mean([r['seconds'] for r in rs]):.1f}", f"{np.mean([r['stage'] for r in rs]):.2f}")
     out.note("right: positives one frieze per true row, found from the parts with the exact count, and no "
-             "other grid; negatives no grid. recall, precision: the worst row's, averaged over the seeds")
+             "other grid (a ring: one rotational grid of the exact order); negatives no grid. recall, "
+             "precision: the worst row's, averaged over the seeds; pitch %: a ring's angular step")
 
 
 if __name__ == "__main__":

@@ -236,8 +236,9 @@ def result_from_part_row(V, result, rows, *, clock, progress):
     """`result`, a relief search that found no grid, with the rows of parts `rows` (a :class:`regrid.parts.PartRow`).
 
     No row: the same answer, the row's reason added to the result's (not on
-    an open surface, where parts have no thickness to tell them by). Rows:
-    one frieze each (the longest first, then ``rows.more``), their parts
+    an open surface, where parts have no thickness to tell them by). Rows
+    and rings: one grid each (a frieze per row, a rotational grid per ring;
+    the largest first, then ``rows.more``), their parts
     labelled on the surface; the flattening and the descriptor stay, the
     images go (the rows were not found on them).
     """
@@ -249,7 +250,7 @@ def result_from_part_row(V, result, rows, *, clock, progress):
     labels = np.zeros(len(V), np.int32)
     grid_per_vertex = np.full(len(V), -1, np.int32)
     elements, offset = [], 0
-    for g, row in enumerate(every):  # one frieze per row, its parts' labels after the rows before
+    for g, row in enumerate(every):  # one grid per row or ring, its parts' labels after those before
         mine = row.labels > 0
         labels[mine] = row.labels[mine] + offset
         grid_per_vertex[mine] = g

@@ -5,6 +5,7 @@ regrid never loads it. Functions return a Figure; saving is the caller's job.
 """
 
 import textwrap
+from dataclasses import replace
 
 import numpy as np
 
@@ -82,7 +83,9 @@ def stages_figure(result, V, F):
     if _parts_row(result):
         # found from the solid's thickness: the lattice search's flattening is not the row's
         uv, ok = None, None
-        rows = "a row of parts" if len(result.grids) == 1 else f"{len(result.grids)} rows of parts"
+        ring = result.grids[0].kind == "rotational"
+        rows = (("a ring of parts" if ring else "a row of parts") if len(result.grids) == 1
+                else f"{len(result.grids)} rows or rings of parts")
         axes[0].text(0.5, 0.5, textwrap.fill(f"{rows} standing on the body, found from the solid's "
                                              "thickness with no flattening (no relief lattice)", 50),
                      ha="center", va="center", fontsize=9, transform=axes[0].transAxes)
@@ -219,25 +222,44 @@ def _parts_row(result):
 
 
 def _parts_panel(ax, result):
-    """Rows of parts (found from the solid's thickness, on no image): each row's feet along it and its gaps."""
+    """Rows and rings of parts (found from the solid's thickness, on no image): each one's feet and gaps."""
     colours = ("tab:red", "tab:green", "tab:blue", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:olive")
-    span = max((float(np.ptp(np.asarray(g.uv, float)[:, 0])) for g in result.grids), default=1.0)
-    span = max(span, 1e-12)
-    for k, grid in enumerate(result.grids):  # one line per row, the longest on top
-        s = np.asarray(grid.uv, float)[:, 0]
-        y = np.full_like(s, -0.2 * span * k)
+    span = max([float(np.ptp(np.asarray(g.uv, float)[:, 0])) for g in result.grids if g.kind != "rotational"]
+               + [2.0 * float(g.radii[0]) for g in result.grids if g.kind == "rotational"] + [1e-12])
+    top, what = 0.0, []
+    for k, grid in enumerate(result.grids):  # one below the other, the largest on top
+        uv, colour = np.asarray(grid.uv, float), colours[k % len(colours)]
+        if grid.kind == "rotational":  # the ring about its centre, in its plane
+            R = float(grid.radii[0])
+            centre = np.array([R, top - R])
+            _rings(ax, replace(grid, centre=centre), "0.4")
+            ax.plot(uv[:, 0] + centre[0], uv[:, 1] + centre[1], "o", ms=7, color=colour, mec="k", mew=0.5)
+            top -= 2.0 * R + 0.2 * span
+            what.append(f"ring of {grid.order} (radius {R:.4g})")
+            continue
+        s, y = uv[:, 0], np.full(len(uv), top)
         ax.plot(s, y, "-", color="0.4", lw=1.0)
-        ax.plot(s, y, "s", ms=7, color=colours[k % len(colours)], mec="k", mew=0.5)
+        ax.plot(s, y, "s", ms=7, color=colour, mec="k", mew=0.5)
         for a, b, gap in zip(s[:-1], s[1:], grid.info.get("gaps", [])):
-            ax.text(0.5 * (a + b), y[0] + 0.02 * span, f"{gap:.4g}", ha="center", fontsize=7)
-    ax.set_ylim(-0.2 * span * (len(result.grids) - 1) - 0.25 * span, 0.25 * span)
+            ax.text(0.5 * (a + b), top + 0.02 * span, f"{gap:.4g}", ha="center", fontsize=7)
+        top -= 0.2 * span
+        what.append(f"{len(uv)} at {float(grid.generators[0, 0]):.4g}")
+    if any(g.kind == "rotational" for g in result.grids):
+        ax.set_aspect("equal", adjustable="datalim")
+    else:
+        ax.set_ylim(top - 0.05 * span, 0.25 * span)
     ax.set_yticks([])
-    ax.set_xlabel("geodesic distance along the row, between the parts' feet")
-    rows = [f"{len(g.uv)} at {float(g.generators[0, 0]):.4g}" for g in result.grids]
-    what = (f"frieze of parts: {len(result.grids[0].uv)} alike thin parts, pitch "
-            f"{float(result.grids[0].generators[0, 0]):.4g}" if len(rows) == 1
-            else f"{len(rows)} friezes of parts: " + ", ".join(rows))
-    ax.set_title(textwrap.fill(what, 60), fontsize=9)
+    kinds = {g.kind for g in result.grids}
+    ax.set_xlabel("the ring's feet in its plane" if kinds == {"rotational"}
+                  else "geodesic distance along the row, between the parts' feet")
+    first = result.grids[0]
+    if len(what) == 1 and first.kind == "rotational":
+        title = f"ring of parts: {first.order} alike thin parts, radius {float(first.radii[0]):.4g}"
+    elif len(what) == 1:
+        title = f"frieze of parts: {len(first.uv)} alike thin parts, pitch {float(first.generators[0, 0]):.4g}"
+    else:
+        title = f"{len(what)} {'friezes' if kinds == {'frieze'} else 'grids'} of parts: " + ", ".join(what)
+    ax.set_title(textwrap.fill(title, 60), fontsize=9)
 
 
 def _rings(ax, grid, colour):

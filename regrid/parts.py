@@ -36,7 +36,12 @@ the solid's thickness instead, with no flattening:
    of a pitch: a ring of parts about a centre is no row); the longest
    chain of at least `min_elements` feet is the frieze, and the longest
    chain of the parts left is the next (a rack's second row of posts at
-   its own pitch), until no chain of `min_elements` is left.
+   its own pitch), until no chain of `min_elements` is left. Before the
+   rows, a group of alike parts whose feet all stand in one ring (on a
+   circle in their best plane, at equal angles, the geodesic gaps between
+   neighbours even, :func:`_ring_of`; 5-64 of them, :data:`RING_ORDERS`) is a
+   rotational grid: ``ij = [k, 0]`` in angle order, uv the feet's plane
+   coordinates about the centre, the order the count.
 
 The frieze's nodes are the feet, ``ij = [i, 0]`` in row order, its uv the
 distance along the row (``i`` pitches from the first, measured), its
@@ -58,7 +63,7 @@ from .frieze_rows import FRIEZE_MIN_ELEMENTS
 from .geodesics import geodesic_distances
 from .result import Grid, ValidatedElements
 
-__all__ = ["ALIKE", "BODY_SHARE", "MAX_MARCHED", "MIN_PART_VERTICES", "ROW_GAP", "ROW_STRAIGHT", "THIN_RATIO", "PartRow",
+__all__ = ["ALIKE", "BODY_SHARE", "MAX_MARCHED", "MIN_PART_VERTICES", "RING_ORDERS", "ROW_GAP", "ROW_STRAIGHT", "THIN_RATIO", "PartRow",
            "find_part_rows", "thickness"]
 
 #: The thin class's median thickness is at most this share of the thick class's (a file sorter's
@@ -74,6 +79,8 @@ ALIKE = 0.15
 ROW_GAP = 0.12
 #: A row's geodesic distances match the sums of its gaps within this share of a pitch.
 ROW_STRAIGHT = 0.25
+#: Fewest and most alike parts of a ring (the orders of a rotational grid: an order below 5 is no grid).
+RING_ORDERS = (5, 64)
 _STEP = 1.2  # ratio of consecutive ray-march distances
 _SAMPLE = 2000  # vertices of the cheap pre-test
 #: Most vertices whose rays are marched: on a larger mesh the others take the thickness of the
@@ -183,7 +190,7 @@ def outward_normals(V, F):
     return np.where((vol[comp] < 0)[:, None], -N, N)
 
 
-def find_part_rows(V, F, *, min_elements=4, max_rows=8):
+def find_part_rows(V, F, *, min_elements=4, max_rows=8, kinds=("frieze", "rotational")):
     """The longest row of at least `min_elements` (4 or more) alike parts standing on the body, and the others.
 
     See the module docstring for the steps.
@@ -194,7 +201,9 @@ def find_part_rows(V, F, *, min_elements=4, max_rows=8):
     min_elements : int, default=4
         Fewest parts of a row (4 at least).
     max_rows : int, default=8
-        Most rows (the longest first).
+        Most rows and rings (the largest first).
+    kinds : tuple of str, default=("frieze", "rotational")
+        ``"frieze"``: rows are sought; ``"rotational"``: whole rings are.
 
     Returns
     -------
@@ -222,7 +231,7 @@ def find_part_rows(V, F, *, min_elements=4, max_rows=8):
     area = _vertex_areas(V, F)
     best, failed = None, ((False, -1, 0.0), "", {})
     for thr, ratio in splits:
-        rows = _row_at(V, F, T, area, thr, ratio, min_elements, max_rows)
+        rows = _row_at(V, F, T, area, thr, ratio, min_elements, max_rows, kinds)
         if isinstance(rows, tuple):
             failed = max(failed, rows, key=lambda f: f[0])
             continue
@@ -244,7 +253,7 @@ def _thickness_everywhere(V, F, N):
     return T[cKDTree(V[marched]).query(V, workers=-1)[1]]
 
 
-def _row_at(V, F, T, area, thr, ratio, min_elements, max_rows):
+def _row_at(V, F, T, area, thr, ratio, min_elements, max_rows, kinds):
     """The PartRows of the parts thinner than `thr` (longest first), or (how telling, reason, info) when none."""
     n = len(V)
     parts = _parts(F, n, ~(T < thr))
@@ -269,21 +278,30 @@ def _row_at(V, F, T, area, thr, ratio, min_elements, max_rows):
         if len(found) >= min_elements:
             feet = [f[1] for f in found]
             candidates.append((found, geodesic_distances(V, F, np.asarray(feet), out_dtype=np.float64)[:, feet]))
-    rows = _disjoint_rows(candidates, min_elements, max_rows)
-    if not rows:
+    found_rows, used = [], set()
+    for found, D in candidates if "rotational" in kinds else ():  # alike parts in one whole ring
+        ring = _ring_of(found, D, min_elements)
+        if ring is not None and not used & {f[0] for f in found} and len(found_rows) < max_rows:
+            found_rows.append(_ring_row(V, parts, shape, found, ring, info))
+            used |= {f[0] for f in found}
+    if "frieze" in kinds:
+        found_rows += [_row(parts, shape, chain, D, n, info)
+                       for chain, D in _disjoint_rows(candidates, min_elements, max_rows - len(found_rows), used)]
+    if not found_rows:
         return ((True, *failed[1:]), f"{info['alike']} alike thin parts, but no {min_elements} of them stand in a "
-                f"row at even gaps", info)
-    return [_row(parts, shape, chain, D, n, info) for chain, D in rows]
+                f"row at even gaps or in a ring at equal angles", info)
+    return sorted(found_rows, key=lambda r: -len(r.grid.ij))
 
 
-def _disjoint_rows(candidates, min_elements, max_rows):
+def _disjoint_rows(candidates, min_elements, max_rows, used):
     """Rows of distinct parts, longest first: ``[(chain, D)]``, at most `max_rows`.
 
     `candidates`: per group of alike parts, ``(found, D)``: its parts with their feet and the geodesic
     distances between the feet. Each round takes the longest chain (:func:`_longest_chain`) of any
-    group's parts not yet in a row; the rounds end when none holds `min_elements`.
+    group's parts not yet in a row (nor in `used`, the parts of rings); the rounds end when none holds
+    `min_elements`.
     """
-    rows, used = [], set()
+    rows, used = [], set(used)
     while len(rows) < max_rows:
         best = None
         for found, D in candidates:
@@ -403,6 +421,71 @@ def _feet(V, F, parts, body):
         point = V[beside].mean(axis=0)
         out.append((int(cand[tree.query(point)[1]]), point))
     return out
+
+
+def _ring_of(found, D, min_elements):
+    """``(order, uv, centre_xyz, radius, angle_gaps, geodesic_gaps)`` when every part of `found` stands in one
+    whole ring, else None.
+
+    The feet lie on a circle (a circle fitted in their best plane, each within :data:`ROW_GAP` of its
+    radius), at equal angles (each angular gap within ROW_GAP of ``2 pi / k``), and the surface's
+    geodesic distance between neighbours is even (within ROW_GAP of its median); ``order`` sorts the
+    feet by angle, ``uv`` their plane coordinates about the centre, in `found`'s order.
+    """
+    k = len(found)
+    if not max(RING_ORDERS[0], min_elements) <= k <= RING_ORDERS[1]:
+        return None
+    X = np.array([f[2] for f in found], float)
+    mid = X.mean(axis=0)
+    basis = np.linalg.svd(X - mid)[2][:2]
+    P = (X - mid) @ basis.T
+    a, b, d = np.linalg.lstsq(np.c_[P, np.ones(k)], -(P * P).sum(axis=1), rcond=None)[0]
+    centre = -0.5 * np.array([a, b])
+    R2 = float(centre @ centre - d)
+    if not R2 > 0:
+        return None
+    R = np.sqrt(R2)
+    uv = P - centre
+    if np.abs(np.hypot(uv[:, 0], uv[:, 1]) / R - 1.0).max() > ROW_GAP:
+        return None
+    theta = np.arctan2(uv[:, 1], uv[:, 0])
+    order = np.argsort(theta)
+    gaps = np.diff(np.r_[theta[order], theta[order[0]] + 2.0 * np.pi])
+    if np.abs(gaps * k / (2.0 * np.pi) - 1.0).max() > ROW_GAP:
+        return None
+    geo = D[order, np.roll(order, -1)]
+    if not np.all(np.isfinite(geo) & (geo > 0)) or np.abs(geo / np.median(geo) - 1.0).max() > ROW_GAP:
+        return None
+    return order, uv, mid + centre @ basis, float(R), gaps, geo
+
+
+def _ring_row(V, parts, shape, found, ring, info):
+    """The PartRow (``kind="rotational"``, one ring) of the parts of `found` in the ring `ring` (:func:`_ring_of`)."""
+    order, uv, centre_xyz, R, gaps, geo = ring
+    k = len(order)
+    members = [found[i][0] for i in order]
+    S = shape[members]
+    score = np.clip(1.0 - np.abs(S / np.median(S, axis=0) - 1.0).max(axis=1) / ALIKE, 0.0, 1.0)
+    evenness = float(np.clip(1.0 - np.abs(gaps * k / (2.0 * np.pi) - 1.0).max() / ROW_GAP, 0.0, 1.0))
+    uv = uv[order]
+    labels = np.zeros(len(V), np.int32)
+    for r, m in enumerate(members):
+        labels[parts[m]] = r + 1
+    residual = float(np.sqrt(np.mean((np.hypot(uv[:, 0], uv[:, 1]) - R) ** 2)) / R)
+    centre = int(cKDTree(V).query(centre_xyz)[1])  # the centre on the surface: its nearest vertex
+    grid = Grid(generators=(uv[1] - uv[0])[None, :], origin=uv[0].copy(),
+                ij=np.c_[np.arange(k), np.zeros(k, np.int64)], uv=uv, score=score,
+                edges=np.c_[np.arange(k), (np.arange(k) + 1) % k].astype(np.int64),
+                confidence=float(np.median(score) * evenness), lattice_residual=residual,
+                info={"parts": True, "gaps": geo.tolist(), "part_vertices": [int(len(parts[m])) for m in members],
+                      **info}, kind="rotational", centre=np.zeros(2), order=k, radii=np.array([R]),
+                centre_vertex=centre, centre_xyz=np.array(V[centre], float))
+    elements = ValidatedElements(label_image=np.zeros((1, 1), np.int32), validated=np.ones(k, bool),
+                                 node_label=np.arange(1, k + 1, dtype=np.int32), score=score,
+                                 template=np.zeros((1, 1)), info={"parts": True, "n_nodes": k})
+    feet = np.array([found[i][1] for i in order], np.int64)
+    points = np.array([found[i][2] for i in order], float)
+    return PartRow(grid, elements, labels, points, feet, "", info)
 
 
 def _longest_chain(D):

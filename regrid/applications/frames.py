@@ -204,7 +204,7 @@ def lattice_frame(result, *, grid=0):
     grid = _checks.check_int(grid, "grid", caller, min=0, max=len(result.grids) - 1)
     g = result.grids[grid]
     if g.info.get("parts"):
-        raise NoGridError(f"{caller}: grid {grid} is a row of parts standing on the surface (found from the "
+        raise NoGridError(f"{caller}: grid {grid} is a row or ring of parts standing on the surface (found from the "
                           "solid's thickness, see regrid.parts), not relief elements on a flattening: the "
                           "applications work on relief elements.")
     kind = getattr(g, "kind", "lattice")

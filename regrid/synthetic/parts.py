@@ -24,11 +24,16 @@ Every parameter is drawn from the seed by :func:`make_parts`:
   (the second 1.25-1.8 times the first, so the two are no lattice), 4-7
   posts in the first and as many in the second as fit its length (at least
   4), no distractors: two friezes;
+- ``"parts_ring_family"``: 5-12 alike posts in a ring about the top's
+  centre, at equal angles, radius 0.45-0.7 ``B`` (the chord between
+  neighbours the pitch), on a slab as long as it is wide: a rotational grid;
 - the whole bent (even seeds flat, odd ones) about the slab's width
   direction on a cylinder of radius 1.5-4 times its length, the top face
   isometrically (its arc lengths kept: the true pitch is the geodesic one).
 
-Truth (positive families): one :class:`LatticeTruth` of ``kind="frieze"`` per row,
+Truth (positive families): one :class:`LatticeTruth` of ``kind="frieze"`` per row
+(``kind="rotational"`` for the ring, its generator the chord from node 0 to 1, and
+``params["rotational"]`` its ``order``, ``radius`` and ``centre_xyz``),
 ``generators`` ``[[pitch, 0]]``, ``nodes_flat`` the feet on the top face
 (``(x, 0)`` in its own coordinates), ``nodes_xyz`` the same on the bent
 surface, ``ij = [i, 0]``, ``structured`` the row's parts' vertices.
@@ -43,10 +48,10 @@ from .truth import LatticeTruth, SyntheticShape
 
 __all__ = ["PARTS_FAMILIES", "PARTS_NEGATIVE_FAMILIES", "make_parts"]
 
-PARTS_FAMILIES = ("parts_family", "parts_rows_family")
+PARTS_FAMILIES = ("parts_family", "parts_rows_family", "parts_ring_family")
 PARTS_NEGATIVE_FAMILIES = ("parts_negative_family",)
 #: Every family, in the order that keys their random streams (a family added later comes last).
-_STREAMS = ("parts_family", "parts_negative_family", "parts_rows_family")
+_STREAMS = ("parts_family", "parts_negative_family", "parts_rows_family", "parts_ring_family")
 KINDS = ("post", "arch")
 _CALLER = "make_parts"
 _PITCH = (15.0, 40.0)
@@ -66,6 +71,8 @@ _ROWS_Y = (0.4, 0.6)  # the two rows' offsets from the centre line, of B
 _ROWS_PITCH = (1.25, 1.8)  # the second row's pitch, of the first's
 _ROWS_COUNT = (4, 7)
 _ROWS_WIDEN = 1.3  # the two-row slab's width against a one-row slab's
+_RING_ORDER = (5, 12)
+_RING_RADIUS = (0.45, 0.7)  # of B
 
 
 def make_parts(name, *, seed, n_vertices=50_000):
@@ -118,13 +125,15 @@ def make_parts(name, *, seed, n_vertices=50_000):
     feet = np.array([[q["x"], q["y"], 0.0] for q in p["parts"]])
     row = [k for k, q in enumerate(p["parts"]) if q["row"]]
     lattices = []
+    ring = name == "parts_ring_family"
     for r, pitch in enumerate(p["pitches"] if name in PARTS_FAMILIES else ()):
         mine = [k for k in row if p["parts"][k]["row"] == r + 1]
-        lattices.append(LatticeTruth(generators=np.array([[pitch, 0.0]]), origin=feet[mine[0], :2].copy(),
+        step = feet[mine[1], :2] - feet[mine[0], :2] if ring else np.array([pitch, 0.0])
+        lattices.append(LatticeTruth(generators=step[None, :], origin=feet[mine[0], :2].copy(),
                                      nodes_flat=feet[mine, :2], nodes_xyz=_bend(feet[mine], p["bend_radius"]),
                                      structured=np.isin(owner, mine), stamp=p["kind"], stamp_radius=p["radius"],
                                      sign=1, ij=np.c_[np.arange(len(mine)), np.zeros(len(mine), np.int64)],
-                                     kind="frieze"))
+                                     kind="rotational" if ring else "frieze"))
     lattices = tuple(lattices)
     nodes_flat = lattices[0].nodes_flat if lattices else feet[row, :2]
     nodes_xyz = lattices[0].nodes_xyz if lattices else _bend(feet[row], p["bend_radius"])
@@ -133,6 +142,9 @@ def make_parts(name, *, seed, n_vertices=50_000):
     params = {"family": name, "seed": seed, "n_vertices": n_vertices,
               **{k: v for k, v in p.items() if k != "parts"}, "parts": [dict(q) for q in p["parts"]],
               "n_parts": len(row)}
+    if ring:  # what regrid.evaluation.score_rotational reads
+        params["rotational"] = {"order": p["order"], "radius": p["ring_radius"],
+                                "centre_xyz": _bend(np.zeros((1, 3)), p["bend_radius"])[0]}
     return SyntheticShape(name=name, V=V, F=F, flat=flat, generators=lattices[0].generators if lattices else None,
                           nodes_flat=nodes_flat if lattices else np.zeros((0, 2)),
                           nodes_xyz=nodes_xyz if lattices else np.zeros((0, 3)),
@@ -145,6 +157,8 @@ def _draw(rng, name, seed):
     """The body, the parts and the bend of one draw (see the module notes)."""
     if name == "parts_rows_family":
         return _draw_rows(rng, seed)
+    if name == "parts_ring_family":
+        return _draw_ring(rng, seed)
     pitch = float(rng.uniform(*_PITCH))
     n = int(rng.integers(_COUNT[0], (_COUNT[1] if name in PARTS_FAMILIES else _NEGATIVE_COUNT) + 1))
     B = float(rng.uniform(*_HALF_WIDTH))
@@ -205,6 +219,25 @@ def _draw_rows(rng, seed):
     bend = float(rng.uniform(*_BEND_RADIUS)) * 2 * half_length if seed % 2 else np.inf
     return {"pitch": p1, "pitches": [p1, p2], "n": n1 + n2, "B": B, "thickness": thickness, "kind": "post",
             "radius": radius, "height": height, "half_length": half_length, "bend_radius": bend, "parts": parts}
+
+
+def _draw_ring(rng, seed):
+    """Alike posts in a ring about the top's centre (``"parts_ring_family"``, see the module notes)."""
+    n = int(rng.integers(_RING_ORDER[0], _RING_ORDER[1] + 1))
+    B = float(rng.uniform(*_HALF_WIDTH))
+    R = float(rng.uniform(*_RING_RADIUS)) * B
+    pitch = 2.0 * R * np.sin(np.pi / n)
+    thickness = float(rng.uniform(*_THICKNESS)) * 2 * B
+    radius = min(float(rng.uniform(*_RADIUS)) * pitch, _RADIUS_CAP * thickness)
+    height = float(rng.uniform(*_POST_HEIGHT)) * B
+    phase = float(rng.uniform(0.0, 2.0 * np.pi / n))
+    angles = phase + 2.0 * np.pi * np.arange(n) / n
+    parts = [{"kind": "post", "x": float(R * np.cos(a)), "y": float(R * np.sin(a)), "radius": radius,
+              "height": height, "legs": 0.0, "row": 1} for a in angles]
+    bend = float(rng.uniform(*_BEND_RADIUS)) * 2 * B if seed % 2 else np.inf
+    return {"pitch": pitch, "pitches": [pitch], "n": n, "B": B, "thickness": thickness, "kind": "post",
+            "radius": radius, "height": height, "half_length": B, "bend_radius": bend, "parts": parts,
+            "ring_radius": R, "order": n}
 
 
 def _has_row(x, scale, tolerance=0.2):

@@ -1,7 +1,8 @@
 """Rows of repeated parts (issue 23: a file sorter's dividers): alike thin parts standing on a body.
 
 Families with exact truth (regrid.synthetic.PARTS_FAMILIES): 4-9 posts or arches in a row on a
-closed slab, flat or bent, with bigger posts off the row; two rows of posts at their own pitches. Bars: one grid, of kind "frieze", found
+closed slab, flat or bent, with bigger posts off the row; two rows of posts at their own pitches;
+5-12 posts in a ring (a rotational grid). Bars: one grid, of kind "frieze", found
 from the parts (``info["parts"]``), its element count exact, recall and precision 1, its pitch
 within 2 %. Negatives (alike parts at uneven gaps, or parts of their own sizes at even gaps) and a
 row of three give no grid with the reason; open sheets have no thin parts.
@@ -82,6 +83,48 @@ def test_two_rows_of_parts_at_their_own_pitches_are_two_friezes(seed):
 
 
 @pytest.mark.parametrize("seed", (0, 1, *(pytest.param(s, marks=pytest.mark.slow) for s in (2, 3, 4, 5))))
+def test_a_ring_of_parts_is_one_rotational_grid_of_its_order(seed):
+    # issue 23: alike parts at equal angles about a centre (a crown's points, a rotary rack's posts)
+    from regrid.evaluation import score_rotational
+
+    s = _shape("parts_ring_family", seed)
+    r = _detected("parts_ring_family", seed)
+    assert r.detected and len(r.grids) == 1, r.reason
+    g = r.grids[0]
+    assert g.kind == "rotational" and g.info["parts"] and g.order == s.params["order"]
+    m = score_rotational(s, r)
+    assert m["order_ok"] and m["recall"] == 1.0 and m["precision"] == 1.0
+    assert m["step_error"] <= 0.02
+    assert abs(float(g.radii[0]) / s.params["ring_radius"] - 1) <= 0.02
+    # the centre on the top face, within a part's spacing of the true one
+    assert m["centre_error"] <= 0.25
+    assert set(np.unique(r.labels[s.structured])) == set(range(1, g.order + 1))
+    assert np.all(r.labels[~s.structured] == 0)
+    rep = summary(r)["grids"][0]
+    assert rep["kind"] == "rotational" and rep["source"] == "parts" and rep["order"] == g.order
+    assert [n["ij"] for n in rep["nodes"]] == [[k, 0] for k in range(g.order)]
+    assert rep["centre"]["vertex"] >= 0 and abs(rep["angle_step_deg"] - 360.0 / g.order) < 1e-9
+    # the kinds asked for: a ring is rotational (found with rotational alone, not with frieze alone)
+    if seed == 0:
+        assert find_part_rows(s.V, s.F, kinds=("rotational",)).grid.order == g.order
+        assert not find_part_rows(s.V, s.F, kinds=("frieze",))
+
+
+def test_half_a_ring_of_parts_is_no_ring_of_six():
+    # six of a ring's 12 posts (an arc: five gaps of 30 degrees and one of 210) are no rotational grid
+    # of order 6; the whole ring is one of order 12
+    s = _shape("parts_ring_family", 5)
+    assert s.params["order"] == 12
+    _, comp = connected_components(s.F, len(s.V))
+    posts = [comp[np.argmin(np.linalg.norm(s.V - x, axis=1) + 1e9 * ~s.structured)] for x in s.nodes_xyz]
+    V, F, _ = submesh(s.V, s.F, ~np.isin(comp, posts[6:]))
+    r = find_part_rows(V, F)
+    assert not r or all(x.grid.kind != "rotational" for x in (r, *r.more))
+    whole = find_part_rows(s.V, s.F)
+    assert whole.grid.kind == "rotational" and whole.grid.order == 12 and not whole.more
+
+
+@pytest.mark.parametrize("seed", (0, 1, *(pytest.param(s, marks=pytest.mark.slow) for s in (2, 3, 4, 5))))
 def test_parts_at_uneven_gaps_or_of_other_sizes_are_no_grid(seed):
     r = _detected("parts_negative_family", seed)
     assert not r.detected and not r.grids
@@ -119,7 +162,7 @@ def test_thickness_is_the_distance_through_the_solid():
 
 def test_the_applications_refuse_a_row_of_parts():
     r = _detected("parts_family", 0)
-    with pytest.raises(NoGridError, match="row of parts"):
+    with pytest.raises(NoGridError, match="row or ring of parts"):
         lattice_frame(r)
 
 
@@ -153,7 +196,7 @@ def test_the_stage_figure_draws_every_row_of_parts():
     p1, p2 = (float(g.generators[0, 0]) for g in r.grids)
     assert f"2 friezes of parts: {n1} at {p1:.4g}, {n2} at {p2:.4g}" in titles
     texts = [t.get_text() for ax in fig.axes for t in ax.texts]
-    assert any(t.startswith("2 rows of parts standing on the body") for t in texts)
+    assert any(t.startswith("2 rows or rings of parts standing on the body") for t in texts)
     # every row's feet drawn: one marker line per row, as many markers as parts
     markers = [len(line.get_xdata()) for ax in fig.axes for line in ax.get_lines() if line.get_marker() == "s"]
     assert sorted(markers) == sorted([n1, n2])
