@@ -7,8 +7,9 @@ Usage: python3 benchmarks/parts.py [--seeds 0-5,10-19]
 Per family: seeds run, the seeds right (positives: one grid per true row, each a frieze found from
 the parts, its element count exact, no other grid; a ring: one rotational grid of the exact order;
 negatives: no grid), the mean over seeds of the worst row's node recall and precision, and the
-worst pitch error (for a ring, of its angular step) (:func:`regrid.evaluation.score_detection`), the mean seconds of the whole detection and of
-its parts stage; ``--rows`` prints one row per seed first. The parts numbers in CHANGELOG.md and
+worst pitch error (for a ring, of its angular step; :func:`regrid.evaluation.score_detection` and
+:func:`regrid.evaluation.score_rotational`), the mean seconds of the whole detection and of its
+parts stage; ``--rows`` prints one row per seed first. The parts numbers in CHANGELOG.md and
 docs/algorithm.md come from this script.
 """
 

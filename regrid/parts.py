@@ -63,8 +63,8 @@ from .frieze_rows import FRIEZE_MIN_ELEMENTS
 from .geodesics import geodesic_distances
 from .result import Grid, ValidatedElements
 
-__all__ = ["ALIKE", "BODY_SHARE", "MAX_MARCHED", "MIN_PART_VERTICES", "RING_ORDERS", "ROW_GAP", "ROW_STRAIGHT", "THIN_RATIO", "PartRow",
-           "find_part_rows", "thickness"]
+__all__ = ["ALIKE", "BODY_SHARE", "MAX_MARCHED", "MIN_PART_VERTICES", "RING_ORDERS", "ROW_GAP", "ROW_STRAIGHT",
+           "THIN_RATIO", "PartRow", "find_part_rows", "thickness"]
 
 #: The thin class's median thickness is at most this share of the thick class's (a file sorter's
 #: dividers: 0.26 of its base, ``../shared/scans/file_sorter.obj`` prepared to 51K vertices).
@@ -104,8 +104,9 @@ class PartRow:
     reason : why there is no row ("" when there is).
     info : diagnostics: ``thin_ratio``, ``parts``, ``alike`` (largest group), ``threshold``.
     open_surface : True when the surface is no solid (few rays meet an opposite side).
-    more : further rows (PartRows, each of other parts, none longer than this one), e.g. a rack's
-        second row of posts at another pitch; their labels count from 1 as this row's do.
+    more : further rows and rings (PartRows, each of other parts, none with more than this one),
+        e.g. a rack's second row of posts at another pitch; their labels count from 1 as this
+        one's do.
     """
 
     grid: Grid | None
@@ -464,13 +465,9 @@ def _ring_row(V, parts, shape, found, ring, info):
     order, uv, centre_xyz, R, gaps, geo = ring
     k = len(order)
     members = [found[i][0] for i in order]
-    S = shape[members]
-    score = np.clip(1.0 - np.abs(S / np.median(S, axis=0) - 1.0).max(axis=1) / ALIKE, 0.0, 1.0)
+    score = _alike_scores(shape[members])
     evenness = float(np.clip(1.0 - np.abs(gaps * k / (2.0 * np.pi) - 1.0).max() / ROW_GAP, 0.0, 1.0))
     uv = uv[order]
-    labels = np.zeros(len(V), np.int32)
-    for r, m in enumerate(members):
-        labels[parts[m]] = r + 1
     residual = float(np.sqrt(np.mean((np.hypot(uv[:, 0], uv[:, 1]) - R) ** 2)) / R)
     centre = int(cKDTree(V).query(centre_xyz)[1])  # the centre on the surface: its nearest vertex
     grid = Grid(generators=(uv[1] - uv[0])[None, :], origin=uv[0].copy(),
@@ -480,12 +477,9 @@ def _ring_row(V, parts, shape, found, ring, info):
                 info={"parts": True, "gaps": geo.tolist(), "part_vertices": [int(len(parts[m])) for m in members],
                       **info}, kind="rotational", centre=np.zeros(2), order=k, radii=np.array([R]),
                 centre_vertex=centre, centre_xyz=np.array(V[centre], float))
-    elements = ValidatedElements(label_image=np.zeros((1, 1), np.int32), validated=np.ones(k, bool),
-                                 node_label=np.arange(1, k + 1, dtype=np.int32), score=score,
-                                 template=np.zeros((1, 1)), info={"parts": True, "n_nodes": k})
     feet = np.array([found[i][1] for i in order], np.int64)
     points = np.array([found[i][2] for i in order], float)
-    return PartRow(grid, elements, labels, points, feet, "", info)
+    return _part_row(grid, len(V), parts, members, points, feet, info)
 
 
 def _longest_chain(D):
@@ -525,22 +519,31 @@ def _row(parts, shape, chain, D, n, info):
     gaps = np.diff(s)
     fit = np.polyfit(np.arange(k), s, 1)  # each foot is a vertex: the slope averages their snapping out
     pitch = float(fit[0])
-    S = shape[members]
-    dev = np.abs(S / np.median(S, axis=0) - 1.0).max(axis=1)
-    score = np.clip(1.0 - dev / ALIKE, 0.0, 1.0)
+    score = _alike_scores(shape[members])
     evenness = float(np.clip(1.0 - np.abs(gaps / pitch - 1.0).max() / ROW_GAP, 0.0, 1.0))
     ij = np.c_[np.arange(k), np.zeros(k, np.int64)]
     uv = np.c_[s, np.zeros(k)]
     residual = float(np.sqrt(np.mean((s - np.polyval(fit, np.arange(k))) ** 2)) / pitch)
-    labels = np.zeros(n, np.int32)
-    for r, m in enumerate(members):
-        labels[parts[m]] = r + 1
     grid = Grid(generators=np.array([[pitch, 0.0]]), origin=np.zeros(2), ij=ij, uv=uv, score=score,
                 edges=np.c_[np.arange(k - 1), np.arange(1, k)].astype(np.int64),
                 confidence=float(np.median(score) * evenness), lattice_residual=residual,
                 info={"parts": True, "gaps": gaps.tolist(), "part_vertices": [int(len(parts[m])) for m in members],
                       **info}, kind="frieze")
+    return _part_row(grid, n, parts, members, points, feet, info)
+
+
+def _alike_scores(S):
+    """Per part (rows of its shape measures `S`), how alike it is to the median part: 1 identical, 0 at ALIKE."""
+    return np.clip(1.0 - np.abs(S / np.median(S, axis=0) - 1.0).max(axis=1) / ALIKE, 0.0, 1.0)
+
+
+def _part_row(grid, n, parts, members, points, feet, info):
+    """The PartRow of `grid` over the parts `members` (in node order): each part's vertices its node's label."""
+    k = len(members)
+    labels = np.zeros(n, np.int32)
+    for r, m in enumerate(members):
+        labels[parts[m]] = r + 1
     elements = ValidatedElements(label_image=np.zeros((1, 1), np.int32), validated=np.ones(k, bool),
-                                 node_label=np.arange(1, k + 1, dtype=np.int32), score=score,
+                                 node_label=np.arange(1, k + 1, dtype=np.int32), score=grid.score,
                                  template=np.zeros((1, 1)), info={"parts": True, "n_nodes": k})
     return PartRow(grid, elements, labels, points, feet, "", info)
