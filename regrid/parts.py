@@ -469,7 +469,7 @@ def _ring_row(V, parts, shape, found, ring, info):
     evenness = float(np.clip(1.0 - np.abs(gaps * k / (2.0 * np.pi) - 1.0).max() / ROW_GAP, 0.0, 1.0))
     uv = uv[order]
     residual = float(np.sqrt(np.mean((np.hypot(uv[:, 0], uv[:, 1]) - R) ** 2)) / R)
-    centre = int(cKDTree(V).query(centre_xyz)[1])  # the centre on the surface: its nearest vertex
+    centre = int(np.argmin(np.einsum("ij,ij->i", V - centre_xyz, V - centre_xyz)))  # on the surface: nearest vertex
     grid = Grid(generators=(uv[1] - uv[0])[None, :], origin=uv[0].copy(),
                 ij=np.c_[np.arange(k), np.zeros(k, np.int64)], uv=uv, score=score,
                 edges=np.c_[np.arange(k), (np.arange(k) + 1) % k].astype(np.int64),
