@@ -100,8 +100,8 @@ def _prefix(caller, V, F, n_first, n_landmarks, progress, options):
     n_dropped = int(n - np.count_nonzero(comp.flattened))
     if n_dropped:
         warnings.warn(
-            f"{caller}: {n_dropped} of {n} vertices lie outside the largest connected component "
-            "and are not flattened (their uv is NaN).",
+            f"{n_dropped} of {n} vertices lie outside the mesh's largest connected component "
+            "and are not flattened (their uv is NaN, they get no label).",
             RegridWarning,
             stacklevel=4,
         )

@@ -557,7 +557,9 @@ def test_a_warning_prints_as_one_line_without_source(tmp_path):
     lines = out.stderr.strip().splitlines()
     warned = [ln for ln in lines if "warning" in ln.lower()]
     assert warned and all(ln.startswith("regrid detect: warning: ") for ln in warned), out.stderr
-    assert any("outside the largest connected component" in ln for ln in warned)
+    assert any("outside the mesh's largest connected component" in ln for ln in warned)
+    # the warning speaks of the mesh, not of the function that noticed it
+    assert not any("flatten" in ln.split("warning: ", 1)[1].split()[0] for ln in warned), out.stderr
     assert not any(".py:" in ln or "warn(" in ln or ln.startswith(" ") for ln in lines), out.stderr
 
 

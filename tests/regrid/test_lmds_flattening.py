@@ -166,7 +166,7 @@ def test_flattenable_vertices_is_the_most_landmarks_flatten_accepts():
     V2 = np.r_[V, V[:1], V[:3] + [500.0, 0.0, 0.0]]
     F2 = np.r_[F, [[n, F[0, 1], F[0, 2]], [n + 1, n + 2, n + 3]]]
     assert fl.flattenable_vertices(V2, F2) == n
-    with pytest.warns(RegridWarning, match="outside the largest connected component"):
+    with pytest.warns(RegridWarning, match="outside the mesh.s largest connected component"):
         assert len(fl.flatten(V2, F2, n_landmarks=n).landmarks) == n
     with pytest.raises(InvalidParameterError, match=rf"'n_landmarks'.*\[3, {n}\]"):
         fl.flatten(V2, F2, n_landmarks=n + 1)

@@ -24,7 +24,7 @@ from regrid.result import summary
 N_VERTICES = 20_000
 # the parts are their own components (standing on the slab, not welded to it): the lattice stage
 # flattens the slab alone and says so
-pytestmark = pytest.mark.filterwarnings("ignore:.*outside the largest connected component")
+pytestmark = pytest.mark.filterwarnings("ignore:.*largest connected component")
 N_LANDMARKS = 300
 
 
