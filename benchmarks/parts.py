@@ -1,11 +1,13 @@
 """Rows of parts (a file sorter's dividers) on the parts families and their negatives.
 
 Usage: python3 benchmarks/parts.py [--seeds 0-5,10-19]
-       [--families parts_family,parts_rows_family,parts_ring_family,parts_negative_family]
+       [--families parts_family,parts_rows_family,parts_ring_family,parts_lattice_family,
+                   parts_negative_family,parts_ring_negative_family]
        [--n-vertices 20000] [--n-landmarks 300] [--rows] [--markdown]
 
 Per family: seeds run, the seeds right (positives: one grid per true row, each a frieze found from
-the parts, its element count exact, no other grid; a ring: one rotational grid of the exact order;
+the parts, its element count exact, no other grid; a rack: one lattice of every post; a ring: one
+rotational grid of the exact order;
 negatives: no grid), the mean over seeds of the worst row's node recall and precision, and the
 worst pitch error (for a ring, of its angular step; :func:`regrid.evaluation.score_detection` and
 :func:`regrid.evaluation.score_rotational`), the mean seconds of the whole detection and of its
@@ -52,10 +54,10 @@ def _run(family, seed, args):
         m = score_rotational(shape, result)
         row.update(recall=m["recall"], precision=m["precision"], length_error=m["step_error"],
                    ok=row["found"] == [("rotational", len(shape.lattices[0].ij), True)] and m["order_ok"])
-    elif shape.lattices:  # one frieze per true row, the longest first
+    elif shape.lattices:  # one frieze per true row (a rack: one lattice), the longest first
         score = score_detection(shape, result)
         ms = score["lattices"]
-        want = sorted((("frieze", len(lat.ij), True) for lat in shape.lattices), key=lambda f: -f[1])
+        want = sorted(((lat.kind, len(lat.ij), True) for lat in shape.lattices), key=lambda f: -f[1])
         row.update(recall=min(m["recall"] for m in ms), precision=min(m["precision"] for m in ms),
                    length_error=max(m["length_error"] for m in ms),
                    ok=sorted(row["found"], key=lambda f: -f[1]) == want and score["spurious_grids"] == 0)
@@ -94,7 +96,8 @@ def main():
         t.row(family, len(rs), f"{sum(r['ok'] for r in rs)}/{len(rs)}", mean("recall"), mean("precision"), worst,
               f"{np.mean([r['seconds'] for r in rs]):.1f}", f"{np.mean([r['stage'] for r in rs]):.2f}")
     out.note("right: positives one frieze per true row, found from the parts with the exact count, and no "
-             "other grid (a ring: one rotational grid of the exact order); negatives no grid. recall, "
+             "other grid (a rack: one lattice of every post; a ring: one rotational grid of the exact order); "
+             "negatives no grid. recall, "
              "precision: the worst row's, averaged over the seeds; pitch %: a ring's angular step")
 
 

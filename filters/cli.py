@@ -105,7 +105,8 @@ def cmd_synth(args):
     families = (synthetic.FAMILIES + synthetic.NEGATIVE_FAMILIES + synthetic.NEARREGULAR_FAMILIES
                 + synthetic.FRIEZE_FAMILIES + synthetic.FRIEZE_NEGATIVE_FAMILIES)
     rotational = synthetic.ROTATIONAL_FAMILIES + synthetic.ROTATIONAL_NEGATIVE_FAMILIES
-    known = synthetic.NAMES + families + synthetic.CLOSED_FAMILIES + rotational
+    parts = synthetic.PARTS_FAMILIES + synthetic.PARTS_NEGATIVE_FAMILIES
+    known = synthetic.NAMES + families + synthetic.CLOSED_FAMILIES + rotational + parts
     if args.name not in known:
         from ._declare import unknown_name_message
 
@@ -119,6 +120,8 @@ def cmd_synth(args):
         shape = synthetic.make_family(args.name, n_vertices=args.n_vertices, seed=args.seed)
     elif args.name in rotational:
         shape = synthetic.make_rotational(args.name, n_vertices=args.n_vertices, seed=args.seed)
+    elif args.name in parts:
+        shape = synthetic.make_parts(args.name, n_vertices=args.n_vertices, seed=args.seed)
     else:
         shape = synthetic.make(args.name, n_vertices=args.n_vertices, seed=args.seed)
     io.write_ply(args.output, shape.V, shape.F, ascii=args.ascii)
@@ -388,7 +391,7 @@ def _add_synth_parser(sub):
     s = sub.add_parser("synth", help="Generate a synthetic test shape with its ground truth.")
     s.add_argument("name", metavar="NAME", help="Shape name (regrid.synthetic.NAMES, e.g. square) or family "
                                                 "(regrid.synthetic.FAMILIES, NEARREGULAR_FAMILIES, FRIEZE_FAMILIES, CLOSED_FAMILIES, "
-                                                "ROTATIONAL_FAMILIES, "
+                                                "ROTATIONAL_FAMILIES, PARTS_FAMILIES, "
                                                 "e.g. tapered_wall_family: parameters drawn from --seed).")
     add_output_options(s, "mesh.ply", ascii_help=ASCII_HELP)
     s.add_argument("--truth", metavar="truth.json", help="Write the ground truth as JSON.")

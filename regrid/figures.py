@@ -83,9 +83,9 @@ def stages_figure(result, V, F):
     if _parts_row(result):
         # found from the solid's thickness: the lattice search's flattening is not the row's
         uv, ok = None, None
-        ring = result.grids[0].kind == "rotational"
-        rows = (("a ring of parts" if ring else "a row of parts") if len(result.grids) == 1
-                else f"{len(result.grids)} rows or rings of parts")
+        names = {"rotational": "a ring of parts", "lattice": "a lattice of parts"}
+        one = names.get(result.grids[0].kind, "a row of parts")
+        rows = one if len(result.grids) == 1 else f"{len(result.grids)} rows, rings or lattices of parts"
         axes[0].text(0.5, 0.5, textwrap.fill(f"{rows} standing on the body, found from the solid's "
                                              "thickness with no flattening (no relief lattice)", 50),
                      ha="center", va="center", fontsize=9, transform=axes[0].transAxes)
@@ -222,11 +222,11 @@ def _parts_row(result):
 
 
 def _parts_panel(ax, result):
-    """Rows and rings of parts (found from the solid's thickness, on no image): each one's feet and gaps."""
+    """Rows, rings and racks of parts (found from the solid's thickness, on no image): each one's feet and gaps."""
     colours = ("tab:red", "tab:green", "tab:blue", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:olive")
     span = max([float(np.ptp(np.asarray(g.uv, float)[:, 0])) for g in result.grids if g.kind != "rotational"]
                + [2.0 * float(g.radii[0]) for g in result.grids if g.kind == "rotational"] + [1e-12])
-    top, what = 0.0, []
+    top, what, kinds = 0.0, [], {g.kind for g in result.grids}
     for k, grid in enumerate(result.grids):  # one below the other, the largest on top
         uv, colour = np.asarray(grid.uv, float), colours[k % len(colours)]
         if grid.kind == "rotational":  # the ring about its centre, in its plane
@@ -237,6 +237,15 @@ def _parts_panel(ax, result):
             top -= 2.0 * R + 0.2 * span
             what.append(f"ring of {grid.order} (radius {R:.4g})")
             continue
+        if grid.kind == "lattice":  # a rack: the feet on their lattice, its unit steps drawn
+            xy = uv - [uv[:, 0].min(), uv[:, 1].max() - top]
+            for a, b in np.asarray(grid.edges, np.int64).reshape(-1, 2):
+                ax.plot(xy[[a, b], 0], xy[[a, b], 1], "-", color="0.4", lw=1.0)
+            ax.plot(xy[:, 0], xy[:, 1], "s", ms=7, color=colour, mec="k", mew=0.5)
+            top = float(xy[:, 1].min()) - 0.2 * span
+            lengths = np.linalg.norm(np.asarray(grid.generators, float), axis=1)
+            what.append(f"lattice of {len(uv)} at {lengths[0]:.4g} x {lengths[1]:.4g}")
+            continue
         s, y = uv[:, 0], np.full(len(uv), top)
         ax.plot(s, y, "-", color="0.4", lw=1.0)
         ax.plot(s, y, "s", ms=7, color=colour, mec="k", mew=0.5)
@@ -244,17 +253,19 @@ def _parts_panel(ax, result):
             ax.text(0.5 * (a + b), top + 0.02 * span, f"{gap:.4g}", ha="center", fontsize=7)
         top -= 0.2 * span
         what.append(f"{len(uv)} at {float(grid.generators[0, 0]):.4g}")
-    if any(g.kind == "rotational" for g in result.grids):
+    if kinds & {"rotational", "lattice"}:
         ax.set_aspect("equal", adjustable="datalim")
     else:
         ax.set_ylim(top - 0.05 * span, 0.25 * span)
     ax.set_yticks([])
-    kinds = {g.kind for g in result.grids}
     ax.set_xlabel("the ring's feet in its plane" if kinds == {"rotational"}
+                  else "the feet on their lattice, by geodesic distances" if kinds == {"lattice"}
                   else "geodesic distance along the row, between the parts' feet")
     first = result.grids[0]
     if len(what) == 1 and first.kind == "rotational":
         title = f"ring of parts: {first.order} alike thin parts, radius {float(first.radii[0]):.4g}"
+    elif len(what) == 1 and first.kind == "lattice":
+        title = f"lattice of parts: {what[0][len('lattice of '):]} (generator lengths)"
     elif len(what) == 1:
         title = f"frieze of parts: {len(first.uv)} alike thin parts, pitch {float(first.generators[0, 0]):.4g}"
     else:

@@ -41,7 +41,10 @@ the solid's thickness instead, with no flattening:
    circle in their best plane, at equal angles, the geodesic gaps between
    neighbours even, :func:`_ring_of`; 5-64 of them, :data:`RING_ORDERS`) is a
    rotational grid: ``ij = [k, 0]`` in angle order, uv the feet's plane
-   coordinates about the centre, the order the count.
+   coordinates about the centre, the order the count. Then, before the
+   rows too, a group whose feet stand on one 2D lattice (a rack of posts
+   in rows and columns, :func:`regrid.part_lattice.feet_lattice`) is a
+   lattice: a true lattice of parts is never reported as its rows.
 
 The frieze's nodes are the feet, ``ij = [i, 0]`` in row order, its uv the
 distance along the row (``i`` pitches from the first, measured), its
@@ -61,6 +64,7 @@ from scipy.spatial import cKDTree
 from . import mesh as _mesh
 from .frieze_rows import FRIEZE_MIN_ELEMENTS
 from .geodesics import geodesic_distances
+from .part_lattice import feet_lattice
 from .result import Grid, ValidatedElements
 
 __all__ = ["ALIKE", "BODY_SHARE", "MAX_MARCHED", "MIN_PART_VERTICES", "RING_ORDERS", "ROW_GAP", "ROW_STRAIGHT",
@@ -191,7 +195,7 @@ def outward_normals(V, F):
     return np.where((vol[comp] < 0)[:, None], -N, N)
 
 
-def find_part_rows(V, F, *, min_elements=4, max_rows=8, kinds=("frieze", "rotational")):
+def find_part_rows(V, F, *, min_elements=4, max_rows=8, kinds=("lattice", "frieze", "rotational")):
     """The longest row of at least `min_elements` (4 or more) alike parts standing on the body, and the others.
 
     See the module docstring for the steps.
@@ -203,8 +207,9 @@ def find_part_rows(V, F, *, min_elements=4, max_rows=8, kinds=("frieze", "rotati
         Fewest parts of a row (4 at least).
     max_rows : int, default=8
         Most rows and rings (the largest first).
-    kinds : tuple of str, default=("frieze", "rotational")
-        ``"frieze"``: rows are sought; ``"rotational"``: whole rings are.
+    kinds : tuple of str, default=("lattice", "frieze", "rotational")
+        ``"frieze"``: rows are sought; ``"rotational"``: whole rings are; ``"lattice"``: groups whose
+        feet stand on one 2D lattice (:func:`regrid.part_lattice.feet_lattice`).
 
     Returns
     -------
@@ -285,6 +290,14 @@ def _row_at(V, F, T, area, thr, ratio, min_elements, max_rows, kinds):
         if ring is not None and not used & {f[0] for f in found} and len(found_rows) < max_rows:
             found_rows.append(_ring_row(V, parts, shape, found, ring, info))
             used |= {f[0] for f in found}
+    for found, D in candidates if "lattice" in kinds else ():  # a rack: its feet on one 2D lattice
+        free = [i for i, f in enumerate(found) if f[0] not in used]
+        lattice = feet_lattice(D[np.ix_(free, free)], min_elements=min_elements, tolerance=ROW_GAP)
+        if lattice is not None and len(found_rows) < max_rows:
+            chosen = [found[free[i]] for i in lattice.members]
+            gaps = D[np.ix_(free, free)][np.ix_(lattice.members, lattice.members)]
+            found_rows.append(_lattice_row(n, parts, shape, chosen, lattice, gaps, info))
+            used |= {f[0] for f in chosen}
     if "frieze" in kinds:
         found_rows += [_row(parts, shape, chain, D, n, info)
                        for chain, D in _disjoint_rows(candidates, min_elements, max_rows - len(found_rows), used)]
@@ -480,6 +493,27 @@ def _ring_row(V, parts, shape, found, ring, info):
     feet = np.array([found[i][1] for i in order], np.int64)
     points = np.array([found[i][2] for i in order], float)
     return _part_row(grid, len(V), parts, members, points, feet, info)
+
+
+def _lattice_row(n, parts, shape, chosen, lattice, D, info):
+    """The PartRow (``kind="lattice"``) of the parts `chosen` ((part, foot vertex, foot point)) on `lattice`.
+
+    `D` holds the geodesic distances between their feet; ``gaps`` are those along the lattice's edges.
+    """
+    members = [c[0] for c in chosen]
+    ij = lattice.ij
+    step = np.abs(ij[:, None] - ij[None]).sum(axis=2) == 1  # lattice neighbours
+    edges = np.argwhere(np.triu(step)).astype(np.int64)
+    gaps = [float(x) for x in D[edges[:, 0], edges[:, 1]]]
+    score = _alike_scores(shape[members])
+    fit = float(np.clip(1.0 - lattice.residual / (0.5 * ROW_GAP), 0.0, 1.0))
+    grid = Grid(generators=lattice.generators, origin=lattice.origin, ij=ij, uv=lattice.uv, score=score, edges=edges,
+                confidence=float(np.median(score) * fit), lattice_residual=lattice.residual,
+                info={"parts": True, "gaps": gaps, "part_vertices": [int(len(parts[m])) for m in members], **info},
+                kind="lattice")
+    feet = np.array([c[1] for c in chosen], np.int64)
+    points = np.array([c[2] for c in chosen], float)
+    return _part_row(grid, n, parts, members, points, feet, info)
 
 
 def _longest_chain(D):

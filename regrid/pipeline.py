@@ -247,7 +247,7 @@ def _detect(V, F, *, part_rows, n_landmarks, seed, n_smooth, max_size, patch, si
     result = _search(V, F, clock, progress, parameters, kinds, n_landmarks=n_landmarks, seed=seed, n_smooth=n_smooth,
                      max_size=max_size, patch=patch, sigma=sigma, min_elements=min_elements, max_grids=max_grids,
                      flattening=flattening, descriptor=descriptor, flatten_options=flatten_options)
-    part_kinds = tuple(k for k in ("frieze", "rotational") if k in kinds)  # rows and rings of parts
+    part_kinds = tuple(k for k in ("lattice", "frieze", "rotational") if k in kinds)  # racks, rows, rings of parts
     if result.detected or not part_kinds or not part_rows:
         return result
     rows = find_part_rows(V, F, min_elements=min_elements, max_rows=max_grids, kinds=part_kinds)

@@ -416,9 +416,9 @@ def summary(result):
     as half their range, ``turn_deg``, ``max_length_dev``,
     ``max_angle_dev_deg``, ``nodes``, and ``space``, ``"uv"`` or ``"xyz"``
     for a grid stitched over charts), source: ``"relief"`` (found in the
-    descriptor image) or ``"parts"`` (a row or ring of alike thin parts standing on
+    descriptor image) or ``"parts"`` (a row, ring or lattice of alike thin parts standing on
     the body, :func:`regrid.parts.find_part_rows`, which adds ``gaps``:
-    the geodesic distances between consecutive feet, and
+    the geodesic distances between consecutive feet, a lattice's along its ``edges``, and
     ``part_vertices``), ``timings`` (seconds per stage and ``total``), ``parameters``.
     Only validated nodes are listed; an empty ``grids`` list means no
     regular structure was found.

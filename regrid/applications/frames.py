@@ -204,9 +204,9 @@ def lattice_frame(result, *, grid=0):
     grid = _checks.check_int(grid, "grid", caller, min=0, max=len(result.grids) - 1)
     g = result.grids[grid]
     if g.info.get("parts"):
-        raise NoGridError(f"{caller}: grid {grid} is a row or ring of parts standing on the surface (found from the "
-                          "solid's thickness, see regrid.parts), not relief elements on a flattening: the "
-                          "applications work on relief elements.")
+        raise NoGridError(f"{caller}: grid {grid} is a row, ring or lattice of parts standing on the surface "
+                          "(found from the solid's thickness, see regrid.parts), not relief elements on a "
+                          "flattening: the applications work on relief elements.")
     kind = getattr(g, "kind", "lattice")
     elements = result.elements[grid] if grid < len(result.elements) else None
     if elements is not None:

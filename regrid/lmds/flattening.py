@@ -101,7 +101,7 @@ def _prefix(caller, V, F, n_first, n_landmarks, progress, options):
     if n_dropped:
         warnings.warn(
             f"{n_dropped} of {n} vertices lie outside the mesh's largest connected component "
-            "and are not flattened (their uv is NaN, they get no label).",
+            "and are not flattened (their uv is NaN): no relief grid is sought on them.",
             RegridWarning,
             stacklevel=4,
         )

@@ -27,6 +27,16 @@ Every parameter is drawn from the seed by :func:`make_parts`:
 - ``"parts_ring_family"``: 5-12 alike posts in a ring about the top's
   centre, at equal angles, radius 0.45-0.7 ``B`` (the chord between
   neighbours the pitch), on a slab as long as it is wide: a rotational grid;
+- ``"parts_lattice_family"``: a rack: 2-4 rows of 4-7 alike posts on one
+  lattice, the first generator the pitch along the slab, the second
+  0.8-1.5 pitches across it and shifted 0-0.5 pitch along it (rectangular
+  to staggered), on a slab wide enough for the rows: one lattice, not friezes;
+- ``"parts_ring_negative_family"``: the same ring of alike posts at uneven
+  angles (each gap 0.5-1.6 times the even step, rescaled to the whole
+  turn), drawn again until some gap is at least 30 % off the even step and
+  no 4 posts stand evenly along a near-straight chain (gaps within 20 % of
+  their mean, each chord across the chain within 30 % of a gap of the sum
+  of its gaps): no ring and no row;
 - the whole bent (even seeds flat, odd ones) about the slab's width
   direction on a cylinder of radius 1.5-4 times its length, the top face
   isometrically (its arc lengths kept: the true pitch is the geodesic one).
@@ -43,15 +53,17 @@ Scales are the pitch's and the slab's (no millimetre constants past the draws).
 import numpy as np
 
 from .._checks import check_choice, check_int
+from ..lattice import reduce_basis
 from .slab import slab_surface
 from .truth import LatticeTruth, SyntheticShape
 
 __all__ = ["PARTS_FAMILIES", "PARTS_NEGATIVE_FAMILIES", "make_parts"]
 
-PARTS_FAMILIES = ("parts_family", "parts_rows_family", "parts_ring_family")
-PARTS_NEGATIVE_FAMILIES = ("parts_negative_family",)
+PARTS_FAMILIES = ("parts_family", "parts_rows_family", "parts_ring_family", "parts_lattice_family")
+PARTS_NEGATIVE_FAMILIES = ("parts_negative_family", "parts_ring_negative_family")
 #: Every family, in the order that keys their random streams (a family added later comes last).
-_STREAMS = ("parts_family", "parts_negative_family", "parts_rows_family", "parts_ring_family")
+_STREAMS = ("parts_family", "parts_negative_family", "parts_rows_family", "parts_ring_family",
+            "parts_ring_negative_family", "parts_lattice_family")
 KINDS = ("post", "arch")
 _CALLER = "make_parts"
 _PITCH = (15.0, 40.0)
@@ -73,6 +85,14 @@ _ROWS_COUNT = (4, 7)
 _ROWS_WIDEN = 1.3  # the two-row slab's width against a one-row slab's
 _RING_ORDER = (5, 12)
 _RING_RADIUS = (0.45, 0.7)  # of B
+_LATTICE_ROWS = (2, 4)
+_LATTICE_COUNT = (4, 7)  # posts per row
+_LATTICE_ACROSS = (0.8, 1.5)  # the rows' spacing, of the pitch
+_LATTICE_SHIFT = (0.0, 0.5)  # each row's shift along the slab, of the pitch
+_RING_GAPS = (0.5, 1.6)  # a ring negative's gaps, of the even step, before they are rescaled to the turn
+_RING_UNEVEN = 0.3  # a ring negative has a gap at least this share off the even step
+_NEGATIVE_EVEN = 0.2  # a negative has no 4 alike parts at gaps within this share of their mean
+_NEGATIVE_STRAIGHT = 0.3  # ... along a chain this straight (chords within this share of a gap)
 
 
 def make_parts(name, *, seed, n_vertices=50_000):
@@ -126,7 +146,7 @@ def make_parts(name, *, seed, n_vertices=50_000):
     row = [k for k, q in enumerate(p["parts"]) if q["row"]]
     lattices = []
     ring = name == "parts_ring_family"
-    for r, pitch in enumerate(p["pitches"] if name in PARTS_FAMILIES else ()):
+    for r, pitch in enumerate(p["pitches"] if name in PARTS_FAMILIES and name != "parts_lattice_family" else ()):
         mine = [k for k in row if p["parts"][k]["row"] == r + 1]
         step = feet[mine[1], :2] - feet[mine[0], :2] if ring else np.array([pitch, 0.0])
         lattices.append(LatticeTruth(generators=step[None, :], origin=feet[mine[0], :2].copy(),
@@ -134,6 +154,13 @@ def make_parts(name, *, seed, n_vertices=50_000):
                                      structured=np.isin(owner, mine), stamp=p["kind"], stamp_radius=p["radius"],
                                      sign=1, ij=np.c_[np.arange(len(mine)), np.zeros(len(mine), np.int64)],
                                      kind="rotational" if ring else "frieze"))
+    if name == "parts_lattice_family":  # one lattice of every post, its truth in the reduced basis
+        G0 = np.array(p["lattice_generators"])
+        G = reduce_basis(G0)
+        ij = np.rint(np.array(p["lattice_ij"]) @ G0 @ np.linalg.inv(G)).astype(np.int64)
+        lattices = [LatticeTruth(generators=G, origin=feet[0, :2] - ij[0] @ G, nodes_flat=feet[:, :2],
+                                 nodes_xyz=_bend(feet, p["bend_radius"]), structured=owner >= 0, stamp="post",
+                                 stamp_radius=p["radius"], sign=1, ij=ij, kind="lattice")]
     lattices = tuple(lattices)
     nodes_flat = lattices[0].nodes_flat if lattices else feet[row, :2]
     nodes_xyz = lattices[0].nodes_xyz if lattices else _bend(feet[row], p["bend_radius"])
@@ -157,8 +184,10 @@ def _draw(rng, name, seed):
     """The body, the parts and the bend of one draw (see the module notes)."""
     if name == "parts_rows_family":
         return _draw_rows(rng, seed)
-    if name == "parts_ring_family":
-        return _draw_ring(rng, seed)
+    if name == "parts_lattice_family":
+        return _draw_lattice(rng, seed)
+    if name in ("parts_ring_family", "parts_ring_negative_family"):
+        return _draw_ring(rng, seed, even=name == "parts_ring_family")
     pitch = float(rng.uniform(*_PITCH))
     n = int(rng.integers(_COUNT[0], (_COUNT[1] if name in PARTS_FAMILIES else _NEGATIVE_COUNT) + 1))
     B = float(rng.uniform(*_HALF_WIDTH))
@@ -221,8 +250,34 @@ def _draw_rows(rng, seed):
             "radius": radius, "height": height, "half_length": half_length, "bend_radius": bend, "parts": parts}
 
 
-def _draw_ring(rng, seed):
-    """Alike posts in a ring about the top's centre (``"parts_ring_family"``, see the module notes)."""
+def _draw_lattice(rng, seed):
+    """A rack: rows of alike posts on one lattice (``"parts_lattice_family"``, see the module notes)."""
+    pitch = float(rng.uniform(*_PITCH))
+    rows = int(rng.integers(_LATTICE_ROWS[0], _LATTICE_ROWS[1] + 1))
+    n = int(rng.integers(_LATTICE_COUNT[0], _LATTICE_COUNT[1] + 1))
+    across = float(rng.uniform(*_LATTICE_ACROSS)) * pitch
+    shift = float(rng.uniform(*_LATTICE_SHIFT)) * pitch
+    margin = float(rng.uniform(*_MARGIN)) * pitch
+    B = max(float(rng.uniform(*_HALF_WIDTH)), 0.5 * (rows - 1) * across + margin)
+    thickness = float(rng.uniform(*_THICKNESS)) * 2 * min(B, _HALF_WIDTH[1])
+    radius = min(float(rng.uniform(*_RADIUS)) * min(pitch, across), _RADIUS_CAP * thickness)
+    height = float(rng.uniform(*_POST_HEIGHT)) * min(B, _HALF_WIDTH[1])
+    ij = np.array([(i, j) for j in range(rows) for i in range(n)], np.int64)
+    G0 = np.array([[pitch, 0.0], [shift, across]])
+    xy = ij @ G0
+    xy -= 0.5 * (xy.min(axis=0) + xy.max(axis=0))
+    parts = [{"kind": "post", "x": float(x), "y": float(y), "radius": radius, "height": height, "legs": 0.0,
+              "row": 1} for x, y in xy]
+    half_length = float(np.abs(xy[:, 0]).max()) + margin + radius
+    bend = float(rng.uniform(*_BEND_RADIUS)) * 2 * half_length if seed % 2 else np.inf
+    return {"pitch": pitch, "pitches": [pitch], "n": len(parts), "B": B, "thickness": thickness, "kind": "post",
+            "radius": radius, "height": height, "half_length": half_length, "bend_radius": bend, "parts": parts,
+            "lattice_generators": G0.tolist(), "lattice_ij": ij.tolist(), "n_rows": rows, "per_row": n}
+
+
+def _draw_ring(rng, seed, even=True):
+    """Alike posts in a ring about the top's centre (``"parts_ring_family"``; at uneven angles when not
+    `even`: ``"parts_ring_negative_family"``, see the module notes)."""
     n = int(rng.integers(_RING_ORDER[0], _RING_ORDER[1] + 1))
     B = float(rng.uniform(*_HALF_WIDTH))
     R = float(rng.uniform(*_RING_RADIUS)) * B
@@ -232,6 +287,12 @@ def _draw_ring(rng, seed):
     height = float(rng.uniform(*_POST_HEIGHT)) * B
     phase = float(rng.uniform(0.0, 2.0 * np.pi / n))
     angles = phase + 2.0 * np.pi * np.arange(n) / n
+    while not even:
+        gaps = rng.uniform(*_RING_GAPS, n)
+        gaps *= 2.0 * np.pi / gaps.sum()
+        angles = phase + np.r_[0.0, np.cumsum(gaps[:-1])]
+        if np.abs(gaps * n / (2.0 * np.pi) - 1.0).max() >= _RING_UNEVEN and not _ring_has_row(angles, R):
+            break
     parts = [{"kind": "post", "x": float(R * np.cos(a)), "y": float(R * np.sin(a)), "radius": radius,
               "height": height, "legs": 0.0, "row": 1} for a in angles]
     bend = float(rng.uniform(*_BEND_RADIUS)) * 2 * B if seed % 2 else np.inf
@@ -240,7 +301,29 @@ def _draw_ring(rng, seed):
             "ring_radius": R, "order": n}
 
 
-def _has_row(x, scale, tolerance=0.2):
+def _ring_has_row(angles, R):
+    """Whether some 4 of the posts at `angles` on a circle of radius `R` stand evenly along a near-straight chain.
+
+    The chain runs along the circle (any 4 posts, from any of them round): its 3 gaps (chords) within
+    :data:`_NEGATIVE_EVEN` of their mean, and the chords across 2 and 3 gaps within
+    :data:`_NEGATIVE_STRAIGHT` of a gap of the sums of the gaps they span.
+    """
+    from itertools import combinations
+
+    P = R * np.c_[np.cos(angles), np.sin(angles)]
+    for c in combinations(range(len(P)), 4):
+        for start in range(4):
+            Q = P[list(np.roll(c, -start))]
+            g = np.linalg.norm(np.diff(Q, axis=0), axis=1)
+            s = np.r_[0.0, np.cumsum(g)]
+            D = np.linalg.norm(Q[:, None] - Q[None], axis=2)
+            across = [abs(D[i, j] - (s[j] - s[i])) for i in range(4) for j in range(i + 2, 4)]
+            if np.abs(g / g.mean() - 1).max() <= _NEGATIVE_EVEN and max(across) <= _NEGATIVE_STRAIGHT * g.mean():
+                return True
+    return False
+
+
+def _has_row(x, scale, tolerance=_NEGATIVE_EVEN):
     """Whether some 4 of the parts at `x` with sizes `scale` are alike and evenly spaced, within `tolerance`.
 
     A negative draw has no such 4 (a row the detector would be right to report): its gaps and sizes

@@ -159,6 +159,11 @@ def test_synth_writes_mesh_and_truth(tmp_path, capsys):
     assert abs(len(m.V) - 3000) < 0.2 * 3000 and truth["name"] == "square"
     assert main(["synth", "squar", "-o", str(tmp_path / "x.ply")]) == 2
     assert "did you mean 'square'" in capsys.readouterr().err
+    # a parts family: a rack of posts, its truth one lattice of every post
+    assert main(["synth", "parts_lattice_family", "--seed", "1", "-o", str(tmp_path / "p.ply"), "--truth",
+                 str(tmp_path / "p.json"), "--n-vertices", "4000", "--quiet"]) == 0
+    (rack,) = json.loads((tmp_path / "p.json").read_text())["lattices"]
+    assert rack["kind"] == "lattice" and len(io.read_mesh(tmp_path / "p.ply").V) > 3000
 
 
 def _w(path, text):

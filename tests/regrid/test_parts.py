@@ -2,10 +2,10 @@
 
 Families with exact truth (regrid.synthetic.PARTS_FAMILIES): 4-9 posts or arches in a row on a
 closed slab, flat or bent, with bigger posts off the row; two rows of posts at their own pitches;
-5-12 posts in a ring (a rotational grid). Bars: one grid, of kind "frieze", found
-from the parts (``info["parts"]``), its element count exact, recall and precision 1, its pitch
-within 2 %. Negatives (alike parts at uneven gaps, or parts of their own sizes at even gaps) and a
-row of three give no grid with the reason; open sheets have no thin parts.
+5-12 posts in a ring (a rotational grid); 2-4 rows of posts on one lattice (one lattice grid).
+Bars: one grid, of kind "frieze", found from the parts (``info["parts"]``), its element count exact, recall and precision 1, its pitch
+within 2 %. Negatives (alike parts at uneven gaps, or parts of their own sizes at even gaps, or alike
+parts in a ring at uneven angles) and a row of three give no grid with the reason; open sheets have no thin parts.
 """
 
 import functools
@@ -39,13 +39,19 @@ def _detected(name, seed):
     return detect_regularity(s.V, s.F, n_landmarks=N_LANDMARKS)
 
 
-@pytest.mark.parametrize("seed", (0, *(pytest.param(s, marks=pytest.mark.slow) for s in (1, 2, 3, 4, 5))))
-def test_a_row_of_parts_is_one_frieze_at_the_bars(seed):
-    s = _shape("parts_family", seed)
-    r = _detected("parts_family", seed)
+def _one_grid(name, seed):
+    """The shape, its detection and the score of its one true grid, asserting that one grid was found."""
+    s = _shape(name, seed)
+    r = _detected(name, seed)
     score = score_detection(s, r)
     (m,) = score["lattices"]
     assert r.detected and len(r.grids) == 1 and score["spurious_grids"] == 0, r.reason
+    return s, r, m
+
+
+@pytest.mark.parametrize("seed", (0, *(pytest.param(s, marks=pytest.mark.slow) for s in (1, 2, 3, 4, 5))))
+def test_a_row_of_parts_is_one_frieze_at_the_bars(seed):
+    s, r, m = _one_grid("parts_family", seed)
     assert r.grids[0].kind == "frieze" and r.grids[0].info["parts"] and m["kind_ok"]
     assert m["n_found"] == m["n_true"] == s.params["n_parts"]
     assert m["recall"] == 1.0 and m["precision"] == 1.0
@@ -110,6 +116,46 @@ def test_a_ring_of_parts_is_one_rotational_grid_of_its_order(seed):
         assert not find_part_rows(s.V, s.F, kinds=("frieze",))
 
 
+@pytest.mark.parametrize("seed", (0, 1, *(pytest.param(s, marks=pytest.mark.slow) for s in (2, 3, 4, 5))))
+def test_a_rack_of_parts_is_one_lattice_not_its_rows(seed):
+    # issue 23: a true 2D lattice is never reported as friezes: 2-4 rows of alike posts on one lattice
+    s, r, m = _one_grid("parts_lattice_family", seed)
+    g = r.grids[0]
+    assert g.kind == "lattice" and g.info["parts"] and m["kind_ok"]
+    assert m["recall"] >= 0.9 and m["precision"] == 1.0 and m["length_error"] <= 0.02, m
+    assert len({tuple(x) for x in g.ij}) == len(g.ij)  # no node twice
+    assert set(np.unique(r.labels[r.labels > 0])) == set(range(1, len(g.ij) + 1))
+    assert np.all(r.labels[~s.structured] == 0)
+    rep = summary(r)["grids"][0]
+    assert rep["kind"] == "lattice" and rep["source"] == "parts" and len(rep["nodes"]) == len(g.ij)
+    if seed == 0:  # the stage figure draws the rack as a lattice; without the lattice kind its posts are rows
+        from regrid.figures import pyplot, stages_figure
+
+        fig = stages_figure(r, s.V, s.F)
+        assert any(ax.get_title().startswith(f"lattice of parts: {len(g.ij)} at ") for ax in fig.axes)
+        pyplot().close(fig)
+        rows = find_part_rows(s.V, s.F, kinds=("frieze",))
+        assert rows and all(x.grid.kind == "frieze" for x in (rows, *rows.more))
+
+
+def test_rows_at_one_pitch_with_uneven_shifts_are_no_lattice():
+    from regrid.part_lattice import feet_lattice
+
+    # a keyboard's rows: one pitch, shifted by half, a quarter and half a key from row to row
+    pitch, rows = 19.0, []
+    for r, shift in enumerate((0.0, 0.5, 0.75, 1.25)):
+        rows.append(np.c_[pitch * (np.arange(6) + shift), np.full(6, 1.05 * pitch * r)])
+    X = np.concatenate(rows)
+    D = np.linalg.norm(X[:, None] - X[None], axis=2)
+    assert feet_lattice(D, min_elements=4, tolerance=0.12) is None
+    # the same rows at one shift step are one lattice of every foot, the generators exact
+    X = np.concatenate([np.c_[pitch * (np.arange(6) + 0.3 * r), np.full(6, 1.05 * pitch * r)] for r in range(4)])
+    D = np.linalg.norm(X[:, None] - X[None], axis=2)
+    lat = feet_lattice(D, min_elements=4, tolerance=0.12)
+    assert lat is not None and len(lat.members) == 24 and lat.residual < 1e-6
+    assert np.allclose(sorted(np.linalg.norm(lat.generators, axis=1)), [pitch, np.hypot(0.3, 1.05) * pitch])
+
+
 def test_half_a_ring_of_parts_is_no_ring_of_six():
     # six of a ring's 12 posts (an arc: five gaps of 30 degrees and one of 210) are no rotational grid
     # of order 6; the whole ring is one of order 12
@@ -129,6 +175,21 @@ def test_parts_at_uneven_gaps_or_of_other_sizes_are_no_grid(seed):
     r = _detected("parts_negative_family", seed)
     assert not r.detected and not r.grids
     assert "thin parts" in r.reason
+
+
+@pytest.mark.parametrize("seed", (0, 1, *(pytest.param(s, marks=pytest.mark.slow) for s in (2, 3, 4, 5))))
+def test_alike_parts_in_a_ring_at_uneven_angles_are_no_grid(seed):
+    # the ring family's posts, each gap 0.5-1.6 of the even step: every post is found and alike, but they
+    # stand in no ring at equal angles and no 4 in an even row
+    s = _shape("parts_ring_negative_family", seed)
+    angles = np.sort([np.arctan2(q["y"], q["x"]) for q in s.params["parts"]])
+    steps = np.diff(np.r_[angles, angles[0] + 2 * np.pi]) * len(angles) / (2 * np.pi)
+    assert np.abs(steps - 1).max() >= 0.3 and not s.lattices
+    r = _detected("parts_ring_negative_family", seed)
+    assert not r.detected and not r.grids
+    parts = find_part_rows(s.V, s.F)
+    assert not parts and parts.info["alike"] == parts.info["parts"] == s.params["n"]
+    assert "in a ring at equal angles" in parts.reason
 
 
 def test_a_row_of_three_parts_is_no_grid_with_the_reason():
@@ -162,7 +223,7 @@ def test_thickness_is_the_distance_through_the_solid():
 
 def test_the_applications_refuse_a_row_of_parts():
     r = _detected("parts_family", 0)
-    with pytest.raises(NoGridError, match="row or ring of parts"):
+    with pytest.raises(NoGridError, match="row, ring or lattice of parts"):
         lattice_frame(r)
 
 
@@ -195,8 +256,8 @@ def test_the_stage_figure_draws_every_row_of_parts():
     n1, n2 = (len(g.ij) for g in r.grids)
     p1, p2 = (float(g.generators[0, 0]) for g in r.grids)
     assert f"2 friezes of parts: {n1} at {p1:.4g}, {n2} at {p2:.4g}" in titles
-    texts = [t.get_text() for ax in fig.axes for t in ax.texts]
-    assert any(t.startswith("2 rows or rings of parts standing on the body") for t in texts)
+    texts = [" ".join(t.get_text().split()) for ax in fig.axes for t in ax.texts]
+    assert any(t.startswith("2 rows, rings or lattices of parts standing on the body") for t in texts)
     # every row's feet drawn: one marker line per row, as many markers as parts
     markers = [len(line.get_xdata()) for ax in fig.axes for line in ax.get_lines() if line.get_marker() == "s"]
     assert sorted(markers) == sorted([n1, n2])
