@@ -341,6 +341,14 @@ def _search(accumulation, *, n_candidates, min_length, min_peaks, min_prominence
     if n_fit < min_peaks:
         return fail(f"only {n_fit} lattice points of the accumulation image are prominent peaks "
                     f"(need {min_peaks})", conf, polar, info, **fitted)
+    along = [_between_ratio(B, valid, t) for t in basis]
+    info["between_ratio"] = along
+    if max(along) >= LINE_RATIO:
+        k = int(np.argmax(along))
+        return fail(f"the accumulation image is a ridge along generator {k + 1} ({ps * np.hypot(*basis[k]):.4g} "
+                    f"long): from 0.3 to 0.7 of the way out to its peak it stays at {along[k]:.2f} of the peak's "
+                    f"height or above (a continuous strip, not a period: a period dips under {LINE_RATIO:.2f})",
+                    conf, polar, info, **fitted)
     if conf < min_confidence:
         near = float(np.clip(found_near * expl * (1.0 - np.exp(-z_med / 4.0)), 0.0, 1.0))
         info["found_near_fraction"] = found_near
@@ -351,6 +359,26 @@ def _search(accumulation, *, n_candidates, min_length, min_peaks, min_prominence
                     f"explained {expl:.2f}, prominence {z_med:.1f})", conf, polar, info, **fitted)
     return GridGenerators(vectors=vectors, confidence=conf, detected=True, reason="",
                           autocorrelation=polar, info=info, **fitted)
+
+
+#: A generator is no period when the accumulation all the way from 0.3 to 0.7 of the way out to its peak
+#: stands at least this share of the peak's height: the descriptor is then constant along it (a rounded
+#: edge or a groove running around a band), a ridge in the accumulation image on which noise makes peaks
+#: anywhere. Measured (docs/algorithm.md, section 6): 0.60 at most on real lattices, 1.00 on such a band.
+LINE_RATIO = 0.8
+
+
+def _between_ratio(B, valid, t):
+    """The least of `B` over 0.3-0.7 of the way from the centre to `t` (pixels), over its 3x3 maximum at `t`."""
+    c = B.shape[0] // 2
+    Z = np.where(valid, B, 0.0)
+    pts = c + np.linspace(0.3, 0.7, 9)[:, None] * np.asarray(t, float)[None]
+    mid = float(np.min(ndimage.map_coordinates(Z, pts.T, order=1)))
+    r, q = np.rint(c + np.asarray(t, float)).astype(int)
+    if not (1 <= r < B.shape[0] - 1 and 1 <= q < B.shape[1] - 1):
+        return 0.0
+    peak = float(Z[r - 1:r + 2, q - 1:q + 2].max())
+    return mid / peak if peak > 0 else np.inf  # no peak at `t` at all: no period either
 
 
 def _window_max(z, zmax, P, c):

@@ -339,3 +339,36 @@ def test_a_narrow_strip_is_scored_on_the_displacements_it_shows():
     assert clipped.info["found_fraction"] > plain.info.get("found_fraction", 0.0)
     with pytest.raises(InvalidParameterError, match="'clip_to_overlap'"):
         find_generators(acc, clip_to_overlap=1)
+
+
+def _strips(seed, size=160):
+    """Straight ridges (a band's rounded edges, grooves) at a drawn angle and offsets; their direction in uv."""
+    rng = np.random.default_rng(SEED + 100 + seed)
+    rr, cc = np.mgrid[0:size, 0:size].astype(float)
+    angle = rng.uniform(0.0, np.pi)
+    across = (rr - size / 2) * np.cos(angle) - (cc - size / 2) * np.sin(angle)
+    img = 0.03 * rng.standard_normal((size, size))
+    for offset in rng.uniform(-0.4 * size, 0.4 * size, rng.integers(2, 5)):
+        width = rng.uniform(2.0, 5.0)
+        img += np.exp(-(across - offset) ** 2 / (2 * width * width))
+    along_rc = np.array([np.sin(angle), np.cos(angle)])  # across is constant along it
+    return img, along_rc[::-1]  # (row, col) -> (u, v)
+
+
+def _strip_seed(seed):
+    if seed == 12:  # the regional search's generator runs beyond its accumulation image, where no ridge is seen
+        return pytest.param(seed, marks=pytest.mark.xfail(strict=True, reason="generator beyond the image"))
+    return seed if seed < 8 or seed in (26, 31) else pytest.param(seed, marks=pytest.mark.slow)
+
+
+@pytest.mark.parametrize("seed", [_strip_seed(s) for s in range(40)])
+def test_a_generator_along_straight_ridges_is_no_period(seed):
+    # a descriptor constant along a direction makes a ridge in the accumulation image, on which noise puts
+    # peaks anywhere: no generator may run along it (the side band of a rounded slab gave such a lattice)
+    img, along = _strips(seed)
+    g = find_generators(accumulation_image(_image(img)))
+    if g.detected:
+        cos = np.abs(g.vectors @ along) / np.linalg.norm(g.vectors, axis=1)
+        assert cos.max() < np.cos(np.radians(10.0)), (g.vectors, along)
+    else:
+        assert g.reason
