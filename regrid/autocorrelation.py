@@ -369,7 +369,10 @@ LINE_RATIO = 0.8
 
 
 def _between_ratio(B, valid, t):
-    """The least of `B` over 0.3-0.7 of the way from the centre to `t` (pixels), over its 3x3 maximum at `t`."""
+    """The least of `B` over 0.3-0.7 of the way from the centre to `t` (pixels), over its 3x3 maximum at `t`.
+
+    0 (not judged) where `t` lies outside the image; infinite where `B` has no positive peak at `t`.
+    """
     c = B.shape[0] // 2
     Z = np.where(valid, B, 0.0)
     pts = c + np.linspace(0.3, 0.7, 9)[:, None] * np.asarray(t, float)[None]
