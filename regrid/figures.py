@@ -265,7 +265,8 @@ def _parts_panel(ax, result):
     if len(what) == 1 and first.kind == "rotational":
         title = f"ring of parts: {first.order} alike thin parts, radius {float(first.radii[0]):.4g}"
     elif len(what) == 1 and first.kind == "lattice":
-        title = f"lattice of parts: {what[0][len('lattice of '):]} (generator lengths)"
+        lengths = np.linalg.norm(np.asarray(first.generators, float), axis=1)
+        title = f"lattice of parts: {len(first.uv)} at {lengths[0]:.4g} x {lengths[1]:.4g} (generator lengths)"
     elif len(what) == 1:
         title = f"frieze of parts: {len(first.uv)} alike thin parts, pitch {float(first.generators[0, 0]):.4g}"
     else:

@@ -294,10 +294,9 @@ def _row_at(V, F, T, area, thr, ratio, min_elements, max_rows, kinds):
         free = [i for i, f in enumerate(found) if f[0] not in used]
         lattice = feet_lattice(D[np.ix_(free, free)], min_elements=min_elements, tolerance=ROW_GAP)
         if lattice is not None and len(found_rows) < max_rows:
-            chosen = [found[free[i]] for i in lattice.members]
-            gaps = D[np.ix_(free, free)][np.ix_(lattice.members, lattice.members)]
-            found_rows.append(_lattice_row(n, parts, shape, chosen, lattice, gaps, info))
-            used |= {f[0] for f in chosen}
+            on = [free[i] for i in lattice.members]
+            found_rows.append(_lattice_row(n, parts, shape, [found[i] for i in on], lattice, D[np.ix_(on, on)], info))
+            used |= {found[i][0] for i in on}
     if "frieze" in kinds:
         found_rows += [_row(parts, shape, chain, D, n, info)
                        for chain, D in _disjoint_rows(candidates, min_elements, max_rows - len(found_rows), used)]
