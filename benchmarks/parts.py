@@ -2,12 +2,12 @@
 
 Usage: python3 benchmarks/parts.py [--seeds 0-5,10-19]
        [--families parts_family,parts_rows_family,parts_ring_family,parts_lattice_family,
-                   parts_negative_family,parts_ring_negative_family]
+                   parts_rings_family,parts_negative_family,parts_ring_negative_family]
        [--n-vertices 20000] [--n-landmarks 300] [--rows] [--markdown]
 
 Per family: seeds run, the seeds right (positives: one grid per true row, each a frieze found from
 the parts, its element count exact, no other grid; a rack: one lattice of every post; a ring: one
-rotational grid of the exact order;
+rotational grid of the exact order, of as many rings as the truth (two concentric rings: one grid);
 negatives: no grid), the mean over seeds of the worst row's node recall and precision, and the
 worst pitch error (for a ring, of its angular step; :func:`regrid.evaluation.score_detection` and
 :func:`regrid.evaluation.score_rotational`), the mean seconds of the whole detection and of its
@@ -50,10 +50,12 @@ def _run(family, seed, args):
     row = {"seconds": time.perf_counter() - t0, "stage": result.timings.get("parts", 0.0), "reason": result.reason,
            "found": [(g.kind, len(g.ij), bool(g.info.get("parts"))) for g in result.grids] if result.detected else [],
            "truth": f"{shape.params['n_parts']} {shape.params['kind']}s"}
-    if shape.lattices and shape.lattices[0].kind == "rotational":  # one ring, its order exact
+    if shape.lattices and shape.lattices[0].kind == "rotational":  # one grid of the rings, its order exact
         m = score_rotational(shape, result)
+        rings = len(np.unique(np.asarray(shape.lattices[0].ij)[:, 1]))
         row.update(recall=m["recall"], precision=m["precision"], length_error=m["step_error"],
-                   ok=row["found"] == [("rotational", len(shape.lattices[0].ij), True)] and m["order_ok"])
+                   ok=row["found"] == [("rotational", len(shape.lattices[0].ij), True)] and m["order_ok"]
+                   and len(result.grids[0].radii) == rings)
     elif shape.lattices:  # one frieze per true row (a rack: one lattice), the longest first
         score = score_detection(shape, result)
         ms = score["lattices"]
@@ -96,7 +98,8 @@ def main():
         t.row(family, len(rs), f"{sum(r['ok'] for r in rs)}/{len(rs)}", mean("recall"), mean("precision"), worst,
               f"{np.mean([r['seconds'] for r in rs]):.1f}", f"{np.mean([r['stage'] for r in rs]):.2f}")
     out.note("right: positives one frieze per true row, found from the parts with the exact count, and no "
-             "other grid (a rack: one lattice of every post; a ring: one rotational grid of the exact order); "
+             "other grid (a rack: one lattice of every post; a ring: one rotational grid of the exact order, "
+             "concentric rings one grid of as many rings); "
              "negatives no grid. recall, "
              "precision: the worst row's, averaged over the seeds; pitch %: a ring's angular step")
 

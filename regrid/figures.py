@@ -83,8 +83,10 @@ def stages_figure(result, V, F):
     if _parts_row(result):
         # found from the solid's thickness: the lattice search's flattening is not the row's
         uv, ok = None, None
-        names = {"rotational": "a ring of parts", "lattice": "a lattice of parts"}
-        one = names.get(result.grids[0].kind, "a row of parts")
+        first = result.grids[0]
+        names = {"rotational": "a ring of parts" if len(first.radii if first.radii is not None else ()) <= 1
+                 else f"{len(first.radii)} concentric rings of parts", "lattice": "a lattice of parts"}
+        one = names.get(first.kind, "a row of parts")
         rows = one if len(result.grids) == 1 else f"{len(result.grids)} rows, rings or lattices of parts"
         axes[0].text(0.5, 0.5, textwrap.fill(f"{rows} standing on the body, found from the solid's "
                                              "thickness with no flattening (no relief lattice)", 50),
@@ -225,17 +227,18 @@ def _parts_panel(ax, result):
     """Rows, rings and racks of parts (found from the solid's thickness, on no image): each one's feet and gaps."""
     colours = ("tab:red", "tab:green", "tab:blue", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:olive")
     span = max([float(np.ptp(np.asarray(g.uv, float)[:, 0])) for g in result.grids if g.kind != "rotational"]
-               + [2.0 * float(g.radii[0]) for g in result.grids if g.kind == "rotational"] + [1e-12])
+               + [2.0 * float(np.max(g.radii)) for g in result.grids if g.kind == "rotational"] + [1e-12])
     top, what, kinds = 0.0, [], {g.kind for g in result.grids}
     for k, grid in enumerate(result.grids):  # one below the other, the largest on top
         uv, colour = np.asarray(grid.uv, float), colours[k % len(colours)]
-        if grid.kind == "rotational":  # the ring about its centre, in its plane
-            R = float(grid.radii[0])
+        if grid.kind == "rotational":  # the rings about their centre, in their plane
+            R = float(np.max(grid.radii))
             centre = np.array([R, top - R])
             _rings(ax, replace(grid, centre=centre), "0.4")
             ax.plot(uv[:, 0] + centre[0], uv[:, 1] + centre[1], "o", ms=7, color=colour, mec="k", mew=0.5)
             top -= 2.0 * R + 0.2 * span
-            what.append(f"ring of {grid.order} (radius {R:.4g})")
+            what.append(f"ring of {grid.order} (radius {R:.4g})" if len(grid.radii) == 1 else
+                        f"{len(grid.radii)} rings of {grid.order} (radii {_radii(grid)})")
             continue
         if grid.kind == "lattice":  # a rack: the feet on their lattice, its unit steps drawn
             xy = uv - [uv[:, 0].min(), uv[:, 1].max() - top]
@@ -262,7 +265,9 @@ def _parts_panel(ax, result):
                   else "the feet on their lattice, by geodesic distances" if kinds == {"lattice"}
                   else "geodesic distance along the row, between the parts' feet")
     first = result.grids[0]
-    if len(what) == 1 and first.kind == "rotational":
+    if len(what) == 1 and first.kind == "rotational" and len(first.radii) > 1:
+        title = f"rings of parts: order {first.order}, {len(first.radii)} rings, radii {_radii(first)}"
+    elif len(what) == 1 and first.kind == "rotational":
         title = f"ring of parts: {first.order} alike thin parts, radius {float(first.radii[0]):.4g}"
     elif len(what) == 1 and first.kind == "lattice":
         lengths = np.linalg.norm(np.asarray(first.generators, float), axis=1)
@@ -272,6 +277,11 @@ def _parts_panel(ax, result):
     else:
         title = f"{len(what)} {'friezes' if kinds == {'frieze'} else 'grids'} of parts: " + ", ".join(what)
     ax.set_title(textwrap.fill(title, 60), fontsize=9)
+
+
+def _radii(grid):
+    """A rotational grid's ring radii, as text."""
+    return ", ".join(f"{float(R):.4g}" for R in grid.radii)
 
 
 def _rings(ax, grid, colour):

@@ -37,11 +37,13 @@ the solid's thickness instead, with no flattening:
    chain of at least `min_elements` feet is the frieze, and the longest
    chain of the parts left is the next (a rack's second row of posts at
    its own pitch), until no chain of `min_elements` is left. Before the
-   rows, a group of alike parts whose feet all stand in one ring (on a
-   circle in their best plane, at equal angles, the geodesic gaps between
-   neighbours even, :func:`_ring_of`; 5-64 of them, :data:`RING_ORDERS`) is a
-   rotational grid: ``ij = [k, 0]`` in angle order, uv the feet's plane
-   coordinates about the centre, the order the count. Then, before the
+   rows, a group of alike parts whose feet all stand in rings about one
+   centre (each on a circle in their best plane, at equal angles, the
+   geodesic gaps between neighbours even; 5-64 per ring,
+   :data:`RING_ORDERS`; :func:`regrid.part_rings.feet_rings`) is a
+   rotational grid, concentric rings of one order one grid: ``ij = [k,
+   ring]`` in angle order, rings inner first, uv the feet's plane
+   coordinates about the centre, the order the count per ring. Then, before the
    rows too, a group whose feet stand on one 2D lattice (a rack of posts
    in rows and columns, :func:`regrid.part_lattice.feet_lattice`) is a
    lattice: a true lattice of parts is never reported as its rows.
@@ -65,6 +67,7 @@ from . import mesh as _mesh
 from .frieze_rows import FRIEZE_MIN_ELEMENTS
 from .geodesics import geodesic_distances
 from .part_lattice import feet_lattice
+from .part_rings import RING_ORDERS, feet_rings
 from .result import Grid, ValidatedElements
 
 __all__ = ["ALIKE", "BODY_SHARE", "MAX_MARCHED", "MIN_PART_VERTICES", "RING_ORDERS", "ROW_GAP", "ROW_STRAIGHT",
@@ -83,8 +86,6 @@ ALIKE = 0.15
 ROW_GAP = 0.12
 #: A row's geodesic distances match the sums of its gaps within this share of a pitch.
 ROW_STRAIGHT = 0.25
-#: Fewest and most alike parts of a ring (the orders of a rotational grid: an order below 5 is no grid).
-RING_ORDERS = (5, 64)
 _STEP = 1.2  # ratio of consecutive ray-march distances
 _SAMPLE = 2000  # vertices of the cheap pre-test
 #: Most vertices whose rays are marched: on a larger mesh the others take the thickness of the
@@ -285,11 +286,13 @@ def _row_at(V, F, T, area, thr, ratio, min_elements, max_rows, kinds):
             feet = [f[1] for f in found]
             candidates.append((found, geodesic_distances(V, F, np.asarray(feet), out_dtype=np.float64)[:, feet]))
     found_rows, used = [], set()
-    for found, D in candidates if "rotational" in kinds else ():  # alike parts in one whole ring
-        ring = _ring_of(found, D, min_elements)
-        if ring is not None and not used & {f[0] for f in found} and len(found_rows) < max_rows:
-            found_rows.append(_ring_row(V, parts, shape, found, ring, info))
-            used |= {f[0] for f in found}
+    for found, D in candidates if "rotational" in kinds else ():  # alike parts in rings about one centre
+        if used & {f[0] for f in found}:
+            continue
+        for rings in feet_rings([f[2] for f in found], D, min_elements=min_elements, tolerance=ROW_GAP):
+            if len(found_rows) < max_rows:
+                found_rows.append(_ring_row(V, parts, shape, found, rings, info))
+                used |= {found[i][0] for i in rings.members}
     for found, D in candidates if "lattice" in kinds else ():  # a rack: its feet on one 2D lattice
         free = [i for i, f in enumerate(found) if f[0] not in used]
         lattice = feet_lattice(D[np.ix_(free, free)], min_elements=min_elements, tolerance=ROW_GAP)
@@ -436,61 +439,28 @@ def _feet(V, F, parts, body):
     return out
 
 
-def _ring_of(found, D, min_elements):
-    """``(order, uv, centre_xyz, radius, angle_gaps, geodesic_gaps)`` when every part of `found` stands in one
-    whole ring, else None.
-
-    The feet lie on a circle (a circle fitted in their best plane, each within :data:`ROW_GAP` of its
-    radius), at equal angles (each angular gap within ROW_GAP of ``2 pi / k``), and the surface's
-    geodesic distance between neighbours is even (within ROW_GAP of its median); ``order`` sorts the
-    feet by angle, ``uv`` their plane coordinates about the centre, in `found`'s order.
-    """
-    k = len(found)
-    if not max(RING_ORDERS[0], min_elements) <= k <= RING_ORDERS[1]:
-        return None
-    X = np.array([f[2] for f in found], float)
-    mid = X.mean(axis=0)
-    basis = np.linalg.svd(X - mid)[2][:2]
-    P = (X - mid) @ basis.T
-    a, b, d = np.linalg.lstsq(np.c_[P, np.ones(k)], -(P * P).sum(axis=1), rcond=None)[0]
-    centre = -0.5 * np.array([a, b])
-    R2 = float(centre @ centre - d)
-    if not R2 > 0:
-        return None
-    R = np.sqrt(R2)
-    uv = P - centre
-    if np.abs(np.hypot(uv[:, 0], uv[:, 1]) / R - 1.0).max() > ROW_GAP:
-        return None
-    theta = np.arctan2(uv[:, 1], uv[:, 0])
-    order = np.argsort(theta)
-    gaps = np.diff(np.r_[theta[order], theta[order[0]] + 2.0 * np.pi])
-    if np.abs(gaps * k / (2.0 * np.pi) - 1.0).max() > ROW_GAP:
-        return None
-    geo = D[order, np.roll(order, -1)]
-    if not np.all(np.isfinite(geo) & (geo > 0)) or np.abs(geo / np.median(geo) - 1.0).max() > ROW_GAP:
-        return None
-    return order, uv, mid + centre @ basis, float(R), gaps, geo
-
-
-def _ring_row(V, parts, shape, found, ring, info):
-    """The PartRow (``kind="rotational"``, one ring) of the parts of `found` in the ring `ring` (:func:`_ring_of`)."""
-    order, uv, centre_xyz, R, gaps, geo = ring
-    k = len(order)
-    members = [found[i][0] for i in order]
+def _ring_row(V, parts, shape, found, rings, info):
+    """The PartRow (``kind="rotational"``: one ring, or concentric rings of one order) of the parts of `found`
+    in `rings` (:class:`regrid.part_rings.FeetRings`)."""
+    k, m = rings.order, len(rings.members)
+    members = [found[i][0] for i in rings.members]
     score = _alike_scores(shape[members])
-    evenness = float(np.clip(1.0 - np.abs(gaps * k / (2.0 * np.pi) - 1.0).max() / ROW_GAP, 0.0, 1.0))
-    uv = uv[order]
-    residual = float(np.sqrt(np.mean((np.hypot(uv[:, 0], uv[:, 1]) - R) ** 2)) / R)
-    centre = int(np.argmin(np.einsum("ij,ij->i", V - centre_xyz, V - centre_xyz)))  # on the surface: nearest vertex
-    grid = Grid(generators=(uv[1] - uv[0])[None, :], origin=uv[0].copy(),
-                ij=np.c_[np.arange(k), np.zeros(k, np.int64)], uv=uv, score=score,
-                edges=np.c_[np.arange(k), (np.arange(k) + 1) % k].astype(np.int64),
+    evenness = float(np.clip(1.0 - np.abs(rings.angle_gaps * k / (2.0 * np.pi) - 1.0).max() / ROW_GAP, 0.0, 1.0))
+    uv, ij = rings.uv, rings.ij
+    R = rings.radii[ij[:, 1]]
+    residual = float(np.sqrt(np.mean(((np.hypot(uv[:, 0], uv[:, 1]) - R) / R) ** 2)))
+    d = V - rings.centre_xyz
+    centre = int(np.argmin(np.einsum("ij,ij->i", d, d)))  # on the surface: nearest vertex
+    nxt = np.arange(m) - ij[:, 0] + (ij[:, 0] + 1) % k  # the next node in its ring
+    grid = Grid(generators=(uv[1] - uv[0])[None, :], origin=uv[0].copy(), ij=ij, uv=uv, score=score,
+                edges=np.c_[np.arange(m), nxt].astype(np.int64),
                 confidence=float(np.median(score) * evenness), lattice_residual=residual,
-                info={"parts": True, "gaps": geo.tolist(), "part_vertices": [int(len(parts[m])) for m in members],
-                      **info}, kind="rotational", centre=np.zeros(2), order=k, radii=np.array([R]),
+                info={"parts": True, "gaps": rings.geodesic_gaps.tolist(),
+                      "part_vertices": [int(len(parts[p])) for p in members], **info},
+                kind="rotational", centre=np.zeros(2), order=k, radii=np.asarray(rings.radii, float),
                 centre_vertex=centre, centre_xyz=np.array(V[centre], float))
-    feet = np.array([found[i][1] for i in order], np.int64)
-    points = np.array([found[i][2] for i in order], float)
+    feet = np.array([found[i][1] for i in rings.members], np.int64)
+    points = np.array([found[i][2] for i in rings.members], float)
     return _part_row(grid, len(V), parts, members, points, feet, info)
 
 

@@ -31,6 +31,10 @@ Every parameter is drawn from the seed by :func:`make_parts`:
   lattice, the first generator the pitch along the slab, the second
   0.8-1.5 pitches across it and shifted 0-0.5 pitch along it (rectangular
   to staggered), on a slab wide enough for the rows: one lattice, not friezes;
+- ``"parts_rings_family"``: two concentric rings of 5-8 alike posts each
+  about the top's centre, the outer at 0.55-0.7 ``B``, 1.6-2 times the
+  inner's radius, in line with the inner ring or half a step on (drawn):
+  one rotational grid of two rings (``ij = [k, ring]``, inner ring 0);
 - ``"parts_ring_negative_family"``: the same ring of alike posts at uneven
   angles (each gap 0.5-1.6 times the even step, rescaled to the whole
   turn), drawn again until some gap is at least 30 % off the even step and
@@ -59,11 +63,12 @@ from .truth import LatticeTruth, SyntheticShape
 
 __all__ = ["PARTS_FAMILIES", "PARTS_NEGATIVE_FAMILIES", "make_parts"]
 
-PARTS_FAMILIES = ("parts_family", "parts_rows_family", "parts_ring_family", "parts_lattice_family")
+PARTS_FAMILIES = ("parts_family", "parts_rows_family", "parts_ring_family", "parts_lattice_family",
+                  "parts_rings_family")
 PARTS_NEGATIVE_FAMILIES = ("parts_negative_family", "parts_ring_negative_family")
 #: Every family, in the order that keys their random streams (a family added later comes last).
 _STREAMS = ("parts_family", "parts_negative_family", "parts_rows_family", "parts_ring_family",
-            "parts_ring_negative_family", "parts_lattice_family")
+            "parts_ring_negative_family", "parts_lattice_family", "parts_rings_family")
 KINDS = ("post", "arch")
 _CALLER = "make_parts"
 _PITCH = (15.0, 40.0)
@@ -85,6 +90,9 @@ _ROWS_COUNT = (4, 7)
 _ROWS_WIDEN = 1.3  # the two-row slab's width against a one-row slab's
 _RING_ORDER = (5, 12)
 _RING_RADIUS = (0.45, 0.7)  # of B
+_RINGS_ORDER = (5, 8)  # posts per ring of the concentric family
+_RINGS_OUTER = (0.55, 0.7)  # the outer ring's radius, of B
+_RINGS_RATIO = (1.6, 2.0)  # the outer ring's radius, of the inner's
 _LATTICE_ROWS = (2, 4)
 _LATTICE_COUNT = (4, 7)  # posts per row
 _LATTICE_ACROSS = (0.8, 1.5)  # the rows' spacing, of the pitch
@@ -145,14 +153,16 @@ def make_parts(name, *, seed, n_vertices=50_000):
     feet = np.array([[q["x"], q["y"], 0.0] for q in p["parts"]])
     row = [k for k, q in enumerate(p["parts"]) if q["row"]]
     lattices = []
-    ring = name == "parts_ring_family"
+    ring = name in ("parts_ring_family", "parts_rings_family")
     for r, pitch in enumerate(p["pitches"] if name in PARTS_FAMILIES and name != "parts_lattice_family" else ()):
         mine = [k for k in row if p["parts"][k]["row"] == r + 1]
+        ij = np.array(p["ring_ij"], np.int64) if "ring_ij" in p else np.c_[np.arange(len(mine)),
+                                                                           np.zeros(len(mine), np.int64)]
         step = feet[mine[1], :2] - feet[mine[0], :2] if ring else np.array([pitch, 0.0])
         lattices.append(LatticeTruth(generators=step[None, :], origin=feet[mine[0], :2].copy(),
                                      nodes_flat=feet[mine, :2], nodes_xyz=_bend(feet[mine], p["bend_radius"]),
                                      structured=np.isin(owner, mine), stamp=p["kind"], stamp_radius=p["radius"],
-                                     sign=1, ij=np.c_[np.arange(len(mine)), np.zeros(len(mine), np.int64)],
+                                     sign=1, ij=ij,
                                      kind="rotational" if ring else "frieze"))
     if name == "parts_lattice_family":  # one lattice of every post, its truth in the reduced basis
         G0 = np.array(p["lattice_generators"])
@@ -188,6 +198,8 @@ def _draw(rng, name, seed):
         return _draw_lattice(rng, seed)
     if name in ("parts_ring_family", "parts_ring_negative_family"):
         return _draw_ring(rng, seed, even=name == "parts_ring_family")
+    if name == "parts_rings_family":
+        return _draw_rings(rng, seed)
     pitch = float(rng.uniform(*_PITCH))
     n = int(rng.integers(_COUNT[0], (_COUNT[1] if name in PARTS_FAMILIES else _NEGATIVE_COUNT) + 1))
     B = float(rng.uniform(*_HALF_WIDTH))
@@ -299,6 +311,31 @@ def _draw_ring(rng, seed, even=True):
     return {"pitch": pitch, "pitches": [pitch], "n": n, "B": B, "thickness": thickness, "kind": "post",
             "radius": radius, "height": height, "half_length": B, "bend_radius": bend, "parts": parts,
             "ring_radius": R, "order": n}
+
+
+def _draw_rings(rng, seed):
+    """Two concentric rings of alike posts, of one order, about the top's centre (``"parts_rings_family"``)."""
+    n = int(rng.integers(_RINGS_ORDER[0], _RINGS_ORDER[1] + 1))
+    B = float(rng.uniform(*_HALF_WIDTH))
+    R2 = float(rng.uniform(*_RINGS_OUTER)) * B
+    R1 = R2 / float(rng.uniform(*_RINGS_RATIO))
+    pitch = 2.0 * R1 * np.sin(np.pi / n)  # the inner ring's chord
+    thickness = float(rng.uniform(*_THICKNESS)) * 2 * B
+    radius = min(float(rng.uniform(*_RADIUS)) * pitch, _RADIUS_CAP * thickness)
+    height = float(rng.uniform(*_POST_HEIGHT)) * B
+    phase = float(rng.uniform(0.0, 2.0 * np.pi / n))
+    stagger = 0.5 * float(rng.integers(0, 2))  # the outer ring in line with the inner, or half a step on
+    parts, ij = [], []
+    for j, (R, shift) in enumerate(((R1, 0.0), (R2, stagger))):
+        for k in range(n):
+            a = phase + 2.0 * np.pi * (k + shift) / n
+            parts.append({"kind": "post", "x": float(R * np.cos(a)), "y": float(R * np.sin(a)), "radius": radius,
+                          "height": height, "legs": 0.0, "row": 1})
+            ij.append([k, j])
+    bend = float(rng.uniform(*_BEND_RADIUS)) * 2 * B if seed % 2 else np.inf
+    return {"pitch": pitch, "pitches": [pitch], "n": 2 * n, "B": B, "thickness": thickness, "kind": "post",
+            "radius": radius, "height": height, "half_length": B, "bend_radius": bend, "parts": parts,
+            "ring_radius": R1, "ring_radii": [R1, R2], "order": n, "stagger": stagger, "ring_ij": ij}
 
 
 def _ring_has_row(angles, R):
