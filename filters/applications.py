@@ -38,7 +38,7 @@ from regrid.applications.frames import lattice_frame
 from regrid.errors import NoGridError
 from regrid.mesh import boundary_loops
 
-from . import meshset, regularity
+from . import meshlab_calls, meshset, regularity
 from ._declare import Bool, Category, Float, Int, Percentage, String, filter_def
 from .errors import FilterError, InputFileError
 
@@ -268,7 +268,8 @@ def close_holes(V, F, *, max_hole_edges=None, edge_length=None):
     if edge_length is not None:
         extra = {"refinehole": True, "refineholeedgelen": pymeshlab.PureValue(float(edge_length))}
     try:
-        ms.meshing_close_holes(maxholesize=int(max(max_hole_edges, 3)), selfintersection=False, **extra)
+        meshlab_calls.apply(ms, "meshing_close_holes", maxholesize=int(max(max_hole_edges, 3)), selfintersection=False,
+                            **extra)
     except pymeshlab.PyMeshLabException as exc:
         raise FilterError(f"close_holes: pymeshlab meshing_close_holes failed: {str(exc).strip().splitlines()[0]}") \
             from None

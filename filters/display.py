@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import meshlab_calls
 from .errors import FilterError
 
 __all__ = ["DisplayMesh", "page_bytes", "face_budget", "display_mesh", "region_keys"]
@@ -118,8 +119,9 @@ def display_mesh(V, F, keys, *, max_bytes, n_colorings):
     ms = pymeshlab.MeshSet()
     ms.add_mesh(mesh)
     try:
-        ms.compute_selection_by_condition_per_face(condselect="fq > 0.5")
-        ms.meshing_decimation_quadric_edge_collapse(
+        meshlab_calls.apply(ms, "compute_selection_by_condition_per_face", condselect="fq > 0.5")
+        meshlab_calls.apply(
+            ms, "meshing_decimation_quadric_edge_collapse",
             targetfacenum=max(target, 1),                 # with selected=True it counts the selected faces
             selected=True, preserveboundary=True,
             boundaryweight=1.0, preservenormal=True, planarquadric=True, qualitythr=0.3, autoclean=True)

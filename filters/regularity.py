@@ -16,7 +16,7 @@ import regrid
 from regrid.mesh import connected_components, face_areas, mean_edge_length, vertex_adjacency, vertex_normals
 from regrid.result import Flattening, summary
 
-from . import meshset
+from . import meshlab_calls, meshset
 from ._declare import Bool, Category, Enum, Float, Int, Percentage, Subset, filter_def
 from .errors import FilterError, InvalidMeshError
 
@@ -393,9 +393,10 @@ def reconstruct_surface(ms):
                     and np.all(np.linalg.norm(normals, axis=1) > 0.5))
     try:
         if computed:
-            ms.compute_normal_for_point_clouds(k=10)
-        ms.generate_surface_reconstruction_ball_pivoting(ballradius=pymeshlab.PureValue(BALL_RADIUS * spacing))
-        ms.meshing_remove_unreferenced_vertices()
+            meshlab_calls.apply(ms, "compute_normal_for_point_clouds", k=10)
+        meshlab_calls.apply(ms, "generate_surface_reconstruction_ball_pivoting",
+                            ballradius=pymeshlab.PureValue(BALL_RADIUS * spacing))
+        meshlab_calls.apply(ms, "meshing_remove_unreferenced_vertices")
     except pymeshlab.PyMeshLabException as exc:
         raise FilterError(f"reconstruct: pymeshlab ball pivoting failed: {str(exc).strip().splitlines()[0]}") from exc
     if ms.current_mesh().face_number() == 0:
@@ -475,7 +476,7 @@ def _clean_and_resample(work, *, target_vertices, min_component_diameter, iterat
     def step(name, **kw):
         before = (m().vertex_number(), m().face_number())
         try:
-            work.apply_filter(name, **kw)
+            meshlab_calls.apply(work, name, **kw)
         except pymeshlab.PyMeshLabException as exc:
             raise FilterError(f"meshing_prepare_scan: pymeshlab filter {name} failed: "
                               f"{str(exc).strip().splitlines()[0]}") from exc
