@@ -59,7 +59,7 @@ SECTIONS = [
     ("detect", "benchmarks/detect.py --markdown"),
     ("flatten", "benchmarks/flatten.py --quick --child-sizes '' --markdown"),
     ("scaling", "benchmarks/scaling.py --sections stages --sizes 50000,250000 --markdown"),
-    ("nearregular", "benchmarks/nearregular.py --seeds 10 --vertices 30000 --markdown"),
+    ("nearregular", "benchmarks/nearregular.py --seeds 10,11,12,13,14 --vertices 50000 --markdown"),
     ("applications", "benchmarks/applications.py --quick --markdown"),
     ("batch", "benchmarks/batch.py --files 4 --vertices 20000 --repeats 1 --markdown"),
     ("scans", "benchmarks/scans.py --modes default --markdown"),
