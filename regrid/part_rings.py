@@ -10,10 +10,11 @@ make, or none:
    feet on concentric rings, each at equal angles, the fit's centre is
    their common centre (the fit is unique and the set is symmetric under
    the ring's rotation);
-3. the rings: the feet sorted by their distance to that centre, split where
-   one distance exceeds the one before by more than the tolerance; with
-   several rings the centre is fitted again to all of them at once (one
-   radius per ring, linear least squares);
+3. the rings: all the feet in one ring when they pass step 4 as one;
+   else the feet sorted by their distance to that centre, split where one
+   distance exceeds the one before by more than the tolerance, and the
+   centre fitted again to all of those rings at once (one radius per ring,
+   linear least squares);
 4. the checks, each ring on its own: every foot within the tolerance of its
    ring's radius, every angular gap within the tolerance of ``2 pi / k``,
    the geodesic distances between neighbours within the tolerance of their
@@ -95,17 +96,20 @@ def feet_rings(X, D, *, min_elements, tolerance):
     centre = _circle_centre(P)
     if centre is None:
         return []
-    r = np.hypot(*(P - centre).T)
-    order = np.argsort(r)
-    cuts = np.flatnonzero(r[order][1:] > (1.0 + tolerance) * r[order][:-1]) + 1
-    rings = np.split(order, cuts)
-    if any(not low <= len(ring) <= RING_ORDERS[1] for ring in rings):
-        return []
-    if len(rings) > 1:
+    whole = _ring(P - centre, D, np.arange(k), tolerance) if k <= RING_ORDERS[1] else None
+    if whole is not None:  # every foot in one ring
+        rings, checked = [whole[0]], [whole]
+    else:
+        r = np.hypot(*(P - centre).T)
+        order = np.argsort(r)
+        cuts = np.flatnonzero(r[order][1:] > (1.0 + tolerance) * r[order][:-1]) + 1
+        rings = np.split(order, cuts)
+        if len(rings) < 2 or any(not low <= len(ring) <= RING_ORDERS[1] for ring in rings):
+            return []
         centre = _concentric_centre(P, rings)
-    checked = [_ring(P - centre, D, ring, tolerance) for ring in rings]
-    if any(c is None for c in checked):
-        return []
+        checked = [_ring(P - centre, D, ring, tolerance) for ring in rings]
+        if any(c is None for c in checked):
+            return []
     centre_xyz = mid + centre @ basis
     out = []
     for n in sorted({len(ring) for ring in rings}, reverse=True):

@@ -52,6 +52,14 @@ def test_rings_of_one_order_are_one_grid_in_line_or_staggered(seed):
         assert np.ptp(off) < 0.1 * step  # one offset for every k
 
 
+def test_a_noisy_single_ring_is_one_ring_not_two():
+    # feet alternately 8 % inside and outside one circle: within the rings' tolerance of its radius, though the
+    # step between the two radii (15 %) is above it
+    X = _ring(6, 1.0) * np.r_[[0.92, 1.06] * 3][:, None]
+    (g,) = feet_rings(X, _euclid(X), min_elements=4, tolerance=TOL)
+    assert g.order == 6 and len(g.radii) == 1 and np.allclose(g.radii, [0.99])
+
+
 def test_rings_of_different_orders_are_grids_of_their_own():
     X = np.r_[_ring(6, 10.0), _ring(9, 18.0, 0.2)]
     grids = feet_rings(X, _euclid(X), min_elements=4, tolerance=TOL)
