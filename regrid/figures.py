@@ -84,8 +84,9 @@ def stages_figure(result, V, F):
         # found from the solid's thickness: the lattice search's flattening is not the row's
         uv, ok = None, None
         first = result.grids[0]
-        names = {"rotational": "a ring of parts" if len(first.radii if first.radii is not None else ()) <= 1
-                 else f"{len(first.radii)} concentric rings of parts", "lattice": "a lattice of parts"}
+        rings = len(first.radii) if first.kind == "rotational" else 0
+        names = {"rotational": "a ring of parts" if rings <= 1 else f"{rings} concentric rings of parts",
+                 "lattice": "a lattice of parts"}
         one = names.get(first.kind, "a row of parts")
         rows = one if len(result.grids) == 1 else f"{len(result.grids)} rows, rings or lattices of parts"
         axes[0].text(0.5, 0.5, textwrap.fill(f"{rows} standing on the body, found from the solid's "

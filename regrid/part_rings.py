@@ -98,7 +98,7 @@ def feet_rings(X, D, *, min_elements, tolerance):
         return []
     whole = _ring(P - centre, D, np.arange(k), tolerance) if k <= RING_ORDERS[1] else None
     if whole is not None:  # every foot in one ring
-        rings, checked = [whole[0]], [whole]
+        checked = [whole]
     else:
         r = np.hypot(*(P - centre).T)
         order = np.argsort(r)
@@ -112,7 +112,7 @@ def feet_rings(X, D, *, min_elements, tolerance):
             return []
     centre_xyz = mid + centre @ basis
     out = []
-    for n in sorted({len(ring) for ring in rings}, reverse=True):
+    for n in sorted({len(c[0]) for c in checked}, reverse=True):
         same = [c for c in checked if len(c[0]) == n]  # inner first: rings are sorted by radius
         out.append(_grid(P - centre, same, centre_xyz, n))
     return out

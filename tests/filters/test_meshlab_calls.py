@@ -35,8 +35,7 @@ def test_a_prepared_scan_is_the_same_after_a_script_set_other_parameters(plate):
     before = _prepared(V, F)
     _their_script(V, F)
     after = _prepared(V, F)
-    assert len(after[0]) == len(before[0]) and np.array_equal(after[1], before[1])
-    assert np.allclose(after[0], before[0], rtol=0, atol=0)
+    assert np.array_equal(after[0], before[0]) and np.array_equal(after[1], before[1])
 
 
 def test_every_pinned_parameter_is_one_of_the_filters():

@@ -357,7 +357,8 @@ def _strips(seed, size=160):
 
 def _strip_seed(seed):
     if seed == 12:  # the regional accumulation is undefined all along its second generator: no ridge is seen
-        return pytest.param(seed, marks=pytest.mark.xfail(strict=True, reason="regional accumulation undefined along t2"))
+        return pytest.param(seed, marks=pytest.mark.xfail(strict=True,
+                                                          reason="regional accumulation undefined along t2"))
     return seed if seed < 8 or seed in (26, 31) else pytest.param(seed, marks=pytest.mark.slow)
 
 
